@@ -1,0 +1,115 @@
+//! Pure IK math: glam types in, rotations out, no ECS.
+//!
+//! The solvers work on a [`JointPose`] slice: the world-space pose of each
+//! joint of a chain, root first, end effector last. They rotate joints in
+//! place, carrying every joint below a rotated one along, exactly as forward
+//! kinematics would. The ECS layer ([`crate::systems`]) fills the slice from
+//! `Transform` + `ChildOf`, runs a solver and turns the result back into
+//! local rotations with [`JointPose::local_rotation`].
+//!
+//! Every function here is total: degenerate input (zero-length bones, a target
+//! on the root, NaN) gives a finite, defined result and a flag, never a panic.
+
+mod ccd;
+mod joint_limit;
+mod pose;
+mod two_bone;
+
+pub use ccd::{CcdReport, CcdSettings, CcdSolver, solve_ccd};
+pub use joint_limit::{JointConstraint, JointLimit};
+pub use pose::{JointPose, chain_reach, rotate_joint};
+pub use two_bone::{
+    AimMethod, TwoBoneAngles, TwoBoneReport, TwoBoneSettings, soft_reach_distance, solve_two_bone,
+};
+
+use bevy::math::{Quat, Vec3};
+
+/// Lengths below this are treated as zero (metres, or whatever unit the
+/// chain uses; it is far below any bone that exists).
+pub(crate) const LENGTH_EPSILON: f32 = 1e-6;
+
+/// `v` normalised, or `None` when it is too short (or not finite) to have a
+/// direction.
+#[inline]
+pub(crate) fn direction(v: Vec3) -> Option<Vec3> {
+    let length_squared = v.length_squared();
+    if length_squared > LENGTH_EPSILON * LENGTH_EPSILON && length_squared.is_finite() {
+        Some(v / length_squared.sqrt())
+    } else {
+        None
+    }
+}
+
+/// The shortest-arc rotation that turns direction `from` into direction `to`
+/// (both unit length). Antiparallel vectors turn half a turn about a
+/// deterministic perpendicular axis.
+///
+/// `Quat::from_rotation_arc` snaps turns below about 7e-4 rad to the
+/// identity, which stalls iterative solvers a millimetre short of the target;
+/// this keeps small turns exact.
+#[inline]
+pub(crate) fn shortest_arc(from: Vec3, to: Vec3) -> Quat {
+    let cross = from.cross(to);
+    let w = 1.0 + from.dot(to);
+    if w <= 1e-6 && cross.length_squared() <= 1e-10 {
+        return Quat::from_axis_angle(from.any_orthonormal_vector(), core::f32::consts::PI);
+    }
+    Quat::from_xyzw(cross.x, cross.y, cross.z, w).normalize()
+}
+
+/// Signed angle from `a` to `b` about `axis` (unit), after projecting both
+/// onto the plane perpendicular to `axis`. Zero when either projection
+/// vanishes.
+#[inline]
+pub(crate) fn signed_angle_about(axis: Vec3, a: Vec3, b: Vec3) -> f32 {
+    let a = a - axis * axis.dot(a);
+    let b = b - axis * axis.dot(b);
+    let y = axis.dot(a.cross(b));
+    let x = a.dot(b);
+    if x == 0.0 && y == 0.0 {
+        0.0
+    } else {
+        y.atan2(x)
+    }
+}
+
+/// The angle (radians, 0 to pi) of the rotation between `a` and `b`.
+///
+/// Unlike `Quat::angle_between` (an `acos` of the dot product), this stays
+/// accurate for tiny angles, where f32 `acos` loses everything below 1e-3.
+#[inline]
+pub fn rotation_angle_between(a: Quat, b: Quat) -> f32 {
+    let d = a.inverse() * b;
+    2.0 * Vec3::new(d.x, d.y, d.z).length().atan2(d.w.abs())
+}
+
+/// `q` scaled to `factor` times its angle about the same axis (the short
+/// way round), accurate for small angles.
+#[inline]
+pub(crate) fn scale_rotation(q: Quat, factor: f32) -> Quat {
+    let q = if q.w < 0.0 { -q } else { q };
+    let v = Vec3::new(q.x, q.y, q.z);
+    let sin_half = v.length();
+    if sin_half <= 1e-12 {
+        return Quat::IDENTITY;
+    }
+    let angle = 2.0 * sin_half.atan2(q.w);
+    Quat::from_axis_angle(v / sin_half, angle * factor)
+}
+
+/// Limits the angle of rotation `q` to `max_angle` radians, keeping its axis.
+#[inline]
+pub(crate) fn clamp_rotation_angle(q: Quat, max_angle: f32) -> Quat {
+    let (axis, angle) = q.to_axis_angle();
+    // `to_axis_angle` returns an angle in [0, 2 pi]; take the short way round.
+    let (axis, angle) = if angle > core::f32::consts::PI {
+        (-axis, core::f32::consts::TAU - angle)
+    } else {
+        (axis, angle)
+    };
+    if angle <= max_angle {
+        q
+    } else {
+        Quat::from_axis_angle(axis, max_angle)
+    }
+}

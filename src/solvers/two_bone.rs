@@ -1,0 +1,377 @@
+//! Analytic two-bone IK, as in `IK_NOTES.md` §1: a length step by the law of
+//! cosines about the hinge, then an aim step, then (shortest-arc aim only) a
+//! twist about the root-to-target axis that puts the knee on the pole's side.
+
+use bevy::math::{Quat, Vec3};
+use bevy::reflect::Reflect;
+use core::f32::consts::PI;
+
+use super::{JointPose, LENGTH_EPSILON, direction, rotate_joint, shortest_arc, signed_angle_about};
+
+/// How the aim step turns the bent chain toward the target.
+#[derive(Clone, Copy, Debug, Default, PartialEq, Eq, Reflect)]
+pub enum AimMethod {
+    /// The shortest-arc rotation (about `a x b`), then a twist toward the
+    /// pole. No gimbal lock; honours the pole.
+    #[default]
+    ShortestArc,
+    /// The notes' Euler form: `Rz(theta_1)` puts the chain on the frame's
+    /// forward axis (+X), then a pitch `gamma` about +Z and a yaw `beta`
+    /// about +Y (up). Kept so the worked example can be checked angle by
+    /// angle; it ignores the pole, and the bend plane flips as the target
+    /// passes straight above or below the root.
+    EulerYawPitch,
+}
+
+/// Options of [`solve_two_bone`].
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct TwoBoneSettings {
+    /// World-space hinge axis of the middle joint. `None` bends the chain in
+    /// the plane it already bends in (or toward the pole when it is straight).
+    pub hinge_axis: Option<Vec3>,
+    /// World-space point the middle joint (knee, elbow) should point toward.
+    pub pole: Option<Vec3>,
+    /// How the aim step is done.
+    pub aim: AimMethod,
+    /// World rotation of the frame whose +X is forward and +Y up, used by
+    /// [`AimMethod::EulerYawPitch`] (usually the root's parent rotation).
+    pub aim_frame: Quat,
+    /// Soft reach: the last `soft_reach x reach` of the reach is eased
+    /// (exponentially) so the knee does not pop straight as the target
+    /// crosses full extension. `0` turns it off (the effector then reaches
+    /// every reachable target exactly).
+    pub soft_reach: f32,
+}
+
+impl Default for TwoBoneSettings {
+    fn default() -> Self {
+        Self {
+            hinge_axis: None,
+            pole: None,
+            aim: AimMethod::ShortestArc,
+            aim_frame: Quat::IDENTITY,
+            soft_reach: 0.0,
+        }
+    }
+}
+
+/// What [`solve_two_bone`] did.
+#[derive(Clone, Copy, Debug, Default, PartialEq)]
+pub struct TwoBoneReport {
+    /// Distance from the effector to the target after the solve.
+    pub error: f32,
+    /// The target lay beyond the chain's reach (or inside its smallest fold):
+    /// the chain stopped at the nearest length it can make.
+    pub out_of_reach: bool,
+    /// A bone had zero length: only the aim step ran.
+    pub zero_length_bone: bool,
+    /// The target sat on the root joint: no aim direction, only the length
+    /// step ran.
+    pub target_at_root: bool,
+    /// A position or the target was NaN or infinite: nothing was changed.
+    pub non_finite_input: bool,
+}
+
+/// The notes' closed form for the canonical chain: both links along +X from
+/// the root at the origin, hinge about +Z, up +Y (`IK_NOTES.md` §1).
+///
+/// ```
+/// # use bevy::math::Vec3;
+/// # use bevy_ik_rig::solvers::TwoBoneAngles;
+/// let angles = TwoBoneAngles::solve(3.0, 2.0, Vec3::new(-3.0, 7f32.sqrt(), 0.0)).unwrap();
+/// assert!((angles.theta_2.to_degrees() - -75.5225).abs() < 1e-3);
+/// assert!((angles.beta.to_degrees() - 180.0).abs() < 1e-3);
+/// ```
+#[derive(Clone, Copy, Debug, PartialEq, Reflect)]
+pub struct TwoBoneAngles {
+    /// Root angle that puts `p3 - p1` on +X: `sin(theta_1) = -l2 sin(theta_2) / r`.
+    pub theta_1: f32,
+    /// Hinge angle, `phi - 180 deg`: negative, clockwise about +Z.
+    pub theta_2: f32,
+    /// Pitch about +Z: `asin(p_d.y / r)`.
+    pub gamma: f32,
+    /// Yaw about +Y: `atan2(-p_d.z, p_d.x)`.
+    pub beta: f32,
+}
+
+impl TwoBoneAngles {
+    /// Solves the canonical chain with links `l1`, `l2` for `target`.
+    /// A target out of reach is aimed at with the chain at its nearest
+    /// length. `None` when a link has no length or the target sits on the
+    /// root (no direction to aim in) or is not finite.
+    pub fn solve(l1: f32, l2: f32, target: Vec3) -> Option<Self> {
+        let r = target.length();
+        if !(l1 > LENGTH_EPSILON && l2 > LENGTH_EPSILON && r > LENGTH_EPSILON && r.is_finite()) {
+            return None;
+        }
+        let reach = r.clamp((l1 - l2).abs(), l1 + l2);
+        let cos_phi = ((reach * reach - l1 * l1 - l2 * l2) / (-2.0 * l1 * l2)).clamp(-1.0, 1.0);
+        let theta_2 = cos_phi.acos() - PI;
+        // atan2 form of sin(theta_1) = -l2 sin(theta_2) / r: right on both
+        // branches (an obtuse root angle happens when l2 > l1).
+        let theta_1 = (-l2 * theta_2.sin()).atan2(l1 + l2 * theta_2.cos());
+        let gamma = (target.y / r).clamp(-1.0, 1.0).asin();
+        let beta = (-target.z).atan2(target.x);
+        Some(Self {
+            theta_1,
+            theta_2,
+            gamma,
+            beta,
+        })
+    }
+
+    /// `R_1 = Ry(beta) * Rz(gamma) * Rz(theta_1)`.
+    pub fn root_rotation(&self) -> Quat {
+        Quat::from_rotation_y(self.beta)
+            * Quat::from_rotation_z(self.gamma)
+            * Quat::from_rotation_z(self.theta_1)
+    }
+
+    /// `R_2 = Rz(theta_2)`.
+    pub fn hinge_rotation(&self) -> Quat {
+        Quat::from_rotation_z(self.theta_2)
+    }
+}
+
+/// The distance the chain should stretch to for a target at `distance`, with
+/// the last `softness x reach` of the reach eased in (soft IK): the result
+/// approaches `reach` smoothly instead of hitting it with a kink.
+///
+/// ```
+/// # use bevy_ik_rig::solvers::soft_reach_distance;
+/// assert_eq!(soft_reach_distance(0.5, 1.0, 0.1), 0.5);
+/// assert!(soft_reach_distance(1.0, 1.0, 0.1) < 1.0);
+/// assert!(soft_reach_distance(10.0, 1.0, 0.1) <= 1.0);
+/// ```
+pub fn soft_reach_distance(distance: f32, reach: f32, softness: f32) -> f32 {
+    let soft = (softness.clamp(0.0, 1.0)) * reach;
+    let hard = reach - soft;
+    if soft <= LENGTH_EPSILON || distance <= hard {
+        return distance.min(reach);
+    }
+    hard + soft * (1.0 - (-(distance - hard) / soft).exp())
+}
+
+/// Solves a two-bone chain (`joints = [root, middle, end]`) so the end
+/// reaches `target`, rotating the root and the middle joint in place.
+///
+/// Unreachable targets: the chain straightens (or folds) and points at the
+/// target. Degenerate input is reported and leaves the chain finite.
+///
+/// ```
+/// # use bevy::math::{Quat, Vec3};
+/// # use bevy_ik_rig::solvers::{JointPose, TwoBoneSettings, solve_two_bone};
+/// let joint = |x: f32| JointPose::new(Vec3::new(x, 0.0, 0.0), Quat::IDENTITY, Quat::IDENTITY);
+/// let mut arm = [joint(0.0), joint(3.0), joint(5.0)];
+/// let target = Vec3::new(-3.0, 7f32.sqrt(), 0.0);
+/// let report = solve_two_bone(&mut arm, target, &TwoBoneSettings::default());
+/// assert!(report.error < 1e-4);
+/// assert!(arm[2].position.distance(target) < 1e-4);
+/// ```
+pub fn solve_two_bone(
+    joints: &mut [JointPose; 3],
+    target: Vec3,
+    settings: &TwoBoneSettings,
+) -> TwoBoneReport {
+    let mut report = TwoBoneReport::default();
+    let settings_finite = settings.hinge_axis.is_none_or(Vec3::is_finite)
+        && settings.pole.is_none_or(Vec3::is_finite)
+        && settings.aim_frame.is_finite();
+    if !target.is_finite() || !settings_finite || joints.iter().any(|j| !pose_is_finite(j)) {
+        report.non_finite_input = true;
+        report.error = f32::INFINITY;
+        return report;
+    }
+
+    let root = joints[0].position;
+    let l1 = root.distance(joints[1].position);
+    let l2 = joints[1].position.distance(joints[2].position);
+    let reach = l1 + l2;
+    let to_target = target - root;
+    let distance = to_target.length();
+
+    if l1 > LENGTH_EPSILON && l2 > LENGTH_EPSILON {
+        let shortest = (l1 - l2).abs();
+        let wanted = if settings.soft_reach > 0.0 {
+            soft_reach_distance(distance, reach, settings.soft_reach)
+        } else {
+            distance
+        };
+        report.out_of_reach = distance > reach || distance < shortest;
+        bend_to_length(joints, wanted.clamp(shortest, reach), target, settings);
+    } else {
+        report.zero_length_bone = true;
+    }
+
+    match direction(to_target) {
+        Some(aim) => {
+            if let Some(current) = direction(joints[2].position - root) {
+                let turn = match settings.aim {
+                    AimMethod::ShortestArc => shortest_arc(current, aim),
+                    AimMethod::EulerYawPitch => euler_aim(current, to_target, settings.aim_frame),
+                };
+                rotate_joint(joints, 0, turn);
+            }
+            if settings.aim == AimMethod::ShortestArc
+                && let Some(pole) = settings.pole
+            {
+                twist_toward_pole(joints, aim, pole - root);
+            }
+        }
+        None => report.target_at_root = true,
+    }
+
+    report.error = joints[2].position.distance(target);
+    report
+}
+
+#[inline]
+fn pose_is_finite(joint: &JointPose) -> bool {
+    joint.position.is_finite() && joint.rotation.is_finite() && joint.parent_rotation.is_finite()
+}
+
+/// Length step: turns the lower bone about the hinge so the end is `wanted`
+/// away from the root.
+///
+/// For a hinge `h` through the middle joint the end moves on a circle; with
+/// `u` the upper bone and `v` the lower one split along and across `h`,
+/// `|u + R(theta) v|^2 = wanted^2` reads `B cos(theta) + C sin(theta) = k`, a
+/// closed form with two mirrored answers. When `h` is perpendicular to both
+/// bones this is exactly the law of cosines of the notes.
+fn bend_to_length(
+    joints: &mut [JointPose; 3],
+    wanted: f32,
+    target: Vec3,
+    settings: &TwoBoneSettings,
+) {
+    let root = joints[0].position;
+    let middle = joints[1].position;
+    let upper = middle - root;
+    let lower = joints[2].position - middle;
+    let (l1, l2) = (upper.length(), lower.length());
+    let bend_normal = upper.cross(lower);
+    let straight = bend_normal.length() <= 1e-4 * l1 * l2;
+
+    let hinge = settings
+        .hinge_axis
+        .and_then(direction)
+        .or_else(|| {
+            if straight {
+                None
+            } else {
+                direction(bend_normal)
+            }
+        })
+        .or_else(|| {
+            settings
+                .pole
+                .and_then(|pole| direction(upper.cross(pole - root)))
+        })
+        .or_else(|| direction(upper.cross(target - root)))
+        .unwrap_or_else(|| (upper / l1).any_orthonormal_vector());
+
+    let lower_along = hinge * hinge.dot(lower);
+    let lower_across = lower - lower_along;
+    let a = upper.dot(lower_along);
+    let b = upper.dot(lower_across);
+    let c = upper.dot(hinge.cross(lower_across));
+    let amplitude = b.hypot(c);
+    if amplitude <= LENGTH_EPSILON * LENGTH_EPSILON {
+        // The hinge is parallel to a bone: turning it cannot change the length.
+        return;
+    }
+    let k = 0.5 * (wanted * wanted - l1 * l1 - l2 * l2) - a;
+    let phase = c.atan2(b);
+    let spread = (k / amplitude).clamp(-1.0, 1.0).acos();
+    let candidates = [wrap(phase - spread), wrap(phase + spread)];
+
+    let bend_of = |angle: f32| {
+        let turned = Quat::from_axis_angle(hinge, angle) * lower;
+        upper.cross(turned).dot(hinge)
+    };
+    let chosen = if !straight {
+        // Keep the bend the chain already has (no knee flip), or else move least.
+        let current_sign = bend_normal.dot(hinge).signum();
+        let keeps: [bool; 2] = candidates.map(|angle| bend_of(angle).signum() == current_sign);
+        match keeps {
+            [true, false] => candidates[0],
+            [false, true] => candidates[1],
+            _ => smallest(candidates),
+        }
+    } else if let Some(pole) = settings.pole {
+        // Straight: bend so the knee already points toward the pole.
+        let score = |angle: f32| {
+            let end = middle + Quat::from_axis_angle(hinge, angle) * lower;
+            let Some(line) = direction(end - root) else {
+                return f32::NEG_INFINITY;
+            };
+            let knee = upper - line * line.dot(upper);
+            let pole_offset = (pole - root) - line * line.dot(pole - root);
+            knee.dot(pole_offset)
+        };
+        if score(candidates[0]) >= score(candidates[1]) {
+            candidates[0]
+        } else {
+            candidates[1]
+        }
+    } else if bend_of(candidates[0]) <= bend_of(candidates[1]) {
+        // Straight, no pole: bend clockwise about the hinge, the notes'
+        // `theta_2 = phi - 180 deg < 0`.
+        candidates[0]
+    } else {
+        candidates[1]
+    };
+    rotate_joint(joints, 1, Quat::from_axis_angle(hinge, chosen));
+}
+
+#[inline]
+fn wrap(angle: f32) -> f32 {
+    if angle > PI {
+        angle - 2.0 * PI
+    } else if angle < -PI {
+        angle + 2.0 * PI
+    } else {
+        angle
+    }
+}
+
+#[inline]
+fn smallest(candidates: [f32; 2]) -> f32 {
+    if candidates[0].abs() <= candidates[1].abs() {
+        candidates[0]
+    } else {
+        candidates[1]
+    }
+}
+
+/// The notes' Euler aim in `frame` (+X forward, +Y up):
+/// `Ry(beta) * Rz(gamma) * Rz(theta_1)`, where the last factor is the
+/// shortest arc that puts the current root-to-end direction on +X (a turn
+/// about +Z for a chain bending in the XY plane, as in the notes).
+fn euler_aim(current: Vec3, to_target: Vec3, frame: Quat) -> Quat {
+    let to_frame = frame.inverse();
+    let current = (to_frame * current).normalize();
+    let target = to_frame * to_target;
+    let distance = target.length();
+    let gamma = (target.y / distance).clamp(-1.0, 1.0).asin();
+    let beta = (-target.z).atan2(target.x);
+    let local =
+        Quat::from_rotation_y(beta) * Quat::from_rotation_z(gamma) * shortest_arc(current, Vec3::X);
+    (frame * local * to_frame).normalize()
+}
+
+/// Twists the whole chain about the root-to-target axis so the middle joint
+/// lies in the half-plane of the pole. The end stays where it is.
+fn twist_toward_pole(joints: &mut [JointPose; 3], axis: Vec3, pole_offset: Vec3) {
+    let knee_offset = joints[1].position - joints[0].position;
+    let knee_across = knee_offset - axis * axis.dot(knee_offset);
+    let pole_across = pole_offset - axis * axis.dot(pole_offset);
+    // A knee on the axis (straight chain) or a pole on it gives no plane.
+    if knee_across.length() <= 1e-5 * knee_offset.length()
+        || pole_across.length() <= 1e-5 * pole_offset.length()
+    {
+        return;
+    }
+    let angle = signed_angle_about(axis, knee_across, pole_across);
+    rotate_joint(joints, 0, Quat::from_axis_angle(axis, angle));
+}

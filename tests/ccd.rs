@@ -1,0 +1,226 @@
+//! CCD on random chains (issue 2, test 3).
+
+mod common;
+
+use bevy::math::{Quat, Vec3};
+use bevy_ik_rig::solvers::{
+    CcdSettings, JointConstraint, JointLimit, chain_reach, rotation_angle_between, solve_ccd,
+};
+use common::{FkChain, Rng};
+use core::f32::consts::PI;
+
+/// A random chain of `joints` rotating joints; `hinged` gives every joint a
+/// hinge limit (random axis across its bone) with its rest pose inside.
+fn random_chain(rng: &mut Rng, joints: usize, hinged: bool) -> (FkChain, Vec<JointConstraint>) {
+    let mut chain = FkChain {
+        base_position: Vec3::new(
+            rng.range(-1.0, 1.0),
+            rng.range(-1.0, 1.0),
+            rng.range(-1.0, 1.0),
+        ),
+        base_rotation: rng.rotation(),
+        locals: Vec::new(),
+        offsets: Vec::new(),
+    };
+    let mut constraints = Vec::new();
+    for _ in 0..joints {
+        let offset = Vec3::X * rng.range(0.3, 1.5);
+        let rest = if hinged {
+            Quat::IDENTITY
+        } else {
+            rng.rotation()
+        };
+        chain.locals.push(rest);
+        chain.offsets.push(offset);
+        let limit = if hinged {
+            let axis = Quat::from_rotation_x(rng.range(-PI, PI)) * Vec3::Z;
+            JointLimit::hinge(axis, -rng.range(0.3, 2.5), rng.range(0.3, 2.5))
+        } else {
+            JointLimit::Free
+        };
+        constraints.push(JointConstraint::new(rest, limit));
+    }
+    (chain, constraints)
+}
+
+/// A random pose within the constraints, to make a reachable target.
+fn random_legal_locals(rng: &mut Rng, constraints: &[JointConstraint]) -> Vec<Quat> {
+    constraints
+        .iter()
+        .map(|c| match c.limit {
+            JointLimit::Hinge {
+                axis,
+                min_angle,
+                max_angle,
+            } => c.rest * Quat::from_axis_angle(axis.normalize(), rng.range(min_angle, max_angle)),
+            _ => rng.rotation(),
+        })
+        .collect()
+}
+
+fn success_share(joints: usize, hinged: bool, seed: u64) -> f32 {
+    let mut rng = Rng::new(seed);
+    let settings = CcdSettings {
+        iterations: 32,
+        tolerance: 0.0,
+        ..Default::default()
+    };
+    let trials = 1000;
+    let mut reached = 0;
+    for trial in 0..trials {
+        let (chain, constraints) = random_chain(&mut rng, joints, hinged);
+        let target_pose = chain.poses_with(&random_legal_locals(&mut rng, &constraints));
+        let target = target_pose.last().unwrap().position;
+        let mut poses = chain.poses();
+        let reach = chain_reach(&poses);
+        let before = poses.last().unwrap().position.distance(target);
+        let settings = CcdSettings {
+            tolerance: 1e-3 * reach,
+            ..settings
+        };
+        let report = solve_ccd(&mut poses, &constraints, target, &settings);
+        assert!(report.iterations <= 32);
+        assert!(report.error <= before + 1e-6, "trial {trial}: moved away");
+        if report.error <= 1e-3 * reach {
+            reached += 1;
+        }
+        for (index, constraint) in constraints.iter().enumerate() {
+            let violation = constraint.violation(poses[index].local_rotation());
+            assert!(
+                violation <= 1e-4,
+                "trial {trial} joint {index}: {violation} rad outside"
+            );
+        }
+        for joint in &poses {
+            assert!(joint.position.is_finite() && joint.rotation.is_normalized());
+        }
+        // Bone lengths kept.
+        let lengths: Vec<f32> = poses
+            .windows(2)
+            .map(|p| p[0].position.distance(p[1].position))
+            .collect();
+        for (length, offset) in lengths.iter().zip(&chain.offsets) {
+            assert!((length - offset.length()).abs() <= 1e-5 * offset.length() * joints as f32);
+        }
+    }
+    reached as f32 / trials as f32
+}
+
+#[test]
+fn reaches_random_targets_free_joints() {
+    for joints in [2, 6, 16] {
+        let share = success_share(joints, false, 11 + joints as u64);
+        println!(
+            "CCD {joints} free joints, 32 iterations: {:.1} % within 1e-3 x reach",
+            share * 100.0
+        );
+        assert!(
+            share >= 0.99,
+            "{joints} joints: only {:.1} %",
+            share * 100.0
+        );
+    }
+}
+
+#[test]
+fn hinge_limits_hold() {
+    for joints in [2, 6, 16] {
+        let share = success_share(joints, true, 101 + joints as u64);
+        println!(
+            "CCD {joints} hinged joints, 32 iterations: {:.1} % within 1e-3 x reach",
+            share * 100.0
+        );
+    }
+}
+
+#[test]
+fn swing_twist_limits_hold_and_damping_caps_steps() {
+    let mut rng = Rng::new(5);
+    for trial in 0..300 {
+        let (chain, _) = random_chain(&mut rng, 6, false);
+        let constraints: Vec<JointConstraint> = chain
+            .locals
+            .iter()
+            .map(|rest| {
+                JointConstraint::new(
+                    *rest,
+                    JointLimit::cone(Vec3::X, rng.range(0.1, 1.0), rng.range(0.0, 0.5)),
+                )
+            })
+            .collect();
+        let mut poses = chain.poses();
+        let target = chain.base_position + rng.direction() * chain.reach() * rng.range(0.2, 1.2);
+        let before = poses.clone();
+        let max_step = 0.05;
+        let settings = CcdSettings {
+            iterations: 1,
+            tolerance: 0.0,
+            max_step_angle: Some(max_step),
+            accelerate: true,
+        };
+        solve_ccd(&mut poses, &constraints, target, &settings);
+        for (index, constraint) in constraints.iter().enumerate() {
+            let local = poses[index].local_rotation();
+            assert!(
+                constraint.violation(local) <= 1e-4,
+                "trial {trial} joint {index}"
+            );
+            let turned = rotation_angle_between(before[index].local_rotation(), local);
+            assert!(
+                turned <= max_step + 1e-4,
+                "trial {trial} joint {index}: turned {turned}"
+            );
+        }
+    }
+}
+
+#[test]
+fn unreachable_target_stretches_toward_it() {
+    let mut rng = Rng::new(3);
+    for trial in 0..200 {
+        let (chain, constraints) = random_chain(&mut rng, 6, false);
+        let mut poses = chain.poses();
+        let reach = chain.reach();
+        let ray = rng.direction();
+        let target = chain.base_position + ray * reach * 3.0;
+        let settings = CcdSettings {
+            iterations: 64,
+            tolerance: 0.0,
+            ..Default::default()
+        };
+        solve_ccd(&mut poses, &constraints, target, &settings);
+        let end = poses.last().unwrap().position;
+        let expected = chain.base_position + ray * reach;
+        assert!(
+            end.distance(expected) <= 1e-2 * reach,
+            "trial {trial}: {}",
+            end.distance(expected)
+        );
+    }
+}
+
+#[test]
+fn degenerate_input_stays_finite() {
+    let mut rng = Rng::new(9);
+    let (chain, constraints) = random_chain(&mut rng, 4, true);
+    for target in [
+        Vec3::NAN,
+        Vec3::INFINITY,
+        chain.base_position,
+        Vec3::splat(1e7),
+    ] {
+        let mut poses = chain.poses();
+        let report = solve_ccd(&mut poses, &constraints, target, &CcdSettings::default());
+        assert_eq!(report.non_finite_input, !target.is_finite());
+        for joint in &poses {
+            assert!(joint.position.is_finite() && joint.rotation.is_finite());
+        }
+    }
+    // Zero-length bones and an empty chain.
+    let mut flat =
+        vec![bevy_ik_rig::solvers::JointPose::new(Vec3::ZERO, Quat::IDENTITY, Quat::IDENTITY); 4];
+    let report = solve_ccd(&mut flat, &[], Vec3::ONE, &CcdSettings::default());
+    assert!(report.error.is_finite());
+    let report = solve_ccd(&mut [], &[], Vec3::ONE, &CcdSettings::default());
+    assert!(!report.error.is_finite() || report.error >= 0.0);
+}

@@ -1,0 +1,242 @@
+//! Analytic two-bone solver on random chains (issue 2, tests 2 and 4).
+
+mod common;
+
+use bevy::math::{Quat, Vec3};
+use bevy_ik_rig::solvers::{JointPose, TwoBoneSettings, solve_two_bone};
+use common::Rng;
+
+/// A random bent chain with its hinge axis normal to the bend plane.
+fn random_arm(rng: &mut Rng) -> ([JointPose; 3], Vec3) {
+    let root = Vec3::new(
+        rng.range(-2.0, 2.0),
+        rng.range(-2.0, 2.0),
+        rng.range(-2.0, 2.0),
+    );
+    let (l1, l2) = (rng.range(0.2, 2.0), rng.range(0.2, 2.0));
+    let upper = rng.direction();
+    let lower = loop {
+        let d = rng.direction();
+        if upper.cross(d).length() > 0.2 {
+            break d;
+        }
+    };
+    let hinge = upper.cross(lower).normalize() * if rng.unit() < 0.5 { 1.0 } else { -1.0 };
+    let root_rotation = rng.rotation();
+    let middle_rotation = rng.rotation();
+    let parent = rng.rotation();
+    let arm = [
+        JointPose::new(root, root_rotation, parent),
+        JointPose::new(root + upper * l1, middle_rotation, root_rotation),
+        JointPose::new(
+            root + upper * l1 + lower * l2,
+            rng.rotation(),
+            middle_rotation,
+        ),
+    ];
+    (arm, hinge)
+}
+
+fn knee_offset_across(arm: &[JointPose; 3], axis: Vec3) -> Vec3 {
+    let knee = arm[1].position - arm[0].position;
+    knee - axis * axis.dot(knee)
+}
+
+#[test]
+fn reaches_random_reachable_targets_with_knee_on_pole_side() {
+    let mut rng = Rng::new(0x1c0ffee);
+    let mut worst_error = 0.0f32;
+    let mut worst_length = 0.0f32;
+    for case in 0..2000 {
+        let (mut arm, hinge) = random_arm(&mut rng);
+        let before = arm;
+        let l1 = arm[0].position.distance(arm[1].position);
+        let l2 = arm[1].position.distance(arm[2].position);
+        let reach = l1 + l2;
+        let distance = rng.range((l1 - l2).abs(), reach);
+        let target = arm[0].position + rng.direction() * distance;
+        let pole = arm[0].position + rng.direction() * rng.range(0.5, 3.0);
+        let settings = TwoBoneSettings {
+            hinge_axis: Some(hinge),
+            pole: Some(pole),
+            ..Default::default()
+        };
+        let report = solve_two_bone(&mut arm, target, &settings);
+
+        let error = arm[2].position.distance(target);
+        assert!(
+            error <= 1e-4 * reach,
+            "case {case}: error {error} reach {reach}"
+        );
+        assert!((report.error - error).abs() < 1e-6);
+        let length_1 = (arm[0].position.distance(arm[1].position) - l1).abs() / l1;
+        let length_2 = (arm[1].position.distance(arm[2].position) - l2).abs() / l2;
+        assert!(
+            length_1 <= 1e-5 && length_2 <= 1e-5,
+            "case {case}: {length_1} {length_2}"
+        );
+        worst_error = worst_error.max(error / reach);
+        worst_length = worst_length.max(length_1.max(length_2));
+
+        // Knee on the pole's side of the root-to-target line.
+        let axis = (target - arm[0].position).normalize();
+        let pole_across = (pole - arm[0].position) - axis * axis.dot(pole - arm[0].position);
+        let knee_across = knee_offset_across(&arm, axis);
+        if knee_across.length() > 1e-3 * l1 && pole_across.length() > 1e-3 {
+            assert!(
+                knee_across.dot(pole_across) > 0.0,
+                "case {case}: knee on the wrong side of the pole"
+            );
+        }
+
+        // Forward kinematics still holds: each bone kept its offset in its
+        // joint's frame, and the root's parent frame did not move.
+        for i in 0..2 {
+            let offset_before =
+                before[i].rotation.inverse() * (before[i + 1].position - before[i].position);
+            let offset_after = arm[i].rotation.inverse() * (arm[i + 1].position - arm[i].position);
+            assert!(
+                offset_before.abs_diff_eq(offset_after, 2e-5 * reach),
+                "case {case}"
+            );
+        }
+        assert_eq!(arm[0].parent_rotation, before[0].parent_rotation);
+        // The middle joint only turned about its hinge, relative to the root.
+        let hinge_local_before = before[0].rotation.inverse() * hinge;
+        let hinge_local_after =
+            arm[0].rotation.inverse() * (arm[1].rotation * (before[1].rotation.inverse() * hinge));
+        assert!(
+            hinge_local_before.abs_diff_eq(hinge_local_after, 1e-4),
+            "case {case}: hinge moved"
+        );
+        for joint in &arm {
+            assert!(joint.rotation.is_normalized());
+        }
+    }
+    println!(
+        "two-bone, 2000 random targets: worst error {worst_error:e} x reach, worst length change {worst_length:e}"
+    );
+}
+
+#[test]
+fn unreachable_target_straightens_along_the_ray() {
+    let mut rng = Rng::new(7);
+    for case in 0..500 {
+        let (mut arm, hinge) = random_arm(&mut rng);
+        let l1 = arm[0].position.distance(arm[1].position);
+        let l2 = arm[1].position.distance(arm[2].position);
+        let reach = l1 + l2;
+        let ray = rng.direction();
+        let target = arm[0].position + ray * reach * rng.range(1.01, 5.0);
+        let settings = TwoBoneSettings {
+            hinge_axis: if case % 2 == 0 { Some(hinge) } else { None },
+            pole: Some(arm[0].position + rng.direction()),
+            ..Default::default()
+        };
+        let report = solve_two_bone(&mut arm, target, &settings);
+        assert!(report.out_of_reach);
+        let expected = arm[0].position + ray * reach;
+        let error = arm[2].position.distance(expected);
+        assert!(error <= 1e-4 * reach.max(1.0), "case {case}: {error}");
+    }
+}
+
+#[test]
+fn soft_reach_eases_near_full_extension() {
+    let joint = |x: f32| JointPose::new(Vec3::new(x, 0.0, 0.0), Quat::IDENTITY, Quat::IDENTITY);
+    let settings = TwoBoneSettings {
+        hinge_axis: Some(Vec3::Z),
+        soft_reach: 0.1,
+        ..Default::default()
+    };
+    // The knee angle changes smoothly as the target crosses full reach.
+    let mut previous: Option<f32> = None;
+    let mut largest_jump = 0.0f32;
+    for step in 0..=200 {
+        let distance = 4.0 + step as f32 * 0.01; // 4 .. 6, reach 5
+        let mut arm = [joint(0.0), joint(3.0), joint(5.0)];
+        arm[2].position = Vec3::new(3.0, 2.0, 0.0); // start bent
+        solve_two_bone(&mut arm, Vec3::new(0.0, distance, 0.0), &settings);
+        let bend =
+            (arm[1].position - arm[0].position).angle_between(arm[2].position - arm[1].position);
+        if let Some(previous) = previous {
+            largest_jump = largest_jump.max((bend - previous).abs());
+        }
+        previous = Some(bend);
+        assert!(arm[2].position.length() < 5.0 + 1e-4);
+    }
+    assert!(
+        largest_jump < 0.05,
+        "knee popped by {largest_jump} rad in one 1 cm step"
+    );
+}
+
+#[test]
+fn degenerate_input_stays_finite() {
+    let joint = |p: Vec3| JointPose::new(p, Quat::IDENTITY, Quat::IDENTITY);
+    let cases: Vec<([JointPose; 3], Vec3, TwoBoneSettings)> = vec![
+        // Zero-length upper bone.
+        (
+            [joint(Vec3::ZERO), joint(Vec3::ZERO), joint(Vec3::X)],
+            Vec3::Y,
+            TwoBoneSettings::default(),
+        ),
+        // Target on the root.
+        (
+            [joint(Vec3::ZERO), joint(Vec3::X), joint(Vec3::X * 2.0)],
+            Vec3::ZERO,
+            TwoBoneSettings::default(),
+        ),
+        // Pole on the chain's line.
+        (
+            [joint(Vec3::ZERO), joint(Vec3::X), joint(Vec3::X * 2.0)],
+            Vec3::new(1.5, 0.0, 0.0),
+            TwoBoneSettings {
+                pole: Some(Vec3::X * 3.0),
+                ..Default::default()
+            },
+        ),
+        // Hinge along the bone.
+        (
+            [joint(Vec3::ZERO), joint(Vec3::X), joint(Vec3::X * 2.0)],
+            Vec3::Y,
+            TwoBoneSettings {
+                hinge_axis: Some(Vec3::X),
+                ..Default::default()
+            },
+        ),
+        // NaN and infinite targets, zero hinge axis.
+        (
+            [joint(Vec3::ZERO), joint(Vec3::X), joint(Vec3::X * 2.0)],
+            Vec3::NAN,
+            TwoBoneSettings::default(),
+        ),
+        (
+            [joint(Vec3::ZERO), joint(Vec3::X), joint(Vec3::X * 2.0)],
+            Vec3::INFINITY,
+            TwoBoneSettings::default(),
+        ),
+        (
+            [joint(Vec3::ZERO), joint(Vec3::X), joint(Vec3::X * 2.0)],
+            Vec3::Y,
+            TwoBoneSettings {
+                hinge_axis: Some(Vec3::ZERO),
+                pole: Some(Vec3::NAN),
+                ..Default::default()
+            },
+        ),
+    ];
+    for (index, (mut arm, target, settings)) in cases.into_iter().enumerate() {
+        let report = solve_two_bone(&mut arm, target, &settings);
+        for joint in &arm {
+            assert!(joint.position.is_finite(), "case {index}");
+            assert!(
+                joint.rotation.is_finite() && joint.rotation.is_normalized(),
+                "case {index}"
+            );
+        }
+        if !target.is_finite() || settings.pole.is_some_and(|p| !p.is_finite()) {
+            assert!(report.non_finite_input, "case {index}");
+        }
+    }
+}
