@@ -1,3 +1,19 @@
 #![doc = include_str!("../README.md")]
 
+pub mod components;
+pub mod hierarchy;
+mod plugins;
 pub mod solvers;
+pub mod systems;
+
+pub use components::{CcdIk, IkChainState, IkJointLimit, IkPole, IkProblem, IkTarget, TwoBoneIk};
+pub use plugins::{IkPlugin, IkSystems};
+
+/// Everything a typical user needs: `use bevy_ik_rig::prelude::*;`.
+pub mod prelude {
+    pub use crate::components::{
+        CcdIk, IkChainState, IkJointLimit, IkPole, IkProblem, IkTarget, TwoBoneIk,
+    };
+    pub use crate::plugins::{IkPlugin, IkSystems};
+    pub use crate::solvers::{AimMethod, JointLimit};
+}

@@ -111,7 +111,9 @@ impl TwoBoneAngles {
         // branches (an obtuse root angle happens when l2 > l1).
         let theta_1 = (-l2 * theta_2.sin()).atan2(l1 + l2 * theta_2.cos());
         let gamma = (target.y / r).clamp(-1.0, 1.0).asin();
-        let beta = (-target.z).atan2(target.x);
+        // `0.0 - z`, not `-z`: for z = 0 it gives +0, so a target straight
+        // behind the root yaws +180 deg as in the notes, not -180.
+        let beta = (0.0 - target.z).atan2(target.x);
         Some(Self {
             theta_1,
             theta_2,
@@ -354,7 +356,7 @@ fn euler_aim(current: Vec3, to_target: Vec3, frame: Quat) -> Quat {
     let target = to_frame * to_target;
     let distance = target.length();
     let gamma = (target.y / distance).clamp(-1.0, 1.0).asin();
-    let beta = (-target.z).atan2(target.x);
+    let beta = (0.0 - target.z).atan2(target.x);
     let local =
         Quat::from_rotation_y(beta) * Quat::from_rotation_z(gamma) * shortest_arc(current, Vec3::X);
     (frame * local * to_frame).normalize()

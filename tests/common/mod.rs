@@ -94,3 +94,68 @@ impl FkChain {
         self.offsets.iter().map(|o| o.length()).sum()
     }
 }
+
+use bevy::prelude::*;
+use bevy::time::TimeUpdateStrategy;
+use bevy_ik_rig::IkPlugin;
+use std::time::Duration;
+
+/// Frame length of the headless apps: 60 fps, fixed, so animation is
+/// deterministic.
+pub const FRAME: Duration = Duration::from_nanos(16_666_667);
+
+/// A headless app: no window, no renderer, fixed time steps, animation on.
+pub fn headless_app() -> App {
+    let mut app = App::new();
+    app.add_plugins((
+        MinimalPlugins,
+        TransformPlugin,
+        AssetPlugin::default(),
+        bevy::animation::AnimationPlugin,
+        IkPlugin,
+    ))
+    .insert_resource(TimeUpdateStrategy::ManualDuration(FRAME));
+    app.finish();
+    app.cleanup();
+    app
+}
+
+/// Spawns a chain of bones along `offsets` (each a child of the previous)
+/// under `parent`; returns the bones, root first.
+pub fn spawn_bones(world: &mut World, parent: Option<Entity>, offsets: &[Vec3]) -> Vec<Entity> {
+    let mut bones = Vec::new();
+    let mut parent = parent;
+    for (index, offset) in offsets.iter().enumerate() {
+        let mut bone = world.spawn((
+            Transform::from_translation(*offset),
+            Name::new(format!("bone{index}")),
+        ));
+        if let Some(parent) = parent {
+            bone.insert(ChildOf(parent));
+        }
+        let id = bone.id();
+        bones.push(id);
+        parent = Some(id);
+    }
+    bones
+}
+
+pub fn global_translation(app: &App, entity: Entity) -> Vec3 {
+    app.world()
+        .get::<GlobalTransform>(entity)
+        .unwrap()
+        .translation()
+}
+
+/// Asserts that no `Transform` in the world holds a non-finite value.
+pub fn assert_all_transforms_finite(app: &mut App) {
+    let mut query = app.world_mut().query::<(Entity, &Transform)>();
+    for (entity, transform) in query.iter(app.world()) {
+        assert!(
+            transform.translation.is_finite()
+                && transform.rotation.is_finite()
+                && transform.scale.is_finite(),
+            "{entity} has a non-finite Transform: {transform:?}"
+        );
+    }
+}

@@ -1,0 +1,75 @@
+use bevy::ecs::component::Component;
+use bevy::prelude::{ReflectComponent, ReflectDefault};
+use bevy::reflect::Reflect;
+
+use super::{IkChainState, IkTarget};
+use crate::solvers::CcdSettings;
+
+/// CCD IK for a chain of any length (a tentacle, a tail, a spine). Put it
+/// on the **end** joint; the chain is that joint and its `chain_length`
+/// ancestors, each of which is rotated. Limit a joint by giving it an
+/// [`IkJointLimit`](crate::IkJointLimit).
+///
+/// ```
+/// # use bevy::prelude::*;
+/// # use bevy_ik_rig::prelude::*;
+/// # let mut world = World::new();
+/// # let tip = world.spawn(Transform::default()).id();
+/// world.entity_mut(tip).insert(CcdIk {
+///     target: IkTarget::Position(Vec3::new(1.0, 2.0, 0.0)),
+///     chain_length: 6,
+///     ..default()
+/// });
+/// ```
+#[derive(Component, Reflect, Clone, Debug, PartialEq)]
+#[reflect(Component, Default)]
+#[require(IkChainState)]
+pub struct CcdIk {
+    /// Where the end joint should go.
+    pub target: IkTarget,
+    /// How many ancestors of this entity are rotated (at least 1).
+    pub chain_length: usize,
+    /// Most sweeps per frame.
+    pub iterations: u32,
+    /// Stop once the end is this close to the target (world units).
+    pub tolerance: f32,
+    /// Largest turn of one joint per step, radians; `None` for no cap.
+    pub max_step_angle: Option<f32>,
+    /// Extrapolate each sweep (much faster convergence near full reach).
+    pub accelerate: bool,
+    /// Also turn the end joint to the target entity's world rotation.
+    pub match_target_rotation: bool,
+    /// Blend with the animated pose, per joint: `slerp(animated, ik, weight)`.
+    pub weight: f32,
+    /// `false` leaves the animated pose untouched.
+    pub enabled: bool,
+}
+
+impl Default for CcdIk {
+    fn default() -> Self {
+        let solver = CcdSettings::default();
+        Self {
+            target: IkTarget::default(),
+            chain_length: 2,
+            iterations: solver.iterations,
+            tolerance: solver.tolerance,
+            max_step_angle: solver.max_step_angle,
+            accelerate: solver.accelerate,
+            match_target_rotation: false,
+            weight: 1.0,
+            enabled: true,
+        }
+    }
+}
+
+impl CcdIk {
+    /// The solver settings this component asks for.
+    pub fn settings(&self) -> CcdSettings {
+        CcdSettings {
+            iterations: self.iterations,
+            tolerance: self.tolerance,
+            max_step_angle: self.max_step_angle,
+            accelerate: self.accelerate,
+        }
+    }
+}

@@ -1,0 +1,144 @@
+use bevy::ecs::component::Component;
+use bevy::ecs::entity::Entity;
+use bevy::math::Quat;
+
+use crate::solvers::{CcdSolver, JointConstraint, JointPose};
+
+/// What stopped a chain from being solved this frame, or made its result
+/// questionable. Each kind is warned about once per chain.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Hash)]
+pub enum IkProblem {
+    /// The target entity does not exist or has no `Transform`.
+    TargetMissing(Entity),
+    /// The pole entity does not exist or has no `Transform`.
+    PoleMissing(Entity),
+    /// The target (or pole) position is NaN or infinite.
+    NonFiniteTarget,
+    /// A joint of the chain has no `Transform`, or its pose is not finite.
+    BadJoint(Entity),
+    /// The entity has fewer ancestors than the chain needs.
+    ChainTooLong {
+        /// Joints the chain asked for, the end included.
+        wanted: usize,
+        /// Joints the hierarchy has.
+        found: usize,
+    },
+    /// A bone of the chain has zero length.
+    ZeroLengthBone,
+    /// The target sits on the chain's root joint: there is no direction to
+    /// aim in.
+    TargetAtRoot,
+    /// The solver produced a non-finite rotation; nothing was written.
+    NonFiniteResult,
+}
+
+impl IkProblem {
+    fn bit(&self) -> u16 {
+        1 << match self {
+            Self::TargetMissing(_) => 0,
+            Self::PoleMissing(_) => 1,
+            Self::NonFiniteTarget => 2,
+            Self::BadJoint(_) => 3,
+            Self::ChainTooLong { .. } => 4,
+            Self::ZeroLengthBone => 5,
+            Self::TargetAtRoot => 6,
+            Self::NonFiniteResult => 7,
+        }
+    }
+
+    /// What to tell the user: the cause and what to fix.
+    pub fn advice(&self) -> String {
+        match self {
+            Self::TargetMissing(e) => format!(
+                "its target entity {e} does not exist or has no Transform; set `target` to a live entity or an IkTarget::Position"
+            ),
+            Self::PoleMissing(e) => format!(
+                "its pole entity {e} does not exist or has no Transform; set `pole` to a live entity, a position or None"
+            ),
+            Self::NonFiniteTarget => {
+                "its target or pole position is NaN or infinite; the animated pose is kept until it is finite again".into()
+            }
+            Self::BadJoint(e) => format!(
+                "joint {e} has no Transform or a non-finite one; the chain keeps its animated pose"
+            ),
+            Self::ChainTooLong { wanted, found } => format!(
+                "the chain needs {wanted} joints (the end and its ancestors) but the hierarchy has only {found}; shorten the chain or put the component on a deeper joint"
+            ),
+            Self::ZeroLengthBone => {
+                "a bone of the chain has zero length (two joints at the same place); only the aim step runs".into()
+            }
+            Self::TargetAtRoot => {
+                "the target sits on the chain's root joint, so there is no direction to aim in".into()
+            }
+            Self::NonFiniteResult => {
+                "the solver produced a non-finite rotation; nothing was written (please report this)".into()
+            }
+        }
+    }
+}
+
+/// One joint the chain wrote to: what the pose was before IK and what IK
+/// wrote, so the next frame can tell an animation update from its own write.
+#[derive(Clone, Copy, Debug)]
+pub(crate) struct JointRecord {
+    pub entity: Entity,
+    /// The joint's local rotation before IK (the animated pose).
+    pub base: Quat,
+    /// The local rotation IK wrote last frame.
+    pub written: Quat,
+    /// The limit of the joint, measured from its rest rotation.
+    pub constraint: JointConstraint,
+}
+
+/// Per-chain working state, added with [`TwoBoneIk`](crate::TwoBoneIk) and
+/// [`CcdIk`](crate::CcdIk): the pre-IK pose (to solve from it every frame,
+/// so nothing builds up), reusable buffers (so a solve allocates nothing),
+/// and the last result for debugging and UIs.
+#[derive(Component, Clone, Debug, Default)]
+pub struct IkChainState {
+    pub(crate) records: Vec<JointRecord>,
+    pub(crate) entities: Vec<Entity>,
+    pub(crate) poses: Vec<JointPose>,
+    pub(crate) constraints: Vec<JointConstraint>,
+    pub(crate) ccd: CcdSolver,
+    pub(crate) error: f32,
+    pub(crate) iterations: u32,
+    pub(crate) problem: Option<IkProblem>,
+    warned: u16,
+}
+
+impl IkChainState {
+    /// Distance from the end joint to the target after the last solve
+    /// (at full weight; world units). Infinite before the first solve.
+    pub fn error(&self) -> f32 {
+        if self.records.is_empty() && self.problem.is_none() {
+            f32::INFINITY
+        } else {
+            self.error
+        }
+    }
+
+    /// CCD sweeps used by the last solve (0 for two-bone chains).
+    pub fn iterations(&self) -> u32 {
+        self.iterations
+    }
+
+    /// What went wrong in the last frame, if anything.
+    pub fn problem(&self) -> Option<IkProblem> {
+        self.problem
+    }
+
+    /// The joint entities of the chain, root first, end last, as last solved.
+    pub fn joints(&self) -> impl Iterator<Item = Entity> + '_ {
+        self.records.iter().map(|record| record.entity)
+    }
+
+    /// Records `problem`; returns `true` the first time this kind of problem
+    /// is seen for the chain (the caller then warns).
+    pub(crate) fn report(&mut self, problem: IkProblem) -> bool {
+        self.problem = Some(problem);
+        let first = self.warned & problem.bit() == 0;
+        self.warned |= problem.bit();
+        first
+    }
+}

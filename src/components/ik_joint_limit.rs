@@ -1,0 +1,32 @@
+use bevy::ecs::component::Component;
+use bevy::math::Quat;
+use bevy::prelude::{ReflectComponent, ReflectDefault};
+use bevy::reflect::Reflect;
+
+use crate::solvers::JointLimit;
+
+/// Limits how far a joint of a [`CcdIk`](crate::CcdIk) chain may turn from
+/// its rest orientation. Put it on the joint's entity.
+///
+/// ```
+/// # use bevy::prelude::*;
+/// # use bevy_ik_rig::prelude::*;
+/// // An elbow-like joint: bends 0 to 150 degrees about its local X.
+/// let limit = IkJointLimit::new(JointLimit::hinge(Vec3::X, 0.0, 150f32.to_radians()));
+/// ```
+#[derive(Component, Reflect, Clone, Copy, Debug, Default, PartialEq)]
+#[reflect(Component, Default)]
+pub struct IkJointLimit {
+    /// The limit, in the joint's rest frame.
+    pub limit: JointLimit,
+    /// The local rotation the limit is measured from. `None` takes the
+    /// joint's local rotation the first time its chain is solved.
+    pub rest: Option<Quat>,
+}
+
+impl IkJointLimit {
+    /// A limit measured from the joint's pose when its chain is first solved.
+    pub fn new(limit: JointLimit) -> Self {
+        Self { limit, rest: None }
+    }
+}

@@ -1,0 +1,49 @@
+use bevy::ecs::entity::Entity;
+use bevy::math::Vec3;
+use bevy::reflect::Reflect;
+
+/// Where a chain's end effector should go.
+#[derive(Clone, Copy, Debug, PartialEq, Reflect)]
+pub enum IkTarget {
+    /// The world position of this entity in the current frame, worked out
+    /// from `Transform` + `ChildOf`, so a target parented under something
+    /// that moved this frame is followed without a frame of lag.
+    Entity(Entity),
+    /// A fixed world-space point.
+    Position(Vec3),
+}
+
+impl Default for IkTarget {
+    fn default() -> Self {
+        Self::Position(Vec3::ZERO)
+    }
+}
+
+impl From<Entity> for IkTarget {
+    fn from(entity: Entity) -> Self {
+        Self::Entity(entity)
+    }
+}
+
+impl From<Vec3> for IkTarget {
+    fn from(position: Vec3) -> Self {
+        Self::Position(position)
+    }
+}
+
+/// Which way the middle joint (knee, elbow) of a two-bone chain points.
+#[derive(Clone, Copy, Debug, PartialEq, Reflect)]
+pub enum IkPole {
+    /// Toward this entity's current-frame world position.
+    Entity(Entity),
+    /// Toward a fixed world-space point.
+    Position(Vec3),
+    /// Along a world-space direction, measured from the chain's root.
+    Direction(Vec3),
+}
+
+impl From<Entity> for IkPole {
+    fn from(entity: Entity) -> Self {
+        Self::Entity(entity)
+    }
+}

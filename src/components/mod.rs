@@ -1,0 +1,14 @@
+//! The components users put on their bones, one file each.
+
+mod ccd_ik;
+mod ik_chain_state;
+mod ik_joint_limit;
+mod ik_target;
+mod two_bone_ik;
+
+pub use ccd_ik::CcdIk;
+pub(crate) use ik_chain_state::JointRecord;
+pub use ik_chain_state::{IkChainState, IkProblem};
+pub use ik_joint_limit::IkJointLimit;
+pub use ik_target::{IkPole, IkTarget};
+pub use two_bone_ik::TwoBoneIk;

@@ -1,0 +1,71 @@
+use bevy::ecs::component::Component;
+use bevy::math::Vec3;
+use bevy::prelude::ReflectComponent;
+use bevy::prelude::ReflectDefault;
+use bevy::reflect::Reflect;
+
+use super::{IkChainState, IkPole, IkTarget};
+use crate::solvers::AimMethod;
+
+/// Analytic two-bone IK (a leg, an arm). Put it on the **end** joint (foot,
+/// hand): its parent is the middle joint (knee, elbow) and its grandparent
+/// the root (hip, shoulder). Solved every frame in
+/// [`IkSystems`](crate::IkSystems), after animation, before transform
+/// propagation; only the root's and middle joint's `Transform::rotation`
+/// are written (and the end's, with
+/// [`match_target_rotation`](Self::match_target_rotation)).
+///
+/// ```
+/// # use bevy::prelude::*;
+/// # use bevy_ik_rig::prelude::*;
+/// # let mut world = World::new();
+/// # let target = world.spawn(Transform::default()).id();
+/// # let foot = world.spawn(Transform::default()).id();
+/// world.entity_mut(foot).insert(TwoBoneIk {
+///     target: IkTarget::Entity(target),
+///     pole: Some(IkPole::Direction(Vec3::Z)), // knee forward
+///     hinge_axis: Some(Vec3::X),              // in the knee's local frame
+///     ..default()
+/// });
+/// ```
+#[derive(Component, Reflect, Clone, Debug, PartialEq)]
+#[reflect(Component, Default)]
+#[require(IkChainState)]
+pub struct TwoBoneIk {
+    /// Where the end joint should go.
+    pub target: IkTarget,
+    /// Which way the middle joint points. `None` keeps the bend plane the
+    /// animation gives.
+    pub pole: Option<IkPole>,
+    /// The middle joint's hinge axis in its own local frame. `None` bends
+    /// in the plane the chain already bends in.
+    pub hinge_axis: Option<Vec3>,
+    /// Aim step: shortest arc (default, honours the pole) or the notes'
+    /// Euler yaw/pitch (frame: the root's parent, +X forward, +Y up).
+    pub aim: AimMethod,
+    /// Soft reach, a fraction of the chain's reach (`0.05` is a good start);
+    /// `0` is off. See [`soft_reach_distance`](crate::solvers::soft_reach_distance).
+    pub soft_reach: f32,
+    /// Also turn the end joint to the target entity's world rotation.
+    pub match_target_rotation: bool,
+    /// Blend with the animated pose: each solved joint's local rotation is
+    /// `slerp(animated, ik, weight)`. `0` leaves the animation exactly.
+    pub weight: f32,
+    /// `false` leaves the animated pose untouched.
+    pub enabled: bool,
+}
+
+impl Default for TwoBoneIk {
+    fn default() -> Self {
+        Self {
+            target: IkTarget::default(),
+            pole: None,
+            hinge_axis: None,
+            aim: AimMethod::ShortestArc,
+            soft_reach: 0.0,
+            match_target_rotation: false,
+            weight: 1.0,
+            enabled: true,
+        }
+    }
+}

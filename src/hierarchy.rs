@@ -1,0 +1,107 @@
+//! This frame's world poses, rebuilt from `Transform` + `ChildOf`.
+//!
+//! Between animation and transform propagation `GlobalTransform` still holds
+//! last frame's values, so the IK systems walk the hierarchy themselves.
+
+use bevy::ecs::entity::Entity;
+use bevy::ecs::hierarchy::ChildOf;
+use bevy::ecs::name::Name;
+use bevy::ecs::system::{Query, SystemParam};
+use bevy::math::{Affine3A, Quat, Vec3};
+use bevy::transform::components::Transform;
+
+/// Deepest hierarchy walked; deeper means a cycle or a broken hierarchy.
+const MAX_DEPTH: usize = 4096;
+
+/// A world-space pose: the full affine (for positions, so scale and shear
+/// of parents are exact) and the product of rotations (what local rotations
+/// compose to under uniform scale).
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct WorldPose {
+    /// Local-to-world affine transform.
+    pub affine: Affine3A,
+    /// World rotation.
+    pub rotation: Quat,
+}
+
+impl WorldPose {
+    /// The world origin.
+    pub const IDENTITY: Self = Self {
+        affine: Affine3A::IDENTITY,
+        rotation: Quat::IDENTITY,
+    };
+
+    /// The pose of a root entity with local transform `transform`.
+    pub fn from_transform(transform: &Transform) -> Self {
+        Self {
+            affine: transform.compute_affine(),
+            rotation: transform.rotation,
+        }
+    }
+
+    /// The pose of a child with local transform `local`.
+    pub fn child(&self, local: &Transform) -> Self {
+        Self {
+            affine: self.affine * local.compute_affine(),
+            rotation: (self.rotation * local.rotation).normalize(),
+        }
+    }
+
+    /// World position of the origin.
+    pub fn translation(&self) -> Vec3 {
+        self.affine.translation.into()
+    }
+}
+
+/// Read and write access to the transform hierarchy for the IK systems.
+#[derive(SystemParam)]
+pub struct IkHierarchy<'w, 's> {
+    /// Every `Transform`; the IK systems write joint rotations through it.
+    pub transforms: Query<'w, 's, &'static mut Transform>,
+    parents: Query<'w, 's, &'static ChildOf>,
+    names: Query<'w, 's, &'static Name>,
+}
+
+impl IkHierarchy<'_, '_> {
+    /// The parent of `entity`, if it has one.
+    pub fn parent(&self, entity: Entity) -> Option<Entity> {
+        self.parents.get(entity).ok().map(ChildOf::parent)
+    }
+
+    /// The world pose of `entity` this frame, from its and its ancestors'
+    /// `Transform`s. `None` when it (or an ancestor) has no `Transform`, or
+    /// the hierarchy loops.
+    pub fn world_pose(&self, entity: Entity) -> Option<WorldPose> {
+        let mut pose = WorldPose::from_transform(self.transforms.get(entity).ok()?);
+        let mut current = entity;
+        for _ in 0..MAX_DEPTH {
+            let Some(parent) = self.parent(current) else {
+                return Some(pose);
+            };
+            let parent_pose = WorldPose::from_transform(self.transforms.get(parent).ok()?);
+            pose = WorldPose {
+                affine: parent_pose.affine * pose.affine,
+                rotation: (parent_pose.rotation * pose.rotation).normalize(),
+            };
+            current = parent;
+        }
+        None
+    }
+
+    /// The world pose of `entity`'s parent frame (the world origin for a
+    /// root entity).
+    pub fn parent_world_pose(&self, entity: Entity) -> Option<WorldPose> {
+        match self.parent(entity) {
+            Some(parent) => self.world_pose(parent),
+            None => Some(WorldPose::IDENTITY),
+        }
+    }
+
+    /// `12v1 ("LeftFoot")`, for messages.
+    pub fn label(&self, entity: Entity) -> String {
+        match self.names.get(entity) {
+            Ok(name) => format!("{entity} (\"{name}\")"),
+            Err(_) => format!("{entity}"),
+        }
+    }
+}

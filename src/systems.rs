@@ -1,0 +1,343 @@
+//! The systems that solve IK chains, and the steps they share.
+//!
+//! Every frame, for each chain:
+//! 1. resolve its joints (the end and its ancestors);
+//! 2. take each joint's pre-IK rotation: the `Transform` as the animation
+//!    left it, or, when nothing rewrote it since IK did, the pose before
+//!    that write (so IK never builds up on bones without curves);
+//! 3. rebuild world poses from that pose (`GlobalTransform` is stale here);
+//! 4. solve, blend with the pre-IK pose by `weight`, and write local
+//!    rotations, but only finite ones.
+
+use bevy::ecs::entity::Entity;
+use bevy::ecs::system::Query;
+use bevy::log::warn;
+use bevy::math::{Quat, Vec3};
+
+use crate::components::{
+    CcdIk, IkChainState, IkJointLimit, IkPole, IkProblem, IkTarget, JointRecord, TwoBoneIk,
+};
+use crate::hierarchy::IkHierarchy;
+use crate::solvers::{JointConstraint, JointPose, TwoBoneSettings, solve_two_bone};
+
+/// Solves every [`CcdIk`] chain.
+pub fn solve_ccd_chains(
+    mut chains: Query<(Entity, &CcdIk, &mut IkChainState)>,
+    limits: Query<&IkJointLimit>,
+    mut hierarchy: IkHierarchy,
+) {
+    for (end, ik, mut state) in &mut chains {
+        let state = &mut *state;
+        let outcome = solve_ccd_chain(end, ik, state, &limits, &mut hierarchy);
+        conclude(end, "CcdIk", outcome, state, &mut hierarchy);
+    }
+}
+
+fn solve_ccd_chain(
+    end: Entity,
+    ik: &CcdIk,
+    state: &mut IkChainState,
+    limits: &Query<&IkJointLimit>,
+    hierarchy: &mut IkHierarchy,
+) -> Result<Option<IkProblem>, IkProblem> {
+    begin_chain(end, ik.chain_length.max(1), state, hierarchy, Some(limits))?;
+    if !ik.enabled || ik.weight <= 0.0 {
+        return write_blended(state, hierarchy, 0.0, None).map(|()| None);
+    }
+    let (target, target_rotation) = resolve_target(ik.target, hierarchy)?;
+    state.constraints.clear();
+    state
+        .constraints
+        .extend(state.records.iter().map(|record| record.constraint));
+    let joint_count = state.records.len() - 1;
+    let report = state.ccd.solve(
+        &mut state.poses,
+        &state.constraints[..joint_count],
+        target,
+        &ik.settings(),
+    );
+    state.error = report.error;
+    state.iterations = report.iterations;
+    let warning = state
+        .poses
+        .windows(2)
+        .any(|pair| pair[0].position.distance_squared(pair[1].position) == 0.0)
+        .then_some(IkProblem::ZeroLengthBone);
+    let end_rotation = target_rotation.filter(|_| ik.match_target_rotation);
+    write_blended(state, hierarchy, ik.weight, end_rotation)?;
+    Ok(warning)
+}
+
+/// Solves every [`TwoBoneIk`] chain.
+pub fn solve_two_bone_chains(
+    mut chains: Query<(Entity, &TwoBoneIk, &mut IkChainState)>,
+    mut hierarchy: IkHierarchy,
+) {
+    for (end, ik, mut state) in &mut chains {
+        let state = &mut *state;
+        let outcome = solve_two_bone_chain(end, ik, state, &mut hierarchy);
+        conclude(end, "TwoBoneIk", outcome, state, &mut hierarchy);
+    }
+}
+
+fn solve_two_bone_chain(
+    end: Entity,
+    ik: &TwoBoneIk,
+    state: &mut IkChainState,
+    hierarchy: &mut IkHierarchy,
+) -> Result<Option<IkProblem>, IkProblem> {
+    begin_chain(end, 2, state, hierarchy, None)?;
+    if !ik.enabled || ik.weight <= 0.0 {
+        return write_blended(state, hierarchy, 0.0, None).map(|()| None);
+    }
+    let (target, target_rotation) = resolve_target(ik.target, hierarchy)?;
+    let root = state.poses[0];
+    let pole = match ik.pole {
+        None => None,
+        Some(IkPole::Entity(entity)) => Some(
+            hierarchy
+                .world_pose(entity)
+                .ok_or(IkProblem::PoleMissing(entity))?
+                .translation(),
+        ),
+        Some(IkPole::Position(position)) => Some(position),
+        Some(IkPole::Direction(direction)) => Some(root.position + direction),
+    };
+    if pole.is_some_and(|pole| !pole.is_finite()) {
+        return Err(IkProblem::NonFiniteTarget);
+    }
+    let settings = TwoBoneSettings {
+        hinge_axis: ik.hinge_axis.map(|axis| state.poses[1].rotation * axis),
+        pole,
+        aim: ik.aim,
+        aim_frame: root.parent_rotation,
+        soft_reach: ik.soft_reach,
+    };
+    let joints: &mut [JointPose; 3] = (&mut state.poses[..])
+        .try_into()
+        .expect("a two-bone chain has three joints");
+    let report = solve_two_bone(joints, target, &settings);
+    state.error = report.error;
+    state.iterations = 0;
+    let warning = if report.zero_length_bone {
+        Some(IkProblem::ZeroLengthBone)
+    } else if report.target_at_root {
+        Some(IkProblem::TargetAtRoot)
+    } else {
+        None
+    };
+    let end_rotation = target_rotation.filter(|_| ik.match_target_rotation);
+    write_blended(state, hierarchy, ik.weight, end_rotation)?;
+    Ok(warning)
+}
+
+/// Records the frame's outcome and warns once per kind of problem. On a
+/// problem that stopped the solve, the chain goes back to its pre-IK pose.
+fn conclude(
+    end: Entity,
+    component: &str,
+    outcome: Result<Option<IkProblem>, IkProblem>,
+    state: &mut IkChainState,
+    hierarchy: &mut IkHierarchy,
+) {
+    let problem = match outcome {
+        Ok(warning) => warning,
+        Err(problem) => {
+            restore_pre_ik_pose(state, hierarchy);
+            Some(problem)
+        }
+    };
+    match problem {
+        Some(problem) => {
+            if state.report(problem) {
+                warn!(
+                    "bevy_ik_rig: {component} on {}: {}",
+                    hierarchy.label(end),
+                    problem.advice()
+                );
+            }
+        }
+        None => state.problem = None,
+    }
+}
+
+/// Steps 1 to 3: resolves the chain's joints, takes their pre-IK rotations
+/// and rebuilds their world poses into `state.poses`.
+fn begin_chain(
+    end: Entity,
+    bones: usize,
+    state: &mut IkChainState,
+    hierarchy: &mut IkHierarchy,
+    limits: Option<&Query<&IkJointLimit>>,
+) -> Result<(), IkProblem> {
+    state.entities.clear();
+    state.entities.push(end);
+    let mut joint = end;
+    for _ in 0..bones {
+        match hierarchy.parent(joint) {
+            Some(parent) => {
+                state.entities.push(parent);
+                joint = parent;
+            }
+            None => {
+                return Err(IkProblem::ChainTooLong {
+                    wanted: bones + 1,
+                    found: state.entities.len(),
+                });
+            }
+        }
+    }
+    state.entities.reverse();
+
+    let same_joints = state.records.len() == state.entities.len()
+        && state
+            .records
+            .iter()
+            .zip(&state.entities)
+            .all(|(record, entity)| record.entity == *entity);
+    if !same_joints {
+        // The chain changed (first frame, or re-parenting): give the old
+        // joints back their pre-IK pose and start afresh.
+        restore_pre_ik_pose(state, hierarchy);
+        state.records.clear();
+        for &entity in &state.entities {
+            let rotation = hierarchy
+                .transforms
+                .get(entity)
+                .map_err(|_| IkProblem::BadJoint(entity))?
+                .rotation;
+            let limit = limits
+                .and_then(|limits| limits.get(entity).ok())
+                .copied()
+                .unwrap_or_default();
+            state.records.push(JointRecord {
+                entity,
+                base: rotation,
+                written: rotation,
+                constraint: JointConstraint::new(limit.rest.unwrap_or(rotation), limit.limit),
+            });
+        }
+    }
+
+    // The chain's joints form a parent path, so one walk up from the root's
+    // parent and forward kinematics down the chain give every world pose.
+    let mut parent = hierarchy
+        .parent_world_pose(state.records[0].entity)
+        .ok_or(IkProblem::BadJoint(state.records[0].entity))?;
+    state.poses.clear();
+    for record in &mut state.records {
+        let transform = hierarchy
+            .transforms
+            .get(record.entity)
+            .map_err(|_| IkProblem::BadJoint(record.entity))?;
+        if transform.rotation != record.written {
+            // The animation (or the user) set this bone since IK wrote it.
+            record.base = transform.rotation;
+        }
+        let mut local = *transform;
+        local.rotation = record.base;
+        let world = parent.child(&local);
+        if !(world.affine.is_finite() && world.rotation.is_finite()) {
+            return Err(IkProblem::BadJoint(record.entity));
+        }
+        state.poses.push(JointPose::new(
+            world.translation(),
+            world.rotation,
+            parent.rotation,
+        ));
+        parent = world;
+    }
+    Ok(())
+}
+
+/// Where the target is this frame, and its world rotation when it is an
+/// entity.
+fn resolve_target(
+    target: IkTarget,
+    hierarchy: &IkHierarchy,
+) -> Result<(Vec3, Option<Quat>), IkProblem> {
+    let (position, rotation) = match target {
+        IkTarget::Entity(entity) => {
+            let pose = hierarchy
+                .world_pose(entity)
+                .ok_or(IkProblem::TargetMissing(entity))?;
+            (pose.translation(), Some(pose.rotation))
+        }
+        IkTarget::Position(position) => (position, None),
+    };
+    if position.is_finite() && rotation.is_none_or(Quat::is_finite) {
+        Ok((position, rotation))
+    } else {
+        Err(IkProblem::NonFiniteTarget)
+    }
+}
+
+/// Step 4: blends each joint's solved local rotation with its pre-IK one
+/// and writes it, when every one of them is finite.
+fn write_blended(
+    state: &mut IkChainState,
+    hierarchy: &mut IkHierarchy,
+    weight: f32,
+    end_rotation: Option<Quat>,
+) -> Result<(), IkProblem> {
+    let weight = if weight.is_finite() {
+        weight.clamp(0.0, 1.0)
+    } else {
+        0.0
+    };
+    let last = state.records.len() - 1;
+    let blended = |index: usize, record: &JointRecord, poses: &[JointPose]| -> Quat {
+        if weight == 0.0 {
+            return record.base;
+        }
+        let pose = &poses[index];
+        let solved = match end_rotation {
+            Some(rotation) if index == last => {
+                (pose.parent_rotation.inverse() * rotation).normalize()
+            }
+            _ => pose.local_rotation(),
+        };
+        if weight == 1.0 {
+            solved
+        } else {
+            record.base.slerp(solved, weight).normalize()
+        }
+    };
+    let all_finite = state
+        .records
+        .iter()
+        .enumerate()
+        .all(|(index, record)| blended(index, record, &state.poses).is_finite());
+    if !all_finite {
+        return Err(IkProblem::NonFiniteResult);
+    }
+    for index in 0..state.records.len() {
+        let rotation = blended(index, &state.records[index], &state.poses);
+        let record = &mut state.records[index];
+        write_rotation(hierarchy, record.entity, rotation);
+        record.written = rotation;
+    }
+    Ok(())
+}
+
+/// Puts every joint IK wrote to back to its pre-IK rotation.
+fn restore_pre_ik_pose(state: &mut IkChainState, hierarchy: &mut IkHierarchy) {
+    for record in &mut state.records {
+        if let Ok(transform) = hierarchy.transforms.get(record.entity)
+            && transform.rotation == record.written
+        {
+            write_rotation(hierarchy, record.entity, record.base);
+            record.written = record.base;
+        }
+    }
+}
+
+/// Sets a joint's local rotation, touching change detection only when it
+/// changes.
+fn write_rotation(hierarchy: &mut IkHierarchy, entity: Entity, rotation: Quat) {
+    if let Ok(mut transform) = hierarchy.transforms.get_mut(entity)
+        && transform.rotation != rotation
+    {
+        transform.rotation = rotation;
+    }
+}

@@ -1,0 +1,282 @@
+//! The plugin in a headless app (issue 2, tests 5 to 7).
+
+mod common;
+
+use bevy::animation::{
+    AnimatedBy, AnimationClip, AnimationPlayer, AnimationTargetId, animated_field,
+    animation_curves::{AnimatableCurve, AnimatableKeyframeCurve},
+    graph::{AnimationGraph, AnimationGraphHandle},
+};
+use bevy::prelude::*;
+use bevy_ik_rig::prelude::*;
+use common::*;
+
+/// An arm (shoulder, elbow, hand along +X, 1 m + 0.8 m) whose shoulder and
+/// elbow are animated by a looping two-second clip; returns the bones.
+fn spawn_animated_arm(app: &mut App) -> Vec<Entity> {
+    let world = app.world_mut();
+    let player = world
+        .spawn((Transform::default(), Name::new("player")))
+        .id();
+    let bones = spawn_bones(
+        world,
+        Some(player),
+        &[
+            Vec3::ZERO,
+            Vec3::new(1.0, 0.0, 0.0),
+            Vec3::new(0.8, 0.0, 0.0),
+        ],
+    );
+    let mut clip = AnimationClip::default();
+    let keys = |a: Quat, b: Quat| {
+        AnimatableKeyframeCurve::new([(0.0, a), (1.0, b), (2.0, a)]).expect("valid keyframes")
+    };
+    for (bone, (a, b)) in bones.iter().zip([
+        (
+            Quat::from_rotation_z(0.3),
+            Quat::from_rotation_y(-0.6) * Quat::from_rotation_z(-0.4),
+        ),
+        (Quat::from_rotation_z(0.2), Quat::from_rotation_z(1.4)),
+    ]) {
+        let name = world.get::<Name>(*bone).unwrap().clone();
+        let id = AnimationTargetId::from_name(&name);
+        clip.add_curve_to_target(
+            id,
+            AnimatableCurve::new(animated_field!(Transform::rotation), keys(a, b)),
+        );
+        world.entity_mut(*bone).insert((id, AnimatedBy(player)));
+    }
+    let clip = world.resource_mut::<Assets<AnimationClip>>().add(clip);
+    let (graph, node) = AnimationGraph::from_clip(clip);
+    let graph = world.resource_mut::<Assets<AnimationGraph>>().add(graph);
+    let mut animation_player = AnimationPlayer::default();
+    animation_player.play(node).repeat();
+    world
+        .entity_mut(player)
+        .insert((animation_player, AnimationGraphHandle(graph)));
+    bones
+}
+
+fn rotations(app: &App, bones: &[Entity]) -> Vec<Quat> {
+    bones
+        .iter()
+        .map(|bone| app.world().get::<Transform>(*bone).unwrap().rotation)
+        .collect()
+}
+
+const ARM_TARGET: Vec3 = Vec3::new(0.9, 0.9, 0.4);
+
+#[test]
+fn weight_blends_ik_with_the_sampled_animation() {
+    // Four apps in lock step: the animation alone, and IK at weight 1, 0.5, 0.
+    let mut apps: Vec<(App, Vec<Entity>)> = (0..4)
+        .map(|_| {
+            let mut app = headless_app();
+            let bones = spawn_animated_arm(&mut app);
+            (app, bones)
+        })
+        .collect();
+    for (index, weight) in [(1, 1.0), (2, 0.5), (3, 0.0)] {
+        let (app, bones) = &mut apps[index];
+        app.world_mut().entity_mut(bones[2]).insert(TwoBoneIk {
+            target: IkTarget::Position(ARM_TARGET),
+            pole: Some(IkPole::Direction(Vec3::NEG_Y)),
+            weight,
+            ..default()
+        });
+    }
+    let mut animation_moved = false;
+    let mut first_frame = None;
+    for frame in 0..150 {
+        for (app, _) in &mut apps {
+            app.update();
+        }
+        let animated = rotations(&apps[0].0, &apps[0].1);
+        let full = rotations(&apps[1].0, &apps[1].1);
+        let half = rotations(&apps[2].0, &apps[2].1);
+        let none = rotations(&apps[3].0, &apps[3].1);
+        animation_moved |= first_frame
+            .as_ref()
+            .is_some_and(|first: &Vec<Quat>| first[1] != animated[1]);
+        first_frame.get_or_insert(animated.clone());
+
+        // Weight 1: IK wins, the hand is on the target.
+        let hand = global_translation(&apps[1].0, apps[1].1[2]);
+        assert!(
+            hand.distance(ARM_TARGET) < 1e-4,
+            "frame {frame}: hand at {hand}"
+        );
+        // Weight 0: the sampled pose, bit for bit.
+        assert_eq!(none, animated, "frame {frame}");
+        // Weight 0.5: each joint's local rotation is halfway (slerp) between
+        // the animated and the full-IK one.
+        for joint in 0..3 {
+            let expected = animated[joint].slerp(full[joint], 0.5);
+            assert!(
+                bevy_ik_rig::solvers::rotation_angle_between(half[joint], expected) < 1e-4,
+                "frame {frame} joint {joint}"
+            );
+        }
+        // ...so the hand lands between: closer than the animation, not on target.
+        let animated_hand = global_translation(&apps[0].0, apps[0].1[2]);
+        let half_hand = global_translation(&apps[2].0, apps[2].1[2]);
+        assert!(
+            half_hand.distance(ARM_TARGET) < animated_hand.distance(ARM_TARGET),
+            "frame {frame}"
+        );
+    }
+    assert!(animation_moved, "the clip did not play");
+}
+
+#[test]
+fn no_build_up_on_bones_without_curves() {
+    for ccd in [false, true] {
+        let mut app = headless_app();
+        let bones = spawn_bones(
+            app.world_mut(),
+            None,
+            &[Vec3::ZERO, Vec3::X, Vec3::X * 0.8, Vec3::X * 0.6],
+        );
+        let start = Vec3::new(1.2, 1.0, 0.3);
+        let target = app
+            .world_mut()
+            .spawn(Transform::from_translation(start))
+            .id();
+        let mut end = app.world_mut().entity_mut(bones[3]);
+        if ccd {
+            end.insert(CcdIk {
+                target: target.into(),
+                chain_length: 3,
+                iterations: 32,
+                ..default()
+            });
+        } else {
+            end.insert(TwoBoneIk {
+                target: target.into(),
+                pole: Some(IkPole::Direction(Vec3::Z)),
+                ..default()
+            });
+        }
+        app.update();
+        let first = rotations(&app, &bones);
+        for frame in 1..=1000 {
+            // Away and back: a loop that ends where it started.
+            let phase = frame as f32 / 1000.0 * core::f32::consts::TAU;
+            let offset = Vec3::new(
+                phase.sin() * 0.8,
+                (1.0 - phase.cos()) * 0.5,
+                phase.sin() * 0.3,
+            );
+            app.world_mut()
+                .get_mut::<Transform>(target)
+                .unwrap()
+                .translation = start + offset;
+            app.update();
+        }
+        let last = rotations(&app, &bones);
+        for (joint, (a, b)) in first.iter().zip(&last).enumerate() {
+            let angle = bevy_ik_rig::solvers::rotation_angle_between(*a, *b);
+            assert!(
+                angle < 1e-5,
+                "ccd={ccd} joint {joint} drifted {angle} rad over 1000 frames"
+            );
+        }
+        // Turning IK off gives back the original pose exactly.
+        if ccd {
+            app.world_mut().get_mut::<CcdIk>(bones[3]).unwrap().enabled = false;
+        } else {
+            app.world_mut()
+                .get_mut::<TwoBoneIk>(bones[3])
+                .unwrap()
+                .enabled = false;
+        }
+        app.update();
+        assert!(
+            rotations(&app, &bones).iter().all(|q| *q == Quat::IDENTITY),
+            "ccd={ccd}"
+        );
+    }
+}
+
+/// Moves the target's parent in `Update`, the same frame IK runs.
+#[derive(Component)]
+struct Mover {
+    center: Vec3,
+}
+
+fn move_in_update(mut movers: Query<(&mut Transform, &Mover)>, time: Res<Time>) {
+    for (mut transform, mover) in &mut movers {
+        let t = 3.0 * time.elapsed_secs();
+        transform.translation =
+            mover.center + 0.05 * Vec3::new(t.sin(), (2.0 * t).cos(), (3.0 * t).sin());
+        transform.rotation = Quat::from_rotation_y(t) * Quat::from_rotation_x(0.5 * t);
+    }
+}
+
+#[test]
+fn same_frame_target_under_a_moving_parent_and_a_scaled_rotated_rig() {
+    for ccd in [false, true] {
+        let mut app = headless_app();
+        app.add_systems(Update, move_in_update);
+        // A Mixamo-style armature: rotated and scaled by 0.01, bones in cm.
+        let armature = app
+            .world_mut()
+            .spawn(Transform {
+                translation: Vec3::new(0.5, 1.0, -0.2),
+                rotation: Quat::from_rotation_x(-core::f32::consts::FRAC_PI_2)
+                    * Quat::from_rotation_z(0.4),
+                scale: Vec3::splat(0.01),
+            })
+            .id();
+        let bones = spawn_bones(
+            app.world_mut(),
+            Some(armature),
+            &[
+                Vec3::new(0.0, 0.0, 10.0),
+                Vec3::new(40.0, 0.0, 0.0),
+                Vec3::new(0.0, 35.0, 5.0),
+                Vec3::new(20.0, 0.0, 0.0),
+            ],
+        );
+        app.update();
+        // The target circles the chain's root 0.21 to 0.39 m away (the chain
+        // reaches 0.15 to 0.55 m), on a parent that moves and turns in Update.
+        let center = global_translation(&app, bones[1]);
+        let mover = app
+            .world_mut()
+            .spawn((Transform::from_translation(center), Mover { center }))
+            .id();
+        let target = app
+            .world_mut()
+            .spawn((
+                Transform::from_translation(Vec3::new(0.3, 0.0, 0.0)),
+                ChildOf(mover),
+            ))
+            .id();
+        let mut end = app.world_mut().entity_mut(bones[3]);
+        if ccd {
+            end.insert(CcdIk {
+                target: target.into(),
+                chain_length: 3,
+                iterations: 32,
+                tolerance: 1e-6,
+                ..default()
+            });
+        } else {
+            end.insert(TwoBoneIk {
+                target: target.into(),
+                ..default()
+            });
+        }
+        for frame in 0..120 {
+            app.update();
+            let end = global_translation(&app, bones[3]);
+            let goal = global_translation(&app, target);
+            let error = end.distance(goal);
+            assert!(
+                error < 1e-4,
+                "ccd={ccd} frame {frame}: effector {error} m from its target"
+            );
+        }
+    }
+}
