@@ -3,7 +3,7 @@ use bevy::ecs::schedule::{IntoScheduleConfigs, SystemSet};
 use bevy::transform::TransformSystems;
 
 use crate::components::{CcdIk, IkJointLimit, TwoBoneIk};
-use crate::systems::{solve_ccd_chains, solve_two_bone_chains};
+use crate::systems::{release_removed_chain, solve_ccd_chains, solve_two_bone_chains};
 
 /// The IK systems, in `PostUpdate`, after animation sampling
 /// ([`AnimationSystems`]) and before transform propagation
@@ -44,6 +44,8 @@ impl Plugin for IkPlugin {
                 (solve_ccd_chains, solve_two_bone_chains)
                     .chain()
                     .in_set(IkSystems::Solve),
-            );
+            )
+            .add_observer(release_removed_chain::<TwoBoneIk>)
+            .add_observer(release_removed_chain::<CcdIk>);
     }
 }

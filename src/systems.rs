@@ -9,7 +9,10 @@
 //! 4. solve, blend with the pre-IK pose by `weight`, and write local
 //!    rotations, but only finite ones.
 
+use bevy::ecs::component::Component;
 use bevy::ecs::entity::Entity;
+use bevy::ecs::lifecycle::Remove;
+use bevy::ecs::observer::On;
 use bevy::ecs::system::Query;
 use bevy::log::warn;
 use bevy::math::{Quat, Vec3};
@@ -41,6 +44,9 @@ fn solve_ccd_chain(
     hierarchy: &mut IkHierarchy,
 ) -> Result<Option<IkProblem>, IkProblem> {
     begin_chain(end, ik.chain_length.max(1), state, hierarchy, Some(limits))?;
+    if let Some(what) = ik.invalid_setting() {
+        return Err(IkProblem::InvalidSetting(what));
+    }
     if !ik.enabled || ik.weight <= 0.0 {
         return write_blended(state, hierarchy, 0.0, None).map(|()| None);
     }
@@ -87,6 +93,9 @@ fn solve_two_bone_chain(
     hierarchy: &mut IkHierarchy,
 ) -> Result<Option<IkProblem>, IkProblem> {
     begin_chain(end, 2, state, hierarchy, None)?;
+    if let Some(what) = ik.invalid_setting() {
+        return Err(IkProblem::InvalidSetting(what));
+    }
     if !ik.enabled || ik.weight <= 0.0 {
         return write_blended(state, hierarchy, 0.0, None).map(|()| None);
     }
@@ -129,6 +138,20 @@ fn solve_two_bone_chain(
     let end_rotation = target_rotation.filter(|_| ik.match_target_rotation);
     write_blended(state, hierarchy, ik.weight, end_rotation)?;
     Ok(warning)
+}
+
+/// When a chain's component goes (removed, or its entity despawned), gives
+/// its joints back their pre-IK pose, so nothing stays bent by a chain that
+/// no longer exists.
+pub fn release_removed_chain<C: Component>(
+    remove: On<Remove, C>,
+    mut states: Query<&mut IkChainState>,
+    mut hierarchy: IkHierarchy,
+) {
+    if let Ok(mut state) = states.get_mut(remove.entity) {
+        restore_pre_ik_pose(&mut state, &mut hierarchy);
+        state.records.clear();
+    }
 }
 
 /// Records the frame's outcome and warns once per kind of problem. On a

@@ -73,3 +73,18 @@ impl CcdIk {
         }
     }
 }
+
+impl CcdIk {
+    /// Why the settings cannot be used, if they cannot.
+    pub fn invalid_setting(&self) -> Option<&'static str> {
+        if !self.weight.is_finite() {
+            Some("`weight` is not finite (use 0 to 1)")
+        } else if self.tolerance.is_nan() {
+            Some("`tolerance` is NaN")
+        } else if self.max_step_angle.is_some_and(|angle| angle.is_nan() || angle <= 0.0) {
+            Some("`max_step_angle` must be a positive angle in radians (or None)")
+        } else {
+            None
+        }
+    }
+}

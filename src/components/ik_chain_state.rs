@@ -30,6 +30,8 @@ pub enum IkProblem {
     TargetAtRoot,
     /// The solver produced a non-finite rotation; nothing was written.
     NonFiniteResult,
+    /// A field of the component is NaN, infinite or out of range.
+    InvalidSetting(&'static str),
 }
 
 impl IkProblem {
@@ -43,6 +45,7 @@ impl IkProblem {
             Self::ZeroLengthBone => 5,
             Self::TargetAtRoot => 6,
             Self::NonFiniteResult => 7,
+            Self::InvalidSetting(_) => 8,
         }
     }
 
@@ -73,6 +76,9 @@ impl IkProblem {
             Self::NonFiniteResult => {
                 "the solver produced a non-finite rotation; nothing was written (please report this)".into()
             }
+            Self::InvalidSetting(what) => format!(
+                "{what}; the chain keeps its animated pose until it is fixed"
+            ),
         }
     }
 }

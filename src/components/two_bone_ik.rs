@@ -69,3 +69,21 @@ impl Default for TwoBoneIk {
         }
     }
 }
+
+impl TwoBoneIk {
+    /// Why the settings cannot be used, if they cannot.
+    pub fn invalid_setting(&self) -> Option<&'static str> {
+        if !self.weight.is_finite() {
+            Some("`weight` is not finite (use 0 to 1)")
+        } else if !(self.soft_reach.is_finite() && self.soft_reach >= 0.0) {
+            Some("`soft_reach` must be a finite fraction >= 0")
+        } else if self
+            .hinge_axis
+            .is_some_and(|axis| !axis.is_finite() || axis.length_squared() < 1e-12)
+        {
+            Some("`hinge_axis` must be a finite, non-zero vector (or None)")
+        } else {
+            None
+        }
+    }
+}

@@ -1,0 +1,193 @@
+//! Bad input through the ECS (issue 2, test 8): no panic, no non-finite
+//! value in any `Transform`, and one warning per cause, not one per frame.
+//!
+//! One test function: it installs a global log subscriber that counts
+//! warnings, so the cases run one after another.
+
+mod common;
+
+use bevy::log::tracing::{self, Level, Subscriber, field::Visit};
+use bevy::log::tracing_subscriber::{self, Layer, layer::Context, prelude::*};
+use bevy::prelude::*;
+use bevy_ik_rig::prelude::*;
+use common::*;
+use std::sync::Mutex;
+
+static WARNINGS: Mutex<Vec<String>> = Mutex::new(Vec::new());
+
+struct CaptureWarnings;
+
+struct MessageVisitor<'a>(&'a mut String);
+
+impl Visit for MessageVisitor<'_> {
+    fn record_debug(&mut self, field: &tracing::field::Field, value: &dyn std::fmt::Debug) {
+        if field.name() == "message" {
+            self.0.push_str(&format!("{value:?}"));
+        }
+    }
+}
+
+impl<S: Subscriber> Layer<S> for CaptureWarnings {
+    fn on_event(&self, event: &tracing::Event<'_>, _: Context<'_, S>) {
+        if *event.metadata().level() == Level::WARN {
+            let mut message = String::new();
+            event.record(&mut MessageVisitor(&mut message));
+            WARNINGS.lock().unwrap().push(message);
+        }
+    }
+}
+
+fn take_warnings() -> Vec<String> {
+    std::mem::take(&mut *WARNINGS.lock().unwrap())
+}
+
+/// A three-bone leg (hip, knee, foot) with the component given by `ik`
+/// on the foot; `offsets` shape it.
+fn leg_app(offsets: [Vec3; 3], ik: impl FnOnce(&mut World, &[Entity])) -> (App, Vec<Entity>) {
+    let mut app = headless_app();
+    let bones = spawn_bones(app.world_mut(), None, &offsets);
+    ik(app.world_mut(), &bones);
+    (app, bones)
+}
+
+const LEG: [Vec3; 3] = [Vec3::ZERO, Vec3::new(0.0, -0.45, 0.02), Vec3::new(0.0, -0.42, -0.02)];
+
+fn run(name: &str, app: &mut App, frames: usize) -> Vec<String> {
+    for _ in 0..frames {
+        app.update();
+        assert_all_transforms_finite(app);
+    }
+    let warnings: Vec<String> = take_warnings().into_iter().filter(|w| w.contains("bevy_ik_rig")).collect();
+    println!("{name}: {warnings:?}");
+    warnings
+}
+
+fn problem(app: &App, entity: Entity) -> Option<IkProblem> {
+    app.world().get::<IkChainState>(entity).and_then(IkChainState::problem)
+}
+
+#[test]
+fn bad_input_warns_once_and_never_writes_non_finite_values() {
+    tracing_subscriber::registry().with(CaptureWarnings).init();
+
+    // NaN and infinite targets, for both solvers.
+    for target in [Vec3::NAN, Vec3::new(f32::INFINITY, 0.0, 0.0)] {
+        for ccd in [false, true] {
+            let (mut app, bones) = leg_app(LEG, |world, bones| {
+                let mut foot = world.entity_mut(bones[2]);
+                if ccd {
+                    foot.insert(CcdIk { target: target.into(), ..default() });
+                } else {
+                    foot.insert(TwoBoneIk { target: target.into(), ..default() });
+                }
+            });
+            let warnings = run("non-finite target", &mut app, 100);
+            assert_eq!(warnings.len(), 1, "{warnings:?}");
+            assert!(warnings[0].contains(if ccd { "CcdIk" } else { "TwoBoneIk" }));
+            assert!(warnings[0].contains("\"bone2\""), "names the entity: {}", warnings[0]);
+            assert_eq!(problem(&app, bones[2]), Some(IkProblem::NonFiniteTarget));
+            // The pose is untouched.
+            assert!(app.world().get::<Transform>(bones[0]).unwrap().rotation == Quat::IDENTITY);
+        }
+    }
+
+    // A zero-length bone: the knee sits on the hip.
+    let (mut app, bones) = leg_app([Vec3::ZERO, Vec3::ZERO, Vec3::new(0.0, -0.8, 0.0)], |world, bones| {
+        world.entity_mut(bones[2]).insert(TwoBoneIk {
+            target: IkTarget::Position(Vec3::new(0.3, -0.5, 0.2)),
+            ..default()
+        });
+    });
+    let warnings = run("zero-length bone", &mut app, 100);
+    assert_eq!(warnings.len(), 1, "{warnings:?}");
+    assert_eq!(problem(&app, bones[2]), Some(IkProblem::ZeroLengthBone));
+
+    // The target on the root joint.
+    let (mut app, bones) = leg_app(LEG, |world, bones| {
+        world.entity_mut(bones[2]).insert(TwoBoneIk { target: IkTarget::Position(Vec3::ZERO), ..default() });
+    });
+    let warnings = run("target at root", &mut app, 100);
+    assert_eq!(warnings.len(), 1, "{warnings:?}");
+    assert_eq!(problem(&app, bones[2]), Some(IkProblem::TargetAtRoot));
+
+    // A target and a pole that get despawned.
+    let (mut app, bones) = leg_app(LEG, |world, bones| {
+        let target = world.spawn(Transform::from_xyz(0.1, -0.6, 0.2)).id();
+        let pole = world.spawn(Transform::from_xyz(0.0, -0.4, 1.0)).id();
+        world.entity_mut(bones[2]).insert(TwoBoneIk {
+            target: target.into(),
+            pole: Some(pole.into()),
+            ..default()
+        });
+    });
+    run("before despawn", &mut app, 10);
+    let solved = app.world().get::<Transform>(bones[0]).unwrap().rotation;
+    assert_ne!(solved, Quat::IDENTITY, "the leg was solved");
+    let ik = app.world().get::<TwoBoneIk>(bones[2]).unwrap().clone();
+    let IkPole::Entity(pole) = ik.pole.unwrap() else { unreachable!() };
+    app.world_mut().despawn(pole);
+    let warnings = run("despawned pole", &mut app, 100);
+    assert_eq!(warnings.len(), 1, "{warnings:?}");
+    assert_eq!(problem(&app, bones[2]), Some(IkProblem::PoleMissing(pole)));
+    // Without its pole the chain goes back to the animated (here: rest) pose.
+    assert_eq!(app.world().get::<Transform>(bones[0]).unwrap().rotation, Quat::IDENTITY);
+    let IkTarget::Entity(target) = ik.target else { unreachable!() };
+    app.world_mut().get_mut::<TwoBoneIk>(bones[2]).unwrap().pole = None;
+    app.world_mut().despawn(target);
+    let warnings = run("despawned target", &mut app, 100);
+    assert_eq!(warnings.len(), 1, "{warnings:?}");
+    assert!(warnings[0].contains("target entity"), "{}", warnings[0]);
+    assert_eq!(problem(&app, bones[2]), Some(IkProblem::TargetMissing(target)));
+
+    // A joint despawned (with the chain below it), and the root's parent
+    // despawned from under a chain.
+    let (mut app, bones) = leg_app(LEG, |world, bones| {
+        world.entity_mut(bones[2]).insert(CcdIk {
+            target: IkTarget::Position(Vec3::new(0.2, -0.5, 0.1)),
+            chain_length: 2,
+            ..default()
+        });
+    });
+    run("before joint despawn", &mut app, 5);
+    app.world_mut().despawn(bones[1]);
+    let warnings = run("despawned joint", &mut app, 50);
+    assert!(warnings.is_empty(), "{warnings:?}");
+
+    // A chain longer than the hierarchy.
+    let (mut app, bones) = leg_app(LEG, |world, bones| {
+        world.entity_mut(bones[2]).insert(CcdIk {
+            target: IkTarget::Position(Vec3::new(0.2, -0.5, 0.1)),
+            chain_length: 10,
+            ..default()
+        });
+    });
+    let warnings = run("chain too long", &mut app, 100);
+    assert_eq!(warnings.len(), 1, "{warnings:?}");
+    assert!(warnings[0].contains("11 joints") && warnings[0].contains("only 3"), "{}", warnings[0]);
+    assert_eq!(problem(&app, bones[2]), Some(IkProblem::ChainTooLong { wanted: 11, found: 3 }));
+
+    // Non-finite weight and settings do not leak into transforms.
+    let (mut app, _) = leg_app(LEG, |world, bones| {
+        world.entity_mut(bones[2]).insert(CcdIk {
+            target: IkTarget::Position(Vec3::new(0.2, -0.5, 0.1)),
+            weight: f32::NAN,
+            tolerance: f32::NAN,
+            max_step_angle: Some(f32::NAN),
+            ..default()
+        });
+    });
+    let warnings = run("NaN weight and settings", &mut app, 20);
+    assert_eq!(warnings.len(), 1, "{warnings:?}");
+    assert!(warnings[0].contains("`weight`"), "{}", warnings[0]);
+    let (mut app, _) = leg_app(LEG, |world, bones| {
+        world.entity_mut(bones[2]).insert(TwoBoneIk {
+            target: IkTarget::Position(Vec3::new(0.2, -0.5, 0.1)),
+            hinge_axis: Some(Vec3::NAN),
+            soft_reach: f32::NAN,
+            ..default()
+        });
+    });
+    let warnings = run("NaN hinge and soft reach", &mut app, 20);
+    assert_eq!(warnings.len(), 1, "{warnings:?}");
+    assert!(warnings[0].contains("`soft_reach`"), "{}", warnings[0]);
+}
