@@ -51,10 +51,6 @@ fn solve_ccd_chain(
         return write_blended(state, hierarchy, 0.0, None).map(|()| None);
     }
     let (target, target_rotation) = resolve_target(ik.target, hierarchy)?;
-    state.constraints.clear();
-    state
-        .constraints
-        .extend(state.records.iter().map(|record| record.constraint));
     let joint_count = state.records.len() - 1;
     let report = state.ccd.solve(
         &mut state.poses,
@@ -223,6 +219,7 @@ fn begin_chain(
         // joints back their pre-IK pose and start afresh.
         restore_pre_ik_pose(state, hierarchy);
         state.records.clear();
+        state.constraints.clear();
         for &entity in &state.entities {
             let rotation = hierarchy
                 .transforms
@@ -237,8 +234,11 @@ fn begin_chain(
                 entity,
                 base: rotation,
                 written: rotation,
-                constraint: JointConstraint::new(limit.rest.unwrap_or(rotation), limit.limit),
             });
+            state.constraints.push(JointConstraint::new(
+                limit.rest.unwrap_or(rotation),
+                limit.limit,
+            ));
         }
     }
 

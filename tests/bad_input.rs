@@ -50,20 +50,29 @@ fn leg_app(offsets: [Vec3; 3], ik: impl FnOnce(&mut World, &[Entity])) -> (App, 
     (app, bones)
 }
 
-const LEG: [Vec3; 3] = [Vec3::ZERO, Vec3::new(0.0, -0.45, 0.02), Vec3::new(0.0, -0.42, -0.02)];
+const LEG: [Vec3; 3] = [
+    Vec3::ZERO,
+    Vec3::new(0.0, -0.45, 0.02),
+    Vec3::new(0.0, -0.42, -0.02),
+];
 
 fn run(name: &str, app: &mut App, frames: usize) -> Vec<String> {
     for _ in 0..frames {
         app.update();
         assert_all_transforms_finite(app);
     }
-    let warnings: Vec<String> = take_warnings().into_iter().filter(|w| w.contains("bevy_ik_rig")).collect();
+    let warnings: Vec<String> = take_warnings()
+        .into_iter()
+        .filter(|w| w.contains("bevy_ik_rig"))
+        .collect();
     println!("{name}: {warnings:?}");
     warnings
 }
 
 fn problem(app: &App, entity: Entity) -> Option<IkProblem> {
-    app.world().get::<IkChainState>(entity).and_then(IkChainState::problem)
+    app.world()
+        .get::<IkChainState>(entity)
+        .and_then(IkChainState::problem)
 }
 
 #[test]
@@ -76,15 +85,25 @@ fn bad_input_warns_once_and_never_writes_non_finite_values() {
             let (mut app, bones) = leg_app(LEG, |world, bones| {
                 let mut foot = world.entity_mut(bones[2]);
                 if ccd {
-                    foot.insert(CcdIk { target: target.into(), ..default() });
+                    foot.insert(CcdIk {
+                        target: target.into(),
+                        ..default()
+                    });
                 } else {
-                    foot.insert(TwoBoneIk { target: target.into(), ..default() });
+                    foot.insert(TwoBoneIk {
+                        target: target.into(),
+                        ..default()
+                    });
                 }
             });
             let warnings = run("non-finite target", &mut app, 100);
             assert_eq!(warnings.len(), 1, "{warnings:?}");
             assert!(warnings[0].contains(if ccd { "CcdIk" } else { "TwoBoneIk" }));
-            assert!(warnings[0].contains("\"bone2\""), "names the entity: {}", warnings[0]);
+            assert!(
+                warnings[0].contains("\"bone2\""),
+                "names the entity: {}",
+                warnings[0]
+            );
             assert_eq!(problem(&app, bones[2]), Some(IkProblem::NonFiniteTarget));
             // The pose is untouched.
             assert!(app.world().get::<Transform>(bones[0]).unwrap().rotation == Quat::IDENTITY);
@@ -92,19 +111,25 @@ fn bad_input_warns_once_and_never_writes_non_finite_values() {
     }
 
     // A zero-length bone: the knee sits on the hip.
-    let (mut app, bones) = leg_app([Vec3::ZERO, Vec3::ZERO, Vec3::new(0.0, -0.8, 0.0)], |world, bones| {
-        world.entity_mut(bones[2]).insert(TwoBoneIk {
-            target: IkTarget::Position(Vec3::new(0.3, -0.5, 0.2)),
-            ..default()
-        });
-    });
+    let (mut app, bones) = leg_app(
+        [Vec3::ZERO, Vec3::ZERO, Vec3::new(0.0, -0.8, 0.0)],
+        |world, bones| {
+            world.entity_mut(bones[2]).insert(TwoBoneIk {
+                target: IkTarget::Position(Vec3::new(0.3, -0.5, 0.2)),
+                ..default()
+            });
+        },
+    );
     let warnings = run("zero-length bone", &mut app, 100);
     assert_eq!(warnings.len(), 1, "{warnings:?}");
     assert_eq!(problem(&app, bones[2]), Some(IkProblem::ZeroLengthBone));
 
     // The target on the root joint.
     let (mut app, bones) = leg_app(LEG, |world, bones| {
-        world.entity_mut(bones[2]).insert(TwoBoneIk { target: IkTarget::Position(Vec3::ZERO), ..default() });
+        world.entity_mut(bones[2]).insert(TwoBoneIk {
+            target: IkTarget::Position(Vec3::ZERO),
+            ..default()
+        });
     });
     let warnings = run("target at root", &mut app, 100);
     assert_eq!(warnings.len(), 1, "{warnings:?}");
@@ -124,20 +149,30 @@ fn bad_input_warns_once_and_never_writes_non_finite_values() {
     let solved = app.world().get::<Transform>(bones[0]).unwrap().rotation;
     assert_ne!(solved, Quat::IDENTITY, "the leg was solved");
     let ik = app.world().get::<TwoBoneIk>(bones[2]).unwrap().clone();
-    let IkPole::Entity(pole) = ik.pole.unwrap() else { unreachable!() };
+    let IkPole::Entity(pole) = ik.pole.unwrap() else {
+        unreachable!()
+    };
     app.world_mut().despawn(pole);
     let warnings = run("despawned pole", &mut app, 100);
     assert_eq!(warnings.len(), 1, "{warnings:?}");
     assert_eq!(problem(&app, bones[2]), Some(IkProblem::PoleMissing(pole)));
     // Without its pole the chain goes back to the animated (here: rest) pose.
-    assert_eq!(app.world().get::<Transform>(bones[0]).unwrap().rotation, Quat::IDENTITY);
-    let IkTarget::Entity(target) = ik.target else { unreachable!() };
+    assert_eq!(
+        app.world().get::<Transform>(bones[0]).unwrap().rotation,
+        Quat::IDENTITY
+    );
+    let IkTarget::Entity(target) = ik.target else {
+        unreachable!()
+    };
     app.world_mut().get_mut::<TwoBoneIk>(bones[2]).unwrap().pole = None;
     app.world_mut().despawn(target);
     let warnings = run("despawned target", &mut app, 100);
     assert_eq!(warnings.len(), 1, "{warnings:?}");
     assert!(warnings[0].contains("target entity"), "{}", warnings[0]);
-    assert_eq!(problem(&app, bones[2]), Some(IkProblem::TargetMissing(target)));
+    assert_eq!(
+        problem(&app, bones[2]),
+        Some(IkProblem::TargetMissing(target))
+    );
 
     // A joint despawned (with the chain below it), and the root's parent
     // despawned from under a chain.
@@ -163,8 +198,18 @@ fn bad_input_warns_once_and_never_writes_non_finite_values() {
     });
     let warnings = run("chain too long", &mut app, 100);
     assert_eq!(warnings.len(), 1, "{warnings:?}");
-    assert!(warnings[0].contains("11 joints") && warnings[0].contains("only 3"), "{}", warnings[0]);
-    assert_eq!(problem(&app, bones[2]), Some(IkProblem::ChainTooLong { wanted: 11, found: 3 }));
+    assert!(
+        warnings[0].contains("11 joints") && warnings[0].contains("only 3"),
+        "{}",
+        warnings[0]
+    );
+    assert_eq!(
+        problem(&app, bones[2]),
+        Some(IkProblem::ChainTooLong {
+            wanted: 11,
+            found: 3
+        })
+    );
 
     // Non-finite weight and settings do not leak into transforms.
     let (mut app, _) = leg_app(LEG, |world, bones| {

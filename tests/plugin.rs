@@ -280,3 +280,54 @@ fn same_frame_target_under_a_moving_parent_and_a_scaled_rotated_rig() {
         }
     }
 }
+
+#[test]
+fn end_joint_matches_the_target_rotation() {
+    for ccd in [false, true] {
+        let mut app = headless_app();
+        let parent = app
+            .world_mut()
+            .spawn(
+                Transform::from_rotation(Quat::from_rotation_z(0.7)).with_scale(Vec3::splat(2.0)),
+            )
+            .id();
+        let bones = spawn_bones(
+            app.world_mut(),
+            Some(parent),
+            &[Vec3::ZERO, Vec3::X * 0.5, Vec3::X * 0.4, Vec3::X * 0.3],
+        );
+        let goal = Quat::from_euler(EulerRot::XYZ, 0.4, -1.1, 2.0);
+        let target = app
+            .world_mut()
+            .spawn(Transform::from_xyz(0.4, 1.1, 0.5).with_rotation(goal))
+            .id();
+        let mut end = app.world_mut().entity_mut(bones[3]);
+        if ccd {
+            end.insert(CcdIk {
+                target: target.into(),
+                chain_length: 3,
+                iterations: 32,
+                match_target_rotation: true,
+                ..default()
+            });
+        } else {
+            end.insert(TwoBoneIk {
+                target: target.into(),
+                match_target_rotation: true,
+                ..default()
+            });
+        }
+        app.update();
+        let end = app
+            .world()
+            .get::<GlobalTransform>(bones[3])
+            .unwrap()
+            .compute_transform();
+        assert!(
+            end.translation.distance(Vec3::new(0.4, 1.1, 0.5)) < 1e-4,
+            "ccd={ccd}"
+        );
+        let angle = bevy_ik_rig::solvers::rotation_angle_between(end.rotation, goal);
+        assert!(angle < 1e-4, "ccd={ccd}: end rotation {angle} rad off");
+    }
+}

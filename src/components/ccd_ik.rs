@@ -81,7 +81,10 @@ impl CcdIk {
             Some("`weight` is not finite (use 0 to 1)")
         } else if self.tolerance.is_nan() {
             Some("`tolerance` is NaN")
-        } else if self.max_step_angle.is_some_and(|angle| angle.is_nan() || angle <= 0.0) {
+        } else if self
+            .max_step_angle
+            .is_some_and(|angle| angle.is_nan() || angle <= 0.0)
+        {
             Some("`max_step_angle` must be a positive angle in radians (or None)")
         } else {
             None

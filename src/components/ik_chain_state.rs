@@ -92,19 +92,22 @@ pub(crate) struct JointRecord {
     pub base: Quat,
     /// The local rotation IK wrote last frame.
     pub written: Quat,
-    /// The limit of the joint, measured from its rest rotation.
-    pub constraint: JointConstraint,
 }
 
 /// Per-chain working state, added with [`TwoBoneIk`](crate::TwoBoneIk) and
 /// [`CcdIk`](crate::CcdIk): the pre-IK pose (to solve from it every frame,
 /// so nothing builds up), reusable buffers (so a solve allocates nothing),
 /// and the last result for debugging and UIs.
-#[derive(Component, Clone, Debug, Default)]
+#[derive(Component, Clone, Debug)]
 pub struct IkChainState {
+    /// The chain's joints, root first, end last.
     pub(crate) records: Vec<JointRecord>,
+    /// Scratch: the joints found this frame.
     pub(crate) entities: Vec<Entity>,
+    /// Scratch: world poses, solved in place.
     pub(crate) poses: Vec<JointPose>,
+    /// Each joint's limit, measured from its rest rotation (set when the
+    /// joints are first found).
     pub(crate) constraints: Vec<JointConstraint>,
     pub(crate) ccd: CcdSolver,
     pub(crate) error: f32,
@@ -113,15 +116,27 @@ pub struct IkChainState {
     warned: u16,
 }
 
+impl Default for IkChainState {
+    fn default() -> Self {
+        Self {
+            records: Vec::new(),
+            entities: Vec::new(),
+            poses: Vec::new(),
+            constraints: Vec::new(),
+            ccd: CcdSolver::default(),
+            error: f32::INFINITY,
+            iterations: 0,
+            problem: None,
+            warned: 0,
+        }
+    }
+}
+
 impl IkChainState {
     /// Distance from the end joint to the target after the last solve
     /// (at full weight; world units). Infinite before the first solve.
     pub fn error(&self) -> f32 {
-        if self.records.is_empty() && self.problem.is_none() {
-            f32::INFINITY
-        } else {
-            self.error
-        }
+        self.error
     }
 
     /// CCD sweeps used by the last solve (0 for two-bone chains).

@@ -9,9 +9,10 @@ use super::{clamp_rotation_angle, direction, rotation_angle_between};
 /// Axes are in the joint's rest frame (its local frame when its rotation is
 /// the rest rotation); angles are radians. A limit with a zero or non-finite
 /// axis acts as [`JointLimit::Free`].
-#[derive(Clone, Copy, Debug, PartialEq, Reflect)]
+#[derive(Clone, Copy, Debug, Default, PartialEq, Reflect)]
 pub enum JointLimit {
     /// No limit: a ball joint.
+    #[default]
     Free,
     /// One degree of freedom about `axis` (a knee, an elbow, a finger joint),
     /// between `min_angle` and `max_angle` from the rest orientation.
@@ -35,12 +36,6 @@ pub enum JointLimit {
         /// Largest twist about `twist_axis`, radians.
         max_twist: f32,
     },
-}
-
-impl Default for JointLimit {
-    fn default() -> Self {
-        Self::Free
-    }
 }
 
 /// Wraps an angle into (-pi, pi].

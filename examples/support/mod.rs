@@ -1,0 +1,170 @@
+//! What every example shares: an orbit camera, a line of key help, bone
+//! meshes, and a `--screenshot PATH` mode that renders some frames, saves a
+//! PNG and exits (how the examples are checked under Xvfb).
+#![allow(dead_code)]
+
+use bevy::input::mouse::{AccumulatedMouseMotion, AccumulatedMouseScroll};
+use bevy::prelude::*;
+use bevy::render::view::screenshot::{Screenshot, save_to_disk};
+use std::path::PathBuf;
+
+/// Command-line options every example takes.
+#[derive(Resource, Clone, Debug, Default)]
+pub struct ExampleArgs {
+    /// Write a screenshot here after `frames` frames, then exit.
+    pub screenshot: Option<PathBuf>,
+    /// Frames to render before the screenshot.
+    pub frames: u32,
+}
+
+impl ExampleArgs {
+    /// Reads `--screenshot PATH` and `--frames N` (default 90).
+    pub fn from_env() -> Self {
+        let mut args = Self {
+            screenshot: None,
+            frames: 90,
+        };
+        let mut words = std::env::args().skip(1);
+        while let Some(word) = words.next() {
+            match word.as_str() {
+                "--screenshot" => args.screenshot = words.next().map(PathBuf::from),
+                "--frames" => {
+                    args.frames = words
+                        .next()
+                        .and_then(|n| n.parse().ok())
+                        .unwrap_or(args.frames)
+                }
+                other => eprintln!(
+                    "ignoring unknown argument {other:?} (known: --screenshot PATH, --frames N)"
+                ),
+            }
+        }
+        args
+    }
+}
+
+/// The shared example plumbing.
+pub struct ExampleSupportPlugin;
+
+impl Plugin for ExampleSupportPlugin {
+    fn build(&self, app: &mut App) {
+        let args = ExampleArgs::from_env();
+        if args.screenshot.is_some() {
+            // Screenshots must not depend on how fast the software renderer is.
+            app.insert_resource(bevy::time::TimeUpdateStrategy::ManualDuration(
+                std::time::Duration::from_secs_f32(1.0 / 60.0),
+            ));
+        }
+        app.insert_resource(args)
+            .add_systems(Update, (orbit_camera, screenshot_and_exit));
+    }
+}
+
+/// Orbits the camera about `focus`: drag with the left mouse button,
+/// zoom with the wheel.
+#[derive(Component, Clone, Debug)]
+pub struct OrbitCamera {
+    pub focus: Vec3,
+    pub distance: f32,
+    pub yaw: f32,
+    pub pitch: f32,
+}
+
+impl OrbitCamera {
+    pub fn transform(&self) -> Transform {
+        let rotation = Quat::from_euler(EulerRot::YXZ, self.yaw, self.pitch, 0.0);
+        Transform::from_translation(self.focus + rotation * Vec3::new(0.0, 0.0, self.distance))
+            .looking_at(self.focus, Vec3::Y)
+    }
+}
+
+/// Spawns a 3D camera that orbits, a sun and some ambient light.
+pub fn spawn_camera_and_lights(commands: &mut Commands, orbit: OrbitCamera) {
+    commands.spawn((Camera3d::default(), orbit.transform(), orbit));
+    commands.spawn((
+        DirectionalLight {
+            illuminance: 9000.0,
+            shadow_maps_enabled: true,
+            ..default()
+        },
+        Transform::from_xyz(4.0, 8.0, 5.0).looking_at(Vec3::ZERO, Vec3::Y),
+    ));
+    commands.insert_resource(GlobalAmbientLight {
+        brightness: 400.0,
+        ..default()
+    });
+}
+
+fn orbit_camera(
+    mut cameras: Query<(&mut OrbitCamera, &mut Transform)>,
+    buttons: Res<ButtonInput<MouseButton>>,
+    motion: Res<AccumulatedMouseMotion>,
+    scroll: Res<AccumulatedMouseScroll>,
+) {
+    for (mut orbit, mut transform) in &mut cameras {
+        if buttons.pressed(MouseButton::Left) {
+            orbit.yaw -= motion.delta.x * 0.005;
+            orbit.pitch = (orbit.pitch - motion.delta.y * 0.005).clamp(-1.5, 1.5);
+        }
+        orbit.distance = (orbit.distance * (1.0 - scroll.delta.y * 0.1)).clamp(0.5, 200.0);
+        *transform = orbit.transform();
+    }
+}
+
+/// A line of key help at the top left of the window.
+pub fn spawn_help(commands: &mut Commands, text: &str) {
+    commands.spawn((
+        Text::new(text),
+        TextFont::from_font_size(15.0),
+        TextColor(Color::WHITE),
+        Node {
+            position_type: PositionType::Absolute,
+            top: Val::Px(10.0),
+            left: Val::Px(12.0),
+            ..default()
+        },
+    ));
+}
+
+/// Gives a joint a visible bone: a capsule from the joint to `child_offset`
+/// (the next joint's local translation).
+pub fn attach_bone_mesh(
+    commands: &mut Commands,
+    joint: Entity,
+    child_offset: Vec3,
+    radius: f32,
+    mesh_assets: &mut Assets<Mesh>,
+    material: Handle<StandardMaterial>,
+) {
+    let length = child_offset.length();
+    if length <= 2.0 * radius {
+        return;
+    }
+    let mesh = mesh_assets.add(Capsule3d::new(radius, length - 2.0 * radius));
+    commands.spawn((
+        Mesh3d(mesh),
+        MeshMaterial3d(material),
+        Transform::from_translation(child_offset * 0.5)
+            .with_rotation(Quat::from_rotation_arc(Vec3::Y, child_offset / length)),
+        ChildOf(joint),
+    ));
+}
+
+fn screenshot_and_exit(mut commands: Commands, args: Res<ExampleArgs>, mut frame: Local<u32>) {
+    let Some(path) = &args.screenshot else {
+        return;
+    };
+    *frame += 1;
+    if *frame == args.frames {
+        let path = path.clone();
+        commands
+            .spawn(Screenshot::primary_window())
+            .observe(save_to_disk(path))
+            .observe(
+                |_: On<bevy::render::view::screenshot::ScreenshotCaptured>,
+                 mut exit: MessageWriter<AppExit>| {
+                    exit.write(AppExit::Success);
+                },
+            );
+    }
+}
