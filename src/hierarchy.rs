@@ -4,7 +4,7 @@
 //! last frame's values, so the IK systems walk the hierarchy themselves.
 
 use bevy::ecs::entity::Entity;
-use bevy::ecs::hierarchy::ChildOf;
+use bevy::ecs::hierarchy::{ChildOf, Children};
 use bevy::ecs::name::Name;
 use bevy::ecs::system::{Query, SystemParam};
 use bevy::math::{Affine3A, Quat, Vec3};
@@ -59,6 +59,7 @@ pub struct IkHierarchy<'w, 's> {
     /// Every `Transform`; the IK systems write joint rotations through it.
     pub transforms: Query<'w, 's, &'static mut Transform>,
     parents: Query<'w, 's, &'static ChildOf>,
+    children: Query<'w, 's, &'static Children>,
     names: Query<'w, 's, &'static Name>,
 }
 
@@ -95,6 +96,20 @@ impl IkHierarchy<'_, '_> {
             Some(parent) => self.world_pose(parent),
             None => Some(WorldPose::IDENTITY),
         }
+    }
+
+    /// The first descendant of `root` (breadth first) named `name`.
+    pub fn find_named_descendant(&self, root: Entity, name: &str) -> Option<Entity> {
+        let mut queue = std::collections::VecDeque::from([root]);
+        while let Some(entity) = queue.pop_front() {
+            if entity != root && self.names.get(entity).is_ok_and(|n| n.as_str() == name) {
+                return Some(entity);
+            }
+            if let Ok(children) = self.children.get(entity) {
+                queue.extend(children.iter());
+            }
+        }
+        None
     }
 
     /// `12v1 ("LeftFoot")`, for messages.

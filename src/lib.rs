@@ -1,7 +1,9 @@
 #![doc = include_str!("../README.md")]
 
 pub mod components;
+pub mod foot_planting;
 pub mod hierarchy;
+pub mod mannequin;
 mod plugins;
 pub mod solvers;
 pub mod systems;

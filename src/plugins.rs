@@ -12,6 +12,10 @@ use crate::systems::{release_removed_chain, solve_ccd_chains, solve_two_bone_cha
 /// `GlobalTransform`. Order your own systems against these sets.
 #[derive(SystemSet, Debug, Clone, Copy, PartialEq, Eq, Hash)]
 pub enum IkSystems {
+    /// Foot planting rigs ([`FootPlantingPlugin`](crate::foot_planting::FootPlantingPlugin)):
+    /// pelvis and legs, before the chains so arms solve against the
+    /// lowered body.
+    FootPlanting,
     /// Solves [`CcdIk`] chains, then [`TwoBoneIk`] chains (so a limb whose
     /// root hangs from a CCD spine solves against the spine's new pose).
     Solve,
@@ -35,7 +39,8 @@ impl Plugin for IkPlugin {
             .register_type::<IkJointLimit>()
             .configure_sets(
                 PostUpdate,
-                IkSystems::Solve
+                (IkSystems::FootPlanting, IkSystems::Solve)
+                    .chain()
                     .after(AnimationSystems)
                     .before(TransformSystems::Propagate),
             )

@@ -357,7 +357,7 @@ fn restore_pre_ik_pose(state: &mut IkChainState, hierarchy: &mut IkHierarchy) {
 
 /// Sets a joint's local rotation, touching change detection only when it
 /// changes.
-fn write_rotation(hierarchy: &mut IkHierarchy, entity: Entity, rotation: Quat) {
+pub(crate) fn write_rotation(hierarchy: &mut IkHierarchy, entity: Entity, rotation: Quat) {
     if let Ok(mut transform) = hierarchy.transforms.get_mut(entity)
         && transform.rotation != rotation
     {

@@ -32,6 +32,12 @@ pub enum IkProblem {
     NonFiniteResult,
     /// A field of the component is NaN, infinite or out of range.
     InvalidSetting(&'static str),
+    /// The ground query returned a NaN or infinite hit (treated as no hit).
+    NonFiniteGround,
+    /// A bone named by a rig was not found under its root.
+    BoneNotFound,
+    /// A leg's knee is not the ankle's parent, or its hip not the knee's.
+    LegNotAChain,
 }
 
 impl IkProblem {
@@ -46,6 +52,9 @@ impl IkProblem {
             Self::TargetAtRoot => 6,
             Self::NonFiniteResult => 7,
             Self::InvalidSetting(_) => 8,
+            Self::NonFiniteGround => 9,
+            Self::BoneNotFound => 10,
+            Self::LegNotAChain => 11,
         }
     }
 
@@ -79,6 +88,15 @@ impl IkProblem {
             Self::InvalidSetting(what) => format!(
                 "{what}; the chain keeps its animated pose until it is fixed"
             ),
+            Self::NonFiniteGround => {
+                "the ground query returned a NaN or infinite hit; it is treated as no ground".into()
+            }
+            Self::BoneNotFound => {
+                "a bone it names (pelvis or a leg joint) is not under the character root; check the names, or wait until the character's scene has spawned".into()
+            }
+            Self::LegNotAChain => {
+                "in a leg, the ankle's parent must be the knee and the knee's parent the hip".into()
+            }
         }
     }
 }

@@ -106,6 +106,12 @@ pub const FRAME: Duration = Duration::from_nanos(16_666_667);
 
 /// A headless app: no window, no renderer, fixed time steps, animation on.
 pub fn headless_app() -> App {
+    headless_app_with(|_| {})
+}
+
+/// [`headless_app`] with more plugins or resources added by `extend`
+/// before the app is finished.
+pub fn headless_app_with(extend: impl FnOnce(&mut App)) -> App {
     let mut app = App::new();
     app.add_plugins((
         MinimalPlugins,
@@ -115,6 +121,7 @@ pub fn headless_app() -> App {
         IkPlugin,
     ))
     .insert_resource(TimeUpdateStrategy::ManualDuration(FRAME));
+    extend(&mut app);
     app.finish();
     app.cleanup();
     app

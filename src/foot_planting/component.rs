@@ -1,0 +1,213 @@
+use bevy::ecs::component::Component;
+use bevy::ecs::entity::Entity;
+use bevy::math::Vec3;
+use bevy::prelude::{ReflectComponent, ReflectDefault};
+use bevy::reflect::Reflect;
+
+use super::GroundHit;
+use crate::components::{IkProblem, JointRecord};
+
+/// A bone given by entity, or by name under the character root (found once
+/// the character's scene has spawned).
+#[derive(Clone, Debug, PartialEq, Eq, Reflect)]
+pub enum BoneRef {
+    /// This entity.
+    Entity(Entity),
+    /// The first descendant of the character root with this `Name`.
+    Name(String),
+}
+
+impl Default for BoneRef {
+    fn default() -> Self {
+        Self::Name(String::new())
+    }
+}
+
+impl From<Entity> for BoneRef {
+    fn from(entity: Entity) -> Self {
+        Self::Entity(entity)
+    }
+}
+
+impl From<&str> for BoneRef {
+    fn from(name: &str) -> Self {
+        Self::Name(name.into())
+    }
+}
+
+/// One leg: hip (thigh root), knee, ankle; the ankle's parent must be the
+/// knee and the knee's parent the hip.
+#[derive(Clone, Debug, Default, PartialEq, Reflect)]
+pub struct FootPlantingLeg {
+    /// The thigh's root joint.
+    pub hip: BoneRef,
+    /// The knee joint.
+    pub knee: BoneRef,
+    /// The ankle joint (the foot bone).
+    pub ankle: BoneRef,
+}
+
+impl FootPlantingLeg {
+    /// A leg from three bone names.
+    pub fn named(hip: &str, knee: &str, ankle: &str) -> Self {
+        Self {
+            hip: hip.into(),
+            knee: knee.into(),
+            ankle: ankle.into(),
+        }
+    }
+}
+
+/// Clamps an animated character's feet to the ground. Put it on the
+/// character's root: the entity whose origin is the animation's floor.
+///
+/// Lengths are world units; [`FootPlanting::scaled`] sets every length for a
+/// character of a given leg length.
+///
+/// ```
+/// # use bevy::prelude::*;
+/// # use bevy_ik_rig::foot_planting::{FootPlanting, FootPlantingLeg};
+/// let rig = FootPlanting {
+///     pelvis: "hips".into(),
+///     legs: vec![
+///         FootPlantingLeg::named("thigh.L", "shin.L", "foot.L"),
+///         FootPlantingLeg::named("thigh.R", "shin.R", "foot.R"),
+///     ],
+///     foot_height: 0.08,
+///     ..FootPlanting::scaled(0.9)
+/// };
+/// ```
+#[derive(Component, Reflect, Clone, Debug, PartialEq)]
+#[reflect(Component, Default)]
+#[require(FootPlantingState)]
+pub struct FootPlanting {
+    /// The bone that carries the upper body and the legs (hips, pelvis).
+    pub pelvis: BoneRef,
+    /// The legs.
+    pub legs: Vec<FootPlantingLeg>,
+    /// Height of the ankle joint above the sole when the foot is flat.
+    pub foot_height: f32,
+    /// How far above the floor the ground rays start.
+    pub ray_above: f32,
+    /// How far below the floor the ground rays reach.
+    pub ray_below: f32,
+    /// Highest ground a foot is lifted to, above the animation's floor.
+    pub max_step_up: f32,
+    /// Lowest ground a foot is lowered to, below the animation's floor.
+    pub max_step_down: f32,
+    /// An animated ankle this far above its flat-foot height is fully in
+    /// swing: it keeps its animated height above the ground and rotation.
+    pub swing_height: f32,
+    /// How fast foot offsets follow the ground, 1/s (exponential smoothing).
+    pub smoothing: f32,
+    /// Largest tilt of a sole toward the ground normal, radians.
+    pub max_foot_tilt: f32,
+    /// Let the pelvis rise when every foot is on higher ground.
+    pub raise_pelvis: bool,
+    /// A root moving farther than this in one frame is a teleport: the
+    /// smoothing starts afresh.
+    pub teleport_distance: f32,
+    /// World up (against gravity).
+    pub up: Vec3,
+    /// Blend with the animation: `0` leaves it untouched.
+    pub weight: f32,
+    /// `false` leaves the animation untouched.
+    pub enabled: bool,
+}
+
+impl FootPlanting {
+    /// Settings for a character whose legs (hip to ankle) are `leg_length`
+    /// long; bones still to be named.
+    pub fn scaled(leg_length: f32) -> Self {
+        Self {
+            pelvis: BoneRef::default(),
+            legs: Vec::new(),
+            foot_height: 0.09 * leg_length,
+            ray_above: 0.6 * leg_length,
+            ray_below: 0.6 * leg_length,
+            max_step_up: 0.45 * leg_length,
+            max_step_down: 0.45 * leg_length,
+            swing_height: 0.06 * leg_length,
+            smoothing: 14.0,
+            max_foot_tilt: 35f32.to_radians(),
+            raise_pelvis: false,
+            teleport_distance: 2.0 * leg_length,
+            up: Vec3::Y,
+            weight: 1.0,
+            enabled: true,
+        }
+    }
+}
+
+impl Default for FootPlanting {
+    fn default() -> Self {
+        Self::scaled(0.9)
+    }
+}
+
+/// What foot planting did to one leg in the last frame.
+#[derive(Clone, Copy, Debug, Default, PartialEq)]
+pub struct LegReport {
+    /// Where the ray hit the ground, if it did.
+    pub hit: Option<GroundHit>,
+    /// The ankle as the animation placed it.
+    pub animated_ankle: Vec3,
+    /// The ankle's target.
+    pub ankle_target: Vec3,
+    /// The smoothed offset from the animation's floor to the ground under
+    /// the foot.
+    pub offset: f32,
+    /// How much the foot counts as planted, 0 (swing) to 1 (stance).
+    pub stance: f32,
+    /// Distance from the solved ankle to its target.
+    pub error: f32,
+}
+
+/// Working state of a [`FootPlanting`]: resolved bones, the pre-IK pose,
+/// smoothing, and what happened last frame (for gizmos and UIs).
+#[derive(Component, Clone, Debug, Default)]
+pub struct FootPlantingState {
+    /// The pelvis, then `[hip, knee, ankle]` per leg.
+    pub(crate) bones: Vec<Entity>,
+    /// Rotation records of the leg bones, `[hip, knee, ankle]` per leg.
+    pub(crate) records: Vec<JointRecord>,
+    /// Pelvis translation before IK, and what IK wrote.
+    pub(crate) pelvis_base: Vec3,
+    pub(crate) pelvis_written: Vec3,
+    /// Per leg: the smoothed world height of the ground under the foot
+    /// (`None`: start afresh), and the contact blend.
+    pub(crate) ground_heights: Vec<Option<f32>>,
+    pub(crate) contact: Vec<f32>,
+    pub(crate) last_root: Option<Vec3>,
+    pub(crate) legs: Vec<LegReport>,
+    pub(crate) pelvis_offset: f32,
+    pub(crate) problem: Option<IkProblem>,
+    pub(crate) warned: Vec<IkProblem>,
+}
+
+impl FootPlantingState {
+    /// Per leg, what happened last frame.
+    pub fn legs(&self) -> &[LegReport] {
+        &self.legs
+    }
+
+    /// How far the pelvis was moved along up last frame (negative: down).
+    pub fn pelvis_offset(&self) -> f32 {
+        self.pelvis_offset
+    }
+
+    /// What went wrong last frame, if anything.
+    pub fn problem(&self) -> Option<IkProblem> {
+        self.problem
+    }
+
+    /// Records `problem`; `true` the first time it is seen for this rig.
+    pub(crate) fn report(&mut self, problem: IkProblem) -> bool {
+        self.problem = Some(problem);
+        let first = !self.warned.contains(&problem);
+        if first {
+            self.warned.push(problem);
+        }
+        first
+    }
+}

@@ -1,0 +1,116 @@
+use bevy::ecs::resource::Resource;
+use bevy::ecs::system::{Res, SystemParam, SystemParamItem};
+use bevy::math::{Vec2, Vec3};
+use std::sync::Arc;
+
+/// Where a ground ray hit.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct GroundHit {
+    /// The hit point, world space.
+    pub point: Vec3,
+    /// The ground's unit normal there.
+    pub normal: Vec3,
+}
+
+/// A way to find the ground below a point: Bevy's mesh ray cast, a physics
+/// engine, a height map. A [`SystemParam`], so it can read any resource or
+/// query it needs.
+///
+/// Plugging in a physics engine takes an impl like this (Avian's
+/// `SpatialQuery` shown; Rapier's `ReadRapierContext::cast_ray` is alike):
+///
+/// ```ignore
+/// #[derive(SystemParam)]
+/// struct PhysicsGround<'w, 's> {
+///     spatial: SpatialQuery<'w, 's>,
+/// }
+///
+/// impl GroundQuery for PhysicsGround<'static, 'static> {
+///     fn cast_down(ground: &mut PhysicsGround, origin: Vec3, up: Vec3, max_distance: f32) -> Option<GroundHit> {
+///         let hit = ground.spatial.cast_ray(origin, Dir3::new(-up).ok()?, max_distance, true, &default())?;
+///         Some(GroundHit { point: origin - up * hit.distance, normal: hit.normal })
+///     }
+/// }
+///
+/// app.add_plugins(FootPlantingPlugin::<PhysicsGround>::default());
+/// ```
+pub trait GroundQuery: SystemParam + 'static {
+    /// The first ground along the ray from `origin` toward `-up` (unit),
+    /// at most `max_distance` away.
+    fn cast_down(
+        ground: &mut SystemParamItem<'_, '_, Self>,
+        origin: Vec3,
+        up: Vec3,
+        max_distance: f32,
+    ) -> Option<GroundHit>;
+}
+
+/// Ground given as a height function `y = h(x, z)`: procedural terrain,
+/// height maps, and tests. Insert it as a resource and use
+/// [`HeightFieldGround`].
+#[derive(Resource, Clone)]
+pub struct HeightField {
+    height: Arc<dyn Fn(Vec2) -> f32 + Send + Sync>,
+    /// Step for the finite-difference normal, world units.
+    pub normal_step: f32,
+}
+
+impl HeightField {
+    /// Ground at height `height(Vec2::new(x, z))`.
+    pub fn new(height: impl Fn(Vec2) -> f32 + Send + Sync + 'static) -> Self {
+        Self {
+            height: Arc::new(height),
+            normal_step: 0.01,
+        }
+    }
+
+    /// Flat ground at height `y`.
+    pub fn flat(y: f32) -> Self {
+        Self::new(move |_| y)
+    }
+
+    /// The ground height at `(x, z)`.
+    pub fn height(&self, x: f32, z: f32) -> f32 {
+        (self.height)(Vec2::new(x, z))
+    }
+
+    /// The ground's unit normal at `(x, z)`, by central differences; `Y`
+    /// where the height is not finite.
+    pub fn normal(&self, x: f32, z: f32) -> Vec3 {
+        let e = self.normal_step;
+        let dx = self.height(x + e, z) - self.height(x - e, z);
+        let dz = self.height(x, z + e) - self.height(x, z - e);
+        Vec3::new(-dx, 2.0 * e, -dz)
+            .try_normalize()
+            .unwrap_or(Vec3::Y)
+    }
+
+    /// A vertical ray from `origin` down at most `max_distance` (the field
+    /// is over world XZ, so `up` is taken to be +Y).
+    pub fn cast_down(&self, origin: Vec3, max_distance: f32) -> Option<GroundHit> {
+        let height = self.height(origin.x, origin.z);
+        let drop = origin.y - height;
+        (drop >= 0.0 && drop <= max_distance).then(|| GroundHit {
+            point: Vec3::new(origin.x, height, origin.z),
+            normal: self.normal(origin.x, origin.z),
+        })
+    }
+}
+
+/// The [`GroundQuery`] over the [`HeightField`] resource (no resource: no
+/// ground).
+#[derive(SystemParam)]
+pub struct HeightFieldGround<'w> {
+    field: Option<Res<'w, HeightField>>,
+}
+
+impl GroundQuery for HeightFieldGround<'static> {
+    fn cast_down(
+        ground: &mut HeightFieldGround<'_>,
+        origin: Vec3,
+        _up: Vec3,
+        max_distance: f32,
+    ) -> Option<GroundHit> {
+        ground.field.as_ref()?.cast_down(origin, max_distance)
+    }
+}

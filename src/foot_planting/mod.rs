@@ -1,0 +1,32 @@
+//! Foot planting: the feet of an animated character clamp to uneven
+//! ground, the pelvis lowers so a foot on a lower step can reach, and soles
+//! follow the slope.
+//!
+//! Put a [`FootPlanting`] on the character's root (the entity that stands on
+//! the animation's floor), name its pelvis and legs, add
+//! [`FootPlantingPlugin`] with a [`GroundQuery`] (a [`HeightField`] ships;
+//! a physics engine's ray cast is a few lines, see [`GroundQuery`]). Each
+//! frame, after animation and before transform propagation:
+//!
+//! 1. a ray is cast down through each animated ankle;
+//! 2. the ground height under it, relative to the animation's floor (the
+//!    root's height), is the foot's offset, clamped to the step limits and
+//!    smoothed over time; with no hit it eases back to zero;
+//! 3. the pelvis is lowered by the largest downward offset any foot needs
+//!    (never raised, unless [`FootPlanting::raise_pelvis`]);
+//! 4. each leg is solved with the analytic two-bone solver toward the
+//!    animated ankle moved by its offset, the knee's pole taken from the
+//!    animated knee (no knee flips);
+//! 5. a foot in stance turns its sole to the ground normal, within
+//!    [`FootPlanting::max_foot_tilt`]; a foot in swing (animated well above
+//!    the floor) keeps its animated height above the ground and its rotation.
+
+mod component;
+mod ground;
+mod plugin;
+mod system;
+
+pub use component::{BoneRef, FootPlanting, FootPlantingLeg, FootPlantingState, LegReport};
+pub use ground::{GroundHit, GroundQuery, HeightField, HeightFieldGround};
+pub use plugin::FootPlantingPlugin;
+pub use system::plant_feet;

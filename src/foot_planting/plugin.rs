@@ -1,0 +1,25 @@
+use bevy::app::{App, Plugin, PostUpdate};
+use bevy::ecs::schedule::IntoScheduleConfigs;
+use core::marker::PhantomData;
+
+use super::system::release_removed_rig;
+use super::{FootPlanting, GroundQuery, HeightFieldGround, plant_feet};
+use crate::IkSystems;
+
+/// Runs [`FootPlanting`] rigs against the ground `G`, in
+/// [`IkSystems::FootPlanting`]. Add [`IkPlugin`](crate::IkPlugin) too.
+pub struct FootPlantingPlugin<G: GroundQuery = HeightFieldGround<'static>>(PhantomData<fn() -> G>);
+
+impl<G: GroundQuery> Default for FootPlantingPlugin<G> {
+    fn default() -> Self {
+        Self(PhantomData)
+    }
+}
+
+impl<G: GroundQuery> Plugin for FootPlantingPlugin<G> {
+    fn build(&self, app: &mut App) {
+        app.register_type::<FootPlanting>()
+            .add_systems(PostUpdate, plant_feet::<G>.in_set(IkSystems::FootPlanting))
+            .add_observer(release_removed_rig);
+    }
+}

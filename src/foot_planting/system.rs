@@ -1,0 +1,389 @@
+//! The foot planting system (see the module docs for the steps).
+
+use bevy::ecs::entity::Entity;
+use bevy::ecs::lifecycle::Remove;
+use bevy::ecs::observer::On;
+use bevy::ecs::system::{Query, Res, StaticSystemParam};
+use bevy::log::warn;
+use bevy::math::{Quat, Vec3};
+use bevy::time::Time;
+
+use super::{BoneRef, FootPlanting, FootPlantingState, GroundQuery, LegReport};
+use crate::components::{IkProblem, JointRecord};
+use crate::hierarchy::IkHierarchy;
+use crate::solvers::{JointPose, TwoBoneSettings, rotate_joint, solve_two_bone};
+use crate::systems::write_rotation;
+
+/// Plants the feet of every [`FootPlanting`] rig on the ground `G`.
+pub fn plant_feet<G: GroundQuery>(
+    time: Res<Time>,
+    mut rigs: Query<(Entity, &FootPlanting, &mut FootPlantingState)>,
+    mut ground: StaticSystemParam<G>,
+    mut hierarchy: IkHierarchy,
+) {
+    let dt = time.delta_secs();
+    for (root, rig, mut state) in &mut rigs {
+        let state = &mut *state;
+        match plant_rig::<G>(root, rig, state, &mut ground, &mut hierarchy, dt) {
+            Ok(None) => state.problem = None,
+            Ok(Some(problem)) | Err(problem) => {
+                if state.report(problem) {
+                    warn!(
+                        "bevy_ik_rig: FootPlanting on {}: {}",
+                        hierarchy.label(root),
+                        problem.advice()
+                    );
+                }
+            }
+        }
+    }
+}
+
+fn plant_rig<G: GroundQuery>(
+    root: Entity,
+    rig: &FootPlanting,
+    state: &mut FootPlantingState,
+    ground: &mut StaticSystemParam<G>,
+    hierarchy: &mut IkHierarchy,
+    dt: f32,
+) -> Result<Option<IkProblem>, IkProblem> {
+    if let Some(what) = invalid_setting(rig) {
+        restore_pre_ik_pose(state, hierarchy);
+        return Err(IkProblem::InvalidSetting(what));
+    }
+    if state.bones.len() != 1 + 3 * rig.legs.len() {
+        resolve_bones(root, rig, state, hierarchy)?;
+    }
+    // Put back the animated pose (or the pose before IK, where the animation
+    // did not rewrite a bone) before looking at it.
+    if !restore_pre_ik_pose(state, hierarchy) {
+        state.bones.clear();
+        return Err(IkProblem::BadJoint(root));
+    }
+    let legs = rig.legs.len();
+    state.legs.resize(legs, LegReport::default());
+    state.ground_heights.resize(legs, None);
+    state.contact.resize(legs, 0.0);
+    let weight = rig.weight.clamp(0.0, 1.0);
+    if !rig.enabled || weight == 0.0 {
+        state.last_root = None;
+        state.ground_heights.fill(None);
+        state.pelvis_offset = 0.0;
+        return Ok(None);
+    }
+
+    let up = rig.up.normalize();
+    let root_position = hierarchy
+        .world_pose(root)
+        .ok_or(IkProblem::BadJoint(root))?
+        .translation();
+    let floor = root_position.dot(up);
+    // Smooth toward the ground; start afresh after a teleport.
+    let teleported = state
+        .last_root
+        .is_none_or(|last| last.distance(root_position) > rig.teleport_distance);
+    if teleported {
+        state.ground_heights.fill(None);
+    }
+    state.last_root = Some(root_position);
+    let follow = |rate: f32| {
+        if teleported {
+            1.0
+        } else {
+            1.0 - (-rate * dt).exp()
+        }
+    };
+
+    let mut warning = None;
+    let mut lowest = f32::INFINITY;
+    for leg in 0..legs {
+        let ankle = state.bones[3 + 3 * leg];
+        let animated = hierarchy
+            .world_pose(ankle)
+            .ok_or(IkProblem::BadJoint(ankle))?
+            .translation();
+        let lift = animated.dot(up) - floor - rig.foot_height;
+        let stance = 1.0 - smoothstep(rig.swing_height, lift);
+        let origin = animated - up * (animated.dot(up) - floor) + up * rig.ray_above;
+        let hit = match G::cast_down(ground, origin, up, rig.ray_above + rig.ray_below) {
+            Some(hit) if !(hit.point.is_finite() && hit.normal.is_finite()) => {
+                warning = Some(IkProblem::NonFiniteGround);
+                None
+            }
+            hit => hit.map(|mut hit| {
+                hit.normal = hit.normal.try_normalize().unwrap_or(up);
+                hit
+            }),
+        };
+        // The ground height is smoothed in world space, so a stance foot
+        // (whose ground does not move) has no lag however the root moves;
+        // a planted foot follows ten times faster than one in swing.
+        let (goal, contact_goal) = match hit {
+            Some(hit) => (
+                hit.point
+                    .dot(up)
+                    .clamp(floor - rig.max_step_down, floor + rig.max_step_up),
+                1.0,
+            ),
+            None => (floor, 0.0),
+        };
+        let rate = rig.smoothing * (1.0 + 9.0 * stance);
+        let ground_height = state.ground_heights[leg].unwrap_or(goal);
+        let ground_height = ground_height + (goal - ground_height) * follow(rate);
+        state.ground_heights[leg] = Some(ground_height);
+        state.contact[leg] += (contact_goal - state.contact[leg]) * follow(rate);
+        let offset = (ground_height - floor).clamp(-rig.max_step_down, rig.max_step_up);
+        state.legs[leg] = LegReport {
+            hit,
+            animated_ankle: animated,
+            ankle_target: animated,
+            offset,
+            stance,
+            error: 0.0,
+        };
+        lowest = lowest.min(offset * state.contact[leg]);
+    }
+
+    // Lower the pelvis for the lowest foot (never raise it by default).
+    let pelvis_offset = if legs == 0 {
+        0.0
+    } else if rig.raise_pelvis {
+        lowest
+    } else {
+        lowest.min(0.0)
+    } * weight;
+    state.pelvis_offset = pelvis_offset;
+    let pelvis = state.bones[0];
+    let parent = hierarchy
+        .parent_world_pose(pelvis)
+        .ok_or(IkProblem::BadJoint(pelvis))?;
+    let shift = parent
+        .affine
+        .inverse()
+        .transform_vector3(up * pelvis_offset);
+    let pelvis_translation = state.pelvis_base + shift;
+    if !pelvis_translation.is_finite() {
+        return Err(IkProblem::NonFiniteResult);
+    }
+    if let Ok(mut transform) = hierarchy.transforms.get_mut(pelvis)
+        && transform.translation != pelvis_translation
+    {
+        transform.translation = pelvis_translation;
+    }
+    state.pelvis_written = pelvis_translation;
+
+    for leg in 0..legs {
+        let report = &mut state.legs[leg];
+        let animated = report.animated_ankle;
+        let contact = state.contact[leg];
+        let normal = report
+            .hit
+            .map_or(up, |hit| limit_tilt(up, hit.normal, rig.max_foot_tilt));
+        // Stance feet go onto the ground along its normal; swing feet keep
+        // their animated height above it.
+        let target = animated
+            + up * (report.offset * contact)
+            + (normal - up) * (rig.foot_height * report.stance * contact);
+        report.ankle_target = target;
+
+        let [hip, knee, ankle] = [1, 2, 3].map(|i| state.bones[i + 3 * leg]);
+        let mut chain = leg_chain(hierarchy, hip, knee, ankle)?;
+        let animated_foot_rotation = chain[2].rotation;
+        let bend = chain[1].position - 0.5 * (chain[0].position + chain[2].position);
+        let settings = TwoBoneSettings {
+            pole: Some(chain[1].position + bend),
+            ..Default::default()
+        };
+        let solved = solve_two_bone(&mut chain, target, &settings);
+        report.error = solved.error;
+        // Sole to the ground, in stance only.
+        let tilt = Quat::from_rotation_arc(up, normal);
+        let tilt = Quat::IDENTITY.slerp(tilt, report.stance * contact);
+        let foot_turn = tilt * animated_foot_rotation * chain[2].rotation.inverse();
+        rotate_joint(&mut chain, 2, foot_turn);
+
+        for (index, pose) in chain.iter().enumerate() {
+            let record = &mut state.records[3 * leg + index];
+            let solved = pose.local_rotation();
+            let rotation = if weight >= 1.0 {
+                solved
+            } else {
+                record.base.slerp(solved, weight).normalize()
+            };
+            if !rotation.is_finite() {
+                return Err(IkProblem::NonFiniteResult);
+            }
+            write_rotation(hierarchy, record.entity, rotation);
+            record.written = rotation;
+        }
+    }
+    Ok(warning)
+}
+
+fn invalid_setting(rig: &FootPlanting) -> Option<&'static str> {
+    let lengths = [
+        rig.foot_height,
+        rig.ray_above,
+        rig.ray_below,
+        rig.max_step_up,
+        rig.max_step_down,
+        rig.swing_height,
+        rig.teleport_distance,
+    ];
+    if !lengths.iter().all(|l| l.is_finite() && *l >= 0.0) {
+        Some(
+            "a length (foot_height, ray_above, ray_below, max_step_up/down, swing_height, teleport_distance) is negative or not finite",
+        )
+    } else if !(rig.smoothing.is_finite() && rig.smoothing > 0.0) {
+        Some("`smoothing` must be a positive rate (1/s)")
+    } else if !rig.weight.is_finite() {
+        Some("`weight` is not finite (use 0 to 1)")
+    } else if !rig.max_foot_tilt.is_finite() {
+        Some("`max_foot_tilt` is not finite")
+    } else if !rig.up.is_finite() || rig.up.length_squared() < 1e-12 {
+        Some("`up` must be a finite, non-zero vector")
+    } else {
+        None
+    }
+}
+
+/// `0` at and below 0, `1` at and above `edge`, smooth in between.
+fn smoothstep(edge: f32, x: f32) -> f32 {
+    if edge <= 0.0 {
+        return if x > 0.0 { 1.0 } else { 0.0 };
+    }
+    let t = (x / edge).clamp(0.0, 1.0);
+    t * t * (3.0 - 2.0 * t)
+}
+
+/// `normal`, turned back toward `up` so it leans at most `max_tilt`.
+fn limit_tilt(up: Vec3, normal: Vec3, max_tilt: f32) -> Vec3 {
+    let angle = up.angle_between(normal);
+    if angle <= max_tilt || angle < 1e-6 {
+        return normal;
+    }
+    let axis = up.cross(normal).try_normalize().unwrap_or(Vec3::X);
+    Quat::from_axis_angle(axis, max_tilt.max(0.0)) * up
+}
+
+/// World poses of one leg, rebuilt this frame.
+fn leg_chain(
+    hierarchy: &IkHierarchy,
+    hip: Entity,
+    knee: Entity,
+    ankle: Entity,
+) -> Result<[JointPose; 3], IkProblem> {
+    let parent = hierarchy
+        .parent_world_pose(hip)
+        .ok_or(IkProblem::BadJoint(hip))?;
+    let mut poses = [JointPose::new(Vec3::ZERO, Quat::IDENTITY, Quat::IDENTITY); 3];
+    let mut current = parent;
+    for (pose, entity) in poses.iter_mut().zip([hip, knee, ankle]) {
+        let local = hierarchy
+            .transforms
+            .get(entity)
+            .map_err(|_| IkProblem::BadJoint(entity))?;
+        let world = current.child(local);
+        if !(world.affine.is_finite() && world.rotation.is_finite()) {
+            return Err(IkProblem::BadJoint(entity));
+        }
+        *pose = JointPose::new(world.translation(), world.rotation, current.rotation);
+        current = world;
+    }
+    Ok(poses)
+}
+
+/// Finds the rig's bones and checks each leg is a parent path.
+fn resolve_bones(
+    root: Entity,
+    rig: &FootPlanting,
+    state: &mut FootPlantingState,
+    hierarchy: &mut IkHierarchy,
+) -> Result<(), IkProblem> {
+    restore_pre_ik_pose(state, hierarchy);
+    state.bones.clear();
+    state.records.clear();
+    let find = |bone: &BoneRef| -> Result<Entity, IkProblem> {
+        match bone {
+            BoneRef::Entity(entity) => Ok(*entity),
+            BoneRef::Name(name) => hierarchy
+                .find_named_descendant(root, name)
+                .ok_or(IkProblem::BoneNotFound),
+        }
+    };
+    let mut bones = vec![find(&rig.pelvis)?];
+    for leg in &rig.legs {
+        let [hip, knee, ankle] = [find(&leg.hip)?, find(&leg.knee)?, find(&leg.ankle)?];
+        if hierarchy.parent(ankle) != Some(knee) || hierarchy.parent(knee) != Some(hip) {
+            return Err(IkProblem::LegNotAChain);
+        }
+        bones.extend([hip, knee, ankle]);
+    }
+    for &bone in &bones {
+        let transform = hierarchy
+            .transforms
+            .get(bone)
+            .map_err(|_| IkProblem::BadJoint(bone))?;
+        if bone == bones[0] {
+            state.pelvis_base = transform.translation;
+            state.pelvis_written = transform.translation;
+        } else {
+            state.records.push(JointRecord {
+                entity: bone,
+                base: transform.rotation,
+                written: transform.rotation,
+            });
+        }
+    }
+    state.bones = bones;
+    state.ground_heights.clear();
+    state.contact.clear();
+    state.last_root = None;
+    Ok(())
+}
+
+/// Puts the rig's bones back to their pre-IK pose, and takes in whatever
+/// the animation wrote since. `false` when a bone has gone.
+fn restore_pre_ik_pose(state: &mut FootPlantingState, hierarchy: &mut IkHierarchy) -> bool {
+    let mut all_there = true;
+    if let Some(&pelvis) = state.bones.first() {
+        match hierarchy.transforms.get_mut(pelvis) {
+            Ok(mut transform) => {
+                if transform.translation == state.pelvis_written {
+                    transform.translation = state.pelvis_base;
+                } else {
+                    state.pelvis_base = transform.translation;
+                }
+                state.pelvis_written = state.pelvis_base;
+            }
+            Err(_) => all_there = false,
+        }
+    }
+    for record in &mut state.records {
+        match hierarchy.transforms.get_mut(record.entity) {
+            Ok(mut transform) => {
+                if transform.rotation == record.written {
+                    transform.rotation = record.base;
+                } else {
+                    record.base = transform.rotation;
+                }
+                record.written = record.base;
+            }
+            Err(_) => all_there = false,
+        }
+    }
+    all_there
+}
+
+/// When a [`FootPlanting`] goes, its character gets its animated pose back.
+pub(crate) fn release_removed_rig(
+    remove: On<Remove, FootPlanting>,
+    mut states: Query<&mut FootPlantingState>,
+    mut hierarchy: IkHierarchy,
+) {
+    if let Ok(mut state) = states.get_mut(remove.entity) {
+        restore_pre_ik_pose(&mut state, &mut hierarchy);
+        state.bones.clear();
+        state.records.clear();
+    }
+}

@@ -1,0 +1,142 @@
+//! The mannequin as entities: for headless tests and for building clips.
+
+use bevy::animation::{
+    AnimatedBy, AnimationClip, AnimationPlayer, AnimationTargetId, animated_field,
+    animation_curves::{AnimatableCurve, AnimatableKeyframeCurve, AnimatedField},
+    graph::{AnimationGraph, AnimationGraphHandle, AnimationNodeIndex},
+};
+use bevy::asset::{Assets, Handle};
+use bevy::ecs::entity::Entity;
+use bevy::ecs::hierarchy::ChildOf;
+use bevy::ecs::name::Name;
+use bevy::ecs::world::World;
+use bevy::transform::components::Transform;
+
+use super::{Bone, ClipSamples, MannequinSpec};
+
+/// The entities of a spawned mannequin.
+#[derive(Clone, Debug)]
+pub struct MannequinBones {
+    /// The character root: carries the `AnimationPlayer`; stands on the floor.
+    pub root: Entity,
+    /// Every bone, indexed like [`Bone::ALL`].
+    pub bones: Vec<Entity>,
+    /// The animation graph holding the clips.
+    pub graph: Handle<AnimationGraph>,
+    /// The graph node of each clip passed to [`spawn_mannequin`], in order.
+    pub clips: Vec<AnimationNodeIndex>,
+}
+
+impl MannequinBones {
+    /// The entity of `bone`.
+    pub fn get(&self, bone: Bone) -> Entity {
+        self.bones[bone.index()]
+    }
+}
+
+impl MannequinSpec {
+    /// The names from the character root to `bone`: what Bevy's glTF loader
+    /// hashes into an [`AnimationTargetId`].
+    pub fn bone_path(&self, bone: Bone) -> Vec<String> {
+        let mut path = vec![self.naming.name(bone).to_string()];
+        let mut current = bone;
+        while let Some(parent) = current.parent() {
+            path.push(self.naming.name(parent).to_string());
+            current = parent;
+        }
+        path.push(self.name.clone());
+        path.reverse();
+        path
+    }
+
+    /// The animation target id of `bone`, as a glTF file of this mannequin
+    /// gets it from Bevy's loader.
+    pub fn target_id(&self, bone: Bone) -> AnimationTargetId {
+        self.bone_path(bone).iter().collect()
+    }
+
+    /// An [`AnimationClip`] of `samples`: a rotation curve for every bone and
+    /// a translation curve for the hips.
+    pub fn animation_clip(&self, samples: &ClipSamples) -> AnimationClip {
+        let mut clip = AnimationClip::default();
+        for bone in Bone::ALL {
+            let keys = &samples.keys[bone.index()];
+            let rotations = samples
+                .times
+                .iter()
+                .zip(keys)
+                .map(|(t, key)| (*t, key.rotation));
+            if let Ok(curve) = AnimatableKeyframeCurve::new(rotations) {
+                clip.add_curve_to_target(
+                    self.target_id(bone),
+                    AnimatableCurve::new(animated_field!(Transform::rotation), curve),
+                );
+            }
+            if bone == Bone::Hips {
+                let translations = samples
+                    .times
+                    .iter()
+                    .zip(keys)
+                    .map(|(t, key)| (*t, key.translation));
+                if let Ok(curve) = AnimatableKeyframeCurve::new(translations) {
+                    clip.add_curve_to_target(
+                        self.target_id(bone),
+                        AnimatableCurve::new(animated_field!(Transform::translation), curve),
+                    );
+                }
+            }
+        }
+        clip
+    }
+}
+
+/// Spawns the mannequin's skeleton (no meshes) at `root_transform`, with an
+/// `AnimationPlayer` on the root and `clips` in its graph (nothing playing
+/// yet). Needs the `AnimationPlugin`'s assets.
+pub fn spawn_mannequin(
+    world: &mut World,
+    spec: &MannequinSpec,
+    root_transform: Transform,
+    clips: &[ClipSamples],
+) -> MannequinBones {
+    let root = world
+        .spawn((
+            root_transform,
+            Name::new(spec.name.clone()),
+            AnimationPlayer::default(),
+        ))
+        .id();
+    let mut bones: Vec<Entity> = Vec::with_capacity(Bone::ALL.len());
+    for bone in Bone::ALL {
+        let parent = bone.parent().map_or(root, |parent| bones[parent.index()]);
+        let entity = world
+            .spawn((
+                Transform::from_translation(spec.rest_offset(bone)),
+                Name::new(spec.naming.name(bone)),
+                spec.target_id(bone),
+                AnimatedBy(root),
+                ChildOf(parent),
+            ))
+            .id();
+        bones.push(entity);
+    }
+    let handles: Vec<_> = clips
+        .iter()
+        .map(|samples| {
+            world
+                .resource_mut::<Assets<AnimationClip>>()
+                .add(spec.animation_clip(samples))
+        })
+        .collect();
+    let (graph, nodes) = AnimationGraph::from_clips(handles);
+    let graph = world.resource_mut::<Assets<AnimationGraph>>().add(graph);
+    world
+        .entity_mut(root)
+        .insert(AnimationGraphHandle(graph.clone()));
+    MannequinBones {
+        root,
+        bones,
+        graph,
+        clips: nodes,
+    }
+}

@@ -1,0 +1,361 @@
+//! Foot planting on height fields with the project's own walking mannequin
+//! (issue 3): contact error with IK off and on, no change on flat ground,
+//! knees and pelvis, and bad ground.
+
+mod common;
+
+use bevy::animation::AnimationPlayer;
+use bevy::ecs::system::SystemParam;
+use bevy::prelude::*;
+use bevy_ik_rig::foot_planting::{
+    FootPlanting, FootPlantingLeg, FootPlantingPlugin, FootPlantingState, GroundHit, GroundQuery,
+    HeightField, HeightFieldGround,
+};
+use bevy_ik_rig::mannequin::{Bone, MannequinBones, MannequinSpec, spawn_mannequin};
+use common::*;
+
+/// Moves the character's root along +Z at walking speed, its height
+/// snapped to the ground under it (what a character controller does).
+#[derive(Component)]
+struct Walker {
+    speed: f32,
+    start_z: f32,
+    /// Snap the root's height to the ground (else it stays at 0).
+    snap: bool,
+}
+
+fn walk(mut walkers: Query<(&mut Transform, &Walker)>, time: Res<Time>, ground: Res<HeightField>) {
+    for (mut transform, walker) in &mut walkers {
+        let z = walker.start_z + walker.speed * time.elapsed_secs();
+        let height = Some(ground.height(0.0, z))
+            .filter(|h| h.is_finite() && walker.snap)
+            .unwrap_or(0.0);
+        transform.translation = Vec3::new(0.0, height, z);
+    }
+}
+
+struct Walk {
+    app: App,
+    spec: MannequinSpec,
+    bones: MannequinBones,
+}
+
+fn foot_planting_for(spec: &MannequinSpec) -> FootPlanting {
+    let name = |bone| spec.naming.name(bone);
+    FootPlanting {
+        pelvis: name(Bone::Hips).into(),
+        legs: [true, false]
+            .map(|left| {
+                let [hip, knee, ankle, _] = MannequinSpec::leg(left);
+                FootPlantingLeg::named(name(hip), name(knee), name(ankle))
+            })
+            .into(),
+        foot_height: spec.ankle_height,
+        ..FootPlanting::scaled(spec.leg_length())
+    }
+}
+
+/// A broken ground query: every ray "hits" NaN.
+#[derive(SystemParam)]
+struct NanGround;
+
+impl GroundQuery for NanGround {
+    fn cast_down(_: &mut NanGround, _: Vec3, _: Vec3, _: f32) -> Option<GroundHit> {
+        Some(GroundHit {
+            point: Vec3::NAN,
+            normal: Vec3::NAN,
+        })
+    }
+}
+
+fn walking(ground: HeightField, ik: bool, start_z: f32, moving: bool) -> Walk {
+    walking_on::<HeightFieldGround>(ground, ik, start_z, moving)
+}
+
+fn walking_on<G: GroundQuery>(ground: HeightField, ik: bool, start_z: f32, moving: bool) -> Walk {
+    let spec = MannequinSpec::standard();
+    let mut app = headless_app_with(|app| {
+        app.add_plugins(FootPlantingPlugin::<G>::default())
+            .insert_resource(ground)
+            .add_systems(Update, walk);
+    });
+    let walk_clip = spec.sample_walk(48);
+    let bones = spawn_mannequin(
+        app.world_mut(),
+        &spec,
+        Transform::from_xyz(0.0, 0.0, start_z),
+        &[walk_clip],
+    );
+    let speed = if moving { spec.walk_speed() } else { 0.0 };
+    let mut root = app.world_mut().entity_mut(bones.root);
+    root.get_mut::<AnimationPlayer>()
+        .unwrap()
+        .play(bones.clips[0])
+        .repeat();
+    root.insert(Walker {
+        speed,
+        start_z,
+        snap: true,
+    });
+    if ik {
+        root.insert(foot_planting_for(&spec));
+    }
+    Walk { app, spec, bones }
+}
+
+impl Walk {
+    /// Walk phase (0..1) of the clip as last sampled.
+    fn phase(&self) -> f32 {
+        let player = self
+            .app
+            .world()
+            .get::<AnimationPlayer>(self.bones.root)
+            .unwrap();
+        let seek = player.animation(self.bones.clips[0]).unwrap().seek_time();
+        (seek / self.spec.walk_cycle).rem_euclid(1.0)
+    }
+
+    /// Height of each sole above the ground (negative: sunk in), from the
+    /// feet's world transforms after propagation.
+    fn sole_heights(&self, ground: &HeightField) -> [f32; 2] {
+        [true, false].map(|left| {
+            let foot = self.bones.get(MannequinSpec::leg(left)[2]);
+            let ankle = self
+                .app
+                .world()
+                .get::<GlobalTransform>(foot)
+                .unwrap()
+                .compute_transform();
+            let sole = ankle.translation - ankle.rotation * Vec3::Y * self.spec.ankle_height;
+            sole.y - ground.height(sole.x, sole.z)
+        })
+    }
+
+    fn local_pose(&mut self) -> Vec<Transform> {
+        self.bones
+            .bones
+            .iter()
+            .map(|bone| *self.app.world().get::<Transform>(*bone).unwrap())
+            .collect()
+    }
+}
+
+/// Flat, a 20 cm step up, flat, a 20 degree slope up, flat, a 20 cm step
+/// down, flat.
+fn course() -> HeightField {
+    let slope = 20f32.to_radians().tan();
+    HeightField::new(move |p: Vec2| {
+        let z = p.y;
+        let top = 0.2 + slope * 1.2;
+        match z {
+            z if z < 1.5 => 0.0,
+            z if z < 3.0 => 0.2,
+            z if z < 4.2 => 0.2 + slope * (z - 3.0),
+            z if z < 5.5 => top,
+            _ => top - 0.2,
+        }
+    })
+}
+
+#[derive(Default, Debug)]
+struct ContactStats {
+    frames: usize,
+    sum: f32,
+    max: f32,
+}
+
+impl ContactStats {
+    fn add(&mut self, error: f32) {
+        self.frames += 1;
+        self.sum += error.abs();
+        self.max = self.max.max(error.abs());
+    }
+    fn mean(&self) -> f32 {
+        self.sum / self.frames.max(1) as f32
+    }
+}
+
+fn walk_course(ik: bool) -> (ContactStats, Walk) {
+    let ground = course();
+    let mut walk = walking(ground.clone(), ik, -0.5, true);
+    let mut stats = ContactStats::default();
+    let frames = (7.0 / walk.spec.walk_speed() * 60.0) as usize;
+    for _ in 0..frames {
+        walk.app.update();
+        assert_all_transforms_finite(&mut walk.app);
+        let phase = walk.phase();
+        let heights = walk.sole_heights(&ground);
+        for (side, left) in [(0, true), (1, false)] {
+            if walk.spec.walk_in_stance(left, phase, 0.02) {
+                stats.add(heights[side]);
+            }
+        }
+    }
+    (stats, walk)
+}
+
+#[test]
+fn stance_soles_stay_on_steps_and_slopes() {
+    let (off, _) = walk_course(false);
+    let (on, walk) = walk_course(true);
+    let scale = walk.spec.height() / 1.8;
+    println!(
+        "step + slope course, {} stance samples: IK off mean {:.4} m max {:.4} m; IK on mean {:.4} m max {:.4} m",
+        on.frames,
+        off.mean(),
+        off.max,
+        on.mean(),
+        on.max
+    );
+    assert!(on.frames > 300);
+    assert!(
+        off.max > 0.1,
+        "the course should challenge the plain animation"
+    );
+    assert!(
+        on.max <= 0.01 * scale,
+        "a stance sole was {:.4} m off the ground",
+        on.max
+    );
+}
+
+#[test]
+fn flat_ground_at_the_animation_floor_changes_nothing() {
+    let ground = HeightField::flat(0.0);
+    let mut plain = walking(ground.clone(), false, 0.0, true);
+    let mut planted = walking(ground, true, 0.0, true);
+    for frame in 0..150 {
+        plain.app.update();
+        planted.app.update();
+        for (bone, (a, b)) in plain
+            .local_pose()
+            .iter()
+            .zip(planted.local_pose())
+            .enumerate()
+        {
+            assert!(
+                a.translation.abs_diff_eq(b.translation, 1e-5)
+                    && bevy_ik_rig::solvers::rotation_angle_between(a.rotation, b.rotation) < 1e-5,
+                "frame {frame} bone {:?}: {a:?} vs {b:?}",
+                Bone::ALL[bone]
+            );
+        }
+    }
+}
+
+#[test]
+fn knees_stay_forward_and_the_pelvis_drops_no_more_than_needed() {
+    let ground = course();
+    let mut walk = walking(ground, true, -0.5, true);
+    let mut lowest_pelvis = 0.0f32;
+    for frame in 0..400 {
+        walk.app.update();
+        let state = walk
+            .app
+            .world()
+            .get::<FootPlantingState>(walk.bones.root)
+            .unwrap();
+        let offsets: Vec<f32> = state.legs().iter().map(|leg| leg.offset).collect();
+        let need = offsets.iter().copied().fold(0.0f32, f32::min);
+        assert!(
+            state.pelvis_offset() <= 1e-6,
+            "frame {frame}: pelvis raised"
+        );
+        assert!(
+            state.pelvis_offset() >= need - 1e-5,
+            "frame {frame}: pelvis {} below the lowest need {need}",
+            state.pelvis_offset()
+        );
+        lowest_pelvis = lowest_pelvis.min(state.pelvis_offset());
+        for left in [true, false] {
+            let [hip, knee, ankle, _] = MannequinSpec::leg(left).map(|bone| {
+                walk.app
+                    .world()
+                    .get::<GlobalTransform>(walk.bones.get(bone))
+                    .unwrap()
+                    .translation()
+            });
+            // The knee's offset across the hip-to-ankle line points forward.
+            let line = (ankle - hip).normalize();
+            let bend = knee - hip;
+            let across = bend - line * line.dot(bend);
+            assert!(
+                across.z > -1e-3,
+                "frame {frame}: a knee bends backward ({across})"
+            );
+        }
+    }
+    assert!(
+        lowest_pelvis < -0.1,
+        "the pelvis never went down ({lowest_pelvis})"
+    );
+}
+
+#[test]
+fn no_ground_nan_ground_and_teleports_are_survived() {
+    // No hit: the ground is far below every ray.
+    let mut plain = walking(HeightField::flat(-50.0), false, 0.0, false);
+    let mut planted = walking(HeightField::flat(-50.0), true, 0.0, false);
+    for _ in 0..60 {
+        plain.app.update();
+        planted.app.update();
+    }
+    for (a, b) in plain.local_pose().iter().zip(planted.local_pose()) {
+        assert!(bevy_ik_rig::solvers::rotation_angle_between(a.rotation, b.rotation) < 1e-5);
+        assert!(a.translation.abs_diff_eq(b.translation, 1e-5));
+    }
+
+    // A ground query that answers NaN.
+    let mut walk = walking_on::<NanGround>(HeightField::flat(0.0), true, 0.0, true);
+    for _ in 0..60 {
+        walk.app.update();
+        assert_all_transforms_finite(&mut walk.app);
+    }
+    let state = walk
+        .app
+        .world()
+        .get::<FootPlantingState>(walk.bones.root)
+        .unwrap();
+    assert!(state.problem().is_some(), "NaN ground is reported");
+
+    // A 100 m teleport in one frame onto a 30 cm step.
+    let ground = HeightField::new(|p: Vec2| if p.y > 90.0 { 0.3 } else { 0.0 });
+    let mut walk = walking(ground.clone(), true, 0.0, false);
+    for _ in 0..30 {
+        walk.app.update();
+    }
+    // The root stays at height 0: the feet must go up 30 cm at once.
+    let mut walker = walk
+        .app
+        .world_mut()
+        .get_mut::<Walker>(walk.bones.root)
+        .unwrap();
+    walker.start_z = 100.0;
+    walker.snap = false;
+    let mut worst = 0.0f32;
+    let mut stance_samples = 0;
+    for _ in 0..60 {
+        walk.app.update();
+        assert_all_transforms_finite(&mut walk.app);
+        // The correction starts afresh: no slow slide from the old ground.
+        let phase = walk.phase();
+        for (side, height) in walk.sole_heights(&ground).into_iter().enumerate() {
+            if walk.spec.walk_in_stance(side == 0, phase, 0.02) {
+                worst = worst.max(height.abs());
+                stance_samples += 1;
+            }
+        }
+    }
+    assert!(stance_samples > 30);
+    let root = walk
+        .app
+        .world()
+        .get::<GlobalTransform>(walk.bones.root)
+        .unwrap()
+        .translation();
+    assert!(root.z > 99.0);
+    assert!(
+        worst < 0.01,
+        "after a teleport a stance foot was {worst} m off the ground"
+    );
+}
