@@ -5,7 +5,9 @@
 //! [`MannequinSpec`] holds the proportions and the bone naming; from it come
 //! the skeleton ([`MannequinSpec::skeleton`]), the clips
 //! ([`MannequinSpec::sample_walk`], [`MannequinSpec::sample_idle`], pure
-//! keyframes) and a world spawn for headless tests ([`spawn_mannequin`]).
+//! keyframes), a world spawn for headless tests ([`spawn_mannequin`]) and a
+//! `.glb` file ([`write_glb`]; `cargo run --example generate_mannequins`
+//! writes the project's characters into `assets/`).
 //!
 //! The walk is made with this crate's own two-bone solver: each foot
 //! follows a stance/swing path (flat on the floor while in stance, sliding
@@ -13,9 +15,11 @@
 //! solved to it, so stance feet are exactly on the floor.
 
 mod clips;
+mod glb;
 mod spawn;
 
 pub use clips::{BoneKey, ClipSamples};
+pub use glb::write_glb;
 pub use spawn::{MannequinBones, spawn_mannequin};
 
 use bevy::math::Vec3;

@@ -166,3 +166,90 @@ pub fn assert_all_transforms_finite(app: &mut App) {
         );
     }
 }
+
+/// A headless app that loads glTF files from `asset_dir` (no renderer),
+/// with `extend` run before the app is finished.
+pub fn gltf_app(asset_dir: &std::path::Path, extend: impl FnOnce(&mut App)) -> App {
+    let mut app = App::new();
+    app.add_plugins((
+        MinimalPlugins,
+        TransformPlugin,
+        AssetPlugin {
+            file_path: asset_dir.to_string_lossy().into_owned(),
+            ..default()
+        },
+        bevy::world_serialization::WorldSerializationPlugin,
+        bevy::image::ImagePlugin::default(),
+        bevy::mesh::MeshPlugin,
+        bevy::animation::AnimationPlugin,
+        bevy::gltf::GltfPlugin::default(),
+        IkPlugin,
+    ))
+    .insert_resource(TimeUpdateStrategy::ManualDuration(FRAME));
+    extend(&mut app);
+    app.finish();
+    app.cleanup();
+    app
+}
+
+/// Loads the glTF `file`, spawns its first scene and updates until the
+/// scene is in the world; returns the entity holding it and the glTF.
+pub fn spawn_gltf_scene(app: &mut App, file: &str) -> (Entity, Handle<bevy::gltf::Gltf>) {
+    use bevy::gltf::Gltf;
+    use bevy::world_serialization::WorldAssetRoot;
+    let gltf: Handle<Gltf> = app.world().resource::<AssetServer>().load(file.to_string());
+    for _ in 0..5000 {
+        if app.world().resource::<Assets<Gltf>>().contains(&gltf) {
+            break;
+        }
+        if let Some(bevy::asset::LoadState::Failed(error)) = app
+            .world()
+            .resource::<AssetServer>()
+            .get_load_state(gltf.id())
+        {
+            panic!("{file} failed to load: {error}");
+        }
+        app.update();
+        std::thread::sleep(std::time::Duration::from_millis(1));
+    }
+    let scene = app
+        .world()
+        .resource::<Assets<Gltf>>()
+        .get(&gltf)
+        .expect("the glTF loads")
+        .scenes[0]
+        .clone();
+    let holder = app
+        .world_mut()
+        .spawn((WorldAssetRoot(scene), Transform::default()))
+        .id();
+    for _ in 0..1000 {
+        app.update();
+        if app
+            .world()
+            .get::<Children>(holder)
+            .is_some_and(|children| !children.is_empty())
+        {
+            return (holder, gltf);
+        }
+    }
+    panic!("{file} did not spawn");
+}
+
+/// The first entity named `name` below `root`.
+pub fn find_named(app: &mut App, root: Entity, name: &str) -> Option<Entity> {
+    let mut stack = vec![root];
+    while let Some(entity) = stack.pop() {
+        if app
+            .world()
+            .get::<Name>(entity)
+            .is_some_and(|n| n.as_str() == name)
+        {
+            return Some(entity);
+        }
+        if let Some(children) = app.world().get::<Children>(entity) {
+            stack.extend(children.iter());
+        }
+    }
+    None
+}

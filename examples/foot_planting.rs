@@ -1,0 +1,321 @@
+//! The project's mannequin walking a circuit over stairs, a slope and
+//! hills, its feet planted by `FootPlanting`.
+//!
+//! `cargo run --example foot_planting --features demo`
+//! (`-- --screenshot out.png` renders 90 frames, saves a PNG and exits)
+
+#[path = "support/mod.rs"]
+mod support;
+
+use bevy::asset::RenderAssetUsages;
+use bevy::color::palettes::css;
+use bevy::gltf::GltfAssetLabel;
+use bevy::mesh::{Indices, PrimitiveTopology};
+use bevy::prelude::*;
+use bevy::world_serialization::{WorldAssetRoot, WorldInstanceReady};
+use bevy_ik_rig::foot_planting::{
+    FootPlanting, FootPlantingLeg, FootPlantingPlugin, FootPlantingState, HeightField,
+    HeightFieldGround,
+};
+use bevy_ik_rig::mannequin::{Bone, MannequinSpec};
+use bevy_ik_rig::prelude::*;
+use core::f32::consts::TAU;
+use support::{ExampleSupportPlugin, OrbitCamera, spawn_camera_and_lights, spawn_help};
+
+/// Radius of the circuit the mannequin walks.
+const CIRCUIT: f32 = 4.0;
+
+fn main() {
+    App::new()
+        .add_plugins((
+            DefaultPlugins.set(WindowPlugin {
+                primary_window: Some(Window {
+                    title: "bevy_ik_rig: foot planting".into(),
+                    resolution: (1280, 720).into(),
+                    ..default()
+                }),
+                ..default()
+            }),
+            IkPlugin,
+            FootPlantingPlugin::<HeightFieldGround>::default(),
+            ExampleSupportPlugin,
+        ))
+        .insert_resource(HeightField::new(terrain_height))
+        .add_systems(Startup, setup)
+        .add_systems(Update, (walk_the_circuit, toggle_ik, update_status))
+        .add_systems(
+            PostUpdate,
+            draw_foot_planting.after(TransformSystems::Propagate),
+        )
+        .run();
+}
+
+/// Height of the arena: the circuit climbs five 12 cm steps, crosses a
+/// plateau, goes down a 19 degree slope and over rolling hills.
+fn terrain_height(p: Vec2) -> f32 {
+    let degrees = p.y.atan2(p.x).rem_euclid(TAU).to_degrees();
+    let top = 0.48;
+    match degrees {
+        d if d < 50.0 => 0.12 * (d / 10.0).floor(),
+        d if d < 110.0 => top,
+        d if d < 130.0 => top * (130.0 - d) / 20.0,
+        d => 0.18 * (core::f32::consts::PI * (d - 130.0) / 57.5).sin().powi(2),
+    }
+}
+
+/// The walking character (the scene holder, whose origin is the floor).
+#[derive(Component)]
+struct Walker {
+    angle: f32,
+    speed: f32,
+}
+
+#[derive(Component)]
+struct StatusText;
+
+fn setup(
+    mut commands: Commands,
+    asset_server: Res<AssetServer>,
+    mut meshes: ResMut<Assets<Mesh>>,
+    mut materials: ResMut<Assets<StandardMaterial>>,
+) {
+    let spec = MannequinSpec::standard();
+    spawn_camera_and_lights(
+        &mut commands,
+        OrbitCamera {
+            focus: Vec3::new(CIRCUIT, 1.0, 0.0),
+            distance: 3.8,
+            yaw: 1.45,
+            pitch: -0.18,
+        },
+    );
+    spawn_help(
+        &mut commands,
+        "drag: orbit   wheel: zoom   F: foot planting on/off   space: pause",
+    );
+    commands.spawn((
+        Text::new(""),
+        TextFont::from_font_size(15.0),
+        Node {
+            position_type: PositionType::Absolute,
+            top: Val::Px(32.0),
+            left: Val::Px(12.0),
+            ..default()
+        },
+        StatusText,
+    ));
+    commands.spawn((
+        Mesh3d(meshes.add(terrain_mesh(16.0, 400))),
+        MeshMaterial3d(materials.add(StandardMaterial {
+            base_color: Color::WHITE,
+            perceptual_roughness: 0.9,
+            ..default()
+        })),
+    ));
+    let scene = asset_server.load(GltfAssetLabel::Scene(0).from_asset("mannequin.glb"));
+    commands
+        .spawn((
+            Name::new("walker"),
+            WorldAssetRoot(scene),
+            Transform::default(),
+            Walker {
+                angle: 0.05,
+                speed: spec.walk_speed() / CIRCUIT,
+            },
+        ))
+        .observe(start_walking);
+}
+
+/// Once the character's scene is in the world: play its walk and plant its
+/// feet.
+fn start_walking(
+    ready: On<WorldInstanceReady>,
+    mut commands: Commands,
+    asset_server: Res<AssetServer>,
+    mut graphs: ResMut<Assets<AnimationGraph>>,
+    mut players: Query<(Entity, &mut AnimationPlayer)>,
+    children: Query<&Children>,
+) {
+    let spec = MannequinSpec::standard();
+    let walk = asset_server.load(GltfAssetLabel::Animation(0).from_asset("mannequin.glb"));
+    let (graph, node) = AnimationGraph::from_clip(walk);
+    let graph = graphs.add(graph);
+    for descendant in children.iter_descendants(ready.entity) {
+        if let Ok((entity, mut player)) = players.get_mut(descendant) {
+            player.play(node).repeat();
+            commands
+                .entity(entity)
+                .insert(AnimationGraphHandle(graph.clone()));
+        }
+    }
+    let name = |bone| spec.naming.name(bone);
+    commands.entity(ready.entity).insert(FootPlanting {
+        pelvis: name(Bone::Hips).into(),
+        legs: [true, false]
+            .map(|left| {
+                let [hip, knee, ankle, _] = MannequinSpec::leg(left);
+                FootPlantingLeg::named(name(hip), name(knee), name(ankle))
+            })
+            .into(),
+        foot_height: spec.ankle_height,
+        ..FootPlanting::scaled(spec.leg_length())
+    });
+}
+
+/// Moves the character around the circuit at walking speed, facing where
+/// it goes; its height follows the ground like a character controller's.
+fn walk_the_circuit(
+    time: Res<Time>,
+    keys: Res<ButtonInput<KeyCode>>,
+    ground: Res<HeightField>,
+    mut paused: Local<bool>,
+    mut walkers: Query<(&mut Transform, &mut Walker)>,
+    mut cameras: Query<&mut OrbitCamera>,
+) {
+    if keys.just_pressed(KeyCode::Space) {
+        *paused = !*paused;
+    }
+    let dt = if *paused { 0.0 } else { time.delta_secs() };
+    for (mut transform, mut walker) in &mut walkers {
+        walker.angle += walker.speed * dt;
+        let (sin, cos) = walker.angle.sin_cos();
+        let position = Vec2::new(cos, sin) * CIRCUIT;
+        let height = ground.height(position.x, position.y);
+        let y = if transform.translation == Vec3::ZERO {
+            height
+        } else {
+            transform.translation.y
+                + (height - transform.translation.y) * (1.0 - (-12.0 * dt).exp())
+        };
+        transform.translation = Vec3::new(position.x, y, position.y);
+        // Local +Z forward along the circle's tangent.
+        transform.rotation = Quat::from_rotation_y((-sin).atan2(cos));
+        for mut camera in &mut cameras {
+            camera.focus = transform.translation + Vec3::Y * 0.9;
+        }
+    }
+}
+
+fn toggle_ik(keys: Res<ButtonInput<KeyCode>>, mut rigs: Query<&mut FootPlanting>) {
+    if keys.just_pressed(KeyCode::KeyF) {
+        for mut rig in &mut rigs {
+            rig.enabled = !rig.enabled;
+        }
+    }
+}
+
+fn update_status(
+    rigs: Query<(&FootPlanting, &FootPlantingState)>,
+    mut text: Query<&mut Text, With<StatusText>>,
+) {
+    let Ok(mut text) = text.single_mut() else {
+        return;
+    };
+    let Ok((rig, state)) = rigs.single() else {
+        text.0 = "loading mannequin.glb ...".into();
+        return;
+    };
+    let offsets: Vec<String> = state
+        .legs()
+        .iter()
+        .map(|leg| format!("{:+.3}", leg.offset))
+        .collect();
+    text.0 = format!(
+        "foot planting {}   pelvis {:+.3} m   foot offsets {} m",
+        if rig.enabled { "ON" } else { "OFF" },
+        state.pelvis_offset(),
+        offsets.join(" ")
+    );
+}
+
+/// Ground rays (grey), hits (white), ankle targets (green in stance,
+/// yellow in swing) and the pelvis drop (magenta).
+fn draw_foot_planting(
+    mut gizmos: Gizmos,
+    rigs: Query<(&FootPlanting, &FootPlantingState, &GlobalTransform)>,
+) {
+    for (rig, state, root) in &rigs {
+        if !rig.enabled {
+            continue;
+        }
+        for leg in state.legs() {
+            let floor_point =
+                leg.animated_ankle - rig.up * (leg.animated_ankle - root.translation()).dot(rig.up);
+            let start = floor_point + rig.up * rig.ray_above;
+            let end = leg
+                .hit
+                .map_or(floor_point - rig.up * rig.ray_below, |hit| hit.point);
+            gizmos.line(start, end, css::GRAY);
+            if let Some(hit) = leg.hit {
+                gizmos.sphere(Isometry3d::from_translation(hit.point), 0.025, Color::WHITE);
+                gizmos.arrow(hit.point, hit.point + hit.normal * 0.15, css::LIGHT_BLUE);
+            }
+            let color = Color::from(css::YELLOW).mix(&Color::from(css::LIME), leg.stance);
+            gizmos.cross(Isometry3d::from_translation(leg.ankle_target), 0.06, color);
+        }
+        let pelvis = root.translation() + rig.up * 1.0;
+        gizmos.arrow(
+            pelvis,
+            pelvis + rig.up * state.pelvis_offset(),
+            css::MAGENTA,
+        );
+    }
+}
+
+/// Stone steps in alternating shades, a sandy slope, grassy hills; steep
+/// faces darker.
+fn terrain_color(x: f32, z: f32, normal: Vec3) -> Color {
+    let degrees = z.atan2(x).rem_euclid(TAU).to_degrees();
+    let base = match degrees {
+        d if d < 50.0 => {
+            if (d / 10.0) as i32 % 2 == 0 {
+                Color::srgb(0.62, 0.6, 0.56)
+            } else {
+                Color::srgb(0.5, 0.48, 0.45)
+            }
+        }
+        d if d < 110.0 => Color::srgb(0.56, 0.55, 0.5),
+        d if d < 130.0 => Color::srgb(0.72, 0.62, 0.45),
+        _ => Color::srgb(0.45, 0.58, 0.38),
+    };
+    if normal.y < 0.7 {
+        base.darker(0.25)
+    } else {
+        base
+    }
+}
+
+/// A grid mesh of the height field, `size` metres across.
+fn terrain_mesh(size: f32, cells: usize) -> Mesh {
+    let field = HeightField::new(terrain_height);
+    let step = size / cells as f32;
+    let mut positions = Vec::new();
+    let mut normals = Vec::new();
+    let mut colors = Vec::new();
+    for row in 0..=cells {
+        for column in 0..=cells {
+            let x = -size / 2.0 + column as f32 * step;
+            let z = -size / 2.0 + row as f32 * step;
+            let normal = field.normal(x, z);
+            positions.push([x, field.height(x, z), z]);
+            normals.push(normal.to_array());
+            colors.push(terrain_color(x, z, normal).to_linear().to_f32_array());
+        }
+    }
+    let mut indices = Vec::new();
+    let width = cells as u32 + 1;
+    for row in 0..cells as u32 {
+        for column in 0..cells as u32 {
+            let a = row * width + column;
+            indices.extend([a, a + width, a + 1, a + 1, a + width, a + width + 1]);
+        }
+    }
+    Mesh::new(
+        PrimitiveTopology::TriangleList,
+        RenderAssetUsages::default(),
+    )
+    .with_inserted_attribute(Mesh::ATTRIBUTE_POSITION, positions)
+    .with_inserted_attribute(Mesh::ATTRIBUTE_NORMAL, normals)
+    .with_inserted_attribute(Mesh::ATTRIBUTE_COLOR, colors)
+    .with_inserted_indices(Indices::U32(indices))
+}
