@@ -255,8 +255,20 @@ fn knees_stay_forward_and_the_pelvis_drops_no_more_than_needed() {
             .world()
             .get::<FootPlantingState>(walk.bones.root)
             .unwrap();
-        let offsets: Vec<f32> = state.legs().iter().map(|leg| leg.offset).collect();
-        let need = offsets.iter().copied().fold(0.0f32, f32::min);
+        let need = state
+            .legs()
+            .iter()
+            .map(|leg| leg.pelvis_need)
+            .fold(0.0f32, f32::min);
+        let lowest_ground = state
+            .legs()
+            .iter()
+            .map(|leg| leg.offset)
+            .fold(0.0f32, f32::min);
+        assert!(
+            need <= lowest_ground + 1e-6,
+            "frame {frame}: a foot needs less than its ground offset"
+        );
         assert!(
             state.pelvis_offset() <= 1e-6,
             "frame {frame}: pelvis raised"

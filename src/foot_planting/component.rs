@@ -45,6 +45,9 @@ pub struct FootPlantingLeg {
     pub knee: BoneRef,
     /// The ankle joint (the foot bone).
     pub ankle: BoneRef,
+    /// This leg's ankle height above its sole, when it differs from
+    /// [`FootPlanting::foot_height`] (a quadruped's front and hind paws).
+    pub foot_height: Option<f32>,
 }
 
 impl FootPlantingLeg {
@@ -54,6 +57,7 @@ impl FootPlantingLeg {
             hip: hip.into(),
             knee: knee.into(),
             ankle: ankle.into(),
+            foot_height: None,
         }
     }
 }
@@ -159,6 +163,9 @@ pub struct LegReport {
     pub offset: f32,
     /// How much the foot counts as planted, 0 (swing) to 1 (stance).
     pub stance: f32,
+    /// How far (along up, zero or negative) this foot needs the pelvis to
+    /// go: its ground offset, or more when its leg could not reach.
+    pub pelvis_need: f32,
     /// Distance from the solved ankle to its target.
     pub error: f32,
 }

@@ -114,3 +114,57 @@ impl GroundQuery for HeightFieldGround<'static> {
         ground.field.as_ref()?.cast_down(origin, max_distance)
     }
 }
+
+/// Marks a mesh entity as ground for [`MeshGround`]. Requires `Visibility`
+/// because the mesh ray cast only sees meshes with visibility components
+/// (which headless apps, and glTF primitives without a renderer, lack).
+#[cfg(feature = "mesh_ground")]
+#[derive(bevy::ecs::component::Component, Clone, Copy, Debug, Default, bevy::reflect::Reflect)]
+#[reflect(Component, Default)]
+#[require(bevy::camera::visibility::Visibility)]
+pub struct Ground;
+
+#[cfg(feature = "mesh_ground")]
+use bevy::prelude::{ReflectComponent, ReflectDefault};
+
+/// The [`GroundQuery`] over Bevy's mesh ray cast: the ground is every mesh
+/// (with its entity marked [`Ground`]), hit from above. Works without a
+/// camera (ray casts ignore visibility). Needs each ground mesh in the main
+/// world (`RenderAssetUsages::MAIN_WORLD`, the default) and its `Aabb`
+/// (computed by Bevy's visibility systems, inserted by the glTF loader).
+#[cfg(feature = "mesh_ground")]
+#[derive(SystemParam)]
+pub struct MeshGround<'w, 's> {
+    ray_cast: bevy::picking::mesh_picking::ray_cast::MeshRayCast<'w, 's>,
+    ground: bevy::ecs::system::Query<'w, 's, (), bevy::ecs::query::With<Ground>>,
+}
+
+#[cfg(feature = "mesh_ground")]
+impl GroundQuery for MeshGround<'static, 'static> {
+    fn cast_down(
+        ground: &mut MeshGround<'_, '_>,
+        origin: Vec3,
+        up: Vec3,
+        max_distance: f32,
+    ) -> Option<GroundHit> {
+        use bevy::math::{Dir3, Ray3d};
+        use bevy::picking::mesh_picking::ray_cast::{MeshRayCastSettings, RayCastVisibility};
+        let MeshGround { ray_cast, ground } = ground;
+        let ray = Ray3d::new(origin, Dir3::new(-up).ok()?);
+        let is_ground = |entity| ground.contains(entity);
+        let settings = MeshRayCastSettings::default()
+            .with_filter(&is_ground)
+            .with_visibility(RayCastVisibility::Any)
+            .always_early_exit();
+        let (_, hit) = ray_cast.cast_ray(ray, &settings).first()?;
+        (hit.distance <= max_distance).then(|| GroundHit {
+            point: hit.point,
+            // Ground is hit from above: a back face still counts, facing up.
+            normal: if hit.normal.dot(up) < 0.0 {
+                -hit.normal
+            } else {
+                hit.normal
+            },
+        })
+    }
+}

@@ -4,8 +4,10 @@
 //!
 //! Put a [`FootPlanting`] on the character's root (the entity that stands on
 //! the animation's floor), name its pelvis and legs, add
-//! [`FootPlantingPlugin`] with a [`GroundQuery`] (a [`HeightField`] ships;
-//! a physics engine's ray cast is a few lines, see [`GroundQuery`]). Each
+//! [`FootPlantingPlugin`] with a [`GroundQuery`]: `MeshGround` (Bevy's mesh
+//! ray cast against meshes marked `Ground`, feature `mesh_ground`, on by
+//! default) and [`HeightFieldGround`] (a height function) ship; a physics
+//! engine's ray cast is a few lines, see [`GroundQuery`]. Each
 //! frame, after animation and before transform propagation:
 //!
 //! 1. a ray is cast down through each animated ankle;
@@ -27,6 +29,8 @@ mod plugin;
 mod system;
 
 pub use component::{BoneRef, FootPlanting, FootPlantingLeg, FootPlantingState, LegReport};
+#[cfg(feature = "mesh_ground")]
+pub use ground::{Ground, MeshGround};
 pub use ground::{GroundHit, GroundQuery, HeightField, HeightFieldGround};
 pub use plugin::FootPlantingPlugin;
 pub use system::plant_feet;

@@ -18,6 +18,8 @@ impl<G: GroundQuery> Default for FootPlantingPlugin<G> {
 
 impl<G: GroundQuery> Plugin for FootPlantingPlugin<G> {
     fn build(&self, app: &mut App) {
+        #[cfg(feature = "mesh_ground")]
+        app.register_type::<super::Ground>();
         app.register_type::<FootPlanting>()
             .add_systems(PostUpdate, plant_feet::<G>.in_set(IkSystems::FootPlanting))
             .add_observer(release_removed_rig);

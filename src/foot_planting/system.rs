@@ -97,12 +97,11 @@ fn plant_rig<G: GroundQuery>(
     let mut warning = None;
     let mut lowest = f32::INFINITY;
     for leg in 0..legs {
-        let ankle = state.bones[3 + 3 * leg];
-        let animated = hierarchy
-            .world_pose(ankle)
-            .ok_or(IkProblem::BadJoint(ankle))?
-            .translation();
-        let lift = animated.dot(up) - floor - rig.foot_height;
+        let [hip, knee, ankle] = [1, 2, 3].map(|i| state.bones[i + 3 * leg]);
+        let animated_leg = leg_chain(hierarchy, hip, knee, ankle)?;
+        let animated = animated_leg[2].position;
+        let foot_height = rig.legs[leg].foot_height.unwrap_or(rig.foot_height);
+        let lift = animated.dot(up) - floor - foot_height;
         let stance = 1.0 - smoothstep(rig.swing_height, lift);
         let origin = animated - up * (animated.dot(up) - floor) + up * rig.ray_above;
         let hit = match G::cast_down(ground, origin, up, rig.ray_above + rig.ray_below) {
@@ -132,19 +131,29 @@ fn plant_rig<G: GroundQuery>(
         let ground_height = ground_height + (goal - ground_height) * follow(rate);
         state.ground_heights[leg] = Some(ground_height);
         state.contact[leg] += (contact_goal - state.contact[leg]) * follow(rate);
+        let contact = state.contact[leg];
         let offset = (ground_height - floor).clamp(-rig.max_step_down, rig.max_step_up);
+
+        // Stance feet go onto the ground along its normal; swing feet keep
+        // their animated height above it.
+        let normal = hit.map_or(up, |hit| limit_tilt(up, hit.normal, rig.max_foot_tilt));
+        let target =
+            animated + up * (offset * contact) + (normal - up) * (foot_height * stance * contact);
+        let pelvis_need = (offset * contact).min(drop_to_reach(&animated_leg, target, up));
         state.legs[leg] = LegReport {
             hit,
             animated_ankle: animated,
-            ankle_target: animated,
+            ankle_target: target,
             offset,
             stance,
+            pelvis_need,
             error: 0.0,
         };
-        lowest = lowest.min(offset * state.contact[leg]);
+        lowest = lowest.min(pelvis_need);
     }
 
-    // Lower the pelvis for the lowest foot (never raise it by default).
+    // Lower the pelvis as far as the most demanding foot needs (never raise
+    // it by default).
     let pelvis_offset = if legs == 0 {
         0.0
     } else if rig.raise_pelvis {
@@ -174,17 +183,11 @@ fn plant_rig<G: GroundQuery>(
 
     for leg in 0..legs {
         let report = &mut state.legs[leg];
-        let animated = report.animated_ankle;
         let contact = state.contact[leg];
+        let target = report.ankle_target;
         let normal = report
             .hit
             .map_or(up, |hit| limit_tilt(up, hit.normal, rig.max_foot_tilt));
-        // Stance feet go onto the ground along its normal; swing feet keep
-        // their animated height above it.
-        let target = animated
-            + up * (report.offset * contact)
-            + (normal - up) * (rig.foot_height * report.stance * contact);
-        report.ankle_target = target;
 
         let [hip, knee, ankle] = [1, 2, 3].map(|i| state.bones[i + 3 * leg]);
         let mut chain = leg_chain(hierarchy, hip, knee, ankle)?;
@@ -230,7 +233,13 @@ fn invalid_setting(rig: &FootPlanting) -> Option<&'static str> {
         rig.swing_height,
         rig.teleport_distance,
     ];
-    if !lengths.iter().all(|l| l.is_finite() && *l >= 0.0) {
+    let leg_heights = rig.legs.iter().filter_map(|leg| leg.foot_height);
+    if !lengths
+        .iter()
+        .copied()
+        .chain(leg_heights)
+        .all(|l| l.is_finite() && l >= 0.0)
+    {
         Some(
             "a length (foot_height, ray_above, ray_below, max_step_up/down, swing_height, teleport_distance) is negative or not finite",
         )
@@ -245,6 +254,24 @@ fn invalid_setting(rig: &FootPlanting) -> Option<&'static str> {
     } else {
         None
     }
+}
+
+/// How far along `up` (zero or negative) the hip of `leg` (animated
+/// `[hip, knee, ankle]`) must move so the leg reaches `target`: never more
+/// than the leg's reach, nor more stretched than the animation already has
+/// it (so a straight animated leg on flat ground needs nothing).
+fn drop_to_reach(leg: &[JointPose; 3], target: Vec3, up: Vec3) -> f32 {
+    let [hip, knee, ankle] = leg.map(|joint| joint.position);
+    let reach = hip.distance(knee) + knee.distance(ankle);
+    let allowed = (0.999 * reach).max(hip.distance(ankle));
+    let to_target = target - hip;
+    let along = to_target.dot(up);
+    let across_squared = (to_target.length_squared() - along * along).max(0.0);
+    if across_squared >= allowed * allowed {
+        // Out of reach sideways: lowering the pelvis cannot help.
+        return 0.0;
+    }
+    (along + (allowed * allowed - across_squared).sqrt()).min(0.0)
 }
 
 /// `0` at and below 0, `1` at and above `edge`, smooth in between.

@@ -1,0 +1,538 @@
+//! Foot planting on characters nobody on this project made (issue 3): the
+//! KayKit mannequin (clips from separate files, root turned 90 degrees about
+//! X) on Bevy's terrain mesh, and the glTF Fox (centimetres, four legs) on a
+//! slope. Skipped, with a message, when `../shared/assets` is absent.
+
+mod common;
+
+use bevy::animation::{
+    AnimatedBy, AnimationPlayer, AnimationTargetId,
+    graph::{AnimationGraph, AnimationGraphHandle},
+};
+use bevy::gltf::Gltf;
+use bevy::picking::mesh_picking::ray_cast::{MeshRayCast, MeshRayCastSettings, RayCastVisibility};
+use bevy::prelude::*;
+use bevy_ik_rig::foot_planting::{
+    FootPlanting, FootPlantingLeg, FootPlantingPlugin, Ground, GroundQuery, HeightField,
+    HeightFieldGround, MeshGround,
+};
+use common::*;
+use std::path::PathBuf;
+
+fn shared_assets() -> Option<PathBuf> {
+    let dir = std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("../shared/assets");
+    if dir.join("kaykit_mannequin/mannequin.glb").exists() {
+        Some(dir.canonicalize().unwrap())
+    } else {
+        println!("skipping: ../shared/assets (third-party test characters) is not here");
+        None
+    }
+}
+
+/// The character's root moves at `velocity` (the clips walk in place) and
+/// follows the ground under it, like a character controller.
+#[derive(Component)]
+struct SnapToGround {
+    velocity: Vec3,
+}
+
+fn snap_to_mesh_ground(
+    mut roots: Query<(&mut Transform, &SnapToGround)>,
+    mut ray_cast: MeshRayCast,
+    ground: Query<(), With<Ground>>,
+    time: Res<Time>,
+) {
+    for (mut transform, walker) in &mut roots {
+        transform.translation += walker.velocity * time.delta_secs();
+        let origin = transform.translation.with_y(50.0);
+        let is_ground = |entity| ground.contains(entity);
+        let settings = MeshRayCastSettings::default()
+            .with_filter(&is_ground)
+            .with_visibility(RayCastVisibility::Any);
+        if let Some((_, hit)) = ray_cast
+            .cast_ray(Ray3d::new(origin, Dir3::NEG_Y), &settings)
+            .first()
+        {
+            transform.translation.y = hit.point.y;
+        }
+    }
+}
+
+/// Sole probes, after propagation. The sole of a foot is its ankle moved
+/// down by the foot height, turned with the foot:
+/// `ankle - (R * R_ref^-1) * (up * foot_height)`, where `R_ref` is the
+/// foot's world rotation in a reference run of the same animation (none:
+/// the foot's own, so the sole is straight below the ankle). Stores each
+/// sole's height above the ground under it.
+#[derive(Resource, Default)]
+struct Probes {
+    joints: Vec<Entity>,
+    foot_heights: Vec<f32>,
+    reference: Vec<Vec<Quat>>,
+    frame: usize,
+    soles: Vec<f32>,
+    rotations: Vec<Quat>,
+}
+
+impl Probes {
+    /// The sole points this frame, and the feet's rotations.
+    fn soles(&mut self, joints: &Query<&GlobalTransform>) -> Vec<Vec3> {
+        self.rotations.clear();
+        let mut soles = Vec::new();
+        for (leg, joint) in self.joints.iter().enumerate() {
+            let transform = joints
+                .get(*joint)
+                .map(|g| g.compute_transform())
+                .unwrap_or_default();
+            let reference = self
+                .reference
+                .get(self.frame)
+                .map_or(transform.rotation, |frame| frame[leg]);
+            let tilt = transform.rotation * reference.inverse();
+            soles.push(
+                transform.translation
+                    - tilt * (Vec3::Y * self.foot_heights.get(leg).copied().unwrap_or(0.0)),
+            );
+            self.rotations.push(transform.rotation);
+        }
+        self.frame += 1;
+        soles
+    }
+}
+
+fn probe_mesh_ground(
+    mut probes: ResMut<Probes>,
+    joints: Query<&GlobalTransform>,
+    mut ray_cast: MeshRayCast,
+    ground: Query<(), With<Ground>>,
+) {
+    let soles = probes.soles(&joints);
+    probes.soles = soles
+        .iter()
+        .map(|sole| {
+            let is_ground = |entity| ground.contains(entity);
+            let settings = MeshRayCastSettings::default()
+                .with_filter(&is_ground)
+                .with_visibility(RayCastVisibility::Any);
+            ray_cast
+                .cast_ray(Ray3d::new(sole.with_y(50.0), Dir3::NEG_Y), &settings)
+                .first()
+                .map_or(f32::NAN, |(_, hit)| sole.y - hit.point.y)
+        })
+        .collect();
+}
+
+fn probe_height_field(
+    mut probes: ResMut<Probes>,
+    joints: Query<&GlobalTransform>,
+    field: Res<HeightField>,
+) {
+    let soles = probes.soles(&joints);
+    probes.soles = soles
+        .iter()
+        .map(|sole| sole.y - field.height(sole.x, sole.z))
+        .collect();
+}
+
+/// Gives the nodes under `rig` animation target ids (names from `rig` down,
+/// as Bevy's loader would) and `rig` an `AnimationPlayer` playing `clip`.
+fn animate(app: &mut App, rig: Entity, clip: Handle<AnimationClip>) {
+    fn tag(app: &mut App, entity: Entity, rig: Entity, path: &mut Vec<Name>) {
+        let Some(name) = app.world().get::<Name>(entity).cloned() else {
+            return;
+        };
+        path.push(name);
+        let id = AnimationTargetId::from_names(path.iter());
+        app.world_mut()
+            .entity_mut(entity)
+            .insert((id, AnimatedBy(rig)));
+        let children: Vec<Entity> = app
+            .world()
+            .get::<Children>(entity)
+            .map(|c| c.to_vec())
+            .unwrap_or_default();
+        for child in children {
+            tag(app, child, rig, path);
+        }
+        path.pop();
+    }
+    tag(app, rig, rig, &mut Vec::new());
+    let (graph, node) = AnimationGraph::from_clip(clip);
+    let graph = app
+        .world_mut()
+        .resource_mut::<Assets<AnimationGraph>>()
+        .add(graph);
+    let mut player = AnimationPlayer::default();
+    player.play(node).repeat();
+    app.world_mut()
+        .entity_mut(rig)
+        .insert((player, AnimationGraphHandle(graph)));
+}
+
+fn named_clip(app: &mut App, file: &str, clip: &str) -> Handle<AnimationClip> {
+    let gltf: Handle<Gltf> = app.world().resource::<AssetServer>().load(file.to_string());
+    for _ in 0..5000 {
+        if let Some(gltf) = app.world().resource::<Assets<Gltf>>().get(&gltf) {
+            return gltf
+                .named_animations
+                .get(clip)
+                .unwrap_or_else(|| panic!("{file} has no {clip}"))
+                .clone();
+        }
+        app.update();
+        std::thread::sleep(std::time::Duration::from_millis(1));
+    }
+    panic!("{file} did not load");
+}
+
+/// Per frame, per leg: the ankle's height above the root (the animation's
+/// floor), its sole's height above the ground, where the ankle is, and the
+/// foot's world rotation.
+#[derive(Default)]
+struct Trace {
+    above_floor: Vec<Vec<f32>>,
+    sole_above_ground: Vec<Vec<f32>>,
+    positions: Vec<Vec<Vec3>>,
+    rotations: Vec<Vec<Quat>>,
+}
+
+fn record(app: &App, root: Entity, ankles: &[Entity], trace: &mut Trace) {
+    let floor = app
+        .world()
+        .get::<GlobalTransform>(root)
+        .unwrap()
+        .translation()
+        .y;
+    let probes = app.world().resource::<Probes>();
+    let heights: Vec<f32> = ankles
+        .iter()
+        .map(|a| {
+            app.world()
+                .get::<GlobalTransform>(*a)
+                .unwrap()
+                .translation()
+                .y
+        })
+        .collect();
+    trace
+        .above_floor
+        .push(heights.iter().map(|h| h - floor).collect());
+    trace.positions.push(
+        ankles
+            .iter()
+            .map(|a| {
+                app.world()
+                    .get::<GlobalTransform>(*a)
+                    .unwrap()
+                    .translation()
+            })
+            .collect(),
+    );
+    trace.sole_above_ground.push(probes.soles.clone());
+    trace.rotations.push(probes.rotations.clone());
+}
+
+/// Contact error of stance frames. A leg is in stance where its animated
+/// ankle (the IK-off trace) is within `threshold` of its lowest; its error
+/// is how far its sole's height above the ground in `run` is from the
+/// height the animation gives the sole above its own floor (so a heel roll
+/// is not an error, a foot floating above or sunk into the terrain is).
+fn contact(off: &Trace, run: &Trace, foot_heights: &[f32], threshold: f32) -> (usize, f32, f32) {
+    let (mut count, mut sum, mut max) = (0, 0.0f32, 0.0f32);
+    for (frame, animated) in off.above_floor.iter().enumerate() {
+        for (leg, height) in animated.iter().enumerate() {
+            if height - foot_heights[leg] < threshold {
+                let error =
+                    (run.sole_above_ground[frame][leg] - (height - foot_heights[leg])).abs();
+                count += 1;
+                sum += error;
+                max = max.max(error);
+            }
+        }
+    }
+    (count, sum / count.max(1) as f32, max)
+}
+
+/// The walking speed of an in-place clip: how fast planted feet slide back
+/// while the root stands still (as a velocity for the root, so negated).
+fn walking_velocity(trace: &Trace, foot_heights: &[f32], threshold: f32) -> Vec3 {
+    let (mut sum, mut count) = (Vec3::ZERO, 0);
+    for frame in 1..trace.positions.len() {
+        for (leg, height) in trace.above_floor[frame].iter().enumerate() {
+            if height - foot_heights[leg] < threshold
+                && trace.above_floor[frame - 1][leg] - foot_heights[leg] < threshold
+            {
+                sum += trace.positions[frame][leg] - trace.positions[frame - 1][leg];
+                count += 1;
+            }
+        }
+    }
+    let per_frame = sum / count.max(1) as f32;
+    -(per_frame / FRAME.as_secs_f32()).with_y(0.0)
+}
+
+fn lowest(trace: &Trace, legs: usize) -> Vec<f32> {
+    (0..legs)
+        .map(|leg| {
+            trace
+                .above_floor
+                .iter()
+                .map(|f| f[leg])
+                .fold(f32::INFINITY, f32::min)
+        })
+        .collect()
+}
+
+struct Character {
+    file: &'static str,
+    clip_file: &'static str,
+    clip: &'static str,
+    /// The node the clip animates (the animation root).
+    rig: &'static str,
+    pelvis: &'static str,
+    legs: Vec<[&'static str; 3]>,
+    position: Vec3,
+}
+
+/// How to run a character for [`run`].
+struct RunOptions<'a> {
+    /// A height field to stand on; `None`: `terrain.glb`.
+    ground: Option<HeightField>,
+    /// Per-leg foot heights (for the sole probes and foot planting).
+    foot_heights: Option<&'a [f32]>,
+    /// Plant the feet.
+    plant: bool,
+    /// The run whose foot rotations the sole probes compare with.
+    reference: Option<&'a Trace>,
+    /// How fast the root moves.
+    velocity: Vec3,
+    frames: usize,
+}
+
+/// Runs `frames` frames of `character` on the ground, with foot planting
+/// when `plant`.
+fn run<G: GroundQuery>(
+    dir: &std::path::Path,
+    character: &Character,
+    options: RunOptions,
+) -> (Trace, f32) {
+    let RunOptions {
+        ground,
+        foot_heights,
+        plant,
+        reference,
+        velocity,
+        frames,
+    } = options;
+    let mesh_ground = ground.is_none();
+    let mut app = gltf_app(dir, |app| {
+        app.add_plugins(FootPlantingPlugin::<G>::default())
+            .init_resource::<Probes>();
+        if let Some(field) = ground {
+            app.insert_resource(field).add_systems(
+                PostUpdate,
+                probe_height_field.after(TransformSystems::Propagate),
+            );
+        } else {
+            app.add_systems(Update, snap_to_mesh_ground).add_systems(
+                PostUpdate,
+                probe_mesh_ground.after(TransformSystems::Propagate),
+            );
+        }
+    });
+    if mesh_ground {
+        let (terrain, _) = spawn_gltf_scene(&mut app, "terrain/terrain.glb");
+        let mut meshes = app.world_mut().query_filtered::<Entity, With<Mesh3d>>();
+        let ground_meshes: Vec<Entity> = meshes.iter(app.world()).collect();
+        assert!(!ground_meshes.is_empty(), "terrain.glb has a mesh");
+        for mesh in ground_meshes {
+            app.world_mut().entity_mut(mesh).insert(Ground);
+        }
+        let _ = terrain;
+    }
+    let (root, _) = spawn_gltf_scene(&mut app, character.file);
+    app.world_mut()
+        .get_mut::<Transform>(root)
+        .unwrap()
+        .translation = character.position;
+    if mesh_ground {
+        app.world_mut()
+            .entity_mut(root)
+            .insert(SnapToGround { velocity });
+    }
+    let rig = find_named(&mut app, root, character.rig).expect("the animation root");
+    let clip = named_clip(&mut app, character.clip_file, character.clip);
+    if app.world().get::<AnimationPlayer>(rig).is_none() || character.clip_file != character.file {
+        animate(&mut app, rig, clip);
+    } else {
+        let (graph, node) = AnimationGraph::from_clip(clip);
+        let graph = app
+            .world_mut()
+            .resource_mut::<Assets<AnimationGraph>>()
+            .add(graph);
+        let mut entity = app.world_mut().entity_mut(rig);
+        entity.insert(AnimationGraphHandle(graph));
+        entity
+            .get_mut::<AnimationPlayer>()
+            .unwrap()
+            .play(node)
+            .repeat();
+    }
+    let ankles: Vec<Entity> = character
+        .legs
+        .iter()
+        .map(|[_, _, ankle]| find_named(&mut app, root, ankle).expect("ankle"))
+        .collect();
+    let leg_length = {
+        let [hip, knee, ankle] = character.legs[0].map(|n| find_named(&mut app, root, n).unwrap());
+        app.update();
+        let at = |e| app.world().get::<GlobalTransform>(e).unwrap().translation();
+        at(hip).distance(at(knee)) + at(knee).distance(at(ankle))
+    };
+    {
+        let mut probes = app.world_mut().resource_mut::<Probes>();
+        probes.joints = ankles.clone();
+        probes.foot_heights = foot_heights.map(<[f32]>::to_vec).unwrap_or_default();
+        probes.reference = reference
+            .map(|trace| trace.rotations.clone())
+            .unwrap_or_default();
+        probes.frame = 0;
+    }
+    if let Some(heights) = foot_heights.filter(|_| plant) {
+        app.world_mut().entity_mut(root).insert(FootPlanting {
+            pelvis: character.pelvis.into(),
+            legs: character
+                .legs
+                .iter()
+                .zip(heights)
+                .map(|([hip, knee, ankle], height)| FootPlantingLeg {
+                    foot_height: Some(*height),
+                    ..FootPlantingLeg::named(hip, knee, ankle)
+                })
+                .collect(),
+            ..FootPlanting::scaled(leg_length)
+        });
+    }
+    let mut trace = Trace::default();
+    for _ in 0..frames {
+        app.update();
+        assert_all_transforms_finite(&mut app);
+        record(&app, root, &ankles, &mut trace);
+    }
+    (trace, leg_length)
+}
+
+/// Runs `character` in place, then moving at its walk's speed with IK off
+/// and on, and checks the planted feet's contact (`ground`: a height field,
+/// or `None` for `terrain.glb`).
+fn check(dir: &std::path::Path, name: &str, character: &Character, ground: Option<HeightField>) {
+    let frames = 240;
+    let runner =
+        |foot_heights: Option<&[f32]>, plant: bool, reference: Option<&Trace>, velocity: Vec3| {
+            let options = RunOptions {
+                ground: ground.clone(),
+                foot_heights,
+                plant,
+                reference,
+                velocity,
+                frames,
+            };
+            if ground.is_some() {
+                run::<HeightFieldGround>(dir, character, options)
+            } else {
+                run::<MeshGround>(dir, character, options)
+            }
+        };
+    // A foot is planted while the animation holds it within 4 % of the leg
+    // length of its lowest; contact is good within 1 cm for a 1.8 m human,
+    // scaled by leg length (0.9 m).
+    let (in_place, leg_length) = runner(None, false, None, Vec3::ZERO);
+    let threshold = 0.04 * leg_length;
+    let foot_heights = lowest(&in_place, character.legs.len());
+    // Walk at the clip's own speed, so planted feet stay put on the ground.
+    let velocity = if ground.is_some() {
+        Vec3::ZERO
+    } else {
+        walking_velocity(&in_place, &foot_heights, threshold)
+    };
+    let (off, _) = runner(Some(&foot_heights), false, None, velocity);
+    let (on, _) = runner(Some(&foot_heights), true, Some(&off), velocity);
+    let tolerance = 0.01 * leg_length / 0.9;
+    let (samples, mean_off, max_off) = contact(&off, &off, &foot_heights, threshold);
+    let (_, mean_on, max_on) = contact(&off, &on, &foot_heights, threshold);
+    println!(
+        "{name}: {samples} stance samples, leg {leg_length:.3}, moving at {:.3}/s: IK off mean {mean_off:.4} max {max_off:.4}; IK on mean {mean_on:.4} max {max_on:.4} (tolerance {tolerance:.4}, world units)",
+        velocity.length()
+    );
+    assert!(samples > 100, "{name}: too few stance samples");
+    assert!(
+        max_on <= tolerance,
+        "{name}: a stance foot was {max_on} off the ground"
+    );
+}
+
+#[test]
+fn kaykit_mannequin_stands_and_walks_on_the_terrain_mesh() {
+    let Some(dir) = shared_assets() else { return };
+    let legs = vec![
+        ["upperleg.l", "lowerleg.l", "foot.l"],
+        ["upperleg.r", "lowerleg.r", "foot.r"],
+    ];
+    for (clip_file, clip, position) in [
+        // Spots where terrain.glb has ground (it has holes) and some slope.
+        (
+            "kaykit_mannequin/Med_General.glb",
+            "Rig_Medium|Idle_A",
+            Vec3::new(1.25, 0.0, 2.0),
+        ),
+        // A 3.5 m strip along +Z (the walk's direction) with ground all along.
+        (
+            "kaykit_mannequin/Med_MovementBasic.glb",
+            "Rig_Medium|Walking_A",
+            Vec3::new(-1.75, 0.0, -1.25),
+        ),
+    ] {
+        let character = Character {
+            file: "kaykit_mannequin/mannequin.glb",
+            clip_file,
+            clip,
+            rig: "Rig_Medium",
+            pelvis: "hips",
+            legs: legs.clone(),
+            position,
+        };
+        check(
+            &dir,
+            &format!("KayKit {clip} on terrain.glb"),
+            &character,
+            None,
+        );
+    }
+}
+
+#[test]
+fn fox_stands_on_a_slope_with_four_planted_feet() {
+    let Some(dir) = shared_assets() else { return };
+    let character = Character {
+        file: "fox/Fox.glb",
+        clip_file: "fox/Fox.glb",
+        clip: "Survey",
+        rig: "root",
+        pelvis: "b_Hip_01",
+        legs: vec![
+            ["b_LeftUpperArm_09", "b_LeftForeArm_010", "b_LeftHand_011"],
+            ["b_RightUpperArm_06", "b_RightForeArm_07", "b_RightHand_08"],
+            ["b_LeftLeg02_016", "b_LeftFoot01_017", "b_LeftFoot02_018"],
+            ["b_RightLeg02_020", "b_RightFoot01_021", "b_RightFoot02_022"],
+        ],
+        position: Vec3::ZERO,
+    };
+    // 15 degrees, rising along +Z and a little along +X.
+    let slope = HeightField::new(|p: Vec2| 15f32.to_radians().tan() * p.y + 0.05 * p.x);
+    check(
+        &dir,
+        "Fox Survey on a 15 degree slope",
+        &character,
+        Some(slope),
+    );
+}
