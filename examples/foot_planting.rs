@@ -14,10 +14,9 @@ use bevy::mesh::{Indices, PrimitiveTopology};
 use bevy::prelude::*;
 use bevy::world_serialization::{WorldAssetRoot, WorldInstanceReady};
 use bevy_ik_rig::foot_planting::{
-    FootPlanting, FootPlantingLeg, FootPlantingPlugin, FootPlantingState, HeightField,
-    HeightFieldGround,
+    FootPlanting, FootPlantingPlugin, FootPlantingState, HeightField, HeightFieldGround,
 };
-use bevy_ik_rig::mannequin::{Bone, MannequinSpec};
+use bevy_ik_rig::mannequin::MannequinSpec;
 use bevy_ik_rig::prelude::*;
 use core::f32::consts::TAU;
 use support::{ExampleSupportPlugin, OrbitCamera, spawn_camera_and_lights, spawn_help};
@@ -148,18 +147,7 @@ fn start_walking(
                 .insert(AnimationGraphHandle(graph.clone()));
         }
     }
-    let name = |bone| spec.naming.name(bone);
-    commands.entity(ready.entity).insert(FootPlanting {
-        pelvis: name(Bone::Hips).into(),
-        legs: [true, false]
-            .map(|left| {
-                let [hip, knee, ankle, _] = MannequinSpec::leg(left);
-                FootPlantingLeg::named(name(hip), name(knee), name(ankle))
-            })
-            .into(),
-        foot_height: spec.ankle_height,
-        ..FootPlanting::scaled(spec.leg_length())
-    });
+    commands.entity(ready.entity).insert(spec.foot_planting());
 }
 
 /// Moves the character around the circuit at walking speed, facing where

@@ -8,8 +8,7 @@ use bevy::animation::AnimationPlayer;
 use bevy::ecs::system::SystemParam;
 use bevy::prelude::*;
 use bevy_ik_rig::foot_planting::{
-    FootPlanting, FootPlantingLeg, FootPlantingPlugin, FootPlantingState, GroundHit, GroundQuery,
-    HeightField, HeightFieldGround,
+    FootPlantingPlugin, FootPlantingState, GroundHit, GroundQuery, HeightField, HeightFieldGround,
 };
 use bevy_ik_rig::mannequin::{Bone, MannequinBones, MannequinSpec, spawn_mannequin};
 use common::*;
@@ -38,21 +37,6 @@ struct Walk {
     app: App,
     spec: MannequinSpec,
     bones: MannequinBones,
-}
-
-fn foot_planting_for(spec: &MannequinSpec) -> FootPlanting {
-    let name = |bone| spec.naming.name(bone);
-    FootPlanting {
-        pelvis: name(Bone::Hips).into(),
-        legs: [true, false]
-            .map(|left| {
-                let [hip, knee, ankle, _] = MannequinSpec::leg(left);
-                FootPlantingLeg::named(name(hip), name(knee), name(ankle))
-            })
-            .into(),
-        foot_height: spec.ankle_height,
-        ..FootPlanting::scaled(spec.leg_length())
-    }
 }
 
 /// A broken ground query: every ray "hits" NaN.
@@ -98,7 +82,7 @@ fn walking_on<G: GroundQuery>(ground: HeightField, ik: bool, start_z: f32, movin
         snap: true,
     });
     if ik {
-        root.insert(foot_planting_for(&spec));
+        root.insert(spec.foot_planting());
     }
     Walk { app, spec, bones }
 }

@@ -197,37 +197,19 @@ struct Trace {
 }
 
 fn record(app: &App, root: Entity, ankles: &[Entity], trace: &mut Trace) {
-    let floor = app
-        .world()
-        .get::<GlobalTransform>(root)
-        .unwrap()
-        .translation()
-        .y;
+    let at = |entity: Entity| {
+        app.world()
+            .get::<GlobalTransform>(entity)
+            .unwrap()
+            .translation()
+    };
+    let floor = at(root).y;
+    let positions: Vec<Vec3> = ankles.iter().map(|ankle| at(*ankle)).collect();
     let probes = app.world().resource::<Probes>();
-    let heights: Vec<f32> = ankles
-        .iter()
-        .map(|a| {
-            app.world()
-                .get::<GlobalTransform>(*a)
-                .unwrap()
-                .translation()
-                .y
-        })
-        .collect();
     trace
         .above_floor
-        .push(heights.iter().map(|h| h - floor).collect());
-    trace.positions.push(
-        ankles
-            .iter()
-            .map(|a| {
-                app.world()
-                    .get::<GlobalTransform>(*a)
-                    .unwrap()
-                    .translation()
-            })
-            .collect(),
-    );
+        .push(positions.iter().map(|p| p.y - floor).collect());
+    trace.positions.push(positions);
     trace.sole_above_ground.push(probes.soles.clone());
     trace.rotations.push(probes.rotations.clone());
 }

@@ -300,6 +300,25 @@ impl MannequinSpec {
         }
     }
 
+    /// A [`FootPlanting`](crate::foot_planting::FootPlanting) for this
+    /// mannequin: its hips, its legs by name, its ankle height; every other
+    /// length scaled to its legs.
+    pub fn foot_planting(&self) -> crate::foot_planting::FootPlanting {
+        use crate::foot_planting::{FootPlanting, FootPlantingLeg};
+        let name = |bone| self.naming.name(bone);
+        FootPlanting {
+            pelvis: name(Bone::Hips).into(),
+            legs: [true, false]
+                .map(|left| {
+                    let [hip, knee, ankle, _] = Self::leg(left);
+                    FootPlantingLeg::named(name(hip), name(knee), name(ankle))
+                })
+                .into(),
+            foot_height: self.ankle_height,
+            ..FootPlanting::scaled(self.leg_length())
+        }
+    }
+
     /// The leg bones `[upper leg, lower leg, foot, toe]` of one side.
     pub fn leg(left: bool) -> [Bone; 4] {
         if left {
