@@ -5,6 +5,7 @@ pub mod foot_planting;
 pub mod hierarchy;
 pub mod mannequin;
 mod plugins;
+pub mod retarget;
 pub mod solvers;
 pub mod systems;
 

@@ -3,6 +3,7 @@ use bevy::ecs::schedule::{IntoScheduleConfigs, SystemSet};
 use bevy::transform::TransformSystems;
 
 use crate::components::{CcdIk, IkJointLimit, TwoBoneIk};
+use crate::retarget::{capture_rest_on_add, retarget_poses};
 use crate::systems::{release_removed_chain, solve_ccd_chains, solve_two_bone_chains};
 
 /// The IK systems, in `PostUpdate`, after animation sampling
@@ -12,6 +13,9 @@ use crate::systems::{release_removed_chain, solve_ccd_chains, solve_two_bone_cha
 /// `GlobalTransform`. Order your own systems against these sets.
 #[derive(SystemSet, Debug, Clone, Copy, PartialEq, Eq, Hash)]
 pub enum IkSystems {
+    /// Retargets ([`Retarget`](crate::retarget::Retarget)): a source pose
+    /// played on another skeleton, before anything corrects it.
+    Retarget,
     /// Foot planting rigs ([`FootPlantingPlugin`](crate::foot_planting::FootPlantingPlugin)):
     /// pelvis and legs, before the chains so arms solve against the
     /// lowered body.
@@ -39,7 +43,11 @@ impl Plugin for IkPlugin {
             .register_type::<IkJointLimit>()
             .configure_sets(
                 PostUpdate,
-                (IkSystems::FootPlanting, IkSystems::Solve)
+                (
+                    IkSystems::Retarget,
+                    IkSystems::FootPlanting,
+                    IkSystems::Solve,
+                )
                     .chain()
                     .after(AnimationSystems)
                     .before(TransformSystems::Propagate),
@@ -50,6 +58,8 @@ impl Plugin for IkPlugin {
                     .chain()
                     .in_set(IkSystems::Solve),
             )
+            .add_systems(PostUpdate, retarget_poses.in_set(IkSystems::Retarget))
+            .add_observer(capture_rest_on_add)
             .add_observer(release_removed_chain::<TwoBoneIk>)
             .add_observer(release_removed_chain::<CcdIk>);
     }

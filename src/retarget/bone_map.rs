@@ -1,0 +1,283 @@
+//! Which bone of a skeleton is which humanoid bone: an explicit map, or a
+//! normalised name matcher that knows the common naming schemes.
+
+use bevy::reflect::Reflect;
+
+use crate::mannequin::Bone as HumanoidBone;
+
+/// The side of a limb bone.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+enum Side {
+    Left,
+    Right,
+    Centre,
+}
+
+/// `mixamorig:LeftUpLeg` -> `["mixamorig", "left", "up", "leg"]`;
+/// `spine_01` -> `["spine", "1"]`.
+fn tokens(name: &str) -> Vec<String> {
+    let mut tokens = Vec::new();
+    let mut current = String::new();
+    let mut previous: Option<char> = None;
+    for c in name.chars() {
+        let boundary = !c.is_alphanumeric()
+            || previous.is_some_and(|p| {
+                (p.is_lowercase() && c.is_uppercase())
+                    || (p.is_alphabetic() && c.is_ascii_digit())
+                    || (p.is_ascii_digit() && c.is_alphabetic())
+            });
+        if boundary && !current.is_empty() {
+            tokens.push(std::mem::take(&mut current));
+        }
+        if c.is_alphanumeric() {
+            current.extend(c.to_lowercase());
+        }
+        previous = Some(c);
+    }
+    if !current.is_empty() {
+        tokens.push(current);
+    }
+    // Numbers without their leading zeros: `01` and `1` are the same.
+    tokens
+        .into_iter()
+        .map(|t| {
+            if t.chars().all(|c| c.is_ascii_digit()) {
+                t.trim_start_matches('0').to_string()
+            } else {
+                t
+            }
+        })
+        .filter(|t| !t.is_empty())
+        .collect()
+}
+
+/// Prefixes and filler words rigs put on bone names.
+const FILLER: &[&str] = &[
+    "mixamorig",
+    "def",
+    "org",
+    "mch",
+    "b",
+    "bip",
+    "bone",
+    "jnt",
+    "j",
+    "base",
+];
+
+/// The side and the normalised core of a bone name:
+/// `mixamorig:LeftUpLeg` -> `(Left, "upleg")`, `thigh_l` -> `(Left, "thigh")`.
+fn normalise(name: &str) -> (Side, String) {
+    let mut side = Side::Centre;
+    let mut core = String::new();
+    for token in tokens(name) {
+        match token.as_str() {
+            "left" | "l" => side = Side::Left,
+            "right" | "r" => side = Side::Right,
+            t if FILLER.contains(&t) => {}
+            t => core.push_str(t),
+        }
+    }
+    (side, core)
+}
+
+impl HumanoidBone {
+    /// Normalised names this bone goes by, best first (each inner list is
+    /// one priority tier).
+    fn aliases(self) -> &'static [&'static [&'static str]] {
+        use HumanoidBone::*;
+        match self {
+            Hips => &[&["hips", "pelvis"], &["hip"]],
+            Spine => &[&["spine"], &["spine1", "spinelower"]],
+            Chest => &[&["chest", "upperchest", "spine2"], &["spine3"]],
+            Neck => &[&["neck"], &["neck1"]],
+            Head => &[&["head"]],
+            UpperLegL | UpperLegR => &[&["upleg", "upperleg", "thigh", "legupper"]],
+            LowerLegL | LowerLegR => &[&["leg", "lowerleg", "calf", "shin", "leglower"], &["knee"]],
+            FootL | FootR => &[&["foot"], &["ankle"]],
+            ToeL | ToeR => &[&["toe", "toes", "ball"]],
+            ShoulderL | ShoulderR => &[&["shoulder", "clavicle"]],
+            UpperArmL | UpperArmR => &[&["arm", "upperarm", "armupper"]],
+            LowerArmL | LowerArmR => &[&["forearm", "lowerarm", "armlower"], &["elbow"]],
+            HandL | HandR => &[&["hand"], &["wrist"]],
+        }
+    }
+
+    fn side(self) -> Side {
+        use HumanoidBone::*;
+        match self {
+            Hips | Spine | Chest | Neck | Head => Side::Centre,
+            UpperLegL | LowerLegL | FootL | ToeL | ShoulderL | UpperArmL | LowerArmL | HandL => {
+                Side::Left
+            }
+            _ => Side::Right,
+        }
+    }
+
+    /// Bones a humanoid rig may lack (KayKit has no shoulders).
+    pub fn optional(self) -> bool {
+        use HumanoidBone::*;
+        matches!(self, ShoulderL | ShoulderR | ToeL | ToeR | Neck)
+    }
+}
+
+/// One skeleton's bones matched to humanoid bones.
+#[derive(Clone, Debug, Default, PartialEq, Reflect)]
+pub struct HumanoidMap {
+    /// For each humanoid bone (indexed like `Bone::ALL`), the name of the
+    /// skeleton's bone, if found.
+    pub bones: Vec<Option<String>>,
+    /// Humanoid bones that more than one bone name matched equally well,
+    /// with the candidates: nothing is guessed for them.
+    pub ambiguous: Vec<(String, Vec<String>)>,
+    /// Bone names that matched no humanoid bone (fingers, twist bones,
+    /// props).
+    pub unmatched: Vec<String>,
+}
+
+/// What went wrong building a map.
+#[derive(Clone, Debug, PartialEq)]
+pub enum BoneMapError {
+    /// Required humanoid bones were not found (names listed).
+    Missing(Vec<String>),
+    /// Humanoid bones matched by several names.
+    Ambiguous(Vec<(String, Vec<String>)>),
+    /// An explicit map names bones the skeleton does not have.
+    UnknownBones(Vec<String>),
+}
+
+impl core::fmt::Display for BoneMapError {
+    fn fmt(&self, f: &mut core::fmt::Formatter<'_>) -> core::fmt::Result {
+        match self {
+            Self::Missing(bones) => write!(f, "no bone found for {}", bones.join(", ")),
+            Self::Ambiguous(list) => {
+                write!(f, "ambiguous bones: ")?;
+                for (bone, names) in list {
+                    write!(f, "{bone} could be any of {}; ", names.join(", "))?;
+                }
+                write!(f, "name them in an explicit map")
+            }
+            Self::UnknownBones(names) => {
+                write!(f, "the skeleton has no bones named {}", names.join(", "))
+            }
+        }
+    }
+}
+
+impl std::error::Error for BoneMapError {}
+
+impl HumanoidMap {
+    /// Matches `names` (a skeleton's bone names) to the humanoid bones by
+    /// their normalised names: Mixamo (`mixamorig:LeftUpLeg`), Rigify
+    /// (`thigh.L`), Unreal (`thigh_l`, `calf_l`), KayKit (`upperleg.l`),
+    /// GDQuest (`thigh.l`, `calf.l`), `pelvis` or `hips`, and so on.
+    ///
+    /// ```
+    /// # use bevy_ik_rig::retarget::HumanoidMap;
+    /// # use bevy_ik_rig::mannequin::Bone;
+    /// let map = HumanoidMap::match_names(["mixamorig:Hips", "mixamorig:LeftUpLeg", "mixamorig:LeftLeg"]);
+    /// assert_eq!(map.name(Bone::LowerLegL), Some("mixamorig:LeftLeg"));
+    /// ```
+    pub fn match_names<'a>(names: impl IntoIterator<Item = &'a str>) -> Self {
+        let names: Vec<(&str, Side, String)> = names
+            .into_iter()
+            .map(|name| {
+                let (side, core) = normalise(name);
+                (name, side, core)
+            })
+            .collect();
+        let mut map = Self {
+            bones: vec![None; HumanoidBone::ALL.len()],
+            ..Default::default()
+        };
+        let mut used = vec![false; names.len()];
+        for bone in HumanoidBone::ALL {
+            for tier in bone.aliases() {
+                let found: Vec<usize> = names
+                    .iter()
+                    .enumerate()
+                    .filter(|(_, (_, side, core))| {
+                        *side == bone.side() && tier.contains(&core.as_str())
+                    })
+                    .map(|(index, _)| index)
+                    .collect();
+                match found.as_slice() {
+                    [] => continue,
+                    [one] => {
+                        map.bones[bone.index()] = Some(names[*one].0.to_string());
+                        used[*one] = true;
+                    }
+                    many => map.ambiguous.push((
+                        format!("{bone:?}"),
+                        many.iter().map(|i| names[*i].0.to_string()).collect(),
+                    )),
+                }
+                break;
+            }
+        }
+        map.unmatched = names
+            .iter()
+            .zip(&used)
+            .filter(|(_, used)| !**used)
+            .map(|((name, _, _), _)| name.to_string())
+            .collect();
+        map
+    }
+
+    /// An explicit map: `(humanoid bone, bone name)` pairs, checked against
+    /// the skeleton's `names`.
+    pub fn explicit<'a>(
+        pairs: impl IntoIterator<Item = (HumanoidBone, &'a str)>,
+        names: &[&str],
+    ) -> Result<Self, BoneMapError> {
+        let mut map = Self {
+            bones: vec![None; HumanoidBone::ALL.len()],
+            ..Default::default()
+        };
+        let mut unknown = Vec::new();
+        for (bone, name) in pairs {
+            if names.contains(&name) {
+                map.bones[bone.index()] = Some(name.to_string());
+            } else {
+                unknown.push(name.to_string());
+            }
+        }
+        if !unknown.is_empty() {
+            return Err(BoneMapError::UnknownBones(unknown));
+        }
+        map.unmatched = names
+            .iter()
+            .filter(|name| !map.bones.iter().flatten().any(|b| b == *name))
+            .map(|name| name.to_string())
+            .collect();
+        Ok(map)
+    }
+
+    /// The bone name for `bone`, if mapped.
+    pub fn name(&self, bone: HumanoidBone) -> Option<&str> {
+        self.bones[bone.index()].as_deref()
+    }
+
+    /// Humanoid bones with no bone, the optional ones left out.
+    pub fn missing(&self) -> Vec<HumanoidBone> {
+        HumanoidBone::ALL
+            .into_iter()
+            .filter(|bone| !bone.optional() && self.name(*bone).is_none())
+            .collect()
+    }
+
+    /// `Ok` when every required humanoid bone is mapped and none is
+    /// ambiguous.
+    pub fn check(&self) -> Result<(), BoneMapError> {
+        if !self.ambiguous.is_empty() {
+            return Err(BoneMapError::Ambiguous(self.ambiguous.clone()));
+        }
+        let missing = self.missing();
+        if !missing.is_empty() {
+            return Err(BoneMapError::Missing(
+                missing.iter().map(|bone| format!("{bone:?}")).collect(),
+            ));
+        }
+        Ok(())
+    }
+}

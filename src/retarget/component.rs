@@ -1,0 +1,83 @@
+use bevy::ecs::component::Component;
+use bevy::ecs::entity::Entity;
+use bevy::transform::components::Transform;
+
+use super::{HumanoidMap, Skeleton, Transfer, TransferSettings};
+use crate::components::IkProblem;
+
+/// Plays the pose of the humanoid under `source` on the humanoid under this
+/// entity, every frame. Put it on the target character's root.
+///
+/// The rest poses are the poses both skeletons have when the component is
+/// added (insert it before the source starts to move, as right after its
+/// scene has spawned).
+#[derive(Component, Clone, Debug)]
+#[require(RetargetState)]
+pub struct Retarget {
+    /// The source character's root.
+    pub source: Entity,
+    /// The source's bone map; `None` matches its bone names.
+    pub source_map: Option<HumanoidMap>,
+    /// This character's bone map; `None` matches its bone names.
+    pub target_map: Option<HumanoidMap>,
+    /// Compensation and root motion.
+    pub settings: TransferSettings,
+    /// `false` leaves the target alone.
+    pub enabled: bool,
+}
+
+impl Retarget {
+    /// Retargets from `source`, matching both skeletons' bone names.
+    pub fn from(source: Entity) -> Self {
+        Self {
+            source,
+            source_map: None,
+            target_map: None,
+            settings: TransferSettings::default(),
+            enabled: true,
+        }
+    }
+}
+
+/// One side of a retarget: its bone entities (parents first) and skeleton.
+#[derive(Clone, Debug, Default)]
+pub(crate) struct Side {
+    pub entities: Vec<Entity>,
+    pub skeleton: Skeleton,
+}
+
+/// Working state of a [`Retarget`].
+#[derive(Component, Clone, Debug, Default)]
+pub struct RetargetState {
+    pub(crate) source: Option<Side>,
+    pub(crate) target: Option<Side>,
+    pub(crate) transfer: Transfer,
+    pub(crate) source_locals: Vec<Transform>,
+    pub(crate) target_locals: Vec<Transform>,
+    pub(crate) problem: Option<IkProblem>,
+    pub(crate) warned: Vec<IkProblem>,
+}
+
+impl RetargetState {
+    /// The bone entities of the source and the target, parents first, once
+    /// resolved.
+    pub fn bones(&self) -> Option<(&[Entity], &[Entity])> {
+        Some((
+            &self.source.as_ref()?.entities,
+            &self.target.as_ref()?.entities,
+        ))
+    }
+
+    /// The skeletons, once resolved.
+    pub fn skeletons(&self) -> Option<(&Skeleton, &Skeleton)> {
+        Some((
+            &self.source.as_ref()?.skeleton,
+            &self.target.as_ref()?.skeleton,
+        ))
+    }
+
+    /// What went wrong last frame, if anything.
+    pub fn problem(&self) -> Option<IkProblem> {
+        self.problem
+    }
+}

@@ -1,0 +1,26 @@
+//! Retargeting: a motion made for one humanoid plays on another whose bones
+//! have other names, lengths, rest poses and root set-up.
+//!
+//! - [`HumanoidMap`] finds which bone is which: an explicit map, or a
+//!   normalised name matcher for the common naming schemes; missing and
+//!   ambiguous bones are reported, not guessed.
+//! - [`Transfer`] moves a pose across (pure math on [`Skeleton`] arrays):
+//!   each mapped bone's model-space change from its own skeleton's rest pose
+//!   is applied to the target's rest, then swung so its limb direction
+//!   matches the source's; hips translation scales with hip height.
+//! - [`Retarget`] does it live, every frame, in [`IkSystems::Retarget`]
+//!   (before foot planting, which can then fix contacts).
+//!
+//! [`IkSystems::Retarget`]: crate::IkSystems::Retarget
+
+mod bone_map;
+mod component;
+mod system;
+mod transfer;
+
+pub use crate::mannequin::Bone as HumanoidBone;
+pub use bone_map::{BoneMapError, HumanoidMap};
+pub use component::{Retarget, RetargetState};
+pub(crate) use system::capture_rest_on_add;
+pub use system::retarget_poses;
+pub use transfer::{ModelPose, Skeleton, Transfer, TransferSettings, direction_child};

@@ -1,0 +1,190 @@
+//! The live retarget system, and reading skeletons from the hierarchy.
+
+use bevy::ecs::entity::Entity;
+use bevy::ecs::hierarchy::Children;
+use bevy::ecs::lifecycle::Add;
+use bevy::ecs::name::Name;
+use bevy::ecs::observer::On;
+use bevy::ecs::system::Query;
+use bevy::log::warn;
+
+use super::component::Side;
+use super::{HumanoidMap, Retarget, RetargetState, Skeleton, Transfer};
+use crate::components::IkProblem;
+use crate::hierarchy::IkHierarchy;
+
+/// Reads the named bones under `root` (parents first) into a skeleton whose
+/// rest is their current pose, mapped by `map` or by their names.
+pub(crate) fn read_side(
+    root: Entity,
+    map: Option<&HumanoidMap>,
+    children: &Query<&Children>,
+    names: &Query<&Name>,
+    hierarchy: &IkHierarchy,
+) -> Result<Side, IkProblem> {
+    let mut entities = Vec::new();
+    let mut parents = Vec::new();
+    let mut queue = std::collections::VecDeque::from([(root, None)]);
+    while let Some((entity, parent)) = queue.pop_front() {
+        let index =
+            if entity != root && names.contains(entity) && hierarchy.transforms.contains(entity) {
+                entities.push(entity);
+                parents.push(parent);
+                Some(entities.len() - 1)
+            } else {
+                parent
+            };
+        if let Ok(kids) = children.get(entity) {
+            queue.extend(kids.iter().map(|kid| (*kid, index)));
+        }
+    }
+    let bone_names: Vec<&str> = entities
+        .iter()
+        .map(|e| names.get(*e).map(Name::as_str).unwrap_or(""))
+        .collect();
+    let map = match map {
+        Some(map) => map.clone(),
+        None => HumanoidMap::match_names(bone_names.iter().copied()),
+    };
+    map.check().map_err(|_| IkProblem::BoneNotFound)?;
+    let humanoid = map
+        .bones
+        .iter()
+        .map(|name| {
+            name.as_ref()
+                .and_then(|name| bone_names.iter().position(|n| n == name))
+        })
+        .collect();
+    let rest = entities
+        .iter()
+        .map(|e| hierarchy.transforms.get(*e).copied().unwrap_or_default())
+        .collect();
+    Ok(Side {
+        entities,
+        skeleton: Skeleton {
+            parents,
+            rest,
+            humanoid,
+        },
+    })
+}
+
+/// Captures both rest poses when a [`Retarget`] is added (before the source
+/// has moved), if both characters' bones are already there.
+pub(crate) fn capture_rest_on_add(
+    add: On<Add, Retarget>,
+    mut retargets: Query<(&Retarget, &mut RetargetState)>,
+    children: Query<&Children>,
+    names: Query<&Name>,
+    hierarchy: IkHierarchy,
+) {
+    if let Ok((retarget, mut state)) = retargets.get_mut(add.entity) {
+        let _ = resolve(
+            add.entity, retarget, &mut state, &children, &names, &hierarchy,
+        );
+    }
+}
+
+fn resolve(
+    target_root: Entity,
+    retarget: &Retarget,
+    state: &mut RetargetState,
+    children: &Query<&Children>,
+    names: &Query<&Name>,
+    hierarchy: &IkHierarchy,
+) -> Result<(), IkProblem> {
+    let source = read_side(
+        retarget.source,
+        retarget.source_map.as_ref(),
+        children,
+        names,
+        hierarchy,
+    )?;
+    let target = read_side(
+        target_root,
+        retarget.target_map.as_ref(),
+        children,
+        names,
+        hierarchy,
+    )?;
+    state.transfer = Transfer::new(&source.skeleton, &target.skeleton);
+    state.source = Some(source);
+    state.target = Some(target);
+    Ok(())
+}
+
+/// Plays every [`Retarget`]'s source pose on its target.
+pub fn retarget_poses(
+    mut retargets: Query<(Entity, &Retarget, &mut RetargetState)>,
+    children: Query<&Children>,
+    names: Query<&Name>,
+    mut hierarchy: IkHierarchy,
+) {
+    for (target_root, retarget, mut state) in &mut retargets {
+        let state = &mut *state;
+        if !retarget.enabled {
+            continue;
+        }
+        let outcome = (|| {
+            if state.source.is_none() || state.target.is_none() {
+                resolve(target_root, retarget, state, &children, &names, &hierarchy)?;
+            }
+            let (Some(source), Some(target)) = (&state.source, &state.target) else {
+                return Err(IkProblem::BoneNotFound);
+            };
+            state.source_locals.clear();
+            for entity in &source.entities {
+                let transform = hierarchy
+                    .transforms
+                    .get(*entity)
+                    .map_err(|_| IkProblem::TargetMissing(*entity))?;
+                state.source_locals.push(*transform);
+            }
+            state.transfer.transfer_pose(
+                &source.skeleton,
+                &state.source_locals,
+                &target.skeleton,
+                &retarget.settings,
+                &mut state.target_locals,
+            );
+            if !state
+                .target_locals
+                .iter()
+                .all(|t| t.rotation.is_finite() && t.translation.is_finite())
+            {
+                return Err(IkProblem::NonFiniteResult);
+            }
+            for (entity, local) in target.entities.iter().zip(&state.target_locals) {
+                if let Ok(mut transform) = hierarchy.transforms.get_mut(*entity)
+                    && (transform.rotation != local.rotation
+                        || transform.translation != local.translation)
+                {
+                    transform.rotation = local.rotation;
+                    transform.translation = local.translation;
+                }
+            }
+            Ok(())
+        })();
+        match outcome {
+            Ok(()) => state.problem = None,
+            Err(problem) => {
+                if problem == IkProblem::BoneNotFound
+                    || matches!(problem, IkProblem::TargetMissing(_))
+                {
+                    // Try again next frame (a scene may still be spawning).
+                    state.source = None;
+                    state.target = None;
+                }
+                state.problem = Some(problem);
+                if !state.warned.contains(&problem) {
+                    state.warned.push(problem);
+                    warn!(
+                        "bevy_ik_rig: Retarget on {}: {}",
+                        hierarchy.label(target_root),
+                        problem.advice()
+                    );
+                }
+            }
+        }
+    }
+}

@@ -1,0 +1,232 @@
+//! The pose transfer itself, on plain arrays (no ECS): rest-pose
+//! compensated rotations in model space, limb directions matched, hips
+//! translation scaled.
+
+use bevy::math::{Quat, Vec3};
+use bevy::transform::components::Transform;
+
+use crate::mannequin::Bone as HumanoidBone;
+use crate::solvers::{direction, shortest_arc};
+
+/// A skeleton as arrays, parents before children: the parent of each bone
+/// (`None`: a child of the character root) and its rest (bind) local
+/// transform.
+#[derive(Clone, Debug, Default, PartialEq)]
+pub struct Skeleton {
+    /// Parent index of each bone.
+    pub parents: Vec<Option<usize>>,
+    /// Rest local transform of each bone.
+    pub rest: Vec<Transform>,
+    /// Index of each humanoid bone (indexed like `Bone::ALL`), if mapped.
+    pub humanoid: Vec<Option<usize>>,
+}
+
+/// Model-space (character root space) rotations and positions.
+#[derive(Clone, Debug, Default, PartialEq)]
+pub struct ModelPose {
+    /// Per bone.
+    pub rotations: Vec<Quat>,
+    /// Per bone.
+    pub positions: Vec<Vec3>,
+}
+
+impl Skeleton {
+    /// Model-space pose of local transforms `locals` (forward kinematics;
+    /// scale is applied to positions).
+    pub fn model_pose(&self, locals: &[Transform], out: &mut ModelPose) {
+        out.rotations.clear();
+        out.positions.clear();
+        let mut scales: Vec<Vec3> = Vec::with_capacity(locals.len());
+        for (index, local) in locals.iter().enumerate() {
+            let (rotation, position, scale) = match self.parents[index] {
+                Some(parent) => (
+                    out.rotations[parent] * local.rotation,
+                    out.positions[parent]
+                        + out.rotations[parent] * (scales[parent] * local.translation),
+                    scales[parent] * local.scale,
+                ),
+                None => (local.rotation, local.translation, local.scale),
+            };
+            out.rotations.push(rotation.normalize());
+            out.positions.push(position);
+            scales.push(scale);
+        }
+    }
+
+    /// The humanoid bone's index in this skeleton.
+    pub fn bone(&self, bone: HumanoidBone) -> Option<usize> {
+        self.humanoid.get(bone.index()).copied().flatten()
+    }
+
+    /// Height of the hips above the lowest foot joint in the rest pose:
+    /// the leg length that scales root motion.
+    pub fn hip_height(&self, rest: &ModelPose) -> Option<f32> {
+        let hips = rest.positions[self.bone(HumanoidBone::Hips)?];
+        let foot = [HumanoidBone::FootL, HumanoidBone::FootR]
+            .iter()
+            .filter_map(|bone| self.bone(*bone))
+            .map(|index| rest.positions[index])
+            .min_by(|a, b| a.y.total_cmp(&b.y))?;
+        Some((hips.y - foot.y).abs()).filter(|h| *h > 1e-6)
+    }
+}
+
+/// The humanoid bone whose direction from `bone` a limb is checked and
+/// matched by.
+pub fn direction_child(bone: HumanoidBone) -> Option<HumanoidBone> {
+    use HumanoidBone::*;
+    Some(match bone {
+        Spine => Chest,
+        Chest => Neck,
+        Neck => Head,
+        UpperLegL => LowerLegL,
+        LowerLegL => FootL,
+        FootL => ToeL,
+        UpperLegR => LowerLegR,
+        LowerLegR => FootR,
+        FootR => ToeR,
+        ShoulderL => UpperArmL,
+        UpperArmL => LowerArmL,
+        LowerArmL => HandL,
+        ShoulderR => UpperArmR,
+        UpperArmR => LowerArmR,
+        LowerArmR => HandR,
+        _ => return None,
+    })
+}
+
+/// Options of [`transfer_pose`].
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct TransferSettings {
+    /// Compensate rest poses and match limb directions (`false`: copy local
+    /// rotations as they are, to see what compensation is for).
+    pub compensate: bool,
+    /// Multiplies the hips translation, per axis, after scaling by the ratio
+    /// of hip heights.
+    pub root_motion_scale: Vec3,
+}
+
+impl Default for TransferSettings {
+    fn default() -> Self {
+        Self {
+            compensate: true,
+            root_motion_scale: Vec3::ONE,
+        }
+    }
+}
+
+/// Scratch and rest data of one source/target pair.
+#[derive(Clone, Debug, Default)]
+pub struct Transfer {
+    /// The source skeleton's rest pose in model space.
+    pub source_rest: ModelPose,
+    /// The target skeleton's rest pose in model space.
+    pub target_rest: ModelPose,
+    source_pose: ModelPose,
+    target_rotations: Vec<Quat>,
+}
+
+impl Transfer {
+    /// Prepares a pair (rest poses in model space).
+    pub fn new(source: &Skeleton, target: &Skeleton) -> Self {
+        let mut transfer = Self::default();
+        source.model_pose(&source.rest, &mut transfer.source_rest);
+        target.model_pose(&target.rest, &mut transfer.target_rest);
+        transfer
+    }
+
+    /// The target's local transforms for the source's local transforms
+    /// `source_locals`, written into `target_locals` (which starts as the
+    /// target's rest; bones that are not mapped keep their rest).
+    ///
+    /// Per mapped bone: its model-space change from the source's rest,
+    /// `S * S_rest^-1`, is applied to the target's rest, `T = D * T_rest`;
+    /// then the bone is swung so its direction to its limb child matches
+    /// the source's exactly. The hips move by the source's hips translation
+    /// from rest, scaled by the ratio of hip heights.
+    pub fn transfer_pose(
+        &mut self,
+        source: &Skeleton,
+        source_locals: &[Transform],
+        target: &Skeleton,
+        settings: &TransferSettings,
+        target_locals: &mut Vec<Transform>,
+    ) {
+        target_locals.clear();
+        target_locals.extend_from_slice(&target.rest);
+        if !settings.compensate {
+            for bone in HumanoidBone::ALL {
+                if let (Some(s), Some(t)) = (source.bone(bone), target.bone(bone)) {
+                    target_locals[t].rotation = source_locals[s].rotation;
+                }
+            }
+            return;
+        }
+        source.model_pose(source_locals, &mut self.source_pose);
+
+        // Model rotations of the target, parents first.
+        self.target_rotations.clear();
+        let mut mapped_source = vec![None; target.rest.len()];
+        for bone in HumanoidBone::ALL {
+            if let (Some(s), Some(t)) = (source.bone(bone), target.bone(bone)) {
+                mapped_source[t] = Some((bone, s));
+            }
+        }
+        for index in 0..target.rest.len() {
+            let parent_rotation =
+                target.parents[index].map_or(Quat::IDENTITY, |p| self.target_rotations[p]);
+            let rotation = match mapped_source[index] {
+                Some((bone, s)) => {
+                    let change =
+                        self.source_pose.rotations[s] * self.source_rest.rotations[s].inverse();
+                    let mut rotation = (change * self.target_rest.rotations[index]).normalize();
+                    if let Some(child) = direction_child(bone)
+                        && let (Some(sc), Some(tc)) = (source.bone(child), target.bone(child))
+                    {
+                        let wanted = direction(
+                            self.source_pose.positions[sc] - self.source_pose.positions[s],
+                        );
+                        // The rest offset to the child, in the bone's frame, turned by the new rotation.
+                        let rest_offset = self.target_rest.rotations[index].inverse()
+                            * (self.target_rest.positions[tc] - self.target_rest.positions[index]);
+                        let current = direction(rotation * rest_offset);
+                        if let (Some(wanted), Some(current)) = (wanted, current) {
+                            rotation = (shortest_arc(current, wanted) * rotation).normalize();
+                        }
+                    }
+                    rotation
+                }
+                None => (parent_rotation * target.rest[index].rotation).normalize(),
+            };
+            target_locals[index].rotation = (parent_rotation.inverse() * rotation).normalize();
+            self.target_rotations.push(rotation);
+        }
+
+        // Hips: the source's translation from rest, scaled by leg length.
+        if let (Some(s), Some(t)) = (
+            source.bone(HumanoidBone::Hips),
+            target.bone(HumanoidBone::Hips),
+        ) {
+            let ratio = match (
+                source.hip_height(&self.source_rest),
+                target.hip_height(&self.target_rest),
+            ) {
+                (Some(source_height), Some(target_height)) => target_height / source_height,
+                _ => 1.0,
+            };
+            let moved = self.source_pose.positions[s] - self.source_rest.positions[s];
+            let position =
+                self.target_rest.positions[t] + moved * ratio * settings.root_motion_scale;
+            // Into the hips' parent frame.
+            let parent = target.parents[t];
+            let (parent_rotation, parent_position) = parent
+                .map_or((Quat::IDENTITY, Vec3::ZERO), |p| {
+                    (self.target_rotations[p], self.target_rest.positions[p])
+                });
+            let local = parent_rotation.inverse() * (position - parent_position);
+            if local.is_finite() {
+                target_locals[t].translation = local;
+            }
+        }
+    }
+}

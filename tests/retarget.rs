@@ -1,0 +1,363 @@
+//! Retargeting (issue 4): the project's own pair, and the KayKit mannequin's
+//! walk on the GDQuest mannequin when `../shared/assets` is there.
+
+mod common;
+
+use bevy::animation::AnimationPlayer;
+use bevy::prelude::*;
+use bevy_ik_rig::mannequin::{MannequinSpec, spawn_mannequin};
+use bevy_ik_rig::retarget::{HumanoidBone, HumanoidMap, Retarget, RetargetState, direction_child};
+use common::*;
+
+/// The limb segments checked: each bone to its limb child.
+const LIMBS: [HumanoidBone; 8] = [
+    HumanoidBone::UpperLegL,
+    HumanoidBone::LowerLegL,
+    HumanoidBone::UpperLegR,
+    HumanoidBone::LowerLegR,
+    HumanoidBone::UpperArmL,
+    HumanoidBone::LowerArmL,
+    HumanoidBone::UpperArmR,
+    HumanoidBone::LowerArmR,
+];
+
+/// The worst angle (degrees) between the source's and the target's limb
+/// directions, each in its own character's model space.
+fn worst_limb_angle(app: &App, source_root: Entity, target_root: Entity) -> f32 {
+    let state = app
+        .world()
+        .get::<RetargetState>(target_root)
+        .expect("a retarget");
+    let (source_bones, target_bones) = state.bones().expect("resolved");
+    let (source, target) = state.skeletons().unwrap();
+    let direction =
+        |root: Entity, bones: &[Entity], skeleton: &bevy_ik_rig::retarget::Skeleton, bone| {
+            let root = app
+                .world()
+                .get::<GlobalTransform>(root)
+                .unwrap()
+                .compute_transform()
+                .rotation;
+            let at = |b: HumanoidBone| {
+                app.world()
+                    .get::<GlobalTransform>(bones[skeleton.bone(b).unwrap()])
+                    .unwrap()
+                    .translation()
+            };
+            (root.inverse() * (at(direction_child(bone).unwrap()) - at(bone))).normalize()
+        };
+    LIMBS
+        .iter()
+        .map(|bone| {
+            direction(source_root, source_bones, source, *bone)
+                .angle_between(direction(target_root, target_bones, target, *bone))
+                .to_degrees()
+        })
+        .fold(0.0, f32::max)
+}
+
+#[test]
+fn own_pair_walk_transfers_limb_directions() {
+    let mut app = headless_app();
+    let standard = MannequinSpec::standard();
+    let stocky = MannequinSpec::stocky();
+    let source = spawn_mannequin(
+        app.world_mut(),
+        &standard,
+        Transform::from_xyz(-1.0, 0.0, 0.0),
+        &[standard.sample_walk(48)],
+    );
+    let target = spawn_mannequin(
+        app.world_mut(),
+        &stocky,
+        Transform::from_xyz(1.0, 0.0, 0.0).with_rotation(Quat::from_rotation_y(0.7)),
+        &[],
+    );
+    app.world_mut()
+        .entity_mut(target.root)
+        .insert(Retarget::from(source.root));
+    app.world_mut()
+        .get_mut::<AnimationPlayer>(source.root)
+        .unwrap()
+        .play(source.clips[0])
+        .repeat();
+    let mut worst = 0.0f32;
+    for _ in 0..120 {
+        app.update();
+        assert_all_transforms_finite(&mut app);
+        worst = worst.max(worst_limb_angle(&app, source.root, target.root));
+    }
+    println!(
+        "own pair (standard -> stocky), 120 walk frames: worst limb direction error {worst:.4} deg"
+    );
+    assert!(worst < 2.0, "limb directions differ by {worst} deg");
+    // The target did move.
+    let thigh = target.get(HumanoidBone::UpperLegL);
+    assert_ne!(
+        app.world().get::<Transform>(thigh).unwrap().rotation,
+        Quat::IDENTITY
+    );
+}
+
+#[test]
+fn humanoid_matcher_knows_the_common_schemes() {
+    let mixamo = HumanoidMap::match_names([
+        "mixamorig:Hips",
+        "mixamorig:Spine",
+        "mixamorig:Spine1",
+        "mixamorig:Spine2",
+        "mixamorig:Neck",
+        "mixamorig:Head",
+        "mixamorig:LeftUpLeg",
+        "mixamorig:LeftLeg",
+        "mixamorig:LeftFoot",
+        "mixamorig:LeftToeBase",
+        "mixamorig:RightUpLeg",
+        "mixamorig:RightLeg",
+        "mixamorig:RightFoot",
+        "mixamorig:RightToeBase",
+        "mixamorig:LeftShoulder",
+        "mixamorig:LeftArm",
+        "mixamorig:LeftForeArm",
+        "mixamorig:LeftHand",
+        "mixamorig:RightShoulder",
+        "mixamorig:RightArm",
+        "mixamorig:RightForeArm",
+        "mixamorig:RightHand",
+    ]);
+    assert_eq!(mixamo.check(), Ok(()));
+    assert_eq!(mixamo.name(HumanoidBone::Chest), Some("mixamorig:Spine2"));
+    assert_eq!(
+        mixamo.name(HumanoidBone::UpperArmL),
+        Some("mixamorig:LeftArm")
+    );
+    assert_eq!(mixamo.unmatched, vec!["mixamorig:Spine1".to_string()]);
+
+    let unreal = HumanoidMap::match_names([
+        "pelvis",
+        "spine_01",
+        "spine_02",
+        "neck_01",
+        "head",
+        "thigh_l",
+        "calf_l",
+        "foot_l",
+        "ball_l",
+        "thigh_r",
+        "calf_r",
+        "foot_r",
+        "ball_r",
+        "clavicle_l",
+        "upperarm_l",
+        "lowerarm_l",
+        "hand_l",
+        "clavicle_r",
+        "upperarm_r",
+        "lowerarm_r",
+        "hand_r",
+    ]);
+    assert_eq!(unreal.check(), Ok(()));
+    assert_eq!(unreal.name(HumanoidBone::LowerLegR), Some("calf_r"));
+    assert_eq!(unreal.name(HumanoidBone::Spine), Some("spine_01"));
+
+    // Two left thighs: reported, not guessed.
+    let ambiguous = HumanoidMap::match_names(["hips", "thigh.L", "upperleg.l"]);
+    assert_eq!(ambiguous.ambiguous.len(), 1);
+    assert!(ambiguous.name(HumanoidBone::UpperLegL).is_none());
+    let error = ambiguous.check().unwrap_err().to_string();
+    assert!(
+        error.contains("thigh.L") && error.contains("upperleg.l"),
+        "{error}"
+    );
+    // Missing bones are listed.
+    let error = HumanoidMap::match_names(["hips"])
+        .check()
+        .unwrap_err()
+        .to_string();
+    assert!(error.contains("UpperLegL"), "{error}");
+    // An explicit map naming a bone that is not there.
+    let error = HumanoidMap::explicit([(HumanoidBone::Hips, "Pelvis")], &["hips"])
+        .unwrap_err()
+        .to_string();
+    assert!(error.contains("Pelvis"), "{error}");
+}
+
+fn shared_assets() -> Option<std::path::PathBuf> {
+    let dir = std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("../shared/assets");
+    if dir.join("gdquest_mannequin/mannequiny.glb").exists() {
+        Some(dir.canonicalize().unwrap())
+    } else {
+        println!("skipping: ../shared/assets (third-party test characters) is not here");
+        None
+    }
+}
+
+fn bone_names(app: &mut App, root: Entity) -> Vec<String> {
+    let mut names = Vec::new();
+    let mut stack = vec![root];
+    while let Some(entity) = stack.pop() {
+        if let Some(name) = app.world().get::<Name>(entity) {
+            names.push(name.as_str().to_string());
+        }
+        if let Some(children) = app.world().get::<Children>(entity) {
+            stack.extend(children.iter());
+        }
+    }
+    names
+}
+
+#[test]
+fn kaykit_walk_on_the_gdquest_mannequin() {
+    let Some(dir) = shared_assets() else { return };
+    let mut app = gltf_app(&dir, |_| {});
+    let (kaykit, _) = spawn_gltf_scene(&mut app, "kaykit_mannequin/mannequin.glb");
+    let (gdquest, _) = spawn_gltf_scene(&mut app, "gdquest_mannequin/mannequiny.glb");
+    app.world_mut()
+        .get_mut::<Transform>(gdquest)
+        .unwrap()
+        .translation
+        .x = 1.5;
+
+    // The auto-map finds every leg, arm, spine and head bone on both.
+    let kaykit_map =
+        HumanoidMap::match_names(bone_names(&mut app, kaykit).iter().map(String::as_str));
+    let gdquest_map =
+        HumanoidMap::match_names(bone_names(&mut app, gdquest).iter().map(String::as_str));
+    let found = |map: &HumanoidMap| -> Vec<String> {
+        HumanoidBone::ALL
+            .iter()
+            .map(|bone| format!("{bone:?}={}", map.name(*bone).unwrap_or("-")))
+            .collect()
+    };
+    println!("KayKit: {:?}", found(&kaykit_map));
+    println!("GDQuest: {:?}", found(&gdquest_map));
+    use HumanoidBone::*;
+    let expected_kaykit = [
+        (Hips, "hips"),
+        (Spine, "spine"),
+        (Chest, "chest"),
+        (Head, "head"),
+        (UpperLegL, "upperleg.l"),
+        (LowerLegL, "lowerleg.l"),
+        (FootL, "foot.l"),
+        (ToeL, "toes.l"),
+        (UpperLegR, "upperleg.r"),
+        (LowerLegR, "lowerleg.r"),
+        (FootR, "foot.r"),
+        (ToeR, "toes.r"),
+        (UpperArmL, "upperarm.l"),
+        (LowerArmL, "lowerarm.l"),
+        (HandL, "hand.l"),
+        (UpperArmR, "upperarm.r"),
+        (LowerArmR, "lowerarm.r"),
+        (HandR, "hand.r"),
+    ];
+    let expected_gdquest = [
+        (Hips, "pelvis"),
+        (Spine, "spine_01"),
+        (Chest, "spine_02"),
+        (Neck, "neck_01"),
+        (Head, "head"),
+        (UpperLegL, "thigh.l"),
+        (LowerLegL, "calf.l"),
+        (FootL, "foot.l"),
+        (ToeL, "ball.l"),
+        (UpperLegR, "thigh.r"),
+        (LowerLegR, "calf.r"),
+        (FootR, "foot.r"),
+        (ToeR, "ball.r"),
+        (ShoulderL, "clavicle.l"),
+        (UpperArmL, "upperarm.l"),
+        (LowerArmL, "lowerarm.l"),
+        (HandL, "hand.l"),
+        (ShoulderR, "clavicle.r"),
+        (UpperArmR, "upperarm.r"),
+        (LowerArmR, "lowerarm.r"),
+        (HandR, "hand.r"),
+    ];
+    for (bone, name) in expected_kaykit {
+        assert_eq!(kaykit_map.name(bone), Some(name), "KayKit {bone:?}");
+    }
+    for (bone, name) in expected_gdquest {
+        assert_eq!(gdquest_map.name(bone), Some(name), "GDQuest {bone:?}");
+    }
+    assert_eq!(kaykit_map.check(), Ok(()));
+    assert_eq!(gdquest_map.check(), Ok(()));
+
+    // Retarget the KayKit walk (clips from a separate file) onto GDQuest.
+    app.world_mut()
+        .entity_mut(gdquest)
+        .insert(Retarget::from(kaykit));
+    let rig = find_named(&mut app, kaykit, "Rig_Medium").unwrap();
+    let clip = {
+        let gltf: Handle<bevy::gltf::Gltf> = app
+            .world()
+            .resource::<AssetServer>()
+            .load("kaykit_mannequin/Med_MovementBasic.glb");
+        loop {
+            if let Some(gltf) = app
+                .world()
+                .resource::<Assets<bevy::gltf::Gltf>>()
+                .get(&gltf)
+            {
+                break gltf.named_animations["Rig_Medium|Walking_A"].clone();
+            }
+            app.update();
+        }
+    };
+    play_on_unanimated_rig(&mut app, rig, clip);
+    let mut worst = 0.0f32;
+    let thigh = find_named(&mut app, gdquest, "thigh.l").unwrap();
+    let knee = find_named(&mut app, gdquest, "calf.l").unwrap();
+    let mut swing = (f32::INFINITY, f32::NEG_INFINITY);
+    for _ in 0..120 {
+        app.update();
+        assert_all_transforms_finite(&mut app);
+        worst = worst.max(worst_limb_angle(&app, kaykit, gdquest));
+        let at = |e| app.world().get::<GlobalTransform>(e).unwrap().translation();
+        let forward = (at(knee) - at(thigh)).normalize().z;
+        swing = (swing.0.min(forward), swing.1.max(forward));
+    }
+    // The target's thigh really swings back and forth with the walk.
+    assert!(
+        swing.1 - swing.0 > 0.3,
+        "the GDQuest thigh barely moved: {swing:?}"
+    );
+    println!(
+        "KayKit Walking_A -> GDQuest mannequin, 120 frames: worst limb direction error {worst:.4} deg"
+    );
+    assert!(worst < 2.0, "limb directions differ by {worst} deg");
+}
+
+/// KayKit's `mannequin.glb` has no clips, so no animation targets: give its
+/// nodes the ids Bevy's loader gives the clip file's nodes, and play `clip`.
+fn play_on_unanimated_rig(app: &mut App, rig: Entity, clip: Handle<AnimationClip>) {
+    use bevy::animation::{
+        AnimatedBy, AnimationTargetId,
+        graph::{AnimationGraph, AnimationGraphHandle},
+    };
+    let mut stack = vec![(rig, Vec::<Name>::new())];
+    while let Some((entity, mut path)) = stack.pop() {
+        let Some(name) = app.world().get::<Name>(entity).cloned() else {
+            continue;
+        };
+        path.push(name);
+        let id = AnimationTargetId::from_names(path.iter());
+        app.world_mut()
+            .entity_mut(entity)
+            .insert((id, AnimatedBy(rig)));
+        if let Some(children) = app.world().get::<Children>(entity) {
+            stack.extend(children.iter().map(|child| (child, path.clone())));
+        }
+    }
+    let (graph, node) = AnimationGraph::from_clip(clip);
+    let graph = app
+        .world_mut()
+        .resource_mut::<Assets<AnimationGraph>>()
+        .add(graph);
+    let mut player = AnimationPlayer::default();
+    player.play(node).repeat();
+    app.world_mut()
+        .entity_mut(rig)
+        .insert((player, AnimationGraphHandle(graph)));
+}
