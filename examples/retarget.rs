@@ -110,7 +110,7 @@ fn setup(
 /// follows it.
 fn start_when_ready(
     mut commands: Commands,
-    holders: Query<(Entity, &Role), (With<Ready>, Without<Retarget>)>,
+    holders: Query<(Entity, &Role), With<Ready>>,
     started: Query<(), With<Retarget>>,
     asset_server: Res<AssetServer>,
     mut graphs: ResMut<Assets<AnimationGraph>>,
