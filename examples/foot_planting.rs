@@ -19,7 +19,10 @@ use bevy_ik_rig::foot_planting::{
 use bevy_ik_rig::mannequin::MannequinSpec;
 use bevy_ik_rig::prelude::*;
 use core::f32::consts::TAU;
-use support::{ExampleSupportPlugin, OrbitCamera, spawn_camera_and_lights, spawn_help};
+use support::{
+    ExampleSupportPlugin, OrbitCamera, StatusText, default_plugins, play_below,
+    spawn_camera_and_lights, spawn_help, spawn_status_line,
+};
 
 /// Radius of the circuit the mannequin walks.
 const CIRCUIT: f32 = 4.0;
@@ -27,14 +30,7 @@ const CIRCUIT: f32 = 4.0;
 fn main() {
     App::new()
         .add_plugins((
-            DefaultPlugins.set(WindowPlugin {
-                primary_window: Some(Window {
-                    title: "bevy_ik_rig: foot planting".into(),
-                    resolution: (1280, 720).into(),
-                    ..default()
-                }),
-                ..default()
-            }),
+            default_plugins("bevy_ik_rig: foot planting"),
             IkPlugin,
             FootPlantingPlugin::<HeightFieldGround>::default(),
             ExampleSupportPlugin,
@@ -69,9 +65,6 @@ struct Walker {
     speed: f32,
 }
 
-#[derive(Component)]
-struct StatusText;
-
 fn setup(
     mut commands: Commands,
     asset_server: Res<AssetServer>,
@@ -92,17 +85,7 @@ fn setup(
         &mut commands,
         "drag: orbit   wheel: zoom   F: foot planting on/off   space: pause",
     );
-    commands.spawn((
-        Text::new(""),
-        TextFont::from_font_size(15.0),
-        Node {
-            position_type: PositionType::Absolute,
-            top: Val::Px(32.0),
-            left: Val::Px(12.0),
-            ..default()
-        },
-        StatusText,
-    ));
+    spawn_status_line(&mut commands);
     commands.spawn((
         Mesh3d(meshes.add(terrain_mesh(16.0, 400))),
         MeshMaterial3d(materials.add(StandardMaterial {
@@ -137,16 +120,14 @@ fn start_walking(
 ) {
     let spec = MannequinSpec::standard();
     let walk = asset_server.load(GltfAssetLabel::Animation(0).from_asset("mannequin.glb"));
-    let (graph, node) = AnimationGraph::from_clip(walk);
-    let graph = graphs.add(graph);
-    for descendant in children.iter_descendants(ready.entity) {
-        if let Ok((entity, mut player)) = players.get_mut(descendant) {
-            player.play(node).repeat();
-            commands
-                .entity(entity)
-                .insert(AnimationGraphHandle(graph.clone()));
-        }
-    }
+    play_below(
+        &mut commands,
+        ready.entity,
+        walk,
+        &mut graphs,
+        &mut players,
+        &children,
+    );
     commands.entity(ready.entity).insert(spec.foot_planting());
 }
 

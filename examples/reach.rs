@@ -10,20 +10,14 @@ use bevy::color::palettes::css;
 use bevy::prelude::*;
 use bevy_ik_rig::prelude::*;
 use support::{
-    ExampleSupportPlugin, OrbitCamera, attach_bone_mesh, spawn_camera_and_lights, spawn_help,
+    ExampleSupportPlugin, OrbitCamera, attach_bone_mesh, default_plugins, spawn_camera_and_lights,
+    spawn_help,
 };
 
 fn main() {
     App::new()
         .add_plugins((
-            DefaultPlugins.set(WindowPlugin {
-                primary_window: Some(Window {
-                    title: "bevy_ik_rig: reach".into(),
-                    resolution: (1280, 720).into(),
-                    ..default()
-                }),
-                ..default()
-            }),
+            default_plugins("bevy_ik_rig: reach"),
             IkPlugin,
             ExampleSupportPlugin,
         ))

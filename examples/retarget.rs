@@ -14,19 +14,15 @@ use bevy::world_serialization::{WorldAssetRoot, WorldInstanceReady};
 use bevy_ik_rig::mannequin::MannequinSpec;
 use bevy_ik_rig::prelude::*;
 use bevy_ik_rig::retarget::{HumanoidBone, Retarget, RetargetState, direction_child};
-use support::{ExampleSupportPlugin, OrbitCamera, spawn_camera_and_lights, spawn_help};
+use support::{
+    ExampleSupportPlugin, OrbitCamera, StatusText, default_plugins, play_below,
+    spawn_camera_and_lights, spawn_help, spawn_status_line,
+};
 
 fn main() {
     App::new()
         .add_plugins((
-            DefaultPlugins.set(WindowPlugin {
-                primary_window: Some(Window {
-                    title: "bevy_ik_rig: retarget".into(),
-                    resolution: (1280, 720).into(),
-                    ..default()
-                }),
-                ..default()
-            }),
+            default_plugins("bevy_ik_rig: retarget"),
             IkPlugin,
             ExampleSupportPlugin,
         ))
@@ -50,9 +46,6 @@ enum Role {
 #[derive(Component)]
 struct Ready;
 
-#[derive(Component)]
-struct StatusText;
-
 fn setup(
     mut commands: Commands,
     asset_server: Res<AssetServer>,
@@ -72,17 +65,7 @@ fn setup(
         &mut commands,
         "drag: orbit   wheel: zoom   C: raw transfer / full retarget",
     );
-    commands.spawn((
-        Text::new(""),
-        TextFont::from_font_size(15.0),
-        Node {
-            position_type: PositionType::Absolute,
-            top: Val::Px(32.0),
-            left: Val::Px(12.0),
-            ..default()
-        },
-        StatusText,
-    ));
+    spawn_status_line(&mut commands);
     commands.spawn((
         Mesh3d(meshes.add(Plane3d::default().mesh().size(30.0, 30.0))),
         MeshMaterial3d(materials.add(Color::srgb(0.45, 0.5, 0.45))),
@@ -131,16 +114,14 @@ fn start_when_ready(
     // The rest poses are taken now, before the source moves.
     commands.entity(target).insert(Retarget::from(source));
     let walk = asset_server.load(GltfAssetLabel::Animation(0).from_asset("mannequin.glb"));
-    let (graph, node) = AnimationGraph::from_clip(walk);
-    let graph = graphs.add(graph);
-    for descendant in children.iter_descendants(source) {
-        if let Ok((entity, mut player)) = players.get_mut(descendant) {
-            player.play(node).repeat();
-            commands
-                .entity(entity)
-                .insert(AnimationGraphHandle(graph.clone()));
-        }
-    }
+    play_below(
+        &mut commands,
+        source,
+        walk,
+        &mut graphs,
+        &mut players,
+        &children,
+    );
 }
 
 fn toggle_compensation(keys: Res<ButtonInput<KeyCode>>, mut retargets: Query<&mut Retarget>) {

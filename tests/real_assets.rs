@@ -6,10 +6,9 @@
 mod common;
 
 use bevy::animation::{
-    AnimatedBy, AnimationPlayer, AnimationTargetId,
+    AnimationPlayer,
     graph::{AnimationGraph, AnimationGraphHandle},
 };
-use bevy::gltf::Gltf;
 use bevy::picking::mesh_picking::ray_cast::{MeshRayCast, MeshRayCastSettings, RayCastVisibility};
 use bevy::prelude::*;
 use bevy_ik_rig::foot_planting::{
@@ -132,57 +131,6 @@ fn probe_height_field(
         .iter()
         .map(|sole| sole.y - field.height(sole.x, sole.z))
         .collect();
-}
-
-/// Gives the nodes under `rig` animation target ids (names from `rig` down,
-/// as Bevy's loader would) and `rig` an `AnimationPlayer` playing `clip`.
-fn animate(app: &mut App, rig: Entity, clip: Handle<AnimationClip>) {
-    fn tag(app: &mut App, entity: Entity, rig: Entity, path: &mut Vec<Name>) {
-        let Some(name) = app.world().get::<Name>(entity).cloned() else {
-            return;
-        };
-        path.push(name);
-        let id = AnimationTargetId::from_names(path.iter());
-        app.world_mut()
-            .entity_mut(entity)
-            .insert((id, AnimatedBy(rig)));
-        let children: Vec<Entity> = app
-            .world()
-            .get::<Children>(entity)
-            .map(|c| c.to_vec())
-            .unwrap_or_default();
-        for child in children {
-            tag(app, child, rig, path);
-        }
-        path.pop();
-    }
-    tag(app, rig, rig, &mut Vec::new());
-    let (graph, node) = AnimationGraph::from_clip(clip);
-    let graph = app
-        .world_mut()
-        .resource_mut::<Assets<AnimationGraph>>()
-        .add(graph);
-    let mut player = AnimationPlayer::default();
-    player.play(node).repeat();
-    app.world_mut()
-        .entity_mut(rig)
-        .insert((player, AnimationGraphHandle(graph)));
-}
-
-fn named_clip(app: &mut App, file: &str, clip: &str) -> Handle<AnimationClip> {
-    let gltf: Handle<Gltf> = app.world().resource::<AssetServer>().load(file.to_string());
-    for _ in 0..5000 {
-        if let Some(gltf) = app.world().resource::<Assets<Gltf>>().get(&gltf) {
-            return gltf
-                .named_animations
-                .get(clip)
-                .unwrap_or_else(|| panic!("{file} has no {clip}"))
-                .clone();
-        }
-        app.update();
-        std::thread::sleep(std::time::Duration::from_millis(1));
-    }
-    panic!("{file} did not load");
 }
 
 /// Per frame, per leg: the ankle's height above the root (the animation's
@@ -345,7 +293,7 @@ fn run<G: GroundQuery>(
     let rig = find_named(&mut app, root, character.rig).expect("the animation root");
     let clip = named_clip(&mut app, character.clip_file, character.clip);
     if app.world().get::<AnimationPlayer>(rig).is_none() || character.clip_file != character.file {
-        animate(&mut app, rig, clip);
+        play_on_unanimated_rig(&mut app, rig, clip);
     } else {
         let (graph, node) = AnimationGraph::from_clip(clip);
         let graph = app

@@ -328,36 +328,3 @@ fn kaykit_walk_on_the_gdquest_mannequin() {
     );
     assert!(worst < 2.0, "limb directions differ by {worst} deg");
 }
-
-/// KayKit's `mannequin.glb` has no clips, so no animation targets: give its
-/// nodes the ids Bevy's loader gives the clip file's nodes, and play `clip`.
-fn play_on_unanimated_rig(app: &mut App, rig: Entity, clip: Handle<AnimationClip>) {
-    use bevy::animation::{
-        AnimatedBy, AnimationTargetId,
-        graph::{AnimationGraph, AnimationGraphHandle},
-    };
-    let mut stack = vec![(rig, Vec::<Name>::new())];
-    while let Some((entity, mut path)) = stack.pop() {
-        let Some(name) = app.world().get::<Name>(entity).cloned() else {
-            continue;
-        };
-        path.push(name);
-        let id = AnimationTargetId::from_names(path.iter());
-        app.world_mut()
-            .entity_mut(entity)
-            .insert((id, AnimatedBy(rig)));
-        if let Some(children) = app.world().get::<Children>(entity) {
-            stack.extend(children.iter().map(|child| (child, path.clone())));
-        }
-    }
-    let (graph, node) = AnimationGraph::from_clip(clip);
-    let graph = app
-        .world_mut()
-        .resource_mut::<Assets<AnimationGraph>>()
-        .add(graph);
-    let mut player = AnimationPlayer::default();
-    player.play(node).repeat();
-    app.world_mut()
-        .entity_mut(rig)
-        .insert((player, AnimationGraphHandle(graph)));
-}

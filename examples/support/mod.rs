@@ -111,6 +111,59 @@ fn orbit_camera(
     }
 }
 
+/// Bevy's default plugins with a 1280x720 window titled `title`.
+pub fn default_plugins(title: &str) -> impl PluginGroup {
+    DefaultPlugins.set(WindowPlugin {
+        primary_window: Some(Window {
+            title: title.into(),
+            resolution: (1280, 720).into(),
+            ..default()
+        }),
+        ..default()
+    })
+}
+
+/// The second line of text at the top left: what the example is doing.
+#[derive(Component)]
+pub struct StatusText;
+
+/// Spawns the (empty) [`StatusText`] line under the key help.
+pub fn spawn_status_line(commands: &mut Commands) {
+    commands.spawn((
+        Text::new(""),
+        TextFont::from_font_size(15.0),
+        Node {
+            position_type: PositionType::Absolute,
+            top: Val::Px(32.0),
+            left: Val::Px(12.0),
+            ..default()
+        },
+        StatusText,
+    ));
+}
+
+/// Plays `clip` (looping) on every `AnimationPlayer` below `root`: how a
+/// glTF character's own player gets a clip.
+pub fn play_below(
+    commands: &mut Commands,
+    root: Entity,
+    clip: Handle<AnimationClip>,
+    graphs: &mut Assets<AnimationGraph>,
+    players: &mut Query<(Entity, &mut AnimationPlayer)>,
+    children: &Query<&Children>,
+) {
+    let (graph, node) = AnimationGraph::from_clip(clip);
+    let graph = graphs.add(graph);
+    for descendant in children.iter_descendants(root) {
+        if let Ok((entity, mut player)) = players.get_mut(descendant) {
+            player.play(node).repeat();
+            commands
+                .entity(entity)
+                .insert(AnimationGraphHandle(graph.clone()));
+        }
+    }
+}
+
 /// A line of key help at the top left of the window.
 pub fn spawn_help(commands: &mut Commands, text: &str) {
     commands.spawn((

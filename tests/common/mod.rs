@@ -253,3 +253,56 @@ pub fn find_named(app: &mut App, root: Entity, name: &str) -> Option<Entity> {
     }
     None
 }
+
+/// Gives the nodes under `rig` the animation target ids Bevy's glTF loader
+/// gives a clip file's nodes (names from `rig` down), and `rig` an
+/// `AnimationPlayer` playing `clip` in a loop: for characters whose file
+/// has no clips (KayKit's `mannequin.glb`), with clips from another file.
+pub fn play_on_unanimated_rig(app: &mut App, rig: Entity, clip: Handle<AnimationClip>) {
+    use bevy::animation::{
+        AnimatedBy, AnimationPlayer, AnimationTargetId,
+        graph::{AnimationGraph, AnimationGraphHandle},
+    };
+    let mut stack = vec![(rig, Vec::<Name>::new())];
+    while let Some((entity, mut path)) = stack.pop() {
+        let Some(name) = app.world().get::<Name>(entity).cloned() else {
+            continue;
+        };
+        path.push(name);
+        let id = AnimationTargetId::from_names(path.iter());
+        app.world_mut()
+            .entity_mut(entity)
+            .insert((id, AnimatedBy(rig)));
+        if let Some(children) = app.world().get::<Children>(entity) {
+            stack.extend(children.iter().map(|child| (child, path.clone())));
+        }
+    }
+    let (graph, node) = AnimationGraph::from_clip(clip);
+    let graph = app
+        .world_mut()
+        .resource_mut::<Assets<AnimationGraph>>()
+        .add(graph);
+    let mut player = AnimationPlayer::default();
+    player.play(node).repeat();
+    app.world_mut()
+        .entity_mut(rig)
+        .insert((player, AnimationGraphHandle(graph)));
+}
+
+/// The clip named `clip` in the glTF `file`, once loaded.
+pub fn named_clip(app: &mut App, file: &str, clip: &str) -> Handle<AnimationClip> {
+    use bevy::gltf::Gltf;
+    let gltf: Handle<Gltf> = app.world().resource::<AssetServer>().load(file.to_string());
+    for _ in 0..5000 {
+        if let Some(gltf) = app.world().resource::<Assets<Gltf>>().get(&gltf) {
+            return gltf
+                .named_animations
+                .get(clip)
+                .unwrap_or_else(|| panic!("{file} has no clip {clip}"))
+                .clone();
+        }
+        app.update();
+        std::thread::sleep(std::time::Duration::from_millis(1));
+    }
+    panic!("{file} did not load");
+}
