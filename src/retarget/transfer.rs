@@ -28,6 +28,8 @@ pub struct ModelPose {
     pub rotations: Vec<Quat>,
     /// Per bone.
     pub positions: Vec<Vec3>,
+    /// Per bone (accumulated scale, for positions).
+    pub scales: Vec<Vec3>,
 }
 
 impl Skeleton {
@@ -124,6 +126,8 @@ pub struct Transfer {
     pub target_rest: ModelPose,
     source_pose: ModelPose,
     target_rotations: Vec<Quat>,
+    /// For each target bone, the humanoid bone and source bone it follows.
+    mapped_source: Vec<Option<(HumanoidBone, usize)>>,
 }
 
 impl Transfer {
@@ -132,6 +136,12 @@ impl Transfer {
         let mut transfer = Self::default();
         source.model_pose(&source.rest, &mut transfer.source_rest);
         target.model_pose(&target.rest, &mut transfer.target_rest);
+        transfer.mapped_source = vec![None; target.rest.len()];
+        for bone in HumanoidBone::ALL {
+            if let (Some(s), Some(t)) = (source.bone(bone), target.bone(bone)) {
+                transfer.mapped_source[t] = Some((bone, s));
+            }
+        }
         transfer
     }
 
@@ -166,16 +176,10 @@ impl Transfer {
 
         // Model rotations of the target, parents first.
         self.target_rotations.clear();
-        let mut mapped_source = vec![None; target.rest.len()];
-        for bone in HumanoidBone::ALL {
-            if let (Some(s), Some(t)) = (source.bone(bone), target.bone(bone)) {
-                mapped_source[t] = Some((bone, s));
-            }
-        }
-        for index in 0..target.rest.len() {
+        for (index, local) in target_locals.iter_mut().enumerate() {
             let parent_rotation =
                 target.parents[index].map_or(Quat::IDENTITY, |p| self.target_rotations[p]);
-            let rotation = match mapped_source[index] {
+            let rotation = match self.mapped_source.get(index).copied().flatten() {
                 Some((bone, s)) => {
                     let change =
                         self.source_pose.rotations[s] * self.source_rest.rotations[s].inverse();
@@ -198,7 +202,7 @@ impl Transfer {
                 }
                 None => (parent_rotation * target.rest[index].rotation).normalize(),
             };
-            target_locals[index].rotation = (parent_rotation.inverse() * rotation).normalize();
+            local.rotation = (parent_rotation.inverse() * rotation).normalize();
             self.target_rotations.push(rotation);
         }
 

@@ -119,8 +119,14 @@ pub fn headless_app_with(extend: impl FnOnce(&mut App)) -> App {
         AssetPlugin::default(),
         bevy::animation::AnimationPlugin,
         IkPlugin,
-    ))
-    .insert_resource(TimeUpdateStrategy::ManualDuration(FRAME));
+    ));
+    finish_headless(app, extend)
+}
+
+/// Fixed time steps, the caller's additions, and the app finished: the
+/// common tail of the headless apps.
+fn finish_headless(mut app: App, extend: impl FnOnce(&mut App)) -> App {
+    app.insert_resource(TimeUpdateStrategy::ManualDuration(FRAME));
     extend(&mut app);
     app.finish();
     app.cleanup();
@@ -184,12 +190,8 @@ pub fn gltf_app(asset_dir: &std::path::Path, extend: impl FnOnce(&mut App)) -> A
         bevy::animation::AnimationPlugin,
         bevy::gltf::GltfPlugin::default(),
         IkPlugin,
-    ))
-    .insert_resource(TimeUpdateStrategy::ManualDuration(FRAME));
-    extend(&mut app);
-    app.finish();
-    app.cleanup();
-    app
+    ));
+    finish_headless(app, extend)
 }
 
 /// Loads the glTF `file`, spawns its first scene and updates until the
