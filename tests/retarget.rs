@@ -100,6 +100,102 @@ fn own_pair_walk_transfers_limb_directions() {
 }
 
 #[test]
+fn contact_pass_puts_feet_at_the_scaled_source_feet() {
+    let mut app = headless_app();
+    let standard = MannequinSpec::standard();
+    let stocky = MannequinSpec::stocky();
+    let source = spawn_mannequin(
+        app.world_mut(),
+        &standard,
+        Transform::default(),
+        &[standard.sample_walk(48)],
+    );
+    let target = spawn_mannequin(
+        app.world_mut(),
+        &stocky,
+        Transform::from_xyz(1.0, 0.0, 0.0),
+        &[],
+    );
+    let mut retarget = Retarget::from(source.root);
+    retarget.settings.foot_contact = true;
+    app.world_mut().entity_mut(target.root).insert(retarget);
+    app.world_mut()
+        .get_mut::<AnimationPlayer>(source.root)
+        .unwrap()
+        .play(source.clips[0])
+        .repeat();
+    let tolerance = 0.01 * stocky.height() / 1.8;
+    let (mut worst, mut worst_without) = (0.0f32, 0.0f32);
+    for frame in 0..120 {
+        app.update();
+        assert_all_transforms_finite(&mut app);
+        let scale = app
+            .world()
+            .get::<RetargetState>(target.root)
+            .unwrap()
+            .scale()
+            .unwrap();
+        for foot in [HumanoidBone::FootL, HumanoidBone::FootR] {
+            let model = |root: Entity, bone: Entity| {
+                let root = app.world().get::<GlobalTransform>(root).unwrap().affine();
+                let at = app
+                    .world()
+                    .get::<GlobalTransform>(bone)
+                    .unwrap()
+                    .translation();
+                root.inverse().transform_point3(at)
+            };
+            // Foot heights above the standing ankle height, and foot
+            // positions, scaled by the ratio of hip heights.
+            let source_foot = model(source.root, source.get(foot));
+            let wanted = (source_foot - Vec3::Y * standard.ankle_height) * scale
+                + Vec3::Y * stocky.ankle_height;
+            let got = model(target.root, target.get(foot));
+            worst = worst.max((got.y - wanted.y).abs());
+            // (Frame 0 is the source's rest pose: straight legs cannot move
+            // the feet inward to the scaled stance.)
+            if frame > 0 {
+                assert!(
+                    got.distance(wanted) < 2e-3,
+                    "frame {frame} {foot:?}: {got} vs {wanted}"
+                );
+            }
+        }
+        if frame == 60 {
+            // The same moment without the contact pass, for the record.
+            app.world_mut()
+                .get_mut::<Retarget>(target.root)
+                .unwrap()
+                .settings
+                .foot_contact = false;
+            app.update();
+            let scale = app
+                .world()
+                .get::<RetargetState>(target.root)
+                .unwrap()
+                .scale()
+                .unwrap();
+            for foot in [HumanoidBone::FootL, HumanoidBone::FootR] {
+                let at = |e: Entity| app.world().get::<GlobalTransform>(e).unwrap().translation();
+                let wanted =
+                    (at(source.get(foot)).y - standard.ankle_height) * scale + stocky.ankle_height;
+                let got = at(target.get(foot)).y;
+                worst_without = worst_without.max((got - wanted).abs());
+            }
+            app.world_mut()
+                .get_mut::<Retarget>(target.root)
+                .unwrap()
+                .settings
+                .foot_contact = true;
+        }
+    }
+    println!(
+        "own pair foot heights vs scaled source: contact pass on worst {worst:.5} m, off {worst_without:.5} m (tolerance {tolerance:.4} m)"
+    );
+    assert!(worst < tolerance);
+}
+
+#[test]
 fn humanoid_matcher_knows_the_common_schemes() {
     let mixamo = HumanoidMap::match_names([
         "mixamorig:Hips",

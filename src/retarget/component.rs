@@ -80,4 +80,11 @@ impl RetargetState {
     pub fn problem(&self) -> Option<IkProblem> {
         self.problem
     }
+
+    /// The target's hip height over the source's: how root motion and
+    /// foot positions scale. `None` until resolved.
+    pub fn scale(&self) -> Option<f32> {
+        let (source, target) = self.skeletons()?;
+        Some(self.transfer.scale(source, target))
+    }
 }

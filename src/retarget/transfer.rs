@@ -6,7 +6,7 @@ use bevy::math::{Quat, Vec3};
 use bevy::transform::components::Transform;
 
 use crate::mannequin::Bone as HumanoidBone;
-use crate::solvers::{direction, shortest_arc};
+use crate::solvers::{JointPose, TwoBoneSettings, direction, shortest_arc, solve_two_bone};
 
 /// A skeleton as arrays, parents before children: the parent of each bone
 /// (`None`: a child of the character root) and its rest (bind) local
@@ -64,12 +64,17 @@ impl Skeleton {
     /// the leg length that scales root motion.
     pub fn hip_height(&self, rest: &ModelPose) -> Option<f32> {
         let hips = rest.positions[self.bone(HumanoidBone::Hips)?];
-        let foot = [HumanoidBone::FootL, HumanoidBone::FootR]
+        Some((hips.y - self.ankle_level(rest)?).abs()).filter(|h| *h > 1e-6)
+    }
+
+    /// Height of the lowest foot joint (ankle) in the rest pose: where the
+    /// ankles are when the character stands.
+    pub fn ankle_level(&self, rest: &ModelPose) -> Option<f32> {
+        [HumanoidBone::FootL, HumanoidBone::FootR]
             .iter()
             .filter_map(|bone| self.bone(*bone))
-            .map(|index| rest.positions[index])
-            .min_by(|a, b| a.y.total_cmp(&b.y))?;
-        Some((hips.y - foot.y).abs()).filter(|h| *h > 1e-6)
+            .map(|index| rest.positions[index].y)
+            .min_by(f32::total_cmp)
     }
 }
 
@@ -106,6 +111,12 @@ pub struct TransferSettings {
     /// Multiplies the hips translation, per axis, after scaling by the ratio
     /// of hip heights.
     pub root_motion_scale: Vec3,
+    /// Contact pass: after the transfer, drive each foot with the two-bone
+    /// solver to the source's foot position scaled by the same ratio (and
+    /// `root_motion_scale`; heights above each character's standing ankle
+    /// level), so a shorter- or longer-legged character does not skate or
+    /// sink. Leg directions then follow the feet.
+    pub foot_contact: bool,
 }
 
 impl Default for TransferSettings {
@@ -113,6 +124,7 @@ impl Default for TransferSettings {
         Self {
             compensate: true,
             root_motion_scale: Vec3::ONE,
+            foot_contact: false,
         }
     }
 }
@@ -125,6 +137,7 @@ pub struct Transfer {
     /// The target skeleton's rest pose in model space.
     pub target_rest: ModelPose,
     source_pose: ModelPose,
+    target_pose: ModelPose,
     target_rotations: Vec<Quat>,
     /// For each target bone, the humanoid bone and source bone it follows.
     mapped_source: Vec<Option<(HumanoidBone, usize)>>,
@@ -211,13 +224,7 @@ impl Transfer {
             source.bone(HumanoidBone::Hips),
             target.bone(HumanoidBone::Hips),
         ) {
-            let ratio = match (
-                source.hip_height(&self.source_rest),
-                target.hip_height(&self.target_rest),
-            ) {
-                (Some(source_height), Some(target_height)) => target_height / source_height,
-                _ => 1.0,
-            };
+            let ratio = self.scale(source, target);
             let moved = self.source_pose.positions[s] - self.source_rest.positions[s];
             let position =
                 self.target_rest.positions[t] + moved * ratio * settings.root_motion_scale;
@@ -230,6 +237,76 @@ impl Transfer {
             let local = parent_rotation.inverse() * (position - parent_position);
             if local.is_finite() {
                 target_locals[t].translation = local;
+            }
+        }
+        if settings.foot_contact {
+            self.plant_feet(source, target, settings, target_locals);
+        }
+    }
+
+    /// The ratio of the target's hip height to the source's.
+    pub fn scale(&self, source: &Skeleton, target: &Skeleton) -> f32 {
+        match (
+            source.hip_height(&self.source_rest),
+            target.hip_height(&self.target_rest),
+        ) {
+            (Some(source_height), Some(target_height)) => target_height / source_height,
+            _ => 1.0,
+        }
+    }
+
+    /// The contact pass (see [`TransferSettings::foot_contact`]).
+    fn plant_feet(
+        &mut self,
+        source: &Skeleton,
+        target: &Skeleton,
+        settings: &TransferSettings,
+        target_locals: &mut [Transform],
+    ) {
+        use HumanoidBone::*;
+        let scale = self.scale(source, target) * settings.root_motion_scale;
+        // Foot heights scale above each character's standing ankle level.
+        let source_level = source.ankle_level(&self.source_rest).unwrap_or(0.0);
+        let target_level = target.ankle_level(&self.target_rest).unwrap_or(0.0);
+        target.model_pose(target_locals, &mut self.target_pose);
+        for [upper, lower, foot] in [[UpperLegL, LowerLegL, FootL], [UpperLegR, LowerLegR, FootR]] {
+            let (Some(source_foot), Some(u), Some(l), Some(f)) = (
+                source.bone(foot),
+                target.bone(upper),
+                target.bone(lower),
+                target.bone(foot),
+            ) else {
+                continue;
+            };
+            // The solver needs a parent path: thigh -> shin -> foot.
+            if target.parents[l] != Some(u) || target.parents[f] != Some(l) {
+                continue;
+            }
+            let pose = &self.target_pose;
+            let parent_rotation = target.parents[u].map_or(Quat::IDENTITY, |p| pose.rotations[p]);
+            let mut leg = [
+                JointPose::new(pose.positions[u], pose.rotations[u], parent_rotation),
+                JointPose::new(pose.positions[l], pose.rotations[l], pose.rotations[u]),
+                JointPose::new(pose.positions[f], pose.rotations[f], pose.rotations[l]),
+            ];
+            let foot_rotation = leg[2].rotation;
+            let goal = (self.source_pose.positions[source_foot] - Vec3::Y * source_level) * scale
+                + Vec3::Y * target_level;
+            let bend = leg[1].position - 0.5 * (leg[0].position + leg[2].position);
+            let settings = TwoBoneSettings {
+                pole: Some(leg[1].position + bend),
+                ..Default::default()
+            };
+            solve_two_bone(&mut leg, goal, &settings);
+            let locals = [
+                leg[0].local_rotation(),
+                leg[1].local_rotation(),
+                (leg[1].rotation.inverse() * foot_rotation).normalize(),
+            ];
+            if locals.iter().all(|q| q.is_finite()) {
+                for (index, rotation) in [u, l, f].into_iter().zip(locals) {
+                    target_locals[index].rotation = rotation;
+                }
             }
         }
     }
