@@ -3,10 +3,13 @@
 
 mod common;
 
-use bevy::animation::AnimationPlayer;
+use bevy::animation::{AnimationClip, AnimationPlayer, graph::AnimationGraph};
 use bevy::prelude::*;
 use bevy_ik_rig::mannequin::{MannequinSpec, spawn_mannequin};
-use bevy_ik_rig::retarget::{HumanoidBone, HumanoidMap, Retarget, RetargetState, direction_child};
+use bevy_ik_rig::retarget::{
+    BakeError, HumanoidBone, HumanoidMap, Retarget, RetargetRecorder, RetargetState,
+    direction_child,
+};
 use common::*;
 
 /// The limb segments checked: each bone to its limb child.
@@ -193,6 +196,132 @@ fn contact_pass_puts_feet_at_the_scaled_source_feet() {
         "own pair foot heights vs scaled source: contact pass on worst {worst:.5} m, off {worst_without:.5} m (tolerance {tolerance:.4} m)"
     );
     assert!(worst < tolerance);
+}
+
+#[test]
+fn baked_clip_replays_the_live_retarget() {
+    let standard = MannequinSpec::standard();
+    let stocky = MannequinSpec::stocky();
+    // Live: the standard walk on the stocky mannequin, recorded for a cycle.
+    let mut live = headless_app();
+    let source = spawn_mannequin(
+        live.world_mut(),
+        &standard,
+        Transform::default(),
+        &[standard.sample_walk(48)],
+    );
+    let target = spawn_mannequin(
+        live.world_mut(),
+        &stocky,
+        Transform::from_xyz(1.0, 0.0, 0.0),
+        &[],
+    );
+    live.world_mut()
+        .entity_mut(target.root)
+        .insert((Retarget::from(source.root), RetargetRecorder::default()));
+    live.world_mut()
+        .get_mut::<AnimationPlayer>(source.root)
+        .unwrap()
+        .play(source.clips[0])
+        .repeat();
+    let mut recorded = Vec::new();
+    for _ in 0..70 {
+        live.update();
+        recorded.push(
+            target
+                .bones
+                .iter()
+                .map(|bone| *live.world().get::<Transform>(*bone).unwrap())
+                .collect::<Vec<_>>(),
+        );
+    }
+    let recorder = live.world().get::<RetargetRecorder>(target.root).unwrap();
+    assert_eq!(recorder.len(), 70);
+    let clip = recorder.bake().expect("a bake");
+    let times = recorder.times().to_vec();
+
+    // Replay: an ordinary AnimationPlayer plays the baked clip on a fresh stocky.
+    let mut replay = headless_app();
+    let handle = replay
+        .world_mut()
+        .resource_mut::<Assets<AnimationClip>>()
+        .add(clip);
+    let fresh = spawn_mannequin(replay.world_mut(), &stocky, Transform::default(), &[]);
+    let (graph, node) = AnimationGraph::from_clip(handle);
+    let graph = replay
+        .world_mut()
+        .resource_mut::<Assets<AnimationGraph>>()
+        .add(graph);
+    let mut root = replay.world_mut().entity_mut(fresh.root);
+    root.insert(bevy::animation::graph::AnimationGraphHandle(graph));
+    root.get_mut::<AnimationPlayer>().unwrap().play(node);
+    let mut worst = 0.0f32;
+    let mut compared = 0;
+    // (The first update starts the player; it samples from the next one on.)
+    replay.update();
+    for _ in 0..60 {
+        replay.update();
+        // The live frame recorded at the time the player is at.
+        let seek = replay
+            .world()
+            .get::<AnimationPlayer>(fresh.root)
+            .unwrap()
+            .animation(node)
+            .unwrap()
+            .seek_time();
+        let Some(frame) = times.iter().position(|t| (t - seek).abs() < 1e-4) else {
+            continue;
+        };
+        compared += 1;
+        for (bone, live_local) in fresh.bones.iter().zip(&recorded[frame]) {
+            let local = replay.world().get::<Transform>(*bone).unwrap();
+            worst = worst.max(local.translation.distance(live_local.translation));
+            worst = worst.max(bevy_ik_rig::solvers::rotation_angle_between(
+                local.rotation,
+                live_local.rotation,
+            ));
+        }
+    }
+    assert!(
+        compared >= 55,
+        "only {compared} replay frames met a recorded time"
+    );
+    println!(
+        "baked clip vs live retarget at {compared} sampled times: worst difference {worst:e} (m or rad)"
+    );
+    assert!(
+        worst < 1e-4,
+        "the baked clip differs from the live retarget by {worst}"
+    );
+
+    // Nothing to bake: no motion, too short.
+    assert_eq!(
+        RetargetRecorder::default().bake().unwrap_err(),
+        BakeError::TooShort
+    );
+    let mut still = headless_app();
+    let source = spawn_mannequin(still.world_mut(), &standard, Transform::default(), &[]);
+    let target = spawn_mannequin(
+        still.world_mut(),
+        &stocky,
+        Transform::from_xyz(1.0, 0.0, 0.0),
+        &[],
+    );
+    still
+        .world_mut()
+        .entity_mut(target.root)
+        .insert((Retarget::from(source.root), RetargetRecorder::default()));
+    for _ in 0..5 {
+        still.update();
+    }
+    let error = still
+        .world()
+        .get::<RetargetRecorder>(target.root)
+        .unwrap()
+        .bake()
+        .unwrap_err();
+    assert_eq!(error, BakeError::NoMotion);
+    assert!(error.to_string().contains("clip"), "{error}");
 }
 
 #[test]

@@ -9,16 +9,20 @@
 //!   is applied to the target's rest, then swung so its limb direction
 //!   matches the source's; hips translation scales with hip height.
 //! - [`Retarget`] does it live, every frame, in [`IkSystems::Retarget`]
-//!   (before foot planting, which can then fix contacts).
+//!   (before foot planting, which can then fix contacts); with a
+//!   [`RetargetRecorder`] beside it, the result bakes into an
+//!   `AnimationClip` for the target.
 //!
 //! [`IkSystems::Retarget`]: crate::IkSystems::Retarget
 
+mod bake;
 mod bone_map;
 mod component;
 mod system;
 mod transfer;
 
 pub use crate::mannequin::Bone as HumanoidBone;
+pub use bake::{BakeError, RetargetRecorder};
 pub use bone_map::{BoneMapError, HumanoidMap};
 pub use component::{Retarget, RetargetState};
 pub(crate) use system::capture_rest_on_add;

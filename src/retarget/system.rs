@@ -1,15 +1,17 @@
 //! The live retarget system, and reading skeletons from the hierarchy.
 
+use bevy::animation::AnimationTargetId;
 use bevy::ecs::entity::Entity;
 use bevy::ecs::hierarchy::Children;
 use bevy::ecs::lifecycle::Add;
 use bevy::ecs::name::Name;
 use bevy::ecs::observer::On;
-use bevy::ecs::system::Query;
+use bevy::ecs::system::{Query, Res};
 use bevy::log::warn;
+use bevy::time::Time;
 
 use super::component::Side;
-use super::{HumanoidMap, Retarget, RetargetState, Skeleton, Transfer};
+use super::{HumanoidMap, Retarget, RetargetRecorder, RetargetState, Skeleton, Transfer};
 use crate::components::IkProblem;
 use crate::hierarchy::IkHierarchy;
 
@@ -113,14 +115,22 @@ fn resolve(
     Ok(())
 }
 
-/// Plays every [`Retarget`]'s source pose on its target.
+/// Plays every [`Retarget`]'s source pose on its target (and records it
+/// where there is a [`RetargetRecorder`]).
 pub fn retarget_poses(
-    mut retargets: Query<(Entity, &Retarget, &mut RetargetState)>,
+    mut retargets: Query<(
+        Entity,
+        &Retarget,
+        &mut RetargetState,
+        Option<&mut RetargetRecorder>,
+    )>,
     children: Query<&Children>,
     names: Query<&Name>,
+    target_ids: Query<&AnimationTargetId>,
+    time: Res<Time>,
     mut hierarchy: IkHierarchy,
 ) {
-    for (target_root, retarget, mut state) in &mut retargets {
+    for (target_root, retarget, mut state, recorder) in &mut retargets {
         let state = &mut *state;
         if !retarget.enabled {
             continue;
@@ -162,6 +172,21 @@ pub fn retarget_poses(
                     transform.rotation = local.rotation;
                     transform.translation = local.translation;
                 }
+            }
+            if let Some(mut recorder) = recorder {
+                if recorder.is_empty() {
+                    let targets = target
+                        .entities
+                        .iter()
+                        .enumerate()
+                        .map(|(index, entity)| {
+                            let mapped = target.skeleton.humanoid.contains(&Some(index));
+                            (target_ids.get(*entity).ok().copied(), mapped)
+                        })
+                        .collect();
+                    recorder.set_targets(targets, target.skeleton.bone(super::HumanoidBone::Hips));
+                }
+                recorder.record(time.elapsed_secs(), &state.target_locals);
             }
             Ok(())
         })();
