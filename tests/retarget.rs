@@ -553,3 +553,61 @@ fn kaykit_walk_on_the_gdquest_mannequin() {
     );
     assert!(worst < 2.0, "limb directions differ by {worst} deg");
 }
+
+#[test]
+fn broken_files_and_non_humanoids_give_clear_errors() {
+    let dir = std::env::temp_dir().join(format!("bevy_ik_rig_broken_{}", std::process::id()));
+    std::fs::create_dir_all(&dir).unwrap();
+    let good = std::fs::read(
+        std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("assets/mannequin.glb"),
+    )
+    .unwrap();
+    std::fs::write(dir.join("truncated.glb"), &good[..good.len() / 3]).unwrap();
+    std::fs::write(dir.join("garbage.glb"), b"this is not a glTF file").unwrap();
+    let mut app = gltf_app(&dir, |_| {});
+    for file in ["truncated.glb", "garbage.glb", "missing.glb"] {
+        let handle: Handle<bevy::gltf::Gltf> = app.world().resource::<AssetServer>().load(file);
+        let mut error = None;
+        for _ in 0..2000 {
+            app.update();
+            if let Some(bevy::asset::LoadState::Failed(failure)) = app
+                .world()
+                .resource::<AssetServer>()
+                .get_load_state(handle.id())
+            {
+                error = Some(failure.to_string());
+                break;
+            }
+            std::thread::sleep(std::time::Duration::from_millis(1));
+        }
+        let error = error.unwrap_or_else(|| panic!("{file} did not fail to load"));
+        println!("{file}: {error}");
+        assert!(error.contains(file), "the error names the file: {error}");
+    }
+
+    // A retarget whose source never got its skeleton (its scene failed):
+    // a warning naming what is missing, no panic, and the target untouched.
+    let stocky = MannequinSpec::stocky();
+    let empty_source = app
+        .world_mut()
+        .spawn((Transform::default(), Name::new("failed scene")))
+        .id();
+    let target = spawn_mannequin(app.world_mut(), &stocky, Transform::default(), &[]);
+    app.world_mut()
+        .entity_mut(target.root)
+        .insert(Retarget::from(empty_source));
+    for _ in 0..10 {
+        app.update();
+    }
+    let state = app.world().get::<RetargetState>(target.root).unwrap();
+    assert_eq!(state.problem(), Some(bevy_ik_rig::IkProblem::NotHumanoid));
+    let why = state.map_error().unwrap();
+    assert!(why.contains("Hips") && why.contains("UpperLegL"), "{why}");
+    assert!(
+        target
+            .bones
+            .iter()
+            .all(|bone| app.world().get::<Transform>(*bone).unwrap().rotation == Quat::IDENTITY)
+    );
+    std::fs::remove_dir_all(&dir).ok();
+}

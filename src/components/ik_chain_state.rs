@@ -38,6 +38,8 @@ pub enum IkProblem {
     BoneNotFound,
     /// A leg's knee is not the ankle's parent, or its hip not the knee's.
     LegNotAChain,
+    /// A retarget's source or target has no complete humanoid skeleton.
+    NotHumanoid,
 }
 
 impl IkProblem {
@@ -55,6 +57,7 @@ impl IkProblem {
             Self::NonFiniteGround => 9,
             Self::BoneNotFound => 10,
             Self::LegNotAChain => 11,
+            Self::NotHumanoid => 12,
         }
     }
 
@@ -96,6 +99,9 @@ impl IkProblem {
             }
             Self::LegNotAChain => {
                 "in a leg, the ankle's parent must be the knee and the knee's parent the hip".into()
+            }
+            Self::NotHumanoid => {
+                "its source or target is not (yet) a complete humanoid skeleton: has its scene loaded? (RetargetState::map_error says which bones)".into()
             }
         }
     }

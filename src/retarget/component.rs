@@ -56,6 +56,7 @@ pub struct RetargetState {
     pub(crate) target_locals: Vec<Transform>,
     pub(crate) problem: Option<IkProblem>,
     pub(crate) warned: Vec<IkProblem>,
+    pub(crate) map_error: Option<String>,
 }
 
 impl RetargetState {
@@ -79,6 +80,12 @@ impl RetargetState {
     /// What went wrong last frame, if anything.
     pub fn problem(&self) -> Option<IkProblem> {
         self.problem
+    }
+
+    /// Why the skeletons could not be mapped, if they could not: missing
+    /// or ambiguous humanoid bones, by name.
+    pub fn map_error(&self) -> Option<&str> {
+        self.map_error.as_deref()
     }
 
     /// The target's hip height over the source's: how root motion and

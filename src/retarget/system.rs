@@ -23,7 +23,7 @@ pub(crate) fn read_side(
     children: &Query<&Children>,
     names: &Query<&Name>,
     hierarchy: &IkHierarchy,
-) -> Result<Side, IkProblem> {
+) -> Result<Side, (IkProblem, String)> {
     let mut entities = Vec::new();
     let mut parents = Vec::new();
     let mut queue = std::collections::VecDeque::from([(root, None)]);
@@ -48,7 +48,8 @@ pub(crate) fn read_side(
         Some(map) => map.clone(),
         None => HumanoidMap::match_names(bone_names.iter().copied()),
     };
-    map.check().map_err(|_| IkProblem::BoneNotFound)?;
+    map.check()
+        .map_err(|error| (IkProblem::NotHumanoid, format!("under {root}: {error}")))?;
     let humanoid = map
         .bones
         .iter()
@@ -94,7 +95,7 @@ fn resolve(
     children: &Query<&Children>,
     names: &Query<&Name>,
     hierarchy: &IkHierarchy,
-) -> Result<(), IkProblem> {
+) -> Result<(), (IkProblem, String)> {
     let source = read_side(
         retarget.source,
         retarget.source_map.as_ref(),
@@ -110,6 +111,7 @@ fn resolve(
         hierarchy,
     )?;
     state.transfer = Transfer::new(&source.skeleton, &target.skeleton);
+    state.map_error = None;
     state.source = Some(source);
     state.target = Some(target);
     Ok(())
@@ -137,10 +139,15 @@ pub fn retarget_poses(
         }
         let outcome = (|| {
             if state.source.is_none() || state.target.is_none() {
-                resolve(target_root, retarget, state, &children, &names, &hierarchy)?;
+                resolve(target_root, retarget, state, &children, &names, &hierarchy).map_err(
+                    |(problem, error)| {
+                        state.map_error = Some(error);
+                        problem
+                    },
+                )?;
             }
             let (Some(source), Some(target)) = (&state.source, &state.target) else {
-                return Err(IkProblem::BoneNotFound);
+                return Err(IkProblem::NotHumanoid);
             };
             state.source_locals.clear();
             for entity in &source.entities {
@@ -204,9 +211,14 @@ pub fn retarget_poses(
                 if !state.warned.contains(&problem) {
                     state.warned.push(problem);
                     warn!(
-                        "bevy_ik_rig: Retarget on {}: {}",
+                        "bevy_ik_rig: Retarget on {}: {}{}",
                         hierarchy.label(target_root),
-                        problem.advice()
+                        problem.advice(),
+                        state
+                            .map_error
+                            .as_ref()
+                            .map(|e| format!(" ({e})"))
+                            .unwrap_or_default()
                     );
                 }
             }
