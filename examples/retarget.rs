@@ -1,5 +1,7 @@
 //! The standard mannequin's walk played on the stocky one (other bone
-//! names, other proportions) by `Retarget`.
+//! names, other proportions) by `Retarget`; with `-- --kaykit`, when
+//! `../shared/assets` is there, the KayKit mannequin's walk (clips from a
+//! separate file, root turned 90 degrees) on the GDQuest mannequin.
 //!
 //! `cargo run --example retarget --features demo`
 //! (`-- --screenshot out.png` renders 90 frames, saves a PNG and exits)
@@ -11,7 +13,6 @@ use bevy::color::palettes::css;
 use bevy::gltf::GltfAssetLabel;
 use bevy::prelude::*;
 use bevy::world_serialization::{WorldAssetRoot, WorldInstanceReady};
-use bevy_ik_rig::mannequin::MannequinSpec;
 use bevy_ik_rig::prelude::*;
 use bevy_ik_rig::retarget::{HumanoidBone, Retarget, RetargetState, direction_child};
 use support::{
@@ -19,8 +20,54 @@ use support::{
     spawn_camera_and_lights, spawn_help, spawn_status_line,
 };
 
+/// The pair shown: files and the source's walk.
+#[derive(Resource, Clone)]
+struct Pair {
+    source: String,
+    target: String,
+    /// The source's walk: a file and its animation index.
+    walk: (String, usize),
+    /// For sources whose own file has no clips: the node to animate.
+    rig_without_clips: Option<&'static str>,
+}
+
+impl Pair {
+    fn choose() -> Self {
+        let shared = std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("../shared/assets");
+        let kaykit = support::ExampleArgs::from_env()
+            .flags
+            .iter()
+            .any(|f| f == "--kaykit");
+        if kaykit && shared.join("kaykit_mannequin/mannequin.glb").exists() {
+            Self {
+                source: "shared://kaykit_mannequin/mannequin.glb".into(),
+                target: "shared://gdquest_mannequin/mannequiny.glb".into(),
+                // `Rig_Medium|Walking_A`.
+                walk: ("shared://kaykit_mannequin/Med_MovementBasic.glb".into(), 8),
+                rig_without_clips: Some("Rig_Medium"),
+            }
+        } else {
+            if kaykit {
+                eprintln!("--kaykit needs ../shared/assets; showing the project's own pair");
+            }
+            Self {
+                source: "mannequin.glb".into(),
+                target: "stocky.glb".into(),
+                walk: ("mannequin.glb".into(), 0),
+                rig_without_clips: None,
+            }
+        }
+    }
+}
+
 fn main() {
-    App::new()
+    let mut app = App::new();
+    // Third-party characters for `--kaykit` (never copied into assets/).
+    app.register_asset_source(
+        "shared",
+        bevy::asset::io::AssetSourceBuilder::platform_default("../shared/assets", None),
+    );
+    app.insert_resource(Pair::choose())
         .add_plugins((
             default_plugins("bevy_ik_rig: retarget"),
             IkPlugin,
@@ -49,6 +96,7 @@ struct Ready;
 fn setup(
     mut commands: Commands,
     asset_server: Res<AssetServer>,
+    pair: Res<Pair>,
     mut meshes: ResMut<Assets<Mesh>>,
     mut materials: ResMut<Assets<StandardMaterial>>,
 ) {
@@ -70,15 +118,14 @@ fn setup(
         Mesh3d(meshes.add(Plane3d::default().mesh().size(30.0, 30.0))),
         MeshMaterial3d(materials.add(Color::srgb(0.45, 0.5, 0.45))),
     ));
-    for (role, spec, x) in [
-        (Role::Source, MannequinSpec::standard(), -0.7),
-        (Role::Target, MannequinSpec::stocky(), 0.7),
+    for (role, file, x) in [
+        (Role::Source, &pair.source, -0.7),
+        (Role::Target, &pair.target, 0.7),
     ] {
-        let scene =
-            asset_server.load(GltfAssetLabel::Scene(0).from_asset(format!("{}.glb", spec.name)));
+        let scene = asset_server.load(GltfAssetLabel::Scene(0).from_asset(file.clone()));
         commands
             .spawn((
-                Name::new(spec.name),
+                Name::new(file.clone()),
                 WorldAssetRoot(scene),
                 Transform::from_xyz(x, 0.0, 0.0),
                 role,
@@ -96,9 +143,11 @@ fn start_when_ready(
     holders: Query<(Entity, &Role), With<Ready>>,
     started: Query<(), With<Retarget>>,
     asset_server: Res<AssetServer>,
+    pair: Res<Pair>,
     mut graphs: ResMut<Assets<AnimationGraph>>,
     mut players: Query<(Entity, &mut AnimationPlayer)>,
     children: Query<&Children>,
+    names: Query<&Name>,
 ) {
     if !started.is_empty() || holders.iter().count() < 2 {
         return;
@@ -113,15 +162,38 @@ fn start_when_ready(
     let (source, target) = (find(Role::Source), find(Role::Target));
     // The rest poses are taken now, before the source moves.
     commands.entity(target).insert(Retarget::from(source));
-    let walk = asset_server.load(GltfAssetLabel::Animation(0).from_asset("mannequin.glb"));
-    play_below(
-        &mut commands,
-        source,
-        walk,
-        &mut graphs,
-        &mut players,
-        &children,
-    );
+    let walk =
+        asset_server.load(GltfAssetLabel::Animation(pair.walk.1).from_asset(pair.walk.0.clone()));
+    let Some(rig_name) = pair.rig_without_clips else {
+        play_below(
+            &mut commands,
+            source,
+            walk,
+            &mut graphs,
+            &mut players,
+            &children,
+        );
+        return;
+    };
+    // KayKit's character file has no clips: give its rig animation targets
+    // and a player, then play the walk from the clips file.
+    let Some(rig) = children
+        .iter_descendants(source)
+        .find(|e| names.get(*e).is_ok_and(|n| n.as_str() == rig_name))
+    else {
+        warn!("no {rig_name} node under the source");
+        return;
+    };
+    let (graph, node) = AnimationGraph::from_clip(walk);
+    let graph = graphs.add(graph);
+    commands.queue(move |world: &mut World| {
+        bevy_ik_rig::retarget::add_animation_targets(world, rig);
+        let mut player = AnimationPlayer::default();
+        player.play(node).repeat();
+        world
+            .entity_mut(rig)
+            .insert((player, AnimationGraphHandle(graph)));
+    });
 }
 
 fn toggle_compensation(keys: Res<ButtonInput<KeyCode>>, mut retargets: Query<&mut Retarget>) {
@@ -149,7 +221,7 @@ fn update_status(
             },
             state.problem().map_or("none".into(), |p| format!("{p:?}"))
         ),
-        Err(_) => "loading mannequin.glb and stocky.glb ...".into(),
+        Err(_) => "loading the characters ...".into(),
     };
 }
 

@@ -15,6 +15,8 @@ pub struct ExampleArgs {
     pub screenshot: Option<PathBuf>,
     /// Frames to render before the screenshot.
     pub frames: u32,
+    /// Other `--flags` (an example's own options).
+    pub flags: Vec<String>,
 }
 
 impl ExampleArgs {
@@ -23,6 +25,7 @@ impl ExampleArgs {
         let mut args = Self {
             screenshot: None,
             frames: 90,
+            flags: Vec::new(),
         };
         let mut words = std::env::args().skip(1);
         while let Some(word) = words.next() {
@@ -34,9 +37,10 @@ impl ExampleArgs {
                         .and_then(|n| n.parse().ok())
                         .unwrap_or(args.frames)
                 }
-                other => eprintln!(
-                    "ignoring unknown argument {other:?} (known: --screenshot PATH, --frames N)"
-                ),
+                flag if flag.starts_with("--") => args.flags.push(flag.to_string()),
+                other => {
+                    eprintln!("ignoring argument {other:?} (known: --screenshot PATH, --frames N)")
+                }
             }
         }
         args

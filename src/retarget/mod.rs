@@ -28,3 +28,27 @@ pub use component::{Retarget, RetargetState};
 pub(crate) use system::capture_rest_on_add;
 pub use system::retarget_poses;
 pub use transfer::{ModelPose, Skeleton, Transfer, TransferSettings, direction_child};
+
+use bevy::animation::{AnimatedBy, AnimationTargetId};
+use bevy::ecs::{entity::Entity, hierarchy::Children, name::Name, world::World};
+
+/// Gives every named node under `rig` (itself included) the
+/// [`AnimationTargetId`] Bevy's glTF loader gives the nodes of a file with
+/// clips (the names from `rig` down), animated by `rig`. For characters
+/// whose own file has no clips (KayKit's `mannequin.glb`), so that clips
+/// from another file of the same rig (`Med_MovementBasic.glb`) play on them:
+/// add an `AnimationPlayer` on `rig` afterwards.
+pub fn add_animation_targets(world: &mut World, rig: Entity) {
+    let mut stack = vec![(rig, Vec::<Name>::new())];
+    while let Some((entity, mut path)) = stack.pop() {
+        let Some(name) = world.get::<Name>(entity).cloned() else {
+            continue;
+        };
+        path.push(name);
+        let id = AnimationTargetId::from_names(path.iter());
+        world.entity_mut(entity).insert((id, AnimatedBy(rig)));
+        if let Some(children) = world.get::<Children>(entity) {
+            stack.extend(children.iter().map(|child| (*child, path.clone())));
+        }
+    }
+}

@@ -256,29 +256,14 @@ pub fn find_named(app: &mut App, root: Entity, name: &str) -> Option<Entity> {
     None
 }
 
-/// Gives the nodes under `rig` the animation target ids Bevy's glTF loader
-/// gives a clip file's nodes (names from `rig` down), and `rig` an
-/// `AnimationPlayer` playing `clip` in a loop: for characters whose file
-/// has no clips (KayKit's `mannequin.glb`), with clips from another file.
+/// Plays `clip` in a loop on a rig whose file has no clips (KayKit's
+/// `mannequin.glb`): animation targets first, then a player.
 pub fn play_on_unanimated_rig(app: &mut App, rig: Entity, clip: Handle<AnimationClip>) {
     use bevy::animation::{
-        AnimatedBy, AnimationPlayer, AnimationTargetId,
+        AnimationPlayer,
         graph::{AnimationGraph, AnimationGraphHandle},
     };
-    let mut stack = vec![(rig, Vec::<Name>::new())];
-    while let Some((entity, mut path)) = stack.pop() {
-        let Some(name) = app.world().get::<Name>(entity).cloned() else {
-            continue;
-        };
-        path.push(name);
-        let id = AnimationTargetId::from_names(path.iter());
-        app.world_mut()
-            .entity_mut(entity)
-            .insert((id, AnimatedBy(rig)));
-        if let Some(children) = app.world().get::<Children>(entity) {
-            stack.extend(children.iter().map(|child| (child, path.clone())));
-        }
-    }
+    bevy_ik_rig::retarget::add_animation_targets(app.world_mut(), rig);
     let (graph, node) = AnimationGraph::from_clip(clip);
     let graph = app
         .world_mut()
