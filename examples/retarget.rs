@@ -136,6 +136,14 @@ fn setup(
     }
 }
 
+/// What `start_when_ready` reads of the spawned scenes.
+#[derive(bevy::ecs::system::SystemParam)]
+struct SceneQueries<'w, 's> {
+    players: Query<'w, 's, (Entity, &'static mut AnimationPlayer)>,
+    children: Query<'w, 's, &'static Children>,
+    names: Query<'w, 's, &'static Name>,
+}
+
 /// Once both characters are in the world: the source walks, the target
 /// follows it.
 fn start_when_ready(
@@ -145,10 +153,13 @@ fn start_when_ready(
     asset_server: Res<AssetServer>,
     pair: Res<Pair>,
     mut graphs: ResMut<Assets<AnimationGraph>>,
-    mut players: Query<(Entity, &mut AnimationPlayer)>,
-    children: Query<&Children>,
-    names: Query<&Name>,
+    mut scene: SceneQueries,
 ) {
+    let SceneQueries {
+        players,
+        children,
+        names,
+    } = &mut scene;
     if !started.is_empty() || holders.iter().count() < 2 {
         return;
     }
@@ -165,14 +176,7 @@ fn start_when_ready(
     let walk =
         asset_server.load(GltfAssetLabel::Animation(pair.walk.1).from_asset(pair.walk.0.clone()));
     let Some(rig_name) = pair.rig_without_clips else {
-        play_below(
-            &mut commands,
-            source,
-            walk,
-            &mut graphs,
-            &mut players,
-            &children,
-        );
+        play_below(&mut commands, source, walk, &mut graphs, players, children);
         return;
     };
     // KayKit's character file has no clips: give its rig animation targets
