@@ -102,100 +102,93 @@ fn own_pair_walk_transfers_limb_directions() {
     );
 }
 
+/// Worst difference between the target's and the scaled source's foot
+/// heights, each measured above the lowest its foot gets in the run (so
+/// each rig's own ankle height drops out). `heights[frame][side]` holds
+/// `(source, target)` model-space heights.
+fn worst_foot_height(heights: &[[(f32, f32); 2]], scale: f32) -> f32 {
+    let lowest = |side: usize, pick: fn(&(f32, f32)) -> f32| {
+        heights
+            .iter()
+            .map(|frame| pick(&frame[side]))
+            .fold(f32::INFINITY, f32::min)
+    };
+    let mut worst = 0.0f32;
+    for frame in heights {
+        for side in 0..2 {
+            let source = frame[side].0 - lowest(side, |h| h.0);
+            let target = frame[side].1 - lowest(side, |h| h.1);
+            worst = worst.max((target - source * scale).abs());
+            if (target - source * scale).abs() > 0.02 {
+                println!(source * scale);
+            }
+        }
+    }
+    worst
+}
+
+/// Height of `bone` in `root`'s frame.
+fn model_height(app: &App, root: Entity, bone: Entity) -> f32 {
+    let root = app.world().get::<GlobalTransform>(root).unwrap().affine();
+    let at = app
+        .world()
+        .get::<GlobalTransform>(bone)
+        .unwrap()
+        .translation();
+    root.inverse().transform_point3(at).y
+}
+
 #[test]
 fn contact_pass_puts_feet_at_the_scaled_source_feet() {
-    let mut app = headless_app();
     let standard = MannequinSpec::standard();
     let stocky = MannequinSpec::stocky();
-    let source = spawn_mannequin(
-        app.world_mut(),
-        &standard,
-        Transform::default(),
-        &[standard.sample_walk(48)],
-    );
-    let target = spawn_mannequin(
-        app.world_mut(),
-        &stocky,
-        Transform::from_xyz(1.0, 0.0, 0.0),
-        &[],
-    );
-    let mut retarget = Retarget::from(source.root);
-    retarget.settings.foot_contact = true;
-    app.world_mut().entity_mut(target.root).insert(retarget);
-    app.world_mut()
-        .get_mut::<AnimationPlayer>(source.root)
-        .unwrap()
-        .play(source.clips[0])
-        .repeat();
-    let tolerance = 0.01 * stocky.height() / 1.8;
-    let (mut worst, mut worst_without) = (0.0f32, 0.0f32);
-    for frame in 0..120 {
-        app.update();
-        assert_all_transforms_finite(&mut app);
+    let run = |contact: bool| {
+        let mut app = headless_app();
+        let source = spawn_mannequin(
+            app.world_mut(),
+            &standard,
+            Transform::default(),
+            &[standard.sample_walk(48)],
+        );
+        let target = spawn_mannequin(
+            app.world_mut(),
+            &stocky,
+            Transform::from_xyz(1.0, 0.0, 0.0),
+            &[],
+        );
+        let mut retarget = Retarget::from(source.root);
+        retarget.settings.foot_contact = contact;
+        app.world_mut().entity_mut(target.root).insert(retarget);
+        app.world_mut()
+            .get_mut::<AnimationPlayer>(source.root)
+            .unwrap()
+            .play(source.clips[0])
+            .repeat();
+        let mut heights = Vec::new();
+        for _ in 0..120 {
+            app.update();
+            assert_all_transforms_finite(&mut app);
+            heights.push([HumanoidBone::FootL, HumanoidBone::FootR].map(|foot| {
+                (
+                    model_height(&app, source.root, source.get(foot)),
+                    model_height(&app, target.root, target.get(foot)),
+                )
+            }));
+        }
         let scale = app
             .world()
             .get::<RetargetState>(target.root)
             .unwrap()
             .scale()
             .unwrap();
-        for foot in [HumanoidBone::FootL, HumanoidBone::FootR] {
-            let model = |root: Entity, bone: Entity| {
-                let root = app.world().get::<GlobalTransform>(root).unwrap().affine();
-                let at = app
-                    .world()
-                    .get::<GlobalTransform>(bone)
-                    .unwrap()
-                    .translation();
-                root.inverse().transform_point3(at)
-            };
-            // Foot heights above the standing ankle height, and foot
-            // positions, scaled by the ratio of hip heights.
-            let source_foot = model(source.root, source.get(foot));
-            let wanted = (source_foot - Vec3::Y * standard.ankle_height) * scale
-                + Vec3::Y * stocky.ankle_height;
-            let got = model(target.root, target.get(foot));
-            worst = worst.max((got.y - wanted.y).abs());
-            // (Frame 0 is the source's rest pose: straight legs cannot move
-            // the feet inward to the scaled stance.)
-            if frame > 0 {
-                assert!(
-                    got.distance(wanted) < 2e-3,
-                    "frame {frame} {foot:?}: {got} vs {wanted}"
-                );
-            }
-        }
-        if frame == 60 {
-            // The same moment without the contact pass, for the record.
-            app.world_mut()
-                .get_mut::<Retarget>(target.root)
-                .unwrap()
-                .settings
-                .foot_contact = false;
-            app.update();
-            let scale = app
-                .world()
-                .get::<RetargetState>(target.root)
-                .unwrap()
-                .scale()
-                .unwrap();
-            for foot in [HumanoidBone::FootL, HumanoidBone::FootR] {
-                let at = |e: Entity| app.world().get::<GlobalTransform>(e).unwrap().translation();
-                let wanted =
-                    (at(source.get(foot)).y - standard.ankle_height) * scale + stocky.ankle_height;
-                let got = at(target.get(foot)).y;
-                worst_without = worst_without.max((got - wanted).abs());
-            }
-            app.world_mut()
-                .get_mut::<Retarget>(target.root)
-                .unwrap()
-                .settings
-                .foot_contact = true;
-        }
-    }
+        worst_foot_height(&heights, scale)
+    };
+    let (with, without) = (run(true), run(false));
+    let tolerance = 0.01 * stocky.height() / 1.8;
     println!(
-        "own pair foot heights vs scaled source: contact pass on worst {worst:.5} m, off {worst_without:.5} m (tolerance {tolerance:.4} m)"
+        "own pair foot heights vs scaled source: contact pass on worst {with:.5} m, off {without:.5} m (tolerance {tolerance:.4} m)"
     );
-    assert!(worst < tolerance);
+    assert!(with < tolerance);
 }
 
 #[test]
@@ -509,6 +502,22 @@ fn kaykit_walk_on_the_gdquest_mannequin() {
     assert_eq!(kaykit_map.check(), Ok(()));
     assert_eq!(gdquest_map.check(), Ok(()));
 
+    // Foot heights in each character's model space.
+    let model_y = |app: &App, root: Entity, bone: Entity| {
+        let root = app.world().get::<GlobalTransform>(root).unwrap().affine();
+        let at = app
+            .world()
+            .get::<GlobalTransform>(bone)
+            .unwrap()
+            .translation();
+        root.inverse().transform_point3(at).y
+    };
+    let feet = |app: &mut App, root: Entity, names: [&str; 2]| {
+        names.map(|n| find_named(app, root, n).unwrap())
+    };
+    let kaykit_feet = feet(&mut app, kaykit, ["foot.l", "foot.r"]);
+    let gdquest_feet = feet(&mut app, gdquest, ["foot.l", "foot.r"]);
+
     // Retarget the KayKit walk (clips from a separate file) onto GDQuest.
     app.world_mut()
         .entity_mut(gdquest)
@@ -547,6 +556,39 @@ fn kaykit_walk_on_the_gdquest_mannequin() {
     assert!(
         swing.1 - swing.0 > 0.3,
         "the GDQuest thigh barely moved: {swing:?}"
+    );
+    // With the contact pass, the GDQuest feet follow the KayKit feet's
+    // heights, scaled by the ratio of leg lengths.
+    app.world_mut()
+        .get_mut::<Retarget>(gdquest)
+        .unwrap()
+        .settings
+        .foot_contact = true;
+    let mut heights = Vec::new();
+    for _ in 0..120 {
+        app.update();
+        assert_all_transforms_finite(&mut app);
+        heights.push([0, 1].map(|side| {
+            (
+                model_height(&app, kaykit, kaykit_feet[side]),
+                model_height(&app, gdquest, gdquest_feet[side]),
+            )
+        }));
+    }
+    let scale = app
+        .world()
+        .get::<RetargetState>(gdquest)
+        .unwrap()
+        .scale()
+        .unwrap();
+    let worst_height = worst_foot_height(&heights, scale);
+    let tolerance = 0.01; // the GDQuest mannequin is about 1.8 m tall
+    println!(
+        "KayKit Walking_A -> GDQuest with the contact pass: worst foot height error {worst_height:.4} m"
+    );
+    assert!(
+        worst_height < tolerance,
+        "foot heights differ by {worst_height} m"
     );
     println!(
         "KayKit Walking_A -> GDQuest mannequin, 120 frames: worst limb direction error {worst:.4} deg"

@@ -11,7 +11,9 @@ use bevy::time::Time;
 use super::{BoneRef, FootPlanting, FootPlantingState, GroundQuery, LegReport};
 use crate::components::{IkProblem, JointRecord};
 use crate::hierarchy::IkHierarchy;
-use crate::solvers::{JointPose, TwoBoneSettings, rotate_joint, solve_two_bone};
+use crate::solvers::{
+    JointPose, TwoBoneSettings, root_drop_to_reach, rotate_joint, solve_two_bone,
+};
 use crate::systems::write_rotation;
 
 /// Plants the feet of every [`FootPlanting`] rig on the ground `G`.
@@ -139,7 +141,7 @@ fn plant_rig<G: GroundQuery>(
         let normal = hit.map_or(up, |hit| limit_tilt(up, hit.normal, rig.max_foot_tilt));
         let target =
             animated + up * (offset * contact) + (normal - up) * (foot_height * stance * contact);
-        let pelvis_need = (offset * contact).min(drop_to_reach(&animated_leg, target, up));
+        let pelvis_need = (offset * contact).min(root_drop_to_reach(&animated_leg, target, up));
         state.legs[leg] = LegReport {
             hit,
             animated_ankle: animated,
@@ -254,24 +256,6 @@ fn invalid_setting(rig: &FootPlanting) -> Option<&'static str> {
     } else {
         None
     }
-}
-
-/// How far along `up` (zero or negative) the hip of `leg` (animated
-/// `[hip, knee, ankle]`) must move so the leg reaches `target`: never more
-/// than the leg's reach, nor more stretched than the animation already has
-/// it (so a straight animated leg on flat ground needs nothing).
-fn drop_to_reach(leg: &[JointPose; 3], target: Vec3, up: Vec3) -> f32 {
-    let [hip, knee, ankle] = leg.map(|joint| joint.position);
-    let reach = hip.distance(knee) + knee.distance(ankle);
-    let allowed = (0.999 * reach).max(hip.distance(ankle));
-    let to_target = target - hip;
-    let along = to_target.dot(up);
-    let across_squared = (to_target.length_squared() - along * along).max(0.0);
-    if across_squared >= allowed * allowed {
-        // Out of reach sideways: lowering the pelvis cannot help.
-        return 0.0;
-    }
-    (along + (allowed * allowed - across_squared).sqrt()).min(0.0)
 }
 
 /// `0` at and below 0, `1` at and above `edge`, smooth in between.

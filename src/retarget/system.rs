@@ -1,13 +1,16 @@
 //! The live retarget system, and reading skeletons from the hierarchy.
 
 use bevy::animation::AnimationTargetId;
+use bevy::asset::Assets;
 use bevy::ecs::entity::Entity;
 use bevy::ecs::hierarchy::Children;
 use bevy::ecs::lifecycle::Add;
 use bevy::ecs::name::Name;
 use bevy::ecs::observer::On;
-use bevy::ecs::system::{Query, Res};
+use bevy::ecs::system::{Query, Res, SystemParam};
 use bevy::log::warn;
+use bevy::math::{Affine3A, Mat4};
+use bevy::mesh::skinning::{SkinnedMesh, SkinnedMeshInverseBindposes};
 use bevy::time::Time;
 
 use super::component::Side;
@@ -15,19 +18,48 @@ use super::{HumanoidMap, Retarget, RetargetRecorder, RetargetState, Skeleton, Tr
 use crate::components::IkProblem;
 use crate::hierarchy::IkHierarchy;
 
-/// Reads the named bones under `root` (parents first) into a skeleton whose
-/// rest is their current pose, mapped by `map` or by their names.
+/// What reading a skeleton needs from the world.
+#[derive(SystemParam)]
+pub struct SkeletonReader<'w, 's> {
+    children: Query<'w, 's, &'static Children>,
+    names: Query<'w, 's, &'static Name>,
+    skins: Query<'w, 's, &'static SkinnedMesh>,
+    bindposes: Option<Res<'w, Assets<SkinnedMeshInverseBindposes>>>,
+}
+
+/// Reads the named bones under `root` (parents first) into a skeleton,
+/// mapped by `map` or by their names. The rest pose is the skin's bind pose
+/// where a skinned mesh under `root` gives one (a file's default pose may
+/// differ from it, as the GDQuest mannequin's does), else the bones' current
+/// pose.
 pub(crate) fn read_side(
     root: Entity,
     map: Option<&HumanoidMap>,
-    children: &Query<&Children>,
-    names: &Query<&Name>,
+    reader: &SkeletonReader,
     hierarchy: &IkHierarchy,
 ) -> Result<Side, (IkProblem, String)> {
+    let SkeletonReader {
+        children,
+        names,
+        skins,
+        bindposes,
+    } = reader;
     let mut entities = Vec::new();
     let mut parents = Vec::new();
+    let mut bind_pose: Vec<(Entity, Mat4)> = Vec::new();
     let mut queue = std::collections::VecDeque::from([(root, None)]);
     while let Some((entity, parent)) = queue.pop_front() {
+        if bind_pose.is_empty()
+            && let (Ok(skin), Some(bindposes)) = (skins.get(entity), bindposes)
+            && let Some(inverse) = bindposes.get(&skin.inverse_bindposes)
+        {
+            bind_pose = skin
+                .joints
+                .iter()
+                .copied()
+                .zip(inverse.iter().map(Mat4::inverse))
+                .collect();
+        }
         let index =
             if entity != root && names.contains(entity) && hierarchy.transforms.contains(entity) {
                 entities.push(entity);
@@ -58,10 +90,32 @@ pub(crate) fn read_side(
                 .and_then(|name| bone_names.iter().position(|n| n == name))
         })
         .collect();
-    let rest = entities
-        .iter()
-        .map(|e| hierarchy.transforms.get(*e).copied().unwrap_or_default())
-        .collect();
+    // Rest locals: from the bind pose (model space) where there is one,
+    // else the current local transform.
+    let mut model: Vec<Affine3A> = Vec::with_capacity(entities.len());
+    let mut rest = Vec::with_capacity(entities.len());
+    for (index, entity) in entities.iter().enumerate() {
+        let current = hierarchy
+            .transforms
+            .get(*entity)
+            .copied()
+            .unwrap_or_default();
+        let parent = parents[index].map_or(Affine3A::IDENTITY, |p: usize| model[p]);
+        let bound = bind_pose
+            .iter()
+            .find(|(joint, _)| joint == entity)
+            .map(|(_, matrix)| Affine3A::from_mat4(*matrix));
+        let world = bound.unwrap_or_else(|| parent * current.compute_affine());
+        let (scale, rotation, translation) =
+            (parent.inverse() * world).to_scale_rotation_translation();
+        let local = bevy::transform::components::Transform {
+            translation,
+            rotation,
+            scale,
+        };
+        rest.push(if local.is_finite() { local } else { current });
+        model.push(world);
+    }
     Ok(Side {
         entities,
         skeleton: Skeleton {
@@ -77,14 +131,13 @@ pub(crate) fn read_side(
 pub(crate) fn capture_rest_on_add(
     add: On<Add, Retarget>,
     mut retargets: Query<(&Retarget, &mut RetargetState)>,
-    children: Query<&Children>,
-    names: Query<&Name>,
+    reader: SkeletonReader,
     hierarchy: IkHierarchy,
 ) {
-    if let Ok((retarget, mut state)) = retargets.get_mut(add.entity) {
-        let _ = resolve(
-            add.entity, retarget, &mut state, &children, &names, &hierarchy,
-        );
+    if let Ok((retarget, mut state)) = retargets.get_mut(add.entity)
+        && let Err((_, error)) = resolve(add.entity, retarget, &mut state, &reader, &hierarchy)
+    {
+        state.map_error = Some(error);
     }
 }
 
@@ -92,24 +145,16 @@ fn resolve(
     target_root: Entity,
     retarget: &Retarget,
     state: &mut RetargetState,
-    children: &Query<&Children>,
-    names: &Query<&Name>,
+    reader: &SkeletonReader,
     hierarchy: &IkHierarchy,
 ) -> Result<(), (IkProblem, String)> {
     let source = read_side(
         retarget.source,
         retarget.source_map.as_ref(),
-        children,
-        names,
+        reader,
         hierarchy,
     )?;
-    let target = read_side(
-        target_root,
-        retarget.target_map.as_ref(),
-        children,
-        names,
-        hierarchy,
-    )?;
+    let target = read_side(target_root, retarget.target_map.as_ref(), reader, hierarchy)?;
     state.transfer = Transfer::new(&source.skeleton, &target.skeleton);
     state.map_error = None;
     state.source = Some(source);
@@ -126,8 +171,7 @@ pub fn retarget_poses(
         &mut RetargetState,
         Option<&mut RetargetRecorder>,
     )>,
-    children: Query<&Children>,
-    names: Query<&Name>,
+    reader: SkeletonReader,
     target_ids: Query<&AnimationTargetId>,
     time: Res<Time>,
     mut hierarchy: IkHierarchy,
@@ -139,7 +183,7 @@ pub fn retarget_poses(
         }
         let outcome = (|| {
             if state.source.is_none() || state.target.is_none() {
-                resolve(target_root, retarget, state, &children, &names, &hierarchy).map_err(
+                resolve(target_root, retarget, state, &reader, &hierarchy).map_err(
                     |(problem, error)| {
                         state.map_error = Some(error);
                         problem

@@ -6,7 +6,9 @@ use bevy::math::{Quat, Vec3};
 use bevy::transform::components::Transform;
 
 use crate::mannequin::Bone as HumanoidBone;
-use crate::solvers::{JointPose, TwoBoneSettings, direction, shortest_arc, solve_two_bone};
+use crate::solvers::{
+    JointPose, TwoBoneSettings, direction, root_drop_to_reach, shortest_arc, solve_two_bone,
+};
 
 /// A skeleton as arrays, parents before children: the parent of each bone
 /// (`None`: a child of the character root) and its rest (bind) local
@@ -60,10 +62,26 @@ impl Skeleton {
         self.humanoid.get(bone.index()).copied().flatten()
     }
 
-    /// Height of the hips above the lowest foot joint in the rest pose:
-    /// the leg length that scales root motion.
-    pub fn hip_height(&self, rest: &ModelPose) -> Option<f32> {
-        let hips = rest.positions[self.bone(HumanoidBone::Hips)?];
+    /// Leg length in the rest pose (hip joint to knee to ankle, the longer
+    /// leg): what scales root motion and foot positions. Rigs put their
+    /// hips joint anywhere relative to the legs (KayKit's sits well below
+    /// its thighs), so the legs themselves are the measure; without legs,
+    /// the hips' height above the ankles.
+    pub fn leg_length(&self, rest: &ModelPose) -> Option<f32> {
+        use HumanoidBone::*;
+        let leg = |[upper, lower, foot]: [HumanoidBone; 3]| -> Option<f32> {
+            let [u, l, f] = [upper, lower, foot].map(|b| self.bone(b).map(|i| rest.positions[i]));
+            Some(u?.distance(l?) + l?.distance(f?))
+        };
+        let legs = [
+            leg([UpperLegL, LowerLegL, FootL]),
+            leg([UpperLegR, LowerLegR, FootR]),
+        ];
+        let length = legs.into_iter().flatten().fold(0.0f32, f32::max);
+        if length > 1e-6 {
+            return Some(length);
+        }
+        let hips = rest.positions[self.bone(Hips)?];
         Some((hips.y - self.ankle_level(rest)?).abs()).filter(|h| *h > 1e-6)
     }
 
@@ -112,10 +130,10 @@ pub struct TransferSettings {
     /// of hip heights.
     pub root_motion_scale: Vec3,
     /// Contact pass: after the transfer, drive each foot with the two-bone
-    /// solver to the source's foot position scaled by the same ratio (and
-    /// `root_motion_scale`; heights above each character's standing ankle
-    /// level), so a shorter- or longer-legged character does not skate or
-    /// sink. Leg directions then follow the feet.
+    /// solver to the source foot's offset from its hip joint, scaled by the
+    /// same ratio (and `root_motion_scale`), from the target's hip joint; with
+    /// the hips' motion scaled alike, a shorter- or longer-legged character
+    /// does not skate or sink. Leg directions then follow the feet.
     pub foot_contact: bool,
 }
 
@@ -244,11 +262,11 @@ impl Transfer {
         }
     }
 
-    /// The ratio of the target's hip height to the source's.
+    /// The ratio of the target's leg length to the source's.
     pub fn scale(&self, source: &Skeleton, target: &Skeleton) -> f32 {
         match (
-            source.hip_height(&self.source_rest),
-            target.hip_height(&self.target_rest),
+            source.leg_length(&self.source_rest),
+            target.leg_length(&self.target_rest),
         ) {
             (Some(source_height), Some(target_height)) => target_height / source_height,
             _ => 1.0,
@@ -265,12 +283,14 @@ impl Transfer {
     ) {
         use HumanoidBone::*;
         let scale = self.scale(source, target) * settings.root_motion_scale;
-        // Foot heights scale above each character's standing ankle level.
         let source_level = source.ankle_level(&self.source_rest).unwrap_or(0.0);
         let target_level = target.ankle_level(&self.target_rest).unwrap_or(0.0);
+        // Each leg: its bones, the goal of its foot.
+        let mut legs: Vec<([usize; 3], Vec3)> = Vec::with_capacity(2);
         target.model_pose(target_locals, &mut self.target_pose);
         for [upper, lower, foot] in [[UpperLegL, LowerLegL, FootL], [UpperLegR, LowerLegR, FootR]] {
-            let (Some(source_foot), Some(u), Some(l), Some(f)) = (
+            let (Some(source_hip), Some(source_foot), Some(u), Some(l), Some(f)) = (
+                source.bone(upper),
                 source.bone(foot),
                 target.bone(upper),
                 target.bone(lower),
@@ -282,16 +302,32 @@ impl Transfer {
             if target.parents[l] != Some(u) || target.parents[f] != Some(l) {
                 continue;
             }
-            let pose = &self.target_pose;
-            let parent_rotation = target.parents[u].map_or(Quat::IDENTITY, |p| pose.rotations[p]);
-            let mut leg = [
-                JointPose::new(pose.positions[u], pose.rotations[u], parent_rotation),
-                JointPose::new(pose.positions[l], pose.rotations[l], pose.rotations[u]),
-                JointPose::new(pose.positions[f], pose.rotations[f], pose.rotations[l]),
-            ];
+            // Across the ground: the source foot's offset from its hip
+            // joint, scaled, from the target's hip joint (rigs of other
+            // widths keep their stance). Up: its height above the standing
+            // ankle level, scaled.
+            let source_foot = self.source_pose.positions[source_foot];
+            let offset = (source_foot - self.source_pose.positions[source_hip]) * scale;
+            let mut goal = self.target_pose.positions[u] + offset;
+            goal.y = (source_foot.y - source_level) * scale.y + target_level;
+            legs.push(([u, l, f], goal));
+        }
+        // Lower the hips as far as the most stretched leg needs.
+        let drop = legs
+            .iter()
+            .map(|(bones, goal)| root_drop_to_reach(&self.leg(target, *bones), *goal, Vec3::Y))
+            .fold(0.0f32, f32::min);
+        if drop < 0.0
+            && let Some(hips) = target.bone(Hips)
+        {
+            let parent_rotation =
+                target.parents[hips].map_or(Quat::IDENTITY, |p| self.target_pose.rotations[p]);
+            target_locals[hips].translation += parent_rotation.inverse() * (Vec3::Y * drop);
+            target.model_pose(target_locals, &mut self.target_pose);
+        }
+        for ([u, l, f], goal) in legs {
+            let mut leg = self.leg(target, [u, l, f]);
             let foot_rotation = leg[2].rotation;
-            let goal = (self.source_pose.positions[source_foot] - Vec3::Y * source_level) * scale
-                + Vec3::Y * target_level;
             let bend = leg[1].position - 0.5 * (leg[0].position + leg[2].position);
             let settings = TwoBoneSettings {
                 pole: Some(leg[1].position + bend),
@@ -309,5 +345,17 @@ impl Transfer {
                 }
             }
         }
+    }
+
+    /// The target leg `[thigh, shin, foot]` as solver joints, from the
+    /// current target model pose.
+    fn leg(&self, target: &Skeleton, [u, l, f]: [usize; 3]) -> [JointPose; 3] {
+        let pose = &self.target_pose;
+        let parent_rotation = target.parents[u].map_or(Quat::IDENTITY, |p| pose.rotations[p]);
+        [
+            JointPose::new(pose.positions[u], pose.rotations[u], parent_rotation),
+            JointPose::new(pose.positions[l], pose.rotations[l], pose.rotations[u]),
+            JointPose::new(pose.positions[f], pose.rotations[f], pose.rotations[l]),
+        ]
     }
 }

@@ -19,7 +19,8 @@ pub use ccd::{CcdReport, CcdSettings, CcdSolver, solve_ccd};
 pub use joint_limit::{JointConstraint, JointLimit};
 pub use pose::{JointPose, chain_reach, rotate_joint};
 pub use two_bone::{
-    AimMethod, TwoBoneAngles, TwoBoneReport, TwoBoneSettings, soft_reach_distance, solve_two_bone,
+    AimMethod, TwoBoneAngles, TwoBoneReport, TwoBoneSettings, root_drop_to_reach,
+    soft_reach_distance, solve_two_bone,
 };
 
 use bevy::math::{Quat, Vec3};

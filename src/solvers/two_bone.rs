@@ -377,3 +377,31 @@ fn twist_toward_pole(joints: &mut [JointPose; 3], axis: Vec3, pole_offset: Vec3)
     let angle = signed_angle_about(axis, knee_across, pole_across);
     rotate_joint(joints, 0, Quat::from_axis_angle(axis, angle));
 }
+
+/// How far along `up` (zero or negative) the root of a two-bone chain
+/// (`[hip, knee, ankle]`) must move so the chain reaches `target`: never
+/// more stretched than 99.9 % of its reach, nor than it already is (so a
+/// straight leg that already reaches needs nothing). `0` when no move along
+/// `up` can help (the target is too far sideways).
+///
+/// ```
+/// # use bevy::math::{Quat, Vec3};
+/// # use bevy_ik_rig::solvers::{JointPose, root_drop_to_reach};
+/// let joint = |y: f32| JointPose::new(Vec3::new(0.0, y, 0.0), Quat::IDENTITY, Quat::IDENTITY);
+/// let leg = [joint(1.0), joint(0.5), joint(0.0)];
+/// let drop = root_drop_to_reach(&leg, Vec3::new(0.0, -0.2, 0.0), Vec3::Y);
+/// assert!((drop + 0.2).abs() < 1e-6);
+/// ```
+pub fn root_drop_to_reach(leg: &[JointPose; 3], target: Vec3, up: Vec3) -> f32 {
+    let [hip, knee, ankle] = leg.map(|joint| joint.position);
+    let reach = hip.distance(knee) + knee.distance(ankle);
+    let allowed = (0.999 * reach).max(hip.distance(ankle));
+    let to_target = target - hip;
+    let along = to_target.dot(up);
+    let across_squared = (to_target.length_squared() - along * along).max(0.0);
+    if across_squared >= allowed * allowed {
+        // Out of reach sideways: lowering the pelvis cannot help.
+        return 0.0;
+    }
+    (along + (allowed * allowed - across_squared).sqrt()).min(0.0)
+}
