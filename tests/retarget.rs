@@ -115,13 +115,10 @@ fn worst_foot_height(heights: &[[(f32, f32); 2]], scale: f32) -> f32 {
     };
     let mut worst = 0.0f32;
     for frame in heights {
-        for side in 0..2 {
-            let source = frame[side].0 - lowest(side, |h| h.0);
-            let target = frame[side].1 - lowest(side, |h| h.1);
+        for (side, (source, target)) in frame.iter().enumerate() {
+            let source = source - lowest(side, |h| h.0);
+            let target = target - lowest(side, |h| h.1);
             worst = worst.max((target - source * scale).abs());
-            if (target - source * scale).abs() > 0.02 {
-                println!(source * scale);
-            }
         }
     }
     worst
@@ -502,16 +499,6 @@ fn kaykit_walk_on_the_gdquest_mannequin() {
     assert_eq!(kaykit_map.check(), Ok(()));
     assert_eq!(gdquest_map.check(), Ok(()));
 
-    // Foot heights in each character's model space.
-    let model_y = |app: &App, root: Entity, bone: Entity| {
-        let root = app.world().get::<GlobalTransform>(root).unwrap().affine();
-        let at = app
-            .world()
-            .get::<GlobalTransform>(bone)
-            .unwrap()
-            .translation();
-        root.inverse().transform_point3(at).y
-    };
     let feet = |app: &mut App, root: Entity, names: [&str; 2]| {
         names.map(|n| find_named(app, root, n).unwrap())
     };
