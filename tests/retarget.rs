@@ -5,7 +5,7 @@ mod common;
 
 use bevy::animation::{AnimationClip, AnimationPlayer, graph::AnimationGraph};
 use bevy::prelude::*;
-use bevy_ik_rig::mannequin::{MannequinSpec, spawn_mannequin};
+use bevy_ik_rig::mannequin::{MannequinBones, MannequinSpec, spawn_mannequin};
 use bevy_ik_rig::retarget::{
     BakeError, HumanoidBone, HumanoidMap, Retarget, RetargetRecorder, RetargetState,
     direction_child,
@@ -59,31 +59,46 @@ fn worst_limb_angle(app: &App, source_root: Entity, target_root: Entity) -> f32 
         .fold(0.0, f32::max)
 }
 
+/// The project's own pair in `app`: the standard mannequin as the source at
+/// the origin (walking when `walk`), the stocky one at `target_at` following
+/// it through a [`Retarget`] shaped by `configure`.
+fn own_pair(
+    app: &mut App,
+    target_at: Transform,
+    walk: bool,
+    configure: impl FnOnce(&mut Retarget),
+) -> (MannequinBones, MannequinBones) {
+    let (standard, stocky) = (MannequinSpec::standard(), MannequinSpec::stocky());
+    let clips = if walk {
+        vec![standard.sample_walk(48)]
+    } else {
+        Vec::new()
+    };
+    let source = spawn_mannequin(app.world_mut(), &standard, Transform::default(), &clips);
+    let target = spawn_mannequin(app.world_mut(), &stocky, target_at, &[]);
+    let mut retarget = Retarget::from(source.root);
+    configure(&mut retarget);
+    // The rest poses are taken as the retarget is added, before the walk starts.
+    app.world_mut().entity_mut(target.root).insert(retarget);
+    if walk {
+        app.world_mut()
+            .get_mut::<AnimationPlayer>(source.root)
+            .unwrap()
+            .play(source.clips[0])
+            .repeat();
+    }
+    (source, target)
+}
+
 #[test]
 fn own_pair_walk_transfers_limb_directions() {
     let mut app = headless_app();
-    let standard = MannequinSpec::standard();
-    let stocky = MannequinSpec::stocky();
-    let source = spawn_mannequin(
-        app.world_mut(),
-        &standard,
-        Transform::from_xyz(-1.0, 0.0, 0.0),
-        &[standard.sample_walk(48)],
-    );
-    let target = spawn_mannequin(
-        app.world_mut(),
-        &stocky,
+    let (source, target) = own_pair(
+        &mut app,
         Transform::from_xyz(1.0, 0.0, 0.0).with_rotation(Quat::from_rotation_y(0.7)),
-        &[],
+        true,
+        |_| {},
     );
-    app.world_mut()
-        .entity_mut(target.root)
-        .insert(Retarget::from(source.root));
-    app.world_mut()
-        .get_mut::<AnimationPlayer>(source.root)
-        .unwrap()
-        .play(source.clips[0])
-        .repeat();
     let mut worst = 0.0f32;
     for _ in 0..120 {
         app.update();
@@ -137,30 +152,17 @@ fn model_height(app: &App, root: Entity, bone: Entity) -> f32 {
 
 #[test]
 fn contact_pass_puts_feet_at_the_scaled_source_feet() {
-    let standard = MannequinSpec::standard();
     let stocky = MannequinSpec::stocky();
     let run = |contact: bool| {
         let mut app = headless_app();
-        let source = spawn_mannequin(
-            app.world_mut(),
-            &standard,
-            Transform::default(),
-            &[standard.sample_walk(48)],
-        );
-        let target = spawn_mannequin(
-            app.world_mut(),
-            &stocky,
+        let (source, target) = own_pair(
+            &mut app,
             Transform::from_xyz(1.0, 0.0, 0.0),
-            &[],
+            true,
+            |retarget| {
+                retarget.settings.foot_contact = contact;
+            },
         );
-        let mut retarget = Retarget::from(source.root);
-        retarget.settings.foot_contact = contact;
-        app.world_mut().entity_mut(target.root).insert(retarget);
-        app.world_mut()
-            .get_mut::<AnimationPlayer>(source.root)
-            .unwrap()
-            .play(source.clips[0])
-            .repeat();
         let mut heights = Vec::new();
         for _ in 0..120 {
             app.update();
@@ -190,30 +192,13 @@ fn contact_pass_puts_feet_at_the_scaled_source_feet() {
 
 #[test]
 fn baked_clip_replays_the_live_retarget() {
-    let standard = MannequinSpec::standard();
     let stocky = MannequinSpec::stocky();
     // Live: the standard walk on the stocky mannequin, recorded for a cycle.
     let mut live = headless_app();
-    let source = spawn_mannequin(
-        live.world_mut(),
-        &standard,
-        Transform::default(),
-        &[standard.sample_walk(48)],
-    );
-    let target = spawn_mannequin(
-        live.world_mut(),
-        &stocky,
-        Transform::from_xyz(1.0, 0.0, 0.0),
-        &[],
-    );
+    let (_, target) = own_pair(&mut live, Transform::from_xyz(1.0, 0.0, 0.0), true, |_| {});
     live.world_mut()
         .entity_mut(target.root)
-        .insert((Retarget::from(source.root), RetargetRecorder::default()));
-    live.world_mut()
-        .get_mut::<AnimationPlayer>(source.root)
-        .unwrap()
-        .play(source.clips[0])
-        .repeat();
+        .insert(RetargetRecorder::default());
     let mut recorded = Vec::new();
     for _ in 0..70 {
         live.update();
@@ -290,17 +275,16 @@ fn baked_clip_replays_the_live_retarget() {
         BakeError::TooShort
     );
     let mut still = headless_app();
-    let source = spawn_mannequin(still.world_mut(), &standard, Transform::default(), &[]);
-    let target = spawn_mannequin(
-        still.world_mut(),
-        &stocky,
+    let (_, target) = own_pair(
+        &mut still,
         Transform::from_xyz(1.0, 0.0, 0.0),
-        &[],
+        false,
+        |_| {},
     );
     still
         .world_mut()
         .entity_mut(target.root)
-        .insert((Retarget::from(source.root), RetargetRecorder::default()));
+        .insert(RetargetRecorder::default());
     for _ in 0..5 {
         still.update();
     }
