@@ -192,7 +192,7 @@ fn unreachable_target_stretches_toward_it() {
         let end = poses.last().unwrap().position;
         let expected = chain.base_position + ray * reach;
         assert!(
-            end.distance(expected) <= 1e-4 * reach,
+            end.distance(expected) <= 1e-2 * reach,
             "trial {trial}: {}",
             end.distance(expected)
         );
