@@ -1,5 +1,6 @@
 #![doc = include_str!("../README.md")]
 
+mod bone_keys;
 pub mod components;
 pub mod foot_planting;
 pub mod hierarchy;

@@ -1,8 +1,7 @@
 //! The mannequin as entities: for headless tests and for building clips.
 
 use bevy::animation::{
-    AnimatedBy, AnimationClip, AnimationPlayer, AnimationTargetId, animated_field,
-    animation_curves::{AnimatableCurve, AnimatableKeyframeCurve, AnimatedField},
+    AnimatedBy, AnimationClip, AnimationPlayer, AnimationTargetId,
     graph::{AnimationGraph, AnimationGraphHandle, AnimationNodeIndex},
 };
 use bevy::asset::{Assets, Handle};
@@ -13,6 +12,7 @@ use bevy::ecs::world::World;
 use bevy::transform::components::Transform;
 
 use super::{Bone, ClipSamples, MannequinSpec};
+use crate::bone_keys::add_bone_keys;
 
 /// The entities of a spawned mannequin.
 #[derive(Clone, Debug)]
@@ -61,30 +61,18 @@ impl MannequinSpec {
         let mut clip = AnimationClip::default();
         for bone in Bone::ALL {
             let keys = &samples.keys[bone.index()];
-            let rotations = samples
-                .times
-                .iter()
-                .zip(keys)
-                .map(|(t, key)| (*t, key.rotation));
-            if let Ok(curve) = AnimatableKeyframeCurve::new(rotations) {
-                clip.add_curve_to_target(
-                    self.target_id(bone),
-                    AnimatableCurve::new(animated_field!(Transform::rotation), curve),
-                );
-            }
-            if bone == Bone::Hips {
-                let translations = samples
-                    .times
-                    .iter()
-                    .zip(keys)
-                    .map(|(t, key)| (*t, key.translation));
-                if let Ok(curve) = AnimatableKeyframeCurve::new(translations) {
-                    clip.add_curve_to_target(
-                        self.target_id(bone),
-                        AnimatableCurve::new(animated_field!(Transform::translation), curve),
-                    );
-                }
-            }
+            let transforms = samples.times.iter().zip(keys).map(|(t, key)| {
+                (
+                    *t,
+                    Transform::from_translation(key.translation).with_rotation(key.rotation),
+                )
+            });
+            add_bone_keys(
+                &mut clip,
+                self.target_id(bone),
+                transforms,
+                bone == Bone::Hips,
+            );
         }
         clip
     }

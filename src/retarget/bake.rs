@@ -1,12 +1,11 @@
 //! Baking a live retarget into an `AnimationClip` for the target, to be
 //! played by an ordinary `AnimationPlayer` afterwards.
 
-use bevy::animation::{
-    AnimationClip, AnimationTargetId, animated_field,
-    animation_curves::{AnimatableCurve, AnimatableKeyframeCurve, AnimatedField},
-};
+use bevy::animation::{AnimationClip, AnimationTargetId};
 use bevy::ecs::component::Component;
 use bevy::transform::components::Transform;
+
+use crate::bone_keys::add_bone_keys;
 
 /// Put next to a [`Retarget`](super::Retarget): every frame the retarget
 /// writes, the target's local transforms are recorded with the time since
@@ -111,30 +110,12 @@ impl RetargetRecorder {
             let (Some(id), true) = (id, mapped) else {
                 continue;
             };
-            let rotations = self
+            let keys = self
                 .times
                 .iter()
                 .zip(&self.frames)
-                .map(|(t, f)| (*t, f[index].rotation));
-            if let Ok(curve) = AnimatableKeyframeCurve::new(rotations) {
-                clip.add_curve_to_target(
-                    *id,
-                    AnimatableCurve::new(animated_field!(Transform::rotation), curve),
-                );
-            }
-            if Some(index) == self.hips {
-                let translations = self
-                    .times
-                    .iter()
-                    .zip(&self.frames)
-                    .map(|(t, f)| (*t, f[index].translation));
-                if let Ok(curve) = AnimatableKeyframeCurve::new(translations) {
-                    clip.add_curve_to_target(
-                        *id,
-                        AnimatableCurve::new(animated_field!(Transform::translation), curve),
-                    );
-                }
-            }
+                .map(|(t, frame)| (*t, frame[index]));
+            add_bone_keys(&mut clip, *id, keys, Some(index) == self.hips);
         }
         Ok(clip)
     }
