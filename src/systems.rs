@@ -253,12 +253,8 @@ fn begin_chain(
             .transforms
             .get(record.entity)
             .map_err(|_| IkProblem::BadJoint(record.entity))?;
-        if transform.rotation != record.written {
-            // The animation (or the user) set this bone since IK wrote it.
-            record.base = transform.rotation;
-        }
         let mut local = *transform;
-        local.rotation = record.base;
+        local.rotation = record.pre_ik(transform.rotation);
         let world = parent.child(&local);
         if !(world.affine.is_finite() && world.rotation.is_finite()) {
             return Err(IkProblem::BadJoint(record.entity));

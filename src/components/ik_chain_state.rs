@@ -118,6 +118,26 @@ pub(crate) struct JointRecord {
     pub written: Quat,
 }
 
+impl JointRecord {
+    /// The joint's pre-IK rotation, given its rotation now: see
+    /// [`pre_ik_value`].
+    pub fn pre_ik(&mut self, current: Quat) -> Quat {
+        pre_ik_value(current, &mut self.base, self.written)
+    }
+}
+
+/// The pre-IK value of a property IK writes every frame (a rotation, the
+/// pelvis translation): `current` when something else (the animation, the
+/// user) wrote it since IK did, which then becomes the new `base`; else
+/// `base`, the value before IK's last write. Solving from this every frame
+/// is what keeps IK from building up on bones without animation curves.
+pub(crate) fn pre_ik_value<T: PartialEq + Copy>(current: T, base: &mut T, written: T) -> T {
+    if current != written {
+        *base = current;
+    }
+    *base
+}
+
 /// Per-chain working state, added with [`TwoBoneIk`](crate::TwoBoneIk) and
 /// [`CcdIk`](crate::CcdIk): the pre-IK pose (to solve from it every frame,
 /// so nothing builds up), reusable buffers (so a solve allocates nothing),

@@ -7,8 +7,8 @@ mod ik_target;
 mod two_bone_ik;
 
 pub use ccd_ik::CcdIk;
-pub(crate) use ik_chain_state::JointRecord;
 pub use ik_chain_state::{IkChainState, IkProblem};
+pub(crate) use ik_chain_state::{JointRecord, pre_ik_value};
 pub use ik_joint_limit::IkJointLimit;
 pub use ik_target::{IkPole, IkTarget};
 pub use two_bone_ik::TwoBoneIk;

@@ -9,7 +9,7 @@ use bevy::math::{Quat, Vec3};
 use bevy::time::Time;
 
 use super::{BoneRef, FootPlanting, FootPlantingState, GroundQuery, LegReport};
-use crate::components::{IkProblem, JointRecord};
+use crate::components::{IkProblem, JointRecord, pre_ik_value};
 use crate::hierarchy::IkHierarchy;
 use crate::solvers::{
     JointPose, TwoBoneSettings, root_drop_to_reach, rotate_joint, solve_two_bone,
@@ -360,12 +360,13 @@ fn restore_pre_ik_pose(state: &mut FootPlantingState, hierarchy: &mut IkHierarch
     if let Some(&pelvis) = state.bones.first() {
         match hierarchy.transforms.get_mut(pelvis) {
             Ok(mut transform) => {
-                if transform.translation == state.pelvis_written {
-                    transform.translation = state.pelvis_base;
-                } else {
-                    state.pelvis_base = transform.translation;
-                }
-                state.pelvis_written = state.pelvis_base;
+                let base = pre_ik_value(
+                    transform.translation,
+                    &mut state.pelvis_base,
+                    state.pelvis_written,
+                );
+                transform.translation = base;
+                state.pelvis_written = base;
             }
             Err(_) => all_there = false,
         }
@@ -373,12 +374,9 @@ fn restore_pre_ik_pose(state: &mut FootPlantingState, hierarchy: &mut IkHierarch
     for record in &mut state.records {
         match hierarchy.transforms.get_mut(record.entity) {
             Ok(mut transform) => {
-                if transform.rotation == record.written {
-                    transform.rotation = record.base;
-                } else {
-                    record.base = transform.rotation;
-                }
-                record.written = record.base;
+                let base = record.pre_ik(transform.rotation);
+                transform.rotation = base;
+                record.written = base;
             }
             Err(_) => all_there = false,
         }
