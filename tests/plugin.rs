@@ -128,6 +128,48 @@ fn weight_blends_ik_with_the_sampled_animation() {
     assert!(animation_moved, "the clip did not play");
 }
 
+/// What differs between the chains the tests below put on an end joint.
+#[derive(Default)]
+struct ChainOptions {
+    pole: Option<IkPole>,
+    /// CCD tolerance (`None`: the default).
+    tolerance: Option<f32>,
+    match_target_rotation: bool,
+}
+
+/// Puts a CCD chain (the end's 3 ancestors, 32 sweeps) or a two-bone chain
+/// on `end`, reaching for `target`.
+fn insert_chain(app: &mut App, end: Entity, ccd: bool, target: Entity, options: ChainOptions) {
+    let mut end = app.world_mut().entity_mut(end);
+    if ccd {
+        let defaults = CcdIk::default();
+        end.insert(CcdIk {
+            target: target.into(),
+            chain_length: 3,
+            iterations: 32,
+            tolerance: options.tolerance.unwrap_or(defaults.tolerance),
+            match_target_rotation: options.match_target_rotation,
+            ..defaults
+        });
+    } else {
+        end.insert(TwoBoneIk {
+            target: target.into(),
+            pole: options.pole,
+            match_target_rotation: options.match_target_rotation,
+            ..default()
+        });
+    }
+}
+
+/// Turns the chain on `end` on or off.
+fn set_chain_enabled(app: &mut App, end: Entity, ccd: bool, enabled: bool) {
+    if ccd {
+        app.world_mut().get_mut::<CcdIk>(end).unwrap().enabled = enabled;
+    } else {
+        app.world_mut().get_mut::<TwoBoneIk>(end).unwrap().enabled = enabled;
+    }
+}
+
 #[test]
 fn no_build_up_on_bones_without_curves() {
     for ccd in [false, true] {
@@ -142,21 +184,14 @@ fn no_build_up_on_bones_without_curves() {
             .world_mut()
             .spawn(Transform::from_translation(start))
             .id();
-        let mut end = app.world_mut().entity_mut(bones[3]);
-        if ccd {
-            end.insert(CcdIk {
-                target: target.into(),
-                chain_length: 3,
-                iterations: 32,
-                ..default()
-            });
-        } else {
-            end.insert(TwoBoneIk {
-                target: target.into(),
-                pole: Some(IkPole::Direction(Vec3::Z)),
-                ..default()
-            });
-        }
+        let pole = Some(IkPole::Direction(Vec3::Z));
+        insert_chain(
+            &mut app,
+            bones[3],
+            ccd,
+            target,
+            ChainOptions { pole, ..default() },
+        );
         app.update();
         let first = rotations(&app, &bones);
         for frame in 1..=1000 {
@@ -182,18 +217,28 @@ fn no_build_up_on_bones_without_curves() {
             );
         }
         // Turning IK off gives back the original pose exactly.
-        if ccd {
-            app.world_mut().get_mut::<CcdIk>(bones[3]).unwrap().enabled = false;
-        } else {
-            app.world_mut()
-                .get_mut::<TwoBoneIk>(bones[3])
-                .unwrap()
-                .enabled = false;
-        }
+        set_chain_enabled(&mut app, bones[3], ccd, false);
         app.update();
         assert!(
             rotations(&app, &bones).iter().all(|q| *q == Quat::IDENTITY),
             "ccd={ccd}"
+        );
+        // So does removing the component.
+        set_chain_enabled(&mut app, bones[3], ccd, true);
+        app.update();
+        assert!(
+            rotations(&app, &bones).iter().any(|q| *q != Quat::IDENTITY),
+            "ccd={ccd}"
+        );
+        if ccd {
+            app.world_mut().entity_mut(bones[3]).remove::<CcdIk>();
+        } else {
+            app.world_mut().entity_mut(bones[3]).remove::<TwoBoneIk>();
+        }
+        app.update();
+        assert!(
+            rotations(&app, &bones).iter().all(|q| *q == Quat::IDENTITY),
+            "ccd={ccd}: removing the component left the chain bent"
         );
     }
 }
@@ -253,21 +298,17 @@ fn same_frame_target_under_a_moving_parent_and_a_scaled_rotated_rig() {
                 ChildOf(mover),
             ))
             .id();
-        let mut end = app.world_mut().entity_mut(bones[3]);
-        if ccd {
-            end.insert(CcdIk {
-                target: target.into(),
-                chain_length: 3,
-                iterations: 32,
-                tolerance: 1e-6,
+        let tolerance = Some(1e-6);
+        insert_chain(
+            &mut app,
+            bones[3],
+            ccd,
+            target,
+            ChainOptions {
+                tolerance,
                 ..default()
-            });
-        } else {
-            end.insert(TwoBoneIk {
-                target: target.into(),
-                ..default()
-            });
-        }
+            },
+        );
         for frame in 0..120 {
             app.update();
             let end = global_translation(&app, bones[3]);
@@ -301,22 +342,11 @@ fn end_joint_matches_the_target_rotation() {
             .world_mut()
             .spawn(Transform::from_xyz(0.4, 1.1, 0.5).with_rotation(goal))
             .id();
-        let mut end = app.world_mut().entity_mut(bones[3]);
-        if ccd {
-            end.insert(CcdIk {
-                target: target.into(),
-                chain_length: 3,
-                iterations: 32,
-                match_target_rotation: true,
-                ..default()
-            });
-        } else {
-            end.insert(TwoBoneIk {
-                target: target.into(),
-                match_target_rotation: true,
-                ..default()
-            });
-        }
+        let options = ChainOptions {
+            match_target_rotation: true,
+            ..default()
+        };
+        insert_chain(&mut app, bones[3], ccd, target, options);
         app.update();
         let end = app
             .world()
