@@ -74,7 +74,7 @@ impl IkProblem {
                 "its target or pole position is NaN or infinite; the animated pose is kept until it is finite again".into()
             }
             Self::BadJoint(e) => format!(
-                "joint {e} has no Transform or a non-finite one; the chain keeps its animated pose"
+                "joint {e} is gone, has no Transform or a non-finite one; its bones keep their animated pose"
             ),
             Self::ChainTooLong { wanted, found } => format!(
                 "the chain needs {wanted} joints (the end and its ancestors) but the hierarchy has only {found}; shorten the chain or put the component on a deeper joint"

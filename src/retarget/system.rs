@@ -198,7 +198,7 @@ pub fn retarget_poses(
                 let transform = hierarchy
                     .transforms
                     .get(*entity)
-                    .map_err(|_| IkProblem::TargetMissing(*entity))?;
+                    .map_err(|_| IkProblem::BadJoint(*entity))?;
                 state.source_locals.push(*transform);
             }
             state.transfer.transfer_pose(
@@ -244,9 +244,7 @@ pub fn retarget_poses(
         match outcome {
             Ok(()) => state.problem = None,
             Err(problem) => {
-                if problem == IkProblem::BoneNotFound
-                    || matches!(problem, IkProblem::TargetMissing(_))
-                {
+                if problem == IkProblem::BoneNotFound || matches!(problem, IkProblem::BadJoint(_)) {
                     // Try again next frame (a scene may still be spawning).
                     state.source = None;
                     state.target = None;
