@@ -4,14 +4,19 @@ mod bone_keys;
 pub mod components;
 pub mod foot_planting;
 pub mod hierarchy;
+pub mod inspector;
 pub mod mannequin;
 mod plugins;
 pub mod retarget;
 pub mod solvers;
 pub mod systems;
+mod timings;
 
-pub use components::{CcdIk, IkChainState, IkJointLimit, IkPole, IkProblem, IkTarget, TwoBoneIk};
+pub use components::{
+    CcdIk, IkChainState, IkGizmosHidden, IkJointLimit, IkPole, IkProblem, IkTarget, TwoBoneIk,
+};
 pub use plugins::{IkPlugin, IkSystems};
+pub use timings::IkTimings;
 
 /// Everything a typical user needs: `use bevy_ik_rig::prelude::*;`.
 pub mod prelude {

@@ -9,6 +9,7 @@
 //! 4. solve, blend with the pre-IK pose by `weight`, and write local
 //!    rotations, but only finite ones.
 
+use bevy::ecs::change_detection::{DetectChanges, Ref};
 use bevy::ecs::component::Component;
 use bevy::ecs::entity::Entity;
 use bevy::ecs::lifecycle::Remove;
@@ -26,7 +27,7 @@ use crate::solvers::{JointConstraint, JointPose, TwoBoneSettings, solve_two_bone
 /// Solves every [`CcdIk`] chain.
 pub fn solve_ccd_chains(
     mut chains: Query<(Entity, &CcdIk, &mut IkChainState)>,
-    limits: Query<&IkJointLimit>,
+    limits: Query<Ref<IkJointLimit>>,
     mut hierarchy: IkHierarchy,
 ) {
     for (end, ik, mut state) in &mut chains {
@@ -40,7 +41,7 @@ fn solve_ccd_chain(
     end: Entity,
     ik: &CcdIk,
     state: &mut IkChainState,
-    limits: &Query<&IkJointLimit>,
+    limits: &Query<Ref<IkJointLimit>>,
     hierarchy: &mut IkHierarchy,
 ) -> Result<Option<IkProblem>, IkProblem> {
     begin_chain(end, ik.chain_length.max(1), state, hierarchy, Some(limits))?;
@@ -187,7 +188,7 @@ fn begin_chain(
     bones: usize,
     state: &mut IkChainState,
     hierarchy: &mut IkHierarchy,
-    limits: Option<&Query<&IkJointLimit>>,
+    limits: Option<&Query<Ref<IkJointLimit>>>,
 ) -> Result<(), IkProblem> {
     state.entities.clear();
     state.entities.push(end);
@@ -228,7 +229,7 @@ fn begin_chain(
                 .rotation;
             let limit = limits
                 .and_then(|limits| limits.get(entity).ok())
-                .copied()
+                .map(|limit| *limit)
                 .unwrap_or_default();
             state.records.push(JointRecord {
                 entity,
@@ -239,6 +240,16 @@ fn begin_chain(
                 limit.rest.unwrap_or(rotation),
                 limit.limit,
             ));
+        }
+    } else if let Some(limits) = limits {
+        // A limit edited since (a tuning panel): measured from the same rest.
+        for (constraint, record) in state.constraints.iter_mut().zip(&state.records) {
+            if let Ok(limit) = limits.get(record.entity)
+                && limit.is_changed()
+            {
+                *constraint =
+                    JointConstraint::new(limit.rest.unwrap_or(constraint.rest), limit.limit);
+            }
         }
     }
 

@@ -1,0 +1,11 @@
+use bevy::ecs::component::Component;
+use bevy::prelude::{ReflectComponent, ReflectDefault};
+use bevy::reflect::Reflect;
+
+/// Leaves one rig out of the debug gizmos (feature `debug`): put it on a
+/// chain's end joint, a [`FootPlanting`](crate::foot_planting::FootPlanting)
+/// root or a [`Retarget`](crate::retarget::Retarget) target. The tuning
+/// panel's per-rig "gizmos" box adds and removes it.
+#[derive(Component, Reflect, Clone, Copy, Debug, Default, PartialEq, Eq)]
+#[reflect(Component, Default)]
+pub struct IkGizmosHidden;

@@ -1,0 +1,202 @@
+use bevy::ecs::entity::Entity;
+use bevy::ecs::resource::Resource;
+use bevy::math::Vec3;
+
+use crate::IkTimings;
+use crate::foot_planting::LegReport;
+use crate::solvers::JointLimit;
+
+/// Every rig in the world, what may be edited of each, and how each did in
+/// the last frame. Filled by [`IkInspectorPlugin`](super::IkInspectorPlugin).
+#[derive(Resource, Clone, Debug, Default)]
+pub struct IkInspector {
+    /// Chains, foot-planting rigs and retargets, ordered by kind, then by
+    /// entity index.
+    pub rigs: Vec<IkRig>,
+    /// Time spent in the IK systems in the last frame.
+    pub timings: IkTimings,
+    /// Extra lines an app shows under the rigs (the seed example's angles).
+    pub notes: Vec<String>,
+}
+
+impl IkInspector {
+    /// The rig of `kind` on `entity`, if there is one.
+    pub fn rig(&self, entity: Entity, kind: IkRigKind) -> Option<&IkRig> {
+        self.rigs
+            .iter()
+            .find(|rig| rig.entity == entity && rig.kind() == kind)
+    }
+
+    /// The same, to edit.
+    pub fn rig_mut(&mut self, entity: Entity, kind: IkRigKind) -> Option<&mut IkRig> {
+        self.rigs
+            .iter_mut()
+            .find(|rig| rig.entity == entity && rig.kind() == kind)
+    }
+}
+
+/// What kind of rig a row is.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, PartialOrd, Ord, Hash)]
+pub enum IkRigKind {
+    /// A [`TwoBoneIk`](crate::TwoBoneIk) or [`CcdIk`](crate::CcdIk) chain.
+    Chain,
+    /// A [`FootPlanting`](crate::foot_planting::FootPlanting) rig.
+    FootPlanting,
+    /// A [`Retarget`](crate::retarget::Retarget).
+    Retarget,
+}
+
+/// One rig: its entity, its editable settings and its live figures.
+#[derive(Clone, Debug, PartialEq)]
+pub struct IkRig {
+    /// The entity with the rig's component.
+    pub entity: Entity,
+    /// Its name (or entity id), for lists.
+    pub label: String,
+    /// Edit these; they are written to the components in the next update.
+    pub settings: IkRigSettings,
+    /// The settings as last read from the components (what an edit is told
+    /// apart from).
+    pub(crate) read: IkRigSettings,
+    /// How it did in the last frame.
+    pub status: IkRigStatus,
+    /// Why the last edit could not be applied, if it could not.
+    pub edit_error: Option<String>,
+}
+
+impl IkRig {
+    /// The kind of rig.
+    pub fn kind(&self) -> IkRigKind {
+        self.settings.kind()
+    }
+
+    /// `true` while an edit waits to be applied.
+    pub fn is_edited(&self) -> bool {
+        self.settings != self.read
+    }
+}
+
+/// The editable fields of a rig, by kind.
+#[derive(Clone, Debug, PartialEq)]
+pub enum IkRigSettings {
+    /// A chain.
+    Chain(ChainSettings),
+    /// A foot-planting rig.
+    FootPlanting(FootPlantingSettings),
+    /// A retarget.
+    Retarget(RetargetSettings),
+}
+
+impl IkRigSettings {
+    /// The kind of rig these settings are for.
+    pub fn kind(&self) -> IkRigKind {
+        match self {
+            Self::Chain(_) => IkRigKind::Chain,
+            Self::FootPlanting(_) => IkRigKind::FootPlanting,
+            Self::Retarget(_) => IkRigKind::Retarget,
+        }
+    }
+}
+
+/// Which solver a chain uses.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub enum IkSolverKind {
+    /// [`TwoBoneIk`](crate::TwoBoneIk): exact, for chains of two bones.
+    Analytic,
+    /// [`CcdIk`](crate::CcdIk): iterative, any length, joint limits.
+    Ccd,
+}
+
+/// Editable fields of a chain. Changing `solver` swaps the component
+/// (`TwoBoneIk` for `CcdIk` or back, keeping the target, the weight and,
+/// when switching back, the other solver's own settings).
+#[derive(Clone, Debug, PartialEq)]
+pub struct ChainSettings {
+    /// Analytic (two bones only) or CCD.
+    pub solver: IkSolverKind,
+    /// `false` leaves the animated pose untouched.
+    pub enabled: bool,
+    /// Blend with the animated pose, 0 to 1.
+    pub weight: f32,
+    /// Bones in the chain (2 for the analytic solver).
+    pub chain_length: usize,
+    /// CCD: most sweeps per frame.
+    pub iterations: u32,
+    /// CCD: stop this close to the target.
+    pub tolerance: f32,
+    /// Analytic: soft reach as a fraction of the reach.
+    pub soft_reach: f32,
+    /// CCD: each joint's limit (`None`: no [`IkJointLimit`](crate::IkJointLimit)).
+    pub limits: Vec<JointLimitSetting>,
+    /// Draw this chain's gizmos.
+    pub show_gizmos: bool,
+}
+
+/// One joint of a CCD chain and its limit.
+#[derive(Clone, Debug, PartialEq)]
+pub struct JointLimitSetting {
+    /// The joint.
+    pub joint: Entity,
+    /// Its name.
+    pub label: String,
+    /// Its limit; `None` when it has no `IkJointLimit` (setting one adds it).
+    pub limit: Option<JointLimit>,
+}
+
+/// Editable fields of a foot-planting rig (see
+/// [`FootPlanting`](crate::foot_planting::FootPlanting) for each).
+#[derive(Clone, Debug, PartialEq)]
+pub struct FootPlantingSettings {
+    pub enabled: bool,
+    pub weight: f32,
+    pub foot_height: f32,
+    pub max_step_up: f32,
+    pub max_step_down: f32,
+    pub swing_height: f32,
+    pub smoothing: f32,
+    pub max_foot_tilt: f32,
+    pub raise_pelvis: bool,
+    pub show_gizmos: bool,
+}
+
+/// Editable fields of a retarget (see
+/// [`TransferSettings`](crate::retarget::TransferSettings)).
+#[derive(Clone, Debug, PartialEq)]
+pub struct RetargetSettings {
+    pub enabled: bool,
+    pub compensate: bool,
+    pub foot_contact: bool,
+    pub root_motion_scale: Vec3,
+    pub show_gizmos: bool,
+}
+
+/// How a rig did in the last frame.
+#[derive(Clone, Debug, Default, PartialEq)]
+pub struct IkRigStatus {
+    /// Chains: end joint to target; foot planting: the worst leg's ankle to
+    /// its target (world units).
+    pub error: Option<f32>,
+    /// CCD sweeps used.
+    pub iterations: Option<u32>,
+    /// What went wrong, in words, if anything.
+    pub problem: Option<String>,
+    /// Chains: each joint's local rotation.
+    pub joints: Vec<JointReadout>,
+    /// Foot planting: each leg.
+    pub legs: Vec<LegReport>,
+    /// Foot planting: how far the pelvis moved along up.
+    pub pelvis_offset: Option<f32>,
+    /// Retarget: the target's hip height over the source's.
+    pub scale: Option<f32>,
+}
+
+/// A chain joint's local rotation as an angle about an axis.
+#[derive(Clone, Debug, PartialEq)]
+pub struct JointReadout {
+    /// The joint's name.
+    pub label: String,
+    /// Angle of its local rotation, degrees, in [0, 180].
+    pub angle_degrees: f32,
+    /// The axis (its local frame), unit; `Vec3::X` for no rotation.
+    pub axis: Vec3,
+}

@@ -1,0 +1,189 @@
+use bevy::ecs::entity::Entity;
+use bevy::ecs::name::Name;
+use bevy::ecs::query::Has;
+use bevy::ecs::system::{Query, Res, ResMut};
+use bevy::math::Vec3;
+use bevy::transform::components::Transform;
+
+use super::model::*;
+use crate::IkTimings;
+use crate::components::{CcdIk, IkChainState, IkGizmosHidden, IkJointLimit, IkProblem, TwoBoneIk};
+use crate::foot_planting::{FootPlanting, FootPlantingState};
+use crate::retarget::{Retarget, RetargetState};
+
+type ChainRow<'a, C> = (Entity, &'a C, &'a IkChainState, Has<IkGizmosHidden>);
+
+/// Rebuilds the rig list from the components, keeping edits that wait to
+/// be applied.
+#[allow(clippy::too_many_arguments)]
+pub(super) fn refresh_inspector(
+    mut inspector: ResMut<IkInspector>,
+    timings: Option<Res<IkTimings>>,
+    two_bone: Query<ChainRow<TwoBoneIk>>,
+    ccd: Query<ChainRow<CcdIk>>,
+    feet: Query<(
+        Entity,
+        &FootPlanting,
+        &FootPlantingState,
+        Has<IkGizmosHidden>,
+    )>,
+    retargets: Query<(Entity, &Retarget, &RetargetState, Has<IkGizmosHidden>)>,
+    limits: Query<&IkJointLimit>,
+    transforms: Query<&Transform>,
+    names: Query<&Name>,
+) {
+    let label = |entity: Entity| match names.get(entity) {
+        Ok(name) => name.to_string(),
+        Err(_) => entity.to_string(),
+    };
+    let mut rigs = Vec::with_capacity(inspector.rigs.len());
+
+    for (entity, ik, state, hidden) in &two_bone {
+        let settings = ChainSettings {
+            solver: IkSolverKind::Analytic,
+            enabled: ik.enabled,
+            weight: ik.weight,
+            chain_length: 2,
+            iterations: 0,
+            tolerance: 0.0,
+            soft_reach: ik.soft_reach,
+            limits: Vec::new(),
+            show_gizmos: !hidden,
+        };
+        let status = chain_status(state, &transforms, &label);
+        rigs.push((entity, IkRigSettings::Chain(settings), status));
+    }
+    for (entity, ik, state, hidden) in &ccd {
+        let limits = state
+            .joints()
+            .take(ik.chain_length)
+            .map(|joint| JointLimitSetting {
+                joint,
+                label: label(joint),
+                limit: limits.get(joint).ok().map(|limit| limit.limit),
+            })
+            .collect();
+        let settings = ChainSettings {
+            solver: IkSolverKind::Ccd,
+            enabled: ik.enabled,
+            weight: ik.weight,
+            chain_length: ik.chain_length,
+            iterations: ik.iterations,
+            tolerance: ik.tolerance,
+            soft_reach: 0.0,
+            limits,
+            show_gizmos: !hidden,
+        };
+        let mut status = chain_status(state, &transforms, &label);
+        status.iterations = Some(state.iterations());
+        rigs.push((entity, IkRigSettings::Chain(settings), status));
+    }
+    for (entity, rig, state, hidden) in &feet {
+        let settings = FootPlantingSettings {
+            enabled: rig.enabled,
+            weight: rig.weight,
+            foot_height: rig.foot_height,
+            max_step_up: rig.max_step_up,
+            max_step_down: rig.max_step_down,
+            swing_height: rig.swing_height,
+            smoothing: rig.smoothing,
+            max_foot_tilt: rig.max_foot_tilt,
+            raise_pelvis: rig.raise_pelvis,
+            show_gizmos: !hidden,
+        };
+        let status = IkRigStatus {
+            error: state.legs().iter().map(|leg| leg.error).reduce(f32::max),
+            problem: state.problem().map(|problem| problem.advice()),
+            legs: state.legs().to_vec(),
+            pelvis_offset: Some(state.pelvis_offset()),
+            ..Default::default()
+        };
+        rigs.push((entity, IkRigSettings::FootPlanting(settings), status));
+    }
+    for (entity, retarget, state, hidden) in &retargets {
+        let settings = RetargetSettings {
+            enabled: retarget.enabled,
+            compensate: retarget.settings.compensate,
+            foot_contact: retarget.settings.foot_contact,
+            root_motion_scale: retarget.settings.root_motion_scale,
+            show_gizmos: !hidden,
+        };
+        let problem = match (state.map_error(), state.problem()) {
+            (Some(map_error), _) => Some(map_error.to_string()),
+            (None, problem) => problem.as_ref().map(IkProblem::advice),
+        };
+        let status = IkRigStatus {
+            problem,
+            scale: state.scale(),
+            ..Default::default()
+        };
+        rigs.push((entity, IkRigSettings::Retarget(settings), status));
+    }
+
+    let old = std::mem::take(&mut inspector.rigs);
+    inspector.rigs = rigs
+        .into_iter()
+        .map(|(entity, read, status)| {
+            let previous = old
+                .iter()
+                .find(|rig| rig.entity == entity && rig.read.kind() == read.kind());
+            // An edit made since the last apply survives the refresh.
+            let (settings, edit_error) = match previous {
+                Some(rig) if rig.is_edited() && rig.read.kind() == rig.settings.kind() => {
+                    (rig.settings.clone(), rig.edit_error.clone())
+                }
+                Some(rig) => (read.clone(), rig.edit_error.clone()),
+                None => (read.clone(), None),
+            };
+            IkRig {
+                entity,
+                label: label(entity),
+                settings,
+                read,
+                status,
+                edit_error,
+            }
+        })
+        .collect();
+    inspector
+        .rigs
+        .sort_by_key(|rig| (rig.kind(), rig.entity.index_u32()));
+    if let Some(timings) = timings {
+        inspector.timings = *timings;
+    }
+}
+
+fn chain_status(
+    state: &IkChainState,
+    transforms: &Query<&Transform>,
+    label: &impl Fn(Entity) -> String,
+) -> IkRigStatus {
+    let joints = state
+        .joints()
+        .filter_map(|joint| {
+            let (axis, angle) = transforms.get(joint).ok()?.rotation.to_axis_angle();
+            // glam gives angles in [0, 2 pi]; the same turn the short way.
+            let (axis, angle) = if angle > core::f32::consts::PI {
+                (-axis, core::f32::consts::TAU - angle)
+            } else {
+                (axis, angle)
+            };
+            let axis = if axis.is_finite() && angle > 1e-7 {
+                axis
+            } else {
+                Vec3::X
+            };
+            Some(JointReadout {
+                label: label(joint),
+                angle_degrees: angle.to_degrees(),
+                axis,
+            })
+        })
+        .collect();
+    IkRigStatus {
+        error: state.error().is_finite().then_some(state.error()),
+        problem: state.problem().map(|problem| problem.advice()),
+        joints,
+        ..Default::default()
+    }
+}

@@ -1,0 +1,314 @@
+//! The tuning panel's data model, without a window: the rig list reflects
+//! what is spawned, and edits made to it reach the components and the
+//! solved pose.
+
+mod common;
+
+use bevy::prelude::*;
+use bevy_ik_rig::IkGizmosHidden;
+use bevy_ik_rig::foot_planting::{
+    FootPlanting, FootPlantingPlugin, HeightField, HeightFieldGround,
+};
+use bevy_ik_rig::inspector::*;
+use bevy_ik_rig::mannequin::{MannequinSpec, spawn_mannequin};
+use bevy_ik_rig::prelude::*;
+use bevy_ik_rig::retarget::Retarget;
+use common::*;
+
+struct Scene {
+    app: App,
+    /// End joints.
+    arm: Entity,
+    tentacle: Entity,
+    tentacle_bones: Vec<Entity>,
+    walker: Entity,
+    copy: Entity,
+}
+
+fn scene() -> Scene {
+    let mut app = headless_app_with(|app| {
+        app.insert_resource(HeightField::flat(0.0)).add_plugins((
+            FootPlantingPlugin::<HeightFieldGround>::default(),
+            IkInspectorPlugin,
+        ));
+    });
+    let world = app.world_mut();
+    let arm_bones = spawn_bones(world, None, &[Vec3::ZERO, Vec3::X * 3.0, Vec3::X * 2.0]);
+    let arm = arm_bones[2];
+    world.entity_mut(arm).insert(TwoBoneIk {
+        target: IkTarget::Position(Vec3::new(-3.0, 7f32.sqrt(), 0.0)),
+        hinge_axis: Some(Vec3::Z),
+        pole: Some(IkPole::Direction(Vec3::Y)),
+        ..default()
+    });
+    let tentacle_bones = spawn_bones(
+        world,
+        None,
+        &[Vec3::new(0.0, 0.0, 5.0), Vec3::Y, Vec3::Y, Vec3::Y],
+    );
+    let tentacle = tentacle_bones[3];
+    world.entity_mut(tentacle).insert(CcdIk {
+        target: IkTarget::Position(Vec3::new(1.5, 1.5, 5.0)),
+        chain_length: 3,
+        ..default()
+    });
+    world
+        .entity_mut(tentacle_bones[1])
+        .insert(IkJointLimit::new(JointLimit::hinge(Vec3::Z, -1.0, 1.0)));
+
+    let spec = MannequinSpec::standard();
+    let walker = spawn_mannequin(world, &spec, Transform::from_xyz(5.0, 0.0, 0.0), &[]).root;
+    world.entity_mut(walker).insert(spec.foot_planting());
+    let source = spawn_mannequin(world, &spec, Transform::from_xyz(-5.0, 0.0, 0.0), &[]).root;
+    let stocky = MannequinSpec::stocky();
+    let copy = spawn_mannequin(world, &stocky, Transform::from_xyz(-8.0, 0.0, 0.0), &[]).root;
+    world.entity_mut(copy).insert(Retarget::from(source));
+    app.update();
+    Scene {
+        app,
+        arm,
+        tentacle,
+        tentacle_bones,
+        walker,
+        copy,
+    }
+}
+
+fn inspector_of(app: &mut App) -> Mut<'_, IkInspector> {
+    app.world_mut().resource_mut::<IkInspector>()
+}
+
+fn chain_mut(
+    app: &mut App,
+    entity: Entity,
+) -> impl std::ops::DerefMut<Target = ChainSettings> + '_ {
+    Mut::map_unchanged(inspector_of(app), |inspector| {
+        match &mut inspector
+            .rig_mut(entity, IkRigKind::Chain)
+            .unwrap()
+            .settings
+        {
+            IkRigSettings::Chain(chain) => chain,
+            other => panic!("not a chain: {other:?}"),
+        }
+    })
+}
+
+fn chain(app: &mut App, entity: Entity) -> ChainSettings {
+    chain_mut(app, entity).clone()
+}
+
+#[test]
+fn lists_every_rig_with_its_settings_and_figures() {
+    let mut scene = scene();
+    let app = &mut scene.app;
+    let inspector = inspector_of(app).clone();
+    let kinds: Vec<_> = inspector
+        .rigs
+        .iter()
+        .map(|rig| (rig.kind(), rig.entity))
+        .collect();
+    assert_eq!(
+        kinds,
+        vec![
+            (IkRigKind::Chain, scene.arm),
+            (IkRigKind::Chain, scene.tentacle),
+            (IkRigKind::FootPlanting, scene.walker),
+            (IkRigKind::Retarget, scene.copy),
+        ]
+    );
+
+    let arm = inspector.rig(scene.arm, IkRigKind::Chain).unwrap();
+    assert_eq!(arm.label, "bone2");
+    let IkRigSettings::Chain(arm_settings) = &arm.settings else {
+        unreachable!()
+    };
+    assert_eq!(arm_settings.solver, IkSolverKind::Analytic);
+    assert_eq!((arm_settings.weight, arm_settings.enabled), (1.0, true));
+    assert!(arm.status.error.unwrap() < 1e-4, "{:?}", arm.status);
+    // The seed example's elbow: theta_2 = -75.5225 deg about +Z.
+    let elbow = &arm.status.joints[1];
+    assert!((elbow.angle_degrees - 75.5225).abs() < 1e-2, "{elbow:?}");
+    assert!(elbow.axis.abs_diff_eq(Vec3::NEG_Z, 1e-4), "{elbow:?}");
+
+    let tentacle = inspector.rig(scene.tentacle, IkRigKind::Chain).unwrap();
+    let IkRigSettings::Chain(tentacle_settings) = &tentacle.settings else {
+        unreachable!()
+    };
+    assert_eq!(tentacle_settings.solver, IkSolverKind::Ccd);
+    assert_eq!(tentacle_settings.chain_length, 3);
+    let limited: Vec<_> = tentacle_settings
+        .limits
+        .iter()
+        .map(|joint| (joint.joint, joint.limit.is_some()))
+        .collect();
+    assert_eq!(
+        limited,
+        vec![
+            (scene.tentacle_bones[0], false),
+            (scene.tentacle_bones[1], true),
+            (scene.tentacle_bones[2], false),
+        ]
+    );
+    assert!(tentacle.status.iterations.is_some());
+
+    let walker = inspector
+        .rig(scene.walker, IkRigKind::FootPlanting)
+        .unwrap();
+    assert_eq!(walker.status.legs.len(), 2);
+    assert!(walker.status.pelvis_offset.is_some());
+    let IkRigSettings::FootPlanting(feet) = &walker.settings else {
+        unreachable!()
+    };
+    let component = app.world().get::<FootPlanting>(scene.walker).unwrap();
+    assert_eq!(feet.foot_height, component.foot_height);
+
+    let copy = inspector.rig(scene.copy, IkRigKind::Retarget).unwrap();
+    assert!(
+        copy.status.scale.unwrap() < 1.0,
+        "stocky is shorter: {:?}",
+        copy.status
+    );
+    assert_eq!(copy.status.problem, None);
+
+    assert!(inspector.timings.solve > std::time::Duration::ZERO);
+    println!("IK timings of one headless frame: {:?}", inspector.timings);
+
+    // A rig spawned later shows up; a despawned one goes.
+    app.world_mut().despawn(scene.tentacle);
+    app.update();
+    assert!(
+        inspector_of(app)
+            .rig(scene.tentacle, IkRigKind::Chain)
+            .is_none()
+    );
+    assert_eq!(inspector_of(app).rigs.len(), 3);
+}
+
+#[test]
+fn edits_reach_the_components_and_the_pose() {
+    let mut scene = scene();
+    let app = &mut scene.app;
+
+    chain_mut(app, scene.arm).weight = 0.5;
+    chain_mut(app, scene.arm).show_gizmos = false;
+    assert!(
+        inspector_of(app)
+            .rig(scene.arm, IkRigKind::Chain)
+            .unwrap()
+            .is_edited()
+    );
+    app.update();
+    assert_eq!(app.world().get::<TwoBoneIk>(scene.arm).unwrap().weight, 0.5);
+    assert!(app.world().get::<IkGizmosHidden>(scene.arm).is_some());
+    let edited = inspector_of(app)
+        .rig(scene.arm, IkRigKind::Chain)
+        .unwrap()
+        .clone();
+    assert!(!edited.is_edited());
+    assert_eq!(edited.edit_error, None);
+    assert!(!chain(app, scene.arm).show_gizmos);
+
+    // Analytic -> CCD keeps the target; CCD -> analytic gets the pole back.
+    chain_mut(app, scene.arm).weight = 1.0;
+    chain_mut(app, scene.arm).solver = IkSolverKind::Ccd;
+    app.update();
+    assert!(app.world().get::<TwoBoneIk>(scene.arm).is_none());
+    let ccd = app.world().get::<CcdIk>(scene.arm).unwrap().clone();
+    assert_eq!(ccd.chain_length, 2);
+    app.update();
+    let target = Vec3::new(-3.0, 7f32.sqrt(), 0.0);
+    let reached = global_translation(app, scene.arm).distance(target);
+    assert!(reached < 1e-3, "CCD left the arm {reached} from its target");
+    assert_eq!(chain(app, scene.arm).solver, IkSolverKind::Ccd);
+
+    chain_mut(app, scene.arm).solver = IkSolverKind::Analytic;
+    app.update();
+    let two_bone = app.world().get::<TwoBoneIk>(scene.arm).unwrap();
+    assert_eq!(two_bone.pole, Some(IkPole::Direction(Vec3::Y)));
+    assert_eq!(two_bone.hinge_axis, Some(Vec3::Z));
+    assert!(app.world().get::<CcdIk>(scene.arm).is_none());
+
+    // A three-bone CCD chain cannot go analytic: the row says why.
+    chain_mut(app, scene.tentacle).solver = IkSolverKind::Analytic;
+    app.update();
+    assert!(app.world().get::<CcdIk>(scene.tentacle).is_some());
+    let tentacle = inspector_of(app)
+        .rig(scene.tentacle, IkRigKind::Chain)
+        .unwrap()
+        .clone();
+    assert!(
+        tentacle
+            .edit_error
+            .as_deref()
+            .unwrap()
+            .contains("exactly 2 bones"),
+        "{tentacle:?}"
+    );
+    assert_eq!(chain(app, scene.tentacle).solver, IkSolverKind::Ccd);
+
+    // A tighter limit on a running chain is obeyed from the next frame.
+    chain_mut(app, scene.tentacle).iterations = 5;
+    chain_mut(app, scene.tentacle).limits[1].limit = Some(JointLimit::hinge(Vec3::Z, -0.1, 0.1));
+    chain_mut(app, scene.tentacle).limits[2].limit = Some(JointLimit::hinge(Vec3::Z, -0.2, 0.2));
+    app.update();
+    assert_eq!(
+        app.world().get::<CcdIk>(scene.tentacle).unwrap().iterations,
+        5
+    );
+    assert!(
+        app.world()
+            .get::<IkJointLimit>(scene.tentacle_bones[2])
+            .is_some()
+    );
+    for (bone, max) in [
+        (scene.tentacle_bones[1], 0.1),
+        (scene.tentacle_bones[2], 0.2),
+    ] {
+        let rotation = app.world().get::<Transform>(bone).unwrap().rotation;
+        let (axis, angle) = rotation.to_axis_angle();
+        assert!(
+            angle <= max + 1e-4 && (angle < 1e-6 || axis.abs().abs_diff_eq(Vec3::Z, 1e-4)),
+            "joint turned {angle} rad about {axis}, limit {max}"
+        );
+    }
+
+    // Foot planting and retarget fields.
+    {
+        let mut inspector = inspector_of(app);
+        let rig = inspector
+            .rig_mut(scene.walker, IkRigKind::FootPlanting)
+            .unwrap();
+        let IkRigSettings::FootPlanting(feet) = &mut rig.settings else {
+            unreachable!()
+        };
+        feet.foot_height = 0.123;
+        feet.smoothing = 3.0;
+        feet.enabled = false;
+        let rig = inspector.rig_mut(scene.copy, IkRigKind::Retarget).unwrap();
+        let IkRigSettings::Retarget(retarget) = &mut rig.settings else {
+            unreachable!()
+        };
+        retarget.foot_contact = true;
+        retarget.root_motion_scale = Vec3::new(1.0, 0.0, 1.0);
+    }
+    app.update();
+    let feet = app.world().get::<FootPlanting>(scene.walker).unwrap();
+    assert_eq!(
+        (feet.foot_height, feet.smoothing, feet.enabled),
+        (0.123, 3.0, false)
+    );
+    let retarget = app.world().get::<Retarget>(scene.copy).unwrap();
+    assert!(retarget.settings.foot_contact);
+    assert_eq!(
+        retarget.settings.root_motion_scale,
+        Vec3::new(1.0, 0.0, 1.0)
+    );
+
+    // An edit to a rig whose component went meanwhile is dropped with its row.
+    chain_mut(app, scene.arm).weight = 0.25;
+    app.world_mut().entity_mut(scene.arm).remove::<TwoBoneIk>();
+    app.update();
+    assert!(inspector_of(app).rig(scene.arm, IkRigKind::Chain).is_none());
+    assert_all_transforms_finite(app);
+}
