@@ -8,7 +8,6 @@
 mod support;
 
 use bevy::asset::RenderAssetUsages;
-use bevy::color::palettes::css;
 use bevy::gltf::GltfAssetLabel;
 use bevy::mesh::{Indices, PrimitiveTopology};
 use bevy::prelude::*;
@@ -17,6 +16,7 @@ use bevy_ik_rig::foot_planting::{
     FootPlanting, FootPlantingPlugin, FootPlantingState, HeightField, HeightFieldGround,
 };
 use bevy_ik_rig::mannequin::MannequinSpec;
+use bevy_ik_rig::panel::IkPanelPlugin;
 use bevy_ik_rig::prelude::*;
 use core::f32::consts::TAU;
 use support::{
@@ -33,15 +33,12 @@ fn main() {
             default_plugins("bevy_ik_rig: foot planting"),
             IkPlugin,
             FootPlantingPlugin::<HeightFieldGround>::default(),
+            IkPanelPlugin,
             ExampleSupportPlugin,
         ))
         .insert_resource(HeightField::new(terrain_height))
         .add_systems(Startup, setup)
         .add_systems(Update, (walk_the_circuit, toggle_ik, update_status))
-        .add_systems(
-            PostUpdate,
-            draw_foot_planting.after(TransformSystems::Propagate),
-        )
         .run();
 }
 
@@ -83,7 +80,7 @@ fn setup(
     );
     spawn_help(
         &mut commands,
-        "drag: orbit   wheel: zoom   F: foot planting on/off   space: pause",
+        "drag: orbit   wheel: zoom   F: foot planting on/off   space: pause   G: gizmos   P: panel",
     );
     spawn_status_line(&mut commands);
     commands.spawn((
@@ -195,40 +192,6 @@ fn update_status(
         state.pelvis_offset(),
         offsets.join(" ")
     );
-}
-
-/// Ground rays (grey), hits (white), ankle targets (green in stance,
-/// yellow in swing) and the pelvis drop (magenta).
-fn draw_foot_planting(
-    mut gizmos: Gizmos,
-    rigs: Query<(&FootPlanting, &FootPlantingState, &GlobalTransform)>,
-) {
-    for (rig, state, root) in &rigs {
-        if !rig.enabled {
-            continue;
-        }
-        for leg in state.legs() {
-            let floor_point =
-                leg.animated_ankle - rig.up * (leg.animated_ankle - root.translation()).dot(rig.up);
-            let start = floor_point + rig.up * rig.ray_above;
-            let end = leg
-                .hit
-                .map_or(floor_point - rig.up * rig.ray_below, |hit| hit.point);
-            gizmos.line(start, end, css::GRAY);
-            if let Some(hit) = leg.hit {
-                gizmos.sphere(Isometry3d::from_translation(hit.point), 0.025, Color::WHITE);
-                gizmos.arrow(hit.point, hit.point + hit.normal * 0.15, css::LIGHT_BLUE);
-            }
-            let color = Color::from(css::YELLOW).mix(&Color::from(css::LIME), leg.stance);
-            gizmos.cross(Isometry3d::from_translation(leg.ankle_target), 0.06, color);
-        }
-        let pelvis = root.translation() + rig.up * 1.0;
-        gizmos.arrow(
-            pelvis,
-            pelvis + rig.up * state.pelvis_offset(),
-            css::MAGENTA,
-        );
-    }
 }
 
 /// Stone steps in alternating shades, a sandy slope, grassy hills; steep

@@ -8,6 +8,7 @@ mod support;
 
 use bevy::color::palettes::css;
 use bevy::prelude::*;
+use bevy_ik_rig::panel::IkPanelPlugin;
 use bevy_ik_rig::prelude::*;
 use support::{
     ExampleSupportPlugin, OrbitCamera, attach_bone_mesh, default_plugins, spawn_camera_and_lights,
@@ -19,11 +20,12 @@ fn main() {
         .add_plugins((
             default_plugins("bevy_ik_rig: reach"),
             IkPlugin,
+            // The tuning panel; it adds the gizmo drawing too.
+            IkPanelPlugin,
             ExampleSupportPlugin,
         ))
         .add_systems(Startup, setup)
         .add_systems(Update, (move_targets, toggle_ik))
-        .add_systems(PostUpdate, draw_chains.after(TransformSystems::Propagate))
         .run();
 }
 
@@ -33,14 +35,6 @@ struct Wander {
     center: Vec3,
     extent: Vec3,
     speed: f32,
-}
-
-/// Marks a chain's joints so they can be drawn, root first.
-#[derive(Component)]
-struct DrawnChain {
-    joints: Vec<Entity>,
-    target: Entity,
-    color: Color,
 }
 
 #[derive(Resource, Default)]
@@ -54,15 +48,15 @@ fn setup(
     spawn_camera_and_lights(
         &mut commands,
         OrbitCamera {
-            focus: Vec3::new(0.0, 1.2, 0.0),
-            distance: 6.5,
+            focus: Vec3::new(0.9, 1.2, 0.0),
+            distance: 7.0,
             yaw: 0.35,
             pitch: -0.3,
         },
     );
     spawn_help(
         &mut commands,
-        "drag: orbit   wheel: zoom   I: toggle IK   space: pause targets",
+        "drag: orbit   wheel: zoom   I: toggle IK   space: pause targets   G: gizmos   P: panel",
     );
     commands.init_resource::<Paused>();
     commands.spawn((
@@ -161,11 +155,6 @@ fn setup(
         MeshMaterial3d(arm_material),
         ChildOf(hand),
     ));
-    commands.spawn(DrawnChain {
-        joints: vec![shoulder, elbow, hand],
-        target: arm_target,
-        color: css::ORANGE.into(),
-    });
 
     // The tentacle: ten segments rising from the ground, each joint limited
     // to a 30 degree cone and 10 degrees of twist.
@@ -219,11 +208,6 @@ fn setup(
         max_step_angle: Some(4f32.to_radians()),
         ..default()
     });
-    commands.spawn(DrawnChain {
-        joints,
-        target: tentacle_target,
-        color: css::DEEP_SKY_BLUE.into(),
-    });
 }
 
 fn move_targets(
@@ -263,41 +247,6 @@ fn toggle_ik(
         }
         for mut ik in &mut tentacles {
             ik.enabled = !ik.enabled;
-        }
-    }
-}
-
-/// Bones as lines, joints as small spheres, the target as a cross and the
-/// remaining effector-to-target error as a red line.
-fn draw_chains(
-    mut gizmos: Gizmos,
-    chains: Query<&DrawnChain>,
-    transforms: Query<&GlobalTransform>,
-) {
-    for chain in &chains {
-        let points: Vec<Vec3> = chain
-            .joints
-            .iter()
-            .filter_map(|joint| {
-                transforms
-                    .get(*joint)
-                    .ok()
-                    .map(GlobalTransform::translation)
-            })
-            .collect();
-        for pair in points.windows(2) {
-            gizmos.line(pair[0], pair[1], chain.color);
-        }
-        for point in &points {
-            gizmos.sphere(Isometry3d::from_translation(*point), 0.03, Color::WHITE);
-        }
-        if let (Some(end), Ok(target)) = (points.last(), transforms.get(chain.target)) {
-            gizmos.cross(
-                Isometry3d::from_translation(target.translation()),
-                0.15,
-                chain.color,
-            );
-            gizmos.line(*end, target.translation(), css::RED);
         }
     }
 }

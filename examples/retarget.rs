@@ -9,12 +9,12 @@
 #[path = "support/mod.rs"]
 mod support;
 
-use bevy::color::palettes::css;
 use bevy::gltf::GltfAssetLabel;
 use bevy::prelude::*;
 use bevy::world_serialization::{WorldAssetRoot, WorldInstanceReady};
+use bevy_ik_rig::panel::IkPanelPlugin;
 use bevy_ik_rig::prelude::*;
-use bevy_ik_rig::retarget::{HumanoidBone, Retarget, RetargetState, direction_child};
+use bevy_ik_rig::retarget::{Retarget, RetargetState};
 use support::{
     ExampleSupportPlugin, OrbitCamera, StatusText, default_plugins, play_below,
     spawn_camera_and_lights, spawn_help, spawn_status_line,
@@ -71,6 +71,7 @@ fn main() {
         .add_plugins((
             default_plugins("bevy_ik_rig: retarget"),
             IkPlugin,
+            IkPanelPlugin,
             ExampleSupportPlugin,
         ))
         .add_systems(Startup, setup)
@@ -78,7 +79,6 @@ fn main() {
             Update,
             (start_when_ready, toggle_compensation, update_status),
         )
-        .add_systems(PostUpdate, draw_limbs.after(TransformSystems::Propagate))
         .run();
 }
 
@@ -111,7 +111,7 @@ fn setup(
     );
     spawn_help(
         &mut commands,
-        "drag: orbit   wheel: zoom   C: raw transfer / full retarget",
+        "drag: orbit   wheel: zoom   C: raw transfer / full retarget   G: gizmos   P: panel",
     );
     spawn_status_line(&mut commands);
     commands.spawn((
@@ -227,35 +227,4 @@ fn update_status(
         ),
         Err(_) => "loading the characters ...".into(),
     };
-}
-
-/// Each character's limbs as lines: source orange, target blue.
-fn draw_limbs(
-    mut gizmos: Gizmos,
-    retargets: Query<&RetargetState>,
-    transforms: Query<&GlobalTransform>,
-) {
-    for state in &retargets {
-        let (Some((source_bones, target_bones)), Some((source, target))) =
-            (state.bones(), state.skeletons())
-        else {
-            continue;
-        };
-        for (bones, skeleton, color) in [
-            (source_bones, source, css::ORANGE),
-            (target_bones, target, css::DEEP_SKY_BLUE),
-        ] {
-            for bone in HumanoidBone::ALL {
-                let (Some(from), Some(to)) = (
-                    skeleton.bone(bone),
-                    direction_child(bone).and_then(|c| skeleton.bone(c)),
-                ) else {
-                    continue;
-                };
-                if let (Ok(a), Ok(b)) = (transforms.get(bones[from]), transforms.get(bones[to])) {
-                    gizmos.line(a.translation(), b.translation(), color);
-                }
-            }
-        }
-    }
 }

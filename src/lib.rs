@@ -2,10 +2,14 @@
 
 mod bone_keys;
 pub mod components;
+#[cfg(feature = "debug")]
+pub mod debug;
 pub mod foot_planting;
 pub mod hierarchy;
 pub mod inspector;
 pub mod mannequin;
+#[cfg(feature = "egui")]
+pub mod panel;
 mod plugins;
 pub mod retarget;
 pub mod solvers;

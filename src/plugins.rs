@@ -5,7 +5,7 @@ use bevy::transform::TransformSystems;
 use crate::components::{CcdIk, IkJointLimit, TwoBoneIk};
 use crate::retarget::{capture_rest_on_add, retarget_poses};
 use crate::systems::{release_removed_chain, solve_ccd_chains, solve_two_bone_chains};
-use crate::timings::{IkTimings, stamp_ik_clock, start_ik_clock};
+use crate::timings::{IkTimings, reset_ik_timings};
 
 /// The IK systems, in `PostUpdate`, after animation sampling
 /// ([`AnimationSystems`]) and before transform propagation
@@ -63,20 +63,9 @@ impl Plugin for IkPlugin {
             .init_resource::<IkTimings>()
             .add_systems(
                 PostUpdate,
-                (
-                    start_ik_clock
-                        .after(AnimationSystems)
-                        .before(IkSystems::Retarget),
-                    stamp_ik_clock::<0>
-                        .after(IkSystems::Retarget)
-                        .before(IkSystems::FootPlanting),
-                    stamp_ik_clock::<1>
-                        .after(IkSystems::FootPlanting)
-                        .before(IkSystems::Solve),
-                    stamp_ik_clock::<2>
-                        .after(IkSystems::Solve)
-                        .before(TransformSystems::Propagate),
-                ),
+                reset_ik_timings
+                    .after(AnimationSystems)
+                    .before(IkSystems::Retarget),
             )
             .add_observer(capture_rest_on_add)
             .add_observer(release_removed_chain::<TwoBoneIk>)

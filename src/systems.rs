@@ -14,27 +14,32 @@ use bevy::ecs::component::Component;
 use bevy::ecs::entity::Entity;
 use bevy::ecs::lifecycle::Remove;
 use bevy::ecs::observer::On;
-use bevy::ecs::system::Query;
+use bevy::ecs::system::{Query, ResMut};
 use bevy::log::warn;
 use bevy::math::{Quat, Vec3};
+use bevy::platform::time::Instant;
 
 use crate::components::{
     CcdIk, IkChainState, IkJointLimit, IkPole, IkProblem, IkTarget, JointRecord, TwoBoneIk,
 };
 use crate::hierarchy::IkHierarchy;
 use crate::solvers::{JointConstraint, JointPose, TwoBoneSettings, solve_two_bone};
+use crate::timings::{IkPhase, IkTimings, record_ik_time};
 
 /// Solves every [`CcdIk`] chain.
 pub fn solve_ccd_chains(
     mut chains: Query<(Entity, &CcdIk, &mut IkChainState)>,
     limits: Query<Ref<IkJointLimit>>,
     mut hierarchy: IkHierarchy,
+    timings: Option<ResMut<IkTimings>>,
 ) {
+    let started = Instant::now();
     for (end, ik, mut state) in &mut chains {
         let state = &mut *state;
         let outcome = solve_ccd_chain(end, ik, state, &limits, &mut hierarchy);
         conclude(end, "CcdIk", outcome, state, &mut hierarchy);
     }
+    record_ik_time(timings, IkPhase::Solve, started);
 }
 
 fn solve_ccd_chain(
@@ -75,12 +80,15 @@ fn solve_ccd_chain(
 pub fn solve_two_bone_chains(
     mut chains: Query<(Entity, &TwoBoneIk, &mut IkChainState)>,
     mut hierarchy: IkHierarchy,
+    timings: Option<ResMut<IkTimings>>,
 ) {
+    let started = Instant::now();
     for (end, ik, mut state) in &mut chains {
         let state = &mut *state;
         let outcome = solve_two_bone_chain(end, ik, state, &mut hierarchy);
         conclude(end, "TwoBoneIk", outcome, state, &mut hierarchy);
     }
+    record_ik_time(timings, IkPhase::Solve, started);
 }
 
 fn solve_two_bone_chain(

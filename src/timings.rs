@@ -1,5 +1,5 @@
 //! How long the IK systems took this frame, for tuning panels and
-//! benchmarks: four time stamps per frame around the [`IkSystems`] sets.
+//! benchmarks: each IK system adds the time it ran to [`IkTimings`].
 
 use bevy::ecs::resource::Resource;
 use bevy::ecs::system::ResMut;
@@ -9,9 +9,8 @@ use core::time::Duration;
 #[cfg(doc)]
 use crate::IkSystems;
 
-/// Wall-clock time spent in each [`IkSystems`] set in the last frame
-/// (from the first of its systems starting to the last one ending).
-#[derive(Resource, Clone, Copy, Debug, Default)]
+/// Time spent in the systems of each [`IkSystems`] set in the last frame.
+#[derive(Resource, Clone, Copy, Debug, Default, PartialEq)]
 pub struct IkTimings {
     /// [`IkSystems::Retarget`].
     pub retarget: Duration,
@@ -19,7 +18,6 @@ pub struct IkTimings {
     pub foot_planting: Duration,
     /// [`IkSystems::Solve`] (every `TwoBoneIk` and `CcdIk` chain).
     pub solve: Duration,
-    last_stamp: Option<Instant>,
 }
 
 impl IkTimings {
@@ -29,21 +27,28 @@ impl IkTimings {
     }
 }
 
-/// Before [`IkSystems::Retarget`].
-pub(crate) fn start_ik_clock(mut timings: ResMut<IkTimings>) {
-    timings.last_stamp = Some(Instant::now());
+/// Which [`IkTimings`] field a system's time goes to.
+#[derive(Clone, Copy, Debug)]
+pub(crate) enum IkPhase {
+    Retarget,
+    FootPlanting,
+    Solve,
 }
 
-/// After each set: `PHASE` 0, 1, 2 for retarget, foot planting, solve.
-pub(crate) fn stamp_ik_clock<const PHASE: usize>(mut timings: ResMut<IkTimings>) {
-    let now = Instant::now();
-    let spent = timings
-        .last_stamp
-        .map_or(Duration::ZERO, |start| now.saturating_duration_since(start));
-    timings.last_stamp = Some(now);
-    match PHASE {
-        0 => timings.retarget = spent,
-        1 => timings.foot_planting = spent,
-        _ => timings.solve = spent,
+/// Adds the time since `started` to `phase` (nothing without the resource).
+pub(crate) fn record_ik_time(timings: Option<ResMut<IkTimings>>, phase: IkPhase, started: Instant) {
+    let Some(mut timings) = timings else {
+        return;
+    };
+    let spent = started.elapsed();
+    match phase {
+        IkPhase::Retarget => timings.retarget += spent,
+        IkPhase::FootPlanting => timings.foot_planting += spent,
+        IkPhase::Solve => timings.solve += spent,
     }
+}
+
+/// Starts the frame's figures from zero, before [`IkSystems::Retarget`].
+pub(crate) fn reset_ik_timings(mut timings: ResMut<IkTimings>) {
+    *timings = IkTimings::default();
 }

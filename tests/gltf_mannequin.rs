@@ -129,3 +129,100 @@ fn loaded_mannequin_walks_like_the_spawned_one() {
         );
     }
 }
+
+/// The README's "Add IK to your glTF character", run headless: the hand of
+/// the loaded mannequin, walking, reaches the target.
+#[test]
+fn readme_walkthrough_hand_reaches_its_target() {
+    use bevy::gltf::GltfAssetLabel;
+    use bevy::world_serialization::{WorldAssetRoot, WorldInstanceReady};
+    use bevy_ik_rig::prelude::*;
+
+    #[derive(Component)]
+    struct HandTarget;
+
+    // Step 3 of the README, as written there.
+    fn add_arm_ik(
+        ready: On<WorldInstanceReady>,
+        mut commands: Commands,
+        children: Query<&Children>,
+        names: Query<&Name>,
+        target: Single<Entity, With<HandTarget>>,
+    ) {
+        let hand = children
+            .iter_descendants(ready.entity)
+            .find(|bone| names.get(*bone).is_ok_and(|name| name.as_str() == "hand.L"));
+        let Some(hand) = hand else {
+            warn!("the character has no bone named hand.L");
+            return;
+        };
+        commands.entity(hand).insert(TwoBoneIk {
+            target: IkTarget::Entity(*target),
+            pole: Some(IkPole::Direction(Vec3::NEG_Z)), // elbow back
+            ..default()
+        });
+    }
+
+    let mut app = gltf_app(&assets(), |_| {});
+    let goal = Vec3::new(0.45, 1.3, 0.3);
+    app.world_mut()
+        .spawn((HandTarget, Transform::from_translation(goal)));
+    let assets = app.world().resource::<AssetServer>();
+    let scene = assets.load(GltfAssetLabel::Scene(0).from_asset("mannequin.glb"));
+    // Loaded up front, as an app would: loading the clip only after the
+    // scene had spawned made the scene despawn and respawn here.
+    let walk = assets.load(GltfAssetLabel::Animation(0).from_asset("mannequin.glb"));
+    app.world_mut()
+        .spawn(WorldAssetRoot(scene))
+        .observe(add_arm_ik);
+    let mut hand = None;
+    for _ in 0..3000 {
+        app.update();
+        let mut chains = app.world_mut().query_filtered::<Entity, With<TwoBoneIk>>();
+        hand = chains.iter(app.world()).next();
+        if hand.is_some() {
+            break;
+        }
+        std::thread::sleep(std::time::Duration::from_millis(1));
+    }
+    let hand = hand.expect("the observer put TwoBoneIk on hand.L");
+
+    // Step 4: the walk plays; the hand still lands on the target every frame.
+    let (graph, node) = AnimationGraph::from_clip(walk);
+    let graph = app
+        .world_mut()
+        .resource_mut::<Assets<AnimationGraph>>()
+        .add(graph);
+    let mut players = app.world_mut().query::<(Entity, &mut AnimationPlayer)>();
+    let (player, mut animation) = players.single_mut(app.world_mut()).unwrap();
+    animation.play(node).repeat();
+    app.world_mut()
+        .entity_mut(player)
+        .insert(AnimationGraphHandle(graph));
+    let thigh = {
+        let mut names = app.world_mut().query::<(Entity, &Name)>();
+        names
+            .iter(app.world())
+            .find(|(_, name)| name.as_str() == "thigh.L")
+            .map(|(entity, _)| entity)
+            .expect("thigh.L")
+    };
+    let mut worst = 0.0f32;
+    let mut thigh_rotations = Vec::new();
+    for frame in 0..90 {
+        app.update();
+        if frame >= 10 {
+            worst = worst.max(global_translation(&app, hand).distance(goal));
+        }
+        thigh_rotations.push(app.world().get::<Transform>(thigh).unwrap().rotation);
+    }
+    let swing = thigh_rotations[10].angle_between(thigh_rotations[40]);
+    assert!(
+        swing > 0.1,
+        "the walk does not play (thigh turned {swing} rad)"
+    );
+    println!(
+        "README walk-through: walking mannequin's hand, worst distance to target {worst:.6} m"
+    );
+    assert!(worst < 1e-3, "the hand missed the target by {worst} m");
+}

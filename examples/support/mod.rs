@@ -1,11 +1,14 @@
 //! What every example shares: an orbit camera, a line of key help, bone
-//! meshes, and a `--screenshot PATH` mode that renders some frames, saves a
+//! meshes, G and P for the gizmos and the tuning panel, and a
+//! `--screenshot PATH` mode that renders some frames, saves a
 //! PNG and exits (how the examples are checked under Xvfb).
 #![allow(dead_code)]
 
 use bevy::input::mouse::{AccumulatedMouseMotion, AccumulatedMouseScroll};
 use bevy::prelude::*;
 use bevy::render::view::screenshot::{Screenshot, save_to_disk};
+use bevy_ik_rig::debug::IkDebugSettings;
+use bevy_ik_rig::panel::IkPanel;
 use std::path::PathBuf;
 
 /// Command-line options every example takes.
@@ -59,8 +62,10 @@ impl Plugin for ExampleSupportPlugin {
                 std::time::Duration::from_secs_f32(1.0 / 60.0),
             ));
         }
-        app.insert_resource(args)
-            .add_systems(Update, (orbit_camera, screenshot_and_exit));
+        app.insert_resource(args).add_systems(
+            Update,
+            (orbit_camera, toggle_gizmos_and_panel, screenshot_and_exit),
+        );
     }
 }
 
@@ -112,6 +117,24 @@ fn orbit_camera(
         }
         orbit.distance = (orbit.distance * (1.0 - scroll.delta.y * 0.1)).clamp(0.5, 200.0);
         *transform = orbit.transform();
+    }
+}
+
+/// G switches the debug gizmos, P the tuning panel.
+fn toggle_gizmos_and_panel(
+    keys: Res<ButtonInput<KeyCode>>,
+    debug: Option<ResMut<IkDebugSettings>>,
+    panel: Option<ResMut<IkPanel>>,
+) {
+    if keys.just_pressed(KeyCode::KeyG)
+        && let Some(mut debug) = debug
+    {
+        debug.enabled = !debug.enabled;
+    }
+    if keys.just_pressed(KeyCode::KeyP)
+        && let Some(mut panel) = panel
+    {
+        panel.open = !panel.open;
     }
 }
 

@@ -3,9 +3,10 @@
 use bevy::ecs::entity::Entity;
 use bevy::ecs::lifecycle::Remove;
 use bevy::ecs::observer::On;
-use bevy::ecs::system::{Query, Res, StaticSystemParam};
+use bevy::ecs::system::{Query, Res, ResMut, StaticSystemParam};
 use bevy::log::warn;
 use bevy::math::{Quat, Vec3};
+use bevy::platform::time::Instant;
 use bevy::time::Time;
 
 use super::{BoneRef, FootPlanting, FootPlantingState, GroundQuery, LegReport};
@@ -15,6 +16,7 @@ use crate::solvers::{
     JointPose, TwoBoneSettings, root_drop_to_reach, rotate_joint, solve_two_bone,
 };
 use crate::systems::write_rotation;
+use crate::timings::{IkPhase, IkTimings, record_ik_time};
 
 /// Plants the feet of every [`FootPlanting`] rig on the ground `G`.
 pub fn plant_feet<G: GroundQuery>(
@@ -22,7 +24,9 @@ pub fn plant_feet<G: GroundQuery>(
     mut rigs: Query<(Entity, &FootPlanting, &mut FootPlantingState)>,
     mut ground: StaticSystemParam<G>,
     mut hierarchy: IkHierarchy,
+    timings: Option<ResMut<IkTimings>>,
 ) {
+    let started = Instant::now();
     let dt = time.delta_secs();
     for (root, rig, mut state) in &mut rigs {
         let state = &mut *state;
@@ -39,6 +43,7 @@ pub fn plant_feet<G: GroundQuery>(
             }
         }
     }
+    record_ik_time(timings, IkPhase::FootPlanting, started);
 }
 
 fn plant_rig<G: GroundQuery>(

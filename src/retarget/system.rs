@@ -7,16 +7,18 @@ use bevy::ecs::hierarchy::Children;
 use bevy::ecs::lifecycle::Add;
 use bevy::ecs::name::Name;
 use bevy::ecs::observer::On;
-use bevy::ecs::system::{Query, Res, SystemParam};
+use bevy::ecs::system::{Query, Res, ResMut, SystemParam};
 use bevy::log::warn;
 use bevy::math::{Affine3A, Mat4};
 use bevy::mesh::skinning::{SkinnedMesh, SkinnedMeshInverseBindposes};
+use bevy::platform::time::Instant;
 use bevy::time::Time;
 
 use super::component::Side;
 use super::{HumanoidMap, Retarget, RetargetRecorder, RetargetState, Skeleton, Transfer};
 use crate::components::IkProblem;
 use crate::hierarchy::IkHierarchy;
+use crate::timings::{IkPhase, IkTimings, record_ik_time};
 
 /// What reading a skeleton needs from the world.
 #[derive(SystemParam)]
@@ -175,7 +177,9 @@ pub fn retarget_poses(
     target_ids: Query<&AnimationTargetId>,
     time: Res<Time>,
     mut hierarchy: IkHierarchy,
+    timings: Option<ResMut<IkTimings>>,
 ) {
+    let started = Instant::now();
     for (target_root, retarget, mut state, recorder) in &mut retargets {
         let state = &mut *state;
         if !retarget.enabled {
@@ -266,4 +270,5 @@ pub fn retarget_poses(
             }
         }
     }
+    record_ik_time(timings, IkPhase::Retarget, started);
 }

@@ -1,0 +1,280 @@
+use bevy::color::palettes::css;
+use bevy::color::{Color, Mix};
+use bevy::ecs::entity::Entity;
+use bevy::ecs::query::Without;
+use bevy::ecs::system::{Query, Res};
+use bevy::gizmos::gizmos::Gizmos;
+use bevy::math::{Isometry3d, Quat, Vec3};
+use bevy::transform::components::{GlobalTransform, Transform};
+
+use super::{IkDebugSettings, IkGizmos};
+use crate::components::{CcdIk, IkChainState, IkGizmosHidden, IkPole, IkTarget, TwoBoneIk};
+use crate::foot_planting::{FootPlanting, FootPlantingState};
+use crate::retarget::{HumanoidBone, RetargetState, direction_child};
+use crate::solvers::{JointConstraint, JointLimit};
+
+const BONE: Color = Color::srgb(0.95, 0.95, 0.95);
+const TARGET: Color = Color::Srgba(css::GOLD);
+const POLE: Color = Color::Srgba(css::VIOLET);
+const REACHED: Color = Color::Srgba(css::LIME);
+const MISSED: Color = Color::Srgba(css::RED);
+const LIMIT: Color = Color::Srgba(css::DEEP_SKY_BLUE);
+const RAY: Color = Color::srgb(0.6, 0.6, 0.6);
+const HIT: Color = Color::Srgba(css::LIGHT_BLUE);
+const SWING: Color = Color::Srgba(css::YELLOW);
+const STANCE: Color = Color::Srgba(css::LIME);
+const PELVIS: Color = Color::Srgba(css::MAGENTA);
+const SOURCE_LIMB: Color = Color::Srgba(css::ORANGE);
+const TARGET_LIMB: Color = Color::Srgba(css::AQUA);
+
+type Chains<'w, 's, C> =
+    Query<'w, 's, (&'static C, &'static IkChainState), Without<IkGizmosHidden>>;
+
+/// Bones, joints, targets, poles, error lines and joint limits of every
+/// chain.
+pub(super) fn draw_chains(
+    mut gizmos: Gizmos<IkGizmos>,
+    settings: Res<IkDebugSettings>,
+    two_bone: Chains<TwoBoneIk>,
+    ccd: Chains<CcdIk>,
+    globals: Query<&GlobalTransform>,
+    locals: Query<&Transform>,
+) {
+    let mut positions = Vec::new();
+    let chains = two_bone
+        .iter()
+        .map(|(ik, state)| (ik.target, ik.pole, 1e-3, state))
+        .chain(
+            ccd.iter()
+                .map(|(ik, state)| (ik.target, None, ik.tolerance, state)),
+        );
+    for (target, pole, tolerance, state) in chains {
+        positions.clear();
+        positions.extend(
+            state
+                .joints()
+                .filter_map(|joint| Some(globals.get(joint).ok()?.translation())),
+        );
+        let [.., end] = positions[..] else {
+            continue;
+        };
+        let reach: f32 = positions
+            .windows(2)
+            .map(|pair| pair[0].distance(pair[1]))
+            .sum();
+        let joint_radius = (reach * 0.025).max(1e-4);
+        if settings.bones {
+            gizmos.linestrip(positions.iter().copied(), BONE);
+            for &position in &positions {
+                gizmos.sphere(Isometry3d::from_translation(position), joint_radius, BONE);
+            }
+        }
+        if settings.targets {
+            let target = match target {
+                IkTarget::Entity(entity) => globals.get(entity).ok().map(|t| t.translation()),
+                IkTarget::Position(position) => Some(position),
+            };
+            if let Some(target) = target.filter(|target| target.is_finite()) {
+                gizmos.sphere(
+                    Isometry3d::from_translation(target),
+                    joint_radius * 1.6,
+                    TARGET,
+                );
+                let color = if end.distance(target) <= tolerance.max(reach * 1e-3) {
+                    REACHED
+                } else {
+                    MISSED
+                };
+                gizmos.line(end, target, color);
+            }
+            let pole = match pole {
+                Some(IkPole::Entity(entity)) => globals.get(entity).ok().map(|t| t.translation()),
+                Some(IkPole::Position(position)) => Some(position),
+                Some(IkPole::Direction(direction)) => {
+                    Some(positions[0] + direction.normalize_or_zero() * reach * 0.5)
+                }
+                None => None,
+            };
+            if let (Some(pole), Some(&middle)) = (pole.filter(|p| p.is_finite()), positions.get(1))
+            {
+                gizmos.line(middle, pole, POLE);
+                gizmos.sphere(Isometry3d::from_translation(pole), joint_radius, POLE);
+            }
+        }
+        if settings.limits {
+            draw_limits(&mut gizmos, state, &globals, &locals, reach * 0.12);
+        }
+    }
+}
+
+/// Hinge arcs and swing cones of a chain's limited joints, drawn about the
+/// rest pose (in the joint's parent frame as it is now).
+fn draw_limits(
+    gizmos: &mut Gizmos<IkGizmos>,
+    state: &IkChainState,
+    globals: &Query<&GlobalTransform>,
+    locals: &Query<&Transform>,
+    radius: f32,
+) {
+    let joints: Vec<Entity> = state.joints().collect();
+    for (index, constraint) in state.constraints.iter().enumerate() {
+        if matches!(constraint.limit, JointLimit::Free) {
+            continue;
+        }
+        let (Some(&joint), Some(&child)) = (joints.get(index), joints.get(index + 1)) else {
+            continue;
+        };
+        let (Ok(global), Ok(local), Ok(child_local)) =
+            (globals.get(joint), locals.get(joint), locals.get(child))
+        else {
+            continue;
+        };
+        let Some(bone) = child_local.translation.try_normalize() else {
+            continue;
+        };
+        // The parent's world rotation: the joint's, less its local rotation.
+        let parent_rotation = global.rotation() * local.rotation.inverse();
+        let rest = parent_rotation * constraint.rest;
+        draw_limit(gizmos, constraint, global.translation(), rest, bone, radius);
+    }
+}
+
+fn draw_limit(
+    gizmos: &mut Gizmos<IkGizmos>,
+    constraint: &JointConstraint,
+    origin: Vec3,
+    rest: Quat,
+    bone: Vec3,
+    radius: f32,
+) {
+    const STEPS: usize = 24;
+    match constraint.limit {
+        JointLimit::Free => {}
+        JointLimit::Hinge {
+            axis,
+            min_angle,
+            max_angle,
+        } => {
+            let Some(axis) = axis.try_normalize() else {
+                return;
+            };
+            let Some(spoke) = (bone - axis * bone.dot(axis)).try_normalize() else {
+                return;
+            };
+            let point =
+                |angle: f32| origin + rest * (Quat::from_axis_angle(axis, angle) * spoke) * radius;
+            let arc = (0..=STEPS).map(|step| {
+                point(min_angle + (max_angle - min_angle) * step as f32 / STEPS as f32)
+            });
+            gizmos.linestrip(arc, LIMIT);
+            gizmos.line(origin, point(min_angle), LIMIT);
+            gizmos.line(origin, point(max_angle), LIMIT);
+        }
+        JointLimit::SwingTwist {
+            twist_axis,
+            max_swing,
+            ..
+        } => {
+            let Some(twist_axis) = twist_axis.try_normalize() else {
+                return;
+            };
+            let side = twist_axis.any_orthonormal_vector();
+            let edge =
+                Quat::from_axis_angle(side, max_swing.min(core::f32::consts::PI)) * twist_axis;
+            let point = |turn: f32| {
+                origin + rest * (Quat::from_axis_angle(twist_axis, turn) * edge) * radius
+            };
+            let ring =
+                (0..=STEPS).map(|step| point(core::f32::consts::TAU * step as f32 / STEPS as f32));
+            gizmos.linestrip(ring, LIMIT);
+            for quarter in 0..4 {
+                gizmos.line(
+                    origin,
+                    point(core::f32::consts::FRAC_PI_2 * quarter as f32),
+                    LIMIT,
+                );
+            }
+        }
+    }
+}
+
+/// Ground rays and hits, ankle targets and the pelvis offset of every
+/// foot-planting rig.
+pub(super) fn draw_foot_planting(
+    mut gizmos: Gizmos<IkGizmos>,
+    rigs: Query<(Entity, &FootPlanting, &FootPlantingState), Without<IkGizmosHidden>>,
+    globals: Query<&GlobalTransform>,
+) {
+    for (root, rig, state) in &rigs {
+        let Some(up) = rig.up.try_normalize() else {
+            continue;
+        };
+        let Ok(root) = globals.get(root) else {
+            continue;
+        };
+        let floor = root.translation().dot(up);
+        let size = rig.foot_height.abs().max(1e-3);
+        for leg in state.legs() {
+            let animated = leg.animated_ankle;
+            let floor_point = animated - up * (animated.dot(up) - floor);
+            let start = floor_point + up * rig.ray_above;
+            let end = leg
+                .hit
+                .map_or(floor_point - up * rig.ray_below, |hit| hit.point);
+            gizmos.line(start, end, RAY);
+            if let Some(hit) = leg.hit {
+                let facing = Quat::from_rotation_arc(Vec3::Z, hit.normal);
+                gizmos.circle(Isometry3d::new(hit.point, facing), size, HIT);
+                gizmos.arrow(hit.point, hit.point + hit.normal * size * 2.5, HIT);
+            }
+            // Yellow in swing, green in stance.
+            let color = SWING.mix(&STANCE, leg.stance);
+            gizmos.line(animated, leg.ankle_target, color);
+            gizmos.cross(Isometry3d::from_translation(leg.ankle_target), size, color);
+        }
+        if let Some(pelvis) = state.bones.first().and_then(|&e| globals.get(e).ok()) {
+            let now = pelvis.translation();
+            let animated = now - up * state.pelvis_offset();
+            gizmos.sphere(Isometry3d::from_translation(animated), size * 0.6, PELVIS);
+            gizmos.arrow(animated, now, PELVIS);
+        }
+    }
+}
+
+/// Each retarget's source and target limbs, and the source limb's direction
+/// drawn from the target limb's start (it should lie along the target limb).
+pub(super) fn draw_retargets(
+    mut gizmos: Gizmos<IkGizmos>,
+    retargets: Query<&RetargetState, Without<IkGizmosHidden>>,
+    globals: Query<&GlobalTransform>,
+) {
+    let position = |entities: &[Entity], index: Option<usize>| {
+        Some(globals.get(*entities.get(index?)?).ok()?.translation())
+    };
+    for state in &retargets {
+        let (Some((source_bones, target_bones)), Some((source, target))) =
+            (state.bones(), state.skeletons())
+        else {
+            continue;
+        };
+        for bone in HumanoidBone::ALL {
+            let Some(child) = direction_child(bone) else {
+                continue;
+            };
+            let source_limb = position(source_bones, source.bone(bone))
+                .zip(position(source_bones, source.bone(child)));
+            let target_limb = position(target_bones, target.bone(bone))
+                .zip(position(target_bones, target.bone(child)));
+            if let Some((start, end)) = source_limb {
+                gizmos.line(start, end, SOURCE_LIMB);
+            }
+            if let Some((start, end)) = target_limb {
+                gizmos.line(start, end, TARGET_LIMB);
+                if let Some((source_start, source_end)) = source_limb {
+                    let direction = (source_end - source_start).normalize_or_zero();
+                    gizmos.line(start, start + direction * start.distance(end) * 1.15, BONE);
+                }
+            }
+        }
+    }
+}

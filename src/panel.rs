@@ -1,0 +1,379 @@
+//! A bevy_egui window that lists every IK chain, foot-planting rig and
+//! retarget and tunes them live (feature `egui`). It draws
+//! [`IkInspector`] (the data model, which works without a UI) and the
+//! [`IkDebugSettings`] toggles.
+//!
+//! ```no_run
+//! # use bevy::prelude::*;
+//! # use bevy_ik_rig::prelude::*;
+//! use bevy_ik_rig::panel::IkPanelPlugin;
+//! App::new()
+//!     .add_plugins((DefaultPlugins, IkPlugin, IkPanelPlugin))
+//!     .run();
+//! ```
+
+use bevy::app::{App, Plugin};
+use bevy::ecs::resource::Resource;
+use bevy::ecs::system::ResMut;
+use bevy::math::Vec3;
+use bevy_egui::{EguiContexts, EguiPlugin, EguiPrimaryContextPass, egui};
+use core::ops::RangeInclusive;
+
+use crate::debug::{IkDebugPlugin, IkDebugSettings};
+use crate::inspector::*;
+use crate::solvers::JointLimit;
+
+/// Adds the panel, and with it [`IkInspectorPlugin`], [`IkDebugPlugin`]
+/// and bevy_egui's `EguiPlugin` when they are not added yet.
+#[derive(Default)]
+pub struct IkPanelPlugin;
+
+/// Whether the panel window is open (its close button, or your own key).
+#[derive(Resource, Clone, Copy, Debug)]
+pub struct IkPanel {
+    /// Shown when `true`.
+    pub open: bool,
+}
+
+impl Default for IkPanel {
+    fn default() -> Self {
+        Self { open: true }
+    }
+}
+
+impl Plugin for IkPanelPlugin {
+    fn build(&self, app: &mut App) {
+        if !app.is_plugin_added::<EguiPlugin>() {
+            app.add_plugins(EguiPlugin::default());
+        }
+        if !app.is_plugin_added::<IkInspectorPlugin>() {
+            app.add_plugins(IkInspectorPlugin);
+        }
+        if !app.is_plugin_added::<IkDebugPlugin>() {
+            app.add_plugins(IkDebugPlugin);
+        }
+        app.init_resource::<IkPanel>()
+            .add_systems(EguiPrimaryContextPass, draw_panel);
+    }
+}
+
+fn draw_panel(
+    mut contexts: EguiContexts,
+    mut panel: ResMut<IkPanel>,
+    mut inspector: ResMut<IkInspector>,
+    mut debug: ResMut<IkDebugSettings>,
+) -> bevy::ecs::error::Result {
+    if !panel.open {
+        return Ok(());
+    }
+    let ctx = contexts.ctx_mut()?;
+    let mut open = panel.open;
+    egui::Window::new("bevy_ik_rig")
+        .open(&mut open)
+        .default_width(430.0)
+        .anchor(egui::Align2::RIGHT_TOP, [-8.0, 8.0])
+        .show(ctx, |ui| {
+            // Only write resources when something changed, so change
+            // detection stays meaningful.
+            let mut settings = debug.clone();
+            debug_toggles(ui, &mut settings);
+            if settings != *debug {
+                *debug = settings;
+            }
+            let timings = inspector.timings;
+            ui.label(format!(
+                "IK this frame: {:.3} ms (retarget {:.3}, feet {:.3}, chains {:.3})",
+                ms(timings.total()),
+                ms(timings.retarget),
+                ms(timings.foot_planting),
+                ms(timings.solve)
+            ));
+            for note in &inspector.notes {
+                ui.monospace(note);
+            }
+            ui.separator();
+            let mut rigs = inspector.rigs.clone();
+            egui::ScrollArea::vertical()
+                .max_height(560.0)
+                .show(ui, |ui| {
+                    for rig in &mut rigs {
+                        rig_section(ui, rig);
+                    }
+                });
+            if rigs != inspector.rigs {
+                inspector.rigs = rigs;
+            }
+        });
+    panel.open = open;
+    Ok(())
+}
+
+fn ms(duration: core::time::Duration) -> f64 {
+    duration.as_secs_f64() * 1e3
+}
+
+fn debug_toggles(ui: &mut egui::Ui, debug: &mut IkDebugSettings) {
+    ui.horizontal_wrapped(|ui| {
+        ui.checkbox(&mut debug.enabled, "gizmos:");
+        ui.add_enabled_ui(debug.enabled, |ui| {
+            ui.checkbox(&mut debug.bones, "bones");
+            ui.checkbox(&mut debug.targets, "targets");
+            ui.checkbox(&mut debug.limits, "limits");
+            ui.checkbox(&mut debug.foot_planting, "feet");
+            ui.checkbox(&mut debug.retarget, "retarget");
+        });
+    });
+}
+
+fn rig_section(ui: &mut egui::Ui, rig: &mut IkRig) {
+    let kind = match &rig.settings {
+        IkRigSettings::Chain(chain) => match chain.solver {
+            IkSolverKind::Analytic => "two-bone",
+            IkSolverKind::Ccd => "CCD",
+        },
+        IkRigSettings::FootPlanting(_) => "foot planting",
+        IkRigSettings::Retarget(_) => "retarget",
+    };
+    egui::CollapsingHeader::new(format!("{} ({kind})", rig.label))
+        .id_salt((rig.entity, rig.kind()))
+        .default_open(true)
+        .show(ui, |ui| {
+            match &mut rig.settings {
+                IkRigSettings::Chain(chain) => chain_fields(ui, chain),
+                IkRigSettings::FootPlanting(feet) => foot_planting_fields(ui, feet),
+                IkRigSettings::Retarget(retarget) => retarget_fields(ui, retarget),
+            }
+            status_lines(ui, &rig.status);
+            if let Some(error) = &rig.edit_error {
+                ui.colored_label(egui::Color32::LIGHT_RED, error);
+            }
+        });
+}
+
+fn chain_fields(ui: &mut egui::Ui, chain: &mut ChainSettings) {
+    ui.horizontal(|ui| {
+        ui.checkbox(&mut chain.enabled, "enabled");
+        ui.checkbox(&mut chain.show_gizmos, "gizmos");
+        ui.label("solver");
+        ui.selectable_value(&mut chain.solver, IkSolverKind::Analytic, "analytic");
+        ui.selectable_value(&mut chain.solver, IkSolverKind::Ccd, "CCD");
+    });
+    number(ui, "weight", &mut chain.weight, 0.01, 0.0..=1.0);
+    match chain.solver {
+        IkSolverKind::Analytic => {
+            number(ui, "soft reach", &mut chain.soft_reach, 0.005, 0.0..=0.5);
+        }
+        IkSolverKind::Ccd => {
+            ui.horizontal(|ui| {
+                let mut iterations = chain.iterations;
+                ui.label("iterations");
+                if ui
+                    .add(egui::DragValue::new(&mut iterations).range(0..=256))
+                    .changed()
+                {
+                    chain.iterations = iterations;
+                }
+            });
+            number(ui, "tolerance", &mut chain.tolerance, 1e-4, 0.0..=f32::MAX);
+            for joint in &mut chain.limits {
+                limit_fields(ui, joint);
+            }
+        }
+    }
+}
+
+fn limit_fields(ui: &mut egui::Ui, joint: &mut JointLimitSetting) {
+    let limit = joint.limit.unwrap_or_default();
+    let name = match limit {
+        JointLimit::Free => "free",
+        JointLimit::Hinge { .. } => "hinge",
+        JointLimit::SwingTwist { .. } => "swing-twist",
+    };
+    ui.horizontal(|ui| {
+        ui.label(format!("{}:", joint.label));
+        egui::ComboBox::from_id_salt(("limit", joint.joint))
+            .selected_text(name)
+            .show_ui(ui, |ui| {
+                let mut choice = limit;
+                ui.selectable_value(&mut choice, JointLimit::Free, "free");
+                if !matches!(limit, JointLimit::Hinge { .. }) {
+                    let hinge = JointLimit::hinge(Vec3::Z, -90f32.to_radians(), 90f32.to_radians());
+                    ui.selectable_value(&mut choice, hinge, "hinge (local Z)");
+                }
+                if !matches!(limit, JointLimit::SwingTwist { .. }) {
+                    let cone = JointLimit::SwingTwist {
+                        twist_axis: Vec3::Y,
+                        max_swing: 45f32.to_radians(),
+                        min_twist: -30f32.to_radians(),
+                        max_twist: 30f32.to_radians(),
+                    };
+                    ui.selectable_value(&mut choice, cone, "swing-twist (local Y)");
+                }
+                if choice != limit {
+                    joint.limit = Some(choice);
+                }
+            });
+    });
+    if let Some(limit) = &mut joint.limit {
+        ui.indent(("limit angles", joint.joint), |ui| match limit {
+            JointLimit::Free => {}
+            JointLimit::Hinge {
+                min_angle,
+                max_angle,
+                ..
+            } => {
+                degrees(ui, "min", min_angle, -180.0..=180.0);
+                degrees(ui, "max", max_angle, -180.0..=180.0);
+            }
+            JointLimit::SwingTwist {
+                max_swing,
+                min_twist,
+                max_twist,
+                ..
+            } => {
+                degrees(ui, "swing", max_swing, 0.0..=180.0);
+                degrees(ui, "twist min", min_twist, -180.0..=180.0);
+                degrees(ui, "twist max", max_twist, -180.0..=180.0);
+            }
+        });
+    }
+}
+
+fn foot_planting_fields(ui: &mut egui::Ui, feet: &mut FootPlantingSettings) {
+    ui.horizontal(|ui| {
+        ui.checkbox(&mut feet.enabled, "enabled");
+        ui.checkbox(&mut feet.show_gizmos, "gizmos");
+        ui.checkbox(&mut feet.raise_pelvis, "raise pelvis");
+    });
+    number(ui, "weight", &mut feet.weight, 0.01, 0.0..=1.0);
+    number(
+        ui,
+        "foot height",
+        &mut feet.foot_height,
+        0.001,
+        0.0..=f32::MAX,
+    );
+    number(
+        ui,
+        "max step up",
+        &mut feet.max_step_up,
+        0.005,
+        0.0..=f32::MAX,
+    );
+    number(
+        ui,
+        "max step down",
+        &mut feet.max_step_down,
+        0.005,
+        0.0..=f32::MAX,
+    );
+    number(
+        ui,
+        "swing height",
+        &mut feet.swing_height,
+        0.001,
+        0.0..=f32::MAX,
+    );
+    number(
+        ui,
+        "smoothing (1/s)",
+        &mut feet.smoothing,
+        0.1,
+        0.0..=1000.0,
+    );
+    degrees(ui, "max foot tilt", &mut feet.max_foot_tilt, 0.0..=89.0);
+}
+
+fn retarget_fields(ui: &mut egui::Ui, retarget: &mut RetargetSettings) {
+    ui.horizontal(|ui| {
+        ui.checkbox(&mut retarget.enabled, "enabled");
+        ui.checkbox(&mut retarget.show_gizmos, "gizmos");
+    });
+    ui.horizontal(|ui| {
+        ui.checkbox(&mut retarget.compensate, "compensate rest poses");
+        ui.checkbox(&mut retarget.foot_contact, "foot contact");
+    });
+    let scale = &mut retarget.root_motion_scale;
+    number(ui, "root motion x", &mut scale.x, 0.01, 0.0..=10.0);
+    number(ui, "root motion y", &mut scale.y, 0.01, 0.0..=10.0);
+    number(ui, "root motion z", &mut scale.z, 0.01, 0.0..=10.0);
+}
+
+fn status_lines(ui: &mut egui::Ui, status: &IkRigStatus) {
+    let mut line = String::new();
+    if let Some(error) = status.error {
+        line += &format!("error {error:.5}");
+    }
+    if let Some(iterations) = status.iterations {
+        line += &format!("   iterations {iterations}");
+    }
+    if let Some(offset) = status.pelvis_offset {
+        line += &format!("   pelvis {offset:+.4}");
+    }
+    if let Some(scale) = status.scale {
+        line += &format!("scale {scale:.3}");
+    }
+    if !line.is_empty() {
+        ui.monospace(line);
+    }
+    for joint in &status.joints {
+        ui.monospace(format!(
+            "  {:<12} {:7.2} deg about ({:+.2}, {:+.2}, {:+.2})",
+            joint.label, joint.angle_degrees, joint.axis.x, joint.axis.y, joint.axis.z
+        ));
+    }
+    for (index, leg) in status.legs.iter().enumerate() {
+        ui.monospace(format!(
+            "  leg {index}: offset {:+.4}  stance {:.2}  error {:.5}{}",
+            leg.offset,
+            leg.stance,
+            leg.error,
+            if leg.hit.is_some() {
+                ""
+            } else {
+                "  (no ground)"
+            }
+        ));
+    }
+    if let Some(problem) = &status.problem {
+        ui.colored_label(egui::Color32::YELLOW, problem);
+    }
+}
+
+/// A dragged number, written back only when the user changes it.
+fn number(ui: &mut egui::Ui, label: &str, value: &mut f32, speed: f64, range: RangeInclusive<f32>) {
+    ui.horizontal(|ui| {
+        ui.label(label);
+        let mut edited = *value;
+        if ui
+            .add(
+                egui::DragValue::new(&mut edited)
+                    .speed(speed)
+                    .range(range)
+                    .max_decimals(4),
+            )
+            .changed()
+        {
+            *value = edited;
+        }
+    });
+}
+
+/// An angle stored in radians, edited in degrees.
+fn degrees(ui: &mut egui::Ui, label: &str, radians: &mut f32, range: RangeInclusive<f32>) {
+    ui.horizontal(|ui| {
+        ui.label(label);
+        let mut edited = radians.to_degrees();
+        if ui
+            .add(
+                egui::DragValue::new(&mut edited)
+                    .speed(0.5)
+                    .range(range)
+                    .suffix(" deg"),
+            )
+            .changed()
+        {
+            *radians = edited.to_radians();
+        }
+    });
+}
