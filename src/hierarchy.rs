@@ -24,6 +24,12 @@ pub struct WorldPose {
     pub rotation: Quat,
 }
 
+impl Default for WorldPose {
+    fn default() -> Self {
+        Self::IDENTITY
+    }
+}
+
 impl WorldPose {
     /// The world origin.
     pub const IDENTITY: Self = Self {
@@ -63,7 +69,55 @@ pub struct IkHierarchy<'w, 's> {
     names: Query<'w, 's, &'static Name>,
 }
 
-impl IkHierarchy<'_, '_> {
+impl<'w, 's> IkHierarchy<'w, 's> {
+    /// A read-only view, which many threads may use at once (the solve
+    /// passes of the IK systems run in parallel over rigs).
+    pub fn reader(&self) -> HierarchyReader<'_, 's> {
+        HierarchyReader {
+            transforms: self.transforms.as_readonly(),
+            parents: self.parents.as_readonly(),
+            children: self.children.as_readonly(),
+            names: self.names.as_readonly(),
+        }
+    }
+
+    /// The parent of `entity`, if it has one.
+    pub fn parent(&self, entity: Entity) -> Option<Entity> {
+        self.parents.get(entity).ok().map(ChildOf::parent)
+    }
+
+    /// See [`HierarchyReader::world_pose`].
+    pub fn world_pose(&self, entity: Entity) -> Option<WorldPose> {
+        self.reader().world_pose(entity)
+    }
+
+    /// See [`HierarchyReader::parent_world_pose`].
+    pub fn parent_world_pose(&self, entity: Entity) -> Option<WorldPose> {
+        self.reader().parent_world_pose(entity)
+    }
+
+    /// See [`HierarchyReader::find_named_descendant`].
+    pub fn find_named_descendant(&self, root: Entity, name: &str) -> Option<Entity> {
+        self.reader().find_named_descendant(root, name)
+    }
+
+    /// See [`HierarchyReader::label`].
+    pub fn label(&self, entity: Entity) -> String {
+        self.reader().label(entity)
+    }
+}
+
+/// Read-only access to the transform hierarchy (`Sync`: shared by the
+/// threads of a parallel solve).
+pub struct HierarchyReader<'w, 's> {
+    /// Every `Transform`.
+    pub transforms: Query<'w, 's, &'static Transform>,
+    parents: Query<'w, 's, &'static ChildOf>,
+    children: Query<'w, 's, &'static Children>,
+    names: Query<'w, 's, &'static Name>,
+}
+
+impl HierarchyReader<'_, '_> {
     /// The parent of `entity`, if it has one.
     pub fn parent(&self, entity: Entity) -> Option<Entity> {
         self.parents.get(entity).ok().map(ChildOf::parent)
@@ -73,13 +127,27 @@ impl IkHierarchy<'_, '_> {
     /// `Transform`s. `None` when it (or an ancestor) has no `Transform`, or
     /// the hierarchy loops.
     pub fn world_pose(&self, entity: Entity) -> Option<WorldPose> {
-        let mut pose = WorldPose::from_transform(self.transforms.get(entity).ok()?);
+        self.world_pose_with(entity, |_, transform| *transform)
+    }
+
+    /// [`world_pose`](Self::world_pose), with each entity's local transform
+    /// passed through `local` first (the pre-IK pose of bones IK moved).
+    pub fn world_pose_with(
+        &self,
+        entity: Entity,
+        local: impl Fn(Entity, &Transform) -> Transform,
+    ) -> Option<WorldPose> {
+        let pose_of = |entity: Entity| -> Option<WorldPose> {
+            let transform = self.transforms.get(entity).ok()?;
+            Some(WorldPose::from_transform(&local(entity, transform)))
+        };
+        let mut pose = pose_of(entity)?;
         let mut current = entity;
         for _ in 0..MAX_DEPTH {
             let Some(parent) = self.parent(current) else {
                 return Some(pose);
             };
-            let parent_pose = WorldPose::from_transform(self.transforms.get(parent).ok()?);
+            let parent_pose = pose_of(parent)?;
             pose = WorldPose {
                 affine: parent_pose.affine * pose.affine,
                 rotation: (parent_pose.rotation * pose.rotation).normalize(),

@@ -9,7 +9,7 @@
 //! 4. solve, blend with the pre-IK pose by `weight`, and write local
 //!    rotations, but only finite ones.
 
-use bevy::ecs::change_detection::{DetectChanges, Ref};
+use bevy::ecs::change_detection::{DetectChanges, DetectChangesMut, Mut, Ref};
 use bevy::ecs::component::Component;
 use bevy::ecs::entity::Entity;
 use bevy::ecs::lifecycle::Remove;
@@ -22,7 +22,7 @@ use bevy::platform::time::Instant;
 use crate::components::{
     CcdIk, IkChainState, IkJointLimit, IkPole, IkProblem, IkTarget, JointRecord, TwoBoneIk,
 };
-use crate::hierarchy::IkHierarchy;
+use crate::hierarchy::{HierarchyReader, IkHierarchy};
 use crate::solvers::{JointConstraint, JointPose, TwoBoneSettings, solve_two_bone};
 use crate::timings::{IkPhase, IkTimings, record_ik_time};
 
@@ -34,11 +34,13 @@ pub fn solve_ccd_chains(
     timings: Option<ResMut<IkTimings>>,
 ) {
     let started = Instant::now();
-    for (end, ik, mut state) in &mut chains {
+    let reader = hierarchy.reader();
+    chains.par_iter_mut().for_each(|(end, ik, mut state)| {
         let state = &mut *state;
-        let outcome = solve_ccd_chain(end, ik, state, &limits, &mut hierarchy);
-        conclude(end, "CcdIk", outcome, state, &mut hierarchy);
-    }
+        let outcome = solve_ccd_chain(end, ik, state, &limits, &reader);
+        conclude(end, "CcdIk", outcome, state, &reader);
+    });
+    write_solved_rotations(chains.iter_mut().map(|(_, _, state)| state), &mut hierarchy);
     record_ik_time(timings, IkPhase::Solve, started);
 }
 
@@ -47,14 +49,14 @@ fn solve_ccd_chain(
     ik: &CcdIk,
     state: &mut IkChainState,
     limits: &Query<Ref<IkJointLimit>>,
-    hierarchy: &mut IkHierarchy,
+    hierarchy: &HierarchyReader,
 ) -> Result<Option<IkProblem>, IkProblem> {
     begin_chain(end, ik.chain_length.max(1), state, hierarchy, Some(limits))?;
     if let Some(what) = ik.invalid_setting() {
         return Err(IkProblem::InvalidSetting(what));
     }
     if !ik.enabled || ik.weight <= 0.0 {
-        return write_blended(state, hierarchy, 0.0, None).map(|()| None);
+        return write_blended(state, 0.0, None).map(|()| None);
     }
     let (target, target_rotation) = resolve_target(ik.target, hierarchy)?;
     let joint_count = state.records.len() - 1;
@@ -72,7 +74,7 @@ fn solve_ccd_chain(
         .any(|pair| pair[0].position.distance_squared(pair[1].position) == 0.0)
         .then_some(IkProblem::ZeroLengthBone);
     let end_rotation = target_rotation.filter(|_| ik.match_target_rotation);
-    write_blended(state, hierarchy, ik.weight, end_rotation)?;
+    write_blended(state, ik.weight, end_rotation)?;
     Ok(warning)
 }
 
@@ -83,11 +85,13 @@ pub fn solve_two_bone_chains(
     timings: Option<ResMut<IkTimings>>,
 ) {
     let started = Instant::now();
-    for (end, ik, mut state) in &mut chains {
+    let reader = hierarchy.reader();
+    chains.par_iter_mut().for_each(|(end, ik, mut state)| {
         let state = &mut *state;
-        let outcome = solve_two_bone_chain(end, ik, state, &mut hierarchy);
-        conclude(end, "TwoBoneIk", outcome, state, &mut hierarchy);
-    }
+        let outcome = solve_two_bone_chain(end, ik, state, &reader);
+        conclude(end, "TwoBoneIk", outcome, state, &reader);
+    });
+    write_solved_rotations(chains.iter_mut().map(|(_, _, state)| state), &mut hierarchy);
     record_ik_time(timings, IkPhase::Solve, started);
 }
 
@@ -95,14 +99,14 @@ fn solve_two_bone_chain(
     end: Entity,
     ik: &TwoBoneIk,
     state: &mut IkChainState,
-    hierarchy: &mut IkHierarchy,
+    hierarchy: &HierarchyReader,
 ) -> Result<Option<IkProblem>, IkProblem> {
     begin_chain(end, 2, state, hierarchy, None)?;
     if let Some(what) = ik.invalid_setting() {
         return Err(IkProblem::InvalidSetting(what));
     }
     if !ik.enabled || ik.weight <= 0.0 {
-        return write_blended(state, hierarchy, 0.0, None).map(|()| None);
+        return write_blended(state, 0.0, None).map(|()| None);
     }
     let (target, target_rotation) = resolve_target(ik.target, hierarchy)?;
     let root = state.poses[0];
@@ -141,7 +145,7 @@ fn solve_two_bone_chain(
         None
     };
     let end_rotation = target_rotation.filter(|_| ik.match_target_rotation);
-    write_blended(state, hierarchy, ik.weight, end_rotation)?;
+    write_blended(state, ik.weight, end_rotation)?;
     Ok(warning)
 }
 
@@ -154,8 +158,9 @@ pub fn release_removed_chain<C: Component>(
     mut hierarchy: IkHierarchy,
 ) {
     if let Ok(mut state) = states.get_mut(remove.entity) {
-        restore_pre_ik_pose(&mut state, &mut hierarchy);
+        queue_restore(&mut state, &hierarchy.reader());
         state.records.clear();
+        write_solved_rotations(core::iter::once(state), &mut hierarchy);
     }
 }
 
@@ -166,12 +171,12 @@ fn conclude(
     component: &str,
     outcome: Result<Option<IkProblem>, IkProblem>,
     state: &mut IkChainState,
-    hierarchy: &mut IkHierarchy,
+    hierarchy: &HierarchyReader,
 ) {
     let problem = match outcome {
         Ok(warning) => warning,
         Err(problem) => {
-            restore_pre_ik_pose(state, hierarchy);
+            queue_restore(state, hierarchy);
             Some(problem)
         }
     };
@@ -195,7 +200,7 @@ fn begin_chain(
     end: Entity,
     bones: usize,
     state: &mut IkChainState,
-    hierarchy: &mut IkHierarchy,
+    hierarchy: &HierarchyReader,
     limits: Option<&Query<Ref<IkJointLimit>>>,
 ) -> Result<(), IkProblem> {
     state.entities.clear();
@@ -226,7 +231,7 @@ fn begin_chain(
     if !same_joints {
         // The chain changed (first frame, or re-parenting): give the old
         // joints back their pre-IK pose and start afresh.
-        restore_pre_ik_pose(state, hierarchy);
+        queue_restore(state, hierarchy);
         state.records.clear();
         state.constraints.clear();
         for &entity in &state.entities {
@@ -292,7 +297,7 @@ fn begin_chain(
 /// entity.
 fn resolve_target(
     target: IkTarget,
-    hierarchy: &IkHierarchy,
+    hierarchy: &HierarchyReader,
 ) -> Result<(Vec3, Option<Quat>), IkProblem> {
     let (position, rotation) = match target {
         IkTarget::Entity(entity) => {
@@ -311,10 +316,9 @@ fn resolve_target(
 }
 
 /// Step 4: blends each joint's solved local rotation with its pre-IK one
-/// and writes it, when every one of them is finite.
+/// and queues it, when every one of them is finite.
 fn write_blended(
     state: &mut IkChainState,
-    hierarchy: &mut IkHierarchy,
     weight: f32,
     end_rotation: Option<Quat>,
 ) -> Result<(), IkProblem> {
@@ -352,20 +356,38 @@ fn write_blended(
     for index in 0..state.records.len() {
         let rotation = blended(index, &state.records[index], &state.poses);
         let record = &mut state.records[index];
-        write_rotation(hierarchy, record.entity, rotation);
+        state.writes.push((record.entity, rotation));
         record.written = rotation;
     }
     Ok(())
 }
 
-/// Puts every joint IK wrote to back to its pre-IK rotation.
-fn restore_pre_ik_pose(state: &mut IkChainState, hierarchy: &mut IkHierarchy) {
+/// Queues the pre-IK rotation of every joint IK wrote to (and nothing else
+/// wrote since).
+fn queue_restore(state: &mut IkChainState, hierarchy: &HierarchyReader) {
     for record in &mut state.records {
         if let Ok(transform) = hierarchy.transforms.get(record.entity)
             && transform.rotation == record.written
         {
-            write_rotation(hierarchy, record.entity, record.base);
+            state.writes.push((record.entity, record.base));
             record.written = record.base;
+        }
+    }
+}
+
+/// The write pass: after the chains were solved in parallel (reading the
+/// hierarchy only), each chain's queued rotations go into the `Transform`s,
+/// one chain after another.
+fn write_solved_rotations<'a>(
+    states: impl Iterator<Item = Mut<'a, IkChainState>>,
+    hierarchy: &mut IkHierarchy,
+) {
+    for mut state in states {
+        if state.writes.is_empty() {
+            continue;
+        }
+        for (entity, rotation) in state.bypass_change_detection().writes.drain(..) {
+            write_rotation(hierarchy, entity, rotation);
         }
     }
 }

@@ -154,6 +154,8 @@ pub struct IkChainState {
     /// joints are first found).
     pub(crate) constraints: Vec<JointConstraint>,
     pub(crate) ccd: CcdSolver,
+    /// Rotations solved this frame, written after the parallel solve pass.
+    pub(crate) writes: Vec<(Entity, Quat)>,
     pub(crate) error: f32,
     pub(crate) iterations: u32,
     pub(crate) problem: Option<IkProblem>,
@@ -168,6 +170,7 @@ impl Default for IkChainState {
             poses: Vec::new(),
             constraints: Vec::new(),
             ccd: CcdSolver::default(),
+            writes: Vec::new(),
             error: f32::INFINITY,
             iterations: 0,
             problem: None,

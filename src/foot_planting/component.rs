@@ -1,11 +1,13 @@
 use bevy::ecs::component::Component;
 use bevy::ecs::entity::Entity;
-use bevy::math::Vec3;
+use bevy::math::{Quat, Vec3};
 use bevy::prelude::{ReflectComponent, ReflectDefault};
 use bevy::reflect::Reflect;
 
 use super::GroundHit;
 use crate::components::{IkProblem, JointRecord};
+use crate::hierarchy::WorldPose;
+use crate::solvers::JointPose;
 
 /// A bone given by entity, or by name under the character root (found once
 /// the character's scene has spawned).
@@ -190,6 +192,37 @@ pub struct FootPlantingState {
     pub(crate) pelvis_offset: f32,
     pub(crate) problem: Option<IkProblem>,
     pub(crate) warned: Vec<IkProblem>,
+    // Between the passes of `plant_feet`:
+    pub(crate) outcome: RigPass,
+    pub(crate) floor: f32,
+    pub(crate) teleported: bool,
+    pub(crate) pelvis_parent: WorldPose,
+    pub(crate) animated_legs: Vec<AnimatedLeg>,
+    /// Per leg: ray origin, up, length.
+    pub(crate) rays: Vec<(Vec3, Vec3, f32)>,
+    /// What the write pass puts into the bones: aligned with `records`.
+    pub(crate) pending_rotations: Vec<Quat>,
+    pub(crate) pending_pelvis: Vec3,
+}
+
+/// Where a rig is between the passes of `plant_feet`.
+#[derive(Clone, Copy, Debug, Default)]
+pub(crate) enum RigPass {
+    /// Nothing to solve this frame (disabled, zero weight).
+    #[default]
+    Idle,
+    /// Read; to be solved, with this warning so far.
+    Solve(Option<IkProblem>),
+    /// Stopped by this problem.
+    Failed(IkProblem),
+}
+
+/// One leg's pre-IK world poses, hip, knee, ankle.
+#[derive(Clone, Copy, Debug)]
+pub(crate) struct AnimatedLeg {
+    pub poses: [JointPose; 3],
+    /// The pelvis is one of the hip's ancestors (moving it moves the leg).
+    pub below_pelvis: bool,
 }
 
 impl FootPlantingState {

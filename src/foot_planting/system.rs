@@ -1,5 +1,6 @@
 //! The foot planting system (see the module docs for the steps).
 
+use bevy::ecs::change_detection::DetectChangesMut;
 use bevy::ecs::entity::Entity;
 use bevy::ecs::lifecycle::Remove;
 use bevy::ecs::observer::On;
@@ -8,17 +9,22 @@ use bevy::log::warn;
 use bevy::math::{Quat, Vec3};
 use bevy::platform::time::Instant;
 use bevy::time::Time;
+use bevy::transform::components::Transform;
 
+use super::component::{AnimatedLeg, RigPass};
 use super::{BoneRef, FootPlanting, FootPlantingState, GroundQuery, LegReport};
 use crate::components::{IkProblem, JointRecord, pre_ik_value};
-use crate::hierarchy::IkHierarchy;
+use crate::hierarchy::{HierarchyReader, IkHierarchy, WorldPose};
 use crate::solvers::{
     JointPose, TwoBoneSettings, root_drop_to_reach, rotate_joint, solve_two_bone,
 };
 use crate::systems::write_rotation;
 use crate::timings::{IkPhase, IkTimings, record_ik_time};
 
-/// Plants the feet of every [`FootPlanting`] rig on the ground `G`.
+/// Plants the feet of every [`FootPlanting`] rig on the ground `G`, in
+/// four passes: read each rig's animated legs (in parallel over rigs), cast
+/// the ground rays (one after another: a ground query may need `&mut`),
+/// solve (in parallel), write the pelvis and leg bones.
 pub fn plant_feet<G: GroundQuery>(
     time: Res<Time>,
     mut rigs: Query<(Entity, &FootPlanting, &mut FootPlantingState)>,
@@ -28,42 +34,78 @@ pub fn plant_feet<G: GroundQuery>(
 ) {
     let started = Instant::now();
     let dt = time.delta_secs();
-    for (root, rig, mut state) in &mut rigs {
+    let reader = hierarchy.reader();
+    rigs.par_iter_mut().for_each(|(root, rig, mut state)| {
         let state = &mut *state;
-        match plant_rig::<G>(root, rig, state, &mut ground, &mut hierarchy, dt) {
+        state.outcome = match read_rig(root, rig, state, &reader) {
+            Ok(true) => RigPass::Solve(None),
+            Ok(false) => RigPass::Idle,
+            Err(problem) => RigPass::Failed(problem),
+        };
+    });
+    for (_, rig, mut state) in &mut rigs {
+        let state = state.bypass_change_detection();
+        if !matches!(state.outcome, RigPass::Solve(_)) {
+            continue;
+        }
+        for (leg, ray) in state.rays.iter().enumerate() {
+            state.legs[leg].hit = match G::cast_down(&mut ground, ray.0, ray.1, ray.2) {
+                Some(hit) if !(hit.point.is_finite() && hit.normal.is_finite()) => {
+                    state.outcome = RigPass::Solve(Some(IkProblem::NonFiniteGround));
+                    None
+                }
+                hit => hit.map(|mut hit| {
+                    hit.normal = hit.normal.try_normalize().unwrap_or(rig.up.normalize());
+                    hit
+                }),
+            };
+        }
+    }
+    rigs.par_iter_mut().for_each(|(root, rig, mut state)| {
+        let state = &mut *state;
+        let outcome = match state.outcome {
+            RigPass::Solve(warning) => solve_rig(rig, state, dt).map(|()| warning),
+            RigPass::Idle => Ok(None),
+            RigPass::Failed(problem) => Err(problem),
+        };
+        match outcome {
             Ok(None) => state.problem = None,
             Ok(Some(problem)) | Err(problem) => {
                 if state.report(problem) {
                     warn!(
                         "bevy_ik_rig: FootPlanting on {}: {}",
-                        hierarchy.label(root),
+                        reader.label(root),
                         problem.advice()
                     );
                 }
             }
         }
+    });
+    for (_, _, mut state) in &mut rigs {
+        write_pending_pose(state.bypass_change_detection(), &mut hierarchy);
     }
     record_ik_time(timings, IkPhase::FootPlanting, started);
 }
 
-fn plant_rig<G: GroundQuery>(
+/// Pass 1: resolves the bones, takes the pre-IK pose (queued to be written
+/// back unless the solve replaces it), rebuilds each animated leg and its
+/// ground ray. `Ok(false)`: nothing to solve (disabled).
+fn read_rig(
     root: Entity,
     rig: &FootPlanting,
     state: &mut FootPlantingState,
-    ground: &mut StaticSystemParam<G>,
-    hierarchy: &mut IkHierarchy,
-    dt: f32,
-) -> Result<Option<IkProblem>, IkProblem> {
+    hierarchy: &HierarchyReader,
+) -> Result<bool, IkProblem> {
     if let Some(what) = invalid_setting(rig) {
-        restore_pre_ik_pose(state, hierarchy);
+        queue_pre_ik_pose(state, hierarchy);
         return Err(IkProblem::InvalidSetting(what));
     }
     if state.bones.len() != 1 + 3 * rig.legs.len() {
         resolve_bones(root, rig, state, hierarchy)?;
     }
-    // Put back the animated pose (or the pose before IK, where the animation
-    // did not rewrite a bone) before looking at it.
-    if !restore_pre_ik_pose(state, hierarchy) {
+    // The animated pose (or the pose before IK, where the animation did not
+    // rewrite a bone) is what the legs are read from.
+    if !queue_pre_ik_pose(state, hierarchy) {
         state.bones.clear();
         return Err(IkProblem::BadJoint(root));
     }
@@ -71,28 +113,52 @@ fn plant_rig<G: GroundQuery>(
     state.legs.resize(legs, LegReport::default());
     state.ground_heights.resize(legs, None);
     state.contact.resize(legs, 0.0);
+    state.animated_legs.clear();
+    state.rays.clear();
     let weight = rig.weight.clamp(0.0, 1.0);
     if !rig.enabled || weight == 0.0 {
         state.last_root = None;
         state.ground_heights.fill(None);
         state.pelvis_offset = 0.0;
-        return Ok(None);
+        return Ok(false);
     }
-
     let up = rig.up.normalize();
+    let pelvis = state.bones[0];
+    state.pelvis_parent = hierarchy
+        .parent_world_pose(pelvis)
+        .ok_or(IkProblem::BadJoint(pelvis))?;
     let root_position = hierarchy
         .world_pose(root)
         .ok_or(IkProblem::BadJoint(root))?
         .translation();
-    let floor = root_position.dot(up);
-    // Smooth toward the ground; start afresh after a teleport.
-    let teleported = state
+    state.floor = root_position.dot(up);
+    // Smoothing starts afresh after a teleport.
+    state.teleported = state
         .last_root
         .is_none_or(|last| last.distance(root_position) > rig.teleport_distance);
-    if teleported {
+    if state.teleported {
         state.ground_heights.fill(None);
     }
     state.last_root = Some(root_position);
+    for leg in 0..legs {
+        let [hip, knee, ankle] = [1, 2, 3].map(|i| state.bones[i + 3 * leg]);
+        let animated_leg = leg_chain(hierarchy, state, hip, knee, ankle)?;
+        let animated = animated_leg.poses[2].position;
+        let origin = animated - up * (animated.dot(up) - state.floor) + up * rig.ray_above;
+        state.animated_legs.push(animated_leg);
+        state.rays.push((origin, up, rig.ray_above + rig.ray_below));
+        state.legs[leg].hit = None;
+    }
+    Ok(true)
+}
+
+/// Pass 3: with the ground hits in, smooths the offsets, lowers the pelvis
+/// and solves each leg; the results replace the queued pre-IK pose.
+fn solve_rig(rig: &FootPlanting, state: &mut FootPlantingState, dt: f32) -> Result<(), IkProblem> {
+    let up = rig.up.normalize();
+    let floor = state.floor;
+    let weight = rig.weight.clamp(0.0, 1.0);
+    let teleported = state.teleported;
     let follow = |rate: f32| {
         if teleported {
             1.0
@@ -101,26 +167,15 @@ fn plant_rig<G: GroundQuery>(
         }
     };
 
-    let mut warning = None;
+    let legs = rig.legs.len();
     let mut lowest = f32::INFINITY;
     for leg in 0..legs {
-        let [hip, knee, ankle] = [1, 2, 3].map(|i| state.bones[i + 3 * leg]);
-        let animated_leg = leg_chain(hierarchy, hip, knee, ankle)?;
+        let animated_leg = &state.animated_legs[leg].poses;
         let animated = animated_leg[2].position;
         let foot_height = rig.legs[leg].foot_height.unwrap_or(rig.foot_height);
         let lift = animated.dot(up) - floor - foot_height;
         let stance = 1.0 - smoothstep(rig.swing_height, lift);
-        let origin = animated - up * (animated.dot(up) - floor) + up * rig.ray_above;
-        let hit = match G::cast_down(ground, origin, up, rig.ray_above + rig.ray_below) {
-            Some(hit) if !(hit.point.is_finite() && hit.normal.is_finite()) => {
-                warning = Some(IkProblem::NonFiniteGround);
-                None
-            }
-            hit => hit.map(|mut hit| {
-                hit.normal = hit.normal.try_normalize().unwrap_or(up);
-                hit
-            }),
-        };
+        let hit = state.legs[leg].hit;
         // The ground height is smoothed in world space, so a stance foot
         // (whose ground does not move) has no lag however the root moves;
         // a planted foot follows ten times faster than one in swing.
@@ -146,7 +201,7 @@ fn plant_rig<G: GroundQuery>(
         let normal = hit.map_or(up, |hit| limit_tilt(up, hit.normal, rig.max_foot_tilt));
         let target =
             animated + up * (offset * contact) + (normal - up) * (foot_height * stance * contact);
-        let pelvis_need = (offset * contact).min(root_drop_to_reach(&animated_leg, target, up));
+        let pelvis_need = (offset * contact).min(root_drop_to_reach(animated_leg, target, up));
         state.legs[leg] = LegReport {
             hit,
             animated_ankle: animated,
@@ -169,11 +224,8 @@ fn plant_rig<G: GroundQuery>(
         lowest.min(0.0)
     } * weight;
     state.pelvis_offset = pelvis_offset;
-    let pelvis = state.bones[0];
-    let parent = hierarchy
-        .parent_world_pose(pelvis)
-        .ok_or(IkProblem::BadJoint(pelvis))?;
-    let shift = parent
+    let shift = state
+        .pelvis_parent
         .affine
         .inverse()
         .transform_vector3(up * pelvis_offset);
@@ -181,12 +233,6 @@ fn plant_rig<G: GroundQuery>(
     if !pelvis_translation.is_finite() {
         return Err(IkProblem::NonFiniteResult);
     }
-    if let Ok(mut transform) = hierarchy.transforms.get_mut(pelvis)
-        && transform.translation != pelvis_translation
-    {
-        transform.translation = pelvis_translation;
-    }
-    state.pelvis_written = pelvis_translation;
 
     for leg in 0..legs {
         let report = &mut state.legs[leg];
@@ -195,9 +241,14 @@ fn plant_rig<G: GroundQuery>(
         let normal = report
             .hit
             .map_or(up, |hit| limit_tilt(up, hit.normal, rig.max_foot_tilt));
-
-        let [hip, knee, ankle] = [1, 2, 3].map(|i| state.bones[i + 3 * leg]);
-        let mut chain = leg_chain(hierarchy, hip, knee, ankle)?;
+        // Moving the pelvis moves every leg below it the same way.
+        let animated_leg = &state.animated_legs[leg];
+        let mut chain = animated_leg.poses;
+        if animated_leg.below_pelvis {
+            for pose in &mut chain {
+                pose.position += up * pelvis_offset;
+            }
+        }
         let animated_foot_rotation = chain[2].rotation;
         let bend = chain[1].position - 0.5 * (chain[0].position + chain[2].position);
         let settings = TwoBoneSettings {
@@ -213,7 +264,7 @@ fn plant_rig<G: GroundQuery>(
         rotate_joint(&mut chain, 2, foot_turn);
 
         for (index, pose) in chain.iter().enumerate() {
-            let record = &mut state.records[3 * leg + index];
+            let record = &state.records[3 * leg + index];
             let solved = pose.local_rotation();
             let rotation = if weight >= 1.0 {
                 solved
@@ -223,11 +274,11 @@ fn plant_rig<G: GroundQuery>(
             if !rotation.is_finite() {
                 return Err(IkProblem::NonFiniteResult);
             }
-            write_rotation(hierarchy, record.entity, rotation);
-            record.written = rotation;
+            state.pending_rotations[3 * leg + index] = rotation;
         }
     }
-    Ok(warning)
+    state.pending_pelvis = pelvis_translation;
+    Ok(())
 }
 
 fn invalid_setting(rig: &FootPlanting) -> Option<&'static str> {
@@ -282,16 +333,45 @@ fn limit_tilt(up: Vec3, normal: Vec3, max_tilt: f32) -> Vec3 {
     Quat::from_axis_angle(axis, max_tilt.max(0.0)) * up
 }
 
-/// World poses of one leg, rebuilt this frame.
+/// World poses of one leg in its pre-IK pose, rebuilt this frame, and
+/// whether the pelvis is among the hip's ancestors.
 fn leg_chain(
-    hierarchy: &IkHierarchy,
+    hierarchy: &HierarchyReader,
+    state: &FootPlantingState,
     hip: Entity,
     knee: Entity,
     ankle: Entity,
-) -> Result<[JointPose; 3], IkProblem> {
-    let parent = hierarchy
-        .parent_world_pose(hip)
-        .ok_or(IkProblem::BadJoint(hip))?;
+) -> Result<AnimatedLeg, IkProblem> {
+    let pelvis = state.bones[0];
+    let mut below_pelvis = false;
+    let pre_ik = |entity: Entity, transform: &Transform| {
+        let mut local = *transform;
+        if entity == pelvis {
+            local.translation = state.pelvis_base;
+        } else if let Some(record) = state.records.iter().find(|r| r.entity == entity) {
+            local.rotation = record.base;
+        }
+        local
+    };
+    let parent = match hierarchy.parent(hip) {
+        Some(parent) => {
+            let mut ancestor = Some(parent);
+            for _ in 0..64 {
+                match ancestor {
+                    Some(entity) if entity == pelvis => {
+                        below_pelvis = true;
+                        break;
+                    }
+                    Some(entity) => ancestor = hierarchy.parent(entity),
+                    None => break,
+                }
+            }
+            hierarchy
+                .world_pose_with(parent, pre_ik)
+                .ok_or(IkProblem::BadJoint(hip))?
+        }
+        None => WorldPose::IDENTITY,
+    };
     let mut poses = [JointPose::new(Vec3::ZERO, Quat::IDENTITY, Quat::IDENTITY); 3];
     let mut current = parent;
     for (pose, entity) in poses.iter_mut().zip([hip, knee, ankle]) {
@@ -299,14 +379,17 @@ fn leg_chain(
             .transforms
             .get(entity)
             .map_err(|_| IkProblem::BadJoint(entity))?;
-        let world = current.child(local);
+        let world = current.child(&pre_ik(entity, local));
         if !(world.affine.is_finite() && world.rotation.is_finite()) {
             return Err(IkProblem::BadJoint(entity));
         }
         *pose = JointPose::new(world.translation(), world.rotation, current.rotation);
         current = world;
     }
-    Ok(poses)
+    Ok(AnimatedLeg {
+        poses,
+        below_pelvis,
+    })
 }
 
 /// Finds the rig's bones and checks each leg is a parent path.
@@ -314,9 +397,9 @@ fn resolve_bones(
     root: Entity,
     rig: &FootPlanting,
     state: &mut FootPlantingState,
-    hierarchy: &mut IkHierarchy,
+    hierarchy: &HierarchyReader,
 ) -> Result<(), IkProblem> {
-    restore_pre_ik_pose(state, hierarchy);
+    queue_pre_ik_pose(state, hierarchy);
     state.bones.clear();
     state.records.clear();
     let find = |bone: &BoneRef| -> Result<Entity, IkProblem> {
@@ -358,35 +441,53 @@ fn resolve_bones(
     Ok(())
 }
 
-/// Puts the rig's bones back to their pre-IK pose, and takes in whatever
-/// the animation wrote since. `false` when a bone has gone.
-fn restore_pre_ik_pose(state: &mut FootPlantingState, hierarchy: &mut IkHierarchy) -> bool {
+/// Takes in whatever the animation wrote since IK did, and queues the
+/// pre-IK pose as what the write pass puts back (the solve replaces it).
+/// `false` when a bone has gone.
+fn queue_pre_ik_pose(state: &mut FootPlantingState, hierarchy: &HierarchyReader) -> bool {
     let mut all_there = true;
     if let Some(&pelvis) = state.bones.first() {
-        match hierarchy.transforms.get_mut(pelvis) {
-            Ok(mut transform) => {
+        match hierarchy.transforms.get(pelvis) {
+            Ok(transform) => {
                 let base = pre_ik_value(
                     transform.translation,
                     &mut state.pelvis_base,
                     state.pelvis_written,
                 );
-                transform.translation = base;
-                state.pelvis_written = base;
+                state.pending_pelvis = base;
             }
             Err(_) => all_there = false,
         }
     }
+    state.pending_rotations.clear();
     for record in &mut state.records {
-        match hierarchy.transforms.get_mut(record.entity) {
-            Ok(mut transform) => {
-                let base = record.pre_ik(transform.rotation);
-                transform.rotation = base;
-                record.written = base;
+        let rotation = match hierarchy.transforms.get(record.entity) {
+            Ok(transform) => record.pre_ik(transform.rotation),
+            Err(_) => {
+                all_there = false;
+                record.base
             }
-            Err(_) => all_there = false,
-        }
+        };
+        state.pending_rotations.push(rotation);
     }
     all_there
+}
+
+/// The write pass: the pelvis translation and leg rotations queued for
+/// this rig (the solved pose, or the pre-IK one).
+fn write_pending_pose(state: &mut FootPlantingState, hierarchy: &mut IkHierarchy) {
+    if let Some(&pelvis) = state.bones.first()
+        && let Ok(mut transform) = hierarchy.transforms.get_mut(pelvis)
+    {
+        if transform.translation != state.pending_pelvis {
+            transform.translation = state.pending_pelvis;
+        }
+        state.pelvis_written = state.pending_pelvis;
+    }
+    for (record, &rotation) in state.records.iter_mut().zip(&state.pending_rotations) {
+        write_rotation(hierarchy, record.entity, rotation);
+        record.written = rotation;
+    }
 }
 
 /// When a [`FootPlanting`] goes, its character gets its animated pose back.
@@ -396,7 +497,8 @@ pub(crate) fn release_removed_rig(
     mut hierarchy: IkHierarchy,
 ) {
     if let Ok(mut state) = states.get_mut(remove.entity) {
-        restore_pre_ik_pose(&mut state, &mut hierarchy);
+        queue_pre_ik_pose(&mut state, &hierarchy.reader());
+        write_pending_pose(&mut state, &mut hierarchy);
         state.bones.clear();
         state.records.clear();
     }
