@@ -13,7 +13,7 @@ use bevy::math::{Quat, Vec3};
 
 use super::{
     JointConstraint, JointLimit, JointPose, clamp_rotation_angle, direction, rotate_joint,
-    scale_rotation, shortest_arc, signed_angle_about,
+    shortest_arc, signed_angle_about,
 };
 
 /// Options of [`solve_ccd`].
@@ -68,6 +68,10 @@ pub struct CcdSolver {
     current: Vec<Quat>,
     /// Local rotations being tried by an extrapolation.
     candidate: Vec<Quat>,
+    /// The best extrapolation so far.
+    best: Vec<Quat>,
+    /// Per joint, the last sweep's change raised to the current factor.
+    steps: Vec<Quat>,
     /// Offset from each joint to the next, in the joint's frame.
     offsets: Vec<Vec3>,
     /// Rotation from each joint's frame to the next joint's parent frame
@@ -150,7 +154,7 @@ impl CcdSolver {
         let mut error = joints[effector].position.distance(target);
         while report.iterations < settings.iterations && error > tolerance {
             report.iterations += 1;
-            error = sweep(joints, constraints, target, settings, error);
+            error = self.sweep(joints, constraints, target, settings, error);
             if accelerate && error > tolerance {
                 error = self.extrapolate(joints, constraints, target, error);
             }
@@ -184,7 +188,8 @@ impl CcdSolver {
     }
 
     /// Tries the last sweep's change again, 1, 2, 4 ... times over, and keeps
-    /// the best pose if it beats `error`. Returns the new error.
+    /// the best pose if it beats `error`. Returns the new error. (Each
+    /// doubling squares the per-joint change: no trigonometry.)
     fn extrapolate(
         &mut self,
         joints: &mut [JointPose],
@@ -196,20 +201,31 @@ impl CcdSolver {
         self.current.clear();
         self.current
             .extend(joints[..effector].iter().map(JointPose::local_rotation));
-        let mut best = (0.0, error);
-        let mut factor = 1.0;
-        for _ in 0..MAX_DOUBLINGS {
-            self.fill_candidate(constraints, factor);
+        self.steps.clear();
+        self.steps.extend(
+            self.previous
+                .iter()
+                .zip(&self.current)
+                .map(|(previous, current)| (previous.inverse() * *current).normalize()),
+        );
+        let mut best_error = error;
+        for attempt in 0..MAX_DOUBLINGS {
+            if attempt > 0 {
+                for step in &mut self.steps {
+                    *step = (*step * *step).normalize();
+                }
+            }
+            self.fill_candidate(constraints);
             let tried = self.effector_position(&joints[0]).distance(target);
-            if tried < best.1 {
-                best = (factor, tried);
-                factor *= 2.0;
+            if tried < best_error {
+                best_error = tried;
+                core::mem::swap(&mut self.best, &mut self.candidate);
             } else {
                 break;
             }
         }
-        let error = if best.0 > 0.0 {
-            self.fill_candidate(constraints, best.0);
+        let error = if best_error < error {
+            core::mem::swap(&mut self.best, &mut self.candidate);
             self.write_candidate(joints);
             joints[effector].position.distance(target)
         } else {
@@ -220,12 +236,11 @@ impl CcdSolver {
         error
     }
 
-    /// `candidate = current * (previous^-1 * current)^factor`, within limits.
-    fn fill_candidate(&mut self, constraints: &[JointConstraint], factor: f32) {
+    /// `candidate = current * step`, within limits.
+    fn fill_candidate(&mut self, constraints: &[JointConstraint]) {
         self.candidate.clear();
-        for (index, (current, previous)) in self.current.iter().zip(&self.previous).enumerate() {
-            let stepped =
-                (*current * scale_rotation(previous.inverse() * *current, factor)).normalize();
+        for (index, (current, step)) in self.current.iter().zip(&self.steps).enumerate() {
+            let stepped = (*current * *step).normalize();
             self.candidate.push(match constraints.get(index) {
                 Some(constraint) => constraint.clamp_local(stepped),
                 None => stepped,
@@ -264,52 +279,71 @@ impl CcdSolver {
     }
 }
 
-/// One CCD sweep from the effector's parent back to the root. Returns the
-/// new error.
-fn sweep(
-    joints: &mut [JointPose],
-    constraints: &[JointConstraint],
-    target: Vec3,
-    settings: &CcdSettings,
-    mut error: f32,
-) -> f32 {
-    let effector = joints.len() - 1;
-    for index in (0..effector).rev() {
-        let constraint = constraints.get(index);
-        let Some(turn) = step_turn(
-            &joints[index],
-            joints[effector].position,
-            target,
-            constraint,
-        ) else {
-            continue;
-        };
-        let turn = match settings.max_step_angle {
-            Some(max) => clamp_rotation_angle(turn, max.max(0.0)),
-            None => turn,
-        };
-        let turn = match constraint {
-            Some(constraint) if constraint.limit != JointLimit::Free => {
-                let joint = &joints[index];
-                let wanted = joint.parent_rotation.inverse() * turn * joint.rotation;
-                let allowed = joint.parent_rotation * constraint.clamp_local(wanted);
-                allowed * joint.rotation.inverse()
+impl CcdSolver {
+    /// One CCD sweep from the effector's parent back to the root. Returns
+    /// the new error.
+    ///
+    /// A step at joint `i` moves only joint `i` and what hangs below it,
+    /// and the steps after it are at `i`'s ancestors, which need only their
+    /// own pose and the effector's position: so a step turns joint `i` and
+    /// the effector, and one forward-kinematics pass at the end puts every
+    /// joint in between where its unchanged local rotation says.
+    fn sweep(
+        &mut self,
+        joints: &mut [JointPose],
+        constraints: &[JointConstraint],
+        target: Vec3,
+        settings: &CcdSettings,
+        mut error: f32,
+    ) -> f32 {
+        let effector = joints.len() - 1;
+        self.candidate.clear();
+        self.candidate
+            .extend(joints[..effector].iter().map(JointPose::local_rotation));
+        let mut effector_position = joints[effector].position;
+        let mut lowest_turned = None;
+        for index in (0..effector).rev() {
+            let constraint = constraints.get(index);
+            let Some(turn) = step_turn(&joints[index], effector_position, target, constraint)
+            else {
+                continue;
+            };
+            let turn = match settings.max_step_angle {
+                Some(max) => clamp_rotation_angle(turn, max.max(0.0)),
+                None => turn,
+            };
+            let turn = match constraint {
+                Some(constraint) if constraint.limit != JointLimit::Free => {
+                    let joint = &joints[index];
+                    let wanted = joint.parent_rotation.inverse() * turn * joint.rotation;
+                    let allowed = joint.parent_rotation * constraint.clamp_local(wanted);
+                    allowed * joint.rotation.inverse()
+                }
+                _ => turn,
+            };
+            let pivot = joints[index].position;
+            let moved = pivot + turn * (effector_position - pivot);
+            let moved_error = moved.distance(target);
+            if moved_error >= error {
+                // A clamped step can make things worse; never take one.
+                continue;
             }
-            _ => turn,
-        };
-        let pivot = joints[index].position;
-        let moved_error = (pivot + turn * (joints[effector].position - pivot)).distance(target);
-        if moved_error >= error {
-            // A clamped step can make things worse; never take one.
-            continue;
+            let joint = &mut joints[index];
+            joint.rotation = (turn * joint.rotation).normalize();
+            self.candidate[index] = joint.local_rotation();
+            effector_position = moved;
+            lowest_turned = Some(index);
+            error = moved_error;
+            if error <= settings.tolerance {
+                break;
+            }
         }
-        rotate_joint(joints, index, turn);
-        error = moved_error;
-        if error <= settings.tolerance {
-            break;
+        if lowest_turned.is_some() {
+            self.write_candidate(joints);
+            error = joints[effector].position.distance(target);
         }
+        error
     }
-    error
 }
 
 /// The turn of one CCD step at `joint`: about its hinge axis when it has one

@@ -84,20 +84,6 @@ pub fn rotation_angle_between(a: Quat, b: Quat) -> f32 {
     2.0 * Vec3::new(d.x, d.y, d.z).length().atan2(d.w.abs())
 }
 
-/// `q` scaled to `factor` times its angle about the same axis (the short
-/// way round), accurate for small angles.
-#[inline]
-pub(crate) fn scale_rotation(q: Quat, factor: f32) -> Quat {
-    let q = if q.w < 0.0 { -q } else { q };
-    let v = Vec3::new(q.x, q.y, q.z);
-    let sin_half = v.length();
-    if sin_half <= 1e-12 {
-        return Quat::IDENTITY;
-    }
-    let angle = 2.0 * sin_half.atan2(q.w);
-    Quat::from_axis_angle(v / sin_half, angle * factor)
-}
-
 /// Limits the angle of rotation `q` to `max_angle` radians, keeping its axis.
 #[inline]
 pub(crate) fn clamp_rotation_angle(q: Quat, max_angle: f32) -> Quat {

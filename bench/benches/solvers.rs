@@ -1,0 +1,63 @@
+//! Criterion benchmarks of the pure solvers: analytic two-bone, and CCD on
+//! 2-, 6- and 16-joint chains at 10 and 32 iterations, on seeded random
+//! reachable targets. Each prints the share of targets it reaches within
+//! 1e-3 x reach.
+//!
+//! `cargo bench -p bevy_ik_rig_bench`
+
+use bevy_ik_rig::solvers::CcdSolver;
+use bevy_ik_rig_bench::solver::*;
+use criterion::{Criterion, criterion_group, criterion_main};
+use std::hint::black_box;
+
+fn two_bone(c: &mut Criterion) {
+    let cases = two_bone_cases(4096, 1);
+    let figures = measure_two_bone(&cases, 1);
+    println!(
+        "two-bone: {:.2} % of {} targets reached within 1e-3 x reach",
+        100.0 * figures.reached_share,
+        cases.len()
+    );
+    let mut next = 0;
+    c.bench_function("two_bone", |b| {
+        b.iter(|| {
+            next = (next + 1) % cases.len();
+            black_box(solve_two_bone_case(black_box(&cases[next])))
+        })
+    });
+}
+
+fn ccd(c: &mut Criterion) {
+    for joints in [2, 6, 16] {
+        let cases = ccd_cases(joints, 1000, 2 + joints as u64);
+        for iterations in [10, 32] {
+            let figures = measure_ccd(&cases, iterations, 1);
+            println!(
+                "CCD {joints} joints, {iterations} iterations: {:.1} % of {} targets reached within 1e-3 x reach, {:.2} sweeps on average",
+                100.0 * figures.reached_share,
+                cases.len(),
+                figures.mean_iterations
+            );
+            let mut solver = CcdSolver::default();
+            let mut scratch = Vec::new();
+            let mut next = 0;
+            c.bench_function(
+                &format!("ccd_{joints}_joints_{iterations}_iterations"),
+                |b| {
+                    b.iter(|| {
+                        next = (next + 1) % cases.len();
+                        black_box(solve_ccd_case(
+                            &mut solver,
+                            &mut scratch,
+                            black_box(&cases[next]),
+                            iterations,
+                        ))
+                    })
+                },
+            );
+        }
+    }
+}
+
+criterion_group!(benches, two_bone, ccd);
+criterion_main!(benches);

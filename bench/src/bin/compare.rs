@@ -1,0 +1,292 @@
+//! Prints the whole comparison table: solver level, three.js, bevy_mod_inverse_kinematics
+//! and the crowd, all measured in this one run.
+//!
+//! `cargo run --release -p bevy_ik_rig_bench --bin compare`
+//! (`-- --quick` for fewer frames; needs Node.js for the three.js row)
+
+use bevy_ik_rig_bench::alloc::CountingAllocator;
+use bevy_ik_rig_bench::crowd::crowd_run;
+use bevy_ik_rig_bench::peer::{Side, peer_run};
+use bevy_ik_rig_bench::solver::*;
+use bevy_ik_rig_bench::{Chain, Rng};
+use std::path::{Path, PathBuf};
+use std::process::Command;
+
+#[global_allocator]
+static ALLOC: CountingAllocator = CountingAllocator;
+
+fn main() {
+    let args: Vec<String> = std::env::args().skip(1).collect();
+    if args.first().map(String::as_str) == Some("crowd") {
+        // A child process: the thread count is fixed once per process.
+        let number = |index: usize| {
+            args[index]
+                .parse::<usize>()
+                .expect("crowd N THREADS WARMUP FRAMES")
+        };
+        let figures = crowd_run(number(1), number(2), number(3), number(4));
+        println!(
+            "{{\"animation_ms\":{},\"ik_ms\":{},\"frame_ms\":{},\"ik_allocations\":{},\"frame_allocations\":{},\"worst_leg_error\":{},\"worst_arm_error\":{}}}",
+            figures.animation_ms,
+            figures.ik_ms,
+            figures.frame_ms,
+            figures.ik_allocations,
+            figures.frame_allocations,
+            figures.worst_leg_error,
+            figures.worst_arm_error
+        );
+        return;
+    }
+    let quick = args.iter().any(|arg| arg == "--quick");
+    println!("# bevy_ik_rig benchmarks\n");
+    println!("{}\n", machine());
+
+    solver_level(quick);
+    three_js(quick);
+    peer(quick);
+    crowd(quick);
+}
+
+fn machine() -> String {
+    let cpu = std::fs::read_to_string("/proc/cpuinfo")
+        .ok()
+        .and_then(|info| {
+            info.lines()
+                .find(|line| line.starts_with("model name"))
+                .and_then(|line| line.split(':').nth(1))
+                .map(|model| model.trim().to_string())
+        })
+        .unwrap_or_else(|| "unknown CPU".into());
+    let threads = std::thread::available_parallelism().map_or(0, |n| n.get());
+    let rustc = Command::new("rustc")
+        .arg("-V")
+        .output()
+        .ok()
+        .map(|out| String::from_utf8_lossy(&out.stdout).trim().to_string())
+        .unwrap_or_default();
+    format!("Machine: {cpu}, {threads} hardware threads; {rustc}; release build.")
+}
+
+fn solver_level(quick: bool) {
+    let repeats = if quick { 5 } else { 31 };
+    println!("## Solver level (pure solvers, one thread)\n");
+    println!(
+        "| solver | joints | iterations (max) | ns per solve | reached within 1e-3 x reach | mean sweeps |"
+    );
+    println!("|---|---|---|---|---|---|");
+    let cases = two_bone_cases(4096, 1);
+    let figures = measure_two_bone(&cases, repeats * 4);
+    println!(
+        "| analytic two-bone | 2 | - | {:.1} | {:.2} % | - |",
+        figures.ns_per_solve,
+        100.0 * figures.reached_share
+    );
+    for joints in [2, 6, 16] {
+        let cases = ccd_cases(joints, 1000, 2 + joints as u64);
+        for iterations in [10, 32] {
+            let figures = measure_ccd(&cases, iterations, repeats);
+            println!(
+                "| CCD | {joints} | {iterations} | {:.0} | {:.1} % | {:.2} |",
+                figures.ns_per_solve,
+                100.0 * figures.reached_share,
+                figures.mean_iterations
+            );
+        }
+    }
+    println!();
+}
+
+fn three_js(quick: bool) {
+    println!("## CCD, 6 joints, 10 iterations: bevy_ik_rig against three.js's CCDIKSolver\n");
+    let mut rng = Rng::new(42);
+    let chain = Chain::random(&mut rng, 6);
+    let targets: Vec<_> = (0..1000)
+        .map(|_| chain.reachable_target(&mut rng))
+        .collect();
+    let cases = fixed_chain_cases(&chain, &targets);
+    let ours = measure_ccd(&cases, 10, if quick { 5 } else { 31 });
+    let path = std::env::temp_dir().join("bevy_ik_rig_bench_ccd6_cases.json");
+    write_cases(&path, &chain, &targets, 10);
+    println!(
+        "| solver | ns per solve | reached within 1e-3 x reach | mean error | max error | mean sweeps |"
+    );
+    println!("|---|---|---|---|---|---|");
+    println!(
+        "| bevy_ik_rig `CcdSolver` (f32) | {:.0} | {:.1} % | {:.2e} | {:.2e} | {:.2} |",
+        ours.ns_per_solve,
+        100.0 * ours.reached_share,
+        ours.mean_error,
+        ours.max_error,
+        ours.mean_iterations
+    );
+    match run_three_js(&path, quick) {
+        Ok(theirs) => {
+            let number = |key: &str| theirs[key].as_f64().unwrap_or(f64::NAN);
+            println!(
+                "| three.js {} `CCDIKSolver` (Node {}, f64) | {:.0} | {:.1} % | {:.2e} | {:.2e} | {:.2} |",
+                theirs["three_version"].as_str().unwrap_or("?"),
+                theirs["node"].as_str().unwrap_or("?"),
+                number("ns_per_solve"),
+                100.0 * number("reached_share"),
+                number("mean_error"),
+                number("max_error"),
+                number("sweeps_run_mean"),
+            );
+            println!(
+                "\nbevy_ik_rig is {:.1}x faster per solve on the same chain, targets and iteration cap.\n",
+                number("ns_per_solve") / ours.ns_per_solve
+            );
+        }
+        Err(why) => println!("| three.js | not run: {why} | | | | |\n"),
+    }
+}
+
+fn write_cases(path: &Path, chain: &Chain, targets: &[bevy::math::Vec3], iterations: u32) {
+    let vec3 = |v: bevy::math::Vec3| format!("[{},{},{}]", v.x, v.y, v.z);
+    let quat = |q: bevy::math::Quat| format!("[{},{},{},{}]", q.x, q.y, q.z, q.w);
+    let list = |items: Vec<String>| format!("[{}]", items.join(","));
+    let json = format!(
+        "{{\"joints\":{},\"iterations\":{},\"tolerance\":{},\"reach\":{},\"base_position\":{},\"base_rotation\":{},\"rest\":{},\"offsets\":{},\"targets\":{}}}",
+        chain.rest.len(),
+        iterations,
+        REACHED * chain.reach(),
+        chain.reach(),
+        vec3(chain.base_position),
+        quat(chain.base_rotation),
+        list(chain.rest.iter().map(|q| quat(*q)).collect()),
+        list(chain.offsets.iter().map(|v| vec3(*v)).collect()),
+        list(targets.iter().map(|v| vec3(*v)).collect()),
+    );
+    std::fs::write(path, json).expect("write the cases file");
+}
+
+fn run_three_js(cases: &Path, quick: bool) -> Result<serde_json::Value, String> {
+    let dir = PathBuf::from(env!("CARGO_MANIFEST_DIR")).join("threejs");
+    if !dir.join("node_modules/three").exists() {
+        let status = Command::new("npm")
+            .args(["ci", "--silent"])
+            .current_dir(&dir)
+            .status()
+            .map_err(|e| format!("npm: {e}"))?;
+        if !status.success() {
+            return Err("`npm ci` failed".into());
+        }
+    }
+    let mut command = Command::new("node");
+    command
+        .arg("ccd_bench.mjs")
+        .arg(cases)
+        .arg("--detail")
+        .current_dir(&dir);
+    if quick {
+        command.args(["--repeat", "5"]);
+    }
+    let out = command.output().map_err(|e| format!("node: {e}"))?;
+    if !out.status.success() {
+        return Err(String::from_utf8_lossy(&out.stderr).into_owned());
+    }
+    let text = String::from_utf8_lossy(&out.stdout);
+    let line = text.lines().last().ok_or("no output")?;
+    serde_json::from_str(line).map_err(|e| format!("{e}: {line}"))
+}
+
+fn peer(quick: bool) {
+    let (warmup, frames) = if quick { (5, 20) } else { (20, 120) };
+    println!(
+        "## Same chains, same targets, headless Bevy app: bevy_ik_rig against bevy_mod_inverse_kinematics 0.12\n"
+    );
+    println!(
+        "1000 chains, a new reachable target each frame, chains back at rest before IK (as after animation), one thread.\n"
+    );
+    println!(
+        "| chains | solver | ms per frame in IK | reached within 1e-3 x reach | mean error | max error |"
+    );
+    println!("|---|---|---|---|---|---|");
+    for (joints, iterations) in [(2, 10), (6, 10)] {
+        let mut times = Vec::new();
+        for side in [Side::Ours, Side::Peer] {
+            let figures = peer_run(side, joints, 1000, iterations, warmup, frames, 11);
+            let name = match (side, joints) {
+                (Side::Ours, 2) => "bevy_ik_rig `TwoBoneIk`".to_string(),
+                (Side::Ours, _) => format!("bevy_ik_rig `CcdIk`, {iterations} iterations"),
+                (Side::Peer, _) => {
+                    format!("bevy_mod_inverse_kinematics `IkConstraint`, {iterations} iterations")
+                }
+            };
+            println!(
+                "| 1000 x {joints} joints | {name} | {:.3} | {:.1} % | {:.2e} | {:.2e} |",
+                figures.ms_per_frame,
+                100.0 * figures.reached_share,
+                figures.mean_error,
+                figures.max_error
+            );
+            times.push(figures.ms_per_frame);
+        }
+        println!("| | ratio | {:.1}x less time | | | |", times[1] / times[0]);
+    }
+    println!();
+}
+
+fn crowd(quick: bool) {
+    println!(
+        "## Crowd: mannequins walking with an AnimationPlayer, two planted legs on a height field, one CCD arm\n"
+    );
+    println!(
+        "| characters | threads | animation sampling ms | IK ms | IK / animation | frame ms | heap allocations in IK per frame | in the whole frame |"
+    );
+    println!("|---|---|---|---|---|---|---|---|");
+    let exe = std::env::current_exe().expect("own path");
+    for characters in [1000usize, 10000] {
+        let (warmup, frames) = match (quick, characters) {
+            (true, _) => (10, 20),
+            (false, 1000) => (60, 240),
+            (false, _) => (30, 90),
+        };
+        let mut ik_times = Vec::new();
+        for threads in [1usize, 2] {
+            let out = Command::new(&exe)
+                .args([
+                    "crowd",
+                    &characters.to_string(),
+                    &threads.to_string(),
+                    &warmup.to_string(),
+                    &frames.to_string(),
+                ])
+                .output()
+                .expect("run the crowd");
+            let text = String::from_utf8_lossy(&out.stdout);
+            let Some(figures) = text
+                .lines()
+                .last()
+                .and_then(|line| serde_json::from_str::<serde_json::Value>(line).ok())
+            else {
+                println!(
+                    "| {characters} | {threads} | failed: {} | | | | | |",
+                    String::from_utf8_lossy(&out.stderr)
+                        .lines()
+                        .last()
+                        .unwrap_or("")
+                );
+                continue;
+            };
+            let number = |key: &str| figures[key].as_f64().unwrap_or(f64::NAN);
+            println!(
+                "| {characters} | {threads} | {:.2} | {:.2} | {:.2} | {:.2} | {:.1} | {:.0} |",
+                number("animation_ms"),
+                number("ik_ms"),
+                number("ik_ms") / number("animation_ms"),
+                number("frame_ms"),
+                number("ik_allocations"),
+                number("frame_allocations"),
+            );
+            ik_times.push(number("ik_ms"));
+        }
+        if let [one, two] = ik_times[..] {
+            println!(
+                "| {characters} | 2 vs 1 | | {:.2}x faster | | | | |",
+                one / two
+            );
+        }
+    }
+    println!();
+}

@@ -1,0 +1,262 @@
+//! Ours against `bevy_mod_inverse_kinematics` 0.12 in the same kind of
+//! headless app: the same chains, the same targets (a new one every frame,
+//! the chains reset to their rest pose first, as an animation would), one
+//! thread; time per frame in the IK systems and the accuracy reached.
+
+use bevy::app::{App, Last, PostUpdate, PreUpdate, TaskPoolPlugin, Update};
+use bevy::ecs::schedule::{ScheduleLabel, SingleThreadedExecutor};
+use bevy::math::{Quat, Vec3};
+use bevy::prelude::*;
+use bevy::transform::systems::{
+    mark_dirty_trees, propagate_parent_transforms, sync_simple_transforms,
+};
+use bevy_ik_rig::IkTimings;
+use bevy_ik_rig::prelude::*;
+use bevy_mod_inverse_kinematics::{IKSolverSystemSet, IkConstraint, InverseKinematicsPlugin};
+use std::time::{Duration, Instant};
+
+use crate::solver::REACHED;
+use crate::{Chain, Rng};
+
+/// Which solver runs.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub enum Side {
+    /// bevy_ik_rig: `TwoBoneIk` for 2 joints, `CcdIk` otherwise.
+    Ours,
+    /// bevy_mod_inverse_kinematics' `IkConstraint`.
+    Peer,
+}
+
+/// What a run measured.
+#[derive(Clone, Copy, Debug, Default)]
+pub struct FrameFigures {
+    /// Time in the IK systems per frame, milliseconds (mean).
+    pub ms_per_frame: f64,
+    pub reached_share: f64,
+    pub mean_error: f64,
+    pub max_error: f64,
+}
+
+#[derive(Component)]
+struct BenchChain {
+    joints: Vec<Entity>,
+    rest: Vec<Quat>,
+    effector: Entity,
+    target: Entity,
+    targets: Vec<Vec3>,
+    reach: f32,
+}
+
+#[derive(Resource, Default)]
+struct Run {
+    frame: usize,
+    warmup: usize,
+    ik_time: Duration,
+    peer_started: Option<Instant>,
+    errors: Vec<(f32, f32)>,
+}
+
+/// Runs `chains` chains of `joints` joints for `warmup + frames` frames.
+pub fn peer_run(
+    side: Side,
+    joints: usize,
+    chains: usize,
+    iterations: u32,
+    warmup: usize,
+    frames: usize,
+    seed: u64,
+) -> FrameFigures {
+    let mut app = App::new();
+    app.add_plugins((
+        MinimalPlugins.set(TaskPoolPlugin {
+            task_pool_options: crate::crowd::compute_threads(1),
+        }),
+        TransformPlugin,
+    ));
+    single_threaded(&mut app);
+    match side {
+        Side::Ours => {
+            app.add_plugins(IkPlugin);
+        }
+        Side::Peer => {
+            app.add_plugins(InverseKinematicsPlugin).add_systems(
+                Update,
+                (
+                    start_peer_clock.before(IKSolverSystemSet),
+                    stop_peer_clock.after(IKSolverSystemSet),
+                ),
+            );
+        }
+    }
+    app.insert_resource(Run {
+        warmup,
+        ..default()
+    })
+    // The peer reads `GlobalTransform`: propagate the reset pose first.
+    .add_systems(
+        PreUpdate,
+        (
+            reset_chains,
+            mark_dirty_trees,
+            propagate_parent_transforms,
+            sync_simple_transforms,
+        )
+            .chain(),
+    )
+    .add_systems(Last, measure);
+
+    let mut rng = Rng::new(seed);
+    let world = app.world_mut();
+    for _ in 0..chains {
+        let chain = Chain::random(&mut rng, joints);
+        let targets = (0..16).map(|_| chain.reachable_target(&mut rng)).collect();
+        let base = world
+            .spawn(
+                Transform::from_translation(chain.base_position).with_rotation(chain.base_rotation),
+            )
+            .id();
+        let mut parent = base;
+        let mut entities = Vec::new();
+        for index in 0..joints {
+            let offset = if index == 0 {
+                Vec3::ZERO
+            } else {
+                chain.offsets[index - 1]
+            };
+            parent = world
+                .spawn((
+                    Transform::from_translation(offset).with_rotation(chain.rest[index]),
+                    ChildOf(parent),
+                ))
+                .id();
+            entities.push(parent);
+        }
+        let target = world.spawn(Transform::default()).id();
+        let effector = world
+            .spawn((
+                Transform::from_translation(chain.offsets[joints - 1]),
+                ChildOf(parent),
+            ))
+            .id();
+        let reach = chain.reach();
+        match (side, joints) {
+            (Side::Ours, 2) => {
+                world.entity_mut(effector).insert(TwoBoneIk {
+                    target: target.into(),
+                    ..default()
+                });
+            }
+            (Side::Ours, _) => {
+                world.entity_mut(effector).insert(CcdIk {
+                    target: target.into(),
+                    chain_length: joints,
+                    iterations,
+                    tolerance: REACHED * reach,
+                    ..default()
+                });
+            }
+            (Side::Peer, _) => {
+                world.entity_mut(effector).insert(IkConstraint {
+                    chain_length: joints,
+                    iterations: iterations as usize,
+                    target,
+                    pole_target: None,
+                    pole_angle: 0.0,
+                    enabled: true,
+                });
+            }
+        }
+        world.spawn(BenchChain {
+            joints: entities,
+            rest: chain.rest.clone(),
+            effector,
+            target,
+            targets,
+            reach,
+        });
+    }
+    app.finish();
+    app.cleanup();
+    for _ in 0..warmup + frames {
+        app.update();
+    }
+    let run = app.world().resource::<Run>();
+    let count = run.errors.len() as f64;
+    FrameFigures {
+        ms_per_frame: run.ik_time.as_secs_f64() * 1e3 / frames as f64,
+        reached_share: run
+            .errors
+            .iter()
+            .filter(|(error, reach)| *error <= REACHED * reach)
+            .count() as f64
+            / count,
+        mean_error: run
+            .errors
+            .iter()
+            .map(|(error, _)| *error as f64)
+            .sum::<f64>()
+            / count,
+        max_error: run
+            .errors
+            .iter()
+            .map(|(error, _)| *error as f64)
+            .fold(0.0, f64::max),
+    }
+}
+
+/// One thread, and executors that run one system at a time.
+pub fn single_threaded(app: &mut App) {
+    for label in [
+        PreUpdate.intern(),
+        Update.intern(),
+        PostUpdate.intern(),
+        Last.intern(),
+    ] {
+        app.edit_schedule(label, |schedule| {
+            schedule.set_executor(SingleThreadedExecutor::new());
+        });
+    }
+}
+
+/// The "animation": every chain back at rest, a new target.
+fn reset_chains(chains: Query<&BenchChain>, mut transforms: Query<&mut Transform>, run: Res<Run>) {
+    for (index, chain) in chains.iter().enumerate() {
+        for (joint, rest) in chain.joints.iter().zip(&chain.rest) {
+            transforms.get_mut(*joint).unwrap().rotation = *rest;
+        }
+        let target = chain.targets[(run.frame + index) % chain.targets.len()];
+        transforms.get_mut(chain.target).unwrap().translation = target;
+    }
+}
+
+fn start_peer_clock(mut run: ResMut<Run>) {
+    run.peer_started = Some(Instant::now());
+}
+
+fn stop_peer_clock(mut run: ResMut<Run>) {
+    if let Some(started) = run.peer_started.take()
+        && run.frame >= run.warmup
+    {
+        run.ik_time += started.elapsed();
+    }
+}
+
+/// After propagation: where each effector ended, against its target.
+fn measure(
+    chains: Query<&BenchChain>,
+    globals: Query<&GlobalTransform>,
+    timings: Option<Res<IkTimings>>,
+    mut run: ResMut<Run>,
+) {
+    if run.frame >= run.warmup {
+        if let Some(timings) = timings {
+            run.ik_time += timings.solve;
+        }
+        for (index, chain) in chains.iter().enumerate() {
+            let target = chain.targets[(run.frame + index) % chain.targets.len()];
+            let effector = globals.get(chain.effector).unwrap().translation();
+            run.errors.push((effector.distance(target), chain.reach));
+        }
+    }
+    run.frame += 1;
+}

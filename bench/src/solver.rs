@@ -1,0 +1,198 @@
+//! Solver-level figures: nanoseconds per solve and the share of targets
+//! reached, for the analytic two-bone solver and CCD.
+
+use bevy::math::Vec3;
+use bevy_ik_rig::solvers::{
+    CcdSettings, CcdSolver, JointConstraint, JointLimit, JointPose, TwoBoneSettings, solve_two_bone,
+};
+use std::hint::black_box;
+use std::time::Instant;
+
+use crate::{Chain, Rng, median};
+
+/// "Reached": the effector ends within this fraction of the chain's reach.
+pub const REACHED: f32 = 1e-3;
+
+/// One CCD problem: a start pose, free joints, a reachable target.
+#[derive(Clone, Debug)]
+pub struct CcdCase {
+    pub start: Vec<JointPose>,
+    pub constraints: Vec<JointConstraint>,
+    pub target: Vec3,
+    pub reach: f32,
+}
+
+impl CcdCase {
+    fn new(chain: &Chain, target: Vec3) -> Self {
+        Self {
+            start: chain.rest_poses(),
+            constraints: chain
+                .rest
+                .iter()
+                .map(|rest| JointConstraint::new(*rest, JointLimit::Free))
+                .collect(),
+            target,
+            reach: chain.reach(),
+        }
+    }
+}
+
+/// `count` problems, each on its own random chain of `joints` joints.
+pub fn ccd_cases(joints: usize, count: usize, seed: u64) -> Vec<CcdCase> {
+    let mut rng = Rng::new(seed);
+    (0..count)
+        .map(|_| {
+            let chain = Chain::random(&mut rng, joints);
+            let target = chain.reachable_target(&mut rng);
+            CcdCase::new(&chain, target)
+        })
+        .collect()
+}
+
+/// Problems on one chain toward many targets (what the three.js run gets).
+pub fn fixed_chain_cases(chain: &Chain, targets: &[Vec3]) -> Vec<CcdCase> {
+    targets
+        .iter()
+        .map(|target| CcdCase::new(chain, *target))
+        .collect()
+}
+
+/// Time and accuracy of a solver over a set of problems.
+#[derive(Clone, Copy, Debug, Default)]
+pub struct SolveFigures {
+    /// Median over repeats of the mean time per solve.
+    pub ns_per_solve: f64,
+    /// Share of problems solved within [`REACHED`] x reach.
+    pub reached_share: f64,
+    pub mean_error: f64,
+    pub max_error: f64,
+    /// CCD sweeps used, on average.
+    pub mean_iterations: f64,
+}
+
+/// The settings a CCD benchmark solves with: `iterations` sweeps at most,
+/// stopping within [`REACHED`] x reach.
+pub fn ccd_settings(iterations: u32, reach: f32) -> CcdSettings {
+    CcdSettings {
+        iterations,
+        tolerance: REACHED * reach,
+        ..CcdSettings::default()
+    }
+}
+
+/// Solves every case once from its start pose.
+pub fn solve_ccd_case(
+    solver: &mut CcdSolver,
+    scratch: &mut Vec<JointPose>,
+    case: &CcdCase,
+    iterations: u32,
+) -> (f32, u32) {
+    scratch.clear();
+    scratch.extend_from_slice(&case.start);
+    let report = solver.solve(
+        scratch,
+        &case.constraints,
+        case.target,
+        &ccd_settings(iterations, case.reach),
+    );
+    (report.error, report.iterations)
+}
+
+/// Accuracy in one pass, then `repeats` timed passes over all cases.
+pub fn measure_ccd(cases: &[CcdCase], iterations: u32, repeats: usize) -> SolveFigures {
+    let mut solver = CcdSolver::default();
+    let mut scratch = Vec::new();
+    let mut figures = SolveFigures::default();
+    let mut reached = 0;
+    for case in cases {
+        let (error, sweeps) = solve_ccd_case(&mut solver, &mut scratch, case, iterations);
+        reached += usize::from(error <= REACHED * case.reach);
+        figures.mean_error += error as f64;
+        figures.max_error = figures.max_error.max(error as f64);
+        figures.mean_iterations += sweeps as f64;
+    }
+    let count = cases.len() as f64;
+    figures.reached_share = reached as f64 / count;
+    figures.mean_error /= count;
+    figures.mean_iterations /= count;
+    let mut times: Vec<f64> = (0..repeats)
+        .map(|_| {
+            let started = Instant::now();
+            for case in cases {
+                black_box(solve_ccd_case(
+                    &mut solver,
+                    &mut scratch,
+                    black_box(case),
+                    iterations,
+                ));
+            }
+            started.elapsed().as_nanos() as f64 / count
+        })
+        .collect();
+    figures.ns_per_solve = median(&mut times);
+    figures
+}
+
+/// One two-bone problem.
+#[derive(Clone, Debug)]
+pub struct TwoBoneCase {
+    pub start: [JointPose; 3],
+    pub target: Vec3,
+    pub settings: TwoBoneSettings,
+    pub reach: f32,
+}
+
+/// `count` problems on random two-bone chains with a random pole.
+pub fn two_bone_cases(count: usize, seed: u64) -> Vec<TwoBoneCase> {
+    let mut rng = Rng::new(seed);
+    (0..count)
+        .map(|_| {
+            let chain = Chain::random(&mut rng, 2);
+            let target = chain.reachable_target(&mut rng);
+            let start: [JointPose; 3] = chain.rest_poses().try_into().unwrap();
+            let pole = start[0].position
+                + crate::Rng::new(rng.next_u64()).rotation() * Vec3::X * chain.reach();
+            TwoBoneCase {
+                start,
+                target,
+                settings: TwoBoneSettings {
+                    pole: Some(pole),
+                    ..TwoBoneSettings::default()
+                },
+                reach: chain.reach(),
+            }
+        })
+        .collect()
+}
+
+/// Solves one case from its start pose.
+pub fn solve_two_bone_case(case: &TwoBoneCase) -> f32 {
+    let mut joints = case.start;
+    solve_two_bone(&mut joints, case.target, &case.settings).error
+}
+
+/// Accuracy in one pass, then `repeats` timed passes.
+pub fn measure_two_bone(cases: &[TwoBoneCase], repeats: usize) -> SolveFigures {
+    let mut figures = SolveFigures::default();
+    let mut reached = 0;
+    for case in cases {
+        let error = solve_two_bone_case(case);
+        reached += usize::from(error <= REACHED * case.reach);
+        figures.mean_error += error as f64;
+        figures.max_error = figures.max_error.max(error as f64);
+    }
+    let count = cases.len() as f64;
+    figures.reached_share = reached as f64 / count;
+    figures.mean_error /= count;
+    let mut times: Vec<f64> = (0..repeats)
+        .map(|_| {
+            let started = Instant::now();
+            for case in cases {
+                black_box(solve_two_bone_case(black_box(case)));
+            }
+            started.elapsed().as_nanos() as f64 / count
+        })
+        .collect();
+    figures.ns_per_solve = median(&mut times);
+    figures
+}
