@@ -6,40 +6,11 @@
 
 mod common;
 
-use bevy::log::tracing::{self, Level, Subscriber, field::Visit};
-use bevy::log::tracing_subscriber::{self, Layer, layer::Context, prelude::*};
+use bevy::log::tracing_subscriber::{self, prelude::*};
 use bevy::prelude::*;
 use bevy_ik_rig::prelude::*;
+use common::warnings::{CaptureWarnings, run};
 use common::*;
-use std::sync::Mutex;
-
-static WARNINGS: Mutex<Vec<String>> = Mutex::new(Vec::new());
-
-struct CaptureWarnings;
-
-struct MessageVisitor<'a>(&'a mut String);
-
-impl Visit for MessageVisitor<'_> {
-    fn record_debug(&mut self, field: &tracing::field::Field, value: &dyn std::fmt::Debug) {
-        if field.name() == "message" {
-            self.0.push_str(&format!("{value:?}"));
-        }
-    }
-}
-
-impl<S: Subscriber> Layer<S> for CaptureWarnings {
-    fn on_event(&self, event: &tracing::Event<'_>, _: Context<'_, S>) {
-        if *event.metadata().level() == Level::WARN {
-            let mut message = String::new();
-            event.record(&mut MessageVisitor(&mut message));
-            WARNINGS.lock().unwrap().push(message);
-        }
-    }
-}
-
-fn take_warnings() -> Vec<String> {
-    std::mem::take(&mut *WARNINGS.lock().unwrap())
-}
 
 /// A three-bone leg (hip, knee, foot) with the component given by `ik`
 /// on the foot; `offsets` shape it.
@@ -55,19 +26,6 @@ const LEG: [Vec3; 3] = [
     Vec3::new(0.0, -0.45, 0.02),
     Vec3::new(0.0, -0.42, -0.02),
 ];
-
-fn run(name: &str, app: &mut App, frames: usize) -> Vec<String> {
-    for _ in 0..frames {
-        app.update();
-        assert_all_transforms_finite(app);
-    }
-    let warnings: Vec<String> = take_warnings()
-        .into_iter()
-        .filter(|w| w.contains("bevy_ik_rig"))
-        .collect();
-    println!("{name}: {warnings:?}");
-    warnings
-}
 
 fn problem(app: &App, entity: Entity) -> Option<IkProblem> {
     app.world()

@@ -40,6 +40,8 @@ pub enum IkProblem {
     LegNotAChain,
     /// A retarget's source or target has no complete humanoid skeleton.
     NotHumanoid,
+    /// A retarget's source entity does not exist (despawned).
+    SourceMissing(Entity),
 }
 
 impl IkProblem {
@@ -58,6 +60,7 @@ impl IkProblem {
             Self::BoneNotFound => 10,
             Self::LegNotAChain => 11,
             Self::NotHumanoid => 12,
+            Self::SourceMissing(_) => 13,
         }
     }
 
@@ -100,6 +103,9 @@ impl IkProblem {
             Self::LegNotAChain => {
                 "in a leg, the ankle's parent must be the knee and the knee's parent the hip".into()
             }
+            Self::SourceMissing(e) => format!(
+                "its source entity {e} does not exist (despawned?); the target keeps its last pose until `source` names a live character root"
+            ),
             Self::NotHumanoid => {
                 "its source or target is not (yet) a complete humanoid skeleton: has its scene loaded? (RetargetState::map_error says which bones)".into()
             }

@@ -178,6 +178,8 @@ pub struct LegReport {
 pub struct FootPlantingState {
     /// The pelvis, then `[hip, knee, ankle]` per leg.
     pub(crate) bones: Vec<Entity>,
+    /// What `bones` were resolved from, in the same order.
+    pub(crate) bone_refs: Vec<BoneRef>,
     /// Rotation records of the leg bones, `[hip, knee, ankle]` per leg.
     pub(crate) records: Vec<JointRecord>,
     /// Pelvis translation before IK, and what IK wrote.
@@ -203,6 +205,9 @@ pub struct FootPlantingState {
     /// What the write pass puts into the bones: aligned with `records`.
     pub(crate) pending_rotations: Vec<Quat>,
     pub(crate) pending_pelvis: Vec3,
+    /// Bones of a previous resolution, to be given their pre-IK pose back.
+    pub(crate) released: Vec<(Entity, Quat)>,
+    pub(crate) released_pelvis: Option<(Entity, Vec3)>,
 }
 
 /// Where a rig is between the passes of `plant_feet`.
@@ -239,6 +244,16 @@ impl FootPlantingState {
     /// What went wrong last frame, if anything.
     pub fn problem(&self) -> Option<IkProblem> {
         self.problem
+    }
+
+    /// `true` when `rig` names the bones this state was resolved from.
+    pub(crate) fn resolved_from(&self, rig: &FootPlanting) -> bool {
+        let named = core::iter::once(&rig.pelvis).chain(
+            rig.legs
+                .iter()
+                .flat_map(|leg| [&leg.hip, &leg.knee, &leg.ankle]),
+        );
+        self.bone_refs.len() == 1 + 3 * rig.legs.len() && named.eq(self.bone_refs.iter())
     }
 
     /// Records `problem`; `true` the first time it is seen for this rig.

@@ -1,6 +1,6 @@
 //! The foot planting system (see the module docs for the steps).
 
-use bevy::ecs::change_detection::DetectChangesMut;
+use bevy::ecs::change_detection::{DetectChanges, DetectChangesMut, Ref};
 use bevy::ecs::entity::Entity;
 use bevy::ecs::lifecycle::Remove;
 use bevy::ecs::observer::On;
@@ -27,7 +27,7 @@ use crate::timings::{IkPhase, IkTimings, record_ik_time};
 /// solve (in parallel), write the pelvis and leg bones.
 pub fn plant_feet<G: GroundQuery>(
     time: Res<Time>,
-    mut rigs: Query<(Entity, &FootPlanting, &mut FootPlantingState)>,
+    mut rigs: Query<(Entity, Ref<FootPlanting>, &mut FootPlantingState)>,
     mut ground: StaticSystemParam<G>,
     mut hierarchy: IkHierarchy,
     timings: Option<ResMut<IkTimings>>,
@@ -37,7 +37,10 @@ pub fn plant_feet<G: GroundQuery>(
     let reader = hierarchy.reader();
     rigs.par_iter_mut().for_each(|(root, rig, mut state)| {
         let state = &mut *state;
-        state.outcome = match read_rig(root, rig, state, &reader) {
+        // First frame, a bone gone, or other bones named: find them (again).
+        let stale = state.bones.len() != 1 + 3 * rig.legs.len()
+            || (rig.is_changed() && !state.resolved_from(&rig));
+        state.outcome = match read_rig(root, &rig, stale, state, &reader) {
             Ok(true) => RigPass::Solve(None),
             Ok(false) => RigPass::Idle,
             Err(problem) => RigPass::Failed(problem),
@@ -64,7 +67,7 @@ pub fn plant_feet<G: GroundQuery>(
     rigs.par_iter_mut().for_each(|(root, rig, mut state)| {
         let state = &mut *state;
         let outcome = match state.outcome {
-            RigPass::Solve(warning) => solve_rig(rig, state, dt).map(|()| warning),
+            RigPass::Solve(warning) => solve_rig(&rig, state, dt).map(|()| warning),
             RigPass::Idle => Ok(None),
             RigPass::Failed(problem) => Err(problem),
         };
@@ -93,6 +96,7 @@ pub fn plant_feet<G: GroundQuery>(
 fn read_rig(
     root: Entity,
     rig: &FootPlanting,
+    stale: bool,
     state: &mut FootPlantingState,
     hierarchy: &HierarchyReader,
 ) -> Result<bool, IkProblem> {
@@ -100,7 +104,7 @@ fn read_rig(
         queue_pre_ik_pose(state, hierarchy);
         return Err(IkProblem::InvalidSetting(what));
     }
-    if state.bones.len() != 1 + 3 * rig.legs.len() {
+    if stale {
         resolve_bones(root, rig, state, hierarchy)?;
     }
     // The animated pose (or the pose before IK, where the animation did not
@@ -399,7 +403,20 @@ fn resolve_bones(
     state: &mut FootPlantingState,
     hierarchy: &HierarchyReader,
 ) -> Result<(), IkProblem> {
+    // The bones resolved before go back to their pre-IK pose.
     queue_pre_ik_pose(state, hierarchy);
+    state.released_pelvis = state
+        .bones
+        .first()
+        .map(|&pelvis| (pelvis, state.pending_pelvis));
+    state.released.clear();
+    state.released.extend(
+        state
+            .records
+            .iter()
+            .zip(&state.pending_rotations)
+            .map(|(record, rotation)| (record.entity, *rotation)),
+    );
     state.bones.clear();
     state.records.clear();
     let find = |bone: &BoneRef| -> Result<Entity, IkProblem> {
@@ -435,6 +452,14 @@ fn resolve_bones(
         }
     }
     state.bones = bones;
+    state.bone_refs = core::iter::once(&rig.pelvis)
+        .chain(
+            rig.legs
+                .iter()
+                .flat_map(|leg| [&leg.hip, &leg.knee, &leg.ankle]),
+        )
+        .cloned()
+        .collect();
     state.ground_heights.clear();
     state.contact.clear();
     state.last_root = None;
@@ -476,6 +501,14 @@ fn queue_pre_ik_pose(state: &mut FootPlantingState, hierarchy: &HierarchyReader)
 /// The write pass: the pelvis translation and leg rotations queued for
 /// this rig (the solved pose, or the pre-IK one).
 fn write_pending_pose(state: &mut FootPlantingState, hierarchy: &mut IkHierarchy) {
+    if let Some((pelvis, translation)) = state.released_pelvis.take()
+        && let Ok(mut transform) = hierarchy.transforms.get_mut(pelvis)
+    {
+        transform.translation = translation;
+    }
+    for (entity, rotation) in state.released.drain(..) {
+        write_rotation(hierarchy, entity, rotation);
+    }
     if let Some(&pelvis) = state.bones.first()
         && let Ok(mut transform) = hierarchy.transforms.get_mut(pelvis)
     {

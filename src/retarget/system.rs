@@ -186,6 +186,9 @@ pub fn retarget_poses(
             continue;
         }
         let outcome = (|| {
+            if hierarchy.transforms.get(retarget.source).is_err() {
+                return Err(IkProblem::SourceMissing(retarget.source));
+            }
             if state.source.is_none() || state.target.is_none() {
                 resolve(target_root, retarget, state, &reader, &hierarchy).map_err(
                     |(problem, error)| {
@@ -248,7 +251,10 @@ pub fn retarget_poses(
         match outcome {
             Ok(()) => state.problem = None,
             Err(problem) => {
-                if problem == IkProblem::BoneNotFound || matches!(problem, IkProblem::BadJoint(_)) {
+                if matches!(
+                    problem,
+                    IkProblem::BoneNotFound | IkProblem::BadJoint(_) | IkProblem::SourceMissing(_)
+                ) {
                     // Try again next frame (a scene may still be spawning).
                     state.source = None;
                     state.target = None;

@@ -1,6 +1,8 @@
 //! Helpers shared by the integration tests.
 #![allow(dead_code)]
 
+pub mod warnings;
+
 use bevy::math::{Quat, Vec3};
 use bevy_ik_rig::solvers::JointPose;
 
