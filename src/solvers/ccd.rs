@@ -13,7 +13,7 @@ use bevy::math::{Quat, Vec3};
 
 use super::{
     JointConstraint, JointLimit, JointPose, clamp_rotation_angle, direction, rotate_joint,
-    shortest_arc, signed_angle_about,
+    shortest_arc, signed_angle_about, tame_far_target,
 };
 
 /// Options of [`solve_ccd`].
@@ -132,6 +132,11 @@ impl CcdSolver {
             return report;
         }
         let effector = joints.len() - 1;
+        let reach: f32 = joints
+            .windows(2)
+            .map(|pair| pair[0].position.distance(pair[1].position))
+            .sum();
+        let target = tame_far_target(joints[0].position, target, reach);
 
         // Start from a legal pose.
         for (index, constraint) in constraints.iter().enumerate().take(effector) {

@@ -100,3 +100,19 @@ pub(crate) fn clamp_rotation_angle(q: Quat, max_angle: f32) -> Quat {
         Quat::from_axis_angle(axis, max_angle)
     }
 }
+
+/// A finite `target` so far from `root` that squared distances overflow
+/// f32, moved along the same direction to twice `reach` away: for a chain
+/// that cannot reach either point, the same answer, without infinities.
+#[inline]
+pub(crate) fn tame_far_target(root: Vec3, target: Vec3, reach: f32) -> Vec3 {
+    let offset = target - root;
+    if offset.length_squared().is_finite() || !target.is_finite() {
+        return target;
+    }
+    let largest = offset.abs().max_element();
+    match (offset / largest).try_normalize() {
+        Some(direction) => root + direction * (2.0 * reach),
+        None => target,
+    }
+}

@@ -6,7 +6,10 @@ use bevy::math::{Quat, Vec3};
 use bevy::reflect::Reflect;
 use core::f32::consts::PI;
 
-use super::{JointPose, LENGTH_EPSILON, direction, rotate_joint, shortest_arc, signed_angle_about};
+use super::{
+    JointPose, LENGTH_EPSILON, direction, rotate_joint, shortest_arc, signed_angle_about,
+    tame_far_target,
+};
 
 /// How the aim step turns the bent chain toward the target.
 #[derive(Clone, Copy, Debug, Default, PartialEq, Eq, Reflect)]
@@ -189,6 +192,7 @@ pub fn solve_two_bone(
     let l1 = root.distance(joints[1].position);
     let l2 = joints[1].position.distance(joints[2].position);
     let reach = l1 + l2;
+    let target = tame_far_target(root, target, reach);
     let to_target = target - root;
     let distance = to_target.length();
 
@@ -254,23 +258,17 @@ fn bend_to_length(
     let bend_normal = upper.cross(lower);
     let straight = bend_normal.length() <= 1e-4 * l1 * l2;
 
+    // Cross products of bones are areas: normalise them by the bones'
+    // lengths first, so a millimetre-sized chain is judged like a big one.
+    let unit_upper = upper / l1;
+    let across = |other: Vec3| direction(unit_upper.cross(other / other.length()));
     let hinge = settings
         .hinge_axis
         .and_then(direction)
-        .or_else(|| {
-            if straight {
-                None
-            } else {
-                direction(bend_normal)
-            }
-        })
-        .or_else(|| {
-            settings
-                .pole
-                .and_then(|pole| direction(upper.cross(pole - root)))
-        })
-        .or_else(|| direction(upper.cross(target - root)))
-        .unwrap_or_else(|| (upper / l1).any_orthonormal_vector());
+        .or_else(|| if straight { None } else { across(lower) })
+        .or_else(|| settings.pole.and_then(|pole| across(pole - root)))
+        .or_else(|| across(target - root))
+        .unwrap_or_else(|| unit_upper.any_orthonormal_vector());
 
     let lower_along = hinge * hinge.dot(lower);
     let lower_across = lower - lower_along;

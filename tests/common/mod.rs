@@ -1,6 +1,7 @@
 //! Helpers shared by the integration tests.
 #![allow(dead_code)]
 
+pub mod solver_check;
 pub mod warnings;
 
 use bevy::math::{Quat, Vec3};

@@ -1,0 +1,373 @@
+//! Bytes to solver problems, and the properties every solve must keep:
+//! shared by the property tests (`tests/properties.rs`), the fuzz target
+//! (`fuzz/fuzz_targets/solvers.rs`) and the fuzz regression test.
+//!
+//! Any byte string decodes to a problem: a chain of 1 to 32 joints (bone
+//! lengths 1e-4 to 1e3, one scale per chain), random rest rotations and
+//! limits (the start pose inside them), a target that is reachable,
+//! unreachable, at the root, on the chain, huge (near 1e7) or raw, and
+//! sometimes a NaN or an infinity planted in one input.
+
+use bevy::math::{Quat, Vec3};
+use bevy_ik_rig::solvers::{
+    CcdSettings, CcdSolver, JointConstraint, JointLimit, JointPose, TwoBoneSettings, solve_two_bone,
+};
+use core::f32::consts::PI;
+
+/// Reads numbers off the bytes; past the end everything reads as zero.
+pub struct Bytes<'a>(&'a [u8]);
+
+impl Bytes<'_> {
+    pub fn byte(&mut self) -> u8 {
+        match self.0.split_first() {
+            Some((first, rest)) => {
+                self.0 = rest;
+                *first
+            }
+            None => 0,
+        }
+    }
+
+    /// Uniform-ish in [0, 1].
+    pub fn unit(&mut self) -> f32 {
+        u16::from_le_bytes([self.byte(), self.byte()]) as f32 / u16::MAX as f32
+    }
+
+    pub fn range(&mut self, low: f32, high: f32) -> f32 {
+        low + (high - low) * self.unit()
+    }
+
+    /// Any f32 bit pattern: NaN, infinities, subnormals included.
+    pub fn raw(&mut self) -> f32 {
+        f32::from_le_bytes([self.byte(), self.byte(), self.byte(), self.byte()])
+    }
+
+    pub fn direction(&mut self) -> Vec3 {
+        Vec3::new(
+            self.range(-1.0, 1.0),
+            self.range(-1.0, 1.0),
+            self.range(-1.0, 1.0),
+        )
+        .try_normalize()
+        .unwrap_or(Vec3::X)
+    }
+
+    pub fn rotation(&mut self) -> Quat {
+        let q = Quat::from_xyzw(
+            self.range(-1.0, 1.0),
+            self.range(-1.0, 1.0),
+            self.range(-1.0, 1.0),
+            self.range(-1.0, 1.0),
+        );
+        let length = q.length();
+        if length > 1e-3 {
+            q / length
+        } else {
+            Quat::IDENTITY
+        }
+    }
+}
+
+/// What the target is, relative to the chain.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub enum TargetKind {
+    Reachable,
+    Unreachable,
+    AtRoot,
+    OnChain,
+    Huge,
+    Raw,
+}
+
+/// One decoded problem.
+#[derive(Clone, Debug)]
+pub struct Problem {
+    /// The start pose: joints then the effector.
+    pub joints: Vec<JointPose>,
+    pub constraints: Vec<JointConstraint>,
+    /// Offsets between joints (what bone lengths must stay).
+    pub lengths: Vec<f32>,
+    pub target_kind: TargetKind,
+    /// The CCD target, and the two-bone target (for the first two bones).
+    pub target: Vec3,
+    pub two_bone_target: Vec3,
+    pub ccd: CcdSettings,
+    pub pole: Option<Vec3>,
+    /// A NaN or infinity was planted somewhere.
+    pub poisoned: bool,
+}
+
+fn forward(base: Vec3, base_rotation: Quat, locals: &[Quat], offsets: &[Vec3]) -> Vec<JointPose> {
+    let mut poses = Vec::with_capacity(locals.len() + 1);
+    let mut parent = base_rotation;
+    let mut position = base;
+    for (local, offset) in locals.iter().zip(offsets) {
+        let rotation = (parent * *local).normalize();
+        poses.push(JointPose::new(position, rotation, parent));
+        position += rotation * *offset;
+        parent = rotation;
+    }
+    poses.push(JointPose::new(position, parent, parent));
+    poses
+}
+
+/// Decodes any bytes into a problem.
+pub fn decode(data: &[u8]) -> Problem {
+    let mut bytes = Bytes(data);
+    let joints = 1 + bytes.byte() as usize % 32;
+    let scale = 10f32.powf(bytes.range(-4.0, 3.0));
+    let base = Vec3::new(
+        bytes.range(-1.0, 1.0),
+        bytes.range(-1.0, 1.0),
+        bytes.range(-1.0, 1.0),
+    ) * scale
+        * 4.0;
+    let base_rotation = bytes.rotation();
+    let mut locals = Vec::new();
+    let mut offsets = Vec::new();
+    let mut constraints = Vec::new();
+    for _ in 0..joints {
+        let local = bytes.rotation();
+        offsets.push(bytes.direction() * scale * bytes.range(0.5, 2.0));
+        let limit = match bytes.byte() % 3 {
+            0 => JointLimit::Free,
+            1 => JointLimit::hinge(
+                bytes.direction(),
+                -bytes.range(0.0, PI),
+                bytes.range(0.0, PI),
+            ),
+            _ => JointLimit::SwingTwist {
+                twist_axis: bytes.direction(),
+                max_swing: bytes.range(0.0, PI),
+                min_twist: -bytes.range(0.0, PI),
+                max_twist: bytes.range(0.0, PI),
+            },
+        };
+        // Limits are measured from the start pose, so it is legal.
+        constraints.push(JointConstraint::new(local, limit));
+        locals.push(local);
+    }
+    let mut start = forward(base, base_rotation, &locals, &offsets);
+    let reach: f32 = offsets.iter().map(|o| o.length()).sum();
+    let fk_target = |bytes: &mut Bytes, count: usize| {
+        let turned: Vec<Quat> = (0..count).map(|_| bytes.rotation()).collect();
+        forward(base, base_rotation, &turned, &offsets[..count])[count].position
+    };
+    let target_kind = match bytes.byte() % 6 {
+        0 => TargetKind::Reachable,
+        1 => TargetKind::Unreachable,
+        2 => TargetKind::AtRoot,
+        3 => TargetKind::OnChain,
+        4 => TargetKind::Huge,
+        _ => TargetKind::Raw,
+    };
+    let (target, two_bone_target) = match target_kind {
+        TargetKind::Reachable => {
+            let ccd = fk_target(&mut bytes, joints);
+            let two = fk_target(&mut bytes, joints.min(2));
+            (ccd, two)
+        }
+        TargetKind::Unreachable => {
+            let far = base + bytes.direction() * reach * bytes.range(1.01, 100.0);
+            (far, far)
+        }
+        TargetKind::AtRoot => (base, base),
+        TargetKind::OnChain => {
+            let on = start[bytes.byte() as usize % start.len()].position;
+            (on, on)
+        }
+        TargetKind::Huge => {
+            let huge = bytes.direction() * 1e7;
+            (huge, huge)
+        }
+        TargetKind::Raw => {
+            let raw = Vec3::new(bytes.raw(), bytes.raw(), bytes.raw());
+            (raw, raw)
+        }
+    };
+    let ccd = CcdSettings {
+        iterations: bytes.byte() as u32 % 65,
+        tolerance: if bytes.byte() % 2 == 0 {
+            0.0
+        } else {
+            1e-3 * reach
+        },
+        max_step_angle: (bytes.byte() % 3 == 0).then(|| bytes.range(0.01, PI)),
+        accelerate: bytes.byte() % 2 == 0,
+    };
+    let pole = (bytes.byte() % 2 == 0).then(|| base + bytes.direction() * reach);
+    let mut problem = Problem {
+        lengths: offsets.iter().map(|o| o.length()).collect(),
+        joints: Vec::new(),
+        constraints,
+        target_kind,
+        target,
+        two_bone_target,
+        ccd,
+        pole,
+        poisoned: target_kind == TargetKind::Raw && !target.is_finite(),
+    };
+    // Sometimes plant a NaN or an infinity in one input.
+    let poison = bytes.byte();
+    if poison % 8 == 0 {
+        let bad = [f32::NAN, f32::INFINITY, f32::NEG_INFINITY][poison as usize / 8 % 3];
+        match bytes.byte() % 4 {
+            0 => problem.target.x = bad,
+            1 => start[0].position.y = bad,
+            2 => {
+                let index = bytes.byte() as usize % start.len();
+                start[index].rotation.z = bad;
+            }
+            _ => {
+                problem.constraints[0] = JointConstraint::new(
+                    problem.constraints[0].rest,
+                    JointLimit::hinge(Vec3::new(bad, 0.0, 1.0), -1.0, 1.0),
+                )
+            }
+        }
+        problem.poisoned = true;
+    }
+    problem.joints = start;
+    problem
+}
+
+fn pose_bits(poses: &[JointPose]) -> Vec<u32> {
+    poses
+        .iter()
+        .flat_map(|p| {
+            p.position
+                .to_array()
+                .into_iter()
+                .chain(p.rotation.to_array())
+                .chain(p.parent_rotation.to_array())
+        })
+        .map(f32::to_bits)
+        .collect()
+}
+
+/// Every output finite and normalised; every bone its length (to 1e-5
+/// relative, plus the rounding of the positions themselves).
+fn assert_sound(name: &str, poses: &[JointPose], lengths: &[f32]) {
+    for (index, pose) in poses.iter().enumerate() {
+        assert!(
+            pose.position.is_finite() && pose.rotation.is_finite(),
+            "{name}: joint {index} not finite: {pose:?}"
+        );
+        assert!(
+            (pose.rotation.length() - 1.0).abs() < 1e-4,
+            "{name}: joint {index} rotation not normalised: {}",
+            pose.rotation.length()
+        );
+    }
+    for (index, (pair, length)) in poses.windows(2).zip(lengths).enumerate() {
+        let now = pair[0].position.distance(pair[1].position);
+        let rounding = 4.0
+            * f32::EPSILON
+            * pair[0]
+                .position
+                .abs()
+                .max(pair[1].position.abs())
+                .max_element();
+        assert!(
+            (now - length).abs() <= 1e-5 * length + rounding,
+            "{name}: bone {index} is {now}, was {length}"
+        );
+    }
+}
+
+/// Solves `problem` with both solvers (twice each, for determinism) and
+/// checks every property; panics with what broke.
+pub fn check(problem: &Problem) {
+    let reach: f32 = problem.lengths.iter().sum();
+
+    // Two-bone, on the first two bones.
+    if problem.joints.len() >= 3 {
+        let mut joints: [JointPose; 3] = problem.joints[..3].try_into().unwrap();
+        let settings = TwoBoneSettings {
+            pole: problem.pole,
+            ..TwoBoneSettings::default()
+        };
+        let start = joints;
+        let report = solve_two_bone(&mut joints, problem.two_bone_target, &settings);
+        let mut again = start;
+        solve_two_bone(&mut again, problem.two_bone_target, &settings);
+        assert_eq!(
+            pose_bits(&joints),
+            pose_bits(&again),
+            "two-bone is not deterministic"
+        );
+        let finite_input = problem.two_bone_target.is_finite()
+            && problem.pole.is_none_or(Vec3::is_finite)
+            && start.iter().all(|j| {
+                j.position.is_finite() && j.rotation.is_finite() && j.parent_rotation.is_finite()
+            });
+        if finite_input {
+            assert_sound("two-bone", &joints, &problem.lengths[..2]);
+            if problem.target_kind == TargetKind::Reachable {
+                let two_reach = problem.lengths[0] + problem.lengths[1];
+                assert!(
+                    report.error <= 1e-4 * two_reach,
+                    "two-bone missed a reachable target by {} (reach {two_reach})",
+                    report.error
+                );
+            }
+        } else {
+            assert!(
+                report.non_finite_input,
+                "two-bone did not report non-finite input"
+            );
+            assert_eq!(
+                pose_bits(&joints),
+                pose_bits(&start),
+                "two-bone changed the pose despite non-finite input"
+            );
+        }
+    }
+
+    // CCD on the whole chain.
+    let mut solver = CcdSolver::default();
+    let mut joints = problem.joints.clone();
+    let before = joints.last().unwrap().position.distance(problem.target);
+    let report = solver.solve(
+        &mut joints,
+        &problem.constraints,
+        problem.target,
+        &problem.ccd,
+    );
+    let mut again = problem.joints.clone();
+    CcdSolver::default().solve(
+        &mut again,
+        &problem.constraints,
+        problem.target,
+        &problem.ccd,
+    );
+    assert_eq!(
+        pose_bits(&joints),
+        pose_bits(&again),
+        "CCD is not deterministic"
+    );
+    if problem.poisoned {
+        assert!(report.non_finite_input, "CCD did not report poisoned input");
+        assert_eq!(
+            pose_bits(&joints),
+            pose_bits(&problem.joints),
+            "CCD changed the pose despite non-finite input"
+        );
+        return;
+    }
+    assert_sound("CCD", &joints, &problem.lengths);
+    // Never farther than it started (the start is inside the limits).
+    let slack = 1e-5 * reach + 8.0 * f32::EPSILON * problem.target.abs().max_element();
+    assert!(
+        report.error <= before + slack,
+        "CCD ended {} from the target, started {before}",
+        report.error
+    );
+    for (index, (joint, constraint)) in joints.iter().zip(&problem.constraints).enumerate() {
+        let violation = constraint.violation(joint.local_rotation());
+        assert!(
+            violation <= 1e-4,
+            "CCD broke joint {index}'s limit by {violation} rad"
+        );
+    }
+}
