@@ -122,12 +122,18 @@ impl JointLimit {
                 let Some(axis) = direction(twist_axis) else {
                     return deviation;
                 };
-                let (twist, twist_angle) = twist_about(deviation, axis);
-                let swing = deviation * twist.inverse();
-                let swing = clamp_rotation_angle(swing, max_swing.max(0.0));
-                let twist =
-                    Quat::from_axis_angle(axis, clamp_range(twist_angle, min_twist, max_twist));
-                (swing * twist).normalize()
+                let clamp_once = |deviation: Quat| {
+                    let (twist, twist_angle) = twist_about(deviation, axis);
+                    let swing = deviation * twist.inverse();
+                    let swing = clamp_rotation_angle(swing, max_swing.max(0.0));
+                    let twist =
+                        Quat::from_axis_angle(axis, clamp_range(twist_angle, min_twist, max_twist));
+                    (swing * twist).normalize()
+                };
+                // Near a half-turn swing the twist is ill-conditioned and one
+                // pass can land where the next reads a different twist;
+                // a second pass settles it.
+                clamp_once(clamp_once(deviation))
             }
         }
     }
@@ -138,19 +144,20 @@ impl JointLimit {
     }
 }
 
-/// Clamps `value` into `[min, max]`, tolerating a reversed or NaN range
-/// (a NaN bound is ignored).
+/// Clamps the angle `value` (in (-pi, pi]) into `[min, max]`, tolerating a
+/// reversed range. Angles live on a circle: outside the range, the bound
+/// nearer *around the circle* wins (an angle just below -pi is next to a
+/// bound at pi), so clamping a clamped angle changes nothing.
 #[inline]
 fn clamp_range(value: f32, min: f32, max: f32) -> f32 {
     let (low, high) = if min <= max { (min, max) } else { (max, min) };
-    let mut value = value;
-    if value < low {
-        value = low;
+    let inside = |angle: f32| angle >= low && angle <= high;
+    if inside(value) || inside(value + TAU) || inside(value - TAU) || high - low >= TAU {
+        return value;
     }
-    if value > high {
-        value = high;
-    }
-    value
+    let to_low = wrap_angle(low - value).abs();
+    let to_high = wrap_angle(value - high).abs();
+    if to_low <= to_high { low } else { high }
 }
 
 /// A joint's rest orientation together with its limit: what a solver needs

@@ -51,9 +51,17 @@ pub(crate) fn direction(v: Vec3) -> Option<Vec3> {
 #[inline]
 pub(crate) fn shortest_arc(from: Vec3, to: Vec3) -> Quat {
     let cross = from.cross(to);
-    let w = 1.0 + from.dot(to);
-    if w <= 1e-6 && cross.length_squared() <= 1e-10 {
-        return Quat::from_axis_angle(from.any_orthonormal_vector(), core::f32::consts::PI);
+    let dot = from.dot(to);
+    let w = 1.0 + dot;
+    if w < 0.5 {
+        // Obtuse: `1 + dot` cancels (near a half turn it keeps no digits),
+        // so take the angle from atan2 and the axis from the cross product
+        // (whose error cannot move `to` more than rounding).
+        let sin = cross.length();
+        if sin <= 1e-12 {
+            return Quat::from_axis_angle(from.any_orthonormal_vector(), core::f32::consts::PI);
+        }
+        return Quat::from_axis_angle(cross / sin, sin.atan2(dot));
     }
     Quat::from_xyzw(cross.x, cross.y, cross.z, w).normalize()
 }

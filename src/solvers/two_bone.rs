@@ -209,9 +209,18 @@ pub fn solve_two_bone(
         report.zero_length_bone = true;
     }
 
-    match direction(to_target) {
+    // Directions judged relative to the chain's size (a millimetre chain's
+    // target a micrometre away is not "at the root").
+    let scaled = |v: Vec3| {
+        if reach > 0.0 && reach.is_finite() {
+            direction(v / reach)
+        } else {
+            direction(v)
+        }
+    };
+    match scaled(to_target) {
         Some(aim) => {
-            if let Some(current) = direction(joints[2].position - root) {
+            if let Some(current) = scaled(joints[2].position - root) {
                 let turn = match settings.aim {
                     AimMethod::ShortestArc => shortest_arc(current, aim),
                     AimMethod::EulerYawPitch => euler_aim(current, to_target, settings.aim_frame),
@@ -272,7 +281,6 @@ fn bend_to_length(
 
     let lower_along = hinge * hinge.dot(lower);
     let lower_across = lower - lower_along;
-    let a = upper.dot(lower_along);
     let b = upper.dot(lower_across);
     let c = upper.dot(hinge.cross(lower_across));
     let amplitude = b.hypot(c);
@@ -280,9 +288,23 @@ fn bend_to_length(
         // The hinge is parallel to a bone: turning it cannot change the length.
         return;
     }
-    let k = 0.5 * (wanted * wanted - l1 * l1 - l2 * l2) - a;
+    // `cos(theta - phase) = k / amplitude`; near full extension or a full
+    // fold `acos` of that ratio loses half the digits, so the half-angle
+    // comes from the distances to the nearest and farthest reachable
+    // lengths instead (no cancellation): with `u` and `v` split along and
+    // across the hinge, the end reaches from `w_min` to `w_max`, and
+    // `tan^2(spread / 2) = (amplitude - k) / (amplitude + k)
+    //                    = (w_max^2 - wanted^2) / (wanted^2 - w_min^2)`.
+    let axial = (hinge.dot(upper) + hinge.dot(lower)).powi(2);
+    let upper_across = (upper - hinge * hinge.dot(upper)).length();
+    let lower_across_length = lower_across.length();
+    let w_max = (axial + (upper_across + lower_across_length).powi(2)).sqrt();
+    let w_min = (axial + (upper_across - lower_across_length).powi(2)).sqrt();
+    let wanted = wanted.clamp(w_min, w_max);
+    let farther = ((w_max - wanted) * (w_max + wanted)).max(0.0);
+    let nearer = ((wanted - w_min) * (wanted + w_min)).max(0.0);
     let phase = c.atan2(b);
-    let spread = (k / amplitude).clamp(-1.0, 1.0).acos();
+    let spread = 2.0 * farther.sqrt().atan2(nearer.sqrt());
     let candidates = [wrap(phase - spread), wrap(phase + spread)];
 
     let bend_of = |angle: f32| {

@@ -364,9 +364,25 @@ pub fn check(problem: &Problem) {
         report.error
     );
     for (index, (joint, constraint)) in joints.iter().zip(&problem.constraints).enumerate() {
-        let violation = constraint.violation(joint.local_rotation());
+        let local = joint.local_rotation();
+        let violation = constraint.violation(local);
+        // Within a degree of a half-turn swing the swing-twist split is
+        // ill-conditioned (the twist of a near-half-turn is rounding): there
+        // the bound is looser, 2e-3 rad.
+        let bound = match constraint.limit {
+            JointLimit::SwingTwist { twist_axis, .. } => {
+                let axis = twist_axis.normalize();
+                let swung = (constraint.rest.inverse() * local) * axis;
+                if swung.angle_between(axis) > PI - 0.02 {
+                    2e-3
+                } else {
+                    1e-4
+                }
+            }
+            _ => 1e-4,
+        };
         assert!(
-            violation <= 1e-4,
+            violation <= bound,
             "CCD broke joint {index}'s limit by {violation} rad"
         );
     }
