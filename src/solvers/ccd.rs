@@ -13,7 +13,7 @@ use bevy::math::{Quat, Vec3};
 
 use super::{
     JointConstraint, JointLimit, JointPose, clamp_rotation_angle, direction, rotate_joint,
-    shortest_arc, signed_angle_about, tame_far_target,
+    shortest_arc, tame_far_target, turn_about,
 };
 
 /// Options of [`solve_ccd`].
@@ -363,10 +363,7 @@ fn step_turn(
     let to_effector = effector - joint.position;
     let to_target = target - joint.position;
     match constraint.and_then(|c| c.world_hinge_axis(joint.parent_rotation)) {
-        Some(axis) => Some(Quat::from_axis_angle(
-            axis,
-            signed_angle_about(axis, to_effector, to_target),
-        )),
+        Some(axis) => Some(turn_about(axis, to_effector, to_target)),
         None => Some(shortest_arc(direction(to_effector)?, direction(to_target)?)),
     }
 }

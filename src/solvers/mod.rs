@@ -61,25 +61,39 @@ pub(crate) fn shortest_arc(from: Vec3, to: Vec3) -> Quat {
         if sin <= 1e-12 {
             return Quat::from_axis_angle(from.any_orthonormal_vector(), core::f32::consts::PI);
         }
-        return Quat::from_axis_angle(cross / sin, sin.atan2(dot));
+        return rotation_from_cos_sin(cross / sin, dot, sin);
     }
     Quat::from_xyzw(cross.x, cross.y, cross.z, w).normalize()
 }
 
-/// Signed angle from `a` to `b` about `axis` (unit), after projecting both
-/// onto the plane perpendicular to `axis`. Zero when either projection
-/// vanishes.
+/// The rotation by the angle whose cosine and sine are `cos` and `sin`
+/// (`cos^2 + sin^2 = 1`) about `axis` (unit), without trigonometry: the
+/// half-angle quaternion is `(sin, 1 - cos)` or `(1 + cos, sin)` scaled,
+/// whichever does not cancel.
 #[inline]
-pub(crate) fn signed_angle_about(axis: Vec3, a: Vec3, b: Vec3) -> f32 {
+pub(crate) fn rotation_from_cos_sin(axis: Vec3, cos: f32, sin: f32) -> Quat {
+    let (w, v) = if cos >= 0.0 {
+        (1.0 + cos, axis * sin)
+    } else {
+        (sin, axis * (1.0 - cos))
+    };
+    Quat::from_xyzw(v.x, v.y, v.z, w).normalize()
+}
+
+/// The turn about `axis` (unit) that carries `a` onto `b` once both are
+/// projected onto the plane perpendicular to `axis`; none when either
+/// projection vanishes.
+#[inline]
+pub(crate) fn turn_about(axis: Vec3, a: Vec3, b: Vec3) -> Quat {
     let a = a - axis * axis.dot(a);
     let b = b - axis * axis.dot(b);
-    let y = axis.dot(a.cross(b));
-    let x = a.dot(b);
-    if x == 0.0 && y == 0.0 {
-        0.0
-    } else {
-        y.atan2(x)
+    let sin = axis.dot(a.cross(b));
+    let cos = a.dot(b);
+    let length = sin.hypot(cos);
+    if length == 0.0 || !length.is_finite() {
+        return Quat::IDENTITY;
     }
+    rotation_from_cos_sin(axis, cos / length, sin / length)
 }
 
 /// The angle (radians, 0 to pi) of the rotation between `a` and `b`.

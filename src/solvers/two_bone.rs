@@ -7,8 +7,8 @@ use bevy::reflect::Reflect;
 use core::f32::consts::PI;
 
 use super::{
-    JointPose, LENGTH_EPSILON, direction, rotate_joint, shortest_arc, signed_angle_about,
-    tame_far_target,
+    JointPose, LENGTH_EPSILON, direction, rotate_joint, rotation_from_cos_sin, shortest_arc,
+    tame_far_target, turn_about,
 };
 
 /// How the aim step turns the bent chain toward the target.
@@ -303,18 +303,41 @@ fn bend_to_length(
     let wanted = wanted.clamp(w_min, w_max);
     let farther = ((w_max - wanted) * (w_max + wanted)).max(0.0);
     let nearer = ((wanted - w_min) * (wanted + w_min)).max(0.0);
-    let phase = c.atan2(b);
-    let spread = 2.0 * farther.sqrt().atan2(nearer.sqrt());
-    let candidates = [wrap(phase - spread), wrap(phase + spread)];
-
-    let bend_of = |angle: f32| {
-        let turned = Quat::from_axis_angle(hinge, angle) * lower;
-        upper.cross(turned).dot(hinge)
+    // The two answers `phase -+ spread`, as cosines and sines (no
+    // trigonometry): `phase` from `(b, c)`, `spread` from its half-angle.
+    let (cos_phase, sin_phase) = (b / amplitude, c / amplitude);
+    let total = nearer + farther;
+    let (cos_spread, sin_spread) = if total > 0.0 {
+        (
+            (nearer - farther) / total,
+            2.0 * (nearer * farther).sqrt() / total,
+        )
+    } else {
+        (1.0, 0.0)
     };
+    let candidates = [
+        (
+            cos_phase * cos_spread + sin_phase * sin_spread,
+            sin_phase * cos_spread - cos_phase * sin_spread,
+        ),
+        (
+            cos_phase * cos_spread - sin_phase * sin_spread,
+            sin_phase * cos_spread + cos_phase * sin_spread,
+        ),
+    ];
+    // The lower bone turned by a candidate (Rodrigues).
+    let hinge_cross_lower = hinge.cross(lower_across);
+    let turned =
+        |(cos, sin): (f32, f32)| lower_along + lower_across * cos + hinge_cross_lower * sin;
+    let bend_of = |candidate| upper.cross(turned(candidate)).dot(hinge);
+    // The candidate that moves least: the larger cosine.
+    let smallest =
+        |[first, second]: [(f32, f32); 2]| if first.0 >= second.0 { first } else { second };
     let chosen = if !straight {
         // Keep the bend the chain already has (no knee flip), or else move least.
         let current_sign = bend_normal.dot(hinge).signum();
-        let keeps: [bool; 2] = candidates.map(|angle| bend_of(angle).signum() == current_sign);
+        let keeps: [bool; 2] =
+            candidates.map(|candidate| bend_of(candidate).signum() == current_sign);
         match keeps {
             [true, false] => candidates[0],
             [false, true] => candidates[1],
@@ -322,8 +345,8 @@ fn bend_to_length(
         }
     } else if let Some(pole) = settings.pole {
         // Straight: bend so the knee already points toward the pole.
-        let score = |angle: f32| {
-            let end = middle + Quat::from_axis_angle(hinge, angle) * lower;
+        let score = |candidate| {
+            let end = middle + turned(candidate);
             let Some(line) = direction(end - root) else {
                 return f32::NEG_INFINITY;
             };
@@ -343,27 +366,7 @@ fn bend_to_length(
     } else {
         candidates[1]
     };
-    rotate_joint(joints, 1, Quat::from_axis_angle(hinge, chosen));
-}
-
-#[inline]
-fn wrap(angle: f32) -> f32 {
-    if angle > PI {
-        angle - 2.0 * PI
-    } else if angle < -PI {
-        angle + 2.0 * PI
-    } else {
-        angle
-    }
-}
-
-#[inline]
-fn smallest(candidates: [f32; 2]) -> f32 {
-    if candidates[0].abs() <= candidates[1].abs() {
-        candidates[0]
-    } else {
-        candidates[1]
-    }
+    rotate_joint(joints, 1, rotation_from_cos_sin(hinge, chosen.0, chosen.1));
 }
 
 /// The notes' Euler aim in `frame` (+X forward, +Y up):
@@ -394,8 +397,7 @@ fn twist_toward_pole(joints: &mut [JointPose; 3], axis: Vec3, pole_offset: Vec3)
     {
         return;
     }
-    let angle = signed_angle_about(axis, knee_across, pole_across);
-    rotate_joint(joints, 0, Quat::from_axis_angle(axis, angle));
+    rotate_joint(joints, 0, turn_about(axis, knee_across, pole_across));
 }
 
 /// How far along `up` (zero or negative) the root of a two-bone chain
