@@ -203,9 +203,9 @@ impl CcdSolver {
         error: f32,
     ) -> f32 {
         let effector = joints.len() - 1;
+        // The sweep just left the chain's locals in `candidate`.
         self.current.clear();
-        self.current
-            .extend(joints[..effector].iter().map(JointPose::local_rotation));
+        self.current.extend_from_slice(&self.candidate);
         self.steps.clear();
         self.steps.extend(
             self.previous
@@ -292,7 +292,8 @@ impl CcdSolver {
     /// and the steps after it are at `i`'s ancestors, which need only their
     /// own pose and the effector's position: so a step turns joint `i` and
     /// the effector, and one forward-kinematics pass at the end puts every
-    /// joint in between where its unchanged local rotation says.
+    /// joint in between where its unchanged local rotation says. Leaves the
+    /// chain's local rotations in `candidate`.
     fn sweep(
         &mut self,
         joints: &mut [JointPose],

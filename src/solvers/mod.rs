@@ -55,13 +55,16 @@ pub(crate) fn shortest_arc(from: Vec3, to: Vec3) -> Quat {
     let w = 1.0 + dot;
     if w < 0.5 {
         // Obtuse: `1 + dot` cancels (near a half turn it keeps no digits),
-        // so take the angle from atan2 and the axis from the cross product
-        // (whose error cannot move `to` more than rounding).
+        // so the turn comes from `dot` and `|cross|` directly.
+        // Near a half turn the cross product is tiny and its rounding can
+        // tilt it toward `from`, which would swing `from` off course: keep
+        // only its part across `from` (within that plane any axis is as good
+        // to rounding).
         let sin = cross.length();
-        if sin <= 1e-12 {
-            return Quat::from_axis_angle(from.any_orthonormal_vector(), core::f32::consts::PI);
-        }
-        return rotation_from_cos_sin(cross / sin, dot, sin);
+        let axis = (cross - from * from.dot(cross))
+            .try_normalize()
+            .unwrap_or_else(|| from.any_orthonormal_vector());
+        return rotation_from_cos_sin(axis, dot, sin);
     }
     Quat::from_xyzw(cross.x, cross.y, cross.z, w).normalize()
 }
@@ -89,7 +92,8 @@ pub(crate) fn turn_about(axis: Vec3, a: Vec3, b: Vec3) -> Quat {
     let b = b - axis * axis.dot(b);
     let sin = axis.dot(a.cross(b));
     let cos = a.dot(b);
-    let length = sin.hypot(cos);
+    // Not `hypot` (slow in libm); the projections are bone-sized.
+    let length = (sin * sin + cos * cos).sqrt();
     if length == 0.0 || !length.is_finite() {
         return Quat::IDENTITY;
     }

@@ -283,7 +283,7 @@ fn bend_to_length(
     let lower_across = lower - lower_along;
     let b = upper.dot(lower_across);
     let c = upper.dot(hinge.cross(lower_across));
-    let amplitude = b.hypot(c);
+    let amplitude = (b * b + c * c).sqrt();
     if amplitude <= LENGTH_EPSILON * LENGTH_EPSILON {
         // The hinge is parallel to a bone: turning it cannot change the length.
         return;
