@@ -148,6 +148,20 @@ impl CcdSolver {
             }
         }
 
+        // Every buffer at the chain's length up front: the extrapolation
+        // swaps buffers, which would otherwise hand a short one to a later
+        // frame (and allocate then).
+        for buffer in [
+            &mut self.previous,
+            &mut self.current,
+            &mut self.candidate,
+            &mut self.best,
+            &mut self.steps,
+            &mut self.links,
+        ] {
+            buffer.reserve(joints.len().saturating_sub(buffer.len()));
+        }
+        self.offsets.reserve(joints.len().saturating_sub(self.offsets.len()));
         self.capture_structure(joints);
         let accelerate = settings.accelerate && settings.max_step_angle.is_none();
         if accelerate {
