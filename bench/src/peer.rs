@@ -16,7 +16,7 @@ use bevy_mod_inverse_kinematics::{IKSolverSystemSet, IkConstraint, InverseKinema
 use std::time::{Duration, Instant};
 
 use crate::solver::REACHED;
-use crate::{Chain, Rng};
+use crate::{Rng, random_chain, reachable_target};
 
 /// Which solver runs.
 #[derive(Clone, Copy, Debug, PartialEq, Eq)]
@@ -56,16 +56,32 @@ struct Run {
     errors: Vec<(f32, f32)>,
 }
 
+/// One side-by-side run.
+#[derive(Clone, Copy, Debug)]
+pub struct PeerRun {
+    pub side: Side,
+    pub joints: usize,
+    pub chains: usize,
+    pub iterations: u32,
+    /// Where our CCD stops (default 1e-3 x reach).
+    pub tolerance: Option<f32>,
+    pub warmup: usize,
+    pub frames: usize,
+    pub seed: u64,
+}
+
 /// Runs `chains` chains of `joints` joints for `warmup + frames` frames.
-pub fn peer_run(
-    side: Side,
-    joints: usize,
-    chains: usize,
-    iterations: u32,
-    warmup: usize,
-    frames: usize,
-    seed: u64,
-) -> FrameFigures {
+pub fn peer_run(run: PeerRun) -> FrameFigures {
+    let PeerRun {
+        side,
+        joints,
+        chains,
+        iterations,
+        tolerance,
+        warmup,
+        frames,
+        seed,
+    } = run;
     let mut app = App::new();
     app.add_plugins((
         MinimalPlugins.set(TaskPoolPlugin {
@@ -108,8 +124,10 @@ pub fn peer_run(
     let mut rng = Rng::new(seed);
     let world = app.world_mut();
     for _ in 0..chains {
-        let chain = Chain::random(&mut rng, joints);
-        let targets = (0..16).map(|_| chain.reachable_target(&mut rng)).collect();
+        let chain = random_chain(&mut rng, joints);
+        let targets = (0..16)
+            .map(|_| reachable_target(&chain, &mut rng))
+            .collect();
         let base = world
             .spawn(
                 Transform::from_translation(chain.base_position).with_rotation(chain.base_rotation),
@@ -125,7 +143,7 @@ pub fn peer_run(
             };
             parent = world
                 .spawn((
-                    Transform::from_translation(offset).with_rotation(chain.rest[index]),
+                    Transform::from_translation(offset).with_rotation(chain.locals[index]),
                     ChildOf(parent),
                 ))
                 .id();
@@ -151,7 +169,7 @@ pub fn peer_run(
                     target: target.into(),
                     chain_length: joints,
                     iterations,
-                    tolerance: REACHED * reach,
+                    tolerance: tolerance.unwrap_or(REACHED * reach),
                     ..default()
                 });
             }
@@ -168,7 +186,7 @@ pub fn peer_run(
         }
         world.spawn(BenchChain {
             joints: entities,
-            rest: chain.rest.clone(),
+            rest: chain.locals.clone(),
             effector,
             target,
             targets,

@@ -8,7 +8,7 @@ use bevy_ik_rig::solvers::{
 use std::hint::black_box;
 use std::time::Instant;
 
-use crate::{Chain, Rng, median};
+use crate::{Chain, Rng, median, random_chain, reachable_target};
 
 /// "Reached": the effector ends within this fraction of the chain's reach.
 pub const REACHED: f32 = 1e-3;
@@ -25,9 +25,9 @@ pub struct CcdCase {
 impl CcdCase {
     fn new(chain: &Chain, target: Vec3) -> Self {
         Self {
-            start: chain.rest_poses(),
+            start: chain.poses(),
             constraints: chain
-                .rest
+                .locals
                 .iter()
                 .map(|rest| JointConstraint::new(*rest, JointLimit::Free))
                 .collect(),
@@ -42,8 +42,8 @@ pub fn ccd_cases(joints: usize, count: usize, seed: u64) -> Vec<CcdCase> {
     let mut rng = Rng::new(seed);
     (0..count)
         .map(|_| {
-            let chain = Chain::random(&mut rng, joints);
-            let target = chain.reachable_target(&mut rng);
+            let chain = random_chain(&mut rng, joints);
+            let target = reachable_target(&chain, &mut rng);
             CcdCase::new(&chain, target)
         })
         .collect()
@@ -147,9 +147,9 @@ pub fn two_bone_cases(count: usize, seed: u64) -> Vec<TwoBoneCase> {
     let mut rng = Rng::new(seed);
     (0..count)
         .map(|_| {
-            let chain = Chain::random(&mut rng, 2);
-            let target = chain.reachable_target(&mut rng);
-            let start: [JointPose; 3] = chain.rest_poses().try_into().unwrap();
+            let chain = random_chain(&mut rng, 2);
+            let target = reachable_target(&chain, &mut rng);
+            let start: [JointPose; 3] = chain.poses().try_into().unwrap();
             let pole = start[0].position
                 + crate::Rng::new(rng.next_u64()).rotation() * Vec3::X * chain.reach();
             TwoBoneCase {

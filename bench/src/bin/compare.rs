@@ -6,9 +6,9 @@
 
 use bevy_ik_rig_bench::alloc::CountingAllocator;
 use bevy_ik_rig_bench::crowd::crowd_run;
-use bevy_ik_rig_bench::peer::{Side, peer_run};
+use bevy_ik_rig_bench::peer::{PeerRun, Side, peer_run};
 use bevy_ik_rig_bench::solver::*;
-use bevy_ik_rig_bench::{Chain, Rng};
+use bevy_ik_rig_bench::{Chain, Rng, random_chain, reachable_target};
 use std::path::{Path, PathBuf};
 use std::process::Command;
 
@@ -99,9 +99,9 @@ fn solver_level(quick: bool) {
 fn three_js(quick: bool) {
     println!("## CCD, 6 joints, 10 iterations: bevy_ik_rig against three.js's CCDIKSolver\n");
     let mut rng = Rng::new(42);
-    let chain = Chain::random(&mut rng, 6);
+    let chain = random_chain(&mut rng, 6);
     let targets: Vec<_> = (0..1000)
-        .map(|_| chain.reachable_target(&mut rng))
+        .map(|_| reachable_target(&chain, &mut rng))
         .collect();
     let cases = fixed_chain_cases(&chain, &targets);
     let ours = measure_ccd(&cases, 10, if quick { 5 } else { 31 });
@@ -147,13 +147,13 @@ fn write_cases(path: &Path, chain: &Chain, targets: &[bevy::math::Vec3], iterati
     let list = |items: Vec<String>| format!("[{}]", items.join(","));
     let json = format!(
         "{{\"joints\":{},\"iterations\":{},\"tolerance\":{},\"reach\":{},\"base_position\":{},\"base_rotation\":{},\"rest\":{},\"offsets\":{},\"targets\":{}}}",
-        chain.rest.len(),
+        chain.locals.len(),
         iterations,
         REACHED * chain.reach(),
         chain.reach(),
         vec3(chain.base_position),
         quat(chain.base_rotation),
-        list(chain.rest.iter().map(|q| quat(*q)).collect()),
+        list(chain.locals.iter().map(|q| quat(*q)).collect()),
         list(chain.offsets.iter().map(|v| vec3(*v)).collect()),
         list(targets.iter().map(|v| vec3(*v)).collect()),
     );
@@ -202,16 +202,41 @@ fn peer(quick: bool) {
         "| chains | solver | ms per frame in IK | reached within 1e-3 x reach | mean error | max error |"
     );
     println!("|---|---|---|---|---|---|");
+    // The peer stops once the squared distance is below 0.001: 3.16 cm.
+    let peer_tolerance = 0.001f32.sqrt();
     for (joints, iterations) in [(2, 10), (6, 10)] {
         let mut times = Vec::new();
-        for side in [Side::Ours, Side::Peer] {
-            let figures = peer_run(side, joints, 1000, iterations, warmup, frames, 11);
-            let name = match (side, joints) {
-                (Side::Ours, 2) => "bevy_ik_rig `TwoBoneIk`".to_string(),
-                (Side::Ours, _) => format!("bevy_ik_rig `CcdIk`, {iterations} iterations"),
-                (Side::Peer, _) => {
-                    format!("bevy_mod_inverse_kinematics `IkConstraint`, {iterations} iterations")
+        let runs: &[(Side, Option<f32>)] = if joints == 2 {
+            &[(Side::Ours, None), (Side::Peer, None)]
+        } else {
+            &[
+                (Side::Ours, None),
+                (Side::Ours, Some(peer_tolerance)),
+                (Side::Peer, None),
+            ]
+        };
+        for &(side, tolerance) in runs {
+            let figures = peer_run(PeerRun {
+                side,
+                joints,
+                chains: 1000,
+                iterations,
+                tolerance,
+                warmup,
+                frames,
+                seed: 11,
+            });
+            let name = match (side, joints, tolerance) {
+                (Side::Ours, 2, _) => "bevy_ik_rig `TwoBoneIk`".to_string(),
+                (Side::Ours, _, None) => {
+                    format!("bevy_ik_rig `CcdIk`, {iterations} iterations, tolerance 1e-3 x reach")
                 }
+                (Side::Ours, _, Some(_)) => format!(
+                    "bevy_ik_rig `CcdIk`, {iterations} iterations, the peer's tolerance (3.16 cm)"
+                ),
+                (Side::Peer, _, _) => format!(
+                    "bevy_mod_inverse_kinematics `IkConstraint`, {iterations} iterations (stops within 3.16 cm)"
+                ),
             };
             println!(
                 "| 1000 x {joints} joints | {name} | {:.3} | {:.1} % | {:.2e} | {:.2e} |",
@@ -222,7 +247,17 @@ fn peer(quick: bool) {
             );
             times.push(figures.ms_per_frame);
         }
-        println!("| | ratio | {:.1}x less time | | | |", times[1] / times[0]);
+        let peer = times[times.len() - 1];
+        println!(
+            "| | peer time / ours (first row) | {:.2} | | | |",
+            peer / times[0]
+        );
+        if times.len() == 3 {
+            println!(
+                "| | peer time / ours at the peer's tolerance | {:.2} | | | |",
+                peer / times[1]
+            );
+        }
     }
     println!();
 }
