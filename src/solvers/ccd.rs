@@ -161,7 +161,8 @@ impl CcdSolver {
         ] {
             buffer.reserve(joints.len().saturating_sub(buffer.len()));
         }
-        self.offsets.reserve(joints.len().saturating_sub(self.offsets.len()));
+        self.offsets
+            .reserve(joints.len().saturating_sub(self.offsets.len()));
         self.capture_structure(joints);
         let accelerate = settings.accelerate && settings.max_step_angle.is_none();
         if accelerate {
