@@ -6,8 +6,12 @@
 //!    left it, or, when nothing rewrote it since IK did, the pose before
 //!    that write (so IK never builds up on bones without curves);
 //! 3. rebuild world poses from that pose (`GlobalTransform` is stale here);
-//! 4. solve, blend with the pre-IK pose by `weight`, and write local
+//! 4. solve, blend with the pre-IK pose by `weight`, and queue the local
 //!    rotations, but only finite ones.
+//!
+//! Steps 1 to 4 run in parallel over chains (`par_iter_mut`, reading the
+//! hierarchy only); a sequential pass then writes every chain's queued
+//! rotations into the `Transform`s.
 
 use bevy::ecs::change_detection::{DetectChanges, DetectChangesMut, Mut, Ref};
 use bevy::ecs::component::Component;

@@ -1,8 +1,10 @@
 //! Heavy churn (issue 7): chains spawned and despawned every frame; the
 //! entity count and the resident memory stay flat. A test binary of its
 //! own, so the memory figure is this test's alone. `IK_CHURN_FULL=1` runs
-//! the full 10,000 chains x 1,000 frames (about 10 minutes in a debug
-//! build); the default is 1,000 chains x 60 frames.
+//! the full 10,000 chains x 1,000 frames (18 minutes in a debug build
+//! here, sharing the machine with a CI run: entities 30,041 at frame 100
+//! and at the end, resident memory 77.5 MB then 77.4 MB); the default is
+//! 1,000 chains x 60 frames.
 
 mod common;
 
