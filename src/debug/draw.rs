@@ -116,14 +116,15 @@ fn draw_limits(
     locals: &Query<&Transform>,
     radius: f32,
 ) {
-    let joints: Vec<Entity> = state.joints().collect();
     for (index, constraint) in state.constraints.iter().enumerate() {
         if matches!(constraint.limit, JointLimit::Free) {
             continue;
         }
-        let (Some(&joint), Some(&child)) = (joints.get(index), joints.get(index + 1)) else {
+        let (Some(joint), Some(child)) = (state.records.get(index), state.records.get(index + 1))
+        else {
             continue;
         };
+        let (joint, child) = (joint.entity, child.entity);
         let (Ok(global), Ok(local), Ok(child_local)) =
             (globals.get(joint), locals.get(joint), locals.get(child))
         else {

@@ -358,6 +358,16 @@ fn leg_chain(
         local
     };
     let parent = match hierarchy.parent(hip) {
+        // The usual rig: the thigh hangs from the pelvis, whose parent frame
+        // is already known; no walk up the hierarchy.
+        Some(parent) if parent == pelvis => {
+            below_pelvis = true;
+            let local = hierarchy
+                .transforms
+                .get(pelvis)
+                .map_err(|_| IkProblem::BadJoint(pelvis))?;
+            state.pelvis_parent.child(&pre_ik(pelvis, local))
+        }
         Some(parent) => {
             let mut ancestor = Some(parent);
             for _ in 0..64 {
@@ -452,14 +462,7 @@ fn resolve_bones(
         }
     }
     state.bones = bones;
-    state.bone_refs = core::iter::once(&rig.pelvis)
-        .chain(
-            rig.legs
-                .iter()
-                .flat_map(|leg| [&leg.hip, &leg.knee, &leg.ankle]),
-        )
-        .cloned()
-        .collect();
+    state.bone_refs = rig.bones().cloned().collect();
     state.ground_heights.clear();
     state.contact.clear();
     state.last_root = None;

@@ -3,6 +3,7 @@ use bevy::ecs::name::Name;
 use bevy::ecs::query::Has;
 use bevy::ecs::system::{Query, Res, ResMut};
 use bevy::math::Vec3;
+use bevy::platform::collections::HashMap;
 use bevy::transform::components::Transform;
 
 use super::model::*;
@@ -120,13 +121,16 @@ pub(super) fn refresh_inspector(
         rigs.push((entity, IkRigSettings::Retarget(settings), status));
     }
 
-    let old = std::mem::take(&mut inspector.rigs);
+    // Last frame's rows by rig, to carry edits over (a lookup, not a scan
+    // per rig: a crowd has thousands).
+    let mut old = HashMap::with_capacity(inspector.rigs.len());
+    for rig in std::mem::take(&mut inspector.rigs) {
+        old.entry((rig.read.kind(), rig.entity)).or_insert(rig);
+    }
     inspector.rigs = rigs
         .into_iter()
         .map(|(entity, read, status)| {
-            let previous = old
-                .iter()
-                .find(|rig| rig.entity == entity && rig.read.kind() == read.kind());
+            let previous = old.get(&(read.kind(), entity));
             // An edit made since the last apply survives the refresh.
             let (settings, edit_error) = match previous {
                 Some(rig) if rig.is_edited() && rig.read.kind() == rig.settings.kind() => {

@@ -40,20 +40,20 @@ impl Skeleton {
     pub fn model_pose(&self, locals: &[Transform], out: &mut ModelPose) {
         out.rotations.clear();
         out.positions.clear();
-        let mut scales: Vec<Vec3> = Vec::with_capacity(locals.len());
+        out.scales.clear();
         for (index, local) in locals.iter().enumerate() {
             let (rotation, position, scale) = match self.parents[index] {
                 Some(parent) => (
                     out.rotations[parent] * local.rotation,
                     out.positions[parent]
-                        + out.rotations[parent] * (scales[parent] * local.translation),
-                    scales[parent] * local.scale,
+                        + out.rotations[parent] * (out.scales[parent] * local.translation),
+                    out.scales[parent] * local.scale,
                 ),
                 None => (local.rotation, local.translation, local.scale),
             };
             out.rotations.push(rotation.normalize());
             out.positions.push(position);
-            scales.push(scale);
+            out.scales.push(scale);
         }
     }
 
