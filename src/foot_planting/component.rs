@@ -145,6 +145,18 @@ impl FootPlanting {
     }
 }
 
+impl FootPlanting {
+    /// The bones it names: the pelvis, then `[hip, knee, ankle]` per leg
+    /// (the order of [`FootPlantingState`]'s bones).
+    pub(crate) fn bones(&self) -> impl Iterator<Item = &BoneRef> {
+        core::iter::once(&self.pelvis).chain(
+            self.legs
+                .iter()
+                .flat_map(|leg| [&leg.hip, &leg.knee, &leg.ankle]),
+        )
+    }
+}
+
 impl Default for FootPlanting {
     fn default() -> Self {
         Self::scaled(0.9)
@@ -248,12 +260,7 @@ impl FootPlantingState {
 
     /// `true` when `rig` names the bones this state was resolved from.
     pub(crate) fn resolved_from(&self, rig: &FootPlanting) -> bool {
-        let named = core::iter::once(&rig.pelvis).chain(
-            rig.legs
-                .iter()
-                .flat_map(|leg| [&leg.hip, &leg.knee, &leg.ankle]),
-        );
-        self.bone_refs.len() == 1 + 3 * rig.legs.len() && named.eq(self.bone_refs.iter())
+        self.bone_refs.len() == 1 + 3 * rig.legs.len() && rig.bones().eq(self.bone_refs.iter())
     }
 
     /// Records `problem`; `true` the first time it is seen for this rig.
