@@ -207,7 +207,21 @@ function buildRig( c ) {
 	};
 	const solver = new CCDIKSolver( mesh, [ ik ] );
 
-	return { base, joints, effector, target, rest, solver, mesh };
+	// One solve, exactly as timed: pose reset to rest, target placed (its
+	// matrixWorld updated: the solver reads target.matrixWorld as is), the
+	// chain's world matrices refreshed (the solver reads the links' and the
+	// effector's matrixWorld at the start), then solver.update().
+	const solve = ( position ) => {
+
+		for ( let i = 0; i < joints.length; i ++ ) joints[ i ].quaternion.copy( rest[ i ] );
+		target.position.copy( position );
+		target.updateMatrixWorld();
+		base.updateMatrixWorld( true );
+		solver.update();
+
+	};
+
+	return { base, joints, effector, target, rest, solver, mesh, solve };
 
 }
 
@@ -216,7 +230,7 @@ function main() {
 	const args = parseArgs( process.argv.slice( 2 ) );
 	const c = loadCases( args.file );
 	const rig = buildRig( c );
-	const { base, joints, effector, target, rest, solver } = rig;
+	const { base, joints, effector } = rig;
 	const targets = c.targets.map( vec );
 	const n = joints.length;
 	const m = targets.length;
@@ -250,11 +264,7 @@ function main() {
 		const incremental = new Vector3();
 		for ( let t = 0; t < m; t ++ ) {
 
-			for ( let i = 0; i < n; i ++ ) joints[ i ].quaternion.copy( rest[ i ] );
-			target.position.copy( targets[ t ] );
-			target.updateMatrixWorld();
-			base.updateMatrixWorld( true );
-			solver.update();
+			rig.solve( targets[ t ] );
 			incremental.setFromMatrixPosition( effector.matrixWorld );
 			maxIncremental = Math.max( maxIncremental, measureEffector().distanceTo( incremental ) );
 			for ( const j of joints ) maxQuatNormDrift = Math.max( maxQuatNormDrift, Math.abs( j.quaternion.length() - 1 ) );
@@ -273,26 +283,14 @@ function main() {
 
 	}
 
-	// One solve, exactly as timed: pose reset to rest, target placed (its
-	// matrixWorld updated: the solver reads target.matrixWorld as is), the
-	// chain's world matrices refreshed (the solver reads the links' and the
-	// effector's matrixWorld at the start), then solver.update().
-	const solve = ( t ) => {
-
-		for ( let i = 0; i < n; i ++ ) joints[ i ].quaternion.copy( rest[ i ] );
-		target.position.copy( targets[ t ] );
-		target.updateMatrixWorld();
-		base.updateMatrixWorld( true );
-		solver.update();
-
-	};
+	const solve = ( t ) => rig.solve( targets[ t ] );
 
 	// Warm-up (JIT): untimed passes over all targets.
 	const warmup = args.warmup ?? Math.max( 1, Math.ceil( 2000 / m ) );
 	for ( let w = 0; w < warmup; w ++ ) for ( let t = 0; t < m; t ++ ) solve( t );
 
 	// Timed loop: R passes over the target list; per solve it contains only
-	// solve() above (reset + set target + matrix updates + solver.update()),
+	// rig.solve() (reset + set target + matrix updates + solver.update()),
 	// no accuracy measurement.
 	const start = process.hrtime.bigint();
 	for ( let r = 0; r < args.repeat; r ++ ) for ( let t = 0; t < m; t ++ ) solve( t );
@@ -339,7 +337,7 @@ function main() {
 // (every link's angle < 1e-5 rad), after which further sweeps are no-ops.
 function sweepDetail( rig, c, targets, measureEffector ) {
 
-	const { joints, target, rest, solver, base } = rig;
+	const { joints, rest, solver, base } = rig;
 	const ik = solver.iks[ 0 ];
 	const n = joints.length;
 	const m = targets.length;
@@ -354,11 +352,7 @@ function sweepDetail( rig, c, targets, measureEffector ) {
 	for ( let t = 0; t < m; t ++ ) {
 
 		// Reference: the ordinary solve.
-		for ( let i = 0; i < n; i ++ ) joints[ i ].quaternion.copy( rest[ i ] );
-		target.position.copy( targets[ t ] );
-		target.updateMatrixWorld();
-		base.updateMatrixWorld( true );
-		solver.update();
+		rig.solve( targets[ t ] );
 		viaFull.copy( measureEffector() );
 
 		// Replay sweep by sweep.
