@@ -64,21 +64,22 @@ pub(crate) fn shortest_arc(from: Vec3, to: Vec3) -> Quat {
         let axis = (cross - from * from.dot(cross))
             .try_normalize()
             .unwrap_or_else(|| from.any_orthonormal_vector());
-        return rotation_from_cos_sin(axis, dot, sin);
+        return rotation_from_cos_sin(axis, dot, sin, 1.0);
     }
     Quat::from_xyzw(cross.x, cross.y, cross.z, w).normalize()
 }
 
-/// The rotation by the angle whose cosine and sine are `cos` and `sin`
-/// (`cos^2 + sin^2 = 1`) about `axis` (unit), without trigonometry: the
-/// half-angle quaternion is `(sin, 1 - cos)` or `(1 + cos, sin)` scaled,
-/// whichever does not cancel.
+/// The rotation by the angle whose cosine and sine are `cos / scale` and
+/// `sin / scale` (`scale = sqrt(cos^2 + sin^2)`, or `1` for unit values)
+/// about `axis` (unit), without trigonometry: the half-angle quaternion is
+/// `(sin, scale - cos)` or `(scale + cos, sin)` scaled, whichever does not
+/// cancel.
 #[inline]
-pub(crate) fn rotation_from_cos_sin(axis: Vec3, cos: f32, sin: f32) -> Quat {
+pub(crate) fn rotation_from_cos_sin(axis: Vec3, cos: f32, sin: f32, scale: f32) -> Quat {
     let (w, v) = if cos >= 0.0 {
-        (1.0 + cos, axis * sin)
+        (scale + cos, axis * sin)
     } else {
-        (sin, axis * (1.0 - cos))
+        (sin, axis * (scale - cos))
     };
     Quat::from_xyzw(v.x, v.y, v.z, w).normalize()
 }
@@ -97,7 +98,7 @@ pub(crate) fn turn_about(axis: Vec3, a: Vec3, b: Vec3) -> Quat {
     if length == 0.0 || !length.is_finite() {
         return Quat::IDENTITY;
     }
-    rotation_from_cos_sin(axis, cos / length, sin / length)
+    rotation_from_cos_sin(axis, cos, sin, length)
 }
 
 /// The angle (radians, 0 to pi) of the rotation between `a` and `b`.

@@ -7,8 +7,7 @@ use bevy::reflect::Reflect;
 use core::f32::consts::PI;
 
 use super::{
-    JointPose, LENGTH_EPSILON, direction, rotate_joint, rotation_from_cos_sin, shortest_arc,
-    tame_far_target, turn_about,
+    JointPose, LENGTH_EPSILON, direction, rotation_from_cos_sin, shortest_arc, tame_far_target,
 };
 
 /// How the aim step turns the bent chain toward the target.
@@ -189,14 +188,18 @@ pub fn solve_two_bone(
     }
 
     let root = joints[0].position;
-    let l1 = root.distance(joints[1].position);
-    let l2 = joints[1].position.distance(joints[2].position);
+    let upper = joints[1].position - root;
+    let lower = joints[2].position - joints[1].position;
+    let (l1, l2) = (upper.length(), lower.length());
     let reach = l1 + l2;
     let target = tame_far_target(root, target, reach);
     let to_target = target - root;
     let distance = to_target.length();
 
-    if l1 > LENGTH_EPSILON && l2 > LENGTH_EPSILON {
+    // The whole solve is two rotations, worked out on the bone vectors and
+    // applied once at the end: `bend` turns the lower bone about the middle
+    // joint, `root_turn` (aim, then pole twist) turns the whole chain.
+    let (bend, lower) = if l1 > LENGTH_EPSILON && l2 > LENGTH_EPSILON {
         let shortest = (l1 - l2).abs();
         let wanted = if settings.soft_reach > 0.0 {
             soft_reach_distance(distance, reach, settings.soft_reach)
@@ -204,39 +207,66 @@ pub fn solve_two_bone(
             distance
         };
         report.out_of_reach = distance > reach || distance < shortest;
-        bend_to_length(joints, wanted.clamp(shortest, reach), target, settings);
+        bend_to_length(
+            upper,
+            lower,
+            (l1, l2),
+            wanted.clamp(shortest, reach),
+            to_target,
+            settings.hinge_axis,
+            settings.pole.map(|pole| pole - root),
+        )
     } else {
         report.zero_length_bone = true;
-    }
+        (Quat::IDENTITY, lower)
+    };
 
     // Directions judged relative to the chain's size (a millimetre chain's
     // target a micrometre away is not "at the root").
-    let scaled = |v: Vec3| {
-        if reach > 0.0 && reach.is_finite() {
-            direction(v / reach)
-        } else {
-            direction(v)
-        }
+    let shortest_direction = if reach > 0.0 && reach.is_finite() {
+        LENGTH_EPSILON * reach
+    } else {
+        LENGTH_EPSILON
     };
-    match scaled(to_target) {
+    let direction_of = |v: Vec3, length: f32| {
+        (length > shortest_direction && length.is_finite()).then(|| v / length)
+    };
+    let end_offset = upper + lower;
+    let root_turn = match direction_of(to_target, distance) {
         Some(aim) => {
-            if let Some(current) = scaled(joints[2].position - root) {
-                let turn = match settings.aim {
+            let aim_turn = match direction_of(end_offset, end_offset.length()) {
+                Some(current) => match settings.aim {
                     AimMethod::ShortestArc => shortest_arc(current, aim),
                     AimMethod::EulerYawPitch => euler_aim(current, to_target, settings.aim_frame),
-                };
-                rotate_joint(joints, 0, turn);
-            }
-            if settings.aim == AimMethod::ShortestArc
-                && let Some(pole) = settings.pole
-            {
-                twist_toward_pole(joints, aim, pole - root);
+                },
+                None => Quat::IDENTITY,
+            };
+            match settings.pole {
+                Some(pole) if settings.aim == AimMethod::ShortestArc => {
+                    twist_toward_pole(aim, aim_turn * upper, pole - root) * aim_turn
+                }
+                _ => aim_turn,
             }
         }
-        None => report.target_at_root = true,
-    }
+        None => {
+            report.target_at_root = true;
+            Quat::IDENTITY
+        }
+    };
 
-    report.error = joints[2].position.distance(target);
+    // Forward kinematics of the two rotations, as `rotate_joint` would do
+    // them one after the other.
+    let [root_joint, middle_joint, end_joint] = joints;
+    let below_middle = root_turn * bend;
+    root_joint.rotation = (root_turn * root_joint.rotation).normalize();
+    middle_joint.position = root + root_turn * upper;
+    middle_joint.rotation = (below_middle * middle_joint.rotation).normalize();
+    middle_joint.parent_rotation = (root_turn * middle_joint.parent_rotation).normalize();
+    end_joint.position = middle_joint.position + root_turn * lower;
+    end_joint.rotation = (below_middle * end_joint.rotation).normalize();
+    end_joint.parent_rotation = (below_middle * end_joint.parent_rotation).normalize();
+
+    report.error = end_joint.position.distance(target);
     report
 }
 
@@ -254,40 +284,40 @@ fn pose_is_finite(joint: &JointPose) -> bool {
 /// closed form with two mirrored answers. When `h` is perpendicular to both
 /// bones this is exactly the law of cosines of the notes.
 fn bend_to_length(
-    joints: &mut [JointPose; 3],
+    upper: Vec3,
+    lower: Vec3,
+    (l1, l2): (f32, f32),
     wanted: f32,
-    target: Vec3,
-    settings: &TwoBoneSettings,
-) {
-    let root = joints[0].position;
-    let middle = joints[1].position;
-    let upper = middle - root;
-    let lower = joints[2].position - middle;
-    let (l1, l2) = (upper.length(), lower.length());
+    to_target: Vec3,
+    hinge_axis: Option<Vec3>,
+    pole_offset: Option<Vec3>,
+) -> (Quat, Vec3) {
+    let unchanged = (Quat::IDENTITY, lower);
     let bend_normal = upper.cross(lower);
-    let straight = bend_normal.length() <= 1e-4 * l1 * l2;
+    let bend_area = bend_normal.length();
+    let straight = bend_area <= 1e-4 * l1 * l2;
 
     // Cross products of bones are areas: normalise them by the bones'
     // lengths first, so a millimetre-sized chain is judged like a big one.
     let unit_upper = upper / l1;
     let across = |other: Vec3| direction(unit_upper.cross(other / other.length()));
-    let hinge = settings
-        .hinge_axis
-        .and_then(direction)
-        .or_else(|| if straight { None } else { across(lower) })
-        .or_else(|| settings.pole.and_then(|pole| across(pole - root)))
-        .or_else(|| across(target - root))
-        .unwrap_or_else(|| unit_upper.any_orthonormal_vector());
+    let given_hinge = hinge_axis.and_then(direction);
+    // Bending in the plane the bones already span: the hinge is across both.
+    let across_both = given_hinge.is_none() && !straight;
+    let hinge = if across_both {
+        bend_normal / bend_area
+    } else {
+        given_hinge
+            .or_else(|| pole_offset.and_then(across))
+            .or_else(|| across(to_target))
+            .unwrap_or_else(|| unit_upper.any_orthonormal_vector())
+    };
 
     let lower_along = hinge * hinge.dot(lower);
     let lower_across = lower - lower_along;
+    let hinge_cross_lower = hinge.cross(lower_across);
     let b = upper.dot(lower_across);
-    let c = upper.dot(hinge.cross(lower_across));
-    let amplitude = (b * b + c * c).sqrt();
-    if amplitude <= LENGTH_EPSILON * LENGTH_EPSILON {
-        // The hinge is parallel to a bone: turning it cannot change the length.
-        return;
-    }
+    let c = upper.dot(hinge_cross_lower);
     // `cos(theta - phase) = k / amplitude`; near full extension or a full
     // fold `acos` of that ratio loses half the digits, so the half-angle
     // comes from the distances to the nearest and farthest reachable
@@ -295,11 +325,24 @@ fn bend_to_length(
     // across the hinge, the end reaches from `w_min` to `w_max`, and
     // `tan^2(spread / 2) = (amplitude - k) / (amplitude + k)
     //                    = (w_max^2 - wanted^2) / (wanted^2 - w_min^2)`.
-    let axial = (hinge.dot(upper) + hinge.dot(lower)).powi(2);
-    let upper_across = (upper - hinge * hinge.dot(upper)).length();
-    let lower_across_length = lower_across.length();
-    let w_max = (axial + (upper_across + lower_across_length).powi(2)).sqrt();
-    let w_min = (axial + (upper_across - lower_across_length).powi(2)).sqrt();
+    let (amplitude, w_min, w_max) = if across_both {
+        // Both bones lie across the hinge: the notes' law of cosines, with
+        // `(u . v)^2 + |u x v|^2 = l1^2 l2^2`.
+        (l1 * l2, (l1 - l2).abs(), l1 + l2)
+    } else {
+        let axial = (hinge.dot(upper) + hinge.dot(lower)).powi(2);
+        let upper_across = (upper - hinge * hinge.dot(upper)).length();
+        let lower_across_length = lower_across.length();
+        (
+            (b * b + c * c).sqrt(),
+            (axial + (upper_across - lower_across_length).powi(2)).sqrt(),
+            (axial + (upper_across + lower_across_length).powi(2)).sqrt(),
+        )
+    };
+    if amplitude <= LENGTH_EPSILON * LENGTH_EPSILON {
+        // The hinge is parallel to a bone: turning it cannot change the length.
+        return unchanged;
+    }
     let wanted = wanted.clamp(w_min, w_max);
     let farther = ((w_max - wanted) * (w_max + wanted)).max(0.0);
     let nearer = ((wanted - w_min) * (wanted + w_min)).max(0.0);
@@ -326,7 +369,6 @@ fn bend_to_length(
         ),
     ];
     // The lower bone turned by a candidate (Rodrigues).
-    let hinge_cross_lower = hinge.cross(lower_across);
     let turned =
         |(cos, sin): (f32, f32)| lower_along + lower_across * cos + hinge_cross_lower * sin;
     let bend_of = |candidate| upper.cross(turned(candidate)).dot(hinge);
@@ -336,23 +378,21 @@ fn bend_to_length(
     let chosen = if !straight {
         // Keep the bend the chain already has (no knee flip), or else move least.
         let current_sign = bend_normal.dot(hinge).signum();
-        let keeps: [bool; 2] =
-            candidates.map(|candidate| bend_of(candidate).signum() == current_sign);
-        match keeps {
+        let keeps = |candidate| bend_of(candidate).signum() == current_sign;
+        match [keeps(candidates[0]), keeps(candidates[1])] {
             [true, false] => candidates[0],
             [false, true] => candidates[1],
             _ => smallest(candidates),
         }
-    } else if let Some(pole) = settings.pole {
+    } else if let Some(pole_offset) = pole_offset {
         // Straight: bend so the knee already points toward the pole.
         let score = |candidate| {
-            let end = middle + turned(candidate);
-            let Some(line) = direction(end - root) else {
+            let Some(line) = direction(upper + turned(candidate)) else {
                 return f32::NEG_INFINITY;
             };
             let knee = upper - line * line.dot(upper);
-            let pole_offset = (pole - root) - line * line.dot(pole - root);
-            knee.dot(pole_offset)
+            let pole_across = pole_offset - line * line.dot(pole_offset);
+            knee.dot(pole_across)
         };
         if score(candidates[0]) >= score(candidates[1]) {
             candidates[0]
@@ -366,7 +406,8 @@ fn bend_to_length(
     } else {
         candidates[1]
     };
-    rotate_joint(joints, 1, rotation_from_cos_sin(hinge, chosen.0, chosen.1));
+    let bend = rotation_from_cos_sin(hinge, chosen.0, chosen.1, 1.0);
+    (bend, bend * lower)
 }
 
 /// The notes' Euler aim in `frame` (+X forward, +Y up):
@@ -385,19 +426,22 @@ fn euler_aim(current: Vec3, to_target: Vec3, frame: Quat) -> Quat {
     (frame * local * to_frame).normalize()
 }
 
-/// Twists the whole chain about the root-to-target axis so the middle joint
-/// lies in the half-plane of the pole. The end stays where it is.
-fn twist_toward_pole(joints: &mut [JointPose; 3], axis: Vec3, pole_offset: Vec3) {
-    let knee_offset = joints[1].position - joints[0].position;
+/// The twist of the whole chain about the root-to-target `axis` that puts
+/// the middle joint (at `knee_offset` from the root) in the half-plane of
+/// the pole; the end stays where it is.
+fn twist_toward_pole(axis: Vec3, knee_offset: Vec3, pole_offset: Vec3) -> Quat {
     let knee_across = knee_offset - axis * axis.dot(knee_offset);
     let pole_across = pole_offset - axis * axis.dot(pole_offset);
     // A knee on the axis (straight chain) or a pole on it gives no plane.
-    if knee_across.length() <= 1e-5 * knee_offset.length()
-        || pole_across.length() <= 1e-5 * pole_offset.length()
+    if knee_across.length_squared() <= 1e-10 * knee_offset.length_squared()
+        || pole_across.length_squared() <= 1e-10 * pole_offset.length_squared()
     {
-        return;
+        return Quat::IDENTITY;
     }
-    rotate_joint(joints, 0, turn_about(axis, knee_across, pole_across));
+    // The turn's cosine and sine, both scaled by |knee_across| |pole_across|.
+    let cos = knee_across.dot(pole_across);
+    let sin = axis.dot(knee_across.cross(pole_across));
+    rotation_from_cos_sin(axis, cos, sin, (cos * cos + sin * sin).sqrt())
 }
 
 /// How far along `up` (zero or negative) the root of a two-bone chain
