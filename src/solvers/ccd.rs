@@ -12,8 +12,8 @@
 use bevy::math::{Quat, Vec3};
 
 use super::{
-    JointConstraint, JointLimit, JointPose, clamp_rotation_angle, direction, rotate_joint,
-    shortest_arc, tame_far_target, turn_about,
+    JointConstraint, JointLimit, JointPose, clamp_rotation_angle, renormalize, rotate_joint,
+    shortest_arc_between, tame_far_target, turn_about,
 };
 
 /// Options of [`solve_ccd`].
@@ -60,11 +60,16 @@ const MAX_DOUBLINGS: u32 = 4;
 /// A CCD solver with its scratch buffers, so a solve allocates nothing once
 /// the buffers have grown to the chain's length. Keep one per chain (or per
 /// thread) and call [`CcdSolver::solve`].
+///
+/// The solve's state is the chain's local rotations (`current`): a sweep
+/// and an extrapolation change only those, and world poses come from one
+/// forward-kinematics pass at the start of each sweep. The joints are
+/// written once, at the end.
 #[derive(Clone, Debug, Default)]
 pub struct CcdSolver {
     /// Local rotations before the last sweep.
     previous: Vec<Quat>,
-    /// Local rotations after the last sweep.
+    /// Local rotations now: the solve's state.
     current: Vec<Quat>,
     /// Local rotations being tried by an extrapolation.
     candidate: Vec<Quat>,
@@ -77,6 +82,17 @@ pub struct CcdSolver {
     /// Rotation from each joint's frame to the next joint's parent frame
     /// (identity for a direct child; rigid in-between bones otherwise).
     links: Vec<Quat>,
+    /// World pose of each joint at the start of the sweep: its parent
+    /// frame's rotation, its own rotation and its position.
+    world: Vec<WorldJoint>,
+}
+
+/// A joint's world pose within a sweep.
+#[derive(Clone, Copy, Debug)]
+struct WorldJoint {
+    parent_rotation: Quat,
+    rotation: Quat,
+    position: Vec3,
 }
 
 /// Solves a chain (`joints`, root first, effector last) so the effector
@@ -163,28 +179,32 @@ impl CcdSolver {
         }
         self.offsets
             .reserve(joints.len().saturating_sub(self.offsets.len()));
+        self.world
+            .reserve(joints.len().saturating_sub(self.world.len()));
         self.capture_structure(joints);
+        let root = joints[0];
+        self.current.clear();
+        self.current
+            .extend(joints[..effector].iter().map(JointPose::local_rotation));
         let accelerate = settings.accelerate && settings.max_step_angle.is_none();
         if accelerate {
             self.previous.clear();
-            self.previous
-                .extend(joints[..effector].iter().map(JointPose::local_rotation));
+            self.previous.extend_from_slice(&self.current);
         }
+        // Squared distances throughout: no square root per comparison.
         let tolerance = settings.tolerance.max(0.0);
-        let mut error = joints[effector].position.distance(target);
-        while report.iterations < settings.iterations && error > tolerance {
+        let tolerance_squared = tolerance * tolerance;
+        let mut error_squared = joints[effector].position.distance_squared(target);
+        while report.iterations < settings.iterations && error_squared > tolerance_squared {
             report.iterations += 1;
-            error = self.sweep(joints, constraints, target, settings, error);
-            if accelerate && error > tolerance {
-                error = self.extrapolate(joints, constraints, target, error);
+            error_squared = self.sweep(&root, constraints, target, settings, tolerance_squared);
+            if accelerate && error_squared > tolerance_squared {
+                error_squared = self.extrapolate(&root, constraints, target, error_squared);
             }
         }
-        // Rebuild positions from the final rotations and the bones' offsets,
+        // Positions come from the final rotations and the bones' offsets,
         // so rounding over many steps cannot stretch or shrink a bone.
-        self.candidate.clear();
-        self.candidate
-            .extend(joints[..effector].iter().map(JointPose::local_rotation));
-        self.write_candidate(joints);
+        self.write_current(joints);
         report.error = joints[effector].position.distance(target);
         report
     }
@@ -208,19 +228,16 @@ impl CcdSolver {
     }
 
     /// Tries the last sweep's change again, 1, 2, 4 ... times over, and keeps
-    /// the best pose if it beats `error`. Returns the new error. (Each
-    /// doubling squares the per-joint change: no trigonometry.)
+    /// the best pose if it beats `error_squared`. Returns the new squared
+    /// error. (Each doubling squares the per-joint change: no
+    /// trigonometry.)
     fn extrapolate(
         &mut self,
-        joints: &mut [JointPose],
+        root: &JointPose,
         constraints: &[JointConstraint],
         target: Vec3,
-        error: f32,
+        error_squared: f32,
     ) -> f32 {
-        let effector = joints.len() - 1;
-        // The sweep just left the chain's locals in `candidate`.
-        self.current.clear();
-        self.current.extend_from_slice(&self.candidate);
         self.steps.clear();
         self.steps.extend(
             self.previous
@@ -228,7 +245,7 @@ impl CcdSolver {
                 .zip(&self.current)
                 .map(|(previous, current)| (previous.inverse() * *current).normalize()),
         );
-        let mut best_error = error;
+        let mut best_error_squared = error_squared;
         for attempt in 0..MAX_DOUBLINGS {
             if attempt > 0 {
                 for step in &mut self.steps {
@@ -236,24 +253,26 @@ impl CcdSolver {
                 }
             }
             self.fill_candidate(constraints);
-            let tried = self.effector_position(&joints[0]).distance(target);
-            if tried < best_error {
-                best_error = tried;
+            let tried = self
+                .forward_kinematics(root, &self.candidate, |_| {})
+                .0
+                .distance_squared(target);
+            if tried < best_error_squared {
+                best_error_squared = tried;
                 core::mem::swap(&mut self.best, &mut self.candidate);
             } else {
                 break;
             }
         }
-        let error = if best_error < error {
-            core::mem::swap(&mut self.best, &mut self.candidate);
-            self.write_candidate(joints);
-            joints[effector].position.distance(target)
-        } else {
-            error
-        };
         // The next extrapolation continues from this sweep's result.
         core::mem::swap(&mut self.previous, &mut self.current);
-        error
+        if best_error_squared < error_squared {
+            core::mem::swap(&mut self.current, &mut self.best);
+        } else {
+            self.current.clear();
+            self.current.extend_from_slice(&self.previous);
+        }
+        best_error_squared
     }
 
     /// `candidate = current * step`, within limits.
@@ -268,64 +287,85 @@ impl CcdSolver {
         }
     }
 
-    /// Forward kinematics of the candidate locals: where the effector lands.
-    fn effector_position(&self, root: &JointPose) -> Vec3 {
-        let mut parent = root.parent_rotation;
+    /// Forward kinematics of `locals` from `root`: calls `visit` with each
+    /// joint's world pose, and returns where the effector lands and its
+    /// parent frame's rotation.
+    /// (The same arithmetic as the final write, so a stop decided on this
+    /// effector is where the written chain ends.)
+    #[inline]
+    fn forward_kinematics(
+        &self,
+        root: &JointPose,
+        locals: &[Quat],
+        mut visit: impl FnMut(WorldJoint),
+    ) -> (Vec3, Quat) {
+        // The products run on unrenormalised (their length drifts by
+        // rounding, their rotation does not); the poses read off them are
+        // renormalised beside that chain, not on it, so the next joint need
+        // not wait for a renormalisation.
+        let mut parent_product = root.parent_rotation;
+        let mut parent_rotation = root.parent_rotation;
         let mut position = root.position;
-        for (index, local) in self.candidate.iter().enumerate() {
-            let rotation = parent * *local;
+        for (index, local) in locals.iter().enumerate() {
+            let product = parent_product * *local;
+            let rotation = renormalize(product);
+            visit(WorldJoint {
+                parent_rotation,
+                rotation,
+                position,
+            });
             position += rotation * self.offsets[index];
-            parent = rotation * self.links[index + 1];
+            parent_product = product * self.links[index + 1];
+            parent_rotation = renormalize(parent_product);
         }
-        position
+        (position, parent_rotation)
     }
 
-    /// Writes the candidate locals into `joints` by forward kinematics.
-    fn write_candidate(&self, joints: &mut [JointPose]) {
+    /// Writes the current locals into `joints` by forward kinematics.
+    fn write_current(&self, joints: &mut [JointPose]) {
         let effector = joints.len() - 1;
         let effector_local = joints[effector].local_rotation();
-        let mut parent = joints[0].parent_rotation;
-        let mut position = joints[0].position;
-        for (index, joint) in joints.iter_mut().enumerate() {
-            let local = self.candidate.get(index).copied().unwrap_or(effector_local);
-            joint.parent_rotation = parent;
-            joint.position = position;
-            joint.rotation = (parent * local).normalize();
-            if index < effector {
-                position += joint.rotation * self.offsets[index];
-                parent = joint.rotation * self.links[index + 1];
+        let root = joints[0];
+        let mut solved = joints[..effector].iter_mut();
+        let (position, parent_rotation) = self.forward_kinematics(&root, &self.current, |world| {
+            if let Some(joint) = solved.next() {
+                *joint = JointPose::new(world.position, world.rotation, world.parent_rotation);
             }
-        }
+        });
+        joints[effector] = JointPose::new(
+            position,
+            (parent_rotation * effector_local).normalize(),
+            parent_rotation,
+        );
     }
 }
 
 impl CcdSolver {
-    /// One CCD sweep from the effector's parent back to the root. Returns
-    /// the new error.
+    /// One CCD sweep from the effector's parent back to the root, on the
+    /// current locals. Returns the new squared error.
     ///
     /// A step at joint `i` moves only joint `i` and what hangs below it,
     /// and the steps after it are at `i`'s ancestors, which need only their
-    /// own pose and the effector's position: so a step turns joint `i` and
-    /// the effector, and one forward-kinematics pass at the end puts every
-    /// joint in between where its unchanged local rotation says. Leaves the
-    /// chain's local rotations in `candidate`.
+    /// own pose and the effector's position: so one forward-kinematics pass
+    /// at the start gives every pose the sweep reads, and a step turns only
+    /// joint `i`'s local rotation and the effector.
     fn sweep(
         &mut self,
-        joints: &mut [JointPose],
+        root: &JointPose,
         constraints: &[JointConstraint],
         target: Vec3,
         settings: &CcdSettings,
-        mut error: f32,
+        tolerance_squared: f32,
     ) -> f32 {
-        let effector = joints.len() - 1;
-        self.candidate.clear();
-        self.candidate
-            .extend(joints[..effector].iter().map(JointPose::local_rotation));
-        let mut effector_position = joints[effector].position;
-        let mut lowest_turned = None;
-        for index in (0..effector).rev() {
+        let mut world = core::mem::take(&mut self.world);
+        world.clear();
+        let (mut effector_position, _) =
+            self.forward_kinematics(root, &self.current, |joint| world.push(joint));
+        let mut error_squared = effector_position.distance_squared(target);
+        for (index, joint) in world.iter().enumerate().rev() {
             let constraint = constraints.get(index);
-            let Some(turn) = step_turn(&joints[index], effector_position, target, constraint)
+            let to_effector = effector_position - joint.position;
+            let Some(turn) = step_turn(joint, to_effector, target - joint.position, constraint)
             else {
                 continue;
             };
@@ -333,54 +373,54 @@ impl CcdSolver {
                 Some(max) => clamp_rotation_angle(turn, max.max(0.0)),
                 None => turn,
             };
-            let turn = match constraint {
+            let wanted = joint.parent_rotation.inverse() * turn * joint.rotation;
+            let (turn, local) = match constraint {
                 Some(constraint) if constraint.limit != JointLimit::Free => {
-                    let joint = &joints[index];
-                    let wanted = joint.parent_rotation.inverse() * turn * joint.rotation;
-                    let allowed = joint.parent_rotation * constraint.clamp_local(wanted);
-                    allowed * joint.rotation.inverse()
+                    let allowed = constraint.clamp_local(wanted);
+                    let turn = joint.parent_rotation * allowed * joint.rotation.inverse();
+                    (turn, allowed)
                 }
-                _ => turn,
+                _ => (turn, wanted.normalize()),
             };
-            let pivot = joints[index].position;
-            let moved = pivot + turn * (effector_position - pivot);
-            let moved_error = moved.distance(target);
-            if moved_error >= error {
+            let moved = joint.position + turn * to_effector;
+            let moved_error_squared = moved.distance_squared(target);
+            if moved_error_squared >= error_squared {
                 // A clamped step can make things worse; never take one.
                 continue;
             }
-            let joint = &mut joints[index];
-            joint.rotation = (turn * joint.rotation).normalize();
-            self.candidate[index] = joint.local_rotation();
+            self.current[index] = local;
             effector_position = moved;
-            lowest_turned = Some(index);
-            error = moved_error;
-            if error <= settings.tolerance {
+            error_squared = moved_error_squared;
+            if error_squared <= tolerance_squared {
                 break;
             }
         }
-        if lowest_turned.is_some() {
-            self.write_candidate(joints);
-            error = joints[effector].position.distance(target);
+        self.world = world;
+        if error_squared <= tolerance_squared {
+            // The effector moved step by step carries each step's rounding:
+            // stop on where forward kinematics puts it.
+            error_squared = self
+                .forward_kinematics(root, &self.current, |_| {})
+                .0
+                .distance_squared(target);
         }
-        error
+        error_squared
     }
 }
 
-/// The turn of one CCD step at `joint`: about its hinge axis when it has one
-/// (both directions projected on the hinge plane), else the shortest arc.
+/// The turn of one CCD step at `joint`, from the directions to the effector
+/// and to the target: about its hinge axis when it has one (both directions
+/// projected on the hinge plane), else the shortest arc.
 #[inline]
 fn step_turn(
-    joint: &JointPose,
-    effector: Vec3,
-    target: Vec3,
+    joint: &WorldJoint,
+    to_effector: Vec3,
+    to_target: Vec3,
     constraint: Option<&JointConstraint>,
 ) -> Option<Quat> {
-    let to_effector = effector - joint.position;
-    let to_target = target - joint.position;
     match constraint.and_then(|c| c.world_hinge_axis(joint.parent_rotation)) {
         Some(axis) => Some(turn_about(axis, to_effector, to_target)),
-        None => Some(shortest_arc(direction(to_effector)?, direction(to_target)?)),
+        None => shortest_arc_between(to_effector, to_target),
     }
 }
 

@@ -55,8 +55,12 @@ fn twist_about(q: Quat, axis: Vec3) -> (Quat, f32) {
     let along = axis * Vec3::new(q.x, q.y, q.z).dot(axis);
     let twist = Quat::from_xyzw(along.x, along.y, along.z, q.w);
     let length_squared = twist.length_squared();
-    if length_squared < 1e-12 {
-        // A half-turn swing: the twist is undefined, call it none.
+    // `|twist| = |cos(swing / 2)|`: within 6e-4 rad of a half-turn swing
+    // (`|twist|^2 < 1e-7`) one rounding of `q` moves the twist angle by
+    // more than 2e-4 rad, and at the half turn the twist is undefined (any
+    // twist is the same rotation as a half-turn about another axis): call
+    // it none.
+    if length_squared < 1e-7 {
         return (Quat::IDENTITY, 0.0);
     }
     let twist = twist / length_squared.sqrt();

@@ -69,6 +69,45 @@ pub(crate) fn shortest_arc(from: Vec3, to: Vec3) -> Quat {
     Quat::from_xyzw(cross.x, cross.y, cross.z, w).normalize()
 }
 
+/// `q` scaled back to unit length, for a `q` within rounding of it (a
+/// product of unit quaternions): one Newton step of `1 / sqrt`, so forward
+/// kinematics carries no square root or division from joint to joint. The
+/// result is unit to f32 rounding.
+#[inline]
+pub(crate) fn renormalize(q: Quat) -> Quat {
+    q * (1.5 - 0.5 * q.length_squared())
+}
+
+/// The shortest-arc rotation that turns the direction of `from` into the
+/// direction of `to` (any lengths); `None` when either is too short (or not
+/// finite) to have one. Same result as [`shortest_arc`] of the two
+/// directions, with one square root for both lengths instead of two
+/// normalisations.
+#[inline]
+pub(crate) fn shortest_arc_between(from: Vec3, to: Vec3) -> Option<Quat> {
+    let from_squared = from.length_squared();
+    let to_squared = to.length_squared();
+    let shortest_squared = LENGTH_EPSILON * LENGTH_EPSILON;
+    let lengths_squared = from_squared * to_squared;
+    if !(from_squared > shortest_squared
+        && to_squared > shortest_squared
+        && lengths_squared.is_finite())
+    {
+        return Some(shortest_arc(direction(from)?, direction(to)?));
+    }
+    let lengths = lengths_squared.sqrt();
+    let dot = from.dot(to);
+    if dot < -0.5 * lengths {
+        // Obtuse: the unit-vector form keeps the digits.
+        return Some(shortest_arc(
+            from / from_squared.sqrt(),
+            to / to_squared.sqrt(),
+        ));
+    }
+    let cross = from.cross(to);
+    Some(Quat::from_xyzw(cross.x, cross.y, cross.z, lengths + dot).normalize())
+}
+
 /// The rotation by the angle whose cosine and sine are `cos / scale` and
 /// `sin / scale` (`scale = sqrt(cos^2 + sin^2)`, or `1` for unit values)
 /// about `axis` (unit), without trigonometry: the half-angle quaternion is
