@@ -89,9 +89,12 @@ pub(crate) fn shortest_arc_between(from: Vec3, to: Vec3) -> Option<Quat> {
     let to_squared = to.length_squared();
     let shortest_squared = LENGTH_EPSILON * LENGTH_EPSILON;
     let lengths_squared = from_squared * to_squared;
+    // The unnormalised quaternion's squared length is up to 5x
+    // `lengths_squared`: past 1e36 it could overflow, so far targets take
+    // the unit-vector form.
     if !(from_squared > shortest_squared
         && to_squared > shortest_squared
-        && lengths_squared.is_finite())
+        && lengths_squared <= 1e36)
     {
         return Some(shortest_arc(direction(from)?, direction(to)?));
     }
