@@ -275,8 +275,9 @@ fn pose_is_finite(joint: &JointPose) -> bool {
     joint.position.is_finite() && joint.rotation.is_finite() && joint.parent_rotation.is_finite()
 }
 
-/// Length step: turns the lower bone about the hinge so the end is `wanted`
-/// away from the root.
+/// Length step: the turn of the lower bone about the hinge (and the bone
+/// so turned) that puts the end `wanted` away from the root. The bones are
+/// offsets (`upper` from the root, `lower` from the middle joint).
 ///
 /// For a hinge `h` through the middle joint the end moves on a circle; with
 /// `u` the upper bone and `v` the lower one split along and across `h`,

@@ -8,9 +8,12 @@ use bevy_ik_rig_bench::alloc::CountingAllocator;
 use bevy_ik_rig_bench::crowd::crowd_run;
 use bevy_ik_rig_bench::peer::{PeerRun, Side, peer_run};
 use bevy_ik_rig_bench::solver::*;
-use bevy_ik_rig_bench::{Chain, Rng, random_chain, reachable_target};
+use bevy_ik_rig_bench::{Chain, Rng, median, random_chain, reachable_target};
 use std::path::{Path, PathBuf};
 use std::process::Command;
+
+/// Runs of each crowd configuration (1 and 2 threads taking turns).
+const CROWD_ROUNDS: usize = 3;
 
 #[global_allocator]
 static ALLOC: CountingAllocator = CountingAllocator;
@@ -277,49 +280,77 @@ fn crowd(quick: bool) {
             (false, 1000) => (60, 240),
             (false, _) => (30, 90),
         };
-        let mut ik_times = Vec::new();
-        for threads in [1usize, 2] {
-            let out = Command::new(&exe)
-                .args([
-                    "crowd",
-                    &characters.to_string(),
-                    &threads.to_string(),
-                    &warmup.to_string(),
-                    &frames.to_string(),
-                ])
-                .output()
-                .expect("run the crowd");
-            let text = String::from_utf8_lossy(&out.stdout);
-            let Some(figures) = text
-                .lines()
-                .last()
-                .and_then(|line| serde_json::from_str::<serde_json::Value>(line).ok())
-            else {
-                println!(
-                    "| {characters} | {threads} | failed: {} | | | | | |",
-                    String::from_utf8_lossy(&out.stderr)
-                        .lines()
-                        .last()
-                        .unwrap_or("")
-                );
-                continue;
-            };
-            let number = |key: &str| figures[key].as_f64().unwrap_or(f64::NAN);
+        // Each configuration runs ROUNDS times, 1 and 2 threads taking
+        // turns, and the median of each figure is shown: one run's
+        // 2-thread speed-up varied from 1.33x to 1.72x on this machine.
+        let rounds = if quick { 1 } else { CROWD_ROUNDS };
+        let mut runs: [Vec<serde_json::Value>; 2] = [Vec::new(), Vec::new()];
+        for _ in 0..rounds {
+            for (slot, threads) in [1usize, 2].into_iter().enumerate() {
+                let out = Command::new(&exe)
+                    .args([
+                        "crowd",
+                        &characters.to_string(),
+                        &threads.to_string(),
+                        &warmup.to_string(),
+                        &frames.to_string(),
+                    ])
+                    .output()
+                    .expect("run the crowd");
+                let text = String::from_utf8_lossy(&out.stdout);
+                match text
+                    .lines()
+                    .last()
+                    .and_then(|line| serde_json::from_str::<serde_json::Value>(line).ok())
+                {
+                    Some(figures) => runs[slot].push(figures),
+                    None => println!(
+                        "| {characters} | {threads} | failed: {} | | | | | |",
+                        String::from_utf8_lossy(&out.stderr)
+                            .lines()
+                            .last()
+                            .unwrap_or("")
+                    ),
+                }
+            }
+        }
+        let number =
+            |figures: &serde_json::Value, key: &str| figures[key].as_f64().unwrap_or(f64::NAN);
+        let median_of = |slot: usize, figure: &dyn Fn(&serde_json::Value) -> f64| {
+            let mut values: Vec<f64> = runs[slot].iter().map(figure).collect();
+            if values.is_empty() {
+                f64::NAN
+            } else {
+                median(&mut values)
+            }
+        };
+        for (slot, threads) in [1usize, 2].into_iter().enumerate() {
+            let key = |name: &'static str| move |figures: &serde_json::Value| number(figures, name);
             println!(
                 "| {characters} | {threads} | {:.2} | {:.2} | {:.2} | {:.2} | {:.1} | {:.0} |",
-                number("animation_ms"),
-                number("ik_ms"),
-                number("ik_ms") / number("animation_ms"),
-                number("frame_ms"),
-                number("ik_allocations"),
-                number("frame_allocations"),
+                median_of(slot, &key("animation_ms")),
+                median_of(slot, &key("ik_ms")),
+                median_of(slot, &|figures| number(figures, "ik_ms")
+                    / number(figures, "animation_ms")),
+                median_of(slot, &key("frame_ms")),
+                median_of(slot, &key("ik_allocations")),
+                median_of(slot, &key("frame_allocations")),
             );
-            ik_times.push(number("ik_ms"));
         }
-        if let [one, two] = ik_times[..] {
+        let mut speedups: Vec<f64> = runs[0]
+            .iter()
+            .zip(&runs[1])
+            .map(|(one, two)| number(one, "ik_ms") / number(two, "ik_ms"))
+            .collect();
+        let each = speedups
+            .iter()
+            .map(|speedup| format!("{speedup:.2}"))
+            .collect::<Vec<_>>()
+            .join(", ");
+        if !speedups.is_empty() {
             println!(
-                "| {characters} | 2 vs 1 | | {:.2}x faster | | | | |",
-                one / two
+                "| {characters} | 2 vs 1 | | {:.2}x faster (runs: {each}) | | | | |",
+                median(&mut speedups)
             );
         }
     }
