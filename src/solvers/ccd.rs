@@ -82,6 +82,9 @@ pub struct CcdSolver {
     /// Rotation from each joint's frame to the next joint's parent frame
     /// (identity for a direct child; rigid in-between bones otherwise).
     links: Vec<Quat>,
+    /// Every link is the identity to rounding (each joint the direct child
+    /// of the one before, the usual chain): forward kinematics skips them.
+    direct_children: bool,
     /// World pose of each joint at the start of the sweep: its parent
     /// frame's rotation, its own rotation and its position.
     world: Vec<WorldJoint>,
@@ -225,6 +228,10 @@ impl CcdSolver {
                 .windows(2)
                 .map(|pair| pair[0].rotation.inverse() * pair[1].parent_rotation),
         );
+        self.direct_children = self
+            .links
+            .iter()
+            .all(|link| link.abs_diff_eq(Quat::IDENTITY, 1e-6));
     }
 
     /// Tries the last sweep's change again, 1, 2, 4 ... times over, and keeps
@@ -315,7 +322,11 @@ impl CcdSolver {
                 position,
             });
             position += rotation * self.offsets[index];
-            parent_product = product * self.links[index + 1];
+            parent_product = if self.direct_children {
+                product
+            } else {
+                product * self.links[index + 1]
+            };
             parent_rotation = renormalize(parent_product);
         }
         (position, parent_rotation)
