@@ -375,25 +375,37 @@ impl CcdSolver {
         let mut error_squared = effector_position.distance_squared(target);
         for (index, joint) in world.iter().enumerate().rev() {
             let constraint = constraints.get(index);
+            let limited = constraint.is_some_and(|c| c.limit != JointLimit::Free);
             let to_effector = effector_position - joint.position;
-            let Some(turn) = step_turn(joint, to_effector, target - joint.position, constraint)
-            else {
+            let to_target = target - joint.position;
+            let Some(turn) = step_turn(joint, to_effector, to_target, constraint) else {
                 continue;
             };
-            let turn = match settings.max_step_angle {
-                Some(max) => clamp_rotation_angle(turn, max.max(0.0)),
-                None => turn,
+            let (local, moved) = if !limited && settings.max_step_angle.is_none() {
+                // A free, uncapped step lays the effector on the line from
+                // the joint to the target, at its own distance from the
+                // joint: where it lands needs no rotation, so the next step
+                // waits for one length only.
+                let local = joint.parent_rotation.inverse() * turn * joint.rotation;
+                // (`1 / |to_target|` does not depend on the effector.)
+                let ratio = to_effector.length() * to_target.length_recip();
+                (local.normalize(), joint.position + to_target * ratio)
+            } else {
+                let turn = match settings.max_step_angle {
+                    Some(max) => clamp_rotation_angle(turn, max.max(0.0)),
+                    None => turn,
+                };
+                let wanted = joint.parent_rotation.inverse() * turn * joint.rotation;
+                let (turn, local) = match constraint {
+                    Some(constraint) if limited => {
+                        let allowed = constraint.clamp_local(wanted);
+                        let turn = joint.parent_rotation * allowed * joint.rotation.inverse();
+                        (turn, allowed)
+                    }
+                    _ => (turn, wanted.normalize()),
+                };
+                (local, joint.position + turn * to_effector)
             };
-            let wanted = joint.parent_rotation.inverse() * turn * joint.rotation;
-            let (turn, local) = match constraint {
-                Some(constraint) if constraint.limit != JointLimit::Free => {
-                    let allowed = constraint.clamp_local(wanted);
-                    let turn = joint.parent_rotation * allowed * joint.rotation.inverse();
-                    (turn, allowed)
-                }
-                _ => (turn, wanted.normalize()),
-            };
-            let moved = joint.position + turn * to_effector;
             let moved_error_squared = moved.distance_squared(target);
             if moved_error_squared >= error_squared {
                 // A clamped step can make things worse; never take one.
