@@ -407,8 +407,12 @@ fn bend_to_length(
     } else {
         candidates[1]
     };
-    let bend = rotation_from_cos_sin(hinge, chosen.0, chosen.1, 1.0);
-    (bend, bend * lower)
+    // The turned bone by Rodrigues, not by the quaternion: the aim that
+    // follows need not wait for the quaternion's normalisation.
+    (
+        rotation_from_cos_sin(hinge, chosen.0, chosen.1, 1.0),
+        turned(chosen),
+    )
 }
 
 /// The notes' Euler aim in `frame` (+X forward, +Y up):
