@@ -39,6 +39,8 @@ pub struct CrowdFigures {
     /// Worst planted-ankle and arm errors in the last frame, m.
     pub worst_leg_error: f32,
     pub worst_arm_error: f32,
+    /// CCD sweeps the arms used in the last frame, on average.
+    pub mean_arm_sweeps: f64,
 }
 
 #[derive(Resource, Default)]
@@ -205,6 +207,11 @@ pub fn crowd_run(characters: usize, threads: usize, warmup: usize, frames: usize
         .iter(world)
         .map(IkChainState::error)
         .fold(0.0, f32::max);
+    figures.mean_arm_sweeps = arms
+        .iter(world)
+        .map(|arm| arm.iterations() as f64)
+        .sum::<f64>()
+        / characters.max(1) as f64;
     figures
 }
 

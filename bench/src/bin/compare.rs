@@ -29,14 +29,15 @@ fn main() {
         };
         let figures = crowd_run(number(1), number(2), number(3), number(4));
         println!(
-            "{{\"animation_ms\":{},\"ik_ms\":{},\"frame_ms\":{},\"ik_allocations\":{},\"frame_allocations\":{},\"worst_leg_error\":{},\"worst_arm_error\":{}}}",
+            "{{\"animation_ms\":{},\"ik_ms\":{},\"frame_ms\":{},\"ik_allocations\":{},\"frame_allocations\":{},\"worst_leg_error\":{},\"worst_arm_error\":{},\"mean_arm_sweeps\":{}}}",
             figures.animation_ms,
             figures.ik_ms,
             figures.frame_ms,
             figures.ik_allocations,
             figures.frame_allocations,
             figures.worst_leg_error,
-            figures.worst_arm_error
+            figures.worst_arm_error,
+            figures.mean_arm_sweeps
         );
         return;
     }
