@@ -306,7 +306,7 @@ impl CcdSolver {
         locals: &[Quat],
         mut visit: impl FnMut(WorldJoint),
     ) -> (Vec3, Quat) {
-        // The products run on unrenormalised (their length drifts by
+        // The products run unrenormalised (their length drifts by
         // rounding, their rotation does not); the poses read off them are
         // renormalised beside that chain, not on it, so the next joint need
         // not wait for a renormalisation.
