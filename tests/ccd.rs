@@ -4,7 +4,8 @@ mod common;
 
 use bevy::math::{Quat, Vec3};
 use bevy_ik_rig::solvers::{
-    CcdSettings, JointConstraint, JointLimit, chain_reach, rotation_angle_between, solve_ccd,
+    CcdSettings, JointConstraint, JointLimit, JointPose, chain_reach, rotation_angle_between,
+    solve_ccd,
 };
 use common::{FkChain, Rng};
 use core::f32::consts::PI;
@@ -223,4 +224,72 @@ fn degenerate_input_stays_finite() {
     assert!(report.error.is_finite());
     let report = solve_ccd(&mut [], &[], Vec3::ONE, &CcdSettings::default());
     assert!(!report.error.is_finite() || report.error >= 0.0);
+}
+
+/// A chain whose joints are not direct children of each other: a rigid
+/// twist bone sits between every two joints, so each joint's parent frame
+/// is the joint above turned by a fixed link. The solver must keep those
+/// links (and the bones) as they are while it reaches the target.
+#[test]
+fn rigid_in_between_bones_stay_rigid() {
+    let mut rng = Rng::new(91);
+    let mut worst_error = 0.0f32;
+    for _ in 0..200 {
+        let joints = 2 + (rng.range(0.0, 5.0) as usize);
+        let links: Vec<Quat> = (0..joints).map(|_| rng.rotation()).collect();
+        let offsets: Vec<Vec3> = (0..joints)
+            .map(|_| rng.direction() * rng.range(0.3, 1.5))
+            .collect();
+        let base = rng.rotation();
+        // Forward kinematics with the links: joint `i + 1`'s parent frame is
+        // joint `i`'s rotation times `links[i]`.
+        let pose = |locals: &[Quat]| {
+            let mut poses = Vec::new();
+            let (mut parent, mut position) = (base, Vec3::ZERO);
+            for index in 0..=joints {
+                let local = locals.get(index).copied().unwrap_or(Quat::IDENTITY);
+                let rotation = (parent * local).normalize();
+                poses.push(JointPose::new(position, rotation, parent));
+                if index < joints {
+                    position += rotation * offsets[index];
+                    parent = (rotation * links[index]).normalize();
+                }
+            }
+            poses
+        };
+        let rest: Vec<Quat> = (0..joints).map(|_| rng.rotation()).collect();
+        let turned: Vec<Quat> = (0..joints).map(|_| rng.rotation()).collect();
+        let target = pose(&turned)[joints].position;
+        let mut chain = pose(&rest);
+        let reach = chain_reach(&chain);
+        let report = solve_ccd(
+            &mut chain,
+            &[],
+            target,
+            &CcdSettings {
+                iterations: 64,
+                tolerance: 1e-4 * reach,
+                ..CcdSettings::default()
+            },
+        );
+        assert!(report.error.is_finite());
+        assert!((chain[joints].position.distance(target) - report.error).abs() < 1e-5 * reach);
+        worst_error = worst_error.max(report.error / reach);
+        for index in 0..joints {
+            let (joint, next) = (&chain[index], &chain[index + 1]);
+            let link = joint.rotation.inverse() * next.parent_rotation;
+            assert!(
+                rotation_angle_between(link, links[index]) < 1e-4,
+                "link {index} of {joints} changed by {} rad",
+                rotation_angle_between(link, links[index])
+            );
+            let offset = joint.rotation.inverse() * (next.position - joint.position);
+            assert!(
+                offset.distance(offsets[index]) < 1e-5 * reach,
+                "bone {index} of {joints} changed by {}",
+                offset.distance(offsets[index])
+            );
+        }
+    }
+    println!("rigid in-between bones: worst error {worst_error:e} x reach");
 }
