@@ -281,7 +281,7 @@ fn crowd(quick: bool) {
             (false, 1000) => (60, 240),
             (false, _) => (30, 90),
         };
-        // Each configuration runs ROUNDS times, 1 and 2 threads taking
+        // Each configuration runs CROWD_ROUNDS times, 1 and 2 threads taking
         // turns, and the median of each figure is shown: one run's
         // 2-thread speed-up varied from 1.33x to 1.72x on this machine.
         let rounds = if quick { 1 } else { CROWD_ROUNDS };
