@@ -10,7 +10,7 @@ use bevy::animation::{
 };
 use bevy::gltf::Gltf;
 use bevy::prelude::*;
-use bevy_ik_rig::mannequin::{Bone, MannequinSpec, spawn_mannequin, write_glb};
+use bevy_ik_rig::mannequin::{Bone, MannequinSpec, write_glb};
 use common::*;
 
 fn assets() -> std::path::PathBuf {
@@ -72,17 +72,7 @@ fn loaded_mannequin_walks_like_the_spawned_one() {
             .expect("the loader's AnimationPlayer")
             .play(node)
             .repeat();
-        let twin = spawn_mannequin(
-            app.world_mut(),
-            &spec,
-            Transform::default(),
-            &[spec.sample_walk(48)],
-        );
-        app.world_mut()
-            .get_mut::<AnimationPlayer>(twin.root)
-            .unwrap()
-            .play(twin.clips[0])
-            .repeat();
+        let twin = walking_mannequin(&mut app, &spec, Vec3::ZERO);
         assert!(app.world().resource::<Assets<AnimationClip>>().len() >= 3);
 
         let mut worst = 0.0f32;

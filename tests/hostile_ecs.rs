@@ -65,22 +65,6 @@ fn assert_one_per_cause(name: &str, warnings: &[String]) {
     );
 }
 
-fn walking_mannequin(app: &mut App, at: Vec3) -> bevy_ik_rig::mannequin::MannequinBones {
-    let spec = MannequinSpec::standard();
-    let mannequin = spawn_mannequin(
-        app.world_mut(),
-        &spec,
-        Transform::from_translation(at),
-        &[spec.sample_walk(48)],
-    );
-    app.world_mut()
-        .get_mut::<AnimationPlayer>(mannequin.root)
-        .unwrap()
-        .play(mannequin.clips[0])
-        .repeat();
-    mannequin
-}
-
 #[test]
 fn hostile_ecs_changes_never_panic_or_go_non_finite() {
     tracing_subscriber::registry().with(CaptureWarnings).init();
@@ -214,7 +198,7 @@ fn hostile_ecs_changes_never_panic_or_go_non_finite() {
         let mut app = headless_app_with(|app| {
             app.add_plugins(FootPlantingPlugin::<NanGround>::default());
         });
-        let mannequin = walking_mannequin(&mut app, Vec3::ZERO);
+        let mannequin = walking_mannequin(&mut app, &MannequinSpec::standard(), Vec3::ZERO);
         let spec = MannequinSpec::standard();
         let mut rig = spec.foot_planting();
         app.world_mut()
@@ -239,7 +223,7 @@ fn hostile_ecs_changes_never_panic_or_go_non_finite() {
         let mut app = headless_app_with(|app| {
             app.add_plugins(FootPlantingPlugin::<NoGround>::default());
         });
-        let mannequin = walking_mannequin(&mut app, Vec3::ZERO);
+        let mannequin = walking_mannequin(&mut app, &MannequinSpec::standard(), Vec3::ZERO);
         app.world_mut()
             .entity_mut(mannequin.root)
             .insert(spec.foot_planting());
@@ -260,7 +244,7 @@ fn hostile_ecs_changes_never_panic_or_go_non_finite() {
     // A retarget whose source is despawned mid-clip.
     {
         let mut app = headless_app();
-        let source = walking_mannequin(&mut app, Vec3::ZERO);
+        let source = walking_mannequin(&mut app, &MannequinSpec::standard(), Vec3::ZERO);
         let target = spawn_mannequin(
             app.world_mut(),
             &MannequinSpec::stocky(),

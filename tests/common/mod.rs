@@ -206,3 +206,24 @@ pub fn named_clip(app: &mut App, file: &str, clip: &str) -> Handle<AnimationClip
     }
     panic!("{file} did not load");
 }
+
+/// A generated mannequin at `at`, its `AnimationPlayer` playing the
+/// generator's walk on repeat.
+pub fn walking_mannequin(
+    app: &mut App,
+    spec: &bevy_ik_rig::mannequin::MannequinSpec,
+    at: Vec3,
+) -> bevy_ik_rig::mannequin::MannequinBones {
+    let mannequin = bevy_ik_rig::mannequin::spawn_mannequin(
+        app.world_mut(),
+        spec,
+        Transform::from_translation(at),
+        &[spec.sample_walk(48)],
+    );
+    app.world_mut()
+        .get_mut::<AnimationPlayer>(mannequin.root)
+        .expect("spawn_mannequin gives the root an AnimationPlayer")
+        .play(mannequin.clips[0])
+        .repeat();
+    mannequin
+}
