@@ -131,6 +131,15 @@ fn read_rig(
     state.pelvis_parent = hierarchy
         .parent_world_pose(pelvis)
         .ok_or(IkProblem::BadJoint(pelvis))?;
+    // The pelvis in its pre-IK pose, once for all the legs hung from it.
+    let pelvis_world = {
+        let mut local = *hierarchy
+            .transforms
+            .get(pelvis)
+            .map_err(|_| IkProblem::BadJoint(pelvis))?;
+        local.translation = state.pelvis_base;
+        state.pelvis_parent.child(&local)
+    };
     let root_position = hierarchy
         .world_pose(root)
         .ok_or(IkProblem::BadJoint(root))?
@@ -146,7 +155,7 @@ fn read_rig(
     state.last_root = Some(root_position);
     for leg in 0..legs {
         let [hip, knee, ankle] = [1, 2, 3].map(|i| state.bones[i + 3 * leg]);
-        let animated_leg = leg_chain(hierarchy, state, hip, knee, ankle)?;
+        let animated_leg = leg_chain(hierarchy, state, &pelvis_world, [hip, knee, ankle])?;
         let animated = animated_leg.poses[2].position;
         let origin = animated - up * (animated.dot(up) - state.floor) + up * rig.ray_above;
         state.animated_legs.push(animated_leg);
@@ -338,13 +347,13 @@ fn limit_tilt(up: Vec3, normal: Vec3, max_tilt: f32) -> Vec3 {
 }
 
 /// World poses of one leg in its pre-IK pose, rebuilt this frame, and
-/// whether the pelvis is among the hip's ancestors.
+/// whether the pelvis is among the hip's ancestors. `pelvis_world` is the
+/// pelvis' own pre-IK world pose.
 fn leg_chain(
     hierarchy: &HierarchyReader,
     state: &FootPlantingState,
-    hip: Entity,
-    knee: Entity,
-    ankle: Entity,
+    pelvis_world: &WorldPose,
+    [hip, knee, ankle]: [Entity; 3],
 ) -> Result<AnimatedLeg, IkProblem> {
     let pelvis = state.bones[0];
     let mut below_pelvis = false;
@@ -358,15 +367,11 @@ fn leg_chain(
         local
     };
     let parent = match hierarchy.parent(hip) {
-        // The usual rig: the thigh hangs from the pelvis, whose parent frame
-        // is already known; no walk up the hierarchy.
+        // The usual rig: the thigh hangs from the pelvis, whose pose is
+        // already known; no walk up the hierarchy.
         Some(parent) if parent == pelvis => {
             below_pelvis = true;
-            let local = hierarchy
-                .transforms
-                .get(pelvis)
-                .map_err(|_| IkProblem::BadJoint(pelvis))?;
-            state.pelvis_parent.child(&pre_ik(pelvis, local))
+            *pelvis_world
         }
         Some(parent) => {
             let mut ancestor = Some(parent);
