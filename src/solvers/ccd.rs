@@ -12,8 +12,8 @@
 use bevy::math::{Quat, Vec3};
 
 use super::{
-    JointConstraint, JointLimit, JointPose, clamp_rotation_angle, renormalize, rotate_joint,
-    shortest_arc_between, tame_far_target, turn_about,
+    JointConstraint, JointLimit, JointPose, chain_reach, clamp_rotation_angle, renormalize,
+    rotate_joint, shortest_arc_between, tame_far_target, turn_about,
 };
 
 /// Options of [`solve_ccd`].
@@ -151,11 +151,7 @@ impl CcdSolver {
             return report;
         }
         let effector = joints.len() - 1;
-        let reach: f32 = joints
-            .windows(2)
-            .map(|pair| pair[0].position.distance(pair[1].position))
-            .sum();
-        let target = tame_far_target(joints[0].position, target, reach);
+        let target = tame_far_target(joints[0].position, target, chain_reach(joints));
 
         // Start from a legal pose.
         for (index, constraint) in constraints.iter().enumerate().take(effector) {
@@ -349,9 +345,7 @@ impl CcdSolver {
             parent_rotation,
         );
     }
-}
 
-impl CcdSolver {
     /// One CCD sweep from the effector's parent back to the root, on the
     /// current locals. Returns the new squared error.
     ///

@@ -70,9 +70,8 @@ pub(crate) fn shortest_arc(from: Vec3, to: Vec3) -> Quat {
 }
 
 /// `q` scaled back to unit length, for a `q` within rounding of it (a
-/// product of unit quaternions): one Newton step of `1 / sqrt`, so forward
-/// kinematics carries no square root or division from joint to joint. The
-/// result is unit to f32 rounding.
+/// product of unit quaternions): one Newton step of `1 / sqrt`, with no
+/// square root or division. The result is unit to f32 rounding.
 #[inline]
 pub(crate) fn renormalize(q: Quat) -> Quat {
     q * (1.5 - 0.5 * q.length_squared())

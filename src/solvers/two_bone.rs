@@ -293,7 +293,6 @@ fn bend_to_length(
     hinge_axis: Option<Vec3>,
     pole_offset: Option<Vec3>,
 ) -> (Quat, Vec3) {
-    let unchanged = (Quat::IDENTITY, lower);
     let bend_normal = upper.cross(lower);
     let bend_area = bend_normal.length();
     let straight = bend_area <= 1e-4 * l1 * l2;
@@ -342,7 +341,7 @@ fn bend_to_length(
     };
     if amplitude <= LENGTH_EPSILON * LENGTH_EPSILON {
         // The hinge is parallel to a bone: turning it cannot change the length.
-        return unchanged;
+        return (Quat::IDENTITY, lower);
     }
     let wanted = wanted.clamp(w_min, w_max);
     let farther = ((w_max - wanted) * (w_max + wanted)).max(0.0);
