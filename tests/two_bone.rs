@@ -3,7 +3,10 @@
 mod common;
 
 use bevy::math::{Quat, Vec3};
-use bevy_ik_rig::solvers::{JointPose, TwoBoneSettings, solve_two_bone};
+use bevy_ik_rig::solvers::{
+    JointPose, TwoBoneChain, TwoBoneSettings, rotation_angle_between, solve_two_bone,
+    solve_two_bone_many,
+};
 use common::Rng;
 
 /// A random bent chain with its hinge axis normal to the bend plane.
@@ -239,4 +242,89 @@ fn degenerate_input_stays_finite() {
             assert!(report.non_finite_input, "case {index}");
         }
     }
+}
+
+/// The batched solve gives every chain the pose one call per chain gives
+/// it (to rounding), in batches that mix settings lane by lane and have a
+/// part-filled last batch, and hands the cases its lanes do not cover
+/// (a straight chain, a target on the root, NaN) to the single solve.
+#[test]
+fn batched_solve_matches_one_call_per_chain() {
+    let mut rng = Rng::new(0xba7c4);
+    let mut chains = Vec::new();
+    for case in 0..2003 {
+        let (mut arm, hinge) = random_arm(&mut rng);
+        let root = arm[0].position;
+        let reach =
+            arm[0].position.distance(arm[1].position) + arm[1].position.distance(arm[2].position);
+        let mut target = root + rng.direction() * rng.range(0.0, 1.3 * reach);
+        let pole = root + rng.direction() * rng.range(0.5, 3.0);
+        let settings = TwoBoneSettings {
+            hinge_axis: (case % 3 == 0).then_some(hinge),
+            pole: (case % 2 == 0).then_some(pole),
+            soft_reach: if case % 5 == 0 { 0.05 } else { 0.0 },
+            ..Default::default()
+        };
+        match case % 97 {
+            1 => {
+                // Straight.
+                let along = (arm[1].position - root).normalize();
+                arm[2].position = arm[1].position + along * rng.range(0.2, 2.0);
+            }
+            2 => target = root,
+            3 => target.x = f32::NAN,
+            _ => {}
+        }
+        chains.push(TwoBoneChain::new(arm, target, settings));
+    }
+    let mut batched = chains.clone();
+    solve_two_bone_many(&mut batched);
+    let (mut worst_position, mut worst_rotation) = (0.0f32, 0.0f32);
+    for (case, (single, batched)) in chains.iter_mut().zip(&batched).enumerate() {
+        let report = solve_two_bone(&mut single.joints, single.target, &single.settings);
+        assert_eq!(
+            (
+                report.non_finite_input,
+                report.target_at_root,
+                report.out_of_reach
+            ),
+            (
+                batched.report.non_finite_input,
+                batched.report.target_at_root,
+                batched.report.out_of_reach
+            ),
+            "case {case}"
+        );
+        if report.non_finite_input {
+            assert_eq!(single.joints, batched.joints, "case {case}");
+            continue;
+        }
+        assert!(
+            (report.error - batched.report.error).abs() < 1e-5,
+            "case {case}"
+        );
+        // A nearly straight chain's roll about the root-to-target line (the
+        // pole twist) is as uncertain as the knee's small offset from it.
+        let root = single.joints[0].position;
+        let upper = root.distance(single.joints[1].position);
+        let knee_across =
+            knee_offset_across(&single.joints, (single.target - root).normalize()).length();
+        let roll_slack = 1e-6 * upper / knee_across.max(1e-9);
+        for (a, b) in single.joints.iter().zip(&batched.joints) {
+            let position = a.position.distance(b.position);
+            let rotation = rotation_angle_between(a.rotation, b.rotation)
+                .max(rotation_angle_between(a.parent_rotation, b.parent_rotation));
+            worst_position = worst_position.max(position);
+            if knee_across > 0.1 * upper {
+                worst_rotation = worst_rotation.max(rotation);
+            }
+            assert!(
+                position < 1e-5 && rotation < 1e-5 + roll_slack,
+                "case {case}: {position} m, {rotation} rad"
+            );
+        }
+    }
+    println!(
+        "batched two-bone against single solves: positions within {worst_position:e} m, rotations within {worst_rotation:e} rad where the knee is off the line by a tenth of the upper bone or more"
+    );
 }

@@ -7,7 +7,7 @@
 
 use bevy_ik_rig::solvers::CcdSolver;
 use bevy_ik_rig_bench::solver::*;
-use criterion::{Criterion, criterion_group, criterion_main};
+use criterion::{Criterion, Throughput, criterion_group, criterion_main};
 use std::hint::black_box;
 
 fn two_bone(c: &mut Criterion) {
@@ -25,6 +25,21 @@ fn two_bone(c: &mut Criterion) {
             black_box(solve_two_bone_case(black_box(&cases[next])))
         })
     });
+    // The same cases, 64 chains per batched call: time per call / 64 is
+    // the time per chain.
+    let mut chains = two_bone_chains(&cases);
+    let mut group = c.benchmark_group("two_bone_many");
+    group.throughput(Throughput::Elements(64));
+    group.bench_function("64_chains", |b| {
+        let mut start = 0;
+        b.iter(|| {
+            start = (start + 64) % cases.len();
+            let range = start..start + 64;
+            solve_two_bone_cases_batched(black_box(&cases[range.clone()]), &mut chains[range]);
+            black_box(&chains);
+        })
+    });
+    group.finish();
 }
 
 fn ccd(c: &mut Criterion) {

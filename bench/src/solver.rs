@@ -3,7 +3,8 @@
 
 use bevy::math::Vec3;
 use bevy_ik_rig::solvers::{
-    CcdSettings, CcdSolver, JointConstraint, JointLimit, JointPose, TwoBoneSettings, solve_two_bone,
+    CcdSettings, CcdSolver, JointConstraint, JointLimit, JointPose, TwoBoneChain, TwoBoneSettings,
+    solve_two_bone, solve_two_bone_many,
 };
 use std::hint::black_box;
 use std::time::Instant;
@@ -190,6 +191,52 @@ pub fn measure_two_bone(cases: &[TwoBoneCase], repeats: usize) -> SolveFigures {
             for case in cases {
                 black_box(solve_two_bone_case(black_box(case)));
             }
+            started.elapsed().as_nanos() as f64 / count
+        })
+        .collect();
+    figures.ns_per_solve = median(&mut times);
+    figures
+}
+
+/// The cases as chains for [`solve_two_bone_many`], at their start poses.
+pub fn two_bone_chains(cases: &[TwoBoneCase]) -> Vec<TwoBoneChain> {
+    cases
+        .iter()
+        .map(|case| TwoBoneChain::new(case.start, case.target, case.settings))
+        .collect()
+}
+
+/// Solves `chains` (reset to their cases' start poses first) in one
+/// batched call.
+pub fn solve_two_bone_cases_batched(cases: &[TwoBoneCase], chains: &mut [TwoBoneChain]) {
+    for (chain, case) in chains.iter_mut().zip(cases) {
+        chain.joints = case.start;
+    }
+    solve_two_bone_many(chains);
+}
+
+/// [`measure_two_bone`] for the batched solve: the same cases, every pass
+/// one [`solve_two_bone_many`] call over all of them (the time per chain
+/// includes putting each chain back at its start).
+pub fn measure_two_bone_batched(cases: &[TwoBoneCase], repeats: usize) -> SolveFigures {
+    let mut chains = two_bone_chains(cases);
+    solve_two_bone_cases_batched(cases, &mut chains);
+    let mut figures = SolveFigures::default();
+    let mut reached = 0;
+    for (chain, case) in chains.iter().zip(cases) {
+        let error = chain.report.error;
+        reached += usize::from(error <= REACHED * case.reach);
+        figures.mean_error += error as f64;
+        figures.max_error = figures.max_error.max(error as f64);
+    }
+    let count = cases.len() as f64;
+    figures.reached_share = reached as f64 / count;
+    figures.mean_error /= count;
+    let mut times: Vec<f64> = (0..repeats)
+        .map(|_| {
+            let started = Instant::now();
+            solve_two_bone_cases_batched(black_box(cases), &mut chains);
+            black_box(&chains);
             started.elapsed().as_nanos() as f64 / count
         })
         .collect();

@@ -12,8 +12,10 @@
 
 mod ccd;
 mod joint_limit;
+mod lanes;
 mod pose;
 mod two_bone;
+mod two_bone_many;
 
 pub use ccd::{CcdReport, CcdSettings, CcdSolver, solve_ccd};
 pub use joint_limit::{JointConstraint, JointLimit};
@@ -22,6 +24,7 @@ pub use two_bone::{
     AimMethod, TwoBoneAngles, TwoBoneReport, TwoBoneSettings, root_drop_to_reach,
     soft_reach_distance, solve_two_bone,
 };
+pub use two_bone_many::{TwoBoneChain, solve_two_bone_many};
 
 use bevy::math::{Quat, Vec3};
 

@@ -10,7 +10,8 @@
 
 use bevy::math::{Quat, Vec3};
 use bevy_ik_rig::solvers::{
-    CcdSettings, CcdSolver, JointConstraint, JointLimit, JointPose, TwoBoneSettings, solve_two_bone,
+    CcdSettings, CcdSolver, JointConstraint, JointLimit, JointPose, TwoBoneChain, TwoBoneSettings,
+    solve_two_bone, solve_two_bone_many,
 };
 use core::f32::consts::PI;
 
@@ -324,6 +325,10 @@ pub fn check(problem: &Problem) {
         }
     }
 
+    if problem.joints.len() >= 3 {
+        check_two_bone_many(problem);
+    }
+
     // CCD on the whole chain.
     let mut solver = CcdSolver::default();
     let mut joints = problem.joints.clone();
@@ -384,6 +389,87 @@ pub fn check(problem: &Problem) {
         assert!(
             violation <= bound,
             "CCD broke joint {index}'s limit by {violation} rad"
+        );
+    }
+}
+
+/// The batched two-bone solve against one call per chain, on the problem's
+/// chain in every lane of a batch, each lane with other settings (none, a
+/// hinge, soft reach, the target halfway, the pole dropped): every lane's
+/// report says what the single solve's says, and its pose is as sound and
+/// lands where the single solve lands.
+fn check_two_bone_many(problem: &Problem) {
+    let start: [JointPose; 3] = problem.joints[..3].try_into().unwrap();
+    let two_reach = problem.lengths[0] + problem.lengths[1];
+    let base = TwoBoneSettings {
+        pole: problem.pole,
+        ..TwoBoneSettings::default()
+    };
+    let root = start[0].position;
+    let target = problem.two_bone_target;
+    let variants = [
+        (target, base),
+        (
+            target,
+            TwoBoneSettings {
+                hinge_axis: Some(start[1].rotation * Vec3::Z),
+                ..base
+            },
+        ),
+        (
+            target,
+            TwoBoneSettings {
+                soft_reach: 0.1,
+                ..base
+            },
+        ),
+        (root + (target - root) * 0.5, base),
+        (target, TwoBoneSettings { pole: None, ..base }),
+    ];
+    let mut chains: Vec<TwoBoneChain> = variants
+        .iter()
+        .map(|&(target, settings)| TwoBoneChain::new(start, target, settings))
+        .collect();
+    solve_two_bone_many(&mut chains);
+    for (lane, chain) in chains.iter().enumerate() {
+        let mut single = start;
+        let report = solve_two_bone(&mut single, chain.target, &chain.settings);
+        let name = format!("two-bone batch, lane {lane}");
+        let flags = |r: &bevy_ik_rig::solvers::TwoBoneReport| {
+            (
+                r.non_finite_input,
+                r.zero_length_bone,
+                r.target_at_root,
+                r.out_of_reach,
+            )
+        };
+        assert_eq!(
+            flags(&chain.report),
+            flags(&report),
+            "{name}: report differs"
+        );
+        if report.non_finite_input {
+            assert_eq!(
+                pose_bits(&chain.joints),
+                pose_bits(&start),
+                "{name}: pose changed"
+            );
+            continue;
+        }
+        assert_sound(&name, &chain.joints, &problem.lengths[..2]);
+        let end = chain.joints[2].position;
+        let single_end = single[2].position;
+        let rounding = 8.0 * f32::EPSILON * (single_end.abs().max_element() + two_reach);
+        assert!(
+            end.distance(single_end) <= 1e-4 * two_reach + rounding,
+            "{name}: the end is {} from the single solve's (reach {two_reach})",
+            end.distance(single_end)
+        );
+        assert!(
+            (chain.report.error - report.error).abs() <= 1e-4 * two_reach + rounding,
+            "{name}: error {} against {}",
+            chain.report.error,
+            report.error
         );
     }
 }

@@ -85,6 +85,13 @@ fn solver_level(quick: bool) {
         figures.ns_per_solve,
         100.0 * figures.reached_share
     );
+    let figures = measure_two_bone_batched(&cases, repeats * 4);
+    println!(
+        "| analytic two-bone, batched (`solve_two_bone_many`, {} chains per call) | 2 | - | {:.1} | {:.2} % | - |",
+        cases.len(),
+        figures.ns_per_solve,
+        100.0 * figures.reached_share
+    );
     for joints in [2, 6, 16] {
         let cases = ccd_cases(joints, 1000, 2 + joints as u64);
         for iterations in [10, 32] {

@@ -1,0 +1,374 @@
+//! The analytic two-bone solve of many chains at once: [`solve_two_bone`]'s
+//! arithmetic, worked on [`LANES`] chains side by side in SIMD lanes
+//! (structure of arrays, as ozz-animation's jobs do).
+//!
+//! One solve waits on a dozen dependent square roots and divisions; solving
+//! eight chains in the lanes of the same instructions costs about what one
+//! costs alone. Chains the lanes do not cover (degenerate or non-finite
+//! input, straight bones, a target on the root, the Euler aim) are handed to
+//! [`solve_two_bone`], so results and reports are the same either way, to
+//! rounding.
+
+use bevy::math::Vec3;
+
+use super::lanes::{LANES, LaneQuat, LaneVec3, Lanes, Mask, rotation_from_cos_sin};
+use super::{
+    AimMethod, JointPose, LENGTH_EPSILON, TwoBoneReport, TwoBoneSettings, soft_reach_distance,
+    solve_two_bone,
+};
+
+/// One chain for [`solve_two_bone_many`]: the pose (solved in place), the
+/// target, the settings, and after the solve what it did.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct TwoBoneChain {
+    /// `[root, middle, end]`, as for [`solve_two_bone`].
+    pub joints: [JointPose; 3],
+    pub target: Vec3,
+    pub settings: TwoBoneSettings,
+    /// Written by the solve.
+    pub report: TwoBoneReport,
+}
+
+impl TwoBoneChain {
+    /// A chain to solve toward `target`.
+    pub fn new(joints: [JointPose; 3], target: Vec3, settings: TwoBoneSettings) -> Self {
+        Self {
+            joints,
+            target,
+            settings,
+            report: TwoBoneReport::default(),
+        }
+    }
+}
+
+/// Solves every chain as [`solve_two_bone`] would (same poses to rounding,
+/// same reports), several at a time in SIMD lanes: for many chains, several
+/// times faster than one call per chain.
+///
+/// ```
+/// # use bevy::math::{Quat, Vec3};
+/// # use bevy_ik_rig::solvers::{JointPose, TwoBoneChain, TwoBoneSettings, solve_two_bone_many};
+/// let joint = |x: f32| JointPose::new(Vec3::new(x, 0.0, 0.0), Quat::IDENTITY, Quat::IDENTITY);
+/// let arm = [joint(0.0), joint(3.0), joint(5.0)];
+/// let targets = (0..20).map(|i| Vec3::new(-3.0, 2.0 + 0.01 * i as f32, 0.5));
+/// let mut chains: Vec<_> = targets
+///     .map(|target| TwoBoneChain::new(arm, target, TwoBoneSettings::default()))
+///     .collect();
+/// solve_two_bone_many(&mut chains);
+/// for chain in &chains {
+///     assert!(chain.joints[2].position.distance(chain.target) < 1e-4);
+///     assert!(chain.report.error < 1e-4);
+/// }
+/// ```
+pub fn solve_two_bone_many(chains: &mut [TwoBoneChain]) {
+    #[cfg(target_arch = "x86_64")]
+    if std::is_x86_feature_detected!("avx2") {
+        // SAFETY: the CPU has AVX2, just checked.
+        unsafe { solve_batches_avx2(chains) };
+        return;
+    }
+    solve_batches(chains);
+}
+
+/// [`solve_batches`] compiled for AVX2: each lane operation is one
+/// instruction on all eight lanes, instead of two on four each.
+#[cfg(target_arch = "x86_64")]
+#[target_feature(enable = "avx2")]
+fn solve_batches_avx2(chains: &mut [TwoBoneChain]) {
+    solve_batches(chains);
+}
+
+#[inline(always)]
+fn solve_batches(chains: &mut [TwoBoneChain]) {
+    for batch in chains.chunks_mut(LANES) {
+        solve_batch(batch);
+    }
+}
+
+/// Up to [`LANES`] chains; missing lanes repeat the last chain and are
+/// thrown away.
+#[inline(always)]
+fn solve_batch(batch: &mut [TwoBoneChain]) {
+    let Some(last) = batch.len().checked_sub(1) else {
+        return;
+    };
+    let mut input = BatchInput {
+        positions: [LaneVec3::ZERO; 3],
+        rotations: [LaneQuat::IDENTITY; 3],
+        parent_rotations: [LaneQuat::IDENTITY; 3],
+        target: LaneVec3::ZERO,
+        hinge: LaneVec3::ZERO,
+        has_hinge: Mask::NONE,
+        pole: LaneVec3::ZERO,
+        has_pole: Mask::NONE,
+        soft_reach: Lanes::splat(0.0),
+        one_by_one: Mask::NONE,
+    };
+    for lane in 0..LANES {
+        let chain = &batch[lane.min(last)];
+        for (joint, pose) in chain.joints.iter().enumerate() {
+            input.positions[joint].set(lane, pose.position);
+            input.rotations[joint].set(lane, pose.rotation);
+            input.parent_rotations[joint].set(lane, pose.parent_rotation);
+        }
+        input.target.set(lane, chain.target);
+        let settings = &chain.settings;
+        if let Some(hinge) = settings.hinge_axis {
+            input.hinge.set(lane, hinge);
+            input.has_hinge.set(lane);
+        }
+        if let Some(pole) = settings.pole {
+            input.pole.set(lane, pole);
+            input.has_pole.set(lane);
+        }
+        input.soft_reach.0[lane] = settings.soft_reach;
+        if settings.aim != AimMethod::ShortestArc || !settings.aim_frame.is_finite() {
+            input.one_by_one.set(lane);
+        }
+    }
+    let solved = solve_lanes(&input);
+    for (lane, chain) in batch.iter_mut().enumerate() {
+        if solved.one_by_one.lane(lane) {
+            chain.report = solve_two_bone(&mut chain.joints, chain.target, &chain.settings);
+            continue;
+        }
+        let [root, middle, end] = &mut chain.joints;
+        root.rotation = solved.rotations[0].lane(lane);
+        middle.position = solved.positions[0].lane(lane);
+        middle.rotation = solved.rotations[1].lane(lane);
+        middle.parent_rotation = solved.parent_rotations[0].lane(lane);
+        end.position = solved.positions[1].lane(lane);
+        end.rotation = solved.rotations[2].lane(lane);
+        end.parent_rotation = solved.parent_rotations[1].lane(lane);
+        chain.report = TwoBoneReport {
+            error: solved.error.0[lane],
+            out_of_reach: solved.out_of_reach.lane(lane),
+            ..TwoBoneReport::default()
+        };
+    }
+}
+
+/// The batch, one lane per chain.
+struct BatchInput {
+    positions: [LaneVec3; 3],
+    rotations: [LaneQuat; 3],
+    parent_rotations: [LaneQuat; 3],
+    target: LaneVec3,
+    hinge: LaneVec3,
+    has_hinge: Mask,
+    pole: LaneVec3,
+    has_pole: Mask,
+    soft_reach: Lanes,
+    /// Lanes already known to need [`solve_two_bone`].
+    one_by_one: Mask,
+}
+
+/// What changes: the middle and end positions, the three rotations, the
+/// middle and end parent rotations.
+struct BatchOutput {
+    positions: [LaneVec3; 2],
+    rotations: [LaneQuat; 3],
+    parent_rotations: [LaneQuat; 2],
+    error: Lanes,
+    out_of_reach: Mask,
+    /// Lanes whose results are not valid: solve them with [`solve_two_bone`].
+    one_by_one: Mask,
+}
+
+/// [`solve_two_bone`] on every lane, for the cases it covers; the others
+/// are marked in `one_by_one`. Same steps, in the same order, as the scalar
+/// solve; comments there say why.
+#[inline(always)]
+fn solve_lanes(input: &BatchInput) -> BatchOutput {
+    let zero = Lanes::splat(0.0);
+    let one = Lanes::splat(1.0);
+    let mut one_by_one = input.one_by_one;
+
+    // NaN or infinite anywhere: the scalar solve reports it.
+    let marker = input
+        .positions
+        .iter()
+        .fold(zero, |sum, v| sum + v.non_finite_marker())
+        + input
+            .rotations
+            .iter()
+            .fold(zero, |sum, q| sum + q.non_finite_marker())
+        + input
+            .parent_rotations
+            .iter()
+            .fold(zero, |sum, q| sum + q.non_finite_marker())
+        + input.target.non_finite_marker()
+        + input.hinge.non_finite_marker()
+        + input.pole.non_finite_marker();
+    one_by_one = one_by_one | !marker.equal_to(zero);
+
+    let [root, middle, end] = input.positions;
+    let upper = middle - root;
+    let lower = end - middle;
+    let (l1, l2) = (upper.length(), lower.length());
+    let reach = l1 + l2;
+    let to_target = input.target - root;
+    let distance_squared = to_target.length_squared();
+    // Targets whose squared distance overflows are moved by the scalar solve.
+    one_by_one = one_by_one | !distance_squared.lt(Lanes::splat(f32::INFINITY));
+    let distance = distance_squared.sqrt();
+    one_by_one =
+        one_by_one | l1.le(Lanes::splat(LENGTH_EPSILON)) | l2.le(Lanes::splat(LENGTH_EPSILON));
+
+    // Length step (`bend_to_length`), for bones that are not straight.
+    let shortest = (l1 - l2).abs();
+    let mut wanted = distance;
+    let soft = input.soft_reach.gt(zero);
+    if soft.any() {
+        for lane in 0..LANES {
+            if soft.lane(lane) {
+                wanted.0[lane] =
+                    soft_reach_distance(distance.0[lane], reach.0[lane], input.soft_reach.0[lane]);
+            }
+        }
+    }
+    let out_of_reach = distance.gt(reach) | distance.lt(shortest);
+    let wanted = wanted.max(shortest).min(reach);
+
+    let bend_normal = upper.cross(lower);
+    let bend_area = bend_normal.length();
+    one_by_one = one_by_one | bend_area.le(l1 * l2 * 1e-4);
+    let hinge_squared = input.hinge.length_squared();
+    one_by_one = one_by_one
+        | (input.has_hinge
+            & !(hinge_squared.gt(Lanes::splat(LENGTH_EPSILON * LENGTH_EPSILON))
+                & hinge_squared.lt(Lanes::splat(f32::INFINITY))));
+    let hinge = input.has_hinge.select_vec(
+        input.hinge.divide(hinge_squared.sqrt()),
+        bend_normal.divide(bend_area),
+    );
+    let lower_along = hinge.scale(hinge.dot(lower));
+    let lower_across = lower - lower_along;
+    let hinge_cross_lower = hinge.cross(lower_across);
+    let b = upper.dot(lower_across);
+    let c = upper.dot(hinge_cross_lower);
+    let (mut amplitude, mut w_min, mut w_max) = (l1 * l2, shortest, reach);
+    if input.has_hinge.any() {
+        let axial = hinge.dot(upper) + hinge.dot(lower);
+        let axial = axial * axial;
+        let upper_across = (upper - hinge.scale(hinge.dot(upper))).length();
+        let lower_across_length = lower_across.length();
+        let nearest = upper_across - lower_across_length;
+        let farthest = upper_across + lower_across_length;
+        let has_hinge = input.has_hinge;
+        amplitude = has_hinge.select((b * b + c * c).sqrt(), amplitude);
+        w_min = has_hinge.select((axial + nearest * nearest).sqrt(), w_min);
+        w_max = has_hinge.select((axial + farthest * farthest).sqrt(), w_max);
+    }
+    // A hinge along a bone cannot change the length.
+    one_by_one = one_by_one | amplitude.le(Lanes::splat(LENGTH_EPSILON * LENGTH_EPSILON));
+    let wanted = wanted.max(w_min).min(w_max);
+    let farther = ((w_max - wanted) * (w_max + wanted)).max(zero);
+    let nearer = ((wanted - w_min) * (wanted + w_min)).max(zero);
+    let (cos_phase, sin_phase) = (b / amplitude, c / amplitude);
+    let total = nearer + farther;
+    let has_total = total.gt(zero);
+    let cos_spread = has_total.select((nearer - farther) / total, one);
+    let sin_spread = has_total.select((nearer * farther).sqrt() * 2.0 / total, zero);
+    let candidates = [
+        (
+            cos_phase * cos_spread + sin_phase * sin_spread,
+            sin_phase * cos_spread - cos_phase * sin_spread,
+        ),
+        (
+            cos_phase * cos_spread - sin_phase * sin_spread,
+            sin_phase * cos_spread + cos_phase * sin_spread,
+        ),
+    ];
+    let turned = candidates
+        .map(|(cos, sin)| lower_along + lower_across.scale(cos) + hinge_cross_lower.scale(sin));
+    // Keep the bend the chain already has, or else move least.
+    let bends_negative = bend_normal.dot(hinge).sign_bit();
+    let [keeps_first, keeps_second] = turned.map(|lower| {
+        upper
+            .cross(lower)
+            .dot(hinge)
+            .sign_bit()
+            .equals(bends_negative)
+    });
+    let first_moves_least = candidates[0].0.ge(candidates[1].0);
+    let take_first = keeps_first
+        .equals(keeps_second)
+        .select_mask(first_moves_least, keeps_first);
+    let (cos, sin) = (
+        take_first.select(candidates[0].0, candidates[1].0),
+        take_first.select(candidates[0].1, candidates[1].1),
+    );
+    let bend = rotation_from_cos_sin(hinge, cos, sin, one);
+    let lower = take_first.select_vec(turned[0], turned[1]);
+
+    // Aim step, then the twist toward the pole.
+    let shortest_direction = reach * LENGTH_EPSILON;
+    let end_offset = upper + lower;
+    let end_length = end_offset.length();
+    one_by_one = one_by_one | distance.le(shortest_direction) | end_length.le(shortest_direction);
+    let aim = to_target.divide(distance);
+    let current = end_offset.divide(end_length);
+    let (aim_turn, degenerate_arc) = shortest_arc(current, aim);
+    one_by_one = one_by_one | degenerate_arc;
+    let mut root_turn = aim_turn;
+    if input.has_pole.any() {
+        let knee_offset = aim_turn.rotate(upper);
+        let pole_offset = input.pole - root;
+        let knee_across = knee_offset - aim.scale(aim.dot(knee_offset));
+        let pole_across = pole_offset - aim.scale(aim.dot(pole_offset));
+        let no_plane = knee_across
+            .length_squared()
+            .le(knee_offset.length_squared() * 1e-10)
+            | pole_across
+                .length_squared()
+                .le(pole_offset.length_squared() * 1e-10);
+        let cos = knee_across.dot(pole_across);
+        let sin = aim.dot(knee_across.cross(pole_across));
+        let twist = rotation_from_cos_sin(aim, cos, sin, (cos * cos + sin * sin).sqrt());
+        root_turn = (input.has_pole & !no_plane).select_quat(twist * aim_turn, aim_turn);
+    }
+
+    // Forward kinematics of the two rotations.
+    let below_middle = root_turn * bend;
+    let middle = root + root_turn.rotate(upper);
+    let end = middle + root_turn.rotate(lower);
+    let [root_rotation, middle_rotation, end_rotation] = input.rotations;
+    let [_, middle_parent, end_parent] = input.parent_rotations;
+    BatchOutput {
+        positions: [middle, end],
+        rotations: [
+            (root_turn * root_rotation).normalize(),
+            (below_middle * middle_rotation).normalize(),
+            (below_middle * end_rotation).normalize(),
+        ],
+        parent_rotations: [
+            (root_turn * middle_parent).normalize(),
+            (below_middle * end_parent).normalize(),
+        ],
+        error: (end - input.target).length(),
+        out_of_reach,
+        one_by_one,
+    }
+}
+
+/// [`super::shortest_arc`] per lane, and the lanes it cannot do (an exact
+/// half turn, where the axis is arbitrary).
+#[inline(always)]
+fn shortest_arc(from: LaneVec3, to: LaneVec3) -> (LaneQuat, Mask) {
+    let cross = from.cross(to);
+    let dot = from.dot(to);
+    let w = dot + 1.0;
+    let acute = LaneQuat::normalized(cross, w);
+    let obtuse = w.lt(Lanes::splat(0.5));
+    if !obtuse.any() {
+        return (acute, Mask::NONE);
+    }
+    let sin = cross.length();
+    let axis = cross - from.scale(from.dot(cross));
+    let reciprocal = Lanes::splat(1.0) / axis.length();
+    let no_axis =
+        obtuse & !(reciprocal.gt(Lanes::splat(0.0)) & reciprocal.lt(Lanes::splat(f32::INFINITY)));
+    let turn = rotation_from_cos_sin(axis.scale(reciprocal), dot, sin, Lanes::splat(1.0));
+    (obtuse.select_quat(turn, acute), no_axis)
+}
