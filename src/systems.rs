@@ -11,23 +11,28 @@
 //!
 //! Steps 1 to 4 run in parallel over chains (`par_iter_mut`, reading the
 //! hierarchy only); a sequential pass then writes every chain's queued
-//! rotations into the `Transform`s.
+//! rotations into the `Transform`s. Two-bone chains split step 4: their
+//! problems are gathered and solved together in one batched call (SIMD
+//! lanes), between two parallel passes.
 
 use bevy::ecs::change_detection::{DetectChanges, DetectChangesMut, Mut, Ref};
 use bevy::ecs::component::Component;
 use bevy::ecs::entity::Entity;
 use bevy::ecs::lifecycle::Remove;
 use bevy::ecs::observer::On;
-use bevy::ecs::system::{Query, ResMut};
+use bevy::ecs::system::{Local, Query, ResMut};
 use bevy::log::warn;
 use bevy::math::{Quat, Vec3};
 use bevy::platform::time::Instant;
 
 use crate::components::{
-    CcdIk, IkChainState, IkJointLimit, IkPole, IkProblem, IkTarget, JointRecord, TwoBoneIk,
+    CcdIk, IkChainState, IkJointLimit, IkPole, IkProblem, IkTarget, JointRecord, PendingTwoBone,
+    TwoBoneIk,
 };
 use crate::hierarchy::{HierarchyReader, IkHierarchy};
-use crate::solvers::{JointConstraint, JointPose, TwoBoneSettings, solve_two_bone};
+use crate::solvers::{
+    JointConstraint, JointPose, TwoBoneChain, TwoBoneSettings, solve_two_bone_many,
+};
 use crate::timings::{IkPhase, IkTimings, record_ik_time};
 
 /// Solves every [`CcdIk`] chain.
@@ -82,29 +87,55 @@ fn solve_ccd_chain(
     Ok(warning)
 }
 
-/// Solves every [`TwoBoneIk`] chain.
+/// Solves every [`TwoBoneIk`] chain: each chain's problem is set up in
+/// parallel, all of them are solved in one [`solve_two_bone_many`] call
+/// (several chains per SIMD instruction), and the solutions are applied in
+/// parallel again.
 pub fn solve_two_bone_chains(
     mut chains: Query<(Entity, &TwoBoneIk, &mut IkChainState)>,
     mut hierarchy: IkHierarchy,
+    mut batch: Local<Vec<TwoBoneChain>>,
     timings: Option<ResMut<IkTimings>>,
 ) {
     let started = Instant::now();
     let reader = hierarchy.reader();
     chains.par_iter_mut().for_each(|(end, ik, mut state)| {
         let state = &mut *state;
-        let outcome = solve_two_bone_chain(end, ik, state, &reader);
-        conclude(end, "TwoBoneIk", outcome, state, &reader);
+        match set_up_two_bone_chain(end, ik, state, &reader) {
+            Ok(Some(pending)) => state.two_bone = Some(pending),
+            outcome => conclude(end, "TwoBoneIk", outcome.map(|_| None), state, &reader),
+        }
     });
+    batch.clear();
+    for (_, _, mut state) in &mut chains {
+        if let Some(pending) = &mut state.bypass_change_detection().two_bone {
+            pending.slot = batch.len();
+            batch.push(pending.chain);
+        }
+    }
+    if !batch.is_empty() {
+        solve_two_bone_many(&mut batch);
+        let solved = &*batch;
+        chains.par_iter_mut().for_each(|(end, ik, mut state)| {
+            let state = &mut *state;
+            if let Some(pending) = state.two_bone.take() {
+                let outcome = apply_two_bone_solution(ik, state, &solved[pending.slot], pending);
+                conclude(end, "TwoBoneIk", outcome, state, &reader);
+            }
+        });
+    }
     write_solved_rotations(chains.iter_mut().map(|(_, _, state)| state), &mut hierarchy);
     record_ik_time(timings, IkPhase::Solve, started);
 }
 
-fn solve_two_bone_chain(
+/// Steps 1 to 3 and the solve's input; `None` when the chain is off (its
+/// pre-IK pose is then already queued).
+fn set_up_two_bone_chain(
     end: Entity,
     ik: &TwoBoneIk,
     state: &mut IkChainState,
     hierarchy: &HierarchyReader,
-) -> Result<Option<IkProblem>, IkProblem> {
+) -> Result<Option<PendingTwoBone>, IkProblem> {
     begin_chain(end, 2, state, hierarchy, None)?;
     if let Some(what) = ik.invalid_setting() {
         return Err(IkProblem::InvalidSetting(what));
@@ -135,10 +166,24 @@ fn solve_two_bone_chain(
         aim_frame: root.parent_rotation,
         soft_reach: ik.soft_reach,
     };
-    let joints: &mut [JointPose; 3] = (&mut state.poses[..])
-        .try_into()
-        .expect("a two-bone chain has three joints");
-    let report = solve_two_bone(joints, target, &settings);
+    let joints = [state.poses[0], state.poses[1], state.poses[2]];
+    Ok(Some(PendingTwoBone {
+        chain: TwoBoneChain::new(joints, target, settings),
+        end_rotation: target_rotation.filter(|_| ik.match_target_rotation),
+        slot: 0,
+    }))
+}
+
+/// Step 4 for a solved two-bone chain.
+fn apply_two_bone_solution(
+    ik: &TwoBoneIk,
+    state: &mut IkChainState,
+    solved: &TwoBoneChain,
+    pending: PendingTwoBone,
+) -> Result<Option<IkProblem>, IkProblem> {
+    state.poses.clear();
+    state.poses.extend_from_slice(&solved.joints);
+    let report = solved.report;
     state.error = report.error;
     state.iterations = 0;
     let warning = if report.zero_length_bone {
@@ -148,8 +193,7 @@ fn solve_two_bone_chain(
     } else {
         None
     };
-    let end_rotation = target_rotation.filter(|_| ik.match_target_rotation);
-    write_blended(state, ik.weight, end_rotation)?;
+    write_blended(state, ik.weight, pending.end_rotation)?;
     Ok(warning)
 }
 
@@ -332,36 +376,36 @@ fn write_blended(
         0.0
     };
     let last = state.records.len() - 1;
-    let blended = |index: usize, record: &JointRecord, poses: &[JointPose]| -> Quat {
-        if weight == 0.0 {
-            return record.base;
-        }
-        let pose = &poses[index];
-        let solved = match end_rotation {
-            Some(rotation) if index == last => {
-                (pose.parent_rotation.inverse() * rotation).normalize()
-            }
-            _ => pose.local_rotation(),
-        };
-        if weight == 1.0 {
-            solved
+    let queued = state.writes.len();
+    for (index, record) in state.records.iter().enumerate() {
+        let rotation = if weight == 0.0 {
+            record.base
         } else {
-            record.base.slerp(solved, weight).normalize()
-        }
-    };
-    let all_finite = state
-        .records
+            let pose = &state.poses[index];
+            let solved = match end_rotation {
+                Some(rotation) if index == last => {
+                    (pose.parent_rotation.inverse() * rotation).normalize()
+                }
+                _ => pose.local_rotation(),
+            };
+            if weight == 1.0 {
+                solved
+            } else {
+                record.base.slerp(solved, weight).normalize()
+            }
+        };
+        state.writes.push((record.entity, rotation));
+    }
+    // All or nothing: one non-finite rotation and none of them is queued.
+    if !state.writes[queued..]
         .iter()
-        .enumerate()
-        .all(|(index, record)| blended(index, record, &state.poses).is_finite());
-    if !all_finite {
+        .all(|(_, rotation)| rotation.is_finite())
+    {
+        state.writes.truncate(queued);
         return Err(IkProblem::NonFiniteResult);
     }
-    for index in 0..state.records.len() {
-        let rotation = blended(index, &state.records[index], &state.poses);
-        let record = &mut state.records[index];
-        state.writes.push((record.entity, rotation));
-        record.written = rotation;
+    for (record, (_, rotation)) in state.records.iter_mut().zip(&state.writes[queued..]) {
+        record.written = *rotation;
     }
     Ok(())
 }

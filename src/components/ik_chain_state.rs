@@ -2,7 +2,7 @@ use bevy::ecs::component::Component;
 use bevy::ecs::entity::Entity;
 use bevy::math::Quat;
 
-use crate::solvers::{CcdSolver, JointConstraint, JointPose};
+use crate::solvers::{CcdSolver, JointConstraint, JointPose, TwoBoneChain};
 
 /// What stopped a chain from being solved this frame, or made its result
 /// questionable. Each kind is warned about once per chain.
@@ -144,6 +144,17 @@ pub(crate) fn pre_ik_value<T: PartialEq + Copy>(current: T, base: &mut T, writte
     *base
 }
 
+/// A [`TwoBoneIk`](crate::TwoBoneIk) chain's problem between the pass that
+/// sets it up and the one that applies its solution.
+#[derive(Clone, Copy, Debug)]
+pub(crate) struct PendingTwoBone {
+    pub chain: TwoBoneChain,
+    /// The end joint's world rotation to take (the target's), if any.
+    pub end_rotation: Option<Quat>,
+    /// Where the chain sits in the frame's batch.
+    pub slot: usize,
+}
+
 /// Per-chain working state, added with [`TwoBoneIk`](crate::TwoBoneIk) and
 /// [`CcdIk`](crate::CcdIk): the pre-IK pose (to solve from it every frame,
 /// so nothing builds up), reusable buffers (so a solve allocates nothing),
@@ -160,6 +171,8 @@ pub struct IkChainState {
     /// joints are first found).
     pub(crate) constraints: Vec<JointConstraint>,
     pub(crate) ccd: CcdSolver,
+    /// A two-bone problem set up this frame, waiting for the batched solve.
+    pub(crate) two_bone: Option<PendingTwoBone>,
     /// Rotations solved this frame, written after the parallel solve pass.
     pub(crate) writes: Vec<(Entity, Quat)>,
     pub(crate) error: f32,
@@ -176,6 +189,7 @@ impl Default for IkChainState {
             poses: Vec::new(),
             constraints: Vec::new(),
             ccd: CcdSolver::default(),
+            two_bone: None,
             writes: Vec::new(),
             error: f32::INFINITY,
             iterations: 0,

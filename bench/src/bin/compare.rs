@@ -2,7 +2,8 @@
 //! and the crowd, all measured in this one run.
 //!
 //! `cargo run --release -p bevy_ik_rig_bench --bin compare`
-//! (`-- --quick` for fewer frames; needs Node.js for the three.js row)
+//! (`-- --quick` for fewer frames, `-- --only peer,crowd` for some sections;
+//! needs Node.js for the three.js row)
 
 use bevy_ik_rig_bench::alloc::CountingAllocator;
 use bevy_ik_rig_bench::crowd::crowd_run;
@@ -45,10 +46,25 @@ fn main() {
     println!("# bevy_ik_rig benchmarks\n");
     println!("{}\n", machine());
 
-    solver_level(quick);
-    three_js(quick);
-    peer(quick);
-    crowd(quick);
+    // `--only solvers,peer` (any of solvers, threejs, peer, crowd) runs
+    // those sections alone.
+    let only = args
+        .iter()
+        .position(|arg| arg == "--only")
+        .and_then(|index| args.get(index + 1));
+    let wanted = |section: &str| only.is_none_or(|only| only.split(',').any(|s| s == section));
+    if wanted("solvers") {
+        solver_level(quick);
+    }
+    if wanted("threejs") {
+        three_js(quick);
+    }
+    if wanted("peer") {
+        peer(quick);
+    }
+    if wanted("crowd") {
+        crowd(quick);
+    }
 }
 
 fn machine() -> String {
