@@ -4,8 +4,8 @@ mod common;
 
 use bevy::math::{Quat, Vec3};
 use bevy_ik_rig::solvers::{
-    CcdSettings, JointConstraint, JointLimit, JointPose, chain_reach, rotation_angle_between,
-    solve_ccd,
+    CcdChain, CcdReport, CcdSettings, CcdSolver, JointConstraint, JointLimit, JointPose,
+    chain_reach, rotation_angle_between, solve_ccd, solve_ccd_many,
 };
 use common::{FkChain, Rng};
 use core::f32::consts::PI;
@@ -292,4 +292,133 @@ fn rigid_in_between_bones_stay_rigid() {
         }
     }
     println!("rigid in-between bones: worst error {worst_error:e} x reach");
+}
+
+/// The batched solve against one `CcdSolver::solve` per chain: chains of
+/// mixed lengths (1 to 20 joints, so some are too long for the lanes), some
+/// with hinge limits or a step cap (solved one by one), some poisoned with
+/// NaN, reachable and unreachable targets, in one call. Every chain takes
+/// the sweeps the single solve takes and ends where it ends (to rounding),
+/// bar a few whose path a rounding-level tie turned; those must still be
+/// as good.
+#[test]
+fn batched_solve_matches_one_solve_per_chain() {
+    let mut rng = Rng::new(0xcc0ba7);
+    let mut problems = Vec::new();
+    for case in 0..1200 {
+        let joints = match case % 10 {
+            0 => 1 + (case / 10) % 20,
+            1..=6 => 6,
+            _ => 3,
+        };
+        let hinged = case % 23 == 0;
+        let (chain, constraints) = random_chain(&mut rng, joints, hinged);
+        let mut poses = chain.poses();
+        let reach = chain_reach(&poses);
+        let target_pose = chain.poses_with(&random_legal_locals(&mut rng, &constraints));
+        let mut target = target_pose.last().unwrap().position;
+        if case % 7 == 0 {
+            target = poses[0].position + rng.direction() * 1.5 * reach;
+        }
+        if case % 101 == 0 {
+            poses[joints / 2].rotation.x = f32::NAN;
+        }
+        let settings = CcdSettings {
+            iterations: if case % 3 == 0 { 32 } else { 10 },
+            tolerance: 1e-3 * reach,
+            max_step_angle: (case % 29 == 0).then_some(0.3),
+            ..Default::default()
+        };
+        problems.push((poses, constraints, target, settings, reach));
+    }
+    let mut batched: Vec<Vec<JointPose>> = problems.iter().map(|p| p.0.clone()).collect();
+    let mut chains: Vec<CcdChain> = batched
+        .iter_mut()
+        .zip(&problems)
+        .map(|(joints, p)| CcdChain::new(joints, &p.1, p.2, p.3))
+        .collect();
+    solve_ccd_many(&mut chains, &mut CcdSolver::default());
+    let reports: Vec<CcdReport> = chains.iter().map(|chain| chain.report).collect();
+    drop(chains);
+
+    let (mut same, mut worst) = (0, 0.0f32);
+    for (case, ((start, constraints, target, settings, reach), (solved, report))) in problems
+        .iter()
+        .zip(batched.iter().zip(&reports))
+        .enumerate()
+    {
+        let mut single = start.clone();
+        let expected = solve_ccd(&mut single, constraints, *target, settings);
+        assert_eq!(
+            report.non_finite_input, expected.non_finite_input,
+            "case {case}"
+        );
+        // (Debug text, as NaN is not equal to itself.)
+        if expected.non_finite_input {
+            assert_eq!(
+                format!("{solved:?}"),
+                format!("{start:?}"),
+                "case {case}: changed despite NaN"
+            );
+            same += 1;
+            continue;
+        }
+        // The lanes sum in glam's SSE2 order: on x86 every chain is solved
+        // bit for bit as by the single solve.
+        let identical = report == &expected && format!("{solved:?}") == format!("{single:?}");
+        assert!(
+            identical || !cfg!(target_arch = "x86_64"),
+            "case {case}: {report:?} against {expected:?}"
+        );
+        let before = start.last().unwrap().position.distance(*target);
+        assert!(
+            report.error <= before + 1e-6 * reach,
+            "case {case}: moved away"
+        );
+        assert!(
+            (report.error - solved.last().unwrap().position.distance(*target)).abs()
+                <= 1e-6 * reach,
+            "case {case}: the report's error is not the pose's"
+        );
+        for (joint, pose) in solved.iter().enumerate() {
+            assert!(
+                pose.position.is_finite() && pose.rotation.is_normalized(),
+                "case {case} joint {joint}"
+            );
+        }
+        for (pair, expected_pair) in solved.windows(2).zip(single.windows(2)) {
+            let length = pair[0].position.distance(pair[1].position);
+            let expected = expected_pair[0]
+                .position
+                .distance(expected_pair[1].position);
+            assert!(
+                (length - expected).abs() <= 1e-5 * reach,
+                "case {case}: bone stretched"
+            );
+        }
+        let ends_apart = solved
+            .iter()
+            .zip(&single)
+            .map(|(a, b)| a.position.distance(b.position))
+            .fold(0.0, f32::max);
+        if report.iterations == expected.iterations && ends_apart <= 1e-4 * reach {
+            same += 1;
+            worst = worst.max(ends_apart / reach);
+        } else {
+            // Another path: it must still have stopped for the same kind
+            // of reason, no worse.
+            let reached = |error: f32| error <= settings.tolerance;
+            assert!(
+                reached(report.error) >= reached(expected.error)
+                    || report.error <= expected.error + 1e-4 * reach,
+                "case {case}: {report:?} against {expected:?}"
+            );
+        }
+    }
+    let share = same as f32 / problems.len() as f32;
+    println!(
+        "batched CCD against single solves: {same} of {} chains the same (worst joint {worst:e} x reach apart)",
+        problems.len()
+    );
+    assert!(share >= 0.95, "only {share} of chains solved the same");
 }

@@ -280,8 +280,15 @@ fn batched_solve_matches_one_call_per_chain() {
     let mut batched = chains.clone();
     solve_two_bone_many(&mut batched);
     let (mut worst_position, mut worst_rotation) = (0.0f32, 0.0f32);
+    let mut identical = 0;
     for (case, (single, batched)) in chains.iter_mut().zip(&batched).enumerate() {
         let report = solve_two_bone(&mut single.joints, single.target, &single.settings);
+        // The lanes sum in glam's SSE2 order: on x86 every chain comes out
+        // bit for bit as from the single solve (Debug text: NaN != NaN).
+        let same = format!("{:?}", (report, single.joints))
+            == format!("{:?}", (batched.report, batched.joints));
+        assert!(same || !cfg!(target_arch = "x86_64"), "case {case}");
+        identical += usize::from(same);
         assert_eq!(
             (
                 report.non_finite_input,
@@ -325,6 +332,7 @@ fn batched_solve_matches_one_call_per_chain() {
         }
     }
     println!(
-        "batched two-bone against single solves: positions within {worst_position:e} m, rotations within {worst_rotation:e} rad where the knee is off the line by a tenth of the upper bone or more"
+        "batched two-bone against single solves: {identical} of {} bit for bit the same; positions within {worst_position:e} m, rotations within {worst_rotation:e} rad where the knee is off the line by a tenth of the upper bone or more",
+        chains.len()
     );
 }

@@ -151,6 +151,12 @@ impl Mask {
         self.0[lane] = u32::MAX;
     }
 
+    /// Clears lane `lane`.
+    #[inline(always)]
+    pub fn clear(&mut self, lane: usize) {
+        self.0[lane] = 0;
+    }
+
     /// `yes` in the lanes that are set, `no` in the others.
     #[inline(always)]
     pub fn select_mask(self, yes: Mask, no: Mask) -> Mask {
@@ -375,21 +381,54 @@ impl LaneQuat {
         )
     }
 
-    /// `(v, w)` scaled to unit length.
+    /// `(v, w)` scaled to unit length, as `Quat::normalize` does it.
     #[inline(always)]
     pub fn normalized(v: LaneVec3, w: Lanes) -> Self {
-        let scale = Lanes::splat(1.0) / (v.length_squared() + w * w).sqrt();
         Self {
-            x: v.x * scale,
-            y: v.y * scale,
-            z: v.z * scale,
-            w: w * scale,
+            x: v.x,
+            y: v.y,
+            z: v.z,
+            w,
         }
+        .normalize()
     }
 
     #[inline(always)]
     pub fn normalize(self) -> Self {
-        Self::normalized(self.vector(), self.w)
+        let length = self.length_squared().sqrt();
+        Self {
+            x: self.x / length,
+            y: self.y / length,
+            z: self.z / length,
+            w: self.w / length,
+        }
+    }
+
+    /// Summed as glam's SSE2 `Quat` sums it, `(x^2 + z^2) + (y^2 + w^2)`.
+    #[inline(always)]
+    pub fn length_squared(self) -> Lanes {
+        (self.x * self.x + self.z * self.z) + (self.y * self.y + self.w * self.w)
+    }
+
+    #[inline(always)]
+    pub fn scale(self, by: Lanes) -> Self {
+        Self {
+            x: self.x * by,
+            y: self.y * by,
+            z: self.z * by,
+            w: self.w * by,
+        }
+    }
+
+    /// The inverse of a unit quaternion.
+    #[inline(always)]
+    pub fn conjugate(self) -> Self {
+        Self {
+            x: -self.x,
+            y: -self.y,
+            z: -self.z,
+            w: self.w,
+        }
     }
 
     #[inline(always)]
@@ -401,12 +440,15 @@ impl LaneQuat {
         }
     }
 
-    /// `self * v`.
+    /// `self * v`, in the order of glam's SSE2 `Quat::mul_vec3`.
     #[inline(always)]
     pub fn rotate(self, v: LaneVec3) -> LaneVec3 {
-        let axis = self.vector();
-        let t = axis.cross(v).scale(Lanes::splat(2.0));
-        v + t.scale(self.w) + axis.cross(t)
+        let b = self.vector();
+        let w = self.w;
+        let scaled = v.scale(w * w - b.length_squared());
+        let along = b.scale(v.dot(b) * 2.0);
+        let across = b.cross(v).scale(w * 2.0);
+        (scaled + along) + across
     }
 
     /// `0` where every component is finite, NaN where one is not.
@@ -416,17 +458,18 @@ impl LaneQuat {
     }
 }
 
-/// The Hamilton product, as `Quat * Quat`.
+/// The Hamilton product, summed in the order of glam's SSE2 `Quat * Quat`
+/// (so lanes and the one-chain solvers round alike on x86).
 impl Mul for LaneQuat {
     type Output = Self;
     #[inline(always)]
     fn mul(self, b: Self) -> Self {
         let a = self;
         Self {
-            w: a.w * b.w - a.x * b.x - a.y * b.y - a.z * b.z,
-            x: a.w * b.x + a.x * b.w + a.y * b.z - a.z * b.y,
-            y: a.w * b.y - a.x * b.z + a.y * b.w + a.z * b.x,
-            z: a.w * b.z + a.x * b.y - a.y * b.x + a.z * b.w,
+            x: (a.w * b.x + a.x * b.w) + (a.y * b.z - a.z * b.y),
+            y: (a.w * b.y - a.x * b.z) + (a.y * b.w + a.z * b.x),
+            z: (a.w * b.z + a.x * b.y) + (a.z * b.w - a.y * b.x),
+            w: (a.w * b.w - a.x * b.x) - (a.y * b.y + a.z * b.z),
         }
     }
 }
@@ -443,4 +486,25 @@ pub(crate) fn rotation_from_cos_sin(
     let w = positive.select(scale + cos, sin);
     let along = positive.select(sin, scale - cos);
     LaneQuat::normalized(axis.scale(along), w)
+}
+
+/// [`super::shortest_arc`] per lane, and the lanes it cannot do (an exact
+/// half turn, where the axis is arbitrary).
+#[inline(always)]
+pub(crate) fn shortest_arc(from: LaneVec3, to: LaneVec3) -> (LaneQuat, Mask) {
+    let cross = from.cross(to);
+    let dot = from.dot(to);
+    let w = dot + 1.0;
+    let acute = LaneQuat::normalized(cross, w);
+    let obtuse = w.lt(Lanes::splat(0.5));
+    if !obtuse.any() {
+        return (acute, Mask::NONE);
+    }
+    let sin = cross.length();
+    let axis = cross - from.scale(from.dot(cross));
+    let reciprocal = Lanes::splat(1.0) / axis.length();
+    let no_axis =
+        obtuse & !(reciprocal.gt(Lanes::splat(0.0)) & reciprocal.lt(Lanes::splat(f32::INFINITY)));
+    let turn = rotation_from_cos_sin(axis.scale(reciprocal), dot, sin, Lanes::splat(1.0));
+    (obtuse.select_quat(turn, acute), no_axis)
 }

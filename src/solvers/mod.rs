@@ -11,6 +11,7 @@
 //! on the root, NaN) gives a finite, defined result and a flag, never a panic.
 
 mod ccd;
+mod ccd_many;
 mod joint_limit;
 mod lanes;
 mod pose;
@@ -18,6 +19,7 @@ mod two_bone;
 mod two_bone_many;
 
 pub use ccd::{CcdReport, CcdSettings, CcdSolver, solve_ccd};
+pub use ccd_many::{CcdChain, MAX_BATCHED_JOINTS, solve_ccd_many};
 pub use joint_limit::{JointConstraint, JointLimit};
 pub use pose::{JointPose, chain_reach, rotate_joint};
 pub use two_bone::{

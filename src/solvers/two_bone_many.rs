@@ -11,7 +11,7 @@
 
 use bevy::math::Vec3;
 
-use super::lanes::{LANES, LaneQuat, LaneVec3, Lanes, Mask, rotation_from_cos_sin};
+use super::lanes::{LANES, LaneQuat, LaneVec3, Lanes, Mask, rotation_from_cos_sin, shortest_arc};
 use super::{
     AimMethod, JointPose, LENGTH_EPSILON, TwoBoneReport, TwoBoneSettings, soft_reach_distance,
     solve_two_bone,
@@ -350,25 +350,4 @@ fn solve_lanes(input: &BatchInput) -> BatchOutput {
         out_of_reach,
         one_by_one,
     }
-}
-
-/// [`super::shortest_arc`] per lane, and the lanes it cannot do (an exact
-/// half turn, where the axis is arbitrary).
-#[inline(always)]
-fn shortest_arc(from: LaneVec3, to: LaneVec3) -> (LaneQuat, Mask) {
-    let cross = from.cross(to);
-    let dot = from.dot(to);
-    let w = dot + 1.0;
-    let acute = LaneQuat::normalized(cross, w);
-    let obtuse = w.lt(Lanes::splat(0.5));
-    if !obtuse.any() {
-        return (acute, Mask::NONE);
-    }
-    let sin = cross.length();
-    let axis = cross - from.scale(from.dot(cross));
-    let reciprocal = Lanes::splat(1.0) / axis.length();
-    let no_axis =
-        obtuse & !(reciprocal.gt(Lanes::splat(0.0)) & reciprocal.lt(Lanes::splat(f32::INFINITY)));
-    let turn = rotation_from_cos_sin(axis.scale(reciprocal), dot, sin, Lanes::splat(1.0));
-    (obtuse.select_quat(turn, acute), no_axis)
 }

@@ -10,8 +10,8 @@
 
 use bevy::math::{Quat, Vec3};
 use bevy_ik_rig::solvers::{
-    CcdSettings, CcdSolver, JointConstraint, JointLimit, JointPose, TwoBoneChain, TwoBoneSettings,
-    solve_two_bone, solve_two_bone_many,
+    CcdChain, CcdSettings, CcdSolver, JointConstraint, JointLimit, JointPose, TwoBoneChain,
+    TwoBoneSettings, solve_ccd_many, solve_two_bone, solve_two_bone_many,
 };
 use core::f32::consts::PI;
 
@@ -328,6 +328,7 @@ pub fn check(problem: &Problem) {
     if problem.joints.len() >= 3 {
         check_two_bone_many(problem);
     }
+    check_ccd_many(problem);
 
     // CCD on the whole chain.
     let mut solver = CcdSolver::default();
@@ -435,6 +436,14 @@ fn check_two_bone_many(problem: &Problem) {
         let mut single = start;
         let report = solve_two_bone(&mut single, chain.target, &chain.settings);
         let name = format!("two-bone batch, lane {lane}");
+        // On x86 the lanes round exactly as the single solve (glam's SSE2
+        // order); elsewhere the checks below bound the difference.
+        assert!(
+            !cfg!(target_arch = "x86_64")
+                || format!("{:?}", (report, single))
+                    == format!("{:?}", (chain.report, chain.joints)),
+            "{name}: not the single solve's result"
+        );
         let flags = |r: &bevy_ik_rig::solvers::TwoBoneReport| {
             (
                 r.non_finite_input,
@@ -471,5 +480,56 @@ fn check_two_bone_many(problem: &Problem) {
             chain.report.error,
             report.error
         );
+    }
+}
+
+/// The batched CCD solve against one solve per chain: the problem's chain
+/// in several lanes of a batch, toward its target, the two-bone target, the
+/// root and a point past its reach, as given and with its limits dropped
+/// (so the lanes, not the one-by-one path, solve it): each lane's report
+/// and pose are the single solve's (bit for bit on x86).
+fn check_ccd_many(problem: &Problem) {
+    let root = problem.joints[0].position;
+    let reach: f32 = problem.lengths.iter().sum();
+    let targets = [
+        problem.target,
+        problem.two_bone_target,
+        root,
+        root + (problem.target - root).normalize_or(Vec3::X) * 2.0 * reach,
+    ];
+    let free: Vec<JointConstraint> = problem
+        .constraints
+        .iter()
+        .map(|c| JointConstraint::new(c.rest, JointLimit::Free))
+        .collect();
+    let mut cases = Vec::new();
+    for target in targets {
+        for constraints in [&problem.constraints, &free] {
+            cases.push((problem.joints.clone(), constraints, target));
+        }
+    }
+    let mut chains: Vec<CcdChain> = cases
+        .iter_mut()
+        .map(|(joints, constraints, target)| {
+            CcdChain::new(joints, constraints, *target, problem.ccd)
+        })
+        .collect();
+    solve_ccd_many(&mut chains, &mut CcdSolver::default());
+    let reports: Vec<_> = chains.iter().map(|chain| chain.report).collect();
+    drop(chains);
+    for (lane, ((solved, constraints, target), report)) in cases.iter().zip(reports).enumerate() {
+        let mut single = problem.joints.clone();
+        let expected = CcdSolver::default().solve(&mut single, constraints, *target, &problem.ccd);
+        let name = format!("CCD batch, lane {lane}");
+        assert_eq!(report.non_finite_input, expected.non_finite_input, "{name}");
+        if cfg!(target_arch = "x86_64") {
+            assert_eq!(
+                format!("{:?}", (report, solved)),
+                format!("{:?}", (expected, &single)),
+                "{name}: not the single solve's result"
+            );
+        } else if !expected.non_finite_input {
+            assert_sound(&name, solved, &problem.lengths);
+        }
     }
 }

@@ -1,0 +1,445 @@
+//! CCD on many chains at once: [`CcdSolver::solve`]'s sweeps and
+//! extrapolation, worked on [`LANES`] chains side by side in SIMD lanes.
+//!
+//! A CCD step waits on the one before it, so one chain keeps most of the
+//! CPU idle; eight chains in the lanes of the same instructions cost little
+//! more than one. Each lane stops on its own (tolerance, iteration cap) and
+//! then only idles until the batch is done. The lanes cover free,
+//! uncapped joints that are each the direct child of the one before (the
+//! usual chain), up to [`MAX_BATCHED_JOINTS`] of them; other chains (limits,
+//! a step cap, rigid in-between bones, non-finite input) go to
+//! [`CcdSolver::solve`], and so does a lane that meets an exact half turn
+//! or a target so far away that squared lengths overflow.
+
+use bevy::math::Vec3;
+
+use super::lanes::{LANES, LaneQuat, LaneVec3, Lanes, Mask, shortest_arc};
+use super::{
+    CcdReport, CcdSettings, CcdSolver, JointConstraint, JointLimit, JointPose, LENGTH_EPSILON,
+};
+
+/// Most joints (not counting the effector) a chain may have to be solved in
+/// lanes; longer chains are solved one by one.
+pub const MAX_BATCHED_JOINTS: usize = 16;
+
+/// One chain for [`solve_ccd_many`]: its joints (solved in place, root
+/// first, effector last), limits, target and settings, and after the solve
+/// what it did.
+#[derive(Debug)]
+pub struct CcdChain<'a> {
+    pub joints: &'a mut [JointPose],
+    /// As for [`CcdSolver::solve`]: `constraints[i]` limits joint `i`.
+    pub constraints: &'a [JointConstraint],
+    pub target: Vec3,
+    pub settings: CcdSettings,
+    /// Written by the solve.
+    pub report: CcdReport,
+}
+
+impl<'a> CcdChain<'a> {
+    /// A chain to solve toward `target`.
+    pub fn new(
+        joints: &'a mut [JointPose],
+        constraints: &'a [JointConstraint],
+        target: Vec3,
+        settings: CcdSettings,
+    ) -> Self {
+        Self {
+            joints,
+            constraints,
+            target,
+            settings,
+            report: CcdReport::default(),
+        }
+    }
+
+    /// Whether the lanes can solve this chain exactly as the scalar solver
+    /// would (same steps, to rounding).
+    fn fits_lanes(&self) -> bool {
+        let joints = self.joints.len();
+        (2..=MAX_BATCHED_JOINTS + 1).contains(&joints)
+            && self.settings.max_step_angle.is_none()
+            && self
+                .constraints
+                .iter()
+                .take(joints - 1)
+                .all(|c| c.limit == JointLimit::Free)
+            && self.constraints.iter().all(|c| c.rest.is_finite())
+            && self.target.is_finite()
+            && self.settings.tolerance.is_finite()
+            && self.joints.iter().all(|joint| {
+                joint.position.is_finite()
+                    && joint.rotation.is_finite()
+                    && joint.parent_rotation.is_finite()
+            })
+            && self.joints.windows(2).all(|pair| {
+                (pair[0].rotation.inverse() * pair[1].parent_rotation)
+                    .abs_diff_eq(bevy::math::Quat::IDENTITY, 1e-6)
+            })
+    }
+}
+
+/// Solves every chain as [`CcdSolver::solve`] would (the same sweeps, the
+/// same stops, results equal to rounding), [`LANES`] chains of the same
+/// length at a time in SIMD lanes. `solver` takes the chains the lanes do
+/// not cover.
+///
+/// ```
+/// # use bevy::math::{Quat, Vec3};
+/// # use bevy_ik_rig::solvers::{CcdChain, CcdSettings, CcdSolver, JointPose, solve_ccd_many};
+/// let tentacle: Vec<JointPose> = (0..5)
+///     .map(|i| JointPose::new(Vec3::new(i as f32, 0.0, 0.0), Quat::IDENTITY, Quat::IDENTITY))
+///     .collect();
+/// let mut poses: Vec<Vec<JointPose>> = vec![tentacle; 20];
+/// let settings = CcdSettings { iterations: 32, tolerance: 1e-3, ..Default::default() };
+/// let mut chains: Vec<CcdChain> = poses
+///     .iter_mut()
+///     .enumerate()
+///     .map(|(i, joints)| CcdChain::new(joints, &[], Vec3::new(1.0, 2.0, 0.1 * i as f32), settings))
+///     .collect();
+/// solve_ccd_many(&mut chains, &mut CcdSolver::default());
+/// for chain in &chains {
+///     assert!(chain.report.error < 1e-3);
+///     assert!(chain.joints[4].position.distance(chain.target) < 1e-3);
+/// }
+/// ```
+pub fn solve_ccd_many(chains: &mut [CcdChain<'_>], solver: &mut CcdSolver) {
+    #[cfg(target_arch = "x86_64")]
+    if std::is_x86_feature_detected!("avx2") {
+        // SAFETY: the CPU has AVX2, just checked.
+        unsafe { solve_batches_avx2(chains, solver) };
+        return;
+    }
+    solve_batches(chains, solver);
+}
+
+/// [`solve_batches`] compiled for AVX2: each lane operation is one
+/// instruction on all eight lanes, instead of two on four each.
+#[cfg(target_arch = "x86_64")]
+#[target_feature(enable = "avx2")]
+fn solve_batches_avx2(chains: &mut [CcdChain<'_>], solver: &mut CcdSolver) {
+    solve_batches(chains, solver);
+}
+
+/// Groups chains of one length into batches, in order; the others are
+/// solved one by one.
+#[inline(always)]
+fn solve_batches(chains: &mut [CcdChain<'_>], solver: &mut CcdSolver) {
+    let mut batch = [0usize; LANES];
+    let mut filled = 0;
+    for index in 0..chains.len() {
+        let chain = &mut chains[index];
+        if !chain.fits_lanes() {
+            solve_one(chain, solver);
+            continue;
+        }
+        if filled > 0 && chains[batch[0]].joints.len() != chains[index].joints.len() {
+            solve_batch(chains, &batch[..filled], solver);
+            filled = 0;
+        }
+        batch[filled] = index;
+        filled += 1;
+        if filled == LANES {
+            solve_batch(chains, &batch, solver);
+            filled = 0;
+        }
+    }
+    if filled > 0 {
+        solve_batch(chains, &batch[..filled], solver);
+    }
+}
+
+fn solve_one(chain: &mut CcdChain<'_>, solver: &mut CcdSolver) {
+    chain.report = solver.solve(
+        chain.joints,
+        chain.constraints,
+        chain.target,
+        &chain.settings,
+    );
+}
+
+/// The lanes' solve state: the root's pose, the bones, the local rotations.
+struct BatchState {
+    joints: usize,
+    root_position: LaneVec3,
+    root_parent: LaneQuat,
+    /// Offset from each joint to the next, in the joint's frame.
+    offsets: [LaneVec3; MAX_BATCHED_JOINTS],
+    /// Local rotations before the last sweep (for the extrapolation).
+    previous: [LaneQuat; MAX_BATCHED_JOINTS],
+    /// Local rotations now.
+    current: [LaneQuat; MAX_BATCHED_JOINTS],
+    target: LaneVec3,
+}
+
+/// A joint's world pose within a sweep.
+#[derive(Clone, Copy)]
+struct LaneJoint {
+    parent_rotation: LaneQuat,
+    rotation: LaneQuat,
+    position: LaneVec3,
+}
+
+// The batch functions are inlined into the AVX2 entry point so they are
+// compiled for it; not in debug builds, where one function holding all of
+// them would need a stack frame bigger than a thread has.
+
+const NO_JOINT: LaneJoint = LaneJoint {
+    parent_rotation: LaneQuat::IDENTITY,
+    rotation: LaneQuat::IDENTITY,
+    position: LaneVec3::ZERO,
+};
+
+/// Most doublings tried by one extrapolation (as the scalar solver).
+const MAX_DOUBLINGS: u32 = 4;
+
+#[cfg_attr(not(debug_assertions), inline(always))]
+fn solve_batch(chains: &mut [CcdChain<'_>], batch: &[usize], solver: &mut CcdSolver) {
+    let last = batch.len() - 1;
+    let lane_chain = |lane: usize| batch[lane.min(last)];
+    let joints = chains[batch[0]].joints.len() - 1;
+    let mut state = BatchState {
+        joints,
+        root_position: LaneVec3::ZERO,
+        root_parent: LaneQuat::IDENTITY,
+        offsets: [LaneVec3::ZERO; MAX_BATCHED_JOINTS],
+        previous: [LaneQuat::IDENTITY; MAX_BATCHED_JOINTS],
+        current: [LaneQuat::IDENTITY; MAX_BATCHED_JOINTS],
+        target: LaneVec3::ZERO,
+    };
+    let mut effector = LaneVec3::ZERO;
+    let mut tolerance_squared = Lanes::splat(0.0);
+    let mut iteration_cap = [0u32; LANES];
+    let mut accelerate = Mask::NONE;
+    for lane in 0..LANES {
+        let chain = &chains[lane_chain(lane)];
+        let poses = &*chain.joints;
+        state.root_position.set(lane, poses[0].position);
+        state.root_parent.set(lane, poses[0].parent_rotation);
+        for joint in 0..joints {
+            let pair = &poses[joint..joint + 2];
+            let offset = pair[0].rotation.inverse() * (pair[1].position - pair[0].position);
+            state.offsets[joint].set(lane, offset);
+            state.current[joint].set(lane, pair[0].local_rotation());
+        }
+        effector.set(lane, poses[joints].position);
+        state.target.set(lane, chain.target);
+        let tolerance = chain.settings.tolerance.max(0.0);
+        tolerance_squared.0[lane] = tolerance * tolerance;
+        // Lanes past the batch's chains do no sweeps.
+        iteration_cap[lane] = if lane <= last {
+            chain.settings.iterations
+        } else {
+            0
+        };
+        if chain.settings.accelerate {
+            accelerate.set(lane);
+        }
+    }
+    state.previous = state.current;
+
+    let mut error_squared = (effector - state.target).length_squared();
+    // Targets whose squared distance overflows are moved by the scalar
+    // solve (`tame_far_target`).
+    let mut redo = !error_squared.lt(Lanes::splat(f32::INFINITY))
+        | !(state.target - state.root_position)
+            .length_squared()
+            .lt(Lanes::splat(f32::INFINITY));
+    let mut iterations = [0u32; LANES];
+    loop {
+        let mut running = error_squared.gt(tolerance_squared) & !redo;
+        for lane in 0..LANES {
+            if iterations[lane] >= iteration_cap[lane] {
+                running.clear(lane);
+            }
+        }
+        if !running.any() {
+            break;
+        }
+        for (lane, count) in iterations.iter_mut().enumerate() {
+            *count += u32::from(running.lane(lane));
+        }
+        let (swept, stuck) = sweep(&mut state, running, tolerance_squared);
+        redo = redo | stuck;
+        error_squared = running.select(swept, error_squared);
+        let extrapolating = running & accelerate & error_squared.gt(tolerance_squared);
+        if extrapolating.any() {
+            let extrapolated = extrapolate(&mut state, extrapolating, error_squared);
+            error_squared = extrapolating.select(extrapolated, error_squared);
+        }
+    }
+
+    // Positions come from the final rotations and the bones' offsets, as
+    // the scalar solve writes them.
+    let mut poses = [NO_JOINT; MAX_BATCHED_JOINTS];
+    let (end, end_parent) = forward_kinematics(&state, &state.current, |index, joint| {
+        poses[index] = joint;
+    });
+    let error = (end - state.target).length();
+    for (lane, &index) in batch.iter().enumerate() {
+        let chain = &mut chains[index];
+        if redo.lane(lane) {
+            solve_one(chain, solver);
+            continue;
+        }
+        let effector_local = chain.joints[joints].local_rotation();
+        for (joint, pose) in chain.joints[..joints].iter_mut().enumerate() {
+            *pose = JointPose::new(
+                poses[joint].position.lane(lane),
+                poses[joint].rotation.lane(lane),
+                poses[joint].parent_rotation.lane(lane),
+            );
+        }
+        let parent_rotation = end_parent.lane(lane);
+        chain.joints[joints] = JointPose::new(
+            end.lane(lane),
+            (parent_rotation * effector_local).normalize(),
+            parent_rotation,
+        );
+        chain.report = CcdReport {
+            error: error.0[lane],
+            iterations: iterations[lane],
+            non_finite_input: false,
+        };
+    }
+}
+
+/// `q` scaled back to unit length, for a `q` within rounding of it
+/// ([`super::renormalize`] per lane).
+#[inline(always)]
+fn renormalize(q: LaneQuat) -> LaneQuat {
+    q.scale(Lanes::splat(1.5) - q.length_squared() * 0.5)
+}
+
+/// Forward kinematics of `locals` (direct children): calls `visit` with
+/// each joint's world pose; returns the effector's position and its parent
+/// frame's rotation. The same arithmetic as the scalar solver's.
+#[cfg_attr(not(debug_assertions), inline(always))]
+fn forward_kinematics(
+    state: &BatchState,
+    locals: &[LaneQuat; MAX_BATCHED_JOINTS],
+    mut visit: impl FnMut(usize, LaneJoint),
+) -> (LaneVec3, LaneQuat) {
+    let mut product = state.root_parent;
+    let mut parent_rotation = state.root_parent;
+    let mut position = state.root_position;
+    for (index, (local, offset)) in locals
+        .iter()
+        .zip(&state.offsets)
+        .take(state.joints)
+        .enumerate()
+    {
+        product = product * *local;
+        let rotation = renormalize(product);
+        visit(
+            index,
+            LaneJoint {
+                parent_rotation,
+                rotation,
+                position,
+            },
+        );
+        position = position + rotation.rotate(*offset);
+        parent_rotation = rotation;
+    }
+    (position, parent_rotation)
+}
+
+/// One sweep from the effector's parent back to the root, in the `running`
+/// lanes. Returns the new squared errors and the lanes that met a case the
+/// lanes do not handle (to be solved one by one).
+#[cfg_attr(not(debug_assertions), inline(always))]
+fn sweep(state: &mut BatchState, running: Mask, tolerance_squared: Lanes) -> (Lanes, Mask) {
+    let mut world = [NO_JOINT; MAX_BATCHED_JOINTS];
+    let (mut effector, _) =
+        forward_kinematics(state, &state.current, |index, joint| world[index] = joint);
+    let target = state.target;
+    let mut error_squared = (effector - target).length_squared();
+    let mut live = running;
+    let mut stuck = Mask::NONE;
+    let shortest_squared = Lanes::splat(LENGTH_EPSILON * LENGTH_EPSILON);
+    for index in (0..state.joints).rev() {
+        let joint = world[index];
+        let to_effector = effector - joint.position;
+        let to_target = target - joint.position;
+        // `shortest_arc_between`, per lane.
+        let from_squared = to_effector.length_squared();
+        let to_squared = to_target.length_squared();
+        let lengths_squared = from_squared * to_squared;
+        let has_turn = from_squared.gt(shortest_squared) & to_squared.gt(shortest_squared);
+        stuck = stuck | (live & has_turn & !lengths_squared.le(Lanes::splat(1e36)));
+        let lengths = lengths_squared.sqrt();
+        let dot = to_effector.dot(to_target);
+        let obtuse = dot.lt(lengths * -0.5);
+        let mut turn = LaneQuat::normalized(to_effector.cross(to_target), lengths + dot);
+        let (from_length, to_length) = (from_squared.sqrt(), to_squared.sqrt());
+        if (live & obtuse).any() {
+            let (unit_turn, no_axis) =
+                shortest_arc(to_effector.divide(from_length), to_target.divide(to_length));
+            stuck = stuck | (live & has_turn & obtuse & no_axis);
+            turn = obtuse.select_quat(unit_turn, turn);
+        }
+        let local = (joint.parent_rotation.conjugate() * turn * joint.rotation).normalize();
+        let ratio = from_length * (Lanes::splat(1.0) / to_length);
+        let moved = joint.position + to_target.scale(ratio);
+        let moved_error_squared = (moved - target).length_squared();
+        // A step that does not lower the error is not taken.
+        let take = live & has_turn & moved_error_squared.lt(error_squared);
+        state.current[index] = take.select_quat(local, state.current[index]);
+        effector = take.select_vec(moved, effector);
+        error_squared = take.select(moved_error_squared, error_squared);
+        live = live & !(take & error_squared.le(tolerance_squared));
+        if !live.any() {
+            break;
+        }
+    }
+    // Lanes that reached the tolerance stop on where forward kinematics
+    // puts the effector, not on the stepped one.
+    let reached = running & error_squared.le(tolerance_squared);
+    if reached.any() {
+        let (end, _) = forward_kinematics(state, &state.current, |_, _| {});
+        error_squared = reached.select((end - target).length_squared(), error_squared);
+    }
+    (error_squared, stuck)
+}
+
+/// The scalar solver's extrapolation in the `lanes` given: tries the last
+/// sweep's change 1, 2, 4 ... times over and keeps the best pose if it
+/// beats `error_squared`. Returns the new squared errors.
+#[cfg_attr(not(debug_assertions), inline(always))]
+fn extrapolate(state: &mut BatchState, lanes: Mask, error_squared: Lanes) -> Lanes {
+    let joints = state.joints;
+    let mut steps = [LaneQuat::IDENTITY; MAX_BATCHED_JOINTS];
+    for index in 0..joints {
+        steps[index] = (state.previous[index].conjugate() * state.current[index]).normalize();
+    }
+    let mut best = state.current;
+    let mut best_error_squared = error_squared;
+    let mut trying = lanes;
+    let mut candidate = [LaneQuat::IDENTITY; MAX_BATCHED_JOINTS];
+    for attempt in 0..MAX_DOUBLINGS {
+        for index in 0..joints {
+            if attempt > 0 {
+                steps[index] = (steps[index] * steps[index]).normalize();
+            }
+            candidate[index] = (state.current[index] * steps[index]).normalize();
+        }
+        let (end, _) = forward_kinematics(state, &candidate, |_, _| {});
+        let tried = (end - state.target).length_squared();
+        let better = trying & tried.lt(best_error_squared);
+        best_error_squared = better.select(tried, best_error_squared);
+        for index in 0..joints {
+            best[index] = better.select_quat(candidate[index], best[index]);
+        }
+        trying = better;
+        if !trying.any() {
+            break;
+        }
+    }
+    // The next extrapolation continues from this sweep's result.
+    for index in 0..joints {
+        state.previous[index] = lanes.select_quat(state.current[index], state.previous[index]);
+        state.current[index] = lanes.select_quat(best[index], state.current[index]);
+    }
+    best_error_squared
+}
