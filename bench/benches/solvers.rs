@@ -56,6 +56,12 @@ fn ccd(c: &mut Criterion) {
             let mut solver = CcdSolver::default();
             let mut scratch = Vec::new();
             let mut next = 0;
+            let batched = measure_ccd_batched(&cases, iterations, 1);
+            println!(
+                "CCD {joints} joints, {iterations} iterations, batched: {:.1} % reached, {:.2} sweeps on average",
+                100.0 * batched.reached_share,
+                batched.mean_iterations
+            );
             c.bench_function(
                 &format!("ccd_{joints}_joints_{iterations}_iterations"),
                 |b| {
@@ -74,5 +80,31 @@ fn ccd(c: &mut Criterion) {
     }
 }
 
-criterion_group!(benches, two_bone, ccd);
+/// The 6-joint, 10-iteration CCD cases, 64 chains per batched call.
+fn ccd_many(c: &mut Criterion) {
+    let cases = ccd_cases(6, 1024, 8);
+    let mut poses: Vec<_> = cases.iter().map(|case| case.start.clone()).collect();
+    let mut solver = CcdSolver::default();
+    let mut outcomes = Vec::new();
+    let mut group = c.benchmark_group("ccd_many");
+    group.throughput(Throughput::Elements(64));
+    group.bench_function("6_joints_10_iterations_64_chains", |b| {
+        let mut start = 0;
+        b.iter(|| {
+            start = (start + 64) % cases.len();
+            let range = start..start + 64;
+            solve_ccd_cases_batched(
+                black_box(&cases[range.clone()]),
+                &mut poses[range],
+                10,
+                &mut solver,
+                &mut outcomes,
+            );
+            black_box(&outcomes);
+        })
+    });
+    group.finish();
+}
+
+criterion_group!(benches, two_bone, ccd, ccd_many);
 criterion_main!(benches);

@@ -3,8 +3,8 @@
 
 use bevy::math::Vec3;
 use bevy_ik_rig::solvers::{
-    CcdSettings, CcdSolver, JointConstraint, JointLimit, JointPose, TwoBoneChain, TwoBoneSettings,
-    solve_two_bone, solve_two_bone_many,
+    CcdChain, CcdSettings, CcdSolver, JointConstraint, JointLimit, JointPose, TwoBoneChain,
+    TwoBoneSettings, solve_ccd_many, solve_two_bone, solve_two_bone_many,
 };
 use std::hint::black_box;
 use std::time::Instant;
@@ -127,6 +127,75 @@ pub fn measure_ccd(cases: &[CcdCase], iterations: u32, repeats: usize) -> SolveF
                     iterations,
                 ));
             }
+            started.elapsed().as_nanos() as f64 / count
+        })
+        .collect();
+    figures.ns_per_solve = median(&mut times);
+    figures
+}
+
+/// Solves `cases` in one [`solve_ccd_many`] call, each from its start pose
+/// (copied into `poses` first); returns each case's error and sweeps.
+pub fn solve_ccd_cases_batched(
+    cases: &[CcdCase],
+    poses: &mut [Vec<JointPose>],
+    iterations: u32,
+    solver: &mut CcdSolver,
+    outcomes: &mut Vec<(f32, u32)>,
+) {
+    let mut chains: Vec<CcdChain> = poses
+        .iter_mut()
+        .zip(cases)
+        .map(|(joints, case)| {
+            joints.copy_from_slice(&case.start);
+            CcdChain::new(
+                joints,
+                &case.constraints,
+                case.target,
+                ccd_settings(iterations, case.reach),
+            )
+        })
+        .collect();
+    solve_ccd_many(&mut chains, solver);
+    outcomes.clear();
+    outcomes.extend(
+        chains
+            .iter()
+            .map(|chain| (chain.report.error, chain.report.iterations)),
+    );
+}
+
+/// [`measure_ccd`] for the batched solve: every pass one
+/// [`solve_ccd_many`] call over all cases (the time per chain includes
+/// putting each chain back at its start).
+pub fn measure_ccd_batched(cases: &[CcdCase], iterations: u32, repeats: usize) -> SolveFigures {
+    let mut solver = CcdSolver::default();
+    let mut poses: Vec<Vec<JointPose>> = cases.iter().map(|case| case.start.clone()).collect();
+    let mut outcomes = Vec::with_capacity(cases.len());
+    solve_ccd_cases_batched(cases, &mut poses, iterations, &mut solver, &mut outcomes);
+    let mut figures = SolveFigures::default();
+    let mut reached = 0;
+    for (case, &(error, sweeps)) in cases.iter().zip(&outcomes) {
+        reached += usize::from(error <= REACHED * case.reach);
+        figures.mean_error += error as f64;
+        figures.max_error = figures.max_error.max(error as f64);
+        figures.mean_iterations += sweeps as f64;
+    }
+    let count = cases.len() as f64;
+    figures.reached_share = reached as f64 / count;
+    figures.mean_error /= count;
+    figures.mean_iterations /= count;
+    let mut times: Vec<f64> = (0..repeats)
+        .map(|_| {
+            let started = Instant::now();
+            solve_ccd_cases_batched(
+                black_box(cases),
+                &mut poses,
+                iterations,
+                &mut solver,
+                &mut outcomes,
+            );
+            black_box(&outcomes);
             started.elapsed().as_nanos() as f64 / count
         })
         .collect();

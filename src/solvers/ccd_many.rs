@@ -3,8 +3,9 @@
 //!
 //! A CCD step waits on the one before it, so one chain keeps most of the
 //! CPU idle; eight chains in the lanes of the same instructions cost little
-//! more than one. Each lane stops on its own (tolerance, iteration cap) and
-//! then only idles until the batch is done. The lanes cover free,
+//! more than one. Each lane stops on its own (tolerance, iteration cap),
+//! is written back and takes the next chain, so lanes do not idle while
+//! chains are left. The lanes cover free,
 //! uncapped joints that are each the direct child of the one before (the
 //! usual chain), up to [`MAX_BATCHED_JOINTS`] of them; other chains (limits,
 //! a step cap, rigid in-between bones, non-finite input) go to
@@ -121,32 +122,40 @@ fn solve_batches_avx2(chains: &mut [CcdChain<'_>], solver: &mut CcdSolver) {
     solve_batches(chains, solver);
 }
 
-/// Groups chains of one length into batches, in order; the others are
-/// solved one by one.
+/// Runs of chains of one length go through the lanes, in order; the
+/// chains the lanes do not cover are solved one by one on the way.
 #[inline(always)]
 fn solve_batches(chains: &mut [CcdChain<'_>], solver: &mut CcdSolver) {
-    let mut batch = [0usize; LANES];
-    let mut filled = 0;
-    for index in 0..chains.len() {
-        let chain = &mut chains[index];
+    let mut state = BatchState::new();
+    let mut next = 0;
+    while let Some(first) = next_for_lanes(chains, &mut next, None, solver) {
+        solve_run(&mut state, chains, first, &mut next, solver);
+    }
+}
+
+/// The next chain from `*next` on that the lanes can take (with `joints`
+/// joints, when given), solving the ones they cannot take on the way;
+/// `None` at the end or at a chain of another length (left for the next
+/// run).
+fn next_for_lanes(
+    chains: &mut [CcdChain<'_>],
+    next: &mut usize,
+    joints: Option<usize>,
+    solver: &mut CcdSolver,
+) -> Option<usize> {
+    while let Some(chain) = chains.get_mut(*next) {
         if !chain.fits_lanes() {
             solve_one(chain, solver);
+            *next += 1;
             continue;
         }
-        if filled > 0 && chains[batch[0]].joints.len() != chains[index].joints.len() {
-            solve_batch(chains, &batch[..filled], solver);
-            filled = 0;
+        if joints.is_some_and(|joints| joints != chain.joints.len() - 1) {
+            return None;
         }
-        batch[filled] = index;
-        filled += 1;
-        if filled == LANES {
-            solve_batch(chains, &batch, solver);
-            filled = 0;
-        }
+        *next += 1;
+        return Some(*next - 1);
     }
-    if filled > 0 {
-        solve_batch(chains, &batch[..filled], solver);
-    }
+    None
 }
 
 fn solve_one(chain: &mut CcdChain<'_>, solver: &mut CcdSolver) {
@@ -158,18 +167,50 @@ fn solve_one(chain: &mut CcdChain<'_>, solver: &mut CcdSolver) {
     );
 }
 
-/// The lanes' solve state: the root's pose, the bones, the local rotations.
-struct BatchState {
+/// What forward kinematics needs besides the local rotations.
+struct Bones {
     joints: usize,
     root_position: LaneVec3,
     root_parent: LaneQuat,
     /// Offset from each joint to the next, in the joint's frame.
     offsets: [LaneVec3; MAX_BATCHED_JOINTS],
+}
+
+/// The lanes' solve state: the root's pose, the bones, the local rotations.
+struct BatchState {
+    bones: Bones,
     /// Local rotations before the last sweep (for the extrapolation).
     previous: [LaneQuat; MAX_BATCHED_JOINTS],
     /// Local rotations now.
     current: [LaneQuat; MAX_BATCHED_JOINTS],
     target: LaneVec3,
+    // Scratch, kept here so a batch does not clear fresh arrays:
+    /// Each joint's world pose at the start of the sweep.
+    world: [LaneJoint; MAX_BATCHED_JOINTS],
+    /// The extrapolation's per-joint change, its trial and its best.
+    steps: [LaneQuat; MAX_BATCHED_JOINTS],
+    candidate: [LaneQuat; MAX_BATCHED_JOINTS],
+    best: [LaneQuat; MAX_BATCHED_JOINTS],
+}
+
+impl BatchState {
+    fn new() -> Self {
+        Self {
+            bones: Bones {
+                joints: 0,
+                root_position: LaneVec3::ZERO,
+                root_parent: LaneQuat::IDENTITY,
+                offsets: [LaneVec3::ZERO; MAX_BATCHED_JOINTS],
+            },
+            previous: [LaneQuat::IDENTITY; MAX_BATCHED_JOINTS],
+            current: [LaneQuat::IDENTITY; MAX_BATCHED_JOINTS],
+            target: LaneVec3::ZERO,
+            world: [NO_JOINT; MAX_BATCHED_JOINTS],
+            steps: [LaneQuat::IDENTITY; MAX_BATCHED_JOINTS],
+            candidate: [LaneQuat::IDENTITY; MAX_BATCHED_JOINTS],
+            best: [LaneQuat::IDENTITY; MAX_BATCHED_JOINTS],
+        }
+    }
 }
 
 /// A joint's world pose within a sweep.
@@ -193,92 +234,180 @@ const NO_JOINT: LaneJoint = LaneJoint {
 /// Most doublings tried by one extrapolation (as the scalar solver).
 const MAX_DOUBLINGS: u32 = 4;
 
-#[cfg_attr(not(debug_assertions), inline(always))]
-fn solve_batch(chains: &mut [CcdChain<'_>], batch: &[usize], solver: &mut CcdSolver) {
-    let last = batch.len() - 1;
-    let lane_chain = |lane: usize| batch[lane.min(last)];
-    let joints = chains[batch[0]].joints.len() - 1;
-    let mut state = BatchState {
-        joints,
-        root_position: LaneVec3::ZERO,
-        root_parent: LaneQuat::IDENTITY,
-        offsets: [LaneVec3::ZERO; MAX_BATCHED_JOINTS],
-        previous: [LaneQuat::IDENTITY; MAX_BATCHED_JOINTS],
-        current: [LaneQuat::IDENTITY; MAX_BATCHED_JOINTS],
-        target: LaneVec3::ZERO,
-    };
-    let mut effector = LaneVec3::ZERO;
-    let mut tolerance_squared = Lanes::splat(0.0);
-    let mut iteration_cap = [0u32; LANES];
-    let mut accelerate = Mask::NONE;
-    for lane in 0..LANES {
-        let chain = &chains[lane_chain(lane)];
-        let poses = &*chain.joints;
-        state.root_position.set(lane, poses[0].position);
-        state.root_parent.set(lane, poses[0].parent_rotation);
-        for joint in 0..joints {
-            let pair = &poses[joint..joint + 2];
-            let offset = pair[0].rotation.inverse() * (pair[1].position - pair[0].position);
-            state.offsets[joint].set(lane, offset);
-            state.current[joint].set(lane, pair[0].local_rotation());
-        }
-        effector.set(lane, poses[joints].position);
-        state.target.set(lane, chain.target);
-        let tolerance = chain.settings.tolerance.max(0.0);
-        tolerance_squared.0[lane] = tolerance * tolerance;
-        // Lanes past the batch's chains do no sweeps.
-        iteration_cap[lane] = if lane <= last {
-            chain.settings.iterations
-        } else {
-            0
-        };
-        if chain.settings.accelerate {
-            accelerate.set(lane);
-        }
-    }
-    state.previous = state.current;
+/// Per lane: which chain it holds and how far that chain's solve is.
+struct Slots {
+    chain: [Option<usize>; LANES],
+    iterations: [u32; LANES],
+    iteration_cap: [u32; LANES],
+    accelerate: Mask,
+    tolerance_squared: Lanes,
+    error_squared: Lanes,
+    /// Lanes to be solved one by one instead (see the module docs).
+    redo: Mask,
+}
 
-    let mut error_squared = (effector - state.target).length_squared();
-    // Targets whose squared distance overflows are moved by the scalar
-    // solve (`tame_far_target`).
-    let mut redo = !error_squared.lt(Lanes::splat(f32::INFINITY))
-        | !(state.target - state.root_position)
-            .length_squared()
-            .lt(Lanes::splat(f32::INFINITY));
-    let mut iterations = [0u32; LANES];
-    loop {
-        let mut running = error_squared.gt(tolerance_squared) & !redo;
+impl Slots {
+    /// Lanes whose chain goes on to another sweep.
+    #[inline(always)]
+    fn running(&self) -> Mask {
+        let mut running = self.error_squared.gt(self.tolerance_squared) & !self.redo;
         for lane in 0..LANES {
-            if iterations[lane] >= iteration_cap[lane] {
+            if self.iterations[lane] >= self.iteration_cap[lane] {
                 running.clear(lane);
             }
+        }
+        running
+    }
+
+    #[inline(always)]
+    fn occupied(&self) -> Mask {
+        let mut occupied = Mask::NONE;
+        for lane in 0..LANES {
+            if self.chain[lane].is_some() {
+                occupied.set(lane);
+            }
+        }
+        occupied
+    }
+}
+
+/// Solves a run of chains of one length, starting with `first` and taking
+/// more with [`next_for_lanes`]: a lane whose chain is done is written back
+/// and takes the next chain, so no lane idles while chains are left.
+#[cfg_attr(not(debug_assertions), inline(always))]
+fn solve_run(
+    state: &mut BatchState,
+    chains: &mut [CcdChain<'_>],
+    first: usize,
+    next: &mut usize,
+    solver: &mut CcdSolver,
+) {
+    let joints = chains[first].joints.len() - 1;
+    state.bones.joints = joints;
+    let mut slots = Slots {
+        chain: [None; LANES],
+        iterations: [0; LANES],
+        iteration_cap: [0; LANES],
+        accelerate: Mask::NONE,
+        tolerance_squared: Lanes::splat(0.0),
+        error_squared: Lanes::splat(0.0),
+        redo: Mask::NONE,
+    };
+    load_lane(state, &mut slots, 0, first, &chains[first]);
+    let mut more = true;
+    for lane in 1..LANES {
+        match next_for_lanes(chains, next, Some(joints), solver) {
+            Some(index) => load_lane(state, &mut slots, lane, index, &chains[index]),
+            None => {
+                more = false;
+                break;
+            }
+        }
+    }
+    loop {
+        let mut running = slots.running();
+        let done = slots.occupied() & !running;
+        if done.any() && (more || !running.any()) {
+            write_back(state, &mut slots, done, chains, solver);
+            for lane in 0..LANES {
+                if !(more && done.lane(lane)) {
+                    continue;
+                }
+                match next_for_lanes(chains, next, Some(joints), solver) {
+                    Some(index) => load_lane(state, &mut slots, lane, index, &chains[index]),
+                    None => more = false,
+                }
+            }
+            running = slots.running();
         }
         if !running.any() {
             break;
         }
-        for (lane, count) in iterations.iter_mut().enumerate() {
+        for (lane, count) in slots.iterations.iter_mut().enumerate() {
             *count += u32::from(running.lane(lane));
         }
-        let (swept, stuck) = sweep(&mut state, running, tolerance_squared);
-        redo = redo | stuck;
-        error_squared = running.select(swept, error_squared);
-        let extrapolating = running & accelerate & error_squared.gt(tolerance_squared);
+        let (swept, stuck) = sweep(state, running, slots.tolerance_squared);
+        slots.redo = slots.redo | stuck;
+        let mut error_squared = running.select(swept, slots.error_squared);
+        let extrapolating = running & slots.accelerate & error_squared.gt(slots.tolerance_squared);
         if extrapolating.any() {
-            let extrapolated = extrapolate(&mut state, extrapolating, error_squared);
+            let extrapolated = extrapolate(state, extrapolating, error_squared);
             error_squared = extrapolating.select(extrapolated, error_squared);
         }
+        slots.error_squared = error_squared;
     }
+}
 
-    // Positions come from the final rotations and the bones' offsets, as
-    // the scalar solve writes them.
-    let mut poses = [NO_JOINT; MAX_BATCHED_JOINTS];
-    let (end, end_parent) = forward_kinematics(&state, &state.current, |index, joint| {
+/// Puts chain `index` into `lane`, at its start pose.
+#[inline(always)]
+fn load_lane(
+    state: &mut BatchState,
+    slots: &mut Slots,
+    lane: usize,
+    index: usize,
+    chain: &CcdChain<'_>,
+) {
+    let poses = &*chain.joints;
+    let joints = state.bones.joints;
+    state.bones.root_position.set(lane, poses[0].position);
+    state.bones.root_parent.set(lane, poses[0].parent_rotation);
+    for joint in 0..joints {
+        let pair = &poses[joint..joint + 2];
+        let offset = pair[0].rotation.inverse() * (pair[1].position - pair[0].position);
+        state.bones.offsets[joint].set(lane, offset);
+        let local = pair[0].local_rotation();
+        state.current[joint].set(lane, local);
+        state.previous[joint].set(lane, local);
+    }
+    state.target.set(lane, chain.target);
+    let tolerance = chain.settings.tolerance.max(0.0);
+    slots.tolerance_squared.0[lane] = tolerance * tolerance;
+    let error_squared = poses[joints].position.distance_squared(chain.target);
+    slots.error_squared.0[lane] = error_squared;
+    slots.chain[lane] = Some(index);
+    slots.iterations[lane] = 0;
+    slots.iteration_cap[lane] = chain.settings.iterations;
+    if chain.settings.accelerate {
+        slots.accelerate.set(lane);
+    } else {
+        slots.accelerate.clear(lane);
+    }
+    // Targets whose squared distance overflows are moved by the scalar
+    // solve (`tame_far_target`).
+    let overflows = !(error_squared < f32::INFINITY
+        && poses[0].position.distance_squared(chain.target) < f32::INFINITY);
+    if overflows {
+        slots.redo.set(lane);
+    } else {
+        slots.redo.clear(lane);
+    }
+}
+
+/// Writes the chains of the `done` lanes back (positions from the final
+/// rotations and the bones' offsets, as the scalar solve writes them) and
+/// empties those lanes.
+#[inline(always)]
+fn write_back(
+    state: &mut BatchState,
+    slots: &mut Slots,
+    done: Mask,
+    chains: &mut [CcdChain<'_>],
+    solver: &mut CcdSolver,
+) {
+    let joints = state.bones.joints;
+    let poses = &mut state.world;
+    let (end, end_parent) = forward_kinematics(&state.bones, &state.current, |index, joint| {
         poses[index] = joint;
     });
     let error = (end - state.target).length();
-    for (lane, &index) in batch.iter().enumerate() {
+    for lane in 0..LANES {
+        let Some(index) = slots.chain[lane].filter(|_| done.lane(lane)) else {
+            continue;
+        };
+        slots.chain[lane] = None;
+        slots.iteration_cap[lane] = 0;
         let chain = &mut chains[index];
-        if redo.lane(lane) {
+        if slots.redo.lane(lane) {
             solve_one(chain, solver);
             continue;
         }
@@ -298,7 +427,7 @@ fn solve_batch(chains: &mut [CcdChain<'_>], batch: &[usize], solver: &mut CcdSol
         );
         chain.report = CcdReport {
             error: error.0[lane],
-            iterations: iterations[lane],
+            iterations: slots.iterations[lane],
             non_finite_input: false,
         };
     }
@@ -316,17 +445,17 @@ fn renormalize(q: LaneQuat) -> LaneQuat {
 /// frame's rotation. The same arithmetic as the scalar solver's.
 #[cfg_attr(not(debug_assertions), inline(always))]
 fn forward_kinematics(
-    state: &BatchState,
+    bones: &Bones,
     locals: &[LaneQuat; MAX_BATCHED_JOINTS],
     mut visit: impl FnMut(usize, LaneJoint),
 ) -> (LaneVec3, LaneQuat) {
-    let mut product = state.root_parent;
-    let mut parent_rotation = state.root_parent;
-    let mut position = state.root_position;
+    let mut product = bones.root_parent;
+    let mut parent_rotation = bones.root_parent;
+    let mut position = bones.root_position;
     for (index, (local, offset)) in locals
         .iter()
-        .zip(&state.offsets)
-        .take(state.joints)
+        .zip(&bones.offsets)
+        .take(bones.joints)
         .enumerate()
     {
         product = product * *local;
@@ -350,16 +479,17 @@ fn forward_kinematics(
 /// lanes do not handle (to be solved one by one).
 #[cfg_attr(not(debug_assertions), inline(always))]
 fn sweep(state: &mut BatchState, running: Mask, tolerance_squared: Lanes) -> (Lanes, Mask) {
-    let mut world = [NO_JOINT; MAX_BATCHED_JOINTS];
-    let (mut effector, _) =
-        forward_kinematics(state, &state.current, |index, joint| world[index] = joint);
+    let world = &mut state.world;
+    let (mut effector, _) = forward_kinematics(&state.bones, &state.current, |index, joint| {
+        world[index] = joint
+    });
     let target = state.target;
     let mut error_squared = (effector - target).length_squared();
     let mut live = running;
     let mut stuck = Mask::NONE;
     let shortest_squared = Lanes::splat(LENGTH_EPSILON * LENGTH_EPSILON);
-    for index in (0..state.joints).rev() {
-        let joint = world[index];
+    for index in (0..state.bones.joints).rev() {
+        let joint = state.world[index];
         let to_effector = effector - joint.position;
         let to_target = target - joint.position;
         // `shortest_arc_between`, per lane.
@@ -397,7 +527,7 @@ fn sweep(state: &mut BatchState, running: Mask, tolerance_squared: Lanes) -> (La
     // puts the effector, not on the stepped one.
     let reached = running & error_squared.le(tolerance_squared);
     if reached.any() {
-        let (end, _) = forward_kinematics(state, &state.current, |_, _| {});
+        let (end, _) = forward_kinematics(&state.bones, &state.current, |_, _| {});
         error_squared = reached.select((end - target).length_squared(), error_squared);
     }
     (error_squared, stuck)
@@ -408,24 +538,32 @@ fn sweep(state: &mut BatchState, running: Mask, tolerance_squared: Lanes) -> (La
 /// beats `error_squared`. Returns the new squared errors.
 #[cfg_attr(not(debug_assertions), inline(always))]
 fn extrapolate(state: &mut BatchState, lanes: Mask, error_squared: Lanes) -> Lanes {
-    let joints = state.joints;
-    let mut steps = [LaneQuat::IDENTITY; MAX_BATCHED_JOINTS];
+    let joints = state.bones.joints;
+    let BatchState {
+        bones,
+        previous,
+        current,
+        target,
+        steps,
+        candidate,
+        best,
+        ..
+    } = state;
     for index in 0..joints {
-        steps[index] = (state.previous[index].conjugate() * state.current[index]).normalize();
+        steps[index] = (previous[index].conjugate() * current[index]).normalize();
+        best[index] = current[index];
     }
-    let mut best = state.current;
     let mut best_error_squared = error_squared;
     let mut trying = lanes;
-    let mut candidate = [LaneQuat::IDENTITY; MAX_BATCHED_JOINTS];
     for attempt in 0..MAX_DOUBLINGS {
         for index in 0..joints {
             if attempt > 0 {
                 steps[index] = (steps[index] * steps[index]).normalize();
             }
-            candidate[index] = (state.current[index] * steps[index]).normalize();
+            candidate[index] = (current[index] * steps[index]).normalize();
         }
-        let (end, _) = forward_kinematics(state, &candidate, |_, _| {});
-        let tried = (end - state.target).length_squared();
+        let (end, _) = forward_kinematics(bones, candidate, |_, _| {});
+        let tried = (end - *target).length_squared();
         let better = trying & tried.lt(best_error_squared);
         best_error_squared = better.select(tried, best_error_squared);
         for index in 0..joints {
@@ -438,8 +576,8 @@ fn extrapolate(state: &mut BatchState, lanes: Mask, error_squared: Lanes) -> Lan
     }
     // The next extrapolation continues from this sweep's result.
     for index in 0..joints {
-        state.previous[index] = lanes.select_quat(state.current[index], state.previous[index]);
-        state.current[index] = lanes.select_quat(best[index], state.current[index]);
+        previous[index] = lanes.select_quat(current[index], previous[index]);
+        current[index] = lanes.select_quat(best[index], current[index]);
     }
     best_error_squared
 }

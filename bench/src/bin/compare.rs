@@ -118,6 +118,14 @@ fn solver_level(quick: bool) {
                 100.0 * figures.reached_share,
                 figures.mean_iterations
             );
+            let figures = measure_ccd_batched(&cases, iterations, repeats);
+            println!(
+                "| CCD, batched (`solve_ccd_many`, {} chains per call) | {joints} | {iterations} | {:.0} | {:.1} % | {:.2} |",
+                cases.len(),
+                figures.ns_per_solve,
+                100.0 * figures.reached_share,
+                figures.mean_iterations
+            );
         }
     }
     println!();
