@@ -139,7 +139,9 @@ fn three_js(quick: bool) {
         .map(|_| reachable_target(&chain, &mut rng))
         .collect();
     let cases = fixed_chain_cases(&chain, &targets);
-    let ours = measure_ccd(&cases, 10, if quick { 5 } else { 31 });
+    let repeats = if quick { 5 } else { 31 };
+    let ours = measure_ccd(&cases, 10, repeats);
+    let batched = measure_ccd_batched(&cases, 10, repeats);
     let path = std::env::temp_dir().join("bevy_ik_rig_bench_ccd6_cases.json");
     write_cases(&path, &chain, &targets, 10);
     println!(
@@ -153,6 +155,15 @@ fn three_js(quick: bool) {
         ours.mean_error,
         ours.max_error,
         ours.mean_iterations
+    );
+    println!(
+        "| bevy_ik_rig `solve_ccd_many` (f32, the {} targets in one call, 8 chains per SIMD batch) | {:.0} | {:.1} % | {:.2e} | {:.2e} | {:.2} |",
+        cases.len(),
+        batched.ns_per_solve,
+        100.0 * batched.reached_share,
+        batched.mean_error,
+        batched.max_error,
+        batched.mean_iterations
     );
     match run_three_js(&path, quick) {
         Ok(theirs) => {
@@ -168,8 +179,9 @@ fn three_js(quick: bool) {
                 number("sweeps_run_mean"),
             );
             println!(
-                "\nbevy_ik_rig is {:.1}x faster per solve on the same chain, targets and iteration cap.\n",
-                number("ns_per_solve") / ours.ns_per_solve
+                "\nOn the same chain, targets and iteration cap, bevy_ik_rig is {:.1}x faster per solve one chain at a time, {:.1}x batched.\n",
+                number("ns_per_solve") / ours.ns_per_solve,
+                number("ns_per_solve") / batched.ns_per_solve
             );
         }
         Err(why) => println!("| three.js | not run: {why} | | | | |\n"),
