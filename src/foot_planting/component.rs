@@ -7,7 +7,7 @@ use bevy::reflect::Reflect;
 use super::GroundHit;
 use crate::components::{IkProblem, JointRecord};
 use crate::hierarchy::WorldPose;
-use crate::solvers::{JointPose, TwoBoneChain};
+use crate::solvers::JointPose;
 
 /// A bone given by entity, or by name under the character root (found once
 /// the character's scene has spawned).
@@ -217,12 +217,6 @@ pub struct FootPlantingState {
     /// What the write pass puts into the bones: aligned with `records`.
     pub(crate) pending_rotations: Vec<Quat>,
     pub(crate) pending_pelvis: Vec3,
-    /// The lowered pelvis, until the legs' solves are in.
-    pub(crate) planned_pelvis: Vec3,
-    /// Per leg: the two-bone problem planned this frame.
-    pub(crate) leg_chains: Vec<TwoBoneChain>,
-    /// Where the rig's legs start in the frame's batch of two-bone solves.
-    pub(crate) batch_start: usize,
     /// Bones of a previous resolution, to be given their pre-IK pose back.
     pub(crate) released: Vec<(Entity, Quat)>,
     pub(crate) released_pelvis: Option<(Entity, Vec3)>,

@@ -4,7 +4,7 @@ use bevy::ecs::change_detection::{DetectChanges, DetectChangesMut, Ref};
 use bevy::ecs::entity::Entity;
 use bevy::ecs::lifecycle::Remove;
 use bevy::ecs::observer::On;
-use bevy::ecs::system::{Local, Query, Res, ResMut, StaticSystemParam};
+use bevy::ecs::system::{Query, Res, ResMut, StaticSystemParam};
 use bevy::log::warn;
 use bevy::math::{Quat, Vec3};
 use bevy::platform::time::Instant;
@@ -16,23 +16,20 @@ use super::{BoneRef, FootPlanting, FootPlantingState, GroundQuery, LegReport};
 use crate::components::{IkProblem, JointRecord, pre_ik_value};
 use crate::hierarchy::{HierarchyReader, IkHierarchy, WorldPose};
 use crate::solvers::{
-    JointPose, TwoBoneChain, TwoBoneSettings, root_drop_to_reach, rotate_joint, solve_two_bone_many,
+    JointPose, TwoBoneSettings, root_drop_to_reach, rotate_joint, solve_two_bone,
 };
 use crate::systems::write_rotation;
 use crate::timings::{IkPhase, IkTimings, record_ik_time};
 
 /// Plants the feet of every [`FootPlanting`] rig on the ground `G`, in
-/// these passes: read each rig's animated legs (in parallel over rigs);
-/// cast the ground rays (one after another: a ground query may need
-/// `&mut`); plan each rig's pelvis and ankle targets (in parallel); solve
-/// every leg of every rig in one batched two-bone call (SIMD lanes); turn
-/// the soles and blend (in parallel); write the pelvis and leg bones.
+/// four passes: read each rig's animated legs (in parallel over rigs), cast
+/// the ground rays (one after another: a ground query may need `&mut`),
+/// solve (in parallel), write the pelvis and leg bones.
 pub fn plant_feet<G: GroundQuery>(
     time: Res<Time>,
     mut rigs: Query<(Entity, Ref<FootPlanting>, &mut FootPlantingState)>,
     mut ground: StaticSystemParam<G>,
     mut hierarchy: IkHierarchy,
-    mut batch: Local<Vec<TwoBoneChain>>,
     timings: Option<ResMut<IkTimings>>,
 ) {
     let started = Instant::now();
@@ -67,31 +64,10 @@ pub fn plant_feet<G: GroundQuery>(
             };
         }
     }
-    rigs.par_iter_mut().for_each(|(_, rig, mut state)| {
-        let state = state.bypass_change_detection();
-        if matches!(state.outcome, RigPass::Solve(_))
-            && let Err(problem) = plan_legs(&rig, state, dt)
-        {
-            state.outcome = RigPass::Failed(problem);
-        }
-    });
-    batch.clear();
-    for (_, _, mut state) in &mut rigs {
-        let state = state.bypass_change_detection();
-        if matches!(state.outcome, RigPass::Solve(_)) {
-            state.batch_start = batch.len();
-            batch.extend_from_slice(&state.leg_chains);
-        }
-    }
-    solve_two_bone_many(&mut batch);
-    let solved = &*batch;
     rigs.par_iter_mut().for_each(|(root, rig, mut state)| {
         let state = &mut *state;
         let outcome = match state.outcome {
-            RigPass::Solve(warning) => {
-                let legs = &solved[state.batch_start..][..rig.legs.len()];
-                finish_legs(&rig, state, legs).map(|()| warning)
-            }
+            RigPass::Solve(warning) => solve_rig(&rig, state, dt).map(|()| warning),
             RigPass::Idle => Ok(None),
             RigPass::Failed(problem) => Err(problem),
         };
@@ -189,9 +165,9 @@ fn read_rig(
     Ok(true)
 }
 
-/// Pass 3, with the ground hits in: smooths the offsets, lowers the pelvis
-/// and sets up each leg's two-bone problem (`leg_chains`).
-fn plan_legs(rig: &FootPlanting, state: &mut FootPlantingState, dt: f32) -> Result<(), IkProblem> {
+/// Pass 3: with the ground hits in, smooths the offsets, lowers the pelvis
+/// and solves each leg; the results replace the queued pre-IK pose.
+fn solve_rig(rig: &FootPlanting, state: &mut FootPlantingState, dt: f32) -> Result<(), IkProblem> {
     let up = rig.up.normalize();
     let floor = state.floor;
     let weight = rig.weight.clamp(0.0, 1.0);
@@ -271,9 +247,13 @@ fn plan_legs(rig: &FootPlanting, state: &mut FootPlantingState, dt: f32) -> Resu
         return Err(IkProblem::NonFiniteResult);
     }
 
-    state.planned_pelvis = pelvis_translation;
-    state.leg_chains.clear();
     for leg in 0..legs {
+        let report = &mut state.legs[leg];
+        let contact = state.contact[leg];
+        let target = report.ankle_target;
+        let normal = report
+            .hit
+            .map_or(up, |hit| limit_tilt(up, hit.normal, rig.max_foot_tilt));
         // Moving the pelvis moves every leg below it the same way.
         let animated_leg = &state.animated_legs[leg];
         let mut chain = animated_leg.poses;
@@ -282,38 +262,14 @@ fn plan_legs(rig: &FootPlanting, state: &mut FootPlantingState, dt: f32) -> Resu
                 pose.position += up * pelvis_offset;
             }
         }
+        let animated_foot_rotation = chain[2].rotation;
         let bend = chain[1].position - 0.5 * (chain[0].position + chain[2].position);
         let settings = TwoBoneSettings {
             pole: Some(chain[1].position + bend),
             ..Default::default()
         };
-        state.leg_chains.push(TwoBoneChain::new(
-            chain,
-            state.legs[leg].ankle_target,
-            settings,
-        ));
-    }
-    Ok(())
-}
-
-/// Pass 5, with the legs solved (`solved`, one per leg): turns each sole
-/// to the ground and blends; the results replace the queued pre-IK pose.
-fn finish_legs(
-    rig: &FootPlanting,
-    state: &mut FootPlantingState,
-    solved: &[TwoBoneChain],
-) -> Result<(), IkProblem> {
-    let up = rig.up.normalize();
-    let weight = rig.weight.clamp(0.0, 1.0);
-    for (leg, solved) in solved.iter().enumerate() {
-        let report = &mut state.legs[leg];
-        let contact = state.contact[leg];
-        let normal = report
-            .hit
-            .map_or(up, |hit| limit_tilt(up, hit.normal, rig.max_foot_tilt));
-        let animated_foot_rotation = state.animated_legs[leg].poses[2].rotation;
-        let mut chain = solved.joints;
-        report.error = solved.report.error;
+        let solved = solve_two_bone(&mut chain, target, &settings);
+        report.error = solved.error;
         // Sole to the ground, in stance only.
         let tilt = Quat::from_rotation_arc(up, normal);
         let tilt = Quat::IDENTITY.slerp(tilt, report.stance * contact);
@@ -334,7 +290,7 @@ fn finish_legs(
             state.pending_rotations[3 * leg + index] = rotation;
         }
     }
-    state.pending_pelvis = state.planned_pelvis;
+    state.pending_pelvis = pelvis_translation;
     Ok(())
 }
 
