@@ -5,12 +5,13 @@
 //! CPU idle; eight chains in the lanes of the same instructions cost little
 //! more than one. Each lane stops on its own (tolerance, iteration cap),
 //! is written back and takes the next chain, so lanes do not idle while
-//! chains are left. The lanes cover free,
-//! uncapped joints that are each the direct child of the one before (the
-//! usual chain), up to [`MAX_BATCHED_JOINTS`] of them; other chains (limits,
-//! a step cap, rigid in-between bones, non-finite input) go to
-//! [`CcdSolver::solve`], and so does a lane that meets an exact half turn
-//! or a target so far away that squared lengths overflow.
+//! chains are left.
+//!
+//! The lanes cover free, uncapped joints that are each the direct child of
+//! the one before (the usual chain), up to [`MAX_BATCHED_JOINTS`] of them;
+//! other chains (limits, a step cap, rigid in-between bones, non-finite
+//! input) go to [`CcdSolver::solve`], and so does a lane that meets an
+//! exact half turn or a target so far away that squared lengths overflow.
 
 use bevy::math::Vec3;
 
@@ -54,8 +55,8 @@ impl<'a> CcdChain<'a> {
         }
     }
 
-    /// Whether the lanes can solve this chain exactly as the scalar solver
-    /// would (same steps, to rounding).
+    /// Whether the lanes can solve this chain as the scalar solver would
+    /// (the same steps; bit for bit on x86).
     fn fits_lanes(&self) -> bool {
         let joints = self.joints.len();
         (2..=MAX_BATCHED_JOINTS + 1).contains(&joints)
@@ -63,9 +64,7 @@ impl<'a> CcdChain<'a> {
             && self
                 .constraints
                 .iter()
-                .take(joints - 1)
-                .all(|c| c.limit == JointLimit::Free)
-            && self.constraints.iter().all(|c| c.rest.is_finite())
+                .all(|c| c.limit == JointLimit::Free && c.rest.is_finite())
             && self.target.is_finite()
             && self.settings.tolerance.is_finite()
             && self.joints.iter().all(|joint| {
@@ -80,10 +79,11 @@ impl<'a> CcdChain<'a> {
     }
 }
 
-/// Solves every chain as [`CcdSolver::solve`] would (the same sweeps, the
-/// same stops, results equal to rounding), [`LANES`] chains of the same
-/// length at a time in SIMD lanes. `solver` takes the chains the lanes do
-/// not cover.
+/// Solves every chain as [`CcdSolver::solve`] would (the same sweeps and
+/// stops; on x86 the same bits, elsewhere the same to rounding), eight
+/// chains of one length at a time in SIMD lanes. `solver` takes the chains
+/// the lanes do not cover. Chains of one length next to each other batch
+/// best.
 ///
 /// ```
 /// # use bevy::math::{Quat, Vec3};

@@ -5,7 +5,9 @@
 //! turns it into SIMD instructions (two SSE registers per value on a
 //! baseline x86-64 build, one AVX register where AVX is enabled). There are
 //! no branches per lane: both sides of a choice are computed and one is
-//! kept with [`Mask::select`].
+//! kept with [`Mask::select`]. Quaternion products, rotations and lengths
+//! are summed in the order of glam's SSE2 `Quat` code, so a lane rounds
+//! exactly as the one-chain solvers do on x86.
 
 use bevy::math::{Quat, Vec3};
 use core::ops::{Add, BitAnd, BitOr, Div, Mul, Neg, Not, Sub};
@@ -64,14 +66,18 @@ impl Lanes {
         map(self, f32::abs)
     }
 
+    /// `f32::max` per lane.
     #[inline(always)]
     pub fn max(self, other: Self) -> Self {
-        zip(self, other, |a, b| if a > b { a } else { b })
+        zip(self, other, f32::max)
     }
 
+    /// `f32::clamp` per lane, without its panic when `min > max` (or NaN):
+    /// a lane holding garbage must not stop the others.
     #[inline(always)]
-    pub fn min(self, other: Self) -> Self {
-        zip(self, other, |a, b| if a < b { a } else { b })
+    pub fn clamp(self, min: Self, max: Self) -> Self {
+        let low = zip(self, min, |a, min| if a < min { min } else { a });
+        zip(low, max, |a, max| if a > max { max } else { a })
     }
 
     #[inline(always)]
@@ -469,7 +475,9 @@ impl Mul for LaneQuat {
             x: (a.w * b.x + a.x * b.w) + (a.y * b.z - a.z * b.y),
             y: (a.w * b.y - a.x * b.z) + (a.y * b.w + a.z * b.x),
             z: (a.w * b.z + a.x * b.y) + (a.z * b.w - a.y * b.x),
-            w: (a.w * b.w - a.x * b.x) - (a.y * b.y + a.z * b.z),
+            // Negated products added, not subtracted sums: the two differ
+            // in the sign of a zero result.
+            w: (a.w * b.w - a.x * b.x) + (-(a.y * b.y) + -(a.z * b.z)),
         }
     }
 }

@@ -3,11 +3,12 @@
 //! (structure of arrays, as ozz-animation's jobs do).
 //!
 //! One solve waits on a dozen dependent square roots and divisions; solving
-//! eight chains in the lanes of the same instructions costs about what one
-//! costs alone. Chains the lanes do not cover (degenerate or non-finite
-//! input, straight bones, a target on the root, the Euler aim) are handed to
-//! [`solve_two_bone`], so results and reports are the same either way, to
-//! rounding.
+//! eight chains in the lanes of the same instructions costs little more
+//! than one alone. The lanes take the scalar solve's steps in its order
+//! (and sum as glam's SSE2 code does), so on x86 results and reports are
+//! the scalar solve's bit for bit. Chains the lanes do not cover
+//! (degenerate or non-finite input, straight bones, a target on the root,
+//! the Euler aim) are handed to [`solve_two_bone`].
 
 use bevy::math::Vec3;
 
@@ -41,9 +42,10 @@ impl TwoBoneChain {
     }
 }
 
-/// Solves every chain as [`solve_two_bone`] would (same poses to rounding,
-/// same reports), several at a time in SIMD lanes: for many chains, several
-/// times faster than one call per chain.
+/// Solves every chain as [`solve_two_bone`] would (the same reports and
+/// poses: bit for bit on x86, to rounding elsewhere), eight at a time in
+/// SIMD lanes: for many chains, several times faster than one call per
+/// chain.
 ///
 /// ```
 /// # use bevy::math::{Quat, Vec3};
@@ -228,11 +230,11 @@ fn solve_lanes(input: &BatchInput) -> BatchOutput {
         }
     }
     let out_of_reach = distance.gt(reach) | distance.lt(shortest);
-    let wanted = wanted.max(shortest).min(reach);
+    let wanted = wanted.clamp(shortest, reach);
 
     let bend_normal = upper.cross(lower);
     let bend_area = bend_normal.length();
-    one_by_one = one_by_one | bend_area.le(l1 * l2 * 1e-4);
+    one_by_one = one_by_one | bend_area.le(Lanes::splat(1e-4) * l1 * l2);
     let hinge_squared = input.hinge.length_squared();
     one_by_one = one_by_one
         | (input.has_hinge
@@ -262,7 +264,7 @@ fn solve_lanes(input: &BatchInput) -> BatchOutput {
     }
     // A hinge along a bone cannot change the length.
     one_by_one = one_by_one | amplitude.le(Lanes::splat(LENGTH_EPSILON * LENGTH_EPSILON));
-    let wanted = wanted.max(w_min).min(w_max);
+    let wanted = wanted.clamp(w_min, w_max);
     let farther = ((w_max - wanted) * (w_max + wanted)).max(zero);
     let nearer = ((wanted - w_min) * (wanted + w_min)).max(zero);
     let (cos_phase, sin_phase) = (b / amplitude, c / amplitude);

@@ -442,7 +442,9 @@ fn check_two_bone_many(problem: &Problem) {
             !cfg!(target_arch = "x86_64")
                 || format!("{:?}", (report, single))
                     == format!("{:?}", (chain.report, chain.joints)),
-            "{name}: not the single solve's result"
+            "{name}: not the single solve's result\n{:?}\n{:?}",
+            (report, single),
+            (chain.report, chain.joints)
         );
         let flags = |r: &bevy_ik_rig::solvers::TwoBoneReport| {
             (
