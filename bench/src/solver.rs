@@ -103,35 +103,51 @@ pub fn solve_ccd_case(
 pub fn measure_ccd(cases: &[CcdCase], iterations: u32, repeats: usize) -> SolveFigures {
     let mut solver = CcdSolver::default();
     let mut scratch = Vec::new();
-    let mut figures = SolveFigures::default();
-    let mut reached = 0;
-    for case in cases {
+    let mut figures = accuracy(cases.iter().map(|case| {
         let (error, sweeps) = solve_ccd_case(&mut solver, &mut scratch, case, iterations);
-        reached += usize::from(error <= REACHED * case.reach);
+        (error, case.reach, sweeps)
+    }));
+    figures.ns_per_solve = median_ns_per_solve(repeats, cases.len(), || {
+        for case in cases {
+            black_box(solve_ccd_case(
+                &mut solver,
+                &mut scratch,
+                black_box(case),
+                iterations,
+            ));
+        }
+    });
+    figures
+}
+
+/// The accuracy figures of solved cases, each `(error, reach, sweeps)`.
+fn accuracy(outcomes: impl Iterator<Item = (f32, f32, u32)>) -> SolveFigures {
+    let mut figures = SolveFigures::default();
+    let (mut reached, mut count) = (0, 0);
+    for (error, reach, sweeps) in outcomes {
+        count += 1;
+        reached += usize::from(error <= REACHED * reach);
         figures.mean_error += error as f64;
         figures.max_error = figures.max_error.max(error as f64);
         figures.mean_iterations += sweeps as f64;
     }
-    let count = cases.len() as f64;
+    let count = count.max(1) as f64;
     figures.reached_share = reached as f64 / count;
     figures.mean_error /= count;
     figures.mean_iterations /= count;
+    figures
+}
+
+/// Median over `repeats` runs of `pass` of its time divided by `solves`.
+fn median_ns_per_solve(repeats: usize, solves: usize, mut pass: impl FnMut()) -> f64 {
     let mut times: Vec<f64> = (0..repeats)
         .map(|_| {
             let started = Instant::now();
-            for case in cases {
-                black_box(solve_ccd_case(
-                    &mut solver,
-                    &mut scratch,
-                    black_box(case),
-                    iterations,
-                ));
-            }
-            started.elapsed().as_nanos() as f64 / count
+            pass();
+            started.elapsed().as_nanos() as f64 / solves as f64
         })
         .collect();
-    figures.ns_per_solve = median(&mut times);
-    figures
+    median(&mut times)
 }
 
 /// Solves `cases` in one [`solve_ccd_many`] call, each from its start pose
@@ -173,33 +189,22 @@ pub fn measure_ccd_batched(cases: &[CcdCase], iterations: u32, repeats: usize) -
     let mut poses: Vec<Vec<JointPose>> = cases.iter().map(|case| case.start.clone()).collect();
     let mut outcomes = Vec::with_capacity(cases.len());
     solve_ccd_cases_batched(cases, &mut poses, iterations, &mut solver, &mut outcomes);
-    let mut figures = SolveFigures::default();
-    let mut reached = 0;
-    for (case, &(error, sweeps)) in cases.iter().zip(&outcomes) {
-        reached += usize::from(error <= REACHED * case.reach);
-        figures.mean_error += error as f64;
-        figures.max_error = figures.max_error.max(error as f64);
-        figures.mean_iterations += sweeps as f64;
-    }
-    let count = cases.len() as f64;
-    figures.reached_share = reached as f64 / count;
-    figures.mean_error /= count;
-    figures.mean_iterations /= count;
-    let mut times: Vec<f64> = (0..repeats)
-        .map(|_| {
-            let started = Instant::now();
-            solve_ccd_cases_batched(
-                black_box(cases),
-                &mut poses,
-                iterations,
-                &mut solver,
-                &mut outcomes,
-            );
-            black_box(&outcomes);
-            started.elapsed().as_nanos() as f64 / count
-        })
-        .collect();
-    figures.ns_per_solve = median(&mut times);
+    let mut figures = accuracy(
+        cases
+            .iter()
+            .zip(&outcomes)
+            .map(|(case, &(error, sweeps))| (error, case.reach, sweeps)),
+    );
+    figures.ns_per_solve = median_ns_per_solve(repeats, cases.len(), || {
+        solve_ccd_cases_batched(
+            black_box(cases),
+            &mut poses,
+            iterations,
+            &mut solver,
+            &mut outcomes,
+        );
+        black_box(&outcomes);
+    });
     figures
 }
 
@@ -243,27 +248,16 @@ pub fn solve_two_bone_case(case: &TwoBoneCase) -> f32 {
 
 /// Accuracy in one pass, then `repeats` timed passes.
 pub fn measure_two_bone(cases: &[TwoBoneCase], repeats: usize) -> SolveFigures {
-    let mut figures = SolveFigures::default();
-    let mut reached = 0;
-    for case in cases {
-        let error = solve_two_bone_case(case);
-        reached += usize::from(error <= REACHED * case.reach);
-        figures.mean_error += error as f64;
-        figures.max_error = figures.max_error.max(error as f64);
-    }
-    let count = cases.len() as f64;
-    figures.reached_share = reached as f64 / count;
-    figures.mean_error /= count;
-    let mut times: Vec<f64> = (0..repeats)
-        .map(|_| {
-            let started = Instant::now();
-            for case in cases {
-                black_box(solve_two_bone_case(black_box(case)));
-            }
-            started.elapsed().as_nanos() as f64 / count
-        })
-        .collect();
-    figures.ns_per_solve = median(&mut times);
+    let mut figures = accuracy(
+        cases
+            .iter()
+            .map(|case| (solve_two_bone_case(case), case.reach, 0)),
+    );
+    figures.ns_per_solve = median_ns_per_solve(repeats, cases.len(), || {
+        for case in cases {
+            black_box(solve_two_bone_case(black_box(case)));
+        }
+    });
     figures
 }
 
@@ -290,25 +284,15 @@ pub fn solve_two_bone_cases_batched(cases: &[TwoBoneCase], chains: &mut [TwoBone
 pub fn measure_two_bone_batched(cases: &[TwoBoneCase], repeats: usize) -> SolveFigures {
     let mut chains = two_bone_chains(cases);
     solve_two_bone_cases_batched(cases, &mut chains);
-    let mut figures = SolveFigures::default();
-    let mut reached = 0;
-    for (chain, case) in chains.iter().zip(cases) {
-        let error = chain.report.error;
-        reached += usize::from(error <= REACHED * case.reach);
-        figures.mean_error += error as f64;
-        figures.max_error = figures.max_error.max(error as f64);
-    }
-    let count = cases.len() as f64;
-    figures.reached_share = reached as f64 / count;
-    figures.mean_error /= count;
-    let mut times: Vec<f64> = (0..repeats)
-        .map(|_| {
-            let started = Instant::now();
-            solve_two_bone_cases_batched(black_box(cases), &mut chains);
-            black_box(&chains);
-            started.elapsed().as_nanos() as f64 / count
-        })
-        .collect();
-    figures.ns_per_solve = median(&mut times);
+    let mut figures = accuracy(
+        chains
+            .iter()
+            .zip(cases)
+            .map(|(chain, case)| (chain.report.error, case.reach, 0)),
+    );
+    figures.ns_per_solve = median_ns_per_solve(repeats, cases.len(), || {
+        solve_two_bone_cases_batched(black_box(cases), &mut chains);
+        black_box(&chains);
+    });
     figures
 }
