@@ -108,9 +108,11 @@ pub fn solve_two_bone_chains(
     });
     batch.clear();
     for (_, _, mut state) in &mut chains {
-        if let Some(pending) = &mut state.bypass_change_detection().two_bone {
+        let state = state.bypass_change_detection();
+        if let Some(pending) = &mut state.two_bone {
             pending.slot = batch.len();
-            batch.push(pending.chain);
+            let joints = [state.poses[0], state.poses[1], state.poses[2]];
+            batch.push(TwoBoneChain::new(joints, pending.target, pending.settings));
         }
     }
     if !batch.is_empty() {
@@ -166,9 +168,9 @@ fn set_up_two_bone_chain(
         aim_frame: root.parent_rotation,
         soft_reach: ik.soft_reach,
     };
-    let joints = [state.poses[0], state.poses[1], state.poses[2]];
     Ok(Some(PendingTwoBone {
-        chain: TwoBoneChain::new(joints, target, settings),
+        target,
+        settings,
         end_rotation: target_rotation.filter(|_| ik.match_target_rotation),
         slot: 0,
     }))

@@ -1,8 +1,8 @@
 use bevy::ecs::component::Component;
 use bevy::ecs::entity::Entity;
-use bevy::math::Quat;
+use bevy::math::{Quat, Vec3};
 
-use crate::solvers::{CcdSolver, JointConstraint, JointPose, TwoBoneChain};
+use crate::solvers::{CcdSolver, JointConstraint, JointPose, TwoBoneSettings};
 
 /// What stopped a chain from being solved this frame, or made its result
 /// questionable. Each kind is warned about once per chain.
@@ -148,7 +148,9 @@ pub(crate) fn pre_ik_value<T: PartialEq + Copy>(current: T, base: &mut T, writte
 /// sets it up and the one that applies its solution.
 #[derive(Clone, Copy, Debug)]
 pub(crate) struct PendingTwoBone {
-    pub chain: TwoBoneChain,
+    /// The solve's input besides the pose (which is in `poses`).
+    pub target: Vec3,
+    pub settings: TwoBoneSettings,
     /// The end joint's world rotation to take (the target's), if any.
     pub end_rotation: Option<Quat>,
     /// Where the chain sits in the frame's batch.

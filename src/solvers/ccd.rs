@@ -139,9 +139,7 @@ impl CcdSolver {
     ) -> CcdReport {
         let mut report = CcdReport::default();
         let inputs_finite = target.is_finite()
-            && joints.iter().all(|j| {
-                j.position.is_finite() && j.rotation.is_finite() && j.parent_rotation.is_finite()
-            })
+            && joints.iter().all(JointPose::is_finite)
             && constraints.iter().all(constraint_is_finite);
         if !inputs_finite || joints.len() < 2 {
             report.non_finite_input = !inputs_finite;
@@ -219,15 +217,8 @@ impl CcdSolver {
         );
         self.links.clear();
         self.links.push(Quat::IDENTITY);
-        self.links.extend(
-            joints
-                .windows(2)
-                .map(|pair| pair[0].rotation.inverse() * pair[1].parent_rotation),
-        );
-        self.direct_children = self
-            .links
-            .iter()
-            .all(|link| link.abs_diff_eq(Quat::IDENTITY, 1e-6));
+        self.links.extend(joints.windows(2).map(link));
+        self.direct_children = joints.windows(2).all(is_direct_child);
     }
 
     /// Tries the last sweep's change again, 1, 2, 4 ... times over, and keeps
@@ -423,6 +414,21 @@ impl CcdSolver {
         }
         error_squared
     }
+}
+
+/// The rotation from a joint's frame (`pair[0]`) to the parent frame of the
+/// next joint of the chain (`pair[1]`): identity when the next joint is its
+/// direct child, rigid in-between bones otherwise.
+#[inline]
+fn link(pair: &[JointPose]) -> Quat {
+    pair[0].rotation.inverse() * pair[1].parent_rotation
+}
+
+/// Whether `pair[1]` hangs directly from `pair[0]` (no rigid in-between
+/// bone), to rounding.
+#[inline]
+pub(super) fn is_direct_child(pair: &[JointPose]) -> bool {
+    link(pair).abs_diff_eq(Quat::IDENTITY, 1e-6)
 }
 
 /// The turn of one CCD step at `joint`, from the directions to the effector

@@ -15,6 +15,7 @@
 
 use bevy::math::Vec3;
 
+use super::ccd::is_direct_child;
 use super::lanes::{LANES, LaneQuat, LaneVec3, Lanes, Mask, shortest_arc};
 use super::{
     CcdReport, CcdSettings, CcdSolver, JointConstraint, JointLimit, JointPose, LENGTH_EPSILON,
@@ -67,15 +68,8 @@ impl<'a> CcdChain<'a> {
                 .all(|c| c.limit == JointLimit::Free && c.rest.is_finite())
             && self.target.is_finite()
             && self.settings.tolerance.is_finite()
-            && self.joints.iter().all(|joint| {
-                joint.position.is_finite()
-                    && joint.rotation.is_finite()
-                    && joint.parent_rotation.is_finite()
-            })
-            && self.joints.windows(2).all(|pair| {
-                (pair[0].rotation.inverse() * pair[1].parent_rotation)
-                    .abs_diff_eq(bevy::math::Quat::IDENTITY, 1e-6)
-            })
+            && self.joints.iter().all(JointPose::is_finite)
+            && self.joints.windows(2).all(is_direct_child)
     }
 }
 

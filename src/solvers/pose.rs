@@ -35,6 +35,12 @@ impl JointPose {
         (self.parent_rotation.inverse() * self.rotation).normalize()
     }
 
+    /// Every part of the pose is finite (no NaN, no infinity).
+    #[inline]
+    pub fn is_finite(&self) -> bool {
+        self.position.is_finite() && self.rotation.is_finite() && self.parent_rotation.is_finite()
+    }
+
     /// Sets the joint's rotation from a rotation relative to its parent frame.
     #[inline]
     pub fn set_local_rotation(&mut self, local: Quat) {

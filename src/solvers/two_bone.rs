@@ -181,7 +181,7 @@ pub fn solve_two_bone(
     let settings_finite = settings.hinge_axis.is_none_or(Vec3::is_finite)
         && settings.pole.is_none_or(Vec3::is_finite)
         && settings.aim_frame.is_finite();
-    if !target.is_finite() || !settings_finite || joints.iter().any(|j| !pose_is_finite(j)) {
+    if !target.is_finite() || !settings_finite || !joints.iter().all(JointPose::is_finite) {
         report.non_finite_input = true;
         report.error = f32::INFINITY;
         return report;
@@ -268,11 +268,6 @@ pub fn solve_two_bone(
 
     report.error = end_joint.position.distance(target);
     report
-}
-
-#[inline]
-fn pose_is_finite(joint: &JointPose) -> bool {
-    joint.position.is_finite() && joint.rotation.is_finite() && joint.parent_rotation.is_finite()
 }
 
 /// Length step: the turn of the lower bone about the hinge (and the bone
