@@ -9,13 +9,17 @@
 //! 4. solve, blend with the pre-IK pose by `weight`, and queue the local
 //!    rotations, but only finite ones.
 //!
-//! Steps 1 to 4 run in parallel over chains (`par_iter_mut`, reading the
-//! hierarchy only); a sequential pass then writes every chain's queued
-//! rotations into the `Transform`s. Two-bone chains split step 4: their
-//! problems are gathered and solved together in one batched call (SIMD
-//! lanes), between two parallel passes.
+//! The chains are split into one contiguous part per compute thread
+//! (reading the hierarchy only). In each part, steps 1 to 3 run chain by
+//! chain, the part's chains are solved together in SIMD lanes
+//! ([`solve_two_bone_many`], [`solve_ccd_many`]; CCD chains the lanes do
+//! not cover are solved one by one in step 3's pass), then step 4 runs
+//! chain by chain. A sequential pass then writes every chain's queued
+//! rotations into the `Transform`s. One task per part, not per batch of
+//! entities: each task's lanes stay full, and a frame pays the task pool
+//! once per system.
 
-use bevy::ecs::change_detection::{DetectChanges, DetectChangesMut, Mut, Ref};
+use bevy::ecs::change_detection::{DetectChanges, Ref};
 use bevy::ecs::component::Component;
 use bevy::ecs::entity::Entity;
 use bevy::ecs::lifecycle::Remove;
@@ -24,57 +28,198 @@ use bevy::ecs::system::{Local, Query, ResMut};
 use bevy::log::warn;
 use bevy::math::{Quat, Vec3};
 use bevy::platform::time::Instant;
+use bevy::tasks::ComputeTaskPool;
 
 use crate::components::{
-    CcdIk, IkChainState, IkJointLimit, IkPole, IkProblem, IkTarget, JointRecord, PendingTwoBone,
+    CcdIk, IkChainState, IkJointLimit, IkPole, IkProblem, IkTarget, JointRecord, PendingSolve,
     TwoBoneIk,
 };
 use crate::hierarchy::{HierarchyReader, IkHierarchy};
 use crate::solvers::{
-    JointConstraint, JointPose, TwoBoneChain, TwoBoneSettings, solve_two_bone_many,
+    CcdChain, CcdReport, CcdSettings, CcdSolver, JointConstraint, JointPose, TwoBoneChain,
+    TwoBoneSettings, ccd_fits_lanes, solve_ccd_many, solve_two_bone_many,
 };
 use crate::timings::{IkPhase, IkTimings, record_ik_time};
 
-/// Solves every [`CcdIk`] chain.
+/// Solves every [`CcdIk`] chain. The chains are split into one part per
+/// compute thread; in each part, every chain is set up, the ones the lanes
+/// cover (free joints, no step cap) are solved together by
+/// [`solve_ccd_many`], the others one by one, and the results applied.
 pub fn solve_ccd_chains(
     mut chains: Query<(Entity, &CcdIk, &mut IkChainState)>,
     limits: Query<Ref<IkJointLimit>>,
     mut hierarchy: IkHierarchy,
+    mut scratch: Local<ChainScratch<CcdIk, CcdBatch>>,
     timings: Option<ResMut<IkTimings>>,
 ) {
     let started = Instant::now();
-    let reader = hierarchy.reader();
-    chains.par_iter_mut().for_each(|(end, ik, mut state)| {
-        let state = &mut *state;
-        let outcome = solve_ccd_chain(end, ik, state, &limits, &reader);
-        conclude(end, "CcdIk", outcome, state, &reader);
-    });
-    write_solved_rotations(chains.iter_mut().map(|(_, _, state)| state), &mut hierarchy);
+    solve_chains_in_parts(
+        &mut chains,
+        &mut scratch,
+        &mut hierarchy,
+        |part, batch, hierarchy| solve_ccd_part(part, batch, &limits, hierarchy),
+    );
     record_ik_time(timings, IkPhase::Solve, started);
 }
 
-fn solve_ccd_chain(
+/// Splits the chains into one part per compute thread and solves each part
+/// with `solve_part` (which queues rotations), then writes the queued
+/// rotations, one chain after another.
+fn solve_chains_in_parts<C: Component, B: Default + Send>(
+    chains: &mut Query<(Entity, &C, &mut IkChainState)>,
+    scratch: &mut ChainScratch<C, B>,
+    hierarchy: &mut IkHierarchy,
+    solve_part: impl Fn(&mut [ChainItem<'_, C>], &mut B, &HierarchyReader) + Sync,
+) {
+    let mut items: Vec<ChainItem<'_, C>> = reuse_vec(core::mem::take(&mut scratch.items));
+    items.extend(
+        chains
+            .iter_mut()
+            .map(|(end, ik, state)| (end, ik, state.into_inner())),
+    );
+    let reader = hierarchy.reader();
+    solve_in_parts(&mut items, &mut scratch.parts, |part, batch| {
+        solve_part(part, batch, &reader);
+    });
+    write_solved_rotations(
+        items.iter_mut().map(|(_, _, state)| &mut **state),
+        hierarchy,
+    );
+    scratch.items = reuse_vec(items);
+}
+
+/// A chain as the solve systems hand it around: its end joint, its
+/// component and its state.
+type ChainItem<'a, C> = (Entity, &'a C, &'a mut IkChainState);
+
+/// A solve system's buffers, kept across frames so a frame allocates
+/// nothing: the frame's chains (empty between frames: the borrows end
+/// with the frame, the allocation stays) and each part's batch.
+pub struct ChainScratch<C: 'static, B> {
+    items: Vec<ChainItem<'static, C>>,
+    parts: Vec<B>,
+}
+
+impl<C, B> Default for ChainScratch<C, B> {
+    fn default() -> Self {
+        Self {
+            items: Vec::new(),
+            parts: Vec::new(),
+        }
+    }
+}
+
+/// One part's CCD batch.
+#[derive(Default)]
+pub struct CcdBatch {
+    /// The part's lane chains; empty between frames.
+    chains: Vec<CcdChain<'static>>,
+    reports: Vec<CcdReport>,
+    /// For the chains a lane hands back.
+    solver: CcdSolver,
+}
+
+/// [`solve_ccd_chains`] for one part of the chains.
+fn solve_ccd_part(
+    part: &mut [ChainItem<'_, CcdIk>],
+    batch: &mut CcdBatch,
+    limits: &Query<Ref<IkJointLimit>>,
+    hierarchy: &HierarchyReader,
+) {
+    for (end, ik, state) in part.iter_mut() {
+        match set_up_ccd_chain(*end, ik, state, limits, hierarchy) {
+            Ok(SetUp::Batched(pending)) => state.ccd_batched = Some(pending),
+            Ok(SetUp::Done(warning)) => conclude(*end, "CcdIk", Ok(warning), state, hierarchy),
+            Err(problem) => conclude(*end, "CcdIk", Err(problem), state, hierarchy),
+        }
+    }
+    let mut solving: Vec<CcdChain<'_>> = reuse_vec(core::mem::take(&mut batch.chains));
+    for (_, _, state) in part.iter_mut() {
+        let IkChainState {
+            ccd_batched,
+            poses,
+            constraints,
+            records,
+            ..
+        } = &mut **state;
+        if let Some(pending) = ccd_batched {
+            pending.slot = solving.len();
+            let joints = records.len() - 1;
+            let constraints = &constraints[..joints];
+            solving.push(CcdChain::new(
+                poses,
+                constraints,
+                pending.target,
+                pending.settings,
+            ));
+        }
+    }
+    solve_ccd_many(&mut solving, &mut batch.solver);
+    batch.reports.clear();
+    batch
+        .reports
+        .extend(solving.iter().map(|chain| chain.report));
+    batch.chains = reuse_vec(solving);
+    for (end, ik, state) in part.iter_mut() {
+        if let Some(pending) = state.ccd_batched.take() {
+            let report = batch.reports[pending.slot];
+            let outcome = apply_ccd_solution(ik, state, report, pending.end_rotation);
+            conclude(*end, "CcdIk", outcome, state, hierarchy);
+        }
+    }
+}
+
+/// What setting a chain up came to.
+enum SetUp<S> {
+    /// A problem for the batched solve.
+    Batched(PendingSolve<S>),
+    /// The chain is done this frame (off, or solved one by one; its
+    /// rotations are queued), with a warning if any.
+    Done(Option<IkProblem>),
+}
+
+/// Steps 1 to 3, and the solve for a chain the lanes do not cover; the
+/// problem to solve in the batch for one they do.
+fn set_up_ccd_chain(
     end: Entity,
     ik: &CcdIk,
     state: &mut IkChainState,
     limits: &Query<Ref<IkJointLimit>>,
     hierarchy: &HierarchyReader,
-) -> Result<Option<IkProblem>, IkProblem> {
+) -> Result<SetUp<CcdSettings>, IkProblem> {
     begin_chain(end, ik.chain_length.max(1), state, hierarchy, Some(limits))?;
     if let Some(what) = ik.invalid_setting() {
         return Err(IkProblem::InvalidSetting(what));
     }
     if !ik.enabled || ik.weight <= 0.0 {
-        return write_blended(state, 0.0, None).map(|()| None);
+        return write_blended(state, 0.0, None).map(|()| SetUp::Done(None));
     }
     let (target, target_rotation) = resolve_target(ik.target, hierarchy)?;
-    let joint_count = state.records.len() - 1;
-    let report = state.ccd.solve(
-        &mut state.poses,
-        &state.constraints[..joint_count],
-        target,
-        &ik.settings(),
-    );
+    let end_rotation = target_rotation.filter(|_| ik.match_target_rotation);
+    let settings = ik.settings();
+    let joints = state.records.len() - 1;
+    let constraints = &state.constraints[..joints];
+    if ccd_fits_lanes(&state.poses, constraints, target, &settings) {
+        return Ok(SetUp::Batched(PendingSolve {
+            target,
+            settings,
+            end_rotation,
+            slot: 0,
+        }));
+    }
+    let report = state
+        .ccd
+        .solve(&mut state.poses, constraints, target, &settings);
+    apply_ccd_solution(ik, state, report, end_rotation).map(SetUp::Done)
+}
+
+/// Step 4 for a solved CCD chain (its solved poses in `state.poses`).
+fn apply_ccd_solution(
+    ik: &CcdIk,
+    state: &mut IkChainState,
+    report: CcdReport,
+    end_rotation: Option<Quat>,
+) -> Result<Option<IkProblem>, IkProblem> {
     state.error = report.error;
     state.iterations = report.iterations;
     let warning = state
@@ -82,68 +227,116 @@ fn solve_ccd_chain(
         .windows(2)
         .any(|pair| pair[0].position.distance_squared(pair[1].position) == 0.0)
         .then_some(IkProblem::ZeroLengthBone);
-    let end_rotation = target_rotation.filter(|_| ik.match_target_rotation);
     write_blended(state, ik.weight, end_rotation)?;
     Ok(warning)
 }
 
-/// Solves every [`TwoBoneIk`] chain: each chain's problem is set up in
-/// parallel, all of them are solved in one [`solve_two_bone_many`] call
-/// (several chains per SIMD instruction), and the solutions are applied in
-/// parallel again.
+/// Runs `solve` over `items` in one part per compute thread, each part
+/// with its own scratch (`scratch` grows to the number of parts, once);
+/// in place when there is one thread or too few items to be worth a task
+/// each.
+fn solve_in_parts<T: Send, S: Default + Send>(
+    items: &mut [T],
+    scratch: &mut Vec<S>,
+    solve: impl Fn(&mut [T], &mut S) + Sync,
+) {
+    /// Fewest items per part: below that, a task costs more than it saves.
+    const MIN_PART: usize = 32;
+    let threads = ComputeTaskPool::try_get().map_or(1, |pool| pool.thread_num());
+    let parts = threads.min(items.len() / MIN_PART).max(1);
+    if scratch.len() < parts {
+        scratch.resize_with(parts, S::default);
+    }
+    if parts == 1 {
+        solve(items, &mut scratch[0]);
+        return;
+    }
+    let part_size = items.len().div_ceil(parts);
+    let solve = &solve;
+    ComputeTaskPool::get().scope(|scope| {
+        for (part, scratch) in items.chunks_mut(part_size).zip(scratch.iter_mut()) {
+            scope.spawn(async move { solve(part, scratch) });
+        }
+    });
+}
+
+/// `vec`'s allocation, emptied, for items of another type of the same size
+/// and alignment (here: the same chains borrowing for another frame), so a
+/// buffer of borrows can be kept across frames without reallocating.
+fn reuse_vec<T, U>(mut vec: Vec<T>) -> Vec<U> {
+    const {
+        assert!(size_of::<T>() == size_of::<U>() && align_of::<T>() == align_of::<U>());
+    }
+    vec.clear();
+    // An empty `Vec` collected from its own `into_iter` keeps its buffer
+    // (std's in-place collection); no element is ever mapped.
+    vec.into_iter().map(|_| unreachable!()).collect()
+}
+
+/// Solves every [`TwoBoneIk`] chain. The chains are split into one part
+/// per compute thread; in each part, every chain is set up, all of them are
+/// solved in one [`solve_two_bone_many`] call (several chains per SIMD
+/// instruction), and the results applied.
 pub fn solve_two_bone_chains(
     mut chains: Query<(Entity, &TwoBoneIk, &mut IkChainState)>,
     mut hierarchy: IkHierarchy,
-    mut batch: Local<Vec<TwoBoneChain>>,
+    mut scratch: Local<ChainScratch<TwoBoneIk, Vec<TwoBoneChain>>>,
     timings: Option<ResMut<IkTimings>>,
 ) {
     let started = Instant::now();
-    let reader = hierarchy.reader();
-    chains.par_iter_mut().for_each(|(end, ik, mut state)| {
-        let state = &mut *state;
-        match set_up_two_bone_chain(end, ik, state, &reader) {
-            Ok(Some(pending)) => state.two_bone = Some(pending),
-            outcome => conclude(end, "TwoBoneIk", outcome.map(|_| None), state, &reader),
+    solve_chains_in_parts(
+        &mut chains,
+        &mut scratch,
+        &mut hierarchy,
+        solve_two_bone_part,
+    );
+    record_ik_time(timings, IkPhase::Solve, started);
+}
+
+/// [`solve_two_bone_chains`] for one part of the chains.
+fn solve_two_bone_part(
+    part: &mut [ChainItem<'_, TwoBoneIk>],
+    batch: &mut Vec<TwoBoneChain>,
+    hierarchy: &HierarchyReader,
+) {
+    for (end, ik, state) in part.iter_mut() {
+        match set_up_two_bone_chain(*end, ik, state, hierarchy) {
+            Ok(SetUp::Batched(pending)) => state.two_bone = Some(pending),
+            Ok(SetUp::Done(warning)) => conclude(*end, "TwoBoneIk", Ok(warning), state, hierarchy),
+            Err(problem) => conclude(*end, "TwoBoneIk", Err(problem), state, hierarchy),
         }
-    });
+    }
     batch.clear();
-    for (_, _, mut state) in &mut chains {
-        let state = state.bypass_change_detection();
+    for (_, _, state) in part.iter_mut() {
         if let Some(pending) = &mut state.two_bone {
             pending.slot = batch.len();
             let joints = [state.poses[0], state.poses[1], state.poses[2]];
             batch.push(TwoBoneChain::new(joints, pending.target, pending.settings));
         }
     }
-    if !batch.is_empty() {
-        solve_two_bone_many(&mut batch);
-        let solved = &*batch;
-        chains.par_iter_mut().for_each(|(end, ik, mut state)| {
-            let state = &mut *state;
-            if let Some(pending) = state.two_bone.take() {
-                let outcome = apply_two_bone_solution(ik, state, &solved[pending.slot], pending);
-                conclude(end, "TwoBoneIk", outcome, state, &reader);
-            }
-        });
+    solve_two_bone_many(batch);
+    for (end, ik, state) in part.iter_mut() {
+        if let Some(pending) = state.two_bone.take() {
+            let outcome = apply_two_bone_solution(ik, state, &batch[pending.slot], pending);
+            conclude(*end, "TwoBoneIk", outcome, state, hierarchy);
+        }
     }
-    write_solved_rotations(chains.iter_mut().map(|(_, _, state)| state), &mut hierarchy);
-    record_ik_time(timings, IkPhase::Solve, started);
 }
 
-/// Steps 1 to 3 and the solve's input; `None` when the chain is off (its
-/// pre-IK pose is then already queued).
+/// Steps 1 to 3 and the solve's input (done already when the chain is
+/// off: its pre-IK pose is queued).
 fn set_up_two_bone_chain(
     end: Entity,
     ik: &TwoBoneIk,
     state: &mut IkChainState,
     hierarchy: &HierarchyReader,
-) -> Result<Option<PendingTwoBone>, IkProblem> {
+) -> Result<SetUp<TwoBoneSettings>, IkProblem> {
     begin_chain(end, 2, state, hierarchy, None)?;
     if let Some(what) = ik.invalid_setting() {
         return Err(IkProblem::InvalidSetting(what));
     }
     if !ik.enabled || ik.weight <= 0.0 {
-        return write_blended(state, 0.0, None).map(|()| None);
+        return write_blended(state, 0.0, None).map(|()| SetUp::Done(None));
     }
     let (target, target_rotation) = resolve_target(ik.target, hierarchy)?;
     let root = state.poses[0];
@@ -168,7 +361,7 @@ fn set_up_two_bone_chain(
         aim_frame: root.parent_rotation,
         soft_reach: ik.soft_reach,
     };
-    Ok(Some(PendingTwoBone {
+    Ok(SetUp::Batched(PendingSolve {
         target,
         settings,
         end_rotation: target_rotation.filter(|_| ik.match_target_rotation),
@@ -181,7 +374,7 @@ fn apply_two_bone_solution(
     ik: &TwoBoneIk,
     state: &mut IkChainState,
     solved: &TwoBoneChain,
-    pending: PendingTwoBone,
+    pending: PendingSolve<TwoBoneSettings>,
 ) -> Result<Option<IkProblem>, IkProblem> {
     state.poses.clear();
     state.poses.extend_from_slice(&solved.joints);
@@ -210,7 +403,7 @@ pub fn release_removed_chain<C: Component>(
     if let Ok(mut state) = states.get_mut(remove.entity) {
         queue_restore(&mut state, &hierarchy.reader());
         state.records.clear();
-        write_solved_rotations(core::iter::once(state), &mut hierarchy);
+        write_solved_rotations(core::iter::once(&mut *state), &mut hierarchy);
     }
 }
 
@@ -429,14 +622,11 @@ fn queue_restore(state: &mut IkChainState, hierarchy: &HierarchyReader) {
 /// hierarchy only), each chain's queued rotations go into the `Transform`s,
 /// one chain after another.
 fn write_solved_rotations<'a>(
-    states: impl Iterator<Item = Mut<'a, IkChainState>>,
+    states: impl Iterator<Item = &'a mut IkChainState>,
     hierarchy: &mut IkHierarchy,
 ) {
-    for mut state in states {
-        if state.writes.is_empty() {
-            continue;
-        }
-        for (entity, rotation) in state.bypass_change_detection().writes.drain(..) {
+    for state in states {
+        for (entity, rotation) in state.writes.drain(..) {
             write_rotation(hierarchy, entity, rotation);
         }
     }

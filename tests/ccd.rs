@@ -422,3 +422,120 @@ fn batched_solve_matches_one_solve_per_chain() {
     );
     assert!(share >= 0.95, "only {share} of chains solved the same");
 }
+
+/// The `CcdIk` system solves its chains together (lanes, one part per
+/// compute thread; limited or capped chains one by one on the way). Each
+/// chain must come out exactly as when it is the only one solved that
+/// frame, and reach its target.
+#[test]
+fn chains_solved_together_in_the_app_match_each_solved_alone() {
+    use bevy::prelude::{App, ChildOf, Entity, Transform};
+    use bevy::tasks::{ComputeTaskPool, TaskPoolBuilder};
+    use bevy_ik_rig::{CcdIk, IkChainState, IkJointLimit};
+
+    // Two compute threads, so the batch is split into parts (this test
+    // binary's only app: the pool is set once per process).
+    let pool = ComputeTaskPool::get_or_init(|| TaskPoolBuilder::new().num_threads(2).build());
+    assert!(pool.thread_num() >= 2, "the parallel path is not tested");
+
+    let mut app = common::headless_app();
+    let mut rng = Rng::new(0xecc5);
+    // (end, joints root first, target, reach)
+    let mut chains: Vec<(Entity, Vec<Entity>, Vec3, f32)> = Vec::new();
+    for case in 0..300 {
+        let joints = match case % 10 {
+            0 => 1 + (case / 10) % 20,
+            1..=5 => 3,
+            _ => 6,
+        };
+        let (chain, constraints) = random_chain(&mut rng, joints, case % 17 == 0);
+        let target = chain
+            .poses_with(&random_legal_locals(&mut rng, &constraints))
+            .last()
+            .unwrap()
+            .position;
+        let world = app.world_mut();
+        let mut parent = world
+            .spawn(
+                Transform::from_translation(chain.base_position).with_rotation(chain.base_rotation),
+            )
+            .id();
+        let mut bones = Vec::new();
+        for (joint, (local, constraint)) in chain.locals.iter().zip(&constraints).enumerate() {
+            let offset = if joint == 0 {
+                Vec3::ZERO
+            } else {
+                chain.offsets[joint - 1]
+            };
+            let mut bone = world.spawn((
+                Transform::from_translation(offset).with_rotation(*local),
+                ChildOf(parent),
+            ));
+            if constraint.limit != JointLimit::Free {
+                bone.insert(IkJointLimit::new(constraint.limit));
+            }
+            parent = bone.id();
+            bones.push(parent);
+        }
+        let end = world
+            .spawn((
+                Transform::from_translation(chain.offsets[joints - 1]),
+                ChildOf(parent),
+            ))
+            .id();
+        let target_entity = world
+            .spawn(Transform::from_translation(target).with_rotation(rng.rotation()))
+            .id();
+        world.entity_mut(end).insert(CcdIk {
+            target: target_entity.into(),
+            chain_length: joints,
+            iterations: 32,
+            tolerance: 1e-4 * chain.reach(),
+            max_step_angle: (case % 13 == 0).then_some(0.4),
+            match_target_rotation: case % 5 == 0,
+            ..Default::default()
+        });
+        chains.push((end, bones, target, chain.reach()));
+    }
+    let rotations = |app: &App, bones: &[Entity]| -> Vec<Quat> {
+        bones
+            .iter()
+            .map(|&bone| app.world().get::<Transform>(bone).unwrap().rotation)
+            .collect()
+    };
+    let report = |app: &App, end: Entity| {
+        let state = app.world().get::<IkChainState>(end).unwrap();
+        (state.error(), state.iterations(), state.problem())
+    };
+
+    app.update();
+    let together: Vec<_> = chains
+        .iter()
+        .map(|(end, bones, ..)| (rotations(&app, bones), report(&app, *end)))
+        .collect();
+    let mut reached = 0;
+    for (end, _, target, reach) in &chains {
+        let effector = common::global_translation(&app, *end);
+        reached += usize::from(effector.distance(*target) <= 1e-3 * reach);
+    }
+    // (Transforms are propagated after IK: the effector's world position is
+    // this frame's solve.)
+    assert!(
+        reached * 100 >= chains.len() * 95,
+        "{reached} of {} reached",
+        chains.len()
+    );
+
+    // Then each chain alone: every other chain off for that frame.
+    for (alone, (end, bones, ..)) in chains.iter().enumerate() {
+        for (other, (other_end, ..)) in chains.iter().enumerate() {
+            app.world_mut()
+                .get_mut::<CcdIk>(*other_end)
+                .unwrap()
+                .enabled = other == alone;
+        }
+        app.update();
+        let solved = (rotations(&app, bones), report(&app, *end));
+        assert_eq!(solved, together[alone], "chain {alone} ({end})");
+    }
+}

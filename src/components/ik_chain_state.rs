@@ -2,7 +2,7 @@ use bevy::ecs::component::Component;
 use bevy::ecs::entity::Entity;
 use bevy::math::{Quat, Vec3};
 
-use crate::solvers::{CcdSolver, JointConstraint, JointPose, TwoBoneSettings};
+use crate::solvers::{CcdSettings, CcdSolver, JointConstraint, JointPose, TwoBoneSettings};
 
 /// What stopped a chain from being solved this frame, or made its result
 /// questionable. Each kind is warned about once per chain.
@@ -144,13 +144,14 @@ pub(crate) fn pre_ik_value<T: PartialEq + Copy>(current: T, base: &mut T, writte
     *base
 }
 
-/// A [`TwoBoneIk`](crate::TwoBoneIk) chain's problem between the pass that
-/// sets it up and the one that applies its solution.
+/// A chain's problem between the pass that sets it up and the one that
+/// applies its solution, for the batched solves (`S`: the solver's
+/// settings).
 #[derive(Clone, Copy, Debug)]
-pub(crate) struct PendingTwoBone {
+pub(crate) struct PendingSolve<S> {
     /// The solve's input besides the pose (which is in `poses`).
     pub target: Vec3,
-    pub settings: TwoBoneSettings,
+    pub settings: S,
     /// The end joint's world rotation to take (the target's), if any.
     pub end_rotation: Option<Quat>,
     /// Where the chain sits in the frame's batch.
@@ -174,7 +175,9 @@ pub struct IkChainState {
     pub(crate) constraints: Vec<JointConstraint>,
     pub(crate) ccd: CcdSolver,
     /// A two-bone problem set up this frame, waiting for the batched solve.
-    pub(crate) two_bone: Option<PendingTwoBone>,
+    pub(crate) two_bone: Option<PendingSolve<TwoBoneSettings>>,
+    /// A CCD problem set up this frame, waiting for the batched solve.
+    pub(crate) ccd_batched: Option<PendingSolve<CcdSettings>>,
     /// Rotations solved this frame, written after the parallel solve pass.
     pub(crate) writes: Vec<(Entity, Quat)>,
     pub(crate) error: f32,
@@ -192,6 +195,7 @@ impl Default for IkChainState {
             constraints: Vec::new(),
             ccd: CcdSolver::default(),
             two_bone: None,
+            ccd_batched: None,
             writes: Vec::new(),
             error: f32::INFINITY,
             iterations: 0,

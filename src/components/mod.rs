@@ -9,7 +9,7 @@ mod two_bone_ik;
 
 pub use ccd_ik::CcdIk;
 pub use ik_chain_state::{IkChainState, IkProblem};
-pub(crate) use ik_chain_state::{JointRecord, PendingTwoBone, pre_ik_value};
+pub(crate) use ik_chain_state::{JointRecord, PendingSolve, pre_ik_value};
 pub use ik_gizmos_hidden::IkGizmosHidden;
 pub use ik_joint_limit::IkJointLimit;
 pub use ik_target::{IkPole, IkTarget};
