@@ -13,7 +13,7 @@ use bevy::ecs::system::SystemParam;
 use bevy::log::tracing_subscriber::{self, prelude::*};
 use bevy::prelude::*;
 use bevy_ik_rig::foot_planting::{
-    FootPlantingLeg, FootPlantingPlugin, FootPlantingState, GroundHit, GroundQuery,
+    FootPlantingLeg, FootPlantingPlugin, FootPlantingState, GroundHit, GroundQuery, SharedGround,
 };
 use bevy_ik_rig::mannequin::{Bone, MannequinSpec, spawn_mannequin};
 use bevy_ik_rig::prelude::*;
@@ -29,10 +29,39 @@ struct NanGround<'w> {
 
 impl GroundQuery for NanGround<'static> {
     fn cast_down(_: &mut NanGround<'_>, _: Vec3, _: Vec3, _: f32) -> Option<GroundHit> {
-        Some(GroundHit {
-            point: Vec3::NAN,
-            normal: Vec3::new(f32::INFINITY, 0.0, 0.0),
-        })
+        nan_hit()
+    }
+}
+
+fn nan_hit() -> Option<GroundHit> {
+    Some(GroundHit {
+        point: Vec3::NAN,
+        normal: Vec3::new(f32::INFINITY, 0.0, 0.0),
+    })
+}
+
+/// [`NanGround`] answering through a shared borrow (`GroundQuery::shared`:
+/// rays cast in the parallel pass).
+#[derive(SystemParam)]
+struct SharedNanGround<'w> {
+    _time: Res<'w, Time>,
+}
+
+struct NanRays;
+
+impl SharedGround for NanRays {
+    fn cast_down(&self, _: Vec3, _: Vec3, _: f32) -> Option<GroundHit> {
+        nan_hit()
+    }
+}
+
+impl GroundQuery for SharedNanGround<'static> {
+    fn cast_down(_: &mut SharedNanGround<'_>, _: Vec3, _: Vec3, _: f32) -> Option<GroundHit> {
+        None
+    }
+
+    fn shared<'a>(_: &'a SharedNanGround<'_>) -> Option<&'a dyn SharedGround> {
+        Some(&NanRays)
     }
 }
 
@@ -195,6 +224,16 @@ fn hostile_ecs_changes_never_panic_or_go_non_finite() {
 
     // Foot planting: legs that are no chain, a NaN ground, no ground.
     {
+        let mut app = headless_app_with(|app| {
+            app.add_plugins(FootPlantingPlugin::<SharedNanGround>::default());
+        });
+        let mannequin = walking_mannequin(&mut app, &MannequinSpec::standard(), Vec3::ZERO);
+        let rig = MannequinSpec::standard().foot_planting();
+        app.world_mut().entity_mut(mannequin.root).insert(rig);
+        let warnings = run("NaN ground, cast in parallel", &mut app, 60);
+        assert_eq!(warnings.len(), 1, "{warnings:?}");
+        assert!(warnings[0].contains("NaN or infinite hit"), "{warnings:?}");
+
         let mut app = headless_app_with(|app| {
             app.add_plugins(FootPlantingPlugin::<NanGround>::default());
         });

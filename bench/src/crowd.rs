@@ -29,6 +29,10 @@ pub struct CrowdFigures {
     pub animation_ms: f64,
     /// Time in the IK systems (`IkTimings::total`), ms.
     pub ik_ms: f64,
+    /// Of which foot planting (`IkTimings::foot_planting`) and the arms'
+    /// chains (`IkTimings::solve`), ms.
+    pub foot_planting_ms: f64,
+    pub arm_ms: f64,
     /// Whole `App::update`, ms.
     pub frame_ms: f64,
     /// Heap allocations between the end of animation and the end of the
@@ -181,8 +185,10 @@ pub fn crowd_run(characters: usize, threads: usize, warmup: usize, frames: usize
             figures.frame_ms += spent.as_secs_f64() * 1e3;
             figures.frame_allocations += (allocations() - allocations_before) as f64;
             let world = app.world_mut();
-            let ik = world.resource::<IkTimings>().total();
-            figures.ik_ms += ik.as_secs_f64() * 1e3;
+            let ik = *world.resource::<IkTimings>();
+            figures.ik_ms += ik.total().as_secs_f64() * 1e3;
+            figures.foot_planting_ms += ik.foot_planting.as_secs_f64() * 1e3;
+            figures.arm_ms += ik.solve.as_secs_f64() * 1e3;
             let mut clocks = world.resource_mut::<Clocks>();
             figures.animation_ms += clocks.animation.as_secs_f64() * 1e3;
             figures.ik_allocations += clocks.ik_allocations as f64;
@@ -193,6 +199,8 @@ pub fn crowd_run(characters: usize, threads: usize, warmup: usize, frames: usize
     figures.frame_ms /= frames;
     figures.frame_allocations /= frames;
     figures.ik_ms /= frames;
+    figures.foot_planting_ms /= frames;
+    figures.arm_ms /= frames;
     figures.animation_ms /= frames;
     figures.ik_allocations /= frames;
 

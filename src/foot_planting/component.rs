@@ -172,6 +172,9 @@ pub struct LegReport {
     pub animated_ankle: Vec3,
     /// The ankle's target.
     pub ankle_target: Vec3,
+    /// The up the sole is turned to in stance: the ground's normal, tilted
+    /// at most `max_foot_tilt` from `up` (`up` without a hit).
+    pub sole_normal: Vec3,
     /// The smoothed offset from the animation's floor to the ground under
     /// the foot.
     pub offset: f32,

@@ -43,6 +43,23 @@ pub trait GroundQuery: SystemParam + 'static {
         up: Vec3,
         max_distance: f32,
     ) -> Option<GroundHit>;
+
+    /// The ground as a [`SharedGround`], when it can answer rays through a
+    /// shared borrow from several threads at once: then each rig's rays are
+    /// cast by the thread that plans the rig, in one parallel pass over the
+    /// rigs. `None`, the default, when a ray needs `&mut` (Bevy's mesh ray
+    /// cast keeps buffers): the rays are then cast one after another,
+    /// between two parallel passes.
+    fn shared<'a>(_ground: &'a SystemParamItem<'_, '_, Self>) -> Option<&'a dyn SharedGround> {
+        None
+    }
+}
+
+/// A ground that answers rays from several threads at once (see
+/// [`GroundQuery::shared`]).
+pub trait SharedGround: Sync {
+    /// As [`GroundQuery::cast_down`].
+    fn cast_down(&self, origin: Vec3, up: Vec3, max_distance: f32) -> Option<GroundHit>;
 }
 
 /// Ground given as a height function `y = h(x, z)`: procedural terrain,
@@ -112,6 +129,19 @@ impl GroundQuery for HeightFieldGround<'static> {
         max_distance: f32,
     ) -> Option<GroundHit> {
         ground.field.as_ref()?.cast_down(origin, max_distance)
+    }
+
+    fn shared<'a>(ground: &'a HeightFieldGround<'_>) -> Option<&'a dyn SharedGround> {
+        ground
+            .field
+            .as_deref()
+            .map(|field| field as &dyn SharedGround)
+    }
+}
+
+impl SharedGround for HeightField {
+    fn cast_down(&self, origin: Vec3, _up: Vec3, max_distance: f32) -> Option<GroundHit> {
+        HeightField::cast_down(self, origin, max_distance)
     }
 }
 

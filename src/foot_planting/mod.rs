@@ -31,6 +31,6 @@ mod system;
 pub use component::{BoneRef, FootPlanting, FootPlantingLeg, FootPlantingState, LegReport};
 #[cfg(feature = "mesh_ground")]
 pub use ground::{Ground, MeshGround};
-pub use ground::{GroundHit, GroundQuery, HeightField, HeightFieldGround};
+pub use ground::{GroundHit, GroundQuery, HeightField, HeightFieldGround, SharedGround};
 pub use plugin::FootPlantingPlugin;
 pub use system::plant_feet;

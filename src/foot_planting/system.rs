@@ -12,7 +12,7 @@ use bevy::time::Time;
 use bevy::transform::components::Transform;
 
 use super::component::{AnimatedLeg, RigPass};
-use super::{BoneRef, FootPlanting, FootPlantingState, GroundQuery, LegReport};
+use super::{BoneRef, FootPlanting, FootPlantingState, GroundHit, GroundQuery, LegReport};
 use crate::components::{IkProblem, JointRecord, pre_ik_value};
 use crate::hierarchy::{HierarchyReader, IkHierarchy, WorldPose};
 use crate::solvers::{
@@ -21,10 +21,13 @@ use crate::solvers::{
 use crate::systems::write_rotation;
 use crate::timings::{IkPhase, IkTimings, record_ik_time};
 
-/// Plants the feet of every [`FootPlanting`] rig on the ground `G`, in
-/// four passes: read each rig's animated legs (in parallel over rigs), cast
-/// the ground rays (one after another: a ground query may need `&mut`),
-/// solve (in parallel), write the pelvis and leg bones.
+/// Plants the feet of every [`FootPlanting`] rig on the ground `G`: reads
+/// each rig's animated legs, casts its ground rays, solves it, then writes
+/// the pelvis and leg bones (one rig after another). When the ground is a
+/// [`SharedGround`](super::SharedGround) the first three run in one
+/// parallel pass over the rigs; otherwise the rays are cast one after
+/// another (a ray may need `&mut`), between a parallel read pass and a
+/// parallel solve pass.
 pub fn plant_feet<G: GroundQuery>(
     time: Res<Time>,
     mut rigs: Query<(Entity, Ref<FootPlanting>, &mut FootPlantingState)>,
@@ -35,59 +38,103 @@ pub fn plant_feet<G: GroundQuery>(
     let started = Instant::now();
     let dt = time.delta_secs();
     let reader = hierarchy.reader();
-    rigs.par_iter_mut().for_each(|(root, rig, mut state)| {
-        let state = &mut *state;
-        // First frame, a bone gone, or other bones named: find them (again).
-        let stale = state.bones.len() != 1 + 3 * rig.legs.len()
-            || (rig.is_changed() && !state.resolved_from(&rig));
-        state.outcome = match read_rig(root, &rig, stale, state, &reader) {
-            Ok(true) => RigPass::Solve(None),
-            Ok(false) => RigPass::Idle,
-            Err(problem) => RigPass::Failed(problem),
-        };
-    });
-    for (_, rig, mut state) in &mut rigs {
-        let state = state.bypass_change_detection();
-        if !matches!(state.outcome, RigPass::Solve(_)) {
-            continue;
+    if let Some(shared) = G::shared(&ground) {
+        rigs.par_iter_mut().for_each(|(root, rig, mut state)| {
+            let state = &mut *state;
+            read_rig_pass(root, &rig, state, &reader);
+            cast_rays(&rig, state, |origin, up, distance| {
+                shared.cast_down(origin, up, distance)
+            });
+            solve_rig_pass(root, &rig, state, dt, &reader);
+        });
+    } else {
+        rigs.par_iter_mut().for_each(|(root, rig, mut state)| {
+            read_rig_pass(root, &rig, &mut state, &reader);
+        });
+        for (_, rig, mut state) in &mut rigs {
+            cast_rays(
+                &rig,
+                state.bypass_change_detection(),
+                |origin, up, distance| G::cast_down(&mut ground, origin, up, distance),
+            );
         }
-        for (leg, ray) in state.rays.iter().enumerate() {
-            state.legs[leg].hit = match G::cast_down(&mut ground, ray.0, ray.1, ray.2) {
-                Some(hit) if !(hit.point.is_finite() && hit.normal.is_finite()) => {
-                    state.outcome = RigPass::Solve(Some(IkProblem::NonFiniteGround));
-                    None
-                }
-                hit => hit.map(|mut hit| {
-                    hit.normal = hit.normal.try_normalize().unwrap_or(rig.up.normalize());
-                    hit
-                }),
-            };
-        }
+        rigs.par_iter_mut().for_each(|(root, rig, mut state)| {
+            solve_rig_pass(root, &rig, &mut state, dt, &reader);
+        });
     }
-    rigs.par_iter_mut().for_each(|(root, rig, mut state)| {
-        let state = &mut *state;
-        let outcome = match state.outcome {
-            RigPass::Solve(warning) => solve_rig(&rig, state, dt).map(|()| warning),
-            RigPass::Idle => Ok(None),
-            RigPass::Failed(problem) => Err(problem),
-        };
-        match outcome {
-            Ok(None) => state.problem = None,
-            Ok(Some(problem)) | Err(problem) => {
-                if state.report(problem) {
-                    warn!(
-                        "bevy_ik_rig: FootPlanting on {}: {}",
-                        reader.label(root),
-                        problem.advice()
-                    );
-                }
-            }
-        }
-    });
     for (_, _, mut state) in &mut rigs {
         write_pending_pose(state.bypass_change_detection(), &mut hierarchy);
     }
     record_ik_time(timings, IkPhase::FootPlanting, started);
+}
+
+/// Pass 1 for one rig: [`read_rig`], its outcome kept for the next passes.
+fn read_rig_pass(
+    root: Entity,
+    rig: &Ref<FootPlanting>,
+    state: &mut FootPlantingState,
+    hierarchy: &HierarchyReader,
+) {
+    // First frame, a bone gone, or other bones named: find them (again).
+    let stale = state.bones.len() != 1 + 3 * rig.legs.len()
+        || (rig.is_changed() && !state.resolved_from(rig));
+    state.outcome = match read_rig(root, rig, stale, state, hierarchy) {
+        Ok(true) => RigPass::Solve(None),
+        Ok(false) => RigPass::Idle,
+        Err(problem) => RigPass::Failed(problem),
+    };
+}
+
+/// Pass 2 for one rig: casts its legs' rays with `cast` and keeps the
+/// hits (normals made unit; a non-finite hit is reported and dropped).
+fn cast_rays(
+    rig: &FootPlanting,
+    state: &mut FootPlantingState,
+    mut cast: impl FnMut(Vec3, Vec3, f32) -> Option<GroundHit>,
+) {
+    if !matches!(state.outcome, RigPass::Solve(_)) {
+        return;
+    }
+    for (leg, ray) in state.rays.iter().enumerate() {
+        state.legs[leg].hit = match cast(ray.0, ray.1, ray.2) {
+            Some(hit) if !(hit.point.is_finite() && hit.normal.is_finite()) => {
+                state.outcome = RigPass::Solve(Some(IkProblem::NonFiniteGround));
+                None
+            }
+            hit => hit.map(|mut hit| {
+                hit.normal = hit.normal.try_normalize().unwrap_or(rig.up.normalize());
+                hit
+            }),
+        };
+    }
+}
+
+/// Pass 3 for one rig: [`solve_rig`] if its legs were read, and the
+/// frame's outcome reported (each kind of problem warned about once).
+fn solve_rig_pass(
+    root: Entity,
+    rig: &FootPlanting,
+    state: &mut FootPlantingState,
+    dt: f32,
+    hierarchy: &HierarchyReader,
+) {
+    let outcome = match state.outcome {
+        RigPass::Solve(warning) => solve_rig(rig, state, dt).map(|()| warning),
+        RigPass::Idle => Ok(None),
+        RigPass::Failed(problem) => Err(problem),
+    };
+    match outcome {
+        Ok(None) => state.problem = None,
+        Ok(Some(problem)) | Err(problem) => {
+            if state.report(problem) {
+                warn!(
+                    "bevy_ik_rig: FootPlanting on {}: {}",
+                    hierarchy.label(root),
+                    problem.advice()
+                );
+            }
+        }
+    }
 }
 
 /// Pass 1: resolves the bones, takes the pre-IK pose (queued to be written
@@ -201,11 +248,11 @@ fn solve_rig(rig: &FootPlanting, state: &mut FootPlantingState, dt: f32) -> Resu
             ),
             None => (floor, 0.0),
         };
-        let rate = rig.smoothing * (1.0 + 9.0 * stance);
+        let follow = follow(rig.smoothing * (1.0 + 9.0 * stance));
         let ground_height = state.ground_heights[leg].unwrap_or(goal);
-        let ground_height = ground_height + (goal - ground_height) * follow(rate);
+        let ground_height = ground_height + (goal - ground_height) * follow;
         state.ground_heights[leg] = Some(ground_height);
-        state.contact[leg] += (contact_goal - state.contact[leg]) * follow(rate);
+        state.contact[leg] += (contact_goal - state.contact[leg]) * follow;
         let contact = state.contact[leg];
         let offset = (ground_height - floor).clamp(-rig.max_step_down, rig.max_step_up);
 
@@ -219,6 +266,7 @@ fn solve_rig(rig: &FootPlanting, state: &mut FootPlantingState, dt: f32) -> Resu
             hit,
             animated_ankle: animated,
             ankle_target: target,
+            sole_normal: normal,
             offset,
             stance,
             pelvis_need,
@@ -251,9 +299,7 @@ fn solve_rig(rig: &FootPlanting, state: &mut FootPlantingState, dt: f32) -> Resu
         let report = &mut state.legs[leg];
         let contact = state.contact[leg];
         let target = report.ankle_target;
-        let normal = report
-            .hit
-            .map_or(up, |hit| limit_tilt(up, hit.normal, rig.max_foot_tilt));
+        let normal = report.sole_normal;
         // Moving the pelvis moves every leg below it the same way.
         let animated_leg = &state.animated_legs[leg];
         let mut chain = animated_leg.poses;

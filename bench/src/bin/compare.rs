@@ -30,9 +30,11 @@ fn main() {
         };
         let figures = crowd_run(number(1), number(2), number(3), number(4));
         println!(
-            "{{\"animation_ms\":{},\"ik_ms\":{},\"frame_ms\":{},\"ik_allocations\":{},\"frame_allocations\":{},\"worst_leg_error\":{},\"worst_arm_error\":{},\"mean_arm_sweeps\":{}}}",
+            "{{\"animation_ms\":{},\"ik_ms\":{},\"foot_planting_ms\":{},\"arm_ms\":{},\"frame_ms\":{},\"ik_allocations\":{},\"frame_allocations\":{},\"worst_leg_error\":{},\"worst_arm_error\":{},\"mean_arm_sweeps\":{}}}",
             figures.animation_ms,
             figures.ik_ms,
+            figures.foot_planting_ms,
+            figures.arm_ms,
             figures.frame_ms,
             figures.ik_allocations,
             figures.frame_allocations,
@@ -314,9 +316,9 @@ fn crowd(quick: bool) {
         "## Crowd: mannequins walking with an AnimationPlayer, two planted legs on a height field, one CCD arm\n"
     );
     println!(
-        "| characters | threads | animation sampling ms | IK ms | IK / animation | frame ms | heap allocations in IK per frame | in the whole frame |"
+        "| characters | threads | animation sampling ms | IK ms | of which feet / arm | IK / animation | frame ms | heap allocations in IK per frame | in the whole frame |"
     );
-    println!("|---|---|---|---|---|---|---|---|");
+    println!("|---|---|---|---|---|---|---|---|---|");
     let exe = std::env::current_exe().expect("own path");
     for characters in [1000usize, 10000] {
         let (warmup, frames) = match (quick, characters) {
@@ -349,7 +351,7 @@ fn crowd(quick: bool) {
                 {
                     Some(figures) => runs[slot].push(figures),
                     None => println!(
-                        "| {characters} | {threads} | failed: {} | | | | | |",
+                        "| {characters} | {threads} | failed: {} | | | | | | |",
                         String::from_utf8_lossy(&out.stderr)
                             .lines()
                             .last()
@@ -371,9 +373,11 @@ fn crowd(quick: bool) {
         for (slot, threads) in [1usize, 2].into_iter().enumerate() {
             let key = |name: &'static str| move |figures: &serde_json::Value| number(figures, name);
             println!(
-                "| {characters} | {threads} | {:.2} | {:.2} | {:.2} | {:.2} | {:.1} | {:.0} |",
+                "| {characters} | {threads} | {:.2} | {:.2} | {:.2} / {:.2} | {:.2} | {:.2} | {:.1} | {:.0} |",
                 median_of(slot, &key("animation_ms")),
                 median_of(slot, &key("ik_ms")),
+                median_of(slot, &key("foot_planting_ms")),
+                median_of(slot, &key("arm_ms")),
                 median_of(slot, &|figures| number(figures, "ik_ms")
                     / number(figures, "animation_ms")),
                 median_of(slot, &key("frame_ms")),
@@ -393,7 +397,7 @@ fn crowd(quick: bool) {
             .join(", ");
         if !speedups.is_empty() {
             println!(
-                "| {characters} | 2 vs 1 | | {:.2}x faster (runs: {each}) | | | | |",
+                "| {characters} | 2 vs 1 | | {:.2}x faster (runs: {each}) | | | | | |",
                 median(&mut speedups)
             );
         }
