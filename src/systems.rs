@@ -235,7 +235,7 @@ fn apply_ccd_solution(
 /// with its own scratch (`scratch` grows to the number of parts, once);
 /// in place when there is one thread or too few items to be worth a task
 /// each.
-fn solve_in_parts<T: Send, S: Default + Send>(
+pub(crate) fn solve_in_parts<T: Send, S: Default + Send>(
     items: &mut [T],
     scratch: &mut Vec<S>,
     solve: impl Fn(&mut [T], &mut S) + Sync,
@@ -263,7 +263,7 @@ fn solve_in_parts<T: Send, S: Default + Send>(
 /// `vec`'s allocation, emptied, for items of another type of the same size
 /// and alignment (here: the same chains borrowing for another frame), so a
 /// buffer of borrows can be kept across frames without reallocating.
-fn reuse_vec<T, U>(mut vec: Vec<T>) -> Vec<U> {
+pub(crate) fn reuse_vec<T, U>(mut vec: Vec<T>) -> Vec<U> {
     const {
         assert!(size_of::<T>() == size_of::<U>() && align_of::<T>() == align_of::<U>());
     }

@@ -430,13 +430,13 @@ fn batched_solve_matches_one_solve_per_chain() {
 #[test]
 fn chains_solved_together_in_the_app_match_each_solved_alone() {
     use bevy::prelude::{App, ChildOf, Entity, Transform};
-    use bevy::tasks::{ComputeTaskPool, TaskPoolBuilder};
     use bevy_ik_rig::{CcdIk, IkChainState, IkJointLimit};
 
-    // Two compute threads, so the batch is split into parts (this test
-    // binary's only app: the pool is set once per process).
-    let pool = ComputeTaskPool::get_or_init(|| TaskPoolBuilder::new().num_threads(2).build());
-    assert!(pool.thread_num() >= 2, "the parallel path is not tested");
+    // Two compute threads, so the chains are split into parts.
+    assert!(
+        common::two_compute_threads() >= 2,
+        "the parallel path is not tested"
+    );
 
     let mut app = common::headless_app();
     let mut rng = Rng::new(0xecc5);

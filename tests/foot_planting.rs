@@ -355,3 +355,56 @@ fn no_ground_nan_ground_and_teleports_are_survived() {
         "after a teleport a stance foot was {worst} m off the ground"
     );
 }
+
+/// Rigs planted together (split into parts over two compute threads, each
+/// part reading, casting and solving its rigs) come out exactly as each
+/// rig planted alone.
+#[test]
+fn rigs_planted_together_match_each_planted_alone() {
+    assert!(
+        two_compute_threads() >= 2,
+        "the parallel path is not tested"
+    );
+    let hills = || HeightField::new(|p: Vec2| 0.15 * (0.7 * p.x).sin() * (0.6 * p.y).cos());
+    let spec = MannequinSpec::standard();
+    let at = |rig: usize| Vec3::new((rig % 10) as f32 * 1.3, 0.0, (rig / 10) as f32 * 1.7);
+    let planted = |rigs: &[usize]| {
+        let mut app = headless_app_with(|app| {
+            app.add_plugins(FootPlantingPlugin::<HeightFieldGround>::default())
+                .insert_resource(hills());
+        });
+        let roots: Vec<Entity> = rigs
+            .iter()
+            .map(|&rig| {
+                let root = walking_mannequin(&mut app, &spec, at(rig)).root;
+                app.world_mut()
+                    .entity_mut(root)
+                    .insert(spec.foot_planting());
+                root
+            })
+            .collect();
+        for _ in 0..30 {
+            app.update();
+        }
+        roots
+            .iter()
+            .map(|&root| {
+                let state = app.world().get::<FootPlantingState>(root).unwrap();
+                assert_eq!(state.problem(), None);
+                (state.legs().to_vec(), state.pelvis_offset())
+            })
+            .collect::<Vec<_>>()
+    };
+    let all: Vec<usize> = (0..100).collect();
+    let together = planted(&all);
+    for (rig, (legs, _)) in together.iter().enumerate() {
+        assert_eq!(legs.len(), 2, "rig {rig}: not planted");
+        for leg in legs {
+            assert!(leg.hit.is_some(), "rig {rig}: no ground");
+            assert!(leg.error < 1e-4, "rig {rig}: ankle {} m off", leg.error);
+        }
+    }
+    for rig in [0, 37, 99] {
+        assert_eq!(planted(&[rig])[0], together[rig], "rig {rig}");
+    }
+}

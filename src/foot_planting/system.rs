@@ -1,10 +1,10 @@
 //! The foot planting system (see the module docs for the steps).
 
-use bevy::ecs::change_detection::{DetectChanges, DetectChangesMut, Ref};
+use bevy::ecs::change_detection::{DetectChanges, Ref};
 use bevy::ecs::entity::Entity;
 use bevy::ecs::lifecycle::Remove;
 use bevy::ecs::observer::On;
-use bevy::ecs::system::{Query, Res, ResMut, StaticSystemParam};
+use bevy::ecs::system::{Local, Query, Res, ResMut, StaticSystemParam};
 use bevy::log::warn;
 use bevy::math::{Quat, Vec3};
 use bevy::platform::time::Instant;
@@ -18,55 +18,72 @@ use crate::hierarchy::{HierarchyReader, IkHierarchy, WorldPose};
 use crate::solvers::{
     JointPose, TwoBoneSettings, root_drop_to_reach, rotate_joint, solve_two_bone,
 };
-use crate::systems::write_rotation;
+use crate::systems::{reuse_vec, solve_in_parts, write_rotation};
 use crate::timings::{IkPhase, IkTimings, record_ik_time};
 
 /// Plants the feet of every [`FootPlanting`] rig on the ground `G`: reads
 /// each rig's animated legs, casts its ground rays, solves it, then writes
-/// the pelvis and leg bones (one rig after another). When the ground is a
-/// [`SharedGround`](super::SharedGround) the first three run in one
-/// parallel pass over the rigs; otherwise the rays are cast one after
-/// another (a ray may need `&mut`), between a parallel read pass and a
-/// parallel solve pass.
+/// the pelvis and leg bones (one rig after another). The rigs are split
+/// into one part per compute thread. When the ground is a
+/// [`SharedGround`](super::SharedGround), each part reads, casts and solves
+/// its rigs in one pass; otherwise the rays are cast one after another (a
+/// ray may need `&mut`), between a parallel read pass and a parallel solve
+/// pass.
 pub fn plant_feet<G: GroundQuery>(
     time: Res<Time>,
     mut rigs: Query<(Entity, Ref<FootPlanting>, &mut FootPlantingState)>,
     mut ground: StaticSystemParam<G>,
     mut hierarchy: IkHierarchy,
+    mut scratch: Local<Vec<RigItem<'static>>>,
     timings: Option<ResMut<IkTimings>>,
 ) {
     let started = Instant::now();
     let dt = time.delta_secs();
+    // The frame's rigs, split into one part per compute thread.
+    let mut items: Vec<RigItem<'_>> = reuse_vec(core::mem::take(&mut *scratch));
+    items.extend(
+        rigs.iter_mut()
+            .map(|(root, rig, state)| (root, rig, state.into_inner())),
+    );
     let reader = hierarchy.reader();
+    let no_scratch = &mut Vec::<()>::new();
     if let Some(shared) = G::shared(&ground) {
-        rigs.par_iter_mut().for_each(|(root, rig, mut state)| {
-            let state = &mut *state;
-            read_rig_pass(root, &rig, state, &reader);
-            cast_rays(&rig, state, |origin, up, distance| {
-                shared.cast_down(origin, up, distance)
-            });
-            solve_rig_pass(root, &rig, state, dt, &reader);
+        solve_in_parts(&mut items, no_scratch, |part, ()| {
+            for (root, rig, state) in part {
+                read_rig_pass(*root, rig, state, &reader);
+                cast_rays(rig, state, |origin, up, distance| {
+                    shared.cast_down(origin, up, distance)
+                });
+                solve_rig_pass(*root, rig, state, dt, &reader);
+            }
         });
     } else {
-        rigs.par_iter_mut().for_each(|(root, rig, mut state)| {
-            read_rig_pass(root, &rig, &mut state, &reader);
+        solve_in_parts(&mut items, no_scratch, |part, ()| {
+            for (root, rig, state) in part {
+                read_rig_pass(*root, rig, state, &reader);
+            }
         });
-        for (_, rig, mut state) in &mut rigs {
-            cast_rays(
-                &rig,
-                state.bypass_change_detection(),
-                |origin, up, distance| G::cast_down(&mut ground, origin, up, distance),
-            );
+        for (_, rig, state) in &mut items {
+            cast_rays(rig, state, |origin, up, distance| {
+                G::cast_down(&mut ground, origin, up, distance)
+            });
         }
-        rigs.par_iter_mut().for_each(|(root, rig, mut state)| {
-            solve_rig_pass(root, &rig, &mut state, dt, &reader);
+        solve_in_parts(&mut items, no_scratch, |part, ()| {
+            for (root, rig, state) in part {
+                solve_rig_pass(*root, rig, state, dt, &reader);
+            }
         });
     }
-    for (_, _, mut state) in &mut rigs {
-        write_pending_pose(state.bypass_change_detection(), &mut hierarchy);
+    for (_, _, state) in &mut items {
+        write_pending_pose(state, &mut hierarchy);
     }
+    *scratch = reuse_vec(items);
     record_ik_time(timings, IkPhase::FootPlanting, started);
 }
+
+/// A rig as [`plant_feet`] hands it around: its root, its settings and its
+/// state.
+type RigItem<'a> = (Entity, Ref<'a, FootPlanting>, &'a mut FootPlantingState);
 
 /// Pass 1 for one rig: [`read_rig`], its outcome kept for the next passes.
 fn read_rig_pass(

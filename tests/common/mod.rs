@@ -25,6 +25,7 @@ pub fn headless_app() -> App {
 /// [`headless_app`] with more plugins or resources added by `extend`
 /// before the app is finished.
 pub fn headless_app_with(extend: impl FnOnce(&mut App)) -> App {
+    two_compute_threads();
     let mut app = App::new();
     app.add_plugins((
         MinimalPlugins,
@@ -34,6 +35,15 @@ pub fn headless_app_with(extend: impl FnOnce(&mut App)) -> App {
         IkPlugin,
     ));
     finish_headless(app, extend)
+}
+
+/// At least two compute threads, whatever the machine, so the IK systems'
+/// parallel paths (chains and rigs split into one part per thread) are
+/// what the tests run. Bevy's task pools are set once per process: the
+/// first app of a test binary sets them, later `TaskPoolPlugin`s keep them.
+pub fn two_compute_threads() -> usize {
+    use bevy::tasks::{ComputeTaskPool, TaskPoolBuilder};
+    ComputeTaskPool::get_or_init(|| TaskPoolBuilder::new().num_threads(2).build()).thread_num()
 }
 
 /// Fixed time steps, the caller's additions, and the app finished: the
@@ -89,6 +99,7 @@ pub fn assert_all_transforms_finite(app: &mut App) {
 /// A headless app that loads glTF files from `asset_dir` (no renderer),
 /// with `extend` run before the app is finished.
 pub fn gltf_app(asset_dir: &std::path::Path, extend: impl FnOnce(&mut App)) -> App {
+    two_compute_threads();
     let mut app = App::new();
     app.add_plugins((
         MinimalPlugins,
