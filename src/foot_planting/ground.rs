@@ -34,6 +34,10 @@ pub struct GroundHit {
 ///
 /// app.add_plugins(FootPlantingPlugin::<PhysicsGround>::default());
 /// ```
+///
+/// A ground that can answer rays through a shared borrow should also say
+/// so with [`GroundQuery::shared`] (a [`SharedGround`]): its rays are then
+/// cast on every compute thread, not one after another.
 pub trait GroundQuery: SystemParam + 'static {
     /// The first ground along the ray from `origin` toward `-up` (unit),
     /// at most `max_distance` away.

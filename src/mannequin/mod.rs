@@ -3,7 +3,7 @@
 //! characters stay outside the repository).
 //!
 //! [`MannequinSpec`] holds the proportions and the bone naming; from it come
-//! the skeleton ([`MannequinSpec::skeleton`]), the clips
+//! the skeleton ([`MannequinSpec::rest_offset`] per bone), the clips
 //! ([`MannequinSpec::sample_walk`], [`MannequinSpec::sample_idle`], pure
 //! keyframes), a world spawn for headless tests ([`spawn_mannequin`]) and a
 //! `.glb` file ([`write_glb`]; `cargo run --example generate_mannequins`

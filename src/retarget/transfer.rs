@@ -120,7 +120,7 @@ pub fn direction_child(bone: HumanoidBone) -> Option<HumanoidBone> {
     })
 }
 
-/// Options of [`transfer_pose`].
+/// Options of [`Transfer::transfer_pose`].
 #[derive(Clone, Copy, Debug, PartialEq)]
 pub struct TransferSettings {
     /// Compensate rest poses and match limb directions (`false`: copy local
