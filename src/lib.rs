@@ -10,6 +10,7 @@ pub mod inspector;
 pub mod mannequin;
 #[cfg(feature = "egui")]
 pub mod panel;
+mod parts;
 mod plugins;
 pub mod retarget;
 pub mod solvers;

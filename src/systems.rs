@@ -28,13 +28,13 @@ use bevy::ecs::system::{Local, Query, ResMut};
 use bevy::log::warn;
 use bevy::math::{Quat, Vec3};
 use bevy::platform::time::Instant;
-use bevy::tasks::ComputeTaskPool;
 
 use crate::components::{
     CcdIk, IkChainState, IkJointLimit, IkPole, IkProblem, IkTarget, JointRecord, PendingSolve,
     TwoBoneIk,
 };
 use crate::hierarchy::{HierarchyReader, IkHierarchy};
+use crate::parts::{reuse_vec, solve_in_parts};
 use crate::solvers::{
     CcdChain, CcdReport, CcdSettings, CcdSolver, JointConstraint, JointPose, TwoBoneChain,
     TwoBoneSettings, ccd_fits_lanes, solve_ccd_many, solve_two_bone_many,
@@ -229,48 +229,6 @@ fn apply_ccd_solution(
         .then_some(IkProblem::ZeroLengthBone);
     write_blended(state, ik.weight, end_rotation)?;
     Ok(warning)
-}
-
-/// Runs `solve` over `items` in one part per compute thread, each part
-/// with its own scratch (`scratch` grows to the number of parts, once);
-/// in place when there is one thread or too few items to be worth a task
-/// each.
-pub(crate) fn solve_in_parts<T: Send, S: Default + Send>(
-    items: &mut [T],
-    scratch: &mut Vec<S>,
-    solve: impl Fn(&mut [T], &mut S) + Sync,
-) {
-    /// Fewest items per part: below that, a task costs more than it saves.
-    const MIN_PART: usize = 32;
-    let threads = ComputeTaskPool::try_get().map_or(1, |pool| pool.thread_num());
-    let parts = threads.min(items.len() / MIN_PART).max(1);
-    if scratch.len() < parts {
-        scratch.resize_with(parts, S::default);
-    }
-    if parts == 1 {
-        solve(items, &mut scratch[0]);
-        return;
-    }
-    let part_size = items.len().div_ceil(parts);
-    let solve = &solve;
-    ComputeTaskPool::get().scope(|scope| {
-        for (part, scratch) in items.chunks_mut(part_size).zip(scratch.iter_mut()) {
-            scope.spawn(async move { solve(part, scratch) });
-        }
-    });
-}
-
-/// `vec`'s allocation, emptied, for items of another type of the same size
-/// and alignment (here: the same chains borrowing for another frame), so a
-/// buffer of borrows can be kept across frames without reallocating.
-pub(crate) fn reuse_vec<T, U>(mut vec: Vec<T>) -> Vec<U> {
-    const {
-        assert!(size_of::<T>() == size_of::<U>() && align_of::<T>() == align_of::<U>());
-    }
-    vec.clear();
-    // An empty `Vec` collected from its own `into_iter` keeps its buffer
-    // (std's in-place collection); no element is ever mapped.
-    vec.into_iter().map(|_| unreachable!()).collect()
 }
 
 /// Solves every [`TwoBoneIk`] chain. The chains are split into one part

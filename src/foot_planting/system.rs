@@ -15,10 +15,11 @@ use super::component::{AnimatedLeg, RigPass};
 use super::{BoneRef, FootPlanting, FootPlantingState, GroundHit, GroundQuery, LegReport};
 use crate::components::{IkProblem, JointRecord, pre_ik_value};
 use crate::hierarchy::{HierarchyReader, IkHierarchy, WorldPose};
+use crate::parts::{reuse_vec, solve_in_parts};
 use crate::solvers::{
     JointPose, TwoBoneSettings, root_drop_to_reach, rotate_joint, solve_two_bone,
 };
-use crate::systems::{reuse_vec, solve_in_parts, write_rotation};
+use crate::systems::write_rotation;
 use crate::timings::{IkPhase, IkTimings, record_ik_time};
 
 /// Plants the feet of every [`FootPlanting`] rig on the ground `G`: reads
