@@ -12,8 +12,8 @@
 //! The chains are split into one contiguous part per compute thread
 //! (reading the hierarchy only). In each part, steps 1 to 3 run chain by
 //! chain, the part's chains are solved together in SIMD lanes
-//! ([`solve_two_bone_many`], [`solve_ccd_many`]; CCD chains the lanes do
-//! not cover are solved one by one in step 3's pass), then step 4 runs
+//! ([`solve_two_bone_many`], [`solve_ccd_many`]; the CCD chains the lanes
+//! do not cover are solved one by one in the same call), then step 4 runs
 //! chain by chain. A sequential pass then writes every chain's queued
 //! rotations into the `Transform`s. One task per part, not per batch of
 //! entities: each task's lanes stay full, and a frame pays the task pool
@@ -37,14 +37,15 @@ use crate::hierarchy::{HierarchyReader, IkHierarchy};
 use crate::parts::{reuse_vec, solve_in_parts};
 use crate::solvers::{
     CcdChain, CcdReport, CcdSettings, CcdSolver, JointConstraint, JointPose, TwoBoneChain,
-    TwoBoneSettings, ccd_fits_lanes, solve_ccd_many, solve_two_bone_many,
+    TwoBoneSettings, solve_ccd_many, solve_two_bone_many,
 };
 use crate::timings::{IkPhase, IkTimings, record_ik_time};
 
 /// Solves every [`CcdIk`] chain. The chains are split into one part per
-/// compute thread; in each part, every chain is set up, the ones the lanes
-/// cover (free joints, no step cap) are solved together by
-/// [`solve_ccd_many`], the others one by one, and the results applied.
+/// compute thread; in each part, every chain is set up, all of them are
+/// solved in one [`solve_ccd_many`] call (free joints without a step cap
+/// in SIMD lanes, the others one by one on the way), and the results
+/// applied.
 pub fn solve_ccd_chains(
     mut chains: Query<(Entity, &CcdIk, &mut IkChainState)>,
     limits: Query<Ref<IkJointLimit>>,
@@ -112,10 +113,10 @@ impl<C, B> Default for ChainScratch<C, B> {
 /// One part's CCD batch.
 #[derive(Default)]
 pub struct CcdBatch {
-    /// The part's lane chains; empty between frames.
+    /// The part's chains; empty between frames.
     chains: Vec<CcdChain<'static>>,
     reports: Vec<CcdReport>,
-    /// For the chains a lane hands back.
+    /// For the chains the lanes do not take (limits, a step cap).
     solver: CcdSolver,
 }
 
@@ -178,8 +179,8 @@ enum SetUp<S> {
     Done(Option<IkProblem>),
 }
 
-/// Steps 1 to 3, and the solve for a chain the lanes do not cover; the
-/// problem to solve in the batch for one they do.
+/// Steps 1 to 3 and the solve's input (done already when the chain is
+/// off: its pre-IK pose is queued).
 fn set_up_ccd_chain(
     end: Entity,
     ik: &CcdIk,
@@ -195,22 +196,12 @@ fn set_up_ccd_chain(
         return write_blended(state, 0.0, None).map(|()| SetUp::Done(None));
     }
     let (target, target_rotation) = resolve_target(ik.target, hierarchy)?;
-    let end_rotation = target_rotation.filter(|_| ik.match_target_rotation);
-    let settings = ik.settings();
-    let joints = state.records.len() - 1;
-    let constraints = &state.constraints[..joints];
-    if ccd_fits_lanes(&state.poses, constraints, target, &settings) {
-        return Ok(SetUp::Batched(PendingSolve {
-            target,
-            settings,
-            end_rotation,
-            slot: 0,
-        }));
-    }
-    let report = state
-        .ccd
-        .solve(&mut state.poses, constraints, target, &settings);
-    apply_ccd_solution(ik, state, report, end_rotation).map(SetUp::Done)
+    Ok(SetUp::Batched(PendingSolve {
+        target,
+        settings: ik.settings(),
+        end_rotation: target_rotation.filter(|_| ik.match_target_rotation),
+        slot: 0,
+    }))
 }
 
 /// Step 4 for a solved CCD chain (its solved poses in `state.poses`).

@@ -2,7 +2,7 @@ use bevy::ecs::component::Component;
 use bevy::ecs::entity::Entity;
 use bevy::math::{Quat, Vec3};
 
-use crate::solvers::{CcdSettings, CcdSolver, JointConstraint, JointPose, TwoBoneSettings};
+use crate::solvers::{CcdSettings, JointConstraint, JointPose, TwoBoneSettings};
 
 /// What stopped a chain from being solved this frame, or made its result
 /// questionable. Each kind is warned about once per chain.
@@ -173,7 +173,6 @@ pub struct IkChainState {
     /// Each joint's limit, measured from its rest rotation (set when the
     /// joints are first found).
     pub(crate) constraints: Vec<JointConstraint>,
-    pub(crate) ccd: CcdSolver,
     /// A two-bone problem set up this frame, waiting for the batched solve.
     pub(crate) two_bone: Option<PendingSolve<TwoBoneSettings>>,
     /// A CCD problem set up this frame, waiting for the batched solve.
@@ -193,7 +192,6 @@ impl Default for IkChainState {
             entities: Vec::new(),
             poses: Vec::new(),
             constraints: Vec::new(),
-            ccd: CcdSolver::default(),
             two_bone: None,
             ccd_batched: None,
             writes: Vec::new(),

@@ -59,28 +59,18 @@ impl<'a> CcdChain<'a> {
     /// Whether the lanes can solve this chain as the scalar solver would
     /// (the same steps; bit for bit on x86).
     fn fits_lanes(&self) -> bool {
-        fits_lanes(self.joints, self.constraints, self.target, &self.settings)
+        let joints = self.joints.len();
+        (2..=MAX_BATCHED_JOINTS + 1).contains(&joints)
+            && self.settings.max_step_angle.is_none()
+            && self
+                .constraints
+                .iter()
+                .all(|c| c.limit == JointLimit::Free && c.rest.is_finite())
+            && self.target.is_finite()
+            && self.settings.tolerance.is_finite()
+            && self.joints.iter().all(JointPose::is_finite)
+            && self.joints.windows(2).all(is_direct_child)
     }
-}
-
-/// Whether [`solve_ccd_many`] solves this chain in lanes (else it hands it
-/// to [`CcdSolver::solve`]): free, uncapped, direct-child joints, at most
-/// [`MAX_BATCHED_JOINTS`], finite input.
-pub(crate) fn fits_lanes(
-    joints: &[JointPose],
-    constraints: &[JointConstraint],
-    target: Vec3,
-    settings: &CcdSettings,
-) -> bool {
-    (2..=MAX_BATCHED_JOINTS + 1).contains(&joints.len())
-        && settings.max_step_angle.is_none()
-        && constraints
-            .iter()
-            .all(|c| c.limit == JointLimit::Free && c.rest.is_finite())
-        && target.is_finite()
-        && settings.tolerance.is_finite()
-        && joints.iter().all(JointPose::is_finite)
-        && joints.windows(2).all(is_direct_child)
 }
 
 /// Solves every chain as [`CcdSolver::solve`] would (the same sweeps and

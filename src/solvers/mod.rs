@@ -19,7 +19,6 @@ mod two_bone;
 mod two_bone_many;
 
 pub use ccd::{CcdReport, CcdSettings, CcdSolver, solve_ccd};
-pub(crate) use ccd_many::fits_lanes as ccd_fits_lanes;
 pub use ccd_many::{CcdChain, MAX_BATCHED_JOINTS, solve_ccd_many};
 pub use joint_limit::{JointConstraint, JointLimit};
 pub use pose::{JointPose, chain_reach, rotate_joint};
