@@ -88,6 +88,9 @@ pub struct CcdSolver {
     /// World pose of each joint at the start of the sweep: its parent
     /// frame's rotation, its own rotation and its position.
     world: Vec<WorldJoint>,
+    /// [`solve_ccd_many`](super::solve_ccd_many)'s scratch: which chains
+    /// still wait for a lane.
+    pub(super) lane_pending: Vec<bool>,
 }
 
 /// A joint's world pose within a sweep.

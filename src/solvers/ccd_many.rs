@@ -75,9 +75,9 @@ impl<'a> CcdChain<'a> {
 
 /// Solves every chain as [`CcdSolver::solve`] would (the same sweeps and
 /// stops; on x86 the same bits, elsewhere the same to rounding), eight
-/// chains of one length at a time in SIMD lanes. `solver` takes the chains
-/// the lanes do not cover. Chains of one length next to each other batch
-/// best.
+/// chains of one length at a time in SIMD lanes (chains are grouped by
+/// length, in their order, wherever they sit in `chains`). `solver` takes
+/// the chains the lanes do not cover.
 ///
 /// ```
 /// # use bevy::math::{Quat, Vec3};
@@ -116,38 +116,46 @@ fn solve_batches_avx2(chains: &mut [CcdChain<'_>], solver: &mut CcdSolver) {
     solve_batches(chains, solver);
 }
 
-/// Runs of chains of one length go through the lanes, in order; the
-/// chains the lanes do not cover are solved one by one on the way.
+/// The chains the lanes do not cover are solved one by one first; the
+/// others go through the lanes in runs of one length each (in their
+/// order, wherever they sit in `chains`), so interleaved lengths still
+/// fill the lanes.
 #[inline(always)]
 fn solve_batches(chains: &mut [CcdChain<'_>], solver: &mut CcdSolver) {
-    let mut state = BatchState::new();
-    let mut next = 0;
-    while let Some(first) = next_for_lanes(chains, &mut next, None, solver) {
-        solve_run(&mut state, chains, first, &mut next, solver);
+    let mut pending = core::mem::take(&mut solver.lane_pending);
+    pending.clear();
+    for chain in chains.iter_mut() {
+        let fits = chain.fits_lanes();
+        if !fits {
+            solve_one(chain, solver);
+        }
+        pending.push(fits);
     }
+    let mut state = BatchState::new();
+    let mut first = 0;
+    while let Some(start) = (first..chains.len()).find(|&index| pending[index]) {
+        pending[start] = false;
+        solve_run(&mut state, chains, start, &mut pending, solver);
+        first = start + 1;
+    }
+    solver.lane_pending = pending;
 }
 
-/// The next chain from `*next` on that the lanes can take (with `joints`
-/// joints, when given), solving the ones they cannot take on the way;
-/// `None` at the end or at a chain of another length (left for the next
-/// run).
+/// The next chain after `*next` still pending with `joints` joints, taken
+/// (no longer pending); `None` when there is none left.
 fn next_for_lanes(
-    chains: &mut [CcdChain<'_>],
+    chains: &[CcdChain<'_>],
+    pending: &mut [bool],
     next: &mut usize,
-    joints: Option<usize>,
-    solver: &mut CcdSolver,
+    joints: usize,
 ) -> Option<usize> {
-    while let Some(chain) = chains.get_mut(*next) {
-        if !chain.fits_lanes() {
-            solve_one(chain, solver);
-            *next += 1;
-            continue;
-        }
-        if joints.is_some_and(|joints| joints != chain.joints.len() - 1) {
-            return None;
-        }
+    while *next < chains.len() {
+        let index = *next;
         *next += 1;
-        return Some(*next - 1);
+        if pending[index] && chains[index].joints.len() - 1 == joints {
+            pending[index] = false;
+            return Some(index);
+        }
     }
     None
 }
@@ -273,10 +281,11 @@ fn solve_run(
     state: &mut BatchState,
     chains: &mut [CcdChain<'_>],
     first: usize,
-    next: &mut usize,
+    pending: &mut [bool],
     solver: &mut CcdSolver,
 ) {
     let joints = chains[first].joints.len() - 1;
+    let mut next = first + 1;
     state.bones.joints = joints;
     let mut slots = Slots {
         chain: [None; LANES],
@@ -290,7 +299,7 @@ fn solve_run(
     load_lane(state, &mut slots, 0, first, &chains[first]);
     let mut more = true;
     for lane in 1..LANES {
-        match next_for_lanes(chains, next, Some(joints), solver) {
+        match next_for_lanes(chains, pending, &mut next, joints) {
             Some(index) => load_lane(state, &mut slots, lane, index, &chains[index]),
             None => {
                 more = false;
@@ -307,7 +316,7 @@ fn solve_run(
                 if !(more && done.lane(lane)) {
                     continue;
                 }
-                match next_for_lanes(chains, next, Some(joints), solver) {
+                match next_for_lanes(chains, pending, &mut next, joints) {
                     Some(index) => load_lane(state, &mut slots, lane, index, &chains[index]),
                     None => more = false,
                 }
