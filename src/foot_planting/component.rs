@@ -220,6 +220,8 @@ pub struct FootPlantingState {
     /// What the write pass puts into the bones: aligned with `records`.
     pub(crate) pending_rotations: Vec<Quat>,
     pub(crate) pending_pelvis: Vec3,
+    /// The planned pelvis translation, pending until the legs are solved.
+    pub(crate) solved_pelvis: Vec3,
     /// Bones of a previous resolution, to be given their pre-IK pose back.
     pub(crate) released: Vec<(Entity, Quat)>,
     pub(crate) released_pelvis: Option<(Entity, Vec3)>,
@@ -231,8 +233,15 @@ pub(crate) enum RigPass {
     /// Nothing to solve this frame (disabled, zero weight).
     #[default]
     Idle,
-    /// Read; to be solved, with this warning so far.
-    Solve(Option<IkProblem>),
+    /// Read, with this warning so far; its rays to be cast and its legs
+    /// planned.
+    Read(Option<IkProblem>),
+    /// Its legs are in its part's batch of two-bone chains from
+    /// `first_leg` on, to be solved with the part's other legs.
+    Planned {
+        warning: Option<IkProblem>,
+        first_leg: usize,
+    },
     /// Stopped by this problem.
     Failed(IkProblem),
 }

@@ -17,7 +17,7 @@ use crate::components::{IkProblem, JointRecord, pre_ik_value};
 use crate::hierarchy::{HierarchyReader, IkHierarchy, WorldPose};
 use crate::parts::{reuse_vec, solve_in_parts};
 use crate::solvers::{
-    JointPose, TwoBoneSettings, root_drop_to_reach, rotate_joint, solve_two_bone,
+    JointPose, TwoBoneChain, TwoBoneSettings, root_drop_to_reach, rotate_joint, solve_two_bone_many,
 };
 use crate::systems::write_rotation;
 use crate::timings::{IkPhase, IkTimings, record_ik_time};
@@ -25,7 +25,8 @@ use crate::timings::{IkPhase, IkTimings, record_ik_time};
 /// Plants the feet of every [`FootPlanting`] rig on the ground `G`: reads
 /// each rig's animated legs, casts its ground rays, solves it, then writes
 /// the pelvis and leg bones (one rig after another). The rigs are split
-/// into one part per compute thread. When the ground is a
+/// into one part per compute thread, and each part's legs are solved
+/// together in SIMD lanes ([`solve_two_bone_many`]). When the ground is a
 /// [`SharedGround`](super::SharedGround), each part reads, casts and solves
 /// its rigs in one pass; otherwise the rays are cast one after another (a
 /// ray may need `&mut`), between a parallel read pass and a parallel solve
@@ -35,31 +36,32 @@ pub fn plant_feet<G: GroundQuery>(
     mut rigs: Query<(Entity, Ref<FootPlanting>, &mut FootPlantingState)>,
     mut ground: StaticSystemParam<G>,
     mut hierarchy: IkHierarchy,
-    mut scratch: Local<Vec<RigItem<'static>>>,
+    mut scratch: Local<RigScratch>,
     timings: Option<ResMut<IkTimings>>,
 ) {
     let started = Instant::now();
     let dt = time.delta_secs();
-    // The frame's rigs, split into one part per compute thread.
-    let mut items: Vec<RigItem<'_>> = reuse_vec(core::mem::take(&mut *scratch));
+    let scratch = &mut *scratch;
+    let mut items: Vec<RigItem<'_>> = reuse_vec(core::mem::take(&mut scratch.items));
     items.extend(
         rigs.iter_mut()
             .map(|(root, rig, state)| (root, rig, state.into_inner())),
     );
     let reader = hierarchy.reader();
-    let no_scratch = &mut Vec::<()>::new();
     if let Some(shared) = G::shared(&ground) {
-        solve_in_parts(&mut items, no_scratch, |part, ()| {
-            for (root, rig, state) in part {
+        solve_in_parts(&mut items, &mut scratch.legs, |part, legs| {
+            legs.clear();
+            for (root, rig, state) in part.iter_mut() {
                 read_rig_pass(*root, rig, state, &reader);
                 cast_rays(rig, state, |origin, up, distance| {
                     shared.cast_down(origin, up, distance)
                 });
-                solve_rig_pass(*root, rig, state, dt, &reader);
+                plan_rig_pass(rig, state, dt, legs);
             }
+            solve_planned_rigs(part, legs, &reader);
         });
     } else {
-        solve_in_parts(&mut items, no_scratch, |part, ()| {
+        solve_in_parts(&mut items, &mut scratch.legs, |part, _| {
             for (root, rig, state) in part {
                 read_rig_pass(*root, rig, state, &reader);
             }
@@ -69,22 +71,32 @@ pub fn plant_feet<G: GroundQuery>(
                 G::cast_down(&mut ground, origin, up, distance)
             });
         }
-        solve_in_parts(&mut items, no_scratch, |part, ()| {
-            for (root, rig, state) in part {
-                solve_rig_pass(*root, rig, state, dt, &reader);
+        solve_in_parts(&mut items, &mut scratch.legs, |part, legs| {
+            legs.clear();
+            for (_, rig, state) in part.iter_mut() {
+                plan_rig_pass(rig, state, dt, legs);
             }
+            solve_planned_rigs(part, legs, &reader);
         });
     }
     for (_, _, state) in &mut items {
         write_pending_pose(state, &mut hierarchy);
     }
-    *scratch = reuse_vec(items);
+    scratch.items = reuse_vec(items);
     record_ik_time(timings, IkPhase::FootPlanting, started);
 }
 
 /// A rig as [`plant_feet`] hands it around: its root, its settings and its
 /// state.
 type RigItem<'a> = (Entity, Ref<'a, FootPlanting>, &'a mut FootPlantingState);
+
+/// [`plant_feet`]'s buffers, kept across frames so a frame allocates
+/// nothing: the frame's rigs (empty between frames) and each part's legs.
+#[derive(Default)]
+pub struct RigScratch {
+    items: Vec<RigItem<'static>>,
+    legs: Vec<Vec<TwoBoneChain>>,
+}
 
 /// Pass 1 for one rig: [`read_rig`], its outcome kept for the next passes.
 fn read_rig_pass(
@@ -97,7 +109,7 @@ fn read_rig_pass(
     let stale = state.bones.len() != 1 + 3 * rig.legs.len()
         || (rig.is_changed() && !state.resolved_from(rig));
     state.outcome = match read_rig(root, rig, stale, state, hierarchy) {
-        Ok(true) => RigPass::Solve(None),
+        Ok(true) => RigPass::Read(None),
         Ok(false) => RigPass::Idle,
         Err(problem) => RigPass::Failed(problem),
     };
@@ -110,13 +122,13 @@ fn cast_rays(
     state: &mut FootPlantingState,
     mut cast: impl FnMut(Vec3, Vec3, f32) -> Option<GroundHit>,
 ) {
-    if !matches!(state.outcome, RigPass::Solve(_)) {
+    if !matches!(state.outcome, RigPass::Read(_)) {
         return;
     }
     for (leg, ray) in state.rays.iter().enumerate() {
         state.legs[leg].hit = match cast(ray.0, ray.1, ray.2) {
             Some(hit) if !(hit.point.is_finite() && hit.normal.is_finite()) => {
-                state.outcome = RigPass::Solve(Some(IkProblem::NonFiniteGround));
+                state.outcome = RigPass::Read(Some(IkProblem::NonFiniteGround));
                 None
             }
             hit => hit.map(|mut hit| {
@@ -127,29 +139,55 @@ fn cast_rays(
     }
 }
 
-/// Pass 3 for one rig: [`solve_rig`] if its legs were read, and the
-/// frame's outcome reported (each kind of problem warned about once).
-fn solve_rig_pass(
-    root: Entity,
+/// Pass 3 for one rig: [`plan_rig`] if its legs were read, its legs
+/// queued into `legs` (its part's batch).
+fn plan_rig_pass(
     rig: &FootPlanting,
     state: &mut FootPlantingState,
     dt: f32,
+    legs: &mut Vec<TwoBoneChain>,
+) {
+    if let RigPass::Read(warning) = state.outcome {
+        let first_leg = legs.len();
+        state.outcome = match plan_rig(rig, state, dt, legs) {
+            Ok(()) => RigPass::Planned { warning, first_leg },
+            Err(problem) => {
+                legs.truncate(first_leg);
+                RigPass::Failed(problem)
+            }
+        };
+    }
+}
+
+/// Pass 4 for a part: its planned legs solved together, then each rig
+/// finished ([`finish_rig`]) and the frame's outcome reported (each kind
+/// of problem warned about once).
+fn solve_planned_rigs(
+    part: &mut [RigItem<'_>],
+    legs: &mut [TwoBoneChain],
     hierarchy: &HierarchyReader,
 ) {
-    let outcome = match state.outcome {
-        RigPass::Solve(warning) => solve_rig(rig, state, dt).map(|()| warning),
-        RigPass::Idle => Ok(None),
-        RigPass::Failed(problem) => Err(problem),
-    };
-    match outcome {
-        Ok(None) => state.problem = None,
-        Ok(Some(problem)) | Err(problem) => {
-            if state.report(problem) {
-                warn!(
-                    "bevy_ik_rig: FootPlanting on {}: {}",
-                    hierarchy.label(root),
-                    problem.advice()
-                );
+    solve_two_bone_many(legs);
+    for (root, rig, state) in part {
+        let outcome = match state.outcome {
+            RigPass::Planned { warning, first_leg } => {
+                let solved = &legs[first_leg..first_leg + rig.legs.len()];
+                finish_rig(rig, state, solved).map(|()| warning)
+            }
+            RigPass::Read(warning) => Ok(warning),
+            RigPass::Idle => Ok(None),
+            RigPass::Failed(problem) => Err(problem),
+        };
+        match outcome {
+            Ok(None) => state.problem = None,
+            Ok(Some(problem)) | Err(problem) => {
+                if state.report(problem) {
+                    warn!(
+                        "bevy_ik_rig: FootPlanting on {}: {}",
+                        hierarchy.label(*root),
+                        problem.advice()
+                    );
+                }
             }
         }
     }
@@ -231,8 +269,14 @@ fn read_rig(
 }
 
 /// Pass 3: with the ground hits in, smooths the offsets, lowers the pelvis
-/// and solves each leg; the results replace the queued pre-IK pose.
-fn solve_rig(rig: &FootPlanting, state: &mut FootPlantingState, dt: f32) -> Result<(), IkProblem> {
+/// and pushes each leg's two-bone chain onto `batch`, to be solved with the
+/// other legs of the part.
+fn plan_rig(
+    rig: &FootPlanting,
+    state: &mut FootPlantingState,
+    dt: f32,
+    batch: &mut Vec<TwoBoneChain>,
+) -> Result<(), IkProblem> {
     let up = rig.up.normalize();
     let floor = state.floor;
     let weight = rig.weight.clamp(0.0, 1.0);
@@ -313,30 +357,44 @@ fn solve_rig(rig: &FootPlanting, state: &mut FootPlantingState, dt: f32) -> Resu
         return Err(IkProblem::NonFiniteResult);
     }
 
-    for leg in 0..legs {
-        let report = &mut state.legs[leg];
-        let contact = state.contact[leg];
-        let target = report.ankle_target;
-        let normal = report.sole_normal;
+    for (report, animated_leg) in state.legs.iter().zip(&state.animated_legs) {
         // Moving the pelvis moves every leg below it the same way.
-        let animated_leg = &state.animated_legs[leg];
         let mut chain = animated_leg.poses;
         if animated_leg.below_pelvis {
             for pose in &mut chain {
                 pose.position += up * pelvis_offset;
             }
         }
-        let animated_foot_rotation = chain[2].rotation;
         let bend = chain[1].position - 0.5 * (chain[0].position + chain[2].position);
         let settings = TwoBoneSettings {
             pole: Some(chain[1].position + bend),
             ..Default::default()
         };
-        let solved = solve_two_bone(&mut chain, target, &settings);
-        report.error = solved.error;
+        batch.push(TwoBoneChain::new(chain, report.ankle_target, settings));
+    }
+    state.solved_pelvis = pelvis_translation;
+    Ok(())
+}
+
+/// Pass 4, after the part's legs were solved (`solved`: this rig's): turns
+/// the soles to the ground, blends by `weight`, and replaces the queued
+/// pre-IK pose with the result, all of it or (on a non-finite rotation)
+/// none of it.
+fn finish_rig(
+    rig: &FootPlanting,
+    state: &mut FootPlantingState,
+    solved: &[TwoBoneChain],
+) -> Result<(), IkProblem> {
+    let up = rig.up.normalize();
+    let weight = rig.weight.clamp(0.0, 1.0);
+    for (leg, solved) in solved.iter().enumerate() {
+        let report = &mut state.legs[leg];
+        report.error = solved.report.error;
+        let mut chain = solved.joints;
         // Sole to the ground, in stance only.
-        let tilt = Quat::from_rotation_arc(up, normal);
-        let tilt = Quat::IDENTITY.slerp(tilt, report.stance * contact);
+        let tilt = Quat::from_rotation_arc(up, report.sole_normal);
+        let tilt = Quat::IDENTITY.slerp(tilt, report.stance * state.contact[leg]);
+        let animated_foot_rotation = state.animated_legs[leg].poses[2].rotation;
         let foot_turn = tilt * animated_foot_rotation * chain[2].rotation.inverse();
         rotate_joint(&mut chain, 2, foot_turn);
 
@@ -349,12 +407,16 @@ fn solve_rig(rig: &FootPlanting, state: &mut FootPlantingState, dt: f32) -> Resu
                 record.base.slerp(solved, weight).normalize()
             };
             if !rotation.is_finite() {
+                // The queued pre-IK pose stays, for every bone.
+                for (pending, record) in state.pending_rotations.iter_mut().zip(&state.records) {
+                    *pending = record.base;
+                }
                 return Err(IkProblem::NonFiniteResult);
             }
             state.pending_rotations[3 * leg + index] = rotation;
         }
     }
-    state.pending_pelvis = pelvis_translation;
+    state.pending_pelvis = state.solved_pelvis;
     Ok(())
 }
 
