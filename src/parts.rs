@@ -33,6 +33,12 @@ pub(crate) fn solve_in_parts<T: Send, S: Default + Send>(
     });
 }
 
+/// How many items a part hands its batched solve at a time: enough to keep
+/// the SIMD lanes full, few enough that each item's state is still in the
+/// cache when its results are applied (at 10,000 characters, one pass
+/// over a part's whole state leaves the cache before the next begins).
+pub(crate) const BATCH_ITEMS: usize = 64;
+
 /// `vec`'s allocation, emptied, for items of another type of the same size
 /// and alignment (here: the same chains borrowing for another frame), so a
 /// buffer of borrows can be kept across frames without reallocating.
