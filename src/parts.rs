@@ -3,40 +3,58 @@
 //! without allocating.
 
 use bevy::tasks::ComputeTaskPool;
+use std::sync::{Mutex, PoisonError};
 
-/// Runs `solve` over `items` in one part per compute thread, each part
-/// with its own scratch (`scratch` grows to the number of parts, once);
-/// in place when there is one thread or too few items to be worth a task
-/// each.
+/// Runs `solve` over `items`, [`BATCH_ITEMS`] at a time, on one task per
+/// compute thread, each task with its own scratch (`scratch` grows to the
+/// number of tasks, once); in place when there is one thread or too few
+/// items to be worth a task each. The tasks take the next batch as they
+/// finish one, so a thread slowed down (by a costlier batch, or by other
+/// work on its core) takes fewer: the tasks end together.
 pub(crate) fn solve_in_parts<T: Send, S: Default + Send>(
     items: &mut [T],
     scratch: &mut Vec<S>,
     solve: impl Fn(&mut [T], &mut S) + Sync,
 ) {
-    /// Fewest items per part: below that, a task costs more than it saves.
+    /// Fewest items per task: below that, a task costs more than it saves.
     const MIN_PART: usize = 32;
     let threads = ComputeTaskPool::try_get().map_or(1, |pool| pool.thread_num());
-    let parts = threads.min(items.len() / MIN_PART).max(1);
-    if scratch.len() < parts {
-        scratch.resize_with(parts, S::default);
+    let tasks = threads.min(items.len() / MIN_PART).max(1);
+    if scratch.len() < tasks {
+        scratch.resize_with(tasks, S::default);
     }
-    if parts == 1 {
-        solve(items, &mut scratch[0]);
+    if tasks == 1 {
+        for batch in items.chunks_mut(BATCH_ITEMS) {
+            solve(batch, &mut scratch[0]);
+        }
         return;
     }
-    let part_size = items.len().div_ceil(parts);
-    let solve = &solve;
+    // The batches not yet taken. One lock per batch taken, held for the
+    // few instructions of `next`; a batch is tens of microseconds of work.
+    let batches = Mutex::new(items.chunks_mut(BATCH_ITEMS));
+    let next_batch = || {
+        batches
+            .lock()
+            .unwrap_or_else(PoisonError::into_inner)
+            .next()
+    };
+    let (solve, next_batch) = (&solve, &next_batch);
     ComputeTaskPool::get().scope(|scope| {
-        for (part, scratch) in items.chunks_mut(part_size).zip(scratch.iter_mut()) {
-            scope.spawn(async move { solve(part, scratch) });
+        for scratch in scratch.iter_mut().take(tasks) {
+            scope.spawn(async move {
+                while let Some(batch) = next_batch() {
+                    solve(batch, scratch);
+                }
+            });
         }
     });
 }
 
-/// How many items a part hands its batched solve at a time: enough to keep
-/// the SIMD lanes full, few enough that each item's state is still in the
-/// cache when its results are applied (at 10,000 characters, one pass
-/// over a part's whole state leaves the cache before the next begins).
+/// How many items [`solve_in_parts`] hands `solve` at a time: enough to
+/// keep the SIMD lanes full, few enough that each item's state is still in
+/// the cache when its results are applied (at 10,000 characters, one pass
+/// over all the states leaves the cache before the next begins), and that
+/// the tasks can share the batches out evenly.
 pub(crate) const BATCH_ITEMS: usize = 64;
 
 /// `vec`'s allocation, emptied, for items of another type of the same size
@@ -58,21 +76,45 @@ mod tests {
     use bevy::tasks::TaskPoolBuilder;
 
     #[test]
-    fn every_item_is_solved_once_in_one_part_per_thread() {
+    fn every_item_is_solved_once_in_batches_on_one_task_per_thread() {
         let pool = ComputeTaskPool::get_or_init(|| TaskPoolBuilder::new().num_threads(2).build());
         assert!(pool.thread_num() >= 2);
-        for len in [0, 1, 63, 64, 1001] {
+        for len in [0, 1, 63, 64, 65, 1001] {
             let mut items = vec![0u32; len];
-            let mut scratch: Vec<usize> = Vec::new();
-            solve_in_parts(&mut items, &mut scratch, |part, solved| {
-                part.iter_mut().for_each(|item| *item += 1);
-                *solved += part.len();
+            let mut scratch: Vec<(usize, usize)> = Vec::new();
+            solve_in_parts(&mut items, &mut scratch, |batch, (solved, batches)| {
+                assert!(!batch.is_empty() && batch.len() <= BATCH_ITEMS);
+                batch.iter_mut().for_each(|item| *item += 1);
+                *solved += batch.len();
+                *batches += 1;
             });
             assert!(items.iter().all(|&item| item == 1), "{len} items");
-            assert_eq!(scratch.iter().sum::<usize>(), len);
-            // Parts only when each gets at least 32 items.
+            assert_eq!(scratch.iter().map(|s| s.0).sum::<usize>(), len);
+            assert_eq!(
+                scratch.iter().map(|s| s.1).sum::<usize>(),
+                len.div_ceil(BATCH_ITEMS)
+            );
+            // Tasks only when each gets at least 32 items.
             assert_eq!(scratch.len(), if len >= 64 { 2 } else { 1 }, "{len} items");
         }
+    }
+
+    #[test]
+    fn a_slow_task_takes_fewer_batches() {
+        let pool = ComputeTaskPool::get_or_init(|| TaskPoolBuilder::new().num_threads(2).build());
+        assert!(pool.thread_num() >= 2);
+        let mut items = vec![0u32; 16 * BATCH_ITEMS];
+        // Task 0's batches take 5 ms each, task 1's nothing: task 1 must
+        // take more than half (with fixed parts it would take 8 of 16).
+        let mut scratch: Vec<(usize, usize)> = vec![(0, 0), (1, 0)];
+        solve_in_parts(&mut items, &mut scratch, |_, (task, batches)| {
+            if *task == 0 {
+                std::thread::sleep(std::time::Duration::from_millis(5));
+            }
+            *batches += 1;
+        });
+        assert_eq!(scratch[0].1 + scratch[1].1, 16);
+        assert!(scratch[1].1 > 8, "batches taken: {scratch:?}");
     }
 
     #[test]

@@ -34,7 +34,7 @@ use crate::components::{
     TwoBoneIk,
 };
 use crate::hierarchy::{HierarchyReader, IkHierarchy};
-use crate::parts::{BATCH_ITEMS, reuse_vec, solve_in_parts};
+use crate::parts::{reuse_vec, solve_in_parts};
 use crate::solvers::{
     CcdChain, CcdReport, CcdSettings, CcdSolver, JointConstraint, JointPose, TwoBoneChain,
     TwoBoneSettings, solve_ccd_many, solve_two_bone_many,
@@ -80,9 +80,7 @@ fn solve_chains_in_parts<C: Component, B: Default + Send>(
     );
     let reader = hierarchy.reader();
     solve_in_parts(&mut items, &mut scratch.parts, |part, batch| {
-        for items in part.chunks_mut(BATCH_ITEMS) {
-            solve_part(items, batch, &reader);
-        }
+        solve_part(part, batch, &reader);
     });
     write_solved_rotations(
         items.iter_mut().map(|(_, _, state)| &mut **state),

@@ -15,7 +15,7 @@ use super::component::{AnimatedLeg, RigPass};
 use super::{BoneRef, FootPlanting, FootPlantingState, GroundHit, GroundQuery, LegReport};
 use crate::components::{IkProblem, JointRecord, pre_ik_value};
 use crate::hierarchy::{HierarchyReader, IkHierarchy, WorldPose};
-use crate::parts::{BATCH_ITEMS, reuse_vec, solve_in_parts};
+use crate::parts::{reuse_vec, solve_in_parts};
 use crate::solvers::{
     JointPose, TwoBoneChain, TwoBoneSettings, root_drop_to_reach, rotate_joint, solve_two_bone_many,
 };
@@ -49,22 +49,20 @@ pub fn plant_feet<G: GroundQuery>(
     );
     let reader = hierarchy.reader();
     if let Some(shared) = G::shared(&ground) {
-        solve_in_parts(&mut items, &mut scratch.legs, |part, legs| {
-            for rigs in part.chunks_mut(BATCH_ITEMS) {
-                legs.clear();
-                for (root, rig, state) in rigs.iter_mut() {
-                    read_rig_pass(*root, rig, state, &reader);
-                    cast_rays(rig, state, |origin, up, distance| {
-                        shared.cast_down(origin, up, distance)
-                    });
-                    plan_rig_pass(rig, state, dt, legs);
-                }
-                solve_planned_rigs(rigs, legs, &reader);
+        solve_in_parts(&mut items, &mut scratch.legs, |rigs, legs| {
+            legs.clear();
+            for (root, rig, state) in rigs.iter_mut() {
+                read_rig_pass(*root, rig, state, &reader);
+                cast_rays(rig, state, |origin, up, distance| {
+                    shared.cast_down(origin, up, distance)
+                });
+                plan_rig_pass(rig, state, dt, legs);
             }
+            solve_planned_rigs(rigs, legs, &reader);
         });
     } else {
-        solve_in_parts(&mut items, &mut scratch.legs, |part, _| {
-            for (root, rig, state) in part {
+        solve_in_parts(&mut items, &mut scratch.legs, |rigs, _| {
+            for (root, rig, state) in rigs {
                 read_rig_pass(*root, rig, state, &reader);
             }
         });
@@ -73,14 +71,12 @@ pub fn plant_feet<G: GroundQuery>(
                 G::cast_down(&mut ground, origin, up, distance)
             });
         }
-        solve_in_parts(&mut items, &mut scratch.legs, |part, legs| {
-            for rigs in part.chunks_mut(BATCH_ITEMS) {
-                legs.clear();
-                for (_, rig, state) in rigs.iter_mut() {
-                    plan_rig_pass(rig, state, dt, legs);
-                }
-                solve_planned_rigs(rigs, legs, &reader);
+        solve_in_parts(&mut items, &mut scratch.legs, |rigs, legs| {
+            legs.clear();
+            for (_, rig, state) in rigs.iter_mut() {
+                plan_rig_pass(rig, state, dt, legs);
             }
+            solve_planned_rigs(rigs, legs, &reader);
         });
     }
     for (_, _, state) in &mut items {
