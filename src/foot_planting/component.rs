@@ -3,6 +3,7 @@ use bevy::ecs::entity::Entity;
 use bevy::math::{Quat, Vec3};
 use bevy::prelude::{ReflectComponent, ReflectDefault};
 use bevy::reflect::Reflect;
+use bevy::transform::components::Transform;
 
 use super::GroundHit;
 use crate::components::{IkProblem, JointRecord};
@@ -215,6 +216,9 @@ pub struct FootPlantingState {
     pub(crate) teleported: bool,
     pub(crate) pelvis_parent: WorldPose,
     pub(crate) animated_legs: Vec<AnimatedLeg>,
+    /// Each bone's local transform in its pre-IK pose this frame (aligned
+    /// with `bones`).
+    pub(crate) pre_ik_locals: Vec<Transform>,
     /// Per leg: ray origin, up, length.
     pub(crate) rays: Vec<(Vec3, Vec3, f32)>,
     /// What the write pass puts into the bones: aligned with `records`.

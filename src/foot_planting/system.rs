@@ -235,14 +235,7 @@ fn read_rig(
         .parent_world_pose(pelvis)
         .ok_or(IkProblem::BadJoint(pelvis))?;
     // The pelvis in its pre-IK pose, once for all the legs hung from it.
-    let pelvis_world = {
-        let mut local = *hierarchy
-            .transforms
-            .get(pelvis)
-            .map_err(|_| IkProblem::BadJoint(pelvis))?;
-        local.translation = state.pelvis_base;
-        state.pelvis_parent.child(&local)
-    };
+    let pelvis_world = state.pelvis_parent.child(&state.pre_ik_locals[0]);
     let root_position = hierarchy
         .world_pose(root)
         .ok_or(IkProblem::BadJoint(root))?
@@ -257,8 +250,7 @@ fn read_rig(
     }
     state.last_root = Some(root_position);
     for leg in 0..legs {
-        let [hip, knee, ankle] = [1, 2, 3].map(|i| state.bones[i + 3 * leg]);
-        let animated_leg = leg_chain(hierarchy, state, &pelvis_world, [hip, knee, ankle])?;
+        let animated_leg = leg_chain(hierarchy, state, &pelvis_world, leg)?;
         let animated = animated_leg.poses[2].position;
         let origin = animated - up * (animated.dot(up) - state.floor) + up * rig.ray_above;
         state.animated_legs.push(animated_leg);
@@ -472,16 +464,18 @@ fn limit_tilt(up: Vec3, normal: Vec3, max_tilt: f32) -> Vec3 {
     Quat::from_axis_angle(axis, max_tilt.max(0.0)) * up
 }
 
-/// World poses of one leg in its pre-IK pose, rebuilt this frame, and
+/// World poses of leg `leg` in its pre-IK pose, rebuilt this frame, and
 /// whether the pelvis is among the hip's ancestors. `pelvis_world` is the
 /// pelvis' own pre-IK world pose.
 fn leg_chain(
     hierarchy: &HierarchyReader,
     state: &FootPlantingState,
     pelvis_world: &WorldPose,
-    [hip, knee, ankle]: [Entity; 3],
+    leg: usize,
 ) -> Result<AnimatedLeg, IkProblem> {
     let pelvis = state.bones[0];
+    let bones = 1 + 3 * leg..4 + 3 * leg;
+    let hip = state.bones[bones.start];
     let mut below_pelvis = false;
     let pre_ik = |entity: Entity, transform: &Transform| {
         let mut local = *transform;
@@ -519,12 +513,12 @@ fn leg_chain(
     };
     let mut poses = [JointPose::new(Vec3::ZERO, Quat::IDENTITY, Quat::IDENTITY); 3];
     let mut current = parent;
-    for (pose, entity) in poses.iter_mut().zip([hip, knee, ankle]) {
-        let local = hierarchy
-            .transforms
-            .get(entity)
-            .map_err(|_| IkProblem::BadJoint(entity))?;
-        let world = current.child(&pre_ik(entity, local));
+    for ((pose, &entity), local) in poses
+        .iter_mut()
+        .zip(&state.bones[bones.clone()])
+        .zip(&state.pre_ik_locals[bones])
+    {
+        let world = current.child(local);
         if !(world.affine.is_finite() && world.rotation.is_finite()) {
             return Err(IkProblem::BadJoint(entity));
         }
@@ -600,11 +594,13 @@ fn resolve_bones(
     Ok(())
 }
 
-/// Takes in whatever the animation wrote since IK did, and queues the
-/// pre-IK pose as what the write pass puts back (the solve replaces it).
-/// `false` when a bone has gone.
+/// Takes in whatever the animation wrote since IK did, keeps each bone's
+/// pre-IK local transform (`pre_ik_locals`: the legs are rebuilt from
+/// them), and queues the pre-IK pose as what the write pass puts back (the
+/// solve replaces it). `false` when a bone has gone.
 fn queue_pre_ik_pose(state: &mut FootPlantingState, hierarchy: &HierarchyReader) -> bool {
     let mut all_there = true;
+    state.pre_ik_locals.clear();
     if let Some(&pelvis) = state.bones.first() {
         match hierarchy.transforms.get(pelvis) {
             Ok(transform) => {
@@ -614,20 +610,28 @@ fn queue_pre_ik_pose(state: &mut FootPlantingState, hierarchy: &HierarchyReader)
                     state.pelvis_written,
                 );
                 state.pending_pelvis = base;
+                state.pre_ik_locals.push(transform.with_translation(base));
             }
-            Err(_) => all_there = false,
+            Err(_) => {
+                all_there = false;
+                state.pre_ik_locals.push(Transform::IDENTITY);
+            }
         }
     }
     state.pending_rotations.clear();
     for record in &mut state.records {
-        let rotation = match hierarchy.transforms.get(record.entity) {
-            Ok(transform) => record.pre_ik(transform.rotation),
+        let (rotation, local) = match hierarchy.transforms.get(record.entity) {
+            Ok(transform) => {
+                let rotation = record.pre_ik(transform.rotation);
+                (rotation, transform.with_rotation(rotation))
+            }
             Err(_) => {
                 all_there = false;
-                record.base
+                (record.base, Transform::IDENTITY)
             }
         };
         state.pending_rotations.push(rotation);
+        state.pre_ik_locals.push(local);
     }
     all_there
 }
