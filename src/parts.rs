@@ -7,14 +7,18 @@ use std::sync::{Mutex, PoisonError};
 
 /// Runs `solve` over `items`, [`BATCH_ITEMS`] at a time, on one task per
 /// compute thread, each task with its own scratch (`scratch` grows to the
-/// number of tasks, once); in place when there is one thread or too few
-/// items to be worth a task each. The tasks take the next batch as they
-/// finish one, so a thread slowed down (by a costlier batch, or by other
-/// work on its core) takes fewer: the tasks end together.
-pub(crate) fn solve_in_parts<T: Send, S: Default + Send>(
+/// number of tasks, once) and each batch with its own output (`outputs`
+/// grows to the number of batches, once: the `n`th batch gets the `n`th,
+/// whichever task takes it, so what the batches queue reads back in item
+/// order); in place when there is one thread or too few items to be worth
+/// a task each. The tasks take the next batch as they finish one, so a
+/// thread slowed down (by a costlier batch, or by other work on its core)
+/// takes fewer: the tasks end together.
+pub(crate) fn solve_in_parts<T: Send, O: Default + Send, S: Default + Send>(
     items: &mut [T],
+    outputs: &mut Vec<O>,
     scratch: &mut Vec<S>,
-    solve: impl Fn(&mut [T], &mut S) + Sync,
+    solve: impl Fn(&mut [T], &mut O, &mut S) + Sync,
 ) {
     /// Fewest items per task: below that, a task costs more than it saves.
     const MIN_PART: usize = 32;
@@ -23,15 +27,20 @@ pub(crate) fn solve_in_parts<T: Send, S: Default + Send>(
     if scratch.len() < tasks {
         scratch.resize_with(tasks, S::default);
     }
+    let batches = items.len().div_ceil(BATCH_ITEMS);
+    if outputs.len() < batches {
+        outputs.resize_with(batches, O::default);
+    }
+    let batches = items.chunks_mut(BATCH_ITEMS).zip(outputs.iter_mut());
     if tasks == 1 {
-        for batch in items.chunks_mut(BATCH_ITEMS) {
-            solve(batch, &mut scratch[0]);
+        for (batch, output) in batches {
+            solve(batch, output, &mut scratch[0]);
         }
         return;
     }
     // The batches not yet taken. One lock per batch taken, held for the
     // few instructions of `next`; a batch is tens of microseconds of work.
-    let batches = Mutex::new(items.chunks_mut(BATCH_ITEMS));
+    let batches = Mutex::new(batches);
     let next_batch = || {
         batches
             .lock()
@@ -42,8 +51,8 @@ pub(crate) fn solve_in_parts<T: Send, S: Default + Send>(
     ComputeTaskPool::get().scope(|scope| {
         for scratch in scratch.iter_mut().take(tasks) {
             scope.spawn(async move {
-                while let Some(batch) = next_batch() {
-                    solve(batch, scratch);
+                while let Some((batch, output)) = next_batch() {
+                    solve(batch, output, scratch);
                 }
             });
         }
@@ -81,14 +90,33 @@ mod tests {
         assert!(pool.thread_num() >= 2);
         for len in [0, 1, 63, 64, 65, 1001] {
             let mut items = vec![0u32; len];
+            for (index, item) in items.iter_mut().enumerate() {
+                *item = index as u32;
+            }
             let mut scratch: Vec<(usize, usize)> = Vec::new();
-            solve_in_parts(&mut items, &mut scratch, |batch, (solved, batches)| {
-                assert!(!batch.is_empty() && batch.len() <= BATCH_ITEMS);
-                batch.iter_mut().for_each(|item| *item += 1);
-                *solved += batch.len();
-                *batches += 1;
-            });
-            assert!(items.iter().all(|&item| item == 1), "{len} items");
+            let mut outputs: Vec<Vec<u32>> = Vec::new();
+            solve_in_parts(
+                &mut items,
+                &mut outputs,
+                &mut scratch,
+                |batch, output, (solved, batches)| {
+                    assert!(!batch.is_empty() && batch.len() <= BATCH_ITEMS);
+                    output.extend(batch.iter().copied());
+                    batch.iter_mut().for_each(|item| *item += 1);
+                    *solved += batch.len();
+                    *batches += 1;
+                },
+            );
+            assert!(
+                items
+                    .iter()
+                    .enumerate()
+                    .all(|(i, &item)| item == i as u32 + 1),
+                "{len} items"
+            );
+            // Each batch's output is its own, in item order.
+            let queued: Vec<u32> = outputs.iter().flatten().copied().collect();
+            assert_eq!(queued, (0..len as u32).collect::<Vec<_>>());
             assert_eq!(scratch.iter().map(|s| s.0).sum::<usize>(), len);
             assert_eq!(
                 scratch.iter().map(|s| s.1).sum::<usize>(),
@@ -107,12 +135,18 @@ mod tests {
         // Task 0's batches take 5 ms each, task 1's nothing: task 1 must
         // take more than half (with fixed parts it would take 8 of 16).
         let mut scratch: Vec<(usize, usize)> = vec![(0, 0), (1, 0)];
-        solve_in_parts(&mut items, &mut scratch, |_, (task, batches)| {
-            if *task == 0 {
-                std::thread::sleep(std::time::Duration::from_millis(5));
-            }
-            *batches += 1;
-        });
+        let mut outputs: Vec<()> = Vec::new();
+        solve_in_parts(
+            &mut items,
+            &mut outputs,
+            &mut scratch,
+            |_, _, (task, batches)| {
+                if *task == 0 {
+                    std::thread::sleep(std::time::Duration::from_millis(5));
+                }
+                *batches += 1;
+            },
+        );
         assert_eq!(scratch[0].1 + scratch[1].1, 16);
         assert!(scratch[1].1 > 8, "batches taken: {scratch:?}");
     }

@@ -79,11 +79,24 @@ fn solve_chains_in_parts<C: Component, B: Default + Send>(
             .map(|(end, ik, state)| (end, ik, state.into_inner())),
     );
     let reader = hierarchy.reader();
-    solve_in_parts(&mut items, &mut scratch.parts, |part, batch| {
-        solve_part(part, batch, &reader);
-    });
-    write_solved_rotations(
-        items.iter_mut().map(|(_, _, state)| &mut **state),
+    solve_in_parts(
+        &mut items,
+        &mut scratch.writes,
+        &mut scratch.parts,
+        |chains, writes, batch| {
+            solve_part(chains, batch, &reader);
+            // Into one buffer per batch while the states are in the cache;
+            // the write pass then reads the buffers, not every state again.
+            for (_, _, state) in chains {
+                writes.append(&mut state.writes);
+            }
+        },
+    );
+    write_rotations(
+        scratch
+            .writes
+            .iter_mut()
+            .flat_map(|writes| writes.drain(..)),
         hierarchy,
     );
     scratch.items = reuse_vec(items);
@@ -95,10 +108,12 @@ type ChainItem<'a, C> = (Entity, &'a C, &'a mut IkChainState);
 
 /// A solve system's buffers, kept across frames so a frame allocates
 /// nothing: the frame's chains (empty between frames: the borrows end
-/// with the frame, the allocation stays) and each part's batch.
+/// with the frame, the allocation stays), each task's batch and each
+/// batch's queued rotations.
 pub struct ChainScratch<C: 'static, B> {
     items: Vec<ChainItem<'static, C>>,
     parts: Vec<B>,
+    writes: Vec<Vec<(Entity, Quat)>>,
 }
 
 impl<C, B> Default for ChainScratch<C, B> {
@@ -106,6 +121,7 @@ impl<C, B> Default for ChainScratch<C, B> {
         Self {
             items: Vec::new(),
             parts: Vec::new(),
+            writes: Vec::new(),
         }
     }
 }
@@ -352,7 +368,7 @@ pub fn release_removed_chain<C: Component>(
     if let Ok(mut state) = states.get_mut(remove.entity) {
         queue_restore(&mut state, &hierarchy.reader());
         state.records.clear();
-        write_solved_rotations(core::iter::once(&mut *state), &mut hierarchy);
+        write_rotations(state.writes.drain(..), &mut hierarchy);
     }
 }
 
@@ -568,16 +584,11 @@ fn queue_restore(state: &mut IkChainState, hierarchy: &HierarchyReader) {
 }
 
 /// The write pass: after the chains were solved in parallel (reading the
-/// hierarchy only), each chain's queued rotations go into the `Transform`s,
-/// one chain after another.
-fn write_solved_rotations<'a>(
-    states: impl Iterator<Item = &'a mut IkChainState>,
-    hierarchy: &mut IkHierarchy,
-) {
-    for state in states {
-        for (entity, rotation) in state.writes.drain(..) {
-            write_rotation(hierarchy, entity, rotation);
-        }
+/// hierarchy only), their queued rotations go into the `Transform`s, in
+/// chain order.
+fn write_rotations(writes: impl Iterator<Item = (Entity, Quat)>, hierarchy: &mut IkHierarchy) {
+    for (entity, rotation) in writes {
+        write_rotation(hierarchy, entity, rotation);
     }
 }
 

@@ -49,39 +49,60 @@ pub fn plant_feet<G: GroundQuery>(
     );
     let reader = hierarchy.reader();
     if let Some(shared) = G::shared(&ground) {
-        solve_in_parts(&mut items, &mut scratch.legs, |rigs, legs| {
-            legs.clear();
-            for (root, rig, state) in rigs.iter_mut() {
-                read_rig_pass(*root, rig, state, &reader);
-                cast_rays(rig, state, |origin, up, distance| {
-                    shared.cast_down(origin, up, distance)
-                });
-                plan_rig_pass(rig, state, dt, legs);
-            }
-            solve_planned_rigs(rigs, legs, &reader);
-        });
+        solve_in_parts(
+            &mut items,
+            &mut scratch.writes,
+            &mut scratch.legs,
+            |rigs, writes, legs| {
+                legs.clear();
+                for (root, rig, state) in rigs.iter_mut() {
+                    read_rig_pass(*root, rig, state, &reader);
+                    cast_rays(rig, state, |origin, up, distance| {
+                        shared.cast_down(origin, up, distance)
+                    });
+                    plan_rig_pass(rig, state, dt, legs);
+                }
+                solve_planned_rigs(rigs, legs, &reader);
+                queue_pending_poses(rigs, writes);
+            },
+        );
     } else {
-        solve_in_parts(&mut items, &mut scratch.legs, |rigs, _| {
-            for (root, rig, state) in rigs {
-                read_rig_pass(*root, rig, state, &reader);
-            }
-        });
+        solve_in_parts(
+            &mut items,
+            &mut scratch.writes,
+            &mut scratch.legs,
+            |rigs, _, _| {
+                for (root, rig, state) in rigs {
+                    read_rig_pass(*root, rig, state, &reader);
+                }
+            },
+        );
         for (_, rig, state) in &mut items {
             cast_rays(rig, state, |origin, up, distance| {
                 G::cast_down(&mut ground, origin, up, distance)
             });
         }
-        solve_in_parts(&mut items, &mut scratch.legs, |rigs, legs| {
-            legs.clear();
-            for (_, rig, state) in rigs.iter_mut() {
-                plan_rig_pass(rig, state, dt, legs);
-            }
-            solve_planned_rigs(rigs, legs, &reader);
-        });
+        solve_in_parts(
+            &mut items,
+            &mut scratch.writes,
+            &mut scratch.legs,
+            |rigs, writes, legs| {
+                legs.clear();
+                for (_, rig, state) in rigs.iter_mut() {
+                    plan_rig_pass(rig, state, dt, legs);
+                }
+                solve_planned_rigs(rigs, legs, &reader);
+                queue_pending_poses(rigs, writes);
+            },
+        );
     }
-    for (_, _, state) in &mut items {
-        write_pending_pose(state, &mut hierarchy);
-    }
+    write_bones(
+        scratch
+            .writes
+            .iter_mut()
+            .flat_map(|writes| writes.drain(..)),
+        &mut hierarchy,
+    );
     scratch.items = reuse_vec(items);
     record_ik_time(timings, IkPhase::FootPlanting, started);
 }
@@ -91,11 +112,20 @@ pub fn plant_feet<G: GroundQuery>(
 type RigItem<'a> = (Entity, Ref<'a, FootPlanting>, &'a mut FootPlantingState);
 
 /// [`plant_feet`]'s buffers, kept across frames so a frame allocates
-/// nothing: the frame's rigs (empty between frames) and each part's legs.
+/// nothing: the frame's rigs (empty between frames), each task's legs and
+/// each batch's queued writes.
 #[derive(Default)]
 pub struct RigScratch {
     items: Vec<RigItem<'static>>,
     legs: Vec<Vec<TwoBoneChain>>,
+    writes: Vec<Vec<BoneWrite>>,
+}
+
+/// What the write pass puts into a bone's `Transform`.
+#[derive(Clone, Copy, Debug)]
+pub(crate) enum BoneWrite {
+    Rotation(Entity, Quat),
+    Translation(Entity, Vec3),
 }
 
 /// Pass 1 for one rig: [`read_rig`], its outcome kept for the next passes.
@@ -636,28 +666,51 @@ fn queue_pre_ik_pose(state: &mut FootPlantingState, hierarchy: &HierarchyReader)
     all_there
 }
 
-/// The write pass: the pelvis translation and leg rotations queued for
-/// this rig (the solved pose, or the pre-IK one).
-fn write_pending_pose(state: &mut FootPlantingState, hierarchy: &mut IkHierarchy) {
-    if let Some((pelvis, translation)) = state.released_pelvis.take()
-        && let Ok(mut transform) = hierarchy.transforms.get_mut(pelvis)
-    {
-        transform.translation = translation;
+/// Queues each rig's pending pose (the solved pose, or the pre-IK one)
+/// into `writes`, its batch's buffer, while the rigs' states are in the
+/// cache: the write pass then reads the buffers, not every state again.
+fn queue_pending_poses(rigs: &mut [RigItem<'_>], writes: &mut Vec<BoneWrite>) {
+    for (_, _, state) in rigs {
+        queue_pending_pose(state, writes);
     }
-    for (entity, rotation) in state.released.drain(..) {
-        write_rotation(hierarchy, entity, rotation);
+}
+
+/// The pelvis translation and leg rotations pending for this rig, and the
+/// pose given back to the bones of its previous resolution.
+fn queue_pending_pose(state: &mut FootPlantingState, writes: &mut Vec<BoneWrite>) {
+    if let Some((pelvis, translation)) = state.released_pelvis.take() {
+        writes.push(BoneWrite::Translation(pelvis, translation));
     }
-    if let Some(&pelvis) = state.bones.first()
-        && let Ok(mut transform) = hierarchy.transforms.get_mut(pelvis)
-    {
-        if transform.translation != state.pending_pelvis {
-            transform.translation = state.pending_pelvis;
-        }
+    writes.extend(
+        state
+            .released
+            .drain(..)
+            .map(|(entity, rotation)| BoneWrite::Rotation(entity, rotation)),
+    );
+    if let Some(&pelvis) = state.bones.first() {
+        writes.push(BoneWrite::Translation(pelvis, state.pending_pelvis));
         state.pelvis_written = state.pending_pelvis;
     }
     for (record, &rotation) in state.records.iter_mut().zip(&state.pending_rotations) {
-        write_rotation(hierarchy, record.entity, rotation);
+        writes.push(BoneWrite::Rotation(record.entity, rotation));
         record.written = rotation;
+    }
+}
+
+/// The write pass, in rig order; change detection is touched only where a
+/// value changes.
+fn write_bones(writes: impl Iterator<Item = BoneWrite>, hierarchy: &mut IkHierarchy) {
+    for write in writes {
+        match write {
+            BoneWrite::Rotation(entity, rotation) => write_rotation(hierarchy, entity, rotation),
+            BoneWrite::Translation(entity, translation) => {
+                if let Ok(mut transform) = hierarchy.transforms.get_mut(entity)
+                    && transform.translation != translation
+                {
+                    transform.translation = translation;
+                }
+            }
+        }
     }
 }
 
@@ -669,7 +722,9 @@ pub(crate) fn release_removed_rig(
 ) {
     if let Ok(mut state) = states.get_mut(remove.entity) {
         queue_pre_ik_pose(&mut state, &hierarchy.reader());
-        write_pending_pose(&mut state, &mut hierarchy);
+        let mut writes = Vec::new();
+        queue_pending_pose(&mut state, &mut writes);
+        write_bones(writes.into_iter(), &mut hierarchy);
         state.bones.clear();
         state.records.clear();
     }
