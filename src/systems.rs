@@ -24,6 +24,7 @@ use bevy::ecs::component::Component;
 use bevy::ecs::entity::Entity;
 use bevy::ecs::lifecycle::Remove;
 use bevy::ecs::observer::On;
+use bevy::ecs::query::Changed;
 use bevy::ecs::system::{Local, Query, ResMut};
 use bevy::log::warn;
 use bevy::math::{Quat, Vec3};
@@ -48,17 +49,22 @@ use crate::timings::{IkPhase, IkTimings, record_ik_time};
 /// applied.
 pub fn solve_ccd_chains(
     mut chains: Query<(Entity, &CcdIk, &mut IkChainState)>,
-    limits: Query<Ref<IkJointLimit>>,
+    limits: Query<Ref<'static, IkJointLimit>>,
+    changed_limits: Query<(), Changed<IkJointLimit>>,
     mut hierarchy: IkHierarchy,
     mut scratch: Local<ChainScratch<CcdIk, CcdBatch>>,
     timings: Option<ResMut<IkTimings>>,
 ) {
     let started = Instant::now();
+    let limits = JointLimits {
+        limits: &limits,
+        any_changed: !changed_limits.is_empty(),
+    };
     solve_chains_in_parts(
         &mut chains,
         &mut scratch,
         &mut hierarchy,
-        |part, batch, hierarchy| solve_ccd_part(part, batch, &limits, hierarchy),
+        |part, batch, hierarchy| solve_ccd_part(part, batch, limits, hierarchy),
     );
     record_ik_time(timings, IkPhase::Solve, started);
 }
@@ -126,6 +132,15 @@ impl<C, B> Default for ChainScratch<C, B> {
     }
 }
 
+/// The joint limits the CCD chains read, and whether any was added or
+/// changed since the system last ran: when none was (the usual frame), the
+/// chains' constraints are not checked joint by joint.
+#[derive(Clone, Copy)]
+struct JointLimits<'a, 'w, 's> {
+    limits: &'a Query<'w, 's, Ref<'static, IkJointLimit>>,
+    any_changed: bool,
+}
+
 /// One part's CCD batch.
 #[derive(Default)]
 pub struct CcdBatch {
@@ -140,7 +155,7 @@ pub struct CcdBatch {
 fn solve_ccd_part(
     part: &mut [ChainItem<'_, CcdIk>],
     batch: &mut CcdBatch,
-    limits: &Query<Ref<IkJointLimit>>,
+    limits: JointLimits,
     hierarchy: &HierarchyReader,
 ) {
     for (end, ik, state) in part.iter_mut() {
@@ -201,7 +216,7 @@ fn set_up_ccd_chain(
     end: Entity,
     ik: &CcdIk,
     state: &mut IkChainState,
-    limits: &Query<Ref<IkJointLimit>>,
+    limits: JointLimits,
     hierarchy: &HierarchyReader,
 ) -> Result<SetUp<CcdSettings>, IkProblem> {
     begin_chain(end, ik.chain_length.max(1), state, hierarchy, Some(limits))?;
@@ -409,7 +424,7 @@ fn begin_chain(
     bones: usize,
     state: &mut IkChainState,
     hierarchy: &HierarchyReader,
-    limits: Option<&Query<Ref<IkJointLimit>>>,
+    limits: Option<JointLimits>,
 ) -> Result<(), IkProblem> {
     state.entities.clear();
     state.entities.push(end);
@@ -449,7 +464,7 @@ fn begin_chain(
                 .map_err(|_| IkProblem::BadJoint(entity))?
                 .rotation;
             let limit = limits
-                .and_then(|limits| limits.get(entity).ok())
+                .and_then(|limits| limits.limits.get(entity).ok())
                 .map(|limit| *limit)
                 .unwrap_or_default();
             state.records.push(JointRecord {
@@ -462,10 +477,10 @@ fn begin_chain(
                 limit.limit,
             ));
         }
-    } else if let Some(limits) = limits {
+    } else if let Some(limits) = limits.filter(|limits| limits.any_changed) {
         // A limit edited since (a tuning panel): measured from the same rest.
         for (constraint, record) in state.constraints.iter_mut().zip(&state.records) {
-            if let Ok(limit) = limits.get(record.entity)
+            if let Ok(limit) = limits.limits.get(record.entity)
                 && limit.is_changed()
             {
                 *constraint =
