@@ -48,13 +48,21 @@ pub(crate) fn solve_in_parts<T: Send, O: Default + Send, S: Default + Send>(
             .next()
     };
     let (solve, next_batch) = (&solve, &next_batch);
-    ComputeTaskPool::get().scope(|scope| {
-        for scratch in scratch.iter_mut().take(tasks) {
+    let (own, others) = scratch[..tasks].split_at_mut(1);
+    // This thread does not run the pool's other tasks while it waits (the
+    // `false`): the system returns as soon as its own batches are done.
+    ComputeTaskPool::get().scope_with_executor(false, None, |scope| {
+        for scratch in others {
             scope.spawn(async move {
                 while let Some((batch, output)) = next_batch() {
                     solve(batch, output, scratch);
                 }
             });
+        }
+        // This thread takes batches too, from the start (one task fewer to
+        // allocate and to wake a thread for).
+        while let Some((batch, output)) = next_batch() {
+            solve(batch, output, &mut own[0]);
         }
     });
 }
