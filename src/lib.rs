@@ -1,5 +1,6 @@
 #![doc = include_str!("../README.md")]
 
+mod batches;
 mod bone_keys;
 pub mod components;
 #[cfg(feature = "debug")]
@@ -10,7 +11,6 @@ pub mod inspector;
 pub mod mannequin;
 #[cfg(feature = "egui")]
 pub mod panel;
-mod parts;
 mod plugins;
 pub mod retarget;
 pub mod solvers;

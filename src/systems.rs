@@ -9,15 +9,19 @@
 //! 4. solve, blend with the pre-IK pose by `weight`, and queue the local
 //!    rotations, but only finite ones.
 //!
-//! The chains are split into one contiguous part per compute thread
-//! (reading the hierarchy only). In each part, steps 1 to 3 run chain by
-//! chain, the part's chains are solved together in SIMD lanes
-//! ([`solve_two_bone_many`], [`solve_ccd_many`]; the CCD chains the lanes
-//! do not cover are solved one by one in the same call), then step 4 runs
-//! chain by chain. A sequential pass then writes every chain's queued
-//! rotations into the `Transform`s. One task per part, not per batch of
-//! entities: each task's lanes stay full, and a frame pays the task pool
-//! once per system.
+//! The chains are handed out in batches of [`BATCH_ITEMS`] to one task per
+//! compute thread ([`solve_in_batches`]), each task taking the next batch as
+//! it finishes one; they read the hierarchy only. In each batch, steps 1
+//! to 3 run chain by chain, the batch's chains are solved together in SIMD
+//! lanes ([`solve_two_bone_many`], [`solve_ccd_many`]; the CCD chains the
+//! lanes do not cover are solved one by one in the same call), then step 4
+//! runs chain by chain and the batch's rotations are queued into a buffer
+//! of its own. A sequential pass then writes the buffers into the
+//! `Transform`s, in chain order. Batches, not one share per thread: each
+//! batch's states are still in the cache when its results are applied,
+//! and a thread slowed down takes fewer batches.
+//!
+//! [`BATCH_ITEMS`]: crate::batches::BATCH_ITEMS
 
 use bevy::ecs::change_detection::{DetectChanges, Ref};
 use bevy::ecs::component::Component;
@@ -30,23 +34,23 @@ use bevy::log::warn;
 use bevy::math::{Quat, Vec3};
 use bevy::platform::time::Instant;
 
+use crate::batches::{reuse_vec, solve_in_batches};
 use crate::components::{
     CcdIk, IkChainState, IkJointLimit, IkPole, IkProblem, IkTarget, JointRecord, PendingSolve,
     TwoBoneIk,
 };
 use crate::hierarchy::{HierarchyReader, IkHierarchy};
-use crate::parts::{reuse_vec, solve_in_parts};
 use crate::solvers::{
     CcdChain, CcdReport, CcdSettings, CcdSolver, JointConstraint, JointPose, TwoBoneChain,
     TwoBoneSettings, solve_ccd_many, solve_two_bone_many,
 };
 use crate::timings::{IkPhase, IkTimings, record_ik_time};
 
-/// Solves every [`CcdIk`] chain. The chains are split into one part per
-/// compute thread; in each part, every chain is set up, all of them are
-/// solved in one [`solve_ccd_many`] call (free joints without a step cap
-/// in SIMD lanes, the others one by one on the way), and the results
-/// applied.
+/// Solves every [`CcdIk`] chain. The chains are handed out in batches to
+/// one task per compute thread; in each batch, every chain is set up, all
+/// of them are solved in one [`solve_ccd_many`] call (free joints without
+/// a step cap in SIMD lanes, the others one by one on the way), and the
+/// results applied.
 pub fn solve_ccd_chains(
     mut chains: Query<(Entity, &CcdIk, &mut IkChainState)>,
     limits: Query<Ref<'static, IkJointLimit>>,
@@ -60,23 +64,23 @@ pub fn solve_ccd_chains(
         limits: &limits,
         any_changed: !changed_limits.is_empty(),
     };
-    solve_chains_in_parts(
+    solve_chains_in_batches(
         &mut chains,
         &mut scratch,
         &mut hierarchy,
-        |part, batch, hierarchy| solve_ccd_part(part, batch, limits, hierarchy),
+        |chains, scratch, hierarchy| solve_ccd_batch(chains, scratch, limits, hierarchy),
     );
     record_ik_time(timings, IkPhase::Solve, started);
 }
 
-/// Splits the chains into one part per compute thread and solves each part
-/// with `solve_part` (which queues rotations), then writes the queued
-/// rotations, one chain after another.
-fn solve_chains_in_parts<C: Component, B: Default + Send>(
+/// Hands the chains out in batches to one task per compute thread and
+/// solves each batch with `solve_batch` (which queues rotations), then
+/// writes the queued rotations, in chain order.
+fn solve_chains_in_batches<C: Component, B: Default + Send>(
     chains: &mut Query<(Entity, &C, &mut IkChainState)>,
     scratch: &mut ChainScratch<C, B>,
     hierarchy: &mut IkHierarchy,
-    solve_part: impl Fn(&mut [ChainItem<'_, C>], &mut B, &HierarchyReader) + Sync,
+    solve_batch: impl Fn(&mut [ChainItem<'_, C>], &mut B, &HierarchyReader) + Sync,
 ) {
     let mut items: Vec<ChainItem<'_, C>> = reuse_vec(core::mem::take(&mut scratch.items));
     items.extend(
@@ -85,12 +89,12 @@ fn solve_chains_in_parts<C: Component, B: Default + Send>(
             .map(|(end, ik, state)| (end, ik, state.into_inner())),
     );
     let reader = hierarchy.reader();
-    solve_in_parts(
+    solve_in_batches(
         &mut items,
         &mut scratch.writes,
-        &mut scratch.parts,
+        &mut scratch.tasks,
         |chains, writes, batch| {
-            solve_part(chains, batch, &reader);
+            solve_batch(chains, batch, &reader);
             // Into one buffer per batch while the states are in the cache;
             // the write pass then reads the buffers, not every state again.
             for (_, _, state) in chains {
@@ -118,7 +122,7 @@ type ChainItem<'a, C> = (Entity, &'a C, &'a mut IkChainState);
 /// batch's queued rotations.
 pub struct ChainScratch<C: 'static, B> {
     items: Vec<ChainItem<'static, C>>,
-    parts: Vec<B>,
+    tasks: Vec<B>,
     writes: Vec<Vec<(Entity, Quat)>>,
 }
 
@@ -126,7 +130,7 @@ impl<C, B> Default for ChainScratch<C, B> {
     fn default() -> Self {
         Self {
             items: Vec::new(),
-            parts: Vec::new(),
+            tasks: Vec::new(),
             writes: Vec::new(),
         }
     }
@@ -141,24 +145,24 @@ struct JointLimits<'a, 'w, 's> {
     any_changed: bool,
 }
 
-/// One part's CCD batch.
+/// A task's CCD scratch, for one batch after another.
 #[derive(Default)]
 pub struct CcdBatch {
-    /// The part's chains; empty between frames.
+    /// The batch's chains; empty between batches.
     chains: Vec<CcdChain<'static>>,
     reports: Vec<CcdReport>,
     /// For the chains the lanes do not take (limits, a step cap).
     solver: CcdSolver,
 }
 
-/// [`solve_ccd_chains`] for one part of the chains.
-fn solve_ccd_part(
-    part: &mut [ChainItem<'_, CcdIk>],
+/// [`solve_ccd_chains`] for one batch of the chains.
+fn solve_ccd_batch(
+    chains: &mut [ChainItem<'_, CcdIk>],
     batch: &mut CcdBatch,
     limits: JointLimits,
     hierarchy: &HierarchyReader,
 ) {
-    for (end, ik, state) in part.iter_mut() {
+    for (end, ik, state) in chains.iter_mut() {
         match set_up_ccd_chain(*end, ik, state, limits, hierarchy) {
             Ok(SetUp::Batched(pending)) => state.ccd_batched = Some(pending),
             Ok(SetUp::Done(warning)) => conclude(*end, "CcdIk", Ok(warning), state, hierarchy),
@@ -166,7 +170,7 @@ fn solve_ccd_part(
         }
     }
     let mut solving: Vec<CcdChain<'_>> = reuse_vec(core::mem::take(&mut batch.chains));
-    for (_, _, state) in part.iter_mut() {
+    for (_, _, state) in chains.iter_mut() {
         let IkChainState {
             ccd_batched,
             poses,
@@ -192,7 +196,7 @@ fn solve_ccd_part(
         .reports
         .extend(solving.iter().map(|chain| chain.report));
     batch.chains = reuse_vec(solving);
-    for (end, ik, state) in part.iter_mut() {
+    for (end, ik, state) in chains.iter_mut() {
         if let Some(pending) = state.ccd_batched.take() {
             let report = batch.reports[pending.slot];
             let outcome = apply_ccd_solution(ik, state, report, pending.end_rotation);
@@ -253,10 +257,10 @@ fn apply_ccd_solution(
     Ok(warning)
 }
 
-/// Solves every [`TwoBoneIk`] chain. The chains are split into one part
-/// per compute thread; in each part, every chain is set up, all of them are
-/// solved in one [`solve_two_bone_many`] call (several chains per SIMD
-/// instruction), and the results applied.
+/// Solves every [`TwoBoneIk`] chain. The chains are handed out in batches
+/// to one task per compute thread; in each batch, every chain is set up,
+/// all of them are solved in one [`solve_two_bone_many`] call (several
+/// chains per SIMD instruction), and the results applied.
 pub fn solve_two_bone_chains(
     mut chains: Query<(Entity, &TwoBoneIk, &mut IkChainState)>,
     mut hierarchy: IkHierarchy,
@@ -264,22 +268,22 @@ pub fn solve_two_bone_chains(
     timings: Option<ResMut<IkTimings>>,
 ) {
     let started = Instant::now();
-    solve_chains_in_parts(
+    solve_chains_in_batches(
         &mut chains,
         &mut scratch,
         &mut hierarchy,
-        solve_two_bone_part,
+        solve_two_bone_batch,
     );
     record_ik_time(timings, IkPhase::Solve, started);
 }
 
-/// [`solve_two_bone_chains`] for one part of the chains.
-fn solve_two_bone_part(
-    part: &mut [ChainItem<'_, TwoBoneIk>],
+/// [`solve_two_bone_chains`] for one batch of the chains.
+fn solve_two_bone_batch(
+    chains: &mut [ChainItem<'_, TwoBoneIk>],
     batch: &mut Vec<TwoBoneChain>,
     hierarchy: &HierarchyReader,
 ) {
-    for (end, ik, state) in part.iter_mut() {
+    for (end, ik, state) in chains.iter_mut() {
         match set_up_two_bone_chain(*end, ik, state, hierarchy) {
             Ok(SetUp::Batched(pending)) => state.two_bone = Some(pending),
             Ok(SetUp::Done(warning)) => conclude(*end, "TwoBoneIk", Ok(warning), state, hierarchy),
@@ -287,7 +291,7 @@ fn solve_two_bone_part(
         }
     }
     batch.clear();
-    for (_, _, state) in part.iter_mut() {
+    for (_, _, state) in chains.iter_mut() {
         if let Some(pending) = &mut state.two_bone {
             pending.slot = batch.len();
             let joints = [state.poses[0], state.poses[1], state.poses[2]];
@@ -295,7 +299,7 @@ fn solve_two_bone_part(
         }
     }
     solve_two_bone_many(batch);
-    for (end, ik, state) in part.iter_mut() {
+    for (end, ik, state) in chains.iter_mut() {
         if let Some(pending) = state.two_bone.take() {
             let outcome = apply_two_bone_solution(ik, state, &batch[pending.slot], pending);
             conclude(*end, "TwoBoneIk", outcome, state, hierarchy);

@@ -13,9 +13,9 @@ use bevy::transform::components::Transform;
 
 use super::component::{AnimatedLeg, RigPass};
 use super::{BoneRef, FootPlanting, FootPlantingState, GroundHit, GroundQuery, LegReport};
+use crate::batches::{reuse_vec, solve_in_batches};
 use crate::components::{IkProblem, JointRecord, pre_ik_value};
 use crate::hierarchy::{HierarchyReader, IkHierarchy, WorldPose};
-use crate::parts::{reuse_vec, solve_in_parts};
 use crate::solvers::{
     JointPose, TwoBoneChain, TwoBoneSettings, root_drop_to_reach, rotate_joint, solve_two_bone_many,
 };
@@ -24,13 +24,13 @@ use crate::timings::{IkPhase, IkTimings, record_ik_time};
 
 /// Plants the feet of every [`FootPlanting`] rig on the ground `G`: reads
 /// each rig's animated legs, casts its ground rays, solves it, then writes
-/// the pelvis and leg bones (one rig after another). The rigs are split
-/// into one part per compute thread, and each part's legs are solved
-/// together in SIMD lanes ([`solve_two_bone_many`]). When the ground is a
-/// [`SharedGround`](super::SharedGround), each part reads, casts and solves
-/// its rigs in one pass; otherwise the rays are cast one after another (a
-/// ray may need `&mut`), between a parallel read pass and a parallel solve
-/// pass.
+/// the pelvis and leg bones (one rig after another). The rigs are handed
+/// out in batches to one task per compute thread, and each batch's legs
+/// are solved together in SIMD lanes ([`solve_two_bone_many`]). When the
+/// ground is a [`SharedGround`](super::SharedGround), each batch reads,
+/// casts and solves its rigs in one pass; otherwise the rays are cast one
+/// after another (a ray may need `&mut`), between a parallel read pass and
+/// a parallel solve pass.
 pub fn plant_feet<G: GroundQuery>(
     time: Res<Time>,
     mut rigs: Query<(Entity, Ref<FootPlanting>, &mut FootPlantingState)>,
@@ -49,7 +49,7 @@ pub fn plant_feet<G: GroundQuery>(
     );
     let reader = hierarchy.reader();
     if let Some(shared) = G::shared(&ground) {
-        solve_in_parts(
+        solve_in_batches(
             &mut items,
             &mut scratch.writes,
             &mut scratch.legs,
@@ -67,7 +67,7 @@ pub fn plant_feet<G: GroundQuery>(
             },
         );
     } else {
-        solve_in_parts(
+        solve_in_batches(
             &mut items,
             &mut scratch.writes,
             &mut scratch.legs,
@@ -82,7 +82,7 @@ pub fn plant_feet<G: GroundQuery>(
                 G::cast_down(&mut ground, origin, up, distance)
             });
         }
-        solve_in_parts(
+        solve_in_batches(
             &mut items,
             &mut scratch.writes,
             &mut scratch.legs,
@@ -170,7 +170,7 @@ fn cast_rays(
 }
 
 /// Pass 3 for one rig: [`plan_rig`] if its legs were read, its legs
-/// queued into `legs` (its part's batch).
+/// queued into `legs` (its batch's legs).
 fn plan_rig_pass(
     rig: &FootPlanting,
     state: &mut FootPlantingState,
@@ -189,16 +189,16 @@ fn plan_rig_pass(
     }
 }
 
-/// Pass 4 for a part: its planned legs solved together, then each rig
+/// Pass 4 for a batch: its planned legs solved together, then each rig
 /// finished ([`finish_rig`]) and the frame's outcome reported (each kind
 /// of problem warned about once).
 fn solve_planned_rigs(
-    part: &mut [RigItem<'_>],
+    rigs: &mut [RigItem<'_>],
     legs: &mut [TwoBoneChain],
     hierarchy: &HierarchyReader,
 ) {
     solve_two_bone_many(legs);
-    for (root, rig, state) in part {
+    for (root, rig, state) in rigs {
         let outcome = match state.outcome {
             RigPass::Planned { warning, first_leg } => {
                 let solved = &legs[first_leg..first_leg + rig.legs.len()];
@@ -292,7 +292,7 @@ fn read_rig(
 
 /// Pass 3: with the ground hits in, smooths the offsets, lowers the pelvis
 /// and pushes each leg's two-bone chain onto `batch`, to be solved with the
-/// other legs of the part.
+/// other legs of the batch.
 fn plan_rig(
     rig: &FootPlanting,
     state: &mut FootPlantingState,
@@ -398,7 +398,7 @@ fn plan_rig(
     Ok(())
 }
 
-/// Pass 4, after the part's legs were solved (`solved`: this rig's): turns
+/// Pass 4, after the batch's legs were solved (`solved`: this rig's): turns
 /// the soles to the ground, blends by `weight`, and replaces the queued
 /// pre-IK pose with the result, all of it or (on a non-finite rotation)
 /// none of it.

@@ -1,6 +1,6 @@
-//! Work split into one part per compute thread, and buffers of borrows
-//! kept across frames: what the IK systems share to run in parallel
-//! without allocating.
+//! Work handed out in batches to one task per compute thread, and buffers
+//! of borrows kept across frames: what the IK systems share to run in
+//! parallel without allocating.
 
 use bevy::tasks::ComputeTaskPool;
 use std::sync::{Mutex, PoisonError};
@@ -14,7 +14,7 @@ use std::sync::{Mutex, PoisonError};
 /// a task each. The tasks take the next batch as they finish one, so a
 /// thread slowed down (by a costlier batch, or by other work on its core)
 /// takes fewer: the tasks end together.
-pub(crate) fn solve_in_parts<T: Send, O: Default + Send, S: Default + Send>(
+pub(crate) fn solve_in_batches<T: Send, O: Default + Send, S: Default + Send>(
     items: &mut [T],
     outputs: &mut Vec<O>,
     scratch: &mut Vec<S>,
@@ -67,7 +67,7 @@ pub(crate) fn solve_in_parts<T: Send, O: Default + Send, S: Default + Send>(
     });
 }
 
-/// How many items [`solve_in_parts`] hands `solve` at a time: enough to
+/// How many items [`solve_in_batches`] hands `solve` at a time: enough to
 /// keep the SIMD lanes full, few enough that each item's state is still in
 /// the cache when its results are applied (at 10,000 characters, one pass
 /// over all the states leaves the cache before the next begins), and that
@@ -103,7 +103,7 @@ mod tests {
             }
             let mut scratch: Vec<(usize, usize)> = Vec::new();
             let mut outputs: Vec<Vec<u32>> = Vec::new();
-            solve_in_parts(
+            solve_in_batches(
                 &mut items,
                 &mut outputs,
                 &mut scratch,
@@ -144,7 +144,7 @@ mod tests {
         // take more than half (with fixed parts it would take 8 of 16).
         let mut scratch: Vec<(usize, usize)> = vec![(0, 0), (1, 0)];
         let mut outputs: Vec<()> = Vec::new();
-        solve_in_parts(
+        solve_in_batches(
             &mut items,
             &mut outputs,
             &mut scratch,
