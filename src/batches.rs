@@ -16,8 +16,8 @@ use std::sync::{Mutex, PoisonError};
 /// takes fewer: the tasks end together.
 pub(crate) fn solve_in_batches<T: Send, O: Default + Send, S: Default + Send>(
     items: &mut [T],
-    outputs: &mut Vec<O>,
-    scratch: &mut Vec<S>,
+    outputs: &mut Vec<CacheLine<O>>,
+    scratch: &mut Vec<CacheLine<S>>,
     solve: impl Fn(&mut [T], &mut O, &mut S) + Sync,
 ) {
     /// Fewest items per task: below that, a task costs more than it saves.
@@ -25,16 +25,16 @@ pub(crate) fn solve_in_batches<T: Send, O: Default + Send, S: Default + Send>(
     let threads = ComputeTaskPool::try_get().map_or(1, |pool| pool.thread_num());
     let tasks = threads.min(items.len() / MIN_PART).max(1);
     if scratch.len() < tasks {
-        scratch.resize_with(tasks, S::default);
+        scratch.resize_with(tasks, CacheLine::default);
     }
     let batches = items.len().div_ceil(BATCH_ITEMS);
     if outputs.len() < batches {
-        outputs.resize_with(batches, O::default);
+        outputs.resize_with(batches, CacheLine::default);
     }
     let batches = items.chunks_mut(BATCH_ITEMS).zip(outputs.iter_mut());
     if tasks == 1 {
         for (batch, output) in batches {
-            solve(batch, output, &mut scratch[0]);
+            solve(batch, &mut output.0, &mut scratch[0].0);
         }
         return;
     }
@@ -55,17 +55,25 @@ pub(crate) fn solve_in_batches<T: Send, O: Default + Send, S: Default + Send>(
         for scratch in others {
             scope.spawn(async move {
                 while let Some((batch, output)) = next_batch() {
-                    solve(batch, output, scratch);
+                    solve(batch, &mut output.0, &mut scratch.0);
                 }
             });
         }
         // This thread takes batches too, from the start (one task fewer to
         // allocate and to wake a thread for).
         while let Some((batch, output)) = next_batch() {
-            solve(batch, output, &mut own[0]);
+            solve(batch, &mut output.0, &mut own[0].0);
         }
     });
 }
+
+/// A value alone on its cache lines (128 bytes: x86 prefetches lines in
+/// pairs). The tasks' scratch and the batches' outputs sit side by side in
+/// their `Vec`s; without this, two threads pushing into neighbouring ones
+/// would keep taking the shared line from each other.
+#[derive(Default)]
+#[repr(align(128))]
+pub(crate) struct CacheLine<T>(pub(crate) T);
 
 /// How many items [`solve_in_batches`] hands `solve` at a time: enough to
 /// keep the SIMD lanes full, few enough that each item's state is still in
@@ -101,8 +109,8 @@ mod tests {
             for (index, item) in items.iter_mut().enumerate() {
                 *item = index as u32;
             }
-            let mut scratch: Vec<(usize, usize)> = Vec::new();
-            let mut outputs: Vec<Vec<u32>> = Vec::new();
+            let mut scratch: Vec<CacheLine<(usize, usize)>> = Vec::new();
+            let mut outputs: Vec<CacheLine<Vec<u32>>> = Vec::new();
             solve_in_batches(
                 &mut items,
                 &mut outputs,
@@ -123,11 +131,11 @@ mod tests {
                 "{len} items"
             );
             // Each batch's output is its own, in item order.
-            let queued: Vec<u32> = outputs.iter().flatten().copied().collect();
+            let queued: Vec<u32> = outputs.iter().flat_map(|o| o.0.iter()).copied().collect();
             assert_eq!(queued, (0..len as u32).collect::<Vec<_>>());
-            assert_eq!(scratch.iter().map(|s| s.0).sum::<usize>(), len);
+            assert_eq!(scratch.iter().map(|s| s.0.0).sum::<usize>(), len);
             assert_eq!(
-                scratch.iter().map(|s| s.1).sum::<usize>(),
+                scratch.iter().map(|s| s.0.1).sum::<usize>(),
                 len.div_ceil(BATCH_ITEMS)
             );
             // Tasks only when each gets at least 32 items.
@@ -142,8 +150,8 @@ mod tests {
         let mut items = vec![0u32; 16 * BATCH_ITEMS];
         // Task 0's batches take 5 ms each, task 1's nothing: task 1 must
         // take more than half (with fixed parts it would take 8 of 16).
-        let mut scratch: Vec<(usize, usize)> = vec![(0, 0), (1, 0)];
-        let mut outputs: Vec<()> = Vec::new();
+        let mut scratch = vec![CacheLine((0, 0)), CacheLine((1, 0))];
+        let mut outputs: Vec<CacheLine<()>> = Vec::new();
         solve_in_batches(
             &mut items,
             &mut outputs,
@@ -155,8 +163,9 @@ mod tests {
                 *batches += 1;
             },
         );
-        assert_eq!(scratch[0].1 + scratch[1].1, 16);
-        assert!(scratch[1].1 > 8, "batches taken: {scratch:?}");
+        let taken = [scratch[0].0.1, scratch[1].0.1];
+        assert_eq!(taken[0] + taken[1], 16);
+        assert!(taken[1] > 8, "batches taken: {taken:?}");
     }
 
     #[test]

@@ -34,7 +34,7 @@ use bevy::log::warn;
 use bevy::math::{Quat, Vec3};
 use bevy::platform::time::Instant;
 
-use crate::batches::{reuse_vec, solve_in_batches};
+use crate::batches::{CacheLine, reuse_vec, solve_in_batches};
 use crate::components::{
     CcdIk, IkChainState, IkJointLimit, IkPole, IkProblem, IkTarget, JointRecord, PendingSolve,
     TwoBoneIk,
@@ -106,7 +106,7 @@ fn solve_chains_in_batches<C: Component, B: Default + Send>(
         scratch
             .writes
             .iter_mut()
-            .flat_map(|writes| writes.drain(..)),
+            .flat_map(|writes| writes.0.drain(..)),
         hierarchy,
     );
     scratch.items = reuse_vec(items);
@@ -122,8 +122,8 @@ type ChainItem<'a, C> = (Entity, &'a C, &'a mut IkChainState);
 /// batch's queued rotations.
 pub struct ChainScratch<C: 'static, B> {
     items: Vec<ChainItem<'static, C>>,
-    tasks: Vec<B>,
-    writes: Vec<Vec<(Entity, Quat)>>,
+    tasks: Vec<CacheLine<B>>,
+    writes: Vec<CacheLine<Vec<(Entity, Quat)>>>,
 }
 
 impl<C, B> Default for ChainScratch<C, B> {

@@ -13,7 +13,7 @@ use bevy::transform::components::Transform;
 
 use super::component::{AnimatedLeg, RigPass};
 use super::{BoneRef, FootPlanting, FootPlantingState, GroundHit, GroundQuery, LegReport};
-use crate::batches::{reuse_vec, solve_in_batches};
+use crate::batches::{CacheLine, reuse_vec, solve_in_batches};
 use crate::components::{IkProblem, JointRecord, pre_ik_value};
 use crate::hierarchy::{HierarchyReader, IkHierarchy, WorldPose};
 use crate::solvers::{
@@ -100,7 +100,7 @@ pub fn plant_feet<G: GroundQuery>(
         scratch
             .writes
             .iter_mut()
-            .flat_map(|writes| writes.drain(..)),
+            .flat_map(|writes| writes.0.drain(..)),
         &mut hierarchy,
     );
     scratch.items = reuse_vec(items);
@@ -117,8 +117,8 @@ type RigItem<'a> = (Entity, Ref<'a, FootPlanting>, &'a mut FootPlantingState);
 #[derive(Default)]
 pub struct RigScratch {
     items: Vec<RigItem<'static>>,
-    legs: Vec<Vec<TwoBoneChain>>,
-    writes: Vec<Vec<BoneWrite>>,
+    legs: Vec<CacheLine<Vec<TwoBoneChain>>>,
+    writes: Vec<CacheLine<Vec<BoneWrite>>>,
 }
 
 /// What the write pass puts into a bone's `Transform`.
