@@ -9,9 +9,9 @@
 //! 4. solve, blend with the pre-IK pose by `weight`, and queue the local
 //!    rotations, but only finite ones.
 //!
-//! The chains are handed out in batches of [`BATCH_ITEMS`] to one task per
-//! compute thread ([`solve_in_batches`]), each task taking the next batch as
-//! it finishes one; they read the hierarchy only. In each batch, steps 1
+//! The chains are handed out in batches of 64 to one task per compute
+//! thread, each task taking the next batch as it finishes one; they read
+//! the hierarchy only. In each batch, steps 1
 //! to 3 run chain by chain, the batch's chains are solved together in SIMD
 //! lanes ([`solve_two_bone_many`], [`solve_ccd_many`]; the CCD chains the
 //! lanes do not cover are solved one by one in the same call), then step 4
@@ -20,8 +20,6 @@
 //! `Transform`s, in chain order. Batches, not one share per thread: each
 //! batch's states are still in the cache when its results are applied,
 //! and a thread slowed down takes fewer batches.
-//!
-//! [`BATCH_ITEMS`]: crate::batches::BATCH_ITEMS
 
 use bevy::ecs::change_detection::{DetectChanges, Ref};
 use bevy::ecs::component::Component;
