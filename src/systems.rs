@@ -11,12 +11,12 @@
 //!
 //! The chains are handed out in batches of 64 to one task per compute
 //! thread, each task taking the next batch as it finishes one; they read
-//! the hierarchy only. In each batch, steps 1
-//! to 3 run chain by chain, the batch's chains are solved together in SIMD
-//! lanes ([`solve_two_bone_many`], [`solve_ccd_many`]; the CCD chains the
-//! lanes do not cover are solved one by one in the same call), then step 4
-//! runs chain by chain and the batch's rotations are queued into a buffer
-//! of its own. A sequential pass then writes the buffers into the
+//! the hierarchy only. In each batch, steps 1 to 3 run chain by chain, the
+//! batch's chains are solved together in SIMD lanes
+//! ([`solve_two_bone_many`], [`solve_ccd_many`]; the CCD chains the lanes
+//! do not cover are solved one by one in the same call), then step 4 runs
+//! chain by chain and the batch's rotations are queued into a buffer of
+//! its own. A sequential pass then writes the buffers into the
 //! `Transform`s, in chain order. Batches, not one share per thread: each
 //! batch's states are still in the cache when its results are applied,
 //! and a thread slowed down takes fewer batches.
