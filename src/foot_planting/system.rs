@@ -54,16 +54,12 @@ pub fn plant_feet<G: GroundQuery>(
             &mut scratch.writes,
             &mut scratch.legs,
             |rigs, writes, legs| {
-                legs.clear();
-                for (root, rig, state) in rigs.iter_mut() {
+                plant_batch(rigs, writes, legs, dt, &reader, |(root, rig, state)| {
                     read_rig_pass(*root, rig, state, &reader);
                     cast_rays(rig, state, |origin, up, distance| {
                         shared.cast_down(origin, up, distance)
                     });
-                    plan_rig_pass(rig, state, dt, legs);
-                }
-                solve_planned_rigs(rigs, legs, &reader);
-                queue_pending_poses(rigs, writes);
+                });
             },
         );
     } else {
@@ -86,14 +82,7 @@ pub fn plant_feet<G: GroundQuery>(
             &mut items,
             &mut scratch.writes,
             &mut scratch.legs,
-            |rigs, writes, legs| {
-                legs.clear();
-                for (_, rig, state) in rigs.iter_mut() {
-                    plan_rig_pass(rig, state, dt, legs);
-                }
-                solve_planned_rigs(rigs, legs, &reader);
-                queue_pending_poses(rigs, writes);
-            },
+            |rigs, writes, legs| plant_batch(rigs, writes, legs, dt, &reader, |_| {}),
         );
     }
     write_bones(
@@ -126,6 +115,27 @@ pub struct RigScratch {
 pub(crate) enum BoneWrite {
     Rotation(Entity, Quat),
     Translation(Entity, Vec3),
+}
+
+/// Passes 3 and 4 for a batch of rigs, each rig first given to `read` (for
+/// passes 1 and 2, when they run in the same batch), then the batch's
+/// writes queued into `writes`.
+fn plant_batch(
+    rigs: &mut [RigItem<'_>],
+    writes: &mut Vec<BoneWrite>,
+    legs: &mut Vec<TwoBoneChain>,
+    dt: f32,
+    hierarchy: &HierarchyReader,
+    mut read: impl FnMut(&mut RigItem<'_>),
+) {
+    legs.clear();
+    for item in rigs.iter_mut() {
+        read(item);
+        let (_, rig, state) = item;
+        plan_rig_pass(rig, state, dt, legs);
+    }
+    solve_planned_rigs(rigs, legs, hierarchy);
+    queue_pending_poses(rigs, writes);
 }
 
 /// Pass 1 for one rig: [`read_rig`], its outcome kept for the next passes.
@@ -261,15 +271,20 @@ fn read_rig(
     }
     let up = rig.up.normalize();
     let pelvis = state.bones[0];
-    state.pelvis_parent = hierarchy
-        .parent_world_pose(pelvis)
-        .ok_or(IkProblem::BadJoint(pelvis))?;
+    let root_pose = hierarchy
+        .world_pose(root)
+        .ok_or(IkProblem::BadJoint(root))?;
+    state.pelvis_parent = match hierarchy.parent(pelvis) {
+        // The usual rig: the pelvis hangs from the root, whose pose is
+        // known; no second walk up the hierarchy.
+        Some(parent) if parent == root => root_pose,
+        _ => hierarchy
+            .parent_world_pose(pelvis)
+            .ok_or(IkProblem::BadJoint(pelvis))?,
+    };
     // The pelvis in its pre-IK pose, once for all the legs hung from it.
     let pelvis_world = state.pelvis_parent.child(&state.pre_ik_locals[0]);
-    let root_position = hierarchy
-        .world_pose(root)
-        .ok_or(IkProblem::BadJoint(root))?
-        .translation();
+    let root_position = root_pose.translation();
     state.floor = root_position.dot(up);
     // Smoothing starts afresh after a teleport.
     state.teleported = state
