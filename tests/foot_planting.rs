@@ -408,3 +408,133 @@ fn rigs_planted_together_match_each_planted_alone() {
         assert_eq!(planted(&[rig])[0], together[rig], "rig {rig}");
     }
 }
+
+/// A still rig whose thighs hang from a socket bone below the pelvis (so
+/// foot planting rebuilds each hip's parent by walking up through the
+/// pelvis) plants its feet exactly as the same rig with the thighs right
+/// under the pelvis, frame after frame, and reports the same animated
+/// ankles and targets: the walk takes the pelvis at its pre-IK pose, not
+/// at what IK wrote last frame.
+#[test]
+fn thighs_below_a_socket_bone_plant_like_thighs_under_the_pelvis() {
+    use bevy_ik_rig::foot_planting::{BoneRef, FootPlanting, FootPlantingLeg};
+
+    // Under each rig (at x = -10 and 10), the left foot is over a 6 cm
+    // step, the right one over a 4 cm dip.
+    let ground = HeightField::new(|p: Vec2| {
+        if p.x - (p.x / 10.0).round() * 10.0 > 0.0 {
+            0.06
+        } else {
+            -0.04
+        }
+    });
+    let mut app = headless_app_with(|app| {
+        app.add_plugins(FootPlantingPlugin::<HeightFieldGround>::default())
+            .insert_resource(ground);
+    });
+    let world = app.world_mut();
+    // Returns the rig's root and ankles.
+    let mut spawn_rig = |x: f32, sockets: bool| {
+        let root = world.spawn(Transform::from_xyz(x, 0.0, 0.0)).id();
+        let pelvis = world
+            .spawn((
+                Transform::from_xyz(0.0, 0.96, 0.0).with_rotation(Quat::from_rotation_y(0.2)),
+                ChildOf(root),
+            ))
+            .id();
+        let mut legs = Vec::new();
+        let mut ankles = Vec::new();
+        for side in [1.0, -1.0] {
+            let hip_offset = Vec3::new(0.1 * side, -0.02, 0.0);
+            let (hip_parent, hip_at) = if sockets {
+                let socket = world
+                    .spawn((
+                        Transform::from_translation(0.5 * hip_offset)
+                            .with_rotation(Quat::from_rotation_x(0.1)),
+                        ChildOf(pelvis),
+                    ))
+                    .id();
+                let at = Quat::from_rotation_x(-0.1) * (0.5 * hip_offset);
+                (
+                    socket,
+                    Transform::from_translation(at).with_rotation(Quat::from_rotation_x(-0.1)),
+                )
+            } else {
+                (pelvis, Transform::from_translation(hip_offset))
+            };
+            let hip = world.spawn((hip_at, ChildOf(hip_parent))).id();
+            let knee = world
+                .spawn((Transform::from_xyz(0.0, -0.44, 0.03), ChildOf(hip)))
+                .id();
+            let ankle = world
+                .spawn((Transform::from_xyz(0.0, -0.42, -0.03), ChildOf(knee)))
+                .id();
+            legs.push(FootPlantingLeg {
+                hip: BoneRef::Entity(hip),
+                knee: BoneRef::Entity(knee),
+                ankle: BoneRef::Entity(ankle),
+                foot_height: None,
+            });
+            ankles.push(ankle);
+        }
+        world.entity_mut(root).insert(FootPlanting {
+            pelvis: BoneRef::Entity(pelvis),
+            legs,
+            foot_height: 0.08,
+            ..FootPlanting::scaled(0.86)
+        });
+        (root, ankles)
+    };
+    let direct = spawn_rig(-10.0, false);
+    let socketed = spawn_rig(10.0, true);
+    let pose = |app: &App, (root, ankles): &(Entity, Vec<Entity>)| {
+        let state = app.world().get::<FootPlantingState>(*root).unwrap();
+        assert_eq!(state.problem(), None);
+        let root_x = global_translation(app, *root).x;
+        let ankles: Vec<Vec3> = ankles
+            .iter()
+            .map(|&ankle| global_translation(app, ankle) - Vec3::X * root_x)
+            .collect();
+        (state.pelvis_offset(), ankles, state.legs().to_vec())
+    };
+    let mut first = None;
+    for frame in 0..40 {
+        app.update();
+        let (direct_offset, direct_ankles, direct_legs) = pose(&app, &direct);
+        let (offset, ankles, legs) = pose(&app, &socketed);
+        assert!(
+            (offset - direct_offset).abs() < 1e-5,
+            "frame {frame}: {offset} against {direct_offset}"
+        );
+        for (a, b) in ankles.iter().zip(&direct_ankles) {
+            assert!(a.abs_diff_eq(*b, 1e-5), "frame {frame}: {a} against {b}");
+        }
+        // The reports too (what the gizmos draw): the animated ankle is read
+        // with the pelvis at its pre-IK pose.
+        for (leg, direct_leg) in legs.iter().zip(&direct_legs) {
+            let shift = Vec3::X * 20.0;
+            assert!(
+                leg.error < 1e-4 && direct_leg.error < 1e-4,
+                "frame {frame}: {leg:?}"
+            );
+            assert!(
+                (leg.animated_ankle - shift).abs_diff_eq(direct_leg.animated_ankle, 1e-5)
+                    && (leg.ankle_target - shift).abs_diff_eq(direct_leg.ankle_target, 1e-5),
+                "frame {frame}: {leg:?} against {direct_leg:?}"
+            );
+        }
+        if frame == 20 {
+            first = Some((offset, ankles));
+        } else if frame > 20 {
+            // Settled, and no build-up from frame to frame.
+            let (settled_offset, settled_ankles) = first.as_ref().unwrap();
+            assert!((offset - settled_offset).abs() < 1e-5, "frame {frame}");
+            for (a, b) in ankles.iter().zip(settled_ankles) {
+                assert!(a.abs_diff_eq(*b, 1e-5), "frame {frame}");
+            }
+        }
+    }
+    // The dip is reached by lowering the pelvis.
+    let (offset, _, _) = pose(&app, &socketed);
+    assert!(offset < -0.03, "pelvis offset {offset}");
+}
