@@ -177,7 +177,8 @@ pub struct IkChainState {
     pub(crate) two_bone: Option<PendingSolve<TwoBoneSettings>>,
     /// A CCD problem set up this frame, waiting for the batched solve.
     pub(crate) ccd_batched: Option<PendingSolve<CcdSettings>>,
-    /// Rotations solved this frame, written after the parallel solve pass.
+    /// Rotations queued this frame (solved, or a pre-IK pose given back);
+    /// moved into their batch's write buffer when the batch is done.
     pub(crate) writes: Vec<(Entity, Quat)>,
     pub(crate) error: f32,
     pub(crate) iterations: u32,

@@ -522,14 +522,13 @@ fn leg_chain(
     let bones = 1 + 3 * leg..4 + 3 * leg;
     let hip = state.bones[bones.start];
     let mut below_pelvis = false;
+    // A rig bone's local transform is its pre-IK one, read this frame.
     let pre_ik = |entity: Entity, transform: &Transform| {
-        let mut local = *transform;
-        if entity == pelvis {
-            local.translation = state.pelvis_base;
-        } else if let Some(record) = state.records.iter().find(|r| r.entity == entity) {
-            local.rotation = record.base;
-        }
-        local
+        state
+            .bones
+            .iter()
+            .position(|&bone| bone == entity)
+            .map_or(*transform, |index| state.pre_ik_locals[index])
     };
     let parent = match hierarchy.parent(hip) {
         // The usual rig: the thigh hangs from the pelvis, whose pose is
