@@ -423,8 +423,9 @@ fn batched_solve_matches_one_solve_per_chain() {
     assert!(share >= 0.95, "only {share} of chains solved the same");
 }
 
-/// The `CcdIk` system solves its chains together (lanes, one part per
-/// compute thread; limited or capped chains one by one on the way). Each
+/// The `CcdIk` system solves its chains together (lanes, in batches shared
+/// by the compute threads; limited or capped chains one by one on the
+/// way). Each
 /// chain must come out exactly as when it is the only one solved that
 /// frame, and reach its target.
 #[test]
@@ -432,7 +433,7 @@ fn chains_solved_together_in_the_app_match_each_solved_alone() {
     use bevy::prelude::{App, ChildOf, Entity, Transform};
     use bevy_ik_rig::{CcdIk, IkChainState, IkJointLimit};
 
-    // Two compute threads, so the chains are split into parts.
+    // Two compute threads, so the batches are shared by two tasks.
     assert!(
         common::two_compute_threads() >= 2,
         "the parallel path is not tested"

@@ -356,8 +356,8 @@ fn no_ground_nan_ground_and_teleports_are_survived() {
     );
 }
 
-/// Rigs planted together (split into parts over two compute threads, each
-/// part reading, casting and solving its rigs) come out exactly as each
+/// Rigs planted together (in batches shared by two compute threads, each
+/// batch reading, casting and solving its rigs) come out exactly as each
 /// rig planted alone.
 #[test]
 fn rigs_planted_together_match_each_planted_alone() {

@@ -38,7 +38,7 @@ pub fn headless_app_with(extend: impl FnOnce(&mut App)) -> App {
 }
 
 /// At least two compute threads, whatever the machine, so the IK systems'
-/// parallel paths (chains and rigs split into one part per thread) are
+/// parallel paths (chains and rigs handed out in batches to two tasks) are
 /// what the tests run. Bevy's task pools are set once per process: the
 /// first app of a test binary sets them, later `TaskPoolPlugin`s keep them.
 pub fn two_compute_threads() -> usize {
