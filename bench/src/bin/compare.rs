@@ -253,18 +253,45 @@ fn peer(quick: bool) {
     println!("|---|---|---|---|---|---|");
     // The peer stops once the squared distance is below 0.001: 3.16 cm.
     let peer_tolerance = 0.001f32.sqrt();
-    for (joints, iterations) in [(2, 10), (6, 10)] {
-        let mut times = Vec::new();
-        let runs: &[(Side, Option<f32>)] = if joints == 2 {
-            &[(Side::Ours, None), (Side::Peer, None)]
+    /// One row: whose solver, its iteration cap, our CCD's tolerance (1e-3
+    /// x reach unless given).
+    #[derive(Clone, Copy)]
+    struct Row {
+        side: Side,
+        iterations: u32,
+        tolerance: Option<f32>,
+    }
+    let ours = |iterations, tolerance| Row {
+        side: Side::Ours,
+        iterations,
+        tolerance,
+    };
+    let peer_row = Row {
+        side: Side::Peer,
+        iterations: 10,
+        tolerance: None,
+    };
+    for joints in [2, 6] {
+        let rows = if joints == 2 {
+            vec![ours(10, None), peer_row]
         } else {
-            &[
-                (Side::Ours, None),
-                (Side::Ours, Some(peer_tolerance)),
-                (Side::Peer, None),
+            // 10 iterations leave a few of our chains further off than the
+            // peer's worst; 16 is the cap at which ours is as accurate as
+            // the peer's or better in all three columns.
+            vec![
+                ours(10, None),
+                ours(16, None),
+                ours(10, Some(peer_tolerance)),
+                peer_row,
             ]
         };
-        for &(side, tolerance) in runs {
+        let mut times = Vec::new();
+        for row in &rows {
+            let Row {
+                side,
+                iterations,
+                tolerance,
+            } = *row;
             let figures = peer_run(PeerRun {
                 side,
                 joints,
@@ -294,18 +321,12 @@ fn peer(quick: bool) {
                 figures.mean_error,
                 figures.max_error
             );
-            times.push(figures.ms_per_frame);
+            times.push((name, figures.ms_per_frame));
         }
-        let peer = times[times.len() - 1];
-        println!(
-            "| | peer time / ours (first row) | {:.2} | | | |",
-            peer / times[0]
-        );
-        if times.len() == 3 {
-            println!(
-                "| | peer time / ours at the peer's tolerance | {:.2} | | | |",
-                peer / times[1]
-            );
+        let (_, peer) = times.pop().expect("the peer's row is last");
+        for (name, ours) in &times {
+            let name = name.trim_start_matches("bevy_ik_rig ");
+            println!("| | peer time / ours ({name}) | {:.2} | | | |", peer / ours);
         }
     }
     println!();

@@ -1,13 +1,14 @@
 //! One row of the bevy_mod_inverse_kinematics comparison, alone and for as
 //! many frames as asked: for profiling one side (`perf record`).
 //!
-//! `cargo run --release -p bevy_ik_rig_bench --bin peer_row -- ours|peer JOINTS FRAMES`
+//! `cargo run --release -p bevy_ik_rig_bench --bin peer_row -- ours|peer JOINTS FRAMES [ITERATIONS]`
+//! (10 iterations unless given)
 
 use bevy_ik_rig_bench::peer::{PeerRun, Side, peer_run};
 
 fn main() {
     let args: Vec<String> = std::env::args().skip(1).collect();
-    let usage = "peer_row ours|peer JOINTS FRAMES";
+    let usage = "peer_row ours|peer JOINTS FRAMES [ITERATIONS]";
     let side = match args.first().map(String::as_str) {
         Some("ours") => Side::Ours,
         Some("peer") => Side::Peer,
@@ -19,20 +20,22 @@ fn main() {
             .unwrap_or_else(|| panic!("{usage}"))
     };
     let (joints, frames) = (number(1), number(2));
+    let iterations = if args.len() > 3 { number(3) as u32 } else { 10 };
     let figures = peer_run(PeerRun {
         side,
         joints,
         chains: 1000,
-        iterations: 10,
+        iterations,
         tolerance: None,
         warmup: 30,
         frames,
         seed: 11,
     });
     println!(
-        "{side:?}, 1000 x {joints} joints: {:.3} ms per frame in IK, {:.1} % reached, mean error {:.2e}",
+        "{side:?}, 1000 x {joints} joints, {iterations} iterations: {:.3} ms per frame in IK, {:.1} % reached, mean error {:.2e}, max error {:.2e}",
         figures.ms_per_frame,
         100.0 * figures.reached_share,
-        figures.mean_error
+        figures.mean_error,
+        figures.max_error
     );
 }
