@@ -10,8 +10,8 @@ use std::sync::{Mutex, PoisonError};
 /// number of tasks, once) and each batch with its own output (`outputs`
 /// grows to the number of batches, once: the `n`th batch gets the `n`th,
 /// whichever task takes it, so what the batches queue reads back in item
-/// order); in place when there is one thread or too few items to be worth
-/// a task each. The tasks take the next batch as they finish one, so a
+/// order, with [`drain_in_order`]); in place when there is one thread or
+/// too few items to be worth a task each. The tasks take the next batch as they finish one, so a
 /// thread slowed down (by a costlier batch, or by other work on its core)
 /// takes fewer: the tasks end together.
 pub(crate) fn solve_in_batches<T: Send, O: Default + Send, S: Default + Send>(
@@ -65,6 +65,12 @@ pub(crate) fn solve_in_batches<T: Send, O: Default + Send, S: Default + Send>(
             solve(batch, &mut output.0, &mut own[0].0);
         }
     });
+}
+
+/// What the batches queued into their outputs (see [`solve_in_batches`]),
+/// taken out in item order; the buffers stay for the next frame.
+pub(crate) fn drain_in_order<T>(outputs: &mut [CacheLine<Vec<T>>]) -> impl Iterator<Item = T> + '_ {
+    outputs.iter_mut().flat_map(|output| output.0.drain(..))
 }
 
 /// A value alone on its cache lines (128 bytes: x86 prefetches lines in
@@ -131,8 +137,9 @@ mod tests {
                 "{len} items"
             );
             // Each batch's output is its own, in item order.
-            let queued: Vec<u32> = outputs.iter().flat_map(|o| o.0.iter()).copied().collect();
+            let queued: Vec<u32> = drain_in_order(&mut outputs).collect();
             assert_eq!(queued, (0..len as u32).collect::<Vec<_>>());
+            assert!(outputs.iter().all(|output| output.0.is_empty()));
             assert_eq!(scratch.iter().map(|s| s.0.0).sum::<usize>(), len);
             assert_eq!(
                 scratch.iter().map(|s| s.0.1).sum::<usize>(),

@@ -32,7 +32,7 @@ use bevy::log::warn;
 use bevy::math::{Quat, Vec3};
 use bevy::platform::time::Instant;
 
-use crate::batches::{CacheLine, reuse_vec, solve_in_batches};
+use crate::batches::{CacheLine, drain_in_order, reuse_vec, solve_in_batches};
 use crate::components::{
     CcdIk, IkChainState, IkJointLimit, IkPole, IkProblem, IkTarget, JointRecord, PendingSolve,
     TwoBoneIk,
@@ -100,13 +100,7 @@ fn solve_chains_in_batches<C: Component, B: Default + Send>(
             }
         },
     );
-    write_rotations(
-        scratch
-            .writes
-            .iter_mut()
-            .flat_map(|writes| writes.0.drain(..)),
-        hierarchy,
-    );
+    write_rotations(drain_in_order(&mut scratch.writes), hierarchy);
     scratch.items = reuse_vec(items);
 }
 

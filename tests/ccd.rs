@@ -425,9 +425,8 @@ fn batched_solve_matches_one_solve_per_chain() {
 
 /// The `CcdIk` system solves its chains together (lanes, in batches shared
 /// by the compute threads; limited or capped chains one by one on the
-/// way). Each
-/// chain must come out exactly as when it is the only one solved that
-/// frame, and reach its target.
+/// way). Each chain must come out exactly as when it is the only one
+/// solved that frame, and reach its target.
 #[test]
 fn chains_solved_together_in_the_app_match_each_solved_alone() {
     use bevy::prelude::{App, ChildOf, Entity, Transform};

@@ -13,7 +13,7 @@ use bevy::transform::components::Transform;
 
 use super::component::{AnimatedLeg, RigPass};
 use super::{BoneRef, FootPlanting, FootPlantingState, GroundHit, GroundQuery, LegReport};
-use crate::batches::{CacheLine, reuse_vec, solve_in_batches};
+use crate::batches::{CacheLine, drain_in_order, reuse_vec, solve_in_batches};
 use crate::components::{IkProblem, JointRecord, pre_ik_value};
 use crate::hierarchy::{HierarchyReader, IkHierarchy, WorldPose};
 use crate::solvers::{
@@ -85,13 +85,7 @@ pub fn plant_feet<G: GroundQuery>(
             |rigs, writes, legs| plant_batch(rigs, writes, legs, dt, &reader, |_| {}),
         );
     }
-    write_bones(
-        scratch
-            .writes
-            .iter_mut()
-            .flat_map(|writes| writes.0.drain(..)),
-        &mut hierarchy,
-    );
+    write_bones(drain_in_order(&mut scratch.writes), &mut hierarchy);
     scratch.items = reuse_vec(items);
     record_ik_time(timings, IkPhase::FootPlanting, started);
 }

@@ -266,14 +266,14 @@ fn peer(quick: bool) {
         iterations,
         tolerance,
     };
-    let peer_row = Row {
+    let peer_solver = Row {
         side: Side::Peer,
         iterations: 10,
         tolerance: None,
     };
     for joints in [2, 6] {
         let rows = if joints == 2 {
-            vec![ours(10, None), peer_row]
+            vec![ours(10, None), peer_solver]
         } else {
             // 10 iterations leave a few of our chains further off than the
             // peer's worst; 16 is the cap at which ours is as accurate as
@@ -282,7 +282,7 @@ fn peer(quick: bool) {
                 ours(10, None),
                 ours(16, None),
                 ours(10, Some(peer_tolerance)),
-                peer_row,
+                peer_solver,
             ]
         };
         let mut times = Vec::new();
