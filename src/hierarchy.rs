@@ -10,6 +10,8 @@ use bevy::ecs::system::{Query, SystemParam};
 use bevy::math::{Affine3A, Quat, Vec3};
 use bevy::transform::components::Transform;
 
+use crate::solvers::JointPose;
+
 /// Deepest hierarchy walked; deeper means a cycle or a broken hierarchy.
 const MAX_DEPTH: usize = 4096;
 
@@ -57,13 +59,26 @@ impl WorldPose {
     pub fn translation(&self) -> Vec3 {
         self.affine.translation.into()
     }
+
+    /// One step of forward kinematics down a chain: the world pose of a
+    /// joint whose local transform under this pose is `local`, and that
+    /// joint as the solvers take it. `None` when the result is not finite.
+    pub(crate) fn joint(&self, local: &Transform) -> Option<(WorldPose, JointPose)> {
+        let world = self.child(local);
+        (world.affine.is_finite() && world.rotation.is_finite()).then(|| {
+            (
+                world,
+                JointPose::new(world.translation(), world.rotation, self.rotation),
+            )
+        })
+    }
 }
 
 /// Read and write access to the transform hierarchy for the IK systems.
 #[derive(SystemParam)]
 pub struct IkHierarchy<'w, 's> {
-    /// Every `Transform`; the IK systems write joint rotations through it.
-    pub transforms: Query<'w, 's, &'static mut Transform>,
+    /// Every `Transform`; the write pass writes through it.
+    pub(crate) transforms: Query<'w, 's, &'static mut Transform>,
     parents: Query<'w, 's, &'static ChildOf>,
     children: Query<'w, 's, &'static Children>,
     names: Query<'w, 's, &'static Name>,
@@ -111,7 +126,7 @@ impl<'w, 's> IkHierarchy<'w, 's> {
 /// threads of a parallel solve).
 pub struct HierarchyReader<'w, 's> {
     /// Every `Transform`.
-    pub transforms: Query<'w, 's, &'static Transform>,
+    pub(crate) transforms: Query<'w, 's, &'static Transform>,
     parents: Query<'w, 's, &'static ChildOf>,
     children: Query<'w, 's, &'static Children>,
     names: Query<'w, 's, &'static Name>,

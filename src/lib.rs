@@ -1,33 +1,51 @@
 #![doc = include_str!("../README.md")]
 
+// The rooms, lowest first: each imports only from the ones above it in
+// this list (and from Bevy).
 mod batches;
 mod bone_keys;
-pub mod components;
+pub mod chains;
 #[cfg(feature = "debug")]
 pub mod debug;
 pub mod foot_planting;
 pub mod hierarchy;
+mod ik_gizmos_hidden;
 pub mod inspector;
+#[cfg(feature = "mannequin")]
 pub mod mannequin;
 #[cfg(feature = "egui")]
 pub mod panel;
 mod plugins;
+mod pose_ledger;
+mod problem;
 pub mod retarget;
+mod schedule;
 pub mod solvers;
-pub mod systems;
 mod timings;
 
-pub use components::{
-    CcdIk, IkChainState, IkGizmosHidden, IkJointLimit, IkPole, IkProblem, IkTarget, TwoBoneIk,
-};
-pub use plugins::{IkPlugin, IkSystems};
+pub use chains::{CcdIk, ChainsPlugin, IkChainState, IkJointLimit, IkPole, IkTarget, TwoBoneIk};
+pub use ik_gizmos_hidden::IkGizmosHidden;
+pub use plugins::IkPlugin;
+pub use problem::IkProblem;
+pub use schedule::IkSystems;
 pub use timings::IkTimings;
 
 /// Everything a typical user needs: `use bevy_ik_rig::prelude::*;`.
 pub mod prelude {
-    pub use crate::components::{
-        CcdIk, IkChainState, IkJointLimit, IkPole, IkProblem, IkTarget, TwoBoneIk,
+    pub use crate::chains::{CcdIk, IkChainState, IkJointLimit, IkPole, IkTarget, TwoBoneIk};
+    pub use crate::foot_planting::{
+        BoneRef, FootPlanting, FootPlantingLeg, FootPlantingPlugin, FootPlantingState, GroundQuery,
+        HeightField, HeightFieldGround,
     };
-    pub use crate::plugins::{IkPlugin, IkSystems};
+    #[cfg(feature = "mesh_ground")]
+    pub use crate::foot_planting::{Ground, MeshGround};
+    pub use crate::ik_gizmos_hidden::IkGizmosHidden;
+    pub use crate::plugins::IkPlugin;
+    pub use crate::problem::IkProblem;
+    pub use crate::retarget::{
+        HumanoidBone, HumanoidMap, Retarget, RetargetRecorder, RetargetState,
+    };
+    pub use crate::schedule::IkSystems;
     pub use crate::solvers::{AimMethod, JointLimit};
+    pub use crate::timings::IkTimings;
 }

@@ -4,13 +4,18 @@
 use bevy::ecs::resource::Resource;
 use bevy::ecs::system::ResMut;
 use bevy::platform::time::Instant;
+use bevy::prelude::ReflectDefault;
 use core::time::Duration;
 
+use bevy::prelude::ReflectResource;
+use bevy::reflect::Reflect;
+
 #[cfg(doc)]
-use crate::IkSystems;
+use crate::schedule::IkSystems;
 
 /// Time spent in the systems of each [`IkSystems`] set in the last frame.
-#[derive(Resource, Clone, Copy, Debug, Default, PartialEq)]
+#[derive(Resource, Reflect, Clone, Copy, Debug, Default, PartialEq)]
+#[reflect(Resource, Default)]
 pub struct IkTimings {
     /// [`IkSystems::Retarget`].
     pub retarget: Duration,

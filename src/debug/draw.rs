@@ -8,8 +8,9 @@ use bevy::math::{Isometry3d, Quat, Vec3};
 use bevy::transform::components::{GlobalTransform, Transform};
 
 use super::{IkDebugSettings, IkGizmos};
-use crate::components::{CcdIk, IkChainState, IkGizmosHidden, IkPole, IkTarget, TwoBoneIk};
+use crate::chains::{CcdIk, IkChainState, IkPole, IkTarget, TwoBoneIk};
 use crate::foot_planting::{FootPlanting, FootPlantingState};
+use crate::ik_gizmos_hidden::IkGizmosHidden;
 use crate::retarget::{HumanoidBone, RetargetState, direction_child};
 use crate::solvers::{JointConstraint, JointLimit};
 
@@ -116,15 +117,16 @@ fn draw_limits(
     locals: &Query<&Transform>,
     radius: f32,
 ) {
-    for (index, constraint) in state.constraints.iter().enumerate() {
+    let joints = state.joints();
+    for ((constraint, joint), child) in state
+        .constraints()
+        .iter()
+        .zip(joints.clone())
+        .zip(joints.skip(1))
+    {
         if matches!(constraint.limit, JointLimit::Free) {
             continue;
         }
-        let (Some(joint), Some(child)) = (state.records.get(index), state.records.get(index + 1))
-        else {
-            continue;
-        };
-        let (joint, child) = (joint.entity, child.entity);
         let (Ok(global), Ok(local), Ok(child_local)) =
             (globals.get(joint), locals.get(joint), locals.get(child))
         else {
@@ -233,7 +235,7 @@ pub(super) fn draw_foot_planting(
             gizmos.line(animated, leg.ankle_target, color);
             gizmos.cross(Isometry3d::from_translation(leg.ankle_target), size, color);
         }
-        if let Some(pelvis) = state.bones.first().and_then(|&e| globals.get(e).ok()) {
+        if let Some(pelvis) = state.pelvis().and_then(|e| globals.get(e).ok()) {
             let now = pelvis.translation();
             let animated = now - up * state.pelvis_offset();
             gizmos.sphere(Isometry3d::from_translation(animated), size * 0.6, PELVIS);

@@ -25,6 +25,7 @@ use bevy::ecs::schedule::IntoScheduleConfigs;
 use bevy::ecs::system::Res;
 use bevy::gizmos::AppGizmoBuilder;
 use bevy::gizmos::config::{GizmoConfigGroup, GizmoConfigStore};
+use bevy::prelude::{ReflectDefault, ReflectResource};
 use bevy::reflect::Reflect;
 use bevy::transform::TransformSystems;
 
@@ -35,6 +36,7 @@ pub struct IkGizmos;
 
 /// What the debug drawing shows.
 #[derive(Resource, Clone, Debug, PartialEq, Reflect)]
+#[reflect(Resource, Default)]
 pub struct IkDebugSettings {
     /// Master switch.
     pub enabled: bool,

@@ -1,13 +1,13 @@
 use bevy::ecs::component::Component;
 use bevy::ecs::entity::Entity;
-use bevy::math::{Quat, Vec3};
+use bevy::math::Vec3;
 use bevy::prelude::{ReflectComponent, ReflectDefault};
 use bevy::reflect::Reflect;
-use bevy::transform::components::Transform;
 
-use super::GroundHit;
-use crate::components::{IkProblem, JointRecord};
-use crate::hierarchy::WorldPose;
+use super::ground::GroundHit;
+use super::plan::LegSmoothing;
+use crate::pose_ledger::PoseLedger;
+use crate::problem::{IkProblem, ProblemLog};
 use crate::solvers::JointPose;
 
 /// A bone given by entity, or by name under the character root (found once
@@ -188,47 +188,30 @@ pub struct LegReport {
     pub error: f32,
 }
 
-/// Working state of a [`FootPlanting`]: resolved bones, the pre-IK pose,
-/// smoothing, and what happened last frame (for gizmos and UIs).
-#[derive(Component, Clone, Debug, Default)]
+/// Working state of a [`FootPlanting`]: its bones and their pre-IK pose
+/// (the pelvis first, then `[hip, knee, ankle]` per leg), each leg's
+/// smoothing, and what happened last frame (for gizmos and UIs). What a
+/// frame's passes hand each other lives in the system's scratch.
+#[derive(Component, Reflect, Clone, Debug, Default)]
+#[reflect(Component)]
 pub struct FootPlantingState {
-    /// The pelvis, then `[hip, knee, ankle]` per leg.
-    pub(crate) bones: Vec<Entity>,
-    /// What `bones` were resolved from, in the same order.
+    /// The pelvis (its translation), then `[hip, knee, ankle]` per leg
+    /// (their rotations).
+    #[reflect(ignore)]
+    pub(crate) ledger: PoseLedger,
+    /// What the ledger's bones were resolved from, in the same order.
+    #[reflect(ignore)]
     pub(crate) bone_refs: Vec<BoneRef>,
-    /// Rotation records of the leg bones, `[hip, knee, ankle]` per leg.
-    pub(crate) records: Vec<JointRecord>,
-    /// Pelvis translation before IK, and what IK wrote.
-    pub(crate) pelvis_base: Vec3,
-    pub(crate) pelvis_written: Vec3,
-    /// Per leg: the smoothed world height of the ground under the foot
-    /// (`None`: start afresh), and the contact blend.
-    pub(crate) ground_heights: Vec<Option<f32>>,
-    pub(crate) contact: Vec<f32>,
+    /// Per leg: the smoothed ground height and contact.
+    #[reflect(ignore)]
+    pub(crate) smoothing: Vec<LegSmoothing>,
+    #[reflect(ignore)]
     pub(crate) last_root: Option<Vec3>,
+    #[reflect(ignore)]
     pub(crate) legs: Vec<LegReport>,
     pub(crate) pelvis_offset: f32,
-    pub(crate) problem: Option<IkProblem>,
-    pub(crate) warned: Vec<IkProblem>,
-    // Between the passes of `plant_feet`:
-    pub(crate) outcome: RigPass,
-    pub(crate) floor: f32,
-    pub(crate) teleported: bool,
-    pub(crate) pelvis_parent: WorldPose,
-    pub(crate) animated_legs: Vec<AnimatedLeg>,
-    /// Each bone's local transform in its pre-IK pose this frame (aligned
-    /// with `bones`).
-    pub(crate) pre_ik_locals: Vec<Transform>,
-    /// Per leg: ray origin, up, length.
-    pub(crate) rays: Vec<(Vec3, Vec3, f32)>,
-    /// What the write pass puts into the bones: aligned with `records`.
-    pub(crate) pending_rotations: Vec<Quat>,
-    pub(crate) pending_pelvis: Vec3,
-    /// The planned pelvis translation, pending until the legs are solved.
-    pub(crate) solved_pelvis: Vec3,
-    /// Bones of a previous resolution, to be given their pre-IK pose back.
-    pub(crate) released: Vec<(Entity, Quat)>,
-    pub(crate) released_pelvis: Option<(Entity, Vec3)>,
+    #[reflect(ignore)]
+    pub(crate) log: ProblemLog,
 }
 
 /// Where a rig is between the passes of `plant_feet`.
@@ -240,8 +223,8 @@ pub(crate) enum RigPass {
     /// Read, with this warning so far; its rays to be cast and its legs
     /// planned.
     Read(Option<IkProblem>),
-    /// Its legs are in its part's batch of two-bone chains from
-    /// `first_leg` on, to be solved with the part's other legs.
+    /// Its legs are in its batch's two-bone chains from `first_leg` on, to
+    /// be solved with the batch's other legs.
     Planned {
         warning: Option<IkProblem>,
         first_leg: usize,
@@ -271,21 +254,22 @@ impl FootPlantingState {
 
     /// What went wrong last frame, if anything.
     pub fn problem(&self) -> Option<IkProblem> {
-        self.problem
+        self.log.problem()
+    }
+
+    /// The pelvis bone, once resolved.
+    pub fn pelvis(&self) -> Option<Entity> {
+        self.ledger.entities().next()
+    }
+
+    /// The bones, once resolved: the pelvis, then `[hip, knee, ankle]` per
+    /// leg.
+    pub fn bones(&self) -> impl ExactSizeIterator<Item = Entity> + Clone + '_ {
+        self.ledger.entities()
     }
 
     /// `true` when `rig` names the bones this state was resolved from.
     pub(crate) fn resolved_from(&self, rig: &FootPlanting) -> bool {
         self.bone_refs.len() == 1 + 3 * rig.legs.len() && rig.bones().eq(self.bone_refs.iter())
-    }
-
-    /// Records `problem`; `true` the first time it is seen for this rig.
-    pub(crate) fn report(&mut self, problem: IkProblem) -> bool {
-        self.problem = Some(problem);
-        let first = !self.warned.contains(&problem);
-        if first {
-            self.warned.push(problem);
-        }
-        first
     }
 }

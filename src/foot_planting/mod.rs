@@ -25,6 +25,7 @@
 
 mod component;
 mod ground;
+mod plan;
 mod plugin;
 mod system;
 
@@ -33,4 +34,3 @@ pub use component::{BoneRef, FootPlanting, FootPlantingLeg, FootPlantingState, L
 pub use ground::{Ground, MeshGround};
 pub use ground::{GroundHit, GroundQuery, HeightField, HeightFieldGround, SharedGround};
 pub use plugin::FootPlantingPlugin;
-pub use system::plant_feet;

@@ -2,9 +2,10 @@ use bevy::app::{App, Plugin, PostUpdate};
 use bevy::ecs::schedule::IntoScheduleConfigs;
 use core::marker::PhantomData;
 
-use super::system::release_removed_rig;
-use super::{FootPlanting, GroundQuery, HeightFieldGround, plant_feet};
-use crate::IkSystems;
+use super::component::{FootPlanting, FootPlantingState};
+use super::ground::{GroundQuery, HeightFieldGround};
+use super::system::{plant_feet, release_removed_rig};
+use crate::schedule::{IkSystems, configure_ik_sets};
 
 /// Runs [`FootPlanting`] rigs against the ground `G`, in
 /// [`IkSystems::FootPlanting`]. Add [`IkPlugin`](crate::IkPlugin) too.
@@ -18,9 +19,11 @@ impl<G: GroundQuery> Default for FootPlantingPlugin<G> {
 
 impl<G: GroundQuery> Plugin for FootPlantingPlugin<G> {
     fn build(&self, app: &mut App) {
+        configure_ik_sets(app);
         #[cfg(feature = "mesh_ground")]
-        app.register_type::<super::Ground>();
+        app.register_type::<super::ground::Ground>();
         app.register_type::<FootPlanting>()
+            .register_type::<FootPlantingState>()
             .add_systems(PostUpdate, plant_feet::<G>.in_set(IkSystems::FootPlanting))
             .add_observer(release_removed_rig);
     }

@@ -3,8 +3,9 @@ use bevy::ecs::entity::Entity;
 use bevy::ecs::system::{Commands, Query, ResMut, SystemParam};
 
 use super::model::*;
-use crate::components::{CcdIk, IkGizmosHidden, IkJointLimit, TwoBoneIk};
+use crate::chains::{CcdIk, IkJointLimit, TwoBoneIk};
 use crate::foot_planting::FootPlanting;
+use crate::ik_gizmos_hidden::IkGizmosHidden;
 use crate::retarget::Retarget;
 use crate::solvers::JointLimit;
 

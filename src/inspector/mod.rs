@@ -34,7 +34,7 @@ use bevy::app::{App, Plugin, PostUpdate};
 use bevy::ecs::schedule::IntoScheduleConfigs;
 use bevy::transform::TransformSystems;
 
-use crate::IkSystems;
+use crate::schedule::IkSystems;
 
 /// Keeps [`IkInspector`] up to date and applies its edits. Add
 /// [`IkPlugin`](crate::IkPlugin) too.

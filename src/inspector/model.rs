@@ -2,9 +2,9 @@ use bevy::ecs::entity::Entity;
 use bevy::ecs::resource::Resource;
 use bevy::math::Vec3;
 
-use crate::IkTimings;
 use crate::foot_planting::LegReport;
 use crate::solvers::JointLimit;
+use crate::timings::IkTimings;
 
 /// Every rig in the world, what may be edited of each, and how each did in
 /// the last frame. Filled by [`IkInspectorPlugin`](super::IkInspectorPlugin).

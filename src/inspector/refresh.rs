@@ -7,10 +7,12 @@ use bevy::platform::collections::HashMap;
 use bevy::transform::components::Transform;
 
 use super::model::*;
-use crate::IkTimings;
-use crate::components::{CcdIk, IkChainState, IkGizmosHidden, IkJointLimit, IkProblem, TwoBoneIk};
+use crate::chains::{CcdIk, IkChainState, IkJointLimit, TwoBoneIk};
 use crate::foot_planting::{FootPlanting, FootPlantingState};
+use crate::ik_gizmos_hidden::IkGizmosHidden;
+use crate::problem::IkProblem;
 use crate::retarget::{Retarget, RetargetState};
+use crate::timings::IkTimings;
 
 type ChainRow<'a, C> = (Entity, &'a C, &'a IkChainState, Has<IkGizmosHidden>);
 

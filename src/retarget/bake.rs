@@ -3,6 +3,8 @@
 
 use bevy::animation::{AnimationClip, AnimationTargetId};
 use bevy::ecs::component::Component;
+use bevy::prelude::{ReflectComponent, ReflectDefault};
+use bevy::reflect::Reflect;
 use bevy::transform::components::Transform;
 
 use crate::bone_keys::add_bone_keys;
@@ -11,13 +13,16 @@ use crate::bone_keys::add_bone_keys;
 /// writes, the target's local transforms are recorded with the time since
 /// the first recorded frame. [`RetargetRecorder::bake`] turns them into a
 /// clip.
-#[derive(Component, Clone, Debug, Default)]
+#[derive(Component, Reflect, Clone, Debug, Default)]
+#[reflect(Component, Default)]
 pub struct RetargetRecorder {
     pub(crate) start: Option<f32>,
     pub(crate) times: Vec<f32>,
+    #[reflect(ignore)]
     pub(crate) frames: Vec<Vec<Transform>>,
     /// The animation target id of each target bone (none: the bone has no
     /// `AnimationTargetId`), and whether it is a mapped humanoid bone.
+    #[reflect(ignore)]
     pub(crate) targets: Vec<(Option<AnimationTargetId>, bool)>,
     pub(crate) hips: Option<usize>,
 }

@@ -3,7 +3,7 @@
 
 use bevy::reflect::Reflect;
 
-use crate::mannequin::Bone as HumanoidBone;
+use super::humanoid::HumanoidBone;
 
 /// The side of a limb bone.
 #[derive(Clone, Copy, Debug, PartialEq, Eq)]
@@ -174,7 +174,7 @@ impl HumanoidMap {
     ///
     /// ```
     /// # use bevy_ik_rig::retarget::HumanoidMap;
-    /// # use bevy_ik_rig::mannequin::Bone;
+    /// # use bevy_ik_rig::retarget::HumanoidBone as Bone;
     /// let map = HumanoidMap::match_names(["mixamorig:Hips", "mixamorig:LeftUpLeg", "mixamorig:LeftLeg"]);
     /// assert_eq!(map.name(Bone::LowerLegL), Some("mixamorig:LeftLeg"));
     /// ```

@@ -1,9 +1,13 @@
 use bevy::ecs::component::Component;
 use bevy::ecs::entity::Entity;
+use bevy::prelude::ReflectComponent;
+use bevy::reflect::Reflect;
 use bevy::transform::components::Transform;
 
-use super::{HumanoidMap, Skeleton, Transfer, TransferSettings};
-use crate::components::IkProblem;
+use super::bone_map::HumanoidMap;
+use super::transfer::{Skeleton, Transfer, TransferSettings};
+use crate::pose_ledger::PoseLedger;
+use crate::problem::{IkProblem, ProblemLog};
 
 /// Plays the pose of the humanoid under `source` on the humanoid under this
 /// entity, every frame. Put it on the target character's root.
@@ -11,7 +15,8 @@ use crate::components::IkProblem;
 /// The rest poses are the poses both skeletons have when the component is
 /// added (insert it before the source starts to move, as right after its
 /// scene has spawned).
-#[derive(Component, Clone, Debug)]
+#[derive(Component, Reflect, Clone, Debug)]
+#[reflect(Component)]
 #[require(RetargetState)]
 pub struct Retarget {
     /// The source character's root.
@@ -46,16 +51,28 @@ pub(crate) struct Side {
     pub skeleton: Skeleton,
 }
 
-/// Working state of a [`Retarget`].
-#[derive(Component, Clone, Debug, Default)]
+/// Working state of a [`Retarget`]: both skeletons as resolved, the
+/// transfer set up between them, the target bones' pre-retarget pose (given
+/// back when the retarget is off or goes), and what happened last frame.
+#[derive(Component, Reflect, Clone, Debug, Default)]
+#[reflect(Component)]
 pub struct RetargetState {
+    #[reflect(ignore)]
     pub(crate) source: Option<Side>,
+    #[reflect(ignore)]
     pub(crate) target: Option<Side>,
+    #[reflect(ignore)]
     pub(crate) transfer: Transfer,
+    /// The target's bones (aligned with `target`'s entities) and their
+    /// pose before the retarget wrote them.
+    #[reflect(ignore)]
+    pub(crate) ledger: PoseLedger,
+    #[reflect(ignore)]
     pub(crate) source_locals: Vec<Transform>,
+    #[reflect(ignore)]
     pub(crate) target_locals: Vec<Transform>,
-    pub(crate) problem: Option<IkProblem>,
-    pub(crate) warned: Vec<IkProblem>,
+    #[reflect(ignore)]
+    pub(crate) log: ProblemLog,
     pub(crate) map_error: Option<String>,
 }
 
@@ -79,7 +96,7 @@ impl RetargetState {
 
     /// What went wrong last frame, if anything.
     pub fn problem(&self) -> Option<IkProblem> {
-        self.problem
+        self.log.problem()
     }
 
     /// Why the skeletons could not be mapped, if they could not: missing

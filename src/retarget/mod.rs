@@ -13,20 +13,21 @@
 //!   [`RetargetRecorder`] beside it, the result bakes into an
 //!   `AnimationClip` for the target.
 //!
-//! [`IkSystems::Retarget`]: crate::IkSystems::Retarget
+//! [`IkSystems::Retarget`]: crate::schedule::IkSystems::Retarget
 
 mod bake;
 mod bone_map;
 mod component;
+mod humanoid;
+mod plugin;
 mod system;
 mod transfer;
 
-pub use crate::mannequin::Bone as HumanoidBone;
 pub use bake::{BakeError, RetargetRecorder};
 pub use bone_map::{BoneMapError, HumanoidMap};
 pub use component::{Retarget, RetargetState};
-pub(crate) use system::capture_rest_on_add;
-pub use system::retarget_poses;
+pub use humanoid::HumanoidBone;
+pub use plugin::RetargetPlugin;
 pub use transfer::{ModelPose, Skeleton, Transfer, TransferSettings, direction_child};
 
 use bevy::animation::{AnimatedBy, AnimationTargetId};

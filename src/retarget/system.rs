@@ -4,25 +4,28 @@ use bevy::animation::AnimationTargetId;
 use bevy::asset::Assets;
 use bevy::ecs::entity::Entity;
 use bevy::ecs::hierarchy::Children;
-use bevy::ecs::lifecycle::Add;
+use bevy::ecs::lifecycle::{Add, Remove};
 use bevy::ecs::name::Name;
 use bevy::ecs::observer::On;
-use bevy::ecs::system::{Query, Res, ResMut, SystemParam};
-use bevy::log::warn;
+use bevy::ecs::system::{Local, Query, Res, ResMut, SystemParam};
 use bevy::math::{Affine3A, Mat4};
 use bevy::mesh::skinning::{SkinnedMesh, SkinnedMeshInverseBindposes};
 use bevy::platform::time::Instant;
 use bevy::time::Time;
 
-use super::component::Side;
-use super::{HumanoidMap, Retarget, RetargetRecorder, RetargetState, Skeleton, Transfer};
-use crate::components::IkProblem;
+use super::bake::RetargetRecorder;
+use super::bone_map::HumanoidMap;
+use super::component::{Retarget, RetargetState, Side};
+use super::humanoid::HumanoidBone;
+use super::transfer::{Skeleton, Transfer};
 use crate::hierarchy::IkHierarchy;
+use crate::pose_ledger::{BoneWrite, Channels, LocalPose, write_bones};
+use crate::problem::IkProblem;
 use crate::timings::{IkPhase, IkTimings, record_ik_time};
 
 /// What reading a skeleton needs from the world.
 #[derive(SystemParam)]
-pub struct SkeletonReader<'w, 's> {
+pub(crate) struct SkeletonReader<'w, 's> {
     children: Query<'w, 's, &'static Children>,
     names: Query<'w, 's, &'static Name>,
     skins: Query<'w, 's, &'static SkinnedMesh>,
@@ -158,6 +161,12 @@ fn resolve(
     )?;
     let target = read_side(target_root, retarget.target_map.as_ref(), reader, hierarchy)?;
     state.transfer = Transfer::new(&source.skeleton, &target.skeleton);
+    state.ledger.clear();
+    for &entity in &target.entities {
+        if let Ok(transform) = hierarchy.transforms.get(entity) {
+            state.ledger.push(entity, Channels::Both, transform);
+        }
+    }
     state.map_error = None;
     state.source = Some(source);
     state.target = Some(target);
@@ -165,8 +174,9 @@ fn resolve(
 }
 
 /// Plays every [`Retarget`]'s source pose on its target (and records it
-/// where there is a [`RetargetRecorder`]).
-pub fn retarget_poses(
+/// where there is a [`RetargetRecorder`]); a retarget that is off gives
+/// its target the pose it had before.
+pub(crate) fn retarget_poses(
     mut retargets: Query<(
         Entity,
         &Retarget,
@@ -177,12 +187,16 @@ pub fn retarget_poses(
     target_ids: Query<&AnimationTargetId>,
     time: Res<Time>,
     mut hierarchy: IkHierarchy,
+    mut writes: Local<Vec<BoneWrite>>,
     timings: Option<ResMut<IkTimings>>,
 ) {
     let started = Instant::now();
     for (target_root, retarget, mut state, recorder) in &mut retargets {
         let state = &mut *state;
         if !retarget.enabled {
+            state
+                .ledger
+                .queue_restore(&hierarchy.reader().transforms, &mut writes);
             continue;
         }
         let outcome = (|| {
@@ -215,22 +229,18 @@ pub fn retarget_poses(
                 &retarget.settings,
                 &mut state.target_locals,
             );
-            if !state
-                .target_locals
-                .iter()
-                .all(|t| t.rotation.is_finite() && t.translation.is_finite())
-            {
-                return Err(IkProblem::NonFiniteResult);
-            }
-            for (entity, local) in target.entities.iter().zip(&state.target_locals) {
-                if let Ok(mut transform) = hierarchy.transforms.get_mut(*entity)
-                    && (transform.rotation != local.rotation
-                        || transform.translation != local.translation)
-                {
-                    transform.rotation = local.rotation;
-                    transform.translation = local.translation;
+            // The target's own pose (its animation, or its rest) is taken
+            // in, to be given back when the retarget is off or goes.
+            for entry in state.ledger.entries_mut() {
+                if let Ok(transform) = hierarchy.transforms.get(entry.entity) {
+                    entry.pre_ik(&transform);
                 }
             }
+            let locals = &state.target_locals;
+            state.ledger.queue_with(&mut writes, |index, _| LocalPose {
+                rotation: locals[index].rotation,
+                translation: locals[index].translation,
+            })?;
             if let Some(mut recorder) = recorder {
                 if recorder.is_empty() {
                     let targets = target
@@ -242,39 +252,44 @@ pub fn retarget_poses(
                             (target_ids.get(*entity).ok().copied(), mapped)
                         })
                         .collect();
-                    recorder.set_targets(targets, target.skeleton.bone(super::HumanoidBone::Hips));
+                    recorder.set_targets(targets, target.skeleton.bone(HumanoidBone::Hips));
                 }
                 recorder.record(time.elapsed_secs(), &state.target_locals);
             }
             Ok(())
         })();
-        match outcome {
-            Ok(()) => state.problem = None,
-            Err(problem) => {
-                if matches!(
-                    problem,
-                    IkProblem::BoneNotFound | IkProblem::BadJoint(_) | IkProblem::SourceMissing(_)
-                ) {
-                    // Try again next frame (a scene may still be spawning).
-                    state.source = None;
-                    state.target = None;
-                }
-                state.problem = Some(problem);
-                if !state.warned.contains(&problem) {
-                    state.warned.push(problem);
-                    warn!(
-                        "bevy_ik_rig: Retarget on {}: {}{}",
-                        hierarchy.label(target_root),
-                        problem.advice(),
-                        state
-                            .map_error
-                            .as_ref()
-                            .map(|e| format!(" ({e})"))
-                            .unwrap_or_default()
-                    );
-                }
-            }
+        let problem = outcome.err();
+        if matches!(
+            problem,
+            Some(IkProblem::BoneNotFound | IkProblem::BadJoint(_) | IkProblem::SourceMissing(_))
+        ) {
+            // Try again next frame (a scene may still be spawning).
+            state.source = None;
+            state.target = None;
         }
+        state.log.record(
+            problem,
+            "Retarget",
+            || hierarchy.label(target_root),
+            state.map_error.as_deref(),
+        );
     }
+    write_bones(writes.drain(..), &mut hierarchy);
     record_ik_time(timings, IkPhase::Retarget, started);
+}
+
+/// When a [`Retarget`] goes, its target gets the pose it had before.
+pub(crate) fn release_removed_retarget(
+    remove: On<Remove, Retarget>,
+    mut states: Query<&mut RetargetState>,
+    mut hierarchy: IkHierarchy,
+) {
+    if let Ok(mut state) = states.get_mut(remove.entity) {
+        let mut writes = Vec::new();
+        state
+            .ledger
+            .queue_restore(&hierarchy.reader().transforms, &mut writes);
+        state.ledger.clear();
+        write_bones(writes.into_iter(), &mut hierarchy);
+    }
 }

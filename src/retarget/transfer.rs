@@ -3,9 +3,11 @@
 //! translation scaled.
 
 use bevy::math::{Quat, Vec3};
+use bevy::prelude::ReflectDefault;
+use bevy::reflect::Reflect;
 use bevy::transform::components::Transform;
 
-use crate::mannequin::Bone as HumanoidBone;
+use super::humanoid::HumanoidBone;
 use crate::solvers::{
     JointPose, TwoBoneSettings, direction, root_drop_to_reach, shortest_arc, solve_two_bone,
 };
@@ -121,7 +123,8 @@ pub fn direction_child(bone: HumanoidBone) -> Option<HumanoidBone> {
 }
 
 /// Options of [`Transfer::transfer_pose`].
-#[derive(Clone, Copy, Debug, PartialEq)]
+#[derive(Clone, Copy, Debug, PartialEq, Reflect)]
+#[reflect(Default)]
 pub struct TransferSettings {
     /// Compensate rest poses and match limb directions (`false`: copy local
     /// rotations as they are, to see what compensation is for).

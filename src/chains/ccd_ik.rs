@@ -2,7 +2,8 @@ use bevy::ecs::component::Component;
 use bevy::prelude::{ReflectComponent, ReflectDefault};
 use bevy::reflect::Reflect;
 
-use super::{IkChainState, IkTarget};
+use super::ik_chain_state::IkChainState;
+use super::ik_target::IkTarget;
 use crate::solvers::CcdSettings;
 
 /// CCD IK for a chain of any length (a tentacle, a tail, a spine). Put it

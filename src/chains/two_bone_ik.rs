@@ -4,7 +4,8 @@ use bevy::prelude::ReflectComponent;
 use bevy::prelude::ReflectDefault;
 use bevy::reflect::Reflect;
 
-use super::{IkChainState, IkPole, IkTarget};
+use super::ik_chain_state::IkChainState;
+use super::ik_target::{IkPole, IkTarget};
 use crate::solvers::AimMethod;
 
 /// Analytic two-bone IK (a leg, an arm). Put it on the **end** joint (foot,

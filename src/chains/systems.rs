@@ -9,14 +9,19 @@
 //! 4. solve, blend with the pre-IK pose by `weight`, and queue the local
 //!    rotations, but only finite ones.
 //!
+//! Steps 2 and 4 are the [pose ledger](crate::pose_ledger)'s, shared with
+//! foot planting and retargeting.
+//!
 //! The chains are handed out in batches of 64 to one task per compute
 //! thread, each task taking the next batch as it finishes one; they read
 //! the hierarchy only. In each batch, steps 1 to 3 run chain by chain, the
 //! batch's chains are solved together in SIMD lanes
 //! ([`solve_two_bone_many`], [`solve_ccd_many`]; the CCD chains the lanes
 //! do not cover are solved one by one in the same call), then step 4 runs
-//! chain by chain and the batch's rotations are queued into a buffer of
-//! its own. A sequential pass then writes the buffers into the
+//! chain by chain, the batch's rotations queued into a buffer of its own.
+//! What a chain needs between the passes (its world poses, its pending
+//! solve) is a [`ChainFrame`] in the system's scratch, not in the chain's
+//! component. A sequential pass then writes the buffers into the
 //! `Transform`s, in chain order. Batches, not one share per thread: each
 //! batch's states are still in the cache when its results are applied,
 //! and a thread slowed down takes fewer batches.
@@ -28,16 +33,18 @@ use bevy::ecs::lifecycle::Remove;
 use bevy::ecs::observer::On;
 use bevy::ecs::query::Changed;
 use bevy::ecs::system::{Local, Query, ResMut};
-use bevy::log::warn;
 use bevy::math::{Quat, Vec3};
 use bevy::platform::time::Instant;
 
+use super::ccd_ik::CcdIk;
+use super::ik_chain_state::IkChainState;
+use super::ik_joint_limit::IkJointLimit;
+use super::ik_target::{IkPole, IkTarget};
+use super::two_bone_ik::TwoBoneIk;
 use crate::batches::{CacheLine, drain_in_order, reuse_vec, solve_in_batches};
-use crate::components::{
-    CcdIk, IkChainState, IkJointLimit, IkPole, IkProblem, IkTarget, JointRecord, PendingSolve,
-    TwoBoneIk,
-};
 use crate::hierarchy::{HierarchyReader, IkHierarchy};
+use crate::pose_ledger::{BoneWrite, Channels, LocalPose, blend_rotation, write_bones};
+use crate::problem::IkProblem;
 use crate::solvers::{
     CcdChain, CcdReport, CcdSettings, CcdSolver, JointConstraint, JointPose, TwoBoneChain,
     TwoBoneSettings, solve_ccd_many, solve_two_bone_many,
@@ -49,12 +56,12 @@ use crate::timings::{IkPhase, IkTimings, record_ik_time};
 /// of them are solved in one [`solve_ccd_many`] call (free joints without
 /// a step cap in SIMD lanes, the others one by one on the way), and the
 /// results applied.
-pub fn solve_ccd_chains(
+pub(crate) fn solve_ccd_chains(
     mut chains: Query<(Entity, &CcdIk, &mut IkChainState)>,
     limits: Query<Ref<'static, IkJointLimit>>,
     changed_limits: Query<(), Changed<IkJointLimit>>,
     mut hierarchy: IkHierarchy,
-    mut scratch: Local<ChainScratch<CcdIk, CcdBatch>>,
+    mut scratch: Local<ChainScratch<CcdIk, CcdBatch, CcdSettings>>,
     timings: Option<ResMut<IkTimings>>,
 ) {
     let started = Instant::now();
@@ -66,62 +73,108 @@ pub fn solve_ccd_chains(
         &mut chains,
         &mut scratch,
         &mut hierarchy,
-        |chains, scratch, hierarchy| solve_ccd_batch(chains, scratch, limits, hierarchy),
+        |chains, batch, writes, hierarchy| {
+            solve_ccd_batch(chains, batch, writes, limits, hierarchy)
+        },
     );
     record_ik_time(timings, IkPhase::Solve, started);
 }
 
 /// Hands the chains out in batches to one task per compute thread and
-/// solves each batch with `solve_batch` (which queues rotations), then
-/// writes the queued rotations, in chain order.
-fn solve_chains_in_batches<C: Component, B: Default + Send>(
+/// solves each batch with `solve_batch` (which queues the batch's writes),
+/// then writes the queued rotations, in chain order.
+fn solve_chains_in_batches<C: Component, B: Default + Send, S: Send>(
     chains: &mut Query<(Entity, &C, &mut IkChainState)>,
-    scratch: &mut ChainScratch<C, B>,
+    scratch: &mut ChainScratch<C, B, S>,
     hierarchy: &mut IkHierarchy,
-    solve_batch: impl Fn(&mut [ChainItem<'_, C>], &mut B, &HierarchyReader) + Sync,
+    solve_batch: impl Fn(&mut [ChainItem<'_, C, S>], &mut B, &mut Vec<BoneWrite>, &HierarchyReader)
+    + Sync,
 ) {
-    let mut items: Vec<ChainItem<'_, C>> = reuse_vec(core::mem::take(&mut scratch.items));
-    items.extend(
+    let ChainScratch {
+        items,
+        frames,
+        tasks,
+        writes,
+    } = scratch;
+    let count = chains.iter().len();
+    if frames.len() < count {
+        frames.resize_with(count, ChainFrame::default);
+    }
+    let mut list: Vec<ChainItem<'_, C, S>> = reuse_vec(core::mem::take(items));
+    list.extend(
         chains
             .iter_mut()
-            .map(|(end, ik, state)| (end, ik, state.into_inner())),
+            .zip(frames.iter_mut())
+            .map(|((end, ik, state), frame)| ChainItem {
+                end,
+                ik,
+                state: state.into_inner(),
+                frame,
+            }),
     );
     let reader = hierarchy.reader();
-    solve_in_batches(
-        &mut items,
-        &mut scratch.writes,
-        &mut scratch.tasks,
-        |chains, writes, batch| {
-            solve_batch(chains, batch, &reader);
-            // Into one buffer per batch while the states are in the cache;
-            // the write pass then reads the buffers, not every state again.
-            for (_, _, state) in chains {
-                writes.append(&mut state.writes);
-            }
-        },
-    );
-    write_rotations(drain_in_order(&mut scratch.writes), hierarchy);
-    scratch.items = reuse_vec(items);
+    solve_in_batches(&mut list, writes, tasks, |chains, writes, batch| {
+        solve_batch(chains, batch, writes, &reader);
+    });
+    *items = reuse_vec(list);
+    write_bones(drain_in_order(writes), hierarchy);
 }
 
 /// A chain as the solve systems hand it around: its end joint, its
-/// component and its state.
-type ChainItem<'a, C> = (Entity, &'a C, &'a mut IkChainState);
+/// component, its state and its frame's scratch.
+pub(crate) struct ChainItem<'a, C, S> {
+    end: Entity,
+    ik: &'a C,
+    state: &'a mut IkChainState,
+    frame: &'a mut ChainFrame<S>,
+}
+
+/// What a chain needs between the passes of one frame (`S`: the solver's
+/// settings): its world poses, rebuilt from the pre-IK pose and solved in
+/// place, and its problem while it waits for the batched solve.
+pub(crate) struct ChainFrame<S> {
+    poses: Vec<JointPose>,
+    pending: Option<PendingSolve<S>>,
+}
+
+impl<S> Default for ChainFrame<S> {
+    fn default() -> Self {
+        Self {
+            poses: Vec::new(),
+            pending: None,
+        }
+    }
+}
+
+/// A chain's problem between the pass that sets it up and the one that
+/// applies its solution, for the batched solves.
+#[derive(Clone, Copy, Debug)]
+struct PendingSolve<S> {
+    /// The solve's input besides the pose (which is in the frame's poses).
+    target: Vec3,
+    settings: S,
+    /// The end joint's world rotation to take (the target's), if any.
+    end_rotation: Option<Quat>,
+    /// Where the chain sits in the frame's batch.
+    slot: usize,
+}
 
 /// A solve system's buffers, kept across frames so a frame allocates
 /// nothing: the frame's chains (empty between frames: the borrows end
-/// with the frame, the allocation stays), each task's batch and each
-/// batch's queued rotations.
-pub struct ChainScratch<C: 'static, B> {
-    items: Vec<ChainItem<'static, C>>,
+/// with the frame, the allocation stays), each chain's frame scratch, each
+/// task's batch and each batch's queued writes.
+pub(crate) struct ChainScratch<C: 'static, B, S: 'static> {
+    items: Vec<ChainItem<'static, C, S>>,
+    frames: Vec<ChainFrame<S>>,
     tasks: Vec<CacheLine<B>>,
-    writes: Vec<CacheLine<Vec<(Entity, Quat)>>>,
+    writes: Vec<CacheLine<Vec<BoneWrite>>>,
 }
 
-impl<C, B> Default for ChainScratch<C, B> {
+impl<C, B, S> Default for ChainScratch<C, B, S> {
     fn default() -> Self {
         Self {
             items: Vec::new(),
+            frames: Vec::new(),
             tasks: Vec::new(),
             writes: Vec::new(),
         }
@@ -139,41 +192,35 @@ struct JointLimits<'a, 'w, 's> {
 
 /// A task's CCD scratch, for one batch after another.
 #[derive(Default)]
-pub struct CcdBatch {
+pub(crate) struct CcdBatch {
     /// The batch's chains; empty between batches.
     chains: Vec<CcdChain<'static>>,
     reports: Vec<CcdReport>,
     /// For the chains the lanes do not take (limits, a step cap).
     solver: CcdSolver,
+    /// The joints of the chain being set up.
+    entities: Vec<Entity>,
 }
 
 /// [`solve_ccd_chains`] for one batch of the chains.
 fn solve_ccd_batch(
-    chains: &mut [ChainItem<'_, CcdIk>],
+    chains: &mut [ChainItem<'_, CcdIk, CcdSettings>],
     batch: &mut CcdBatch,
+    writes: &mut Vec<BoneWrite>,
     limits: JointLimits,
     hierarchy: &HierarchyReader,
 ) {
-    for (end, ik, state) in chains.iter_mut() {
-        match set_up_ccd_chain(*end, ik, state, limits, hierarchy) {
-            Ok(SetUp::Batched(pending)) => state.ccd_batched = Some(pending),
-            Ok(SetUp::Done(warning)) => conclude(*end, "CcdIk", Ok(warning), state, hierarchy),
-            Err(problem) => conclude(*end, "CcdIk", Err(problem), state, hierarchy),
-        }
+    for chain in chains.iter_mut() {
+        let outcome = set_up_ccd_chain(chain, &mut batch.entities, writes, limits, hierarchy);
+        set_up_done(chain, "CcdIk", outcome, writes, hierarchy);
     }
     let mut solving: Vec<CcdChain<'_>> = reuse_vec(core::mem::take(&mut batch.chains));
-    for (_, _, state) in chains.iter_mut() {
-        let IkChainState {
-            ccd_batched,
-            poses,
-            constraints,
-            records,
-            ..
-        } = &mut **state;
-        if let Some(pending) = ccd_batched {
+    for chain in chains.iter_mut() {
+        let ChainFrame { poses, pending } = &mut *chain.frame;
+        if let Some(pending) = pending {
             pending.slot = solving.len();
-            let joints = records.len() - 1;
-            let constraints = &constraints[..joints];
+            let joints = chain.state.ledger.len() - 1;
+            let constraints = &chain.state.constraints[..joints];
             solving.push(CcdChain::new(
                 poses,
                 constraints,
@@ -188,42 +235,58 @@ fn solve_ccd_batch(
         .reports
         .extend(solving.iter().map(|chain| chain.report));
     batch.chains = reuse_vec(solving);
-    for (end, ik, state) in chains.iter_mut() {
-        if let Some(pending) = state.ccd_batched.take() {
+    for chain in chains.iter_mut() {
+        if let Some(pending) = chain.frame.pending.take() {
             let report = batch.reports[pending.slot];
-            let outcome = apply_ccd_solution(ik, state, report, pending.end_rotation);
-            conclude(*end, "CcdIk", outcome, state, hierarchy);
+            let outcome = apply_ccd_solution(chain, report, pending.end_rotation, writes);
+            conclude(chain, "CcdIk", outcome, writes, hierarchy);
         }
     }
 }
 
-/// What setting a chain up came to.
-enum SetUp<S> {
-    /// A problem for the batched solve.
-    Batched(PendingSolve<S>),
-    /// The chain is done this frame (off, or solved one by one; its
-    /// rotations are queued), with a warning if any.
-    Done(Option<IkProblem>),
+/// After set-up: a chain set up for the batched solve waits for it; one
+/// that is done this frame (off, or stopped by a problem) concludes.
+fn set_up_done<C, S>(
+    chain: &mut ChainItem<'_, C, S>,
+    component: &str,
+    outcome: Result<Option<PendingSolve<S>>, IkProblem>,
+    writes: &mut Vec<BoneWrite>,
+    hierarchy: &HierarchyReader,
+) {
+    match outcome {
+        Ok(Some(pending)) => chain.frame.pending = Some(pending),
+        Ok(None) => conclude(chain, component, Ok(None), writes, hierarchy),
+        Err(problem) => conclude(chain, component, Err(problem), writes, hierarchy),
+    }
 }
 
-/// Steps 1 to 3 and the solve's input (done already when the chain is
-/// off: its pre-IK pose is queued).
+/// Steps 1 to 3 and the solve's input; `None` when the chain is off (its
+/// pre-IK pose is queued).
 fn set_up_ccd_chain(
-    end: Entity,
-    ik: &CcdIk,
-    state: &mut IkChainState,
+    chain: &mut ChainItem<'_, CcdIk, CcdSettings>,
+    entities: &mut Vec<Entity>,
+    writes: &mut Vec<BoneWrite>,
     limits: JointLimits,
     hierarchy: &HierarchyReader,
-) -> Result<SetUp<CcdSettings>, IkProblem> {
-    begin_chain(end, ik.chain_length.max(1), state, hierarchy, Some(limits))?;
+) -> Result<Option<PendingSolve<CcdSettings>>, IkProblem> {
+    let ik = chain.ik;
+    begin_chain(
+        chain,
+        ik.chain_length.max(1),
+        entities,
+        writes,
+        hierarchy,
+        Some(limits),
+    )?;
     if let Some(what) = ik.invalid_setting() {
         return Err(IkProblem::InvalidSetting(what));
     }
     if !ik.enabled || ik.weight <= 0.0 {
-        return write_blended(state, 0.0, None).map(|()| SetUp::Done(None));
+        chain.state.ledger.queue_base(writes);
+        return Ok(None);
     }
     let (target, target_rotation) = resolve_target(ik.target, hierarchy)?;
-    Ok(SetUp::Batched(PendingSolve {
+    Ok(Some(PendingSolve {
         target,
         settings: ik.settings(),
         end_rotation: target_rotation.filter(|_| ik.match_target_rotation),
@@ -231,21 +294,20 @@ fn set_up_ccd_chain(
     }))
 }
 
-/// Step 4 for a solved CCD chain (its solved poses in `state.poses`).
+/// Step 4 for a solved CCD chain (its solved poses in its frame).
 fn apply_ccd_solution(
-    ik: &CcdIk,
-    state: &mut IkChainState,
+    chain: &mut ChainItem<'_, CcdIk, CcdSettings>,
     report: CcdReport,
     end_rotation: Option<Quat>,
+    writes: &mut Vec<BoneWrite>,
 ) -> Result<Option<IkProblem>, IkProblem> {
-    state.error = report.error;
-    state.iterations = report.iterations;
-    let warning = state
-        .poses
+    chain.state.set_result(report.error, report.iterations);
+    let poses = &chain.frame.poses;
+    let warning = poses
         .windows(2)
         .any(|pair| pair[0].position.distance_squared(pair[1].position) == 0.0)
         .then_some(IkProblem::ZeroLengthBone);
-    write_blended(state, ik.weight, end_rotation)?;
+    write_blended(chain.state, poses, chain.ik.weight, end_rotation, writes)?;
     Ok(warning)
 }
 
@@ -253,10 +315,10 @@ fn apply_ccd_solution(
 /// to one task per compute thread; in each batch, every chain is set up,
 /// all of them are solved in one [`solve_two_bone_many`] call (several
 /// chains per SIMD instruction), and the results applied.
-pub fn solve_two_bone_chains(
+pub(crate) fn solve_two_bone_chains(
     mut chains: Query<(Entity, &TwoBoneIk, &mut IkChainState)>,
     mut hierarchy: IkHierarchy,
-    mut scratch: Local<ChainScratch<TwoBoneIk, Vec<TwoBoneChain>>>,
+    mut scratch: Local<ChainScratch<TwoBoneIk, TwoBoneBatch, TwoBoneSettings>>,
     timings: Option<ResMut<IkTimings>>,
 ) {
     let started = Instant::now();
@@ -269,53 +331,65 @@ pub fn solve_two_bone_chains(
     record_ik_time(timings, IkPhase::Solve, started);
 }
 
+/// A task's two-bone scratch, for one batch after another.
+#[derive(Default)]
+pub(crate) struct TwoBoneBatch {
+    /// The batch's chains, solved in place.
+    chains: Vec<TwoBoneChain>,
+    /// The joints of the chain being set up.
+    entities: Vec<Entity>,
+}
+
 /// [`solve_two_bone_chains`] for one batch of the chains.
 fn solve_two_bone_batch(
-    chains: &mut [ChainItem<'_, TwoBoneIk>],
-    batch: &mut Vec<TwoBoneChain>,
+    chains: &mut [ChainItem<'_, TwoBoneIk, TwoBoneSettings>],
+    batch: &mut TwoBoneBatch,
+    writes: &mut Vec<BoneWrite>,
     hierarchy: &HierarchyReader,
 ) {
-    for (end, ik, state) in chains.iter_mut() {
-        match set_up_two_bone_chain(*end, ik, state, hierarchy) {
-            Ok(SetUp::Batched(pending)) => state.two_bone = Some(pending),
-            Ok(SetUp::Done(warning)) => conclude(*end, "TwoBoneIk", Ok(warning), state, hierarchy),
-            Err(problem) => conclude(*end, "TwoBoneIk", Err(problem), state, hierarchy),
+    batch.chains.clear();
+    for chain in chains.iter_mut() {
+        let mut outcome = set_up_two_bone_chain(chain, &mut batch.entities, writes, hierarchy);
+        if let Ok(Some(pending)) = &mut outcome {
+            pending.slot = batch.chains.len();
+            let poses = &chain.frame.poses;
+            let joints = [poses[0], poses[1], poses[2]];
+            batch
+                .chains
+                .push(TwoBoneChain::new(joints, pending.target, pending.settings));
         }
+        set_up_done(chain, "TwoBoneIk", outcome, writes, hierarchy);
     }
-    batch.clear();
-    for (_, _, state) in chains.iter_mut() {
-        if let Some(pending) = &mut state.two_bone {
-            pending.slot = batch.len();
-            let joints = [state.poses[0], state.poses[1], state.poses[2]];
-            batch.push(TwoBoneChain::new(joints, pending.target, pending.settings));
-        }
-    }
-    solve_two_bone_many(batch);
-    for (end, ik, state) in chains.iter_mut() {
-        if let Some(pending) = state.two_bone.take() {
-            let outcome = apply_two_bone_solution(ik, state, &batch[pending.slot], pending);
-            conclude(*end, "TwoBoneIk", outcome, state, hierarchy);
+    solve_two_bone_many(&mut batch.chains);
+    for chain in chains.iter_mut() {
+        if let Some(pending) = chain.frame.pending.take() {
+            let solved = &batch.chains[pending.slot];
+            let outcome = apply_two_bone_solution(chain, solved, pending.end_rotation, writes);
+            conclude(chain, "TwoBoneIk", outcome, writes, hierarchy);
         }
     }
 }
 
-/// Steps 1 to 3 and the solve's input (done already when the chain is
-/// off: its pre-IK pose is queued).
+/// Steps 1 to 3 and the solve's input; `None` when the chain is off (its
+/// pre-IK pose is queued).
 fn set_up_two_bone_chain(
-    end: Entity,
-    ik: &TwoBoneIk,
-    state: &mut IkChainState,
+    chain: &mut ChainItem<'_, TwoBoneIk, TwoBoneSettings>,
+    entities: &mut Vec<Entity>,
+    writes: &mut Vec<BoneWrite>,
     hierarchy: &HierarchyReader,
-) -> Result<SetUp<TwoBoneSettings>, IkProblem> {
-    begin_chain(end, 2, state, hierarchy, None)?;
+) -> Result<Option<PendingSolve<TwoBoneSettings>>, IkProblem> {
+    let ik = chain.ik;
+    begin_chain(chain, 2, entities, writes, hierarchy, None)?;
     if let Some(what) = ik.invalid_setting() {
         return Err(IkProblem::InvalidSetting(what));
     }
     if !ik.enabled || ik.weight <= 0.0 {
-        return write_blended(state, 0.0, None).map(|()| SetUp::Done(None));
+        chain.state.ledger.queue_base(writes);
+        return Ok(None);
     }
     let (target, target_rotation) = resolve_target(ik.target, hierarchy)?;
-    let root = state.poses[0];
+    let poses = &chain.frame.poses;
+    let root = poses[0];
     let pole = match ik.pole {
         None => None,
         Some(IkPole::Entity(entity)) => Some(
@@ -331,13 +405,13 @@ fn set_up_two_bone_chain(
         return Err(IkProblem::NonFiniteTarget);
     }
     let settings = TwoBoneSettings {
-        hinge_axis: ik.hinge_axis.map(|axis| state.poses[1].rotation * axis),
+        hinge_axis: ik.hinge_axis.map(|axis| poses[1].rotation * axis),
         pole,
         aim: ik.aim,
         aim_frame: root.parent_rotation,
         soft_reach: ik.soft_reach,
     };
-    Ok(SetUp::Batched(PendingSolve {
+    Ok(Some(PendingSolve {
         target,
         settings,
         end_rotation: target_rotation.filter(|_| ik.match_target_rotation),
@@ -347,16 +421,13 @@ fn set_up_two_bone_chain(
 
 /// Step 4 for a solved two-bone chain.
 fn apply_two_bone_solution(
-    ik: &TwoBoneIk,
-    state: &mut IkChainState,
+    chain: &mut ChainItem<'_, TwoBoneIk, TwoBoneSettings>,
     solved: &TwoBoneChain,
-    pending: PendingSolve<TwoBoneSettings>,
+    end_rotation: Option<Quat>,
+    writes: &mut Vec<BoneWrite>,
 ) -> Result<Option<IkProblem>, IkProblem> {
-    state.poses.clear();
-    state.poses.extend_from_slice(&solved.joints);
     let report = solved.report;
-    state.error = report.error;
-    state.iterations = 0;
+    chain.state.set_result(report.error, 0);
     let warning = if report.zero_length_bone {
         Some(IkProblem::ZeroLengthBone)
     } else if report.target_at_root {
@@ -364,119 +435,115 @@ fn apply_two_bone_solution(
     } else {
         None
     };
-    write_blended(state, ik.weight, pending.end_rotation)?;
+    write_blended(
+        chain.state,
+        &solved.joints,
+        chain.ik.weight,
+        end_rotation,
+        writes,
+    )?;
     Ok(warning)
 }
 
 /// When a chain's component goes (removed, or its entity despawned), gives
 /// its joints back their pre-IK pose, so nothing stays bent by a chain that
 /// no longer exists.
-pub fn release_removed_chain<C: Component>(
+pub(crate) fn release_removed_chain<C: Component>(
     remove: On<Remove, C>,
     mut states: Query<&mut IkChainState>,
     mut hierarchy: IkHierarchy,
 ) {
     if let Ok(mut state) = states.get_mut(remove.entity) {
-        queue_restore(&mut state, &hierarchy.reader());
-        state.records.clear();
-        write_rotations(state.writes.drain(..), &mut hierarchy);
+        let mut writes = Vec::new();
+        state
+            .ledger
+            .queue_restore(&hierarchy.reader().transforms, &mut writes);
+        state.ledger.clear();
+        write_bones(writes.into_iter(), &mut hierarchy);
     }
 }
 
-/// Records the frame's outcome and warns once per kind of problem. On a
-/// problem that stopped the solve, the chain goes back to its pre-IK pose.
-fn conclude(
-    end: Entity,
+/// Records the frame's outcome and warns once per problem. On a problem
+/// that stopped the solve, the chain goes back to its pre-IK pose.
+fn conclude<C, S>(
+    chain: &mut ChainItem<'_, C, S>,
     component: &str,
     outcome: Result<Option<IkProblem>, IkProblem>,
-    state: &mut IkChainState,
+    writes: &mut Vec<BoneWrite>,
     hierarchy: &HierarchyReader,
 ) {
     let problem = match outcome {
         Ok(warning) => warning,
         Err(problem) => {
-            queue_restore(state, hierarchy);
+            chain
+                .state
+                .ledger
+                .queue_restore(&hierarchy.transforms, writes);
             Some(problem)
         }
     };
-    match problem {
-        Some(problem) => {
-            if state.report(problem) {
-                warn!(
-                    "bevy_ik_rig: {component} on {}: {}",
-                    hierarchy.label(end),
-                    problem.advice()
-                );
-            }
-        }
-        None => state.problem = None,
-    }
+    let end = chain.end;
+    chain
+        .state
+        .log
+        .record(problem, component, || hierarchy.label(end), None);
 }
 
-/// Steps 1 to 3: resolves the chain's joints, takes their pre-IK rotations
-/// and rebuilds their world poses into `state.poses`.
-fn begin_chain(
-    end: Entity,
+/// Steps 1 to 3: resolves the chain's joints (into `entities`), takes
+/// their pre-IK rotations and rebuilds their world poses into the frame.
+fn begin_chain<C, S>(
+    chain: &mut ChainItem<'_, C, S>,
     bones: usize,
-    state: &mut IkChainState,
+    entities: &mut Vec<Entity>,
+    writes: &mut Vec<BoneWrite>,
     hierarchy: &HierarchyReader,
     limits: Option<JointLimits>,
 ) -> Result<(), IkProblem> {
-    state.entities.clear();
-    state.entities.push(end);
-    let mut joint = end;
+    entities.clear();
+    entities.push(chain.end);
+    let mut joint = chain.end;
     for _ in 0..bones {
         match hierarchy.parent(joint) {
             Some(parent) => {
-                state.entities.push(parent);
+                entities.push(parent);
                 joint = parent;
             }
             None => {
                 return Err(IkProblem::ChainTooLong {
                     wanted: bones + 1,
-                    found: state.entities.len(),
+                    found: entities.len(),
                 });
             }
         }
     }
-    state.entities.reverse();
+    entities.reverse();
 
-    let same_joints = state.records.len() == state.entities.len()
-        && state
-            .records
-            .iter()
-            .zip(&state.entities)
-            .all(|(record, entity)| record.entity == *entity);
-    if !same_joints {
+    let state = &mut *chain.state;
+    if !state.ledger.holds(entities) {
         // The chain changed (first frame, or re-parenting): give the old
         // joints back their pre-IK pose and start afresh.
-        queue_restore(state, hierarchy);
-        state.records.clear();
+        state.ledger.queue_restore(&hierarchy.transforms, writes);
+        state.ledger.clear();
         state.constraints.clear();
-        for &entity in &state.entities {
-            let rotation = hierarchy
+        for &entity in entities.iter() {
+            let transform = hierarchy
                 .transforms
                 .get(entity)
-                .map_err(|_| IkProblem::BadJoint(entity))?
-                .rotation;
+                .map_err(|_| IkProblem::BadJoint(entity))?;
             let limit = limits
                 .and_then(|limits| limits.limits.get(entity).ok())
                 .map(|limit| *limit)
                 .unwrap_or_default();
-            state.records.push(JointRecord {
-                entity,
-                base: rotation,
-                written: rotation,
-            });
+            state.ledger.push(entity, Channels::Rotation, transform);
             state.constraints.push(JointConstraint::new(
-                limit.rest.unwrap_or(rotation),
+                limit.rest.unwrap_or(transform.rotation),
                 limit.limit,
             ));
         }
     } else if let Some(limits) = limits.filter(|limits| limits.any_changed) {
         // A limit edited since (a tuning panel): measured from the same rest.
-        for (constraint, record) in state.constraints.iter_mut().zip(&state.records) {
-            if let Ok(limit) = limits.limits.get(record.entity)
+        for (constraint, entity) in state.constraints.iter_mut().zip(state.ledger.entities()) {
+            if let Ok(limit) = limits.limits.get(entity)
                 && limit.is_changed()
             {
                 *constraint =
@@ -487,26 +554,21 @@ fn begin_chain(
 
     // The chain's joints form a parent path, so one walk up from the root's
     // parent and forward kinematics down the chain give every world pose.
+    let root = entities[0];
     let mut parent = hierarchy
-        .parent_world_pose(state.records[0].entity)
-        .ok_or(IkProblem::BadJoint(state.records[0].entity))?;
-    state.poses.clear();
-    for record in &mut state.records {
+        .parent_world_pose(root)
+        .ok_or(IkProblem::BadJoint(root))?;
+    let poses = &mut chain.frame.poses;
+    poses.clear();
+    for entry in state.ledger.entries_mut() {
         let transform = hierarchy
             .transforms
-            .get(record.entity)
-            .map_err(|_| IkProblem::BadJoint(record.entity))?;
-        let mut local = *transform;
-        local.rotation = record.pre_ik(transform.rotation);
-        let world = parent.child(&local);
-        if !(world.affine.is_finite() && world.rotation.is_finite()) {
-            return Err(IkProblem::BadJoint(record.entity));
-        }
-        state.poses.push(JointPose::new(
-            world.translation(),
-            world.rotation,
-            parent.rotation,
-        ));
+            .get(entry.entity)
+            .map_err(|_| IkProblem::BadJoint(entry.entity))?;
+        let (world, pose) = parent
+            .joint(&entry.pre_ik(transform))
+            .ok_or(IkProblem::BadJoint(entry.entity))?;
+        poses.push(pose);
         parent = world;
     }
     Ok(())
@@ -534,81 +596,35 @@ fn resolve_target(
     }
 }
 
-/// Step 4: blends each joint's solved local rotation with its pre-IK one
-/// and queues it, when every one of them is finite.
+/// Step 4: blends each joint's solved local rotation (from `poses`, the
+/// solved world poses) with its pre-IK one and queues it, when every one
+/// of them is finite.
 fn write_blended(
     state: &mut IkChainState,
+    poses: &[JointPose],
     weight: f32,
     end_rotation: Option<Quat>,
+    writes: &mut Vec<BoneWrite>,
 ) -> Result<(), IkProblem> {
     let weight = if weight.is_finite() {
         weight.clamp(0.0, 1.0)
     } else {
         0.0
     };
-    let last = state.records.len() - 1;
-    let queued = state.writes.len();
-    for (index, record) in state.records.iter().enumerate() {
-        let rotation = if weight == 0.0 {
-            record.base
+    let last = state.ledger.len() - 1;
+    state.ledger.queue_with(writes, |index, entry| {
+        let base = entry.base_rotation();
+        LocalPose::rotation(if weight == 0.0 {
+            base
         } else {
-            let pose = &state.poses[index];
+            let pose = &poses[index];
             let solved = match end_rotation {
                 Some(rotation) if index == last => {
                     (pose.parent_rotation.inverse() * rotation).normalize()
                 }
                 _ => pose.local_rotation(),
             };
-            if weight == 1.0 {
-                solved
-            } else {
-                record.base.slerp(solved, weight).normalize()
-            }
-        };
-        state.writes.push((record.entity, rotation));
-    }
-    // All or nothing: one non-finite rotation and none of them is queued.
-    if !state.writes[queued..]
-        .iter()
-        .all(|(_, rotation)| rotation.is_finite())
-    {
-        state.writes.truncate(queued);
-        return Err(IkProblem::NonFiniteResult);
-    }
-    for (record, (_, rotation)) in state.records.iter_mut().zip(&state.writes[queued..]) {
-        record.written = *rotation;
-    }
-    Ok(())
-}
-
-/// Queues the pre-IK rotation of every joint IK wrote to (and nothing else
-/// wrote since).
-fn queue_restore(state: &mut IkChainState, hierarchy: &HierarchyReader) {
-    for record in &mut state.records {
-        if let Ok(transform) = hierarchy.transforms.get(record.entity)
-            && transform.rotation == record.written
-        {
-            state.writes.push((record.entity, record.base));
-            record.written = record.base;
-        }
-    }
-}
-
-/// The write pass: after the chains were solved in parallel (reading the
-/// hierarchy only), their queued rotations go into the `Transform`s, in
-/// chain order.
-fn write_rotations(writes: impl Iterator<Item = (Entity, Quat)>, hierarchy: &mut IkHierarchy) {
-    for (entity, rotation) in writes {
-        write_rotation(hierarchy, entity, rotation);
-    }
-}
-
-/// Sets a joint's local rotation, touching change detection only when it
-/// changes.
-pub(crate) fn write_rotation(hierarchy: &mut IkHierarchy, entity: Entity, rotation: Quat) {
-    if let Ok(mut transform) = hierarchy.transforms.get_mut(entity)
-        && transform.rotation != rotation
-    {
-        transform.rotation = rotation;
-    }
+            blend_rotation(base, solved, weight)
+        })
+    })
 }

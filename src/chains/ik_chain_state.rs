@@ -1,0 +1,76 @@
+use bevy::ecs::component::Component;
+use bevy::ecs::entity::Entity;
+use bevy::prelude::ReflectComponent;
+use bevy::reflect::Reflect;
+
+use crate::pose_ledger::PoseLedger;
+use crate::problem::{IkProblem, ProblemLog};
+use crate::solvers::JointConstraint;
+
+/// A chain's lasting state, added with [`TwoBoneIk`](super::TwoBoneIk)
+/// and [`CcdIk`](super::CcdIk): its joints and their pre-IK pose (to solve
+/// from it every frame, so nothing builds up), each joint's limit, and the
+/// last result, for debugging and UIs. What a frame's solve needs besides
+/// lives in the solve systems' scratch.
+#[derive(Component, Reflect, Clone, Debug)]
+#[reflect(Component)]
+pub struct IkChainState {
+    /// The chain's joints, root first, end last.
+    #[reflect(ignore)]
+    pub(crate) ledger: PoseLedger,
+    /// Each joint's limit, measured from its rest rotation (set when the
+    /// joints are first found).
+    #[reflect(ignore)]
+    pub(crate) constraints: Vec<JointConstraint>,
+    error: f32,
+    iterations: u32,
+    #[reflect(ignore)]
+    pub(crate) log: ProblemLog,
+}
+
+impl Default for IkChainState {
+    fn default() -> Self {
+        Self {
+            ledger: PoseLedger::default(),
+            constraints: Vec::new(),
+            error: f32::INFINITY,
+            iterations: 0,
+            log: ProblemLog::default(),
+        }
+    }
+}
+
+impl IkChainState {
+    /// Distance from the end joint to the target after the last solve
+    /// (at full weight; world units). Infinite before the first solve.
+    pub fn error(&self) -> f32 {
+        self.error
+    }
+
+    /// CCD sweeps used by the last solve (0 for two-bone chains).
+    pub fn iterations(&self) -> u32 {
+        self.iterations
+    }
+
+    /// What went wrong in the last frame, if anything.
+    pub fn problem(&self) -> Option<IkProblem> {
+        self.log.problem()
+    }
+
+    /// The joint entities of the chain, root first, end last, as last solved.
+    pub fn joints(&self) -> impl ExactSizeIterator<Item = Entity> + Clone + '_ {
+        self.ledger.entities()
+    }
+
+    /// Each joint's limit as the solver applies it (root first, aligned
+    /// with [`joints`](Self::joints)); the end joint's is not used.
+    pub fn constraints(&self) -> &[JointConstraint] {
+        &self.constraints
+    }
+
+    /// Records a solve's outcome.
+    pub(crate) fn set_result(&mut self, error: f32, iterations: u32) {
+        self.error = error;
+        self.iterations = iterations;
+    }
+}

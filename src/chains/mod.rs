@@ -1,0 +1,21 @@
+//! Chains: [`TwoBoneIk`] (legs, arms) and [`CcdIk`] (tails, spines) on a
+//! joint and its ancestors, solved toward an [`IkTarget`] every frame, with
+//! per-joint [`IkJointLimit`]s; [`IkChainState`] reports how it went.
+//!
+//! One file per component; the systems in [`systems`]; [`ChainsPlugin`]
+//! wires them (added by [`IkPlugin`](crate::IkPlugin)).
+
+mod ccd_ik;
+mod ik_chain_state;
+mod ik_joint_limit;
+mod ik_target;
+mod plugin;
+pub(crate) mod systems;
+mod two_bone_ik;
+
+pub use ccd_ik::CcdIk;
+pub use ik_chain_state::IkChainState;
+pub use ik_joint_limit::IkJointLimit;
+pub use ik_target::{IkPole, IkTarget};
+pub use plugin::ChainsPlugin;
+pub use two_bone_ik::TwoBoneIk;

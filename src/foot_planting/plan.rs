@@ -1,0 +1,346 @@
+//! Foot planting's planning math, apart from the ECS: plain values in,
+//! plain values out, like the solvers. The system reads the animated legs
+//! and casts the rays; these say where each ankle goes, how far the pelvis
+//! moves, which two-bone problem each leg is, and how the sole turns.
+
+use bevy::math::{Quat, Vec3};
+
+use super::component::{FootPlanting, LegReport};
+use super::ground::GroundHit;
+use crate::solvers::{JointPose, TwoBoneChain, TwoBoneSettings, root_drop_to_reach, rotate_joint};
+
+/// What planning a rig needs of the frame besides its settings.
+#[derive(Clone, Copy, Debug)]
+pub(crate) struct RigFrameInput {
+    /// World up, unit length.
+    pub up: Vec3,
+    /// The animation's floor: the root's height along up.
+    pub floor: f32,
+    /// Seconds since the last frame.
+    pub dt: f32,
+    /// The root jumped (or this is the first frame): no smoothing.
+    pub teleported: bool,
+}
+
+/// One leg's smoothing state, carried from frame to frame.
+#[derive(Clone, Copy, Debug, Default, PartialEq)]
+pub(crate) struct LegSmoothing {
+    /// The smoothed world height of the ground under the foot (`None`:
+    /// start afresh).
+    pub ground_height: Option<f32>,
+    /// How much the foot is on the ground it found, 0 to 1.
+    pub contact: f32,
+}
+
+/// The share of the way to its goal a value smoothed at `rate` (1/s)
+/// goes in `dt`: all of it after a teleport.
+fn follow(rate: f32, dt: f32, teleported: bool) -> f32 {
+    if teleported {
+        1.0
+    } else {
+        1.0 - (-rate * dt).exp()
+    }
+}
+
+/// Plans one leg: its stance, its smoothed ground offset, its ankle target
+/// and sole normal, and how far it needs the pelvis to go. `animated` is
+/// the leg's pre-IK pose (hip, knee, ankle), `hit` what its ray found;
+/// `smoothing` is updated.
+pub(crate) fn plan_leg(
+    rig: &FootPlanting,
+    frame: RigFrameInput,
+    foot_height: f32,
+    animated: &[JointPose; 3],
+    hit: Option<GroundHit>,
+    smoothing: &mut LegSmoothing,
+) -> LegReport {
+    let RigFrameInput {
+        up,
+        floor,
+        dt,
+        teleported,
+    } = frame;
+    let ankle = animated[2].position;
+    let lift = ankle.dot(up) - floor - foot_height;
+    let stance = 1.0 - smoothstep(rig.swing_height, lift);
+    // The ground height is smoothed in world space, so a stance foot
+    // (whose ground does not move) has no lag however the root moves; a
+    // planted foot follows ten times faster than one in swing.
+    let (goal, contact_goal) = match hit {
+        Some(hit) => (
+            hit.point
+                .dot(up)
+                .clamp(floor - rig.max_step_down, floor + rig.max_step_up),
+            1.0,
+        ),
+        None => (floor, 0.0),
+    };
+    let follow = follow(rig.smoothing * (1.0 + 9.0 * stance), dt, teleported);
+    let ground_height = smoothing.ground_height.unwrap_or(goal);
+    let ground_height = ground_height + (goal - ground_height) * follow;
+    smoothing.ground_height = Some(ground_height);
+    smoothing.contact += (contact_goal - smoothing.contact) * follow;
+    let contact = smoothing.contact;
+    let offset = (ground_height - floor).clamp(-rig.max_step_down, rig.max_step_up);
+
+    // Stance feet go onto the ground along its normal; swing feet keep
+    // their animated height above it.
+    let normal = hit.map_or(up, |hit| limit_tilt(up, hit.normal, rig.max_foot_tilt));
+    let target = ankle + up * (offset * contact) + (normal - up) * (foot_height * stance * contact);
+    let pelvis_need = (offset * contact).min(root_drop_to_reach(animated, target, up));
+    LegReport {
+        hit,
+        animated_ankle: ankle,
+        ankle_target: target,
+        sole_normal: normal,
+        offset,
+        stance,
+        pelvis_need,
+        error: 0.0,
+    }
+}
+
+/// How far the pelvis moves along up: as far down as the most demanding
+/// leg needs (`needs`: each leg's [`LegReport::pelvis_need`]), never up
+/// unless `raise` (and then up to the least demanding leg), scaled by
+/// `weight`; 0 for no legs.
+pub(crate) fn pelvis_offset(needs: impl Iterator<Item = f32>, raise: bool, weight: f32) -> f32 {
+    let mut lowest = f32::INFINITY;
+    let mut any = false;
+    for need in needs {
+        lowest = lowest.min(need);
+        any = true;
+    }
+    if !any {
+        0.0
+    } else if raise {
+        lowest * weight
+    } else {
+        lowest.min(0.0) * weight
+    }
+}
+
+/// The two-bone problem of one leg: its animated pose (moved with the
+/// pelvis by `pelvis_shift` along up when the pelvis is its ancestor) to
+/// `target`, bending in the plane the animation bends it in.
+pub(crate) fn leg_problem(
+    animated: &[JointPose; 3],
+    below_pelvis: bool,
+    up: Vec3,
+    pelvis_shift: f32,
+    target: Vec3,
+) -> TwoBoneChain {
+    // Moving the pelvis moves every leg below it the same way.
+    let mut chain = *animated;
+    if below_pelvis {
+        for pose in &mut chain {
+            pose.position += up * pelvis_shift;
+        }
+    }
+    let bend = chain[1].position - 0.5 * (chain[0].position + chain[2].position);
+    let settings = TwoBoneSettings {
+        pole: Some(chain[1].position + bend),
+        ..Default::default()
+    };
+    TwoBoneChain::new(chain, target, settings)
+}
+
+/// A solved leg with its sole turned to the ground: the foot takes its
+/// animated world rotation tilted toward `report.sole_normal`, as far as
+/// the foot is planted (`stance`, times `contact`).
+pub(crate) fn tilt_sole(
+    solved: &[JointPose; 3],
+    report: &LegReport,
+    contact: f32,
+    up: Vec3,
+    animated_foot_rotation: Quat,
+) -> [JointPose; 3] {
+    let mut chain = *solved;
+    let tilt = Quat::from_rotation_arc(up, report.sole_normal);
+    let tilt = Quat::IDENTITY.slerp(tilt, report.stance * contact);
+    let foot_turn = tilt * animated_foot_rotation * chain[2].rotation.inverse();
+    rotate_joint(&mut chain, 2, foot_turn);
+    chain
+}
+
+/// `0` at and below 0, `1` at and above `edge`, smooth in between.
+pub(crate) fn smoothstep(edge: f32, x: f32) -> f32 {
+    if edge <= 0.0 {
+        return if x > 0.0 { 1.0 } else { 0.0 };
+    }
+    let t = (x / edge).clamp(0.0, 1.0);
+    t * t * (3.0 - 2.0 * t)
+}
+
+/// `normal`, turned back toward `up` so it leans at most `max_tilt`.
+pub(crate) fn limit_tilt(up: Vec3, normal: Vec3, max_tilt: f32) -> Vec3 {
+    let angle = up.angle_between(normal);
+    if angle <= max_tilt || angle < 1e-6 {
+        return normal;
+    }
+    let axis = up.cross(normal).try_normalize().unwrap_or(Vec3::X);
+    Quat::from_axis_angle(axis, max_tilt.max(0.0)) * up
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    const FRAME: RigFrameInput = RigFrameInput {
+        up: Vec3::Y,
+        floor: 0.0,
+        dt: 1.0 / 60.0,
+        teleported: false,
+    };
+
+    /// A straight leg standing on the floor, ankle `foot_height` up.
+    fn standing_leg(foot_height: f32) -> [JointPose; 3] {
+        [0.9, 0.45, foot_height]
+            .map(|y| JointPose::new(Vec3::new(0.0, y, 0.0), Quat::IDENTITY, Quat::IDENTITY))
+    }
+
+    fn hit_at(height: f32, normal: Vec3) -> Option<GroundHit> {
+        Some(GroundHit {
+            point: Vec3::new(0.0, height, 0.0),
+            normal,
+        })
+    }
+
+    #[test]
+    fn smoothstep_with_a_zero_edge_is_a_step() {
+        assert_eq!(smoothstep(0.0, 0.0), 0.0);
+        assert_eq!(smoothstep(0.0, 1e-6), 1.0);
+        assert_eq!(smoothstep(-1.0, 0.5), 1.0);
+        assert_eq!(smoothstep(0.1, 0.05), 0.5);
+    }
+
+    #[test]
+    fn tilt_is_limited_and_degenerate_normals_are_safe() {
+        // Within the limit: unchanged.
+        let normal = Vec3::new(0.0, 1.0, 0.2).normalize();
+        assert_eq!(limit_tilt(Vec3::Y, normal, 0.5), normal);
+        // Beyond it: on the limit's boundary.
+        let steep = Vec3::new(1.0, 0.2, 0.0).normalize();
+        let limited = limit_tilt(Vec3::Y, steep, 0.3);
+        assert!((limited.angle_between(Vec3::Y) - 0.3).abs() < 1e-5);
+        // Upside down (no plane to turn in): a fixed axis, still finite.
+        let flipped = limit_tilt(Vec3::Y, -Vec3::Y, 0.3);
+        assert!(flipped.is_finite() && (flipped.angle_between(Vec3::Y) - 0.3).abs() < 1e-5);
+        // A negative limit tilts nothing.
+        assert!(limit_tilt(Vec3::Y, steep, -1.0).abs_diff_eq(Vec3::Y, 1e-6));
+    }
+
+    #[test]
+    fn no_hit_eases_the_offset_and_the_contact_back() {
+        let rig = FootPlanting::scaled(0.9);
+        let mut smoothing = LegSmoothing {
+            ground_height: Some(0.2),
+            contact: 1.0,
+        };
+        let report = plan_leg(&rig, FRAME, 0.08, &standing_leg(0.08), None, &mut smoothing);
+        assert!(report.offset > 0.0 && report.offset < 0.2, "{report:?}");
+        assert!(smoothing.contact < 1.0 && smoothing.contact > 0.0);
+        assert_eq!(report.sole_normal, Vec3::Y);
+    }
+
+    #[test]
+    fn a_teleport_takes_the_ground_at_once() {
+        let rig = FootPlanting::scaled(0.9);
+        let mut smoothing = LegSmoothing {
+            ground_height: Some(-0.3),
+            contact: 0.0,
+        };
+        let frame = RigFrameInput {
+            teleported: true,
+            ..FRAME
+        };
+        let report = plan_leg(
+            &rig,
+            frame,
+            0.08,
+            &standing_leg(0.08),
+            hit_at(0.1, Vec3::Y),
+            &mut smoothing,
+        );
+        assert!((smoothing.ground_height.unwrap() - 0.1).abs() < 1e-6);
+        assert_eq!(smoothing.contact, 1.0);
+        assert!((report.ankle_target.y - 0.18).abs() < 1e-6, "{report:?}");
+    }
+
+    #[test]
+    fn ground_beyond_the_step_limits_is_clamped() {
+        let rig = FootPlanting::scaled(0.9);
+        let frame = RigFrameInput {
+            teleported: true,
+            ..FRAME
+        };
+        for (height, limit) in [(5.0, rig.max_step_up), (-5.0, -rig.max_step_down)] {
+            let mut smoothing = LegSmoothing::default();
+            let report = plan_leg(
+                &rig,
+                frame,
+                0.08,
+                &standing_leg(0.08),
+                hit_at(height, Vec3::Y),
+                &mut smoothing,
+            );
+            assert_eq!(report.offset, limit);
+        }
+    }
+
+    #[test]
+    fn a_foot_in_swing_is_not_planted() {
+        let rig = FootPlanting::scaled(0.9);
+        let mut leg = standing_leg(0.08);
+        leg[2].position.y = 0.08 + 2.0 * rig.swing_height;
+        let mut smoothing = LegSmoothing::default();
+        let report = plan_leg(
+            &rig,
+            FRAME,
+            0.08,
+            &leg,
+            hit_at(0.0, Vec3::X),
+            &mut smoothing,
+        );
+        assert_eq!(report.stance, 0.0);
+    }
+
+    #[test]
+    fn the_pelvis_offset_of_no_legs_is_zero_and_it_rises_only_when_asked() {
+        assert_eq!(pelvis_offset([].into_iter(), false, 1.0), 0.0);
+        assert_eq!(pelvis_offset([].into_iter(), true, 1.0), 0.0);
+        assert_eq!(pelvis_offset([0.1, 0.2].into_iter(), false, 1.0), 0.0);
+        assert_eq!(pelvis_offset([0.1, 0.2].into_iter(), true, 1.0), 0.1);
+        assert_eq!(pelvis_offset([0.1, -0.2].into_iter(), false, 0.5), -0.1);
+    }
+
+    #[test]
+    fn a_straight_leg_still_gives_a_finite_problem() {
+        let problem = leg_problem(&standing_leg(0.08), true, Vec3::Y, -0.05, Vec3::Y * 0.1);
+        assert!(problem.joints.iter().all(|pose| pose.position.is_finite()));
+        assert!((problem.joints[0].position.y - 0.85).abs() < 1e-6);
+        // Not below the pelvis: the leg does not move with it.
+        let problem = leg_problem(&standing_leg(0.08), false, Vec3::Y, -0.05, Vec3::Y * 0.1);
+        assert_eq!(problem.joints[0].position.y, 0.9);
+    }
+
+    #[test]
+    fn a_swing_foot_keeps_its_animated_rotation() {
+        let leg = standing_leg(0.08);
+        let report = LegReport {
+            sole_normal: Vec3::new(0.3, 1.0, 0.0).normalize(),
+            stance: 0.0,
+            ..Default::default()
+        };
+        let animated = Quat::from_rotation_y(0.4);
+        let tilted = tilt_sole(&leg, &report, 1.0, Vec3::Y, animated);
+        assert!(tilted[2].rotation.angle_between(animated) < 1e-5);
+        // In stance, the sole's up is the ground's normal.
+        let report = LegReport {
+            stance: 1.0,
+            ..report
+        };
+        let tilted = tilt_sole(&leg, &report, 1.0, Vec3::Y, Quat::IDENTITY);
+        assert!((tilted[2].rotation * Vec3::Y).abs_diff_eq(report.sole_normal, 1e-5));
+    }
+}

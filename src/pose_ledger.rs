@@ -1,0 +1,326 @@
+//! The pose ledger: for every bone an IK feature writes (a chain's joints,
+//! a foot-planting rig's pelvis and legs, a retarget's target bones), the
+//! bone's pre-IK value and what IK wrote, and the one way those writes are
+//! queued and made.
+//!
+//! Every frame a feature takes each bone's pre-IK local transform
+//! ([`BoneEntry::pre_ik`]): the `Transform` as the animation left it, or,
+//! when nothing rewrote it since IK did, the value before that write, so IK
+//! never builds up on bones without curves. It solves from that, then
+//! queues its result into a write buffer ([`PoseLedger::queue_with`]: all
+//! of it or, when any value is not finite, none of it), its pre-IK pose
+//! ([`PoseLedger::queue_base`]: disabled, weight 0, a failed solve) or, for
+//! bones it lets go of, the pose it found them in
+//! ([`PoseLedger::queue_restore`]). One write pass ([`write_bones`]) puts
+//! the buffers into the `Transform`s.
+
+use bevy::ecs::entity::Entity;
+use bevy::ecs::system::Query;
+use bevy::math::{Quat, Vec3};
+use bevy::transform::components::Transform;
+
+use crate::hierarchy::IkHierarchy;
+use crate::problem::IkProblem;
+
+/// Which parts of a bone's local transform a feature writes.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub(crate) enum Channels {
+    /// The rotation (chain joints, leg bones).
+    Rotation,
+    /// The translation (a foot-planting rig's pelvis).
+    Translation,
+    /// Both (a retarget's bones).
+    Both,
+}
+
+impl Channels {
+    fn rotation(self) -> bool {
+        self != Self::Translation
+    }
+
+    fn translation(self) -> bool {
+        self != Self::Rotation
+    }
+}
+
+/// The parts of a local transform IK writes (scale it never does).
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub(crate) struct LocalPose {
+    pub rotation: Quat,
+    pub translation: Vec3,
+}
+
+impl LocalPose {
+    fn of(transform: &Transform) -> Self {
+        Self {
+            rotation: transform.rotation,
+            translation: transform.translation,
+        }
+    }
+
+    /// A pose for a [`Channels::Rotation`] bone (its translation unused).
+    pub fn rotation(rotation: Quat) -> Self {
+        Self {
+            rotation,
+            translation: Vec3::ZERO,
+        }
+    }
+
+    /// A pose for a [`Channels::Translation`] bone (its rotation unused).
+    pub fn translation(translation: Vec3) -> Self {
+        Self {
+            rotation: Quat::IDENTITY,
+            translation,
+        }
+    }
+}
+
+/// One bone a feature writes: what its pose was before IK and what IK
+/// wrote last, so the next frame can tell an animation update from IK's own
+/// write.
+#[derive(Clone, Copy, Debug)]
+pub(crate) struct BoneEntry {
+    pub entity: Entity,
+    channels: Channels,
+    /// The bone's local pose before IK (the animated pose), in `channels`.
+    base: LocalPose,
+    /// What IK wrote last, in `channels`.
+    written: LocalPose,
+}
+
+impl BoneEntry {
+    /// The bone's pre-IK rotation (see [`pre_ik`](Self::pre_ik)).
+    pub fn base_rotation(&self) -> Quat {
+        self.base.rotation
+    }
+
+    /// The bone's pre-IK translation.
+    pub fn base_translation(&self) -> Vec3 {
+        self.base.translation
+    }
+
+    /// The bone's pre-IK local transform, given its `Transform` now: in
+    /// each channel IK writes, `current` when something else (the
+    /// animation, the user) wrote it since IK did, which then becomes the
+    /// new base; else the base, the value before IK's last write. The
+    /// channels IK does not write are `current`'s.
+    pub fn pre_ik(&mut self, current: &Transform) -> Transform {
+        let mut local = *current;
+        if self.channels.rotation() {
+            local.rotation = pre_ik_value(
+                current.rotation,
+                &mut self.base.rotation,
+                self.written.rotation,
+            );
+        }
+        if self.channels.translation() {
+            local.translation = pre_ik_value(
+                current.translation,
+                &mut self.base.translation,
+                self.written.translation,
+            );
+        }
+        local
+    }
+
+    /// The write that puts `pose` into the bone's channels.
+    fn write(&self, pose: LocalPose) -> BoneWrite {
+        match self.channels {
+            Channels::Rotation => BoneWrite::Rotation(self.entity, pose.rotation),
+            Channels::Translation => BoneWrite::Translation(self.entity, pose.translation),
+            Channels::Both => BoneWrite::Pose(self.entity, pose.rotation, pose.translation),
+        }
+    }
+}
+
+/// The pre-IK value of a property IK writes every frame: `current` when
+/// something else wrote it since IK did (`current != written`), which then
+/// becomes the new `base`; else `base`. Solving from this every frame is
+/// what keeps IK from building up on bones without animation curves.
+fn pre_ik_value<T: PartialEq + Copy>(current: T, base: &mut T, written: T) -> T {
+    if current != written {
+        *base = current;
+    }
+    *base
+}
+
+/// What the write pass puts into a bone's `Transform`.
+#[derive(Clone, Copy, Debug)]
+pub(crate) enum BoneWrite {
+    Rotation(Entity, Quat),
+    Translation(Entity, Vec3),
+    Pose(Entity, Quat, Vec3),
+}
+
+impl BoneWrite {
+    fn is_finite(&self) -> bool {
+        match self {
+            Self::Rotation(_, rotation) => rotation.is_finite(),
+            Self::Translation(_, translation) => translation.is_finite(),
+            Self::Pose(_, rotation, translation) => rotation.is_finite() && translation.is_finite(),
+        }
+    }
+
+    /// `written` with this write's channels replaced.
+    fn applied_to(&self, written: LocalPose) -> LocalPose {
+        match *self {
+            Self::Rotation(_, rotation) => LocalPose {
+                rotation,
+                ..written
+            },
+            Self::Translation(_, translation) => LocalPose {
+                translation,
+                ..written
+            },
+            Self::Pose(_, rotation, translation) => LocalPose {
+                rotation,
+                translation,
+            },
+        }
+    }
+}
+
+/// The bones one rig (a chain, a foot-planting rig, a retarget) writes, in
+/// the order it solves them.
+#[derive(Clone, Debug, Default)]
+pub(crate) struct PoseLedger {
+    entries: Vec<BoneEntry>,
+}
+
+impl PoseLedger {
+    pub fn entries(&self) -> &[BoneEntry] {
+        &self.entries
+    }
+
+    pub fn entries_mut(&mut self) -> &mut [BoneEntry] {
+        &mut self.entries
+    }
+
+    pub fn len(&self) -> usize {
+        self.entries.len()
+    }
+
+    /// The bones, in order.
+    pub fn entities(&self) -> impl ExactSizeIterator<Item = Entity> + Clone + '_ {
+        self.entries.iter().map(|entry| entry.entity)
+    }
+
+    /// `true` when the ledger holds exactly `entities`, in that order.
+    pub fn holds(&self, entities: &[Entity]) -> bool {
+        self.entries.len() == entities.len() && self.entities().eq(entities.iter().copied())
+    }
+
+    /// Forgets every bone (after [`queue_restore`](Self::queue_restore),
+    /// when they are let go of).
+    pub fn clear(&mut self) {
+        self.entries.clear();
+    }
+
+    /// Starts keeping `entity`, whose `Transform` is `current` (its pose
+    /// now is its pre-IK pose).
+    pub fn push(&mut self, entity: Entity, channels: Channels, current: &Transform) {
+        let pose = LocalPose::of(current);
+        self.entries.push(BoneEntry {
+            entity,
+            channels,
+            base: pose,
+            written: pose,
+        });
+    }
+
+    /// Queues each bone's pose from `pose_of` (given its index and entry)
+    /// into `writes`, all of them or, when any is not finite, none
+    /// (`NonFiniteResult`).
+    pub fn queue_with(
+        &mut self,
+        writes: &mut Vec<BoneWrite>,
+        mut pose_of: impl FnMut(usize, &BoneEntry) -> LocalPose,
+    ) -> Result<(), IkProblem> {
+        let queued = writes.len();
+        for (index, entry) in self.entries.iter().enumerate() {
+            writes.push(entry.write(pose_of(index, entry)));
+        }
+        if !writes[queued..].iter().all(BoneWrite::is_finite) {
+            writes.truncate(queued);
+            return Err(IkProblem::NonFiniteResult);
+        }
+        for (entry, write) in self.entries.iter_mut().zip(&writes[queued..]) {
+            entry.written = write.applied_to(entry.written);
+        }
+        Ok(())
+    }
+
+    /// Queues every bone's pre-IK pose (a rig that is off, or whose solve
+    /// failed), as last taken by [`BoneEntry::pre_ik`].
+    pub fn queue_base(&mut self, writes: &mut Vec<BoneWrite>) {
+        for entry in &mut self.entries {
+            writes.push(entry.write(entry.base));
+            entry.written = entry.base;
+        }
+    }
+
+    /// Queues the pre-IK pose of every bone IK wrote to and nothing else
+    /// wrote since (a bone something else wrote keeps that): what a rig
+    /// gives back when it lets go of its bones.
+    pub fn queue_restore(&mut self, transforms: &Query<&Transform>, writes: &mut Vec<BoneWrite>) {
+        for entry in &mut self.entries {
+            let Ok(current) = transforms.get(entry.entity) else {
+                continue;
+            };
+            let current = LocalPose::of(current);
+            let rotation = entry.channels.rotation() && current.rotation == entry.written.rotation;
+            let translation =
+                entry.channels.translation() && current.translation == entry.written.translation;
+            let write = match (rotation, translation) {
+                (true, true) => {
+                    BoneWrite::Pose(entry.entity, entry.base.rotation, entry.base.translation)
+                }
+                (true, false) => BoneWrite::Rotation(entry.entity, entry.base.rotation),
+                (false, true) => BoneWrite::Translation(entry.entity, entry.base.translation),
+                (false, false) => continue,
+            };
+            entry.written = write.applied_to(entry.written);
+            writes.push(write);
+        }
+    }
+}
+
+/// A joint's solved local rotation blended with its pre-IK one by `weight`
+/// (in 0 to 1): `base` at 0, `solved` at 1.
+pub(crate) fn blend_rotation(base: Quat, solved: Quat, weight: f32) -> Quat {
+    if weight <= 0.0 {
+        base
+    } else if weight >= 1.0 {
+        solved
+    } else {
+        base.slerp(solved, weight).normalize()
+    }
+}
+
+/// The write pass: the queued writes go into the `Transform`s, in order;
+/// change detection is touched only where a value changes.
+pub(crate) fn write_bones(writes: impl Iterator<Item = BoneWrite>, hierarchy: &mut IkHierarchy) {
+    for write in writes {
+        let (entity, rotation, translation) = match write {
+            BoneWrite::Rotation(entity, rotation) => (entity, Some(rotation), None),
+            BoneWrite::Translation(entity, translation) => (entity, None, Some(translation)),
+            BoneWrite::Pose(entity, rotation, translation) => {
+                (entity, Some(rotation), Some(translation))
+            }
+        };
+        let Ok(mut transform) = hierarchy.transforms.get_mut(entity) else {
+            continue;
+        };
+        let rotation = rotation.filter(|rotation| transform.rotation != *rotation);
+        let translation = translation.filter(|translation| transform.translation != *translation);
+        if rotation.is_some() || translation.is_some() {
+            let transform = &mut *transform;
+            if let Some(rotation) = rotation {
+                transform.rotation = rotation;
+            }
+            if let Some(translation) = translation {
+                transform.translation = translation;
+            }
+        }
+    }
+}

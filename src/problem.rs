@@ -1,0 +1,148 @@
+//! What went wrong, said once: [`IkProblem`] (the problems every IK
+//! feature reports) and [`ProblemLog`] (the frame's problem, and a warning
+//! the first time each problem is seen).
+
+use bevy::ecs::entity::Entity;
+use bevy::log::warn;
+
+/// What stopped a chain from being solved this frame, or made its result
+/// questionable. Each kind is warned about once per chain.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Hash)]
+pub enum IkProblem {
+    /// The target entity does not exist or has no `Transform`.
+    TargetMissing(Entity),
+    /// The pole entity does not exist or has no `Transform`.
+    PoleMissing(Entity),
+    /// The target (or pole) position is NaN or infinite.
+    NonFiniteTarget,
+    /// A joint of the chain has no `Transform`, or its pose is not finite.
+    BadJoint(Entity),
+    /// The entity has fewer ancestors than the chain needs.
+    ChainTooLong {
+        /// Joints the chain asked for, the end included.
+        wanted: usize,
+        /// Joints the hierarchy has.
+        found: usize,
+    },
+    /// A bone of the chain has zero length.
+    ZeroLengthBone,
+    /// The target sits on the chain's root joint: there is no direction to
+    /// aim in.
+    TargetAtRoot,
+    /// The solver produced a non-finite rotation; nothing was written.
+    NonFiniteResult,
+    /// A field of the component is NaN, infinite or out of range.
+    InvalidSetting(&'static str),
+    /// The ground query returned a NaN or infinite hit (treated as no hit).
+    NonFiniteGround,
+    /// A bone named by a rig was not found under its root.
+    BoneNotFound,
+    /// A leg's knee is not the ankle's parent, or its hip not the knee's.
+    LegNotAChain,
+    /// A retarget's source or target has no complete humanoid skeleton.
+    NotHumanoid,
+    /// A retarget's source entity does not exist (despawned).
+    SourceMissing(Entity),
+}
+
+impl IkProblem {
+    /// What to tell the user: the cause and what to fix.
+    pub fn advice(&self) -> String {
+        match self {
+            Self::TargetMissing(e) => format!(
+                "its target entity {e} does not exist or has no Transform; set `target` to a live entity or an IkTarget::Position"
+            ),
+            Self::PoleMissing(e) => format!(
+                "its pole entity {e} does not exist or has no Transform; set `pole` to a live entity, a position or None"
+            ),
+            Self::NonFiniteTarget => {
+                "its target or pole position is NaN or infinite; the animated pose is kept until it is finite again".into()
+            }
+            Self::BadJoint(e) => format!(
+                "joint {e} is gone, has no Transform or a non-finite one; its bones keep their animated pose"
+            ),
+            Self::ChainTooLong { wanted, found } => format!(
+                "the chain needs {wanted} joints (the end and its ancestors) but the hierarchy has only {found}; shorten the chain or put the component on a deeper joint"
+            ),
+            Self::ZeroLengthBone => {
+                "a bone of the chain has zero length (two joints at the same place); only the aim step runs".into()
+            }
+            Self::TargetAtRoot => {
+                "the target sits on the chain's root joint, so there is no direction to aim in".into()
+            }
+            Self::NonFiniteResult => {
+                "the solver produced a non-finite rotation; nothing was written (please report this)".into()
+            }
+            Self::InvalidSetting(what) => format!(
+                "{what}; the chain keeps its animated pose until it is fixed"
+            ),
+            Self::NonFiniteGround => {
+                "the ground query returned a NaN or infinite hit; it is treated as no ground".into()
+            }
+            Self::BoneNotFound => {
+                "a bone it names (pelvis or a leg joint) is not under the character root; check the names, or wait until the character's scene has spawned".into()
+            }
+            Self::LegNotAChain => {
+                "in a leg, the ankle's parent must be the knee and the knee's parent the hip".into()
+            }
+            Self::SourceMissing(e) => format!(
+                "its source entity {e} does not exist (despawned?); the target keeps its last pose until `source` names a live character root"
+            ),
+            Self::NotHumanoid => {
+                "its source or target is not (yet) a complete humanoid skeleton: has its scene loaded? (RetargetState::map_error says which bones)".into()
+            }
+        }
+    }
+}
+
+/// How many different problems a [`ProblemLog`] remembers having warned
+/// about: enough for every cause a rig can have at once, few enough that a
+/// rig whose target is replaced by a new despawned entity every frame does
+/// not grow without end (the oldest is forgotten, and warned about again
+/// if it comes back).
+const REMEMBERED: usize = 16;
+
+/// A rig's (chain's, foot-planting rig's, retarget's) problem this frame,
+/// and the problems it has warned about: each different problem warns once,
+/// not once per frame.
+#[derive(Clone, Debug, Default)]
+pub(crate) struct ProblemLog {
+    problem: Option<IkProblem>,
+    warned: Vec<IkProblem>,
+}
+
+impl ProblemLog {
+    /// The problem of the last frame, if any.
+    pub fn problem(&self) -> Option<IkProblem> {
+        self.problem
+    }
+
+    /// Records the frame's outcome; the first time a problem is seen, logs
+    /// `bevy_ik_rig: {component} on {label}: {advice}` (and `detail`, in
+    /// brackets). `label` is only called when a warning is logged.
+    pub fn record(
+        &mut self,
+        problem: Option<IkProblem>,
+        component: &str,
+        label: impl FnOnce() -> String,
+        detail: Option<&str>,
+    ) {
+        self.problem = problem;
+        let Some(problem) = problem else {
+            return;
+        };
+        if self.warned.contains(&problem) {
+            return;
+        }
+        if self.warned.len() == REMEMBERED {
+            self.warned.remove(0);
+        }
+        self.warned.push(problem);
+        let detail = detail.map(|d| format!(" ({d})")).unwrap_or_default();
+        warn!(
+            "bevy_ik_rig: {component} on {}: {}{detail}",
+            label(),
+            problem.advice()
+        );
+    }
+}
