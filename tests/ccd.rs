@@ -123,13 +123,23 @@ fn reaches_random_targets_free_joints() {
     }
 }
 
+/// Every joint stays within its hinge limit (`success_share` asserts it on
+/// every trial), and most targets are still reached: the floors sit about
+/// two points below the shares measured on this seed (96.8 %, 91.3 % and
+/// 98.0 % for 2, 6 and 16 joints).
 #[test]
 fn hinge_limits_hold() {
-    for joints in [2, 6, 16] {
+    for (joints, floor) in [(2, 0.94), (6, 0.89), (16, 0.96)] {
         let share = success_share(joints, true, 101 + joints as u64);
         println!(
             "CCD {joints} hinged joints, 32 iterations: {:.1} % within 1e-3 x reach",
             share * 100.0
+        );
+        assert!(
+            share >= floor,
+            "{joints} hinged joints: only {:.1} % (floor {:.0} %)",
+            share * 100.0,
+            floor * 100.0
         );
     }
 }
