@@ -174,73 +174,116 @@ fn soft_reach_eases_near_full_extension() {
     );
 }
 
+/// Degenerate input leaves the chain finite, and the report names what was
+/// degenerate: each case's `zero_length_bone` and `target_at_root` flags are
+/// set where the case is that case and clear in every other.
 #[test]
 fn degenerate_input_stays_finite() {
     let joint = |p: Vec3| JointPose::new(p, Quat::IDENTITY, Quat::IDENTITY);
-    let cases: Vec<([JointPose; 3], Vec3, TwoBoneSettings)> = vec![
-        // Zero-length upper bone.
-        (
-            [joint(Vec3::ZERO), joint(Vec3::ZERO), joint(Vec3::X)],
-            Vec3::Y,
-            TwoBoneSettings::default(),
-        ),
-        // Target on the root.
-        (
-            [joint(Vec3::ZERO), joint(Vec3::X), joint(Vec3::X * 2.0)],
-            Vec3::ZERO,
-            TwoBoneSettings::default(),
-        ),
-        // Pole on the chain's line.
-        (
-            [joint(Vec3::ZERO), joint(Vec3::X), joint(Vec3::X * 2.0)],
-            Vec3::new(1.5, 0.0, 0.0),
-            TwoBoneSettings {
+    struct Case {
+        name: &'static str,
+        arm: [JointPose; 3],
+        target: Vec3,
+        settings: TwoBoneSettings,
+        zero_length_bone: bool,
+        target_at_root: bool,
+    }
+    let straight = [joint(Vec3::ZERO), joint(Vec3::X), joint(Vec3::X * 2.0)];
+    let cases = [
+        Case {
+            name: "zero-length upper bone",
+            arm: [joint(Vec3::ZERO), joint(Vec3::ZERO), joint(Vec3::X)],
+            target: Vec3::Y,
+            settings: TwoBoneSettings::default(),
+            zero_length_bone: true,
+            target_at_root: false,
+        },
+        Case {
+            name: "target on the root",
+            arm: straight,
+            target: Vec3::ZERO,
+            settings: TwoBoneSettings::default(),
+            zero_length_bone: false,
+            target_at_root: true,
+        },
+        Case {
+            name: "pole on the chain's line",
+            arm: straight,
+            target: Vec3::new(1.5, 0.0, 0.0),
+            settings: TwoBoneSettings {
                 pole: Some(Vec3::X * 3.0),
                 ..Default::default()
             },
-        ),
-        // Hinge along the bone.
-        (
-            [joint(Vec3::ZERO), joint(Vec3::X), joint(Vec3::X * 2.0)],
-            Vec3::Y,
-            TwoBoneSettings {
+            zero_length_bone: false,
+            target_at_root: false,
+        },
+        Case {
+            name: "hinge along the bone",
+            arm: straight,
+            target: Vec3::Y,
+            settings: TwoBoneSettings {
                 hinge_axis: Some(Vec3::X),
                 ..Default::default()
             },
-        ),
-        // NaN and infinite targets, zero hinge axis.
-        (
-            [joint(Vec3::ZERO), joint(Vec3::X), joint(Vec3::X * 2.0)],
-            Vec3::NAN,
-            TwoBoneSettings::default(),
-        ),
-        (
-            [joint(Vec3::ZERO), joint(Vec3::X), joint(Vec3::X * 2.0)],
-            Vec3::INFINITY,
-            TwoBoneSettings::default(),
-        ),
-        (
-            [joint(Vec3::ZERO), joint(Vec3::X), joint(Vec3::X * 2.0)],
-            Vec3::Y,
-            TwoBoneSettings {
+            zero_length_bone: false,
+            target_at_root: false,
+        },
+        // NaN and infinite targets, zero hinge axis: nothing is solved, so
+        // nothing is found degenerate either.
+        Case {
+            name: "NaN target",
+            arm: straight,
+            target: Vec3::NAN,
+            settings: TwoBoneSettings::default(),
+            zero_length_bone: false,
+            target_at_root: false,
+        },
+        Case {
+            name: "infinite target",
+            arm: straight,
+            target: Vec3::INFINITY,
+            settings: TwoBoneSettings::default(),
+            zero_length_bone: false,
+            target_at_root: false,
+        },
+        Case {
+            name: "zero hinge axis, NaN pole",
+            arm: straight,
+            target: Vec3::Y,
+            settings: TwoBoneSettings {
                 hinge_axis: Some(Vec3::ZERO),
                 pole: Some(Vec3::NAN),
                 ..Default::default()
             },
-        ),
+            zero_length_bone: false,
+            target_at_root: false,
+        },
     ];
-    for (index, (mut arm, target, settings)) in cases.into_iter().enumerate() {
+    for (index, case) in cases.into_iter().enumerate() {
+        let Case {
+            name,
+            mut arm,
+            target,
+            settings,
+            zero_length_bone,
+            target_at_root,
+        } = case;
         let report = solve_two_bone(&mut arm, target, &settings);
         for joint in &arm {
-            assert!(joint.position.is_finite(), "case {index}");
+            assert!(joint.position.is_finite(), "case {index} ({name})");
             assert!(
                 joint.rotation.is_finite() && joint.rotation.is_normalized(),
-                "case {index}"
+                "case {index} ({name})"
             );
         }
         if !target.is_finite() || settings.pole.is_some_and(|p| !p.is_finite()) {
-            assert!(report.non_finite_input, "case {index}");
+            assert!(report.non_finite_input, "case {index} ({name})");
         }
+        assert_eq!(
+            (report.zero_length_bone, report.target_at_root),
+            (zero_length_bone, target_at_root),
+            "case {index} ({name}): (zero_length_bone, target_at_root) in {report:?}"
+        );
     }
 }
 
