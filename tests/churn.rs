@@ -78,5 +78,9 @@ fn chain_churn_keeps_entities_and_memory_flat() {
             early.1,
             late.1
         );
+    } else {
+        println!(
+            "skipped: the resident memory check (no /proc/self/statm on this system); the entity count was checked"
+        );
     }
 }
