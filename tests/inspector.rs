@@ -5,7 +5,7 @@
 mod common;
 
 use bevy::prelude::*;
-use bevy_ik_rig::IkGizmosHidden;
+use bevy_ik_rig::{IkGizmosHidden, IkTimings};
 use bevy_ik_rig::foot_planting::{
     FootPlanting, FootPlantingPlugin, HeightField, HeightFieldGround,
 };
@@ -171,8 +171,36 @@ fn lists_every_rig_with_its_settings_and_figures() {
     );
     assert_eq!(copy.status.problem, None);
 
-    assert!(inspector.timings.solve > std::time::Duration::ZERO);
+    // The timings shown are the frame's `IkTimings`: every phase has work
+    // here (chains, a foot planting rig, a retarget), so none is zero; and
+    // they are that frame's alone (reset every frame, not summed over
+    // frames), so together they fit in the frame's own wall time.
+    let zero = std::time::Duration::ZERO;
+    let check_timings = |app: &App, timings: IkTimings, frame: usize| {
+        assert_eq!(
+            timings,
+            *app.world().resource::<IkTimings>(),
+            "frame {frame}: the inspector's timings are not the frame's"
+        );
+        assert!(
+            timings.retarget > zero && timings.foot_planting > zero && timings.solve > zero,
+            "frame {frame}: a phase with work took no time: {timings:?}"
+        );
+    };
+    check_timings(app, inspector.timings, 0);
     println!("IK timings of one headless frame: {:?}", inspector.timings);
+    for frame in 1..6 {
+        let started = std::time::Instant::now();
+        app.update();
+        let wall = started.elapsed();
+        let timings = inspector_of(app).timings;
+        check_timings(app, timings, frame);
+        assert!(
+            timings.total() <= wall,
+            "frame {frame}: {:?} of IK in a {wall:?} frame: {timings:?}",
+            timings.total()
+        );
+    }
 
     // A rig spawned later shows up; a despawned one goes.
     app.world_mut().despawn(scene.tentacle);
