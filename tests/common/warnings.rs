@@ -1,15 +1,29 @@
-//! Counting the warnings a test's app logs: install [`CaptureWarnings`]
-//! once per test binary (a global subscriber), then [`run`] frames.
+//! Counting the warnings a test's app logs: a test takes
+//! [`capture_warnings`]'s guard first (it installs [`CaptureWarnings`], a
+//! global subscriber, once per test binary), then [`run`]s frames.
+//!
+//! The subscriber sees every thread's events (Bevy's systems log from its
+//! task pools' threads), so the tests of a binary that count warnings take
+//! turns: while one holds the guard, no other's app runs, and it sees its
+//! own warnings only.
 
 use bevy::log::tracing::{self, Level, Subscriber, field::Visit};
-use bevy::log::tracing_subscriber::{Layer, layer::Context};
+use bevy::log::tracing_subscriber::{self, Layer, layer::Context, prelude::*};
 use bevy::prelude::*;
-use std::sync::Mutex;
+use std::sync::{Mutex, MutexGuard, Once, PoisonError};
 
 use super::assert_all_transforms_finite;
 
 static WARNINGS: Mutex<Vec<String>> = Mutex::new(Vec::new());
 
+/// Held by the test that counts warnings (see [`capture_warnings`]).
+static SERIAL: Mutex<()> = Mutex::new(());
+
+/// The subscriber is installed once per process.
+static INSTALL: Once = Once::new();
+
+/// Records every WARN event's message; install it through [`capture_warnings`]
+/// (a global subscriber can be installed once per process).
 pub struct CaptureWarnings;
 
 struct MessageVisitor<'a>(&'a mut String);
@@ -27,13 +41,32 @@ impl<S: Subscriber> Layer<S> for CaptureWarnings {
         if *event.metadata().level() == Level::WARN {
             let mut message = String::new();
             event.record(&mut MessageVisitor(&mut message));
-            WARNINGS.lock().unwrap().push(message);
+            captured().push(message);
         }
     }
 }
 
+/// The captured warnings; a test that panicked holding the lock leaves
+/// them usable.
+fn captured() -> MutexGuard<'static, Vec<String>> {
+    WARNINGS.lock().unwrap_or_else(PoisonError::into_inner)
+}
+
+/// Installs [`CaptureWarnings`] (the first time) and waits for the other
+/// warning-counting tests of the binary to finish: hold the guard for the
+/// whole test (take it first, so it is dropped after the test's apps).
+/// The warnings captured so far are dropped; a test that failed holding
+/// the guard does not stop the others.
+#[must_use = "warnings are the test's own only while the guard is held"]
+pub fn capture_warnings() -> MutexGuard<'static, ()> {
+    INSTALL.call_once(|| tracing_subscriber::registry().with(CaptureWarnings).init());
+    let guard = SERIAL.lock().unwrap_or_else(PoisonError::into_inner);
+    take_warnings();
+    guard
+}
+
 pub fn take_warnings() -> Vec<String> {
-    std::mem::take(&mut *WARNINGS.lock().unwrap())
+    std::mem::take(&mut *captured())
 }
 
 /// Runs `frames` frames, checking every `Transform` stays finite; returns
