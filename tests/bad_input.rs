@@ -1,15 +1,15 @@
 //! Bad input through the ECS (issue 2, test 8): no panic, no non-finite
 //! value in any `Transform`, and one warning per cause, not one per frame.
 //!
-//! One test function: it installs a global log subscriber that counts
-//! warnings, so the cases run one after another.
+//! One test per cause. Each counts the warnings a global log subscriber
+//! captures, so each holds [`capture_warnings`]'s guard: they run one at a
+//! time, each seeing its own warnings only.
 
 mod common;
 
-use bevy::log::tracing_subscriber::{self, prelude::*};
 use bevy::prelude::*;
 use bevy_ik_rig::prelude::*;
-use common::warnings::{CaptureWarnings, run};
+use common::warnings::{capture_warnings, run};
 use common::*;
 
 /// A three-bone leg (hip, knee, foot) with the component given by `ik`
@@ -33,42 +33,52 @@ fn problem(app: &App, entity: Entity) -> Option<IkProblem> {
         .and_then(IkChainState::problem)
 }
 
-#[test]
-fn bad_input_warns_once_and_never_writes_non_finite_values() {
-    tracing_subscriber::registry().with(CaptureWarnings).init();
-
-    // NaN and infinite targets, for both solvers.
+/// NaN and infinite targets, for one solver.
+fn non_finite_target(ccd: bool) {
+    let _serial = capture_warnings();
     for target in [Vec3::NAN, Vec3::new(f32::INFINITY, 0.0, 0.0)] {
-        for ccd in [false, true] {
-            let (mut app, bones) = leg_app(LEG, |world, bones| {
-                let mut foot = world.entity_mut(bones[2]);
-                if ccd {
-                    foot.insert(CcdIk {
-                        target: target.into(),
-                        ..default()
-                    });
-                } else {
-                    foot.insert(TwoBoneIk {
-                        target: target.into(),
-                        ..default()
-                    });
-                }
-            });
-            let warnings = run("non-finite target", &mut app, 100);
-            assert_eq!(warnings.len(), 1, "{warnings:?}");
-            assert!(warnings[0].contains(if ccd { "CcdIk" } else { "TwoBoneIk" }));
-            assert!(
-                warnings[0].contains("\"bone2\""),
-                "names the entity: {}",
-                warnings[0]
-            );
-            assert_eq!(problem(&app, bones[2]), Some(IkProblem::NonFiniteTarget));
-            // The pose is untouched.
-            assert!(app.world().get::<Transform>(bones[0]).unwrap().rotation == Quat::IDENTITY);
-        }
+        let (mut app, bones) = leg_app(LEG, |world, bones| {
+            let mut foot = world.entity_mut(bones[2]);
+            if ccd {
+                foot.insert(CcdIk {
+                    target: target.into(),
+                    ..default()
+                });
+            } else {
+                foot.insert(TwoBoneIk {
+                    target: target.into(),
+                    ..default()
+                });
+            }
+        });
+        let warnings = run("non-finite target", &mut app, 100);
+        assert_eq!(warnings.len(), 1, "{target}: {warnings:?}");
+        assert!(warnings[0].contains(if ccd { "CcdIk" } else { "TwoBoneIk" }));
+        assert!(
+            warnings[0].contains("\"bone2\""),
+            "names the entity: {}",
+            warnings[0]
+        );
+        assert_eq!(problem(&app, bones[2]), Some(IkProblem::NonFiniteTarget));
+        // The pose is untouched.
+        assert!(app.world().get::<Transform>(bones[0]).unwrap().rotation == Quat::IDENTITY);
     }
+}
 
-    // A zero-length bone: the knee sits on the hip.
+#[test]
+fn non_finite_target_two_bone() {
+    non_finite_target(false);
+}
+
+#[test]
+fn non_finite_target_ccd() {
+    non_finite_target(true);
+}
+
+/// A zero-length bone: the knee sits on the hip.
+#[test]
+fn zero_length_bone() {
+    let _serial = capture_warnings();
     let (mut app, bones) = leg_app(
         [Vec3::ZERO, Vec3::ZERO, Vec3::new(0.0, -0.8, 0.0)],
         |world, bones| {
@@ -81,8 +91,12 @@ fn bad_input_warns_once_and_never_writes_non_finite_values() {
     let warnings = run("zero-length bone", &mut app, 100);
     assert_eq!(warnings.len(), 1, "{warnings:?}");
     assert_eq!(problem(&app, bones[2]), Some(IkProblem::ZeroLengthBone));
+}
 
-    // The target on the root joint.
+/// The target on the root joint.
+#[test]
+fn target_at_root() {
+    let _serial = capture_warnings();
     let (mut app, bones) = leg_app(LEG, |world, bones| {
         world.entity_mut(bones[2]).insert(TwoBoneIk {
             target: IkTarget::Position(Vec3::ZERO),
@@ -92,8 +106,11 @@ fn bad_input_warns_once_and_never_writes_non_finite_values() {
     let warnings = run("target at root", &mut app, 100);
     assert_eq!(warnings.len(), 1, "{warnings:?}");
     assert_eq!(problem(&app, bones[2]), Some(IkProblem::TargetAtRoot));
+}
 
-    // A target and a pole that get despawned.
+/// A leg whose target and pole are entities, solved for 10 frames; returns
+/// the app, the bones and the target and pole entities.
+fn leg_with_target_and_pole_entities() -> (App, Vec<Entity>, Entity, Entity) {
     let (mut app, bones) = leg_app(LEG, |world, bones| {
         let target = world.spawn(Transform::from_xyz(0.1, -0.6, 0.2)).id();
         let pole = world.spawn(Transform::from_xyz(0.0, -0.4, 1.0)).id();
@@ -110,6 +127,17 @@ fn bad_input_warns_once_and_never_writes_non_finite_values() {
     let IkPole::Entity(pole) = ik.pole.unwrap() else {
         unreachable!()
     };
+    let IkTarget::Entity(target) = ik.target else {
+        unreachable!()
+    };
+    (app, bones, target, pole)
+}
+
+/// A pole that gets despawned.
+#[test]
+fn despawned_pole() {
+    let _serial = capture_warnings();
+    let (mut app, bones, _, pole) = leg_with_target_and_pole_entities();
     app.world_mut().despawn(pole);
     let warnings = run("despawned pole", &mut app, 100);
     assert_eq!(warnings.len(), 1, "{warnings:?}");
@@ -119,9 +147,13 @@ fn bad_input_warns_once_and_never_writes_non_finite_values() {
         app.world().get::<Transform>(bones[0]).unwrap().rotation,
         Quat::IDENTITY
     );
-    let IkTarget::Entity(target) = ik.target else {
-        unreachable!()
-    };
+}
+
+/// A target that gets despawned (the pole dropped first).
+#[test]
+fn despawned_target() {
+    let _serial = capture_warnings();
+    let (mut app, bones, target, _) = leg_with_target_and_pole_entities();
     app.world_mut().get_mut::<TwoBoneIk>(bones[2]).unwrap().pole = None;
     app.world_mut().despawn(target);
     let warnings = run("despawned target", &mut app, 100);
@@ -131,9 +163,13 @@ fn bad_input_warns_once_and_never_writes_non_finite_values() {
         problem(&app, bones[2]),
         Some(IkProblem::TargetMissing(target))
     );
+}
 
-    // A joint despawned (with the chain below it), and the root's parent
-    // despawned from under a chain.
+/// A joint despawned (with the chain below it), and the root's parent
+/// despawned from under a chain.
+#[test]
+fn despawned_joint() {
+    let _serial = capture_warnings();
     let (mut app, bones) = leg_app(LEG, |world, bones| {
         world.entity_mut(bones[2]).insert(CcdIk {
             target: IkTarget::Position(Vec3::new(0.2, -0.5, 0.1)),
@@ -145,8 +181,12 @@ fn bad_input_warns_once_and_never_writes_non_finite_values() {
     app.world_mut().despawn(bones[1]);
     let warnings = run("despawned joint", &mut app, 50);
     assert!(warnings.is_empty(), "{warnings:?}");
+}
 
-    // A chain longer than the hierarchy.
+/// A chain longer than the hierarchy.
+#[test]
+fn chain_longer_than_the_hierarchy() {
+    let _serial = capture_warnings();
     let (mut app, bones) = leg_app(LEG, |world, bones| {
         world.entity_mut(bones[2]).insert(CcdIk {
             target: IkTarget::Position(Vec3::new(0.2, -0.5, 0.1)),
@@ -168,8 +208,12 @@ fn bad_input_warns_once_and_never_writes_non_finite_values() {
             found: 3
         })
     );
+}
 
-    // Non-finite weight and settings do not leak into transforms.
+/// A non-finite weight and CCD settings do not leak into transforms.
+#[test]
+fn nan_weight_and_ccd_settings() {
+    let _serial = capture_warnings();
     let (mut app, _) = leg_app(LEG, |world, bones| {
         world.entity_mut(bones[2]).insert(CcdIk {
             target: IkTarget::Position(Vec3::new(0.2, -0.5, 0.1)),
@@ -182,6 +226,12 @@ fn bad_input_warns_once_and_never_writes_non_finite_values() {
     let warnings = run("NaN weight and settings", &mut app, 20);
     assert_eq!(warnings.len(), 1, "{warnings:?}");
     assert!(warnings[0].contains("`weight`"), "{}", warnings[0]);
+}
+
+/// A non-finite hinge axis and soft reach do not leak into transforms.
+#[test]
+fn nan_hinge_and_soft_reach() {
+    let _serial = capture_warnings();
     let (mut app, _) = leg_app(LEG, |world, bones| {
         world.entity_mut(bones[2]).insert(TwoBoneIk {
             target: IkTarget::Position(Vec3::new(0.2, -0.5, 0.1)),
