@@ -3,14 +3,15 @@
 //! nothing, a retarget source despawned mid-clip, and heavy churn. Never a
 //! panic, never a non-finite `Transform`, at most one warning per cause.
 //!
-//! One test function (it installs a global log subscriber that counts
-//! warnings); the churn test is `tests/churn.rs`, a process of its own so
-//! that its memory figure is its own.
+//! One test per cause. Each counts the warnings a global log subscriber
+//! captures, so each holds [`capture_warnings`]'s guard: they run one at a
+//! time, each seeing its own warnings only. The churn test is
+//! `tests/churn.rs`, a process of its own so that its memory figure is its
+//! own.
 
 mod common;
 
 use bevy::ecs::system::SystemParam;
-use bevy::log::tracing_subscriber::{self, prelude::*};
 use bevy::prelude::*;
 use bevy_ik_rig::foot_planting::{
     FootPlantingLeg, FootPlantingPlugin, FootPlantingState, GroundHit, GroundQuery, SharedGround,
@@ -18,7 +19,7 @@ use bevy_ik_rig::foot_planting::{
 use bevy_ik_rig::mannequin::{Bone, MannequinSpec, spawn_mannequin};
 use bevy_ik_rig::prelude::*;
 use bevy_ik_rig::retarget::{Retarget, RetargetState};
-use common::warnings::{CaptureWarnings, run};
+use common::warnings::{capture_warnings, run};
 use common::*;
 
 /// A ground that answers every ray with NaN.
@@ -94,226 +95,258 @@ fn assert_one_per_cause(name: &str, warnings: &[String]) {
     );
 }
 
+/// A joint of one chain re-parented under another chain's end, then back.
 #[test]
-fn hostile_ecs_changes_never_panic_or_go_non_finite() {
-    tracing_subscriber::registry().with(CaptureWarnings).init();
-
-    // A joint of one chain re-parented under another chain's end, then back.
-    {
-        let mut app = headless_app();
-        let a = spawn_bones(app.world_mut(), None, &ARM);
-        let b = spawn_bones(app.world_mut(), None, &ARM.map(|v| v + Vec3::Z));
-        for (bones, target) in [
-            (&a, Vec3::new(0.3, 0.5, 0.0)),
-            (&b, Vec3::new(0.4, -0.3, 1.0)),
-        ] {
-            app.world_mut().entity_mut(bones[2]).insert(CcdIk {
-                target: target.into(),
-                chain_length: 2,
-                ..default()
-            });
-        }
-        run("before re-parenting", &mut app, 10);
-        app.world_mut().entity_mut(a[1]).insert(ChildOf(b[2]));
-        let warnings = run("re-parented under another chain", &mut app, 60);
-        assert_one_per_cause("re-parented", &warnings);
-        app.world_mut().entity_mut(a[1]).insert(ChildOf(a[0]));
-        let warnings = run("re-parented back", &mut app, 60);
-        assert_one_per_cause("re-parented back", &warnings);
-        let end = global_translation(&app, a[2]);
-        assert!(
-            end.distance(Vec3::new(0.3, 0.5, 0.0)) < 1e-3,
-            "chain a ends at {end}"
-        );
-    }
-
-    // Zero and negative scales on a joint, for both solvers.
-    for scale in [
-        Vec3::ZERO,
-        Vec3::new(0.0, 1.0, 1.0),
-        Vec3::new(-1.0, 1.0, 1.0),
-        Vec3::splat(-2.0),
+fn joint_re_parented_under_another_chain_and_back() {
+    let _serial = capture_warnings();
+    let mut app = headless_app();
+    let a = spawn_bones(app.world_mut(), None, &ARM);
+    let b = spawn_bones(app.world_mut(), None, &ARM.map(|v| v + Vec3::Z));
+    for (bones, target) in [
+        (&a, Vec3::new(0.3, 0.5, 0.0)),
+        (&b, Vec3::new(0.4, -0.3, 1.0)),
     ] {
-        for ccd in [false, true] {
-            let mut app = headless_app();
-            let bones = spawn_bones(app.world_mut(), None, &ARM);
-            let target = IkTarget::Position(Vec3::new(0.2, 0.6, 0.1));
-            if ccd {
-                app.world_mut().entity_mut(bones[2]).insert(CcdIk {
-                    target,
-                    chain_length: 2,
-                    ..default()
-                });
-            } else {
-                app.world_mut().entity_mut(bones[2]).insert(TwoBoneIk {
-                    target,
-                    ..default()
-                });
-            }
-            app.world_mut()
-                .get_mut::<Transform>(bones[1])
-                .unwrap()
-                .scale = scale;
-            let name = format!("scale {scale} on the middle joint (ccd: {ccd})");
-            let warnings = run(&name, &mut app, 60);
-            assert_one_per_cause(&name, &warnings);
-            for bone in &bones {
-                let rotation = app.world().get::<Transform>(*bone).unwrap().rotation;
-                assert!(rotation.is_normalized(), "{name}: {rotation}");
-            }
-        }
-    }
-
-    // Chains that share bones: a CCD arm and a two-bone chain one joint
-    // further down; two CCD fingers on one hand; both solvers on one entity.
-    {
-        let mut app = headless_app();
-        let bones = spawn_bones(
-            app.world_mut(),
-            None,
-            &[Vec3::ZERO, Vec3::X * 0.5, Vec3::X * 0.4, Vec3::X * 0.2],
-        );
         app.world_mut().entity_mut(bones[2]).insert(CcdIk {
-            target: Vec3::new(0.3, 0.6, 0.0).into(),
+            target: target.into(),
             chain_length: 2,
             ..default()
         });
-        app.world_mut().entity_mut(bones[3]).insert(TwoBoneIk {
-            target: Vec3::new(0.5, 0.5, 0.3).into(),
-            ..default()
-        });
-        let hand = bones[2];
-        let fingers: Vec<Entity> = [Vec3::Y, -Vec3::Y]
-            .into_iter()
-            .map(|side| {
-                let finger = spawn_bones(
-                    app.world_mut(),
-                    Some(hand),
-                    &[side * 0.05, Vec3::X * 0.05, Vec3::X * 0.04],
-                );
-                app.world_mut().entity_mut(finger[2]).insert(CcdIk {
-                    target: (Vec3::new(1.0, 0.0, 0.0) + side * 0.1).into(),
-                    chain_length: 4,
-                    ..default()
-                });
-                finger[2]
-            })
-            .collect();
-        app.world_mut().entity_mut(fingers[0]).insert(TwoBoneIk {
-            target: Vec3::new(0.9, 0.2, 0.1).into(),
-            ..default()
-        });
-        let warnings = run("chains sharing bones", &mut app, 300);
-        assert_one_per_cause("shared bones", &warnings);
-        // Nothing runs away: every joint stays where the arm can put it.
-        let root = global_translation(&app, bones[0]);
-        for entity in app
-            .world_mut()
-            .query_filtered::<Entity, With<Transform>>()
-            .iter(app.world())
-            .collect::<Vec<_>>()
-        {
-            if let Some(global) = app.world().get::<GlobalTransform>(entity) {
-                assert!(
-                    global.translation().distance(root) < 1.5,
-                    "a shared joint ran away"
-                );
-            }
+    }
+    run("before re-parenting", &mut app, 10);
+    app.world_mut().entity_mut(a[1]).insert(ChildOf(b[2]));
+    let warnings = run("re-parented under another chain", &mut app, 60);
+    assert_one_per_cause("re-parented", &warnings);
+    app.world_mut().entity_mut(a[1]).insert(ChildOf(a[0]));
+    let warnings = run("re-parented back", &mut app, 60);
+    assert_one_per_cause("re-parented back", &warnings);
+    let end = global_translation(&app, a[2]);
+    assert!(
+        end.distance(Vec3::new(0.3, 0.5, 0.0)) < 1e-3,
+        "chain a ends at {end}"
+    );
+}
+
+/// `scale` on the middle joint of an arm, for both solvers.
+fn scaled_middle_joint(scale: Vec3) {
+    let _serial = capture_warnings();
+    for ccd in [false, true] {
+        let mut app = headless_app();
+        let bones = spawn_bones(app.world_mut(), None, &ARM);
+        let target = IkTarget::Position(Vec3::new(0.2, 0.6, 0.1));
+        if ccd {
+            app.world_mut().entity_mut(bones[2]).insert(CcdIk {
+                target,
+                chain_length: 2,
+                ..default()
+            });
+        } else {
+            app.world_mut().entity_mut(bones[2]).insert(TwoBoneIk {
+                target,
+                ..default()
+            });
+        }
+        app.world_mut()
+            .get_mut::<Transform>(bones[1])
+            .unwrap()
+            .scale = scale;
+        let name = format!("scale {scale} on the middle joint (ccd: {ccd})");
+        let warnings = run(&name, &mut app, 60);
+        assert_one_per_cause(&name, &warnings);
+        for bone in &bones {
+            let rotation = app.world().get::<Transform>(*bone).unwrap().rotation;
+            assert!(rotation.is_normalized(), "{name}: {rotation}");
         }
     }
+}
 
-    // Foot planting: legs that are no chain, a NaN ground, no ground.
+#[test]
+fn zero_scale_on_a_joint() {
+    scaled_middle_joint(Vec3::ZERO);
+}
+
+#[test]
+fn scale_zero_on_one_axis_of_a_joint() {
+    scaled_middle_joint(Vec3::new(0.0, 1.0, 1.0));
+}
+
+#[test]
+fn mirroring_scale_on_a_joint() {
+    scaled_middle_joint(Vec3::new(-1.0, 1.0, 1.0));
+}
+
+#[test]
+fn negative_uniform_scale_on_a_joint() {
+    scaled_middle_joint(Vec3::splat(-2.0));
+}
+
+/// Chains that share bones: a CCD arm and a two-bone chain one joint
+/// further down; two CCD fingers on one hand; both solvers on one entity.
+#[test]
+fn chains_sharing_bones() {
+    let _serial = capture_warnings();
+    let mut app = headless_app();
+    let bones = spawn_bones(
+        app.world_mut(),
+        None,
+        &[Vec3::ZERO, Vec3::X * 0.5, Vec3::X * 0.4, Vec3::X * 0.2],
+    );
+    app.world_mut().entity_mut(bones[2]).insert(CcdIk {
+        target: Vec3::new(0.3, 0.6, 0.0).into(),
+        chain_length: 2,
+        ..default()
+    });
+    app.world_mut().entity_mut(bones[3]).insert(TwoBoneIk {
+        target: Vec3::new(0.5, 0.5, 0.3).into(),
+        ..default()
+    });
+    let hand = bones[2];
+    let fingers: Vec<Entity> = [Vec3::Y, -Vec3::Y]
+        .into_iter()
+        .map(|side| {
+            let finger = spawn_bones(
+                app.world_mut(),
+                Some(hand),
+                &[side * 0.05, Vec3::X * 0.05, Vec3::X * 0.04],
+            );
+            app.world_mut().entity_mut(finger[2]).insert(CcdIk {
+                target: (Vec3::new(1.0, 0.0, 0.0) + side * 0.1).into(),
+                chain_length: 4,
+                ..default()
+            });
+            finger[2]
+        })
+        .collect();
+    app.world_mut().entity_mut(fingers[0]).insert(TwoBoneIk {
+        target: Vec3::new(0.9, 0.2, 0.1).into(),
+        ..default()
+    });
+    let warnings = run("chains sharing bones", &mut app, 300);
+    assert_one_per_cause("shared bones", &warnings);
+    // Nothing runs away: every joint stays where the arm can put it.
+    let root = global_translation(&app, bones[0]);
+    for entity in app
+        .world_mut()
+        .query_filtered::<Entity, With<Transform>>()
+        .iter(app.world())
+        .collect::<Vec<_>>()
     {
-        let mut app = headless_app_with(|app| {
-            app.add_plugins(FootPlantingPlugin::<SharedNanGround>::default());
-        });
-        let mannequin = walking_mannequin(&mut app, &MannequinSpec::standard(), Vec3::ZERO);
-        let rig = MannequinSpec::standard().foot_planting();
-        app.world_mut().entity_mut(mannequin.root).insert(rig);
-        let warnings = run("NaN ground, cast in parallel", &mut app, 60);
-        assert_eq!(warnings.len(), 1, "{warnings:?}");
-        assert!(warnings[0].contains("NaN or infinite hit"), "{warnings:?}");
-
-        let mut app = headless_app_with(|app| {
-            app.add_plugins(FootPlantingPlugin::<NanGround>::default());
-        });
-        let mannequin = walking_mannequin(&mut app, &MannequinSpec::standard(), Vec3::ZERO);
-        let spec = MannequinSpec::standard();
-        let mut rig = spec.foot_planting();
-        app.world_mut()
-            .entity_mut(mannequin.root)
-            .insert(rig.clone());
-        let warnings = run("NaN ground", &mut app, 60);
-        assert_eq!(warnings.len(), 1, "{warnings:?}");
-        assert!(warnings[0].contains("NaN or infinite hit"), "{warnings:?}");
-        // A leg whose bones are no parent path: hip -> ankle, knee skipped.
-        rig.legs[0] = FootPlantingLeg {
-            knee: spec.naming.name(Bone::FootR).into(),
-            ..rig.legs[0].clone()
-        };
-        app.world_mut().entity_mut(mannequin.root).insert(rig);
-        let warnings = run("leg that is no chain", &mut app, 60);
-        assert_eq!(warnings.len(), 1, "{warnings:?}");
-        assert!(
-            warnings[0].contains("parent must be the knee"),
-            "{warnings:?}"
-        );
-
-        let mut app = headless_app_with(|app| {
-            app.add_plugins(FootPlantingPlugin::<NoGround>::default());
-        });
-        let mannequin = walking_mannequin(&mut app, &MannequinSpec::standard(), Vec3::ZERO);
-        app.world_mut()
-            .entity_mut(mannequin.root)
-            .insert(spec.foot_planting());
-        let warnings = run("no ground", &mut app, 60);
-        assert!(warnings.is_empty(), "{warnings:?}");
-        let state = app
-            .world()
-            .get::<FootPlantingState>(mannequin.root)
-            .unwrap();
-        assert!(
-            state
-                .legs()
-                .iter()
-                .all(|leg| leg.hit.is_none() && leg.offset.abs() < 1e-6)
-        );
+        if let Some(global) = app.world().get::<GlobalTransform>(entity) {
+            assert!(
+                global.translation().distance(root) < 1.5,
+                "a shared joint ran away"
+            );
+        }
     }
+}
 
-    // A retarget whose source is despawned mid-clip.
-    {
-        let mut app = headless_app();
-        let source = walking_mannequin(&mut app, &MannequinSpec::standard(), Vec3::ZERO);
-        let target = spawn_mannequin(
-            app.world_mut(),
-            &MannequinSpec::stocky(),
-            Transform::from_xyz(1.0, 0.0, 0.0),
-            &[],
-        );
-        app.world_mut()
-            .entity_mut(target.root)
-            .insert(Retarget::from(source.root));
-        run("retarget before despawn", &mut app, 30);
-        let thigh = app
-            .world()
-            .get::<Transform>(target.get(Bone::UpperLegL))
-            .unwrap()
-            .rotation;
-        app.world_mut().entity_mut(source.root).despawn();
-        let warnings = run("retarget source despawned", &mut app, 60);
-        assert_eq!(warnings.len(), 1, "{warnings:?}");
-        assert!(
-            warnings[0].contains("Retarget") && warnings[0].contains("source entity"),
-            "{warnings:?}"
-        );
-        let state = app.world().get::<RetargetState>(target.root).unwrap();
-        assert!(state.problem().is_some());
-        // The target keeps the last pose it was given.
-        let now = app
-            .world()
-            .get::<Transform>(target.get(Bone::UpperLegL))
-            .unwrap()
-            .rotation;
-        assert_eq!(now, thigh);
-    }
+/// A walking standard mannequin with its foot planting rig, on the ground
+/// `G`; returns the app and the mannequin's root.
+fn planted_walker<G: GroundQuery>() -> (App, Entity) {
+    let mut app = headless_app_with(|app| {
+        app.add_plugins(FootPlantingPlugin::<G>::default());
+    });
+    let mannequin = walking_mannequin(&mut app, &MannequinSpec::standard(), Vec3::ZERO);
+    app.world_mut()
+        .entity_mut(mannequin.root)
+        .insert(MannequinSpec::standard().foot_planting());
+    (app, mannequin.root)
+}
+
+/// Foot planting on a ground that answers NaN, its rays cast in the
+/// parallel pass.
+#[test]
+fn nan_ground_cast_in_parallel() {
+    let _serial = capture_warnings();
+    let (mut app, _) = planted_walker::<SharedNanGround>();
+    let warnings = run("NaN ground, cast in parallel", &mut app, 60);
+    assert_eq!(warnings.len(), 1, "{warnings:?}");
+    assert!(warnings[0].contains("NaN or infinite hit"), "{warnings:?}");
+}
+
+/// Foot planting on a ground that answers NaN, its rays cast one after
+/// another.
+#[test]
+fn nan_ground() {
+    let _serial = capture_warnings();
+    let (mut app, _) = planted_walker::<NanGround>();
+    let warnings = run("NaN ground", &mut app, 60);
+    assert_eq!(warnings.len(), 1, "{warnings:?}");
+    assert!(warnings[0].contains("NaN or infinite hit"), "{warnings:?}");
+}
+
+/// A running foot planting rig (on the NaN ground) given a leg whose bones
+/// are no parent path: hip -> ankle, knee skipped.
+#[test]
+fn leg_that_is_no_chain() {
+    let _serial = capture_warnings();
+    let (mut app, root) = planted_walker::<NanGround>();
+    run("NaN ground, before the leg changes", &mut app, 60);
+    let spec = MannequinSpec::standard();
+    let mut rig = spec.foot_planting();
+    rig.legs[0] = FootPlantingLeg {
+        knee: spec.naming.name(Bone::FootR).into(),
+        ..rig.legs[0].clone()
+    };
+    app.world_mut().entity_mut(root).insert(rig);
+    let warnings = run("leg that is no chain", &mut app, 60);
+    assert_eq!(warnings.len(), 1, "{warnings:?}");
+    assert!(
+        warnings[0].contains("parent must be the knee"),
+        "{warnings:?}"
+    );
+}
+
+/// Foot planting on a ground that is never there.
+#[test]
+fn no_ground() {
+    let _serial = capture_warnings();
+    let (mut app, root) = planted_walker::<NoGround>();
+    let warnings = run("no ground", &mut app, 60);
+    assert!(warnings.is_empty(), "{warnings:?}");
+    let state = app.world().get::<FootPlantingState>(root).unwrap();
+    assert!(
+        state
+            .legs()
+            .iter()
+            .all(|leg| leg.hit.is_none() && leg.offset.abs() < 1e-6)
+    );
+}
+
+/// A retarget whose source is despawned mid-clip.
+#[test]
+fn retarget_source_despawned_mid_clip() {
+    let _serial = capture_warnings();
+    let mut app = headless_app();
+    let source = walking_mannequin(&mut app, &MannequinSpec::standard(), Vec3::ZERO);
+    let target = spawn_mannequin(
+        app.world_mut(),
+        &MannequinSpec::stocky(),
+        Transform::from_xyz(1.0, 0.0, 0.0),
+        &[],
+    );
+    app.world_mut()
+        .entity_mut(target.root)
+        .insert(Retarget::from(source.root));
+    run("retarget before despawn", &mut app, 30);
+    let thigh = app
+        .world()
+        .get::<Transform>(target.get(Bone::UpperLegL))
+        .unwrap()
+        .rotation;
+    app.world_mut().entity_mut(source.root).despawn();
+    let warnings = run("retarget source despawned", &mut app, 60);
+    assert_eq!(warnings.len(), 1, "{warnings:?}");
+    assert!(
+        warnings[0].contains("Retarget") && warnings[0].contains("source entity"),
+        "{warnings:?}"
+    );
+    let state = app.world().get::<RetargetState>(target.root).unwrap();
+    assert!(state.problem().is_some());
+    // The target keeps the last pose it was given.
+    let now = app
+        .world()
+        .get::<Transform>(target.get(Bone::UpperLegL))
+        .unwrap()
+        .rotation;
+    assert_eq!(now, thigh);
 }

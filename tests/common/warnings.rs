@@ -22,9 +22,9 @@ static SERIAL: Mutex<()> = Mutex::new(());
 /// The subscriber is installed once per process.
 static INSTALL: Once = Once::new();
 
-/// Records every WARN event's message; install it through [`capture_warnings`]
+/// Records every WARN event's message; installed by [`capture_warnings`] only
 /// (a global subscriber can be installed once per process).
-pub struct CaptureWarnings;
+struct CaptureWarnings;
 
 struct MessageVisitor<'a>(&'a mut String);
 
