@@ -227,50 +227,70 @@ fn flat_ground_at_the_animation_floor_changes_nothing() {
     }
 }
 
+/// Along the course, against the same walk without foot planting (in
+/// lockstep): the pelvis is never raised (`raise_pelvis` is off), goes down
+/// far enough that every ankle reaches its target, and no lower than the
+/// lowest ankle was moved down unless a leg needs it to reach (that leg is
+/// then at full stretch: with the pelvis any higher it would fall short);
+/// it does go down on the course; the knees never bend backward.
 #[test]
 fn knees_stay_forward_and_the_pelvis_drops_no_more_than_needed() {
     let ground = course();
+    let mut plain = walking(ground.clone(), false, -0.5, true);
     let mut walk = walking(ground, true, -0.5, true);
+    let rig = walk
+        .app
+        .world()
+        .get::<bevy_ik_rig::foot_planting::FootPlanting>(walk.bones.root)
+        .unwrap();
+    assert!(!rig.raise_pelvis && rig.up == Vec3::Y);
+    let pelvis = walk.bones.get(Bone::Hips);
     let mut lowest_pelvis = 0.0f32;
+    let (mut worst_error, mut worst_report) = (0.0f32, 0.0f32);
+    let mut stretched_frames = 0;
     for frame in 0..400 {
+        plain.app.update();
         walk.app.update();
+        let root = global_translation(&walk.app, walk.bones.root);
+        assert!(
+            root.abs_diff_eq(global_translation(&plain.app, plain.bones.root), 1e-6),
+            "frame {frame}: the walks are out of step"
+        );
+        let drop = (global_translation(&walk.app, pelvis)
+            - global_translation(&plain.app, plain.bones.get(Bone::Hips)))
+        .y;
+        assert!(drop <= 1e-6, "frame {frame}: pelvis raised by {drop}");
         let state = walk
             .app
             .world()
             .get::<FootPlantingState>(walk.bones.root)
             .unwrap();
-        let need = state
-            .legs()
-            .iter()
-            .map(|leg| leg.pelvis_need)
-            .fold(0.0f32, f32::min);
-        let lowest_ground = state
-            .legs()
-            .iter()
-            .map(|leg| leg.offset)
-            .fold(0.0f32, f32::min);
+        worst_report = worst_report.max((state.pelvis_offset() - drop).abs());
         assert!(
-            need <= lowest_ground + 1e-6,
-            "frame {frame}: a foot needs less than its ground offset"
-        );
-        assert!(
-            state.pelvis_offset() <= 1e-6,
-            "frame {frame}: pelvis raised"
-        );
-        assert!(
-            state.pelvis_offset() >= need - 1e-5,
-            "frame {frame}: pelvis {} below the lowest need {need}",
+            (state.pelvis_offset() - drop).abs() < 1e-5,
+            "frame {frame}: the pelvis moved {drop}, reported {}",
             state.pelvis_offset()
         );
-        lowest_pelvis = lowest_pelvis.min(state.pelvis_offset());
-        for left in [true, false] {
-            let [hip, knee, ankle, _] = MannequinSpec::leg(left).map(|bone| {
-                walk.app
-                    .world()
-                    .get::<GlobalTransform>(walk.bones.get(bone))
-                    .unwrap()
-                    .translation()
-            });
+        lowest_pelvis = lowest_pelvis.min(drop);
+        // How far each ankle went down from its animated place, and how
+        // stretched each leg ends up.
+        let mut lowest_ankle = 0.0f32;
+        let mut most_stretched = 0.0f32;
+        for (side, left) in [(0, true), (1, false)] {
+            let [hip, knee, ankle, _] = MannequinSpec::leg(left)
+                .map(|bone| global_translation(&walk.app, walk.bones.get(bone)));
+            let animated_ankle =
+                global_translation(&plain.app, plain.bones.get(MannequinSpec::leg(left)[2]));
+            let target = state.legs()[side].ankle_target;
+            let error = ankle.distance(target);
+            worst_error = worst_error.max(error);
+            assert!(
+                error < 1e-4,
+                "frame {frame}: an ankle is {error} m from its target (pelvis {drop})"
+            );
+            lowest_ankle = lowest_ankle.min((ankle - animated_ankle).y);
+            let reach = hip.distance(knee) + knee.distance(ankle);
+            most_stretched = most_stretched.max(hip.distance(ankle) / reach);
             // The knee's offset across the hip-to-ankle line points forward.
             let line = (ankle - hip).normalize();
             let bend = knee - hip;
@@ -280,7 +300,17 @@ fn knees_stay_forward_and_the_pelvis_drops_no_more_than_needed() {
                 "frame {frame}: a knee bends backward ({across})"
             );
         }
+        if drop < lowest_ankle - 1e-4 {
+            stretched_frames += 1;
+            assert!(
+                most_stretched >= 0.998,
+                "frame {frame}: the pelvis went {drop}, the lowest ankle only {lowest_ankle}, and no leg needed it (most stretched {most_stretched})"
+            );
+        }
     }
+    println!(
+        "pelvis along the course: lowest {lowest_pelvis:.4} m, reported within {worst_report:e} m; ankles within {worst_error:e} m of their targets; {stretched_frames} of 400 frames lower than the lowest ankle, for a leg at full stretch"
+    );
     assert!(
         lowest_pelvis < -0.1,
         "the pelvis never went down ({lowest_pelvis})"
