@@ -568,3 +568,79 @@ fn thighs_below_a_socket_bone_plant_like_thighs_under_the_pelvis() {
     let (offset, _, _) = pose(&app, &socketed);
     assert!(offset < -0.03, "pelvis offset {offset}");
 }
+
+/// Walking in place, the root held at the animation's floor, on ground
+/// 5 cm above it (both feet on higher ground), with `raise_pelvis` as
+/// given: per frame, how far the pelvis went up against the same walk
+/// without foot planting, and how far each ankle is from its target.
+fn pelvis_on_higher_ground(raise_pelvis: bool) -> Vec<(f32, [f32; 2])> {
+    let ground = HeightField::flat(0.05);
+    let mut plain = walking(ground.clone(), false, 0.0, false);
+    let mut walk = walking(ground, true, 0.0, false);
+    for walk in [&mut plain, &mut walk] {
+        let root = walk.bones.root;
+        walk.app.world_mut().get_mut::<Walker>(root).unwrap().snap = false;
+    }
+    walk.app
+        .world_mut()
+        .get_mut::<bevy_ik_rig::foot_planting::FootPlanting>(walk.bones.root)
+        .unwrap()
+        .raise_pelvis = raise_pelvis;
+    (0..120)
+        .map(|_| {
+            plain.app.update();
+            walk.app.update();
+            let rise = (global_translation(&walk.app, walk.bones.get(Bone::Hips))
+                - global_translation(&plain.app, plain.bones.get(Bone::Hips)))
+            .y;
+            let state = walk
+                .app
+                .world()
+                .get::<FootPlantingState>(walk.bones.root)
+                .unwrap();
+            let errors = [true, false].map(|left| {
+                let ankle = walk.bones.get(MannequinSpec::leg(left)[2]);
+                let target = state.legs()[usize::from(!left)].ankle_target;
+                global_translation(&walk.app, ankle).distance(target)
+            });
+            (rise, errors)
+        })
+        .collect()
+}
+
+/// Both feet on higher ground, `raise_pelvis` off: the pelvis stays where
+/// the animation put it, and the legs bend so the ankles still reach.
+#[test]
+fn the_pelvis_stays_down_on_higher_ground_without_raise_pelvis() {
+    for (frame, (rise, errors)) in pelvis_on_higher_ground(false).into_iter().enumerate() {
+        assert!(rise.abs() < 1e-6, "frame {frame}: pelvis moved {rise}");
+        for error in errors {
+            assert!(error < 1e-4, "frame {frame}: an ankle {error} m off");
+        }
+    }
+}
+
+/// Both feet on higher ground, `raise_pelvis` on: once settled the pelvis
+/// rises with the feet, by about their 5 cm and never more, and the ankles
+/// reach.
+///
+/// Fails today: each foot's `pelvis_need` is the lower of its ground
+/// offset and `root_drop_to_reach`, which is never above zero, so the
+/// pelvis never rises and `raise_pelvis` changes nothing
+/// (`src/foot_planting/system.rs`, `plan_rig`).
+#[test]
+#[ignore = "bug: raise_pelvis never raises the pelvis (pelvis_need is capped at 0)"]
+fn the_pelvis_rises_with_the_feet_with_raise_pelvis() {
+    for (frame, (rise, errors)) in pelvis_on_higher_ground(true).into_iter().enumerate() {
+        assert!(
+            rise <= 0.05 + 1e-5,
+            "frame {frame}: pelvis up {rise}, more than the ground"
+        );
+        if frame >= 60 {
+            assert!(rise > 0.04, "frame {frame}: pelvis up only {rise}");
+        }
+        for error in errors {
+            assert!(error < 1e-4, "frame {frame}: an ankle {error} m off");
+        }
+    }
+}
