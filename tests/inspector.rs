@@ -5,7 +5,6 @@
 mod common;
 
 use bevy::prelude::*;
-use bevy_ik_rig::{IkGizmosHidden, IkTimings};
 use bevy_ik_rig::foot_planting::{
     FootPlanting, FootPlantingPlugin, HeightField, HeightFieldGround,
 };
@@ -13,6 +12,7 @@ use bevy_ik_rig::inspector::*;
 use bevy_ik_rig::mannequin::{MannequinSpec, spawn_mannequin};
 use bevy_ik_rig::prelude::*;
 use bevy_ik_rig::retarget::Retarget;
+use bevy_ik_rig::{IkGizmosHidden, IkTimings};
 use common::*;
 
 struct Scene {
