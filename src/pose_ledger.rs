@@ -14,7 +14,10 @@
 //! ([`PoseLedger::queue_restore`]). One write pass ([`write_bones`]) puts
 //! the buffers into the `Transform`s.
 
+use bevy::ecs::component::{Component, Mutable};
 use bevy::ecs::entity::Entity;
+use bevy::ecs::lifecycle::Remove;
+use bevy::ecs::observer::On;
 use bevy::ecs::system::Query;
 use bevy::math::{Quat, Vec3};
 use bevy::transform::components::Transform;
@@ -322,5 +325,28 @@ pub(crate) fn write_bones(writes: impl Iterator<Item = BoneWrite>, hierarchy: &m
                 transform.translation = translation;
             }
         }
+    }
+}
+
+/// A component that keeps the ledger of the bones its rig writes (a
+/// chain's, a foot-planting rig's or a retarget's state).
+pub(crate) trait LedgerOwner: Component<Mutability = Mutable> {
+    fn ledger_mut(&mut self) -> &mut PoseLedger;
+}
+
+/// When a rig's component `C` goes (removed, or its entity despawned),
+/// gives its bones, as kept by its state `S`, back the pose IK found them
+/// in, so nothing stays bent by a rig that no longer exists.
+pub(crate) fn release_removed<C: Component, S: LedgerOwner>(
+    remove: On<Remove, C>,
+    mut states: Query<&mut S>,
+    mut hierarchy: IkHierarchy,
+) {
+    if let Ok(mut state) = states.get_mut(remove.entity) {
+        let ledger = state.ledger_mut();
+        let mut writes = Vec::new();
+        ledger.queue_restore(&hierarchy.reader().transforms, &mut writes);
+        ledger.clear();
+        write_bones(writes.into_iter(), &mut hierarchy);
     }
 }

@@ -624,12 +624,10 @@ fn the_pelvis_stays_down_on_higher_ground_without_raise_pelvis() {
 /// rises with the feet, by about their 5 cm and never more, and the ankles
 /// reach.
 ///
-/// Fails today: each foot's `pelvis_need` is the lower of its ground
-/// offset and `root_drop_to_reach`, which is never above zero, so the
-/// pelvis never rises and `raise_pelvis` changes nothing
-/// (`src/foot_planting/system.rs`, `plan_rig`).
+/// It failed until each foot's `pelvis_need` stopped being capped at zero
+/// (the lower of its ground offset and `root_drop_to_reach`, never above
+/// zero), which made `raise_pelvis` change nothing.
 #[test]
-#[ignore = "bug: raise_pelvis never raises the pelvis (pelvis_need is capped at 0)"]
 fn the_pelvis_rises_with_the_feet_with_raise_pelvis() {
     for (frame, (rise, errors)) in pelvis_on_higher_ground(true).into_iter().enumerate() {
         assert!(

@@ -16,7 +16,7 @@ use bevy::prelude::*;
 use bevy_ik_rig::foot_planting::{
     FootPlantingPlugin, FootPlantingState, HeightField, HeightFieldGround,
 };
-use bevy_ik_rig::mannequin::{Bone, MannequinBones, MannequinSpec, spawn_mannequin};
+use bevy_ik_rig::mannequin::{Bone, MannequinBones, MannequinSpec};
 use bevy_ik_rig::prelude::*;
 use bevy_ik_rig::retarget::{Retarget, RetargetState};
 use common::*;
@@ -41,17 +41,7 @@ fn orbit(mut targets: Query<(&Orbit, &mut Transform)>, mut frame: Local<u32>) {
 }
 
 fn walker(app: &mut App, spec: &MannequinSpec, at: Vec3) -> MannequinBones {
-    let bones = spawn_mannequin(
-        app.world_mut(),
-        spec,
-        Transform::from_translation(at),
-        &[spec.sample_walk(48)],
-    );
-    app.world_mut()
-        .get_mut::<AnimationPlayer>(bones.root)
-        .unwrap()
-        .play(bones.clips[0])
-        .repeat();
+    let bones = walking_mannequin(app, spec, at);
     app.world_mut()
         .entity_mut(bones.root)
         .insert(spec.foot_planting());

@@ -3,7 +3,7 @@ use bevy::ecs::entity::Entity;
 use bevy::prelude::ReflectComponent;
 use bevy::reflect::Reflect;
 
-use crate::pose_ledger::PoseLedger;
+use crate::pose_ledger::{LedgerOwner, PoseLedger};
 use crate::problem::{IkProblem, ProblemLog};
 use crate::solvers::JointConstraint;
 
@@ -72,5 +72,11 @@ impl IkChainState {
     pub(crate) fn set_result(&mut self, error: f32, iterations: u32) {
         self.error = error;
         self.iterations = iterations;
+    }
+}
+
+impl LedgerOwner for IkChainState {
+    fn ledger_mut(&mut self) -> &mut PoseLedger {
+        &mut self.ledger
     }
 }

@@ -4,8 +4,9 @@ use bevy::ecs::schedule::IntoScheduleConfigs;
 use super::ccd_ik::CcdIk;
 use super::ik_chain_state::IkChainState;
 use super::ik_joint_limit::IkJointLimit;
-use super::systems::{release_removed_chain, solve_ccd_chains, solve_two_bone_chains};
+use super::systems::{solve_ccd_chains, solve_two_bone_chains};
 use super::two_bone_ik::TwoBoneIk;
+use crate::pose_ledger::release_removed;
 use crate::schedule::{IkSystems, configure_ik_sets};
 
 /// Solves [`TwoBoneIk`] and [`CcdIk`] chains in [`IkSystems::Solve`], and
@@ -27,7 +28,7 @@ impl Plugin for ChainsPlugin {
                     .chain()
                     .in_set(IkSystems::Solve),
             )
-            .add_observer(release_removed_chain::<TwoBoneIk>)
-            .add_observer(release_removed_chain::<CcdIk>);
+            .add_observer(release_removed::<TwoBoneIk, IkChainState>)
+            .add_observer(release_removed::<CcdIk, IkChainState>);
     }
 }

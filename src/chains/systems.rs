@@ -29,8 +29,6 @@
 use bevy::ecs::change_detection::{DetectChanges, Ref};
 use bevy::ecs::component::Component;
 use bevy::ecs::entity::Entity;
-use bevy::ecs::lifecycle::Remove;
-use bevy::ecs::observer::On;
 use bevy::ecs::query::Changed;
 use bevy::ecs::system::{Local, Query, ResMut};
 use bevy::math::{Quat, Vec3};
@@ -212,7 +210,7 @@ fn solve_ccd_batch(
 ) {
     for chain in chains.iter_mut() {
         let outcome = set_up_ccd_chain(chain, &mut batch.entities, writes, limits, hierarchy);
-        set_up_done(chain, "CcdIk", outcome, writes, hierarchy);
+        set_up_done(chain, outcome, writes, hierarchy);
     }
     let mut solving: Vec<CcdChain<'_>> = reuse_vec(core::mem::take(&mut batch.chains));
     for chain in chains.iter_mut() {
@@ -239,24 +237,23 @@ fn solve_ccd_batch(
         if let Some(pending) = chain.frame.pending.take() {
             let report = batch.reports[pending.slot];
             let outcome = apply_ccd_solution(chain, report, pending.end_rotation, writes);
-            conclude(chain, "CcdIk", outcome, writes, hierarchy);
+            conclude(chain, outcome, writes, hierarchy);
         }
     }
 }
 
 /// After set-up: a chain set up for the batched solve waits for it; one
 /// that is done this frame (off, or stopped by a problem) concludes.
-fn set_up_done<C, S>(
+fn set_up_done<C: ChainComponent, S>(
     chain: &mut ChainItem<'_, C, S>,
-    component: &str,
     outcome: Result<Option<PendingSolve<S>>, IkProblem>,
     writes: &mut Vec<BoneWrite>,
     hierarchy: &HierarchyReader,
 ) {
     match outcome {
         Ok(Some(pending)) => chain.frame.pending = Some(pending),
-        Ok(None) => conclude(chain, component, Ok(None), writes, hierarchy),
-        Err(problem) => conclude(chain, component, Err(problem), writes, hierarchy),
+        Ok(None) => conclude(chain, Ok(None), writes, hierarchy),
+        Err(problem) => conclude(chain, Err(problem), writes, hierarchy),
     }
 }
 
@@ -269,27 +266,15 @@ fn set_up_ccd_chain(
     limits: JointLimits,
     hierarchy: &HierarchyReader,
 ) -> Result<Option<PendingSolve<CcdSettings>>, IkProblem> {
-    let ik = chain.ik;
-    begin_chain(
-        chain,
-        ik.chain_length.max(1),
-        entities,
-        writes,
-        hierarchy,
-        Some(limits),
-    )?;
-    if let Some(what) = ik.invalid_setting() {
-        return Err(IkProblem::InvalidSetting(what));
-    }
-    if !ik.enabled || ik.weight <= 0.0 {
-        chain.state.ledger.queue_base(writes);
+    let Some((target, end_rotation)) =
+        begin_set_up(chain, entities, writes, hierarchy, Some(limits))?
+    else {
         return Ok(None);
-    }
-    let (target, target_rotation) = resolve_target(ik.target, hierarchy)?;
+    };
     Ok(Some(PendingSolve {
         target,
-        settings: ik.settings(),
-        end_rotation: target_rotation.filter(|_| ik.match_target_rotation),
+        settings: chain.ik.settings(),
+        end_rotation,
         slot: 0,
     }))
 }
@@ -358,14 +343,14 @@ fn solve_two_bone_batch(
                 .chains
                 .push(TwoBoneChain::new(joints, pending.target, pending.settings));
         }
-        set_up_done(chain, "TwoBoneIk", outcome, writes, hierarchy);
+        set_up_done(chain, outcome, writes, hierarchy);
     }
     solve_two_bone_many(&mut batch.chains);
     for chain in chains.iter_mut() {
         if let Some(pending) = chain.frame.pending.take() {
             let solved = &batch.chains[pending.slot];
             let outcome = apply_two_bone_solution(chain, solved, pending.end_rotation, writes);
-            conclude(chain, "TwoBoneIk", outcome, writes, hierarchy);
+            conclude(chain, outcome, writes, hierarchy);
         }
     }
 }
@@ -378,16 +363,11 @@ fn set_up_two_bone_chain(
     writes: &mut Vec<BoneWrite>,
     hierarchy: &HierarchyReader,
 ) -> Result<Option<PendingSolve<TwoBoneSettings>>, IkProblem> {
-    let ik = chain.ik;
-    begin_chain(chain, 2, entities, writes, hierarchy, None)?;
-    if let Some(what) = ik.invalid_setting() {
-        return Err(IkProblem::InvalidSetting(what));
-    }
-    if !ik.enabled || ik.weight <= 0.0 {
-        chain.state.ledger.queue_base(writes);
+    let Some((target, end_rotation)) = begin_set_up(chain, entities, writes, hierarchy, None)?
+    else {
         return Ok(None);
-    }
-    let (target, target_rotation) = resolve_target(ik.target, hierarchy)?;
+    };
+    let ik = chain.ik;
     let poses = &chain.frame.poses;
     let root = poses[0];
     let pole = match ik.pole {
@@ -414,7 +394,7 @@ fn set_up_two_bone_chain(
     Ok(Some(PendingSolve {
         target,
         settings,
-        end_rotation: target_rotation.filter(|_| ik.match_target_rotation),
+        end_rotation,
         slot: 0,
     }))
 }
@@ -445,29 +425,88 @@ fn apply_two_bone_solution(
     Ok(warning)
 }
 
-/// When a chain's component goes (removed, or its entity despawned), gives
-/// its joints back their pre-IK pose, so nothing stays bent by a chain that
-/// no longer exists.
-pub(crate) fn release_removed_chain<C: Component>(
-    remove: On<Remove, C>,
-    mut states: Query<&mut IkChainState>,
-    mut hierarchy: IkHierarchy,
-) {
-    if let Ok(mut state) = states.get_mut(remove.entity) {
-        let mut writes = Vec::new();
-        state
-            .ledger
-            .queue_restore(&hierarchy.reader().transforms, &mut writes);
-        state.ledger.clear();
-        write_bones(writes.into_iter(), &mut hierarchy);
+/// What the solve systems read of a chain's component, whichever its
+/// solver.
+trait ChainComponent: Component {
+    /// The component's name, for messages.
+    const NAME: &'static str;
+    /// Bones between the end joint and the chain's root joint.
+    fn bones(&self) -> usize;
+    fn invalid_setting(&self) -> Option<&'static str>;
+    /// Enabled, with a weight above 0.
+    fn is_on(&self) -> bool;
+    fn target(&self) -> IkTarget;
+    fn match_target_rotation(&self) -> bool;
+}
+
+impl ChainComponent for TwoBoneIk {
+    const NAME: &'static str = "TwoBoneIk";
+    fn bones(&self) -> usize {
+        2
     }
+    fn invalid_setting(&self) -> Option<&'static str> {
+        self.invalid_setting()
+    }
+    fn is_on(&self) -> bool {
+        self.enabled && self.weight > 0.0
+    }
+    fn target(&self) -> IkTarget {
+        self.target
+    }
+    fn match_target_rotation(&self) -> bool {
+        self.match_target_rotation
+    }
+}
+
+impl ChainComponent for CcdIk {
+    const NAME: &'static str = "CcdIk";
+    fn bones(&self) -> usize {
+        self.chain_length.max(1)
+    }
+    fn invalid_setting(&self) -> Option<&'static str> {
+        self.invalid_setting()
+    }
+    fn is_on(&self) -> bool {
+        self.enabled && self.weight > 0.0
+    }
+    fn target(&self) -> IkTarget {
+        self.target
+    }
+    fn match_target_rotation(&self) -> bool {
+        self.match_target_rotation
+    }
+}
+
+/// Steps 1 to 3, the settings checked, and where the target is (and the
+/// end joint's world rotation to take, if any); `None` when the chain is
+/// off (its pre-IK pose is queued).
+fn begin_set_up<C: ChainComponent, S>(
+    chain: &mut ChainItem<'_, C, S>,
+    entities: &mut Vec<Entity>,
+    writes: &mut Vec<BoneWrite>,
+    hierarchy: &HierarchyReader,
+    limits: Option<JointLimits>,
+) -> Result<Option<(Vec3, Option<Quat>)>, IkProblem> {
+    let ik = chain.ik;
+    begin_chain(chain, ik.bones(), entities, writes, hierarchy, limits)?;
+    if let Some(what) = ik.invalid_setting() {
+        return Err(IkProblem::InvalidSetting(what));
+    }
+    if !ik.is_on() {
+        chain.state.ledger.queue_base(writes);
+        return Ok(None);
+    }
+    let (target, rotation) = resolve_target(ik.target(), hierarchy)?;
+    Ok(Some((
+        target,
+        rotation.filter(|_| ik.match_target_rotation()),
+    )))
 }
 
 /// Records the frame's outcome and warns once per problem. On a problem
 /// that stopped the solve, the chain goes back to its pre-IK pose.
-fn conclude<C, S>(
+fn conclude<C: ChainComponent, S>(
     chain: &mut ChainItem<'_, C, S>,
-    component: &str,
     outcome: Result<Option<IkProblem>, IkProblem>,
     writes: &mut Vec<BoneWrite>,
     hierarchy: &HierarchyReader,
@@ -486,7 +525,7 @@ fn conclude<C, S>(
     chain
         .state
         .log
-        .record(problem, component, || hierarchy.label(end), None);
+        .record(problem, C::NAME, || hierarchy.label(end), None);
 }
 
 /// Steps 1 to 3: resolves the chain's joints (into `entities`), takes

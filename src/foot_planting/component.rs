@@ -6,7 +6,7 @@ use bevy::reflect::Reflect;
 
 use super::ground::GroundHit;
 use super::plan::LegSmoothing;
-use crate::pose_ledger::PoseLedger;
+use crate::pose_ledger::{LedgerOwner, PoseLedger};
 use crate::problem::{IkProblem, ProblemLog};
 use crate::solvers::JointPose;
 
@@ -181,8 +181,10 @@ pub struct LegReport {
     pub offset: f32,
     /// How much the foot counts as planted, 0 (swing) to 1 (stance).
     pub stance: f32,
-    /// How far (along up, zero or negative) this foot needs the pelvis to
-    /// go: its ground offset, or more when its leg could not reach.
+    /// How far (along up) this foot needs the pelvis to go: its ground
+    /// offset (up on higher ground, which only
+    /// [`FootPlanting::raise_pelvis`] follows), or farther down when its
+    /// leg could not reach.
     pub pelvis_need: f32,
     /// Distance from the solved ankle to its target.
     pub error: f32,
@@ -271,5 +273,11 @@ impl FootPlantingState {
     /// `true` when `rig` names the bones this state was resolved from.
     pub(crate) fn resolved_from(&self, rig: &FootPlanting) -> bool {
         self.bone_refs.len() == 1 + 3 * rig.legs.len() && rig.bones().eq(self.bone_refs.iter())
+    }
+}
+
+impl LedgerOwner for FootPlantingState {
+    fn ledger_mut(&mut self) -> &mut PoseLedger {
+        &mut self.ledger
     }
 }

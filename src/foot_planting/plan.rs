@@ -87,7 +87,16 @@ pub(crate) fn plan_leg(
     // their animated height above it.
     let normal = hit.map_or(up, |hit| limit_tilt(up, hit.normal, rig.max_foot_tilt));
     let target = ankle + up * (offset * contact) + (normal - up) * (foot_height * stance * contact);
-    let pelvis_need = (offset * contact).min(root_drop_to_reach(animated, target, up));
+    // A leg that reaches needs the pelvis moved by its ground offset (down
+    // on lower ground; up on higher, where `raise_pelvis` allows it), so
+    // the leg keeps its animated shape; one that cannot reach needs it at
+    // least as far down as reaching takes.
+    let drop = root_drop_to_reach(animated, target, up);
+    let pelvis_need = if drop < 0.0 {
+        (offset * contact).min(drop)
+    } else {
+        offset * contact
+    };
     LegReport {
         hit,
         animated_ankle: ankle,

@@ -4,7 +4,8 @@ use core::marker::PhantomData;
 
 use super::component::{FootPlanting, FootPlantingState};
 use super::ground::{GroundQuery, HeightFieldGround};
-use super::system::{plant_feet, release_removed_rig};
+use super::system::plant_feet;
+use crate::pose_ledger::release_removed;
 use crate::schedule::{IkSystems, configure_ik_sets};
 
 /// Runs [`FootPlanting`] rigs against the ground `G`, in
@@ -25,6 +26,6 @@ impl<G: GroundQuery> Plugin for FootPlantingPlugin<G> {
         app.register_type::<FootPlanting>()
             .register_type::<FootPlantingState>()
             .add_systems(PostUpdate, plant_feet::<G>.in_set(IkSystems::FootPlanting))
-            .add_observer(release_removed_rig);
+            .add_observer(release_removed::<FootPlanting, FootPlantingState>);
     }
 }

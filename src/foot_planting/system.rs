@@ -6,8 +6,6 @@
 
 use bevy::ecs::change_detection::{DetectChanges, Ref};
 use bevy::ecs::entity::Entity;
-use bevy::ecs::lifecycle::Remove;
-use bevy::ecs::observer::On;
 use bevy::ecs::system::{Local, Query, Res, ResMut, StaticSystemParam};
 use bevy::math::{Quat, Vec3};
 use bevy::platform::time::Instant;
@@ -589,20 +587,4 @@ fn take_pre_ik_pose(
         }
     }
     all_there
-}
-
-/// When a [`FootPlanting`] goes, its character gets its animated pose back.
-pub(crate) fn release_removed_rig(
-    remove: On<Remove, FootPlanting>,
-    mut states: Query<&mut FootPlantingState>,
-    mut hierarchy: IkHierarchy,
-) {
-    if let Ok(mut state) = states.get_mut(remove.entity) {
-        let mut writes = Vec::new();
-        state
-            .ledger
-            .queue_restore(&hierarchy.reader().transforms, &mut writes);
-        state.ledger.clear();
-        write_bones(writes.into_iter(), &mut hierarchy);
-    }
 }

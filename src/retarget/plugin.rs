@@ -3,7 +3,8 @@ use bevy::ecs::schedule::IntoScheduleConfigs;
 
 use super::bake::RetargetRecorder;
 use super::component::{Retarget, RetargetState};
-use super::system::{capture_rest_on_add, release_removed_retarget, retarget_poses};
+use super::system::{capture_rest_on_add, retarget_poses};
+use crate::pose_ledger::release_removed;
 use crate::schedule::{IkSystems, configure_ik_sets};
 
 /// Plays every [`Retarget`]'s source on its target in
@@ -20,6 +21,6 @@ impl Plugin for RetargetPlugin {
             .register_type::<RetargetRecorder>()
             .add_systems(PostUpdate, retarget_poses.in_set(IkSystems::Retarget))
             .add_observer(capture_rest_on_add)
-            .add_observer(release_removed_retarget);
+            .add_observer(release_removed::<Retarget, RetargetState>);
     }
 }

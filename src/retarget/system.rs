@@ -4,7 +4,7 @@ use bevy::animation::AnimationTargetId;
 use bevy::asset::Assets;
 use bevy::ecs::entity::Entity;
 use bevy::ecs::hierarchy::Children;
-use bevy::ecs::lifecycle::{Add, Remove};
+use bevy::ecs::lifecycle::Add;
 use bevy::ecs::name::Name;
 use bevy::ecs::observer::On;
 use bevy::ecs::system::{Local, Query, Res, ResMut, SystemParam};
@@ -233,7 +233,7 @@ pub(crate) fn retarget_poses(
             // in, to be given back when the retarget is off or goes.
             for entry in state.ledger.entries_mut() {
                 if let Ok(transform) = hierarchy.transforms.get(entry.entity) {
-                    entry.pre_ik(&transform);
+                    entry.pre_ik(transform);
                 }
             }
             let locals = &state.target_locals;
@@ -276,20 +276,4 @@ pub(crate) fn retarget_poses(
     }
     write_bones(writes.drain(..), &mut hierarchy);
     record_ik_time(timings, IkPhase::Retarget, started);
-}
-
-/// When a [`Retarget`] goes, its target gets the pose it had before.
-pub(crate) fn release_removed_retarget(
-    remove: On<Remove, Retarget>,
-    mut states: Query<&mut RetargetState>,
-    mut hierarchy: IkHierarchy,
-) {
-    if let Ok(mut state) = states.get_mut(remove.entity) {
-        let mut writes = Vec::new();
-        state
-            .ledger
-            .queue_restore(&hierarchy.reader().transforms, &mut writes);
-        state.ledger.clear();
-        write_bones(writes.into_iter(), &mut hierarchy);
-    }
 }
