@@ -2,7 +2,7 @@
 //! mannequins with walk and idle clips, of different proportions and bone
 //! names (a retargeting pair). The files in the repository come from this.
 //!
-//! `cargo run --example generate_mannequins`
+//! `cargo run --example generate_mannequins --features mannequin`
 
 use bevy_ik_rig::mannequin::{MannequinSpec, write_glb};
 

@@ -88,6 +88,19 @@ pub(crate) struct CacheLine<T>(pub(crate) T);
 /// the tasks can share the batches out evenly.
 pub(crate) const BATCH_ITEMS: usize = 64;
 
+/// The per-item scratch of a frame's `count` items: `frames` grown to
+/// `count` where it is shorter (never shrunk, so each frame's buffers keep
+/// their allocations), one `&mut` per item.
+pub(crate) fn frames_for<F: Default>(
+    frames: &mut Vec<F>,
+    count: usize,
+) -> core::slice::IterMut<'_, F> {
+    if frames.len() < count {
+        frames.resize_with(count, F::default);
+    }
+    frames.iter_mut()
+}
+
 /// `vec`'s allocation, emptied, for items of another type of the same size
 /// and alignment (here: the same chains borrowing for another frame), so a
 /// buffer of borrows can be kept across frames without reallocating.

@@ -20,13 +20,14 @@ use bevy::ecs::lifecycle::Remove;
 use bevy::ecs::observer::On;
 use bevy::ecs::system::Query;
 use bevy::math::{Quat, Vec3};
+use bevy::reflect::Reflect;
 use bevy::transform::components::Transform;
 
 use crate::hierarchy::IkHierarchy;
 use crate::problem::IkProblem;
 
 /// Which parts of a bone's local transform a feature writes.
-#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Reflect)]
 pub(crate) enum Channels {
     /// The rotation (chain joints, leg bones).
     Rotation,
@@ -47,7 +48,7 @@ impl Channels {
 }
 
 /// The parts of a local transform IK writes (scale it never does).
-#[derive(Clone, Copy, Debug, PartialEq)]
+#[derive(Clone, Copy, Debug, PartialEq, Reflect)]
 pub(crate) struct LocalPose {
     pub rotation: Quat,
     pub translation: Vec3,
@@ -81,7 +82,7 @@ impl LocalPose {
 /// One bone a feature writes: what its pose was before IK and what IK
 /// wrote last, so the next frame can tell an animation update from IK's own
 /// write.
-#[derive(Clone, Copy, Debug)]
+#[derive(Clone, Copy, Debug, Reflect)]
 pub(crate) struct BoneEntry {
     pub entity: Entity,
     channels: Channels,
@@ -185,7 +186,7 @@ impl BoneWrite {
 
 /// The bones one rig (a chain, a foot-planting rig, a retarget) writes, in
 /// the order it solves them.
-#[derive(Clone, Debug, Default)]
+#[derive(Clone, Debug, Default, Reflect)]
 pub(crate) struct PoseLedger {
     entries: Vec<BoneEntry>,
 }

@@ -4,10 +4,11 @@
 
 use bevy::ecs::entity::Entity;
 use bevy::log::warn;
+use bevy::reflect::Reflect;
 
 /// What stopped a chain from being solved this frame, or made its result
-/// questionable. Each kind is warned about once per chain.
-#[derive(Clone, Copy, Debug, PartialEq, Eq, Hash)]
+/// questionable. Each different problem is warned about once per rig.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Hash, Reflect)]
 pub enum IkProblem {
     /// The target entity does not exist or has no `Transform`.
     TargetMissing(Entity),
@@ -105,7 +106,7 @@ const REMEMBERED: usize = 16;
 /// A rig's (chain's, foot-planting rig's, retarget's) problem this frame,
 /// and the problems it has warned about: each different problem warns once,
 /// not once per frame.
-#[derive(Clone, Debug, Default)]
+#[derive(Clone, Debug, Default, Reflect)]
 pub(crate) struct ProblemLog {
     problem: Option<IkProblem>,
     warned: Vec<IkProblem>,

@@ -27,6 +27,18 @@ const LEG: [Vec3; 3] = [
     Vec3::new(0.0, -0.42, -0.02),
 ];
 
+/// The leg with a `CcdIk` of `chain_length` on its foot, reaching in
+/// front of it.
+fn ccd_leg(chain_length: usize) -> (App, Vec<Entity>) {
+    leg_app(LEG, |world, bones| {
+        world.entity_mut(bones[2]).insert(CcdIk {
+            target: IkTarget::Position(Vec3::new(0.2, -0.5, 0.1)),
+            chain_length,
+            ..default()
+        });
+    })
+}
+
 fn problem(app: &App, entity: Entity) -> Option<IkProblem> {
     app.world()
         .get::<IkChainState>(entity)
@@ -170,13 +182,7 @@ fn despawned_target() {
 #[test]
 fn despawned_joint() {
     let _serial = capture_warnings();
-    let (mut app, bones) = leg_app(LEG, |world, bones| {
-        world.entity_mut(bones[2]).insert(CcdIk {
-            target: IkTarget::Position(Vec3::new(0.2, -0.5, 0.1)),
-            chain_length: 2,
-            ..default()
-        });
-    });
+    let (mut app, bones) = ccd_leg(2);
     run("before joint despawn", &mut app, 5);
     app.world_mut().despawn(bones[1]);
     let warnings = run("despawned joint", &mut app, 50);
@@ -187,13 +193,7 @@ fn despawned_joint() {
 #[test]
 fn chain_longer_than_the_hierarchy() {
     let _serial = capture_warnings();
-    let (mut app, bones) = leg_app(LEG, |world, bones| {
-        world.entity_mut(bones[2]).insert(CcdIk {
-            target: IkTarget::Position(Vec3::new(0.2, -0.5, 0.1)),
-            chain_length: 10,
-            ..default()
-        });
-    });
+    let (mut app, bones) = ccd_leg(10);
     let warnings = run("chain too long", &mut app, 100);
     assert_eq!(warnings.len(), 1, "{warnings:?}");
     assert!(

@@ -252,26 +252,27 @@ fn planted_walker<G: GroundQuery>() -> (App, Entity) {
     (app, mannequin.root)
 }
 
+/// Foot planting on the NaN ground `G` warns once, names the cause.
+fn nan_ground_warns_once<G: GroundQuery>(name: &str) {
+    let _serial = capture_warnings();
+    let (mut app, _) = planted_walker::<G>();
+    let warnings = run(name, &mut app, 60);
+    assert_eq!(warnings.len(), 1, "{warnings:?}");
+    assert!(warnings[0].contains("NaN or infinite hit"), "{warnings:?}");
+}
+
 /// Foot planting on a ground that answers NaN, its rays cast in the
 /// parallel pass.
 #[test]
 fn nan_ground_cast_in_parallel() {
-    let _serial = capture_warnings();
-    let (mut app, _) = planted_walker::<SharedNanGround>();
-    let warnings = run("NaN ground, cast in parallel", &mut app, 60);
-    assert_eq!(warnings.len(), 1, "{warnings:?}");
-    assert!(warnings[0].contains("NaN or infinite hit"), "{warnings:?}");
+    nan_ground_warns_once::<SharedNanGround>("NaN ground, cast in parallel");
 }
 
 /// Foot planting on a ground that answers NaN, its rays cast one after
 /// another.
 #[test]
 fn nan_ground() {
-    let _serial = capture_warnings();
-    let (mut app, _) = planted_walker::<NanGround>();
-    let warnings = run("NaN ground", &mut app, 60);
-    assert_eq!(warnings.len(), 1, "{warnings:?}");
-    assert!(warnings[0].contains("NaN or infinite hit"), "{warnings:?}");
+    nan_ground_warns_once::<NanGround>("NaN ground");
 }
 
 /// A running foot planting rig (on the NaN ground) given a leg whose bones

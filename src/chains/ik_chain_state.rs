@@ -16,15 +16,12 @@ use crate::solvers::JointConstraint;
 #[reflect(Component)]
 pub struct IkChainState {
     /// The chain's joints, root first, end last.
-    #[reflect(ignore)]
     pub(crate) ledger: PoseLedger,
     /// Each joint's limit, measured from its rest rotation (set when the
     /// joints are first found).
-    #[reflect(ignore)]
     pub(crate) constraints: Vec<JointConstraint>,
     error: f32,
     iterations: u32,
-    #[reflect(ignore)]
     pub(crate) log: ProblemLog,
 }
 

@@ -39,7 +39,7 @@ use super::ik_chain_state::IkChainState;
 use super::ik_joint_limit::IkJointLimit;
 use super::ik_target::{IkPole, IkTarget};
 use super::two_bone_ik::TwoBoneIk;
-use crate::batches::{CacheLine, drain_in_order, reuse_vec, solve_in_batches};
+use crate::batches::{CacheLine, drain_in_order, frames_for, reuse_vec, solve_in_batches};
 use crate::hierarchy::{HierarchyReader, IkHierarchy};
 use crate::pose_ledger::{BoneWrite, Channels, LocalPose, blend_rotation, write_bones};
 use crate::problem::IkProblem;
@@ -94,15 +94,12 @@ fn solve_chains_in_batches<C: Component, B: Default + Send, S: Send>(
         tasks,
         writes,
     } = scratch;
-    let count = chains.iter().len();
-    if frames.len() < count {
-        frames.resize_with(count, ChainFrame::default);
-    }
     let mut list: Vec<ChainItem<'_, C, S>> = reuse_vec(core::mem::take(items));
+    let frames = frames_for(frames, chains.iter().len());
     list.extend(
         chains
             .iter_mut()
-            .zip(frames.iter_mut())
+            .zip(frames)
             .map(|((end, ik, state), frame)| ChainItem {
                 end,
                 ik,
@@ -439,43 +436,32 @@ trait ChainComponent: Component {
     fn match_target_rotation(&self) -> bool;
 }
 
-impl ChainComponent for TwoBoneIk {
-    const NAME: &'static str = "TwoBoneIk";
-    fn bones(&self) -> usize {
-        2
-    }
-    fn invalid_setting(&self) -> Option<&'static str> {
-        self.invalid_setting()
-    }
-    fn is_on(&self) -> bool {
-        self.enabled && self.weight > 0.0
-    }
-    fn target(&self) -> IkTarget {
-        self.target
-    }
-    fn match_target_rotation(&self) -> bool {
-        self.match_target_rotation
-    }
+/// [`ChainComponent`] for a component with the chains' common fields.
+macro_rules! chain_component {
+    ($component:ty, $bones:expr) => {
+        impl ChainComponent for $component {
+            const NAME: &'static str = stringify!($component);
+            fn bones(&self) -> usize {
+                $bones(self)
+            }
+            fn invalid_setting(&self) -> Option<&'static str> {
+                <$component>::invalid_setting(self)
+            }
+            fn is_on(&self) -> bool {
+                self.enabled && self.weight > 0.0
+            }
+            fn target(&self) -> IkTarget {
+                self.target
+            }
+            fn match_target_rotation(&self) -> bool {
+                self.match_target_rotation
+            }
+        }
+    };
 }
 
-impl ChainComponent for CcdIk {
-    const NAME: &'static str = "CcdIk";
-    fn bones(&self) -> usize {
-        self.chain_length.max(1)
-    }
-    fn invalid_setting(&self) -> Option<&'static str> {
-        self.invalid_setting()
-    }
-    fn is_on(&self) -> bool {
-        self.enabled && self.weight > 0.0
-    }
-    fn target(&self) -> IkTarget {
-        self.target
-    }
-    fn match_target_rotation(&self) -> bool {
-        self.match_target_rotation
-    }
-}
+chain_component!(TwoBoneIk, |_: &TwoBoneIk| 2);
+chain_component!(CcdIk, |ik: &CcdIk| ik.chain_length.max(1));
 
 /// Steps 1 to 3, the settings checked, and where the target is (and the
 /// end joint's world rotation to take, if any); `None` when the chain is

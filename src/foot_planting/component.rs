@@ -165,7 +165,7 @@ impl Default for FootPlanting {
 }
 
 /// What foot planting did to one leg in the last frame.
-#[derive(Clone, Copy, Debug, Default, PartialEq)]
+#[derive(Clone, Copy, Debug, Default, PartialEq, Reflect)]
 pub struct LegReport {
     /// Where the ray hit the ground, if it did.
     pub hit: Option<GroundHit>,
@@ -199,20 +199,14 @@ pub struct LegReport {
 pub struct FootPlantingState {
     /// The pelvis (its translation), then `[hip, knee, ankle]` per leg
     /// (their rotations).
-    #[reflect(ignore)]
     pub(crate) ledger: PoseLedger,
     /// What the ledger's bones were resolved from, in the same order.
-    #[reflect(ignore)]
     pub(crate) bone_refs: Vec<BoneRef>,
     /// Per leg: the smoothed ground height and contact.
-    #[reflect(ignore)]
     pub(crate) smoothing: Vec<LegSmoothing>,
-    #[reflect(ignore)]
     pub(crate) last_root: Option<Vec3>,
-    #[reflect(ignore)]
     pub(crate) legs: Vec<LegReport>,
     pub(crate) pelvis_offset: f32,
-    #[reflect(ignore)]
     pub(crate) log: ProblemLog,
 }
 

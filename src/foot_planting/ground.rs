@@ -4,7 +4,7 @@ use bevy::math::{Vec2, Vec3};
 use std::sync::Arc;
 
 /// Where a ground ray hit.
-#[derive(Clone, Copy, Debug, PartialEq)]
+#[derive(Clone, Copy, Debug, PartialEq, bevy::reflect::Reflect)]
 pub struct GroundHit {
     /// The hit point, world space.
     pub point: Vec3,

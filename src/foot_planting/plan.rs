@@ -4,6 +4,7 @@
 //! moves, which two-bone problem each leg is, and how the sole turns.
 
 use bevy::math::{Quat, Vec3};
+use bevy::reflect::Reflect;
 
 use super::component::{FootPlanting, LegReport};
 use super::ground::GroundHit;
@@ -23,7 +24,7 @@ pub(crate) struct RigFrameInput {
 }
 
 /// One leg's smoothing state, carried from frame to frame.
-#[derive(Clone, Copy, Debug, Default, PartialEq)]
+#[derive(Clone, Copy, Debug, Default, PartialEq, Reflect)]
 pub(crate) struct LegSmoothing {
     /// The smoothed world height of the ground under the foot (`None`:
     /// start afresh).

@@ -15,7 +15,7 @@ use bevy::transform::components::Transform;
 use super::component::{AnimatedLeg, BoneRef, FootPlanting, FootPlantingState, LegReport, RigPass};
 use super::ground::{GroundHit, GroundQuery};
 use super::plan::{LegSmoothing, RigFrameInput, leg_problem, pelvis_offset, plan_leg, tilt_sole};
-use crate::batches::{CacheLine, drain_in_order, reuse_vec, solve_in_batches};
+use crate::batches::{CacheLine, drain_in_order, frames_for, reuse_vec, solve_in_batches};
 use crate::hierarchy::{HierarchyReader, IkHierarchy, WorldPose};
 use crate::pose_ledger::{BoneWrite, Channels, LocalPose, blend_rotation, write_bones};
 use crate::problem::IkProblem;
@@ -47,14 +47,11 @@ pub(crate) fn plant_feet<G: GroundQuery>(
         legs,
         writes,
     } = &mut *scratch;
-    let count = rigs.iter().len();
-    if frames.len() < count {
-        frames.resize_with(count, RigFrame::default);
-    }
     let mut list: Vec<RigItem<'_>> = reuse_vec(core::mem::take(items));
+    let frames = frames_for(frames, rigs.iter().len());
     list.extend(
         rigs.iter_mut()
-            .zip(frames.iter_mut())
+            .zip(frames)
             .map(|((root, rig, state), frame)| RigItem {
                 root,
                 rig,

@@ -6,7 +6,7 @@
 //! the skeleton ([`MannequinSpec::rest_offset`] per bone), the clips
 //! ([`MannequinSpec::sample_walk`], [`MannequinSpec::sample_idle`], pure
 //! keyframes), a world spawn for headless tests ([`spawn_mannequin`]) and a
-//! `.glb` file ([`write_glb`]; `cargo run --example generate_mannequins`
+//! `.glb` file ([`write_glb`]; `cargo run --example generate_mannequins --features mannequin`
 //! writes the project's characters into `assets/`).
 //!
 //! The walk is made with this crate's own two-bone solver: each foot

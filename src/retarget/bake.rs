@@ -18,11 +18,9 @@ use crate::bone_keys::add_bone_keys;
 pub struct RetargetRecorder {
     pub(crate) start: Option<f32>,
     pub(crate) times: Vec<f32>,
-    #[reflect(ignore)]
     pub(crate) frames: Vec<Vec<Transform>>,
     /// The animation target id of each target bone (none: the bone has no
     /// `AnimationTargetId`), and whether it is a mapped humanoid bone.
-    #[reflect(ignore)]
     pub(crate) targets: Vec<(Option<AnimationTargetId>, bool)>,
     pub(crate) hips: Option<usize>,
 }

@@ -45,7 +45,7 @@ impl Retarget {
 }
 
 /// One side of a retarget: its bone entities (parents first) and skeleton.
-#[derive(Clone, Debug, Default)]
+#[derive(Clone, Debug, Default, Reflect)]
 pub(crate) struct Side {
     pub entities: Vec<Entity>,
     pub skeleton: Skeleton,
@@ -57,21 +57,14 @@ pub(crate) struct Side {
 #[derive(Component, Reflect, Clone, Debug, Default)]
 #[reflect(Component)]
 pub struct RetargetState {
-    #[reflect(ignore)]
     pub(crate) source: Option<Side>,
-    #[reflect(ignore)]
     pub(crate) target: Option<Side>,
-    #[reflect(ignore)]
     pub(crate) transfer: Transfer,
     /// The target's bones (aligned with `target`'s entities) and their
     /// pose before the retarget wrote them.
-    #[reflect(ignore)]
     pub(crate) ledger: PoseLedger,
-    #[reflect(ignore)]
     pub(crate) source_locals: Vec<Transform>,
-    #[reflect(ignore)]
     pub(crate) target_locals: Vec<Transform>,
-    #[reflect(ignore)]
     pub(crate) log: ProblemLog,
     pub(crate) map_error: Option<String>,
 }

@@ -1,8 +1,10 @@
 //! The humanoid vocabulary: which bone is which, whatever a rig names it.
 
+use bevy::reflect::Reflect;
+
 /// The bones of a humanoid skeleton, parents first: what retargeting maps
 /// between characters, and the bones of the project's own mannequin.
-#[derive(Clone, Copy, Debug, PartialEq, Eq, Hash)]
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Hash, Reflect)]
 #[allow(missing_docs)]
 pub enum HumanoidBone {
     Hips,

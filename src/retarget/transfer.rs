@@ -15,7 +15,7 @@ use crate::solvers::{
 /// A skeleton as arrays, parents before children: the parent of each bone
 /// (`None`: a child of the character root) and its rest (bind) local
 /// transform.
-#[derive(Clone, Debug, Default, PartialEq)]
+#[derive(Clone, Debug, Default, PartialEq, Reflect)]
 pub struct Skeleton {
     /// Parent index of each bone.
     pub parents: Vec<Option<usize>>,
@@ -26,7 +26,7 @@ pub struct Skeleton {
 }
 
 /// Model-space (character root space) rotations and positions.
-#[derive(Clone, Debug, Default, PartialEq)]
+#[derive(Clone, Debug, Default, PartialEq, Reflect)]
 pub struct ModelPose {
     /// Per bone.
     pub rotations: Vec<Quat>,
@@ -151,7 +151,7 @@ impl Default for TransferSettings {
 }
 
 /// Scratch and rest data of one source/target pair.
-#[derive(Clone, Debug, Default)]
+#[derive(Clone, Debug, Default, Reflect)]
 pub struct Transfer {
     /// The source skeleton's rest pose in model space.
     pub source_rest: ModelPose,
