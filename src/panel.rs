@@ -16,6 +16,7 @@ use bevy::app::{App, Plugin};
 use bevy::ecs::resource::Resource;
 use bevy::ecs::system::ResMut;
 use bevy::math::Vec3;
+use bevy::reflect::{PartialReflect, ReflectMut};
 use bevy_egui::{EguiContexts, EguiPlugin, EguiPrimaryContextPass, egui};
 use core::ops::RangeInclusive;
 
@@ -240,48 +241,92 @@ fn limit_fields(ui: &mut egui::Ui, joint: &mut JointLimitSetting) {
 }
 
 fn foot_planting_fields(ui: &mut egui::Ui, feet: &mut FootPlantingSettings) {
-    ui.horizontal(|ui| {
-        ui.checkbox(&mut feet.enabled, "enabled");
-        ui.checkbox(&mut feet.show_gizmos, "gizmos");
-        ui.checkbox(&mut feet.raise_pelvis, "raise pelvis");
-    });
-    number(ui, "weight", &mut feet.weight, 0.01, 0.0..=1.0);
-    number(
-        ui,
-        "foot height",
-        &mut feet.foot_height,
-        0.001,
-        0.0..=f32::MAX,
-    );
-    number(
-        ui,
-        "max step up",
-        &mut feet.max_step_up,
-        0.005,
-        0.0..=f32::MAX,
-    );
-    number(
-        ui,
-        "max step down",
-        &mut feet.max_step_down,
-        0.005,
-        0.0..=f32::MAX,
-    );
-    number(
-        ui,
-        "swing height",
-        &mut feet.swing_height,
-        0.001,
-        0.0..=f32::MAX,
-    );
-    number(
-        ui,
-        "smoothing (1/s)",
-        &mut feet.smoothing,
-        0.1,
-        0.0..=1000.0,
-    );
-    degrees(ui, "max foot tilt", &mut feet.max_foot_tilt, 0.0..=89.0);
+    ui.checkbox(&mut feet.show_gizmos, "gizmos");
+    reflected_fields(ui, &mut feet.rig, foot_planting_field);
+}
+
+/// How the panel shows a [`FootPlanting`](crate::foot_planting::FootPlanting)
+/// number: its label, drag speed, range and whether it is an angle (shown
+/// in degrees); a field not listed shows with its own name.
+fn foot_planting_field(name: &str) -> NumberField {
+    let length = |label, speed| NumberField {
+        label,
+        speed,
+        range: 0.0..=f32::MAX,
+        degrees: false,
+    };
+    match name {
+        "weight" => NumberField {
+            label: "weight",
+            speed: 0.01,
+            range: 0.0..=1.0,
+            degrees: false,
+        },
+        "foot_height" => length("foot height", 0.001),
+        "max_step_up" => length("max step up", 0.005),
+        "max_step_down" => length("max step down", 0.005),
+        "swing_height" => length("swing height", 0.001),
+        "smoothing" => NumberField {
+            label: "smoothing (1/s)",
+            speed: 0.1,
+            range: 0.0..=1000.0,
+            degrees: false,
+        },
+        "max_foot_tilt" => NumberField {
+            label: "max foot tilt",
+            speed: 0.5,
+            range: 0.0..=89.0,
+            degrees: true,
+        },
+        _ => NumberField {
+            label: "",
+            speed: 0.01,
+            range: f32::MIN..=f32::MAX,
+            degrees: false,
+        },
+    }
+}
+
+/// How [`reflected_fields`] shows one `f32` field.
+struct NumberField {
+    /// Empty: the field's own name.
+    label: &'static str,
+    speed: f64,
+    range: RangeInclusive<f32>,
+    degrees: bool,
+}
+
+/// Every `bool` and `f32` field of `value`, found through reflection, as a
+/// checkbox or a number (`field` says how); other fields are left out.
+fn reflected_fields(
+    ui: &mut egui::Ui,
+    value: &mut dyn PartialReflect,
+    field: impl Fn(&str) -> NumberField,
+) {
+    let ReflectMut::Struct(fields) = value.reflect_mut() else {
+        return;
+    };
+    for index in 0..fields.field_len() {
+        let name = fields.name_at(index).unwrap_or_default().to_string();
+        let Some(value) = fields.field_at_mut(index) else {
+            continue;
+        };
+        if let Some(flag) = value.try_downcast_mut::<bool>() {
+            ui.checkbox(flag, name.replace('_', " "));
+        } else if let Some(number) = value.try_downcast_mut::<f32>() {
+            let shown = field(&name);
+            let label = if shown.label.is_empty() {
+                name.replace('_', " ")
+            } else {
+                shown.label.to_string()
+            };
+            if shown.degrees {
+                degrees(ui, &label, number, shown.range);
+            } else {
+                self::number(ui, &label, number, shown.speed, shown.range);
+            }
+        }
+    }
 }
 
 fn retarget_fields(ui: &mut egui::Ui, retarget: &mut RetargetSettings) {

@@ -161,7 +161,7 @@ fn lists_every_rig_with_its_settings_and_figures() {
         unreachable!()
     };
     let component = app.world().get::<FootPlanting>(scene.walker).unwrap();
-    assert_eq!(feet.foot_height, component.foot_height);
+    assert_eq!(feet.rig, *component);
 
     let copy = inspector.rig(scene.copy, IkRigKind::Retarget).unwrap();
     assert!(
@@ -310,9 +310,9 @@ fn edits_reach_the_components_and_the_pose() {
         let IkRigSettings::FootPlanting(feet) = &mut rig.settings else {
             unreachable!()
         };
-        feet.foot_height = 0.123;
-        feet.smoothing = 3.0;
-        feet.enabled = false;
+        feet.rig.foot_height = 0.123;
+        feet.rig.smoothing = 3.0;
+        feet.rig.enabled = false;
         let rig = inspector.rig_mut(scene.copy, IkRigKind::Retarget).unwrap();
         let IkRigSettings::Retarget(retarget) = &mut rig.settings else {
             unreachable!()

@@ -1,6 +1,7 @@
 use bevy::ecs::component::Component;
 use bevy::ecs::entity::Entity;
 use bevy::ecs::system::{Commands, Query, ResMut, SystemParam};
+use bevy::reflect::PartialReflect;
 
 use super::model::*;
 use crate::chains::{CcdIk, IkJointLimit, TwoBoneIk};
@@ -35,17 +36,7 @@ pub(super) fn apply_inspector_edits(
             }
             IkRigSettings::FootPlanting(settings) => (
                 feet.get_mut(entity)
-                    .map(|mut rig| {
-                        rig.enabled = settings.enabled;
-                        rig.weight = settings.weight;
-                        rig.foot_height = settings.foot_height;
-                        rig.max_step_up = settings.max_step_up;
-                        rig.max_step_down = settings.max_step_down;
-                        rig.swing_height = settings.swing_height;
-                        rig.smoothing = settings.smoothing;
-                        rig.max_foot_tilt = settings.max_foot_tilt;
-                        rig.raise_pelvis = settings.raise_pelvis;
-                    })
+                    .map(|mut rig| rig.apply(&settings.rig))
                     .map_err(|_| gone("FootPlanting")),
                 settings.show_gizmos,
             ),
@@ -103,16 +94,21 @@ impl ChainWriter<'_, '_> {
                 IkSolverKind::Ccd => {
                     let old = ik.clone();
                     let mut new = stash.ccd.take().unwrap_or_default();
-                    new.target = old.target;
-                    new.chain_length = 2;
-                    new.enabled = settings.enabled;
-                    new.weight = settings.weight;
-                    new.match_target_rotation = old.match_target_rotation;
+                    (new.target, new.match_target_rotation) =
+                        (old.target, old.match_target_rotation);
+                    // The rest of the edit comes along (a chain length of
+                    // 3 stays 3); the CCD fields a two-bone chain shows as
+                    // 0 keep their stashed or default values unless set.
+                    (new.enabled, new.weight) = (settings.enabled, settings.weight);
+                    new.chain_length = settings.chain_length.max(1);
+                    if settings.iterations > 0 {
+                        new.iterations = settings.iterations;
+                    }
+                    if settings.tolerance > 0.0 {
+                        new.tolerance = settings.tolerance;
+                    }
                     stash.two_bone = Some(old);
-                    self.commands
-                        .entity(entity)
-                        .remove::<TwoBoneIk>()
-                        .insert((new, stash));
+                    self.switch::<TwoBoneIk, _>(entity, new, stash);
                 }
             }
             return Ok(());
@@ -139,18 +135,27 @@ impl ChainWriter<'_, '_> {
             IkSolverKind::Analytic => {
                 let old = ik.clone();
                 let mut new = stash.two_bone.take().unwrap_or_default();
-                new.target = old.target;
-                new.enabled = settings.enabled;
-                new.weight = settings.weight;
-                new.match_target_rotation = old.match_target_rotation;
+                (new.target, new.match_target_rotation) = (old.target, old.match_target_rotation);
+                (new.enabled, new.weight) = (settings.enabled, settings.weight);
                 stash.ccd = Some(old);
-                self.commands
-                    .entity(entity)
-                    .remove::<CcdIk>()
-                    .insert((new, stash));
+                self.switch::<CcdIk, _>(entity, new, stash);
                 Ok(())
             }
         }
+    }
+
+    /// Replaces the chain's `Old` solver component with `new`, keeping the
+    /// old one's settings in `stash` for a switch back.
+    fn switch<Old: Component, New: Component>(
+        &mut self,
+        entity: Entity,
+        new: New,
+        stash: SolverStash,
+    ) {
+        self.commands
+            .entity(entity)
+            .remove::<Old>()
+            .insert((new, stash));
     }
 
     fn apply_limit(&mut self, joint: &JointLimitSetting) {

@@ -2,7 +2,7 @@ use bevy::ecs::entity::Entity;
 use bevy::ecs::resource::Resource;
 use bevy::math::Vec3;
 
-use crate::foot_planting::LegReport;
+use crate::foot_planting::{FootPlanting, LegReport};
 use crate::solvers::JointLimit;
 use crate::timings::IkTimings;
 
@@ -143,19 +143,14 @@ pub struct JointLimitSetting {
     pub limit: Option<JointLimit>,
 }
 
-/// Editable fields of a foot-planting rig (see
-/// [`FootPlanting`](crate::foot_planting::FootPlanting) for each).
+/// A foot-planting rig's settings: its whole [`FootPlanting`], edited
+/// field by field through reflection (so a field added to the component
+/// shows and edits with no change here), and written back with
+/// `PartialReflect::apply`.
 #[derive(Clone, Debug, PartialEq)]
 pub struct FootPlantingSettings {
-    pub enabled: bool,
-    pub weight: f32,
-    pub foot_height: f32,
-    pub max_step_up: f32,
-    pub max_step_down: f32,
-    pub swing_height: f32,
-    pub smoothing: f32,
-    pub max_foot_tilt: f32,
-    pub raise_pelvis: bool,
+    /// The component as it was read, with the edits.
+    pub rig: FootPlanting,
     pub show_gizmos: bool,
 }
 

@@ -83,15 +83,7 @@ pub(super) fn refresh_inspector(
     }
     for (entity, rig, state, hidden) in &feet {
         let settings = FootPlantingSettings {
-            enabled: rig.enabled,
-            weight: rig.weight,
-            foot_height: rig.foot_height,
-            max_step_up: rig.max_step_up,
-            max_step_down: rig.max_step_down,
-            swing_height: rig.swing_height,
-            smoothing: rig.smoothing,
-            max_foot_tilt: rig.max_foot_tilt,
-            raise_pelvis: rig.raise_pelvis,
+            rig: rig.clone(),
             show_gizmos: !hidden,
         };
         let status = IkRigStatus {
