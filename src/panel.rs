@@ -16,7 +16,8 @@ use bevy::app::{App, Plugin};
 use bevy::ecs::resource::Resource;
 use bevy::ecs::system::ResMut;
 use bevy::math::Vec3;
-use bevy::reflect::{PartialReflect, ReflectMut};
+use bevy::prelude::{ReflectDefault, ReflectResource};
+use bevy::reflect::{PartialReflect, Reflect, ReflectMut};
 use bevy_egui::{EguiContexts, EguiPlugin, EguiPrimaryContextPass, egui};
 use core::ops::RangeInclusive;
 
@@ -30,7 +31,8 @@ use crate::solvers::JointLimit;
 pub struct IkPanelPlugin;
 
 /// Whether the panel window is open (its close button, or your own key).
-#[derive(Resource, Clone, Copy, Debug)]
+#[derive(Resource, Reflect, Clone, Copy, Debug)]
+#[reflect(Resource, Default)]
 pub struct IkPanel {
     /// Shown when `true`.
     pub open: bool,
@@ -54,6 +56,7 @@ impl Plugin for IkPanelPlugin {
             app.add_plugins(IkDebugPlugin);
         }
         app.init_resource::<IkPanel>()
+            .register_type::<IkPanel>()
             .add_systems(EguiPrimaryContextPass, draw_panel);
     }
 }

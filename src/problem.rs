@@ -18,6 +18,13 @@ pub enum IkProblem {
     NonFiniteTarget,
     /// A joint of the chain has no `Transform`, or its pose is not finite.
     BadJoint(Entity),
+    /// An ancestor of the chain's root joint (not a joint itself) has no
+    /// `Transform` or a non-finite one, or the hierarchy above the chain
+    /// loops or is deeper than 4,096.
+    BadAncestor(Entity),
+    /// The target entity is one of the chain's joints or hangs below its
+    /// end: moving the chain moves the target, which it then chases.
+    TargetInChain(Entity),
     /// The entity has fewer ancestors than the chain needs.
     ChainTooLong {
         /// Joints the chain asked for, the end included.
@@ -34,6 +41,15 @@ pub enum IkProblem {
     NonFiniteResult,
     /// A field of the component is NaN, infinite or out of range.
     InvalidSetting(&'static str),
+    /// A joint's [`IkJointLimit`](crate::chains::IkJointLimit) has a NaN or
+    /// infinite field (named): that joint turns freely, the rest of the
+    /// chain is solved as usual.
+    InvalidJointLimit {
+        /// The joint whose limit it is.
+        joint: Entity,
+        /// The field, e.g. `axis`, `max_angle`, `rest`.
+        field: &'static str,
+    },
     /// The ground query returned a NaN or infinite hit (treated as no hit).
     NonFiniteGround,
     /// A bone named by a rig was not found under its root.
@@ -62,6 +78,12 @@ impl IkProblem {
             Self::BadJoint(e) => format!(
                 "joint {e} is gone, has no Transform or a non-finite one; its bones keep their animated pose"
             ),
+            Self::BadAncestor(e) => format!(
+                "an ancestor of its root joint {e} has no Transform or a non-finite one, or the hierarchy above it loops or is deeper than 4096; the chain keeps its animated pose"
+            ),
+            Self::TargetInChain(e) => format!(
+                "its target entity {e} is one of the chain's joints or a child of its end, so the chain would chase itself; target an entity outside the chain"
+            ),
             Self::ChainTooLong { wanted, found } => format!(
                 "the chain needs {wanted} joints (the end and its ancestors) but the hierarchy has only {found}; shorten the chain or put the component on a deeper joint"
             ),
@@ -76,6 +98,9 @@ impl IkProblem {
             }
             Self::InvalidSetting(what) => format!(
                 "{what}; the chain keeps its animated pose until it is fixed"
+            ),
+            Self::InvalidJointLimit { joint, field } => format!(
+                "the IkJointLimit on joint {joint} has a NaN or infinite `{field}`; that joint turns freely (the rest of the chain is solved) until the limit is finite"
             ),
             Self::NonFiniteGround => {
                 "the ground query returned a NaN or infinite hit; it is treated as no ground".into()

@@ -20,6 +20,8 @@ pub struct IkChainState {
     /// Each joint's limit, measured from its rest rotation (set when the
     /// joints are first found).
     pub(crate) constraints: Vec<JointConstraint>,
+    /// A joint limit that could not be honoured (not finite), if any.
+    pub(crate) limit_problem: Option<IkProblem>,
     error: f32,
     iterations: u32,
     pub(crate) log: ProblemLog,
@@ -30,6 +32,7 @@ impl Default for IkChainState {
         Self {
             ledger: PoseLedger::default(),
             constraints: Vec::new(),
+            limit_problem: None,
             error: f32::INFINITY,
             iterations: 0,
             log: ProblemLog::default(),

@@ -44,8 +44,8 @@ use crate::hierarchy::{HierarchyReader, IkHierarchy};
 use crate::pose_ledger::{BoneWrite, Channels, LocalPose, blend_rotation, write_bones};
 use crate::problem::IkProblem;
 use crate::solvers::{
-    CcdChain, CcdReport, CcdSettings, CcdSolver, JointConstraint, JointPose, TwoBoneChain,
-    TwoBoneSettings, solve_ccd_many, solve_two_bone_many,
+    CcdChain, CcdReport, CcdSettings, CcdSolver, JointConstraint, JointLimit, JointPose,
+    TwoBoneChain, TwoBoneSettings, solve_ccd_many, solve_two_bone_many,
 };
 use crate::timings::{IkPhase, IkTimings, record_ik_time};
 
@@ -285,10 +285,14 @@ fn apply_ccd_solution(
 ) -> Result<Option<IkProblem>, IkProblem> {
     chain.state.set_result(report.error, report.iterations);
     let poses = &chain.frame.poses;
+    if report.non_finite_input {
+        return Err(IkProblem::NonFiniteResult);
+    }
     let warning = poses
         .windows(2)
         .any(|pair| pair[0].position.distance_squared(pair[1].position) == 0.0)
-        .then_some(IkProblem::ZeroLengthBone);
+        .then_some(IkProblem::ZeroLengthBone)
+        .or(chain.state.limit_problem);
     write_blended(chain.state, poses, chain.ik.weight, end_rotation, writes)?;
     Ok(warning)
 }
@@ -482,6 +486,11 @@ fn begin_set_up<C: ChainComponent, S>(
         chain.state.ledger.queue_base(writes);
         return Ok(None);
     }
+    if let IkTarget::Entity(target) = ik.target()
+        && in_chain(target, chain.state, hierarchy)
+    {
+        return Err(IkProblem::TargetInChain(target));
+    }
     let (target, rotation) = resolve_target(ik.target(), hierarchy)?;
     Ok(Some((
         target,
@@ -550,30 +559,31 @@ fn begin_chain<C, S>(
         state.ledger.queue_restore(&hierarchy.transforms, writes);
         state.ledger.clear();
         state.constraints.clear();
+        state.limit_problem = None;
         for &entity in entities.iter() {
             let transform = hierarchy
                 .transforms
                 .get(entity)
                 .map_err(|_| IkProblem::BadJoint(entity))?;
-            let limit = limits
-                .and_then(|limits| limits.limits.get(entity).ok())
-                .map(|limit| *limit)
-                .unwrap_or_default();
+            let limit = limits.and_then(|limits| limits.limits.get(entity).ok());
+            let (constraint, problem) =
+                joint_constraint(entity, limit.as_deref(), transform.rotation);
             state.ledger.push(entity, Channels::Rotation, transform);
-            state.constraints.push(JointConstraint::new(
-                limit.rest.unwrap_or(transform.rotation),
-                limit.limit,
-            ));
+            state.constraints.push(constraint);
+            state.limit_problem = state.limit_problem.or(problem);
         }
     } else if let Some(limits) = limits.filter(|limits| limits.any_changed) {
         // A limit edited since (a tuning panel): measured from the same rest.
+        state.limit_problem = None;
         for (constraint, entity) in state.constraints.iter_mut().zip(state.ledger.entities()) {
-            if let Ok(limit) = limits.limits.get(entity)
-                && limit.is_changed()
-            {
-                *constraint =
-                    JointConstraint::new(limit.rest.unwrap_or(constraint.rest), limit.limit);
+            let Ok(limit) = limits.limits.get(entity) else {
+                continue;
+            };
+            let (edited, problem) = joint_constraint(entity, Some(&*limit), constraint.rest);
+            if limit.is_changed() {
+                *constraint = edited;
             }
+            state.limit_problem = state.limit_problem.or(problem);
         }
     }
 
@@ -582,7 +592,8 @@ fn begin_chain<C, S>(
     let root = entities[0];
     let mut parent = hierarchy
         .parent_world_pose(root)
-        .ok_or(IkProblem::BadJoint(root))?;
+        .filter(|parent| parent.affine.is_finite() && parent.rotation.is_finite())
+        .ok_or(IkProblem::BadAncestor(root))?;
     let poses = &mut chain.frame.poses;
     poses.clear();
     for entry in state.ledger.entries_mut() {
@@ -597,6 +608,47 @@ fn begin_chain<C, S>(
         parent = world;
     }
     Ok(())
+}
+
+/// `true` when `entity` is one of the chain's joints or hangs below its
+/// end (a walk up from `entity`, which usually has few ancestors).
+fn in_chain(entity: Entity, state: &IkChainState, hierarchy: &HierarchyReader) -> bool {
+    let mut current = Some(entity);
+    for _ in 0..4096 {
+        match current {
+            None => return false,
+            Some(other) if state.ledger.entities().any(|joint| joint == other) => return true,
+            Some(other) => current = hierarchy.parent(other),
+        }
+    }
+    false
+}
+
+/// A joint's constraint from its `IkJointLimit` (none: free), measured
+/// from the limit's `rest` or else `rotation`; a limit with a NaN or
+/// infinite field leaves the joint free, and says which field.
+fn joint_constraint(
+    joint: Entity,
+    limit: Option<&IkJointLimit>,
+    rotation: Quat,
+) -> (JointConstraint, Option<IkProblem>) {
+    let limit = limit.copied().unwrap_or_default();
+    let field = limit.limit.non_finite_field().or_else(|| {
+        limit
+            .rest
+            .is_some_and(|rest| !rest.is_finite())
+            .then_some("rest")
+    });
+    match field {
+        None => (
+            JointConstraint::new(limit.rest.unwrap_or(rotation), limit.limit),
+            None,
+        ),
+        Some(field) => (
+            JointConstraint::new(rotation, JointLimit::Free),
+            Some(IkProblem::InvalidJointLimit { joint, field }),
+        ),
+    }
 }
 
 /// Where the target is this frame, and its world rotation when it is an

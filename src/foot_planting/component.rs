@@ -116,6 +116,11 @@ pub struct FootPlanting {
     pub teleport_distance: f32,
     /// World up (against gravity).
     pub up: Vec3,
+    /// The character's forward, in the root's frame (`+Z` for glTF
+    /// characters): where a straight or nearly straight leg bends its knee,
+    /// since it has no bend plane of its own. A leg the animation bends
+    /// keeps its own plane.
+    pub forward: Vec3,
     /// Blend with the animation: `0` leaves it untouched.
     pub weight: f32,
     /// `false` leaves the animation untouched.
@@ -140,6 +145,7 @@ impl FootPlanting {
             raise_pelvis: false,
             teleport_distance: 2.0 * leg_length,
             up: Vec3::Y,
+            forward: Vec3::Z,
             weight: 1.0,
             enabled: true,
         }

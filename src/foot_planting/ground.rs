@@ -1,6 +1,7 @@
 use bevy::ecs::resource::Resource;
 use bevy::ecs::system::{Res, SystemParam, SystemParamItem};
 use bevy::math::{Vec2, Vec3};
+use bevy::prelude::ReflectResource;
 use std::sync::Arc;
 
 /// Where a ground ray hit.
@@ -69,7 +70,8 @@ pub trait SharedGround: Sync {
 /// Ground given as a height function `y = h(x, z)`: procedural terrain,
 /// height maps, and tests. Insert it as a resource and use
 /// [`HeightFieldGround`].
-#[derive(Resource, Clone)]
+#[derive(Resource, Clone, bevy::reflect::Reflect)]
+#[reflect(opaque, Resource)]
 pub struct HeightField {
     height: Arc<dyn Fn(Vec2) -> f32 + Send + Sync>,
     /// Step for the finite-difference normal, world units.
@@ -107,9 +109,17 @@ impl HeightField {
     }
 
     /// A vertical ray from `origin` down at most `max_distance` (the field
-    /// is over world XZ, so `up` is taken to be +Y).
+    /// is over world XZ, so `up` is taken to be +Y). A NaN or infinite
+    /// height comes back as a hit at that height, so that foot planting
+    /// reports it (and treats it as no ground) rather than missing it.
     pub fn cast_down(&self, origin: Vec3, max_distance: f32) -> Option<GroundHit> {
         let height = self.height(origin.x, origin.z);
+        if !height.is_finite() {
+            return Some(GroundHit {
+                point: Vec3::new(origin.x, height, origin.z),
+                normal: Vec3::Y,
+            });
+        }
         let drop = origin.y - height;
         (drop >= 0.0 && drop <= max_distance).then(|| GroundHit {
             point: Vec3::new(origin.x, height, origin.z),

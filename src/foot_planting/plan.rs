@@ -130,15 +130,24 @@ pub(crate) fn pelvis_offset(needs: impl Iterator<Item = f32>, raise: bool, weigh
     }
 }
 
+/// How bent a leg must be (its knee's distance from the hip-ankle line,
+/// as a share of the leg's length) for its own bend plane to be kept
+/// whole: below it, the character's forward is mixed in, all of it for a
+/// straight leg, which has no plane of its own.
+pub(crate) const STRAIGHT_LEG: f32 = 0.02;
+
 /// The two-bone problem of one leg: its animated pose (moved with the
 /// pelvis by `pelvis_shift` along up when the pelvis is its ancestor) to
-/// `target`, bending in the plane the animation bends it in.
+/// `target`, bending in the plane the animation bends it in; a straight or
+/// nearly straight leg bends its knee toward `forward` (the character's
+/// forward, world space, unit).
 pub(crate) fn leg_problem(
     animated: &[JointPose; 3],
     below_pelvis: bool,
     up: Vec3,
     pelvis_shift: f32,
     target: Vec3,
+    forward: Vec3,
 ) -> TwoBoneChain {
     // Moving the pelvis moves every leg below it the same way.
     let mut chain = *animated;
@@ -148,6 +157,18 @@ pub(crate) fn leg_problem(
         }
     }
     let bend = chain[1].position - 0.5 * (chain[0].position + chain[2].position);
+    let length = chain[0].position.distance(chain[1].position)
+        + chain[1].position.distance(chain[2].position);
+    // How far the knee is off the hip-ankle line (`bend` also runs along
+    // it when the thigh and shin differ in length).
+    let axis = (chain[2].position - chain[0].position).normalize_or_zero();
+    let off_line = (bend - axis * bend.dot(axis)).length();
+    let straight = STRAIGHT_LEG * length - off_line;
+    let bend = if straight > 0.0 {
+        bend + forward * straight
+    } else {
+        bend
+    };
     let settings = TwoBoneSettings {
         pole: Some(chain[1].position + bend),
         ..Default::default()
@@ -326,12 +347,48 @@ mod tests {
 
     #[test]
     fn a_straight_leg_still_gives_a_finite_problem() {
-        let problem = leg_problem(&standing_leg(0.08), true, Vec3::Y, -0.05, Vec3::Y * 0.1);
+        let problem = leg_problem(
+            &standing_leg(0.08),
+            true,
+            Vec3::Y,
+            -0.05,
+            Vec3::Y * 0.1,
+            Vec3::Z,
+        );
         assert!(problem.joints.iter().all(|pose| pose.position.is_finite()));
         assert!((problem.joints[0].position.y - 0.85).abs() < 1e-6);
+        // The straight leg's knee bends forward.
+        let pole = problem.settings.pole.unwrap() - problem.joints[1].position;
+        assert!(
+            pole.reject_from(Vec3::Y)
+                .normalize()
+                .abs_diff_eq(Vec3::Z, 1e-6),
+            "{pole}"
+        );
         // Not below the pelvis: the leg does not move with it.
-        let problem = leg_problem(&standing_leg(0.08), false, Vec3::Y, -0.05, Vec3::Y * 0.1);
+        let problem = leg_problem(
+            &standing_leg(0.08),
+            false,
+            Vec3::Y,
+            -0.05,
+            Vec3::Y * 0.1,
+            Vec3::Z,
+        );
         assert_eq!(problem.joints[0].position.y, 0.9);
+    }
+
+    #[test]
+    fn a_leg_bent_sideways_keeps_its_own_plane() {
+        let mut leg = standing_leg(0.08);
+        leg[1].position.x = 0.1;
+        let problem = leg_problem(&leg, false, Vec3::Y, 0.0, Vec3::Y * 0.1, Vec3::Z);
+        let pole = problem.settings.pole.unwrap() - problem.joints[1].position;
+        assert!(
+            pole.reject_from(Vec3::Y)
+                .normalize()
+                .abs_diff_eq(Vec3::X, 1e-6),
+            "{pole}"
+        );
     }
 
     #[test]

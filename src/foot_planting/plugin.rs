@@ -3,7 +3,7 @@ use bevy::ecs::schedule::IntoScheduleConfigs;
 use core::marker::PhantomData;
 
 use super::component::{FootPlanting, FootPlantingState};
-use super::ground::{GroundQuery, HeightFieldGround};
+use super::ground::{GroundQuery, HeightField, HeightFieldGround};
 use super::system::plant_feet;
 use crate::pose_ledger::release_removed;
 use crate::schedule::{IkSystems, configure_ik_sets};
@@ -25,6 +25,7 @@ impl<G: GroundQuery> Plugin for FootPlantingPlugin<G> {
         app.register_type::<super::ground::Ground>();
         app.register_type::<FootPlanting>()
             .register_type::<FootPlantingState>()
+            .register_type::<HeightField>()
             .add_systems(PostUpdate, plant_feet::<G>.in_set(IkSystems::FootPlanting))
             .add_observer(release_removed::<FootPlanting, FootPlantingState>);
     }

@@ -110,6 +110,8 @@ pub(crate) struct RigFrame {
     teleported: bool,
     /// The world pose of the pelvis' parent.
     pelvis_parent: WorldPose,
+    /// The character's forward, world space: where straight legs bend.
+    forward: Vec3,
     /// Each bone's local transform in its pre-IK pose (aligned with the
     /// state's ledger).
     pre_ik_locals: Vec<Transform>,
@@ -304,6 +306,9 @@ fn read_rig(
     let pelvis_world = frame.pelvis_parent.child(&frame.pre_ik_locals[0]);
     let root_position = root_pose.translation();
     frame.floor = root_position.dot(up);
+    frame.forward = (root_pose.rotation * rig.forward)
+        .try_normalize()
+        .unwrap_or(Vec3::Z);
     // Smoothing starts afresh after a teleport.
     frame.teleported = state
         .last_root
@@ -381,6 +386,7 @@ fn plan_rig(
             up,
             pelvis_offset,
             report.ankle_target,
+            frame.forward,
         ));
     }
     Ok(())
@@ -448,6 +454,8 @@ fn invalid_setting(rig: &FootPlanting) -> Option<&'static str> {
         Some("`max_foot_tilt` is not finite")
     } else if !rig.up.is_finite() || rig.up.length_squared() < 1e-12 {
         Some("`up` must be a finite, non-zero vector")
+    } else if !rig.forward.is_finite() || rig.forward.length_squared() < 1e-12 {
+        Some("`forward` must be a finite, non-zero vector")
     } else {
         None
     }

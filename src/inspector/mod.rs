@@ -43,12 +43,14 @@ pub struct IkInspectorPlugin;
 
 impl Plugin for IkInspectorPlugin {
     fn build(&self, app: &mut App) {
-        app.init_resource::<IkInspector>().add_systems(
-            PostUpdate,
-            (
-                apply::apply_inspector_edits.before(IkSystems::Retarget),
-                refresh::refresh_inspector.after(TransformSystems::Propagate),
-            ),
-        );
+        app.init_resource::<IkInspector>()
+            .register_type::<IkInspector>()
+            .add_systems(
+                PostUpdate,
+                (
+                    apply::apply_inspector_edits.before(IkSystems::Retarget),
+                    refresh::refresh_inspector.after(TransformSystems::Propagate),
+                ),
+            );
     }
 }

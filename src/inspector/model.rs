@@ -1,6 +1,8 @@
 use bevy::ecs::entity::Entity;
 use bevy::ecs::resource::Resource;
 use bevy::math::Vec3;
+use bevy::prelude::{ReflectDefault, ReflectResource};
+use bevy::reflect::Reflect;
 
 use crate::foot_planting::{FootPlanting, LegReport};
 use crate::solvers::JointLimit;
@@ -8,7 +10,8 @@ use crate::timings::IkTimings;
 
 /// Every rig in the world, what may be edited of each, and how each did in
 /// the last frame. Filled by [`IkInspectorPlugin`](super::IkInspectorPlugin).
-#[derive(Resource, Clone, Debug, Default)]
+#[derive(Resource, Clone, Debug, Default, Reflect)]
+#[reflect(Resource, Default)]
 pub struct IkInspector {
     /// Chains, foot-planting rigs and retargets, ordered by kind, then by
     /// entity index.
@@ -36,7 +39,7 @@ impl IkInspector {
 }
 
 /// What kind of rig a row is.
-#[derive(Clone, Copy, Debug, PartialEq, Eq, PartialOrd, Ord, Hash)]
+#[derive(Clone, Copy, Debug, PartialEq, Eq, PartialOrd, Ord, Hash, Reflect)]
 pub enum IkRigKind {
     /// A [`TwoBoneIk`](crate::TwoBoneIk) or [`CcdIk`](crate::CcdIk) chain.
     Chain,
@@ -47,7 +50,7 @@ pub enum IkRigKind {
 }
 
 /// One rig: its entity, its editable settings and its live figures.
-#[derive(Clone, Debug, PartialEq)]
+#[derive(Clone, Debug, PartialEq, Reflect)]
 pub struct IkRig {
     /// The entity with the rig's component.
     pub entity: Entity,
@@ -77,7 +80,7 @@ impl IkRig {
 }
 
 /// The editable fields of a rig, by kind.
-#[derive(Clone, Debug, PartialEq)]
+#[derive(Clone, Debug, PartialEq, Reflect)]
 pub enum IkRigSettings {
     /// A chain.
     Chain(ChainSettings),
@@ -99,7 +102,7 @@ impl IkRigSettings {
 }
 
 /// Which solver a chain uses.
-#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Reflect)]
 pub enum IkSolverKind {
     /// [`TwoBoneIk`](crate::TwoBoneIk): exact, for chains of two bones.
     Analytic,
@@ -110,7 +113,7 @@ pub enum IkSolverKind {
 /// Editable fields of a chain. Changing `solver` swaps the component
 /// (`TwoBoneIk` for `CcdIk` or back, keeping the target, the weight and,
 /// when switching back, the other solver's own settings).
-#[derive(Clone, Debug, PartialEq)]
+#[derive(Clone, Debug, PartialEq, Reflect)]
 pub struct ChainSettings {
     /// Analytic (two bones only) or CCD.
     pub solver: IkSolverKind,
@@ -133,7 +136,7 @@ pub struct ChainSettings {
 }
 
 /// One joint of a CCD chain and its limit.
-#[derive(Clone, Debug, PartialEq)]
+#[derive(Clone, Debug, PartialEq, Reflect)]
 pub struct JointLimitSetting {
     /// The joint.
     pub joint: Entity,
@@ -147,7 +150,7 @@ pub struct JointLimitSetting {
 /// field by field through reflection (so a field added to the component
 /// shows and edits with no change here), and written back with
 /// `PartialReflect::apply`.
-#[derive(Clone, Debug, PartialEq)]
+#[derive(Clone, Debug, PartialEq, Reflect)]
 pub struct FootPlantingSettings {
     /// The component as it was read, with the edits.
     pub rig: FootPlanting,
@@ -156,7 +159,7 @@ pub struct FootPlantingSettings {
 
 /// Editable fields of a retarget (see
 /// [`TransferSettings`](crate::retarget::TransferSettings)).
-#[derive(Clone, Debug, PartialEq)]
+#[derive(Clone, Debug, PartialEq, Reflect)]
 pub struct RetargetSettings {
     pub enabled: bool,
     pub compensate: bool,
@@ -166,7 +169,7 @@ pub struct RetargetSettings {
 }
 
 /// How a rig did in the last frame.
-#[derive(Clone, Debug, Default, PartialEq)]
+#[derive(Clone, Debug, Default, PartialEq, Reflect)]
 pub struct IkRigStatus {
     /// Chains: end joint to target; foot planting: the worst leg's ankle to
     /// its target (world units).
@@ -186,7 +189,7 @@ pub struct IkRigStatus {
 }
 
 /// A chain joint's local rotation as an angle about an axis.
-#[derive(Clone, Debug, PartialEq)]
+#[derive(Clone, Debug, PartialEq, Reflect)]
 pub struct JointReadout {
     /// The joint's name.
     pub label: String,

@@ -2,7 +2,6 @@ use bevy::ecs::component::Component;
 use bevy::ecs::entity::Entity;
 use bevy::prelude::ReflectComponent;
 use bevy::reflect::Reflect;
-use bevy::transform::components::Transform;
 
 use super::bone_map::HumanoidMap;
 use super::transfer::{Skeleton, Transfer, TransferSettings};
@@ -63,8 +62,6 @@ pub struct RetargetState {
     /// The target's bones (aligned with `target`'s entities) and their
     /// pose before the retarget wrote them.
     pub(crate) ledger: PoseLedger,
-    pub(crate) source_locals: Vec<Transform>,
-    pub(crate) target_locals: Vec<Transform>,
     pub(crate) log: ProblemLog,
     pub(crate) map_error: Option<String>,
 }

@@ -12,6 +12,7 @@ use bevy::math::{Affine3A, Mat4};
 use bevy::mesh::skinning::{SkinnedMesh, SkinnedMeshInverseBindposes};
 use bevy::platform::time::Instant;
 use bevy::time::Time;
+use bevy::transform::components::Transform;
 
 use super::bake::RetargetRecorder;
 use super::bone_map::HumanoidMap;
@@ -113,7 +114,7 @@ pub(crate) fn read_side(
         let world = bound.unwrap_or_else(|| parent * current.compute_affine());
         let (scale, rotation, translation) =
             (parent.inverse() * world).to_scale_rotation_translation();
-        let local = bevy::transform::components::Transform {
+        let local = Transform {
             translation,
             rotation,
             scale,
@@ -146,6 +147,10 @@ pub(crate) fn capture_rest_on_add(
     }
 }
 
+/// Reads each side that is not resolved yet, or whose bones are gone (a
+/// character despawned and spawned anew under the same root), and sets up
+/// the transfer between the two; a side whose bones are all there is kept
+/// (its rest pose was captured when the retarget was added).
 fn resolve(
     target_root: Entity,
     retarget: &Retarget,
@@ -153,24 +158,53 @@ fn resolve(
     reader: &SkeletonReader,
     hierarchy: &IkHierarchy,
 ) -> Result<(), (IkProblem, String)> {
-    let source = read_side(
-        retarget.source,
-        retarget.source_map.as_ref(),
-        reader,
-        hierarchy,
-    )?;
-    let target = read_side(target_root, retarget.target_map.as_ref(), reader, hierarchy)?;
-    state.transfer = Transfer::new(&source.skeleton, &target.skeleton);
-    state.ledger.clear();
-    for &entity in &target.entities {
-        if let Ok(transform) = hierarchy.transforms.get(entity) {
-            state.ledger.push(entity, Channels::Both, transform);
-        }
+    let alive = |side: &Option<Side>| {
+        side.as_ref().is_some_and(|side| {
+            side.entities
+                .iter()
+                .all(|&bone| hierarchy.transforms.contains(bone))
+        })
+    };
+    let (keep_source, keep_target) = (alive(&state.source), alive(&state.target));
+    if keep_source && keep_target {
+        return Ok(());
     }
+    let source = match state.source.take().filter(|_| keep_source) {
+        Some(source) => source,
+        None => read_side(
+            retarget.source,
+            retarget.source_map.as_ref(),
+            reader,
+            hierarchy,
+        )?,
+    };
+    let target = match state.target.take().filter(|_| keep_target) {
+        Some(target) => target,
+        None => {
+            let target = read_side(target_root, retarget.target_map.as_ref(), reader, hierarchy)?;
+            state.ledger.clear();
+            for &entity in &target.entities {
+                if let Ok(transform) = hierarchy.transforms.get(entity) {
+                    state.ledger.push(entity, Channels::Both, transform);
+                }
+            }
+            target
+        }
+    };
+    state.transfer = Transfer::new(&source.skeleton, &target.skeleton);
     state.map_error = None;
     state.source = Some(source);
     state.target = Some(target);
     Ok(())
+}
+
+/// [`retarget_poses`]'s buffers, kept across frames: each retarget's
+/// source and target local poses in turn, and the frame's writes.
+#[derive(Default)]
+pub(crate) struct RetargetScratch {
+    source_locals: Vec<Transform>,
+    target_locals: Vec<Transform>,
+    writes: Vec<BoneWrite>,
 }
 
 /// Plays every [`Retarget`]'s source pose on its target (and records it
@@ -187,47 +221,50 @@ pub(crate) fn retarget_poses(
     target_ids: Query<&AnimationTargetId>,
     time: Res<Time>,
     mut hierarchy: IkHierarchy,
-    mut writes: Local<Vec<BoneWrite>>,
+    mut scratch: Local<RetargetScratch>,
     timings: Option<ResMut<IkTimings>>,
 ) {
     let started = Instant::now();
+    let RetargetScratch {
+        source_locals,
+        target_locals,
+        writes,
+    } = &mut *scratch;
     for (target_root, retarget, mut state, recorder) in &mut retargets {
         let state = &mut *state;
         if !retarget.enabled {
             state
                 .ledger
-                .queue_restore(&hierarchy.reader().transforms, &mut writes);
+                .queue_restore(&hierarchy.reader().transforms, writes);
             continue;
         }
         let outcome = (|| {
             if hierarchy.transforms.get(retarget.source).is_err() {
                 return Err(IkProblem::SourceMissing(retarget.source));
             }
-            if state.source.is_none() || state.target.is_none() {
-                resolve(target_root, retarget, state, &reader, &hierarchy).map_err(
-                    |(problem, error)| {
-                        state.map_error = Some(error);
-                        problem
-                    },
-                )?;
-            }
+            resolve(target_root, retarget, state, &reader, &hierarchy).map_err(
+                |(problem, error)| {
+                    state.map_error = Some(error);
+                    problem
+                },
+            )?;
             let (Some(source), Some(target)) = (&state.source, &state.target) else {
                 return Err(IkProblem::NotHumanoid);
             };
-            state.source_locals.clear();
+            source_locals.clear();
             for entity in &source.entities {
                 let transform = hierarchy
                     .transforms
                     .get(*entity)
                     .map_err(|_| IkProblem::BadJoint(*entity))?;
-                state.source_locals.push(*transform);
+                source_locals.push(*transform);
             }
             state.transfer.transfer_pose(
                 &source.skeleton,
-                &state.source_locals,
+                source_locals,
                 &target.skeleton,
                 &retarget.settings,
-                &mut state.target_locals,
+                target_locals,
             );
             // The target's own pose (its animation, or its rest) is taken
             // in, to be given back when the retarget is off or goes.
@@ -236,8 +273,8 @@ pub(crate) fn retarget_poses(
                     entry.pre_ik(transform);
                 }
             }
-            let locals = &state.target_locals;
-            state.ledger.queue_with(&mut writes, |index, _| LocalPose {
+            let locals = &*target_locals;
+            state.ledger.queue_with(writes, |index, _| LocalPose {
                 rotation: locals[index].rotation,
                 translation: locals[index].translation,
             })?;
@@ -254,7 +291,7 @@ pub(crate) fn retarget_poses(
                         .collect();
                     recorder.set_targets(targets, target.skeleton.bone(HumanoidBone::Hips));
                 }
-                recorder.record(time.elapsed_secs(), &state.target_locals);
+                recorder.record(time.elapsed_secs(), target_locals);
             }
             Ok(())
         })();
@@ -263,9 +300,10 @@ pub(crate) fn retarget_poses(
             problem,
             Some(IkProblem::BoneNotFound | IkProblem::BadJoint(_) | IkProblem::SourceMissing(_))
         ) {
-            // Try again next frame (a scene may still be spawning).
+            // Read the source again next frame (a scene may still be
+            // spawning, or `source` now names another character); the
+            // target is read again only when its bones are gone.
             state.source = None;
-            state.target = None;
         }
         state.log.record(
             problem,

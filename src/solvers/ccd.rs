@@ -451,24 +451,5 @@ fn step_turn(
 }
 
 fn constraint_is_finite(constraint: &JointConstraint) -> bool {
-    let limit_finite = match constraint.limit {
-        JointLimit::Free => true,
-        JointLimit::Hinge {
-            axis,
-            min_angle,
-            max_angle,
-        } => axis.is_finite() && min_angle.is_finite() && max_angle.is_finite(),
-        JointLimit::SwingTwist {
-            twist_axis,
-            max_swing,
-            min_twist,
-            max_twist,
-        } => {
-            twist_axis.is_finite()
-                && max_swing.is_finite()
-                && min_twist.is_finite()
-                && max_twist.is_finite()
-        }
-    };
-    constraint.rest.is_finite() && limit_finite
+    constraint.rest.is_finite() && constraint.limit.non_finite_field().is_none()
 }

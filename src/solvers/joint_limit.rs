@@ -93,6 +93,38 @@ impl JointLimit {
         }
     }
 
+    /// The name of the first field that is NaN or infinite, if any: such a
+    /// limit cannot be honoured (the solvers leave a chain with one alone).
+    pub fn non_finite_field(&self) -> Option<&'static str> {
+        let fields: &[(&'static str, bool)] = match *self {
+            Self::Free => &[],
+            Self::Hinge {
+                axis,
+                min_angle,
+                max_angle,
+            } => &[
+                ("axis", axis.is_finite()),
+                ("min_angle", min_angle.is_finite()),
+                ("max_angle", max_angle.is_finite()),
+            ],
+            Self::SwingTwist {
+                twist_axis,
+                max_swing,
+                min_twist,
+                max_twist,
+            } => &[
+                ("twist_axis", twist_axis.is_finite()),
+                ("max_swing", max_swing.is_finite()),
+                ("min_twist", min_twist.is_finite()),
+                ("max_twist", max_twist.is_finite()),
+            ],
+        };
+        fields
+            .iter()
+            .find(|(_, finite)| !finite)
+            .map(|(name, _)| *name)
+    }
+
     /// The unit hinge axis in the rest frame, when this is a usable hinge.
     pub fn hinge_axis(&self) -> Option<Vec3> {
         match *self {

@@ -1,0 +1,381 @@
+//! Defects found by trying to break it (issue 21), one scenario per test:
+//! each either reaches its target within the usual tolerance or says
+//! truthfully, in `problem()`, `error()` and one warning, why not.
+
+mod common;
+
+use bevy::prelude::*;
+use bevy_ik_rig::prelude::*;
+use common::warnings::{capture_warnings, run, take_warnings};
+use common::*;
+
+/// A straight-ish three-joint arm along +Y with a `CcdIk` on its end, and
+/// `limit` on its middle joint; returns the app, the bones and the target.
+fn limited_arm(limit: IkJointLimit) -> (App, Vec<Entity>, Vec3) {
+    let mut app = headless_app();
+    let bones = spawn_bones(
+        app.world_mut(),
+        None,
+        &[
+            Vec3::ZERO,
+            Vec3::new(0.0, 0.4, 0.02),
+            Vec3::new(0.0, 0.4, -0.02),
+            Vec3::new(0.0, 0.3, 0.0),
+        ],
+    );
+    let target = Vec3::new(0.45, 0.55, 0.2);
+    app.world_mut().entity_mut(bones[1]).insert(limit);
+    app.world_mut().entity_mut(bones[3]).insert(CcdIk {
+        target: IkTarget::Position(target),
+        chain_length: 3,
+        iterations: 32,
+        ..default()
+    });
+    (app, bones, target)
+}
+
+/// A joint limit with a NaN or infinite `field`: that joint turns freely,
+/// the chain still reaches its target, and the problem names the joint and
+/// the field, warned once. (On main at 32144e1 no joint moved, the effector
+/// stayed 0.81 off, with no problem and no warning.)
+fn non_finite_limit_frees_its_joint(limit: IkJointLimit, field: &str) {
+    let _serial = capture_warnings();
+    let (mut app, bones, target) = limited_arm(limit);
+    let warnings = run(field, &mut app, 60);
+    let state = app.world().get::<IkChainState>(bones[3]).unwrap();
+    let reached = global_translation(&app, bones[3]).distance(target);
+    println!(
+        "non-finite {field}: effector {reached:.2e} from the target, error() {:.2e}",
+        state.error()
+    );
+    assert!(
+        reached < 1e-3,
+        "the effector ends {reached} from the target"
+    );
+    assert!(
+        (state.error() - reached).abs() < 1e-4,
+        "error() says {}",
+        state.error()
+    );
+    match state.problem() {
+        Some(IkProblem::InvalidJointLimit {
+            joint,
+            field: named,
+        }) => {
+            assert_eq!((joint, named), (bones[1], field));
+        }
+        other => panic!("problem() is {other:?}"),
+    }
+    assert_eq!(warnings.len(), 1, "{warnings:?}");
+    assert!(
+        warnings[0].contains(&format!("`{field}`")),
+        "{}",
+        warnings[0]
+    );
+}
+
+#[test]
+fn nan_hinge_axis_frees_its_joint() {
+    non_finite_limit_frees_its_joint(
+        IkJointLimit::new(JointLimit::hinge(Vec3::NAN, -1.0, 1.0)),
+        "axis",
+    );
+}
+
+#[test]
+fn infinite_swing_twist_axis_frees_its_joint() {
+    non_finite_limit_frees_its_joint(
+        IkJointLimit::new(JointLimit::cone(
+            Vec3::new(f32::INFINITY, 1.0, 0.0),
+            0.5,
+            0.5,
+        )),
+        "twist_axis",
+    );
+}
+
+#[test]
+fn nan_min_angle_frees_its_joint() {
+    non_finite_limit_frees_its_joint(
+        IkJointLimit::new(JointLimit::hinge(Vec3::X, f32::NAN, 1.0)),
+        "min_angle",
+    );
+}
+
+#[test]
+fn infinite_max_angle_frees_its_joint() {
+    non_finite_limit_frees_its_joint(
+        IkJointLimit::new(JointLimit::hinge(Vec3::X, -1.0, f32::INFINITY)),
+        "max_angle",
+    );
+}
+
+#[test]
+fn nan_rest_rotation_frees_its_joint() {
+    non_finite_limit_frees_its_joint(
+        IkJointLimit {
+            limit: JointLimit::hinge(Vec3::X, -1.0, 1.0),
+            rest: Some(Quat::from_xyzw(f32::NAN, 0.0, 0.0, 1.0)),
+        },
+        "rest",
+    );
+}
+
+/// A retarget whose target character's bones are despawned and spawned
+/// anew under the same root drives the new bones. (On main at 32144e1 the
+/// new bones never moved: 0.000 rad while the source's thigh turned 0.6,
+/// with no problem and no warning.)
+#[test]
+fn a_respawned_target_skeleton_is_driven_again() {
+    use bevy_ik_rig::mannequin::{Bone, MannequinSpec, spawn_mannequin};
+    let _serial = capture_warnings();
+    let mut app = headless_app();
+    let (standard, stocky) = (MannequinSpec::standard(), MannequinSpec::stocky());
+    let source = walking_mannequin(&mut app, &standard, Vec3::ZERO);
+    let target = spawn_mannequin(
+        app.world_mut(),
+        &stocky,
+        Transform::from_xyz(1.0, 0.0, 0.0),
+        &[],
+    );
+    // Added before the walk has moved anything: the rest poses.
+    app.world_mut()
+        .entity_mut(target.root)
+        .insert(Retarget::from(source.root));
+    run("before the respawn", &mut app, 20);
+
+    // The target's skeleton goes, and a new one (other entities, the same
+    // names) is put under the same root.
+    app.world_mut().entity_mut(target.get(Bone::Hips)).despawn();
+    let fresh = spawn_mannequin(app.world_mut(), &stocky, Transform::default(), &[]);
+    let new_hips = fresh.get(Bone::Hips);
+    app.world_mut()
+        .entity_mut(new_hips)
+        .insert(ChildOf(target.root));
+    app.world_mut().entity_mut(fresh.root).despawn();
+
+    let thigh = |app: &App, bone: Entity| app.world().get::<Transform>(bone).unwrap().rotation;
+    let (source_thigh, new_thigh) = (source.get(Bone::UpperLegL), fresh.get(Bone::UpperLegL));
+    let mut turned = (0.0f32, 0.0f32);
+    let (source_start, target_start) = (thigh(&app, source_thigh), thigh(&app, new_thigh));
+    let warnings = run("after the respawn", &mut app, 60);
+    for _ in 0..30 {
+        app.update();
+        turned.0 = turned
+            .0
+            .max(thigh(&app, source_thigh).angle_between(source_start));
+        turned.1 = turned
+            .1
+            .max(thigh(&app, new_thigh).angle_between(target_start));
+    }
+    let state = app.world().get::<RetargetState>(target.root).unwrap();
+    println!(
+        "respawned target: source thigh turned up to {:.3} rad, the new target thigh {:.3} rad",
+        turned.0, turned.1
+    );
+    assert!(turned.0 > 0.3, "the source walks: {turned:?}");
+    assert!(
+        turned.1 > 0.5 * turned.0,
+        "the new thigh follows: {turned:?}"
+    );
+    assert_eq!(state.problem(), None);
+    assert!(state.bones().unwrap().1.contains(&new_hips));
+    assert!(warnings.is_empty(), "{warnings:?}");
+}
+
+/// A two-bone arm under `parent`; the end carries `ik`.
+fn arm_under(app: &mut App, parent: Option<Entity>) -> Vec<Entity> {
+    spawn_bones(
+        app.world_mut(),
+        parent,
+        &[
+            Vec3::ZERO,
+            Vec3::new(0.0, 0.4, 0.02),
+            Vec3::new(0.0, 0.35, -0.02),
+        ],
+    )
+}
+
+/// A NaN on an ancestor that is no joint is reported as such, not as the
+/// root joint being gone. (On main at 32144e1: "joint <root> is gone".)
+#[test]
+fn a_nan_ancestor_is_named_as_an_ancestor() {
+    let _serial = capture_warnings();
+    let mut app = headless_app();
+    let holder = app
+        .world_mut()
+        .spawn(Transform::from_xyz(f32::NAN, 0.0, 0.0))
+        .id();
+    let arm = arm_under(&mut app, Some(holder));
+    app.world_mut().entity_mut(arm[2]).insert(TwoBoneIk {
+        target: IkTarget::Position(Vec3::new(0.3, 0.4, 0.1)),
+        ..default()
+    });
+    let rotations = |app: &App| {
+        arm.iter()
+            .map(|b| app.world().get::<Transform>(*b).unwrap().rotation)
+            .collect::<Vec<_>>()
+    };
+    let before = rotations(&app);
+    // The NaN holder is the test's own doing: only the arm's transforms
+    // are checked for finiteness here.
+    let mut warnings = Vec::new();
+    for _ in 0..30 {
+        app.update();
+    }
+    warnings.extend(
+        take_warnings()
+            .into_iter()
+            .filter(|w| w.contains("bevy_ik_rig")),
+    );
+    let state = app.world().get::<IkChainState>(arm[2]).unwrap();
+    println!("NaN ancestor: {:?}; {warnings:?}", state.problem());
+    assert_eq!(state.problem(), Some(IkProblem::BadAncestor(arm[0])));
+    assert_eq!(rotations(&app), before, "the arm keeps its pose");
+    assert_eq!(warnings.len(), 1, "{warnings:?}");
+    assert!(
+        warnings[0].contains("an ancestor of its root joint"),
+        "{}",
+        warnings[0]
+    );
+}
+
+/// A target that is part of its own chain (its middle joint, or a child of
+/// its end) is refused with a problem, not chased. (On main at 32144e1 it
+/// chased itself 0.4 per frame, silently.)
+fn a_target_in_its_own_chain_is_refused(target_of: impl Fn(&mut App, &[Entity]) -> Entity) {
+    let _serial = capture_warnings();
+    let mut app = headless_app();
+    let arm = arm_under(&mut app, None);
+    let target = target_of(&mut app, &arm);
+    app.world_mut().entity_mut(arm[2]).insert(CcdIk {
+        target: IkTarget::Entity(target),
+        chain_length: 2,
+        ..default()
+    });
+    let rotations = |app: &App| {
+        arm.iter()
+            .map(|b| app.world().get::<Transform>(*b).unwrap().rotation)
+            .collect::<Vec<_>>()
+    };
+    let before = rotations(&app);
+    let warnings = run("target in its own chain", &mut app, 30);
+    let state = app.world().get::<IkChainState>(arm[2]).unwrap();
+    assert_eq!(state.problem(), Some(IkProblem::TargetInChain(target)));
+    assert_eq!(rotations(&app), before, "the chain keeps its pose");
+    assert_eq!(warnings.len(), 1, "{warnings:?}");
+    assert!(warnings[0].contains("chase itself"), "{}", warnings[0]);
+}
+
+#[test]
+fn a_target_on_the_middle_joint_is_refused() {
+    a_target_in_its_own_chain_is_refused(|_, arm| arm[1]);
+}
+
+#[test]
+fn a_target_below_the_end_is_refused() {
+    a_target_in_its_own_chain_is_refused(|app, arm| {
+        app.world_mut()
+            .spawn((Transform::from_xyz(0.0, 0.1, 0.0), ChildOf(arm[2])))
+            .id()
+    });
+}
+
+/// A height field that answers NaN is reported (and treated as no
+/// ground). (On main at 32144e1 it was treated as no ground silently.)
+#[test]
+fn a_nan_height_field_is_reported() {
+    use bevy_ik_rig::mannequin::MannequinSpec;
+    let _serial = capture_warnings();
+    let mut app = headless_app_with(|app| {
+        app.add_plugins(FootPlantingPlugin::<HeightFieldGround>::default())
+            .insert_resource(HeightField::new(|_| f32::NAN));
+    });
+    let spec = MannequinSpec::standard();
+    let walker = walking_mannequin(&mut app, &spec, Vec3::ZERO);
+    app.world_mut()
+        .entity_mut(walker.root)
+        .insert(spec.foot_planting());
+    let warnings = run("NaN height field", &mut app, 30);
+    let state = app.world().get::<FootPlantingState>(walker.root).unwrap();
+    assert_eq!(state.problem(), Some(IkProblem::NonFiniteGround));
+    assert!(state.legs().iter().all(|leg| leg.hit.is_none()));
+    assert_eq!(warnings.len(), 1, "{warnings:?}");
+}
+
+/// The project's mannequin in its rest pose (straight legs, facing +Z)
+/// planting on flat ground `height` up, its left leg first shaped by
+/// `pose` (thigh, shin); returns how the left knee moved and the leg's
+/// animated hip, knee and ankle.
+fn planted_rest_pose(height: f32, pose: (Quat, Quat)) -> (Vec3, [Vec3; 3], [Vec3; 3]) {
+    use bevy_ik_rig::mannequin::{Bone, MannequinSpec, spawn_mannequin};
+    let mut app = headless_app_with(|app| {
+        app.add_plugins(FootPlantingPlugin::<HeightFieldGround>::default())
+            .insert_resource(HeightField::flat(height));
+    });
+    let spec = MannequinSpec::standard();
+    let mannequin = spawn_mannequin(app.world_mut(), &spec, Transform::default(), &[]);
+    let [thigh, shin] = [Bone::UpperLegL, Bone::LowerLegL].map(|b| mannequin.get(b));
+    app.world_mut()
+        .get_mut::<Transform>(thigh)
+        .unwrap()
+        .rotation = pose.0;
+    app.world_mut().get_mut::<Transform>(shin).unwrap().rotation = pose.1;
+    let leg = [Bone::UpperLegL, Bone::LowerLegL, Bone::FootL].map(|b| mannequin.get(b));
+    let rig = FootPlanting {
+        enabled: false,
+        ..spec.foot_planting()
+    };
+    app.world_mut().entity_mut(mannequin.root).insert(rig);
+    app.update();
+    let animated = leg.map(|b| global_translation(&app, b));
+    app.world_mut()
+        .get_mut::<FootPlanting>(mannequin.root)
+        .unwrap()
+        .enabled = true;
+    run("planted rest pose", &mut app, 30);
+    let planted = leg.map(|b| global_translation(&app, b));
+    let state = app
+        .world()
+        .get::<FootPlantingState>(mannequin.root)
+        .unwrap();
+    assert!(state.legs()[0].error < 1e-3, "{:?}", state.legs()[0]);
+    (planted[1] - animated[1], animated, planted)
+}
+
+/// Straight and nearly straight legs bend their knees forward (the
+/// character's forward), not sideways. (On main at 32144e1, ground 10 cm
+/// up: both knees moved 0.204 m along X and none forward; 2 cm up, 0.093 m
+/// sideways.)
+#[test]
+fn straight_legs_bend_their_knees_forward() {
+    let _serial = capture_warnings();
+    for (height, shin) in [(0.1, 0.0), (0.02, 0.0), (0.1, 0.01), (0.1, -0.01)] {
+        let (moved, _, _) =
+            planted_rest_pose(height, (Quat::IDENTITY, Quat::from_rotation_z(shin)));
+        let sideways = moved.x.abs();
+        let angle = Vec2::new(moved.x, moved.z)
+            .angle_to(Vec2::Y)
+            .abs()
+            .to_degrees();
+        println!(
+            "ground {height} m up, shin turned {shin} rad: knee moved {moved:.4} ({angle:.1} deg from forward, {sideways:.4} m sideways)"
+        );
+        assert!(moved.z > 0.0 && angle < 30.0, "knee moved {moved}");
+    }
+}
+
+/// A leg the animation bends sideways (a wide stance) keeps its own plane.
+#[test]
+fn a_leg_bent_sideways_keeps_its_plane() {
+    let _serial = capture_warnings();
+    let (thigh, shin) = (Quat::from_rotation_z(-0.35), Quat::from_rotation_z(0.7));
+    let (moved, animated, planted) = planted_rest_pose(0.1, (thigh, shin));
+    let normal = (animated[1] - animated[0])
+        .cross(animated[2] - animated[0])
+        .normalize();
+    let off_plane = (planted[1] - planted[0]).dot(normal).abs();
+    println!("sideways-bent leg: knee moved {moved:.4}, {off_plane:.2e} m off its plane");
+    assert!(moved.length() > 0.01, "the knee bends further: {moved}");
+    assert!(off_plane < 1e-3, "the knee leaves its plane by {off_plane}");
+}
