@@ -25,6 +25,11 @@ pub enum IkProblem {
     /// The target entity is one of the chain's joints or hangs below its
     /// end: moving the chain moves the target, which it then chases.
     TargetInChain(Entity),
+    /// This entity's non-uniform or mirroring scale (on a joint or above
+    /// the chain) bends space so that the chain cannot reach its target
+    /// exactly: it lands as close as the corrected solve gets, `error()`
+    /// away (measured).
+    ScaledJoint(Entity),
     /// The entity has fewer ancestors than the chain needs.
     ChainTooLong {
         /// Joints the chain asked for, the end included.
@@ -83,6 +88,9 @@ impl IkProblem {
             ),
             Self::TargetInChain(e) => format!(
                 "its target entity {e} is one of the chain's joints or a child of its end, so the chain would chase itself; target an entity outside the chain"
+            ),
+            Self::ScaledJoint(e) => format!(
+                "the non-uniform or mirroring scale of {e} bends the chain's space so that it cannot reach its target exactly; it lands as close as it can, error() away (measured); a uniform scale avoids this"
             ),
             Self::ChainTooLong { wanted, found } => format!(
                 "the chain needs {wanted} joints (the end and its ancestors) but the hierarchy has only {found}; shorten the chain or put the component on a deeper joint"

@@ -379,3 +379,173 @@ fn a_leg_bent_sideways_keeps_its_plane() {
     assert!(moved.length() > 0.01, "the knee bends further: {moved}");
     assert!(off_plane < 1e-3, "the knee leaves its plane by {off_plane}");
 }
+
+/// A chain under `parent` (scaled by `parent_scale`, turned by
+/// `parent_turn`), its joint `scaled_joint` (if any) scaled by
+/// `joint_scale`, solving toward a target its own geometry can reach (the
+/// end's place with the joints turned by a known pose); returns the
+/// measured distance from the end to the target, `error()` and the
+/// problem.
+fn scaled_chain(
+    parent_scale: Vec3,
+    parent_turn: Quat,
+    scaled_joint: Option<(usize, Vec3)>,
+    ccd: bool,
+) -> (f32, f32, Option<IkProblem>, Vec<Entity>) {
+    let mut app = headless_app();
+    let parent = app
+        .world_mut()
+        .spawn(
+            Transform::from_xyz(0.2, 0.1, -0.3)
+                .with_rotation(parent_turn)
+                .with_scale(parent_scale),
+        )
+        .id();
+    let mut bones = vec![parent];
+    bones.extend(arm_under(&mut app, Some(parent)));
+    if let Some((joint, scale)) = scaled_joint {
+        app.world_mut()
+            .get_mut::<Transform>(bones[1 + joint])
+            .unwrap()
+            .scale = scale;
+    }
+    // Where the end goes with the root and middle joint turned: reachable.
+    let turns = [
+        Quat::from_euler(EulerRot::XYZ, 0.4, 0.2, 0.3),
+        Quat::from_rotation_x(-0.9),
+    ];
+    for (bone, turn) in bones[1..3].iter().zip(turns) {
+        app.world_mut()
+            .get_mut::<Transform>(*bone)
+            .unwrap()
+            .rotation = turn;
+    }
+    app.update();
+    let target = global_translation(&app, bones[3]);
+    for bone in &bones[1..3] {
+        app.world_mut()
+            .get_mut::<Transform>(*bone)
+            .unwrap()
+            .rotation = Quat::IDENTITY;
+    }
+    let end = bones[3];
+    let target = IkTarget::Position(target);
+    if ccd {
+        app.world_mut().entity_mut(end).insert(CcdIk {
+            target,
+            chain_length: 2,
+            iterations: 32,
+            ..default()
+        });
+    } else {
+        app.world_mut().entity_mut(end).insert(TwoBoneIk {
+            target,
+            pole: Some(IkPole::Direction(Vec3::Z)),
+            ..default()
+        });
+    }
+    run("scaled chain", &mut app, 10);
+    let IkTarget::Position(target) = target else {
+        unreachable!()
+    };
+    let state = app.world().get::<IkChainState>(end).unwrap();
+    let landed = global_translation(&app, end).distance(target);
+    (landed, state.error(), state.problem(), bones)
+}
+
+/// Non-uniform and mirroring scales above and in a chain: the end lands on
+/// the reachable target, or the problem names the scaled entity and
+/// `error()` is the real, measured distance. (On main at 32144e1, parent
+/// scale (1, 3, 1): 1.0 off; mirrored parent: 1.08; mirrored chain root
+/// 0.80; root joint (1, 2, 1) 0.37; each with error() near 0, no problem.)
+fn scaled_chain_lands_or_says_so(
+    name: &str,
+    parent_scale: Vec3,
+    parent_turn: Quat,
+    scaled_joint: Option<(usize, Vec3)>,
+) {
+    let _serial = capture_warnings();
+    for ccd in [false, true] {
+        let (landed, error, problem, bones) =
+            scaled_chain(parent_scale, parent_turn, scaled_joint, ccd);
+        let solver = if ccd { "CcdIk" } else { "TwoBoneIk" };
+        println!(
+            "{name}, {solver}: end {landed:.2e} from the target, error() {error:.2e}, {problem:?}"
+        );
+        assert!(
+            (error - landed).abs() < 1e-4,
+            "{name}, {solver}: error() says {error}, the end is {landed} off"
+        );
+        if landed > 1e-3 {
+            let scaled = match scaled_joint {
+                Some((joint, _)) => bones[1 + joint],
+                None => bones[0],
+            };
+            assert_eq!(
+                problem,
+                Some(IkProblem::ScaledJoint(scaled)),
+                "{name}, {solver}"
+            );
+        } else {
+            assert!(
+                matches!(problem, None | Some(IkProblem::ScaledJoint(_))),
+                "{name}, {solver}: {problem:?}"
+            );
+        }
+    }
+}
+
+#[test]
+fn a_parent_scaled_non_uniformly() {
+    scaled_chain_lands_or_says_so(
+        "parent (1, 3, 1)",
+        Vec3::new(1.0, 3.0, 1.0),
+        Quat::IDENTITY,
+        None,
+    );
+}
+
+#[test]
+fn a_mirrored_parent() {
+    scaled_chain_lands_or_says_so(
+        "parent (-1, 1, 1)",
+        Vec3::new(-1.0, 1.0, 1.0),
+        Quat::IDENTITY,
+        None,
+    );
+}
+
+#[test]
+fn a_mirrored_and_rotated_parent() {
+    scaled_chain_lands_or_says_so(
+        "parent (-1, 1, 1), turned",
+        Vec3::new(-1.0, 1.0, 1.0),
+        Quat::from_rotation_y(0.8),
+        None,
+    );
+}
+
+#[test]
+fn a_mirrored_chain_root() {
+    scaled_chain_lands_or_says_so(
+        "root joint (-1, 1, 1)",
+        Vec3::ONE,
+        Quat::IDENTITY,
+        Some((0, Vec3::new(-1.0, 1.0, 1.0))),
+    );
+}
+
+#[test]
+fn a_root_joint_scaled_non_uniformly() {
+    scaled_chain_lands_or_says_so(
+        "root joint (1, 2, 1)",
+        Vec3::ONE,
+        Quat::IDENTITY,
+        Some((0, Vec3::new(1.0, 2.0, 1.0))),
+    );
+}
+
+#[test]
+fn uniform_negative_scale_still_lands() {
+    scaled_chain_lands_or_says_so("parent -2", Vec3::splat(-2.0), Quat::IDENTITY, None);
+}

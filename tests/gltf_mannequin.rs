@@ -175,7 +175,7 @@ fn readme_walkthrough_hand_reaches_its_target() {
         }
         std::thread::sleep(std::time::Duration::from_millis(1));
     }
-    let hand = hand.expect("the observer put TwoBoneIk on hand.L");
+    hand.expect("the observer put TwoBoneIk on hand.L");
 
     // Step 4: the walk plays; the hand still lands on the target every frame.
     let (graph, node) = AnimationGraph::from_clip(walk);
@@ -189,18 +189,30 @@ fn readme_walkthrough_hand_reaches_its_target() {
     app.world_mut()
         .entity_mut(player)
         .insert(AnimationGraphHandle(graph));
-    let thigh = {
-        let mut names = app.world_mut().query::<(Entity, &Name)>();
-        names
-            .iter(app.world())
-            .find(|(_, name)| name.as_str() == "thigh.L")
-            .map(|(entity, _)| entity)
-            .expect("thigh.L")
+    // Found again each frame: the scene may still despawn and respawn
+    // while its assets settle (seen here now and then), and the observer
+    // then puts the chain on the new hand.
+    let find = |app: &mut App| {
+        let mut names = app.world_mut().query::<(Entity, &Name, Has<TwoBoneIk>)>();
+        let mut thigh = None;
+        let mut hand = None;
+        for (entity, name, chain) in names.iter(app.world()) {
+            match name.as_str() {
+                "thigh.L" => thigh = Some(entity),
+                "hand.L" if chain => hand = Some(entity),
+                _ => {}
+            }
+        }
+        thigh.zip(hand)
     };
     let mut worst = 0.0f32;
     let mut thigh_rotations = Vec::new();
     for frame in 0..90 {
         app.update();
+        // Right after a respawn the new hand has no chain yet: skip.
+        let Some((thigh, hand)) = find(&mut app) else {
+            continue;
+        };
         if frame >= 10 {
             worst = worst.max(global_translation(&app, hand).distance(goal));
         }

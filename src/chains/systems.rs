@@ -31,8 +31,9 @@ use bevy::ecs::component::Component;
 use bevy::ecs::entity::Entity;
 use bevy::ecs::query::Changed;
 use bevy::ecs::system::{Local, Query, ResMut};
-use bevy::math::{Quat, Vec3};
+use bevy::math::{Affine3A, Mat3, Quat, Vec3};
 use bevy::platform::time::Instant;
+use bevy::transform::components::Transform;
 
 use super::ccd_ik::CcdIk;
 use super::ik_chain_state::IkChainState;
@@ -40,12 +41,12 @@ use super::ik_joint_limit::IkJointLimit;
 use super::ik_target::{IkPole, IkTarget};
 use super::two_bone_ik::TwoBoneIk;
 use crate::batches::{CacheLine, drain_in_order, frames_for, reuse_vec, solve_in_batches};
-use crate::hierarchy::{HierarchyReader, IkHierarchy};
+use crate::hierarchy::{HierarchyReader, IkHierarchy, WorldPose};
 use crate::pose_ledger::{BoneWrite, Channels, LocalPose, blend_rotation, write_bones};
 use crate::problem::IkProblem;
 use crate::solvers::{
     CcdChain, CcdReport, CcdSettings, CcdSolver, JointConstraint, JointLimit, JointPose,
-    TwoBoneChain, TwoBoneSettings, solve_ccd_many, solve_two_bone_many,
+    TwoBoneChain, TwoBoneSettings, solve_ccd_many, solve_two_bone, solve_two_bone_many,
 };
 use crate::timings::{IkPhase, IkTimings, record_ik_time};
 
@@ -130,6 +131,99 @@ pub(crate) struct ChainItem<'a, C, S> {
 pub(crate) struct ChainFrame<S> {
     poses: Vec<JointPose>,
     pending: Option<PendingSolve<S>>,
+    /// The entity whose non-uniform or mirroring scale puts a transform
+    /// above or in the chain beyond a rotation and a uniform scale, if
+    /// one does: the solvers' rotations then do not land where they say,
+    /// so the result is measured, and corrected, with the full transforms
+    /// (`scaled_start`).
+    scaled: Option<Entity>,
+    scaled_start: ScaledStart,
+}
+
+/// What measuring a scaled chain's result takes: the world pose of its
+/// root's parent, and each joint's pre-IK local transform and world pose.
+#[derive(Default)]
+struct ScaledStart {
+    parent: WorldPose,
+    locals: Vec<Transform>,
+    poses: Vec<JointPose>,
+}
+
+impl ScaledStart {
+    /// Where the chain's end really lands with the local rotations of the
+    /// solved world poses `poses`.
+    fn landed(&self, poses: &[JointPose]) -> Vec3 {
+        let mut pose = self.parent;
+        for (local, solved) in self.locals.iter().zip(poses) {
+            pose = pose.child(&local.with_rotation(solved.local_rotation()));
+        }
+        pose.translation()
+    }
+
+    /// Corrects `poses`, a solution toward `target`, for the scale, by
+    /// Newton's method on where the end lands as a function of where the
+    /// solver aims: each step measures that function's derivative (three
+    /// solves aimed a little aside), aims anew, and re-solves from the
+    /// start pose (`solve(poses, aim)`); the best try is kept. Returns how
+    /// far that one lands from the target, measured.
+    fn correct(
+        &self,
+        poses: &mut [JointPose],
+        target: Vec3,
+        tolerance: f32,
+        mut solve: impl FnMut(&mut [JointPose], Vec3),
+    ) -> f32 {
+        /// Newton steps: each costs four solves; a smooth scale needs two
+        /// or three.
+        const STEPS: usize = 4;
+        /// Longest chain corrected (the best try is kept on the stack).
+        const MAX_JOINTS: usize = 32;
+        let mut landed = self.landed(poses);
+        let mut best_error = landed.distance(target);
+        if poses.len() > MAX_JOINTS || self.poses.len() != poses.len() {
+            return best_error;
+        }
+        let mut best = [JointPose::new(Vec3::ZERO, Quat::IDENTITY, Quat::IDENTITY); MAX_JOINTS];
+        best[..poses.len()].copy_from_slice(poses);
+        let reach: f32 = self
+            .poses
+            .windows(2)
+            .map(|pair| pair[0].position.distance(pair[1].position))
+            .sum();
+        let step = 1e-3 * reach;
+        let mut aim = target;
+        let mut try_aim = |poses: &mut [JointPose], aim: Vec3| {
+            poses.copy_from_slice(&self.poses);
+            solve(poses, aim);
+            self.landed(poses)
+        };
+        for _ in 0..STEPS {
+            if best_error <= tolerance || !landed.is_finite() || step <= 0.0 {
+                break;
+            }
+            let columns = [Vec3::X, Vec3::Y, Vec3::Z]
+                .map(|axis| (try_aim(poses, aim + axis * step) - landed) / step);
+            let derivative = Mat3::from_cols(columns[0], columns[1], columns[2]);
+            let miss = target - landed;
+            let correction = if derivative.determinant().abs() > 1e-6 {
+                derivative.inverse() * miss
+            } else {
+                miss
+            };
+            if !correction.is_finite() {
+                break;
+            }
+            aim += correction;
+            landed = try_aim(poses, aim);
+            let error = landed.distance(target);
+            if error < best_error {
+                best_error = error;
+                best[..poses.len()].copy_from_slice(poses);
+            }
+        }
+        poses.copy_from_slice(&best[..poses.len()]);
+        best_error
+    }
 }
 
 impl<S> Default for ChainFrame<S> {
@@ -137,6 +231,8 @@ impl<S> Default for ChainFrame<S> {
         Self {
             poses: Vec::new(),
             pending: None,
+            scaled: None,
+            scaled_start: ScaledStart::default(),
         }
     }
 }
@@ -211,7 +307,7 @@ fn solve_ccd_batch(
     }
     let mut solving: Vec<CcdChain<'_>> = reuse_vec(core::mem::take(&mut batch.chains));
     for chain in chains.iter_mut() {
-        let ChainFrame { poses, pending } = &mut *chain.frame;
+        let ChainFrame { poses, pending, .. } = &mut *chain.frame;
         if let Some(pending) = pending {
             pending.slot = solving.len();
             let joints = chain.state.ledger.len() - 1;
@@ -233,7 +329,7 @@ fn solve_ccd_batch(
     for chain in chains.iter_mut() {
         if let Some(pending) = chain.frame.pending.take() {
             let report = batch.reports[pending.slot];
-            let outcome = apply_ccd_solution(chain, report, pending.end_rotation, writes);
+            let outcome = apply_ccd_solution(chain, report, pending, &mut batch.solver, writes);
             conclude(chain, outcome, writes, hierarchy);
         }
     }
@@ -280,19 +376,38 @@ fn set_up_ccd_chain(
 fn apply_ccd_solution(
     chain: &mut ChainItem<'_, CcdIk, CcdSettings>,
     report: CcdReport,
-    end_rotation: Option<Quat>,
+    pending: PendingSolve<CcdSettings>,
+    solver: &mut CcdSolver,
     writes: &mut Vec<BoneWrite>,
 ) -> Result<Option<IkProblem>, IkProblem> {
     chain.state.set_result(report.error, report.iterations);
-    let poses = &chain.frame.poses;
     if report.non_finite_input {
         return Err(IkProblem::NonFiniteResult);
     }
-    let warning = poses
+    let mut scale_warning = None;
+    if let Some(scaled) = chain.frame.scaled {
+        let frame = &mut *chain.frame;
+        let joints = chain.state.ledger.len() - 1;
+        let constraints = &chain.state.constraints[..joints];
+        let settings = pending.settings;
+        let error = frame.scaled_start.correct(
+            &mut frame.poses,
+            pending.target,
+            settings.tolerance,
+            |poses, aim| {
+                solver.solve(poses, constraints, aim, &settings);
+            },
+        );
+        chain.state.set_result(error, report.iterations);
+        scale_warning = (error > settings.tolerance).then_some(IkProblem::ScaledJoint(scaled));
+    }
+    let end_rotation = pending.end_rotation;
+    let poses = &chain.frame.poses;
+    let warning = scale_warning.or(poses
         .windows(2)
         .any(|pair| pair[0].position.distance_squared(pair[1].position) == 0.0)
         .then_some(IkProblem::ZeroLengthBone)
-        .or(chain.state.limit_problem);
+        .or(chain.state.limit_problem));
     write_blended(chain.state, poses, chain.ik.weight, end_rotation, writes)?;
     Ok(warning)
 }
@@ -350,7 +465,7 @@ fn solve_two_bone_batch(
     for chain in chains.iter_mut() {
         if let Some(pending) = chain.frame.pending.take() {
             let solved = &batch.chains[pending.slot];
-            let outcome = apply_two_bone_solution(chain, solved, pending.end_rotation, writes);
+            let outcome = apply_two_bone_solution(chain, solved, pending, writes);
             conclude(chain, outcome, writes, hierarchy);
         }
     }
@@ -404,25 +519,37 @@ fn set_up_two_bone_chain(
 fn apply_two_bone_solution(
     chain: &mut ChainItem<'_, TwoBoneIk, TwoBoneSettings>,
     solved: &TwoBoneChain,
-    end_rotation: Option<Quat>,
+    pending: PendingSolve<TwoBoneSettings>,
     writes: &mut Vec<BoneWrite>,
 ) -> Result<Option<IkProblem>, IkProblem> {
     let report = solved.report;
     chain.state.set_result(report.error, 0);
-    let warning = if report.zero_length_bone {
+    let mut joints = solved.joints;
+    let mut scale_warning = None;
+    if let Some(scaled) = chain.frame.scaled {
+        let start = &chain.frame.scaled_start;
+        let reach = start.poses[0].position.distance(start.poses[1].position)
+            + start.poses[1].position.distance(start.poses[2].position);
+        let tolerance = 1e-4 * reach;
+        let error = start.correct(&mut joints, pending.target, tolerance, |poses, aim| {
+            let mut three = [poses[0], poses[1], poses[2]];
+            solve_two_bone(&mut three, aim, &solved.settings);
+            poses.copy_from_slice(&three);
+        });
+        chain.state.set_result(error, 0);
+        scale_warning = (error > tolerance).then_some(IkProblem::ScaledJoint(scaled));
+    }
+    let end_rotation = pending.end_rotation;
+    let warning = if scale_warning.is_some() {
+        scale_warning
+    } else if report.zero_length_bone {
         Some(IkProblem::ZeroLengthBone)
     } else if report.target_at_root {
         Some(IkProblem::TargetAtRoot)
     } else {
         None
     };
-    write_blended(
-        chain.state,
-        &solved.joints,
-        chain.ik.weight,
-        end_rotation,
-        writes,
-    )?;
+    write_blended(chain.state, &joints, chain.ik.weight, end_rotation, writes)?;
     Ok(warning)
 }
 
@@ -594,8 +721,10 @@ fn begin_chain<C, S>(
         .parent_world_pose(root)
         .filter(|parent| parent.affine.is_finite() && parent.rotation.is_finite())
         .ok_or(IkProblem::BadAncestor(root))?;
-    let poses = &mut chain.frame.poses;
-    poses.clear();
+    let frame = &mut *chain.frame;
+    let start = parent;
+    frame.scaled = distorts(&parent.affine).then(|| scaled_ancestor(root, hierarchy));
+    frame.poses.clear();
     for entry in state.ledger.entries_mut() {
         let transform = hierarchy
             .transforms
@@ -604,10 +733,71 @@ fn begin_chain<C, S>(
         let (world, pose) = parent
             .joint(&entry.pre_ik(transform))
             .ok_or(IkProblem::BadJoint(entry.entity))?;
-        poses.push(pose);
+        frame.poses.push(pose);
         parent = world;
+        if frame.scaled.is_none() && !uniform(transform.scale) {
+            frame.scaled = Some(entry.entity);
+        }
+    }
+    if frame.scaled.is_some() {
+        // The rare chain under a non-uniform or mirroring scale: what
+        // measuring and correcting its result takes.
+        let scaled = &mut frame.scaled_start;
+        scaled.parent = start;
+        scaled.locals.clear();
+        for entry in state.ledger.entries() {
+            let transform = hierarchy
+                .transforms
+                .get(entry.entity)
+                .map_err(|_| IkProblem::BadJoint(entry.entity))?;
+            scaled
+                .locals
+                .push(transform.with_rotation(entry.base_rotation()));
+        }
+        scaled.poses.clear();
+        scaled.poses.extend_from_slice(&frame.poses);
     }
     Ok(())
+}
+
+/// `true` when `scale` is the same along every axis (a negative one too:
+/// minus the identity turns with every rotation, unlike a mirror in one
+/// axis).
+fn uniform(scale: Vec3) -> bool {
+    let tolerance = 1e-5 * scale.abs().max_element();
+    (scale.x - scale.y).abs() <= tolerance && (scale.y - scale.z).abs() <= tolerance
+}
+
+/// `true` when `affine` is more than a rotation, a uniform scale and a
+/// translation: a non-uniform scale, a shear, or a mirror.
+fn distorts(affine: &Affine3A) -> bool {
+    let m = affine.matrix3;
+    let (x, y, z) = (m.x_axis, m.y_axis, m.z_axis);
+    let (xx, yy, zz) = (x.length_squared(), y.length_squared(), z.length_squared());
+    let tolerance = 1e-5 * (xx + yy + zz);
+    m.determinant() < 0.0
+        || (xx - yy).abs() > tolerance
+        || (yy - zz).abs() > tolerance
+        || x.dot(y).abs() > tolerance
+        || y.dot(z).abs() > tolerance
+        || z.dot(x).abs() > tolerance
+}
+
+/// The nearest ancestor of `root` whose own scale is not uniform or not
+/// positive (the one to name), else `root`'s parent.
+fn scaled_ancestor(root: Entity, hierarchy: &HierarchyReader) -> Entity {
+    let parent = hierarchy.parent(root).unwrap_or(root);
+    let mut current = Some(parent);
+    for _ in 0..4096 {
+        let Some(entity) = current else { break };
+        if let Ok(transform) = hierarchy.transforms.get(entity)
+            && (!uniform(transform.scale) || transform.scale.min_element() < 0.0)
+        {
+            return entity;
+        }
+        current = hierarchy.parent(entity);
+    }
+    parent
 }
 
 /// `true` when `entity` is one of the chain's joints or hangs below its
