@@ -48,6 +48,7 @@ impl WorldPose {
     }
 
     /// The pose of a child with local transform `local`.
+    #[inline]
     pub fn child(&self, local: &Transform) -> Self {
         Self {
             affine: self.affine * local.compute_affine(),
@@ -56,6 +57,7 @@ impl WorldPose {
     }
 
     /// World position of the origin.
+    #[inline]
     pub fn translation(&self) -> Vec3 {
         self.affine.translation.into()
     }
@@ -63,6 +65,7 @@ impl WorldPose {
     /// One step of forward kinematics down a chain: the world pose of a
     /// joint whose local transform under this pose is `local`, and that
     /// joint as the solvers take it. `None` when the result is not finite.
+    #[inline]
     pub(crate) fn joint(&self, local: &Transform) -> Option<(WorldPose, JointPose)> {
         let world = self.child(local);
         (world.affine.is_finite() && world.rotation.is_finite()).then(|| {
@@ -72,6 +75,14 @@ impl WorldPose {
             )
         })
     }
+}
+
+/// `true` when `scale` is the same along every axis (a negative one too:
+/// minus the identity turns with every rotation, unlike a mirror in one
+/// axis), to the bit: a rig's scales are set, not computed.
+#[inline]
+pub(crate) fn uniform_scale(scale: Vec3) -> bool {
+    scale.x == scale.y && scale.y == scale.z
 }
 
 /// Read and write access to the transform hierarchy for the IK systems.
@@ -152,15 +163,29 @@ impl HierarchyReader<'_, '_> {
         entity: Entity,
         local: impl Fn(Entity, &Transform) -> Transform,
     ) -> Option<WorldPose> {
-        let pose_of = |entity: Entity| -> Option<WorldPose> {
+        self.walk_up(entity, local).map(|(pose, _)| pose)
+    }
+
+    /// The world pose of `entity`, and whether every scale on the way up is
+    /// the same along every axis (then the world transform is a rotation, a
+    /// uniform scale and a translation, and rotations compose as the
+    /// solvers assume).
+    fn walk_up(
+        &self,
+        entity: Entity,
+        local: impl Fn(Entity, &Transform) -> Transform,
+    ) -> Option<(WorldPose, bool)> {
+        let mut uniform = true;
+        let mut pose_of = |entity: Entity| -> Option<WorldPose> {
             let transform = self.transforms.get(entity).ok()?;
+            uniform &= uniform_scale(transform.scale);
             Some(WorldPose::from_transform(&local(entity, transform)))
         };
         let mut pose = pose_of(entity)?;
         let mut current = entity;
         for _ in 0..MAX_DEPTH {
             let Some(parent) = self.parent(current) else {
-                return Some(pose);
+                return Some((pose, uniform));
             };
             let parent_pose = pose_of(parent)?;
             pose = WorldPose {
@@ -175,9 +200,16 @@ impl HierarchyReader<'_, '_> {
     /// The world pose of `entity`'s parent frame (the world origin for a
     /// root entity).
     pub fn parent_world_pose(&self, entity: Entity) -> Option<WorldPose> {
+        self.parent_world_pose_and_scale(entity)
+            .map(|(pose, _)| pose)
+    }
+
+    /// [`parent_world_pose`](Self::parent_world_pose), and whether every
+    /// scale above `entity` is uniform (see [`uniform_scale`]).
+    pub(crate) fn parent_world_pose_and_scale(&self, entity: Entity) -> Option<(WorldPose, bool)> {
         match self.parent(entity) {
-            Some(parent) => self.world_pose(parent),
-            None => Some(WorldPose::IDENTITY),
+            Some(parent) => self.walk_up(parent, |_, transform| *transform),
+            None => Some((WorldPose::IDENTITY, true)),
         }
     }
 

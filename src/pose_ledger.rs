@@ -38,10 +38,12 @@ pub(crate) enum Channels {
 }
 
 impl Channels {
+    #[inline]
     fn rotation(self) -> bool {
         self != Self::Translation
     }
 
+    #[inline]
     fn translation(self) -> bool {
         self != Self::Rotation
     }
@@ -55,6 +57,7 @@ pub(crate) struct LocalPose {
 }
 
 impl LocalPose {
+    #[inline]
     fn of(transform: &Transform) -> Self {
         Self {
             rotation: transform.rotation,
@@ -63,6 +66,7 @@ impl LocalPose {
     }
 
     /// A pose for a [`Channels::Rotation`] bone (its translation unused).
+    #[inline]
     pub fn rotation(rotation: Quat) -> Self {
         Self {
             rotation,
@@ -71,6 +75,7 @@ impl LocalPose {
     }
 
     /// A pose for a [`Channels::Translation`] bone (its rotation unused).
+    #[inline]
     pub fn translation(translation: Vec3) -> Self {
         Self {
             rotation: Quat::IDENTITY,
@@ -94,11 +99,13 @@ pub(crate) struct BoneEntry {
 
 impl BoneEntry {
     /// The bone's pre-IK rotation (see [`pre_ik`](Self::pre_ik)).
+    #[inline]
     pub fn base_rotation(&self) -> Quat {
         self.base.rotation
     }
 
     /// The bone's pre-IK translation.
+    #[inline]
     pub fn base_translation(&self) -> Vec3 {
         self.base.translation
     }
@@ -108,6 +115,7 @@ impl BoneEntry {
     /// animation, the user) wrote it since IK did, which then becomes the
     /// new base; else the base, the value before IK's last write. The
     /// channels IK does not write are `current`'s.
+    #[inline]
     pub fn pre_ik(&mut self, current: &Transform) -> Transform {
         let mut local = *current;
         if self.channels.rotation() {
@@ -127,12 +135,32 @@ impl BoneEntry {
         local
     }
 
-    /// The write that puts `pose` into the bone's channels.
-    fn write(&self, pose: LocalPose) -> BoneWrite {
-        match self.channels {
-            Channels::Rotation => BoneWrite::Rotation(self.entity, pose.rotation),
-            Channels::Translation => BoneWrite::Translation(self.entity, pose.translation),
-            Channels::Both => BoneWrite::Pose(self.entity, pose.rotation, pose.translation),
+    /// Queues `pose` into the bone's channels: a write per channel.
+    #[inline]
+    fn queue(&self, pose: LocalPose, writes: &mut Vec<BoneWrite>) {
+        if self.channels.rotation() {
+            writes.push(BoneWrite::Rotation(self.entity, pose.rotation));
+        }
+        if self.channels.translation() {
+            writes.push(BoneWrite::Translation(self.entity, pose.translation));
+        }
+    }
+
+    /// `true` when `pose` is finite in the bone's channels.
+    #[inline]
+    fn is_finite(&self, pose: &LocalPose) -> bool {
+        (!self.channels.rotation() || pose.rotation.is_finite())
+            && (!self.channels.translation() || pose.translation.is_finite())
+    }
+
+    /// Remembers `pose` as written, in the bone's channels.
+    #[inline]
+    fn wrote(&mut self, pose: LocalPose) {
+        if self.channels.rotation() {
+            self.written.rotation = pose.rotation;
+        }
+        if self.channels.translation() {
+            self.written.translation = pose.translation;
         }
     }
 }
@@ -141,6 +169,7 @@ impl BoneEntry {
 /// something else wrote it since IK did (`current != written`), which then
 /// becomes the new `base`; else `base`. Solving from this every frame is
 /// what keeps IK from building up on bones without animation curves.
+#[inline]
 fn pre_ik_value<T: PartialEq + Copy>(current: T, base: &mut T, written: T) -> T {
     if current != written {
         *base = current;
@@ -148,40 +177,12 @@ fn pre_ik_value<T: PartialEq + Copy>(current: T, base: &mut T, written: T) -> T 
     *base
 }
 
-/// What the write pass puts into a bone's `Transform`.
+/// What the write pass puts into a bone's `Transform` (one channel: 32
+/// bytes, so the batches' write buffers stay small).
 #[derive(Clone, Copy, Debug)]
 pub(crate) enum BoneWrite {
     Rotation(Entity, Quat),
     Translation(Entity, Vec3),
-    Pose(Entity, Quat, Vec3),
-}
-
-impl BoneWrite {
-    fn is_finite(&self) -> bool {
-        match self {
-            Self::Rotation(_, rotation) => rotation.is_finite(),
-            Self::Translation(_, translation) => translation.is_finite(),
-            Self::Pose(_, rotation, translation) => rotation.is_finite() && translation.is_finite(),
-        }
-    }
-
-    /// `written` with this write's channels replaced.
-    fn applied_to(&self, written: LocalPose) -> LocalPose {
-        match *self {
-            Self::Rotation(_, rotation) => LocalPose {
-                rotation,
-                ..written
-            },
-            Self::Translation(_, translation) => LocalPose {
-                translation,
-                ..written
-            },
-            Self::Pose(_, rotation, translation) => LocalPose {
-                rotation,
-                translation,
-            },
-        }
-    }
 }
 
 /// The bones one rig (a chain, a foot-planting rig, a retarget) writes, in
@@ -192,14 +193,17 @@ pub(crate) struct PoseLedger {
 }
 
 impl PoseLedger {
+    #[inline]
     pub fn entries(&self) -> &[BoneEntry] {
         &self.entries
     }
 
+    #[inline]
     pub fn entries_mut(&mut self) -> &mut [BoneEntry] {
         &mut self.entries
     }
 
+    #[inline]
     pub fn len(&self) -> usize {
         self.entries.len()
     }
@@ -210,6 +214,7 @@ impl PoseLedger {
     }
 
     /// `true` when the ledger holds exactly `entities`, in that order.
+    #[inline]
     pub fn holds(&self, entities: &[Entity]) -> bool {
         self.entries.len() == entities.len() && self.entities().eq(entities.iter().copied())
     }
@@ -235,6 +240,7 @@ impl PoseLedger {
     /// Queues each bone's pose from `pose_of` (given its index and entry)
     /// into `writes`, all of them or, when any is not finite, none
     /// (`NonFiniteResult`).
+    #[inline]
     pub fn queue_with(
         &mut self,
         writes: &mut Vec<BoneWrite>,
@@ -242,14 +248,29 @@ impl PoseLedger {
     ) -> Result<(), IkProblem> {
         let queued = writes.len();
         for (index, entry) in self.entries.iter().enumerate() {
-            writes.push(entry.write(pose_of(index, entry)));
+            let pose = pose_of(index, entry);
+            if !entry.is_finite(&pose) {
+                writes.truncate(queued);
+                return Err(IkProblem::NonFiniteResult);
+            }
+            entry.queue(pose, writes);
         }
-        if !writes[queued..].iter().all(BoneWrite::is_finite) {
-            writes.truncate(queued);
-            return Err(IkProblem::NonFiniteResult);
-        }
-        for (entry, write) in self.entries.iter_mut().zip(&writes[queued..]) {
-            entry.written = write.applied_to(entry.written);
+        // All of it is queued: remember it as written (read back from the
+        // writes, a channel each, in order).
+        let mut queued = writes[queued..].iter();
+        for entry in &mut self.entries {
+            let mut pose = entry.written;
+            if entry.channels.rotation()
+                && let Some(BoneWrite::Rotation(_, rotation)) = queued.next()
+            {
+                pose.rotation = *rotation;
+            }
+            if entry.channels.translation()
+                && let Some(BoneWrite::Translation(_, translation)) = queued.next()
+            {
+                pose.translation = *translation;
+            }
+            entry.written = pose;
         }
         Ok(())
     }
@@ -258,7 +279,7 @@ impl PoseLedger {
     /// failed), as last taken by [`BoneEntry::pre_ik`].
     pub fn queue_base(&mut self, writes: &mut Vec<BoneWrite>) {
         for entry in &mut self.entries {
-            writes.push(entry.write(entry.base));
+            entry.queue(entry.base, writes);
             entry.written = entry.base;
         }
     }
@@ -272,25 +293,23 @@ impl PoseLedger {
                 continue;
             };
             let current = LocalPose::of(current);
-            let rotation = entry.channels.rotation() && current.rotation == entry.written.rotation;
-            let translation =
-                entry.channels.translation() && current.translation == entry.written.translation;
-            let write = match (rotation, translation) {
-                (true, true) => {
-                    BoneWrite::Pose(entry.entity, entry.base.rotation, entry.base.translation)
-                }
-                (true, false) => BoneWrite::Rotation(entry.entity, entry.base.rotation),
-                (false, true) => BoneWrite::Translation(entry.entity, entry.base.translation),
-                (false, false) => continue,
-            };
-            entry.written = write.applied_to(entry.written);
-            writes.push(write);
+            let mut restored = entry.written;
+            if entry.channels.rotation() && current.rotation == entry.written.rotation {
+                writes.push(BoneWrite::Rotation(entry.entity, entry.base.rotation));
+                restored.rotation = entry.base.rotation;
+            }
+            if entry.channels.translation() && current.translation == entry.written.translation {
+                writes.push(BoneWrite::Translation(entry.entity, entry.base.translation));
+                restored.translation = entry.base.translation;
+            }
+            entry.wrote(restored);
         }
     }
 }
 
 /// A joint's solved local rotation blended with its pre-IK one by `weight`
 /// (in 0 to 1): `base` at 0, `solved` at 1.
+#[inline]
 pub(crate) fn blend_rotation(base: Quat, solved: Quat, weight: f32) -> Quat {
     if weight <= 0.0 {
         base
@@ -305,25 +324,20 @@ pub(crate) fn blend_rotation(base: Quat, solved: Quat, weight: f32) -> Quat {
 /// change detection is touched only where a value changes.
 pub(crate) fn write_bones(writes: impl Iterator<Item = BoneWrite>, hierarchy: &mut IkHierarchy) {
     for write in writes {
-        let (entity, rotation, translation) = match write {
-            BoneWrite::Rotation(entity, rotation) => (entity, Some(rotation), None),
-            BoneWrite::Translation(entity, translation) => (entity, None, Some(translation)),
-            BoneWrite::Pose(entity, rotation, translation) => {
-                (entity, Some(rotation), Some(translation))
+        match write {
+            BoneWrite::Rotation(entity, rotation) => {
+                if let Ok(mut transform) = hierarchy.transforms.get_mut(entity)
+                    && transform.rotation != rotation
+                {
+                    transform.rotation = rotation;
+                }
             }
-        };
-        let Ok(mut transform) = hierarchy.transforms.get_mut(entity) else {
-            continue;
-        };
-        let rotation = rotation.filter(|rotation| transform.rotation != *rotation);
-        let translation = translation.filter(|translation| transform.translation != *translation);
-        if rotation.is_some() || translation.is_some() {
-            let transform = &mut *transform;
-            if let Some(rotation) = rotation {
-                transform.rotation = rotation;
-            }
-            if let Some(translation) = translation {
-                transform.translation = translation;
+            BoneWrite::Translation(entity, translation) => {
+                if let Ok(mut transform) = hierarchy.transforms.get_mut(entity)
+                    && transform.translation != translation
+                {
+                    transform.translation = translation;
+                }
             }
         }
     }

@@ -31,7 +31,7 @@ use bevy::ecs::component::Component;
 use bevy::ecs::entity::Entity;
 use bevy::ecs::query::Changed;
 use bevy::ecs::system::{Local, Query, ResMut};
-use bevy::math::{Affine3A, Mat3, Quat, Vec3};
+use bevy::math::{Mat3, Quat, Vec3};
 use bevy::platform::time::Instant;
 use bevy::transform::components::Transform;
 
@@ -41,7 +41,7 @@ use super::ik_joint_limit::IkJointLimit;
 use super::ik_target::{IkPole, IkTarget};
 use super::two_bone_ik::TwoBoneIk;
 use crate::batches::{CacheLine, drain_in_order, frames_for, reuse_vec, solve_in_batches};
-use crate::hierarchy::{HierarchyReader, IkHierarchy, WorldPose};
+use crate::hierarchy::{HierarchyReader, IkHierarchy, WorldPose, uniform_scale};
 use crate::pose_ledger::{BoneWrite, Channels, LocalPose, blend_rotation, write_bones};
 use crate::problem::IkProblem;
 use crate::solvers::{
@@ -135,9 +135,19 @@ pub(crate) struct ChainFrame<S> {
     /// above or in the chain beyond a rotation and a uniform scale, if
     /// one does: the solvers' rotations then do not land where they say,
     /// so the result is measured, and corrected, with the full transforms
-    /// (`scaled_start`).
-    scaled: Option<Entity>,
-    scaled_start: ScaledStart,
+    /// (its [`ScaledStart`] is the task's `scaled[slot]`).
+    scaled: Option<(Entity, usize)>,
+}
+
+/// A task's scratch for setting chains up, batch after batch.
+#[derive(Default)]
+pub(crate) struct SetUpScratch {
+    /// The joints of the chain being set up.
+    entities: Vec<Entity>,
+    /// The batch's chains under a non-uniform or mirroring scale (rare),
+    /// the first `scaled_len` in use.
+    scaled: Vec<ScaledStart>,
+    scaled_len: usize,
 }
 
 /// What measuring a scaled chain's result takes: the world pose of its
@@ -232,7 +242,6 @@ impl<S> Default for ChainFrame<S> {
             poses: Vec::new(),
             pending: None,
             scaled: None,
-            scaled_start: ScaledStart::default(),
         }
     }
 }
@@ -289,8 +298,7 @@ pub(crate) struct CcdBatch {
     reports: Vec<CcdReport>,
     /// For the chains the lanes do not take (limits, a step cap).
     solver: CcdSolver,
-    /// The joints of the chain being set up.
-    entities: Vec<Entity>,
+    set_up: SetUpScratch,
 }
 
 /// [`solve_ccd_chains`] for one batch of the chains.
@@ -301,8 +309,9 @@ fn solve_ccd_batch(
     limits: JointLimits,
     hierarchy: &HierarchyReader,
 ) {
+    batch.set_up.scaled_len = 0;
     for chain in chains.iter_mut() {
-        let outcome = set_up_ccd_chain(chain, &mut batch.entities, writes, limits, hierarchy);
+        let outcome = set_up_ccd_chain(chain, &mut batch.set_up, writes, limits, hierarchy);
         set_up_done(chain, outcome, writes, hierarchy);
     }
     let mut solving: Vec<CcdChain<'_>> = reuse_vec(core::mem::take(&mut batch.chains));
@@ -329,7 +338,14 @@ fn solve_ccd_batch(
     for chain in chains.iter_mut() {
         if let Some(pending) = chain.frame.pending.take() {
             let report = batch.reports[pending.slot];
-            let outcome = apply_ccd_solution(chain, report, pending, &mut batch.solver, writes);
+            let outcome = apply_ccd_solution(
+                chain,
+                report,
+                pending,
+                &mut batch.solver,
+                &batch.set_up.scaled,
+                writes,
+            );
             conclude(chain, outcome, writes, hierarchy);
         }
     }
@@ -354,13 +370,13 @@ fn set_up_done<C: ChainComponent, S>(
 /// pre-IK pose is queued).
 fn set_up_ccd_chain(
     chain: &mut ChainItem<'_, CcdIk, CcdSettings>,
-    entities: &mut Vec<Entity>,
+    set_up: &mut SetUpScratch,
     writes: &mut Vec<BoneWrite>,
     limits: JointLimits,
     hierarchy: &HierarchyReader,
 ) -> Result<Option<PendingSolve<CcdSettings>>, IkProblem> {
     let Some((target, end_rotation)) =
-        begin_set_up(chain, entities, writes, hierarchy, Some(limits))?
+        begin_set_up(chain, set_up, writes, hierarchy, Some(limits))?
     else {
         return Ok(None);
     };
@@ -378,6 +394,7 @@ fn apply_ccd_solution(
     report: CcdReport,
     pending: PendingSolve<CcdSettings>,
     solver: &mut CcdSolver,
+    scaled_starts: &[ScaledStart],
     writes: &mut Vec<BoneWrite>,
 ) -> Result<Option<IkProblem>, IkProblem> {
     chain.state.set_result(report.error, report.iterations);
@@ -385,12 +402,12 @@ fn apply_ccd_solution(
         return Err(IkProblem::NonFiniteResult);
     }
     let mut scale_warning = None;
-    if let Some(scaled) = chain.frame.scaled {
+    if let Some((scaled, slot)) = chain.frame.scaled {
         let frame = &mut *chain.frame;
         let joints = chain.state.ledger.len() - 1;
         let constraints = &chain.state.constraints[..joints];
         let settings = pending.settings;
-        let error = frame.scaled_start.correct(
+        let error = scaled_starts[slot].correct(
             &mut frame.poses,
             pending.target,
             settings.tolerance,
@@ -437,8 +454,7 @@ pub(crate) fn solve_two_bone_chains(
 pub(crate) struct TwoBoneBatch {
     /// The batch's chains, solved in place.
     chains: Vec<TwoBoneChain>,
-    /// The joints of the chain being set up.
-    entities: Vec<Entity>,
+    set_up: SetUpScratch,
 }
 
 /// [`solve_two_bone_chains`] for one batch of the chains.
@@ -449,8 +465,9 @@ fn solve_two_bone_batch(
     hierarchy: &HierarchyReader,
 ) {
     batch.chains.clear();
+    batch.set_up.scaled_len = 0;
     for chain in chains.iter_mut() {
-        let mut outcome = set_up_two_bone_chain(chain, &mut batch.entities, writes, hierarchy);
+        let mut outcome = set_up_two_bone_chain(chain, &mut batch.set_up, writes, hierarchy);
         if let Ok(Some(pending)) = &mut outcome {
             pending.slot = batch.chains.len();
             let poses = &chain.frame.poses;
@@ -465,7 +482,8 @@ fn solve_two_bone_batch(
     for chain in chains.iter_mut() {
         if let Some(pending) = chain.frame.pending.take() {
             let solved = &batch.chains[pending.slot];
-            let outcome = apply_two_bone_solution(chain, solved, pending, writes);
+            let outcome =
+                apply_two_bone_solution(chain, solved, pending, &batch.set_up.scaled, writes);
             conclude(chain, outcome, writes, hierarchy);
         }
     }
@@ -475,12 +493,11 @@ fn solve_two_bone_batch(
 /// pre-IK pose is queued).
 fn set_up_two_bone_chain(
     chain: &mut ChainItem<'_, TwoBoneIk, TwoBoneSettings>,
-    entities: &mut Vec<Entity>,
+    set_up: &mut SetUpScratch,
     writes: &mut Vec<BoneWrite>,
     hierarchy: &HierarchyReader,
 ) -> Result<Option<PendingSolve<TwoBoneSettings>>, IkProblem> {
-    let Some((target, end_rotation)) = begin_set_up(chain, entities, writes, hierarchy, None)?
-    else {
+    let Some((target, end_rotation)) = begin_set_up(chain, set_up, writes, hierarchy, None)? else {
         return Ok(None);
     };
     let ik = chain.ik;
@@ -520,14 +537,15 @@ fn apply_two_bone_solution(
     chain: &mut ChainItem<'_, TwoBoneIk, TwoBoneSettings>,
     solved: &TwoBoneChain,
     pending: PendingSolve<TwoBoneSettings>,
+    scaled_starts: &[ScaledStart],
     writes: &mut Vec<BoneWrite>,
 ) -> Result<Option<IkProblem>, IkProblem> {
     let report = solved.report;
     chain.state.set_result(report.error, 0);
     let mut joints = solved.joints;
     let mut scale_warning = None;
-    if let Some(scaled) = chain.frame.scaled {
-        let start = &chain.frame.scaled_start;
+    if let Some((scaled, slot)) = chain.frame.scaled {
+        let start = &scaled_starts[slot];
         let reach = start.poses[0].position.distance(start.poses[1].position)
             + start.poses[1].position.distance(start.poses[2].position);
         let tolerance = 1e-4 * reach;
@@ -599,13 +617,13 @@ chain_component!(CcdIk, |ik: &CcdIk| ik.chain_length.max(1));
 /// off (its pre-IK pose is queued).
 fn begin_set_up<C: ChainComponent, S>(
     chain: &mut ChainItem<'_, C, S>,
-    entities: &mut Vec<Entity>,
+    set_up: &mut SetUpScratch,
     writes: &mut Vec<BoneWrite>,
     hierarchy: &HierarchyReader,
     limits: Option<JointLimits>,
 ) -> Result<Option<(Vec3, Option<Quat>)>, IkProblem> {
     let ik = chain.ik;
-    begin_chain(chain, ik.bones(), entities, writes, hierarchy, limits)?;
+    begin_chain(chain, ik.bones(), set_up, writes, hierarchy, limits)?;
     if let Some(what) = ik.invalid_setting() {
         return Err(IkProblem::InvalidSetting(what));
     }
@@ -650,16 +668,17 @@ fn conclude<C: ChainComponent, S>(
         .record(problem, C::NAME, || hierarchy.label(end), None);
 }
 
-/// Steps 1 to 3: resolves the chain's joints (into `entities`), takes
+/// Steps 1 to 3: resolves the chain's joints (into `set_up`), takes
 /// their pre-IK rotations and rebuilds their world poses into the frame.
 fn begin_chain<C, S>(
     chain: &mut ChainItem<'_, C, S>,
     bones: usize,
-    entities: &mut Vec<Entity>,
+    set_up: &mut SetUpScratch,
     writes: &mut Vec<BoneWrite>,
     hierarchy: &HierarchyReader,
     limits: Option<JointLimits>,
 ) -> Result<(), IkProblem> {
+    let entities = &mut set_up.entities;
     entities.clear();
     entities.push(chain.end);
     let mut joint = chain.end;
@@ -717,32 +736,43 @@ fn begin_chain<C, S>(
     // The chain's joints form a parent path, so one walk up from the root's
     // parent and forward kinematics down the chain give every world pose.
     let root = entities[0];
-    let mut parent = hierarchy
-        .parent_world_pose(root)
-        .filter(|parent| parent.affine.is_finite() && parent.rotation.is_finite())
+    let (mut parent, uniform_above) = hierarchy
+        .parent_world_pose_and_scale(root)
         .ok_or(IkProblem::BadAncestor(root))?;
     let frame = &mut *chain.frame;
     let start = parent;
-    frame.scaled = distorts(&parent.affine).then(|| scaled_ancestor(root, hierarchy));
+    let mut scaled = (!uniform_above).then(|| scaled_ancestor(root, hierarchy));
     frame.poses.clear();
-    for entry in state.ledger.entries_mut() {
+    for (index, entry) in state.ledger.entries_mut().iter_mut().enumerate() {
         let transform = hierarchy
             .transforms
             .get(entry.entity)
             .map_err(|_| IkProblem::BadJoint(entry.entity))?;
-        let (world, pose) = parent
-            .joint(&entry.pre_ik(transform))
-            .ok_or(IkProblem::BadJoint(entry.entity))?;
+        let (world, pose) = parent.joint(&entry.pre_ik(transform)).ok_or_else(|| {
+            // The root's own transform is fine: the NaN is above it.
+            if index == 0 && transform.is_finite() {
+                IkProblem::BadAncestor(root)
+            } else {
+                IkProblem::BadJoint(entry.entity)
+            }
+        })?;
         frame.poses.push(pose);
         parent = world;
-        if frame.scaled.is_none() && !uniform(transform.scale) {
-            frame.scaled = Some(entry.entity);
+        if scaled.is_none() && !uniform_scale(transform.scale) {
+            scaled = Some(entry.entity);
         }
     }
-    if frame.scaled.is_some() {
+    frame.scaled = None;
+    if let Some(scaled_entity) = scaled {
         // The rare chain under a non-uniform or mirroring scale: what
         // measuring and correcting its result takes.
-        let scaled = &mut frame.scaled_start;
+        let slot = set_up.scaled_len;
+        set_up.scaled_len += 1;
+        if set_up.scaled.len() < set_up.scaled_len {
+            set_up.scaled.push(ScaledStart::default());
+        }
+        frame.scaled = Some((scaled_entity, slot));
+        let scaled = &mut set_up.scaled[slot];
         scaled.parent = start;
         scaled.locals.clear();
         for entry in state.ledger.entries() {
@@ -760,38 +790,15 @@ fn begin_chain<C, S>(
     Ok(())
 }
 
-/// `true` when `scale` is the same along every axis (a negative one too:
-/// minus the identity turns with every rotation, unlike a mirror in one
-/// axis).
-fn uniform(scale: Vec3) -> bool {
-    let tolerance = 1e-5 * scale.abs().max_element();
-    (scale.x - scale.y).abs() <= tolerance && (scale.y - scale.z).abs() <= tolerance
-}
-
-/// `true` when `affine` is more than a rotation, a uniform scale and a
-/// translation: a non-uniform scale, a shear, or a mirror.
-fn distorts(affine: &Affine3A) -> bool {
-    let m = affine.matrix3;
-    let (x, y, z) = (m.x_axis, m.y_axis, m.z_axis);
-    let (xx, yy, zz) = (x.length_squared(), y.length_squared(), z.length_squared());
-    let tolerance = 1e-5 * (xx + yy + zz);
-    m.determinant() < 0.0
-        || (xx - yy).abs() > tolerance
-        || (yy - zz).abs() > tolerance
-        || x.dot(y).abs() > tolerance
-        || y.dot(z).abs() > tolerance
-        || z.dot(x).abs() > tolerance
-}
-
-/// The nearest ancestor of `root` whose own scale is not uniform or not
-/// positive (the one to name), else `root`'s parent.
+/// The nearest ancestor of `root` whose own scale is not uniform (the one
+/// to name), else `root`'s parent.
 fn scaled_ancestor(root: Entity, hierarchy: &HierarchyReader) -> Entity {
     let parent = hierarchy.parent(root).unwrap_or(root);
     let mut current = Some(parent);
     for _ in 0..4096 {
         let Some(entity) = current else { break };
         if let Ok(transform) = hierarchy.transforms.get(entity)
-            && (!uniform(transform.scale) || transform.scale.min_element() < 0.0)
+            && !uniform_scale(transform.scale)
         {
             return entity;
         }
