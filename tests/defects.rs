@@ -549,3 +549,38 @@ fn a_root_joint_scaled_non_uniformly() {
 fn uniform_negative_scale_still_lands() {
     scaled_chain_lands_or_says_so("parent -2", Vec3::splat(-2.0), Quat::IDENTITY, None);
 }
+
+/// Each different problem warns once, not each kind once for a chain's
+/// whole life: a second despawned target, later, warns again (on main at
+/// 32144e1 it was silent, though `problem()` named the new target).
+#[test]
+fn a_second_despawned_target_warns_again() {
+    let _serial = capture_warnings();
+    let mut app = headless_app();
+    let arm = arm_under(&mut app, None);
+    let first = app
+        .world_mut()
+        .spawn(Transform::from_xyz(0.3, 0.4, 0.1))
+        .id();
+    app.world_mut().entity_mut(arm[2]).insert(TwoBoneIk {
+        target: IkTarget::Entity(first),
+        ..default()
+    });
+    run("first target alive", &mut app, 5);
+    app.world_mut().despawn(first);
+    let warnings = run("first target despawned", &mut app, 30);
+    assert_eq!(warnings.len(), 1, "{warnings:?}");
+    let second = app
+        .world_mut()
+        .spawn(Transform::from_xyz(0.2, 0.5, 0.0))
+        .id();
+    app.world_mut().get_mut::<TwoBoneIk>(arm[2]).unwrap().target = IkTarget::Entity(second);
+    let warnings = run("second target alive", &mut app, 30);
+    assert!(warnings.is_empty(), "{warnings:?}");
+    app.world_mut().despawn(second);
+    let warnings = run("second target despawned", &mut app, 30);
+    assert_eq!(warnings.len(), 1, "{warnings:?}");
+    assert!(warnings[0].contains(&second.to_string()), "{}", warnings[0]);
+    let state = app.world().get::<IkChainState>(arm[2]).unwrap();
+    assert_eq!(state.problem(), Some(IkProblem::TargetMissing(second)));
+}
