@@ -152,17 +152,6 @@ impl BoneEntry {
         (!self.channels.rotation() || pose.rotation.is_finite())
             && (!self.channels.translation() || pose.translation.is_finite())
     }
-
-    /// Remembers `pose` as written, in the bone's channels.
-    #[inline]
-    fn wrote(&mut self, pose: LocalPose) {
-        if self.channels.rotation() {
-            self.written.rotation = pose.rotation;
-        }
-        if self.channels.translation() {
-            self.written.translation = pose.translation;
-        }
-    }
 }
 
 /// The pre-IK value of a property IK writes every frame: `current` when
@@ -302,7 +291,7 @@ impl PoseLedger {
                 writes.push(BoneWrite::Translation(entry.entity, entry.base.translation));
                 restored.translation = entry.base.translation;
             }
-            entry.wrote(restored);
+            entry.written = restored;
         }
     }
 }
