@@ -13,16 +13,9 @@ use common::*;
 /// `limit` on its middle joint; returns the app, the bones and the target.
 fn limited_arm(limit: IkJointLimit) -> (App, Vec<Entity>, Vec3) {
     let mut app = headless_app();
-    let bones = spawn_bones(
-        app.world_mut(),
-        None,
-        &[
-            Vec3::ZERO,
-            Vec3::new(0.0, 0.4, 0.02),
-            Vec3::new(0.0, 0.4, -0.02),
-            Vec3::new(0.0, 0.3, 0.0),
-        ],
-    );
+    let mut bones = arm_under(&mut app, None);
+    let hand = spawn_bones(app.world_mut(), Some(bones[2]), &[Vec3::new(0.0, 0.3, 0.0)]);
+    bones.extend(hand);
     let target = Vec3::new(0.45, 0.55, 0.2);
     app.world_mut().entity_mut(bones[1]).insert(limit);
     app.world_mut().entity_mut(bones[3]).insert(CcdIk {
@@ -196,6 +189,14 @@ fn arm_under(app: &mut App, parent: Option<Entity>) -> Vec<Entity> {
     )
 }
 
+/// The local rotations of `bones`.
+fn local_rotations(app: &App, bones: &[Entity]) -> Vec<Quat> {
+    bones
+        .iter()
+        .map(|bone| app.world().get::<Transform>(*bone).unwrap().rotation)
+        .collect()
+}
+
 /// A NaN on an ancestor that is no joint is reported as such, not as the
 /// root joint being gone. (On main at 32144e1: "joint <root> is gone".)
 #[test]
@@ -211,11 +212,7 @@ fn a_nan_ancestor_is_named_as_an_ancestor() {
         target: IkTarget::Position(Vec3::new(0.3, 0.4, 0.1)),
         ..default()
     });
-    let rotations = |app: &App| {
-        arm.iter()
-            .map(|b| app.world().get::<Transform>(*b).unwrap().rotation)
-            .collect::<Vec<_>>()
-    };
+    let rotations = |app: &App| local_rotations(app, &arm);
     let before = rotations(&app);
     // The NaN holder is the test's own doing: only the arm's transforms
     // are checked for finiteness here.
@@ -253,11 +250,7 @@ fn a_target_in_its_own_chain_is_refused(target_of: impl Fn(&mut App, &[Entity]) 
         chain_length: 2,
         ..default()
     });
-    let rotations = |app: &App| {
-        arm.iter()
-            .map(|b| app.world().get::<Transform>(*b).unwrap().rotation)
-            .collect::<Vec<_>>()
-    };
+    let rotations = |app: &App| local_rotations(app, &arm);
     let before = rotations(&app);
     let warnings = run("target in its own chain", &mut app, 30);
     let state = app.world().get::<IkChainState>(arm[2]).unwrap();

@@ -345,35 +345,23 @@ mod tests {
         assert_eq!(pelvis_offset([0.1, -0.2].into_iter(), false, 0.5), -0.1);
     }
 
+    /// `leg`'s problem toward a target 0.1 up, the pelvis lowered 5 cm,
+    /// and the direction its knee is sent (horizontal, unit).
+    fn knee_direction(leg: &[JointPose; 3], below_pelvis: bool) -> (TwoBoneChain, Vec3) {
+        let problem = leg_problem(leg, below_pelvis, Vec3::Y, -0.05, Vec3::Y * 0.1, Vec3::Z);
+        let pole = problem.settings.pole.unwrap() - problem.joints[1].position;
+        (problem, pole.reject_from(Vec3::Y).normalize())
+    }
+
     #[test]
     fn a_straight_leg_still_gives_a_finite_problem() {
-        let problem = leg_problem(
-            &standing_leg(0.08),
-            true,
-            Vec3::Y,
-            -0.05,
-            Vec3::Y * 0.1,
-            Vec3::Z,
-        );
+        let (problem, knee) = knee_direction(&standing_leg(0.08), true);
         assert!(problem.joints.iter().all(|pose| pose.position.is_finite()));
         assert!((problem.joints[0].position.y - 0.85).abs() < 1e-6);
         // The straight leg's knee bends forward.
-        let pole = problem.settings.pole.unwrap() - problem.joints[1].position;
-        assert!(
-            pole.reject_from(Vec3::Y)
-                .normalize()
-                .abs_diff_eq(Vec3::Z, 1e-6),
-            "{pole}"
-        );
+        assert!(knee.abs_diff_eq(Vec3::Z, 1e-6), "{knee}");
         // Not below the pelvis: the leg does not move with it.
-        let problem = leg_problem(
-            &standing_leg(0.08),
-            false,
-            Vec3::Y,
-            -0.05,
-            Vec3::Y * 0.1,
-            Vec3::Z,
-        );
+        let (problem, _) = knee_direction(&standing_leg(0.08), false);
         assert_eq!(problem.joints[0].position.y, 0.9);
     }
 
@@ -381,14 +369,8 @@ mod tests {
     fn a_leg_bent_sideways_keeps_its_own_plane() {
         let mut leg = standing_leg(0.08);
         leg[1].position.x = 0.1;
-        let problem = leg_problem(&leg, false, Vec3::Y, 0.0, Vec3::Y * 0.1, Vec3::Z);
-        let pole = problem.settings.pole.unwrap() - problem.joints[1].position;
-        assert!(
-            pole.reject_from(Vec3::Y)
-                .normalize()
-                .abs_diff_eq(Vec3::X, 1e-6),
-            "{pole}"
-        );
+        let (_, knee) = knee_direction(&leg, false);
+        assert!(knee.abs_diff_eq(Vec3::X, 1e-6), "{knee}");
     }
 
     #[test]

@@ -43,14 +43,13 @@ pub struct IkInspectorPlugin;
 
 impl Plugin for IkInspectorPlugin {
     fn build(&self, app: &mut App) {
-        app.init_resource::<IkInspector>()
-            .register_type::<IkInspector>()
-            .add_systems(
-                PostUpdate,
-                (
-                    apply::apply_inspector_edits.before(IkSystems::Retarget),
-                    refresh::refresh_inspector.after(TransformSystems::Propagate),
-                ),
-            );
+        app.register_type::<IkInspector>();
+        app.init_resource::<IkInspector>().add_systems(
+            PostUpdate,
+            (
+                apply::apply_inspector_edits.before(IkSystems::Retarget),
+                refresh::refresh_inspector.after(TransformSystems::Propagate),
+            ),
+        );
     }
 }
