@@ -34,6 +34,7 @@ use bevy::ecs::system::{Local, Query, ResMut};
 use bevy::math::{Mat3, Quat, Vec3};
 use bevy::platform::time::Instant;
 use bevy::transform::components::Transform;
+use core::cell::Cell;
 
 use super::ccd_ik::CcdIk;
 use super::ik_chain_state::IkChainState;
@@ -42,7 +43,7 @@ use super::ik_target::{IkPole, IkTarget};
 use super::two_bone_ik::TwoBoneIk;
 use crate::batches::{CacheLine, drain_in_order, frames_for, reuse_vec, solve_in_batches};
 use crate::hierarchy::{HierarchyReader, IkHierarchy, WorldPose, uniform_scale};
-use crate::pose_ledger::{BoneWrite, Channels, LocalPose, blend_rotation, write_bones};
+use crate::pose_ledger::{BoneWrite, Channels, LocalPose, PoseLedger, blend_rotation, write_bones};
 use crate::problem::IkProblem;
 use crate::solvers::{
     CcdChain, CcdReport, CcdSettings, CcdSolver, JointConstraint, JointLimit, JointPose,
@@ -631,12 +632,7 @@ fn begin_set_up<C: ChainComponent, S>(
         chain.state.ledger.queue_base(writes);
         return Ok(None);
     }
-    if let IkTarget::Entity(target) = ik.target()
-        && in_chain(target, chain.state, hierarchy)
-    {
-        return Err(IkProblem::TargetInChain(target));
-    }
-    let (target, rotation) = resolve_target(ik.target(), hierarchy)?;
+    let (target, rotation) = resolve_target(ik.target(), &chain.state.ledger, hierarchy)?;
     Ok(Some((
         target,
         rotation.filter(|_| ik.match_target_rotation()),
@@ -807,20 +803,6 @@ fn scaled_ancestor(root: Entity, hierarchy: &HierarchyReader) -> Entity {
     parent
 }
 
-/// `true` when `entity` is one of the chain's joints or hangs below its
-/// end (a walk up from `entity`, which usually has few ancestors).
-fn in_chain(entity: Entity, state: &IkChainState, hierarchy: &HierarchyReader) -> bool {
-    let mut current = Some(entity);
-    for _ in 0..4096 {
-        match current {
-            None => return false,
-            Some(other) if state.ledger.entities().any(|joint| joint == other) => return true,
-            Some(other) => current = hierarchy.parent(other),
-        }
-    }
-    false
-}
-
 /// A joint's constraint from its `IkJointLimit` (none: free), measured
 /// from the limit's `rest` or else `rotation`; a limit with a NaN or
 /// infinite field leaves the joint free, and says which field.
@@ -849,16 +831,28 @@ fn joint_constraint(
 }
 
 /// Where the target is this frame, and its world rotation when it is an
-/// entity.
+/// entity. An entity target that is one of the chain's `joints` or hangs
+/// below one is refused (the chain would chase itself): the walk up that
+/// gives its pose looks for them on the way.
 fn resolve_target(
     target: IkTarget,
+    joints: &PoseLedger,
     hierarchy: &HierarchyReader,
 ) -> Result<(Vec3, Option<Quat>), IkProblem> {
     let (position, rotation) = match target {
         IkTarget::Entity(entity) => {
+            let in_chain = Cell::new(false);
             let pose = hierarchy
-                .world_pose(entity)
+                .world_pose_with(entity, |ancestor, transform| {
+                    if joints.entities().any(|joint| joint == ancestor) {
+                        in_chain.set(true);
+                    }
+                    *transform
+                })
                 .ok_or(IkProblem::TargetMissing(entity))?;
+            if in_chain.get() {
+                return Err(IkProblem::TargetInChain(entity));
+            }
             (pose.translation(), Some(pose.rotation))
         }
         IkTarget::Position(position) => (position, None),
