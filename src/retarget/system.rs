@@ -147,9 +147,9 @@ pub(crate) fn capture_rest_on_add(
     }
 }
 
-/// Reads each side that is not resolved yet, or whose bones are gone (a
-/// character despawned and spawned anew under the same root), and sets up
-/// the transfer between the two; a side whose bones are all there is kept
+/// Reads each side that is not resolved (`None`: not yet, or its bones are
+/// gone, a character despawned and spawned anew under the same root), and
+/// sets up the transfer between the two; a side still resolved is kept
 /// (its rest pose was captured when the retarget was added).
 fn resolve(
     target_root: Entity,
@@ -158,18 +158,10 @@ fn resolve(
     reader: &SkeletonReader,
     hierarchy: &IkHierarchy,
 ) -> Result<(), (IkProblem, String)> {
-    let alive = |side: &Option<Side>| {
-        side.as_ref().is_some_and(|side| {
-            side.entities
-                .iter()
-                .all(|&bone| hierarchy.transforms.contains(bone))
-        })
-    };
-    let (keep_source, keep_target) = (alive(&state.source), alive(&state.target));
-    if keep_source && keep_target {
+    if state.source.is_some() && state.target.is_some() {
         return Ok(());
     }
-    let source = match state.source.take().filter(|_| keep_source) {
+    let source = match state.source.take() {
         Some(source) => source,
         None => read_side(
             retarget.source,
@@ -178,7 +170,7 @@ fn resolve(
             hierarchy,
         )?,
     };
-    let target = match state.target.take().filter(|_| keep_target) {
+    let target = match state.target.take() {
         Some(target) => target,
         None => {
             let target = read_side(target_root, retarget.target_map.as_ref(), reader, hierarchy)?;
@@ -196,6 +188,26 @@ fn resolve(
     state.source = Some(source);
     state.target = Some(target);
     Ok(())
+}
+
+/// `source`'s bones' local transforms into `locals`; `false` when it is not
+/// resolved or one of its bones is gone.
+fn read_locals(
+    source: Option<&Side>,
+    locals: &mut Vec<Transform>,
+    hierarchy: &IkHierarchy,
+) -> bool {
+    locals.clear();
+    let Some(source) = source else {
+        return false;
+    };
+    for entity in &source.entities {
+        match hierarchy.transforms.get(*entity) {
+            Ok(transform) => locals.push(*transform),
+            Err(_) => return false,
+        }
+    }
+    true
 }
 
 /// [`retarget_poses`]'s buffers, kept across frames: each retarget's
@@ -242,23 +254,40 @@ pub(crate) fn retarget_poses(
             if hierarchy.transforms.get(retarget.source).is_err() {
                 return Err(IkProblem::SourceMissing(retarget.source));
             }
-            resolve(target_root, retarget, state, &reader, &hierarchy).map_err(
-                |(problem, error)| {
-                    state.map_error = Some(error);
-                    problem
-                },
-            )?;
+            // This frame's poses of both sides; a side with a bone gone
+            // (its character respawned under the same root) is read again.
+            // The target's own pose is taken in, to be given back when the
+            // retarget is off or goes.
+            let target_gone = state.target.is_some()
+                && state.ledger.entries_mut().iter_mut().any(|entry| {
+                    match hierarchy.transforms.get(entry.entity) {
+                        Ok(transform) => {
+                            entry.pre_ik(transform);
+                            false
+                        }
+                        Err(_) => true,
+                    }
+                });
+            if target_gone {
+                state.target = None;
+            }
+            if !read_locals(state.source.as_ref(), source_locals, &hierarchy) {
+                state.source = None;
+            }
+            if state.source.is_none() || state.target.is_none() {
+                resolve(target_root, retarget, state, &reader, &hierarchy).map_err(
+                    |(problem, error)| {
+                        state.map_error = Some(error);
+                        problem
+                    },
+                )?;
+                // A side just read has every bone (`read_side` takes only
+                // bones with a `Transform`).
+                read_locals(state.source.as_ref(), source_locals, &hierarchy);
+            }
             let (Some(source), Some(target)) = (&state.source, &state.target) else {
                 return Err(IkProblem::NotHumanoid);
             };
-            source_locals.clear();
-            for entity in &source.entities {
-                let transform = hierarchy
-                    .transforms
-                    .get(*entity)
-                    .map_err(|_| IkProblem::BadJoint(*entity))?;
-                source_locals.push(*transform);
-            }
             state.transfer.transfer_pose(
                 &source.skeleton,
                 source_locals,
@@ -266,13 +295,6 @@ pub(crate) fn retarget_poses(
                 &retarget.settings,
                 target_locals,
             );
-            // The target's own pose (its animation, or its rest) is taken
-            // in, to be given back when the retarget is off or goes.
-            for entry in state.ledger.entries_mut() {
-                if let Ok(transform) = hierarchy.transforms.get(entry.entity) {
-                    entry.pre_ik(transform);
-                }
-            }
             let locals = &*target_locals;
             state.ledger.queue_with(writes, |index, _| LocalPose {
                 rotation: locals[index].rotation,
@@ -296,13 +318,8 @@ pub(crate) fn retarget_poses(
             Ok(())
         })();
         let problem = outcome.err();
-        if matches!(
-            problem,
-            Some(IkProblem::BoneNotFound | IkProblem::BadJoint(_) | IkProblem::SourceMissing(_))
-        ) {
-            // Read the source again next frame (a scene may still be
-            // spawning, or `source` now names another character); the
-            // target is read again only when its bones are gone.
+        if matches!(problem, Some(IkProblem::SourceMissing(_))) {
+            // Read the source again once `source` names a live character.
             state.source = None;
         }
         state.log.record(
