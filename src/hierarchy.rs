@@ -157,7 +157,7 @@ impl HierarchyReader<'_, '_> {
     }
 
     /// [`world_pose`](Self::world_pose), with each entity's local transform
-    /// passed through `local` first (the pre-IK pose of bones IK moved).
+    /// passed through `local` first (an entity's pose as a feature sees it).
     pub fn world_pose_with(
         &self,
         entity: Entity,

@@ -26,6 +26,7 @@ mod timings;
 pub use chains::{CcdIk, ChainsPlugin, IkChainState, IkJointLimit, IkPole, IkTarget, TwoBoneIk};
 pub use ik_gizmos_hidden::IkGizmosHidden;
 pub use plugins::IkPlugin;
+pub use pose_ledger::PreIkPose;
 pub use problem::IkProblem;
 pub use schedule::IkSystems;
 pub use timings::IkTimings;

@@ -1,30 +1,41 @@
 //! The pose ledger: for every bone an IK feature writes (a chain's joints,
 //! a foot-planting rig's pelvis and legs, a retarget's target bones), the
-//! bone's pre-IK value and what IK wrote, and the one way those writes are
+//! bone's pre-IK pose and what IK wrote, and the one way those writes are
 //! queued and made.
 //!
-//! Every frame a feature takes each bone's pre-IK local transform
-//! ([`BoneEntry::pre_ik`]): the `Transform` as the animation left it, or,
-//! when nothing rewrote it since IK did, the value before that write, so IK
-//! never builds up on bones without curves. It solves from that, then
-//! queues its result into a write buffer ([`PoseLedger::queue_with`]: all
-//! of it or, when any value is not finite, none of it), its pre-IK pose
-//! ([`PoseLedger::queue_base`]: disabled, weight 0, a failed solve) or, for
-//! bones it lets go of, the pose it found them in
-//! ([`PoseLedger::queue_restore`]). One write pass ([`write_bones`]) puts
-//! the buffers into the `Transform`s.
+//! Every bone IK ever wrote carries a [`PreIkPose`]: its pose before IK
+//! and what IK left in it. At the start of the IK systems each frame
+//! ([`restore_pre_ik_poses`]), a bone that nothing rewrote since IK did
+//! goes back to its pre-IK pose, and a bone the animation (or the user)
+//! rewrote takes that as its new pre-IK pose. So every feature solves
+//! from the animated pose, IK never builds up on bones without curves,
+//! chains of any kind that share a bone solve it from the same pose, and
+//! a bone that no feature writes any more (its chain removed, disabled or
+//! failing) is back in its pre-IK pose the same frame. The features then
+//! run in their order ([`IkSystems`](crate::schedule::IkSystems)), each
+//! from the pose the ones before it left.
+//!
+//! A feature keeps the bones it writes in a [`PoseLedger`] (with each
+//! bone's pose as it found it this frame, to blend with), queues its
+//! result into a write buffer ([`PoseLedger::queue_with`]: all of it or,
+//! when any value is not finite, none of it), and one write pass
+//! ([`write_bones`]) puts the buffers into the `Transform`s and the
+//! [`PreIkPose`]s.
 
-use bevy::ecs::component::{Component, Mutable};
+use bevy::app::{AnimationSystems, App, Plugin, PostUpdate};
+use bevy::ecs::change_detection::DetectChangesMut;
+use bevy::ecs::component::Component;
 use bevy::ecs::entity::Entity;
-use bevy::ecs::lifecycle::Remove;
-use bevy::ecs::observer::On;
-use bevy::ecs::system::Query;
+use bevy::ecs::schedule::IntoScheduleConfigs;
+use bevy::ecs::system::{Commands, Local, Query, SystemParam};
 use bevy::math::{Quat, Vec3};
+use bevy::prelude::ReflectComponent;
 use bevy::reflect::Reflect;
 use bevy::transform::components::Transform;
 
 use crate::hierarchy::IkHierarchy;
 use crate::problem::IkProblem;
+use crate::schedule::{IkSystems, configure_ik_sets};
 
 /// Which parts of a bone's local transform a feature writes.
 #[derive(Clone, Copy, Debug, PartialEq, Eq, Reflect)]
@@ -84,55 +95,113 @@ impl LocalPose {
     }
 }
 
-/// One bone a feature writes: what its pose was before IK and what IK
-/// wrote last, so the next frame can tell an animation update from IK's own
-/// write.
+/// On a bone IK has written: the bone's local rotation and translation
+/// before IK (the animated pose, or the pose it was given), and what IK
+/// left in it last. Added by the IK plugins to the bones they write, and
+/// kept after (a bone nothing writes is merely left as it is); read it to
+/// know a bone's pose before IK after the IK systems ran.
+#[derive(Component, Clone, Copy, Debug, Reflect)]
+#[reflect(Component, Debug)]
+pub struct PreIkPose {
+    base: LocalPose,
+    written: LocalPose,
+}
+
+impl PreIkPose {
+    /// The bone's local rotation before IK, this frame.
+    pub fn rotation(&self) -> Quat {
+        self.base.rotation
+    }
+
+    /// The bone's local translation before IK, this frame.
+    pub fn translation(&self) -> Vec3 {
+        self.base.translation
+    }
+
+    /// The pose to start this frame's IK from, given the bone's pose now:
+    /// in each of rotation and translation, the pre-IK value when nothing
+    /// rewrote it since IK did (`current` is what IK wrote), else
+    /// `current`, which becomes the pre-IK value.
+    #[inline]
+    fn restore(&mut self, current: LocalPose) -> LocalPose {
+        if current.rotation != self.written.rotation {
+            self.base.rotation = current.rotation;
+        }
+        if current.translation != self.written.translation {
+            self.base.translation = current.translation;
+        }
+        self.written = self.base;
+        self.base
+    }
+}
+
+/// At the start of the IK systems: every bone IK wrote goes back to its
+/// pre-IK pose, unless something rewrote it since (the animation, the
+/// user), which is then its pre-IK pose (see the [module](self) docs).
+pub(crate) fn restore_pre_ik_poses(mut bones: Query<(&mut Transform, &mut PreIkPose)>) {
+    for (mut transform, mut record) in &mut bones {
+        let current = LocalPose::of(&transform);
+        let restored = record.bypass_change_detection().restore(current);
+        if restored != current {
+            transform.rotation = restored.rotation;
+            transform.translation = restored.translation;
+        }
+    }
+}
+
+/// Adds the pre-IK pose restore ([`restore_pre_ik_poses`]) and orders the
+/// IK sets; every IK feature's plugin adds it, so any of them works alone.
+pub(crate) struct PoseLedgerPlugin;
+
+impl Plugin for PoseLedgerPlugin {
+    fn build(&self, app: &mut App) {
+        configure_ik_sets(app);
+        app.register_type::<PreIkPose>().add_systems(
+            PostUpdate,
+            restore_pre_ik_poses
+                .after(AnimationSystems)
+                .before(IkSystems::Retarget),
+        );
+    }
+}
+
+/// Adds [`PoseLedgerPlugin`] unless it is there.
+pub(crate) fn add_pose_ledger(app: &mut App) {
+    if !app.is_plugin_added::<PoseLedgerPlugin>() {
+        app.add_plugins(PoseLedgerPlugin);
+    }
+}
+
+/// One bone a feature writes, and its pose as the feature found it this
+/// frame (the pre-IK pose, or what the features before this one left).
 #[derive(Clone, Copy, Debug, Reflect)]
 pub(crate) struct BoneEntry {
     pub entity: Entity,
     channels: Channels,
-    /// The bone's local pose before IK (the animated pose), in `channels`.
-    base: LocalPose,
-    /// What IK wrote last, in `channels`.
-    written: LocalPose,
+    /// The bone's local pose as found this frame, in `channels`.
+    found: LocalPose,
 }
 
 impl BoneEntry {
-    /// The bone's pre-IK rotation (see [`pre_ik`](Self::pre_ik)).
+    /// The bone's rotation as found this frame (see [`take`](Self::take)).
     #[inline]
     pub fn base_rotation(&self) -> Quat {
-        self.base.rotation
+        self.found.rotation
     }
 
-    /// The bone's pre-IK translation.
+    /// The bone's translation as found this frame.
     #[inline]
     pub fn base_translation(&self) -> Vec3 {
-        self.base.translation
+        self.found.translation
     }
 
-    /// The bone's pre-IK local transform, given its `Transform` now: in
-    /// each channel IK writes, `current` when something else (the
-    /// animation, the user) wrote it since IK did, which then becomes the
-    /// new base; else the base, the value before IK's last write. The
-    /// channels IK does not write are `current`'s.
+    /// Takes the bone's `Transform` as found this frame: the pose to solve
+    /// from and blend with (the pre-IK pose is restored before the IK
+    /// systems run).
     #[inline]
-    pub fn pre_ik(&mut self, current: &Transform) -> Transform {
-        let mut local = *current;
-        if self.channels.rotation() {
-            local.rotation = pre_ik_value(
-                current.rotation,
-                &mut self.base.rotation,
-                self.written.rotation,
-            );
-        }
-        if self.channels.translation() {
-            local.translation = pre_ik_value(
-                current.translation,
-                &mut self.base.translation,
-                self.written.translation,
-            );
-        }
-        local
+    pub fn take(&mut self, current: &Transform) -> Transform {
+        self.found = LocalPose::of(current);
+        *current
     }
 
     /// Queues `pose` into the bone's channels: a write per channel.
@@ -154,24 +223,30 @@ impl BoneEntry {
     }
 }
 
-/// The pre-IK value of a property IK writes every frame: `current` when
-/// something else wrote it since IK did (`current != written`), which then
-/// becomes the new `base`; else `base`. Solving from this every frame is
-/// what keeps IK from building up on bones without animation curves.
-#[inline]
-fn pre_ik_value<T: PartialEq + Copy>(current: T, base: &mut T, written: T) -> T {
-    if current != written {
-        *base = current;
-    }
-    *base
-}
-
 /// What the write pass puts into a bone's `Transform` (one channel: 32
 /// bytes, so the batches' write buffers stay small).
 #[derive(Clone, Copy, Debug)]
 pub(crate) enum BoneWrite {
     Rotation(Entity, Quat),
     Translation(Entity, Vec3),
+}
+
+impl BoneWrite {
+    #[inline]
+    fn entity(self) -> Entity {
+        match self {
+            Self::Rotation(entity, _) | Self::Translation(entity, _) => entity,
+        }
+    }
+
+    /// Puts the write into `pose`.
+    #[inline]
+    fn apply(self, pose: &mut LocalPose) {
+        match self {
+            Self::Rotation(_, rotation) => pose.rotation = rotation,
+            Self::Translation(_, translation) => pose.translation = translation,
+        }
+    }
 }
 
 /// The bones one rig (a chain, a foot-planting rig, a retarget) writes, in
@@ -208,21 +283,18 @@ impl PoseLedger {
         self.entries.len() == entities.len() && self.entities().eq(entities.iter().copied())
     }
 
-    /// Forgets every bone (after [`queue_restore`](Self::queue_restore),
-    /// when they are let go of).
+    /// Forgets every bone (they are found again; the ones no longer
+    /// written are back in their pre-IK pose next frame).
     pub fn clear(&mut self) {
         self.entries.clear();
     }
 
-    /// Starts keeping `entity`, whose `Transform` is `current` (its pose
-    /// now is its pre-IK pose).
+    /// Starts keeping `entity`, whose `Transform` is `current`.
     pub fn push(&mut self, entity: Entity, channels: Channels, current: &Transform) {
-        let pose = LocalPose::of(current);
         self.entries.push(BoneEntry {
             entity,
             channels,
-            base: pose,
-            written: pose,
+            found: LocalPose::of(current),
         });
     }
 
@@ -231,7 +303,7 @@ impl PoseLedger {
     /// (`NonFiniteResult`).
     #[inline]
     pub fn queue_with(
-        &mut self,
+        &self,
         writes: &mut Vec<BoneWrite>,
         mut pose_of: impl FnMut(usize, &BoneEntry) -> LocalPose,
     ) -> Result<(), IkProblem> {
@@ -244,55 +316,7 @@ impl PoseLedger {
             }
             entry.queue(pose, writes);
         }
-        // All of it is queued: remember it as written (read back from the
-        // writes, a channel each, in order).
-        let mut queued = writes[queued..].iter();
-        for entry in &mut self.entries {
-            let mut pose = entry.written;
-            if entry.channels.rotation()
-                && let Some(BoneWrite::Rotation(_, rotation)) = queued.next()
-            {
-                pose.rotation = *rotation;
-            }
-            if entry.channels.translation()
-                && let Some(BoneWrite::Translation(_, translation)) = queued.next()
-            {
-                pose.translation = *translation;
-            }
-            entry.written = pose;
-        }
         Ok(())
-    }
-
-    /// Queues every bone's pre-IK pose (a rig that is off, or whose solve
-    /// failed), as last taken by [`BoneEntry::pre_ik`].
-    pub fn queue_base(&mut self, writes: &mut Vec<BoneWrite>) {
-        for entry in &mut self.entries {
-            entry.queue(entry.base, writes);
-            entry.written = entry.base;
-        }
-    }
-
-    /// Queues the pre-IK pose of every bone IK wrote to and nothing else
-    /// wrote since (a bone something else wrote keeps that): what a rig
-    /// gives back when it lets go of its bones.
-    pub fn queue_restore(&mut self, transforms: &Query<&Transform>, writes: &mut Vec<BoneWrite>) {
-        for entry in &mut self.entries {
-            let Ok(current) = transforms.get(entry.entity) else {
-                continue;
-            };
-            let current = LocalPose::of(current);
-            let mut restored = entry.written;
-            if entry.channels.rotation() && current.rotation == entry.written.rotation {
-                writes.push(BoneWrite::Rotation(entry.entity, entry.base.rotation));
-                restored.rotation = entry.base.rotation;
-            }
-            if entry.channels.translation() && current.translation == entry.written.translation {
-                writes.push(BoneWrite::Translation(entry.entity, entry.base.translation));
-                restored.translation = entry.base.translation;
-            }
-            entry.written = restored;
-        }
     }
 }
 
@@ -309,48 +333,54 @@ pub(crate) fn blend_rotation(base: Quat, solved: Quat, weight: f32) -> Quat {
     }
 }
 
-/// The write pass: the queued writes go into the `Transform`s, in order;
-/// change detection is touched only where a value changes.
-pub(crate) fn write_bones(writes: impl Iterator<Item = BoneWrite>, hierarchy: &mut IkHierarchy) {
-    for write in writes {
-        match write {
-            BoneWrite::Rotation(entity, rotation) => {
-                if let Ok(mut transform) = hierarchy.transforms.get_mut(entity)
-                    && transform.rotation != rotation
-                {
-                    transform.rotation = rotation;
-                }
+/// The hierarchy, and the write pass into it: what an IK system that
+/// writes bones takes.
+#[derive(SystemParam)]
+pub(crate) struct PoseWriter<'w, 's> {
+    pub hierarchy: IkHierarchy<'w, 's>,
+    /// The bones' pre-IK records, to note what IK wrote.
+    records: Query<'w, 's, &'static mut PreIkPose>,
+    /// To give a bone written for the first time its record.
+    commands: Commands<'w, 's>,
+    /// Bones written for the first time in this pass, until their records
+    /// are added.
+    new: Local<'s, Vec<(Entity, PreIkPose)>>,
+}
+
+impl PoseWriter<'_, '_> {
+    /// The write pass: the queued writes go into the `Transform`s, in
+    /// order, and into the bones' [`PreIkPose`]s (a bone written for the
+    /// first time gets one, its pose before this write being its pre-IK
+    /// pose); change detection is touched only where a value changes.
+    pub fn write(&mut self, writes: impl Iterator<Item = BoneWrite>) {
+        for write in writes {
+            let entity = write.entity();
+            let Ok(mut transform) = self.hierarchy.transforms.get_mut(entity) else {
+                continue;
+            };
+            let before = LocalPose::of(&transform);
+            let mut after = before;
+            write.apply(&mut after);
+            if after != before {
+                transform.rotation = after.rotation;
+                transform.translation = after.translation;
             }
-            BoneWrite::Translation(entity, translation) => {
-                if let Ok(mut transform) = hierarchy.transforms.get_mut(entity)
-                    && transform.translation != translation
-                {
-                    transform.translation = translation;
-                }
+            if let Ok(mut record) = self.records.get_mut(entity) {
+                write.apply(&mut record.bypass_change_detection().written);
+            } else if let Some((_, record)) = self.new.iter_mut().find(|(e, _)| *e == entity) {
+                write.apply(&mut record.written);
+            } else {
+                let record = PreIkPose {
+                    base: before,
+                    written: after,
+                };
+                self.new.push((entity, record));
             }
         }
-    }
-}
-
-/// A component that keeps the ledger of the bones its rig writes (a
-/// chain's, a foot-planting rig's or a retarget's state).
-pub(crate) trait LedgerOwner: Component<Mutability = Mutable> {
-    fn ledger_mut(&mut self) -> &mut PoseLedger;
-}
-
-/// When a rig's component `C` goes (removed, or its entity despawned),
-/// gives its bones, as kept by its state `S`, back the pose IK found them
-/// in, so nothing stays bent by a rig that no longer exists.
-pub(crate) fn release_removed<C: Component, S: LedgerOwner>(
-    remove: On<Remove, C>,
-    mut states: Query<&mut S>,
-    mut hierarchy: IkHierarchy,
-) {
-    if let Ok(mut state) = states.get_mut(remove.entity) {
-        let ledger = state.ledger_mut();
-        let mut writes = Vec::new();
-        ledger.queue_restore(&hierarchy.reader().transforms, &mut writes);
-        ledger.clear();
-        write_bones(writes.into_iter(), &mut hierarchy);
+        for (entity, record) in self.new.drain(..) {
+            // `if_new`: a feature earlier this frame may have added it, in
+            // a schedule without a sync point between the two.
+            self.commands.entity(entity).try_insert_if_new(record);
+        }
     }
 }

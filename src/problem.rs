@@ -120,7 +120,7 @@ impl IkProblem {
                 "in a leg, the ankle's parent must be the knee and the knee's parent the hip".into()
             }
             Self::SourceMissing(e) => format!(
-                "its source entity {e} does not exist (despawned?); the target keeps its last pose until `source` names a live character root"
+                "its source entity {e} does not exist (despawned?); the target is left in its own pose until `source` names a live character root"
             ),
             Self::NotHumanoid => {
                 "its source or target is not (yet) a complete humanoid skeleton: has its scene loaded? (RetargetState::map_error says which bones)".into()

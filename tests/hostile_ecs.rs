@@ -328,12 +328,21 @@ fn retarget_source_despawned_mid_clip() {
     app.world_mut()
         .entity_mut(target.root)
         .insert(Retarget::from(source.root));
+    let own_thigh = app
+        .world()
+        .get::<Transform>(target.get(Bone::UpperLegL))
+        .unwrap()
+        .rotation;
     run("retarget before despawn", &mut app, 30);
     let thigh = app
         .world()
         .get::<Transform>(target.get(Bone::UpperLegL))
         .unwrap()
         .rotation;
+    assert!(
+        thigh.angle_between(own_thigh) > 0.01,
+        "the retarget drove the thigh"
+    );
     app.world_mut().entity_mut(source.root).despawn();
     let warnings = run("retarget source despawned", &mut app, 60);
     assert_eq!(warnings.len(), 1, "{warnings:?}");
@@ -343,11 +352,12 @@ fn retarget_source_despawned_mid_clip() {
     );
     let state = app.world().get::<RetargetState>(target.root).unwrap();
     assert!(state.problem().is_some());
-    // The target keeps the last pose it was given.
+    // Like any IK feature whose solve stopped, the retarget leaves the
+    // target in its own (pre-IK) pose.
     let now = app
         .world()
         .get::<Transform>(target.get(Bone::UpperLegL))
         .unwrap()
         .rotation;
-    assert_eq!(now, thigh);
+    assert_eq!(now, own_thigh);
 }

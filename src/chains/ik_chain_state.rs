@@ -3,13 +3,13 @@ use bevy::ecs::entity::Entity;
 use bevy::prelude::ReflectComponent;
 use bevy::reflect::Reflect;
 
-use crate::pose_ledger::{LedgerOwner, PoseLedger};
+use crate::pose_ledger::PoseLedger;
 use crate::problem::{IkProblem, ProblemLog};
 use crate::solvers::JointConstraint;
 
 /// A chain's lasting state, added with [`TwoBoneIk`](super::TwoBoneIk)
-/// and [`CcdIk`](super::CcdIk): its joints and their pre-IK pose (to solve
-/// from it every frame, so nothing builds up), each joint's limit, and the
+/// and [`CcdIk`](super::CcdIk): its joints (their pre-IK pose is on each
+/// joint, a [`PreIkPose`](crate::PreIkPose)), each joint's limit, and the
 /// last result, for debugging and UIs. What a frame's solve needs besides
 /// lives in the solve systems' scratch.
 #[derive(Component, Reflect, Clone, Debug)]
@@ -72,11 +72,5 @@ impl IkChainState {
     pub(crate) fn set_result(&mut self, error: f32, iterations: u32) {
         self.error = error;
         self.iterations = iterations;
-    }
-}
-
-impl LedgerOwner for IkChainState {
-    fn ledger_mut(&mut self) -> &mut PoseLedger {
-        &mut self.ledger
     }
 }

@@ -6,18 +6,19 @@ use super::ik_chain_state::IkChainState;
 use super::ik_joint_limit::IkJointLimit;
 use super::systems::{solve_ccd_chains, solve_two_bone_chains};
 use super::two_bone_ik::TwoBoneIk;
-use crate::pose_ledger::release_removed;
-use crate::schedule::{IkSystems, configure_ik_sets};
+use crate::pose_ledger::add_pose_ledger;
+use crate::schedule::IkSystems;
 
-/// Solves [`TwoBoneIk`] and [`CcdIk`] chains in [`IkSystems::Solve`], and
-/// gives a chain's joints their pre-IK pose back when its component goes.
+/// Solves [`TwoBoneIk`] and [`CcdIk`] chains in [`IkSystems::Solve`]; a
+/// chain's joints are back in their pre-IK pose at the next IK pass after
+/// its component goes ([`PreIkPose`](crate::PreIkPose)).
 /// Part of [`IkPlugin`](crate::IkPlugin).
 #[derive(Default)]
 pub struct ChainsPlugin;
 
 impl Plugin for ChainsPlugin {
     fn build(&self, app: &mut App) {
-        configure_ik_sets(app);
+        add_pose_ledger(app);
         app.register_type::<TwoBoneIk>()
             .register_type::<CcdIk>()
             .register_type::<IkJointLimit>()
@@ -27,8 +28,6 @@ impl Plugin for ChainsPlugin {
                 (solve_ccd_chains, solve_two_bone_chains)
                     .chain()
                     .in_set(IkSystems::Solve),
-            )
-            .add_observer(release_removed::<TwoBoneIk, IkChainState>)
-            .add_observer(release_removed::<CcdIk, IkChainState>);
+            );
     }
 }

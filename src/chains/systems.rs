@@ -2,15 +2,16 @@
 //!
 //! Every frame, for each chain:
 //! 1. resolve its joints (the end and its ancestors);
-//! 2. take each joint's pre-IK rotation: the `Transform` as the animation
-//!    left it, or, when nothing rewrote it since IK did, the pose before
-//!    that write (so IK never builds up on bones without curves);
+//! 2. take each joint's rotation: its pre-IK one (the
+//!    [pose ledger](crate::pose_ledger) restored it before the IK systems
+//!    ran, so IK never builds up on bones without curves), or what a
+//!    feature earlier in the frame made of it;
 //! 3. rebuild world poses from that pose (`GlobalTransform` is stale here);
 //! 4. solve, blend with the pre-IK pose by `weight`, and queue the local
 //!    rotations, but only finite ones.
 //!
-//! Steps 2 and 4 are the [pose ledger](crate::pose_ledger)'s, shared with
-//! foot planting and retargeting.
+//! Steps 2 and 4 are the pose ledger's, shared with foot planting and
+//! retargeting.
 //!
 //! The chains are handed out in batches of 64 to one task per compute
 //! thread, each task taking the next batch as it finishes one; they read
@@ -42,8 +43,8 @@ use super::ik_joint_limit::IkJointLimit;
 use super::ik_target::{IkPole, IkTarget};
 use super::two_bone_ik::TwoBoneIk;
 use crate::batches::{CacheLine, drain_in_order, frames_for, reuse_vec, solve_in_batches};
-use crate::hierarchy::{HierarchyReader, IkHierarchy, WorldPose, uniform_scale};
-use crate::pose_ledger::{BoneWrite, Channels, LocalPose, PoseLedger, blend_rotation, write_bones};
+use crate::hierarchy::{HierarchyReader, WorldPose, uniform_scale};
+use crate::pose_ledger::{BoneWrite, Channels, LocalPose, PoseLedger, PoseWriter, blend_rotation};
 use crate::problem::IkProblem;
 use crate::solvers::{
     CcdChain, CcdReport, CcdSettings, CcdSolver, JointConstraint, JointLimit, JointPose,
@@ -60,7 +61,7 @@ pub(crate) fn solve_ccd_chains(
     mut chains: Query<(Entity, &CcdIk, &mut IkChainState)>,
     limits: Query<Ref<'static, IkJointLimit>>,
     changed_limits: Query<(), Changed<IkJointLimit>>,
-    mut hierarchy: IkHierarchy,
+    mut writer: PoseWriter,
     mut scratch: Local<ChainScratch<CcdIk, CcdBatch, CcdSettings>>,
     timings: Option<ResMut<IkTimings>>,
 ) {
@@ -72,7 +73,7 @@ pub(crate) fn solve_ccd_chains(
     solve_chains_in_batches(
         &mut chains,
         &mut scratch,
-        &mut hierarchy,
+        &mut writer,
         |chains, batch, writes, hierarchy| {
             solve_ccd_batch(chains, batch, writes, limits, hierarchy)
         },
@@ -86,7 +87,7 @@ pub(crate) fn solve_ccd_chains(
 fn solve_chains_in_batches<C: Component, B: Default + Send, S: Send>(
     chains: &mut Query<(Entity, &C, &mut IkChainState)>,
     scratch: &mut ChainScratch<C, B, S>,
-    hierarchy: &mut IkHierarchy,
+    writer: &mut PoseWriter,
     solve_batch: impl Fn(&mut [ChainItem<'_, C, S>], &mut B, &mut Vec<BoneWrite>, &HierarchyReader)
     + Sync,
 ) {
@@ -109,12 +110,12 @@ fn solve_chains_in_batches<C: Component, B: Default + Send, S: Send>(
                 frame,
             }),
     );
-    let reader = hierarchy.reader();
+    let reader = writer.hierarchy.reader();
     solve_in_batches(&mut list, writes, tasks, |chains, writes, batch| {
         solve_batch(chains, batch, writes, &reader);
     });
     *items = reuse_vec(list);
-    write_bones(drain_in_order(writes), hierarchy);
+    writer.write(drain_in_order(writes));
 }
 
 /// A chain as the solve systems hand it around: its end joint, its
@@ -312,8 +313,8 @@ fn solve_ccd_batch(
 ) {
     batch.set_up.scaled_len = 0;
     for chain in chains.iter_mut() {
-        let outcome = set_up_ccd_chain(chain, &mut batch.set_up, writes, limits, hierarchy);
-        set_up_done(chain, outcome, writes, hierarchy);
+        let outcome = set_up_ccd_chain(chain, &mut batch.set_up, limits, hierarchy);
+        set_up_done(chain, outcome, hierarchy);
     }
     let mut solving: Vec<CcdChain<'_>> = reuse_vec(core::mem::take(&mut batch.chains));
     for chain in chains.iter_mut() {
@@ -347,7 +348,7 @@ fn solve_ccd_batch(
                 &batch.set_up.scaled,
                 writes,
             );
-            conclude(chain, outcome, writes, hierarchy);
+            conclude(chain, outcome, hierarchy);
         }
     }
 }
@@ -357,28 +358,24 @@ fn solve_ccd_batch(
 fn set_up_done<C: ChainComponent, S>(
     chain: &mut ChainItem<'_, C, S>,
     outcome: Result<Option<PendingSolve<S>>, IkProblem>,
-    writes: &mut Vec<BoneWrite>,
     hierarchy: &HierarchyReader,
 ) {
     match outcome {
         Ok(Some(pending)) => chain.frame.pending = Some(pending),
-        Ok(None) => conclude(chain, Ok(None), writes, hierarchy),
-        Err(problem) => conclude(chain, Err(problem), writes, hierarchy),
+        Ok(None) => conclude(chain, Ok(None), hierarchy),
+        Err(problem) => conclude(chain, Err(problem), hierarchy),
     }
 }
 
 /// Steps 1 to 3 and the solve's input; `None` when the chain is off (its
-/// pre-IK pose is queued).
+/// pre-IK pose stays).
 fn set_up_ccd_chain(
     chain: &mut ChainItem<'_, CcdIk, CcdSettings>,
     set_up: &mut SetUpScratch,
-    writes: &mut Vec<BoneWrite>,
     limits: JointLimits,
     hierarchy: &HierarchyReader,
 ) -> Result<Option<PendingSolve<CcdSettings>>, IkProblem> {
-    let Some((target, end_rotation)) =
-        begin_set_up(chain, set_up, writes, hierarchy, Some(limits))?
-    else {
+    let Some((target, end_rotation)) = begin_set_up(chain, set_up, hierarchy, Some(limits))? else {
         return Ok(None);
     };
     Ok(Some(PendingSolve {
@@ -436,17 +433,12 @@ fn apply_ccd_solution(
 /// chains per SIMD instruction), and the results applied.
 pub(crate) fn solve_two_bone_chains(
     mut chains: Query<(Entity, &TwoBoneIk, &mut IkChainState)>,
-    mut hierarchy: IkHierarchy,
+    mut writer: PoseWriter,
     mut scratch: Local<ChainScratch<TwoBoneIk, TwoBoneBatch, TwoBoneSettings>>,
     timings: Option<ResMut<IkTimings>>,
 ) {
     let started = Instant::now();
-    solve_chains_in_batches(
-        &mut chains,
-        &mut scratch,
-        &mut hierarchy,
-        solve_two_bone_batch,
-    );
+    solve_chains_in_batches(&mut chains, &mut scratch, &mut writer, solve_two_bone_batch);
     record_ik_time(timings, IkPhase::Solve, started);
 }
 
@@ -468,7 +460,7 @@ fn solve_two_bone_batch(
     batch.chains.clear();
     batch.set_up.scaled_len = 0;
     for chain in chains.iter_mut() {
-        let mut outcome = set_up_two_bone_chain(chain, &mut batch.set_up, writes, hierarchy);
+        let mut outcome = set_up_two_bone_chain(chain, &mut batch.set_up, hierarchy);
         if let Ok(Some(pending)) = &mut outcome {
             pending.slot = batch.chains.len();
             let poses = &chain.frame.poses;
@@ -477,7 +469,7 @@ fn solve_two_bone_batch(
                 .chains
                 .push(TwoBoneChain::new(joints, pending.target, pending.settings));
         }
-        set_up_done(chain, outcome, writes, hierarchy);
+        set_up_done(chain, outcome, hierarchy);
     }
     solve_two_bone_many(&mut batch.chains);
     for chain in chains.iter_mut() {
@@ -485,20 +477,19 @@ fn solve_two_bone_batch(
             let solved = &batch.chains[pending.slot];
             let outcome =
                 apply_two_bone_solution(chain, solved, pending, &batch.set_up.scaled, writes);
-            conclude(chain, outcome, writes, hierarchy);
+            conclude(chain, outcome, hierarchy);
         }
     }
 }
 
 /// Steps 1 to 3 and the solve's input; `None` when the chain is off (its
-/// pre-IK pose is queued).
+/// pre-IK pose stays).
 fn set_up_two_bone_chain(
     chain: &mut ChainItem<'_, TwoBoneIk, TwoBoneSettings>,
     set_up: &mut SetUpScratch,
-    writes: &mut Vec<BoneWrite>,
     hierarchy: &HierarchyReader,
 ) -> Result<Option<PendingSolve<TwoBoneSettings>>, IkProblem> {
-    let Some((target, end_rotation)) = begin_set_up(chain, set_up, writes, hierarchy, None)? else {
+    let Some((target, end_rotation)) = begin_set_up(chain, set_up, hierarchy, None)? else {
         return Ok(None);
     };
     let ik = chain.ik;
@@ -615,21 +606,20 @@ chain_component!(CcdIk, |ik: &CcdIk| ik.chain_length.max(1));
 
 /// Steps 1 to 3, the settings checked, and where the target is (and the
 /// end joint's world rotation to take, if any); `None` when the chain is
-/// off (its pre-IK pose is queued).
+/// off (its pre-IK pose stays).
 fn begin_set_up<C: ChainComponent, S>(
     chain: &mut ChainItem<'_, C, S>,
     set_up: &mut SetUpScratch,
-    writes: &mut Vec<BoneWrite>,
     hierarchy: &HierarchyReader,
     limits: Option<JointLimits>,
 ) -> Result<Option<(Vec3, Option<Quat>)>, IkProblem> {
     let ik = chain.ik;
-    begin_chain(chain, ik.bones(), set_up, writes, hierarchy, limits)?;
+    begin_chain(chain, ik.bones(), set_up, hierarchy, limits)?;
     if let Some(what) = ik.invalid_setting() {
         return Err(IkProblem::InvalidSetting(what));
     }
     if !ik.is_on() {
-        chain.state.ledger.queue_base(writes);
+        // Nothing to write: the joints are in their pre-IK pose.
         return Ok(None);
     }
     let (target, rotation) = resolve_target(ik.target(), &chain.state.ledger, hierarchy)?;
@@ -639,24 +629,14 @@ fn begin_set_up<C: ChainComponent, S>(
     )))
 }
 
-/// Records the frame's outcome and warns once per problem. On a problem
-/// that stopped the solve, the chain goes back to its pre-IK pose.
+/// Records the frame's outcome and warns once per problem. A problem that
+/// stopped the solve queued nothing: the chain keeps its pre-IK pose.
 fn conclude<C: ChainComponent, S>(
     chain: &mut ChainItem<'_, C, S>,
     outcome: Result<Option<IkProblem>, IkProblem>,
-    writes: &mut Vec<BoneWrite>,
     hierarchy: &HierarchyReader,
 ) {
-    let problem = match outcome {
-        Ok(warning) => warning,
-        Err(problem) => {
-            chain
-                .state
-                .ledger
-                .queue_restore(&hierarchy.transforms, writes);
-            Some(problem)
-        }
-    };
+    let problem = outcome.unwrap_or_else(Some);
     let end = chain.end;
     chain
         .state
@@ -670,7 +650,6 @@ fn begin_chain<C, S>(
     chain: &mut ChainItem<'_, C, S>,
     bones: usize,
     set_up: &mut SetUpScratch,
-    writes: &mut Vec<BoneWrite>,
     hierarchy: &HierarchyReader,
     limits: Option<JointLimits>,
 ) -> Result<(), IkProblem> {
@@ -696,9 +675,8 @@ fn begin_chain<C, S>(
 
     let state = &mut *chain.state;
     if !state.ledger.holds(entities) {
-        // The chain changed (first frame, or re-parenting): give the old
-        // joints back their pre-IK pose and start afresh.
-        state.ledger.queue_restore(&hierarchy.transforms, writes);
+        // The chain changed (first frame, or re-parenting): start afresh
+        // (the old joints are back in their pre-IK pose).
         state.ledger.clear();
         state.constraints.clear();
         state.limit_problem = None;
@@ -744,7 +722,7 @@ fn begin_chain<C, S>(
             .transforms
             .get(entry.entity)
             .map_err(|_| IkProblem::BadJoint(entry.entity))?;
-        let (world, pose) = parent.joint(&entry.pre_ik(transform)).ok_or_else(|| {
+        let (world, pose) = parent.joint(&entry.take(transform)).ok_or_else(|| {
             // The root's own transform is fine: the NaN is above it.
             if index == 0 && transform.is_finite() {
                 IkProblem::BadAncestor(root)
@@ -776,9 +754,7 @@ fn begin_chain<C, S>(
                 .transforms
                 .get(entry.entity)
                 .map_err(|_| IkProblem::BadJoint(entry.entity))?;
-            scaled
-                .locals
-                .push(transform.with_rotation(entry.base_rotation()));
+            scaled.locals.push(*transform);
         }
         scaled.poses.clear();
         scaled.poses.extend_from_slice(&frame.poses);

@@ -6,7 +6,7 @@ use bevy::reflect::Reflect;
 
 use super::ground::GroundHit;
 use super::plan::LegSmoothing;
-use crate::pose_ledger::{LedgerOwner, PoseLedger};
+use crate::pose_ledger::PoseLedger;
 use crate::problem::{IkProblem, ProblemLog};
 use crate::solvers::JointPose;
 
@@ -196,8 +196,7 @@ pub struct LegReport {
     pub error: f32,
 }
 
-/// Working state of a [`FootPlanting`]: its bones and their pre-IK pose
-/// (the pelvis first, then `[hip, knee, ankle]` per leg), each leg's
+/// Working state of a [`FootPlanting`]: its bones (the pelvis first, then `[hip, knee, ankle]` per leg), each leg's
 /// smoothing, and what happened last frame (for gizmos and UIs). What a
 /// frame's passes hand each other lives in the system's scratch.
 #[derive(Component, Reflect, Clone, Debug, Default)]
@@ -273,11 +272,5 @@ impl FootPlantingState {
     /// `true` when `rig` names the bones this state was resolved from.
     pub(crate) fn resolved_from(&self, rig: &FootPlanting) -> bool {
         self.bone_refs.len() == 1 + 3 * rig.legs.len() && rig.bones().eq(self.bone_refs.iter())
-    }
-}
-
-impl LedgerOwner for FootPlantingState {
-    fn ledger_mut(&mut self) -> &mut PoseLedger {
-        &mut self.ledger
     }
 }

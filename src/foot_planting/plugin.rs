@@ -5,8 +5,8 @@ use core::marker::PhantomData;
 use super::component::{FootPlanting, FootPlantingState};
 use super::ground::{GroundQuery, HeightField, HeightFieldGround};
 use super::system::plant_feet;
-use crate::pose_ledger::release_removed;
-use crate::schedule::{IkSystems, configure_ik_sets};
+use crate::pose_ledger::add_pose_ledger;
+use crate::schedule::IkSystems;
 
 /// Runs [`FootPlanting`] rigs against the ground `G`, in
 /// [`IkSystems::FootPlanting`]. Add [`IkPlugin`](crate::IkPlugin) too.
@@ -20,13 +20,12 @@ impl<G: GroundQuery> Default for FootPlantingPlugin<G> {
 
 impl<G: GroundQuery> Plugin for FootPlantingPlugin<G> {
     fn build(&self, app: &mut App) {
-        configure_ik_sets(app);
+        add_pose_ledger(app);
         #[cfg(feature = "mesh_ground")]
         app.register_type::<super::ground::Ground>();
         app.register_type::<FootPlanting>()
             .register_type::<FootPlantingState>()
             .register_type::<HeightField>()
-            .add_systems(PostUpdate, plant_feet::<G>.in_set(IkSystems::FootPlanting))
-            .add_observer(release_removed::<FootPlanting, FootPlantingState>);
+            .add_systems(PostUpdate, plant_feet::<G>.in_set(IkSystems::FootPlanting));
     }
 }

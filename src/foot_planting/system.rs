@@ -16,8 +16,8 @@ use super::component::{AnimatedLeg, BoneRef, FootPlanting, FootPlantingState, Le
 use super::ground::{GroundHit, GroundQuery};
 use super::plan::{LegSmoothing, RigFrameInput, leg_problem, pelvis_offset, plan_leg, tilt_sole};
 use crate::batches::{CacheLine, drain_in_order, frames_for, reuse_vec, solve_in_batches};
-use crate::hierarchy::{HierarchyReader, IkHierarchy, WorldPose};
-use crate::pose_ledger::{BoneWrite, Channels, LocalPose, blend_rotation, write_bones};
+use crate::hierarchy::{HierarchyReader, WorldPose};
+use crate::pose_ledger::{BoneWrite, Channels, LocalPose, PoseWriter, blend_rotation};
 use crate::problem::IkProblem;
 use crate::solvers::{JointPose, TwoBoneChain, solve_two_bone_many};
 use crate::timings::{IkPhase, IkTimings, record_ik_time};
@@ -35,7 +35,7 @@ pub(crate) fn plant_feet<G: GroundQuery>(
     time: Res<Time>,
     mut rigs: Query<(Entity, Ref<FootPlanting>, &mut FootPlantingState)>,
     mut ground: StaticSystemParam<G>,
-    mut hierarchy: IkHierarchy,
+    mut writer: PoseWriter,
     mut scratch: Local<RigScratch>,
     timings: Option<ResMut<IkTimings>>,
 ) {
@@ -59,23 +59,21 @@ pub(crate) fn plant_feet<G: GroundQuery>(
                 frame,
             }),
     );
-    let reader = hierarchy.reader();
+    let reader = writer.hierarchy.reader();
     if let Some(shared) = G::shared(&ground) {
         solve_in_batches(&mut list, writes, legs, |rigs, writes, legs| {
-            plant_batch(rigs, writes, legs, dt, &reader, |item, writes| {
-                read_rig_pass(item, writes, &reader);
+            plant_batch(rigs, writes, legs, dt, &reader, |item| {
+                read_rig_pass(item, &reader);
                 cast_rays(item, |origin, up, distance| {
                     shared.cast_down(origin, up, distance)
                 });
             });
         });
     } else {
-        // The batches are the same in both passes, so each batch's writes
-        // (bones let go of in the first, the pose in the second) stay in
-        // rig order.
-        solve_in_batches(&mut list, writes, legs, |rigs, writes, _| {
+        // The read pass queues no writes.
+        solve_in_batches(&mut list, writes, legs, |rigs, _, _| {
             for item in rigs {
-                read_rig_pass(item, writes, &reader);
+                read_rig_pass(item, &reader);
             }
         });
         for item in &mut list {
@@ -84,11 +82,11 @@ pub(crate) fn plant_feet<G: GroundQuery>(
             });
         }
         solve_in_batches(&mut list, writes, legs, |rigs, writes, legs| {
-            plant_batch(rigs, writes, legs, dt, &reader, |_, _| {});
+            plant_batch(rigs, writes, legs, dt, &reader, |_| {});
         });
     }
     *items = reuse_vec(list);
-    write_bones(drain_in_order(writes), &mut hierarchy);
+    writer.write(drain_in_order(writes));
     record_ik_time(timings, IkPhase::FootPlanting, started);
 }
 
@@ -144,18 +142,18 @@ fn plant_batch(
     legs: &mut Vec<TwoBoneChain>,
     dt: f32,
     hierarchy: &HierarchyReader,
-    mut read: impl FnMut(&mut RigItem<'_>, &mut Vec<BoneWrite>),
+    mut read: impl FnMut(&mut RigItem<'_>),
 ) {
     legs.clear();
     for item in rigs.iter_mut() {
-        read(item, writes);
+        read(item);
         plan_rig_pass(item, dt, legs);
     }
     solve_planned_rigs(rigs, legs, writes, hierarchy);
 }
 
 /// Pass 1 for one rig: [`read_rig`], its outcome kept for the next passes.
-fn read_rig_pass(item: &mut RigItem<'_>, writes: &mut Vec<BoneWrite>, hierarchy: &HierarchyReader) {
+fn read_rig_pass(item: &mut RigItem<'_>, hierarchy: &HierarchyReader) {
     let RigItem {
         root,
         rig,
@@ -165,7 +163,7 @@ fn read_rig_pass(item: &mut RigItem<'_>, writes: &mut Vec<BoneWrite>, hierarchy:
     // First frame, a bone gone, or other bones named: find them (again).
     let stale = state.ledger.len() != 1 + 3 * rig.legs.len()
         || (rig.is_changed() && !state.resolved_from(rig));
-    frame.outcome = match read_rig(*root, rig, stale, state, frame, writes, hierarchy) {
+    frame.outcome = match read_rig(*root, rig, stale, state, frame, hierarchy) {
         Ok(true) => RigPass::Read(None),
         Ok(false) => RigPass::Idle,
         Err(problem) => RigPass::Failed(problem),
@@ -211,8 +209,8 @@ fn plan_rig_pass(item: &mut RigItem<'_>, dt: f32, legs: &mut Vec<TwoBoneChain>) 
 }
 
 /// Pass 4 for a batch: its planned legs solved together, then each rig
-/// finished ([`finish_rig`]: its solved pose queued, or its pre-IK pose
-/// when it did not solve) and the frame's outcome reported (each problem
+/// finished ([`finish_rig`]: its solved pose queued; a rig that did not
+/// solve queues nothing and keeps its pre-IK pose) and the frame's outcome reported (each problem
 /// warned about once).
 fn solve_planned_rigs(
     rigs: &mut [RigItem<'_>],
@@ -237,10 +235,6 @@ fn solve_planned_rigs(
             RigPass::Idle => Ok(None),
             RigPass::Failed(problem) => Err(problem),
         };
-        if !matches!(frame.outcome, RigPass::Planned { .. }) || outcome.is_err() {
-            // Not solved: the pre-IK pose goes back.
-            state.ledger.queue_base(writes);
-        }
         let problem = outcome.unwrap_or_else(Some);
         let root = *root;
         state
@@ -258,7 +252,6 @@ fn read_rig(
     stale: bool,
     state: &mut FootPlantingState,
     frame: &mut RigFrame,
-    writes: &mut Vec<BoneWrite>,
     hierarchy: &HierarchyReader,
 ) -> Result<bool, IkProblem> {
     if let Some(what) = invalid_setting(rig) {
@@ -266,14 +259,13 @@ fn read_rig(
         return Err(IkProblem::InvalidSetting(what));
     }
     if stale {
-        resolve_bones(root, rig, state, writes, hierarchy)?;
+        resolve_bones(root, rig, state, hierarchy)?;
     }
     // The animated pose (or the pose before IK, where the animation did not
     // rewrite a bone) is what the legs are read from.
     if !take_pre_ik_pose(state, frame, hierarchy) {
-        // A bone has gone: the others get their pre-IK pose back, and the
-        // bones are found again next frame.
-        state.ledger.queue_restore(&hierarchy.transforms, writes);
+        // A bone has gone: the bones are found again next frame (the
+        // others, not written, keep their pre-IK pose).
         state.ledger.clear();
         return Err(IkProblem::BadJoint(root));
     }
@@ -476,13 +468,6 @@ fn leg_chain(
     let bones = 1 + 3 * leg..4 + 3 * leg;
     let hip = entries[bones.start].entity;
     let mut below_pelvis = false;
-    // A rig bone's local transform is its pre-IK one, read this frame.
-    let pre_ik = |entity: Entity, transform: &Transform| {
-        entries
-            .iter()
-            .position(|entry| entry.entity == entity)
-            .map_or(*transform, |index| frame.pre_ik_locals[index])
-    };
     let parent = match hierarchy.parent(hip) {
         // The usual rig: the thigh hangs from the pelvis, whose pose is
         // already known; no walk up the hierarchy.
@@ -503,7 +488,7 @@ fn leg_chain(
                 }
             }
             hierarchy
-                .world_pose_with(parent, pre_ik)
+                .world_pose(parent)
                 .ok_or(IkProblem::BadJoint(hip))?
         }
         None => WorldPose::IDENTITY,
@@ -527,16 +512,14 @@ fn leg_chain(
     })
 }
 
-/// Finds the rig's bones and checks each leg is a parent path; the bones
-/// resolved before get their pre-IK pose back.
+/// Finds the rig's bones and checks each leg is a parent path (the bones
+/// resolved before, no longer written, keep their pre-IK pose).
 fn resolve_bones(
     root: Entity,
     rig: &FootPlanting,
     state: &mut FootPlantingState,
-    writes: &mut Vec<BoneWrite>,
     hierarchy: &HierarchyReader,
 ) -> Result<(), IkProblem> {
-    state.ledger.queue_restore(&hierarchy.transforms, writes);
     state.ledger.clear();
     let find = |bone: &BoneRef| -> Result<Entity, IkProblem> {
         match bone {
@@ -572,9 +555,9 @@ fn resolve_bones(
     Ok(())
 }
 
-/// Takes in whatever the animation wrote since IK did, and keeps each
-/// bone's pre-IK local transform (the legs are rebuilt from them). `false`
-/// when a bone has gone.
+/// Keeps each bone's local transform as found (its pre-IK pose, or the
+/// retarget's): the legs are rebuilt from them. `false` when a bone has
+/// gone.
 fn take_pre_ik_pose(
     state: &mut FootPlantingState,
     frame: &mut RigFrame,
@@ -584,7 +567,7 @@ fn take_pre_ik_pose(
     frame.pre_ik_locals.clear();
     for entry in state.ledger.entries_mut() {
         match hierarchy.transforms.get(entry.entity) {
-            Ok(transform) => frame.pre_ik_locals.push(entry.pre_ik(transform)),
+            Ok(transform) => frame.pre_ik_locals.push(entry.take(transform)),
             Err(_) => {
                 all_there = false;
                 frame.pre_ik_locals.push(Transform::IDENTITY);

@@ -5,7 +5,7 @@ use bevy::reflect::Reflect;
 
 use super::bone_map::HumanoidMap;
 use super::transfer::{Skeleton, Transfer, TransferSettings};
-use crate::pose_ledger::{LedgerOwner, PoseLedger};
+use crate::pose_ledger::PoseLedger;
 use crate::problem::{IkProblem, ProblemLog};
 
 /// Plays the pose of the humanoid under `source` on the humanoid under this
@@ -100,11 +100,5 @@ impl RetargetState {
     pub fn scale(&self) -> Option<f32> {
         let (source, target) = self.skeletons()?;
         Some(self.transfer.scale(source, target))
-    }
-}
-
-impl LedgerOwner for RetargetState {
-    fn ledger_mut(&mut self) -> &mut PoseLedger {
-        &mut self.ledger
     }
 }

@@ -20,7 +20,7 @@ use super::component::{Retarget, RetargetState, Side};
 use super::humanoid::HumanoidBone;
 use super::transfer::{Skeleton, Transfer};
 use crate::hierarchy::IkHierarchy;
-use crate::pose_ledger::{BoneWrite, Channels, LocalPose, write_bones};
+use crate::pose_ledger::{BoneWrite, Channels, LocalPose, PoseWriter};
 use crate::problem::IkProblem;
 use crate::timings::{IkPhase, IkTimings, record_ik_time};
 
@@ -232,7 +232,7 @@ pub(crate) fn retarget_poses(
     reader: SkeletonReader,
     target_ids: Query<&AnimationTargetId>,
     time: Res<Time>,
-    mut hierarchy: IkHierarchy,
+    mut writer: PoseWriter,
     mut scratch: Local<RetargetScratch>,
     timings: Option<ResMut<IkTimings>>,
 ) {
@@ -243,11 +243,10 @@ pub(crate) fn retarget_poses(
         writes,
     } = &mut *scratch;
     for (target_root, retarget, mut state, recorder) in &mut retargets {
+        let hierarchy = &writer.hierarchy;
         let state = &mut *state;
         if !retarget.enabled {
-            state
-                .ledger
-                .queue_restore(&hierarchy.reader().transforms, writes);
+            // Nothing to write: the target is in its pre-IK pose.
             continue;
         }
         let outcome = (|| {
@@ -256,26 +255,19 @@ pub(crate) fn retarget_poses(
             }
             // This frame's poses of both sides; a side with a bone gone
             // (its character respawned under the same root) is read again.
-            // The target's own pose is taken in, to be given back when the
-            // retarget is off or goes.
             let target_gone = state.target.is_some()
-                && state.ledger.entries_mut().iter_mut().any(|entry| {
-                    match hierarchy.transforms.get(entry.entity) {
-                        Ok(transform) => {
-                            entry.pre_ik(transform);
-                            false
-                        }
-                        Err(_) => true,
-                    }
-                });
+                && state
+                    .ledger
+                    .entities()
+                    .any(|entity| !hierarchy.transforms.contains(entity));
             if target_gone {
                 state.target = None;
             }
-            if !read_locals(state.source.as_ref(), source_locals, &hierarchy) {
+            if !read_locals(state.source.as_ref(), source_locals, hierarchy) {
                 state.source = None;
             }
             if state.source.is_none() || state.target.is_none() {
-                resolve(target_root, retarget, state, &reader, &hierarchy).map_err(
+                resolve(target_root, retarget, state, &reader, hierarchy).map_err(
                     |(problem, error)| {
                         state.map_error = Some(error);
                         problem
@@ -283,7 +275,7 @@ pub(crate) fn retarget_poses(
                 )?;
                 // A side just read has every bone (`read_side` takes only
                 // bones with a `Transform`).
-                read_locals(state.source.as_ref(), source_locals, &hierarchy);
+                read_locals(state.source.as_ref(), source_locals, hierarchy);
             }
             let (Some(source), Some(target)) = (&state.source, &state.target) else {
                 return Err(IkProblem::NotHumanoid);
@@ -329,6 +321,6 @@ pub(crate) fn retarget_poses(
             state.map_error.as_deref(),
         );
     }
-    write_bones(writes.drain(..), &mut hierarchy);
+    writer.write(writes.drain(..));
     record_ik_time(timings, IkPhase::Retarget, started);
 }

@@ -1,0 +1,273 @@
+//! Chains of different kinds on shared bones (issue 21, item 2): every
+//! frame starts from the same pre-IK pose, so nothing builds up, and
+//! taking the chains away (removing or disabling them) gives the bones
+//! back the pose they had. The arms here have no animation curves: the
+//! case where IK's own writes would otherwise feed the next frame.
+
+mod common;
+
+use bevy::prelude::*;
+use bevy_ik_rig::prelude::*;
+use common::warnings::{capture_warnings, run};
+use common::*;
+
+/// A five-bone arm along +Y, slightly bent, without animation: shoulder,
+/// elbow, wrist, hand, finger.
+fn arm(app: &mut App) -> Vec<Entity> {
+    spawn_bones(
+        app.world_mut(),
+        None,
+        &[
+            Vec3::ZERO,
+            Vec3::new(0.0, 0.4, 0.02),
+            Vec3::new(0.0, 0.35, -0.02),
+            Vec3::new(0.0, 0.1, 0.01),
+            Vec3::new(0.0, 0.06, 0.0),
+        ],
+    )
+}
+
+/// The local rotations of `bones`.
+fn rotations(app: &App, bones: &[Entity]) -> Vec<Quat> {
+    bones
+        .iter()
+        .map(|bone| app.world().get::<Transform>(*bone).unwrap().rotation)
+        .collect()
+}
+
+/// The largest angle between two poses of the same bones (radians).
+fn largest_angle(a: &[Quat], b: &[Quat]) -> f32 {
+    a.iter()
+        .zip(b)
+        .map(|(a, b)| a.angle_between(*b))
+        .fold(0.0, f32::max)
+}
+
+/// A `CcdIk` over shoulder to hand and a `TwoBoneIk` over shoulder to
+/// wrist, on two entities: the pose is the same every frame (on main at
+/// 32144e1 it drifted 2.2 rad in 30 frames), and the two-bone chain, which
+/// solves after the CCD chain, lands on its target.
+#[test]
+fn ccd_and_two_bone_on_shared_bones_do_not_build_up() {
+    let _serial = capture_warnings();
+    let mut app = headless_app();
+    let bones = arm(&mut app);
+    let rest = rotations(&app, &bones);
+    let wrist_target = Vec3::new(0.35, 0.45, 0.2);
+    app.world_mut().entity_mut(bones[3]).insert(CcdIk {
+        target: IkTarget::Position(Vec3::new(-0.3, 0.5, 0.3)),
+        chain_length: 3,
+        ..default()
+    });
+    app.world_mut().entity_mut(bones[2]).insert(TwoBoneIk {
+        target: IkTarget::Position(wrist_target),
+        ..default()
+    });
+    let warnings = run("first frames", &mut app, 3);
+    assert!(warnings.is_empty(), "{warnings:?}");
+    let settled = rotations(&app, &bones);
+    let warnings = run("1,000 frames", &mut app, 1000);
+    assert!(warnings.is_empty(), "{warnings:?}");
+    let drift = largest_angle(&settled, &rotations(&app, &bones));
+    println!("CCD + two-bone, shared: drift {drift:e} rad over 1,000 frames");
+    assert!(drift < 1e-5, "the shared pose drifted {drift} rad");
+    let wrist = global_translation(&app, bones[2]);
+    assert!(
+        wrist.distance(wrist_target) < 1e-4,
+        "the wrist ended {} from its target",
+        wrist.distance(wrist_target)
+    );
+
+    // Removing them, in either order, gives the arm its pose back.
+    app.world_mut().entity_mut(bones[2]).remove::<TwoBoneIk>();
+    app.update();
+    app.world_mut().entity_mut(bones[3]).remove::<CcdIk>();
+    app.update();
+    let left = largest_angle(&rest, &rotations(&app, &bones));
+    println!("after removal: {left:e} rad from the rest pose");
+    assert!(left < 1e-6, "the arm was left bent by {left} rad");
+}
+
+/// The same two chains, removed the other way round.
+#[test]
+fn removing_the_ccd_chain_first_gives_the_pose_back() {
+    let mut app = headless_app();
+    let bones = arm(&mut app);
+    let rest = rotations(&app, &bones);
+    app.world_mut().entity_mut(bones[3]).insert(CcdIk {
+        target: IkTarget::Position(Vec3::new(-0.3, 0.5, 0.3)),
+        chain_length: 3,
+        ..default()
+    });
+    app.world_mut().entity_mut(bones[2]).insert(TwoBoneIk {
+        target: IkTarget::Position(Vec3::new(0.35, 0.45, 0.2)),
+        ..default()
+    });
+    for _ in 0..30 {
+        app.update();
+    }
+    app.world_mut().entity_mut(bones[3]).remove::<CcdIk>();
+    app.update();
+    // The two-bone chain alone now: solved from the rest pose.
+    let alone = rotations(&app, &bones);
+    app.world_mut().entity_mut(bones[2]).remove::<TwoBoneIk>();
+    app.update();
+    let left = largest_angle(&rest, &rotations(&app, &bones));
+    assert!(left < 1e-6, "the arm was left bent by {left} rad");
+
+    // And the two-bone chain alone gives what it gives on a fresh arm.
+    let mut fresh = headless_app();
+    let fresh_bones = arm(&mut fresh);
+    fresh
+        .world_mut()
+        .entity_mut(fresh_bones[2])
+        .insert(TwoBoneIk {
+            target: IkTarget::Position(Vec3::new(0.35, 0.45, 0.2)),
+            ..default()
+        });
+    fresh.update();
+    let difference = largest_angle(&alone, &rotations(&fresh, &fresh_bones));
+    assert!(
+        difference < 1e-5,
+        "after the CCD chain went, the two-bone chain solved from a pose {difference} rad off the rest pose"
+    );
+}
+
+/// Disabling both chains gives the arm its pose back (on main at 32144e1
+/// it stayed bent 120 degrees).
+#[test]
+fn disabling_shared_chains_gives_the_pose_back() {
+    let mut app = headless_app();
+    let bones = arm(&mut app);
+    let rest = rotations(&app, &bones);
+    app.world_mut().entity_mut(bones[3]).insert(CcdIk {
+        target: IkTarget::Position(Vec3::new(-0.3, 0.5, 0.3)),
+        chain_length: 3,
+        ..default()
+    });
+    app.world_mut().entity_mut(bones[2]).insert(TwoBoneIk {
+        target: IkTarget::Position(Vec3::new(0.35, 0.45, 0.2)),
+        ..default()
+    });
+    for _ in 0..30 {
+        app.update();
+    }
+    app.world_mut().get_mut::<CcdIk>(bones[3]).unwrap().enabled = false;
+    app.world_mut()
+        .get_mut::<TwoBoneIk>(bones[2])
+        .unwrap()
+        .enabled = false;
+    app.update();
+    let left = largest_angle(&rest, &rotations(&app, &bones));
+    assert!(
+        left < 1e-6,
+        "the disabled chains left the arm bent by {left} rad"
+    );
+}
+
+/// A `CcdIk` and a `TwoBoneIk` on the same entity (one chain state): no
+/// build-up, and removal gives the pose back (on main at 32144e1: 2.1 rad
+/// of drift, 3.0 rad still bent after removal).
+#[test]
+fn both_kinds_on_one_entity() {
+    let mut app = headless_app();
+    let bones = arm(&mut app);
+    let rest = rotations(&app, &bones);
+    app.world_mut().entity_mut(bones[2]).insert((
+        CcdIk {
+            target: IkTarget::Position(Vec3::new(-0.3, 0.5, 0.3)),
+            chain_length: 2,
+            ..default()
+        },
+        TwoBoneIk {
+            target: IkTarget::Position(Vec3::new(0.35, 0.45, 0.2)),
+            ..default()
+        },
+    ));
+    for _ in 0..3 {
+        app.update();
+    }
+    let settled = rotations(&app, &bones);
+    for _ in 0..1000 {
+        app.update();
+    }
+    let drift = largest_angle(&settled, &rotations(&app, &bones));
+    assert!(drift < 1e-5, "the shared pose drifted {drift} rad");
+    app.world_mut()
+        .entity_mut(bones[2])
+        .remove::<(CcdIk, TwoBoneIk)>();
+    app.update();
+    let left = largest_angle(&rest, &rotations(&app, &bones));
+    assert!(left < 1e-6, "the arm was left bent by {left} rad");
+}
+
+/// Five `CcdIk` and five `TwoBoneIk` chains over the same arm, on five
+/// fingers under the hand (on main at 32144e1: 0.30 rad of drift, 2.2 rad
+/// left after removal).
+#[test]
+fn five_and_five_chains_on_one_arm() {
+    let mut app = headless_app();
+    let bones = arm(&mut app);
+    let mut fingers = Vec::new();
+    for index in 0..5 {
+        let offset = Vec3::new(0.02 * index as f32 - 0.04, 0.05, 0.0);
+        fingers.extend(spawn_bones(app.world_mut(), Some(bones[3]), &[offset]));
+    }
+    let mut all = bones.clone();
+    all.extend(&fingers);
+    let rest = rotations(&app, &all);
+    for (index, &finger) in fingers.iter().enumerate() {
+        let t = index as f32;
+        // Each finger gets both kinds, on a different span of the arm.
+        app.world_mut().entity_mut(finger).insert(CcdIk {
+            target: IkTarget::Position(Vec3::new(0.3 - 0.1 * t, 0.6, 0.1 * t - 0.2)),
+            chain_length: 2 + index % 3,
+            iterations: 12,
+            ..default()
+        });
+    }
+    // Two-bone chains on the hand and on the wrist, and three more on
+    // fresh tips under the fingers.
+    app.world_mut().entity_mut(bones[3]).insert(TwoBoneIk {
+        target: IkTarget::Position(Vec3::new(0.3, 0.55, 0.1)),
+        ..default()
+    });
+    app.world_mut().entity_mut(bones[2]).insert(TwoBoneIk {
+        target: IkTarget::Position(Vec3::new(0.25, 0.5, -0.1)),
+        ..default()
+    });
+    for (index, &finger) in fingers.iter().take(3).enumerate() {
+        let tip = spawn_bones(app.world_mut(), Some(finger), &[Vec3::new(0.0, 0.03, 0.0)]);
+        all.extend(&tip);
+        app.world_mut().entity_mut(tip[0]).insert(TwoBoneIk {
+            target: IkTarget::Position(Vec3::new(0.1 * index as f32, 0.6, 0.2)),
+            ..default()
+        });
+    }
+    let rest: Vec<Quat> = rest
+        .into_iter()
+        .chain(core::iter::repeat_n(Quat::IDENTITY, 3))
+        .collect();
+    for _ in 0..3 {
+        app.update();
+    }
+    let settled = rotations(&app, &all);
+    for _ in 0..1000 {
+        app.update();
+    }
+    let drift = largest_angle(&settled, &rotations(&app, &all));
+    println!("5 + 5 chains: drift {drift:e} rad over 1,000 frames");
+    assert!(drift < 1e-5, "the shared pose drifted {drift} rad");
+    let mut chains = app
+        .world_mut()
+        .query_filtered::<Entity, With<IkChainState>>();
+    let ends: Vec<Entity> = chains.iter(app.world()).collect();
+    for end in ends {
+        app.world_mut()
+            .entity_mut(end)
+            .remove::<(CcdIk, TwoBoneIk)>();
+        app.update();
+    }
+    let left = largest_angle(&rest, &rotations(&app, &all));
+    assert!(left < 1e-6, "the arm was left bent by {left} rad");
+}
