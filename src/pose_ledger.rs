@@ -13,24 +13,27 @@
 //! a bone that no feature writes any more (its chain removed, disabled or
 //! failing) is back in its pre-IK pose the same frame. The features then
 //! run in their order ([`IkSystems`](crate::schedule::IkSystems)), each
-//! from the pose the ones before it left.
+//! from the pose the ones before it left, and at the end
+//! ([`seal_pre_ik_poses`]) each record notes what IK left in its bone.
 //!
 //! A feature keeps the bones it writes in a [`PoseLedger`] (with each
 //! bone's pose as it found it this frame, to blend with), queues its
 //! result into a write buffer ([`PoseLedger::queue_with`]: all of it or,
 //! when any value is not finite, none of it), and one write pass
-//! ([`write_bones`]) puts the buffers into the `Transform`s and the
-//! [`PreIkPose`]s.
+//! ([`PoseWriter::write`]) puts the buffers into the `Transform`s (and
+//! gives a bone written for the first time its [`PreIkPose`]).
 
 use bevy::app::{AnimationSystems, App, Plugin, PostUpdate};
 use bevy::ecs::change_detection::DetectChangesMut;
 use bevy::ecs::component::Component;
 use bevy::ecs::entity::Entity;
+use bevy::ecs::query::With;
 use bevy::ecs::schedule::IntoScheduleConfigs;
-use bevy::ecs::system::{Commands, Local, Query, SystemParam};
+use bevy::ecs::system::{Commands, Query, SystemParam};
 use bevy::math::{Quat, Vec3};
 use bevy::prelude::ReflectComponent;
 use bevy::reflect::Reflect;
+use bevy::transform::TransformSystems;
 use bevy::transform::components::Transform;
 
 use crate::hierarchy::IkHierarchy;
@@ -149,8 +152,18 @@ pub(crate) fn restore_pre_ik_poses(mut bones: Query<(&mut Transform, &mut PreIkP
     }
 }
 
-/// Adds the pre-IK pose restore ([`restore_pre_ik_poses`]) and orders the
-/// IK sets; every IK feature's plugin adds it, so any of them works alone.
+/// At the end of the IK systems: what IK left in each recorded bone, for
+/// the next frame's [`restore_pre_ik_poses`] to recognise. (One pass over
+/// the records here, rather than a record looked up per write.)
+pub(crate) fn seal_pre_ik_poses(mut bones: Query<(&Transform, &mut PreIkPose)>) {
+    for (transform, mut record) in &mut bones {
+        record.bypass_change_detection().written = LocalPose::of(transform);
+    }
+}
+
+/// Adds the pre-IK pose restore ([`restore_pre_ik_poses`]) and seal
+/// ([`seal_pre_ik_poses`]) around the IK sets, and orders them; every IK
+/// feature's plugin adds it, so any of them works alone.
 pub(crate) struct PoseLedgerPlugin;
 
 impl Plugin for PoseLedgerPlugin {
@@ -158,9 +171,14 @@ impl Plugin for PoseLedgerPlugin {
         configure_ik_sets(app);
         app.register_type::<PreIkPose>().add_systems(
             PostUpdate,
-            restore_pre_ik_poses
-                .after(AnimationSystems)
-                .before(IkSystems::Retarget),
+            (
+                restore_pre_ik_poses
+                    .after(AnimationSystems)
+                    .before(IkSystems::Retarget),
+                seal_pre_ik_poses
+                    .after(IkSystems::Solve)
+                    .before(TransformSystems::Propagate),
+            ),
         );
     }
 }
@@ -229,24 +247,9 @@ impl BoneEntry {
 pub(crate) enum BoneWrite {
     Rotation(Entity, Quat),
     Translation(Entity, Vec3),
-}
-
-impl BoneWrite {
-    #[inline]
-    fn entity(self) -> Entity {
-        match self {
-            Self::Rotation(entity, _) | Self::Translation(entity, _) => entity,
-        }
-    }
-
-    /// Puts the write into `pose`.
-    #[inline]
-    fn apply(self, pose: &mut LocalPose) {
-        match self {
-            Self::Rotation(_, rotation) => pose.rotation = rotation,
-            Self::Translation(_, translation) => pose.translation = translation,
-        }
-    }
+    /// A feature's first write to the bone follows: give it a
+    /// [`PreIkPose`] (its pose now) if it has none.
+    Claim(Entity),
 }
 
 /// The bones one rig (a chain, a foot-planting rig, a retarget) writes, in
@@ -254,6 +257,8 @@ impl BoneWrite {
 #[derive(Clone, Debug, Default, Reflect)]
 pub(crate) struct PoseLedger {
     entries: Vec<BoneEntry>,
+    /// The bones were claimed ([`BoneWrite::Claim`]) since last pushed.
+    claimed: bool,
 }
 
 impl PoseLedger {
@@ -287,6 +292,7 @@ impl PoseLedger {
     /// written are back in their pre-IK pose next frame).
     pub fn clear(&mut self) {
         self.entries.clear();
+        self.claimed = false;
     }
 
     /// Starts keeping `entity`, whose `Transform` is `current`.
@@ -296,18 +302,22 @@ impl PoseLedger {
             channels,
             found: LocalPose::of(current),
         });
+        self.claimed = false;
     }
 
     /// Queues each bone's pose from `pose_of` (given its index and entry)
     /// into `writes`, all of them or, when any is not finite, none
-    /// (`NonFiniteResult`).
+    /// (`NonFiniteResult`); the first time, after a claim of each bone.
     #[inline]
     pub fn queue_with(
-        &self,
+        &mut self,
         writes: &mut Vec<BoneWrite>,
         mut pose_of: impl FnMut(usize, &BoneEntry) -> LocalPose,
     ) -> Result<(), IkProblem> {
         let queued = writes.len();
+        if !self.claimed {
+            writes.extend(self.entities().map(BoneWrite::Claim));
+        }
         for (index, entry) in self.entries.iter().enumerate() {
             let pose = pose_of(index, entry);
             if !entry.is_finite(&pose) {
@@ -316,6 +326,7 @@ impl PoseLedger {
             }
             entry.queue(pose, writes);
         }
+        self.claimed = true;
         Ok(())
     }
 }
@@ -338,49 +349,48 @@ pub(crate) fn blend_rotation(base: Quat, solved: Quat, weight: f32) -> Quat {
 #[derive(SystemParam)]
 pub(crate) struct PoseWriter<'w, 's> {
     pub hierarchy: IkHierarchy<'w, 's>,
-    /// The bones' pre-IK records, to note what IK wrote.
-    records: Query<'w, 's, &'static mut PreIkPose>,
-    /// To give a bone written for the first time its record.
+    /// Which bones have a record.
+    records: Query<'w, 's, (), With<PreIkPose>>,
+    /// To give a bone claimed for the first time its record.
     commands: Commands<'w, 's>,
-    /// Bones written for the first time in this pass, until their records
-    /// are added.
-    new: Local<'s, Vec<(Entity, PreIkPose)>>,
 }
 
 impl PoseWriter<'_, '_> {
     /// The write pass: the queued writes go into the `Transform`s, in
-    /// order, and into the bones' [`PreIkPose`]s (a bone written for the
-    /// first time gets one, its pose before this write being its pre-IK
-    /// pose); change detection is touched only where a value changes.
+    /// order (change detection is touched only where a value changes); a
+    /// bone claimed that has no [`PreIkPose`] gets one, its pose before
+    /// the feature's first write being its pre-IK pose.
     pub fn write(&mut self, writes: impl Iterator<Item = BoneWrite>) {
         for write in writes {
-            let entity = write.entity();
-            let Ok(mut transform) = self.hierarchy.transforms.get_mut(entity) else {
-                continue;
-            };
-            let before = LocalPose::of(&transform);
-            let mut after = before;
-            write.apply(&mut after);
-            if after != before {
-                transform.rotation = after.rotation;
-                transform.translation = after.translation;
+            match write {
+                BoneWrite::Rotation(entity, rotation) => {
+                    if let Ok(mut transform) = self.hierarchy.transforms.get_mut(entity)
+                        && transform.rotation != rotation
+                    {
+                        transform.rotation = rotation;
+                    }
+                }
+                BoneWrite::Translation(entity, translation) => {
+                    if let Ok(mut transform) = self.hierarchy.transforms.get_mut(entity)
+                        && transform.translation != translation
+                    {
+                        transform.translation = translation;
+                    }
+                }
+                BoneWrite::Claim(entity) => {
+                    if !self.records.contains(entity)
+                        && let Ok(transform) = self.hierarchy.transforms.get(entity)
+                    {
+                        let pose = LocalPose::of(transform);
+                        // `if_new`: another feature, or another rig in this
+                        // pass, may have claimed it first; its record holds.
+                        self.commands.entity(entity).try_insert_if_new(PreIkPose {
+                            base: pose,
+                            written: pose,
+                        });
+                    }
+                }
             }
-            if let Ok(mut record) = self.records.get_mut(entity) {
-                write.apply(&mut record.bypass_change_detection().written);
-            } else if let Some((_, record)) = self.new.iter_mut().find(|(e, _)| *e == entity) {
-                write.apply(&mut record.written);
-            } else {
-                let record = PreIkPose {
-                    base: before,
-                    written: after,
-                };
-                self.new.push((entity, record));
-            }
-        }
-        for (entity, record) in self.new.drain(..) {
-            // `if_new`: a feature earlier this frame may have added it, in
-            // a schedule without a sync point between the two.
-            self.commands.entity(entity).try_insert_if_new(record);
         }
     }
 }
