@@ -549,3 +549,95 @@ fn chains_solved_together_in_the_app_match_each_solved_alone() {
         assert_eq!(solved, together[alone], "chain {alone} ({end})");
     }
 }
+
+/// Straight chains with the target on their own line, within reach (issue
+/// 21, item 6): CCD's singularity, where every step is a zero turn or a
+/// half turn that folds a bone back onto the line. On main at 32144e1 a
+/// 5-bone chain stalled 0.10 off at 0.5, 0.7 and -0.5 of reach, and a
+/// 2-bone chain with the target on its middle joint did not move. Now
+/// the chain is bent out of it first, the same way in one solve and in
+/// many (bit for bit on x86), and converges.
+#[test]
+fn straight_chains_on_their_targets_line_converge() {
+    let mut rng = Rng::new(0x5106);
+    let mut problems = Vec::new();
+    for joints in 3..=8 {
+        for fraction in [-0.5f32, 0.2, 0.5, 0.7, 0.95] {
+            let axis = rng.direction();
+            let frame = rng.rotation();
+            let lengths: Vec<f32> = (1..joints).map(|_| rng.range(0.2, 0.3)).collect();
+            let root = Vec3::new(rng.range(-1.0, 1.0), rng.range(-1.0, 1.0), 0.0);
+            let mut position = root;
+            let mut poses = vec![JointPose::new(root, frame, frame)];
+            for length in &lengths {
+                position += axis * *length;
+                poses.push(JointPose::new(position, frame, frame));
+            }
+            let reach: f32 = lengths.iter().sum();
+            // Nearer the root than this no pose reaches.
+            let longest = lengths.iter().copied().fold(0.0, f32::max);
+            let nearest = (2.0 * longest - reach).max(0.0) + 0.05 * reach;
+            if fraction.abs() * reach < nearest {
+                continue;
+            }
+            let mut targets = vec![root + axis * (fraction * reach)];
+            if fraction == 0.5 {
+                // On a middle joint.
+                targets.push(poses[joints / 2].position);
+            }
+            for target in targets {
+                problems.push((poses.clone(), target, reach));
+            }
+        }
+    }
+    let settings_for = |reach: f32| CcdSettings {
+        iterations: 16,
+        tolerance: 1e-4 * reach,
+        ..Default::default()
+    };
+    let mut batched: Vec<Vec<JointPose>> = problems.iter().map(|p| p.0.clone()).collect();
+    let mut chains: Vec<CcdChain> = batched
+        .iter_mut()
+        .zip(&problems)
+        .map(|(joints, p)| CcdChain::new(joints, &[], p.1, settings_for(p.2)))
+        .collect();
+    solve_ccd_many(&mut chains, &mut CcdSolver::default());
+    let reports: Vec<CcdReport> = chains.iter().map(|chain| chain.report).collect();
+    drop(chains);
+    let mut worst = 0.0f32;
+    for (case, ((start, target, reach), (solved, report))) in problems
+        .iter()
+        .zip(batched.iter().zip(&reports))
+        .enumerate()
+    {
+        let mut single = start.clone();
+        let expected = solve_ccd(&mut single, &[], *target, &settings_for(*reach));
+        assert!(
+            expected.error <= 1e-4 * reach,
+            "case {case} ({} joints, target {:.2} x reach along): stalled {:.4} x reach off",
+            start.len(),
+            (*target - start[0].position).length() / reach,
+            expected.error / reach
+        );
+        let identical = report == &expected && format!("{solved:?}") == format!("{single:?}");
+        assert!(
+            identical || !cfg!(target_arch = "x86_64"),
+            "case {case}: {report:?} against {expected:?}"
+        );
+        for pair in single.windows(3) {
+            let (a, b) = (
+                pair[1].position - pair[0].position,
+                pair[2].position - pair[1].position,
+            );
+            assert!(
+                a.angle_between(b) < 3.1,
+                "case {case}: a bone folded back onto the one before"
+            );
+        }
+        worst = worst.max(expected.error / reach);
+    }
+    println!(
+        "{} straight chains on their target's line: worst error {worst:e} x reach",
+        problems.len()
+    );
+}

@@ -577,3 +577,71 @@ fn a_second_despawned_target_warns_again() {
     let state = app.world().get::<IkChainState>(arm[2]).unwrap();
     assert_eq!(state.problem(), Some(IkProblem::TargetMissing(second)));
 }
+
+/// A straight `CcdIk` chain of `bones` bones along +Y (0.2 each) and a
+/// target at `target`; returns the chain's error and the largest angle
+/// between consecutive bones after 5 frames.
+fn straight_ccd_chain(bones: usize, target: Vec3) -> (f32, f32) {
+    let _serial = capture_warnings();
+    let mut app = headless_app();
+    let offsets: Vec<Vec3> = (0..=bones)
+        .map(|index| {
+            if index == 0 {
+                Vec3::ZERO
+            } else {
+                Vec3::Y * 0.2
+            }
+        })
+        .collect();
+    let joints = spawn_bones(app.world_mut(), None, &offsets);
+    app.world_mut().entity_mut(joints[bones]).insert(CcdIk {
+        target: IkTarget::Position(target),
+        chain_length: bones,
+        ..default()
+    });
+    let warnings = run("straight CCD chain", &mut app, 5);
+    assert!(warnings.is_empty(), "{warnings:?}");
+    let positions: Vec<Vec3> = joints
+        .iter()
+        .map(|joint| global_translation(&app, *joint))
+        .collect();
+    let fold = positions
+        .windows(3)
+        .map(|p| (p[1] - p[0]).angle_between(p[2] - p[1]))
+        .fold(0.0, f32::max);
+    let state = app.world().get::<IkChainState>(joints[bones]).unwrap();
+    let landed = positions[bones].distance(target);
+    assert!(
+        (state.error() - landed).abs() < 1e-5,
+        "error() says {} where the end landed {landed} off",
+        state.error()
+    );
+    (landed, fold)
+}
+
+/// A straight 5-bone `CcdIk` with the target on its own axis, at 0.5, 0.7
+/// and -0.5 of its reach (on main at 32144e1: 0.10 off each, and at 0.7
+/// the last bone folded back 180 degrees onto the one before).
+#[test]
+fn ccd_reaches_a_target_on_its_own_axis() {
+    for fraction in [0.5, 0.7, -0.5] {
+        let (error, fold) = straight_ccd_chain(5, Vec3::Y * fraction);
+        println!(
+            "5 bones, target at {fraction} x reach on the axis: {error:e} off, sharpest bend {fold:.2} rad"
+        );
+        assert!(error < 1e-4, "at {fraction} x reach: {error} off");
+        assert!(
+            fold < 3.0,
+            "at {fraction} x reach a bone folded back ({fold} rad)"
+        );
+    }
+}
+
+/// A straight 2-bone `CcdIk` with the target on its middle joint (on main
+/// at 32144e1 nothing moved: 0.4 off).
+#[test]
+fn ccd_reaches_a_target_on_its_middle_joint() {
+    let (error, _) = straight_ccd_chain(2, Vec3::Y * 0.2);
+    println!("2 bones, target on the middle joint: {error:e} off");
+    assert!(error < 1e-4, "{error} off");
+}

@@ -12,8 +12,8 @@
 use bevy::math::{Quat, Vec3};
 
 use super::{
-    JointConstraint, JointLimit, JointPose, chain_reach, clamp_rotation_angle, renormalize,
-    rotate_joint, shortest_arc_between, tame_far_target, turn_about,
+    JointConstraint, JointLimit, JointPose, chain_reach, clamp_rotation_angle, direction,
+    renormalize, rotate_joint, shortest_arc_between, tame_far_target, turn_about,
 };
 
 /// Options of [`solve_ccd`].
@@ -152,6 +152,7 @@ impl CcdSolver {
             return report;
         }
         let effector = joints.len() - 1;
+        bend_if_singular(joints, constraints, target, settings.tolerance);
         let target = tame_far_target(joints[0].position, target, chain_reach(joints));
 
         // Start from a legal pose.
@@ -417,6 +418,101 @@ impl CcdSolver {
         }
         error_squared
     }
+}
+
+/// Most a singular chain's joint is bent from straight (radians): short of
+/// a fold, which would put the chain back on one line.
+const MAX_SINGULAR_BEND: f32 = core::f32::consts::PI - 0.3;
+
+/// How far off a line (the sine of the angle) a joint or a target may be
+/// and still count as on it, for [`bend_if_singular`].
+const ON_LINE: f32 = 1e-5;
+
+/// Solves CCD's singularity, and says whether it did: a straight chain
+/// (its joints in order on one line through its root) with the target on
+/// that line, within reach, not reached. There every CCD step is a zero
+/// turn (effector and target in one direction from the joint) or a half
+/// turn that folds a bone back onto the line, and a bend would be
+/// straightened by the next step, so CCD stalls. Instead the chain is
+/// solved as a triangle: the inner joint nearest half the reach bends (the
+/// law of cosines gives how far) about its hinge axis where it has one
+/// across the line, else about one fixed axis across the line (the root's
+/// parent frame's X, or its Z when X is near the line), and the root then
+/// turns the end onto the target. Deterministic, and the same for one
+/// solve or many.
+pub(super) fn bend_if_singular(
+    joints: &mut [JointPose],
+    constraints: &[JointConstraint],
+    target: Vec3,
+    tolerance: f32,
+) -> bool {
+    let Some((root, end)) = joints.first().zip(joints.last()) else {
+        return false;
+    };
+    let (root, end) = (*root, end.position);
+    let tolerance = tolerance.max(0.0);
+    if joints.len() < 3 || end.distance_squared(target) <= tolerance * tolerance {
+        return false;
+    }
+    let Some(line) = direction(end - root.position) else {
+        return false;
+    };
+    let on_line = |point: Vec3| {
+        let offset = point - root.position;
+        line.cross(offset).length_squared() <= ON_LINE * ON_LINE * offset.length_squared()
+    };
+    let inner = 1..joints.len() - 1;
+    let straight = joints.windows(2).all(|pair| {
+        on_line(pair[1].position) && line.dot(pair[1].position - pair[0].position) > 0.0
+    });
+    if !straight || !on_line(target) {
+        return false;
+    }
+    let reach = line.dot(end - root.position);
+    let distance = target.distance(root.position);
+    if distance >= reach - tolerance {
+        // Straight toward (or, after a half turn, away from) a target out
+        // of reach is the answer.
+        return false;
+    }
+    // The inner joint that splits the chain nearest its middle.
+    let Some((knee, upper)) = inner
+        .map(|index| (index, line.dot(joints[index].position - root.position)))
+        .min_by(|a, b| {
+            (a.1 - 0.5 * reach)
+                .abs()
+                .total_cmp(&(b.1 - 0.5 * reach).abs())
+        })
+    else {
+        return false;
+    };
+    let lower = reach - upper;
+    // The knee's inner angle for the end to lie `distance` from the root,
+    // as a bend from straight.
+    let cos_inner = ((upper * upper + lower * lower - distance * distance) / (2.0 * upper * lower))
+        .clamp(-1.0, 1.0);
+    let bend = (core::f32::consts::PI - cos_inner.acos()).min(MAX_SINGULAR_BEND);
+    // An axis's part across the line, when it is most of it.
+    let across = |axis: Vec3| {
+        let part = axis - line * line.dot(axis);
+        (part.length_squared() > 0.25).then(|| part.normalize())
+    };
+    let hinge = constraints
+        .get(knee)
+        .and_then(|constraint| constraint.world_hinge_axis(joints[knee].parent_rotation))
+        .filter(|axis| line.dot(*axis).abs() < 0.9);
+    let Some(axis) = hinge
+        .or_else(|| across(root.parent_rotation * Vec3::X))
+        .or_else(|| across(root.parent_rotation * Vec3::Z))
+    else {
+        return false;
+    };
+    rotate_joint(joints, knee, Quat::from_axis_angle(axis, bend));
+    let end = joints[joints.len() - 1].position;
+    if let Some(turn) = shortest_arc_between(end - root.position, target - root.position) {
+        rotate_joint(joints, 0, turn);
+    }
+    true
 }
 
 /// The rotation from a joint's frame (`pair[0]`) to the parent frame of the

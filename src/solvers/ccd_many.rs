@@ -15,7 +15,7 @@
 
 use bevy::math::Vec3;
 
-use super::ccd::is_direct_child;
+use super::ccd::{bend_if_singular, is_direct_child};
 use super::lanes::{LANES, LaneQuat, LaneVec3, Lanes, Mask, shortest_arc};
 use super::{
     CcdReport, CcdSettings, CcdSolver, JointConstraint, JointLimit, JointPose, LENGTH_EPSILON,
@@ -128,6 +128,14 @@ fn solve_batches(chains: &mut [CcdChain<'_>], solver: &mut CcdSolver) {
         let fits = chain.fits_lanes();
         if !fits {
             solve_one(chain, solver);
+        } else {
+            // What the scalar solver does first (then finds nothing to do).
+            bend_if_singular(
+                chain.joints,
+                chain.constraints,
+                chain.target,
+                chain.settings.tolerance,
+            );
         }
         pending.push(fits);
     }
