@@ -39,3 +39,177 @@ proptest! {
         check(&found.unwrap());
     }
 }
+
+mod in_the_app {
+    //! The same promises in the app, where the solvers meet scaled
+    //! hierarchies and chains of both kinds on shared joints (issue 21):
+    //! random arms under parents scaled non-uniformly or mirrored, joints
+    //! with their own squash and stretch, and a random mix of `CcdIk` and
+    //! `TwoBoneIk` chains over overlapping spans of one arm.
+    use super::common::{Rng, global_translation, headless_app, spawn_bones};
+    use bevy::prelude::*;
+    use bevy_ik_rig::prelude::*;
+    use bevy_ik_rig::solvers::rotation_angle_between;
+    use proptest::prelude::*;
+
+    /// A random scale: uniform, non-uniform, or mirrored in one axis.
+    fn random_scale(rng: &mut Rng) -> Vec3 {
+        match rng.next_u64() % 4 {
+            0 => Vec3::ONE,
+            1 => Vec3::splat(rng.range(0.5, 2.0)),
+            2 => Vec3::new(
+                rng.range(0.5, 2.0),
+                rng.range(0.5, 2.0),
+                rng.range(0.5, 2.0),
+            ),
+            _ => Vec3::new(-1.0, 1.0, 1.0) * rng.range(0.7, 1.3),
+        }
+    }
+
+    fn local_rotations(app: &App, bones: &[Entity]) -> Vec<Quat> {
+        bones
+            .iter()
+            .map(|bone| app.world().get::<Transform>(*bone).unwrap().rotation)
+            .collect()
+    }
+
+    /// (`rotation_angle_between`, not `Quat::angle_between`, whose `acos`
+    /// makes 7e-4 rad of one rounding step.)
+    fn largest_angle(a: &[Quat], b: &[Quat]) -> f32 {
+        a.iter()
+            .zip(b)
+            .map(|(a, b)| rotation_angle_between(*a, *b))
+            .fold(0.0, f32::max)
+    }
+
+    /// One random scene, checked: every `Transform` finite; the same pose
+    /// frame after frame (no build-up); a chain that shares no joint
+    /// reports as its error how far its end really landed; removing every
+    /// chain gives the arm its pose back.
+    fn check_scene(seed: u64) {
+        let mut rng = Rng::new(seed);
+        let mut app = headless_app();
+        let parent_scale = random_scale(&mut rng);
+        let holder = app
+            .world_mut()
+            .spawn(Transform::from_rotation(rng.rotation()).with_scale(parent_scale))
+            .id();
+        let joints = 4 + (rng.next_u64() % 3) as usize;
+        let offsets: Vec<Vec3> = (0..joints)
+            .map(|index| {
+                if index == 0 {
+                    Vec3::ZERO
+                } else {
+                    (Vec3::Y + 0.2 * rng.direction()) * rng.range(0.2, 0.4)
+                }
+            })
+            .collect();
+        let bones = spawn_bones(app.world_mut(), Some(holder), &offsets);
+        for bone in &bones {
+            if rng.next_u64().is_multiple_of(4) {
+                let scale = random_scale(&mut rng);
+                app.world_mut().get_mut::<Transform>(*bone).unwrap().scale = scale;
+            }
+        }
+        let rest = local_rotations(&app, &bones);
+        // A mix of chains on overlapping spans: (end, first joint).
+        let mut spans: Vec<(usize, usize)> = Vec::new();
+        for _ in 0..1 + rng.next_u64() % 3 {
+            let end = 2 + (rng.next_u64() as usize) % (joints - 2);
+            let target = Vec3::new(
+                rng.range(-0.6, 0.6),
+                rng.range(0.0, 0.9),
+                rng.range(-0.6, 0.6),
+            );
+            let entity = bones[end];
+            if rng.next_u64().is_multiple_of(2) && app.world().get::<TwoBoneIk>(entity).is_none() {
+                app.world_mut().entity_mut(entity).insert(TwoBoneIk {
+                    target: IkTarget::Position(target),
+                    ..default()
+                });
+                spans.push((end, end - 2));
+            } else if app.world().get::<CcdIk>(entity).is_none() {
+                let chain_length = 2 + (rng.next_u64() as usize) % (end - 1);
+                app.world_mut().entity_mut(entity).insert(CcdIk {
+                    target: IkTarget::Position(target),
+                    chain_length,
+                    iterations: 24,
+                    ..default()
+                });
+                spans.push((end, end - chain_length));
+            }
+        }
+        for _ in 0..3 {
+            app.update();
+        }
+        let settled = local_rotations(&app, &bones);
+        for _ in 0..20 {
+            app.update();
+        }
+        let mut query = app.world_mut().query::<&Transform>();
+        assert!(
+            query.iter(app.world()).all(|t| t.is_finite()),
+            "seed {seed}: a non-finite Transform"
+        );
+        let drift = largest_angle(&settled, &local_rotations(&app, &bones));
+        assert!(drift < 1e-5, "seed {seed}: the pose drifted {drift} rad");
+        for (index, &(end, _)) in spans.iter().enumerate() {
+            // Another chain writing one of its joints or an ancestor of
+            // them moves its end after its solve (the later one wins).
+            let moved_by_another = spans
+                .iter()
+                .enumerate()
+                .any(|(other, &(_, f))| other != index && f <= end);
+            let entity = bones[end];
+            let on_entity = app.world().get::<TwoBoneIk>(entity).is_some() as u8
+                + app.world().get::<CcdIk>(entity).is_some() as u8;
+            if moved_by_another || on_entity > 1 {
+                continue;
+            }
+            let state = app.world().get::<IkChainState>(entity).unwrap();
+            let target = match (
+                app.world().get::<TwoBoneIk>(entity),
+                app.world().get::<CcdIk>(entity),
+            ) {
+                (Some(ik), _) => ik.target,
+                (_, Some(ik)) => ik.target,
+                _ => unreachable!(),
+            };
+            let IkTarget::Position(target) = target else {
+                unreachable!()
+            };
+            let landed = global_translation(&app, entity).distance(target);
+            assert!(
+                (state.error() - landed).abs() <= 1e-4,
+                "seed {seed}: chain on joint {end} says error {} but landed {landed} off ({:?})",
+                state.error(),
+                state.problem()
+            );
+        }
+        for &bone in &bones {
+            app.world_mut()
+                .entity_mut(bone)
+                .remove::<(TwoBoneIk, CcdIk)>();
+        }
+        app.update();
+        let left = largest_angle(&rest, &local_rotations(&app, &bones));
+        assert!(
+            left < 1e-6,
+            "seed {seed}: the arm was left bent by {left} rad"
+        );
+    }
+
+    proptest! {
+        #![proptest_config(ProptestConfig {
+            // Each case is a headless app run for 24 frames.
+            cases: 24,
+            failure_persistence: None,
+            ..ProptestConfig::default()
+        })]
+
+        #[test]
+        fn scaled_arms_and_mixed_chains_keep_their_promises(seed in any::<u64>()) {
+            check_scene(seed);
+        }
+    }
+}

@@ -8,6 +8,7 @@ mod common;
 
 use bevy::prelude::*;
 use bevy_ik_rig::prelude::*;
+use bevy_ik_rig::solvers::rotation_angle_between;
 use common::warnings::{capture_warnings, run};
 use common::*;
 
@@ -39,7 +40,7 @@ fn rotations(app: &App, bones: &[Entity]) -> Vec<Quat> {
 fn largest_angle(a: &[Quat], b: &[Quat]) -> f32 {
     a.iter()
         .zip(b)
-        .map(|(a, b)| a.angle_between(*b))
+        .map(|(a, b)| rotation_angle_between(*a, *b))
         .fold(0.0, f32::max)
 }
 
