@@ -37,7 +37,8 @@ pub enum IkProblem {
         /// Joints the hierarchy has.
         found: usize,
     },
-    /// A bone of the chain has zero length.
+    /// A bone of the chain is shorter than the solvers can turn (1e-6
+    /// world units): it has no direction.
     ZeroLengthBone,
     /// The target sits on the chain's root joint: there is no direction to
     /// aim in.
@@ -96,7 +97,7 @@ impl IkProblem {
                 "the chain needs {wanted} joints (the end and its ancestors) but the hierarchy has only {found}; shorten the chain or put the component on a deeper joint"
             ),
             Self::ZeroLengthBone => {
-                "a bone of the chain has zero length (two joints at the same place); only the aim step runs".into()
+                "a bone of the chain is shorter than 1e-6 (two joints at about the same place), so it has no direction to turn: a two-bone chain only aims, a CCD chain turns only its other joints; scale the rig up or give the chain other joints".into()
             }
             Self::TargetAtRoot => {
                 "the target sits on the chain's root joint, so there is no direction to aim in".into()

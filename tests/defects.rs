@@ -645,3 +645,31 @@ fn ccd_reaches_a_target_on_its_middle_joint() {
     println!("2 bones, target on the middle joint: {error:e} off");
     assert!(error < 1e-4, "{error} off");
 }
+
+/// Bones 1e-7 long, below what the solvers can turn: a `CcdIk` says so
+/// (on main at 32144e1 it silently did nothing, 0.9 x reach off), and its
+/// error is where the end really is.
+#[test]
+fn a_ccd_chain_of_tiny_bones_says_so() {
+    let _serial = capture_warnings();
+    let mut app = headless_app();
+    let bones = spawn_bones(
+        app.world_mut(),
+        None,
+        &[Vec3::ZERO, Vec3::Y * 1e-7, Vec3::Y * 1e-7, Vec3::Y * 1e-7],
+    );
+    let target = Vec3::new(1e-7, 1.5e-7, 0.0);
+    app.world_mut().entity_mut(bones[3]).insert(CcdIk {
+        target: IkTarget::Position(target),
+        chain_length: 3,
+        tolerance: 1e-9,
+        ..default()
+    });
+    let warnings = run("tiny CCD chain", &mut app, 10);
+    let state = app.world().get::<IkChainState>(bones[3]).unwrap();
+    assert_eq!(state.problem(), Some(IkProblem::ZeroLengthBone));
+    assert_eq!(warnings.len(), 1, "{warnings:?}");
+    assert!(warnings[0].contains("shorter than 1e-6"), "{}", warnings[0]);
+    let landed = global_translation(&app, bones[3]).distance(target);
+    assert!((state.error() - landed).abs() < 1e-9);
+}

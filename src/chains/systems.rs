@@ -48,7 +48,8 @@ use crate::pose_ledger::{BoneWrite, Channels, LocalPose, PoseLedger, PoseWriter,
 use crate::problem::IkProblem;
 use crate::solvers::{
     CcdChain, CcdReport, CcdSettings, CcdSolver, JointConstraint, JointLimit, JointPose,
-    TwoBoneChain, TwoBoneSettings, solve_ccd_many, solve_two_bone, solve_two_bone_many,
+    LENGTH_EPSILON, TwoBoneChain, TwoBoneSettings, solve_ccd_many, solve_two_bone,
+    solve_two_bone_many,
 };
 use crate::timings::{IkPhase, IkTimings, record_ik_time};
 
@@ -420,7 +421,9 @@ fn apply_ccd_solution(
     let poses = &chain.frame.poses;
     let warning = scale_warning.or(poses
         .windows(2)
-        .any(|pair| pair[0].position.distance_squared(pair[1].position) == 0.0)
+        .any(|pair| {
+            pair[0].position.distance_squared(pair[1].position) <= LENGTH_EPSILON * LENGTH_EPSILON
+        })
         .then_some(IkProblem::ZeroLengthBone)
         .or(chain.state.limit_problem));
     write_blended(chain.state, poses, chain.ik.weight, end_rotation, writes)?;

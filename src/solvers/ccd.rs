@@ -461,11 +461,15 @@ pub(super) fn bend_if_singular(
         let offset = point - root.position;
         line.cross(offset).length_squared() <= ON_LINE * ON_LINE * offset.length_squared()
     };
+    // The target first: off the line is the usual case, and the cheap one.
+    if !on_line(target) {
+        return false;
+    }
     let inner = 1..joints.len() - 1;
     let straight = joints.windows(2).all(|pair| {
         on_line(pair[1].position) && line.dot(pair[1].position - pair[0].position) > 0.0
     });
-    if !straight || !on_line(target) {
+    if !straight {
         return false;
     }
     let reach = line.dot(end - root.position);
