@@ -197,6 +197,12 @@ impl HierarchyReader<'_, '_> {
         None
     }
 
+    /// [`world_pose`](Self::world_pose), and whether every scale on the
+    /// way up is uniform (see [`uniform_scale`]).
+    pub(crate) fn world_pose_and_scale(&self, entity: Entity) -> Option<(WorldPose, bool)> {
+        self.walk_up(entity, |_, transform| *transform)
+    }
+
     /// The world pose of `entity`'s parent frame (the world origin for a
     /// root entity).
     pub fn parent_world_pose(&self, entity: Entity) -> Option<WorldPose> {

@@ -19,6 +19,7 @@ mod plugins;
 mod pose_ledger;
 mod problem;
 pub mod retarget;
+mod scaled;
 mod schedule;
 pub mod solvers;
 mod timings;

@@ -673,3 +673,63 @@ fn a_ccd_chain_of_tiny_bones_says_so() {
     let landed = global_translation(&app, bones[3]).distance(target);
     assert!((state.error() - landed).abs() < 1e-9);
 }
+
+/// Foot planting on a character whose root is scaled by `scale`, on flat
+/// ground 5 cm up, walking in place: returns the worst distance from an
+/// ankle to the target its leg reports, and the worst the reports say.
+fn planted_scaled_character(scale: Vec3) -> (f32, f32, Option<IkProblem>) {
+    use bevy_ik_rig::mannequin::{Bone, MannequinSpec};
+    let mut app = headless_app_with(|app| {
+        app.add_plugins(FootPlantingPlugin::<HeightFieldGround>::default())
+            .insert_resource(HeightField::flat(0.05));
+    });
+    let spec = MannequinSpec::standard();
+    let mannequin = walking_mannequin(&mut app, &spec, Vec3::ZERO);
+    app.world_mut()
+        .get_mut::<Transform>(mannequin.root)
+        .unwrap()
+        .scale = scale;
+    app.world_mut()
+        .entity_mut(mannequin.root)
+        .insert(spec.foot_planting());
+    let (mut landed, mut reported, mut problem) = (0.0f32, 0.0f32, None);
+    for _ in 0..90 {
+        app.update();
+        let state = app
+            .world()
+            .get::<FootPlantingState>(mannequin.root)
+            .unwrap();
+        let ankles = [Bone::FootL, Bone::FootR].map(|b| global_translation(&app, mannequin.get(b)));
+        for (ankle, leg) in ankles.iter().zip(state.legs()) {
+            landed = landed.max(ankle.distance(leg.ankle_target));
+            reported = reported.max(leg.error);
+        }
+        problem = problem.or(state.problem());
+    }
+    (landed, reported, problem)
+}
+
+/// A mirrored character (root scale.x = -1) and a squashed one (scale.y
+/// 0.8), walking: the ankles land on the targets their legs report, and
+/// each leg's `error` is where its ankle really is (on main at 32144e1:
+/// 1.9 cm and 1.0 cm off, reported as reached; before this fix, walking,
+/// 0.51 mm and 9.6 mm off, reported as 2e-7; now 0.08 mm and 0.04 mm, as
+/// reported).
+#[test]
+fn foot_planting_on_mirrored_and_squashed_characters() {
+    let _serial = capture_warnings();
+    for scale in [Vec3::new(-1.0, 1.0, 1.0), Vec3::new(1.0, 0.8, 1.0)] {
+        let (landed, reported, problem) = planted_scaled_character(scale);
+        println!(
+            "root scale {scale}: ankles {landed:e} from their targets, reported {reported:e}, {problem:?}"
+        );
+        assert!(
+            (landed - reported).abs() < 1e-5,
+            "root scale {scale}: ankles {landed} off, reported {reported}"
+        );
+        assert!(
+            landed < 1e-3 || problem.is_some(),
+            "root scale {scale}: ankles {landed} off, with no problem"
+        );
+    }
+}

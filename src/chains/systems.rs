@@ -32,9 +32,8 @@ use bevy::ecs::component::Component;
 use bevy::ecs::entity::Entity;
 use bevy::ecs::query::Changed;
 use bevy::ecs::system::{Local, Query, ResMut};
-use bevy::math::{Mat3, Quat, Vec3};
+use bevy::math::{Quat, Vec3};
 use bevy::platform::time::Instant;
-use bevy::transform::components::Transform;
 use core::cell::Cell;
 
 use super::ccd_ik::CcdIk;
@@ -43,9 +42,10 @@ use super::ik_joint_limit::IkJointLimit;
 use super::ik_target::{IkPole, IkTarget};
 use super::two_bone_ik::TwoBoneIk;
 use crate::batches::{CacheLine, drain_in_order, frames_for, reuse_vec, solve_in_batches};
-use crate::hierarchy::{HierarchyReader, WorldPose, uniform_scale};
+use crate::hierarchy::{HierarchyReader, uniform_scale};
 use crate::pose_ledger::{BoneWrite, Channels, LocalPose, PoseLedger, PoseWriter, blend_rotation};
 use crate::problem::IkProblem;
+use crate::scaled::{ScaledStart, scaled_ancestor};
 use crate::solvers::{
     CcdChain, CcdReport, CcdSettings, CcdSolver, JointConstraint, JointLimit, JointPose,
     LENGTH_EPSILON, TwoBoneChain, TwoBoneSettings, solve_ccd_many, solve_two_bone,
@@ -151,92 +151,6 @@ pub(crate) struct SetUpScratch {
     /// the first `scaled_len` in use.
     scaled: Vec<ScaledStart>,
     scaled_len: usize,
-}
-
-/// What measuring a scaled chain's result takes: the world pose of its
-/// root's parent, and each joint's pre-IK local transform and world pose.
-#[derive(Default)]
-struct ScaledStart {
-    parent: WorldPose,
-    locals: Vec<Transform>,
-    poses: Vec<JointPose>,
-}
-
-impl ScaledStart {
-    /// Where the chain's end really lands with the local rotations of the
-    /// solved world poses `poses`.
-    fn landed(&self, poses: &[JointPose]) -> Vec3 {
-        let mut pose = self.parent;
-        for (local, solved) in self.locals.iter().zip(poses) {
-            pose = pose.child(&local.with_rotation(solved.local_rotation()));
-        }
-        pose.translation()
-    }
-
-    /// Corrects `poses`, a solution toward `target`, for the scale, by
-    /// Newton's method on where the end lands as a function of where the
-    /// solver aims: each step measures that function's derivative (three
-    /// solves aimed a little aside), aims anew, and re-solves from the
-    /// start pose (`solve(poses, aim)`); the best try is kept. Returns how
-    /// far that one lands from the target, measured.
-    fn correct(
-        &self,
-        poses: &mut [JointPose],
-        target: Vec3,
-        tolerance: f32,
-        mut solve: impl FnMut(&mut [JointPose], Vec3),
-    ) -> f32 {
-        /// Newton steps: each costs four solves; a smooth scale needs two
-        /// or three.
-        const STEPS: usize = 4;
-        /// Longest chain corrected (the best try is kept on the stack).
-        const MAX_JOINTS: usize = 32;
-        let mut landed = self.landed(poses);
-        let mut best_error = landed.distance(target);
-        if poses.len() > MAX_JOINTS || self.poses.len() != poses.len() {
-            return best_error;
-        }
-        let mut best = [JointPose::new(Vec3::ZERO, Quat::IDENTITY, Quat::IDENTITY); MAX_JOINTS];
-        best[..poses.len()].copy_from_slice(poses);
-        let reach: f32 = self
-            .poses
-            .windows(2)
-            .map(|pair| pair[0].position.distance(pair[1].position))
-            .sum();
-        let step = 1e-3 * reach;
-        let mut aim = target;
-        let mut try_aim = |poses: &mut [JointPose], aim: Vec3| {
-            poses.copy_from_slice(&self.poses);
-            solve(poses, aim);
-            self.landed(poses)
-        };
-        for _ in 0..STEPS {
-            if best_error <= tolerance || !landed.is_finite() || step <= 0.0 {
-                break;
-            }
-            let columns = [Vec3::X, Vec3::Y, Vec3::Z]
-                .map(|axis| (try_aim(poses, aim + axis * step) - landed) / step);
-            let derivative = Mat3::from_cols(columns[0], columns[1], columns[2]);
-            let miss = target - landed;
-            let correction = if derivative.determinant().abs() > 1e-6 {
-                derivative.inverse() * miss
-            } else {
-                miss
-            };
-            if !correction.is_finite() {
-                break;
-            }
-            aim += correction;
-            landed = try_aim(poses, aim);
-            let error = landed.distance(target);
-            if error < best_error {
-                best_error = error;
-                best[..poses.len()].copy_from_slice(poses);
-            }
-        }
-        poses.copy_from_slice(&best[..poses.len()]);
-        best_error
-    }
 }
 
 impl<S> Default for ChainFrame<S> {
@@ -763,23 +677,6 @@ fn begin_chain<C, S>(
         scaled.poses.extend_from_slice(&frame.poses);
     }
     Ok(())
-}
-
-/// The nearest ancestor of `root` whose own scale is not uniform (the one
-/// to name), else `root`'s parent.
-fn scaled_ancestor(root: Entity, hierarchy: &HierarchyReader) -> Entity {
-    let parent = hierarchy.parent(root).unwrap_or(root);
-    let mut current = Some(parent);
-    for _ in 0..4096 {
-        let Some(entity) = current else { break };
-        if let Ok(transform) = hierarchy.transforms.get(entity)
-            && !uniform_scale(transform.scale)
-        {
-            return entity;
-        }
-        current = hierarchy.parent(entity);
-    }
-    parent
 }
 
 /// A joint's constraint from its `IkJointLimit` (none: free), measured

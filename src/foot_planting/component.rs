@@ -6,6 +6,7 @@ use bevy::reflect::Reflect;
 
 use super::ground::GroundHit;
 use super::plan::LegSmoothing;
+use crate::hierarchy::WorldPose;
 use crate::pose_ledger::PoseLedger;
 use crate::problem::{IkProblem, ProblemLog};
 use crate::solvers::JointPose;
@@ -196,8 +197,8 @@ pub struct LegReport {
     pub error: f32,
 }
 
-/// Working state of a [`FootPlanting`]: its bones (the pelvis first, then `[hip, knee, ankle]` per leg), each leg's
-/// smoothing, and what happened last frame (for gizmos and UIs). What a
+/// Working state of a [`FootPlanting`]: its bones (the pelvis first, then
+/// `[hip, knee, ankle]` per leg), each leg's smoothing, and what happened last frame (for gizmos and UIs). What a
 /// frame's passes hand each other lives in the system's scratch.
 #[derive(Component, Reflect, Clone, Debug, Default)]
 #[reflect(Component)]
@@ -240,6 +241,8 @@ pub(crate) struct AnimatedLeg {
     pub poses: [JointPose; 3],
     /// The pelvis is one of the hip's ancestors (moving it moves the leg).
     pub below_pelvis: bool,
+    /// The world pose of the hip's parent.
+    pub parent: WorldPose,
 }
 
 impl FootPlantingState {

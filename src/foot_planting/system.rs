@@ -16,10 +16,11 @@ use super::component::{AnimatedLeg, BoneRef, FootPlanting, FootPlantingState, Le
 use super::ground::{GroundHit, GroundQuery};
 use super::plan::{LegSmoothing, RigFrameInput, leg_problem, pelvis_offset, plan_leg, tilt_sole};
 use crate::batches::{CacheLine, drain_in_order, frames_for, reuse_vec, solve_in_batches};
-use crate::hierarchy::{HierarchyReader, WorldPose};
+use crate::hierarchy::{HierarchyReader, WorldPose, uniform_scale};
 use crate::pose_ledger::{BoneWrite, Channels, LocalPose, PoseWriter, blend_rotation};
 use crate::problem::IkProblem;
-use crate::solvers::{JointPose, TwoBoneChain, solve_two_bone_many};
+use crate::scaled::{ScaledStart, scaled_ancestor};
+use crate::solvers::{JointPose, TwoBoneChain, chain_reach, solve_two_bone, solve_two_bone_many};
 use crate::timings::{IkPhase, IkTimings, record_ik_time};
 
 /// Plants the feet of every [`FootPlanting`] rig on the ground `G`: reads
@@ -120,6 +121,12 @@ pub(crate) struct RigFrame {
     pelvis_translation: Vec3,
     /// Each leg solved, its sole turned to the ground.
     solved_legs: Vec<[JointPose; 3]>,
+    /// The entity whose non-uniform or mirroring scale is on or above the
+    /// rig's bones, if one is: each leg's result is then measured, and
+    /// corrected, with the full transforms (in `scaled_leg`, one leg after
+    /// another).
+    scaled: Option<Entity>,
+    scaled_leg: ScaledStart,
 }
 
 /// [`plant_feet`]'s buffers, kept across frames so a frame allocates
@@ -229,7 +236,7 @@ fn solve_planned_rigs(
         let outcome = match frame.outcome {
             RigPass::Planned { warning, first_leg } => {
                 let solved = &legs[first_leg..first_leg + rig.legs.len()];
-                finish_rig(rig, state, frame, solved, writes).map(|()| warning)
+                finish_rig(rig, state, frame, solved, writes).map(|scaled| scaled.or(warning))
             }
             RigPass::Read(warning) => Ok(warning),
             RigPass::Idle => Ok(None),
@@ -283,16 +290,28 @@ fn read_rig(
     }
     let up = rig.up.normalize();
     let pelvis = state.ledger.entries()[0].entity;
-    let root_pose = hierarchy
-        .world_pose(root)
+    let (root_pose, root_uniform) = hierarchy
+        .world_pose_and_scale(root)
         .ok_or(IkProblem::BadJoint(root))?;
-    frame.pelvis_parent = match hierarchy.parent(pelvis) {
+    let (pelvis_parent, uniform_above) = match hierarchy.parent(pelvis) {
         // The usual rig: the pelvis hangs from the root, whose pose is
         // known; no second walk up the hierarchy.
-        Some(parent) if parent == root => root_pose,
+        Some(parent) if parent == root => (root_pose, root_uniform),
         _ => hierarchy
-            .parent_world_pose(pelvis)
+            .parent_world_pose_and_scale(pelvis)
             .ok_or(IkProblem::BadJoint(pelvis))?,
+    };
+    frame.pelvis_parent = pelvis_parent;
+    frame.scaled = if !uniform_above {
+        Some(scaled_ancestor(pelvis, hierarchy))
+    } else {
+        state
+            .ledger
+            .entries()
+            .iter()
+            .zip(&frame.pre_ik_locals)
+            .find(|(_, local)| !uniform_scale(local.scale))
+            .map(|(entry, _)| entry.entity)
     };
     // The pelvis in its pre-IK pose, once for all the legs hung from it.
     let pelvis_world = frame.pelvis_parent.child(&frame.pre_ik_locals[0]);
@@ -384,24 +403,42 @@ fn plan_rig(
     Ok(())
 }
 
-/// Pass 4, after the batch's legs were solved (`solved`: this rig's): turns
-/// the soles to the ground, blends by `weight`, and queues the pelvis and
-/// legs, all of it or (on a non-finite value) none of it.
+/// Pass 4, after the batch's legs were solved (`solved`: this rig's):
+/// corrects them for a non-uniform scale if there is one (its warning
+/// returned when a leg could not be), turns the soles to the ground,
+/// blends by `weight`, and queues the pelvis and legs, all of it or (on a
+/// non-finite value) none of it.
 fn finish_rig(
     rig: &FootPlanting,
     state: &mut FootPlantingState,
     frame: &mut RigFrame,
     solved: &[TwoBoneChain],
     writes: &mut Vec<BoneWrite>,
-) -> Result<(), IkProblem> {
+) -> Result<Option<IkProblem>, IkProblem> {
     let up = rig.up.normalize();
     let weight = rig.weight.clamp(0.0, 1.0);
     frame.solved_legs.clear();
+    let mut scale_warning = None;
     for (leg, chain) in solved.iter().enumerate() {
         let report = &mut state.legs[leg];
         report.error = chain.report.error;
+        let mut joints = chain.joints;
+        if let Some(scaled) = frame.scaled {
+            let error = correct_scaled_leg(
+                &mut frame.scaled_leg,
+                &frame.animated_legs[leg],
+                &frame.pre_ik_locals[1 + 3 * leg..4 + 3 * leg],
+                up * state.pelvis_offset,
+                chain,
+                &mut joints,
+            );
+            report.error = error.measured;
+            if error.measured > error.tolerance {
+                scale_warning = Some(IkProblem::ScaledJoint(scaled));
+            }
+        }
         frame.solved_legs.push(tilt_sole(
-            &chain.joints,
+            &joints,
             report,
             state.smoothing[leg].contact,
             up,
@@ -415,7 +452,56 @@ fn finish_rig(
         }
         let solved = legs[(index - 1) / 3][(index - 1) % 3].local_rotation();
         LocalPose::rotation(blend_rotation(entry.base_rotation(), solved, weight))
-    })
+    })?;
+    Ok(scale_warning)
+}
+
+/// Where a leg under a non-uniform or mirroring scale really lands, and
+/// the bar it is held to.
+struct ScaledLegError {
+    measured: f32,
+    tolerance: f32,
+}
+
+/// Corrects a leg solved under a non-uniform or mirroring scale (`joints`,
+/// the batch's solution of `chain`) with the full transforms: its hip's
+/// parent (`animated.parent`, moved by `pelvis_shift` with the pelvis) and
+/// its bones' pre-IK `locals` (see [`ScaledStart::correct`]).
+fn correct_scaled_leg(
+    start: &mut ScaledStart,
+    animated: &AnimatedLeg,
+    locals: &[Transform],
+    pelvis_shift: Vec3,
+    chain: &TwoBoneChain,
+    joints: &mut [JointPose; 3],
+) -> ScaledLegError {
+    let shift = if animated.below_pelvis {
+        pelvis_shift
+    } else {
+        Vec3::ZERO
+    };
+    start.parent = animated.parent;
+    start.parent.affine.translation += bevy::math::Vec3A::from(shift);
+    start.locals.clear();
+    start.locals.extend_from_slice(locals);
+    start.poses.clear();
+    start
+        .poses
+        .extend(animated.poses.iter().map(|pose| JointPose {
+            position: pose.position + shift,
+            ..*pose
+        }));
+    let reach = chain_reach(&start.poses);
+    let tolerance = 1e-4 * reach;
+    let measured = start.correct(joints, chain.target, tolerance, |poses, aim| {
+        let mut three = [poses[0], poses[1], poses[2]];
+        solve_two_bone(&mut three, aim, &chain.settings);
+        poses.copy_from_slice(&three);
+    });
+    ScaledLegError {
+        measured,
+        tolerance,
+    }
 }
 
 fn invalid_setting(rig: &FootPlanting) -> Option<&'static str> {
@@ -509,6 +595,7 @@ fn leg_chain(
     Ok(AnimatedLeg {
         poses,
         below_pelvis,
+        parent,
     })
 }
 
