@@ -38,7 +38,8 @@ pub enum IkProblem {
         found: usize,
     },
     /// A bone of the chain is shorter than the solvers can turn (1e-6
-    /// world units): it has no direction.
+    /// world units, or of the reach of a chain under 1 mm): it has no
+    /// direction.
     ZeroLengthBone,
     /// The target sits on the chain's root joint: there is no direction to
     /// aim in.
@@ -97,7 +98,7 @@ impl IkProblem {
                 "the chain needs {wanted} joints (the end and its ancestors) but the hierarchy has only {found}; shorten the chain or put the component on a deeper joint"
             ),
             Self::ZeroLengthBone => {
-                "a bone of the chain is shorter than 1e-6 (two joints at about the same place), so it has no direction to turn: a two-bone chain only aims, a CCD chain turns only its other joints; scale the rig up or give the chain other joints".into()
+                "a bone of the chain is of about zero length (two joints at about the same place), so it has no direction to turn: a two-bone chain only aims, a CCD chain turns only its other joints; scale the rig up or give the chain other joints".into()
             }
             Self::TargetAtRoot => {
                 "the target sits on the chain's root joint, so there is no direction to aim in".into()

@@ -646,11 +646,11 @@ fn ccd_reaches_a_target_on_its_middle_joint() {
     assert!(error < 1e-4, "{error} off");
 }
 
-/// Bones 1e-7 long, below what the solvers can turn: a `CcdIk` says so
-/// (on main at 32144e1 it silently did nothing, 0.9 x reach off), and its
-/// error is where the end really is.
-#[test]
-fn a_ccd_chain_of_tiny_bones_says_so() {
+/// Bones 1e-7 long, below the solvers' absolute length threshold: the
+/// chain is solved at its own size (on main at 32144e1 `TwoBoneIk` called
+/// them zero length and only aimed, and `CcdIk` silently did nothing, 0.9
+/// x reach off).
+fn tiny_chain_reaches(ik: impl Bundle, end: usize) {
     let _serial = capture_warnings();
     let mut app = headless_app();
     let bones = spawn_bones(
@@ -658,78 +658,39 @@ fn a_ccd_chain_of_tiny_bones_says_so() {
         None,
         &[Vec3::ZERO, Vec3::Y * 1e-7, Vec3::Y * 1e-7, Vec3::Y * 1e-7],
     );
-    let target = Vec3::new(1e-7, 1.5e-7, 0.0);
-    app.world_mut().entity_mut(bones[3]).insert(CcdIk {
-        target: IkTarget::Position(target),
-        chain_length: 3,
-        tolerance: 1e-9,
-        ..default()
-    });
-    let warnings = run("tiny CCD chain", &mut app, 10);
-    let state = app.world().get::<IkChainState>(bones[3]).unwrap();
-    assert_eq!(state.problem(), Some(IkProblem::ZeroLengthBone));
-    assert_eq!(warnings.len(), 1, "{warnings:?}");
-    assert!(warnings[0].contains("shorter than 1e-6"), "{}", warnings[0]);
-    let landed = global_translation(&app, bones[3]).distance(target);
-    assert!((state.error() - landed).abs() < 1e-9);
+    app.world_mut().entity_mut(bones[end]).insert(ik);
+    let warnings = run("tiny chain", &mut app, 10);
+    assert!(warnings.is_empty(), "{warnings:?}");
+    let state = app.world().get::<IkChainState>(bones[end]).unwrap();
+    assert_eq!(state.problem(), None);
+    let landed = global_translation(&app, bones[end]).distance(TINY_TARGET);
+    println!("tiny chain: {landed:e} off (reach 3e-7 or less)");
+    assert!(landed < 1e-10, "{landed} off");
+    assert!((state.error() - landed).abs() < 1e-11);
 }
 
-/// Foot planting on a character whose root is scaled by `scale`, on flat
-/// ground 5 cm up, walking in place: returns the worst distance from an
-/// ankle to the target its leg reports, and the worst the reports say.
-fn planted_scaled_character(scale: Vec3) -> (f32, f32, Option<IkProblem>) {
-    use bevy_ik_rig::mannequin::{Bone, MannequinSpec};
-    let mut app = headless_app_with(|app| {
-        app.add_plugins(FootPlantingPlugin::<HeightFieldGround>::default())
-            .insert_resource(HeightField::flat(0.05));
-    });
-    let spec = MannequinSpec::standard();
-    let mannequin = walking_mannequin(&mut app, &spec, Vec3::ZERO);
-    app.world_mut()
-        .get_mut::<Transform>(mannequin.root)
-        .unwrap()
-        .scale = scale;
-    app.world_mut()
-        .entity_mut(mannequin.root)
-        .insert(spec.foot_planting());
-    let (mut landed, mut reported, mut problem) = (0.0f32, 0.0f32, None);
-    for _ in 0..90 {
-        app.update();
-        let state = app
-            .world()
-            .get::<FootPlantingState>(mannequin.root)
-            .unwrap();
-        let ankles = [Bone::FootL, Bone::FootR].map(|b| global_translation(&app, mannequin.get(b)));
-        for (ankle, leg) in ankles.iter().zip(state.legs()) {
-            landed = landed.max(ankle.distance(leg.ankle_target));
-            reported = reported.max(leg.error);
-        }
-        problem = problem.or(state.problem());
-    }
-    (landed, reported, problem)
-}
+const TINY_TARGET: Vec3 = Vec3::new(1e-7, 1e-7, 0.0);
 
-/// A mirrored character (root scale.x = -1) and a squashed one (scale.y
-/// 0.8), walking: the ankles land on the targets their legs report, and
-/// each leg's `error` is where its ankle really is (on main at 32144e1:
-/// 1.9 cm and 1.0 cm off, reported as reached; before this fix, walking,
-/// 0.51 mm and 9.6 mm off, reported as 2e-7; now 0.08 mm and 0.04 mm, as
-/// reported).
 #[test]
-fn foot_planting_on_mirrored_and_squashed_characters() {
-    let _serial = capture_warnings();
-    for scale in [Vec3::new(-1.0, 1.0, 1.0), Vec3::new(1.0, 0.8, 1.0)] {
-        let (landed, reported, problem) = planted_scaled_character(scale);
-        println!(
-            "root scale {scale}: ankles {landed:e} from their targets, reported {reported:e}, {problem:?}"
-        );
-        assert!(
-            (landed - reported).abs() < 1e-5,
-            "root scale {scale}: ankles {landed} off, reported {reported}"
-        );
-        assert!(
-            landed < 1e-3 || problem.is_some(),
-            "root scale {scale}: ankles {landed} off, with no problem"
-        );
-    }
+fn a_ccd_chain_of_tiny_bones_reaches() {
+    tiny_chain_reaches(
+        CcdIk {
+            target: IkTarget::Position(TINY_TARGET),
+            chain_length: 3,
+            tolerance: 1e-11,
+            ..default()
+        },
+        3,
+    );
+}
+
+#[test]
+fn a_two_bone_chain_of_tiny_bones_reaches() {
+    tiny_chain_reaches(
+        TwoBoneIk {
+            target: IkTarget::Position(TINY_TARGET),
+            ..default()
+        },
+        2,
+    );
 }

@@ -48,7 +48,7 @@ use crate::problem::IkProblem;
 use crate::scaled::{ScaledStart, scaled_ancestor};
 use crate::solvers::{
     CcdChain, CcdReport, CcdSettings, CcdSolver, JointConstraint, JointLimit, JointPose,
-    LENGTH_EPSILON, TwoBoneChain, TwoBoneSettings, solve_ccd_many, solve_two_bone,
+    TwoBoneChain, TwoBoneSettings, shortest_bone, solve_ccd_many, solve_two_bone,
     solve_two_bone_many,
 };
 use crate::timings::{IkPhase, IkTimings, record_ik_time};
@@ -333,11 +333,10 @@ fn apply_ccd_solution(
     }
     let end_rotation = pending.end_rotation;
     let poses = &chain.frame.poses;
+    let shortest = shortest_bone(poses);
     let warning = scale_warning.or(poses
         .windows(2)
-        .any(|pair| {
-            pair[0].position.distance_squared(pair[1].position) <= LENGTH_EPSILON * LENGTH_EPSILON
-        })
+        .any(|pair| pair[0].position.distance(pair[1].position) <= shortest)
         .then_some(IkProblem::ZeroLengthBone)
         .or(chain.state.limit_problem));
     write_blended(chain.state, poses, chain.ik.weight, end_rotation, writes)?;

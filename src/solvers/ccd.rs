@@ -12,8 +12,8 @@
 use bevy::math::{Quat, Vec3};
 
 use super::{
-    JointConstraint, JointLimit, JointPose, chain_reach, clamp_rotation_angle, direction,
-    renormalize, rotate_joint, shortest_arc_between, tame_far_target, turn_about,
+    JointConstraint, JointLimit, JointPose, UnitScale, chain_reach, clamp_rotation_angle,
+    direction, renormalize, rotate_joint, shortest_arc_between, tame_far_target, turn_about,
 };
 
 /// Options of [`solve_ccd`].
@@ -151,6 +151,33 @@ impl CcdSolver {
                 .map_or(f32::INFINITY, |end| end.position.distance(target));
             return report;
         }
+        if let Some(unit) = UnitScale::for_chain(joints) {
+            // A small chain, solved at unit size (see `SMALL_BONE`).
+            let target = tame_far_target(joints[0].position, target, chain_reach(joints));
+            let settings = CcdSettings {
+                tolerance: settings.tolerance / unit.length_from_unit(1.0),
+                ..*settings
+            };
+            unit.scale(joints);
+            let mut report =
+                self.solve_at_scale(joints, constraints, unit.to_unit(target), &settings);
+            unit.unscale(joints);
+            report.error = unit.length_from_unit(report.error);
+            return report;
+        }
+        self.solve_at_scale(joints, constraints, target, settings)
+    }
+
+    /// [`solve`](Self::solve) for finite input of two joints or more, at
+    /// the chain's own scale.
+    fn solve_at_scale(
+        &mut self,
+        joints: &mut [JointPose],
+        constraints: &[JointConstraint],
+        target: Vec3,
+        settings: &CcdSettings,
+    ) -> CcdReport {
+        let mut report = CcdReport::default();
         let effector = joints.len() - 1;
         bend_if_singular(joints, constraints, target, settings.tolerance);
         let target = tame_far_target(joints[0].position, target, chain_reach(joints));

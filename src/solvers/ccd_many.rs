@@ -19,6 +19,7 @@ use super::ccd::{bend_if_singular, is_direct_child};
 use super::lanes::{LANES, LaneQuat, LaneVec3, Lanes, Mask, shortest_arc};
 use super::{
     CcdReport, CcdSettings, CcdSolver, JointConstraint, JointLimit, JointPose, LENGTH_EPSILON,
+    SMALL_BONE,
 };
 
 /// Most joints (not counting the effector) a chain may have to be solved in
@@ -70,6 +71,9 @@ impl<'a> CcdChain<'a> {
             && self.settings.tolerance.is_finite()
             && self.joints.iter().all(JointPose::is_finite)
             && self.joints.windows(2).all(is_direct_child)
+            // Small chains are solved at unit size by the scalar solve.
+            && self.joints[0].position.distance_squared(self.joints[1].position)
+                >= SMALL_BONE * SMALL_BONE
     }
 }
 

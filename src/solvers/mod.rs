@@ -34,6 +34,78 @@ use bevy::math::{Quat, Vec3};
 /// chain uses; it is far below any bone that exists).
 pub(crate) const LENGTH_EPSILON: f32 = 1e-6;
 
+/// A chain whose first bone is shorter than this is solved scaled up about
+/// its root to a reach of 1 ([`UnitScale`]), then scaled back: the
+/// solvers' length threshold ([`LENGTH_EPSILON`]) is absolute, and would
+/// take a chain this small for bones of no length. So the threshold is, in
+/// effect, relative to the chain's size for small chains (the batched
+/// solvers hand these to the one-chain ones, which do the scaling).
+pub(crate) const SMALL_BONE: f32 = 1e-3;
+
+/// Scaling positions about a chain's root to a reach of 1, and back (see
+/// [`SMALL_BONE`]). Rotations do not change with it.
+#[derive(Clone, Copy, Debug)]
+pub(crate) struct UnitScale {
+    root: Vec3,
+    factor: f32,
+}
+
+impl UnitScale {
+    /// The scaling for `joints` when their first bone is shorter than
+    /// [`SMALL_BONE`] and the chain has a finite, non-zero reach.
+    #[inline]
+    pub fn for_chain(joints: &[JointPose]) -> Option<Self> {
+        let [first, second, ..] = joints else {
+            return None;
+        };
+        if first.position.distance_squared(second.position) >= SMALL_BONE * SMALL_BONE {
+            return None;
+        }
+        let factor = chain_reach(joints).recip();
+        (factor.is_finite() && factor > 0.0).then_some(Self {
+            root: first.position,
+            factor,
+        })
+    }
+
+    /// `point` in the scaled chain's space.
+    pub fn to_unit(self, point: Vec3) -> Vec3 {
+        self.root + (point - self.root) * self.factor
+    }
+
+    /// `point` back from the scaled chain's space.
+    pub fn back_from_unit(self, point: Vec3) -> Vec3 {
+        self.root + (point - self.root) / self.factor
+    }
+
+    /// A length back from the scaled chain's space.
+    pub fn length_from_unit(self, length: f32) -> f32 {
+        length / self.factor
+    }
+
+    /// `joints` into the scaled chain's space.
+    pub fn scale(self, joints: &mut [JointPose]) {
+        for joint in joints {
+            joint.position = self.to_unit(joint.position);
+        }
+    }
+
+    /// `joints` back from the scaled chain's space.
+    pub fn unscale(self, joints: &mut [JointPose]) {
+        for joint in joints {
+            joint.position = self.back_from_unit(joint.position);
+        }
+    }
+}
+
+/// The length (world units) below which the solvers take a bone of
+/// `joints` for a bone of no length: [`LENGTH_EPSILON`], or that much of
+/// the chain's reach for a small chain (see [`SMALL_BONE`]).
+pub(crate) fn shortest_bone(joints: &[JointPose]) -> f32 {
+    UnitScale::for_chain(joints)
+        .map_or(LENGTH_EPSILON, |unit| unit.length_from_unit(LENGTH_EPSILON))
+}
+
 /// `v` normalised, or `None` when it is too short (or not finite) to have a
 /// direction.
 #[inline]

@@ -7,7 +7,8 @@ use bevy::reflect::Reflect;
 use core::f32::consts::PI;
 
 use super::{
-    JointPose, LENGTH_EPSILON, direction, rotation_from_cos_sin, shortest_arc, tame_far_target,
+    JointPose, LENGTH_EPSILON, UnitScale, chain_reach, direction, rotation_from_cos_sin,
+    shortest_arc, tame_far_target,
 };
 
 /// How the aim step turns the bent chain toward the target.
@@ -186,7 +187,29 @@ pub fn solve_two_bone(
         report.error = f32::INFINITY;
         return report;
     }
+    if let Some(unit) = UnitScale::for_chain(joints) {
+        // A small chain, solved at unit size (see `SMALL_BONE`).
+        let target = tame_far_target(joints[0].position, target, chain_reach(joints));
+        let settings = TwoBoneSettings {
+            pole: settings.pole.map(|pole| unit.to_unit(pole)),
+            ..*settings
+        };
+        unit.scale(joints);
+        let mut report = solve_two_bone_at_scale(joints, unit.to_unit(target), &settings);
+        unit.unscale(joints);
+        report.error = unit.length_from_unit(report.error);
+        return report;
+    }
+    solve_two_bone_at_scale(joints, target, settings)
+}
 
+/// [`solve_two_bone`] for finite input, at the chain's own scale.
+fn solve_two_bone_at_scale(
+    joints: &mut [JointPose; 3],
+    target: Vec3,
+    settings: &TwoBoneSettings,
+) -> TwoBoneReport {
+    let mut report = TwoBoneReport::default();
     let root = joints[0].position;
     let upper = joints[1].position - root;
     let lower = joints[2].position - joints[1].position;

@@ -14,8 +14,8 @@ use bevy::math::Vec3;
 
 use super::lanes::{LANES, LaneQuat, LaneVec3, Lanes, Mask, rotation_from_cos_sin, shortest_arc};
 use super::{
-    AimMethod, JointPose, LENGTH_EPSILON, TwoBoneReport, TwoBoneSettings, soft_reach_distance,
-    solve_two_bone,
+    AimMethod, JointPose, LENGTH_EPSILON, SMALL_BONE, TwoBoneReport, TwoBoneSettings,
+    soft_reach_distance, solve_two_bone,
 };
 
 /// One chain for [`solve_two_bone_many`]: the pose (solved in place), the
@@ -214,8 +214,8 @@ fn solve_lanes(input: &BatchInput) -> BatchOutput {
     // Targets whose squared distance overflows are moved by the scalar solve.
     one_by_one = one_by_one | !distance_squared.lt(Lanes::splat(f32::INFINITY));
     let distance = distance_squared.sqrt();
-    one_by_one =
-        one_by_one | l1.le(Lanes::splat(LENGTH_EPSILON)) | l2.le(Lanes::splat(LENGTH_EPSILON));
+    // Small chains are solved at unit size by the scalar solve.
+    one_by_one = one_by_one | l1.lt(Lanes::splat(SMALL_BONE)) | l2.le(Lanes::splat(LENGTH_EPSILON));
 
     // Length step (`bend_to_length`), for bones that are not straight.
     let shortest = (l1 - l2).abs();
