@@ -1,7 +1,10 @@
 #![doc = include_str!("../README.md")]
 
-// The rooms, lowest first: each imports only from the ones above it in
-// this list (and from Bevy).
+// The rooms, lowest first; each imports only from rooms before it in this
+// order (and from Bevy): solvers; problem, schedule, timings, bone_keys;
+// hierarchy, scaled, batches, pose_ledger, ik_gizmos_hidden; then the
+// features chains, foot_planting, retarget; then mannequin, inspector,
+// debug, panel; plugins last. (rustfmt sorts the declarations below.)
 mod batches;
 mod bone_keys;
 pub mod chains;

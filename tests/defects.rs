@@ -189,14 +189,6 @@ fn arm_under(app: &mut App, parent: Option<Entity>) -> Vec<Entity> {
     )
 }
 
-/// The local rotations of `bones`.
-fn local_rotations(app: &App, bones: &[Entity]) -> Vec<Quat> {
-    bones
-        .iter()
-        .map(|bone| app.world().get::<Transform>(*bone).unwrap().rotation)
-        .collect()
-}
-
 /// A NaN on an ancestor that is no joint is reported as such, not as the
 /// root joint being gone. (On main at 32144e1: "joint <root> is gone".)
 #[test]

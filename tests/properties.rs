@@ -46,10 +46,11 @@ mod in_the_app {
     //! random arms under parents scaled non-uniformly or mirrored, joints
     //! with their own squash and stretch, and a random mix of `CcdIk` and
     //! `TwoBoneIk` chains over overlapping spans of one arm.
-    use super::common::{Rng, global_translation, headless_app, spawn_bones};
+    use super::common::{
+        Rng, global_translation, headless_app, largest_angle, local_rotations, spawn_bones,
+    };
     use bevy::prelude::*;
     use bevy_ik_rig::prelude::*;
-    use bevy_ik_rig::solvers::rotation_angle_between;
     use proptest::prelude::*;
 
     /// A random scale: uniform, non-uniform, or mirrored in one axis.
@@ -64,22 +65,6 @@ mod in_the_app {
             ),
             _ => Vec3::new(-1.0, 1.0, 1.0) * rng.range(0.7, 1.3),
         }
-    }
-
-    fn local_rotations(app: &App, bones: &[Entity]) -> Vec<Quat> {
-        bones
-            .iter()
-            .map(|bone| app.world().get::<Transform>(*bone).unwrap().rotation)
-            .collect()
-    }
-
-    /// (`rotation_angle_between`, not `Quat::angle_between`, whose `acos`
-    /// makes 7e-4 rad of one rounding step.)
-    fn largest_angle(a: &[Quat], b: &[Quat]) -> f32 {
-        a.iter()
-            .zip(b)
-            .map(|(a, b)| rotation_angle_between(*a, *b))
-            .fold(0.0, f32::max)
     }
 
     /// One random scene, checked: every `Transform` finite; the same pose

@@ -8,7 +8,6 @@ mod common;
 
 use bevy::prelude::*;
 use bevy_ik_rig::prelude::*;
-use bevy_ik_rig::solvers::rotation_angle_between;
 use common::warnings::{capture_warnings, run};
 use common::*;
 
@@ -28,20 +27,25 @@ fn arm(app: &mut App) -> Vec<Entity> {
     )
 }
 
-/// The local rotations of `bones`.
-fn rotations(app: &App, bones: &[Entity]) -> Vec<Quat> {
-    bones
-        .iter()
-        .map(|bone| app.world().get::<Transform>(*bone).unwrap().rotation)
-        .collect()
-}
+/// The wrist's target, for the two-bone chain.
+const WRIST_TARGET: Vec3 = Vec3::new(0.35, 0.45, 0.2);
 
-/// The largest angle between two poses of the same bones (radians).
-fn largest_angle(a: &[Quat], b: &[Quat]) -> f32 {
-    a.iter()
-        .zip(b)
-        .map(|(a, b)| rotation_angle_between(*a, *b))
-        .fold(0.0, f32::max)
+/// [`arm`] with a `CcdIk` over shoulder to hand and a `TwoBoneIk` over
+/// shoulder to wrist, on two entities; returns the bones and their pose
+/// before IK.
+fn arm_with_two_chains(app: &mut App) -> (Vec<Entity>, Vec<Quat>) {
+    let bones = arm(app);
+    let rest = local_rotations(app, &bones);
+    app.world_mut().entity_mut(bones[3]).insert(CcdIk {
+        target: IkTarget::Position(Vec3::new(-0.3, 0.5, 0.3)),
+        chain_length: 3,
+        ..default()
+    });
+    app.world_mut().entity_mut(bones[2]).insert(TwoBoneIk {
+        target: IkTarget::Position(WRIST_TARGET),
+        ..default()
+    });
+    (bones, rest)
 }
 
 /// A `CcdIk` over shoulder to hand and a `TwoBoneIk` over shoulder to
@@ -52,24 +56,14 @@ fn largest_angle(a: &[Quat], b: &[Quat]) -> f32 {
 fn ccd_and_two_bone_on_shared_bones_do_not_build_up() {
     let _serial = capture_warnings();
     let mut app = headless_app();
-    let bones = arm(&mut app);
-    let rest = rotations(&app, &bones);
-    let wrist_target = Vec3::new(0.35, 0.45, 0.2);
-    app.world_mut().entity_mut(bones[3]).insert(CcdIk {
-        target: IkTarget::Position(Vec3::new(-0.3, 0.5, 0.3)),
-        chain_length: 3,
-        ..default()
-    });
-    app.world_mut().entity_mut(bones[2]).insert(TwoBoneIk {
-        target: IkTarget::Position(wrist_target),
-        ..default()
-    });
+    let (bones, rest) = arm_with_two_chains(&mut app);
+    let wrist_target = WRIST_TARGET;
     let warnings = run("first frames", &mut app, 3);
     assert!(warnings.is_empty(), "{warnings:?}");
-    let settled = rotations(&app, &bones);
+    let settled = local_rotations(&app, &bones);
     let warnings = run("1,000 frames", &mut app, 1000);
     assert!(warnings.is_empty(), "{warnings:?}");
-    let drift = largest_angle(&settled, &rotations(&app, &bones));
+    let drift = largest_angle(&settled, &local_rotations(&app, &bones));
     println!("CCD + two-bone, shared: drift {drift:e} rad over 1,000 frames");
     assert!(drift < 1e-5, "the shared pose drifted {drift} rad");
     let wrist = global_translation(&app, bones[2]);
@@ -84,7 +78,7 @@ fn ccd_and_two_bone_on_shared_bones_do_not_build_up() {
     app.update();
     app.world_mut().entity_mut(bones[3]).remove::<CcdIk>();
     app.update();
-    let left = largest_angle(&rest, &rotations(&app, &bones));
+    let left = largest_angle(&rest, &local_rotations(&app, &bones));
     println!("after removal: {left:e} rad from the rest pose");
     assert!(left < 1e-6, "the arm was left bent by {left} rad");
 }
@@ -93,27 +87,17 @@ fn ccd_and_two_bone_on_shared_bones_do_not_build_up() {
 #[test]
 fn removing_the_ccd_chain_first_gives_the_pose_back() {
     let mut app = headless_app();
-    let bones = arm(&mut app);
-    let rest = rotations(&app, &bones);
-    app.world_mut().entity_mut(bones[3]).insert(CcdIk {
-        target: IkTarget::Position(Vec3::new(-0.3, 0.5, 0.3)),
-        chain_length: 3,
-        ..default()
-    });
-    app.world_mut().entity_mut(bones[2]).insert(TwoBoneIk {
-        target: IkTarget::Position(Vec3::new(0.35, 0.45, 0.2)),
-        ..default()
-    });
+    let (bones, rest) = arm_with_two_chains(&mut app);
     for _ in 0..30 {
         app.update();
     }
     app.world_mut().entity_mut(bones[3]).remove::<CcdIk>();
     app.update();
     // The two-bone chain alone now: solved from the rest pose.
-    let alone = rotations(&app, &bones);
+    let alone = local_rotations(&app, &bones);
     app.world_mut().entity_mut(bones[2]).remove::<TwoBoneIk>();
     app.update();
-    let left = largest_angle(&rest, &rotations(&app, &bones));
+    let left = largest_angle(&rest, &local_rotations(&app, &bones));
     assert!(left < 1e-6, "the arm was left bent by {left} rad");
 
     // And the two-bone chain alone gives what it gives on a fresh arm.
@@ -123,11 +107,11 @@ fn removing_the_ccd_chain_first_gives_the_pose_back() {
         .world_mut()
         .entity_mut(fresh_bones[2])
         .insert(TwoBoneIk {
-            target: IkTarget::Position(Vec3::new(0.35, 0.45, 0.2)),
+            target: IkTarget::Position(WRIST_TARGET),
             ..default()
         });
     fresh.update();
-    let difference = largest_angle(&alone, &rotations(&fresh, &fresh_bones));
+    let difference = largest_angle(&alone, &local_rotations(&fresh, &fresh_bones));
     assert!(
         difference < 1e-5,
         "after the CCD chain went, the two-bone chain solved from a pose {difference} rad off the rest pose"
@@ -139,17 +123,7 @@ fn removing_the_ccd_chain_first_gives_the_pose_back() {
 #[test]
 fn disabling_shared_chains_gives_the_pose_back() {
     let mut app = headless_app();
-    let bones = arm(&mut app);
-    let rest = rotations(&app, &bones);
-    app.world_mut().entity_mut(bones[3]).insert(CcdIk {
-        target: IkTarget::Position(Vec3::new(-0.3, 0.5, 0.3)),
-        chain_length: 3,
-        ..default()
-    });
-    app.world_mut().entity_mut(bones[2]).insert(TwoBoneIk {
-        target: IkTarget::Position(Vec3::new(0.35, 0.45, 0.2)),
-        ..default()
-    });
+    let (bones, rest) = arm_with_two_chains(&mut app);
     for _ in 0..30 {
         app.update();
     }
@@ -159,7 +133,7 @@ fn disabling_shared_chains_gives_the_pose_back() {
         .unwrap()
         .enabled = false;
     app.update();
-    let left = largest_angle(&rest, &rotations(&app, &bones));
+    let left = largest_angle(&rest, &local_rotations(&app, &bones));
     assert!(
         left < 1e-6,
         "the disabled chains left the arm bent by {left} rad"
@@ -173,7 +147,7 @@ fn disabling_shared_chains_gives_the_pose_back() {
 fn both_kinds_on_one_entity() {
     let mut app = headless_app();
     let bones = arm(&mut app);
-    let rest = rotations(&app, &bones);
+    let rest = local_rotations(&app, &bones);
     app.world_mut().entity_mut(bones[2]).insert((
         CcdIk {
             target: IkTarget::Position(Vec3::new(-0.3, 0.5, 0.3)),
@@ -188,17 +162,17 @@ fn both_kinds_on_one_entity() {
     for _ in 0..3 {
         app.update();
     }
-    let settled = rotations(&app, &bones);
+    let settled = local_rotations(&app, &bones);
     for _ in 0..1000 {
         app.update();
     }
-    let drift = largest_angle(&settled, &rotations(&app, &bones));
+    let drift = largest_angle(&settled, &local_rotations(&app, &bones));
     assert!(drift < 1e-5, "the shared pose drifted {drift} rad");
     app.world_mut()
         .entity_mut(bones[2])
         .remove::<(CcdIk, TwoBoneIk)>();
     app.update();
-    let left = largest_angle(&rest, &rotations(&app, &bones));
+    let left = largest_angle(&rest, &local_rotations(&app, &bones));
     assert!(left < 1e-6, "the arm was left bent by {left} rad");
 }
 
@@ -216,7 +190,7 @@ fn five_and_five_chains_on_one_arm() {
     }
     let mut all = bones.clone();
     all.extend(&fingers);
-    let rest = rotations(&app, &all);
+    let rest = local_rotations(&app, &all);
     for (index, &finger) in fingers.iter().enumerate() {
         let t = index as f32;
         // Each finger gets both kinds, on a different span of the arm.
@@ -252,11 +226,11 @@ fn five_and_five_chains_on_one_arm() {
     for _ in 0..3 {
         app.update();
     }
-    let settled = rotations(&app, &all);
+    let settled = local_rotations(&app, &all);
     for _ in 0..1000 {
         app.update();
     }
-    let drift = largest_angle(&settled, &rotations(&app, &all));
+    let drift = largest_angle(&settled, &local_rotations(&app, &all));
     println!("5 + 5 chains: drift {drift:e} rad over 1,000 frames");
     assert!(drift < 1e-5, "the shared pose drifted {drift} rad");
     let mut chains = app
@@ -269,6 +243,6 @@ fn five_and_five_chains_on_one_arm() {
             .remove::<(CcdIk, TwoBoneIk)>();
         app.update();
     }
-    let left = largest_angle(&rest, &rotations(&app, &all));
+    let left = largest_angle(&rest, &local_rotations(&app, &all));
     assert!(left < 1e-6, "the arm was left bent by {left} rad");
 }

@@ -76,6 +76,24 @@ pub fn spawn_bones(world: &mut World, parent: Option<Entity>, offsets: &[Vec3]) 
     bones
 }
 
+/// The local rotations of `bones`.
+pub fn local_rotations(app: &App, bones: &[Entity]) -> Vec<Quat> {
+    bones
+        .iter()
+        .map(|bone| app.world().get::<Transform>(*bone).unwrap().rotation)
+        .collect()
+}
+
+/// The largest angle between two poses of the same bones (radians):
+/// `rotation_angle_between`, not `Quat::angle_between`, whose `acos`
+/// reads 7e-4 rad into one rounding step.
+pub fn largest_angle(a: &[Quat], b: &[Quat]) -> f32 {
+    a.iter()
+        .zip(b)
+        .map(|(a, b)| bevy_ik_rig::solvers::rotation_angle_between(*a, *b))
+        .fold(0.0, f32::max)
+}
+
 pub fn global_translation(app: &App, entity: Entity) -> Vec3 {
     app.world()
         .get::<GlobalTransform>(entity)
