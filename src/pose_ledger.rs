@@ -28,12 +28,11 @@ use bevy::ecs::change_detection::DetectChangesMut;
 use bevy::ecs::component::Component;
 use bevy::ecs::entity::Entity;
 use bevy::ecs::query::With;
-use bevy::ecs::schedule::IntoScheduleConfigs;
+use bevy::ecs::schedule::{IntoScheduleConfigs, SystemSet};
 use bevy::ecs::system::{Commands, Query, SystemParam};
 use bevy::math::{Quat, Vec3};
 use bevy::prelude::ReflectComponent;
 use bevy::reflect::Reflect;
-use bevy::transform::TransformSystems;
 use bevy::transform::components::Transform;
 
 use crate::hierarchy::IkHierarchy;
@@ -161,6 +160,13 @@ pub(crate) fn seal_pre_ik_poses(mut bones: Query<(&Transform, &mut PreIkPose)>) 
     }
 }
 
+/// The last system of [`IkSystems::Solve`]: [`seal_pre_ik_poses`]. The
+/// chain systems run before it; a system of yours ordered after
+/// `IkSystems::Solve` runs after it, so what it writes into a bone counts
+/// as the animation's, not IK's.
+#[derive(SystemSet, Debug, Clone, Copy, PartialEq, Eq, Hash)]
+pub(crate) struct SealPreIkPoses;
+
 /// Adds the pre-IK pose restore ([`restore_pre_ik_poses`]) and seal
 /// ([`seal_pre_ik_poses`]) around the IK sets, and orders them; every IK
 /// feature's plugin adds it, so any of them works alone.
@@ -176,8 +182,8 @@ impl Plugin for PoseLedgerPlugin {
                     .after(AnimationSystems)
                     .before(IkSystems::Retarget),
                 seal_pre_ik_poses
-                    .after(IkSystems::Solve)
-                    .before(TransformSystems::Propagate),
+                    .in_set(IkSystems::Solve)
+                    .in_set(SealPreIkPoses),
             ),
         );
     }

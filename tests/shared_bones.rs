@@ -246,3 +246,35 @@ fn five_and_five_chains_on_one_arm() {
     let left = largest_angle(&rest, &local_rotations(&app, &all));
     assert!(left < 1e-6, "the arm was left bent by {left} rad");
 }
+
+/// A bone IK once wrote keeps an edit made after the IK sets (a system of
+/// the user's ordered after `IkSystems::Solve`): the edit counts as the
+/// animation's, the bone's new pre-IK pose, not as IK's to undo.
+#[test]
+fn an_edit_after_the_ik_sets_is_kept() {
+    #[derive(Resource)]
+    struct Edit(Option<(Entity, Quat)>);
+    fn edit_once(mut edit: ResMut<Edit>, mut transforms: Query<&mut Transform>) {
+        if let Some((bone, rotation)) = edit.0.take() {
+            transforms.get_mut(bone).unwrap().rotation = rotation;
+        }
+    }
+    let mut app = headless_app_with(|app| {
+        app.insert_resource(Edit(None))
+            .add_systems(PostUpdate, edit_once.after(IkSystems::Solve));
+    });
+    let (bones, _) = arm_with_two_chains(&mut app);
+    for _ in 0..5 {
+        app.update();
+    }
+    app.world_mut().entity_mut(bones[2]).remove::<TwoBoneIk>();
+    app.world_mut().entity_mut(bones[3]).remove::<CcdIk>();
+    app.update();
+    let edited = Quat::from_rotation_z(0.4);
+    app.world_mut().resource_mut::<Edit>().0 = Some((bones[1], edited));
+    for _ in 0..5 {
+        app.update();
+    }
+    let now = app.world().get::<Transform>(bones[1]).unwrap().rotation;
+    assert_eq!(now, edited, "the edit was undone");
+}

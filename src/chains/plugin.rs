@@ -6,7 +6,7 @@ use super::ik_chain_state::IkChainState;
 use super::ik_joint_limit::IkJointLimit;
 use super::systems::{solve_ccd_chains, solve_two_bone_chains};
 use super::two_bone_ik::TwoBoneIk;
-use crate::pose_ledger::add_pose_ledger;
+use crate::pose_ledger::{SealPreIkPoses, add_pose_ledger};
 use crate::schedule::IkSystems;
 
 /// Solves [`TwoBoneIk`] and [`CcdIk`] chains in [`IkSystems::Solve`]; a
@@ -27,7 +27,8 @@ impl Plugin for ChainsPlugin {
                 PostUpdate,
                 (solve_ccd_chains, solve_two_bone_chains)
                     .chain()
-                    .in_set(IkSystems::Solve),
+                    .in_set(IkSystems::Solve)
+                    .before(SealPreIkPoses),
             );
     }
 }
