@@ -198,8 +198,9 @@ pub struct LegReport {
 }
 
 /// Working state of a [`FootPlanting`]: its bones (the pelvis first, then
-/// `[hip, knee, ankle]` per leg), each leg's smoothing, and what happened last frame (for gizmos and UIs). What a
-/// frame's passes hand each other lives in the system's scratch.
+/// `[hip, knee, ankle]` per leg), each leg's smoothing, and what happened
+/// last frame (for gizmos and UIs). What a frame's passes hand each other
+/// lives in the system's scratch.
 #[derive(Component, Reflect, Clone, Debug, Default)]
 #[reflect(Component)]
 pub struct FootPlantingState {

@@ -217,8 +217,8 @@ fn plan_rig_pass(item: &mut RigItem<'_>, dt: f32, legs: &mut Vec<TwoBoneChain>) 
 
 /// Pass 4 for a batch: its planned legs solved together, then each rig
 /// finished ([`finish_rig`]: its solved pose queued; a rig that did not
-/// solve queues nothing and keeps its pre-IK pose) and the frame's outcome reported (each problem
-/// warned about once).
+/// solve queues nothing and keeps its pre-IK pose) and the frame's
+/// outcome reported (each problem warned about once).
 fn solve_planned_rigs(
     rigs: &mut [RigItem<'_>],
     legs: &mut [TwoBoneChain],
