@@ -2,7 +2,7 @@
 //! joint and its ancestors, solved toward an [`IkTarget`] every frame, with
 //! per-joint [`IkJointLimit`]s; [`IkChainState`] reports how it went.
 //!
-//! One file per component; the systems in [`systems`]; [`ChainsPlugin`]
+//! One file per component; the systems in `systems.rs`; [`ChainsPlugin`]
 //! wires them (added by [`IkPlugin`](crate::IkPlugin)).
 
 mod ccd_ik;

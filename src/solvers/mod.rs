@@ -3,7 +3,7 @@
 //! The solvers work on a [`JointPose`] slice: the world-space pose of each
 //! joint of a chain, root first, end effector last. They rotate joints in
 //! place, carrying every joint below a rotated one along, exactly as forward
-//! kinematics would. The ECS layer ([`crate::systems`]) fills the slice from
+//! kinematics would. The ECS layer ([`crate::chains`]) fills the slice from
 //! `Transform` + `ChildOf`, runs a solver and turns the result back into
 //! local rotations with [`JointPose::local_rotation`].
 //!
