@@ -336,7 +336,7 @@ fn apply_ccd_solution(
     let shortest = shortest_bone(poses);
     let warning = scale_warning.or(poses
         .windows(2)
-        .any(|pair| pair[0].position.distance(pair[1].position) <= shortest)
+        .any(|pair| pair[0].position.distance_squared(pair[1].position) <= shortest * shortest)
         .then_some(IkProblem::ZeroLengthBone)
         .or(chain.state.limit_problem));
     write_blended(chain.state, poses, chain.ik.weight, end_rotation, writes)?;

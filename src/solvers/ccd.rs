@@ -153,15 +153,13 @@ impl CcdSolver {
         }
         if let Some(unit) = UnitScale::for_chain(joints) {
             // A small chain, solved at unit size (see `SMALL_BONE`).
-            let target = tame_far_target(joints[0].position, target, chain_reach(joints));
             let settings = CcdSettings {
                 tolerance: settings.tolerance / unit.length_from_unit(1.0),
                 ..*settings
             };
-            unit.scale(joints);
-            let mut report =
-                self.solve_at_scale(joints, constraints, unit.to_unit(target), &settings);
-            unit.unscale(joints);
+            let mut report = unit.solve_in(joints, target, |joints, target| {
+                self.solve_at_scale(joints, constraints, target, &settings)
+            });
             report.error = unit.length_from_unit(report.error);
             return report;
         }
@@ -455,7 +453,7 @@ const MAX_SINGULAR_BEND: f32 = core::f32::consts::PI - 0.3;
 /// and still count as on it, for [`bend_if_singular`].
 const ON_LINE: f32 = 1e-5;
 
-/// Solves CCD's singularity, and says whether it did: a straight chain
+/// Solves CCD's singularity: a straight chain
 /// (its joints in order on one line through its root) with the target on
 /// that line, within reach, not reached. There every CCD step is a zero
 /// turn (effector and target in one direction from the joint) or a half
@@ -472,17 +470,17 @@ pub(super) fn bend_if_singular(
     constraints: &[JointConstraint],
     target: Vec3,
     tolerance: f32,
-) -> bool {
+) {
     let Some((root, end)) = joints.first().zip(joints.last()) else {
-        return false;
+        return;
     };
     let (root, end) = (*root, end.position);
     let tolerance = tolerance.max(0.0);
     if joints.len() < 3 || end.distance_squared(target) <= tolerance * tolerance {
-        return false;
+        return;
     }
     let Some(line) = direction(end - root.position) else {
-        return false;
+        return;
     };
     let on_line = |point: Vec3| {
         let offset = point - root.position;
@@ -490,21 +488,21 @@ pub(super) fn bend_if_singular(
     };
     // The target first: off the line is the usual case, and the cheap one.
     if !on_line(target) {
-        return false;
+        return;
     }
     let inner = 1..joints.len() - 1;
     let straight = joints.windows(2).all(|pair| {
         on_line(pair[1].position) && line.dot(pair[1].position - pair[0].position) > 0.0
     });
     if !straight {
-        return false;
+        return;
     }
     let reach = line.dot(end - root.position);
     let distance = target.distance(root.position);
     if distance >= reach - tolerance {
         // Straight toward (or, after a half turn, away from) a target out
         // of reach is the answer.
-        return false;
+        return;
     }
     // The inner joint that splits the chain nearest its middle.
     let Some((knee, upper)) = inner
@@ -515,7 +513,7 @@ pub(super) fn bend_if_singular(
                 .total_cmp(&(b.1 - 0.5 * reach).abs())
         })
     else {
-        return false;
+        return;
     };
     let lower = reach - upper;
     // The knee's inner angle for the end to lie `distance` from the root,
@@ -536,14 +534,13 @@ pub(super) fn bend_if_singular(
         .or_else(|| across(root.parent_rotation * Vec3::X))
         .or_else(|| across(root.parent_rotation * Vec3::Z))
     else {
-        return false;
+        return;
     };
     rotate_joint(joints, knee, Quat::from_axis_angle(axis, bend));
     let end = joints[joints.len() - 1].position;
     if let Some(turn) = shortest_arc_between(end - root.position, target - root.position) {
         rotate_joint(joints, 0, turn);
     }
-    true
 }
 
 /// The rotation from a joint's frame (`pair[0]`) to the parent frame of the

@@ -83,18 +83,25 @@ impl UnitScale {
         length / self.factor
     }
 
-    /// `joints` into the scaled chain's space.
-    pub fn scale(self, joints: &mut [JointPose]) {
-        for joint in joints {
+    /// Runs `solve` on `joints` and `target` (a far one tamed first) in the
+    /// scaled chain's space, and puts the joints back; the caller scales
+    /// back what `solve` returns in lengths ([`length_from_unit`](Self::length_from_unit)).
+    pub fn solve_in<J: AsMut<[JointPose]> + ?Sized, R>(
+        self,
+        joints: &mut J,
+        target: Vec3,
+        solve: impl FnOnce(&mut J, Vec3) -> R,
+    ) -> R {
+        let slice = joints.as_mut();
+        let target = tame_far_target(slice[0].position, target, chain_reach(slice));
+        for joint in slice.iter_mut() {
             joint.position = self.to_unit(joint.position);
         }
-    }
-
-    /// `joints` back from the scaled chain's space.
-    pub fn unscale(self, joints: &mut [JointPose]) {
-        for joint in joints {
+        let result = solve(joints, self.to_unit(target));
+        for joint in joints.as_mut() {
             joint.position = self.back_from_unit(joint.position);
         }
+        result
     }
 }
 

@@ -7,8 +7,8 @@ use bevy::reflect::Reflect;
 use core::f32::consts::PI;
 
 use super::{
-    JointPose, LENGTH_EPSILON, UnitScale, chain_reach, direction, rotation_from_cos_sin,
-    shortest_arc, tame_far_target,
+    JointPose, LENGTH_EPSILON, UnitScale, direction, rotation_from_cos_sin, shortest_arc,
+    tame_far_target,
 };
 
 /// How the aim step turns the bent chain toward the target.
@@ -189,14 +189,13 @@ pub fn solve_two_bone(
     }
     if let Some(unit) = UnitScale::for_chain(joints) {
         // A small chain, solved at unit size (see `SMALL_BONE`).
-        let target = tame_far_target(joints[0].position, target, chain_reach(joints));
         let settings = TwoBoneSettings {
             pole: settings.pole.map(|pole| unit.to_unit(pole)),
             ..*settings
         };
-        unit.scale(joints);
-        let mut report = solve_two_bone_at_scale(joints, unit.to_unit(target), &settings);
-        unit.unscale(joints);
+        let mut report = unit.solve_in(joints, target, |joints, target| {
+            solve_two_bone_at_scale(joints, target, &settings)
+        });
         report.error = unit.length_from_unit(report.error);
         return report;
     }
