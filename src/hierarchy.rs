@@ -13,7 +13,7 @@ use bevy::transform::components::Transform;
 use crate::solvers::JointPose;
 
 /// Deepest hierarchy walked; deeper means a cycle or a broken hierarchy.
-const MAX_DEPTH: usize = 4096;
+pub(crate) const MAX_DEPTH: usize = 4096;
 
 /// A world-space pose: the full affine (for positions, so scale and shear
 /// of parents are exact) and the product of rotations (what local rotations

@@ -30,6 +30,11 @@ pub enum IkProblem {
     /// exactly: it lands as close as the corrected solve gets, `error()`
     /// away (measured).
     ScaledJoint(Entity),
+    /// Another chain (the entity it is on) writes one of this chain's
+    /// joints, or an ancestor of its root or of its target, so the pose
+    /// written is not the one this chain solved: its end is `error()`
+    /// from the target (measured after every chain was written).
+    MovedByChain(Entity),
     /// The entity has fewer ancestors than the chain needs.
     ChainTooLong {
         /// Joints the chain asked for, the end included.
@@ -93,6 +98,9 @@ impl IkProblem {
             ),
             Self::ScaledJoint(e) => format!(
                 "the non-uniform or mirroring scale of {e} bends the chain's space so that it cannot reach its target exactly; it lands as close as it can, error() away (measured); a uniform scale avoids this"
+            ),
+            Self::MovedByChain(e) => format!(
+                "the chain on {e} writes one of its joints, or an ancestor of its root or of its target, after it was solved, so it ends error() away from its target (measured); give the chains separate joints, make them one chain, or put the one that moves the other first (a CcdIk solves before every TwoBoneIk)"
             ),
             Self::ChainTooLong { wanted, found } => format!(
                 "the chain needs {wanted} joints (the end and its ancestors) but the hierarchy has only {found}; shorten the chain or put the component on a deeper joint"

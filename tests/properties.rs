@@ -138,19 +138,10 @@ mod in_the_app {
         );
         let drift = largest_angle(&settled, &local_rotations(&app, &bones));
         assert!(drift < 1e-5, "seed {seed}: the pose drifted {drift} rad");
-        for (index, &(end, _)) in spans.iter().enumerate() {
-            // Another chain writing one of its joints or an ancestor of
-            // them moves its end after its solve (the later one wins).
-            let moved_by_another = spans
-                .iter()
-                .enumerate()
-                .any(|(other, &(_, f))| other != index && f <= end);
+        // Every chain's error is where its end landed, also a chain that
+        // another one moves after its solve (it says so in `problem()`).
+        for &(end, _) in &spans {
             let entity = bones[end];
-            let on_entity = app.world().get::<TwoBoneIk>(entity).is_some() as u8
-                + app.world().get::<CcdIk>(entity).is_some() as u8;
-            if moved_by_another || on_entity > 1 {
-                continue;
-            }
             let state = app.world().get::<IkChainState>(entity).unwrap();
             let target = match (
                 app.world().get::<TwoBoneIk>(entity),

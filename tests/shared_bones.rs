@@ -11,6 +11,9 @@ use bevy_ik_rig::prelude::*;
 use common::warnings::{capture_warnings, run};
 use common::*;
 
+// Every test here takes the warnings' guard: their chains warn (one moves
+// another), which the test that counts warnings would otherwise see.
+
 /// A five-bone arm along +Y, slightly bent, without animation: shoulder,
 /// elbow, wrist, hand, finger.
 fn arm(app: &mut App) -> Vec<Entity> {
@@ -58,8 +61,11 @@ fn ccd_and_two_bone_on_shared_bones_do_not_build_up() {
     let mut app = headless_app();
     let (bones, rest) = arm_with_two_chains(&mut app);
     let wrist_target = WRIST_TARGET;
+    // The two-bone chain rewrites the shoulder and elbow the CCD chain
+    // solved: the CCD chain says so, once.
     let warnings = run("first frames", &mut app, 3);
-    assert!(warnings.is_empty(), "{warnings:?}");
+    assert_eq!(warnings.len(), 1, "{warnings:?}");
+    assert!(warnings[0].contains("CcdIk") && warnings[0].contains("writes one of its joints"));
     let settled = local_rotations(&app, &bones);
     let warnings = run("1,000 frames", &mut app, 1000);
     assert!(warnings.is_empty(), "{warnings:?}");
@@ -83,9 +89,189 @@ fn ccd_and_two_bone_on_shared_bones_do_not_build_up() {
     assert!(left < 1e-6, "the arm was left bent by {left} rad");
 }
 
+/// The `CcdIk` of [`arm_with_two_chains`] is moved by the `TwoBoneIk`,
+/// which rewrites its shoulder and elbow after it: its `error()` is where
+/// its hand really ended, and `problem()` names the chain that moved it
+/// (on 0106210 it said 7e-5 and no problem, with the hand 0.5 off).
+#[test]
+fn a_chain_moved_by_a_later_chain_reports_where_it_ended() {
+    let _serial = capture_warnings();
+    let mut app = headless_app();
+    let (bones, _) = arm_with_two_chains(&mut app);
+    for _ in 0..3 {
+        app.update();
+    }
+    let state = app.world().get::<IkChainState>(bones[3]).unwrap();
+    let hand = global_translation(&app, bones[3]);
+    let off = hand.distance(Vec3::new(-0.3, 0.5, 0.3));
+    println!(
+        "CCD chain moved by the two-bone chain: error() {}, measured {off}",
+        state.error()
+    );
+    assert!(off > 0.05, "the hand should be off its target ({off})");
+    assert!(
+        (state.error() - off).abs() < 1e-4,
+        "error() {} vs {off}",
+        state.error()
+    );
+    assert_eq!(state.problem(), Some(IkProblem::MovedByChain(bones[2])));
+    // The two-bone chain, solved last on its own joints, is fine.
+    let two_bone = app.world().get::<IkChainState>(bones[2]).unwrap();
+    assert_eq!(two_bone.problem(), None);
+    assert!(two_bone.error() < 1e-4);
+}
+
+/// Nested two-bone chains, shoulder to wrist and elbow to hand: each
+/// solves from the same pose, and each rewrites a joint the other's pose
+/// hangs from, so neither lands. Both say so, with the measured error.
+#[test]
+fn nested_two_bone_chains_report_each_other() {
+    let _serial = capture_warnings();
+    let mut app = headless_app();
+    let bones = arm(&mut app);
+    let wrist_target = Vec3::new(0.3, 0.5, 0.2);
+    let hand_target = Vec3::new(-0.2, 0.6, 0.3);
+    app.world_mut().entity_mut(bones[2]).insert(TwoBoneIk {
+        target: IkTarget::Position(wrist_target),
+        ..default()
+    });
+    app.world_mut().entity_mut(bones[3]).insert(TwoBoneIk {
+        target: IkTarget::Position(hand_target),
+        ..default()
+    });
+    for _ in 0..3 {
+        app.update();
+    }
+    for (end, target) in [(bones[2], wrist_target), (bones[3], hand_target)] {
+        let off = global_translation(&app, end).distance(target);
+        let state = app.world().get::<IkChainState>(end).unwrap();
+        println!(
+            "nested chain on {end}: error() {}, measured {off}",
+            state.error()
+        );
+        assert!(
+            (state.error() - off).abs() < 1e-4,
+            "error() {} vs {off}",
+            state.error()
+        );
+        if off > 1e-3 {
+            assert!(
+                matches!(state.problem(), Some(IkProblem::MovedByChain(_))),
+                "{:?}",
+                state.problem()
+            );
+        }
+    }
+}
+
+/// A hand reaching for an entity on the other arm's hand (a two-handed
+/// grip): the other arm's chain moves the target after the first chain
+/// solved; the measured error says how far the grip is.
+#[test]
+fn a_target_on_another_chain_is_measured_where_it_ended() {
+    let _serial = capture_warnings();
+    let mut app = headless_app();
+    let left = arm(&mut app);
+    let right = spawn_bones(
+        app.world_mut(),
+        None,
+        &[
+            Vec3::new(0.5, 0.0, 0.0),
+            Vec3::new(0.0, 0.4, 0.02),
+            Vec3::new(0.0, 0.35, -0.02),
+        ],
+    );
+    let grip = spawn_bones(
+        app.world_mut(),
+        Some(right[2]),
+        &[Vec3::new(0.0, 0.05, 0.0)],
+    )[0];
+    app.world_mut().entity_mut(right[2]).insert(TwoBoneIk {
+        target: IkTarget::Position(Vec3::new(0.3, 0.5, 0.3)),
+        ..default()
+    });
+    app.world_mut().entity_mut(left[2]).insert(TwoBoneIk {
+        target: IkTarget::Entity(grip),
+        ..default()
+    });
+    for _ in 0..3 {
+        app.update();
+    }
+    let off = global_translation(&app, left[2]).distance(global_translation(&app, grip));
+    let state = app.world().get::<IkChainState>(left[2]).unwrap();
+    println!(
+        "reaching a moved grip: error() {}, measured {off}",
+        state.error()
+    );
+    assert!(
+        (state.error() - off).abs() < 1e-4,
+        "error() {} vs {off}",
+        state.error()
+    );
+    if off > 1e-3 {
+        assert_eq!(state.problem(), Some(IkProblem::MovedByChain(right[2])));
+    }
+    // Two arms that share nothing: no problem, and nothing measured again.
+    let other = app.world().get::<IkChainState>(right[2]).unwrap();
+    assert_eq!(other.problem(), None);
+}
+
+/// Two arms that share nothing, then one re-parented under the other's
+/// hand: from that frame the inner chain is moved by the outer one, and
+/// says so.
+#[test]
+fn re_parenting_one_chain_under_another_is_noticed() {
+    let _serial = capture_warnings();
+    let mut app = headless_app();
+    let outer = arm(&mut app);
+    let inner = spawn_bones(
+        app.world_mut(),
+        None,
+        &[
+            Vec3::new(0.5, 0.0, 0.0),
+            Vec3::new(0.0, 0.2, 0.01),
+            Vec3::new(0.0, 0.2, -0.01),
+        ],
+    );
+    let inner_target = Vec3::new(0.3, 0.9, 0.1);
+    app.world_mut().entity_mut(outer[2]).insert(TwoBoneIk {
+        target: IkTarget::Position(Vec3::new(0.3, 0.5, 0.2)),
+        ..default()
+    });
+    app.world_mut().entity_mut(inner[2]).insert(TwoBoneIk {
+        target: IkTarget::Position(inner_target),
+        ..default()
+    });
+    for _ in 0..3 {
+        app.update();
+    }
+    let state = app.world().get::<IkChainState>(inner[2]).unwrap();
+    assert_eq!(state.problem(), None);
+    app.world_mut()
+        .entity_mut(inner[0])
+        .insert(ChildOf(outer[1]));
+    for _ in 0..3 {
+        app.update();
+    }
+    let off = global_translation(&app, inner[2]).distance(inner_target);
+    let state = app.world().get::<IkChainState>(inner[2]).unwrap();
+    println!(
+        "re-parented under a chain: error() {}, measured {off}",
+        state.error()
+    );
+    assert!(
+        (state.error() - off).abs() < 1e-4,
+        "error() {} vs {off}",
+        state.error()
+    );
+    assert!(off > 1e-3);
+    assert_eq!(state.problem(), Some(IkProblem::MovedByChain(outer[2])));
+}
+
 /// The same two chains, removed the other way round.
 #[test]
 fn removing_the_ccd_chain_first_gives_the_pose_back() {
+    let _serial = capture_warnings();
     let mut app = headless_app();
     let (bones, rest) = arm_with_two_chains(&mut app);
     for _ in 0..30 {
@@ -122,6 +308,7 @@ fn removing_the_ccd_chain_first_gives_the_pose_back() {
 /// it stayed bent 120 degrees).
 #[test]
 fn disabling_shared_chains_gives_the_pose_back() {
+    let _serial = capture_warnings();
     let mut app = headless_app();
     let (bones, rest) = arm_with_two_chains(&mut app);
     for _ in 0..30 {
@@ -145,6 +332,7 @@ fn disabling_shared_chains_gives_the_pose_back() {
 /// of drift, 3.0 rad still bent after removal).
 #[test]
 fn both_kinds_on_one_entity() {
+    let _serial = capture_warnings();
     let mut app = headless_app();
     let bones = arm(&mut app);
     let rest = local_rotations(&app, &bones);
@@ -181,6 +369,7 @@ fn both_kinds_on_one_entity() {
 /// left after removal).
 #[test]
 fn five_and_five_chains_on_one_arm() {
+    let _serial = capture_warnings();
     let mut app = headless_app();
     let bones = arm(&mut app);
     let mut fingers = Vec::new();
@@ -252,6 +441,7 @@ fn five_and_five_chains_on_one_arm() {
 /// animation's, the bone's new pre-IK pose, not as IK's to undo.
 #[test]
 fn an_edit_after_the_ik_sets_is_kept() {
+    let _serial = capture_warnings();
     #[derive(Resource)]
     struct Edit(Option<(Entity, Quat)>);
     fn edit_once(mut edit: ResMut<Edit>, mut transforms: Query<&mut Transform>) {

@@ -9,6 +9,7 @@ mod ccd_ik;
 mod ik_chain_state;
 mod ik_joint_limit;
 mod ik_target;
+mod moved;
 mod plugin;
 pub(crate) mod systems;
 mod two_bone_ik;

@@ -4,6 +4,7 @@ use bevy::ecs::schedule::IntoScheduleConfigs;
 use super::ccd_ik::CcdIk;
 use super::ik_chain_state::IkChainState;
 use super::ik_joint_limit::IkJointLimit;
+use super::moved::{ChainOverlaps, measure_moved_chains, reparented, unparented};
 use super::systems::{solve_ccd_chains, solve_two_bone_chains};
 use super::two_bone_ik::TwoBoneIk;
 use crate::pose_ledger::{SealPreIkPoses, add_pose_ledger};
@@ -23,9 +24,16 @@ impl Plugin for ChainsPlugin {
             .register_type::<CcdIk>()
             .register_type::<IkJointLimit>()
             .register_type::<IkChainState>()
+            .init_resource::<ChainOverlaps>()
+            .add_observer(reparented)
+            .add_observer(unparented)
             .add_systems(
                 PostUpdate,
-                (solve_ccd_chains, solve_two_bone_chains)
+                (
+                    solve_ccd_chains,
+                    solve_two_bone_chains,
+                    measure_moved_chains,
+                )
                     .chain()
                     .in_set(IkSystems::Solve)
                     .before(SealPreIkPoses),

@@ -40,6 +40,7 @@ use super::ccd_ik::CcdIk;
 use super::ik_chain_state::IkChainState;
 use super::ik_joint_limit::IkJointLimit;
 use super::ik_target::{IkPole, IkTarget};
+use super::moved::ChainOverlaps;
 use super::two_bone_ik::TwoBoneIk;
 use crate::batches::{CacheLine, drain_in_order, frames_for, reuse_vec, solve_in_batches};
 use crate::hierarchy::{HierarchyReader, uniform_scale};
@@ -64,6 +65,7 @@ pub(crate) fn solve_ccd_chains(
     changed_limits: Query<(), Changed<IkJointLimit>>,
     mut writer: PoseWriter,
     mut scratch: Local<ChainScratch<CcdIk, CcdBatch, CcdSettings>>,
+    mut overlaps: ResMut<ChainOverlaps>,
     timings: Option<ResMut<IkTimings>>,
 ) {
     let started = Instant::now();
@@ -71,7 +73,7 @@ pub(crate) fn solve_ccd_chains(
         limits: &limits,
         any_changed: !changed_limits.is_empty(),
     };
-    solve_chains_in_batches(
+    overlaps.stale |= solve_chains_in_batches(
         &mut chains,
         &mut scratch,
         &mut writer,
@@ -84,14 +86,15 @@ pub(crate) fn solve_ccd_chains(
 
 /// Hands the chains out in batches to one task per compute thread and
 /// solves each batch with `solve_batch` (which queues the batch's writes),
-/// then writes the queued rotations, in chain order.
-fn solve_chains_in_batches<C: Component, B: Default + Send, S: Send>(
+/// then writes the queued rotations, in chain order. True when a chain's
+/// joints changed (see [`ChainOverlaps`]).
+fn solve_chains_in_batches<C: Component, B: Default + Send + TaskScratch, S: Send>(
     chains: &mut Query<(Entity, &C, &mut IkChainState)>,
     scratch: &mut ChainScratch<C, B, S>,
     writer: &mut PoseWriter,
     solve_batch: impl Fn(&mut [ChainItem<'_, C, S>], &mut B, &mut Vec<BoneWrite>, &HierarchyReader)
     + Sync,
-) {
+) -> bool {
     let ChainScratch {
         items,
         frames,
@@ -117,6 +120,26 @@ fn solve_chains_in_batches<C: Component, B: Default + Send, S: Send>(
     });
     *items = reuse_vec(list);
     writer.write(drain_in_order(writes));
+    tasks.iter_mut().fold(false, |rebuilt, task| {
+        rebuilt | core::mem::take(&mut task.0.set_up().rebuilt)
+    })
+}
+
+/// What every solve task's scratch has: the set-up scratch.
+trait TaskScratch {
+    fn set_up(&mut self) -> &mut SetUpScratch;
+}
+
+impl TaskScratch for CcdBatch {
+    fn set_up(&mut self) -> &mut SetUpScratch {
+        &mut self.set_up
+    }
+}
+
+impl TaskScratch for TwoBoneBatch {
+    fn set_up(&mut self) -> &mut SetUpScratch {
+        &mut self.set_up
+    }
 }
 
 /// A chain as the solve systems hand it around: its end joint, its
@@ -151,6 +174,8 @@ pub(crate) struct SetUpScratch {
     /// the first `scaled_len` in use.
     scaled: Vec<ScaledStart>,
     scaled_len: usize,
+    /// A chain's joints were (re)found since the system last looked.
+    rebuilt: bool,
 }
 
 impl<S> Default for ChainFrame<S> {
@@ -351,10 +376,12 @@ pub(crate) fn solve_two_bone_chains(
     mut chains: Query<(Entity, &TwoBoneIk, &mut IkChainState)>,
     mut writer: PoseWriter,
     mut scratch: Local<ChainScratch<TwoBoneIk, TwoBoneBatch, TwoBoneSettings>>,
+    mut overlaps: ResMut<ChainOverlaps>,
     timings: Option<ResMut<IkTimings>>,
 ) {
     let started = Instant::now();
-    solve_chains_in_batches(&mut chains, &mut scratch, &mut writer, solve_two_bone_batch);
+    overlaps.stale |=
+        solve_chains_in_batches(&mut chains, &mut scratch, &mut writer, solve_two_bone_batch);
     record_ik_time(timings, IkPhase::Solve, started);
 }
 
@@ -596,6 +623,7 @@ fn begin_chain<C, S>(
         state.ledger.clear();
         state.constraints.clear();
         state.limit_problem = None;
+        set_up.rebuilt = true;
         for &entity in entities.iter() {
             let transform = hierarchy
                 .transforms

@@ -1,0 +1,216 @@
+//! Chains that another chain moves after they were solved.
+//!
+//! Each chain is solved from the pose the IK systems found it in. When
+//! another chain writes one of its joints, an ancestor of its root or an
+//! ancestor of its target (nested chains, a `CcdIk` and a `TwoBoneIk` that
+//! share bones, a hand reaching for a grip on the other arm), the written
+//! pose is not the one the chain solved: its end lands somewhere else.
+//! Such chains are found when the chains' joints change (not every
+//! frame), and after every chain has been written their end is measured
+//! again from the `Transform`s, so `error()` says where it really is and
+//! `problem()` says which chain moved it.
+
+use bevy::ecs::entity::{Entity, EntityHashMap};
+use bevy::ecs::hierarchy::ChildOf;
+use bevy::ecs::lifecycle::{Insert, Remove, RemovedComponents};
+use bevy::ecs::observer::On;
+use bevy::ecs::query::{Changed, Or};
+use bevy::ecs::resource::Resource;
+use bevy::ecs::system::{Local, Query, ResMut};
+use bevy::math::Vec3;
+
+use super::ccd_ik::CcdIk;
+use super::ik_chain_state::IkChainState;
+use super::ik_target::IkTarget;
+use super::two_bone_ik::TwoBoneIk;
+use crate::hierarchy::{HierarchyReader, IkHierarchy, MAX_DEPTH};
+use crate::problem::IkProblem;
+
+/// The chains some other chain moves, found again when the chains' joints
+/// or the hierarchy change.
+#[derive(Resource, Default)]
+pub(crate) struct ChainOverlaps {
+    /// A chain's joints changed since the chains were last looked at (set
+    /// by the solve systems, also for a new chain's first solve).
+    pub stale: bool,
+    /// Each moved chain, and a chain that moves it.
+    moved: Vec<(Entity, Entity)>,
+    /// The entity target of each chain, as last looked at.
+    targets: EntityHashMap<Entity>,
+}
+
+/// A re-parenting (`ChildOf` inserted or removed) may put one chain under
+/// another: look again.
+pub(crate) fn reparented(_: On<Insert, ChildOf>, mut overlaps: ResMut<ChainOverlaps>) {
+    overlaps.stale = true;
+}
+
+/// See [`reparented`].
+pub(crate) fn unparented(_: On<Remove, ChildOf>, mut overlaps: ResMut<ChainOverlaps>) {
+    overlaps.stale = true;
+}
+
+/// A chain's component as the measuring pass reads it.
+type ChainItem<'a> = (
+    Entity,
+    &'a mut IkChainState,
+    Option<&'a TwoBoneIk>,
+    Option<&'a CcdIk>,
+);
+
+/// A chain's components, as read to see whether its target changed.
+type EditedChain<'a> = (Entity, Option<&'a TwoBoneIk>, Option<&'a CcdIk>);
+
+/// A chain's component edited this frame (its target may be another).
+type ChainEdited = Or<(Changed<TwoBoneIk>, Changed<CcdIk>)>;
+
+/// The target of the chain on an entity (the two-bone chain's when it has
+/// both kinds: it solves last).
+fn chain_target(two_bone: Option<&TwoBoneIk>, ccd: Option<&CcdIk>) -> Option<IkTarget> {
+    two_bone.map(|ik| ik.target).or(ccd.map(|ik| ik.target))
+}
+
+/// After both chain systems (their writes made): finds the chains that
+/// another chain moves when anything changed, then measures those chains'
+/// end against their target from the written `Transform`s.
+pub(crate) fn measure_moved_chains(
+    mut overlaps: ResMut<ChainOverlaps>,
+    mut chains: Query<ChainItem>,
+    edited: Query<EditedChain, ChainEdited>,
+    mut removed_two_bone: RemovedComponents<TwoBoneIk>,
+    mut removed_ccd: RemovedComponents<CcdIk>,
+    hierarchy: IkHierarchy,
+    mut writers: Local<EntityHashMap<[Option<Entity>; 2]>>,
+) {
+    let removed = removed_two_bone.read().count() + removed_ccd.read().count() > 0;
+    let target_changed =
+        edited
+            .iter()
+            .any(|(chain, two_bone, ccd)| match chain_target(two_bone, ccd) {
+                Some(IkTarget::Entity(entity)) => overlaps.targets.get(&chain) != Some(&entity),
+                _ => false,
+            });
+    let reader = hierarchy.reader();
+    if overlaps.stale || removed || target_changed {
+        overlaps.stale = false;
+        find_moved_chains(&mut overlaps, &chains, &mut writers, &reader);
+    }
+    for &(chain, other) in &overlaps.moved {
+        let Ok((end, mut state, two_bone, ccd)) = chains.get_mut(chain) else {
+            continue;
+        };
+        let (target, weight, name) = match (two_bone, ccd) {
+            (Some(ik), _) if ik.enabled => (ik.target, ik.weight, "TwoBoneIk"),
+            (_, Some(ik)) if ik.enabled => (ik.target, ik.weight, "CcdIk"),
+            _ => continue,
+        };
+        // A chain that wrote nothing has said why; one below full weight is
+        // not meant to reach (its `error()` is the full-weight one).
+        let wrote = matches!(
+            state.problem(),
+            None | Some(
+                IkProblem::ScaledJoint(_)
+                    | IkProblem::ZeroLengthBone
+                    | IkProblem::TargetAtRoot
+                    | IkProblem::InvalidJointLimit { .. }
+            )
+        );
+        if !wrote || weight < 1.0 {
+            continue;
+        }
+        let Some((distance, reach)) = measure_end(&state, target, &reader) else {
+            continue;
+        };
+        let solved = state.error();
+        let iterations = state.iterations();
+        state.set_result(distance, iterations);
+        if distance > solved + 1e-4 * reach {
+            state.log.record(
+                Some(IkProblem::MovedByChain(other)),
+                name,
+                || reader.label(end),
+                None,
+            );
+        }
+    }
+}
+
+/// Lists every chain whose joints, root's ancestors or target's ancestors
+/// another chain writes.
+fn find_moved_chains(
+    overlaps: &mut ChainOverlaps,
+    chains: &Query<ChainItem>,
+    writers: &mut EntityHashMap<[Option<Entity>; 2]>,
+    reader: &HierarchyReader,
+) {
+    writers.clear();
+    for (chain, state, two_bone, ccd) in chains {
+        if two_bone.is_none() && ccd.is_none() {
+            // A chain whose component went: it writes nothing.
+            continue;
+        }
+        for joint in state.ledger.entities() {
+            let slot = writers.entry(joint).or_default();
+            if slot[0].is_none() {
+                slot[0] = Some(chain);
+            } else if slot[0] != Some(chain) && slot[1].is_none() {
+                slot[1] = Some(chain);
+            }
+        }
+    }
+    // Another chain that writes `entity` or one of its ancestors.
+    let other_writer = |chain: Entity, entity: Entity| {
+        let mut current = Some(entity);
+        for _ in 0..MAX_DEPTH {
+            let bone = current?;
+            let other = writers
+                .get(&bone)
+                .and_then(|slot| slot.iter().flatten().find(|&&writer| writer != chain));
+            if let Some(&other) = other {
+                return Some(other);
+            }
+            current = reader.parent(bone);
+        }
+        None
+    };
+    overlaps.moved.clear();
+    overlaps.targets.clear();
+    for (chain, _, two_bone, ccd) in chains {
+        let target = chain_target(two_bone, ccd);
+        let mut other = other_writer(chain, chain);
+        if let Some(IkTarget::Entity(target)) = target {
+            overlaps.targets.insert(chain, target);
+            other = other.or_else(|| other_writer(chain, target));
+        }
+        if let Some(other) = other {
+            overlaps.moved.push((chain, other));
+        }
+    }
+}
+
+/// The distance from the chain's end joint to its target, and the chain's
+/// reach, from the `Transform`s as they are now.
+fn measure_end(
+    state: &IkChainState,
+    target: IkTarget,
+    reader: &HierarchyReader,
+) -> Option<(f32, f32)> {
+    let target = match target {
+        IkTarget::Entity(entity) => reader.world_pose(entity)?.translation(),
+        IkTarget::Position(position) => position,
+    };
+    let root = state.ledger.entities().next()?;
+    let mut pose = reader.parent_world_pose(root)?;
+    let mut previous: Option<Vec3> = None;
+    let mut reach = 0.0;
+    for joint in state.ledger.entities() {
+        pose = pose.child(reader.transforms.get(joint).ok()?);
+        let position = pose.translation();
+        if let Some(previous) = previous {
+            reach += position.distance(previous);
+        }
+        previous = Some(position);
+    }
+    let distance = previous?.distance(target);
+    distance.is_finite().then_some((distance, reach))
+}
