@@ -233,6 +233,40 @@ impl HierarchyReader<'_, '_> {
         None
     }
 
+    /// The children of `entity` (none for a leaf).
+    pub(crate) fn children(&self, entity: Entity) -> impl Iterator<Item = Entity> + '_ {
+        self.children
+            .get(entity)
+            .into_iter()
+            .flat_map(|children| children.iter().copied())
+    }
+
+    /// Every descendant of `root`, breadth first (`root` not included).
+    pub(crate) fn descendants(&self, root: Entity) -> Vec<Entity> {
+        let mut found = vec![root];
+        let mut next = 0;
+        while next < found.len() {
+            let entity = found[next];
+            next += 1;
+            found.extend(self.children(entity));
+        }
+        found.remove(0);
+        found
+    }
+
+    /// `ancestor` is `entity` or one of its ancestors.
+    pub(crate) fn is_self_or_ancestor(&self, ancestor: Entity, entity: Entity) -> bool {
+        let mut current = Some(entity);
+        for _ in 0..MAX_DEPTH {
+            match current {
+                Some(found) if found == ancestor => return true,
+                Some(found) => current = self.parent(found),
+                None => return false,
+            }
+        }
+        false
+    }
+
     /// `12v1 ("LeftFoot")`, for messages.
     pub fn label(&self, entity: Entity) -> String {
         match self.names.get(entity) {

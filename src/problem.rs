@@ -68,6 +68,9 @@ pub enum IkProblem {
     BoneNotFound,
     /// A leg's knee is not the ankle's parent, or its hip not the knee's.
     LegNotAChain,
+    /// The bone given as a leg's foot control is one of the leg's bones, or
+    /// above or below the leg: it moves with the leg already.
+    FootControlInLeg(Entity),
     /// A retarget's source or target has no complete humanoid skeleton.
     NotHumanoid,
     /// A retarget's source entity does not exist (despawned).
@@ -129,6 +132,9 @@ impl IkProblem {
             Self::LegNotAChain => {
                 "in a leg, the ankle's parent must be the knee and the knee's parent the hip".into()
             }
+            Self::FootControlInLeg(e) => format!(
+                "the bone {e} given as a leg's foot_control is one of the leg's bones, above the leg or below its hip, so it moves with the leg already; name a bone outside the leg (Blender's IK foot control) or use FootControl::Off; the animated pose is kept"
+            ),
             Self::SourceMissing(e) => format!(
                 "its source entity {e} does not exist (despawned?); the target is left in its own pose until `source` names a live character root"
             ),

@@ -503,7 +503,7 @@ fn thighs_below_a_socket_bone_plant_like_thighs_under_the_pelvis() {
                 hip: BoneRef::Entity(hip),
                 knee: BoneRef::Entity(knee),
                 ankle: BoneRef::Entity(ankle),
-                foot_height: None,
+                ..default()
             });
             ankles.push(ankle);
         }
@@ -641,4 +641,139 @@ fn the_pelvis_rises_with_the_feet_with_raise_pelvis() {
             assert!(error < 1e-4, "frame {frame}: an ankle {error} m off");
         }
     }
+}
+
+/// A leg whose ankle is a leaf and whose foot is a control bone under the
+/// root (as Blender's IK rigs export): spawns root, pelvis, and per leg
+/// hip > knee > ankle plus a foot bone at the ankle, turned and a little
+/// off it. Returns the root, the ankles, the feet and the knees.
+fn rig_with_foot_controls(
+    app: &mut App,
+    foot_control: impl Fn(Entity) -> bevy_ik_rig::foot_planting::FootControl,
+) -> (Entity, Vec<Entity>, Vec<Entity>, Vec<Entity>) {
+    use bevy_ik_rig::foot_planting::{BoneRef, FootPlanting, FootPlantingLeg};
+    let world = app.world_mut();
+    let root = world.spawn(Transform::default()).id();
+    let pelvis = world
+        .spawn((Transform::from_xyz(0.0, 0.96, 0.0), ChildOf(root)))
+        .id();
+    let (mut ankles, mut feet, mut knees, mut legs) = (vec![], vec![], vec![], vec![]);
+    for side in [1.0, -1.0] {
+        let hip = world
+            .spawn((Transform::from_xyz(0.1 * side, -0.02, 0.0), ChildOf(pelvis)))
+            .id();
+        let knee = world
+            .spawn((Transform::from_xyz(0.0, -0.44, 0.03), ChildOf(hip)))
+            .id();
+        let ankle = world
+            .spawn((Transform::from_xyz(0.0, -0.42, -0.03), ChildOf(knee)))
+            .id();
+        // The ankle's world position: (0.1 side, 0.08, 0).
+        let foot = world
+            .spawn((
+                Transform::from_xyz(0.1 * side, 0.085, 0.004)
+                    .with_rotation(Quat::from_rotation_x(0.3)),
+                ChildOf(root),
+            ))
+            .id();
+        legs.push(FootPlantingLeg {
+            hip: BoneRef::Entity(hip),
+            knee: BoneRef::Entity(knee),
+            ankle: BoneRef::Entity(ankle),
+            foot_control: foot_control(knee),
+            ..default()
+        });
+        ankles.push(ankle);
+        feet.push(foot);
+        knees.push(knee);
+    }
+    world.entity_mut(root).insert(FootPlanting {
+        pelvis: BoneRef::Entity(pelvis),
+        legs,
+        foot_height: 0.08,
+        ..FootPlanting::scaled(0.86)
+    });
+    (root, ankles, feet, knees)
+}
+
+/// The world transform of `entity` after the frame.
+fn world_transform(app: &App, entity: Entity) -> Transform {
+    app.world()
+        .get::<GlobalTransform>(entity)
+        .unwrap()
+        .compute_transform()
+}
+
+/// A foot control bone outside the leg (found by itself: the ankle is a
+/// leaf and the bone sits where the ankle is) follows the leg onto a 6 cm
+/// step, keeping its offset from the ankle; the report names it.
+#[test]
+fn a_foot_control_bone_follows_its_leg_onto_a_step() {
+    use bevy_ik_rig::foot_planting::FootControl;
+    let ground = HeightField::new(|p: Vec2| if p.x > 0.0 { 0.06 } else { 0.0 });
+    let mut app = headless_app_with(|app| {
+        app.add_plugins(FootPlantingPlugin::<HeightFieldGround>::default())
+            .insert_resource(ground);
+    });
+    let (root, ankles, feet, _) = rig_with_foot_controls(&mut app, |_| FootControl::Auto);
+    let offsets = |app: &App| -> Vec<(Vec3, Quat)> {
+        ankles
+            .iter()
+            .zip(&feet)
+            .map(|(&ankle, &foot)| {
+                let (a, f) = (world_transform(app, ankle), world_transform(app, foot));
+                (
+                    a.rotation.inverse() * (f.translation - a.translation),
+                    a.rotation.inverse() * f.rotation,
+                )
+            })
+            .collect()
+    };
+    // As spawned: the ankle unturned at (0.1 side, 0.08, 0).
+    let before = [(Vec3::new(0.0, 0.005, 0.004), Quat::from_rotation_x(0.3)); 2];
+    for _ in 0..60 {
+        app.update();
+    }
+    let state = app.world().get::<FootPlantingState>(root).unwrap();
+    assert_eq!(state.problem(), None);
+    let reported: Vec<Option<Entity>> = state.legs().iter().map(|leg| leg.foot_control).collect();
+    assert_eq!(reported, vec![Some(feet[0]), Some(feet[1])]);
+    let lifted = global_translation(&app, ankles[0]).y;
+    assert!(
+        lifted > 0.13,
+        "the left ankle did not climb the step ({lifted})"
+    );
+    for ((position, rotation), (was_position, was_rotation)) in offsets(&app).iter().zip(&before) {
+        let turn = bevy_ik_rig::solvers::rotation_angle_between(*rotation, *was_rotation);
+        println!(
+            "foot offset moved {:e}, turned {turn:e}",
+            position.distance(*was_position)
+        );
+        assert!(position.distance(*was_position) < 1e-4 && turn < 1e-4);
+    }
+    // The foot went up the step with the ankle.
+    assert!((global_translation(&app, feet[0]).y - 0.085 - 0.06).abs() < 0.005);
+}
+
+/// A foot control given by hand that is part of the leg (its knee): a
+/// warning naming the bone, and the animated pose kept.
+#[test]
+fn a_foot_control_inside_the_leg_is_refused() {
+    use bevy_ik_rig::IkProblem;
+    use bevy_ik_rig::foot_planting::{BoneRef, FootControl};
+    let ground = HeightField::new(|p: Vec2| if p.x > 0.0 { 0.06 } else { 0.0 });
+    let mut app = headless_app_with(|app| {
+        app.add_plugins(FootPlantingPlugin::<HeightFieldGround>::default())
+            .insert_resource(ground);
+    });
+    let (root, ankles, _, knees) =
+        rig_with_foot_controls(&mut app, |knee| FootControl::Bone(BoneRef::Entity(knee)));
+    for _ in 0..5 {
+        app.update();
+    }
+    assert_all_transforms_finite(&mut app);
+    let state = app.world().get::<FootPlantingState>(root).unwrap();
+    assert_eq!(state.problem(), Some(IkProblem::FootControlInLeg(knees[0])));
+    let ankle = global_translation(&app, ankles[0]);
+    assert!((ankle.y - 0.08).abs() < 1e-5, "the leg moved: {ankle}");
 }

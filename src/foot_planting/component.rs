@@ -47,11 +47,36 @@ pub struct FootPlantingLeg {
     pub hip: BoneRef,
     /// The knee joint.
     pub knee: BoneRef,
-    /// The ankle joint (the foot bone).
+    /// The ankle joint (the foot bone, or the shin's end).
     pub ankle: BoneRef,
     /// This leg's ankle height above its sole, when it differs from
     /// [`FootPlanting::foot_height`] (a quadruped's front and hind paws).
     pub foot_height: Option<f32>,
+    /// The bone that carries the visible foot when it is not below the
+    /// ankle: Blender rigs with IK control bones (Quaternius' `Foot.L`
+    /// under the armature, `IKFrontLeg.L` carrying a hoof) animate the foot
+    /// on its own, where the animation's IK put the shin's end.
+    pub foot_control: FootControl,
+}
+
+/// How a leg finds the bone that carries its foot when that bone is not
+/// below the ankle ([`FootPlantingLeg::foot_control`]). Such a bone keeps
+/// the offset from the ankle the animation gave it this frame, in position
+/// and rotation, and follows the leg's IK (and the sole's tilt) rigidly.
+#[derive(Clone, Debug, Default, PartialEq, Reflect)]
+pub enum FootControl {
+    /// When the ankle is a leaf bone (`LowerLeg.L_end`, `FootBack.L`), the
+    /// character's bone that sits where the animation puts the ankle
+    /// (within 5 % of the leg's length) and is neither above nor below the
+    /// leg; found once, logged at info level and named in
+    /// [`LegReport::foot_control`]. None found (the usual rig, whose foot
+    /// is the ankle): nothing follows.
+    #[default]
+    Auto,
+    /// No bone follows the ankle.
+    Off,
+    /// This bone follows the ankle.
+    Bone(BoneRef),
 }
 
 impl FootPlantingLeg {
@@ -62,6 +87,7 @@ impl FootPlantingLeg {
             knee: knee.into(),
             ankle: ankle.into(),
             foot_height: None,
+            foot_control: FootControl::Auto,
         }
     }
 }
@@ -195,6 +221,9 @@ pub struct LegReport {
     pub pelvis_need: f32,
     /// Distance from the solved ankle to its target.
     pub error: f32,
+    /// The bone that follows the ankle ([`FootPlantingLeg::foot_control`]),
+    /// if the leg has one.
+    pub foot_control: Option<Entity>,
 }
 
 /// Working state of a [`FootPlanting`]: its bones (the pelvis first, then
@@ -209,6 +238,13 @@ pub struct FootPlantingState {
     pub(crate) ledger: PoseLedger,
     /// What the ledger's bones were resolved from, in the same order.
     pub(crate) bone_refs: Vec<BoneRef>,
+    /// The legs' foot control bones (their translation and rotation), in
+    /// leg order, for the legs that have one.
+    pub(crate) feet: PoseLedger,
+    /// Per leg, its foot control bone's index in `feet`, if any.
+    pub(crate) foot_of_leg: Vec<Option<usize>>,
+    /// What the foot controls were resolved from, per leg.
+    pub(crate) foot_refs: Vec<FootControl>,
     /// Per leg: the smoothed ground height and contact.
     pub(crate) smoothing: Vec<LegSmoothing>,
     pub(crate) last_root: Option<Vec3>,
@@ -273,8 +309,20 @@ impl FootPlantingState {
         self.ledger.entities()
     }
 
+    /// The legs' foot control bones, once resolved, in leg order (see
+    /// [`LegReport::foot_control`] for which leg has which).
+    pub fn foot_controls(&self) -> impl ExactSizeIterator<Item = Entity> + Clone + '_ {
+        self.feet.entities()
+    }
+
     /// `true` when `rig` names the bones this state was resolved from.
     pub(crate) fn resolved_from(&self, rig: &FootPlanting) -> bool {
-        self.bone_refs.len() == 1 + 3 * rig.legs.len() && rig.bones().eq(self.bone_refs.iter())
+        self.bone_refs.len() == 1 + 3 * rig.legs.len()
+            && rig.bones().eq(self.bone_refs.iter())
+            && rig
+                .legs
+                .iter()
+                .map(|leg| &leg.foot_control)
+                .eq(self.foot_refs.iter())
     }
 }

@@ -29,7 +29,9 @@ mod plan;
 mod plugin;
 mod system;
 
-pub use component::{BoneRef, FootPlanting, FootPlantingLeg, FootPlantingState, LegReport};
+pub use component::{
+    BoneRef, FootControl, FootPlanting, FootPlantingLeg, FootPlantingState, LegReport,
+};
 #[cfg(feature = "mesh_ground")]
 pub use ground::{Ground, MeshGround};
 pub use ground::{GroundHit, GroundQuery, HeightField, HeightFieldGround, SharedGround};

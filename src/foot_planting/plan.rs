@@ -107,6 +107,7 @@ pub(crate) fn plan_leg(
         stance,
         pelvis_need,
         error: 0.0,
+        foot_control: None,
     }
 }
 

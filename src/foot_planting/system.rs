@@ -7,12 +7,15 @@
 use bevy::ecs::change_detection::{DetectChanges, Ref};
 use bevy::ecs::entity::Entity;
 use bevy::ecs::system::{Local, Query, Res, ResMut, StaticSystemParam};
+use bevy::log::info;
 use bevy::math::{Quat, Vec3};
 use bevy::platform::time::Instant;
 use bevy::time::Time;
 use bevy::transform::components::Transform;
 
-use super::component::{AnimatedLeg, BoneRef, FootPlanting, FootPlantingState, LegReport, RigPass};
+use super::component::{
+    AnimatedLeg, BoneRef, FootControl, FootPlanting, FootPlantingState, LegReport, RigPass,
+};
 use super::ground::{GroundHit, GroundQuery};
 use super::plan::{LegSmoothing, RigFrameInput, leg_problem, pelvis_offset, plan_leg, tilt_sole};
 use crate::batches::{CacheLine, drain_in_order, frames_for, reuse_vec, solve_in_batches};
@@ -121,12 +124,27 @@ pub(crate) struct RigFrame {
     pelvis_translation: Vec3,
     /// Each leg solved, its sole turned to the ground.
     solved_legs: Vec<[JointPose; 3]>,
+    /// Each foot control bone (aligned with the state's `feet`) as found.
+    pre_ik_feet: Vec<FootFrame>,
+    /// Each foot control bone's pose to write.
+    solved_feet: Vec<LocalPose>,
     /// The entity whose non-uniform or mirroring scale is on or above the
     /// rig's bones, if one is: each leg's result is then measured, and
     /// corrected, with the full transforms (in `scaled_leg`, one leg after
     /// another).
     scaled: Option<Entity>,
     scaled_leg: ScaledStart,
+}
+
+/// A foot control bone ([`FootControl`]) as found this frame.
+#[derive(Clone, Copy, Default)]
+struct FootFrame {
+    /// Its local transform before IK.
+    local: Transform,
+    /// The world pose of its parent.
+    parent: WorldPose,
+    /// The pelvis is among its ancestors (moving it moves the bone).
+    below_pelvis: bool,
 }
 
 /// [`plant_feet`]'s buffers, kept across frames so a frame allocates
@@ -302,6 +320,14 @@ fn read_rig(
             .ok_or(IkProblem::BadJoint(pelvis))?,
     };
     frame.pelvis_parent = pelvis_parent;
+    for (foot, entry) in frame.pre_ik_feet.iter_mut().zip(state.feet.entries()) {
+        foot.parent = hierarchy
+            .parent_world_pose(entry.entity)
+            .ok_or(IkProblem::BadJoint(entry.entity))?;
+        foot.below_pelvis = hierarchy
+            .parent(entry.entity)
+            .is_some_and(|parent| hierarchy.is_self_or_ancestor(pelvis, parent));
+    }
     frame.scaled = if !uniform_above {
         Some(scaled_ancestor(pelvis, hierarchy))
     } else {
@@ -373,6 +399,8 @@ fn plan_rig(
             state.legs[leg].hit,
             &mut state.smoothing[leg],
         );
+        state.legs[leg].foot_control =
+            state.foot_of_leg[leg].map(|foot| state.feet.entries()[foot].entity);
     }
     let weight = rig.weight.clamp(0.0, 1.0);
     let pelvis_offset = pelvis_offset(
@@ -445,6 +473,14 @@ fn finish_rig(
             frame.animated_legs[leg].poses[2].rotation,
         ));
     }
+    follow_ankles(state, frame, up * state.pelvis_offset, weight);
+    if !frame
+        .solved_feet
+        .iter()
+        .all(|foot| foot.rotation.is_finite() && foot.translation.is_finite())
+    {
+        return Err(IkProblem::NonFiniteResult);
+    }
     let (pelvis, legs) = (frame.pelvis_translation, &frame.solved_legs);
     state.ledger.queue_with(writes, |index, entry| {
         if index == 0 {
@@ -453,7 +489,37 @@ fn finish_rig(
         let solved = legs[(index - 1) / 3][(index - 1) % 3].local_rotation();
         LocalPose::rotation(blend_rotation(entry.base_rotation(), solved, weight))
     })?;
+    let feet = &frame.solved_feet;
+    state.feet.queue_with(writes, |index, _| feet[index])?;
     Ok(scale_warning)
+}
+
+/// Moves each foot control bone as its leg's ankle moved from its pre-IK
+/// pose to its solved one (the pelvis' move, the leg's IK and the sole's
+/// tilt), rigidly: its offset from the ankle stays the animation's. Into
+/// `frame.solved_feet`, blended with the pre-IK pose by `weight`.
+fn follow_ankles(state: &FootPlantingState, frame: &mut RigFrame, pelvis_shift: Vec3, weight: f32) {
+    frame.solved_feet.clear();
+    for (leg, foot) in state.foot_of_leg.iter().enumerate() {
+        let Some(foot) = *foot else { continue };
+        let animated = frame.animated_legs[leg].poses[2];
+        let solved = frame.solved_legs[leg][2];
+        let found = frame.pre_ik_feet[foot];
+        let turn = (solved.rotation * animated.rotation.inverse()).normalize();
+        let world = found.parent.child(&found.local);
+        let position = solved.position + turn * (world.translation() - animated.position);
+        let rotation = turn * world.rotation;
+        let mut parent = found.parent;
+        if found.below_pelvis {
+            parent.affine.translation += bevy::math::Vec3A::from(pelvis_shift);
+        }
+        let translation = parent.affine.inverse().transform_point3(position);
+        let local_rotation = (parent.rotation.inverse() * rotation).normalize();
+        frame.solved_feet.push(LocalPose {
+            rotation: blend_rotation(found.local.rotation, local_rotation, weight),
+            translation: found.local.translation.lerp(translation, weight),
+        });
+    }
 }
 
 /// Where a leg under a non-uniform or mirroring scale really lands, and
@@ -636,10 +702,107 @@ fn resolve_bones(
         };
         state.ledger.push(bone, channels, transform);
     }
+    resolve_foot_controls(root, rig, &bones, state, hierarchy)?;
     state.bone_refs = rig.bones().cloned().collect();
     state.smoothing.clear();
     state.last_root = None;
     Ok(())
+}
+
+/// Finds each leg's foot control bone ([`FootControl`]) into the state's
+/// `feet`; `bones` are the rig's, as [`resolve_bones`] found them. A bone
+/// given by hand that is part of the leg, or above or below it, is refused.
+fn resolve_foot_controls(
+    root: Entity,
+    rig: &FootPlanting,
+    bones: &[Entity],
+    state: &mut FootPlantingState,
+    hierarchy: &HierarchyReader,
+) -> Result<(), IkProblem> {
+    state.feet.clear();
+    state.foot_of_leg.clear();
+    state.foot_refs = rig
+        .legs
+        .iter()
+        .map(|leg| leg.foot_control.clone())
+        .collect();
+    for (index, leg) in rig.legs.iter().enumerate() {
+        let [hip, knee, ankle] = [
+            bones[1 + 3 * index],
+            bones[2 + 3 * index],
+            bones[3 + 3 * index],
+        ];
+        let control = match &leg.foot_control {
+            FootControl::Off => None,
+            FootControl::Bone(bone) => {
+                let control = match bone {
+                    BoneRef::Entity(entity) => *entity,
+                    BoneRef::Name(name) => hierarchy
+                        .find_named_descendant(root, name)
+                        .ok_or(IkProblem::BoneNotFound)?,
+                };
+                if hierarchy.is_self_or_ancestor(control, ankle)
+                    || hierarchy.is_self_or_ancestor(hip, control)
+                {
+                    state.ledger.clear();
+                    return Err(IkProblem::FootControlInLeg(control));
+                }
+                Some(control)
+            }
+            FootControl::Auto => {
+                let found = find_foot_control(root, [hip, knee, ankle], hierarchy);
+                if let Some(control) = found {
+                    info!(
+                        "bevy_ik_rig: FootPlanting on {}: the ankle {} is a leaf and {} sits where the animation puts it, so that bone follows the leg (FootControl::Off to stop it)",
+                        hierarchy.label(root),
+                        hierarchy.label(ankle),
+                        hierarchy.label(control)
+                    );
+                }
+                found
+            }
+        };
+        let foot = match control {
+            Some(control) => {
+                let transform = hierarchy.transforms.get(control).map_err(|_| {
+                    state.ledger.clear();
+                    IkProblem::BadJoint(control)
+                })?;
+                state.feet.push(control, Channels::Both, transform);
+                Some(state.feet.len() - 1)
+            }
+            None => None,
+        };
+        state.foot_of_leg.push(foot);
+    }
+    Ok(())
+}
+
+/// For a leg whose ankle is a leaf bone: the character's bone, neither the
+/// leg's nor above or below it, that sits where the animation puts the
+/// ankle (within 5 % of the leg's length: the animation's own IK may leave
+/// the shin's end short of its control), the nearest if several do.
+fn find_foot_control(
+    root: Entity,
+    [hip, knee, ankle]: [Entity; 3],
+    hierarchy: &HierarchyReader,
+) -> Option<Entity> {
+    if hierarchy.children(ankle).next().is_some() {
+        return None;
+    }
+    let at = |bone| hierarchy.world_pose(bone).map(|pose| pose.translation());
+    let (hip_at, knee_at, ankle_at) = (at(hip)?, at(knee)?, at(ankle)?);
+    let reach = hip_at.distance(knee_at) + knee_at.distance(ankle_at);
+    hierarchy
+        .descendants(root)
+        .into_iter()
+        .filter(|&bone| {
+            !hierarchy.is_self_or_ancestor(bone, ankle) && !hierarchy.is_self_or_ancestor(hip, bone)
+        })
+        .filter_map(|bone| Some((bone, at(bone)?.distance(ankle_at))))
+        .filter(|&(_, distance)| distance <= 0.05 * reach)
+        .min_by(|a, b| a.1.total_cmp(&b.1))
+        .map(|(bone, _)| bone)
 }
 
 /// Keeps each bone's local transform as found (its pre-IK pose, or the
@@ -660,6 +823,20 @@ fn take_pre_ik_pose(
                 frame.pre_ik_locals.push(Transform::IDENTITY);
             }
         }
+    }
+    frame.pre_ik_feet.clear();
+    for entry in state.feet.entries_mut() {
+        let local = match hierarchy.transforms.get(entry.entity) {
+            Ok(transform) => entry.take(transform),
+            Err(_) => {
+                all_there = false;
+                Transform::IDENTITY
+            }
+        };
+        frame.pre_ik_feet.push(FootFrame {
+            local,
+            ..FootFrame::default()
+        });
     }
     all_there
 }

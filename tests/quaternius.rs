@@ -1,0 +1,367 @@
+//! Foot planting on characters as Blender users export them (issue 16):
+//! the three Quaternius files in `../shared/assets/quaternius/`, whose
+//! feet are IK control bones outside the legs (`Foot.L` under the
+//! armature, `IKFrontLeg.L` carrying a hoof) and whose armature is scaled
+//! x100. Each test walks a character in place on a 12 degree slope or on
+//! a step, with planting off and on, and prints its figures. Skipped, with
+//! a message, when `../shared/assets` is absent.
+
+mod common;
+
+use bevy::animation::{
+    AnimationPlayer,
+    graph::{AnimationGraph, AnimationGraphHandle},
+};
+use bevy::prelude::*;
+use bevy_ik_rig::foot_planting::{
+    FootControl, FootPlanting, FootPlantingLeg, FootPlantingPlugin, FootPlantingState, HeightField,
+    HeightFieldGround,
+};
+use common::*;
+use std::path::PathBuf;
+
+fn quaternius() -> Option<PathBuf> {
+    let dir = std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("../shared/assets");
+    if dir.join("quaternius/Character.glb").exists() {
+        Some(dir.canonicalize().unwrap())
+    } else {
+        println!("skipping: ../shared/assets/quaternius (third-party test characters) is not here");
+        None
+    }
+}
+
+/// A character and the clip it plays.
+struct Character {
+    file: &'static str,
+    clip: &'static str,
+    pelvis: &'static str,
+    /// Per leg: hip, knee, ankle, and the bone that carries the foot.
+    legs: Vec<[&'static str; 4]>,
+}
+
+/// The ground under the character.
+#[derive(Clone, Copy, Debug)]
+enum Terrain {
+    /// Rising 12 degrees along +Z.
+    Slope,
+    /// A step up of 6 % of the leg length for `x > 0` (the left foot).
+    Step,
+}
+
+impl Terrain {
+    fn field(self, leg_length: f32) -> HeightField {
+        match self {
+            Self::Slope => HeightField::new(|p: Vec2| 12f32.to_radians().tan() * p.y),
+            Self::Step => HeightField::new(
+                move |p: Vec2| {
+                    if p.x > 0.0 { 0.06 * leg_length } else { 0.0 }
+                },
+            ),
+        }
+    }
+}
+
+/// One frame, per leg: the ankle's world pose and the foot bone's.
+#[derive(Clone, Copy)]
+struct LegFrame {
+    ankle: Transform,
+    foot: Transform,
+}
+
+/// The foot bone's offset from the ankle, in the ankle's frame (position,
+/// world units; rotation).
+fn offset(frame: &LegFrame) -> (Vec3, Quat) {
+    let inverse = frame.ankle.rotation.inverse();
+    (
+        inverse * (frame.foot.translation - frame.ankle.translation),
+        inverse * frame.foot.rotation,
+    )
+}
+
+struct Run {
+    frames: Vec<Vec<LegFrame>>,
+    leg_length: f32,
+    reports: Vec<Option<Entity>>,
+    foot_entities: Vec<Entity>,
+    errors: Vec<f32>,
+}
+
+/// Plays `character` for `frames` frames on `terrain`, with foot planting
+/// when `plant` (its foot heights from `foot_heights`).
+fn run(
+    dir: &std::path::Path,
+    character: &Character,
+    terrain: Terrain,
+    plant: Option<&[f32]>,
+    foot_control: FootControl,
+    frames: usize,
+) -> Run {
+    let mut app = gltf_app(dir, |app| {
+        app.add_plugins(FootPlantingPlugin::<HeightFieldGround>::default());
+    });
+    let (root, gltf) = spawn_gltf_scene(&mut app, character.file);
+    let clip = app
+        .world()
+        .resource::<Assets<bevy::gltf::Gltf>>()
+        .get(&gltf)
+        .unwrap()
+        .named_animations
+        .get(character.clip)
+        .unwrap_or_else(|| panic!("{} has no clip {}", character.file, character.clip))
+        .clone();
+    let mut players = app
+        .world_mut()
+        .query_filtered::<Entity, With<AnimationPlayer>>();
+    let player = players
+        .iter(app.world())
+        .next()
+        .expect("an AnimationPlayer");
+    let (graph, node) = AnimationGraph::from_clip(clip);
+    let graph = app
+        .world_mut()
+        .resource_mut::<Assets<AnimationGraph>>()
+        .add(graph);
+    let mut entity = app.world_mut().entity_mut(player);
+    entity.insert(AnimationGraphHandle(graph));
+    entity
+        .get_mut::<AnimationPlayer>()
+        .unwrap()
+        .play(node)
+        .repeat();
+    let named = |app: &mut App, name: &str| {
+        find_named(app, root, name).unwrap_or_else(|| panic!("no bone {name}"))
+    };
+    let legs: Vec<[Entity; 4]> = character
+        .legs
+        .iter()
+        .map(|names| names.map(|name| named(&mut app, name)))
+        .collect();
+    app.update();
+    let at = |app: &App, e| app.world().get::<GlobalTransform>(e).unwrap().translation();
+    let [hip, knee, ankle, _] = legs[0];
+    let leg_length =
+        at(&app, hip).distance(at(&app, knee)) + at(&app, knee).distance(at(&app, ankle));
+    app.insert_resource(terrain.field(leg_length));
+    if let Some(heights) = plant {
+        app.world_mut().entity_mut(root).insert(FootPlanting {
+            pelvis: character.pelvis.into(),
+            legs: character
+                .legs
+                .iter()
+                .zip(heights)
+                .map(|([hip, knee, ankle, _], height)| FootPlantingLeg {
+                    foot_height: Some(*height),
+                    foot_control: foot_control.clone(),
+                    ..FootPlantingLeg::named(hip, knee, ankle)
+                })
+                .collect(),
+            ..FootPlanting::scaled(leg_length)
+        });
+    }
+    let mut recorded = Vec::new();
+    let mut errors = vec![0.0f32; legs.len()];
+    for _ in 0..frames {
+        app.update();
+        assert_all_transforms_finite(&mut app);
+        let pose = |e| {
+            app.world()
+                .get::<GlobalTransform>(e)
+                .unwrap()
+                .compute_transform()
+        };
+        recorded.push(
+            legs.iter()
+                .map(|&[_, _, ankle, foot]| LegFrame {
+                    ankle: pose(ankle),
+                    foot: pose(foot),
+                })
+                .collect(),
+        );
+        if let Some(state) = app.world().get::<FootPlantingState>(root) {
+            assert_eq!(state.problem(), None, "{}", character.file);
+            for (error, leg) in errors.iter_mut().zip(state.legs()) {
+                *error = error.max(leg.error);
+            }
+        }
+    }
+    let (reports, foot_entities) = match app.world().get::<FootPlantingState>(root) {
+        Some(state) => (
+            state.legs().iter().map(|leg| leg.foot_control).collect(),
+            state.foot_controls().collect(),
+        ),
+        None => (Vec::new(), Vec::new()),
+    };
+    Run {
+        frames: recorded,
+        leg_length,
+        reports,
+        foot_entities,
+        errors,
+    }
+}
+
+/// The lowest ankle height above the ground of each leg with planting off
+/// (on flat ground under the animation: the floor is y = 0 at the root).
+fn lowest_ankles(run: &Run) -> Vec<f32> {
+    (0..run.frames[0].len())
+        .map(|leg| {
+            run.frames
+                .iter()
+                .map(|frame| frame[leg].ankle.translation.y)
+                .fold(f32::INFINITY, f32::min)
+        })
+        .collect()
+}
+
+/// Runs `character` on `terrain` off and on; checks the foot bones follow
+/// the legs and the planted ankles touch the ground.
+fn check(dir: &std::path::Path, name: &str, character: &Character, terrain: Terrain) {
+    let frames = 180;
+    let off = run(dir, character, terrain, None, FootControl::Auto, frames);
+    let heights = lowest_ankles(&off);
+    let on = run(
+        dir,
+        character,
+        terrain,
+        Some(&heights),
+        FootControl::Auto,
+        frames,
+    );
+    // What planting did before foot controls (0106210): the foot bone
+    // stays where the animation put it.
+    let left_behind = run(
+        dir,
+        character,
+        terrain,
+        Some(&heights),
+        FootControl::Off,
+        frames,
+    );
+    let before = off
+        .frames
+        .iter()
+        .zip(&left_behind.frames)
+        .flat_map(|(a, b)| a.iter().zip(b))
+        .map(|(a, b)| offset(a).0.distance(offset(b).0) / off.leg_length)
+        .fold(0.0f32, f32::max);
+    let leg = off.leg_length;
+    let field = terrain.field(leg);
+    // Each foot bone was found by itself, and named in the leg's report.
+    assert_eq!(on.reports.len(), character.legs.len());
+    assert!(
+        on.reports.iter().all(Option::is_some),
+        "{name}: a leg found no foot control: {:?}",
+        on.reports
+    );
+    assert_eq!(on.foot_entities.len(), character.legs.len());
+    // The foot bone's offset from the ankle: as the animation has it.
+    let mut worst_offset = 0.0f32;
+    let mut worst_turn = 0.0f32;
+    // Contact: a stance ankle (within 4 % of the leg of its lowest) stands
+    // as high above the ground as the animation has it above the floor.
+    let threshold = 0.04 * leg;
+    let mut worst_contact = 0.0f32;
+    let mut stance = 0;
+    for (frame_off, frame_on) in off.frames.iter().zip(&on.frames) {
+        for (index, (a, b)) in frame_off.iter().zip(frame_on).enumerate() {
+            let (position_off, rotation_off) = offset(a);
+            let (position_on, rotation_on) = offset(b);
+            worst_offset = worst_offset.max(position_off.distance(position_on) / leg);
+            let turn = bevy_ik_rig::solvers::rotation_angle_between(rotation_off, rotation_on);
+            worst_turn = worst_turn.max(turn);
+            let above_floor = a.ankle.translation.y;
+            if above_floor <= heights[index] + threshold {
+                stance += 1;
+                let ankle = b.ankle.translation;
+                let above_ground = ankle.y - field.height(ankle.x, ankle.z);
+                // The sole turned to a slope lifts the ankle by its height
+                // times (1 / cos - 1): allowed.
+                let tilt = heights[index] * (1.0 / 12f32.to_radians().cos() - 1.0);
+                worst_contact = worst_contact.max((above_ground - above_floor).abs() - tilt);
+            }
+        }
+    }
+    let tolerance = 0.01 * leg / 0.9;
+    println!(
+        "{name}: leg {leg:.3}, {stance} stance samples: foot bone offset from the ankle differs from the animation's by at most {:.4} % of the leg ({worst_turn:.2e} rad; {:.2} % with FootControl::Off); contact max {worst_contact:.4} (tolerance {tolerance:.4}); solver error max {:?}",
+        100.0 * worst_offset,
+        100.0 * before,
+        on.errors
+    );
+    assert!(stance > 30, "{name}: too few stance samples");
+    assert!(
+        worst_offset <= 0.005,
+        "{name}: a foot bone came off its leg by {} % of the leg length",
+        100.0 * worst_offset
+    );
+    assert!(
+        worst_turn < 1e-3,
+        "{name}: a foot bone turned {worst_turn} rad off its leg"
+    );
+    assert!(
+        worst_contact <= tolerance,
+        "{name}: a stance ankle was {worst_contact} off the ground"
+    );
+}
+
+fn humanoid() -> Character {
+    Character {
+        file: "quaternius/Character.glb",
+        clip: "CharacterArmature|Walk",
+        pelvis: "Body",
+        legs: vec![
+            ["UpperLeg.L", "LowerLeg.L", "LowerLeg.L_end", "Foot.L"],
+            ["UpperLeg.R", "LowerLeg.R", "LowerLeg.R_end", "Foot.R"],
+        ],
+    }
+}
+
+#[test]
+fn character_walks_on_a_slope_with_its_foot_bones_on_its_legs() {
+    let Some(dir) = quaternius() else { return };
+    check(&dir, "Character Walk, slope", &humanoid(), Terrain::Slope);
+}
+
+#[test]
+fn character_runs_and_idles_on_a_step_with_its_foot_bones_on_its_legs() {
+    let Some(dir) = quaternius() else { return };
+    for clip in ["CharacterArmature|Run", "CharacterArmature|Idle_Neutral"] {
+        let character = Character { clip, ..humanoid() };
+        check(
+            &dir,
+            &format!("Character {clip}, step"),
+            &character,
+            Terrain::Step,
+        );
+    }
+}
+
+#[test]
+fn shiba_inu_front_legs_carry_their_hooves() {
+    let Some(dir) = quaternius() else { return };
+    let character = Character {
+        file: "quaternius/ShibaInu.glb",
+        clip: "AnimalArmature|Walk",
+        pelvis: "Body",
+        legs: vec![
+            [
+                "FrontUpperLeg.L",
+                "FrontLowerLeg.L",
+                "FrontLowerLeg.L_end",
+                "IKFrontLeg.L",
+            ],
+            [
+                "FrontUpperLeg.R",
+                "FrontLowerLeg.R",
+                "FrontLowerLeg.R_end",
+                "IKFrontLeg.R",
+            ],
+        ],
+    };
+    check(
+        &dir,
+        "ShibaInu Walk (front legs), slope",
+        &character,
+        Terrain::Slope,
+    );
+}
