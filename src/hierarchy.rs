@@ -79,10 +79,14 @@ impl WorldPose {
 
 /// `true` when `scale` is the same along every axis (a negative one too:
 /// minus the identity turns with every rotation, unlike a mirror in one
-/// axis), to the bit: a rig's scales are set, not computed.
+/// axis), within 1e-5 of its size: exported animations carry scale keys
+/// like `(1, 0.99999994, 1)` (Quaternius' Blender files), whose skew moves
+/// a solved end by about that share of its reach, far inside the solvers'
+/// tolerance, and which are not worth the measured, corrected solve.
 #[inline]
 pub(crate) fn uniform_scale(scale: Vec3) -> bool {
-    scale.x == scale.y && scale.y == scale.z
+    let bar = 1e-5 * scale.abs().max_element();
+    (scale.x - scale.y).abs() <= bar && (scale.y - scale.z).abs() <= bar
 }
 
 /// Read and write access to the transform hierarchy for the IK systems.

@@ -35,8 +35,9 @@ struct Character {
     file: &'static str,
     clip: &'static str,
     pelvis: &'static str,
-    /// Per leg: hip, knee, ankle, and the bone that carries the foot.
-    legs: Vec<[&'static str; 4]>,
+    /// Per leg: hip, knee, (hock,) ankle, and last the bone that carries
+    /// the foot.
+    legs: Vec<Vec<&'static str>>,
 }
 
 /// The ground under the character.
@@ -61,11 +62,26 @@ impl Terrain {
     }
 }
 
-/// One frame, per leg: the ankle's world pose and the foot bone's.
-#[derive(Clone, Copy)]
+/// One frame, per leg: the ankle's world pose, the foot bone's, and where
+/// each joint hip to ankle is.
+#[derive(Clone)]
 struct LegFrame {
     ankle: Transform,
     foot: Transform,
+    joints: Vec<Vec3>,
+}
+
+/// The bend at each inner joint, signed about world X (the characters
+/// face +Z, so legs bend about X); `None` where a joint is nearly straight.
+fn bend_signs(joints: &[Vec3]) -> Vec<Option<f32>> {
+    (1..joints.len() - 1)
+        .map(|joint| {
+            let before = (joints[joint] - joints[joint - 1]).normalize();
+            let after = (joints[joint + 1] - joints[joint]).normalize();
+            let sine = before.cross(after).dot(Vec3::X);
+            (sine.abs() > 0.05).then_some(sine.signum())
+        })
+        .collect()
 }
 
 /// The foot bone's offset from the ankle, in the ankle's frame (position,
@@ -131,16 +147,18 @@ fn run(
     let named = |app: &mut App, name: &str| {
         find_named(app, root, name).unwrap_or_else(|| panic!("no bone {name}"))
     };
-    let legs: Vec<[Entity; 4]> = character
+    let legs: Vec<Vec<Entity>> = character
         .legs
         .iter()
-        .map(|names| names.map(|name| named(&mut app, name)))
+        .map(|names| names.iter().map(|name| named(&mut app, name)).collect())
         .collect();
     app.update();
     let at = |app: &App, e| app.world().get::<GlobalTransform>(e).unwrap().translation();
-    let [hip, knee, ankle, _] = legs[0];
-    let leg_length =
-        at(&app, hip).distance(at(&app, knee)) + at(&app, knee).distance(at(&app, ankle));
+    let joints = &legs[0][..legs[0].len() - 1];
+    let leg_length: f32 = joints
+        .windows(2)
+        .map(|bone| at(&app, bone[0]).distance(at(&app, bone[1])))
+        .sum();
     app.insert_resource(terrain.field(leg_length));
     if let Some(heights) = plant {
         app.world_mut().entity_mut(root).insert(FootPlanting {
@@ -149,10 +167,16 @@ fn run(
                 .legs
                 .iter()
                 .zip(heights)
-                .map(|([hip, knee, ankle, _], height)| FootPlantingLeg {
+                .map(|(names, height)| FootPlantingLeg {
                     foot_height: Some(*height),
                     foot_control: foot_control.clone(),
-                    ..FootPlantingLeg::named(hip, knee, ankle)
+                    ..match names[..] {
+                        [hip, knee, ankle, _] => FootPlantingLeg::named(hip, knee, ankle),
+                        [hip, knee, hock, ankle, _] => {
+                            FootPlantingLeg::named_digitigrade(hip, knee, hock, ankle)
+                        }
+                        _ => panic!("a leg of {names:?}"),
+                    }
                 })
                 .collect(),
             ..FootPlanting::scaled(leg_length)
@@ -171,9 +195,16 @@ fn run(
         };
         recorded.push(
             legs.iter()
-                .map(|&[_, _, ankle, foot]| LegFrame {
-                    ankle: pose(ankle),
-                    foot: pose(foot),
+                .map(|bones| {
+                    let (joints, foot) = bones.split_at(bones.len() - 1);
+                    LegFrame {
+                        ankle: pose(*joints.last().unwrap()),
+                        foot: pose(foot[0]),
+                        joints: joints
+                            .iter()
+                            .map(|&joint| pose(joint).translation)
+                            .collect(),
+                    }
                 })
                 .collect(),
         );
@@ -262,8 +293,16 @@ fn check(dir: &std::path::Path, name: &str, character: &Character, terrain: Terr
     let threshold = 0.04 * leg;
     let mut worst_contact = 0.0f32;
     let mut stance = 0;
+    let mut flipped = 0;
+    let mut bends = 0;
     for (frame_off, frame_on) in off.frames.iter().zip(&on.frames) {
         for (index, (a, b)) in frame_off.iter().zip(frame_on).enumerate() {
+            for (was, now) in bend_signs(&a.joints).iter().zip(bend_signs(&b.joints)) {
+                if let (Some(was), Some(now)) = (was, now) {
+                    bends += 1;
+                    flipped += usize::from(*was != now);
+                }
+            }
             let (position_off, rotation_off) = offset(a);
             let (position_on, rotation_on) = offset(b);
             worst_offset = worst_offset.max(position_off.distance(position_on) / leg);
@@ -283,12 +322,16 @@ fn check(dir: &std::path::Path, name: &str, character: &Character, terrain: Terr
     }
     let tolerance = 0.01 * leg / 0.9;
     println!(
-        "{name}: leg {leg:.3}, {stance} stance samples: foot bone offset from the ankle differs from the animation's by at most {:.4} % of the leg ({worst_turn:.2e} rad; {:.2} % with FootControl::Off); contact max {worst_contact:.4} (tolerance {tolerance:.4}); solver error max {:?}",
+        "{name}: leg {leg:.3}, {stance} stance samples: foot bone offset from the ankle differs from the animation's by at most {:.4} % of the leg ({worst_turn:.2e} rad; {:.2} % with FootControl::Off); contact max {worst_contact:.4} (tolerance {tolerance:.4}); {flipped} of {bends} bends flipped; solver error max {:?}",
         100.0 * worst_offset,
         100.0 * before,
         on.errors
     );
     assert!(stance > 30, "{name}: too few stance samples");
+    assert_eq!(
+        flipped, 0,
+        "{name}: a joint bent the other way than the animation's"
+    );
     assert!(
         worst_offset <= 0.005,
         "{name}: a foot bone came off its leg by {} % of the leg length",
@@ -310,8 +353,8 @@ fn humanoid() -> Character {
         clip: "CharacterArmature|Walk",
         pelvis: "Body",
         legs: vec![
-            ["UpperLeg.L", "LowerLeg.L", "LowerLeg.L_end", "Foot.L"],
-            ["UpperLeg.R", "LowerLeg.R", "LowerLeg.R_end", "Foot.R"],
+            vec!["UpperLeg.L", "LowerLeg.L", "LowerLeg.L_end", "Foot.L"],
+            vec!["UpperLeg.R", "LowerLeg.R", "LowerLeg.R_end", "Foot.R"],
         ],
     }
 }
@@ -336,32 +379,86 @@ fn character_runs_and_idles_on_a_step_with_its_foot_bones_on_its_legs() {
     }
 }
 
-#[test]
-fn shiba_inu_front_legs_carry_their_hooves() {
-    let Some(dir) = quaternius() else { return };
-    let character = Character {
+fn shiba_inu(clip: &'static str) -> Character {
+    Character {
         file: "quaternius/ShibaInu.glb",
-        clip: "AnimalArmature|Walk",
+        clip,
         pelvis: "Body",
         legs: vec![
-            [
+            vec![
                 "FrontUpperLeg.L",
                 "FrontLowerLeg.L",
                 "FrontLowerLeg.L_end",
                 "IKFrontLeg.L",
             ],
-            [
+            vec![
                 "FrontUpperLeg.R",
                 "FrontLowerLeg.R",
                 "FrontLowerLeg.R_end",
                 "IKFrontLeg.R",
             ],
+            vec![
+                "BackLeg.L",
+                "BackUpperLeg.L",
+                "BackLowerLeg.L",
+                "BackLowerLeg.L_end",
+                "IKBackLeg.L",
+            ],
+            vec![
+                "BackLeg.R",
+                "BackUpperLeg.R",
+                "BackLowerLeg.R",
+                "BackLowerLeg.R_end",
+                "IKBackLeg.R",
+            ],
         ],
-    };
+    }
+}
+
+#[test]
+fn shiba_inu_walks_on_four_legs_hind_legs_of_three_segments() {
+    let Some(dir) = quaternius() else { return };
     check(
         &dir,
-        "ShibaInu Walk (front legs), slope",
-        &character,
+        "ShibaInu Walk, four legs, slope",
+        &shiba_inu("AnimalArmature|Walk"),
         Terrain::Slope,
     );
+    check(
+        &dir,
+        "ShibaInu Idle, four legs, step",
+        &shiba_inu("AnimalArmature|Idle"),
+        Terrain::Step,
+    );
+}
+
+fn leela(clip: &'static str) -> Character {
+    Character {
+        file: "quaternius/Leela.glb",
+        clip,
+        pelvis: "Body",
+        legs: vec![
+            vec![
+                "UpperLeg.L",
+                "MidLeg.L",
+                "LowerLeg.L",
+                "FootBack.L",
+                "Foot.L",
+            ],
+            vec![
+                "UpperLeg.R",
+                "MidLeg.R",
+                "LowerLeg.R",
+                "FootBack.R",
+                "Foot.R",
+            ],
+        ],
+    }
+}
+
+#[test]
+fn leela_walks_and_runs_on_legs_of_three_segments() {
+    let Some(dir) = quaternius() else { return };
+    check(&dir, "Leela Walk, slope", &leela("Walk"), Terrain::Slope);
+    check(&dir, "Leela Run, step", &leela("Run"), Terrain::Step);
 }

@@ -40,7 +40,7 @@ impl From<&str> for BoneRef {
 }
 
 /// One leg: hip (thigh root), knee, ankle; the ankle's parent must be the
-/// knee and the knee's parent the hip.
+/// knee (or the [`hock`](Self::hock)) and the knee's parent the hip.
 #[derive(Clone, Debug, Default, PartialEq, Reflect)]
 pub struct FootPlantingLeg {
     /// The thigh's root joint.
@@ -49,6 +49,13 @@ pub struct FootPlantingLeg {
     pub knee: BoneRef,
     /// The ankle joint (the foot bone, or the shin's end).
     pub ankle: BoneRef,
+    /// A third segment's joint, between the knee and the ankle, for legs of
+    /// three segments (digitigrade: a dog's hind leg, `BackLeg`,
+    /// `BackUpperLeg`, `BackLowerLeg`; a bird's or a mech's). Such a leg
+    /// keeps the animation's shape: both bends scale together
+    /// ([`solve_keeping_bend_ratio`](crate::solvers::solve_keeping_bend_ratio)),
+    /// so neither flips.
+    pub hock: Option<BoneRef>,
     /// This leg's ankle height above its sole, when it differs from
     /// [`FootPlanting::foot_height`] (a quadruped's front and hind paws).
     pub foot_height: Option<f32>,
@@ -86,8 +93,17 @@ impl FootPlantingLeg {
             hip: hip.into(),
             knee: knee.into(),
             ankle: ankle.into(),
+            hock: None,
             foot_height: None,
             foot_control: FootControl::Auto,
+        }
+    }
+
+    /// A leg of three segments from four bone names, hip to ankle.
+    pub fn named_digitigrade(hip: &str, knee: &str, hock: &str, ankle: &str) -> Self {
+        Self {
+            hock: Some(hock.into()),
+            ..Self::named(hip, knee, ankle)
         }
     }
 }
@@ -245,6 +261,13 @@ pub struct FootPlantingState {
     pub(crate) foot_of_leg: Vec<Option<usize>>,
     /// What the foot controls were resolved from, per leg.
     pub(crate) foot_refs: Vec<FootControl>,
+    /// The hocks of the legs of three segments (their rotations), in leg
+    /// order.
+    pub(crate) hocks: PoseLedger,
+    /// Per leg, its hock's index in `hocks`, if it has one.
+    pub(crate) hock_of_leg: Vec<Option<usize>>,
+    /// What the hocks were resolved from, per leg.
+    pub(crate) hock_refs: Vec<Option<BoneRef>>,
     /// Per leg: the smoothed ground height and contact.
     pub(crate) smoothing: Vec<LegSmoothing>,
     pub(crate) last_root: Option<Vec3>,
@@ -276,6 +299,8 @@ pub(crate) enum RigPass {
 #[derive(Clone, Copy, Debug)]
 pub(crate) struct AnimatedLeg {
     pub poses: [JointPose; 3],
+    /// The hock's, between knee and ankle, in a leg of three segments.
+    pub hock: Option<JointPose>,
     /// The pelvis is one of the hip's ancestors (moving it moves the leg).
     pub below_pelvis: bool,
     /// The world pose of the hip's parent.
@@ -324,5 +349,10 @@ impl FootPlantingState {
                 .iter()
                 .map(|leg| &leg.foot_control)
                 .eq(self.foot_refs.iter())
+            && rig
+                .legs
+                .iter()
+                .map(|leg| leg.hock.as_ref())
+                .eq(self.hock_refs.iter().map(Option::as_ref))
     }
 }

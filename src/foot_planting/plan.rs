@@ -160,18 +160,29 @@ pub(crate) fn leg_problem(
     let bend = chain[1].position - 0.5 * (chain[0].position + chain[2].position);
     let length = chain[0].position.distance(chain[1].position)
         + chain[1].position.distance(chain[2].position);
-    // How far the knee is off the hip-ankle line (`bend` also runs along
-    // it when the thigh and shin differ in length).
+    // How far the knee is off the hip-ankle line, and toward where (`bend`
+    // also runs along it when the thigh and shin differ in length).
     let axis = (chain[2].position - chain[0].position).normalize_or_zero();
-    let off_line = (bend - axis * bend.dot(axis)).length();
-    let straight = STRAIGHT_LEG * length - off_line;
-    let bend = if straight > 0.0 {
-        bend + forward * straight
+    let across = |v: Vec3| v - axis * v.dot(axis);
+    let off_line = across(bend);
+    let straight = STRAIGHT_LEG * length - off_line.length();
+    let off_line = if straight > 0.0 {
+        off_line + across(forward) * straight
     } else {
-        bend
+        off_line
     };
+    // The pole stands off the line to the target as the knee stood off the
+    // animated line: a target well above or ahead of the animated ankle
+    // (a slope, a lowered pelvis) turns the bend plane with the leg, and
+    // the knee keeps its side.
+    let hip = chain[0].position;
+    let turn = match (target - hip).try_normalize() {
+        Some(to) if axis != Vec3::ZERO => Quat::from_rotation_arc(axis, to),
+        _ => Quat::IDENTITY,
+    };
+    let pole = 0.5 * (hip + target) + turn * off_line.normalize_or_zero() * length;
     let settings = TwoBoneSettings {
-        pole: Some(chain[1].position + bend),
+        pole: Some(pole),
         ..Default::default()
     };
     TwoBoneChain::new(chain, target, settings)

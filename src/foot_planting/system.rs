@@ -23,7 +23,10 @@ use crate::hierarchy::{HierarchyReader, WorldPose, uniform_scale};
 use crate::pose_ledger::{BoneWrite, Channels, LocalPose, PoseWriter, blend_rotation};
 use crate::problem::IkProblem;
 use crate::scaled::{ScaledStart, scaled_ancestor};
-use crate::solvers::{JointPose, TwoBoneChain, chain_reach, solve_two_bone, solve_two_bone_many};
+use crate::solvers::{
+    JointPose, TwoBoneChain, chain_reach, solve_keeping_bend_ratio, solve_two_bone,
+    solve_two_bone_many,
+};
 use crate::timings::{IkPhase, IkTimings, record_ik_time};
 
 /// Plants the feet of every [`FootPlanting`] rig on the ground `G`: reads
@@ -128,6 +131,10 @@ pub(crate) struct RigFrame {
     pre_ik_feet: Vec<FootFrame>,
     /// Each foot control bone's pose to write.
     solved_feet: Vec<LocalPose>,
+    /// Each hock (aligned with the state's `hocks`): its local transform
+    /// before IK, then its solved world pose.
+    pre_ik_hocks: Vec<Transform>,
+    solved_hocks: Vec<JointPose>,
     /// The entity whose non-uniform or mirroring scale is on or above the
     /// rig's bones, if one is: each leg's result is then measured, and
     /// corrected, with the full transforms (in `scaled_leg`, one leg after
@@ -446,12 +453,43 @@ fn finish_rig(
     let up = rig.up.normalize();
     let weight = rig.weight.clamp(0.0, 1.0);
     frame.solved_legs.clear();
+    frame.solved_hocks.clear();
+    frame.solved_hocks.resize(
+        state.hocks.len(),
+        JointPose::new(Vec3::ZERO, Quat::IDENTITY, Quat::IDENTITY),
+    );
     let mut scale_warning = None;
     for (leg, chain) in solved.iter().enumerate() {
         let report = &mut state.legs[leg];
         report.error = chain.report.error;
         let mut joints = chain.joints;
-        if let Some(scaled) = frame.scaled {
+        let animated = &frame.animated_legs[leg];
+        if let (Some(hock), Some(slot)) = (animated.hock, state.hock_of_leg[leg]) {
+            if let Some(scaled) = frame.scaled {
+                // Not corrected for (rare): said, and the animation kept.
+                return Err(IkProblem::ScaledJoint(scaled));
+            }
+            // Three segments: the two-bone solve was of the hip-knee-ankle
+            // triangle; the leg keeps its animated shape instead.
+            let shift = if animated.below_pelvis {
+                up * state.pelvis_offset
+            } else {
+                Vec3::ZERO
+            };
+            let mut four = [
+                animated.poses[0],
+                animated.poses[1],
+                hock,
+                animated.poses[2],
+            ];
+            for pose in &mut four {
+                pose.position += shift;
+            }
+            let solved = solve_keeping_bend_ratio(&mut four, chain.target, frame.forward);
+            report.error = solved.error;
+            joints = [four[0], four[1], four[3]];
+            frame.solved_hocks[slot] = four[2];
+        } else if let Some(scaled) = frame.scaled {
             let error = correct_scaled_leg(
                 &mut frame.scaled_leg,
                 &frame.animated_legs[leg],
@@ -491,6 +529,11 @@ fn finish_rig(
     })?;
     let feet = &frame.solved_feet;
     state.feet.queue_with(writes, |index, _| feet[index])?;
+    let hocks = &frame.solved_hocks;
+    state.hocks.queue_with(writes, |index, entry| {
+        let solved = hocks[index].local_rotation();
+        LocalPose::rotation(blend_rotation(entry.base_rotation(), solved, weight))
+    })?;
     Ok(scale_warning)
 }
 
@@ -646,20 +689,29 @@ fn leg_chain(
         None => WorldPose::IDENTITY,
     };
     let mut poses = [JointPose::new(Vec3::ZERO, Quat::IDENTITY, Quat::IDENTITY); 3];
+    let mut hock = None;
     let mut current = parent;
-    for ((pose, entry), local) in poses
-        .iter_mut()
-        .zip(&entries[bones.clone()])
-        .zip(&frame.pre_ik_locals[bones])
-    {
+    for (index, (pose, entry)) in poses.iter_mut().zip(&entries[bones.clone()]).enumerate() {
+        if index == 2
+            && let Some(slot) = state.hock_of_leg[leg]
+        {
+            // A leg of three segments: the hock is the ankle's parent.
+            let hock_entity = state.hocks.entries()[slot].entity;
+            let (world, joint) = current
+                .joint(&frame.pre_ik_hocks[slot])
+                .ok_or(IkProblem::BadJoint(hock_entity))?;
+            hock = Some(joint);
+            current = world;
+        }
         let (world, joint) = current
-            .joint(local)
+            .joint(&frame.pre_ik_locals[bones.start + index])
             .ok_or(IkProblem::BadJoint(entry.entity))?;
         *pose = joint;
         current = world;
     }
     Ok(AnimatedLeg {
         poses,
+        hock,
         below_pelvis,
         parent,
     })
@@ -683,12 +735,19 @@ fn resolve_bones(
         }
     };
     let mut bones = vec![find(&rig.pelvis)?];
+    let mut hocks = Vec::with_capacity(rig.legs.len());
     for leg in &rig.legs {
         let [hip, knee, ankle] = [find(&leg.hip)?, find(&leg.knee)?, find(&leg.ankle)?];
-        if hierarchy.parent(ankle) != Some(knee) || hierarchy.parent(knee) != Some(hip) {
+        let hock = leg.hock.as_ref().map(find).transpose()?;
+        let above_ankle = hock.unwrap_or(knee);
+        if hierarchy.parent(ankle) != Some(above_ankle)
+            || hock.is_some_and(|hock| hierarchy.parent(hock) != Some(knee))
+            || hierarchy.parent(knee) != Some(hip)
+        {
             return Err(IkProblem::LegNotAChain);
         }
         bones.extend([hip, knee, ankle]);
+        hocks.push(hock);
     }
     for (index, &bone) in bones.iter().enumerate() {
         let transform = hierarchy.transforms.get(bone).map_err(|_| {
@@ -702,6 +761,23 @@ fn resolve_bones(
         };
         state.ledger.push(bone, channels, transform);
     }
+    state.hocks.clear();
+    state.hock_of_leg.clear();
+    for hock in hocks {
+        let slot = match hock {
+            Some(hock) => {
+                let transform = hierarchy.transforms.get(hock).map_err(|_| {
+                    state.ledger.clear();
+                    IkProblem::BadJoint(hock)
+                })?;
+                state.hocks.push(hock, Channels::Rotation, transform);
+                Some(state.hocks.len() - 1)
+            }
+            None => None,
+        };
+        state.hock_of_leg.push(slot);
+    }
+    state.hock_refs = rig.legs.iter().map(|leg| leg.hock.clone()).collect();
     resolve_foot_controls(root, rig, &bones, state, hierarchy)?;
     state.bone_refs = rig.bones().cloned().collect();
     state.smoothing.clear();
@@ -821,6 +897,16 @@ fn take_pre_ik_pose(
             Err(_) => {
                 all_there = false;
                 frame.pre_ik_locals.push(Transform::IDENTITY);
+            }
+        }
+    }
+    frame.pre_ik_hocks.clear();
+    for entry in state.hocks.entries_mut() {
+        match hierarchy.transforms.get(entry.entity) {
+            Ok(transform) => frame.pre_ik_hocks.push(entry.take(transform)),
+            Err(_) => {
+                all_there = false;
+                frame.pre_ik_hocks.push(Transform::IDENTITY);
             }
         }
     }
