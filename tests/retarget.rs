@@ -624,3 +624,117 @@ fn broken_files_and_non_humanoids_give_clear_errors() {
     );
     std::fs::remove_dir_all(&dir).ok();
 }
+
+/// The KayKit walk on Quaternius' `Character.glb` (issue 16): a Blender
+/// export whose armature node is scaled x100 (bones about 0.01 long),
+/// whose legs hang from `Body` beside `Hips`, and whose shins end in
+/// `LowerLeg.L_end` (its `Foot.L` is an IK control bone under the
+/// armature). Mapped by name alone; the scale is measured in the
+/// characters' model space (on 0106210: 0.018, the armature's x100 left
+/// out).
+#[test]
+fn kaykit_walk_on_the_quaternius_character() {
+    let Some(dir) = shared_assets() else { return };
+    if !dir.join("quaternius/Character.glb").exists() {
+        println!("skipping: ../shared/assets/quaternius is not here");
+        return;
+    }
+    let mut app = gltf_app(&dir, |_| {});
+    let (kaykit, _) = spawn_gltf_scene(&mut app, "kaykit_mannequin/mannequin.glb");
+    let (character, _) = spawn_gltf_scene(&mut app, "quaternius/Character.glb");
+    app.world_mut()
+        .get_mut::<Transform>(character)
+        .unwrap()
+        .translation
+        .x = 1.5;
+    app.update();
+    // The legs as they stand, world space: the ratio the scale should be.
+    let leg_length = |app: &mut App, root: Entity, names: [&str; 3]| {
+        let at = names.map(|name| {
+            let bone = find_named(app, root, name).unwrap();
+            app.world()
+                .get::<GlobalTransform>(bone)
+                .unwrap()
+                .translation()
+        });
+        at[0].distance(at[1]) + at[1].distance(at[2])
+    };
+    let kaykit_leg = leg_length(&mut app, kaykit, ["upperleg.l", "lowerleg.l", "foot.l"]);
+    let character_leg = leg_length(
+        &mut app,
+        character,
+        ["UpperLeg.L", "LowerLeg.L", "LowerLeg.L_end"],
+    );
+    app.world_mut()
+        .entity_mut(character)
+        .insert(Retarget::from(kaykit));
+    let rig = find_named(&mut app, kaykit, "Rig_Medium").unwrap();
+    let clip = named_clip(
+        &mut app,
+        "kaykit_mannequin/Med_MovementBasic.glb",
+        "Rig_Medium|Walking_A",
+    );
+    play_on_unanimated_rig(&mut app, rig, clip);
+    let mut worst = 0.0f32;
+    for _ in 0..60 {
+        app.update();
+        assert_all_transforms_finite(&mut app);
+        let state = app.world().get::<RetargetState>(character).unwrap();
+        assert_eq!(state.problem(), None, "{:?}", state.map_error());
+        worst = worst.max(worst_limb_angle(&app, kaykit, character));
+    }
+    let state = app.world().get::<RetargetState>(character).unwrap();
+    let scale = state.scale().unwrap();
+    let expected = character_leg / kaykit_leg;
+    println!(
+        "KayKit -> Character.glb: scale() {scale:.4}, world leg lengths {character_leg:.4} / {kaykit_leg:.4} = {expected:.4}; worst limb direction error {worst:.4} deg"
+    );
+    assert!(
+        (scale / expected - 1.0).abs() < 0.02,
+        "scale() {scale} against {expected}"
+    );
+    assert!(worst < 2.0, "limb directions differ by {worst} deg");
+
+    // The contact pass puts the feet at the scaled source heights.
+    app.world_mut()
+        .get_mut::<Retarget>(character)
+        .unwrap()
+        .settings
+        .foot_contact = true;
+    let source_feet = ["foot.l", "foot.r"].map(|n| find_named(&mut app, kaykit, n).unwrap());
+    let target_feet =
+        ["LowerLeg.L_end", "LowerLeg.R_end"].map(|n| find_named(&mut app, character, n).unwrap());
+    let mut heights = Vec::new();
+    for _ in 0..120 {
+        app.update();
+        assert_all_transforms_finite(&mut app);
+        heights.push([0, 1].map(|side| {
+            (
+                model_height(&app, kaykit, source_feet[side]),
+                model_height(&app, character, target_feet[side]),
+            )
+        }));
+    }
+    let worst_height = worst_foot_height(&heights, scale);
+    // The feet stand on the character's floor, near where its rest pose
+    // has them (0.016 above the root): the hips' motion is put into the
+    // x100 armature's units (on 0106210 they stood 0.2 up, with the
+    // KayKit bind pose read turned 90 degrees). The walk's ankles dip
+    // below the source's bind-pose height, scaled: within 5 % of the leg.
+    let lowest = heights
+        .iter()
+        .flat_map(|frame| frame.iter().map(|(_, target)| *target))
+        .fold(f32::INFINITY, f32::min);
+    println!("KayKit -> Character.glb: lowest ankle {lowest:.4} above the root (rest: 0.016)");
+    assert!(
+        (lowest - 0.016).abs() < 0.05 * character_leg,
+        "the feet stand {lowest} above the floor"
+    );
+    // 1 cm for a 1.8 m human, scaled: the character is about 1.3 tall.
+    let tolerance = 0.01 * 1.31 / 1.8;
+    println!("KayKit -> Character.glb, contact pass: worst foot height error {worst_height:.4}");
+    assert!(
+        worst_height < tolerance,
+        "foot heights differ by {worst_height}"
+    );
+}

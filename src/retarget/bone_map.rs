@@ -88,7 +88,7 @@ impl HumanoidBone {
         use HumanoidBone::*;
         match self {
             Hips => &[&["hips", "pelvis"], &["hip"]],
-            Spine => &[&["spine"], &["spine1", "spinelower"]],
+            Spine => &[&["spine"], &["spine1", "spinelower"], &["abdomen"]],
             Chest => &[&["chest", "upperchest", "spine2"], &["spine3"]],
             Neck => &[&["neck"], &["neck1"]],
             Head => &[&["head"]],
@@ -221,6 +221,76 @@ impl HumanoidMap {
             .filter(|(_, used)| !**used)
             .map(|((name, _, _), _)| name.to_string())
             .collect();
+        map
+    }
+
+    /// [`match_names`](Self::match_names) on a skeleton's bones, then put
+    /// right by its hierarchy (`parents[i]`: the index in `names` of bone
+    /// `i`'s parent): a hips bone the legs do not hang from gives way to its
+    /// parent that they do (Blender and Quaternius rigs hang the legs from
+    /// `Body`, the parent of `Hips`), and a foot that is not the lower leg's
+    /// child (an IK control bone) gives way to the lower leg's only child
+    /// (`LowerLeg.L_end`).
+    ///
+    /// ```
+    /// # use bevy_ik_rig::retarget::HumanoidMap;
+    /// # use bevy_ik_rig::retarget::HumanoidBone as Bone;
+    /// let names = ["Body", "Hips", "UpperLeg.L", "LowerLeg.L", "LowerLeg.L_end", "Foot.L"];
+    /// let parents = [None, Some(0), Some(0), Some(2), Some(3), None];
+    /// let map = HumanoidMap::match_skeleton(&names, &parents);
+    /// assert_eq!(map.name(Bone::Hips), Some("Body"));
+    /// assert_eq!(map.name(Bone::FootL), Some("LowerLeg.L_end"));
+    /// ```
+    pub fn match_skeleton(names: &[&str], parents: &[Option<usize>]) -> Self {
+        use HumanoidBone::*;
+        let mut map = Self::match_names(names.iter().copied());
+        let index = |map: &Self, bone: HumanoidBone| {
+            map.name(bone)
+                .and_then(|name| names.iter().position(|n| *n == name))
+        };
+        // `ancestor` is above `bone` in the hierarchy.
+        let above = |ancestor: usize, bone: usize| {
+            let mut current = parents.get(bone).copied().flatten();
+            for _ in 0..names.len() {
+                match current {
+                    Some(found) if found == ancestor => return true,
+                    Some(found) => current = parents.get(found).copied().flatten(),
+                    None => return false,
+                }
+            }
+            false
+        };
+        let mut changed = false;
+        if let (Some(hips), Some(thigh)) = (index(&map, Hips), index(&map, UpperLegL))
+            && !above(hips, thigh)
+            && let Some(parent) = parents.get(hips).copied().flatten()
+            && above(parent, thigh)
+        {
+            map.bones[Hips.index()] = Some(names[parent].to_string());
+            changed = true;
+        }
+        for (lower, foot) in [(LowerLegL, FootL), (LowerLegR, FootR)] {
+            let Some(lower_index) = index(&map, lower) else {
+                continue;
+            };
+            if index(&map, foot).is_some_and(|f| parents.get(f) == Some(&Some(lower_index))) {
+                continue;
+            }
+            let children: Vec<usize> = (0..names.len())
+                .filter(|&child| parents.get(child) == Some(&Some(lower_index)))
+                .collect();
+            if let [only] = children[..] {
+                map.bones[foot.index()] = Some(names[only].to_string());
+                changed = true;
+            }
+        }
+        if changed {
+            map.unmatched = names
+                .iter()
+                .filter(|name| !map.bones.iter().flatten().any(|bone| bone == *name))
+                .map(|name| name.to_string())
+                .collect();
+        }
         map
     }
 

@@ -53,6 +53,7 @@ pub(crate) fn read_side(
     let mut entities = Vec::new();
     let mut parents = Vec::new();
     let mut bind_pose: Vec<(Entity, Mat4)> = Vec::new();
+    let mut bind_frame = None;
     let mut queue = std::collections::VecDeque::from([(root, None)]);
     while let Some((entity, parent)) = queue.pop_front() {
         if bind_pose.is_empty()
@@ -65,6 +66,7 @@ pub(crate) fn read_side(
                 .copied()
                 .zip(inverse.iter().map(Mat4::inverse))
                 .collect();
+            bind_frame = Some(entity);
         }
         let index =
             if entity != root && names.contains(entity) && hierarchy.transforms.contains(entity) {
@@ -84,7 +86,7 @@ pub(crate) fn read_side(
         .collect();
     let map = match map {
         Some(map) => map.clone(),
-        None => HumanoidMap::match_names(bone_names.iter().copied()),
+        None => HumanoidMap::match_skeleton(&bone_names, &parents),
     };
     map.check()
         .map_err(|error| (IkProblem::NotHumanoid, format!("under {root}: {error}")))?;
@@ -96,6 +98,9 @@ pub(crate) fn read_side(
                 .and_then(|name| bone_names.iter().position(|n| n == name))
         })
         .collect();
+    if let Some(mesh) = bind_frame {
+        bind_in_root_space(&mut bind_pose, root, mesh, hierarchy);
+    }
     // Rest locals: from the bind pose (model space) where there is one,
     // else the current local transform.
     let mut model: Vec<Affine3A> = Vec::with_capacity(entities.len());
@@ -130,6 +135,66 @@ pub(crate) fn read_side(
             humanoid,
         },
     })
+}
+
+/// Puts a skin's bind pose (each joint's inverse bind matrix, inverted)
+/// into the character root's frame. Exporters differ in the frame those
+/// matrices are in: the root's (KayKit, whose mesh node is turned 90
+/// degrees), the skinned mesh's (as glTF means it), or the armature's
+/// (Blender, whose x100 armature node the matrices leave out). Of the
+/// three, the one that puts the joints nearest where they stand now is
+/// taken: a pose moves joints, it does not scale or turn the whole
+/// skeleton.
+fn bind_in_root_space(
+    bind_pose: &mut [(Entity, Mat4)],
+    root: Entity,
+    mesh: Entity,
+    hierarchy: &IkHierarchy,
+) {
+    let Some(root_pose) = hierarchy.world_pose(root) else {
+        return;
+    };
+    let from_root = root_pose.affine.inverse();
+    let model = |entity: Entity| {
+        hierarchy
+            .world_pose(entity)
+            .map(|pose| Mat4::from(from_root * pose.affine))
+    };
+    let top_joint = bind_pose.iter().map(|(joint, _)| *joint).find(|joint| {
+        hierarchy
+            .parent(*joint)
+            .is_none_or(|parent| !bind_pose.iter().any(|(other, _)| *other == parent))
+    });
+    let armature = top_joint
+        .and_then(|joint| hierarchy.parent(joint))
+        .and_then(model);
+    let candidates = [Some(Mat4::IDENTITY), model(mesh), armature];
+    let current: Vec<Option<bevy::math::Vec3>> = bind_pose
+        .iter()
+        .map(|(joint, _)| model(*joint).map(|m| m.w_axis.truncate()))
+        .collect();
+    let misfit = |frame: &Mat4| -> f32 {
+        bind_pose
+            .iter()
+            .zip(&current)
+            .filter_map(|((_, bind), now)| {
+                Some((*frame * *bind).w_axis.truncate().distance((*now)?))
+            })
+            .sum()
+    };
+    let best = candidates
+        .into_iter()
+        .flatten()
+        .filter(|frame| frame.is_finite())
+        .map(|frame| (misfit(&frame), frame))
+        .min_by(|a, b| a.0.total_cmp(&b.0));
+    if let Some((_, frame)) = best
+        && frame != Mat4::IDENTITY
+    {
+        for (_, bind) in bind_pose.iter_mut() {
+            *bind = frame * *bind;
+        }
+    }
 }
 
 /// Captures both rest poses when a [`Retarget`] is added (before the source

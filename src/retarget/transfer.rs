@@ -249,13 +249,17 @@ impl Transfer {
             let moved = self.source_pose.positions[s] - self.source_rest.positions[s];
             let position =
                 self.target_rest.positions[t] + moved * ratio * settings.root_motion_scale;
-            // Into the hips' parent frame.
+            // Into the hips' parent frame (scaled, under a x100 armature).
             let parent = target.parents[t];
-            let (parent_rotation, parent_position) = parent
-                .map_or((Quat::IDENTITY, Vec3::ZERO), |p| {
-                    (self.target_rotations[p], self.target_rest.positions[p])
+            let (parent_rotation, parent_position, parent_scale) =
+                parent.map_or((Quat::IDENTITY, Vec3::ZERO, Vec3::ONE), |p| {
+                    (
+                        self.target_rotations[p],
+                        self.target_rest.positions[p],
+                        self.target_rest.scales[p],
+                    )
                 });
-            let local = parent_rotation.inverse() * (position - parent_position);
+            let local = parent_rotation.inverse() * (position - parent_position) / parent_scale;
             if local.is_finite() {
                 target_locals[t].translation = local;
             }
@@ -323,9 +327,12 @@ impl Transfer {
         if drop < 0.0
             && let Some(hips) = target.bone(Hips)
         {
-            let parent_rotation =
-                target.parents[hips].map_or(Quat::IDENTITY, |p| self.target_pose.rotations[p]);
-            target_locals[hips].translation += parent_rotation.inverse() * (Vec3::Y * drop);
+            let (parent_rotation, parent_scale) = target.parents[hips]
+                .map_or((Quat::IDENTITY, Vec3::ONE), |p| {
+                    (self.target_pose.rotations[p], self.target_pose.scales[p])
+                });
+            target_locals[hips].translation +=
+                parent_rotation.inverse() * (Vec3::Y * drop) / parent_scale;
             target.model_pose(target_locals, &mut self.target_pose);
         }
         for ([u, l, f], goal) in legs {
