@@ -20,14 +20,21 @@ pub fn write_glb(spec: &MannequinSpec, clips: &[ClipSamples]) -> Vec<u8> {
     let mut out = GltfBuilder::default();
     let rest_world = rest_world_positions(spec);
 
-    // Nodes: 0 the root, 1..=21 the bones, 22 the skinned mesh.
+    // Nodes: 0 the root, 1..=21 the bones, 22 the skinned mesh, 23 the
+    // armature if there is one.
     let bone_node = |bone: Bone| 1 + bone.index();
     let mesh_node = 1 + Bone::ALL.len();
+    let armature_node = mesh_node + 1;
+    let top = if spec.armature_name().is_some() {
+        armature_node
+    } else {
+        bone_node(Bone::Hips)
+    };
     let mut nodes = Vec::new();
     nodes.push(format!(
         r#"{{"name":{},"children":[{},{}]}}"#,
         json_string(&spec.name),
-        bone_node(Bone::Hips),
+        top,
         mesh_node
     ));
     for bone in Bone::ALL {
@@ -36,7 +43,7 @@ pub fn write_glb(spec: &MannequinSpec, clips: &[ClipSamples]) -> Vec<u8> {
             .filter(|child| child.parent() == Some(bone))
             .map(|child| bone_node(*child).to_string())
             .collect();
-        let t = spec.rest_offset(bone);
+        let (t, r) = spec.in_armature(bone, spec.rest_offset(bone), bevy::math::Quat::IDENTITY);
         let mut node = format!(
             r#"{{"name":{},"translation":[{},{},{}]"#,
             json_string(spec.naming.name(bone)),
@@ -44,6 +51,9 @@ pub fn write_glb(spec: &MannequinSpec, clips: &[ClipSamples]) -> Vec<u8> {
             t.y,
             t.z
         );
+        if r != bevy::math::Quat::IDENTITY {
+            let _ = write!(node, r#","rotation":[{},{},{},{}]"#, r.x, r.y, r.z, r.w);
+        }
         if !children.is_empty() {
             let _ = write!(node, r#","children":[{}]"#, children.join(","));
         }
@@ -51,6 +61,16 @@ pub fn write_glb(spec: &MannequinSpec, clips: &[ClipSamples]) -> Vec<u8> {
         nodes.push(node);
     }
     nodes.push(r#"{"name":"body","mesh":0,"skin":0}"#.to_string());
+    if let Some(name) = spec.armature_name() {
+        let a = &spec.armature;
+        let (t, r, s) = (a.translation, a.rotation, a.scale);
+        nodes.push(format!(
+            r#"{{"name":{},"translation":[{},{},{}],"rotation":[{},{},{},{}],"scale":[{},{},{}],"children":[{}]}}"#,
+            json_string(name),
+            t.x, t.y, t.z, r.x, r.y, r.z, r.w, s.x, s.y, s.z,
+            bone_node(Bone::Hips)
+        ));
+    }
 
     // The body: boxes skinned to their bones.
     let body = body_mesh(spec, &rest_world);
@@ -73,7 +93,14 @@ pub fn write_glb(spec: &MannequinSpec, clips: &[ClipSamples]) -> Vec<u8> {
         let mut channels = Vec::new();
         for bone in Bone::ALL {
             let keys = &clip.keys[bone.index()];
-            let rotations: Vec<[f32; 4]> = keys.iter().map(|k| k.rotation.to_array()).collect();
+            let rotations: Vec<[f32; 4]> = keys
+                .iter()
+                .map(|k| {
+                    spec.in_armature(bone, k.translation, k.rotation)
+                        .1
+                        .to_array()
+                })
+                .collect();
             let output = out.accessor_vec4(&rotations);
             channels.push(format!(
                 r#"{{"sampler":{},"target":{{"node":{},"path":"rotation"}}}}"#,
@@ -84,7 +111,10 @@ pub fn write_glb(spec: &MannequinSpec, clips: &[ClipSamples]) -> Vec<u8> {
                 r#"{{"input":{input},"output":{output},"interpolation":"LINEAR"}}"#
             ));
             if bone == Bone::Hips {
-                let translations: Vec<Vec3> = keys.iter().map(|k| k.translation).collect();
+                let translations: Vec<Vec3> = keys
+                    .iter()
+                    .map(|k| spec.in_armature(bone, k.translation, k.rotation).0)
+                    .collect();
                 let output = out.accessor_vec3(&translations, false);
                 channels.push(format!(
                     r#"{{"sampler":{},"target":{{"node":{},"path":"translation"}}}}"#,

@@ -22,7 +22,8 @@ pub use clips::{BoneKey, ClipSamples};
 pub use glb::write_glb;
 pub use spawn::{MannequinBones, spawn_mannequin};
 
-use bevy::math::Vec3;
+use bevy::math::{Quat, Vec3};
+use bevy::transform::components::Transform;
 
 pub use crate::retarget::HumanoidBone as Bone;
 
@@ -127,6 +128,12 @@ pub struct MannequinSpec {
     pub stride: f32,
     /// Length of one walk cycle, seconds.
     pub walk_cycle: f32,
+    /// A node between the root and the hips, as Blender exports carry
+    /// (`Armature`, often scaled x100 or turned Z-up): the identity for
+    /// none. The character is the same size and pose in the world either
+    /// way: the bones' offsets, and the hips' rotation, are written in the
+    /// armature's frame (its scale taken along X).
+    pub armature: Transform,
 }
 
 impl MannequinSpec {
@@ -149,6 +156,7 @@ impl MannequinSpec {
             forearm: 0.26,
             stride: 0.97,
             walk_cycle: 1.0,
+            armature: Transform::IDENTITY,
         }
     }
 
@@ -173,6 +181,31 @@ impl MannequinSpec {
             forearm: 0.25,
             stride: 0.73,
             walk_cycle: 0.85,
+            armature: Transform::IDENTITY,
+        }
+    }
+
+    /// The armature node's name, when it has one (see
+    /// [`armature`](Self::armature)).
+    pub fn armature_name(&self) -> Option<&'static str> {
+        (self.armature != Transform::IDENTITY).then_some("Armature")
+    }
+
+    /// A bone's local pose, given in the root's frame (its rest offset or a
+    /// clip's key), in its parent's frame: for the hips, the armature's.
+    pub fn in_armature(&self, bone: Bone, translation: Vec3, rotation: Quat) -> (Vec3, Quat) {
+        let armature = &self.armature;
+        if *armature == Transform::IDENTITY {
+            // Bit for bit as given (the committed files are compared).
+            (translation, rotation)
+        } else if bone == Bone::Hips {
+            let inverse = armature.rotation.inverse();
+            (
+                inverse * (translation - armature.translation) / armature.scale.x,
+                (inverse * rotation).normalize(),
+            )
+        } else {
+            (translation / armature.scale.x, rotation)
         }
     }
 

@@ -9,6 +9,7 @@ use bevy::ecs::entity::Entity;
 use bevy::ecs::hierarchy::ChildOf;
 use bevy::ecs::name::Name;
 use bevy::ecs::world::World;
+use bevy::math::Quat;
 use bevy::transform::components::Transform;
 
 use super::{Bone, ClipSamples, MannequinSpec};
@@ -44,6 +45,7 @@ impl MannequinSpec {
             path.push(self.naming.name(parent).to_string());
             current = parent;
         }
+        path.extend(self.armature_name().map(str::to_string));
         path.push(self.name.clone());
         path.reverse();
         path
@@ -62,9 +64,10 @@ impl MannequinSpec {
         for bone in Bone::ALL {
             let keys = &samples.keys[bone.index()];
             let transforms = samples.times.iter().zip(keys).map(|(t, key)| {
+                let (translation, rotation) = self.in_armature(bone, key.translation, key.rotation);
                 (
                     *t,
-                    Transform::from_translation(key.translation).with_rotation(key.rotation),
+                    Transform::from_translation(translation).with_rotation(rotation),
                 )
             });
             add_bone_keys(
@@ -94,12 +97,21 @@ pub fn spawn_mannequin(
             AnimationPlayer::default(),
         ))
         .id();
+    // Blender's armature node, if the spec has one.
+    let top = match spec.armature_name() {
+        Some(name) => world
+            .spawn((spec.armature, Name::new(name), ChildOf(root)))
+            .id(),
+        None => root,
+    };
     let mut bones: Vec<Entity> = Vec::with_capacity(Bone::ALL.len());
     for bone in Bone::ALL {
-        let parent = bone.parent().map_or(root, |parent| bones[parent.index()]);
+        let parent = bone.parent().map_or(top, |parent| bones[parent.index()]);
+        let (translation, rotation) =
+            spec.in_armature(bone, spec.rest_offset(bone), Quat::IDENTITY);
         let entity = world
             .spawn((
-                Transform::from_translation(spec.rest_offset(bone)),
+                Transform::from_translation(translation).with_rotation(rotation),
                 Name::new(spec.naming.name(bone)),
                 spec.target_id(bone),
                 AnimatedBy(root),

@@ -1,0 +1,275 @@
+//! The project's mannequin with an armature node between its root and its
+//! hips, as Blender exports carry one (issue 16, item 2): scaled x100 (the
+//! bones 0.01 long), x0.01, or x100 and turned Z-up. The character is the
+//! same in the world either way, so foot planting and retargeting must
+//! give the same world poses as on the plain mannequin: they work in the
+//! character's model space, armature included.
+
+mod common;
+
+use bevy::animation::AnimationPlayer;
+use bevy::prelude::*;
+use bevy_ik_rig::foot_planting::{
+    FootPlantingPlugin, FootPlantingState, HeightField, HeightFieldGround,
+};
+use bevy_ik_rig::mannequin::{MannequinSpec, spawn_mannequin};
+use bevy_ik_rig::retarget::{Retarget, RetargetState};
+use common::*;
+use std::f32::consts::FRAC_PI_2;
+
+/// The armatures tried, with a name for the messages.
+fn armatures() -> [(&'static str, Transform); 3] {
+    [
+        ("x100", Transform::from_scale(Vec3::splat(100.0))),
+        ("x0.01", Transform::from_scale(Vec3::splat(0.01))),
+        (
+            "x100, Z-up",
+            Transform::from_scale(Vec3::splat(100.0))
+                .with_rotation(Quat::from_rotation_x(-FRAC_PI_2)),
+        ),
+    ]
+}
+
+/// Every bone's world position.
+fn joints(app: &App, bones: &[Entity]) -> Vec<Vec3> {
+    bones
+        .iter()
+        .map(|&bone| global_translation(app, bone))
+        .collect()
+}
+
+fn worst_distance(a: &[Vec3], b: &[Vec3]) -> f32 {
+    a.iter()
+        .zip(b)
+        .map(|(a, b)| a.distance(*b))
+        .fold(0.0, f32::max)
+}
+
+/// The walking mannequin with foot planting on a step (6 cm up for
+/// `x > 0`, 5 cm down for the other foot: the pelvis lowers), its joints
+/// and pelvis offset per frame.
+fn planted_walk(spec: &MannequinSpec, frames: usize) -> (Vec<Vec<Vec3>>, Vec<f32>) {
+    let ground = HeightField::new(|p: Vec2| if p.x > 0.0 { 0.06 } else { -0.05 });
+    let mut app = headless_app_with(|app| {
+        app.add_plugins(FootPlantingPlugin::<HeightFieldGround>::default())
+            .insert_resource(ground);
+    });
+    let mannequin = walking_mannequin(&mut app, spec, Vec3::ZERO);
+    app.world_mut()
+        .entity_mut(mannequin.root)
+        .insert(spec.foot_planting());
+    let mut poses = Vec::new();
+    let mut pelvis = Vec::new();
+    for _ in 0..frames {
+        app.update();
+        assert_all_transforms_finite(&mut app);
+        let state = app
+            .world()
+            .get::<FootPlantingState>(mannequin.root)
+            .unwrap();
+        assert_eq!(state.problem(), None);
+        pelvis.push(state.pelvis_offset());
+        poses.push(joints(&app, &mannequin.bones));
+    }
+    (poses, pelvis)
+}
+
+#[test]
+fn the_armature_changes_nothing_in_the_world() {
+    let plain = MannequinSpec::standard();
+    for (name, armature) in armatures() {
+        let spec = MannequinSpec {
+            armature,
+            ..MannequinSpec::standard()
+        };
+        let mut app = headless_app();
+        let a = walking_mannequin(&mut app, &plain, Vec3::ZERO);
+        let b = walking_mannequin(&mut app, &spec, Vec3::ZERO);
+        let mut worst = 0.0f32;
+        for _ in 0..40 {
+            app.update();
+            worst = worst.max(worst_distance(
+                &joints(&app, &a.bones),
+                &joints(&app, &b.bones),
+            ));
+        }
+        println!("armature {name}: walk joints {worst:e} from the plain mannequin's");
+        assert!(worst < 1e-4, "armature {name}: {worst}");
+    }
+}
+
+#[test]
+fn foot_planting_under_an_armature_plants_as_without() {
+    let frames = 90;
+    let (plain, plain_pelvis) = planted_walk(&MannequinSpec::standard(), frames);
+    for (name, armature) in armatures() {
+        let spec = MannequinSpec {
+            armature,
+            ..MannequinSpec::standard()
+        };
+        let (poses, pelvis) = planted_walk(&spec, frames);
+        let worst = plain
+            .iter()
+            .zip(&poses)
+            .map(|(a, b)| worst_distance(a, b))
+            .fold(0.0f32, f32::max);
+        let pelvis_worst = plain_pelvis
+            .iter()
+            .zip(&pelvis)
+            .map(|(a, b)| (a - b).abs())
+            .fold(0.0f32, f32::max);
+        println!(
+            "armature {name}: planted joints {worst:e} m from the plain mannequin's, pelvis offset {pelvis_worst:e} m"
+        );
+        assert!(worst < 1e-3, "armature {name}: joints {worst} m apart");
+        assert!(
+            pelvis_worst < 1e-4,
+            "armature {name}: pelvis {pelvis_worst} m apart"
+        );
+    }
+}
+
+#[test]
+fn retargeting_onto_a_mannequin_under_an_armature_scales_as_without() {
+    let standard = MannequinSpec::standard();
+    let run = |target_spec: &MannequinSpec| {
+        let mut app = headless_app();
+        let source = spawn_mannequin(
+            app.world_mut(),
+            &standard,
+            Transform::default(),
+            &[standard.sample_walk(48)],
+        );
+        let target = spawn_mannequin(
+            app.world_mut(),
+            target_spec,
+            Transform::from_xyz(1.0, 0.0, 0.0),
+            &[],
+        );
+        let mut retarget = Retarget::from(source.root);
+        retarget.settings.foot_contact = true;
+        app.world_mut().entity_mut(target.root).insert(retarget);
+        app.world_mut()
+            .get_mut::<AnimationPlayer>(source.root)
+            .unwrap()
+            .play(source.clips[0])
+            .repeat();
+        let mut poses = Vec::new();
+        for _ in 0..60 {
+            app.update();
+            assert_all_transforms_finite(&mut app);
+            let state = app.world().get::<RetargetState>(target.root).unwrap();
+            assert_eq!(state.problem(), None, "{:?}", state.map_error());
+            poses.push(joints(&app, &target.bones));
+        }
+        let scale = app
+            .world()
+            .get::<RetargetState>(target.root)
+            .unwrap()
+            .scale()
+            .unwrap();
+        (scale, poses)
+    };
+    let (plain_scale, plain) = run(&MannequinSpec::stocky());
+    for (name, armature) in armatures() {
+        let spec = MannequinSpec {
+            armature,
+            ..MannequinSpec::stocky()
+        };
+        let (scale, poses) = run(&spec);
+        let worst = plain
+            .iter()
+            .zip(&poses)
+            .map(|(a, b)| worst_distance(a, b))
+            .fold(0.0f32, f32::max);
+        println!(
+            "armature {name}: scale() {scale:.4} (plain {plain_scale:.4}); joints {worst:e} m from the plain target's"
+        );
+        assert!(
+            (scale / plain_scale - 1.0).abs() < 0.02,
+            "armature {name}: scale {scale}"
+        );
+        assert!(worst < 1e-3, "armature {name}: joints {worst} m apart");
+    }
+}
+
+/// The generator writes the armature into the `.glb`; loaded, the file
+/// walks like the spawned mannequin, and a retarget onto it (bind pose
+/// from its skin) scales as onto the plain one.
+#[test]
+fn a_written_glb_with_an_armature_loads_walks_and_retargets() {
+    use bevy::animation::graph::{AnimationGraph, AnimationGraphHandle};
+    use bevy::gltf::Gltf;
+    use bevy_ik_rig::mannequin::{Bone, write_glb};
+    let dir = std::env::temp_dir().join(format!("bevy_ik_rig_armature_{}", std::process::id()));
+    std::fs::create_dir_all(&dir).unwrap();
+    let (_, armature) = armatures()[2];
+    let spec = MannequinSpec {
+        armature,
+        ..MannequinSpec::stocky()
+    };
+    std::fs::write(
+        dir.join("zup.glb"),
+        write_glb(&spec, &[spec.sample_walk(48)]),
+    )
+    .unwrap();
+    let mut app = gltf_app(&dir, |_| {});
+    let (holder, gltf) = spawn_gltf_scene(&mut app, "zup.glb");
+    let loaded_root = find_named(&mut app, holder, &spec.name).expect("the root node");
+    let loaded: Vec<Entity> = Bone::ALL
+        .iter()
+        .map(|bone| find_named(&mut app, holder, spec.naming.name(*bone)).unwrap())
+        .collect();
+    let walk = app
+        .world()
+        .resource::<Assets<Gltf>>()
+        .get(&gltf)
+        .unwrap()
+        .named_animations["walk"]
+        .clone();
+    let (graph, node) = AnimationGraph::from_clip(walk);
+    let graph = app
+        .world_mut()
+        .resource_mut::<Assets<AnimationGraph>>()
+        .add(graph);
+    let mut root = app.world_mut().entity_mut(loaded_root);
+    root.insert(AnimationGraphHandle(graph));
+    root.get_mut::<AnimationPlayer>()
+        .unwrap()
+        .play(node)
+        .repeat();
+    let twin = walking_mannequin(&mut app, &spec, Vec3::ZERO);
+    let mut worst = 0.0f32;
+    for _ in 0..40 {
+        app.update();
+        worst = worst.max(worst_distance(
+            &joints(&app, &loaded),
+            &joints(&app, &twin.bones),
+        ));
+    }
+    println!("x100 Z-up armature, loaded vs spawned walk: worst joint {worst:e} m");
+    assert!(worst < 1e-4, "the loaded walk differs by {worst} m");
+
+    // Retarget the standard mannequin's walk onto the loaded file.
+    let standard = MannequinSpec::standard();
+    let source = walking_mannequin(&mut app, &standard, Vec3::new(-1.0, 0.0, 0.0));
+    app.world_mut()
+        .entity_mut(holder)
+        .insert(Retarget::from(source.root));
+    for _ in 0..30 {
+        app.update();
+        assert_all_transforms_finite(&mut app);
+    }
+    let state = app.world().get::<RetargetState>(holder).unwrap();
+    assert_eq!(state.problem(), None, "{:?}", state.map_error());
+    let scale = state.scale().unwrap();
+    let expected = (spec.thigh + spec.shin) / (standard.thigh + standard.shin);
+    println!(
+        "retarget onto the loaded x100 Z-up file: scale() {scale:.4}, leg ratio {expected:.4}"
+    );
+    assert!(
+        (scale / expected - 1.0).abs() < 0.02,
+        "scale() {scale} against {expected}"
+    );
+    let _ = std::fs::remove_dir_all(&dir);
+}
