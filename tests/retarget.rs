@@ -738,3 +738,35 @@ fn kaykit_walk_on_the_quaternius_character() {
         "foot heights differ by {worst_height}"
     );
 }
+
+/// A node beside the armature named like a bone (a prop, a mesh: Blender
+/// files have them) neither enters the skeleton nor makes the name
+/// ambiguous: where the character has a skin, its skeleton is the skin's
+/// joints, their ancestors and what hangs below them.
+#[test]
+fn a_node_named_like_a_bone_outside_the_skin_is_not_a_bone() {
+    let assets = std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("assets");
+    let mut app = gltf_app(&assets, |_| {});
+    let (source_holder, _) = spawn_gltf_scene(&mut app, "mannequin.glb");
+    let (target_holder, _) = spawn_gltf_scene(&mut app, "stocky.glb");
+    // A prop named like the target's left hand, beside its armature.
+    let stocky_root = find_named(&mut app, target_holder, "stocky").unwrap();
+    let prop = app
+        .world_mut()
+        .spawn((
+            Name::new("mixamorig:LeftHand"),
+            Transform::from_xyz(0.3, 0.0, 0.0),
+            ChildOf(stocky_root),
+        ))
+        .id();
+    app.world_mut()
+        .entity_mut(target_holder)
+        .insert(Retarget::from(source_holder));
+    for _ in 0..3 {
+        app.update();
+    }
+    let state = app.world().get::<RetargetState>(target_holder).unwrap();
+    assert_eq!(state.problem(), None, "{:?}", state.map_error());
+    let (_, target_bones) = state.bones().unwrap();
+    assert!(!target_bones.contains(&prop), "the prop became a bone");
+}

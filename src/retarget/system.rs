@@ -80,6 +80,7 @@ pub(crate) fn read_side(
             queue.extend(kids.iter().map(|kid| (*kid, index)));
         }
     }
+    keep_skin_bones(&bind_pose, &mut entities, &mut parents);
     let bone_names: Vec<&str> = entities
         .iter()
         .map(|e| names.get(*e).map(Name::as_str).unwrap_or(""))
@@ -135,6 +136,53 @@ pub(crate) fn read_side(
             humanoid,
         },
     })
+}
+
+/// Where the character has a skin, keeps the bones that belong to it: its
+/// joints, their ancestors (the armature) and what hangs below a joint
+/// (`_end` leaves, props in a hand). Mesh and helper nodes beside the
+/// armature (`Cube.000`, a sword on its stand) then neither enter the
+/// skeleton nor make a bone name ambiguous. `entities` and `parents` are
+/// parents first; a skin none of whose joints is among them changes
+/// nothing.
+fn keep_skin_bones(
+    bind_pose: &[(Entity, Mat4)],
+    entities: &mut Vec<Entity>,
+    parents: &mut Vec<Option<usize>>,
+) {
+    let is_joint = |entity: &Entity| bind_pose.iter().any(|(joint, _)| joint == entity);
+    if !entities.iter().any(is_joint) {
+        return;
+    }
+    let count = entities.len();
+    let mut keep = vec![false; count];
+    // A joint, or below one (parents come first, so theirs is known).
+    let mut in_skin = vec![false; count];
+    for index in 0..count {
+        let joint = is_joint(&entities[index]);
+        in_skin[index] = joint || parents[index].is_some_and(|parent| in_skin[parent]);
+        keep[index] |= in_skin[index];
+        if joint {
+            let mut ancestor = parents[index];
+            while let Some(found) = ancestor {
+                keep[found] = true;
+                ancestor = parents[found];
+            }
+        }
+    }
+    let mut new_index = vec![None; count];
+    let (mut kept_entities, mut kept_parents) = (Vec::new(), Vec::new());
+    for index in 0..count {
+        if keep[index] {
+            new_index[index] = Some(kept_entities.len());
+            kept_entities.push(entities[index]);
+            // The nearest kept ancestor (every ancestor of a kept bone is
+            // kept, so it is the parent).
+            kept_parents.push(parents[index].and_then(|parent| new_index[parent]));
+        }
+    }
+    *entities = kept_entities;
+    *parents = kept_parents;
 }
 
 /// Puts a skin's bind pose (each joint's inverse bind matrix, inverted)
