@@ -68,9 +68,10 @@ pub enum IkProblem {
     BoneNotFound,
     /// A leg's knee is not the ankle's parent, or its hip not the knee's.
     LegNotAChain,
-    /// The bone given as a leg's foot control is one of the leg's bones, or
-    /// above or below the leg: it moves with the leg already.
-    FootControlInLeg(Entity),
+    /// The bone given to follow a chain's end (a chain's `follower`, a leg's
+    /// foot control) is one of its joints, or above or below them: it moves
+    /// with the chain already.
+    FollowerInChain(Entity),
     /// A retarget's source or target has no complete humanoid skeleton.
     NotHumanoid,
     /// A retarget's source entity does not exist (despawned).
@@ -132,8 +133,8 @@ impl IkProblem {
             Self::LegNotAChain => {
                 "in a leg, the ankle's parent must be the knee and the knee's parent the hip".into()
             }
-            Self::FootControlInLeg(e) => format!(
-                "the bone {e} given as a leg's foot_control is one of the leg's bones, above the leg or below its hip, so it moves with the leg already; name a bone outside the leg (Blender's IK foot control) or use FootControl::Off; the animated pose is kept"
+            Self::FollowerInChain(e) => format!(
+                "the bone {e} given to follow the chain's end (a chain's follower, a leg's foot_control) is one of its joints, above them or below them, so it moves with the chain already; name a bone outside the chain (Blender's IK control bone), or none; the animated pose is kept"
             ),
             Self::SourceMissing(e) => format!(
                 "its source entity {e} does not exist (despawned?); the target is left in its own pose until `source` names a live character root"

@@ -773,7 +773,7 @@ fn a_foot_control_inside_the_leg_is_refused() {
     }
     assert_all_transforms_finite(&mut app);
     let state = app.world().get::<FootPlantingState>(root).unwrap();
-    assert_eq!(state.problem(), Some(IkProblem::FootControlInLeg(knees[0])));
+    assert_eq!(state.problem(), Some(IkProblem::FollowerInChain(knees[0])));
     let ankle = global_translation(&app, ankles[0]);
     assert!((ankle.y - 0.08).abs() < 1e-5, "the leg moved: {ankle}");
 }

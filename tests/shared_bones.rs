@@ -468,3 +468,96 @@ fn an_edit_after_the_ik_sets_is_kept() {
     let now = app.world().get::<Transform>(bones[1]).unwrap().rotation;
     assert_eq!(now, edited, "the edit was undone");
 }
+
+/// A chain's `follower`: a bone outside the chain (a Blender IK rig's hand
+/// or foot control under the root) keeps the offset from the end joint it
+/// had before IK, for both kinds of chain; one inside the chain is refused
+/// with the animated pose kept; removing the chain gives it its pose back.
+#[test]
+fn a_follower_bone_keeps_its_offset_from_the_chain_end() {
+    let _serial = capture_warnings();
+    for ccd in [false, true] {
+        let mut app = headless_app();
+        let bones = arm(&mut app);
+        // At the wrist (0, 0.75, 0), a little off it and turned.
+        let control_rest =
+            Transform::from_xyz(0.01, 0.77, 0.02).with_rotation(Quat::from_rotation_z(0.4));
+        let control = app.world_mut().spawn(control_rest).id();
+        let target = IkTarget::Position(Vec3::new(0.3, 0.5, 0.2));
+        if ccd {
+            app.world_mut().entity_mut(bones[2]).insert(CcdIk {
+                target,
+                chain_length: 2,
+                follower: Some(control),
+                ..default()
+            });
+        } else {
+            app.world_mut().entity_mut(bones[2]).insert(TwoBoneIk {
+                target,
+                follower: Some(control),
+                ..default()
+            });
+        }
+        let offset = |app: &App| {
+            let wrist = app
+                .world()
+                .get::<GlobalTransform>(bones[2])
+                .unwrap()
+                .compute_transform();
+            let hand = app
+                .world()
+                .get::<GlobalTransform>(control)
+                .unwrap()
+                .compute_transform();
+            (
+                wrist.rotation.inverse() * (hand.translation - wrist.translation),
+                wrist.rotation.inverse() * hand.rotation,
+            )
+        };
+        app.update();
+        let before = {
+            // The offset before IK: the arm's rest wrist (identity rotations).
+            (
+                control_rest.translation - Vec3::new(0.0, 0.75, 0.0),
+                control_rest.rotation,
+            )
+        };
+        for _ in 0..10 {
+            app.update();
+        }
+        let (position, rotation) = offset(&app);
+        let moved = global_translation(&app, bones[2]).distance(Vec3::new(0.0, 0.75, 0.0));
+        let turn = bevy_ik_rig::solvers::rotation_angle_between(rotation, before.1);
+        println!(
+            "{} follower: the wrist moved {moved:.3}; the offset changed {:e}, turned {turn:e}",
+            if ccd { "CcdIk" } else { "TwoBoneIk" },
+            position.distance(before.0)
+        );
+        assert!(moved > 0.1);
+        assert!(position.distance(before.0) < 1e-5 && turn < 1e-5);
+        // Removed: the control is back where it was.
+        if ccd {
+            app.world_mut().entity_mut(bones[2]).remove::<CcdIk>();
+        } else {
+            app.world_mut().entity_mut(bones[2]).remove::<TwoBoneIk>();
+        }
+        app.update();
+        let back = *app.world().get::<Transform>(control).unwrap();
+        assert_eq!(back, control_rest);
+    }
+
+    // A follower that is the chain's own elbow: refused, pose kept.
+    let mut app = headless_app();
+    let bones = arm(&mut app);
+    let rest = local_rotations(&app, &bones);
+    app.world_mut().entity_mut(bones[2]).insert(TwoBoneIk {
+        target: IkTarget::Position(Vec3::new(0.3, 0.5, 0.2)),
+        follower: Some(bones[1]),
+        ..default()
+    });
+    let warnings = run("follower in the chain", &mut app, 3);
+    let state = app.world().get::<IkChainState>(bones[2]).unwrap();
+    assert_eq!(state.problem(), Some(IkProblem::FollowerInChain(bones[1])));
+    assert_eq!(warnings.len(), 1, "{warnings:?}");
+    assert!(largest_angle(&rest, &local_rotations(&app, &bones)) < 1e-6);
+}

@@ -1,4 +1,5 @@
 use bevy::ecs::component::Component;
+use bevy::ecs::entity::Entity;
 use bevy::prelude::{ReflectComponent, ReflectDefault};
 use bevy::reflect::Reflect;
 
@@ -44,6 +45,13 @@ pub struct CcdIk {
     pub weight: f32,
     /// `false` leaves the animated pose untouched.
     pub enabled: bool,
+    /// A bone outside the chain that moves with its end joint: the control
+    /// bone a Blender IK rig animates the visible foot or hand on (not a
+    /// child of the end joint). It keeps the offset from the end joint the
+    /// animation gave it this frame, in position and rotation, and follows
+    /// the solve rigidly. It must not be one of the chain's joints, above
+    /// them or below them (`IkProblem::FollowerInChain`).
+    pub follower: Option<Entity>,
 }
 
 impl Default for CcdIk {
@@ -59,6 +67,7 @@ impl Default for CcdIk {
             match_target_rotation: false,
             weight: 1.0,
             enabled: true,
+            follower: None,
         }
     }
 }

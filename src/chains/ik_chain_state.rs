@@ -22,6 +22,9 @@ pub struct IkChainState {
     pub(crate) constraints: Vec<JointConstraint>,
     /// A joint limit that could not be honoured (not finite), if any.
     pub(crate) limit_problem: Option<IkProblem>,
+    /// The bone that follows the end joint (the component's `follower`),
+    /// its translation and rotation written.
+    pub(crate) follower: PoseLedger,
     error: f32,
     iterations: u32,
     pub(crate) log: ProblemLog,
@@ -33,6 +36,7 @@ impl Default for IkChainState {
             ledger: PoseLedger::default(),
             constraints: Vec::new(),
             limit_problem: None,
+            follower: PoseLedger::default(),
             error: f32::INFINITY,
             iterations: 0,
             log: ProblemLog::default(),

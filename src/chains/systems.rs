@@ -43,7 +43,7 @@ use super::ik_target::{IkPole, IkTarget};
 use super::moved::ChainOverlaps;
 use super::two_bone_ik::TwoBoneIk;
 use crate::batches::{CacheLine, drain_in_order, frames_for, reuse_vec, solve_in_batches};
-use crate::hierarchy::{HierarchyReader, uniform_scale};
+use crate::hierarchy::{HierarchyReader, WorldPose, uniform_scale};
 use crate::pose_ledger::{BoneWrite, Channels, LocalPose, PoseLedger, PoseWriter, blend_rotation};
 use crate::problem::IkProblem;
 use crate::scaled::{ScaledStart, scaled_ancestor};
@@ -53,6 +53,7 @@ use crate::solvers::{
     solve_two_bone_many,
 };
 use crate::timings::{IkPhase, IkTimings, record_ik_time};
+use bevy::transform::components::Transform;
 
 /// Solves every [`CcdIk`] chain. The chains are handed out in batches to
 /// one task per compute thread; in each batch, every chain is set up, all
@@ -163,6 +164,18 @@ pub(crate) struct ChainFrame<S> {
     /// so the result is measured, and corrected, with the full transforms
     /// (its [`ScaledStart`] is the task's `scaled[slot]`).
     scaled: Option<(Entity, usize)>,
+    /// The follower bone (see `TwoBoneIk::follower`) as found: its local
+    /// transform, its parent's world pose, and the end joint's pre-IK pose
+    /// it keeps its offset from.
+    follower: Option<FollowerFrame>,
+}
+
+/// A chain's follower bone as found this frame.
+#[derive(Clone, Copy)]
+struct FollowerFrame {
+    local: Transform,
+    parent: WorldPose,
+    end: JointPose,
 }
 
 /// A task's scratch for setting chains up, batch after batch.
@@ -184,6 +197,7 @@ impl<S> Default for ChainFrame<S> {
             poses: Vec::new(),
             pending: None,
             scaled: None,
+            follower: None,
         }
     }
 }
@@ -364,7 +378,15 @@ fn apply_ccd_solution(
         .any(|pair| pair[0].position.distance_squared(pair[1].position) <= shortest * shortest)
         .then_some(IkProblem::ZeroLengthBone)
         .or(chain.state.limit_problem));
-    write_blended(chain.state, poses, chain.ik.weight, end_rotation, writes)?;
+    let follower = chain.frame.follower;
+    write_blended(
+        chain.state,
+        poses,
+        chain.ik.weight,
+        end_rotation,
+        follower.as_ref(),
+        writes,
+    )?;
     Ok(warning)
 }
 
@@ -502,7 +524,15 @@ fn apply_two_bone_solution(
     } else {
         None
     };
-    write_blended(chain.state, &joints, chain.ik.weight, end_rotation, writes)?;
+    let follower = chain.frame.follower;
+    write_blended(
+        chain.state,
+        &joints,
+        chain.ik.weight,
+        end_rotation,
+        follower.as_ref(),
+        writes,
+    )?;
     Ok(warning)
 }
 
@@ -518,6 +548,7 @@ trait ChainComponent: Component {
     fn is_on(&self) -> bool;
     fn target(&self) -> IkTarget;
     fn match_target_rotation(&self) -> bool;
+    fn follower(&self) -> Option<Entity>;
 }
 
 /// [`ChainComponent`] for a component with the chains' common fields.
@@ -540,6 +571,9 @@ macro_rules! chain_component {
             fn match_target_rotation(&self) -> bool {
                 self.match_target_rotation
             }
+            fn follower(&self) -> Option<Entity> {
+                self.follower
+            }
         }
     };
 }
@@ -558,6 +592,7 @@ fn begin_set_up<C: ChainComponent, S>(
 ) -> Result<Option<(Vec3, Option<Quat>)>, IkProblem> {
     let ik = chain.ik;
     begin_chain(chain, ik.bones(), set_up, hierarchy, limits)?;
+    take_follower(chain, hierarchy)?;
     if let Some(what) = ik.invalid_setting() {
         return Err(IkProblem::InvalidSetting(what));
     }
@@ -775,6 +810,7 @@ fn write_blended(
     poses: &[JointPose],
     weight: f32,
     end_rotation: Option<Quat>,
+    follower: Option<&FollowerFrame>,
     writes: &mut Vec<BoneWrite>,
 ) -> Result<(), IkProblem> {
     let weight = if weight.is_finite() {
@@ -782,6 +818,16 @@ fn write_blended(
     } else {
         0.0
     };
+    // The follower, where the end joint takes it (checked before anything
+    // is queued: all of the chain is written, or none of it).
+    let followed = follower.map(|found| {
+        let end = poses[poses.len() - 1];
+        let end_world = end_rotation.unwrap_or(end.rotation);
+        follow_end(found, end.position, end_world, weight)
+    });
+    if followed.is_some_and(|pose| !(pose.rotation.is_finite() && pose.translation.is_finite())) {
+        return Err(IkProblem::NonFiniteResult);
+    }
     let last = state.ledger.len() - 1;
     state.ledger.queue_with(writes, |index, entry| {
         let base = entry.base_rotation();
@@ -797,5 +843,67 @@ fn write_blended(
             };
             blend_rotation(base, solved, weight)
         })
-    })
+    })?;
+    if let Some(pose) = followed {
+        state.follower.queue_with(writes, |_, _| pose)?;
+    }
+    Ok(())
+}
+
+/// The follower's local pose once the end joint moved from its pre-IK pose
+/// (`found.end`) to `position` and `rotation` (world), carried rigidly,
+/// blended with its pre-IK pose by `weight`.
+fn follow_end(found: &FollowerFrame, position: Vec3, rotation: Quat, weight: f32) -> LocalPose {
+    let turn = (rotation * found.end.rotation.inverse()).normalize();
+    let world = found.parent.child(&found.local);
+    let moved_to = position + turn * (world.translation() - found.end.position);
+    let moved_rotation = turn * world.rotation;
+    let translation = found.parent.affine.inverse().transform_point3(moved_to);
+    let local_rotation = (found.parent.rotation.inverse() * moved_rotation).normalize();
+    LocalPose {
+        rotation: blend_rotation(found.local.rotation, local_rotation, weight),
+        translation: found.local.translation.lerp(translation, weight),
+    }
+}
+
+/// Finds the chain's follower bone (checked once, when it changes) and
+/// takes its pre-IK pose and its parent's, with the end joint's, into the
+/// frame. A follower that is one of the joints, above or below them, is
+/// refused.
+fn take_follower<C: ChainComponent, S>(
+    chain: &mut ChainItem<'_, C, S>,
+    hierarchy: &HierarchyReader,
+) -> Result<(), IkProblem> {
+    chain.frame.follower = None;
+    let state = &mut *chain.state;
+    let Some(follower) = chain.ik.follower() else {
+        state.follower.clear();
+        return Ok(());
+    };
+    let transform = hierarchy
+        .transforms
+        .get(follower)
+        .map_err(|_| IkProblem::BadJoint(follower))?;
+    if state.follower.len() != 1 || state.follower.entities().next() != Some(follower) {
+        let root = state.ledger.entities().next();
+        let in_chain = hierarchy.is_self_or_ancestor(follower, chain.end)
+            || root.is_some_and(|root| hierarchy.is_self_or_ancestor(root, follower));
+        if in_chain {
+            state.follower.clear();
+            return Err(IkProblem::FollowerInChain(follower));
+        }
+        state.follower.clear();
+        state.follower.push(follower, Channels::Both, transform);
+    }
+    let local = state.follower.entries_mut()[0].take(transform);
+    let parent = hierarchy
+        .parent_world_pose(follower)
+        .ok_or(IkProblem::BadJoint(follower))?;
+    let end = *chain
+        .frame
+        .poses
+        .last()
+        .ok_or(IkProblem::BadJoint(chain.end))?;
+    chain.frame.follower = Some(FollowerFrame { local, parent, end });
+    Ok(())
 }

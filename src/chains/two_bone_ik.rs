@@ -1,4 +1,5 @@
 use bevy::ecs::component::Component;
+use bevy::ecs::entity::Entity;
 use bevy::math::Vec3;
 use bevy::prelude::ReflectComponent;
 use bevy::prelude::ReflectDefault;
@@ -54,6 +55,13 @@ pub struct TwoBoneIk {
     pub weight: f32,
     /// `false` leaves the animated pose untouched.
     pub enabled: bool,
+    /// A bone outside the chain that moves with its end joint: the control
+    /// bone a Blender IK rig animates the visible foot or hand on (not a
+    /// child of the end joint). It keeps the offset from the end joint the
+    /// animation gave it this frame, in position and rotation, and follows
+    /// the solve rigidly. It must not be one of the chain's joints, above
+    /// them or below them (`IkProblem::FollowerInChain`).
+    pub follower: Option<Entity>,
 }
 
 impl Default for TwoBoneIk {
@@ -67,6 +75,7 @@ impl Default for TwoBoneIk {
             match_target_rotation: false,
             weight: 1.0,
             enabled: true,
+            follower: None,
         }
     }
 }

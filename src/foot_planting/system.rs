@@ -821,7 +821,7 @@ fn resolve_foot_controls(
                     || hierarchy.is_self_or_ancestor(hip, control)
                 {
                     state.ledger.clear();
-                    return Err(IkProblem::FootControlInLeg(control));
+                    return Err(IkProblem::FollowerInChain(control));
                 }
                 Some(control)
             }
