@@ -77,6 +77,30 @@ impl WorldPose {
     }
 }
 
+/// The local pose of a bone outside a chain that a joint of the chain
+/// carries rigidly (a foot control bone, a chain's follower): found at
+/// `local` under a parent at `parent` (world) while the joint was at
+/// `from`, it keeps its offset from the joint now at `to`; blended with
+/// `local` by `weight`.
+pub(crate) fn carried_local(
+    local: &Transform,
+    parent: &WorldPose,
+    from: (Vec3, Quat),
+    to: (Vec3, Quat),
+    weight: f32,
+) -> crate::pose_ledger::LocalPose {
+    let turn = (to.1 * from.1.inverse()).normalize();
+    let world = parent.child(local);
+    let position = to.0 + turn * (world.translation() - from.0);
+    let rotation = turn * world.rotation;
+    let translation = parent.affine.inverse().transform_point3(position);
+    let local_rotation = (parent.rotation.inverse() * rotation).normalize();
+    crate::pose_ledger::LocalPose {
+        rotation: crate::pose_ledger::blend_rotation(local.rotation, local_rotation, weight),
+        translation: local.translation.lerp(translation, weight),
+    }
+}
+
 /// `true` when `scale` is the same along every axis (a negative one too:
 /// minus the identity turns with every rotation, unlike a mirror in one
 /// axis), within 1e-5 of its size: exported animations carry scale keys
@@ -85,6 +109,10 @@ impl WorldPose {
 /// tolerance, and which are not worth the measured, corrected solve.
 #[inline]
 pub(crate) fn uniform_scale(scale: Vec3) -> bool {
+    // The usual case (set scales, to the bit) costs two comparisons.
+    if scale.x == scale.y && scale.y == scale.z {
+        return true;
+    }
     let bar = 1e-5 * scale.abs().max_element();
     (scale.x - scale.y).abs() <= bar && (scale.y - scale.z).abs() <= bar
 }

@@ -43,7 +43,7 @@ use super::ik_target::{IkPole, IkTarget};
 use super::moved::ChainOverlaps;
 use super::two_bone_ik::TwoBoneIk;
 use crate::batches::{CacheLine, drain_in_order, frames_for, reuse_vec, solve_in_batches};
-use crate::hierarchy::{HierarchyReader, WorldPose, uniform_scale};
+use crate::hierarchy::{HierarchyReader, WorldPose, carried_local, uniform_scale};
 use crate::pose_ledger::{BoneWrite, Channels, LocalPose, PoseLedger, PoseWriter, blend_rotation};
 use crate::problem::IkProblem;
 use crate::scaled::{ScaledStart, scaled_ancestor};
@@ -378,13 +378,12 @@ fn apply_ccd_solution(
         .any(|pair| pair[0].position.distance_squared(pair[1].position) <= shortest * shortest)
         .then_some(IkProblem::ZeroLengthBone)
         .or(chain.state.limit_problem));
-    let follower = chain.frame.follower;
     write_blended(
         chain.state,
         poses,
         chain.ik.weight,
         end_rotation,
-        follower.as_ref(),
+        chain.frame.follower.as_ref(),
         writes,
     )?;
     Ok(warning)
@@ -524,13 +523,12 @@ fn apply_two_bone_solution(
     } else {
         None
     };
-    let follower = chain.frame.follower;
     write_blended(
         chain.state,
         &joints,
         chain.ik.weight,
         end_rotation,
-        follower.as_ref(),
+        chain.frame.follower.as_ref(),
         writes,
     )?;
     Ok(warning)
@@ -854,16 +852,14 @@ fn write_blended(
 /// (`found.end`) to `position` and `rotation` (world), carried rigidly,
 /// blended with its pre-IK pose by `weight`.
 fn follow_end(found: &FollowerFrame, position: Vec3, rotation: Quat, weight: f32) -> LocalPose {
-    let turn = (rotation * found.end.rotation.inverse()).normalize();
-    let world = found.parent.child(&found.local);
-    let moved_to = position + turn * (world.translation() - found.end.position);
-    let moved_rotation = turn * world.rotation;
-    let translation = found.parent.affine.inverse().transform_point3(moved_to);
-    let local_rotation = (found.parent.rotation.inverse() * moved_rotation).normalize();
-    LocalPose {
-        rotation: blend_rotation(found.local.rotation, local_rotation, weight),
-        translation: found.local.translation.lerp(translation, weight),
-    }
+    let from = (found.end.position, found.end.rotation);
+    carried_local(
+        &found.local,
+        &found.parent,
+        from,
+        (position, rotation),
+        weight,
+    )
 }
 
 /// Finds the chain's follower bone (checked once, when it changes) and

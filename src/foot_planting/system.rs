@@ -19,7 +19,7 @@ use super::component::{
 use super::ground::{GroundHit, GroundQuery};
 use super::plan::{LegSmoothing, RigFrameInput, leg_problem, pelvis_offset, plan_leg, tilt_sole};
 use crate::batches::{CacheLine, drain_in_order, frames_for, reuse_vec, solve_in_batches};
-use crate::hierarchy::{HierarchyReader, WorldPose, uniform_scale};
+use crate::hierarchy::{HierarchyReader, WorldPose, carried_local, uniform_scale};
 use crate::pose_ledger::{BoneWrite, Channels, LocalPose, PoseWriter, blend_rotation};
 use crate::problem::IkProblem;
 use crate::scaled::{ScaledStart, scaled_ancestor};
@@ -548,20 +548,22 @@ fn follow_ankles(state: &FootPlantingState, frame: &mut RigFrame, pelvis_shift: 
         let animated = frame.animated_legs[leg].poses[2];
         let solved = frame.solved_legs[leg][2];
         let found = frame.pre_ik_feet[foot];
-        let turn = (solved.rotation * animated.rotation.inverse()).normalize();
-        let world = found.parent.child(&found.local);
-        let position = solved.position + turn * (world.translation() - animated.position);
-        let rotation = turn * world.rotation;
+        // The bone's parent moves with the pelvis when it hangs below it
+        // (then so did the ankle: `solved` includes the shift).
+        let shift = if found.below_pelvis {
+            pelvis_shift
+        } else {
+            Vec3::ZERO
+        };
         let mut parent = found.parent;
-        if found.below_pelvis {
-            parent.affine.translation += bevy::math::Vec3A::from(pelvis_shift);
-        }
-        let translation = parent.affine.inverse().transform_point3(position);
-        let local_rotation = (parent.rotation.inverse() * rotation).normalize();
-        frame.solved_feet.push(LocalPose {
-            rotation: blend_rotation(found.local.rotation, local_rotation, weight),
-            translation: found.local.translation.lerp(translation, weight),
-        });
+        parent.affine.translation += bevy::math::Vec3A::from(shift);
+        frame.solved_feet.push(carried_local(
+            &found.local,
+            &parent,
+            (animated.position + shift, animated.rotation),
+            (solved.position, solved.rotation),
+            weight,
+        ));
     }
 }
 
