@@ -20,7 +20,7 @@ use super::ground::{GroundHit, GroundQuery};
 use super::plan::{LegSmoothing, RigFrameInput, leg_problem, pelvis_offset, plan_leg, tilt_sole};
 use crate::batches::{CacheLine, drain_in_order, frames_for, reuse_vec, solve_in_batches};
 use crate::hierarchy::{HierarchyReader, WorldPose, carried_local, uniform_scale};
-use crate::pose_ledger::{BoneWrite, Channels, LocalPose, PoseWriter, blend_rotation};
+use crate::pose_ledger::{BoneWrite, Channels, LocalPose, PoseLedger, PoseWriter, blend_rotation};
 use crate::problem::IkProblem;
 use crate::scaled::{ScaledStart, scaled_ancestor};
 use crate::solvers::{
@@ -766,17 +766,10 @@ fn resolve_bones(
     state.hocks.clear();
     state.hock_of_leg.clear();
     for hock in hocks {
-        let slot = match hock {
-            Some(hock) => {
-                let transform = hierarchy.transforms.get(hock).map_err(|_| {
-                    state.ledger.clear();
-                    IkProblem::BadJoint(hock)
-                })?;
-                state.hocks.push(hock, Channels::Rotation, transform);
-                Some(state.hocks.len() - 1)
-            }
-            None => None,
-        };
+        let slot = hock
+            .map(|hock| push_extra(&mut state.hocks, hock, Channels::Rotation, hierarchy))
+            .transpose()
+            .inspect_err(|_| state.ledger.clear())?;
         state.hock_of_leg.push(slot);
     }
     state.hock_refs = rig.legs.iter().map(|leg| leg.hock.clone()).collect();
@@ -840,20 +833,29 @@ fn resolve_foot_controls(
                 found
             }
         };
-        let foot = match control {
-            Some(control) => {
-                let transform = hierarchy.transforms.get(control).map_err(|_| {
-                    state.ledger.clear();
-                    IkProblem::BadJoint(control)
-                })?;
-                state.feet.push(control, Channels::Both, transform);
-                Some(state.feet.len() - 1)
-            }
-            None => None,
-        };
+        let foot = control
+            .map(|control| push_extra(&mut state.feet, control, Channels::Both, hierarchy))
+            .transpose()
+            .inspect_err(|_| state.ledger.clear())?;
         state.foot_of_leg.push(foot);
     }
     Ok(())
+}
+
+/// Adds a leg's extra bone (a hock, a foot control) to its ledger; its
+/// index there.
+fn push_extra(
+    ledger: &mut PoseLedger,
+    bone: Entity,
+    channels: Channels,
+    hierarchy: &HierarchyReader,
+) -> Result<usize, IkProblem> {
+    let transform = hierarchy
+        .transforms
+        .get(bone)
+        .map_err(|_| IkProblem::BadJoint(bone))?;
+    ledger.push(bone, channels, transform);
+    Ok(ledger.len() - 1)
 }
 
 /// For a leg whose ankle is a leaf bone: the character's bone, neither the
