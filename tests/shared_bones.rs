@@ -30,6 +30,20 @@ fn arm(app: &mut App) -> Vec<Entity> {
     )
 }
 
+/// Where the chain ending at `end` really landed, from the propagated
+/// transforms, checked against what its `error()` says; prints both.
+fn measured_error(app: &App, what: &str, end: Entity, target: Vec3) -> (f32, Option<IkProblem>) {
+    let off = global_translation(app, end).distance(target);
+    let state = app.world().get::<IkChainState>(end).unwrap();
+    println!("{what}: error() {}, measured {off}", state.error());
+    assert!(
+        (state.error() - off).abs() < 1e-4,
+        "{what}: error() {} vs {off}",
+        state.error()
+    );
+    (off, state.problem())
+}
+
 /// The wrist's target, for the two-bone chain.
 const WRIST_TARGET: Vec3 = Vec3::new(0.35, 0.45, 0.2);
 
@@ -101,20 +115,14 @@ fn a_chain_moved_by_a_later_chain_reports_where_it_ended() {
     for _ in 0..3 {
         app.update();
     }
-    let state = app.world().get::<IkChainState>(bones[3]).unwrap();
-    let hand = global_translation(&app, bones[3]);
-    let off = hand.distance(Vec3::new(-0.3, 0.5, 0.3));
-    println!(
-        "CCD chain moved by the two-bone chain: error() {}, measured {off}",
-        state.error()
+    let (off, problem) = measured_error(
+        &app,
+        "CCD chain moved by the two-bone chain",
+        bones[3],
+        Vec3::new(-0.3, 0.5, 0.3),
     );
     assert!(off > 0.05, "the hand should be off its target ({off})");
-    assert!(
-        (state.error() - off).abs() < 1e-4,
-        "error() {} vs {off}",
-        state.error()
-    );
-    assert_eq!(state.problem(), Some(IkProblem::MovedByChain(bones[2])));
+    assert_eq!(problem, Some(IkProblem::MovedByChain(bones[2])));
     // The two-bone chain, solved last on its own joints, is fine.
     let two_bone = app.world().get::<IkChainState>(bones[2]).unwrap();
     assert_eq!(two_bone.problem(), None);
@@ -143,22 +151,12 @@ fn nested_two_bone_chains_report_each_other() {
         app.update();
     }
     for (end, target) in [(bones[2], wrist_target), (bones[3], hand_target)] {
-        let off = global_translation(&app, end).distance(target);
-        let state = app.world().get::<IkChainState>(end).unwrap();
-        println!(
-            "nested chain on {end}: error() {}, measured {off}",
-            state.error()
-        );
-        assert!(
-            (state.error() - off).abs() < 1e-4,
-            "error() {} vs {off}",
-            state.error()
-        );
+        let (off, problem) = measured_error(&app, &format!("nested chain on {end}"), end, target);
         if off > 1e-3 {
             assert!(
-                matches!(state.problem(), Some(IkProblem::MovedByChain(_))),
+                matches!(problem, Some(IkProblem::MovedByChain(_))),
                 "{:?}",
-                state.problem()
+                problem
             );
         }
     }
@@ -197,19 +195,10 @@ fn a_target_on_another_chain_is_measured_where_it_ended() {
     for _ in 0..3 {
         app.update();
     }
-    let off = global_translation(&app, left[2]).distance(global_translation(&app, grip));
-    let state = app.world().get::<IkChainState>(left[2]).unwrap();
-    println!(
-        "reaching a moved grip: error() {}, measured {off}",
-        state.error()
-    );
-    assert!(
-        (state.error() - off).abs() < 1e-4,
-        "error() {} vs {off}",
-        state.error()
-    );
+    let grip_at = global_translation(&app, grip);
+    let (off, problem) = measured_error(&app, "reaching a moved grip", left[2], grip_at);
     if off > 1e-3 {
-        assert_eq!(state.problem(), Some(IkProblem::MovedByChain(right[2])));
+        assert_eq!(problem, Some(IkProblem::MovedByChain(right[2])));
     }
     // Two arms that share nothing: no problem, and nothing measured again.
     let other = app.world().get::<IkChainState>(right[2]).unwrap();
@@ -253,19 +242,9 @@ fn re_parenting_one_chain_under_another_is_noticed() {
     for _ in 0..3 {
         app.update();
     }
-    let off = global_translation(&app, inner[2]).distance(inner_target);
-    let state = app.world().get::<IkChainState>(inner[2]).unwrap();
-    println!(
-        "re-parented under a chain: error() {}, measured {off}",
-        state.error()
-    );
-    assert!(
-        (state.error() - off).abs() < 1e-4,
-        "error() {} vs {off}",
-        state.error()
-    );
+    let (off, problem) = measured_error(&app, "re-parented under a chain", inner[2], inner_target);
     assert!(off > 1e-3);
-    assert_eq!(state.problem(), Some(IkProblem::MovedByChain(outer[2])));
+    assert_eq!(problem, Some(IkProblem::MovedByChain(outer[2])));
 }
 
 /// The same two chains, removed the other way round.

@@ -328,12 +328,18 @@ fn read_rig(
     };
     frame.pelvis_parent = pelvis_parent;
     for (foot, entry) in frame.pre_ik_feet.iter_mut().zip(state.feet.entries()) {
-        foot.parent = hierarchy
-            .parent_world_pose(entry.entity)
-            .ok_or(IkProblem::BadJoint(entry.entity))?;
-        foot.below_pelvis = hierarchy
-            .parent(entry.entity)
-            .is_some_and(|parent| hierarchy.is_self_or_ancestor(pelvis, parent));
+        // One walk up gives the parent's pose and whether the pelvis is on it.
+        let below_pelvis = core::cell::Cell::new(false);
+        foot.parent = match hierarchy.parent(entry.entity) {
+            Some(parent) => hierarchy
+                .world_pose_with(parent, |ancestor, transform| {
+                    below_pelvis.set(below_pelvis.get() || ancestor == pelvis);
+                    *transform
+                })
+                .ok_or(IkProblem::BadJoint(entry.entity))?,
+            None => WorldPose::IDENTITY,
+        };
+        foot.below_pelvis = below_pelvis.get();
     }
     frame.scaled = if !uniform_above {
         Some(scaled_ancestor(pelvis, hierarchy))
@@ -894,39 +900,33 @@ fn take_pre_ik_pose(
     hierarchy: &HierarchyReader,
 ) -> bool {
     let mut all_there = true;
-    frame.pre_ik_locals.clear();
-    for entry in state.ledger.entries_mut() {
-        match hierarchy.transforms.get(entry.entity) {
-            Ok(transform) => frame.pre_ik_locals.push(entry.take(transform)),
-            Err(_) => {
-                all_there = false;
-                frame.pre_ik_locals.push(Transform::IDENTITY);
+    let mut take = |ledger: &mut PoseLedger, keep: &mut dyn FnMut(Transform)| {
+        for entry in ledger.entries_mut() {
+            match hierarchy.transforms.get(entry.entity) {
+                Ok(transform) => keep(entry.take(transform)),
+                Err(_) => {
+                    all_there = false;
+                    keep(Transform::IDENTITY);
+                }
             }
         }
-    }
-    frame.pre_ik_hocks.clear();
-    for entry in state.hocks.entries_mut() {
-        match hierarchy.transforms.get(entry.entity) {
-            Ok(transform) => frame.pre_ik_hocks.push(entry.take(transform)),
-            Err(_) => {
-                all_there = false;
-                frame.pre_ik_hocks.push(Transform::IDENTITY);
-            }
-        }
-    }
-    frame.pre_ik_feet.clear();
-    for entry in state.feet.entries_mut() {
-        let local = match hierarchy.transforms.get(entry.entity) {
-            Ok(transform) => entry.take(transform),
-            Err(_) => {
-                all_there = false;
-                Transform::IDENTITY
-            }
-        };
-        frame.pre_ik_feet.push(FootFrame {
+    };
+    let RigFrame {
+        pre_ik_locals,
+        pre_ik_hocks,
+        pre_ik_feet,
+        ..
+    } = frame;
+    pre_ik_locals.clear();
+    pre_ik_hocks.clear();
+    pre_ik_feet.clear();
+    take(&mut state.ledger, &mut |local| pre_ik_locals.push(local));
+    take(&mut state.hocks, &mut |local| pre_ik_hocks.push(local));
+    take(&mut state.feet, &mut |local| {
+        pre_ik_feet.push(FootFrame {
             local,
             ..FootFrame::default()
-        });
-    }
+        })
+    });
     all_there
 }
