@@ -359,6 +359,37 @@ fn humanoid_matcher_knows_the_common_schemes() {
     assert_eq!(unreal.name(HumanoidBone::LowerLegR), Some("calf_r"));
     assert_eq!(unreal.name(HumanoidBone::Spine), Some("spine_01"));
 
+    // Blender/Quaternius names: an abdomen or a torso for the spine, a
+    // palm or a fist for the hand (the best name a rig has wins).
+    let quaternius = HumanoidMap::match_names([
+        "Hips",
+        "Torso",
+        "Chest",
+        "Neck",
+        "Head",
+        "UpperLeg.L",
+        "LowerLeg.L",
+        "Foot.L",
+        "UpperLeg.R",
+        "LowerLeg.R",
+        "Foot.R",
+        "Shoulder.L",
+        "UpperArm.L",
+        "LowerArm.L",
+        "Palm.L",
+        "Shoulder.R",
+        "UpperArm.R",
+        "LowerArm.R",
+        "Fist.R",
+    ]);
+    assert_eq!(quaternius.check(), Ok(()));
+    assert_eq!(quaternius.name(HumanoidBone::Spine), Some("Torso"));
+    assert_eq!(quaternius.name(HumanoidBone::HandL), Some("Palm.L"));
+    assert_eq!(quaternius.name(HumanoidBone::HandR), Some("Fist.R"));
+    let both = HumanoidMap::match_names(["Abdomen", "Torso", "Hand.L", "Palm.L", "Fist.L"]);
+    assert_eq!(both.name(HumanoidBone::Spine), Some("Abdomen"));
+    assert_eq!(both.name(HumanoidBone::HandL), Some("Hand.L"));
+
     // Two left thighs: reported, not guessed.
     let ambiguous = HumanoidMap::match_names(["hips", "thigh.L", "upperleg.l"]);
     assert_eq!(ambiguous.ambiguous.len(), 1);
@@ -665,6 +696,41 @@ fn kaykit_walk_on_the_quaternius_character() {
         character,
         ["UpperLeg.L", "LowerLeg.L", "LowerLeg.L_end"],
     );
+    // The foot control bones' offsets from the shins' ends at rest (in the
+    // end's frame, world units): the retarget carries them along.
+    let feet = ["L", "R"].map(|side| {
+        [format!("LowerLeg.{side}_end"), format!("Foot.{side}")]
+            .map(|name| find_named(&mut app, character, &name).unwrap())
+    });
+    let foot_offset = |app: &App, [end, foot]: [Entity; 2]| {
+        let end = app.world().get::<GlobalTransform>(end).unwrap();
+        let foot = app.world().get::<GlobalTransform>(foot).unwrap();
+        let (_, rotation, at) = end.to_scale_rotation_translation();
+        let (_, foot_rotation, foot_at) = foot.to_scale_rotation_translation();
+        (
+            rotation.inverse() * (foot_at - at),
+            rotation.inverse() * foot_rotation,
+        )
+    };
+    // The file's default pose puts the foot 26.9 degrees off its bind pose
+    // relative to the shin; the retarget's rest is the bind pose, so the
+    // foot's turn is held to the first retargeted frame's.
+    let rest_positions = feet.map(|bones| foot_offset(&app, bones).0);
+    let mut first_rotations = None;
+    let mut worst_foot = (0.0f32, 0.0f32);
+    let mut track_feet = |app: &App| {
+        let offsets = feet.map(|bones| foot_offset(app, bones));
+        let first = *first_rotations.get_or_insert(offsets.map(|(_, rotation)| rotation));
+        for side in 0..2 {
+            let (offset, rotation) = offsets[side];
+            worst_foot.0 = worst_foot
+                .0
+                .max(offset.distance(rest_positions[side]) / character_leg);
+            worst_foot.1 = worst_foot
+                .1
+                .max(rotation.angle_between(first[side]).to_degrees());
+        }
+    };
     app.world_mut()
         .entity_mut(character)
         .insert(Retarget::from(kaykit));
@@ -682,8 +748,16 @@ fn kaykit_walk_on_the_quaternius_character() {
         let state = app.world().get::<RetargetState>(character).unwrap();
         assert_eq!(state.problem(), None, "{:?}", state.map_error());
         worst = worst.max(worst_limb_angle(&app, kaykit, character));
+        track_feet(&app);
     }
     let state = app.world().get::<RetargetState>(character).unwrap();
+    // The detached foot bones were found, each carried by its shin's end.
+    let carried: Vec<[Entity; 2]> = state.carried_bones().map(|(bone, by)| [by, bone]).collect();
+    assert_eq!(
+        carried,
+        feet.to_vec(),
+        "the foot control bones follow the shins"
+    );
     let scale = state.scale().unwrap();
     let expected = character_leg / kaykit_leg;
     println!(
@@ -714,7 +788,20 @@ fn kaykit_walk_on_the_quaternius_character() {
                 model_height(&app, character, target_feet[side]),
             )
         }));
+        track_feet(&app);
     }
+    // The foot bones (the skin of the feet hangs from them) keep their rest
+    // offset from the shins' ends (before: the leg walked, the foot bone
+    // stood still under `Root`).
+    println!(
+        "KayKit -> Character.glb: foot bones' offset from the shins' ends changed by at most {:.5} % of the leg and {:.4} deg",
+        100.0 * worst_foot.0,
+        worst_foot.1
+    );
+    assert!(
+        worst_foot.0 < 0.005 && worst_foot.1 < 0.5,
+        "the foot bones come off the legs: {worst_foot:?}"
+    );
     let worst_height = worst_foot_height(&heights, scale);
     // The feet stand on the character's floor, near where its rest pose
     // has them (0.016 above the root): the hips' motion is put into the

@@ -88,7 +88,13 @@ impl HumanoidBone {
         use HumanoidBone::*;
         match self {
             Hips => &[&["hips", "pelvis"], &["hip"]],
-            Spine => &[&["spine"], &["spine1", "spinelower"], &["abdomen"]],
+            // Blender/Quaternius rigs: Hips > Abdomen > Torso > Chest.
+            Spine => &[
+                &["spine"],
+                &["spine1", "spinelower"],
+                &["abdomen"],
+                &["torso"],
+            ],
             Chest => &[&["chest", "upperchest", "spine2"], &["spine3"]],
             Neck => &[&["neck"], &["neck1"]],
             Head => &[&["head"]],
@@ -99,7 +105,7 @@ impl HumanoidBone {
             ShoulderL | ShoulderR => &[&["shoulder", "clavicle"]],
             UpperArmL | UpperArmR => &[&["arm", "upperarm", "armupper"]],
             LowerArmL | LowerArmR => &[&["forearm", "lowerarm", "armlower"], &["elbow"]],
-            HandL | HandR => &[&["hand"], &["wrist"]],
+            HandL | HandR => &[&["hand"], &["wrist"], &["palm"], &["fist"]],
         }
     }
 

@@ -76,6 +76,20 @@ impl RetargetState {
         ))
     }
 
+    /// The target's bones that follow a limb's end, each with the end that
+    /// carries it (a Blender IK control bone such as `Foot.L` beside a leg
+    /// that ends in a leaf, see [`CarriedBone`](super::CarriedBone)).
+    pub fn carried_bones(&self) -> impl Iterator<Item = (Entity, Entity)> + '_ {
+        let target = self.target.as_ref();
+        self.transfer
+            .carried_bones()
+            .iter()
+            .filter_map(move |carried| {
+                let entities = &target?.entities;
+                Some((entities[carried.bone], entities[carried.by]))
+            })
+    }
+
     /// The skeletons, once resolved.
     pub fn skeletons(&self) -> Option<(&Skeleton, &Skeleton)> {
         Some((

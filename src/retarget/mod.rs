@@ -28,7 +28,7 @@ pub use bone_map::{BoneMapError, HumanoidMap};
 pub use component::{Retarget, RetargetState};
 pub use humanoid::HumanoidBone;
 pub use plugin::RetargetPlugin;
-pub use transfer::{ModelPose, Skeleton, Transfer, TransferSettings, direction_child};
+pub use transfer::{CarriedBone, ModelPose, Skeleton, Transfer, TransferSettings, direction_child};
 
 use bevy::animation::{AnimatedBy, AnimationTargetId};
 use bevy::ecs::{entity::Entity, hierarchy::Children, name::Name, world::World};

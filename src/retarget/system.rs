@@ -8,6 +8,7 @@ use bevy::ecs::lifecycle::Add;
 use bevy::ecs::name::Name;
 use bevy::ecs::observer::On;
 use bevy::ecs::system::{Local, Query, Res, ResMut, SystemParam};
+use bevy::log::info;
 use bevy::math::{Affine3A, Mat4};
 use bevy::mesh::skinning::{SkinnedMesh, SkinnedMeshInverseBindposes};
 use bevy::platform::time::Instant;
@@ -297,6 +298,14 @@ fn resolve(
         }
     };
     state.transfer = Transfer::new(&source.skeleton, &target.skeleton);
+    for carried in state.transfer.carried_bones() {
+        info!(
+            "bevy_ik_rig: Retarget on {}: {} is a leaf and {} stands where it ends, so that bone follows it",
+            hierarchy.label(target_root),
+            hierarchy.label(target.entities[carried.by]),
+            hierarchy.label(target.entities[carried.bone]),
+        );
+    }
     state.map_error = None;
     state.source = Some(source);
     state.target = Some(target);

@@ -162,6 +162,87 @@ pub struct Transfer {
     target_rotations: Vec<Quat>,
     /// For each target bone, the humanoid bone and source bone it follows.
     mapped_source: Vec<Option<(HumanoidBone, usize)>>,
+    /// The target's bones that a limb's end carries (see [`CarriedBone`]).
+    carried: Vec<CarriedBone>,
+}
+
+/// A bone of the target that is not part of a limb but stands where the
+/// limb ends, as Blender's IK control bones do (`Foot.L` under `Root` while
+/// the shin ends in a leaf `LowerLeg.L_end`): the skin of the foot hangs
+/// from it, so it moves with the limb's end, keeping its rest offset.
+#[derive(Clone, Debug, Default, PartialEq, Reflect)]
+pub struct CarriedBone {
+    /// The carried bone's index in the target skeleton.
+    pub bone: usize,
+    /// The limb's end (the foot or hand the humanoid map names) that
+    /// carries it.
+    pub by: usize,
+    /// Its rest rotation in the end's frame.
+    rotation: Quat,
+    /// Its rest offset from the end, in the end's frame (model units).
+    offset: Vec3,
+    /// Its children that the transfer drives (they keep their model
+    /// rotation when it moves).
+    mapped_children: Vec<usize>,
+}
+
+/// Finds the [`CarriedBone`]s of `skeleton` (rest pose `rest`): for each
+/// limb whose end is a leaf, the nearest bone within 5 % of the limb's
+/// length of that end that is neither the limb's, nor above or below it,
+/// nor a humanoid bone.
+fn find_carried_bones(skeleton: &Skeleton, rest: &ModelPose) -> Vec<CarriedBone> {
+    use HumanoidBone::*;
+    let is_ancestor = |ancestor: usize, mut bone: usize| loop {
+        if bone == ancestor {
+            return true;
+        }
+        match skeleton.parents[bone] {
+            Some(parent) => bone = parent,
+            None => return false,
+        }
+    };
+    let mapped = |bone: usize| skeleton.humanoid.contains(&Some(bone));
+    let mut carried = Vec::new();
+    for (limb, end) in [
+        (UpperLegL, FootL),
+        (UpperLegR, FootR),
+        (UpperArmL, HandL),
+        (UpperArmR, HandR),
+    ] {
+        let (Some(limb), Some(end)) = (skeleton.bone(limb), skeleton.bone(end)) else {
+            continue;
+        };
+        if skeleton.parents.contains(&Some(end)) || !is_ancestor(limb, end) {
+            continue;
+        }
+        let mut length = 0.0;
+        let mut bone = end;
+        while bone != limb
+            && let Some(parent) = skeleton.parents[bone]
+        {
+            length += rest.positions[bone].distance(rest.positions[parent]);
+            bone = parent;
+        }
+        let at = rest.positions[end];
+        let found = (0..skeleton.parents.len())
+            .filter(|&bone| !mapped(bone) && !is_ancestor(bone, end) && !is_ancestor(limb, bone))
+            .map(|bone| (bone, rest.positions[bone].distance(at)))
+            .filter(|&(_, distance)| distance <= 0.05 * length)
+            .min_by(|a, b| a.1.total_cmp(&b.1));
+        if let Some((bone, _)) = found {
+            let end_rotation = rest.rotations[end].inverse();
+            carried.push(CarriedBone {
+                bone,
+                by: end,
+                rotation: (end_rotation * rest.rotations[bone]).normalize(),
+                offset: end_rotation * (rest.positions[bone] - at),
+                mapped_children: (0..skeleton.parents.len())
+                    .filter(|&child| skeleton.parents[child] == Some(bone) && mapped(child))
+                    .collect(),
+            });
+        }
+    }
+    carried
 }
 
 impl Transfer {
@@ -176,7 +257,13 @@ impl Transfer {
                 transfer.mapped_source[t] = Some((bone, s));
             }
         }
+        transfer.carried = find_carried_bones(target, &transfer.target_rest);
         transfer
+    }
+
+    /// The target's bones that a limb's end carries ([`CarriedBone`]).
+    pub fn carried_bones(&self) -> &[CarriedBone] {
+        &self.carried
     }
 
     /// The target's local transforms for the source's local transforms
@@ -204,6 +291,7 @@ impl Transfer {
                     target_locals[t].rotation = source_locals[s].rotation;
                 }
             }
+            self.carry_bones(target, target_locals);
             return;
         }
         source.model_pose(source_locals, &mut self.source_pose);
@@ -266,6 +354,38 @@ impl Transfer {
         }
         if settings.foot_contact {
             self.plant_feet(source, target, settings, target_locals);
+        }
+        self.carry_bones(target, target_locals);
+    }
+
+    /// Moves each [`CarriedBone`] with the limb's end that carries it, at
+    /// its rest offset from it.
+    fn carry_bones(&mut self, target: &Skeleton, target_locals: &mut [Transform]) {
+        if self.carried.is_empty() {
+            return;
+        }
+        target.model_pose(target_locals, &mut self.target_pose);
+        let pose = &self.target_pose;
+        for carried in &self.carried {
+            let end_rotation = pose.rotations[carried.by];
+            let rotation = (end_rotation * carried.rotation).normalize();
+            let position = pose.positions[carried.by] + end_rotation * carried.offset;
+            let (parent_rotation, parent_position, parent_scale) = target.parents[carried.bone]
+                .map_or((Quat::IDENTITY, Vec3::ZERO, Vec3::ONE), |p| {
+                    (pose.rotations[p], pose.positions[p], pose.scales[p])
+                });
+            let local_rotation = (parent_rotation.inverse() * rotation).normalize();
+            let local_translation =
+                parent_rotation.inverse() * (position - parent_position) / parent_scale;
+            if !(local_rotation.is_finite() && local_translation.is_finite()) {
+                continue;
+            }
+            target_locals[carried.bone].rotation = local_rotation;
+            target_locals[carried.bone].translation = local_translation;
+            for &child in &carried.mapped_children {
+                target_locals[child].rotation =
+                    (rotation.inverse() * pose.rotations[child]).normalize();
+            }
         }
     }
 
