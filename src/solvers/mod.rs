@@ -10,6 +10,7 @@
 //! Every function here is total: degenerate input (zero-length bones, a target
 //! on the root, NaN) gives a finite, defined result and a flag, never a panic.
 
+mod aim;
 mod bend_ratio;
 mod ccd;
 mod ccd_many;
@@ -19,6 +20,7 @@ mod pose;
 mod two_bone;
 mod two_bone_many;
 
+pub use aim::{AimAxis, AimClamp, AimReport, AimSettings, HOLD_BAND, default_aim_share, solve_aim};
 pub use bend_ratio::{BendRatioReport, solve_keeping_bend_ratio};
 pub use ccd::{CcdReport, CcdSettings, CcdSolver, solve_ccd};
 pub use ccd_many::{CcdChain, MAX_BATCHED_JOINTS, solve_ccd_many};

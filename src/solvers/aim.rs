@@ -1,0 +1,726 @@
+//! Aim (look-at): turn a chain's end bone so that a ray it carries (an eye,
+//! a muzzle: an axis of the bone from a point on or off it) passes through
+//! a target, the turn shared out over the chain's joints, clamped and
+//! speed-limited relative to the animated pose. Exact, not iterative.
+//!
+//! The turn is measured in the end bone's animated frame: its `forward`
+//! axis, its `up` axis and the right-hand axis across them, as the
+//! animation posed it this frame. A target straight ahead needs no turn;
+//! one to the side is a yaw about the animated up axis, then a pitch. The
+//! joints turn "turret" fashion (a yaw about the end's up axis, then a
+//! pitch), which stays level and continuous as a target passes behind the
+//! bone (where a shortest arc would swing over the top); the end joint
+//! then corrects for the ray's offset exactly, as ozz-animation's
+//! `IKAimJob` does (the point of the ray at the target's distance from the
+//! joint is turned onto the target).
+
+use bevy::math::{Quat, Vec3};
+use bevy::prelude::ReflectDefault;
+use bevy::reflect::Reflect;
+use core::f32::consts::{FRAC_PI_2, PI};
+
+use super::pose::{JointPose, rotate_joint};
+use super::{LENGTH_EPSILON, direction, shortest_arc, shortest_arc_between, turn_about};
+
+/// Which axis of a chain's end bone aims, and from where.
+#[derive(Clone, Copy, Debug, PartialEq, Reflect)]
+#[reflect(Default)]
+pub struct AimAxis {
+    /// The axis that points at the target, in the end bone's local frame
+    /// (any length but zero).
+    pub forward: Vec3,
+    /// The bone's up axis, local: what the yaw turns about, and (with
+    /// [`AimSettings::up`]) what stays toward the world's up. Must not be
+    /// parallel to `forward`.
+    pub up: Vec3,
+    /// Where the ray starts (an eye, a muzzle), in the end bone's axes and
+    /// world units; `Vec3::ZERO` aims from the joint itself.
+    pub offset: Vec3,
+}
+
+impl Default for AimAxis {
+    fn default() -> Self {
+        Self {
+            forward: Vec3::Z,
+            up: Vec3::Y,
+            offset: Vec3::ZERO,
+        }
+    }
+}
+
+impl AimAxis {
+    /// The forward axis and the up axis made perpendicular to it, both
+    /// unit, and the right axis across them; `None` when either is zero,
+    /// not finite, or they are parallel.
+    pub fn frame(&self) -> Option<(Vec3, Vec3, Vec3)> {
+        let forward = direction(self.forward)?;
+        let across = self.up - forward * forward.dot(self.up);
+        if !(across.length() > 1e-3 * self.up.length()) {
+            return None;
+        }
+        let up = direction(across)?;
+        Some((forward, up, up.cross(forward)))
+    }
+}
+
+/// How far an aim may turn from the animated direction (radians). A
+/// target beyond is aimed at as near as the clamp allows: on its boundary.
+#[derive(Clone, Copy, Debug, PartialEq, Reflect)]
+#[reflect(Default)]
+pub struct AimClamp {
+    /// Largest angle between the animated aim direction and the aimed one;
+    /// `PI` for none.
+    pub cone: f32,
+    /// Largest turn about the animated up axis, either way; `PI` for none.
+    pub yaw: f32,
+    /// Largest turn up or down; `FRAC_PI_2` for none.
+    pub pitch: f32,
+}
+
+impl Default for AimClamp {
+    fn default() -> Self {
+        Self::NONE
+    }
+}
+
+impl AimClamp {
+    /// No clamp.
+    pub const NONE: Self = Self {
+        cone: PI,
+        yaw: PI,
+        pitch: FRAC_PI_2,
+    };
+
+    /// A cone of half-angle `cone` radians, no yaw/pitch box.
+    pub fn cone(cone: f32) -> Self {
+        Self { cone, ..Self::NONE }
+    }
+
+    /// Why the clamp cannot be used, if it cannot.
+    pub fn invalid(&self) -> Option<&'static str> {
+        [self.cone, self.yaw, self.pitch]
+            .iter()
+            .any(|angle| !(angle.is_finite() && *angle >= 0.0))
+            .then_some("`clamp` angles must be finite and >= 0 (radians)")
+    }
+}
+
+/// Options of [`solve_aim`] besides the aim axis.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct AimSettings {
+    /// How far the aim may turn from the animated direction.
+    pub clamp: AimClamp,
+    /// A world direction the end bone's up axis is kept toward (rolled
+    /// about the aim), or `None` to keep the animation's roll. The roll
+    /// fades out as the aim nears this direction, where it has none.
+    pub up: Option<Vec3>,
+    /// The most the aimed direction may move this frame from `previous`
+    /// (radians; the angular speed times the frame's time), or infinite.
+    pub max_step: f32,
+}
+
+impl Default for AimSettings {
+    fn default() -> Self {
+        Self {
+            clamp: AimClamp::NONE,
+            up: None,
+            max_step: f32::INFINITY,
+        }
+    }
+}
+
+/// What [`solve_aim`] did.
+#[derive(Clone, Copy, Debug, Default, PartialEq)]
+pub struct AimReport {
+    /// The direction aimed in, in the end bone's animated frame: pass it
+    /// as `previous` next frame (speed limit, hysteresis). `None` when
+    /// nothing was aimed (the pose is unchanged).
+    pub direction: Option<Vec3>,
+    /// The clamp or the speed limit moved the aim off the target.
+    pub clamped: bool,
+    /// The target is behind the bone, within [`HOLD_BAND`] of straight
+    /// behind: the last direction was kept (so the aim does not swap sides
+    /// frame after frame).
+    pub held: bool,
+    /// Distance from the target to the solved ray (world units): 0 when
+    /// aimed exactly.
+    pub miss: f32,
+    /// The target is on the ray's origin: no direction to aim in.
+    pub target_at_eye: bool,
+    /// The target is nearer the end joint than its ray passes (a large
+    /// offset): the ray is pointed along the direction instead.
+    pub unreachable: bool,
+    /// A joint's pose or the target was not finite: nothing was changed.
+    pub non_finite_input: bool,
+}
+
+/// Within this angle of straight behind the animated aim direction, a
+/// target keeps the last aimed direction instead of picking a side.
+pub const HOLD_BAND: f32 = 20.0 * PI / 180.0;
+
+/// The default share of the turn of joint `index` of a chain of `count`
+/// aiming joints (root first): rising toward the end (spine 1, chest 2,
+/// neck 3, head 4), as a body turns toward what it looks at.
+pub fn default_aim_share(index: usize, _count: usize) -> f32 {
+    (index + 1) as f32
+}
+
+/// Turns the chain `joints` (root first, the aiming bone last, world
+/// poses) so that the end bone's ray ([`AimAxis`]) passes through `target`
+/// (within 1e-4 x distance when inside the clamp), each joint taking its
+/// share of the turn (`shares`, per joint; empty for
+/// [`default_aim_share`]; the end joint always completes it).
+/// `previous` is last frame's [`AimReport::direction`].
+///
+/// ```
+/// # use bevy::math::{Quat, Vec3};
+/// # use bevy_ik_rig::solvers::{AimAxis, AimSettings, JointPose, solve_aim};
+/// // A head at 1.6 m looking along +Z; a target to its left.
+/// let mut head = [JointPose::new(Vec3::Y * 1.6, Quat::IDENTITY, Quat::IDENTITY)];
+/// let target = Vec3::new(2.0, 1.6, 0.0);
+/// let report = solve_aim(&mut head, &AimAxis::default(), target, &[], &AimSettings::default(), None);
+/// assert!(report.miss < 1e-5);
+/// assert!((head[0].rotation * Vec3::Z).abs_diff_eq(Vec3::X, 1e-5));
+/// ```
+pub fn solve_aim(
+    joints: &mut [JointPose],
+    axis: &AimAxis,
+    target: Vec3,
+    shares: &[f32],
+    settings: &AimSettings,
+    previous: Option<Vec3>,
+) -> AimReport {
+    let mut report = AimReport::default();
+    let Some((forward, up, right)) = axis.frame() else {
+        return report;
+    };
+    if !target.is_finite() || !joints.iter().all(JointPose::is_finite) || !axis.offset.is_finite() {
+        report.non_finite_input = true;
+        return report;
+    }
+    let Some(end) = joints.last().copied() else {
+        return report;
+    };
+    // The animated frame the turn is measured in.
+    let eye = end.position + end.rotation * axis.offset;
+    let distance = target.distance(eye);
+    let Some(wanted) = direction(target - eye) else {
+        report.target_at_eye = true;
+        return report;
+    };
+    let mut aim = end.rotation.inverse() * wanted;
+    let previous = previous.and_then(direction);
+    // Behind the bone, a clamped aim or a chain's share of the turn must
+    // pick a side; held, it does not swap sides frame after frame. (A
+    // single free joint turns through behind smoothly.)
+    let count = joints.len();
+    let narrow = PI - HOLD_BAND;
+    let picks_a_side = count > 1 || settings.clamp.cone < narrow || settings.clamp.yaw < narrow;
+    if let Some(previous) = previous
+        && picks_a_side
+        && aim.dot(forward) < -HOLD_BAND.cos()
+    {
+        aim = previous;
+        report.held = true;
+    }
+    let clamped = clamp_direction(aim, (forward, up, right), &settings.clamp);
+    let limited = limit_step(clamped, previous.unwrap_or(forward), settings.max_step, up);
+    report.clamped = report.held || limited != aim;
+    report.direction = Some(limited);
+    // Aim at the target, or at the point in the clamped direction at the
+    // same distance.
+    let aim_point = if report.clamped {
+        eye + end.rotation * limited * distance
+    } else {
+        target
+    };
+
+    let share = |index: usize| {
+        let share = shares
+            .get(index)
+            .copied()
+            .unwrap_or_else(|| default_aim_share(index, count));
+        if share.is_finite() {
+            share.max(0.0)
+        } else {
+            0.0
+        }
+    };
+    let mut remaining: f32 = (0..count).map(share).sum();
+    let end_index = count - 1;
+    for index in 0..count {
+        let fraction = if index == end_index || remaining <= 0.0 {
+            1.0
+        } else {
+            share(index) / remaining
+        };
+        remaining -= share(index);
+        let end = joints[end_index];
+        let eye = end.position + end.rotation * axis.offset;
+        let Some(toward) = direction(aim_point - eye) else {
+            continue;
+        };
+        let turn = turret_turn(end.rotation * forward, toward, end.rotation * up);
+        let turn = if fraction >= 1.0 {
+            turn
+        } else {
+            Quat::IDENTITY.slerp(turn, fraction).normalize()
+        };
+        rotate_joint(joints, index, turn);
+    }
+    // The ray's offset from the joint, exactly: the point of the ray at
+    // the aim point's distance from the joint is turned onto it.
+    let end = joints[end_index];
+    let pivot = end.position;
+    let ray = end.rotation * forward;
+    let from_pivot = end.position + end.rotation * axis.offset - pivot;
+    let across = from_pivot - ray * ray.dot(from_pivot);
+    let to_aim = aim_point - pivot;
+    let along_squared = to_aim.length_squared() - across.length_squared();
+    let along = along_squared.max(0.0).sqrt();
+    if along_squared <= 0.0 || along < ray.dot(from_pivot) {
+        report.unreachable = axis.offset != Vec3::ZERO;
+    } else if let Some(turn) = shortest_arc_between(across + ray * along, to_aim) {
+        rotate_joint(joints, end_index, turn);
+    }
+    if let Some(world_up) = settings.up.and_then(direction) {
+        roll_toward(joints, aim_point, up, world_up);
+    }
+    let end = joints[end_index];
+    report.miss = distance_to_ray(
+        target,
+        end.position + end.rotation * axis.offset,
+        end.rotation * forward,
+    );
+    report
+}
+
+/// `aim` (unit, in the animated frame `forward`, `up`, `right`) clamped to
+/// the cone and the yaw/pitch box.
+fn clamp_direction(aim: Vec3, (forward, up, right): (Vec3, Vec3, Vec3), clamp: &AimClamp) -> Vec3 {
+    let mut aim = aim;
+    if clamp.cone < PI {
+        let cos = aim.dot(forward);
+        if cos < clamp.cone.cos() {
+            // The turn's axis; straight behind, any is as good: yaw.
+            let axis = direction(forward.cross(aim)).unwrap_or(up);
+            aim = Quat::from_axis_angle(axis, clamp.cone) * forward;
+        }
+    }
+    if clamp.yaw < PI || clamp.pitch < FRAC_PI_2 {
+        let yaw = aim.dot(right).atan2(aim.dot(forward));
+        let pitch = aim.dot(up).clamp(-1.0, 1.0).asin();
+        let (clamped_yaw, clamped_pitch) = (
+            yaw.clamp(-clamp.yaw, clamp.yaw),
+            pitch.clamp(-clamp.pitch, clamp.pitch),
+        );
+        if clamped_yaw != yaw || clamped_pitch != pitch {
+            let (sin_yaw, cos_yaw) = clamped_yaw.sin_cos();
+            let (sin_pitch, cos_pitch) = clamped_pitch.sin_cos();
+            aim = (forward * cos_yaw + right * sin_yaw) * cos_pitch + up * sin_pitch;
+        }
+    }
+    aim
+}
+
+/// `aim` moved from `from` by at most `max_step` radians (both unit).
+fn limit_step(aim: Vec3, from: Vec3, max_step: f32, up: Vec3) -> Vec3 {
+    if !(max_step < PI) {
+        return aim;
+    }
+    let angle = from.angle_between(aim);
+    if angle <= max_step {
+        return aim;
+    }
+    let axis = direction(from.cross(aim)).unwrap_or(up);
+    (Quat::from_axis_angle(axis, max_step.max(0.0)) * from).normalize()
+}
+
+/// The turn that points `ray` along `toward` (both unit) turret fashion:
+/// a yaw about `up`, then a pitch. Level, and continuous as a direction
+/// passes behind, where a shortest arc swings over the top; near `up` (or
+/// straight down), where a yaw has no meaning and would spin half a turn
+/// as the direction passes over, it blends into the shortest arc (from 60
+/// to 80 degrees of pitch). Both turns, and so every blend of them, point
+/// `ray` along `toward`.
+fn turret_turn(ray: Vec3, toward: Vec3, up: Vec3) -> Quat {
+    let pitch_sin = toward.dot(up).abs();
+    let (low, high) = (60f32.to_radians().sin(), 80f32.to_radians().sin());
+    let blend = smoothstep((pitch_sin - low) / (high - low));
+    let arc = shortest_arc(ray, toward);
+    if blend >= 1.0 {
+        return arc;
+    }
+    let yaw = turn_about(up, ray, toward);
+    let turret = (shortest_arc(yaw * ray, toward) * yaw).normalize();
+    if blend <= 0.0 {
+        turret
+    } else {
+        turret.slerp(arc, blend).normalize()
+    }
+}
+
+/// 0 below 0, 1 above 1, smooth between.
+fn smoothstep(x: f32) -> f32 {
+    let x = x.clamp(0.0, 1.0);
+    x * x * (3.0 - 2.0 * x)
+}
+
+/// Rolls the end joint about its line to `aim_point` (so the ray still
+/// passes through it) to bring its up axis toward `world_up`; the roll
+/// fades out as that line nears `world_up` (between 20 and 5 degrees off
+/// it), where there is no roll to take.
+fn roll_toward(joints: &mut [JointPose], aim_point: Vec3, up: Vec3, world_up: Vec3) {
+    let index = joints.len() - 1;
+    let end = joints[index];
+    let Some(line) = direction(aim_point - end.position) else {
+        return;
+    };
+    let sin = line.cross(world_up).length();
+    let (low, high) = (5.0f32.to_radians().sin(), 20.0f32.to_radians().sin());
+    let fade = smoothstep((sin - low) / (high - low));
+    if fade <= 0.0 {
+        return;
+    }
+    let roll = turn_about(line, end.rotation * up, world_up);
+    let roll = if fade >= 1.0 {
+        roll
+    } else {
+        Quat::IDENTITY.slerp(roll, fade).normalize()
+    };
+    rotate_joint(joints, index, roll);
+}
+
+/// Distance from `point` to the ray from `origin` along `ray` (unit).
+fn distance_to_ray(point: Vec3, origin: Vec3, ray: Vec3) -> f32 {
+    let offset = point - origin;
+    let along = offset.dot(ray).max(0.0);
+    let miss = (offset - ray * along).length();
+    if miss < LENGTH_EPSILON * 1e-3 {
+        0.0
+    } else {
+        miss
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn head() -> [JointPose; 1] {
+        [JointPose::new(
+            Vec3::Y * 1.6,
+            Quat::IDENTITY,
+            Quat::IDENTITY,
+        )]
+    }
+
+    #[test]
+    fn a_target_in_front_needs_no_turn() {
+        let mut joints = head();
+        let report = solve_aim(
+            &mut joints,
+            &AimAxis::default(),
+            Vec3::new(0.0, 1.6, 5.0),
+            &[],
+            &AimSettings::default(),
+            None,
+        );
+        assert!(report.miss < 1e-6 && !report.clamped);
+        assert!(joints[0].rotation.abs_diff_eq(Quat::IDENTITY, 1e-6));
+    }
+
+    #[test]
+    fn target_on_the_eye_keeps_the_pose() {
+        let mut joints = head();
+        let axis = AimAxis {
+            offset: Vec3::new(0.03, 0.05, 0.08),
+            ..AimAxis::default()
+        };
+        let eye = Vec3::new(0.03, 1.65, 0.08);
+        let report = solve_aim(&mut joints, &axis, eye, &[], &AimSettings::default(), None);
+        assert!(report.target_at_eye && report.direction.is_none());
+        assert_eq!(joints, head());
+    }
+
+    #[test]
+    fn up_parallel_to_forward_is_refused() {
+        let axis = AimAxis {
+            up: Vec3::Z * 2.0,
+            ..AimAxis::default()
+        };
+        assert_eq!(axis.frame(), None);
+        let mut joints = head();
+        let report = solve_aim(
+            &mut joints,
+            &axis,
+            Vec3::X,
+            &[],
+            &AimSettings::default(),
+            None,
+        );
+        assert_eq!(report.direction, None);
+        assert_eq!(joints, head());
+    }
+
+    #[test]
+    fn non_finite_target_keeps_the_pose() {
+        let mut joints = head();
+        let report = solve_aim(
+            &mut joints,
+            &AimAxis::default(),
+            Vec3::new(f32::NAN, 0.0, 1.0),
+            &[],
+            &AimSettings::default(),
+            None,
+        );
+        assert!(report.non_finite_input);
+        assert_eq!(joints, head());
+    }
+
+    #[test]
+    fn an_offset_ray_passes_through_the_target() {
+        let axis = AimAxis {
+            offset: Vec3::new(0.04, 0.06, 0.09),
+            ..AimAxis::default()
+        };
+        for target in [
+            Vec3::new(1.0, 2.0, 0.5),
+            Vec3::new(-0.5, 1.0, 0.3),
+            Vec3::new(0.2, 1.7, -2.0),
+        ] {
+            let mut joints = head();
+            let report = solve_aim(
+                &mut joints,
+                &axis,
+                target,
+                &[],
+                &AimSettings::default(),
+                None,
+            );
+            let distance = target.distance(joints[0].position);
+            assert!(
+                report.miss <= 1e-4 * distance,
+                "{target}: missed by {}",
+                report.miss
+            );
+        }
+    }
+
+    #[test]
+    fn a_zero_length_offset_is_the_joint_itself() {
+        let mut joints = head();
+        let report = solve_aim(
+            &mut joints,
+            &AimAxis::default(),
+            Vec3::new(0.0, 1.6, 0.0) + Vec3::new(1.0, -1.0, 1.0),
+            &[],
+            &AimSettings::default(),
+            None,
+        );
+        assert!(report.miss < 1e-5 && !report.unreachable);
+    }
+
+    #[test]
+    fn clamp_holds_for_a_target_behind() {
+        let cone = 60f32.to_radians();
+        let settings = AimSettings {
+            clamp: AimClamp::cone(cone),
+            ..AimSettings::default()
+        };
+        let mut joints = head();
+        let target = Vec3::new(0.5, 1.6, -3.0);
+        let report = solve_aim(
+            &mut joints,
+            &AimAxis::default(),
+            target,
+            &[],
+            &settings,
+            None,
+        );
+        let turned = (joints[0].rotation * Vec3::Z).angle_between(Vec3::Z);
+        assert!(report.clamped);
+        assert!((turned - cone).abs() < 1e-4, "turned {turned}");
+    }
+
+    #[test]
+    fn a_yaw_pitch_box_clamps_each_angle() {
+        let settings = AimSettings {
+            clamp: AimClamp {
+                yaw: 30f32.to_radians(),
+                pitch: 10f32.to_radians(),
+                ..AimClamp::NONE
+            },
+            ..AimSettings::default()
+        };
+        let mut joints = head();
+        let target = Vec3::new(3.0, 4.6, 3.0);
+        solve_aim(
+            &mut joints,
+            &AimAxis::default(),
+            target,
+            &[],
+            &settings,
+            None,
+        );
+        let aim = joints[0].rotation * Vec3::Z;
+        let yaw = aim.x.atan2(aim.z).to_degrees();
+        let pitch = aim.y.asin().to_degrees();
+        assert!(
+            (yaw - 30.0).abs() < 1e-3 && (pitch - 10.0).abs() < 1e-3,
+            "{yaw} {pitch}"
+        );
+    }
+
+    #[test]
+    fn speed_limit_holds() {
+        let step = 2f32.to_radians();
+        let settings = AimSettings {
+            max_step: step,
+            ..AimSettings::default()
+        };
+        let mut previous = None;
+        let mut last = Vec3::Z;
+        for _ in 0..20 {
+            let mut joints = head();
+            let report = solve_aim(
+                &mut joints,
+                &AimAxis::default(),
+                Vec3::new(3.0, 1.6, 0.0),
+                &[],
+                &settings,
+                previous,
+            );
+            previous = report.direction;
+            let aim = joints[0].rotation * Vec3::Z;
+            assert!(aim.angle_between(last) <= step + 1e-5);
+            last = aim;
+        }
+        assert!((last.angle_between(Vec3::Z) - 20.0 * step).abs() < 1e-4);
+    }
+
+    #[test]
+    fn shares_follow_the_weights_and_sum_to_the_turn() {
+        // Spine, chest, neck, head on a vertical line; a far target 60
+        // degrees to the left at eye height.
+        let heights = [1.0, 1.2, 1.45, 1.6];
+        let mut joints =
+            heights.map(|y| JointPose::new(Vec3::Y * y, Quat::IDENTITY, Quat::IDENTITY));
+        let target = Vec3::new(60f32.to_radians().sin(), 0.0, 60f32.to_radians().cos()) * 1000.0
+            + Vec3::Y * 1.6;
+        let report = solve_aim(
+            &mut joints,
+            &AimAxis::default(),
+            target,
+            &[],
+            &AimSettings::default(),
+            None,
+        );
+        assert!(report.miss < 1e-4 * 1000.0);
+        let angles: Vec<f32> = joints
+            .iter()
+            .map(|joint| {
+                joint
+                    .local_rotation()
+                    .angle_between(Quat::IDENTITY)
+                    .to_degrees()
+            })
+            .collect();
+        let total: f32 = angles.iter().sum();
+        assert!((total - 60.0).abs() < 0.01, "{angles:?}");
+        for (angle, share) in angles.iter().zip([1.0, 2.0, 3.0, 4.0]) {
+            assert!((angle - 6.0 * share).abs() < 0.01, "{angles:?}");
+        }
+    }
+
+    #[test]
+    fn a_target_orbiting_never_flips_the_aim() {
+        // A target circling the head in planes from level to through the
+        // up axis: a free head follows it all round without a flip (a flip
+        // is a half turn between frames, 360 times the target's step; near
+        // the poles a yaw turns faster than the target moves, and the
+        // blend into the shortest arc keeps that under 10 times) and never
+        // rolls over while it looks about level.
+        let step_angle = 0.5f32.to_radians();
+        for tilt in [0.0f32, 30.0, 60.0, 85.0, 90.0] {
+            let mut previous = None;
+            let mut last: Option<Quat> = None;
+            let mut worst = 0.0f32;
+            let tilt = tilt.to_radians();
+            for step in 0..=720 {
+                let angle = step as f32 * step_angle;
+                let around =
+                    Quat::from_rotation_x(-tilt) * Vec3::new(angle.sin(), 0.0, angle.cos());
+                let mut joints = head();
+                let report = solve_aim(
+                    &mut joints,
+                    &AimAxis::default(),
+                    Vec3::Y * 1.6 + around * 2.0,
+                    &[],
+                    &AimSettings::default(),
+                    previous,
+                );
+                assert!(report.miss < 1e-4 * 2.0, "missed by {}", report.miss);
+                previous = report.direction;
+                let rotation = joints[0].rotation;
+                let aim = rotation * Vec3::Z;
+                if aim.y.abs() < 0.5 {
+                    assert!((rotation * Vec3::Y).y > 0.0, "rolled over at {angle}");
+                }
+                if let Some(last) = last {
+                    worst = worst.max(last.angle_between(rotation) / step_angle);
+                }
+                last = Some(rotation);
+            }
+            println!(
+                "tilt {:.0}: worst turn {worst:.2}x the target's step",
+                tilt.to_degrees()
+            );
+            assert!(
+                worst < 10.0,
+                "tilt {}: a jump of {worst}x",
+                tilt.to_degrees()
+            );
+        }
+    }
+
+    #[test]
+    fn a_clamped_chain_swaps_sides_once_per_pass_behind() {
+        // Chest, neck and head clamped to 80 degrees; a target circling
+        // level: behind, the aim holds its side, then swaps once.
+        let mut previous = None;
+        let settings = AimSettings {
+            clamp: AimClamp::cone(80f32.to_radians()),
+            ..AimSettings::default()
+        };
+        let mut swaps = 0;
+        let mut side = 0.0f32;
+        for step in 0..=1440 {
+            let angle = (step as f32 * 0.5).to_radians();
+            let mut joints = [1.2, 1.45, 1.6]
+                .map(|y| JointPose::new(Vec3::Y * y, Quat::IDENTITY, Quat::IDENTITY));
+            let target = Vec3::new(angle.sin(), 0.0, angle.cos()) * 3.0 + Vec3::Y * 1.6;
+            let report = solve_aim(
+                &mut joints,
+                &AimAxis::default(),
+                target,
+                &[],
+                &settings,
+                previous,
+            );
+            previous = report.direction;
+            let aim = joints[2].rotation * Vec3::Z;
+            assert!(aim.angle_between(Vec3::Z) <= 80f32.to_radians() + 1e-3);
+            let now = aim.x.signum();
+            if aim.x.abs() > 0.5 && now != side {
+                if side != 0.0 {
+                    swaps += 1;
+                }
+                side = now;
+            }
+        }
+        // Two revolutions: the target passes in front twice and behind twice.
+        println!("side swaps over two revolutions: {swaps}");
+        assert!(swaps <= 4, "{swaps} swaps");
+    }
+}
