@@ -55,7 +55,7 @@ impl AimAxis {
     pub fn frame(&self) -> Option<(Vec3, Vec3, Vec3)> {
         let forward = direction(self.forward)?;
         let across = self.up - forward * forward.dot(self.up);
-        if !(across.length() > 1e-3 * self.up.length()) {
+        if across.length() <= 1e-3 * self.up.length() {
             return None;
         }
         let up = direction(across)?;
@@ -325,7 +325,7 @@ fn clamp_direction(aim: Vec3, (forward, up, right): (Vec3, Vec3, Vec3), clamp: &
 
 /// `aim` moved from `from` by at most `max_step` radians (both unit).
 fn limit_step(aim: Vec3, from: Vec3, max_step: f32, up: Vec3) -> Vec3 {
-    if !(max_step < PI) {
+    if max_step.is_nan() || max_step >= PI {
         return aim;
     }
     let angle = from.angle_between(aim);
