@@ -27,7 +27,9 @@ mod schedule;
 pub mod solvers;
 mod timings;
 
-pub use chains::{CcdIk, ChainsPlugin, IkChainState, IkJointLimit, IkPole, IkTarget, TwoBoneIk};
+pub use chains::{
+    AimIk, CcdIk, ChainsPlugin, IkChainState, IkJointLimit, IkPole, IkTarget, TwoBoneIk,
+};
 pub use ik_gizmos_hidden::IkGizmosHidden;
 pub use plugins::IkPlugin;
 pub use pose_ledger::PreIkPose;
@@ -37,7 +39,9 @@ pub use timings::IkTimings;
 
 /// Everything a typical user needs: `use bevy_ik_rig::prelude::*;`.
 pub mod prelude {
-    pub use crate::chains::{CcdIk, IkChainState, IkJointLimit, IkPole, IkTarget, TwoBoneIk};
+    pub use crate::chains::{
+        AimIk, CcdIk, IkChainState, IkJointLimit, IkPole, IkTarget, TwoBoneIk,
+    };
     pub use crate::foot_planting::{
         BoneRef, FootPlanting, FootPlantingLeg, FootPlantingPlugin, FootPlantingState, GroundQuery,
         HeightField, HeightFieldGround,
@@ -51,6 +55,6 @@ pub mod prelude {
         HumanoidBone, HumanoidMap, Retarget, RetargetRecorder, RetargetState,
     };
     pub use crate::schedule::IkSystems;
-    pub use crate::solvers::{AimMethod, JointLimit};
+    pub use crate::solvers::{AimAxis, AimClamp, AimMethod, JointLimit};
     pub use crate::timings::IkTimings;
 }

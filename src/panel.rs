@@ -135,6 +135,7 @@ fn rig_section(ui: &mut egui::Ui, rig: &mut IkRig) {
             IkSolverKind::Analytic => "two-bone",
             IkSolverKind::Ccd => "CCD",
         },
+        IkRigSettings::Aim(_) => "aim",
         IkRigSettings::FootPlanting(_) => "foot planting",
         IkRigSettings::Retarget(_) => "retarget",
     };
@@ -144,6 +145,7 @@ fn rig_section(ui: &mut egui::Ui, rig: &mut IkRig) {
         .show(ui, |ui| {
             match &mut rig.settings {
                 IkRigSettings::Chain(chain) => chain_fields(ui, chain),
+                IkRigSettings::Aim(aim) => aim_fields(ui, aim),
                 IkRigSettings::FootPlanting(feet) => foot_planting_fields(ui, feet),
                 IkRigSettings::Retarget(retarget) => retarget_fields(ui, retarget),
             }
@@ -241,6 +243,66 @@ fn limit_fields(ui: &mut egui::Ui, joint: &mut JointLimitSetting) {
             }
         });
     }
+}
+
+fn aim_fields(ui: &mut egui::Ui, settings: &mut AimRigSettings) {
+    let aim = &mut settings.aim;
+    ui.horizontal(|ui| {
+        ui.checkbox(&mut aim.enabled, "enabled");
+        ui.checkbox(&mut settings.show_gizmos, "gizmos");
+    });
+    number(ui, "weight", &mut aim.weight, 0.01, 0.0..=1.0);
+    degrees(ui, "clamp cone", &mut aim.clamp.cone, 0.0..=180.0);
+    degrees(ui, "clamp yaw", &mut aim.clamp.yaw, 0.0..=180.0);
+    degrees(ui, "clamp pitch", &mut aim.clamp.pitch, 0.0..=90.0);
+    ui.horizontal(|ui| {
+        let mut limited = aim.max_speed.is_finite();
+        if ui.checkbox(&mut limited, "speed limit").changed() {
+            aim.max_speed = if limited {
+                360f32.to_radians()
+            } else {
+                f32::INFINITY
+            };
+        }
+        if limited {
+            let mut per_second = aim.max_speed.to_degrees();
+            if ui
+                .add(
+                    egui::DragValue::new(&mut per_second)
+                        .speed(1.0)
+                        .range(0.0..=3600.0)
+                        .suffix(" deg/s"),
+                )
+                .changed()
+            {
+                aim.max_speed = per_second.to_radians();
+            }
+        }
+    });
+    let joints = aim.chain_length.max(1);
+    if aim.shares.len() != joints {
+        // Shown as the default shares, which an edit then makes explicit.
+        let defaults: Vec<f32> = (0..joints)
+            .map(|index| crate::solvers::default_aim_share(index, joints))
+            .collect();
+        let mut shown = defaults.clone();
+        share_fields(ui, &mut shown);
+        if shown != defaults {
+            aim.shares = shown;
+        }
+    } else {
+        share_fields(ui, &mut aim.shares);
+    }
+}
+
+/// Each joint's share of an aim's turn, root first.
+fn share_fields(ui: &mut egui::Ui, shares: &mut [f32]) {
+    ui.horizontal_wrapped(|ui| {
+        ui.label("shares");
+        for share in shares {
+            ui.add(egui::DragValue::new(share).speed(0.05).range(0.0..=100.0));
+        }
+    });
 }
 
 fn foot_planting_fields(ui: &mut egui::Ui, feet: &mut FootPlantingSettings) {
@@ -354,6 +416,9 @@ fn status_lines(ui: &mut egui::Ui, status: &IkRigStatus) {
     }
     if let Some(iterations) = status.iterations {
         line += &format!("   iterations {iterations}");
+    }
+    if status.clamped == Some(true) {
+        line += "   clamped";
     }
     if let Some(offset) = status.pelvis_offset {
         line += &format!("   pelvis {offset:+.4}");

@@ -46,9 +46,15 @@ pub enum IkProblem {
     /// world units, or of the reach of a chain under 1 mm): it has no
     /// direction.
     ZeroLengthBone,
-    /// The target sits on the chain's root joint: there is no direction to
-    /// aim in.
+    /// The target sits on the chain's root joint (an [`AimIk`]'s: on its
+    /// ray's origin): there is no direction to aim in.
+    ///
+    /// [`AimIk`]: crate::chains::AimIk
     TargetAtRoot,
+    /// An [`AimIk`](crate::chains::AimIk)'s target is nearer its joint than
+    /// its ray passes (the eye's or muzzle's offset is larger than the
+    /// target's distance): the ray is pointed along the direction instead.
+    AimTargetTooClose,
     /// The solver produced a non-finite rotation; nothing was written.
     NonFiniteResult,
     /// A field of the component is NaN, infinite or out of range.
@@ -113,7 +119,10 @@ impl IkProblem {
                 "a bone of the chain is of about zero length (two joints at about the same place), so it has no direction to turn: a two-bone chain only aims, a CCD chain turns only its other joints; scale the rig up or give the chain other joints".into()
             }
             Self::TargetAtRoot => {
-                "the target sits on the chain's root joint, so there is no direction to aim in".into()
+                "the target sits on the chain's root joint (an AimIk's: on its eye), so there is no direction to aim in; the animated pose is kept".into()
+            }
+            Self::AimTargetTooClose => {
+                "its target is nearer the joint than the aim ray passes (the offset is larger than the target's distance), so no ray from the offset can pass through it; it is aimed along the direction instead: move the target away or shorten `axis.offset`".into()
             }
             Self::NonFiniteResult => {
                 "the solver produced a non-finite rotation; nothing was written (please report this)".into()

@@ -19,6 +19,10 @@ pub enum IkSystems {
     /// pelvis and legs, before the chains so arms solve against the
     /// lowered body.
     FootPlanting,
+    /// Aims [`AimIk`](crate::chains::AimIk) chains (heads, spines,
+    /// weapons): after the feet are planted, before the other chains, so
+    /// arms reach from the turned body.
+    Aim,
     /// Solves [`CcdIk`](crate::chains::CcdIk) chains, then
     /// [`TwoBoneIk`](crate::chains::TwoBoneIk) chains (so a limb whose root
     /// hangs from a CCD spine solves against the spine's new pose).
@@ -33,6 +37,7 @@ pub(crate) fn configure_ik_sets(app: &mut App) {
         (
             IkSystems::Retarget,
             IkSystems::FootPlanting,
+            IkSystems::Aim,
             IkSystems::Solve,
         )
             .chain()

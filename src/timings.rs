@@ -21,6 +21,8 @@ pub struct IkTimings {
     pub retarget: Duration,
     /// [`IkSystems::FootPlanting`].
     pub foot_planting: Duration,
+    /// [`IkSystems::Aim`] (every `AimIk` chain).
+    pub aim: Duration,
     /// [`IkSystems::Solve`] (every `TwoBoneIk` and `CcdIk` chain).
     pub solve: Duration,
 }
@@ -28,7 +30,7 @@ pub struct IkTimings {
 impl IkTimings {
     /// All IK work of the frame.
     pub fn total(&self) -> Duration {
-        self.retarget + self.foot_planting + self.solve
+        self.retarget + self.foot_planting + self.aim + self.solve
     }
 }
 
@@ -37,6 +39,7 @@ impl IkTimings {
 pub(crate) enum IkPhase {
     Retarget,
     FootPlanting,
+    Aim,
     Solve,
 }
 
@@ -49,6 +52,7 @@ pub(crate) fn record_ik_time(timings: Option<ResMut<IkTimings>>, phase: IkPhase,
     match phase {
         IkPhase::Retarget => timings.retarget += spent,
         IkPhase::FootPlanting => timings.foot_planting += spent,
+        IkPhase::Aim => timings.aim += spent,
         IkPhase::Solve => timings.solve += spent,
     }
 }

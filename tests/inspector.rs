@@ -340,3 +340,53 @@ fn edits_reach_the_components_and_the_pose() {
     assert!(inspector_of(app).rig(scene.arm, IkRigKind::Chain).is_none());
     assert_all_transforms_finite(app);
 }
+
+/// An `AimIk` shows in the rig list with its status, and an edit to its
+/// clamp reaches the component and the pose.
+#[test]
+fn aim_chains_show_and_edit() {
+    let mut app = headless_app_with(|app| {
+        app.add_plugins(IkInspectorPlugin);
+    });
+    let world = app.world_mut();
+    let bones = spawn_bones(world, None, &[Vec3::Y * 1.6]);
+    let head = bones[0];
+    world.entity_mut(head).insert(AimIk {
+        target: IkTarget::Position(Vec3::new(3.0, 1.6, 0.0)),
+        ..default()
+    });
+    app.update();
+    app.update();
+    let inspector = app.world().resource::<IkInspector>();
+    let rig = inspector
+        .rig(head, IkRigKind::Aim)
+        .expect("the aim chain is listed");
+    assert_eq!(rig.status.clamped, Some(false));
+    assert!(rig.status.error.unwrap() < 1e-4);
+    // Clamp it to 30 degrees from the panel's model.
+    let mut inspector = app.world_mut().resource_mut::<IkInspector>();
+    let rig = inspector.rig_mut(head, IkRigKind::Aim).unwrap();
+    let IkRigSettings::Aim(settings) = &mut rig.settings else {
+        panic!("an aim row holds aim settings");
+    };
+    settings.aim.clamp = AimClamp::cone(30f32.to_radians());
+    app.update();
+    app.update();
+    assert_eq!(
+        app.world().get::<AimIk>(head).unwrap().clamp.cone,
+        30f32.to_radians()
+    );
+    let turned = app
+        .world()
+        .get::<Transform>(head)
+        .unwrap()
+        .rotation
+        .angle_between(Quat::IDENTITY);
+    assert!((turned - 30f32.to_radians()).abs() < 1e-3, "{turned}");
+    let rig = app
+        .world()
+        .resource::<IkInspector>()
+        .rig(head, IkRigKind::Aim)
+        .unwrap();
+    assert_eq!(rig.status.clamped, Some(true));
+}

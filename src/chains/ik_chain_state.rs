@@ -1,5 +1,6 @@
 use bevy::ecs::component::Component;
 use bevy::ecs::entity::Entity;
+use bevy::math::Vec3;
 use bevy::prelude::ReflectComponent;
 use bevy::reflect::Reflect;
 
@@ -27,7 +28,22 @@ pub struct IkChainState {
     pub(crate) follower: PoseLedger,
     error: f32,
     iterations: u32,
+    /// An [`AimIk`](super::AimIk)'s aim as last solved (speed limit,
+    /// hysteresis).
+    pub(crate) aim: AimMemory,
     pub(crate) log: ProblemLog,
+}
+
+/// What an aim chain remembers from one frame to the next.
+#[derive(Reflect, Clone, Copy, Debug, Default, PartialEq)]
+pub(crate) struct AimMemory {
+    /// The direction aimed in, in the end bone's animated frame.
+    pub direction: Option<Vec3>,
+    /// The clamp or the speed limit held the aim back.
+    pub clamped: bool,
+    /// The ray's origin and forward axis in the animated pose (world): what
+    /// the clamp is measured from.
+    pub animated_ray: Option<(Vec3, Vec3)>,
 }
 
 impl Default for IkChainState {
@@ -39,6 +55,7 @@ impl Default for IkChainState {
             follower: PoseLedger::default(),
             error: f32::INFINITY,
             iterations: 0,
+            aim: AimMemory::default(),
             log: ProblemLog::default(),
         }
     }
@@ -46,7 +63,9 @@ impl Default for IkChainState {
 
 impl IkChainState {
     /// Distance from the end joint to the target after the last solve
-    /// (at full weight; world units). Infinite before the first solve.
+    /// (at full weight; world units); for an [`AimIk`](super::AimIk), the
+    /// target's distance from its aim ray as written. Infinite before the
+    /// first solve.
     pub fn error(&self) -> f32 {
         self.error
     }
@@ -54,6 +73,19 @@ impl IkChainState {
     /// CCD sweeps used by the last solve (0 for two-bone chains).
     pub fn iterations(&self) -> u32 {
         self.iterations
+    }
+
+    /// An [`AimIk`](super::AimIk) was held back by its clamp or its speed
+    /// limit last frame (so `error()` is not 0 by design).
+    pub fn aim_clamped(&self) -> bool {
+        self.aim.clamped
+    }
+
+    /// An [`AimIk`](super::AimIk)'s ray as the animation posed it last
+    /// frame (origin and direction, world space): what its clamp is
+    /// measured from (drawn as the clamp's cone by the debug gizmos).
+    pub fn aim_animated_ray(&self) -> Option<(Vec3, Vec3)> {
+        self.aim.animated_ray
     }
 
     /// What went wrong in the last frame, if anything.

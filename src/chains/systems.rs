@@ -89,7 +89,7 @@ pub(crate) fn solve_ccd_chains(
 /// solves each batch with `solve_batch` (which queues the batch's writes),
 /// then writes the queued rotations, in chain order. True when a chain's
 /// joints changed (see [`ChainOverlaps`]).
-fn solve_chains_in_batches<C: Component, B: Default + Send + TaskScratch, S: Send>(
+pub(super) fn solve_chains_in_batches<C: Component, B: Default + Send + TaskScratch, S: Send>(
     chains: &mut Query<(Entity, &C, &mut IkChainState)>,
     scratch: &mut ChainScratch<C, B, S>,
     writer: &mut PoseWriter,
@@ -127,7 +127,7 @@ fn solve_chains_in_batches<C: Component, B: Default + Send + TaskScratch, S: Sen
 }
 
 /// What every solve task's scratch has: the set-up scratch.
-trait TaskScratch {
+pub(super) trait TaskScratch {
     fn set_up(&mut self) -> &mut SetUpScratch;
 }
 
@@ -147,9 +147,9 @@ impl TaskScratch for TwoBoneBatch {
 /// component, its state and its frame's scratch.
 pub(crate) struct ChainItem<'a, C, S> {
     end: Entity,
-    ik: &'a C,
-    state: &'a mut IkChainState,
-    frame: &'a mut ChainFrame<S>,
+    pub(super) ik: &'a C,
+    pub(super) state: &'a mut IkChainState,
+    pub(super) frame: &'a mut ChainFrame<S>,
 }
 
 /// What a chain needs between the passes of one frame (`S`: the solver's
@@ -172,10 +172,17 @@ pub(crate) struct ChainFrame<S> {
 
 /// A chain's follower bone as found this frame.
 #[derive(Clone, Copy)]
-struct FollowerFrame {
+pub(super) struct FollowerFrame {
     local: Transform,
     parent: WorldPose,
     end: JointPose,
+}
+
+impl SetUpScratch {
+    /// Starts a batch: no chain of it is under a non-uniform scale yet.
+    pub(super) fn clear_scaled(&mut self) {
+        self.scaled_len = 0;
+    }
 }
 
 /// A task's scratch for setting chains up, batch after batch.
@@ -199,6 +206,23 @@ impl<S> Default for ChainFrame<S> {
             scaled: None,
             follower: None,
         }
+    }
+}
+
+impl<S> ChainFrame<S> {
+    /// The chain's world poses: as set up (pre-IK), or as solved.
+    pub(super) fn poses(&self) -> &[JointPose] {
+        &self.poses
+    }
+
+    pub(super) fn poses_mut(&mut self) -> &mut [JointPose] {
+        &mut self.poses
+    }
+
+    /// The entity whose non-uniform or mirroring scale is on or above the
+    /// chain, if one is.
+    pub(super) fn scaled_entity(&self) -> Option<Entity> {
+        self.scaled.map(|(entity, _)| entity)
     }
 }
 
@@ -241,7 +265,7 @@ impl<C, B, S> Default for ChainScratch<C, B, S> {
 /// changed since the system last ran: when none was (the usual frame), the
 /// chains' constraints are not checked joint by joint.
 #[derive(Clone, Copy)]
-struct JointLimits<'a, 'w, 's> {
+pub(super) struct JointLimits<'a, 'w, 's> {
     limits: &'a Query<'w, 's, Ref<'static, IkJointLimit>>,
     any_changed: bool,
 }
@@ -536,7 +560,7 @@ fn apply_two_bone_solution(
 
 /// What the solve systems read of a chain's component, whichever its
 /// solver.
-trait ChainComponent: Component {
+pub(super) trait ChainComponent: Component {
     /// The component's name, for messages.
     const NAME: &'static str;
     /// Bones between the end joint and the chain's root joint.
@@ -582,7 +606,7 @@ chain_component!(CcdIk, |ik: &CcdIk| ik.chain_length.max(1));
 /// Steps 1 to 3, the settings checked, and where the target is (and the
 /// end joint's world rotation to take, if any); `None` when the chain is
 /// off (its pre-IK pose stays).
-fn begin_set_up<C: ChainComponent, S>(
+pub(super) fn begin_set_up<C: ChainComponent, S>(
     chain: &mut ChainItem<'_, C, S>,
     set_up: &mut SetUpScratch,
     hierarchy: &HierarchyReader,
@@ -607,7 +631,7 @@ fn begin_set_up<C: ChainComponent, S>(
 
 /// Records the frame's outcome and warns once per problem. A problem that
 /// stopped the solve queued nothing: the chain keeps its pre-IK pose.
-fn conclude<C: ChainComponent, S>(
+pub(super) fn conclude<C: ChainComponent, S>(
     chain: &mut ChainItem<'_, C, S>,
     outcome: Result<Option<IkProblem>, IkProblem>,
     hierarchy: &HierarchyReader,
@@ -657,6 +681,7 @@ fn begin_chain<C, S>(
         state.constraints.clear();
         state.limit_problem = None;
         set_up.rebuilt = true;
+        state.aim = Default::default();
         for &entity in entities.iter() {
             let transform = hierarchy
                 .transforms
@@ -803,7 +828,7 @@ fn resolve_target(
 /// Step 4: blends each joint's solved local rotation (from `poses`, the
 /// solved world poses) with its pre-IK one and queues it, when every one
 /// of them is finite.
-fn write_blended(
+pub(super) fn write_blended(
     state: &mut IkChainState,
     poses: &[JointPose],
     weight: f32,

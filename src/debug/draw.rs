@@ -8,7 +8,7 @@ use bevy::math::{Isometry3d, Quat, Vec3};
 use bevy::transform::components::{GlobalTransform, Transform};
 
 use super::{IkDebugSettings, IkGizmos};
-use crate::chains::{CcdIk, IkChainState, IkPole, IkTarget, TwoBoneIk};
+use crate::chains::{AimIk, CcdIk, IkChainState, IkPole, IkTarget, TwoBoneIk};
 use crate::foot_planting::{FootPlanting, FootPlantingState};
 use crate::ik_gizmos_hidden::IkGizmosHidden;
 use crate::retarget::{HumanoidBone, RetargetState, direction_child};
@@ -104,6 +104,66 @@ pub(super) fn draw_chains(
         }
         if settings.limits {
             draw_limits(&mut gizmos, state, &globals, &locals, reach * 0.12);
+        }
+    }
+}
+
+/// Each [`AimIk`]: its bones, its ray from the eye to the target's
+/// distance (green when it passes through the target, red when the clamp
+/// holds it back), the target, and the clamp's cone about the animated ray.
+pub(super) fn draw_aims(
+    mut gizmos: Gizmos<IkGizmos>,
+    settings: Res<IkDebugSettings>,
+    aims: Chains<AimIk>,
+    globals: Query<&GlobalTransform>,
+) {
+    for (ik, state) in &aims {
+        let Some(end) = state.joints().last().and_then(|end| globals.get(end).ok()) else {
+            continue;
+        };
+        let Some((forward, _, _)) = ik.axis.frame() else {
+            continue;
+        };
+        if settings.bones {
+            let positions = state
+                .joints()
+                .filter_map(|joint| Some(globals.get(joint).ok()?.translation()));
+            gizmos.linestrip(positions, BONE);
+        }
+        let rotation = end.rotation();
+        let eye = end.translation() + rotation * ik.axis.offset;
+        let target = match ik.target {
+            IkTarget::Entity(entity) => globals.get(entity).ok().map(|t| t.translation()),
+            IkTarget::Position(position) => Some(position),
+        }
+        .filter(|target| target.is_finite());
+        let length = target.map_or(1.0, |target| target.distance(eye).max(1e-3));
+        if settings.targets {
+            let color = if state.aim_clamped() { MISSED } else { REACHED };
+            gizmos.line(eye, eye + rotation * forward * length, color);
+            if let Some(target) = target {
+                gizmos.sphere(Isometry3d::from_translation(target), length * 0.02, TARGET);
+            }
+        }
+        let cone = ik.clamp.cone;
+        if settings.limits
+            && cone < core::f32::consts::FRAC_PI_2 * 0.99
+            && let Some((origin, animated)) = state.aim_animated_ray()
+        {
+            // The cone's rim a third of the way to the target, at most
+            // 35 cm out (a head's cone, not a lampshade round the scene).
+            let reach = (length / 3.0).min(0.35);
+            let centre = origin + animated * reach * cone.cos();
+            let radius = reach * cone.sin();
+            let across = animated.any_orthonormal_vector();
+            let rim = Quat::from_rotation_arc(Vec3::Z, animated);
+            gizmos.circle(Isometry3d::new(centre, rim), radius, LIMIT);
+            for turn in 0..4 {
+                let spoke =
+                    Quat::from_axis_angle(animated, turn as f32 * core::f32::consts::FRAC_PI_2)
+                        * across;
+                gizmos.line(origin, centre + spoke * radius, LIMIT);
+            }
         }
     }
 }

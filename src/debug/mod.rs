@@ -1,5 +1,6 @@
 //! Debug drawing with Bevy's gizmos (feature `debug`): chain bones, joint
-//! limits, targets, poles and the effector's error; foot planting's ground
+//! limits, targets, poles and the effector's error; aim rays and clamp
+//! cones; foot planting's ground
 //! rays, hits, ankle targets and pelvis offset; a retarget's source and
 //! target limb directions.
 //!
@@ -82,6 +83,7 @@ impl Plugin for IkDebugPlugin {
                 PostUpdate,
                 (
                     draw::draw_chains.run_if(showing(|s| s.bones || s.targets || s.limits)),
+                    draw::draw_aims.run_if(showing(|s| s.bones || s.targets || s.limits)),
                     draw::draw_foot_planting.run_if(showing(|s| s.foot_planting)),
                     draw::draw_retargets.run_if(showing(|s| s.retarget)),
                 )

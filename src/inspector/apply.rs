@@ -4,7 +4,7 @@ use bevy::ecs::system::{Commands, Query, ResMut, SystemParam};
 use bevy::reflect::PartialReflect;
 
 use super::model::*;
-use crate::chains::{CcdIk, IkJointLimit, TwoBoneIk};
+use crate::chains::{AimIk, CcdIk, IkJointLimit, TwoBoneIk};
 use crate::foot_planting::FootPlanting;
 use crate::ik_gizmos_hidden::IkGizmosHidden;
 use crate::retarget::Retarget;
@@ -22,6 +22,7 @@ pub(super) struct SolverStash {
 pub(super) fn apply_inspector_edits(
     mut inspector: ResMut<IkInspector>,
     mut chains: ChainWriter,
+    mut aims: Query<&mut AimIk>,
     mut feet: Query<&mut FootPlanting>,
     mut retargets: Query<&mut Retarget>,
 ) {
@@ -34,6 +35,12 @@ pub(super) fn apply_inspector_edits(
             IkRigSettings::Chain(settings) => {
                 (chains.apply(entity, settings), settings.show_gizmos)
             }
+            IkRigSettings::Aim(settings) => (
+                aims.get_mut(entity)
+                    .map(|mut aim| *aim = settings.aim.clone())
+                    .map_err(|_| gone("AimIk")),
+                settings.show_gizmos,
+            ),
             IkRigSettings::FootPlanting(settings) => (
                 feet.get_mut(entity)
                     .map(|mut rig| rig.apply(&settings.rig))

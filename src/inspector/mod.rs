@@ -26,8 +26,8 @@ mod model;
 mod refresh;
 
 pub use model::{
-    ChainSettings, FootPlantingSettings, IkInspector, IkRig, IkRigKind, IkRigSettings, IkRigStatus,
-    IkSolverKind, JointLimitSetting, JointReadout, RetargetSettings,
+    AimRigSettings, ChainSettings, FootPlantingSettings, IkInspector, IkRig, IkRigKind,
+    IkRigSettings, IkRigStatus, IkSolverKind, JointLimitSetting, JointReadout, RetargetSettings,
 };
 
 use bevy::app::{App, Plugin, PostUpdate};

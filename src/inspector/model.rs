@@ -4,6 +4,7 @@ use bevy::math::Vec3;
 use bevy::prelude::{ReflectDefault, ReflectResource};
 use bevy::reflect::Reflect;
 
+use crate::chains::AimIk;
 use crate::foot_planting::{FootPlanting, LegReport};
 use crate::solvers::JointLimit;
 use crate::timings::IkTimings;
@@ -43,6 +44,8 @@ impl IkInspector {
 pub enum IkRigKind {
     /// A [`TwoBoneIk`](crate::TwoBoneIk) or [`CcdIk`](crate::CcdIk) chain.
     Chain,
+    /// An [`AimIk`] chain.
+    Aim,
     /// A [`FootPlanting`](crate::foot_planting::FootPlanting) rig.
     FootPlanting,
     /// A [`Retarget`](crate::retarget::Retarget).
@@ -84,6 +87,8 @@ impl IkRig {
 pub enum IkRigSettings {
     /// A chain.
     Chain(ChainSettings),
+    /// An aim chain.
+    Aim(AimRigSettings),
     /// A foot-planting rig.
     FootPlanting(FootPlantingSettings),
     /// A retarget.
@@ -95,6 +100,7 @@ impl IkRigSettings {
     pub fn kind(&self) -> IkRigKind {
         match self {
             Self::Chain(_) => IkRigKind::Chain,
+            Self::Aim(_) => IkRigKind::Aim,
             Self::FootPlanting(_) => IkRigKind::FootPlanting,
             Self::Retarget(_) => IkRigKind::Retarget,
         }
@@ -131,6 +137,16 @@ pub struct ChainSettings {
     pub soft_reach: f32,
     /// CCD: each joint's limit (`None`: no [`IkJointLimit`](crate::IkJointLimit)).
     pub limits: Vec<JointLimitSetting>,
+    /// Draw this chain's gizmos.
+    pub show_gizmos: bool,
+}
+
+/// An aim chain's settings: its whole [`AimIk`], written back as it is
+/// edited.
+#[derive(Clone, Debug, PartialEq, Reflect)]
+pub struct AimRigSettings {
+    /// The component as it was read, with the edits.
+    pub aim: AimIk,
     /// Draw this chain's gizmos.
     pub show_gizmos: bool,
 }
@@ -176,6 +192,8 @@ pub struct IkRigStatus {
     pub error: Option<f32>,
     /// CCD sweeps used.
     pub iterations: Option<u32>,
+    /// Aim: the clamp or the speed limit held the aim back.
+    pub clamped: Option<bool>,
     /// What went wrong, in words, if anything.
     pub problem: Option<String>,
     /// Chains: each joint's local rotation.

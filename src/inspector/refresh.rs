@@ -7,7 +7,7 @@ use bevy::platform::collections::HashMap;
 use bevy::transform::components::Transform;
 
 use super::model::*;
-use crate::chains::{CcdIk, IkChainState, IkJointLimit, TwoBoneIk};
+use crate::chains::{AimIk, CcdIk, IkChainState, IkJointLimit, TwoBoneIk};
 use crate::foot_planting::{FootPlanting, FootPlantingState};
 use crate::ik_gizmos_hidden::IkGizmosHidden;
 use crate::problem::IkProblem;
@@ -24,6 +24,7 @@ pub(super) fn refresh_inspector(
     timings: Option<Res<IkTimings>>,
     two_bone: Query<ChainRow<TwoBoneIk>>,
     ccd: Query<ChainRow<CcdIk>>,
+    aims: Query<ChainRow<AimIk>>,
     feet: Query<(
         Entity,
         &FootPlanting,
@@ -80,6 +81,15 @@ pub(super) fn refresh_inspector(
         let mut status = chain_status(state, &transforms, &label);
         status.iterations = Some(state.iterations());
         rigs.push((entity, IkRigSettings::Chain(settings), status));
+    }
+    for (entity, ik, state, hidden) in &aims {
+        let settings = AimRigSettings {
+            aim: ik.clone(),
+            show_gizmos: !hidden,
+        };
+        let mut status = chain_status(state, &transforms, &label);
+        status.clamped = Some(state.aim_clamped());
+        rigs.push((entity, IkRigSettings::Aim(settings), status));
     }
     for (entity, rig, state, hidden) in &feet {
         let settings = FootPlantingSettings {

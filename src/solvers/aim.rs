@@ -167,10 +167,14 @@ pub fn default_aim_share(index: usize, _count: usize) -> f32 {
 
 /// Turns the chain `joints` (root first, the aiming bone last, world
 /// poses) so that the end bone's ray ([`AimAxis`]) passes through `target`
-/// (within 1e-4 x distance when inside the clamp), each joint taking its
-/// share of the turn (`shares`, per joint; empty for
-/// [`default_aim_share`]; the end joint always completes it).
-/// `previous` is last frame's [`AimReport::direction`].
+/// (within 1e-4 x distance), each joint taking its share of the turn
+/// (`shares`, per joint; empty for [`default_aim_share`]; the end joint
+/// always completes it). The aim direction this gives, measured in the
+/// end bone's animated frame, is then clamped and speed-limited
+/// ([`AimSettings`]); where that moves it, the chain is turned instead so
+/// that the end's forward axis lies along the clamped direction exactly
+/// (on the cone's boundary, say). `previous` is last frame's
+/// [`AimReport::direction`].
 ///
 /// ```
 /// # use bevy::math::{Quat, Vec3};
@@ -191,9 +195,10 @@ pub fn solve_aim(
     previous: Option<Vec3>,
 ) -> AimReport {
     let mut report = AimReport::default();
-    let Some((forward, up, right)) = axis.frame() else {
+    let Some(frame) = axis.frame() else {
         return report;
     };
+    let (forward, up, _) = frame;
     if !target.is_finite() || !joints.iter().all(JointPose::is_finite) || !axis.offset.is_finite() {
         report.non_finite_input = true;
         return report;
@@ -202,41 +207,92 @@ pub fn solve_aim(
         return report;
     };
     // The animated frame the turn is measured in.
-    let eye = end.position + end.rotation * axis.offset;
-    let distance = target.distance(eye);
-    let Some(wanted) = direction(target - eye) else {
+    let animated = end.rotation;
+    if direction(target - (end.position + animated * axis.offset)).is_none() {
         report.target_at_eye = true;
         return report;
+    }
+    let mut saved = [JointPose::new(Vec3::ZERO, Quat::IDENTITY, Quat::IDENTITY); SAVED_JOINTS];
+    let mut saved_long = Vec::new();
+    let saved: &mut [JointPose] = if joints.len() <= SAVED_JOINTS {
+        &mut saved[..joints.len()]
+    } else {
+        saved_long.extend_from_slice(joints);
+        &mut saved_long
     };
-    let mut aim = end.rotation.inverse() * wanted;
+    saved.copy_from_slice(joints);
+
+    // The exact aim first; then its direction, clamped and limited.
+    let chain = AimChain { axis, shares };
+    report.unreachable = chain.turn(joints, Goal::Point(target));
+    let solved = joints[joints.len() - 1].rotation * forward;
+    let mut aim = (animated.inverse() * solved).normalize();
     let previous = previous.and_then(direction);
     // Behind the bone, a clamped aim or a chain's share of the turn must
     // pick a side; held, it does not swap sides frame after frame. (A
     // single free joint turns through behind smoothly.)
-    let count = joints.len();
     let narrow = PI - HOLD_BAND;
-    let picks_a_side = count > 1 || settings.clamp.cone < narrow || settings.clamp.yaw < narrow;
+    let picks_a_side =
+        joints.len() > 1 || settings.clamp.cone < narrow || settings.clamp.yaw < narrow;
     if let Some(previous) = previous
         && picks_a_side
         && aim.dot(forward) < -HOLD_BAND.cos()
     {
+        report.held = aim != previous;
         aim = previous;
-        report.held = true;
     }
-    let clamped = clamp_direction(aim, (forward, up, right), &settings.clamp);
+    let clamped = clamp_direction(aim, frame, &settings.clamp);
     let limited = limit_step(clamped, previous.unwrap_or(forward), settings.max_step, up);
-    report.clamped = report.held || limited != aim;
+    let world_up = settings.up.and_then(direction);
+    let end_index = joints.len() - 1;
+    if report.held || limited != aim || clamped != aim {
+        report.clamped = true;
+        report.unreachable = false;
+        joints.copy_from_slice(saved);
+        let toward = animated * limited;
+        chain.turn(joints, Goal::Direction(toward));
+        if let Some(world_up) = world_up {
+            roll_toward(joints, toward, up, world_up);
+        }
+    } else if let Some(world_up) = world_up {
+        let pivot = joints[end_index].position;
+        if let Some(line) = direction(target - pivot) {
+            roll_toward(joints, line, up, world_up);
+        }
+    }
     report.direction = Some(limited);
-    // Aim at the target, or at the point in the clamped direction at the
-    // same distance.
-    let aim_point = if report.clamped {
-        eye + end.rotation * limited * distance
-    } else {
-        target
-    };
+    let end = joints[end_index];
+    report.miss = distance_to_ray(
+        target,
+        end.position + end.rotation * axis.offset,
+        end.rotation * forward,
+    );
+    report
+}
 
-    let share = |index: usize| {
-        let share = shares
+/// Chains up to this long are kept on the stack while they are aimed.
+const SAVED_JOINTS: usize = 16;
+
+/// What a chain's turn aims at.
+#[derive(Clone, Copy)]
+enum Goal {
+    /// The ray passes through this point.
+    Point(Vec3),
+    /// The forward axis lies along this direction (unit).
+    Direction(Vec3),
+}
+
+/// An aim chain's axis and shares, for [`AimChain::turn`].
+struct AimChain<'a> {
+    axis: &'a AimAxis,
+    shares: &'a [f32],
+}
+
+impl AimChain<'_> {
+    /// Joint `index`'s share of the turn, of a chain of `count`.
+    fn share(&self, index: usize, count: usize) -> f32 {
+        let share = self
+            .shares
             .get(index)
             .copied()
             .unwrap_or_else(|| default_aim_share(index, count));
@@ -245,54 +301,65 @@ pub fn solve_aim(
         } else {
             0.0
         }
-    };
-    let mut remaining: f32 = (0..count).map(share).sum();
-    let end_index = count - 1;
-    for index in 0..count {
-        let fraction = if index == end_index || remaining <= 0.0 {
-            1.0
-        } else {
-            share(index) / remaining
+    }
+
+    /// Turns `joints` toward `goal`, each joint its share (of what is left
+    /// when it turns), turret fashion; for a point, the end joint then
+    /// corrects for the ray's offset exactly. `true` when the point is too
+    /// near the end joint for the ray to pass through it.
+    fn turn(&self, joints: &mut [JointPose], goal: Goal) -> bool {
+        let Some((forward, up, _)) = self.axis.frame() else {
+            return false;
         };
-        remaining -= share(index);
+        let count = joints.len();
+        let end_index = count - 1;
+        let mut remaining: f32 = (0..count).map(|index| self.share(index, count)).sum();
+        for index in 0..count {
+            let share = self.share(index, count);
+            let fraction = if index == end_index || remaining <= 0.0 {
+                1.0
+            } else {
+                share / remaining
+            };
+            remaining -= share;
+            let end = joints[end_index];
+            let toward = match goal {
+                Goal::Point(point) => {
+                    direction(point - (end.position + end.rotation * self.axis.offset))
+                }
+                Goal::Direction(toward) => Some(toward),
+            };
+            let Some(toward) = toward else {
+                continue;
+            };
+            let turn = turret_turn(end.rotation * forward, toward, end.rotation * up);
+            let turn = if fraction >= 1.0 {
+                turn
+            } else {
+                Quat::IDENTITY.slerp(turn, fraction).normalize()
+            };
+            rotate_joint(joints, index, turn);
+        }
+        let Goal::Point(point) = goal else {
+            return false;
+        };
+        // The ray's offset from the joint, exactly: the point of the ray at
+        // the aim point's distance from the joint is turned onto it.
         let end = joints[end_index];
-        let eye = end.position + end.rotation * axis.offset;
-        let Some(toward) = direction(aim_point - eye) else {
-            continue;
-        };
-        let turn = turret_turn(end.rotation * forward, toward, end.rotation * up);
-        let turn = if fraction >= 1.0 {
-            turn
-        } else {
-            Quat::IDENTITY.slerp(turn, fraction).normalize()
-        };
-        rotate_joint(joints, index, turn);
+        let ray = end.rotation * forward;
+        let from_pivot = end.rotation * self.axis.offset;
+        let across = from_pivot - ray * ray.dot(from_pivot);
+        let to_point = point - end.position;
+        let along_squared = to_point.length_squared() - across.length_squared();
+        let along = along_squared.max(0.0).sqrt();
+        if along_squared <= 0.0 || along < ray.dot(from_pivot) {
+            return self.axis.offset != Vec3::ZERO;
+        }
+        if let Some(turn) = shortest_arc_between(across + ray * along, to_point) {
+            rotate_joint(joints, end_index, turn);
+        }
+        false
     }
-    // The ray's offset from the joint, exactly: the point of the ray at
-    // the aim point's distance from the joint is turned onto it.
-    let end = joints[end_index];
-    let pivot = end.position;
-    let ray = end.rotation * forward;
-    let from_pivot = end.position + end.rotation * axis.offset - pivot;
-    let across = from_pivot - ray * ray.dot(from_pivot);
-    let to_aim = aim_point - pivot;
-    let along_squared = to_aim.length_squared() - across.length_squared();
-    let along = along_squared.max(0.0).sqrt();
-    if along_squared <= 0.0 || along < ray.dot(from_pivot) {
-        report.unreachable = axis.offset != Vec3::ZERO;
-    } else if let Some(turn) = shortest_arc_between(across + ray * along, to_aim) {
-        rotate_joint(joints, end_index, turn);
-    }
-    if let Some(world_up) = settings.up.and_then(direction) {
-        roll_toward(joints, aim_point, up, world_up);
-    }
-    let end = joints[end_index];
-    report.miss = distance_to_ray(
-        target,
-        end.position + end.rotation * axis.offset,
-        end.rotation * forward,
-    );
-    report
 }
 
 /// `aim` (unit, in the animated frame `forward`, `up`, `right`) clamped to
@@ -366,16 +433,14 @@ fn smoothstep(x: f32) -> f32 {
     x * x * (3.0 - 2.0 * x)
 }
 
-/// Rolls the end joint about its line to `aim_point` (so the ray still
-/// passes through it) to bring its up axis toward `world_up`; the roll
-/// fades out as that line nears `world_up` (between 20 and 5 degrees off
-/// it), where there is no roll to take.
-fn roll_toward(joints: &mut [JointPose], aim_point: Vec3, up: Vec3, world_up: Vec3) {
+/// Rolls the end joint about `line` (unit, through the joint: its line to
+/// the aim point, which then stays on the ray, or its aimed direction) to
+/// bring its up axis toward `world_up`; the roll fades out as `line` nears
+/// `world_up` (between 20 and 5 degrees off it), where there is no roll to
+/// take.
+fn roll_toward(joints: &mut [JointPose], line: Vec3, up: Vec3, world_up: Vec3) {
     let index = joints.len() - 1;
     let end = joints[index];
-    let Some(line) = direction(aim_point - end.position) else {
-        return;
-    };
     let sin = line.cross(world_up).length();
     let (low, high) = (5.0f32.to_radians().sin(), 20.0f32.to_radians().sin());
     let fade = smoothstep((sin - low) / (high - low));

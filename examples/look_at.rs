@@ -1,0 +1,243 @@
+//! Look-at and aim with `AimIk`: one mannequin walks in place, its chest,
+//! neck and head following a target that flies around it (clamped to what
+//! a neck can do, speed-limited, kept level); a second one points a rod
+//! held in its right hand at the same target, chest, shoulder and arm
+//! turning, while its left hand holds the rod's rear end with a
+//! `TwoBoneIk` (the aim runs first, so the hand reaches the rod where the
+//! aim put it).
+//!
+//! `cargo run --example look_at --features demo`
+//! (`-- --screenshot out.png` renders 90 frames, saves a PNG and exits)
+
+#[path = "support/mod.rs"]
+mod support;
+
+use bevy::color::palettes::css;
+use bevy::gltf::GltfAssetLabel;
+use bevy::prelude::*;
+use bevy::world_serialization::{WorldAssetRoot, WorldInstanceReady};
+use bevy_ik_rig::panel::IkPanelPlugin;
+use bevy_ik_rig::prelude::*;
+use support::{
+    ExampleSupportPlugin, OrbitCamera, StatusText, default_plugins, play_below,
+    spawn_camera_and_lights, spawn_help, spawn_status_line,
+};
+
+fn main() {
+    App::new()
+        .add_plugins((
+            default_plugins("bevy_ik_rig: look at"),
+            IkPlugin,
+            IkPanelPlugin,
+            ExampleSupportPlugin,
+        ))
+        .add_systems(Startup, setup)
+        .add_systems(Update, (fly_target, toggle_aim, update_status))
+        .run();
+}
+
+/// The target both characters look and aim at.
+#[derive(Component)]
+struct Flier;
+
+/// Which character a scene holder is.
+#[derive(Component, Clone, Copy, PartialEq)]
+enum Role {
+    Looker,
+    Aimer,
+}
+
+fn setup(
+    mut commands: Commands,
+    asset_server: Res<AssetServer>,
+    mut meshes: ResMut<Assets<Mesh>>,
+    mut materials: ResMut<Assets<StandardMaterial>>,
+) {
+    spawn_camera_and_lights(
+        &mut commands,
+        OrbitCamera {
+            focus: Vec3::new(0.2, 1.3, 0.6),
+            distance: 5.0,
+            yaw: 0.9,
+            pitch: -0.15,
+        },
+    );
+    spawn_help(
+        &mut commands,
+        "drag: orbit   wheel: zoom   A: aim on/off   G: gizmos   P: panel",
+    );
+    spawn_status_line(&mut commands);
+    commands.spawn((
+        Mesh3d(meshes.add(Plane3d::default().mesh().size(30.0, 30.0))),
+        MeshMaterial3d(materials.add(Color::srgb(0.32, 0.36, 0.3))),
+    ));
+    let glow = css::GOLD;
+    commands.spawn((
+        Flier,
+        Mesh3d(meshes.add(Sphere::new(0.06))),
+        MeshMaterial3d(materials.add(StandardMaterial {
+            base_color: glow.into(),
+            emissive: (glow * 3.0).into(),
+            ..default()
+        })),
+        Transform::from_xyz(0.0, 1.6, 1.5),
+    ));
+    let scene = asset_server.load(GltfAssetLabel::Scene(0).from_asset("mannequin.glb"));
+    for (role, x) in [(Role::Looker, -0.7), (Role::Aimer, 0.7)] {
+        commands
+            .spawn((
+                role,
+                WorldAssetRoot(scene.clone()),
+                Transform::from_xyz(x, 0.0, 0.0),
+            ))
+            .observe(set_up_character);
+    }
+}
+
+/// Once a character's scene is in the world: its clip, and its aim.
+#[allow(clippy::too_many_arguments)]
+fn set_up_character(
+    ready: On<WorldInstanceReady>,
+    mut commands: Commands,
+    roles: Query<&Role>,
+    asset_server: Res<AssetServer>,
+    mut graphs: ResMut<Assets<AnimationGraph>>,
+    mut players: Query<(Entity, &mut AnimationPlayer)>,
+    children: Query<&Children>,
+    names: Query<&Name>,
+    flier: Single<Entity, With<Flier>>,
+    mut meshes: ResMut<Assets<Mesh>>,
+    mut materials: ResMut<Assets<StandardMaterial>>,
+) {
+    let root = ready.entity;
+    let Ok(&role) = roles.get(root) else {
+        return;
+    };
+    // The looker walks in place; the aimer stands (the idle clip).
+    let clip = if role == Role::Looker { 0 } else { 1 };
+    let clip = asset_server.load(GltfAssetLabel::Animation(clip).from_asset("mannequin.glb"));
+    play_below(
+        &mut commands,
+        root,
+        clip,
+        &mut graphs,
+        &mut players,
+        &children,
+    );
+    let bone = |name: &str| {
+        children
+            .iter_descendants(root)
+            .find(|entity| names.get(*entity).is_ok_and(|n| n.as_str() == name))
+    };
+    let target = IkTarget::Entity(*flier);
+    match role {
+        Role::Looker => {
+            let Some(head) = bone("head") else { return };
+            // The mannequin's bones rest with no rotation, facing +Z.
+            commands.entity(head).insert(AimIk {
+                target,
+                chain_length: 3, // chest, neck, head
+                axis: AimAxis {
+                    forward: Vec3::Z,
+                    up: Vec3::Y,
+                    offset: Vec3::new(0.0, 0.09, 0.1), // the eyes
+                },
+                clamp: AimClamp {
+                    cone: 80f32.to_radians(),
+                    pitch: 45f32.to_radians(),
+                    ..AimClamp::NONE
+                },
+                world_up: Some(Vec3::Y),
+                max_speed: 300f32.to_radians(),
+                ..default()
+            });
+        }
+        Role::Aimer => {
+            let (Some(right_hand), Some(left_hand)) = (bone("hand.R"), bone("hand.L")) else {
+                return;
+            };
+            // A rod through the right hand along the arm (the hand's -Y; the
+            // arm hangs in the rest pose), held like a rifle: its rear end
+            // runs back under the forearm, where the left hand holds it.
+            // The chest, the shoulder and the arm turn to point it.
+            let (front, back) = (0.45, 0.3);
+            commands.spawn((
+                Mesh3d(meshes.add(Cylinder::new(0.025, front + back))),
+                MeshMaterial3d(materials.add(Color::srgb(0.75, 0.35, 0.1))),
+                Transform::from_xyz(0.0, -0.5 * (front - back), 0.05),
+                ChildOf(right_hand),
+            ));
+            let grip = commands
+                .spawn((
+                    Transform::from_xyz(0.0, back - 0.04, 0.05),
+                    Visibility::default(),
+                    ChildOf(right_hand),
+                ))
+                .id();
+            commands.entity(right_hand).insert(AimIk {
+                target,
+                chain_length: 5, // chest, shoulder, upper arm, forearm, hand
+                axis: AimAxis {
+                    forward: Vec3::NEG_Y,
+                    up: Vec3::X,
+                    offset: Vec3::new(0.0, 0.0, 0.05), // the rod's line
+                },
+                shares: vec![3.0, 0.5, 4.0, 1.0, 0.5],
+                max_speed: 400f32.to_radians(),
+                ..default()
+            });
+            commands.entity(left_hand).insert(TwoBoneIk {
+                target: IkTarget::Entity(grip),
+                pole: Some(IkPole::Direction(Vec3::new(-1.0, -1.0, 0.0))),
+                ..default()
+            });
+        }
+    }
+}
+
+/// The target flies a loop around and over the two characters.
+fn fly_target(time: Res<Time>, mut flier: Single<&mut Transform, With<Flier>>) {
+    let t = time.elapsed_secs() * 0.6;
+    flier.translation = Vec3::new(
+        1.8 * t.sin(),
+        1.6 + 0.5 * (1.7 * t).sin(),
+        1.6 + 0.8 * t.cos(),
+    );
+}
+
+/// A switches every aim on and off.
+fn toggle_aim(keys: Res<ButtonInput<KeyCode>>, mut aims: Query<&mut AimIk>) {
+    if keys.just_pressed(KeyCode::KeyA) {
+        for mut aim in &mut aims {
+            aim.enabled = !aim.enabled;
+        }
+    }
+}
+
+fn update_status(
+    aims: Query<(&AimIk, &IkChainState)>,
+    mut status: Single<&mut Text, With<StatusText>>,
+) {
+    let lines: Vec<String> = aims
+        .iter()
+        .map(|(aim, state)| {
+            format!(
+                "{} joints: {} (miss {:.1} cm){}",
+                aim.chain_length,
+                if !aim.enabled {
+                    "off"
+                } else if state.aim_clamped() {
+                    "clamped"
+                } else {
+                    "on target"
+                },
+                state.error() * 100.0,
+                state
+                    .problem()
+                    .map(|p| format!(", {p:?}"))
+                    .unwrap_or_default()
+            )
+        })
+        .collect();
+    status.0 = lines.join("   ");
+}

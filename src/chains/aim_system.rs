@@ -1,0 +1,187 @@
+//! The [`AimIk`] system: the chains' set-up, batching, blend and write
+//! pass (`systems.rs`), with [`solve_aim`] as the solve.
+
+use bevy::ecs::entity::Entity;
+use bevy::ecs::system::{Local, Query, Res, ResMut};
+use bevy::math::Quat;
+use bevy::platform::time::Instant;
+use bevy::time::Time;
+
+use super::aim_ik::AimIk;
+use super::ik_chain_state::{AimMemory, IkChainState};
+use super::systems::{
+    ChainComponent, ChainItem, ChainScratch, SetUpScratch, TaskScratch, begin_set_up, conclude,
+    solve_chains_in_batches, write_blended,
+};
+use crate::hierarchy::HierarchyReader;
+use crate::pose_ledger::{BoneWrite, PoseWriter, blend_rotation};
+use crate::problem::IkProblem;
+use crate::solvers::{AimSettings, JointPose, solve_aim};
+use crate::timings::{IkPhase, IkTimings, record_ik_time};
+
+/// Aims every [`AimIk`] chain: in batches on the compute threads like the
+/// other chains, each chain set up from its pre-IK pose, aimed, blended by
+/// its weight and queued, then written in one pass.
+pub(crate) fn solve_aim_chains(
+    mut chains: Query<(Entity, &AimIk, &mut IkChainState)>,
+    time: Res<Time>,
+    mut writer: PoseWriter,
+    mut scratch: Local<ChainScratch<AimIk, AimBatch, ()>>,
+    timings: Option<ResMut<IkTimings>>,
+) {
+    let started = Instant::now();
+    let dt = time.delta_secs();
+    solve_chains_in_batches(
+        &mut chains,
+        &mut scratch,
+        &mut writer,
+        |chains, batch, writes, hierarchy| {
+            batch.set_up.clear_scaled();
+            for chain in chains.iter_mut() {
+                let outcome = aim_chain(chain, batch, writes, hierarchy, dt);
+                conclude(chain, outcome, hierarchy);
+            }
+        },
+    );
+    record_ik_time(timings, IkPhase::Aim, started);
+}
+
+/// A task's aim scratch, for one batch after another.
+#[derive(Default)]
+pub(crate) struct AimBatch {
+    set_up: SetUpScratch,
+    /// The chain's pre-IK world poses (what `error()` is measured on).
+    animated: Vec<JointPose>,
+}
+
+impl TaskScratch for AimBatch {
+    fn set_up(&mut self) -> &mut SetUpScratch {
+        &mut self.set_up
+    }
+}
+
+/// Sets up, aims and queues one chain; its warning, if any.
+fn aim_chain(
+    chain: &mut ChainItem<'_, AimIk, ()>,
+    batch: &mut AimBatch,
+    writes: &mut Vec<BoneWrite>,
+    hierarchy: &HierarchyReader,
+    dt: f32,
+) -> Result<Option<IkProblem>, IkProblem> {
+    let Some((target, _)) = begin_set_up(chain, &mut batch.set_up, hierarchy, None)? else {
+        // Off: the next aim starts from the animation.
+        chain.state.aim = AimMemory::default();
+        return Ok(None);
+    };
+    if let Some(scaled) = chain.frame.scaled_entity() {
+        // Under a non-uniform scale the bone's axes are skewed: not aimed.
+        return Err(IkProblem::ScaledJoint(scaled));
+    }
+    let ik = chain.ik;
+    let settings = AimSettings {
+        clamp: ik.clamp,
+        up: ik.world_up,
+        max_step: if ik.max_speed.is_finite() {
+            ik.max_speed * dt
+        } else {
+            f32::INFINITY
+        },
+    };
+    let poses = chain.frame.poses_mut();
+    batch.animated.clear();
+    batch.animated.extend_from_slice(poses);
+    let report = solve_aim(
+        poses,
+        &ik.axis,
+        target,
+        &ik.shares,
+        &settings,
+        chain.state.aim.direction,
+    );
+    if report.non_finite_input {
+        return Err(IkProblem::NonFiniteTarget);
+    }
+    if report.target_at_eye {
+        return Err(IkProblem::TargetAtRoot);
+    }
+    let end = batch.animated[batch.animated.len() - 1];
+    chain.state.aim = AimMemory {
+        direction: report.direction,
+        clamped: report.clamped,
+        animated_ray: ik.axis.frame().map(|(forward, _, _)| {
+            (
+                end.position + end.rotation * ik.axis.offset,
+                end.rotation * forward,
+            )
+        }),
+    };
+    let weight = if ik.weight.is_finite() {
+        ik.weight.clamp(0.0, 1.0)
+    } else {
+        0.0
+    };
+    let miss = if weight >= 1.0 {
+        report.miss
+    } else {
+        written_miss(&batch.animated, chain.frame.poses(), ik, target, weight)
+    };
+    chain.state.set_result(miss, 0);
+    write_blended(chain.state, chain.frame.poses(), weight, None, None, writes)?;
+    Ok(report.unreachable.then_some(IkProblem::AimTargetTooClose))
+}
+
+/// The target's distance from the aim ray of the chain as written: each
+/// joint's pre-IK local rotation (`animated`) blended toward the aimed one
+/// (`aimed`) by `weight`, forward kinematics from the root's parent.
+fn written_miss(
+    animated: &[JointPose],
+    aimed: &[JointPose],
+    ik: &AimIk,
+    target: bevy::math::Vec3,
+    weight: f32,
+) -> f32 {
+    let mut parent_rotation = animated[0].parent_rotation;
+    let mut position = animated[0].position;
+    let mut rotation = Quat::IDENTITY;
+    for (index, (before, after)) in animated.iter().zip(aimed).enumerate() {
+        if index > 0 {
+            // The bone from the joint above, as the animation posed it, in
+            // that joint's frame, carried by its new rotation.
+            let above = &animated[index - 1];
+            let bone = above.rotation.inverse() * (before.position - above.position);
+            position += rotation * bone;
+            parent_rotation = rotation;
+        }
+        let local = blend_rotation(before.local_rotation(), after.local_rotation(), weight);
+        rotation = (parent_rotation * local).normalize();
+    }
+    let Some((forward, _, _)) = ik.axis.frame() else {
+        return f32::INFINITY;
+    };
+    let eye = position + rotation * ik.axis.offset;
+    let ray = rotation * forward;
+    let offset = target - eye;
+    (offset - ray * offset.dot(ray).max(0.0)).length()
+}
+
+impl ChainComponent for AimIk {
+    const NAME: &'static str = "AimIk";
+    fn bones(&self) -> usize {
+        self.chain_length.max(1) - 1
+    }
+    fn invalid_setting(&self) -> Option<&'static str> {
+        AimIk::invalid_setting(self)
+    }
+    fn is_on(&self) -> bool {
+        self.enabled && self.weight > 0.0
+    }
+    fn target(&self) -> super::ik_target::IkTarget {
+        self.target
+    }
+    fn match_target_rotation(&self) -> bool {
+        false
+    }
+    fn follower(&self) -> Option<Entity> {
+        None
+    }
+}

@@ -1,0 +1,409 @@
+//! `AimIk` in the app: a walking mannequin's head and chest following a
+//! target in the same frame, clamped, shared, speed-limited, blended; bad
+//! input warned about with the animated pose kept.
+
+mod common;
+
+use bevy::prelude::*;
+use bevy_ik_rig::PreIkPose;
+use bevy_ik_rig::mannequin::{Bone, MannequinBones, MannequinSpec};
+use bevy_ik_rig::prelude::*;
+use common::warnings::{capture_warnings, run};
+use common::*;
+
+/// The eye: a little up and forward of the head joint.
+const EYE: Vec3 = Vec3::new(0.0, 0.09, 0.1);
+
+/// A walking mannequin and a target entity; the head's local forward
+/// axis (the character faces +Z in its rest pose).
+fn walking_with_target(app: &mut App, target: Vec3) -> (MannequinBones, Entity, Vec3) {
+    let spec = MannequinSpec::standard();
+    let mannequin = walking_mannequin(app, &spec, Vec3::ZERO);
+    let target = app
+        .world_mut()
+        .spawn(Transform::from_translation(target))
+        .id();
+    app.update();
+    let head = app
+        .world()
+        .get::<GlobalTransform>(mannequin.get(Bone::Head))
+        .unwrap()
+        .rotation();
+    (mannequin, target, head.inverse() * Vec3::Z)
+}
+
+fn aim_at(target: Entity, forward: Vec3, chain_length: usize) -> AimIk {
+    AimIk {
+        target: IkTarget::Entity(target),
+        chain_length,
+        axis: AimAxis {
+            forward,
+            up: Vec3::Y,
+            offset: EYE,
+        },
+        ..default()
+    }
+}
+
+/// The angle between two directions, accurate for tiny angles (an `acos`
+/// of the dot product is not: it cannot tell apart angles below 5e-4).
+fn angle(a: Vec3, b: Vec3) -> f32 {
+    a.cross(b).length().atan2(a.dot(b))
+}
+
+/// The head's eye and aim direction, as propagated.
+fn head_ray(app: &App, head: Entity, forward: Vec3) -> (Vec3, Vec3) {
+    let pose = app.world().get::<GlobalTransform>(head).unwrap();
+    let rotation = pose.rotation();
+    (pose.translation() + rotation * EYE, rotation * forward)
+}
+
+/// The head's world rotation in the animated pose of this frame: the
+/// chain root's parent as propagated, then the pre-IK local rotations.
+fn animated_head_rotation(app: &App, mannequin: &MannequinBones) -> Quat {
+    let chest = mannequin.get(Bone::Chest);
+    let parent = app.world().get::<ChildOf>(chest).unwrap().parent();
+    let mut rotation = app
+        .world()
+        .get::<GlobalTransform>(parent)
+        .unwrap()
+        .rotation();
+    for bone in [Bone::Chest, Bone::Neck, Bone::Head] {
+        let entity = mannequin.get(bone);
+        rotation *= match app.world().get::<PreIkPose>(entity) {
+            Some(pose) => pose.rotation(),
+            None => app.world().get::<Transform>(entity).unwrap().rotation,
+        };
+    }
+    rotation
+}
+
+#[test]
+fn the_head_looks_at_a_flying_target_in_the_same_frame() {
+    let mut app = headless_app();
+    let (mannequin, target, forward) = walking_with_target(&mut app, Vec3::new(1.0, 1.8, 2.0));
+    let head = mannequin.get(Bone::Head);
+    app.world_mut()
+        .entity_mut(head)
+        .insert(aim_at(target, forward, 3));
+    let mut worst_angle = 0.0f32;
+    let mut worst_miss = 0.0f32;
+    for frame in 0..120 {
+        let t = frame as f32 / 60.0;
+        // Around the front of the character, up and down.
+        let at = Vec3::new(1.5 * (1.3 * t).sin(), 1.6 + 0.5 * (2.1 * t).sin(), 2.0);
+        app.world_mut()
+            .get_mut::<Transform>(target)
+            .unwrap()
+            .translation = at;
+        app.update();
+        assert_all_transforms_finite(&mut app);
+        let (eye, aim) = head_ray(&app, head, forward);
+        let angle = angle(aim, at - eye);
+        let state = app.world().get::<IkChainState>(head).unwrap();
+        assert_eq!(state.problem(), None);
+        assert!(!state.aim_clamped());
+        let offset = at - eye;
+        let miss = (offset - aim * offset.dot(aim)).length();
+        worst_angle = worst_angle.max(angle);
+        worst_miss = worst_miss.max(miss / offset.length());
+        // error() is where the ray went, as written.
+        assert!(
+            (state.error() - miss).abs() < 1e-5,
+            "{} vs {miss}",
+            state.error()
+        );
+    }
+    println!(
+        "head aim over 120 walking frames: worst angle {worst_angle:.2e} rad, worst miss {worst_miss:.2e} x distance"
+    );
+    assert!(worst_angle < 1e-4, "{worst_angle}");
+    assert!(worst_miss < 1e-4, "{worst_miss}");
+}
+
+#[test]
+fn the_clamp_holds_for_a_target_behind() {
+    let mut app = headless_app();
+    let (mannequin, target, forward) = walking_with_target(&mut app, Vec3::new(0.6, 1.7, -3.0));
+    let head = mannequin.get(Bone::Head);
+    let cone = 60f32.to_radians();
+    app.world_mut().entity_mut(head).insert(AimIk {
+        clamp: AimClamp::cone(cone),
+        ..aim_at(target, forward, 3)
+    });
+    let mut worst = 0.0f32;
+    for _ in 0..60 {
+        app.update();
+        let animated = animated_head_rotation(&app, &mannequin) * forward;
+        let (_, aim) = head_ray(&app, head, forward);
+        let turned = angle(aim, animated);
+        worst = worst.max((turned - cone).abs());
+        assert!(app.world().get::<IkChainState>(head).unwrap().aim_clamped());
+    }
+    println!("clamped at 60 deg: worst distance from the boundary {worst:.2e} rad");
+    assert!(worst < 1e-4, "{worst}");
+}
+
+#[test]
+fn each_joint_takes_its_share_of_the_turn() {
+    let mut app = headless_app();
+    // Far to the left, at eye height: a yaw of about 70 degrees.
+    let far =
+        Vec3::new(70f32.to_radians().sin(), 0.0, 70f32.to_radians().cos()) * 200.0 + Vec3::Y * 1.6;
+    let (mannequin, target, forward) = walking_with_target(&mut app, far);
+    let head = mannequin.get(Bone::Head);
+    app.world_mut().entity_mut(head).insert(AimIk {
+        shares: vec![1.0, 1.0, 2.0],
+        ..aim_at(target, forward, 3)
+    });
+    app.update();
+    app.update();
+    let turned: Vec<f32> = [Bone::Chest, Bone::Neck, Bone::Head]
+        .iter()
+        .map(|bone| {
+            let entity = mannequin.get(*bone);
+            let before = app.world().get::<PreIkPose>(entity).unwrap().rotation();
+            let after = app.world().get::<Transform>(entity).unwrap().rotation;
+            before.angle_between(after).to_degrees()
+        })
+        .collect();
+    let total: f32 = turned.iter().sum();
+    let head_turn = (animated_head_rotation(&app, &mannequin) * forward)
+        .angle_between(head_ray(&app, head, forward).1)
+        .to_degrees();
+    println!("shares 1:1:2 of a {head_turn:.2} deg turn: {turned:?} (sum {total:.2})");
+    assert!(
+        (total - head_turn).abs() < 0.5,
+        "{turned:?} sum to {total}, not {head_turn}"
+    );
+    for (angle, share) in turned.iter().zip([0.25, 0.25, 0.5]) {
+        assert!((angle / total - share).abs() < 0.02, "{turned:?}");
+    }
+}
+
+#[test]
+fn weight_zero_is_the_animation_bit_for_bit() {
+    let run = |with_aim: bool| {
+        let mut app = headless_app();
+        let (mannequin, target, forward) = walking_with_target(&mut app, Vec3::new(2.0, 1.0, 1.0));
+        if with_aim {
+            app.world_mut()
+                .entity_mut(mannequin.get(Bone::Head))
+                .insert(AimIk {
+                    weight: 0.0,
+                    ..aim_at(target, forward, 3)
+                });
+        }
+        for _ in 0..30 {
+            app.update();
+        }
+        local_rotations(&app, &mannequin.bones)
+    };
+    assert_eq!(run(true), run(false));
+}
+
+#[test]
+fn the_speed_limit_holds_frame_by_frame() {
+    let mut app = headless_app();
+    let (mannequin, target, forward) = walking_with_target(&mut app, Vec3::new(0.0, 1.6, 3.0));
+    let head = mannequin.get(Bone::Head);
+    let speed = 90f32.to_radians();
+    app.world_mut().entity_mut(head).insert(AimIk {
+        max_speed: speed,
+        ..aim_at(target, forward, 1)
+    });
+    app.update();
+    // The target jumps to the side: the head turns toward it at 90 deg/s.
+    app.world_mut()
+        .get_mut::<Transform>(target)
+        .unwrap()
+        .translation = Vec3::new(3.0, 1.6, 0.5);
+    let step = speed * FRAME.as_secs_f32();
+    let mut last: Option<Vec3> = None;
+    let mut worst = 0.0f32;
+    for _ in 0..90 {
+        app.update();
+        // The aim in the animated head's frame: the turn IK added.
+        let relative =
+            animated_head_rotation(&app, &mannequin).inverse() * head_ray(&app, head, forward).1;
+        if let Some(last) = last {
+            worst = worst.max(relative.angle_between(last));
+        }
+        last = Some(relative);
+    }
+    println!(
+        "speed limit {:.2} deg per frame: worst step {:.3} deg",
+        step.to_degrees(),
+        worst.to_degrees()
+    );
+    assert!(worst <= step * 1.01 + 1e-4, "{worst} > {step}");
+    // And it got there.
+    let state = app.world().get::<IkChainState>(head).unwrap();
+    assert!(!state.aim_clamped() && state.error() < 1e-4);
+}
+
+#[test]
+fn arms_solve_against_the_turned_body() {
+    let mut app = headless_app();
+    let (mannequin, target, forward) = walking_with_target(&mut app, Vec3::new(2.0, 1.4, 1.0));
+    let hand_target = app
+        .world_mut()
+        .spawn(Transform::from_xyz(0.35, 1.1, 0.35))
+        .id();
+    app.world_mut()
+        .entity_mut(mannequin.get(Bone::Head))
+        .insert(AimIk {
+            world_up: Some(Vec3::Y),
+            ..aim_at(target, forward, 3)
+        });
+    let hand = mannequin.get(Bone::HandL);
+    app.world_mut().entity_mut(hand).insert(TwoBoneIk {
+        target: IkTarget::Entity(hand_target),
+        ..default()
+    });
+    for _ in 0..30 {
+        app.update();
+        let at = global_translation(&app, hand);
+        let state = app.world().get::<IkChainState>(hand).unwrap();
+        let wanted = global_translation(&app, hand_target);
+        assert!(at.distance(wanted) < 1e-4, "hand {}", at.distance(wanted));
+        assert!((state.error() - at.distance(wanted)).abs() < 1e-4);
+    }
+}
+
+/// One bad-input case: `aim` on the head for 10 frames; the warnings, the
+/// problem, and whether every bone kept the animated pose.
+fn bad_aim(aim: impl FnOnce(Entity, Vec3) -> AimIk) -> (Vec<String>, Option<IkProblem>, bool) {
+    let mut app = headless_app();
+    let (mannequin, target, forward) = walking_with_target(&mut app, Vec3::new(1.0, 1.6, 2.0));
+    let mut animated = headless_app();
+    let (plain, _, _) = walking_with_target(&mut animated, Vec3::new(1.0, 1.6, 2.0));
+    let head = mannequin.get(Bone::Head);
+    let component = aim(target, forward);
+    app.world_mut().entity_mut(head).insert(component);
+    let warnings = run("bad aim", &mut app, 10);
+    for _ in 0..10 {
+        animated.update();
+    }
+    let kept = local_rotations(&app, &mannequin.bones) == local_rotations(&animated, &plain.bones);
+    let problem = app.world().get::<IkChainState>(head).unwrap().problem();
+    (warnings, problem, kept)
+}
+
+#[test]
+fn a_nan_target_is_warned_about_and_the_pose_kept() {
+    let _guard = capture_warnings();
+    let (warnings, problem, kept) = bad_aim(|_, forward| AimIk {
+        target: IkTarget::Position(Vec3::NAN),
+        ..aim_at(Entity::PLACEHOLDER, forward, 3)
+    });
+    assert_eq!(problem, Some(IkProblem::NonFiniteTarget));
+    assert!(kept);
+    assert!(
+        warnings.iter().any(|w| w.contains("NaN or infinite")),
+        "{warnings:?}"
+    );
+}
+
+#[test]
+fn a_target_at_the_eye_keeps_the_animated_pose() {
+    let _guard = capture_warnings();
+    let mut app = headless_app();
+    let (mannequin, _, forward) = walking_with_target(&mut app, Vec3::ZERO);
+    let head = mannequin.get(Bone::Head);
+    // A target riding on the head, exactly at the eye.
+    let eye = app
+        .world_mut()
+        .spawn((Transform::from_translation(EYE), ChildOf(head)))
+        .id();
+    app.world_mut()
+        .entity_mut(head)
+        .insert(aim_at(eye, forward, 1));
+    let warnings = run("target at the eye", &mut app, 10);
+    let state = app.world().get::<IkChainState>(head).unwrap();
+    // The target hangs below the aiming bone: it would chase itself.
+    assert_eq!(state.problem(), Some(IkProblem::TargetInChain(eye)));
+    assert!(
+        warnings.iter().any(|w| w.contains("chase itself")),
+        "{warnings:?}"
+    );
+
+    // A fixed target where the animated eye is: no direction to aim in.
+    // The walk is paused, so the eye stands still.
+    for mut player in app
+        .world_mut()
+        .query::<&mut AnimationPlayer>()
+        .iter_mut(app.world_mut())
+    {
+        player.pause_all();
+    }
+    app.update();
+    // (Still the target in the chain: the animated pose.)
+    let animated = app.world().get::<Transform>(head).unwrap().rotation;
+    let head_at = global_translation(&app, head);
+    let eye_at = head_at + animated_head_rotation(&app, &mannequin) * EYE;
+    app.world_mut().get_mut::<AimIk>(head).unwrap().target = IkTarget::Position(eye_at);
+    app.update();
+    let state = app.world().get::<IkChainState>(head).unwrap();
+    let now = app.world().get::<Transform>(head).unwrap().rotation;
+    assert_eq!(state.problem(), Some(IkProblem::TargetAtRoot));
+    assert_eq!(now, animated);
+}
+
+#[test]
+fn an_up_axis_along_the_aim_is_refused() {
+    let _guard = capture_warnings();
+    let (warnings, problem, kept) = bad_aim(|target, forward| AimIk {
+        axis: AimAxis {
+            forward,
+            up: forward * 2.0,
+            offset: EYE,
+        },
+        ..aim_at(target, forward, 3)
+    });
+    assert!(matches!(problem, Some(IkProblem::InvalidSetting(what)) if what.contains("parallel")));
+    assert!(kept);
+    assert!(
+        warnings.iter().any(|w| w.contains("not parallel")),
+        "{warnings:?}"
+    );
+}
+
+#[test]
+fn shares_of_the_wrong_length_are_refused() {
+    let _guard = capture_warnings();
+    let (warnings, problem, kept) = bad_aim(|target, forward| AimIk {
+        shares: vec![1.0, 2.0],
+        ..aim_at(target, forward, 3)
+    });
+    assert!(matches!(problem, Some(IkProblem::InvalidSetting(what)) if what.contains("shares")));
+    assert!(kept);
+    assert!(
+        warnings.iter().any(|w| w.contains("one share per joint")),
+        "{warnings:?}"
+    );
+}
+
+#[test]
+fn a_zero_offset_aims_from_the_joint() {
+    let mut app = headless_app();
+    let (mannequin, target, forward) = walking_with_target(&mut app, Vec3::new(-1.0, 2.2, 1.5));
+    let head = mannequin.get(Bone::Head);
+    app.world_mut().entity_mut(head).insert(AimIk {
+        axis: AimAxis {
+            forward,
+            up: Vec3::Y,
+            offset: Vec3::ZERO,
+        },
+        ..aim_at(target, forward, 1)
+    });
+    for _ in 0..10 {
+        app.update();
+    }
+    let pose = app.world().get::<GlobalTransform>(head).unwrap();
+    let aim = pose.rotation() * forward;
+    let to_target = global_translation(&app, target) - pose.translation();
+    assert!(angle(aim, to_target) < 1e-4);
+    let state = app.world().get::<IkChainState>(head).unwrap();
+    assert_eq!(state.problem(), None);
+}
