@@ -10,8 +10,9 @@
 
 use bevy::math::{Quat, Vec3};
 use bevy_ik_rig::solvers::{
-    CcdChain, CcdSettings, CcdSolver, JointConstraint, JointLimit, JointPose, TwoBoneChain,
-    TwoBoneSettings, solve_ccd_many, solve_two_bone, solve_two_bone_many,
+    AimAxis, AimClamp, AimSettings, CcdChain, CcdSettings, CcdSolver, JointConstraint, JointLimit,
+    JointPose, TwoBoneChain, TwoBoneSettings, solve_aim, solve_ccd_many, solve_two_bone,
+    solve_two_bone_many,
 };
 use core::f32::consts::PI;
 
@@ -329,6 +330,7 @@ pub fn check(problem: &Problem) {
         check_two_bone_many(problem);
     }
     check_ccd_many(problem);
+    check_aim(problem);
 
     // CCD on the whole chain.
     let mut solver = CcdSolver::default();
@@ -532,6 +534,82 @@ fn check_ccd_many(problem: &Problem) {
             );
         } else if !expected.non_finite_input {
             assert_sound(&name, solved, &problem.lengths);
+        }
+    }
+}
+
+/// The aim solver on the whole chain (the effector aims), free and
+/// clamped, with an eye off the joint: deterministic, finite, bones kept,
+/// the clamp held, and on target when free; non-finite input leaves the
+/// pose alone.
+fn check_aim(problem: &Problem) {
+    let scale = problem.lengths.iter().copied().fold(0.0f32, f32::max);
+    let axis = AimAxis {
+        forward: Vec3::Z,
+        up: Vec3::Y,
+        offset: Vec3::new(0.03, 0.05, 0.02) * scale,
+    };
+    let finite_input = problem.target.is_finite()
+        && problem.joints.iter().all(|j| {
+            j.position.is_finite() && j.rotation.is_finite() && j.parent_rotation.is_finite()
+        });
+    for (clamp, max_step) in [
+        (AimClamp::NONE, f32::INFINITY),
+        (AimClamp::cone(1.0), f32::INFINITY),
+        (AimClamp::NONE, 0.05),
+    ] {
+        let settings = AimSettings {
+            clamp,
+            max_step,
+            ..AimSettings::default()
+        };
+        let mut joints = problem.joints.clone();
+        let report = solve_aim(&mut joints, &axis, problem.target, &[], &settings, None);
+        let mut again = problem.joints.clone();
+        let report_again = solve_aim(&mut again, &axis, problem.target, &[], &settings, None);
+        assert_eq!(
+            pose_bits(&joints),
+            pose_bits(&again),
+            "aim is not deterministic"
+        );
+        assert_eq!(report.miss.to_bits(), report_again.miss.to_bits());
+        if !finite_input {
+            assert!(
+                report.non_finite_input,
+                "aim did not report non-finite input"
+            );
+            assert_eq!(
+                pose_bits(&joints),
+                pose_bits(&problem.joints),
+                "aim changed the pose despite non-finite input"
+            );
+            continue;
+        }
+        assert_sound("aim", &joints, &problem.lengths);
+        let end = problem.joints.len() - 1;
+        let animated = problem.joints[end].rotation * Vec3::Z;
+        let aimed = joints[end].rotation * Vec3::Z;
+        let turned = animated.cross(aimed).length().atan2(animated.dot(aimed));
+        if report.direction.is_some() {
+            assert!(
+                turned <= clamp.cone + 1e-3,
+                "aim turned {turned} past the cone {}",
+                clamp.cone
+            );
+            assert!(
+                turned <= max_step + 1e-3,
+                "aim turned {turned} past the step {max_step}"
+            );
+        }
+        let free = clamp == AimClamp::NONE && max_step.is_infinite();
+        if free && !report.clamped && !report.unreachable && !report.target_at_eye {
+            let distance = problem.target.distance(joints[end].position);
+            assert!(
+                report.miss <= 1e-4 * distance + 1e-5 * scale,
+                "aim missed by {} at {distance} ({:?})",
+                report.miss,
+                problem.target_kind
+            );
         }
     }
 }
