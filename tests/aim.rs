@@ -4,6 +4,7 @@
 
 mod common;
 
+use bevy::animation::graph::{AnimationGraph, AnimationGraphHandle};
 use bevy::prelude::*;
 use bevy_ik_rig::PreIkPose;
 use bevy_ik_rig::mannequin::{Bone, MannequinBones, MannequinSpec};
@@ -406,4 +407,99 @@ fn a_zero_offset_aims_from_the_joint() {
     assert!(angle(aim, to_target) < 1e-4);
     let state = app.world().get::<IkChainState>(head).unwrap();
     assert_eq!(state.problem(), None);
+}
+
+/// Heads of the third-party characters, walking: the KayKit mannequin
+/// (about 1 m tall) and Quaternius'
+/// `Character.glb` (x100 armature, bones 0.01 long). The aim is exact in
+/// the frame it is solved, under the scaled armature too. Skipped, with a
+/// message, without `../shared/assets`.
+#[test]
+fn heads_of_real_characters_look_at_the_target() {
+    let dir = std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("../shared/assets");
+    if !dir.join("quaternius/Character.glb").exists() || !dir.join("kaykit_mannequin").exists() {
+        println!("skipping: ../shared/assets (third-party test characters) is not here");
+        return;
+    }
+    let dir = dir.canonicalize().unwrap();
+    for (file, clip_file, clip, head_name) in [
+        (
+            "kaykit_mannequin/mannequin.glb",
+            "kaykit_mannequin/Med_MovementBasic.glb",
+            "Rig_Medium|Walking_A",
+            "head",
+        ),
+        (
+            "quaternius/Character.glb",
+            "quaternius/Character.glb",
+            "CharacterArmature|Walk",
+            "Head",
+        ),
+    ] {
+        let mut app = gltf_app(&dir, |_| {});
+        let (root, _) = spawn_gltf_scene(&mut app, file);
+        let clip = named_clip(&mut app, clip_file, clip);
+        let mut players = app
+            .world_mut()
+            .query_filtered::<Entity, With<AnimationPlayer>>();
+        let player = players.iter(app.world()).next();
+        match player {
+            Some(player) => {
+                let (graph, node) = AnimationGraph::from_clip(clip);
+                let graph = app
+                    .world_mut()
+                    .resource_mut::<Assets<AnimationGraph>>()
+                    .add(graph);
+                let mut entity = app.world_mut().entity_mut(player);
+                entity.insert(AnimationGraphHandle(graph));
+                entity
+                    .get_mut::<AnimationPlayer>()
+                    .unwrap()
+                    .play(node)
+                    .repeat();
+            }
+            None => {
+                let rig = find_named(&mut app, root, "Rig_Medium").unwrap();
+                play_on_unanimated_rig(&mut app, rig, clip);
+            }
+        }
+        app.update();
+        let head = find_named(&mut app, root, head_name).unwrap();
+        let head_pose = app.world().get::<GlobalTransform>(head).unwrap();
+        let (_, rotation, at) = head_pose.to_scale_rotation_translation();
+        // Whatever the rig's axes: the head's local axis that points to
+        // world +Z now, a target ahead and to the side, an eye 5 cm up.
+        let forward = rotation.inverse() * Vec3::Z;
+        let up = rotation.inverse() * Vec3::Y;
+        let offset = rotation.inverse() * Vec3::new(0.0, 0.05, 0.05);
+        let target = app
+            .world_mut()
+            .spawn(Transform::from_translation(at + Vec3::new(0.6, 0.2, 1.5)))
+            .id();
+        app.world_mut().entity_mut(head).insert(AimIk {
+            target: IkTarget::Entity(target),
+            chain_length: 3,
+            axis: AimAxis {
+                forward,
+                up,
+                offset,
+            },
+            world_up: Some(Vec3::Y),
+            ..default()
+        });
+        let mut worst = 0.0f32;
+        for _ in 0..60 {
+            app.update();
+            assert_all_transforms_finite(&mut app);
+            let pose = app.world().get::<GlobalTransform>(head).unwrap();
+            let (_, rotation, position) = pose.to_scale_rotation_translation();
+            let eye = position + rotation * offset;
+            let aimed = angle(rotation * forward, global_translation(&app, target) - eye);
+            worst = worst.max(aimed);
+            let state = app.world().get::<IkChainState>(head).unwrap();
+            assert_eq!(state.problem(), None, "{file}");
+        }
+        println!("{file}: head aimed within {worst:.2e} rad over 60 walking frames");
+        assert!(worst < 1e-4, "{file}: {worst}");
+    }
 }

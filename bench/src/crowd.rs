@@ -1,8 +1,10 @@
 //! The crowd: N of the project's mannequins, each walking in place with an
 //! `AnimationPlayer`, both feet planted on hilly height-field ground and a
-//! CCD arm reaching for a moving target. Measures, per frame, the time in
-//! the IK systems against the time Bevy spends sampling the animation of
-//! the same characters, and heap allocations inside the IK systems.
+//! CCD arm reaching for a moving target (and, in [`crowd_run_with`] with
+//! `heads`, chest, neck and head looking at a target flying over the
+//! crowd). Measures, per frame, the time in the IK systems against the
+//! time Bevy spends sampling the animation of the same characters, and
+//! heap allocations inside the IK systems.
 
 use bevy::animation::{AnimationPlayer, graph::AnimationGraph, graph::AnimationGraphHandle};
 use bevy::app::{
@@ -33,6 +35,8 @@ pub struct CrowdFigures {
     /// chains (`IkTimings::solve`), ms.
     pub foot_planting_ms: f64,
     pub arm_ms: f64,
+    /// Of which the heads' aim chains (`IkTimings::aim`), ms.
+    pub aim_ms: f64,
     /// Whole `App::update`, ms.
     pub frame_ms: f64,
     /// Heap allocations between the end of animation and the end of the
@@ -45,6 +49,17 @@ pub struct CrowdFigures {
     pub worst_arm_error: f32,
     /// CCD sweeps the arms used in the last frame, on average.
     pub mean_arm_sweeps: f64,
+    /// Heads: the worst aim miss in the last frame of those on target
+    /// (not clamped), m, and the share on target.
+    pub worst_aim_error: f32,
+    pub aims_on_target: f64,
+}
+
+/// The target the heads look at: it flies a circle over the crowd.
+#[derive(Component)]
+struct HeadTarget {
+    centre: Vec3,
+    radius: f32,
 }
 
 #[derive(Resource, Default)]
@@ -91,6 +106,18 @@ fn hills(p: Vec2) -> f32 {
 
 /// Runs `characters` mannequins on `threads` threads.
 pub fn crowd_run(characters: usize, threads: usize, warmup: usize, frames: usize) -> CrowdFigures {
+    crowd_run_with(characters, threads, warmup, frames, false)
+}
+
+/// [`crowd_run`], with every character's chest, neck and head looking at
+/// one target flying over the crowd when `heads`.
+pub fn crowd_run_with(
+    characters: usize,
+    threads: usize,
+    warmup: usize,
+    frames: usize,
+    heads: bool,
+) -> CrowdFigures {
     let mut app = App::new();
     app.add_plugins((
         MinimalPlugins.set(TaskPoolPlugin {
@@ -110,7 +137,7 @@ pub fn crowd_run(characters: usize, threads: usize, warmup: usize, frames: usize
             1.0 / 60.0,
         )))
         .init_resource::<Clocks>()
-        .add_systems(Update, move_arm_targets)
+        .add_systems(Update, (move_arm_targets, move_head_target))
         .add_systems(
             PostUpdate,
             (
@@ -132,6 +159,16 @@ pub fn crowd_run(characters: usize, threads: usize, warmup: usize, frames: usize
     let graph = world.resource_mut::<Assets<AnimationGraph>>().add(graph);
     let mut rng = Rng::new(7);
     let columns = (characters as f32).sqrt().ceil() as usize;
+    let side = columns as f32 * 1.2;
+    let head_target = world
+        .spawn((
+            Transform::from_xyz(0.5 * side, 2.5, 0.5 * side),
+            HeadTarget {
+                centre: Vec3::new(0.5 * side, 2.5, 0.5 * side),
+                radius: 0.3 * side + 1.0,
+            },
+        ))
+        .id();
     for index in 0..characters {
         let (x, z) = (
             (index % columns) as f32 * 1.2,
@@ -167,6 +204,21 @@ pub fn crowd_run(characters: usize, threads: usize, warmup: usize, frames: usize
             tolerance: 1e-3,
             ..default()
         });
+        if heads {
+            world.entity_mut(mannequin.get(Bone::Head)).insert(AimIk {
+                target: head_target.into(),
+                chain_length: 3,
+                axis: AimAxis {
+                    forward: Vec3::Z,
+                    up: Vec3::Y,
+                    offset: Vec3::new(0.0, 0.09, 0.1),
+                },
+                clamp: AimClamp::cone(80f32.to_radians()),
+                world_up: Some(Vec3::Y),
+                max_speed: 300f32.to_radians(),
+                ..default()
+            });
+        }
     }
     app.finish();
     app.cleanup();
@@ -189,6 +241,7 @@ pub fn crowd_run(characters: usize, threads: usize, warmup: usize, frames: usize
             figures.ik_ms += ik.total().as_secs_f64() * 1e3;
             figures.foot_planting_ms += ik.foot_planting.as_secs_f64() * 1e3;
             figures.arm_ms += ik.solve.as_secs_f64() * 1e3;
+            figures.aim_ms += ik.aim.as_secs_f64() * 1e3;
             let mut clocks = world.resource_mut::<Clocks>();
             figures.animation_ms += clocks.animation.as_secs_f64() * 1e3;
             figures.ik_allocations += clocks.ik_allocations as f64;
@@ -201,6 +254,7 @@ pub fn crowd_run(characters: usize, threads: usize, warmup: usize, frames: usize
     figures.ik_ms /= frames;
     figures.foot_planting_ms /= frames;
     figures.arm_ms /= frames;
+    figures.aim_ms /= frames;
     figures.animation_ms /= frames;
     figures.ik_allocations /= frames;
 
@@ -210,7 +264,7 @@ pub fn crowd_run(characters: usize, threads: usize, warmup: usize, frames: usize
         .iter(world)
         .flat_map(|state| state.legs().iter().map(|leg| leg.error))
         .fold(0.0, f32::max);
-    let mut arms = world.query::<&IkChainState>();
+    let mut arms = world.query_filtered::<&IkChainState, With<CcdIk>>();
     figures.worst_arm_error = arms
         .iter(world)
         .map(IkChainState::error)
@@ -220,6 +274,14 @@ pub fn crowd_run(characters: usize, threads: usize, warmup: usize, frames: usize
         .map(|arm| arm.iterations() as f64)
         .sum::<f64>()
         / characters.max(1) as f64;
+    let mut aims = world.query_filtered::<&IkChainState, With<AimIk>>();
+    let on_target: Vec<f32> = aims
+        .iter(world)
+        .filter(|aim| !aim.aim_clamped())
+        .map(IkChainState::error)
+        .collect();
+    figures.worst_aim_error = on_target.iter().copied().fold(0.0, f32::max);
+    figures.aims_on_target = on_target.len() as f64 / characters.max(1) as f64;
     figures
 }
 
@@ -245,5 +307,18 @@ fn move_arm_targets(time: Res<Time>, mut targets: Query<(&mut Transform, &ArmTar
         let angle = t * 1.7 + target.phase;
         transform.translation =
             target.around + Vec3::new(0.12 * angle.cos(), 0.1 * angle.sin(), 0.08 * angle.sin());
+    }
+}
+
+/// The heads' target flies a circle over the crowd, bobbing.
+fn move_head_target(time: Res<Time>, mut targets: Query<(&mut Transform, &HeadTarget)>) {
+    let t = time.elapsed_secs() * 0.5;
+    for (mut transform, target) in &mut targets {
+        transform.translation = target.centre
+            + Vec3::new(
+                target.radius * t.cos(),
+                0.8 * (1.3 * t).sin(),
+                target.radius * t.sin(),
+            );
     }
 }

@@ -1,10 +1,11 @@
 //! Solver-level figures: nanoseconds per solve and the share of targets
-//! reached, for the analytic two-bone solver and CCD.
+//! reached, for the analytic two-bone solver, CCD and aim.
 
-use bevy::math::Vec3;
+use bevy::math::{Quat, Vec3};
 use bevy_ik_rig::solvers::{
-    CcdChain, CcdSettings, CcdSolver, JointConstraint, JointLimit, JointPose, TwoBoneChain,
-    TwoBoneSettings, solve_ccd_many, solve_two_bone, solve_two_bone_many,
+    AimAxis, AimClamp, AimSettings, CcdChain, CcdSettings, CcdSolver, JointConstraint, JointLimit,
+    JointPose, TwoBoneChain, TwoBoneSettings, solve_aim, solve_ccd_many, solve_two_bone,
+    solve_two_bone_many,
 };
 use std::hint::black_box;
 use std::time::Instant;
@@ -293,6 +294,105 @@ pub fn measure_two_bone_batched(cases: &[TwoBoneCase], repeats: usize) -> SolveF
     figures.ns_per_solve = median_ns_per_solve(repeats, cases.len(), || {
         solve_two_bone_cases_batched(black_box(cases), &mut chains);
         black_box(&chains);
+    });
+    figures
+}
+
+/// One aim problem: a vertical chain (spine to head, or a head alone) at
+/// its animated pose, an eye off the last joint, a target around it.
+#[derive(Clone, Debug)]
+pub struct AimCase {
+    pub start: Vec<JointPose>,
+    pub target: Vec3,
+}
+
+/// The eye of [`aim_cases`]' heads, in the head's axes.
+pub const AIM_EYE: Vec3 = Vec3::new(0.0, 0.09, 0.1);
+
+/// `count` aim problems on chains of `joints` joints (stacked 0.15 apart
+/// from 1.2 m up, each turned a little from the one below, as a walking
+/// spine is), targets 1 to 5 m away in every direction.
+pub fn aim_cases(joints: usize, count: usize, seed: u64) -> Vec<AimCase> {
+    let mut rng = Rng::new(seed);
+    (0..count)
+        .map(|_| {
+            let mut start = Vec::with_capacity(joints);
+            let mut position = Vec3::Y * 1.2;
+            let mut parent = Quat::from_rotation_y(rng.range(-0.3, 0.3));
+            for _ in 0..joints {
+                let local = Quat::from_euler(
+                    bevy::math::EulerRot::YXZ,
+                    rng.range(-0.1, 0.1),
+                    rng.range(-0.1, 0.1),
+                    rng.range(-0.05, 0.05),
+                );
+                let rotation = (parent * local).normalize();
+                start.push(JointPose::new(position, rotation, parent));
+                position += rotation * Vec3::Y * 0.15;
+                parent = rotation;
+            }
+            let target = Vec3::Y * 1.6 + rng.direction() * rng.range(1.0, 5.0);
+            AimCase { start, target }
+        })
+        .collect()
+}
+
+/// Aims one case from its start pose, with `clamp`; its miss, whether it
+/// was clamped.
+pub fn solve_aim_case(case: &AimCase, poses: &mut Vec<JointPose>, clamp: AimClamp) -> (f32, bool) {
+    poses.clear();
+    poses.extend_from_slice(&case.start);
+    let axis = AimAxis {
+        forward: Vec3::Z,
+        up: Vec3::Y,
+        offset: AIM_EYE,
+    };
+    let settings = AimSettings {
+        clamp,
+        up: Some(Vec3::Y),
+        ..AimSettings::default()
+    };
+    let report = solve_aim(poses, &axis, case.target, &[], &settings, None);
+    (report.miss, report.clamped)
+}
+
+/// What [`measure_aim`] found.
+#[derive(Clone, Copy, Debug, Default)]
+pub struct AimFigures {
+    pub ns_per_solve: f64,
+    /// Of the solves the clamp left alone, the share within 1e-4 x
+    /// distance of the target, and the worst miss over distance.
+    pub on_target_share: f64,
+    pub worst_relative_miss: f64,
+    /// The share the clamp held back.
+    pub clamped_share: f64,
+}
+
+/// Accuracy in one pass, then `repeats` timed passes.
+pub fn measure_aim(cases: &[AimCase], clamp: AimClamp, repeats: usize) -> AimFigures {
+    let mut poses = Vec::new();
+    let mut figures = AimFigures::default();
+    let (mut free, mut on_target) = (0usize, 0usize);
+    for case in cases {
+        let (miss, clamped) = solve_aim_case(case, &mut poses, clamp);
+        if clamped {
+            figures.clamped_share += 1.0;
+            continue;
+        }
+        free += 1;
+        let distance = case
+            .target
+            .distance(case.start[case.start.len() - 1].position);
+        let relative = (miss / distance) as f64;
+        on_target += usize::from(relative <= 1e-4);
+        figures.worst_relative_miss = figures.worst_relative_miss.max(relative);
+    }
+    figures.clamped_share /= cases.len().max(1) as f64;
+    figures.on_target_share = on_target as f64 / free.max(1) as f64;
+    figures.ns_per_solve = median_ns_per_solve(repeats, cases.len(), || {
+        for case in cases {
+            black_box(solve_aim_case(black_box(case), &mut poses, clamp));
+        }
     });
     figures
 }

@@ -5,8 +5,9 @@
 //! (`-- --quick` for fewer frames, `-- --only peer,crowd` for some sections;
 //! needs Node.js for the three.js row)
 
+use bevy_ik_rig::solvers::AimClamp;
 use bevy_ik_rig_bench::alloc::CountingAllocator;
-use bevy_ik_rig_bench::crowd::crowd_run;
+use bevy_ik_rig_bench::crowd::crowd_run_with;
 use bevy_ik_rig_bench::peer::{PeerRun, Side, peer_run};
 use bevy_ik_rig_bench::solver::*;
 use bevy_ik_rig_bench::{Chain, Rng, median, random_chain, reachable_target};
@@ -28,19 +29,23 @@ fn main() {
                 .parse::<usize>()
                 .expect("crowd N THREADS WARMUP FRAMES")
         };
-        let figures = crowd_run(number(1), number(2), number(3), number(4));
+        let heads = args.get(5).map(String::as_str) == Some("heads");
+        let figures = crowd_run_with(number(1), number(2), number(3), number(4), heads);
         println!(
-            "{{\"animation_ms\":{},\"ik_ms\":{},\"foot_planting_ms\":{},\"arm_ms\":{},\"frame_ms\":{},\"ik_allocations\":{},\"frame_allocations\":{},\"worst_leg_error\":{},\"worst_arm_error\":{},\"mean_arm_sweeps\":{}}}",
+            "{{\"animation_ms\":{},\"ik_ms\":{},\"foot_planting_ms\":{},\"arm_ms\":{},\"aim_ms\":{},\"frame_ms\":{},\"ik_allocations\":{},\"frame_allocations\":{},\"worst_leg_error\":{},\"worst_arm_error\":{},\"mean_arm_sweeps\":{},\"worst_aim_error\":{},\"aims_on_target\":{}}}",
             figures.animation_ms,
             figures.ik_ms,
             figures.foot_planting_ms,
             figures.arm_ms,
+            figures.aim_ms,
             figures.frame_ms,
             figures.ik_allocations,
             figures.frame_allocations,
             figures.worst_leg_error,
             figures.worst_arm_error,
-            figures.mean_arm_sweeps
+            figures.mean_arm_sweeps,
+            figures.worst_aim_error,
+            figures.aims_on_target
         );
         return;
     }
@@ -48,8 +53,8 @@ fn main() {
     println!("# bevy_ik_rig benchmarks\n");
     println!("{}\n", machine());
 
-    // `--only solvers,peer` (any of solvers, threejs, peer, crowd) runs
-    // those sections alone.
+    // `--only solvers,peer` (any of solvers, threejs, peer, crowd, aim,
+    // aim-crowd) runs those sections alone.
     let only = args
         .iter()
         .position(|arg| arg == "--only")
@@ -67,6 +72,95 @@ fn main() {
     if wanted("crowd") {
         crowd(quick);
     }
+    if wanted("aim") {
+        aim_solver(quick);
+    }
+    if wanted("aim-crowd") {
+        aim_crowd(quick);
+    }
+}
+
+/// Look-at: the solver one chain at a time, per solve and per aimed joint
+/// (against ozz-animation's `IKAimJob`, 62 ns per solve of one joint,
+/// measured on this machine).
+fn aim_solver(quick: bool) {
+    let repeats = if quick { 5 } else { 31 };
+    println!("## Aim (`solve_aim`, one thread): ns per solve and per aimed joint\n");
+    println!(
+        "| chain | clamp | ns per solve | ns per joint | on target (within 1e-4 x distance) of those not clamped | worst miss / distance | clamped |"
+    );
+    println!("|---|---|---|---|---|---|---|");
+    for joints in [1usize, 3, 4] {
+        let cases = aim_cases(joints, 4096, 40 + joints as u64);
+        for (name, clamp) in [
+            ("none", AimClamp::NONE),
+            ("cone 80 deg", AimClamp::cone(80f32.to_radians())),
+        ] {
+            let figures = measure_aim(&cases, clamp, repeats * 4);
+            println!(
+                "| {joints} joint{} | {name} | {:.1} | {:.1} | {:.2} % | {:.1e} | {:.1} % |",
+                if joints == 1 { "" } else { "s" },
+                figures.ns_per_solve,
+                figures.ns_per_solve / joints as f64,
+                100.0 * figures.on_target_share,
+                figures.worst_relative_miss,
+                100.0 * figures.clamped_share,
+            );
+        }
+    }
+    println!();
+}
+
+/// Look-at in the app: a crowd whose heads look at a target.
+fn aim_crowd(quick: bool) {
+    println!(
+        "## Crowd with heads looking: each mannequin of the crowd above also turns chest, neck and head (`AimIk`, 3 joints, 80 degree cone) toward one target flying over the crowd\n"
+    );
+    println!(
+        "| characters | threads | animation sampling ms | aim ms | aim / animation | IK ms (all) | heads on target | worst miss on target |"
+    );
+    println!("|---|---|---|---|---|---|---|---|");
+    let exe = std::env::current_exe().expect("own path");
+    for characters in [1000usize, 10000] {
+        let (warmup, frames) = match (quick, characters) {
+            (true, _) => (10, 20),
+            (false, 1000) => (60, 240),
+            (false, _) => (30, 90),
+        };
+        for threads in [1usize, 2] {
+            let out = Command::new(&exe)
+                .args([
+                    "crowd",
+                    &characters.to_string(),
+                    &threads.to_string(),
+                    &warmup.to_string(),
+                    &frames.to_string(),
+                    "heads",
+                ])
+                .output()
+                .expect("run the crowd");
+            let text = String::from_utf8_lossy(&out.stdout);
+            let Some(figures) = text
+                .lines()
+                .last()
+                .and_then(|line| serde_json::from_str::<serde_json::Value>(line).ok())
+            else {
+                println!("| {characters} | {threads} | failed | | | | | |");
+                continue;
+            };
+            let number = |key: &str| figures[key].as_f64().unwrap_or(f64::NAN);
+            println!(
+                "| {characters} | {threads} | {:.2} | {:.3} | {:.3} | {:.2} | {:.1} % | {:.1e} |",
+                number("animation_ms"),
+                number("aim_ms"),
+                number("aim_ms") / number("animation_ms"),
+                number("ik_ms"),
+                100.0 * number("aims_on_target"),
+                number("worst_aim_error"),
+            );
+        }
+    }
+    println!();
 }
 
 fn machine() -> String {
