@@ -20,7 +20,9 @@ use bevy::reflect::Reflect;
 use core::f32::consts::{FRAC_PI_2, PI};
 
 use super::pose::{JointPose, rotate_joint};
-use super::{LENGTH_EPSILON, direction, shortest_arc, shortest_arc_between, turn_about};
+use super::{
+    LENGTH_EPSILON, direction, renormalize, shortest_arc, shortest_arc_between, turn_about,
+};
 
 /// Which axis of a chain's end bone aims, and from where.
 #[derive(Clone, Copy, Debug, PartialEq, Reflect)]
@@ -212,21 +214,6 @@ pub fn solve_aim(
         report.target_at_eye = true;
         return report;
     }
-    let mut saved = [JointPose::new(Vec3::ZERO, Quat::IDENTITY, Quat::IDENTITY); SAVED_JOINTS];
-    let mut saved_long = Vec::new();
-    let saved: &mut [JointPose] = if joints.len() <= SAVED_JOINTS {
-        &mut saved[..joints.len()]
-    } else {
-        saved_long.extend_from_slice(joints);
-        &mut saved_long
-    };
-    saved.copy_from_slice(joints);
-
-    // The exact aim first; then its direction, clamped and limited.
-    let chain = AimChain { axis, shares };
-    report.unreachable = chain.turn(joints, Goal::Point(target));
-    let solved = joints[joints.len() - 1].rotation * forward;
-    let mut aim = (animated.inverse() * solved).normalize();
     let previous = previous.and_then(direction);
     // Behind the bone, a clamped aim or a chain's share of the turn must
     // pick a side; held, it does not swap sides frame after frame. (A
@@ -234,6 +221,35 @@ pub fn solve_aim(
     let narrow = PI - HOLD_BAND;
     let picks_a_side =
         joints.len() > 1 || settings.clamp.cone < narrow || settings.clamp.yaw < narrow;
+    // The pose before the aim, for a second turn when the clamp, the speed
+    // limit or the hold moves the aim: kept only when one of them can.
+    let may_move = settings.clamp != AimClamp::NONE
+        || settings.max_step < PI
+        || (previous.is_some() && picks_a_side);
+    let mut saved = [JointPose::new(Vec3::ZERO, Quat::IDENTITY, Quat::IDENTITY); SAVED_JOINTS];
+    let mut saved_long = Vec::new();
+    let saved: &mut [JointPose] = if !may_move {
+        &mut saved[..0]
+    } else if joints.len() <= SAVED_JOINTS {
+        &mut saved[..joints.len()]
+    } else {
+        saved_long.extend_from_slice(joints);
+        &mut saved_long
+    };
+    if !saved.is_empty() {
+        saved.copy_from_slice(joints);
+    }
+
+    // The exact aim first; then its direction, clamped and limited.
+    let chain = AimChain {
+        axis,
+        shares,
+        forward,
+        up,
+    };
+    report.unreachable = chain.turn(joints, Goal::Point(target));
+    let solved = joints[joints.len() - 1].rotation * forward;
+    let mut aim = (animated.inverse() * solved).normalize();
     if let Some(previous) = previous
         && picks_a_side
         && aim.dot(forward) < -HOLD_BAND.cos()
@@ -245,7 +261,7 @@ pub fn solve_aim(
     let limited = limit_step(clamped, previous.unwrap_or(forward), settings.max_step, up);
     let world_up = settings.up.and_then(direction);
     let end_index = joints.len() - 1;
-    if report.held || limited != aim || clamped != aim {
+    if may_move && (report.held || limited != aim || clamped != aim) {
         report.clamped = true;
         report.unreachable = false;
         joints.copy_from_slice(saved);
@@ -270,8 +286,9 @@ pub fn solve_aim(
     report
 }
 
-/// Chains up to this long are kept on the stack while they are aimed.
-const SAVED_JOINTS: usize = 16;
+/// Chains up to this long are kept on the stack while they are aimed
+/// (longer ones in a `Vec`).
+const SAVED_JOINTS: usize = 6;
 
 /// What a chain's turn aims at.
 #[derive(Clone, Copy)]
@@ -282,10 +299,13 @@ enum Goal {
     Direction(Vec3),
 }
 
-/// An aim chain's axis and shares, for [`AimChain::turn`].
+/// An aim chain's axis (and its unit forward and up axes) and shares, for
+/// [`AimChain::turn`].
 struct AimChain<'a> {
     axis: &'a AimAxis,
     shares: &'a [f32],
+    forward: Vec3,
+    up: Vec3,
 }
 
 impl AimChain<'_> {
@@ -308,9 +328,7 @@ impl AimChain<'_> {
     /// corrects for the ray's offset exactly. `true` when the point is too
     /// near the end joint for the ray to pass through it.
     fn turn(&self, joints: &mut [JointPose], goal: Goal) -> bool {
-        let Some((forward, up, _)) = self.axis.frame() else {
-            return false;
-        };
+        let (forward, up) = (self.forward, self.up);
         let count = joints.len();
         let end_index = count - 1;
         let mut remaining: f32 = (0..count).map(|index| self.share(index, count)).sum();
@@ -414,16 +432,15 @@ fn turret_turn(ray: Vec3, toward: Vec3, up: Vec3) -> Quat {
     let pitch_sin = toward.dot(up).abs();
     let (low, high) = (60f32.to_radians().sin(), 80f32.to_radians().sin());
     let blend = smoothstep((pitch_sin - low) / (high - low));
-    let arc = shortest_arc(ray, toward);
     if blend >= 1.0 {
-        return arc;
+        return shortest_arc(ray, toward);
     }
     let yaw = turn_about(up, ray, toward);
-    let turret = (shortest_arc(yaw * ray, toward) * yaw).normalize();
+    let turret = renormalize(shortest_arc(yaw * ray, toward) * yaw);
     if blend <= 0.0 {
         turret
     } else {
-        turret.slerp(arc, blend).normalize()
+        turret.slerp(shortest_arc(ray, toward), blend).normalize()
     }
 }
 
