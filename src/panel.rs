@@ -307,7 +307,7 @@ fn share_fields(ui: &mut egui::Ui, shares: &mut [f32]) {
 
 fn foot_planting_fields(ui: &mut egui::Ui, feet: &mut FootPlantingSettings) {
     ui.checkbox(&mut feet.show_gizmos, "gizmos");
-    reflected_fields(ui, &mut feet.rig, foot_planting_field);
+    reflected_fields(ui, &mut feet.rig, &foot_planting_field);
 }
 
 /// How the panel shows a [`FootPlanting`](crate::foot_planting::FootPlanting)
@@ -335,6 +335,19 @@ fn foot_planting_field(name: &str) -> NumberField {
             label: "smoothing (1/s)",
             speed: 0.1,
             range: 0.0..=1000.0,
+            degrees: false,
+        },
+        "release_radius" => length("release radius", 0.005),
+        "release_time" => NumberField {
+            label: "release time (s)",
+            speed: 0.01,
+            range: 0.0..=5.0,
+            degrees: false,
+        },
+        "lock_stance" | "release_stance" | "max_stretch" => NumberField {
+            label: "",
+            speed: 0.01,
+            range: 0.0..=1.0,
             degrees: false,
         },
         "max_foot_tilt" => NumberField {
@@ -366,7 +379,7 @@ struct NumberField {
 fn reflected_fields(
     ui: &mut egui::Ui,
     value: &mut dyn PartialReflect,
-    field: impl Fn(&str) -> NumberField,
+    field: &impl Fn(&str) -> NumberField,
 ) {
     let ReflectMut::Struct(fields) = value.reflect_mut() else {
         return;
@@ -378,6 +391,12 @@ fn reflected_fields(
         };
         if let Some(flag) = value.try_downcast_mut::<bool>() {
             ui.checkbox(flag, name.replace('_', " "));
+        } else if let ReflectMut::Struct(_) = value.reflect_mut() {
+            // A group of settings (foot planting's `locking`), indented.
+            if !value.represents::<Vec3>() {
+                ui.label(name.replace('_', " "));
+                ui.indent(name.as_str(), |ui| reflected_fields(ui, value, &field));
+            }
         } else if let Some(number) = value.try_downcast_mut::<f32>() {
             let shown = field(&name);
             let label = if shown.label.is_empty() {

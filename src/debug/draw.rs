@@ -9,7 +9,7 @@ use bevy::transform::components::{GlobalTransform, Transform};
 
 use super::{IkDebugSettings, IkGizmos};
 use crate::chains::{AimIk, CcdIk, IkChainState, IkPole, IkTarget, TwoBoneIk};
-use crate::foot_planting::{FootPlanting, FootPlantingState};
+use crate::foot_planting::{FootPlanting, FootPlantingState, LockState};
 use crate::ik_gizmos_hidden::IkGizmosHidden;
 use crate::retarget::{HumanoidBone, RetargetState, direction_child};
 use crate::solvers::{JointConstraint, JointLimit};
@@ -25,6 +25,7 @@ const HIT: Color = Color::Srgba(css::LIGHT_BLUE);
 const SWING: Color = Color::Srgba(css::YELLOW);
 const STANCE: Color = Color::Srgba(css::LIME);
 const PELVIS: Color = Color::Srgba(css::MAGENTA);
+const LOCK: Color = Color::Srgba(css::ORANGE_RED);
 const SOURCE_LIMB: Color = Color::Srgba(css::ORANGE);
 const TARGET_LIMB: Color = Color::Srgba(css::AQUA);
 
@@ -294,6 +295,22 @@ pub(super) fn draw_foot_planting(
             let color = SWING.mix(&STANCE, leg.stance);
             gizmos.line(animated, leg.ankle_target, color);
             gizmos.cross(Isometry3d::from_translation(leg.ankle_target), size, color);
+            // A held foot: where it is held, and how far from the animated
+            // foot it may be before it is let go.
+            if leg.lock == LockState::Held {
+                let on_floor = leg.ankle_target - up * rig.foot_height;
+                let facing = Quat::from_rotation_arc(Vec3::Z, up);
+                gizmos.circle(
+                    Isometry3d::new(on_floor, facing),
+                    rig.locking.release_radius,
+                    LOCK,
+                );
+                gizmos.sphere(
+                    Isometry3d::from_translation(leg.ankle_target),
+                    size * 0.5,
+                    LOCK,
+                );
+            }
         }
         if let Some(pelvis) = state.pelvis().and_then(|e| globals.get(e).ok()) {
             let now = pelvis.translation();

@@ -49,7 +49,8 @@ pub struct IkDebugSettings {
     /// CCD joint limits: hinge arcs, swing cones.
     pub limits: bool,
     /// Foot planting: ground rays (grey) and hits (blue), ankle targets
-    /// (yellow in swing, green in stance), the pelvis offset (magenta).
+    /// (yellow in swing, green in stance), the pelvis offset (magenta),
+    /// held feet and their release radius (red).
     pub foot_planting: bool,
     /// Retargets: source (orange) and target (cyan) limbs, and the
     /// source's direction drawn from each target limb (white).

@@ -164,10 +164,109 @@ pub struct FootPlanting {
     /// since it has no bend plane of its own. A leg the animation bends
     /// keeps its own plane.
     pub forward: Vec3,
+    /// Stance feet held where they touched down while the root moves on
+    /// (off by default: see [`FootLocking`]).
+    pub locking: FootLocking,
     /// Blend with the animation: `0` leaves it untouched.
     pub weight: f32,
     /// `false` leaves the animation untouched.
     pub enabled: bool,
+}
+
+/// Foot locking ([`FootPlanting::locking`]): when the animation puts a foot
+/// down (its [`LegReport::stance`] reaches `lock_stance`), the foot is held
+/// where it touched down, along the ground, while the root goes on (a
+/// character controller never moves the root at exactly the clip's speed,
+/// and it turns: unheld, stance feet slide). The leg's IK holds it; the
+/// pelvis lowers if it must. The foot is let go, blending back to the
+/// animated foot over `release_time`, when the animation lifts it (stance
+/// below `release_stance`), when holding it would stretch the leg past
+/// `max_stretch` of its length, when it is more than `release_radius` from
+/// where the animation puts it (a turn in place, a sudden stop), or at
+/// once on a teleport; a foot let go in stance is held again where it is
+/// once the blend is done.
+///
+/// Off by default, since it assumes the root moves with the clip: a walk
+/// played on a root that stands still (a treadmill, a preview) would have
+/// its feet held and let go every stride.
+#[derive(Clone, Copy, Debug, PartialEq, Reflect)]
+#[reflect(Default)]
+pub struct FootLocking {
+    /// Hold stance feet.
+    pub enabled: bool,
+    /// Stance (0 to 1) at which a foot is held.
+    pub lock_stance: f32,
+    /// Stance below which a held foot is let go (below `lock_stance`: the
+    /// gap keeps a foot near the threshold from flickering).
+    pub release_stance: f32,
+    /// Seconds a foot let go takes to blend back to the animated foot.
+    pub release_time: f32,
+    /// Let go when the hip to the held ankle is longer than this share of
+    /// the leg (hip to knee to ankle).
+    pub max_stretch: f32,
+    /// Let go when the held foot is farther than this from where the
+    /// animation puts it (world units, across the ground).
+    pub release_radius: f32,
+}
+
+impl FootLocking {
+    /// Locking on, for a character whose legs are `leg_length` long.
+    pub fn on(leg_length: f32) -> Self {
+        Self {
+            enabled: true,
+            ..Self::scaled(leg_length)
+        }
+    }
+
+    /// The settings for legs `leg_length` long, locking off.
+    pub fn scaled(leg_length: f32) -> Self {
+        Self {
+            enabled: false,
+            lock_stance: 0.9,
+            release_stance: 0.5,
+            release_time: 0.2,
+            max_stretch: 0.97,
+            release_radius: 0.25 * leg_length,
+        }
+    }
+
+    /// Why the settings cannot be used, if they cannot.
+    pub(crate) fn invalid(&self) -> Option<&'static str> {
+        let finite = [
+            self.lock_stance,
+            self.release_stance,
+            self.release_time,
+            self.max_stretch,
+            self.release_radius,
+        ]
+        .iter()
+        .all(|value| value.is_finite() && *value >= 0.0);
+        if !finite {
+            Some("`locking` fields must be finite and >= 0")
+        } else if self.release_stance > self.lock_stance {
+            Some("`locking.release_stance` must not be above `locking.lock_stance`")
+        } else {
+            None
+        }
+    }
+}
+
+impl Default for FootLocking {
+    fn default() -> Self {
+        Self::scaled(0.9)
+    }
+}
+
+/// Where a leg's foot lock stands ([`LegReport::lock`]).
+#[derive(Clone, Copy, Debug, Default, PartialEq, Eq, Reflect)]
+pub enum LockState {
+    /// Not held: where the animation (and the ground) puts it.
+    #[default]
+    Free,
+    /// Held where it touched down.
+    Held,
+    /// Let go, blending back to the animated foot.
+    Releasing,
 }
 
 impl FootPlanting {
@@ -189,6 +288,7 @@ impl FootPlanting {
             teleport_distance: 2.0 * leg_length,
             up: Vec3::Y,
             forward: Vec3::Z,
+            locking: FootLocking::scaled(leg_length),
             weight: 1.0,
             enabled: true,
         }
@@ -240,6 +340,11 @@ pub struct LegReport {
     /// The bone that follows the ankle ([`FootPlantingLeg::foot_control`]),
     /// if the leg has one.
     pub foot_control: Option<Entity>,
+    /// The foot's lock ([`FootPlanting::locking`]).
+    pub lock: LockState,
+    /// Held: how far (across the ground) the held ankle is from where the
+    /// animation puts it, the slide the lock takes out.
+    pub slide: f32,
 }
 
 /// Working state of a [`FootPlanting`]: its bones (the pelvis first, then

@@ -30,7 +30,8 @@ mod plugin;
 mod system;
 
 pub use component::{
-    BoneRef, FootControl, FootPlanting, FootPlantingLeg, FootPlantingState, LegReport,
+    BoneRef, FootControl, FootLocking, FootPlanting, FootPlantingLeg, FootPlantingState, LegReport,
+    LockState,
 };
 #[cfg(feature = "mesh_ground")]
 pub use ground::{Ground, MeshGround};

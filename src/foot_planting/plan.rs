@@ -6,7 +6,7 @@
 use bevy::math::{Quat, Vec3};
 use bevy::reflect::Reflect;
 
-use super::component::{FootPlanting, LegReport};
+use super::component::{FootLocking, FootPlanting, LegReport, LockState};
 use super::ground::GroundHit;
 use crate::solvers::{JointPose, TwoBoneChain, TwoBoneSettings, root_drop_to_reach, rotate_joint};
 
@@ -31,6 +31,36 @@ pub(crate) struct LegSmoothing {
     pub ground_height: Option<f32>,
     /// How much the foot is on the ground it found, 0 to 1.
     pub contact: f32,
+    /// The foot's lock ([`FootLocking`]).
+    pub lock: FootLock,
+}
+
+/// One foot's lock, carried from frame to frame.
+#[derive(Clone, Copy, Debug, PartialEq, Reflect)]
+pub(crate) struct FootLock {
+    /// Where the held ankle is, world space (its height is the planner's).
+    pub held: Option<Vec3>,
+    /// Let go: the held ankle's offset from the animated target when it
+    /// was, and the seconds since.
+    pub release: Option<(Vec3, f32)>,
+    /// May be held when next in stance: it has lifted, or a blend back has
+    /// ended, since it was last held.
+    pub armed: bool,
+}
+
+impl Default for FootLock {
+    fn default() -> Self {
+        Self::FREE
+    }
+}
+
+impl FootLock {
+    /// Free, ready to be held.
+    pub const FREE: Self = Self {
+        held: None,
+        release: None,
+        armed: true,
+    };
 }
 
 /// The share of the way to its goal a value smoothed at `rate` (1/s)
@@ -88,6 +118,14 @@ pub(crate) fn plan_leg(
     // their animated height above it.
     let normal = hit.map_or(up, |hit| limit_tilt(up, hit.normal, rig.max_foot_tilt));
     let target = ankle + up * (offset * contact) + (normal - up) * (foot_height * stance * contact);
+    let (target, lock, slide) = lock_foot(
+        &rig.locking,
+        frame,
+        animated,
+        target,
+        stance,
+        &mut smoothing.lock,
+    );
     // A leg that reaches needs the pelvis moved by its ground offset (down
     // on lower ground; up on higher, where `raise_pelvis` allows it), so
     // the leg keeps its animated shape; one that cannot reach needs it at
@@ -108,7 +146,65 @@ pub(crate) fn plan_leg(
         pelvis_need,
         error: 0.0,
         foot_control: None,
+        lock,
+        slide,
     }
+}
+
+/// Foot locking ([`FootLocking`]) of one leg: `target` (where the planner
+/// puts the ankle this frame) held, blended back, or left as it is, and
+/// `lock` updated; the target, the lock's state and the slide it takes
+/// out. `animated` is the leg's pre-IK pose (its hip and length).
+pub(crate) fn lock_foot(
+    locking: &FootLocking,
+    frame: RigFrameInput,
+    animated: &[JointPose; 3],
+    target: Vec3,
+    stance: f32,
+    lock: &mut FootLock,
+) -> (Vec3, LockState, f32) {
+    if !locking.enabled || frame.teleported || !target.is_finite() {
+        *lock = FootLock::FREE;
+        return (target, LockState::Free, 0.0);
+    }
+    let up = frame.up;
+    let across = |v: Vec3| v - up * v.dot(up);
+    let hip = animated[0].position;
+    let length =
+        hip.distance(animated[1].position) + animated[1].position.distance(animated[2].position);
+    if stance < locking.release_stance {
+        lock.armed = true;
+    }
+    if let Some(held) = lock.held {
+        // Held along the ground; its height is this frame's.
+        let held = across(held) + up * target.dot(up);
+        let slide = across(held - target).length();
+        let stretch = held.distance(hip);
+        let keep = stance >= locking.release_stance
+            && slide <= locking.release_radius
+            && stretch <= locking.max_stretch * length;
+        if keep {
+            return (held, LockState::Held, slide);
+        }
+        lock.held = None;
+        lock.release = Some((held - target, 0.0));
+    }
+    if let Some((offset, since)) = lock.release {
+        let since = since + frame.dt;
+        if since < locking.release_time {
+            lock.release = Some((offset, since));
+            let left = 1.0 - smoothstep(locking.release_time, since);
+            return (target + offset * left, LockState::Releasing, 0.0);
+        }
+        lock.release = None;
+        lock.armed = true;
+    }
+    if lock.armed && stance >= locking.lock_stance {
+        lock.held = Some(target);
+        lock.armed = false;
+        return (target, LockState::Held, 0.0);
+    }
+    (target, LockState::Free, 0.0)
 }
 
 /// How far the pelvis moves along up: as far down as the most demanding
@@ -279,6 +375,7 @@ mod tests {
         let mut smoothing = LegSmoothing {
             ground_height: Some(0.2),
             contact: 1.0,
+            ..LegSmoothing::default()
         };
         let report = plan_leg(&rig, FRAME, 0.08, &standing_leg(0.08), None, &mut smoothing);
         assert!(report.offset > 0.0 && report.offset < 0.2, "{report:?}");
@@ -292,6 +389,7 @@ mod tests {
         let mut smoothing = LegSmoothing {
             ground_height: Some(-0.3),
             contact: 0.0,
+            ..LegSmoothing::default()
         };
         let frame = RigFrameInput {
             teleported: true,

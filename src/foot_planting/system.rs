@@ -17,7 +17,9 @@ use super::component::{
     AnimatedLeg, BoneRef, FootControl, FootPlanting, FootPlantingState, LegReport, RigPass,
 };
 use super::ground::{GroundHit, GroundQuery};
-use super::plan::{LegSmoothing, RigFrameInput, leg_problem, pelvis_offset, plan_leg, tilt_sole};
+use super::plan::{
+    FootLock, LegSmoothing, RigFrameInput, leg_problem, pelvis_offset, plan_leg, tilt_sole,
+};
 use crate::batches::{CacheLine, drain_in_order, frames_for, reuse_vec, solve_in_batches};
 use crate::hierarchy::{HierarchyReader, WorldPose, carried_local, uniform_scale};
 use crate::pose_ledger::{BoneWrite, Channels, LocalPose, PoseLedger, PoseWriter, blend_rotation};
@@ -369,8 +371,14 @@ fn read_rig(
     state.last_root = Some(root_position);
     for leg in 0..legs {
         let animated_leg = leg_chain(hierarchy, state, frame, &pelvis_world, leg)?;
+        // The ray goes down where the foot will be: where the animation
+        // puts it, or where it is held.
         let animated = animated_leg.poses[2].position;
-        let origin = animated - up * (animated.dot(up) - frame.floor) + up * rig.ray_above;
+        let under = match state.smoothing[leg].lock.held {
+            Some(held) if !frame.teleported => held,
+            _ => animated,
+        };
+        let origin = under - up * (under.dot(up) - frame.floor) + up * rig.ray_above;
         frame.animated_legs.push(animated_leg);
         frame.rays.push((origin, up, rig.ray_above + rig.ray_below));
         state.legs[leg].hit = None;
@@ -378,10 +386,12 @@ fn read_rig(
     Ok(true)
 }
 
-/// Forgets the ground under every foot (the next hit is taken at once).
+/// Forgets the ground under every foot (the next hit is taken at once) and
+/// lets every held foot go.
 fn forget_ground(state: &mut FootPlantingState) {
     for smoothing in &mut state.smoothing {
         smoothing.ground_height = None;
+        smoothing.lock = FootLock::FREE;
     }
 }
 
@@ -652,7 +662,7 @@ fn invalid_setting(rig: &FootPlanting) -> Option<&'static str> {
     } else if !rig.forward.is_finite() || rig.forward.length_squared() < 1e-12 {
         Some("`forward` must be a finite, non-zero vector")
     } else {
-        None
+        rig.locking.invalid()
     }
 }
 

@@ -1,0 +1,316 @@
+//! Foot locking (`FootPlanting::locking`): the project's mannequin walking
+//! while its root is moved at other speeds than the clip's, turned, or
+//! spun in place; stance feet held where they touched down. Each test
+//! prints its figures, with locking off beside them.
+
+mod common;
+
+use bevy::prelude::*;
+use bevy_ik_rig::foot_planting::{
+    FootLocking, FootPlanting, FootPlantingPlugin, FootPlantingState, HeightField,
+    HeightFieldGround, LockState,
+};
+use bevy_ik_rig::mannequin::{Bone, MannequinSpec, spawn_mannequin};
+use common::*;
+
+/// How the root moves, per frame (time in seconds): its translation and
+/// yaw.
+type RootPath = dyn Fn(f32) -> (Vec3, f32);
+
+/// What a run measured.
+#[derive(Debug, Default)]
+struct Slide {
+    /// Mean speed of a held (or, with locking off, a stance) foot across
+    /// the ground, leg lengths per second.
+    mean_per_second: f32,
+    /// Largest move of such a foot in one frame, leg lengths.
+    worst_frame: f32,
+    /// Largest frame-to-frame acceleration of a foot while it is let go,
+    /// and of the feet in the whole run with locking off, m/s^2.
+    release_acceleration: f32,
+    /// Share of the frames a foot was held.
+    held_share: f32,
+    /// Worst sole height above or below the ground in stance, m.
+    worst_contact: f32,
+    /// Releases seen.
+    releases: usize,
+}
+
+fn hills(p: Vec2) -> f32 {
+    0.15 * (0.7 * p.x).sin() * (0.6 * p.y).cos() + 0.05 * (2.3 * p.x + 1.1 * p.y).sin()
+}
+
+/// Walks (or idles) the mannequin for `frames` frames along `path`, with
+/// locking `on` or off, on `ground`.
+fn run(path: &RootPath, on: bool, ground: fn(Vec2) -> f32, idle: bool, frames: usize) -> Slide {
+    let spec = MannequinSpec::standard();
+    let leg = spec.leg_length();
+    let mut app = headless_app_with(|app| {
+        app.insert_resource(HeightField::new(ground))
+            .add_plugins(FootPlantingPlugin::<HeightFieldGround>::default());
+    });
+    let clip = if idle {
+        spec.sample_idle(48)
+    } else {
+        spec.sample_walk(48)
+    };
+    let mannequin = spawn_mannequin(app.world_mut(), &spec, Transform::default(), &[clip]);
+    app.world_mut()
+        .get_mut::<AnimationPlayer>(mannequin.root)
+        .unwrap()
+        .play(mannequin.clips[0])
+        .repeat();
+    let mut rig = spec.foot_planting();
+    if on {
+        rig.locking = FootLocking::on(leg);
+    }
+    app.world_mut().entity_mut(mannequin.root).insert(rig);
+    let feet = [Bone::FootL, Bone::FootR].map(|bone| mannequin.get(bone));
+    let dt = FRAME.as_secs_f32();
+    let mut slide = Slide::default();
+    let (mut travelled, mut counted) = (0.0f32, 0usize);
+    let mut history: [Vec<(Vec3, LockState, f32)>; 2] = [Vec::new(), Vec::new()];
+    let mut animation_acceleration = 0.0f32;
+    for frame in 0..frames {
+        let (at, yaw) = path(frame as f32 * dt);
+        let at = Vec3::new(at.x, ground(Vec2::new(at.x, at.z)), at.z);
+        *app.world_mut()
+            .get_mut::<Transform>(mannequin.root)
+            .unwrap() = Transform::from_translation(at).with_rotation(Quat::from_rotation_y(yaw));
+        app.update();
+        assert_all_transforms_finite(&mut app);
+        let state = app
+            .world()
+            .get::<FootPlantingState>(mannequin.root)
+            .unwrap();
+        assert_eq!(state.problem(), None);
+        let reports: Vec<_> = state.legs().to_vec();
+        for side in 0..2 {
+            let position = global_translation(&app, feet[side]);
+            let report = reports[side];
+            if report.stance > 0.99 {
+                let ground = ground(Vec2::new(position.x, position.z));
+                let sole = position.y - spec.ankle_height;
+                slide.worst_contact = slide.worst_contact.max((sole - ground).abs());
+            }
+            history[side].push((position, report.lock, report.stance));
+        }
+    }
+    // Skip the first second: the walk settles.
+    let start = 60;
+    for side in history.iter() {
+        for index in start..side.len() {
+            let (now, lock, stance) = side[index];
+            let (before, lock_before, stance_before) = side[index - 1];
+            let across = Vec2::new(now.x - before.x, now.z - before.z).length();
+            let held = if on {
+                lock == LockState::Held && lock_before == LockState::Held
+            } else {
+                stance > 0.9 && stance_before > 0.9
+            };
+            if held {
+                travelled += across;
+                counted += 1;
+                slide.worst_frame = slide.worst_frame.max(across / leg);
+            }
+            if lock == LockState::Held {
+                slide.held_share += 1.0;
+            }
+            if lock == LockState::Releasing && lock_before == LockState::Held {
+                slide.releases += 1;
+            }
+            if index >= start + 1 {
+                let (earlier, _, _) = side[index - 2];
+                let acceleration = (now - 2.0 * before + earlier).length() / (dt * dt);
+                if lock == LockState::Releasing {
+                    slide.release_acceleration = slide.release_acceleration.max(acceleration);
+                }
+                animation_acceleration = animation_acceleration.max(acceleration);
+            }
+        }
+    }
+    slide.held_share /= (2 * (frames - start)) as f32;
+    slide.mean_per_second = travelled / (counted.max(1) as f32 * dt) / leg;
+    if !on {
+        slide.release_acceleration = animation_acceleration;
+    }
+    slide
+}
+
+fn straight(speed: f32) -> impl Fn(f32) -> (Vec3, f32) {
+    move |t| (Vec3::new(0.0, 0.0, speed * t), 0.0)
+}
+
+/// The goals of issue 17, for one path.
+fn check(name: &str, path: &RootPath, ground: fn(Vec2) -> f32) {
+    let off = run(path, false, ground, false, 360);
+    let on = run(path, true, ground, false, 360);
+    println!("{name}: locking off {off:?}");
+    println!("{name}: locking on  {on:?}");
+    let leg = MannequinSpec::standard().leg_length();
+    // A foot is held from touch-down (stance 0.9) until it lifts, strays
+    // or stretches: a quarter to a half of the time.
+    assert!(
+        on.held_share > 0.2,
+        "{name}: feet held {:.0} %",
+        100.0 * on.held_share
+    );
+    assert!(
+        on.mean_per_second <= 0.02,
+        "{name}: held feet slide {} legs/s",
+        on.mean_per_second
+    );
+    assert!(
+        on.worst_frame <= 0.002,
+        "{name}: a held foot moved {} legs",
+        on.worst_frame
+    );
+    // 1 cm at 1.8 m scale.
+    let contact = 0.01 * leg / (1.8 * 0.53);
+    assert!(
+        on.worst_contact <= contact,
+        "{name}: sole {} off the ground",
+        on.worst_contact
+    );
+    assert!(
+        on.release_acceleration <= 2.0 * off.release_acceleration,
+        "{name}: releases accelerate the foot at {} m/s^2, the animation at {}",
+        on.release_acceleration,
+        off.release_acceleration
+    );
+}
+
+#[test]
+fn held_feet_stay_put_at_the_clips_speed() {
+    let speed = MannequinSpec::standard().walk_speed();
+    check("1.0x, flat", &straight(speed), |_| 0.0);
+}
+
+#[test]
+fn held_feet_stay_put_when_the_root_is_slower() {
+    let speed = MannequinSpec::standard().walk_speed();
+    check("0.6x, flat", &straight(0.6 * speed), |_| 0.0);
+}
+
+#[test]
+fn held_feet_stay_put_when_the_root_is_faster() {
+    let speed = MannequinSpec::standard().walk_speed();
+    check("1.4x, flat", &straight(1.4 * speed), |_| 0.0);
+}
+
+#[test]
+fn held_feet_stay_put_on_hills() {
+    let speed = MannequinSpec::standard().walk_speed();
+    check("1.4x, hills", &straight(1.4 * speed), hills);
+    check("0.6x, hills", &straight(0.6 * speed), hills);
+}
+
+#[test]
+fn held_feet_stay_put_walking_a_circle() {
+    let spec = MannequinSpec::standard();
+    let radius = 2.0 * spec.leg_length();
+    let speed = spec.walk_speed();
+    let path = move |t: f32| {
+        let angle = speed * t / radius;
+        // Facing along the circle (+Z at angle 0, turning left).
+        (
+            Vec3::new(radius * (1.0 - angle.cos()), 0.0, radius * angle.sin()),
+            angle,
+        )
+    };
+    check("circle of 2 legs", &path, |_| 0.0);
+}
+
+#[test]
+fn a_turn_in_place_releases_and_replants_without_a_jump() {
+    let path = |t: f32| (Vec3::ZERO, 90f32.to_radians() * t);
+    let off = run(&path, false, |_| 0.0, true, 360);
+    let on = run(&path, true, |_| 0.0, true, 360);
+    println!("turn in place, idle: locking off {off:?}");
+    println!("turn in place, idle: locking on  {on:?}");
+    let leg = MannequinSpec::standard().leg_length();
+    assert!(
+        on.releases >= 2,
+        "the feet were let go {} times",
+        on.releases
+    );
+    assert!(
+        on.held_share > 0.5,
+        "feet held {:.0} %",
+        100.0 * on.held_share
+    );
+    // No jump: a foot never moves more in a frame than a release's blend
+    // over the release radius allows (1.5 x radius / release time).
+    let locking = FootLocking::on(leg);
+    let bound = 1.5 * locking.release_radius / locking.release_time * FRAME.as_secs_f32();
+    assert!(
+        on.worst_frame * leg <= bound,
+        "a held foot moved {} m in a frame",
+        on.worst_frame * leg
+    );
+}
+
+#[test]
+fn locking_off_is_todays_result_bit_for_bit() {
+    let spec = MannequinSpec::standard();
+    let speed = 1.4 * spec.walk_speed();
+    let pose = |locking: Option<FootLocking>| {
+        let mut app = headless_app_with(|app| {
+            app.insert_resource(HeightField::new(hills))
+                .add_plugins(FootPlantingPlugin::<HeightFieldGround>::default());
+        });
+        let mannequin = spawn_mannequin(
+            app.world_mut(),
+            &spec,
+            Transform::default(),
+            &[spec.sample_walk(48)],
+        );
+        app.world_mut()
+            .get_mut::<AnimationPlayer>(mannequin.root)
+            .unwrap()
+            .play(mannequin.clips[0])
+            .repeat();
+        let mut rig: FootPlanting = spec.foot_planting();
+        if let Some(locking) = locking {
+            rig.locking = locking;
+        }
+        app.world_mut().entity_mut(mannequin.root).insert(rig);
+        for frame in 0..90 {
+            app.world_mut()
+                .get_mut::<Transform>(mannequin.root)
+                .unwrap()
+                .translation
+                .z = speed * frame as f32 / 60.0;
+            app.update();
+        }
+        local_rotations(&app, &mannequin.bones)
+    };
+    let default = pose(None);
+    let off = pose(Some(FootLocking {
+        enabled: false,
+        release_radius: 0.01,
+        ..FootLocking::on(1.0)
+    }));
+    assert_eq!(default, off);
+    assert_ne!(default, pose(Some(FootLocking::on(spec.leg_length()))));
+}
+
+#[test]
+fn a_teleport_lets_held_feet_go_at_once() {
+    let spec = MannequinSpec::standard();
+    let leg = spec.leg_length();
+    let speed = spec.walk_speed();
+    let path = move |t: f32| {
+        let z = speed * t + if t > 2.0 { 5.0 * leg } else { 0.0 };
+        (Vec3::new(0.0, 0.0, z), 0.0)
+    };
+    let on = run(&path, true, |_| 0.0, false, 180);
+    println!("teleport: {on:?}");
+    // The held feet did not stretch after the root (the run checks every
+    // transform stays finite and no problem is reported).
+    assert!(
+        on.worst_frame <= 0.002,
+        "a held foot moved {} legs",
+        on.worst_frame
+    );
+}
