@@ -1,5 +1,6 @@
 //! The project's mannequin walking a circuit over stairs, a slope and
-//! hills, its feet planted by `FootPlanting`.
+//! hills, its feet planted by `FootPlanting` and held where they touch
+//! down (foot locking; try the root at 0.6x or 1.4x the clip's speed).
 //!
 //! `cargo run --example foot_planting --features demo`
 //! (`-- --screenshot out.png` renders 90 frames, saves a PNG and exits)
@@ -13,7 +14,8 @@ use bevy::mesh::{Indices, PrimitiveTopology};
 use bevy::prelude::*;
 use bevy::world_serialization::{WorldAssetRoot, WorldInstanceReady};
 use bevy_ik_rig::foot_planting::{
-    FootPlanting, FootPlantingPlugin, FootPlantingState, HeightField, HeightFieldGround,
+    FootLocking, FootPlanting, FootPlantingPlugin, FootPlantingState, HeightField,
+    HeightFieldGround, LockState,
 };
 use bevy_ik_rig::mannequin::MannequinSpec;
 use bevy_ik_rig::panel::IkPanelPlugin;
@@ -80,7 +82,7 @@ fn setup(
     );
     spawn_help(
         &mut commands,
-        "drag: orbit   wheel: zoom   F: foot planting on/off   space: pause   G: gizmos   P: panel",
+        "drag: orbit   wheel: zoom   F: foot planting on/off   L: foot locking on/off   1 2 3: walk 0.6x 1x 1.4x   space: pause   G: gizmos   P: panel",
     );
     spawn_status_line(&mut commands);
     commands.spawn((
@@ -125,7 +127,11 @@ fn start_walking(
         &mut players,
         &children,
     );
-    commands.entity(ready.entity).insert(spec.foot_planting());
+    // The root walks the circuit at the clip's speed (and faster or
+    // slower with 1, 2, 3): stance feet are held where they touch down.
+    let mut rig = spec.foot_planting();
+    rig.locking = FootLocking::on(spec.leg_length());
+    commands.entity(ready.entity).insert(rig);
 }
 
 /// Moves the character around the circuit at walking speed, facing where
@@ -140,6 +146,18 @@ fn walk_the_circuit(
 ) {
     if keys.just_pressed(KeyCode::Space) {
         *paused = !*paused;
+    }
+    let walk = MannequinSpec::standard().walk_speed() / CIRCUIT;
+    for (key, factor) in [
+        (KeyCode::Digit1, 0.6),
+        (KeyCode::Digit2, 1.0),
+        (KeyCode::Digit3, 1.4),
+    ] {
+        if keys.just_pressed(key) {
+            for (_, mut walker) in &mut walkers {
+                walker.speed = walk * factor;
+            }
+        }
     }
     let dt = if *paused { 0.0 } else { time.delta_secs() };
     for (mut transform, mut walker) in &mut walkers {
@@ -163,9 +181,12 @@ fn walk_the_circuit(
 }
 
 fn toggle_ik(keys: Res<ButtonInput<KeyCode>>, mut rigs: Query<&mut FootPlanting>) {
-    if keys.just_pressed(KeyCode::KeyF) {
-        for mut rig in &mut rigs {
+    for mut rig in &mut rigs {
+        if keys.just_pressed(KeyCode::KeyF) {
             rig.enabled = !rig.enabled;
+        }
+        if keys.just_pressed(KeyCode::KeyL) {
+            rig.locking.enabled = !rig.locking.enabled;
         }
     }
 }
@@ -186,11 +207,22 @@ fn update_status(
         .iter()
         .map(|leg| format!("{:+.3}", leg.offset))
         .collect();
+    let locks: Vec<String> = state
+        .legs()
+        .iter()
+        .map(|leg| match leg.lock {
+            LockState::Held => format!("held ({:.2} m)", leg.slide),
+            LockState::Releasing => "letting go".into(),
+            LockState::Free => "free".into(),
+        })
+        .collect();
     text.0 = format!(
-        "foot planting {}   pelvis {:+.3} m   foot offsets {} m",
+        "foot planting {}   pelvis {:+.3} m   foot offsets {} m   locking {}: {}",
         if rig.enabled { "ON" } else { "OFF" },
         state.pelvis_offset(),
-        offsets.join(" ")
+        offsets.join(" "),
+        if rig.locking.enabled { "ON" } else { "OFF" },
+        locks.join(", ")
     );
 }
 

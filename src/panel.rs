@@ -379,7 +379,7 @@ struct NumberField {
 fn reflected_fields(
     ui: &mut egui::Ui,
     value: &mut dyn PartialReflect,
-    field: &impl Fn(&str) -> NumberField,
+    field: &dyn Fn(&str) -> NumberField,
 ) {
     let ReflectMut::Struct(fields) = value.reflect_mut() else {
         return;
@@ -395,7 +395,7 @@ fn reflected_fields(
             // A group of settings (foot planting's `locking`), indented.
             if !value.represents::<Vec3>() {
                 ui.label(name.replace('_', " "));
-                ui.indent(name.as_str(), |ui| reflected_fields(ui, value, &field));
+                ui.indent(name.as_str(), |ui| reflected_fields(ui, value, field));
             }
         } else if let Some(number) = value.try_downcast_mut::<f32>() {
             let shown = field(&name);

@@ -202,7 +202,7 @@ pub struct FootLocking {
     /// Seconds a foot let go takes to blend back to the animated foot.
     pub release_time: f32,
     /// Let go when the hip to the held ankle is longer than this share of
-    /// the leg (hip to knee to ankle).
+    /// the leg (hip to knee to ankle), or than the animation stretches it.
     pub max_stretch: f32,
     /// Let go when the held foot is farther than this from where the
     /// animation puts it (world units, across the ground).
@@ -222,10 +222,10 @@ impl FootLocking {
     pub fn scaled(leg_length: f32) -> Self {
         Self {
             enabled: false,
-            lock_stance: 0.9,
-            release_stance: 0.5,
+            lock_stance: 0.6,
+            release_stance: 0.1,
             release_time: 0.2,
-            max_stretch: 0.97,
+            max_stretch: 0.98,
             release_radius: 0.25 * leg_length,
         }
     }

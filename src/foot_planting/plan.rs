@@ -46,6 +46,9 @@ pub(crate) struct FootLock {
     /// May be held when next in stance: it has lifted, or a blend back has
     /// ended, since it was last held.
     pub armed: bool,
+    /// Held or let go: where the ankle was put last frame (the ground ray
+    /// goes down there, not under the animated foot).
+    pub placed: Option<Vec3>,
 }
 
 impl Default for FootLock {
@@ -60,6 +63,7 @@ impl FootLock {
         held: None,
         release: None,
         armed: true,
+        placed: None,
     };
 }
 
@@ -163,6 +167,20 @@ pub(crate) fn lock_foot(
     stance: f32,
     lock: &mut FootLock,
 ) -> (Vec3, LockState, f32) {
+    let (placed, state, slide) = place_foot(locking, frame, animated, target, stance, lock);
+    lock.placed = (state != LockState::Free).then_some(placed);
+    (placed, state, slide)
+}
+
+/// [`lock_foot`] but for noting where the foot was put.
+fn place_foot(
+    locking: &FootLocking,
+    frame: RigFrameInput,
+    animated: &[JointPose; 3],
+    target: Vec3,
+    stance: f32,
+    lock: &mut FootLock,
+) -> (Vec3, LockState, f32) {
     if !locking.enabled || frame.teleported || !target.is_finite() {
         *lock = FootLock::FREE;
         return (target, LockState::Free, 0.0);
@@ -179,10 +197,12 @@ pub(crate) fn lock_foot(
         // Held along the ground; its height is this frame's.
         let held = across(held) + up * target.dot(up);
         let slide = across(held - target).length();
+        // A leg the animation itself straightens that far may be held as
+        // far (the lowered pelvis gives it the reach).
         let stretch = held.distance(hip);
-        let keep = stance >= locking.release_stance
-            && slide <= locking.release_radius
-            && stretch <= locking.max_stretch * length;
+        let most = (locking.max_stretch * length).max(animated[2].position.distance(hip));
+        let keep =
+            stance >= locking.release_stance && slide <= locking.release_radius && stretch <= most;
         if keep {
             return (held, LockState::Held, slide);
         }
@@ -501,5 +521,66 @@ mod tests {
         };
         let tilted = tilt_sole(&leg, &report, 1.0, Vec3::Y, Quat::IDENTITY);
         assert!((tilted[2].rotation * Vec3::Y).abs_diff_eq(report.sole_normal, 1e-5));
+    }
+
+    fn locking() -> FootLocking {
+        FootLocking::on(0.9)
+    }
+
+    #[test]
+    fn a_foot_in_stance_is_held_then_let_go_when_lifted() {
+        let leg = standing_leg(0.08);
+        let mut lock = FootLock::FREE;
+        let down = Vec3::new(0.0, 0.08, 0.0);
+        let (at, state, _) = lock_foot(&locking(), FRAME, &leg, down, 1.0, &mut lock);
+        assert_eq!((at, state), (down, LockState::Held));
+        // The animation slides it back 5 cm: held where it touched down.
+        let slid = down - Vec3::Z * 0.05;
+        let (at, state, slide) = lock_foot(&locking(), FRAME, &leg, slid, 1.0, &mut lock);
+        assert_eq!((at, state), (down, LockState::Held));
+        assert!((slide - 0.05).abs() < 1e-6);
+        // Lifted: let go, blending from where it was held.
+        let (at, state, _) = lock_foot(&locking(), FRAME, &leg, slid, 0.0, &mut lock);
+        assert_eq!(state, LockState::Releasing);
+        assert!(at.z < 0.0 && at.z > -0.05, "{at}");
+    }
+
+    #[test]
+    fn a_held_foot_too_far_from_the_animation_is_let_go() {
+        let leg = standing_leg(0.08);
+        let mut lock = FootLock::FREE;
+        let down = Vec3::new(0.0, 0.08, 0.0);
+        lock_foot(&locking(), FRAME, &leg, down, 1.0, &mut lock);
+        let far = down + Vec3::X * (locking().release_radius + 0.01);
+        let (_, state, _) = lock_foot(&locking(), FRAME, &leg, far, 1.0, &mut lock);
+        assert_eq!(state, LockState::Releasing);
+    }
+
+    #[test]
+    fn a_teleport_or_locking_off_frees_the_foot_at_once() {
+        let leg = standing_leg(0.08);
+        let mut lock = FootLock::FREE;
+        let down = Vec3::new(0.0, 0.08, 0.0);
+        lock_foot(&locking(), FRAME, &leg, down, 1.0, &mut lock);
+        let jumped = RigFrameInput {
+            teleported: true,
+            ..FRAME
+        };
+        let away = down + Vec3::Z * 3.0;
+        let (at, state, _) = lock_foot(&locking(), jumped, &leg, away, 1.0, &mut lock);
+        assert_eq!((at, state), (away, LockState::Free));
+        let off = FootLocking::default();
+        let (at, state, _) = lock_foot(&off, FRAME, &leg, away, 1.0, &mut lock);
+        assert_eq!((at, state), (away, LockState::Free));
+    }
+
+    #[test]
+    fn a_non_finite_target_is_never_held() {
+        let leg = standing_leg(0.08);
+        let mut lock = FootLock::FREE;
+        let nan = Vec3::new(f32::NAN, 0.0, 0.0);
+        let (_, state, _) = lock_foot(&locking(), FRAME, &leg, nan, 1.0, &mut lock);
+        assert_eq!(state, LockState::Free);
+        assert_eq!(lock, FootLock::FREE);
     }
 }

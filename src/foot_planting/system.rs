@@ -372,10 +372,10 @@ fn read_rig(
     for leg in 0..legs {
         let animated_leg = leg_chain(hierarchy, state, frame, &pelvis_world, leg)?;
         // The ray goes down where the foot will be: where the animation
-        // puts it, or where it is held.
+        // puts it, or where it is held or being let go.
         let animated = animated_leg.poses[2].position;
-        let under = match state.smoothing[leg].lock.held {
-            Some(held) if !frame.teleported => held,
+        let under = match state.smoothing[leg].lock.placed {
+            Some(placed) if !frame.teleported => placed,
             _ => animated,
         };
         let origin = under - up * (under.dot(up) - frame.floor) + up * rig.ray_above;
