@@ -119,7 +119,7 @@ fn run(path: &RootPath, on: bool, ground: fn(Vec2) -> f32, idle: bool, frames: u
             if lock == LockState::Releasing && lock_before == LockState::Held {
                 slide.releases += 1;
             }
-            if index >= start + 1 {
+            if index > start {
                 let (earlier, _, _) = side[index - 2];
                 let acceleration = (now - 2.0 * before + earlier).length() / (dt * dt);
                 if lock == LockState::Releasing {

@@ -491,22 +491,22 @@ fn fox_stands_on_a_slope_with_four_planted_feet() {
 fn slide(
     trace: &Trace,
     leg_length: f32,
-    locked: Option<()>,
+    locked: bool,
     foot_heights: &[f32],
     threshold: f32,
     start: usize,
 ) -> (f32, f32, usize) {
     let (mut travelled, mut frames, mut worst) = (0.0f32, 0usize, 0.0f32);
     for frame in start.max(1)..trace.positions.len() {
-        for leg in 0..foot_heights.len() {
+        for (leg, foot_height) in foot_heights.iter().enumerate() {
             let counted = match locked {
-                Some(()) => {
+                true => {
                     trace.locks[frame][leg] == LockState::Held
                         && trace.locks[frame - 1][leg] == LockState::Held
                 }
-                None => {
-                    trace.above_floor[frame][leg] - foot_heights[leg] < threshold
-                        && trace.above_floor[frame - 1][leg] - foot_heights[leg] < threshold
+                false => {
+                    trace.above_floor[frame][leg] - foot_height < threshold
+                        && trace.above_floor[frame - 1][leg] - foot_height < threshold
                 }
             };
             if counted {
@@ -573,9 +573,9 @@ fn kaykit_feet_are_held_on_the_terrain_at_other_speeds() {
         let (animated, _) = runner(Some(&foot_heights), false, None, velocity, false);
         let (off, _) = runner(Some(&foot_heights), true, Some(&animated), velocity, false);
         let (on, _) = runner(Some(&foot_heights), true, Some(&animated), velocity, true);
-        let (off_speed, off_worst, _) = slide(&off, leg_length, None, &foot_heights, threshold, 30);
-        let (on_speed, on_worst, held) =
-            slide(&on, leg_length, Some(()), &foot_heights, threshold, 30);
+        let (off_speed, off_worst, _) =
+            slide(&off, leg_length, false, &foot_heights, threshold, 30);
+        let (on_speed, on_worst, held) = slide(&on, leg_length, true, &foot_heights, threshold, 30);
         let (_, _, max_contact_off) = contact(&animated, &off, &foot_heights, threshold);
         let (_, _, max_contact) = contact(&animated, &on, &foot_heights, threshold);
         println!(
