@@ -34,6 +34,8 @@ struct Slide {
     worst_contact: f32,
     /// Releases seen.
     releases: usize,
+    /// Largest turn about up of such a foot in one frame, degrees.
+    worst_yaw_frame: f32,
 }
 
 fn hills(p: Vec2) -> f32 {
@@ -70,6 +72,7 @@ fn run(path: &RootPath, on: bool, ground: fn(Vec2) -> f32, idle: bool, frames: u
     let mut slide = Slide::default();
     let (mut travelled, mut counted) = (0.0f32, 0usize);
     let mut history: [Vec<(Vec3, LockState, f32)>; 2] = [Vec::new(), Vec::new()];
+    let mut yaws: [Vec<f32>; 2] = [Vec::new(), Vec::new()];
     let mut animation_acceleration = 0.0f32;
     for frame in 0..frames {
         let (at, yaw) = path(frame as f32 * dt);
@@ -94,11 +97,18 @@ fn run(path: &RootPath, on: bool, ground: fn(Vec2) -> f32, idle: bool, frames: u
                 slide.worst_contact = slide.worst_contact.max((sole - ground).abs());
             }
             history[side].push((position, report.lock, report.stance));
+            let facing = app
+                .world()
+                .get::<GlobalTransform>(feet[side])
+                .unwrap()
+                .rotation()
+                * Vec3::Z;
+            yaws[side].push(facing.x.atan2(facing.z));
         }
     }
     // Skip the first second: the walk settles.
     let start = 60;
-    for side in history.iter() {
+    for (side, yaws) in history.iter().zip(&yaws) {
         for index in start..side.len() {
             let (now, lock, stance) = side[index];
             let (before, lock_before, stance_before) = side[index - 1];
@@ -112,6 +122,10 @@ fn run(path: &RootPath, on: bool, ground: fn(Vec2) -> f32, idle: bool, frames: u
                 travelled += across;
                 counted += 1;
                 slide.worst_frame = slide.worst_frame.max(across / leg);
+                let turned = (yaws[index] - yaws[index - 1] + core::f32::consts::PI)
+                    .rem_euclid(core::f32::consts::TAU)
+                    - core::f32::consts::PI;
+                slide.worst_yaw_frame = slide.worst_yaw_frame.max(turned.abs().to_degrees());
             }
             if lock == LockState::Held {
                 slide.held_share += 1.0;
@@ -219,6 +233,15 @@ fn held_feet_stay_put_walking_a_circle() {
         )
     };
     check("circle of 2 legs", &path, |_| 0.0);
+    // The held feet keep their yaw while the character turns along the
+    // circle (unheld, they turn with it).
+    let on = run(&path, true, |_| 0.0, false, 360);
+    let off = run(&path, false, |_| 0.0, false, 360);
+    println!(
+        "circle: held feet turn at most {:.4} deg a frame, stance feet unlocked {:.4}",
+        on.worst_yaw_frame, off.worst_yaw_frame
+    );
+    assert!(on.worst_yaw_frame < 0.05, "{}", on.worst_yaw_frame);
 }
 
 #[test]

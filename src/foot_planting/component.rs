@@ -175,7 +175,8 @@ pub struct FootPlanting {
 
 /// Foot locking ([`FootPlanting::locking`]): when the animation puts a foot
 /// down (its [`LegReport::stance`] reaches `lock_stance`), the foot is held
-/// where it touched down, along the ground, while the root goes on (a
+/// where it touched down, along the ground, with the yaw it touched down
+/// with, while the root goes on (and turns) (a
 /// character controller never moves the root at exactly the clip's speed,
 /// and it turns: unheld, stance feet slide). The leg's IK holds it; the
 /// pelvis lowers if it must. The foot is let go, blending back to the

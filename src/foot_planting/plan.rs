@@ -21,6 +21,9 @@ pub(crate) struct RigFrameInput {
     pub dt: f32,
     /// The root jumped (or this is the first frame): no smoothing.
     pub teleported: bool,
+    /// The character's forward, world space, unit: what a held foot's yaw
+    /// is kept against.
+    pub forward: Vec3,
 }
 
 /// One leg's smoothing state, carried from frame to frame.
@@ -41,14 +44,20 @@ pub(crate) struct FootLock {
     /// Where the held ankle is, world space (its height is the planner's).
     pub held: Option<Vec3>,
     /// Let go: the held ankle's offset from the animated target when it
-    /// was, and the seconds since.
-    pub release: Option<(Vec3, f32)>,
+    /// was, the yaw turn it had then, and the seconds since.
+    pub release: Option<(Vec3, Quat, f32)>,
     /// May be held when next in stance: it has lifted, or a blend back has
     /// ended, since it was last held.
     pub armed: bool,
     /// Held or let go: where the ankle was put last frame (the ground ray
     /// goes down there, not under the animated foot).
     pub placed: Option<Vec3>,
+    /// Held: the character's forward when the foot was put down (the foot
+    /// keeps its yaw while the character turns).
+    pub facing: Option<Vec3>,
+    /// The turn about up that keeps a held foot's yaw (identity when free;
+    /// fading out while it is let go), applied to its animated rotation.
+    pub turn: Quat,
 }
 
 impl Default for FootLock {
@@ -64,6 +73,8 @@ impl FootLock {
         release: None,
         armed: true,
         placed: None,
+        facing: None,
+        turn: Quat::IDENTITY,
     };
 }
 
@@ -94,6 +105,7 @@ pub(crate) fn plan_leg(
         floor,
         dt,
         teleported,
+        ..
     } = frame;
     let ankle = animated[2].position;
     let lift = ankle.dot(up) - floor - foot_height;
@@ -193,6 +205,7 @@ fn place_foot(
     if stance < locking.release_stance {
         lock.armed = true;
     }
+    lock.turn = Quat::IDENTITY;
     if let Some(held) = lock.held {
         // Held along the ground; its height is this frame's.
         let held = across(held) + up * target.dot(up);
@@ -201,19 +214,26 @@ fn place_foot(
         // far (the lowered pelvis gives it the reach).
         let stretch = held.distance(hip);
         let most = (locking.max_stretch * length).max(animated[2].position.distance(hip));
+        // The character's turn since the foot was put down, undone.
+        let turn = lock.facing.map_or(Quat::IDENTITY, |facing| {
+            yaw_between(up, frame.forward, facing)
+        });
         let keep =
             stance >= locking.release_stance && slide <= locking.release_radius && stretch <= most;
         if keep {
+            lock.turn = turn;
             return (held, LockState::Held, slide);
         }
         lock.held = None;
-        lock.release = Some((held - target, 0.0));
+        lock.facing = None;
+        lock.release = Some((held - target, turn, 0.0));
     }
-    if let Some((offset, since)) = lock.release {
+    if let Some((offset, turn, since)) = lock.release {
         let since = since + frame.dt;
         if since < locking.release_time {
-            lock.release = Some((offset, since));
+            lock.release = Some((offset, turn, since));
             let left = 1.0 - smoothstep(locking.release_time, since);
+            lock.turn = Quat::IDENTITY.slerp(turn, left).normalize();
             return (target + offset * left, LockState::Releasing, 0.0);
         }
         lock.release = None;
@@ -221,10 +241,21 @@ fn place_foot(
     }
     if lock.armed && stance >= locking.lock_stance {
         lock.held = Some(target);
+        lock.facing = Some(frame.forward);
         lock.armed = false;
         return (target, LockState::Held, 0.0);
     }
     (target, LockState::Free, 0.0)
+}
+
+/// The turn about `up` (unit) that carries `from` to `to` once both are
+/// laid flat; none when either has no direction across `up`.
+fn yaw_between(up: Vec3, from: Vec3, to: Vec3) -> Quat {
+    let flat = |v: Vec3| (v - up * v.dot(up)).try_normalize();
+    match (flat(from), flat(to)) {
+        (Some(from), Some(to)) => Quat::from_rotation_arc(from, to),
+        _ => Quat::IDENTITY,
+    }
 }
 
 /// How far the pelvis moves along up: as far down as the most demanding
@@ -350,6 +381,7 @@ mod tests {
         floor: 0.0,
         dt: 1.0 / 60.0,
         teleported: false,
+        forward: Vec3::Z,
     };
 
     /// A straight leg standing on the floor, ankle `foot_height` up.
@@ -582,5 +614,23 @@ mod tests {
         let (_, state, _) = lock_foot(&locking(), FRAME, &leg, nan, 1.0, &mut lock);
         assert_eq!(state, LockState::Free);
         assert_eq!(lock, FootLock::FREE);
+    }
+
+    #[test]
+    fn a_held_foot_keeps_its_yaw_while_the_character_turns() {
+        let leg = standing_leg(0.08);
+        let mut lock = FootLock::FREE;
+        let down = Vec3::new(0.0, 0.08, 0.0);
+        lock_foot(&locking(), FRAME, &leg, down, 1.0, &mut lock);
+        assert_eq!(lock.turn, Quat::IDENTITY);
+        // The character turns 30 degrees left: the held foot is turned back.
+        let turned = RigFrameInput {
+            forward: Quat::from_rotation_y(30f32.to_radians()) * Vec3::Z,
+            ..FRAME
+        };
+        let (_, state, _) = lock_foot(&locking(), turned, &leg, down, 1.0, &mut lock);
+        assert_eq!(state, LockState::Held);
+        let back = lock.turn * turned.forward;
+        assert!(back.abs_diff_eq(Vec3::Z, 1e-5), "{back}");
     }
 }

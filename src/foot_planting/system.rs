@@ -411,6 +411,7 @@ fn plan_rig(
         floor: frame.floor,
         dt,
         teleported: frame.teleported,
+        forward: frame.forward,
     };
     for (leg, settings) in rig.legs.iter().enumerate() {
         let foot_height = settings.foot_height.unwrap_or(rig.foot_height);
@@ -519,12 +520,14 @@ fn finish_rig(
                 scale_warning = Some(IkProblem::ScaledJoint(scaled));
             }
         }
+        // A held foot keeps the yaw it was put down with.
+        let smoothing = &state.smoothing[leg];
         frame.solved_legs.push(tilt_sole(
             &joints,
             report,
-            state.smoothing[leg].contact,
+            smoothing.contact,
             up,
-            frame.animated_legs[leg].poses[2].rotation,
+            smoothing.lock.turn * frame.animated_legs[leg].poses[2].rotation,
         ));
     }
     follow_ankles(state, frame, up * state.pelvis_offset, weight);
