@@ -4,7 +4,6 @@
 
 mod common;
 
-use bevy::animation::graph::{AnimationGraph, AnimationGraphHandle};
 use bevy::prelude::*;
 use bevy_ik_rig::PreIkPose;
 use bevy_ik_rig::mannequin::{Bone, MannequinBones, MannequinSpec};
@@ -444,20 +443,7 @@ fn heads_of_real_characters_look_at_the_target() {
             .query_filtered::<Entity, With<AnimationPlayer>>();
         let player = players.iter(app.world()).next();
         match player {
-            Some(player) => {
-                let (graph, node) = AnimationGraph::from_clip(clip);
-                let graph = app
-                    .world_mut()
-                    .resource_mut::<Assets<AnimationGraph>>()
-                    .add(graph);
-                let mut entity = app.world_mut().entity_mut(player);
-                entity.insert(AnimationGraphHandle(graph));
-                entity
-                    .get_mut::<AnimationPlayer>()
-                    .unwrap()
-                    .play(node)
-                    .repeat();
-            }
+            Some(player) => play_on_player(&mut app, player, clip),
             None => {
                 let rig = find_named(&mut app, root, "Rig_Medium").unwrap();
                 play_on_unanimated_rig(&mut app, rig, clip);

@@ -8,10 +8,7 @@
 
 mod common;
 
-use bevy::animation::{
-    AnimationPlayer,
-    graph::{AnimationGraph, AnimationGraphHandle},
-};
+use bevy::animation::AnimationPlayer;
 use bevy::prelude::*;
 use bevy_ik_rig::foot_planting::{
     FootControl, FootPlanting, FootPlantingLeg, FootPlantingPlugin, FootPlantingState, HeightField,
@@ -132,18 +129,7 @@ fn run(
         .iter(app.world())
         .next()
         .expect("an AnimationPlayer");
-    let (graph, node) = AnimationGraph::from_clip(clip);
-    let graph = app
-        .world_mut()
-        .resource_mut::<Assets<AnimationGraph>>()
-        .add(graph);
-    let mut entity = app.world_mut().entity_mut(player);
-    entity.insert(AnimationGraphHandle(graph));
-    entity
-        .get_mut::<AnimationPlayer>()
-        .unwrap()
-        .play(node)
-        .repeat();
+    play_on_player(&mut app, player, clip);
     let named = |app: &mut App, name: &str| {
         find_named(app, root, name).unwrap_or_else(|| panic!("no bone {name}"))
     };

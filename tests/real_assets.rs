@@ -5,10 +5,7 @@
 
 mod common;
 
-use bevy::animation::{
-    AnimationPlayer,
-    graph::{AnimationGraph, AnimationGraphHandle},
-};
+use bevy::animation::AnimationPlayer;
 use bevy::picking::mesh_picking::ray_cast::{MeshRayCast, MeshRayCastSettings, RayCastVisibility};
 use bevy::prelude::*;
 use bevy_ik_rig::foot_planting::{
@@ -309,18 +306,7 @@ fn run<G: GroundQuery>(
     if app.world().get::<AnimationPlayer>(rig).is_none() || character.clip_file != character.file {
         play_on_unanimated_rig(&mut app, rig, clip);
     } else {
-        let (graph, node) = AnimationGraph::from_clip(clip);
-        let graph = app
-            .world_mut()
-            .resource_mut::<Assets<AnimationGraph>>()
-            .add(graph);
-        let mut entity = app.world_mut().entity_mut(rig);
-        entity.insert(AnimationGraphHandle(graph));
-        entity
-            .get_mut::<AnimationPlayer>()
-            .unwrap()
-            .play(node)
-            .repeat();
+        play_on_player(&mut app, rig, clip);
     }
     let ankles: Vec<Entity> = character
         .legs

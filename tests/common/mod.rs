@@ -218,6 +218,24 @@ pub fn play_on_unanimated_rig(app: &mut App, rig: Entity, clip: Handle<Animation
         .insert((player, AnimationGraphHandle(graph)));
 }
 
+/// Plays `clip` in a loop on `player`, an entity with an `AnimationPlayer`
+/// (a glTF scene's own), giving it a graph of that one clip.
+pub fn play_on_player(app: &mut App, player: Entity, clip: Handle<AnimationClip>) {
+    use bevy::animation::graph::{AnimationGraph, AnimationGraphHandle};
+    let (graph, node) = AnimationGraph::from_clip(clip);
+    let graph = app
+        .world_mut()
+        .resource_mut::<Assets<AnimationGraph>>()
+        .add(graph);
+    let mut entity = app.world_mut().entity_mut(player);
+    entity.insert(AnimationGraphHandle(graph));
+    entity
+        .get_mut::<AnimationPlayer>()
+        .expect("an AnimationPlayer")
+        .play(node)
+        .repeat();
+}
+
 /// The clip named `clip` in the glTF `file`, once loaded.
 pub fn named_clip(app: &mut App, file: &str, clip: &str) -> Handle<AnimationClip> {
     use bevy::gltf::Gltf;

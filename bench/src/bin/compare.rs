@@ -120,33 +120,19 @@ fn aim_crowd(quick: bool) {
         "| characters | threads | animation sampling ms | aim ms | aim / animation | IK ms (all) | heads on target | worst miss on target |"
     );
     println!("|---|---|---|---|---|---|---|---|");
-    let exe = std::env::current_exe().expect("own path");
     for characters in [1000usize, 10000] {
-        let (warmup, frames) = match (quick, characters) {
-            (true, _) => (10, 20),
-            (false, 1000) => (60, 240),
-            (false, _) => (30, 90),
-        };
         for threads in [1usize, 2] {
-            let out = Command::new(&exe)
-                .args([
-                    "crowd",
-                    &characters.to_string(),
-                    &threads.to_string(),
-                    &warmup.to_string(),
-                    &frames.to_string(),
-                    "heads",
-                ])
-                .output()
-                .expect("run the crowd");
-            let text = String::from_utf8_lossy(&out.stdout);
-            let Some(figures) = text
-                .lines()
-                .last()
-                .and_then(|line| serde_json::from_str::<serde_json::Value>(line).ok())
-            else {
-                println!("| {characters} | {threads} | failed | | | | | |");
-                continue;
+            let figures = match crowd_child(
+                characters,
+                threads,
+                crowd_frames(quick, characters),
+                &["heads"],
+            ) {
+                Ok(figures) => figures,
+                Err(error) => {
+                    println!("| {characters} | {threads} | failed: {error} | | | | | |");
+                    continue;
+                }
             };
             let number = |key: &str| figures[key].as_f64().unwrap_or(f64::NAN);
             println!(
@@ -426,6 +412,50 @@ fn peer(quick: bool) {
     println!();
 }
 
+/// Frames to warm up and to measure for a crowd of `characters`.
+fn crowd_frames(quick: bool, characters: usize) -> (usize, usize) {
+    match (quick, characters) {
+        (true, _) => (10, 20),
+        (false, 1000) => (60, 240),
+        (false, _) => (30, 90),
+    }
+}
+
+/// One crowd run in a child process of this binary (the thread count is
+/// fixed once per process), `extra` appended to its arguments: its figures,
+/// or the last line it wrote to stderr.
+fn crowd_child(
+    characters: usize,
+    threads: usize,
+    (warmup, frames): (usize, usize),
+    extra: &[&str],
+) -> Result<serde_json::Value, String> {
+    let exe = std::env::current_exe().expect("own path");
+    let mut args = vec![
+        "crowd".to_string(),
+        characters.to_string(),
+        threads.to_string(),
+        warmup.to_string(),
+        frames.to_string(),
+    ];
+    args.extend(extra.iter().map(|arg| arg.to_string()));
+    let out = Command::new(&exe)
+        .args(&args)
+        .output()
+        .expect("run the crowd");
+    String::from_utf8_lossy(&out.stdout)
+        .lines()
+        .last()
+        .and_then(|line| serde_json::from_str::<serde_json::Value>(line).ok())
+        .ok_or_else(|| {
+            String::from_utf8_lossy(&out.stderr)
+                .lines()
+                .last()
+                .unwrap_or("")
+                .to_string()
+        })
+}
+
 fn crowd(quick: bool) {
     println!(
         "## Crowd: mannequins walking with an AnimationPlayer, two planted legs on a height field, one CCD arm\n"
@@ -434,13 +464,8 @@ fn crowd(quick: bool) {
         "| characters | threads | animation sampling ms | IK ms | of which feet / arm | IK / animation | frame ms | heap allocations in IK per frame | in the whole frame |"
     );
     println!("|---|---|---|---|---|---|---|---|---|");
-    let exe = std::env::current_exe().expect("own path");
     for characters in [1000usize, 10000] {
-        let (warmup, frames) = match (quick, characters) {
-            (true, _) => (10, 20),
-            (false, 1000) => (60, 240),
-            (false, _) => (30, 90),
-        };
+        let frames = crowd_frames(quick, characters);
         // Each configuration runs CROWD_ROUNDS times, 1 and 2 threads taking
         // turns, and the median of each figure is shown: one run's
         // 2-thread speed-up varied from 1.33x to 1.72x on this machine.
@@ -448,30 +473,11 @@ fn crowd(quick: bool) {
         let mut runs: [Vec<serde_json::Value>; 2] = [Vec::new(), Vec::new()];
         for _ in 0..rounds {
             for (slot, threads) in [1usize, 2].into_iter().enumerate() {
-                let out = Command::new(&exe)
-                    .args([
-                        "crowd",
-                        &characters.to_string(),
-                        &threads.to_string(),
-                        &warmup.to_string(),
-                        &frames.to_string(),
-                    ])
-                    .output()
-                    .expect("run the crowd");
-                let text = String::from_utf8_lossy(&out.stdout);
-                match text
-                    .lines()
-                    .last()
-                    .and_then(|line| serde_json::from_str::<serde_json::Value>(line).ok())
-                {
-                    Some(figures) => runs[slot].push(figures),
-                    None => println!(
-                        "| {characters} | {threads} | failed: {} | | | | | | |",
-                        String::from_utf8_lossy(&out.stderr)
-                            .lines()
-                            .last()
-                            .unwrap_or("")
-                    ),
+                match crowd_child(characters, threads, frames, &[]) {
+                    Ok(figures) => runs[slot].push(figures),
+                    Err(error) => {
+                        println!("| {characters} | {threads} | failed: {error} | | | | | | |")
+                    }
                 }
             }
         }
