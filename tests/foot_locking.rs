@@ -10,7 +10,7 @@ use bevy_ik_rig::foot_planting::{
     FootLocking, FootPlanting, FootPlantingPlugin, FootPlantingState, HeightField,
     HeightFieldGround, LockState,
 };
-use bevy_ik_rig::mannequin::{Bone, MannequinSpec, spawn_mannequin};
+use bevy_ik_rig::mannequin::{Bone, MannequinSpec};
 use common::*;
 
 /// How the root moves, per frame (time in seconds): its translation and
@@ -56,12 +56,7 @@ fn run(path: &RootPath, on: bool, ground: fn(Vec2) -> f32, idle: bool, frames: u
     } else {
         spec.sample_walk(48)
     };
-    let mannequin = spawn_mannequin(app.world_mut(), &spec, Transform::default(), &[clip]);
-    app.world_mut()
-        .get_mut::<AnimationPlayer>(mannequin.root)
-        .unwrap()
-        .play(mannequin.clips[0])
-        .repeat();
+    let mannequin = mannequin_playing(&mut app, &spec, Transform::default(), clip);
     let mut rig = spec.foot_planting();
     if on {
         rig.locking = FootLocking::on(leg);
@@ -282,17 +277,7 @@ fn locking_off_is_todays_result_bit_for_bit() {
             app.insert_resource(HeightField::new(hills))
                 .add_plugins(FootPlantingPlugin::<HeightFieldGround>::default());
         });
-        let mannequin = spawn_mannequin(
-            app.world_mut(),
-            &spec,
-            Transform::default(),
-            &[spec.sample_walk(48)],
-        );
-        app.world_mut()
-            .get_mut::<AnimationPlayer>(mannequin.root)
-            .unwrap()
-            .play(mannequin.clips[0])
-            .repeat();
+        let mannequin = walking_mannequin(&mut app, &spec, Vec3::ZERO);
         let mut rig: FootPlanting = spec.foot_planting();
         if let Some(locking) = locking {
             rig.locking = locking;

@@ -160,15 +160,17 @@ pub fn crowd_run_with(
     let mut rng = Rng::new(7);
     let columns = (characters as f32).sqrt().ceil() as usize;
     let side = columns as f32 * 1.2;
-    let head_target = world
-        .spawn((
-            Transform::from_xyz(0.5 * side, 2.5, 0.5 * side),
-            HeadTarget {
-                centre: Vec3::new(0.5 * side, 2.5, 0.5 * side),
-                radius: 0.3 * side + 1.0,
-            },
-        ))
-        .id();
+    let head_target = heads.then(|| {
+        world
+            .spawn((
+                Transform::from_xyz(0.5 * side, 2.5, 0.5 * side),
+                HeadTarget {
+                    centre: Vec3::new(0.5 * side, 2.5, 0.5 * side),
+                    radius: 0.3 * side + 1.0,
+                },
+            ))
+            .id()
+    });
     for index in 0..characters {
         let (x, z) = (
             (index % columns) as f32 * 1.2,
@@ -204,7 +206,7 @@ pub fn crowd_run_with(
             tolerance: 1e-3,
             ..default()
         });
-        if heads {
+        if let Some(head_target) = head_target {
             world.entity_mut(mannequin.get(Bone::Head)).insert(AimIk {
                 target: head_target.into(),
                 chain_length: 3,

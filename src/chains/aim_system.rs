@@ -50,7 +50,8 @@ pub(crate) fn solve_aim_chains(
 #[derive(Default)]
 pub(crate) struct AimBatch {
     set_up: SetUpScratch,
-    /// The chain's pre-IK world poses (what `error()` is measured on).
+    /// The chain's pre-IK world poses, for a chain blended with them (what
+    /// its `error()` is measured on).
     animated: Vec<JointPose>,
 }
 
@@ -87,9 +88,21 @@ fn aim_chain(
             f32::INFINITY
         },
     };
+    let weight = if ik.weight.is_finite() {
+        ik.weight.clamp(0.0, 1.0)
+    } else {
+        0.0
+    };
     let poses = chain.frame.poses_mut();
+    let Some(&end) = poses.last() else {
+        return Err(IkProblem::BadJoint(chain.end()));
+    };
+    // The whole pre-IK pose only where `error()` must be measured on a
+    // blend of it.
     batch.animated.clear();
-    batch.animated.extend_from_slice(poses);
+    if weight < 1.0 {
+        batch.animated.extend_from_slice(poses);
+    }
     let report = solve_aim(
         poses,
         &ik.axis,
@@ -104,7 +117,6 @@ fn aim_chain(
     if report.target_at_eye {
         return Err(IkProblem::TargetAtRoot);
     }
-    let end = batch.animated[batch.animated.len() - 1];
     chain.state.aim = AimMemory {
         direction: report.direction,
         clamped: report.clamped,
@@ -114,11 +126,6 @@ fn aim_chain(
                 end.rotation * forward,
             )
         }),
-    };
-    let weight = if ik.weight.is_finite() {
-        ik.weight.clamp(0.0, 1.0)
-    } else {
-        0.0
     };
     let miss = if weight >= 1.0 {
         report.miss

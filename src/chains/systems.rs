@@ -209,6 +209,13 @@ impl<S> Default for ChainFrame<S> {
     }
 }
 
+impl<C, S> ChainItem<'_, C, S> {
+    /// The chain's end joint (the entity with the component).
+    pub(super) fn end(&self) -> Entity {
+        self.end
+    }
+}
+
 impl<S> ChainFrame<S> {
     /// The chain's world poses: as set up (pre-IK), or as solved.
     pub(super) fn poses(&self) -> &[JointPose] {

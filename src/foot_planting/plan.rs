@@ -559,6 +559,16 @@ mod tests {
         FootLocking::on(0.9)
     }
 
+    /// A standing leg whose foot was just put down (held) at its ankle.
+    fn held_foot() -> ([JointPose; 3], FootLock, Vec3) {
+        let leg = standing_leg(0.08);
+        let mut lock = FootLock::FREE;
+        let down = Vec3::new(0.0, 0.08, 0.0);
+        let (_, state, _) = lock_foot(&locking(), FRAME, &leg, down, 1.0, &mut lock);
+        assert_eq!(state, LockState::Held);
+        (leg, lock, down)
+    }
+
     #[test]
     fn a_foot_in_stance_is_held_then_let_go_when_lifted() {
         let leg = standing_leg(0.08);
@@ -579,10 +589,7 @@ mod tests {
 
     #[test]
     fn a_held_foot_too_far_from_the_animation_is_let_go() {
-        let leg = standing_leg(0.08);
-        let mut lock = FootLock::FREE;
-        let down = Vec3::new(0.0, 0.08, 0.0);
-        lock_foot(&locking(), FRAME, &leg, down, 1.0, &mut lock);
+        let (leg, mut lock, down) = held_foot();
         let far = down + Vec3::X * (locking().release_radius + 0.01);
         let (_, state, _) = lock_foot(&locking(), FRAME, &leg, far, 1.0, &mut lock);
         assert_eq!(state, LockState::Releasing);
@@ -590,10 +597,7 @@ mod tests {
 
     #[test]
     fn a_teleport_or_locking_off_frees_the_foot_at_once() {
-        let leg = standing_leg(0.08);
-        let mut lock = FootLock::FREE;
-        let down = Vec3::new(0.0, 0.08, 0.0);
-        lock_foot(&locking(), FRAME, &leg, down, 1.0, &mut lock);
+        let (leg, mut lock, down) = held_foot();
         let jumped = RigFrameInput {
             teleported: true,
             ..FRAME
@@ -618,10 +622,7 @@ mod tests {
 
     #[test]
     fn a_held_foot_keeps_its_yaw_while_the_character_turns() {
-        let leg = standing_leg(0.08);
-        let mut lock = FootLock::FREE;
-        let down = Vec3::new(0.0, 0.08, 0.0);
-        lock_foot(&locking(), FRAME, &leg, down, 1.0, &mut lock);
+        let (leg, mut lock, down) = held_foot();
         assert_eq!(lock.turn, Quat::IDENTITY);
         // The character turns 30 degrees left: the held foot is turned back.
         let turned = RigFrameInput {

@@ -226,19 +226,19 @@ pub fn solve_aim(
     let may_move = settings.clamp != AimClamp::NONE
         || settings.max_step < PI
         || (previous.is_some() && picks_a_side);
-    let mut saved = [JointPose::new(Vec3::ZERO, Quat::IDENTITY, Quat::IDENTITY); SAVED_JOINTS];
+    let mut saved_short = None;
     let mut saved_long = Vec::new();
-    let saved: &mut [JointPose] = if !may_move {
-        &mut saved[..0]
+    let saved: &[JointPose] = if !may_move {
+        &[]
     } else if joints.len() <= SAVED_JOINTS {
-        &mut saved[..joints.len()]
+        let short = saved_short
+            .insert([JointPose::new(Vec3::ZERO, Quat::IDENTITY, Quat::IDENTITY); SAVED_JOINTS]);
+        short[..joints.len()].copy_from_slice(joints);
+        &short[..joints.len()]
     } else {
         saved_long.extend_from_slice(joints);
-        &mut saved_long
+        &saved_long
     };
-    if !saved.is_empty() {
-        saved.copy_from_slice(joints);
-    }
 
     // The exact aim first; then its direction, clamped and limited.
     let chain = AimChain {

@@ -261,12 +261,23 @@ pub fn walking_mannequin(
     spec: &bevy_ik_rig::mannequin::MannequinSpec,
     at: Vec3,
 ) -> bevy_ik_rig::mannequin::MannequinBones {
-    let mannequin = bevy_ik_rig::mannequin::spawn_mannequin(
-        app.world_mut(),
+    mannequin_playing(
+        app,
         spec,
         Transform::from_translation(at),
-        &[spec.sample_walk(48)],
-    );
+        spec.sample_walk(48),
+    )
+}
+
+/// A generated mannequin at `at`, its `AnimationPlayer` playing `clip` on
+/// repeat.
+pub fn mannequin_playing(
+    app: &mut App,
+    spec: &bevy_ik_rig::mannequin::MannequinSpec,
+    at: Transform,
+    clip: bevy_ik_rig::mannequin::ClipSamples,
+) -> bevy_ik_rig::mannequin::MannequinBones {
+    let mannequin = bevy_ik_rig::mannequin::spawn_mannequin(app.world_mut(), spec, at, &[clip]);
     app.world_mut()
         .get_mut::<AnimationPlayer>(mannequin.root)
         .expect("spawn_mannequin gives the root an AnimationPlayer")
