@@ -4,12 +4,18 @@
 //! last frame's values, so the IK systems walk the hierarchy themselves.
 
 use bevy::ecs::entity::Entity;
+use bevy::ecs::entity::EntityHashSet;
 use bevy::ecs::hierarchy::{ChildOf, Children};
+use bevy::ecs::lifecycle::RemovedComponents;
 use bevy::ecs::name::Name;
-use bevy::ecs::system::{Query, SystemParam};
+use bevy::ecs::query::Changed;
+use bevy::ecs::resource::Resource;
+use bevy::ecs::system::{Query, Res, ResMut, SystemParam};
 use bevy::math::{Affine3A, Quat, Vec3};
+use bevy::mesh::skinning::SkinnedMesh;
 use bevy::transform::components::Transform;
 
+use crate::problem::IkProblem;
 use crate::solvers::JointPose;
 
 /// Deepest hierarchy walked; deeper means a cycle or a broken hierarchy.
@@ -125,6 +131,7 @@ pub struct IkHierarchy<'w, 's> {
     parents: Query<'w, 's, &'static ChildOf>,
     children: Query<'w, 's, &'static Children>,
     names: Query<'w, 's, &'static Name>,
+    skin_joints: Option<Res<'w, SkinJoints>>,
 }
 
 impl<'w, 's> IkHierarchy<'w, 's> {
@@ -136,6 +143,7 @@ impl<'w, 's> IkHierarchy<'w, 's> {
             parents: self.parents.as_readonly(),
             children: self.children.as_readonly(),
             names: self.names.as_readonly(),
+            skin_joints: self.skin_joints.as_deref(),
         }
     }
 
@@ -173,9 +181,24 @@ pub struct HierarchyReader<'w, 's> {
     parents: Query<'w, 's, &'static ChildOf>,
     children: Query<'w, 's, &'static Children>,
     names: Query<'w, 's, &'static Name>,
+    skin_joints: Option<&'w SkinJoints>,
 }
 
 impl HierarchyReader<'_, '_> {
+    /// The first of `joints` (a chain's, root first, end last) that is not
+    /// a joint of a skin when the end is one: a chain that climbed out of
+    /// the skeleton (into an armature node, the scene root). `None` when
+    /// every joint is a bone, or the end is no skin's joint (a rig without
+    /// skinned meshes: nothing to check against).
+    pub(crate) fn first_non_bone(&self, joints: &[Entity]) -> Option<Entity> {
+        let skin = &self.skin_joints?.joints;
+        let end = joints.last()?;
+        if !skin.contains(end) {
+            return None;
+        }
+        joints.iter().copied().find(|joint| !skin.contains(joint))
+    }
+
     /// The parent of `entity`, if it has one.
     pub fn parent(&self, entity: Entity) -> Option<Entity> {
         self.parents.get(entity).ok().map(ChildOf::parent)
@@ -265,6 +288,23 @@ impl HierarchyReader<'_, '_> {
         None
     }
 
+    /// The descendant of `root` named `name`, or
+    /// [`IkProblem::BoneNotFound`] with the names under `root` nearest to
+    /// it (see [`nearest_names`]).
+    pub(crate) fn find_bone(&self, root: Entity, name: &str) -> Result<Entity, IkProblem> {
+        self.find_named_descendant(root, name)
+            .ok_or_else(|| IkProblem::BoneNotFound {
+                name: name.to_string(),
+                nearest: nearest_names(
+                    name,
+                    self.descendants(root)
+                        .into_iter()
+                        .filter_map(|entity| self.names.get(entity).ok())
+                        .map(Name::as_str),
+                ),
+            })
+    }
+
     /// The children of `entity` (none for a leaf).
     pub(crate) fn children(&self, entity: Entity) -> impl Iterator<Item = Entity> + '_ {
         self.children
@@ -306,4 +346,74 @@ impl HierarchyReader<'_, '_> {
             Err(_) => format!("{entity}"),
         }
     }
+}
+
+/// Every entity that is a joint of a skinned mesh (a bone), kept up to
+/// date when skins are added, changed or removed: what tells a chain's
+/// bones from the scene's other nodes.
+#[derive(Resource, Default)]
+pub(crate) struct SkinJoints {
+    joints: EntityHashSet,
+}
+
+/// Rebuilds [`SkinJoints`] when a skin was added, changed or removed (a
+/// scene spawning, not every frame).
+pub(crate) fn update_skin_joints(
+    mut skin_joints: ResMut<SkinJoints>,
+    skins: Query<&SkinnedMesh>,
+    changed: Query<(), Changed<SkinnedMesh>>,
+    mut removed: RemovedComponents<SkinnedMesh>,
+) {
+    if changed.is_empty() && removed.read().count() == 0 {
+        return;
+    }
+    skin_joints.joints.clear();
+    for skin in &skins {
+        skin_joints.joints.extend(skin.joints.iter().copied());
+    }
+}
+
+/// Of `names`, the (at most three) nearest to `wanted`: those equal but for
+/// case first, then by edit distance (at most a third of the name's
+/// length, and at least 2), nearest first; what a misspelt bone name is
+/// most likely meant to be.
+pub(crate) fn nearest_names<'a>(wanted: &str, names: impl Iterator<Item = &'a str>) -> Vec<String> {
+    let lower = wanted.to_lowercase();
+    let most = (wanted.chars().count() / 3).max(2);
+    let mut scored: Vec<(usize, &str)> = names
+        .filter(|name| *name != wanted)
+        .filter_map(|name| {
+            let distance = if name.to_lowercase() == lower {
+                0
+            } else {
+                1 + edit_distance(&lower, &name.to_lowercase())
+            };
+            (distance <= most + 1).then_some((distance, name))
+        })
+        .collect();
+    scored.sort_by_key(|&(distance, name)| (distance, name));
+    scored.dedup_by_key(|(_, name)| *name);
+    scored
+        .into_iter()
+        .take(3)
+        .map(|(_, name)| name.to_string())
+        .collect()
+}
+
+/// Levenshtein distance between `a` and `b`, by characters.
+fn edit_distance(a: &str, b: &str) -> usize {
+    let b: Vec<char> = b.chars().collect();
+    let mut row: Vec<usize> = (0..=b.len()).collect();
+    for (i, ca) in a.chars().enumerate() {
+        let mut diagonal = row[0];
+        row[0] = i + 1;
+        for (j, &cb) in b.iter().enumerate() {
+            let above = row[j + 1];
+            row[j + 1] = (diagonal + usize::from(ca != cb))
+                .min(above + 1)
+                .min(row[j] + 1);
+            diagonal = above;
+        }
+    }
+    row[b.len()]
 }

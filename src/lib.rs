@@ -33,7 +33,7 @@ pub use chains::{
 pub use ik_gizmos_hidden::IkGizmosHidden;
 pub use plugins::IkPlugin;
 pub use pose_ledger::PreIkPose;
-pub use problem::IkProblem;
+pub use problem::{IkProblem, IkProblemChanged};
 pub use schedule::IkSystems;
 pub use timings::IkTimings;
 
@@ -50,7 +50,7 @@ pub mod prelude {
     pub use crate::foot_planting::{Ground, MeshGround};
     pub use crate::ik_gizmos_hidden::IkGizmosHidden;
     pub use crate::plugins::IkPlugin;
-    pub use crate::problem::IkProblem;
+    pub use crate::problem::{IkProblem, IkProblemChanged};
     pub use crate::retarget::{
         HumanoidBone, HumanoidMap, Retarget, RetargetRecorder, RetargetState,
     };

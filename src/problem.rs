@@ -1,14 +1,29 @@
 //! What went wrong, said once: [`IkProblem`] (the problems every IK
-//! feature reports) and [`ProblemLog`] (the frame's problem, and a warning
-//! the first time each problem is seen).
+//! feature reports), [`IkProblemChanged`] (triggered on the rig when its
+//! problem changes, for observers, tests and editors) and [`ProblemLog`]
+//! (the frame's problem, and a warning the first time each problem is
+//! seen).
 
+use bevy::app::{App, PostUpdate};
 use bevy::ecs::entity::Entity;
+use bevy::ecs::event::EntityEvent;
+use bevy::ecs::resource::Resource;
+use bevy::ecs::schedule::IntoScheduleConfigs;
+use bevy::ecs::system::{Commands, Local, ResMut};
+use bevy::ecs::world::DeferredWorld;
 use bevy::log::warn;
+use bevy::platform::collections::HashMap;
 use bevy::reflect::Reflect;
+use bevy::transform::TransformSystems;
+use core::sync::atomic::{AtomicBool, Ordering};
+
+use crate::schedule::IkSystems;
 
 /// What stopped a chain from being solved this frame, or made its result
-/// questionable. Each different problem is warned about once per rig.
-#[derive(Clone, Copy, Debug, PartialEq, Eq, Hash, Reflect)]
+/// questionable. Each different problem is warned about once per rig, and
+/// each change of a rig's problem is triggered on it as an
+/// [`IkProblemChanged`].
+#[derive(Clone, Debug, PartialEq, Reflect)]
 pub enum IkProblem {
     /// The target entity does not exist or has no `Transform`.
     TargetMissing(Entity),
@@ -71,9 +86,61 @@ pub enum IkProblem {
     /// The ground query returned a NaN or infinite hit (treated as no hit).
     NonFiniteGround,
     /// A bone named by a rig was not found under its root.
-    BoneNotFound,
-    /// A leg's knee is not the ankle's parent, or its hip not the knee's.
-    LegNotAChain,
+    BoneNotFound {
+        /// The name looked for.
+        name: String,
+        /// The names under the root nearest to it (the same but for case
+        /// first, then by edit distance), at most three.
+        nearest: Vec<String>,
+    },
+    /// In leg `leg` (0 is the first of `FootPlanting::legs`), `bone`'s
+    /// parent is `parent` where the leg says `expected`: the ankle must
+    /// hang from the knee (or the hock) and the knee from the hip.
+    LegNotAChain {
+        /// The leg's index in `FootPlanting::legs`.
+        leg: usize,
+        /// The bone whose parent is not the one the leg names.
+        bone: Entity,
+        /// Its parent in the hierarchy (`None`: it has none).
+        parent: Option<Entity>,
+        /// The bone the leg names above it.
+        expected: Entity,
+    },
+    /// The pelvis is not an ancestor of leg `leg`'s hip: lowering the
+    /// pelvis does not carry the leg, so the hip is moved with it by hand
+    /// (the rig still solves). Usual cause: a `Hips` bone that is a sibling
+    /// of the thighs, not their parent.
+    PelvisNotAboveHip {
+        /// The leg's index in `FootPlanting::legs`.
+        leg: usize,
+        /// The leg's hip.
+        hip: Entity,
+    },
+    /// No leg of the rig has hit the ground for a second or more.
+    NoGroundHit,
+    /// The ground ([`MeshGround`](crate::foot_planting::MeshGround)) has
+    /// nothing to cast against: no entity is marked
+    /// [`Ground`](crate::foot_planting::Ground).
+    NoGroundEntity,
+    /// The component's plugin was not added to the app (named), so no
+    /// system solves it.
+    PluginMissing(&'static str),
+    /// A joint of the chain is not one of the skin's joints where the end
+    /// is (a scene root, an armature or a mesh node): the chain climbed out
+    /// of the skeleton, and turning it would turn the whole character. The
+    /// chain keeps its animated pose.
+    NotABone(Entity),
+    /// The target is `distance` from the chain's root joint (`root`),
+    /// farther than the chain's bones reach (`reach`, their lengths added
+    /// up): the end stops `distance - reach` short, straight toward it.
+    TargetOutOfReach {
+        /// The chain's root joint.
+        root: Entity,
+        /// From the root joint to the target, world units.
+        distance: f32,
+        /// The chain's bone lengths added up, world units.
+        reach: f32,
+    },
     /// The bone given to follow a chain's end (a chain's `follower`, a leg's
     /// foot control) is one of its joints, or above or below them: it moves
     /// with the chain already.
@@ -85,32 +152,45 @@ pub enum IkProblem {
 }
 
 impl IkProblem {
-    /// What to tell the user: the cause and what to fix.
+    /// What to tell the user: the cause and what to fix (entities by id;
+    /// the warnings name them, see [`Self::advice_naming`]).
     pub fn advice(&self) -> String {
+        self.advice_naming(&|entity| entity.to_string())
+    }
+
+    /// [`Self::advice`], each entity written by `name`.
+    pub fn advice_naming(&self, name: &dyn Fn(Entity) -> String) -> String {
         match self {
             Self::TargetMissing(e) => format!(
-                "its target entity {e} does not exist or has no Transform; set `target` to a live entity or an IkTarget::Position"
+                "its target entity {} does not exist or has no Transform; set `target` to a live entity or an IkTarget::Position",
+                name(*e)
             ),
             Self::PoleMissing(e) => format!(
-                "its pole entity {e} does not exist or has no Transform; set `pole` to a live entity, a position or None"
+                "its pole entity {} does not exist or has no Transform; set `pole` to a live entity, a position or None",
+                name(*e)
             ),
             Self::NonFiniteTarget => {
                 "its target or pole position is NaN or infinite; the animated pose is kept until it is finite again".into()
             }
             Self::BadJoint(e) => format!(
-                "joint {e} is gone, has no Transform or a non-finite one; its bones keep their animated pose"
+                "joint {} is gone, has no Transform or a non-finite one; its bones keep their animated pose",
+                name(*e)
             ),
             Self::BadAncestor(e) => format!(
-                "an ancestor of its root joint {e} has no Transform or a non-finite one, or the hierarchy above it loops or is deeper than 4096; the chain keeps its animated pose"
+                "an ancestor of its root joint {} has no Transform or a non-finite one, or the hierarchy above it loops or is deeper than 4096; the chain keeps its animated pose",
+                name(*e)
             ),
             Self::TargetInChain(e) => format!(
-                "its target entity {e} is one of the chain's joints or a child of its end, so the chain would chase itself; target an entity outside the chain"
+                "its target entity {} is one of the chain's joints or a child of its end, so the chain would chase itself; target an entity outside the chain",
+                name(*e)
             ),
             Self::ScaledJoint(e) => format!(
-                "the non-uniform or mirroring scale of {e} bends the chain's space so that it cannot reach its target exactly; it lands as close as it can, error() away (measured); a uniform scale avoids this"
+                "the non-uniform or mirroring scale of {} bends the chain's space so that it cannot reach its target exactly; it lands as close as it can, error() away (measured); a uniform scale avoids this",
+                name(*e)
             ),
             Self::MovedByChain(e) => format!(
-                "the chain on {e} writes one of its joints, or an ancestor of its root or of its target, after it was solved, so it ends error() away from its target (measured); give the chains separate joints, make them one chain, or put the one that moves the other first (a CcdIk solves before every TwoBoneIk)"
+                "the chain on {} writes one of its joints, or an ancestor of its root or of its target, after it was solved, so it ends error() away from its target (measured); give the chains separate joints, make them one chain, or put the one that moves the other first (a CcdIk solves before every TwoBoneIk)",
+                name(*e)
             ),
             Self::ChainTooLong { wanted, found } => format!(
                 "the chain needs {wanted} joints (the end and its ancestors) but the hierarchy has only {found}; shorten the chain or put the component on a deeper joint"
@@ -131,28 +211,115 @@ impl IkProblem {
                 "{what}; the chain keeps its animated pose until it is fixed"
             ),
             Self::InvalidJointLimit { joint, field } => format!(
-                "the IkJointLimit on joint {joint} has a NaN or infinite `{field}`; that joint turns freely (the rest of the chain is solved) until the limit is finite"
+                "the IkJointLimit on joint {} has a NaN or infinite `{field}`; that joint turns freely (the rest of the chain is solved) until the limit is finite",
+                name(*joint)
             ),
             Self::NonFiniteGround => {
                 "the ground query returned a NaN or infinite hit; it is treated as no ground".into()
             }
-            Self::BoneNotFound => {
-                "a bone it names (pelvis or a leg joint) is not under the character root; check the names, or wait until the character's scene has spawned".into()
+            Self::BoneNotFound { name, nearest } => {
+                let nearest = match nearest.as_slice() {
+                    [] => "no bone has a name near it; has the character's scene spawned yet?".to_string(),
+                    names => format!(
+                        "the nearest names are {}",
+                        names
+                            .iter()
+                            .map(|name| format!("\"{name}\""))
+                            .collect::<Vec<_>>()
+                            .join(", ")
+                    ),
+                };
+                format!(
+                    "no bone named \"{name}\" is under the character root (names are matched exactly, case included): {nearest}"
+                )
             }
-            Self::LegNotAChain => {
-                "in a leg, the ankle's parent must be the knee and the knee's parent the hip".into()
+            Self::LegNotAChain {
+                leg,
+                bone,
+                parent,
+                expected,
+            } => format!(
+                "in leg {leg}, the parent of {} is {} but the leg names {} above it: a leg is hip, knee, ankle, each the parent of the next (with a hock between knee and ankle if it has one); name the bones that are",
+                name(*bone),
+                parent.map_or("nothing".to_string(), name),
+                name(*expected)
+            ),
+            Self::PelvisNotAboveHip { leg, hip } => format!(
+                "the pelvis is not an ancestor of leg {leg}'s hip {}, so lowering it does not carry the leg; the hip is moved with it, but `pelvis` should name the bone the thighs hang from (often the one above the bone called Hips)",
+                name(*hip)
+            ),
+            Self::NoGroundHit => {
+                "no leg's ray has hit the ground for a second: the feet keep their animated height; check that the ground is under the character (within `ray_above` and `ray_below` of its root) and, for MeshGround, that its mesh is marked `Ground`".into()
             }
+            Self::NoGroundEntity => {
+                "MeshGround finds no entity marked `Ground`, so no ray can hit anything: add the `Ground` component to the terrain's mesh entities (a glTF scene's meshes are its children)".into()
+            }
+            Self::PluginMissing(plugin) => format!(
+                "no system solves it: add `{plugin}` to the app"
+            ),
+            Self::NotABone(joint) => format!(
+                "its joint {} is not one of the skin's joints where its end is (a scene root, armature or mesh node): the chain climbed out of the skeleton, and turning it would turn the whole character; put the chain on a deeper bone or shorten it; the animated pose is kept",
+                name(*joint)
+            ),
+            Self::TargetOutOfReach {
+                root,
+                distance,
+                reach,
+            } => format!(
+                "its target is {distance:.4} from the chain's root joint {}, {:.4} beyond what its bones reach ({reach:.4}), so the end stops short; if it should get there, check where the chain starts: with a bone between (a wrist, a twist or roll bone), a TwoBoneIk on the hand starts at the forearm, so put it on the bone before the hand (the wrist) or use a CcdIk over the whole limb",
+                name(*root),
+                distance - reach
+            ),
             Self::FollowerInChain(e) => format!(
-                "the bone {e} given to follow the chain's end (a chain's follower, a leg's foot_control) is one of its joints, above them or below them, so it moves with the chain already; name a bone outside the chain (Blender's IK control bone), or none; the animated pose is kept"
+                "the bone {} given to follow the chain's end (a chain's follower, a leg's foot_control) is one of its joints, above them or below them, so it moves with the chain already; name a bone outside the chain (Blender's IK control bone), or none; the animated pose is kept",
+                name(*e)
             ),
             Self::SourceMissing(e) => format!(
-                "its source entity {e} does not exist (despawned?); the target is left in its own pose until `source` names a live character root"
+                "its source entity {} does not exist (despawned?); the target is left in its own pose until `source` names a live character root",
+                name(*e)
             ),
             Self::NotHumanoid => {
                 "its source or target is not (yet) a complete humanoid skeleton: has its scene loaded? (RetargetState::map_error says which bones)".into()
             }
         }
     }
+
+    /// The same problem, but for measurements that change from frame to
+    /// frame (a distance out of reach): what a warning and a change event
+    /// are told apart by.
+    fn same_kind(&self, other: &IkProblem) -> bool {
+        match (self, other) {
+            (Self::TargetOutOfReach { .. }, Self::TargetOutOfReach { .. }) => true,
+            (a, b) => a == b,
+        }
+    }
+}
+
+/// Triggered on a rig (the entity of the chain's end joint, the
+/// foot-planting rig's or the retarget's root) when its problem changes:
+/// a new problem, another one, or `None` once it is fixed. Observers,
+/// tests and editors learn of problems this way without reading the log
+/// (an app without `LogPlugin` shows no warning) or polling `problem()`.
+///
+/// ```
+/// # use bevy::prelude::*;
+/// # use bevy_ik_rig::prelude::*;
+/// # let mut app = App::new();
+/// app.add_observer(|changed: On<IkProblemChanged>| {
+///     if let Some(problem) = &changed.problem {
+///         eprintln!("{} on {}: {}", changed.component, changed.entity, problem.advice());
+///     }
+/// });
+/// ```
+#[derive(EntityEvent, Clone, Debug, PartialEq)]
+pub struct IkProblemChanged {
+    /// The rig whose problem changed.
+    pub entity: Entity,
+    /// Its component's name: `TwoBoneIk`, `CcdIk`, `AimIk`, `FootPlanting`
+    /// or `Retarget`.
+    pub component: &'static str,
+    /// Its problem from now on (`None`: it has none).
+    pub problem: Option<IkProblem>,
 }
 
 /// How many different problems a [`ProblemLog`] remembers having warned
@@ -174,35 +341,164 @@ pub(crate) struct ProblemLog {
 impl ProblemLog {
     /// The problem of the last frame, if any.
     pub fn problem(&self) -> Option<IkProblem> {
-        self.problem
+        self.problem.clone()
     }
 
-    /// Records the frame's outcome; the first time a problem is seen, logs
-    /// `bevy_ik_rig: {component} on {label}: {advice}` (and `detail`, in
-    /// brackets). `label` is only called when a warning is logged.
+    /// Sets the problem outside a system's frame (already warned about and
+    /// announced), e.g. a plugin missing.
+    pub fn note(&mut self, problem: IkProblem) {
+        self.problem = Some(problem);
+    }
+
+    /// Records the frame's outcome for `component` on `entity`: when the
+    /// problem changed, the change is pushed onto `changes` (for
+    /// [`announce_problem_changes`] to trigger); the first time a problem is seen, logs
+    /// `bevy_ik_rig: {component} on {entity}: {advice}` (and `detail`, in
+    /// brackets), entities written by `name`.
     pub fn record(
         &mut self,
         problem: Option<IkProblem>,
-        component: &str,
-        label: impl FnOnce() -> String,
+        component: &'static str,
+        entity: Entity,
+        name: &dyn Fn(Entity) -> String,
         detail: Option<&str>,
+        changes: &mut Vec<ProblemChange>,
     ) {
+        if !same_kind(&self.problem, &problem) {
+            changes.push(ProblemChange {
+                previous: self.problem.take(),
+                now: IkProblemChanged {
+                    entity,
+                    component,
+                    problem: problem.clone(),
+                },
+            });
+        }
         self.problem = problem;
-        let Some(problem) = problem else {
+        let Some(problem) = &self.problem else {
             return;
         };
-        if self.warned.contains(&problem) {
+        if self.warned.iter().any(|warned| warned.same_kind(problem)) {
             return;
         }
         if self.warned.len() == REMEMBERED {
             self.warned.remove(0);
         }
-        self.warned.push(problem);
+        self.warned.push(problem.clone());
         let detail = detail.map(|d| format!(" ({d})")).unwrap_or_default();
         warn!(
             "bevy_ik_rig: {component} on {}: {}{detail}",
-            label(),
-            problem.advice()
+            name(entity),
+            problem.advice_naming(name)
         );
     }
+}
+
+/// Both no problem, or the same kind of problem.
+fn same_kind(a: &Option<IkProblem>, b: &Option<IkProblem>) -> bool {
+    match (a, b) {
+        (None, None) => true,
+        (Some(a), Some(b)) => a.same_kind(b),
+        _ => false,
+    }
+}
+
+/// A rig's problem changed: from `previous` to `now`.
+#[derive(Debug)]
+pub(crate) struct ProblemChange {
+    previous: Option<IkProblem>,
+    now: IkProblemChanged,
+}
+
+/// The frame's problem changes, as the IK systems recorded them; triggered
+/// at the end of the IK sets by [`announce_problem_changes`].
+#[derive(Resource, Default)]
+pub(crate) struct ProblemChanges {
+    pub(crate) pending: Vec<ProblemChange>,
+}
+
+/// The IK plugins added to the app, for the components to say when theirs
+/// is missing (see [`warn_without_plugin`]).
+#[derive(Resource, Default)]
+pub(crate) struct AddedPlugins {
+    pub(crate) chains: bool,
+    pub(crate) foot_planting: bool,
+    pub(crate) retarget: bool,
+}
+
+/// Triggers the frame's problem changes, once per rig: a rig whose problem
+/// changed twice in the frame and came back (a chain another chain moves:
+/// cleared by its solve, found again by the audit) announces nothing.
+pub(crate) fn announce_problem_changes(
+    mut changes: ResMut<ProblemChanges>,
+    mut commands: Commands,
+    mut firsts: Local<HashMap<(Entity, &'static str), usize>>,
+) {
+    if changes.pending.is_empty() {
+        return;
+    }
+    firsts.clear();
+    let pending = &mut changes.pending;
+    let mut announced = Vec::with_capacity(pending.len());
+    for change in pending.drain(..) {
+        let key = (change.now.entity, change.now.component);
+        match firsts.get(&key) {
+            Some(&first) => {
+                let first: &mut ProblemChange = &mut announced[first];
+                first.now = change.now;
+            }
+            None => {
+                firsts.insert(key, announced.len());
+                announced.push(change);
+            }
+        }
+    }
+    for change in announced {
+        if !same_kind(&change.previous, &change.now.problem) {
+            commands.trigger(change.now);
+        }
+    }
+}
+
+/// Adds the problem bookkeeping every IK plugin shares (once), and marks
+/// the calling plugin as added with `mark`.
+pub(crate) fn add_problem_changes(app: &mut App, mark: impl FnOnce(&mut AddedPlugins)) {
+    if !app.world().contains_resource::<ProblemChanges>() {
+        app.init_resource::<ProblemChanges>()
+            .init_resource::<AddedPlugins>()
+            .add_systems(
+                PostUpdate,
+                announce_problem_changes
+                    .after(IkSystems::Solve)
+                    .before(TransformSystems::Propagate),
+            );
+    }
+    mark(&mut app.world_mut().resource_mut::<AddedPlugins>());
+}
+
+/// For a component hook (`on_add`): when the component's plugin (`plugin`,
+/// checked by `added`) is not in the app, says so once per component type
+/// (`warned`), triggers the [`IkProblemChanged`] on the entity and returns
+/// the problem (for the hook to put in the component's state).
+pub(crate) fn warn_without_plugin(
+    world: &mut DeferredWorld,
+    entity: Entity,
+    component: &'static str,
+    plugin: &'static str,
+    added: fn(&AddedPlugins) -> bool,
+    warned: &AtomicBool,
+) -> Option<IkProblem> {
+    if world.get_resource::<AddedPlugins>().is_some_and(added) {
+        return None;
+    }
+    let problem = IkProblem::PluginMissing(plugin);
+    if !warned.swap(true, Ordering::Relaxed) {
+        warn!("bevy_ik_rig: {component} on {entity}: {}", problem.advice());
+    }
+    world.commands().trigger(IkProblemChanged {
+        entity,
+        component,
+        problem: Some(problem.clone()),
+    });
+    Some(problem)
 }

@@ -292,7 +292,8 @@ fn leg_that_is_no_chain() {
     let warnings = run("leg that is no chain", &mut app, 60);
     assert_eq!(warnings.len(), 1, "{warnings:?}");
     assert!(
-        warnings[0].contains("parent must be the knee"),
+        warnings[0].contains("in leg 0, the parent of")
+            && warnings[0].contains("a leg is hip, knee, ankle"),
         "{warnings:?}"
     );
 }

@@ -212,6 +212,11 @@ fn a_target_on_another_chain_is_measured_where_it_ended() {
 fn re_parenting_one_chain_under_another_is_noticed() {
     let _serial = capture_warnings();
     let mut app = headless_app();
+    let events = std::sync::Arc::new(std::sync::Mutex::new(Vec::new()));
+    let sink = events.clone();
+    app.add_observer(move |changed: On<IkProblemChanged>| {
+        sink.lock().unwrap().push(changed.event().problem.clone());
+    });
     let outer = arm(&mut app);
     let inner = spawn_bones(
         app.world_mut(),
@@ -234,17 +239,32 @@ fn re_parenting_one_chain_under_another_is_noticed() {
     for _ in 0..3 {
         app.update();
     }
+    // The inner arm (reach 0.4) cannot get to its target (0.93 away), and
+    // says so; nothing moves it yet.
     let state = app.world().get::<IkChainState>(inner[2]).unwrap();
-    assert_eq!(state.problem(), None);
+    assert!(
+        matches!(state.problem(), Some(IkProblem::TargetOutOfReach { .. })),
+        "{:?}",
+        state.problem()
+    );
     app.world_mut()
         .entity_mut(inner[0])
         .insert(ChildOf(outer[1]));
-    for _ in 0..3 {
+    for _ in 0..10 {
         app.update();
     }
     let (off, problem) = measured_error(&app, "re-parented under a chain", inner[2], inner_target);
     assert!(off > 1e-3);
     assert_eq!(problem, Some(IkProblem::MovedByChain(outer[2])));
+    // Announced once each (a moved chain's solve clears its problem, the
+    // audit after it finds it again: no event for that, every frame).
+    let events = events.lock().unwrap();
+    assert_eq!(events.len(), 2, "{events:?}");
+    assert!(matches!(
+        events[0],
+        Some(IkProblem::TargetOutOfReach { .. })
+    ));
+    assert_eq!(events[1], Some(IkProblem::MovedByChain(outer[2])));
 }
 
 /// The same two chains, removed the other way round.

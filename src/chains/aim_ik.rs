@@ -40,6 +40,7 @@ use crate::solvers::{AimAxis, AimClamp};
 #[derive(Component, Reflect, Clone, Debug, PartialEq)]
 #[reflect(Component, Default)]
 #[require(IkChainState)]
+#[component(on_add = super::plugin::warn_without_chains_plugin::<AimIk>)]
 pub struct AimIk {
     /// What to aim at.
     pub target: IkTarget,

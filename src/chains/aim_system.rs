@@ -15,7 +15,7 @@ use super::systems::{
 };
 use crate::hierarchy::HierarchyReader;
 use crate::pose_ledger::{BoneWrite, PoseWriter, blend_rotation};
-use crate::problem::IkProblem;
+use crate::problem::{IkProblem, ProblemChanges};
 use crate::solvers::{AimSettings, JointPose, solve_aim};
 use crate::timings::{IkPhase, IkTimings, record_ik_time};
 
@@ -27,6 +27,7 @@ pub(crate) fn solve_aim_chains(
     time: Res<Time>,
     mut writer: PoseWriter,
     mut scratch: Local<ChainScratch<AimIk, AimBatch, ()>>,
+    mut changes: ResMut<ProblemChanges>,
     timings: Option<ResMut<IkTimings>>,
 ) {
     let started = Instant::now();
@@ -35,11 +36,12 @@ pub(crate) fn solve_aim_chains(
         &mut chains,
         &mut scratch,
         &mut writer,
+        &mut changes,
         |chains, batch, writes, hierarchy| {
             batch.set_up.clear_scaled();
             for chain in chains.iter_mut() {
                 let outcome = aim_chain(chain, batch, writes, hierarchy, dt);
-                conclude(chain, outcome, hierarchy);
+                conclude(chain, outcome, &mut batch.set_up.changes, hierarchy);
             }
         },
     );

@@ -26,6 +26,7 @@ use crate::solvers::CcdSettings;
 #[derive(Component, Reflect, Clone, Debug, PartialEq)]
 #[reflect(Component, Default)]
 #[require(IkChainState)]
+#[component(on_add = super::plugin::warn_without_chains_plugin::<CcdIk>)]
 pub struct CcdIk {
     /// Where the end joint should go.
     pub target: IkTarget,

@@ -24,7 +24,7 @@ use super::ik_chain_state::IkChainState;
 use super::ik_target::IkTarget;
 use super::two_bone_ik::TwoBoneIk;
 use crate::hierarchy::{HierarchyReader, IkHierarchy, MAX_DEPTH};
-use crate::problem::IkProblem;
+use crate::problem::{IkProblem, ProblemChanges};
 
 /// The chains some other chain moves, found again when the chains' joints
 /// or the hierarchy change.
@@ -73,6 +73,7 @@ fn chain_target(two_bone: Option<&TwoBoneIk>, ccd: Option<&CcdIk>) -> Option<IkT
 /// After both chain systems (their writes made): finds the chains that
 /// another chain moves when anything changed, then measures those chains'
 /// end against their target from the written `Transform`s.
+#[allow(clippy::too_many_arguments)] // a system: its queries and resources
 pub(crate) fn measure_moved_chains(
     mut overlaps: ResMut<ChainOverlaps>,
     mut chains: Query<ChainItem>,
@@ -81,6 +82,7 @@ pub(crate) fn measure_moved_chains(
     mut removed_ccd: RemovedComponents<CcdIk>,
     hierarchy: IkHierarchy,
     mut writers: Local<EntityHashMap<[Option<Entity>; 2]>>,
+    mut changes: ResMut<ProblemChanges>,
 ) {
     let removed = removed_two_bone.read().count() + removed_ccd.read().count() > 0;
     let target_changed =
@@ -112,6 +114,7 @@ pub(crate) fn measure_moved_chains(
                 IkProblem::ScaledJoint(_)
                     | IkProblem::ZeroLengthBone
                     | IkProblem::TargetAtRoot
+                    | IkProblem::TargetOutOfReach { .. }
                     | IkProblem::InvalidJointLimit { .. }
             )
         );
@@ -128,8 +131,10 @@ pub(crate) fn measure_moved_chains(
             state.log.record(
                 Some(IkProblem::MovedByChain(other)),
                 name,
-                || reader.label(end),
+                end,
+                &|entity| reader.label(entity),
                 None,
+                &mut changes.pending,
             );
         }
     }

@@ -1,4 +1,4 @@
-use bevy::app::{App, Plugin, PostUpdate};
+use bevy::app::{AnimationSystems, App, Plugin, PostUpdate};
 use bevy::ecs::schedule::IntoScheduleConfigs;
 
 use super::aim_ik::AimIk;
@@ -7,10 +7,16 @@ use super::ccd_ik::CcdIk;
 use super::ik_chain_state::IkChainState;
 use super::ik_joint_limit::IkJointLimit;
 use super::moved::{ChainOverlaps, measure_moved_chains, reparented, unparented};
+use super::systems::ChainComponent;
 use super::systems::{solve_ccd_chains, solve_two_bone_chains};
 use super::two_bone_ik::TwoBoneIk;
+use crate::hierarchy::{SkinJoints, update_skin_joints};
 use crate::pose_ledger::{SealPreIkPoses, add_pose_ledger};
+use crate::problem::{add_problem_changes, warn_without_plugin};
 use crate::schedule::IkSystems;
+use bevy::ecs::lifecycle::HookContext;
+use bevy::ecs::world::DeferredWorld;
+use core::sync::atomic::AtomicBool;
 
 /// Aims [`AimIk`] chains in [`IkSystems::Aim`] and solves [`TwoBoneIk`]
 /// and [`CcdIk`] chains in [`IkSystems::Solve`]; a
@@ -23,14 +29,22 @@ pub struct ChainsPlugin;
 impl Plugin for ChainsPlugin {
     fn build(&self, app: &mut App) {
         add_pose_ledger(app);
+        add_problem_changes(app, |added| added.chains = true);
         app.register_type::<TwoBoneIk>()
             .register_type::<CcdIk>()
             .register_type::<AimIk>()
             .register_type::<IkJointLimit>()
             .register_type::<IkChainState>()
             .init_resource::<ChainOverlaps>()
+            .init_resource::<SkinJoints>()
             .add_observer(reparented)
             .add_observer(unparented)
+            .add_systems(
+                PostUpdate,
+                update_skin_joints
+                    .after(AnimationSystems)
+                    .before(IkSystems::Retarget),
+            )
             .add_systems(
                 PostUpdate,
                 solve_aim_chains
@@ -48,5 +62,27 @@ impl Plugin for ChainsPlugin {
                     .in_set(IkSystems::Solve)
                     .before(SealPreIkPoses),
             );
+    }
+}
+
+/// The `on_add` hook of the chain components: a chain added to an app
+/// without [`ChainsPlugin`] (nor [`IkPlugin`](crate::IkPlugin)) says so,
+/// once, and its `problem()` is `PluginMissing`.
+pub(super) fn warn_without_chains_plugin<C: ChainComponent>(
+    mut world: DeferredWorld,
+    context: HookContext,
+) {
+    static WARNED: AtomicBool = AtomicBool::new(false);
+    let entity = context.entity;
+    if let Some(problem) = warn_without_plugin(
+        &mut world,
+        entity,
+        C::NAME,
+        "IkPlugin",
+        |added| added.chains,
+        &WARNED,
+    ) && let Some(mut state) = world.get_mut::<IkChainState>(entity)
+    {
+        state.log.note(problem);
     }
 }

@@ -45,7 +45,7 @@ use super::two_bone_ik::TwoBoneIk;
 use crate::batches::{CacheLine, drain_in_order, frames_for, reuse_vec, solve_in_batches};
 use crate::hierarchy::{HierarchyReader, WorldPose, carried_local, uniform_scale};
 use crate::pose_ledger::{BoneWrite, Channels, LocalPose, PoseLedger, PoseWriter, blend_rotation};
-use crate::problem::IkProblem;
+use crate::problem::{IkProblem, ProblemChange, ProblemChanges};
 use crate::scaled::{ScaledStart, scaled_ancestor};
 use crate::solvers::{
     CcdChain, CcdReport, CcdSettings, CcdSolver, JointConstraint, JointLimit, JointPose,
@@ -60,6 +60,7 @@ use bevy::transform::components::Transform;
 /// of them are solved in one [`solve_ccd_many`] call (free joints without
 /// a step cap in SIMD lanes, the others one by one on the way), and the
 /// results applied.
+#[allow(clippy::too_many_arguments)] // a system: its queries and resources
 pub(crate) fn solve_ccd_chains(
     mut chains: Query<(Entity, &CcdIk, &mut IkChainState)>,
     limits: Query<Ref<'static, IkJointLimit>>,
@@ -67,6 +68,7 @@ pub(crate) fn solve_ccd_chains(
     mut writer: PoseWriter,
     mut scratch: Local<ChainScratch<CcdIk, CcdBatch, CcdSettings>>,
     mut overlaps: ResMut<ChainOverlaps>,
+    mut changes: ResMut<ProblemChanges>,
     timings: Option<ResMut<IkTimings>>,
 ) {
     let started = Instant::now();
@@ -78,6 +80,7 @@ pub(crate) fn solve_ccd_chains(
         &mut chains,
         &mut scratch,
         &mut writer,
+        &mut changes,
         |chains, batch, writes, hierarchy| {
             solve_ccd_batch(chains, batch, writes, limits, hierarchy)
         },
@@ -93,6 +96,7 @@ pub(super) fn solve_chains_in_batches<C: Component, B: Default + Send + TaskScra
     chains: &mut Query<(Entity, &C, &mut IkChainState)>,
     scratch: &mut ChainScratch<C, B, S>,
     writer: &mut PoseWriter,
+    changes: &mut ProblemChanges,
     solve_batch: impl Fn(&mut [ChainItem<'_, C, S>], &mut B, &mut Vec<BoneWrite>, &HierarchyReader)
     + Sync,
 ) -> bool {
@@ -122,7 +126,9 @@ pub(super) fn solve_chains_in_batches<C: Component, B: Default + Send + TaskScra
     *items = reuse_vec(list);
     writer.write(drain_in_order(writes));
     tasks.iter_mut().fold(false, |rebuilt, task| {
-        rebuilt | core::mem::take(&mut task.0.set_up().rebuilt)
+        let set_up = task.0.set_up();
+        changes.pending.append(&mut set_up.changes);
+        rebuilt | core::mem::take(&mut set_up.rebuilt)
     })
 }
 
@@ -196,6 +202,8 @@ pub(crate) struct SetUpScratch {
     scaled_len: usize,
     /// A chain's joints were (re)found since the system last looked.
     rebuilt: bool,
+    /// The chains whose problem changed, since the system last looked.
+    pub(super) changes: Vec<ProblemChange>,
 }
 
 impl<S> Default for ChainFrame<S> {
@@ -299,7 +307,7 @@ fn solve_ccd_batch(
     batch.set_up.scaled_len = 0;
     for chain in chains.iter_mut() {
         let outcome = set_up_ccd_chain(chain, &mut batch.set_up, limits, hierarchy);
-        set_up_done(chain, outcome, hierarchy);
+        set_up_done(chain, outcome, &mut batch.set_up, hierarchy);
     }
     let mut solving: Vec<CcdChain<'_>> = reuse_vec(core::mem::take(&mut batch.chains));
     for chain in chains.iter_mut() {
@@ -333,7 +341,7 @@ fn solve_ccd_batch(
                 &batch.set_up.scaled,
                 writes,
             );
-            conclude(chain, outcome, hierarchy);
+            conclude(chain, outcome, &mut batch.set_up.changes, hierarchy);
         }
     }
 }
@@ -343,12 +351,13 @@ fn solve_ccd_batch(
 fn set_up_done<C: ChainComponent, S>(
     chain: &mut ChainItem<'_, C, S>,
     outcome: Result<Option<PendingSolve<S>>, IkProblem>,
+    set_up: &mut SetUpScratch,
     hierarchy: &HierarchyReader,
 ) {
     match outcome {
         Ok(Some(pending)) => chain.frame.pending = Some(pending),
-        Ok(None) => conclude(chain, Ok(None), hierarchy),
-        Err(problem) => conclude(chain, Err(problem), hierarchy),
+        Ok(None) => conclude(chain, Ok(None), &mut set_up.changes, hierarchy),
+        Err(problem) => conclude(chain, Err(problem), &mut set_up.changes, hierarchy),
     }
 }
 
@@ -408,7 +417,7 @@ fn apply_ccd_solution(
         .windows(2)
         .any(|pair| pair[0].position.distance_squared(pair[1].position) <= shortest * shortest)
         .then_some(IkProblem::ZeroLengthBone)
-        .or(chain.state.limit_problem));
+        .or_else(|| chain.state.limit_problem.clone()));
     write_blended(
         chain.state,
         poses,
@@ -429,11 +438,17 @@ pub(crate) fn solve_two_bone_chains(
     mut writer: PoseWriter,
     mut scratch: Local<ChainScratch<TwoBoneIk, TwoBoneBatch, TwoBoneSettings>>,
     mut overlaps: ResMut<ChainOverlaps>,
+    mut changes: ResMut<ProblemChanges>,
     timings: Option<ResMut<IkTimings>>,
 ) {
     let started = Instant::now();
-    overlaps.stale |=
-        solve_chains_in_batches(&mut chains, &mut scratch, &mut writer, solve_two_bone_batch);
+    overlaps.stale |= solve_chains_in_batches(
+        &mut chains,
+        &mut scratch,
+        &mut writer,
+        &mut changes,
+        solve_two_bone_batch,
+    );
     record_ik_time(timings, IkPhase::Solve, started);
 }
 
@@ -464,7 +479,7 @@ fn solve_two_bone_batch(
                 .chains
                 .push(TwoBoneChain::new(joints, pending.target, pending.settings));
         }
-        set_up_done(chain, outcome, hierarchy);
+        set_up_done(chain, outcome, &mut batch.set_up, hierarchy);
     }
     solve_two_bone_many(&mut batch.chains);
     for chain in chains.iter_mut() {
@@ -472,7 +487,7 @@ fn solve_two_bone_batch(
             let solved = &batch.chains[pending.slot];
             let outcome =
                 apply_two_bone_solution(chain, solved, pending, &batch.set_up.scaled, writes);
-            conclude(chain, outcome, hierarchy);
+            conclude(chain, outcome, &mut batch.set_up.changes, hierarchy);
         }
     }
 }
@@ -552,7 +567,12 @@ fn apply_two_bone_solution(
     } else if report.target_at_root {
         Some(IkProblem::TargetAtRoot)
     } else {
-        None
+        out_of_reach(
+            chain.state.ledger.entries()[0].entity,
+            &joints,
+            pending.target,
+            0.0,
+        )
     };
     write_blended(
         chain.state,
@@ -563,6 +583,28 @@ fn apply_two_bone_solution(
         writes,
     )?;
     Ok(warning)
+}
+
+/// [`IkProblem::TargetOutOfReach`] when `target` is farther from the root
+/// joint (`root`, posed `poses[0]`; the chain's poses root first) than its
+/// bones reach, by more than `tolerance` and 1e-4 of the reach: the end
+/// cannot get there whatever the solver does.
+fn out_of_reach(
+    root: Entity,
+    poses: &[JointPose],
+    target: Vec3,
+    tolerance: f32,
+) -> Option<IkProblem> {
+    let reach: f32 = poses
+        .windows(2)
+        .map(|pair| pair[0].position.distance(pair[1].position))
+        .sum();
+    let distance = poses.first()?.position.distance(target);
+    (distance - reach > tolerance.max(1e-4 * reach)).then_some(IkProblem::TargetOutOfReach {
+        root,
+        distance,
+        reach,
+    })
 }
 
 /// What the solve systems read of a chain's component, whichever its
@@ -641,14 +683,18 @@ pub(super) fn begin_set_up<C: ChainComponent, S>(
 pub(super) fn conclude<C: ChainComponent, S>(
     chain: &mut ChainItem<'_, C, S>,
     outcome: Result<Option<IkProblem>, IkProblem>,
+    changes: &mut Vec<ProblemChange>,
     hierarchy: &HierarchyReader,
 ) {
     let problem = outcome.unwrap_or_else(Some);
-    let end = chain.end;
-    chain
-        .state
-        .log
-        .record(problem, C::NAME, || hierarchy.label(end), None);
+    chain.state.log.record(
+        problem,
+        C::NAME,
+        chain.end,
+        &|entity| hierarchy.label(entity),
+        None,
+        changes,
+    );
 }
 
 /// Steps 1 to 3: resolves the chain's joints (into `set_up`), takes
@@ -685,6 +731,10 @@ fn begin_chain<C, S>(
         // The chain changed (first frame, or re-parenting): start afresh
         // (the old joints are back in their pre-IK pose).
         state.ledger.clear();
+        if let Some(joint) = hierarchy.first_non_bone(entities) {
+            // Checked again next frame: the ledger holds nothing.
+            return Err(IkProblem::NotABone(joint));
+        }
         state.constraints.clear();
         state.limit_problem = None;
         set_up.rebuilt = true;
@@ -699,7 +749,7 @@ fn begin_chain<C, S>(
                 joint_constraint(entity, limit.as_deref(), transform.rotation);
             state.ledger.push(entity, Channels::Rotation, transform);
             state.constraints.push(constraint);
-            state.limit_problem = state.limit_problem.or(problem);
+            state.limit_problem = state.limit_problem.take().or(problem);
         }
     } else if let Some(limits) = limits.filter(|limits| limits.any_changed) {
         // A limit edited since (a tuning panel): measured from the same rest.
@@ -712,7 +762,7 @@ fn begin_chain<C, S>(
             if limit.is_changed() {
                 *constraint = edited;
             }
-            state.limit_problem = state.limit_problem.or(problem);
+            state.limit_problem = state.limit_problem.take().or(problem);
         }
     }
 

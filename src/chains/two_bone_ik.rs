@@ -33,6 +33,7 @@ use crate::solvers::AimMethod;
 #[derive(Component, Reflect, Clone, Debug, PartialEq)]
 #[reflect(Component, Default)]
 #[require(IkChainState)]
+#[component(on_add = super::plugin::warn_without_chains_plugin::<TwoBoneIk>)]
 pub struct TwoBoneIk {
     /// Where the end joint should go.
     pub target: IkTarget,

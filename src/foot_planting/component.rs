@@ -130,6 +130,7 @@ impl FootPlantingLeg {
 #[derive(Component, Reflect, Clone, Debug, PartialEq)]
 #[reflect(Component, Default)]
 #[require(FootPlantingState)]
+#[component(on_add = super::plugin::warn_without_foot_planting_plugin)]
 pub struct FootPlanting {
     /// The bone that carries the upper body and the legs (hips, pelvis).
     pub pelvis: BoneRef,
@@ -379,11 +380,13 @@ pub struct FootPlantingState {
     pub(crate) last_root: Option<Vec3>,
     pub(crate) legs: Vec<LegReport>,
     pub(crate) pelvis_offset: f32,
+    /// Seconds since a leg last hit the ground.
+    pub(crate) unhit_for: f32,
     pub(crate) log: ProblemLog,
 }
 
 /// Where a rig is between the passes of `plant_feet`.
-#[derive(Clone, Copy, Debug, Default)]
+#[derive(Clone, Debug, Default)]
 pub(crate) enum RigPass {
     /// Nothing to solve this frame (disabled, zero weight).
     #[default]

@@ -1,3 +1,4 @@
+use crate::problem::IkProblem;
 use bevy::ecs::resource::Resource;
 use bevy::ecs::system::{Res, SystemParam, SystemParamItem};
 use bevy::math::{Vec2, Vec3};
@@ -56,6 +57,14 @@ pub trait GroundQuery: SystemParam + 'static {
     /// cast keeps buffers): the rays are then cast one after another,
     /// between two parallel passes.
     fn shared<'a>(_ground: &'a SystemParamItem<'_, '_, Self>) -> Option<&'a dyn SharedGround> {
+        None
+    }
+
+    /// Why no ray can hit this ground this frame, if that is known (e.g.
+    /// [`IkProblem::NoGroundEntity`]: nothing is marked [`Ground`]); a rig
+    /// none of whose rays hit reports it. `None`, the default, when the
+    /// ground is fine as far as it knows.
+    fn problem(_ground: &SystemParamItem<'_, '_, Self>) -> Option<IkProblem> {
         None
     }
 }
@@ -210,5 +219,12 @@ impl GroundQuery for MeshGround<'static, 'static> {
                 hit.normal
             },
         })
+    }
+
+    fn problem(ground: &MeshGround<'_, '_>) -> Option<IkProblem> {
+        ground
+            .ground
+            .is_empty()
+            .then_some(IkProblem::NoGroundEntity)
     }
 }

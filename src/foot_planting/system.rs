@@ -23,7 +23,11 @@ use super::plan::{
 use crate::batches::{CacheLine, drain_in_order, frames_for, reuse_vec, solve_in_batches};
 use crate::hierarchy::{HierarchyReader, WorldPose, carried_local, uniform_scale};
 use crate::pose_ledger::{BoneWrite, Channels, LocalPose, PoseLedger, PoseWriter, blend_rotation};
-use crate::problem::IkProblem;
+use crate::problem::{IkProblem, ProblemChange, ProblemChanges};
+
+/// How long no leg of a rig may miss the ground before it says so
+/// ([`IkProblem::NoGroundHit`]): longer than any jump.
+const NO_GROUND_WARNING_SECONDS: f32 = 1.0;
 use crate::scaled::{ScaledStart, scaled_ancestor};
 use crate::solvers::{
     JointPose, TwoBoneChain, chain_reach, solve_keeping_bend_ratio, solve_two_bone,
@@ -46,14 +50,17 @@ pub(crate) fn plant_feet<G: GroundQuery>(
     mut ground: StaticSystemParam<G>,
     mut writer: PoseWriter,
     mut scratch: Local<RigScratch>,
+    mut changes: ResMut<ProblemChanges>,
     timings: Option<ResMut<IkTimings>>,
 ) {
     let started = Instant::now();
     let dt = time.delta_secs();
+    let ground_problem = G::problem(&ground);
+    let ground_problem = ground_problem.as_ref();
     let RigScratch {
         items,
         frames,
-        legs,
+        tasks,
         writes,
     } = &mut *scratch;
     let mut list: Vec<RigItem<'_>> = reuse_vec(core::mem::take(items));
@@ -70,32 +77,35 @@ pub(crate) fn plant_feet<G: GroundQuery>(
     );
     let reader = writer.hierarchy.reader();
     if let Some(shared) = G::shared(&ground) {
-        solve_in_batches(&mut list, writes, legs, |rigs, writes, legs| {
-            plant_batch(rigs, writes, legs, dt, &reader, |item| {
+        solve_in_batches(&mut list, writes, tasks, |rigs, writes, task| {
+            plant_batch(rigs, writes, task, dt, &reader, |item| {
                 read_rig_pass(item, &reader);
-                cast_rays(item, |origin, up, distance| {
+                cast_rays(item, ground_problem, |origin, up, distance| {
                     shared.cast_down(origin, up, distance)
                 });
             });
         });
     } else {
         // The read pass queues no writes.
-        solve_in_batches(&mut list, writes, legs, |rigs, _, _| {
+        solve_in_batches(&mut list, writes, tasks, |rigs, _, _| {
             for item in rigs {
                 read_rig_pass(item, &reader);
             }
         });
         for item in &mut list {
-            cast_rays(item, |origin, up, distance| {
+            cast_rays(item, ground_problem, |origin, up, distance| {
                 G::cast_down(&mut ground, origin, up, distance)
             });
         }
-        solve_in_batches(&mut list, writes, legs, |rigs, writes, legs| {
-            plant_batch(rigs, writes, legs, dt, &reader, |_| {});
+        solve_in_batches(&mut list, writes, tasks, |rigs, writes, task| {
+            plant_batch(rigs, writes, task, dt, &reader, |_| {});
         });
     }
     *items = reuse_vec(list);
     writer.write(drain_in_order(writes));
+    for task in tasks.iter_mut() {
+        changes.pending.append(&mut task.0.changes);
+    }
     record_ik_time(timings, IkPhase::FootPlanting, started);
 }
 
@@ -112,6 +122,8 @@ pub(crate) struct RigItem<'a> {
 #[derive(Default)]
 pub(crate) struct RigFrame {
     outcome: RigPass,
+    /// What reading the rig found questionable (its legs still solve).
+    read_warning: Option<IkProblem>,
     /// The animation's floor (the root's height along up).
     floor: f32,
     teleported: bool,
@@ -158,13 +170,22 @@ struct FootFrame {
 
 /// [`plant_feet`]'s buffers, kept across frames so a frame allocates
 /// nothing: the frame's rigs (empty between frames), each rig's frame
-/// scratch, each task's legs and each batch's queued writes.
+/// scratch, each task's scratch and each batch's queued writes.
 #[derive(Default)]
 pub(crate) struct RigScratch {
     items: Vec<RigItem<'static>>,
     frames: Vec<RigFrame>,
-    legs: Vec<CacheLine<Vec<TwoBoneChain>>>,
+    tasks: Vec<CacheLine<RigTask>>,
     writes: Vec<CacheLine<Vec<BoneWrite>>>,
+}
+
+/// A task's scratch, for one batch after another.
+#[derive(Default)]
+pub(crate) struct RigTask {
+    /// The batch's legs, solved together.
+    legs: Vec<TwoBoneChain>,
+    /// The rigs whose problem changed, since the system last looked.
+    changes: Vec<ProblemChange>,
 }
 
 /// Passes 3 and 4 for a batch of rigs, each rig first given to `read` (for
@@ -173,17 +194,17 @@ pub(crate) struct RigScratch {
 fn plant_batch(
     rigs: &mut [RigItem<'_>],
     writes: &mut Vec<BoneWrite>,
-    legs: &mut Vec<TwoBoneChain>,
+    task: &mut RigTask,
     dt: f32,
     hierarchy: &HierarchyReader,
     mut read: impl FnMut(&mut RigItem<'_>),
 ) {
-    legs.clear();
+    task.legs.clear();
     for item in rigs.iter_mut() {
         read(item);
-        plan_rig_pass(item, dt, legs);
+        plan_rig_pass(item, dt, &mut task.legs);
     }
-    solve_planned_rigs(rigs, legs, writes, hierarchy);
+    solve_planned_rigs(rigs, task, writes, hierarchy);
 }
 
 /// Pass 1 for one rig: [`read_rig`], its outcome kept for the next passes.
@@ -198,7 +219,7 @@ fn read_rig_pass(item: &mut RigItem<'_>, hierarchy: &HierarchyReader) {
     let stale = state.ledger.len() != 1 + 3 * rig.legs.len()
         || (rig.is_changed() && !state.resolved_from(rig));
     frame.outcome = match read_rig(*root, rig, stale, state, frame, hierarchy) {
-        Ok(true) => RigPass::Read(None),
+        Ok(true) => RigPass::Read(frame.read_warning.take()),
         Ok(false) => RigPass::Idle,
         Err(problem) => RigPass::Failed(problem),
     };
@@ -206,7 +227,13 @@ fn read_rig_pass(item: &mut RigItem<'_>, hierarchy: &HierarchyReader) {
 
 /// Pass 2 for one rig: casts its legs' rays with `cast` and keeps the
 /// hits (normals made unit; a non-finite hit is reported and dropped).
-fn cast_rays(item: &mut RigItem<'_>, mut cast: impl FnMut(Vec3, Vec3, f32) -> Option<GroundHit>) {
+/// When no ray hit and the ground has a problem (`ground_problem`: nothing
+/// to cast against), that is the rig's warning.
+fn cast_rays(
+    item: &mut RigItem<'_>,
+    ground_problem: Option<&IkProblem>,
+    mut cast: impl FnMut(Vec3, Vec3, f32) -> Option<GroundHit>,
+) {
     let RigItem {
         rig, state, frame, ..
     } = item;
@@ -225,12 +252,28 @@ fn cast_rays(item: &mut RigItem<'_>, mut cast: impl FnMut(Vec3, Vec3, f32) -> Op
             }),
         };
     }
+    if let (Some(problem), RigPass::Read(warning @ None)) = (ground_problem, &mut frame.outcome)
+        && state.legs.iter().all(|leg| leg.hit.is_none())
+    {
+        *warning = Some(problem.clone());
+    }
 }
 
 /// Pass 3 for one rig: [`plan_rig`] if its legs were read, its legs
 /// queued into `legs` (its batch's legs).
 fn plan_rig_pass(item: &mut RigItem<'_>, dt: f32, legs: &mut Vec<TwoBoneChain>) {
-    if let RigPass::Read(warning) = item.frame.outcome {
+    if let RigPass::Read(warning) = &mut item.frame.outcome {
+        let mut warning = warning.take();
+        // A rig that has found no ground for a second says so.
+        let state = &mut *item.state;
+        if state.legs.iter().all(|leg| leg.hit.is_none()) {
+            state.unhit_for += dt;
+        } else {
+            state.unhit_for = 0.0;
+        }
+        if state.unhit_for >= NO_GROUND_WARNING_SECONDS {
+            warning = warning.or(Some(IkProblem::NoGroundHit));
+        }
         let first_leg = legs.len();
         item.frame.outcome = match plan_rig(&item.rig, item.state, item.frame, dt, legs) {
             Ok(()) => RigPass::Planned { warning, first_leg },
@@ -248,10 +291,11 @@ fn plan_rig_pass(item: &mut RigItem<'_>, dt: f32, legs: &mut Vec<TwoBoneChain>) 
 /// outcome reported (each problem warned about once).
 fn solve_planned_rigs(
     rigs: &mut [RigItem<'_>],
-    legs: &mut [TwoBoneChain],
+    task: &mut RigTask,
     writes: &mut Vec<BoneWrite>,
     hierarchy: &HierarchyReader,
 ) {
+    let RigTask { legs, changes } = task;
     solve_two_bone_many(legs);
     for RigItem {
         root,
@@ -260,7 +304,7 @@ fn solve_planned_rigs(
         frame,
     } in rigs
     {
-        let outcome = match frame.outcome {
+        let outcome = match core::mem::take(&mut frame.outcome) {
             RigPass::Planned { warning, first_leg } => {
                 let solved = &legs[first_leg..first_leg + rig.legs.len()];
                 finish_rig(rig, state, frame, solved, writes).map(|scaled| scaled.or(warning))
@@ -270,10 +314,14 @@ fn solve_planned_rigs(
             RigPass::Failed(problem) => Err(problem),
         };
         let problem = outcome.unwrap_or_else(Some);
-        let root = *root;
-        state
-            .log
-            .record(problem, "FootPlanting", || hierarchy.label(root), None);
+        state.log.record(
+            problem,
+            "FootPlanting",
+            *root,
+            &|entity| hierarchy.label(entity),
+            None,
+            changes,
+        );
     }
 }
 
@@ -288,6 +336,7 @@ fn read_rig(
     frame: &mut RigFrame,
     hierarchy: &HierarchyReader,
 ) -> Result<bool, IkProblem> {
+    frame.read_warning = None;
     if let Some(what) = invalid_setting(rig) {
         take_pre_ik_pose(state, frame, hierarchy);
         return Err(IkProblem::InvalidSetting(what));
@@ -371,6 +420,12 @@ fn read_rig(
     state.last_root = Some(root_position);
     for leg in 0..legs {
         let animated_leg = leg_chain(hierarchy, state, frame, &pelvis_world, leg)?;
+        if !animated_leg.below_pelvis && frame.read_warning.is_none() {
+            frame.read_warning = Some(IkProblem::PelvisNotAboveHip {
+                leg,
+                hip: state.ledger.entries()[1 + 3 * leg].entity,
+            });
+        }
         // The ray goes down where the foot will be: where the animation
         // puts it, or where it is held or being let go.
         let animated = animated_leg.poses[2].position;
@@ -750,22 +805,26 @@ fn resolve_bones(
     let find = |bone: &BoneRef| -> Result<Entity, IkProblem> {
         match bone {
             BoneRef::Entity(entity) => Ok(*entity),
-            BoneRef::Name(name) => hierarchy
-                .find_named_descendant(root, name)
-                .ok_or(IkProblem::BoneNotFound),
+            BoneRef::Name(name) => hierarchy.find_bone(root, name),
         }
     };
     let mut bones = vec![find(&rig.pelvis)?];
     let mut hocks = Vec::with_capacity(rig.legs.len());
-    for leg in &rig.legs {
+    for (index, leg) in rig.legs.iter().enumerate() {
         let [hip, knee, ankle] = [find(&leg.hip)?, find(&leg.knee)?, find(&leg.ankle)?];
         let hock = leg.hock.as_ref().map(find).transpose()?;
-        let above_ankle = hock.unwrap_or(knee);
-        if hierarchy.parent(ankle) != Some(above_ankle)
-            || hock.is_some_and(|hock| hierarchy.parent(hock) != Some(knee))
-            || hierarchy.parent(knee) != Some(hip)
-        {
-            return Err(IkProblem::LegNotAChain);
+        let links = [(ankle, hock.unwrap_or(knee)), (knee, hip)];
+        let hock_link = hock.map(|hock| (hock, knee));
+        for (bone, expected) in links.into_iter().chain(hock_link) {
+            let parent = hierarchy.parent(bone);
+            if parent != Some(expected) {
+                return Err(IkProblem::LegNotAChain {
+                    leg: index,
+                    bone,
+                    parent,
+                    expected,
+                });
+            }
         }
         bones.extend([hip, knee, ankle]);
         hocks.push(hock);
@@ -827,9 +886,7 @@ fn resolve_foot_controls(
             FootControl::Bone(bone) => {
                 let control = match bone {
                     BoneRef::Entity(entity) => *entity,
-                    BoneRef::Name(name) => hierarchy
-                        .find_named_descendant(root, name)
-                        .ok_or(IkProblem::BoneNotFound)?,
+                    BoneRef::Name(name) => hierarchy.find_bone(root, name)?,
                 };
                 if hierarchy.is_self_or_ancestor(control, ankle)
                     || hierarchy.is_self_or_ancestor(hip, control)

@@ -17,6 +17,7 @@ use crate::problem::{IkProblem, ProblemLog};
 #[derive(Component, Reflect, Clone, Debug)]
 #[reflect(Component)]
 #[require(RetargetState)]
+#[component(on_add = super::plugin::warn_without_retarget_plugin)]
 pub struct Retarget {
     /// The source character's root.
     pub source: Entity,

@@ -5,7 +5,11 @@ use super::bake::RetargetRecorder;
 use super::component::{Retarget, RetargetState};
 use super::system::{capture_rest_on_add, retarget_poses};
 use crate::pose_ledger::add_pose_ledger;
+use crate::problem::{add_problem_changes, warn_without_plugin};
 use crate::schedule::IkSystems;
+use bevy::ecs::lifecycle::HookContext;
+use bevy::ecs::world::DeferredWorld;
+use core::sync::atomic::AtomicBool;
 
 /// Plays every [`Retarget`]'s source on its target in
 /// [`IkSystems::Retarget`]; the target is back in its own pose when the
@@ -16,10 +20,30 @@ pub struct RetargetPlugin;
 impl Plugin for RetargetPlugin {
     fn build(&self, app: &mut App) {
         add_pose_ledger(app);
+        add_problem_changes(app, |added| added.retarget = true);
         app.register_type::<Retarget>()
             .register_type::<RetargetState>()
             .register_type::<RetargetRecorder>()
             .add_systems(PostUpdate, retarget_poses.in_set(IkSystems::Retarget))
             .add_observer(capture_rest_on_add);
+    }
+}
+
+/// The `on_add` hook of [`Retarget`]: one added to an app without
+/// [`RetargetPlugin`] (nor [`IkPlugin`](crate::IkPlugin)) says so, once,
+/// and its `problem()` is `PluginMissing`.
+pub(super) fn warn_without_retarget_plugin(mut world: DeferredWorld, context: HookContext) {
+    static WARNED: AtomicBool = AtomicBool::new(false);
+    let entity = context.entity;
+    if let Some(problem) = warn_without_plugin(
+        &mut world,
+        entity,
+        "Retarget",
+        "IkPlugin",
+        |added| added.retarget,
+        &WARNED,
+    ) && let Some(mut state) = world.get_mut::<RetargetState>(entity)
+    {
+        state.log.note(problem);
     }
 }

@@ -22,7 +22,7 @@ use super::humanoid::HumanoidBone;
 use super::transfer::{Skeleton, Transfer};
 use crate::hierarchy::IkHierarchy;
 use crate::pose_ledger::{BoneWrite, Channels, LocalPose, PoseWriter};
-use crate::problem::IkProblem;
+use crate::problem::{IkProblem, ProblemChanges};
 use crate::timings::{IkPhase, IkTimings, record_ik_time};
 
 /// What reading a skeleton needs from the world.
@@ -344,6 +344,7 @@ pub(crate) struct RetargetScratch {
 /// Plays every [`Retarget`]'s source pose on its target (and records it
 /// where there is a [`RetargetRecorder`]); a retarget that is off gives
 /// its target the pose it had before.
+#[allow(clippy::too_many_arguments)] // a system: its queries and resources
 pub(crate) fn retarget_poses(
     mut retargets: Query<(
         Entity,
@@ -356,6 +357,7 @@ pub(crate) fn retarget_poses(
     time: Res<Time>,
     mut writer: PoseWriter,
     mut scratch: Local<RetargetScratch>,
+    mut changes: ResMut<ProblemChanges>,
     timings: Option<ResMut<IkTimings>>,
 ) {
     let started = Instant::now();
@@ -439,8 +441,10 @@ pub(crate) fn retarget_poses(
         state.log.record(
             problem,
             "Retarget",
-            || hierarchy.label(target_root),
+            target_root,
+            &|entity| hierarchy.label(entity),
             state.map_error.as_deref(),
+            &mut changes.pending,
         );
     }
     writer.write(writes.drain(..));

@@ -1,0 +1,415 @@
+//! The mistakes a new user makes in the first hour, one test each: every
+//! one gives the exact `problem()`, an `IkProblemChanged` on the rig, and
+//! one warning that names the fix. Nothing is silent.
+
+mod common;
+
+use std::sync::{Arc, Mutex};
+
+use bevy::mesh::skinning::SkinnedMesh;
+use bevy::prelude::*;
+use bevy_ik_rig::foot_planting::{
+    FootPlanting, FootPlantingLeg, FootPlantingPlugin, FootPlantingState, HeightField,
+    HeightFieldGround, MeshGround,
+};
+use bevy_ik_rig::mannequin::{Bone, MannequinSpec};
+use bevy_ik_rig::prelude::*;
+use common::warnings::{capture_warnings, run};
+use common::*;
+
+/// Every `IkProblemChanged` triggered in `app`, in order.
+fn problem_events(app: &mut App) -> Arc<Mutex<Vec<IkProblemChanged>>> {
+    let seen = Arc::new(Mutex::new(Vec::new()));
+    let sink = seen.clone();
+    app.add_observer(move |changed: On<IkProblemChanged>| {
+        sink.lock().unwrap().push(changed.event().clone());
+    });
+    seen
+}
+
+/// The one warning of `warnings`, checked to contain each of `fix`.
+fn one_warning_naming(warnings: &[String], fix: &[&str]) {
+    assert_eq!(warnings.len(), 1, "{warnings:?}");
+    for words in fix {
+        assert!(warnings[0].contains(words), "no {words:?} in {warnings:?}");
+    }
+}
+
+/// A walking mannequin with `rig` on its root, in a headless app with
+/// foot planting on `ground`.
+fn planted(ground: HeightField, rig: impl FnOnce(&MannequinSpec) -> FootPlanting) -> (App, Entity) {
+    let mut app = headless_app_with(|app| {
+        app.insert_resource(ground)
+            .add_plugins(FootPlantingPlugin::<HeightFieldGround>::default());
+    });
+    let spec = MannequinSpec::standard();
+    let mannequin = walking_mannequin(&mut app, &spec, Vec3::ZERO);
+    app.world_mut()
+        .entity_mut(mannequin.root)
+        .insert(rig(&spec));
+    (app, mannequin.root)
+}
+
+fn rig_problem(app: &App, root: Entity) -> Option<IkProblem> {
+    app.world()
+        .get::<FootPlantingState>(root)
+        .unwrap()
+        .problem()
+}
+
+fn chain_problem(app: &App, end: Entity) -> Option<IkProblem> {
+    app.world().get::<IkChainState>(end).unwrap().problem()
+}
+
+#[test]
+fn a_chain_in_an_app_without_ik_plugin_says_so() {
+    let _serial = capture_warnings();
+    let mut app = App::new();
+    app.add_plugins((MinimalPlugins, TransformPlugin));
+    let events = problem_events(&mut app);
+    let arm = spawn_bones(
+        app.world_mut(),
+        None,
+        &[Vec3::ZERO, Vec3::Y * 0.3, Vec3::Y * 0.3],
+    );
+    app.world_mut().entity_mut(arm[2]).insert(TwoBoneIk {
+        target: IkTarget::Position(Vec3::new(0.2, 0.3, 0.0)),
+        ..default()
+    });
+    let warnings = run("no IkPlugin", &mut app, 3);
+    let problem = IkProblem::PluginMissing("IkPlugin");
+    assert_eq!(chain_problem(&app, arm[2]), Some(problem.clone()));
+    assert_eq!(
+        *events.lock().unwrap(),
+        [IkProblemChanged {
+            entity: arm[2],
+            component: "TwoBoneIk",
+            problem: Some(problem),
+        }]
+    );
+    one_warning_naming(&warnings, &["TwoBoneIk", "add `IkPlugin` to the app"]);
+}
+
+#[test]
+fn foot_planting_without_its_plugin_says_so() {
+    let _serial = capture_warnings();
+    let mut app = headless_app();
+    let events = problem_events(&mut app);
+    let spec = MannequinSpec::standard();
+    let mannequin = walking_mannequin(&mut app, &spec, Vec3::ZERO);
+    app.world_mut()
+        .entity_mut(mannequin.root)
+        .insert(spec.foot_planting());
+    let warnings = run("no FootPlantingPlugin", &mut app, 3);
+    let problem =
+        IkProblem::PluginMissing("FootPlantingPlugin::<MeshGround>::default() (or another ground)");
+    assert_eq!(rig_problem(&app, mannequin.root), Some(problem.clone()));
+    assert_eq!(events.lock().unwrap().len(), 1);
+    one_warning_naming(&warnings, &["FootPlanting", "add `FootPlantingPlugin"]);
+}
+
+#[test]
+fn mesh_ground_with_nothing_marked_ground_says_so() {
+    let _serial = capture_warnings();
+    let mut app = headless_app_with(|app| {
+        app.add_plugins((
+            bevy::mesh::MeshPlugin,
+            FootPlantingPlugin::<MeshGround>::default(),
+        ));
+    });
+    let events = problem_events(&mut app);
+    let spec = MannequinSpec::standard();
+    let mannequin = walking_mannequin(&mut app, &spec, Vec3::ZERO);
+    app.world_mut()
+        .entity_mut(mannequin.root)
+        .insert(spec.foot_planting());
+    let warnings = run("nothing marked Ground", &mut app, 10);
+    assert_eq!(
+        rig_problem(&app, mannequin.root),
+        Some(IkProblem::NoGroundEntity)
+    );
+    assert_eq!(events.lock().unwrap().len(), 1);
+    one_warning_naming(&warnings, &["add the `Ground` component"]);
+}
+
+#[test]
+fn a_rig_that_finds_no_ground_for_a_second_says_so() {
+    let _serial = capture_warnings();
+    // The ground is 50 m down: no ray reaches it.
+    let (mut app, root) = planted(HeightField::flat(-50.0), MannequinSpec::foot_planting);
+    let events = problem_events(&mut app);
+    let early = run("no ground, half a second", &mut app, 30);
+    assert_eq!(rig_problem(&app, root), None, "said before a second");
+    assert!(early.is_empty(), "{early:?}");
+    let warnings = run("no ground, a second and more", &mut app, 40);
+    assert_eq!(rig_problem(&app, root), Some(IkProblem::NoGroundHit));
+    assert_eq!(events.lock().unwrap().len(), 1);
+    one_warning_naming(&warnings, &["no leg's ray has hit the ground", "ray_below"]);
+}
+
+#[test]
+fn a_pelvis_that_is_not_above_the_hips_says_so() {
+    let _serial = capture_warnings();
+    let spec = MannequinSpec::standard();
+    // The spine hangs from the hips beside the thighs: not their parent.
+    let (mut app, root) = planted(HeightField::flat(0.0), |spec| FootPlanting {
+        pelvis: spec.naming.name(Bone::Spine).into(),
+        ..spec.foot_planting()
+    });
+    let warnings = run("pelvis beside the thighs", &mut app, 10);
+    let rig = app.world().get::<FootPlanting>(root).unwrap().clone();
+    let hip_name = match &rig.legs[0].hip {
+        bevy_ik_rig::foot_planting::BoneRef::Name(name) => name.clone(),
+        other => panic!("the mannequin's legs are named, not {other:?}"),
+    };
+    let hip = find_named(&mut app, root, &hip_name).unwrap();
+    assert_eq!(spec.naming.name(Bone::UpperLegL), hip_name);
+    assert_eq!(
+        rig_problem(&app, root),
+        Some(IkProblem::PelvisNotAboveHip { leg: 0, hip })
+    );
+    one_warning_naming(
+        &warnings,
+        &[
+            "not an ancestor of leg 0's hip",
+            "\"thigh.L\"",
+            "`pelvis` should name",
+        ],
+    );
+}
+
+#[test]
+fn a_misspelt_bone_name_gives_the_nearest_names() {
+    let _serial = capture_warnings();
+    let (mut app, root) = planted(HeightField::flat(0.0), |spec| {
+        let mut rig = spec.foot_planting();
+        rig.legs[0] = FootPlantingLeg {
+            hip: "thigh.l".into(),
+            ..rig.legs[0].clone()
+        };
+        rig
+    });
+    let warnings = run("thigh.l for thigh.L", &mut app, 3);
+    assert_eq!(
+        rig_problem(&app, root),
+        Some(IkProblem::BoneNotFound {
+            name: "thigh.l".into(),
+            nearest: vec!["thigh.L".into(), "thigh.R".into()],
+        })
+    );
+    one_warning_naming(
+        &warnings,
+        &[
+            "no bone named \"thigh.l\"",
+            "the nearest names are \"thigh.L\", \"thigh.R\"",
+        ],
+    );
+}
+
+/// The Quaternius leg: `Foot.L` is Blender's IK control bone, a child of
+/// the root, not of `LowerLeg.L` (whose child is the leaf `LowerLeg.L_end`).
+#[test]
+fn a_leg_whose_foot_does_not_hang_from_its_shin_names_both() {
+    let _serial = capture_warnings();
+    let mut app = headless_app_with(|app| {
+        app.insert_resource(HeightField::flat(0.0))
+            .add_plugins(FootPlantingPlugin::<HeightFieldGround>::default());
+    });
+    let world = app.world_mut();
+    let root = world.spawn((Transform::default(), Name::new("Root"))).id();
+    let bones = spawn_bones(
+        world,
+        Some(root),
+        &[
+            Vec3::Y * 0.9,
+            Vec3::new(0.1, -0.05, 0.0),
+            Vec3::Y * -0.4,
+            Vec3::Y * -0.4,
+        ],
+    );
+    for (bone, name) in bones
+        .iter()
+        .zip(["Hips", "UpperLeg.L", "LowerLeg.L", "LowerLeg.L_end"])
+    {
+        world.entity_mut(*bone).insert(Name::new(name));
+    }
+    let foot = world
+        .spawn((
+            Transform::from_xyz(0.1, 0.05, 0.0),
+            Name::new("Foot.L"),
+            ChildOf(root),
+        ))
+        .id();
+    world.entity_mut(root).insert(FootPlanting {
+        pelvis: "Hips".into(),
+        legs: vec![FootPlantingLeg {
+            hip: "UpperLeg.L".into(),
+            knee: "LowerLeg.L".into(),
+            ankle: "Foot.L".into(),
+            ..default()
+        }],
+        ..default()
+    });
+    let warnings = run("Foot.L beside the leg", &mut app, 3);
+    assert_eq!(
+        rig_problem(&app, root),
+        Some(IkProblem::LegNotAChain {
+            leg: 0,
+            bone: foot,
+            parent: Some(root),
+            expected: bones[2],
+        })
+    );
+    one_warning_naming(
+        &warnings,
+        &[
+            "in leg 0, the parent of",
+            "\"Foot.L\"",
+            "\"Root\"",
+            "\"LowerLeg.L\"",
+        ],
+    );
+}
+
+/// A `TwoBoneIk` on the hips of a glTF-like scene (scene root, armature
+/// node, then the skeleton): its root and middle joints are the scene's
+/// nodes, not bones, and it would turn the whole character.
+#[test]
+fn a_chain_that_climbs_out_of_the_skeleton_is_refused() {
+    let _serial = capture_warnings();
+    let mut app = headless_app();
+    let world = app.world_mut();
+    let scene = world.spawn((Transform::default(), Name::new("scene"))).id();
+    let armature = world
+        .spawn((Transform::default(), Name::new("Armature"), ChildOf(scene)))
+        .id();
+    let skeleton = spawn_bones(
+        world,
+        Some(armature),
+        &[Vec3::Y * 0.9, Vec3::new(0.1, -0.05, 0.0), Vec3::Y * -0.4],
+    );
+    world.spawn((
+        Transform::default(),
+        ChildOf(armature),
+        SkinnedMesh {
+            inverse_bindposes: Handle::default(),
+            joints: skeleton.clone(),
+        },
+    ));
+    world.entity_mut(skeleton[0]).insert(TwoBoneIk {
+        target: IkTarget::Position(Vec3::new(0.5, 0.5, 0.0)),
+        ..default()
+    });
+    let warnings = run("TwoBoneIk on the hips", &mut app, 3);
+    assert_eq!(
+        chain_problem(&app, skeleton[0]),
+        Some(IkProblem::NotABone(scene))
+    );
+    for node in [scene, armature, skeleton[0]] {
+        let transform = app.world().get::<Transform>(node).unwrap();
+        assert_eq!(transform.rotation, Quat::IDENTITY, "a node was turned");
+    }
+    one_warning_naming(
+        &warnings,
+        &[
+            "is not one of the skin's joints",
+            "\"scene\"",
+            "put the chain on a deeper bone",
+        ],
+    );
+}
+
+/// An arm with a wrist between forearm and hand: a `TwoBoneIk` on the hand
+/// starts at the forearm, so the upper arm never turns and a target the
+/// whole arm reaches is out of the chain's reach. It says by how much.
+#[test]
+fn a_chain_that_starts_late_says_how_far_short_it_ends() {
+    let _serial = capture_warnings();
+    let mut app = headless_app();
+    let arm = spawn_bones(
+        app.world_mut(),
+        None,
+        &[Vec3::ZERO, Vec3::X * 0.3, Vec3::X * 0.25, Vec3::X * 0.05],
+    );
+    for (bone, name) in arm.iter().zip(["upperarm", "lowerarm", "wrist", "hand"]) {
+        app.world_mut().entity_mut(*bone).insert(Name::new(name));
+    }
+    // 0.5 from the shoulder (the arm reaches 0.6), 0.4 from the forearm
+    // (the chain's bones reach 0.3).
+    let target = Vec3::new(0.3, 0.4, 0.0);
+    app.world_mut().entity_mut(arm[3]).insert(TwoBoneIk {
+        target: IkTarget::Position(target),
+        ..default()
+    });
+    let warnings = run("TwoBoneIk on the hand, a wrist between", &mut app, 3);
+    let state = app.world().get::<IkChainState>(arm[3]).unwrap();
+    let Some(IkProblem::TargetOutOfReach {
+        root,
+        distance,
+        reach,
+    }) = state.problem()
+    else {
+        panic!("{:?}", state.problem());
+    };
+    assert_eq!(root, arm[1]);
+    assert!((distance - 0.4).abs() < 1e-5, "{distance}");
+    assert!((reach - 0.3).abs() < 1e-5, "{reach}");
+    assert!((state.error() - 0.1).abs() < 1e-4, "{}", state.error());
+    one_warning_naming(
+        &warnings,
+        &[
+            "0.1000 beyond",
+            "\"lowerarm\"",
+            "put it on the bone before the hand",
+        ],
+    );
+
+    // On the wrist, the same target is in reach: no problem, no warning.
+    let wrist_target = target - Vec3::X * 0.05;
+    app.world_mut().entity_mut(arm[3]).remove::<TwoBoneIk>();
+    app.world_mut().entity_mut(arm[2]).insert(TwoBoneIk {
+        target: IkTarget::Position(wrist_target),
+        ..default()
+    });
+    let warnings = run("TwoBoneIk on the wrist", &mut app, 3);
+    assert_eq!(chain_problem(&app, arm[2]), None);
+    assert!(warnings.is_empty(), "{warnings:?}");
+}
+
+/// A problem is triggered on the rig when it appears and when it goes, not
+/// every frame it lasts.
+#[test]
+fn problems_are_triggered_when_they_change_only() {
+    let _serial = capture_warnings();
+    let mut app = headless_app();
+    let events = problem_events(&mut app);
+    let arm = spawn_bones(
+        app.world_mut(),
+        None,
+        &[Vec3::ZERO, Vec3::Y * 0.3, Vec3::Y * 0.3],
+    );
+    let target = app
+        .world_mut()
+        .spawn(Transform::from_xyz(0.2, 0.3, 0.0))
+        .id();
+    app.world_mut().entity_mut(arm[2]).insert(TwoBoneIk {
+        target: IkTarget::Entity(target),
+        ..default()
+    });
+    run("target alive", &mut app, 5);
+    assert!(events.lock().unwrap().is_empty());
+    app.world_mut().despawn(target);
+    run("target despawned", &mut app, 10);
+    app.world_mut().get_mut::<TwoBoneIk>(arm[2]).unwrap().target =
+        IkTarget::Position(Vec3::new(0.2, 0.3, 0.0));
+    run("target a position", &mut app, 5);
+    let change = |problem| IkProblemChanged {
+        entity: arm[2],
+        component: "TwoBoneIk",
+        problem,
+    };
+    assert_eq!(
+        *events.lock().unwrap(),
+        [change(Some(IkProblem::TargetMissing(target))), change(None)]
+    );
+}
