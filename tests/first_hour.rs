@@ -413,3 +413,23 @@ fn problems_are_triggered_when_they_change_only() {
         [change(Some(IkProblem::TargetMissing(target))), change(None)]
     );
 }
+
+/// `add_animation_targets` given the scene root (unnamed) instead of the
+/// armature: nothing added, and the warning names the node to pass.
+#[test]
+fn animation_targets_on_the_scene_root_name_the_armature() {
+    let _serial = capture_warnings();
+    let mut app = headless_app();
+    let world = app.world_mut();
+    let scene = world.spawn(Transform::default()).id();
+    let armature = world
+        .spawn((Transform::default(), Name::new("Armature"), ChildOf(scene)))
+        .id();
+    world.spawn((Transform::default(), Name::new("Hips"), ChildOf(armature)));
+    let added = bevy_ik_rig::retarget::add_animation_targets(world, scene);
+    assert_eq!(added, 0);
+    let warnings = run("animation targets on the scene root", &mut app, 1);
+    one_warning_naming(&warnings, &["has no Name", "\"Armature\""]);
+    let added = bevy_ik_rig::retarget::add_animation_targets(app.world_mut(), armature);
+    assert_eq!(added, 2);
+}

@@ -857,3 +857,58 @@ fn a_node_named_like_a_bone_outside_the_skin_is_not_a_bone() {
     let (_, target_bones) = state.bones().unwrap();
     assert!(!target_bones.contains(&prop), "the prop became a bone");
 }
+
+/// One loop of the source's walk, baked: the clip ends where it starts,
+/// and its last step (into the loop's start) is no larger than a frame of
+/// the live motion; recorded for longer instead, the seam jumps.
+#[test]
+fn a_one_loop_bake_loops_without_a_jump() {
+    let mut live = headless_app();
+    let (_, target) = own_pair(&mut live, Transform::from_xyz(1.0, 0.0, 0.0), true, |_| {});
+    let period = {
+        let clips = live.world().resource::<Assets<AnimationClip>>();
+        let mut durations = clips.iter().map(|(_, clip)| clip.duration());
+        let period = durations.next().expect("the source's walk");
+        assert!(durations.next().is_none(), "one clip in the app");
+        period
+    };
+    // Added once the source's walk plays (its player samples from its
+    // second frame on).
+    for _ in 0..2 {
+        live.update();
+    }
+    live.world_mut()
+        .entity_mut(target.root)
+        .insert(RetargetRecorder::one_loop(period));
+    let frames = (period / common::FRAME.as_secs_f32()).ceil() as usize + 10;
+    for _ in 0..frames {
+        live.update();
+    }
+    let recorder = live.world().get::<RetargetRecorder>(target.root).unwrap();
+    assert!(recorder.is_finished());
+    let (times, poses) = (recorder.times(), recorder.frames());
+    assert_eq!(*times.last().unwrap(), period);
+    assert_eq!(poses.last(), poses.first());
+    // The largest change of any bone between two keys (m or rad).
+    let step = |a: &[Transform], b: &[Transform]| {
+        a.iter().zip(b).fold(0.0f32, |worst, (a, b)| {
+            worst
+                .max(a.translation.distance(b.translation))
+                .max(bevy_ik_rig::solvers::rotation_angle_between(a.rotation, b.rotation))
+        })
+    };
+    let n = poses.len();
+    let live_step = poses[..n - 1]
+        .windows(2)
+        .map(|pair| step(&pair[0], &pair[1]))
+        .fold(0.0f32, f32::max);
+    let seam = step(&poses[n - 2], &poses[n - 1]);
+    // A recording that ran one frame past the loop, looped as it is: the
+    // seam jumps.
+    let unbounded_seam = step(&poses[n - 2], &poses[1]);
+    println!(
+        "one-loop bake of {period:.3} s, {n} keys: seam step {seam:.5}, largest live step {live_step:.5}; a recording one frame too long would jump {unbounded_seam:.5}"
+    );
+    assert!(seam <= live_step, "the loop's seam jumps {seam}");
+    recorder.bake().expect("a bake");
+}

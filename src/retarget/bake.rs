@@ -3,6 +3,7 @@
 
 use bevy::animation::{AnimationClip, AnimationTargetId};
 use bevy::ecs::component::Component;
+use bevy::log::warn;
 use bevy::prelude::{ReflectComponent, ReflectDefault};
 use bevy::reflect::Reflect;
 use bevy::transform::components::Transform;
@@ -12,10 +13,24 @@ use crate::bone_keys::add_bone_keys;
 /// Put next to a [`Retarget`](super::Retarget): every frame the retarget
 /// writes, the target's local transforms are recorded with the time since
 /// the first recorded frame. [`RetargetRecorder::bake`] turns them into a
-/// clip.
+/// clip. By default it records until removed or baked;
+/// [`RetargetRecorder::one_loop`] records exactly one loop of the source's
+/// clip, so the baked clip loops without a jump.
+///
+/// ```
+/// # use bevy::prelude::*;
+/// # use bevy_ik_rig::retarget::RetargetRecorder;
+/// # let walk = AnimationClip::default();
+/// // The source plays `walk` on repeat: bake one cycle of it.
+/// let recorder = RetargetRecorder::one_loop(walk.duration());
+/// # assert!(!recorder.is_finished());
+/// ```
 #[derive(Component, Reflect, Clone, Debug, Default)]
 #[reflect(Component, Default)]
 pub struct RetargetRecorder {
+    /// How long it records.
+    pub length: RecordLength,
+    pub(crate) finished: bool,
     pub(crate) start: Option<f32>,
     pub(crate) times: Vec<f32>,
     pub(crate) frames: Vec<Vec<Transform>>,
@@ -23,6 +38,22 @@ pub struct RetargetRecorder {
     /// `AnimationTargetId`), and whether it is a mapped humanoid bone.
     pub(crate) targets: Vec<(Option<AnimationTargetId>, bool)>,
     pub(crate) hips: Option<usize>,
+}
+
+/// How long a [`RetargetRecorder`] records.
+#[derive(Clone, Copy, Debug, Default, PartialEq, Reflect)]
+pub enum RecordLength {
+    /// Until it is removed or baked.
+    #[default]
+    Unbounded,
+    /// Frames up to this many seconds after the first (the last at or
+    /// after it), then no more.
+    Duration(f32),
+    /// One loop of a clip of this many seconds, played on repeat by the
+    /// source: the frames before it, then a last key at exactly this time
+    /// with the first frame's pose (where the loop is again), so the baked
+    /// clip loops without a jump.
+    Loop(f32),
 }
 
 /// Why a recording could not be baked.
@@ -58,6 +89,34 @@ impl core::fmt::Display for BakeError {
 impl std::error::Error for BakeError {}
 
 impl RetargetRecorder {
+    /// Records for `seconds` (see [`RecordLength::Duration`]).
+    pub fn for_duration(seconds: f32) -> Self {
+        Self {
+            length: RecordLength::Duration(seconds),
+            ..Self::default()
+        }
+    }
+
+    /// Records one loop of a clip of `period` seconds that the source plays
+    /// on repeat (see [`RecordLength::Loop`]).
+    pub fn one_loop(period: f32) -> Self {
+        Self {
+            length: RecordLength::Loop(period),
+            ..Self::default()
+        }
+    }
+
+    /// `true` once a recording of a set length is complete.
+    pub fn is_finished(&self) -> bool {
+        self.finished
+    }
+
+    /// Each recorded frame: the target's local transforms, in skeleton
+    /// order.
+    pub fn frames(&self) -> &[Vec<Transform>] {
+        &self.frames
+    }
+
     /// The recorded times, seconds from the first recorded frame.
     pub fn times(&self) -> &[f32] {
         &self.times
@@ -73,19 +132,66 @@ impl RetargetRecorder {
         self.frames.is_empty()
     }
 
-    /// Forgets the recording.
+    /// Forgets the recording (its length stays).
     pub fn clear(&mut self) {
-        *self = Self::default();
+        *self = Self {
+            length: self.length,
+            ..Self::default()
+        };
     }
 
     pub(crate) fn record(&mut self, now: f32, locals: &[Transform]) {
+        if self.finished {
+            return;
+        }
         let start = *self.start.get_or_insert(now);
         let time = now - start;
         if self.times.last().is_some_and(|last| time <= *last) {
             return;
         }
+        match self.length {
+            RecordLength::Loop(period) if time >= period && !self.frames.is_empty() => {
+                // The loop closes: at `period` the clip is where it started.
+                self.warn_if_loop_is_open(period, time, locals);
+                let first = self.frames[0].clone();
+                self.times.push(period);
+                self.frames.push(first);
+                self.finished = true;
+                return;
+            }
+            RecordLength::Duration(seconds) if time >= seconds => self.finished = true,
+            _ => {}
+        }
         self.times.push(time);
         self.frames.push(locals.to_vec());
+    }
+
+    /// Warns when the pose the loop comes back to at `period` (between the
+    /// last frame and `locals`, recorded at `time`) is not the first
+    /// frame's, by more than the last frame step: the recording did not
+    /// start in the clip (the source's player had not sampled it yet).
+    fn warn_if_loop_is_open(&self, period: f32, time: f32, locals: &[Transform]) {
+        let (Some(last), Some(&last_time)) = (self.frames.last(), self.times.last()) else {
+            return;
+        };
+        let share = ((period - last_time) / (time - last_time)).clamp(0.0, 1.0);
+        let mut step = 0.0f32;
+        let mut mismatch = 0.0f32;
+        for ((before, after), first) in last.iter().zip(locals).zip(&self.frames[0]) {
+            let at_period = before.translation.lerp(after.translation, share);
+            let turned = before.rotation.slerp(after.rotation, share);
+            step = step
+                .max(before.translation.distance(after.translation))
+                .max(before.rotation.angle_between(after.rotation));
+            mismatch = mismatch
+                .max(at_period.distance(first.translation))
+                .max(turned.angle_between(first.rotation));
+        }
+        if mismatch > 2.0 * step + 1e-4 {
+            warn!(
+                "bevy_ik_rig: RetargetRecorder: after one loop ({period} s) the pose is {mismatch:.4} (m or rad) from the first recorded frame, so the baked clip will jump where it loops: add the recorder once the source's clip is playing (a frame after its AnimationPlayer starts), and give it the clip's own duration"
+            );
+        }
     }
 
     /// The recording as a clip: a rotation curve for every mapped target

@@ -23,7 +23,7 @@ mod plugin;
 mod system;
 mod transfer;
 
-pub use bake::{BakeError, RetargetRecorder};
+pub use bake::{BakeError, RecordLength, RetargetRecorder};
 pub use bone_map::{BoneMapError, HumanoidMap};
 pub use component::{Retarget, RetargetState};
 pub use humanoid::HumanoidBone;
@@ -32,14 +32,21 @@ pub use transfer::{CarriedBone, ModelPose, Skeleton, Transfer, TransferSettings,
 
 use bevy::animation::{AnimatedBy, AnimationTargetId};
 use bevy::ecs::{entity::Entity, hierarchy::Children, name::Name, world::World};
+use bevy::log::warn;
 
 /// Gives every named node under `rig` (itself included) the
 /// [`AnimationTargetId`] Bevy's glTF loader gives the nodes of a file with
 /// clips (the names from `rig` down), animated by `rig`. For characters
 /// whose own file has no clips (KayKit's `mannequin.glb`), so that clips
 /// from another file of the same rig (`Med_MovementBasic.glb`) play on them:
-/// add an `AnimationPlayer` on `rig` afterwards.
-pub fn add_animation_targets(world: &mut World, rig: Entity) {
+/// add an `AnimationPlayer` on `rig` afterwards. `rig` is the armature
+/// node, the first named node of the file (`Rig`, `Armature`), not the
+/// scene root Bevy spawns the file under (which has no name).
+///
+/// Returns how many nodes it gave an id; warns when none, naming the named
+/// nodes below `rig` to pass instead.
+pub fn add_animation_targets(world: &mut World, rig: Entity) -> usize {
+    let mut added = 0;
     let mut stack = vec![(rig, Vec::<Name>::new())];
     while let Some((entity, mut path)) = stack.pop() {
         let Some(name) = world.get::<Name>(entity).cloned() else {
@@ -48,8 +55,40 @@ pub fn add_animation_targets(world: &mut World, rig: Entity) {
         path.push(name);
         let id = AnimationTargetId::from_names(path.iter());
         world.entity_mut(entity).insert((id, AnimatedBy(rig)));
+        added += 1;
         if let Some(children) = world.get::<Children>(entity) {
             stack.extend(children.iter().map(|child| (*child, path.clone())));
         }
     }
+    if added == 0 {
+        warn!(
+            "bevy_ik_rig: add_animation_targets on {rig}: it has no Name, so no node under it got an AnimationTargetId; pass the armature node, the first named node below it: {}",
+            first_named_below(world, rig)
+        );
+    }
+    added
+}
+
+/// The shallowest named nodes below `root` (labels, for a message).
+fn first_named_below(world: &World, root: Entity) -> String {
+    let mut level = vec![root];
+    for _ in 0..16 {
+        let next: Vec<Entity> = level
+            .iter()
+            .filter_map(|entity| world.get::<Children>(*entity))
+            .flat_map(|children| children.iter().copied())
+            .collect();
+        let named: Vec<String> = next
+            .iter()
+            .filter_map(|entity| Some(format!("{entity} (\"{}\")", world.get::<Name>(*entity)?)))
+            .collect();
+        if !named.is_empty() {
+            return named.join(", ");
+        }
+        if next.is_empty() {
+            break;
+        }
+        level = next;
+    }
+    "none (has the scene spawned yet?)".to_string()
 }

@@ -205,7 +205,8 @@ pub fn play_on_unanimated_rig(app: &mut App, rig: Entity, clip: Handle<Animation
         AnimationPlayer,
         graph::{AnimationGraph, AnimationGraphHandle},
     };
-    bevy_ik_rig::retarget::add_animation_targets(app.world_mut(), rig);
+    let added = bevy_ik_rig::retarget::add_animation_targets(app.world_mut(), rig);
+    assert!(added > 0, "no animation targets under {rig}");
     let (graph, node) = AnimationGraph::from_clip(clip);
     let graph = app
         .world_mut()
