@@ -390,3 +390,31 @@ fn aim_chains_show_and_edit() {
         .unwrap();
     assert_eq!(rig.status.clamped, Some(true));
 }
+
+/// A rig on an unnamed entity (a glTF scene's root) is labelled by what is
+/// named near it, not by its id alone.
+#[test]
+fn unnamed_rigs_are_labelled_by_their_named_neighbours() {
+    let mut scene = scene();
+    let app = &mut scene.app;
+    let walker = scene.walker;
+    let armature = app.world().get::<Children>(walker).unwrap()[0];
+    let armature_name = app.world().get::<Name>(armature).unwrap().to_string();
+    app.world_mut().entity_mut(walker).remove::<Name>();
+    let holder = app.world_mut().spawn(Name::new("level")).id();
+    let arm = scene.arm;
+    let arm_root = app.world().get::<ChildOf>(arm).unwrap().parent();
+    let arm_root = app.world().get::<ChildOf>(arm_root).unwrap().parent();
+    app.world_mut().entity_mut(arm_root).insert(ChildOf(holder));
+    app.world_mut().entity_mut(arm).remove::<Name>();
+    app.update();
+    let inspector = inspector_of(app).clone();
+    let label = |entity, kind| inspector.rig(entity, kind).unwrap().label.clone();
+    assert_eq!(
+        label(walker, IkRigKind::FootPlanting),
+        format!("{walker} above \"{armature_name}\"")
+    );
+    // The arm's end: the nearest named ancestor is its parent "bone1", not
+    // the "level" it now hangs in.
+    assert_eq!(label(arm, IkRigKind::Chain), format!("{arm} in \"bone1\""));
+}

@@ -892,9 +892,9 @@ fn a_one_loop_bake_loops_without_a_jump() {
     // The largest change of any bone between two keys (m or rad).
     let step = |a: &[Transform], b: &[Transform]| {
         a.iter().zip(b).fold(0.0f32, |worst, (a, b)| {
-            worst
-                .max(a.translation.distance(b.translation))
-                .max(bevy_ik_rig::solvers::rotation_angle_between(a.rotation, b.rotation))
+            worst.max(a.translation.distance(b.translation)).max(
+                bevy_ik_rig::solvers::rotation_angle_between(a.rotation, b.rotation),
+            )
         })
     };
     let n = poses.len();

@@ -1,4 +1,5 @@
 use bevy::ecs::entity::Entity;
+use bevy::ecs::hierarchy::{ChildOf, Children};
 use bevy::ecs::name::Name;
 use bevy::ecs::query::Has;
 use bevy::ecs::system::{Query, Res, ResMut};
@@ -10,7 +11,6 @@ use super::model::*;
 use crate::chains::{AimIk, CcdIk, IkChainState, IkJointLimit, TwoBoneIk};
 use crate::foot_planting::{FootPlanting, FootPlantingState};
 use crate::ik_gizmos_hidden::IkGizmosHidden;
-use crate::problem::IkProblem;
 use crate::retarget::{Retarget, RetargetState};
 use crate::timings::IkTimings;
 
@@ -35,11 +35,10 @@ pub(super) fn refresh_inspector(
     limits: Query<&IkJointLimit>,
     transforms: Query<&Transform>,
     names: Query<&Name>,
+    parents: Query<&ChildOf>,
+    children: Query<&Children>,
 ) {
-    let label = |entity: Entity| match names.get(entity) {
-        Ok(name) => name.to_string(),
-        Err(_) => entity.to_string(),
-    };
+    let label = |entity: Entity| rig_label(entity, &names, &parents, &children);
     let mut rigs = Vec::with_capacity(inspector.rigs.len());
 
     for (entity, ik, state, hidden) in &two_bone {
@@ -98,7 +97,7 @@ pub(super) fn refresh_inspector(
         };
         let status = IkRigStatus {
             error: state.legs().iter().map(|leg| leg.error).reduce(f32::max),
-            problem: state.problem().map(|problem| problem.advice()),
+            problem: state.problem().map(|problem| problem.advice_naming(&label)),
             legs: state.legs().to_vec(),
             pelvis_offset: Some(state.pelvis_offset()),
             ..Default::default()
@@ -115,7 +114,7 @@ pub(super) fn refresh_inspector(
         };
         let problem = match (state.map_error(), state.problem()) {
             (Some(map_error), _) => Some(map_error.to_string()),
-            (None, problem) => problem.as_ref().map(IkProblem::advice),
+            (None, problem) => problem.map(|problem| problem.advice_naming(&label)),
         };
         let status = IkRigStatus {
             problem,
@@ -190,8 +189,48 @@ fn chain_status(
         .collect();
     IkRigStatus {
         error: state.error().is_finite().then_some(state.error()),
-        problem: state.problem().map(|problem| problem.advice()),
+        problem: state.problem().map(|problem| problem.advice_naming(&label)),
         joints,
         ..Default::default()
     }
+}
+
+/// A rig's label: its name; an unnamed one (a glTF scene's root) by the
+/// nearest named ancestor (`12v0 in "Fox"`), or else its first named
+/// descendant (`12v0 above "Armature"`), its id only when neither is.
+fn rig_label(
+    entity: Entity,
+    names: &Query<&Name>,
+    parents: &Query<&ChildOf>,
+    children: &Query<&Children>,
+) -> String {
+    if let Ok(name) = names.get(entity) {
+        return name.to_string();
+    }
+    let mut ancestor = entity;
+    for _ in 0..64 {
+        let Ok(parent) = parents.get(ancestor) else {
+            break;
+        };
+        ancestor = parent.parent();
+        if let Ok(name) = names.get(ancestor) {
+            return format!("{entity} in \"{name}\"");
+        }
+    }
+    let mut level = vec![entity];
+    for _ in 0..16 {
+        let next: Vec<Entity> = level
+            .iter()
+            .filter_map(|entity| children.get(*entity).ok())
+            .flat_map(|children| children.iter().copied())
+            .collect();
+        if let Some(name) = next.iter().find_map(|child| names.get(*child).ok()) {
+            return format!("{entity} above \"{name}\"");
+        }
+        if next.is_empty() {
+            break;
+        }
+        level = next;
+    }
+    entity.to_string()
 }
