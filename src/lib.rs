@@ -1,10 +1,10 @@
 #![doc = include_str!("../README.md")]
 
 // The rooms, lowest first; each imports only from rooms before it in this
-// order (and from Bevy): solvers; problem, schedule, timings, bone_keys;
+// order (and from Bevy): solvers; schedule, timings, bone_keys; problem;
 // hierarchy, scaled, batches, pose_ledger, ik_gizmos_hidden; then the
-// features chains, foot_planting, retarget; then mannequin, inspector,
-// debug, panel; plugins last. (rustfmt sorts the declarations below.)
+// features chains, foot_planting, retarget; then set_up, mannequin,
+// inspector, debug, panel; plugins last. (rustfmt sorts the declarations below.)
 mod batches;
 mod bone_keys;
 pub mod chains;
@@ -24,6 +24,7 @@ mod problem;
 pub mod retarget;
 mod scaled;
 mod schedule;
+pub mod set_up;
 pub mod solvers;
 mod timings;
 
@@ -55,6 +56,7 @@ pub mod prelude {
         HumanoidBone, HumanoidMap, Retarget, RetargetRecorder, RetargetState,
     };
     pub use crate::schedule::IkSystems;
+    pub use crate::set_up::{ChainsByName, PlantHumanoidFeet};
     pub use crate::solvers::{AimAxis, AimClamp, AimMethod, JointLimit};
     pub use crate::timings::IkTimings;
 }

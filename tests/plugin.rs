@@ -361,3 +361,40 @@ fn end_joint_matches_the_target_rotation() {
         assert!(angle < 1e-4, "ccd={ccd}: end rotation {angle} rad off");
     }
 }
+
+/// `IkPole::Local` is in the frame of the chain root's parent: a
+/// character turned round bends its knee its own way; a world
+/// `IkPole::Direction` keeps the old one.
+#[test]
+fn a_local_pole_turns_with_the_character() {
+    let knee_z = |pole: IkPole| {
+        let mut app = headless_app();
+        let hips = app
+            .world_mut()
+            .spawn(
+                Transform::from_xyz(0.0, 1.0, 0.0)
+                    .with_rotation(Quat::from_rotation_y(std::f32::consts::PI)),
+            )
+            .id();
+        let leg = spawn_bones(
+            app.world_mut(),
+            Some(hips),
+            &[Vec3::ZERO, Vec3::Y * -0.45, Vec3::Y * -0.45],
+        );
+        app.world_mut().entity_mut(leg[2]).insert(TwoBoneIk {
+            target: IkTarget::Position(Vec3::new(0.0, 0.3, 0.0)),
+            pole: Some(pole),
+            ..default()
+        });
+        for _ in 0..2 {
+            app.update();
+        }
+        let end = global_translation(&app, leg[2]);
+        assert!(end.distance(Vec3::new(0.0, 0.3, 0.0)) < 1e-4, "{end}");
+        global_translation(&app, leg[1]).z
+    };
+    let local = knee_z(IkPole::Local(Vec3::Z));
+    let world = knee_z(IkPole::Direction(Vec3::Z));
+    println!("hips turned round: knee z {local:.4} with a local pole, {world:.4} with a world one");
+    assert!(local < -0.1 && world > 0.1);
+}

@@ -9,9 +9,11 @@ use bevy::animation::AnimationPlayer;
 use bevy::picking::mesh_picking::ray_cast::{MeshRayCast, MeshRayCastSettings, RayCastVisibility};
 use bevy::prelude::*;
 use bevy_ik_rig::foot_planting::{
-    FootLocking, FootPlanting, FootPlantingLeg, FootPlantingPlugin, FootPlantingState, Ground,
-    GroundQuery, HeightField, HeightFieldGround, LockState, MeshGround,
+    BoneRef, FootLocking, FootPlanting, FootPlantingLeg, FootPlantingPlugin, FootPlantingState,
+    Ground, GroundQuery, HeightField, HeightFieldGround, LockState, MeshGround,
 };
+use bevy_ik_rig::set_up::{ChainsByName, PlantHumanoidFeet};
+use bevy_ik_rig::{IkChainState, IkPole, IkProblem, IkTarget, TwoBoneIk};
 use common::*;
 use std::path::PathBuf;
 
@@ -243,6 +245,9 @@ struct RunOptions<'a> {
     velocity: Vec3,
     /// Hold stance feet ([`FootLocking`]).
     locking: bool,
+    /// Plant with the rig [`PlantHumanoidFeet`] sets up (foot heights from
+    /// the rest pose), not the one named and measured here.
+    set_up: bool,
     frames: usize,
 }
 
@@ -260,6 +265,7 @@ fn run<G: GroundQuery>(
         reference,
         velocity,
         locking,
+        set_up,
         frames,
     } = options;
     let mesh_ground = ground.is_none();
@@ -328,7 +334,11 @@ fn run<G: GroundQuery>(
             .unwrap_or_default();
         probes.frame = 0;
     }
-    if let Some(heights) = foot_heights.filter(|_| plant) {
+    if plant && set_up {
+        app.world_mut()
+            .entity_mut(root)
+            .insert(PlantHumanoidFeet { locking });
+    } else if let Some(heights) = foot_heights.filter(|_| plant) {
         app.world_mut().entity_mut(root).insert(FootPlanting {
             pelvis: character.pelvis.into(),
             legs: character
@@ -360,6 +370,18 @@ fn run<G: GroundQuery>(
 /// and on, and checks the planted feet's contact (`ground`: a height field,
 /// or `None` for `terrain.glb`).
 fn check(dir: &std::path::Path, name: &str, character: &Character, ground: Option<HeightField>) {
+    check_planted(dir, name, character, ground, false);
+}
+
+/// [`check`], planting with the rig [`PlantHumanoidFeet`] sets up when
+/// `set_up`.
+fn check_planted(
+    dir: &std::path::Path,
+    name: &str,
+    character: &Character,
+    ground: Option<HeightField>,
+    set_up: bool,
+) {
     let frames = 240;
     let runner =
         |foot_heights: Option<&[f32]>, plant: bool, reference: Option<&Trace>, velocity: Vec3| {
@@ -370,6 +392,7 @@ fn check(dir: &std::path::Path, name: &str, character: &Character, ground: Optio
                 reference,
                 velocity,
                 locking: false,
+                set_up,
                 frames,
             };
             if ground.is_some() {
@@ -558,6 +581,7 @@ fn kaykit_feet_are_held_on_the_terrain_at_other_speeds() {
                 reference,
                 velocity,
                 locking,
+                set_up: false,
                 frames,
             },
         )
@@ -604,4 +628,159 @@ fn kaykit_feet_are_held_on_the_terrain_at_other_speeds() {
             );
         }
     }
+}
+
+/// `PlantHumanoidFeet` on each shared humanoid: the bones the tests name by
+/// hand, found by their names; the leg length and each ankle's height above
+/// the floor measured in the rest pose.
+#[test]
+fn humanoid_feet_are_set_up_in_one_call() {
+    let Some(dir) = shared_assets() else { return };
+    for (file, pelvis, legs) in [
+        (
+            "kaykit_mannequin/mannequin.glb",
+            "hips",
+            [
+                ["upperleg.l", "lowerleg.l", "foot.l"],
+                ["upperleg.r", "lowerleg.r", "foot.r"],
+            ],
+        ),
+        (
+            // (Its default pose is not its bind pose: the feet measure 0.131
+            // and 0.151.)
+            "gdquest_mannequin/mannequiny.glb",
+            "pelvis",
+            [
+                ["thigh.l", "calf.l", "foot.l"],
+                ["thigh.r", "calf.r", "foot.r"],
+            ],
+        ),
+        (
+            "quaternius/Character.glb",
+            "Body",
+            [
+                ["UpperLeg.L", "LowerLeg.L", "LowerLeg.L_end"],
+                ["UpperLeg.R", "LowerLeg.R", "LowerLeg.R_end"],
+            ],
+        ),
+    ] {
+        let mut app = gltf_app(&dir, |app| {
+            app.insert_resource(HeightField::flat(0.0))
+                .add_plugins(FootPlantingPlugin::<HeightFieldGround>::default());
+        });
+        let (root, _) = spawn_gltf_scene(&mut app, file);
+        app.world_mut()
+            .entity_mut(root)
+            .insert(PlantHumanoidFeet::default());
+        app.update();
+        assert!(app.world().get::<PlantHumanoidFeet>(root).is_none());
+        let rig = app
+            .world()
+            .get::<FootPlanting>(root)
+            .unwrap_or_else(|| panic!("{file}: no FootPlanting set up"))
+            .clone();
+        let name = |bone: &BoneRef| match bone {
+            BoneRef::Name(name) => name.clone(),
+            other => panic!("{other:?}"),
+        };
+        let named: Vec<[String; 3]> = rig
+            .legs
+            .iter()
+            .map(|leg| [name(&leg.hip), name(&leg.knee), name(&leg.ankle)])
+            .collect();
+        println!(
+            "{file}: pelvis {:?}, legs {named:?}, foot heights {:?}, ray below {:.3} (0.6 leg)",
+            rig.pelvis,
+            rig.legs
+                .iter()
+                .map(|leg| leg.foot_height)
+                .collect::<Vec<_>>(),
+            rig.ray_below
+        );
+        assert_eq!(name(&rig.pelvis), pelvis, "{file}");
+        assert_eq!(named, legs.map(|leg| leg.map(String::from)), "{file}");
+        app.update();
+        let state = app.world().get::<FootPlantingState>(root).unwrap();
+        assert_eq!(state.problem(), None, "{file}");
+    }
+}
+
+/// The KayKit walk on `terrain.glb` planted with the rig `PlantHumanoidFeet`
+/// sets up (foot heights from the rest pose, not measured from the walk):
+/// within the same contact bar as the rig written by hand.
+#[test]
+fn kaykit_planted_with_the_one_call_rig() {
+    let Some(dir) = shared_assets() else { return };
+    let character = Character {
+        file: "kaykit_mannequin/mannequin.glb",
+        clip_file: "kaykit_mannequin/Med_MovementBasic.glb",
+        clip: "Rig_Medium|Walking_A",
+        rig: "Rig_Medium",
+        pelvis: "hips",
+        legs: vec![
+            ["upperleg.l", "lowerleg.l", "foot.l"],
+            ["upperleg.r", "lowerleg.r", "foot.r"],
+        ],
+        position: Vec3::new(-1.75, 0.0, -1.25),
+    };
+    check_planted(
+        &dir,
+        "KayKit Rig_Medium|Walking_A, one-call rig",
+        &character,
+        None,
+        true,
+    );
+}
+
+/// `ChainsByName` on the GDQuest mannequin's scene root: the chain goes on
+/// `hand.r` once the scene spawns, and the hand reaches a door handle; a
+/// misspelt name waits, with the nearest names.
+#[test]
+fn gdquest_hand_reaches_with_a_chain_given_by_name() {
+    let Some(dir) = shared_assets() else { return };
+    let mut app = gltf_app(&dir, |_| {});
+    let handle = Vec3::new(-0.35, 1.0, 0.3);
+    let (root, _) = spawn_gltf_scene(&mut app, "gdquest_mannequin/mannequiny.glb");
+    app.world_mut().entity_mut(root).insert(
+        ChainsByName::default()
+            .with(
+                "hand.r",
+                TwoBoneIk {
+                    target: IkTarget::Position(handle),
+                    pole: Some(IkPole::Local(Vec3::NEG_Z)),
+                    ..default()
+                },
+            )
+            .with(
+                "Hand.L",
+                TwoBoneIk {
+                    target: IkTarget::Position(handle),
+                    ..default()
+                },
+            ),
+    );
+    for _ in 0..3 {
+        app.update();
+    }
+    let hand = find_named(&mut app, root, "hand.r").unwrap();
+    let state = app
+        .world()
+        .get::<IkChainState>(hand)
+        .expect("the chain is on hand.r");
+    let reached = global_translation(&app, hand).distance(handle);
+    let waiting = app.world().get::<ChainsByName>(root).unwrap();
+    println!(
+        "GDQuest hand.r by name: {:.2} mm from the handle (error() {:.2} mm); still waiting: {:?}",
+        reached * 1e3,
+        state.error() * 1e3,
+        waiting.problem()
+    );
+    assert!(reached < 1e-3, "{reached}");
+    assert_eq!(
+        waiting.problem(),
+        Some(IkProblem::BoneNotFound {
+            name: "Hand.L".into(),
+            nearest: vec!["hand.l".into(), "hand.r".into()],
+        })
+    );
 }

@@ -38,8 +38,16 @@ pub enum IkPole {
     Entity(Entity),
     /// Toward a fixed world-space point.
     Position(Vec3),
-    /// Along a world-space direction, measured from the chain's root.
+    /// Along a **world-space** direction, measured from the chain's root:
+    /// it does not turn with the character (an NPC that turns round bends
+    /// its elbows the old way); see [`IkPole::Local`] for one that does.
     Direction(Vec3),
+    /// Along a direction in the frame of the chain root's parent (the hips
+    /// for a leg, the shoulder or chest for an arm), measured from the
+    /// chain's root: it turns with the character. What a knee or elbow
+    /// usually wants: `IkPole::Local(Vec3::Z)` is "knee forward" on a rig
+    /// whose hips face +Z.
+    Local(Vec3),
 }
 
 impl From<Entity> for IkPole {

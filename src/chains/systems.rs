@@ -515,6 +515,7 @@ fn set_up_two_bone_chain(
         ),
         Some(IkPole::Position(position)) => Some(position),
         Some(IkPole::Direction(direction)) => Some(root.position + direction),
+        Some(IkPole::Local(direction)) => Some(root.position + root.parent_rotation * direction),
     };
     if pole.is_some_and(|pole| !pole.is_finite()) {
         return Err(IkProblem::NonFiniteTarget);

@@ -25,7 +25,7 @@ use crate::solvers::AimMethod;
 /// # let foot = world.spawn(Transform::default()).id();
 /// world.entity_mut(foot).insert(TwoBoneIk {
 ///     target: IkTarget::Entity(target),
-///     pole: Some(IkPole::Direction(Vec3::Z)), // knee forward
+///     pole: Some(IkPole::Local(Vec3::Z)),     // knee forward, turning with the hips
 ///     hinge_axis: Some(Vec3::X),              // in the knee's local frame
 ///     ..default()
 /// });

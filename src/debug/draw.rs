@@ -1,6 +1,7 @@
 use bevy::color::palettes::css;
 use bevy::color::{Color, Mix};
 use bevy::ecs::entity::Entity;
+use bevy::ecs::hierarchy::ChildOf;
 use bevy::ecs::query::Without;
 use bevy::ecs::system::{Query, Res};
 use bevy::gizmos::gizmos::Gizmos;
@@ -41,6 +42,7 @@ pub(super) fn draw_chains(
     ccd: Chains<CcdIk>,
     globals: Query<&GlobalTransform>,
     locals: Query<&Transform>,
+    parents: Query<&ChildOf>,
 ) {
     let mut positions = Vec::new();
     let chains = two_bone
@@ -94,6 +96,16 @@ pub(super) fn draw_chains(
                 Some(IkPole::Position(position)) => Some(position),
                 Some(IkPole::Direction(direction)) => {
                     Some(positions[0] + direction.normalize_or_zero() * reach * 0.5)
+                }
+                Some(IkPole::Local(direction)) => {
+                    let frame = state
+                        .joints()
+                        .next()
+                        .and_then(|root| parents.get(root).ok())
+                        .and_then(|parent| globals.get(parent.parent()).ok())
+                        .map_or(Quat::IDENTITY, |parent| parent.rotation());
+                    let direction = frame * direction.normalize_or_zero();
+                    Some(positions[0] + direction * reach * 0.5)
                 }
                 None => None,
             };

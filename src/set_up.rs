@@ -1,0 +1,297 @@
+//! Set-ups in one call, for characters whose bones do not exist yet (a glTF
+//! scene that has not spawned): [`ChainsByName`] puts chains on bones by
+//! name, [`PlantHumanoidFeet`] sets up [`FootPlanting`] from a humanoid's
+//! bone names and rest pose. Both sit on the character root, wait for its
+//! scene, do their work once and go.
+
+use bevy::app::{AnimationSystems, App, Plugin, PostUpdate};
+use bevy::ecs::component::Component;
+use bevy::ecs::entity::Entity;
+use bevy::ecs::name::Name;
+use bevy::ecs::schedule::IntoScheduleConfigs;
+use bevy::ecs::system::{Commands, Query};
+use bevy::log::warn;
+use bevy::math::Vec3;
+use bevy::prelude::ReflectComponent;
+use bevy::reflect::Reflect;
+
+use crate::chains::{AimIk, CcdIk, TwoBoneIk};
+use crate::foot_planting::{FootPlanting, FootPlantingLeg};
+use crate::hierarchy::{HierarchyReader, IkHierarchy};
+use crate::problem::IkProblem;
+use crate::retarget::{HumanoidBone, HumanoidMap};
+
+/// A chain to put on a bone: the component as you would insert it.
+#[derive(Clone, Debug, PartialEq, Reflect)]
+pub enum BoneChain {
+    /// A [`TwoBoneIk`] (on the end joint: hand, foot).
+    TwoBone(TwoBoneIk),
+    /// A [`CcdIk`] (on the end joint).
+    Ccd(CcdIk),
+    /// An [`AimIk`] (on the aimed bone: head, muzzle).
+    Aim(AimIk),
+}
+
+impl From<TwoBoneIk> for BoneChain {
+    fn from(ik: TwoBoneIk) -> Self {
+        Self::TwoBone(ik)
+    }
+}
+
+impl From<CcdIk> for BoneChain {
+    fn from(ik: CcdIk) -> Self {
+        Self::Ccd(ik)
+    }
+}
+
+impl From<AimIk> for BoneChain {
+    fn from(ik: AimIk) -> Self {
+        Self::Aim(ik)
+    }
+}
+
+/// On a character root, with its scene or before it spawns: each chain is
+/// inserted on the bone of its name under the root as soon as that bone
+/// exists; then this component removes itself. A name that is not there
+/// once the scene has spawned is warned about (with the nearest names) and
+/// kept in [`ChainsByName::problem`]; it is still looked for every frame.
+///
+/// ```
+/// # use bevy::prelude::*;
+/// # use bevy_ik_rig::prelude::*;
+/// # use bevy_ik_rig::set_up::ChainsByName;
+/// # fn spawn(mut commands: Commands, assets: Res<AssetServer>, target: Entity) {
+/// let scene = assets.load(GltfAssetLabel::Scene(0).from_asset("mannequin.glb"));
+/// commands.spawn((
+///     bevy::world_serialization::WorldAssetRoot(scene),
+///     ChainsByName::default().with(
+///         "hand.L",
+///         TwoBoneIk {
+///             target: IkTarget::Entity(target),
+///             pole: Some(IkPole::Local(Vec3::NEG_Z)), // elbow back
+///             ..default()
+///         },
+///     ),
+/// ));
+/// # }
+/// ```
+#[derive(Component, Clone, Debug, Default, Reflect)]
+#[reflect(Component)]
+pub struct ChainsByName {
+    /// The chains still to put on their bones, by bone name.
+    pub chains: Vec<(String, BoneChain)>,
+    problem: Option<IkProblem>,
+}
+
+impl ChainsByName {
+    /// Adds `chain`, to go on the bone named `bone`.
+    pub fn with(mut self, bone: impl Into<String>, chain: impl Into<BoneChain>) -> Self {
+        self.chains.push((bone.into(), chain.into()));
+        self
+    }
+
+    /// Why a chain is still waiting once the scene has spawned: a name not
+    /// found ([`IkProblem::BoneNotFound`]).
+    pub fn problem(&self) -> Option<IkProblem> {
+        self.problem.clone()
+    }
+}
+
+/// On a humanoid character's root, with its scene or before it spawns: once
+/// its bones exist, finds the hips and legs by their names (the matcher
+/// retargeting uses, [`HumanoidMap::match_skeleton`]: Mixamo, Unreal,
+/// Rigify, Blender's `.L`/`.R` and `_l`/`_r` names, Quaternius' `Body`),
+/// measures from the pose the scene spawned in (its rest pose) each leg's
+/// length and each ankle's height above the root's floor, and inserts the
+/// [`FootPlanting`] they give ([`FootPlanting::scaled`] by the leg length,
+/// the measured foot heights); then this component removes itself. Add it
+/// before the scene has been animated: an animated pose gives other heights.
+///
+/// ```
+/// # use bevy::prelude::*;
+/// # use bevy_ik_rig::set_up::PlantHumanoidFeet;
+/// # fn spawn(mut commands: Commands, assets: Res<AssetServer>) {
+/// let scene = assets.load(GltfAssetLabel::Scene(0).from_asset("mannequin.glb"));
+/// commands.spawn((
+///     bevy::world_serialization::WorldAssetRoot(scene),
+///     PlantHumanoidFeet { locking: true },
+/// ));
+/// # }
+/// ```
+#[derive(Component, Clone, Debug, Default, Reflect)]
+#[reflect(Component)]
+pub struct PlantHumanoidFeet {
+    /// Turn foot locking on ([`FootLocking`](crate::foot_planting::FootLocking)).
+    pub locking: bool,
+}
+
+/// Adds the one-call set-ups ([`ChainsByName`], [`PlantHumanoidFeet`]): in
+/// `PostUpdate` before animation, so a scene that spawned this frame is
+/// set up in its rest pose, and its IK runs the same frame. Part of
+/// [`IkPlugin`](crate::IkPlugin).
+#[derive(Default)]
+pub struct SetUpPlugin;
+
+impl Plugin for SetUpPlugin {
+    fn build(&self, app: &mut App) {
+        app.register_type::<ChainsByName>()
+            .register_type::<PlantHumanoidFeet>()
+            .add_systems(
+                PostUpdate,
+                (attach_chains_by_name, plant_humanoid_feet).before(AnimationSystems),
+            );
+    }
+}
+
+/// Puts each waiting chain of a [`ChainsByName`] on its bone.
+fn attach_chains_by_name(
+    mut roots: Query<(Entity, &mut ChainsByName)>,
+    hierarchy: IkHierarchy,
+    mut commands: Commands,
+) {
+    let reader = hierarchy.reader();
+    for (root, mut waiting) in &mut roots {
+        if !has_spawned(&reader, root) {
+            continue;
+        }
+        let mut missing = None;
+        let chains = core::mem::take(&mut waiting.chains);
+        for (name, chain) in chains {
+            match reader.find_bone(root, &name) {
+                Ok(bone) => {
+                    let mut bone = commands.entity(bone);
+                    match chain {
+                        BoneChain::TwoBone(ik) => bone.insert(ik),
+                        BoneChain::Ccd(ik) => bone.insert(ik),
+                        BoneChain::Aim(ik) => bone.insert(ik),
+                    };
+                }
+                Err(problem) => {
+                    missing = missing.or(Some(problem));
+                    waiting.chains.push((name, chain));
+                }
+            }
+        }
+        if waiting.chains.is_empty() {
+            commands.entity(root).remove::<ChainsByName>();
+        } else if missing != waiting.problem {
+            if let Some(problem) = &missing {
+                warn!(
+                    "bevy_ik_rig: ChainsByName on {}: {}; the chain waits for it",
+                    reader.label(root),
+                    problem.advice_naming(&|entity| reader.label(entity))
+                );
+            }
+            waiting.problem = missing;
+        }
+    }
+}
+
+/// Sets up the [`FootPlanting`] of each [`PlantHumanoidFeet`] whose scene
+/// has spawned.
+fn plant_humanoid_feet(
+    roots: Query<(Entity, &PlantHumanoidFeet)>,
+    names: Query<&Name>,
+    hierarchy: IkHierarchy,
+    mut commands: Commands,
+) {
+    let reader = hierarchy.reader();
+    for (root, request) in &roots {
+        if !has_spawned(&reader, root) {
+            continue;
+        }
+        commands.entity(root).remove::<PlantHumanoidFeet>();
+        match humanoid_foot_planting(root, &reader, &names) {
+            Ok(mut rig) => {
+                if request.locking {
+                    rig.locking.enabled = true;
+                }
+                commands.entity(root).insert(rig);
+            }
+            Err(why) => warn!(
+                "bevy_ik_rig: PlantHumanoidFeet on {}: {why}; no FootPlanting was added (give one by hand, naming the bones)",
+                reader.label(root)
+            ),
+        }
+    }
+}
+
+/// The root's scene has spawned: it has a named descendant.
+fn has_spawned(reader: &HierarchyReader, root: Entity) -> bool {
+    reader.children(root).next().is_some()
+}
+
+/// [`PlantHumanoidFeet`]'s rig for the humanoid under `root`, measured in
+/// its current pose.
+fn humanoid_foot_planting(
+    root: Entity,
+    reader: &HierarchyReader,
+    names: &Query<&Name>,
+) -> Result<FootPlanting, String> {
+    let bones: Vec<Entity> = reader
+        .descendants(root)
+        .into_iter()
+        .filter(|bone| names.contains(*bone))
+        .collect();
+    let bone_names: Vec<&str> = bones
+        .iter()
+        .map(|bone| names.get(*bone).map_or("", Name::as_str))
+        .collect();
+    let parents: Vec<Option<usize>> = bones
+        .iter()
+        .map(|bone| {
+            let parent = reader.parent(*bone)?;
+            bones.iter().position(|other| *other == parent)
+        })
+        .collect();
+    let map = HumanoidMap::match_skeleton(&bone_names, &parents);
+    let find = |bone: HumanoidBone| -> Result<(String, Vec3), String> {
+        let name = map
+            .name(bone)
+            .ok_or_else(|| format!("no bone name looks like the humanoid's {bone:?}"))?;
+        let entity = bones[bone_names.iter().position(|n| *n == name).unwrap_or(0)];
+        let position = reader
+            .world_pose(entity)
+            .ok_or_else(|| format!("{name} has no finite pose"))?
+            .translation();
+        Ok((name.to_string(), position))
+    };
+    let root_pose = reader
+        .world_pose(root)
+        .ok_or("the root has no finite pose")?;
+    let up = Vec3::Y;
+    let floor = root_pose.translation().dot(up);
+    let (hips, _) = find(HumanoidBone::Hips)?;
+    let mut legs = Vec::new();
+    let mut leg_length = 0.0f32;
+    for [hip, knee, ankle] in [
+        [
+            HumanoidBone::UpperLegL,
+            HumanoidBone::LowerLegL,
+            HumanoidBone::FootL,
+        ],
+        [
+            HumanoidBone::UpperLegR,
+            HumanoidBone::LowerLegR,
+            HumanoidBone::FootR,
+        ],
+    ] {
+        let [(hip, at_hip), (knee, at_knee), (ankle, at_ankle)] =
+            [find(hip)?, find(knee)?, find(ankle)?];
+        leg_length = leg_length.max(at_hip.distance(at_knee) + at_knee.distance(at_ankle));
+        let mut leg = FootPlantingLeg::named(&hip, &knee, &ankle);
+        leg.foot_height = Some((at_ankle.dot(up) - floor).max(0.0));
+        legs.push(leg);
+    }
+    if !(leg_length.is_finite() && leg_length > 0.0) {
+        return Err(format!("its legs measure {leg_length}"));
+    }
+    let foot_height =
+        legs.iter().filter_map(|leg| leg.foot_height).sum::<f32>() / legs.len() as f32;
+    Ok(FootPlanting {
+        pelvis: hips.as_str().into(),
+        legs,
+        foot_height,
+        ..FootPlanting::scaled(leg_length)
+    })
+}
