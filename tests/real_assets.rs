@@ -784,3 +784,66 @@ fn gdquest_hand_reaches_with_a_chain_given_by_name() {
         })
     );
 }
+
+/// The mistakes of the first hour on the KayKit mannequin: a `TwoBoneIk` on
+/// the hips climbs out of the skeleton and is refused (it would turn the
+/// whole character); one on `hand.r`, whose wrist sits between it and the
+/// forearm, says how far short of its target it ends.
+#[test]
+fn kaykit_chain_mistakes_are_named() {
+    let Some(dir) = shared_assets() else { return };
+    let mut app = gltf_app(&dir, |_| {});
+    let (root, _) = spawn_gltf_scene(&mut app, "kaykit_mannequin/mannequin.glb");
+    let hips = find_named(&mut app, root, "hips").unwrap();
+    let hand = find_named(&mut app, root, "hand.r").unwrap();
+    let shoulder = find_named(&mut app, root, "upperarm.r").unwrap();
+    app.update();
+    let at = |app: &App, entity| global_translation(app, entity);
+    // Below the shoulder at 0.9 of the arm's length: within the whole
+    // arm's reach, beyond the forearm-to-hand chain's.
+    let arm = at(&app, shoulder).distance(at(&app, hand));
+    let target = at(&app, shoulder) - Vec3::Y * 0.9 * arm;
+    app.world_mut().entity_mut(hips).insert(TwoBoneIk {
+        target: IkTarget::Position(Vec3::new(0.5, 0.5, 0.5)),
+        ..default()
+    });
+    app.world_mut().entity_mut(hand).insert(TwoBoneIk {
+        target: IkTarget::Position(target),
+        ..default()
+    });
+    let before = *app.world().get::<Transform>(root).unwrap();
+    for _ in 0..3 {
+        app.update();
+    }
+    let hips_problem = app.world().get::<IkChainState>(hips).unwrap().problem();
+    let Some(IkProblem::NotABone(node)) = hips_problem else {
+        panic!("{hips_problem:?}");
+    };
+    let hand_state = app.world().get::<IkChainState>(hand).unwrap();
+    let Some(IkProblem::TargetOutOfReach {
+        root: chain_root,
+        distance,
+        reach,
+    }) = hand_state.problem()
+    else {
+        panic!("{:?}", hand_state.problem());
+    };
+    let chain_root_name = app.world().get::<Name>(chain_root).unwrap().to_string();
+    let short = at(&app, hand).distance(target);
+    println!(
+        "KayKit: TwoBoneIk on hips refused at {:?}; on hand.r the chain starts at {chain_root_name:?}, target {distance:.4} away, reach {reach:.4}, ends {:.1} mm short (error() {:.1} mm)",
+        app.world().get::<Name>(node).map(Name::as_str),
+        short * 1e3,
+        hand_state.error() * 1e3
+    );
+    assert_eq!(*app.world().get::<Transform>(root).unwrap(), before);
+    assert_ne!(
+        chain_root, shoulder,
+        "the hand's chain starts below the shoulder"
+    );
+    assert!(
+        (short - (distance - reach)).abs() < 1e-4,
+        "{short} vs {}",
+        distance - reach
+    );
+}
