@@ -289,8 +289,8 @@ fn degenerate_input_stays_finite() {
 
 /// The batched solve gives every chain the pose one call per chain gives
 /// it (to rounding), in batches that mix settings lane by lane and have a
-/// part-filled last batch, and hands the cases its lanes do not cover
-/// (a straight chain, a target on the root, NaN) to the single solve.
+/// part-filled last batch (a sixth of them straight), and hands the cases
+/// its lanes do not cover (a target on the root, NaN) to the single solve.
 #[test]
 fn batched_solve_matches_one_call_per_chain() {
     let mut rng = Rng::new(0xba7c4);
@@ -309,13 +309,14 @@ fn batched_solve_matches_one_call_per_chain() {
             ..Default::default()
         };
         match case % 97 {
-            1 => {
-                // Straight.
+            2 => target = root,
+            3 => target.x = f32::NAN,
+            _ if case % 6 == 1 => {
+                // Straight (a standing leg, a rest pose): solved in the
+                // lanes too.
                 let along = (arm[1].position - root).normalize();
                 arm[2].position = arm[1].position + along * rng.range(0.2, 2.0);
             }
-            2 => target = root,
-            3 => target.x = f32::NAN,
             _ => {}
         }
         chains.push(TwoBoneChain::new(arm, target, settings));

@@ -241,6 +241,46 @@ pub fn two_bone_cases(count: usize, seed: u64) -> Vec<TwoBoneCase> {
         .collect()
 }
 
+/// The leg ozz-animation's `IKTwoBoneJob` was measured on (issue #19): hip
+/// (0, 1, 0), knee (0, 0.55, `knee_z`), ankle (0, 0.13, 0), identity
+/// rotations, pole +Z from the hip; 1,024 targets from xorshift32 (shifts
+/// 13, 17, 5; seed 2463534242; `u = (r >> 8) / 2^24`), x in [-0.3, 0.3],
+/// y in [0.2, 0.7], z in [-0.3, 0.3]. `knee_z` 0 is a straight leg (a
+/// standing leg, a rest pose), 0.02 slightly bent.
+pub fn ozz_leg_cases(knee_z: f32) -> Vec<TwoBoneCase> {
+    let mut state: u32 = 2463534242;
+    let mut next = move || {
+        state ^= state << 13;
+        state ^= state >> 17;
+        state ^= state << 5;
+        (state >> 8) as f32 / 16_777_216.0
+    };
+    let joint = |position: Vec3| JointPose::new(position, Quat::IDENTITY, Quat::IDENTITY);
+    let start = [
+        joint(Vec3::new(0.0, 1.0, 0.0)),
+        joint(Vec3::new(0.0, 0.55, knee_z)),
+        joint(Vec3::new(0.0, 0.13, 0.0)),
+    ];
+    let reach = start[0].position.distance(start[1].position)
+        + start[1].position.distance(start[2].position);
+    (0..1024)
+        .map(|_| {
+            let x = -0.3 + 0.6 * next();
+            let y = 0.2 + 0.5 * next();
+            let z = -0.3 + 0.6 * next();
+            TwoBoneCase {
+                start,
+                target: Vec3::new(x, y, z),
+                settings: TwoBoneSettings {
+                    pole: Some(start[0].position + Vec3::Z),
+                    ..TwoBoneSettings::default()
+                },
+                reach,
+            }
+        })
+        .collect()
+}
+
 /// Solves one case from its start pose.
 pub fn solve_two_bone_case(case: &TwoBoneCase) -> f32 {
     let mut joints = case.start;

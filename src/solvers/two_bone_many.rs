@@ -7,8 +7,10 @@
 //! than one alone. The lanes take the scalar solve's steps in its order
 //! (and sum as glam's SSE2 code does), so on x86 results and reports are
 //! the scalar solve's bit for bit. Chains the lanes do not cover
-//! (degenerate or non-finite input, straight bones, a target on the root,
-//! the Euler aim) are handed to [`solve_two_bone`].
+//! (degenerate or non-finite input, a straight chain with neither a hinge,
+//! a pole nor a target off its line, a target on the root, the Euler aim)
+//! are handed to [`solve_two_bone`]; straight chains (a standing leg, a
+//! rest pose) stay in the lanes.
 
 use bevy::math::Vec3;
 
@@ -234,33 +236,56 @@ fn solve_lanes(input: &BatchInput) -> BatchOutput {
 
     let bend_normal = upper.cross(lower);
     let bend_area = bend_normal.length();
-    one_by_one = one_by_one | bend_area.le(Lanes::splat(1e-4) * l1 * l2);
+    let straight = bend_area.le(Lanes::splat(1e-4) * l1 * l2);
     let hinge_squared = input.hinge.length_squared();
     one_by_one = one_by_one
         | (input.has_hinge
             & !(hinge_squared.gt(Lanes::splat(LENGTH_EPSILON * LENGTH_EPSILON))
                 & hinge_squared.lt(Lanes::splat(f32::INFINITY))));
-    let hinge = input.has_hinge.select_vec(
+    let mut hinge = input.has_hinge.select_vec(
         input.hinge.divide(hinge_squared.sqrt()),
         bend_normal.divide(bend_area),
     );
+    let pole_offset = input.pole - root;
+    // A straight chain without a hinge bends across the upper bone, toward
+    // the pole, or else toward the target (`across` in the scalar solve).
+    let free_straight = straight & !input.has_hinge;
+    if free_straight.any() {
+        let unit_upper = upper.divide(l1);
+        let across = |other: LaneVec3| {
+            let v = unit_upper.cross(other.divide(other.length()));
+            let length_squared = v.length_squared();
+            let valid = length_squared.gt(Lanes::splat(LENGTH_EPSILON * LENGTH_EPSILON))
+                & length_squared.lt(Lanes::splat(f32::INFINITY));
+            (v.divide(length_squared.sqrt()), valid)
+        };
+        let (toward_pole, pole_valid) = across(pole_offset);
+        let (toward_target, target_valid) = across(to_target);
+        let by_pole = input.has_pole & pole_valid;
+        // Neither gives a plane: the scalar solve picks any axis.
+        one_by_one = one_by_one | (free_straight & !by_pole & !target_valid);
+        let straight_hinge = by_pole.select_vec(toward_pole, toward_target);
+        hinge = free_straight.select_vec(straight_hinge, hinge);
+    }
     let lower_along = hinge.scale(hinge.dot(lower));
     let lower_across = lower - lower_along;
     let hinge_cross_lower = hinge.cross(lower_across);
     let b = upper.dot(lower_across);
     let c = upper.dot(hinge_cross_lower);
     let (mut amplitude, mut w_min, mut w_max) = (l1 * l2, shortest, reach);
-    if input.has_hinge.any() {
+    // The law of cosines holds for a hinge across both bones; a given
+    // hinge, or a straight chain's, takes the general form.
+    let general = input.has_hinge | straight;
+    if general.any() {
         let axial = hinge.dot(upper) + hinge.dot(lower);
         let axial = axial * axial;
         let upper_across = (upper - hinge.scale(hinge.dot(upper))).length();
         let lower_across_length = lower_across.length();
         let nearest = upper_across - lower_across_length;
         let farthest = upper_across + lower_across_length;
-        let has_hinge = input.has_hinge;
-        amplitude = has_hinge.select((b * b + c * c).sqrt(), amplitude);
-        w_min = has_hinge.select((axial + nearest * nearest).sqrt(), w_min);
-        w_max = has_hinge.select((axial + farthest * farthest).sqrt(), w_max);
+        amplitude = general.select((b * b + c * c).sqrt(), amplitude);
+        w_min = general.select((axial + nearest * nearest).sqrt(), w_min);
+        w_max = general.select((axial + farthest * farthest).sqrt(), w_max);
     }
     // A hinge along a bone cannot change the length.
     one_by_one = one_by_one | amplitude.le(Lanes::splat(LENGTH_EPSILON * LENGTH_EPSILON));
@@ -286,17 +311,34 @@ fn solve_lanes(input: &BatchInput) -> BatchOutput {
         .map(|(cos, sin)| lower_along + lower_across.scale(cos) + hinge_cross_lower.scale(sin));
     // Keep the bend the chain already has, or else move least.
     let bends_negative = bend_normal.dot(hinge).sign_bit();
-    let [keeps_first, keeps_second] = turned.map(|lower| {
-        upper
-            .cross(lower)
-            .dot(hinge)
-            .sign_bit()
-            .equals(bends_negative)
-    });
+    let bends = turned.map(|lower| upper.cross(lower).dot(hinge));
+    let [keeps_first, keeps_second] = bends.map(|bend| bend.sign_bit().equals(bends_negative));
     let first_moves_least = candidates[0].0.ge(candidates[1].0);
-    let take_first = keeps_first
+    let mut take_first = keeps_first
         .equals(keeps_second)
         .select_mask(first_moves_least, keeps_first);
+    if straight.any() {
+        // Straight: bend so the knee already points toward the pole; with
+        // no pole, clockwise about the hinge (the notes' theta_2 < 0).
+        let by_bend = bends[0].le(bends[1]);
+        let by_pole = if input.has_pole.any() {
+            let [first, second] = turned.map(|lower| {
+                let line = upper + lower;
+                let length_squared = line.length_squared();
+                let valid = length_squared.gt(Lanes::splat(LENGTH_EPSILON * LENGTH_EPSILON))
+                    & length_squared.lt(Lanes::splat(f32::INFINITY));
+                let line = line.divide(length_squared.sqrt());
+                let knee = upper - line.scale(line.dot(upper));
+                let pole_across = pole_offset - line.scale(line.dot(pole_offset));
+                valid.select(knee.dot(pole_across), Lanes::splat(f32::NEG_INFINITY))
+            });
+            first.ge(second)
+        } else {
+            by_bend
+        };
+        let straight_first = input.has_pole.select_mask(by_pole, by_bend);
+        take_first = straight.select_mask(straight_first, take_first);
+    }
     let (cos, sin) = (
         take_first.select(candidates[0].0, candidates[1].0),
         take_first.select(candidates[0].1, candidates[1].1),

@@ -190,6 +190,20 @@ fn solver_level(quick: bool) {
         figures.ns_per_solve,
         100.0 * figures.reached_share
     );
+    // ozz-animation 0.16's IKTwoBoneJob on these legs, this machine (C++,
+    // -O3 -msse2): 137 ns straight, 138 bent.
+    for (name, knee_z) in [("straight", 0.0), ("bent, knee z 0.02", 0.02)] {
+        let cases = ozz_leg_cases(knee_z);
+        let single = measure_two_bone(&cases, repeats * 4);
+        let batched = measure_two_bone_batched(&cases, repeats * 4);
+        println!(
+            "| analytic two-bone, ozz's leg ({name}; ozz 137 / 138 ns) | 2 | - | {:.1} one at a time, {:.1} batched | {:.2} % / {:.2} % | - |",
+            single.ns_per_solve,
+            batched.ns_per_solve,
+            100.0 * single.reached_share,
+            100.0 * batched.reached_share
+        );
+    }
     for joints in [2, 6, 16] {
         let cases = ccd_cases(joints, 1000, 2 + joints as u64);
         for iterations in [10, 32] {
