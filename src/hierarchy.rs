@@ -305,6 +305,11 @@ impl HierarchyReader<'_, '_> {
             })
     }
 
+    /// The `Name` of `entity`, if it has one.
+    pub(crate) fn name(&self, entity: Entity) -> Option<&str> {
+        self.names.get(entity).ok().map(Name::as_str)
+    }
+
     /// The children of `entity` (none for a leaf).
     pub(crate) fn children(&self, entity: Entity) -> impl Iterator<Item = Entity> + '_ {
         self.children

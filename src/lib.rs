@@ -56,7 +56,7 @@ pub mod prelude {
         HumanoidBone, HumanoidMap, Retarget, RetargetRecorder, RetargetState,
     };
     pub use crate::schedule::IkSystems;
-    pub use crate::set_up::{ChainsByName, PlantHumanoidFeet};
+    pub use crate::set_up::{ChainsByName, PlantFeetByAnkles, PlantHumanoidFeet};
     pub use crate::solvers::{AimAxis, AimClamp, AimMethod, JointLimit};
     pub use crate::timings::IkTimings;
 }

@@ -1,13 +1,13 @@
 //! Set-ups in one call, for characters whose bones do not exist yet (a glTF
 //! scene that has not spawned): [`ChainsByName`] puts chains on bones by
 //! name, [`PlantHumanoidFeet`] sets up [`FootPlanting`] from a humanoid's
-//! bone names and rest pose. Both sit on the character root, wait for its
-//! scene, do their work once and go.
+//! bone names and rest pose, [`PlantFeetByAnkles`] from a pelvis and the
+//! ankles of any number of legs (a quadruped). Each sits on the character
+//! root, waits for its scene, does its work once and goes.
 
 use bevy::app::{AnimationSystems, App, Plugin, PostUpdate};
 use bevy::ecs::component::Component;
 use bevy::ecs::entity::Entity;
-use bevy::ecs::name::Name;
 use bevy::ecs::schedule::IntoScheduleConfigs;
 use bevy::ecs::system::{Commands, Query};
 use bevy::log::warn;
@@ -125,7 +125,46 @@ pub struct PlantHumanoidFeet {
     pub locking: bool,
 }
 
-/// Adds the one-call set-ups ([`ChainsByName`], [`PlantHumanoidFeet`]): in
+/// On a character root, with its scene or before it spawns: once its bones
+/// exist, sets up [`FootPlanting`] with `pelvis` and one leg per ankle name,
+/// each leg the ankle, its parent (the knee) and grandparent (the hip),
+/// measured in the rest pose like [`PlantHumanoidFeet`]; then this
+/// component removes itself. For quadrupeds and other rigs the humanoid
+/// matcher does not know.
+///
+/// ```
+/// # use bevy_ik_rig::set_up::PlantFeetByAnkles;
+/// // The glTF Fox.
+/// let fox = PlantFeetByAnkles::new(
+///     "b_Hip_01",
+///     ["b_LeftHand_011", "b_RightHand_08", "b_LeftFoot02_018", "b_RightFoot02_022"],
+/// );
+/// # assert_eq!(fox.ankles.len(), 4);
+/// ```
+#[derive(Component, Clone, Debug, Default, Reflect)]
+#[reflect(Component)]
+pub struct PlantFeetByAnkles {
+    /// The bone that carries the legs.
+    pub pelvis: String,
+    /// Each leg's ankle (the bone at the foot's joint).
+    pub ankles: Vec<String>,
+    /// Turn foot locking on.
+    pub locking: bool,
+}
+
+impl PlantFeetByAnkles {
+    /// A rig of `pelvis` and a leg ending at each of `ankles`.
+    pub fn new<'a>(pelvis: &str, ankles: impl IntoIterator<Item = &'a str>) -> Self {
+        Self {
+            pelvis: pelvis.to_string(),
+            ankles: ankles.into_iter().map(str::to_string).collect(),
+            locking: false,
+        }
+    }
+}
+
+/// Adds the one-call set-ups ([`ChainsByName`], [`PlantHumanoidFeet`],
+/// [`PlantFeetByAnkles`]): in
 /// `PostUpdate` before animation, so a scene that spawned this frame is
 /// set up in its rest pose, and its IK runs the same frame. Part of
 /// [`IkPlugin`](crate::IkPlugin).
@@ -136,9 +175,15 @@ impl Plugin for SetUpPlugin {
     fn build(&self, app: &mut App) {
         app.register_type::<ChainsByName>()
             .register_type::<PlantHumanoidFeet>()
+            .register_type::<PlantFeetByAnkles>()
             .add_systems(
                 PostUpdate,
-                (attach_chains_by_name, plant_humanoid_feet).before(AnimationSystems),
+                (
+                    attach_chains_by_name,
+                    plant_humanoid_feet,
+                    plant_feet_by_ankles,
+                )
+                    .before(AnimationSystems),
             );
     }
 }
@@ -191,7 +236,6 @@ fn attach_chains_by_name(
 /// has spawned.
 fn plant_humanoid_feet(
     roots: Query<(Entity, &PlantHumanoidFeet)>,
-    names: Query<&Name>,
     hierarchy: IkHierarchy,
     mut commands: Commands,
 ) {
@@ -201,7 +245,7 @@ fn plant_humanoid_feet(
             continue;
         }
         commands.entity(root).remove::<PlantHumanoidFeet>();
-        match humanoid_foot_planting(root, &reader, &names) {
+        match humanoid_foot_planting(root, &reader) {
             Ok(mut rig) => {
                 if request.locking {
                     rig.locking.enabled = true;
@@ -223,19 +267,15 @@ fn has_spawned(reader: &HierarchyReader, root: Entity) -> bool {
 
 /// [`PlantHumanoidFeet`]'s rig for the humanoid under `root`, measured in
 /// its current pose.
-fn humanoid_foot_planting(
-    root: Entity,
-    reader: &HierarchyReader,
-    names: &Query<&Name>,
-) -> Result<FootPlanting, String> {
+fn humanoid_foot_planting(root: Entity, reader: &HierarchyReader) -> Result<FootPlanting, String> {
     let bones: Vec<Entity> = reader
         .descendants(root)
         .into_iter()
-        .filter(|bone| names.contains(*bone))
+        .filter(|bone| reader.name(*bone).is_some())
         .collect();
     let bone_names: Vec<&str> = bones
         .iter()
-        .map(|bone| names.get(*bone).map_or("", Name::as_str))
+        .map(|bone| reader.name(*bone).unwrap_or(""))
         .collect();
     let parents: Vec<Option<usize>> = bones
         .iter()
@@ -256,15 +296,8 @@ fn humanoid_foot_planting(
             .translation();
         Ok((name.to_string(), position))
     };
-    let root_pose = reader
-        .world_pose(root)
-        .ok_or("the root has no finite pose")?;
-    let up = Vec3::Y;
-    let floor = root_pose.translation().dot(up);
     let (hips, _) = find(HumanoidBone::Hips)?;
-    let mut legs = Vec::new();
-    let mut leg_length = 0.0f32;
-    for [hip, knee, ankle] in [
+    let legs = [
         [
             HumanoidBone::UpperLegL,
             HumanoidBone::LowerLegL,
@@ -275,23 +308,129 @@ fn humanoid_foot_planting(
             HumanoidBone::LowerLegR,
             HumanoidBone::FootR,
         ],
-    ] {
+    ]
+    .iter()
+    .map(|leg| {
         let [(hip, at_hip), (knee, at_knee), (ankle, at_ankle)] =
-            [find(hip)?, find(knee)?, find(ankle)?];
-        leg_length = leg_length.max(at_hip.distance(at_knee) + at_knee.distance(at_ankle));
-        let mut leg = FootPlantingLeg::named(&hip, &knee, &ankle);
-        leg.foot_height = Some((at_ankle.dot(up) - floor).max(0.0));
-        legs.push(leg);
+            [find(leg[0])?, find(leg[1])?, find(leg[2])?];
+        Ok(MeasuredLeg {
+            names: [hip, knee, ankle],
+            positions: [at_hip, at_knee, at_ankle],
+        })
+    })
+    .collect::<Result<Vec<_>, String>>()?;
+    measured_rig(root, reader, &hips, &legs)
+}
+
+/// A leg's bone names and rest positions, hip to ankle.
+struct MeasuredLeg {
+    names: [String; 3],
+    positions: [Vec3; 3],
+}
+
+/// The [`FootPlanting`] for `legs` under `pelvis`: scaled by the longest
+/// leg, each foot's height its ankle's above the root's floor.
+fn measured_rig(
+    root: Entity,
+    reader: &HierarchyReader,
+    pelvis: &str,
+    measured: &[MeasuredLeg],
+) -> Result<FootPlanting, String> {
+    let root_pose = reader
+        .world_pose(root)
+        .ok_or("the root has no finite pose")?;
+    let up = Vec3::Y;
+    let floor = root_pose.translation().dot(up);
+    let mut legs = Vec::new();
+    let mut leg_length = 0.0f32;
+    for leg in measured {
+        let [hip, knee, ankle] = leg.positions;
+        leg_length = leg_length.max(hip.distance(knee) + knee.distance(ankle));
+        let [hip_name, knee_name, ankle_name] = &leg.names;
+        let mut planted = FootPlantingLeg::named(hip_name, knee_name, ankle_name);
+        planted.foot_height = Some((ankle.dot(up) - floor).max(0.0));
+        legs.push(planted);
     }
-    if !(leg_length.is_finite() && leg_length > 0.0) {
+    if !(leg_length.is_finite() && leg_length > 0.0) || legs.is_empty() {
         return Err(format!("its legs measure {leg_length}"));
     }
     let foot_height =
         legs.iter().filter_map(|leg| leg.foot_height).sum::<f32>() / legs.len() as f32;
     Ok(FootPlanting {
-        pelvis: hips.as_str().into(),
+        pelvis: pelvis.into(),
         legs,
         foot_height,
         ..FootPlanting::scaled(leg_length)
     })
+}
+
+/// Sets up the [`FootPlanting`] of each [`PlantFeetByAnkles`] whose scene
+/// has spawned.
+fn plant_feet_by_ankles(
+    roots: Query<(Entity, &PlantFeetByAnkles)>,
+    hierarchy: IkHierarchy,
+    mut commands: Commands,
+) {
+    let reader = hierarchy.reader();
+    for (root, request) in &roots {
+        if !has_spawned(&reader, root) {
+            continue;
+        }
+        commands.entity(root).remove::<PlantFeetByAnkles>();
+        let rig = feet_by_ankles(root, request, &reader).map(|mut rig| {
+            rig.locking.enabled = request.locking;
+            rig
+        });
+        match rig {
+            Ok(rig) => {
+                commands.entity(root).insert(rig);
+            }
+            Err(why) => warn!(
+                "bevy_ik_rig: PlantFeetByAnkles on {}: {why}; no FootPlanting was added",
+                reader.label(root)
+            ),
+        }
+    }
+}
+
+/// [`PlantFeetByAnkles`]'s rig, measured in the current pose.
+fn feet_by_ankles(
+    root: Entity,
+    request: &PlantFeetByAnkles,
+    reader: &HierarchyReader,
+) -> Result<FootPlanting, String> {
+    let named = |entity: Entity| reader.name(entity).map(str::to_string);
+    let position = |entity: Entity| {
+        reader
+            .world_pose(entity)
+            .map(|pose| pose.translation())
+            .ok_or_else(|| format!("{} has no finite pose", reader.label(entity)))
+    };
+    reader
+        .find_bone(root, &request.pelvis)
+        .map_err(|problem| problem.advice())?;
+    let legs = request
+        .ankles
+        .iter()
+        .map(|ankle_name| {
+            let ankle = reader
+                .find_bone(root, ankle_name)
+                .map_err(|problem| problem.advice())?;
+            let knee = reader.parent(ankle);
+            let hip = knee.and_then(|knee| reader.parent(knee));
+            let (Some(knee), Some(hip)) = (knee, hip) else {
+                return Err(format!("{ankle_name} has no parent and grandparent"));
+            };
+            let (Some(knee_name), Some(hip_name)) = (named(knee), named(hip)) else {
+                return Err(format!(
+                    "the parent or grandparent of {ankle_name} has no Name"
+                ));
+            };
+            Ok(MeasuredLeg {
+                names: [hip_name, knee_name, ankle_name.clone()],
+                positions: [position(hip)?, position(knee)?, position(ankle)?],
+            })
+        })
+        .collect::<Result<Vec<_>, String>>()?;
+    measured_rig(root, reader, &request.pelvis, &legs)
 }

@@ -12,7 +12,7 @@ use bevy_ik_rig::foot_planting::{
     BoneRef, FootLocking, FootPlanting, FootPlantingLeg, FootPlantingPlugin, FootPlantingState,
     Ground, GroundQuery, HeightField, HeightFieldGround, LockState, MeshGround,
 };
-use bevy_ik_rig::set_up::{ChainsByName, PlantHumanoidFeet};
+use bevy_ik_rig::set_up::{ChainsByName, PlantFeetByAnkles, PlantHumanoidFeet};
 use bevy_ik_rig::{IkChainState, IkPole, IkProblem, IkTarget, TwoBoneIk};
 use common::*;
 use std::path::PathBuf;
@@ -245,8 +245,9 @@ struct RunOptions<'a> {
     velocity: Vec3,
     /// Hold stance feet ([`FootLocking`]).
     locking: bool,
-    /// Plant with the rig [`PlantHumanoidFeet`] sets up (foot heights from
-    /// the rest pose), not the one named and measured here.
+    /// Plant with the rig [`PlantHumanoidFeet`] (two legs) or
+    /// [`PlantFeetByAnkles`] (more) sets up, foot heights from the rest
+    /// pose, not the one named and measured here.
     set_up: bool,
     frames: usize,
 }
@@ -334,10 +335,16 @@ fn run<G: GroundQuery>(
             .unwrap_or_default();
         probes.frame = 0;
     }
-    if plant && set_up {
+    if plant && set_up && character.legs.len() == 2 {
         app.world_mut()
             .entity_mut(root)
             .insert(PlantHumanoidFeet { locking });
+    } else if plant && set_up {
+        let ankles = character.legs.iter().map(|[_, _, ankle]| *ankle);
+        app.world_mut().entity_mut(root).insert(PlantFeetByAnkles {
+            locking,
+            ..PlantFeetByAnkles::new(character.pelvis, ankles)
+        });
     } else if let Some(heights) = foot_heights.filter(|_| plant) {
         app.world_mut().entity_mut(root).insert(FootPlanting {
             pelvis: character.pelvis.into(),
@@ -728,6 +735,36 @@ fn kaykit_planted_with_the_one_call_rig() {
         "KayKit Rig_Medium|Walking_A, one-call rig",
         &character,
         None,
+        true,
+    );
+}
+
+/// The Fox on a 15 degree slope, planted with the rig `PlantFeetByAnkles`
+/// sets up from its pelvis and four ankle names (each leg the ankle's
+/// parent and grandparent, foot heights from the rest pose).
+#[test]
+fn fox_planted_with_the_one_call_rig() {
+    let Some(dir) = shared_assets() else { return };
+    let character = Character {
+        file: "fox/Fox.glb",
+        clip_file: "fox/Fox.glb",
+        clip: "Survey",
+        rig: "root",
+        pelvis: "b_Hip_01",
+        legs: vec![
+            ["b_LeftUpperArm_09", "b_LeftForeArm_010", "b_LeftHand_011"],
+            ["b_RightUpperArm_06", "b_RightForeArm_07", "b_RightHand_08"],
+            ["b_LeftLeg02_016", "b_LeftFoot01_017", "b_LeftFoot02_018"],
+            ["b_RightLeg02_020", "b_RightFoot01_021", "b_RightFoot02_022"],
+        ],
+        position: Vec3::ZERO,
+    };
+    let slope = HeightField::new(|p: Vec2| 15f32.to_radians().tan() * p.y + 0.05 * p.x);
+    check_planted(
+        &dir,
+        "Fox Survey on a 15 degree slope, one-call rig",
+        &character,
+        Some(slope),
         true,
     );
 }
