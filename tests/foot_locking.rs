@@ -7,8 +7,8 @@ mod common;
 
 use bevy::prelude::*;
 use bevy_ik_rig::foot_planting::{
-    FootLocking, FootPlanting, FootPlantingPlugin, FootPlantingState, HeightField,
-    HeightFieldGround, LockState,
+    FootLocking, FootPlanting, FootPlantingPlugin, FootPlantingState, GroundHit, GroundQuery,
+    HeightField, HeightFieldGround, LockState,
 };
 use bevy_ik_rig::mannequin::{Bone, MannequinSpec};
 use common::*;
@@ -321,4 +321,126 @@ fn a_teleport_lets_held_feet_go_at_once() {
         "a held foot moved {} legs",
         on.worst_frame
     );
+}
+
+/// The deck of a moving platform, a flat plane at its `Transform`'s height.
+#[derive(Component)]
+struct Platform;
+
+/// Whether the platform's ground says which entity was hit.
+#[derive(Resource)]
+struct PlatformHitsName(bool);
+
+/// The deck's height this frame (a ground query may not read `Transform`:
+/// the IK systems write it).
+#[derive(Resource, Default)]
+struct DeckHeight(f32);
+
+#[derive(bevy::ecs::system::SystemParam)]
+struct PlatformGround<'w, 's> {
+    platforms: Query<'w, 's, Entity, With<Platform>>,
+    height: Res<'w, DeckHeight>,
+    names_entity: Res<'w, PlatformHitsName>,
+}
+
+impl GroundQuery for PlatformGround<'static, 'static> {
+    fn cast_down(
+        ground: &mut PlatformGround,
+        origin: Vec3,
+        _up: Vec3,
+        max_distance: f32,
+    ) -> Option<GroundHit> {
+        let entity = ground.platforms.single().ok()?;
+        let height = ground.height.0;
+        let drop = origin.y - height;
+        let hit = GroundHit::new(Vec3::new(origin.x, height, origin.z), Vec3::Y);
+        (drop >= 0.0 && drop <= max_distance).then_some(if ground.names_entity.0 {
+            hit.on(entity)
+        } else {
+            hit
+        })
+    }
+}
+
+/// The mannequin walks (at its clip's speed) across a platform that drifts
+/// sideways at 1 m/s and bobs: a held foot on the platform's entity moves
+/// with the deck (how far it slides over the deck, legs per second), one
+/// on ground that names no entity is held in the world and slides over the
+/// deck until it is let go.
+#[test]
+fn held_feet_ride_a_moving_platform() {
+    let spec = MannequinSpec::standard();
+    let leg = spec.leg_length();
+    let speed = spec.walk_speed();
+    let deck_at = |t: f32| Vec3::new(1.0 * t, 0.05 * (1.5 * t).sin(), 0.0);
+    let run_on_deck = |names_entity: bool| {
+        let mut app = headless_app_with(|app| {
+            app.insert_resource(PlatformHitsName(names_entity))
+                .init_resource::<DeckHeight>()
+                .add_plugins(FootPlantingPlugin::<PlatformGround>::default());
+        });
+        let deck = app.world_mut().spawn((Platform, Transform::default())).id();
+        let mannequin =
+            mannequin_playing(&mut app, &spec, Transform::default(), spec.sample_walk(48));
+        let mut rig = spec.foot_planting();
+        rig.locking = FootLocking::on(leg);
+        // The deck carries the character far in a frame's teleport terms:
+        // the rig must not take its ride for a teleport.
+        rig.teleport_distance = 10.0 * leg;
+        app.world_mut().entity_mut(mannequin.root).insert(rig);
+        let feet = [Bone::FootL, Bone::FootR].map(|bone| mannequin.get(bone));
+        let dt = FRAME.as_secs_f32();
+        let mut last: [Option<(Vec3, LockState)>; 2] = [None, None];
+        let (mut slid, mut held_frames, mut worst) = (0.0f32, 0usize, 0.0f32);
+        for frame in 0..360 {
+            let t = frame as f32 * dt;
+            let deck_now = deck_at(t);
+            app.world_mut()
+                .get_mut::<Transform>(deck)
+                .unwrap()
+                .translation = deck_now;
+            app.world_mut()
+                .get_mut::<Transform>(mannequin.root)
+                .unwrap()
+                .translation = deck_now + Vec3::Z * speed * t;
+            app.update();
+            let state = app
+                .world()
+                .get::<FootPlantingState>(mannequin.root)
+                .unwrap();
+            assert_eq!(state.problem(), None);
+            let locks: Vec<LockState> = state.legs().iter().map(|leg| leg.lock).collect();
+            for side in 0..2 {
+                // Where the foot is on the deck.
+                let on_deck = global_translation(&app, feet[side]) - deck_now;
+                if frame >= 60
+                    && let Some((before, lock_before)) = last[side]
+                    && lock_before == LockState::Held
+                    && locks[side] == LockState::Held
+                {
+                    let across = Vec2::new(on_deck.x - before.x, on_deck.z - before.z).length();
+                    slid += across;
+                    held_frames += 1;
+                    worst = worst.max(across / leg);
+                }
+                last[side] = Some((on_deck, locks[side]));
+            }
+        }
+        let seconds = held_frames as f32 * dt;
+        (slid / leg / seconds.max(dt), worst, held_frames)
+    };
+    let (riding, riding_worst, riding_frames) = run_on_deck(true);
+    let (fixed, fixed_worst, fixed_frames) = run_on_deck(false);
+    println!(
+        "moving platform (1 m/s sideways, bobbing 5 cm): held feet slide over the deck {riding:.5} legs/s (worst frame {riding_worst:.5} legs, {riding_frames} held foot-frames) on the platform's entity; {fixed:.3} legs/s (worst {fixed_worst:.4}, {fixed_frames} held foot-frames) held in the world"
+    );
+    assert!(
+        riding_frames > 100,
+        "feet held on the deck only {riding_frames} frames"
+    );
+    assert!(
+        riding <= 0.02,
+        "held feet slide over the deck {riding} legs/s"
+    );
+    assert!(fixed > 10.0 * riding.max(1e-3), "{fixed} against {riding}");
 }

@@ -45,10 +45,7 @@ struct NanGround;
 
 impl GroundQuery for NanGround {
     fn cast_down(_: &mut NanGround, _: Vec3, _: Vec3, _: f32) -> Option<GroundHit> {
-        Some(GroundHit {
-            point: Vec3::NAN,
-            normal: Vec3::NAN,
-        })
+        Some(GroundHit::new(Vec3::NAN, Vec3::NAN))
     }
 }
 

@@ -35,10 +35,10 @@ impl GroundQuery for NanGround<'static> {
 }
 
 fn nan_hit() -> Option<GroundHit> {
-    Some(GroundHit {
-        point: Vec3::NAN,
-        normal: Vec3::new(f32::INFINITY, 0.0, 0.0),
-    })
+    Some(GroundHit::new(
+        Vec3::NAN,
+        Vec3::new(f32::INFINITY, 0.0, 0.0),
+    ))
 }
 
 /// [`NanGround`] answering through a shared borrow (`GroundQuery::shared`:

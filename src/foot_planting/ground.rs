@@ -1,4 +1,5 @@
 use crate::problem::IkProblem;
+use bevy::ecs::entity::Entity;
 use bevy::ecs::resource::Resource;
 use bevy::ecs::system::{Res, SystemParam, SystemParamItem};
 use bevy::math::{Vec2, Vec3};
@@ -12,6 +13,30 @@ pub struct GroundHit {
     pub point: Vec3,
     /// The ground's unit normal there.
     pub normal: Vec3,
+    /// The entity hit, when the ground knows it (a mesh, a collider): a
+    /// foot held on it ([`FootLocking`](super::FootLocking)) moves and
+    /// turns with it (a moving platform, a ship's deck). `None`: the
+    /// ground is fixed in the world.
+    pub entity: Option<Entity>,
+}
+
+impl GroundHit {
+    /// A hit on ground fixed in the world (no entity).
+    pub fn new(point: Vec3, normal: Vec3) -> Self {
+        Self {
+            point,
+            normal,
+            entity: None,
+        }
+    }
+
+    /// The same hit, on `entity` (whose motion a held foot follows).
+    pub fn on(self, entity: Entity) -> Self {
+        Self {
+            entity: Some(entity),
+            ..self
+        }
+    }
 }
 
 /// A way to find the ground below a point: Bevy's mesh ray cast, a physics
@@ -30,7 +55,7 @@ pub struct GroundHit {
 /// impl GroundQuery for PhysicsGround<'static, 'static> {
 ///     fn cast_down(ground: &mut PhysicsGround, origin: Vec3, up: Vec3, max_distance: f32) -> Option<GroundHit> {
 ///         let hit = ground.spatial.cast_ray(origin, Dir3::new(-up).ok()?, max_distance, true, &default())?;
-///         Some(GroundHit { point: origin - up * hit.distance, normal: hit.normal })
+///         Some(GroundHit::new(origin - up * hit.distance, hit.normal).on(hit.entity))
 ///     }
 /// }
 ///
@@ -124,15 +149,17 @@ impl HeightField {
     pub fn cast_down(&self, origin: Vec3, max_distance: f32) -> Option<GroundHit> {
         let height = self.height(origin.x, origin.z);
         if !height.is_finite() {
-            return Some(GroundHit {
-                point: Vec3::new(origin.x, height, origin.z),
-                normal: Vec3::Y,
-            });
+            return Some(GroundHit::new(
+                Vec3::new(origin.x, height, origin.z),
+                Vec3::Y,
+            ));
         }
         let drop = origin.y - height;
-        (drop >= 0.0 && drop <= max_distance).then(|| GroundHit {
-            point: Vec3::new(origin.x, height, origin.z),
-            normal: self.normal(origin.x, origin.z),
+        (drop >= 0.0 && drop <= max_distance).then(|| {
+            GroundHit::new(
+                Vec3::new(origin.x, height, origin.z),
+                self.normal(origin.x, origin.z),
+            )
         })
     }
 }
@@ -209,7 +236,7 @@ impl GroundQuery for MeshGround<'static, 'static> {
             .with_filter(&is_ground)
             .with_visibility(RayCastVisibility::Any)
             .always_early_exit();
-        let (_, hit) = ray_cast.cast_ray(ray, &settings).first()?;
+        let (entity, hit) = ray_cast.cast_ray(ray, &settings).first()?;
         (hit.distance <= max_distance).then(|| GroundHit {
             point: hit.point,
             // Ground is hit from above: a back face still counts, facing up.
@@ -218,6 +245,7 @@ impl GroundQuery for MeshGround<'static, 'static> {
             } else {
                 hit.normal
             },
+            entity: Some(*entity),
         })
     }
 

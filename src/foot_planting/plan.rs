@@ -3,7 +3,8 @@
 //! and casts the rays; these say where each ankle goes, how far the pelvis
 //! moves, which two-bone problem each leg is, and how the sole turns.
 
-use bevy::math::{Quat, Vec3};
+use bevy::ecs::entity::Entity;
+use bevy::math::{Affine3A, Quat, Vec3};
 use bevy::reflect::Reflect;
 
 use super::component::{FootLocking, FootPlanting, LegReport, LockState};
@@ -36,6 +37,9 @@ pub(crate) struct LegSmoothing {
     pub contact: f32,
     /// The foot's lock ([`FootLocking`]).
     pub lock: FootLock,
+    /// The ground entity under the foot last frame and its world transform
+    /// then: a held foot moves with it ([`FootLock::carry`]).
+    pub ground: Option<(Entity, Affine3A)>,
 }
 
 /// One foot's lock, carried from frame to frame.
@@ -67,6 +71,20 @@ impl Default for FootLock {
 }
 
 impl FootLock {
+    /// The ground the foot is held on moved by `motion` (its world
+    /// transform now times its inverse last frame): the held and placed
+    /// ankle, and the facing it keeps, move with it.
+    pub fn carry(&mut self, motion: Affine3A) {
+        if self.held.is_none() {
+            return;
+        }
+        self.held = self.held.map(|held| motion.transform_point3(held));
+        self.placed = self.placed.map(|placed| motion.transform_point3(placed));
+        self.facing = self
+            .facing
+            .map(|facing| motion.transform_vector3(facing).normalize_or(facing));
+    }
+
     /// Free, ready to be held.
     pub const FREE: Self = Self {
         held: None,
@@ -391,10 +409,7 @@ mod tests {
     }
 
     fn hit_at(height: f32, normal: Vec3) -> Option<GroundHit> {
-        Some(GroundHit {
-            point: Vec3::new(0.0, height, 0.0),
-            normal,
-        })
+        Some(GroundHit::new(Vec3::new(0.0, height, 0.0), normal))
     }
 
     #[test]

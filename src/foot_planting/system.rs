@@ -202,7 +202,7 @@ fn plant_batch(
     task.legs.clear();
     for item in rigs.iter_mut() {
         read(item);
-        plan_rig_pass(item, dt, &mut task.legs);
+        plan_rig_pass(item, dt, &mut task.legs, hierarchy);
     }
     solve_planned_rigs(rigs, task, writes, hierarchy);
 }
@@ -261,11 +261,17 @@ fn cast_rays(
 
 /// Pass 3 for one rig: [`plan_rig`] if its legs were read, its legs
 /// queued into `legs` (its batch's legs).
-fn plan_rig_pass(item: &mut RigItem<'_>, dt: f32, legs: &mut Vec<TwoBoneChain>) {
+fn plan_rig_pass(
+    item: &mut RigItem<'_>,
+    dt: f32,
+    legs: &mut Vec<TwoBoneChain>,
+    hierarchy: &HierarchyReader,
+) {
     if let RigPass::Read(warning) = &mut item.frame.outcome {
         let mut warning = warning.take();
-        // A rig that has found no ground for a second says so.
         let state = &mut *item.state;
+        carry_on_moving_ground(state, hierarchy);
+        // A rig that has found no ground for a second says so.
         if state.legs.iter().all(|leg| leg.hit.is_none()) {
             state.unhit_for += dt;
         } else {
@@ -282,6 +288,25 @@ fn plan_rig_pass(item: &mut RigItem<'_>, dt: f32, legs: &mut Vec<TwoBoneChain>) 
                 RigPass::Failed(problem)
             }
         };
+    }
+}
+
+/// Each held foot whose ground entity (the hit's) moved since last frame
+/// (a platform, a deck) moves and turns with it; each leg's ground entity
+/// and its world transform noted for the next frame.
+fn carry_on_moving_ground(state: &mut FootPlantingState, hierarchy: &HierarchyReader) {
+    for (report, smoothing) in state.legs.iter().zip(&mut state.smoothing) {
+        let now = report
+            .hit
+            .and_then(|hit| hit.entity)
+            .and_then(|entity| Some((entity, hierarchy.world_pose(entity)?.affine)));
+        if let (Some((entity, now)), Some((before_entity, before))) = (now, smoothing.ground)
+            && entity == before_entity
+            && now != before
+        {
+            smoothing.lock.carry(now * before.inverse());
+        }
+        smoothing.ground = now;
     }
 }
 
