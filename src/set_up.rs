@@ -260,7 +260,8 @@ fn plant_humanoid_feet(
     }
 }
 
-/// The root's scene has spawned: it has a named descendant.
+/// The root's scene has spawned: it has children (a glTF scene spawns
+/// all its nodes at once).
 fn has_spawned(reader: &HierarchyReader, root: Entity) -> bool {
     reader.children(root).next().is_some()
 }
