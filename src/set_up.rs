@@ -241,22 +241,40 @@ fn plant_humanoid_feet(
 ) {
     let reader = hierarchy.reader();
     for (root, request) in &roots {
-        if !has_spawned(&reader, root) {
-            continue;
+        if has_spawned(&reader, root) {
+            commands.entity(root).remove::<PlantHumanoidFeet>();
+            let rig = humanoid_foot_planting(root, &reader);
+            insert_rig(
+                &mut commands,
+                &reader,
+                root,
+                "PlantHumanoidFeet",
+                rig,
+                request.locking,
+            );
         }
-        commands.entity(root).remove::<PlantHumanoidFeet>();
-        match humanoid_foot_planting(root, &reader) {
-            Ok(mut rig) => {
-                if request.locking {
-                    rig.locking.enabled = true;
-                }
-                commands.entity(root).insert(rig);
-            }
-            Err(why) => warn!(
-                "bevy_ik_rig: PlantHumanoidFeet on {}: {why}; no FootPlanting was added (give one by hand, naming the bones)",
-                reader.label(root)
-            ),
+    }
+}
+
+/// Inserts the rig a set-up measured on `root` (locking on if asked), or
+/// warns why there is none.
+fn insert_rig(
+    commands: &mut Commands,
+    reader: &HierarchyReader,
+    root: Entity,
+    set_up: &str,
+    rig: Result<FootPlanting, String>,
+    locking: bool,
+) {
+    match rig {
+        Ok(mut rig) => {
+            rig.locking.enabled = locking;
+            commands.entity(root).insert(rig);
         }
+        Err(why) => warn!(
+            "bevy_ik_rig: {set_up} on {}: {why}; no FootPlanting was added (give one by hand, naming the bones)",
+            reader.label(root)
+        ),
     }
 }
 
@@ -374,22 +392,17 @@ fn plant_feet_by_ankles(
 ) {
     let reader = hierarchy.reader();
     for (root, request) in &roots {
-        if !has_spawned(&reader, root) {
-            continue;
-        }
-        commands.entity(root).remove::<PlantFeetByAnkles>();
-        let rig = feet_by_ankles(root, request, &reader).map(|mut rig| {
-            rig.locking.enabled = request.locking;
-            rig
-        });
-        match rig {
-            Ok(rig) => {
-                commands.entity(root).insert(rig);
-            }
-            Err(why) => warn!(
-                "bevy_ik_rig: PlantFeetByAnkles on {}: {why}; no FootPlanting was added",
-                reader.label(root)
-            ),
+        if has_spawned(&reader, root) {
+            commands.entity(root).remove::<PlantFeetByAnkles>();
+            let rig = feet_by_ankles(root, request, &reader);
+            insert_rig(
+                &mut commands,
+                &reader,
+                root,
+                "PlantFeetByAnkles",
+                rig,
+                request.locking,
+            );
         }
     }
 }

@@ -485,9 +485,9 @@ fn kaykit_mannequin_stands_and_walks_on_the_terrain_mesh() {
     }
 }
 
-#[test]
-fn fox_stands_on_a_slope_with_four_planted_feet() {
-    let Some(dir) = shared_assets() else { return };
+/// The glTF Fox's Survey, its four legs named, and its 15 degree slope
+/// (rising along +Z and a little along +X).
+fn fox_on_a_slope() -> (Character, HeightField) {
     let character = Character {
         file: "fox/Fox.glb",
         clip_file: "fox/Fox.glb",
@@ -502,8 +502,14 @@ fn fox_stands_on_a_slope_with_four_planted_feet() {
         ],
         position: Vec3::ZERO,
     };
-    // 15 degrees, rising along +Z and a little along +X.
     let slope = HeightField::new(|p: Vec2| 15f32.to_radians().tan() * p.y + 0.05 * p.x);
+    (character, slope)
+}
+
+#[test]
+fn fox_stands_on_a_slope_with_four_planted_feet() {
+    let Some(dir) = shared_assets() else { return };
+    let (character, slope) = fox_on_a_slope();
     check(
         &dir,
         "Fox Survey on a 15 degree slope",
@@ -745,21 +751,7 @@ fn kaykit_planted_with_the_one_call_rig() {
 #[test]
 fn fox_planted_with_the_one_call_rig() {
     let Some(dir) = shared_assets() else { return };
-    let character = Character {
-        file: "fox/Fox.glb",
-        clip_file: "fox/Fox.glb",
-        clip: "Survey",
-        rig: "root",
-        pelvis: "b_Hip_01",
-        legs: vec![
-            ["b_LeftUpperArm_09", "b_LeftForeArm_010", "b_LeftHand_011"],
-            ["b_RightUpperArm_06", "b_RightForeArm_07", "b_RightHand_08"],
-            ["b_LeftLeg02_016", "b_LeftFoot01_017", "b_LeftFoot02_018"],
-            ["b_RightLeg02_020", "b_RightFoot01_021", "b_RightFoot02_022"],
-        ],
-        position: Vec3::ZERO,
-    };
-    let slope = HeightField::new(|p: Vec2| 15f32.to_radians().tan() * p.y + 0.05 * p.x);
+    let (character, slope) = fox_on_a_slope();
     check_planted(
         &dir,
         "Fox Survey on a 15 degree slope, one-call rig",
