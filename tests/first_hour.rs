@@ -50,6 +50,16 @@ fn planted(ground: HeightField, rig: impl FnOnce(&MannequinSpec) -> FootPlanting
     (app, mannequin.root)
 }
 
+/// [`spawn_bones`] with a `Name` on each bone.
+fn named_bones(world: &mut World, parent: Option<Entity>, bones: &[(&str, Vec3)]) -> Vec<Entity> {
+    let offsets: Vec<Vec3> = bones.iter().map(|(_, offset)| *offset).collect();
+    let entities = spawn_bones(world, parent, &offsets);
+    for (entity, (name, _)) in entities.iter().zip(bones) {
+        world.entity_mut(*entity).insert(Name::new(name.to_string()));
+    }
+    entities
+}
+
 fn rig_problem(app: &App, root: Entity) -> Option<IkProblem> {
     app.world()
         .get::<FootPlantingState>(root)
@@ -217,22 +227,16 @@ fn a_leg_whose_foot_does_not_hang_from_its_shin_names_both() {
     });
     let world = app.world_mut();
     let root = world.spawn((Transform::default(), Name::new("Root"))).id();
-    let bones = spawn_bones(
+    let bones = named_bones(
         world,
         Some(root),
         &[
-            Vec3::Y * 0.9,
-            Vec3::new(0.1, -0.05, 0.0),
-            Vec3::Y * -0.4,
-            Vec3::Y * -0.4,
+            ("Hips", Vec3::Y * 0.9),
+            ("UpperLeg.L", Vec3::new(0.1, -0.05, 0.0)),
+            ("LowerLeg.L", Vec3::Y * -0.4),
+            ("LowerLeg.L_end", Vec3::Y * -0.4),
         ],
     );
-    for (bone, name) in bones
-        .iter()
-        .zip(["Hips", "UpperLeg.L", "LowerLeg.L", "LowerLeg.L_end"])
-    {
-        world.entity_mut(*bone).insert(Name::new(name));
-    }
     let foot = world
         .spawn((
             Transform::from_xyz(0.1, 0.05, 0.0),
@@ -326,14 +330,16 @@ fn a_chain_that_climbs_out_of_the_skeleton_is_refused() {
 fn a_chain_that_starts_late_says_how_far_short_it_ends() {
     let _serial = capture_warnings();
     let mut app = headless_app();
-    let arm = spawn_bones(
+    let arm = named_bones(
         app.world_mut(),
         None,
-        &[Vec3::ZERO, Vec3::X * 0.3, Vec3::X * 0.25, Vec3::X * 0.05],
+        &[
+            ("upperarm", Vec3::ZERO),
+            ("lowerarm", Vec3::X * 0.3),
+            ("wrist", Vec3::X * 0.25),
+            ("hand", Vec3::X * 0.05),
+        ],
     );
-    for (bone, name) in arm.iter().zip(["upperarm", "lowerarm", "wrist", "hand"]) {
-        app.world_mut().entity_mut(*bone).insert(Name::new(name));
-    }
     // 0.5 from the shoulder (the arm reaches 0.6), 0.4 from the forearm
     // (the chain's bones reach 0.3).
     let target = Vec3::new(0.3, 0.4, 0.0);

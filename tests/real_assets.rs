@@ -558,15 +558,10 @@ fn slide(
     (per_second, worst, frames)
 }
 
-/// Issue 17's harness: the KayKit walk on `terrain.glb`, the root moved at
-/// 0.6x, 1.0x and 1.4x the clip's walking speed. Held feet (locking on)
-/// must not slide: at most 0.02 leg lengths per second on average and
-/// 0.002 in any frame; the soles stay within 1 cm (at 1.8 m scale) of the
-/// ground.
-#[test]
-fn kaykit_feet_are_held_on_the_terrain_at_other_speeds() {
-    let Some(dir) = shared_assets() else { return };
-    let character = Character {
+/// The KayKit mannequin's `Walking_A` on a 3.5 m strip of `terrain.glb`
+/// with ground all along.
+fn kaykit_walk_on_terrain() -> Character {
+    Character {
         file: "kaykit_mannequin/mannequin.glb",
         clip_file: "kaykit_mannequin/Med_MovementBasic.glb",
         clip: "Rig_Medium|Walking_A",
@@ -577,7 +572,18 @@ fn kaykit_feet_are_held_on_the_terrain_at_other_speeds() {
             ["upperleg.r", "lowerleg.r", "foot.r"],
         ],
         position: Vec3::new(-1.75, 0.0, -1.25),
-    };
+    }
+}
+
+/// Issue 17's harness: the KayKit walk on `terrain.glb`, the root moved at
+/// 0.6x, 1.0x and 1.4x the clip's walking speed. Held feet (locking on)
+/// must not slide: at most 0.02 leg lengths per second on average and
+/// 0.002 in any frame; the soles stay within 1 cm (at 1.8 m scale) of the
+/// ground.
+#[test]
+fn kaykit_feet_are_held_on_the_terrain_at_other_speeds() {
+    let Some(dir) = shared_assets() else { return };
+    let character = kaykit_walk_on_terrain();
     let frames = 200;
     let runner = |foot_heights: Option<&[f32]>,
                   plant: bool,
@@ -724,18 +730,7 @@ fn humanoid_feet_are_set_up_in_one_call() {
 #[test]
 fn kaykit_planted_with_the_one_call_rig() {
     let Some(dir) = shared_assets() else { return };
-    let character = Character {
-        file: "kaykit_mannequin/mannequin.glb",
-        clip_file: "kaykit_mannequin/Med_MovementBasic.glb",
-        clip: "Rig_Medium|Walking_A",
-        rig: "Rig_Medium",
-        pelvis: "hips",
-        legs: vec![
-            ["upperleg.l", "lowerleg.l", "foot.l"],
-            ["upperleg.r", "lowerleg.r", "foot.r"],
-        ],
-        position: Vec3::new(-1.75, 0.0, -1.25),
-    };
+    let character = kaykit_walk_on_terrain();
     check_planted(
         &dir,
         "KayKit Rig_Medium|Walking_A, one-call rig",
