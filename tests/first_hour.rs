@@ -55,7 +55,9 @@ fn named_bones(world: &mut World, parent: Option<Entity>, bones: &[(&str, Vec3)]
     let offsets: Vec<Vec3> = bones.iter().map(|(_, offset)| *offset).collect();
     let entities = spawn_bones(world, parent, &offsets);
     for (entity, (name, _)) in entities.iter().zip(bones) {
-        world.entity_mut(*entity).insert(Name::new(name.to_string()));
+        world
+            .entity_mut(*entity)
+            .insert(Name::new(name.to_string()));
     }
     entities
 }
