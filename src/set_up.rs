@@ -1,17 +1,19 @@
 //! Set-ups in one call, for characters whose bones do not exist yet (a glTF
 //! scene that has not spawned): [`ChainsByName`] puts chains on bones by
 //! name, [`PlantHumanoidFeet`] sets up [`FootPlanting`] from a humanoid's
-//! bone names and rest pose, [`PlantFeetByAnkles`] from a pelvis and the
+//! bone names and bind pose, [`PlantFeetByAnkles`] from a pelvis and the
 //! ankles of any number of legs (a quadruped). Each sits on the character
 //! root, waits for its scene, does its work once and goes.
 
 use bevy::app::{AnimationSystems, App, Plugin, PostUpdate};
+use bevy::asset::Assets;
 use bevy::ecs::component::Component;
 use bevy::ecs::entity::Entity;
 use bevy::ecs::schedule::IntoScheduleConfigs;
-use bevy::ecs::system::{Commands, Query};
+use bevy::ecs::system::{Commands, Query, Res, SystemParam};
 use bevy::log::warn;
-use bevy::math::Vec3;
+use bevy::math::{Affine3A, Vec3};
+use bevy::mesh::skinning::{SkinnedMesh, SkinnedMeshInverseBindposes};
 use bevy::prelude::ReflectComponent;
 use bevy::reflect::Reflect;
 
@@ -101,11 +103,12 @@ impl ChainsByName {
 /// its bones exist, finds the hips and legs by their names (the matcher
 /// retargeting uses, [`HumanoidMap::match_skeleton`]: Mixamo, Unreal,
 /// Rigify, Blender's `.L`/`.R` and `_l`/`_r` names, Quaternius' `Body`),
-/// measures from the pose the scene spawned in (its rest pose) each leg's
+/// measures in the bind pose (the pose the skin was modelled in, from its
+/// inverse bind matrices; a glTF's default pose need not be it) each leg's
 /// length and each ankle's height above the root's floor, and inserts the
 /// [`FootPlanting`] they give ([`FootPlanting::scaled`] by the leg length,
-/// the measured foot heights); then this component removes itself. Add it
-/// before the scene has been animated: an animated pose gives other heights.
+/// the measured foot heights); then this component removes itself. Bones
+/// no skin binds are measured in the pose they have when the scene spawns.
 ///
 /// ```
 /// # use bevy::prelude::*;
@@ -128,7 +131,7 @@ pub struct PlantHumanoidFeet {
 /// On a character root, with its scene or before it spawns: once its bones
 /// exist, sets up [`FootPlanting`] with `pelvis` and one leg per ankle name,
 /// each leg the ankle, its parent (the knee) and grandparent (the hip),
-/// measured in the rest pose like [`PlantHumanoidFeet`]; then this
+/// measured in the bind pose like [`PlantHumanoidFeet`]; then this
 /// component removes itself. For quadrupeds and other rigs the humanoid
 /// matcher does not know.
 ///
@@ -166,7 +169,7 @@ impl PlantFeetByAnkles {
 /// Adds the one-call set-ups ([`ChainsByName`], [`PlantHumanoidFeet`],
 /// [`PlantFeetByAnkles`]): in
 /// `PostUpdate` before animation, so a scene that spawned this frame is
-/// set up in its rest pose, and its IK runs the same frame. Part of
+/// set up before it is first animated, and its IK runs the same frame. Part of
 /// [`IkPlugin`](crate::IkPlugin).
 #[derive(Default)]
 pub struct SetUpPlugin;
@@ -237,13 +240,14 @@ fn attach_chains_by_name(
 fn plant_humanoid_feet(
     roots: Query<(Entity, &PlantHumanoidFeet)>,
     hierarchy: IkHierarchy,
+    skins: Skins,
     mut commands: Commands,
 ) {
     let reader = hierarchy.reader();
     for (root, request) in &roots {
         if has_spawned(&reader, root) {
             commands.entity(root).remove::<PlantHumanoidFeet>();
-            let rig = humanoid_foot_planting(root, &reader);
+            let rig = humanoid_foot_planting(root, &reader, &skins.bind_pose(root, &reader));
             insert_rig(
                 &mut commands,
                 &reader,
@@ -284,9 +288,109 @@ fn has_spawned(reader: &HierarchyReader, root: Entity) -> bool {
     reader.children(root).next().is_some()
 }
 
+/// The skinned meshes, to measure a character in its bind pose.
+#[derive(SystemParam)]
+struct Skins<'w, 's> {
+    skins: Query<'w, 's, &'static SkinnedMesh>,
+    inverse_bindposes: Option<Res<'w, Assets<SkinnedMeshInverseBindposes>>>,
+}
+
+impl Skins<'_, '_> {
+    /// The bind pose of the bones the skins under `root` bind.
+    ///
+    /// A skin's inverse bind matrices give its joints' bind poses up to one
+    /// transform, and exporters differ in which: Blender's (the Quaternius
+    /// files: an x100, turned armature) are in the skinned mesh node's
+    /// frame, KayKit's in the scene's. Of the two, the one that puts the
+    /// joints nearer where the scene spawned them is taken: the other is
+    /// off by the whole armature's turn or scale, far more than any pose.
+    fn bind_pose(&self, root: Entity, reader: &HierarchyReader) -> BindPose {
+        let mut bind_pose = BindPose::default();
+        let (Some(inverse_bindposes), Some(root_pose)) =
+            (&self.inverse_bindposes, reader.world_pose(root))
+        else {
+            return bind_pose;
+        };
+        for mesh in reader.descendants(root) {
+            let Ok(skin) = self.skins.get(mesh) else {
+                continue;
+            };
+            let (Some(matrices), Some(mesh_pose)) = (
+                inverse_bindposes.get(&skin.inverse_bindposes),
+                reader.world_pose(mesh),
+            ) else {
+                continue;
+            };
+            let joints: Vec<(Entity, Affine3A, Vec3)> = skin
+                .joints
+                .iter()
+                .zip(matrices.iter())
+                .filter_map(|(joint, inverse_bind)| {
+                    let now = reader.world_pose(*joint)?.translation();
+                    Some((*joint, Affine3A::from_mat4(inverse_bind.inverse()), now))
+                })
+                .collect();
+            let distance = |frame: Affine3A| -> f32 {
+                joints
+                    .iter()
+                    .map(|(_, bind, now)| {
+                        (frame * *bind).translation.distance_squared((*now).into())
+                    })
+                    .sum()
+            };
+            let frame = [mesh_pose.affine, root_pose.affine]
+                .into_iter()
+                .filter(|frame| distance(*frame).is_finite())
+                .min_by(|a, b| distance(*a).total_cmp(&distance(*b)));
+            let Some(frame) = frame else {
+                continue;
+            };
+            for (joint, bind, _) in &joints {
+                bind_pose.poses.entry(*joint).or_insert(frame * *bind);
+            }
+        }
+        bind_pose
+    }
+}
+
+/// Where each bone of a character is in its bind pose, the pose its mesh
+/// was modelled and skinned in. A glTF's default pose (the one its scene
+/// spawns in) need not be it: the GDQuest mannequin spawns with its ankles
+/// 2 cm apart in height, and stands level in its bind pose.
+#[derive(Default)]
+struct BindPose {
+    poses: bevy::ecs::entity::EntityHashMap<Affine3A>,
+}
+
+impl BindPose {
+    /// `bone`'s bind-pose world position. A bone no skin binds (a leaf
+    /// `_end` bone) keeps its spawned offset from the nearest ancestor a
+    /// skin binds; without one, its spawned position.
+    fn position(&self, reader: &HierarchyReader, bone: Entity) -> Result<Vec3, String> {
+        let now = reader
+            .world_pose(bone)
+            .ok_or_else(|| format!("{} has no finite pose", reader.label(bone)))?
+            .affine;
+        let mut ancestor = Some(bone);
+        while let Some(joint) = ancestor {
+            if let Some(bind) = self.poses.get(&joint) {
+                let joint_now = reader.world_pose(joint).map_or(now, |pose| pose.affine);
+                let position = (*bind * joint_now.inverse() * now).translation;
+                return Ok(position.into());
+            }
+            ancestor = reader.parent(joint);
+        }
+        Ok(now.translation.into())
+    }
+}
+
 /// [`PlantHumanoidFeet`]'s rig for the humanoid under `root`, measured in
-/// its current pose.
-fn humanoid_foot_planting(root: Entity, reader: &HierarchyReader) -> Result<FootPlanting, String> {
+/// its bind pose.
+fn humanoid_foot_planting(
+    root: Entity,
+    reader: &HierarchyReader,
+    bind_pose: &BindPose,
+) -> Result<FootPlanting, String> {
     let bones: Vec<Entity> = reader
         .descendants(root)
         .into_iter()
@@ -309,11 +413,7 @@ fn humanoid_foot_planting(root: Entity, reader: &HierarchyReader) -> Result<Foot
             .name(bone)
             .ok_or_else(|| format!("no bone name looks like the humanoid's {bone:?}"))?;
         let entity = bones[bone_names.iter().position(|n| *n == name).unwrap_or(0)];
-        let position = reader
-            .world_pose(entity)
-            .ok_or_else(|| format!("{name} has no finite pose"))?
-            .translation();
-        Ok((name.to_string(), position))
+        Ok((name.to_string(), bind_pose.position(reader, entity)?))
     };
     let (hips, _) = find(HumanoidBone::Hips)?;
     let legs = [
@@ -388,13 +488,14 @@ fn measured_rig(
 fn plant_feet_by_ankles(
     roots: Query<(Entity, &PlantFeetByAnkles)>,
     hierarchy: IkHierarchy,
+    skins: Skins,
     mut commands: Commands,
 ) {
     let reader = hierarchy.reader();
     for (root, request) in &roots {
         if has_spawned(&reader, root) {
             commands.entity(root).remove::<PlantFeetByAnkles>();
-            let rig = feet_by_ankles(root, request, &reader);
+            let rig = feet_by_ankles(root, request, &reader, &skins.bind_pose(root, &reader));
             insert_rig(
                 &mut commands,
                 &reader,
@@ -407,19 +508,15 @@ fn plant_feet_by_ankles(
     }
 }
 
-/// [`PlantFeetByAnkles`]'s rig, measured in the current pose.
+/// [`PlantFeetByAnkles`]'s rig, measured in the bind pose.
 fn feet_by_ankles(
     root: Entity,
     request: &PlantFeetByAnkles,
     reader: &HierarchyReader,
+    bind_pose: &BindPose,
 ) -> Result<FootPlanting, String> {
     let named = |entity: Entity| reader.name(entity).map(str::to_string);
-    let position = |entity: Entity| {
-        reader
-            .world_pose(entity)
-            .map(|pose| pose.translation())
-            .ok_or_else(|| format!("{} has no finite pose", reader.label(entity)))
-    };
+    let position = |entity: Entity| bind_pose.position(reader, entity);
     reader
         .find_bone(root, &request.pelvis)
         .map_err(|problem| problem.advice())?;

@@ -14,6 +14,7 @@ use bevy_ik_rig::foot_planting::{
     FootControl, FootPlanting, FootPlantingLeg, FootPlantingPlugin, FootPlantingState, HeightField,
     HeightFieldGround,
 };
+use bevy_ik_rig::set_up::PlantHumanoidFeet;
 use common::*;
 use std::path::PathBuf;
 
@@ -99,14 +100,22 @@ struct Run {
     errors: Vec<f32>,
 }
 
-/// Plays `character` for `frames` frames on `terrain`, with foot planting
-/// when `plant` (its foot heights from `foot_heights`).
+/// How a run plants the feet.
+enum Planting<'a> {
+    Off,
+    /// A `FootPlanting` written here with these foot heights.
+    ByHand(&'a [f32], FootControl),
+    /// The rig `PlantHumanoidFeet` sets up.
+    OneCall,
+}
+
+/// Plays `character` for `frames` frames on `terrain`, planted as
+/// `planting` says.
 fn run(
     dir: &std::path::Path,
     character: &Character,
     terrain: Terrain,
-    plant: Option<&[f32]>,
-    foot_control: FootControl,
+    planting: Planting,
     frames: usize,
 ) -> Run {
     let mut app = gltf_app(dir, |app| {
@@ -146,13 +155,18 @@ fn run(
         .map(|bone| at(&app, bone[0]).distance(at(&app, bone[1])))
         .sum();
     app.insert_resource(terrain.field(leg_length));
-    if let Some(heights) = plant {
+    if let Planting::OneCall = &planting {
+        app.world_mut()
+            .entity_mut(root)
+            .insert(PlantHumanoidFeet::default());
+    }
+    if let Planting::ByHand(heights, foot_control) = &planting {
         app.world_mut().entity_mut(root).insert(FootPlanting {
             pelvis: character.pelvis.into(),
             legs: character
                 .legs
                 .iter()
-                .zip(heights)
+                .zip(*heights)
                 .map(|(names, height)| FootPlantingLeg {
                     foot_height: Some(*height),
                     foot_control: foot_control.clone(),
@@ -233,25 +247,34 @@ fn lowest_ankles(run: &Run) -> Vec<f32> {
 /// Runs `character` on `terrain` off and on; checks the foot bones follow
 /// the legs and the planted ankles touch the ground.
 fn check(dir: &std::path::Path, name: &str, character: &Character, terrain: Terrain) {
+    check_planted(dir, name, character, terrain, false);
+}
+
+/// [`check`], planting with the rig `PlantHumanoidFeet` sets up (foot
+/// heights from the bind pose) when `one_call`.
+fn check_planted(
+    dir: &std::path::Path,
+    name: &str,
+    character: &Character,
+    terrain: Terrain,
+    one_call: bool,
+) {
     let frames = 180;
-    let off = run(dir, character, terrain, None, FootControl::Auto, frames);
+    let off = run(dir, character, terrain, Planting::Off, frames);
     let heights = lowest_ankles(&off);
-    let on = run(
-        dir,
-        character,
-        terrain,
-        Some(&heights),
-        FootControl::Auto,
-        frames,
-    );
+    let planting = if one_call {
+        Planting::OneCall
+    } else {
+        Planting::ByHand(&heights, FootControl::Auto)
+    };
+    let on = run(dir, character, terrain, planting, frames);
     // What planting did before foot controls (0106210): the foot bone
     // stays where the animation put it.
     let left_behind = run(
         dir,
         character,
         terrain,
-        Some(&heights),
-        FootControl::Off,
+        Planting::ByHand(&heights, FootControl::Off),
         frames,
     );
     let before = off
@@ -349,6 +372,21 @@ fn humanoid() -> Character {
 fn character_walks_on_a_slope_with_its_foot_bones_on_its_legs() {
     let Some(dir) = quaternius() else { return };
     check(&dir, "Character Walk, slope", &humanoid(), Terrain::Slope);
+}
+
+/// The walk on the slope planted with the rig `PlantHumanoidFeet` sets up
+/// from the bone names (legs ending at the shins' `_end` bones, the foot
+/// control bones found by themselves) and the bind pose.
+#[test]
+fn character_walks_on_a_slope_planted_with_the_one_call_rig() {
+    let Some(dir) = quaternius() else { return };
+    check_planted(
+        &dir,
+        "Character Walk, slope, one-call rig",
+        &humanoid(),
+        Terrain::Slope,
+        true,
+    );
 }
 
 #[test]
