@@ -3,8 +3,14 @@
 //! `../shared/assets` is there, the KayKit mannequin's walk (clips from a
 //! separate file, root turned 90 degrees) on the GDQuest mannequin.
 //!
+//! Baking: a `RetargetRecorder` records one loop of the walk as the target
+//! plays it; the baked clip then plays on a third copy of the target, on
+//! the right, through an ordinary `AnimationPlayer` (no retarget). B
+//! records and bakes again.
+//!
 //! `cargo run --example retarget --features demo`
-//! (`-- --screenshot out.png` renders 90 frames, saves a PNG and exits)
+//! (`-- --screenshot out.png --frames 240` renders 240 frames, saves a PNG
+//! and exits)
 
 #[path = "support/mod.rs"]
 mod support;
@@ -14,7 +20,7 @@ use bevy::prelude::*;
 use bevy::world_serialization::{WorldAssetRoot, WorldInstanceReady};
 use bevy_ik_rig::panel::IkPanelPlugin;
 use bevy_ik_rig::prelude::*;
-use bevy_ik_rig::retarget::{Retarget, RetargetState};
+use bevy_ik_rig::retarget::{Retarget, RetargetRecorder, RetargetState};
 use support::{
     ExampleSupportPlugin, OrbitCamera, StatusText, default_plugins, play_below,
     spawn_camera_and_lights, spawn_help, spawn_status_line,
@@ -75,9 +81,15 @@ fn main() {
             ExampleSupportPlugin,
         ))
         .add_systems(Startup, setup)
+        .init_resource::<Bake>()
         .add_systems(
             Update,
-            (start_when_ready, toggle_compensation, update_status),
+            (
+                start_when_ready,
+                toggle_compensation,
+                (record_one_loop, bake_when_recorded, play_baked_copy).chain(),
+                update_status,
+            ),
         )
         .run();
 }
@@ -87,6 +99,22 @@ fn main() {
 enum Role {
     Source,
     Target,
+    /// A copy of the target that plays the baked clip.
+    Baked,
+}
+
+/// Where baking is: the walk being played, then one loop recorded, then
+/// the baked clip playing on the copy.
+#[derive(Resource, Default)]
+struct Bake {
+    walk: Option<Handle<AnimationClip>>,
+    /// Frames since the source's walk started (the recorder is added once
+    /// the source's player samples it, so the loop closes on itself).
+    frames_playing: u32,
+    recording: bool,
+    /// The baked clip, its keys and length, until the copy plays it.
+    baked: Option<(Handle<AnimationClip>, usize, f32)>,
+    playing: bool,
 }
 
 /// Set by the scenes' ready observers.
@@ -103,15 +131,15 @@ fn setup(
     spawn_camera_and_lights(
         &mut commands,
         OrbitCamera {
-            focus: Vec3::new(0.0, 0.85, 0.0),
-            distance: 3.6,
+            focus: Vec3::new(0.7, 0.85, 0.0),
+            distance: 4.6,
             yaw: 0.5,
             pitch: -0.15,
         },
     );
     spawn_help(
         &mut commands,
-        "drag: orbit   wheel: zoom   C: raw transfer / full retarget   G: gizmos   P: panel",
+        "drag: orbit   wheel: zoom   C: raw transfer / full retarget   B: bake again   G: gizmos   P: panel",
     );
     spawn_status_line(&mut commands);
     commands.spawn((
@@ -122,18 +150,29 @@ fn setup(
         (Role::Source, &pair.source, -0.7),
         (Role::Target, &pair.target, 0.7),
     ] {
-        let scene = asset_server.load(GltfAssetLabel::Scene(0).from_asset(file.clone()));
-        commands
-            .spawn((
-                Name::new(file.clone()),
-                WorldAssetRoot(scene),
-                Transform::from_xyz(x, 0.0, 0.0),
-                role,
-            ))
-            .observe(|ready: On<WorldInstanceReady>, mut commands: Commands| {
-                commands.entity(ready.entity).insert(Ready);
-            });
+        spawn_character(&mut commands, &asset_server, role, file, x);
     }
+}
+
+/// Spawns `file`'s scene at `x`, marked `Ready` once it is in the world.
+fn spawn_character(
+    commands: &mut Commands,
+    asset_server: &AssetServer,
+    role: Role,
+    file: &str,
+    x: f32,
+) {
+    let scene = asset_server.load(GltfAssetLabel::Scene(0).from_asset(file.to_string()));
+    commands
+        .spawn((
+            Name::new(file.to_string()),
+            WorldAssetRoot(scene),
+            Transform::from_xyz(x, 0.0, 0.0),
+            role,
+        ))
+        .observe(|ready: On<WorldInstanceReady>, mut commands: Commands| {
+            commands.entity(ready.entity).insert(Ready);
+        });
 }
 
 /// What `start_when_ready` reads of the spawned scenes.
@@ -154,13 +193,17 @@ fn start_when_ready(
     pair: Res<Pair>,
     mut graphs: ResMut<Assets<AnimationGraph>>,
     mut scene: SceneQueries,
+    mut bake: ResMut<Bake>,
 ) {
     let SceneQueries {
         players,
         children,
         names,
     } = &mut scene;
-    if !started.is_empty() || holders.iter().count() < 2 {
+    let pair_ready = [Role::Source, Role::Target]
+        .iter()
+        .all(|role| holders.iter().any(|(_, r)| r == role));
+    if !started.is_empty() || !pair_ready {
         return;
     }
     let find = |role| {
@@ -175,6 +218,7 @@ fn start_when_ready(
     commands.entity(target).insert(Retarget::from(source));
     let walk =
         asset_server.load(GltfAssetLabel::Animation(pair.walk.1).from_asset(pair.walk.0.clone()));
+    bake.walk = Some(walk.clone());
     let Some(rig_name) = pair.rig_without_clips else {
         play_below(&mut commands, source, walk, &mut graphs, players, children);
         return;
@@ -200,6 +244,88 @@ fn start_when_ready(
     });
 }
 
+/// Once the source's walk has played a few frames (and its clip is in):
+/// records one loop of it on the target; B starts again.
+fn record_one_loop(
+    mut commands: Commands,
+    keys: Res<ButtonInput<KeyCode>>,
+    targets: Query<(Entity, &Role), With<Retarget>>,
+    clips: Res<Assets<AnimationClip>>,
+    mut bake: ResMut<Bake>,
+) {
+    let Some((target, _)) = targets.iter().find(|(_, role)| **role == Role::Target) else {
+        return;
+    };
+    let Some(walk) = bake.walk.as_ref().and_then(|walk| clips.get(walk)) else {
+        return;
+    };
+    let duration = walk.duration();
+    bake.frames_playing += 1;
+    if keys.just_pressed(KeyCode::KeyB) {
+        bake.recording = false;
+    }
+    if !bake.recording && bake.frames_playing > 3 {
+        commands
+            .entity(target)
+            .insert(RetargetRecorder::one_loop(duration));
+        bake.recording = true;
+    }
+}
+
+/// Bakes a finished recording into a clip.
+fn bake_when_recorded(
+    mut commands: Commands,
+    recorders: Query<(Entity, &RetargetRecorder)>,
+    mut clips: ResMut<Assets<AnimationClip>>,
+    mut bake: ResMut<Bake>,
+) {
+    for (target, recorder) in recorders.iter().filter(|(_, r)| r.is_finished()) {
+        commands.entity(target).remove::<RetargetRecorder>();
+        match recorder.bake() {
+            Ok(clip) => {
+                let seconds = clip.duration();
+                bake.baked = Some((clips.add(clip), recorder.len(), seconds));
+                bake.playing = false;
+            }
+            Err(why) => warn!("nothing to bake: {why}"),
+        }
+    }
+}
+
+/// Spawns the copy of the target the first time, and plays the baked clip
+/// on it once it is in the world.
+fn play_baked_copy(
+    mut commands: Commands,
+    characters: Query<(Entity, &Role, Has<Ready>)>,
+    asset_server: Res<AssetServer>,
+    pair: Res<Pair>,
+    mut graphs: ResMut<Assets<AnimationGraph>>,
+    mut scene: SceneQueries,
+    mut bake: ResMut<Bake>,
+) {
+    let Some((clip, _, _)) = bake.baked.clone() else {
+        return;
+    };
+    if bake.playing {
+        return;
+    }
+    let copy = characters
+        .iter()
+        .find(|(_, role, _)| **role == Role::Baked)
+        .map(|(copy, _, ready)| (copy, ready));
+    match copy {
+        None => spawn_character(&mut commands, &asset_server, Role::Baked, &pair.target, 2.1),
+        Some((copy, true)) => {
+            let SceneQueries {
+                players, children, ..
+            } = &mut scene;
+            play_below(&mut commands, copy, clip, &mut graphs, players, children);
+            bake.playing = true;
+        }
+        Some((_, false)) => {}
+    }
+}
+
 fn toggle_compensation(keys: Res<ButtonInput<KeyCode>>, mut retargets: Query<&mut Retarget>) {
     if keys.just_pressed(KeyCode::KeyC) {
         for mut retarget in &mut retargets {
@@ -210,6 +336,8 @@ fn toggle_compensation(keys: Res<ButtonInput<KeyCode>>, mut retargets: Query<&mu
 
 fn update_status(
     retargets: Query<(&Retarget, &RetargetState)>,
+    recorders: Query<&RetargetRecorder>,
+    bake: Res<Bake>,
     mut text: Query<&mut Text, With<StatusText>>,
 ) {
     let Ok(mut text) = text.single_mut() else {
@@ -227,4 +355,12 @@ fn update_status(
         ),
         Err(_) => "loading the characters ...".into(),
     };
+    let baking = match (recorders.single(), &bake.baked) {
+        (Ok(recorder), _) => format!("recording one loop: {} frames", recorder.len()),
+        (Err(_), Some((_, keys, seconds))) => format!(
+            "baked: {keys} keys over {seconds:.2} s, playing on the right (an AnimationPlayer, no retarget)"
+        ),
+        (Err(_), None) => String::new(),
+    };
+    text.0 = format!("{}\n{baking}", text.0);
 }
