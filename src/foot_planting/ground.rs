@@ -43,8 +43,9 @@ impl GroundHit {
 /// engine, a height map. A [`SystemParam`], so it can read any resource or
 /// query it needs.
 ///
-/// Plugging in a physics engine takes an impl like this (Avian's
-/// `SpatialQuery` shown; Rapier's `ReadRapierContext::cast_ray` is alike):
+/// Plugging in a physics engine takes an impl like this (for avian3d 0.7,
+/// the feature `avian` has it: `AvianGround`; Rapier's
+/// `ReadRapierContext::cast_ray` is alike):
 ///
 /// ```ignore
 /// #[derive(SystemParam)]

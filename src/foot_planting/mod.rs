@@ -6,7 +6,8 @@
 //! the animation's floor), name its pelvis and legs, add
 //! [`FootPlantingPlugin`] with a [`GroundQuery`]: `MeshGround` (Bevy's mesh
 //! ray cast against meshes marked `Ground`, feature `mesh_ground`, on by
-//! default) and [`HeightFieldGround`] (a height function) ship; a physics
+//! default), `AvianGround` (avian3d colliders, feature `avian`) and
+//! [`HeightFieldGround`] (a height function) ship; another physics
 //! engine's ray cast is a few lines, see [`GroundQuery`]. Each
 //! frame, after animation and before transform propagation:
 //!
@@ -23,12 +24,16 @@
 //!    [`FootPlanting::max_foot_tilt`]; a foot in swing (animated well above
 //!    the floor) keeps its animated height above the ground and its rotation.
 
+#[cfg(feature = "avian")]
+mod avian_ground;
 mod component;
 mod ground;
 mod plan;
 mod plugin;
 mod system;
 
+#[cfg(feature = "avian")]
+pub use avian_ground::{AvianGround, AvianGroundFilter};
 pub use component::{
     BoneRef, FootControl, FootLocking, FootPlanting, FootPlantingLeg, FootPlantingState, LegReport,
     LockState,

@@ -28,6 +28,8 @@ impl<G: GroundQuery> Plugin for FootPlantingPlugin<G> {
         add_problem_changes(app, |added| added.foot_planting = true);
         #[cfg(feature = "mesh_ground")]
         app.register_type::<super::ground::Ground>();
+        #[cfg(feature = "avian")]
+        app.register_type::<super::AvianGroundFilter>();
         app.register_type::<FootPlanting>()
             .register_type::<FootPlantingState>()
             .register_type::<HeightField>()

@@ -1,0 +1,105 @@
+//! [`AvianGround`]: foot planting on avian3d colliders (feature `avian`).
+
+use avian3d::prelude::{SpatialQuery, SpatialQueryFilter};
+use bevy::ecs::resource::Resource;
+use bevy::ecs::system::{Res, SystemParam};
+use bevy::math::{Dir3, Vec3};
+use bevy::prelude::{ReflectDefault, ReflectResource};
+use bevy::reflect::Reflect;
+
+use super::ground::{GroundHit, GroundQuery, SharedGround};
+
+/// Which colliders [`AvianGround`] stands feet on: avian's own
+/// [`SpatialQueryFilter`] (collision layers, excluded entities). Without
+/// this resource, every collider is ground.
+///
+/// ```
+/// # use avian3d::prelude::{LayerMask, SpatialQueryFilter};
+/// # use bevy_ik_rig::foot_planting::AvianGroundFilter;
+/// // Feet stand only on colliders in layer 1 (terrain), not on the
+/// // characters' own capsules in layer 2.
+/// let filter = AvianGroundFilter(SpatialQueryFilter::from_mask(LayerMask(0b01)));
+/// # assert_eq!(filter.0.mask, LayerMask(0b01));
+/// ```
+#[derive(Resource, Clone, Debug, Default, PartialEq, Reflect)]
+#[reflect(Resource, Default)]
+pub struct AvianGroundFilter(pub SpatialQueryFilter);
+
+/// The [`GroundQuery`] over avian3d's [`SpatialQuery`]: the ground is every
+/// collider the [`AvianGroundFilter`] lets through (a heightfield, a
+/// trimesh of the level, a moving platform's box), hit from above, found
+/// through avian's BVH rather than by walking triangles. Its rays are cast
+/// from every compute thread at once ([`GroundQuery::shared`]). A hit names
+/// its collider's entity, so a foot held on a moving platform rides it.
+/// Its normal is the collider's face normal: on a trimesh of a smooth
+/// shaded mesh, where `MeshGround` interpolates the vertex normals, the
+/// soles tilt by the facets.
+///
+/// The colliders are where avian last put them: in avian's step (in
+/// `FixedPostUpdate` by default), before foot planting runs in
+/// `PostUpdate`.
+///
+/// ```no_run
+/// # use bevy::prelude::*;
+/// # use bevy_ik_rig::prelude::*;
+/// use avian3d::prelude::PhysicsPlugins;
+/// use bevy_ik_rig::foot_planting::AvianGround;
+///
+/// App::new().add_plugins((
+///     DefaultPlugins,
+///     PhysicsPlugins::default(),
+///     IkPlugin,
+///     FootPlantingPlugin::<AvianGround>::default(),
+/// ));
+/// ```
+#[derive(SystemParam)]
+pub struct AvianGround<'w, 's> {
+    spatial: SpatialQuery<'w, 's>,
+    filter: Option<Res<'w, AvianGroundFilter>>,
+}
+
+impl SharedGround for AvianGround<'_, '_> {
+    fn cast_down(&self, origin: Vec3, up: Vec3, max_distance: f32) -> Option<GroundHit> {
+        let down = Dir3::new(-up).ok()?;
+        let filter = match &self.filter {
+            Some(filter) => &filter.0,
+            None => &SpatialQueryFilter::DEFAULT,
+        };
+        // Not solid: a ray that starts inside a collider (a foot sunk into
+        // a slope) finds its surface, not its own origin.
+        let cast = |from: Vec3| {
+            self.spatial
+                .cast_ray(from, down, max_distance, false, filter)
+        };
+        // Parry's heightfields let a ray straight down exactly along a grid
+        // line through (dimforge/rapier#165: a foot at x = 0.5 on 5 cm
+        // cells): a miss is tried once more a tenth of a millimetre aside.
+        let hit = cast(origin).or_else(|| {
+            let (a, b) = up.any_orthonormal_pair();
+            let aside = (a + b) * (1e-4 + 1e-6 * origin.abs().max_element());
+            cast(origin + aside)
+        })?;
+        // Ground is hit from above: a back face still counts, facing up.
+        let normal = if hit.normal.dot(up) < 0.0 {
+            -hit.normal
+        } else {
+            hit.normal
+        };
+        Some(GroundHit::new(origin + *down * hit.distance, normal).on(hit.entity))
+    }
+}
+
+impl GroundQuery for AvianGround<'static, 'static> {
+    fn cast_down(
+        ground: &mut AvianGround<'_, '_>,
+        origin: Vec3,
+        up: Vec3,
+        max_distance: f32,
+    ) -> Option<GroundHit> {
+        SharedGround::cast_down(&*ground, origin, up, max_distance)
+    }
+
+    fn shared<'a>(ground: &'a AvianGround<'_, '_>) -> Option<&'a dyn SharedGround> {
+        Some(ground)
+    }
+}
