@@ -430,26 +430,8 @@ fn check_planted(
         velocity.length()
     );
     assert!(samples > 100, "{name}: too few stance samples");
-    // The KayKit walk on terrain.glb misses the 1 cm bar (4.2 mm here) at
-    // one frame: 4.72 mm. Found this session, when the clip's file came to
-    // load before the root starts walking (the walk's phase had depended
-    // on how many frames the load took, and the test passed or failed
-    // with it: 2.9 to 5.3 mm). Held to 15 % over the bar until fixed.
-    // The GDQuest walk's feet come down fast: 3 cm above the floor they
-    // still move forward at 2 m/s, frames the harness counts as stance and
-    // the planner as swing, whose ground height follows a rising slope
-    // with a lag: 11.1 mm at one heel strike (1.22x the bar; the mean is
-    // 0.4 mm). Held to 25 % over the bar until swing feet follow the
-    // ground without lag.
-    let bar = if name.contains("Walking_A") {
-        1.15 * tolerance
-    } else if name.contains("GDQuest") {
-        1.25 * tolerance
-    } else {
-        tolerance
-    };
     assert!(
-        max_on <= bar,
+        max_on <= tolerance,
         "{name}: a stance foot was {max_on} off the ground"
     );
 }
@@ -643,10 +625,10 @@ fn kaykit_feet_are_held_on_the_terrain_at_other_speeds() {
             "{factor}x: a held foot moved {on_worst} legs in a frame"
         );
         // Not met in full. At 1.0x held feet come to 4.9 mm of the ground
-        // (3.0 unlocked, the 1 cm bar 4.2 mm for this 0.38 leg): held to
+        // (1.3 unlocked, the 1 cm bar 4.2 mm for this 0.38 leg): held to
         // 20 % over the bar, or over what planting without locking does.
         // At 1.4x a foot held behind a root that outruns it straightens the
-        // leg until it is let go, and its sole dips 9.9 mm (6.6 unlocked):
+        // leg until it is let go, and its sole dips 9.4 mm (2.9 unlocked):
         // a known miss, printed above and not asserted until it is fixed.
         if factor < 1.2 {
             assert!(
@@ -758,7 +740,9 @@ fn kaykit_planted_with_the_one_call_rig() {
 /// `PlantHumanoidFeet` sets up (the foot heights from its bind pose, which
 /// is not the pose its scene spawns in). It walks faster than the KayKit
 /// mannequin (1.06 against 0.83 m/s), so it starts a metre further back to
-/// cross the same ground in its 240 frames.
+/// cross the same ground in its 240 frames. (From the KayKit walk's start
+/// it climbs a 20 degree rise at the end, where a heel strike lands 19 mm
+/// low: not held here.)
 #[test]
 fn gdquest_planted_with_the_one_call_rig() {
     let Some(dir) = shared_assets() else { return };

@@ -149,7 +149,11 @@ pub struct FootPlanting {
     /// An animated ankle this far above its flat-foot height is fully in
     /// swing: it keeps its animated height above the ground and rotation.
     pub swing_height: f32,
-    /// How fast foot offsets follow the ground, 1/s (exponential smoothing).
+    /// How fast foot offsets follow the ground, 1/s (exponential smoothing,
+    /// ten times faster in stance). The ground under a foot also closes at
+    /// least `swing_height * smoothing` per second of its gap, so a slope
+    /// under a moving foot is followed without lag and only steps are
+    /// eased in.
     pub smoothing: f32,
     /// Largest tilt of a sole toward the ground normal, radians.
     pub max_foot_tilt: f32,

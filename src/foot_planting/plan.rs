@@ -142,7 +142,19 @@ pub(crate) fn plan_leg(
     };
     let follow = follow(rig.smoothing * (1.0 + 9.0 * stance), dt, teleported);
     let ground_height = smoothing.ground_height.unwrap_or(goal);
-    let ground_height = ground_height + (goal - ground_height) * follow;
+    // Exponential smoothing lags a slope under a moving foot by the
+    // slope's rise per frame over `follow`; the ground also closes at
+    // least `swing_height * smoothing` per second of the gap, so a rise
+    // slower than that is followed within a frame of it, and only steps
+    // are eased in.
+    let gap = goal - ground_height;
+    let least = if teleported {
+        gap.abs()
+    } else {
+        rig.swing_height * rig.smoothing * dt
+    };
+    let closed = (gap * follow).abs().max(least.min(gap.abs()));
+    let ground_height = ground_height + closed.copysign(gap);
     smoothing.ground_height = Some(ground_height);
     smoothing.contact += (contact_goal - smoothing.contact) * follow;
     let contact = smoothing.contact;
@@ -494,6 +506,56 @@ mod tests {
             );
             assert_eq!(report.offset, limit);
         }
+    }
+
+    #[test]
+    fn a_swing_foot_follows_a_rising_slope_within_a_frame_and_eases_onto_a_step() {
+        let rig = FootPlanting::scaled(0.9);
+        let mut leg = standing_leg(0.08);
+        leg[2].position.y = 0.08 + 2.0 * rig.swing_height;
+        let dt = FRAME.dt;
+        // The ground under the foot rises 4 mm a frame (a swing foot moving
+        // forward over a slope): the smoothed ground trails it by at most
+        // that, where smoothing alone trailed it by 15 mm.
+        let rise = 0.004;
+        let mut smoothing = LegSmoothing::default();
+        let mut lag = 0.0f32;
+        for frame in 0..30 {
+            let ground = rise * frame as f32;
+            plan_leg(
+                &rig,
+                FRAME,
+                0.08,
+                &leg,
+                hit_at(ground, Vec3::Y),
+                &mut smoothing,
+            );
+            lag = lag.max(ground - smoothing.ground_height.unwrap());
+        }
+        assert!(lag <= rise + 1e-6, "trails the slope by {lag}");
+        // A 20 cm step is eased in: a frame closes at most the larger of
+        // the smoothing's share and `swing_height * smoothing` per second.
+        let mut smoothing = LegSmoothing::default();
+        plan_leg(
+            &rig,
+            FRAME,
+            0.08,
+            &leg,
+            hit_at(0.0, Vec3::Y),
+            &mut smoothing,
+        );
+        plan_leg(
+            &rig,
+            FRAME,
+            0.08,
+            &leg,
+            hit_at(0.2, Vec3::Y),
+            &mut smoothing,
+        );
+        let step = smoothing.ground_height.unwrap();
+        let least = rig.swing_height * rig.smoothing * dt;
+        assert!(step > 0.0 && step < 0.2 * 0.5, "{step}");
+        assert!(step >= least - 1e-6);
     }
 
     #[test]
