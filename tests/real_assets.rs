@@ -830,6 +830,55 @@ fn gdquest_hand_reaches_with_a_chain_given_by_name() {
     );
 }
 
+/// `ChainsByName` on the KayKit mannequin (the chain on `wrist.r`, the end
+/// of the arm's two long bones: its `hand.r` hangs below a wrist bone) and
+/// on Quaternius' `Character.glb` (`Hand.R`, under an x100 armature): each
+/// hand reaches a point at 80 % of its arm's reach, down and forward.
+#[test]
+fn kaykit_and_quaternius_hands_reach_with_chains_given_by_name() {
+    let Some(dir) = shared_assets() else { return };
+    for (file, end, upper) in [
+        ("kaykit_mannequin/mannequin.glb", "wrist.r", "upperarm.r"),
+        ("quaternius/Character.glb", "Hand.R", "UpperArm.R"),
+    ] {
+        let mut app = gltf_app(&dir, |_| {});
+        let (root, _) = spawn_gltf_scene(&mut app, file);
+        app.update();
+        let [end_bone, shoulder] =
+            [end, upper].map(|name| find_named(&mut app, root, name).unwrap());
+        let elbow = app.world().get::<ChildOf>(end_bone).unwrap().parent();
+        let at = |app: &App, entity| global_translation(app, entity);
+        let reach = at(&app, shoulder).distance(at(&app, elbow))
+            + at(&app, elbow).distance(at(&app, end_bone));
+        let target = at(&app, shoulder) + Vec3::new(-0.3, -0.8, 0.5).normalize() * 0.8 * reach;
+        app.world_mut()
+            .entity_mut(root)
+            .insert(ChainsByName::default().with(
+                end,
+                TwoBoneIk {
+                    target: IkTarget::Position(target),
+                    pole: Some(IkPole::Local(Vec3::NEG_Z)),
+                    ..default()
+                },
+            ));
+        for _ in 0..3 {
+            app.update();
+        }
+        let state = app
+            .world()
+            .get::<IkChainState>(end_bone)
+            .expect("the chain is on");
+        let reached = at(&app, end_bone).distance(target);
+        println!(
+            "{file}: {end} by name reaches within {:.3} mm (arm reach {reach:.3}; error() {:.3} mm)",
+            reached * 1e3,
+            state.error() * 1e3
+        );
+        assert_eq!(state.problem(), None, "{file}");
+        assert!(reached < 1e-3, "{file}: {reached}");
+    }
+}
+
 /// The mistakes of the first hour on the KayKit mannequin: a `TwoBoneIk` on
 /// the hips climbs out of the skeleton and is refused (it would turn the
 /// whole character); one on `hand.r`, whose wrist sits between it and the
