@@ -3,7 +3,10 @@
 //! down (foot locking; try the root at 0.6x or 1.4x the clip's speed).
 //!
 //! `cargo run --example foot_planting --features demo`
-//! (`-- --screenshot out.png` renders 90 frames, saves a PNG and exits)
+//! (`-- --screenshot out.png` renders 90 frames, saves a PNG and exits).
+//! With `--features demo,avian` and `-- --avian`, the feet stand on an
+//! avian3d heightfield collider of the same terrain (`AvianGround`)
+//! instead of the height function (`HeightFieldGround`).
 
 #[path = "support/mod.rs"]
 mod support;
@@ -30,18 +33,70 @@ use support::{
 const CIRCUIT: f32 = 4.0;
 
 fn main() {
-    App::new()
-        .add_plugins((
-            default_plugins("bevy_ik_rig: foot planting"),
-            IkPlugin,
-            FootPlantingPlugin::<HeightFieldGround>::default(),
-            IkPanelPlugin,
-            ExampleSupportPlugin,
-        ))
-        .insert_resource(HeightField::new(terrain_height))
+    let mut app = App::new();
+    app.add_plugins((
+        default_plugins("bevy_ik_rig: foot planting"),
+        IkPlugin,
+        IkPanelPlugin,
+        ExampleSupportPlugin,
+    ));
+    let avian = support::ExampleArgs::from_env()
+        .flags
+        .iter()
+        .any(|flag| flag == "--avian");
+    let ground = if avian && stand_on_avian(&mut app) {
+        GroundKind("avian heightfield collider (AvianGround)")
+    } else {
+        app.add_plugins(FootPlantingPlugin::<HeightFieldGround>::default());
+        GroundKind("height function (HeightFieldGround)")
+    };
+    // The walker's height follows the height function either way.
+    app.insert_resource(HeightField::new(terrain_height))
+        .insert_resource(ground)
         .add_systems(Startup, setup)
         .add_systems(Update, (walk_the_circuit, toggle_ik, update_status))
         .run();
+}
+
+/// What the feet stand on, for the status line.
+#[derive(Resource)]
+struct GroundKind(&'static str);
+
+/// Feet on avian3d: its physics, `AvianGround`, and a heightfield collider
+/// of the terrain (the mesh's grid, 4 cm cells).
+#[cfg(feature = "avian")]
+fn stand_on_avian(app: &mut App) -> bool {
+    use avian3d::prelude::{Collider, PhysicsPlugins, RigidBody};
+    app.add_plugins((
+        PhysicsPlugins::default(),
+        FootPlantingPlugin::<bevy_ik_rig::foot_planting::AvianGround>::default(),
+    ))
+    .add_systems(Startup, |mut commands: Commands| {
+        let (size, cells) = (16.0, 400);
+        let at = |index: usize| -0.5 * size + size * index as f32 / cells as f32;
+        // Rows along X, columns along Z.
+        let heights = (0..=cells)
+            .map(|row| {
+                (0..=cells)
+                    .map(|column| terrain_height(Vec2::new(at(row), at(column))))
+                    .collect()
+            })
+            .collect();
+        commands.spawn((
+            Name::new("terrain collider"),
+            RigidBody::Static,
+            Collider::heightfield(heights, Vec3::new(size, 1.0, size)),
+        ));
+    });
+    true
+}
+
+#[cfg(not(feature = "avian"))]
+fn stand_on_avian(_app: &mut App) -> bool {
+    eprintln!(
+        "--avian needs the avian feature: cargo run --example foot_planting --features demo,avian -- --avian; standing on the height function"
+    );
+    false
 }
 
 /// Height of the arena: the circuit climbs five 12 cm steps, crosses a
@@ -193,6 +248,7 @@ fn toggle_ik(keys: Res<ButtonInput<KeyCode>>, mut rigs: Query<&mut FootPlanting>
 
 fn update_status(
     rigs: Query<(&FootPlanting, &FootPlantingState)>,
+    ground: Res<GroundKind>,
     mut text: Query<&mut Text, With<StatusText>>,
 ) {
     let Ok(mut text) = text.single_mut() else {
@@ -217,12 +273,13 @@ fn update_status(
         })
         .collect();
     text.0 = format!(
-        "foot planting {}   pelvis {:+.3} m   foot offsets {} m   locking {}: {}",
+        "foot planting {}   pelvis {:+.3} m   foot offsets {} m   locking {}: {}\nground: {}",
         if rig.enabled { "ON" } else { "OFF" },
         state.pelvis_offset(),
         offsets.join(" "),
         if rig.locking.enabled { "ON" } else { "OFF" },
-        locks.join(", ")
+        locks.join(", "),
+        ground.0
     );
 }
 
