@@ -72,16 +72,8 @@ fn stand_on_avian(app: &mut App) -> bool {
         FootPlantingPlugin::<bevy_ik_rig::foot_planting::AvianGround>::default(),
     ))
     .add_systems(Startup, |mut commands: Commands| {
-        let (size, cells) = (16.0, 400);
-        let at = |index: usize| -0.5 * size + size * index as f32 / cells as f32;
-        // Rows along X, columns along Z.
-        let heights = (0..=cells)
-            .map(|row| {
-                (0..=cells)
-                    .map(|column| terrain_height(Vec2::new(at(row), at(column))))
-                    .collect()
-            })
-            .collect();
+        let size = 16.0;
+        let heights = HeightField::new(terrain_height).grid(size, 400);
         commands.spawn((
             Name::new("terrain collider"),
             RigidBody::Static,

@@ -28,15 +28,7 @@ const HILLS_START: Vec3 = Vec3::new(0.4, 0.0, -2.0);
 /// `hills` as an avian heightfield collider, `size` metres square centred
 /// on the origin, `cells` cells a side.
 fn hills_collider(size: f32, cells: usize) -> Collider {
-    let at = |index: usize| -0.5 * size + size * index as f32 / cells as f32;
-    // Rows run along X, columns along Z.
-    let heights = (0..=cells)
-        .map(|row| {
-            (0..=cells)
-                .map(|column| hills(Vec2::new(at(row), at(column))))
-                .collect()
-        })
-        .collect();
+    let heights = HeightField::new(hills).grid(size, cells);
     Collider::heightfield(heights, Vec3::new(size, 1.0, size))
 }
 

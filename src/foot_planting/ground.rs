@@ -132,6 +132,30 @@ impl HeightField {
         (self.height)(Vec2::new(x, z))
     }
 
+    /// The heights on a square grid `size` wide about the origin, `cells`
+    /// cells a side: `heights[i][j]` at `x = -size / 2 + size * i / cells`,
+    /// `z` likewise by `j`. Rows run along X, as a physics engine's
+    /// heightfield takes them (avian3d's
+    /// `Collider::heightfield(heights, Vec3::new(size, 1.0, size))`).
+    ///
+    /// ```
+    /// # use bevy_ik_rig::foot_planting::HeightField;
+    /// let slope = HeightField::new(|p| 0.1 * p.x);
+    /// let heights = slope.grid(2.0, 4);
+    /// assert_eq!((heights.len(), heights[0].len()), (5, 5));
+    /// assert_eq!(heights[4][0], 0.1);
+    /// ```
+    pub fn grid(&self, size: f32, cells: usize) -> Vec<Vec<f32>> {
+        let at = |index: usize| -0.5 * size + size * index as f32 / cells.max(1) as f32;
+        (0..=cells)
+            .map(|row| {
+                (0..=cells)
+                    .map(|column| self.height(at(row), at(column)))
+                    .collect()
+            })
+            .collect()
+    }
+
     /// The ground's unit normal at `(x, z)`, by central differences; `Y`
     /// where the height is not finite.
     pub fn normal(&self, x: f32, z: f32) -> Vec3 {
