@@ -107,7 +107,6 @@ enum Role {
 /// the baked clip playing on the copy.
 #[derive(Resource, Default)]
 struct Bake {
-    walk: Option<Handle<AnimationClip>>,
     /// Frames since the source's walk started (the recorder is added once
     /// the source's player samples it, so the loop closes on itself).
     frames_playing: u32,
@@ -193,7 +192,6 @@ fn start_when_ready(
     pair: Res<Pair>,
     mut graphs: ResMut<Assets<AnimationGraph>>,
     mut scene: SceneQueries,
-    mut bake: ResMut<Bake>,
 ) {
     let SceneQueries {
         players,
@@ -218,7 +216,6 @@ fn start_when_ready(
     commands.entity(target).insert(Retarget::from(source));
     let walk =
         asset_server.load(GltfAssetLabel::Animation(pair.walk.1).from_asset(pair.walk.0.clone()));
-    bake.walk = Some(walk.clone());
     let Some(rig_name) = pair.rig_without_clips else {
         play_below(&mut commands, source, walk, &mut graphs, players, children);
         return;
@@ -250,13 +247,16 @@ fn record_one_loop(
     mut commands: Commands,
     keys: Res<ButtonInput<KeyCode>>,
     targets: Query<(Entity, &Role), With<Retarget>>,
-    clips: Res<Assets<AnimationClip>>,
+    (asset_server, pair, clips): (Res<AssetServer>, Res<Pair>, Res<Assets<AnimationClip>>),
     mut bake: ResMut<Bake>,
 ) {
     let Some((target, _)) = targets.iter().find(|(_, role)| **role == Role::Target) else {
         return;
     };
-    let Some(walk) = bake.walk.as_ref().and_then(|walk| clips.get(walk)) else {
+    // The source's walk (loading it again gives the same handle).
+    let walk =
+        asset_server.load(GltfAssetLabel::Animation(pair.walk.1).from_asset(pair.walk.0.clone()));
+    let Some(walk) = clips.get(&walk) else {
         return;
     };
     let duration = walk.duration();

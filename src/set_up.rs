@@ -340,8 +340,10 @@ impl Skins<'_, '_> {
             };
             let frame = [mesh_pose.affine, root_pose.affine]
                 .into_iter()
-                .filter(|frame| distance(*frame).is_finite())
-                .min_by(|a, b| distance(*a).total_cmp(&distance(*b)));
+                .map(|frame| (frame, distance(frame)))
+                .filter(|(_, distance)| distance.is_finite())
+                .min_by(|a, b| a.1.total_cmp(&b.1))
+                .map(|(frame, _)| frame);
             let Some(frame) = frame else {
                 continue;
             };

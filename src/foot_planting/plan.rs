@@ -147,12 +147,9 @@ pub(crate) fn plan_leg(
     // least `swing_height * smoothing` per second of the gap, so a rise
     // slower than that is followed within a frame of it, and only steps
     // are eased in.
+    // (After a teleport `follow` is 1: the whole gap.)
     let gap = goal - ground_height;
-    let least = if teleported {
-        gap.abs()
-    } else {
-        rig.swing_height * rig.smoothing * dt
-    };
+    let least = rig.swing_height * rig.smoothing * dt;
     let closed = (gap * follow).abs().max(least.min(gap.abs()));
     let ground_height = ground_height + closed.copysign(gap);
     smoothing.ground_height = Some(ground_height);
