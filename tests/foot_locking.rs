@@ -362,6 +362,68 @@ impl GroundQuery for PlatformGround<'static, 'static> {
     }
 }
 
+/// The mannequin walking (at its clip's speed) along the +Z of a deck
+/// posed `deck_at(t)` for 360 frames, held feet locked: how far held feet
+/// slide over the deck (in the deck's frame, across it), legs per second,
+/// the worst frame in legs, and the held foot-frames counted. The ground
+/// names the deck's entity when `names_entity`.
+fn walk_on_a_deck(names_entity: bool, deck_at: impl Fn(f32) -> Transform) -> (f32, f32, usize) {
+    let spec = MannequinSpec::standard();
+    let leg = spec.leg_length();
+    let speed = spec.walk_speed();
+    let mut app = headless_app_with(|app| {
+        app.insert_resource(PlatformHitsName(names_entity))
+            .init_resource::<DeckHeight>()
+            .add_plugins(FootPlantingPlugin::<PlatformGround>::default());
+    });
+    let deck = app.world_mut().spawn((Platform, Transform::default())).id();
+    let mannequin = mannequin_playing(&mut app, &spec, Transform::default(), spec.sample_walk(48));
+    let mut rig = spec.foot_planting();
+    rig.locking = FootLocking::on(leg);
+    // The deck carries the character far in a frame's teleport terms: the
+    // rig must not take its ride for a teleport.
+    rig.teleport_distance = 10.0 * leg;
+    app.world_mut().entity_mut(mannequin.root).insert(rig);
+    let feet = [Bone::FootL, Bone::FootR].map(|bone| mannequin.get(bone));
+    let dt = FRAME.as_secs_f32();
+    let mut last: [Option<(Vec3, LockState)>; 2] = [None, None];
+    let (mut slid, mut held_frames, mut worst) = (0.0f32, 0usize, 0.0f32);
+    for frame in 0..360 {
+        let t = frame as f32 * dt;
+        let deck_now = deck_at(t);
+        app.world_mut().resource_mut::<DeckHeight>().0 = deck_now.translation.y;
+        *app.world_mut().get_mut::<Transform>(deck).unwrap() = deck_now;
+        *app.world_mut()
+            .get_mut::<Transform>(mannequin.root)
+            .unwrap() = deck_now * Transform::from_translation(Vec3::Z * speed * t);
+        app.update();
+        let state = app
+            .world()
+            .get::<FootPlantingState>(mannequin.root)
+            .unwrap();
+        assert_eq!(state.problem(), None);
+        let locks: Vec<LockState> = state.legs().iter().map(|leg| leg.lock).collect();
+        let to_deck = deck_now.compute_affine().inverse();
+        for side in 0..2 {
+            // Where the foot is on the deck, in the deck's frame.
+            let on_deck = to_deck.transform_point3(global_translation(&app, feet[side]));
+            if frame >= 60
+                && let Some((before, lock_before)) = last[side]
+                && lock_before == LockState::Held
+                && locks[side] == LockState::Held
+            {
+                let across = (on_deck - before).with_y(0.0).length();
+                slid += across;
+                held_frames += 1;
+                worst = worst.max(across / leg);
+            }
+            last[side] = Some((on_deck, locks[side]));
+        }
+    }
+    let seconds = held_frames as f32 * dt;
+    (slid / leg / seconds.max(dt), worst, held_frames)
+}
+
 /// The mannequin walks (at its clip's speed) across a platform that drifts
 /// sideways at 1 m/s and bobs: a held foot on the platform's entity moves
 /// with the deck (how far it slides over the deck, legs per second), one
@@ -369,68 +431,9 @@ impl GroundQuery for PlatformGround<'static, 'static> {
 /// deck until it is let go.
 #[test]
 fn held_feet_ride_a_moving_platform() {
-    let spec = MannequinSpec::standard();
-    let leg = spec.leg_length();
-    let speed = spec.walk_speed();
-    let deck_at = |t: f32| Vec3::new(1.0 * t, 0.05 * (1.5 * t).sin(), 0.0);
-    let run_on_deck = |names_entity: bool| {
-        let mut app = headless_app_with(|app| {
-            app.insert_resource(PlatformHitsName(names_entity))
-                .init_resource::<DeckHeight>()
-                .add_plugins(FootPlantingPlugin::<PlatformGround>::default());
-        });
-        let deck = app.world_mut().spawn((Platform, Transform::default())).id();
-        let mannequin =
-            mannequin_playing(&mut app, &spec, Transform::default(), spec.sample_walk(48));
-        let mut rig = spec.foot_planting();
-        rig.locking = FootLocking::on(leg);
-        // The deck carries the character far in a frame's teleport terms:
-        // the rig must not take its ride for a teleport.
-        rig.teleport_distance = 10.0 * leg;
-        app.world_mut().entity_mut(mannequin.root).insert(rig);
-        let feet = [Bone::FootL, Bone::FootR].map(|bone| mannequin.get(bone));
-        let dt = FRAME.as_secs_f32();
-        let mut last: [Option<(Vec3, LockState)>; 2] = [None, None];
-        let (mut slid, mut held_frames, mut worst) = (0.0f32, 0usize, 0.0f32);
-        for frame in 0..360 {
-            let t = frame as f32 * dt;
-            let deck_now = deck_at(t);
-            app.world_mut()
-                .get_mut::<Transform>(deck)
-                .unwrap()
-                .translation = deck_now;
-            app.world_mut()
-                .get_mut::<Transform>(mannequin.root)
-                .unwrap()
-                .translation = deck_now + Vec3::Z * speed * t;
-            app.update();
-            let state = app
-                .world()
-                .get::<FootPlantingState>(mannequin.root)
-                .unwrap();
-            assert_eq!(state.problem(), None);
-            let locks: Vec<LockState> = state.legs().iter().map(|leg| leg.lock).collect();
-            for side in 0..2 {
-                // Where the foot is on the deck.
-                let on_deck = global_translation(&app, feet[side]) - deck_now;
-                if frame >= 60
-                    && let Some((before, lock_before)) = last[side]
-                    && lock_before == LockState::Held
-                    && locks[side] == LockState::Held
-                {
-                    let across = Vec2::new(on_deck.x - before.x, on_deck.z - before.z).length();
-                    slid += across;
-                    held_frames += 1;
-                    worst = worst.max(across / leg);
-                }
-                last[side] = Some((on_deck, locks[side]));
-            }
-        }
-        let seconds = held_frames as f32 * dt;
-        (slid / leg / seconds.max(dt), worst, held_frames)
-    };
-    let (riding, riding_worst, riding_frames) = run_on_deck(true);
-    let (fixed, fixed_worst, fixed_frames) = run_on_deck(false);
+    let deck_at = |t: f32| Transform::from_xyz(1.0 * t, 0.05 * (1.5 * t).sin(), 0.0);
+    let (riding, riding_worst, riding_frames) = walk_on_a_deck(true, deck_at);
+    let (fixed, fixed_worst, fixed_frames) = walk_on_a_deck(false, deck_at);
     println!(
         "moving platform (1 m/s sideways, bobbing 5 cm): held feet slide over the deck {riding:.5} legs/s (worst frame {riding_worst:.5} legs, {riding_frames} held foot-frames) on the platform's entity; {fixed:.3} legs/s (worst {fixed_worst:.4}, {fixed_frames} held foot-frames) held in the world"
     );
@@ -441,6 +444,41 @@ fn held_feet_ride_a_moving_platform() {
     assert!(
         riding <= 0.02,
         "held feet slide over the deck {riding} legs/s"
+    );
+    assert!(
+        riding_worst <= 0.002,
+        "a held foot moved {riding_worst} legs"
+    );
+    assert!(fixed > 10.0 * riding.max(1e-3), "{fixed} against {riding}");
+}
+
+/// A turntable: the deck turns 30 degrees a second about its centre (and
+/// bobs) while the mannequin walks out from the centre along the deck's
+/// +Z, turning with it. A held foot on the deck's entity turns and moves
+/// with the deck, however fast the deck under it sweeps through the world
+/// (2 m/s at the edge of this walk).
+#[test]
+fn held_feet_ride_a_turning_platform() {
+    let deck_at = |t: f32| {
+        Transform::from_xyz(0.0, 0.05 * (1.5 * t).sin(), 0.0)
+            .with_rotation(Quat::from_rotation_y(30f32.to_radians() * t))
+    };
+    let (riding, riding_worst, riding_frames) = walk_on_a_deck(true, deck_at);
+    let (fixed, fixed_worst, fixed_frames) = walk_on_a_deck(false, deck_at);
+    println!(
+        "turning platform (30 deg/s, bobbing 5 cm): held feet slide over the deck {riding:.5} legs/s (worst frame {riding_worst:.5} legs, {riding_frames} held foot-frames) on the platform's entity; {fixed:.3} legs/s (worst {fixed_worst:.4}, {fixed_frames} held foot-frames) held in the world"
+    );
+    assert!(
+        riding_frames > 100,
+        "feet held on the deck only {riding_frames} frames"
+    );
+    assert!(
+        riding <= 0.02,
+        "held feet slide over the deck {riding} legs/s"
+    );
+    assert!(
+        riding_worst <= 0.002,
+        "a held foot moved {riding_worst} legs"
     );
     assert!(fixed > 10.0 * riding.max(1e-3), "{fixed} against {riding}");
 }

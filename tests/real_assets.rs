@@ -565,24 +565,38 @@ fn kaykit_walk_on_terrain() -> Character {
     }
 }
 
-/// Issue 17's harness: the KayKit walk on `terrain.glb`, the root moved at
-/// 0.6x, 1.0x and 1.4x the clip's walking speed. Held feet (locking on)
+/// What [`feet_held_at_speeds`] measured at one speed.
+struct HeldRun {
+    factor: f32,
+    /// The worst stance sole off the ground, locking on and off.
+    max_contact: f32,
+    max_contact_off: f32,
+    /// The 1 cm bar at 1.8 m scale for this leg.
+    tolerance: f32,
+}
+
+/// Issue 17's harness: `character` walking on `terrain.glb` for `frames`
+/// frames, the root moved at each of `factors` times the clip's walking
+/// speed (measured from its stance feet in place). Held feet (locking on)
 /// must not slide: at most 0.02 leg lengths per second on average and
-/// 0.002 in any frame; the soles stay within 1 cm (at 1.8 m scale) of the
-/// ground.
-#[test]
-fn kaykit_feet_are_held_on_the_terrain_at_other_speeds() {
-    let Some(dir) = shared_assets() else { return };
-    let character = kaykit_walk_on_terrain();
-    let frames = 200;
+/// 0.002 in any frame, and be held for at least `min_held` frames; the
+/// soles' contact is returned for the caller's bar.
+fn feet_held_at_speeds(
+    dir: &std::path::Path,
+    name: &str,
+    character: &Character,
+    frames: usize,
+    factors: &[f32],
+    min_held: usize,
+) -> Vec<HeldRun> {
     let runner = |foot_heights: Option<&[f32]>,
                   plant: bool,
                   reference: Option<&Trace>,
                   velocity: Vec3,
                   locking: bool| {
         run::<MeshGround>(
-            &dir,
-            &character,
+            dir,
+            character,
             RunOptions {
                 ground: None,
                 foot_heights,
@@ -600,7 +614,8 @@ fn kaykit_feet_are_held_on_the_terrain_at_other_speeds() {
     let foot_heights = lowest(&in_place, character.legs.len());
     let walking = walking_velocity(&in_place, &foot_heights, threshold);
     let tolerance = 0.01 * leg_length / 0.9;
-    for factor in [0.6, 1.0, 1.4] {
+    let mut runs = Vec::new();
+    for &factor in factors {
         let velocity = walking * factor;
         let (animated, _) = runner(Some(&foot_heights), false, None, velocity, false);
         let (off, _) = runner(Some(&foot_heights), true, Some(&animated), velocity, false);
@@ -611,31 +626,120 @@ fn kaykit_feet_are_held_on_the_terrain_at_other_speeds() {
         let (_, _, max_contact_off) = contact(&animated, &off, &foot_heights, threshold);
         let (_, _, max_contact) = contact(&animated, &on, &foot_heights, threshold);
         println!(
-            "KayKit walk at {factor}x on terrain.glb: stance feet slide {off_speed:.3} legs/s (worst frame {off_worst:.4}) with locking off; held feet {on_speed:.5} legs/s (worst frame {on_worst:.5}) over {held} held frames, sole within {max_contact:.4} (off: {max_contact_off:.4}; tolerance {tolerance:.4})"
+            "{name} at {factor}x ({:.3}/s) on terrain.glb: stance feet slide {off_speed:.3} legs/s (worst frame {off_worst:.4}) with locking off; held feet {on_speed:.5} legs/s (worst frame {on_worst:.5}) over {held} held frames, sole within {max_contact:.4} (off: {max_contact_off:.4}; tolerance {tolerance:.4}, leg {leg_length:.3})",
+            velocity.length()
         );
-        // Held from touch-down until the heel lifts: KayKit's heel-to-toe
-        // roll leaves a short stance by height.
-        assert!(held > 30, "{factor}x: only {held} held frames");
+        assert!(
+            held >= min_held,
+            "{name} {factor}x: only {held} held frames"
+        );
         assert!(
             on_speed <= 0.02,
-            "{factor}x: held feet slide {on_speed} legs/s"
+            "{name} {factor}x: held feet slide {on_speed} legs/s"
         );
         assert!(
             on_worst <= 0.002,
-            "{factor}x: a held foot moved {on_worst} legs in a frame"
+            "{name} {factor}x: a held foot moved {on_worst} legs in a frame"
         );
+        runs.push(HeldRun {
+            factor,
+            max_contact,
+            max_contact_off,
+            tolerance,
+        });
+    }
+    runs
+}
+
+/// The KayKit walk on `terrain.glb` at 0.6x, 1.0x and 1.4x the clip's
+/// walking speed: held feet do not slide; the soles stay within 1 cm (at
+/// 1.8 m scale) of the ground where that is met.
+#[test]
+fn kaykit_feet_are_held_on_the_terrain_at_other_speeds() {
+    let Some(dir) = shared_assets() else { return };
+    // Held from touch-down until the heel lifts: KayKit's heel-to-toe roll
+    // leaves a short stance by height.
+    let runs = feet_held_at_speeds(
+        &dir,
+        "KayKit walk",
+        &kaykit_walk_on_terrain(),
+        200,
+        &[0.6, 1.0, 1.4],
+        31,
+    );
+    for run in runs {
         // Not met in full. At 1.0x held feet come to 4.9 mm of the ground
         // (1.3 unlocked, the 1 cm bar 4.2 mm for this 0.38 leg): held to
         // 20 % over the bar, or over what planting without locking does.
         // At 1.4x a foot held behind a root that outruns it straightens the
         // leg until it is let go, and its sole dips 9.4 mm (2.9 unlocked):
         // a known miss, printed above and not asserted until it is fixed.
-        if factor < 1.2 {
+        if run.factor < 1.2 {
             assert!(
-                max_contact <= 1.2 * tolerance.max(max_contact_off),
-                "{factor}x: a sole was {max_contact} off the ground"
+                run.max_contact <= 1.2 * run.tolerance.max(run.max_contact_off),
+                "{}x: a sole was {} off the ground",
+                run.factor,
+                run.max_contact
             );
         }
+    }
+}
+
+/// The GDQuest walk, as the KayKit one above.
+#[test]
+fn gdquest_feet_are_held_on_the_terrain_at_other_speeds() {
+    let Some(dir) = shared_assets() else { return };
+    let runs = feet_held_at_speeds(
+        &dir,
+        "GDQuest walk",
+        &gdquest_walk_on_terrain(),
+        160,
+        &[0.6, 1.0, 1.4],
+        31,
+    );
+    for run in runs {
+        assert!(
+            run.max_contact <= run.tolerance,
+            "{}x: a sole was {} off the ground",
+            run.factor,
+            run.max_contact
+        );
+    }
+}
+
+/// `quaternius/Character.glb`'s walk (legs ending at the shins' `_end`
+/// bones, the detached foot bones carried), as the KayKit one above.
+#[test]
+fn quaternius_feet_are_held_on_the_terrain_at_other_speeds() {
+    let Some(dir) = shared_assets() else { return };
+    let character = Character {
+        file: "quaternius/Character.glb",
+        clip_file: "quaternius/Character.glb",
+        clip: "CharacterArmature|Walk",
+        // The glTF loader puts the player on the file's `RootNode`.
+        rig: "RootNode",
+        pelvis: "Body",
+        legs: vec![
+            ["UpperLeg.L", "LowerLeg.L", "LowerLeg.L_end"],
+            ["UpperLeg.R", "LowerLeg.R", "LowerLeg.R_end"],
+        ],
+        position: Vec3::new(-1.75, 0.0, -2.25),
+    };
+    let runs = feet_held_at_speeds(
+        &dir,
+        "Quaternius Character walk",
+        &character,
+        160,
+        &[0.6, 1.0, 1.4],
+        31,
+    );
+    for run in runs {
+        assert!(
+            run.max_contact <= run.tolerance,
+            "{}x: a sole was {} off the ground",
+            run.factor,
+            run.max_contact
+        );
     }
 }
 
@@ -746,7 +850,14 @@ fn kaykit_planted_with_the_one_call_rig() {
 #[test]
 fn gdquest_planted_with_the_one_call_rig() {
     let Some(dir) = shared_assets() else { return };
-    let character = Character {
+    let character = gdquest_walk_on_terrain();
+    check_planted(&dir, "GDQuest walk, one-call rig", &character, None, true);
+}
+
+/// The GDQuest mannequin's walk, from a metre behind the KayKit walk's
+/// start on `terrain.glb`.
+fn gdquest_walk_on_terrain() -> Character {
+    Character {
         file: "gdquest_mannequin/mannequiny.glb",
         clip_file: "gdquest_mannequin/mannequiny.glb",
         clip: "walk",
@@ -757,8 +868,7 @@ fn gdquest_planted_with_the_one_call_rig() {
             ["thigh.r", "calf.r", "foot.r"],
         ],
         position: Vec3::new(-1.75, 0.0, -2.25),
-    };
-    check_planted(&dir, "GDQuest walk, one-call rig", &character, None, true);
+    }
 }
 
 /// The Fox on a 15 degree slope, planted with the rig `PlantFeetByAnkles`

@@ -7,7 +7,7 @@
 
 use bevy_ik_rig::solvers::AimClamp;
 use bevy_ik_rig_bench::alloc::CountingAllocator;
-use bevy_ik_rig_bench::crowd::crowd_run_with;
+use bevy_ik_rig_bench::crowd::{CrowdGround, CrowdOptions, crowd_run_with};
 use bevy_ik_rig_bench::peer::{PeerRun, Side, peer_run};
 use bevy_ik_rig_bench::solver::*;
 use bevy_ik_rig_bench::{Chain, Rng, median, random_chain, reachable_target};
@@ -29,10 +29,10 @@ fn main() {
                 .parse::<usize>()
                 .expect("crowd N THREADS WARMUP FRAMES")
         };
-        let heads = args.get(5).map(String::as_str) == Some("heads");
-        let figures = crowd_run_with(number(1), number(2), number(3), number(4), heads);
+        let options = CrowdOptions::from_args(&args[5..]).expect("crowd options");
+        let figures = crowd_run_with(number(1), number(2), number(3), number(4), options);
         println!(
-            "{{\"animation_ms\":{},\"ik_ms\":{},\"foot_planting_ms\":{},\"arm_ms\":{},\"aim_ms\":{},\"frame_ms\":{},\"ik_allocations\":{},\"frame_allocations\":{},\"worst_leg_error\":{},\"worst_arm_error\":{},\"mean_arm_sweeps\":{},\"worst_aim_error\":{},\"aims_on_target\":{}}}",
+            "{{\"animation_ms\":{},\"ik_ms\":{},\"foot_planting_ms\":{},\"arm_ms\":{},\"aim_ms\":{},\"frame_ms\":{},\"ik_allocations\":{},\"frame_allocations\":{},\"worst_leg_error\":{},\"worst_arm_error\":{},\"mean_arm_sweeps\":{},\"worst_aim_error\":{},\"aims_on_target\":{},\"rays\":{},\"ray_hits\":{},\"feet_held\":{}}}",
             figures.animation_ms,
             figures.ik_ms,
             figures.foot_planting_ms,
@@ -45,7 +45,10 @@ fn main() {
             figures.worst_arm_error,
             figures.mean_arm_sweeps,
             figures.worst_aim_error,
-            figures.aims_on_target
+            figures.aims_on_target,
+            figures.rays,
+            figures.ray_hits,
+            figures.feet_held
         );
         return;
     }
@@ -54,7 +57,7 @@ fn main() {
     println!("{}\n", machine());
 
     // `--only solvers,peer` (any of solvers, threejs, peer, crowd, aim,
-    // aim-crowd) runs those sections alone.
+    // aim-crowd, ground, locking) runs those sections alone.
     let only = args
         .iter()
         .position(|arg| arg == "--only")
@@ -78,6 +81,113 @@ fn main() {
     if wanted("aim-crowd") {
         aim_crowd(quick);
     }
+    if wanted("ground") {
+        ground_crowd(quick);
+    }
+    if wanted("locking") {
+        locking_crowd(quick);
+    }
+}
+
+/// The feet's ground rays through each ground query, in the app: the crowd
+/// of 1,000 on the same hills as a height function, as meshes and as
+/// avian3d colliders. The rays' cost is the foot planting time less that
+/// on the height function (whose "ray" is one evaluation of the function).
+fn ground_crowd(quick: bool) {
+    let characters = 1000;
+    println!(
+        "## Ground rays: the crowd of {characters} (one ray per leg per frame) on the same hills through each `GroundQuery`\n"
+    );
+    println!(
+        "Tiles are 4 m with 10 cm cells (3,200 triangles each); the heightfield collider has the same cells. \"Ray cost\" is foot planting's time less its time on the height function, per ray.\n"
+    );
+    println!(
+        "| ground | threads | rays per frame | rays that hit | foot planting ms | ray cost, ns per ray | worst planted ankle error, mm |"
+    );
+    println!("|---|---|---|---|---|---|---|");
+    for threads in [1usize, 2] {
+        let mut baseline = None;
+        for ground in CrowdGround::ALL {
+            let options = CrowdOptions {
+                ground,
+                ..CrowdOptions::default()
+            };
+            let figures = match crowd_child(
+                characters,
+                threads,
+                crowd_frames(quick, characters),
+                &options.args(),
+            ) {
+                Ok(figures) => figures,
+                Err(error) => {
+                    println!(
+                        "| {} | {threads} | failed: {error} | | | | |",
+                        ground.description()
+                    );
+                    continue;
+                }
+            };
+            let number = |key: &str| figures[key].as_f64().unwrap_or(f64::NAN);
+            let feet_ms = number("foot_planting_ms");
+            let baseline_ms = *baseline.get_or_insert(feet_ms);
+            println!(
+                "| {} | {threads} | {:.0} | {:.1} % | {feet_ms:.3} | {:.0} | {:.2} |",
+                ground.description(),
+                number("rays"),
+                100.0 * number("ray_hits"),
+                (feet_ms - baseline_ms) * 1e6 / number("rays"),
+                1e3 * number("worst_leg_error"),
+            );
+        }
+    }
+    println!();
+}
+
+/// Foot locking's cost in the app: the crowd walking forward (not in
+/// place) on the height field, with and without its stance feet held.
+fn locking_crowd(quick: bool) {
+    println!(
+        "## Crowd walking forward with foot locking: the crowd's roots move at the clip's speed; `FootLocking` off, then on\n"
+    );
+    println!(
+        "| characters | threads | locking | animation sampling ms | foot planting ms | feet / animation | legs held (last frame) | heap allocations in IK per frame |"
+    );
+    println!("|---|---|---|---|---|---|---|---|");
+    for characters in [1000usize, 10000] {
+        for threads in [1usize, 2] {
+            for locking in [false, true] {
+                let options = CrowdOptions {
+                    locking,
+                    ..CrowdOptions::default()
+                };
+                let figures = match crowd_child(
+                    characters,
+                    threads,
+                    crowd_frames(quick, characters),
+                    &options.args(),
+                ) {
+                    Ok(figures) => figures,
+                    Err(error) => {
+                        println!(
+                            "| {characters} | {threads} | {locking} | failed: {error} | | | | |"
+                        );
+                        continue;
+                    }
+                };
+                let number = |key: &str| figures[key].as_f64().unwrap_or(f64::NAN);
+                println!(
+                    "| {characters} | {threads} | {} | {:.2} | {:.3} | {:.3} | {:.1} % | {:.1} |",
+                    if locking { "on" } else { "off" },
+                    number("animation_ms"),
+                    number("foot_planting_ms"),
+                    number("foot_planting_ms") / number("animation_ms"),
+                    100.0 * number("feet_held"),
+                    number("ik_allocations"),
+                );
+            }
+        }
+    }
+    println!();
 }
 
 /// Look-at: the solver one chain at a time, per solve and per aimed joint
@@ -126,7 +236,11 @@ fn aim_crowd(quick: bool) {
                 characters,
                 threads,
                 crowd_frames(quick, characters),
-                &["heads"],
+                &CrowdOptions {
+                    heads: true,
+                    ..CrowdOptions::default()
+                }
+                .args(),
             ) {
                 Ok(figures) => figures,
                 Err(error) => {
@@ -442,7 +556,7 @@ fn crowd_child(
     characters: usize,
     threads: usize,
     (warmup, frames): (usize, usize),
-    extra: &[&str],
+    extra: &[String],
 ) -> Result<serde_json::Value, String> {
     let exe = std::env::current_exe().expect("own path");
     let mut args = vec![
@@ -452,7 +566,7 @@ fn crowd_child(
         warmup.to_string(),
         frames.to_string(),
     ];
-    args.extend(extra.iter().map(|arg| arg.to_string()));
+    args.extend(extra.iter().cloned());
     let out = Command::new(&exe)
         .args(&args)
         .output()
