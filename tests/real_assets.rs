@@ -671,9 +671,12 @@ fn kaykit_feet_are_held_on_the_terrain_at_other_speeds() {
         // Not met in full. At 1.0x held feet come to 4.9 mm of the ground
         // (1.3 unlocked, the 1 cm bar 4.2 mm for this 0.38 leg): held to
         // 20 % over the bar, or over what planting without locking does.
-        // At 1.4x a foot held behind a root that outruns it straightens the
-        // leg until it is let go, and its sole dips 9.4 mm (2.9 unlocked):
+        // At 1.4x a sole sinks up to 9.4 mm into the slope (2.9 unlocked):
         // a known miss, printed above and not asserted until it is fixed.
+        // Frame by frame the soles are low, never high (so the leg is not
+        // short of reach): in the last frames of a hold, while the
+        // animation lifts the heel (9 mm) with the foot held behind it,
+        // 5 to 6 mm; then through the release, up to 9.4.
         if run.factor < 1.2 {
             assert!(
                 run.max_contact <= 1.2 * run.tolerance.max(run.max_contact_off),
