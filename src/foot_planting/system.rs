@@ -452,10 +452,20 @@ fn read_rig(
             });
         }
         // The ray goes down where the foot will be: where the animation
-        // puts it, or where it is held or being let go.
+        // puts it, or where it is held or being let go. A planted ankle
+        // stands off its sole's contact along the sole's normal (see
+        // `plan_leg`'s target); under an animated foot the ray meets the
+        // ground at that contact, so under a held one it is cast there too
+        // (last frame's normal and stance), not under the ankle, which on
+        // a slope is higher or lower ground.
         let animated = animated_leg.poses[2].position;
         let under = match state.smoothing[leg].lock.placed {
-            Some(placed) if !frame.teleported => placed,
+            Some(placed) if !frame.teleported => {
+                let report = &state.legs[leg];
+                let foot_height = rig.legs[leg].foot_height.unwrap_or(rig.foot_height);
+                let standoff = foot_height * report.stance * state.smoothing[leg].contact;
+                placed - (report.sole_normal - up) * standoff
+            }
             _ => animated,
         };
         let origin = under - up * (under.dot(up) - frame.floor) + up * rig.ray_above;
