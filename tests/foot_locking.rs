@@ -424,19 +424,10 @@ fn walk_on_a_deck(names_entity: bool, deck_at: impl Fn(f32) -> Transform) -> (f3
     (slid / leg / seconds.max(dt), worst, held_frames)
 }
 
-/// The mannequin walks (at its clip's speed) across a platform that drifts
-/// sideways at 1 m/s and bobs: a held foot on the platform's entity moves
-/// with the deck (how far it slides over the deck, legs per second), one
-/// on ground that names no entity is held in the world and slides over the
-/// deck until it is let go.
-#[test]
-fn held_feet_ride_a_moving_platform() {
-    let deck_at = |t: f32| Transform::from_xyz(1.0 * t, 0.05 * (1.5 * t).sin(), 0.0);
-    let (riding, riding_worst, riding_frames) = walk_on_a_deck(true, deck_at);
-    let (fixed, fixed_worst, fixed_frames) = walk_on_a_deck(false, deck_at);
-    println!(
-        "moving platform (1 m/s sideways, bobbing 5 cm): held feet slide over the deck {riding:.5} legs/s (worst frame {riding_worst:.5} legs, {riding_frames} held foot-frames) on the platform's entity; {fixed:.3} legs/s (worst {fixed_worst:.4}, {fixed_frames} held foot-frames) held in the world"
-    );
+/// Held feet on the deck's entity (`riding`: [`walk_on_a_deck`]'s figures)
+/// stay put on the deck, and far better than feet held in the world
+/// (`fixed`, legs per second).
+fn assert_held_on_the_deck((riding, riding_worst, riding_frames): (f32, f32, usize), fixed: f32) {
     assert!(
         riding_frames > 100,
         "feet held on the deck only {riding_frames} frames"
@@ -450,6 +441,22 @@ fn held_feet_ride_a_moving_platform() {
         "a held foot moved {riding_worst} legs"
     );
     assert!(fixed > 10.0 * riding.max(1e-3), "{fixed} against {riding}");
+}
+
+/// The mannequin walks (at its clip's speed) across a platform that drifts
+/// sideways at 1 m/s and bobs: a held foot on the platform's entity moves
+/// with the deck (how far it slides over the deck, legs per second), one
+/// on ground that names no entity is held in the world and slides over the
+/// deck until it is let go.
+#[test]
+fn held_feet_ride_a_moving_platform() {
+    let deck_at = |t: f32| Transform::from_xyz(1.0 * t, 0.05 * (1.5 * t).sin(), 0.0);
+    let (riding, riding_worst, riding_frames) = walk_on_a_deck(true, deck_at);
+    let (fixed, fixed_worst, fixed_frames) = walk_on_a_deck(false, deck_at);
+    println!(
+        "moving platform (1 m/s sideways, bobbing 5 cm): held feet slide over the deck {riding:.5} legs/s (worst frame {riding_worst:.5} legs, {riding_frames} held foot-frames) on the platform's entity; {fixed:.3} legs/s (worst {fixed_worst:.4}, {fixed_frames} held foot-frames) held in the world"
+    );
+    assert_held_on_the_deck((riding, riding_worst, riding_frames), fixed);
 }
 
 /// A turntable: the deck turns 30 degrees a second about its centre (and
@@ -468,17 +475,5 @@ fn held_feet_ride_a_turning_platform() {
     println!(
         "turning platform (30 deg/s, bobbing 5 cm): held feet slide over the deck {riding:.5} legs/s (worst frame {riding_worst:.5} legs, {riding_frames} held foot-frames) on the platform's entity; {fixed:.3} legs/s (worst {fixed_worst:.4}, {fixed_frames} held foot-frames) held in the world"
     );
-    assert!(
-        riding_frames > 100,
-        "feet held on the deck only {riding_frames} frames"
-    );
-    assert!(
-        riding <= 0.02,
-        "held feet slide over the deck {riding} legs/s"
-    );
-    assert!(
-        riding_worst <= 0.002,
-        "a held foot moved {riding_worst} legs"
-    );
-    assert!(fixed > 10.0 * riding.max(1e-3), "{fixed} against {riding}");
+    assert_held_on_the_deck((riding, riding_worst, riding_frames), fixed);
 }

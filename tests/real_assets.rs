@@ -565,30 +565,21 @@ fn kaykit_walk_on_terrain() -> Character {
     }
 }
 
-/// What [`feet_held_at_speeds`] measured at one speed.
-struct HeldRun {
-    factor: f32,
-    /// The worst stance sole off the ground, locking on and off.
-    max_contact: f32,
-    max_contact_off: f32,
-    /// The 1 cm bar at 1.8 m scale for this leg.
-    tolerance: f32,
-}
-
 /// Issue 17's harness: `character` walking on `terrain.glb` for `frames`
-/// frames, the root moved at each of `factors` times the clip's walking
-/// speed (measured from its stance feet in place). Held feet (locking on)
-/// must not slide: at most 0.02 leg lengths per second on average and
-/// 0.002 in any frame, and be held for at least `min_held` frames; the
-/// soles' contact is returned for the caller's bar.
+/// frames, the root moved at 0.6x, 1.0x and 1.4x the clip's walking speed
+/// (measured from its stance feet in place). Held feet (locking on) must
+/// not slide: at most 0.02 leg lengths per second on average and 0.002 in
+/// any frame, and be held for at least `min_held` frames; the soles must
+/// stay within 1 cm at 1.8 m scale of the ground, times
+/// `allowance(factor)`.
 fn feet_held_at_speeds(
     dir: &std::path::Path,
     name: &str,
     character: &Character,
     frames: usize,
-    factors: &[f32],
     min_held: usize,
-) -> Vec<HeldRun> {
+    allowance: impl Fn(f32) -> f32,
+) {
     let runner = |foot_heights: Option<&[f32]>,
                   plant: bool,
                   reference: Option<&Trace>,
@@ -614,8 +605,7 @@ fn feet_held_at_speeds(
     let foot_heights = lowest(&in_place, character.legs.len());
     let walking = walking_velocity(&in_place, &foot_heights, threshold);
     let tolerance = 0.01 * leg_length / 0.9;
-    let mut runs = Vec::new();
-    for &factor in factors {
+    for factor in [0.6, 1.0, 1.4] {
         let velocity = walking * factor;
         let (animated, _) = runner(Some(&foot_heights), false, None, velocity, false);
         let (off, _) = runner(Some(&foot_heights), true, Some(&animated), velocity, false);
@@ -641,14 +631,11 @@ fn feet_held_at_speeds(
             on_worst <= 0.002,
             "{name} {factor}x: a held foot moved {on_worst} legs in a frame"
         );
-        runs.push(HeldRun {
-            factor,
-            max_contact,
-            max_contact_off,
-            tolerance,
-        });
+        assert!(
+            max_contact <= allowance(factor) * tolerance,
+            "{name} {factor}x: a sole was {max_contact} off the ground ({max_contact_off} unlocked)"
+        );
     }
-    runs
 }
 
 /// The KayKit walk on `terrain.glb` at 0.6x, 1.0x and 1.4x the clip's
@@ -659,56 +646,33 @@ fn kaykit_feet_are_held_on_the_terrain_at_other_speeds() {
     let Some(dir) = shared_assets() else { return };
     // Held from touch-down until the heel lifts: KayKit's heel-to-toe roll
     // leaves a short stance by height.
-    let runs = feet_held_at_speeds(
-        &dir,
-        "KayKit walk",
-        &kaykit_walk_on_terrain(),
-        200,
-        &[0.6, 1.0, 1.4],
-        31,
-    );
     // Before the held foot's ray was cast at its sole's contact (not under
     // the ankle), its sole sank up to 9.4 mm into the slope at 1.4x and
     // 4.9 at 1.0x (2.9 and 1.3 unlocked; the bar 4.2 for this 0.38 leg).
     // Now 1.3 at 1.0x, as unlocked; at 1.4x 4.20 against the bar's 4.18,
     // 0.5 % over: held to 5 % over the bar there until it is met.
-    for run in runs {
-        let bar = if run.factor > 1.2 {
-            1.05 * run.tolerance
-        } else {
-            run.tolerance
-        };
-        assert!(
-            run.max_contact <= bar,
-            "{}x: a sole was {} off the ground ({} unlocked)",
-            run.factor,
-            run.max_contact,
-            run.max_contact_off
-        );
-    }
+    feet_held_at_speeds(
+        &dir,
+        "KayKit walk",
+        &kaykit_walk_on_terrain(),
+        200,
+        31,
+        |factor| if factor > 1.2 { 1.05 } else { 1.0 },
+    );
 }
 
 /// The GDQuest walk, as the KayKit one above.
 #[test]
 fn gdquest_feet_are_held_on_the_terrain_at_other_speeds() {
     let Some(dir) = shared_assets() else { return };
-    let runs = feet_held_at_speeds(
+    feet_held_at_speeds(
         &dir,
         "GDQuest walk",
         &gdquest_walk_on_terrain(),
         160,
-        &[0.6, 1.0, 1.4],
         31,
+        |_| 1.0,
     );
-    for run in runs {
-        assert!(
-            run.max_contact <= run.tolerance,
-            "{}x: a sole was {} off the ground ({} unlocked)",
-            run.factor,
-            run.max_contact,
-            run.max_contact_off
-        );
-    }
 }
 
 /// `quaternius/Character.glb`'s walk (legs ending at the shins' `_end`
@@ -729,23 +693,14 @@ fn quaternius_feet_are_held_on_the_terrain_at_other_speeds() {
         ],
         position: Vec3::new(-1.75, 0.0, -2.25),
     };
-    let runs = feet_held_at_speeds(
+    feet_held_at_speeds(
         &dir,
         "Quaternius Character walk",
         &character,
         160,
-        &[0.6, 1.0, 1.4],
         31,
+        |_| 1.0,
     );
-    for run in runs {
-        assert!(
-            run.max_contact <= run.tolerance,
-            "{}x: a sole was {} off the ground ({} unlocked)",
-            run.factor,
-            run.max_contact,
-            run.max_contact_off
-        );
-    }
 }
 
 /// `PlantHumanoidFeet` on each shared humanoid: the bones the tests name by
