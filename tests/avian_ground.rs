@@ -11,8 +11,8 @@ mod common;
 use avian3d::prelude::*;
 use bevy::prelude::*;
 use bevy_ik_rig::foot_planting::{
-    AvianGround, AvianGroundFilter, FootLocking, FootPlantingPlugin, FootPlantingState, Ground,
-    GroundQuery, HeightField, HeightFieldGround, LockState, MeshGround,
+    AvianGround, AvianGroundFilter, FootPlantingPlugin, FootPlantingState, Ground, GroundQuery,
+    HeightField, HeightFieldGround, LockState, MeshGround,
 };
 use bevy_ik_rig::mannequin::{Bone, MannequinSpec};
 use common::*;
@@ -317,12 +317,7 @@ fn held_feet_ride_a_kinematic_platform() {
             LinearVelocity(drift),
         ))
         .id();
-    let mannequin = mannequin_playing(&mut app, &spec, Transform::default(), spec.sample_walk(48));
-    let mut rig = spec.foot_planting();
-    rig.locking = FootLocking::on(leg);
-    rig.teleport_distance = 10.0 * leg;
-    app.world_mut().entity_mut(mannequin.root).insert(rig);
-    let feet = [Bone::FootL, Bone::FootR].map(|bone| mannequin.get(bone));
+    let (mannequin, feet) = mannequin_held_on_a_deck(&mut app, &spec);
     let dt = FRAME.as_secs_f32();
     let mut last: [Option<(Vec3, LockState)>; 2] = [None, None];
     let (mut slid, mut held_frames, mut on_deck_hits) = (0.0f32, 0usize, 0usize);

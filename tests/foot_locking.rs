@@ -377,14 +377,7 @@ fn walk_on_a_deck(names_entity: bool, deck_at: impl Fn(f32) -> Transform) -> (f3
             .add_plugins(FootPlantingPlugin::<PlatformGround>::default());
     });
     let deck = app.world_mut().spawn((Platform, Transform::default())).id();
-    let mannequin = mannequin_playing(&mut app, &spec, Transform::default(), spec.sample_walk(48));
-    let mut rig = spec.foot_planting();
-    rig.locking = FootLocking::on(leg);
-    // The deck carries the character far in a frame's teleport terms: the
-    // rig must not take its ride for a teleport.
-    rig.teleport_distance = 10.0 * leg;
-    app.world_mut().entity_mut(mannequin.root).insert(rig);
-    let feet = [Bone::FootL, Bone::FootR].map(|bone| mannequin.get(bone));
+    let (mannequin, feet) = mannequin_held_on_a_deck(&mut app, &spec);
     let dt = FRAME.as_secs_f32();
     let mut last: [Option<(Vec3, LockState)>; 2] = [None, None];
     let (mut slid, mut held_frames, mut worst) = (0.0f32, 0usize, 0.0f32);

@@ -302,6 +302,12 @@ impl FootPlanting {
 }
 
 impl FootPlanting {
+    /// The ankle's height above the sole of leg `leg`: its own, or the
+    /// rig's.
+    pub(crate) fn foot_height_of(&self, leg: usize) -> f32 {
+        self.legs[leg].foot_height.unwrap_or(self.foot_height)
+    }
+
     /// The bones it names: the pelvis, then `[hip, knee, ankle]` per leg
     /// (the order of [`FootPlantingState`]'s bones).
     pub(crate) fn bones(&self) -> impl Iterator<Item = &BoneRef> {

@@ -462,8 +462,8 @@ fn read_rig(
         let under = match state.smoothing[leg].lock.placed {
             Some(placed) if !frame.teleported => {
                 let report = &state.legs[leg];
-                let foot_height = rig.legs[leg].foot_height.unwrap_or(rig.foot_height);
-                let standoff = foot_height * report.stance * state.smoothing[leg].contact;
+                let standoff =
+                    rig.foot_height_of(leg) * report.stance * state.smoothing[leg].contact;
                 placed - (report.sole_normal - up) * standoff
             }
             _ => animated,
@@ -503,12 +503,11 @@ fn plan_rig(
         teleported: frame.teleported,
         forward: frame.forward,
     };
-    for (leg, settings) in rig.legs.iter().enumerate() {
-        let foot_height = settings.foot_height.unwrap_or(rig.foot_height);
+    for leg in 0..rig.legs.len() {
         state.legs[leg] = plan_leg(
             rig,
             input,
-            foot_height,
+            rig.foot_height_of(leg),
             &frame.animated_legs[leg].poses,
             state.legs[leg].hit,
             &mut state.smoothing[leg],

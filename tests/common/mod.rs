@@ -286,3 +286,21 @@ pub fn mannequin_playing(
         .repeat();
     mannequin
 }
+
+/// The mannequin playing its walk at the origin with its stance feet held
+/// (`FootLocking::on`) and a teleport distance of ten legs, so a platform
+/// carrying it is not taken for a teleport: its bones and its two feet.
+pub fn mannequin_held_on_a_deck(
+    app: &mut App,
+    spec: &bevy_ik_rig::mannequin::MannequinSpec,
+) -> (bevy_ik_rig::mannequin::MannequinBones, [Entity; 2]) {
+    use bevy_ik_rig::foot_planting::FootLocking;
+    use bevy_ik_rig::mannequin::Bone;
+    let mannequin = mannequin_playing(app, spec, Transform::default(), spec.sample_walk(48));
+    let mut rig = spec.foot_planting();
+    rig.locking = FootLocking::on(spec.leg_length());
+    rig.teleport_distance = 10.0 * spec.leg_length();
+    app.world_mut().entity_mut(mannequin.root).insert(rig);
+    let feet = [Bone::FootL, Bone::FootR].map(|bone| mannequin.get(bone));
+    (mannequin, feet)
+}

@@ -112,20 +112,9 @@ fn ground_crowd(quick: bool) {
                 ground,
                 ..CrowdOptions::default()
             };
-            let figures = match crowd_child(
-                characters,
-                threads,
-                crowd_frames(quick, characters),
-                &options.args(),
-            ) {
-                Ok(figures) => figures,
-                Err(error) => {
-                    println!(
-                        "| {} | {threads} | failed: {error} | | | | |",
-                        ground.description()
-                    );
-                    continue;
-                }
+            let row = format!("| {} | {threads}", ground.description());
+            let Some(figures) = crowd_row(characters, threads, quick, options, &row, 4) else {
+                continue;
             };
             let number = |key: &str| figures[key].as_f64().unwrap_or(f64::NAN);
             let feet_ms = number("foot_planting_ms");
@@ -160,19 +149,9 @@ fn locking_crowd(quick: bool) {
                     locking,
                     ..CrowdOptions::default()
                 };
-                let figures = match crowd_child(
-                    characters,
-                    threads,
-                    crowd_frames(quick, characters),
-                    &options.args(),
-                ) {
-                    Ok(figures) => figures,
-                    Err(error) => {
-                        println!(
-                            "| {characters} | {threads} | {locking} | failed: {error} | | | | |"
-                        );
-                        continue;
-                    }
+                let row = format!("| {characters} | {threads} | {locking}");
+                let Some(figures) = crowd_row(characters, threads, quick, options, &row, 4) else {
+                    continue;
                 };
                 let number = |key: &str| figures[key].as_f64().unwrap_or(f64::NAN);
                 println!(
@@ -232,21 +211,13 @@ fn aim_crowd(quick: bool) {
     println!("|---|---|---|---|---|---|---|---|");
     for characters in [1000usize, 10000] {
         for threads in [1usize, 2] {
-            let figures = match crowd_child(
-                characters,
-                threads,
-                crowd_frames(quick, characters),
-                &CrowdOptions {
-                    heads: true,
-                    ..CrowdOptions::default()
-                }
-                .args(),
-            ) {
-                Ok(figures) => figures,
-                Err(error) => {
-                    println!("| {characters} | {threads} | failed: {error} | | | | | |");
-                    continue;
-                }
+            let options = CrowdOptions {
+                heads: true,
+                ..CrowdOptions::default()
+            };
+            let row = format!("| {characters} | {threads}");
+            let Some(figures) = crowd_row(characters, threads, quick, options, &row, 5) else {
+                continue;
             };
             let number = |key: &str| figures[key].as_f64().unwrap_or(f64::NAN);
             println!(
@@ -547,6 +518,23 @@ fn crowd_frames(quick: bool, characters: usize) -> (usize, usize) {
         (false, 1000) => (60, 240),
         (false, _) => (30, 90),
     }
+}
+
+/// [`crowd_child`] for one row of a table: its figures, or `None` after
+/// printing the row (`row`: its first cells) as failed, with `empty` empty
+/// cells.
+fn crowd_row(
+    characters: usize,
+    threads: usize,
+    quick: bool,
+    options: CrowdOptions,
+    row: &str,
+    empty: usize,
+) -> Option<serde_json::Value> {
+    let frames = crowd_frames(quick, characters);
+    crowd_child(characters, threads, frames, &options.args())
+        .map_err(|error| println!("{row} | failed: {error}{}", " |".repeat(empty + 1)))
+        .ok()
 }
 
 /// One crowd run in a child process of this binary (the thread count is
