@@ -489,3 +489,62 @@ fn heads_of_real_characters_look_at_the_target() {
         assert!(worst < 1e-4, "{file}: {worst}");
     }
 }
+
+#[test]
+fn heads_aimed_in_lanes_look_at_their_own_targets() {
+    // Twelve walking mannequins, each head alone (a one-joint chain, the
+    // ones the system aims eight at a time) looking at its own target, half
+    // of them kept level: every ray passes through its target as written.
+    let mut app = headless_app();
+    let spec = MannequinSpec::standard();
+    let heads: Vec<(Entity, Entity, Vec3)> = (0..12)
+        .map(|index| {
+            let at = Vec3::new(index as f32 * 1.5, 0.0, 0.0);
+            let mannequin = walking_mannequin(&mut app, &spec, at);
+            let target = app
+                .world_mut()
+                .spawn(Transform::from_translation(at + Vec3::new(1.0, 1.8, 2.0)))
+                .id();
+            (mannequin.get(Bone::Head), target, at)
+        })
+        .collect();
+    app.update();
+    for (index, &(head, target, _)) in heads.iter().enumerate() {
+        let rotation = app.world().get::<GlobalTransform>(head).unwrap().rotation();
+        let forward = rotation.inverse() * Vec3::Z;
+        app.world_mut().entity_mut(head).insert(AimIk {
+            world_up: (index % 2 == 0).then_some(Vec3::Y),
+            ..aim_at(target, forward, 1)
+        });
+    }
+    let mut worst = 0.0f32;
+    for frame in 0..30 {
+        let t = frame as f32 / 60.0;
+        for (index, &(_, target, at)) in heads.iter().enumerate() {
+            let phase = t * 1.7 + index as f32;
+            app.world_mut()
+                .get_mut::<Transform>(target)
+                .unwrap()
+                .translation = at + Vec3::new(2.0 * phase.sin(), 1.6 + 0.4 * phase.cos(), 2.0);
+        }
+        app.update();
+        assert_all_transforms_finite(&mut app);
+        for &(head, target, _) in &heads {
+            let forward = app.world().get::<AimIk>(head).unwrap().axis.forward;
+            let (eye, aim) = head_ray(&app, head, forward);
+            let at = app.world().get::<Transform>(target).unwrap().translation;
+            let state = app.world().get::<IkChainState>(head).unwrap();
+            assert_eq!(state.problem(), None);
+            let offset = at - eye;
+            let miss = (offset - aim * offset.dot(aim)).length();
+            assert!(
+                (state.error() - miss).abs() < 1e-5,
+                "{} vs {miss}",
+                state.error()
+            );
+            worst = worst.max(angle(aim, offset));
+        }
+    }
+    println!("12 heads over 30 walking frames: worst angle {worst:.2e} rad");
+    assert!(worst < 1e-4, "{worst}");
+}

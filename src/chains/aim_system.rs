@@ -1,9 +1,11 @@
 //! The [`AimIk`] system: the chains' set-up, batching, blend and write
-//! pass (`systems.rs`), with [`solve_aim`] as the solve.
+//! pass (`systems.rs`), with [`solve_aim_many`] as the solve of one-joint
+//! chains (heads, eyes, turrets: eight in the lanes of one SIMD
+//! instruction) and [`solve_aim`] as that of longer ones.
 
 use bevy::ecs::entity::Entity;
 use bevy::ecs::system::{Local, Query, Res, ResMut};
-use bevy::math::Quat;
+use bevy::math::{Quat, Vec3};
 use bevy::platform::time::Instant;
 use bevy::time::Time;
 
@@ -16,12 +18,14 @@ use super::systems::{
 use crate::hierarchy::HierarchyReader;
 use crate::pose_ledger::{BoneWrite, PoseWriter, blend_rotation};
 use crate::problem::{IkProblem, ProblemChanges};
-use crate::solvers::{AimSettings, JointPose, solve_aim};
+use crate::solvers::{AimJoint, AimReport, AimSettings, JointPose, solve_aim, solve_aim_many};
 use crate::timings::{IkPhase, IkTimings, record_ik_time};
 
 /// Aims every [`AimIk`] chain: in batches on the compute threads like the
-/// other chains, each chain set up from its pre-IK pose, aimed, blended by
-/// its weight and queued, then written in one pass.
+/// other chains; in each batch every chain is set up from its pre-IK pose,
+/// the one-joint chains are aimed in one [`solve_aim_many`] call, and then,
+/// in chain order, the longer chains are aimed and every chain is blended
+/// by its weight and queued, to be written in one pass.
 pub(crate) fn solve_aim_chains(
     mut chains: Query<(Entity, &AimIk, &mut IkChainState)>,
     time: Res<Time>,
@@ -37,13 +41,7 @@ pub(crate) fn solve_aim_chains(
         &mut scratch,
         &mut writer,
         &mut changes,
-        |chains, batch, writes, hierarchy| {
-            batch.set_up.clear_scaled();
-            for chain in chains.iter_mut() {
-                let outcome = aim_chain(chain, batch, writes, hierarchy, dt);
-                conclude(chain, outcome, &mut batch.set_up.changes, hierarchy);
-            }
-        },
+        |chains, batch, writes, hierarchy| aim_batch(chains, batch, writes, hierarchy, dt),
     );
     record_ik_time(timings, IkPhase::Aim, started);
 }
@@ -52,6 +50,10 @@ pub(crate) fn solve_aim_chains(
 #[derive(Default)]
 pub(crate) struct AimBatch {
     set_up: SetUpScratch,
+    /// The batch's chains that are set up, in chain order.
+    waiting: Vec<WaitingAim>,
+    /// The one-joint chains among them, for the batched solve.
+    heads: Vec<AimJoint>,
     /// The chain's pre-IK world poses, for a chain blended with them (what
     /// its `error()` is measured on).
     animated: Vec<JointPose>,
@@ -63,15 +65,69 @@ impl TaskScratch for AimBatch {
     }
 }
 
-/// Sets up, aims and queues one chain; its warning, if any.
-fn aim_chain(
-    chain: &mut ChainItem<'_, AimIk, ()>,
+/// A chain set up, waiting for its aim.
+struct WaitingAim {
+    /// The chain's place in the batch.
+    index: usize,
+    target: Vec3,
+    settings: AimSettings,
+    weight: f32,
+    /// Its place in [`AimBatch::heads`], for a one-joint chain.
+    head: Option<usize>,
+}
+
+/// [`solve_aim_chains`] for one batch of the chains.
+fn aim_batch(
+    chains: &mut [ChainItem<'_, AimIk, ()>],
     batch: &mut AimBatch,
     writes: &mut Vec<BoneWrite>,
     hierarchy: &HierarchyReader,
     dt: f32,
-) -> Result<Option<IkProblem>, IkProblem> {
-    let Some((target, _)) = begin_set_up(chain, &mut batch.set_up, hierarchy, None)? else {
+) {
+    batch.set_up.clear_scaled();
+    batch.waiting.clear();
+    batch.heads.clear();
+    for (index, chain) in chains.iter_mut().enumerate() {
+        match set_up_aim(chain, &mut batch.set_up, hierarchy, dt) {
+            Ok(Some((target, settings, weight))) => {
+                let head = match chain.frame.poses() {
+                    [joint] => {
+                        let mut head = AimJoint::new(*joint, chain.ik.axis, target, settings);
+                        head.previous = chain.state.aim.direction;
+                        batch.heads.push(head);
+                        Some(batch.heads.len() - 1)
+                    }
+                    _ => None,
+                };
+                batch.waiting.push(WaitingAim {
+                    index,
+                    target,
+                    settings,
+                    weight,
+                    head,
+                });
+            }
+            Ok(None) => conclude(chain, Ok(None), &mut batch.set_up.changes, hierarchy),
+            Err(problem) => conclude(chain, Err(problem), &mut batch.set_up.changes, hierarchy),
+        }
+    }
+    solve_aim_many(&mut batch.heads);
+    for waiting in &batch.waiting {
+        let chain = &mut chains[waiting.index];
+        let outcome = finish_aim(chain, waiting, &batch.heads, &mut batch.animated, writes);
+        conclude(chain, outcome, &mut batch.set_up.changes, hierarchy);
+    }
+}
+
+/// Sets one chain up: its target, its aim settings and its weight; `None`
+/// when it is off.
+fn set_up_aim(
+    chain: &mut ChainItem<'_, AimIk, ()>,
+    set_up: &mut SetUpScratch,
+    hierarchy: &HierarchyReader,
+    dt: f32,
+) -> Result<Option<(Vec3, AimSettings, f32)>, IkProblem> {
+    let Some((target, _)) = begin_set_up(chain, set_up, hierarchy, None)? else {
         // Off: the next aim starts from the animation.
         chain.state.aim = AimMemory::default();
         return Ok(None);
@@ -79,6 +135,9 @@ fn aim_chain(
     if let Some(scaled) = chain.frame.scaled_entity() {
         // Under a non-uniform scale the bone's axes are skewed: not aimed.
         return Err(IkProblem::ScaledJoint(scaled));
+    }
+    if chain.frame.poses().is_empty() {
+        return Err(IkProblem::BadJoint(chain.end()));
     }
     let ik = chain.ik;
     let settings = AimSettings {
@@ -95,24 +154,42 @@ fn aim_chain(
     } else {
         0.0
     };
+    Ok(Some((target, settings, weight)))
+}
+
+/// Aims one set-up chain (a one-joint chain takes its batched solve),
+/// records what the aim did and queues the blend; its warning, if any.
+fn finish_aim(
+    chain: &mut ChainItem<'_, AimIk, ()>,
+    waiting: &WaitingAim,
+    heads: &[AimJoint],
+    animated: &mut Vec<JointPose>,
+    writes: &mut Vec<BoneWrite>,
+) -> Result<Option<IkProblem>, IkProblem> {
+    let ik = chain.ik;
+    let (target, weight) = (waiting.target, waiting.weight);
     let poses = chain.frame.poses_mut();
-    let Some(&end) = poses.last() else {
-        return Err(IkProblem::BadJoint(chain.end()));
-    };
+    let end = poses[poses.len() - 1];
     // The whole pre-IK pose only where `error()` must be measured on a
     // blend of it.
-    batch.animated.clear();
+    animated.clear();
     if weight < 1.0 {
-        batch.animated.extend_from_slice(poses);
+        animated.extend_from_slice(poses);
     }
-    let report = solve_aim(
-        poses,
-        &ik.axis,
-        target,
-        &ik.shares,
-        &settings,
-        chain.state.aim.direction,
-    );
+    let report: AimReport = match waiting.head {
+        Some(slot) => {
+            poses[0] = heads[slot].joint;
+            heads[slot].report
+        }
+        None => solve_aim(
+            poses,
+            &ik.axis,
+            target,
+            &ik.shares,
+            &waiting.settings,
+            chain.state.aim.direction,
+        ),
+    };
     if report.non_finite_input {
         return Err(IkProblem::NonFiniteTarget);
     }
@@ -132,7 +209,7 @@ fn aim_chain(
     let miss = if weight >= 1.0 {
         report.miss
     } else {
-        written_miss(&batch.animated, chain.frame.poses(), ik, target, weight)
+        written_miss(animated, chain.frame.poses(), ik, target, weight)
     };
     chain.state.set_result(miss, 0);
     write_blended(chain.state, chain.frame.poses(), weight, None, None, writes)?;
@@ -146,7 +223,7 @@ fn written_miss(
     animated: &[JointPose],
     aimed: &[JointPose],
     ik: &AimIk,
-    target: bevy::math::Vec3,
+    target: Vec3,
     weight: f32,
 ) -> f32 {
     let mut parent_rotation = animated[0].parent_rotation;

@@ -9,16 +9,22 @@
 //! one to the side is a yaw about the animated up axis, then a pitch. The
 //! joints turn "turret" fashion (a yaw about the end's up axis, then a
 //! pitch), which stays level and continuous as a target passes behind the
-//! bone (where a shortest arc would swing over the top); the end joint
-//! then corrects for the ray's offset exactly, as ozz-animation's
-//! `IKAimJob` does (the point of the ray at the target's distance from the
-//! joint is turned onto the target).
+//! bone (where a shortest arc would swing over the top). The end joint
+//! then takes the rest of the turn and the ray's offset in one step, a
+//! look (`look.rs`): the rotation from the bone's frame (the point of its
+//! ray at the target's distance from the joint, as ozz-animation's
+//! `IKAimJob` takes it, and its up axis) onto the world's (the direction
+//! to the target, and the world's up or the animated up), with no
+//! trigonometry. A one-joint aim that no clamp, speed limit or hold moves
+//! is that look alone, which [`super::solve_aim_many`] works eight at a
+//! time.
 
 use bevy::math::{Quat, Vec3};
 use bevy::prelude::ReflectDefault;
 use bevy::reflect::Reflect;
 use core::f32::consts::{FRAC_PI_2, PI};
 
+use super::look::{JointAimInput, LookInput, V3, aim_joint, least_across_squared, look};
 use super::pose::{JointPose, rotate_joint};
 use super::{
     LENGTH_EPSILON, direction, renormalize, shortest_arc, shortest_arc_between, turn_about,
@@ -196,6 +202,27 @@ pub fn solve_aim(
     settings: &AimSettings,
     previous: Option<Vec3>,
 ) -> AimReport {
+    // One joint with nothing to move its aim off the target: one look.
+    if let [joint] = joints
+        && let Some(input) = joint_aim_input(
+            joint,
+            axis,
+            target,
+            settings,
+            previous,
+            &mut AimConstants::default(),
+        )
+    {
+        let aim = aim_joint(&input);
+        if aim.done {
+            joint.rotation = aim.rotation.into();
+            return AimReport {
+                direction: Some(aim.direction.into()),
+                miss: aim.miss,
+                ..AimReport::default()
+            };
+        }
+    }
     let mut report = AimReport::default();
     let Some(frame) = axis.frame() else {
         return report;
@@ -210,7 +237,7 @@ pub fn solve_aim(
     };
     // The animated frame the turn is measured in.
     let animated = end.rotation;
-    if direction(target - (end.position + animated * axis.offset)).is_none() {
+    if target_at_eye(&end, axis, target) {
         report.target_at_eye = true;
         return report;
     }
@@ -241,13 +268,16 @@ pub fn solve_aim(
     };
 
     // The exact aim first; then its direction, clamped and limited.
+    let world_up = settings.up.and_then(direction);
     let chain = AimChain {
         axis,
         shares,
         forward,
         up,
+        world_up,
     };
-    report.unreachable = chain.turn(joints, Goal::Point(target));
+    let turned = chain.turn(joints, Goal::Point(target));
+    report.unreachable = turned.unreachable;
     let solved = joints[joints.len() - 1].rotation * forward;
     let mut aim = (animated.inverse() * solved).normalize();
     if let Some(previous) = previous
@@ -259,7 +289,6 @@ pub fn solve_aim(
     }
     let clamped = clamp_direction(aim, frame, &settings.clamp);
     let limited = limit_step(clamped, previous.unwrap_or(forward), settings.max_step, up);
-    let world_up = settings.up.and_then(direction);
     let end_index = joints.len() - 1;
     if may_move && (report.held || limited != aim || clamped != aim) {
         report.clamped = true;
@@ -270,7 +299,9 @@ pub fn solve_aim(
         if let Some(world_up) = world_up {
             roll_toward(joints, toward, up, world_up);
         }
-    } else if let Some(world_up) = world_up {
+    } else if !turned.rolled
+        && let Some(world_up) = world_up
+    {
         let pivot = joints[end_index].position;
         if let Some(line) = direction(target - pivot) {
             roll_toward(joints, line, up, world_up);
@@ -284,6 +315,117 @@ pub fn solve_aim(
         end.rotation * forward,
     );
     report
+}
+
+/// The target is on the ray's origin (the joint's eye as animated): there
+/// is no direction to aim in.
+fn target_at_eye(end: &JointPose, axis: &AimAxis, target: Vec3) -> bool {
+    let length_squared = (target - (end.position + end.rotation * axis.offset)).length_squared();
+    !(length_squared > LENGTH_EPSILON * LENGTH_EPSILON && length_squared.is_finite())
+}
+
+/// An axis's unit forward, up and right, as [`AimAxis::frame`] gives them.
+type AxisFrame = (Vec3, Vec3, Vec3);
+
+/// What a run of one-joint aims works out once and reuses while it stays
+/// the same from one joint to the next (all of a crowd's heads share
+/// their axis, clamp and speed): the same bits as working it out each time.
+#[derive(Default)]
+pub(crate) struct AimConstants {
+    frame: Option<(AimAxis, Option<AxisFrame>)>,
+    cone: Option<(f32, f32)>,
+    step: Option<(f32, f32)>,
+    world_up: Option<(Vec3, Option<Vec3>)>,
+}
+
+impl AimConstants {
+    fn frame(&mut self, axis: &AimAxis) -> Option<AxisFrame> {
+        match self.frame {
+            Some((cached, frame)) if cached == *axis => frame,
+            _ => self.frame.insert((*axis, axis.frame())).1,
+        }
+    }
+
+    /// The cosine of the clamp's cone, -2 for none.
+    fn least_cos(&mut self, cone: f32) -> f32 {
+        if cone >= PI {
+            return -2.0;
+        }
+        match self.cone {
+            Some((cached, cos)) if cached.to_bits() == cone.to_bits() => cos,
+            _ => self.cone.insert((cone, cone.cos())).1,
+        }
+    }
+
+    /// The cosine of the most a step may turn (see [`limit_step`]), -2 for
+    /// no limit.
+    fn least_step_cos(&mut self, max_step: f32) -> f32 {
+        if max_step.is_nan() || max_step >= PI {
+            return -2.0;
+        }
+        match self.step {
+            Some((cached, cos)) if cached.to_bits() == max_step.to_bits() => cos,
+            _ => self.step.insert((max_step, max_step.max(0.0).cos())).1,
+        }
+    }
+
+    fn world_up(&mut self, up: Vec3) -> Option<Vec3> {
+        match self.world_up {
+            Some((cached, unit)) if cached == up => unit,
+            _ => self.world_up.insert((up, direction(up))).1,
+        }
+    }
+}
+
+/// A one-joint aim's input for [`aim_joint`] (one look, and the checks
+/// that nothing moves the aim off the target), or `None` where it takes
+/// [`solve_aim`]'s general path: a bad axis, non-finite input, the target
+/// on the eye, a yaw/pitch box.
+pub(crate) fn joint_aim_input(
+    joint: &JointPose,
+    axis: &AimAxis,
+    target: Vec3,
+    settings: &AimSettings,
+    previous: Option<Vec3>,
+    constants: &mut AimConstants,
+) -> Option<JointAimInput<f32>> {
+    let clamp = &settings.clamp;
+    if clamp.yaw < PI || clamp.pitch < FRAC_PI_2 {
+        return None;
+    }
+    let (forward, up, _) = constants.frame(axis)?;
+    if !target.is_finite()
+        || !joint.is_finite()
+        || !axis.offset.is_finite()
+        || target_at_eye(joint, axis, target)
+    {
+        return None;
+    }
+    let world_up = settings.up.and_then(|up| constants.world_up(up));
+    let previous = previous.and_then(direction);
+    let narrow = PI - HOLD_BAND;
+    let picks_a_side = clamp.cone < narrow;
+    let hold_below = if previous.is_some() && picks_a_side {
+        -HOLD_BAND.cos()
+    } else {
+        -2.0
+    };
+    Some(JointAimInput {
+        look: LookInput {
+            pivot: joint.position.into(),
+            target: target.into(),
+            forward: forward.into(),
+            up: up.into(),
+            offset: axis.offset.into(),
+            roll_up: world_up.unwrap_or(joint.rotation * up).into(),
+            least_across_squared: least_across_squared(world_up.is_some()),
+        },
+        animated: joint.rotation.into(),
+        least_cos: constants.least_cos(clamp.cone),
+        step_from: previous.unwrap_or(forward).into(),
+        least_step_cos: constants.least_step_cos(settings.max_step),
+        hold_below,
+    })
 }
 
 /// Chains up to this long are kept on the stack while they are aimed
@@ -306,6 +448,16 @@ struct AimChain<'a> {
     shares: &'a [f32],
     forward: Vec3,
     up: Vec3,
+    /// [`AimSettings::up`], unit.
+    world_up: Option<Vec3>,
+}
+
+/// What [`AimChain::turn`] did.
+struct Turned {
+    /// The point is too near the end joint for the ray to pass through it.
+    unreachable: bool,
+    /// The end joint's roll is already toward the world's up.
+    rolled: bool,
 }
 
 impl AimChain<'_> {
@@ -323,11 +475,29 @@ impl AimChain<'_> {
         }
     }
 
+    /// The end joint's rotation that puts `point` on its ray, its up axis
+    /// toward the world's up (or as animated), by one [`look`], where that
+    /// is well defined.
+    fn look(&self, end: &JointPose, point: Vec3) -> Option<Quat> {
+        let input = LookInput::<f32> {
+            pivot: end.position.into(),
+            target: point.into(),
+            forward: self.forward.into(),
+            up: self.up.into(),
+            offset: self.axis.offset.into(),
+            roll_up: V3::from(self.world_up.unwrap_or(end.rotation * self.up)),
+            least_across_squared: least_across_squared(self.world_up.is_some()),
+        };
+        let (rotation, regular) = look(&input);
+        regular.then(|| rotation.into())
+    }
+
     /// Turns `joints` toward `goal`, each joint its share (of what is left
     /// when it turns), turret fashion; for a point, the end joint then
-    /// corrects for the ray's offset exactly. `true` when the point is too
-    /// near the end joint for the ray to pass through it.
-    fn turn(&self, joints: &mut [JointPose], goal: Goal) -> bool {
+    /// takes the rest of the turn and the ray's offset exactly (one
+    /// [`look`], or a turret turn and an offset correction where a look
+    /// is not defined).
+    fn turn(&self, joints: &mut [JointPose], goal: Goal) -> Turned {
         let (forward, up) = (self.forward, self.up);
         let count = joints.len();
         let end_index = count - 1;
@@ -341,6 +511,16 @@ impl AimChain<'_> {
             };
             remaining -= share;
             let end = joints[end_index];
+            if index == end_index
+                && let Goal::Point(point) = goal
+                && let Some(rotation) = self.look(&end, point)
+            {
+                joints[end_index].rotation = rotation;
+                return Turned {
+                    unreachable: false,
+                    rolled: self.world_up.is_some(),
+                };
+            }
             let toward = match goal {
                 Goal::Point(point) => {
                     direction(point - (end.position + end.rotation * self.axis.offset))
@@ -358,8 +538,12 @@ impl AimChain<'_> {
             };
             rotate_joint(joints, index, turn);
         }
+        let unrolled = |unreachable| Turned {
+            unreachable,
+            rolled: false,
+        };
         let Goal::Point(point) = goal else {
-            return false;
+            return unrolled(false);
         };
         // The ray's offset from the joint, exactly: the point of the ray at
         // the aim point's distance from the joint is turned onto it.
@@ -371,12 +555,12 @@ impl AimChain<'_> {
         let along_squared = to_point.length_squared() - across.length_squared();
         let along = along_squared.max(0.0).sqrt();
         if along_squared <= 0.0 || along < ray.dot(from_pivot) {
-            return self.axis.offset != Vec3::ZERO;
+            return unrolled(self.axis.offset != Vec3::ZERO);
         }
         if let Some(turn) = shortest_arc_between(across + ray * along, to_point) {
             rotate_joint(joints, end_index, turn);
         }
-        false
+        unrolled(false)
     }
 }
 

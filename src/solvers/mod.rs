@@ -11,16 +11,19 @@
 //! on the root, NaN) gives a finite, defined result and a flag, never a panic.
 
 mod aim;
+mod aim_many;
 mod bend_ratio;
 mod ccd;
 mod ccd_many;
 mod joint_limit;
 mod lanes;
+mod look;
 mod pose;
 mod two_bone;
 mod two_bone_many;
 
 pub use aim::{AimAxis, AimClamp, AimReport, AimSettings, HOLD_BAND, default_aim_share, solve_aim};
+pub use aim_many::{AimJoint, solve_aim_many};
 pub use bend_ratio::{BendRatioReport, solve_keeping_bend_ratio};
 pub use ccd::{CcdReport, CcdSettings, CcdSolver, solve_ccd};
 pub use ccd_many::{CcdChain, MAX_BATCHED_JOINTS, solve_ccd_many};

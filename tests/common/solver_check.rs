@@ -10,9 +10,9 @@
 
 use bevy::math::{Quat, Vec3};
 use bevy_ik_rig::solvers::{
-    AimAxis, AimClamp, AimSettings, CcdChain, CcdSettings, CcdSolver, JointConstraint, JointLimit,
-    JointPose, TwoBoneChain, TwoBoneSettings, solve_aim, solve_ccd_many, solve_two_bone,
-    solve_two_bone_many,
+    AimAxis, AimClamp, AimJoint, AimSettings, CcdChain, CcdSettings, CcdSolver, JointConstraint,
+    JointLimit, JointPose, TwoBoneChain, TwoBoneSettings, solve_aim, solve_aim_many,
+    solve_ccd_many, solve_two_bone, solve_two_bone_many,
 };
 use core::f32::consts::PI;
 
@@ -541,7 +541,8 @@ fn check_ccd_many(problem: &Problem) {
 /// The aim solver on the whole chain (the effector aims), free and
 /// clamped, with an eye off the joint: deterministic, finite, bones kept,
 /// the clamp held, and on target when free; non-finite input leaves the
-/// pose alone.
+/// pose alone. The end joint alone aims the same, bit for bit, batched
+/// ([`solve_aim_many`]) and one at a time.
 fn check_aim(problem: &Problem) {
     let scale = problem.lengths.iter().copied().fold(0.0f32, f32::max);
     let axis = AimAxis {
@@ -553,16 +554,19 @@ fn check_aim(problem: &Problem) {
         && problem.joints.iter().all(|j| {
             j.position.is_finite() && j.rotation.is_finite() && j.parent_rotation.is_finite()
         });
-    for (clamp, max_step) in [
-        (AimClamp::NONE, f32::INFINITY),
-        (AimClamp::cone(1.0), f32::INFINITY),
-        (AimClamp::NONE, 0.05),
+    for (clamp, max_step, up) in [
+        (AimClamp::NONE, f32::INFINITY, None),
+        (AimClamp::cone(1.0), f32::INFINITY, None),
+        (AimClamp::NONE, 0.05, None),
+        (AimClamp::NONE, f32::INFINITY, Some(Vec3::Y)),
+        (AimClamp::cone(1.0), f32::INFINITY, Some(Vec3::Y)),
     ] {
         let settings = AimSettings {
             clamp,
             max_step,
-            ..AimSettings::default()
+            up,
         };
+        check_aim_batched(problem, &axis, &settings);
         let mut joints = problem.joints.clone();
         let report = solve_aim(&mut joints, &axis, problem.target, &[], &settings, None);
         let mut again = problem.joints.clone();
@@ -611,5 +615,46 @@ fn check_aim(problem: &Problem) {
                 problem.target_kind
             );
         }
+    }
+}
+
+/// The end joint of `problem` aimed alone, by [`solve_aim_many`] (in a
+/// batch of itself and its copies) and by [`solve_aim`]: the same bits.
+fn check_aim_batched(problem: &Problem, axis: &AimAxis, settings: &AimSettings) {
+    let Some(&end) = problem.joints.last() else {
+        return;
+    };
+    let mut one = [end];
+    let report = solve_aim(&mut one, axis, problem.target, &[], settings, None);
+    let mut many = [AimJoint::new(end, *axis, problem.target, *settings); 3];
+    solve_aim_many(&mut many);
+    for joint in &many {
+        assert_eq!(
+            pose_bits(&one),
+            pose_bits(&[joint.joint]),
+            "batched aim is not the one-joint aim"
+        );
+        assert_eq!(report.miss.to_bits(), joint.report.miss.to_bits());
+        assert_eq!(
+            report.direction.map(|d| d.to_array().map(f32::to_bits)),
+            joint
+                .report
+                .direction
+                .map(|d| d.to_array().map(f32::to_bits))
+        );
+        assert_eq!(
+            (
+                report.clamped,
+                report.held,
+                report.unreachable,
+                report.target_at_eye
+            ),
+            (
+                joint.report.clamped,
+                joint.report.held,
+                joint.report.unreachable,
+                joint.report.target_at_eye
+            )
+        );
     }
 }

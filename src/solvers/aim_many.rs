@@ -1,0 +1,303 @@
+//! Many one-joint aims at once (heads, eyes, turrets): [`solve_aim`]'s
+//! look, worked on [`LANES`] joints side by side in SIMD lanes.
+//!
+//! A one-joint aim that nothing moves off its target (no clamp reached,
+//! no speed limit, no hold) is one look: two frames and the rotation
+//! between them ([`super::look`]). That code is written once over a number
+//! type, and runs here on eight joints in the lanes of the same
+//! instructions, as [`solve_aim`] runs it on one: on x86 the rotations and
+//! reports are the scalar solve's bit for bit. Joints the lanes do not
+//! finish (a clamp or speed limit reached, a held aim, a yaw/pitch box, a
+//! target near the up axis, degenerate or non-finite input) are handed to
+//! [`solve_aim`].
+
+use bevy::math::{Quat, Vec3};
+
+use super::aim::{AimAxis, AimConstants, AimReport, AimSettings, joint_aim_input, solve_aim};
+use super::lanes::{LANES, Lanes, Mask};
+use super::look::{JointAimInput, LookInput, Q4, V3, aim_joint};
+use super::pose::JointPose;
+
+/// One aiming joint for [`solve_aim_many`]: its pose (aimed in place), the
+/// ray it aims, the target, the settings, last frame's direction, and
+/// after the solve what it did.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct AimJoint {
+    /// The joint's world pose, as for a one-joint [`solve_aim`].
+    pub joint: JointPose,
+    pub axis: AimAxis,
+    pub target: Vec3,
+    pub settings: AimSettings,
+    /// Last frame's [`AimReport::direction`].
+    pub previous: Option<Vec3>,
+    /// Written by the solve.
+    pub report: AimReport,
+}
+
+impl AimJoint {
+    /// A joint to aim its `axis` at `target`.
+    pub fn new(joint: JointPose, axis: AimAxis, target: Vec3, settings: AimSettings) -> Self {
+        Self {
+            joint,
+            axis,
+            target,
+            settings,
+            previous: None,
+            report: AimReport::default(),
+        }
+    }
+}
+
+/// Aims every joint as a one-joint [`solve_aim`] would (the same rotations
+/// and reports: bit for bit on x86, to rounding elsewhere), eight at a
+/// time in SIMD lanes.
+///
+/// ```
+/// # use bevy::math::{Quat, Vec3};
+/// # use bevy_ik_rig::solvers::{AimAxis, AimJoint, AimSettings, JointPose, solve_aim_many};
+/// let head = JointPose::new(Vec3::Y * 1.6, Quat::IDENTITY, Quat::IDENTITY);
+/// let eye = AimAxis { offset: Vec3::new(0.0, 0.09, 0.1), ..AimAxis::default() };
+/// let level = AimSettings { up: Some(Vec3::Y), ..AimSettings::default() };
+/// let mut heads: Vec<_> = (0..20)
+///     .map(|i| AimJoint::new(head, eye, Vec3::new(i as f32 - 10.0, 2.0, 3.0), level))
+///     .collect();
+/// solve_aim_many(&mut heads);
+/// for head in &heads {
+///     assert!(head.report.miss < 1e-5);
+/// }
+/// ```
+pub fn solve_aim_many(joints: &mut [AimJoint]) {
+    #[cfg(target_arch = "x86_64")]
+    if std::is_x86_feature_detected!("avx2") {
+        // SAFETY: the CPU has AVX2, just checked.
+        unsafe { solve_batches_avx2(joints) };
+        return;
+    }
+    solve_batches(joints);
+}
+
+/// [`solve_batches`] compiled for AVX2: each lane operation is one
+/// instruction on all eight lanes, instead of two on four each.
+#[cfg(target_arch = "x86_64")]
+#[target_feature(enable = "avx2")]
+fn solve_batches_avx2(joints: &mut [AimJoint]) {
+    solve_batches(joints);
+}
+
+#[inline(always)]
+fn solve_batches(joints: &mut [AimJoint]) {
+    let mut constants = AimConstants::default();
+    for batch in joints.chunks_mut(LANES) {
+        solve_batch(batch, &mut constants);
+    }
+}
+
+/// The lanes' inputs, one joint's in each lane.
+struct BatchInput {
+    aim: JointAimInput<Lanes>,
+    /// Lanes [`solve_aim`] is to aim instead.
+    one_by_one: Mask,
+}
+
+/// Up to [`LANES`] joints; missing lanes repeat the last joint and are
+/// thrown away.
+#[inline(always)]
+fn solve_batch(batch: &mut [AimJoint], constants: &mut AimConstants) {
+    let Some(last) = batch.len().checked_sub(1) else {
+        return;
+    };
+    let zero = Lanes::splat(0.0);
+    let zeros = V3 {
+        x: zero,
+        y: zero,
+        z: zero,
+    };
+    let mut input = BatchInput {
+        aim: JointAimInput {
+            look: LookInput {
+                pivot: zeros,
+                target: zeros,
+                forward: zeros,
+                up: zeros,
+                offset: zeros,
+                roll_up: zeros,
+                least_across_squared: zero,
+            },
+            animated: Q4 {
+                x: zero,
+                y: zero,
+                z: zero,
+                w: zero,
+            },
+            least_cos: zero,
+            step_from: zeros,
+            least_step_cos: zero,
+            hold_below: zero,
+        },
+        one_by_one: Mask::NONE,
+    };
+    for lane in 0..LANES {
+        let joint = &batch[lane.min(last)];
+        match joint_aim_input(
+            &joint.joint,
+            &joint.axis,
+            joint.target,
+            &joint.settings,
+            joint.previous,
+            constants,
+        ) {
+            Some(one) => set_lane(&mut input.aim, lane, &one),
+            None => input.one_by_one.set(lane),
+        }
+    }
+    let aimed = aim_joint(&input.aim);
+    for (lane, joint) in batch.iter_mut().enumerate() {
+        if input.one_by_one.lane(lane) || !aimed.done.lane(lane) {
+            let mut pose = [joint.joint];
+            joint.report = solve_aim(
+                &mut pose,
+                &joint.axis,
+                joint.target,
+                &[],
+                &joint.settings,
+                joint.previous,
+            );
+            joint.joint = pose[0];
+            continue;
+        }
+        let rotation = &aimed.rotation;
+        joint.joint.rotation = Quat::from_xyzw(
+            rotation.x.0[lane],
+            rotation.y.0[lane],
+            rotation.z.0[lane],
+            rotation.w.0[lane],
+        );
+        joint.report = AimReport {
+            direction: Some(lane_vec(&aimed.direction, lane)),
+            miss: aimed.miss.0[lane],
+            ..AimReport::default()
+        };
+    }
+}
+
+#[inline(always)]
+fn lane_vec(v: &V3<Lanes>, lane: usize) -> Vec3 {
+    Vec3::new(v.x.0[lane], v.y.0[lane], v.z.0[lane])
+}
+
+#[inline(always)]
+fn set_vec(v: &mut V3<Lanes>, lane: usize, one: V3<f32>) {
+    v.x.0[lane] = one.x;
+    v.y.0[lane] = one.y;
+    v.z.0[lane] = one.z;
+}
+
+/// Puts one joint's input into lane `lane`.
+#[inline(always)]
+fn set_lane(lanes: &mut JointAimInput<Lanes>, lane: usize, one: &JointAimInput<f32>) {
+    let (look, from) = (&mut lanes.look, &one.look);
+    set_vec(&mut look.pivot, lane, from.pivot);
+    set_vec(&mut look.target, lane, from.target);
+    set_vec(&mut look.forward, lane, from.forward);
+    set_vec(&mut look.up, lane, from.up);
+    set_vec(&mut look.offset, lane, from.offset);
+    set_vec(&mut look.roll_up, lane, from.roll_up);
+    look.least_across_squared.0[lane] = from.least_across_squared;
+    let animated = &mut lanes.animated;
+    animated.x.0[lane] = one.animated.x;
+    animated.y.0[lane] = one.animated.y;
+    animated.z.0[lane] = one.animated.z;
+    animated.w.0[lane] = one.animated.w;
+    lanes.least_cos.0[lane] = one.least_cos;
+    set_vec(&mut lanes.step_from, lane, one.step_from);
+    lanes.least_step_cos.0[lane] = one.least_step_cos;
+    lanes.hold_below.0[lane] = one.hold_below;
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::solvers::AimClamp;
+
+    /// Heads in every direction around, some clamped, some held, some
+    /// speed-limited, a few degenerate: the batched solve is the scalar
+    /// one bit for bit.
+    #[test]
+    fn batched_aims_are_the_scalar_aims_bit_for_bit() {
+        let mut state = 0x9e37_79b9u32;
+        let mut random = move || {
+            state ^= state << 13;
+            state ^= state >> 17;
+            state ^= state << 5;
+            (state >> 8) as f32 / (1u32 << 24) as f32 * 2.0 - 1.0
+        };
+        let mut joints = Vec::new();
+        for index in 0..203 {
+            let rotation = Quat::from_euler(
+                bevy::math::EulerRot::YXZ,
+                random() * 3.0,
+                random() * 0.4,
+                random() * 0.2,
+            );
+            let head = JointPose::new(Vec3::new(random(), 1.6, random()), rotation, Quat::IDENTITY);
+            let axis = AimAxis {
+                offset: Vec3::new(0.0, 0.09, 0.1) * (index % 3) as f32,
+                ..AimAxis::default()
+            };
+            let target = match index % 17 {
+                // On the eye; straight above; not finite.
+                0 => head.position + head.rotation * axis.offset,
+                1 => head.position + Vec3::Y * 2.0,
+                2 => Vec3::new(f32::NAN, 0.0, 0.0),
+                _ => Vec3::new(random(), 1.6 + random(), random()) * 4.0,
+            };
+            let settings = AimSettings {
+                clamp: match index % 4 {
+                    0 => AimClamp::NONE,
+                    1 => AimClamp::cone(80f32.to_radians()),
+                    2 => AimClamp {
+                        yaw: 1.0,
+                        ..AimClamp::NONE
+                    },
+                    _ => AimClamp::cone(120f32.to_radians()),
+                },
+                up: (index % 5 != 0).then_some(Vec3::Y),
+                max_step: if index % 7 == 0 { 0.05 } else { f32::INFINITY },
+            };
+            let mut joint = AimJoint::new(head, axis, target, settings);
+            joint.previous = (index % 2 == 0).then(|| Vec3::new(random(), random(), -1.0));
+            joints.push(joint);
+        }
+        let mut batched = joints.clone();
+        solve_aim_many(&mut batched);
+        let mut in_lanes = 0;
+        for (one, many) in joints.iter_mut().zip(&batched) {
+            let mut pose = [one.joint];
+            one.report = solve_aim(
+                &mut pose,
+                &one.axis,
+                one.target,
+                &[],
+                &one.settings,
+                one.previous,
+            );
+            one.joint = pose[0];
+            in_lanes += usize::from(!one.report.clamped && one.report.direction.is_some());
+            assert_eq!(
+                (
+                    one.joint.rotation.to_array().map(f32::to_bits),
+                    one.report.miss.to_bits()
+                ),
+                (
+                    many.joint.rotation.to_array().map(f32::to_bits),
+                    many.report.miss.to_bits()
+                ),
+                "{one:?}\n{many:?}"
+            );
+            assert_eq!(one.report.direction, many.report.direction);
+            assert_eq!(one.report, many.report);
+        }
+        println!("{in_lanes} of {} aimed without a clamp", joints.len());
+        assert!(in_lanes > joints.len() / 3);
+    }
+}

@@ -1,0 +1,455 @@
+//! The aim's exact look rotation, written once over a number type
+//! ([`Real`]: `f32` for one joint, [`Lanes`] for eight side by side), so
+//! that the batched aim ([`super::solve_aim_many`]) gives the one-joint
+//! solve's bits: both run this code, only the number type differs.
+//!
+//! A look is built from two frames rather than turned toward the target
+//! step by step: in the bone's frame, the point of its ray (an eye, a
+//! muzzle) at the target's distance from the joint, with the bone's up
+//! axis made perpendicular to it; in the world, the direction from the
+//! joint to the target, with the roll's reference (the world's up, or the
+//! animated up axis) made perpendicular to it. The rotation that takes the
+//! first frame onto the second puts the target on the ray exactly and
+//! keeps the up axis toward the reference, with one square root per
+//! frame and no trigonometry. It is the same rotation as a turret turn
+//! (a yaw about the up axis, then a pitch), an offset correction and a
+//! roll about the line to the target, in a third of the operations.
+//!
+//! Where a frame has no direction (the target near the roll reference's
+//! axis, where turret turns blend into a shortest arc; a ray that cannot
+//! reach the target) the look says so and the caller takes the general,
+//! step-by-step path.
+
+use bevy::math::{Quat, Vec3};
+use core::ops::{Add, BitAnd, BitOr, Div, Mul, Not, Sub};
+
+use super::lanes::{Lanes, Mask};
+
+/// The numbers a look works in: `f32` (one joint), [`Lanes`] (eight).
+/// Every operation is a correctly rounded IEEE one, so both types give
+/// the same bits lane for lane.
+pub(crate) trait Real:
+    Copy + Add<Output = Self> + Sub<Output = Self> + Mul<Output = Self> + Div<Output = Self>
+{
+    /// One yes or no (per lane).
+    type Mask: Copy
+        + BitAnd<Output = Self::Mask>
+        + BitOr<Output = Self::Mask>
+        + Not<Output = Self::Mask>;
+    fn splat(value: f32) -> Self;
+    fn sqrt(self) -> Self;
+    /// `f32::max` (per lane).
+    fn max(self, other: Self) -> Self;
+    fn gt(self, other: Self) -> Self::Mask;
+    fn ge(self, other: Self) -> Self::Mask;
+    fn lt(self, other: Self) -> Self::Mask;
+    /// `yes` where `mask` is set, `no` elsewhere.
+    fn select(mask: Self::Mask, yes: Self, no: Self) -> Self;
+}
+
+impl Real for f32 {
+    type Mask = bool;
+    #[inline(always)]
+    fn splat(value: f32) -> Self {
+        value
+    }
+    #[inline(always)]
+    fn sqrt(self) -> Self {
+        f32::sqrt(self)
+    }
+    #[inline(always)]
+    fn max(self, other: Self) -> Self {
+        f32::max(self, other)
+    }
+    #[inline(always)]
+    fn gt(self, other: Self) -> bool {
+        self > other
+    }
+    #[inline(always)]
+    fn ge(self, other: Self) -> bool {
+        self >= other
+    }
+    #[inline(always)]
+    fn lt(self, other: Self) -> bool {
+        self < other
+    }
+    #[inline(always)]
+    fn select(mask: bool, yes: Self, no: Self) -> Self {
+        if mask { yes } else { no }
+    }
+}
+
+impl Real for Lanes {
+    type Mask = Mask;
+    #[inline(always)]
+    fn splat(value: f32) -> Self {
+        Lanes::splat(value)
+    }
+    #[inline(always)]
+    fn sqrt(self) -> Self {
+        Lanes::sqrt(self)
+    }
+    #[inline(always)]
+    fn max(self, other: Self) -> Self {
+        Lanes::max(self, other)
+    }
+    #[inline(always)]
+    fn gt(self, other: Self) -> Mask {
+        Lanes::gt(self, other)
+    }
+    #[inline(always)]
+    fn ge(self, other: Self) -> Mask {
+        Lanes::ge(self, other)
+    }
+    #[inline(always)]
+    fn lt(self, other: Self) -> Mask {
+        Lanes::lt(self, other)
+    }
+    #[inline(always)]
+    fn select(mask: Mask, yes: Self, no: Self) -> Self {
+        mask.select(yes, no)
+    }
+}
+
+/// A vector of [`Real`]s.
+#[derive(Clone, Copy, Debug)]
+pub(crate) struct V3<T> {
+    pub x: T,
+    pub y: T,
+    pub z: T,
+}
+
+impl<T: Real> V3<T> {
+    #[inline(always)]
+    pub fn dot(self, other: Self) -> T {
+        self.x * other.x + self.y * other.y + self.z * other.z
+    }
+
+    #[inline(always)]
+    pub fn cross(self, other: Self) -> Self {
+        Self {
+            x: self.y * other.z - self.z * other.y,
+            y: self.z * other.x - self.x * other.z,
+            z: self.x * other.y - self.y * other.x,
+        }
+    }
+
+    #[inline(always)]
+    pub fn scale(self, by: T) -> Self {
+        Self {
+            x: self.x * by,
+            y: self.y * by,
+            z: self.z * by,
+        }
+    }
+
+    #[inline(always)]
+    pub fn plus(self, other: Self) -> Self {
+        Self {
+            x: self.x + other.x,
+            y: self.y + other.y,
+            z: self.z + other.z,
+        }
+    }
+
+    #[inline(always)]
+    pub fn minus(self, other: Self) -> Self {
+        Self {
+            x: self.x - other.x,
+            y: self.y - other.y,
+            z: self.z - other.z,
+        }
+    }
+
+    /// `self` over its length.
+    #[inline(always)]
+    pub fn normalized(self) -> Self {
+        self.scale(T::splat(1.0) / self.dot(self).sqrt())
+    }
+}
+
+impl From<Vec3> for V3<f32> {
+    #[inline(always)]
+    fn from(v: Vec3) -> Self {
+        Self {
+            x: v.x,
+            y: v.y,
+            z: v.z,
+        }
+    }
+}
+
+impl From<V3<f32>> for Vec3 {
+    #[inline(always)]
+    fn from(v: V3<f32>) -> Self {
+        Vec3::new(v.x, v.y, v.z)
+    }
+}
+
+/// A rotation quaternion of [`Real`]s.
+#[derive(Clone, Copy, Debug)]
+pub(crate) struct Q4<T> {
+    pub x: T,
+    pub y: T,
+    pub z: T,
+    pub w: T,
+}
+
+impl<T: Real> Q4<T> {
+    #[inline(always)]
+    fn vector(self) -> V3<T> {
+        V3 {
+            x: self.x,
+            y: self.y,
+            z: self.z,
+        }
+    }
+
+    /// `v` rotated (a unit quaternion): `v + w t + q x t`, `t = 2 q x v`.
+    #[inline(always)]
+    pub fn rotate(self, v: V3<T>) -> V3<T> {
+        let q = self.vector();
+        let t = q.cross(v).scale(T::splat(2.0));
+        v.plus(t.scale(self.w)).plus(q.cross(t))
+    }
+
+    /// `v` rotated by the inverse (a unit quaternion).
+    #[inline(always)]
+    pub fn rotate_back(self, v: V3<T>) -> V3<T> {
+        let zero = T::splat(0.0);
+        Q4 {
+            x: zero - self.x,
+            y: zero - self.y,
+            z: zero - self.z,
+            w: self.w,
+        }
+        .rotate(v)
+    }
+}
+
+impl From<Quat> for Q4<f32> {
+    #[inline(always)]
+    fn from(q: Quat) -> Self {
+        Self {
+            x: q.x,
+            y: q.y,
+            z: q.z,
+            w: q.w,
+        }
+    }
+}
+
+impl From<Q4<f32>> for Quat {
+    #[inline(always)]
+    fn from(q: Q4<f32>) -> Self {
+        Quat::from_xyzw(q.x, q.y, q.z, q.w)
+    }
+}
+
+/// The squared sine of the least angle between the direction to the
+/// target and the roll's reference for a look: 20 degrees from the world's
+/// up (where the aim's roll starts to fade out), 60 degrees from the
+/// animated up axis (where its turret turns start to blend into a shortest
+/// arc).
+pub(crate) fn least_across_squared(world_up: bool) -> f32 {
+    if world_up {
+        let sin = 20f32.to_radians().sin();
+        sin * sin
+    } else {
+        let cos = 60f32.to_radians().cos();
+        cos * cos
+    }
+}
+
+/// One look: the aiming joint, the bone's ray and the roll's reference.
+#[derive(Clone, Copy, Debug)]
+pub(crate) struct LookInput<T> {
+    /// The joint's world position.
+    pub pivot: V3<T>,
+    pub target: V3<T>,
+    /// The ray in the bone's frame: its unit forward axis, the unit up
+    /// axis perpendicular to it, and where it starts.
+    pub forward: V3<T>,
+    pub up: V3<T>,
+    pub offset: V3<T>,
+    /// The unit world direction the up axis is kept toward.
+    pub roll_up: V3<T>,
+    /// [`least_across_squared`] for `roll_up`.
+    pub least_across_squared: T,
+}
+
+/// The joint's world rotation that puts `input.target` on its ray with
+/// its up axis toward `input.roll_up`, and where that is well defined (a
+/// target the ray reaches ahead of its start, the target off the roll
+/// reference's axis, the ray off the up axis). Elsewhere the rotation is
+/// garbage, to be thrown away.
+#[inline(always)]
+pub(crate) fn look<T: Real>(input: &LookInput<T>) -> (Q4<T>, T::Mask) {
+    let (zero, one) = (T::splat(0.0), T::splat(1.0));
+    let to_target = input.target.minus(input.pivot);
+    let distance_squared = to_target.dot(to_target);
+    // The ray's point at the target's distance from the joint.
+    let along_offset = input.offset.dot(input.forward);
+    let across_squared = input.offset.dot(input.offset) - along_offset * along_offset;
+    let along_squared = distance_squared - across_squared;
+    let along = along_squared.max(zero).sqrt();
+    let reach = along - along_offset;
+    let point = input.offset.plus(input.forward.scale(reach));
+    let inverse_distance = one / distance_squared.sqrt();
+    let local = point.scale(inverse_distance);
+    let world = to_target.scale(inverse_distance);
+    let tiny = T::splat(1e-12);
+    let mut regular = along_squared.gt(zero)
+        & reach.ge(zero)
+        & distance_squared.gt(tiny)
+        & distance_squared.lt(T::splat(f32::MAX));
+
+    // The two frames: the ray's direction, the up axis across it, the
+    // third axis across both.
+    let local_up = input.up.minus(local.scale(local.dot(input.up)));
+    let local_up_squared = local_up.dot(local_up);
+    let world_up = input.roll_up.minus(world.scale(world.dot(input.roll_up)));
+    let world_up_squared = world_up.dot(world_up);
+    regular = regular
+        & local_up_squared.gt(T::splat(1e-6))
+        & world_up_squared.ge(input.least_across_squared);
+    let local_up = local_up.scale(one / local_up_squared.sqrt());
+    let world_up = world_up.scale(one / world_up_squared.sqrt());
+    let local_side = local.cross(local_up);
+    let world_side = world.cross(world_up);
+
+    // The rotation taking the local frame onto the world one, as a matrix
+    // (`m[row][column]`), then as a quaternion.
+    let row = |w: T, u: T, s: T| -> [T; 3] {
+        [
+            w * local.x + u * local_up.x + s * local_side.x,
+            w * local.y + u * local_up.y + s * local_side.y,
+            w * local.z + u * local_up.z + s * local_side.z,
+        ]
+    };
+    let m = [
+        row(world.x, world_up.x, world_side.x),
+        row(world.y, world_up.y, world_side.y),
+        row(world.z, world_up.z, world_side.z),
+    ];
+    (quat_from_matrix(m), regular)
+}
+
+/// The unit quaternion of the rotation matrix `m` (rows), from its
+/// largest component (the usual four cases, chosen per lane).
+#[inline(always)]
+fn quat_from_matrix<T: Real>(m: [[T; 3]; 3]) -> Q4<T> {
+    let one = T::splat(1.0);
+    let trace = m[0][0] + m[1][1] + m[2][2];
+    let w_largest = trace.gt(T::splat(0.0));
+    let x_largest = !w_largest & m[0][0].ge(m[1][1]) & m[0][0].ge(m[2][2]);
+    let y_largest = !w_largest & !x_largest & m[1][1].ge(m[2][2]);
+    let radicand = T::select(
+        w_largest,
+        one + trace,
+        T::select(
+            x_largest,
+            one + m[0][0] - m[1][1] - m[2][2],
+            T::select(
+                y_largest,
+                one - m[0][0] + m[1][1] - m[2][2],
+                one - m[0][0] - m[1][1] + m[2][2],
+            ),
+        ),
+    );
+    let largest = T::splat(0.5) * radicand.sqrt();
+    let quarter = T::splat(0.25) / largest;
+    let for_x = (m[2][1] - m[1][2]) * quarter;
+    let for_y = (m[0][2] - m[2][0]) * quarter;
+    let for_z = (m[1][0] - m[0][1]) * quarter;
+    let xy = (m[0][1] + m[1][0]) * quarter;
+    let xz = (m[0][2] + m[2][0]) * quarter;
+    let yz = (m[1][2] + m[2][1]) * quarter;
+    // (x, y, z, w) per case: w, x, y or z largest.
+    let pick = |w: T, x: T, y: T, z: T| {
+        T::select(
+            w_largest,
+            w,
+            T::select(x_largest, x, T::select(y_largest, y, z)),
+        )
+    };
+    let q = Q4 {
+        x: pick(for_x, largest, xy, xz),
+        y: pick(for_y, xy, largest, yz),
+        z: pick(for_z, xz, yz, largest),
+        w: pick(largest, for_x, for_y, for_z),
+    };
+    let inverse_length = one / (q.x * q.x + q.y * q.y + q.z * q.z + q.w * q.w).sqrt();
+    Q4 {
+        x: q.x * inverse_length,
+        y: q.y * inverse_length,
+        z: q.z * inverse_length,
+        w: q.w * inverse_length,
+    }
+}
+
+/// A one-joint aim as [`super::solve_aim`] takes it when nothing moves
+/// the aim off the target: the look, and the checks that it is the whole
+/// answer.
+#[derive(Clone, Copy, Debug)]
+pub(crate) struct JointAimInput<T> {
+    pub look: LookInput<T>,
+    /// The joint's animated world rotation (what the clamp and the speed
+    /// limit are measured from).
+    pub animated: Q4<T>,
+    /// The cosine of the clamp's cone (-2 for none).
+    pub least_cos: T,
+    /// The direction the speed limit measures from, in the animated frame
+    /// (last frame's aim, or the forward axis), and the cosine of the most
+    /// the aim may move from it (-2 for no limit).
+    pub step_from: V3<T>,
+    pub least_step_cos: T,
+    /// Aims whose cosine to the forward axis is below this are held
+    /// (`-cos(HOLD_BAND)`, or -2 where nothing holds).
+    pub hold_below: T,
+}
+
+/// What a one-joint aim gives where `done` is set: the joint's world
+/// rotation, the aim direction in the animated frame and the target's
+/// distance from the ray.
+#[derive(Clone, Copy, Debug)]
+pub(crate) struct JointAim<T: Real> {
+    pub rotation: Q4<T>,
+    pub direction: V3<T>,
+    pub miss: T,
+    pub done: T::Mask,
+}
+
+/// Aims one joint by [`look`], and tells where that is the whole answer:
+/// well defined, inside the clamp's cone, within the speed limit and not
+/// held. (A yaw/pitch box is not checked here: a caller with one takes the
+/// general path.)
+#[inline(always)]
+pub(crate) fn aim_joint<T: Real>(input: &JointAimInput<T>) -> JointAim<T> {
+    let (rotation, regular) = look(&input.look);
+    let forward = input.look.forward;
+    let aimed = rotation.rotate(forward);
+    let direction = input.animated.rotate_back(aimed).normalized();
+    let cos = direction.dot(forward);
+    let done = regular
+        & cos.ge(input.least_cos)
+        & !cos.lt(input.hold_below)
+        & input.step_from.dot(direction).ge(input.least_step_cos);
+    // The target's distance from the ray as written.
+    let eye = input.look.pivot.plus(rotation.rotate(input.look.offset));
+    let offset = input.look.target.minus(eye);
+    let along = offset.dot(aimed).max(T::splat(0.0));
+    let across = offset.minus(aimed.scale(along));
+    let miss = across.dot(across).sqrt();
+    let miss = T::select(
+        miss.lt(T::splat(super::LENGTH_EPSILON * 1e-3)),
+        T::splat(0.0),
+        miss,
+    );
+    JointAim {
+        rotation,
+        direction,
+        miss,
+        done,
+    }
+}
