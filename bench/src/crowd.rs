@@ -76,6 +76,9 @@ pub struct CrowdFigures {
 pub struct CrowdOptions {
     /// Chest, neck and head look at a target flying over the crowd.
     pub heads: bool,
+    /// With `heads`: the head alone looks (a one-joint `AimIk`, aimed
+    /// eight at a time in SIMD lanes), chest and neck stay as animated.
+    pub head_only: bool,
     /// The roots walk forward at the clip's speed (not in place) and the
     /// stance feet are held where they touch down ([`FootLocking::on`]).
     pub locking: bool,
@@ -143,6 +146,9 @@ impl CrowdOptions {
         if self.heads {
             args.push("heads".to_string());
         }
+        if self.head_only {
+            args.push("head-only".to_string());
+        }
         if self.locking {
             args.push("locking".to_string());
         }
@@ -157,6 +163,7 @@ impl CrowdOptions {
         for arg in args {
             match arg.as_str() {
                 "heads" => options.heads = true,
+                "head-only" => options.head_only = true,
                 "locking" => options.locking = true,
                 _ => {
                     options.ground = arg
@@ -238,6 +245,7 @@ pub fn crowd_run_with(
 ) -> CrowdFigures {
     let CrowdOptions {
         heads,
+        head_only,
         locking,
         ground,
     } = options;
@@ -365,7 +373,7 @@ pub fn crowd_run_with(
         if let Some(head_target) = head_target {
             world.entity_mut(mannequin.get(Bone::Head)).insert(AimIk {
                 target: head_target.into(),
-                chain_length: 3,
+                chain_length: if head_only { 1 } else { 3 },
                 axis: AimAxis {
                     forward: Vec3::Z,
                     up: Vec3::Y,

@@ -3,9 +3,9 @@
 
 use bevy::math::{Quat, Vec3};
 use bevy_ik_rig::solvers::{
-    AimAxis, AimClamp, AimSettings, CcdChain, CcdSettings, CcdSolver, JointConstraint, JointLimit,
-    JointPose, TwoBoneChain, TwoBoneSettings, solve_aim, solve_ccd_many, solve_two_bone,
-    solve_two_bone_many,
+    AimAxis, AimClamp, AimJoint, AimSettings, CcdChain, CcdSettings, CcdSolver, JointConstraint,
+    JointLimit, JointPose, TwoBoneChain, TwoBoneSettings, solve_aim, solve_aim_many,
+    solve_ccd_many, solve_two_bone, solve_two_bone_many,
 };
 use std::hint::black_box;
 use std::time::Instant;
@@ -382,6 +382,13 @@ pub fn aim_cases(joints: usize, count: usize, seed: u64) -> Vec<AimCase> {
 pub fn solve_aim_case(case: &AimCase, poses: &mut Vec<JointPose>, clamp: AimClamp) -> (f32, bool) {
     poses.clear();
     poses.extend_from_slice(&case.start);
+    let (axis, settings) = aim_case_settings(clamp);
+    let report = solve_aim(poses, &axis, case.target, &[], &settings, None);
+    (report.miss, report.clamped)
+}
+
+/// The settings [`solve_aim_case`] aims with.
+fn aim_case_settings(clamp: AimClamp) -> (AimAxis, AimSettings) {
     let axis = AimAxis {
         forward: Vec3::Z,
         up: Vec3::Y,
@@ -392,8 +399,7 @@ pub fn solve_aim_case(case: &AimCase, poses: &mut Vec<JointPose>, clamp: AimClam
         up: Some(Vec3::Y),
         ..AimSettings::default()
     };
-    let report = solve_aim(poses, &axis, case.target, &[], &settings, None);
-    (report.miss, report.clamped)
+    (axis, settings)
 }
 
 /// What [`measure_aim`] found.
@@ -435,4 +441,30 @@ pub fn measure_aim(cases: &[AimCase], clamp: AimClamp, repeats: usize) -> AimFig
         }
     });
     figures
+}
+
+/// One-joint cases ([`aim_cases`] with `joints` 1) aimed in one
+/// [`solve_aim_many`] call, each from its start pose, `repeats` timed
+/// passes: the median ns per solve, and whether every joint got the
+/// rotation and report [`solve_aim_case`] gives it, bit for bit.
+pub fn measure_aim_batched(cases: &[AimCase], clamp: AimClamp, repeats: usize) -> (f64, bool) {
+    let (axis, settings) = aim_case_settings(clamp);
+    let start = |case: &AimCase| AimJoint::new(case.start[0], axis, case.target, settings);
+    let mut joints: Vec<AimJoint> = cases.iter().map(start).collect();
+    solve_aim_many(&mut joints);
+    let mut poses = Vec::new();
+    let same = cases.iter().zip(&joints).all(|(case, joint)| {
+        let (miss, _) = solve_aim_case(case, &mut poses, clamp);
+        poses[0].rotation.to_array().map(f32::to_bits)
+            == joint.joint.rotation.to_array().map(f32::to_bits)
+            && miss.to_bits() == joint.report.miss.to_bits()
+    });
+    let ns = median_ns_per_solve(repeats, cases.len(), || {
+        for (joint, case) in joints.iter_mut().zip(cases) {
+            *joint = start(black_box(case));
+        }
+        solve_aim_many(black_box(&mut joints));
+        black_box(&joints);
+    });
+    (ns, same)
 }

@@ -197,31 +197,57 @@ fn aim_solver(quick: bool) {
             );
         }
     }
+    let cases = aim_cases(1, 4096, 41);
+    for (name, clamp) in [
+        ("none", AimClamp::NONE),
+        ("cone 80 deg", AimClamp::cone(80f32.to_radians())),
+    ] {
+        let (ns, same) = measure_aim_batched(&cases, clamp, repeats * 4);
+        println!(
+            "| 1 joint, batched (`solve_aim_many`) | {name} | {ns:.1} | {ns:.1} | {} | | |",
+            if same {
+                "the one-joint solve's bits"
+            } else {
+                "**differs from the one-joint solve**"
+            },
+        );
+    }
     println!();
 }
 
 /// Look-at in the app: a crowd whose heads look at a target.
 fn aim_crowd(quick: bool) {
     println!(
-        "## Crowd with heads looking: each mannequin of the crowd above also turns chest, neck and head (`AimIk`, 3 joints, 80 degree cone) toward one target flying over the crowd\n"
+        "## Crowd with heads looking: each mannequin of the crowd above also turns chest, neck and head (`AimIk`, 3 joints), or its head alone (one joint: `solve_aim_many`'s lanes), toward one target flying over the crowd (80 degree cone, kept level, 300 degrees per second)\n"
     );
     println!(
-        "| characters | threads | animation sampling ms | aim ms | aim / animation | IK ms (all) | heads on target | worst miss on target |"
+        "| looking | characters | threads | animation sampling ms | aim ms | aim / animation | IK ms (all) | heads on target | worst miss on target |"
     );
-    println!("|---|---|---|---|---|---|---|---|");
-    for characters in [1000usize, 10000] {
+    println!("|---|---|---|---|---|---|---|---|---|");
+    for (head_only, characters) in [
+        (false, 1000usize),
+        (false, 10000),
+        (true, 1000),
+        (true, 10000),
+    ] {
         for threads in [1usize, 2] {
             let options = CrowdOptions {
                 heads: true,
+                head_only,
                 ..CrowdOptions::default()
             };
-            let row = format!("| {characters} | {threads}");
+            let looking = if head_only {
+                "head"
+            } else {
+                "chest, neck, head"
+            };
+            let row = format!("| {looking} | {characters} | {threads}");
             let Some(figures) = crowd_row(characters, threads, quick, options, &row, 5) else {
                 continue;
             };
             let number = |key: &str| figures[key].as_f64().unwrap_or(f64::NAN);
             println!(
-                "| {characters} | {threads} | {:.2} | {:.3} | {:.3} | {:.2} | {:.1} % | {:.1e} |",
+                "{row} | {:.2} | {:.3} | {:.3} | {:.2} | {:.1} % | {:.1e} |",
                 number("animation_ms"),
                 number("aim_ms"),
                 number("aim_ms") / number("animation_ms"),
