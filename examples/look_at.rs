@@ -4,7 +4,9 @@
 //! held in its right hand at the same target, chest, shoulder and arm
 //! turning, while its left hand holds the rod's rear end with a
 //! `TwoBoneIk` (the aim runs first, so the hand reaches the rod where the
-//! aim put it).
+//! aim put it). When `../shared/assets` is there, Quaternius's Character
+//! (a Blender export, armature scaled x100) walks behind them, its chest,
+//! neck and head following the target too.
 //!
 //! `cargo run --example look_at --features demo`
 //! (`-- --screenshot out.png` renders 90 frames, saves a PNG and exits)
@@ -13,7 +15,7 @@
 mod support;
 
 use bevy::color::palettes::css;
-use bevy::gltf::GltfAssetLabel;
+use bevy::gltf::{Gltf, GltfAssetLabel};
 use bevy::prelude::*;
 use bevy::world_serialization::{WorldAssetRoot, WorldInstanceReady};
 use bevy_ik_rig::panel::IkPanelPlugin;
@@ -24,19 +26,33 @@ use support::{
 };
 
 fn main() {
-    App::new()
-        .add_plugins((
-            default_plugins("bevy_ik_rig: look at"),
-            IkPlugin,
-            IkPanelPlugin,
-            ExampleSupportPlugin,
-        ))
-        .add_systems(Startup, setup)
-        .add_systems(Update, (fly_target, toggle_aim, update_status))
-        .run();
+    let mut app = App::new();
+    // The third-party character, read in place (never copied into assets/).
+    app.register_asset_source(
+        "shared",
+        bevy::asset::io::AssetSourceBuilder::platform_default(SHARED_ASSETS, None),
+    );
+    app.add_plugins((
+        default_plugins("bevy_ik_rig: look at"),
+        IkPlugin,
+        IkPanelPlugin,
+        ExampleSupportPlugin,
+    ))
+    .add_systems(Startup, setup)
+    .add_systems(Update, (fly_target, toggle_aim, update_status))
+    .run();
 }
 
-/// The target both characters look and aim at.
+/// Where the third-party characters are, beside the project.
+const SHARED_ASSETS: &str = "../shared/assets";
+/// The third-party character that walks behind the two mannequins.
+const GUEST: &str = "quaternius/Character.glb";
+
+/// The guest's file, for its named clips.
+#[derive(Resource)]
+struct GuestFile(Handle<Gltf>);
+
+/// The target every character looks and aims at.
 #[derive(Component)]
 struct Flier;
 
@@ -92,6 +108,85 @@ fn setup(
             ))
             .observe(set_up_character);
     }
+    let guest = std::path::Path::new(env!("CARGO_MANIFEST_DIR"))
+        .join(SHARED_ASSETS)
+        .join(GUEST);
+    if guest.exists() {
+        let file = format!("shared://{GUEST}");
+        commands.insert_resource(GuestFile(asset_server.load(file.clone())));
+        commands
+            .spawn((
+                WorldAssetRoot(asset_server.load(GltfAssetLabel::Scene(0).from_asset(file))),
+                Transform::from_xyz(-1.9, 0.0, 0.3),
+            ))
+            .observe(set_up_guest);
+    } else {
+        info!("{SHARED_ASSETS}/{GUEST} is not here: showing the project's own mannequins only");
+    }
+}
+
+/// Once the guest is in the world: its walk, and its head's aim, its axes
+/// found from the head's rest pose (whatever the rig's bone axes are).
+#[allow(clippy::too_many_arguments)]
+fn set_up_guest(
+    ready: On<WorldInstanceReady>,
+    mut commands: Commands,
+    file: Res<GuestFile>,
+    gltfs: Res<Assets<Gltf>>,
+    mut graphs: ResMut<Assets<AnimationGraph>>,
+    mut players: Query<(Entity, &mut AnimationPlayer)>,
+    children: Query<&Children>,
+    names: Query<&Name>,
+    rest: Query<(&Transform, Option<&ChildOf>)>,
+    flier: Single<Entity, With<Flier>>,
+) {
+    let root = ready.entity;
+    let walk = gltfs
+        .get(&file.0)
+        .and_then(|gltf| gltf.named_animations.get("CharacterArmature|Walk"));
+    let Some(walk) = walk else {
+        warn!("{GUEST} has no `CharacterArmature|Walk` clip: the guest stands still");
+        return;
+    };
+    play_below(
+        &mut commands,
+        root,
+        walk.clone(),
+        &mut graphs,
+        &mut players,
+        &children,
+    );
+    let head = children
+        .iter_descendants(root)
+        .find(|entity| names.get(*entity).is_ok_and(|n| n.as_str() == "Head"));
+    let Some(head) = head else {
+        warn!("{GUEST} has no `Head` bone: the guest does not look");
+        return;
+    };
+    // The head's world rotation at rest (transforms are not propagated yet:
+    // its ancestors' rotations, composed).
+    let mut rotation = Quat::IDENTITY;
+    let mut bone = Some(head);
+    while let Some((transform, parent)) = bone.and_then(|entity| rest.get(entity).ok()) {
+        rotation = transform.rotation * rotation;
+        bone = parent.map(ChildOf::parent);
+    }
+    // The character faces +Z; its eyes 7 cm above and 10 cm ahead of the
+    // head joint (world units, in the head's axes).
+    let local = rotation.inverse();
+    commands.entity(head).insert(AimIk {
+        target: IkTarget::Entity(*flier),
+        chain_length: 3, // chest, neck, head
+        axis: AimAxis {
+            forward: local * Vec3::Z,
+            up: local * Vec3::Y,
+            offset: local * Vec3::new(0.0, 0.07, 0.1),
+        },
+        clamp: AimClamp::cone(75f32.to_radians()),
+        world_up: Some(Vec3::Y),
+        max_speed: 300f32.to_radians(),
+        ..default()
+    });
 }
 
 /// Once a character's scene is in the world: its clip, and its aim.
