@@ -28,20 +28,35 @@ fn shared_assets() -> Option<PathBuf> {
 }
 
 /// The character's root moves at `velocity` (the clips walk in place) and
-/// follows the ground under it, like a character controller.
+/// follows the ground under it, like a character controller; with a
+/// `turn_rate` (radians per second about +Y) it walks a circle of radius
+/// `|velocity| / turn_rate`, turning as it goes.
 #[derive(Component)]
 struct SnapToGround {
     velocity: Vec3,
+    turn_rate: f32,
+}
+
+impl SnapToGround {
+    /// One frame of walking (and turning).
+    fn step(&mut self, transform: &mut Transform, seconds: f32) {
+        if self.turn_rate != 0.0 {
+            let yaw = Quat::from_rotation_y(self.turn_rate * seconds);
+            self.velocity = yaw * self.velocity;
+            transform.rotation = yaw * transform.rotation;
+        }
+        transform.translation += self.velocity * seconds;
+    }
 }
 
 fn snap_to_mesh_ground(
-    mut roots: Query<(&mut Transform, &SnapToGround)>,
+    mut roots: Query<(&mut Transform, &mut SnapToGround)>,
     mut ray_cast: MeshRayCast,
     ground: Query<(), With<Ground>>,
     time: Res<Time>,
 ) {
-    for (mut transform, walker) in &mut roots {
-        transform.translation += walker.velocity * time.delta_secs();
+    for (mut transform, mut walker) in &mut roots {
+        walker.step(&mut transform, time.delta_secs());
         let origin = transform.translation.with_y(50.0);
         let is_ground = |entity| ground.contains(entity);
         let settings = MeshRayCastSettings::default()
@@ -53,6 +68,18 @@ fn snap_to_mesh_ground(
         {
             transform.translation.y = hit.point.y;
         }
+    }
+}
+
+fn snap_to_height_field(
+    mut roots: Query<(&mut Transform, &mut SnapToGround)>,
+    field: Res<HeightField>,
+    time: Res<Time>,
+) {
+    for (mut transform, mut walker) in &mut roots {
+        walker.step(&mut transform, time.delta_secs());
+        let at = transform.translation;
+        transform.translation.y = field.height(at.x, at.z);
     }
 }
 
@@ -243,6 +270,8 @@ struct RunOptions<'a> {
     reference: Option<&'a Trace>,
     /// How fast the root moves.
     velocity: Vec3,
+    /// How fast it turns (radians per second about +Y).
+    turn_rate: f32,
     /// Hold stance feet ([`FootLocking`]).
     locking: bool,
     /// Plant with the rig [`PlantHumanoidFeet`] (two legs) or
@@ -265,6 +294,7 @@ fn run<G: GroundQuery>(
         plant,
         reference,
         velocity,
+        turn_rate,
         locking,
         set_up,
         frames,
@@ -274,10 +304,12 @@ fn run<G: GroundQuery>(
         app.add_plugins(FootPlantingPlugin::<G>::default())
             .init_resource::<Probes>();
         if let Some(field) = ground {
-            app.insert_resource(field).add_systems(
-                PostUpdate,
-                probe_height_field.after(TransformSystems::Propagate),
-            );
+            app.insert_resource(field)
+                .add_systems(Update, snap_to_height_field)
+                .add_systems(
+                    PostUpdate,
+                    probe_height_field.after(TransformSystems::Propagate),
+                );
         } else {
             app.add_systems(Update, snap_to_mesh_ground).add_systems(
                 PostUpdate,
@@ -304,10 +336,13 @@ fn run<G: GroundQuery>(
         .get_mut::<Transform>(root)
         .unwrap()
         .translation = character.position;
-    if mesh_ground {
-        app.world_mut()
-            .entity_mut(root)
-            .insert(SnapToGround { velocity });
+    // On a height field the root only walks when told to (the Fox stands
+    // where it was put on its slope).
+    if mesh_ground || velocity != Vec3::ZERO {
+        app.world_mut().entity_mut(root).insert(SnapToGround {
+            velocity,
+            turn_rate,
+        });
     }
     let rig = find_named(&mut app, root, character.rig).expect("the animation root");
     if app.world().get::<AnimationPlayer>(rig).is_none() || character.clip_file != character.file {
@@ -398,6 +433,7 @@ fn check_planted(
                 plant,
                 reference,
                 velocity,
+                turn_rate: 0.0,
                 locking: false,
                 set_up,
                 frames,
@@ -565,17 +601,61 @@ fn kaykit_walk_on_terrain() -> Character {
     }
 }
 
-/// Issue 17's harness: `character` walking on `terrain.glb` for `frames`
-/// frames, the root moved at 0.6x, 1.0x and 1.4x the clip's walking speed
-/// (measured from its stance feet in place). Held feet (locking on) must
-/// not slide: at most 0.02 leg lengths per second on average and 0.002 in
-/// any frame, and be held for at least `min_held` frames; the soles must
+/// Where the root walks in [`feet_held`]: over `terrain.glb` or a height
+/// field, straight on or around a circle, at some multiples of the clip's
+/// walking speed.
+struct Walk {
+    /// `None`: `terrain.glb`.
+    ground: Option<HeightField>,
+    /// The radius of the circle walked (turning left), in leg lengths;
+    /// `None`: straight on.
+    circle: Option<f32>,
+    /// The root's speeds, as multiples of the clip's.
+    factors: &'static [f32],
+}
+
+impl Walk {
+    /// Straight over `terrain.glb` at 0.6x, 1.0x and 1.4x.
+    fn terrain() -> Self {
+        Self {
+            ground: None,
+            circle: None,
+            factors: &[0.6, 1.0, 1.4],
+        }
+    }
+
+    fn describe(&self) -> String {
+        let ground = match self.ground {
+            Some(_) => "a height field",
+            None => "terrain.glb",
+        };
+        match self.circle {
+            Some(radius) => format!("a circle of radius {radius} legs on {ground}"),
+            None => format!("{ground}, straight"),
+        }
+    }
+}
+
+/// Rolling hills for characters about a metre tall: 6 cm high, slopes up
+/// to about 7 degrees.
+fn small_hills() -> HeightField {
+    HeightField::new(|p: Vec2| {
+        0.06 * (1.7 * p.x).sin() * (1.4 * p.y).cos() + 0.02 * (3.1 * p.x + 1.3 * p.y).sin()
+    })
+}
+
+/// Issue 17's harness: `character` walking for `frames` frames as `walk`
+/// says, the root moved at each of `walk.factors` times the clip's walking
+/// speed (measured from its stance feet in place). Held feet (locking on)
+/// must not slide: at most 0.02 leg lengths per second on average and 0.002
+/// in any frame, and be held for at least `min_held` frames; the soles must
 /// stay within 1 cm at 1.8 m scale of the ground, times
 /// `allowance(factor)`.
-fn feet_held_at_speeds(
+fn feet_held(
     dir: &std::path::Path,
     name: &str,
     character: &Character,
+    walk: &Walk,
     frames: usize,
     min_held: usize,
     allowance: impl Fn(f32) -> f32,
@@ -583,57 +663,64 @@ fn feet_held_at_speeds(
     let runner = |foot_heights: Option<&[f32]>,
                   plant: bool,
                   reference: Option<&Trace>,
-                  velocity: Vec3,
+                  (velocity, turn_rate): (Vec3, f32),
                   locking: bool| {
-        run::<MeshGround>(
-            dir,
-            character,
-            RunOptions {
-                ground: None,
-                foot_heights,
-                plant,
-                reference,
-                velocity,
-                locking,
-                set_up: false,
-                frames,
-            },
-        )
+        let options = RunOptions {
+            ground: walk.ground.clone(),
+            foot_heights,
+            plant,
+            reference,
+            velocity,
+            turn_rate,
+            locking,
+            set_up: false,
+            frames,
+        };
+        match walk.ground {
+            Some(_) => run::<HeightFieldGround>(dir, character, options),
+            None => run::<MeshGround>(dir, character, options),
+        }
     };
-    let (in_place, leg_length) = runner(None, false, None, Vec3::ZERO, false);
+    let (in_place, leg_length) = runner(None, false, None, (Vec3::ZERO, 0.0), false);
     let threshold = 0.04 * leg_length;
     let foot_heights = lowest(&in_place, character.legs.len());
     let walking = walking_velocity(&in_place, &foot_heights, threshold);
     let tolerance = 0.01 * leg_length / 0.9;
-    for factor in [0.6, 1.0, 1.4] {
+    let path = walk.describe();
+    for &factor in walk.factors {
         let velocity = walking * factor;
-        let (animated, _) = runner(Some(&foot_heights), false, None, velocity, false);
-        let (off, _) = runner(Some(&foot_heights), true, Some(&animated), velocity, false);
-        let (on, _) = runner(Some(&foot_heights), true, Some(&animated), velocity, true);
+        let turn_rate = walk
+            .circle
+            .map_or(0.0, |radius| velocity.length() / (radius * leg_length));
+        let motion = (velocity, turn_rate);
+        let (animated, _) = runner(Some(&foot_heights), false, None, motion, false);
+        let (off, _) = runner(Some(&foot_heights), true, Some(&animated), motion, false);
+        let (on, _) = runner(Some(&foot_heights), true, Some(&animated), motion, true);
         let (off_speed, off_worst, _) =
             slide(&off, leg_length, false, &foot_heights, threshold, 30);
         let (on_speed, on_worst, held) = slide(&on, leg_length, true, &foot_heights, threshold, 30);
         let (_, _, max_contact_off) = contact(&animated, &off, &foot_heights, threshold);
         let (_, _, max_contact) = contact(&animated, &on, &foot_heights, threshold);
         println!(
-            "{name} at {factor}x ({:.3}/s) on terrain.glb: stance feet slide {off_speed:.3} legs/s (worst frame {off_worst:.4}) with locking off; held feet {on_speed:.5} legs/s (worst frame {on_worst:.5}) over {held} held frames, sole within {max_contact:.5} (off: {max_contact_off:.5}; tolerance {tolerance:.5}, leg {leg_length:.3})",
-            velocity.length()
+            "{name} at {factor}x ({:.3}/s, turning {:.1} deg/s) on {path}: stance feet slide {off_speed:.3} legs/s (worst frame {off_worst:.4}) with locking off; held feet {on_speed:.5} legs/s (worst frame {on_worst:.5}) over {held} held frames, sole within {max_contact:.5} (off: {max_contact_off:.5}; tolerance {tolerance:.5}, leg {leg_length:.3})",
+            velocity.length(),
+            turn_rate.to_degrees(),
         );
         assert!(
             held >= min_held,
-            "{name} {factor}x: only {held} held frames"
+            "{name} {factor}x on {path}: only {held} held frames"
         );
         assert!(
             on_speed <= 0.02,
-            "{name} {factor}x: held feet slide {on_speed} legs/s"
+            "{name} {factor}x on {path}: held feet slide {on_speed} legs/s"
         );
         assert!(
             on_worst <= 0.002,
-            "{name} {factor}x: a held foot moved {on_worst} legs in a frame"
+            "{name} {factor}x on {path}: a held foot moved {on_worst} legs in a frame"
         );
         assert!(
             max_contact <= allowance(factor) * tolerance,
-            "{name} {factor}x: a sole was {max_contact} off the ground ({max_contact_off} unlocked)"
+            "{name} {factor}x on {path}: a sole was {max_contact} off the ground ({max_contact_off} unlocked)"
         );
     }
 }
@@ -651,10 +738,11 @@ fn kaykit_feet_are_held_on_the_terrain_at_other_speeds() {
     // 4.9 at 1.0x (2.9 and 1.3 unlocked; the bar 4.2 for this 0.38 leg).
     // Now 1.3 at 1.0x, as unlocked; at 1.4x 4.20 against the bar's 4.18,
     // 0.5 % over: held to 5 % over the bar there until it is met.
-    feet_held_at_speeds(
+    feet_held(
         &dir,
         "KayKit walk",
         &kaykit_walk_on_terrain(),
+        &Walk::terrain(),
         200,
         31,
         |factor| if factor > 1.2 { 1.05 } else { 1.0 },
@@ -665,10 +753,11 @@ fn kaykit_feet_are_held_on_the_terrain_at_other_speeds() {
 #[test]
 fn gdquest_feet_are_held_on_the_terrain_at_other_speeds() {
     let Some(dir) = shared_assets() else { return };
-    feet_held_at_speeds(
+    feet_held(
         &dir,
         "GDQuest walk",
         &gdquest_walk_on_terrain(),
+        &Walk::terrain(),
         160,
         31,
         |_| 1.0,
@@ -693,10 +782,91 @@ fn quaternius_feet_are_held_on_the_terrain_at_other_speeds() {
         ],
         position: Vec3::new(-1.75, 0.0, -2.25),
     };
-    feet_held_at_speeds(
+    feet_held(
         &dir,
         "Quaternius Character walk",
         &character,
+        &Walk::terrain(),
+        160,
+        31,
+        |_| 1.0,
+    );
+}
+
+/// The KayKit walk on a height field of rolling hills (the root following
+/// them, as a controller would), at 0.6x, 1.0x and 1.4x the clip's speed.
+#[test]
+fn kaykit_feet_are_held_on_a_height_field() {
+    let Some(dir) = shared_assets() else { return };
+    let walk = Walk {
+        ground: Some(small_hills()),
+        ..Walk::terrain()
+    };
+    feet_held(
+        &dir,
+        "KayKit walk",
+        &kaykit_walk_on_terrain(),
+        &walk,
+        200,
+        31,
+        |_| 1.0,
+    );
+}
+
+/// The GDQuest walk on the same hills.
+#[test]
+fn gdquest_feet_are_held_on_a_height_field() {
+    let Some(dir) = shared_assets() else { return };
+    let walk = Walk {
+        ground: Some(small_hills()),
+        ..Walk::terrain()
+    };
+    feet_held(
+        &dir,
+        "GDQuest walk",
+        &gdquest_walk_on_terrain(),
+        &walk,
+        160,
+        31,
+        |_| 1.0,
+    );
+}
+
+/// The KayKit walk around a circle of radius 2 leg lengths on
+/// `terrain.glb`, the root turning as it goes, at the clip's speed.
+#[test]
+fn kaykit_feet_are_held_walking_a_circle() {
+    let Some(dir) = shared_assets() else { return };
+    let walk = Walk {
+        circle: Some(2.0),
+        factors: &[1.0],
+        ..Walk::terrain()
+    };
+    feet_held(
+        &dir,
+        "KayKit walk",
+        &kaykit_walk_on_terrain(),
+        &walk,
+        200,
+        31,
+        |_| 1.0,
+    );
+}
+
+/// The GDQuest walk around the same circle.
+#[test]
+fn gdquest_feet_are_held_walking_a_circle() {
+    let Some(dir) = shared_assets() else { return };
+    let walk = Walk {
+        circle: Some(2.0),
+        factors: &[1.0],
+        ..Walk::terrain()
+    };
+    feet_held(
+        &dir,
+        "GDQuest walk",
+        &gdquest_walk_on_terrain(),
+        &walk,
         160,
         31,
         |_| 1.0,
