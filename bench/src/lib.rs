@@ -36,6 +36,50 @@ pub fn reachable_target(chain: &Chain, rng: &mut Rng) -> Vec3 {
     chain.poses_with(&locals).last().unwrap().position
 }
 
+/// A circle of targets all of which `chain` reaches: centred toward
+/// `toward`, halfway between the nearest and the farthest distances the
+/// chain reaches from its base, of radius 0.2 x reach (less where that band
+/// is narrower), in a random plane; gone round at one reach per second, at
+/// 60 frames per second.
+#[derive(Clone, Copy, Debug)]
+pub struct TargetCircle {
+    center: Vec3,
+    /// Two vectors across each other, radius long, spanning the plane.
+    u: Vec3,
+    v: Vec3,
+    /// Radians per frame.
+    step: f32,
+}
+
+impl TargetCircle {
+    pub fn new(chain: &Chain, rng: &mut Rng, toward: Vec3) -> Self {
+        let reach = chain.reach();
+        let longest = chain.offsets.iter().map(|o| o.length()).fold(0.0, f32::max);
+        let nearest = (2.0 * longest - reach).max(0.0);
+        let radius = (0.2 * reach).min(0.45 * (reach - nearest));
+        let out = (toward - chain.base_position)
+            .try_normalize()
+            .unwrap_or(Vec3::X);
+        let u = rng.direction();
+        let v = u
+            .cross(rng.direction())
+            .try_normalize()
+            .unwrap_or(u.any_orthonormal_vector());
+        Self {
+            center: chain.base_position + out * 0.5 * (nearest + reach),
+            u: u * radius,
+            v: v * radius,
+            step: reach / radius / 60.0,
+        }
+    }
+
+    /// The target on `frame`, `phase` radians along.
+    pub fn at(&self, frame: usize, phase: f32) -> Vec3 {
+        let angle = self.step * frame as f32 + phase;
+        self.center + self.u * angle.cos() + self.v * angle.sin()
+    }
+}
+
 /// Median of `samples` (sorted in place).
 pub fn median(samples: &mut [f64]) -> f64 {
     samples.sort_by(f64::total_cmp);

@@ -2,6 +2,7 @@
 //! headless app: the same chains, the same targets (a new one every frame,
 //! the chains reset to their rest pose first, as an animation would), one
 //! thread; time per frame in the IK systems and the accuracy reached.
+//! Or targets that move smoothly, as in a game ([`Targets::Circling`]).
 
 use bevy::app::{App, Last, PostUpdate, PreUpdate, TaskPoolPlugin, Update};
 use bevy::ecs::schedule::{ScheduleLabel, SingleThreadedExecutor};
@@ -16,7 +17,7 @@ use bevy_mod_inverse_kinematics::{IKSolverSystemSet, IkConstraint, InverseKinema
 use std::time::{Duration, Instant};
 
 use crate::solver::REACHED;
-use crate::{Rng, random_chain, reachable_target};
+use crate::{Rng, TargetCircle, random_chain, reachable_target};
 
 /// Which solver runs.
 #[derive(Clone, Copy, Debug, PartialEq, Eq)]
@@ -27,6 +28,26 @@ pub enum Side {
     Peer,
 }
 
+/// Where the targets go, frame after frame.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub enum Targets {
+    /// A new reachable target every frame.
+    Jumping,
+    /// Each target goes round a circle the chain reaches all round
+    /// ([`TargetCircle`]) at one reach per second.
+    Circling,
+}
+
+/// The pose each chain is put at before IK, every frame.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub enum StartPose {
+    /// Its rest pose (as an animation would put it).
+    Rest,
+    /// Where IK left it last frame (the solvers start from last frame's
+    /// solution: a warm start).
+    LastSolution,
+}
+
 /// What a run measured.
 #[derive(Clone, Copy, Debug, Default)]
 pub struct FrameFigures {
@@ -35,6 +56,9 @@ pub struct FrameFigures {
     pub reached_share: f64,
     pub mean_error: f64,
     pub max_error: f64,
+    /// Our CCD chains' sweeps per solve (mean); `None` for the peer and
+    /// the two-bone solve.
+    pub mean_sweeps: Option<f64>,
 }
 
 #[derive(Component)]
@@ -44,16 +68,31 @@ struct BenchChain {
     effector: Entity,
     target: Entity,
     targets: Vec<Vec3>,
+    circle: Option<TargetCircle>,
     reach: f32,
+    /// Last frame's solution ([`StartPose::LastSolution`]).
+    solved: Vec<Quat>,
+}
+
+impl BenchChain {
+    /// The chain's target on `frame` (`index`: the chain's place).
+    fn target(&self, frame: usize, index: usize) -> Vec3 {
+        match self.circle {
+            Some(circle) => circle.at(frame, index as f32),
+            None => self.targets[(frame + index) % self.targets.len()],
+        }
+    }
 }
 
 #[derive(Resource, Default)]
 struct Run {
     frame: usize,
     warmup: usize,
+    start: Option<StartPose>,
     ik_time: Duration,
     peer_started: Option<Instant>,
     errors: Vec<(f32, f32)>,
+    sweeps: Vec<u32>,
 }
 
 /// One side-by-side run.
@@ -68,6 +107,8 @@ pub struct PeerRun {
     pub warmup: usize,
     pub frames: usize,
     pub seed: u64,
+    pub targets: Targets,
+    pub start: StartPose,
 }
 
 /// Runs `chains` chains of `joints` joints for `warmup + frames` frames.
@@ -81,6 +122,8 @@ pub fn peer_run(run: PeerRun) -> FrameFigures {
         warmup,
         frames,
         seed,
+        targets: target_motion,
+        start,
     } = run;
     let mut app = App::new();
     app.add_plugins((
@@ -106,6 +149,7 @@ pub fn peer_run(run: PeerRun) -> FrameFigures {
     }
     app.insert_resource(Run {
         warmup,
+        start: Some(start),
         ..default()
     })
     // The peer reads `GlobalTransform`: propagate the reset pose first.
@@ -125,9 +169,12 @@ pub fn peer_run(run: PeerRun) -> FrameFigures {
     let world = app.world_mut();
     for _ in 0..chains {
         let chain = random_chain(&mut rng, joints);
-        let targets = (0..16)
+        let targets: Vec<Vec3> = (0..16)
             .map(|_| reachable_target(&chain, &mut rng))
             .collect();
+        let reach = chain.reach();
+        let circle = (target_motion == Targets::Circling)
+            .then(|| TargetCircle::new(&chain, &mut rng, targets[0]));
         let base = world
             .spawn(
                 Transform::from_translation(chain.base_position).with_rotation(chain.base_rotation),
@@ -156,7 +203,6 @@ pub fn peer_run(run: PeerRun) -> FrameFigures {
                 ChildOf(parent),
             ))
             .id();
-        let reach = chain.reach();
         match (side, joints) {
             (Side::Ours, 2) => {
                 world.entity_mut(effector).insert(TwoBoneIk {
@@ -190,7 +236,9 @@ pub fn peer_run(run: PeerRun) -> FrameFigures {
             effector,
             target,
             targets,
+            circle,
             reach,
+            solved: Vec::new(),
         });
     }
     app.finish();
@@ -219,6 +267,9 @@ pub fn peer_run(run: PeerRun) -> FrameFigures {
             .iter()
             .map(|(error, _)| *error as f64)
             .fold(0.0, f64::max),
+        mean_sweeps: (!run.sweeps.is_empty()).then(|| {
+            run.sweeps.iter().map(|&sweeps| sweeps as f64).sum::<f64>() / run.sweeps.len() as f64
+        }),
     }
 }
 
@@ -236,13 +287,18 @@ pub fn single_threaded(app: &mut App) {
     }
 }
 
-/// The "animation": every chain back at rest, a new target.
+/// The "animation": every chain back at rest (or at last frame's
+/// solution), a new target.
 fn reset_chains(chains: Query<&BenchChain>, mut transforms: Query<&mut Transform>, run: Res<Run>) {
     for (index, chain) in chains.iter().enumerate() {
-        for (joint, rest) in chain.joints.iter().zip(&chain.rest) {
-            transforms.get_mut(*joint).unwrap().rotation = *rest;
+        let start = match run.start {
+            Some(StartPose::LastSolution) if !chain.solved.is_empty() => &chain.solved,
+            _ => &chain.rest,
+        };
+        for (joint, rotation) in chain.joints.iter().zip(start) {
+            transforms.get_mut(*joint).unwrap().rotation = *rotation;
         }
-        let target = chain.targets[(run.frame + index) % chain.targets.len()];
+        let target = chain.target(run.frame, index);
         transforms.get_mut(chain.target).unwrap().translation = target;
     }
 }
@@ -259,10 +315,13 @@ fn stop_peer_clock(mut run: ResMut<Run>) {
     }
 }
 
-/// After propagation: where each effector ended, against its target.
+/// After propagation: where each effector ended, against its target (and
+/// our CCD chains' sweeps); each chain's solution, for a warm start.
 fn measure(
-    chains: Query<&BenchChain>,
+    mut chains: Query<&mut BenchChain>,
     globals: Query<&GlobalTransform>,
+    transforms: Query<&Transform>,
+    states: Query<&IkChainState, With<CcdIk>>,
     timings: Option<Res<IkTimings>>,
     mut run: ResMut<Run>,
 ) {
@@ -271,9 +330,22 @@ fn measure(
             run.ik_time += timings.solve;
         }
         for (index, chain) in chains.iter().enumerate() {
-            let target = chain.targets[(run.frame + index) % chain.targets.len()];
+            let target = chain.target(run.frame, index);
             let effector = globals.get(chain.effector).unwrap().translation();
             run.errors.push((effector.distance(target), chain.reach));
+            if let Ok(state) = states.get(chain.effector) {
+                run.sweeps.push(state.iterations());
+            }
+        }
+    }
+    if run.start == Some(StartPose::LastSolution) {
+        for mut chain in &mut chains {
+            let solved: Vec<Quat> = chain
+                .joints
+                .iter()
+                .map(|joint| transforms.get(*joint).unwrap().rotation)
+                .collect();
+            chain.solved = solved;
         }
     }
     run.frame += 1;

@@ -10,7 +10,7 @@ use bevy_ik_rig::solvers::{
 use std::hint::black_box;
 use std::time::Instant;
 
-use crate::{Chain, Rng, median, random_chain, reachable_target};
+use crate::{Chain, Rng, TargetCircle, median, random_chain, reachable_target};
 
 /// "Reached": the effector ends within this fraction of the chain's reach.
 pub const REACHED: f32 = 1e-3;
@@ -467,4 +467,75 @@ pub fn measure_aim_batched(cases: &[AimCase], clamp: AimClamp, repeats: usize) -
         black_box(&joints);
     });
     (ns, same)
+}
+
+/// What [`measure_ccd_warm_start`] found, from rest each frame (`cold`)
+/// and from last frame's solution (`warm`).
+#[derive(Clone, Copy, Debug, Default)]
+pub struct WarmStartFigures {
+    pub cold: SolveFigures,
+    pub warm: SolveFigures,
+    /// Largest distance between where the two runs put the effector, in
+    /// reaches.
+    pub worst_effector_apart: f64,
+    /// Mean distance between where the two runs put the chain's joints, in
+    /// reaches (how far the warm chain's shape drifts from the cold one's).
+    pub mean_joint_apart: f64,
+}
+
+/// `chains` random chains of `joints` joints, each chasing a target that
+/// goes round a circle ([`TargetCircle`]) for `frames` frames;
+/// each frame solved by [`CcdSolver`] from the rest pose and, separately,
+/// from the previous frame's solution.
+pub fn measure_ccd_warm_start(
+    joints: usize,
+    chains: usize,
+    frames: usize,
+    iterations: u32,
+) -> WarmStartFigures {
+    let mut rng = Rng::new(23);
+    let mut solver = CcdSolver::default();
+    let mut outcomes = [Vec::new(), Vec::new()];
+    let mut nanos = [0u128; 2];
+    let (mut worst_apart, mut joint_apart, mut joint_count) = (0.0f64, 0.0f64, 0usize);
+    for _ in 0..chains {
+        let chain = random_chain(&mut rng, joints);
+        let case = CcdCase::new(&chain, reachable_target(&chain, &mut rng));
+        let circle = TargetCircle::new(&chain, &mut rng, case.target);
+        let settings = ccd_settings(iterations, case.reach);
+        let mut warm = case.start.clone();
+        let mut cold = case.start.clone();
+        for frame in 0..frames {
+            let target = circle.at(frame, 0.0);
+            cold.copy_from_slice(&case.start);
+            for (index, joints) in [&mut cold, &mut warm].into_iter().enumerate() {
+                let started = Instant::now();
+                let report = solver.solve(joints, &case.constraints, black_box(target), &settings);
+                nanos[index] += started.elapsed().as_nanos();
+                outcomes[index].push((report.error, case.reach, report.iterations));
+            }
+            let apart = |a: &JointPose, b: &JointPose| a.position.distance(b.position) as f64;
+            for (a, b) in cold.iter().zip(&warm) {
+                joint_apart += apart(a, b) / case.reach as f64;
+                joint_count += 1;
+            }
+            // The last pose is the effector's.
+            let end = |joints: &[JointPose]| joints[joints.len() - 1].position;
+            worst_apart = worst_apart.max((end(&cold).distance(end(&warm)) / case.reach) as f64);
+        }
+    }
+    let solves = (chains * frames).max(1) as f64;
+    let [cold, warm] = outcomes.map(|outcomes| accuracy(outcomes.into_iter()));
+    WarmStartFigures {
+        cold: SolveFigures {
+            ns_per_solve: nanos[0] as f64 / solves,
+            ..cold
+        },
+        warm: SolveFigures {
+            ns_per_solve: nanos[1] as f64 / solves,
+            ..warm
+        },
+        worst_effector_apart: worst_apart,
+        mean_joint_apart: joint_apart / joint_count.max(1) as f64,
+    }
 }

@@ -8,7 +8,7 @@
 use bevy_ik_rig::solvers::AimClamp;
 use bevy_ik_rig_bench::alloc::CountingAllocator;
 use bevy_ik_rig_bench::crowd::{CrowdGround, CrowdOptions, crowd_run_with};
-use bevy_ik_rig_bench::peer::{PeerRun, Side, peer_run};
+use bevy_ik_rig_bench::peer::{PeerRun, Side, StartPose, Targets, peer_run};
 use bevy_ik_rig_bench::solver::*;
 use bevy_ik_rig_bench::{Chain, Rng, median, random_chain, reachable_target};
 use std::path::{Path, PathBuf};
@@ -56,8 +56,8 @@ fn main() {
     println!("# bevy_ik_rig benchmarks\n");
     println!("{}\n", machine());
 
-    // `--only solvers,peer` (any of solvers, threejs, peer, crowd, aim,
-    // aim-crowd, ground, locking) runs those sections alone.
+    // `--only solvers,peer` (any of solvers, threejs, peer, coherent,
+    // crowd, aim, aim-crowd, ground, locking) runs those sections alone.
     let only = args
         .iter()
         .position(|arg| arg == "--only")
@@ -71,6 +71,9 @@ fn main() {
     }
     if wanted("peer") {
         peer(quick);
+    }
+    if wanted("coherent") {
+        coherent(quick);
     }
     if wanted("crowd") {
         crowd(quick);
@@ -506,6 +509,8 @@ fn peer(quick: bool) {
                 warmup,
                 frames,
                 seed: 11,
+                targets: Targets::Jumping,
+                start: StartPose::Rest,
             });
             let name = match (side, joints, tolerance) {
                 (Side::Ours, 2, _) => "bevy_ik_rig `TwoBoneIk`".to_string(),
@@ -535,6 +540,97 @@ fn peer(quick: bool) {
         }
     }
     println!();
+}
+
+/// Targets that move smoothly, as in a game: ours against the peer in the
+/// app, and (pure solver) whether CCD started from last frame's solution
+/// saves sweeps.
+fn coherent(quick: bool) {
+    let (warmup, frames) = if quick { (5, 20) } else { (20, 240) };
+    println!(
+        "## Targets moving smoothly: each chain's target goes round a circle it reaches all round (radius 0.2 x reach, less where its reachable band is narrower) at one reach per second, 60 frames per second\n"
+    );
+    println!(
+        "1000 chains, headless Bevy app, one thread; the chains at their rest pose before IK each frame (as after animation), or left where IK put them last frame.\n"
+    );
+    println!(
+        "| chains | solver | chains start from | ms per frame in IK | reached within 1e-3 x reach | mean error | max error | mean sweeps |"
+    );
+    println!("|---|---|---|---|---|---|---|---|");
+    for joints in [2, 6] {
+        let rows = [
+            (Side::Ours, StartPose::Rest),
+            (Side::Peer, StartPose::Rest),
+            (Side::Peer, StartPose::LastSolution),
+        ];
+        let mut times = Vec::new();
+        for (side, start) in rows {
+            let figures = peer_run(PeerRun {
+                side,
+                joints,
+                chains: 1000,
+                iterations: 10,
+                tolerance: None,
+                warmup,
+                frames,
+                seed: 11,
+                targets: Targets::Circling,
+                start,
+            });
+            let name = match (side, joints) {
+                (Side::Ours, 2) => "bevy_ik_rig `TwoBoneIk`",
+                (Side::Ours, _) => "bevy_ik_rig `CcdIk`, 10 iterations, tolerance 1e-3 x reach",
+                (Side::Peer, _) => {
+                    "bevy_mod_inverse_kinematics `IkConstraint`, 10 iterations (stops within 3.16 cm)"
+                }
+            };
+            let from = match start {
+                StartPose::Rest => "rest",
+                StartPose::LastSolution => "last frame's solution",
+            };
+            let sweeps = figures
+                .mean_sweeps
+                .map_or("-".to_string(), |sweeps| format!("{sweeps:.2}"));
+            println!(
+                "| 1000 x {joints} joints | {name} | {from} | {:.3} | {:.1} % | {:.2e} | {:.2e} | {sweeps} |",
+                figures.ms_per_frame,
+                100.0 * figures.reached_share,
+                figures.mean_error,
+                figures.max_error
+            );
+            times.push(figures.ms_per_frame);
+        }
+        println!(
+            "| | peer time / ours (both from rest) | | {:.2} | | | | |",
+            times[1] / times[0]
+        );
+    }
+    println!();
+    println!(
+        "Our CCD (pure solver, `CcdSolver`, 6 joints, 10 iterations, tolerance 1e-3 x reach) on the same kind of targets, 1000 chains x {frames} frames, each solve timed alone:\n"
+    );
+    let figures = measure_ccd_warm_start(6, 1000, frames, 10);
+    println!(
+        "| starts from | ns per solve | reached within 1e-3 x reach | mean error | max error | mean sweeps |"
+    );
+    println!("|---|---|---|---|---|---|");
+    for (from, run) in [
+        ("rest", figures.cold),
+        ("last frame's solution", figures.warm),
+    ] {
+        println!(
+            "| {from} | {:.0} | {:.1} % | {:.2e} | {:.2e} | {:.2} |",
+            run.ns_per_solve,
+            100.0 * run.reached_share,
+            run.mean_error,
+            run.max_error,
+            run.mean_iterations
+        );
+    }
+    println!(
+        "\nThe two put the effector at most {:.2e} reach apart; their joints are {:.2e} reach apart on average (the warm chain's shape drifts from the one solved from rest).\n",
+        figures.worst_effector_apart, figures.mean_joint_apart
+    );
 }
 
 /// Frames to warm up and to measure for a crowd of `characters`.

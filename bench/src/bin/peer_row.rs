@@ -4,7 +4,7 @@
 //! `cargo run --release -p bevy_ik_rig_bench --bin peer_row -- ours|peer JOINTS FRAMES [ITERATIONS]`
 //! (10 iterations unless given)
 
-use bevy_ik_rig_bench::peer::{PeerRun, Side, peer_run};
+use bevy_ik_rig_bench::peer::{PeerRun, Side, StartPose, Targets, peer_run};
 
 fn main() {
     let args: Vec<String> = std::env::args().skip(1).collect();
@@ -30,6 +30,8 @@ fn main() {
         warmup: 30,
         frames,
         seed: 11,
+        targets: Targets::Jumping,
+        start: StartPose::Rest,
     });
     println!(
         "{side:?}, 1000 x {joints} joints, {iterations} iterations: {:.3} ms per frame in IK, {:.1} % reached, mean error {:.2e}, max error {:.2e}",
