@@ -24,7 +24,7 @@ use bevy::prelude::ReflectDefault;
 use bevy::reflect::Reflect;
 use core::f32::consts::{FRAC_PI_2, PI};
 
-use super::look::{JointAimInput, LookInput, V3, aim_joint, least_across_squared, look};
+use super::look::{JointAimInput, LookInput, V3, aim_joint, least_across_squared, look, move_aim};
 use super::pose::{JointPose, rotate_joint};
 use super::{
     LENGTH_EPSILON, direction, renormalize, shortest_arc, shortest_arc_between, turn_about,
@@ -203,6 +203,8 @@ pub fn solve_aim(
     previous: Option<Vec3>,
 ) -> AimReport {
     // One joint with nothing to move its aim off the target: one look.
+    // One joint that the hold, the clamp's cone or the speed limit moves:
+    // the moved direction, then one frame onto another.
     if let [joint] = joints
         && let Some(input) = joint_aim_input(
             joint,
@@ -221,6 +223,19 @@ pub fn solve_aim(
                 miss: aim.miss,
                 ..AimReport::default()
             };
+        }
+        if aim.regular {
+            let moved = move_one_aim(&input, &aim);
+            if moved.done {
+                joint.rotation = moved.rotation.into();
+                return AimReport {
+                    direction: Some(moved.direction.into()),
+                    miss: moved.miss,
+                    clamped: true,
+                    held: moved.held,
+                    ..AimReport::default()
+                };
+            }
         }
     }
     let mut report = AimReport::default();
@@ -317,6 +332,16 @@ pub fn solve_aim(
     report
 }
 
+/// [`move_aim`] for one joint, out of line: the free look, the common
+/// case, stays as short as it was.
+#[inline(never)]
+fn move_one_aim(
+    input: &JointAimInput<f32>,
+    aim: &super::look::JointAim<f32>,
+) -> super::look::MovedAim<f32> {
+    move_aim(input, aim)
+}
+
 /// The target is on the ray's origin (the joint's eye as animated): there
 /// is no direction to aim in.
 fn target_at_eye(end: &JointPose, axis: &AimAxis, target: Vec3) -> bool {
@@ -333,8 +358,8 @@ type AxisFrame = (Vec3, Vec3, Vec3);
 #[derive(Default)]
 pub(crate) struct AimConstants {
     frame: Option<(AimAxis, Option<AxisFrame>)>,
-    cone: Option<(f32, f32)>,
-    step: Option<(f32, f32)>,
+    cone: Option<(f32, (f32, f32))>,
+    step: Option<(f32, (f32, f32))>,
     world_up: Option<(Vec3, Option<Vec3>)>,
 }
 
@@ -346,26 +371,32 @@ impl AimConstants {
         }
     }
 
-    /// The cosine of the clamp's cone, -2 for none.
-    fn least_cos(&mut self, cone: f32) -> f32 {
+    /// The cosine and sine of the clamp's cone, -2 and 0 for none.
+    fn cone_cos_sin(&mut self, cone: f32) -> (f32, f32) {
         if cone >= PI {
-            return -2.0;
+            return (-2.0, 0.0);
         }
         match self.cone {
-            Some((cached, cos)) if cached.to_bits() == cone.to_bits() => cos,
-            _ => self.cone.insert((cone, cone.cos())).1,
+            Some((cached, cos_sin)) if cached.to_bits() == cone.to_bits() => cos_sin,
+            _ => {
+                let (sin, cos) = cone.sin_cos();
+                self.cone.insert((cone, (cos, sin))).1
+            }
         }
     }
 
-    /// The cosine of the most a step may turn (see [`limit_step`]), -2 for
-    /// no limit.
-    fn least_step_cos(&mut self, max_step: f32) -> f32 {
+    /// The cosine and sine of the most a step may turn (see
+    /// [`limit_step`]), -2 and 0 for no limit.
+    fn step_cos_sin(&mut self, max_step: f32) -> (f32, f32) {
         if max_step.is_nan() || max_step >= PI {
-            return -2.0;
+            return (-2.0, 0.0);
         }
         match self.step {
-            Some((cached, cos)) if cached.to_bits() == max_step.to_bits() => cos,
-            _ => self.step.insert((max_step, max_step.max(0.0).cos())).1,
+            Some((cached, cos_sin)) if cached.to_bits() == max_step.to_bits() => cos_sin,
+            _ => {
+                let (sin, cos) = max_step.max(0.0).sin_cos();
+                self.step.insert((max_step, (cos, sin))).1
+            }
         }
     }
 
@@ -410,6 +441,8 @@ pub(crate) fn joint_aim_input(
     } else {
         -2.0
     };
+    let (least_cos, cone_sin) = constants.cone_cos_sin(clamp.cone);
+    let (least_step_cos, step_sin) = constants.step_cos_sin(settings.max_step);
     Some(JointAimInput {
         look: LookInput {
             pivot: joint.position.into(),
@@ -421,9 +454,11 @@ pub(crate) fn joint_aim_input(
             least_across_squared: least_across_squared(world_up.is_some()),
         },
         animated: joint.rotation.into(),
-        least_cos: constants.least_cos(clamp.cone),
+        least_cos,
+        cone_sin,
         step_from: previous.unwrap_or(forward).into(),
-        least_step_cos: constants.least_step_cos(settings.max_step),
+        least_step_cos,
+        step_sin,
         hold_below,
     })
 }

@@ -3,19 +3,21 @@
 //!
 //! A one-joint aim that nothing moves off its target (no clamp reached,
 //! no speed limit, no hold) is one look: two frames and the rotation
-//! between them ([`super::look`]). That code is written once over a number
-//! type, and runs here on eight joints in the lanes of the same
-//! instructions, as [`solve_aim`] runs it on one: on x86 the rotations and
-//! reports are the scalar solve's bit for bit. Joints the lanes do not
-//! finish (a clamp or speed limit reached, a held aim, a yaw/pitch box, a
-//! target near the up axis, degenerate or non-finite input) are handed to
+//! between them ([`super::look`]); one that the hold, the clamp's cone or
+//! the speed limit moves is that look's direction, moved, then one frame
+//! onto another. That code is written once over a number type, and runs
+//! here on eight joints in the lanes of the same instructions, as
+//! [`solve_aim`] runs it on one: on x86 the rotations and reports are the
+//! scalar solve's bit for bit. Joints the lanes do not finish (a yaw/pitch
+//! box, a target or a clamped direction near the roll reference's axis,
+//! an aim straight behind, degenerate or non-finite input) are handed to
 //! [`solve_aim`].
 
 use bevy::math::{Quat, Vec3};
 
 use super::aim::{AimAxis, AimConstants, AimReport, AimSettings, joint_aim_input, solve_aim};
 use super::lanes::{LANES, Lanes, Mask};
-use super::look::{JointAimInput, LookInput, Q4, V3, aim_joint};
+use super::look::{JointAimInput, LookInput, Q4, V3, aim_joint, move_aim};
 use super::pose::JointPose;
 
 /// One aiming joint for [`solve_aim_many`]: its pose (aimed in place), the
@@ -130,8 +132,10 @@ fn solve_batch(batch: &mut [AimJoint], constants: &mut AimConstants) {
                 w: zero,
             },
             least_cos: zero,
+            cone_sin: zero,
             step_from: zeros,
             least_step_cos: zero,
+            step_sin: zero,
             hold_below: zero,
         },
         one_by_one: Mask::NONE,
@@ -151,8 +155,16 @@ fn solve_batch(batch: &mut [AimJoint], constants: &mut AimConstants) {
         }
     }
     let aimed = aim_joint(&input.aim);
+    // Moved only where some lane needs it (a batch of free looks skips it).
+    let moved = (aimed.regular & !aimed.done)
+        .any()
+        .then(|| move_aim(&input.aim, &aimed));
     for (lane, joint) in batch.iter_mut().enumerate() {
-        if input.one_by_one.lane(lane) || !aimed.done.lane(lane) {
+        let free = aimed.done.lane(lane);
+        let moved = moved
+            .as_ref()
+            .filter(|moved| !free && aimed.regular.lane(lane) && moved.done.lane(lane));
+        if input.one_by_one.lane(lane) || !(free || moved.is_some()) {
             let mut pose = [joint.joint];
             joint.report = solve_aim(
                 &mut pose,
@@ -165,7 +177,15 @@ fn solve_batch(batch: &mut [AimJoint], constants: &mut AimConstants) {
             joint.joint = pose[0];
             continue;
         }
-        let rotation = &aimed.rotation;
+        let (rotation, direction, miss, held) = match moved {
+            None => (&aimed.rotation, &aimed.direction, aimed.miss, false),
+            Some(moved) => (
+                &moved.rotation,
+                &moved.direction,
+                moved.miss,
+                moved.held.lane(lane),
+            ),
+        };
         joint.joint.rotation = Quat::from_xyzw(
             rotation.x.0[lane],
             rotation.y.0[lane],
@@ -173,8 +193,10 @@ fn solve_batch(batch: &mut [AimJoint], constants: &mut AimConstants) {
             rotation.w.0[lane],
         );
         joint.report = AimReport {
-            direction: Some(lane_vec(&aimed.direction, lane)),
-            miss: aimed.miss.0[lane],
+            direction: Some(lane_vec(direction, lane)),
+            miss: miss.0[lane],
+            clamped: moved.is_some(),
+            held,
             ..AimReport::default()
         };
     }
@@ -209,8 +231,10 @@ fn set_lane(lanes: &mut JointAimInput<Lanes>, lane: usize, one: &JointAimInput<f
     animated.z.0[lane] = one.animated.z;
     animated.w.0[lane] = one.animated.w;
     lanes.least_cos.0[lane] = one.least_cos;
+    lanes.cone_sin.0[lane] = one.cone_sin;
     set_vec(&mut lanes.step_from, lane, one.step_from);
     lanes.least_step_cos.0[lane] = one.least_step_cos;
+    lanes.step_sin.0[lane] = one.step_sin;
     lanes.hold_below.0[lane] = one.hold_below;
 }
 

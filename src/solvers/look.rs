@@ -43,6 +43,7 @@ pub(crate) trait Real:
     fn gt(self, other: Self) -> Self::Mask;
     fn ge(self, other: Self) -> Self::Mask;
     fn lt(self, other: Self) -> Self::Mask;
+    fn eq(self, other: Self) -> Self::Mask;
     /// `yes` where `mask` is set, `no` elsewhere.
     fn select(mask: Self::Mask, yes: Self, no: Self) -> Self;
 }
@@ -72,6 +73,10 @@ impl Real for f32 {
     #[inline(always)]
     fn lt(self, other: Self) -> bool {
         self < other
+    }
+    #[inline(always)]
+    fn eq(self, other: Self) -> bool {
+        self == other
     }
     #[inline(always)]
     fn select(mask: bool, yes: Self, no: Self) -> Self {
@@ -104,6 +109,10 @@ impl Real for Lanes {
     #[inline(always)]
     fn lt(self, other: Self) -> Mask {
         Lanes::lt(self, other)
+    }
+    #[inline(always)]
+    fn eq(self, other: Self) -> Mask {
+        Lanes::equal_to(self, other)
     }
     #[inline(always)]
     fn select(mask: Mask, yes: Self, no: Self) -> Self {
@@ -165,6 +174,22 @@ impl<T: Real> V3<T> {
     #[inline(always)]
     pub fn normalized(self) -> Self {
         self.scale(T::splat(1.0) / self.dot(self).sqrt())
+    }
+
+    /// `yes` where `mask` is set, `no` elsewhere.
+    #[inline(always)]
+    pub fn select(mask: T::Mask, yes: Self, no: Self) -> Self {
+        Self {
+            x: T::select(mask, yes.x, no.x),
+            y: T::select(mask, yes.y, no.y),
+            z: T::select(mask, yes.z, no.z),
+        }
+    }
+
+    /// Where `self` and `other` are the same, component for component.
+    #[inline(always)]
+    pub fn same(self, other: Self) -> T::Mask {
+        self.x.eq(other.x) & self.y.eq(other.y) & self.z.eq(other.z)
     }
 }
 
@@ -299,20 +324,40 @@ pub(crate) fn look<T: Real>(input: &LookInput<T>) -> (Q4<T>, T::Mask) {
     let local = point.scale(inverse_distance);
     let world = to_target.scale(inverse_distance);
     let tiny = T::splat(1e-12);
-    let mut regular = along_squared.gt(zero)
+    let regular = along_squared.gt(zero)
         & reach.ge(zero)
         & distance_squared.gt(tiny)
         & distance_squared.lt(T::splat(f32::MAX));
+    let (rotation, framed) = frame_onto_frame(
+        local,
+        input.up,
+        world,
+        input.roll_up,
+        input.least_across_squared,
+    );
+    (rotation, regular & framed)
+}
 
-    // The two frames: the ray's direction, the up axis across it, the
-    // third axis across both.
-    let local_up = input.up.minus(local.scale(local.dot(input.up)));
+/// The rotation taking the bone's frame (the unit direction `local`, the
+/// `up` axis made perpendicular to it, the third axis across both) onto
+/// the world's (the unit direction `world`, `roll_up` made perpendicular
+/// to it), and where that is well defined: `up` off `local`, and `world`
+/// off `roll_up`'s axis by at least the angle whose squared sine is
+/// `least_across_squared`.
+#[inline(always)]
+fn frame_onto_frame<T: Real>(
+    local: V3<T>,
+    up: V3<T>,
+    world: V3<T>,
+    roll_up: V3<T>,
+    least_across_squared: T,
+) -> (Q4<T>, T::Mask) {
+    let one = T::splat(1.0);
+    let local_up = up.minus(local.scale(local.dot(up)));
     let local_up_squared = local_up.dot(local_up);
-    let world_up = input.roll_up.minus(world.scale(world.dot(input.roll_up)));
+    let world_up = roll_up.minus(world.scale(world.dot(roll_up)));
     let world_up_squared = world_up.dot(world_up);
-    regular = regular
-        & local_up_squared.gt(T::splat(1e-6))
-        & world_up_squared.ge(input.least_across_squared);
+    let regular = local_up_squared.gt(T::splat(1e-6)) & world_up_squared.ge(least_across_squared);
     let local_up = local_up.scale(one / local_up_squared.sqrt());
     let world_up = world_up.scale(one / world_up_squared.sqrt());
     let local_side = local.cross(local_up);
@@ -397,13 +442,16 @@ pub(crate) struct JointAimInput<T> {
     /// The joint's animated world rotation (what the clamp and the speed
     /// limit are measured from).
     pub animated: Q4<T>,
-    /// The cosine of the clamp's cone (-2 for none).
+    /// The cosine of the clamp's cone (-2 for none), and its sine (0 for
+    /// none).
     pub least_cos: T,
+    pub cone_sin: T,
     /// The direction the speed limit measures from, in the animated frame
-    /// (last frame's aim, or the forward axis), and the cosine of the most
-    /// the aim may move from it (-2 for no limit).
+    /// (last frame's aim, or the forward axis), the cosine of the most the
+    /// aim may move from it (-2 for no limit), and its sine (0 for none).
     pub step_from: V3<T>,
     pub least_step_cos: T,
+    pub step_sin: T,
     /// Aims whose cosine to the forward axis is below this are held
     /// (`-cos(HOLD_BAND)`, or -2 where nothing holds).
     pub hold_below: T,
@@ -417,6 +465,8 @@ pub(crate) struct JointAim<T: Real> {
     pub rotation: Q4<T>,
     pub direction: V3<T>,
     pub miss: T,
+    /// The look is well defined (`direction` is the aim at the target).
+    pub regular: T::Mask,
     pub done: T::Mask,
 }
 
@@ -435,21 +485,109 @@ pub(crate) fn aim_joint<T: Real>(input: &JointAimInput<T>) -> JointAim<T> {
         & cos.ge(input.least_cos)
         & !cos.lt(input.hold_below)
         & input.step_from.dot(direction).ge(input.least_step_cos);
-    // The target's distance from the ray as written.
-    let eye = input.look.pivot.plus(rotation.rotate(input.look.offset));
-    let offset = input.look.target.minus(eye);
-    let along = offset.dot(aimed).max(T::splat(0.0));
-    let across = offset.minus(aimed.scale(along));
-    let miss = across.dot(across).sqrt();
-    let miss = T::select(
-        miss.lt(T::splat(super::LENGTH_EPSILON * 1e-3)),
-        T::splat(0.0),
-        miss,
-    );
     JointAim {
         rotation,
         direction,
+        miss: ray_miss(&input.look, rotation, aimed),
+        regular,
+        done,
+    }
+}
+
+/// The target's distance from the ray as written (`aimed`: the rotated
+/// forward axis), `0` below a thousandth of `LENGTH_EPSILON`.
+#[inline(always)]
+fn ray_miss<T: Real>(look: &LookInput<T>, rotation: Q4<T>, aimed: V3<T>) -> T {
+    let eye = look.pivot.plus(rotation.rotate(look.offset));
+    let offset = look.target.minus(eye);
+    let along = offset.dot(aimed).max(T::splat(0.0));
+    let across = offset.minus(aimed.scale(along));
+    let miss = across.dot(across).sqrt();
+    T::select(
+        miss.lt(T::splat(super::LENGTH_EPSILON * 1e-3)),
+        T::splat(0.0),
         miss,
+    )
+}
+
+/// What a one-joint aim gives whose look the hold, the clamp's cone or
+/// the speed limit moved ([`move_aim`]), where `done` is set.
+#[derive(Clone, Copy, Debug)]
+pub(crate) struct MovedAim<T: Real> {
+    pub rotation: Q4<T>,
+    /// The aim direction as moved, in the animated frame.
+    pub direction: V3<T>,
+    pub miss: T,
+    /// The aim was held at last frame's (and that moved it).
+    pub held: T::Mask,
+    pub done: T::Mask,
+}
+
+/// A one-joint aim whose look ([`aim_joint`], `aim.regular`) the hold, the
+/// clamp's cone or the speed limit moves: last frame's direction where it
+/// is held, then the direction turned back onto the cone's boundary, then
+/// at most the speed limit's step from `step_from`; the joint's rotation
+/// puts its forward axis along that direction with its up axis toward the
+/// roll's reference (one frame onto another, as a look). Not `done` where
+/// a turn has no axis (an aim straight behind, a step to the opposite
+/// direction) or the direction is near the roll reference's axis: the
+/// general path takes those.
+#[inline(always)]
+pub(crate) fn move_aim<T: Real>(input: &JointAimInput<T>, aim: &JointAim<T>) -> MovedAim<T> {
+    let tiny = T::splat(1e-12);
+    let forward = input.look.forward;
+    let hold = aim.direction.dot(forward).lt(input.hold_below);
+    let held = hold & !aim.direction.same(input.step_from);
+    let unclamped = V3::select(hold, input.step_from, aim.direction);
+    // Onto the cone: `forward` turned toward the aim by the cone's angle.
+    let outside = unclamped.dot(forward).lt(input.least_cos);
+    let across = forward.cross(unclamped);
+    let across_squared = across.dot(across);
+    let toward = across
+        .cross(forward)
+        .scale(T::splat(1.0) / across_squared.sqrt());
+    let clamped = V3::select(
+        outside,
+        forward
+            .scale(input.least_cos)
+            .plus(toward.scale(input.cone_sin)),
+        unclamped,
+    );
+    // At most the speed limit's step from `step_from`.
+    let from = input.step_from;
+    let too_far = from.dot(clamped).lt(input.least_step_cos);
+    let step_across = from.cross(clamped);
+    let step_across_squared = step_across.dot(step_across);
+    let step_toward = step_across
+        .cross(from)
+        .scale(T::splat(1.0) / step_across_squared.sqrt());
+    let limited = V3::select(
+        too_far,
+        from.scale(input.least_step_cos)
+            .plus(step_toward.scale(input.step_sin)),
+        clamped,
+    )
+    .normalized();
+    let world = input.animated.rotate(limited);
+    let (rotation, framed) = frame_onto_frame(
+        forward,
+        input.look.up,
+        world,
+        input.look.roll_up,
+        input.look.least_across_squared,
+    );
+    // (Held at the very direction it had, nothing moved: the general path
+    // reports that as not clamped.)
+    let done = aim.regular
+        & framed
+        & (held | outside | too_far)
+        & !(outside & !across_squared.gt(tiny))
+        & !(too_far & !step_across_squared.gt(tiny));
+    MovedAim {
+        rotation,
+        direction: limited,
+        miss: ray_miss(&input.look, rotation, rotation.rotate(forward)),
+        held,
         done,
     }
 }
