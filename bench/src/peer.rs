@@ -43,8 +43,10 @@ pub enum Targets {
 pub enum StartPose {
     /// Its rest pose (as an animation would put it).
     Rest,
-    /// Where IK left it last frame (the solvers start from last frame's
-    /// solution: a warm start).
+    /// Where IK left it last frame: the peer's solver then starts from
+    /// last frame's solution (a warm start). Ours does not: the pose
+    /// ledger takes a bone left as IK wrote it for one nothing rewrote,
+    /// and puts its pre-IK pose back before solving.
     LastSolution,
 }
 
