@@ -624,6 +624,24 @@ impl Walk {
         }
     }
 
+    /// Straight over rolling hills ([`small_hills`]) at the same speeds.
+    fn hills() -> Self {
+        Self {
+            ground: Some(small_hills()),
+            ..Self::terrain()
+        }
+    }
+
+    /// Around a circle of radius 2 leg lengths on `terrain.glb`, at the
+    /// clip's speed.
+    fn circle() -> Self {
+        Self {
+            circle: Some(2.0),
+            factors: &[1.0],
+            ..Self::terrain()
+        }
+    }
+
     fn describe(&self) -> String {
         let ground = match self.ground {
             Some(_) => "a height field",
@@ -738,30 +756,28 @@ fn kaykit_feet_are_held_on_the_terrain_at_other_speeds() {
     // 4.9 at 1.0x (2.9 and 1.3 unlocked; the bar 4.2 for this 0.38 leg).
     // Now 1.3 at 1.0x, as unlocked; at 1.4x 4.20 against the bar's 4.18,
     // 0.5 % over: held to 5 % over the bar there until it is met.
-    feet_held(
-        &dir,
-        "KayKit walk",
-        &kaykit_walk_on_terrain(),
-        &Walk::terrain(),
-        200,
-        31,
-        |factor| if factor > 1.2 { 1.05 } else { 1.0 },
-    );
+    kaykit_feet_held(&dir, &Walk::terrain(), |factor| {
+        if factor > 1.2 { 1.05 } else { 1.0 }
+    });
+}
+
+/// [`feet_held`] for the KayKit walk (200 frames, 31 held at least).
+fn kaykit_feet_held(dir: &std::path::Path, walk: &Walk, allowance: impl Fn(f32) -> f32) {
+    let character = kaykit_walk_on_terrain();
+    feet_held(dir, "KayKit walk", &character, walk, 200, 31, allowance);
+}
+
+/// [`feet_held`] for the GDQuest walk (160 frames, 31 held at least).
+fn gdquest_feet_held(dir: &std::path::Path, walk: &Walk) {
+    let character = gdquest_walk_on_terrain();
+    feet_held(dir, "GDQuest walk", &character, walk, 160, 31, |_| 1.0);
 }
 
 /// The GDQuest walk, as the KayKit one above.
 #[test]
 fn gdquest_feet_are_held_on_the_terrain_at_other_speeds() {
     let Some(dir) = shared_assets() else { return };
-    feet_held(
-        &dir,
-        "GDQuest walk",
-        &gdquest_walk_on_terrain(),
-        &Walk::terrain(),
-        160,
-        31,
-        |_| 1.0,
-    );
+    gdquest_feet_held(&dir, &Walk::terrain());
 }
 
 /// `quaternius/Character.glb`'s walk (legs ending at the shins' `_end`
@@ -798,38 +814,14 @@ fn quaternius_feet_are_held_on_the_terrain_at_other_speeds() {
 #[test]
 fn kaykit_feet_are_held_on_a_height_field() {
     let Some(dir) = shared_assets() else { return };
-    let walk = Walk {
-        ground: Some(small_hills()),
-        ..Walk::terrain()
-    };
-    feet_held(
-        &dir,
-        "KayKit walk",
-        &kaykit_walk_on_terrain(),
-        &walk,
-        200,
-        31,
-        |_| 1.0,
-    );
+    kaykit_feet_held(&dir, &Walk::hills(), |_| 1.0);
 }
 
 /// The GDQuest walk on the same hills.
 #[test]
 fn gdquest_feet_are_held_on_a_height_field() {
     let Some(dir) = shared_assets() else { return };
-    let walk = Walk {
-        ground: Some(small_hills()),
-        ..Walk::terrain()
-    };
-    feet_held(
-        &dir,
-        "GDQuest walk",
-        &gdquest_walk_on_terrain(),
-        &walk,
-        160,
-        31,
-        |_| 1.0,
-    );
+    gdquest_feet_held(&dir, &Walk::hills());
 }
 
 /// The KayKit walk around a circle of radius 2 leg lengths on
@@ -837,40 +829,14 @@ fn gdquest_feet_are_held_on_a_height_field() {
 #[test]
 fn kaykit_feet_are_held_walking_a_circle() {
     let Some(dir) = shared_assets() else { return };
-    let walk = Walk {
-        circle: Some(2.0),
-        factors: &[1.0],
-        ..Walk::terrain()
-    };
-    feet_held(
-        &dir,
-        "KayKit walk",
-        &kaykit_walk_on_terrain(),
-        &walk,
-        200,
-        31,
-        |_| 1.0,
-    );
+    kaykit_feet_held(&dir, &Walk::circle(), |_| 1.0);
 }
 
 /// The GDQuest walk around the same circle.
 #[test]
 fn gdquest_feet_are_held_walking_a_circle() {
     let Some(dir) = shared_assets() else { return };
-    let walk = Walk {
-        circle: Some(2.0),
-        factors: &[1.0],
-        ..Walk::terrain()
-    };
-    feet_held(
-        &dir,
-        "GDQuest walk",
-        &gdquest_walk_on_terrain(),
-        &walk,
-        160,
-        31,
-        |_| 1.0,
-    );
+    gdquest_feet_held(&dir, &Walk::circle());
 }
 
 /// `PlantHumanoidFeet` on each shared humanoid: the bones the tests name by
