@@ -175,6 +175,17 @@ mod in_the_app {
         );
     }
 
+    /// A seed the property found: a `TwoBoneIk` and a `CcdIk` on one
+    /// entity, the CCD chain's joints over another chain's (whose root is
+    /// scaled non-uniformly). The entity's one ledger held the two-bone
+    /// chain's joints only, so the chain the CCD chain moved was not found
+    /// moved and kept its solve's error (0.089) while its end landed 0.385
+    /// off.
+    #[test]
+    fn a_chain_moved_by_a_ccd_chain_sharing_an_entity_says_so() {
+        check_scene(11_275_698_592_365_721_701);
+    }
+
     proptest! {
         #![proptest_config(ProptestConfig {
             // Each case is a headless app run for 24 frames.

@@ -155,11 +155,19 @@ fn find_moved_chains(
             continue;
         }
         for joint in state.ledger.entities() {
-            let slot = writers.entry(joint).or_default();
-            if slot[0].is_none() {
-                slot[0] = Some(chain);
-            } else if slot[0] != Some(chain) && slot[1].is_none() {
-                slot[1] = Some(chain);
+            note_writer(writers, joint, chain);
+        }
+        // An entity with both kinds shares one ledger, which holds the
+        // chain solved last (the two-bone one); the CCD chain's joints are
+        // written too.
+        if let (Some(_), Some(ccd)) = (two_bone, ccd) {
+            let mut joint = chain;
+            for _ in 0..ccd.chain_length.min(MAX_DEPTH) {
+                let Some(parent) = reader.parent(joint) else {
+                    break;
+                };
+                note_writer(writers, parent, chain);
+                joint = parent;
             }
         }
     }
@@ -190,6 +198,17 @@ fn find_moved_chains(
         if let Some(other) = other {
             overlaps.moved.push((chain, other));
         }
+    }
+}
+
+/// Notes that `chain` writes `joint` (two writers per joint are enough to
+/// tell a chain another one that writes its joints).
+fn note_writer(writers: &mut EntityHashMap<[Option<Entity>; 2]>, joint: Entity, chain: Entity) {
+    let slot = writers.entry(joint).or_default();
+    if slot[0].is_none() {
+        slot[0] = Some(chain);
+    } else if slot[0] != Some(chain) && slot[1].is_none() {
+        slot[1] = Some(chain);
     }
 }
 
