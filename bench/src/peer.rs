@@ -39,9 +39,10 @@ pub enum Targets {
 }
 
 /// The pose each chain is put at before IK, every frame.
-#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+#[derive(Clone, Copy, Debug, Default, PartialEq, Eq)]
 pub enum StartPose {
     /// Its rest pose (as an animation would put it).
+    #[default]
     Rest,
     /// Where IK left it last frame: the peer's solver then starts from
     /// last frame's solution (a warm start). Ours does not: the pose
@@ -90,7 +91,7 @@ impl BenchChain {
 struct Run {
     frame: usize,
     warmup: usize,
-    start: Option<StartPose>,
+    start: StartPose,
     ik_time: Duration,
     peer_started: Option<Instant>,
     errors: Vec<(f32, f32)>,
@@ -151,7 +152,7 @@ pub fn peer_run(run: PeerRun) -> FrameFigures {
     }
     app.insert_resource(Run {
         warmup,
-        start: Some(start),
+        start,
         ..default()
     })
     // The peer reads `GlobalTransform`: propagate the reset pose first.
@@ -294,7 +295,7 @@ pub fn single_threaded(app: &mut App) {
 fn reset_chains(chains: Query<&BenchChain>, mut transforms: Query<&mut Transform>, run: Res<Run>) {
     for (index, chain) in chains.iter().enumerate() {
         let start = match run.start {
-            Some(StartPose::LastSolution) if !chain.solved.is_empty() => &chain.solved,
+            StartPose::LastSolution if !chain.solved.is_empty() => &chain.solved,
             _ => &chain.rest,
         };
         for (joint, rotation) in chain.joints.iter().zip(start) {
@@ -340,7 +341,7 @@ fn measure(
             }
         }
     }
-    if run.start == Some(StartPose::LastSolution) {
+    if run.start == StartPose::LastSolution {
         for mut chain in &mut chains {
             let solved: Vec<Quat> = chain
                 .joints

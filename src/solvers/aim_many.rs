@@ -161,9 +161,10 @@ fn solve_batch(batch: &mut [AimJoint], constants: &mut AimConstants) {
         .then(|| move_aim(&input.aim, &aimed));
     for (lane, joint) in batch.iter_mut().enumerate() {
         let free = aimed.done.lane(lane);
+        // (`move_aim` is done only where the look was regular and moved.)
         let moved = moved
             .as_ref()
-            .filter(|moved| !free && aimed.regular.lane(lane) && moved.done.lane(lane));
+            .filter(|moved| !free && moved.done.lane(lane));
         if input.one_by_one.lane(lane) || !(free || moved.is_some()) {
             let mut pose = [joint.joint];
             joint.report = solve_aim(
