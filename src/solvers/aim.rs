@@ -293,7 +293,20 @@ pub fn solve_aim(
     };
     let turned = chain.turn(joints, Goal::Point(target));
     report.unreachable = turned.unreachable;
-    let solved = joints[joints.len() - 1].rotation * forward;
+    let end_index = joints.len() - 1;
+    // The roll toward the world's up comes before the direction is
+    // measured: about the joint's line to the target, it keeps the target
+    // on the ray but moves the forward axis when the eye is off it, and
+    // the clamp must judge where the axis ends up.
+    if !turned.rolled
+        && let Some(world_up) = world_up
+    {
+        let pivot = joints[end_index].position;
+        if let Some(line) = direction(target - pivot) {
+            roll_toward(joints, line, up, world_up);
+        }
+    }
+    let solved = joints[end_index].rotation * forward;
     let mut aim = (animated.inverse() * solved).normalize();
     if let Some(previous) = previous
         && picks_a_side
@@ -304,22 +317,15 @@ pub fn solve_aim(
     }
     let clamped = clamp_direction(aim, frame, &settings.clamp);
     let limited = limit_step(clamped, previous.unwrap_or(forward), settings.max_step, up);
-    let end_index = joints.len() - 1;
     if may_move && (report.held || limited != aim || clamped != aim) {
         report.clamped = true;
         report.unreachable = false;
         joints.copy_from_slice(saved);
         let toward = animated * limited;
         chain.turn(joints, Goal::Direction(toward));
+        // About the aimed direction itself: the forward axis stays on it.
         if let Some(world_up) = world_up {
             roll_toward(joints, toward, up, world_up);
-        }
-    } else if !turned.rolled
-        && let Some(world_up) = world_up
-    {
-        let pivot = joints[end_index].position;
-        if let Some(line) = direction(target - pivot) {
-            roll_toward(joints, line, up, world_up);
         }
     }
     report.direction = Some(limited);
