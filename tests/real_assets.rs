@@ -667,8 +667,7 @@ fn small_hills() -> HeightField {
 /// speed (measured from its stance feet in place). Held feet (locking on)
 /// must not slide: at most 0.02 leg lengths per second on average and 0.002
 /// in any frame, and be held for at least `min_held` frames; the soles must
-/// stay within 1 cm at 1.8 m scale of the ground, times
-/// `allowance(factor)`.
+/// stay within 1 cm at 1.8 m scale of the ground.
 fn feet_held(
     dir: &std::path::Path,
     name: &str,
@@ -676,7 +675,6 @@ fn feet_held(
     walk: &Walk,
     frames: usize,
     min_held: usize,
-    allowance: impl Fn(f32) -> f32,
 ) {
     let runner = |foot_heights: Option<&[f32]>,
                   plant: bool,
@@ -737,7 +735,7 @@ fn feet_held(
             "{name} {factor}x on {path}: a held foot moved {on_worst} legs in a frame"
         );
         assert!(
-            max_contact <= allowance(factor) * tolerance,
+            max_contact <= tolerance,
             "{name} {factor}x on {path}: a sole was {max_contact} off the ground ({max_contact_off} unlocked)"
         );
     }
@@ -754,23 +752,22 @@ fn kaykit_feet_are_held_on_the_terrain_at_other_speeds() {
     // Before the held foot's ray was cast at its sole's contact (not under
     // the ankle), its sole sank up to 9.4 mm into the slope at 1.4x and
     // 4.9 at 1.0x (2.9 and 1.3 unlocked; the bar 4.2 for this 0.38 leg).
-    // Now 1.3 at 1.0x, as unlocked; at 1.4x 4.20 against the bar's 4.18,
-    // 0.5 % over: held to 5 % over the bar there until it is met.
-    kaykit_feet_held(&dir, &Walk::terrain(), |factor| {
-        if factor > 1.2 { 1.05 } else { 1.0 }
-    });
+    // Then 4.20 at 1.4x while a foot was let go (its ray went down where
+    // it was put last frame, a frame behind the blend); now 2.89, as
+    // unlocked.
+    kaykit_feet_held(&dir, &Walk::terrain());
 }
 
 /// [`feet_held`] for the KayKit walk (200 frames, 31 held at least).
-fn kaykit_feet_held(dir: &std::path::Path, walk: &Walk, allowance: impl Fn(f32) -> f32) {
+fn kaykit_feet_held(dir: &std::path::Path, walk: &Walk) {
     let character = kaykit_walk_on_terrain();
-    feet_held(dir, "KayKit walk", &character, walk, 200, 31, allowance);
+    feet_held(dir, "KayKit walk", &character, walk, 200, 31);
 }
 
 /// [`feet_held`] for the GDQuest walk (160 frames, 31 held at least).
 fn gdquest_feet_held(dir: &std::path::Path, walk: &Walk) {
     let character = gdquest_walk_on_terrain();
-    feet_held(dir, "GDQuest walk", &character, walk, 160, 31, |_| 1.0);
+    feet_held(dir, "GDQuest walk", &character, walk, 160, 31);
 }
 
 /// The GDQuest walk, as the KayKit one above.
@@ -805,7 +802,6 @@ fn quaternius_feet_are_held_on_the_terrain_at_other_speeds() {
         &Walk::terrain(),
         160,
         31,
-        |_| 1.0,
     );
 }
 
@@ -814,7 +810,7 @@ fn quaternius_feet_are_held_on_the_terrain_at_other_speeds() {
 #[test]
 fn kaykit_feet_are_held_on_a_height_field() {
     let Some(dir) = shared_assets() else { return };
-    kaykit_feet_held(&dir, &Walk::hills(), |_| 1.0);
+    kaykit_feet_held(&dir, &Walk::hills());
 }
 
 /// The GDQuest walk on the same hills.
@@ -829,7 +825,7 @@ fn gdquest_feet_are_held_on_a_height_field() {
 #[test]
 fn kaykit_feet_are_held_walking_a_circle() {
     let Some(dir) = shared_assets() else { return };
-    kaykit_feet_held(&dir, &Walk::circle(), |_| 1.0);
+    kaykit_feet_held(&dir, &Walk::circle());
 }
 
 /// The GDQuest walk around the same circle.

@@ -85,6 +85,14 @@ impl FootLock {
             .map(|facing| motion.transform_vector3(facing).normalize_or(facing));
     }
 
+    /// Being let go: the ankle's offset from the animated target `dt` on
+    /// (this frame, when `dt` is its length), what is left of the blend
+    /// back; `None` when held, free, or the blend ends by then.
+    pub fn release_offset_after(&self, locking: &FootLocking, dt: f32) -> Option<Vec3> {
+        let (offset, _, since) = self.release?;
+        release_left(locking, since + dt).map(|left| offset * left)
+    }
+
     /// Free, ready to be held.
     pub const FREE: Self = Self {
         held: None,
@@ -257,9 +265,8 @@ fn place_foot(
     }
     if let Some((offset, turn, since)) = lock.release {
         let since = since + frame.dt;
-        if since < locking.release_time {
+        if let Some(left) = release_left(locking, since) {
             lock.release = Some((offset, turn, since));
-            let left = 1.0 - smoothstep(locking.release_time, since);
             lock.turn = Quat::IDENTITY.slerp(turn, left).normalize();
             return (target + offset * left, LockState::Releasing, 0.0);
         }
@@ -273,6 +280,12 @@ fn place_foot(
         return (target, LockState::Held, 0.0);
     }
     (target, LockState::Free, 0.0)
+}
+
+/// What is left (1 to 0) of the blend back of a foot let go `since`
+/// seconds ago; `None` once the blend has ended.
+fn release_left(locking: &FootLocking, since: f32) -> Option<f32> {
+    (since < locking.release_time).then(|| 1.0 - smoothstep(locking.release_time, since))
 }
 
 /// The turn about `up` (unit) that carries `from` to `to` once both are
@@ -659,6 +672,31 @@ mod tests {
         let (at, state, _) = lock_foot(&locking(), FRAME, &leg, slid, 0.0, &mut lock);
         assert_eq!(state, LockState::Releasing);
         assert!(at.z < 0.0 && at.z > -0.05, "{at}");
+    }
+
+    #[test]
+    fn a_foot_let_go_is_where_its_ray_was_told_it_would_be() {
+        // The system casts a releasing foot's ray at the animated target
+        // plus `release_offset_after`: that must be where the plan puts it.
+        let (leg, mut lock, down) = held_foot();
+        let mut target = down - Vec3::Z * 0.05;
+        lock_foot(&locking(), FRAME, &leg, target, 0.0, &mut lock);
+        let mut frames = 0;
+        while let Some(offset) = lock.release_offset_after(&locking(), FRAME.dt) {
+            target += Vec3::Z * 0.02;
+            let (at, state, _) = lock_foot(&locking(), FRAME, &leg, target, 0.0, &mut lock);
+            assert_eq!(state, LockState::Releasing);
+            assert!(
+                at.abs_diff_eq(target + offset, 1e-6),
+                "{at} {target} {offset}"
+            );
+            frames += 1;
+        }
+        assert!(frames > 2, "the blend back lasted {frames} frames");
+        // The blend over, the foot is the animation's.
+        let (at, state, _) = lock_foot(&locking(), FRAME, &leg, target, 0.0, &mut lock);
+        assert_eq!((at, state), (target, LockState::Free));
+        assert_eq!(lock.release_offset_after(&locking(), FRAME.dt), None);
     }
 
     #[test]

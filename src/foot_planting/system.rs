@@ -79,7 +79,7 @@ pub(crate) fn plant_feet<G: GroundQuery>(
     if let Some(shared) = G::shared(&ground) {
         solve_in_batches(&mut list, writes, tasks, |rigs, writes, task| {
             plant_batch(rigs, writes, task, dt, &reader, |item| {
-                read_rig_pass(item, &reader);
+                read_rig_pass(item, dt, &reader);
                 cast_rays(item, ground_problem, |origin, up, distance| {
                     shared.cast_down(origin, up, distance)
                 });
@@ -89,7 +89,7 @@ pub(crate) fn plant_feet<G: GroundQuery>(
         // The read pass queues no writes.
         solve_in_batches(&mut list, writes, tasks, |rigs, _, _| {
             for item in rigs {
-                read_rig_pass(item, &reader);
+                read_rig_pass(item, dt, &reader);
             }
         });
         for item in &mut list {
@@ -208,7 +208,7 @@ fn plant_batch(
 }
 
 /// Pass 1 for one rig: [`read_rig`], its outcome kept for the next passes.
-fn read_rig_pass(item: &mut RigItem<'_>, hierarchy: &HierarchyReader) {
+fn read_rig_pass(item: &mut RigItem<'_>, dt: f32, hierarchy: &HierarchyReader) {
     let RigItem {
         root,
         rig,
@@ -218,7 +218,7 @@ fn read_rig_pass(item: &mut RigItem<'_>, hierarchy: &HierarchyReader) {
     // First frame, a bone gone, or other bones named: find them (again).
     let stale = state.ledger.len() != 1 + 3 * rig.legs.len()
         || (rig.is_changed() && !state.resolved_from(rig));
-    frame.outcome = match read_rig(*root, rig, stale, state, frame, hierarchy) {
+    frame.outcome = match read_rig(*root, rig, stale, state, frame, dt, hierarchy) {
         Ok(true) => RigPass::Read(frame.read_warning.take()),
         Ok(false) => RigPass::Idle,
         Err(problem) => RigPass::Failed(problem),
@@ -359,6 +359,7 @@ fn read_rig(
     stale: bool,
     state: &mut FootPlantingState,
     frame: &mut RigFrame,
+    dt: f32,
     hierarchy: &HierarchyReader,
 ) -> Result<bool, IkProblem> {
     frame.read_warning = None;
@@ -457,10 +458,22 @@ fn read_rig(
         // `plan_leg`'s target); under an animated foot the ray meets the
         // ground at that contact, so under a held one it is cast there too
         // (last frame's normal and stance), not under the ankle, which on
-        // a slope is higher or lower ground.
+        // a slope is higher or lower ground. A foot being let go moves
+        // with the animation and blends back: the ray goes down where the
+        // blend puts it this frame, not where it was put last frame.
         let animated = animated_leg.poses[2].position;
-        let under = match state.smoothing[leg].lock.placed {
-            Some(placed) if !frame.teleported => {
+        let lock = &state.smoothing[leg].lock;
+        let releasing = lock.release.is_some() && rig.locking.enabled;
+        let under = match lock.placed {
+            _ if frame.teleported => animated,
+            // (Back on the animated foot if the blend ends this frame.)
+            _ if releasing => {
+                animated
+                    + lock
+                        .release_offset_after(&rig.locking, dt)
+                        .unwrap_or(Vec3::ZERO)
+            }
+            Some(placed) => {
                 let report = &state.legs[leg];
                 let standoff =
                     rig.foot_height_of(leg) * report.stance * state.smoothing[leg].contact;
