@@ -338,6 +338,13 @@ fn foot_planting_field(name: &str) -> NumberField {
             degrees: false,
         },
         "release_radius" => length("release radius", 0.005),
+        "min_root_speed" => length("min root speed (/s)", 0.005),
+        "min_root_turn" => NumberField {
+            label: "min root turn (/s)",
+            speed: 0.5,
+            range: 0.0..=360.0,
+            degrees: true,
+        },
         "release_time" => NumberField {
             label: "release time (s)",
             speed: 0.01,

@@ -117,15 +117,22 @@ impl ChainsByName {
 /// let scene = assets.load(GltfAssetLabel::Scene(0).from_asset("mannequin.glb"));
 /// commands.spawn((
 ///     bevy::world_serialization::WorldAssetRoot(scene),
-///     PlantHumanoidFeet { locking: true },
+///     PlantHumanoidFeet::default(),
 /// ));
 /// # }
 /// ```
-#[derive(Component, Clone, Debug, Default, Reflect)]
+#[derive(Component, Clone, Debug, Reflect)]
 #[reflect(Component)]
 pub struct PlantHumanoidFeet {
-    /// Turn foot locking on ([`FootLocking`](crate::foot_planting::FootLocking)).
+    /// Foot locking ([`FootLocking`](crate::foot_planting::FootLocking)),
+    /// on by default.
     pub locking: bool,
+}
+
+impl Default for PlantHumanoidFeet {
+    fn default() -> Self {
+        Self { locking: true }
+    }
 }
 
 /// On a character root, with its scene or before it spawns: once its bones
@@ -144,15 +151,21 @@ pub struct PlantHumanoidFeet {
 /// );
 /// # assert_eq!(fox.ankles.len(), 4);
 /// ```
-#[derive(Component, Clone, Debug, Default, Reflect)]
+#[derive(Component, Clone, Debug, Reflect)]
 #[reflect(Component)]
 pub struct PlantFeetByAnkles {
     /// The bone that carries the legs.
     pub pelvis: String,
     /// Each leg's ankle (the bone at the foot's joint).
     pub ankles: Vec<String>,
-    /// Turn foot locking on.
+    /// Foot locking, on by default.
     pub locking: bool,
+}
+
+impl Default for PlantFeetByAnkles {
+    fn default() -> Self {
+        Self::new("", [])
+    }
 }
 
 impl PlantFeetByAnkles {
@@ -161,7 +174,7 @@ impl PlantFeetByAnkles {
         Self {
             pelvis: pelvis.to_string(),
             ankles: ankles.into_iter().map(str::to_string).collect(),
-            locking: false,
+            locking: true,
         }
     }
 }
@@ -260,7 +273,8 @@ fn plant_humanoid_feet(
     }
 }
 
-/// Inserts the rig a set-up measured on `root` (locking on if asked), or
+/// Inserts the rig a set-up measured on `root` (locking on if asked, as by
+/// default), or
 /// warns why there is none.
 fn insert_rig(
     commands: &mut Commands,

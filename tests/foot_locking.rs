@@ -58,9 +58,11 @@ fn run(path: &RootPath, on: bool, ground: fn(Vec2) -> f32, idle: bool, frames: u
     };
     let mannequin = mannequin_playing(&mut app, &spec, Transform::default(), clip);
     let mut rig = spec.foot_planting();
-    if on {
-        rig.locking = FootLocking::on(leg);
-    }
+    rig.locking = if on {
+        FootLocking::on(leg)
+    } else {
+        FootLocking::off(leg)
+    };
     app.world_mut().entity_mut(mannequin.root).insert(rig);
     let feet = [Bone::FootL, Bone::FootR].map(|bone| mannequin.get(bone));
     let dt = FRAME.as_secs_f32();
@@ -269,10 +271,9 @@ fn a_turn_in_place_releases_and_replants_without_a_jump() {
 }
 
 #[test]
-fn locking_off_is_todays_result_bit_for_bit() {
+fn locking_off_or_a_root_standing_still_is_todays_result_bit_for_bit() {
     let spec = MannequinSpec::standard();
-    let speed = 1.4 * spec.walk_speed();
-    let pose = |locking: Option<FootLocking>| {
+    let pose = |locking: Option<FootLocking>, speed: f32| {
         let mut app = headless_app_with(|app| {
             app.insert_resource(HeightField::new(hills))
                 .add_plugins(FootPlantingPlugin::<HeightFieldGround>::default());
@@ -293,14 +294,24 @@ fn locking_off_is_todays_result_bit_for_bit() {
         }
         local_rotations(&app, &mannequin.bones)
     };
-    let default = pose(None);
-    let off = pose(Some(FootLocking {
-        enabled: false,
-        release_radius: 0.01,
-        ..FootLocking::on(1.0)
-    }));
-    assert_eq!(default, off);
-    assert_ne!(default, pose(Some(FootLocking::on(spec.leg_length()))));
+    let walking = 1.4 * spec.walk_speed();
+    let off = pose(Some(FootLocking::off(spec.leg_length())), walking);
+    let off_otherwise = pose(
+        Some(FootLocking {
+            enabled: false,
+            release_radius: 0.01,
+            ..FootLocking::on(1.0)
+        }),
+        walking,
+    );
+    assert_eq!(off, off_otherwise);
+    // On by default: the walking root's feet are held.
+    let default = pose(None, walking);
+    assert_eq!(default, pose(Some(FootLocking::on(spec.leg_length())), walking));
+    assert_ne!(default, off);
+    // A root that stands still (a treadmill, a preview) puts no foot down:
+    // locking on is locking off there, bit for bit.
+    assert_eq!(pose(None, 0.0), pose(Some(FootLocking::off(spec.leg_length())), 0.0));
 }
 
 #[test]

@@ -205,6 +205,17 @@ fn flat_ground_at_the_animation_floor_changes_nothing() {
     let ground = HeightField::flat(0.0);
     let mut plain = walking(ground.clone(), false, 0.0, true);
     let mut planted = walking(ground, true, 0.0, true);
+    // Planting alone: foot locking (on by default) holds a stance foot
+    // where it touched down, which the clip's own foot, sliding a little
+    // about the root's average speed, is not (1.4e-5 rad at a hip);
+    // `tests/foot_locking.rs` holds locking to its bars.
+    planted
+        .app
+        .world_mut()
+        .get_mut::<bevy_ik_rig::foot_planting::FootPlanting>(planted.bones.root)
+        .unwrap()
+        .locking
+        .enabled = false;
     for frame in 0..150 {
         plain.app.update();
         planted.app.update();

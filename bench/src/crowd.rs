@@ -336,6 +336,9 @@ pub fn crowd_run_with(
         let mannequin = spawn_mannequin(world, &spec, at, &[]);
         let root = mannequin.root;
         let mut planting = spec.foot_planting();
+        // (On by default; off unless asked, so the rows without it stay
+        // what they measured.)
+        planting.locking = FootLocking::off(spec.leg_length());
         if locking {
             planting.locking = FootLocking::on(spec.leg_length());
             world.entity_mut(root).insert(Walker {

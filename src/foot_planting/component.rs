@@ -170,7 +170,8 @@ pub struct FootPlanting {
     /// keeps its own plane.
     pub forward: Vec3,
     /// Stance feet held where they touched down while the root moves on
-    /// (off by default: see [`FootLocking`]).
+    /// (on by default, for a root that moves or turns: see
+    /// [`FootLocking`]).
     pub locking: FootLocking,
     /// Blend with the animation: `0` leaves it untouched.
     pub weight: f32,
@@ -192,9 +193,12 @@ pub struct FootPlanting {
 /// once on a teleport; a foot let go in stance is held again where it is
 /// once the blend is done.
 ///
-/// Off by default, since it assumes the root moves with the clip: a walk
-/// played on a root that stands still (a treadmill, a preview) would have
-/// its feet held and let go every stride.
+/// On by default, where it helps: a foot is put down only while the root
+/// moves across the ground or turns (at least `min_root_speed` or
+/// `min_root_turn`), so a walk played on a root that stands still (a
+/// treadmill, a preview) is left as animated rather than held and let go
+/// every stride. A foot held when the root stops stays held until it
+/// lifts.
 #[derive(Clone, Copy, Debug, PartialEq, Reflect)]
 #[reflect(Default)]
 pub struct FootLocking {
@@ -213,26 +217,40 @@ pub struct FootLocking {
     /// Let go when the held foot is farther than this from where the
     /// animation puts it (world units, across the ground).
     pub release_radius: f32,
+    /// A foot is put down only while the root moves across the ground at
+    /// least this fast (world units per second) or turns at least
+    /// `min_root_turn`; both 0: whenever a frame has passed.
+    pub min_root_speed: f32,
+    /// Radians per second; see `min_root_speed`.
+    pub min_root_turn: f32,
 }
 
 impl FootLocking {
-    /// Locking on, for a character whose legs are `leg_length` long.
+    /// Locking on, for a character whose legs are `leg_length` long (the
+    /// default, [`scaled`](Self::scaled)).
     pub fn on(leg_length: f32) -> Self {
+        Self::scaled(leg_length)
+    }
+
+    /// Locking off: every foot as the planner puts it.
+    pub fn off(leg_length: f32) -> Self {
         Self {
-            enabled: true,
+            enabled: false,
             ..Self::scaled(leg_length)
         }
     }
 
-    /// The settings for legs `leg_length` long, locking off.
+    /// The settings for legs `leg_length` long, locking on.
     pub fn scaled(leg_length: f32) -> Self {
         Self {
-            enabled: false,
+            enabled: true,
             lock_stance: 0.6,
             release_stance: 0.1,
             release_time: 0.2,
             max_stretch: 0.98,
             release_radius: 0.25 * leg_length,
+            min_root_speed: 0.05 * leg_length,
+            min_root_turn: 5f32.to_radians(),
         }
     }
 
@@ -244,6 +262,8 @@ impl FootLocking {
             self.release_time,
             self.max_stretch,
             self.release_radius,
+            self.min_root_speed,
+            self.min_root_turn,
         ]
         .iter()
         .all(|value| value.is_finite() && *value >= 0.0);
@@ -387,7 +407,8 @@ pub struct FootPlantingState {
     pub(crate) hock_refs: Vec<Option<BoneRef>>,
     /// Per leg: the smoothed ground height and contact.
     pub(crate) smoothing: Vec<LegSmoothing>,
-    pub(crate) last_root: Option<Vec3>,
+    /// The root's position and the character's forward last frame.
+    pub(crate) last_root: Option<(Vec3, Vec3)>,
     pub(crate) legs: Vec<LegReport>,
     pub(crate) pelvis_offset: f32,
     /// Seconds since a leg last hit the ground.

@@ -25,6 +25,9 @@ pub(crate) struct RigFrameInput {
     /// The character's forward, world space, unit: what a held foot's yaw
     /// is kept against.
     pub forward: Vec3,
+    /// The root moved or turned enough since the last frame for a foot to
+    /// be put down ([`FootLocking::min_root_speed`]).
+    pub root_moving: bool,
 }
 
 /// One leg's smoothing state, carried from frame to frame.
@@ -273,7 +276,7 @@ fn place_foot(
         lock.release = None;
         lock.armed = true;
     }
-    if lock.armed && stance >= locking.lock_stance {
+    if lock.armed && stance >= locking.lock_stance && frame.root_moving {
         lock.held = Some(target);
         lock.facing = Some(frame.forward);
         lock.armed = false;
@@ -286,6 +289,29 @@ fn place_foot(
 /// seconds ago; `None` once the blend has ended.
 fn release_left(locking: &FootLocking, since: f32) -> Option<f32> {
     (since < locking.release_time).then(|| 1.0 - smoothstep(locking.release_time, since))
+}
+
+/// Whether the root moved enough from `last` to `now` (position and the
+/// character's forward, world space) in `dt` seconds for a foot to be put
+/// down ([`FootLocking::min_root_speed`], [`FootLocking::min_root_turn`]).
+pub(crate) fn root_moving(
+    locking: &FootLocking,
+    up: Vec3,
+    last: (Vec3, Vec3),
+    now: (Vec3, Vec3),
+    dt: f32,
+) -> bool {
+    if dt <= 0.0 {
+        return false;
+    }
+    let moved = now.0 - last.0;
+    let across = (moved - up * moved.dot(up)).length();
+    let flat = |v: Vec3| (v - up * v.dot(up)).try_normalize();
+    let turned = match (flat(last.1), flat(now.1)) {
+        (Some(from), Some(to)) => from.cross(to).length().atan2(from.dot(to)),
+        _ => 0.0,
+    };
+    across >= locking.min_root_speed * dt || turned >= locking.min_root_turn * dt
 }
 
 /// The turn about `up` (unit) that carries `from` to `to` once both are
@@ -422,6 +448,7 @@ mod tests {
         dt: 1.0 / 60.0,
         teleported: false,
         forward: Vec3::Z,
+        root_moving: true,
     };
 
     /// A straight leg standing on the floor, ankle `foot_height` up.
@@ -700,6 +727,51 @@ mod tests {
     }
 
     #[test]
+    fn only_a_root_that_moves_or_turns_puts_feet_down() {
+        let locking = locking();
+        let dt = FRAME.dt;
+        let at = |z: f32, forward: Vec3| (Vec3::new(0.0, 0.3, z), forward);
+        let still = at(1.0, Vec3::Z);
+        assert!(!root_moving(&locking, Vec3::Y, still, still, dt));
+        // Up and down (a bob, a lift) is not moving across the ground.
+        let lifted = (still.0 + Vec3::Y * 0.5, Vec3::Z);
+        assert!(!root_moving(&locking, Vec3::Y, still, lifted, dt));
+        let speed = |v: f32| at(1.0 + v * dt, Vec3::Z);
+        assert!(!root_moving(&locking, Vec3::Y, still, speed(0.9 * locking.min_root_speed), dt));
+        assert!(root_moving(&locking, Vec3::Y, still, speed(1.1 * locking.min_root_speed), dt));
+        let turned = |rate: f32| at(1.0, Quat::from_rotation_y(rate * dt) * Vec3::Z);
+        assert!(!root_moving(&locking, Vec3::Y, still, turned(0.9 * locking.min_root_turn), dt));
+        assert!(root_moving(&locking, Vec3::Y, still, turned(1.1 * locking.min_root_turn), dt));
+        // No time passed (a paused app); a forward along up has no yaw.
+        assert!(!root_moving(&locking, Vec3::Y, still, speed(10.0), 0.0));
+        assert!(!root_moving(&locking, Vec3::Y, at(1.0, Vec3::Y), at(1.0, Vec3::Z), dt));
+        let always = FootLocking {
+            min_root_speed: 0.0,
+            min_root_turn: 0.0,
+            ..locking
+        };
+        assert!(root_moving(&always, Vec3::Y, still, still, dt));
+    }
+
+    #[test]
+    fn a_root_standing_still_puts_no_foot_down() {
+        let leg = standing_leg(0.08);
+        let mut lock = FootLock::FREE;
+        let still = RigFrameInput {
+            root_moving: false,
+            ..FRAME
+        };
+        let down = Vec3::new(0.0, 0.08, 0.0);
+        let (at, state, _) = lock_foot(&locking(), still, &leg, down, 1.0, &mut lock);
+        assert_eq!((at, state), (down, LockState::Free));
+        // A foot held when the root stops stays held.
+        let (_, mut lock, down) = held_foot();
+        let slid = down - Vec3::Z * 0.05;
+        let (at, state, _) = lock_foot(&locking(), still, &leg, slid, 1.0, &mut lock);
+        assert_eq!((at, state), (down, LockState::Held));
+    }
+
+    #[test]
     fn a_held_foot_too_far_from_the_animation_is_let_go() {
         let (leg, mut lock, down) = held_foot();
         let far = down + Vec3::X * (locking().release_radius + 0.01);
@@ -717,7 +789,7 @@ mod tests {
         let away = down + Vec3::Z * 3.0;
         let (at, state, _) = lock_foot(&locking(), jumped, &leg, away, 1.0, &mut lock);
         assert_eq!((at, state), (away, LockState::Free));
-        let off = FootLocking::default();
+        let off = FootLocking::off(0.9);
         let (at, state, _) = lock_foot(&off, FRAME, &leg, away, 1.0, &mut lock);
         assert_eq!((at, state), (away, LockState::Free));
     }

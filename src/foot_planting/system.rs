@@ -18,7 +18,8 @@ use super::component::{
 };
 use super::ground::{GroundHit, GroundQuery};
 use super::plan::{
-    FootLock, LegSmoothing, RigFrameInput, leg_problem, pelvis_offset, plan_leg, tilt_sole,
+    FootLock, LegSmoothing, RigFrameInput, leg_problem, pelvis_offset, plan_leg, root_moving,
+    tilt_sole,
 };
 use crate::batches::{CacheLine, drain_in_order, frames_for, reuse_vec, solve_in_batches};
 use crate::hierarchy::{HierarchyReader, WorldPose, carried_local, uniform_scale};
@@ -127,6 +128,8 @@ pub(crate) struct RigFrame {
     /// The animation's floor (the root's height along up).
     floor: f32,
     teleported: bool,
+    /// See [`RigFrameInput::root_moving`].
+    root_moving: bool,
     /// The world pose of the pelvis' parent.
     pelvis_parent: WorldPose,
     /// The character's forward, world space: where straight legs bend.
@@ -439,11 +442,16 @@ fn read_rig(
     // Smoothing starts afresh after a teleport.
     frame.teleported = state
         .last_root
-        .is_none_or(|last| last.distance(root_position) > rig.teleport_distance);
+        .is_none_or(|(last, _)| last.distance(root_position) > rig.teleport_distance);
     if frame.teleported {
         forget_ground(state);
     }
-    state.last_root = Some(root_position);
+    let now = (root_position, frame.forward);
+    frame.root_moving = !frame.teleported
+        && state
+            .last_root
+            .is_some_and(|last| root_moving(&rig.locking, up, last, now, dt));
+    state.last_root = Some(now);
     for leg in 0..legs {
         let animated_leg = leg_chain(hierarchy, state, frame, &pelvis_world, leg)?;
         if !animated_leg.below_pelvis && frame.read_warning.is_none() {
@@ -515,6 +523,7 @@ fn plan_rig(
         dt,
         teleported: frame.teleported,
         forward: frame.forward,
+        root_moving: frame.root_moving,
     };
     for leg in 0..rig.legs.len() {
         state.legs[leg] = plan_leg(
