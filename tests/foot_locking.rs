@@ -307,11 +307,17 @@ fn locking_off_or_a_root_standing_still_is_todays_result_bit_for_bit() {
     assert_eq!(off, off_otherwise);
     // On by default: the walking root's feet are held.
     let default = pose(None, walking);
-    assert_eq!(default, pose(Some(FootLocking::on(spec.leg_length())), walking));
+    assert_eq!(
+        default,
+        pose(Some(FootLocking::on(spec.leg_length())), walking)
+    );
     assert_ne!(default, off);
     // A root that stands still (a treadmill, a preview) puts no foot down:
     // locking on is locking off there, bit for bit.
-    assert_eq!(pose(None, 0.0), pose(Some(FootLocking::off(spec.leg_length())), 0.0));
+    assert_eq!(
+        pose(None, 0.0),
+        pose(Some(FootLocking::off(spec.leg_length())), 0.0)
+    );
 }
 
 #[test]

@@ -293,7 +293,8 @@ fn release_left(locking: &FootLocking, since: f32) -> Option<f32> {
 
 /// Whether the root moved enough from `last` to `now` (position and the
 /// character's forward, world space) in `dt` seconds for a foot to be put
-/// down ([`FootLocking::min_root_speed`], [`FootLocking::min_root_turn`]).
+/// down ([`FootLocking::min_root_speed`], [`FootLocking::min_root_turn`]);
+/// never with locking off.
 pub(crate) fn root_moving(
     locking: &FootLocking,
     up: Vec3,
@@ -301,17 +302,22 @@ pub(crate) fn root_moving(
     now: (Vec3, Vec3),
     dt: f32,
 ) -> bool {
-    if dt <= 0.0 {
+    if !locking.enabled || dt <= 0.0 {
         return false;
     }
+    // Moving across the ground (the usual case) is told without a root.
     let moved = now.0 - last.0;
-    let across = (moved - up * moved.dot(up)).length();
+    let across = moved - up * moved.dot(up);
+    let least = locking.min_root_speed * dt;
+    if across.length_squared() >= least * least {
+        return true;
+    }
     let flat = |v: Vec3| (v - up * v.dot(up)).try_normalize();
     let turned = match (flat(last.1), flat(now.1)) {
         (Some(from), Some(to)) => from.cross(to).length().atan2(from.dot(to)),
         _ => 0.0,
     };
-    across >= locking.min_root_speed * dt || turned >= locking.min_root_turn * dt
+    turned >= locking.min_root_turn * dt
 }
 
 /// The turn about `up` (unit) that carries `from` to `to` once both are
@@ -737,20 +743,53 @@ mod tests {
         let lifted = (still.0 + Vec3::Y * 0.5, Vec3::Z);
         assert!(!root_moving(&locking, Vec3::Y, still, lifted, dt));
         let speed = |v: f32| at(1.0 + v * dt, Vec3::Z);
-        assert!(!root_moving(&locking, Vec3::Y, still, speed(0.9 * locking.min_root_speed), dt));
-        assert!(root_moving(&locking, Vec3::Y, still, speed(1.1 * locking.min_root_speed), dt));
+        assert!(!root_moving(
+            &locking,
+            Vec3::Y,
+            still,
+            speed(0.9 * locking.min_root_speed),
+            dt
+        ));
+        assert!(root_moving(
+            &locking,
+            Vec3::Y,
+            still,
+            speed(1.1 * locking.min_root_speed),
+            dt
+        ));
         let turned = |rate: f32| at(1.0, Quat::from_rotation_y(rate * dt) * Vec3::Z);
-        assert!(!root_moving(&locking, Vec3::Y, still, turned(0.9 * locking.min_root_turn), dt));
-        assert!(root_moving(&locking, Vec3::Y, still, turned(1.1 * locking.min_root_turn), dt));
+        assert!(!root_moving(
+            &locking,
+            Vec3::Y,
+            still,
+            turned(0.9 * locking.min_root_turn),
+            dt
+        ));
+        assert!(root_moving(
+            &locking,
+            Vec3::Y,
+            still,
+            turned(1.1 * locking.min_root_turn),
+            dt
+        ));
         // No time passed (a paused app); a forward along up has no yaw.
         assert!(!root_moving(&locking, Vec3::Y, still, speed(10.0), 0.0));
-        assert!(!root_moving(&locking, Vec3::Y, at(1.0, Vec3::Y), at(1.0, Vec3::Z), dt));
+        assert!(!root_moving(
+            &locking,
+            Vec3::Y,
+            at(1.0, Vec3::Y),
+            at(1.0, Vec3::Z),
+            dt
+        ));
         let always = FootLocking {
             min_root_speed: 0.0,
             min_root_turn: 0.0,
             ..locking
         };
         assert!(root_moving(&always, Vec3::Y, still, still, dt));
+        // Locking off: never.
+        let off = FootLocking::off(0.9);
+        assert!(!root_moving(&off, Vec3::Y, still, speed(10.0), dt));
     }
 
     #[test]
