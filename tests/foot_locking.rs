@@ -487,3 +487,118 @@ fn held_feet_ride_a_turning_platform() {
     );
     assert_held_on_the_deck((riding, riding_worst, riding_frames), fixed);
 }
+
+/// The mannequin walking at 1.4x its clip's speed on the hills, locking on
+/// (the default); `at_frame(app, root, frame)` runs before each update.
+/// Per frame: each leg's lock, and whether every bone's `Transform` is
+/// finite; and the rig's problem at the end.
+fn walk_with(
+    frames: usize,
+    mut at_frame: impl FnMut(&mut App, Entity, usize),
+) -> (Vec<[LockState; 2]>, bool, Option<bevy_ik_rig::IkProblem>) {
+    let spec = MannequinSpec::standard();
+    let speed = 1.4 * spec.walk_speed();
+    let mut app = headless_app_with(|app| {
+        app.insert_resource(HeightField::new(hills))
+            .add_plugins(FootPlantingPlugin::<HeightFieldGround>::default());
+    });
+    let mannequin = walking_mannequin(&mut app, &spec, Vec3::ZERO);
+    let root = mannequin.root;
+    app.world_mut()
+        .entity_mut(root)
+        .insert(spec.foot_planting());
+    let (mut locks, mut finite) = (Vec::new(), true);
+    for frame in 0..frames {
+        let z = speed * frame as f32 * FRAME.as_secs_f32();
+        app.world_mut()
+            .get_mut::<Transform>(root)
+            .unwrap()
+            .translation = Vec3::new(0.0, hills(Vec2::new(0.0, z)), z);
+        at_frame(&mut app, root, frame);
+        app.update();
+        let state = app.world().get::<FootPlantingState>(root).unwrap();
+        let legs = state.legs();
+        locks.push([legs[0].lock, legs[1].lock]);
+        finite &= mannequin
+            .bones
+            .iter()
+            .all(|bone| app.world().get::<Transform>(*bone).unwrap().is_finite());
+    }
+    let problem = app
+        .world()
+        .get::<FootPlantingState>(root)
+        .unwrap()
+        .problem();
+    (locks, finite, problem)
+}
+
+#[test]
+fn held_feet_are_let_go_when_the_ground_goes() {
+    // At 2 s the ground drops 50 m, far below every ray: no foot is held
+    // on nothing; after a second the rig says it finds no ground.
+    let gone = 120;
+    let (locks, finite, problem) = walk_with(240, |app, _, frame| {
+        if frame == gone {
+            app.insert_resource(HeightField::new(|_| -50.0));
+        }
+    });
+    let held = |frames: &[[LockState; 2]]| {
+        frames
+            .iter()
+            .flatten()
+            .filter(|lock| **lock == LockState::Held)
+            .count()
+    };
+    let before = held(&locks[..gone]);
+    // The blend back takes `release_time` (0.2 s, 12 frames).
+    let after = held(&locks[gone + 1..]);
+    let releasing = locks[gone + 14..]
+        .iter()
+        .flatten()
+        .filter(|lock| **lock != LockState::Free)
+        .count();
+    println!(
+        "ground gone: held leg-frames before {before}, after {after}, not free 14 frames on {releasing}; problem {problem:?}"
+    );
+    assert!(before > 60, "only {before} held leg-frames before");
+    assert_eq!(after, 0, "a foot was held on no ground");
+    assert_eq!(releasing, 0, "a foot was still being let go");
+    assert!(finite, "a non-finite Transform");
+    assert_eq!(problem, Some(bevy_ik_rig::IkProblem::NoGroundHit));
+}
+
+#[test]
+fn a_non_finite_root_is_reported_and_writes_no_nan() {
+    // One frame the controller moves the root to NaN (then back): the rig
+    // says so, no bone gets a NaN, and feet are held again afterwards.
+    let bad = 100;
+    let mut problem_then = None;
+    let (locks, finite, problem) = walk_with(200, |app, root, frame| {
+        if frame == bad {
+            app.world_mut()
+                .get_mut::<Transform>(root)
+                .unwrap()
+                .translation
+                .x = f32::NAN;
+        }
+        if frame == bad + 1 {
+            problem_then = app
+                .world()
+                .get::<FootPlantingState>(root)
+                .unwrap()
+                .problem();
+        }
+    });
+    let held_after = locks[bad + 20..]
+        .iter()
+        .flatten()
+        .filter(|lock| **lock == LockState::Held)
+        .count();
+    println!(
+        "NaN root: problem that frame {problem_then:?}, at the end {problem:?}; held leg-frames after {held_after}"
+    );
+    assert!(problem_then.is_some(), "the NaN root was not reported");
+    assert!(finite, "a bone's Transform was written non-finite");
+    assert!(held_after > 30, "feet were not held again ({held_after})");
+    assert_eq!(problem, None);
+}

@@ -172,12 +172,15 @@ pub(crate) fn plan_leg(
     // their animated height above it.
     let normal = hit.map_or(up, |hit| limit_tilt(up, hit.normal, rig.max_foot_tilt));
     let target = ankle + up * (offset * contact) + (normal - up) * (foot_height * stance * contact);
+    // With no ground under it a foot has nothing to be held on: it is let
+    // go (blending back to the animation) and not put down.
+    let lock_stance = if hit.is_some() { stance } else { 0.0 };
     let (target, lock, slide) = lock_foot(
         &rig.locking,
         frame,
         animated,
         target,
-        stance,
+        lock_stance,
         &mut smoothing.lock,
     );
     // A leg that reaches needs the pelvis moved by its ground offset (down
@@ -687,6 +690,22 @@ mod tests {
         let (_, state, _) = lock_foot(&locking(), FRAME, &leg, down, 1.0, &mut lock);
         assert_eq!(state, LockState::Held);
         (leg, lock, down)
+    }
+
+    #[test]
+    fn a_foot_with_no_ground_under_it_is_let_go_and_not_put_down() {
+        let rig = FootPlanting::scaled(0.9);
+        let leg = standing_leg(0.08);
+        let mut smoothing = LegSmoothing::default();
+        let mut plan = |hit| plan_leg(&rig, FRAME, 0.08, &leg, hit, &mut smoothing).lock;
+        assert_eq!(plan(hit_at(0.0, Vec3::Y)), LockState::Held);
+        // The ground goes: let go, blending back.
+        assert_eq!(plan(None), LockState::Releasing);
+        while plan(None) == LockState::Releasing {}
+        // Still none: not put down again.
+        assert_eq!(plan(None), LockState::Free);
+        // The ground is back: held again.
+        assert_eq!(plan(hit_at(0.0, Vec3::Y)), LockState::Held);
     }
 
     #[test]
