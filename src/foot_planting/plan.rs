@@ -755,51 +755,30 @@ mod tests {
     fn only_a_root_that_moves_or_turns_puts_feet_down() {
         let locking = locking();
         let dt = FRAME.dt;
+        let moving = |from, to, dt| root_moving(&locking, Vec3::Y, from, to, dt);
         let at = |z: f32, forward: Vec3| (Vec3::new(0.0, 0.3, z), forward);
         let still = at(1.0, Vec3::Z);
-        assert!(!root_moving(&locking, Vec3::Y, still, still, dt));
+        assert!(!moving(still, still, dt));
         // Up and down (a bob, a lift) is not moving across the ground.
-        let lifted = (still.0 + Vec3::Y * 0.5, Vec3::Z);
-        assert!(!root_moving(&locking, Vec3::Y, still, lifted, dt));
+        assert!(!moving(still, (still.0 + Vec3::Y * 0.5, Vec3::Z), dt));
         let speed = |v: f32| at(1.0 + v * dt, Vec3::Z);
-        assert!(!root_moving(
-            &locking,
-            Vec3::Y,
-            still,
-            speed(0.9 * locking.min_root_speed),
-            dt
-        ));
-        assert!(root_moving(
-            &locking,
-            Vec3::Y,
-            still,
-            speed(1.1 * locking.min_root_speed),
-            dt
-        ));
         let turned = |rate: f32| at(1.0, Quat::from_rotation_y(rate * dt) * Vec3::Z);
-        assert!(!root_moving(
-            &locking,
-            Vec3::Y,
-            still,
-            turned(0.9 * locking.min_root_turn),
-            dt
-        ));
-        assert!(root_moving(
-            &locking,
-            Vec3::Y,
-            still,
-            turned(1.1 * locking.min_root_turn),
-            dt
-        ));
+        for (just_under, just_over) in [
+            (
+                speed(0.9 * locking.min_root_speed),
+                speed(1.1 * locking.min_root_speed),
+            ),
+            (
+                turned(0.9 * locking.min_root_turn),
+                turned(1.1 * locking.min_root_turn),
+            ),
+        ] {
+            assert!(!moving(still, just_under, dt));
+            assert!(moving(still, just_over, dt));
+        }
         // No time passed (a paused app); a forward along up has no yaw.
-        assert!(!root_moving(&locking, Vec3::Y, still, speed(10.0), 0.0));
-        assert!(!root_moving(
-            &locking,
-            Vec3::Y,
-            at(1.0, Vec3::Y),
-            at(1.0, Vec3::Z),
-            dt
-        ));
+        assert!(!moving(still, speed(10.0), 0.0));
+        assert!(!moving(at(1.0, Vec3::Y), at(1.0, Vec3::Z), dt));
         let always = FootLocking {
             min_root_speed: 0.0,
             min_root_turn: 0.0,
