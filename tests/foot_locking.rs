@@ -42,15 +42,20 @@ fn hills(p: Vec2) -> f32 {
     0.15 * (0.7 * p.x).sin() * (0.6 * p.y).cos() + 0.05 * (2.3 * p.x + 1.1 * p.y).sin()
 }
 
+/// A headless app planting feet on the height field `ground`.
+fn app_on(ground: fn(Vec2) -> f32) -> App {
+    headless_app_with(|app| {
+        app.insert_resource(HeightField::new(ground))
+            .add_plugins(FootPlantingPlugin::<HeightFieldGround>::default());
+    })
+}
+
 /// Walks (or idles) the mannequin for `frames` frames along `path`, with
 /// locking `on` or off, on `ground`.
 fn run(path: &RootPath, on: bool, ground: fn(Vec2) -> f32, idle: bool, frames: usize) -> Slide {
     let spec = MannequinSpec::standard();
     let leg = spec.leg_length();
-    let mut app = headless_app_with(|app| {
-        app.insert_resource(HeightField::new(ground))
-            .add_plugins(FootPlantingPlugin::<HeightFieldGround>::default());
-    });
+    let mut app = app_on(ground);
     let clip = if idle {
         spec.sample_idle(48)
     } else {
@@ -274,10 +279,7 @@ fn a_turn_in_place_releases_and_replants_without_a_jump() {
 fn locking_off_or_a_root_standing_still_is_todays_result_bit_for_bit() {
     let spec = MannequinSpec::standard();
     let pose = |locking: Option<FootLocking>, speed: f32| {
-        let mut app = headless_app_with(|app| {
-            app.insert_resource(HeightField::new(hills))
-                .add_plugins(FootPlantingPlugin::<HeightFieldGround>::default());
-        });
+        let mut app = app_on(hills);
         let mannequin = walking_mannequin(&mut app, &spec, Vec3::ZERO);
         let mut rig: FootPlanting = spec.foot_planting();
         if let Some(locking) = locking {
@@ -498,10 +500,7 @@ fn walk_with(
 ) -> (Vec<[LockState; 2]>, bool, Option<bevy_ik_rig::IkProblem>) {
     let spec = MannequinSpec::standard();
     let speed = 1.4 * spec.walk_speed();
-    let mut app = headless_app_with(|app| {
-        app.insert_resource(HeightField::new(hills))
-            .add_plugins(FootPlantingPlugin::<HeightFieldGround>::default());
-    });
+    let mut app = app_on(hills);
     let mannequin = walking_mannequin(&mut app, &spec, Vec3::ZERO);
     let root = mannequin.root;
     app.world_mut()

@@ -239,7 +239,7 @@ fn place_foot(
         return (target, LockState::Free, 0.0);
     }
     let up = frame.up;
-    let across = |v: Vec3| v - up * v.dot(up);
+    let across = |v: Vec3| across_up(up, v);
     let hip = animated[0].position;
     let length =
         hip.distance(animated[1].position) + animated[1].position.distance(animated[2].position);
@@ -309,13 +309,11 @@ pub(crate) fn root_moving(
         return false;
     }
     // Moving across the ground (the usual case) is told without a root.
-    let moved = now.0 - last.0;
-    let across = moved - up * moved.dot(up);
     let least = locking.min_root_speed * dt;
-    if across.length_squared() >= least * least {
+    if across_up(up, now.0 - last.0).length_squared() >= least * least {
         return true;
     }
-    let flat = |v: Vec3| (v - up * v.dot(up)).try_normalize();
+    let flat = |v: Vec3| across_up(up, v).try_normalize();
     let turned = match (flat(last.1), flat(now.1)) {
         (Some(from), Some(to)) => from.cross(to).length().atan2(from.dot(to)),
         _ => 0.0,
@@ -323,10 +321,15 @@ pub(crate) fn root_moving(
     turned >= locking.min_root_turn * dt
 }
 
+/// `v` laid flat: its part across `up` (unit).
+fn across_up(up: Vec3, v: Vec3) -> Vec3 {
+    v - up * v.dot(up)
+}
+
 /// The turn about `up` (unit) that carries `from` to `to` once both are
 /// laid flat; none when either has no direction across `up`.
 fn yaw_between(up: Vec3, from: Vec3, to: Vec3) -> Quat {
-    let flat = |v: Vec3| (v - up * v.dot(up)).try_normalize();
+    let flat = |v: Vec3| across_up(up, v).try_normalize();
     match (flat(from), flat(to)) {
         (Some(from), Some(to)) => Quat::from_rotation_arc(from, to),
         _ => Quat::IDENTITY,
