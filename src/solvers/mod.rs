@@ -35,7 +35,7 @@ pub use two_bone::{
 };
 pub use two_bone_many::{TwoBoneChain, solve_two_bone_many};
 
-use bevy::math::{Quat, Vec3};
+use bevy::math::{Quat, Vec3, Vec3A};
 
 /// Lengths below this are treated as zero (metres, or whatever unit the
 /// chain uses; it is far below any bone that exists).
@@ -124,6 +124,23 @@ pub(crate) fn shortest_bone(joints: &[JointPose]) -> f32 {
 /// direction.
 #[inline]
 pub(crate) fn direction(v: Vec3) -> Option<Vec3> {
+    direction_a(wide(v)).map(Vec3::from)
+}
+
+/// `v` as glam's SIMD `Vec3A`, its unused fourth lane zero. `Vec3A`'s
+/// arithmetic is `Vec3`'s, lane by lane and summed in the same order, so
+/// it gives the same bits in fewer instructions. The zero matters:
+/// `Vec3A::from` copies `z` into that lane, where products of small
+/// coordinates (a leg in the YZ plane) underflow into subnormals, each
+/// about a hundred cycles.
+#[inline]
+pub(crate) fn wide(v: Vec3) -> Vec3A {
+    Vec3A::from_vec4(v.extend(0.0))
+}
+
+/// [`direction`] on `Vec3A`.
+#[inline]
+pub(crate) fn direction_a(v: Vec3A) -> Option<Vec3A> {
     let length_squared = v.length_squared();
     if length_squared > LENGTH_EPSILON * LENGTH_EPSILON && length_squared.is_finite() {
         Some(v / length_squared.sqrt())
@@ -141,6 +158,12 @@ pub(crate) fn direction(v: Vec3) -> Option<Vec3> {
 /// this keeps small turns exact.
 #[inline]
 pub(crate) fn shortest_arc(from: Vec3, to: Vec3) -> Quat {
+    shortest_arc_a(wide(from), wide(to))
+}
+
+/// [`shortest_arc`] on `Vec3A`.
+#[inline]
+pub(crate) fn shortest_arc_a(from: Vec3A, to: Vec3A) -> Quat {
     let cross = from.cross(to);
     let dot = from.dot(to);
     let w = 1.0 + dot;
@@ -155,9 +178,9 @@ pub(crate) fn shortest_arc(from: Vec3, to: Vec3) -> Quat {
         let axis = (cross - from * from.dot(cross))
             .try_normalize()
             .unwrap_or_else(|| from.any_orthonormal_vector());
-        return rotation_from_cos_sin(axis, dot, sin, 1.0);
+        return rotation_from_cos_sin_a(axis, dot, sin, 1.0);
     }
-    Quat::from_xyzw(cross.x, cross.y, cross.z, w).normalize()
+    Quat::from_vec4(cross.extend(w)).normalize()
 }
 
 /// `q` scaled back to unit length, for a `q` within rounding of it (a
@@ -208,12 +231,18 @@ pub(crate) fn shortest_arc_between(from: Vec3, to: Vec3) -> Option<Quat> {
 /// cancel.
 #[inline]
 pub(crate) fn rotation_from_cos_sin(axis: Vec3, cos: f32, sin: f32, scale: f32) -> Quat {
+    rotation_from_cos_sin_a(wide(axis), cos, sin, scale)
+}
+
+/// [`rotation_from_cos_sin`] on `Vec3A`.
+#[inline]
+pub(crate) fn rotation_from_cos_sin_a(axis: Vec3A, cos: f32, sin: f32, scale: f32) -> Quat {
     let (w, v) = if cos >= 0.0 {
         (scale + cos, axis * sin)
     } else {
         (sin, axis * (scale - cos))
     };
-    Quat::from_xyzw(v.x, v.y, v.z, w).normalize()
+    Quat::from_vec4(v.extend(w)).normalize()
 }
 
 /// The turn about `axis` (unit) that carries `a` onto `b` once both are

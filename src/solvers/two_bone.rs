@@ -2,13 +2,13 @@
 //! cosines about the hinge, then an aim step, then (shortest-arc aim only) a
 //! twist about the root-to-target axis that puts the knee on the pole's side.
 
-use bevy::math::{Quat, Vec3};
+use bevy::math::{Quat, Vec3, Vec3A};
 use bevy::reflect::Reflect;
 use core::f32::consts::PI;
 
 use super::{
-    JointPose, LENGTH_EPSILON, UnitScale, direction, rotation_from_cos_sin, shortest_arc,
-    tame_far_target,
+    JointPose, LENGTH_EPSILON, UnitScale, direction_a, rotation_from_cos_sin_a, shortest_arc,
+    shortest_arc_a, tame_far_target, wide,
 };
 
 /// How the aim step turns the bent chain toward the target.
@@ -199,22 +199,53 @@ pub fn solve_two_bone(
         report.error = unit.length_from_unit(report.error);
         return report;
     }
+    solve_finite(joints, target, settings)
+}
+
+/// [`solve_two_bone_at_scale`], compiled for AVX2 where the CPU has it:
+/// three-operand instructions for the same arithmetic, so the same bits
+/// (no fused multiply-add: AVX2 does not enable it). With the `Vec3A`
+/// arithmetic this takes a third fewer instructions per solve (callgrind:
+/// 1,166 to 771 on random chains), but the solve waits mostly on its chain
+/// of square roots and divisions, so the time falls by about a tenth.
+#[inline]
+fn solve_finite(
+    joints: &mut [JointPose; 3],
+    target: Vec3,
+    settings: &TwoBoneSettings,
+) -> TwoBoneReport {
+    #[cfg(target_arch = "x86_64")]
+    if std::is_x86_feature_detected!("avx2") {
+        // SAFETY: the CPU has AVX2, just checked.
+        return unsafe { solve_two_bone_avx2(joints, target, settings) };
+    }
+    solve_two_bone_at_scale(joints, target, settings)
+}
+
+#[cfg(target_arch = "x86_64")]
+#[target_feature(enable = "avx2")]
+fn solve_two_bone_avx2(
+    joints: &mut [JointPose; 3],
+    target: Vec3,
+    settings: &TwoBoneSettings,
+) -> TwoBoneReport {
     solve_two_bone_at_scale(joints, target, settings)
 }
 
 /// [`solve_two_bone`] for finite input, at the chain's own scale.
+#[inline(always)]
 fn solve_two_bone_at_scale(
     joints: &mut [JointPose; 3],
     target: Vec3,
     settings: &TwoBoneSettings,
 ) -> TwoBoneReport {
     let mut report = TwoBoneReport::default();
-    let root = joints[0].position;
-    let upper = joints[1].position - root;
-    let lower = joints[2].position - joints[1].position;
+    let [root, middle, end] = joints.map(|joint| wide(joint.position));
+    let upper = middle - root;
+    let lower = end - middle;
     let (l1, l2) = (upper.length(), lower.length());
     let reach = l1 + l2;
-    let target = tame_far_target(root, target, reach);
+    let target = wide(tame_far_target(root.into(), target, reach));
     let to_target = target - root;
     let distance = to_target.length();
 
@@ -235,8 +266,8 @@ fn solve_two_bone_at_scale(
             (l1, l2),
             wanted.clamp(shortest, reach),
             to_target,
-            settings.hinge_axis,
-            settings.pole.map(|pole| pole - root),
+            settings.hinge_axis.map(wide),
+            settings.pole.map(|pole| wide(pole) - root),
         )
     } else {
         report.zero_length_bone = true;
@@ -250,7 +281,7 @@ fn solve_two_bone_at_scale(
     } else {
         LENGTH_EPSILON
     };
-    let direction_of = |v: Vec3, length: f32| {
+    let direction_of = |v: Vec3A, length: f32| {
         (length > shortest_direction && length.is_finite()).then(|| v / length)
     };
     let end_offset = upper + lower;
@@ -258,14 +289,16 @@ fn solve_two_bone_at_scale(
         Some(aim) => {
             let aim_turn = match direction_of(end_offset, end_offset.length()) {
                 Some(current) => match settings.aim {
-                    AimMethod::ShortestArc => shortest_arc(current, aim),
-                    AimMethod::EulerYawPitch => euler_aim(current, to_target, settings.aim_frame),
+                    AimMethod::ShortestArc => shortest_arc_a(current, aim),
+                    AimMethod::EulerYawPitch => {
+                        euler_aim(current.into(), to_target.into(), settings.aim_frame)
+                    }
                 },
                 None => Quat::IDENTITY,
             };
             match settings.pole {
                 Some(pole) if settings.aim == AimMethod::ShortestArc => {
-                    twist_toward_pole(aim, aim_turn * upper, pole - root) * aim_turn
+                    twist_toward_pole(aim, aim_turn * upper, wide(pole) - root) * aim_turn
                 }
                 _ => aim_turn,
             }
@@ -281,14 +314,16 @@ fn solve_two_bone_at_scale(
     let [root_joint, middle_joint, end_joint] = joints;
     let below_middle = root_turn * bend;
     root_joint.rotation = (root_turn * root_joint.rotation).normalize();
-    middle_joint.position = root + root_turn * upper;
+    let middle = root + root_turn * upper;
+    middle_joint.position = middle.into();
     middle_joint.rotation = (below_middle * middle_joint.rotation).normalize();
     middle_joint.parent_rotation = (root_turn * middle_joint.parent_rotation).normalize();
-    end_joint.position = middle_joint.position + root_turn * lower;
+    let end = middle + root_turn * lower;
+    end_joint.position = end.into();
     end_joint.rotation = (below_middle * end_joint.rotation).normalize();
     end_joint.parent_rotation = (below_middle * end_joint.parent_rotation).normalize();
 
-    report.error = end_joint.position.distance(target);
+    report.error = end.distance(target);
     report
 }
 
@@ -301,15 +336,16 @@ fn solve_two_bone_at_scale(
 /// `|u + R(theta) v|^2 = wanted^2` reads `B cos(theta) + C sin(theta) = k`, a
 /// closed form with two mirrored answers. When `h` is perpendicular to both
 /// bones this is exactly the law of cosines of the notes.
+#[inline(always)]
 fn bend_to_length(
-    upper: Vec3,
-    lower: Vec3,
+    upper: Vec3A,
+    lower: Vec3A,
     (l1, l2): (f32, f32),
     wanted: f32,
-    to_target: Vec3,
-    hinge_axis: Option<Vec3>,
-    pole_offset: Option<Vec3>,
-) -> (Quat, Vec3) {
+    to_target: Vec3A,
+    hinge_axis: Option<Vec3A>,
+    pole_offset: Option<Vec3A>,
+) -> (Quat, Vec3A) {
     let bend_normal = upper.cross(lower);
     let bend_area = bend_normal.length();
     let straight = bend_area <= 1e-4 * l1 * l2;
@@ -317,8 +353,8 @@ fn bend_to_length(
     // Cross products of bones are areas: normalise them by the bones'
     // lengths first, so a millimetre-sized chain is judged like a big one.
     let unit_upper = upper / l1;
-    let across = |other: Vec3| direction(unit_upper.cross(other / other.length()));
-    let given_hinge = hinge_axis.and_then(direction);
+    let across = |other: Vec3A| direction_a(unit_upper.cross(other / other.length()));
+    let given_hinge = hinge_axis.and_then(direction_a);
     // Bending in the plane the bones already span: the hinge is across both.
     let across_both = given_hinge.is_none() && !straight;
     let hinge = if across_both {
@@ -404,7 +440,7 @@ fn bend_to_length(
     } else if let Some(pole_offset) = pole_offset {
         // Straight: bend so the knee already points toward the pole.
         let score = |candidate| {
-            let Some(line) = direction(upper + turned(candidate)) else {
+            let Some(line) = direction_a(upper + turned(candidate)) else {
                 return f32::NEG_INFINITY;
             };
             let knee = upper - line * line.dot(upper);
@@ -426,7 +462,7 @@ fn bend_to_length(
     // The turned bone by Rodrigues, not by the quaternion: the aim that
     // follows need not wait for the quaternion's normalisation.
     (
-        rotation_from_cos_sin(hinge, chosen.0, chosen.1, 1.0),
+        rotation_from_cos_sin_a(hinge, chosen.0, chosen.1, 1.0),
         turned(chosen),
     )
 }
@@ -450,7 +486,8 @@ fn euler_aim(current: Vec3, to_target: Vec3, frame: Quat) -> Quat {
 /// The twist of the whole chain about the root-to-target `axis` that puts
 /// the middle joint (at `knee_offset` from the root) in the half-plane of
 /// the pole; the end stays where it is.
-fn twist_toward_pole(axis: Vec3, knee_offset: Vec3, pole_offset: Vec3) -> Quat {
+#[inline(always)]
+fn twist_toward_pole(axis: Vec3A, knee_offset: Vec3A, pole_offset: Vec3A) -> Quat {
     let knee_across = knee_offset - axis * axis.dot(knee_offset);
     let pole_across = pole_offset - axis * axis.dot(pole_offset);
     // A knee on the axis (straight chain) or a pole on it gives no plane.
@@ -462,7 +499,7 @@ fn twist_toward_pole(axis: Vec3, knee_offset: Vec3, pole_offset: Vec3) -> Quat {
     // The turn's cosine and sine, both scaled by |knee_across| |pole_across|.
     let cos = knee_across.dot(pole_across);
     let sin = axis.dot(knee_across.cross(pole_across));
-    rotation_from_cos_sin(axis, cos, sin, (cos * cos + sin * sin).sqrt())
+    rotation_from_cos_sin_a(axis, cos, sin, (cos * cos + sin * sin).sqrt())
 }
 
 /// How far along `up` (zero or negative) the root of a two-bone chain
