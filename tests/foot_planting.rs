@@ -785,3 +785,70 @@ fn a_foot_control_inside_the_leg_is_refused() {
     let ankle = global_translation(&app, ankles[0]);
     assert!((ankle.y - 0.08).abs() < 1e-5, "the leg moved: {ankle}");
 }
+
+/// A setting made invalid mid-walk is reported, and the legs keep the
+/// animated pose; mended, the feet are planted again. The settings are
+/// checked when the component changes, so both edits must be seen.
+#[test]
+fn an_invalid_setting_is_reported_and_mending_it_plants_again() {
+    use bevy_ik_rig::foot_planting::FootPlanting;
+    use bevy_ik_rig::{IkProblem, PreIkPose};
+    // On the course's slope, where IK moves the legs.
+    let mut walk = walking(course(), true, 3.1, true);
+    let root = walk.bones.root;
+    let thigh = walk.bones.get(MannequinSpec::leg(true)[0]);
+    let problem = |walk: &Walk| {
+        let state = walk.app.world().get::<FootPlantingState>(root).unwrap();
+        state.problem()
+    };
+    // The thigh as IK left it, and as the animation had it.
+    let thigh_pose = |walk: &Walk| {
+        let world = walk.app.world();
+        let written = world.get::<Transform>(thigh).unwrap().rotation;
+        let animated = world.get::<PreIkPose>(thigh).unwrap().rotation();
+        bevy_ik_rig::solvers::rotation_angle_between(written, animated)
+    };
+    for _ in 0..40 {
+        walk.app.update();
+    }
+    assert_eq!(problem(&walk), None);
+    assert!(thigh_pose(&walk) > 1e-4, "IK did not move the thigh");
+    let smoothing = walk
+        .app
+        .world()
+        .get::<FootPlanting>(root)
+        .unwrap()
+        .smoothing;
+
+    walk.app
+        .world_mut()
+        .get_mut::<FootPlanting>(root)
+        .unwrap()
+        .smoothing = -1.0;
+    for _ in 0..3 {
+        walk.app.update();
+        assert!(
+            matches!(problem(&walk), Some(IkProblem::InvalidSetting(what)) if what.contains("smoothing")),
+            "{:?}",
+            problem(&walk)
+        );
+        let world = walk.app.world();
+        assert_eq!(
+            world.get::<Transform>(thigh).unwrap().rotation,
+            world.get::<PreIkPose>(thigh).unwrap().rotation(),
+            "IK wrote with an invalid setting"
+        );
+    }
+    assert_all_transforms_finite(&mut walk.app);
+
+    walk.app
+        .world_mut()
+        .get_mut::<FootPlanting>(root)
+        .unwrap()
+        .smoothing = smoothing;
+    for _ in 0..10 {
+        walk.app.update();
+    }
+    assert_eq!(problem(&walk), None);
+    assert!(thigh_pose(&walk) > 1e-4, "the feet were not planted again");
+}

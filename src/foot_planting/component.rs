@@ -414,6 +414,18 @@ pub struct FootPlantingState {
     /// Seconds since a leg last hit the ground.
     pub(crate) unhit_for: f32,
     pub(crate) log: ProblemLog,
+    /// The settings as last checked (`None`: not checked yet): checked
+    /// again only when the [`FootPlanting`] changed, not every frame.
+    #[reflect(ignore)]
+    pub(crate) settings_check: Option<SettingsCheck>,
+}
+
+/// The outcome of checking a [`FootPlanting`]'s settings.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub(crate) enum SettingsCheck {
+    Valid,
+    /// What is wrong, for [`IkProblem::InvalidSetting`].
+    Invalid(&'static str),
 }
 
 /// Where a rig is between the passes of `plant_feet`.

@@ -15,6 +15,7 @@ use bevy::transform::components::Transform;
 
 use super::component::{
     AnimatedLeg, BoneRef, FootControl, FootPlanting, FootPlantingState, LegReport, RigPass,
+    SettingsCheck,
 };
 use super::ground::{GroundHit, GroundQuery};
 use super::plan::{
@@ -221,6 +222,12 @@ fn read_rig_pass(item: &mut RigItem<'_>, dt: f32, hierarchy: &HierarchyReader) {
     // First frame, a bone gone, or other bones named: find them (again).
     let stale = state.ledger.len() != 1 + 3 * rig.legs.len()
         || (rig.is_changed() && !state.resolved_from(rig));
+    if rig.is_changed() || state.settings_check.is_none() {
+        state.settings_check = Some(match invalid_setting(rig) {
+            Some(what) => SettingsCheck::Invalid(what),
+            None => SettingsCheck::Valid,
+        });
+    }
     frame.outcome = match read_rig(*root, rig, stale, state, frame, dt, hierarchy) {
         Ok(true) => RigPass::Read(frame.read_warning.take()),
         Ok(false) => RigPass::Idle,
@@ -366,7 +373,7 @@ fn read_rig(
     hierarchy: &HierarchyReader,
 ) -> Result<bool, IkProblem> {
     frame.read_warning = None;
-    if let Some(what) = invalid_setting(rig) {
+    if let Some(SettingsCheck::Invalid(what)) = state.settings_check {
         take_pre_ik_pose(state, frame, hierarchy);
         return Err(IkProblem::InvalidSetting(what));
     }
