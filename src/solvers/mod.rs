@@ -131,8 +131,8 @@ pub(crate) fn direction(v: Vec3) -> Option<Vec3> {
 /// arithmetic is `Vec3`'s, lane by lane and summed in the same order, so
 /// it gives the same bits in fewer instructions. The zero matters:
 /// `Vec3A::from` copies `z` into that lane, where products of small
-/// coordinates (a leg in the YZ plane) underflow into subnormals, each
-/// about a hundred cycles.
+/// coordinates (a leg in the YZ plane) underflowed into subnormals and
+/// made the two-bone solve 1.5x slower (BENCHMARKS.md, twentieth session).
 #[inline]
 pub(crate) fn wide(v: Vec3) -> Vec3A {
     Vec3A::from_vec4(v.extend(0.0))
