@@ -181,6 +181,10 @@ fn chain_fields(ui: &mut egui::Ui, chain: &mut ChainSettings) {
                 }
             });
             number(ui, "tolerance", &mut chain.tolerance, 1e-4, 0.0..=f32::MAX);
+            ui.checkbox(
+                &mut chain.warm_start,
+                "warm start (from last frame's solution)",
+            );
             for joint in &mut chain.limits {
                 limit_fields(ui, joint);
             }

@@ -45,9 +45,10 @@ pub enum StartPose {
     #[default]
     Rest,
     /// Where IK left it last frame: the peer's solver then starts from
-    /// last frame's solution (a warm start). Ours does not: the pose
+    /// last frame's solution (a warm start). Ours would not (the pose
     /// ledger takes a bone left as IK wrote it for one nothing rewrote,
-    /// and puts its pre-IK pose back before solving.
+    /// and puts its pre-IK pose back before solving): its CCD chains get
+    /// `CcdIk::warm_start` instead.
     LastSolution,
 }
 
@@ -219,6 +220,7 @@ pub fn peer_run(run: PeerRun) -> FrameFigures {
                     chain_length: joints,
                     iterations,
                     tolerance: tolerance.unwrap_or(REACHED * reach),
+                    warm_start: start == StartPose::LastSolution,
                     ..default()
                 });
             }

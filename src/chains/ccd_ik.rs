@@ -42,6 +42,15 @@ pub struct CcdIk {
     pub accelerate: bool,
     /// Also turn the end joint to the target entity's world rotation.
     pub match_target_rotation: bool,
+    /// Start each frame's solve from the turns IK gave the joints last
+    /// frame, applied on this frame's animated pose, instead of from the
+    /// animated pose alone (while the last solve reached the target). For
+    /// targets and animation that move smoothly this takes fewer sweeps
+    /// (BENCHMARKS.md, "Targets moving smoothly"). But the chain keeps the
+    /// shape it found, which can drift from the one a solve from the
+    /// animated pose finds (two solutions that reach the same target), so
+    /// it is off by default.
+    pub warm_start: bool,
     /// Blend with the animated pose, per joint: `slerp(animated, ik, weight)`.
     pub weight: f32,
     /// `false` leaves the animated pose untouched.
@@ -66,6 +75,7 @@ impl Default for CcdIk {
             max_step_angle: solver.max_step_angle,
             accelerate: solver.accelerate,
             match_target_rotation: false,
+            warm_start: false,
             weight: 1.0,
             enabled: true,
             follower: None,

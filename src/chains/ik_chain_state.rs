@@ -1,6 +1,6 @@
 use bevy::ecs::component::Component;
 use bevy::ecs::entity::Entity;
-use bevy::math::Vec3;
+use bevy::math::{Quat, Vec3};
 use bevy::prelude::ReflectComponent;
 use bevy::reflect::Reflect;
 
@@ -31,6 +31,10 @@ pub struct IkChainState {
     /// An [`AimIk`](super::AimIk)'s aim as last solved (speed limit,
     /// hysteresis).
     pub(crate) aim: AimMemory,
+    /// `CcdIk::warm_start`: each joint's turn over its pre-IK rotation
+    /// (local, `pre-IK^-1 * solved`) from the last solve that reached its
+    /// target; empty when there is none to start from.
+    pub(crate) warm: Vec<Quat>,
     pub(crate) log: ProblemLog,
 }
 
@@ -56,6 +60,7 @@ impl Default for IkChainState {
             error: f32::INFINITY,
             iterations: 0,
             aim: AimMemory::default(),
+            warm: Vec::new(),
             log: ProblemLog::default(),
         }
     }

@@ -426,6 +426,20 @@ fn apply_ccd_solution(
         chain.frame.follower.as_ref(),
         writes,
     )?;
+    let state = &mut *chain.state;
+    if chain.ik.warm_start && warning.is_none() && state.error() <= pending.settings.tolerance {
+        // Next frame's start: each joint's turn over its pre-IK rotation.
+        state.warm.extend(
+            state
+                .ledger
+                .entries()
+                .iter()
+                .zip(poses)
+                .map(|(entry, pose)| {
+                    (entry.base_rotation().inverse() * pose.local_rotation()).normalize()
+                }),
+        );
+    }
     Ok(warning)
 }
 
@@ -621,11 +635,15 @@ pub(super) trait ChainComponent: Component {
     fn target(&self) -> IkTarget;
     fn match_target_rotation(&self) -> bool;
     fn follower(&self) -> Option<Entity>;
+    /// Starts from last frame's solution (`CcdIk::warm_start`).
+    fn warm_start(&self) -> bool {
+        false
+    }
 }
 
 /// [`ChainComponent`] for a component with the chains' common fields.
 macro_rules! chain_component {
-    ($component:ty, $bones:expr) => {
+    ($component:ty, $bones:expr, $warm:expr) => {
         impl ChainComponent for $component {
             const NAME: &'static str = stringify!($component);
             fn bones(&self) -> usize {
@@ -646,12 +664,17 @@ macro_rules! chain_component {
             fn follower(&self) -> Option<Entity> {
                 self.follower
             }
+            fn warm_start(&self) -> bool {
+                $warm(self)
+            }
         }
     };
 }
 
-chain_component!(TwoBoneIk, |_: &TwoBoneIk| 2);
-chain_component!(CcdIk, |ik: &CcdIk| ik.chain_length.max(1));
+chain_component!(TwoBoneIk, |_: &TwoBoneIk| 2, |_: &TwoBoneIk| false);
+chain_component!(CcdIk, |ik: &CcdIk| ik.chain_length.max(1), |ik: &CcdIk| {
+    ik.warm_start
+});
 
 /// Steps 1 to 3, the settings checked, and where the target is (and the
 /// end joint's world rotation to take, if any); `None` when the chain is
@@ -663,7 +686,14 @@ pub(super) fn begin_set_up<C: ChainComponent, S>(
     limits: Option<JointLimits>,
 ) -> Result<Option<(Vec3, Option<Quat>)>, IkProblem> {
     let ik = chain.ik;
-    begin_chain(chain, ik.bones(), set_up, hierarchy, limits)?;
+    begin_chain(
+        chain,
+        ik.bones(),
+        ik.warm_start(),
+        set_up,
+        hierarchy,
+        limits,
+    )?;
     take_follower(chain, hierarchy)?;
     if let Some(what) = ik.invalid_setting() {
         return Err(IkProblem::InvalidSetting(what));
@@ -699,10 +729,13 @@ pub(super) fn conclude<C: ChainComponent, S>(
 }
 
 /// Steps 1 to 3: resolves the chain's joints (into `set_up`), takes
-/// their pre-IK rotations and rebuilds their world poses into the frame.
+/// their pre-IK rotations and rebuilds their world poses into the frame;
+/// with `warm`, each joint turned by its last warm turn (see
+/// `IkChainState::warm`), if the chain has them.
 fn begin_chain<C, S>(
     chain: &mut ChainItem<'_, C, S>,
     bones: usize,
+    warm: bool,
     set_up: &mut SetUpScratch,
     hierarchy: &HierarchyReader,
     limits: Option<JointLimits>,
@@ -776,13 +809,19 @@ fn begin_chain<C, S>(
     let frame = &mut *chain.frame;
     let start = parent;
     let mut scaled = (!uniform_above).then(|| scaled_ancestor(root, hierarchy));
+    // Used once: a solve that does not reach its target leaves none.
+    let warm = warm && scaled.is_none() && state.warm.len() == state.ledger.len();
     frame.poses.clear();
     for (index, entry) in state.ledger.entries_mut().iter_mut().enumerate() {
         let transform = hierarchy
             .transforms
             .get(entry.entity)
             .map_err(|_| IkProblem::BadJoint(entry.entity))?;
-        let (world, pose) = parent.joint(&entry.take(transform)).ok_or_else(|| {
+        let mut local = entry.take(transform);
+        if warm {
+            local.rotation = (local.rotation * state.warm[index]).normalize();
+        }
+        let (world, pose) = parent.joint(&local).ok_or_else(|| {
             // The root's own transform is fine: the NaN is above it.
             if index == 0 && transform.is_finite() {
                 IkProblem::BadAncestor(root)
@@ -795,6 +834,12 @@ fn begin_chain<C, S>(
         if scaled.is_none() && !uniform_scale(transform.scale) {
             scaled = Some(entry.entity);
         }
+    }
+    state.warm.clear();
+    if warm && scaled.is_some() {
+        // A scale found inside the chain: its result is measured from the
+        // pre-IK pose, so it starts there.
+        return begin_chain(chain, bones, false, set_up, hierarchy, limits);
     }
     frame.scaled = None;
     if let Some(scaled_entity) = scaled {

@@ -114,6 +114,7 @@ impl ChainWriter<'_, '_> {
                     if settings.tolerance > 0.0 {
                         new.tolerance = settings.tolerance;
                     }
+                    new.warm_start |= settings.warm_start;
                     stash.two_bone = Some(old);
                     self.switch::<TwoBoneIk, _>(entity, new, stash);
                 }
@@ -130,6 +131,7 @@ impl ChainWriter<'_, '_> {
                 ik.chain_length = settings.chain_length.max(1);
                 ik.iterations = settings.iterations;
                 ik.tolerance = settings.tolerance;
+                ik.warm_start = settings.warm_start;
                 for joint in &settings.limits {
                     self.apply_limit(joint);
                 }

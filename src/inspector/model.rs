@@ -133,6 +133,8 @@ pub struct ChainSettings {
     pub iterations: u32,
     /// CCD: stop this close to the target.
     pub tolerance: f32,
+    /// CCD: start from last frame's solution (`CcdIk::warm_start`).
+    pub warm_start: bool,
     /// Analytic: soft reach as a fraction of the reach.
     pub soft_reach: f32,
     /// CCD: each joint's limit (`None`: no [`IkJointLimit`](crate::IkJointLimit)).

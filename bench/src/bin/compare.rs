@@ -558,11 +558,15 @@ fn coherent(quick: bool) {
     );
     println!("|---|---|---|---|---|---|---|---|");
     for joints in [2, 6] {
-        let rows = [
+        let mut rows = vec![
             (Side::Ours, StartPose::Rest),
             (Side::Peer, StartPose::Rest),
             (Side::Peer, StartPose::LastSolution),
         ];
+        if joints > 2 {
+            // `CcdIk::warm_start` (the two-bone solve has nothing to warm).
+            rows.push((Side::Ours, StartPose::LastSolution));
+        }
         let mut times = Vec::new();
         for (side, start) in rows {
             let figures = peer_run(PeerRun {
@@ -577,10 +581,15 @@ fn coherent(quick: bool) {
                 targets: Targets::Circling,
                 start,
             });
-            let name = match (side, joints) {
-                (Side::Ours, 2) => "bevy_ik_rig `TwoBoneIk`",
-                (Side::Ours, _) => "bevy_ik_rig `CcdIk`, 10 iterations, tolerance 1e-3 x reach",
-                (Side::Peer, _) => {
+            let name = match (side, joints, start) {
+                (Side::Ours, 2, _) => "bevy_ik_rig `TwoBoneIk`",
+                (Side::Ours, _, StartPose::Rest) => {
+                    "bevy_ik_rig `CcdIk`, 10 iterations, tolerance 1e-3 x reach"
+                }
+                (Side::Ours, _, StartPose::LastSolution) => {
+                    "bevy_ik_rig `CcdIk`, 10 iterations, tolerance 1e-3 x reach, `warm_start`"
+                }
+                (Side::Peer, _, _) => {
                     "bevy_mod_inverse_kinematics `IkConstraint`, 10 iterations (stops within 3.16 cm)"
                 }
             };
@@ -604,6 +613,12 @@ fn coherent(quick: bool) {
             "| | peer time / ours (both from rest) | | {:.2} | | | | |",
             times[1] / times[0]
         );
+        if let Some(warm) = times.get(3) {
+            println!(
+                "| | peer time / ours (both from last frame's solution) | | {:.2} | | | | |",
+                times[2] / warm
+            );
+        }
     }
     println!();
     println!(
