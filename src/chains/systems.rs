@@ -773,6 +773,7 @@ fn begin_chain<C, S>(
         state.limit_problem = None;
         set_up.rebuilt = true;
         state.aim = Default::default();
+        state.warm.clear();
         for &entity in entities.iter() {
             let transform = hierarchy
                 .transforms
