@@ -472,10 +472,12 @@ fn an_edit_after_the_ik_sets_is_kept() {
 /// or foot control under the root) keeps the offset from the end joint it
 /// had before IK, for both kinds of chain; one inside the chain is refused
 /// with the animated pose kept; removing the chain gives it its pose back.
+/// A `CcdIk` with `warm_start` too (whose start poses are not the pre-IK
+/// pose the follower keeps its offset from).
 #[test]
 fn a_follower_bone_keeps_its_offset_from_the_chain_end() {
     let _serial = capture_warnings();
-    for ccd in [false, true] {
+    for (ccd, warm_start) in [(false, false), (true, false), (true, true)] {
         let mut app = headless_app();
         let bones = arm(&mut app);
         // At the wrist (0, 0.75, 0), a little off it and turned.
@@ -488,6 +490,7 @@ fn a_follower_bone_keeps_its_offset_from_the_chain_end() {
                 target,
                 chain_length: 2,
                 follower: Some(control),
+                warm_start,
                 ..default()
             });
         } else {
@@ -529,7 +532,11 @@ fn a_follower_bone_keeps_its_offset_from_the_chain_end() {
         let turn = bevy_ik_rig::solvers::rotation_angle_between(rotation, before.1);
         println!(
             "{} follower: the wrist moved {moved:.3}; the offset changed {:e}, turned {turn:e}",
-            if ccd { "CcdIk" } else { "TwoBoneIk" },
+            match (ccd, warm_start) {
+                (false, _) => "TwoBoneIk",
+                (true, false) => "CcdIk",
+                (true, true) => "CcdIk (warm_start)",
+            },
             position.distance(before.0)
         );
         assert!(moved > 0.1);

@@ -686,14 +686,10 @@ pub(super) fn begin_set_up<C: ChainComponent, S>(
     limits: Option<JointLimits>,
 ) -> Result<Option<(Vec3, Option<Quat>)>, IkProblem> {
     let ik = chain.ik;
-    begin_chain(
-        chain,
-        ik.bones(),
-        ik.warm_start(),
-        set_up,
-        hierarchy,
-        limits,
-    )?;
+    // A follower keeps its offset from the end joint's pre-IK pose, which
+    // a warm start's poses are not.
+    let warm = ik.warm_start() && ik.follower().is_none();
+    begin_chain(chain, ik.bones(), warm, set_up, hierarchy, limits)?;
     take_follower(chain, hierarchy)?;
     if let Some(what) = ik.invalid_setting() {
         return Err(IkProblem::InvalidSetting(what));
