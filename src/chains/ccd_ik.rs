@@ -49,7 +49,7 @@ pub struct CcdIk {
     /// (BENCHMARKS.md, "Targets moving smoothly"). But the chain keeps the
     /// shape it found, which can drift from the one a solve from the
     /// animated pose finds (two solutions that reach the same target), so
-    /// it is off by default. A chain with a `follower` starts cold.
+    /// it is off by default.
     pub warm_start: bool,
     /// Blend with the animated pose, per joint: `slerp(animated, ik, weight)`.
     pub weight: f32,
