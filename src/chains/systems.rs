@@ -49,7 +49,7 @@ use crate::problem::{IkProblem, ProblemChange, ProblemChanges};
 use crate::scaled::{ScaledStart, scaled_ancestor};
 use crate::solvers::{
     CcdChain, CcdReport, CcdSettings, CcdSolver, JointConstraint, JointLimit, JointPose,
-    TwoBoneChain, TwoBoneSettings, rotate_joint, shortest_bone, solve_ccd_many, solve_two_bone,
+    TwoBoneChain, TwoBoneSettings, shortest_bone, solve_ccd_many, solve_two_bone,
     solve_two_bone_many,
 };
 use crate::timings::{IkPhase, IkTimings, record_ik_time};
@@ -174,6 +174,9 @@ pub(crate) struct ChainFrame<S> {
     /// transform, its parent's world pose, and the end joint's pre-IK pose
     /// it keeps its offset from.
     follower: Option<FollowerFrame>,
+    /// `poses` start from last frame's turns (`CcdIk::warm_start`), not
+    /// from the pre-IK pose.
+    warm_started: bool,
 }
 
 /// A chain's follower bone as found this frame.
@@ -213,6 +216,7 @@ impl<S> Default for ChainFrame<S> {
             pending: None,
             scaled: None,
             follower: None,
+            warm_started: false,
         }
     }
 }
@@ -369,29 +373,9 @@ fn set_up_ccd_chain(
     limits: JointLimits,
     hierarchy: &HierarchyReader,
 ) -> Result<Option<PendingSolve<CcdSettings>>, IkProblem> {
-    let found = begin_set_up(chain, set_up, hierarchy, Some(limits));
-    // Last frame's turns (`CcdIk::warm_start`), used once: a frame that
-    // does not reach its target leaves none.
-    let mut warm = core::mem::take(&mut chain.state.warm);
-    let Some((target, end_rotation)) = found? else {
-        warm.clear();
-        chain.state.warm = warm;
+    let Some((target, end_rotation)) = begin_set_up(chain, set_up, hierarchy, Some(limits))? else {
         return Ok(None);
     };
-    // A scaled chain's result is measured from its pre-IK pose: it starts
-    // there.
-    let frame = &mut *chain.frame;
-    if chain.ik.warm_start && frame.scaled.is_none() && warm.len() == frame.poses.len() {
-        // Each joint's turn (local) on this frame's pre-IK pose, carried
-        // into world space at the joint, the joints below coming along.
-        for (index, turn) in warm.iter().enumerate() {
-            let current = frame.poses[index].rotation;
-            let delta = (current * *turn * current.inverse()).normalize();
-            rotate_joint(&mut frame.poses, index, delta);
-        }
-    }
-    warm.clear();
-    chain.state.warm = warm;
     Ok(Some(PendingSolve {
         target,
         settings: chain.ik.settings(),
@@ -655,11 +639,15 @@ pub(super) trait ChainComponent: Component {
     fn target(&self) -> IkTarget;
     fn match_target_rotation(&self) -> bool;
     fn follower(&self) -> Option<Entity>;
+    /// Starts from last frame's solution (`CcdIk::warm_start`).
+    fn warm_start(&self) -> bool {
+        false
+    }
 }
 
 /// [`ChainComponent`] for a component with the chains' common fields.
 macro_rules! chain_component {
-    ($component:ty, $bones:expr) => {
+    ($component:ty, $bones:expr, $warm:expr) => {
         impl ChainComponent for $component {
             const NAME: &'static str = stringify!($component);
             fn bones(&self) -> usize {
@@ -680,12 +668,17 @@ macro_rules! chain_component {
             fn follower(&self) -> Option<Entity> {
                 self.follower
             }
+            fn warm_start(&self) -> bool {
+                $warm(self)
+            }
         }
     };
 }
 
-chain_component!(TwoBoneIk, |_: &TwoBoneIk| 2);
-chain_component!(CcdIk, |ik: &CcdIk| ik.chain_length.max(1));
+chain_component!(TwoBoneIk, |_: &TwoBoneIk| 2, |_: &TwoBoneIk| false);
+chain_component!(CcdIk, |ik: &CcdIk| ik.chain_length.max(1), |ik: &CcdIk| {
+    ik.warm_start
+});
 
 /// Steps 1 to 3, the settings checked, and where the target is (and the
 /// end joint's world rotation to take, if any); `None` when the chain is
@@ -697,7 +690,14 @@ pub(super) fn begin_set_up<C: ChainComponent, S>(
     limits: Option<JointLimits>,
 ) -> Result<Option<(Vec3, Option<Quat>)>, IkProblem> {
     let ik = chain.ik;
-    begin_chain(chain, ik.bones(), set_up, hierarchy, limits)?;
+    begin_chain(
+        chain,
+        ik.bones(),
+        ik.warm_start(),
+        set_up,
+        hierarchy,
+        limits,
+    )?;
     take_follower(chain, hierarchy)?;
     if let Some(what) = ik.invalid_setting() {
         return Err(IkProblem::InvalidSetting(what));
@@ -733,10 +733,13 @@ pub(super) fn conclude<C: ChainComponent, S>(
 }
 
 /// Steps 1 to 3: resolves the chain's joints (into `set_up`), takes
-/// their pre-IK rotations and rebuilds their world poses into the frame.
+/// their pre-IK rotations and rebuilds their world poses into the frame;
+/// with `warm`, each joint turned by its last warm turn (see
+/// `IkChainState::warm`), if the chain has them.
 fn begin_chain<C, S>(
     chain: &mut ChainItem<'_, C, S>,
     bones: usize,
+    warm: bool,
     set_up: &mut SetUpScratch,
     hierarchy: &HierarchyReader,
     limits: Option<JointLimits>,
@@ -811,13 +814,19 @@ fn begin_chain<C, S>(
     let frame = &mut *chain.frame;
     let start = parent;
     let mut scaled = (!uniform_above).then(|| scaled_ancestor(root, hierarchy));
+    // Used once: a solve that does not reach its target leaves none.
+    let warm = warm && scaled.is_none() && state.warm.len() == state.ledger.len();
     frame.poses.clear();
     for (index, entry) in state.ledger.entries_mut().iter_mut().enumerate() {
         let transform = hierarchy
             .transforms
             .get(entry.entity)
             .map_err(|_| IkProblem::BadJoint(entry.entity))?;
-        let (world, pose) = parent.joint(&entry.take(transform)).ok_or_else(|| {
+        let mut local = entry.take(transform);
+        if warm {
+            local.rotation = (local.rotation * state.warm[index]).normalize();
+        }
+        let (world, pose) = parent.joint(&local).ok_or_else(|| {
             // The root's own transform is fine: the NaN is above it.
             if index == 0 && transform.is_finite() {
                 IkProblem::BadAncestor(root)
@@ -830,6 +839,13 @@ fn begin_chain<C, S>(
         if scaled.is_none() && !uniform_scale(transform.scale) {
             scaled = Some(entry.entity);
         }
+    }
+    state.warm.clear();
+    frame.warm_started = warm;
+    if warm && scaled.is_some() {
+        // A scale found inside the chain: its result is measured from the
+        // pre-IK pose, so it starts there.
+        return begin_chain(chain, bones, false, set_up, hierarchy, limits);
     }
     frame.scaled = None;
     if let Some(scaled_entity) = scaled {
@@ -1013,11 +1029,20 @@ fn take_follower<C: ChainComponent, S>(
     let parent = hierarchy
         .parent_world_pose(follower)
         .ok_or(IkProblem::BadJoint(follower))?;
-    let end = *chain
-        .frame
-        .poses
-        .last()
-        .ok_or(IkProblem::BadJoint(chain.end))?;
+    let end = if chain.frame.warm_started {
+        // The poses start from last frame's turns: the end joint's pre-IK
+        // pose is walked up for.
+        let world = hierarchy
+            .world_pose(chain.end)
+            .ok_or(IkProblem::BadJoint(chain.end))?;
+        JointPose::new(world.translation(), world.rotation, Quat::IDENTITY)
+    } else {
+        *chain
+            .frame
+            .poses
+            .last()
+            .ok_or(IkProblem::BadJoint(chain.end))?
+    };
     chain.frame.follower = Some(FollowerFrame { local, parent, end });
     Ok(())
 }
