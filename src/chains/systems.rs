@@ -174,9 +174,9 @@ pub(crate) struct ChainFrame<S> {
     /// transform, its parent's world pose, and the end joint's pre-IK pose
     /// it keeps its offset from.
     follower: Option<FollowerFrame>,
-    /// `poses` start from last frame's turns (`CcdIk::warm_start`), not
-    /// from the pre-IK pose.
-    warm_started: bool,
+    /// The end joint's pre-IK pose, when `poses` start from last frame's
+    /// turns (`CcdIk::warm_start`) and a follower needs it.
+    pre_ik_end: Option<JointPose>,
 }
 
 /// A chain's follower bone as found this frame.
@@ -216,7 +216,7 @@ impl<S> Default for ChainFrame<S> {
             pending: None,
             scaled: None,
             follower: None,
-            warm_started: false,
+            pre_ik_end: None,
         }
     }
 }
@@ -690,14 +690,9 @@ pub(super) fn begin_set_up<C: ChainComponent, S>(
     limits: Option<JointLimits>,
 ) -> Result<Option<(Vec3, Option<Quat>)>, IkProblem> {
     let ik = chain.ik;
-    begin_chain(
-        chain,
-        ik.bones(),
-        ik.warm_start(),
-        set_up,
-        hierarchy,
-        limits,
-    )?;
+    let warm = ik.warm_start();
+    let follower = ik.follower().is_some();
+    begin_chain(chain, ik.bones(), warm, follower, set_up, hierarchy, limits)?;
     take_follower(chain, hierarchy)?;
     if let Some(what) = ik.invalid_setting() {
         return Err(IkProblem::InvalidSetting(what));
@@ -735,11 +730,13 @@ pub(super) fn conclude<C: ChainComponent, S>(
 /// Steps 1 to 3: resolves the chain's joints (into `set_up`), takes
 /// their pre-IK rotations and rebuilds their world poses into the frame;
 /// with `warm`, each joint turned by its last warm turn (see
-/// `IkChainState::warm`), if the chain has them.
+/// `IkChainState::warm`), if the chain has them, and for a chain with a
+/// `follower` the end joint's pre-IK pose kept beside.
 fn begin_chain<C, S>(
     chain: &mut ChainItem<'_, C, S>,
     bones: usize,
     warm: bool,
+    follower: bool,
     set_up: &mut SetUpScratch,
     hierarchy: &HierarchyReader,
     limits: Option<JointLimits>,
@@ -816,6 +813,9 @@ fn begin_chain<C, S>(
     let mut scaled = (!uniform_above).then(|| scaled_ancestor(root, hierarchy));
     // Used once: a solve that does not reach its target leaves none.
     let warm = warm && scaled.is_none() && state.warm.len() == state.ledger.len();
+    // The pre-IK forward kinematics beside the warm one, for a follower.
+    let mut pre_ik = (warm && follower).then_some(start);
+    frame.pre_ik_end = None;
     frame.poses.clear();
     for (index, entry) in state.ledger.entries_mut().iter_mut().enumerate() {
         let transform = hierarchy
@@ -823,6 +823,14 @@ fn begin_chain<C, S>(
             .get(entry.entity)
             .map_err(|_| IkProblem::BadJoint(entry.entity))?;
         let mut local = entry.take(transform);
+        // (A pre-IK pose that is not finite makes the warm one not finite
+        // either, which is reported below.)
+        if let Some(pre_ik_parent) = &mut pre_ik
+            && let Some((world, pose)) = pre_ik_parent.joint(&local)
+        {
+            *pre_ik_parent = world;
+            frame.pre_ik_end = Some(pose);
+        }
         if warm {
             local.rotation = (local.rotation * state.warm[index]).normalize();
         }
@@ -841,11 +849,10 @@ fn begin_chain<C, S>(
         }
     }
     state.warm.clear();
-    frame.warm_started = warm;
     if warm && scaled.is_some() {
         // A scale found inside the chain: its result is measured from the
         // pre-IK pose, so it starts there.
-        return begin_chain(chain, bones, false, set_up, hierarchy, limits);
+        return begin_chain(chain, bones, false, follower, set_up, hierarchy, limits);
     }
     frame.scaled = None;
     if let Some(scaled_entity) = scaled {
@@ -1029,19 +1036,14 @@ fn take_follower<C: ChainComponent, S>(
     let parent = hierarchy
         .parent_world_pose(follower)
         .ok_or(IkProblem::BadJoint(follower))?;
-    let end = if chain.frame.warm_started {
-        // The poses start from last frame's turns: the end joint's pre-IK
-        // pose is walked up for.
-        let world = hierarchy
-            .world_pose(chain.end)
-            .ok_or(IkProblem::BadJoint(chain.end))?;
-        JointPose::new(world.translation(), world.rotation, Quat::IDENTITY)
-    } else {
-        *chain
+    // The poses are pre-IK unless they start warm, which keeps it beside.
+    let end = match chain.frame.pre_ik_end {
+        Some(end) => end,
+        None => *chain
             .frame
             .poses
             .last()
-            .ok_or(IkProblem::BadJoint(chain.end))?
+            .ok_or(IkProblem::BadJoint(chain.end))?,
     };
     chain.frame.follower = Some(FollowerFrame { local, parent, end });
     Ok(())
