@@ -647,7 +647,7 @@ pub(super) trait ChainComponent: Component {
 
 /// [`ChainComponent`] for a component with the chains' common fields.
 macro_rules! chain_component {
-    ($component:ty, $bones:expr, $warm:expr) => {
+    ($component:ty, $bones:expr $(, $warm:expr)?) => {
         impl ChainComponent for $component {
             const NAME: &'static str = stringify!($component);
             fn bones(&self) -> usize {
@@ -668,14 +668,14 @@ macro_rules! chain_component {
             fn follower(&self) -> Option<Entity> {
                 self.follower
             }
-            fn warm_start(&self) -> bool {
+            $(fn warm_start(&self) -> bool {
                 $warm(self)
-            }
+            })?
         }
     };
 }
 
-chain_component!(TwoBoneIk, |_: &TwoBoneIk| 2, |_: &TwoBoneIk| false);
+chain_component!(TwoBoneIk, |_: &TwoBoneIk| 2);
 chain_component!(CcdIk, |ik: &CcdIk| ik.chain_length.max(1), |ik: &CcdIk| {
     ik.warm_start
 });
