@@ -813,6 +813,10 @@ fn an_invalid_setting_is_reported_and_mending_it_plants_again() {
     }
     assert_eq!(problem(&walk), None);
     assert!(thigh_pose(&walk) > 1e-4, "IK did not move the thigh");
+    let set_smoothing = |walk: &mut Walk, smoothing: f32| {
+        let mut rig = walk.app.world_mut().get_mut::<FootPlanting>(root).unwrap();
+        rig.smoothing = smoothing;
+    };
     let smoothing = walk
         .app
         .world()
@@ -820,11 +824,7 @@ fn an_invalid_setting_is_reported_and_mending_it_plants_again() {
         .unwrap()
         .smoothing;
 
-    walk.app
-        .world_mut()
-        .get_mut::<FootPlanting>(root)
-        .unwrap()
-        .smoothing = -1.0;
+    set_smoothing(&mut walk, -1.0);
     for _ in 0..3 {
         walk.app.update();
         assert!(
@@ -841,11 +841,7 @@ fn an_invalid_setting_is_reported_and_mending_it_plants_again() {
     }
     assert_all_transforms_finite(&mut walk.app);
 
-    walk.app
-        .world_mut()
-        .get_mut::<FootPlanting>(root)
-        .unwrap()
-        .smoothing = smoothing;
+    set_smoothing(&mut walk, smoothing);
     for _ in 0..10 {
         walk.app.update();
     }
