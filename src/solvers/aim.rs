@@ -24,7 +24,10 @@ use bevy::prelude::ReflectDefault;
 use bevy::reflect::Reflect;
 use core::f32::consts::{FRAC_PI_2, PI};
 
-use super::look::{JointAimInput, LookInput, V3, aim_joint, least_across_squared, look, move_aim};
+use super::look::{
+    JointAimConstants, JointAimInput, LookInput, PosedAim, Q4, aim_joint, joint_aim_input,
+    least_across_squared, look, move_aim,
+};
 use super::pose::{JointPose, rotate_joint};
 use super::{
     LENGTH_EPSILON, direction, renormalize, shortest_arc, shortest_arc_between, turn_about,
@@ -61,13 +64,25 @@ impl AimAxis {
     /// unit, and the right axis across them; `None` when either is zero,
     /// not finite, or they are parallel.
     pub fn frame(&self) -> Option<(Vec3, Vec3, Vec3)> {
-        let forward = direction(self.forward)?;
+        let forward = unit_direction(self.forward)?;
         let across = self.up - forward * forward.dot(self.up);
-        if across.length() <= 1e-3 * self.up.length() {
+        if across.length_squared() <= 1e-6 * self.up.length_squared() {
             return None;
         }
-        let up = direction(across)?;
+        let up = unit_direction(across)?;
         Some((forward, up, up.cross(forward)))
+    }
+}
+
+/// [`direction`], without its square root and division where `v` is unit
+/// already (an axis such as `Vec3::Z`): the same bits, as dividing by a
+/// length of exactly 1 changes nothing.
+#[inline]
+fn unit_direction(v: Vec3) -> Option<Vec3> {
+    if v.length_squared() == 1.0 {
+        Some(v)
+    } else {
+        direction(v)
     }
 }
 
@@ -206,14 +221,8 @@ pub fn solve_aim(
     // One joint that the hold, the clamp's cone or the speed limit moves:
     // the moved direction, then one frame onto another.
     if let [joint] = joints
-        && let Some(input) = joint_aim_input(
-            joint,
-            axis,
-            target,
-            settings,
-            previous,
-            &mut AimConstants::default(),
-        )
+        && let Some(constants) = joint_aim_constants(axis, settings)
+        && let (input, true) = joint_aim_input(&posed_aim(joint, target, previous), &constants)
     {
         let aim = aim_joint(&input);
         if aim.done {
@@ -236,8 +245,27 @@ pub fn solve_aim(
                     ..AimReport::default()
                 };
             }
+        } else {
+            // The chain's turn would try the same look first.
+            return solve_aim_general(joints, axis, target, shares, settings, previous, false);
         }
     }
+    solve_aim_general(joints, axis, target, shares, settings, previous, true)
+}
+
+/// [`solve_aim`] by turning the chain joint by joint (any number of
+/// joints, any clamp). `try_end_look`: whether the end joint tries a
+/// [`look`] first; `false` where the caller's one-joint look found it not
+/// defined (a single joint's look takes the same input here).
+pub(crate) fn solve_aim_general(
+    joints: &mut [JointPose],
+    axis: &AimAxis,
+    target: Vec3,
+    shares: &[f32],
+    settings: &AimSettings,
+    previous: Option<Vec3>,
+    try_end_look: bool,
+) -> AimReport {
     let mut report = AimReport::default();
     let Some(frame) = axis.frame() else {
         return report;
@@ -283,13 +311,14 @@ pub fn solve_aim(
     };
 
     // The exact aim first; then its direction, clamped and limited.
-    let world_up = settings.up.and_then(direction);
+    let world_up = settings.up.and_then(unit_direction);
     let chain = AimChain {
         axis,
         shares,
         forward,
         up,
         world_up,
+        try_end_look,
     };
     let turned = chain.turn(joints, Goal::Point(target));
     report.unreachable = turned.unreachable;
@@ -355,118 +384,93 @@ fn target_at_eye(end: &JointPose, axis: &AimAxis, target: Vec3) -> bool {
     !(length_squared > LENGTH_EPSILON * LENGTH_EPSILON && length_squared.is_finite())
 }
 
-/// An axis's unit forward, up and right, as [`AimAxis::frame`] gives them.
-type AxisFrame = (Vec3, Vec3, Vec3);
-
 /// What a run of one-joint aims works out once and reuses while it stays
 /// the same from one joint to the next (all of a crowd's heads share
 /// their axis, clamp and speed): the same bits as working it out each time.
 #[derive(Default)]
 pub(crate) struct AimConstants {
-    frame: Option<(AimAxis, Option<AxisFrame>)>,
-    cone: Option<(f32, (f32, f32))>,
-    step: Option<(f32, (f32, f32))>,
-    world_up: Option<(Vec3, Option<Vec3>)>,
+    last: Option<(AimAxis, AimSettings, Option<JointAimConstants<f32>>)>,
 }
 
 impl AimConstants {
-    fn frame(&mut self, axis: &AimAxis) -> Option<AxisFrame> {
-        match self.frame {
-            Some((cached, frame)) if cached == *axis => frame,
-            _ => self.frame.insert((*axis, axis.frame())).1,
-        }
-    }
-
-    /// The cosine and sine of the clamp's cone, -2 and 0 for none.
-    fn cone_cos_sin(&mut self, cone: f32) -> (f32, f32) {
-        if cone >= PI {
-            return (-2.0, 0.0);
-        }
-        match self.cone {
-            Some((cached, cos_sin)) if cached.to_bits() == cone.to_bits() => cos_sin,
-            _ => {
-                let (sin, cos) = cone.sin_cos();
-                self.cone.insert((cone, (cos, sin))).1
+    /// [`joint_aim_constants`] for `axis` and `settings`, and whether they
+    /// differ from the last call's.
+    #[inline]
+    pub(crate) fn get(
+        &mut self,
+        axis: &AimAxis,
+        settings: &AimSettings,
+    ) -> (Option<JointAimConstants<f32>>, bool) {
+        match &self.last {
+            Some((last_axis, last_settings, constants))
+                if last_axis == axis && last_settings == settings =>
+            {
+                (*constants, false)
             }
-        }
-    }
-
-    /// The cosine and sine of the most a step may turn (see
-    /// [`limit_step`]), -2 and 0 for no limit.
-    fn step_cos_sin(&mut self, max_step: f32) -> (f32, f32) {
-        if max_step.is_nan() || max_step >= PI {
-            return (-2.0, 0.0);
-        }
-        match self.step {
-            Some((cached, cos_sin)) if cached.to_bits() == max_step.to_bits() => cos_sin,
             _ => {
-                let (sin, cos) = max_step.max(0.0).sin_cos();
-                self.step.insert((max_step, (cos, sin))).1
+                let constants = joint_aim_constants(axis, settings);
+                self.last = Some((*axis, *settings, constants));
+                (constants, true)
             }
-        }
-    }
-
-    fn world_up(&mut self, up: Vec3) -> Option<Vec3> {
-        match self.world_up {
-            Some((cached, unit)) if cached == up => unit,
-            _ => self.world_up.insert((up, direction(up))).1,
         }
     }
 }
 
-/// A one-joint aim's input for [`aim_joint`] (one look, and the checks
-/// that nothing moves the aim off the target), or `None` where it takes
-/// [`solve_aim`]'s general path: a bad axis, non-finite input, the target
-/// on the eye, a yaw/pitch box.
-pub(crate) fn joint_aim_input(
-    joint: &JointPose,
+/// A one-joint aim's axis and settings as [`aim_joint`] takes them, or
+/// `None` where it takes [`solve_aim`]'s general path: a bad axis or
+/// offset, a yaw/pitch box.
+pub(crate) fn joint_aim_constants(
     axis: &AimAxis,
-    target: Vec3,
     settings: &AimSettings,
-    previous: Option<Vec3>,
-    constants: &mut AimConstants,
-) -> Option<JointAimInput<f32>> {
+) -> Option<JointAimConstants<f32>> {
     let clamp = &settings.clamp;
-    if clamp.yaw < PI || clamp.pitch < FRAC_PI_2 {
+    if clamp.yaw < PI || clamp.pitch < FRAC_PI_2 || !axis.offset.is_finite() {
         return None;
     }
-    let (forward, up, _) = constants.frame(axis)?;
-    if !target.is_finite()
-        || !joint.is_finite()
-        || !axis.offset.is_finite()
-        || target_at_eye(joint, axis, target)
-    {
-        return None;
-    }
-    let world_up = settings.up.and_then(|up| constants.world_up(up));
-    let previous = previous.and_then(direction);
-    let narrow = PI - HOLD_BAND;
-    let picks_a_side = clamp.cone < narrow;
-    let hold_below = if previous.is_some() && picks_a_side {
-        -HOLD_BAND.cos()
+    let (forward, up, _) = axis.frame()?;
+    let world_up = settings.up.and_then(unit_direction);
+    // (A cone this wide never makes the aim pick a side behind.)
+    let picks_a_side = clamp.cone < PI - HOLD_BAND;
+    let (least_cos, cone_sin) = if clamp.cone >= PI {
+        (-2.0, 0.0)
     } else {
-        -2.0
+        let (sin, cos) = clamp.cone.sin_cos();
+        (cos, sin)
     };
-    let (least_cos, cone_sin) = constants.cone_cos_sin(clamp.cone);
-    let (least_step_cos, step_sin) = constants.step_cos_sin(settings.max_step);
-    Some(JointAimInput {
-        look: LookInput {
-            pivot: joint.position.into(),
-            target: target.into(),
-            forward: forward.into(),
-            up: up.into(),
-            offset: axis.offset.into(),
-            roll_up: world_up.unwrap_or(joint.rotation * up).into(),
-            least_across_squared: least_across_squared(world_up.is_some()),
-        },
-        animated: joint.rotation.into(),
+    // The cosine and sine of the most a step may turn (see
+    // [`limit_step`]), -2 and 0 for no limit.
+    let (least_step_cos, step_sin) = if settings.max_step.is_nan() || settings.max_step >= PI {
+        (-2.0, 0.0)
+    } else {
+        let (sin, cos) = settings.max_step.max(0.0).sin_cos();
+        (cos, sin)
+    };
+    Some(JointAimConstants {
+        forward: forward.into(),
+        up: up.into(),
+        offset: axis.offset.into(),
+        world_up: world_up.unwrap_or(Vec3::ZERO).into(),
+        keeps_world_up: world_up.is_some(),
+        least_across_squared: least_across_squared(world_up.is_some()),
         least_cos,
         cone_sin,
-        step_from: previous.unwrap_or(forward).into(),
         least_step_cos,
         step_sin,
-        hold_below,
+        hold_below_with_previous: if picks_a_side { -HOLD_BAND.cos() } else { -2.0 },
     })
+}
+
+/// One joint's pose, target and last direction as [`joint_aim_input`]
+/// takes them.
+#[inline(always)]
+pub(crate) fn posed_aim(joint: &JointPose, target: Vec3, previous: Option<Vec3>) -> PosedAim<f32> {
+    PosedAim {
+        pivot: joint.position.into(),
+        animated: joint.rotation.into(),
+        target: target.into(),
+        previous: previous.unwrap_or(Vec3::NAN).into(),
+        parent_finite: joint.parent_rotation.is_finite(),
+    }
 }
 
 /// Chains up to this long are kept on the stack while they are aimed
@@ -491,6 +495,8 @@ struct AimChain<'a> {
     up: Vec3,
     /// [`AimSettings::up`], unit.
     world_up: Option<Vec3>,
+    /// The end joint tries a [`look`] first.
+    try_end_look: bool,
 }
 
 /// What [`AimChain::turn`] did.
@@ -526,7 +532,12 @@ impl AimChain<'_> {
             forward: self.forward.into(),
             up: self.up.into(),
             offset: self.axis.offset.into(),
-            roll_up: V3::from(self.world_up.unwrap_or(end.rotation * self.up)),
+            // (As `joint_aim_input` has it, so that a single joint's look
+            // here is the one `solve_aim` tried.)
+            roll_up: match self.world_up {
+                Some(world_up) => world_up.into(),
+                None => Q4::from(end.rotation).rotate(self.up.into()),
+            },
             least_across_squared: least_across_squared(self.world_up.is_some()),
         };
         let (rotation, regular) = look(&input);
@@ -553,6 +564,7 @@ impl AimChain<'_> {
             remaining -= share;
             let end = joints[end_index];
             if index == end_index
+                && self.try_end_look
                 && let Goal::Point(point) = goal
                 && let Some(rotation) = self.look(&end, point)
             {

@@ -10,14 +10,16 @@
 //! [`solve_aim`] runs it on one: on x86 the rotations and reports are the
 //! scalar solve's bit for bit. Joints the lanes do not finish (a yaw/pitch
 //! box, a target or a clamped direction near the roll reference's axis,
-//! an aim straight behind, degenerate or non-finite input) are handed to
-//! [`solve_aim`].
+//! an aim straight behind, degenerate or non-finite input) take
+//! [`solve_aim`]'s general path.
+//!
+//! [`solve_aim`]: super::solve_aim
 
 use bevy::math::{Quat, Vec3};
 
-use super::aim::{AimAxis, AimConstants, AimReport, AimSettings, joint_aim_input, solve_aim};
+use super::aim::{AimAxis, AimConstants, AimReport, AimSettings, posed_aim, solve_aim_general};
 use super::lanes::{LANES, Lanes, Mask};
-use super::look::{JointAimInput, LookInput, Q4, V3, aim_joint, move_aim};
+use super::look::{JointAimConstants, PosedAim, Q4, V3, aim_joint, joint_aim_input, move_aim};
 use super::pose::JointPose;
 
 /// One aiming joint for [`solve_aim_many`]: its pose (aimed in place), the
@@ -25,7 +27,8 @@ use super::pose::JointPose;
 /// after the solve what it did.
 #[derive(Clone, Copy, Debug, PartialEq)]
 pub struct AimJoint {
-    /// The joint's world pose, as for a one-joint [`solve_aim`].
+    /// The joint's world pose, as for a one-joint
+    /// [`solve_aim`](super::solve_aim).
     pub joint: JointPose,
     pub axis: AimAxis,
     pub target: Vec3,
@@ -50,9 +53,9 @@ impl AimJoint {
     }
 }
 
-/// Aims every joint as a one-joint [`solve_aim`] would (the same rotations
-/// and reports: bit for bit on x86, to rounding elsewhere), eight at a
-/// time in SIMD lanes.
+/// Aims every joint as a one-joint [`solve_aim`](super::solve_aim) would
+/// (the same rotations and reports: bit for bit on x86, to rounding
+/// elsewhere), eight at a time in SIMD lanes.
 ///
 /// ```
 /// # use bevy::math::{Quat, Vec3};
@@ -94,13 +97,6 @@ fn solve_batches(joints: &mut [AimJoint]) {
     }
 }
 
-/// The lanes' inputs, one joint's in each lane.
-struct BatchInput {
-    aim: JointAimInput<Lanes>,
-    /// Lanes [`solve_aim`] is to aim instead.
-    one_by_one: Mask,
-}
-
 /// Up to [`LANES`] joints; missing lanes repeat the last joint and are
 /// thrown away.
 #[inline(always)]
@@ -114,66 +110,77 @@ fn solve_batch(batch: &mut [AimJoint], constants: &mut AimConstants) {
         y: zero,
         z: zero,
     };
-    let mut input = BatchInput {
-        aim: JointAimInput {
-            look: LookInput {
-                pivot: zeros,
-                target: zeros,
-                forward: zeros,
-                up: zeros,
-                offset: zeros,
-                roll_up: zeros,
-                least_across_squared: zero,
-            },
-            animated: Q4 {
-                x: zero,
-                y: zero,
-                z: zero,
-                w: zero,
-            },
-            least_cos: zero,
-            cone_sin: zero,
-            step_from: zeros,
-            least_step_cos: zero,
-            step_sin: zero,
-            hold_below: zero,
+    let mut posed = PosedAim {
+        pivot: zeros,
+        animated: Q4 {
+            x: zero,
+            y: zero,
+            z: zero,
+            w: zero,
         },
-        one_by_one: Mask::NONE,
+        target: zeros,
+        previous: zeros,
+        parent_finite: Mask::NONE,
     };
+    let mut shared = JointAimConstants {
+        forward: zeros,
+        up: zeros,
+        offset: zeros,
+        world_up: zeros,
+        keeps_world_up: Mask::NONE,
+        least_across_squared: zero,
+        least_cos: zero,
+        cone_sin: zero,
+        least_step_cos: zero,
+        step_sin: zero,
+        hold_below_with_previous: zero,
+    };
+    // Lanes `solve_aim`'s general path is to aim instead.
+    let mut one_by_one = Mask::NONE;
     for lane in 0..LANES {
         let joint = &batch[lane.min(last)];
-        match joint_aim_input(
-            &joint.joint,
-            &joint.axis,
-            joint.target,
-            &joint.settings,
-            joint.previous,
-            constants,
-        ) {
-            Some(one) => set_lane(&mut input.aim, lane, &one),
-            None => input.one_by_one.set(lane),
+        // A joint whose axis and settings are the last one's has its
+        // constants in place already: each new set fills its lane and
+        // those after it.
+        match constants.get(&joint.axis, &joint.settings) {
+            (Some(one), changed) => {
+                if changed || lane == 0 {
+                    fill_constants(&mut shared, lane, &one);
+                }
+            }
+            (None, _) => one_by_one.set(lane),
         }
+        set_posed(
+            &mut posed,
+            lane,
+            &posed_aim(&joint.joint, joint.target, joint.previous),
+        );
     }
-    let aimed = aim_joint(&input.aim);
+    let (input, usable) = joint_aim_input(&posed, &shared);
+    let one_by_one = one_by_one | !usable;
+    let aimed = aim_joint(&input);
     // Moved only where some lane needs it (a batch of free looks skips it).
     let moved = (aimed.regular & !aimed.done)
         .any()
-        .then(|| move_aim(&input.aim, &aimed));
+        .then(|| move_aim(&input, &aimed));
     for (lane, joint) in batch.iter_mut().enumerate() {
         let free = aimed.done.lane(lane);
         // (`move_aim` is done only where the look was regular and moved.)
         let moved = moved
             .as_ref()
             .filter(|moved| !free && moved.done.lane(lane));
-        if input.one_by_one.lane(lane) || !(free || moved.is_some()) {
+        if one_by_one.lane(lane) || !(free || moved.is_some()) {
+            // As `solve_aim` goes on where its look is not the answer.
+            let look_undefined = !one_by_one.lane(lane) && !aimed.regular.lane(lane);
             let mut pose = [joint.joint];
-            joint.report = solve_aim(
+            joint.report = solve_aim_general(
                 &mut pose,
                 &joint.axis,
                 joint.target,
                 &[],
                 &joint.settings,
                 joint.previous,
+                !look_undefined,
             );
             joint.joint = pose[0];
             continue;
@@ -215,34 +222,49 @@ fn set_vec(v: &mut V3<Lanes>, lane: usize, one: V3<f32>) {
     v.z.0[lane] = one.z;
 }
 
-/// Puts one joint's input into lane `lane`.
+/// Puts one joint's pose, target and last direction into lane `lane`.
 #[inline(always)]
-fn set_lane(lanes: &mut JointAimInput<Lanes>, lane: usize, one: &JointAimInput<f32>) {
-    let (look, from) = (&mut lanes.look, &one.look);
-    set_vec(&mut look.pivot, lane, from.pivot);
-    set_vec(&mut look.target, lane, from.target);
-    set_vec(&mut look.forward, lane, from.forward);
-    set_vec(&mut look.up, lane, from.up);
-    set_vec(&mut look.offset, lane, from.offset);
-    set_vec(&mut look.roll_up, lane, from.roll_up);
-    look.least_across_squared.0[lane] = from.least_across_squared;
+fn set_posed(lanes: &mut PosedAim<Lanes>, lane: usize, one: &PosedAim<f32>) {
+    set_vec(&mut lanes.pivot, lane, one.pivot);
     let animated = &mut lanes.animated;
     animated.x.0[lane] = one.animated.x;
     animated.y.0[lane] = one.animated.y;
     animated.z.0[lane] = one.animated.z;
     animated.w.0[lane] = one.animated.w;
-    lanes.least_cos.0[lane] = one.least_cos;
-    lanes.cone_sin.0[lane] = one.cone_sin;
-    set_vec(&mut lanes.step_from, lane, one.step_from);
-    lanes.least_step_cos.0[lane] = one.least_step_cos;
-    lanes.step_sin.0[lane] = one.step_sin;
-    lanes.hold_below.0[lane] = one.hold_below;
+    set_vec(&mut lanes.target, lane, one.target);
+    set_vec(&mut lanes.previous, lane, one.previous);
+    if one.parent_finite {
+        lanes.parent_finite.set(lane);
+    }
+}
+
+/// Puts one joint's constants into lane `from` and every lane after it.
+#[inline(always)]
+fn fill_constants(lanes: &mut JointAimConstants<Lanes>, from: usize, one: &JointAimConstants<f32>) {
+    for lane in from..LANES {
+        set_vec(&mut lanes.forward, lane, one.forward);
+        set_vec(&mut lanes.up, lane, one.up);
+        set_vec(&mut lanes.offset, lane, one.offset);
+        set_vec(&mut lanes.world_up, lane, one.world_up);
+        if one.keeps_world_up {
+            lanes.keeps_world_up.set(lane);
+        } else {
+            lanes.keeps_world_up.clear(lane);
+        }
+        lanes.least_across_squared.0[lane] = one.least_across_squared;
+        lanes.least_cos.0[lane] = one.least_cos;
+        lanes.cone_sin.0[lane] = one.cone_sin;
+        lanes.least_step_cos.0[lane] = one.least_step_cos;
+        lanes.step_sin.0[lane] = one.step_sin;
+        lanes.hold_below_with_previous.0[lane] = one.hold_below_with_previous;
+    }
 }
 
 #[cfg(test)]
 mod tests {
     use super::*;
     use crate::solvers::AimClamp;
+    use crate::solvers::solve_aim;
 
     /// Heads in every direction around, some clamped, some held, some
     /// speed-limited, a few degenerate: the batched solve is the scalar

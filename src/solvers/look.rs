@@ -365,19 +365,26 @@ fn frame_onto_frame<T: Real>(
 
     // The rotation taking the local frame onto the world one, as a matrix
     // (`m[row][column]`), then as a quaternion.
-    let row = |w: T, u: T, s: T| -> [T; 3] {
-        [
-            w * local.x + u * local_up.x + s * local_side.x,
-            w * local.y + u * local_up.y + s * local_side.y,
-            w * local.z + u * local_up.z + s * local_side.z,
-        ]
-    };
+    let local_frame = [local, local_up, local_side];
     let m = [
-        row(world.x, world_up.x, world_side.x),
-        row(world.y, world_up.y, world_side.y),
-        row(world.z, world_up.z, world_side.z),
+        matrix_row(local_frame, world.x, world_up.x, world_side.x),
+        matrix_row(local_frame, world.y, world_up.y, world_side.y),
+        matrix_row(local_frame, world.z, world_up.z, world_side.z),
     ];
     (quat_from_matrix(m), regular)
+}
+
+/// One row of the matrix taking the frame `[a, b, c]` onto a world frame
+/// whose axes have the components `wa`, `wb`, `wc` on this row's axis.
+/// (A function rather than a closure: it must be inlined into the AVX2
+/// build of the batched aim, where a call would run it without AVX2.)
+#[inline(always)]
+fn matrix_row<T: Real>([a, b, c]: [V3<T>; 3], wa: T, wb: T, wc: T) -> [T; 3] {
+    [
+        wa * a.x + wb * b.x + wc * c.x,
+        wa * a.y + wb * b.y + wc * c.y,
+        wa * a.z + wb * b.z + wc * c.z,
+    ]
 }
 
 /// The unit quaternion of the rotation matrix `m` (rows), from its
@@ -411,18 +418,12 @@ fn quat_from_matrix<T: Real>(m: [[T; 3]; 3]) -> Q4<T> {
     let xz = (m[0][2] + m[2][0]) * quarter;
     let yz = (m[1][2] + m[2][1]) * quarter;
     // (x, y, z, w) per case: w, x, y or z largest.
-    let pick = |w: T, x: T, y: T, z: T| {
-        T::select(
-            w_largest,
-            w,
-            T::select(x_largest, x, T::select(y_largest, y, z)),
-        )
-    };
+    let cases = [w_largest, x_largest, y_largest];
     let q = Q4 {
-        x: pick(for_x, largest, xy, xz),
-        y: pick(for_y, xy, largest, yz),
-        z: pick(for_z, xz, yz, largest),
-        w: pick(largest, for_x, for_y, for_z),
+        x: pick_case(cases, [for_x, largest, xy, xz]),
+        y: pick_case(cases, [for_y, xy, largest, yz]),
+        z: pick_case(cases, [for_z, xz, yz, largest]),
+        w: pick_case(cases, [largest, for_x, for_y, for_z]),
     };
     let inverse_length = one / (q.x * q.x + q.y * q.y + q.z * q.z + q.w * q.w).sqrt();
     Q4 {
@@ -431,6 +432,17 @@ fn quat_from_matrix<T: Real>(m: [[T; 3]; 3]) -> Q4<T> {
         z: q.z * inverse_length,
         w: q.w * inverse_length,
     }
+}
+
+/// The first of `values` whose case is set, the last where none is. (Not
+/// a closure, for the reason [`matrix_row`] gives.)
+#[inline(always)]
+fn pick_case<T: Real>([first, second, third]: [T::Mask; 3], values: [T; 4]) -> T {
+    T::select(
+        first,
+        values[0],
+        T::select(second, values[1], T::select(third, values[2], values[3])),
+    )
 }
 
 /// A one-joint aim as [`super::solve_aim`] takes it when nothing moves
@@ -455,6 +467,106 @@ pub(crate) struct JointAimInput<T> {
     /// Aims whose cosine to the forward axis is below this are held
     /// (`-cos(HOLD_BAND)`, or -2 where nothing holds).
     pub hold_below: T,
+}
+
+/// What a run of one-joint aims shares: [`super::solve_aim`]'s axis and
+/// settings, worked out once (unit axes, cosines and sines), per lane.
+#[derive(Clone, Copy, Debug)]
+pub(crate) struct JointAimConstants<T: Real> {
+    /// The axis's unit forward and up (perpendicular to it), and its ray's
+    /// start.
+    pub forward: V3<T>,
+    pub up: V3<T>,
+    pub offset: V3<T>,
+    /// The unit world up the roll is kept toward, where `keeps_world_up`
+    /// (elsewhere the animated up axis is).
+    pub world_up: V3<T>,
+    pub keeps_world_up: T::Mask,
+    /// [`least_across_squared`] for the roll's reference.
+    pub least_across_squared: T,
+    /// As in [`JointAimInput`].
+    pub least_cos: T,
+    pub cone_sin: T,
+    pub least_step_cos: T,
+    pub step_sin: T,
+    /// [`JointAimInput::hold_below`] for an aim with a last direction.
+    pub hold_below_with_previous: T,
+}
+
+/// One aiming joint as posed this frame, and its target.
+#[derive(Clone, Copy, Debug)]
+pub(crate) struct PosedAim<T: Real> {
+    pub pivot: V3<T>,
+    pub animated: Q4<T>,
+    pub target: V3<T>,
+    /// Last frame's aim direction (any length), NaN for none.
+    pub previous: V3<T>,
+    /// The joint's parent rotation is finite: the aim does not use it, but
+    /// a pose that is not finite is refused whole, as the general path does.
+    pub parent_finite: T::Mask,
+}
+
+/// A one-joint aim's input for [`aim_joint`], and where it is usable: the
+/// pose and target finite, the target off the eye. (Where not, the caller
+/// takes [`super::solve_aim`]'s general path, which reports why.)
+#[inline(always)]
+pub(crate) fn joint_aim_input<T: Real>(
+    posed: &PosedAim<T>,
+    constants: &JointAimConstants<T>,
+) -> (JointAimInput<T>, T::Mask) {
+    let zero = T::splat(0.0);
+    let least_squared = T::splat(super::LENGTH_EPSILON * super::LENGTH_EPSILON);
+    let infinity = T::splat(f32::INFINITY);
+    // Zero times a number is zero unless it is infinite or NaN, and a NaN
+    // stays in a sum: the sum is zero only where every number is finite.
+    let (p, q, t) = (posed.pivot, posed.animated, posed.target);
+    let finite = ((p.x * zero + p.y * zero) + (p.z * zero + t.x * zero))
+        + ((t.y * zero + t.z * zero) + ((q.x * zero + q.y * zero) + (q.z * zero + q.w * zero)));
+    let eye = p.plus(q.rotate(constants.offset));
+    let from_eye = t.minus(eye);
+    let eye_distance_squared = from_eye.dot(from_eye);
+    let usable = finite.eq(zero)
+        & posed.parent_finite
+        & eye_distance_squared.gt(least_squared)
+        & eye_distance_squared.lt(infinity);
+    // Last frame's direction, unit (as `direction` makes it), where there
+    // is one.
+    let previous = posed.previous;
+    let previous_squared = previous.dot(previous);
+    let has_previous = previous_squared.gt(least_squared) & previous_squared.lt(infinity);
+    let previous_length = previous_squared.sqrt();
+    let previous = V3 {
+        x: previous.x / previous_length,
+        y: previous.y / previous_length,
+        z: previous.z / previous_length,
+    };
+    let input = JointAimInput {
+        look: LookInput {
+            pivot: p,
+            target: t,
+            forward: constants.forward,
+            up: constants.up,
+            offset: constants.offset,
+            roll_up: V3::select(
+                constants.keeps_world_up,
+                constants.world_up,
+                q.rotate(constants.up),
+            ),
+            least_across_squared: constants.least_across_squared,
+        },
+        animated: q,
+        least_cos: constants.least_cos,
+        cone_sin: constants.cone_sin,
+        step_from: V3::select(has_previous, previous, constants.forward),
+        least_step_cos: constants.least_step_cos,
+        step_sin: constants.step_sin,
+        hold_below: T::select(
+            has_previous,
+            constants.hold_below_with_previous,
+            T::splat(-2.0),
+        ),
+    };
+    (input, usable)
 }
 
 /// What a one-joint aim gives where `done` is set: the joint's world
