@@ -220,6 +220,7 @@ pub fn solve_aim(
     // One joint with nothing to move its aim off the target: one look.
     // One joint that the hold, the clamp's cone or the speed limit moves:
     // the moved direction, then one frame onto another.
+    let mut try_end_look = true;
     if let [joint] = joints
         && let Some(constants) = joint_aim_constants(axis, settings)
         && let (input, true) = joint_aim_input(&posed_aim(joint, target, previous), &constants)
@@ -246,11 +247,19 @@ pub fn solve_aim(
                 };
             }
         } else {
-            // The chain's turn would try the same look first.
-            return solve_aim_general(joints, axis, target, shares, settings, previous, false);
+            // Not defined: the chain's turn would try the same look first.
+            try_end_look = false;
         }
     }
-    solve_aim_general(joints, axis, target, shares, settings, previous, true)
+    solve_aim_general(
+        joints,
+        axis,
+        target,
+        shares,
+        settings,
+        previous,
+        try_end_look,
+    )
 }
 
 /// [`solve_aim`] by turning the chain joint by joint (any number of

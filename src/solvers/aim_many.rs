@@ -170,8 +170,9 @@ fn solve_batch(batch: &mut [AimJoint], constants: &mut AimConstants) {
             .as_ref()
             .filter(|moved| !free && moved.done.lane(lane));
         if one_by_one.lane(lane) || !(free || moved.is_some()) {
-            // As `solve_aim` goes on where its look is not the answer.
-            let look_undefined = !one_by_one.lane(lane) && !aimed.regular.lane(lane);
+            // As `solve_aim` goes on where its look is not the answer: a
+            // look found not defined is not tried again.
+            let try_end_look = one_by_one.lane(lane) || aimed.regular.lane(lane);
             let mut pose = [joint.joint];
             joint.report = solve_aim_general(
                 &mut pose,
@@ -180,7 +181,7 @@ fn solve_batch(batch: &mut [AimJoint], constants: &mut AimConstants) {
                 &[],
                 &joint.settings,
                 joint.previous,
-                !look_undefined,
+                try_end_look,
             );
             joint.joint = pose[0];
             continue;
