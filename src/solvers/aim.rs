@@ -177,6 +177,22 @@ pub struct AimReport {
     pub non_finite_input: bool,
 }
 
+impl AimReport {
+    /// The report of a one-joint aim finished by a look: its direction and
+    /// miss, and for a look the hold, the clamp or the speed limit moved
+    /// (`moved`), whether it was held.
+    #[inline]
+    pub(crate) fn looked(direction: Vec3, miss: f32, moved: Option<bool>) -> Self {
+        Self {
+            direction: Some(direction),
+            miss,
+            clamped: moved.is_some(),
+            held: moved.unwrap_or(false),
+            ..Self::default()
+        }
+    }
+}
+
 /// Within this angle of straight behind the animated aim direction, a
 /// target keeps the last aimed direction instead of picking a side.
 pub const HOLD_BAND: f32 = 20.0 * PI / 180.0;
@@ -228,23 +244,13 @@ pub fn solve_aim(
         let aim = aim_joint(&input);
         if aim.done {
             joint.rotation = aim.rotation.into();
-            return AimReport {
-                direction: Some(aim.direction.into()),
-                miss: aim.miss,
-                ..AimReport::default()
-            };
+            return AimReport::looked(aim.direction.into(), aim.miss, None);
         }
         if aim.regular {
             let moved = move_one_aim(&input, &aim);
             if moved.done {
                 joint.rotation = moved.rotation.into();
-                return AimReport {
-                    direction: Some(moved.direction.into()),
-                    miss: moved.miss,
-                    clamped: true,
-                    held: moved.held,
-                    ..AimReport::default()
-                };
+                return AimReport::looked(moved.direction.into(), moved.miss, Some(moved.held));
             }
         } else {
             // Not defined: the chain's turn would try the same look first.

@@ -187,12 +187,12 @@ fn solve_batch(batch: &mut [AimJoint], constants: &mut AimConstants) {
             continue;
         }
         let (rotation, direction, miss, held) = match moved {
-            None => (&aimed.rotation, &aimed.direction, aimed.miss, false),
+            None => (&aimed.rotation, &aimed.direction, aimed.miss, None),
             Some(moved) => (
                 &moved.rotation,
                 &moved.direction,
                 moved.miss,
-                moved.held.lane(lane),
+                Some(moved.held.lane(lane)),
             ),
         };
         joint.joint.rotation = Quat::from_xyzw(
@@ -201,13 +201,7 @@ fn solve_batch(batch: &mut [AimJoint], constants: &mut AimConstants) {
             rotation.z.0[lane],
             rotation.w.0[lane],
         );
-        joint.report = AimReport {
-            direction: Some(lane_vec(direction, lane)),
-            miss: miss.0[lane],
-            clamped: moved.is_some(),
-            held,
-            ..AimReport::default()
-        };
+        joint.report = AimReport::looked(lane_vec(direction, lane), miss.0[lane], held);
     }
 }
 
