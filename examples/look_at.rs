@@ -1,6 +1,8 @@
 //! Look-at and aim with `AimIk`: one mannequin walks in place, its chest,
 //! neck and head following a target that flies around it (clamped to what
-//! a neck can do, speed-limited, kept level); a second one points a rod
+//! a neck can do, speed-limited, kept level), and its eyes (two eyeballs
+//! hung in the head, each a one-joint `AimIk` aimed after the head has
+//! turned) taking the rest of the way, within their own cone; a second one points a rod
 //! held in its right hand at the same target, chest, shoulder and arm
 //! turning, while its left hand holds the rod's rear end with a
 //! `TwoBoneIk` (the aim runs first, so the hand reaches the rod where the
@@ -9,7 +11,8 @@
 //! neck and head following the target too.
 //!
 //! `cargo run --example look_at --features demo`
-//! (`-- --screenshot out.png` renders 90 frames, saves a PNG and exits)
+//! (`-- --screenshot out.png` renders 90 frames, saves a PNG and exits;
+//! `-- --face` starts with the camera on the first mannequin's face)
 
 #[path = "support/mod.rs"]
 mod support;
@@ -21,7 +24,7 @@ use bevy::world_serialization::{WorldAssetRoot, WorldInstanceReady};
 use bevy_ik_rig::panel::IkPanelPlugin;
 use bevy_ik_rig::prelude::*;
 use support::{
-    ExampleSupportPlugin, OrbitCamera, StatusText, default_plugins, play_below,
+    ExampleArgs, ExampleSupportPlugin, OrbitCamera, StatusText, default_plugins, play_below,
     spawn_camera_and_lights, spawn_help, spawn_status_line,
 };
 
@@ -68,16 +71,25 @@ fn setup(
     asset_server: Res<AssetServer>,
     mut meshes: ResMut<Assets<Mesh>>,
     mut materials: ResMut<Assets<StandardMaterial>>,
+    args: Res<ExampleArgs>,
 ) {
-    spawn_camera_and_lights(
-        &mut commands,
+    let camera = if args.flags.iter().any(|flag| flag == "--face") {
+        // In front of the first mannequin's head, to see its eyes.
+        OrbitCamera {
+            focus: Vec3::new(-0.7, 1.75, 0.2),
+            distance: 1.3,
+            yaw: 0.25,
+            pitch: -0.05,
+        }
+    } else {
         OrbitCamera {
             focus: Vec3::new(0.2, 1.3, 0.6),
             distance: 5.0,
             yaw: 0.9,
             pitch: -0.15,
-        },
-    );
+        }
+    };
+    spawn_camera_and_lights(&mut commands, camera);
     spawn_help(
         &mut commands,
         "drag: orbit   wheel: zoom   A: aim on/off   G: gizmos   P: panel",
@@ -246,6 +258,36 @@ fn set_up_character(
                 max_speed: 300f32.to_radians(),
                 ..default()
             });
+            // Eyeballs in the face, each turning its pupil (its +Z) to the
+            // target: aimed after the head they hang in, from its turned
+            // pose, and held within 35 degrees of where the head looks.
+            let white = materials.add(Color::srgb(0.95, 0.95, 0.92));
+            let pupil = materials.add(Color::srgb(0.05, 0.05, 0.08));
+            for (name, side) in [("eye.L", 0.04), ("eye.R", -0.04)] {
+                commands
+                    .spawn((
+                        Name::new(name),
+                        Mesh3d(meshes.add(Sphere::new(0.022))),
+                        MeshMaterial3d(white.clone()),
+                        Transform::from_xyz(side, 0.1, 0.1),
+                        ChildOf(head),
+                        AimIk {
+                            target,
+                            axis: AimAxis {
+                                forward: Vec3::Z,
+                                up: Vec3::Y,
+                                offset: Vec3::ZERO,
+                            },
+                            clamp: AimClamp::cone(35f32.to_radians()),
+                            ..default()
+                        },
+                    ))
+                    .with_child((
+                        Mesh3d(meshes.add(Sphere::new(0.011))),
+                        MeshMaterial3d(pupil.clone()),
+                        Transform::from_xyz(0.0, 0.0, 0.016),
+                    ));
+            }
         }
         Role::Aimer => {
             let (Some(right_hand), Some(left_hand)) = (bone("hand.R"), bone("hand.L")) else {
@@ -310,14 +352,15 @@ fn toggle_aim(keys: Res<ButtonInput<KeyCode>>, mut aims: Query<&mut AimIk>) {
 }
 
 fn update_status(
-    aims: Query<(&AimIk, &IkChainState)>,
+    aims: Query<(&AimIk, &IkChainState, Option<&Name>)>,
     mut status: Single<&mut Text, With<StatusText>>,
 ) {
     let lines: Vec<String> = aims
         .iter()
-        .map(|(aim, state)| {
+        .map(|(aim, state, name)| {
             format!(
-                "{} joints: {} (miss {:.1} cm){}",
+                "{} ({} joints): {} (miss {:.1} cm){}",
+                name.map_or("aim", Name::as_str),
                 aim.chain_length,
                 if !aim.enabled {
                     "off"

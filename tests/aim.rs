@@ -548,3 +548,116 @@ fn heads_aimed_in_lanes_look_at_their_own_targets() {
     println!("12 heads over 30 walking frames: worst angle {worst:.2e} rad");
     assert!(worst < 1e-4, "{worst}");
 }
+
+/// An eye as a child of the head, at the eye's offset, looking along the
+/// head's forward axis (an eyeball mesh would hang from it).
+fn eye_under(app: &mut App, head: Entity, side: f32, forward: Vec3) -> Entity {
+    let at = EYE + Vec3::new(side, 0.0, 0.0);
+    app.world_mut()
+        .spawn((
+            Transform::from_translation(at).looking_to(forward, Vec3::Y),
+            ChildOf(head),
+        ))
+        .id()
+}
+
+#[test]
+fn eyes_aim_from_the_turned_head_in_the_same_frame() {
+    let mut app = headless_app();
+    let (mannequin, target, forward) = walking_with_target(&mut app, Vec3::new(1.0, 1.8, 2.0));
+    let head = mannequin.get(Bone::Head);
+    app.world_mut()
+        .entity_mut(head)
+        .insert(aim_at(target, forward, 2));
+    // An eye's `looking_to` turns its -Z onto `forward`.
+    let eyes = [-0.03, 0.03].map(|side| eye_under(&mut app, head, side, forward));
+    for eye in eyes {
+        app.world_mut().entity_mut(eye).insert(AimIk {
+            target: IkTarget::Entity(target),
+            axis: AimAxis {
+                forward: Vec3::NEG_Z,
+                up: Vec3::Y,
+                offset: Vec3::ZERO,
+            },
+            clamp: AimClamp::cone(0.6),
+            ..default()
+        });
+    }
+    let mut worst = 0.0f32;
+    for frame in 0..90 {
+        let t = frame as f32 / 60.0;
+        let at = Vec3::new(1.5 * (1.3 * t).sin(), 1.6 + 0.4 * (2.1 * t).sin(), 2.0);
+        app.world_mut()
+            .get_mut::<Transform>(target)
+            .unwrap()
+            .translation = at;
+        app.update();
+        for eye in eyes {
+            let pose = app.world().get::<GlobalTransform>(eye).unwrap();
+            let (origin, ray) = (pose.translation(), pose.rotation() * Vec3::NEG_Z);
+            let offset = at - origin;
+            let miss = (offset - ray * offset.dot(ray)).length();
+            let state = app.world().get::<IkChainState>(eye).unwrap();
+            assert_eq!(state.problem(), None, "frame {frame}");
+            // What the eye reports is where it looks, as written and
+            // propagated: after the head turned.
+            assert!(
+                (state.error() - miss).abs() < 1e-5,
+                "frame {frame}: error() {} but the eye misses by {miss}",
+                state.error()
+            );
+            worst = worst.max(miss / offset.length());
+        }
+    }
+    println!("eyes under the aimed head: worst miss {worst:.2e} x distance");
+    assert!(worst < 1e-4, "{worst}");
+}
+
+#[test]
+fn an_eye_moved_under_the_aimed_head_is_aimed_after_it() {
+    let mut app = headless_app();
+    let (mannequin, target, forward) = walking_with_target(&mut app, Vec3::new(1.0, 1.8, 2.0));
+    let head = mannequin.get(Bone::Head);
+    app.world_mut()
+        .entity_mut(head)
+        .insert(aim_at(target, forward, 2));
+    // First on its own (a root entity), then put in the head.
+    let eye = app
+        .world_mut()
+        .spawn((
+            Transform::from_xyz(0.5, 1.5, 0.0),
+            AimIk {
+                target: IkTarget::Entity(target),
+                axis: AimAxis {
+                    forward: Vec3::Z,
+                    up: Vec3::Y,
+                    offset: Vec3::ZERO,
+                },
+                ..default()
+            },
+        ))
+        .id();
+    app.update();
+    app.world_mut().entity_mut(eye).insert((
+        ChildOf(head),
+        Transform::from_translation(EYE).looking_to(-forward, Vec3::Y),
+    ));
+    for frame in 0..20 {
+        let at = Vec3::new(0.8 - 0.05 * frame as f32, 1.7, 2.0);
+        app.world_mut()
+            .get_mut::<Transform>(target)
+            .unwrap()
+            .translation = at;
+        app.update();
+        let pose = app.world().get::<GlobalTransform>(eye).unwrap();
+        let (origin, ray) = (pose.translation(), pose.rotation() * Vec3::Z);
+        let offset = at - origin;
+        let miss = (offset - ray * offset.dot(ray)).length();
+        let state = app.world().get::<IkChainState>(eye).unwrap();
+        assert!(
+            miss < 1e-4 * offset.length() && (state.error() - miss).abs() < 1e-5,
+            "frame {frame}: error() {}, miss {miss}",
+            state.error()
+        );
+    }
+}

@@ -16,7 +16,9 @@ use crate::solvers::{AimAxis, AimClamp};
 /// animation keeps playing underneath; clamped, speed-limited and blended
 /// like the other chains. Solved in [`IkSystems::Aim`](crate::IkSystems),
 /// after foot planting and before the other chains (so arms reach from the
-/// turned body); only the joints' `Transform::rotation` is written. How it
+/// turned body); a chain below another aim chain's joints (eyes in an
+/// aimed head) is aimed after it, from its turned pose. Only the joints'
+/// `Transform::rotation` is written. How it
 /// went is the [`IkChainState`]: `error()` is the target's distance from
 /// the ray as written, [`IkChainState::aim_clamped`] whether the clamp
 /// or the speed limit held it back.

@@ -3,7 +3,9 @@
 //! chains (heads, eyes, turrets: eight in the lanes of one SIMD
 //! instruction) and [`solve_aim`] as that of longer ones.
 
-use bevy::ecs::entity::Entity;
+use bevy::ecs::entity::{Entity, EntityHashMap};
+use bevy::ecs::lifecycle::RemovedComponents;
+use bevy::ecs::query::Changed;
 use bevy::ecs::system::{Local, Query, Res, ResMut};
 use bevy::math::{Quat, Vec3};
 use bevy::platform::time::Instant;
@@ -11,11 +13,12 @@ use bevy::time::Time;
 
 use super::aim_ik::AimIk;
 use super::ik_chain_state::{AimMemory, IkChainState};
+use super::moved::ChainOverlaps;
 use super::systems::{
     ChainComponent, ChainItem, ChainScratch, SetUpScratch, TaskScratch, begin_set_up, conclude,
     solve_chains_in_batches, write_blended,
 };
-use crate::hierarchy::HierarchyReader;
+use crate::hierarchy::{HierarchyReader, MAX_DEPTH};
 use crate::pose_ledger::{BoneWrite, PoseWriter, blend_rotation};
 use crate::problem::{IkProblem, ProblemChanges};
 use crate::solvers::{AimJoint, AimReport, AimSettings, JointPose, solve_aim, solve_aim_many};
@@ -25,9 +28,17 @@ use crate::timings::{IkPhase, IkTimings, record_ik_time};
 /// other chains; in each batch every chain is set up from its pre-IK pose,
 /// the one-joint chains are aimed in one [`solve_aim_many`] call, and then,
 /// in chain order, the longer chains are aimed and every chain is blended
-/// by its weight and queued, to be written in one pass.
+/// by its weight and queued, to be written in one pass. A chain below
+/// another one's joints (eyes in an aimed head) is aimed in a later wave,
+/// from the pose the earlier waves wrote; the waves are numbered again
+/// when an `AimIk` is added, edited or removed, or the hierarchy changes.
+#[allow(clippy::too_many_arguments)] // a system: its queries and resources
 pub(crate) fn solve_aim_chains(
     mut chains: Query<(Entity, &AimIk, &mut IkChainState)>,
+    edited: Query<(), Changed<AimIk>>,
+    mut removed: RemovedComponents<AimIk>,
+    mut overlaps: ResMut<ChainOverlaps>,
+    mut waves: Local<u8>,
     time: Res<Time>,
     mut writer: PoseWriter,
     mut scratch: Local<ChainScratch<AimIk, AimBatch, ()>>,
@@ -36,14 +47,66 @@ pub(crate) fn solve_aim_chains(
 ) {
     let started = Instant::now();
     let dt = time.delta_secs();
-    solve_chains_in_batches(
-        &mut chains,
-        &mut scratch,
-        &mut writer,
-        &mut changes,
-        |chains, batch, writes, hierarchy| aim_batch(chains, batch, writes, hierarchy, dt),
-    );
+    if overlaps.aim_stale || !edited.is_empty() || removed.read().count() > 0 {
+        overlaps.aim_stale = false;
+        *waves = number_aim_waves(&mut chains, &writer.hierarchy.reader());
+    }
+    for wave in 0..(*waves).max(1) {
+        solve_chains_in_batches(
+            &mut chains,
+            &mut scratch,
+            &mut writer,
+            &mut changes,
+            |state| state.aim_wave == wave,
+            |chains, batch, writes, hierarchy| aim_batch(chains, batch, writes, hierarchy, dt),
+        );
+    }
     record_ik_time(timings, IkPhase::Aim, started);
+}
+
+/// Numbers each aim chain's wave (`IkChainState::aim_wave`): how many
+/// other aim chains have joints among the ancestors of its root. Returns
+/// the number of waves.
+fn number_aim_waves(
+    chains: &mut Query<(Entity, &AimIk, &mut IkChainState)>,
+    hierarchy: &HierarchyReader,
+) -> u8 {
+    // The chain's root's parent: `chain_length` joints up from its end.
+    let above_root = |end: Entity, ik: &AimIk| {
+        (0..ik.chain_length.max(1)).try_fold(end, |joint, _| hierarchy.parent(joint))
+    };
+    let mut chain_of_joint = EntityHashMap::<Entity>::default();
+    for (end, ik, _) in chains.iter() {
+        let mut joint = Some(end);
+        for _ in 0..ik.chain_length.max(1) {
+            let Some(found) = joint else { break };
+            chain_of_joint.insert(found, end);
+            joint = hierarchy.parent(found);
+        }
+    }
+    let mut deepest = 0u8;
+    for (end, ik, mut state) in chains.iter_mut() {
+        let mut wave = 0u8;
+        let mut last = None;
+        let mut ancestor = above_root(end, ik);
+        for _ in 0..MAX_DEPTH {
+            let Some(found) = ancestor else { break };
+            // A chain's joints are a parent path: one run of them each.
+            if let Some(&chain) = chain_of_joint.get(&found)
+                && chain != end
+                && last != Some(chain)
+            {
+                wave = wave.saturating_add(1);
+                last = Some(chain);
+            }
+            ancestor = hierarchy.parent(found);
+        }
+        if state.aim_wave != wave {
+            state.aim_wave = wave;
+        }
+        deepest = deepest.max(wave);
+    }
+    deepest.saturating_add(1)
 }
 
 /// A task's aim scratch, for one batch after another.

@@ -35,6 +35,11 @@ pub struct IkChainState {
     /// (local, `pre-IK^-1 * solved`) from the last solve that reached its
     /// target; empty when there is none to start from.
     pub(crate) warm: Vec<Quat>,
+    /// An [`AimIk`](super::AimIk)'s wave: how many other aim chains it
+    /// hangs below (their joints among its root's ancestors). Each wave
+    /// is aimed from the pose the waves before it wrote: eyes after the
+    /// head they are in.
+    pub(crate) aim_wave: u8,
     pub(crate) log: ProblemLog,
 }
 
@@ -61,6 +66,7 @@ impl Default for IkChainState {
             iterations: 0,
             aim: AimMemory::default(),
             warm: Vec::new(),
+            aim_wave: 0,
             log: ProblemLog::default(),
         }
     }

@@ -37,17 +37,22 @@ pub(crate) struct ChainOverlaps {
     moved: Vec<(Entity, Entity)>,
     /// The entity target of each chain, as last looked at.
     targets: EntityHashMap<Entity>,
+    /// The hierarchy changed since the aim chains' waves were numbered
+    /// (`IkChainState::aim_wave`); cleared by the aim system.
+    pub aim_stale: bool,
 }
 
 /// A re-parenting (`ChildOf` inserted or removed) may put one chain under
 /// another: look again.
 pub(crate) fn reparented(_: On<Insert, ChildOf>, mut overlaps: ResMut<ChainOverlaps>) {
     overlaps.stale = true;
+    overlaps.aim_stale = true;
 }
 
 /// See [`reparented`].
 pub(crate) fn unparented(_: On<Remove, ChildOf>, mut overlaps: ResMut<ChainOverlaps>) {
     overlaps.stale = true;
+    overlaps.aim_stale = true;
 }
 
 /// A chain's component as the measuring pass reads it.

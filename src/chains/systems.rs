@@ -81,6 +81,7 @@ pub(crate) fn solve_ccd_chains(
         &mut scratch,
         &mut writer,
         &mut changes,
+        |_| true,
         |chains, batch, writes, hierarchy| {
             solve_ccd_batch(chains, batch, writes, limits, hierarchy)
         },
@@ -88,15 +89,16 @@ pub(crate) fn solve_ccd_chains(
     record_ik_time(timings, IkPhase::Solve, started);
 }
 
-/// Hands the chains out in batches to one task per compute thread and
-/// solves each batch with `solve_batch` (which queues the batch's writes),
-/// then writes the queued rotations, in chain order. True when a chain's
-/// joints changed (see [`ChainOverlaps`]).
+/// Hands the chains that `keep` keeps out in batches to one task per
+/// compute thread and solves each batch with `solve_batch` (which queues
+/// the batch's writes), then writes the queued rotations, in chain order.
+/// True when a chain's joints changed (see [`ChainOverlaps`]).
 pub(super) fn solve_chains_in_batches<C: Component, B: Default + Send + TaskScratch, S: Send>(
     chains: &mut Query<(Entity, &C, &mut IkChainState)>,
     scratch: &mut ChainScratch<C, B, S>,
     writer: &mut PoseWriter,
     changes: &mut ProblemChanges,
+    keep: impl Fn(&IkChainState) -> bool,
     solve_batch: impl Fn(&mut [ChainItem<'_, C, S>], &mut B, &mut Vec<BoneWrite>, &HierarchyReader)
     + Sync,
 ) -> bool {
@@ -111,6 +113,7 @@ pub(super) fn solve_chains_in_batches<C: Component, B: Default + Send + TaskScra
     list.extend(
         chains
             .iter_mut()
+            .filter(|(_, _, state)| keep(state))
             .zip(frames)
             .map(|((end, ik, state), frame)| ChainItem {
                 end,
@@ -465,6 +468,7 @@ pub(crate) fn solve_two_bone_chains(
         &mut scratch,
         &mut writer,
         &mut changes,
+        |_| true,
         solve_two_bone_batch,
     );
     record_ik_time(timings, IkPhase::Solve, started);
