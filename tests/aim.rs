@@ -661,3 +661,56 @@ fn an_eye_moved_under_the_aimed_head_is_aimed_after_it() {
         );
     }
 }
+
+#[test]
+fn an_aim_that_a_later_chain_moves_says_so() {
+    let mut app = headless_app();
+    let (mannequin, target, _) = walking_with_target(&mut app, Vec3::new(1.0, 1.5, 2.0));
+    let hand = mannequin.get(Bone::HandR);
+    // A gun in the hand, aimed on its own (one joint); then the arm's
+    // two-bone chain, solved after every aim, moves the hand away.
+    let gun = app
+        .world_mut()
+        .spawn((Transform::from_xyz(0.0, -0.1, 0.05), ChildOf(hand)))
+        .id();
+    app.world_mut().entity_mut(gun).insert(AimIk {
+        target: IkTarget::Entity(target),
+        axis: AimAxis {
+            forward: Vec3::NEG_Y,
+            up: Vec3::Z,
+            offset: Vec3::ZERO,
+        },
+        ..default()
+    });
+    let grip = app
+        .world_mut()
+        .spawn(Transform::from_xyz(-0.6, 1.2, 0.5))
+        .id();
+    app.world_mut().entity_mut(hand).insert(TwoBoneIk {
+        target: IkTarget::Entity(grip),
+        ..default()
+    });
+    for _ in 0..3 {
+        app.update();
+    }
+    let pose = app.world().get::<GlobalTransform>(gun).unwrap();
+    let at = app
+        .world()
+        .get::<GlobalTransform>(target)
+        .unwrap()
+        .translation();
+    let (origin, ray) = (pose.translation(), pose.rotation() * Vec3::NEG_Y);
+    let offset = at - origin;
+    let miss = (offset - ray * offset.dot(ray).max(0.0)).length();
+    let state = app.world().get::<IkChainState>(gun).unwrap();
+    assert!(
+        miss > 0.01,
+        "the arm's chain should move the gun off ({miss})"
+    );
+    assert!(
+        (state.error() - miss).abs() < 1e-4,
+        "error() {} but the gun misses by {miss}",
+        state.error()
+    );
+    assert_eq!(state.problem(), Some(IkProblem::MovedByChain(hand)));
+}

@@ -8,7 +8,10 @@
 //! Such chains are found when the chains' joints change (not every
 //! frame), and after every chain has been written their end is measured
 //! again from the `Transform`s, so `error()` says where it really is and
-//! `problem()` says which chain moved it.
+//! `problem()` says which chain moved it. Aim chains ([`AimIk`]) are
+//! solved before the others, so only those can move them (an aim chain
+//! below another aim chain is aimed after it, in a later wave); what is
+//! measured for them is the target's distance from their ray.
 
 use bevy::ecs::entity::{Entity, EntityHashMap};
 use bevy::ecs::hierarchy::ChildOf;
@@ -19,6 +22,7 @@ use bevy::ecs::resource::Resource;
 use bevy::ecs::system::{Local, Query, ResMut};
 use bevy::math::Vec3;
 
+use super::aim_ik::AimIk;
 use super::ccd_ik::CcdIk;
 use super::ik_chain_state::IkChainState;
 use super::ik_target::IkTarget;
@@ -61,18 +65,31 @@ type ChainItem<'a> = (
     &'a mut IkChainState,
     Option<&'a TwoBoneIk>,
     Option<&'a CcdIk>,
+    Option<&'a AimIk>,
 );
 
 /// A chain's components, as read to see whether its target changed.
-type EditedChain<'a> = (Entity, Option<&'a TwoBoneIk>, Option<&'a CcdIk>);
+type EditedChain<'a> = (
+    Entity,
+    Option<&'a TwoBoneIk>,
+    Option<&'a CcdIk>,
+    Option<&'a AimIk>,
+);
 
 /// A chain's component edited this frame (its target may be another).
-type ChainEdited = Or<(Changed<TwoBoneIk>, Changed<CcdIk>)>;
+type ChainEdited = Or<(Changed<TwoBoneIk>, Changed<CcdIk>, Changed<AimIk>)>;
 
 /// The target of the chain on an entity (the two-bone chain's when it has
-/// both kinds: it solves last).
-fn chain_target(two_bone: Option<&TwoBoneIk>, ccd: Option<&CcdIk>) -> Option<IkTarget> {
-    two_bone.map(|ik| ik.target).or(ccd.map(|ik| ik.target))
+/// more kinds: it solves last; the aim's, which solves first, last).
+fn chain_target(
+    two_bone: Option<&TwoBoneIk>,
+    ccd: Option<&CcdIk>,
+    aim: Option<&AimIk>,
+) -> Option<IkTarget> {
+    two_bone
+        .map(|ik| ik.target)
+        .or(ccd.map(|ik| ik.target))
+        .or(aim.map(|ik| ik.target))
 }
 
 /// After both chain systems (their writes made): finds the chains that
@@ -85,30 +102,34 @@ pub(crate) fn measure_moved_chains(
     edited: Query<EditedChain, ChainEdited>,
     mut removed_two_bone: RemovedComponents<TwoBoneIk>,
     mut removed_ccd: RemovedComponents<CcdIk>,
+    mut removed_aim: RemovedComponents<AimIk>,
     hierarchy: IkHierarchy,
     mut writers: Local<EntityHashMap<[Option<Entity>; 2]>>,
     mut changes: ResMut<ProblemChanges>,
 ) {
-    let removed = removed_two_bone.read().count() + removed_ccd.read().count() > 0;
+    let removed =
+        removed_two_bone.read().count() + removed_ccd.read().count() + removed_aim.read().count()
+            > 0;
     let target_changed =
-        edited
-            .iter()
-            .any(|(chain, two_bone, ccd)| match chain_target(two_bone, ccd) {
+        edited.iter().any(
+            |(chain, two_bone, ccd, aim)| match chain_target(two_bone, ccd, aim) {
                 Some(IkTarget::Entity(entity)) => overlaps.targets.get(&chain) != Some(&entity),
                 _ => false,
-            });
+            },
+        );
     let reader = hierarchy.reader();
     if overlaps.stale || removed || target_changed {
         overlaps.stale = false;
         find_moved_chains(&mut overlaps, &chains, &mut writers, &reader);
     }
     for &(chain, other) in &overlaps.moved {
-        let Ok((end, mut state, two_bone, ccd)) = chains.get_mut(chain) else {
+        let Ok((end, mut state, two_bone, ccd, aim)) = chains.get_mut(chain) else {
             continue;
         };
-        let (target, weight, name) = match (two_bone, ccd) {
-            (Some(ik), _) if ik.enabled => (ik.target, ik.weight, "TwoBoneIk"),
-            (_, Some(ik)) if ik.enabled => (ik.target, ik.weight, "CcdIk"),
+        let (target, weight, name) = match (two_bone, ccd, aim) {
+            (Some(ik), _, _) if ik.enabled => (ik.target, ik.weight, "TwoBoneIk"),
+            (_, Some(ik), _) if ik.enabled => (ik.target, ik.weight, "CcdIk"),
+            (None, None, Some(ik)) if ik.enabled => (ik.target, ik.weight, "AimIk"),
             _ => continue,
         };
         // A chain that wrote nothing has said why; one below full weight is
@@ -126,7 +147,11 @@ pub(crate) fn measure_moved_chains(
         if !wrote || weight < 1.0 {
             continue;
         }
-        let Some((distance, reach)) = measure_end(&state, target, &reader) else {
+        let measured = match aim.filter(|_| two_bone.is_none() && ccd.is_none()) {
+            Some(aim) => measure_aim(end, aim, target, &reader),
+            None => measure_end(&state, target, &reader),
+        };
+        let Some((distance, reach)) = measured else {
             continue;
         };
         let solved = state.error();
@@ -154,9 +179,11 @@ fn find_moved_chains(
     reader: &HierarchyReader,
 ) {
     writers.clear();
-    for (chain, state, two_bone, ccd) in chains {
+    for (chain, state, two_bone, ccd, _) in chains {
         if two_bone.is_none() && ccd.is_none() {
-            // A chain whose component went: it writes nothing.
+            // A chain whose component went writes nothing; an aim chain
+            // writes before every other chain is solved, and before the
+            // aim chains below it.
             continue;
         }
         for joint in state.ledger.entities() {
@@ -193,8 +220,11 @@ fn find_moved_chains(
     };
     overlaps.moved.clear();
     overlaps.targets.clear();
-    for (chain, _, two_bone, ccd) in chains {
-        let target = chain_target(two_bone, ccd);
+    for (chain, _, two_bone, ccd, aim) in chains {
+        if two_bone.is_none() && ccd.is_none() && aim.is_none() {
+            continue;
+        }
+        let target = chain_target(two_bone, ccd, aim);
         let mut other = other_writer(chain, chain);
         if let Some(IkTarget::Entity(target)) = target {
             overlaps.targets.insert(chain, target);
@@ -215,6 +245,27 @@ fn note_writer(writers: &mut EntityHashMap<[Option<Entity>; 2]>, joint: Entity, 
     } else if slot[0] != Some(chain) && slot[1].is_none() {
         slot[1] = Some(chain);
     }
+}
+
+/// The target's distance from an aim chain's ray (its end joint's, `aim`'s
+/// axis), and the target's distance from the ray's origin, from the
+/// `Transform`s as they are now.
+fn measure_aim(
+    end: Entity,
+    aim: &AimIk,
+    target: IkTarget,
+    reader: &HierarchyReader,
+) -> Option<(f32, f32)> {
+    let target = match target {
+        IkTarget::Entity(entity) => reader.world_pose(entity)?.translation(),
+        IkTarget::Position(position) => position,
+    };
+    let pose = reader.world_pose(end)?;
+    let origin = pose.translation() + pose.rotation * aim.axis.offset;
+    let ray = (pose.rotation * aim.axis.forward).try_normalize()?;
+    let offset = target - origin;
+    let miss = (offset - ray * offset.dot(ray).max(0.0)).length();
+    (miss.is_finite()).then_some((miss, offset.length()))
 }
 
 /// The distance from the chain's end joint to its target, and the chain's
