@@ -31,14 +31,15 @@ use crate::timings::{IkPhase, IkTimings, record_ik_time};
 /// by its weight and queued, to be written in one pass. A chain below
 /// another one's joints (eyes in an aimed head) is aimed in a later wave,
 /// from the pose the earlier waves wrote; the waves are numbered again
-/// when an `AimIk` is added, edited or removed, or the hierarchy changes.
+/// when an `AimIk` is added or removed or its `chain_length` changes, or
+/// the hierarchy changes (not when only a target or a setting does).
 #[allow(clippy::too_many_arguments)] // a system: its queries and resources
 pub(crate) fn solve_aim_chains(
     mut chains: Query<(Entity, &AimIk, &mut IkChainState)>,
-    edited: Query<(), Changed<AimIk>>,
+    edited: Query<(Entity, &AimIk), Changed<AimIk>>,
     mut removed: RemovedComponents<AimIk>,
     mut overlaps: ResMut<ChainOverlaps>,
-    mut waves: Local<u8>,
+    mut waves: Local<AimWaves>,
     time: Res<Time>,
     mut writer: PoseWriter,
     mut scratch: Local<ChainScratch<AimIk, AimBatch, ()>>,
@@ -47,11 +48,17 @@ pub(crate) fn solve_aim_chains(
 ) {
     let started = Instant::now();
     let dt = time.delta_secs();
-    if overlaps.aim_stale || !edited.is_empty() || removed.read().count() > 0 {
+    let renumber = edited.iter().any(|(end, ik)| {
+        chains
+            .get(end)
+            .is_ok_and(|(_, _, state)| state.aim_numbered != Some(ik.chain_length))
+    });
+    if overlaps.aim_stale || renumber || removed.read().count() > 0 {
         overlaps.aim_stale = false;
-        *waves = number_aim_waves(&mut chains, &writer.hierarchy.reader());
+        let reader = writer.hierarchy.reader();
+        waves.count = number_aim_waves(&mut chains, &mut waves.chain_of_joint, &reader);
     }
-    for wave in 0..(*waves).max(1) {
+    for wave in 0..waves.count.max(1) {
         solve_chains_in_batches(
             &mut chains,
             &mut scratch,
@@ -64,18 +71,27 @@ pub(crate) fn solve_aim_chains(
     record_ik_time(timings, IkPhase::Aim, started);
 }
 
+/// How many waves the aim chains are aimed in, and the map that numbers
+/// them (kept, so numbering them again allocates nothing).
+#[derive(Default)]
+pub(crate) struct AimWaves {
+    count: u8,
+    chain_of_joint: EntityHashMap<Entity>,
+}
+
 /// Numbers each aim chain's wave (`IkChainState::aim_wave`): how many
-/// other aim chains have joints among the ancestors of its root. Returns
-/// the number of waves.
+/// other aim chains have joints among the ancestors of its root.
+/// `chain_of_joint` is scratch. Returns the number of waves.
 fn number_aim_waves(
     chains: &mut Query<(Entity, &AimIk, &mut IkChainState)>,
+    chain_of_joint: &mut EntityHashMap<Entity>,
     hierarchy: &HierarchyReader,
 ) -> u8 {
     // The chain's root's parent: `chain_length` joints up from its end.
     let above_root = |end: Entity, ik: &AimIk| {
         (0..ik.chain_length.max(1)).try_fold(end, |joint, _| hierarchy.parent(joint))
     };
-    let mut chain_of_joint = EntityHashMap::<Entity>::default();
+    chain_of_joint.clear();
     for (end, ik, _) in chains.iter() {
         let mut joint = Some(end);
         for _ in 0..ik.chain_length.max(1) {
@@ -101,8 +117,9 @@ fn number_aim_waves(
             }
             ancestor = hierarchy.parent(found);
         }
-        if state.aim_wave != wave {
+        if state.aim_wave != wave || state.aim_numbered != Some(ik.chain_length) {
             state.aim_wave = wave;
+            state.aim_numbered = Some(ik.chain_length);
         }
         deepest = deepest.max(wave);
     }
