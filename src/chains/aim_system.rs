@@ -58,13 +58,15 @@ pub(crate) fn solve_aim_chains(
         let reader = writer.hierarchy.reader();
         waves.count = number_aim_waves(&mut chains, &mut waves.chain_of_joint, &reader);
     }
-    for wave in 0..waves.count.max(1) {
+    let last = waves.count.max(1) - 1;
+    for wave in 0..=last {
         solve_chains_in_batches(
             &mut chains,
             &mut scratch,
             &mut writer,
             &mut changes,
-            |state| state.aim_wave == wave,
+            // (The last wave takes any chain numbered deeper: none is left.)
+            |state| state.aim_wave == wave || (wave == last && state.aim_wave > last),
             |chains, batch, writes, hierarchy| aim_batch(chains, batch, writes, hierarchy, dt),
         );
     }

@@ -265,7 +265,7 @@ fn measure_aim(
     let ray = (pose.rotation * aim.axis.forward).try_normalize()?;
     let offset = target - origin;
     let miss = (offset - ray * offset.dot(ray).max(0.0)).length();
-    (miss.is_finite()).then_some((miss, offset.length()))
+    miss.is_finite().then_some((miss, offset.length()))
 }
 
 /// The distance from the chain's end joint to its target, and the chain's
