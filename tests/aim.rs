@@ -58,6 +58,24 @@ fn head_ray(app: &App, head: Entity, forward: Vec3) -> (Vec3, Vec3) {
     (pose.translation() + rotation * EYE, rotation * forward)
 }
 
+/// Puts the target at `at`.
+fn move_target(app: &mut App, target: Entity, at: Vec3) {
+    app.world_mut()
+        .get_mut::<Transform>(target)
+        .unwrap()
+        .translation = at;
+}
+
+/// How far `at` is from the ray along `forward` (local) from `entity`'s
+/// origin, as propagated, and how far from that origin.
+fn ray_miss(app: &App, entity: Entity, forward: Vec3, at: Vec3) -> (f32, f32) {
+    let pose = app.world().get::<GlobalTransform>(entity).unwrap();
+    let (origin, ray) = (pose.translation(), pose.rotation() * forward);
+    let offset = at - origin;
+    let miss = (offset - ray * offset.dot(ray).max(0.0)).length();
+    (miss, offset.length())
+}
+
 /// The head's world rotation in the animated pose of this frame: the
 /// chain root's parent as propagated, then the pre-IK local rotations.
 fn animated_head_rotation(app: &App, mannequin: &MannequinBones) -> Quat {
@@ -92,10 +110,7 @@ fn the_head_looks_at_a_flying_target_in_the_same_frame() {
         let t = frame as f32 / 60.0;
         // Around the front of the character, up and down.
         let at = Vec3::new(1.5 * (1.3 * t).sin(), 1.6 + 0.5 * (2.1 * t).sin(), 2.0);
-        app.world_mut()
-            .get_mut::<Transform>(target)
-            .unwrap()
-            .translation = at;
+        move_target(&mut app, target, at);
         app.update();
         assert_all_transforms_finite(&mut app);
         let (eye, aim) = head_ray(&app, head, forward);
@@ -587,16 +602,10 @@ fn eyes_aim_from_the_turned_head_in_the_same_frame() {
     for frame in 0..90 {
         let t = frame as f32 / 60.0;
         let at = Vec3::new(1.5 * (1.3 * t).sin(), 1.6 + 0.4 * (2.1 * t).sin(), 2.0);
-        app.world_mut()
-            .get_mut::<Transform>(target)
-            .unwrap()
-            .translation = at;
+        move_target(&mut app, target, at);
         app.update();
         for eye in eyes {
-            let pose = app.world().get::<GlobalTransform>(eye).unwrap();
-            let (origin, ray) = (pose.translation(), pose.rotation() * Vec3::NEG_Z);
-            let offset = at - origin;
-            let miss = (offset - ray * offset.dot(ray)).length();
+            let (miss, distance) = ray_miss(&app, eye, Vec3::NEG_Z, at);
             let state = app.world().get::<IkChainState>(eye).unwrap();
             assert_eq!(state.problem(), None, "frame {frame}");
             // What the eye reports is where it looks, as written and
@@ -606,7 +615,7 @@ fn eyes_aim_from_the_turned_head_in_the_same_frame() {
                 "frame {frame}: error() {} but the eye misses by {miss}",
                 state.error()
             );
-            worst = worst.max(miss / offset.length());
+            worst = worst.max(miss / distance);
         }
     }
     println!("eyes under the aimed head: worst miss {worst:.2e} x distance");
@@ -644,18 +653,12 @@ fn an_eye_moved_under_the_aimed_head_is_aimed_after_it() {
     ));
     for frame in 0..20 {
         let at = Vec3::new(0.8 - 0.05 * frame as f32, 1.7, 2.0);
-        app.world_mut()
-            .get_mut::<Transform>(target)
-            .unwrap()
-            .translation = at;
+        move_target(&mut app, target, at);
         app.update();
-        let pose = app.world().get::<GlobalTransform>(eye).unwrap();
-        let (origin, ray) = (pose.translation(), pose.rotation() * Vec3::Z);
-        let offset = at - origin;
-        let miss = (offset - ray * offset.dot(ray)).length();
+        let (miss, distance) = ray_miss(&app, eye, Vec3::Z, at);
         let state = app.world().get::<IkChainState>(eye).unwrap();
         assert!(
-            miss < 1e-4 * offset.length() && (state.error() - miss).abs() < 1e-5,
+            miss < 1e-4 * distance && (state.error() - miss).abs() < 1e-5,
             "frame {frame}: error() {}, miss {miss}",
             state.error()
         );
@@ -693,15 +696,12 @@ fn an_aim_that_a_later_chain_moves_says_so() {
     for _ in 0..3 {
         app.update();
     }
-    let pose = app.world().get::<GlobalTransform>(gun).unwrap();
     let at = app
         .world()
         .get::<GlobalTransform>(target)
         .unwrap()
         .translation();
-    let (origin, ray) = (pose.translation(), pose.rotation() * Vec3::NEG_Y);
-    let offset = at - origin;
-    let miss = (offset - ray * offset.dot(ray).max(0.0)).length();
+    let (miss, _) = ray_miss(&app, gun, Vec3::NEG_Y, at);
     let state = app.world().get::<IkChainState>(gun).unwrap();
     assert!(
         miss > 0.01,

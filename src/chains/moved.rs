@@ -247,6 +247,14 @@ fn note_writer(writers: &mut EntityHashMap<[Option<Entity>; 2]>, joint: Entity, 
     }
 }
 
+/// Where `target` is, from the `Transform`s as they are now.
+fn target_position(target: IkTarget, reader: &HierarchyReader) -> Option<Vec3> {
+    match target {
+        IkTarget::Entity(entity) => Some(reader.world_pose(entity)?.translation()),
+        IkTarget::Position(position) => Some(position),
+    }
+}
+
 /// The target's distance from an aim chain's ray (its end joint's, `aim`'s
 /// axis), and the target's distance from the ray's origin, from the
 /// `Transform`s as they are now.
@@ -256,10 +264,7 @@ fn measure_aim(
     target: IkTarget,
     reader: &HierarchyReader,
 ) -> Option<(f32, f32)> {
-    let target = match target {
-        IkTarget::Entity(entity) => reader.world_pose(entity)?.translation(),
-        IkTarget::Position(position) => position,
-    };
+    let target = target_position(target, reader)?;
     let pose = reader.world_pose(end)?;
     let origin = pose.translation() + pose.rotation * aim.axis.offset;
     let ray = (pose.rotation * aim.axis.forward).try_normalize()?;
@@ -275,10 +280,7 @@ fn measure_end(
     target: IkTarget,
     reader: &HierarchyReader,
 ) -> Option<(f32, f32)> {
-    let target = match target {
-        IkTarget::Entity(entity) => reader.world_pose(entity)?.translation(),
-        IkTarget::Position(position) => position,
-    };
+    let target = target_position(target, reader)?;
     let root = state.ledger.entities().next()?;
     let mut pose = reader.parent_world_pose(root)?;
     let mut previous: Option<Vec3> = None;
