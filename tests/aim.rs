@@ -58,6 +58,19 @@ fn head_ray(app: &App, head: Entity, forward: Vec3) -> (Vec3, Vec3) {
     (pose.translation() + rotation * EYE, rotation * forward)
 }
 
+/// A walking mannequin whose head (and its `chain_length - 1` parents)
+/// looks at a target near (1, 1.8, 2): the app, the head, the target and
+/// the head's local forward axis.
+fn looking_head(chain_length: usize) -> (App, Entity, Entity, Vec3) {
+    let mut app = headless_app();
+    let (mannequin, target, forward) = walking_with_target(&mut app, Vec3::new(1.0, 1.8, 2.0));
+    let head = mannequin.get(Bone::Head);
+    app.world_mut()
+        .entity_mut(head)
+        .insert(aim_at(target, forward, chain_length));
+    (app, head, target, forward)
+}
+
 /// Puts the target at `at`.
 fn move_target(app: &mut App, target: Entity, at: Vec3) {
     app.world_mut()
@@ -98,12 +111,7 @@ fn animated_head_rotation(app: &App, mannequin: &MannequinBones) -> Quat {
 
 #[test]
 fn the_head_looks_at_a_flying_target_in_the_same_frame() {
-    let mut app = headless_app();
-    let (mannequin, target, forward) = walking_with_target(&mut app, Vec3::new(1.0, 1.8, 2.0));
-    let head = mannequin.get(Bone::Head);
-    app.world_mut()
-        .entity_mut(head)
-        .insert(aim_at(target, forward, 3));
+    let (mut app, head, target, forward) = looking_head(3);
     let mut worst_angle = 0.0f32;
     let mut worst_miss = 0.0f32;
     for frame in 0..120 {
@@ -578,12 +586,7 @@ fn eye_under(app: &mut App, head: Entity, side: f32, forward: Vec3) -> Entity {
 
 #[test]
 fn eyes_aim_from_the_turned_head_in_the_same_frame() {
-    let mut app = headless_app();
-    let (mannequin, target, forward) = walking_with_target(&mut app, Vec3::new(1.0, 1.8, 2.0));
-    let head = mannequin.get(Bone::Head);
-    app.world_mut()
-        .entity_mut(head)
-        .insert(aim_at(target, forward, 2));
+    let (mut app, head, target, forward) = looking_head(2);
     // An eye's `looking_to` turns its -Z onto `forward`.
     let eyes = [-0.03, 0.03].map(|side| eye_under(&mut app, head, side, forward));
     for eye in eyes {
@@ -624,12 +627,7 @@ fn eyes_aim_from_the_turned_head_in_the_same_frame() {
 
 #[test]
 fn an_eye_moved_under_the_aimed_head_is_aimed_after_it() {
-    let mut app = headless_app();
-    let (mannequin, target, forward) = walking_with_target(&mut app, Vec3::new(1.0, 1.8, 2.0));
-    let head = mannequin.get(Bone::Head);
-    app.world_mut()
-        .entity_mut(head)
-        .insert(aim_at(target, forward, 2));
+    let (mut app, head, target, forward) = looking_head(2);
     // First on its own (a root entity), then put in the head.
     let eye = app
         .world_mut()
