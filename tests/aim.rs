@@ -663,26 +663,15 @@ fn an_eye_moved_under_the_aimed_head_is_aimed_after_it() {
     }
 }
 
-#[test]
-fn an_aim_that_a_later_chain_moves_says_so() {
-    let mut app = headless_app();
-    let (mannequin, target, _) = walking_with_target(&mut app, Vec3::new(1.0, 1.5, 2.0));
+/// A gun (an entity in the right hand, aiming along its -Y) and the
+/// arm's two-bone chain, which is solved after every aim and moves the
+/// hand toward a grip.
+fn gun_in_a_reaching_hand(app: &mut App, mannequin: &MannequinBones) -> (Entity, Entity) {
     let hand = mannequin.get(Bone::HandR);
-    // A gun in the hand, aimed on its own (one joint); then the arm's
-    // two-bone chain, solved after every aim, moves the hand away.
     let gun = app
         .world_mut()
         .spawn((Transform::from_xyz(0.0, -0.1, 0.05), ChildOf(hand)))
         .id();
-    app.world_mut().entity_mut(gun).insert(AimIk {
-        target: IkTarget::Entity(target),
-        axis: AimAxis {
-            forward: Vec3::NEG_Y,
-            up: Vec3::Z,
-            offset: Vec3::ZERO,
-        },
-        ..default()
-    });
     let grip = app
         .world_mut()
         .spawn(Transform::from_xyz(-0.6, 1.2, 0.5))
@@ -691,15 +680,30 @@ fn an_aim_that_a_later_chain_moves_says_so() {
         target: IkTarget::Entity(grip),
         ..default()
     });
+    (hand, gun)
+}
+
+/// The gun's aim (one joint) at `target`.
+fn gun_aim(target: IkTarget) -> AimIk {
+    AimIk {
+        target,
+        axis: AimAxis {
+            forward: Vec3::NEG_Y,
+            up: Vec3::Z,
+            offset: Vec3::ZERO,
+        },
+        ..default()
+    }
+}
+
+/// After a few frames: the gun's ray misses `at` by more than a
+/// centimetre (the arm moved it), its `error()` says by how much, and its
+/// problem names the arm.
+fn assert_the_gun_says_the_arm_moved_it(app: &mut App, hand: Entity, gun: Entity, at: Vec3) {
     for _ in 0..3 {
         app.update();
     }
-    let at = app
-        .world()
-        .get::<GlobalTransform>(target)
-        .unwrap()
-        .translation();
-    let (miss, _) = ray_miss(&app, gun, Vec3::NEG_Y, at);
+    let (miss, _) = ray_miss(app, gun, Vec3::NEG_Y, at);
     let state = app.world().get::<IkChainState>(gun).unwrap();
     assert!(
         miss > 0.01,
@@ -711,4 +715,33 @@ fn an_aim_that_a_later_chain_moves_says_so() {
         state.error()
     );
     assert_eq!(state.problem(), Some(IkProblem::MovedByChain(hand)));
+}
+
+#[test]
+fn an_aim_that_a_later_chain_moves_says_so() {
+    let mut app = headless_app();
+    let (mannequin, target, _) = walking_with_target(&mut app, Vec3::new(1.0, 1.5, 2.0));
+    let (hand, gun) = gun_in_a_reaching_hand(&mut app, &mannequin);
+    app.world_mut()
+        .entity_mut(gun)
+        .insert(gun_aim(IkTarget::Entity(target)));
+    let at = Vec3::new(1.0, 1.5, 2.0);
+    assert_the_gun_says_the_arm_moved_it(&mut app, hand, gun, at);
+}
+
+#[test]
+fn an_aim_added_later_at_a_position_is_found_moved_too() {
+    // The arm and the gun settle first; the aim, at a fixed point (no
+    // target entity to notice), comes later.
+    let mut app = headless_app();
+    let (mannequin, _, _) = walking_with_target(&mut app, Vec3::new(1.0, 1.5, 2.0));
+    let (hand, gun) = gun_in_a_reaching_hand(&mut app, &mannequin);
+    for _ in 0..3 {
+        app.update();
+    }
+    let at = Vec3::new(1.0, 1.5, 2.0);
+    app.world_mut()
+        .entity_mut(gun)
+        .insert(gun_aim(IkTarget::Position(at)));
+    assert_the_gun_says_the_arm_moved_it(&mut app, hand, gun, at);
 }

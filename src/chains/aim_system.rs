@@ -60,7 +60,8 @@ pub(crate) fn solve_aim_chains(
     }
     let last = waves.count.max(1) - 1;
     for wave in 0..=last {
-        solve_chains_in_batches(
+        // A chain whose joints changed: the moved-chain pass looks again.
+        overlaps.stale |= solve_chains_in_batches(
             &mut chains,
             &mut scratch,
             &mut writer,
