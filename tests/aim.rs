@@ -71,6 +71,13 @@ fn looking_head(chain_length: usize) -> (App, Entity, Entity, Vec3) {
     (app, head, target, forward)
 }
 
+/// Where a target flying to and fro in front of the character, rising
+/// and falling by `rise`, is at `frame` (60 a second).
+fn flying(frame: u32, rise: f32) -> Vec3 {
+    let t = frame as f32 / 60.0;
+    Vec3::new(1.5 * (1.3 * t).sin(), 1.6 + rise * (2.1 * t).sin(), 2.0)
+}
+
 /// Puts the target at `at`.
 fn move_target(app: &mut App, target: Entity, at: Vec3) {
     app.world_mut()
@@ -115,9 +122,8 @@ fn the_head_looks_at_a_flying_target_in_the_same_frame() {
     let mut worst_angle = 0.0f32;
     let mut worst_miss = 0.0f32;
     for frame in 0..120 {
-        let t = frame as f32 / 60.0;
         // Around the front of the character, up and down.
-        let at = Vec3::new(1.5 * (1.3 * t).sin(), 1.6 + 0.5 * (2.1 * t).sin(), 2.0);
+        let at = flying(frame, 0.5);
         move_target(&mut app, target, at);
         app.update();
         assert_all_transforms_finite(&mut app);
@@ -603,8 +609,7 @@ fn eyes_aim_from_the_turned_head_in_the_same_frame() {
     }
     let mut worst = 0.0f32;
     for frame in 0..90 {
-        let t = frame as f32 / 60.0;
-        let at = Vec3::new(1.5 * (1.3 * t).sin(), 1.6 + 0.4 * (2.1 * t).sin(), 2.0);
+        let at = flying(frame, 0.4);
         move_target(&mut app, target, at);
         app.update();
         for eye in eyes {

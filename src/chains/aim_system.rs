@@ -48,10 +48,12 @@ pub(crate) fn solve_aim_chains(
 ) {
     let started = Instant::now();
     let dt = time.delta_secs();
+    // A new chain, or one whose length changed, holds other joints than
+    // it asks for (its ledger is of the last set-up).
     let renumber = edited.iter().any(|(end, ik)| {
         chains
             .get(end)
-            .is_ok_and(|(_, _, state)| state.aim_numbered != Some(ik.chain_length))
+            .is_ok_and(|(_, _, state)| state.ledger.len() != ik.chain_length.max(1))
     });
     if overlaps.aim_stale || renumber || removed.read().count() > 0 {
         overlaps.aim_stale = false;
@@ -120,9 +122,8 @@ fn number_aim_waves(
             }
             ancestor = hierarchy.parent(found);
         }
-        if state.aim_wave != wave || state.aim_numbered != Some(ik.chain_length) {
+        if state.aim_wave != wave {
             state.aim_wave = wave;
-            state.aim_numbered = Some(ik.chain_length);
         }
         deepest = deepest.max(wave);
     }

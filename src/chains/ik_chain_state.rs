@@ -40,8 +40,6 @@ pub struct IkChainState {
     /// is aimed from the pose the waves before it wrote: eyes after the
     /// head they are in.
     pub(crate) aim_wave: u8,
-    /// The `chain_length` the wave was numbered with (`None`: not yet).
-    pub(crate) aim_numbered: Option<usize>,
     pub(crate) log: ProblemLog,
 }
 
@@ -69,7 +67,6 @@ impl Default for IkChainState {
             aim: AimMemory::default(),
             warm: Vec::new(),
             aim_wave: 0,
-            aim_numbered: None,
             log: ProblemLog::default(),
         }
     }

@@ -126,10 +126,11 @@ pub(crate) fn measure_moved_chains(
         let Ok((end, mut state, two_bone, ccd, aim)) = chains.get_mut(chain) else {
             continue;
         };
-        let (target, weight, name) = match (two_bone, ccd, aim) {
-            (Some(ik), _, _) if ik.enabled => (ik.target, ik.weight, "TwoBoneIk"),
-            (_, Some(ik), _) if ik.enabled => (ik.target, ik.weight, "CcdIk"),
-            (None, None, Some(ik)) if ik.enabled => (ik.target, ik.weight, "AimIk"),
+        // (`aimed`: an aim chain's, measured along its ray.)
+        let (target, weight, name, aimed) = match (two_bone, ccd, aim) {
+            (Some(ik), _, _) if ik.enabled => (ik.target, ik.weight, "TwoBoneIk", None),
+            (_, Some(ik), _) if ik.enabled => (ik.target, ik.weight, "CcdIk", None),
+            (None, None, Some(ik)) if ik.enabled => (ik.target, ik.weight, "AimIk", Some(ik)),
             _ => continue,
         };
         // A chain that wrote nothing has said why; one below full weight is
@@ -147,7 +148,7 @@ pub(crate) fn measure_moved_chains(
         if !wrote || weight < 1.0 {
             continue;
         }
-        let measured = match aim.filter(|_| two_bone.is_none() && ccd.is_none()) {
+        let measured = match aimed {
             Some(aim) => measure_aim(end, aim, target, &reader),
             None => measure_end(&state, target, &reader),
         };
