@@ -261,13 +261,19 @@ fn set_up_character(
             // Eyeballs in the face, each turning its pupil (its +Z) to the
             // target: aimed after the head they hang in, from its turned
             // pose, and held within 35 degrees of where the head looks.
-            let white = materials.add(Color::srgb(0.95, 0.95, 0.92));
-            let pupil = materials.add(Color::srgb(0.05, 0.05, 0.08));
+            let (eyeball, white) = (
+                meshes.add(Sphere::new(0.022)),
+                materials.add(Color::srgb(0.95, 0.95, 0.92)),
+            );
+            let (pupil, black) = (
+                meshes.add(Sphere::new(0.011)),
+                materials.add(Color::srgb(0.05, 0.05, 0.08)),
+            );
             for (name, side) in [("eye.L", 0.04), ("eye.R", -0.04)] {
                 commands
                     .spawn((
                         Name::new(name),
-                        Mesh3d(meshes.add(Sphere::new(0.022))),
+                        Mesh3d(eyeball.clone()),
                         MeshMaterial3d(white.clone()),
                         Transform::from_xyz(side, 0.1, 0.1),
                         ChildOf(head),
@@ -283,8 +289,8 @@ fn set_up_character(
                         },
                     ))
                     .with_child((
-                        Mesh3d(meshes.add(Sphere::new(0.011))),
-                        MeshMaterial3d(pupil.clone()),
+                        Mesh3d(pupil.clone()),
+                        MeshMaterial3d(black.clone()),
                         Transform::from_xyz(0.0, 0.0, 0.016),
                     ));
             }
