@@ -559,52 +559,32 @@ impl AimChain<'_> {
         regular.then(|| rotation.into())
     }
 
-    /// Turns `joints` toward `goal`, each joint its share (of what is left
-    /// when it turns), turret fashion; for a point, the end joint then
-    /// takes the rest of the turn and the ray's offset exactly (one
-    /// [`look`], or a turret turn and an offset correction where a look
-    /// is not defined).
+    /// Turns `joints` toward `goal`: the joints above the end each take
+    /// their share of one turret turn (see [`AimChain::share_turn`]); for a
+    /// point, the end joint then takes the rest of the turn and the ray's
+    /// offset exactly (one [`look`], or a turret turn and an offset
+    /// correction where a look is not defined); for a direction, the rest
+    /// of the turn.
     fn turn(&self, joints: &mut [JointPose], goal: Goal) -> Turned {
         let (forward, up) = (self.forward, self.up);
-        let count = joints.len();
-        let end_index = count - 1;
-        let mut remaining: f32 = (0..count).map(|index| self.share(index, count)).sum();
-        for index in 0..count {
-            let share = self.share(index, count);
-            let fraction = if index == end_index || remaining <= 0.0 {
-                1.0
-            } else {
-                share / remaining
+        let end_index = joints.len() - 1;
+        if end_index > 0 {
+            self.share_turn(joints, goal);
+        }
+        let end = joints[end_index];
+        if self.try_end_look
+            && let Goal::Point(point) = goal
+            && let Some(rotation) = self.look(&end, point)
+        {
+            joints[end_index].rotation = rotation;
+            return Turned {
+                unreachable: false,
+                rolled: self.world_up.is_some(),
             };
-            remaining -= share;
-            let end = joints[end_index];
-            if index == end_index
-                && self.try_end_look
-                && let Goal::Point(point) = goal
-                && let Some(rotation) = self.look(&end, point)
-            {
-                joints[end_index].rotation = rotation;
-                return Turned {
-                    unreachable: false,
-                    rolled: self.world_up.is_some(),
-                };
-            }
-            let toward = match goal {
-                Goal::Point(point) => {
-                    direction(point - (end.position + end.rotation * self.axis.offset))
-                }
-                Goal::Direction(toward) => Some(toward),
-            };
-            let Some(toward) = toward else {
-                continue;
-            };
+        }
+        if let Some(toward) = self.toward(&end, goal) {
             let turn = turret_turn(end.rotation * forward, toward, end.rotation * up);
-            let turn = if fraction >= 1.0 {
-                turn
-            } else {
-                Quat::IDENTITY.slerp(turn, fraction).normalize()
-            };
-            rotate_joint(joints, index, turn);
+            rotate_joint(joints, end_index, turn);
         }
         let unrolled = |unreachable| Turned {
             unreachable,
@@ -629,6 +609,61 @@ impl AimChain<'_> {
             rotate_joint(joints, end_index, turn);
         }
         unrolled(false)
+    }
+
+    /// The end joint's direction toward `goal` (from its eye, for a point);
+    /// none for a point on the eye.
+    fn toward(&self, end: &JointPose, goal: Goal) -> Option<Vec3> {
+        match goal {
+            Goal::Point(point) => {
+                direction(point - (end.position + end.rotation * self.axis.offset))
+            }
+            Goal::Direction(toward) => Some(toward),
+        }
+    }
+
+    /// Turns each joint above the end by its share of the turret turn that
+    /// points the end's forward axis toward `goal`, as measured before any
+    /// of them turns: each share is a turn about that turn's axis by a part
+    /// of its angle, so the shares add up to it whatever order they are
+    /// taken in. A joint's part is its share of all the chain's shares
+    /// (the end's included; the end then takes what is left); once the
+    /// shares are spent, nothing. With no shares at all the root takes
+    /// the whole turn.
+    fn share_turn(&self, joints: &mut [JointPose], goal: Goal) {
+        let count = joints.len();
+        let end = joints[count - 1];
+        let Some(toward) = self.toward(&end, goal) else {
+            return;
+        };
+        let mut turn = turret_turn(end.rotation * self.forward, toward, end.rotation * self.up);
+        // The short way round (as a slerp from no turn takes it).
+        if turn.w < 0.0 {
+            turn = -turn;
+        }
+        let (axis, angle) = turn.to_axis_angle();
+        if angle == 0.0 {
+            return;
+        }
+        let total: f32 = (0..count).map(|index| self.share(index, count)).sum();
+        let mut taken = 0.0;
+        let mut spent = 0.0;
+        for index in 0..count - 1 {
+            spent += self.share(index, count);
+            let part = if total > 0.0 {
+                (spent / total).min(1.0)
+            } else {
+                1.0
+            };
+            if part > taken {
+                rotate_joint(
+                    joints,
+                    index,
+                    Quat::from_axis_angle(axis, angle * (part - taken)),
+                );
+                taken = part;
+            }
+        }
     }
 }
 
