@@ -21,7 +21,9 @@ use super::systems::{
 use crate::hierarchy::{HierarchyReader, MAX_DEPTH};
 use crate::pose_ledger::{BoneWrite, PoseWriter, blend_rotation};
 use crate::problem::{IkProblem, ProblemChanges};
-use crate::solvers::{AimJoint, AimReport, AimSettings, JointPose, solve_aim, solve_aim_many};
+use crate::solvers::{
+    AimJoint, AimReport, AimSettings, JointPose, distance_to_ray, solve_aim, solve_aim_many,
+};
 use crate::timings::{IkPhase, IkTimings, record_ik_time};
 
 /// Aims every [`AimIk`] chain: in batches on the compute threads like the
@@ -328,10 +330,11 @@ fn written_miss(
     let Some((forward, _, _)) = ik.axis.frame() else {
         return f32::INFINITY;
     };
-    let eye = position + rotation * ik.axis.offset;
-    let ray = rotation * forward;
-    let offset = target - eye;
-    (offset - ray * offset.dot(ray).max(0.0)).length()
+    distance_to_ray(
+        target,
+        position + rotation * ik.axis.offset,
+        rotation * forward,
+    )
 }
 
 impl ChainComponent for AimIk {

@@ -29,6 +29,7 @@ use super::ik_target::IkTarget;
 use super::two_bone_ik::TwoBoneIk;
 use crate::hierarchy::{HierarchyReader, IkHierarchy, MAX_DEPTH};
 use crate::problem::{IkProblem, ProblemChanges};
+use crate::solvers::distance_to_ray;
 
 /// The chains some other chain moves, found again when the chains' joints
 /// or the hierarchy change.
@@ -269,9 +270,8 @@ fn measure_aim(
     let pose = reader.world_pose(end)?;
     let origin = pose.translation() + pose.rotation * aim.axis.offset;
     let ray = (pose.rotation * aim.axis.forward).try_normalize()?;
-    let offset = target - origin;
-    let miss = (offset - ray * offset.dot(ray).max(0.0)).length();
-    miss.is_finite().then_some((miss, offset.length()))
+    let miss = distance_to_ray(target, origin, ray);
+    miss.is_finite().then_some((miss, target.distance(origin)))
 }
 
 /// The distance from the chain's end joint to its target, and the chain's

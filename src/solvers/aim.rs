@@ -760,8 +760,10 @@ fn roll_toward(joints: &mut [JointPose], line: Vec3, up: Vec3, world_up: Vec3) {
     rotate_joint(joints, index, roll);
 }
 
-/// Distance from `point` to the ray from `origin` along `ray` (unit).
-fn distance_to_ray(point: Vec3, origin: Vec3, ray: Vec3) -> f32 {
+/// Distance from `point` to the ray from `origin` along `ray` (unit); a
+/// miss a thousandth of [`LENGTH_EPSILON`] or less reads 0 (what the
+/// solve and the measures after it report).
+pub(crate) fn distance_to_ray(point: Vec3, origin: Vec3, ray: Vec3) -> f32 {
     let offset = point - origin;
     let along = offset.dot(ray).max(0.0);
     let miss = (offset - ray * along).length();

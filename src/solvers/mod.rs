@@ -22,6 +22,7 @@ mod pose;
 mod two_bone;
 mod two_bone_many;
 
+pub(crate) use aim::distance_to_ray;
 pub use aim::{AimAxis, AimClamp, AimReport, AimSettings, HOLD_BAND, default_aim_share, solve_aim};
 pub use aim_many::{AimJoint, solve_aim_many};
 pub use bend_ratio::{BendRatioReport, solve_keeping_bend_ratio};
