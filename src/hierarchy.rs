@@ -268,7 +268,13 @@ impl HierarchyReader<'_, '_> {
     /// [`parent_world_pose`](Self::parent_world_pose), and whether every
     /// scale above `entity` is uniform (see [`uniform_scale`]).
     pub(crate) fn parent_world_pose_and_scale(&self, entity: Entity) -> Option<(WorldPose, bool)> {
-        match self.parent(entity) {
+        self.frame_pose_and_scale(self.parent(entity))
+    }
+
+    /// [`parent_world_pose_and_scale`](Self::parent_world_pose_and_scale)
+    /// of an entity whose parent, `parent`, is known.
+    pub(crate) fn frame_pose_and_scale(&self, parent: Option<Entity>) -> Option<(WorldPose, bool)> {
+        match parent {
             Some(parent) => self.walk_up(parent, |_, transform| *transform),
             None => Some((WorldPose::IDENTITY, true)),
         }

@@ -320,12 +320,25 @@ impl PoseLedger {
         writes: &mut Vec<BoneWrite>,
         mut pose_of: impl FnMut(usize, &BoneEntry) -> LocalPose,
     ) -> Result<(), IkProblem> {
+        self.queue_where(writes, |index, entry| Some(pose_of(index, entry)))
+    }
+
+    /// [`queue_with`](Self::queue_with), where `pose_of` gives `None` for a
+    /// bone to leave as it was found (nothing queued for it).
+    #[inline]
+    pub fn queue_where(
+        &mut self,
+        writes: &mut Vec<BoneWrite>,
+        mut pose_of: impl FnMut(usize, &BoneEntry) -> Option<LocalPose>,
+    ) -> Result<(), IkProblem> {
         let queued = writes.len();
         if !self.claimed {
             writes.extend(self.entities().map(BoneWrite::Claim));
         }
         for (index, entry) in self.entries.iter().enumerate() {
-            let pose = pose_of(index, entry);
+            let Some(pose) = pose_of(index, entry) else {
+                continue;
+            };
             if !entry.is_finite(&pose) {
                 writes.truncate(queued);
                 return Err(IkProblem::NonFiniteResult);

@@ -15,8 +15,8 @@ use super::aim_ik::AimIk;
 use super::ik_chain_state::{AimMemory, IkChainState};
 use super::moved::ChainOverlaps;
 use super::systems::{
-    ChainComponent, ChainItem, ChainScratch, SetUpScratch, TaskScratch, begin_set_up, conclude,
-    solve_chains_in_batches, write_blended,
+    ChainComponent, ChainItem, ChainScratch, EndJoint, SetUpScratch, TaskScratch, begin_set_up,
+    conclude, solve_chains_in_batches, write_blended,
 };
 use crate::hierarchy::{HierarchyReader, MAX_DEPTH};
 use crate::pose_ledger::{BoneWrite, PoseWriter, blend_rotation};
@@ -298,7 +298,14 @@ fn finish_aim(
         written_miss(animated, chain.frame.poses(), ik, target, weight)
     };
     chain.state.set_result(miss, 0);
-    write_blended(chain.state, chain.frame.poses(), weight, None, None, writes)?;
+    write_blended(
+        chain.state,
+        chain.frame.poses(),
+        weight,
+        (EndJoint::Turned, None),
+        None,
+        writes,
+    )?;
     Ok(report.unreachable.then_some(IkProblem::AimTargetTooClose))
 }
 

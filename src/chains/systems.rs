@@ -429,7 +429,7 @@ fn apply_ccd_solution(
         chain.state,
         poses,
         chain.ik.weight,
-        end_rotation,
+        (EndJoint::Carried, end_rotation),
         chain.frame.follower.as_ref(),
         writes,
     )?;
@@ -589,6 +589,10 @@ fn apply_two_bone_solution(
         Some(IkProblem::ZeroLengthBone)
     } else if report.target_at_root {
         Some(IkProblem::TargetAtRoot)
+    } else if chain.frame.scaled.is_none() && !report.out_of_reach {
+        // The solve found the target within reach (a looser test than
+        // `out_of_reach`'s, on the same lengths): no need to measure again.
+        None
     } else {
         out_of_reach(
             chain.state.ledger.entries()[0].entity,
@@ -601,7 +605,7 @@ fn apply_two_bone_solution(
         chain.state,
         &joints,
         chain.ik.weight,
-        end_rotation,
+        (EndJoint::Carried, end_rotation),
         chain.frame.follower.as_ref(),
         writes,
     )?;
@@ -764,6 +768,8 @@ fn begin_chain<C, S>(
         }
     }
     entities.reverse();
+    // The root's parent, whose world pose the forward kinematics start from.
+    let above_root = hierarchy.parent(joint);
 
     let state = &mut *chain.state;
     if !state.ledger.holds(entities) {
@@ -810,7 +816,7 @@ fn begin_chain<C, S>(
     // parent and forward kinematics down the chain give every world pose.
     let root = entities[0];
     let (mut parent, uniform_above) = hierarchy
-        .parent_world_pose_and_scale(root)
+        .frame_pose_and_scale(above_root)
         .ok_or(IkProblem::BadAncestor(root))?;
     let frame = &mut *chain.frame;
     let start = parent;
@@ -921,6 +927,18 @@ fn resolve_target(
     hierarchy: &HierarchyReader,
 ) -> Result<(Vec3, Option<Quat>), IkProblem> {
     let (position, rotation) = match target {
+        IkTarget::Entity(entity) if hierarchy.parent(entity).is_none() => {
+            // A root entity (the usual target): its transform is its world
+            // pose, as the walk below would find it, without the walk.
+            let transform = hierarchy
+                .transforms
+                .get(entity)
+                .map_err(|_| IkProblem::TargetMissing(entity))?;
+            if joints.entities().any(|joint| joint == entity) {
+                return Err(IkProblem::TargetInChain(entity));
+            }
+            (transform.translation, Some(transform.rotation))
+        }
         IkTarget::Entity(entity) => {
             let in_chain = Cell::new(false);
             let pose = hierarchy
@@ -945,14 +963,28 @@ fn resolve_target(
     }
 }
 
+/// How a chain's solve moves its end joint.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub(super) enum EndJoint {
+    /// Carried by its parent (two-bone, CCD: the solve turns the joints
+    /// above it): its local rotation is the one it was found with, and it
+    /// is written only to take the target's rotation. Writing it anyway
+    /// would write that rotation back with the rounding of the world
+    /// rotations it was measured through.
+    Carried,
+    /// Turned by the solve (an aimed bone): written.
+    Turned,
+}
+
 /// Step 4: blends each joint's solved local rotation (from `poses`, the
 /// solved world poses) with its pre-IK one and queues it, when every one
-/// of them is finite.
+/// of them is finite (a [carried](EndJoint::Carried) end joint only when
+/// it takes `end_rotation`).
 pub(super) fn write_blended(
     state: &mut IkChainState,
     poses: &[JointPose],
     weight: f32,
-    end_rotation: Option<Quat>,
+    (end, end_rotation): (EndJoint, Option<Quat>),
     follower: Option<&FollowerFrame>,
     writes: &mut Vec<BoneWrite>,
 ) -> Result<(), IkProblem> {
@@ -972,9 +1004,13 @@ pub(super) fn write_blended(
         return Err(IkProblem::NonFiniteResult);
     }
     let last = state.ledger.len() - 1;
-    state.ledger.queue_with(writes, |index, entry| {
+    let skip_end = end == EndJoint::Carried && end_rotation.is_none();
+    state.ledger.queue_where(writes, |index, entry| {
+        if skip_end && index == last {
+            return None;
+        }
         let base = entry.base_rotation();
-        LocalPose::rotation(if weight == 0.0 {
+        Some(LocalPose::rotation(if weight == 0.0 {
             base
         } else {
             let pose = &poses[index];
@@ -985,7 +1021,7 @@ pub(super) fn write_blended(
                 _ => pose.local_rotation(),
             };
             blend_rotation(base, solved, weight)
-        })
+        }))
     })?;
     if let Some(pose) = followed {
         state.follower.queue_with(writes, |_, _| pose)?;
