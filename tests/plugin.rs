@@ -362,6 +362,52 @@ fn end_joint_matches_the_target_rotation() {
     }
 }
 
+/// A chain's solve carries its end joint with the joint above it: unless
+/// it takes the target's rotation, the end keeps its local rotation
+/// exactly (the write of a rotation measured back through the world
+/// rotations would leave rounding noise in it every frame).
+#[test]
+fn end_joint_keeps_its_local_rotation_to_the_bit() {
+    for ccd in [false, true] {
+        let mut app = headless_app();
+        let parent = app
+            .world_mut()
+            .spawn(Transform::from_rotation(Quat::from_rotation_z(0.7)))
+            .id();
+        let bones = spawn_bones(
+            app.world_mut(),
+            Some(parent),
+            &[Vec3::ZERO, Vec3::X * 0.5, Vec3::X * 0.4, Vec3::X * 0.3],
+        );
+        let end_rotation = Quat::from_euler(EulerRot::XYZ, 0.3, -0.8, 1.9);
+        app.world_mut()
+            .get_mut::<Transform>(bones[3])
+            .unwrap()
+            .rotation = end_rotation;
+        let target = app
+            .world_mut()
+            .spawn(Transform::from_xyz(0.3, 0.7, 0.3))
+            .id();
+        insert_chain(&mut app, bones[3], ccd, target, ChainOptions::default());
+        for frame in 0..5 {
+            app.world_mut()
+                .get_mut::<Transform>(target)
+                .unwrap()
+                .translation
+                .z = 0.3 - 0.05 * frame as f32;
+            app.update();
+            let end = app.world().get::<Transform>(bones[3]).unwrap().rotation;
+            assert_eq!(
+                end.to_array().map(f32::to_bits),
+                end_rotation.to_array().map(f32::to_bits),
+                "ccd={ccd}, frame {frame}"
+            );
+        }
+        let reached = global_translation(&app, bones[3]).distance(Vec3::new(0.3, 0.7, 0.1));
+        assert!(reached < 1e-3, "ccd={ccd}: end {reached} from the target");
+    }
+}
+
 /// `IkPole::Local` is in the frame of the chain root's parent: a
 /// character turned round bends its knee its own way; a world
 /// `IkPole::Direction` keeps the old one.
