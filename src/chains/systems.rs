@@ -323,7 +323,8 @@ fn solve_ccd_batch(
             pending.slot = solving.len();
             let joints = chain.state.ledger.len() - 1;
             let constraints = &chain.state.constraints[..joints];
-            solving.push(CcdChain::new(
+            // The set-up's forward kinematics built the poses.
+            solving.push(CcdChain::from_forward_kinematics(
                 poses,
                 constraints,
                 pending.target,

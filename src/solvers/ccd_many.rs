@@ -38,6 +38,9 @@ pub struct CcdChain<'a> {
     pub settings: CcdSettings,
     /// Written by the solve.
     pub report: CcdReport,
+    /// The joints are known to be finite and each the direct child of the
+    /// one before (see [`from_forward_kinematics`](Self::from_forward_kinematics)).
+    parent_path: bool,
 }
 
 impl<'a> CcdChain<'a> {
@@ -54,6 +57,23 @@ impl<'a> CcdChain<'a> {
             target,
             settings,
             report: CcdReport::default(),
+            parent_path: false,
+        }
+    }
+
+    /// [`new`](Self::new), for joints that forward kinematics just built
+    /// from finite local transforms, root first: each finite, each joint's
+    /// parent rotation the world rotation of the one before, to the bit.
+    /// The lanes take such a chain without checking that again.
+    pub(crate) fn from_forward_kinematics(
+        joints: &'a mut [JointPose],
+        constraints: &'a [JointConstraint],
+        target: Vec3,
+        settings: CcdSettings,
+    ) -> Self {
+        Self {
+            parent_path: true,
+            ..Self::new(joints, constraints, target, settings)
         }
     }
 
@@ -69,8 +89,9 @@ impl<'a> CcdChain<'a> {
                 .all(|c| c.limit == JointLimit::Free && c.rest.is_finite())
             && self.target.is_finite()
             && self.settings.tolerance.is_finite()
-            && self.joints.iter().all(JointPose::is_finite)
-            && self.joints.windows(2).all(is_direct_child)
+            && (self.parent_path
+                || (self.joints.iter().all(JointPose::is_finite)
+                    && self.joints.windows(2).all(is_direct_child)))
             // Small chains are solved at unit size by the scalar solve.
             && self.joints[0].position.distance_squared(self.joints[1].position)
                 >= SMALL_BONE * SMALL_BONE
