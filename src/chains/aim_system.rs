@@ -302,7 +302,8 @@ fn finish_aim(
         chain.state,
         chain.frame.poses(),
         weight,
-        (EndJoint::Turned, None),
+        EndJoint::Turned,
+        None,
         None,
         writes,
     )?;

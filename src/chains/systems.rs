@@ -8,7 +8,9 @@
 //!    feature earlier in the frame made of it;
 //! 3. rebuild world poses from that pose (`GlobalTransform` is stale here);
 //! 4. solve, blend with the pre-IK pose by `weight`, and queue the local
-//!    rotations, but only finite ones.
+//!    rotations, but only finite ones (a two-bone or CCD chain's end
+//!    joint's only when it takes the target's rotation: the solve carries
+//!    it with its parent).
 //!
 //! Steps 2 and 4 are the pose ledger's, shared with foot planting and
 //! retargeting.
@@ -430,7 +432,8 @@ fn apply_ccd_solution(
         chain.state,
         poses,
         chain.ik.weight,
-        (EndJoint::Carried, end_rotation),
+        EndJoint::Carried,
+        end_rotation,
         chain.frame.follower.as_ref(),
         writes,
     )?;
@@ -591,8 +594,8 @@ fn apply_two_bone_solution(
     } else if report.target_at_root {
         Some(IkProblem::TargetAtRoot)
     } else if chain.frame.scaled.is_none() && !report.out_of_reach {
-        // The solve found the target within reach (a looser test than
-        // `out_of_reach`'s, on the same lengths): no need to measure again.
+        // The solve found the target within reach, so `out_of_reach`'s
+        // test (beyond the reach by 1e-4 of it) cannot hold: not measured.
         None
     } else {
         out_of_reach(
@@ -606,7 +609,8 @@ fn apply_two_bone_solution(
         chain.state,
         &joints,
         chain.ik.weight,
-        (EndJoint::Carried, end_rotation),
+        EndJoint::Carried,
+        end_rotation,
         chain.frame.follower.as_ref(),
         writes,
     )?;
@@ -985,7 +989,8 @@ pub(super) fn write_blended(
     state: &mut IkChainState,
     poses: &[JointPose],
     weight: f32,
-    (end, end_rotation): (EndJoint, Option<Quat>),
+    end: EndJoint,
+    end_rotation: Option<Quat>,
     follower: Option<&FollowerFrame>,
     writes: &mut Vec<BoneWrite>,
 ) -> Result<(), IkProblem> {
