@@ -322,20 +322,24 @@ fn same_frame_target_under_a_moving_parent_and_a_scaled_rotated_rig() {
     }
 }
 
+/// Four bones along +X (0.5, 0.4, 0.3 m apart) under a parent posed
+/// `parent`; returns the bones, root first.
+fn arm_under(app: &mut App, parent: Transform) -> Vec<Entity> {
+    let parent = app.world_mut().spawn(parent).id();
+    spawn_bones(
+        app.world_mut(),
+        Some(parent),
+        &[Vec3::ZERO, Vec3::X * 0.5, Vec3::X * 0.4, Vec3::X * 0.3],
+    )
+}
+
 #[test]
 fn end_joint_matches_the_target_rotation() {
     for ccd in [false, true] {
         let mut app = headless_app();
-        let parent = app
-            .world_mut()
-            .spawn(
-                Transform::from_rotation(Quat::from_rotation_z(0.7)).with_scale(Vec3::splat(2.0)),
-            )
-            .id();
-        let bones = spawn_bones(
-            app.world_mut(),
-            Some(parent),
-            &[Vec3::ZERO, Vec3::X * 0.5, Vec3::X * 0.4, Vec3::X * 0.3],
+        let bones = arm_under(
+            &mut app,
+            Transform::from_rotation(Quat::from_rotation_z(0.7)).with_scale(Vec3::splat(2.0)),
         );
         let goal = Quat::from_euler(EulerRot::XYZ, 0.4, -1.1, 2.0);
         let target = app
@@ -370,14 +374,9 @@ fn end_joint_matches_the_target_rotation() {
 fn end_joint_keeps_its_local_rotation_to_the_bit() {
     for ccd in [false, true] {
         let mut app = headless_app();
-        let parent = app
-            .world_mut()
-            .spawn(Transform::from_rotation(Quat::from_rotation_z(0.7)))
-            .id();
-        let bones = spawn_bones(
-            app.world_mut(),
-            Some(parent),
-            &[Vec3::ZERO, Vec3::X * 0.5, Vec3::X * 0.4, Vec3::X * 0.3],
+        let bones = arm_under(
+            &mut app,
+            Transform::from_rotation(Quat::from_rotation_z(0.7)),
         );
         let end_rotation = Quat::from_euler(EulerRot::XYZ, 0.3, -0.8, 1.9);
         app.world_mut()
