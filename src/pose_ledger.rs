@@ -99,7 +99,9 @@ impl LocalPose {
 
 /// On a bone IK has written: the bone's local rotation and translation
 /// before IK (the animated pose, or the pose it was given), and what IK
-/// left in it last. Added by the IK plugins to the bones they write, and
+/// left in it last. Added by the IK plugins to the bones of their chains
+/// and rigs when they first write them (a two-bone or CCD chain's end
+/// joint too, which is written only to take the target's rotation), and
 /// kept after (a bone nothing writes is merely left as it is); read it to
 /// know a bone's pose before IK after the IK systems ran.
 #[derive(Component, Clone, Copy, Debug, Reflect)]
