@@ -81,6 +81,18 @@ impl WorldPose {
             )
         })
     }
+
+    /// [`joint`](Self::joint) for a chain's last joint, whose own world
+    /// affine nothing below it needs: its position (the same bits as the
+    /// affine product's translation) and rotation only. `None` when they,
+    /// or its scale, are not finite.
+    #[inline]
+    pub(crate) fn end_joint(&self, local: &Transform) -> Option<JointPose> {
+        let position = self.affine.transform_point3(local.translation);
+        let rotation = (self.rotation * local.rotation).normalize();
+        (position.is_finite() && rotation.is_finite() && local.scale.is_finite())
+            .then(|| JointPose::new(position, rotation, self.rotation))
+    }
 }
 
 /// The local pose of a bone outside a chain that a joint of the chain

@@ -832,6 +832,8 @@ fn begin_chain<C, S>(
     let mut pre_ik = (warm && follower).then_some(start);
     frame.pre_ik_end = None;
     frame.poses.clear();
+    // The end joint's world affine is not needed: nothing below it is FK'd.
+    let last = state.ledger.len().saturating_sub(1);
     for (index, entry) in state.ledger.entries_mut().iter_mut().enumerate() {
         let transform = hierarchy
             .transforms
@@ -849,7 +851,15 @@ fn begin_chain<C, S>(
         if warm {
             local.rotation = (local.rotation * state.warm[index]).normalize();
         }
-        let (world, pose) = parent.joint(&local).ok_or_else(|| {
+        let pose = if index == last {
+            parent.end_joint(&local)
+        } else {
+            parent.joint(&local).map(|(world, pose)| {
+                parent = world;
+                pose
+            })
+        };
+        let pose = pose.ok_or_else(|| {
             // The root's own transform is fine: the NaN is above it.
             if index == 0 && transform.is_finite() {
                 IkProblem::BadAncestor(root)
@@ -858,7 +868,6 @@ fn begin_chain<C, S>(
             }
         })?;
         frame.poses.push(pose);
-        parent = world;
         if scaled.is_none() && !uniform_scale(transform.scale) {
             scaled = Some(entry.entity);
         }
