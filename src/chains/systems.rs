@@ -326,12 +326,10 @@ fn solve_ccd_batch(
             let joints = chain.state.ledger.len() - 1;
             let constraints = &chain.state.constraints[..joints];
             // The set-up's forward kinematics built the poses.
-            solving.push(CcdChain::from_forward_kinematics(
-                poses,
-                constraints,
-                pending.target,
-                pending.settings,
-            ));
+            solving.push(
+                CcdChain::new(poses, constraints, pending.target, pending.settings)
+                    .built_by_forward_kinematics(),
+            );
         }
     }
     solve_ccd_many(&mut solving, &mut batch.solver);
@@ -941,32 +939,32 @@ fn resolve_target(
     hierarchy: &HierarchyReader,
 ) -> Result<(Vec3, Option<Quat>), IkProblem> {
     let (position, rotation) = match target {
-        IkTarget::Entity(entity) if hierarchy.parent(entity).is_none() => {
-            // A root entity (the usual target): its transform is its world
-            // pose, as the walk below would find it, without the walk.
-            let transform = hierarchy
-                .transforms
-                .get(entity)
-                .map_err(|_| IkProblem::TargetMissing(entity))?;
-            if joints.entities().any(|joint| joint == entity) {
-                return Err(IkProblem::TargetInChain(entity));
-            }
-            (transform.translation, Some(transform.rotation))
-        }
         IkTarget::Entity(entity) => {
-            let in_chain = Cell::new(false);
-            let pose = hierarchy
-                .world_pose_with(entity, |ancestor, transform| {
-                    if joints.entities().any(|joint| joint == ancestor) {
-                        in_chain.set(true);
-                    }
-                    *transform
-                })
-                .ok_or(IkProblem::TargetMissing(entity))?;
-            if in_chain.get() {
+            let is_joint = |ancestor: Entity| joints.entities().any(|joint| joint == ancestor);
+            let (position, rotation, in_chain) = if hierarchy.parent(entity).is_none() {
+                // A root entity (the usual target): its transform is its
+                // world pose, as the walk below would find it, without it.
+                let transform = hierarchy
+                    .transforms
+                    .get(entity)
+                    .map_err(|_| IkProblem::TargetMissing(entity))?;
+                (transform.translation, transform.rotation, is_joint(entity))
+            } else {
+                let in_chain = Cell::new(false);
+                let pose = hierarchy
+                    .world_pose_with(entity, |ancestor, transform| {
+                        if is_joint(ancestor) {
+                            in_chain.set(true);
+                        }
+                        *transform
+                    })
+                    .ok_or(IkProblem::TargetMissing(entity))?;
+                (pose.translation(), pose.rotation, in_chain.get())
+            };
+            if in_chain {
                 return Err(IkProblem::TargetInChain(entity));
             }
-            (pose.translation(), Some(pose.rotation))
+            (position, Some(rotation))
         }
         IkTarget::Position(position) => (position, None),
     };

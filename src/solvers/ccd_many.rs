@@ -39,7 +39,7 @@ pub struct CcdChain<'a> {
     /// Written by the solve.
     pub report: CcdReport,
     /// The joints are known to be finite and each the direct child of the
-    /// one before (see [`from_forward_kinematics`](Self::from_forward_kinematics)).
+    /// one before (see [`built_by_forward_kinematics`](Self::built_by_forward_kinematics)).
     parent_path: bool,
 }
 
@@ -61,19 +61,14 @@ impl<'a> CcdChain<'a> {
         }
     }
 
-    /// [`new`](Self::new), for joints that forward kinematics just built
-    /// from finite local transforms, root first: each finite, each joint's
+    /// The chain, its joints known to come from forward kinematics of
+    /// finite local transforms, root first: each finite, each joint's
     /// parent rotation the world rotation of the one before, to the bit.
     /// The lanes take such a chain without checking that again.
-    pub(crate) fn from_forward_kinematics(
-        joints: &'a mut [JointPose],
-        constraints: &'a [JointConstraint],
-        target: Vec3,
-        settings: CcdSettings,
-    ) -> Self {
+    pub(crate) fn built_by_forward_kinematics(self) -> Self {
         Self {
             parent_path: true,
-            ..Self::new(joints, constraints, target, settings)
+            ..self
         }
     }
 
