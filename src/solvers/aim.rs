@@ -29,6 +29,7 @@ use super::look::{
     least_across_squared, look, move_aim,
 };
 use super::pose::{JointPose, rotate_joint};
+use super::quarter_turn::{half_turn_sin_cos, quarter_atan2, quarter_sin_cos};
 use super::{
     LENGTH_EPSILON, direction, renormalize, shortest_arc, shortest_arc_between, turn_about,
 };
@@ -449,7 +450,7 @@ pub(crate) fn joint_aim_constants(
     let (least_cos, cone_sin) = if clamp.cone >= PI {
         (-2.0, 0.0)
     } else {
-        let (sin, cos) = clamp.cone.sin_cos();
+        let (sin, cos) = half_turn_sin_cos(clamp.cone);
         (cos, sin)
     };
     // The cosine and sine of the most a step may turn (see
@@ -457,7 +458,7 @@ pub(crate) fn joint_aim_constants(
     let (least_step_cos, step_sin) = if settings.max_step.is_nan() || settings.max_step >= PI {
         (-2.0, 0.0)
     } else {
-        let (sin, cos) = settings.max_step.max(0.0).sin_cos();
+        let (sin, cos) = half_turn_sin_cos(settings.max_step.max(0.0));
         (cos, sin)
     };
     Some(JointAimConstants {
@@ -641,28 +642,46 @@ impl AimChain<'_> {
         if turn.w < 0.0 {
             turn = -turn;
         }
-        let (axis, angle) = turn.to_axis_angle();
-        if angle == 0.0 {
+        // The turn's axis and half angle (0 to pi/2, the short way round).
+        let vector = Vec3::new(turn.x, turn.y, turn.z);
+        let sin = vector.length();
+        if !(sin >= 1e-8) {
             return;
         }
+        let axis = vector / sin;
+        let half_angle = quarter_atan2(sin, turn.w);
         let total: f32 = (0..count).map(|index| self.share(index, count)).sum();
+        // One pass down the chain: all the parts turn about the one axis,
+        // so a joint ends up turned by its part and those above it (its
+        // bone to the next joint with it), and its parent frame by those
+        // above it; the end joint is carried by them all.
         let mut taken = 0.0;
         let mut spent = 0.0;
-        for index in 0..count - 1 {
-            spent += self.share(index, count);
-            let part = if total > 0.0 {
-                (spent / total).min(1.0)
-            } else {
-                1.0
-            };
-            if part > taken {
-                rotate_joint(
-                    joints,
-                    index,
-                    Quat::from_axis_angle(axis, angle * (part - taken)),
-                );
-                taken = part;
+        let mut turned = Quat::IDENTITY;
+        let (mut above_before, mut above_after) = (joints[0].position, joints[0].position);
+        for (index, joint) in joints.iter_mut().enumerate() {
+            let before = joint.position;
+            if taken > 0.0 {
+                joint.position = above_after + turned * (before - above_before);
+                joint.parent_rotation = (turned * joint.parent_rotation).normalize();
             }
+            if index + 1 < count {
+                spent += self.share(index, count);
+                let part = if total > 0.0 {
+                    (spent / total).min(1.0)
+                } else {
+                    1.0
+                };
+                if part > taken {
+                    let (sin, cos) = quarter_sin_cos(half_angle * part);
+                    turned = Quat::from_vec4((axis * sin).extend(cos));
+                    taken = part;
+                }
+            }
+            if taken > 0.0 {
+                joint.rotation = (turned * joint.rotation).normalize();
+            }
+            (above_before, above_after) = (before, joint.position);
         }
     }
 }
@@ -672,11 +691,12 @@ impl AimChain<'_> {
 fn clamp_direction(aim: Vec3, (forward, up, right): (Vec3, Vec3, Vec3), clamp: &AimClamp) -> Vec3 {
     let mut aim = aim;
     if clamp.cone < PI {
-        let cos = aim.dot(forward);
-        if cos < clamp.cone.cos() {
-            // The turn's axis; straight behind, any is as good: yaw.
+        let (cone_sin, cone_cos) = half_turn_sin_cos(clamp.cone);
+        if aim.dot(forward) < cone_cos {
+            // The turn's axis (across `forward`); straight behind, any is
+            // as good: yaw.
             let axis = direction(forward.cross(aim)).unwrap_or(up);
-            aim = Quat::from_axis_angle(axis, clamp.cone) * forward;
+            aim = forward * cone_cos + axis.cross(forward) * cone_sin;
         }
     }
     if clamp.yaw < PI || clamp.pitch < FRAC_PI_2 {
@@ -705,7 +725,10 @@ fn limit_step(aim: Vec3, from: Vec3, max_step: f32, up: Vec3) -> Vec3 {
         return aim;
     }
     let axis = direction(from.cross(aim)).unwrap_or(up);
-    (Quat::from_axis_angle(axis, max_step.max(0.0)) * from).normalize()
+    // `from` turned about `axis` by the step (Rodrigues' formula; `axis`
+    // is across `from` but where it is the fallback `up`).
+    let (sin, cos) = half_turn_sin_cos(max_step.max(0.0));
+    (from * cos + axis.cross(from) * sin + axis * (axis.dot(from) * (1.0 - cos))).normalize()
 }
 
 /// The turn that points `ray` along `toward` (both unit) turret fashion:

@@ -19,6 +19,7 @@ mod joint_limit;
 mod lanes;
 mod look;
 mod pose;
+mod quarter_turn;
 mod two_bone;
 mod two_bone_many;
 
