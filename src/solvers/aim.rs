@@ -25,8 +25,8 @@ use bevy::reflect::Reflect;
 use core::f32::consts::{FRAC_PI_2, PI};
 
 use super::look::{
-    JointAimConstants, JointAimInput, LookInput, PosedAim, Q4, aim_joint, joint_aim_input,
-    least_across_squared, look, move_aim,
+    JointAimConstants, JointAimInput, LookInput, PosedAim, Q4, aim_joint, frame_onto_frame,
+    joint_aim_input, least_across_squared, look, move_aim,
 };
 use super::pose::{JointPose, rotate_joint};
 use super::quarter_turn::{half_turn_sin_cos, quarter_atan2, quarter_sin_cos};
@@ -367,9 +367,11 @@ pub(crate) fn solve_aim_general(
         report.unreachable = false;
         joints.copy_from_slice(saved);
         let toward = animated * limited;
-        chain.turn(joints, Goal::Direction(toward));
+        let turned = chain.turn(joints, Goal::Direction(toward));
         // About the aimed direction itself: the forward axis stays on it.
-        if let Some(world_up) = world_up {
+        if !turned.rolled
+            && let Some(world_up) = world_up
+        {
             roll_toward(joints, toward, up, world_up);
         }
     }
@@ -560,12 +562,32 @@ impl AimChain<'_> {
         regular.then(|| rotation.into())
     }
 
+    /// The end joint's rotation that lays its forward axis along `toward`
+    /// (unit) with its up axis toward the world's up (or its own, turned
+    /// no more than the direction needs), where that is well defined: the
+    /// turret turn and the roll it replaces end in that frame exactly.
+    fn face(&self, end: &JointPose, toward: Vec3) -> Option<Quat> {
+        let roll_up = match self.world_up {
+            Some(world_up) => world_up,
+            None => end.rotation * self.up,
+        };
+        let (rotation, regular) = frame_onto_frame(
+            self.forward.into(),
+            self.up.into(),
+            toward.into(),
+            roll_up.into(),
+            least_across_squared(self.world_up.is_some()),
+        );
+        regular.then(|| rotation.into())
+    }
+
     /// Turns `joints` toward `goal`: the joints above the end each take
     /// their share of one turret turn (see [`AimChain::share_turn`]); for a
     /// point, the end joint then takes the rest of the turn and the ray's
     /// offset exactly (one [`look`], or a turret turn and an offset
     /// correction where a look is not defined); for a direction, the rest
-    /// of the turn.
+    /// of the turn ([`AimChain::face`], or a turret turn where that is not
+    /// defined).
     fn turn(&self, joints: &mut [JointPose], goal: Goal) -> Turned {
         let (forward, up) = (self.forward, self.up);
         let end_index = joints.len() - 1;
@@ -573,10 +595,12 @@ impl AimChain<'_> {
             self.share_turn(joints, goal);
         }
         let end = joints[end_index];
-        if self.try_end_look
-            && let Goal::Point(point) = goal
-            && let Some(rotation) = self.look(&end, point)
-        {
+        let rotation = match goal {
+            Goal::Point(point) if self.try_end_look => self.look(&end, point),
+            Goal::Direction(toward) => self.face(&end, toward),
+            Goal::Point(_) => None,
+        };
+        if let Some(rotation) = rotation {
             joints[end_index].rotation = rotation;
             return Turned {
                 unreachable: false,
@@ -935,6 +959,48 @@ mod tests {
         let turned = (joints[0].rotation * Vec3::Z).angle_between(Vec3::Z);
         assert!(report.clamped);
         assert!((turned - cone).abs() < 1e-4, "turned {turned}");
+    }
+
+    /// A spine, chest and head clamped short of a target high to the side:
+    /// the head's forward axis on the cone's boundary toward the target,
+    /// its up axis level (in the plane of that direction and the world's
+    /// up) where the world's up is kept, and up all the same where the
+    /// turns leave the animated roll.
+    #[test]
+    fn a_clamped_chain_ends_on_the_cone_and_level() {
+        let cone = 40f32.to_radians();
+        let target = Vec3::new(3.0, 3.5, 1.0);
+        for world_up in [Some(Vec3::Y), None] {
+            let mut joints = [0.9f32, 1.2, 1.5]
+                .map(|y| JointPose::new(Vec3::Y * y, Quat::IDENTITY, Quat::IDENTITY));
+            let settings = AimSettings {
+                clamp: AimClamp::cone(cone),
+                up: world_up,
+                ..AimSettings::default()
+            };
+            let report = solve_aim(
+                &mut joints,
+                &AimAxis::default(),
+                target,
+                &[],
+                &settings,
+                None,
+            );
+            assert!(report.clamped);
+            let head = joints[2];
+            let forward = head.rotation * Vec3::Z;
+            let up = head.rotation * Vec3::Y;
+            assert!((forward.angle_between(Vec3::Z) - cone).abs() < 1e-4);
+            // Along the reported direction (the animated frame is the
+            // world's here), toward the target's side and height.
+            assert!(forward.abs_diff_eq(report.direction.unwrap(), 1e-5));
+            assert!(forward.x > 0.0 && forward.y > 0.0);
+            assert!(up.dot(Vec3::Y) > 0.0);
+            if world_up.is_some() {
+                let side = forward.cross(Vec3::Y).normalize();
+                assert!(up.dot(side).abs() < 1e-5, "up {up} not level");
+            }
+        }
     }
 
     #[test]

@@ -345,7 +345,7 @@ pub(crate) fn look<T: Real>(input: &LookInput<T>) -> (Q4<T>, T::Mask) {
 /// off `roll_up`'s axis by at least the angle whose squared sine is
 /// `least_across_squared`.
 #[inline(always)]
-fn frame_onto_frame<T: Real>(
+pub(crate) fn frame_onto_frame<T: Real>(
     local: V3<T>,
     up: V3<T>,
     world: V3<T>,
