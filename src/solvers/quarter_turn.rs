@@ -92,22 +92,21 @@ mod tests {
         assert_eq!(quarter_atan2(1.0, 0.0), FRAC_PI_2);
     }
 
+    /// `sin_cos` within `tolerance` of the exact sine and cosine on `[0, to]`.
+    fn assert_sin_cos_within(sin_cos: fn(f32) -> (f32, f32), to: f64, tolerance: f64) {
+        for angle in angles(to) {
+            let x = angle as f32;
+            let (sin, cos) = sin_cos(x);
+            let x = x as f64;
+            assert!((sin as f64 - x.sin()).abs() <= tolerance, "sin {x}");
+            assert!((cos as f64 - x.cos()).abs() <= tolerance, "cos {x}");
+        }
+    }
+
     #[test]
     fn sine_and_cosine_are_within_1e_7() {
-        for angle in angles(core::f64::consts::FRAC_PI_2) {
-            let x = angle as f32;
-            let (sin, cos) = quarter_sin_cos(x);
-            let x = x as f64;
-            assert!((sin as f64 - x.sin()).abs() <= 1e-7, "sin {x}");
-            assert!((cos as f64 - x.cos()).abs() <= 1e-7, "cos {x}");
-        }
-        for angle in angles(core::f64::consts::PI) {
-            let x = angle as f32;
-            let (sin, cos) = half_turn_sin_cos(x);
-            let x = x as f64;
-            assert!((sin as f64 - x.sin()).abs() <= 2.5e-7, "sin {x}");
-            assert!((cos as f64 - x.cos()).abs() <= 2.5e-7, "cos {x}");
-        }
+        assert_sin_cos_within(quarter_sin_cos, core::f64::consts::FRAC_PI_2, 1e-7);
+        assert_sin_cos_within(half_turn_sin_cos, core::f64::consts::PI, 2.5e-7);
         assert_eq!(quarter_sin_cos(0.0), (0.0, 1.0));
     }
 }
