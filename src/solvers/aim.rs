@@ -669,7 +669,7 @@ impl AimChain<'_> {
         // The turn's axis and half angle (0 to pi/2, the short way round).
         let vector = Vec3::new(turn.x, turn.y, turn.z);
         let sin = vector.length();
-        if !(sin >= 1e-8) {
+        if sin.is_nan() || sin < 1e-8 {
             return;
         }
         let axis = vector / sin;
