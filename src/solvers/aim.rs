@@ -31,7 +31,7 @@ use super::look::{
 use super::pose::{JointPose, rotate_joint};
 use super::quarter_turn::{half_turn_sin_cos, quarter_atan2, quarter_sin_cos};
 use super::{
-    LENGTH_EPSILON, direction, renormalize, shortest_arc, shortest_arc_between, turn_about,
+    LENGTH_EPSILON, direction, renormalize, shortest_arc, shortest_arc_between, turn_about, wide,
 };
 
 /// Which axis of a chain's end bone aims, and from where.
@@ -464,10 +464,10 @@ pub(crate) fn joint_aim_constants(
         (cos, sin)
     };
     Some(JointAimConstants {
-        forward: forward.into(),
-        up: up.into(),
-        offset: axis.offset.into(),
-        world_up: world_up.unwrap_or(Vec3::ZERO).into(),
+        forward: wide(forward),
+        up: wide(up),
+        offset: wide(axis.offset),
+        world_up: wide(world_up.unwrap_or(Vec3::ZERO)),
         keeps_world_up: world_up.is_some(),
         least_across_squared: least_across_squared(world_up.is_some()),
         least_cos,
@@ -483,10 +483,10 @@ pub(crate) fn joint_aim_constants(
 #[inline(always)]
 pub(crate) fn posed_aim(joint: &JointPose, target: Vec3, previous: Option<Vec3>) -> PosedAim<f32> {
     PosedAim {
-        pivot: joint.position.into(),
+        pivot: wide(joint.position),
         animated: joint.rotation.into(),
-        target: target.into(),
-        previous: previous.unwrap_or(Vec3::NAN).into(),
+        target: wide(target),
+        previous: wide(previous.unwrap_or(Vec3::NAN)),
         parent_finite: joint.parent_rotation.is_finite(),
     }
 }
@@ -545,16 +545,16 @@ impl AimChain<'_> {
     /// is well defined.
     fn look(&self, end: &JointPose, point: Vec3) -> Option<Quat> {
         let input = LookInput::<f32> {
-            pivot: end.position.into(),
-            target: point.into(),
-            forward: self.forward.into(),
-            up: self.up.into(),
-            offset: self.axis.offset.into(),
+            pivot: wide(end.position),
+            target: wide(point),
+            forward: wide(self.forward),
+            up: wide(self.up),
+            offset: wide(self.axis.offset),
             // (As `joint_aim_input` has it, so that a single joint's look
             // here is the one `solve_aim` tried.)
             roll_up: match self.world_up {
-                Some(world_up) => world_up.into(),
-                None => Q4::from(end.rotation).rotate(self.up.into()),
+                Some(world_up) => wide(world_up),
+                None => Q4::from(end.rotation).rotate(wide(self.up)),
             },
             least_across_squared: least_across_squared(self.world_up.is_some()),
         };
@@ -572,10 +572,10 @@ impl AimChain<'_> {
             None => end.rotation * self.up,
         };
         let (rotation, regular) = frame_onto_frame(
-            self.forward.into(),
-            self.up.into(),
-            toward.into(),
-            roll_up.into(),
+            wide(self.forward),
+            wide(self.up),
+            wide(toward),
+            wide(roll_up),
             least_across_squared(self.world_up.is_some()),
         );
         regular.then(|| rotation.into())

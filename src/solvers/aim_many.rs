@@ -15,7 +15,7 @@
 //!
 //! [`solve_aim`]: super::solve_aim
 
-use bevy::math::{Quat, Vec3};
+use bevy::math::{Quat, Vec3, Vec3A};
 
 use super::aim::{AimAxis, AimConstants, AimReport, AimSettings, posed_aim, solve_aim_general};
 use super::lanes::{LANES, Lanes, Mask};
@@ -58,7 +58,7 @@ impl AimJoint {
 /// elsewhere), eight at a time in SIMD lanes.
 ///
 /// ```
-/// # use bevy::math::{Quat, Vec3};
+/// # use bevy::math::{Quat, Vec3, Vec3A};
 /// # use bevy_ik_rig::solvers::{AimAxis, AimJoint, AimSettings, JointPose, solve_aim_many};
 /// let head = JointPose::new(Vec3::Y * 1.6, Quat::IDENTITY, Quat::IDENTITY);
 /// let eye = AimAxis { offset: Vec3::new(0.0, 0.09, 0.1), ..AimAxis::default() };
@@ -211,7 +211,7 @@ fn lane_vec(v: &V3<Lanes>, lane: usize) -> Vec3 {
 }
 
 #[inline(always)]
-fn set_vec(v: &mut V3<Lanes>, lane: usize, one: V3<f32>) {
+fn set_vec(v: &mut V3<Lanes>, lane: usize, one: Vec3A) {
     v.x.0[lane] = one.x;
     v.y.0[lane] = one.y;
     v.z.0[lane] = one.z;

@@ -20,7 +20,7 @@
 //! reach the target) the look says so and the caller takes the general,
 //! step-by-step path.
 
-use bevy::math::{Quat, Vec3};
+use bevy::math::{Quat, Vec3A, Vec4};
 use core::ops::{Add, BitAnd, BitOr, Div, Mul, Not, Sub};
 
 use super::lanes::{Lanes, Mask};
@@ -46,10 +46,13 @@ pub(crate) trait Real:
     fn eq(self, other: Self) -> Self::Mask;
     /// `yes` where `mask` is set, `no` elsewhere.
     fn select(mask: Self::Mask, yes: Self, no: Self) -> Self;
+    /// A vector of these numbers ([`Vector`]).
+    type V: Vector<Self>;
 }
 
 impl Real for f32 {
     type Mask = bool;
+    type V = Vec3A;
     #[inline(always)]
     fn splat(value: f32) -> Self {
         value
@@ -86,6 +89,7 @@ impl Real for f32 {
 
 impl Real for Lanes {
     type Mask = Mask;
+    type V = V3<Lanes>;
     #[inline(always)]
     fn splat(value: f32) -> Self {
         Lanes::splat(value)
@@ -120,95 +124,150 @@ impl Real for Lanes {
     }
 }
 
-/// A vector of [`Real`]s.
-#[derive(Clone, Copy, Debug)]
-pub(crate) struct V3<T> {
-    pub x: T,
-    pub y: T,
-    pub z: T,
-}
+/// A vector of [`Real`]s: glam's `Vec3A` for one joint, [`V3`] of
+/// [`Lanes`] for eight. `Vec3A`'s SSE lanes are the same IEEE operations
+/// as `V3`'s components, its `dot` summed `(x x + y y) + z z` and its
+/// `cross` of the same products and differences, so the bits are the
+/// same; one joint's look takes half the instructions it did in scalar
+/// `f32` code, which LLVM packed into registers with shuffles
+/// (BENCHMARKS.md, twenty-sixth session).
+pub(crate) trait Vector<T: Real>: Copy + core::fmt::Debug {
+    fn new(x: T, y: T, z: T) -> Self;
+    fn x(self) -> T;
+    fn y(self) -> T;
+    fn z(self) -> T;
+    fn dot(self, other: Self) -> T;
+    fn cross(self, other: Self) -> Self;
+    fn scale(self, by: T) -> Self;
+    /// Each component divided by `by`.
+    fn divided(self, by: T) -> Self;
+    fn plus(self, other: Self) -> Self;
+    fn minus(self, other: Self) -> Self;
+    /// `yes` where `mask` is set, `no` elsewhere.
+    fn select(mask: T::Mask, yes: Self, no: Self) -> Self;
 
-impl<T: Real> V3<T> {
+    /// `self` over its length.
     #[inline(always)]
-    pub fn dot(self, other: Self) -> T {
-        self.x * other.x + self.y * other.y + self.z * other.z
+    fn normalized(self) -> Self {
+        self.scale(T::splat(1.0) / self.dot(self).sqrt())
     }
 
+    /// Where `self` and `other` are the same, component for component.
     #[inline(always)]
-    pub fn cross(self, other: Self) -> Self {
+    fn same(self, other: Self) -> T::Mask {
+        self.x().eq(other.x()) & self.y().eq(other.y()) & self.z().eq(other.z())
+    }
+}
+
+impl Vector<f32> for Vec3A {
+    #[inline(always)]
+    fn new(x: f32, y: f32, z: f32) -> Self {
+        // (Not `Vec3A::new`, which copies `z` into the unused lane.)
+        Vec3A::from_vec4(Vec4::new(x, y, z, 0.0))
+    }
+    #[inline(always)]
+    fn x(self) -> f32 {
+        self.x
+    }
+    #[inline(always)]
+    fn y(self) -> f32 {
+        self.y
+    }
+    #[inline(always)]
+    fn z(self) -> f32 {
+        self.z
+    }
+    #[inline(always)]
+    fn dot(self, other: Self) -> f32 {
+        Vec3A::dot(self, other)
+    }
+    #[inline(always)]
+    fn cross(self, other: Self) -> Self {
+        Vec3A::cross(self, other)
+    }
+    #[inline(always)]
+    fn scale(self, by: f32) -> Self {
+        self * by
+    }
+    #[inline(always)]
+    fn divided(self, by: f32) -> Self {
+        self / by
+    }
+    #[inline(always)]
+    fn plus(self, other: Self) -> Self {
+        self + other
+    }
+    #[inline(always)]
+    fn minus(self, other: Self) -> Self {
+        self - other
+    }
+    #[inline(always)]
+    fn select(mask: bool, yes: Self, no: Self) -> Self {
+        if mask { yes } else { no }
+    }
+}
+
+impl Vector<Lanes> for V3<Lanes> {
+    #[inline(always)]
+    fn new(x: Lanes, y: Lanes, z: Lanes) -> Self {
+        Self { x, y, z }
+    }
+    #[inline(always)]
+    fn x(self) -> Lanes {
+        self.x
+    }
+    #[inline(always)]
+    fn y(self) -> Lanes {
+        self.y
+    }
+    #[inline(always)]
+    fn z(self) -> Lanes {
+        self.z
+    }
+    #[inline(always)]
+    fn dot(self, other: Self) -> Lanes {
+        self.x * other.x + self.y * other.y + self.z * other.z
+    }
+    #[inline(always)]
+    fn cross(self, other: Self) -> Self {
         Self {
             x: self.y * other.z - self.z * other.y,
             y: self.z * other.x - self.x * other.z,
             z: self.x * other.y - self.y * other.x,
         }
     }
-
     #[inline(always)]
-    pub fn scale(self, by: T) -> Self {
-        Self {
-            x: self.x * by,
-            y: self.y * by,
-            z: self.z * by,
-        }
+    fn scale(self, by: Lanes) -> Self {
+        Self::new(self.x * by, self.y * by, self.z * by)
     }
-
     #[inline(always)]
-    pub fn plus(self, other: Self) -> Self {
-        Self {
-            x: self.x + other.x,
-            y: self.y + other.y,
-            z: self.z + other.z,
-        }
+    fn divided(self, by: Lanes) -> Self {
+        Self::new(self.x / by, self.y / by, self.z / by)
     }
-
     #[inline(always)]
-    pub fn minus(self, other: Self) -> Self {
-        Self {
-            x: self.x - other.x,
-            y: self.y - other.y,
-            z: self.z - other.z,
-        }
+    fn plus(self, other: Self) -> Self {
+        Self::new(self.x + other.x, self.y + other.y, self.z + other.z)
     }
-
-    /// `self` over its length.
     #[inline(always)]
-    pub fn normalized(self) -> Self {
-        self.scale(T::splat(1.0) / self.dot(self).sqrt())
+    fn minus(self, other: Self) -> Self {
+        Self::new(self.x - other.x, self.y - other.y, self.z - other.z)
     }
-
-    /// `yes` where `mask` is set, `no` elsewhere.
     #[inline(always)]
-    pub fn select(mask: T::Mask, yes: Self, no: Self) -> Self {
-        Self {
-            x: T::select(mask, yes.x, no.x),
-            y: T::select(mask, yes.y, no.y),
-            z: T::select(mask, yes.z, no.z),
-        }
-    }
-
-    /// Where `self` and `other` are the same, component for component.
-    #[inline(always)]
-    pub fn same(self, other: Self) -> T::Mask {
-        self.x.eq(other.x) & self.y.eq(other.y) & self.z.eq(other.z)
+    fn select(mask: Mask, yes: Self, no: Self) -> Self {
+        Self::new(
+            mask.select(yes.x, no.x),
+            mask.select(yes.y, no.y),
+            mask.select(yes.z, no.z),
+        )
     }
 }
 
-impl From<Vec3> for V3<f32> {
-    #[inline(always)]
-    fn from(v: Vec3) -> Self {
-        Self {
-            x: v.x,
-            y: v.y,
-            z: v.z,
-        }
-    }
-}
-
-impl From<V3<f32>> for Vec3 {
-    #[inline(always)]
-    fn from(v: V3<f32>) -> Self {
-        Vec3::new(v.x, v.y, v.z)
-    }
+/// Eight vectors, a [`Lanes`] per component.
+#[derive(Clone, Copy, Debug)]
+pub(crate) struct V3<T> {
+    pub x: T,
+    pub y: T,
+    pub z: T,
 }
 
 /// A rotation quaternion of [`Real`]s.
@@ -222,17 +281,13 @@ pub(crate) struct Q4<T> {
 
 impl<T: Real> Q4<T> {
     #[inline(always)]
-    fn vector(self) -> V3<T> {
-        V3 {
-            x: self.x,
-            y: self.y,
-            z: self.z,
-        }
+    fn vector(self) -> T::V {
+        T::V::new(self.x, self.y, self.z)
     }
 
     /// `v` rotated (a unit quaternion): `v + w t + q x t`, `t = 2 q x v`.
     #[inline(always)]
-    pub fn rotate(self, v: V3<T>) -> V3<T> {
+    pub fn rotate(self, v: T::V) -> T::V {
         let q = self.vector();
         let t = q.cross(v).scale(T::splat(2.0));
         v.plus(t.scale(self.w)).plus(q.cross(t))
@@ -240,7 +295,7 @@ impl<T: Real> Q4<T> {
 
     /// `v` rotated by the inverse (a unit quaternion).
     #[inline(always)]
-    pub fn rotate_back(self, v: V3<T>) -> V3<T> {
+    pub fn rotate_back(self, v: T::V) -> T::V {
         let zero = T::splat(0.0);
         Q4 {
             x: zero - self.x,
@@ -288,17 +343,17 @@ pub(crate) fn least_across_squared(world_up: bool) -> f32 {
 
 /// One look: the aiming joint, the bone's ray and the roll's reference.
 #[derive(Clone, Copy, Debug)]
-pub(crate) struct LookInput<T> {
+pub(crate) struct LookInput<T: Real> {
     /// The joint's world position.
-    pub pivot: V3<T>,
-    pub target: V3<T>,
+    pub pivot: T::V,
+    pub target: T::V,
     /// The ray in the bone's frame: its unit forward axis, the unit up
     /// axis perpendicular to it, and where it starts.
-    pub forward: V3<T>,
-    pub up: V3<T>,
-    pub offset: V3<T>,
+    pub forward: T::V,
+    pub up: T::V,
+    pub offset: T::V,
     /// The unit world direction the up axis is kept toward.
-    pub roll_up: V3<T>,
+    pub roll_up: T::V,
     /// [`least_across_squared`] for `roll_up`.
     pub least_across_squared: T,
 }
@@ -346,10 +401,10 @@ pub(crate) fn look<T: Real>(input: &LookInput<T>) -> (Q4<T>, T::Mask) {
 /// `least_across_squared`.
 #[inline(always)]
 pub(crate) fn frame_onto_frame<T: Real>(
-    local: V3<T>,
-    up: V3<T>,
-    world: V3<T>,
-    roll_up: V3<T>,
+    local: T::V,
+    up: T::V,
+    world: T::V,
+    roll_up: T::V,
     least_across_squared: T,
 ) -> (Q4<T>, T::Mask) {
     let one = T::splat(1.0);
@@ -367,9 +422,9 @@ pub(crate) fn frame_onto_frame<T: Real>(
     // (`m[row][column]`), then as a quaternion.
     let local_frame = [local, local_up, local_side];
     let m = [
-        matrix_row(local_frame, world.x, world_up.x, world_side.x),
-        matrix_row(local_frame, world.y, world_up.y, world_side.y),
-        matrix_row(local_frame, world.z, world_up.z, world_side.z),
+        matrix_row(local_frame, world.x(), world_up.x(), world_side.x()),
+        matrix_row(local_frame, world.y(), world_up.y(), world_side.y()),
+        matrix_row(local_frame, world.z(), world_up.z(), world_side.z()),
     ];
     (quat_from_matrix(m), regular)
 }
@@ -379,12 +434,11 @@ pub(crate) fn frame_onto_frame<T: Real>(
 /// (A function rather than a closure: it must be inlined into the AVX2
 /// build of the batched aim, where a call would run it without AVX2.)
 #[inline(always)]
-fn matrix_row<T: Real>([a, b, c]: [V3<T>; 3], wa: T, wb: T, wc: T) -> [T; 3] {
-    [
-        wa * a.x + wb * b.x + wc * c.x,
-        wa * a.y + wb * b.y + wc * c.y,
-        wa * a.z + wb * b.z + wc * c.z,
-    ]
+fn matrix_row<T: Real>([a, b, c]: [T::V; 3], wa: T, wb: T, wc: T) -> [T; 3] {
+    // `a.x wa + b.x wb + c.x wc` per column: the same products and sums,
+    // worked as vectors.
+    let row = a.scale(wa).plus(b.scale(wb)).plus(c.scale(wc));
+    [row.x(), row.y(), row.z()]
 }
 
 /// The unit quaternion of the rotation matrix `m` (rows), from its
@@ -449,7 +503,7 @@ fn pick_case<T: Real>([first, second, third]: [T::Mask; 3], values: [T; 4]) -> T
 /// the aim off the target: the look, and the checks that it is the whole
 /// answer.
 #[derive(Clone, Copy, Debug)]
-pub(crate) struct JointAimInput<T> {
+pub(crate) struct JointAimInput<T: Real> {
     pub look: LookInput<T>,
     /// The joint's animated world rotation (what the clamp and the speed
     /// limit are measured from).
@@ -461,7 +515,7 @@ pub(crate) struct JointAimInput<T> {
     /// The direction the speed limit measures from, in the animated frame
     /// (last frame's aim, or the forward axis), the cosine of the most the
     /// aim may move from it (-2 for no limit), and its sine (0 for none).
-    pub step_from: V3<T>,
+    pub step_from: T::V,
     pub least_step_cos: T,
     pub step_sin: T,
     /// Aims whose cosine to the forward axis is below this are held
@@ -475,12 +529,12 @@ pub(crate) struct JointAimInput<T> {
 pub(crate) struct JointAimConstants<T: Real> {
     /// The axis's unit forward and up (perpendicular to it), and its ray's
     /// start.
-    pub forward: V3<T>,
-    pub up: V3<T>,
-    pub offset: V3<T>,
+    pub forward: T::V,
+    pub up: T::V,
+    pub offset: T::V,
     /// The unit world up the roll is kept toward, where `keeps_world_up`
     /// (elsewhere the animated up axis is).
-    pub world_up: V3<T>,
+    pub world_up: T::V,
     pub keeps_world_up: T::Mask,
     /// [`least_across_squared`] for the roll's reference.
     pub least_across_squared: T,
@@ -496,11 +550,11 @@ pub(crate) struct JointAimConstants<T: Real> {
 /// One aiming joint as posed this frame, and its target.
 #[derive(Clone, Copy, Debug)]
 pub(crate) struct PosedAim<T: Real> {
-    pub pivot: V3<T>,
+    pub pivot: T::V,
     pub animated: Q4<T>,
-    pub target: V3<T>,
+    pub target: T::V,
     /// Last frame's aim direction (any length), NaN for none.
-    pub previous: V3<T>,
+    pub previous: T::V,
     /// The joint's parent rotation is finite: the aim does not use it, but
     /// a pose that is not finite is refused whole, as the general path does.
     pub parent_finite: T::Mask,
@@ -520,8 +574,8 @@ pub(crate) fn joint_aim_input<T: Real>(
     // Zero times a number is zero unless it is infinite or NaN, and a NaN
     // stays in a sum: the sum is zero only where every number is finite.
     let (p, q, t) = (posed.pivot, posed.animated, posed.target);
-    let finite = ((p.x * zero + p.y * zero) + (p.z * zero + t.x * zero))
-        + ((t.y * zero + t.z * zero) + ((q.x * zero + q.y * zero) + (q.z * zero + q.w * zero)));
+    let finite = ((p.x() * zero + p.y() * zero) + (p.z() * zero + t.x() * zero))
+        + ((t.y() * zero + t.z() * zero) + ((q.x * zero + q.y * zero) + (q.z * zero + q.w * zero)));
     let eye = p.plus(q.rotate(constants.offset));
     let from_eye = t.minus(eye);
     let eye_distance_squared = from_eye.dot(from_eye);
@@ -535,11 +589,7 @@ pub(crate) fn joint_aim_input<T: Real>(
     let previous_squared = previous.dot(previous);
     let has_previous = previous_squared.gt(least_squared) & previous_squared.lt(infinity);
     let previous_length = previous_squared.sqrt();
-    let previous = V3 {
-        x: previous.x / previous_length,
-        y: previous.y / previous_length,
-        z: previous.z / previous_length,
-    };
+    let previous = previous.divided(previous_length);
     let input = JointAimInput {
         look: LookInput {
             pivot: p,
@@ -547,7 +597,7 @@ pub(crate) fn joint_aim_input<T: Real>(
             forward: constants.forward,
             up: constants.up,
             offset: constants.offset,
-            roll_up: V3::select(
+            roll_up: T::V::select(
                 constants.keeps_world_up,
                 constants.world_up,
                 q.rotate(constants.up),
@@ -557,7 +607,7 @@ pub(crate) fn joint_aim_input<T: Real>(
         animated: q,
         least_cos: constants.least_cos,
         cone_sin: constants.cone_sin,
-        step_from: V3::select(has_previous, previous, constants.forward),
+        step_from: T::V::select(has_previous, previous, constants.forward),
         least_step_cos: constants.least_step_cos,
         step_sin: constants.step_sin,
         hold_below: T::select(
@@ -575,7 +625,7 @@ pub(crate) fn joint_aim_input<T: Real>(
 #[derive(Clone, Copy, Debug)]
 pub(crate) struct JointAim<T: Real> {
     pub rotation: Q4<T>,
-    pub direction: V3<T>,
+    pub direction: T::V,
     pub miss: T,
     /// The look is well defined (`direction` is the aim at the target).
     pub regular: T::Mask,
@@ -609,7 +659,7 @@ pub(crate) fn aim_joint<T: Real>(input: &JointAimInput<T>) -> JointAim<T> {
 /// The target's distance from the ray as written (`aimed`: the rotated
 /// forward axis), `0` below a thousandth of `LENGTH_EPSILON`.
 #[inline(always)]
-fn ray_miss<T: Real>(look: &LookInput<T>, rotation: Q4<T>, aimed: V3<T>) -> T {
+fn ray_miss<T: Real>(look: &LookInput<T>, rotation: Q4<T>, aimed: T::V) -> T {
     let eye = look.pivot.plus(rotation.rotate(look.offset));
     let offset = look.target.minus(eye);
     let along = offset.dot(aimed).max(T::splat(0.0));
@@ -628,7 +678,7 @@ fn ray_miss<T: Real>(look: &LookInput<T>, rotation: Q4<T>, aimed: V3<T>) -> T {
 pub(crate) struct MovedAim<T: Real> {
     pub rotation: Q4<T>,
     /// The aim direction as moved, in the animated frame.
-    pub direction: V3<T>,
+    pub direction: T::V,
     pub miss: T,
     /// The aim was held at last frame's (and that moved it).
     pub held: T::Mask,
@@ -650,7 +700,7 @@ pub(crate) fn move_aim<T: Real>(input: &JointAimInput<T>, aim: &JointAim<T>) -> 
     let forward = input.look.forward;
     let hold = aim.direction.dot(forward).lt(input.hold_below);
     let held = hold & !aim.direction.same(input.step_from);
-    let unclamped = V3::select(hold, input.step_from, aim.direction);
+    let unclamped = T::V::select(hold, input.step_from, aim.direction);
     // Onto the cone: `forward` turned toward the aim by the cone's angle.
     let outside = unclamped.dot(forward).lt(input.least_cos);
     let across = forward.cross(unclamped);
@@ -658,7 +708,7 @@ pub(crate) fn move_aim<T: Real>(input: &JointAimInput<T>, aim: &JointAim<T>) -> 
     let toward = across
         .cross(forward)
         .scale(T::splat(1.0) / across_squared.sqrt());
-    let clamped = V3::select(
+    let clamped = T::V::select(
         outside,
         forward
             .scale(input.least_cos)
@@ -673,7 +723,7 @@ pub(crate) fn move_aim<T: Real>(input: &JointAimInput<T>, aim: &JointAim<T>) -> 
     let step_toward = step_across
         .cross(from)
         .scale(T::splat(1.0) / step_across_squared.sqrt());
-    let limited = V3::select(
+    let limited = T::V::select(
         too_far,
         from.scale(input.least_step_cos)
             .plus(step_toward.scale(input.step_sin)),
