@@ -125,12 +125,12 @@ impl Real for Lanes {
 }
 
 /// A vector of [`Real`]s: glam's `Vec3A` for one joint, [`V3`] of
-/// [`Lanes`] for eight. `Vec3A`'s SSE lanes are the same IEEE operations
-/// as `V3`'s components, its `dot` summed `(x x + y y) + z z` and its
-/// `cross` of the same products and differences, so the bits are the
-/// same; one joint's look takes half the instructions it did in scalar
-/// `f32` code, which LLVM packed into registers with shuffles
-/// (BENCHMARKS.md, twenty-sixth session).
+/// [`Lanes`] for eight. On x86 `Vec3A`'s SSE2 lanes are the same IEEE
+/// operations as `V3`'s components, its `dot` summed `(x x + y y) + z z`
+/// and its `cross` of the same products and differences, so the bits are
+/// the same; the one-joint solve takes about a quarter fewer instructions
+/// than in scalar `f32` code, which LLVM packed into registers with
+/// shuffles (BENCHMARKS.md, twenty-sixth session).
 pub(crate) trait Vector<T: Real>: Copy + core::fmt::Debug {
     fn new(x: T, y: T, z: T) -> Self;
     fn x(self) -> T;
