@@ -825,6 +825,16 @@ pub(crate) fn distance_to_ray(point: Vec3, origin: Vec3, ray: Vec3) -> f32 {
 mod tests {
     use super::*;
 
+    /// [`solve_aim`] with the default axis (forward +Z, up +Y, from the
+    /// joint), no shares and no last direction.
+    fn aim_default_axis(
+        joints: &mut [JointPose],
+        target: Vec3,
+        settings: &AimSettings,
+    ) -> AimReport {
+        solve_aim(joints, &AimAxis::default(), target, &[], settings, None)
+    }
+
     fn head() -> [JointPose; 1] {
         [JointPose::new(
             Vec3::Y * 1.6,
@@ -948,14 +958,7 @@ mod tests {
         };
         let mut joints = head();
         let target = Vec3::new(0.5, 1.6, -3.0);
-        let report = solve_aim(
-            &mut joints,
-            &AimAxis::default(),
-            target,
-            &[],
-            &settings,
-            None,
-        );
+        let report = aim_default_axis(&mut joints, target, &settings);
         let turned = (joints[0].rotation * Vec3::Z).angle_between(Vec3::Z);
         assert!(report.clamped);
         assert!((turned - cone).abs() < 1e-4, "turned {turned}");
@@ -978,14 +981,7 @@ mod tests {
                 up: world_up,
                 ..AimSettings::default()
             };
-            let report = solve_aim(
-                &mut joints,
-                &AimAxis::default(),
-                target,
-                &[],
-                &settings,
-                None,
-            );
+            let report = aim_default_axis(&mut joints, target, &settings);
             assert!(report.clamped);
             let head = joints[2];
             let forward = head.rotation * Vec3::Z;
@@ -1015,14 +1011,7 @@ mod tests {
         };
         let mut joints = head();
         let target = Vec3::new(3.0, 4.6, 3.0);
-        solve_aim(
-            &mut joints,
-            &AimAxis::default(),
-            target,
-            &[],
-            &settings,
-            None,
-        );
+        aim_default_axis(&mut joints, target, &settings);
         let aim = joints[0].rotation * Vec3::Z;
         let yaw = aim.x.atan2(aim.z).to_degrees();
         let pitch = aim.y.asin().to_degrees();
@@ -1068,14 +1057,7 @@ mod tests {
             heights.map(|y| JointPose::new(Vec3::Y * y, Quat::IDENTITY, Quat::IDENTITY));
         let target = Vec3::new(60f32.to_radians().sin(), 0.0, 60f32.to_radians().cos()) * 1000.0
             + Vec3::Y * 1.6;
-        let report = solve_aim(
-            &mut joints,
-            &AimAxis::default(),
-            target,
-            &[],
-            &AimSettings::default(),
-            None,
-        );
+        let report = aim_default_axis(&mut joints, target, &AimSettings::default());
         assert!(report.miss < 1e-4 * 1000.0);
         let angles: Vec<f32> = joints
             .iter()

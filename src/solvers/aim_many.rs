@@ -206,12 +206,12 @@ fn solve_batch(batch: &mut [AimJoint], constants: &mut AimConstants) {
 }
 
 #[inline(always)]
-fn lane_vec(v: &V3<Lanes>, lane: usize) -> Vec3 {
+fn lane_vec(v: &V3, lane: usize) -> Vec3 {
     Vec3::new(v.x.0[lane], v.y.0[lane], v.z.0[lane])
 }
 
 #[inline(always)]
-fn set_vec(v: &mut V3<Lanes>, lane: usize, one: Vec3A) {
+fn set_vec(v: &mut V3, lane: usize, one: Vec3A) {
     v.x.0[lane] = one.x;
     v.y.0[lane] = one.y;
     v.z.0[lane] = one.z;

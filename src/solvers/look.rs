@@ -89,7 +89,7 @@ impl Real for f32 {
 
 impl Real for Lanes {
     type Mask = Mask;
-    type V = V3<Lanes>;
+    type V = V3;
     #[inline(always)]
     fn splat(value: f32) -> Self {
         Lanes::splat(value)
@@ -207,7 +207,7 @@ impl Vector<f32> for Vec3A {
     }
 }
 
-impl Vector<Lanes> for V3<Lanes> {
+impl Vector<Lanes> for V3 {
     #[inline(always)]
     fn new(x: Lanes, y: Lanes, z: Lanes) -> Self {
         Self { x, y, z }
@@ -264,10 +264,10 @@ impl Vector<Lanes> for V3<Lanes> {
 
 /// Eight vectors, a [`Lanes`] per component.
 #[derive(Clone, Copy, Debug)]
-pub(crate) struct V3<T> {
-    pub x: T,
-    pub y: T,
-    pub z: T,
+pub(crate) struct V3 {
+    pub x: Lanes,
+    pub y: Lanes,
+    pub z: Lanes,
 }
 
 /// A rotation quaternion of [`Real`]s.
