@@ -357,11 +357,18 @@ fn bend_to_length(
     let given_hinge = hinge_axis.and_then(direction_a);
     // Bending in the plane the bones already span: the hinge is across both.
     let across_both = given_hinge.is_none() && !straight;
+    // A straight chain with no hinge given bends across the upper bone
+    // toward the pole, or else toward the target.
+    let pole_hinge = if given_hinge.is_none() && straight {
+        pole_offset.and_then(across)
+    } else {
+        None
+    };
     let hinge = if across_both {
         bend_normal / bend_area
     } else {
         given_hinge
-            .or_else(|| pole_offset.and_then(across))
+            .or(pole_hinge)
             .or_else(|| across(to_target))
             .unwrap_or_else(|| unit_upper.any_orthonormal_vector())
     };
@@ -437,7 +444,22 @@ fn bend_to_length(
             [false, true] => candidates[1],
             _ => smallest(candidates),
         }
+    } else if pole_hinge.is_some() {
+        // Straight, bending in the plane of the upper bone and the pole: the
+        // knee points toward the pole (the score below) for the candidate
+        // whose bend and whose end's reach along the upper bone have
+        // opposite signs. The two candidates' scores differ by that product
+        // times the pole's offset across the upper bone (its part along the
+        // bone adds the same to both), so this picks what the score picks,
+        // without the score's two normalisations.
+        let key = |candidate| bend_of(candidate) * upper.dot(upper + turned(candidate));
+        if key(candidates[0]) <= key(candidates[1]) {
+            candidates[0]
+        } else {
+            candidates[1]
+        }
     } else if let Some(pole_offset) = pole_offset {
+        // Straight, the hinge given (or the pole on the upper bone's line).
         // Straight: bend so the knee already points toward the pole.
         let score = |candidate| {
             let Some(line) = direction_a(upper + turned(candidate)) else {

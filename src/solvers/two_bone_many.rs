@@ -250,6 +250,8 @@ fn solve_lanes(input: &BatchInput) -> BatchOutput {
     // A straight chain without a hinge bends across the upper bone, toward
     // the pole, or else toward the target (`across` in the scalar solve).
     let free_straight = straight & !input.has_hinge;
+    // Straight lanes bending across the upper bone toward the pole.
+    let mut pole_hinge = Mask::NONE;
     if free_straight.any() {
         let unit_upper = upper.divide(l1);
         let across = |other: LaneVec3| {
@@ -262,6 +264,7 @@ fn solve_lanes(input: &BatchInput) -> BatchOutput {
         let (toward_pole, pole_valid) = across(pole_offset);
         let (toward_target, target_valid) = across(to_target);
         let by_pole = input.has_pole & pole_valid;
+        pole_hinge = free_straight & by_pole;
         // Neither gives a plane: the scalar solve picks any axis.
         one_by_one = one_by_one | (free_straight & !by_pole & !target_valid);
         let straight_hinge = by_pole.select_vec(toward_pole, toward_target);
@@ -321,7 +324,12 @@ fn solve_lanes(input: &BatchInput) -> BatchOutput {
         // Straight: bend so the knee already points toward the pole; with
         // no pole, clockwise about the hinge (the notes' theta_2 < 0).
         let by_bend = bends[0].le(bends[1]);
-        let by_pole = if input.has_pole.any() {
+        // Across the upper bone toward the pole: the bend and the end's
+        // reach along the upper bone of opposite signs (the scalar solve's
+        // `key`); other straight lanes with a pole score both bends.
+        let keys = [0, 1].map(|index| bends[index] * upper.dot(upper + turned[index]));
+        let by_sign = keys[0].le(keys[1]);
+        let by_pole = if (straight & input.has_pole & !pole_hinge).any() {
             let [first, second] = turned.map(|lower| {
                 let line = upper + lower;
                 let length_squared = line.length_squared();
@@ -332,9 +340,9 @@ fn solve_lanes(input: &BatchInput) -> BatchOutput {
                 let pole_across = pole_offset - line.scale(line.dot(pole_offset));
                 valid.select(knee.dot(pole_across), Lanes::splat(f32::NEG_INFINITY))
             });
-            first.ge(second)
+            pole_hinge.select_mask(by_sign, first.ge(second))
         } else {
-            by_bend
+            by_sign
         };
         let straight_first = input.has_pole.select_mask(by_pole, by_bend);
         take_first = straight.select_mask(straight_first, take_first);
