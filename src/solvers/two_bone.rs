@@ -385,9 +385,11 @@ fn bend_to_length(
     // across the hinge, the end reaches from `w_min` to `w_max`, and
     // `tan^2(spread / 2) = (amplitude - k) / (amplitude + k)
     //                    = (w_max^2 - wanted^2) / (wanted^2 - w_min^2)`.
-    let (amplitude, w_min, w_max) = if across_both {
+    let (amplitude, w_min, w_max) = if given_hinge.is_none() {
         // Both bones lie across the hinge: the notes' law of cosines, with
-        // `(u . v)^2 + |u x v|^2 = l1^2 l2^2`.
+        // `(u . v)^2 + |u x v|^2 = l1^2 l2^2`. A straight chain's hinge is
+        // across its upper bone, and its lower bone is within 1e-4 rad of
+        // the upper's line, so across the hinge to rounding as well.
         (l1 * l2, (l1 - l2).abs(), l1 + l2)
     } else {
         let axial = (hinge.dot(upper) + hinge.dot(lower)).powi(2);

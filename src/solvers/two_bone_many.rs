@@ -276,9 +276,10 @@ fn solve_lanes(input: &BatchInput) -> BatchOutput {
     let b = upper.dot(lower_across);
     let c = upper.dot(hinge_cross_lower);
     let (mut amplitude, mut w_min, mut w_max) = (l1 * l2, shortest, reach);
-    // The law of cosines holds for a hinge across both bones; a given
-    // hinge, or a straight chain's, takes the general form.
-    let general = input.has_hinge | straight;
+    // The law of cosines holds for a hinge across both bones (a straight
+    // chain's is across its upper bone, and so to rounding across its
+    // lower one); a given hinge takes the general form.
+    let general = input.has_hinge;
     if general.any() {
         let axial = hinge.dot(upper) + hinge.dot(lower);
         let axial = axial * axial;
