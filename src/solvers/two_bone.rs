@@ -461,8 +461,8 @@ fn bend_to_length(
             candidates[1]
         }
     } else if let Some(pole_offset) = pole_offset {
-        // Straight, the hinge given (or the pole on the upper bone's line).
-        // Straight: bend so the knee already points toward the pole.
+        // Straight, the hinge given (or the pole on the upper bone's line):
+        // bend so the knee already points toward the pole.
         let score = |candidate| {
             let Some(line) = direction_a(upper + turned(candidate)) else {
                 return f32::NEG_INFINITY;
