@@ -279,14 +279,14 @@ fn solve_lanes(input: &BatchInput) -> BatchOutput {
     // The law of cosines holds for a hinge across both bones (a straight
     // chain's is across its upper bone, and so to rounding across its
     // lower one); a given hinge takes the general form.
-    let general = input.has_hinge;
-    if general.any() {
+    if input.has_hinge.any() {
         let axial = hinge.dot(upper) + hinge.dot(lower);
         let axial = axial * axial;
         let upper_across = (upper - hinge.scale(hinge.dot(upper))).length();
         let lower_across_length = lower_across.length();
         let nearest = upper_across - lower_across_length;
         let farthest = upper_across + lower_across_length;
+        let general = input.has_hinge;
         amplitude = general.select((b * b + c * c).sqrt(), amplitude);
         w_min = general.select((axial + nearest * nearest).sqrt(), w_min);
         w_max = general.select((axial + farthest * farthest).sqrt(), w_max);
@@ -327,10 +327,15 @@ fn solve_lanes(input: &BatchInput) -> BatchOutput {
         let by_bend = bends[0].le(bends[1]);
         // Across the upper bone toward the pole: the bend and the end's
         // reach along the upper bone of opposite signs (the scalar solve's
-        // `key`); other straight lanes with a pole score both bends.
-        let keys = [0, 1].map(|index| bends[index] * upper.dot(upper + turned[index]));
-        let by_sign = keys[0].le(keys[1]);
-        let by_pole = if (straight & input.has_pole & !pole_hinge).any() {
+        // `key`).
+        let by_sign = if pole_hinge.any() {
+            let keys = [0, 1].map(|index| bends[index] * upper.dot(upper + turned[index]));
+            keys[0].le(keys[1])
+        } else {
+            Mask::NONE
+        };
+        // Other straight lanes with a pole score both bends.
+        let by_score = if (straight & input.has_pole & !pole_hinge).any() {
             let [first, second] = turned.map(|lower| {
                 let line = upper + lower;
                 let length_squared = line.length_squared();
@@ -341,10 +346,11 @@ fn solve_lanes(input: &BatchInput) -> BatchOutput {
                 let pole_across = pole_offset - line.scale(line.dot(pole_offset));
                 valid.select(knee.dot(pole_across), Lanes::splat(f32::NEG_INFINITY))
             });
-            pole_hinge.select_mask(by_sign, first.ge(second))
+            first.ge(second)
         } else {
-            by_sign
+            Mask::NONE
         };
+        let by_pole = pole_hinge.select_mask(by_sign, by_score);
         let straight_first = input.has_pole.select_mask(by_pole, by_bend);
         take_first = straight.select_mask(straight_first, take_first);
     }
