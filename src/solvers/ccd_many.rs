@@ -16,7 +16,9 @@
 use bevy::math::Vec3;
 
 use super::ccd::{bend_if_singular, is_direct_child};
-use super::lanes::{LANES, LaneQuat, LaneVec3, Lanes, Mask, shortest_arc};
+#[cfg(target_arch = "x86_64")]
+use super::lanes::avx2::Avx2Lanes;
+use super::lanes::{LANES, LaneFloat, LaneMask, LaneQuat, LaneVec3, Lanes, shortest_arc};
 use super::{
     CcdReport, CcdSettings, CcdSolver, JointConstraint, JointLimit, JointPose, LENGTH_EPSILON,
     SMALL_BONE,
@@ -125,15 +127,15 @@ pub fn solve_ccd_many(chains: &mut [CcdChain<'_>], solver: &mut CcdSolver) {
         unsafe { solve_batches_avx2(chains, solver) };
         return;
     }
-    solve_batches(chains, solver);
+    solve_batches::<Lanes>(chains, solver);
 }
 
-/// [`solve_batches`] compiled for AVX2: each lane operation is one
-/// instruction on all eight lanes, instead of two on four each.
+/// [`solve_batches`] compiled for AVX2, on lanes held in AVX registers:
+/// each lane operation is one instruction on all eight lanes.
 #[cfg(target_arch = "x86_64")]
 #[target_feature(enable = "avx2")]
 fn solve_batches_avx2(chains: &mut [CcdChain<'_>], solver: &mut CcdSolver) {
-    solve_batches(chains, solver);
+    solve_batches::<Avx2Lanes>(chains, solver);
 }
 
 /// The chains the lanes do not cover are solved one by one first; the
@@ -141,7 +143,7 @@ fn solve_batches_avx2(chains: &mut [CcdChain<'_>], solver: &mut CcdSolver) {
 /// order, wherever they sit in `chains`), so interleaved lengths still
 /// fill the lanes.
 #[inline(always)]
-fn solve_batches(chains: &mut [CcdChain<'_>], solver: &mut CcdSolver) {
+fn solve_batches<L: LaneFloat>(chains: &mut [CcdChain<'_>], solver: &mut CcdSolver) {
     let mut pending = core::mem::take(&mut solver.lane_pending);
     pending.clear();
     for chain in chains.iter_mut() {
@@ -159,7 +161,7 @@ fn solve_batches(chains: &mut [CcdChain<'_>], solver: &mut CcdSolver) {
         }
         pending.push(fits);
     }
-    let mut state = BatchState::new();
+    let mut state = BatchState::<L>::new();
     let mut first = 0;
     while let Some(start) = (first..chains.len()).find(|&index| pending[index]) {
         pending[start] = false;
@@ -198,32 +200,32 @@ fn solve_one(chain: &mut CcdChain<'_>, solver: &mut CcdSolver) {
 }
 
 /// What forward kinematics needs besides the local rotations.
-struct Bones {
+struct Bones<L> {
     joints: usize,
-    root_position: LaneVec3,
-    root_parent: LaneQuat,
+    root_position: LaneVec3<L>,
+    root_parent: LaneQuat<L>,
     /// Offset from each joint to the next, in the joint's frame.
-    offsets: [LaneVec3; MAX_BATCHED_JOINTS],
+    offsets: [LaneVec3<L>; MAX_BATCHED_JOINTS],
 }
 
 /// The lanes' solve state: the root's pose, the bones, the local rotations.
-struct BatchState {
-    bones: Bones,
+struct BatchState<L> {
+    bones: Bones<L>,
     /// Local rotations before the last sweep (for the extrapolation).
-    previous: [LaneQuat; MAX_BATCHED_JOINTS],
+    previous: [LaneQuat<L>; MAX_BATCHED_JOINTS],
     /// Local rotations now.
-    current: [LaneQuat; MAX_BATCHED_JOINTS],
-    target: LaneVec3,
+    current: [LaneQuat<L>; MAX_BATCHED_JOINTS],
+    target: LaneVec3<L>,
     // Scratch, kept here so a batch does not clear fresh arrays:
     /// Each joint's world pose at the start of the sweep.
-    world: [LaneJoint; MAX_BATCHED_JOINTS],
+    world: [LaneJoint<L>; MAX_BATCHED_JOINTS],
     /// The extrapolation's per-joint change, its trial and its best.
-    steps: [LaneQuat; MAX_BATCHED_JOINTS],
-    candidate: [LaneQuat; MAX_BATCHED_JOINTS],
-    best: [LaneQuat; MAX_BATCHED_JOINTS],
+    steps: [LaneQuat<L>; MAX_BATCHED_JOINTS],
+    candidate: [LaneQuat<L>; MAX_BATCHED_JOINTS],
+    best: [LaneQuat<L>; MAX_BATCHED_JOINTS],
 }
 
-impl BatchState {
+impl<L: LaneFloat> BatchState<L> {
     fn new() -> Self {
         Self {
             bones: Bones {
@@ -235,7 +237,7 @@ impl BatchState {
             previous: [LaneQuat::IDENTITY; MAX_BATCHED_JOINTS],
             current: [LaneQuat::IDENTITY; MAX_BATCHED_JOINTS],
             target: LaneVec3::ZERO,
-            world: [NO_JOINT; MAX_BATCHED_JOINTS],
+            world: [LaneJoint::NONE; MAX_BATCHED_JOINTS],
             steps: [LaneQuat::IDENTITY; MAX_BATCHED_JOINTS],
             candidate: [LaneQuat::IDENTITY; MAX_BATCHED_JOINTS],
             best: [LaneQuat::IDENTITY; MAX_BATCHED_JOINTS],
@@ -245,41 +247,44 @@ impl BatchState {
 
 /// A joint's world pose within a sweep.
 #[derive(Clone, Copy)]
-struct LaneJoint {
-    parent_rotation: LaneQuat,
-    rotation: LaneQuat,
-    position: LaneVec3,
+struct LaneJoint<L> {
+    parent_rotation: LaneQuat<L>,
+    rotation: LaneQuat<L>,
+    position: LaneVec3<L>,
 }
 
 // The batch functions are inlined into the AVX2 entry point so they are
-// compiled for it; not in debug builds, where one function holding all of
-// them would need a stack frame bigger than a thread has.
+// compiled for it (and `Avx2Lanes`' intrinsics inlined into them); not in
+// debug builds, where one function holding all of them would need a stack
+// frame bigger than a thread has (there each intrinsic is a call).
 
-const NO_JOINT: LaneJoint = LaneJoint {
-    parent_rotation: LaneQuat::IDENTITY,
-    rotation: LaneQuat::IDENTITY,
-    position: LaneVec3::ZERO,
-};
+impl<L: LaneFloat> LaneJoint<L> {
+    const NONE: Self = LaneJoint {
+        parent_rotation: LaneQuat::IDENTITY,
+        rotation: LaneQuat::IDENTITY,
+        position: LaneVec3::ZERO,
+    };
+}
 
 /// Most doublings tried by one extrapolation (as the scalar solver).
 const MAX_DOUBLINGS: u32 = 4;
 
 /// Per lane: which chain it holds and how far that chain's solve is.
-struct Slots {
+struct Slots<L: LaneFloat> {
     chain: [Option<usize>; LANES],
     iterations: [u32; LANES],
     iteration_cap: [u32; LANES],
-    accelerate: Mask,
-    tolerance_squared: Lanes,
-    error_squared: Lanes,
+    accelerate: L::Mask,
+    tolerance_squared: L,
+    error_squared: L,
     /// Lanes to be solved one by one instead (see the module docs).
-    redo: Mask,
+    redo: L::Mask,
 }
 
-impl Slots {
+impl<L: LaneFloat> Slots<L> {
     /// Lanes whose chain goes on to another sweep.
     #[inline(always)]
-    fn running(&self) -> Mask {
+    fn running(&self) -> L::Mask {
         let mut running = self.error_squared.gt(self.tolerance_squared) & !self.redo;
         for lane in 0..LANES {
             if self.iterations[lane] >= self.iteration_cap[lane] {
@@ -290,8 +295,8 @@ impl Slots {
     }
 
     #[inline(always)]
-    fn occupied(&self) -> Mask {
-        let mut occupied = Mask::NONE;
+    fn occupied(&self) -> L::Mask {
+        let mut occupied = L::Mask::NONE;
         for lane in 0..LANES {
             if self.chain[lane].is_some() {
                 occupied.set(lane);
@@ -305,8 +310,8 @@ impl Slots {
 /// more with [`next_for_lanes`]: a lane whose chain is done is written back
 /// and takes the next chain, so no lane idles while chains are left.
 #[cfg_attr(not(debug_assertions), inline(always))]
-fn solve_run(
-    state: &mut BatchState,
+fn solve_run<L: LaneFloat>(
+    state: &mut BatchState<L>,
     chains: &mut [CcdChain<'_>],
     first: usize,
     pending: &mut [bool],
@@ -319,10 +324,10 @@ fn solve_run(
         chain: [None; LANES],
         iterations: [0; LANES],
         iteration_cap: [0; LANES],
-        accelerate: Mask::NONE,
-        tolerance_squared: Lanes::splat(0.0),
-        error_squared: Lanes::splat(0.0),
-        redo: Mask::NONE,
+        accelerate: L::Mask::NONE,
+        tolerance_squared: L::ZERO,
+        error_squared: L::ZERO,
+        redo: L::Mask::NONE,
     };
     load_lane(state, &mut slots, 0, first, &chains[first]);
     let mut more = true;
@@ -371,9 +376,9 @@ fn solve_run(
 
 /// Puts chain `index` into `lane`, at its start pose.
 #[inline(always)]
-fn load_lane(
-    state: &mut BatchState,
-    slots: &mut Slots,
+fn load_lane<L: LaneFloat>(
+    state: &mut BatchState<L>,
+    slots: &mut Slots<L>,
     lane: usize,
     index: usize,
     chain: &CcdChain<'_>,
@@ -392,9 +397,11 @@ fn load_lane(
     }
     state.target.set(lane, chain.target);
     let tolerance = chain.settings.tolerance.max(0.0);
-    slots.tolerance_squared.0[lane] = tolerance * tolerance;
+    slots
+        .tolerance_squared
+        .set_lane(lane, tolerance * tolerance);
     let error_squared = poses[joints].position.distance_squared(chain.target);
-    slots.error_squared.0[lane] = error_squared;
+    slots.error_squared.set_lane(lane, error_squared);
     slots.chain[lane] = Some(index);
     slots.iterations[lane] = 0;
     slots.iteration_cap[lane] = chain.settings.iterations;
@@ -418,10 +425,10 @@ fn load_lane(
 /// rotations and the bones' offsets, as the scalar solve writes them) and
 /// empties those lanes.
 #[inline(always)]
-fn write_back(
-    state: &mut BatchState,
-    slots: &mut Slots,
-    done: Mask,
+fn write_back<L: LaneFloat>(
+    state: &mut BatchState<L>,
+    slots: &mut Slots<L>,
+    done: L::Mask,
     chains: &mut [CcdChain<'_>],
     solver: &mut CcdSolver,
 ) {
@@ -457,7 +464,7 @@ fn write_back(
             parent_rotation,
         );
         chain.report = CcdReport {
-            error: error.0[lane],
+            error: error.lane(lane),
             iterations: slots.iterations[lane],
             non_finite_input: false,
         };
@@ -467,19 +474,19 @@ fn write_back(
 /// `q` scaled back to unit length, for a `q` within rounding of it
 /// ([`super::renormalize`] per lane).
 #[inline(always)]
-fn renormalize(q: LaneQuat) -> LaneQuat {
-    q.scale(Lanes::splat(1.5) - q.length_squared() * 0.5)
+fn renormalize<L: LaneFloat>(q: LaneQuat<L>) -> LaneQuat<L> {
+    q.scale(L::splat(1.5) - q.length_squared() * 0.5)
 }
 
 /// Forward kinematics of `locals` (direct children): calls `visit` with
 /// each joint's world pose; returns the effector's position and its parent
 /// frame's rotation. The same arithmetic as the scalar solver's.
 #[cfg_attr(not(debug_assertions), inline(always))]
-fn forward_kinematics(
-    bones: &Bones,
-    locals: &[LaneQuat; MAX_BATCHED_JOINTS],
-    mut visit: impl FnMut(usize, LaneJoint),
-) -> (LaneVec3, LaneQuat) {
+fn forward_kinematics<L: LaneFloat>(
+    bones: &Bones<L>,
+    locals: &[LaneQuat<L>; MAX_BATCHED_JOINTS],
+    mut visit: impl FnMut(usize, LaneJoint<L>),
+) -> (LaneVec3<L>, LaneQuat<L>) {
     let mut product = bones.root_parent;
     let mut parent_rotation = bones.root_parent;
     let mut position = bones.root_position;
@@ -509,7 +516,11 @@ fn forward_kinematics(
 /// lanes. Returns the new squared errors and the lanes that met a case the
 /// lanes do not handle (to be solved one by one).
 #[cfg_attr(not(debug_assertions), inline(always))]
-fn sweep(state: &mut BatchState, running: Mask, tolerance_squared: Lanes) -> (Lanes, Mask) {
+fn sweep<L: LaneFloat>(
+    state: &mut BatchState<L>,
+    running: L::Mask,
+    tolerance_squared: L,
+) -> (L, L::Mask) {
     let world = &mut state.world;
     let (mut effector, _) = forward_kinematics(&state.bones, &state.current, |index, joint| {
         world[index] = joint
@@ -517,8 +528,8 @@ fn sweep(state: &mut BatchState, running: Mask, tolerance_squared: Lanes) -> (La
     let target = state.target;
     let mut error_squared = (effector - target).length_squared();
     let mut live = running;
-    let mut stuck = Mask::NONE;
-    let shortest_squared = Lanes::splat(LENGTH_EPSILON * LENGTH_EPSILON);
+    let mut stuck = L::Mask::NONE;
+    let shortest_squared = L::splat(LENGTH_EPSILON * LENGTH_EPSILON);
     for index in (0..state.bones.joints).rev() {
         let joint = state.world[index];
         let to_effector = effector - joint.position;
@@ -528,7 +539,7 @@ fn sweep(state: &mut BatchState, running: Mask, tolerance_squared: Lanes) -> (La
         let to_squared = to_target.length_squared();
         let lengths_squared = from_squared * to_squared;
         let has_turn = from_squared.gt(shortest_squared) & to_squared.gt(shortest_squared);
-        stuck = stuck | (live & has_turn & !lengths_squared.le(Lanes::splat(1e36)));
+        stuck = stuck | (live & has_turn & !lengths_squared.le(L::splat(1e36)));
         let lengths = lengths_squared.sqrt();
         let dot = to_effector.dot(to_target);
         let obtuse = dot.lt(lengths * -0.5);
@@ -541,7 +552,7 @@ fn sweep(state: &mut BatchState, running: Mask, tolerance_squared: Lanes) -> (La
             turn = obtuse.select_quat(unit_turn, turn);
         }
         let local = (joint.parent_rotation.conjugate() * turn * joint.rotation).normalize();
-        let ratio = from_length * (Lanes::splat(1.0) / to_length);
+        let ratio = from_length * (L::ONE / to_length);
         let moved = joint.position + to_target.scale(ratio);
         let moved_error_squared = (moved - target).length_squared();
         // A step that does not lower the error is not taken.
@@ -568,7 +579,7 @@ fn sweep(state: &mut BatchState, running: Mask, tolerance_squared: Lanes) -> (La
 /// sweep's change 1, 2, 4 ... times over and keeps the best pose if it
 /// beats `error_squared`. Returns the new squared errors.
 #[cfg_attr(not(debug_assertions), inline(always))]
-fn extrapolate(state: &mut BatchState, lanes: Mask, error_squared: Lanes) -> Lanes {
+fn extrapolate<L: LaneFloat>(state: &mut BatchState<L>, lanes: L::Mask, error_squared: L) -> L {
     let joints = state.bones.joints;
     let BatchState {
         bones,

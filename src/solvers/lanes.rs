@@ -1,19 +1,100 @@
 //! Structure-of-arrays lanes: one `f32` per chain, [`LANES`] chains side by
 //! side, for solvers that work several chains at once.
 //!
-//! Every operation is a plain loop over the lanes, written so the compiler
-//! turns it into SIMD instructions (two SSE registers per value on a
-//! baseline x86-64 build, one AVX register where AVX is enabled). There are
-//! no branches per lane: both sides of a choice are computed and one is
-//! kept with [`Mask::select`]. Quaternion products, rotations and lengths
-//! are summed in the order of glam's SSE2 `Quat` code, so a lane rounds
-//! exactly as the one-chain solvers do on x86.
+//! [`Lanes`] and [`Mask`] are the portable lane types: every operation is
+//! a plain loop over the lanes, written so the compiler turns it into SIMD
+//! instructions (two SSE registers per value on a baseline x86-64 build,
+//! partly one AVX register where AVX is enabled). [`avx2`] has the same
+//! lanes in one AVX register each, for code compiled for AVX2. The vector
+//! and quaternion types ([`LaneVec3`], [`LaneQuat`]) work on either,
+//! through [`LaneFloat`] and [`LaneMask`].
+//!
+//! There are no branches per lane: both sides of a choice are computed and
+//! one is kept with [`LaneMask::select`]. Quaternion products, rotations
+//! and lengths are summed in the order of glam's SSE2 `Quat` code, so a
+//! lane rounds exactly as the one-chain solvers do on x86, whichever lane
+//! type holds it.
 
 use bevy::math::{Quat, Vec3};
 use core::ops::{Add, BitAnd, BitOr, Div, Mul, Neg, Not, Sub};
 
+#[cfg(target_arch = "x86_64")]
+pub(crate) mod avx2;
+
 /// Chains per batch.
 pub(crate) const LANES: usize = 8;
+
+/// One `f32` per lane: what [`LaneVec3`] and [`LaneQuat`] are built of.
+/// Each operation rounds every lane as the same `f32` operation does.
+pub(crate) trait LaneFloat:
+    Copy
+    + Add<Output = Self>
+    + Add<f32, Output = Self>
+    + Sub<Output = Self>
+    + Sub<f32, Output = Self>
+    + Mul<Output = Self>
+    + Mul<f32, Output = Self>
+    + Div<Output = Self>
+    + Neg<Output = Self>
+{
+    /// One yes or no per lane, from comparisons of these lanes.
+    type Mask: LaneMask<Self>;
+    const ZERO: Self;
+    const ONE: Self;
+    fn splat(value: f32) -> Self;
+    fn sqrt(self) -> Self;
+    fn lt(self, other: Self) -> Self::Mask;
+    fn le(self, other: Self) -> Self::Mask;
+    fn gt(self, other: Self) -> Self::Mask;
+    fn ge(self, other: Self) -> Self::Mask;
+    /// The value in lane `lane`. (By reference: a copy of the lanes,
+    /// indexed by a lane known only at run time, stays a copy in memory;
+    /// reading a batch's results that way cost 40 instructions a two-bone
+    /// chain.)
+    fn lane(&self, lane: usize) -> f32;
+    /// Sets lane `lane` to `value`.
+    fn set_lane(&mut self, lane: usize, value: f32);
+}
+
+/// One yes or no per lane of `L` (all bits set or none, as SIMD compares
+/// give).
+pub(crate) trait LaneMask<L: LaneFloat>:
+    Copy + BitAnd<Output = Self> + BitOr<Output = Self> + Not<Output = Self>
+{
+    /// No lane set.
+    const NONE: Self;
+    /// `yes` in the lanes that are set, `no` in the others.
+    fn select(self, yes: L, no: L) -> L;
+    /// Whether any lane is set.
+    fn any(self) -> bool;
+    /// Whether lane `lane` is set.
+    fn lane(self, lane: usize) -> bool;
+    /// Sets lane `lane`.
+    fn set(&mut self, lane: usize);
+    /// Clears lane `lane`.
+    fn clear(&mut self, lane: usize);
+
+    /// [`select`](Self::select) per component.
+    #[inline(always)]
+    fn select_vec(self, yes: LaneVec3<L>, no: LaneVec3<L>) -> LaneVec3<L> {
+        LaneVec3 {
+            x: self.select(yes.x, no.x),
+            y: self.select(yes.y, no.y),
+            z: self.select(yes.z, no.z),
+        }
+    }
+
+    /// [`select`](Self::select) per component.
+    #[inline(always)]
+    fn select_quat(self, yes: LaneQuat<L>, no: LaneQuat<L>) -> LaneQuat<L> {
+        LaneQuat {
+            x: self.select(yes.x, no.x),
+            y: self.select(yes.y, no.y),
+            z: self.select(yes.z, no.z),
+            w: self.select(yes.w, no.w),
+        }
+    }
+}
 
 /// One `f32` per lane.
 #[derive(Clone, Copy, Debug, PartialEq)]
@@ -180,25 +261,6 @@ impl Mask {
     }
 
     #[inline(always)]
-    pub fn select_vec(self, yes: LaneVec3, no: LaneVec3) -> LaneVec3 {
-        LaneVec3 {
-            x: self.select(yes.x, no.x),
-            y: self.select(yes.y, no.y),
-            z: self.select(yes.z, no.z),
-        }
-    }
-
-    #[inline(always)]
-    pub fn select_quat(self, yes: LaneQuat, no: LaneQuat) -> LaneQuat {
-        LaneQuat {
-            x: self.select(yes.x, no.x),
-            y: self.select(yes.y, no.y),
-            z: self.select(yes.z, no.z),
-            w: self.select(yes.w, no.w),
-        }
-    }
-
-    #[inline(always)]
     pub fn any(self) -> bool {
         let mut any = 0;
         for lane in self.0 {
@@ -252,35 +314,97 @@ impl Not for Mask {
     }
 }
 
-/// A `Vec3` per lane.
-#[derive(Clone, Copy, Debug, PartialEq)]
-pub(crate) struct LaneVec3 {
-    pub x: Lanes,
-    pub y: Lanes,
-    pub z: Lanes,
+impl LaneFloat for Lanes {
+    type Mask = Mask;
+    const ZERO: Self = Lanes([0.0; LANES]);
+    const ONE: Self = Lanes([1.0; LANES]);
+    #[inline(always)]
+    fn splat(value: f32) -> Self {
+        Lanes::splat(value)
+    }
+    #[inline(always)]
+    fn sqrt(self) -> Self {
+        Lanes::sqrt(self)
+    }
+    #[inline(always)]
+    fn lt(self, other: Self) -> Mask {
+        Lanes::lt(self, other)
+    }
+    #[inline(always)]
+    fn le(self, other: Self) -> Mask {
+        Lanes::le(self, other)
+    }
+    #[inline(always)]
+    fn gt(self, other: Self) -> Mask {
+        Lanes::gt(self, other)
+    }
+    #[inline(always)]
+    fn ge(self, other: Self) -> Mask {
+        Lanes::ge(self, other)
+    }
+    #[inline(always)]
+    fn lane(&self, lane: usize) -> f32 {
+        self.0[lane]
+    }
+    #[inline(always)]
+    fn set_lane(&mut self, lane: usize, value: f32) {
+        self.0[lane] = value;
+    }
 }
 
-impl LaneVec3 {
+impl LaneMask<Lanes> for Mask {
+    const NONE: Self = Mask::NONE;
+    #[inline(always)]
+    fn select(self, yes: Lanes, no: Lanes) -> Lanes {
+        Mask::select(self, yes, no)
+    }
+    #[inline(always)]
+    fn any(self) -> bool {
+        Mask::any(self)
+    }
+    #[inline(always)]
+    fn lane(self, lane: usize) -> bool {
+        Mask::lane(self, lane)
+    }
+    #[inline(always)]
+    fn set(&mut self, lane: usize) {
+        Mask::set(self, lane)
+    }
+    #[inline(always)]
+    fn clear(&mut self, lane: usize) {
+        Mask::clear(self, lane)
+    }
+}
+
+/// A `Vec3` per lane.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub(crate) struct LaneVec3<L = Lanes> {
+    pub x: L,
+    pub y: L,
+    pub z: L,
+}
+
+impl<L: LaneFloat> LaneVec3<L> {
     pub const ZERO: Self = Self {
-        x: Lanes([0.0; LANES]),
-        y: Lanes([0.0; LANES]),
-        z: Lanes([0.0; LANES]),
+        x: L::ZERO,
+        y: L::ZERO,
+        z: L::ZERO,
     };
 
     #[inline(always)]
     pub fn set(&mut self, lane: usize, v: Vec3) {
-        self.x.0[lane] = v.x;
-        self.y.0[lane] = v.y;
-        self.z.0[lane] = v.z;
+        self.x.set_lane(lane, v.x);
+        self.y.set_lane(lane, v.y);
+        self.z.set_lane(lane, v.z);
     }
 
     #[inline(always)]
     pub fn lane(&self, lane: usize) -> Vec3 {
-        Vec3::new(self.x.0[lane], self.y.0[lane], self.z.0[lane])
+        Vec3::new(self.x.lane(lane), self.y.lane(lane), self.z.lane(lane))
     }
 
     #[inline(always)]
-    pub fn dot(self, other: Self) -> Lanes {
+    pub fn dot(self, other: Self) -> L {
         self.x * other.x + self.y * other.y + self.z * other.z
     }
 
@@ -294,17 +418,17 @@ impl LaneVec3 {
     }
 
     #[inline(always)]
-    pub fn length_squared(self) -> Lanes {
+    pub fn length_squared(self) -> L {
         self.dot(self)
     }
 
     #[inline(always)]
-    pub fn length(self) -> Lanes {
+    pub fn length(self) -> L {
         self.length_squared().sqrt()
     }
 
     #[inline(always)]
-    pub fn scale(self, by: Lanes) -> Self {
+    pub fn scale(self, by: L) -> Self {
         Self {
             x: self.x * by,
             y: self.y * by,
@@ -313,7 +437,7 @@ impl LaneVec3 {
     }
 
     #[inline(always)]
-    pub fn divide(self, by: Lanes) -> Self {
+    pub fn divide(self, by: L) -> Self {
         Self {
             x: self.x / by,
             y: self.y / by,
@@ -323,12 +447,12 @@ impl LaneVec3 {
 
     /// `0` where every component is finite, NaN where one is not.
     #[inline(always)]
-    pub fn non_finite_marker(self) -> Lanes {
+    pub fn non_finite_marker(self) -> L {
         self.x * 0.0 + self.y * 0.0 + self.z * 0.0
     }
 }
 
-impl Add for LaneVec3 {
+impl<L: LaneFloat> Add for LaneVec3<L> {
     type Output = Self;
     #[inline(always)]
     fn add(self, other: Self) -> Self {
@@ -340,7 +464,7 @@ impl Add for LaneVec3 {
     }
 }
 
-impl Sub for LaneVec3 {
+impl<L: LaneFloat> Sub for LaneVec3<L> {
     type Output = Self;
     #[inline(always)]
     fn sub(self, other: Self) -> Self {
@@ -354,42 +478,42 @@ impl Sub for LaneVec3 {
 
 /// A `Quat` per lane.
 #[derive(Clone, Copy, Debug, PartialEq)]
-pub(crate) struct LaneQuat {
-    pub x: Lanes,
-    pub y: Lanes,
-    pub z: Lanes,
-    pub w: Lanes,
+pub(crate) struct LaneQuat<L = Lanes> {
+    pub x: L,
+    pub y: L,
+    pub z: L,
+    pub w: L,
 }
 
-impl LaneQuat {
+impl<L: LaneFloat> LaneQuat<L> {
     pub const IDENTITY: Self = Self {
-        x: Lanes([0.0; LANES]),
-        y: Lanes([0.0; LANES]),
-        z: Lanes([0.0; LANES]),
-        w: Lanes([1.0; LANES]),
+        x: L::ZERO,
+        y: L::ZERO,
+        z: L::ZERO,
+        w: L::ONE,
     };
 
     #[inline(always)]
     pub fn set(&mut self, lane: usize, q: Quat) {
-        self.x.0[lane] = q.x;
-        self.y.0[lane] = q.y;
-        self.z.0[lane] = q.z;
-        self.w.0[lane] = q.w;
+        self.x.set_lane(lane, q.x);
+        self.y.set_lane(lane, q.y);
+        self.z.set_lane(lane, q.z);
+        self.w.set_lane(lane, q.w);
     }
 
     #[inline(always)]
     pub fn lane(&self, lane: usize) -> Quat {
         Quat::from_xyzw(
-            self.x.0[lane],
-            self.y.0[lane],
-            self.z.0[lane],
-            self.w.0[lane],
+            self.x.lane(lane),
+            self.y.lane(lane),
+            self.z.lane(lane),
+            self.w.lane(lane),
         )
     }
 
     /// `(v, w)` scaled to unit length, as `Quat::normalize` does it.
     #[inline(always)]
-    pub fn normalized(v: LaneVec3, w: Lanes) -> Self {
+    pub fn normalized(v: LaneVec3<L>, w: L) -> Self {
         Self {
             x: v.x,
             y: v.y,
@@ -412,12 +536,12 @@ impl LaneQuat {
 
     /// Summed as glam's SSE2 `Quat` sums it, `(x^2 + z^2) + (y^2 + w^2)`.
     #[inline(always)]
-    pub fn length_squared(self) -> Lanes {
+    pub fn length_squared(self) -> L {
         (self.x * self.x + self.z * self.z) + (self.y * self.y + self.w * self.w)
     }
 
     #[inline(always)]
-    pub fn scale(self, by: Lanes) -> Self {
+    pub fn scale(self, by: L) -> Self {
         Self {
             x: self.x * by,
             y: self.y * by,
@@ -438,7 +562,7 @@ impl LaneQuat {
     }
 
     #[inline(always)]
-    fn vector(self) -> LaneVec3 {
+    fn vector(self) -> LaneVec3<L> {
         LaneVec3 {
             x: self.x,
             y: self.y,
@@ -448,7 +572,7 @@ impl LaneQuat {
 
     /// `self * v`, in the order of glam's SSE2 `Quat::mul_vec3`.
     #[inline(always)]
-    pub fn rotate(self, v: LaneVec3) -> LaneVec3 {
+    pub fn rotate(self, v: LaneVec3<L>) -> LaneVec3<L> {
         let b = self.vector();
         let w = self.w;
         let scaled = v.scale(w * w - b.length_squared());
@@ -459,14 +583,14 @@ impl LaneQuat {
 
     /// `0` where every component is finite, NaN where one is not.
     #[inline(always)]
-    pub fn non_finite_marker(self) -> Lanes {
+    pub fn non_finite_marker(self) -> L {
         self.vector().non_finite_marker() + self.w * 0.0
     }
 }
 
 /// The Hamilton product, summed in the order of glam's SSE2 `Quat * Quat`
 /// (so lanes and the one-chain solvers round alike on x86).
-impl Mul for LaneQuat {
+impl<L: LaneFloat> Mul for LaneQuat<L> {
     type Output = Self;
     #[inline(always)]
     fn mul(self, b: Self) -> Self {
@@ -484,13 +608,13 @@ impl Mul for LaneQuat {
 
 /// [`super::rotation_from_cos_sin`] per lane.
 #[inline(always)]
-pub(crate) fn rotation_from_cos_sin(
-    axis: LaneVec3,
-    cos: Lanes,
-    sin: Lanes,
-    scale: Lanes,
-) -> LaneQuat {
-    let positive = cos.ge(Lanes::splat(0.0));
+pub(crate) fn rotation_from_cos_sin<L: LaneFloat>(
+    axis: LaneVec3<L>,
+    cos: L,
+    sin: L,
+    scale: L,
+) -> LaneQuat<L> {
+    let positive = cos.ge(L::ZERO);
     let w = positive.select(scale + cos, sin);
     let along = positive.select(sin, scale - cos);
     LaneQuat::normalized(axis.scale(along), w)
@@ -499,20 +623,22 @@ pub(crate) fn rotation_from_cos_sin(
 /// [`super::shortest_arc`] per lane, and the lanes it cannot do (an exact
 /// half turn, where the axis is arbitrary).
 #[inline(always)]
-pub(crate) fn shortest_arc(from: LaneVec3, to: LaneVec3) -> (LaneQuat, Mask) {
+pub(crate) fn shortest_arc<L: LaneFloat>(
+    from: LaneVec3<L>,
+    to: LaneVec3<L>,
+) -> (LaneQuat<L>, L::Mask) {
     let cross = from.cross(to);
     let dot = from.dot(to);
     let w = dot + 1.0;
     let acute = LaneQuat::normalized(cross, w);
-    let obtuse = w.lt(Lanes::splat(0.5));
+    let obtuse = w.lt(L::splat(0.5));
     if !obtuse.any() {
-        return (acute, Mask::NONE);
+        return (acute, L::Mask::NONE);
     }
     let sin = cross.length();
     let axis = cross - from.scale(from.dot(cross));
-    let reciprocal = Lanes::splat(1.0) / axis.length();
-    let no_axis =
-        obtuse & !(reciprocal.gt(Lanes::splat(0.0)) & reciprocal.lt(Lanes::splat(f32::INFINITY)));
-    let turn = rotation_from_cos_sin(axis.scale(reciprocal), dot, sin, Lanes::splat(1.0));
+    let reciprocal = L::ONE / axis.length();
+    let no_axis = obtuse & !(reciprocal.gt(L::ZERO) & reciprocal.lt(L::splat(f32::INFINITY)));
+    let turn = rotation_from_cos_sin(axis.scale(reciprocal), dot, sin, L::ONE);
     (obtuse.select_quat(turn, acute), no_axis)
 }

@@ -14,7 +14,9 @@
 
 use bevy::math::Vec3;
 
-use super::lanes::{LANES, LaneQuat, LaneVec3, Lanes, Mask, rotation_from_cos_sin, shortest_arc};
+use super::lanes::{
+    LANES, LaneMask, LaneQuat, LaneVec3, Lanes, Mask, rotation_from_cos_sin, shortest_arc,
+};
 use super::{
     AimMethod, JointPose, LENGTH_EPSILON, SMALL_BONE, TwoBoneReport, TwoBoneSettings,
     soft_reach_distance, solve_two_bone,

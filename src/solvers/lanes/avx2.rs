@@ -1,0 +1,229 @@
+//! The lanes in one AVX register each, for code compiled for AVX2.
+//!
+//! The portable [`Lanes`](super::Lanes) leave the packing to the compiler,
+//! which in a long batch loop packs part of the arithmetic across a
+//! quaternion's components, four lanes wide, with shuffles and spills
+//! between. Here each operation is one AVX instruction on all eight
+//! lanes, and nothing can be repacked.
+//!
+//! Only for code that runs after `is_x86_feature_detected!("avx2")` and
+//! is inlined into a `#[target_feature(enable = "avx2")]` function (as
+//! [`solve_ccd_many`](crate::solvers::solve_ccd_many)'s batches are):
+//! anywhere else the instructions would fault, or the intrinsics would not
+//! be inlined and each operation would be a call.
+
+use core::arch::x86_64::{
+    __m256, _CMP_GE_OQ, _CMP_GT_OQ, _CMP_LE_OQ, _CMP_LT_OQ, _mm256_add_ps, _mm256_and_ps,
+    _mm256_andnot_ps, _mm256_castsi256_ps, _mm256_cmp_ps, _mm256_div_ps, _mm256_movemask_ps,
+    _mm256_mul_ps, _mm256_or_ps, _mm256_set1_epi32, _mm256_set1_ps, _mm256_sqrt_ps, _mm256_sub_ps,
+    _mm256_xor_ps,
+};
+use core::ops::{Add, BitAnd, BitOr, Div, Mul, Neg, Not, Sub};
+
+use super::{LANES, LaneFloat, LaneMask};
+
+/// One `f32` per lane, in one AVX register.
+#[derive(Clone, Copy, Debug)]
+pub(crate) struct Avx2Lanes(__m256);
+
+/// One yes or no per lane of [`Avx2Lanes`] (all bits set or none).
+#[derive(Clone, Copy, Debug)]
+pub(crate) struct Avx2Mask(__m256);
+
+// SAFETY (every `unsafe` block below): the intrinsics need AVX, which the
+// module's only callers have checked for (see the module docs).
+macro_rules! avx {
+    ($body:expr) => {
+        unsafe { $body }
+    };
+}
+
+impl Avx2Lanes {
+    const fn from_array(lanes: [f32; LANES]) -> Self {
+        // SAFETY: `__m256` is eight `f32`s.
+        Self(unsafe { core::mem::transmute::<[f32; LANES], __m256>(lanes) })
+    }
+
+    #[inline(always)]
+    fn to_array(self) -> [f32; LANES] {
+        // SAFETY: `__m256` is eight `f32`s.
+        unsafe { core::mem::transmute::<__m256, [f32; LANES]>(self.0) }
+    }
+}
+
+impl PartialEq for Avx2Lanes {
+    fn eq(&self, other: &Self) -> bool {
+        self.to_array() == other.to_array()
+    }
+}
+
+impl LaneFloat for Avx2Lanes {
+    type Mask = Avx2Mask;
+    const ZERO: Self = Self::from_array([0.0; LANES]);
+    const ONE: Self = Self::from_array([1.0; LANES]);
+
+    #[inline(always)]
+    fn splat(value: f32) -> Self {
+        Self(avx!(_mm256_set1_ps(value)))
+    }
+
+    #[inline(always)]
+    fn sqrt(self) -> Self {
+        Self(avx!(_mm256_sqrt_ps(self.0)))
+    }
+
+    // Ordered, quiet compares: false where a lane is NaN, as `<` is.
+    #[inline(always)]
+    fn lt(self, other: Self) -> Avx2Mask {
+        Avx2Mask(avx!(_mm256_cmp_ps::<_CMP_LT_OQ>(self.0, other.0)))
+    }
+
+    #[inline(always)]
+    fn le(self, other: Self) -> Avx2Mask {
+        Avx2Mask(avx!(_mm256_cmp_ps::<_CMP_LE_OQ>(self.0, other.0)))
+    }
+
+    #[inline(always)]
+    fn gt(self, other: Self) -> Avx2Mask {
+        Avx2Mask(avx!(_mm256_cmp_ps::<_CMP_GT_OQ>(self.0, other.0)))
+    }
+
+    #[inline(always)]
+    fn ge(self, other: Self) -> Avx2Mask {
+        Avx2Mask(avx!(_mm256_cmp_ps::<_CMP_GE_OQ>(self.0, other.0)))
+    }
+
+    #[inline(always)]
+    fn lane(&self, lane: usize) -> f32 {
+        // SAFETY: `__m256` is eight `f32`s.
+        let lanes = unsafe { &*(&self.0 as *const __m256 as *const [f32; LANES]) };
+        lanes[lane]
+    }
+
+    /// Writes the one lane in place (a whole-register blend would make
+    /// filling a batch lane by lane a chain of dependent blends).
+    #[inline(always)]
+    fn set_lane(&mut self, lane: usize, value: f32) {
+        assert!(lane < LANES);
+        // SAFETY: `lane` is within the register's eight `f32`s.
+        unsafe { *(&mut self.0 as *mut __m256 as *mut f32).add(lane) = value };
+    }
+}
+
+macro_rules! lane_operator {
+    ($trait:ident, $method:ident, $intrinsic:ident) => {
+        impl $trait for Avx2Lanes {
+            type Output = Avx2Lanes;
+            #[inline(always)]
+            fn $method(self, other: Avx2Lanes) -> Avx2Lanes {
+                Avx2Lanes(avx!($intrinsic(self.0, other.0)))
+            }
+        }
+        impl $trait<f32> for Avx2Lanes {
+            type Output = Avx2Lanes;
+            #[inline(always)]
+            fn $method(self, other: f32) -> Avx2Lanes {
+                self.$method(Avx2Lanes::splat(other))
+            }
+        }
+    };
+}
+lane_operator!(Add, add, _mm256_add_ps);
+lane_operator!(Sub, sub, _mm256_sub_ps);
+lane_operator!(Mul, mul, _mm256_mul_ps);
+lane_operator!(Div, div, _mm256_div_ps);
+
+impl Neg for Avx2Lanes {
+    type Output = Avx2Lanes;
+    /// Flips the sign bit, as `-x` does.
+    #[inline(always)]
+    fn neg(self) -> Avx2Lanes {
+        Avx2Lanes(avx!(_mm256_xor_ps(self.0, _mm256_set1_ps(-0.0))))
+    }
+}
+
+impl Avx2Mask {
+    #[inline(always)]
+    fn bits(self) -> [u32; LANES] {
+        // SAFETY: `__m256` is eight 32-bit lanes.
+        unsafe { core::mem::transmute::<__m256, [u32; LANES]>(self.0) }
+    }
+
+    #[inline(always)]
+    fn set_bits(&mut self, lane: usize, bits: u32) {
+        assert!(lane < LANES);
+        // SAFETY: `lane` is within the register's eight 32-bit lanes.
+        unsafe { *(&mut self.0 as *mut __m256 as *mut u32).add(lane) = bits };
+    }
+}
+
+impl PartialEq for Avx2Mask {
+    fn eq(&self, other: &Self) -> bool {
+        self.bits() == other.bits()
+    }
+}
+
+impl LaneMask<Avx2Lanes> for Avx2Mask {
+    // SAFETY: `__m256` is eight 32-bit lanes.
+    const NONE: Self =
+        Avx2Mask(unsafe { core::mem::transmute::<[u32; LANES], __m256>([0; LANES]) });
+
+    /// Bitwise, as the portable mask selects. Not `vblendvps`: LLVM turns
+    /// a blend stored back where its `no` came from into a masked store
+    /// (`vmaskmovps`), which AMD CPUs run as slow microcode (the batched
+    /// CCD took a third longer that way).
+    #[inline(always)]
+    fn select(self, yes: Avx2Lanes, no: Avx2Lanes) -> Avx2Lanes {
+        Avx2Lanes(avx!(_mm256_or_ps(
+            _mm256_and_ps(self.0, yes.0),
+            _mm256_andnot_ps(self.0, no.0)
+        )))
+    }
+
+    #[inline(always)]
+    fn any(self) -> bool {
+        avx!(_mm256_movemask_ps(self.0)) != 0
+    }
+
+    #[inline(always)]
+    fn lane(self, lane: usize) -> bool {
+        (avx!(_mm256_movemask_ps(self.0)) >> lane) & 1 != 0
+    }
+
+    #[inline(always)]
+    fn set(&mut self, lane: usize) {
+        self.set_bits(lane, u32::MAX);
+    }
+
+    #[inline(always)]
+    fn clear(&mut self, lane: usize) {
+        self.set_bits(lane, 0);
+    }
+}
+
+impl BitAnd for Avx2Mask {
+    type Output = Avx2Mask;
+    #[inline(always)]
+    fn bitand(self, other: Avx2Mask) -> Avx2Mask {
+        Avx2Mask(avx!(_mm256_and_ps(self.0, other.0)))
+    }
+}
+
+impl BitOr for Avx2Mask {
+    type Output = Avx2Mask;
+    #[inline(always)]
+    fn bitor(self, other: Avx2Mask) -> Avx2Mask {
+        Avx2Mask(avx!(_mm256_or_ps(self.0, other.0)))
+    }
+}
+
+impl Not for Avx2Mask {
+    type Output = Avx2Mask;
+    #[inline(always)]
+    fn not(self) -> Avx2Mask {
+        Avx2Mask(avx!(_mm256_xor_ps(
+            self.0,
+            _mm256_castsi256_ps(_mm256_set1_epi32(-1))
+        )))
+    }
+}
