@@ -623,3 +623,102 @@ fn extrapolate<L: LaneFloat>(state: &mut BatchState<L>, lanes: L::Mask, error_sq
     }
     best_error_squared
 }
+
+#[cfg(test)]
+mod tests {
+    use bevy::math::Quat;
+
+    use super::*;
+
+    /// Random free chains of 1 to 16 joints (bones along each joint's X,
+    /// random local rotations), with reachable and unreachable targets,
+    /// tolerances and extrapolation on and off, in mixed order.
+    fn random_chains() -> Vec<(Vec<JointPose>, Vec3, CcdSettings)> {
+        let mut state = 0x2545_f491u32;
+        let mut random = move || {
+            state ^= state << 13;
+            state ^= state >> 17;
+            state ^= state << 5;
+            (state >> 8) as f32 / (1u32 << 24) as f32 * 2.0 - 1.0
+        };
+        (0..300)
+            .map(|index| {
+                let joints = 2 + index % 16;
+                let mut rotation = Quat::from_xyzw(random(), random(), random(), 1.0).normalize();
+                let mut parent_rotation = Quat::IDENTITY;
+                let mut position = Vec3::new(random(), random(), random());
+                let mut poses = Vec::new();
+                for _ in 0..joints {
+                    poses.push(JointPose::new(position, rotation, parent_rotation));
+                    position += rotation * Vec3::X * (0.6 + random() * 0.5);
+                    parent_rotation = rotation;
+                    let local = Quat::from_xyzw(random(), random(), random(), 2.0).normalize();
+                    rotation = (rotation * local).normalize();
+                }
+                let reach = (joints - 1) as f32 * 1.1;
+                let target = poses[0].position
+                    + Vec3::new(random(), random(), random()) * reach * (0.4 + (index % 3) as f32);
+                let settings = CcdSettings {
+                    iterations: 4 + (index % 13) as u32,
+                    tolerance: [1e-3, 1e-2, 0.0][index % 3],
+                    accelerate: index % 5 != 0,
+                    ..Default::default()
+                };
+                (poses, target, settings)
+            })
+            .collect()
+    }
+
+    /// Solves every chain with `solve` (the lanes) and one by one with
+    /// [`CcdSolver::solve`], and requires the same bits.
+    fn lanes_match_one_by_one(solve: impl Fn(&mut [CcdChain<'_>], &mut CcdSolver)) {
+        let problems = random_chains();
+        let mut in_lanes: Vec<Vec<JointPose>> = problems.iter().map(|p| p.0.clone()).collect();
+        let mut chains: Vec<CcdChain> = in_lanes
+            .iter_mut()
+            .zip(&problems)
+            .map(|(joints, (_, target, settings))| CcdChain::new(joints, &[], *target, *settings))
+            .collect();
+        solve(&mut chains, &mut CcdSolver::default());
+        let reports: Vec<CcdReport> = chains.iter().map(|chain| chain.report).collect();
+        let mut solver = CcdSolver::default();
+        for ((start, target, settings), (batched, report)) in
+            problems.iter().zip(in_lanes.iter().zip(&reports))
+        {
+            let mut one = start.clone();
+            let single = solver.solve(&mut one, &[], *target, settings);
+            assert_eq!(single.error.to_bits(), report.error.to_bits());
+            assert_eq!(single.iterations, report.iterations);
+            for (a, b) in one.iter().zip(batched) {
+                let bits = |pose: &JointPose| {
+                    (
+                        pose.position.to_array().map(f32::to_bits),
+                        pose.rotation.to_array().map(f32::to_bits),
+                        pose.parent_rotation.to_array().map(f32::to_bits),
+                    )
+                };
+                assert_eq!(bits(a), bits(b));
+            }
+        }
+    }
+
+    /// The portable lanes (what a CPU without AVX2 runs), bit for bit the
+    /// scalar solve on x86.
+    #[test]
+    #[cfg(target_arch = "x86_64")]
+    fn portable_lanes_match_the_scalar_solve() {
+        lanes_match_one_by_one(solve_batches::<Lanes>);
+    }
+
+    /// The AVX2 lanes, bit for bit the scalar solve.
+    #[test]
+    #[cfg(target_arch = "x86_64")]
+    fn avx2_lanes_match_the_scalar_solve() {
+        if !std::is_x86_feature_detected!("avx2") {
+            println!("no AVX2 on this CPU: nothing to compare");
+            return;
+        }
+        // SAFETY: the CPU has AVX2, just checked.
+        lanes_match_one_by_one(|chains, solver| unsafe { solve_batches_avx2(chains, solver) });
+    }
+}

@@ -227,3 +227,100 @@ impl Not for Avx2Mask {
         )))
     }
 }
+
+#[cfg(test)]
+mod tests {
+    use super::super::{Lanes, Mask};
+    use super::*;
+
+    /// Values where IEEE operations differ in their corner cases: zeros of
+    /// both signs, infinities, NaN, tiny and huge numbers.
+    const EDGES: [f32; 16] = [
+        0.0,
+        -0.0,
+        1.0,
+        -1.5,
+        f32::INFINITY,
+        f32::NEG_INFINITY,
+        f32::NAN,
+        f32::MIN_POSITIVE,
+        -f32::MIN_POSITIVE / 4.0,
+        f32::MAX,
+        -f32::MAX,
+        1e-30,
+        3.0e38,
+        0.1,
+        -7.25,
+        2.0,
+    ];
+
+    fn both(values: [f32; LANES]) -> (Lanes, Avx2Lanes) {
+        (Lanes(values), Avx2Lanes::from_array(values))
+    }
+
+    fn same_bits(portable: Lanes, avx: Avx2Lanes) -> bool {
+        portable.0.map(f32::to_bits) == avx.to_array().map(f32::to_bits)
+    }
+
+    fn same_mask(portable: Mask, avx: Avx2Mask) -> bool {
+        (0..LANES).all(|lane| portable.lane(lane) == LaneMask::lane(avx, lane))
+    }
+
+    /// Every operation the lane types share, on every pair of edge values,
+    /// gives the portable lanes' bits: the AVX2 path of a solver is then
+    /// the portable path, bit for bit.
+    #[test]
+    fn operations_match_the_portable_lanes_bit_for_bit() {
+        if !std::is_x86_feature_detected!("avx2") {
+            println!("no AVX2 on this CPU: nothing to compare");
+            return;
+        }
+        for shift in 0..EDGES.len() {
+            let a: [f32; LANES] = core::array::from_fn(|lane| EDGES[lane]);
+            let b: [f32; LANES] = core::array::from_fn(|lane| EDGES[(lane + shift) % EDGES.len()]);
+            let c: [f32; LANES] = core::array::from_fn(|lane| EDGES[LANES + lane]);
+            for (a, b) in [(a, b), (c, b), (b, c)] {
+                let ((pa, xa), (pb, xb)) = (both(a), both(b));
+                assert!(same_bits(pa + pb, xa + xb));
+                assert!(same_bits(pa - pb, xa - xb));
+                assert!(same_bits(pa * pb, xa * xb));
+                assert!(same_bits(pa / pb, xa / xb));
+                assert!(same_bits(pa + 0.5, xa + 0.5));
+                assert!(same_bits(pa - 0.5, xa - 0.5));
+                assert!(same_bits(pa * -2.0, xa * -2.0));
+                assert!(same_bits(-pa, -xa));
+                assert!(same_bits(pa.sqrt(), LaneFloat::sqrt(xa)));
+                assert!(same_mask(pa.lt(pb), LaneFloat::lt(xa, xb)));
+                assert!(same_mask(pa.le(pb), LaneFloat::le(xa, xb)));
+                assert!(same_mask(pa.gt(pb), LaneFloat::gt(xa, xb)));
+                assert!(same_mask(pa.ge(pb), LaneFloat::ge(xa, xb)));
+                let (portable, avx) = (pa.lt(pb), LaneFloat::lt(xa, xb));
+                assert!(same_bits(portable.select(pa, pb), avx.select(xa, xb)));
+                assert!(same_mask(!portable, !avx));
+                let (other, other_avx) = (pb.ge(pa), LaneFloat::ge(xb, xa));
+                assert!(same_mask(portable & other, avx & other_avx));
+                assert!(same_mask(portable | other, avx | other_avx));
+                assert_eq!(portable.any(), avx.any());
+            }
+        }
+    }
+
+    #[test]
+    fn lanes_are_read_and_written_one_at_a_time() {
+        let mut lanes = Avx2Lanes::ZERO;
+        let mut mask = Avx2Mask::NONE;
+        for lane in 0..LANES {
+            lanes.set_lane(lane, lane as f32 + 0.5);
+            if lane % 3 == 0 {
+                mask.set(lane);
+            }
+        }
+        mask.clear(3);
+        assert_eq!(lanes.to_array(), [0.5, 1.5, 2.5, 3.5, 4.5, 5.5, 6.5, 7.5]);
+        assert_eq!(lanes.lane(6), 6.5);
+        if std::is_x86_feature_detected!("avx2") {
+            let set: Vec<bool> = (0..LANES).map(|lane| mask.lane(lane)).collect();
+            assert_eq!(set, [true, false, false, false, false, false, true, false]);
+        }
+    }
+}
