@@ -18,8 +18,12 @@
 use bevy::math::{Quat, Vec3, Vec3A};
 
 use super::aim::{AimAxis, AimConstants, AimReport, AimSettings, posed_aim, solve_aim_general};
-use super::lanes::{LANES, Lanes, Mask};
-use super::look::{JointAimConstants, PosedAim, Q4, V3, aim_joint, joint_aim_input, move_aim};
+#[cfg(target_arch = "x86_64")]
+use super::lanes::avx2::Avx2Lanes;
+use super::lanes::{LANES, LaneFloat, LaneMask, Lanes};
+use super::look::{
+    JointAimConstants, PosedAim, Q4, Real, V3, aim_joint, joint_aim_input, move_aim,
+};
 use super::pose::JointPose;
 
 /// One aiming joint for [`solve_aim_many`]: its pose (aimed in place), the
@@ -78,33 +82,39 @@ pub fn solve_aim_many(joints: &mut [AimJoint]) {
         unsafe { solve_batches_avx2(joints) };
         return;
     }
-    solve_batches(joints);
+    solve_batches::<Lanes>(joints);
 }
 
-/// [`solve_batches`] compiled for AVX2: each lane operation is one
-/// instruction on all eight lanes, instead of two on four each.
+/// [`solve_batches`] compiled for AVX2, on lanes held in AVX registers:
+/// each lane operation is one instruction on all eight lanes.
 #[cfg(target_arch = "x86_64")]
 #[target_feature(enable = "avx2")]
 fn solve_batches_avx2(joints: &mut [AimJoint]) {
-    solve_batches(joints);
+    solve_batches::<Avx2Lanes>(joints);
 }
 
+/// A lane type the look code ([`Real`]) and the lane filling
+/// ([`LaneFloat`]) both take, with one mask type for both.
+trait AimLanes: Real<V = V3<Self>, Mask = <Self as LaneFloat>::Mask> + LaneFloat {}
+
+impl<L: Real<V = V3<L>, Mask = <L as LaneFloat>::Mask> + LaneFloat> AimLanes for L {}
+
 #[inline(always)]
-fn solve_batches(joints: &mut [AimJoint]) {
+fn solve_batches<L: AimLanes>(joints: &mut [AimJoint]) {
     let mut constants = AimConstants::default();
     for batch in joints.chunks_mut(LANES) {
-        solve_batch(batch, &mut constants);
+        solve_batch::<L>(batch, &mut constants);
     }
 }
 
 /// Up to [`LANES`] joints; missing lanes repeat the last joint and are
 /// thrown away.
 #[inline(always)]
-fn solve_batch(batch: &mut [AimJoint], constants: &mut AimConstants) {
+fn solve_batch<L: AimLanes>(batch: &mut [AimJoint], constants: &mut AimConstants) {
     let Some(last) = batch.len().checked_sub(1) else {
         return;
     };
-    let zero = Lanes::splat(0.0);
+    let zero = L::ZERO;
     let zeros = V3 {
         x: zero,
         y: zero,
@@ -120,14 +130,14 @@ fn solve_batch(batch: &mut [AimJoint], constants: &mut AimConstants) {
         },
         target: zeros,
         previous: zeros,
-        parent_finite: Mask::NONE,
+        parent_finite: LaneMask::NONE,
     };
     let mut shared = JointAimConstants {
         forward: zeros,
         up: zeros,
         offset: zeros,
         world_up: zeros,
-        keeps_world_up: Mask::NONE,
+        keeps_world_up: LaneMask::NONE,
         least_across_squared: zero,
         least_cos: zero,
         cone_sin: zero,
@@ -136,7 +146,7 @@ fn solve_batch(batch: &mut [AimJoint], constants: &mut AimConstants) {
         hold_below_with_previous: zero,
     };
     // Lanes `solve_aim`'s general path is to aim instead.
-    let mut one_by_one = Mask::NONE;
+    let mut one_by_one = <L as LaneFloat>::Mask::NONE;
     for lane in 0..LANES {
         let joint = &batch[lane.min(last)];
         // A joint whose axis and settings are the last one's has its
@@ -196,36 +206,36 @@ fn solve_batch(batch: &mut [AimJoint], constants: &mut AimConstants) {
             ),
         };
         joint.joint.rotation = Quat::from_xyzw(
-            rotation.x.0[lane],
-            rotation.y.0[lane],
-            rotation.z.0[lane],
-            rotation.w.0[lane],
+            rotation.x.lane(lane),
+            rotation.y.lane(lane),
+            rotation.z.lane(lane),
+            rotation.w.lane(lane),
         );
-        joint.report = AimReport::looked(lane_vec(direction, lane), miss.0[lane], held);
+        joint.report = AimReport::looked(lane_vec(direction, lane), miss.lane(lane), held);
     }
 }
 
 #[inline(always)]
-fn lane_vec(v: &V3, lane: usize) -> Vec3 {
-    Vec3::new(v.x.0[lane], v.y.0[lane], v.z.0[lane])
+fn lane_vec<L: LaneFloat>(v: &V3<L>, lane: usize) -> Vec3 {
+    Vec3::new(v.x.lane(lane), v.y.lane(lane), v.z.lane(lane))
 }
 
 #[inline(always)]
-fn set_vec(v: &mut V3, lane: usize, one: Vec3A) {
-    v.x.0[lane] = one.x;
-    v.y.0[lane] = one.y;
-    v.z.0[lane] = one.z;
+fn set_vec<L: LaneFloat>(v: &mut V3<L>, lane: usize, one: Vec3A) {
+    v.x.set_lane(lane, one.x);
+    v.y.set_lane(lane, one.y);
+    v.z.set_lane(lane, one.z);
 }
 
 /// Puts one joint's pose, target and last direction into lane `lane`.
 #[inline(always)]
-fn set_posed(lanes: &mut PosedAim<Lanes>, lane: usize, one: &PosedAim<f32>) {
+fn set_posed<L: AimLanes>(lanes: &mut PosedAim<L>, lane: usize, one: &PosedAim<f32>) {
     set_vec(&mut lanes.pivot, lane, one.pivot);
     let animated = &mut lanes.animated;
-    animated.x.0[lane] = one.animated.x;
-    animated.y.0[lane] = one.animated.y;
-    animated.z.0[lane] = one.animated.z;
-    animated.w.0[lane] = one.animated.w;
+    animated.x.set_lane(lane, one.animated.x);
+    animated.y.set_lane(lane, one.animated.y);
+    animated.z.set_lane(lane, one.animated.z);
+    animated.w.set_lane(lane, one.animated.w);
     set_vec(&mut lanes.target, lane, one.target);
     set_vec(&mut lanes.previous, lane, one.previous);
     if one.parent_finite {
@@ -235,7 +245,11 @@ fn set_posed(lanes: &mut PosedAim<Lanes>, lane: usize, one: &PosedAim<f32>) {
 
 /// Puts one joint's constants into lane `from` and every lane after it.
 #[inline(always)]
-fn fill_constants(lanes: &mut JointAimConstants<Lanes>, from: usize, one: &JointAimConstants<f32>) {
+fn fill_constants<L: AimLanes>(
+    lanes: &mut JointAimConstants<L>,
+    from: usize,
+    one: &JointAimConstants<f32>,
+) {
     for lane in from..LANES {
         set_vec(&mut lanes.forward, lane, one.forward);
         set_vec(&mut lanes.up, lane, one.up);
@@ -246,12 +260,16 @@ fn fill_constants(lanes: &mut JointAimConstants<Lanes>, from: usize, one: &Joint
         } else {
             lanes.keeps_world_up.clear(lane);
         }
-        lanes.least_across_squared.0[lane] = one.least_across_squared;
-        lanes.least_cos.0[lane] = one.least_cos;
-        lanes.cone_sin.0[lane] = one.cone_sin;
-        lanes.least_step_cos.0[lane] = one.least_step_cos;
-        lanes.step_sin.0[lane] = one.step_sin;
-        lanes.hold_below_with_previous.0[lane] = one.hold_below_with_previous;
+        lanes
+            .least_across_squared
+            .set_lane(lane, one.least_across_squared);
+        lanes.least_cos.set_lane(lane, one.least_cos);
+        lanes.cone_sin.set_lane(lane, one.cone_sin);
+        lanes.least_step_cos.set_lane(lane, one.least_step_cos);
+        lanes.step_sin.set_lane(lane, one.step_sin);
+        lanes
+            .hold_below_with_previous
+            .set_lane(lane, one.hold_below_with_previous);
     }
 }
 
@@ -262,8 +280,8 @@ mod tests {
     use crate::solvers::solve_aim;
 
     /// Heads in every direction around, some clamped, some held, some
-    /// speed-limited, a few degenerate: the batched solve is the scalar
-    /// one bit for bit.
+    /// speed-limited, a few degenerate: the batched solve, in either lane
+    /// type, is the scalar one bit for bit.
     #[test]
     fn batched_aims_are_the_scalar_aims_bit_for_bit() {
         let mut state = 0x9e37_79b9u32;
@@ -310,10 +328,9 @@ mod tests {
             joint.previous = (index % 2 == 0).then(|| Vec3::new(random(), random(), -1.0));
             joints.push(joint);
         }
-        let mut batched = joints.clone();
-        solve_aim_many(&mut batched);
         let mut in_lanes = 0;
-        for (one, many) in joints.iter_mut().zip(&batched) {
+        let mut single = joints.clone();
+        for one in &mut single {
             let mut pose = [one.joint];
             one.report = solve_aim(
                 &mut pose,
@@ -325,21 +342,35 @@ mod tests {
             );
             one.joint = pose[0];
             in_lanes += usize::from(!one.report.clamped && one.report.direction.is_some());
-            assert_eq!(
-                (
-                    one.joint.rotation.to_array().map(f32::to_bits),
-                    one.report.miss.to_bits()
-                ),
-                (
-                    many.joint.rotation.to_array().map(f32::to_bits),
-                    many.report.miss.to_bits()
-                ),
-                "{one:?}\n{many:?}"
-            );
-            assert_eq!(one.report.direction, many.report.direction);
-            assert_eq!(one.report, many.report);
+        }
+        // `solve_aim_many` takes the AVX2 lanes where the CPU has AVX2; the
+        // portable lanes are what other CPUs run.
+        let paths: [fn(&mut [AimJoint]); 2] = [solve_aim_many, solve_batches::<Lanes>];
+        for solve in paths {
+            let mut batched = joints.clone();
+            solve(&mut batched);
+            for (one, many) in single.iter().zip(&batched) {
+                same_aim(one, many);
+            }
         }
         println!("{in_lanes} of {} aimed without a clamp", joints.len());
         assert!(in_lanes > joints.len() / 3);
+    }
+
+    /// The same rotation and report, bit for bit.
+    fn same_aim(one: &AimJoint, many: &AimJoint) {
+        assert_eq!(
+            (
+                one.joint.rotation.to_array().map(f32::to_bits),
+                one.report.miss.to_bits()
+            ),
+            (
+                many.joint.rotation.to_array().map(f32::to_bits),
+                many.report.miss.to_bits()
+            ),
+            "{one:?}\n{many:?}"
+        );
+        assert_eq!(one.report.direction, many.report.direction);
+        assert_eq!(one.report, many.report);
     }
 }

@@ -28,6 +28,7 @@ pub(crate) const LANES: usize = 8;
 /// Each operation rounds every lane as the same `f32` operation does.
 pub(crate) trait LaneFloat:
     Copy
+    + core::fmt::Debug
     + Add<Output = Self>
     + Add<f32, Output = Self>
     + Sub<Output = Self>

@@ -1,5 +1,6 @@
 //! The aim's exact look rotation, written once over a number type
-//! ([`Real`]: `f32` for one joint, [`Lanes`] for eight side by side), so
+//! ([`Real`]: `f32` for one joint, [`Lanes`] or, compiled for AVX2,
+//! [`Avx2Lanes`] for eight side by side), so
 //! that the batched aim ([`super::solve_aim_many`]) gives the one-joint
 //! solve's bits: both run this code, only the number type differs.
 //!
@@ -23,9 +24,12 @@
 use bevy::math::{Quat, Vec3A, Vec4};
 use core::ops::{Add, BitAnd, BitOr, Div, Mul, Not, Sub};
 
-use super::lanes::{Lanes, Mask};
+#[cfg(target_arch = "x86_64")]
+use super::lanes::avx2::{Avx2Lanes, Avx2Mask};
+use super::lanes::{LaneFloat, LaneMask, Lanes, Mask};
 
-/// The numbers a look works in: `f32` (one joint), [`Lanes`] (eight).
+/// The numbers a look works in: `f32` (one joint), [`Lanes`] or
+/// [`Avx2Lanes`] (eight).
 /// Every operation is a correctly rounded IEEE one, so both types give
 /// the same bits lane for lane.
 pub(crate) trait Real:
@@ -124,8 +128,47 @@ impl Real for Lanes {
     }
 }
 
-/// A vector of [`Real`]s: glam's `Vec3A` for one joint, [`V3`] of
-/// [`Lanes`] for eight. On x86 `Vec3A`'s SSE2 lanes are the same IEEE
+/// The lanes in AVX registers, for the batched aim's AVX2 path.
+#[cfg(target_arch = "x86_64")]
+impl Real for Avx2Lanes {
+    type Mask = Avx2Mask;
+    type V = V3<Avx2Lanes>;
+    #[inline(always)]
+    fn splat(value: f32) -> Self {
+        LaneFloat::splat(value)
+    }
+    #[inline(always)]
+    fn sqrt(self) -> Self {
+        LaneFloat::sqrt(self)
+    }
+    #[inline(always)]
+    fn max(self, other: Self) -> Self {
+        Avx2Lanes::max(self, other)
+    }
+    #[inline(always)]
+    fn gt(self, other: Self) -> Avx2Mask {
+        LaneFloat::gt(self, other)
+    }
+    #[inline(always)]
+    fn ge(self, other: Self) -> Avx2Mask {
+        LaneFloat::ge(self, other)
+    }
+    #[inline(always)]
+    fn lt(self, other: Self) -> Avx2Mask {
+        LaneFloat::lt(self, other)
+    }
+    #[inline(always)]
+    fn eq(self, other: Self) -> Avx2Mask {
+        Avx2Lanes::equal_to(self, other)
+    }
+    #[inline(always)]
+    fn select(mask: Avx2Mask, yes: Self, no: Self) -> Self {
+        mask.select(yes, no)
+    }
+}
+
+/// A vector of [`Real`]s: glam's `Vec3A` for one joint, [`V3`] of lanes
+/// for eight. On x86 `Vec3A`'s SSE2 lanes are the same IEEE
 /// operations as `V3`'s components, its `dot` summed `(x x + y y) + z z`
 /// and its `cross` of the same products and differences, so the bits are
 /// the same; the one-joint solve takes about a quarter fewer instructions
@@ -207,25 +250,25 @@ impl Vector<f32> for Vec3A {
     }
 }
 
-impl Vector<Lanes> for V3 {
+impl<L: Real<V = V3<L>> + LaneFloat> Vector<L> for V3<L> {
     #[inline(always)]
-    fn new(x: Lanes, y: Lanes, z: Lanes) -> Self {
+    fn new(x: L, y: L, z: L) -> Self {
         Self { x, y, z }
     }
     #[inline(always)]
-    fn x(self) -> Lanes {
+    fn x(self) -> L {
         self.x
     }
     #[inline(always)]
-    fn y(self) -> Lanes {
+    fn y(self) -> L {
         self.y
     }
     #[inline(always)]
-    fn z(self) -> Lanes {
+    fn z(self) -> L {
         self.z
     }
     #[inline(always)]
-    fn dot(self, other: Self) -> Lanes {
+    fn dot(self, other: Self) -> L {
         self.x * other.x + self.y * other.y + self.z * other.z
     }
     #[inline(always)]
@@ -237,11 +280,11 @@ impl Vector<Lanes> for V3 {
         }
     }
     #[inline(always)]
-    fn scale(self, by: Lanes) -> Self {
+    fn scale(self, by: L) -> Self {
         Self::new(self.x * by, self.y * by, self.z * by)
     }
     #[inline(always)]
-    fn divided(self, by: Lanes) -> Self {
+    fn divided(self, by: L) -> Self {
         Self::new(self.x / by, self.y / by, self.z / by)
     }
     #[inline(always)]
@@ -253,21 +296,21 @@ impl Vector<Lanes> for V3 {
         Self::new(self.x - other.x, self.y - other.y, self.z - other.z)
     }
     #[inline(always)]
-    fn select(mask: Mask, yes: Self, no: Self) -> Self {
+    fn select(mask: <L as Real>::Mask, yes: Self, no: Self) -> Self {
         Self::new(
-            mask.select(yes.x, no.x),
-            mask.select(yes.y, no.y),
-            mask.select(yes.z, no.z),
+            L::select(mask, yes.x, no.x),
+            L::select(mask, yes.y, no.y),
+            L::select(mask, yes.z, no.z),
         )
     }
 }
 
-/// Eight vectors, a [`Lanes`] per component.
+/// Eight vectors, a lane type ([`Lanes`], or [`Avx2Lanes`]) per component.
 #[derive(Clone, Copy, Debug)]
-pub(crate) struct V3 {
-    pub x: Lanes,
-    pub y: Lanes,
-    pub z: Lanes,
+pub(crate) struct V3<L = Lanes> {
+    pub x: L,
+    pub y: L,
+    pub z: L,
 }
 
 /// A rotation quaternion of [`Real`]s.

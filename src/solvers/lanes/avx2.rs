@@ -13,10 +13,10 @@
 //! be inlined and each operation would be a call.
 
 use core::arch::x86_64::{
-    __m256, _CMP_GE_OQ, _CMP_GT_OQ, _CMP_LE_OQ, _CMP_LT_OQ, _mm256_add_ps, _mm256_and_ps,
-    _mm256_andnot_ps, _mm256_castsi256_ps, _mm256_cmp_ps, _mm256_div_ps, _mm256_movemask_ps,
-    _mm256_mul_ps, _mm256_or_ps, _mm256_set1_epi32, _mm256_set1_ps, _mm256_sqrt_ps, _mm256_sub_ps,
-    _mm256_xor_ps,
+    __m256, _CMP_EQ_OQ, _CMP_GE_OQ, _CMP_GT_OQ, _CMP_LE_OQ, _CMP_LT_OQ, _mm256_add_ps,
+    _mm256_and_ps, _mm256_andnot_ps, _mm256_castsi256_ps, _mm256_cmp_ps, _mm256_div_ps,
+    _mm256_movemask_ps, _mm256_mul_ps, _mm256_or_ps, _mm256_set1_epi32, _mm256_set1_ps,
+    _mm256_sqrt_ps, _mm256_sub_ps, _mm256_xor_ps,
 };
 use core::ops::{Add, BitAnd, BitOr, Div, Mul, Neg, Not, Sub};
 
@@ -48,6 +48,21 @@ impl Avx2Lanes {
     fn to_array(self) -> [f32; LANES] {
         // SAFETY: `__m256` is eight `f32`s.
         unsafe { core::mem::transmute::<__m256, [f32; LANES]>(self.0) }
+    }
+}
+
+impl Avx2Lanes {
+    /// `f32::max` per lane (the other lane where one is NaN), one lane at
+    /// a time as the portable lanes do it: it is rare in the solvers.
+    #[inline(always)]
+    pub(crate) fn max(self, other: Self) -> Self {
+        let (a, b) = (self.to_array(), other.to_array());
+        Self::from_array(core::array::from_fn(|lane| a[lane].max(b[lane])))
+    }
+
+    #[inline(always)]
+    pub(crate) fn equal_to(self, other: Self) -> Avx2Mask {
+        Avx2Mask(avx!(_mm256_cmp_ps::<_CMP_EQ_OQ>(self.0, other.0)))
     }
 }
 
@@ -294,6 +309,8 @@ mod tests {
                 assert!(same_mask(pa.le(pb), LaneFloat::le(xa, xb)));
                 assert!(same_mask(pa.gt(pb), LaneFloat::gt(xa, xb)));
                 assert!(same_mask(pa.ge(pb), LaneFloat::ge(xa, xb)));
+                assert!(same_mask(pa.equal_to(pb), xa.equal_to(xb)));
+                assert!(same_bits(pa.max(pb), xa.max(xb)));
                 let (portable, avx) = (pa.lt(pb), LaneFloat::lt(xa, xb));
                 assert!(same_bits(portable.select(pa, pb), avx.select(xa, xb)));
                 assert!(same_mask(!portable, !avx));
