@@ -55,6 +55,16 @@ pub(crate) trait LaneFloat:
     fn lane(&self, lane: usize) -> f32;
     /// Sets lane `lane` to `value`.
     fn set_lane(&mut self, lane: usize, value: f32);
+    fn abs(self) -> Self;
+    /// `f32::max` per lane.
+    fn max(self, other: Self) -> Self;
+    /// `f32::clamp` per lane, without its panic when `min > max` (or NaN):
+    /// a lane holding garbage must not stop the others.
+    fn clamp(self, min: Self, max: Self) -> Self;
+    fn equal_to(self, other: Self) -> Self::Mask;
+    /// Lanes whose sign bit is set (negative numbers and `-0.0`), as
+    /// `f32::signum` tells them apart.
+    fn sign_bit(self) -> Self::Mask;
 }
 
 /// One yes or no per lane of `L` (all bits set or none, as SIMD compares
@@ -74,6 +84,10 @@ pub(crate) trait LaneMask<L: LaneFloat>:
     fn set(&mut self, lane: usize);
     /// Clears lane `lane`.
     fn clear(&mut self, lane: usize);
+    /// `yes` in the lanes that are set, `no` in the others.
+    fn select_mask(self, yes: Self, no: Self) -> Self;
+    /// Equal masks lane by lane.
+    fn equals(self, other: Self) -> Self;
 
     /// [`select`](Self::select) per component.
     #[inline(always)]
@@ -351,6 +365,26 @@ impl LaneFloat for Lanes {
     fn set_lane(&mut self, lane: usize, value: f32) {
         self.0[lane] = value;
     }
+    #[inline(always)]
+    fn abs(self) -> Self {
+        Lanes::abs(self)
+    }
+    #[inline(always)]
+    fn max(self, other: Self) -> Self {
+        Lanes::max(self, other)
+    }
+    #[inline(always)]
+    fn clamp(self, min: Self, max: Self) -> Self {
+        Lanes::clamp(self, min, max)
+    }
+    #[inline(always)]
+    fn equal_to(self, other: Self) -> Mask {
+        Lanes::equal_to(self, other)
+    }
+    #[inline(always)]
+    fn sign_bit(self) -> Mask {
+        Lanes::sign_bit(self)
+    }
 }
 
 impl LaneMask<Lanes> for Mask {
@@ -374,6 +408,14 @@ impl LaneMask<Lanes> for Mask {
     #[inline(always)]
     fn clear(&mut self, lane: usize) {
         Mask::clear(self, lane)
+    }
+    #[inline(always)]
+    fn select_mask(self, yes: Self, no: Self) -> Self {
+        Mask::select_mask(self, yes, no)
+    }
+    #[inline(always)]
+    fn equals(self, other: Self) -> Self {
+        Mask::equals(self, other)
     }
 }
 

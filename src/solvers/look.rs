@@ -143,7 +143,7 @@ impl Real for Avx2Lanes {
     }
     #[inline(always)]
     fn max(self, other: Self) -> Self {
-        Avx2Lanes::max(self, other)
+        LaneFloat::max(self, other)
     }
     #[inline(always)]
     fn gt(self, other: Self) -> Avx2Mask {
@@ -159,7 +159,7 @@ impl Real for Avx2Lanes {
     }
     #[inline(always)]
     fn eq(self, other: Self) -> Avx2Mask {
-        Avx2Lanes::equal_to(self, other)
+        LaneFloat::equal_to(self, other)
     }
     #[inline(always)]
     fn select(mask: Avx2Mask, yes: Self, no: Self) -> Self {

@@ -14,8 +14,10 @@
 
 use bevy::math::Vec3;
 
+#[cfg(target_arch = "x86_64")]
+use super::lanes::avx2::Avx2Lanes;
 use super::lanes::{
-    LANES, LaneMask, LaneQuat, LaneVec3, Lanes, Mask, rotation_from_cos_sin, shortest_arc,
+    LANES, LaneFloat, LaneMask, LaneQuat, LaneVec3, Lanes, rotation_from_cos_sin, shortest_arc,
 };
 use super::{
     AimMethod, JointPose, LENGTH_EPSILON, SMALL_BONE, TwoBoneReport, TwoBoneSettings,
@@ -73,28 +75,33 @@ pub fn solve_two_bone_many(chains: &mut [TwoBoneChain]) {
         unsafe { solve_batches_avx2(chains) };
         return;
     }
-    solve_batches(chains);
+    solve_batches::<Lanes>(chains);
 }
 
-/// [`solve_batches`] compiled for AVX2: each lane operation is one
-/// instruction on all eight lanes, instead of two on four each.
+/// [`solve_batches`] compiled for AVX2, on lanes held in AVX registers:
+/// each lane operation is one instruction on all eight lanes.
 #[cfg(target_arch = "x86_64")]
 #[target_feature(enable = "avx2")]
 fn solve_batches_avx2(chains: &mut [TwoBoneChain]) {
-    solve_batches(chains);
+    solve_batches::<Avx2Lanes>(chains);
 }
 
 #[inline(always)]
-fn solve_batches(chains: &mut [TwoBoneChain]) {
+fn solve_batches<L: LaneFloat>(chains: &mut [TwoBoneChain]) {
     for batch in chains.chunks_mut(LANES) {
-        solve_batch(batch);
+        solve_batch::<L>(batch);
     }
 }
 
 /// Up to [`LANES`] chains; missing lanes repeat the last chain and are
 /// thrown away.
-#[inline(always)]
-fn solve_batch(batch: &mut [TwoBoneChain]) {
+///
+/// The batch functions are inlined into the AVX2 entry point so they are
+/// compiled for it (and `Avx2Lanes`' intrinsics inlined into them); not in
+/// debug builds, where one function holding all of them would need a stack
+/// frame bigger than a test thread has (there each intrinsic is a call).
+#[cfg_attr(not(debug_assertions), inline(always))]
+fn solve_batch<L: LaneFloat>(batch: &mut [TwoBoneChain]) {
     let Some(last) = batch.len().checked_sub(1) else {
         return;
     };
@@ -104,11 +111,11 @@ fn solve_batch(batch: &mut [TwoBoneChain]) {
         parent_rotations: [LaneQuat::IDENTITY; 3],
         target: LaneVec3::ZERO,
         hinge: LaneVec3::ZERO,
-        has_hinge: Mask::NONE,
+        has_hinge: L::Mask::NONE,
         pole: LaneVec3::ZERO,
-        has_pole: Mask::NONE,
-        soft_reach: Lanes::splat(0.0),
-        one_by_one: Mask::NONE,
+        has_pole: L::Mask::NONE,
+        soft_reach: L::ZERO,
+        one_by_one: L::Mask::NONE,
     };
     for lane in 0..LANES {
         let chain = &batch[lane.min(last)];
@@ -127,7 +134,7 @@ fn solve_batch(batch: &mut [TwoBoneChain]) {
             input.pole.set(lane, pole);
             input.has_pole.set(lane);
         }
-        input.soft_reach.0[lane] = settings.soft_reach;
+        input.soft_reach.set_lane(lane, settings.soft_reach);
         if settings.aim != AimMethod::ShortestArc || !settings.aim_frame.is_finite() {
             input.one_by_one.set(lane);
         }
@@ -147,62 +154,90 @@ fn solve_batch(batch: &mut [TwoBoneChain]) {
         end.rotation = solved.rotations[2].lane(lane);
         end.parent_rotation = solved.parent_rotations[1].lane(lane);
         chain.report = TwoBoneReport {
-            error: solved.error.0[lane],
+            error: solved.error.lane(lane),
             out_of_reach: solved.out_of_reach.lane(lane),
             ..TwoBoneReport::default()
         };
     }
 }
 
+/// The unit vector across `unit_upper` toward `other`, and the lanes
+/// where there is one.
+#[inline(always)]
+fn across<L: LaneFloat>(unit_upper: LaneVec3<L>, other: LaneVec3<L>) -> (LaneVec3<L>, L::Mask) {
+    let v = unit_upper.cross(other.divide(other.length()));
+    let length_squared = v.length_squared();
+    let valid = length_squared.gt(L::splat(LENGTH_EPSILON * LENGTH_EPSILON))
+        & length_squared.lt(L::splat(f32::INFINITY));
+    (v.divide(length_squared.sqrt()), valid)
+}
+
+/// How far a straight chain bent to `lower` puts its knee toward the
+/// pole (`pole_offset` from the root), across the line from the root to
+/// the end; minus infinity where there is no line.
+#[inline(always)]
+fn pole_score<L: LaneFloat>(upper: LaneVec3<L>, lower: LaneVec3<L>, pole_offset: LaneVec3<L>) -> L {
+    let line = upper + lower;
+    let length_squared = line.length_squared();
+    let valid = length_squared.gt(L::splat(LENGTH_EPSILON * LENGTH_EPSILON))
+        & length_squared.lt(L::splat(f32::INFINITY));
+    let line = line.divide(length_squared.sqrt());
+    let knee = upper - line.scale(line.dot(upper));
+    let pole_across = pole_offset - line.scale(line.dot(pole_offset));
+    valid.select(knee.dot(pole_across), L::splat(f32::NEG_INFINITY))
+}
+
 /// The batch, one lane per chain.
-struct BatchInput {
-    positions: [LaneVec3; 3],
-    rotations: [LaneQuat; 3],
-    parent_rotations: [LaneQuat; 3],
-    target: LaneVec3,
-    hinge: LaneVec3,
-    has_hinge: Mask,
-    pole: LaneVec3,
-    has_pole: Mask,
-    soft_reach: Lanes,
+struct BatchInput<L: LaneFloat> {
+    positions: [LaneVec3<L>; 3],
+    rotations: [LaneQuat<L>; 3],
+    parent_rotations: [LaneQuat<L>; 3],
+    target: LaneVec3<L>,
+    hinge: LaneVec3<L>,
+    has_hinge: L::Mask,
+    pole: LaneVec3<L>,
+    has_pole: L::Mask,
+    soft_reach: L,
     /// Lanes already known to need [`solve_two_bone`].
-    one_by_one: Mask,
+    one_by_one: L::Mask,
 }
 
 /// What changes: the middle and end positions, the three rotations, the
 /// middle and end parent rotations.
-struct BatchOutput {
-    positions: [LaneVec3; 2],
-    rotations: [LaneQuat; 3],
-    parent_rotations: [LaneQuat; 2],
-    error: Lanes,
-    out_of_reach: Mask,
+struct BatchOutput<L: LaneFloat> {
+    positions: [LaneVec3<L>; 2],
+    rotations: [LaneQuat<L>; 3],
+    parent_rotations: [LaneQuat<L>; 2],
+    error: L,
+    out_of_reach: L::Mask,
     /// Lanes whose results are not valid: solve them with [`solve_two_bone`].
-    one_by_one: Mask,
+    one_by_one: L::Mask,
 }
 
 /// [`solve_two_bone`] on every lane, for the cases it covers; the others
 /// are marked in `one_by_one`. Same steps, in the same order, as the scalar
 /// solve; comments there say why.
-#[inline(always)]
-fn solve_lanes(input: &BatchInput) -> BatchOutput {
-    let zero = Lanes::splat(0.0);
-    let one = Lanes::splat(1.0);
+#[cfg_attr(not(debug_assertions), inline(always))]
+fn solve_lanes<L: LaneFloat>(input: &BatchInput<L>) -> BatchOutput<L> {
+    let zero = L::ZERO;
+    let one = L::ONE;
     let mut one_by_one = input.one_by_one;
 
     // NaN or infinite anywhere: the scalar solve reports it.
-    let marker = input
-        .positions
-        .iter()
-        .fold(zero, |sum, v| sum + v.non_finite_marker())
-        + input
-            .rotations
-            .iter()
-            .fold(zero, |sum, q| sum + q.non_finite_marker())
-        + input
-            .parent_rotations
-            .iter()
-            .fold(zero, |sum, q| sum + q.non_finite_marker())
+    // (Loops, not folds: a closure the compiler leaves out of line is
+    // compiled without AVX2, and its lane operations become calls.)
+    let mut positions = zero;
+    for v in &input.positions {
+        positions = positions + v.non_finite_marker();
+    }
+    let (mut rotations, mut parent_rotations) = (zero, zero);
+    for (q, parent) in input.rotations.iter().zip(&input.parent_rotations) {
+        rotations = rotations + q.non_finite_marker();
+        parent_rotations = parent_rotations + parent.non_finite_marker();
+    }
+    let marker = positions
+        + rotations
+        + parent_rotations
         + input.target.non_finite_marker()
         + input.hinge.non_finite_marker()
         + input.pole.non_finite_marker();
@@ -216,10 +251,10 @@ fn solve_lanes(input: &BatchInput) -> BatchOutput {
     let to_target = input.target - root;
     let distance_squared = to_target.length_squared();
     // Targets whose squared distance overflows are moved by the scalar solve.
-    one_by_one = one_by_one | !distance_squared.lt(Lanes::splat(f32::INFINITY));
+    one_by_one = one_by_one | !distance_squared.lt(L::splat(f32::INFINITY));
     let distance = distance_squared.sqrt();
     // Small chains are solved at unit size by the scalar solve.
-    one_by_one = one_by_one | l1.lt(Lanes::splat(SMALL_BONE)) | l2.le(Lanes::splat(LENGTH_EPSILON));
+    one_by_one = one_by_one | l1.lt(L::splat(SMALL_BONE)) | l2.le(L::splat(LENGTH_EPSILON));
 
     // Length step (`bend_to_length`), for bones that are not straight.
     let shortest = (l1 - l2).abs();
@@ -228,8 +263,12 @@ fn solve_lanes(input: &BatchInput) -> BatchOutput {
     if soft.any() {
         for lane in 0..LANES {
             if soft.lane(lane) {
-                wanted.0[lane] =
-                    soft_reach_distance(distance.0[lane], reach.0[lane], input.soft_reach.0[lane]);
+                let soft = soft_reach_distance(
+                    distance.lane(lane),
+                    reach.lane(lane),
+                    input.soft_reach.lane(lane),
+                );
+                wanted.set_lane(lane, soft);
             }
         }
     }
@@ -238,12 +277,12 @@ fn solve_lanes(input: &BatchInput) -> BatchOutput {
 
     let bend_normal = upper.cross(lower);
     let bend_area = bend_normal.length();
-    let straight = bend_area.le(Lanes::splat(1e-4) * l1 * l2);
+    let straight = bend_area.le(L::splat(1e-4) * l1 * l2);
     let hinge_squared = input.hinge.length_squared();
     one_by_one = one_by_one
         | (input.has_hinge
-            & !(hinge_squared.gt(Lanes::splat(LENGTH_EPSILON * LENGTH_EPSILON))
-                & hinge_squared.lt(Lanes::splat(f32::INFINITY))));
+            & !(hinge_squared.gt(L::splat(LENGTH_EPSILON * LENGTH_EPSILON))
+                & hinge_squared.lt(L::splat(f32::INFINITY))));
     let mut hinge = input.has_hinge.select_vec(
         input.hinge.divide(hinge_squared.sqrt()),
         bend_normal.divide(bend_area),
@@ -253,18 +292,11 @@ fn solve_lanes(input: &BatchInput) -> BatchOutput {
     // the pole, or else toward the target (`across` in the scalar solve).
     let free_straight = straight & !input.has_hinge;
     // Straight lanes bending across the upper bone toward the pole.
-    let mut pole_hinge = Mask::NONE;
+    let mut pole_hinge = L::Mask::NONE;
     if free_straight.any() {
         let unit_upper = upper.divide(l1);
-        let across = |other: LaneVec3| {
-            let v = unit_upper.cross(other.divide(other.length()));
-            let length_squared = v.length_squared();
-            let valid = length_squared.gt(Lanes::splat(LENGTH_EPSILON * LENGTH_EPSILON))
-                & length_squared.lt(Lanes::splat(f32::INFINITY));
-            (v.divide(length_squared.sqrt()), valid)
-        };
-        let (toward_pole, pole_valid) = across(pole_offset);
-        let (toward_target, target_valid) = across(to_target);
+        let (toward_pole, pole_valid) = across(unit_upper, pole_offset);
+        let (toward_target, target_valid) = across(unit_upper, to_target);
         let by_pole = input.has_pole & pole_valid;
         pole_hinge = free_straight & by_pole;
         // Neither gives a plane: the scalar solve picks any axis.
@@ -294,7 +326,7 @@ fn solve_lanes(input: &BatchInput) -> BatchOutput {
         w_max = general.select((axial + farthest * farthest).sqrt(), w_max);
     }
     // A hinge along a bone cannot change the length.
-    one_by_one = one_by_one | amplitude.le(Lanes::splat(LENGTH_EPSILON * LENGTH_EPSILON));
+    one_by_one = one_by_one | amplitude.le(L::splat(LENGTH_EPSILON * LENGTH_EPSILON));
     let wanted = wanted.clamp(w_min, w_max);
     let farther = ((w_max - wanted) * (w_max + wanted)).max(zero);
     let nearer = ((wanted - w_min) * (wanted + w_min)).max(zero);
@@ -313,12 +345,25 @@ fn solve_lanes(input: &BatchInput) -> BatchOutput {
             sin_phase * cos_spread + cos_phase * sin_spread,
         ),
     ];
-    let turned = candidates
-        .map(|(cos, sin)| lower_along + lower_across.scale(cos) + hinge_cross_lower.scale(sin));
+    // (Pairs written out, not `array::map`s of closures: a closure the
+    // compiler leaves out of line is compiled without AVX2, and its lane
+    // operations become calls.)
+    let turned = [
+        lower_along
+            + lower_across.scale(candidates[0].0)
+            + hinge_cross_lower.scale(candidates[0].1),
+        lower_along
+            + lower_across.scale(candidates[1].0)
+            + hinge_cross_lower.scale(candidates[1].1),
+    ];
     // Keep the bend the chain already has, or else move least.
     let bends_negative = bend_normal.dot(hinge).sign_bit();
-    let bends = turned.map(|lower| upper.cross(lower).dot(hinge));
-    let [keeps_first, keeps_second] = bends.map(|bend| bend.sign_bit().equals(bends_negative));
+    let bends = [
+        upper.cross(turned[0]).dot(hinge),
+        upper.cross(turned[1]).dot(hinge),
+    ];
+    let keeps_first = bends[0].sign_bit().equals(bends_negative);
+    let keeps_second = bends[1].sign_bit().equals(bends_negative);
     let first_moves_least = candidates[0].0.ge(candidates[1].0);
     let mut take_first = keeps_first
         .equals(keeps_second)
@@ -331,26 +376,20 @@ fn solve_lanes(input: &BatchInput) -> BatchOutput {
         // reach along the upper bone of opposite signs (the scalar solve's
         // `key`).
         let by_sign = if pole_hinge.any() {
-            let keys = [0, 1].map(|index| bends[index] * upper.dot(upper + turned[index]));
+            let keys = [
+                bends[0] * upper.dot(upper + turned[0]),
+                bends[1] * upper.dot(upper + turned[1]),
+            ];
             keys[0].le(keys[1])
         } else {
-            Mask::NONE
+            L::Mask::NONE
         };
         // Other straight lanes with a pole score both bends.
         let by_score = if (straight & input.has_pole & !pole_hinge).any() {
-            let [first, second] = turned.map(|lower| {
-                let line = upper + lower;
-                let length_squared = line.length_squared();
-                let valid = length_squared.gt(Lanes::splat(LENGTH_EPSILON * LENGTH_EPSILON))
-                    & length_squared.lt(Lanes::splat(f32::INFINITY));
-                let line = line.divide(length_squared.sqrt());
-                let knee = upper - line.scale(line.dot(upper));
-                let pole_across = pole_offset - line.scale(line.dot(pole_offset));
-                valid.select(knee.dot(pole_across), Lanes::splat(f32::NEG_INFINITY))
-            });
-            first.ge(second)
+            let first = pole_score(upper, turned[0], pole_offset);
+            first.ge(pole_score(upper, turned[1], pole_offset))
         } else {
-            Mask::NONE
+            L::Mask::NONE
         };
         let by_pole = pole_hinge.select_mask(by_sign, by_score);
         let straight_first = input.has_pole.select_mask(by_pole, by_bend);
@@ -410,5 +449,64 @@ fn solve_lanes(input: &BatchInput) -> BatchOutput {
         error: (end - input.target).length(),
         out_of_reach,
         one_by_one,
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use bevy::math::Quat;
+
+    use super::*;
+
+    /// The portable lanes (what a CPU without AVX2 runs) give what
+    /// `solve_two_bone_many` gives here, and so (tests/two_bone.rs) what
+    /// the scalar solve gives: bent, straight and folded arms, with and
+    /// without hinge, pole and soft reach, a target on the root, NaN.
+    #[test]
+    fn portable_lanes_match_solve_two_bone_many() {
+        let mut state = 0x1234_5679u32;
+        let mut random = move || {
+            state ^= state << 13;
+            state ^= state >> 17;
+            state ^= state << 5;
+            (state >> 8) as f32 / (1u32 << 24) as f32 * 2.0 - 1.0
+        };
+        let mut chains = Vec::new();
+        for case in 0..403 {
+            let rotation = Quat::from_xyzw(random(), random(), random(), 1.0).normalize();
+            let root = Vec3::new(random(), random(), random());
+            let upper =
+                Vec3::new(random(), random(), random()).normalize() * (0.3 + random().abs());
+            let lower = match case % 4 {
+                0 => upper * 0.8,
+                1 => -upper * 0.5,
+                _ => Vec3::new(random(), random(), random()).normalize() * 0.6,
+            };
+            let joints = [
+                JointPose::new(root, rotation, Quat::IDENTITY),
+                JointPose::new(root + upper, rotation, rotation),
+                JointPose::new(root + upper + lower, rotation, rotation),
+            ];
+            let mut target = root + Vec3::new(random(), random(), random()) * 1.5;
+            match case % 41 {
+                7 => target = root,
+                8 => target.y = f32::NAN,
+                _ => {}
+            }
+            let settings = TwoBoneSettings {
+                hinge_axis: (case % 3 == 0).then_some(Vec3::new(random(), 1.0, random())),
+                pole: (case % 2 == 0).then_some(root + Vec3::new(random(), random(), 2.0)),
+                soft_reach: if case % 5 == 0 { 0.05 } else { 0.0 },
+                ..Default::default()
+            };
+            chains.push(TwoBoneChain::new(joints, target, settings));
+        }
+        let mut portable = chains.clone();
+        solve_batches::<Lanes>(&mut portable);
+        solve_two_bone_many(&mut chains);
+        for (case, (portable, many)) in portable.iter().zip(&chains).enumerate() {
+            // Debug text: NaN != NaN.
+            assert_eq!(format!("{portable:?}"), format!("{many:?}"), "case {case}");
+        }
     }
 }

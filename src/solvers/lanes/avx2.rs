@@ -14,9 +14,9 @@
 
 use core::arch::x86_64::{
     __m256, _CMP_EQ_OQ, _CMP_GE_OQ, _CMP_GT_OQ, _CMP_LE_OQ, _CMP_LT_OQ, _mm256_add_ps,
-    _mm256_and_ps, _mm256_andnot_ps, _mm256_castsi256_ps, _mm256_cmp_ps, _mm256_div_ps,
-    _mm256_movemask_ps, _mm256_mul_ps, _mm256_or_ps, _mm256_set1_epi32, _mm256_set1_ps,
-    _mm256_sqrt_ps, _mm256_sub_ps, _mm256_xor_ps,
+    _mm256_and_ps, _mm256_andnot_ps, _mm256_castps_si256, _mm256_castsi256_ps, _mm256_cmp_ps,
+    _mm256_div_ps, _mm256_movemask_ps, _mm256_mul_ps, _mm256_or_ps, _mm256_set1_epi32,
+    _mm256_set1_ps, _mm256_sqrt_ps, _mm256_srai_epi32, _mm256_sub_ps, _mm256_xor_ps,
 };
 use core::ops::{Add, BitAnd, BitOr, Div, Mul, Neg, Not, Sub};
 
@@ -48,21 +48,6 @@ impl Avx2Lanes {
     fn to_array(self) -> [f32; LANES] {
         // SAFETY: `__m256` is eight `f32`s.
         unsafe { core::mem::transmute::<__m256, [f32; LANES]>(self.0) }
-    }
-}
-
-impl Avx2Lanes {
-    /// `f32::max` per lane (the other lane where one is NaN), one lane at
-    /// a time as the portable lanes do it: it is rare in the solvers.
-    #[inline(always)]
-    pub(crate) fn max(self, other: Self) -> Self {
-        let (a, b) = (self.to_array(), other.to_array());
-        Self::from_array(core::array::from_fn(|lane| a[lane].max(b[lane])))
-    }
-
-    #[inline(always)]
-    pub(crate) fn equal_to(self, other: Self) -> Avx2Mask {
-        Avx2Mask(avx!(_mm256_cmp_ps::<_CMP_EQ_OQ>(self.0, other.0)))
     }
 }
 
@@ -113,6 +98,42 @@ impl LaneFloat for Avx2Lanes {
         // SAFETY: `__m256` is eight `f32`s.
         let lanes = unsafe { &*(&self.0 as *const __m256 as *const [f32; LANES]) };
         lanes[lane]
+    }
+
+    #[inline(always)]
+    fn abs(self) -> Self {
+        Self(avx!(_mm256_and_ps(
+            self.0,
+            _mm256_castsi256_ps(_mm256_set1_epi32(0x7fff_ffff))
+        )))
+    }
+
+    /// One lane at a time, as the portable lanes do it (the other lane
+    /// where one is NaN): it is rare in the solvers.
+    #[inline(always)]
+    fn max(self, other: Self) -> Self {
+        let (a, b) = (self.to_array(), other.to_array());
+        Self::from_array(core::array::from_fn(|lane| a[lane].max(b[lane])))
+    }
+
+    /// As the portable lanes: a lane below `min` takes `min`, then one
+    /// above `max` takes `max` (NaN stays).
+    #[inline(always)]
+    fn clamp(self, min: Self, max: Self) -> Self {
+        let low = self.lt(min).select(min, self);
+        low.gt(max).select(max, low)
+    }
+
+    #[inline(always)]
+    fn equal_to(self, other: Self) -> Avx2Mask {
+        Avx2Mask(avx!(_mm256_cmp_ps::<_CMP_EQ_OQ>(self.0, other.0)))
+    }
+
+    #[inline(always)]
+    fn sign_bit(self) -> Avx2Mask {
+        Avx2Mask(avx!(_mm256_castsi256_ps(_mm256_srai_epi32::<31>(
+            _mm256_castps_si256(self.0)
+        ))))
     }
 
     /// Writes the one lane in place (a whole-register blend would make
@@ -214,6 +235,16 @@ impl LaneMask<Avx2Lanes> for Avx2Mask {
     fn clear(&mut self, lane: usize) {
         self.set_bits(lane, 0);
     }
+
+    #[inline(always)]
+    fn select_mask(self, yes: Self, no: Self) -> Self {
+        (self & yes) | (!self & no)
+    }
+
+    #[inline(always)]
+    fn equals(self, other: Self) -> Self {
+        !Avx2Mask(avx!(_mm256_xor_ps(self.0, other.0)))
+    }
 }
 
 impl BitAnd for Avx2Mask {
@@ -277,8 +308,9 @@ mod tests {
         portable.0.map(f32::to_bits) == avx.to_array().map(f32::to_bits)
     }
 
+    /// Every bit of every lane the same.
     fn same_mask(portable: Mask, avx: Avx2Mask) -> bool {
-        (0..LANES).all(|lane| portable.lane(lane) == LaneMask::lane(avx, lane))
+        portable.0 == avx.bits()
     }
 
     /// Every operation the lane types share, on every pair of edge values,
@@ -311,12 +343,22 @@ mod tests {
                 assert!(same_mask(pa.ge(pb), LaneFloat::ge(xa, xb)));
                 assert!(same_mask(pa.equal_to(pb), xa.equal_to(xb)));
                 assert!(same_bits(pa.max(pb), xa.max(xb)));
+                assert!(same_bits(pa.abs(), xa.abs()));
+                assert!(same_mask(pa.sign_bit(), xa.sign_bit()));
+                let (pc, xc) = both(c);
+                assert!(same_bits(pa.clamp(pc, pb), xa.clamp(xc, xb)));
                 let (portable, avx) = (pa.lt(pb), LaneFloat::lt(xa, xb));
                 assert!(same_bits(portable.select(pa, pb), avx.select(xa, xb)));
                 assert!(same_mask(!portable, !avx));
                 let (other, other_avx) = (pb.ge(pa), LaneFloat::ge(xb, xa));
                 assert!(same_mask(portable & other, avx & other_avx));
                 assert!(same_mask(portable | other, avx | other_avx));
+                let (third, third_avx) = (pa.sign_bit(), xa.sign_bit());
+                assert!(same_mask(
+                    portable.select_mask(other, third),
+                    avx.select_mask(other_avx, third_avx)
+                ));
+                assert!(same_mask(portable.equals(other), avx.equals(other_avx)));
                 assert_eq!(portable.any(), avx.any());
             }
         }
