@@ -21,9 +21,7 @@ use super::aim::{AimAxis, AimConstants, AimReport, AimSettings, posed_aim, solve
 #[cfg(target_arch = "x86_64")]
 use super::lanes::avx2::Avx2Lanes;
 use super::lanes::{LANES, LaneFloat, LaneMask, Lanes};
-use super::look::{
-    JointAimConstants, PosedAim, Q4, Real, V3, aim_joint, joint_aim_input, move_aim,
-};
+use super::look::{JointAimConstants, PosedAim, Q4, V3, aim_joint, joint_aim_input, move_aim};
 use super::pose::JointPose;
 
 /// One aiming joint for [`solve_aim_many`]: its pose (aimed in place), the
@@ -93,14 +91,8 @@ fn solve_batches_avx2(joints: &mut [AimJoint]) {
     solve_batches::<Avx2Lanes>(joints);
 }
 
-/// A lane type the look code ([`Real`]) and the lane filling
-/// ([`LaneFloat`]) both take, with one mask type for both.
-trait AimLanes: Real<V = V3<Self>, Mask = <Self as LaneFloat>::Mask> + LaneFloat {}
-
-impl<L: Real<V = V3<L>, Mask = <L as LaneFloat>::Mask> + LaneFloat> AimLanes for L {}
-
 #[inline(always)]
-fn solve_batches<L: AimLanes>(joints: &mut [AimJoint]) {
+fn solve_batches<L: LaneFloat>(joints: &mut [AimJoint]) {
     let mut constants = AimConstants::default();
     for batch in joints.chunks_mut(LANES) {
         solve_batch::<L>(batch, &mut constants);
@@ -110,7 +102,7 @@ fn solve_batches<L: AimLanes>(joints: &mut [AimJoint]) {
 /// Up to [`LANES`] joints; missing lanes repeat the last joint and are
 /// thrown away.
 #[inline(always)]
-fn solve_batch<L: AimLanes>(batch: &mut [AimJoint], constants: &mut AimConstants) {
+fn solve_batch<L: LaneFloat>(batch: &mut [AimJoint], constants: &mut AimConstants) {
     let Some(last) = batch.len().checked_sub(1) else {
         return;
     };
@@ -146,7 +138,7 @@ fn solve_batch<L: AimLanes>(batch: &mut [AimJoint], constants: &mut AimConstants
         hold_below_with_previous: zero,
     };
     // Lanes `solve_aim`'s general path is to aim instead.
-    let mut one_by_one = <L as LaneFloat>::Mask::NONE;
+    let mut one_by_one = L::Mask::NONE;
     for lane in 0..LANES {
         let joint = &batch[lane.min(last)];
         // A joint whose axis and settings are the last one's has its
@@ -229,7 +221,7 @@ fn set_vec<L: LaneFloat>(v: &mut V3<L>, lane: usize, one: Vec3A) {
 
 /// Puts one joint's pose, target and last direction into lane `lane`.
 #[inline(always)]
-fn set_posed<L: AimLanes>(lanes: &mut PosedAim<L>, lane: usize, one: &PosedAim<f32>) {
+fn set_posed<L: LaneFloat>(lanes: &mut PosedAim<L>, lane: usize, one: &PosedAim<f32>) {
     set_vec(&mut lanes.pivot, lane, one.pivot);
     let animated = &mut lanes.animated;
     animated.x.set_lane(lane, one.animated.x);
@@ -245,7 +237,7 @@ fn set_posed<L: AimLanes>(lanes: &mut PosedAim<L>, lane: usize, one: &PosedAim<f
 
 /// Puts one joint's constants into lane `from` and every lane after it.
 #[inline(always)]
-fn fill_constants<L: AimLanes>(
+fn fill_constants<L: LaneFloat>(
     lanes: &mut JointAimConstants<L>,
     from: usize,
     one: &JointAimConstants<f32>,
@@ -284,13 +276,7 @@ mod tests {
     /// type, is the scalar one bit for bit.
     #[test]
     fn batched_aims_are_the_scalar_aims_bit_for_bit() {
-        let mut state = 0x9e37_79b9u32;
-        let mut random = move || {
-            state ^= state << 13;
-            state ^= state >> 17;
-            state ^= state << 5;
-            (state >> 8) as f32 / (1u32 << 24) as f32 * 2.0 - 1.0
-        };
+        let mut random = crate::solvers::test_random(0x9e37_79b9);
         let mut joints = Vec::new();
         for index in 0..203 {
             let rotation = Quat::from_euler(

@@ -634,13 +634,7 @@ mod tests {
     /// random local rotations), with reachable and unreachable targets,
     /// tolerances and extrapolation on and off, in mixed order.
     fn random_chains() -> Vec<(Vec<JointPose>, Vec3, CcdSettings)> {
-        let mut state = 0x2545_f491u32;
-        let mut random = move || {
-            state ^= state << 13;
-            state ^= state >> 17;
-            state ^= state << 5;
-            (state >> 8) as f32 / (1u32 << 24) as f32 * 2.0 - 1.0
-        };
+        let mut random = crate::solvers::test_random(0x2545_f491);
         (0..300)
             .map(|index| {
                 let joints = 2 + index % 16;

@@ -1,6 +1,6 @@
 //! The aim's exact look rotation, written once over a number type
 //! ([`Real`]: `f32` for one joint, [`Lanes`] or, compiled for AVX2,
-//! [`Avx2Lanes`] for eight side by side), so
+//! `Avx2Lanes` for eight side by side), so
 //! that the batched aim ([`super::solve_aim_many`]) gives the one-joint
 //! solve's bits: both run this code, only the number type differs.
 //!
@@ -24,12 +24,10 @@
 use bevy::math::{Quat, Vec3A, Vec4};
 use core::ops::{Add, BitAnd, BitOr, Div, Mul, Not, Sub};
 
-#[cfg(target_arch = "x86_64")]
-use super::lanes::avx2::{Avx2Lanes, Avx2Mask};
-use super::lanes::{LaneFloat, LaneMask, Lanes, Mask};
+use super::lanes::{LaneFloat, LaneMask, Lanes};
 
 /// The numbers a look works in: `f32` (one joint), [`Lanes`] or
-/// [`Avx2Lanes`] (eight).
+/// `Avx2Lanes` (eight).
 /// Every operation is a correctly rounded IEEE one, so both types give
 /// the same bits lane for lane.
 pub(crate) trait Real:
@@ -91,48 +89,11 @@ impl Real for f32 {
     }
 }
 
-impl Real for Lanes {
-    type Mask = Mask;
-    type V = V3;
-    #[inline(always)]
-    fn splat(value: f32) -> Self {
-        Lanes::splat(value)
-    }
-    #[inline(always)]
-    fn sqrt(self) -> Self {
-        Lanes::sqrt(self)
-    }
-    #[inline(always)]
-    fn max(self, other: Self) -> Self {
-        Lanes::max(self, other)
-    }
-    #[inline(always)]
-    fn gt(self, other: Self) -> Mask {
-        Lanes::gt(self, other)
-    }
-    #[inline(always)]
-    fn ge(self, other: Self) -> Mask {
-        Lanes::ge(self, other)
-    }
-    #[inline(always)]
-    fn lt(self, other: Self) -> Mask {
-        Lanes::lt(self, other)
-    }
-    #[inline(always)]
-    fn eq(self, other: Self) -> Mask {
-        Lanes::equal_to(self, other)
-    }
-    #[inline(always)]
-    fn select(mask: Mask, yes: Self, no: Self) -> Self {
-        mask.select(yes, no)
-    }
-}
-
-/// The lanes in AVX registers, for the batched aim's AVX2 path.
-#[cfg(target_arch = "x86_64")]
-impl Real for Avx2Lanes {
-    type Mask = Avx2Mask;
-    type V = V3<Avx2Lanes>;
+/// Lane types ([`Lanes`], or `Avx2Lanes` compiled for AVX2): eight
+/// numbers side by side.
+impl<L: LaneFloat> Real for L {
+    type Mask = L::Mask;
+    type V = V3<L>;
     #[inline(always)]
     fn splat(value: f32) -> Self {
         LaneFloat::splat(value)
@@ -146,23 +107,23 @@ impl Real for Avx2Lanes {
         LaneFloat::max(self, other)
     }
     #[inline(always)]
-    fn gt(self, other: Self) -> Avx2Mask {
+    fn gt(self, other: Self) -> L::Mask {
         LaneFloat::gt(self, other)
     }
     #[inline(always)]
-    fn ge(self, other: Self) -> Avx2Mask {
+    fn ge(self, other: Self) -> L::Mask {
         LaneFloat::ge(self, other)
     }
     #[inline(always)]
-    fn lt(self, other: Self) -> Avx2Mask {
+    fn lt(self, other: Self) -> L::Mask {
         LaneFloat::lt(self, other)
     }
     #[inline(always)]
-    fn eq(self, other: Self) -> Avx2Mask {
+    fn eq(self, other: Self) -> L::Mask {
         LaneFloat::equal_to(self, other)
     }
     #[inline(always)]
-    fn select(mask: Avx2Mask, yes: Self, no: Self) -> Self {
+    fn select(mask: L::Mask, yes: Self, no: Self) -> Self {
         mask.select(yes, no)
     }
 }
@@ -250,7 +211,7 @@ impl Vector<f32> for Vec3A {
     }
 }
 
-impl<L: Real<V = V3<L>> + LaneFloat> Vector<L> for V3<L> {
+impl<L: LaneFloat> Vector<L> for V3<L> {
     #[inline(always)]
     fn new(x: L, y: L, z: L) -> Self {
         Self { x, y, z }
@@ -296,7 +257,7 @@ impl<L: Real<V = V3<L>> + LaneFloat> Vector<L> for V3<L> {
         Self::new(self.x - other.x, self.y - other.y, self.z - other.z)
     }
     #[inline(always)]
-    fn select(mask: <L as Real>::Mask, yes: Self, no: Self) -> Self {
+    fn select(mask: L::Mask, yes: Self, no: Self) -> Self {
         Self::new(
             L::select(mask, yes.x, no.x),
             L::select(mask, yes.y, no.y),
@@ -305,7 +266,7 @@ impl<L: Real<V = V3<L>> + LaneFloat> Vector<L> for V3<L> {
     }
 }
 
-/// Eight vectors, a lane type ([`Lanes`], or [`Avx2Lanes`]) per component.
+/// Eight vectors, a lane type ([`Lanes`], or `Avx2Lanes`) per component.
 #[derive(Clone, Copy, Debug)]
 pub(crate) struct V3<L = Lanes> {
     pub x: L,

@@ -306,3 +306,16 @@ pub(crate) fn tame_far_target(root: Vec3, target: Vec3, reach: f32) -> Vec3 {
         None => target,
     }
 }
+
+/// The solvers' unit tests' random numbers: xorshift32 from `seed`, each
+/// call uniform in [-1, 1).
+#[cfg(test)]
+pub(crate) fn test_random(seed: u32) -> impl FnMut() -> f32 {
+    let mut state = seed;
+    move || {
+        state ^= state << 13;
+        state ^= state >> 17;
+        state ^= state << 5;
+        (state >> 8) as f32 / (1u32 << 24) as f32 * 2.0 - 1.0
+    }
+}

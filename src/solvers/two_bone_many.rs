@@ -464,13 +464,7 @@ mod tests {
     /// without hinge, pole and soft reach, a target on the root, NaN.
     #[test]
     fn portable_lanes_match_solve_two_bone_many() {
-        let mut state = 0x1234_5679u32;
-        let mut random = move || {
-            state ^= state << 13;
-            state ^= state >> 17;
-            state ^= state << 5;
-            (state >> 8) as f32 / (1u32 << 24) as f32 * 2.0 - 1.0
-        };
+        let mut random = crate::solvers::test_random(0x1234_5679);
         let mut chains = Vec::new();
         for case in 0..403 {
             let rotation = Quat::from_xyzw(random(), random(), random(), 1.0).normalize();
