@@ -7,10 +7,12 @@
 //! lanes, and nothing can be repacked.
 //!
 //! Only for code that runs after `is_x86_feature_detected!("avx2")` and
-//! is inlined into a `#[target_feature(enable = "avx2")]` function (as
-//! [`solve_ccd_many`](crate::solvers::solve_ccd_many)'s batches are):
-//! anywhere else the instructions would fault, or the intrinsics would not
-//! be inlined and each operation would be a call.
+//! is inlined into a `#[target_feature(enable = "avx2")]` function, as the
+//! batches of [`solve_ccd_many`](crate::solvers::solve_ccd_many),
+//! [`solve_two_bone_many`](crate::solvers::solve_two_bone_many) and
+//! [`solve_aim_many`](crate::solvers::solve_aim_many) are: on another CPU
+//! the instructions would fault, and code left out of line (a closure the
+//! compiler does not inline, a debug build) makes each operation a call.
 
 use core::arch::x86_64::{
     __m256, _CMP_EQ_OQ, _CMP_GE_OQ, _CMP_GT_OQ, _CMP_LE_OQ, _CMP_LT_OQ, _mm256_add_ps,
@@ -39,6 +41,7 @@ macro_rules! avx {
 }
 
 impl Avx2Lanes {
+    #[inline(always)]
     const fn from_array(lanes: [f32; LANES]) -> Self {
         // SAFETY: `__m256` is eight `f32`s.
         Self(unsafe { core::mem::transmute::<[f32; LANES], __m256>(lanes) })
