@@ -146,73 +146,6 @@ fn compare(a: Lanes, b: Lanes, f: impl Fn(f32, f32) -> bool) -> Mask {
     Mask(out)
 }
 
-impl Lanes {
-    #[inline(always)]
-    pub fn splat(value: f32) -> Self {
-        Self([value; LANES])
-    }
-
-    #[inline(always)]
-    pub fn sqrt(self) -> Self {
-        map(self, f32::sqrt)
-    }
-
-    #[inline(always)]
-    pub fn abs(self) -> Self {
-        map(self, f32::abs)
-    }
-
-    /// `f32::max` per lane.
-    #[inline(always)]
-    pub fn max(self, other: Self) -> Self {
-        zip(self, other, f32::max)
-    }
-
-    /// `f32::clamp` per lane, without its panic when `min > max` (or NaN):
-    /// a lane holding garbage must not stop the others.
-    #[inline(always)]
-    pub fn clamp(self, min: Self, max: Self) -> Self {
-        let low = zip(self, min, |a, min| if a < min { min } else { a });
-        zip(low, max, |a, max| if a > max { max } else { a })
-    }
-
-    #[inline(always)]
-    pub fn lt(self, other: Self) -> Mask {
-        compare(self, other, |a, b| a < b)
-    }
-
-    #[inline(always)]
-    pub fn le(self, other: Self) -> Mask {
-        compare(self, other, |a, b| a <= b)
-    }
-
-    #[inline(always)]
-    pub fn gt(self, other: Self) -> Mask {
-        compare(self, other, |a, b| a > b)
-    }
-
-    #[inline(always)]
-    pub fn ge(self, other: Self) -> Mask {
-        compare(self, other, |a, b| a >= b)
-    }
-
-    #[inline(always)]
-    pub fn equal_to(self, other: Self) -> Mask {
-        compare(self, other, |a, b| a == b)
-    }
-
-    /// Lanes whose sign bit is set (negative numbers and `-0.0`), as
-    /// `f32::signum` tells them apart.
-    #[inline(always)]
-    pub fn sign_bit(self) -> Mask {
-        let mut out = [0; LANES];
-        for (out, a) in out.iter_mut().zip(self.0) {
-            *out = ((a.to_bits() as i32) >> 31) as u32;
-        }
-        Mask(out)
-    }
-}
-
 macro_rules! lane_operator {
     ($trait:ident, $method:ident, $op:tt) => {
         impl $trait for Lanes {
@@ -241,58 +174,6 @@ impl Neg for Lanes {
     #[inline(always)]
     fn neg(self) -> Lanes {
         map(self, |a| -a)
-    }
-}
-
-impl Mask {
-    pub const NONE: Mask = Mask([0; LANES]);
-
-    /// Sets lane `lane`.
-    #[inline(always)]
-    pub fn set(&mut self, lane: usize) {
-        self.0[lane] = u32::MAX;
-    }
-
-    /// Clears lane `lane`.
-    #[inline(always)]
-    pub fn clear(&mut self, lane: usize) {
-        self.0[lane] = 0;
-    }
-
-    /// `yes` in the lanes that are set, `no` in the others.
-    #[inline(always)]
-    pub fn select_mask(self, yes: Mask, no: Mask) -> Mask {
-        (self & yes) | (!self & no)
-    }
-
-    /// `yes` in the lanes that are set, `no` in the others.
-    #[inline(always)]
-    pub fn select(self, yes: Lanes, no: Lanes) -> Lanes {
-        let mut out = [0.0; LANES];
-        for (((out, mask), yes), no) in out.iter_mut().zip(self.0).zip(yes.0).zip(no.0) {
-            *out = f32::from_bits((yes.to_bits() & mask) | (no.to_bits() & !mask));
-        }
-        Lanes(out)
-    }
-
-    #[inline(always)]
-    pub fn any(self) -> bool {
-        let mut any = 0;
-        for lane in self.0 {
-            any |= lane;
-        }
-        any != 0
-    }
-
-    #[inline(always)]
-    pub fn lane(self, lane: usize) -> bool {
-        self.0[lane] != 0
-    }
-
-    /// Equal masks lane by lane.
-    #[inline(always)]
-    pub fn equals(self, other: Mask) -> Mask {
-        !combine(self, other, |a, b| a ^ b)
     }
 }
 
@@ -333,89 +214,122 @@ impl LaneFloat for Lanes {
     type Mask = Mask;
     const ZERO: Self = Lanes([0.0; LANES]);
     const ONE: Self = Lanes([1.0; LANES]);
+
     #[inline(always)]
     fn splat(value: f32) -> Self {
-        Lanes::splat(value)
+        Self([value; LANES])
     }
+
     #[inline(always)]
     fn sqrt(self) -> Self {
-        Lanes::sqrt(self)
+        map(self, f32::sqrt)
     }
+
     #[inline(always)]
     fn lt(self, other: Self) -> Mask {
-        Lanes::lt(self, other)
+        compare(self, other, |a, b| a < b)
     }
+
     #[inline(always)]
     fn le(self, other: Self) -> Mask {
-        Lanes::le(self, other)
+        compare(self, other, |a, b| a <= b)
     }
+
     #[inline(always)]
     fn gt(self, other: Self) -> Mask {
-        Lanes::gt(self, other)
+        compare(self, other, |a, b| a > b)
     }
+
     #[inline(always)]
     fn ge(self, other: Self) -> Mask {
-        Lanes::ge(self, other)
+        compare(self, other, |a, b| a >= b)
     }
+
     #[inline(always)]
     fn lane(&self, lane: usize) -> f32 {
         self.0[lane]
     }
+
     #[inline(always)]
     fn set_lane(&mut self, lane: usize, value: f32) {
         self.0[lane] = value;
     }
+
     #[inline(always)]
     fn abs(self) -> Self {
-        Lanes::abs(self)
+        map(self, f32::abs)
     }
+
     #[inline(always)]
     fn max(self, other: Self) -> Self {
-        Lanes::max(self, other)
+        zip(self, other, f32::max)
     }
+
     #[inline(always)]
     fn clamp(self, min: Self, max: Self) -> Self {
-        Lanes::clamp(self, min, max)
+        let low = zip(self, min, |a, min| if a < min { min } else { a });
+        zip(low, max, |a, max| if a > max { max } else { a })
     }
+
     #[inline(always)]
     fn equal_to(self, other: Self) -> Mask {
-        Lanes::equal_to(self, other)
+        compare(self, other, |a, b| a == b)
     }
+
     #[inline(always)]
     fn sign_bit(self) -> Mask {
-        Lanes::sign_bit(self)
+        let mut out = [0; LANES];
+        for (out, a) in out.iter_mut().zip(self.0) {
+            *out = ((a.to_bits() as i32) >> 31) as u32;
+        }
+        Mask(out)
     }
 }
 
 impl LaneMask<Lanes> for Mask {
-    const NONE: Self = Mask::NONE;
+    const NONE: Self = Mask([0; LANES]);
+
     #[inline(always)]
     fn select(self, yes: Lanes, no: Lanes) -> Lanes {
-        Mask::select(self, yes, no)
+        let mut out = [0.0; LANES];
+        for (((out, mask), yes), no) in out.iter_mut().zip(self.0).zip(yes.0).zip(no.0) {
+            *out = f32::from_bits((yes.to_bits() & mask) | (no.to_bits() & !mask));
+        }
+        Lanes(out)
     }
+
     #[inline(always)]
     fn any(self) -> bool {
-        Mask::any(self)
+        let mut any = 0;
+        for lane in self.0 {
+            any |= lane;
+        }
+        any != 0
     }
+
     #[inline(always)]
     fn lane(self, lane: usize) -> bool {
-        Mask::lane(self, lane)
+        self.0[lane] != 0
     }
+
     #[inline(always)]
     fn set(&mut self, lane: usize) {
-        Mask::set(self, lane)
+        self.0[lane] = u32::MAX;
     }
+
     #[inline(always)]
     fn clear(&mut self, lane: usize) {
-        Mask::clear(self, lane)
+        self.0[lane] = 0;
     }
+
     #[inline(always)]
-    fn select_mask(self, yes: Self, no: Self) -> Self {
-        Mask::select_mask(self, yes, no)
+    fn select_mask(self, yes: Mask, no: Mask) -> Mask {
+        (self & yes) | (!self & no)
     }
+
     #[inline(always)]
-    fn equals(self, other: Self) -> Self {
-        Mask::equals(self, other)
+    fn equals(self, other: Mask) -> Mask {
+        !combine(self, other, |a, b| a ^ b)
     }
 }
 
