@@ -15,13 +15,13 @@
 //!
 //! [`solve_aim`]: super::solve_aim
 
-use bevy::math::{Quat, Vec3, Vec3A};
+use bevy::math::{Quat, Vec3};
 
 use super::aim::{AimAxis, AimConstants, AimReport, AimSettings, posed_aim, solve_aim_general};
 #[cfg(target_arch = "x86_64")]
 use super::lanes::avx2::Avx2Lanes;
-use super::lanes::{LANES, LaneFloat, LaneMask, Lanes};
-use super::look::{JointAimConstants, PosedAim, Q4, V3, aim_joint, joint_aim_input, move_aim};
+use super::lanes::{LANES, LaneFloat, LaneMask, LaneVec3, Lanes};
+use super::look::{JointAimConstants, PosedAim, Q4, aim_joint, joint_aim_input, move_aim};
 use super::pose::JointPose;
 
 /// One aiming joint for [`solve_aim_many`]: its pose (aimed in place), the
@@ -60,7 +60,7 @@ impl AimJoint {
 /// elsewhere), eight at a time in SIMD lanes.
 ///
 /// ```
-/// # use bevy::math::{Quat, Vec3, Vec3A};
+/// # use bevy::math::{Quat, Vec3};
 /// # use bevy_ik_rig::solvers::{AimAxis, AimJoint, AimSettings, JointPose, solve_aim_many};
 /// let head = JointPose::new(Vec3::Y * 1.6, Quat::IDENTITY, Quat::IDENTITY);
 /// let eye = AimAxis { offset: Vec3::new(0.0, 0.09, 0.1), ..AimAxis::default() };
@@ -107,11 +107,7 @@ fn solve_batch<L: LaneFloat>(batch: &mut [AimJoint], constants: &mut AimConstant
         return;
     };
     let zero = L::ZERO;
-    let zeros = V3 {
-        x: zero,
-        y: zero,
-        z: zero,
-    };
+    let zeros = LaneVec3::ZERO;
     let mut posed = PosedAim {
         pivot: zeros,
         animated: Q4 {
@@ -203,33 +199,21 @@ fn solve_batch<L: LaneFloat>(batch: &mut [AimJoint], constants: &mut AimConstant
             rotation.z.lane(lane),
             rotation.w.lane(lane),
         );
-        joint.report = AimReport::looked(lane_vec(direction, lane), miss.lane(lane), held);
+        joint.report = AimReport::looked(direction.lane(lane), miss.lane(lane), held);
     }
-}
-
-#[inline(always)]
-fn lane_vec<L: LaneFloat>(v: &V3<L>, lane: usize) -> Vec3 {
-    Vec3::new(v.x.lane(lane), v.y.lane(lane), v.z.lane(lane))
-}
-
-#[inline(always)]
-fn set_vec<L: LaneFloat>(v: &mut V3<L>, lane: usize, one: Vec3A) {
-    v.x.set_lane(lane, one.x);
-    v.y.set_lane(lane, one.y);
-    v.z.set_lane(lane, one.z);
 }
 
 /// Puts one joint's pose, target and last direction into lane `lane`.
 #[inline(always)]
 fn set_posed<L: LaneFloat>(lanes: &mut PosedAim<L>, lane: usize, one: &PosedAim<f32>) {
-    set_vec(&mut lanes.pivot, lane, one.pivot);
+    lanes.pivot.set(lane, one.pivot.into());
     let animated = &mut lanes.animated;
     animated.x.set_lane(lane, one.animated.x);
     animated.y.set_lane(lane, one.animated.y);
     animated.z.set_lane(lane, one.animated.z);
     animated.w.set_lane(lane, one.animated.w);
-    set_vec(&mut lanes.target, lane, one.target);
-    set_vec(&mut lanes.previous, lane, one.previous);
+    lanes.target.set(lane, one.target.into());
+    lanes.previous.set(lane, one.previous.into());
     if one.parent_finite {
         lanes.parent_finite.set(lane);
     }
@@ -243,10 +227,10 @@ fn fill_constants<L: LaneFloat>(
     one: &JointAimConstants<f32>,
 ) {
     for lane in from..LANES {
-        set_vec(&mut lanes.forward, lane, one.forward);
-        set_vec(&mut lanes.up, lane, one.up);
-        set_vec(&mut lanes.offset, lane, one.offset);
-        set_vec(&mut lanes.world_up, lane, one.world_up);
+        lanes.forward.set(lane, one.forward.into());
+        lanes.up.set(lane, one.up.into());
+        lanes.offset.set(lane, one.offset.into());
+        lanes.world_up.set(lane, one.world_up.into());
         if one.keeps_world_up {
             lanes.keeps_world_up.set(lane);
         } else {

@@ -1,6 +1,6 @@
 //! The aim's exact look rotation, written once over a number type
-//! ([`Real`]: `f32` for one joint, [`Lanes`] or, compiled for AVX2,
-//! `Avx2Lanes` for eight side by side), so
+//! ([`Real`]: `f32` for one joint, [`Lanes`](super::lanes::Lanes) or,
+//! compiled for AVX2, `Avx2Lanes` for eight side by side), so
 //! that the batched aim ([`super::solve_aim_many`]) gives the one-joint
 //! solve's bits: both run this code, only the number type differs.
 //!
@@ -24,10 +24,10 @@
 use bevy::math::{Quat, Vec3A, Vec4};
 use core::ops::{Add, BitAnd, BitOr, Div, Mul, Not, Sub};
 
-use super::lanes::{LaneFloat, LaneMask, Lanes};
+use super::lanes::{LaneFloat, LaneMask, LaneVec3};
 
-/// The numbers a look works in: `f32` (one joint), [`Lanes`] or
-/// `Avx2Lanes` (eight).
+/// The numbers a look works in: `f32` (one joint),
+/// [`Lanes`](super::lanes::Lanes) or `Avx2Lanes` (eight).
 /// Every operation is a correctly rounded IEEE one, so both types give
 /// the same bits lane for lane.
 pub(crate) trait Real:
@@ -89,11 +89,11 @@ impl Real for f32 {
     }
 }
 
-/// Lane types ([`Lanes`], or `Avx2Lanes` compiled for AVX2): eight
-/// numbers side by side.
+/// Lane types ([`Lanes`](super::lanes::Lanes), or `Avx2Lanes` compiled
+/// for AVX2): eight numbers side by side.
 impl<L: LaneFloat> Real for L {
     type Mask = L::Mask;
-    type V = V3<L>;
+    type V = LaneVec3<L>;
     #[inline(always)]
     fn splat(value: f32) -> Self {
         LaneFloat::splat(value)
@@ -128,9 +128,9 @@ impl<L: LaneFloat> Real for L {
     }
 }
 
-/// A vector of [`Real`]s: glam's `Vec3A` for one joint, [`V3`] of lanes
-/// for eight. On x86 `Vec3A`'s SSE2 lanes are the same IEEE
-/// operations as `V3`'s components, its `dot` summed `(x x + y y) + z z`
+/// A vector of [`Real`]s: glam's `Vec3A` for one joint, [`LaneVec3`] for
+/// eight. On x86 `Vec3A`'s SSE2 lanes are the same IEEE
+/// operations as `LaneVec3`'s components, its `dot` summed `(x x + y y) + z z`
 /// and its `cross` of the same products and differences, so the bits are
 /// the same; the one-joint solve takes about a quarter fewer instructions
 /// than in scalar `f32` code, which LLVM packed into registers with
@@ -211,7 +211,8 @@ impl Vector<f32> for Vec3A {
     }
 }
 
-impl<L: LaneFloat> Vector<L> for V3<L> {
+/// The lanes' vector: the same operations, in the same order.
+impl<L: LaneFloat> Vector<L> for LaneVec3<L> {
     #[inline(always)]
     fn new(x: L, y: L, z: L) -> Self {
         Self { x, y, z }
@@ -230,48 +231,32 @@ impl<L: LaneFloat> Vector<L> for V3<L> {
     }
     #[inline(always)]
     fn dot(self, other: Self) -> L {
-        self.x * other.x + self.y * other.y + self.z * other.z
+        LaneVec3::dot(self, other)
     }
     #[inline(always)]
     fn cross(self, other: Self) -> Self {
-        Self {
-            x: self.y * other.z - self.z * other.y,
-            y: self.z * other.x - self.x * other.z,
-            z: self.x * other.y - self.y * other.x,
-        }
+        LaneVec3::cross(self, other)
     }
     #[inline(always)]
     fn scale(self, by: L) -> Self {
-        Self::new(self.x * by, self.y * by, self.z * by)
+        LaneVec3::scale(self, by)
     }
     #[inline(always)]
     fn divided(self, by: L) -> Self {
-        Self::new(self.x / by, self.y / by, self.z / by)
+        self.divide(by)
     }
     #[inline(always)]
     fn plus(self, other: Self) -> Self {
-        Self::new(self.x + other.x, self.y + other.y, self.z + other.z)
+        self + other
     }
     #[inline(always)]
     fn minus(self, other: Self) -> Self {
-        Self::new(self.x - other.x, self.y - other.y, self.z - other.z)
+        self - other
     }
     #[inline(always)]
     fn select(mask: L::Mask, yes: Self, no: Self) -> Self {
-        Self::new(
-            L::select(mask, yes.x, no.x),
-            L::select(mask, yes.y, no.y),
-            L::select(mask, yes.z, no.z),
-        )
+        mask.select_vec(yes, no)
     }
-}
-
-/// Eight vectors, a lane type ([`Lanes`], or `Avx2Lanes`) per component.
-#[derive(Clone, Copy, Debug)]
-pub(crate) struct V3<L = Lanes> {
-    pub x: L,
-    pub y: L,
-    pub z: L,
 }
 
 /// A rotation quaternion of [`Real`]s.

@@ -54,12 +54,6 @@ impl Avx2Lanes {
     }
 }
 
-impl PartialEq for Avx2Lanes {
-    fn eq(&self, other: &Self) -> bool {
-        self.to_array() == other.to_array()
-    }
-}
-
 impl LaneFloat for Avx2Lanes {
     type Mask = Avx2Mask;
     const ZERO: Self = Self::from_array([0.0; LANES]);
@@ -182,7 +176,7 @@ impl Neg for Avx2Lanes {
 }
 
 impl Avx2Mask {
-    #[inline(always)]
+    #[cfg(test)]
     fn bits(self) -> [u32; LANES] {
         // SAFETY: `__m256` is eight 32-bit lanes.
         unsafe { core::mem::transmute::<__m256, [u32; LANES]>(self.0) }
@@ -193,12 +187,6 @@ impl Avx2Mask {
         assert!(lane < LANES);
         // SAFETY: `lane` is within the register's eight 32-bit lanes.
         unsafe { *(&mut self.0 as *mut __m256 as *mut u32).add(lane) = bits };
-    }
-}
-
-impl PartialEq for Avx2Mask {
-    fn eq(&self, other: &Self) -> bool {
-        self.bits() == other.bits()
     }
 }
 
