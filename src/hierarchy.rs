@@ -6,8 +6,9 @@
 use bevy::ecs::entity::Entity;
 use bevy::ecs::entity::EntityHashSet;
 use bevy::ecs::hierarchy::{ChildOf, Children};
-use bevy::ecs::lifecycle::RemovedComponents;
+use bevy::ecs::lifecycle::{Insert, Remove, RemovedComponents};
 use bevy::ecs::name::Name;
+use bevy::ecs::observer::On;
 use bevy::ecs::query::Changed;
 use bevy::ecs::resource::Resource;
 use bevy::ecs::system::{Query, Res, ResMut, SystemParam};
@@ -59,6 +60,15 @@ impl WorldPose {
         Self {
             affine: self.affine * local.compute_affine(),
             rotation: (self.rotation * local.rotation).normalize(),
+        }
+    }
+
+    /// The pose of `child`, given in this pose's frame.
+    #[inline]
+    fn parent_of(&self, child: &Self) -> Self {
+        Self {
+            affine: self.affine * child.affine,
+            rotation: (self.rotation * child.rotation).normalize(),
         }
     }
 
@@ -144,6 +154,7 @@ pub struct IkHierarchy<'w, 's> {
     children: Query<'w, 's, &'static Children>,
     names: Query<'w, 's, &'static Name>,
     skin_joints: Option<Res<'w, SkinJoints>>,
+    epoch: Option<Res<'w, HierarchyEpoch>>,
 }
 
 impl<'w, 's> IkHierarchy<'w, 's> {
@@ -156,6 +167,7 @@ impl<'w, 's> IkHierarchy<'w, 's> {
             children: self.children.as_readonly(),
             names: self.names.as_readonly(),
             skin_joints: self.skin_joints.as_deref(),
+            epoch: self.epoch.as_deref().map(|epoch| epoch.0),
         }
     }
 
@@ -194,6 +206,7 @@ pub struct HierarchyReader<'w, 's> {
     children: Query<'w, 's, &'static Children>,
     names: Query<'w, 's, &'static Name>,
     skin_joints: Option<&'w SkinJoints>,
+    epoch: Option<u64>,
 }
 
 impl HierarchyReader<'_, '_> {
@@ -243,25 +256,79 @@ impl HierarchyReader<'_, '_> {
         local: impl Fn(Entity, &Transform) -> Transform,
     ) -> Option<(WorldPose, bool)> {
         let mut uniform = true;
-        let mut pose_of = |entity: Entity| -> Option<WorldPose> {
-            let transform = self.transforms.get(entity).ok()?;
-            uniform &= uniform_scale(transform.scale);
-            Some(WorldPose::from_transform(&local(entity, transform)))
-        };
-        let mut pose = pose_of(entity)?;
+        let mut pose = self.local_pose(entity, &local, &mut uniform)?;
         let mut current = entity;
         for _ in 0..MAX_DEPTH {
             let Some(parent) = self.parent(current) else {
                 return Some((pose, uniform));
             };
-            let parent_pose = pose_of(parent)?;
-            pose = WorldPose {
-                affine: parent_pose.affine * pose.affine,
-                rotation: (parent_pose.rotation * pose.rotation).normalize(),
-            };
+            pose = self
+                .local_pose(parent, &local, &mut uniform)?
+                .parent_of(&pose);
             current = parent;
         }
         None
+    }
+
+    /// An entity's local transform (through `local`) as a pose, noting in
+    /// `uniform` whether its scale is uniform.
+    #[inline]
+    fn local_pose(
+        &self,
+        entity: Entity,
+        local: &impl Fn(Entity, &Transform) -> Transform,
+        uniform: &mut bool,
+    ) -> Option<WorldPose> {
+        let transform = self.transforms.get(entity).ok()?;
+        *uniform &= uniform_scale(transform.scale);
+        Some(WorldPose::from_transform(&local(entity, transform)))
+    }
+
+    /// `entity` and its ancestors, nearest first, into `path` (emptied
+    /// first; left empty for `None`, the world origin): what
+    /// [`pose_along`](Self::pose_along) takes. `false` when the hierarchy
+    /// loops.
+    pub(crate) fn path_up(&self, entity: Option<Entity>, path: &mut Vec<Entity>) -> bool {
+        path.clear();
+        let Some(mut current) = entity else {
+            return true;
+        };
+        for _ in 0..MAX_DEPTH {
+            path.push(current);
+            match self.parent(current) {
+                Some(parent) => current = parent,
+                None => return true,
+            }
+        }
+        path.clear();
+        false
+    }
+
+    /// [`frame_pose_and_scale`](Self::frame_pose_and_scale) of the first
+    /// entity of `path` (a [`path_up`](Self::path_up), still the
+    /// hierarchy's path while [`epoch`](Self::epoch) is the same): the
+    /// same products in the same order, without looking up a parent.
+    pub(crate) fn pose_along(&self, path: &[Entity]) -> Option<(WorldPose, bool)> {
+        let local = |_: Entity, transform: &Transform| *transform;
+        let Some((&first, above)) = path.split_first() else {
+            return Some((WorldPose::IDENTITY, true));
+        };
+        let mut uniform = true;
+        let mut pose = self.local_pose(first, &local, &mut uniform)?;
+        for &parent in above {
+            pose = self
+                .local_pose(parent, &local, &mut uniform)?
+                .parent_of(&pose);
+        }
+        Some((pose, uniform))
+    }
+
+    /// A count of the hierarchy's changes (a `ChildOf` inserted or
+    /// removed, so also a despawn): while it is the same, every entity has
+    /// the parent it had. `None` without [`HierarchyEpoch`].
+    #[inline]
+    pub(crate) fn epoch(&self) -> Option<u64> {
+        self.epoch
     }
 
     /// [`world_pose`](Self::world_pose), and whether every scale on the
@@ -369,6 +436,23 @@ impl HierarchyReader<'_, '_> {
             Err(_) => format!("{entity}"),
         }
     }
+}
+
+/// How many times a `ChildOf` was inserted or removed (re-parenting,
+/// spawning under a parent, despawning): what lets a chain keep the joints
+/// and ancestors it found, and skip looking up each one's parent, while
+/// the count is the same ([`HierarchyReader::epoch`]).
+#[derive(Resource, Default)]
+pub(crate) struct HierarchyEpoch(u64);
+
+/// Counts a `ChildOf` inserted (or replaced) into [`HierarchyEpoch`].
+pub(crate) fn count_parent_inserted(_: On<Insert, ChildOf>, mut epoch: ResMut<HierarchyEpoch>) {
+    epoch.0 += 1;
+}
+
+/// Counts a `ChildOf` removed (or despawned) into [`HierarchyEpoch`].
+pub(crate) fn count_parent_removed(_: On<Remove, ChildOf>, mut epoch: ResMut<HierarchyEpoch>) {
+    epoch.0 += 1;
 }
 
 /// Every entity that is a joint of a skinned mesh (a bone), kept up to

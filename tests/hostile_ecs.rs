@@ -126,6 +126,117 @@ fn joint_re_parented_under_another_chain_and_back() {
     );
 }
 
+/// A two-bone and a CCD arm, ending at `bones[2]`, reaching `target`.
+fn arms_reaching(app: &mut App, parent: Option<Entity>, target: Vec3) -> [Vec<Entity>; 2] {
+    [false, true].map(|ccd| {
+        let bones = spawn_bones(app.world_mut(), parent, &ARM);
+        let target = IkTarget::Position(target);
+        if ccd {
+            app.world_mut().entity_mut(bones[2]).insert(CcdIk {
+                target,
+                chain_length: 2,
+                ..default()
+            });
+        } else {
+            app.world_mut().entity_mut(bones[2]).insert(TwoBoneIk {
+                target,
+                ..default()
+            });
+        }
+        bones
+    })
+}
+
+/// Both arms' ends on `target` (where the written `Transform`s put them,
+/// and what `error()` says), in the frame just run.
+fn assert_arms_on(name: &str, app: &App, arms: &[Vec<Entity>; 2], target: Vec3) {
+    for bones in arms {
+        let end = global_translation(app, bones[2]);
+        let state = app.world().get::<IkChainState>(bones[2]).unwrap();
+        assert!(
+            end.distance(target) < 1e-3 && state.error() < 1e-3,
+            "{name}: the end is at {end} for {target}, error() {}",
+            state.error()
+        );
+    }
+}
+
+/// A frame at the tip of the hierarchy: the root's ancestors that the
+/// chains found (and keep while the hierarchy is unchanged) change the
+/// same frame as a chain's root is put under a parent that moves it.
+#[test]
+fn chains_put_under_a_parent_reach_their_target_the_same_frame() {
+    let _serial = capture_warnings();
+    let mut app = headless_app();
+    let target = Vec3::new(0.3, 0.5, 0.15);
+    let arms = arms_reaching(&mut app, None, target);
+    run("at the top", &mut app, 5);
+    assert_arms_on("at the top", &app, &arms, target);
+    let base = app
+        .world_mut()
+        .spawn(Transform::from_xyz(0.0, 0.0, 0.3).with_rotation(Quat::from_rotation_y(0.5)))
+        .id();
+    for bones in &arms {
+        app.world_mut().entity_mut(bones[0]).insert(ChildOf(base));
+    }
+    let warnings = run("put under a parent", &mut app, 1);
+    assert!(warnings.is_empty(), "{warnings:?}");
+    assert_arms_on("put under a parent", &app, &arms, target);
+}
+
+/// The same when a parent above the chains' roots is taken out of the
+/// hierarchy (its `ChildOf` removed): the roots' ancestors are fewer.
+#[test]
+fn chains_whose_grandparent_goes_reach_their_target_the_same_frame() {
+    let _serial = capture_warnings();
+    let mut app = headless_app();
+    let world = app.world_mut();
+    let grandparent = world
+        .spawn(Transform::from_xyz(0.0, 0.0, 0.3).with_rotation(Quat::from_rotation_x(0.4)))
+        .id();
+    let parent = world
+        .spawn((Transform::default(), ChildOf(grandparent)))
+        .id();
+    let target = Vec3::new(0.3, 0.5, 0.15);
+    let arms = arms_reaching(&mut app, Some(parent), target);
+    run("under two parents", &mut app, 5);
+    assert_arms_on("under two parents", &app, &arms, target);
+    app.world_mut().entity_mut(parent).remove::<ChildOf>();
+    let warnings = run("grandparent gone", &mut app, 1);
+    assert!(warnings.is_empty(), "{warnings:?}");
+    assert_arms_on("grandparent gone", &app, &arms, target);
+}
+
+/// The same when a bone is put in between a chain's joints: the chain is
+/// the two bones above its end, so its joints are others the same frame.
+#[test]
+fn chains_with_a_bone_put_in_between_solve_their_new_joints_the_same_frame() {
+    let _serial = capture_warnings();
+    let mut app = headless_app();
+    let target = Vec3::new(0.3, 0.5, 0.15);
+    let arms = arms_reaching(&mut app, None, target);
+    run("three bones", &mut app, 5);
+    let mut inserted = Vec::new();
+    for bones in &arms {
+        let world = app.world_mut();
+        let between = world
+            .spawn((Transform::from_xyz(0.2, 0.0, 0.0), ChildOf(bones[1])))
+            .id();
+        world.entity_mut(bones[2]).insert(ChildOf(between));
+        inserted.push(between);
+    }
+    let warnings = run("a bone put in between", &mut app, 1);
+    assert!(warnings.is_empty(), "{warnings:?}");
+    assert_arms_on("a bone put in between", &app, &arms, target);
+    for (bones, between) in arms.iter().zip(inserted) {
+        let state = app.world().get::<IkChainState>(bones[2]).unwrap();
+        assert_eq!(
+            state.joints().collect::<Vec<_>>(),
+            [bones[1], between, bones[2]]
+        );
+    }
+}
+
 /// `scale` on the middle joint of an arm, for both solvers.
 fn scaled_middle_joint(scale: Vec3) {
     let _serial = capture_warnings();

@@ -41,6 +41,21 @@ pub struct IkChainState {
     /// head they are in.
     pub(crate) aim_wave: u8,
     pub(crate) log: ProblemLog,
+    /// Where the joints were found, to find them again cheaply.
+    #[reflect(ignore)]
+    pub(crate) topology: ChainTopology,
+}
+
+/// The hierarchy around a chain's joints as last found: while the
+/// hierarchy's epoch ([`HierarchyReader::epoch`](crate::hierarchy::HierarchyReader::epoch))
+/// is the one noted, the ledger holds the chain's joints and `above` the
+/// root's ancestors, and neither needs looking up again.
+#[derive(Clone, Debug, Default)]
+pub(crate) struct ChainTopology {
+    /// The epoch they were found at; `None`: look them up.
+    pub epoch: Option<u64>,
+    /// The root's parent and its ancestors, nearest first.
+    pub above: Vec<Entity>,
 }
 
 /// What an aim chain remembers from one frame to the next.
@@ -68,6 +83,7 @@ impl Default for IkChainState {
             warm: Vec::new(),
             aim_wave: 0,
             log: ProblemLog::default(),
+            topology: ChainTopology::default(),
         }
     }
 }

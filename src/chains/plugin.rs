@@ -10,7 +10,9 @@ use super::moved::{ChainOverlaps, measure_moved_chains, reparented, unparented};
 use super::systems::ChainComponent;
 use super::systems::{solve_ccd_chains, solve_two_bone_chains};
 use super::two_bone_ik::TwoBoneIk;
-use crate::hierarchy::{SkinJoints, update_skin_joints};
+use crate::hierarchy::{
+    HierarchyEpoch, SkinJoints, count_parent_inserted, count_parent_removed, update_skin_joints,
+};
 use crate::pose_ledger::{SealPreIkPoses, add_pose_ledger};
 use crate::problem::{add_problem_changes, warn_without_plugin};
 use crate::schedule::IkSystems;
@@ -37,6 +39,9 @@ impl Plugin for ChainsPlugin {
             .register_type::<IkChainState>()
             .init_resource::<ChainOverlaps>()
             .init_resource::<SkinJoints>()
+            .init_resource::<HierarchyEpoch>()
+            .add_observer(count_parent_inserted)
+            .add_observer(count_parent_removed)
             .add_observer(reparented)
             .add_observer(unparented)
             .add_systems(

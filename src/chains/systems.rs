@@ -738,24 +738,21 @@ pub(super) fn conclude<C: ChainComponent, S>(
     );
 }
 
-/// Steps 1 to 3: resolves the chain's joints (into `set_up`), takes
-/// their pre-IK rotations and rebuilds their world poses into the frame;
-/// with `warm`, each joint turned by its last warm turn (see
-/// `IkChainState::warm`), if the chain has them, and for a chain with a
-/// `follower` the end joint's pre-IK pose kept beside.
-fn begin_chain<C, S>(
-    chain: &mut ChainItem<'_, C, S>,
+/// Finds the chain ending at `end` (`bones` bones), its joints into the
+/// ledger (afresh when they changed: their pre-IK rotations and limits
+/// taken again) and the root's ancestors into `state.topology.above`.
+fn find_joints(
+    end: Entity,
     bones: usize,
-    warm: bool,
-    follower: bool,
     set_up: &mut SetUpScratch,
+    state: &mut IkChainState,
     hierarchy: &HierarchyReader,
     limits: Option<JointLimits>,
 ) -> Result<(), IkProblem> {
     let entities = &mut set_up.entities;
     entities.clear();
-    entities.push(chain.end);
-    let mut joint = chain.end;
+    entities.push(end);
+    let mut joint = end;
     for _ in 0..bones {
         match hierarchy.parent(joint) {
             Some(parent) => {
@@ -771,10 +768,7 @@ fn begin_chain<C, S>(
         }
     }
     entities.reverse();
-    // The root's parent, whose world pose the forward kinematics start from.
-    let above_root = hierarchy.parent(joint);
 
-    let state = &mut *chain.state;
     if !state.ledger.holds(entities) {
         // The chain changed (first frame, or re-parenting): start afresh
         // (the old joints are back in their pre-IK pose).
@@ -801,25 +795,67 @@ fn begin_chain<C, S>(
             state.limit_problem = state.limit_problem.take().or(problem);
         }
     } else if let Some(limits) = limits.filter(|limits| limits.any_changed) {
-        // A limit edited since (a tuning panel): measured from the same rest.
-        state.limit_problem = None;
-        for (constraint, entity) in state.constraints.iter_mut().zip(state.ledger.entities()) {
-            let Ok(limit) = limits.limits.get(entity) else {
-                continue;
-            };
-            let (edited, problem) = joint_constraint(entity, Some(&*limit), constraint.rest);
-            if limit.is_changed() {
-                *constraint = edited;
-            }
-            state.limit_problem = state.limit_problem.take().or(problem);
+        update_limits(state, limits);
+    }
+    // The root's parent and up, whose world pose the forward kinematics
+    // start from.
+    if hierarchy.path_up(hierarchy.parent(joint), &mut state.topology.above) {
+        Ok(())
+    } else {
+        Err(IkProblem::BadAncestor(joint))
+    }
+}
+
+/// A limit edited since (a tuning panel): measured from the same rest.
+fn update_limits(state: &mut IkChainState, limits: JointLimits) {
+    state.limit_problem = None;
+    for (constraint, entity) in state.constraints.iter_mut().zip(state.ledger.entities()) {
+        let Ok(limit) = limits.limits.get(entity) else {
+            continue;
+        };
+        let (edited, problem) = joint_constraint(entity, Some(&*limit), constraint.rest);
+        if limit.is_changed() {
+            *constraint = edited;
         }
+        state.limit_problem = state.limit_problem.take().or(problem);
+    }
+}
+
+/// Steps 1 to 3: resolves the chain's joints (into `set_up`), takes
+/// their pre-IK rotations and rebuilds their world poses into the frame;
+/// with `warm`, each joint turned by its last warm turn (see
+/// `IkChainState::warm`), if the chain has them, and for a chain with a
+/// `follower` the end joint's pre-IK pose kept beside.
+fn begin_chain<C, S>(
+    chain: &mut ChainItem<'_, C, S>,
+    bones: usize,
+    warm: bool,
+    follower: bool,
+    set_up: &mut SetUpScratch,
+    hierarchy: &HierarchyReader,
+    limits: Option<JointLimits>,
+) -> Result<(), IkProblem> {
+    let state = &mut *chain.state;
+    let epoch = hierarchy.epoch();
+    let found = epoch.is_some()
+        && state.topology.epoch == epoch
+        && state.ledger.len() == bones + 1
+        && state.ledger.entries().last().map(|entry| entry.entity) == Some(chain.end);
+    if !found {
+        // Looked up joint by joint: the first frame, or the hierarchy
+        // changed somewhere since (see `ChainTopology`).
+        state.topology.epoch = None;
+        find_joints(chain.end, bones, set_up, state, hierarchy, limits)?;
+        state.topology.epoch = epoch;
+    } else if let Some(limits) = limits.filter(|limits| limits.any_changed) {
+        update_limits(state, limits);
     }
 
     // The chain's joints form a parent path, so one walk up from the root's
     // parent and forward kinematics down the chain give every world pose.
-    let root = entities[0];
+    let root = state.ledger.entries()[0].entity;
     let (mut parent, uniform_above) = hierarchy
-        .frame_pose_and_scale(above_root)
+        .pose_along(&state.topology.above)
         .ok_or(IkProblem::BadAncestor(root))?;
     let frame = &mut *chain.frame;
     let start = parent;
