@@ -12,12 +12,12 @@ use bevy::ecs::observer::On;
 use bevy::ecs::query::Changed;
 use bevy::ecs::resource::Resource;
 use bevy::ecs::system::{Query, Res, ResMut, SystemParam};
-use bevy::math::{Affine3A, Quat, Vec3, Vec3A, Vec4};
+use bevy::math::{Affine3A, Quat, Vec3};
 use bevy::mesh::skinning::SkinnedMesh;
 use bevy::transform::components::Transform;
 
 use crate::problem::IkProblem;
-use crate::solvers::JointPose;
+use crate::solvers::{JointPose, all_finite};
 
 /// Deepest hierarchy walked; deeper means a cycle or a broken hierarchy.
 pub(crate) const MAX_DEPTH: usize = 4096;
@@ -92,7 +92,7 @@ impl WorldPose {
                 matrix.z_axis,
                 world.affine.translation,
             ],
-            world.rotation,
+            [world.rotation],
         )
         .then(|| {
             (
@@ -110,19 +110,9 @@ impl WorldPose {
     pub(crate) fn end_joint(&self, local: &Transform) -> Option<JointPose> {
         let position = self.affine.transform_point3a(local.translation.into());
         let rotation = (self.rotation * local.rotation).normalize();
-        all_finite([position, local.scale.into()], rotation)
+        all_finite([position, local.scale.into()], [rotation])
             .then(|| JointPose::new(position.into(), rotation, self.rotation))
     }
-}
-
-/// Every value of `vectors` and `rotation` is finite: what testing each in
-/// turn says, in one branch. A finite value times zero is zero and a NaN or
-/// an infinity times zero is NaN, so the sum of the products is zero
-/// exactly when all are finite (zeros add up to no more than zero).
-#[inline(always)]
-fn all_finite<const N: usize>(vectors: [Vec3A; N], rotation: Quat) -> bool {
-    let zeros = vectors.iter().fold(Vec3A::ZERO, |sum, &v| sum + v * 0.0);
-    zeros.cmpeq(Vec3A::ZERO).all() && (Vec4::from(rotation) * 0.0).cmpeq(Vec4::ZERO).all()
 }
 
 /// The local pose of a bone outside a chain that a joint of the chain
@@ -543,39 +533,4 @@ fn edit_distance(a: &str, b: &str) -> usize {
         }
     }
     row[b.len()]
-}
-
-#[cfg(test)]
-mod tests {
-    use super::*;
-
-    #[test]
-    fn all_finite_is_every_value_finite() {
-        let finite = [Vec3A::new(1.0, -2.0, 0.0), Vec3A::splat(f32::MAX)];
-        let rotation = Quat::from_rotation_y(1.0);
-        assert!(all_finite(finite, rotation));
-        assert!(all_finite(
-            [Vec3A::splat(-0.0)],
-            Quat::from_xyzw(-f32::MAX, 0.0, 0.0, 0.0)
-        ));
-        // The unused fourth lane of a `Vec3A` is not looked at.
-        assert!(all_finite(
-            [Vec3A::from_vec4(Vec4::new(1.0, 2.0, 3.0, f32::NAN))],
-            rotation
-        ));
-        for bad in [f32::NAN, f32::INFINITY, f32::NEG_INFINITY] {
-            for lane in 0..3 {
-                for vector in 0..2 {
-                    let mut vectors = finite;
-                    vectors[vector][lane] = bad;
-                    assert!(!all_finite(vectors, rotation), "{vectors:?}");
-                }
-            }
-            for lane in 0..4 {
-                let mut values = rotation.to_array();
-                values[lane] = bad;
-                assert!(!all_finite(finite, Quat::from_array(values)), "{values:?}");
-            }
-        }
-    }
 }

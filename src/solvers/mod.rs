@@ -37,7 +37,7 @@ pub use two_bone::{
 };
 pub use two_bone_many::{TwoBoneChain, solve_two_bone_many};
 
-use bevy::math::{Quat, Vec3, Vec3A};
+use bevy::math::{Quat, Vec3, Vec3A, Vec4};
 
 /// Lengths below this are treated as zero (metres, or whatever unit the
 /// chain uses; it is far below any bone that exists).
@@ -127,6 +127,23 @@ pub(crate) fn shortest_bone(joints: &[JointPose]) -> f32 {
 #[inline]
 pub(crate) fn direction(v: Vec3) -> Option<Vec3> {
     direction_a(wide(v)).map(Vec3::from)
+}
+
+/// Every value of `vectors` (their three lanes) and of `rotations` is
+/// finite: what testing each in turn says, in one branch. A finite value
+/// times zero is zero and a NaN or an infinity times zero is NaN, so the
+/// sum of the products is zero exactly when all are finite (zeros add up
+/// to no more than zero).
+#[inline(always)]
+pub(crate) fn all_finite<const N: usize, const M: usize>(
+    vectors: [Vec3A; N],
+    rotations: [Quat; M],
+) -> bool {
+    let vectors = vectors.iter().fold(Vec3A::ZERO, |sum, &v| sum + v * 0.0);
+    let rotations = rotations
+        .iter()
+        .fold(Vec4::ZERO, |sum, &q| sum + Vec4::from(q) * 0.0);
+    vectors.cmpeq(Vec3A::ZERO).all() && rotations.cmpeq(Vec4::ZERO).all()
 }
 
 /// `v` as glam's SIMD `Vec3A`, its unused fourth lane zero. `Vec3A`'s
@@ -317,5 +334,43 @@ pub(crate) fn test_random(seed: u32) -> impl FnMut() -> f32 {
         state ^= state >> 17;
         state ^= state << 5;
         (state >> 8) as f32 / (1u32 << 24) as f32 * 2.0 - 1.0
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn all_finite_is_every_value_finite() {
+        let finite = [Vec3A::new(1.0, -2.0, 0.0), Vec3A::splat(f32::MAX)];
+        let rotations = [Quat::from_rotation_y(1.0), Quat::IDENTITY];
+        assert!(all_finite(finite, rotations));
+        assert!(all_finite(
+            [Vec3A::splat(-0.0)],
+            [Quat::from_xyzw(-f32::MAX, 0.0, 0.0, 0.0)]
+        ));
+        // The unused fourth lane of a `Vec3A` is not looked at.
+        assert!(all_finite(
+            [Vec3A::from_vec4(Vec4::new(1.0, 2.0, 3.0, f32::NAN))],
+            rotations
+        ));
+        for bad in [f32::NAN, f32::INFINITY, f32::NEG_INFINITY] {
+            for lane in 0..3 {
+                for vector in 0..2 {
+                    let mut vectors = finite;
+                    vectors[vector][lane] = bad;
+                    assert!(!all_finite(vectors, rotations), "{vectors:?}");
+                }
+            }
+            for lane in 0..4 {
+                for rotation in 0..2 {
+                    let mut values = rotations.map(Quat::to_array);
+                    values[rotation][lane] = bad;
+                    let rotations = values.map(Quat::from_array);
+                    assert!(!all_finite(finite, rotations), "{values:?}");
+                }
+            }
+        }
     }
 }

@@ -1,4 +1,6 @@
-use bevy::math::{Quat, Vec3};
+use bevy::math::{Quat, Vec3, Vec3A};
+
+use super::all_finite;
 
 /// World-space pose of one joint of a chain.
 ///
@@ -38,7 +40,10 @@ impl JointPose {
     /// Every part of the pose is finite (no NaN, no infinity).
     #[inline]
     pub fn is_finite(&self) -> bool {
-        self.position.is_finite() && self.rotation.is_finite() && self.parent_rotation.is_finite()
+        all_finite(
+            [Vec3A::from(self.position)],
+            [self.rotation, self.parent_rotation],
+        )
     }
 
     /// Sets the joint's rotation from a rotation relative to its parent frame.
