@@ -3,6 +3,7 @@
 //! Between animation and transform propagation `GlobalTransform` still holds
 //! last frame's values, so the IK systems walk the hierarchy themselves.
 
+use bevy::app::App;
 use bevy::ecs::entity::Entity;
 use bevy::ecs::entity::EntityHashSet;
 use bevy::ecs::hierarchy::{ChildOf, Children};
@@ -455,13 +456,24 @@ impl HierarchyReader<'_, '_> {
 #[derive(Resource, Default)]
 pub(crate) struct HierarchyEpoch(u64);
 
+/// Adds [`HierarchyEpoch`] and the observers that count into it, unless
+/// they are there: each IK feature's plugin that keeps bones it found adds
+/// it, so any of them works alone.
+pub(crate) fn add_hierarchy_epoch(app: &mut App) {
+    if !app.world().contains_resource::<HierarchyEpoch>() {
+        app.init_resource::<HierarchyEpoch>()
+            .add_observer(count_parent_inserted)
+            .add_observer(count_parent_removed);
+    }
+}
+
 /// Counts a `ChildOf` inserted (or replaced) into [`HierarchyEpoch`].
-pub(crate) fn count_parent_inserted(_: On<Insert, ChildOf>, mut epoch: ResMut<HierarchyEpoch>) {
+fn count_parent_inserted(_: On<Insert, ChildOf>, mut epoch: ResMut<HierarchyEpoch>) {
     epoch.0 += 1;
 }
 
 /// Counts a `ChildOf` removed (or despawned) into [`HierarchyEpoch`].
-pub(crate) fn count_parent_removed(_: On<Remove, ChildOf>, mut epoch: ResMut<HierarchyEpoch>) {
+fn count_parent_removed(_: On<Remove, ChildOf>, mut epoch: ResMut<HierarchyEpoch>) {
     epoch.0 += 1;
 }
 

@@ -409,6 +409,41 @@ fn leg_that_is_no_chain() {
     );
 }
 
+/// A running foot planting rig whose leg stops being a parent path the
+/// other way: its bones named as before, the ankle re-parented under the
+/// hip (the knee skipped). Noticed the same frame, like a leg named wrong.
+#[test]
+fn leg_that_is_no_chain_after_re_parenting() {
+    use bevy_ik_rig::foot_planting::{HeightField, HeightFieldGround};
+    let _serial = capture_warnings();
+    let mut app = headless_app_with(|app| {
+        app.add_plugins(FootPlantingPlugin::<HeightFieldGround>::default())
+            .insert_resource(HeightField::flat(0.05));
+    });
+    let spec = MannequinSpec::standard();
+    let walker = walking_mannequin(&mut app, &spec, Vec3::ZERO);
+    app.world_mut()
+        .entity_mut(walker.root)
+        .insert(spec.foot_planting());
+    let warnings = run("planted, before the leg changes", &mut app, 30);
+    assert!(warnings.is_empty(), "{warnings:?}");
+    let hip = walker.get(Bone::UpperLegR);
+    let ankle = walker.get(Bone::FootR);
+    app.world_mut().entity_mut(ankle).insert(ChildOf(hip));
+    let warnings = run("the ankle under the hip", &mut app, 1);
+    assert_eq!(warnings.len(), 1, "{warnings:?}");
+    assert!(
+        warnings[0].contains("the parent of") && warnings[0].contains("a leg is hip, knee, ankle"),
+        "{warnings:?}"
+    );
+    let state = app.world().get::<FootPlantingState>(walker.root).unwrap();
+    assert!(
+        matches!(state.problem(), Some(IkProblem::LegNotAChain { .. })),
+        "{:?}",
+        state.problem()
+    );
+}
+
 /// Foot planting on a ground that is never there.
 #[test]
 fn no_ground() {

@@ -10,9 +10,7 @@ use super::moved::{ChainOverlaps, measure_moved_chains, reparented, unparented};
 use super::systems::ChainComponent;
 use super::systems::{solve_ccd_chains, solve_two_bone_chains};
 use super::two_bone_ik::TwoBoneIk;
-use crate::hierarchy::{
-    HierarchyEpoch, SkinJoints, count_parent_inserted, count_parent_removed, update_skin_joints,
-};
+use crate::hierarchy::{SkinJoints, add_hierarchy_epoch, update_skin_joints};
 use crate::pose_ledger::{SealPreIkPoses, add_pose_ledger};
 use crate::problem::{add_problem_changes, warn_without_plugin};
 use crate::schedule::IkSystems;
@@ -31,6 +29,7 @@ pub struct ChainsPlugin;
 impl Plugin for ChainsPlugin {
     fn build(&self, app: &mut App) {
         add_pose_ledger(app);
+        add_hierarchy_epoch(app);
         add_problem_changes(app, |added| added.chains = true);
         app.register_type::<TwoBoneIk>()
             .register_type::<CcdIk>()
@@ -39,9 +38,6 @@ impl Plugin for ChainsPlugin {
             .register_type::<IkChainState>()
             .init_resource::<ChainOverlaps>()
             .init_resource::<SkinJoints>()
-            .init_resource::<HierarchyEpoch>()
-            .add_observer(count_parent_inserted)
-            .add_observer(count_parent_removed)
             .add_observer(reparented)
             .add_observer(unparented)
             .add_systems(

@@ -418,6 +418,9 @@ pub struct FootPlantingState {
     /// again only when the [`FootPlanting`] changed, not every frame.
     #[reflect(ignore)]
     pub(crate) settings_check: Option<SettingsCheck>,
+    /// The hierarchy's epoch when the legs were last found or checked to
+    /// be parent paths (`None`: check them).
+    pub(crate) hierarchy_epoch: Option<u64>,
 }
 
 /// The outcome of checking a [`FootPlanting`]'s settings.

@@ -5,6 +5,7 @@ use core::marker::PhantomData;
 use super::component::{FootPlanting, FootPlantingState};
 use super::ground::{GroundQuery, HeightField, HeightFieldGround};
 use super::system::plant_feet;
+use crate::hierarchy::add_hierarchy_epoch;
 use crate::pose_ledger::add_pose_ledger;
 use crate::problem::{add_problem_changes, warn_without_plugin};
 use crate::schedule::IkSystems;
@@ -25,6 +26,7 @@ impl<G: GroundQuery> Default for FootPlantingPlugin<G> {
 impl<G: GroundQuery> Plugin for FootPlantingPlugin<G> {
     fn build(&self, app: &mut App) {
         add_pose_ledger(app);
+        add_hierarchy_epoch(app);
         add_problem_changes(app, |added| added.foot_planting = true);
         #[cfg(feature = "mesh_ground")]
         app.register_type::<super::ground::Ground>();

@@ -378,7 +378,11 @@ fn read_rig(
         return Err(IkProblem::InvalidSetting(what));
     }
     if stale {
+        state.hierarchy_epoch = None;
         resolve_bones(root, rig, state, hierarchy)?;
+        state.hierarchy_epoch = hierarchy.epoch();
+    } else {
+        recheck_legs(state, hierarchy)?;
     }
     // The animated pose (or the pose before IK, where the animation did not
     // rewrite a bone) is what the legs are read from.
@@ -876,19 +880,7 @@ fn resolve_bones(
     for (index, leg) in rig.legs.iter().enumerate() {
         let [hip, knee, ankle] = [find(&leg.hip)?, find(&leg.knee)?, find(&leg.ankle)?];
         let hock = leg.hock.as_ref().map(find).transpose()?;
-        let links = [(ankle, hock.unwrap_or(knee)), (knee, hip)];
-        let hock_link = hock.map(|hock| (hock, knee));
-        for (bone, expected) in links.into_iter().chain(hock_link) {
-            let parent = hierarchy.parent(bone);
-            if parent != Some(expected) {
-                return Err(IkProblem::LegNotAChain {
-                    leg: index,
-                    bone,
-                    parent,
-                    expected,
-                });
-            }
-        }
+        check_leg_links(index, [hip, knee, ankle], hock, hierarchy)?;
         bones.extend([hip, knee, ankle]);
         hocks.push(hock);
     }
@@ -918,6 +910,60 @@ fn resolve_bones(
     state.bone_refs = rig.bones().cloned().collect();
     state.smoothing.clear();
     state.last_root = None;
+    Ok(())
+}
+
+/// Leg `leg`'s bones are a parent path: hip, knee, (hock,) ankle.
+fn check_leg_links(
+    leg: usize,
+    [hip, knee, ankle]: [Entity; 3],
+    hock: Option<Entity>,
+    hierarchy: &HierarchyReader,
+) -> Result<(), IkProblem> {
+    let links = [(ankle, hock.unwrap_or(knee)), (knee, hip)];
+    let hock_link = hock.map(|hock| (hock, knee));
+    for (bone, expected) in links.into_iter().chain(hock_link) {
+        let parent = hierarchy.parent(bone);
+        if parent != Some(expected) {
+            return Err(IkProblem::LegNotAChain {
+                leg,
+                bone,
+                parent,
+                expected,
+            });
+        }
+    }
+    Ok(())
+}
+
+/// The rig's legs, as found, checked again to be parent paths (see
+/// [`check_leg_links`]) when the hierarchy changed since they were last
+/// checked ([`HierarchyReader::epoch`]): a bone re-parented is noticed the
+/// same frame. On a broken leg the ledger is emptied (the bones, no longer
+/// written, keep their pre-IK pose), so they are found again next frame.
+fn recheck_legs(
+    state: &mut FootPlantingState,
+    hierarchy: &HierarchyReader,
+) -> Result<(), IkProblem> {
+    let epoch = hierarchy.epoch();
+    if epoch.is_some() && epoch == state.hierarchy_epoch {
+        return Ok(());
+    }
+    let (entries, hocks) = (state.ledger.entries(), state.hocks.entries());
+    // The pelvis, then hip, knee and ankle per leg.
+    let broken = (0..entries.len().saturating_sub(1) / 3).try_for_each(|leg| {
+        let [hip, knee, ankle] = [1, 2, 3].map(|bone| entries[3 * leg + bone].entity);
+        let hock = state.hock_of_leg.get(leg).copied().flatten();
+        let hock = hock
+            .and_then(|slot| hocks.get(slot))
+            .map(|entry| entry.entity);
+        check_leg_links(leg, [hip, knee, ankle], hock, hierarchy)
+    });
+    if broken.is_err() {
+        state.ledger.clear();
+    }
+    broken?;
+    state.hierarchy_epoch = epoch;
     Ok(())
 }
 
