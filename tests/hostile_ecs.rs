@@ -161,9 +161,9 @@ fn assert_arms_on(name: &str, app: &App, arms: &[Vec<Entity>; 2], target: Vec3) 
     }
 }
 
-/// A frame at the tip of the hierarchy: the root's ancestors that the
-/// chains found (and keep while the hierarchy is unchanged) change the
-/// same frame as a chain's root is put under a parent that moves it.
+/// Chains at the top of the hierarchy put under a parent that moves them:
+/// the root's ancestors the chains found (and keep while the hierarchy is
+/// unchanged) are found again the same frame.
 #[test]
 fn chains_put_under_a_parent_reach_their_target_the_same_frame() {
     let _serial = capture_warnings();

@@ -821,8 +821,9 @@ fn update_limits(state: &mut IkChainState, limits: JointLimits) {
     }
 }
 
-/// Steps 1 to 3: resolves the chain's joints (into `set_up`), takes
-/// their pre-IK rotations and rebuilds their world poses into the frame;
+/// Steps 1 to 3: finds the chain's joints (looked up again only when the
+/// hierarchy changed: see `ChainTopology`), takes their pre-IK rotations
+/// and rebuilds their world poses into the frame;
 /// with `warm`, each joint turned by its last warm turn (see
 /// `IkChainState::warm`), if the chain has them, and for a chain with a
 /// `follower` the end joint's pre-IK pose kept beside.

@@ -959,10 +959,10 @@ fn recheck_legs(
             .map(|entry| entry.entity);
         check_leg_links(leg, [hip, knee, ankle], hock, hierarchy)
     });
-    if broken.is_err() {
+    if let Err(problem) = broken {
         state.ledger.clear();
+        return Err(problem);
     }
-    broken?;
     state.hierarchy_epoch = epoch;
     Ok(())
 }
