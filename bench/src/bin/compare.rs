@@ -8,7 +8,7 @@
 use bevy_ik_rig::solvers::AimClamp;
 use bevy_ik_rig_bench::alloc::CountingAllocator;
 use bevy_ik_rig_bench::crowd::{CrowdGround, CrowdOptions, crowd_run_with};
-use bevy_ik_rig_bench::peer::{PeerRun, Side, StartPose, Targets, peer_run};
+use bevy_ik_rig_bench::peer::{FrameFigures, PeerRun, Side, StartPose, Targets, peer_run};
 use bevy_ik_rig_bench::solver::*;
 use bevy_ik_rig_bench::{Chain, Rng, median, random_chain, reachable_target};
 use std::path::{Path, PathBuf};
@@ -448,12 +448,18 @@ fn run_three_js(cases: &Path, quick: bool) -> Result<serde_json::Value, String> 
 }
 
 fn peer(quick: bool) {
-    let (warmup, frames) = if quick { (5, 20) } else { (20, 120) };
+    let (warmup, frames) = if quick { (5, 20) } else { (20, 240) };
+    // Each row is run this many times, the rows taking turns, and its
+    // median time shown: on this shared machine one run's figure moved by
+    // a quarter from run to run (the twenty-ninth session), with the
+    // machine's speed, so that a ratio of two rows run one after the other
+    // moved with it.
+    let runs = if quick { 1 } else { 5 };
     println!(
         "## Same chains, same targets, headless Bevy app: bevy_ik_rig against bevy_mod_inverse_kinematics 0.12\n"
     );
     println!(
-        "1000 chains, a new reachable target each frame, chains back at rest before IK (as after animation), one thread.\n"
+        "1000 chains, a new reachable target each frame, chains back at rest before IK (as after animation), one thread; each row's time the median of {runs} runs of {frames} frames, the rows taking turns.\n"
     );
     println!(
         "| chains | solver | ms per frame in IK | reached within 1e-3 x reach | mean error | max error |"
@@ -493,25 +499,34 @@ fn peer(quick: bool) {
                 peer_solver,
             ]
         };
+        // Every row's runs, the rows taking turns.
+        let mut runs_of_row: Vec<Vec<FrameFigures>> = vec![Vec::new(); rows.len()];
+        for _ in 0..runs {
+            for (row, row_runs) in rows.iter().zip(&mut runs_of_row) {
+                row_runs.push(peer_run(PeerRun {
+                    side: row.side,
+                    joints,
+                    chains: 1000,
+                    iterations: row.iterations,
+                    tolerance: row.tolerance,
+                    warmup,
+                    frames,
+                    seed: 11,
+                    targets: Targets::Jumping,
+                    start: StartPose::Rest,
+                }));
+            }
+        }
         let mut times = Vec::new();
-        for row in &rows {
+        for (row, mut row_runs) in rows.iter().zip(runs_of_row) {
             let Row {
                 side,
                 iterations,
                 tolerance,
             } = *row;
-            let figures = peer_run(PeerRun {
-                side,
-                joints,
-                chains: 1000,
-                iterations,
-                tolerance,
-                warmup,
-                frames,
-                seed: 11,
-                targets: Targets::Jumping,
-                start: StartPose::Rest,
-            });
+            // The run of median time (the accuracy is the same in each).
+            row_runs.sort_by(|a, b| a.ms_per_frame.total_cmp(&b.ms_per_frame));
+            let figures = &row_runs[row_runs.len() / 2];
             let name = match (side, joints, tolerance) {
                 (Side::Ours, 2, _) => "bevy_ik_rig `TwoBoneIk`".to_string(),
                 (Side::Ours, _, None) => {
