@@ -237,6 +237,34 @@ fn chains_with_a_bone_put_in_between_solve_their_new_joints_the_same_frame() {
     }
 }
 
+/// A chain's follower re-parented under one of its joints (so it moves
+/// with the chain already): refused the same frame, as a follower given
+/// inside the chain is.
+#[test]
+fn a_follower_re_parented_into_its_chain_is_refused_the_same_frame() {
+    let _serial = capture_warnings();
+    let mut app = headless_app();
+    let bones = spawn_bones(app.world_mut(), None, &ARM);
+    let control = app
+        .world_mut()
+        .spawn(Transform::from_xyz(0.9, 0.05, 0.0))
+        .id();
+    app.world_mut().entity_mut(bones[2]).insert(TwoBoneIk {
+        target: IkTarget::Position(Vec3::new(0.3, 0.5, 0.15)),
+        follower: Some(control),
+        ..default()
+    });
+    let warnings = run("a follower outside the chain", &mut app, 5);
+    assert!(warnings.is_empty(), "{warnings:?}");
+    app.world_mut()
+        .entity_mut(control)
+        .insert(ChildOf(bones[1]));
+    let warnings = run("the follower under the elbow", &mut app, 1);
+    let state = app.world().get::<IkChainState>(bones[2]).unwrap();
+    assert_eq!(state.problem(), Some(IkProblem::FollowerInChain(control)));
+    assert_eq!(warnings.len(), 1, "{warnings:?}");
+}
+
 /// `scale` on the middle joint of an arm, for both solvers.
 fn scaled_middle_joint(scale: Vec3) {
     let _serial = capture_warnings();
@@ -442,6 +470,37 @@ fn leg_that_is_no_chain_after_re_parenting() {
         "{:?}",
         state.problem()
     );
+}
+
+/// A rig's foot control bone re-parented under the leg's shin (so it
+/// moves with the leg already): refused the same frame, as a foot control
+/// given inside the leg is.
+#[test]
+fn a_foot_control_re_parented_into_its_leg_is_refused_the_same_frame() {
+    use bevy_ik_rig::foot_planting::{FootControl, HeightField, HeightFieldGround};
+    let _serial = capture_warnings();
+    let mut app = headless_app_with(|app| {
+        app.add_plugins(FootPlantingPlugin::<HeightFieldGround>::default())
+            .insert_resource(HeightField::flat(0.05));
+    });
+    let spec = MannequinSpec::standard();
+    let walker = walking_mannequin(&mut app, &spec, Vec3::ZERO);
+    let control = app
+        .world_mut()
+        .spawn((Transform::from_xyz(0.1, 0.1, 0.0), ChildOf(walker.root)))
+        .id();
+    let mut rig = spec.foot_planting();
+    rig.legs[0].foot_control = FootControl::Bone(control.into());
+    app.world_mut().entity_mut(walker.root).insert(rig);
+    let warnings = run("a foot control outside the leg", &mut app, 30);
+    assert!(warnings.is_empty(), "{warnings:?}");
+    // Leg 0 is the left leg.
+    let shin = walker.get(Bone::LowerLegL);
+    app.world_mut().entity_mut(control).insert(ChildOf(shin));
+    let warnings = run("the foot control under the shin", &mut app, 1);
+    let state = app.world().get::<FootPlantingState>(walker.root).unwrap();
+    assert_eq!(state.problem(), Some(IkProblem::FollowerInChain(control)));
+    assert_eq!(warnings.len(), 1, "{warnings:?}");
 }
 
 /// Foot planting on a ground that is never there.

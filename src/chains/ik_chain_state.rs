@@ -56,6 +56,8 @@ pub(crate) struct ChainTopology {
     pub epoch: Option<u64>,
     /// The root's parent and its ancestors, nearest first.
     pub above: Vec<Entity>,
+    /// The epoch the chain's follower was last found outside the chain at.
+    pub follower_epoch: Option<u64>,
 }
 
 /// What an aim chain remembers from one frame to the next.

@@ -1111,7 +1111,11 @@ fn take_follower<C: ChainComponent, S>(
         .transforms
         .get(follower)
         .map_err(|_| IkProblem::BadJoint(follower))?;
-    if state.follower.len() != 1 || state.follower.entities().next() != Some(follower) {
+    let new_follower =
+        state.follower.len() != 1 || state.follower.entities().next() != Some(follower);
+    // Checked again when the hierarchy changed: re-parented into the chain.
+    let epoch = hierarchy.epoch();
+    if new_follower || epoch.is_none() || state.topology.follower_epoch != epoch {
         let root = state.ledger.entities().next();
         let in_chain = hierarchy.is_self_or_ancestor(follower, chain.end)
             || root.is_some_and(|root| hierarchy.is_self_or_ancestor(root, follower));
@@ -1119,6 +1123,9 @@ fn take_follower<C: ChainComponent, S>(
             state.follower.clear();
             return Err(IkProblem::FollowerInChain(follower));
         }
+        state.topology.follower_epoch = epoch;
+    }
+    if new_follower {
         state.follower.clear();
         state.follower.push(follower, Channels::Both, transform);
     }

@@ -937,7 +937,8 @@ fn check_leg_links(
 }
 
 /// The rig's legs, as found, checked again to be parent paths (see
-/// [`check_leg_links`]) when the hierarchy changed since they were last
+/// [`check_leg_links`]) and their foot controls to be outside them (see
+/// [`check_foot_control`]) when the hierarchy changed since they were last
 /// checked ([`HierarchyReader::epoch`]): a bone re-parented is noticed the
 /// same frame. On a broken leg the ledger is emptied (the bones, no longer
 /// written, keep their pre-IK pose), so they are found again next frame.
@@ -949,7 +950,11 @@ fn recheck_legs(
     if epoch.is_some() && epoch == state.hierarchy_epoch {
         return Ok(());
     }
-    let (entries, hocks) = (state.ledger.entries(), state.hocks.entries());
+    let (entries, hocks, feet) = (
+        state.ledger.entries(),
+        state.hocks.entries(),
+        state.feet.entries(),
+    );
     // The pelvis, then hip, knee and ankle per leg.
     let broken = (0..entries.len().saturating_sub(1) / 3).try_for_each(|leg| {
         let [hip, knee, ankle] = [1, 2, 3].map(|bone| entries[3 * leg + bone].entity);
@@ -957,7 +962,12 @@ fn recheck_legs(
         let hock = hock
             .and_then(|slot| hocks.get(slot))
             .map(|entry| entry.entity);
-        check_leg_links(leg, [hip, knee, ankle], hock, hierarchy)
+        check_leg_links(leg, [hip, knee, ankle], hock, hierarchy)?;
+        let control = state.foot_of_leg.get(leg).copied().flatten();
+        match control.and_then(|slot| feet.get(slot)) {
+            Some(control) => check_foot_control(control.entity, hip, ankle, hierarchy),
+            None => Ok(()),
+        }
     });
     if let Err(problem) = broken {
         state.ledger.clear();
@@ -997,12 +1007,8 @@ fn resolve_foot_controls(
                     BoneRef::Entity(entity) => *entity,
                     BoneRef::Name(name) => hierarchy.find_bone(root, name)?,
                 };
-                if hierarchy.is_self_or_ancestor(control, ankle)
-                    || hierarchy.is_self_or_ancestor(hip, control)
-                {
-                    state.ledger.clear();
-                    return Err(IkProblem::FollowerInChain(control));
-                }
+                check_foot_control(control, hip, ankle, hierarchy)
+                    .inspect_err(|_| state.ledger.clear())?;
                 Some(control)
             }
             FootControl::Auto => {
@@ -1025,6 +1031,22 @@ fn resolve_foot_controls(
         state.foot_of_leg.push(foot);
     }
     Ok(())
+}
+
+/// A leg's foot control bone is outside the leg: not one of its bones,
+/// above them (`ankle`'s ancestor) or below them (`hip`'s descendant).
+fn check_foot_control(
+    control: Entity,
+    hip: Entity,
+    ankle: Entity,
+    hierarchy: &HierarchyReader,
+) -> Result<(), IkProblem> {
+    if hierarchy.is_self_or_ancestor(control, ankle) || hierarchy.is_self_or_ancestor(hip, control)
+    {
+        Err(IkProblem::FollowerInChain(control))
+    } else {
+        Ok(())
+    }
 }
 
 /// Adds a leg's extra bone (a hock, a foot control) to its ledger; its
