@@ -126,25 +126,36 @@ fn joint_re_parented_under_another_chain_and_back() {
     );
 }
 
-/// A two-bone and a CCD arm, ending at `bones[2]`, reaching `target`.
+/// An arm (`ARM`) under `parent` whose end, `bones[2]`, reaches `target`
+/// with a `CcdIk` (`ccd`) or a `TwoBoneIk`.
+fn arm_reaching(app: &mut App, parent: Option<Entity>, target: Vec3, ccd: bool) -> Vec<Entity> {
+    let bones = spawn_bones(app.world_mut(), parent, &ARM);
+    let target = IkTarget::Position(target);
+    if ccd {
+        app.world_mut().entity_mut(bones[2]).insert(CcdIk {
+            target,
+            chain_length: 2,
+            ..default()
+        });
+    } else {
+        app.world_mut().entity_mut(bones[2]).insert(TwoBoneIk {
+            target,
+            ..default()
+        });
+    }
+    bones
+}
+
+/// A two-bone and a CCD arm (see [`arm_reaching`]).
 fn arms_reaching(app: &mut App, parent: Option<Entity>, target: Vec3) -> [Vec<Entity>; 2] {
-    [false, true].map(|ccd| {
-        let bones = spawn_bones(app.world_mut(), parent, &ARM);
-        let target = IkTarget::Position(target);
-        if ccd {
-            app.world_mut().entity_mut(bones[2]).insert(CcdIk {
-                target,
-                chain_length: 2,
-                ..default()
-            });
-        } else {
-            app.world_mut().entity_mut(bones[2]).insert(TwoBoneIk {
-                target,
-                ..default()
-            });
-        }
-        bones
-    })
+    [false, true].map(|ccd| arm_reaching(app, parent, target, ccd))
+}
+
+/// One more frame (`name`), with no warning, both arms on `target`.
+fn one_frame_on(name: &str, app: &mut App, arms: &[Vec<Entity>; 2], target: Vec3) {
+    let warnings = run(name, app, 1);
+    assert!(warnings.is_empty(), "{name}: {warnings:?}");
+    assert_arms_on(name, app, arms, target);
 }
 
 /// Both arms' ends on `target` (where the written `Transform`s put them,
@@ -179,9 +190,7 @@ fn chains_put_under_a_parent_reach_their_target_the_same_frame() {
     for bones in &arms {
         app.world_mut().entity_mut(bones[0]).insert(ChildOf(base));
     }
-    let warnings = run("put under a parent", &mut app, 1);
-    assert!(warnings.is_empty(), "{warnings:?}");
-    assert_arms_on("put under a parent", &app, &arms, target);
+    one_frame_on("put under a parent", &mut app, &arms, target);
 }
 
 /// The same when a parent above the chains' roots is taken out of the
@@ -202,9 +211,7 @@ fn chains_whose_grandparent_goes_reach_their_target_the_same_frame() {
     run("under two parents", &mut app, 5);
     assert_arms_on("under two parents", &app, &arms, target);
     app.world_mut().entity_mut(parent).remove::<ChildOf>();
-    let warnings = run("grandparent gone", &mut app, 1);
-    assert!(warnings.is_empty(), "{warnings:?}");
-    assert_arms_on("grandparent gone", &app, &arms, target);
+    one_frame_on("grandparent gone", &mut app, &arms, target);
 }
 
 /// The same when a bone is put in between a chain's joints: the chain is
@@ -225,9 +232,7 @@ fn chains_with_a_bone_put_in_between_solve_their_new_joints_the_same_frame() {
         world.entity_mut(bones[2]).insert(ChildOf(between));
         inserted.push(between);
     }
-    let warnings = run("a bone put in between", &mut app, 1);
-    assert!(warnings.is_empty(), "{warnings:?}");
-    assert_arms_on("a bone put in between", &app, &arms, target);
+    one_frame_on("a bone put in between", &mut app, &arms, target);
     for (bones, between) in arms.iter().zip(inserted) {
         let state = app.world().get::<IkChainState>(bones[2]).unwrap();
         assert_eq!(
@@ -270,20 +275,7 @@ fn scaled_middle_joint(scale: Vec3) {
     let _serial = capture_warnings();
     for ccd in [false, true] {
         let mut app = headless_app();
-        let bones = spawn_bones(app.world_mut(), None, &ARM);
-        let target = IkTarget::Position(Vec3::new(0.2, 0.6, 0.1));
-        if ccd {
-            app.world_mut().entity_mut(bones[2]).insert(CcdIk {
-                target,
-                chain_length: 2,
-                ..default()
-            });
-        } else {
-            app.world_mut().entity_mut(bones[2]).insert(TwoBoneIk {
-                target,
-                ..default()
-            });
-        }
+        let bones = arm_reaching(&mut app, None, Vec3::new(0.2, 0.6, 0.1), ccd);
         app.world_mut()
             .get_mut::<Transform>(bones[1])
             .unwrap()
@@ -437,22 +429,31 @@ fn leg_that_is_no_chain() {
     );
 }
 
-/// A running foot planting rig whose leg stops being a parent path the
-/// other way: its bones named as before, the ankle re-parented under the
-/// hip (the knee skipped). Noticed the same frame, like a leg named wrong.
-#[test]
-fn leg_that_is_no_chain_after_re_parenting() {
+/// The project's mannequin walking on flat ground with foot planting, its
+/// rig (the standard one) first given to `edit`, with the root.
+fn walker_on_flat_ground(
+    edit: impl FnOnce(&mut World, Entity, &mut FootPlanting),
+) -> (App, bevy_ik_rig::mannequin::MannequinBones) {
     use bevy_ik_rig::foot_planting::{HeightField, HeightFieldGround};
-    let _serial = capture_warnings();
     let mut app = headless_app_with(|app| {
         app.add_plugins(FootPlantingPlugin::<HeightFieldGround>::default())
             .insert_resource(HeightField::flat(0.05));
     });
     let spec = MannequinSpec::standard();
     let walker = walking_mannequin(&mut app, &spec, Vec3::ZERO);
-    app.world_mut()
-        .entity_mut(walker.root)
-        .insert(spec.foot_planting());
+    let mut rig = spec.foot_planting();
+    edit(app.world_mut(), walker.root, &mut rig);
+    app.world_mut().entity_mut(walker.root).insert(rig);
+    (app, walker)
+}
+
+/// A running foot planting rig whose leg stops being a parent path the
+/// other way: its bones named as before, the ankle re-parented under the
+/// hip (the knee skipped). Noticed the same frame, like a leg named wrong.
+#[test]
+fn leg_that_is_no_chain_after_re_parenting() {
+    let _serial = capture_warnings();
+    let (mut app, walker) = walker_on_flat_ground(|_, _, _| {});
     let warnings = run("planted, before the leg changes", &mut app, 30);
     assert!(warnings.is_empty(), "{warnings:?}");
     let hip = walker.get(Bone::UpperLegR);
@@ -477,21 +478,15 @@ fn leg_that_is_no_chain_after_re_parenting() {
 /// given inside the leg is.
 #[test]
 fn a_foot_control_re_parented_into_its_leg_is_refused_the_same_frame() {
-    use bevy_ik_rig::foot_planting::{FootControl, HeightField, HeightFieldGround};
+    use bevy_ik_rig::foot_planting::FootControl;
     let _serial = capture_warnings();
-    let mut app = headless_app_with(|app| {
-        app.add_plugins(FootPlantingPlugin::<HeightFieldGround>::default())
-            .insert_resource(HeightField::flat(0.05));
+    let mut control = Entity::PLACEHOLDER;
+    let (mut app, walker) = walker_on_flat_ground(|world, root, rig| {
+        control = world
+            .spawn((Transform::from_xyz(0.1, 0.1, 0.0), ChildOf(root)))
+            .id();
+        rig.legs[0].foot_control = FootControl::Bone(control.into());
     });
-    let spec = MannequinSpec::standard();
-    let walker = walking_mannequin(&mut app, &spec, Vec3::ZERO);
-    let control = app
-        .world_mut()
-        .spawn((Transform::from_xyz(0.1, 0.1, 0.0), ChildOf(walker.root)))
-        .id();
-    let mut rig = spec.foot_planting();
-    rig.legs[0].foot_control = FootControl::Bone(control.into());
-    app.world_mut().entity_mut(walker.root).insert(rig);
     let warnings = run("a foot control outside the leg", &mut app, 30);
     assert!(warnings.is_empty(), "{warnings:?}");
     // Leg 0 is the left leg.
