@@ -459,7 +459,14 @@ fn peer(quick: bool) {
         "## Same chains, same targets, headless Bevy app: bevy_ik_rig against bevy_mod_inverse_kinematics 0.12\n"
     );
     println!(
-        "1000 chains, a new reachable target each frame, chains back at rest before IK (as after animation), one thread; each row's time the median of {runs} runs of {frames} frames, the rows taking turns.\n"
+        "1000 chains, a new reachable target each frame, chains back at rest before IK (as after animation), one thread; {}.\n",
+        if runs == 1 {
+            format!("one run of {frames} frames a row")
+        } else {
+            format!(
+                "each row's time the median of {runs} runs of {frames} frames, the rows taking turns"
+            )
+        }
     );
     println!(
         "| chains | solver | ms per frame in IK | reached within 1e-3 x reach | mean error | max error |"
