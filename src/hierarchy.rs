@@ -266,11 +266,25 @@ impl HierarchyReader<'_, '_> {
         entity: Entity,
         local: impl Fn(Entity, &Transform) -> Transform,
     ) -> Option<(WorldPose, bool)> {
+        self.compose_up(entity, |current| self.parent(current), local)
+    }
+
+    /// The world pose of `first` from its local pose and those of the
+    /// ancestors `next_parent` gives in turn (each called with the entity
+    /// last composed; `None`: the top), and whether every scale on the way
+    /// is uniform. `None` when an entity has no `Transform` or the
+    /// ancestors go on past [`MAX_DEPTH`] (a loop).
+    fn compose_up(
+        &self,
+        first: Entity,
+        mut next_parent: impl FnMut(Entity) -> Option<Entity>,
+        local: impl Fn(Entity, &Transform) -> Transform,
+    ) -> Option<(WorldPose, bool)> {
         let mut uniform = true;
-        let mut pose = self.local_pose(entity, &local, &mut uniform)?;
-        let mut current = entity;
+        let mut pose = self.local_pose(first, &local, &mut uniform)?;
+        let mut current = first;
         for _ in 0..MAX_DEPTH {
-            let Some(parent) = self.parent(current) else {
+            let Some(parent) = next_parent(current) else {
                 return Some((pose, uniform));
             };
             pose = self
@@ -320,18 +334,11 @@ impl HierarchyReader<'_, '_> {
     /// hierarchy's path while [`epoch`](Self::epoch) is the same): the
     /// same products in the same order, without looking up a parent.
     pub(crate) fn pose_along(&self, path: &[Entity]) -> Option<(WorldPose, bool)> {
-        let local = |_: Entity, transform: &Transform| *transform;
         let Some((&first, above)) = path.split_first() else {
             return Some((WorldPose::IDENTITY, true));
         };
-        let mut uniform = true;
-        let mut pose = self.local_pose(first, &local, &mut uniform)?;
-        for &parent in above {
-            pose = self
-                .local_pose(parent, &local, &mut uniform)?
-                .parent_of(&pose);
-        }
-        Some((pose, uniform))
+        let mut above = above.iter().copied();
+        self.compose_up(first, |_| above.next(), |_, transform| *transform)
     }
 
     /// A count of the hierarchy's changes (a `ChildOf` inserted or
@@ -340,6 +347,14 @@ impl HierarchyReader<'_, '_> {
     #[inline]
     pub(crate) fn epoch(&self) -> Option<u64> {
         self.epoch
+    }
+
+    /// Nothing was re-parented since the [`epoch`](Self::epoch) `seen`
+    /// (what a check made then noted): it need not be made again. `false`
+    /// when nothing was noted, or without [`HierarchyEpoch`].
+    #[inline]
+    pub(crate) fn unchanged_since(&self, seen: Option<u64>) -> bool {
+        self.epoch.is_some() && self.epoch == seen
     }
 
     /// [`world_pose`](Self::world_pose), and whether every scale on the

@@ -146,16 +146,23 @@ fn arm_reaching(app: &mut App, parent: Option<Entity>, target: Vec3, ccd: bool) 
     bones
 }
 
-/// A two-bone and a CCD arm (see [`arm_reaching`]).
-fn arms_reaching(app: &mut App, parent: Option<Entity>, target: Vec3) -> [Vec<Entity>; 2] {
-    [false, true].map(|ccd| arm_reaching(app, parent, target, ccd))
+/// Where the arms of the re-parenting tests reach.
+const ARMS_TARGET: Vec3 = Vec3::new(0.3, 0.5, 0.15);
+
+/// A two-bone and a CCD arm (see [`arm_reaching`]) under `parent`, run
+/// five frames (`name`) and checked on [`ARMS_TARGET`].
+fn settled_arms(name: &str, app: &mut App, parent: Option<Entity>) -> [Vec<Entity>; 2] {
+    let arms = [false, true].map(|ccd| arm_reaching(app, parent, ARMS_TARGET, ccd));
+    run(name, app, 5);
+    assert_arms_on(name, app, &arms, ARMS_TARGET);
+    arms
 }
 
-/// One more frame (`name`), with no warning, both arms on `target`.
-fn one_frame_on(name: &str, app: &mut App, arms: &[Vec<Entity>; 2], target: Vec3) {
+/// One more frame (`name`), with no warning, both arms on [`ARMS_TARGET`].
+fn one_frame_on(name: &str, app: &mut App, arms: &[Vec<Entity>; 2]) {
     let warnings = run(name, app, 1);
     assert!(warnings.is_empty(), "{name}: {warnings:?}");
-    assert_arms_on(name, app, arms, target);
+    assert_arms_on(name, app, arms, ARMS_TARGET);
 }
 
 /// Both arms' ends on `target` (where the written `Transform`s put them,
@@ -179,10 +186,7 @@ fn assert_arms_on(name: &str, app: &App, arms: &[Vec<Entity>; 2], target: Vec3) 
 fn chains_put_under_a_parent_reach_their_target_the_same_frame() {
     let _serial = capture_warnings();
     let mut app = headless_app();
-    let target = Vec3::new(0.3, 0.5, 0.15);
-    let arms = arms_reaching(&mut app, None, target);
-    run("at the top", &mut app, 5);
-    assert_arms_on("at the top", &app, &arms, target);
+    let arms = settled_arms("at the top", &mut app, None);
     let base = app
         .world_mut()
         .spawn(Transform::from_xyz(0.0, 0.0, 0.3).with_rotation(Quat::from_rotation_y(0.5)))
@@ -190,7 +194,7 @@ fn chains_put_under_a_parent_reach_their_target_the_same_frame() {
     for bones in &arms {
         app.world_mut().entity_mut(bones[0]).insert(ChildOf(base));
     }
-    one_frame_on("put under a parent", &mut app, &arms, target);
+    one_frame_on("put under a parent", &mut app, &arms);
 }
 
 /// The same when a parent above the chains' roots is taken out of the
@@ -206,12 +210,9 @@ fn chains_whose_grandparent_goes_reach_their_target_the_same_frame() {
     let parent = world
         .spawn((Transform::default(), ChildOf(grandparent)))
         .id();
-    let target = Vec3::new(0.3, 0.5, 0.15);
-    let arms = arms_reaching(&mut app, Some(parent), target);
-    run("under two parents", &mut app, 5);
-    assert_arms_on("under two parents", &app, &arms, target);
+    let arms = settled_arms("under two parents", &mut app, Some(parent));
     app.world_mut().entity_mut(parent).remove::<ChildOf>();
-    one_frame_on("grandparent gone", &mut app, &arms, target);
+    one_frame_on("grandparent gone", &mut app, &arms);
 }
 
 /// The same when a bone is put in between a chain's joints: the chain is
@@ -220,9 +221,7 @@ fn chains_whose_grandparent_goes_reach_their_target_the_same_frame() {
 fn chains_with_a_bone_put_in_between_solve_their_new_joints_the_same_frame() {
     let _serial = capture_warnings();
     let mut app = headless_app();
-    let target = Vec3::new(0.3, 0.5, 0.15);
-    let arms = arms_reaching(&mut app, None, target);
-    run("three bones", &mut app, 5);
+    let arms = settled_arms("three bones", &mut app, None);
     let mut inserted = Vec::new();
     for bones in &arms {
         let world = app.world_mut();
@@ -232,7 +231,7 @@ fn chains_with_a_bone_put_in_between_solve_their_new_joints_the_same_frame() {
         world.entity_mut(bones[2]).insert(ChildOf(between));
         inserted.push(between);
     }
-    one_frame_on("a bone put in between", &mut app, &arms, target);
+    one_frame_on("a bone put in between", &mut app, &arms);
     for (bones, between) in arms.iter().zip(inserted) {
         let state = app.world().get::<IkChainState>(bones[2]).unwrap();
         assert_eq!(
@@ -255,7 +254,7 @@ fn a_follower_re_parented_into_its_chain_is_refused_the_same_frame() {
         .spawn(Transform::from_xyz(0.9, 0.05, 0.0))
         .id();
     app.world_mut().entity_mut(bones[2]).insert(TwoBoneIk {
-        target: IkTarget::Position(Vec3::new(0.3, 0.5, 0.15)),
+        target: IkTarget::Position(ARMS_TARGET),
         follower: Some(control),
         ..default()
     });

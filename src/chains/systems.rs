@@ -837,9 +837,7 @@ fn begin_chain<C, S>(
     limits: Option<JointLimits>,
 ) -> Result<(), IkProblem> {
     let state = &mut *chain.state;
-    let epoch = hierarchy.epoch();
-    let found = epoch.is_some()
-        && state.topology.epoch == epoch
+    let found = hierarchy.unchanged_since(state.topology.epoch)
         && state.ledger.len() == bones + 1
         && state.ledger.entries().last().map(|entry| entry.entity) == Some(chain.end);
     if !found {
@@ -847,7 +845,7 @@ fn begin_chain<C, S>(
         // changed somewhere since (see `ChainTopology`).
         state.topology.epoch = None;
         find_joints(chain.end, bones, set_up, state, hierarchy, limits)?;
-        state.topology.epoch = epoch;
+        state.topology.epoch = hierarchy.epoch();
     } else if let Some(limits) = limits.filter(|limits| limits.any_changed) {
         update_limits(state, limits);
     }
@@ -1114,8 +1112,7 @@ fn take_follower<C: ChainComponent, S>(
     let new_follower =
         state.follower.len() != 1 || state.follower.entities().next() != Some(follower);
     // Checked again when the hierarchy changed: re-parented into the chain.
-    let epoch = hierarchy.epoch();
-    if new_follower || epoch.is_none() || state.topology.follower_epoch != epoch {
+    if new_follower || !hierarchy.unchanged_since(state.topology.follower_epoch) {
         let root = state.ledger.entities().next();
         let in_chain = hierarchy.is_self_or_ancestor(follower, chain.end)
             || root.is_some_and(|root| hierarchy.is_self_or_ancestor(root, follower));
@@ -1123,7 +1120,7 @@ fn take_follower<C: ChainComponent, S>(
             state.follower.clear();
             return Err(IkProblem::FollowerInChain(follower));
         }
-        state.topology.follower_epoch = epoch;
+        state.topology.follower_epoch = hierarchy.epoch();
     }
     if new_follower {
         state.follower.clear();

@@ -946,8 +946,7 @@ fn recheck_legs(
     state: &mut FootPlantingState,
     hierarchy: &HierarchyReader,
 ) -> Result<(), IkProblem> {
-    let epoch = hierarchy.epoch();
-    if epoch.is_some() && epoch == state.hierarchy_epoch {
+    if hierarchy.unchanged_since(state.hierarchy_epoch) {
         return Ok(());
     }
     let (entries, hocks, feet) = (
@@ -973,7 +972,7 @@ fn recheck_legs(
         state.ledger.clear();
         return Err(problem);
     }
-    state.hierarchy_epoch = epoch;
+    state.hierarchy_epoch = hierarchy.epoch();
     Ok(())
 }
 

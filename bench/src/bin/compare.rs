@@ -525,15 +525,18 @@ fn peer(quick: bool) {
             }
         }
         let mut times = Vec::new();
-        for (row, mut row_runs) in rows.iter().zip(runs_of_row) {
+        for (row, row_runs) in rows.iter().zip(runs_of_row) {
             let Row {
                 side,
                 iterations,
                 tolerance,
             } = *row;
-            // The run of median time (the accuracy is the same in each).
-            row_runs.sort_by(|a, b| a.ms_per_frame.total_cmp(&b.ms_per_frame));
-            let figures = &row_runs[row_runs.len() / 2];
+            // The median time; the accuracy is the same in each run.
+            let mut run_times: Vec<f64> = row_runs.iter().map(|run| run.ms_per_frame).collect();
+            let figures = FrameFigures {
+                ms_per_frame: median(&mut run_times),
+                ..row_runs[0]
+            };
             let name = match (side, joints, tolerance) {
                 (Side::Ours, 2, _) => "bevy_ik_rig `TwoBoneIk`".to_string(),
                 (Side::Ours, _, None) => {
