@@ -13,7 +13,7 @@ use bevy::ecs::observer::On;
 use bevy::ecs::query::Changed;
 use bevy::ecs::resource::Resource;
 use bevy::ecs::system::{Query, Res, ResMut, SystemParam};
-use bevy::math::{Affine3A, Quat, Vec3};
+use bevy::math::{Affine3A, Quat, Vec3, Vec3A};
 use bevy::mesh::skinning::SkinnedMesh;
 use bevy::transform::components::Transform;
 
@@ -110,6 +110,117 @@ impl WorldPose {
     #[inline]
     pub(crate) fn end_joint(&self, local: &Transform) -> Option<JointPose> {
         let position = self.affine.transform_point3a(local.translation.into());
+        let rotation = (self.rotation * local.rotation).normalize();
+        all_finite([position, local.scale.into()], [rotation])
+            .then(|| JointPose::new(position.into(), rotation, self.rotation))
+    }
+}
+
+/// A world pose whose every scale above is uniform: a rotation, one scale
+/// and a translation. Its forward kinematics needs no matrices (a rotation
+/// product and a rotated offset, about half the instructions of the affine
+/// product), so chains whose scales are all uniform, nearly every chain,
+/// are set up with it; the others with [`WorldPose`], exact under any
+/// scale.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub(crate) struct UniformPose {
+    translation: Vec3A,
+    rotation: Quat,
+    scale: f32,
+}
+
+/// One step of forward kinematics, in either pose form: what the chains'
+/// set-up and [`HierarchyReader::pose_along`] are written over.
+pub(crate) trait ForwardKinematics: Copy {
+    /// `true` for a form that is right only under uniform scale: a
+    /// non-uniform one found on the way means starting again with
+    /// [`WorldPose`].
+    const UNIFORM_ONLY: bool;
+
+    /// The pose of an entity at `local` in the world frame.
+    fn from_local(local: &Transform) -> Self;
+
+    /// The pose of `child`, given in this pose's frame.
+    fn parent_of(&self, child: &Self) -> Self;
+
+    /// See [`WorldPose::joint`].
+    fn joint(&self, local: &Transform) -> Option<(Self, JointPose)>;
+
+    /// See [`WorldPose::end_joint`].
+    fn end_joint(&self, local: &Transform) -> Option<JointPose>;
+}
+
+impl ForwardKinematics for WorldPose {
+    const UNIFORM_ONLY: bool = false;
+
+    #[inline]
+    fn from_local(local: &Transform) -> Self {
+        Self::from_transform(local)
+    }
+
+    #[inline]
+    fn parent_of(&self, child: &Self) -> Self {
+        WorldPose::parent_of(self, child)
+    }
+
+    #[inline]
+    fn joint(&self, local: &Transform) -> Option<(Self, JointPose)> {
+        WorldPose::joint(self, local)
+    }
+
+    #[inline]
+    fn end_joint(&self, local: &Transform) -> Option<JointPose> {
+        WorldPose::end_joint(self, local)
+    }
+}
+
+impl UniformPose {
+    /// Where a point at `offset` in this pose's frame is in the world.
+    #[inline]
+    fn place(&self, offset: Vec3A) -> Vec3A {
+        self.translation + self.rotation * (offset * self.scale)
+    }
+}
+
+impl ForwardKinematics for UniformPose {
+    const UNIFORM_ONLY: bool = true;
+
+    #[inline]
+    fn from_local(local: &Transform) -> Self {
+        Self {
+            translation: local.translation.into(),
+            rotation: local.rotation,
+            scale: local.scale.x,
+        }
+    }
+
+    #[inline]
+    fn parent_of(&self, child: &Self) -> Self {
+        Self {
+            translation: self.place(child.translation),
+            rotation: (self.rotation * child.rotation).normalize(),
+            scale: self.scale * child.scale,
+        }
+    }
+
+    #[inline]
+    fn joint(&self, local: &Transform) -> Option<(Self, JointPose)> {
+        let world = self.parent_of(&Self::from_local(local));
+        all_finite(
+            [world.translation, Vec3A::splat(world.scale)],
+            [world.rotation],
+        )
+        .then(|| {
+            (
+                world,
+                JointPose::new(world.translation.into(), world.rotation, self.rotation),
+            )
+        })
+    }
+
+    #[inline]
+    fn end_joint(&self, local: &Transform) -> Option<JointPose> {
+        let position = self.place(local.translation.into());
         let rotation = (self.rotation * local.rotation).normalize();
         all_finite([position, local.scale.into()], [rotation])
             .then(|| JointPose::new(position.into(), rotation, self.rotation))
@@ -274,12 +385,12 @@ impl HierarchyReader<'_, '_> {
     /// last composed; `None`: the top), and whether every scale on the way
     /// is uniform. `None` when an entity has no `Transform` or the
     /// ancestors go on past [`MAX_DEPTH`] (a loop).
-    fn compose_up(
+    fn compose_up<P: ForwardKinematics>(
         &self,
         first: Entity,
         mut next_parent: impl FnMut(Entity) -> Option<Entity>,
         local: impl Fn(Entity, &Transform) -> Transform,
-    ) -> Option<(WorldPose, bool)> {
+    ) -> Option<(P, bool)> {
         let mut uniform = true;
         let mut pose = self.local_pose(first, &local, &mut uniform)?;
         let mut current = first;
@@ -288,7 +399,7 @@ impl HierarchyReader<'_, '_> {
                 return Some((pose, uniform));
             };
             pose = self
-                .local_pose(parent, &local, &mut uniform)?
+                .local_pose::<P>(parent, &local, &mut uniform)?
                 .parent_of(&pose);
             current = parent;
         }
@@ -298,15 +409,15 @@ impl HierarchyReader<'_, '_> {
     /// An entity's local transform (through `local`) as a pose, noting in
     /// `uniform` whether its scale is uniform.
     #[inline]
-    fn local_pose(
+    fn local_pose<P: ForwardKinematics>(
         &self,
         entity: Entity,
         local: &impl Fn(Entity, &Transform) -> Transform,
         uniform: &mut bool,
-    ) -> Option<WorldPose> {
+    ) -> Option<P> {
         let transform = self.transforms.get(entity).ok()?;
         *uniform &= uniform_scale(transform.scale);
-        Some(WorldPose::from_transform(&local(entity, transform)))
+        Some(P::from_local(&local(entity, transform)))
     }
 
     /// `entity` and its ancestors, nearest first, into `path` (emptied
@@ -331,11 +442,13 @@ impl HierarchyReader<'_, '_> {
 
     /// [`frame_pose_and_scale`](Self::frame_pose_and_scale) of the first
     /// entity of `path` (a [`path_up`](Self::path_up), still the
-    /// hierarchy's path while [`epoch`](Self::epoch) is the same): the
-    /// same products in the same order, without looking up a parent.
-    pub(crate) fn pose_along(&self, path: &[Entity]) -> Option<(WorldPose, bool)> {
+    /// hierarchy's path while [`epoch`](Self::epoch) is the same), in the
+    /// form `P`, without looking up a parent (as a [`WorldPose`], the same
+    /// products in the same order). With a [`UniformPose`], the pose is
+    /// right only when the flag says every scale was uniform.
+    pub(crate) fn pose_along<P: ForwardKinematics>(&self, path: &[Entity]) -> Option<(P, bool)> {
         let Some((&first, above)) = path.split_first() else {
-            return Some((WorldPose::IDENTITY, true));
+            return Some((P::from_local(&Transform::IDENTITY), true));
         };
         let mut above = above.iter().copied();
         self.compose_up(first, |_| above.next(), |_, transform| *transform)
@@ -560,4 +673,82 @@ fn edit_distance(a: &str, b: &str) -> usize {
         }
     }
     row[b.len()]
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    /// A chain of transforms with uniform scales (a negative one among
+    /// them), and a few rotations of every size.
+    fn uniform_chain() -> Vec<Transform> {
+        (0..8)
+            .map(|index| {
+                let turn = index as f32 * 0.7 - 2.0;
+                let scale = [1.0, 0.5, 2.0, -1.0, 1.0, 1.3, 0.01, 1.0][index];
+                Transform {
+                    translation: Vec3::new(0.1 * turn, 0.3 + 0.05 * index as f32, -0.2 * turn),
+                    rotation: Quat::from_euler(bevy::math::EulerRot::YXZ, turn, 0.4 * turn, -turn),
+                    scale: Vec3::splat(scale),
+                }
+            })
+            .collect()
+    }
+
+    /// Under uniform scale the matrix-free form places every joint where
+    /// the affine form does, to float precision, with the same rotations.
+    #[test]
+    fn uniform_pose_matches_the_affine_form_under_uniform_scale() {
+        let chain = uniform_chain();
+        let mut affine = WorldPose::from_local(&chain[0]);
+        let mut uniform = UniformPose::from_local(&chain[0]);
+        for local in &chain[1..] {
+            let (next_affine, want) = ForwardKinematics::joint(&affine, local).unwrap();
+            let (next_uniform, got) = uniform.joint(local).unwrap();
+            let size = want.position.length().max(1.0);
+            assert!(
+                want.position.distance(got.position) <= 1e-6 * size,
+                "{want:?} against {got:?}"
+            );
+            // The rotations are the same products in both forms.
+            assert_eq!(want.rotation, got.rotation);
+            assert_eq!(want.parent_rotation, got.parent_rotation);
+            let end_want = ForwardKinematics::end_joint(&affine, local).unwrap();
+            let end_got = uniform.end_joint(local).unwrap();
+            assert!(end_want.position.distance(end_got.position) <= 1e-6 * size);
+            (affine, uniform) = (next_affine, next_uniform);
+        }
+        // Composed upwards, as a chain's ancestors are.
+        let up_affine = chain
+            .iter()
+            .rev()
+            .map(WorldPose::from_local)
+            .reduce(|child, parent| WorldPose::parent_of(&parent, &child))
+            .unwrap();
+        let up_uniform = chain
+            .iter()
+            .rev()
+            .map(UniformPose::from_local)
+            .reduce(|child, parent| parent.parent_of(&child))
+            .unwrap();
+        let want = up_affine.translation();
+        assert!(want.distance(up_uniform.translation.into()) <= 1e-6 * want.length().max(1.0));
+    }
+
+    /// A NaN or an infinity anywhere in a local transform is no pose.
+    #[test]
+    fn uniform_pose_refuses_what_is_not_finite() {
+        let parent = UniformPose::from_local(&Transform::from_xyz(0.0, 1.0, 0.0));
+        for bad in [f32::NAN, f32::INFINITY, f32::NEG_INFINITY] {
+            let broken = [
+                Transform::from_xyz(bad, 0.0, 0.0),
+                Transform::from_rotation(Quat::from_xyzw(0.0, bad, 0.0, 1.0)),
+                Transform::from_scale(Vec3::splat(bad)),
+            ];
+            for local in broken {
+                assert!(parent.end_joint(&local).is_none(), "{local:?}");
+                assert!(parent.joint(&local).is_none(), "{local:?}");
+            }
+        }
+    }
 }

@@ -45,7 +45,9 @@ use super::ik_target::{IkPole, IkTarget};
 use super::moved::ChainOverlaps;
 use super::two_bone_ik::TwoBoneIk;
 use crate::batches::{CacheLine, drain_in_order, frames_for, reuse_vec, solve_in_batches};
-use crate::hierarchy::{HierarchyReader, WorldPose, carried_local, uniform_scale};
+use crate::hierarchy::{
+    ForwardKinematics, HierarchyReader, UniformPose, WorldPose, carried_local, uniform_scale,
+};
 use crate::pose_ledger::{BoneWrite, Channels, LocalPose, PoseLedger, PoseWriter, blend_rotation};
 use crate::problem::{IkProblem, ProblemChange, ProblemChanges};
 use crate::scaled::{ScaledStart, scaled_ancestor};
@@ -850,61 +852,33 @@ fn begin_chain<C, S>(
         update_limits(state, limits);
     }
 
-    // The chain's joints form a parent path, so one walk up from the root's
-    // parent and forward kinematics down the chain give every world pose.
+    // The chain's joints form a parent path, so the root's kept ancestors
+    // and forward kinematics down the chain give every world pose: without
+    // matrices while every scale is uniform, else with the full affines.
     let root = state.ledger.entries()[0].entity;
-    let (mut parent, uniform_above) = hierarchy
-        .pose_along(&state.topology.above)
+    let (parent, uniform_above) = hierarchy
+        .pose_along::<UniformPose>(&state.topology.above)
         .ok_or(IkProblem::BadAncestor(root))?;
-    let frame = &mut *chain.frame;
-    let start = parent;
-    let mut scaled = (!uniform_above).then(|| scaled_ancestor(root, hierarchy));
-    // Used once: a solve that does not reach its target leaves none.
-    let warm = warm && scaled.is_none() && state.warm.len() == state.ledger.len();
-    // The pre-IK forward kinematics beside the warm one, for a follower.
-    let mut pre_ik = (warm && follower).then_some(start);
-    frame.pre_ik_end = None;
-    frame.poses.clear();
-    // The end joint's world affine is not needed: nothing below it is FK'd.
-    let last = state.ledger.len().saturating_sub(1);
-    for (index, entry) in state.ledger.entries_mut().iter_mut().enumerate() {
-        let transform = hierarchy
-            .transforms
-            .get(entry.entity)
-            .map_err(|_| IkProblem::BadJoint(entry.entity))?;
-        let mut local = entry.take(transform);
-        // (A pre-IK pose that is not finite makes the warm one not finite
-        // either, which is reported below.)
-        if let Some(pre_ik_parent) = &mut pre_ik
-            && let Some((world, pose)) = pre_ik_parent.joint(&local)
-        {
-            *pre_ik_parent = world;
-            frame.pre_ik_end = Some(pose);
-        }
-        if warm {
-            local.rotation = (local.rotation * state.warm[index]).normalize();
-        }
-        let pose = if index == last {
-            parent.end_joint(&local)
-        } else {
-            parent.joint(&local).map(|(world, pose)| {
-                parent = world;
-                pose
-            })
-        };
-        let pose = pose.ok_or_else(|| {
-            // The root's own transform is fine: the NaN is above it.
-            if index == 0 && transform.is_finite() {
-                IkProblem::BadAncestor(root)
-            } else {
-                IkProblem::BadJoint(entry.entity)
-            }
-        })?;
-        frame.poses.push(pose);
-        if scaled.is_none() && !uniform_scale(transform.scale) {
-            scaled = Some(entry.entity);
+    if uniform_above {
+        let warm = warm && state.warm.len() == state.ledger.len();
+        if let ChainPoses::Posed { .. } = chain_poses(parent, warm, follower, chain, hierarchy)? {
+            chain.state.warm.clear();
+            chain.frame.scaled = None;
+            return Ok(());
         }
     }
+    let state = &mut *chain.state;
+    let (start, uniform_above) = hierarchy
+        .pose_along::<WorldPose>(&state.topology.above)
+        .ok_or(IkProblem::BadAncestor(root))?;
+    let scaled_above = (!uniform_above).then(|| scaled_ancestor(root, hierarchy));
+    // Used once: a solve that does not reach its target leaves none.
+    let warm = warm && scaled_above.is_none() && state.warm.len() == state.ledger.len();
+    let ChainPoses::Posed { scaled } = chain_poses(start, warm, follower, chain, hierarchy)? else {
+        unreachable!("the affine poses hold under any scale");
+    };
+    let scaled = scaled_above.or(scaled);
+    let (state, frame) = (&mut *chain.state, &mut *chain.frame);
     state.warm.clear();
     if warm && scaled.is_some() {
         // A scale found inside the chain: its result is measured from the
@@ -935,6 +909,81 @@ fn begin_chain<C, S>(
         scaled.poses.extend_from_slice(&frame.poses);
     }
     Ok(())
+}
+
+/// How forward kinematics down a chain went.
+enum ChainPoses {
+    /// Every joint posed; `scaled`: the first joint whose own scale is not
+    /// uniform (the affine form only).
+    Posed { scaled: Option<Entity> },
+    /// A joint's scale is not uniform, which the form does not hold: set
+    /// up again with [`WorldPose`].
+    NotUniform,
+}
+
+/// Step 3 of [`begin_chain`]: takes each joint's pre-IK transform and
+/// rebuilds its world pose under `start` (the root's parent) into the
+/// frame, each joint turned by its last warm turn with `warm`, and with a
+/// `follower` the end joint's pre-IK pose kept beside when `warm`.
+fn chain_poses<P: ForwardKinematics, C, S>(
+    start: P,
+    warm: bool,
+    follower: bool,
+    chain: &mut ChainItem<'_, C, S>,
+    hierarchy: &HierarchyReader,
+) -> Result<ChainPoses, IkProblem> {
+    let (state, frame) = (&mut *chain.state, &mut *chain.frame);
+    let root = state.ledger.entries()[0].entity;
+    let mut parent = start;
+    let mut scaled = None;
+    // The pre-IK forward kinematics beside the warm one, for a follower.
+    let mut pre_ik = (warm && follower).then_some(start);
+    frame.pre_ik_end = None;
+    frame.poses.clear();
+    // The end joint's world pose is not needed: nothing below it is FK'd.
+    let last = state.ledger.len().saturating_sub(1);
+    for (index, entry) in state.ledger.entries_mut().iter_mut().enumerate() {
+        let transform = hierarchy
+            .transforms
+            .get(entry.entity)
+            .map_err(|_| IkProblem::BadJoint(entry.entity))?;
+        if scaled.is_none() && !uniform_scale(transform.scale) {
+            if P::UNIFORM_ONLY {
+                return Ok(ChainPoses::NotUniform);
+            }
+            scaled = Some(entry.entity);
+        }
+        let mut local = entry.take(transform);
+        // (A pre-IK pose that is not finite makes the warm one not finite
+        // either, which is reported below.)
+        if let Some(pre_ik_parent) = &mut pre_ik
+            && let Some((world, pose)) = pre_ik_parent.joint(&local)
+        {
+            *pre_ik_parent = world;
+            frame.pre_ik_end = Some(pose);
+        }
+        if warm {
+            local.rotation = (local.rotation * state.warm[index]).normalize();
+        }
+        let pose = if index == last {
+            parent.end_joint(&local)
+        } else {
+            parent.joint(&local).map(|(world, pose)| {
+                parent = world;
+                pose
+            })
+        };
+        let pose = pose.ok_or_else(|| {
+            // The root's own transform is fine: the NaN is above it.
+            if index == 0 && transform.is_finite() {
+                IkProblem::BadAncestor(root)
+            } else {
+                IkProblem::BadJoint(entry.entity)
+            }
+        })?;
+        frame.poses.push(pose);
+    }
+    Ok(ChainPoses::Posed { scaled })
 }
 
 /// A joint's constraint from its `IkJointLimit` (none: free), measured
