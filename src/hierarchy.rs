@@ -175,6 +175,18 @@ impl ForwardKinematics for WorldPose {
 }
 
 impl UniformPose {
+    /// `pose` in this form, when every scale above it is uniform (its
+    /// affine is then its rotation times one scale, which may be
+    /// negative).
+    #[inline]
+    pub(crate) fn from_world(pose: &WorldPose) -> Self {
+        Self {
+            translation: pose.affine.translation,
+            rotation: pose.rotation,
+            scale: pose.affine.matrix3.x_axis.dot(pose.rotation * Vec3A::X),
+        }
+    }
+
     /// Where a point at `offset` in this pose's frame is in the world.
     #[inline]
     fn place(&self, offset: Vec3A) -> Vec3A {
@@ -716,6 +728,10 @@ mod tests {
             let end_want = ForwardKinematics::end_joint(&affine, local).unwrap();
             let end_got = uniform.end_joint(local).unwrap();
             assert!(end_want.position.distance(end_got.position) <= 1e-6 * size);
+            // The affine form's pose taken over (foot planting's legs).
+            let taken = UniformPose::from_world(&next_affine);
+            assert!((taken.scale - next_uniform.scale).abs() <= 1e-6 * next_uniform.scale.abs());
+            assert_eq!(taken.rotation, next_uniform.rotation);
             (affine, uniform) = (next_affine, next_uniform);
         }
         // Composed upwards, as a chain's ancestors are.

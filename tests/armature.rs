@@ -273,3 +273,54 @@ fn a_written_glb_with_an_armature_loads_walks_and_retargets() {
     );
     let _ = std::fs::remove_dir_all(&dir);
 }
+
+/// Under an armature stretched along one axis (a non-uniform scale, as
+/// some exports carry), each planted ankle lands where its leg's report
+/// says: the reported error is the distance from the ankle's propagated
+/// world position to its target, and a planted leg's is under a millimetre.
+/// (Forward kinematics that took the stretch for a uniform scale would put
+/// the legs elsewhere than the report says.)
+#[test]
+fn foot_planting_under_a_stretched_armature_lands_where_it_reports() {
+    let spec = MannequinSpec {
+        armature: Transform::from_scale(Vec3::new(1.0, 1.2, 0.9)),
+        ..MannequinSpec::standard()
+    };
+    let ground = HeightField::new(|p: Vec2| if p.x > 0.0 { 0.06 } else { -0.05 });
+    let mut app = headless_app_with(|app| {
+        app.add_plugins(FootPlantingPlugin::<HeightFieldGround>::default())
+            .insert_resource(ground);
+    });
+    let mannequin = walking_mannequin(&mut app, &spec, Vec3::ZERO);
+    app.world_mut()
+        .entity_mut(mannequin.root)
+        .insert(spec.foot_planting());
+    let (mut planted, mut worst_planted, mut worst_report) = (0, 0.0f32, 0.0f32);
+    for frame in 0..90 {
+        app.update();
+        assert_all_transforms_finite(&mut app);
+        let state = app
+            .world()
+            .get::<FootPlantingState>(mannequin.root)
+            .unwrap();
+        let ankles: Vec<Entity> = state.bones().skip(3).step_by(3).collect();
+        let legs = state.legs().to_vec();
+        for (leg, &ankle) in legs.iter().zip(&ankles) {
+            let landed = global_translation(&app, ankle).distance(leg.ankle_target);
+            worst_report = worst_report.max((landed - leg.error).abs());
+            if frame >= 10 && leg.hit.is_some() && leg.stance > 0.5 {
+                planted += 1;
+                worst_planted = worst_planted.max(landed);
+            }
+        }
+    }
+    println!(
+        "{planted} planted leg-frames, worst {worst_planted:e} m from target; reports off by {worst_report:e} m"
+    );
+    assert!(planted > 40, "{planted} planted leg-frames");
+    assert!(
+        worst_planted < 1e-3,
+        "a planted ankle {worst_planted} m off"
+    );
+    assert!(worst_report < 1e-4, "a report {worst_report} m off");
+}

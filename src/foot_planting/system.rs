@@ -23,7 +23,9 @@ use super::plan::{
     tilt_sole,
 };
 use crate::batches::{CacheLine, drain_in_order, frames_for, reuse_vec, solve_in_batches};
-use crate::hierarchy::{HierarchyReader, WorldPose, carried_local, uniform_scale};
+use crate::hierarchy::{
+    ForwardKinematics, HierarchyReader, UniformPose, WorldPose, carried_local, uniform_scale,
+};
 use crate::pose_ledger::{BoneWrite, Channels, LocalPose, PoseLedger, PoseWriter, blend_rotation};
 use crate::problem::{IkProblem, ProblemChange, ProblemChanges};
 
@@ -831,19 +833,53 @@ fn leg_chain(
         }
         None => WorldPose::IDENTITY,
     };
+    let hock = state.hock_of_leg[leg].map(|slot| {
+        (
+            state.hocks.entries()[slot].entity,
+            &frame.pre_ik_hocks[slot],
+        )
+    });
+    // Without matrices when every scale is uniform (see `UniformPose`).
+    let uniform =
+        frame.scaled.is_none() && hock.is_none_or(|(_, local)| uniform_scale(local.scale));
+    let (poses, hock) = if uniform {
+        leg_poses(UniformPose::from_world(&parent), state, frame, leg, hock)?
+    } else {
+        leg_poses(parent, state, frame, leg, hock)?
+    };
+    Ok(AnimatedLeg {
+        poses,
+        hock,
+        below_pelvis,
+        parent,
+    })
+}
+
+/// Forward kinematics down leg `leg` from its hip's parent at `parent`:
+/// hip, knee and ankle, and the hock between knee and ankle when the leg
+/// has one (`hock`: its entity and local transform).
+fn leg_poses<P: ForwardKinematics>(
+    parent: P,
+    state: &FootPlantingState,
+    frame: &RigFrame,
+    leg: usize,
+    hock: Option<(Entity, &Transform)>,
+) -> Result<([JointPose; 3], Option<JointPose>), IkProblem> {
+    let bones = 1 + 3 * leg..4 + 3 * leg;
     let mut poses = [JointPose::new(Vec3::ZERO, Quat::IDENTITY, Quat::IDENTITY); 3];
-    let mut hock = None;
+    let mut hock_pose = None;
     let mut current = parent;
-    for (index, (pose, entry)) in poses.iter_mut().zip(&entries[bones.clone()]).enumerate() {
+    for (index, (pose, entry)) in poses
+        .iter_mut()
+        .zip(&state.ledger.entries()[bones.clone()])
+        .enumerate()
+    {
         if index == 2
-            && let Some(slot) = state.hock_of_leg[leg]
+            && let Some((hock, local)) = hock
         {
             // A leg of three segments: the hock is the ankle's parent.
-            let hock_entity = state.hocks.entries()[slot].entity;
-            let (world, joint) = current
-                .joint(&frame.pre_ik_hocks[slot])
-                .ok_or(IkProblem::BadJoint(hock_entity))?;
-            hock = Some(joint);
+            let (world, joint) = current.joint(local).ok_or(IkProblem::BadJoint(hock))?;
+            hock_pose = Some(joint);
             current = world;
         }
         let (world, joint) = current
@@ -852,12 +888,7 @@ fn leg_chain(
         *pose = joint;
         current = world;
     }
-    Ok(AnimatedLeg {
-        poses,
-        hock,
-        below_pelvis,
-        parent,
-    })
+    Ok((poses, hock_pose))
 }
 
 /// Finds the rig's bones and checks each leg is a parent path (the bones
