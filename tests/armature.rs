@@ -9,10 +9,8 @@ mod common;
 
 use bevy::animation::AnimationPlayer;
 use bevy::prelude::*;
-use bevy_ik_rig::foot_planting::{
-    FootPlantingPlugin, FootPlantingState, HeightField, HeightFieldGround,
-};
-use bevy_ik_rig::mannequin::{MannequinSpec, spawn_mannequin};
+use bevy_ik_rig::foot_planting::{FootPlantingPlugin, HeightField, HeightFieldGround};
+use bevy_ik_rig::mannequin::{MannequinBones, MannequinSpec, spawn_mannequin};
 use bevy_ik_rig::retarget::{Retarget, RetargetState};
 use common::*;
 use std::f32::consts::FRAC_PI_2;
@@ -45,10 +43,9 @@ fn worst_distance(a: &[Vec3], b: &[Vec3]) -> f32 {
         .fold(0.0, f32::max)
 }
 
-/// The walking mannequin with foot planting on a step (6 cm up for
-/// `x > 0`, 5 cm down for the other foot: the pelvis lowers), its joints
-/// and pelvis offset per frame.
-fn planted_walk(spec: &MannequinSpec, frames: usize) -> (Vec<Vec<Vec3>>, Vec<f32>) {
+/// An app with the walking mannequin `spec` planting its feet on a step
+/// (6 cm up for `x > 0`, 5 cm down for the other foot).
+fn planting_on_a_step(spec: &MannequinSpec) -> (App, MannequinBones) {
     let ground = HeightField::new(|p: Vec2| if p.x > 0.0 { 0.06 } else { -0.05 });
     let mut app = headless_app_with(|app| {
         app.add_plugins(FootPlantingPlugin::<HeightFieldGround>::default())
@@ -58,15 +55,18 @@ fn planted_walk(spec: &MannequinSpec, frames: usize) -> (Vec<Vec<Vec3>>, Vec<f32
     app.world_mut()
         .entity_mut(mannequin.root)
         .insert(spec.foot_planting());
+    (app, mannequin)
+}
+
+/// The walking mannequin with foot planting on a step (6 cm up for
+/// `x > 0`, 5 cm down for the other foot: the pelvis lowers), its joints
+/// and pelvis offset per frame.
+fn planted_walk(spec: &MannequinSpec, frames: usize) -> (Vec<Vec<Vec3>>, Vec<f32>) {
+    let (mut app, mannequin) = planting_on_a_step(spec);
     let mut poses = Vec::new();
     let mut pelvis = Vec::new();
     for _ in 0..frames {
-        app.update();
-        assert_all_transforms_finite(&mut app);
-        let state = app
-            .world()
-            .get::<FootPlantingState>(mannequin.root)
-            .unwrap();
+        let state = next_rig_frame(&mut app, mannequin.root);
         assert_eq!(state.problem(), None);
         pelvis.push(state.pelvis_offset());
         poses.push(joints(&app, &mannequin.bones));
@@ -286,23 +286,10 @@ fn foot_planting_under_a_stretched_armature_lands_where_it_reports() {
         armature: Transform::from_scale(Vec3::new(1.0, 1.2, 0.9)),
         ..MannequinSpec::standard()
     };
-    let ground = HeightField::new(|p: Vec2| if p.x > 0.0 { 0.06 } else { -0.05 });
-    let mut app = headless_app_with(|app| {
-        app.add_plugins(FootPlantingPlugin::<HeightFieldGround>::default())
-            .insert_resource(ground);
-    });
-    let mannequin = walking_mannequin(&mut app, &spec, Vec3::ZERO);
-    app.world_mut()
-        .entity_mut(mannequin.root)
-        .insert(spec.foot_planting());
+    let (mut app, mannequin) = planting_on_a_step(&spec);
     let (mut planted, mut worst_planted, mut worst_report) = (0, 0.0f32, 0.0f32);
     for frame in 0..90 {
-        app.update();
-        assert_all_transforms_finite(&mut app);
-        let state = app
-            .world()
-            .get::<FootPlantingState>(mannequin.root)
-            .unwrap();
+        let state = next_rig_frame(&mut app, mannequin.root);
         let ankles: Vec<Entity> = state.bones().skip(3).step_by(3).collect();
         let legs = state.legs().to_vec();
         for (leg, &ankle) in legs.iter().zip(&ankles) {

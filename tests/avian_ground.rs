@@ -73,12 +73,7 @@ fn walk(
             .get_mut::<Transform>(mannequin.root)
             .unwrap()
             .translation = at;
-        app.update();
-        assert_all_transforms_finite(&mut app);
-        let state = app
-            .world()
-            .get::<FootPlantingState>(mannequin.root)
-            .unwrap();
+        let state = next_rig_frame(&mut app, mannequin.root);
         assert_eq!(state.problem(), None);
         hits += state.legs().iter().filter(|leg| leg.hit.is_some()).count();
         let stance = [0, 1].map(|leg| state.legs()[leg].stance);

@@ -82,12 +82,7 @@ fn run(path: &RootPath, on: bool, ground: fn(Vec2) -> f32, idle: bool, frames: u
         *app.world_mut()
             .get_mut::<Transform>(mannequin.root)
             .unwrap() = Transform::from_translation(at).with_rotation(Quat::from_rotation_y(yaw));
-        app.update();
-        assert_all_transforms_finite(&mut app);
-        let state = app
-            .world()
-            .get::<FootPlantingState>(mannequin.root)
-            .unwrap();
+        let state = next_rig_frame(&mut app, mannequin.root);
         assert_eq!(state.problem(), None);
         let reports: Vec<_> = state.legs().to_vec();
         for side in 0..2 {

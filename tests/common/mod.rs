@@ -255,6 +255,19 @@ pub fn named_clip(app: &mut App, file: &str, clip: &str) -> Handle<AnimationClip
     panic!("{file} did not load");
 }
 
+/// One more frame of `app`, every `Transform` finite after it, and the
+/// foot-planting state of the rig at `root` then.
+pub fn next_rig_frame(
+    app: &mut App,
+    root: Entity,
+) -> &bevy_ik_rig::foot_planting::FootPlantingState {
+    app.update();
+    assert_all_transforms_finite(app);
+    app.world()
+        .get::<bevy_ik_rig::foot_planting::FootPlantingState>(root)
+        .expect("the rig has a FootPlantingState after a frame")
+}
+
 /// A generated mannequin at `at`, its `AnimationPlayer` playing the
 /// generator's walk on repeat.
 pub fn walking_mannequin(
