@@ -9,8 +9,11 @@ mod common;
 
 use bevy::animation::AnimationPlayer;
 use bevy::prelude::*;
-use bevy_ik_rig::foot_planting::{FootPlantingPlugin, HeightField, HeightFieldGround};
-use bevy_ik_rig::mannequin::{MannequinBones, MannequinSpec, spawn_mannequin};
+use bevy_ik_rig::foot_planting::{
+    FootPlantingLeg, FootPlantingPlugin, HeightField, HeightFieldGround,
+};
+use bevy_ik_rig::mannequin::{Bone, MannequinBones, MannequinSpec, spawn_mannequin};
+use bevy_ik_rig::prelude::IkProblem;
 use bevy_ik_rig::retarget::{Retarget, RetargetState};
 use common::*;
 use std::f32::consts::FRAC_PI_2;
@@ -310,4 +313,86 @@ fn foot_planting_under_a_stretched_armature_lands_where_it_reports() {
         "a planted ankle {worst_planted} m off"
     );
     assert!(worst_report < 1e-4, "a report {worst_report} m off");
+}
+
+/// Thighs hung from a node under the hips that is scaled `(1, 1.25, 1)`
+/// (not an ancestor of the pelvis, so not in the pelvis' own check): each
+/// leg's space is bent, so its result is measured and corrected, and each
+/// reported error is where its ankle really is. Before, the legs were
+/// solved as if the node's scale were uniform and their reports gave the
+/// solver's error, not the ankle's.
+#[test]
+fn foot_planting_with_thighs_under_a_stretched_node_reports_where_they_land() {
+    let spec = MannequinSpec::standard();
+    let (mut app, mannequin) = planting_on_a_step(&spec);
+    let hips = mannequin.get(Bone::Hips);
+    let node = app
+        .world_mut()
+        .spawn((
+            Name::new("Legs"),
+            Transform::from_scale(Vec3::new(1.0, 1.25, 1.0)),
+            ChildOf(hips),
+        ))
+        .id();
+    for thigh in [Bone::UpperLegL, Bone::UpperLegR] {
+        app.world_mut()
+            .entity_mut(mannequin.get(thigh))
+            .insert(ChildOf(node));
+    }
+    let (mut planted, mut worst_planted, mut worst_report) = (0, 0.0f32, 0.0f32);
+    for frame in 0..90 {
+        let state = next_rig_frame(&mut app, mannequin.root);
+        assert!(
+            state
+                .problem()
+                .is_none_or(|problem| problem == IkProblem::ScaledJoint(node)),
+            "{:?}",
+            state.problem()
+        );
+        let ankles: Vec<Entity> = state.bones().skip(3).step_by(3).collect();
+        let legs = state.legs().to_vec();
+        for (leg, &ankle) in legs.iter().zip(&ankles) {
+            let landed = global_translation(&app, ankle).distance(leg.ankle_target);
+            worst_report = worst_report.max((landed - leg.error).abs());
+            if frame >= 10 && leg.hit.is_some() && leg.stance > 0.5 {
+                planted += 1;
+                worst_planted = worst_planted.max(landed);
+            }
+        }
+    }
+    println!(
+        "{planted} planted leg-frames, worst {worst_planted:e} m from target; reports off by {worst_report:e} m"
+    );
+    assert!(planted > 40, "{planted} planted leg-frames");
+    assert!(worst_report < 1e-4, "a report {worst_report} m off");
+    assert!(
+        worst_planted < 1e-3,
+        "a planted ankle {worst_planted} m off"
+    );
+}
+
+/// A leg of three segments whose hock is scaled `(1, 1.2, 1)`: its
+/// bend-ratio solve is not corrected for the stretch, so the rig says
+/// `ScaledJoint` naming the hock and keeps the animation, instead of
+/// planting the foot where the uniform solve would have it and calling
+/// that a fit.
+#[test]
+fn a_stretched_hock_is_said_not_solved_as_uniform() {
+    let spec = MannequinSpec::standard();
+    let (mut app, mannequin) = planting_on_a_step(&spec);
+    let name = |bone| spec.naming.name(bone);
+    let mut rig = spec.foot_planting();
+    rig.legs = [true, false]
+        .map(|left| {
+            let [thigh, shin, foot, toe] = MannequinSpec::leg(left);
+            FootPlantingLeg::named_digitigrade(name(thigh), name(shin), name(foot), name(toe))
+        })
+        .into();
+    let hock = mannequin.get(Bone::FootL);
+    app.world_mut().entity_mut(mannequin.root).insert(rig);
+    app.world_mut().get_mut::<Transform>(hock).unwrap().scale = Vec3::new(1.0, 1.2, 1.0);
+    for _ in 0..10 {
+        let state = next_rig_frame(&mut app, mannequin.root);
+        assert_eq!(state.problem(), Some(IkProblem::ScaledJoint(hock)));
+    }
 }

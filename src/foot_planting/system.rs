@@ -444,7 +444,16 @@ fn read_rig(
             .zip(&frame.pre_ik_locals)
             .find(|(_, local)| !uniform_scale(local.scale))
             .map(|(entry, _)| entry.entity)
-    };
+    }
+    .or_else(|| {
+        state
+            .hocks
+            .entries()
+            .iter()
+            .zip(&frame.pre_ik_hocks)
+            .find(|(_, local)| !uniform_scale(local.scale))
+            .map(|(entry, _)| entry.entity)
+    });
     // The pelvis in its pre-IK pose, once for all the legs hung from it.
     let pelvis_world = frame.pelvis_parent.child(&frame.pre_ik_locals[0]);
     let root_position = root_pose.translation();
@@ -466,7 +475,11 @@ fn read_rig(
             .is_some_and(|last| root_moving(&rig.locking, up, last, now, dt));
     state.last_root = Some(now);
     for leg in 0..legs {
-        let animated_leg = leg_chain(hierarchy, state, frame, &pelvis_world, leg)?;
+        let (animated_leg, scaled_above_hip) =
+            leg_chain(hierarchy, state, frame, &pelvis_world, leg)?;
+        // A non-uniform scale between the pelvis' frame and a hip (a node
+        // the thighs hang from) bends that leg's space too.
+        frame.scaled = frame.scaled.or(scaled_above_hip);
         if !animated_leg.below_pelvis && frame.read_warning.is_none() {
             frame.read_warning = Some(IkProblem::PelvisNotAboveHip {
                 leg,
@@ -794,26 +807,28 @@ fn invalid_setting(rig: &FootPlanting) -> Option<&'static str> {
 }
 
 /// World poses of leg `leg` in its pre-IK pose, rebuilt this frame, and
-/// whether the pelvis is among the hip's ancestors. `pelvis_world` is the
-/// pelvis' own pre-IK world pose.
+/// whether the pelvis is among the hip's ancestors; with them the first
+/// entity up from the hip whose scale is not uniform (a node the thighs
+/// hang from), if its walk up met one.
+/// `pelvis_world` is the pelvis' own pre-IK world pose.
 fn leg_chain(
     hierarchy: &HierarchyReader,
     state: &FootPlantingState,
     frame: &RigFrame,
     pelvis_world: &WorldPose,
     leg: usize,
-) -> Result<AnimatedLeg, IkProblem> {
+) -> Result<(AnimatedLeg, Option<Entity>), IkProblem> {
     let entries = state.ledger.entries();
     let pelvis = entries[0].entity;
     let bones = 1 + 3 * leg..4 + 3 * leg;
     let hip = entries[bones.start].entity;
     let mut below_pelvis = false;
-    let parent = match hierarchy.parent(hip) {
+    let (parent, uniform_above) = match hierarchy.parent(hip) {
         // The usual rig: the thigh hangs from the pelvis, whose pose is
         // already known; no walk up the hierarchy.
         Some(parent) if parent == pelvis => {
             below_pelvis = true;
-            *pelvis_world
+            (*pelvis_world, true)
         }
         Some(parent) => {
             let mut ancestor = Some(parent);
@@ -828,10 +843,10 @@ fn leg_chain(
                 }
             }
             hierarchy
-                .world_pose(parent)
+                .world_pose_and_scale(parent)
                 .ok_or(IkProblem::BadJoint(hip))?
         }
-        None => WorldPose::IDENTITY,
+        None => (WorldPose::IDENTITY, true),
     };
     let hock = state.hock_of_leg[leg].map(|slot| {
         (
@@ -839,20 +854,22 @@ fn leg_chain(
             &frame.pre_ik_hocks[slot],
         )
     });
-    // Without matrices when every scale is uniform (see `UniformPose`).
-    let uniform =
-        frame.scaled.is_none() && hock.is_none_or(|(_, local)| uniform_scale(local.scale));
-    let (poses, hock) = if uniform {
+    // Without matrices when every scale is uniform (see `UniformPose`;
+    // the rig's bones, the hocks, and the pelvis and above are in
+    // `frame.scaled`).
+    let (poses, hock) = if uniform_above && frame.scaled.is_none() {
         leg_poses(UniformPose::from_world(&parent), state, frame, leg, hock)?
     } else {
         leg_poses(parent, state, frame, leg, hock)?
     };
-    Ok(AnimatedLeg {
+    let scaled_above = (!uniform_above).then(|| scaled_ancestor(hip, hierarchy));
+    let leg = AnimatedLeg {
         poses,
         hock,
         below_pelvis,
         parent,
-    })
+    };
+    Ok((leg, scaled_above))
 }
 
 /// Forward kinematics down leg `leg` from its hip's parent at `parent`:
