@@ -277,6 +277,41 @@ fn a_written_glb_with_an_armature_loads_walks_and_retargets() {
     let _ = std::fs::remove_dir_all(&dir);
 }
 
+/// Runs the rig at `root` 90 frames (`each_frame` sees its state after
+/// each) and checks every leg's reported error is its ankle's propagated
+/// distance to its target (within 1e-4 m), and every planted ankle after
+/// the first 10 frames within 1 mm of its target.
+fn lands_where_it_reports(
+    app: &mut App,
+    root: Entity,
+    mut each_frame: impl FnMut(&bevy_ik_rig::foot_planting::FootPlantingState),
+) {
+    let (mut planted, mut worst_planted, mut worst_report) = (0, 0.0f32, 0.0f32);
+    for frame in 0..90 {
+        let state = next_rig_frame(app, root);
+        each_frame(state);
+        let ankles: Vec<Entity> = state.bones().skip(3).step_by(3).collect();
+        let legs = state.legs().to_vec();
+        for (leg, &ankle) in legs.iter().zip(&ankles) {
+            let landed = global_translation(app, ankle).distance(leg.ankle_target);
+            worst_report = worst_report.max((landed - leg.error).abs());
+            if frame >= 10 && leg.hit.is_some() && leg.stance > 0.5 {
+                planted += 1;
+                worst_planted = worst_planted.max(landed);
+            }
+        }
+    }
+    println!(
+        "{planted} planted leg-frames, worst {worst_planted:e} m from target; reports off by {worst_report:e} m"
+    );
+    assert!(planted > 40, "{planted} planted leg-frames");
+    assert!(worst_report < 1e-4, "a report {worst_report} m off");
+    assert!(
+        worst_planted < 1e-3,
+        "a planted ankle {worst_planted} m off"
+    );
+}
+
 /// Under an armature stretched along one axis (a non-uniform scale, as
 /// some exports carry), each planted ankle lands where its leg's report
 /// says: the reported error is the distance from the ankle's propagated
@@ -290,29 +325,7 @@ fn foot_planting_under_a_stretched_armature_lands_where_it_reports() {
         ..MannequinSpec::standard()
     };
     let (mut app, mannequin) = planting_on_a_step(&spec);
-    let (mut planted, mut worst_planted, mut worst_report) = (0, 0.0f32, 0.0f32);
-    for frame in 0..90 {
-        let state = next_rig_frame(&mut app, mannequin.root);
-        let ankles: Vec<Entity> = state.bones().skip(3).step_by(3).collect();
-        let legs = state.legs().to_vec();
-        for (leg, &ankle) in legs.iter().zip(&ankles) {
-            let landed = global_translation(&app, ankle).distance(leg.ankle_target);
-            worst_report = worst_report.max((landed - leg.error).abs());
-            if frame >= 10 && leg.hit.is_some() && leg.stance > 0.5 {
-                planted += 1;
-                worst_planted = worst_planted.max(landed);
-            }
-        }
-    }
-    println!(
-        "{planted} planted leg-frames, worst {worst_planted:e} m from target; reports off by {worst_report:e} m"
-    );
-    assert!(planted > 40, "{planted} planted leg-frames");
-    assert!(
-        worst_planted < 1e-3,
-        "a planted ankle {worst_planted} m off"
-    );
-    assert!(worst_report < 1e-4, "a report {worst_report} m off");
+    lands_where_it_reports(&mut app, mannequin.root, |_| {});
 }
 
 /// Thighs hung from a node under the hips that is scaled `(1, 1.25, 1)`
@@ -339,9 +352,7 @@ fn foot_planting_with_thighs_under_a_stretched_node_reports_where_they_land() {
             .entity_mut(mannequin.get(thigh))
             .insert(ChildOf(node));
     }
-    let (mut planted, mut worst_planted, mut worst_report) = (0, 0.0f32, 0.0f32);
-    for frame in 0..90 {
-        let state = next_rig_frame(&mut app, mannequin.root);
+    lands_where_it_reports(&mut app, mannequin.root, |state| {
         assert!(
             state
                 .problem()
@@ -349,26 +360,7 @@ fn foot_planting_with_thighs_under_a_stretched_node_reports_where_they_land() {
             "{:?}",
             state.problem()
         );
-        let ankles: Vec<Entity> = state.bones().skip(3).step_by(3).collect();
-        let legs = state.legs().to_vec();
-        for (leg, &ankle) in legs.iter().zip(&ankles) {
-            let landed = global_translation(&app, ankle).distance(leg.ankle_target);
-            worst_report = worst_report.max((landed - leg.error).abs());
-            if frame >= 10 && leg.hit.is_some() && leg.stance > 0.5 {
-                planted += 1;
-                worst_planted = worst_planted.max(landed);
-            }
-        }
-    }
-    println!(
-        "{planted} planted leg-frames, worst {worst_planted:e} m from target; reports off by {worst_report:e} m"
-    );
-    assert!(planted > 40, "{planted} planted leg-frames");
-    assert!(worst_report < 1e-4, "a report {worst_report} m off");
-    assert!(
-        worst_planted < 1e-3,
-        "a planted ankle {worst_planted} m off"
-    );
+    });
 }
 
 /// A leg of three segments whose hock is scaled `(1, 1.2, 1)`: its

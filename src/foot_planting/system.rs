@@ -477,8 +477,8 @@ fn read_rig(
     for leg in 0..legs {
         let (animated_leg, scaled_above_hip) =
             leg_chain(hierarchy, state, frame, &pelvis_world, leg)?;
-        // A non-uniform scale between the pelvis' frame and a hip (a node
-        // the thighs hang from) bends that leg's space too.
+        // A non-uniform scale on a hip's way up (a node the thighs hang
+        // from) bends that leg's space too.
         frame.scaled = frame.scaled.or(scaled_above_hip);
         if !animated_leg.below_pelvis && frame.read_warning.is_none() {
             frame.read_warning = Some(IkProblem::PelvisNotAboveHip {
@@ -808,9 +808,8 @@ fn invalid_setting(rig: &FootPlanting) -> Option<&'static str> {
 
 /// World poses of leg `leg` in its pre-IK pose, rebuilt this frame, and
 /// whether the pelvis is among the hip's ancestors; with them the first
-/// entity up from the hip whose scale is not uniform (a node the thighs
-/// hang from), if its walk up met one.
-/// `pelvis_world` is the pelvis' own pre-IK world pose.
+/// entity up from the hip whose scale is not uniform, if its walk up met
+/// one. `pelvis_world` is the pelvis' own pre-IK world pose.
 fn leg_chain(
     hierarchy: &HierarchyReader,
     state: &FootPlantingState,
