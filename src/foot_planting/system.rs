@@ -434,26 +434,22 @@ fn read_rig(
         };
         foot.below_pelvis = below_pelvis.get();
     }
+    // The bone whose non-uniform scale bends the legs' space, if one does:
+    // above the pelvis, or one of the rig's bones or hocks.
+    let non_uniform = |ledger: &PoseLedger, locals: &[Transform]| {
+        ledger
+            .entries()
+            .iter()
+            .zip(locals)
+            .find(|(_, local)| !uniform_scale(local.scale))
+            .map(|(entry, _)| entry.entity)
+    };
     frame.scaled = if !uniform_above {
         Some(scaled_ancestor(pelvis, hierarchy))
     } else {
-        state
-            .ledger
-            .entries()
-            .iter()
-            .zip(&frame.pre_ik_locals)
-            .find(|(_, local)| !uniform_scale(local.scale))
-            .map(|(entry, _)| entry.entity)
-    }
-    .or_else(|| {
-        state
-            .hocks
-            .entries()
-            .iter()
-            .zip(&frame.pre_ik_hocks)
-            .find(|(_, local)| !uniform_scale(local.scale))
-            .map(|(entry, _)| entry.entity)
-    });
+        non_uniform(&state.ledger, &frame.pre_ik_locals)
+            .or_else(|| non_uniform(&state.hocks, &frame.pre_ik_hocks))
+    };
     // The pelvis in its pre-IK pose, once for all the legs hung from it.
     let pelvis_world = frame.pelvis_parent.child(&frame.pre_ik_locals[0]);
     let root_position = root_pose.translation();
