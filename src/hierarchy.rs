@@ -384,7 +384,7 @@ impl HierarchyReader<'_, '_> {
     /// the same along every axis (then the world transform is a rotation, a
     /// uniform scale and a translation, and rotations compose as the
     /// solvers assume).
-    fn walk_up(
+    pub(crate) fn walk_up(
         &self,
         entity: Entity,
         local: impl Fn(Entity, &Transform) -> Transform,

@@ -58,6 +58,10 @@ pub(crate) struct ChainTopology {
     pub above: Vec<Entity>,
     /// The epoch the chain's follower was last found outside the chain at.
     pub follower_epoch: Option<u64>,
+    /// Last frame's set-up met a non-uniform scale above or in the chain:
+    /// this frame's starts with the affine form, not with the matrix-free
+    /// one it would likely abandon (see `begin_chain`).
+    pub non_uniform: bool,
 }
 
 /// What an aim chain remembers from one frame to the next.

@@ -854,17 +854,22 @@ fn begin_chain<C, S>(
 
     // The chain's joints form a parent path, so the root's kept ancestors
     // and forward kinematics down the chain give every world pose: without
-    // matrices while every scale is uniform, else with the full affines.
+    // matrices while every scale is uniform, else with the full affines (at
+    // once when last frame's scales were not uniform, so a scaled chain
+    // does not walk its ancestors twice a frame).
     let root = state.ledger.entries()[0].entity;
-    let (parent, uniform_above) = hierarchy
-        .pose_along::<UniformPose>(&state.topology.above)
-        .ok_or(IkProblem::BadAncestor(root))?;
-    if uniform_above {
-        let warm = warm && state.warm.len() == state.ledger.len();
-        if let ChainPoses::Posed { .. } = chain_poses(parent, warm, follower, chain, hierarchy)? {
-            chain.state.warm.clear();
-            chain.frame.scaled = None;
-            return Ok(());
+    if !state.topology.non_uniform {
+        let (parent, uniform_above) = hierarchy
+            .pose_along::<UniformPose>(&state.topology.above)
+            .ok_or(IkProblem::BadAncestor(root))?;
+        if uniform_above {
+            let warm = warm && state.warm.len() == state.ledger.len();
+            if let ChainPoses::Posed { .. } = chain_poses(parent, warm, follower, chain, hierarchy)?
+            {
+                chain.state.warm.clear();
+                chain.frame.scaled = None;
+                return Ok(());
+            }
         }
     }
     let state = &mut *chain.state;
@@ -879,6 +884,7 @@ fn begin_chain<C, S>(
     };
     let scaled = scaled_above.or(scaled);
     let (state, frame) = (&mut *chain.state, &mut *chain.frame);
+    state.topology.non_uniform = scaled.is_some();
     state.warm.clear();
     if warm && scaled.is_some() {
         // A scale found inside the chain: its result is measured from the

@@ -421,18 +421,12 @@ fn read_rig(
     };
     frame.pelvis_parent = pelvis_parent;
     for (foot, entry) in frame.pre_ik_feet.iter_mut().zip(state.feet.entries()) {
-        // One walk up gives the parent's pose and whether the pelvis is on it.
-        let below_pelvis = core::cell::Cell::new(false);
-        foot.parent = match hierarchy.parent(entry.entity) {
-            Some(parent) => hierarchy
-                .world_pose_with(parent, |ancestor, transform| {
-                    below_pelvis.set(below_pelvis.get() || ancestor == pelvis);
-                    *transform
-                })
-                .ok_or(IkProblem::BadJoint(entry.entity))?,
-            None => WorldPose::IDENTITY,
+        (foot.parent, _, foot.below_pelvis) = match hierarchy.parent(entry.entity) {
+            Some(parent) => {
+                pose_under(hierarchy, parent, pelvis).ok_or(IkProblem::BadJoint(entry.entity))?
+            }
+            None => (WorldPose::IDENTITY, true, false),
         };
-        foot.below_pelvis = below_pelvis.get();
     }
     // The bone whose non-uniform scale bends the legs' space, if one does:
     // above the pelvis, or one of the rig's bones or hocks.
@@ -802,6 +796,22 @@ fn invalid_setting(rig: &FootPlanting) -> Option<&'static str> {
     }
 }
 
+/// The world pose of `entity`, whether every scale on its way up is
+/// uniform, and whether `pelvis` is on that way (it or an ancestor): one
+/// walk up. `None` when the walk fails (see [`HierarchyReader::walk_up`]).
+fn pose_under(
+    hierarchy: &HierarchyReader,
+    entity: Entity,
+    pelvis: Entity,
+) -> Option<(WorldPose, bool, bool)> {
+    let below_pelvis = core::cell::Cell::new(false);
+    let (pose, uniform) = hierarchy.walk_up(entity, |ancestor, transform| {
+        below_pelvis.set(below_pelvis.get() || ancestor == pelvis);
+        *transform
+    })?;
+    Some((pose, uniform, below_pelvis.get()))
+}
+
 /// World poses of leg `leg` in its pre-IK pose, rebuilt this frame, and
 /// whether the pelvis is among the hip's ancestors; with them the first
 /// entity up from the hip whose scale is not uniform, if its walk up met
@@ -817,31 +827,12 @@ fn leg_chain(
     let pelvis = entries[0].entity;
     let bones = 1 + 3 * leg..4 + 3 * leg;
     let hip = entries[bones.start].entity;
-    let mut below_pelvis = false;
-    let (parent, uniform_above) = match hierarchy.parent(hip) {
+    let (parent, uniform_above, below_pelvis) = match hierarchy.parent(hip) {
         // The usual rig: the thigh hangs from the pelvis, whose pose is
         // already known; no walk up the hierarchy.
-        Some(parent) if parent == pelvis => {
-            below_pelvis = true;
-            (*pelvis_world, true)
-        }
-        Some(parent) => {
-            let mut ancestor = Some(parent);
-            for _ in 0..64 {
-                match ancestor {
-                    Some(entity) if entity == pelvis => {
-                        below_pelvis = true;
-                        break;
-                    }
-                    Some(entity) => ancestor = hierarchy.parent(entity),
-                    None => break,
-                }
-            }
-            hierarchy
-                .world_pose_and_scale(parent)
-                .ok_or(IkProblem::BadJoint(hip))?
-        }
-        None => (WorldPose::IDENTITY, true),
+        Some(parent) if parent == pelvis => (*pelvis_world, true, true),
+        Some(parent) => pose_under(hierarchy, parent, pelvis).ok_or(IkProblem::BadJoint(hip))?,
+        None => (WorldPose::IDENTITY, true, false),
     };
     let hock = state.hock_of_leg[leg].map(|slot| {
         (
