@@ -266,7 +266,7 @@ impl IkProblem {
                 distance,
                 reach,
             } => format!(
-                "its target is {distance:.4} from the chain's root joint {}, {:.4} beyond what its bones reach ({reach:.4}), so the end stops short; if it should get there, check where the chain starts: with a bone between (a wrist, a twist or roll bone), a TwoBoneIk on the hand starts at the forearm, so put it on the bone before the hand (the wrist) or use a CcdIk over the whole limb",
+                "its target is {distance:.4} from the chain's root joint {}, {:.4} beyond what its bones reach ({reach:.4}), so the end stops short; if it should get there, check where the chain starts: with a bone between (a wrist, a twist or roll bone), a TwoBoneIk on the hand starts at the forearm, so put it on the bone before the hand (the wrist) or use a CcdIk over the whole limb (a CcdIk: a longer chain_length)",
                 name(*root),
                 distance - reach
             ),

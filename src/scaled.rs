@@ -24,11 +24,45 @@ impl ScaledStart {
     /// Where the chain's end really lands with the local rotations of the
     /// solved world poses `poses`.
     pub fn landed(&self, poses: &[JointPose]) -> Vec3 {
+        self.landed_with(poses.iter().map(JointPose::local_rotation))
+    }
+
+    /// Where the chain's end really lands with the joints' local rotations
+    /// `rotations` (root first).
+    pub fn landed_with(&self, rotations: impl IntoIterator<Item = Quat>) -> Vec3 {
+        self.positions(rotations)
+            .last()
+            .unwrap_or_else(|| self.parent.translation())
+    }
+
+    /// The chain's reach, measured, with the joints' local rotations
+    /// `rotations` (root first): its bones' world lengths added up, which a
+    /// non-uniform scale makes depend on the bones' directions.
+    pub fn reach_with(&self, rotations: impl IntoIterator<Item = Quat>) -> f32 {
+        let mut positions = self.positions(rotations);
+        let Some(mut previous) = positions.next() else {
+            return 0.0;
+        };
+        positions
+            .map(|position| {
+                let bone = position.distance(previous);
+                previous = position;
+                bone
+            })
+            .sum()
+    }
+
+    /// Each joint's world position, root first, with the joints' local
+    /// rotations `rotations`, by the full transforms.
+    fn positions(&self, rotations: impl IntoIterator<Item = Quat>) -> impl Iterator<Item = Vec3> {
         let mut pose = self.parent;
-        for (local, solved) in self.locals.iter().zip(poses) {
-            pose = pose.child(&local.with_rotation(solved.local_rotation()));
-        }
-        pose.translation()
+        self.locals
+            .iter()
+            .zip(rotations)
+            .map(move |(local, rotation)| {
+                pose = pose.child(&local.with_rotation(rotation));
+                pose.translation()
+            })
     }
 
     /// Corrects `poses`, a solution toward `target`, for the scale, by
@@ -68,6 +102,22 @@ impl ScaledStart {
             solve(poses, aim);
             self.landed(poses)
         };
+        // A target beyond the reach the solver knows has the chain
+        // stretched straight, where moving the aim changes nothing; under
+        // the scale the straight chain may reach past it. Then the aim
+        // starts as far inside the solver's reach as the target is inside
+        // the stretched one, where the solve bends and Newton has a slope.
+        let root = self.poses.first().map_or(target, |pose| pose.position);
+        let (wanted, stretched) = ((target - root).length(), (landed - root).length());
+        if best_error > tolerance && wanted > reach && wanted < stretched {
+            aim = root + (target - root) * (reach / stretched);
+            landed = try_aim(poses, aim);
+            let error = landed.distance(target);
+            if error < best_error {
+                best_error = error;
+                best[..poses.len()].copy_from_slice(poses);
+            }
+        }
         for _ in 0..STEPS {
             if best_error <= tolerance || !landed.is_finite() || step <= 0.0 {
                 break;

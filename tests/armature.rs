@@ -284,8 +284,26 @@ fn a_written_glb_with_an_armature_loads_walks_and_retargets() {
 fn lands_where_it_reports(
     app: &mut App,
     root: Entity,
-    mut each_frame: impl FnMut(&bevy_ik_rig::foot_planting::FootPlantingState),
+    each_frame: impl FnMut(&bevy_ik_rig::foot_planting::FootPlantingState),
 ) {
+    let (planted, worst_planted) = reports_where_it_lands(app, root, each_frame);
+    assert!(
+        worst_planted < 1e-3,
+        "a planted ankle {worst_planted} m off"
+    );
+    assert!(planted > 40, "{planted} planted leg-frames");
+}
+
+/// Runs the rig at `root` 90 frames (`each_frame` sees its state after
+/// each) and checks every leg's reported error is its ankle's propagated
+/// distance to its target (within 1e-4 m). Returns how many leg-frames
+/// after the first 10 were planted, and the farthest of those ankles from
+/// its target.
+fn reports_where_it_lands(
+    app: &mut App,
+    root: Entity,
+    mut each_frame: impl FnMut(&bevy_ik_rig::foot_planting::FootPlantingState),
+) -> (usize, f32) {
     let (mut planted, mut worst_planted, mut worst_report) = (0, 0.0f32, 0.0f32);
     for frame in 0..90 {
         let state = next_rig_frame(app, root);
@@ -304,12 +322,83 @@ fn lands_where_it_reports(
     println!(
         "{planted} planted leg-frames, worst {worst_planted:e} m from target; reports off by {worst_report:e} m"
     );
-    assert!(planted > 40, "{planted} planted leg-frames");
     assert!(worst_report < 1e-4, "a report {worst_report} m off");
+    (planted, worst_planted)
+}
+
+/// A rig at `weight` below 1 puts each ankle between the animation's and
+/// its target: each leg's report is where the ankle landed, not where the
+/// full solve would have put it (it said 0 while the ankle was centimetres
+/// off), on plain legs, under a stretched armature (measured with the full
+/// transforms) and on legs of three segments.
+fn at_half_weight_reports_where_it_lands(spec: &MannequinSpec, three_segments: bool) {
+    let (mut app, mannequin) = planting_on_a_step(spec);
+    let name = |bone| spec.naming.name(bone);
+    let mut rig = spec.foot_planting();
+    if three_segments {
+        rig.legs = [true, false]
+            .map(|left| {
+                let [thigh, shin, foot, toe] = MannequinSpec::leg(left);
+                FootPlantingLeg::named_digitigrade(name(thigh), name(shin), name(foot), name(toe))
+            })
+            .into();
+    }
+    rig.weight = 0.5;
+    app.world_mut().entity_mut(mannequin.root).insert(rig);
+    let (planted, worst_planted) = reports_where_it_lands(&mut app, mannequin.root, |state| {
+        assert_eq!(state.problem(), None);
+    });
     assert!(
-        worst_planted < 1e-3,
-        "a planted ankle {worst_planted} m off"
+        planted > 40 && worst_planted > 0.01,
+        "{planted} planted leg-frames, the farthest {worst_planted} m off"
     );
+}
+
+#[test]
+fn foot_planting_at_half_weight_reports_where_the_ankles_land() {
+    at_half_weight_reports_where_it_lands(&MannequinSpec::standard(), false);
+}
+
+#[test]
+fn foot_planting_at_half_weight_under_a_stretched_armature_reports_where_the_ankles_land() {
+    let spec = MannequinSpec {
+        armature: Transform::from_scale(Vec3::new(1.0, 1.2, 0.9)),
+        ..MannequinSpec::standard()
+    };
+    at_half_weight_reports_where_it_lands(&spec, false);
+}
+
+/// Under a stretched armature at half weight on ground 20 cm below the
+/// animation's floor, the pelvis goes down half as far as the legs need:
+/// the planted legs stretch toward targets out of their reach, as on an
+/// unscaled rig, and that is no problem. (It was `ScaledJoint`, the
+/// scale blamed for what no pose could do.)
+#[test]
+fn stretched_legs_out_of_reach_are_not_blamed_on_the_scale() {
+    let spec = MannequinSpec {
+        armature: Transform::from_scale(Vec3::new(1.0, 1.2, 0.9)),
+        ..MannequinSpec::standard()
+    };
+    let mut app = headless_app_with(|app| {
+        app.add_plugins(FootPlantingPlugin::<HeightFieldGround>::default())
+            .insert_resource(HeightField::flat(-0.2));
+    });
+    let mannequin = walking_mannequin(&mut app, &spec, Vec3::ZERO);
+    let mut rig = spec.foot_planting();
+    rig.weight = 0.5;
+    app.world_mut().entity_mut(mannequin.root).insert(rig);
+    let mut short = 0;
+    for _ in 0..90 {
+        let state = next_rig_frame(&mut app, mannequin.root);
+        assert_eq!(state.problem(), None);
+        short += state.legs().iter().filter(|leg| leg.error > 0.02).count();
+    }
+    assert!(short > 40, "{short} leg-frames short of their targets");
+}
+
+#[test]
+fn three_segment_legs_at_half_weight_report_where_the_ankles_land() {
+    at_half_weight_reports_where_it_lands(&MannequinSpec::standard(), true);
 }
 
 /// Under an armature stretched along one axis (a non-uniform scale, as

@@ -384,6 +384,60 @@ fn a_chain_that_starts_late_says_how_far_short_it_ends() {
     assert!(warnings.is_empty(), "{warnings:?}");
 }
 
+/// A `CcdIk` whose chain is too short for its target says by how much, as
+/// a `TwoBoneIk` does (it said nothing, its hand 0.1 short); one long
+/// enough reaches it and says nothing.
+#[test]
+fn a_ccd_chain_too_short_says_how_far_short_it_ends() {
+    let _serial = capture_warnings();
+    let mut app = headless_app();
+    let arm = named_bones(
+        app.world_mut(),
+        None,
+        &[
+            ("upperarm", Vec3::ZERO),
+            ("lowerarm", Vec3::X * 0.3),
+            ("wrist", Vec3::X * 0.25),
+            ("hand", Vec3::X * 0.05),
+        ],
+    );
+    // 0.5 from the shoulder (the arm reaches 0.6), 0.4 from the forearm
+    // (two bones up from the hand reach 0.3).
+    let target = Vec3::new(0.3, 0.4, 0.0);
+    app.world_mut().entity_mut(arm[3]).insert(CcdIk {
+        target: IkTarget::Position(target),
+        chain_length: 2,
+        ..default()
+    });
+    let warnings = run("CcdIk of two bones on the hand", &mut app, 3);
+    let state = app.world().get::<IkChainState>(arm[3]).unwrap();
+    let Some(IkProblem::TargetOutOfReach {
+        root,
+        distance,
+        reach,
+    }) = state.problem()
+    else {
+        panic!("{:?}", state.problem());
+    };
+    assert_eq!(root, arm[1]);
+    assert!((distance - 0.4).abs() < 1e-5, "{distance}");
+    assert!((reach - 0.3).abs() < 1e-5, "{reach}");
+    assert!((state.error() - 0.1).abs() < 1e-3, "{}", state.error());
+    one_warning_naming(
+        &warnings,
+        &["0.1000 beyond", "\"lowerarm\"", "a longer chain_length"],
+    );
+
+    app.world_mut()
+        .get_mut::<CcdIk>(arm[3])
+        .unwrap()
+        .chain_length = 3;
+    let warnings = run("CcdIk of three bones on the hand", &mut app, 3);
+    assert_eq!(chain_problem(&app, arm[3]), None);
+    assert!(app.world().get::<IkChainState>(arm[3]).unwrap().error() < 1e-3);
+    assert!(warnings.is_empty(), "{warnings:?}");
+}
+
 /// A problem is triggered on the rig when it appears and when it goes, not
 /// every frame it lasts.
 #[test]

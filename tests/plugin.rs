@@ -443,3 +443,58 @@ fn a_local_pole_turns_with_the_character() {
     println!("hips turned round: knee z {local:.4} with a local pole, {world:.4} with a world one");
     assert!(local < -0.1 && world > 0.1);
 }
+
+/// Below full weight the hand lands between the animation and the solve;
+/// `error()` is how far from the target it landed (it said 2e-7, the full
+/// solve's, while the hand was 0.43 m off at weight 0.5), also under a
+/// parent scaled non-uniformly, where the solve is measured and corrected.
+fn partial_weight_reports_where_the_hand_landed(ccd: bool, parent_scale: Vec3) {
+    for weight in [0.5, 0.25, 0.9] {
+        let mut app = headless_app();
+        let bones = spawn_animated_arm(&mut app);
+        let player = app.world().get::<ChildOf>(bones[0]).unwrap().parent();
+        app.world_mut().get_mut::<Transform>(player).unwrap().scale = parent_scale;
+        let target = IkTarget::Position(ARM_TARGET);
+        if ccd {
+            app.world_mut().entity_mut(bones[2]).insert(CcdIk {
+                target,
+                chain_length: 2,
+                weight,
+                ..default()
+            });
+        } else {
+            app.world_mut().entity_mut(bones[2]).insert(TwoBoneIk {
+                target,
+                weight,
+                ..default()
+            });
+        }
+        for frame in 0..40 {
+            app.update();
+            let landed = global_translation(&app, bones[2]).distance(ARM_TARGET);
+            let state = app.world().get::<IkChainState>(bones[2]).unwrap();
+            assert!(
+                landed > 0.01 && (state.error() - landed).abs() < 1e-5,
+                "weight {weight}, frame {frame}: error() {} but the hand landed {landed} off ({:?})",
+                state.error(),
+                state.problem()
+            );
+        }
+    }
+}
+
+#[test]
+fn partial_weight_two_bone_reports_where_the_hand_landed() {
+    partial_weight_reports_where_the_hand_landed(false, Vec3::ONE);
+}
+
+#[test]
+fn partial_weight_ccd_reports_where_the_hand_landed() {
+    partial_weight_reports_where_the_hand_landed(true, Vec3::ONE);
+}
+
+#[test]
+fn partial_weight_under_a_squashed_parent_reports_where_the_hand_landed() {
+    partial_weight_reports_where_the_hand_landed(false, Vec3::new(1.0, 1.3, 0.8));
+    partial_weight_reports_where_the_hand_landed(true, Vec3::new(1.0, 1.3, 0.8));
+}

@@ -68,9 +68,9 @@ mod in_the_app {
     }
 
     /// One random scene, checked: every `Transform` finite; the same pose
-    /// frame after frame (no build-up); a chain that shares no joint
-    /// reports as its error how far its end really landed; removing every
-    /// chain gives the arm its pose back.
+    /// frame after frame (no build-up); every chain, at full weight or
+    /// blended with the pose, reports as its error how far its end really
+    /// landed; removing every chain gives the arm its pose back.
     fn check_scene(seed: u64) {
         let mut rng = Rng::new(seed);
         let mut app = headless_app();
@@ -99,6 +99,7 @@ mod in_the_app {
         let rest = local_rotations(&app, &bones);
         // A mix of chains on overlapping spans: (end, first joint).
         let mut spans: Vec<(usize, usize)> = Vec::new();
+        let mut weights = Rng::new(seed ^ 0x05ee_d0fb_1e4d);
         for _ in 0..1 + rng.next_u64() % 3 {
             let end = 2 + (rng.next_u64() as usize) % (joints - 2);
             let target = Vec3::new(
@@ -107,9 +108,17 @@ mod in_the_app {
                 rng.range(-0.6, 0.6),
             );
             let entity = bones[end];
+            // Mostly full weight; else a blend, whose end lands between.
+            // (From a stream of its own: each seed's scene is as before.)
+            let weight = if weights.next_u64().is_multiple_of(3) {
+                weights.range(0.2, 1.0)
+            } else {
+                1.0
+            };
             if rng.next_u64().is_multiple_of(2) && app.world().get::<TwoBoneIk>(entity).is_none() {
                 app.world_mut().entity_mut(entity).insert(TwoBoneIk {
                     target: IkTarget::Position(target),
+                    weight,
                     ..default()
                 });
                 spans.push((end, end - 2));
@@ -119,6 +128,7 @@ mod in_the_app {
                     target: IkTarget::Position(target),
                     chain_length,
                     iterations: 24,
+                    weight,
                     ..default()
                 });
                 spans.push((end, end - chain_length));

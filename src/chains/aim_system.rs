@@ -7,7 +7,7 @@ use bevy::ecs::entity::{Entity, EntityHashMap};
 use bevy::ecs::lifecycle::RemovedComponents;
 use bevy::ecs::query::Changed;
 use bevy::ecs::system::{Local, Query, Res, ResMut};
-use bevy::math::{Quat, Vec3};
+use bevy::math::Vec3;
 use bevy::platform::time::Instant;
 use bevy::time::Time;
 
@@ -22,7 +22,8 @@ use crate::hierarchy::{HierarchyReader, MAX_DEPTH};
 use crate::pose_ledger::{BoneWrite, PoseWriter, blend_rotation};
 use crate::problem::{IkProblem, ProblemChanges};
 use crate::solvers::{
-    AimJoint, AimReport, AimSettings, JointPose, distance_to_ray, solve_aim, solve_aim_many,
+    AimJoint, AimReport, AimSettings, JointPose, distance_to_ray, end_with_locals, solve_aim,
+    solve_aim_many,
 };
 use crate::timings::{IkPhase, IkTimings, record_ik_time};
 
@@ -320,21 +321,10 @@ fn written_miss(
     target: Vec3,
     weight: f32,
 ) -> f32 {
-    let mut parent_rotation = animated[0].parent_rotation;
-    let mut position = animated[0].position;
-    let mut rotation = Quat::IDENTITY;
-    for (index, (before, after)) in animated.iter().zip(aimed).enumerate() {
-        if index > 0 {
-            // The bone from the joint above, as the animation posed it, in
-            // that joint's frame, carried by its new rotation.
-            let above = &animated[index - 1];
-            let bone = above.rotation.inverse() * (before.position - above.position);
-            position += rotation * bone;
-            parent_rotation = rotation;
-        }
-        let local = blend_rotation(before.local_rotation(), after.local_rotation(), weight);
-        rotation = (parent_rotation * local).normalize();
-    }
+    let written = animated.iter().zip(aimed).map(|(before, after)| {
+        blend_rotation(before.local_rotation(), after.local_rotation(), weight)
+    });
+    let (position, rotation) = end_with_locals(animated, written);
     let Some((forward, _, _)) = ik.axis.frame() else {
         return f32::INFINITY;
     };

@@ -95,10 +95,11 @@ impl Default for IkChainState {
 }
 
 impl IkChainState {
-    /// Distance from the end joint to the target after the last solve
-    /// (at full weight; world units); for an [`AimIk`](super::AimIk), the
-    /// target's distance from its aim ray as written. Infinite before the
-    /// first solve.
+    /// Distance from the end joint to the target as the last solve wrote
+    /// the chain (world units): below full `weight`, where the blend of the
+    /// animation and the solve puts the end, not where the solve alone
+    /// would. For an [`AimIk`](super::AimIk), the target's distance from
+    /// its aim ray as written. Infinite before the first solve.
     pub fn error(&self) -> f32 {
         self.error
     }

@@ -134,8 +134,7 @@ pub(crate) fn measure_moved_chains(
             (None, None, Some(ik)) if ik.enabled => (ik.target, ik.weight, "AimIk", Some(ik)),
             _ => continue,
         };
-        // A chain that wrote nothing has said why; one below full weight is
-        // not meant to reach (its `error()` is the full-weight one).
+        // A chain that wrote nothing has said why.
         let wrote = matches!(
             state.problem(),
             None | Some(
@@ -146,7 +145,7 @@ pub(crate) fn measure_moved_chains(
                     | IkProblem::InvalidJointLimit { .. }
             )
         );
-        if !wrote || weight < 1.0 {
+        if !wrote || weight <= 0.0 {
             continue;
         }
         let measured = match aimed {

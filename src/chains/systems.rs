@@ -53,8 +53,8 @@ use crate::problem::{IkProblem, ProblemChange, ProblemChanges};
 use crate::scaled::{ScaledStart, scaled_ancestor};
 use crate::solvers::{
     CcdChain, CcdReport, CcdSettings, CcdSolver, JointConstraint, JointLimit, JointPose,
-    TwoBoneChain, TwoBoneSettings, shortest_bone, solve_ccd_many, solve_two_bone,
-    solve_two_bone_many,
+    TwoBoneChain, TwoBoneSettings, chain_reach, end_with_locals, shortest_bone, solve_ccd_many,
+    solve_two_bone, solve_two_bone_many,
 };
 use crate::timings::{IkPhase, IkTimings, record_ik_time};
 use bevy::transform::components::Transform;
@@ -418,16 +418,31 @@ fn apply_ccd_solution(
             },
         );
         chain.state.set_result(error, report.iterations);
-        scale_warning = (error > settings.tolerance).then_some(IkProblem::ScaledJoint(scaled));
+        let start = &scaled_starts[slot];
+        scale_warning = (error > settings.tolerance).then(|| {
+            let (target, tolerance) = (pending.target, settings.tolerance);
+            scaled_or_out_of_reach(chain.state, scaled, start, &frame.poses, target, tolerance)
+        });
     }
     let end_rotation = pending.end_rotation;
     let poses = &chain.frame.poses;
     let shortest = shortest_bone(poses);
-    let warning = scale_warning.or(poses
-        .windows(2)
-        .any(|pair| pair[0].position.distance_squared(pair[1].position) <= shortest * shortest)
-        .then_some(IkProblem::ZeroLengthBone)
-        .or_else(|| chain.state.limit_problem.clone()));
+    let tolerance = pending.settings.tolerance;
+    let warning = scale_warning.or_else(|| {
+        poses
+            .windows(2)
+            .any(|pair| pair[0].position.distance_squared(pair[1].position) <= shortest * shortest)
+            .then_some(IkProblem::ZeroLengthBone)
+            .or_else(|| chain.state.limit_problem.clone())
+            .or_else(|| {
+                // A chain that stopped short because its bones do not
+                // reach says so, as a two-bone chain does.
+                let root = chain.state.ledger.entries()[0].entity;
+                (chain.state.error() > tolerance)
+                    .then(|| out_of_reach(root, poses, pending.target, tolerance))
+                    .flatten()
+            })
+    });
     write_blended(
         chain.state,
         poses,
@@ -437,8 +452,11 @@ fn apply_ccd_solution(
         chain.frame.follower.as_ref(),
         writes,
     )?;
+    let solved_error = chain.state.error();
+    let scaled = chain.frame.scaled.map(|(_, slot)| &scaled_starts[slot]);
+    measure_written(chain.state, poses, chain.ik.weight, scaled, pending.target);
     let state = &mut *chain.state;
-    if chain.ik.warm_start && warning.is_none() && state.error() <= pending.settings.tolerance {
+    if chain.ik.warm_start && warning.is_none() && solved_error <= pending.settings.tolerance {
         // Next frame's start: each joint's turn over its pre-IK rotation.
         state.warm.extend(
             state
@@ -584,7 +602,16 @@ fn apply_two_bone_solution(
             poses.copy_from_slice(&three);
         });
         chain.state.set_result(error, 0);
-        scale_warning = (error > tolerance).then_some(IkProblem::ScaledJoint(scaled));
+        scale_warning = (error > tolerance).then(|| {
+            scaled_or_out_of_reach(
+                chain.state,
+                scaled,
+                start,
+                &joints,
+                pending.target,
+                tolerance,
+            )
+        });
     }
     let end_rotation = pending.end_rotation;
     let warning = if scale_warning.is_some() {
@@ -593,9 +620,11 @@ fn apply_two_bone_solution(
         Some(IkProblem::ZeroLengthBone)
     } else if report.target_at_root {
         Some(IkProblem::TargetAtRoot)
-    } else if chain.frame.scaled.is_none() && !report.out_of_reach {
+    } else if chain.frame.scaled.is_some() || !report.out_of_reach {
         // The solve found the target within reach, so `out_of_reach`'s
         // test (beyond the reach by 1e-4 of it) cannot hold: not measured.
+        // (A scaled chain that ended off its target said why above; one
+        // that got there reached farther than its posed bones do.)
         None
     } else {
         out_of_reach(
@@ -614,7 +643,37 @@ fn apply_two_bone_solution(
         chain.frame.follower.as_ref(),
         writes,
     )?;
+    let scaled = chain.frame.scaled.map(|(_, slot)| &scaled_starts[slot]);
+    measure_written(
+        chain.state,
+        &joints,
+        chain.ik.weight,
+        scaled,
+        pending.target,
+    );
     Ok(warning)
+}
+
+/// Why a chain under a non-uniform or mirroring scale (the bone `scaled`;
+/// its measuring start `start`, its corrected solution `solved`) ended
+/// farther than `tolerance` from `target`: out of its bones' reach, or else
+/// bent by the scale so that the corrected solve could not get there. (A
+/// scale stretches bones by their direction, so the reach is the longer of
+/// the pre-IK pose's and the solution's, each measured.)
+fn scaled_or_out_of_reach(
+    state: &IkChainState,
+    scaled: Entity,
+    start: &ScaledStart,
+    solved: &[JointPose],
+    target: Vec3,
+    tolerance: f32,
+) -> IkProblem {
+    let root = state.ledger.entries()[0].entity;
+    let reach = chain_reach(&start.poses)
+        .max(start.reach_with(solved.iter().map(JointPose::local_rotation)));
+    let root_position = start.poses.first().map_or(Vec3::ZERO, |pose| pose.position);
+    beyond_reach(root, root_position, reach, target, tolerance)
+        .unwrap_or(IkProblem::ScaledJoint(scaled))
 }
 
 /// [`IkProblem::TargetOutOfReach`] when `target` is farther from the root
@@ -627,11 +686,26 @@ fn out_of_reach(
     target: Vec3,
     tolerance: f32,
 ) -> Option<IkProblem> {
-    let reach: f32 = poses
-        .windows(2)
-        .map(|pair| pair[0].position.distance(pair[1].position))
-        .sum();
-    let distance = poses.first()?.position.distance(target);
+    beyond_reach(
+        root,
+        poses.first()?.position,
+        chain_reach(poses),
+        target,
+        tolerance,
+    )
+}
+
+/// [`IkProblem::TargetOutOfReach`] when `target` is farther than `reach`
+/// from the root joint `root` (at `root_position`), by more than
+/// `tolerance` and 1e-4 of the reach.
+fn beyond_reach(
+    root: Entity,
+    root_position: Vec3,
+    reach: f32,
+    target: Vec3,
+    tolerance: f32,
+) -> Option<IkProblem> {
+    let distance = root_position.distance(target);
     (distance - reach > tolerance.max(1e-4 * reach)).then_some(IkProblem::TargetOutOfReach {
         root,
         distance,
@@ -1130,6 +1204,41 @@ pub(super) fn write_blended(
         state.follower.queue_with(writes, |_, _| pose)?;
     }
     Ok(())
+}
+
+/// Below full weight, sets the chain's `error()` to where its end lands as
+/// written (each joint's pre-IK local rotation blended toward the solved
+/// one, as [`write_blended`] queues them), not where the solve put it:
+/// `scaled` measures that with the full transforms under a non-uniform
+/// scale. At full weight the solve's (or the scale correction's) measure
+/// already is the written one.
+fn measure_written(
+    state: &mut IkChainState,
+    poses: &[JointPose],
+    weight: f32,
+    scaled: Option<&ScaledStart>,
+    target: Vec3,
+) {
+    if weight >= 1.0 {
+        return;
+    }
+    let weight = if weight.is_finite() {
+        weight.max(0.0)
+    } else {
+        0.0
+    };
+    let written = state
+        .ledger
+        .entries()
+        .iter()
+        .zip(poses)
+        .map(|(entry, pose)| blend_rotation(entry.base_rotation(), pose.local_rotation(), weight));
+    let end = match scaled {
+        Some(start) => start.landed_with(written),
+        None => end_with_locals(poses, written).0,
+    };
+    let iterations = state.iterations();
+    state.set_result(end.distance(target), iterations);
 }
 
 /// The follower's local pose once the end joint moved from its pre-IK pose

@@ -26,7 +26,9 @@ use crate::batches::{CacheLine, drain_in_order, frames_for, reuse_vec, solve_in_
 use crate::hierarchy::{
     ForwardKinematics, HierarchyReader, UniformPose, WorldPose, carried_local, uniform_scale,
 };
-use crate::pose_ledger::{BoneWrite, Channels, LocalPose, PoseLedger, PoseWriter, blend_rotation};
+use crate::pose_ledger::{
+    BoneEntry, BoneWrite, Channels, LocalPose, PoseLedger, PoseWriter, blend_rotation,
+};
 use crate::problem::{IkProblem, ProblemChange, ProblemChanges};
 
 /// How long no leg of a rig may miss the ground before it says so
@@ -34,8 +36,8 @@ use crate::problem::{IkProblem, ProblemChange, ProblemChanges};
 const NO_GROUND_WARNING_SECONDS: f32 = 1.0;
 use crate::scaled::{ScaledStart, scaled_ancestor};
 use crate::solvers::{
-    JointPose, TwoBoneChain, chain_reach, solve_keeping_bend_ratio, solve_two_bone,
-    solve_two_bone_many,
+    JointPose, TwoBoneChain, chain_reach, end_with_locals, solve_keeping_bend_ratio,
+    solve_two_bone, solve_two_bone_many,
 };
 use crate::timings::{IkPhase, IkTimings, record_ik_time};
 
@@ -643,9 +645,38 @@ fn finish_rig(
                 &mut joints,
             );
             report.error = error.measured;
-            if error.measured > error.tolerance {
+            // (A leg out of reach straightens toward its target, scaled or
+            // not: that is no fault of the scale.)
+            if error.measured > error.tolerance && !error.out_of_reach {
                 scale_warning = Some(IkProblem::ScaledJoint(scaled));
             }
+        }
+        if weight < 1.0 {
+            // Below full weight the ankle lands between the animation and
+            // the solve: that is what the report measures.
+            let bases = &state.ledger.entries()[1 + 3 * leg..4 + 3 * leg];
+            let hock = animated
+                .hock
+                .zip(state.hock_of_leg[leg])
+                .map(|(pose, slot)| {
+                    let base = state.hocks.entries()[slot].base_rotation();
+                    (pose, base, frame.solved_hocks[slot])
+                });
+            let shift = if animated.below_pelvis {
+                up * state.pelvis_offset
+            } else {
+                Vec3::ZERO
+            };
+            report.error = written_ankle(
+                &animated.poses,
+                hock,
+                bases,
+                &joints,
+                shift,
+                weight,
+                frame.scaled.map(|_| &frame.scaled_leg),
+            )
+            .distance(chain.target);
         }
         // A held foot keeps the yaw it was put down with.
         let smoothing = &state.smoothing[leg];
@@ -683,6 +714,45 @@ fn finish_rig(
     Ok(scale_warning)
 }
 
+/// Where a leg's ankle lands as written at `weight` (below 1): each
+/// joint's pre-IK local rotation (its ledger entry's, `bases`: hip, knee,
+/// ankle) blended toward the solved one (`solved`), down the leg's
+/// animated pose (`animated`, moved by `shift` with the pelvis); through
+/// the hock (its pose, pre-IK local rotation and solved pose) on a leg of
+/// three segments, and with the full transforms (`scaled`, the leg's
+/// measuring start) under a non-uniform scale.
+fn written_ankle(
+    animated: &[JointPose; 3],
+    hock: Option<(JointPose, Quat, JointPose)>,
+    bases: &[BoneEntry],
+    solved: &[JointPose; 3],
+    shift: Vec3,
+    weight: f32,
+    scaled: Option<&ScaledStart>,
+) -> Vec3 {
+    let blend = |index: usize| {
+        blend_rotation(
+            bases[index].base_rotation(),
+            solved[index].local_rotation(),
+            weight,
+        )
+    };
+    let moved = |pose: JointPose| JointPose {
+        position: pose.position + shift,
+        ..pose
+    };
+    if let Some((hock, base, solved_hock)) = hock {
+        let four = [animated[0], animated[1], hock, animated[2]].map(moved);
+        let hock_local = blend_rotation(base, solved_hock.local_rotation(), weight);
+        return end_with_locals(&four, [blend(0), blend(1), hock_local, blend(2)]).0;
+    }
+    let locals = [blend(0), blend(1), blend(2)];
+    match scaled {
+        Some(start) => start.landed_with(locals),
+        None => end_with_locals(&animated.map(moved), locals).0,
+    }
+}
+
 /// Moves each foot control bone as its leg's ankle moved from its pre-IK
 /// pose to its solved one (the pelvis' move, the leg's IK and the sole's
 /// tilt), rigidly: its offset from the ankle stays the animation's. Into
@@ -718,6 +788,8 @@ fn follow_ankles(state: &FootPlantingState, frame: &mut RigFrame, pelvis_shift: 
 struct ScaledLegError {
     measured: f32,
     tolerance: f32,
+    /// The target lies beyond the leg's reach, measured.
+    out_of_reach: bool,
 }
 
 /// Corrects a leg solved under a non-uniform or mirroring scale (`joints`,
@@ -755,9 +827,14 @@ fn correct_scaled_leg(
         solve_two_bone(&mut three, aim, &chain.settings);
         poses.copy_from_slice(&three);
     });
+    // (The longer of the pre-IK pose's and the solution's reach, measured:
+    // a scale stretches bones by their direction.)
+    let reach = reach.max(start.reach_with(joints.iter().map(JointPose::local_rotation)));
+    let out_of_reach = chain.target.distance(start.poses[0].position) - reach > tolerance;
     ScaledLegError {
         measured,
         tolerance,
+        out_of_reach,
     }
 }
 

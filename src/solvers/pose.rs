@@ -80,10 +80,92 @@ pub fn rotate_joint(joints: &mut [JointPose], index: usize, delta: Quat) {
     }
 }
 
+/// The end joint of a chain posed `poses` (root first, rigid bones) once
+/// its joints take the local rotations `locals` instead: its world
+/// position and rotation, by forward kinematics from the root's parent
+/// frame. Each bone keeps its offset in its joint's frame, and each joint
+/// its parent frame's rotation relative to the joint above (rigid
+/// in-between bones).
+pub(crate) fn end_with_locals(
+    poses: &[JointPose],
+    locals: impl IntoIterator<Item = Quat>,
+) -> (Vec3, Quat) {
+    let Some(root) = poses.first() else {
+        return (Vec3::ZERO, Quat::IDENTITY);
+    };
+    let mut position = root.position;
+    let mut rotation = root.parent_rotation;
+    for (index, local) in locals.into_iter().take(poses.len()).enumerate() {
+        let mut parent_rotation = root.parent_rotation;
+        if index > 0 {
+            let (above, pose) = (&poses[index - 1], &poses[index]);
+            let inverse = above.rotation.inverse();
+            position += rotation * (inverse * (pose.position - above.position));
+            parent_rotation = rotation * (inverse * pose.parent_rotation);
+        }
+        rotation = (parent_rotation * local).normalize();
+    }
+    (position, rotation)
+}
+
 /// Sum of the bone lengths of a chain: the distance its root can reach.
 pub fn chain_reach(joints: &[JointPose]) -> f32 {
     joints
         .windows(2)
         .map(|pair| pair[0].position.distance(pair[1].position))
         .sum()
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    /// A chain whose joints hang from rigid in-between bones (a link
+    /// rotation between each joint and its child's parent frame), posed by
+    /// forward kinematics: the end that `end_with_locals` finds for new
+    /// local rotations is where forward kinematics puts it.
+    #[test]
+    fn end_with_locals_follows_rigid_in_between_bones() {
+        let links = [
+            Quat::from_rotation_x(0.7),
+            Quat::from_rotation_y(-1.1) * Quat::from_rotation_z(0.4),
+            Quat::from_rotation_z(2.0),
+        ];
+        let offsets = [Vec3::new(0.3, 1.0, 0.0), Vec3::new(0.0, 0.8, -0.2), Vec3::X];
+        let base = Quat::from_rotation_y(0.9);
+        let pose = |locals: &[Quat]| {
+            let (mut parent, mut position) = (base, Vec3::new(1.0, 2.0, 3.0));
+            let mut poses = Vec::new();
+            for (index, local) in locals.iter().enumerate() {
+                let rotation = (parent * *local).normalize();
+                poses.push(JointPose::new(position, rotation, parent));
+                if index < offsets.len() {
+                    position += rotation * offsets[index];
+                    parent = (rotation * links[index]).normalize();
+                }
+            }
+            poses
+        };
+        let rest = [
+            Quat::IDENTITY,
+            Quat::from_rotation_x(0.5),
+            Quat::IDENTITY,
+            Quat::IDENTITY,
+        ];
+        let turned = [
+            Quat::from_rotation_z(0.8),
+            Quat::from_rotation_x(-0.3),
+            Quat::from_rotation_y(1.2),
+            Quat::from_rotation_x(0.2),
+        ];
+        let expected = pose(&turned)[3];
+        let (position, rotation) = end_with_locals(&pose(&rest), turned);
+        assert!(
+            position.distance(expected.position) < 1e-5,
+            "{position} {}",
+            expected.position
+        );
+        assert!(rotation.angle_between(expected.rotation) < 1e-5);
+        assert_eq!(end_with_locals(&[], turned), (Vec3::ZERO, Quat::IDENTITY));
+    }
 }
