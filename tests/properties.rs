@@ -210,3 +210,123 @@ mod in_the_app {
         }
     }
 }
+
+mod planted_rigs {
+    //! Foot planting's promises over random scenes: a walking mannequin,
+    //! uniformly, non-uniformly or not scaled, on random ground (slopes,
+    //! steps, bumps), at full or partial weight, with or without foot
+    //! locking and a raised pelvis.
+    use super::common::{
+        Rng, global_translation, headless_app_with, next_rig_frame, walking_mannequin,
+    };
+    use bevy::prelude::*;
+    use bevy_ik_rig::foot_planting::{
+        FootLocking, FootPlantingPlugin, HeightField, HeightFieldGround,
+    };
+    use bevy_ik_rig::mannequin::MannequinSpec;
+    use bevy_ik_rig::prelude::*;
+    use proptest::prelude::*;
+
+    /// Random ground: a slope, a step and bumps, each at random.
+    fn random_ground(rng: &mut Rng) -> HeightField {
+        let (slope_x, slope_z) = (rng.range(-0.3, 0.3), rng.range(-0.3, 0.3));
+        let (step_at, step) = (rng.range(-0.4, 0.4), rng.range(-0.15, 0.15));
+        let (bump, wave) = (rng.range(0.0, 0.08), rng.range(2.0, 9.0));
+        let base = rng.range(-0.1, 0.1);
+        HeightField::new(move |p: Vec2| {
+            let step_height = if p.x > step_at { step } else { 0.0 };
+            base + slope_x * p.x
+                + slope_z * p.y
+                + step_height
+                + bump * (wave * p.x).sin() * (wave * p.y).cos()
+        })
+    }
+
+    /// One random scene, 60 frames, checked: every `Transform` finite;
+    /// every leg's reported error is where its ankle really is; no problem
+    /// but the scale's own, named, where the armature is not uniform.
+    fn check_rig(seed: u64) {
+        let mut rng = Rng::new(seed);
+        let armature_scale = match rng.next_u64() % 4 {
+            0 => Vec3::ONE,
+            1 => Vec3::splat(rng.range(0.5, 2.0)),
+            2 => Vec3::new(
+                rng.range(0.8, 1.25),
+                rng.range(0.8, 1.25),
+                rng.range(0.8, 1.25),
+            ),
+            _ => Vec3::new(-1.0, 1.0, 1.0),
+        };
+        let ground = random_ground(&mut rng);
+        let mut app = headless_app_with(|app| {
+            app.add_plugins(FootPlantingPlugin::<HeightFieldGround>::default())
+                .insert_resource(ground);
+        });
+        let spec = MannequinSpec {
+            armature: Transform::from_scale(armature_scale),
+            ..MannequinSpec::standard()
+        };
+        let at = Vec3::new(rng.range(-0.5, 0.5), 0.0, rng.range(-0.5, 0.5));
+        let mannequin = walking_mannequin(&mut app, &spec, at);
+        // (The mannequin under its armature is as tall as without.)
+        let mut rig = spec.foot_planting();
+        if rng.next_u64().is_multiple_of(2) {
+            rig.weight = rng.range(0.1, 1.0);
+        }
+        rig.raise_pelvis = rng.next_u64().is_multiple_of(2);
+        if rng.next_u64().is_multiple_of(2) {
+            rig.locking = FootLocking::on(spec.leg_length());
+        }
+        app.world_mut().entity_mut(mannequin.root).insert(rig);
+        let (mut worst_report, mut on_ground) = (0.0f32, 0);
+        for frame in 0..60 {
+            // The character turns and walks a little, as a game moves it.
+            let mut root = app
+                .world_mut()
+                .get_mut::<Transform>(mannequin.root)
+                .unwrap();
+            root.translation.z += 0.01;
+            root.rotate_y(0.01);
+            let state = next_rig_frame(&mut app, mannequin.root);
+            let problem = state.problem();
+            assert!(
+                matches!(problem, None | Some(IkProblem::ScaledJoint(_))),
+                "seed {seed}, frame {frame}: {problem:?}"
+            );
+            let ankles: Vec<Entity> = state.bones().skip(3).step_by(3).collect();
+            let legs = state.legs().to_vec();
+            for (leg, &ankle) in legs.iter().zip(&ankles) {
+                let landed = global_translation(&app, ankle).distance(leg.ankle_target);
+                let off = (landed - leg.error).abs();
+                worst_report = worst_report.max(off);
+                on_ground += usize::from(leg.hit.is_some() && leg.stance > 0.5);
+                assert!(
+                    off < 1e-4,
+                    "seed {seed}, frame {frame}: a leg says {} but its ankle is {landed} from its target (scale {armature_scale}, {problem:?})",
+                    leg.error
+                );
+            }
+        }
+        // (The scene is one where feet meet the ground; under a stretched
+        // armature the walk itself may lift them, so not there.)
+        let uniform = armature_scale.abs().max_element() == armature_scale.abs().min_element();
+        assert!(
+            !uniform || on_ground > 20,
+            "seed {seed}: {on_ground} leg-frames stood on the ground"
+        );
+    }
+
+    proptest! {
+        #![proptest_config(ProptestConfig {
+            // Each case is a headless app run for 60 frames.
+            cases: 8,
+            failure_persistence: None,
+            ..ProptestConfig::default()
+        })]
+
+        #[test]
+        fn random_rigs_on_random_ground_report_where_their_feet_land(seed in any::<u64>()) {
+            check_rig(seed);
+        }
+    }
+}
