@@ -70,7 +70,8 @@ mod in_the_app {
     /// One random scene, checked: every `Transform` finite; the same pose
     /// frame after frame (no build-up); every chain, at full weight or
     /// blended with the pose, reports as its error how far its end really
-    /// landed; removing every chain gives the arm its pose back.
+    /// landed, and an aim how far its ray passes from its target; removing
+    /// every chain gives the arm its pose back.
     fn check_scene(seed: u64) {
         let mut rng = Rng::new(seed);
         let mut app = headless_app();
@@ -134,6 +135,45 @@ mod in_the_app {
                 spans.push((end, end - chain_length));
             }
         }
+        // Sometimes an `AimIk` too, on a joint no other chain ends on (from
+        // a stream of its own: each seed's chains are as before).
+        let mut aims = Rng::new(seed ^ 0x0a11_75e0);
+        let aim = aims.next_u64().is_multiple_of(2).then(|| {
+            let free: Vec<usize> = (0..joints)
+                .filter(|j| spans.iter().all(|s| s.0 != *j))
+                .collect();
+            let joint = free[(aims.next_u64() as usize) % free.len()];
+            let forward = aims.direction();
+            let up = forward.any_orthonormal_vector();
+            let target = Vec3::new(
+                aims.range(-1.0, 1.0),
+                aims.range(0.0, 1.5),
+                aims.range(-1.0, 1.0),
+            );
+            let clamp = if aims.next_u64().is_multiple_of(2) {
+                AimClamp::cone(aims.range(0.2, 2.5))
+            } else {
+                AimClamp::NONE
+            };
+            let ik = AimIk {
+                target: IkTarget::Position(target),
+                chain_length: 1 + (aims.next_u64() as usize) % (joint + 1).min(3),
+                axis: AimAxis {
+                    forward,
+                    up,
+                    offset: aims.direction() * aims.range(0.0, 0.1),
+                },
+                clamp,
+                weight: if aims.next_u64().is_multiple_of(3) {
+                    aims.range(0.2, 1.0)
+                } else {
+                    1.0
+                },
+                ..default()
+            };
+            app.world_mut().entity_mut(bones[joint]).insert(ik.clone());
+            (joint, ik, target)
+        });
         for _ in 0..3 {
             app.update();
         }
@@ -172,10 +212,29 @@ mod in_the_app {
                 state.problem()
             );
         }
+        // An aim's error is the target's distance from its ray as written
+        // (a non-uniform scale above or in it: not aimed, and said so).
+        if let Some((joint, ik, target)) = aim {
+            let state = app.world().get::<IkChainState>(bones[joint]).unwrap();
+            if !matches!(state.problem(), Some(IkProblem::ScaledJoint(_))) {
+                let pose = app.world().get::<GlobalTransform>(bones[joint]).unwrap();
+                let rotation = pose.rotation();
+                let eye = pose.translation() + rotation * ik.axis.offset;
+                let ray = (rotation * ik.axis.forward).normalize();
+                let offset = target - eye;
+                let miss = (offset - ray * offset.dot(ray).max(0.0)).length();
+                assert!(
+                    (state.error() - miss).abs() <= 1e-4,
+                    "seed {seed}: aim on joint {joint} says error {} but misses by {miss} ({:?})",
+                    state.error(),
+                    state.problem()
+                );
+            }
+        }
         for &bone in &bones {
             app.world_mut()
                 .entity_mut(bone)
-                .remove::<(TwoBoneIk, CcdIk)>();
+                .remove::<(TwoBoneIk, CcdIk, AimIk)>();
         }
         app.update();
         let left = largest_angle(&rest, &local_rotations(&app, &bones));
