@@ -687,6 +687,37 @@ fn a_two_bone_chain_of_tiny_bones_reaches() {
     );
 }
 
+/// An arm (`offsets`, three joints) under a parent scaled `(1, 1.3, 0.8)`,
+/// a `CcdIk` (with `ccd`) or a `TwoBoneIk` on its end toward `target`,
+/// run 5 frames: the app, the arm, and how far from `target` its end
+/// landed.
+fn squashed_arm(offsets: &[Vec3; 3], ccd: bool, target: Vec3) -> (App, Vec<Entity>, f32) {
+    let mut app = headless_app();
+    let parent = app
+        .world_mut()
+        .spawn(Transform::from_scale(Vec3::new(1.0, 1.3, 0.8)))
+        .id();
+    let arm = spawn_bones(app.world_mut(), Some(parent), offsets);
+    let goal = IkTarget::Position(target);
+    if ccd {
+        app.world_mut().entity_mut(arm[2]).insert(CcdIk {
+            target: goal,
+            chain_length: 2,
+            iterations: 32,
+            ..default()
+        });
+    } else {
+        app.world_mut().entity_mut(arm[2]).insert(TwoBoneIk {
+            target: goal,
+            pole: Some(IkPole::Direction(Vec3::Z)),
+            ..default()
+        });
+    }
+    run("a squashed arm", &mut app, 5);
+    let landed = global_translation(&app, arm[2]).distance(target);
+    (app, arm, landed)
+}
+
 /// A chain under a parent squashed non-uniformly, its target beyond its
 /// bones' reach: it says the target is out of reach (it said
 /// `ScaledJoint`, blaming the scale for what no pose could do), and
@@ -694,45 +725,23 @@ fn a_two_bone_chain_of_tiny_bones_reaches() {
 #[test]
 fn a_scaled_chain_out_of_reach_says_so() {
     let _serial = capture_warnings();
+    let offsets = [
+        Vec3::ZERO,
+        Vec3::new(0.0, 0.4, 0.02),
+        Vec3::new(0.0, 0.35, -0.02),
+    ];
+    let far = Vec3::new(5.0, 1.0, 0.0);
     for ccd in [false, true] {
-        let mut app = headless_app();
-        let parent = app
-            .world_mut()
-            .spawn(Transform::from_scale(Vec3::new(1.0, 1.3, 0.8)))
-            .id();
-        let arm = arm_under(&mut app, Some(parent));
-        let far = Vec3::new(5.0, 1.0, 0.0);
-        let target = IkTarget::Position(far);
-        if ccd {
-            app.world_mut().entity_mut(arm[2]).insert(CcdIk {
-                target,
-                chain_length: 2,
-                ..default()
-            });
-        } else {
-            app.world_mut().entity_mut(arm[2]).insert(TwoBoneIk {
-                target,
-                ..default()
-            });
-        }
-        run("a scaled chain, its target far", &mut app, 5);
+        let (app, arm, landed) = squashed_arm(&offsets, ccd, far);
         let state = app.world().get::<IkChainState>(arm[2]).unwrap();
-        let landed = global_translation(&app, arm[2]).distance(far);
-        let Some(IkProblem::TargetOutOfReach {
-            root,
-            distance,
-            reach,
-        }) = state.problem()
-        else {
-            panic!("ccd {ccd}: {:?}", state.problem());
-        };
+        let (root, distance, reach) = out_of_reach(state.problem());
         assert_eq!(root, arm[0]);
         let root_position = global_translation(&app, arm[0]);
         assert!((distance - root_position.distance(far)).abs() < 1e-5);
         assert!(distance - reach > 1.0, "{distance} {reach}");
         assert!(
             (state.error() - landed).abs() < 1e-4,
-            "{} {landed}",
+            "ccd {ccd}: error() {} but landed {landed} off",
             state.error()
         );
     }
@@ -742,51 +751,20 @@ fn a_scaled_chain_out_of_reach_says_so() {
 /// 1.3 across): a target 0.85 away, beyond the 0.6 the arm reaches as
 /// posed but within the 0.975 it reaches turned along the stretched axis.
 /// The solver, which knows the 0.6, stretched the arm straight toward it
-/// and its corrections had no slope there: it ended 0.27 off, blaming the
+/// and its corrections had no slope there: it ended 0.12 off, blaming the
 /// scale. Now the correction aims inside the solver's reach first and the
 /// hand gets there.
 #[test]
 fn a_squashed_arm_reaches_what_it_can_turned_along_the_stretch() {
     let _serial = capture_warnings();
+    let offsets = [
+        Vec3::ZERO,
+        Vec3::new(0.02, 0.0, 0.4),
+        Vec3::new(-0.02, 0.0, 0.35),
+    ];
     for ccd in [false, true] {
-        let mut app = headless_app();
-        let parent = app
-            .world_mut()
-            .spawn(Transform::from_scale(Vec3::new(1.0, 1.3, 0.8)))
-            .id();
-        let arm = spawn_bones(
-            app.world_mut(),
-            Some(parent),
-            &[
-                Vec3::ZERO,
-                Vec3::new(0.02, 0.0, 0.4),
-                Vec3::new(-0.02, 0.0, 0.35),
-            ],
-        );
-        let target_at = Vec3::new(0.0, 0.85, 0.1);
-        let target = IkTarget::Position(target_at);
-        if ccd {
-            app.world_mut().entity_mut(arm[2]).insert(CcdIk {
-                target,
-                chain_length: 2,
-                iterations: 32,
-                ..default()
-            });
-        } else {
-            app.world_mut().entity_mut(arm[2]).insert(TwoBoneIk {
-                target,
-                pole: Some(IkPole::Direction(Vec3::Z)),
-                ..default()
-            });
-        }
-        run("a squashed arm, its target along the stretch", &mut app, 5);
+        let (app, arm, landed) = squashed_arm(&offsets, ccd, Vec3::new(0.0, 0.85, 0.1));
         let state = app.world().get::<IkChainState>(arm[2]).unwrap();
-        let landed = global_translation(&app, arm[2]).distance(target_at);
-        println!(
-            "ccd {ccd}: landed {landed:e} off, error() {:e}, {:?}",
-            state.error(),
-            state.problem()
-        );
         assert!((state.error() - landed).abs() < 1e-4);
         assert!(
             landed < 1e-3,

@@ -325,13 +325,10 @@ fn a_chain_that_climbs_out_of_the_skeleton_is_refused() {
     );
 }
 
-/// An arm with a wrist between forearm and hand: a `TwoBoneIk` on the hand
-/// starts at the forearm, so the upper arm never turns and a target the
-/// whole arm reaches is out of the chain's reach. It says by how much.
-#[test]
-fn a_chain_that_starts_late_says_how_far_short_it_ends() {
-    let _serial = capture_warnings();
-    let mut app = headless_app();
+/// An arm (upper arm 0.3, forearm 0.25, wrist 0.05, named) along +X and a
+/// target 0.5 from the shoulder (the arm reaches 0.6), 0.4 from the
+/// forearm (two bones up from the hand reach 0.3).
+fn arm_with_a_wrist(app: &mut App) -> (Vec<Entity>, Vec3) {
     let arm = named_bones(
         app.world_mut(),
         None,
@@ -342,23 +339,24 @@ fn a_chain_that_starts_late_says_how_far_short_it_ends() {
             ("hand", Vec3::X * 0.05),
         ],
     );
-    // 0.5 from the shoulder (the arm reaches 0.6), 0.4 from the forearm
-    // (the chain's bones reach 0.3).
-    let target = Vec3::new(0.3, 0.4, 0.0);
+    (arm, Vec3::new(0.3, 0.4, 0.0))
+}
+
+/// An arm with a wrist between forearm and hand: a `TwoBoneIk` on the hand
+/// starts at the forearm, so the upper arm never turns and a target the
+/// whole arm reaches is out of the chain's reach. It says by how much.
+#[test]
+fn a_chain_that_starts_late_says_how_far_short_it_ends() {
+    let _serial = capture_warnings();
+    let mut app = headless_app();
+    let (arm, target) = arm_with_a_wrist(&mut app);
     app.world_mut().entity_mut(arm[3]).insert(TwoBoneIk {
         target: IkTarget::Position(target),
         ..default()
     });
     let warnings = run("TwoBoneIk on the hand, a wrist between", &mut app, 3);
     let state = app.world().get::<IkChainState>(arm[3]).unwrap();
-    let Some(IkProblem::TargetOutOfReach {
-        root,
-        distance,
-        reach,
-    }) = state.problem()
-    else {
-        panic!("{:?}", state.problem());
-    };
+    let (root, distance, reach) = out_of_reach(state.problem());
     assert_eq!(root, arm[1]);
     assert!((distance - 0.4).abs() < 1e-5, "{distance}");
     assert!((reach - 0.3).abs() < 1e-5, "{reach}");
@@ -391,19 +389,7 @@ fn a_chain_that_starts_late_says_how_far_short_it_ends() {
 fn a_ccd_chain_too_short_says_how_far_short_it_ends() {
     let _serial = capture_warnings();
     let mut app = headless_app();
-    let arm = named_bones(
-        app.world_mut(),
-        None,
-        &[
-            ("upperarm", Vec3::ZERO),
-            ("lowerarm", Vec3::X * 0.3),
-            ("wrist", Vec3::X * 0.25),
-            ("hand", Vec3::X * 0.05),
-        ],
-    );
-    // 0.5 from the shoulder (the arm reaches 0.6), 0.4 from the forearm
-    // (two bones up from the hand reach 0.3).
-    let target = Vec3::new(0.3, 0.4, 0.0);
+    let (arm, target) = arm_with_a_wrist(&mut app);
     app.world_mut().entity_mut(arm[3]).insert(CcdIk {
         target: IkTarget::Position(target),
         chain_length: 2,
@@ -411,14 +397,7 @@ fn a_ccd_chain_too_short_says_how_far_short_it_ends() {
     });
     let warnings = run("CcdIk of two bones on the hand", &mut app, 3);
     let state = app.world().get::<IkChainState>(arm[3]).unwrap();
-    let Some(IkProblem::TargetOutOfReach {
-        root,
-        distance,
-        reach,
-    }) = state.problem()
-    else {
-        panic!("{:?}", state.problem());
-    };
+    let (root, distance, reach) = out_of_reach(state.problem());
     assert_eq!(root, arm[1]);
     assert!((distance - 0.4).abs() < 1e-5, "{distance}");
     assert!((reach - 0.3).abs() < 1e-5, "{reach}");

@@ -17,6 +17,19 @@ use std::time::Duration;
 /// deterministic.
 pub const FRAME: Duration = Duration::from_nanos(16_666_667);
 
+/// The `TargetOutOfReach` a chain reports, as `(root, distance, reach)`;
+/// panics on any other problem.
+pub fn out_of_reach(problem: Option<bevy_ik_rig::prelude::IkProblem>) -> (Entity, f32, f32) {
+    match problem {
+        Some(bevy_ik_rig::prelude::IkProblem::TargetOutOfReach {
+            root,
+            distance,
+            reach,
+        }) => (root, distance, reach),
+        other => panic!("not TargetOutOfReach: {other:?}"),
+    }
+}
+
 /// A headless app: no window, no renderer, fixed time steps, animation on.
 pub fn headless_app() -> App {
     headless_app_with(|_| {})
