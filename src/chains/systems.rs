@@ -453,8 +453,10 @@ fn apply_ccd_solution(
         writes,
     )?;
     let solved_error = chain.state.error();
-    let scaled = chain.frame.scaled.map(|(_, slot)| &scaled_starts[slot]);
-    measure_written(chain.state, poses, chain.ik.weight, scaled, pending.target);
+    if chain.ik.weight < 1.0 {
+        let scaled = chain.frame.scaled.map(|(_, slot)| &scaled_starts[slot]);
+        measure_written(chain.state, poses, chain.ik.weight, scaled, pending.target);
+    }
     let state = &mut *chain.state;
     if chain.ik.warm_start && warning.is_none() && solved_error <= pending.settings.tolerance {
         // Next frame's start: each joint's turn over its pre-IK rotation.
@@ -643,14 +645,16 @@ fn apply_two_bone_solution(
         chain.frame.follower.as_ref(),
         writes,
     )?;
-    let scaled = chain.frame.scaled.map(|(_, slot)| &scaled_starts[slot]);
-    measure_written(
-        chain.state,
-        &joints,
-        chain.ik.weight,
-        scaled,
-        pending.target,
-    );
+    if chain.ik.weight < 1.0 {
+        let scaled = chain.frame.scaled.map(|(_, slot)| &scaled_starts[slot]);
+        measure_written(
+            chain.state,
+            &joints,
+            chain.ik.weight,
+            scaled,
+            pending.target,
+        );
+    }
     Ok(warning)
 }
 
@@ -1206,12 +1210,13 @@ pub(super) fn write_blended(
     Ok(())
 }
 
-/// Below full weight, sets the chain's `error()` to where its end lands as
-/// written (each joint's pre-IK local rotation blended toward the solved
-/// one, as [`write_blended`] queues them), not where the solve put it:
-/// `scaled` measures that with the full transforms under a non-uniform
-/// scale. At full weight the solve's (or the scale correction's) measure
-/// already is the written one.
+/// For a chain below full weight, sets its `error()` to where its end
+/// lands as written (each joint's pre-IK local rotation blended toward the
+/// solved one, as [`write_blended`] queues them), not where the solve put
+/// it: `scaled` measures that with the full transforms under a non-uniform
+/// scale. (At full weight the solve's, or the scale correction's, measure
+/// already is the written one.)
+#[cold]
 fn measure_written(
     state: &mut IkChainState,
     poses: &[JointPose],
@@ -1219,9 +1224,6 @@ fn measure_written(
     scaled: Option<&ScaledStart>,
     target: Vec3,
 ) {
-    if weight >= 1.0 {
-        return;
-    }
     let weight = if weight.is_finite() {
         weight.max(0.0)
     } else {

@@ -720,7 +720,10 @@ fn finish_rig(
 /// animated pose (`animated`, moved by `shift` with the pelvis); through
 /// the hock (its pose, pre-IK local rotation and solved pose) on a leg of
 /// three segments, and with the full transforms (`scaled`, the leg's
-/// measuring start) under a non-uniform scale.
+/// measuring start) under a non-uniform scale. (Out of line: legs at full
+/// weight, nearly all of them, pay nothing for it.)
+#[cold]
+#[inline(never)]
 fn written_ankle(
     animated: &[JointPose; 3],
     hock: Option<(JointPose, Quat, JointPose)>,
