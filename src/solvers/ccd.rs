@@ -13,7 +13,7 @@ use bevy::math::{Quat, Vec3};
 
 use super::{
     JointConstraint, JointLimit, JointPose, UnitScale, chain_reach, clamp_rotation_angle,
-    direction, renormalize, rotate_joint, shortest_arc_between, tame_far_target, turn_about,
+    direction, link, renormalize, rotate_joint, shortest_arc_between, tame_far_target, turn_about,
 };
 
 /// Options of [`solve_ccd`].
@@ -541,14 +541,6 @@ pub(super) fn bend_if_singular(
     if let Some(turn) = shortest_arc_between(end - root.position, target - root.position) {
         rotate_joint(joints, 0, turn);
     }
-}
-
-/// The rotation from a joint's frame (`pair[0]`) to the parent frame of the
-/// next joint of the chain (`pair[1]`): identity when the next joint is its
-/// direct child, rigid in-between bones otherwise.
-#[inline]
-fn link(pair: &[JointPose]) -> Quat {
-    pair[0].rotation.inverse() * pair[1].parent_rotation
 }
 
 /// Whether `pair[1]` hangs directly from `pair[0]` (no rigid in-between

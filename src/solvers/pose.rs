@@ -98,14 +98,22 @@ pub(crate) fn end_with_locals(
     for (index, local) in locals.into_iter().take(poses.len()).enumerate() {
         let mut parent_rotation = root.parent_rotation;
         if index > 0 {
-            let (above, pose) = (&poses[index - 1], &poses[index]);
-            let inverse = above.rotation.inverse();
-            position += rotation * (inverse * (pose.position - above.position));
-            parent_rotation = rotation * (inverse * pose.parent_rotation);
+            let pair = &poses[index - 1..=index];
+            position +=
+                rotation * (pair[0].rotation.inverse() * (pair[1].position - pair[0].position));
+            parent_rotation = rotation * link(pair);
         }
         rotation = (parent_rotation * local).normalize();
     }
     (position, rotation)
+}
+
+/// The rotation from a joint's frame (`pair[0]`) to the parent frame of the
+/// next joint of the chain (`pair[1]`): identity when the next joint is its
+/// direct child, rigid in-between bones otherwise.
+#[inline]
+pub(crate) fn link(pair: &[JointPose]) -> Quat {
+    pair[0].rotation.inverse() * pair[1].parent_rotation
 }
 
 /// Sum of the bone lengths of a chain: the distance its root can reach.
