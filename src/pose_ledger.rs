@@ -352,6 +352,17 @@ impl PoseLedger {
     }
 }
 
+/// A chain's `weight` as its blend uses it: clamped to 0 to 1, and 0 (the
+/// animation) when not finite.
+#[inline]
+pub(crate) fn blend_weight(weight: f32) -> f32 {
+    if weight.is_finite() {
+        weight.clamp(0.0, 1.0)
+    } else {
+        0.0
+    }
+}
+
 /// A joint's solved local rotation blended with its pre-IK one by `weight`
 /// (in 0 to 1): `base` at 0, `solved` at 1.
 #[inline]

@@ -9,7 +9,7 @@ use bevy::math::{Mat3, Quat, Vec3};
 use bevy::transform::components::Transform;
 
 use crate::hierarchy::{HierarchyReader, WorldPose, uniform_scale};
-use crate::solvers::JointPose;
+use crate::solvers::{JointPose, chain_reach};
 
 /// What measuring a scaled chain's result takes: the world pose of its
 /// root's parent, and each joint's pre-IK local transform and world pose.
@@ -35,10 +35,17 @@ impl ScaledStart {
             .unwrap_or_else(|| self.parent.translation())
     }
 
+    /// How far the chain reaches, measured, for telling a target out of
+    /// reach from one the scale kept it off: a non-uniform scale makes a
+    /// bone's world length depend on its direction, so the longer of the
+    /// pre-IK pose's reach and the solution's (`solved`).
+    pub fn reach(&self, solved: &[JointPose]) -> f32 {
+        chain_reach(&self.poses).max(self.reach_with(solved.iter().map(JointPose::local_rotation)))
+    }
+
     /// The chain's reach, measured, with the joints' local rotations
-    /// `rotations` (root first): its bones' world lengths added up, which a
-    /// non-uniform scale makes depend on the bones' directions.
-    pub fn reach_with(&self, rotations: impl IntoIterator<Item = Quat>) -> f32 {
+    /// `rotations` (root first): its bones' world lengths added up.
+    fn reach_with(&self, rotations: impl IntoIterator<Item = Quat>) -> f32 {
         let mut positions = self.positions(rotations);
         let Some(mut previous) = positions.next() else {
             return 0.0;
@@ -90,11 +97,7 @@ impl ScaledStart {
         }
         let mut best = [JointPose::new(Vec3::ZERO, Quat::IDENTITY, Quat::IDENTITY); MAX_JOINTS];
         best[..poses.len()].copy_from_slice(poses);
-        let reach: f32 = self
-            .poses
-            .windows(2)
-            .map(|pair| pair[0].position.distance(pair[1].position))
-            .sum();
+        let reach = chain_reach(&self.poses);
         let step = 1e-3 * reach;
         let mut aim = target;
         let mut try_aim = |poses: &mut [JointPose], aim: Vec3| {

@@ -19,7 +19,7 @@ use super::systems::{
     conclude, solve_chains_in_batches, write_blended,
 };
 use crate::hierarchy::{HierarchyReader, MAX_DEPTH};
-use crate::pose_ledger::{BoneWrite, PoseWriter, blend_rotation};
+use crate::pose_ledger::{BoneWrite, PoseWriter, blend_rotation, blend_weight};
 use crate::problem::{IkProblem, ProblemChanges};
 use crate::solvers::{
     AimJoint, AimReport, AimSettings, JointPose, distance_to_ray, end_with_locals, solve_aim,
@@ -236,11 +236,7 @@ fn set_up_aim(
             f32::INFINITY
         },
     };
-    let weight = if ik.weight.is_finite() {
-        ik.weight.clamp(0.0, 1.0)
-    } else {
-        0.0
-    };
+    let weight = blend_weight(ik.weight);
     Ok(Some((target, settings, weight)))
 }
 

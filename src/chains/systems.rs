@@ -48,7 +48,9 @@ use crate::batches::{CacheLine, drain_in_order, frames_for, reuse_vec, solve_in_
 use crate::hierarchy::{
     ForwardKinematics, HierarchyReader, UniformPose, WorldPose, carried_local, uniform_scale,
 };
-use crate::pose_ledger::{BoneWrite, Channels, LocalPose, PoseLedger, PoseWriter, blend_rotation};
+use crate::pose_ledger::{
+    BoneWrite, Channels, LocalPose, PoseLedger, PoseWriter, blend_rotation, blend_weight,
+};
 use crate::problem::{IkProblem, ProblemChange, ProblemChanges};
 use crate::scaled::{ScaledStart, scaled_ancestor};
 use crate::solvers::{
@@ -661,9 +663,8 @@ fn apply_two_bone_solution(
 /// Why a chain under a non-uniform or mirroring scale (the bone `scaled`;
 /// its measuring start `start`, its corrected solution `solved`) ended
 /// farther than `tolerance` from `target`: out of its bones' reach, or else
-/// bent by the scale so that the corrected solve could not get there. (A
-/// scale stretches bones by their direction, so the reach is the longer of
-/// the pre-IK pose's and the solution's, each measured.)
+/// bent by the scale so that the corrected solve could not get there
+/// (against [`ScaledStart::reach`]).
 fn scaled_or_out_of_reach(
     state: &IkChainState,
     scaled: Entity,
@@ -673,10 +674,8 @@ fn scaled_or_out_of_reach(
     tolerance: f32,
 ) -> IkProblem {
     let root = state.ledger.entries()[0].entity;
-    let reach = chain_reach(&start.poses)
-        .max(start.reach_with(solved.iter().map(JointPose::local_rotation)));
     let root_position = start.poses.first().map_or(Vec3::ZERO, |pose| pose.position);
-    beyond_reach(root, root_position, reach, target, tolerance)
+    beyond_reach(root, root_position, start.reach(solved), target, tolerance)
         .unwrap_or(IkProblem::ScaledJoint(scaled))
 }
 
@@ -1169,11 +1168,7 @@ pub(super) fn write_blended(
     follower: Option<&FollowerFrame>,
     writes: &mut Vec<BoneWrite>,
 ) -> Result<(), IkProblem> {
-    let weight = if weight.is_finite() {
-        weight.clamp(0.0, 1.0)
-    } else {
-        0.0
-    };
+    let weight = blend_weight(weight);
     // The follower, where the end joint takes it (checked before anything
     // is queued: all of the chain is written, or none of it).
     let followed = follower.map(|found| {
@@ -1224,11 +1219,7 @@ fn measure_written(
     scaled: Option<&ScaledStart>,
     target: Vec3,
 ) {
-    let weight = if weight.is_finite() {
-        weight.max(0.0)
-    } else {
-        0.0
-    };
+    let weight = blend_weight(weight);
     let written = state
         .ledger
         .entries()

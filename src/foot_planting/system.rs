@@ -610,6 +610,7 @@ fn finish_rig(
         report.error = chain.report.error;
         let mut joints = chain.joints;
         let animated = &frame.animated_legs[leg];
+        let pelvis_move = up * state.pelvis_offset;
         if let (Some(hock), Some(slot)) = (animated.hock, state.hock_of_leg[leg]) {
             if let Some(scaled) = frame.scaled {
                 // Not corrected for (rare): said, and the animation kept.
@@ -617,11 +618,7 @@ fn finish_rig(
             }
             // Three segments: the two-bone solve was of the hip-knee-ankle
             // triangle; the leg keeps its animated shape instead.
-            let shift = if animated.below_pelvis {
-                up * state.pelvis_offset
-            } else {
-                Vec3::ZERO
-            };
+            let shift = moved_with_pelvis(animated.below_pelvis, pelvis_move);
             let mut four = [
                 animated.poses[0],
                 animated.poses[1],
@@ -640,7 +637,7 @@ fn finish_rig(
                 &mut frame.scaled_leg,
                 &frame.animated_legs[leg],
                 &frame.pre_ik_locals[1 + 3 * leg..4 + 3 * leg],
-                up * state.pelvis_offset,
+                pelvis_move,
                 chain,
                 &mut joints,
             );
@@ -662,17 +659,12 @@ fn finish_rig(
                     let base = state.hocks.entries()[slot].base_rotation();
                     (pose, base, frame.solved_hocks[slot])
                 });
-            let shift = if animated.below_pelvis {
-                up * state.pelvis_offset
-            } else {
-                Vec3::ZERO
-            };
             report.error = written_ankle(
                 &animated.poses,
                 hock,
                 bases,
                 &joints,
-                shift,
+                moved_with_pelvis(animated.below_pelvis, pelvis_move),
                 weight,
                 frame.scaled.map(|_| &frame.scaled_leg),
             )
@@ -756,6 +748,17 @@ fn written_ankle(
     }
 }
 
+/// How far a bone moves when the pelvis moves by `pelvis_move`: with it
+/// when it hangs below the pelvis, not at all otherwise.
+#[inline]
+fn moved_with_pelvis(below_pelvis: bool, pelvis_move: Vec3) -> Vec3 {
+    if below_pelvis {
+        pelvis_move
+    } else {
+        Vec3::ZERO
+    }
+}
+
 /// Moves each foot control bone as its leg's ankle moved from its pre-IK
 /// pose to its solved one (the pelvis' move, the leg's IK and the sole's
 /// tilt), rigidly: its offset from the ankle stays the animation's. Into
@@ -769,11 +772,7 @@ fn follow_ankles(state: &FootPlantingState, frame: &mut RigFrame, pelvis_shift: 
         let found = frame.pre_ik_feet[foot];
         // The bone's parent moves with the pelvis when it hangs below it
         // (then so did the ankle: `solved` includes the shift).
-        let shift = if found.below_pelvis {
-            pelvis_shift
-        } else {
-            Vec3::ZERO
-        };
+        let shift = moved_with_pelvis(found.below_pelvis, pelvis_shift);
         let mut parent = found.parent;
         parent.affine.translation += bevy::math::Vec3A::from(shift);
         frame.solved_feet.push(carried_local(
@@ -797,21 +796,17 @@ struct ScaledLegError {
 
 /// Corrects a leg solved under a non-uniform or mirroring scale (`joints`,
 /// the batch's solution of `chain`) with the full transforms: its hip's
-/// parent (`animated.parent`, moved by `pelvis_shift` with the pelvis) and
+/// parent (`animated.parent`, moved with the pelvis by `pelvis_move`) and
 /// its bones' pre-IK `locals` (see [`ScaledStart::correct`]).
 fn correct_scaled_leg(
     start: &mut ScaledStart,
     animated: &AnimatedLeg,
     locals: &[Transform],
-    pelvis_shift: Vec3,
+    pelvis_move: Vec3,
     chain: &TwoBoneChain,
     joints: &mut [JointPose; 3],
 ) -> ScaledLegError {
-    let shift = if animated.below_pelvis {
-        pelvis_shift
-    } else {
-        Vec3::ZERO
-    };
+    let shift = moved_with_pelvis(animated.below_pelvis, pelvis_move);
     start.parent = animated.parent;
     start.parent.affine.translation += bevy::math::Vec3A::from(shift);
     start.locals.clear();
@@ -830,10 +825,8 @@ fn correct_scaled_leg(
         solve_two_bone(&mut three, aim, &chain.settings);
         poses.copy_from_slice(&three);
     });
-    // (The longer of the pre-IK pose's and the solution's reach, measured:
-    // a scale stretches bones by their direction.)
-    let reach = reach.max(start.reach_with(joints.iter().map(JointPose::local_rotation)));
-    let out_of_reach = chain.target.distance(start.poses[0].position) - reach > tolerance;
+    let out_of_reach =
+        chain.target.distance(start.poses[0].position) - start.reach(joints) > tolerance;
     ScaledLegError {
         measured,
         tolerance,
