@@ -244,3 +244,84 @@ fn nan_hinge_and_soft_reach() {
     assert_eq!(warnings.len(), 1, "{warnings:?}");
     assert!(warnings[0].contains("`soft_reach`"), "{}", warnings[0]);
 }
+
+/// Breaks a chain's setting after it has solved, then mends it, with
+/// `edit` (`true`: break, `false`: mend) on the foot: the frame after each
+/// edit reports the new verdict, and the frames between keep it (the
+/// settings are checked when the component changes, not every frame).
+fn break_and_mend(
+    insert: impl FnOnce(&mut EntityWorldMut),
+    edit: impl Fn(&mut World, Entity, bool),
+) {
+    let _serial = capture_warnings();
+    let (mut app, bones) = leg_app(LEG, |world, bones| insert(&mut world.entity_mut(bones[2])));
+    let foot = bones[2];
+    run("valid", &mut app, 3);
+    assert_eq!(problem(&app, foot), None);
+    let solved = app.world().get::<IkChainState>(foot).unwrap().error();
+    assert!(solved < 1e-3, "{solved}");
+
+    edit(app.world_mut(), foot, true);
+    let warnings = run("broken", &mut app, 5);
+    assert!(
+        matches!(problem(&app, foot), Some(IkProblem::InvalidSetting(_))),
+        "{:?}",
+        problem(&app, foot)
+    );
+    assert_eq!(warnings.len(), 1, "{warnings:?}");
+    assert_all_transforms_finite(&mut app);
+
+    edit(app.world_mut(), foot, false);
+    run("mended", &mut app, 3);
+    assert_eq!(problem(&app, foot), None);
+    let error = app.world().get::<IkChainState>(foot).unwrap().error();
+    assert!(error < 1e-3, "{error}");
+}
+
+#[test]
+fn a_two_bone_setting_broken_then_mended_is_reported_then_cleared() {
+    break_and_mend(
+        |foot| {
+            foot.insert(TwoBoneIk {
+                target: IkTarget::Position(Vec3::new(0.2, -0.5, 0.1)),
+                ..default()
+            });
+        },
+        |world, foot, broken| {
+            world.get_mut::<TwoBoneIk>(foot).unwrap().soft_reach =
+                if broken { f32::NAN } else { 0.0 };
+        },
+    );
+}
+
+#[test]
+fn a_ccd_setting_broken_then_mended_is_reported_then_cleared() {
+    break_and_mend(
+        |foot| {
+            foot.insert(CcdIk {
+                target: IkTarget::Position(Vec3::new(0.2, -0.5, 0.1)),
+                ..default()
+            });
+        },
+        |world, foot, broken| {
+            world.get_mut::<CcdIk>(foot).unwrap().max_step_angle = broken.then_some(-1.0);
+        },
+    );
+}
+
+#[test]
+fn an_aim_setting_broken_then_mended_is_reported_then_cleared() {
+    break_and_mend(
+        |foot| {
+            foot.insert(AimIk {
+                target: IkTarget::Position(Vec3::new(0.2, -0.5, 0.6)),
+                chain_length: 2,
+                ..default()
+            });
+        },
+        |world, foot, broken| {
+            let mut aim = world.get_mut::<AimIk>(foot).unwrap();
+            aim.axis.up = if broken { aim.axis.forward } else { Vec3::Y };
+        },
+    );
+}

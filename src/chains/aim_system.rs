@@ -3,6 +3,7 @@
 //! chains (heads, eyes, turrets: eight in the lanes of one SIMD
 //! instruction) and [`solve_aim`] as that of longer ones.
 
+use bevy::ecs::change_detection::Ref;
 use bevy::ecs::entity::{Entity, EntityHashMap};
 use bevy::ecs::lifecycle::RemovedComponents;
 use bevy::ecs::query::Changed;
@@ -38,7 +39,7 @@ use crate::timings::{IkPhase, IkTimings, record_ik_time};
 /// the hierarchy changes (not when only a target or a setting does).
 #[allow(clippy::too_many_arguments)] // a system: its queries and resources
 pub(crate) fn solve_aim_chains(
-    mut chains: Query<(Entity, &AimIk, &mut IkChainState)>,
+    mut chains: Query<(Entity, Ref<'static, AimIk>, &mut IkChainState)>,
     edited: Query<(Entity, &AimIk), Changed<AimIk>>,
     mut removed: RemovedComponents<AimIk>,
     mut overlaps: ResMut<ChainOverlaps>,
@@ -91,7 +92,7 @@ pub(crate) struct AimWaves {
 /// other aim chains have joints among the ancestors of its root.
 /// `chain_of_joint` is scratch. Returns the number of waves.
 fn number_aim_waves(
-    chains: &mut Query<(Entity, &AimIk, &mut IkChainState)>,
+    chains: &mut Query<(Entity, Ref<'static, AimIk>, &mut IkChainState)>,
     chain_of_joint: &mut EntityHashMap<Entity>,
     hierarchy: &HierarchyReader,
 ) -> u8 {
@@ -112,7 +113,7 @@ fn number_aim_waves(
     for (end, ik, mut state) in chains.iter_mut() {
         let mut wave = 0u8;
         let mut last = None;
-        let mut ancestor = above_root(end, ik);
+        let mut ancestor = above_root(end, &ik);
         for _ in 0..MAX_DEPTH {
             let Some(found) = ancestor else { break };
             // A chain's joints are a parent path: one run of them each.
@@ -282,7 +283,7 @@ fn finish_aim(
     chain.state.aim = AimMemory {
         direction: report.direction,
         clamped: report.clamped,
-        animated_ray: ik.axis.frame().map(|(forward, _, _)| {
+        animated_ray: ik.axis.unit_forward().map(|forward| {
             (
                 end.position + end.rotation * ik.axis.offset,
                 end.rotation * forward,
@@ -321,7 +322,7 @@ fn written_miss(
         blend_rotation(before.local_rotation(), after.local_rotation(), weight)
     });
     let (position, rotation) = end_with_locals(animated, written);
-    let Some((forward, _, _)) = ik.axis.frame() else {
+    let Some(forward) = ik.axis.unit_forward() else {
         return f32::INFINITY;
     };
     distance_to_ray(

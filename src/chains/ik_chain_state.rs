@@ -1,3 +1,5 @@
+use core::any::TypeId;
+
 use bevy::ecs::component::Component;
 use bevy::ecs::entity::Entity;
 use bevy::math::{Quat, Vec3};
@@ -44,6 +46,11 @@ pub struct IkChainState {
     /// Where the joints were found, to find them again cheaply.
     #[reflect(ignore)]
     pub(crate) topology: ChainTopology,
+    /// The chain component's settings as last checked: the kind that
+    /// checked them and why they cannot be used, if they cannot. Checked
+    /// again only when the component changes (see `solve_chains_in_batches`).
+    #[reflect(ignore)]
+    pub(crate) settings_check: Option<(TypeId, Option<&'static str>)>,
 }
 
 /// The hierarchy around a chain's joints as last found: while the
@@ -90,6 +97,7 @@ impl Default for IkChainState {
             aim_wave: 0,
             log: ProblemLog::default(),
             topology: ChainTopology::default(),
+            settings_check: None,
         }
     }
 }

@@ -36,6 +36,7 @@ use bevy::ecs::query::Changed;
 use bevy::ecs::system::{Local, Query, ResMut};
 use bevy::math::{Quat, Vec3};
 use bevy::platform::time::Instant;
+use core::any::TypeId;
 use core::cell::Cell;
 
 use super::ccd_ik::CcdIk;
@@ -68,7 +69,7 @@ use bevy::transform::components::Transform;
 /// results applied.
 #[allow(clippy::too_many_arguments)] // a system: its queries and resources
 pub(crate) fn solve_ccd_chains(
-    mut chains: Query<(Entity, &CcdIk, &mut IkChainState)>,
+    mut chains: Query<(Entity, Ref<'static, CcdIk>, &mut IkChainState)>,
     limits: Query<Ref<'static, IkJointLimit>>,
     changed_limits: Query<(), Changed<IkJointLimit>>,
     mut writer: PoseWriter,
@@ -99,8 +100,12 @@ pub(crate) fn solve_ccd_chains(
 /// compute thread and solves each batch with `solve_batch` (which queues
 /// the batch's writes), then writes the queued rotations, in chain order.
 /// True when a chain's joints changed (see [`ChainOverlaps`]).
-pub(super) fn solve_chains_in_batches<C: Component, B: Default + Send + TaskScratch, S: Send>(
-    chains: &mut Query<(Entity, &C, &mut IkChainState)>,
+pub(super) fn solve_chains_in_batches<
+    C: ChainComponent,
+    B: Default + Send + TaskScratch,
+    S: Send,
+>(
+    chains: &mut Query<(Entity, Ref<'static, C>, &mut IkChainState)>,
     scratch: &mut ChainScratch<C, B, S>,
     writer: &mut PoseWriter,
     changes: &mut ProblemChanges,
@@ -121,11 +126,15 @@ pub(super) fn solve_chains_in_batches<C: Component, B: Default + Send + TaskScra
             .iter_mut()
             .filter(|(_, _, state)| keep(state))
             .zip(frames)
-            .map(|((end, ik, state), frame)| ChainItem {
-                end,
-                ik,
-                state: state.into_inner(),
-                frame,
+            .map(|((end, ik, state), frame)| {
+                let state = state.into_inner();
+                check_settings(&ik, state);
+                ChainItem {
+                    end,
+                    ik: ik.into_inner(),
+                    state,
+                    frame,
+                }
             }),
     );
     let reader = writer.hierarchy.reader();
@@ -139,6 +148,21 @@ pub(super) fn solve_chains_in_batches<C: Component, B: Default + Send + TaskScra
         changes.pending.append(&mut set_up.changes);
         rebuilt | core::mem::take(&mut set_up.rebuilt)
     })
+}
+
+/// Checks a chain's settings where its component changed (or another
+/// kind of chain last checked them), not every frame: an `AimIk`'s check
+/// normalises its axes, about a twentieth of its frame.
+#[inline]
+fn check_settings<C: ChainComponent>(ik: &Ref<C>, state: &mut IkChainState) {
+    let kind = TypeId::of::<C>();
+    if ik.is_changed()
+        || state
+            .settings_check
+            .is_none_or(|(checked_by, _)| checked_by != kind)
+    {
+        state.settings_check = Some((kind, ik.invalid_setting()));
+    }
 }
 
 /// What every solve task's scratch has: the set-up scratch.
@@ -481,7 +505,7 @@ fn apply_ccd_solution(
 /// all of them are solved in one [`solve_two_bone_many`] call (several
 /// chains per SIMD instruction), and the results applied.
 pub(crate) fn solve_two_bone_chains(
-    mut chains: Query<(Entity, &TwoBoneIk, &mut IkChainState)>,
+    mut chains: Query<(Entity, Ref<'static, TwoBoneIk>, &mut IkChainState)>,
     mut writer: PoseWriter,
     mut scratch: Local<ChainScratch<TwoBoneIk, TwoBoneBatch, TwoBoneSettings>>,
     mut overlaps: ResMut<ChainOverlaps>,
@@ -784,7 +808,7 @@ pub(super) fn begin_set_up<C: ChainComponent, S>(
     let follower = ik.follower().is_some();
     begin_chain(chain, ik.bones(), warm, follower, set_up, hierarchy, limits)?;
     take_follower(chain, hierarchy)?;
-    if let Some(what) = ik.invalid_setting() {
+    if let Some((_, Some(what))) = chain.state.settings_check {
         return Err(IkProblem::InvalidSetting(what));
     }
     if !ik.is_on() {

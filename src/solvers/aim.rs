@@ -73,6 +73,12 @@ impl AimAxis {
         let up = unit_direction(across)?;
         Some((forward, up, up.cross(forward)))
     }
+
+    /// The forward axis of [`frame`](Self::frame), unit (the same bits),
+    /// without the up axis's work: `None` when it is zero or not finite.
+    pub(crate) fn unit_forward(&self) -> Option<Vec3> {
+        unit_direction(self.forward)
+    }
 }
 
 /// [`direction`], without its square root and division where `v` is unit
