@@ -145,6 +145,14 @@ pub enum IkProblem {
     /// foot control) is one of its joints, or above or below them: it moves
     /// with the chain already.
     FollowerInChain(Entity),
+    /// The chain's end bone carries more than one of `TwoBoneIk`,
+    /// `CcdIk` and `AimIk`. They share its one
+    /// [`IkChainState`](crate::chains::IkChainState), so its `error()`
+    /// would tell of one of them only, and each solve moves what the one
+    /// before it wrote (an aim first, then a reach that turns the bone
+    /// with its parent). Each still solves, in the schedule's order; this
+    /// is reported instead of any other problem until one is removed.
+    SeveralChainsOnOneBone(Entity),
     /// A retarget's source or target has no complete humanoid skeleton.
     NotHumanoid,
     /// A retarget's source entity does not exist (despawned).
@@ -272,6 +280,10 @@ impl IkProblem {
             ),
             Self::FollowerInChain(e) => format!(
                 "the bone {} given to follow the chain's end (a chain's follower, a leg's foot_control) is one of its joints, above them or below them, so it moves with the chain already; name a bone outside the chain (Blender's IK control bone), or none; the animated pose is kept",
+                name(*e)
+            ),
+            Self::SeveralChainsOnOneBone(e) => format!(
+                "the bone {} carries more than one of TwoBoneIk, CcdIk and AimIk: they share one IkChainState, so its error() and problem() would tell of one of them only, and each moves what the one before it wrote (an AimIk runs first; a TwoBoneIk or CcdIk then turns the bone with its parent); keep one chain per bone: to turn a hand that a TwoBoneIk places, give the TwoBoneIk a target entity turned as the hand should be, with match_target_rotation (an AimIk runs before the reaching chains, so one on the hand or below it is moved by them)",
                 name(*e)
             ),
             Self::SourceMissing(e) => format!(

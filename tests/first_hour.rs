@@ -417,6 +417,78 @@ fn a_ccd_chain_too_short_says_how_far_short_it_ends() {
     assert!(warnings.is_empty(), "{warnings:?}");
 }
 
+/// A `TwoBoneIk` and an `AimIk` on one bone share its `IkChainState`: it
+/// said no problem and `error()` 4e-8 (the reach's) while the aim missed
+/// by 0.86 rad, the reach having turned the bone after it. Now it says
+/// the bone carries both, once; the fix it names (the reach takes a
+/// turned target's rotation) reaches and turns the bone, with no problem.
+#[test]
+fn two_chains_on_one_bone_say_so() {
+    let _serial = capture_warnings();
+    let mut app = headless_app();
+    let events = problem_events(&mut app);
+    let (arm, target) = arm_with_a_wrist(&mut app);
+    let wrist = arm[2];
+    let reach = target - Vec3::X * 0.05;
+    app.world_mut().entity_mut(wrist).insert((
+        TwoBoneIk {
+            target: IkTarget::Position(reach),
+            ..default()
+        },
+        AimIk {
+            target: IkTarget::Position(Vec3::new(2.0, 0.5, 0.0)),
+            ..default()
+        },
+    ));
+    let warnings = run("TwoBoneIk and AimIk on the wrist", &mut app, 4);
+    assert_eq!(
+        chain_problem(&app, wrist),
+        Some(IkProblem::SeveralChainsOnOneBone(wrist))
+    );
+    one_warning_naming(
+        &warnings,
+        &[
+            "\"wrist\"",
+            "more than one of TwoBoneIk, CcdIk and AimIk",
+            "match_target_rotation",
+        ],
+    );
+    let changes: Vec<_> = events
+        .lock()
+        .unwrap()
+        .iter()
+        .filter(|changed| changed.entity == wrist)
+        .map(|changed| changed.problem.clone())
+        .collect();
+    assert_eq!(
+        changes,
+        vec![Some(IkProblem::SeveralChainsOnOneBone(wrist))],
+        "one event as it appears"
+    );
+
+    // One chain on the bone, its target turned as the bone should be.
+    let turned = Quat::from_rotation_z(0.7);
+    let grip = app
+        .world_mut()
+        .spawn(Transform::from_translation(reach).with_rotation(turned))
+        .id();
+    let mut wrist_entity = app.world_mut().entity_mut(wrist);
+    wrist_entity.remove::<AimIk>();
+    wrist_entity.insert(TwoBoneIk {
+        target: IkTarget::Entity(grip),
+        match_target_rotation: true,
+        ..default()
+    });
+    let warnings = run("TwoBoneIk on the wrist, turned", &mut app, 3);
+    assert_eq!(chain_problem(&app, wrist), None);
+    assert!(warnings.is_empty(), "{warnings:?}");
+    let state = app.world().get::<IkChainState>(wrist).unwrap();
+    assert!(state.error() < 1e-4, "{}", state.error());
+    let landed = app.world().get::<GlobalTransform>(wrist).unwrap();
+    assert!(landed.translation().distance(reach) < 1e-4);
+    assert!(landed.rotation().angle_between(turned) < 1e-4);
+}
+
 /// A problem is triggered on the rig when it appears and when it goes, not
 /// every frame it lasts.
 #[test]

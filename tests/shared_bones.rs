@@ -355,6 +355,13 @@ fn both_kinds_on_one_entity() {
     }
     let drift = largest_angle(&settled, &local_rotations(&app, &bones));
     assert!(drift < 1e-5, "the shared pose drifted {drift} rad");
+    // One state cannot report two chains (the CcdIk's target is 0.66 m
+    // from where the end is): it says they share it.
+    let state = app.world().get::<IkChainState>(bones[2]).unwrap();
+    assert_eq!(
+        state.problem(),
+        Some(IkProblem::SeveralChainsOnOneBone(bones[2]))
+    );
     app.world_mut()
         .entity_mut(bones[2])
         .remove::<(CcdIk, TwoBoneIk)>();

@@ -3,7 +3,6 @@
 //! chains (heads, eyes, turrets: eight in the lanes of one SIMD
 //! instruction) and [`solve_aim`] as that of longer ones.
 
-use bevy::ecs::change_detection::Ref;
 use bevy::ecs::entity::{Entity, EntityHashMap};
 use bevy::ecs::lifecycle::RemovedComponents;
 use bevy::ecs::query::Changed;
@@ -13,11 +12,11 @@ use bevy::platform::time::Instant;
 use bevy::time::Time;
 
 use super::aim_ik::AimIk;
-use super::ik_chain_state::{AimMemory, IkChainState};
+use super::ik_chain_state::AimMemory;
 use super::moved::ChainOverlaps;
 use super::systems::{
-    ChainComponent, ChainItem, ChainScratch, EndJoint, SetUpScratch, TaskScratch, begin_set_up,
-    conclude, solve_chains_in_batches, write_blended,
+    ChainComponent, ChainData, ChainItem, ChainScratch, EndJoint, SetUpScratch, TaskScratch,
+    begin_set_up, conclude, solve_chains_in_batches, write_blended,
 };
 use crate::hierarchy::{HierarchyReader, MAX_DEPTH};
 use crate::pose_ledger::{BoneWrite, PoseWriter, blend_rotation, blend_weight};
@@ -39,7 +38,7 @@ use crate::timings::{IkPhase, IkTimings, record_ik_time};
 /// the hierarchy changes (not when only a target or a setting does).
 #[allow(clippy::too_many_arguments)] // a system: its queries and resources
 pub(crate) fn solve_aim_chains(
-    mut chains: Query<(Entity, Ref<'static, AimIk>, &mut IkChainState)>,
+    mut chains: Query<ChainData<AimIk>>,
     edited: Query<(Entity, &AimIk), Changed<AimIk>>,
     mut removed: RemovedComponents<AimIk>,
     mut overlaps: ResMut<ChainOverlaps>,
@@ -57,7 +56,7 @@ pub(crate) fn solve_aim_chains(
     let renumber = edited.iter().any(|(end, ik)| {
         chains
             .get(end)
-            .is_ok_and(|(_, _, state)| state.ledger.len() != ik.chain_length.max(1))
+            .is_ok_and(|(_, _, state, _)| state.ledger.len() != ik.chain_length.max(1))
     });
     if overlaps.aim_stale || renumber || removed.read().count() > 0 {
         overlaps.aim_stale = false;
@@ -92,7 +91,7 @@ pub(crate) struct AimWaves {
 /// other aim chains have joints among the ancestors of its root.
 /// `chain_of_joint` is scratch. Returns the number of waves.
 fn number_aim_waves(
-    chains: &mut Query<(Entity, Ref<'static, AimIk>, &mut IkChainState)>,
+    chains: &mut Query<ChainData<AimIk>>,
     chain_of_joint: &mut EntityHashMap<Entity>,
     hierarchy: &HierarchyReader,
 ) -> u8 {
@@ -101,7 +100,7 @@ fn number_aim_waves(
         (0..ik.chain_length.max(1)).try_fold(end, |joint, _| hierarchy.parent(joint))
     };
     chain_of_joint.clear();
-    for (end, ik, _) in chains.iter() {
+    for (end, ik, _, _) in chains.iter() {
         let mut joint = Some(end);
         for _ in 0..ik.chain_length.max(1) {
             let Some(found) = joint else { break };
@@ -110,7 +109,7 @@ fn number_aim_waves(
         }
     }
     let mut deepest = 0u8;
-    for (end, ik, mut state) in chains.iter_mut() {
+    for (end, ik, mut state, _) in chains.iter_mut() {
         let mut wave = 0u8;
         let mut last = None;
         let mut ancestor = above_root(end, &ik);

@@ -10,11 +10,13 @@ use crate::pose_ledger::PoseLedger;
 use crate::problem::{IkProblem, ProblemLog};
 use crate::solvers::JointConstraint;
 
-/// A chain's lasting state, added with [`TwoBoneIk`](super::TwoBoneIk)
-/// and [`CcdIk`](super::CcdIk): its joints (their pre-IK pose is on each
-/// joint, a [`PreIkPose`](crate::PreIkPose)), each joint's limit, and the
-/// last result, for debugging and UIs. What a frame's solve needs besides
-/// lives in the solve systems' scratch.
+/// A chain's lasting state, added with [`TwoBoneIk`](super::TwoBoneIk),
+/// [`CcdIk`](super::CcdIk) and [`AimIk`](super::AimIk): its joints (their
+/// pre-IK pose is on each joint, a [`PreIkPose`](crate::PreIkPose)), each
+/// joint's limit, and the last result, for debugging and UIs. What a
+/// frame's solve needs besides lives in the solve systems' scratch. One
+/// per entity: a bone that carries two chain components has one state for
+/// both, and says so ([`IkProblem::SeveralChainsOnOneBone`]).
 #[derive(Component, Reflect, Clone, Debug)]
 #[reflect(Component)]
 pub struct IkChainState {

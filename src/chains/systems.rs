@@ -32,13 +32,14 @@
 use bevy::ecs::change_detection::{DetectChanges, Ref};
 use bevy::ecs::component::Component;
 use bevy::ecs::entity::Entity;
-use bevy::ecs::query::Changed;
+use bevy::ecs::query::{Changed, Has};
 use bevy::ecs::system::{Local, Query, ResMut};
 use bevy::math::{Quat, Vec3};
 use bevy::platform::time::Instant;
 use core::any::TypeId;
 use core::cell::Cell;
 
+use super::aim_ik::AimIk;
 use super::ccd_ik::CcdIk;
 use super::ik_chain_state::IkChainState;
 use super::ik_joint_limit::IkJointLimit;
@@ -69,7 +70,7 @@ use bevy::transform::components::Transform;
 /// results applied.
 #[allow(clippy::too_many_arguments)] // a system: its queries and resources
 pub(crate) fn solve_ccd_chains(
-    mut chains: Query<(Entity, Ref<'static, CcdIk>, &mut IkChainState)>,
+    mut chains: Query<ChainData<CcdIk>>,
     limits: Query<Ref<'static, IkJointLimit>>,
     changed_limits: Query<(), Changed<IkJointLimit>>,
     mut writer: PoseWriter,
@@ -105,7 +106,7 @@ pub(super) fn solve_chains_in_batches<
     B: Default + Send + TaskScratch,
     S: Send,
 >(
-    chains: &mut Query<(Entity, Ref<'static, C>, &mut IkChainState)>,
+    chains: &mut Query<ChainData<C>>,
     scratch: &mut ChainScratch<C, B, S>,
     writer: &mut PoseWriter,
     changes: &mut ProblemChanges,
@@ -124,9 +125,9 @@ pub(super) fn solve_chains_in_batches<
     list.extend(
         chains
             .iter_mut()
-            .filter(|(_, _, state)| keep(state))
+            .filter(|(_, _, state, _)| keep(state))
             .zip(frames)
-            .map(|((end, ik, state), frame)| {
+            .map(|((end, ik, state, kinds), frame)| {
                 let state = state.into_inner();
                 check_settings(&ik, state);
                 ChainItem {
@@ -134,6 +135,7 @@ pub(super) fn solve_chains_in_batches<
                     ik: ik.into_inner(),
                     state,
                     frame,
+                    shares_bone: kinds.0 as u8 + kinds.1 as u8 + kinds.2 as u8 > 1,
                 }
             }),
     );
@@ -182,6 +184,17 @@ impl TaskScratch for TwoBoneBatch {
     }
 }
 
+/// What the chain systems query: a chain's end joint, its component (to
+/// tell when it changed), its state, and which chain components its end
+/// carries (more than one share the state: see
+/// [`IkProblem::SeveralChainsOnOneBone`]).
+pub(super) type ChainData<C> = (
+    Entity,
+    Ref<'static, C>,
+    &'static mut IkChainState,
+    (Has<TwoBoneIk>, Has<CcdIk>, Has<AimIk>),
+);
+
 /// A chain as the solve systems hand it around: its end joint, its
 /// component, its state and its frame's scratch.
 pub(crate) struct ChainItem<'a, C, S> {
@@ -189,6 +202,8 @@ pub(crate) struct ChainItem<'a, C, S> {
     pub(super) ik: &'a C,
     pub(super) state: &'a mut IkChainState,
     pub(super) frame: &'a mut ChainFrame<S>,
+    /// The end joint carries another kind of chain as well.
+    shares_bone: bool,
 }
 
 /// What a chain needs between the passes of one frame (`S`: the solver's
@@ -505,7 +520,7 @@ fn apply_ccd_solution(
 /// all of them are solved in one [`solve_two_bone_many`] call (several
 /// chains per SIMD instruction), and the results applied.
 pub(crate) fn solve_two_bone_chains(
-    mut chains: Query<(Entity, Ref<'static, TwoBoneIk>, &mut IkChainState)>,
+    mut chains: Query<ChainData<TwoBoneIk>>,
     mut writer: PoseWriter,
     mut scratch: Local<ChainScratch<TwoBoneIk, TwoBoneBatch, TwoBoneSettings>>,
     mut overlaps: ResMut<ChainOverlaps>,
@@ -830,7 +845,13 @@ pub(super) fn conclude<C: ChainComponent, S>(
     changes: &mut Vec<ProblemChange>,
     hierarchy: &HierarchyReader,
 ) {
-    let problem = outcome.unwrap_or_else(Some);
+    // One report for two chains would tell of one only: the sharing is
+    // the problem, whatever else is.
+    let problem = if chain.shares_bone {
+        Some(IkProblem::SeveralChainsOnOneBone(chain.end))
+    } else {
+        outcome.unwrap_or_else(Some)
+    };
     chain.state.log.record(
         problem,
         C::NAME,
