@@ -14,6 +14,7 @@ pub mod foot_planting;
 pub mod hierarchy;
 mod ik_gizmos_hidden;
 pub mod inspector;
+mod legs_moved;
 #[cfg(feature = "mannequin")]
 pub mod mannequin;
 #[cfg(feature = "egui")]

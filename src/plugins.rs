@@ -3,6 +3,7 @@ use bevy::ecs::schedule::IntoScheduleConfigs;
 
 use crate::chains::ChainsPlugin;
 use crate::ik_gizmos_hidden::IkGizmosHidden;
+use crate::legs_moved::MovedLegsPlugin;
 use crate::retarget::RetargetPlugin;
 use crate::schedule::{IkSystems, configure_ik_sets};
 use crate::set_up::SetUpPlugin;
@@ -10,7 +11,8 @@ use crate::timings::{IkTimings, reset_ik_timings};
 
 /// Adds the IK systems: the [`IkSystems`] sets, chains ([`ChainsPlugin`]),
 /// retargeting ([`RetargetPlugin`]), the one-call set-ups
-/// ([`SetUpPlugin`]) and the frame's [`IkTimings`]. Foot
+/// ([`SetUpPlugin`]), the check of planted legs that a chain moves after
+/// foot planting (`IkProblem::LegMovedByChain`) and the frame's [`IkTimings`]. Foot
 /// planting needs a ground, so it has a plugin of its own to add beside
 /// this one ([`FootPlantingPlugin`](crate::foot_planting::FootPlantingPlugin)).
 /// Needs Bevy's `TransformPlugin` (part of `DefaultPlugins`); plays along
@@ -27,7 +29,7 @@ pub struct IkPlugin;
 impl Plugin for IkPlugin {
     fn build(&self, app: &mut App) {
         configure_ik_sets(app);
-        app.add_plugins((ChainsPlugin, RetargetPlugin, SetUpPlugin))
+        app.add_plugins((ChainsPlugin, RetargetPlugin, SetUpPlugin, MovedLegsPlugin))
             .register_type::<IkGizmosHidden>()
             .register_type::<IkTimings>()
             .init_resource::<IkTimings>()

@@ -50,6 +50,17 @@ pub enum IkProblem {
     /// written is not the one this chain solved: its end is `error()`
     /// from the target (measured after every chain was written).
     MovedByChain(Entity),
+    /// A chain (the entity it is on) writes one of leg `leg`'s bones, or
+    /// an ancestor of its hip, after the feet were planted (every chain
+    /// solves after foot planting): the ankle ends its
+    /// [`LegReport::error`](crate::foot_planting::LegReport::error) from
+    /// its target (measured after every chain was written).
+    LegMovedByChain {
+        /// The leg's index in `FootPlanting::legs`.
+        leg: usize,
+        /// The entity the chain is on.
+        chain: Entity,
+    },
     /// The entity has fewer ancestors than the chain needs.
     ChainTooLong {
         /// Joints the chain asked for, the end included.
@@ -199,6 +210,10 @@ impl IkProblem {
             Self::MovedByChain(e) => format!(
                 "the chain on {} writes one of its joints, or an ancestor of its root or of its target, after it was solved, so it ends error() away from its target (measured); give the chains separate joints, make them one chain, or put the one that moves the other first (a CcdIk solves before every TwoBoneIk)",
                 name(*e)
+            ),
+            Self::LegMovedByChain { leg, chain } => format!(
+                "the chain on {} writes a bone of leg {leg}, or an ancestor of its hip, after the feet were planted (chains solve after foot planting), so its ankle ends error() from where it was planted (measured); take the chain off the leg, or turn the rig's weight down while the chain works (a kick)",
+                name(*chain)
             ),
             Self::ChainTooLong { wanted, found } => format!(
                 "the chain needs {wanted} joints (the end and its ancestors) but the hierarchy has only {found}; shorten the chain or put the component on a deeper joint"

@@ -848,3 +848,70 @@ fn an_invalid_setting_is_reported_and_mending_it_plants_again() {
     assert_eq!(problem(&walk), None);
     assert!(thigh_pose(&walk) > 1e-4, "the feet were not planted again");
 }
+
+/// A `TwoBoneIk` on a planted foot (a kick) moves the ankle after foot
+/// planting put it: the rig said no problem and the leg's error 1.5e-8
+/// with the ankle 0.41 m from its target. Now the leg's error is where the
+/// ankle is, the rig names the chain (one warning), and without the chain
+/// the rig is back to no problem; the other leg is not blamed.
+#[test]
+fn a_chain_on_a_planted_foot_is_reported_on_the_rig() {
+    use bevy_ik_rig::prelude::{IkProblem, IkTarget, TwoBoneIk};
+    use common::warnings::{capture_warnings, run};
+    let _serial = capture_warnings();
+    let spec = MannequinSpec::standard();
+    let mut app = headless_app_with(|app| {
+        app.add_plugins(FootPlantingPlugin::<HeightFieldGround>::default())
+            .insert_resource(HeightField::flat(0.0));
+    });
+    let mannequin = walking_mannequin(&mut app, &spec, Vec3::ZERO);
+    app.world_mut()
+        .entity_mut(mannequin.root)
+        .insert(spec.foot_planting());
+    let foot = mannequin.get(Bone::FootL);
+    app.world_mut().entity_mut(foot).insert(TwoBoneIk {
+        target: IkTarget::Position(Vec3::new(0.1, 0.4, 0.4)),
+        ..default()
+    });
+    let warnings = run("a kick on the left foot", &mut app, 10);
+    let state = app
+        .world()
+        .get::<FootPlantingState>(mannequin.root)
+        .unwrap();
+    assert_eq!(
+        state.problem(),
+        Some(IkProblem::LegMovedByChain {
+            leg: 0,
+            chain: foot
+        })
+    );
+    let left = state.legs()[0];
+    let ankle = global_translation(&app, foot);
+    let off = ankle.distance(left.ankle_target);
+    assert!(off > 0.1, "{off}");
+    assert!(
+        (left.error - off).abs() < 1e-5,
+        "{} against {off}",
+        left.error
+    );
+    let right = state.legs()[1];
+    let right_off =
+        global_translation(&app, mannequin.get(Bone::FootR)).distance(right.ankle_target);
+    assert!(
+        right.error < 1e-4 && right_off < 1e-4,
+        "{} {right_off}",
+        right.error
+    );
+    assert_eq!(warnings.len(), 1, "{warnings:?}");
+    assert!(warnings[0].contains("leg 0"), "{}", warnings[0]);
+
+    app.world_mut().entity_mut(foot).remove::<TwoBoneIk>();
+    let warnings = run("no kick", &mut app, 3);
+    let state = app
+        .world()
+        .get::<FootPlantingState>(mannequin.root)
+        .unwrap();
+    assert_eq!(state.problem(), None);
+    assert!(state.legs()[0].error < 1e-4, "{}", state.legs()[0].error);
+    assert!(warnings.is_empty(), "{warnings:?}");
+}

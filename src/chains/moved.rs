@@ -134,17 +134,21 @@ pub(crate) fn measure_moved_chains(
             (None, None, Some(ik)) if ik.enabled => (ik.target, ik.weight, "AimIk", Some(ik)),
             _ => continue,
         };
-        // A chain that wrote nothing has said why.
-        let wrote = matches!(
-            state.problem(),
-            None | Some(
-                IkProblem::ScaledJoint(_)
-                    | IkProblem::ZeroLengthBone
-                    | IkProblem::TargetAtRoot
-                    | IkProblem::TargetOutOfReach { .. }
-                    | IkProblem::InvalidJointLimit { .. }
-            )
-        );
+        // A chain that wrote nothing has said why. Chains sharing their
+        // end's state are measured (the first kind's target) but keep
+        // saying they share it.
+        let shared = matches!(state.problem(), Some(IkProblem::SeveralChainsOnOneBone(_)));
+        let wrote = shared
+            || matches!(
+                state.problem(),
+                None | Some(
+                    IkProblem::ScaledJoint(_)
+                        | IkProblem::ZeroLengthBone
+                        | IkProblem::TargetAtRoot
+                        | IkProblem::TargetOutOfReach { .. }
+                        | IkProblem::InvalidJointLimit { .. }
+                )
+            );
         if !wrote || weight <= 0.0 {
             continue;
         }
@@ -158,7 +162,7 @@ pub(crate) fn measure_moved_chains(
         let solved = state.error();
         let iterations = state.iterations();
         state.set_result(distance, iterations);
-        if distance > solved + 1e-4 * reach {
+        if distance > solved + 1e-4 * reach && !shared {
             state.log.record(
                 Some(IkProblem::MovedByChain(other)),
                 name,

@@ -1,0 +1,191 @@
+//! Foot-planting legs that a chain moves after they were planted.
+//!
+//! Foot planting runs before the chains ([`IkSystems`]), so a
+//! `TwoBoneIk`, `CcdIk` or `AimIk` that writes one of a leg's bones (a
+//! kick on the ankle, a chain reaching down into the leg), or an ancestor
+//! of its hip, moves the ankle after it was planted: the rig's report
+//! would say where foot planting put it, not where it is. The legs some
+//! chain writes are found when the chains, the rigs or the hierarchy
+//! change (not every frame); after every chain has been written, those
+//! legs' ankles are measured again from the `Transform`s, so
+//! [`LegReport::error`](crate::foot_planting::LegReport::error) says
+//! where the ankle really is and the rig's problem says which chain moved
+//! it. This room sits above both features: it reads the chains' joints
+//! and the rigs' bones.
+
+use bevy::app::{App, Plugin, PostUpdate};
+use bevy::ecs::entity::{Entity, EntityHashMap};
+use bevy::ecs::lifecycle::RemovedComponents;
+use bevy::ecs::query::{Changed, Or, With};
+use bevy::ecs::schedule::IntoScheduleConfigs;
+use bevy::ecs::system::{Local, Query, ResMut};
+use bevy::transform::TransformSystems;
+
+use crate::chains::{AimIk, CcdIk, IkChainState, TwoBoneIk};
+use crate::foot_planting::{FootPlanting, FootPlantingState};
+use crate::hierarchy::{HierarchyReader, IkHierarchy, MAX_DEPTH};
+use crate::problem::{IkProblem, ProblemChanges, announce_problem_changes};
+use crate::schedule::IkSystems;
+
+/// Adds [`measure_moved_legs`], after the chains and before the frame's
+/// problem changes are announced.
+pub(crate) struct MovedLegsPlugin;
+
+impl Plugin for MovedLegsPlugin {
+    fn build(&self, app: &mut App) {
+        app.add_systems(
+            PostUpdate,
+            measure_moved_legs
+                .after(IkSystems::Solve)
+                .before(announce_problem_changes)
+                .before(TransformSystems::Propagate),
+        );
+    }
+}
+
+/// The legs a chain writes, as last found.
+#[derive(Default)]
+pub(crate) struct MovedLegs {
+    /// The hierarchy's epoch they were found at (`None`: find them).
+    epoch: Option<u64>,
+    /// Each leg a chain moves: the rig's root, the leg's index, the chain
+    /// (the entity it is on).
+    legs: Vec<(Entity, usize, Entity)>,
+    /// Scratch: the bones the chains write, and a chain that writes each.
+    writers: EntityHashMap<Entity>,
+}
+
+type ChainEdited = Or<(Changed<TwoBoneIk>, Changed<CcdIk>, Changed<AimIk>)>;
+type ChainKind = Or<(With<TwoBoneIk>, With<CcdIk>, With<AimIk>)>;
+
+/// Finds the legs some chain writes when anything they depend on changed,
+/// then measures those legs' ankles against their targets from the
+/// written `Transform`s.
+#[allow(clippy::too_many_arguments)] // a system: its queries and resources
+pub(crate) fn measure_moved_legs(
+    mut rigs: Query<(Entity, &FootPlanting, &mut FootPlantingState)>,
+    rigs_edited: Query<(), Changed<FootPlanting>>,
+    chains: Query<(Entity, &IkChainState), ChainKind>,
+    chains_edited: Query<(), ChainEdited>,
+    mut removed: (
+        RemovedComponents<TwoBoneIk>,
+        RemovedComponents<CcdIk>,
+        RemovedComponents<AimIk>,
+        RemovedComponents<FootPlanting>,
+    ),
+    hierarchy: IkHierarchy,
+    mut found: Local<MovedLegs>,
+    mut changes: ResMut<ProblemChanges>,
+) {
+    let reader = hierarchy.reader();
+    let removed = removed.0.read().count()
+        + removed.1.read().count()
+        + removed.2.read().count()
+        + removed.3.read().count()
+        > 0;
+    // (A rig's bones are found in the frame its component is added or
+    // edited, or once the hierarchy under it changes: all seen here.)
+    if found.epoch.is_none()
+        || !reader.unchanged_since(found.epoch)
+        || removed
+        || !rigs_edited.is_empty()
+        || !chains_edited.is_empty()
+    {
+        find_moved_legs(&mut found, &rigs, &chains, &reader);
+    }
+    // The rig last reported here (a rig's legs are listed together): its
+    // other legs are measured too, its problem names the first.
+    let mut reported = None;
+    for &(root, leg, chain) in &found.legs {
+        let Ok((_, rig, mut state)) = rigs.get_mut(root) else {
+            continue;
+        };
+        let ours = reported == Some(root);
+        // A rig that is off, or that has said what went wrong, is not
+        // measured.
+        if !rig.enabled || rig.weight <= 0.0 || (state.problem().is_some() && !ours) {
+            continue;
+        }
+        let Some(moved) = measure_leg(&state, leg, &reader) else {
+            continue;
+        };
+        let report = &mut state.legs[leg];
+        if moved.distance > report.error + 1e-4 * moved.reach {
+            report.error = moved.distance;
+            if ours {
+                continue;
+            }
+            reported = Some(root);
+            state.log.record(
+                Some(IkProblem::LegMovedByChain { leg, chain }),
+                "FootPlanting",
+                root,
+                &|entity| reader.label(entity),
+                None,
+                &mut changes.pending,
+            );
+        }
+    }
+}
+
+/// Lists every leg one of whose bones, or an ancestor of whose hip, a
+/// chain writes.
+fn find_moved_legs(
+    found: &mut MovedLegs,
+    rigs: &Query<(Entity, &FootPlanting, &mut FootPlantingState)>,
+    chains: &Query<(Entity, &IkChainState), ChainKind>,
+    reader: &HierarchyReader,
+) {
+    found.epoch = reader.epoch().or(Some(0));
+    found.legs.clear();
+    found.writers.clear();
+    for (chain, state) in chains {
+        for joint in state.joints() {
+            found.writers.entry(joint).or_insert(chain);
+        }
+    }
+    if found.writers.is_empty() {
+        return;
+    }
+    for (root, _, state) in rigs {
+        let bones: Vec<Entity> = state.bones().collect();
+        // The pelvis, then hip, knee and ankle per leg: from the ankle up.
+        for (leg, ankle) in bones.iter().skip(3).step_by(3).enumerate() {
+            let mut current = Some(*ankle);
+            for _ in 0..MAX_DEPTH {
+                let Some(bone) = current else { break };
+                if let Some(&chain) = found.writers.get(&bone) {
+                    found.legs.push((root, leg, chain));
+                    break;
+                }
+                current = reader.parent(bone);
+            }
+        }
+    }
+}
+
+/// Where a leg's ankle is now, measured.
+struct MovedAnkle {
+    /// From the ankle to its target.
+    distance: f32,
+    /// The leg's bones added up (for the tolerance).
+    reach: f32,
+}
+
+/// Leg `leg`'s ankle, hip-to-knee and knee-to-ankle, from the
+/// `Transform`s as written.
+fn measure_leg(
+    state: &FootPlantingState,
+    leg: usize,
+    reader: &HierarchyReader,
+) -> Option<MovedAnkle> {
+    let mut bones = state.bones().skip(1 + 3 * leg);
+    let [hip, knee, ankle] = [bones.next()?, bones.next()?, bones.next()?]
+        .map(|bone| reader.world_pose(bone).map(|pose| pose.translation()));
+    let (hip, knee, ankle) = (hip?, knee?, ankle?);
+    let target = state.legs.get(leg)?.ankle_target;
+    Some(MovedAnkle {
+        distance: ankle.distance(target),
+        reach: hip.distance(knee) + knee.distance(ankle),
+    })
+}
