@@ -21,7 +21,7 @@ use bevy::ecs::schedule::IntoScheduleConfigs;
 use bevy::ecs::system::{Local, Query, ResMut};
 use bevy::transform::TransformSystems;
 
-use crate::chains::{AimIk, CcdIk, IkChainState, TwoBoneIk};
+use crate::chains::{AimIk, CcdIk, ChainOverlaps, IkChainState, TwoBoneIk};
 use crate::foot_planting::{FootPlanting, FootPlantingState};
 use crate::hierarchy::{HierarchyReader, IkHierarchy, MAX_DEPTH};
 use crate::problem::{IkProblem, ProblemChanges, announce_problem_changes};
@@ -55,7 +55,6 @@ pub(crate) struct MovedLegs {
     writers: EntityHashMap<Entity>,
 }
 
-type ChainEdited = Or<(Changed<TwoBoneIk>, Changed<CcdIk>, Changed<AimIk>)>;
 type ChainKind = Or<(With<TwoBoneIk>, With<CcdIk>, With<AimIk>)>;
 
 /// Finds the legs some chain writes when anything they depend on changed,
@@ -66,30 +65,23 @@ pub(crate) fn measure_moved_legs(
     mut rigs: Query<(Entity, &FootPlanting, &mut FootPlantingState)>,
     rigs_edited: Query<(), Changed<FootPlanting>>,
     chains: Query<(Entity, &IkChainState), ChainKind>,
-    chains_edited: Query<(), ChainEdited>,
-    mut removed: (
-        RemovedComponents<TwoBoneIk>,
-        RemovedComponents<CcdIk>,
-        RemovedComponents<AimIk>,
-        RemovedComponents<FootPlanting>,
-    ),
+    mut overlaps: ResMut<ChainOverlaps>,
+    mut removed_rigs: RemovedComponents<FootPlanting>,
     hierarchy: IkHierarchy,
     mut found: Local<MovedLegs>,
     mut changes: ResMut<ProblemChanges>,
 ) {
     let reader = hierarchy.reader();
-    let removed = removed.0.read().count()
-        + removed.1.read().count()
-        + removed.2.read().count()
-        + removed.3.read().count()
-        > 0;
-    // (A rig's bones are found in the frame its component is added or
-    // edited, or once the hierarchy under it changes: all seen here.)
-    if found.epoch.is_none()
+    // The chains' joints changed (the chains' own pass says when: a chain
+    // added, removed or lengthened, the hierarchy changed), or the rigs
+    // did: a rig's bones are found in the frame its component is added or
+    // edited, or once the hierarchy under it changes.
+    let rigs_removed = removed_rigs.read().count() > 0;
+    if core::mem::take(&mut overlaps.legs_stale)
+        || found.epoch.is_none()
         || !reader.unchanged_since(found.epoch)
-        || removed
+        || rigs_removed
         || !rigs_edited.is_empty()
-        || !chains_edited.is_empty()
     {
         find_moved_legs(&mut found, &rigs, &chains, &reader);
     }
@@ -136,7 +128,7 @@ fn find_moved_legs(
     chains: &Query<(Entity, &IkChainState), ChainKind>,
     reader: &HierarchyReader,
 ) {
-    found.epoch = reader.epoch().or(Some(0));
+    found.epoch = reader.epoch();
     found.legs.clear();
     found.writers.clear();
     for (chain, state) in chains {
@@ -148,10 +140,9 @@ fn find_moved_legs(
         return;
     }
     for (root, _, state) in rigs {
-        let bones: Vec<Entity> = state.bones().collect();
         // The pelvis, then hip, knee and ankle per leg: from the ankle up.
-        for (leg, ankle) in bones.iter().skip(3).step_by(3).enumerate() {
-            let mut current = Some(*ankle);
+        for (leg, ankle) in state.bones().skip(3).step_by(3).enumerate() {
+            let mut current = Some(ankle);
             for _ in 0..MAX_DEPTH {
                 let Some(bone) = current else { break };
                 if let Some(&chain) = found.writers.get(&bone) {

@@ -869,6 +869,11 @@ fn a_chain_on_a_planted_foot_is_reported_on_the_rig() {
         .entity_mut(mannequin.root)
         .insert(spec.foot_planting());
     let foot = mannequin.get(Bone::FootL);
+    let warnings = run("walking, planted", &mut app, 5);
+    let state = app.world().get::<FootPlantingState>(mannequin.root).unwrap();
+    assert_eq!(state.problem(), None);
+    assert!(warnings.is_empty(), "{warnings:?}");
+    // The kick comes later, onto a rig already planting.
     app.world_mut().entity_mut(foot).insert(TwoBoneIk {
         target: IkTarget::Position(Vec3::new(0.1, 0.4, 0.4)),
         ..default()

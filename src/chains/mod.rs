@@ -13,6 +13,7 @@ mod ik_chain_state;
 mod ik_joint_limit;
 mod ik_target;
 mod moved;
+pub(crate) use moved::ChainOverlaps;
 mod plugin;
 pub(crate) mod systems;
 mod two_bone_ik;

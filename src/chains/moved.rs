@@ -45,6 +45,10 @@ pub(crate) struct ChainOverlaps {
     /// The hierarchy changed since the aim chains' waves were numbered
     /// (`IkChainState::aim_wave`); cleared by the aim system.
     pub aim_stale: bool,
+    /// The chains were looked at again (their joints, or the hierarchy,
+    /// changed) since the legs they move were: cleared by the legs' check
+    /// (`legs_moved`).
+    pub legs_stale: bool,
 }
 
 /// A re-parenting (`ChildOf` inserted or removed) may put one chain under
@@ -121,6 +125,7 @@ pub(crate) fn measure_moved_chains(
     let reader = hierarchy.reader();
     if overlaps.stale || removed || target_changed {
         overlaps.stale = false;
+        overlaps.legs_stale = true;
         find_moved_chains(&mut overlaps, &chains, &mut writers, &reader);
     }
     for &(chain, other) in &overlaps.moved {
