@@ -367,7 +367,9 @@ pub struct LegReport {
     /// [`FootPlanting::raise_pelvis`] follows), or farther down when its
     /// leg could not reach.
     pub pelvis_need: f32,
-    /// Distance from the solved ankle to its target.
+    /// Distance from the ankle as written to its target; measured again
+    /// after the chains where one of them writes the leg
+    /// ([`IkProblem::LegMovedByChain`](crate::IkProblem::LegMovedByChain)).
     pub error: f32,
     /// The bone that follows the ankle ([`FootPlantingLeg::foot_control`]),
     /// if the leg has one.
