@@ -93,17 +93,31 @@ pub(crate) fn measure_moved_legs(
             continue;
         };
         let ours = reported == Some(root);
-        // A rig that is off, or that has said what went wrong, is not
-        // measured.
-        if !rig.enabled || rig.weight <= 0.0 || (state.problem().is_some() && !ours) {
+        // A rig that is off, or that wrote nothing (it said why), is not
+        // measured; one that wrote is, whatever it warned of.
+        let wrote = matches!(
+            state.problem(),
+            None | Some(
+                IkProblem::ScaledJoint(_)
+                    | IkProblem::PelvisNotAboveHip { .. }
+                    | IkProblem::NoGroundHit
+                    | IkProblem::NonFiniteGround
+                    | IkProblem::NoGroundEntity
+                    | IkProblem::LegMovedByChain { .. }
+            )
+        );
+        if !rig.enabled || rig.weight <= 0.0 || !wrote {
             continue;
         }
         let Some(moved) = measure_leg(&state, leg, &reader) else {
             continue;
         };
+        // The leg's error is where its ankle is, however little the
+        // chain moved it; the rig names the chain where it moved it more
+        // than rounding.
         let report = &mut state.legs[leg];
-        if moved.distance > report.error + 1e-4 * moved.reach {
-            report.error = moved.distance;
+        let planted = core::mem::replace(&mut report.error, moved.distance);
+        if moved.distance > planted + 1e-4 * moved.reach {
             if ours {
                 continue;
             }

@@ -870,7 +870,10 @@ fn a_chain_on_a_planted_foot_is_reported_on_the_rig() {
         .insert(spec.foot_planting());
     let foot = mannequin.get(Bone::FootL);
     let warnings = run("walking, planted", &mut app, 5);
-    let state = app.world().get::<FootPlantingState>(mannequin.root).unwrap();
+    let state = app
+        .world()
+        .get::<FootPlantingState>(mannequin.root)
+        .unwrap();
     assert_eq!(state.problem(), None);
     assert!(warnings.is_empty(), "{warnings:?}");
     // The kick comes later, onto a rig already planting.

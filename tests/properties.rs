@@ -282,7 +282,7 @@ mod planted_rigs {
     use bevy_ik_rig::foot_planting::{
         FootLocking, FootPlantingPlugin, HeightField, HeightFieldGround,
     };
-    use bevy_ik_rig::mannequin::MannequinSpec;
+    use bevy_ik_rig::mannequin::{Bone, MannequinSpec};
     use bevy_ik_rig::prelude::*;
     use proptest::prelude::*;
 
@@ -303,7 +303,9 @@ mod planted_rigs {
 
     /// One random scene, 60 frames, checked: every `Transform` finite;
     /// every leg's reported error is where its ankle really is; no problem
-    /// but the scale's own, named, where the armature is not uniform.
+    /// but the scale's own, named, where the armature is not uniform, and
+    /// in a third of the scenes, which put a chain on a foot (a kick),
+    /// the kick's.
     fn check_rig(seed: u64) {
         let mut rng = Rng::new(seed);
         let armature_scale = match rng.next_u64() % 4 {
@@ -337,6 +339,41 @@ mod planted_rigs {
             rig.locking = FootLocking::on(spec.leg_length());
         }
         app.world_mut().entity_mut(mannequin.root).insert(rig);
+        // Sometimes a chain on a leg as well (a kick), which moves it after
+        // it was planted: its own random numbers, so every seed's scene is
+        // otherwise as before.
+        let mut kick_rng = Rng::new(seed ^ 0x6b69_636b);
+        let kicked = kick_rng.next_u64().is_multiple_of(3);
+        if kicked {
+            let foot = if kick_rng.next_u64().is_multiple_of(2) {
+                Bone::FootL
+            } else {
+                Bone::FootR
+            };
+            let target = at
+                + Vec3::new(
+                    kick_rng.range(-0.3, 0.3),
+                    kick_rng.range(0.1, 0.6),
+                    kick_rng.range(0.1, 0.5),
+                );
+            let weight = kick_rng.range(0.2, 1.0);
+            let target = IkTarget::Position(target);
+            let mut entity = app.world_mut().entity_mut(mannequin.get(foot));
+            if kick_rng.next_u64().is_multiple_of(2) {
+                entity.insert(TwoBoneIk {
+                    target,
+                    weight,
+                    ..default()
+                });
+            } else {
+                entity.insert(CcdIk {
+                    target,
+                    chain_length: 2,
+                    weight,
+                    ..default()
+                });
+            }
+        }
         let (mut worst_report, mut on_ground) = (0.0f32, 0);
         for frame in 0..60 {
             // The character turns and walks a little, as a game moves it.
@@ -349,7 +386,8 @@ mod planted_rigs {
             let state = next_rig_frame(&mut app, mannequin.root);
             let problem = state.problem();
             assert!(
-                matches!(problem, None | Some(IkProblem::ScaledJoint(_))),
+                matches!(problem, None | Some(IkProblem::ScaledJoint(_)))
+                    || (kicked && matches!(problem, Some(IkProblem::LegMovedByChain { .. }))),
                 "seed {seed}, frame {frame}: {problem:?}"
             );
             let ankles: Vec<Entity> = state.bones().skip(3).step_by(3).collect();
