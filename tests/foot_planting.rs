@@ -869,11 +869,10 @@ fn a_chain_on_a_planted_foot_is_reported_on_the_rig() {
         .entity_mut(mannequin.root)
         .insert(spec.foot_planting());
     let foot = mannequin.get(Bone::FootL);
+    let root = mannequin.root;
+    let rig_state = |app: &App| app.world().get::<FootPlantingState>(root).unwrap().clone();
     let warnings = run("walking, planted", &mut app, 5);
-    let state = app
-        .world()
-        .get::<FootPlantingState>(mannequin.root)
-        .unwrap();
+    let state = rig_state(&app);
     assert_eq!(state.problem(), None);
     assert!(warnings.is_empty(), "{warnings:?}");
     // The kick comes later, onto a rig already planting.
@@ -882,10 +881,7 @@ fn a_chain_on_a_planted_foot_is_reported_on_the_rig() {
         ..default()
     });
     let warnings = run("a kick on the left foot", &mut app, 10);
-    let state = app
-        .world()
-        .get::<FootPlantingState>(mannequin.root)
-        .unwrap();
+    let state = rig_state(&app);
     assert_eq!(
         state.problem(),
         Some(IkProblem::LegMovedByChain {
@@ -915,10 +911,7 @@ fn a_chain_on_a_planted_foot_is_reported_on_the_rig() {
 
     app.world_mut().entity_mut(foot).remove::<TwoBoneIk>();
     let warnings = run("no kick", &mut app, 3);
-    let state = app
-        .world()
-        .get::<FootPlantingState>(mannequin.root)
-        .unwrap();
+    let state = rig_state(&app);
     assert_eq!(state.problem(), None);
     assert!(state.legs()[0].error < 1e-4, "{}", state.legs()[0].error);
     assert!(warnings.is_empty(), "{warnings:?}");
