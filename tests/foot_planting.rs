@@ -856,7 +856,7 @@ fn an_invalid_setting_is_reported_and_mending_it_plants_again() {
 /// the rig is back to no problem; the other leg is not blamed.
 #[test]
 fn a_chain_on_a_planted_foot_is_reported_on_the_rig() {
-    use bevy_ik_rig::prelude::{IkProblem, IkTarget, TwoBoneIk};
+    use bevy_ik_rig::prelude::{IkProblem, IkProblemChanged, IkTarget, TwoBoneIk};
     use common::warnings::{capture_warnings, run};
     let _serial = capture_warnings();
     let spec = MannequinSpec::standard();
@@ -870,6 +870,14 @@ fn a_chain_on_a_planted_foot_is_reported_on_the_rig() {
         .insert(spec.foot_planting());
     let foot = mannequin.get(Bone::FootL);
     let root = mannequin.root;
+    // The rig's problem changes, as an observer sees them.
+    let seen = std::sync::Arc::new(std::sync::Mutex::new(Vec::new()));
+    let sink = seen.clone();
+    app.add_observer(move |changed: On<IkProblemChanged>| {
+        if changed.event().entity == root {
+            sink.lock().unwrap().push(changed.event().problem.clone());
+        }
+    });
     let rig_state = |app: &App| app.world().get::<FootPlantingState>(root).unwrap().clone();
     let warnings = run("walking, planted", &mut app, 5);
     let state = rig_state(&app);
@@ -913,6 +921,17 @@ fn a_chain_on_a_planted_foot_is_reported_on_the_rig() {
     let warnings = run("no kick", &mut app, 3);
     let state = rig_state(&app);
     assert_eq!(state.problem(), None);
+    assert_eq!(
+        *seen.lock().unwrap(),
+        vec![
+            Some(IkProblem::LegMovedByChain {
+                leg: 0,
+                chain: foot
+            }),
+            None
+        ],
+        "one event as the kick starts, one as it ends"
+    );
     assert!(state.legs()[0].error < 1e-4, "{}", state.legs()[0].error);
     assert!(warnings.is_empty(), "{warnings:?}");
 }
