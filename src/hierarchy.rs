@@ -495,6 +495,30 @@ impl HierarchyReader<'_, '_> {
             .map(|(pose, _)| pose)
     }
 
+    /// Where the last entity of `path` is, and the path's bone lengths
+    /// added up, from the `Transform`s as they are now: one walk up from
+    /// the first entity's parent, then each entity's local transform in
+    /// turn (each must be the child of the one before). `None` for an
+    /// empty path, a walk up that fails or an entity without `Transform`.
+    pub(crate) fn end_and_reach(
+        &self,
+        path: impl IntoIterator<Item = Entity>,
+    ) -> Option<(Vec3, f32)> {
+        let mut path = path.into_iter().peekable();
+        let mut pose = self.parent_world_pose(*path.peek()?)?;
+        let mut previous: Option<Vec3> = None;
+        let mut reach = 0.0;
+        for entity in path {
+            pose = pose.child(self.transforms.get(entity).ok()?);
+            let position = pose.translation();
+            if let Some(previous) = previous {
+                reach += position.distance(previous);
+            }
+            previous = Some(position);
+        }
+        Some((previous?, reach))
+    }
+
     /// [`parent_world_pose`](Self::parent_world_pose), and whether every
     /// scale above `entity` is uniform (see [`uniform_scale`]).
     pub(crate) fn parent_world_pose_and_scale(&self, entity: Entity) -> Option<(WorldPose, bool)> {

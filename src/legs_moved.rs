@@ -177,20 +177,26 @@ struct MovedAnkle {
     reach: f32,
 }
 
-/// Leg `leg`'s ankle, hip-to-knee and knee-to-ankle, from the
-/// `Transform`s as written.
+/// Leg `leg`'s ankle and bone lengths, from the `Transform`s as written:
+/// one walk up from the hip's parent, then down the leg (hip, knee, the
+/// hock if the leg has one, ankle: a parent path, checked by foot
+/// planting before it wrote).
 fn measure_leg(
     state: &FootPlantingState,
     leg: usize,
     reader: &HierarchyReader,
 ) -> Option<MovedAnkle> {
     let mut bones = state.bones().skip(1 + 3 * leg);
-    let [hip, knee, ankle] = [bones.next()?, bones.next()?, bones.next()?]
-        .map(|bone| reader.world_pose(bone).map(|pose| pose.translation()));
-    let (hip, knee, ankle) = (hip?, knee?, ankle?);
+    let [hip, knee, ankle] = [bones.next()?, bones.next()?, bones.next()?];
+    let hock = state.hock_of_leg.get(leg).copied().flatten();
+    let hock = hock.and_then(|slot| state.hocks.entries().get(slot).map(|entry| entry.entity));
+    let path = [Some(hip), Some(knee), hock, Some(ankle)]
+        .into_iter()
+        .flatten();
+    let (ankle, reach) = reader.end_and_reach(path)?;
     let target = state.legs.get(leg)?.ankle_target;
     Some(MovedAnkle {
         distance: ankle.distance(target),
-        reach: hip.distance(knee) + knee.distance(ankle),
+        reach,
     })
 }

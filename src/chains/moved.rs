@@ -290,18 +290,7 @@ fn measure_end(
     reader: &HierarchyReader,
 ) -> Option<(f32, f32)> {
     let target = target_position(target, reader)?;
-    let root = state.ledger.entities().next()?;
-    let mut pose = reader.parent_world_pose(root)?;
-    let mut previous: Option<Vec3> = None;
-    let mut reach = 0.0;
-    for joint in state.ledger.entities() {
-        pose = pose.child(reader.transforms.get(joint).ok()?);
-        let position = pose.translation();
-        if let Some(previous) = previous {
-            reach += position.distance(previous);
-        }
-        previous = Some(position);
-    }
-    let distance = previous?.distance(target);
+    let (end, reach) = reader.end_and_reach(state.ledger.entities())?;
+    let distance = end.distance(target);
     distance.is_finite().then_some((distance, reach))
 }
