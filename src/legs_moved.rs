@@ -1,17 +1,21 @@
-//! Foot-planting legs that a chain moves after they were planted.
+//! Foot-planting legs that a chain, or another rig, moves after they
+//! were planted.
 //!
 //! Foot planting runs before the chains ([`IkSystems`]), so a
 //! `TwoBoneIk`, `CcdIk` or `AimIk` that writes one of a leg's bones (a
 //! kick on the ankle, a chain reaching down into the leg), or an ancestor
 //! of its hip, moves the ankle after it was planted: the rig's report
-//! would say where foot planting put it, not where it is. The legs some
-//! chain writes are found when the chains, the rigs or the hierarchy
-//! change (not every frame); after every chain has been written, those
-//! legs' ankles are measured again from the `Transform`s, so
-//! [`LegReport::error`](crate::foot_planting::LegReport::error) says
-//! where the ankle really is and the rig's problem says which chain moved
-//! it. This room sits above both features: it reads the chains' joints
-//! and the rigs' bones.
+//! would say where foot planting put it, not where it is. Two rigs that
+//! write the same bones (two `FootPlanting`s naming one character's legs,
+//! or a rider's legs under a horse's lowered pelvis) plant from the same
+//! pose, and the one written last moves the other's ankles. The legs some
+//! chain or other rig writes are found when the chains, the rigs or the
+//! hierarchy change (not every frame); after every chain has been
+//! written, those legs' ankles are measured again from the `Transform`s,
+//! so [`LegReport::error`](crate::foot_planting::LegReport::error) says
+//! where the ankle really is and the rig's problem says what moved it.
+//! This room sits above both features: it reads the chains' joints and
+//! the rigs' bones.
 
 use bevy::app::{App, Plugin, PostUpdate};
 use bevy::ecs::entity::{Entity, EntityHashMap};
@@ -43,21 +47,72 @@ impl Plugin for MovedLegsPlugin {
     }
 }
 
-/// The legs a chain writes, as last found.
+/// The legs a chain or another rig writes, as last found.
 #[derive(Default)]
 pub(crate) struct MovedLegs {
     /// The hierarchy's epoch they were found at (`None`: find them).
     epoch: Option<u64>,
-    /// Each leg a chain moves: the rig's root, the leg's index, the chain
-    /// (the entity it is on).
-    legs: Vec<(Entity, usize, Entity)>,
-    /// Scratch: the bones the chains write, and a chain that writes each.
-    writers: EntityHashMap<Entity>,
+    /// Each leg something else moves: the rig's root, the leg's index,
+    /// what writes it.
+    legs: Vec<(Entity, usize, Writer)>,
+    /// Scratch: the bones the chains and the rigs write, and who writes
+    /// each.
+    writers: EntityHashMap<BoneWriters>,
+}
+
+/// What writes a bone of a planted leg, or an ancestor of its hip.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+enum Writer {
+    /// A chain (the entity it is on).
+    Chain(Entity),
+    /// A foot-planting rig (its root).
+    Rig(Entity),
+}
+
+/// Who writes one bone: a chain, and the first two rigs (a rig is not
+/// moved by its own writes, so one other is all a rig needs to be told).
+#[derive(Clone, Copy, Debug, Default)]
+struct BoneWriters {
+    chain: Option<Entity>,
+    rigs: [Option<Entity>; 2],
+}
+
+impl BoneWriters {
+    fn add_rig(&mut self, rig: Entity) {
+        match self.rigs {
+            [None, _] => self.rigs[0] = Some(rig),
+            [Some(first), None] if first != rig => self.rigs[1] = Some(rig),
+            _ => {}
+        }
+    }
+
+    /// What moves `rig`'s leg through this bone: a chain (chains solve
+    /// after every rig), else another rig.
+    fn moving(&self, rig: Entity) -> Option<Writer> {
+        self.chain.map(Writer::Chain).or_else(|| {
+            self.rigs
+                .into_iter()
+                .flatten()
+                .find(|&other| other != rig)
+                .map(Writer::Rig)
+        })
+    }
+}
+
+impl Writer {
+    /// The rig's problem when this moved its leg `leg`.
+    fn problem(self, leg: usize) -> IkProblem {
+        match self {
+            Self::Chain(chain) => IkProblem::LegMovedByChain { leg, chain },
+            Self::Rig(rig) => IkProblem::LegMovedByRig { leg, rig },
+        }
+    }
 }
 
 type ChainKind = Or<(With<TwoBoneIk>, With<CcdIk>, With<AimIk>)>;
 
-/// Finds the legs some chain writes when anything they depend on changed,
+/// Finds the legs some chain or other rig writes when anything they
+/// depend on changed,
 /// then measures those legs' ankles against their targets from the
 /// written `Transform`s.
 #[allow(clippy::too_many_arguments)] // a system: its queries and resources
@@ -88,7 +143,7 @@ pub(crate) fn measure_moved_legs(
     // The rig last reported here (a rig's legs are listed together): its
     // other legs are measured too, its problem names the first.
     let mut reported = None;
-    for &(root, leg, chain) in &found.legs {
+    for &(root, leg, writer) in &found.legs {
         let Ok((_, rig, mut state)) = rigs.get_mut(root) else {
             continue;
         };
@@ -104,6 +159,7 @@ pub(crate) fn measure_moved_legs(
                     | IkProblem::NonFiniteGround
                     | IkProblem::NoGroundEntity
                     | IkProblem::LegMovedByChain { .. }
+                    | IkProblem::LegMovedByRig { .. }
             )
         );
         if !rig.enabled || rig.weight <= 0.0 || !wrote {
@@ -113,8 +169,8 @@ pub(crate) fn measure_moved_legs(
             continue;
         };
         // The leg's error is where its ankle is, however little the
-        // chain moved it; the rig names the chain where it moved it more
-        // than rounding.
+        // writer moved it; the rig names the writer where it moved it
+        // more than rounding.
         let report = &mut state.legs[leg];
         let planted = core::mem::replace(&mut report.error, moved.distance);
         if moved.distance > planted + 1e-4 * moved.reach {
@@ -123,7 +179,7 @@ pub(crate) fn measure_moved_legs(
             }
             reported = Some(root);
             state.log.record(
-                Some(IkProblem::LegMovedByChain { leg, chain }),
+                Some(writer.problem(leg)),
                 "FootPlanting",
                 root,
                 &|entity| reader.label(entity),
@@ -135,7 +191,7 @@ pub(crate) fn measure_moved_legs(
 }
 
 /// Lists every leg one of whose bones, or an ancestor of whose hip, a
-/// chain writes.
+/// chain or another rig writes.
 fn find_moved_legs(
     found: &mut MovedLegs,
     rigs: &Query<(Entity, &FootPlanting, &mut FootPlantingState)>,
@@ -147,11 +203,15 @@ fn find_moved_legs(
     found.writers.clear();
     for (chain, state) in chains {
         for joint in state.joints() {
-            found.writers.entry(joint).or_insert(chain);
+            let writers = found.writers.entry(joint).or_default();
+            writers.chain = writers.chain.or(Some(chain));
         }
     }
-    if found.writers.is_empty() {
-        return;
+    for (root, _, state) in rigs {
+        let hocks = state.hocks.entries().iter().map(|entry| entry.entity);
+        for bone in state.bones().chain(hocks).chain(state.foot_controls()) {
+            found.writers.entry(bone).or_default().add_rig(root);
+        }
     }
     for (root, _, state) in rigs {
         // The pelvis, then hip, knee and ankle per leg: from the ankle up.
@@ -159,8 +219,9 @@ fn find_moved_legs(
             let mut current = Some(ankle);
             for _ in 0..MAX_DEPTH {
                 let Some(bone) = current else { break };
-                if let Some(&chain) = found.writers.get(&bone) {
-                    found.legs.push((root, leg, chain));
+                let writer = found.writers.get(&bone).and_then(|w| w.moving(root));
+                if let Some(writer) = writer {
+                    found.legs.push((root, leg, writer));
                     break;
                 }
                 current = reader.parent(bone);

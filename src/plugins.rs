@@ -11,8 +11,9 @@ use crate::timings::{IkTimings, reset_ik_timings};
 
 /// Adds the IK systems: the [`IkSystems`] sets, chains ([`ChainsPlugin`]),
 /// retargeting ([`RetargetPlugin`]), the one-call set-ups
-/// ([`SetUpPlugin`]), the check of planted legs that a chain moves after
-/// foot planting (`IkProblem::LegMovedByChain`) and the frame's [`IkTimings`]. Foot
+/// ([`SetUpPlugin`]), the check of planted legs that a chain or another
+/// rig moves after foot planting (`IkProblem::LegMovedByChain`,
+/// `IkProblem::LegMovedByRig`) and the frame's [`IkTimings`]. Foot
 /// planting needs a ground, so it has a plugin of its own to add beside
 /// this one ([`FootPlantingPlugin`](crate::foot_planting::FootPlantingPlugin)).
 /// Needs Bevy's `TransformPlugin` (part of `DefaultPlugins`); plays along

@@ -61,6 +61,18 @@ pub enum IkProblem {
         /// The entity the chain is on.
         chain: Entity,
     },
+    /// Another foot-planting rig (its root) writes one of leg `leg`'s
+    /// bones, or an ancestor of its hip (its pelvis, a leg of its own):
+    /// both planted from the same pose and the one written last moved
+    /// this leg, whose ankle ends its
+    /// [`LegReport::error`](crate::foot_planting::LegReport::error) from
+    /// its target (measured after every chain was written).
+    LegMovedByRig {
+        /// The leg's index in `FootPlanting::legs`.
+        leg: usize,
+        /// The root of the other rig (the entity its `FootPlanting` is on).
+        rig: Entity,
+    },
     /// The entity has fewer ancestors than the chain needs.
     ChainTooLong {
         /// Joints the chain asked for, the end included.
@@ -214,6 +226,10 @@ impl IkProblem {
             Self::LegMovedByChain { leg, chain } => format!(
                 "the chain on {} writes a bone of leg {leg}, or an ancestor of its hip, after the feet were planted (chains solve after foot planting), so its ankle ends error() from where it was planted (measured); take the chain off the leg, or turn the rig's weight down while the chain works (a kick)",
                 name(*chain)
+            ),
+            Self::LegMovedByRig { leg, rig } => format!(
+                "the FootPlanting on {} also writes a bone of leg {leg}, or an ancestor of its hip, so the two rigs plant these legs over each other and its ankle ends error() from where this rig planted it (measured); keep one FootPlanting per pair of legs (remove one, or name other bones)",
+                name(*rig)
             ),
             Self::ChainTooLong { wanted, found } => format!(
                 "the chain needs {wanted} joints (the end and its ancestors) but the hierarchy has only {found}; shorten the chain or put the component on a deeper joint"

@@ -935,3 +935,74 @@ fn a_chain_on_a_planted_foot_is_reported_on_the_rig() {
     assert!(state.legs()[0].error < 1e-4, "{}", state.legs()[0].error);
     assert!(warnings.is_empty(), "{warnings:?}");
 }
+
+#[test]
+fn two_rigs_on_one_pair_of_legs_are_reported() {
+    use bevy_ik_rig::foot_planting::{BoneRef, FootPlanting};
+    use bevy_ik_rig::prelude::IkProblem;
+    use common::warnings::{capture_warnings, run};
+    let _serial = capture_warnings();
+    let spec = MannequinSpec::standard();
+    let mut app = headless_app_with(|app| {
+        app.add_plugins(FootPlantingPlugin::<HeightFieldGround>::default())
+            .insert_resource(HeightField::flat(0.05));
+    });
+    let mannequin = walking_mannequin(&mut app, &spec, Vec3::ZERO);
+    let root = mannequin.root;
+    app.world_mut()
+        .entity_mut(root)
+        .insert(spec.foot_planting());
+    // A second rig on the hips naming the same bones, its soles 10 cm
+    // higher: it plants the same ankles elsewhere.
+    let hips = mannequin.get(Bone::Hips);
+    let mut second = spec.foot_planting();
+    second.pelvis = BoneRef::Entity(hips);
+    for (leg, left) in second.legs.iter_mut().zip([true, false]) {
+        let [hip, knee, ankle, _] = MannequinSpec::leg(left);
+        leg.hip = BoneRef::Entity(mannequin.get(hip));
+        leg.knee = BoneRef::Entity(mannequin.get(knee));
+        leg.ankle = BoneRef::Entity(mannequin.get(ankle));
+    }
+    second.foot_height += 0.1;
+    app.world_mut().entity_mut(hips).insert(second);
+    let feet = [Bone::FootL, Bone::FootR].map(|bone| mannequin.get(bone));
+    // Each leg's reported error against its propagated ankle.
+    let reports = |app: &App, rig: Entity| {
+        let state = app.world().get::<FootPlantingState>(rig).unwrap().clone();
+        let legs = state.legs().iter().zip(feet).map(|(leg, foot)| {
+            let off = global_translation(app, foot).distance(leg.ankle_target);
+            assert!(
+                (leg.error - off).abs() < 1e-5,
+                "{} against {off}",
+                leg.error
+            );
+            off
+        });
+        (state.problem(), legs.collect::<Vec<_>>())
+    };
+    let warnings = run("two rigs", &mut app, 10);
+    // The hips' rig is written last: its feet are where it planted them,
+    // the root's are not, and the root's rig says which rig moved them.
+    let (problem, offs) = reports(&app, root);
+    assert_eq!(
+        problem,
+        Some(IkProblem::LegMovedByRig { leg: 0, rig: hips })
+    );
+    assert!(offs.iter().all(|&off| off > 0.01), "{offs:?}");
+    let (problem, offs) = reports(&app, hips);
+    assert_eq!(problem, None);
+    assert!(offs.iter().all(|&off| off < 1e-4), "{offs:?}");
+    assert_eq!(warnings.len(), 1, "{warnings:?}");
+    assert!(
+        warnings[0].contains("FootPlanting on") && warnings[0].contains("leg 0"),
+        "{}",
+        warnings[0]
+    );
+
+    app.world_mut().entity_mut(hips).remove::<FootPlanting>();
+    let warnings = run("one rig", &mut app, 3);
+    let (problem, offs) = reports(&app, root);
+    assert_eq!(problem, None);
+    assert!(offs.iter().all(|&off| off < 1e-4), "{offs:?}");
+    assert!(warnings.is_empty(), "{warnings:?}");
+}

@@ -368,8 +368,9 @@ pub struct LegReport {
     /// leg could not reach.
     pub pelvis_need: f32,
     /// Distance from the ankle as written to its target; measured again
-    /// after the chains where one of them writes the leg
-    /// ([`IkProblem::LegMovedByChain`](crate::IkProblem::LegMovedByChain)).
+    /// after the chains where one of them, or another rig, writes the leg
+    /// ([`IkProblem::LegMovedByChain`](crate::IkProblem::LegMovedByChain),
+    /// [`IkProblem::LegMovedByRig`](crate::IkProblem::LegMovedByRig)).
     pub error: f32,
     /// The bone that follows the ankle ([`FootPlantingLeg::foot_control`]),
     /// if the leg has one.
