@@ -15,7 +15,9 @@
 //! so [`LegReport::error`](crate::foot_planting::LegReport::error) says
 //! where the ankle really is and the rig's problem says what moved it.
 //! This room sits above both features: it reads the chains' joints and
-//! the rigs' bones.
+//! the rigs' bones. For the same reason it tells a rig whose leg bone
+//! carries an [`IkJointLimit`](crate::chains::IkJointLimit), which foot
+//! planting does not read.
 
 use bevy::app::{App, Plugin, PostUpdate};
 use bevy::ecs::entity::{Entity, EntityHashMap};
@@ -25,6 +27,7 @@ use bevy::ecs::schedule::IntoScheduleConfigs;
 use bevy::ecs::system::{Local, Query, ResMut};
 use bevy::transform::TransformSystems;
 
+use crate::chains::systems::JointLimitQueries;
 use crate::chains::{AimIk, CcdIk, ChainOverlaps, IkChainState, TwoBoneIk};
 use crate::foot_planting::{FootPlanting, FootPlantingState};
 use crate::hierarchy::{HierarchyReader, IkHierarchy, MAX_DEPTH};
@@ -58,6 +61,9 @@ pub(crate) struct MovedLegs {
     /// Scratch: the bones the chains and the rigs write, and who writes
     /// each.
     writers: EntityHashMap<BoneWriters>,
+    /// Each rig with a leg bone that carries a joint limit: its root, the
+    /// first such bone.
+    limited: Vec<(Entity, Entity)>,
 }
 
 /// What writes a bone of a planted leg, or an ancestor of its hip.
@@ -125,6 +131,7 @@ pub(crate) fn measure_moved_legs(
     hierarchy: IkHierarchy,
     mut found: Local<MovedLegs>,
     mut changes: ResMut<ProblemChanges>,
+    mut limits: JointLimitQueries,
 ) {
     let reader = hierarchy.reader();
     // The chains' joints changed (the chains' own pass says when: a chain
@@ -132,13 +139,34 @@ pub(crate) fn measure_moved_legs(
     // did: a rig's bones are found in the frame its component is added or
     // edited, or once the hierarchy under it changes.
     let rigs_removed = removed_rigs.read().count() > 0;
+    let limits_changed = limits.any_changed();
     if core::mem::take(&mut overlaps.legs_stale)
         || found.epoch.is_none()
         || !reader.unchanged_since(found.epoch)
         || rigs_removed
         || !rigs_edited.is_empty()
+        || limits_changed
     {
         find_moved_legs(&mut found, &rigs, &chains, &reader);
+        find_limited_legs(&mut found, &rigs, &limits);
+    }
+    // A limit the legs' solve does not read, said where nothing else is
+    // (a leg moved after, below, says that instead).
+    for &(root, joint) in &found.limited {
+        let Ok((_, rig, mut state)) = rigs.get_mut(root) else {
+            continue;
+        };
+        // (Foot planting recorded the rig's own problem this frame.)
+        if rig.enabled && rig.weight > 0.0 && state.problem().is_none() {
+            state.log.record(
+                Some(IkProblem::JointLimitIgnored(joint)),
+                "FootPlanting",
+                root,
+                &|entity| reader.label(entity),
+                None,
+                &mut changes.pending,
+            );
+        }
     }
     // The rig last reported here (a rig's legs are listed together): its
     // other legs are measured too, its problem names the first.
@@ -160,6 +188,7 @@ pub(crate) fn measure_moved_legs(
                     | IkProblem::NoGroundEntity
                     | IkProblem::LegMovedByChain { .. }
                     | IkProblem::LegMovedByRig { .. }
+                    | IkProblem::JointLimitIgnored(_)
             )
         );
         if !rig.enabled || rig.weight <= 0.0 || !wrote {
@@ -226,6 +255,23 @@ fn find_moved_legs(
                 }
                 current = reader.parent(bone);
             }
+        }
+    }
+}
+
+/// Lists, per rig, the first bone it turns (a hip, knee, hock or ankle)
+/// that carries a joint limit.
+fn find_limited_legs(
+    found: &mut MovedLegs,
+    rigs: &Query<(Entity, &FootPlanting, &mut FootPlantingState)>,
+    limits: &JointLimitQueries,
+) {
+    found.limited.clear();
+    for (root, _, state) in rigs {
+        let hocks = state.hocks.entries().iter().map(|entry| entry.entity);
+        let mut turned = state.bones().skip(1).chain(hocks);
+        if let Some(joint) = turned.find(|&bone| limits.on(bone)) {
+            found.limited.push((root, joint));
         }
     }
 }

@@ -106,6 +106,11 @@ pub enum IkProblem {
         /// The field, e.g. `axis`, `max_angle`, `rest`.
         field: &'static str,
     },
+    /// A joint this chain (or rig) turns carries an
+    /// [`IkJointLimit`](crate::chains::IkJointLimit), which its solver does
+    /// not read (only `CcdIk` keeps joints within limits): the joint may
+    /// turn past it. The chain is solved as usual.
+    JointLimitIgnored(Entity),
     /// The ground query returned a NaN or infinite hit (treated as no hit).
     NonFiniteGround,
     /// A bone named by a rig was not found under its root.
@@ -251,6 +256,10 @@ impl IkProblem {
             ),
             Self::InvalidJointLimit { joint, field } => format!(
                 "the IkJointLimit on joint {} has a NaN or infinite `{field}`; that joint turns freely (the rest of the chain is solved) until the limit is finite",
+                name(*joint)
+            ),
+            Self::JointLimitIgnored(joint) => format!(
+                "joint {} carries an IkJointLimit, which only a CcdIk chain keeps to: this solver turns the joint past it (a TwoBoneIk bends about its hinge_axis toward its pole, an AimIk turns within its clamp, foot planting bends the knee toward the character's forward); make the chain a CcdIk, or take the limit off",
                 name(*joint)
             ),
             Self::NonFiniteGround => {

@@ -774,3 +774,52 @@ fn a_squashed_arm_reaches_what_it_can_turned_along_the_stretch() {
         assert_eq!(state.problem(), None, "ccd {ccd}");
     }
 }
+
+/// An `IkJointLimit` taken off a CCD joint frees it that frame, and one
+/// put back holds again (before, the joint kept its old limit after the
+/// component was removed, the chain stopping short of a target it could
+/// reach, with no problem and no warning).
+#[test]
+fn a_joint_limit_taken_off_frees_its_joint() {
+    use bevy_ik_rig::solvers::JointLimit;
+    let _serial = capture_warnings();
+    // Two bones hanging down; the target needs the elbow at a right angle.
+    let mut app = headless_app();
+    let down = Vec3::new(0.0, -1.0, 0.0);
+    let bones = spawn_bones(app.world_mut(), None, &[Vec3::ZERO, down, down]);
+    let target = Vec3::new(0.0, -1.0, 1.0);
+    let limit = IkJointLimit::new(JointLimit::hinge(Vec3::X, -0.05, 0.05));
+    app.world_mut().entity_mut(bones[1]).insert(limit);
+    app.world_mut().entity_mut(bones[2]).insert(CcdIk {
+        target: IkTarget::Position(target),
+        chain_length: 2,
+        iterations: 32,
+        ..default()
+    });
+    let reached = |app: &App| global_translation(app, bones[2]).distance(target);
+    let error = |app: &App| app.world().get::<IkChainState>(bones[2]).unwrap().error();
+    run("limited", &mut app, 30);
+    let held = reached(&app);
+    assert!(held > 0.05, "the limit holds the arm back: {held}");
+    assert!((error(&app) - held).abs() < 1e-4);
+
+    app.world_mut()
+        .entity_mut(bones[1])
+        .remove::<IkJointLimit>();
+    let warnings = run("limit taken off", &mut app, 1);
+    println!(
+        "held back {held:.3}, then {:.2e} from the target",
+        reached(&app)
+    );
+    assert!(reached(&app) < 1e-3, "{}", reached(&app));
+    assert!((error(&app) - reached(&app)).abs() < 1e-4);
+    assert!(warnings.is_empty(), "{warnings:?}");
+
+    app.world_mut().entity_mut(bones[1]).insert(limit);
+    run("limit put back", &mut app, 30);
+    assert!(
+        (reached(&app) - held).abs() < 1e-3,
+        "{} against {held}",
+        reached(&app)
+    );
+}

@@ -489,6 +489,86 @@ fn two_chains_on_one_bone_say_so() {
     assert!(landed.rotation().angle_between(turned) < 1e-4);
 }
 
+/// The problems triggered on `entity` so far, in order.
+fn changes_on(events: &Mutex<Vec<IkProblemChanged>>, entity: Entity) -> Vec<Option<IkProblem>> {
+    let events = events.lock().unwrap();
+    let on_entity = events.iter().filter(|changed| changed.entity == entity);
+    on_entity.map(|changed| changed.problem.clone()).collect()
+}
+
+/// An `IkJointLimit` on a two-bone chain's elbow, which the analytic solve
+/// does not read: said once, naming the joint and the chain that would keep
+/// to it; the elbow bends past it, the hand still reaches. A limit on the
+/// end joint (which the chain carries, not turns) is not its business.
+#[test]
+fn a_joint_limit_on_a_two_bone_elbow_says_it_is_ignored() {
+    use bevy_ik_rig::solvers::JointLimit;
+    let _serial = capture_warnings();
+    let mut app = headless_app();
+    let events = problem_events(&mut app);
+    let (arm, target) = arm_with_a_wrist(&mut app);
+    let (elbow, wrist) = (arm[1], arm[2]);
+    let limit = IkJointLimit::new(JointLimit::hinge(Vec3::Z, 0.0, 0.2));
+    app.world_mut().entity_mut(elbow).insert(limit);
+    app.world_mut().entity_mut(wrist).insert(TwoBoneIk {
+        target: IkTarget::Position(target),
+        ..default()
+    });
+    let warnings = run("a limit on the elbow", &mut app, 4);
+    assert_eq!(
+        chain_problem(&app, wrist),
+        Some(IkProblem::JointLimitIgnored(elbow))
+    );
+    one_warning_naming(&warnings, &["\"lowerarm\"", "IkJointLimit", "CcdIk"]);
+    let state = app.world().get::<IkChainState>(wrist).unwrap();
+    assert!(state.error() < 1e-4, "solved as usual: {}", state.error());
+    let bent = app.world().get::<Transform>(elbow).unwrap().rotation;
+    assert!(bent.angle_between(Quat::IDENTITY) > 0.5, "{bent:?}");
+
+    app.world_mut().entity_mut(elbow).remove::<IkJointLimit>();
+    app.world_mut().entity_mut(wrist).insert(limit);
+    let warnings = run("a limit on the wrist only", &mut app, 3);
+    assert_eq!(chain_problem(&app, wrist), None);
+    assert!(warnings.is_empty(), "{warnings:?}");
+    assert_eq!(
+        changes_on(&events, wrist),
+        vec![Some(IkProblem::JointLimitIgnored(elbow)), None],
+        "one event as it appears, one as it goes"
+    );
+}
+
+/// An `IkJointLimit` on an aimed joint: the aim turns it within its own
+/// clamp, not the limit, and says so until the limit is taken off.
+#[test]
+fn a_joint_limit_on_an_aimed_joint_says_it_is_ignored() {
+    use bevy_ik_rig::solvers::JointLimit;
+    let _serial = capture_warnings();
+    let mut app = headless_app();
+    let (arm, _) = arm_with_a_wrist(&mut app);
+    let hand = arm[3];
+    let limit = IkJointLimit::new(JointLimit::hinge(Vec3::Z, 0.0, 0.1));
+    app.world_mut().entity_mut(hand).insert((
+        limit,
+        AimIk {
+            target: IkTarget::Position(Vec3::new(0.6, 1.0, 0.5)),
+            ..default()
+        },
+    ));
+    let warnings = run("a limit on the aimed hand", &mut app, 3);
+    assert_eq!(
+        chain_problem(&app, hand),
+        Some(IkProblem::JointLimitIgnored(hand))
+    );
+    one_warning_naming(&warnings, &["\"hand\"", "IkJointLimit", "AimIk"]);
+    let state = app.world().get::<IkChainState>(hand).unwrap();
+    assert!(state.error() < 1e-4, "aimed as usual: {}", state.error());
+
+    app.world_mut().entity_mut(hand).remove::<IkJointLimit>();
+    let warnings = run("no limit", &mut app, 2);
+    assert_eq!(chain_problem(&app, hand), None);
+    assert!(warnings.is_empty(), "{warnings:?}");
+}
+
 /// A problem is triggered on the rig when it appears and when it goes, not
 /// every frame it lasts.
 #[test]

@@ -1006,3 +1006,56 @@ fn two_rigs_on_one_pair_of_legs_are_reported() {
     assert!(offs.iter().all(|&off| off < 1e-4), "{offs:?}");
     assert!(warnings.is_empty(), "{warnings:?}");
 }
+
+#[test]
+fn a_joint_limit_on_a_planted_knee_says_it_is_ignored() {
+    use bevy_ik_rig::prelude::{IkJointLimit, IkProblem, IkProblemChanged};
+    use bevy_ik_rig::solvers::JointLimit;
+    use common::warnings::{capture_warnings, run};
+    let _serial = capture_warnings();
+    let spec = MannequinSpec::standard();
+    let mut app = headless_app_with(|app| {
+        app.add_plugins(FootPlantingPlugin::<HeightFieldGround>::default())
+            .insert_resource(HeightField::flat(0.05));
+    });
+    let mannequin = walking_mannequin(&mut app, &spec, Vec3::ZERO);
+    let root = mannequin.root;
+    app.world_mut()
+        .entity_mut(root)
+        .insert(spec.foot_planting());
+    let seen = std::sync::Arc::new(std::sync::Mutex::new(Vec::new()));
+    let sink = seen.clone();
+    app.add_observer(move |changed: On<IkProblemChanged>| {
+        if changed.event().entity == root {
+            sink.lock().unwrap().push(changed.event().problem.clone());
+        }
+    });
+    let knee = mannequin.get(Bone::LowerLegR);
+    let limit = IkJointLimit::new(JointLimit::hinge(Vec3::X, 0.0, 0.01));
+    app.world_mut().entity_mut(knee).insert(limit);
+    let warnings = run("a limit on the right knee", &mut app, 10);
+    let state = app.world().get::<FootPlantingState>(root).unwrap().clone();
+    assert_eq!(state.problem(), Some(IkProblem::JointLimitIgnored(knee)));
+    assert_eq!(warnings.len(), 1, "{warnings:?}");
+    assert!(
+        warnings[0].contains("FootPlanting on") && warnings[0].contains("IkJointLimit"),
+        "{}",
+        warnings[0]
+    );
+    // Planted as usual.
+    for (leg, foot) in state.legs().iter().zip([Bone::FootL, Bone::FootR]) {
+        let off = global_translation(&app, mannequin.get(foot)).distance(leg.ankle_target);
+        assert!(off < 1e-4 && leg.error < 1e-4, "{off} {}", leg.error);
+    }
+
+    app.world_mut().entity_mut(knee).remove::<IkJointLimit>();
+    let warnings = run("no limit", &mut app, 3);
+    let state = app.world().get::<FootPlantingState>(root).unwrap();
+    assert_eq!(state.problem(), None);
+    assert!(warnings.is_empty(), "{warnings:?}");
+    assert_eq!(
+        *seen.lock().unwrap(),
+        vec![Some(IkProblem::JointLimitIgnored(knee)), None],
+        "one event as it appears, one as it goes"
+    );
+}

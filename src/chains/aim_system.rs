@@ -15,8 +15,9 @@ use super::aim_ik::AimIk;
 use super::ik_chain_state::AimMemory;
 use super::moved::ChainOverlaps;
 use super::systems::{
-    ChainComponent, ChainData, ChainItem, ChainScratch, EndJoint, SetUpScratch, TaskScratch,
-    begin_set_up, conclude, solve_chains_in_batches, write_blended,
+    ChainComponent, ChainData, ChainItem, ChainScratch, EndJoint, JointLimitQueries, JointLimits,
+    LimitsRead, SetUpScratch, TaskScratch, begin_set_up, conclude, solve_chains_in_batches,
+    write_blended,
 };
 use crate::hierarchy::{HierarchyReader, MAX_DEPTH};
 use crate::pose_ledger::{BoneWrite, PoseWriter, blend_rotation, blend_weight};
@@ -47,10 +48,12 @@ pub(crate) fn solve_aim_chains(
     mut writer: PoseWriter,
     mut scratch: Local<ChainScratch<AimIk, AimBatch, ()>>,
     mut changes: ResMut<ProblemChanges>,
+    mut limits: JointLimitQueries,
     timings: Option<ResMut<IkTimings>>,
 ) {
     let started = Instant::now();
     let dt = time.delta_secs();
+    let limits = limits.read(LimitsRead::Ignored);
     // A new chain, or one whose length changed, holds other joints than
     // it asks for (its ledger is of the last set-up).
     let renumber = edited.iter().any(|(end, ik)| {
@@ -73,7 +76,9 @@ pub(crate) fn solve_aim_chains(
             &mut changes,
             // (The last wave takes any chain numbered deeper: none is left.)
             |state| state.aim_wave == wave || (wave == last && state.aim_wave > last),
-            |chains, batch, writes, hierarchy| aim_batch(chains, batch, writes, hierarchy, dt),
+            |chains, batch, writes, hierarchy| {
+                aim_batch(chains, batch, writes, limits, hierarchy, dt)
+            },
         );
     }
     record_ik_time(timings, IkPhase::Aim, started);
@@ -168,6 +173,7 @@ fn aim_batch(
     chains: &mut [ChainItem<'_, AimIk, ()>],
     batch: &mut AimBatch,
     writes: &mut Vec<BoneWrite>,
+    limits: JointLimits,
     hierarchy: &HierarchyReader,
     dt: f32,
 ) {
@@ -175,7 +181,7 @@ fn aim_batch(
     batch.waiting.clear();
     batch.heads.clear();
     for (index, chain) in chains.iter_mut().enumerate() {
-        match set_up_aim(chain, &mut batch.set_up, hierarchy, dt) {
+        match set_up_aim(chain, &mut batch.set_up, limits, hierarchy, dt) {
             Ok(Some((target, settings, weight))) => {
                 let head = match chain.frame.poses() {
                     [joint] => {
@@ -211,10 +217,11 @@ fn aim_batch(
 fn set_up_aim(
     chain: &mut ChainItem<'_, AimIk, ()>,
     set_up: &mut SetUpScratch,
+    limits: JointLimits,
     hierarchy: &HierarchyReader,
     dt: f32,
 ) -> Result<Option<(Vec3, AimSettings, f32)>, IkProblem> {
-    let Some((target, _)) = begin_set_up(chain, set_up, hierarchy, None)? else {
+    let Some((target, _)) = begin_set_up(chain, set_up, hierarchy, Some(limits))? else {
         // Off: the next aim starts from the animation.
         chain.state.aim = AimMemory::default();
         return Ok(None);
@@ -304,7 +311,8 @@ fn finish_aim(
         None,
         writes,
     )?;
-    Ok(report.unreachable.then_some(IkProblem::AimTargetTooClose))
+    let warning = report.unreachable.then_some(IkProblem::AimTargetTooClose);
+    Ok(warning.or_else(|| chain.state.limit_problem.clone()))
 }
 
 /// The target's distance from the aim ray of the chain as written: each

@@ -6,7 +6,15 @@ use bevy::reflect::Reflect;
 use crate::solvers::JointLimit;
 
 /// Limits how far a joint of a [`CcdIk`](crate::CcdIk) chain may turn from
-/// its rest orientation. Put it on the joint's entity.
+/// its rest orientation. Put it on the joint's entity; adding, editing or
+/// removing it takes effect the same frame.
+///
+/// Only `CcdIk` reads it: on a joint that a `TwoBoneIk`, an `AimIk` or foot
+/// planting turns, the chain (or rig) reports
+/// [`IkProblem::JointLimitIgnored`](crate::IkProblem::JointLimitIgnored)
+/// and turns the joint as if it were not there. (A chain's end joint,
+/// which a two-bone or CCD chain carries rather than turns, may carry a
+/// limit for another chain that starts there.)
 ///
 /// ```
 /// # use bevy::prelude::*;

@@ -152,6 +152,8 @@ pub(crate) fn measure_moved_chains(
                         | IkProblem::TargetAtRoot
                         | IkProblem::TargetOutOfReach { .. }
                         | IkProblem::InvalidJointLimit { .. }
+                        | IkProblem::JointLimitIgnored(_)
+                        | IkProblem::AimTargetTooClose
                 )
             );
         if !wrote || weight <= 0.0 {

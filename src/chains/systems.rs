@@ -32,8 +32,9 @@
 use bevy::ecs::change_detection::{DetectChanges, Ref};
 use bevy::ecs::component::Component;
 use bevy::ecs::entity::Entity;
+use bevy::ecs::lifecycle::RemovedComponents;
 use bevy::ecs::query::{Changed, Has};
-use bevy::ecs::system::{Local, Query, ResMut};
+use bevy::ecs::system::{Local, Query, ResMut, SystemParam};
 use bevy::math::{Quat, Vec3};
 use bevy::platform::time::Instant;
 use core::any::TypeId;
@@ -71,8 +72,7 @@ use bevy::transform::components::Transform;
 #[allow(clippy::too_many_arguments)] // a system: its queries and resources
 pub(crate) fn solve_ccd_chains(
     mut chains: Query<ChainData<CcdIk>>,
-    limits: Query<Ref<'static, IkJointLimit>>,
-    changed_limits: Query<(), Changed<IkJointLimit>>,
+    mut limits: JointLimitQueries,
     mut writer: PoseWriter,
     mut scratch: Local<ChainScratch<CcdIk, CcdBatch, CcdSettings>>,
     mut overlaps: ResMut<ChainOverlaps>,
@@ -80,10 +80,7 @@ pub(crate) fn solve_ccd_chains(
     timings: Option<ResMut<IkTimings>>,
 ) {
     let started = Instant::now();
-    let limits = JointLimits {
-        limits: &limits,
-        any_changed: !changed_limits.is_empty(),
-    };
+    let limits = limits.read(LimitsRead::Honoured);
     overlaps.stale |= solve_chains_in_batches(
         &mut chains,
         &mut scratch,
@@ -328,13 +325,59 @@ impl<C, B, S> Default for ChainScratch<C, B, S> {
     }
 }
 
-/// The joint limits the CCD chains read, and whether any was added or
-/// changed since the system last ran: when none was (the usual frame), the
-/// chains' constraints are not checked joint by joint.
+/// What a chain system reads of the joints' [`IkJointLimit`]s.
+#[derive(SystemParam)]
+pub(crate) struct JointLimitQueries<'w, 's> {
+    limits: Query<'w, 's, Ref<'static, IkJointLimit>>,
+    changed: Query<'w, 's, (), Changed<IkJointLimit>>,
+    removed: RemovedComponents<'w, 's, IkJointLimit>,
+}
+
+impl<'w, 's> JointLimitQueries<'w, 's> {
+    /// The frame's limits, for chains whose solver reads them as `read`.
+    pub(super) fn read(&mut self, read: LimitsRead) -> JointLimits<'_, 'w, 's> {
+        JointLimits {
+            any_changed: self.any_changed(),
+            limits: &self.limits,
+            read,
+        }
+    }
+
+    /// Whether a limit was added, edited or taken off since the system
+    /// last looked (call it every frame, so a removal is seen once).
+    pub(crate) fn any_changed(&mut self) -> bool {
+        let removed = self.removed.read().count() > 0;
+        removed || !self.changed.is_empty()
+    }
+
+    /// Whether `joint` carries a limit.
+    pub(crate) fn on(&self, joint: Entity) -> bool {
+        self.limits.contains(joint)
+    }
+}
+
+/// Whether a chain kind's solver keeps its joints within their
+/// [`IkJointLimit`]s.
+#[derive(Clone, Copy, PartialEq, Eq)]
+pub(super) enum LimitsRead {
+    /// CCD: every joint but the end turns within its limit.
+    Honoured,
+    /// Two-bone: the solve ignores limits; one on the root or middle joint
+    /// is reported ([`IkProblem::JointLimitIgnored`]).
+    IgnoredBelowEnd,
+    /// Aim: the solve ignores limits; one on any joint (the end turns
+    /// too) is reported.
+    Ignored,
+}
+
+/// The joint limits a chain system reads, and whether any was added,
+/// changed or removed since the system last ran: when none was (the
+/// usual frame), the chains' constraints are not checked joint by joint.
 #[derive(Clone, Copy)]
 pub(super) struct JointLimits<'a, 'w, 's> {
     limits: &'a Query<'w, 's, Ref<'static, IkJointLimit>>,
     any_changed: bool,
+    read: LimitsRead,
 }
 
 /// A task's CCD scratch, for one batch after another.
@@ -521,6 +564,7 @@ fn apply_ccd_solution(
 /// chains per SIMD instruction), and the results applied.
 pub(crate) fn solve_two_bone_chains(
     mut chains: Query<ChainData<TwoBoneIk>>,
+    mut limits: JointLimitQueries,
     mut writer: PoseWriter,
     mut scratch: Local<ChainScratch<TwoBoneIk, TwoBoneBatch, TwoBoneSettings>>,
     mut overlaps: ResMut<ChainOverlaps>,
@@ -528,13 +572,16 @@ pub(crate) fn solve_two_bone_chains(
     timings: Option<ResMut<IkTimings>>,
 ) {
     let started = Instant::now();
+    let limits = limits.read(LimitsRead::IgnoredBelowEnd);
     overlaps.stale |= solve_chains_in_batches(
         &mut chains,
         &mut scratch,
         &mut writer,
         &mut changes,
         |_| true,
-        solve_two_bone_batch,
+        |chains, batch, writes, hierarchy| {
+            solve_two_bone_batch(chains, batch, writes, limits, hierarchy)
+        },
     );
     record_ik_time(timings, IkPhase::Solve, started);
 }
@@ -552,12 +599,13 @@ fn solve_two_bone_batch(
     chains: &mut [ChainItem<'_, TwoBoneIk, TwoBoneSettings>],
     batch: &mut TwoBoneBatch,
     writes: &mut Vec<BoneWrite>,
+    limits: JointLimits,
     hierarchy: &HierarchyReader,
 ) {
     batch.chains.clear();
     batch.set_up.scaled_len = 0;
     for chain in chains.iter_mut() {
-        let mut outcome = set_up_two_bone_chain(chain, &mut batch.set_up, hierarchy);
+        let mut outcome = set_up_two_bone_chain(chain, &mut batch.set_up, limits, hierarchy);
         if let Ok(Some(pending)) = &mut outcome {
             pending.slot = batch.chains.len();
             let poses = &chain.frame.poses;
@@ -584,9 +632,10 @@ fn solve_two_bone_batch(
 fn set_up_two_bone_chain(
     chain: &mut ChainItem<'_, TwoBoneIk, TwoBoneSettings>,
     set_up: &mut SetUpScratch,
+    limits: JointLimits,
     hierarchy: &HierarchyReader,
 ) -> Result<Option<PendingSolve<TwoBoneSettings>>, IkProblem> {
-    let Some((target, end_rotation)) = begin_set_up(chain, set_up, hierarchy, None)? else {
+    let Some((target, end_rotation)) = begin_set_up(chain, set_up, hierarchy, Some(limits))? else {
         return Ok(None);
     };
     let ik = chain.ik;
@@ -663,6 +712,8 @@ fn apply_two_bone_solution(
         Some(IkProblem::ZeroLengthBone)
     } else if report.target_at_root {
         Some(IkProblem::TargetAtRoot)
+    } else if let Some(ignored) = &chain.state.limit_problem {
+        Some(ignored.clone())
     } else if chain.frame.scaled.is_some() || !report.out_of_reach {
         // The solve found the target within reach, so `out_of_reach`'s
         // test (beyond the reach by 1e-4 of it) cannot hold: not measured.
@@ -911,12 +962,16 @@ fn find_joints(
                 .transforms
                 .get(entity)
                 .map_err(|_| IkProblem::BadJoint(entity))?;
-            let limit = limits.and_then(|limits| limits.limits.get(entity).ok());
+            let honoured = limits.filter(|limits| limits.read == LimitsRead::Honoured);
+            let limit = honoured.and_then(|limits| limits.limits.get(entity).ok());
             let (constraint, problem) =
                 joint_constraint(entity, limit.as_deref(), transform.rotation);
             state.ledger.push(entity, Channels::Rotation, transform);
             state.constraints.push(constraint);
             state.limit_problem = state.limit_problem.take().or(problem);
+        }
+        if let Some(limits) = limits.filter(|limits| limits.read != LimitsRead::Honoured) {
+            state.limit_problem = ignored_limit(state, limits);
         }
     } else if let Some(limits) = limits.filter(|limits| limits.any_changed) {
         update_limits(state, limits);
@@ -930,11 +985,17 @@ fn find_joints(
     }
 }
 
-/// A limit edited since (a tuning panel): measured from the same rest.
+/// A limit added, edited (a tuning panel) or taken off since: measured
+/// from the same rest; a joint whose limit is gone turns freely.
 fn update_limits(state: &mut IkChainState, limits: JointLimits) {
+    if limits.read != LimitsRead::Honoured {
+        state.limit_problem = ignored_limit(state, limits);
+        return;
+    }
     state.limit_problem = None;
     for (constraint, entity) in state.constraints.iter_mut().zip(state.ledger.entities()) {
         let Ok(limit) = limits.limits.get(entity) else {
+            constraint.limit = JointLimit::Free;
             continue;
         };
         let (edited, problem) = joint_constraint(entity, Some(&*limit), constraint.rest);
@@ -943,6 +1004,21 @@ fn update_limits(state: &mut IkChainState, limits: JointLimits) {
         }
         state.limit_problem = state.limit_problem.take().or(problem);
     }
+}
+
+/// For a chain whose solver ignores limits: the first joint it turns
+/// that carries an [`IkJointLimit`], reported as ignored.
+fn ignored_limit(state: &IkChainState, limits: JointLimits) -> Option<IkProblem> {
+    let turned = match limits.read {
+        LimitsRead::IgnoredBelowEnd => state.ledger.len().saturating_sub(1),
+        _ => state.ledger.len(),
+    };
+    state
+        .ledger
+        .entities()
+        .take(turned)
+        .find(|&joint| limits.limits.contains(joint))
+        .map(IkProblem::JointLimitIgnored)
 }
 
 /// Steps 1 to 3: finds the chain's joints (looked up again only when the
