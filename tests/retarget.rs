@@ -117,6 +117,44 @@ fn own_pair_walk_transfers_limb_directions() {
     );
 }
 
+/// A character retargeted from one that is itself retargeted plays what
+/// that retarget wrote in the same frame (before, it played its source's
+/// pose from before the retarget: the rest pose, with no problem said),
+/// whatever order the retargets were added in.
+#[test]
+fn a_retargeted_character_can_be_a_source() {
+    let mut app = headless_app();
+    let (standard, stocky) = (MannequinSpec::standard(), MannequinSpec::stocky());
+    let walk = [standard.sample_walk(48)];
+    let first = spawn_mannequin(app.world_mut(), &standard, Transform::default(), &walk);
+    let at = |x: f32| Transform::from_xyz(x, 0.0, 0.0);
+    let second = spawn_mannequin(app.world_mut(), &stocky, at(1.0), &[]);
+    let third = spawn_mannequin(app.world_mut(), &standard, at(2.0), &[]);
+    // The last in line first.
+    app.world_mut()
+        .entity_mut(third.root)
+        .insert(Retarget::from(second.root));
+    app.world_mut()
+        .entity_mut(second.root)
+        .insert(Retarget::from(first.root));
+    app.world_mut()
+        .get_mut::<AnimationPlayer>(first.root)
+        .unwrap()
+        .play(first.clips[0])
+        .repeat();
+    let (mut worst, mut swing) = (0.0f32, 0.0f32);
+    let thigh = third.get(HumanoidBone::UpperLegL);
+    for _ in 0..60 {
+        app.update();
+        worst = worst.max(worst_limb_angle(&app, second.root, third.root));
+        let rotation = app.world().get::<Transform>(thigh).unwrap().rotation;
+        swing = swing.max(rotation.angle_between(Quat::IDENTITY));
+    }
+    println!("retarget of a retarget, 60 walk frames: worst limb direction error {worst:.4} deg");
+    assert!(worst < 2.0, "limb directions differ by {worst} deg");
+    assert!(swing > 0.2, "the third walks: its thigh swings {swing} rad");
+}
+
 /// Worst difference between the target's and the scaled source's foot
 /// heights, each measured above the lowest its foot gets in the run (so
 /// each rig's own ankle height drops out). `heights[frame][side]` holds

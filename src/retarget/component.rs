@@ -13,7 +13,8 @@ use crate::problem::{IkProblem, ProblemLog};
 ///
 /// The rest poses are the poses both skeletons have when the component is
 /// added (insert it before the source starts to move, as right after its
-/// scene has spawned).
+/// scene has spawned). The source may be retargeted itself: its retarget
+/// is played first, and this one plays what it wrote, the same frame.
 #[derive(Component, Reflect, Clone, Debug)]
 #[reflect(Component)]
 #[require(RetargetState)]

@@ -333,25 +333,53 @@ fn read_locals(
 }
 
 /// [`retarget_poses`]'s buffers, kept across frames: each retarget's
-/// source and target local poses in turn, and the frame's writes.
+/// source and target local poses in turn, the frame's writes, and the
+/// order the retargets are played in.
 #[derive(Default)]
 pub(crate) struct RetargetScratch {
     source_locals: Vec<Transform>,
     target_locals: Vec<Transform>,
     writes: Vec<BoneWrite>,
+    /// Each retarget's wave, its place in the query and its root.
+    order: Vec<(usize, usize, Entity)>,
+}
+
+/// The retargets as [`retarget_poses`] queries them.
+type Retargets<'w, 's> = Query<
+    'w,
+    's,
+    (
+        Entity,
+        &'static Retarget,
+        &'static mut RetargetState,
+        Option<&'static mut RetargetRecorder>,
+    ),
+>;
+
+/// How many retargets feed this one's source: 0 for a source that is not
+/// retargeted itself, one more than its source's for one that is (at most
+/// `limit`, the number of retargets, should they loop).
+fn retarget_wave(retarget: &Retarget, retargets: &Retargets, limit: usize) -> usize {
+    let mut wave = 0;
+    let mut source = retarget.source;
+    while wave < limit
+        && let Ok((_, upstream, _, _)) = retargets.get(source)
+    {
+        wave += 1;
+        source = upstream.source;
+    }
+    wave
 }
 
 /// Plays every [`Retarget`]'s source pose on its target (and records it
 /// where there is a [`RetargetRecorder`]); a retarget that is off gives
-/// its target the pose it had before.
+/// its target the pose it had before. A retarget whose source is itself a
+/// retarget's target plays what that retarget wrote this frame: the
+/// retargets are played in waves, sources first, each wave written before
+/// the next reads it.
 #[allow(clippy::too_many_arguments)] // a system: its queries and resources
 pub(crate) fn retarget_poses(
-    mut retargets: Query<(
-        Entity,
-        &Retarget,
-        &mut RetargetState,
-        Option<&mut RetargetRecorder>,
-    )>,
+    mut retargets: Retargets,
     reader: SkeletonReader,
     target_ids: Query<&AnimationTargetId>,
     time: Res<Time>,
@@ -365,8 +393,31 @@ pub(crate) fn retarget_poses(
         source_locals,
         target_locals,
         writes,
+        order,
     } = &mut *scratch;
-    for (target_root, retarget, mut state, recorder) in &mut retargets {
+    let count = retargets.iter().len();
+    order.clear();
+    order.extend(
+        retargets
+            .iter()
+            .enumerate()
+            .map(|(place, (root, retarget, _, _))| {
+                (retarget_wave(retarget, &retargets, count), place, root)
+            }),
+    );
+    if order.iter().any(|&(wave, _, _)| wave > 0) {
+        order.sort_unstable();
+    }
+    let mut wave_written = 0;
+    for &(wave, _, root) in order.iter() {
+        if wave != wave_written {
+            // The sources of this wave, as the waves before wrote them.
+            writer.write(writes.drain(..));
+            wave_written = wave;
+        }
+        let Ok((target_root, retarget, mut state, recorder)) = retargets.get_mut(root) else {
+            continue;
+        };
         let hierarchy = &writer.hierarchy;
         let state = &mut *state;
         if !retarget.enabled {
