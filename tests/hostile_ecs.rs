@@ -561,3 +561,39 @@ fn retarget_source_despawned_mid_clip() {
         .rotation;
     assert_eq!(now, own_thigh);
 }
+
+/// Retargets in a loop (two characters each the other's source, one its
+/// own): played in waves as far as the loop goes, never a panic or a
+/// non-finite pose.
+#[test]
+fn retargets_in_a_loop() {
+    let _serial = capture_warnings();
+    let mut app = headless_app();
+    let spec = MannequinSpec::standard();
+    let first = walking_mannequin(&mut app, &spec, Vec3::ZERO);
+    let second = spawn_mannequin(
+        app.world_mut(),
+        &spec,
+        Transform::from_xyz(1.0, 0.0, 0.0),
+        &[],
+    );
+    let third = spawn_mannequin(
+        app.world_mut(),
+        &spec,
+        Transform::from_xyz(2.0, 0.0, 0.0),
+        &[],
+    );
+    app.world_mut()
+        .entity_mut(first.root)
+        .insert(Retarget::from(second.root));
+    app.world_mut()
+        .entity_mut(second.root)
+        .insert(Retarget::from(first.root));
+    app.world_mut()
+        .entity_mut(third.root)
+        .insert(Retarget::from(third.root));
+    for _ in 0..30 {
+        app.update();
+        assert_all_transforms_finite(&mut app);
+    }
+}
