@@ -823,3 +823,123 @@ fn a_joint_limit_taken_off_frees_its_joint() {
         reached(&app)
     );
 }
+
+/// Where each chain's end is against its target, measured on the
+/// propagated pose: the end joint's distance, or an aim's ray's miss.
+fn measured_miss(app: &App, end: Entity, target: Vec3, aimed: bool) -> f32 {
+    let pose = app.world().get::<GlobalTransform>(end).unwrap();
+    if !aimed {
+        return pose.translation().distance(target);
+    }
+    let ray = pose.rotation() * Vec3::Z;
+    let offset = target - pose.translation();
+    (offset - ray * offset.dot(ray).max(0.0)).length()
+}
+
+/// Chains of each kind (a `CcdIk` with `warm_start`), disabled and then
+/// at weight 0: `error()` says where the animated pose leaves the end,
+/// not where the last solve put it (before, it kept saying about 0 with
+/// the end 1.4 m off, a turned-off aim 3 m off its ray).
+#[test]
+fn a_chain_turned_off_says_where_its_end_is() {
+    let _serial = capture_warnings();
+    let mut app = headless_app();
+    let down = Vec3::new(0.0, -1.0, 0.0);
+    let two_bone = spawn_bones(app.world_mut(), None, &[Vec3::ZERO, down, down]);
+    let ccd = spawn_bones(
+        app.world_mut(),
+        None,
+        &[Vec3::new(-5.0, 0.0, 0.0), down, down],
+    );
+    let aimed = spawn_bones(app.world_mut(), None, &[Vec3::new(5.0, 0.0, 0.0), Vec3::Y]);
+    let targets = [
+        Vec3::new(0.0, -1.0, 1.0),
+        Vec3::new(-5.0, -1.0, 1.0),
+        Vec3::new(8.0, 1.0, 3.0),
+    ];
+    let ends = [two_bone[2], ccd[2], aimed[1]];
+    let world = app.world_mut();
+    world.entity_mut(ends[0]).insert(TwoBoneIk {
+        target: IkTarget::Position(targets[0]),
+        ..default()
+    });
+    world.entity_mut(ends[1]).insert(CcdIk {
+        target: IkTarget::Position(targets[1]),
+        chain_length: 2,
+        warm_start: true,
+        ..default()
+    });
+    world.entity_mut(ends[2]).insert(AimIk {
+        target: IkTarget::Position(targets[2]),
+        ..default()
+    });
+    let check = |app: &App, on: bool| {
+        for (index, (end, target)) in ends.into_iter().zip(targets).enumerate() {
+            let state = app.world().get::<IkChainState>(end).unwrap();
+            let miss = measured_miss(app, end, target, index == 2);
+            assert!(
+                (state.error() - miss).abs() < 1e-4,
+                "chain {index}: error() {} but the end misses by {miss}",
+                state.error()
+            );
+            assert_eq!(miss < 1e-3, on, "chain {index} misses by {miss}");
+            assert_eq!(state.problem(), None);
+        }
+    };
+    run("on", &mut app, 3);
+    check(&app, true);
+    let world = app.world_mut();
+    world.get_mut::<TwoBoneIk>(ends[0]).unwrap().enabled = false;
+    world.get_mut::<CcdIk>(ends[1]).unwrap().enabled = false;
+    world.get_mut::<AimIk>(ends[2]).unwrap().enabled = false;
+    // (The first frame off: a warm start's turns are not taken.)
+    run("disabled", &mut app, 1);
+    check(&app, false);
+    let world = app.world_mut();
+    world.get_mut::<TwoBoneIk>(ends[0]).unwrap().enabled = true;
+    world.get_mut::<CcdIk>(ends[1]).unwrap().enabled = true;
+    world.get_mut::<AimIk>(ends[2]).unwrap().enabled = true;
+    run("on again", &mut app, 2);
+    check(&app, true);
+    let world = app.world_mut();
+    world.get_mut::<TwoBoneIk>(ends[0]).unwrap().weight = 0.0;
+    world.get_mut::<CcdIk>(ends[1]).unwrap().weight = 0.0;
+    world.get_mut::<AimIk>(ends[2]).unwrap().weight = 0.0;
+    let warnings = run("weight 0", &mut app, 2);
+    check(&app, false);
+    assert!(warnings.is_empty(), "{warnings:?}");
+}
+
+/// A chain that is off, on a head that a spine chain turns: its
+/// `error()` is where the spine's turn leaves its ray (an aim is set up
+/// before the spine is solved), measured after every chain was written,
+/// and no chain is said to have moved it (it was not solved).
+#[test]
+fn a_chain_turned_off_on_a_moving_spine_says_where_its_end_is() {
+    let _serial = capture_warnings();
+    let mut app = headless_app();
+    let spine = spawn_bones(app.world_mut(), None, &[Vec3::ZERO, Vec3::Y, Vec3::Y]);
+    let head = spawn_bones(app.world_mut(), Some(spine[1]), &[Vec3::Y * 0.2])[0];
+    let target = Vec3::new(0.5, 1.8, 2.0);
+    let world = app.world_mut();
+    world.entity_mut(spine[2]).insert(CcdIk {
+        target: IkTarget::Position(Vec3::new(1.0, 1.0, 0.0)),
+        chain_length: 2,
+        ..default()
+    });
+    world.entity_mut(head).insert(AimIk {
+        target: IkTarget::Position(target),
+        enabled: false,
+        ..default()
+    });
+    let warnings = run("spine on, head off", &mut app, 3);
+    let state = app.world().get::<IkChainState>(head).unwrap();
+    let miss = measured_miss(&app, head, target, true);
+    assert!(
+        (state.error() - miss).abs() < 1e-4,
+        "error() {} but the ray misses by {miss}",
+        state.error()
+    );
+    assert_eq!(state.problem(), None);
+    assert!(warnings.is_empty(), "{warnings:?}");
+}

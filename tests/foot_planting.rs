@@ -1059,3 +1059,43 @@ fn a_joint_limit_on_a_planted_knee_says_it_is_ignored() {
         "one event as it appears, one as it goes"
     );
 }
+
+/// A rig turned off reports no leg (before, its legs kept saying where
+/// they were last planted, ankle targets and errors of a pose no longer
+/// written), and reports them again once it is on.
+#[test]
+fn a_rig_turned_off_reports_no_leg() {
+    use bevy_ik_rig::foot_planting::FootPlanting;
+    let spec = MannequinSpec::standard();
+    let mut app = headless_app_with(|app| {
+        app.add_plugins(FootPlantingPlugin::<HeightFieldGround>::default())
+            .insert_resource(HeightField::flat(0.05));
+    });
+    let mannequin = walking_mannequin(&mut app, &spec, Vec3::ZERO);
+    let root = mannequin.root;
+    app.world_mut()
+        .entity_mut(root)
+        .insert(spec.foot_planting());
+    let legs = |app: &App| {
+        app.world()
+            .get::<FootPlantingState>(root)
+            .unwrap()
+            .legs()
+            .len()
+    };
+    for _ in 0..3 {
+        app.update();
+    }
+    assert_eq!(legs(&app), 2);
+    for off in [
+        |rig: &mut FootPlanting| rig.enabled = false,
+        |rig: &mut FootPlanting| rig.weight = 0.0,
+    ] {
+        off(&mut app.world_mut().get_mut::<FootPlanting>(root).unwrap());
+        app.update();
+        assert_eq!(legs(&app), 0);
+        *app.world_mut().get_mut::<FootPlanting>(root).unwrap() = spec.foot_planting();
+        app.update();
+        assert_eq!(legs(&app), 2);
+    }
+}

@@ -359,4 +359,12 @@ impl ChainComponent for AimIk {
     fn follower(&self) -> Option<Entity> {
         None
     }
+    /// The target's distance from the end joint's aim ray.
+    fn miss(&self, poses: &[JointPose], target: Vec3) -> f32 {
+        let (Some(end), Some(forward)) = (poses.last(), self.axis.unit_forward()) else {
+            return f32::INFINITY;
+        };
+        let origin = end.position + end.rotation * self.axis.offset;
+        distance_to_ray(target, origin, end.rotation * forward)
+    }
 }

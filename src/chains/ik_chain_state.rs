@@ -105,11 +105,13 @@ impl Default for IkChainState {
 }
 
 impl IkChainState {
-    /// Distance from the end joint to the target as the last solve wrote
-    /// the chain (world units): below full `weight`, where the blend of the
-    /// animation and the solve puts the end, not where the solve alone
-    /// would. For an [`AimIk`](super::AimIk), the target's distance from
-    /// its aim ray as written. Infinite before the first solve.
+    /// Distance from the end joint to the target as the chain was written
+    /// last frame (world units): below full `weight`, where the blend of
+    /// the animation and the solve puts the end, not where the solve alone
+    /// would; while the chain is off (disabled, or `weight` 0), where its
+    /// pre-IK pose puts it. For an [`AimIk`](super::AimIk), the target's
+    /// distance from its aim ray as written. Infinite before the first
+    /// frame, or while the chain is off and its target cannot be found.
     pub fn error(&self) -> f32 {
         self.error
     }

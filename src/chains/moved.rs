@@ -132,11 +132,16 @@ pub(crate) fn measure_moved_chains(
         let Ok((end, mut state, two_bone, ccd, aim)) = chains.get_mut(chain) else {
             continue;
         };
-        // (`aimed`: an aim chain's, measured along its ray.)
+        // (`aimed`: an aim chain's, measured along its ray. A chain that
+        // is off, weight 0 here, is measured too: its `error()` says where
+        // its pre-IK pose ends, which another chain moved.)
         let (target, weight, name, aimed) = match (two_bone, ccd, aim) {
             (Some(ik), _, _) if ik.enabled => (ik.target, ik.weight, "TwoBoneIk", None),
             (_, Some(ik), _) if ik.enabled => (ik.target, ik.weight, "CcdIk", None),
             (None, None, Some(ik)) if ik.enabled => (ik.target, ik.weight, "AimIk", Some(ik)),
+            (Some(ik), _, _) => (ik.target, 0.0, "TwoBoneIk", None),
+            (_, Some(ik), _) => (ik.target, 0.0, "CcdIk", None),
+            (None, None, Some(ik)) => (ik.target, 0.0, "AimIk", Some(ik)),
             _ => continue,
         };
         // A chain that wrote nothing has said why. Chains sharing their
@@ -156,7 +161,7 @@ pub(crate) fn measure_moved_chains(
                         | IkProblem::AimTargetTooClose
                 )
             );
-        if !wrote || weight <= 0.0 {
+        if !wrote {
             continue;
         }
         let measured = match aimed {
@@ -169,7 +174,8 @@ pub(crate) fn measure_moved_chains(
         let solved = state.error();
         let iterations = state.iterations();
         state.set_result(distance, iterations);
-        if distance > solved + 1e-4 * reach && !shared {
+        // (A chain that is off was not solved, so nothing moved it after.)
+        if distance > solved + 1e-4 * reach && !shared && weight > 0.0 {
             state.log.record(
                 Some(IkProblem::MovedByChain(other)),
                 name,

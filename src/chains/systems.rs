@@ -823,6 +823,13 @@ pub(super) trait ChainComponent: Component {
     fn warm_start(&self) -> bool {
         false
     }
+    /// How far the chain posed `poses` (world, root first) misses
+    /// `target`: what `error()` measures (the end joint's distance).
+    fn miss(&self, poses: &[JointPose], target: Vec3) -> f32 {
+        poses
+            .last()
+            .map_or(f32::INFINITY, |end| end.position.distance(target))
+    }
 }
 
 /// [`ChainComponent`] for a component with the chains' common fields.
@@ -870,15 +877,24 @@ pub(super) fn begin_set_up<C: ChainComponent, S>(
     limits: Option<JointLimits>,
 ) -> Result<Option<(Vec3, Option<Quat>)>, IkProblem> {
     let ik = chain.ik;
-    let warm = ik.warm_start();
+    let on = ik.is_on();
+    // A chain that is off is posed as the animation left it (and starts
+    // afresh when it is on again).
+    let warm = on && ik.warm_start();
     let follower = ik.follower().is_some();
     begin_chain(chain, ik.bones(), warm, follower, set_up, hierarchy, limits)?;
     take_follower(chain, hierarchy)?;
     if let Some((_, Some(what))) = chain.state.settings_check {
         return Err(IkProblem::InvalidSetting(what));
     }
-    if !ik.is_on() {
-        // Nothing to write: the joints are in their pre-IK pose.
+    if !on {
+        // Nothing to write: the joints are in their pre-IK pose, and
+        // `error()` says where that leaves the end.
+        let target = resolve_target(ik.target(), &chain.state.ledger, hierarchy);
+        let miss = target.map_or(f32::INFINITY, |(target, _)| {
+            ik.miss(&chain.frame.poses, target)
+        });
+        chain.state.set_result(miss, 0);
         return Ok(None);
     }
     let (target, rotation) = resolve_target(ik.target(), &chain.state.ledger, hierarchy)?;

@@ -406,6 +406,8 @@ fn read_rig(
         state.last_root = None;
         forget_ground(state);
         state.pelvis_offset = 0.0;
+        // Nothing planted: no report says otherwise.
+        state.legs.clear();
         return Ok(false);
     }
     let up = rig.up.normalize();
