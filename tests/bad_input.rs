@@ -270,6 +270,9 @@ fn break_and_mend(
     );
     assert_eq!(warnings.len(), 1, "{warnings:?}");
     assert_all_transforms_finite(&mut app);
+    // Nothing written: `error()` does not keep the last solve's distance.
+    let error = app.world().get::<IkChainState>(foot).unwrap().error();
+    assert_eq!(error, f32::INFINITY);
 
     edit(app.world_mut(), foot, false);
     run("mended", &mut app, 3);

@@ -511,8 +511,14 @@ fn walk_with(
         at_frame(&mut app, root, frame);
         app.update();
         let state = app.world().get::<FootPlantingState>(root).unwrap();
-        let legs = state.legs();
-        locks.push([legs[0].lock, legs[1].lock]);
+        // (A frame the rig stopped on a problem reports no leg.)
+        let lock = |leg: usize| {
+            state
+                .legs()
+                .get(leg)
+                .map_or(LockState::Free, |leg| leg.lock)
+        };
+        locks.push([lock(0), lock(1)]);
         finite &= mannequin
             .bones
             .iter()

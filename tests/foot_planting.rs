@@ -838,6 +838,8 @@ fn an_invalid_setting_is_reported_and_mending_it_plants_again() {
             world.get::<PreIkPose>(thigh).unwrap().rotation(),
             "IK wrote with an invalid setting"
         );
+        let state = world.get::<FootPlantingState>(root).unwrap();
+        assert!(state.legs().is_empty(), "no leg was planted");
     }
     assert_all_transforms_finite(&mut walk.app);
 
@@ -847,6 +849,8 @@ fn an_invalid_setting_is_reported_and_mending_it_plants_again() {
     }
     assert_eq!(problem(&walk), None);
     assert!(thigh_pose(&walk) > 1e-4, "the feet were not planted again");
+    let state = walk.app.world().get::<FootPlantingState>(root).unwrap();
+    assert_eq!(state.legs().len(), 2);
 }
 
 /// A `TwoBoneIk` on a planted foot (a kick) moves the ankle after foot

@@ -111,7 +111,9 @@ impl IkChainState {
     /// would; while the chain is off (disabled, or `weight` 0), where its
     /// pre-IK pose puts it. For an [`AimIk`](super::AimIk), the target's
     /// distance from its aim ray as written. Infinite before the first
-    /// frame, or while the chain is off and its target cannot be found.
+    /// frame, while a [`problem`](Self::problem) stops the solve (nothing
+    /// is written), or while the chain is off and its target cannot be
+    /// found.
     pub fn error(&self) -> f32 {
         self.error
     }

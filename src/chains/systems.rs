@@ -912,6 +912,11 @@ pub(super) fn conclude<C: ChainComponent, S>(
     changes: &mut Vec<ProblemChange>,
     hierarchy: &HierarchyReader,
 ) {
+    if outcome.is_err() {
+        // Nothing written: no distance to speak of (the end is wherever
+        // the pre-IK pose left it).
+        chain.state.set_result(f32::INFINITY, 0);
+    }
     // One report for two chains would tell of one only: the sharing is
     // the problem, whatever else is.
     let problem = if chain.shares_bone {

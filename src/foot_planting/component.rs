@@ -467,7 +467,8 @@ pub(crate) struct AnimatedLeg {
 
 impl FootPlantingState {
     /// Per leg, what happened last frame; empty while the rig is off
-    /// (disabled, or `weight` 0) and before its bones are found.
+    /// (disabled, or `weight` 0), while a [`problem`](Self::problem) stops
+    /// it (nothing is written), and before its bones are found.
     pub fn legs(&self) -> &[LegReport] {
         &self.legs
     }

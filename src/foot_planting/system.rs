@@ -352,6 +352,10 @@ fn solve_planned_rigs(
             RigPass::Idle => Ok(None),
             RigPass::Failed(problem) => Err(problem),
         };
+        if outcome.is_err() {
+            // Nothing planted: no report says otherwise.
+            state.legs.clear();
+        }
         let problem = outcome.unwrap_or_else(Some);
         state.log.record(
             problem,
