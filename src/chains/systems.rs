@@ -887,17 +887,17 @@ pub(super) fn begin_set_up<C: ChainComponent, S>(
     if let Some((_, Some(what))) = chain.state.settings_check {
         return Err(IkProblem::InvalidSetting(what));
     }
+    let target = resolve_target(ik.target(), &chain.state.ledger, hierarchy);
     if !on {
         // Nothing to write: the joints are in their pre-IK pose, and
         // `error()` says where that leaves the end.
-        let target = resolve_target(ik.target(), &chain.state.ledger, hierarchy);
         let miss = target.map_or(f32::INFINITY, |(target, _)| {
             ik.miss(&chain.frame.poses, target)
         });
         chain.state.set_result(miss, 0);
         return Ok(None);
     }
-    let (target, rotation) = resolve_target(ik.target(), &chain.state.ledger, hierarchy)?;
+    let (target, rotation) = target?;
     Ok(Some((
         target,
         rotation.filter(|_| ik.match_target_rotation()),
