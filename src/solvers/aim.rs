@@ -659,8 +659,8 @@ impl AimChain<'_> {
     /// of its angle, so the shares add up to it whatever order they are
     /// taken in. A joint's part is its share of all the chain's shares
     /// (the end's included; the end then takes what is left); once the
-    /// shares are spent, nothing. With no shares at all the root takes
-    /// the whole turn.
+    /// shares are spent, nothing. With no shares at all (every one 0)
+    /// none of them turns: the end takes the whole turn.
     fn share_turn(&self, joints: &mut [JointPose], goal: Goal) {
         let count = joints.len();
         let end = joints[count - 1];
@@ -700,7 +700,7 @@ impl AimChain<'_> {
                 let part = if total > 0.0 {
                     (spent / total).min(1.0)
                 } else {
-                    1.0
+                    0.0
                 };
                 if part > taken {
                     let (sin, cos) = quarter_sin_cos(half_angle * part);
@@ -1079,6 +1079,31 @@ mod tests {
         for (angle, share) in angles.iter().zip([1.0, 2.0, 3.0, 4.0]) {
             assert!((angle - 6.0 * share).abs() < 0.01, "{angles:?}");
         }
+    }
+
+    #[test]
+    fn zero_shares_leave_the_turn_to_the_end() {
+        // As `shares_follow_the_weights_and_sum_to_the_turn`, every share 0:
+        // the joints above the head keep their pose, the head turns alone.
+        let heights = [1.0, 1.2, 1.45, 1.6];
+        let mut joints =
+            heights.map(|y| JointPose::new(Vec3::Y * y, Quat::IDENTITY, Quat::IDENTITY));
+        let target = Vec3::new(60f32.to_radians().sin(), 0.0, 60f32.to_radians().cos()) * 1000.0
+            + Vec3::Y * 1.6;
+        let shares = [0.0; 4];
+        let settings = AimSettings::default();
+        let report = solve_aim(
+            &mut joints,
+            &AimAxis::default(),
+            target,
+            &shares,
+            &settings,
+            None,
+        );
+        assert!(report.miss < 1e-4 * 1000.0, "{}", report.miss);
+        let angles = joints.map(|joint| joint.local_rotation().angle_between(Quat::IDENTITY));
+        assert!(angles[..3].iter().all(|&angle| angle < 1e-6), "{angles:?}");
+        assert!((angles[3].to_degrees() - 60.0).abs() < 0.01, "{angles:?}");
     }
 
     #[test]
