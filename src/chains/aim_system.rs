@@ -221,7 +221,7 @@ fn set_up_aim(
     hierarchy: &HierarchyReader,
     dt: f32,
 ) -> Result<Option<(Vec3, AimSettings, f32)>, IkProblem> {
-    let Some((target, _)) = begin_set_up(chain, set_up, hierarchy, Some(limits))? else {
+    let Some((target, _)) = begin_set_up(chain, set_up, hierarchy, limits)? else {
         // Off: the next aim starts from the animation.
         chain.state.aim = AimMemory::default();
         return Ok(None);

@@ -463,7 +463,7 @@ fn set_up_ccd_chain(
     limits: JointLimits,
     hierarchy: &HierarchyReader,
 ) -> Result<Option<PendingSolve<CcdSettings>>, IkProblem> {
-    let Some((target, end_rotation)) = begin_set_up(chain, set_up, hierarchy, Some(limits))? else {
+    let Some((target, end_rotation)) = begin_set_up(chain, set_up, hierarchy, limits)? else {
         return Ok(None);
     };
     Ok(Some(PendingSolve {
@@ -635,7 +635,7 @@ fn set_up_two_bone_chain(
     limits: JointLimits,
     hierarchy: &HierarchyReader,
 ) -> Result<Option<PendingSolve<TwoBoneSettings>>, IkProblem> {
-    let Some((target, end_rotation)) = begin_set_up(chain, set_up, hierarchy, Some(limits))? else {
+    let Some((target, end_rotation)) = begin_set_up(chain, set_up, hierarchy, limits)? else {
         return Ok(None);
     };
     let ik = chain.ik;
@@ -874,7 +874,7 @@ pub(super) fn begin_set_up<C: ChainComponent, S>(
     chain: &mut ChainItem<'_, C, S>,
     set_up: &mut SetUpScratch,
     hierarchy: &HierarchyReader,
-    limits: Option<JointLimits>,
+    limits: JointLimits,
 ) -> Result<Option<(Vec3, Option<Quat>)>, IkProblem> {
     let ik = chain.ik;
     let on = ik.is_on();
@@ -943,7 +943,7 @@ fn find_joints(
     set_up: &mut SetUpScratch,
     state: &mut IkChainState,
     hierarchy: &HierarchyReader,
-    limits: Option<JointLimits>,
+    limits: JointLimits,
 ) -> Result<(), IkProblem> {
     let entities = &mut set_up.entities;
     entities.clear();
@@ -983,18 +983,20 @@ fn find_joints(
                 .transforms
                 .get(entity)
                 .map_err(|_| IkProblem::BadJoint(entity))?;
-            let honoured = limits.filter(|limits| limits.read == LimitsRead::Honoured);
-            let limit = honoured.and_then(|limits| limits.limits.get(entity).ok());
+            let limit = match limits.read {
+                LimitsRead::Honoured => limits.limits.get(entity).ok(),
+                _ => None,
+            };
             let (constraint, problem) =
                 joint_constraint(entity, limit.as_deref(), transform.rotation);
             state.ledger.push(entity, Channels::Rotation, transform);
             state.constraints.push(constraint);
             state.limit_problem = state.limit_problem.take().or(problem);
         }
-        if let Some(limits) = limits.filter(|limits| limits.read != LimitsRead::Honoured) {
+        if limits.read != LimitsRead::Honoured {
             state.limit_problem = ignored_limit(state, limits);
         }
-    } else if let Some(limits) = limits.filter(|limits| limits.any_changed) {
+    } else if limits.any_changed {
         update_limits(state, limits);
     }
     // The root's parent and up, whose world pose the forward kinematics
@@ -1055,7 +1057,7 @@ fn begin_chain<C, S>(
     follower: bool,
     set_up: &mut SetUpScratch,
     hierarchy: &HierarchyReader,
-    limits: Option<JointLimits>,
+    limits: JointLimits,
 ) -> Result<(), IkProblem> {
     let state = &mut *chain.state;
     let found = hierarchy.unchanged_since(state.topology.epoch)
@@ -1067,7 +1069,7 @@ fn begin_chain<C, S>(
         state.topology.epoch = None;
         find_joints(chain.end, bones, set_up, state, hierarchy, limits)?;
         state.topology.epoch = hierarchy.epoch();
-    } else if let Some(limits) = limits.filter(|limits| limits.any_changed) {
+    } else if limits.any_changed {
         update_limits(state, limits);
     }
 
