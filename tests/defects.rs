@@ -886,25 +886,26 @@ fn a_chain_turned_off_says_where_its_end_is() {
             assert_eq!(state.problem(), None);
         }
     };
+    // Every chain's `enabled` and `weight`.
+    let switch = |app: &mut App, enabled: bool, weight: f32| {
+        let world = app.world_mut();
+        let mut two_bone = world.get_mut::<TwoBoneIk>(ends[0]).unwrap();
+        (two_bone.enabled, two_bone.weight) = (enabled, weight);
+        let mut ccd = world.get_mut::<CcdIk>(ends[1]).unwrap();
+        (ccd.enabled, ccd.weight) = (enabled, weight);
+        let mut aim = world.get_mut::<AimIk>(ends[2]).unwrap();
+        (aim.enabled, aim.weight) = (enabled, weight);
+    };
     run("on", &mut app, 3);
     check(&app, true);
-    let world = app.world_mut();
-    world.get_mut::<TwoBoneIk>(ends[0]).unwrap().enabled = false;
-    world.get_mut::<CcdIk>(ends[1]).unwrap().enabled = false;
-    world.get_mut::<AimIk>(ends[2]).unwrap().enabled = false;
+    switch(&mut app, false, 1.0);
     // (The first frame off: a warm start's turns are not taken.)
     run("disabled", &mut app, 1);
     check(&app, false);
-    let world = app.world_mut();
-    world.get_mut::<TwoBoneIk>(ends[0]).unwrap().enabled = true;
-    world.get_mut::<CcdIk>(ends[1]).unwrap().enabled = true;
-    world.get_mut::<AimIk>(ends[2]).unwrap().enabled = true;
+    switch(&mut app, true, 1.0);
     run("on again", &mut app, 2);
     check(&app, true);
-    let world = app.world_mut();
-    world.get_mut::<TwoBoneIk>(ends[0]).unwrap().weight = 0.0;
-    world.get_mut::<CcdIk>(ends[1]).unwrap().weight = 0.0;
-    world.get_mut::<AimIk>(ends[2]).unwrap().weight = 0.0;
+    switch(&mut app, true, 0.0);
     let warnings = run("weight 0", &mut app, 2);
     check(&app, false);
     assert!(warnings.is_empty(), "{warnings:?}");

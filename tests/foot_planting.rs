@@ -853,6 +853,37 @@ fn an_invalid_setting_is_reported_and_mending_it_plants_again() {
     assert_eq!(state.legs().len(), 2);
 }
 
+/// The standard mannequin walking on flat ground at `height`, its feet
+/// planted (`MannequinSpec::foot_planting` on its root).
+fn planted_walker(height: f32) -> (App, MannequinBones) {
+    let spec = MannequinSpec::standard();
+    let mut app = headless_app_with(|app| {
+        app.add_plugins(FootPlantingPlugin::<HeightFieldGround>::default())
+            .insert_resource(HeightField::flat(height));
+    });
+    let mannequin = walking_mannequin(&mut app, &spec, Vec3::ZERO);
+    app.world_mut()
+        .entity_mut(mannequin.root)
+        .insert(spec.foot_planting());
+    (app, mannequin)
+}
+
+/// The problems triggered on `rig` from now on, as an observer sees them.
+fn problems_on(
+    app: &mut App,
+    rig: Entity,
+) -> std::sync::Arc<std::sync::Mutex<Vec<Option<bevy_ik_rig::IkProblem>>>> {
+    use bevy_ik_rig::prelude::IkProblemChanged;
+    let seen = std::sync::Arc::new(std::sync::Mutex::new(Vec::new()));
+    let sink = seen.clone();
+    app.add_observer(move |changed: On<IkProblemChanged>| {
+        if changed.event().entity == rig {
+            sink.lock().unwrap().push(changed.event().problem.clone());
+        }
+    });
+    seen
+}
+
 /// A `TwoBoneIk` on a planted foot (a kick) moves the ankle after foot
 /// planting put it: the rig said no problem and the leg's error 1.5e-8
 /// with the ankle 0.41 m from its target. Now the leg's error is where the
@@ -860,28 +891,13 @@ fn an_invalid_setting_is_reported_and_mending_it_plants_again() {
 /// the rig is back to no problem; the other leg is not blamed.
 #[test]
 fn a_chain_on_a_planted_foot_is_reported_on_the_rig() {
-    use bevy_ik_rig::prelude::{IkProblem, IkProblemChanged, IkTarget, TwoBoneIk};
+    use bevy_ik_rig::prelude::{IkProblem, IkTarget, TwoBoneIk};
     use common::warnings::{capture_warnings, run};
     let _serial = capture_warnings();
-    let spec = MannequinSpec::standard();
-    let mut app = headless_app_with(|app| {
-        app.add_plugins(FootPlantingPlugin::<HeightFieldGround>::default())
-            .insert_resource(HeightField::flat(0.0));
-    });
-    let mannequin = walking_mannequin(&mut app, &spec, Vec3::ZERO);
-    app.world_mut()
-        .entity_mut(mannequin.root)
-        .insert(spec.foot_planting());
+    let (mut app, mannequin) = planted_walker(0.0);
     let foot = mannequin.get(Bone::FootL);
     let root = mannequin.root;
-    // The rig's problem changes, as an observer sees them.
-    let seen = std::sync::Arc::new(std::sync::Mutex::new(Vec::new()));
-    let sink = seen.clone();
-    app.add_observer(move |changed: On<IkProblemChanged>| {
-        if changed.event().entity == root {
-            sink.lock().unwrap().push(changed.event().problem.clone());
-        }
-    });
+    let seen = problems_on(&mut app, root);
     let rig_state = |app: &App| app.world().get::<FootPlantingState>(root).unwrap().clone();
     let warnings = run("walking, planted", &mut app, 5);
     let state = rig_state(&app);
@@ -946,16 +962,9 @@ fn two_rigs_on_one_pair_of_legs_are_reported() {
     use bevy_ik_rig::prelude::IkProblem;
     use common::warnings::{capture_warnings, run};
     let _serial = capture_warnings();
+    let (mut app, mannequin) = planted_walker(0.05);
     let spec = MannequinSpec::standard();
-    let mut app = headless_app_with(|app| {
-        app.add_plugins(FootPlantingPlugin::<HeightFieldGround>::default())
-            .insert_resource(HeightField::flat(0.05));
-    });
-    let mannequin = walking_mannequin(&mut app, &spec, Vec3::ZERO);
     let root = mannequin.root;
-    app.world_mut()
-        .entity_mut(root)
-        .insert(spec.foot_planting());
     // A second rig on the hips naming the same bones, its soles 10 cm
     // higher: it plants the same ankles elsewhere.
     let hips = mannequin.get(Bone::Hips);
@@ -1013,27 +1022,13 @@ fn two_rigs_on_one_pair_of_legs_are_reported() {
 
 #[test]
 fn a_joint_limit_on_a_planted_knee_says_it_is_ignored() {
-    use bevy_ik_rig::prelude::{IkJointLimit, IkProblem, IkProblemChanged};
+    use bevy_ik_rig::prelude::{IkJointLimit, IkProblem};
     use bevy_ik_rig::solvers::JointLimit;
     use common::warnings::{capture_warnings, run};
     let _serial = capture_warnings();
-    let spec = MannequinSpec::standard();
-    let mut app = headless_app_with(|app| {
-        app.add_plugins(FootPlantingPlugin::<HeightFieldGround>::default())
-            .insert_resource(HeightField::flat(0.05));
-    });
-    let mannequin = walking_mannequin(&mut app, &spec, Vec3::ZERO);
+    let (mut app, mannequin) = planted_walker(0.05);
     let root = mannequin.root;
-    app.world_mut()
-        .entity_mut(root)
-        .insert(spec.foot_planting());
-    let seen = std::sync::Arc::new(std::sync::Mutex::new(Vec::new()));
-    let sink = seen.clone();
-    app.add_observer(move |changed: On<IkProblemChanged>| {
-        if changed.event().entity == root {
-            sink.lock().unwrap().push(changed.event().problem.clone());
-        }
-    });
+    let seen = problems_on(&mut app, root);
     let knee = mannequin.get(Bone::LowerLegR);
     let limit = IkJointLimit::new(JointLimit::hinge(Vec3::X, 0.0, 0.01));
     app.world_mut().entity_mut(knee).insert(limit);
@@ -1070,16 +1065,9 @@ fn a_joint_limit_on_a_planted_knee_says_it_is_ignored() {
 #[test]
 fn a_rig_turned_off_reports_no_leg() {
     use bevy_ik_rig::foot_planting::FootPlanting;
+    let (mut app, mannequin) = planted_walker(0.05);
     let spec = MannequinSpec::standard();
-    let mut app = headless_app_with(|app| {
-        app.add_plugins(FootPlantingPlugin::<HeightFieldGround>::default())
-            .insert_resource(HeightField::flat(0.05));
-    });
-    let mannequin = walking_mannequin(&mut app, &spec, Vec3::ZERO);
     let root = mannequin.root;
-    app.world_mut()
-        .entity_mut(root)
-        .insert(spec.foot_planting());
     let legs = |app: &App| {
         app.world()
             .get::<FootPlantingState>(root)
