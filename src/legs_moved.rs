@@ -117,10 +117,10 @@ impl Writer {
 
 type ChainKind = Or<(With<TwoBoneIk>, With<CcdIk>, With<AimIk>)>;
 
-/// Finds the legs some chain or other rig writes when anything they
-/// depend on changed,
-/// then measures those legs' ankles against their targets from the
-/// written `Transform`s.
+/// Finds the legs some chain or other rig writes (and the rigs with a
+/// limited leg bone) when anything they depend on changed, then measures
+/// those legs' ankles against their targets from the written
+/// `Transform`s.
 #[allow(clippy::too_many_arguments)] // a system: its queries and resources
 pub(crate) fn measure_moved_legs(
     mut rigs: Query<(Entity, &FootPlanting, &mut FootPlantingState)>,

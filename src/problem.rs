@@ -109,7 +109,7 @@ pub enum IkProblem {
     /// A joint this chain (or rig) turns carries an
     /// [`IkJointLimit`](crate::chains::IkJointLimit), which its solver does
     /// not read (only `CcdIk` keeps joints within limits): the joint may
-    /// turn past it. The chain is solved as usual.
+    /// turn past it. The chain (or rig) is solved as usual.
     JointLimitIgnored(Entity),
     /// The ground query returned a NaN or infinite hit (treated as no hit).
     NonFiniteGround,
