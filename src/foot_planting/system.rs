@@ -343,6 +343,7 @@ fn solve_planned_rigs(
         frame,
     } in rigs
     {
+        let off = matches!(frame.outcome, RigPass::Idle);
         let outcome = match core::mem::take(&mut frame.outcome) {
             RigPass::Planned { warning, first_leg } => {
                 let solved = &legs[first_leg..first_leg + rig.legs.len()];
@@ -352,8 +353,8 @@ fn solve_planned_rigs(
             RigPass::Idle => Ok(None),
             RigPass::Failed(problem) => Err(problem),
         };
-        if outcome.is_err() {
-            // Nothing planted: no report says otherwise.
+        if off || outcome.is_err() {
+            // Nothing planted: no leg's report says otherwise.
             state.legs.clear();
         }
         let problem = outcome.unwrap_or_else(Some);
@@ -410,8 +411,6 @@ fn read_rig(
         state.last_root = None;
         forget_ground(state);
         state.pelvis_offset = 0.0;
-        // Nothing planted: no report says otherwise.
-        state.legs.clear();
         return Ok(false);
     }
     let up = rig.up.normalize();
