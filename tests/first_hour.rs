@@ -499,7 +499,8 @@ fn changes_on(events: &Mutex<Vec<IkProblemChanged>>, entity: Entity) -> Vec<Opti
 /// An `IkJointLimit` on a two-bone chain's elbow, which the analytic solve
 /// does not read: said once, naming the joint and the chain that would keep
 /// to it; the elbow bends past it, the hand still reaches. A limit on the
-/// end joint (which the chain carries, not turns) is not its business.
+/// end joint (which the chain carries, not turns) is not its business, nor
+/// is a `Free` one.
 #[test]
 fn a_joint_limit_on_a_two_bone_elbow_says_it_is_ignored() {
     use bevy_ik_rig::solvers::JointLimit;
@@ -525,9 +526,12 @@ fn a_joint_limit_on_a_two_bone_elbow_says_it_is_ignored() {
     let bent = app.world().get::<Transform>(elbow).unwrap().rotation;
     assert!(bent.angle_between(Quat::IDENTITY) > 0.5, "{bent:?}");
 
-    app.world_mut().entity_mut(elbow).remove::<IkJointLimit>();
+    // A `Free` limit (what the tuning panel leaves of a cleared one) is
+    // none to ignore.
+    let free = IkJointLimit::new(JointLimit::Free);
+    app.world_mut().entity_mut(elbow).insert(free);
     app.world_mut().entity_mut(wrist).insert(limit);
-    let warnings = run("a limit on the wrist only", &mut app, 3);
+    let warnings = run("a free elbow, a limit on the wrist", &mut app, 3);
     assert_eq!(chain_problem(&app, wrist), None);
     assert!(warnings.is_empty(), "{warnings:?}");
     assert_eq!(

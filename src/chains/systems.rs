@@ -350,9 +350,9 @@ impl<'w, 's> JointLimitQueries<'w, 's> {
         removed || !self.changed.is_empty()
     }
 
-    /// Whether `joint` carries a limit.
+    /// Whether `joint` carries a limit that limits (not `Free`).
     pub(crate) fn on(&self, joint: Entity) -> bool {
-        self.limits.contains(joint)
+        limits_joint(self.limits.get(joint).ok().as_deref())
     }
 }
 
@@ -1040,8 +1040,14 @@ fn ignored_limit(state: &IkChainState, limits: JointLimits) -> Option<IkProblem>
         .ledger
         .entities()
         .take(turned)
-        .find(|&joint| limits.limits.contains(joint))
+        .find(|&joint| limits_joint(limits.limits.get(joint).ok().as_deref()))
         .map(IkProblem::JointLimitIgnored)
+}
+
+/// A limit that limits: one that is `Free` (as the tuning panel leaves a
+/// cleared one) is no limit to ignore.
+fn limits_joint(limit: Option<&IkJointLimit>) -> bool {
+    limit.is_some_and(|limit| limit.limit != JointLimit::Free)
 }
 
 /// Steps 1 to 3: finds the chain's joints (looked up again only when the

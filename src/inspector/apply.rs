@@ -170,8 +170,9 @@ impl ChainWriter<'_, '_> {
     fn apply_limit(&mut self, joint: &JointLimitSetting) {
         match (self.limits.get_mut(joint.joint), joint.limit) {
             (Ok(mut limit), new) => {
-                // Cleared limits become `Free` (a removal would not reach a
-                // chain that is already running).
+                // Cleared limits become `Free`: edited in place, limiting
+                // nothing (and not reported as ignored by a chain kind that
+                // does not read limits).
                 let new = new.unwrap_or(JointLimit::Free);
                 if limit.limit != new {
                     limit.limit = new;
