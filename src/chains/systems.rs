@@ -877,10 +877,9 @@ pub(super) fn begin_set_up<C: ChainComponent, S>(
     limits: JointLimits,
 ) -> Result<Option<(Vec3, Option<Quat>)>, IkProblem> {
     let ik = chain.ik;
-    let on = ik.is_on();
     // A chain that is off is posed as the animation left it (and starts
     // afresh when it is on again).
-    let warm = on && ik.warm_start();
+    let warm = ik.warm_start() && ik.is_on();
     let follower = ik.follower().is_some();
     begin_chain(chain, ik.bones(), warm, follower, set_up, hierarchy, limits)?;
     take_follower(chain, hierarchy)?;
@@ -888,7 +887,7 @@ pub(super) fn begin_set_up<C: ChainComponent, S>(
         return Err(IkProblem::InvalidSetting(what));
     }
     let target = resolve_target(ik.target(), &chain.state.ledger, hierarchy);
-    if !on {
+    if !ik.is_on() {
         // Nothing to write: the joints are in their pre-IK pose, and
         // `error()` says where that leaves the end.
         let miss = target.map_or(f32::INFINITY, |(target, _)| {
