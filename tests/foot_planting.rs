@@ -813,6 +813,8 @@ fn an_invalid_setting_is_reported_and_mending_it_plants_again() {
     }
     assert_eq!(problem(&walk), None);
     assert!(thigh_pose(&walk) > 1e-4, "IK did not move the thigh");
+    let state = walk.app.world().get::<FootPlantingState>(root).unwrap();
+    assert!(state.pelvis_offset() < -1e-4, "the pelvis was not lowered");
     let set_smoothing = |walk: &mut Walk, smoothing: f32| {
         let mut rig = walk.app.world_mut().get_mut::<FootPlanting>(root).unwrap();
         rig.smoothing = smoothing;
@@ -840,6 +842,7 @@ fn an_invalid_setting_is_reported_and_mending_it_plants_again() {
         );
         let state = world.get::<FootPlantingState>(root).unwrap();
         assert!(state.legs().is_empty(), "no leg was planted");
+        assert_eq!(state.pelvis_offset(), 0.0, "the pelvis was not moved");
     }
     assert_all_transforms_finite(&mut walk.app);
 

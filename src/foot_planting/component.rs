@@ -473,7 +473,8 @@ impl FootPlantingState {
         &self.legs
     }
 
-    /// How far the pelvis was moved along up last frame (negative: down).
+    /// How far the pelvis was moved along up last frame (negative: down;
+    /// 0 while the rig is off or stopped by a problem).
     pub fn pelvis_offset(&self) -> f32 {
         self.pelvis_offset
     }

@@ -354,8 +354,9 @@ fn solve_planned_rigs(
             RigPass::Failed(problem) => Err(problem),
         };
         if off || outcome.is_err() {
-            // Nothing planted: no leg's report says otherwise.
+            // Nothing planted or moved: no report says otherwise.
             state.legs.clear();
+            state.pelvis_offset = 0.0;
         }
         let problem = outcome.unwrap_or_else(Some);
         state.log.record(
@@ -410,7 +411,6 @@ fn read_rig(
     if !rig.enabled || weight == 0.0 {
         state.last_root = None;
         forget_ground(state);
-        state.pelvis_offset = 0.0;
         return Ok(false);
     }
     let up = rig.up.normalize();
