@@ -173,6 +173,32 @@ fn the_clamp_holds_for_a_target_behind() {
     assert!(worst < 1e-4, "{worst}");
 }
 
+/// A clamped aim whose target turns NaN: stopped, it says it holds no
+/// clamp, draws no cone (no animated ray) and measures nothing (before,
+/// it kept last frame's clamp and ray).
+#[test]
+fn a_stopped_aim_holds_no_clamp() {
+    let _guard = capture_warnings();
+    let mut app = headless_app();
+    let (mannequin, target, forward) = walking_with_target(&mut app, Vec3::new(0.6, 1.7, -3.0));
+    let head = mannequin.get(Bone::Head);
+    app.world_mut().entity_mut(head).insert(AimIk {
+        clamp: AimClamp::cone(60f32.to_radians()),
+        ..aim_at(target, forward, 3)
+    });
+    run("clamped", &mut app, 3);
+    let state = |app: &App| app.world().get::<IkChainState>(head).unwrap().clone();
+    assert!(state(&app).aim_clamped());
+    assert!(state(&app).aim_animated_ray().is_some());
+    app.world_mut().get_mut::<AimIk>(head).unwrap().target = IkTarget::Position(Vec3::NAN);
+    run("a NaN target", &mut app, 1);
+    let stopped = state(&app);
+    assert_eq!(stopped.problem(), Some(IkProblem::NonFiniteTarget));
+    assert!(!stopped.aim_clamped());
+    assert_eq!(stopped.aim_animated_ray(), None);
+    assert_eq!(stopped.error(), f32::INFINITY);
+}
+
 #[test]
 fn each_joint_takes_its_share_of_the_turn() {
     let mut app = headless_app();

@@ -42,7 +42,7 @@ use core::cell::Cell;
 
 use super::aim_ik::AimIk;
 use super::ccd_ik::CcdIk;
-use super::ik_chain_state::IkChainState;
+use super::ik_chain_state::{AimMemory, IkChainState};
 use super::ik_joint_limit::IkJointLimit;
 use super::ik_target::{IkPole, IkTarget};
 use super::moved::ChainOverlaps;
@@ -913,8 +913,10 @@ pub(super) fn conclude<C: ChainComponent, S>(
 ) {
     if outcome.is_err() {
         // Nothing written: no distance to speak of (the end is wherever
-        // the pre-IK pose left it).
+        // the pre-IK pose left it), no clamp held, and the next aim
+        // starts from the animation.
         chain.state.set_result(f32::INFINITY, 0);
+        chain.state.aim = AimMemory::default();
     }
     // One report for two chains would tell of one only: the sharing is
     // the problem, whatever else is.
