@@ -252,7 +252,7 @@ impl IkProblem {
                 "the solver produced a non-finite rotation; nothing was written (please report this)".into()
             }
             Self::InvalidSetting(what) => format!(
-                "{what}; the chain keeps its animated pose until it is fixed"
+                "{what}; the chain (or rig) keeps its animated pose until it is fixed"
             ),
             Self::InvalidJointLimit { joint, field } => format!(
                 "the IkJointLimit on joint {} has a NaN or infinite `{field}`; that joint turns freely (the rest of the chain is solved) until the limit is finite",

@@ -1094,3 +1094,32 @@ fn a_rig_turned_off_reports_no_leg() {
         assert_eq!(legs(&app), 2);
     }
 }
+
+/// A rig with no legs named (`FootPlanting::scaled` names none) says so,
+/// rather than planting nothing in silence.
+#[test]
+fn a_rig_without_legs_says_so() {
+    use bevy_ik_rig::prelude::IkProblem;
+    use common::warnings::{capture_warnings, run};
+    let _serial = capture_warnings();
+    let spec = MannequinSpec::standard();
+    let mut app = headless_app_with(|app| {
+        app.add_plugins(FootPlantingPlugin::<HeightFieldGround>::default())
+            .insert_resource(HeightField::flat(0.05));
+    });
+    let mannequin = walking_mannequin(&mut app, &spec, Vec3::ZERO);
+    let rig = bevy_ik_rig::foot_planting::FootPlanting::scaled(spec.leg_length());
+    assert!(rig.legs.is_empty());
+    app.world_mut().entity_mut(mannequin.root).insert(rig);
+    let warnings = run("no legs", &mut app, 3);
+    let state = app
+        .world()
+        .get::<FootPlantingState>(mannequin.root)
+        .unwrap();
+    assert!(
+        matches!(state.problem(), Some(IkProblem::InvalidSetting(what)) if what.contains("`legs` is empty")),
+        "{:?}",
+        state.problem()
+    );
+    assert_eq!(warnings.len(), 1, "{warnings:?}");
+}

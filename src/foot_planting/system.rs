@@ -869,6 +869,8 @@ fn invalid_setting(rig: &FootPlanting) -> Option<&'static str> {
         Some("`up` must be a finite, non-zero vector")
     } else if !rig.forward.is_finite() || rig.forward.length_squared() < 1e-12 {
         Some("`forward` must be a finite, non-zero vector")
+    } else if rig.legs.is_empty() {
+        Some("`legs` is empty: name each leg's hip, knee and ankle (FootPlantingLeg::named)")
     } else {
         rig.locking.invalid()
     }
