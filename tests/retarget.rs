@@ -950,3 +950,44 @@ fn a_one_loop_bake_loops_without_a_jump() {
     assert!(seam <= live_step, "the loop's seam jumps {seam}");
     recorder.bake().expect("a bake");
 }
+
+/// A retarget whose root motion scale is NaN says so and leaves the target
+/// in its own pose (before, the hips' motion was dropped in silence while
+/// the limbs still followed), and plays again once it is fixed.
+#[test]
+fn a_nan_root_motion_scale_is_reported() {
+    use bevy_ik_rig::prelude::IkProblem;
+    use common::warnings::{capture_warnings, run};
+    let _serial = capture_warnings();
+    let mut app = headless_app();
+    let (source, target) = own_pair(
+        &mut app,
+        Transform::from_xyz(1.0, 0.0, 0.0),
+        true,
+        |retarget| {
+            retarget.settings.root_motion_scale.x = f32::NAN;
+        },
+    );
+    let thigh = target.get(HumanoidBone::UpperLegL);
+    let own = app.world().get::<Transform>(thigh).unwrap().rotation;
+    let warnings = run("a NaN root motion scale", &mut app, 5);
+    let problem = |app: &App| {
+        app.world()
+            .get::<RetargetState>(target.root)
+            .unwrap()
+            .problem()
+    };
+    assert!(
+        matches!(problem(&app), Some(IkProblem::InvalidSetting(what)) if what.contains("root_motion_scale")),
+        "{:?}",
+        problem(&app)
+    );
+    assert_eq!(warnings.len(), 1, "{warnings:?}");
+    assert_eq!(app.world().get::<Transform>(thigh).unwrap().rotation, own);
+
+    let mut retarget = app.world_mut().get_mut::<Retarget>(target.root).unwrap();
+    retarget.settings.root_motion_scale = Vec3::ONE;
+    run("fixed", &mut app, 5);
+    assert_eq!(problem(&app), None);
+    assert!(worst_limb_angle(&app, source.root, target.root) < 2.0);
+}

@@ -43,6 +43,13 @@ impl Retarget {
             enabled: true,
         }
     }
+
+    /// What is wrong with the settings, if anything (reported as
+    /// [`IkProblem::InvalidSetting`]; the target keeps its own pose).
+    pub fn invalid_setting(&self) -> Option<&'static str> {
+        (!self.settings.root_motion_scale.is_finite())
+            .then_some("`settings.root_motion_scale` has a NaN or infinite component")
+    }
 }
 
 /// One side of a retarget: its bone entities (parents first) and skeleton.

@@ -425,6 +425,9 @@ pub(crate) fn retarget_poses(
             continue;
         }
         let outcome = (|| {
+            if let Some(what) = retarget.invalid_setting() {
+                return Err(IkProblem::InvalidSetting(what));
+            }
             if hierarchy.transforms.get(retarget.source).is_err() {
                 return Err(IkProblem::SourceMissing(retarget.source));
             }
