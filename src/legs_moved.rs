@@ -147,17 +147,17 @@ pub(crate) fn measure_moved_legs(
         || !rigs_edited.is_empty()
         || limits_changed
     {
-        find_moved_legs(&mut found, &rigs, &chains, &reader);
-        find_limited_legs(&mut found, &rigs, &limits);
+        find_moved_legs(&mut found, &rigs, &chains, &limits, &reader);
     }
     // A limit the legs' solve does not read, said where nothing else is
     // (a leg moved after, below, says that instead).
     for &(root, joint) in &found.limited {
-        let Ok((_, rig, mut state)) = rigs.get_mut(root) else {
+        let Ok((_, _, mut state)) = rigs.get_mut(root) else {
             continue;
         };
-        // (Foot planting recorded the rig's own problem this frame.)
-        if rig.enabled && rig.weight > 0.0 && state.problem().is_none() {
+        // (Foot planting recorded the rig's own problem this frame; a rig
+        // that is off planted no leg.)
+        if !state.legs.is_empty() && state.problem().is_none() {
             state.log.record(
                 Some(IkProblem::JointLimitIgnored(joint)),
                 "FootPlanting",
@@ -172,26 +172,14 @@ pub(crate) fn measure_moved_legs(
     // other legs are measured too, its problem names the first.
     let mut reported = None;
     for &(root, leg, writer) in &found.legs {
-        let Ok((_, rig, mut state)) = rigs.get_mut(root) else {
+        let Ok((_, _, mut state)) = rigs.get_mut(root) else {
             continue;
         };
         let ours = reported == Some(root);
-        // A rig that is off, or that wrote nothing (it said why), is not
-        // measured; one that wrote is, whatever it warned of.
-        let wrote = matches!(
-            state.problem(),
-            None | Some(
-                IkProblem::ScaledJoint(_)
-                    | IkProblem::PelvisNotAboveHip { .. }
-                    | IkProblem::NoGroundHit
-                    | IkProblem::NonFiniteGround
-                    | IkProblem::NoGroundEntity
-                    | IkProblem::LegMovedByChain { .. }
-                    | IkProblem::LegMovedByRig { .. }
-                    | IkProblem::JointLimitIgnored(_)
-            )
-        );
-        if !rig.enabled || rig.weight <= 0.0 || !wrote {
+        // A rig that planted nothing this frame (off, or stopped by a
+        // problem: foot planting cleared its legs) is not measured; one
+        // that planted is, whatever it warned of.
+        if state.legs.is_empty() {
             continue;
         }
         let Some(moved) = measure_leg(&state, leg, &reader) else {
@@ -220,16 +208,19 @@ pub(crate) fn measure_moved_legs(
 }
 
 /// Lists every leg one of whose bones, or an ancestor of whose hip, a
-/// chain or another rig writes.
+/// chain or another rig writes, and per rig the first bone it turns (a
+/// hip, knee, hock or ankle) that carries a joint limit.
 fn find_moved_legs(
     found: &mut MovedLegs,
     rigs: &Query<(Entity, &FootPlanting, &mut FootPlantingState)>,
     chains: &Query<(Entity, &IkChainState), ChainKind>,
+    limits: &JointLimitQueries,
     reader: &HierarchyReader,
 ) {
     found.epoch = reader.epoch();
     found.legs.clear();
     found.writers.clear();
+    found.limited.clear();
     for (chain, state) in chains {
         for joint in state.joints() {
             let writers = found.writers.entry(joint).or_default();
@@ -237,12 +228,19 @@ fn find_moved_legs(
         }
     }
     for (root, _, state) in rigs {
-        let hocks = state.hocks.entries().iter().map(|entry| entry.entity);
-        for bone in state.bones().chain(hocks).chain(state.foot_controls()) {
+        for bone in state
+            .bones()
+            .chain(state.hocks())
+            .chain(state.foot_controls())
+        {
             found.writers.entry(bone).or_default().add_rig(root);
         }
     }
     for (root, _, state) in rigs {
+        let mut turned = state.bones().skip(1).chain(state.hocks());
+        if let Some(joint) = turned.find(|&bone| limits.on(bone)) {
+            found.limited.push((root, joint));
+        }
         // The pelvis, then hip, knee and ankle per leg: from the ankle up.
         for (leg, ankle) in state.bones().skip(3).step_by(3).enumerate() {
             let mut current = Some(ankle);
@@ -255,23 +253,6 @@ fn find_moved_legs(
                 }
                 current = reader.parent(bone);
             }
-        }
-    }
-}
-
-/// Lists, per rig, the first bone it turns (a hip, knee, hock or ankle)
-/// that carries a joint limit.
-fn find_limited_legs(
-    found: &mut MovedLegs,
-    rigs: &Query<(Entity, &FootPlanting, &mut FootPlantingState)>,
-    limits: &JointLimitQueries,
-) {
-    found.limited.clear();
-    for (root, _, state) in rigs {
-        let hocks = state.hocks.entries().iter().map(|entry| entry.entity);
-        let mut turned = state.bones().skip(1).chain(hocks);
-        if let Some(joint) = turned.find(|&bone| limits.on(bone)) {
-            found.limited.push((root, joint));
         }
     }
 }
@@ -296,7 +277,7 @@ fn measure_leg(
     let mut bones = state.bones().skip(1 + 3 * leg);
     let [hip, knee, ankle] = [bones.next()?, bones.next()?, bones.next()?];
     let hock = state.hock_of_leg.get(leg).copied().flatten();
-    let hock = hock.and_then(|slot| state.hocks.entries().get(slot).map(|entry| entry.entity));
+    let hock = hock.and_then(|slot| state.hocks().nth(slot));
     let path = [Some(hip), Some(knee), hock, Some(ankle)]
         .into_iter()
         .flatten();

@@ -495,6 +495,11 @@ impl FootPlantingState {
         self.ledger.entities()
     }
 
+    /// The hocks of the legs of three segments, once resolved, in leg order.
+    pub(crate) fn hocks(&self) -> impl ExactSizeIterator<Item = Entity> + Clone + '_ {
+        self.hocks.entities()
+    }
+
     /// The legs' foot control bones, once resolved, in leg order (see
     /// [`LegReport::foot_control`] for which leg has which).
     pub fn foot_controls(&self) -> impl ExactSizeIterator<Item = Entity> + Clone + '_ {
