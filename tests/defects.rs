@@ -944,3 +944,28 @@ fn a_chain_turned_off_on_a_moving_spine_says_where_its_end_is() {
     assert_eq!(state.problem(), None);
     assert!(warnings.is_empty(), "{warnings:?}");
 }
+
+/// An aim stopped by its target sitting on its eye, on a head that a spine
+/// chain turns: it wrote nothing, so its `error()` stays infinite after
+/// the moved-chain pass (which measured it anyway, as if it had aimed).
+#[test]
+fn a_stopped_aim_on_a_moving_spine_measures_nothing() {
+    let _serial = capture_warnings();
+    let mut app = headless_app();
+    let spine = spawn_bones(app.world_mut(), None, &[Vec3::ZERO, Vec3::Y, Vec3::Y]);
+    let head = spawn_bones(app.world_mut(), Some(spine[1]), &[Vec3::Y * 0.2])[0];
+    let world = app.world_mut();
+    world.entity_mut(spine[2]).insert(CcdIk {
+        target: IkTarget::Position(Vec3::new(1.0, 1.0, 0.0)),
+        chain_length: 2,
+        ..default()
+    });
+    world.entity_mut(head).insert(AimIk {
+        target: IkTarget::Position(Vec3::Y * 1.2),
+        ..default()
+    });
+    run("the target on the eye", &mut app, 3);
+    let state = app.world().get::<IkChainState>(head).unwrap();
+    assert_eq!(state.problem(), Some(IkProblem::TargetAtRoot));
+    assert_eq!(state.error(), f32::INFINITY);
+}

@@ -144,24 +144,12 @@ pub(crate) fn measure_moved_chains(
             (None, None, Some(ik)) => (ik.target, 0.0, "AimIk", Some(ik)),
             _ => continue,
         };
-        // A chain that wrote nothing has said why. Chains sharing their
+        // A chain stopped by a problem wrote nothing, and its error is
+        // infinite (see `conclude`): not measured. Chains sharing their
         // end's state are measured (the first kind's target) but keep
         // saying they share it.
         let shared = matches!(state.problem(), Some(IkProblem::SeveralChainsOnOneBone(_)));
-        let wrote = shared
-            || matches!(
-                state.problem(),
-                None | Some(
-                    IkProblem::ScaledJoint(_)
-                        | IkProblem::ZeroLengthBone
-                        | IkProblem::TargetAtRoot
-                        | IkProblem::TargetOutOfReach { .. }
-                        | IkProblem::InvalidJointLimit { .. }
-                        | IkProblem::JointLimitIgnored(_)
-                        | IkProblem::AimTargetTooClose
-                )
-            );
-        if !wrote {
+        if !shared && !state.error().is_finite() {
             continue;
         }
         let measured = match aimed {
