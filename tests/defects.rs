@@ -775,6 +775,13 @@ fn a_squashed_arm_reaches_what_it_can_turned_along_the_stretch() {
     }
 }
 
+/// Two 1 m bones hanging straight down from a root joint at `at`: the
+/// root, the elbow and the end.
+fn hanging_arm(app: &mut App, at: Vec3) -> Vec<Entity> {
+    let down = Vec3::new(0.0, -1.0, 0.0);
+    spawn_bones(app.world_mut(), None, &[at, down, down])
+}
+
 /// An `IkJointLimit` taken off a CCD joint frees it that frame, and one
 /// put back holds again (before, the joint kept its old limit after the
 /// component was removed, the chain stopping short of a target it could
@@ -783,10 +790,9 @@ fn a_squashed_arm_reaches_what_it_can_turned_along_the_stretch() {
 fn a_joint_limit_taken_off_frees_its_joint() {
     use bevy_ik_rig::solvers::JointLimit;
     let _serial = capture_warnings();
-    // Two bones hanging down; the target needs the elbow at a right angle.
+    // The target needs the elbow at a right angle.
     let mut app = headless_app();
-    let down = Vec3::new(0.0, -1.0, 0.0);
-    let bones = spawn_bones(app.world_mut(), None, &[Vec3::ZERO, down, down]);
+    let bones = hanging_arm(&mut app, Vec3::ZERO);
     let target = Vec3::new(0.0, -1.0, 1.0);
     let limit = IkJointLimit::new(JointLimit::hinge(Vec3::X, -0.05, 0.05));
     app.world_mut().entity_mut(bones[1]).insert(limit);
@@ -844,13 +850,8 @@ fn measured_miss(app: &App, end: Entity, target: Vec3, aimed: bool) -> f32 {
 fn a_chain_turned_off_says_where_its_end_is() {
     let _serial = capture_warnings();
     let mut app = headless_app();
-    let down = Vec3::new(0.0, -1.0, 0.0);
-    let two_bone = spawn_bones(app.world_mut(), None, &[Vec3::ZERO, down, down]);
-    let ccd = spawn_bones(
-        app.world_mut(),
-        None,
-        &[Vec3::new(-5.0, 0.0, 0.0), down, down],
-    );
+    let two_bone = hanging_arm(&mut app, Vec3::ZERO);
+    let ccd = hanging_arm(&mut app, Vec3::new(-5.0, 0.0, 0.0));
     let aimed = spawn_bones(app.world_mut(), None, &[Vec3::new(5.0, 0.0, 0.0), Vec3::Y]);
     let targets = [
         Vec3::new(0.0, -1.0, 1.0),
@@ -911,6 +912,22 @@ fn a_chain_turned_off_says_where_its_end_is() {
     assert!(warnings.is_empty(), "{warnings:?}");
 }
 
+/// A head (at 1.2 m, `aim` on it) on a two-joint spine whose `CcdIk`
+/// reaches for a point beside it, carrying the head (an aim is set up
+/// before the spine is solved); the head.
+fn head_on_a_turning_spine(app: &mut App, aim: AimIk) -> Entity {
+    let spine = spawn_bones(app.world_mut(), None, &[Vec3::ZERO, Vec3::Y, Vec3::Y]);
+    let head = spawn_bones(app.world_mut(), Some(spine[1]), &[Vec3::Y * 0.2])[0];
+    let world = app.world_mut();
+    world.entity_mut(spine[2]).insert(CcdIk {
+        target: IkTarget::Position(Vec3::new(1.0, 1.0, 0.0)),
+        chain_length: 2,
+        ..default()
+    });
+    world.entity_mut(head).insert(aim);
+    head
+}
+
 /// A chain that is off, on a head that a spine chain turns: its
 /// `error()` is where the spine's turn leaves its ray (an aim is set up
 /// before the spine is solved), measured after every chain was written,
@@ -919,20 +936,15 @@ fn a_chain_turned_off_says_where_its_end_is() {
 fn a_chain_turned_off_on_a_moving_spine_says_where_its_end_is() {
     let _serial = capture_warnings();
     let mut app = headless_app();
-    let spine = spawn_bones(app.world_mut(), None, &[Vec3::ZERO, Vec3::Y, Vec3::Y]);
-    let head = spawn_bones(app.world_mut(), Some(spine[1]), &[Vec3::Y * 0.2])[0];
     let target = Vec3::new(0.5, 1.8, 2.0);
-    let world = app.world_mut();
-    world.entity_mut(spine[2]).insert(CcdIk {
-        target: IkTarget::Position(Vec3::new(1.0, 1.0, 0.0)),
-        chain_length: 2,
-        ..default()
-    });
-    world.entity_mut(head).insert(AimIk {
-        target: IkTarget::Position(target),
-        enabled: false,
-        ..default()
-    });
+    let head = head_on_a_turning_spine(
+        &mut app,
+        AimIk {
+            target: IkTarget::Position(target),
+            enabled: false,
+            ..default()
+        },
+    );
     let warnings = run("spine on, head off", &mut app, 3);
     let state = app.world().get::<IkChainState>(head).unwrap();
     let miss = measured_miss(&app, head, target, true);
@@ -952,18 +964,11 @@ fn a_chain_turned_off_on_a_moving_spine_says_where_its_end_is() {
 fn a_stopped_aim_on_a_moving_spine_measures_nothing() {
     let _serial = capture_warnings();
     let mut app = headless_app();
-    let spine = spawn_bones(app.world_mut(), None, &[Vec3::ZERO, Vec3::Y, Vec3::Y]);
-    let head = spawn_bones(app.world_mut(), Some(spine[1]), &[Vec3::Y * 0.2])[0];
-    let world = app.world_mut();
-    world.entity_mut(spine[2]).insert(CcdIk {
-        target: IkTarget::Position(Vec3::new(1.0, 1.0, 0.0)),
-        chain_length: 2,
-        ..default()
-    });
-    world.entity_mut(head).insert(AimIk {
+    let aim_at_the_eye = AimIk {
         target: IkTarget::Position(Vec3::Y * 1.2),
         ..default()
-    });
+    };
+    let head = head_on_a_turning_spine(&mut app, aim_at_the_eye);
     run("the target on the eye", &mut app, 3);
     let state = app.world().get::<IkChainState>(head).unwrap();
     assert_eq!(state.problem(), Some(IkProblem::TargetAtRoot));

@@ -352,7 +352,7 @@ impl<'w, 's> JointLimitQueries<'w, 's> {
 
     /// Whether `joint` carries a limit that limits (not `Free`).
     pub(crate) fn on(&self, joint: Entity) -> bool {
-        limits_joint(self.limits.get(joint).ok().as_deref())
+        limited(&self.limits, joint)
     }
 }
 
@@ -1041,14 +1041,16 @@ fn ignored_limit(state: &IkChainState, limits: JointLimits) -> Option<IkProblem>
         .ledger
         .entities()
         .take(turned)
-        .find(|&joint| limits_joint(limits.limits.get(joint).ok().as_deref()))
+        .find(|&joint| limited(limits.limits, joint))
         .map(IkProblem::JointLimitIgnored)
 }
 
-/// A limit that limits: one that is `Free` (as the tuning panel leaves a
-/// cleared one) is no limit to ignore.
-fn limits_joint(limit: Option<&IkJointLimit>) -> bool {
-    limit.is_some_and(|limit| limit.limit != JointLimit::Free)
+/// Whether `joint` carries a limit that limits: a `Free` one (as the
+/// tuning panel leaves a cleared one) is no limit to ignore.
+fn limited(limits: &Query<Ref<'static, IkJointLimit>>, joint: Entity) -> bool {
+    limits
+        .get(joint)
+        .is_ok_and(|limit| limit.limit != JointLimit::Free)
 }
 
 /// Steps 1 to 3: finds the chain's joints (looked up again only when the
