@@ -1054,15 +1054,19 @@ mod tests {
         assert!((last.angle_between(Vec3::Z) - 20.0 * step).abs() < 1e-4);
     }
 
-    #[test]
-    fn shares_follow_the_weights_and_sum_to_the_turn() {
-        // Spine, chest, neck, head on a vertical line; a far target 60
-        // degrees to the left at eye height.
+    /// Spine, chest, neck, head on a vertical line, and a far target 60
+    /// degrees to the left at eye height.
+    fn spine_and_a_target_to_the_left() -> ([JointPose; 4], Vec3) {
         let heights = [1.0, 1.2, 1.45, 1.6];
-        let mut joints =
-            heights.map(|y| JointPose::new(Vec3::Y * y, Quat::IDENTITY, Quat::IDENTITY));
+        let joints = heights.map(|y| JointPose::new(Vec3::Y * y, Quat::IDENTITY, Quat::IDENTITY));
         let target = Vec3::new(60f32.to_radians().sin(), 0.0, 60f32.to_radians().cos()) * 1000.0
             + Vec3::Y * 1.6;
+        (joints, target)
+    }
+
+    #[test]
+    fn shares_follow_the_weights_and_sum_to_the_turn() {
+        let (mut joints, target) = spine_and_a_target_to_the_left();
         let report = aim_default_axis(&mut joints, target, &AimSettings::default());
         assert!(report.miss < 1e-4 * 1000.0);
         let angles: Vec<f32> = joints
@@ -1085,11 +1089,7 @@ mod tests {
     fn zero_shares_leave_the_turn_to_the_end() {
         // As `shares_follow_the_weights_and_sum_to_the_turn`, every share 0:
         // the joints above the head keep their pose, the head turns alone.
-        let heights = [1.0, 1.2, 1.45, 1.6];
-        let mut joints =
-            heights.map(|y| JointPose::new(Vec3::Y * y, Quat::IDENTITY, Quat::IDENTITY));
-        let target = Vec3::new(60f32.to_radians().sin(), 0.0, 60f32.to_radians().cos()) * 1000.0
-            + Vec3::Y * 1.6;
+        let (mut joints, target) = spine_and_a_target_to_the_left();
         let shares = [0.0; 4];
         let settings = AimSettings::default();
         let report = solve_aim(
