@@ -31,7 +31,7 @@ use crate::chains::systems::JointLimitQueries;
 use crate::chains::{AimIk, CcdIk, ChainOverlaps, IkChainState, TwoBoneIk};
 use crate::foot_planting::{FootPlanting, FootPlantingState};
 use crate::hierarchy::{HierarchyReader, IkHierarchy, MAX_DEPTH};
-use crate::problem::{IkProblem, ProblemChanges, announce_problem_changes};
+use crate::problem::{IkProblem, ProblemChanges, add_problem_changes, announce_problem_changes};
 use crate::schedule::IkSystems;
 
 /// Adds [`measure_moved_legs`], after the chains and before the frame's
@@ -40,6 +40,7 @@ pub(crate) struct MovedLegsPlugin;
 
 impl Plugin for MovedLegsPlugin {
     fn build(&self, app: &mut App) {
+        add_problem_changes(app, |added| added.moved_legs = true);
         app.add_systems(
             PostUpdate,
             measure_moved_legs

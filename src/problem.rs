@@ -476,6 +476,9 @@ pub(crate) struct AddedPlugins {
     pub(crate) chains: bool,
     pub(crate) foot_planting: bool,
     pub(crate) retarget: bool,
+    /// The check of planted legs that a chain or another rig moves, which
+    /// `IkPlugin` adds.
+    pub(crate) moved_legs: bool,
 }
 
 /// Triggers the frame's problem changes, once per rig: a rig whose problem

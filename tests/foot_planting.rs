@@ -1123,3 +1123,40 @@ fn a_rig_without_legs_says_so() {
     );
     assert_eq!(warnings.len(), 1, "{warnings:?}");
 }
+
+#[test]
+fn foot_planting_without_ik_plugin_says_so_at_start_up() {
+    use common::warnings::{capture_warnings, take_warnings};
+    let _serial = capture_warnings();
+    let started = |ik_plugin: Option<bool>| {
+        let mut app = App::new();
+        app.add_plugins((MinimalPlugins, TransformPlugin, AssetPlugin::default()));
+        if ik_plugin == Some(true) {
+            app.add_plugins(bevy_ik_rig::IkPlugin);
+        }
+        app.add_plugins(FootPlantingPlugin::<HeightFieldGround>::default());
+        if ik_plugin == Some(false) {
+            app.add_plugins(bevy_ik_rig::IkPlugin);
+        }
+        app.insert_resource(HeightField::flat(0.0));
+        app.finish();
+        app.cleanup();
+        app.update();
+        take_warnings()
+            .into_iter()
+            .filter(|w| w.contains("bevy_ik_rig"))
+            .collect::<Vec<_>>()
+    };
+    let warnings = started(None);
+    assert_eq!(warnings.len(), 1, "{warnings:?}");
+    assert!(
+        warnings[0].contains("without IkPlugin") && warnings[0].contains("Add IkPlugin"),
+        "{}",
+        warnings[0]
+    );
+    // IkPlugin before or after: no warning.
+    for before in [true, false] {
+        let warnings = started(Some(before));
+        assert!(warnings.is_empty(), "IkPlugin first {before}: {warnings:?}");
+    }
+}

@@ -7,14 +7,17 @@ use super::ground::{GroundQuery, HeightField, HeightFieldGround};
 use super::system::plant_feet;
 use crate::hierarchy::add_hierarchy_epoch;
 use crate::pose_ledger::add_pose_ledger;
-use crate::problem::{add_problem_changes, warn_without_plugin};
+use crate::problem::{AddedPlugins, add_problem_changes, warn_without_plugin};
 use crate::schedule::IkSystems;
 use bevy::ecs::lifecycle::HookContext;
 use bevy::ecs::world::DeferredWorld;
+use bevy::log::warn;
 use core::sync::atomic::AtomicBool;
 
 /// Runs [`FootPlanting`] rigs against the ground `G`, in
-/// [`IkSystems::FootPlanting`]. Add [`IkPlugin`](crate::IkPlugin) too.
+/// [`IkSystems::FootPlanting`]. Add [`IkPlugin`](crate::IkPlugin) too
+/// (before or after this one): it measures planted legs that a chain or
+/// another rig moves; without it this plugin warns at start-up.
 pub struct FootPlantingPlugin<G: GroundQuery = HeightFieldGround<'static>>(PhantomData<fn() -> G>);
 
 impl<G: GroundQuery> Default for FootPlantingPlugin<G> {
@@ -36,6 +39,24 @@ impl<G: GroundQuery> Plugin for FootPlantingPlugin<G> {
             .register_type::<FootPlantingState>()
             .register_type::<HeightField>()
             .add_systems(PostUpdate, plant_feet::<G>.in_set(IkSystems::FootPlanting));
+    }
+
+    /// Without `IkPlugin` the rigs plant, but nothing measures a leg that
+    /// another rig (or a chain) moves after it was planted, so its report
+    /// would say "fine" where the ankle is not: say so once, at start-up.
+    fn finish(&self, app: &mut App) {
+        let checked = app
+            .world()
+            .get_resource::<AddedPlugins>()
+            .is_some_and(|added| added.moved_legs);
+        if !checked {
+            warn!(
+                "bevy_ik_rig: FootPlantingPlugin is in the app without IkPlugin: feet are \
+                 planted, but a leg that another rig or a chain moves afterwards is not \
+                 measured again, so its LegReport could say it is planted when it is not. \
+                 Add IkPlugin too."
+            );
+        }
     }
 }
 
