@@ -830,6 +830,65 @@ fn a_joint_limit_taken_off_frees_its_joint() {
     );
 }
 
+/// A chain switched from one kind to another on the same bones (as the
+/// tuning panel's solver switch does: the old component removed, the new
+/// one inserted) reads the joint limits the new kind's way: a two-bone
+/// chain that becomes a CCD chain keeps to its elbow's limit, and back
+/// again it says the limit is ignored (before, the joints and their
+/// constraints were kept from the kind that found them: the CCD chain
+/// turned past the limit while saying it was ignored, and a CCD chain
+/// made two-bone turned past it with no problem).
+#[test]
+fn a_chain_switched_to_another_kind_reads_its_limits_again() {
+    use bevy_ik_rig::solvers::JointLimit;
+    let _serial = capture_warnings();
+    let mut app = headless_app();
+    let bones = hanging_arm(&mut app, Vec3::ZERO);
+    // The target needs the elbow at a right angle.
+    let target = Vec3::new(0.0, -1.0, 1.0);
+    let limit = IkJointLimit::new(JointLimit::hinge(Vec3::X, -0.05, 0.05));
+    app.world_mut().entity_mut(bones[1]).insert(limit);
+    let two_bone = TwoBoneIk {
+        target: IkTarget::Position(target),
+        ..default()
+    };
+    let ccd = CcdIk {
+        target: IkTarget::Position(target),
+        chain_length: 2,
+        iterations: 32,
+        ..default()
+    };
+    let reached = |app: &App| global_translation(app, bones[2]).distance(target);
+    let problem = |app: &App| app.world().get::<IkChainState>(bones[2]).unwrap().problem();
+    let ignored = Some(IkProblem::JointLimitIgnored(bones[1]));
+    app.world_mut()
+        .entity_mut(bones[2])
+        .insert(two_bone.clone());
+    let warnings = run("two-bone", &mut app, 3);
+    assert!(reached(&app) < 1e-4, "{}", reached(&app));
+    assert_eq!(problem(&app), ignored);
+    assert_eq!(warnings.len(), 1, "{warnings:?}");
+
+    // Switched as the panel switches solvers.
+    app.world_mut()
+        .entity_mut(bones[2])
+        .remove::<TwoBoneIk>()
+        .insert(ccd);
+    run("switched to CCD", &mut app, 10);
+    let held = reached(&app);
+    assert!(held > 0.05, "the limit holds the CCD arm back: {held}");
+    assert_eq!(problem(&app), None);
+
+    app.world_mut()
+        .entity_mut(bones[2])
+        .remove::<CcdIk>()
+        .insert(two_bone);
+    // (Warned once per chain already.)
+    run("switched back to two-bone", &mut app, 3);
+    assert!(reached(&app) < 1e-4, "{}", reached(&app));
+    assert_eq!(problem(&app), ignored);
+}
+
 /// Where each chain's end is against its target, measured on the
 /// propagated pose: the end joint's distance, or an aim's ray's miss.
 fn measured_miss(app: &App, end: Entity, target: Vec3, aimed: bool) -> f32 {

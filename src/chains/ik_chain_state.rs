@@ -6,6 +6,7 @@ use bevy::math::{Quat, Vec3};
 use bevy::prelude::ReflectComponent;
 use bevy::reflect::Reflect;
 
+use super::systems::LimitsRead;
 use crate::pose_ledger::PoseLedger;
 use crate::problem::{IkProblem, ProblemLog};
 use crate::solvers::JointConstraint;
@@ -67,6 +68,10 @@ pub(crate) struct ChainTopology {
     pub above: Vec<Entity>,
     /// The epoch the chain's follower was last found outside the chain at.
     pub follower_epoch: Option<u64>,
+    /// How the kind that found the joints reads their limits: a chain
+    /// switched to another kind on the same bones (the tuning panel's
+    /// solver switch) finds them again, its constraints read its own way.
+    pub limits_read: Option<LimitsRead>,
     /// Last frame's set-up met a non-uniform scale above or in the chain:
     /// this frame's starts with the affine form, not with the matrix-free
     /// one it would likely abandon (see `begin_chain`).

@@ -358,7 +358,7 @@ impl<'w, 's> JointLimitQueries<'w, 's> {
 
 /// Whether a chain kind's solver keeps its joints within their
 /// [`IkJointLimit`]s.
-#[derive(Clone, Copy, PartialEq, Eq)]
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
 pub(super) enum LimitsRead {
     /// CCD: every joint but the end turns within its limit.
     Honoured,
@@ -997,8 +997,12 @@ fn find_joints(
         if limits.read != LimitsRead::Honoured {
             state.limit_problem = ignored_limit(state, limits);
         }
+    } else if state.topology.limits_read != Some(limits.read) {
+        // The same joints, found by another kind of chain (the tuning
+        // panel's solver switch): every limit read this kind's way.
+        update_limits(state, limits, true);
     } else if limits.any_changed {
-        update_limits(state, limits);
+        update_limits(state, limits, false);
     }
     // The root's parent and up, whose world pose the forward kinematics
     // start from.
@@ -1009,10 +1013,17 @@ fn find_joints(
     }
 }
 
-/// A limit added, edited (a tuning panel) or taken off since: measured
-/// from the same rest; a joint whose limit is gone turns freely.
-fn update_limits(state: &mut IkChainState, limits: JointLimits) {
+/// A limit added, edited (a tuning panel) or taken off since (`all`:
+/// every limit, for a chain of another kind than the one that found its
+/// joints): measured from the same rest; a joint whose limit is gone turns
+/// freely.
+fn update_limits(state: &mut IkChainState, limits: JointLimits, all: bool) {
     if limits.read != LimitsRead::Honoured {
+        if all {
+            for constraint in &mut state.constraints {
+                constraint.limit = JointLimit::Free;
+            }
+        }
         state.limit_problem = ignored_limit(state, limits);
         return;
     }
@@ -1023,7 +1034,7 @@ fn update_limits(state: &mut IkChainState, limits: JointLimits) {
             continue;
         };
         let (edited, problem) = joint_constraint(entity, Some(&*limit), constraint.rest);
-        if limit.is_changed() {
+        if all || limit.is_changed() {
             *constraint = edited;
         }
         state.limit_problem = state.limit_problem.take().or(problem);
@@ -1071,15 +1082,17 @@ fn begin_chain<C, S>(
     let state = &mut *chain.state;
     let found = hierarchy.unchanged_since(state.topology.epoch)
         && state.ledger.len() == bones + 1
-        && state.ledger.entries().last().map(|entry| entry.entity) == Some(chain.end);
+        && state.ledger.entries().last().map(|entry| entry.entity) == Some(chain.end)
+        && state.topology.limits_read == Some(limits.read);
     if !found {
-        // Looked up joint by joint: the first frame, or the hierarchy
-        // changed somewhere since (see `ChainTopology`).
+        // Looked up joint by joint: the first frame, the hierarchy changed
+        // somewhere since (see `ChainTopology`), or another kind found them.
         state.topology.epoch = None;
         find_joints(chain.end, bones, set_up, state, hierarchy, limits)?;
         state.topology.epoch = hierarchy.epoch();
+        state.topology.limits_read = Some(limits.read);
     } else if limits.any_changed {
-        update_limits(state, limits);
+        update_limits(state, limits, false);
     }
 
     // The chain's joints form a parent path, so the root's kept ancestors
