@@ -49,6 +49,25 @@ impl GroundQuery for NanGround {
     }
 }
 
+/// A ground whose hits report the face's normal as a back face has it
+/// (pointing down), as a custom ray cast may: the height field's heights.
+#[derive(SystemParam)]
+struct BackFaceGround<'w> {
+    field: Res<'w, HeightField>,
+}
+
+impl GroundQuery for BackFaceGround<'static> {
+    fn cast_down(
+        ground: &mut BackFaceGround,
+        origin: Vec3,
+        _up: Vec3,
+        max_distance: f32,
+    ) -> Option<GroundHit> {
+        let hit = ground.field.cast_down(origin, max_distance)?;
+        Some(GroundHit::new(hit.point, -hit.normal))
+    }
+}
+
 fn walking(ground: HeightField, ik: bool, start_z: f32, moving: bool) -> Walk {
     walking_on::<HeightFieldGround>(ground, ik, start_z, moving)
 }
@@ -1159,4 +1178,88 @@ fn foot_planting_without_ik_plugin_says_so_at_start_up() {
         let warnings = started(Some(before));
         assert!(warnings.is_empty(), "IkPlugin first {before}: {warnings:?}");
     }
+}
+
+/// A foot control named by a name no bone has is reported, frame after
+/// frame, and planting starts once the name is mended (before, the first
+/// frame said `BoneNotFound` and the second indexed a leg's foot that was
+/// never found: a panic).
+#[test]
+fn a_foot_control_named_wrong_is_reported_until_mended() {
+    use bevy_ik_rig::foot_planting::{BoneRef, FootControl, FootPlanting};
+    use bevy_ik_rig::prelude::IkProblem;
+    use common::warnings::{capture_warnings, run};
+    let _serial = capture_warnings();
+    let (mut app, mannequin) = planted_walker(0.05);
+    let name = |name: &str| FootControl::Bone(BoneRef::Name(name.into()));
+    let mut rig = app
+        .world()
+        .get::<FootPlanting>(mannequin.root)
+        .unwrap()
+        .clone();
+    rig.legs[1].foot_control = name("NoSuchBone");
+    app.world_mut()
+        .entity_mut(mannequin.root)
+        .insert(rig.clone());
+    let warnings = run("misnamed foot control", &mut app, 4);
+    let state = next_rig_frame(&mut app, mannequin.root);
+    assert!(
+        matches!(state.problem(), Some(IkProblem::BoneNotFound { ref name, .. }) if name == "NoSuchBone"),
+        "{:?}",
+        state.problem()
+    );
+    assert!(state.legs().is_empty(), "{:?}", state.legs());
+    assert_eq!(warnings.len(), 1, "{warnings:?}");
+
+    rig.legs[1].foot_control = FootControl::Off;
+    app.world_mut().entity_mut(mannequin.root).insert(rig);
+    run("mended", &mut app, 2);
+    let state = next_rig_frame(&mut app, mannequin.root);
+    assert_eq!(state.problem(), None);
+    assert_eq!(state.legs().len(), 2);
+    assert!(
+        state.legs().iter().all(|leg| leg.error < 1e-4),
+        "{:?}",
+        state.legs()
+    );
+}
+
+/// A ground that reports a back face's normal (pointing down) plants the
+/// feet as the same ground facing up does (before, the sole tilted by the
+/// whole `max_foot_tilt` about the world's X axis and the ankle moved 4.6
+/// cm, with an error of about 0 and no problem).
+#[test]
+fn a_back_face_normal_counts_as_facing_up() {
+    let slope = || HeightField::new(|p| 0.05 + 0.2 * p.x);
+    let poses: Vec<_> = [false, true]
+        .map(|back_face| {
+            let mut walk = if back_face {
+                walking_on::<BackFaceGround>(slope(), true, 0.0, false)
+            } else {
+                walking(slope(), true, 0.0, false)
+            };
+            for _ in 0..20 {
+                walk.app.update();
+            }
+            let state = walk
+                .app
+                .world()
+                .get::<FootPlantingState>(walk.bones.root)
+                .unwrap()
+                .clone();
+            (walk.local_pose(), state)
+        })
+        .into();
+    let (facing_up, back_face) = (&poses[0], &poses[1]);
+    for (up, back) in facing_up.1.legs().iter().zip(back_face.1.legs()) {
+        assert!(up.sole_normal.y > 0.9, "{:?}", up.sole_normal);
+        assert!(
+            back.sole_normal.distance(up.sole_normal) < 1e-6,
+            "{:?} against {:?}",
+            back.sole_normal,
+            up.sole_normal
+        );
+        assert!(back.ankle_target.distance(up.ankle_target) < 1e-6);
+    }
+    assert_eq!(facing_up.0, back_face.0);
 }

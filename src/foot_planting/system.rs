@@ -240,7 +240,8 @@ fn read_rig_pass(item: &mut RigItem<'_>, dt: f32, hierarchy: &HierarchyReader) {
 }
 
 /// Pass 2 for one rig: casts its legs' rays with `cast` and keeps the
-/// hits (normals made unit; a non-finite hit is reported and dropped).
+/// hits (normals made unit and facing up; a non-finite hit is reported
+/// and dropped).
 /// When no ray hit and the ground has a problem (`ground_problem`: nothing
 /// to cast against), that is the rig's warning.
 fn cast_rays(
@@ -261,7 +262,14 @@ fn cast_rays(
                 None
             }
             hit => hit.map(|mut hit| {
-                hit.normal = hit.normal.try_normalize().unwrap_or(rig.up.normalize());
+                let normal = hit.normal.try_normalize().unwrap_or(rig.up.normalize());
+                // Ground is stood on from above: a back face's normal (as
+                // a custom ray cast may give it) counts facing up.
+                hit.normal = if normal.dot(ray.1) < 0.0 {
+                    -normal
+                } else {
+                    normal
+                };
                 hit
             }),
         };
@@ -1020,7 +1028,10 @@ fn resolve_bones(
         state.hock_of_leg.push(slot);
     }
     state.hock_refs = rig.legs.iter().map(|leg| leg.hock.clone()).collect();
-    resolve_foot_controls(root, rig, &bones, state, hierarchy)?;
+    // (Any failure leaves the ledger empty, so the rig is found again
+    // next frame rather than planted with some legs' feet missing.)
+    resolve_foot_controls(root, rig, &bones, state, hierarchy)
+        .inspect_err(|_| state.ledger.clear())?;
     state.bone_refs = rig.bones().cloned().collect();
     state.smoothing.clear();
     state.last_root = None;
@@ -1120,8 +1131,7 @@ fn resolve_foot_controls(
                     BoneRef::Entity(entity) => *entity,
                     BoneRef::Name(name) => hierarchy.find_bone(root, name)?,
                 };
-                check_foot_control(control, hip, ankle, hierarchy)
-                    .inspect_err(|_| state.ledger.clear())?;
+                check_foot_control(control, hip, ankle, hierarchy)?;
                 Some(control)
             }
             FootControl::Auto => {
@@ -1139,8 +1149,7 @@ fn resolve_foot_controls(
         };
         let foot = control
             .map(|control| push_extra(&mut state.feet, control, Channels::Both, hierarchy))
-            .transpose()
-            .inspect_err(|_| state.ledger.clear())?;
+            .transpose()?;
         state.foot_of_leg.push(foot);
     }
     Ok(())
