@@ -71,7 +71,7 @@ pub(crate) struct ChainTopology {
     /// How the kind that found the joints reads their limits: a chain
     /// switched to another kind on the same bones (the tuning panel's
     /// solver switch) finds them again, its constraints read its own way.
-    pub limits_read: Option<LimitsRead>,
+    pub(super) limits_read: Option<LimitsRead>,
     /// Last frame's set-up met a non-uniform scale above or in the chain:
     /// this frame's starts with the affine form, not with the matrix-free
     /// one it would likely abandon (see `begin_chain`).
