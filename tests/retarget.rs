@@ -155,6 +155,72 @@ fn a_retargeted_character_can_be_a_source() {
     assert!(swing > 0.2, "the third walks: its thigh swings {swing} rad");
 }
 
+/// A retarget given another source (its `source` edited, or a new
+/// `Retarget` inserted over the old) plays the new source the same frame
+/// (before, it kept playing the character it first read, with no
+/// problem: the resolved sides were kept whatever the component said).
+#[test]
+fn a_retarget_given_another_source_plays_it() {
+    let mut app = headless_app();
+    let standard = MannequinSpec::standard();
+    let walk = [standard.sample_walk(48)];
+    let walker = spawn_mannequin(app.world_mut(), &standard, Transform::default(), &walk);
+    let at = |x: f32| Transform::from_xyz(x, 0.0, 0.0);
+    let standing = spawn_mannequin(app.world_mut(), &standard, at(1.0), &[]);
+    let target = spawn_mannequin(app.world_mut(), &standard, at(2.0), &[]);
+    app.world_mut()
+        .get_mut::<AnimationPlayer>(walker.root)
+        .unwrap()
+        .play(walker.clips[0])
+        .repeat();
+    app.world_mut()
+        .entity_mut(target.root)
+        .insert(Retarget::from(walker.root));
+    // The target's worst limb rotation away from the standing source's.
+    let off_standing = |app: &App| {
+        LIMBS
+            .iter()
+            .map(|&bone| {
+                let local = |mannequin: &bevy_ik_rig::mannequin::MannequinBones| {
+                    app.world()
+                        .get::<Transform>(mannequin.get(bone))
+                        .unwrap()
+                        .rotation
+                };
+                local(&target).angle_between(local(&standing))
+            })
+            .fold(0.0f32, f32::max)
+    };
+    for _ in 0..20 {
+        app.update();
+    }
+    assert!(off_standing(&app) > 0.2, "the target walks");
+    type Switch = fn(&mut App, Entity, Entity);
+    let switches: [(&str, Switch); 2] = [
+        ("source edited", |app, target, source| {
+            app.world_mut().get_mut::<Retarget>(target).unwrap().source = source;
+        }),
+        ("a new Retarget inserted", |app, target, source| {
+            app.world_mut()
+                .entity_mut(target)
+                .insert(Retarget::from(source));
+        }),
+    ];
+    for (how, switch) in switches {
+        switch(&mut app, target.root, standing.root);
+        app.update();
+        let state = app.world().get::<RetargetState>(target.root).unwrap();
+        assert_eq!(state.problem(), None, "{how}");
+        assert!(off_standing(&app) < 1e-3, "{how}: {}", off_standing(&app));
+        // And back to the walker.
+        switch(&mut app, target.root, walker.root);
+        for _ in 0..5 {
+            app.update();
+        }
+        assert!(off_standing(&app) > 0.2, "{how}: the target walks again");
+    }
+}
+
 /// Worst difference between the target's and the scaled source's foot
 /// heights, each measured above the lowest its foot gets in the run (so
 /// each rig's own ankle height drops out). `heights[frame][side]` holds

@@ -73,6 +73,27 @@ pub struct RetargetState {
     pub(crate) ledger: PoseLedger,
     pub(crate) log: ProblemLog,
     pub(crate) map_error: Option<String>,
+    /// The source and maps the sides were read with: a side whose
+    /// [`Retarget`] names another is read again.
+    pub(crate) read_with: Option<ReadWith>,
+}
+
+/// What a [`RetargetState`]'s sides were read from.
+#[derive(Clone, Debug, PartialEq, Reflect)]
+pub(crate) struct ReadWith {
+    pub source: Entity,
+    pub source_map: Option<HumanoidMap>,
+    pub target_map: Option<HumanoidMap>,
+}
+
+impl ReadWith {
+    pub fn of(retarget: &Retarget) -> Self {
+        Self {
+            source: retarget.source,
+            source_map: retarget.source_map.clone(),
+            target_map: retarget.target_map.clone(),
+        }
+    }
 }
 
 impl RetargetState {

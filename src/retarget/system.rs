@@ -2,6 +2,7 @@
 
 use bevy::animation::AnimationTargetId;
 use bevy::asset::Assets;
+use bevy::ecs::change_detection::{DetectChanges, Ref};
 use bevy::ecs::entity::Entity;
 use bevy::ecs::hierarchy::Children;
 use bevy::ecs::lifecycle::Add;
@@ -17,7 +18,7 @@ use bevy::transform::components::Transform;
 
 use super::bake::RetargetRecorder;
 use super::bone_map::HumanoidMap;
-use super::component::{Retarget, RetargetState, Side};
+use super::component::{ReadWith, Retarget, RetargetState, Side};
 use super::humanoid::HumanoidBone;
 use super::transfer::{Skeleton, Transfer};
 use crate::hierarchy::IkHierarchy;
@@ -272,6 +273,15 @@ fn resolve(
     reader: &SkeletonReader,
     hierarchy: &IkHierarchy,
 ) -> Result<(), (IkProblem, String)> {
+    // A side read for another source or map is read again.
+    if let Some(read) = &state.read_with {
+        if read.source != retarget.source || read.source_map != retarget.source_map {
+            state.source = None;
+        }
+        if read.target_map != retarget.target_map {
+            state.target = None;
+        }
+    }
     if state.source.is_some() && state.target.is_some() {
         return Ok(());
     }
@@ -309,6 +319,7 @@ fn resolve(
     state.map_error = None;
     state.source = Some(source);
     state.target = Some(target);
+    state.read_with = Some(ReadWith::of(retarget));
     Ok(())
 }
 
@@ -350,7 +361,7 @@ type Retargets<'w, 's> = Query<
     's,
     (
         Entity,
-        &'static Retarget,
+        Ref<'static, Retarget>,
         &'static mut RetargetState,
         Option<&'static mut RetargetRecorder>,
     ),
@@ -402,7 +413,7 @@ pub(crate) fn retarget_poses(
             .iter()
             .enumerate()
             .map(|(place, (root, retarget, _, _))| {
-                (retarget_wave(retarget, &retargets, count), place, root)
+                (retarget_wave(&retarget, &retargets, count), place, root)
             }),
     );
     if order.iter().any(|&(wave, _, _)| wave > 0) {
@@ -444,8 +455,8 @@ pub(crate) fn retarget_poses(
             if !read_locals(state.source.as_ref(), source_locals, hierarchy) {
                 state.source = None;
             }
-            if state.source.is_none() || state.target.is_none() {
-                resolve(target_root, retarget, state, &reader, hierarchy).map_err(
+            if state.source.is_none() || state.target.is_none() || retarget.is_changed() {
+                resolve(target_root, &retarget, state, &reader, hierarchy).map_err(
                     |(problem, error)| {
                         state.map_error = Some(error);
                         problem
