@@ -221,6 +221,49 @@ fn a_retarget_given_another_source_plays_it() {
     }
 }
 
+/// A source map that does not fit the source's skeleton says so: one
+/// that names a bone the skeleton does not have (a map made for another
+/// rig's names), and one with no bones at all (before, the first left
+/// that humanoid bone unmapped with no problem, and the second panicked
+/// indexing its empty list).
+#[test]
+fn a_map_that_does_not_fit_the_skeleton_is_reported() {
+    use bevy_ik_rig::prelude::IkProblem;
+    use bevy_ik_rig::retarget::HumanoidMap;
+    use common::warnings::{capture_warnings, run};
+    let _serial = capture_warnings();
+    let mut app = headless_app();
+    let standard = MannequinSpec::standard();
+    let names: Vec<String> = spawn_mannequin(app.world_mut(), &standard, Transform::default(), &[])
+        .bones
+        .iter()
+        .map(|bone| app.world().get::<Name>(*bone).unwrap().to_string())
+        .collect();
+    let mut misnamed = HumanoidMap::match_names(names.iter().map(String::as_str));
+    assert_eq!(misnamed.check(), Ok(()));
+    misnamed.bones[HumanoidBone::UpperLegL.index()] = Some("NoSuchThigh".into());
+    for (what, map, says) in [
+        ("a bone it does not have", misnamed, "NoSuchThigh"),
+        ("no bones", HumanoidMap::default(), "no bone found for"),
+    ] {
+        let mut app = headless_app();
+        let (_, target) = own_pair(
+            &mut app,
+            Transform::from_xyz(1.0, 0.0, 0.0),
+            true,
+            |retarget| {
+                retarget.source_map = Some(map);
+            },
+        );
+        let warnings = run(what, &mut app, 3);
+        let state = app.world().get::<RetargetState>(target.root).unwrap();
+        assert_eq!(state.problem(), Some(IkProblem::NotHumanoid), "{what}");
+        let error = state.map_error().unwrap_or_default();
+        assert!(error.contains(says), "{what}: {error}");
+        assert_eq!(warnings.len(), 1, "{what}: {warnings:?}");
+    }
+}
+
 /// Worst difference between the target's and the scaled source's foot
 /// heights, each measured above the lowest its foot gets in the run (so
 /// each rig's own ankle height drops out). `heights[frame][side]` holds

@@ -331,7 +331,8 @@ impl HumanoidMap {
 
     /// The bone name for `bone`, if mapped.
     pub fn name(&self, bone: HumanoidBone) -> Option<&str> {
-        self.bones[bone.index()].as_deref()
+        // (A map built by hand may list fewer bones: the rest are unmapped.)
+        self.bones.get(bone.index())?.as_deref()
     }
 
     /// Humanoid bones with no bone, the optional ones left out.

@@ -17,7 +17,7 @@ use bevy::time::Time;
 use bevy::transform::components::Transform;
 
 use super::bake::RetargetRecorder;
-use super::bone_map::HumanoidMap;
+use super::bone_map::{BoneMapError, HumanoidMap};
 use super::component::{ReadWith, Retarget, RetargetState, Side};
 use super::humanoid::HumanoidBone;
 use super::transfer::{Skeleton, Transfer};
@@ -91,16 +91,26 @@ pub(crate) fn read_side(
         Some(map) => map.clone(),
         None => HumanoidMap::match_skeleton(&bone_names, &parents),
     };
-    map.check()
-        .map_err(|error| (IkProblem::NotHumanoid, format!("under {root}: {error}")))?;
-    let humanoid = map
-        .bones
-        .iter()
-        .map(|name| {
-            name.as_ref()
-                .and_then(|name| bone_names.iter().position(|n| n == name))
+    let not_humanoid =
+        |error: BoneMapError| (IkProblem::NotHumanoid, format!("under {root}: {error}"));
+    map.check().map_err(not_humanoid)?;
+    // A map given by hand may name bones this skeleton does not have (one
+    // made for another rig's names): refused, not left unmapped.
+    let mut unknown = Vec::new();
+    let humanoid = HumanoidBone::ALL
+        .into_iter()
+        .map(|bone| {
+            let name = map.name(bone)?;
+            let found = bone_names.iter().position(|n| *n == name);
+            if found.is_none() {
+                unknown.push(name.to_string());
+            }
+            found
         })
         .collect();
+    if !unknown.is_empty() {
+        return Err(not_humanoid(BoneMapError::UnknownBones(unknown)));
+    }
     if let Some(mesh) = bind_frame {
         bind_in_root_space(&mut bind_pose, root, mesh, hierarchy);
     }
