@@ -223,7 +223,7 @@ fn find_moved_legs(
     found.writers.clear();
     found.limited.clear();
     for (chain, state) in chains {
-        for joint in state.joints() {
+        for joint in state.written() {
             let writers = found.writers.entry(joint).or_default();
             writers.chain = writers.chain.or(Some(chain));
         }

@@ -1263,3 +1263,50 @@ fn a_back_face_normal_counts_as_facing_up() {
     }
     assert_eq!(facing_up.0, back_face.0);
 }
+
+/// A chain whose `follower` is a planted foot (the foot carried along
+/// with another chain's end) moves the ankle after foot planting put it:
+/// the rig names the chain and the leg's error is where the ankle is
+/// (before, a follower's writes were not counted as the chain's, and the
+/// leg said it was planted).
+#[test]
+fn a_chain_carrying_a_planted_foot_as_its_follower_is_reported_on_the_rig() {
+    use bevy_ik_rig::prelude::{IkProblem, IkTarget, TwoBoneIk};
+    use common::warnings::{capture_warnings, run};
+    let _serial = capture_warnings();
+    let (mut app, mannequin) = planted_walker(0.0);
+    let foot = mannequin.get(Bone::FootL);
+    let root = mannequin.root;
+    let arm = spawn_bones(
+        app.world_mut(),
+        None,
+        &[
+            Vec3::new(1.0, 0.0, 0.0),
+            Vec3::new(0.0, 0.4, 0.02),
+            Vec3::new(0.0, 0.35, -0.02),
+        ],
+    );
+    app.world_mut().entity_mut(arm[2]).insert(TwoBoneIk {
+        target: IkTarget::Position(Vec3::new(1.3, 0.4, 0.3)),
+        follower: Some(foot),
+        ..default()
+    });
+    let warnings = run("a foot carried by an arm", &mut app, 10);
+    let state = app.world().get::<FootPlantingState>(root).unwrap();
+    assert_eq!(
+        state.problem(),
+        Some(IkProblem::LegMovedByChain {
+            leg: 0,
+            chain: arm[2]
+        })
+    );
+    let left = state.legs()[0];
+    let off = global_translation(&app, foot).distance(left.ankle_target);
+    assert!(off > 0.05, "{off}");
+    assert!(
+        (left.error - off).abs() < 1e-5,
+        "{} against {off}",
+        left.error
+    );
+    assert_eq!(warnings.len(), 1, "{warnings:?}");
+}

@@ -205,6 +205,74 @@ fn a_target_on_another_chain_is_measured_where_it_ended() {
     assert_eq!(other.problem(), None);
 }
 
+/// A hand reaching for a grip that hangs below the other arm's
+/// `follower` (a Blender rig's hand control, which the other arm's chain
+/// carries along with its end): the grip moves after the first chain
+/// solved, and its error and problem say so (before, a follower's writes
+/// were not counted as the chain's: `error()` said about 0 and no problem
+/// with the hand 0.2 m off the grip).
+#[test]
+fn a_target_below_another_chains_follower_is_measured_where_it_ended() {
+    let _serial = capture_warnings();
+    let mut app = headless_app();
+    let left = arm(&mut app);
+    let right = spawn_bones(
+        app.world_mut(),
+        None,
+        &[
+            Vec3::new(0.5, 0.0, 0.0),
+            Vec3::new(0.0, 0.4, 0.02),
+            Vec3::new(0.0, 0.35, -0.02),
+        ],
+    );
+    // The right hand's control, under no bone and within the left arm's
+    // reach (it keeps its offset from the right wrist); the grip on it.
+    let control = app
+        .world_mut()
+        .spawn(Transform::from_xyz(0.2, 0.5, 0.1))
+        .id();
+    let grip = spawn_bones(app.world_mut(), Some(control), &[Vec3::new(0.0, 0.05, 0.0)])[0];
+    app.world_mut().entity_mut(right[2]).insert(TwoBoneIk {
+        target: IkTarget::Position(Vec3::new(0.3, 0.5, 0.3)),
+        ..default()
+    });
+    app.world_mut().entity_mut(left[2]).insert(TwoBoneIk {
+        target: IkTarget::Entity(grip),
+        ..default()
+    });
+    let warnings = run("a grip on a control that follows nothing", &mut app, 3);
+    let grip_at = global_translation(&app, grip);
+    let (off, problem) = measured_error(&app, "reaching a still grip", left[2], grip_at);
+    assert!(off < 1e-4 && problem.is_none(), "{off} {problem:?}");
+    assert!(warnings.is_empty(), "{warnings:?}");
+
+    // The control made the right arm's follower, on a running app.
+    let set_follower = |app: &mut App, follower| {
+        app.world_mut()
+            .get_mut::<TwoBoneIk>(right[2])
+            .unwrap()
+            .follower = follower;
+    };
+    set_follower(&mut app, Some(control));
+    let warnings = run("a grip on a follower", &mut app, 3);
+    let grip_at = global_translation(&app, grip);
+    let (off, problem) = measured_error(&app, "reaching a grip on a follower", left[2], grip_at);
+    assert!(off > 0.05, "the follower carried the grip away: {off}");
+    assert_eq!(problem, Some(IkProblem::MovedByChain(right[2])));
+    assert_eq!(warnings.len(), 1, "{warnings:?}");
+    assert!(
+        warnings[0].contains("writes one of its joints"),
+        "{}",
+        warnings[0]
+    );
+
+    set_follower(&mut app, None);
+    run("the follower let go", &mut app, 3);
+    let grip_at = global_translation(&app, grip);
+    let (off, problem) = measured_error(&app, "reaching the grip let go", left[2], grip_at);
+    assert!(off < 1e-4 && problem.is_none(), "{off} {problem:?}");
+}
+
 /// Two arms that share nothing, then one re-parented under the other's
 /// hand: from that frame the inner chain is moved by the outer one, and
 /// says so.

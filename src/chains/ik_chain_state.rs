@@ -151,6 +151,11 @@ impl IkChainState {
         self.ledger.entities()
     }
 
+    /// Every bone the chain writes: its joints, then its follower.
+    pub(crate) fn written(&self) -> impl Iterator<Item = Entity> + '_ {
+        self.ledger.entities().chain(self.follower.entities())
+    }
+
     /// Each joint's limit as the solver applies it (root first, aligned
     /// with [`joints`](Self::joints)); the end joint's is not used.
     pub fn constraints(&self) -> &[JointConstraint] {

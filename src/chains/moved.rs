@@ -192,8 +192,8 @@ fn find_moved_chains(
             // aim chains below it.
             continue;
         }
-        for joint in state.ledger.entities() {
-            note_writer(writers, joint, chain);
+        for bone in state.written() {
+            note_writer(writers, bone, chain);
         }
         // An entity with both kinds shares one ledger, which holds the
         // chain solved last (the two-bone one); the CCD chain's joints are

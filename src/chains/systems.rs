@@ -882,7 +882,7 @@ pub(super) fn begin_set_up<C: ChainComponent, S>(
     let warm = ik.warm_start() && ik.is_on();
     let follower = ik.follower().is_some();
     begin_chain(chain, ik.bones(), warm, follower, set_up, hierarchy, limits)?;
-    take_follower(chain, hierarchy)?;
+    take_follower(chain, set_up, hierarchy)?;
     if let Some((_, Some(what))) = chain.state.settings_check {
         return Err(IkProblem::InvalidSetting(what));
     }
@@ -1420,11 +1420,14 @@ fn follow_end(found: &FollowerFrame, position: Vec3, rotation: Quat, weight: f32
 /// refused.
 fn take_follower<C: ChainComponent, S>(
     chain: &mut ChainItem<'_, C, S>,
+    set_up: &mut SetUpScratch,
     hierarchy: &HierarchyReader,
 ) -> Result<(), IkProblem> {
     chain.frame.follower = None;
     let state = &mut *chain.state;
     let Some(follower) = chain.ik.follower() else {
+        // (The bones the chain writes changed: see `ChainOverlaps`.)
+        set_up.rebuilt |= state.follower.len() > 0;
         state.follower.clear();
         return Ok(());
     };
@@ -1446,6 +1449,7 @@ fn take_follower<C: ChainComponent, S>(
         state.topology.follower_epoch = hierarchy.epoch();
     }
     if new_follower {
+        set_up.rebuilt = true;
         state.follower.clear();
         state.follower.push(follower, Channels::Both, transform);
     }
