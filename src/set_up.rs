@@ -8,9 +8,9 @@
 use bevy::app::{AnimationSystems, App, Plugin, PostUpdate};
 use bevy::asset::Assets;
 use bevy::ecs::component::Component;
-use bevy::ecs::entity::Entity;
+use bevy::ecs::entity::{Entity, EntityHashMap};
 use bevy::ecs::schedule::IntoScheduleConfigs;
-use bevy::ecs::system::{Commands, Query, Res, SystemParam};
+use bevy::ecs::system::{Commands, Local, Query, Res, SystemParam};
 use bevy::log::warn;
 use bevy::math::{Affine3A, Vec3};
 use bevy::mesh::skinning::{SkinnedMesh, SkinnedMeshInverseBindposes};
@@ -254,45 +254,72 @@ fn plant_humanoid_feet(
     roots: Query<(Entity, &PlantHumanoidFeet)>,
     hierarchy: IkHierarchy,
     skins: Skins,
+    mut waiting: Local<WaitingRigs>,
     mut commands: Commands,
 ) {
     let reader = hierarchy.reader();
+    waiting.forget_gone(|root| roots.contains(root));
     for (root, request) in &roots {
-        if has_spawned(&reader, root) {
-            commands.entity(root).remove::<PlantHumanoidFeet>();
-            let rig = humanoid_foot_planting(root, &reader, &skins.bind_pose(root, &reader));
-            insert_rig(
-                &mut commands,
-                &reader,
-                root,
-                "PlantHumanoidFeet",
-                rig,
-                request.locking,
-            );
-        }
+        waiting.try_set_up::<PlantHumanoidFeet>(
+            &mut commands,
+            &reader,
+            root,
+            "PlantHumanoidFeet",
+            request.locking,
+            || humanoid_foot_planting(root, &reader, &skins.bind_pose(root, &reader)),
+        );
     }
 }
 
-/// Inserts the rig a set-up measured on `root` (locking on if asked, as by
-/// default), or
-/// warns why there is none.
-fn insert_rig(
-    commands: &mut Commands,
-    reader: &HierarchyReader,
-    root: Entity,
-    set_up: &str,
-    rig: Result<FootPlanting, String>,
-    locking: bool,
-) {
-    match rig {
-        Ok(mut rig) => {
-            rig.locking.enabled = locking;
-            commands.entity(root).insert(rig);
+/// The roots whose rig a set-up could not measure yet: the hierarchy's
+/// epoch it last tried at, and why it failed.
+#[derive(Default)]
+struct WaitingRigs(EntityHashMap<(Option<u64>, String)>);
+
+impl WaitingRigs {
+    /// Forgets the roots that no longer wait (`waits`: still has its
+    /// set-up component).
+    fn forget_gone(&mut self, waits: impl Fn(Entity) -> bool) {
+        if !self.0.is_empty() {
+            self.0.retain(|&root, _| waits(root));
         }
-        Err(why) => warn!(
-            "bevy_ik_rig: {set_up} on {}: {why}; no FootPlanting was added (give one by hand, naming the bones)",
-            reader.label(root)
-        ),
+    }
+
+    /// Once `root` has children, measures its rig with `measure` and
+    /// inserts it (locking on if asked, as by default), taking the set-up
+    /// component off. A rig that cannot be measured yet (the root had
+    /// another child before its scene spawned, the scene is not all there)
+    /// is tried again when the hierarchy changes, and warned about when
+    /// its reason changes.
+    fn try_set_up<C: Component>(
+        &mut self,
+        commands: &mut Commands,
+        reader: &HierarchyReader,
+        root: Entity,
+        set_up: &str,
+        locking: bool,
+        measure: impl FnOnce() -> Result<FootPlanting, String>,
+    ) {
+        let tried = self.0.get(&root);
+        if !has_spawned(reader, root) || tried.is_some_and(|(epoch, _)| *epoch == reader.epoch()) {
+            return;
+        }
+        match measure() {
+            Ok(mut rig) => {
+                rig.locking.enabled = locking;
+                commands.entity(root).insert(rig).remove::<C>();
+                self.0.remove(&root);
+            }
+            Err(why) => {
+                if tried.is_none_or(|(_, before)| *before != why) {
+                    warn!(
+                        "bevy_ik_rig: {set_up} on {}: {why}; no FootPlanting yet: it is measured again when the hierarchy under it changes (or give one by hand, naming the bones)",
+                        reader.label(root)
+                    );
+                }
+                self.0.insert(root, (reader.epoch(), why));
+            }
+        }
     }
 }
 
@@ -505,22 +532,20 @@ fn plant_feet_by_ankles(
     roots: Query<(Entity, &PlantFeetByAnkles)>,
     hierarchy: IkHierarchy,
     skins: Skins,
+    mut waiting: Local<WaitingRigs>,
     mut commands: Commands,
 ) {
     let reader = hierarchy.reader();
+    waiting.forget_gone(|root| roots.contains(root));
     for (root, request) in &roots {
-        if has_spawned(&reader, root) {
-            commands.entity(root).remove::<PlantFeetByAnkles>();
-            let rig = feet_by_ankles(root, request, &reader, &skins.bind_pose(root, &reader));
-            insert_rig(
-                &mut commands,
-                &reader,
-                root,
-                "PlantFeetByAnkles",
-                rig,
-                request.locking,
-            );
-        }
+        waiting.try_set_up::<PlantFeetByAnkles>(
+            &mut commands,
+            &reader,
+            root,
+            "PlantFeetByAnkles",
+            request.locking,
+            || feet_by_ankles(root, request, &reader, &skins.bind_pose(root, &reader)),
+        );
     }
 }
 

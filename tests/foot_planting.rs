@@ -1310,3 +1310,41 @@ fn a_chain_carrying_a_planted_foot_as_its_follower_is_reported_on_the_rig() {
     );
     assert_eq!(warnings.len(), 1, "{warnings:?}");
 }
+
+/// `PlantHumanoidFeet` on a root that has another child before its
+/// character arrives (a nameplate, a collider) warns once and waits: when
+/// the character is put under the root, its rig is set up (before, the
+/// first child made it measure, fail and take itself off for good).
+#[test]
+fn plant_humanoid_feet_waits_for_a_character_that_arrives_late() {
+    use bevy_ik_rig::foot_planting::FootPlanting;
+    use bevy_ik_rig::set_up::PlantHumanoidFeet;
+    use common::warnings::{capture_warnings, run};
+    let _serial = capture_warnings();
+    let mut app = headless_app_with(|app| {
+        app.add_plugins(FootPlantingPlugin::<HeightFieldGround>::default())
+            .insert_resource(HeightField::flat(0.0));
+    });
+    let root = app.world_mut().spawn(Transform::default()).id();
+    app.world_mut()
+        .spawn((Name::new("Nameplate"), Transform::default(), ChildOf(root)));
+    app.world_mut()
+        .entity_mut(root)
+        .insert(PlantHumanoidFeet::default());
+    let warnings = run("a nameplate only", &mut app, 3);
+    assert!(app.world().get::<FootPlanting>(root).is_none());
+    assert!(app.world().get::<PlantHumanoidFeet>(root).is_some());
+    assert_eq!(warnings.len(), 1, "{warnings:?}");
+    assert!(warnings[0].contains("measured again"), "{}", warnings[0]);
+
+    let spec = MannequinSpec::standard();
+    let character = walking_mannequin(&mut app, &spec, Vec3::ZERO);
+    app.world_mut()
+        .entity_mut(character.root)
+        .insert(ChildOf(root));
+    let warnings = run("the character under the root", &mut app, 3);
+    assert!(warnings.is_empty(), "{warnings:?}");
+    let rig = app.world().get::<FootPlanting>(root).expect("a rig");
+    assert_eq!(rig.legs.len(), 2);
+    assert!(app.world().get::<PlantHumanoidFeet>(root).is_none());
+}
