@@ -174,7 +174,7 @@ fn chain_fields(ui: &mut egui::Ui, chain: &mut ChainSettings) {
                 let mut iterations = chain.iterations;
                 ui.label("iterations");
                 if ui
-                    .add(egui::DragValue::new(&mut iterations).range(0..=256))
+                    .add(egui::DragValue::new(&mut iterations).range(1..=256))
                     .changed()
                 {
                     chain.iterations = iterations;

@@ -228,6 +228,51 @@ fn nan_weight_and_ccd_settings() {
     assert!(warnings[0].contains("`weight`"), "{}", warnings[0]);
 }
 
+/// CCD settings that would make every solve say nothing (no sweep at
+/// all, an infinite tolerance) or never say it reached (a negative
+/// tolerance) are invalid settings, each warned once and the animated
+/// pose kept (before, the chain stayed put with no problem: with an
+/// infinite tolerance even a target out of reach was not reported).
+#[test]
+fn ccd_settings_that_solve_nothing_are_invalid() {
+    let _serial = capture_warnings();
+    type Case = (&'static str, fn(&mut CcdIk), &'static str);
+    let cases: [Case; 3] = [
+        ("no iterations", |ik| ik.iterations = 0, "`iterations`"),
+        (
+            "infinite tolerance",
+            |ik| ik.tolerance = f32::INFINITY,
+            "`tolerance`",
+        ),
+        (
+            "negative tolerance",
+            |ik| ik.tolerance = -0.01,
+            "`tolerance`",
+        ),
+    ];
+    for (what, edit, named) in cases {
+        let (mut app, bones) = leg_app(LEG, |world, bones| {
+            let mut ik = CcdIk {
+                target: IkTarget::Position(Vec3::new(0.2, -0.5, 0.1)),
+                chain_length: 2,
+                ..default()
+            };
+            edit(&mut ik);
+            world.entity_mut(bones[2]).insert(ik);
+        });
+        let before = local_rotations(&app, &bones);
+        let warnings = run(what, &mut app, 5);
+        assert_eq!(warnings.len(), 1, "{what}: {warnings:?}");
+        assert!(warnings[0].contains(named), "{what}: {}", warnings[0]);
+        assert!(
+            matches!(problem(&app, bones[2]), Some(IkProblem::InvalidSetting(_))),
+            "{what}: {:?}",
+            problem(&app, bones[2])
+        );
+        assert_eq!(local_rotations(&app, &bones), before, "{what}");
+    }
+}
+
 /// A non-finite hinge axis and soft reach do not leak into transforms.
 #[test]
 fn nan_hinge_and_soft_reach() {

@@ -100,8 +100,12 @@ impl CcdIk {
     pub fn invalid_setting(&self) -> Option<&'static str> {
         if !self.weight.is_finite() {
             Some("`weight` is not finite (use 0 to 1)")
-        } else if self.tolerance.is_nan() {
-            Some("`tolerance` is NaN")
+        } else if !(self.tolerance >= 0.0 && self.tolerance.is_finite()) {
+            // (Infinite, nothing is solved and nothing is out of reach;
+            // negative, no solve ever counts as reaching the target.)
+            Some("`tolerance` must be a finite distance, 0 or more")
+        } else if self.iterations == 0 {
+            Some("`iterations` is 0: the chain is never solved (use 1 or more)")
         } else if self
             .max_step_angle
             .is_some_and(|angle| angle.is_nan() || angle <= 0.0)
