@@ -174,7 +174,9 @@ fn chain_fields(ui: &mut egui::Ui, chain: &mut ChainSettings) {
                 let mut iterations = chain.iterations;
                 ui.label("iterations");
                 if ui
-                    .add(egui::DragValue::new(&mut iterations).range(1..=256))
+                    .add(shown_as_is(
+                        egui::DragValue::new(&mut iterations).range(1..=256),
+                    ))
                     .changed()
                 {
                     chain.iterations = iterations;
@@ -272,7 +274,7 @@ fn aim_fields(ui: &mut egui::Ui, settings: &mut AimRigSettings) {
             let mut per_second = aim.max_speed.to_degrees();
             if ui
                 .add(
-                    egui::DragValue::new(&mut per_second)
+                    shown_as_is(egui::DragValue::new(&mut per_second))
                         .speed(1.0)
                         .range(0.0..=3600.0)
                         .suffix(" deg/s"),
@@ -304,7 +306,11 @@ fn share_fields(ui: &mut egui::Ui, shares: &mut [f32]) {
     ui.horizontal_wrapped(|ui| {
         ui.label("shares");
         for share in shares {
-            ui.add(egui::DragValue::new(share).speed(0.05).range(0.0..=100.0));
+            ui.add(
+                shown_as_is(egui::DragValue::new(share))
+                    .speed(0.05)
+                    .range(0.0..=100.0),
+            );
         }
     });
 }
@@ -490,7 +496,7 @@ fn number(ui: &mut egui::Ui, label: &str, value: &mut f32, speed: f64, range: Ra
         let mut edited = *value;
         if ui
             .add(
-                egui::DragValue::new(&mut edited)
+                shown_as_is(egui::DragValue::new(&mut edited))
                     .speed(speed)
                     .range(range)
                     .max_decimals(4),
@@ -502,6 +508,15 @@ fn number(ui: &mut egui::Ui, label: &str, value: &mut f32, speed: f64, range: Ra
     });
 }
 
+/// A drag value that shows a value outside its range as it is, and
+/// changes it only when the user drags or types: by default egui clamps
+/// it into the range on display and reports a change, so merely opening
+/// a section would rewrite a setting the systems accept (a
+/// `root_motion_scale` of 20, a `max_foot_tilt` of 90 degrees).
+fn shown_as_is(value: egui::DragValue<'_>) -> egui::DragValue<'_> {
+    value.clamp_existing_to_range(false)
+}
+
 /// An angle stored in radians, edited in degrees.
 fn degrees(ui: &mut egui::Ui, label: &str, radians: &mut f32, range: RangeInclusive<f32>) {
     ui.horizontal(|ui| {
@@ -509,7 +524,7 @@ fn degrees(ui: &mut egui::Ui, label: &str, radians: &mut f32, range: RangeInclus
         let mut edited = radians.to_degrees();
         if ui
             .add(
-                egui::DragValue::new(&mut edited)
+                shown_as_is(egui::DragValue::new(&mut edited))
                     .speed(0.5)
                     .range(range)
                     .suffix(" deg"),
@@ -519,4 +534,26 @@ fn degrees(ui: &mut egui::Ui, label: &str, radians: &mut f32, range: RangeInclus
             *radians = edited.to_radians();
         }
     });
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    /// Shows `number` once for `value` (range 0 to 1); what it leaves.
+    fn shown(value: f32) -> f32 {
+        let mut value = value;
+        let context = egui::Context::default();
+        let _ = context.run_ui(egui::RawInput::default(), |ui| {
+            number(ui, "x", &mut value, 0.1, 0.0..=1.0);
+        });
+        value
+    }
+
+    #[test]
+    fn a_value_outside_the_range_is_shown_not_rewritten() {
+        assert_eq!(shown(5.0), 5.0);
+        assert_eq!(shown(-2.0), -2.0);
+        assert_eq!(shown(0.5), 0.5);
+    }
 }
