@@ -234,8 +234,8 @@ impl HumanoidMap {
     /// right by its hierarchy (`parents[i]`: the index in `names` of bone
     /// `i`'s parent): a hips bone the legs do not hang from gives way to its
     /// parent that they do (Blender and Quaternius rigs hang the legs from
-    /// `Body`, the parent of `Hips`), and a foot that is not the lower leg's
-    /// child (an IK control bone) gives way to the lower leg's only child
+    /// `Body`, the parent of `Hips`), and a foot that is not below the lower
+    /// leg (an IK control bone) gives way to the lower leg's only child
     /// (`LowerLeg.L_end`).
     ///
     /// ```
@@ -279,7 +279,9 @@ impl HumanoidMap {
             let Some(lower_index) = index(&map, lower) else {
                 continue;
             };
-            if index(&map, foot).is_some_and(|f| parents.get(f) == Some(&Some(lower_index))) {
+            // A foot below the lower leg (its child, or under a twist or
+            // roll segment) is the foot.
+            if index(&map, foot).is_some_and(|f| above(lower_index, f)) {
                 continue;
             }
             let children: Vec<usize> = (0..names.len())
@@ -356,5 +358,23 @@ impl HumanoidMap {
             ));
         }
         Ok(())
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use HumanoidBone as Bone;
+
+    /// A foot under a twist segment of the shin is below the lower leg:
+    /// it stays the foot (the twist bone, the shin's only child, is not
+    /// taken for it).
+    #[test]
+    fn a_foot_below_a_shin_twist_bone_stays_the_foot() {
+        let names = ["Hips", "UpperLeg.L", "LowerLeg.L", "Twist.L", "Foot.L"];
+        let parents = [None, Some(0), Some(1), Some(2), Some(3)];
+        let map = HumanoidMap::match_skeleton(&names, &parents);
+        assert_eq!(map.name(Bone::LowerLegL), Some("LowerLeg.L"));
+        assert_eq!(map.name(Bone::FootL), Some("Foot.L"));
     }
 }
