@@ -169,6 +169,18 @@ pub enum IkProblem {
         /// The chain's bone lengths added up, world units.
         reach: f32,
     },
+    /// The chain bends about its `hinge_axis`, and about that axis its end
+    /// reaches only from `nearest` to `farthest` from the root joint: the
+    /// target, `distance` from it, is out of that range (the hinge tilted
+    /// off the plane of the bones, or along a bone).
+    HingeCannotReach {
+        /// From the root joint to the target, world units.
+        distance: f32,
+        /// The nearest the end gets to the root joint about the hinge.
+        nearest: f32,
+        /// The farthest the end gets from the root joint about the hinge.
+        farthest: f32,
+    },
     /// The bone given to follow a chain's end (a chain's `follower`, a leg's
     /// foot control) is one of its joints, or above or below them: it moves
     /// with the chain already.
@@ -318,6 +330,13 @@ impl IkProblem {
                 name(*root),
                 distance - reach
             ),
+            Self::HingeCannotReach {
+                distance,
+                nearest,
+                farthest,
+            } => format!(
+                "bending about its hinge_axis, the end gets only {nearest:.4} to {farthest:.4} from the chain's root joint, and the target is {distance:.4} from it, so the end stops short; a hinge_axis is in the middle joint's local frame and should lie across both bones (the knee's or elbow's bending axis: often X for a Blender limb, whose bones point along +Y), or be None to bend in the plane the bones make"
+            ),
             Self::FollowerInChain(e) => format!(
                 "the bone {} given to follow the chain's end (a chain's follower, a leg's foot_control) is one of its joints, above them or below them, so it moves with the chain already; name a bone outside the chain (Blender's IK control bone), or none; the animated pose is kept",
                 name(*e)
@@ -342,6 +361,7 @@ impl IkProblem {
     fn same_kind(&self, other: &IkProblem) -> bool {
         match (self, other) {
             (Self::TargetOutOfReach { .. }, Self::TargetOutOfReach { .. }) => true,
+            (Self::HingeCannotReach { .. }, Self::HingeCannotReach { .. }) => true,
             (a, b) => a == b,
         }
     }

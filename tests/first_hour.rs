@@ -630,3 +630,58 @@ fn animation_targets_on_the_scene_root_name_the_armature() {
     let added = bevy_ik_rig::retarget::add_animation_targets(app.world_mut(), armature);
     assert_eq!(added, 2);
 }
+
+/// A `hinge_axis` the chain cannot bend about to make the length its
+/// target needs (one along the bones, as `Vec3::Y` is on a Blender limb
+/// whose bones point along +Y; one tilted off the bones' plane) says so
+/// and how far the hinge lets the end get (before, the chain only aimed,
+/// its error honest, with no problem and no warning: the setting seemed
+/// to do nothing).
+#[test]
+fn a_hinge_axis_that_cannot_make_the_length_says_so() {
+    let _serial = capture_warnings();
+    // Two 1 m bones hanging straight down; the target 1 m from the root.
+    let target = Vec3::new(0.8, -0.6, 0.0);
+    let tilted = Vec3::new(1.0, 1.0, 0.0).normalize();
+    for (what, hinge, range) in [
+        ("a hinge along the bones", Vec3::Y, (2.0, 2.0)),
+        ("a hinge tilted 45 degrees", tilted, (2f32.sqrt(), 2.0)),
+    ] {
+        let mut app = headless_app();
+        let down = Vec3::new(0.0, -1.0, 0.0);
+        let arm = spawn_bones(app.world_mut(), None, &[Vec3::ZERO, down, down]);
+        app.world_mut().entity_mut(arm[2]).insert(TwoBoneIk {
+            target: IkTarget::Position(target),
+            hinge_axis: Some(hinge),
+            ..default()
+        });
+        let warnings = run(what, &mut app, 3);
+        let state = app.world().get::<IkChainState>(arm[2]).unwrap();
+        let Some(IkProblem::HingeCannotReach {
+            distance,
+            nearest,
+            farthest,
+        }) = state.problem()
+        else {
+            panic!("{what}: {:?}", state.problem());
+        };
+        assert!((distance - 1.0).abs() < 1e-5, "{what}: {distance}");
+        assert!(
+            (nearest - range.0).abs() < 1e-4 && (farthest - range.1).abs() < 1e-4,
+            "{what}: {nearest} to {farthest}"
+        );
+        let off = global_translation(&app, arm[2]).distance(target);
+        assert!(
+            (state.error() - off).abs() < 1e-4,
+            "{what}: {}",
+            state.error()
+        );
+        assert!((off - (nearest - 1.0)).abs() < 1e-3, "{what}: {off}");
+        assert_eq!(warnings.len(), 1, "{what}: {warnings:?}");
+        assert!(
+            warnings[0].contains("hinge_axis"),
+            "{what}: {}",
+            warnings[0]
+        );
+    }
+}

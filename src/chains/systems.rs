@@ -714,6 +714,17 @@ fn apply_two_bone_solution(
         Some(IkProblem::TargetAtRoot)
     } else if let Some(ignored) = &chain.state.limit_problem {
         Some(ignored.clone())
+    } else if let Some((nearest, farthest)) = report.hinge_reach
+        && chain.frame.scaled.is_none()
+        && !report.out_of_reach
+        && report.error > 1e-4 * farthest
+    {
+        // Within the bones' reach, but not about the hinge given.
+        Some(IkProblem::HingeCannotReach {
+            distance: joints[0].position.distance(pending.target),
+            nearest,
+            farthest,
+        })
     } else if chain.frame.scaled.is_some() || !report.out_of_reach {
         // The solve found the target within reach, so `out_of_reach`'s
         // test (beyond the reach by 1e-4 of it) cannot hold: not measured.

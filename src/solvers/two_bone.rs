@@ -73,6 +73,11 @@ pub struct TwoBoneReport {
     pub target_at_root: bool,
     /// A position or the target was NaN or infinite: nothing was changed.
     pub non_finite_input: bool,
+    /// Bending about the given `hinge_axis` cannot put the end the wanted
+    /// distance from the root: it reaches only from the first distance to
+    /// the second (the hinge tilted off the bones' plane, or along a bone).
+    /// The chain stopped at the nearest of them.
+    pub hinge_reach: Option<(f32, f32)>,
 }
 
 /// The notes' closed form for the canonical chain: both links along +X from
@@ -252,7 +257,7 @@ fn solve_two_bone_at_scale(
     // The whole solve is two rotations, worked out on the bone vectors and
     // applied once at the end: `bend` turns the lower bone about the middle
     // joint, `root_turn` (aim, then pole twist) turns the whole chain.
-    let (bend, lower) = if l1 > LENGTH_EPSILON && l2 > LENGTH_EPSILON {
+    let (bend, lower, hinge_reach) = if l1 > LENGTH_EPSILON && l2 > LENGTH_EPSILON {
         let shortest = (l1 - l2).abs();
         let wanted = if settings.soft_reach > 0.0 {
             soft_reach_distance(distance, reach, settings.soft_reach)
@@ -271,8 +276,9 @@ fn solve_two_bone_at_scale(
         )
     } else {
         report.zero_length_bone = true;
-        (Quat::IDENTITY, lower)
+        (Quat::IDENTITY, lower, None)
     };
+    report.hinge_reach = hinge_reach;
 
     // Directions judged relative to the chain's size (a millimetre chain's
     // target a micrometre away is not "at the root").
@@ -328,8 +334,10 @@ fn solve_two_bone_at_scale(
 }
 
 /// Length step: the turn of the lower bone about the hinge (and the bone
-/// so turned) that puts the end `wanted` away from the root. The bones are
-/// offsets (`upper` from the root, `lower` from the middle joint).
+/// so turned) that puts the end `wanted` away from the root, and, where a
+/// given hinge cannot make that length, the nearest and farthest it can.
+/// The bones are offsets (`upper` from the root, `lower` from the middle
+/// joint).
 ///
 /// For a hinge `h` through the middle joint the end moves on a circle; with
 /// `u` the upper bone and `v` the lower one split along and across `h`,
@@ -345,7 +353,7 @@ fn bend_to_length(
     to_target: Vec3A,
     hinge_axis: Option<Vec3A>,
     pole_offset: Option<Vec3A>,
-) -> (Quat, Vec3A) {
+) -> (Quat, Vec3A, Option<(f32, f32)>) {
     let bend_normal = upper.cross(lower);
     let bend_area = bend_normal.length();
     let straight = bend_area <= 1e-4 * l1 * l2;
@@ -401,9 +409,12 @@ fn bend_to_length(
             (axial + (upper_across + lower_across_length).powi(2)).sqrt(),
         )
     };
+    let hinge_reach =
+        (given_hinge.is_some() && (wanted < w_min || wanted > w_max)).then_some((w_min, w_max));
     if amplitude <= LENGTH_EPSILON * LENGTH_EPSILON {
         // The hinge is parallel to a bone: turning it cannot change the length.
-        return (Quat::IDENTITY, lower);
+        let length = (upper + lower).length();
+        return (Quat::IDENTITY, lower, given_hinge.map(|_| (length, length)));
     }
     let wanted = wanted.clamp(w_min, w_max);
     let farther = ((w_max - wanted) * (w_max + wanted)).max(0.0);
@@ -488,6 +499,7 @@ fn bend_to_length(
     (
         rotation_from_cos_sin_a(hinge, chosen.0, chosen.1, 1.0),
         turned(chosen),
+        hinge_reach,
     )
 }
 

@@ -156,6 +156,12 @@ fn solve_batch<L: LaneFloat>(batch: &mut [TwoBoneChain]) {
         chain.report = TwoBoneReport {
             error: solved.error.lane(lane),
             out_of_reach: solved.out_of_reach.lane(lane),
+            hinge_reach: solved.hinge_bound.lane(lane).then(|| {
+                (
+                    solved.hinge_reach.0.lane(lane),
+                    solved.hinge_reach.1.lane(lane),
+                )
+            }),
             ..TwoBoneReport::default()
         };
     }
@@ -210,6 +216,10 @@ struct BatchOutput<L: LaneFloat> {
     parent_rotations: [LaneQuat<L>; 2],
     error: L,
     out_of_reach: L::Mask,
+    /// Lanes whose given hinge cannot make the wanted length, and the
+    /// nearest and farthest lengths it can make (`TwoBoneReport::hinge_reach`).
+    hinge_bound: L::Mask,
+    hinge_reach: (L, L),
     /// Lanes whose results are not valid: solve them with [`solve_two_bone`].
     one_by_one: L::Mask,
 }
@@ -327,6 +337,7 @@ fn solve_lanes<L: LaneFloat>(input: &BatchInput<L>) -> BatchOutput<L> {
     }
     // A hinge along a bone cannot change the length.
     one_by_one = one_by_one | amplitude.le(L::splat(LENGTH_EPSILON * LENGTH_EPSILON));
+    let hinge_bound = input.has_hinge & (wanted.lt(w_min) | wanted.gt(w_max));
     let wanted = wanted.clamp(w_min, w_max);
     let farther = ((w_max - wanted) * (w_max + wanted)).max(zero);
     let nearer = ((wanted - w_min) * (wanted + w_min)).max(zero);
@@ -448,6 +459,8 @@ fn solve_lanes<L: LaneFloat>(input: &BatchInput<L>) -> BatchOutput<L> {
         ],
         error: (end - input.target).length(),
         out_of_reach,
+        hinge_bound,
+        hinge_reach: (w_min, w_max),
         one_by_one,
     }
 }
