@@ -916,6 +916,33 @@ fn kaykit_walk_on_the_quaternius_character() {
     );
     assert!(worst < 2.0, "limb directions differ by {worst} deg");
 
+    // A bake keys the carried foot bones too, rotation and translation
+    // (before, only the mapped bones: in the clip the skinned feet stayed
+    // at rest while the shins walked).
+    app.world_mut()
+        .entity_mut(character)
+        .insert(RetargetRecorder::default());
+    for _ in 0..10 {
+        app.update();
+    }
+    let clip = app
+        .world()
+        .get::<RetargetRecorder>(character)
+        .unwrap()
+        .bake()
+        .expect("a bake");
+    app.world_mut()
+        .entity_mut(character)
+        .remove::<RetargetRecorder>();
+    for [_, foot] in feet {
+        let id = *app
+            .world()
+            .get::<bevy::animation::AnimationTargetId>(foot)
+            .expect("the glTF foot has an animation target id");
+        let curves = clip.curves_for_target(id).map_or(0, Vec::len);
+        assert_eq!(curves, 2, "the carried foot's rotation and translation");
+    }
+
     // The contact pass puts the feet at the scaled source heights.
     app.world_mut()
         .get_mut::<Retarget>(character)

@@ -35,9 +35,22 @@ pub struct RetargetRecorder {
     pub(crate) times: Vec<f32>,
     pub(crate) frames: Vec<Vec<Transform>>,
     /// The animation target id of each target bone (none: the bone has no
-    /// `AnimationTargetId`), and whether it is a mapped humanoid bone.
-    pub(crate) targets: Vec<(Option<AnimationTargetId>, bool)>,
-    pub(crate) hips: Option<usize>,
+    /// `AnimationTargetId`), and what the retarget writes of it.
+    pub(crate) targets: Vec<(Option<AnimationTargetId>, Keyed)>,
+}
+
+/// What the retarget writes of a target bone, and so what a baked clip
+/// keys of it.
+#[derive(Clone, Copy, Debug, Default, PartialEq, Eq, Reflect)]
+pub(crate) enum Keyed {
+    /// Nothing: the bone keeps its own pose.
+    #[default]
+    Nothing,
+    /// Its rotation: a mapped humanoid bone.
+    Rotation,
+    /// Its rotation and translation: the hips, and a bone carried along
+    /// with a limb's end (a Blender rig's foot control bone).
+    RotationAndTranslation,
 }
 
 /// How long a [`RetargetRecorder`] records.
@@ -195,8 +208,8 @@ impl RetargetRecorder {
     }
 
     /// The recording as a clip: a rotation curve for every mapped target
-    /// bone and a translation curve for the hips, keyed at the recorded
-    /// times.
+    /// bone, and a translation curve too for the hips and for each bone
+    /// carried along with a limb's end, keyed at the recorded times.
     pub fn bake(&self) -> Result<AnimationClip, BakeError> {
         if self.frames.len() < 2 {
             return Err(BakeError::TooShort);
@@ -205,7 +218,7 @@ impl RetargetRecorder {
             .targets
             .iter()
             .enumerate()
-            .filter(|(_, (id, mapped))| *mapped && id.is_none())
+            .filter(|(_, (id, keyed))| *keyed != Keyed::Nothing && id.is_none())
             .map(|(index, _)| index)
             .collect();
         if !missing.is_empty() {
@@ -215,8 +228,8 @@ impl RetargetRecorder {
             return Err(BakeError::NoMotion);
         }
         let mut clip = AnimationClip::default();
-        for (index, (id, mapped)) in self.targets.iter().enumerate() {
-            let (Some(id), true) = (id, mapped) else {
+        for (index, (id, keyed)) in self.targets.iter().enumerate() {
+            let Some(id) = id.filter(|_| *keyed != Keyed::Nothing) else {
                 continue;
             };
             let keys = self
@@ -224,17 +237,12 @@ impl RetargetRecorder {
                 .iter()
                 .zip(&self.frames)
                 .map(|(t, frame)| (*t, frame[index]));
-            add_bone_keys(&mut clip, *id, keys, Some(index) == self.hips);
+            add_bone_keys(&mut clip, id, keys, *keyed == Keyed::RotationAndTranslation);
         }
         Ok(clip)
     }
 
-    pub(crate) fn set_targets(
-        &mut self,
-        targets: Vec<(Option<AnimationTargetId>, bool)>,
-        hips: Option<usize>,
-    ) {
+    pub(crate) fn set_targets(&mut self, targets: Vec<(Option<AnimationTargetId>, Keyed)>) {
         self.targets = targets;
-        self.hips = hips;
     }
 }

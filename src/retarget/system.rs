@@ -16,7 +16,7 @@ use bevy::platform::time::Instant;
 use bevy::time::Time;
 use bevy::transform::components::Transform;
 
-use super::bake::RetargetRecorder;
+use super::bake::{Keyed, RetargetRecorder};
 use super::bone_map::{BoneMapError, HumanoidMap};
 use super::component::{ReadWith, Retarget, RetargetState, Side};
 use super::humanoid::HumanoidBone;
@@ -498,11 +498,23 @@ pub(crate) fn retarget_poses(
                         .iter()
                         .enumerate()
                         .map(|(index, entity)| {
-                            let mapped = target.skeleton.humanoid.contains(&Some(index));
-                            (target_ids.get(*entity).ok().copied(), mapped)
+                            let hips = target.skeleton.bone(HumanoidBone::Hips) == Some(index);
+                            let carried = state
+                                .transfer
+                                .carried_bones()
+                                .iter()
+                                .any(|carried| carried.bone == index);
+                            let keyed = if hips || carried {
+                                Keyed::RotationAndTranslation
+                            } else if target.skeleton.humanoid.contains(&Some(index)) {
+                                Keyed::Rotation
+                            } else {
+                                Keyed::Nothing
+                            };
+                            (target_ids.get(*entity).ok().copied(), keyed)
                         })
                         .collect();
-                    recorder.set_targets(targets, target.skeleton.bone(HumanoidBone::Hips));
+                    recorder.set_targets(targets);
                 }
                 recorder.record(time.elapsed_secs(), target_locals);
             }
