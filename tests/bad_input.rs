@@ -273,6 +273,53 @@ fn ccd_settings_that_solve_nothing_are_invalid() {
     }
 }
 
+/// Pole settings a two-bone chain would ignore in silence are invalid
+/// settings, each warned once and the animated pose kept: a zero pole
+/// direction (world or local), and a pole with the Euler aim, which keeps
+/// the plane its yaw and pitch give (before, the knee bent wherever, with
+/// no problem).
+#[test]
+fn pole_settings_a_two_bone_chain_would_ignore_are_invalid() {
+    let _serial = capture_warnings();
+    let cases = [
+        (
+            "a zero world direction",
+            IkPole::Direction(Vec3::ZERO),
+            AimMethod::ShortestArc,
+        ),
+        (
+            "a zero local direction",
+            IkPole::Local(Vec3::ZERO),
+            AimMethod::ShortestArc,
+        ),
+        (
+            "a pole with the Euler aim",
+            IkPole::Local(Vec3::Z),
+            AimMethod::EulerYawPitch,
+        ),
+    ];
+    for (what, pole, aim) in cases {
+        let (mut app, bones) = leg_app(LEG, |world, bones| {
+            world.entity_mut(bones[2]).insert(TwoBoneIk {
+                target: IkTarget::Position(Vec3::new(0.2, -0.5, 0.1)),
+                pole: Some(pole),
+                aim,
+                ..default()
+            });
+        });
+        let before = local_rotations(&app, &bones);
+        let warnings = run(what, &mut app, 5);
+        assert_eq!(warnings.len(), 1, "{what}: {warnings:?}");
+        assert!(warnings[0].contains("`pole`"), "{what}: {}", warnings[0]);
+        assert!(
+            matches!(problem(&app, bones[2]), Some(IkProblem::InvalidSetting(_))),
+            "{what}: {:?}",
+            problem(&app, bones[2])
+        );
+        assert_eq!(local_rotations(&app, &bones), before, "{what}");
+    }
+}
+
 /// A non-finite hinge axis and soft reach do not leak into transforms.
 #[test]
 fn nan_hinge_and_soft_reach() {

@@ -93,6 +93,18 @@ impl TwoBoneIk {
             .is_some_and(|axis| !axis.is_finite() || axis.length_squared() < 1e-12)
         {
             Some("`hinge_axis` must be a finite, non-zero vector (or None)")
+        } else if matches!(
+            self.pole,
+            Some(IkPole::Direction(direction) | IkPole::Local(direction))
+                if direction.length_squared() < 1e-12
+        ) {
+            // (A NaN one is reported as a non-finite pole.)
+            Some("a `pole` direction must be non-zero")
+        } else if self.pole.is_some() && self.aim == AimMethod::EulerYawPitch {
+            // (The Euler aim keeps the plane its yaw and pitch give.)
+            Some(
+                "`pole` is not used by `AimMethod::EulerYawPitch`: use `AimMethod::ShortestArc` or no pole",
+            )
         } else {
             None
         }
