@@ -1348,3 +1348,33 @@ fn plant_humanoid_feet_waits_for_a_character_that_arrives_late() {
     assert_eq!(rig.legs.len(), 2);
     assert!(app.world().get::<PlantHumanoidFeet>(root).is_none());
 }
+
+/// Foot locking that would hold no foot (a `lock_stance` above 1, which
+/// no stance reaches) is an invalid setting, warned once (before, the
+/// feet slid as without locking, every leg's lock `Free`, with no
+/// problem).
+#[test]
+fn a_lock_stance_no_foot_reaches_is_invalid() {
+    use bevy_ik_rig::foot_planting::{FootLocking, FootPlanting};
+    use bevy_ik_rig::prelude::IkProblem;
+    use common::warnings::{capture_warnings, run};
+    let _serial = capture_warnings();
+    let (mut app, mannequin) = planted_walker(0.05);
+    let spec = MannequinSpec::standard();
+    let mut rig = app
+        .world()
+        .get::<FootPlanting>(mannequin.root)
+        .unwrap()
+        .clone();
+    rig.locking = FootLocking::on(spec.leg_length());
+    rig.locking.lock_stance = 1.5;
+    app.world_mut().entity_mut(mannequin.root).insert(rig);
+    let warnings = run("lock stance 1.5", &mut app, 3);
+    let state = next_rig_frame(&mut app, mannequin.root);
+    assert!(
+        matches!(state.problem(), Some(IkProblem::InvalidSetting(what)) if what.contains("lock_stance")),
+        "{:?}",
+        state.problem()
+    );
+    assert_eq!(warnings.len(), 1, "{warnings:?}");
+}

@@ -271,6 +271,9 @@ impl FootLocking {
             Some("`locking` fields must be finite and >= 0")
         } else if self.release_stance > self.lock_stance {
             Some("`locking.release_stance` must not be above `locking.lock_stance`")
+        } else if self.enabled && self.lock_stance > 1.0 {
+            // (A stance is at most 1.)
+            Some("`locking.lock_stance` is a stance, 0 to 1: above 1 no foot is ever held")
         } else {
             None
         }
