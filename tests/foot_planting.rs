@@ -1378,3 +1378,55 @@ fn a_lock_stance_no_foot_reaches_is_invalid() {
     );
     assert_eq!(warnings.len(), 1, "{warnings:?}");
 }
+
+/// The frame foot locking is turned off, each leg's ray goes down under
+/// its animated foot, where the foot now goes, not under the spot a held
+/// foot was held at (before, that frame's ground came from the old held
+/// spot: on uneven ground, a height from the wrong place).
+#[test]
+fn turning_locking_off_casts_under_the_animated_feet() {
+    use bevy_ik_rig::foot_planting::{FootLocking, FootPlanting, LockState};
+    let Walk {
+        mut app,
+        spec,
+        bones,
+    } = walking(HeightField::flat(0.0), true, 0.0, true);
+    let root = bones.root;
+    let mut rig = app.world().get::<FootPlanting>(root).unwrap().clone();
+    rig.locking = FootLocking::on(spec.leg_length());
+    app.world_mut().entity_mut(root).insert(rig);
+    // Until a held foot is a millimetre from its animated place (a ray
+    // goes down within a few hundredths of a millimetre of its foot).
+    let across = |v: Vec3| Vec2::new(v.x, v.z);
+    let mut held_off = 0.0f32;
+    for _ in 0..240 {
+        let state = next_rig_frame(&mut app, root);
+        held_off = state
+            .legs()
+            .iter()
+            .filter(|leg| leg.lock == LockState::Held)
+            .filter_map(|leg| Some(across(leg.hit?.point).distance(across(leg.animated_ankle))))
+            .fold(0.0, f32::max);
+        if held_off > 1e-3 {
+            break;
+        }
+    }
+    assert!(
+        held_off > 1e-3,
+        "a held foot is off its animation: {held_off}"
+    );
+    app.world_mut()
+        .get_mut::<FootPlanting>(root)
+        .unwrap()
+        .locking
+        .enabled = false;
+    let state = next_rig_frame(&mut app, root);
+    for (index, leg) in state.legs().iter().enumerate() {
+        let hit = leg.hit.expect("flat ground under every foot");
+        let off = across(hit.point).distance(across(leg.animated_ankle));
+        assert!(
+            off < 1e-4,
+            "leg {index}: the ray went down {off} from the foot"
+        );
+    }
+}

@@ -512,7 +512,9 @@ fn read_rig(
                         .release_offset_after(&rig.locking, dt)
                         .unwrap_or(Vec3::ZERO)
             }
-            Some(placed) => {
+            // (Locking just turned off: the foot goes where the
+            // animation puts it this frame.)
+            Some(placed) if rig.locking.enabled => {
                 let report = &state.legs[leg];
                 let standoff =
                     rig.foot_height_of(leg) * report.stance * state.smoothing[leg].contact;
