@@ -9,7 +9,7 @@ use bevy::reflect::Reflect;
 
 use super::component::{FootLocking, FootPlanting, LegReport, LockState};
 use super::ground::GroundHit;
-use crate::solvers::{JointPose, TwoBoneChain, TwoBoneSettings, root_drop_to_reach, rotate_joint};
+use crate::solvers::{JointPose, TwoBoneChain, TwoBoneSettings, root_drop_within, rotate_joint};
 
 /// What planning a rig needs of the frame besides its settings.
 #[derive(Clone, Copy, Debug)]
@@ -117,6 +117,36 @@ fn follow(rate: f32, dt: f32, teleported: bool) -> f32 {
     }
 }
 
+/// A leg's pre-IK pose as the planner reads it: its hip, knee and ankle,
+/// and its reach, the bones' lengths added up (through the hock in a leg
+/// of three segments, which straightens with the rest: see
+/// `solve_keeping_bend_ratio`).
+#[derive(Clone, Copy, Debug)]
+pub(crate) struct LegPose {
+    pub joints: [JointPose; 3],
+    pub reach: f32,
+}
+
+impl LegPose {
+    /// A leg of two segments: hip to knee to ankle.
+    pub fn two_segment(joints: [JointPose; 3]) -> Self {
+        let [hip, knee, ankle] = joints.map(|joint| joint.position);
+        Self {
+            joints,
+            reach: hip.distance(knee) + knee.distance(ankle),
+        }
+    }
+
+    /// A leg of three segments, whose `hock` is between knee and ankle.
+    pub fn with_hock(joints: [JointPose; 3], hock: Vec3) -> Self {
+        let [hip, knee, ankle] = joints.map(|joint| joint.position);
+        Self {
+            joints,
+            reach: hip.distance(knee) + knee.distance(hock) + hock.distance(ankle),
+        }
+    }
+}
+
 /// Plans one leg: its stance, its smoothed ground offset, its ankle target
 /// and sole normal, and how far it needs the pelvis to go. `animated` is
 /// the leg's pre-IK pose (hip, knee, ankle), `hit` what its ray found;
@@ -125,10 +155,11 @@ pub(crate) fn plan_leg(
     rig: &FootPlanting,
     frame: RigFrameInput,
     foot_height: f32,
-    animated: &[JointPose; 3],
+    leg: &LegPose,
     hit: Option<GroundHit>,
     smoothing: &mut LegSmoothing,
 ) -> LegReport {
+    let animated = &leg.joints;
     let RigFrameInput {
         up,
         floor,
@@ -178,7 +209,7 @@ pub(crate) fn plan_leg(
     let (target, lock, slide) = lock_foot(
         &rig.locking,
         frame,
-        animated,
+        leg,
         target,
         lock_stance,
         &mut smoothing.lock,
@@ -187,7 +218,7 @@ pub(crate) fn plan_leg(
     // on lower ground; up on higher, where `raise_pelvis` allows it), so
     // the leg keeps its animated shape; one that cannot reach needs it at
     // least as far down as reaching takes.
-    let drop = root_drop_to_reach(animated, target, up);
+    let drop = root_drop_within(animated, leg.reach, target, up);
     let pelvis_need = if drop < 0.0 {
         (offset * contact).min(drop)
     } else {
@@ -211,11 +242,11 @@ pub(crate) fn plan_leg(
 /// Foot locking ([`FootLocking`]) of one leg: `target` (where the planner
 /// puts the ankle this frame) held, blended back, or left as it is, and
 /// `lock` updated; the target, the lock's state and the slide it takes
-/// out. `animated` is the leg's pre-IK pose (its hip and length).
+/// out. `animated` is the leg's pre-IK pose (its hip and reach).
 pub(crate) fn lock_foot(
     locking: &FootLocking,
     frame: RigFrameInput,
-    animated: &[JointPose; 3],
+    animated: &LegPose,
     target: Vec3,
     stance: f32,
     lock: &mut FootLock,
@@ -229,11 +260,12 @@ pub(crate) fn lock_foot(
 fn place_foot(
     locking: &FootLocking,
     frame: RigFrameInput,
-    animated: &[JointPose; 3],
+    leg: &LegPose,
     target: Vec3,
     stance: f32,
     lock: &mut FootLock,
 ) -> (Vec3, LockState, f32) {
+    let animated = &leg.joints;
     if !locking.enabled || frame.teleported || !target.is_finite() {
         *lock = FootLock::FREE;
         return (target, LockState::Free, 0.0);
@@ -241,8 +273,7 @@ fn place_foot(
     let up = frame.up;
     let across = |v: Vec3| across_up(up, v);
     let hip = animated[0].position;
-    let length =
-        hip.distance(animated[1].position) + animated[1].position.distance(animated[2].position);
+    let length = leg.reach;
     if stance < locking.release_stance {
         lock.armed = true;
     }
@@ -469,6 +500,10 @@ mod tests {
             .map(|y| JointPose::new(Vec3::new(0.0, y, 0.0), Quat::IDENTITY, Quat::IDENTITY))
     }
 
+    fn standing(foot_height: f32) -> LegPose {
+        LegPose::two_segment(standing_leg(foot_height))
+    }
+
     fn hit_at(height: f32, normal: Vec3) -> Option<GroundHit> {
         Some(GroundHit::new(Vec3::new(0.0, height, 0.0), normal))
     }
@@ -505,7 +540,7 @@ mod tests {
             contact: 1.0,
             ..LegSmoothing::default()
         };
-        let report = plan_leg(&rig, FRAME, 0.08, &standing_leg(0.08), None, &mut smoothing);
+        let report = plan_leg(&rig, FRAME, 0.08, &standing(0.08), None, &mut smoothing);
         assert!(report.offset > 0.0 && report.offset < 0.2, "{report:?}");
         assert!(smoothing.contact < 1.0 && smoothing.contact > 0.0);
         assert_eq!(report.sole_normal, Vec3::Y);
@@ -527,7 +562,7 @@ mod tests {
             &rig,
             frame,
             0.08,
-            &standing_leg(0.08),
+            &standing(0.08),
             hit_at(0.1, Vec3::Y),
             &mut smoothing,
         );
@@ -549,7 +584,7 @@ mod tests {
                 &rig,
                 frame,
                 0.08,
-                &standing_leg(0.08),
+                &standing(0.08),
                 hit_at(height, Vec3::Y),
                 &mut smoothing,
             );
@@ -575,7 +610,7 @@ mod tests {
                 &rig,
                 FRAME,
                 0.08,
-                &leg,
+                &LegPose::two_segment(leg),
                 hit_at(ground, Vec3::Y),
                 &mut smoothing,
             );
@@ -589,7 +624,7 @@ mod tests {
             &rig,
             FRAME,
             0.08,
-            &leg,
+            &LegPose::two_segment(leg),
             hit_at(0.0, Vec3::Y),
             &mut smoothing,
         );
@@ -597,7 +632,7 @@ mod tests {
             &rig,
             FRAME,
             0.08,
-            &leg,
+            &LegPose::two_segment(leg),
             hit_at(0.2, Vec3::Y),
             &mut smoothing,
         );
@@ -617,7 +652,7 @@ mod tests {
             &rig,
             FRAME,
             0.08,
-            &leg,
+            &LegPose::two_segment(leg),
             hit_at(0.0, Vec3::X),
             &mut smoothing,
         );
@@ -690,7 +725,14 @@ mod tests {
         let leg = standing_leg(0.08);
         let mut lock = FootLock::FREE;
         let down = Vec3::new(0.0, 0.08, 0.0);
-        let (_, state, _) = lock_foot(&locking(), FRAME, &leg, down, 1.0, &mut lock);
+        let (_, state, _) = lock_foot(
+            &locking(),
+            FRAME,
+            &LegPose::two_segment(leg),
+            down,
+            1.0,
+            &mut lock,
+        );
         assert_eq!(state, LockState::Held);
         (leg, lock, down)
     }
@@ -700,7 +742,17 @@ mod tests {
         let rig = FootPlanting::scaled(0.9);
         let leg = standing_leg(0.08);
         let mut smoothing = LegSmoothing::default();
-        let mut plan = |hit| plan_leg(&rig, FRAME, 0.08, &leg, hit, &mut smoothing).lock;
+        let mut plan = |hit| {
+            plan_leg(
+                &rig,
+                FRAME,
+                0.08,
+                &LegPose::two_segment(leg),
+                hit,
+                &mut smoothing,
+            )
+            .lock
+        };
         assert_eq!(plan(hit_at(0.0, Vec3::Y)), LockState::Held);
         // The ground goes: let go, blending back.
         assert_eq!(plan(None), LockState::Releasing);
@@ -716,15 +768,36 @@ mod tests {
         let leg = standing_leg(0.08);
         let mut lock = FootLock::FREE;
         let down = Vec3::new(0.0, 0.08, 0.0);
-        let (at, state, _) = lock_foot(&locking(), FRAME, &leg, down, 1.0, &mut lock);
+        let (at, state, _) = lock_foot(
+            &locking(),
+            FRAME,
+            &LegPose::two_segment(leg),
+            down,
+            1.0,
+            &mut lock,
+        );
         assert_eq!((at, state), (down, LockState::Held));
         // The animation slides it back 5 cm: held where it touched down.
         let slid = down - Vec3::Z * 0.05;
-        let (at, state, slide) = lock_foot(&locking(), FRAME, &leg, slid, 1.0, &mut lock);
+        let (at, state, slide) = lock_foot(
+            &locking(),
+            FRAME,
+            &LegPose::two_segment(leg),
+            slid,
+            1.0,
+            &mut lock,
+        );
         assert_eq!((at, state), (down, LockState::Held));
         assert!((slide - 0.05).abs() < 1e-6);
         // Lifted: let go, blending from where it was held.
-        let (at, state, _) = lock_foot(&locking(), FRAME, &leg, slid, 0.0, &mut lock);
+        let (at, state, _) = lock_foot(
+            &locking(),
+            FRAME,
+            &LegPose::two_segment(leg),
+            slid,
+            0.0,
+            &mut lock,
+        );
         assert_eq!(state, LockState::Releasing);
         assert!(at.z < 0.0 && at.z > -0.05, "{at}");
     }
@@ -735,11 +808,25 @@ mod tests {
         // plus `release_offset_after`: that must be where the plan puts it.
         let (leg, mut lock, down) = held_foot();
         let mut target = down - Vec3::Z * 0.05;
-        lock_foot(&locking(), FRAME, &leg, target, 0.0, &mut lock);
+        lock_foot(
+            &locking(),
+            FRAME,
+            &LegPose::two_segment(leg),
+            target,
+            0.0,
+            &mut lock,
+        );
         let mut frames = 0;
         while let Some(offset) = lock.release_offset_after(&locking(), FRAME.dt) {
             target += Vec3::Z * 0.02;
-            let (at, state, _) = lock_foot(&locking(), FRAME, &leg, target, 0.0, &mut lock);
+            let (at, state, _) = lock_foot(
+                &locking(),
+                FRAME,
+                &LegPose::two_segment(leg),
+                target,
+                0.0,
+                &mut lock,
+            );
             assert_eq!(state, LockState::Releasing);
             assert!(
                 at.abs_diff_eq(target + offset, 1e-6),
@@ -749,7 +836,14 @@ mod tests {
         }
         assert!(frames > 2, "the blend back lasted {frames} frames");
         // The blend over, the foot is the animation's.
-        let (at, state, _) = lock_foot(&locking(), FRAME, &leg, target, 0.0, &mut lock);
+        let (at, state, _) = lock_foot(
+            &locking(),
+            FRAME,
+            &LegPose::two_segment(leg),
+            target,
+            0.0,
+            &mut lock,
+        );
         assert_eq!((at, state), (target, LockState::Free));
         assert_eq!(lock.release_offset_after(&locking(), FRAME.dt), None);
     }
@@ -802,20 +896,72 @@ mod tests {
             ..FRAME
         };
         let down = Vec3::new(0.0, 0.08, 0.0);
-        let (at, state, _) = lock_foot(&locking(), still, &leg, down, 1.0, &mut lock);
+        let (at, state, _) = lock_foot(
+            &locking(),
+            still,
+            &LegPose::two_segment(leg),
+            down,
+            1.0,
+            &mut lock,
+        );
         assert_eq!((at, state), (down, LockState::Free));
         // A foot held when the root stops stays held.
         let (_, mut lock, down) = held_foot();
         let slid = down - Vec3::Z * 0.05;
-        let (at, state, _) = lock_foot(&locking(), still, &leg, slid, 1.0, &mut lock);
+        let (at, state, _) = lock_foot(
+            &locking(),
+            still,
+            &LegPose::two_segment(leg),
+            slid,
+            1.0,
+            &mut lock,
+        );
         assert_eq!((at, state), (down, LockState::Held));
+    }
+
+    /// A leg of three segments reaches through its hock (which
+    /// straightens with the rest): a foot held 0.86 from the hip stays
+    /// held, beyond the 0.83 that `max_stretch` allows hip, knee and ankle
+    /// alone (before, the leg's length left the hock out, and the foot
+    /// was let go early).
+    #[test]
+    fn a_leg_of_three_segments_is_held_as_far_as_its_hock_lets_it_reach() {
+        let joint =
+            |y: f32, z: f32| JointPose::new(Vec3::new(0.0, y, z), Quat::IDENTITY, Quat::IDENTITY);
+        let joints = [joint(0.9, 0.0), joint(0.6, 0.1), joint(0.08, 0.0)];
+        let hock = Vec3::new(0.0, 0.35, -0.05);
+        let held_after_a_drop = |leg: LegPose| {
+            let mut lock = FootLock::FREE;
+            let down = Vec3::new(0.0, 0.08, 0.0);
+            let (_, state, _) = lock_foot(&locking(), FRAME, &leg, down, 1.0, &mut lock);
+            assert_eq!(state, LockState::Held);
+            // The ground 4 cm lower under the held foot: 0.86 from the hip.
+            let lower = Vec3::new(0.0, 0.04, 0.0);
+            lock_foot(&locking(), FRAME, &leg, lower, 1.0, &mut lock).1
+        };
+        assert!((LegPose::with_hock(joints, hock).reach - 0.882).abs() < 1e-3);
+        assert_eq!(
+            held_after_a_drop(LegPose::with_hock(joints, hock)),
+            LockState::Held
+        );
+        assert_eq!(
+            held_after_a_drop(LegPose::two_segment(joints)),
+            LockState::Releasing
+        );
     }
 
     #[test]
     fn a_held_foot_too_far_from_the_animation_is_let_go() {
         let (leg, mut lock, down) = held_foot();
         let far = down + Vec3::X * (locking().release_radius + 0.01);
-        let (_, state, _) = lock_foot(&locking(), FRAME, &leg, far, 1.0, &mut lock);
+        let (_, state, _) = lock_foot(
+            &locking(),
+            FRAME,
+            &LegPose::two_segment(leg),
+            far,
+            1.0,
+            &mut lock,
+        );
         assert_eq!(state, LockState::Releasing);
     }
 
@@ -827,10 +973,24 @@ mod tests {
             ..FRAME
         };
         let away = down + Vec3::Z * 3.0;
-        let (at, state, _) = lock_foot(&locking(), jumped, &leg, away, 1.0, &mut lock);
+        let (at, state, _) = lock_foot(
+            &locking(),
+            jumped,
+            &LegPose::two_segment(leg),
+            away,
+            1.0,
+            &mut lock,
+        );
         assert_eq!((at, state), (away, LockState::Free));
         let off = FootLocking::off(0.9);
-        let (at, state, _) = lock_foot(&off, FRAME, &leg, away, 1.0, &mut lock);
+        let (at, state, _) = lock_foot(
+            &off,
+            FRAME,
+            &LegPose::two_segment(leg),
+            away,
+            1.0,
+            &mut lock,
+        );
         assert_eq!((at, state), (away, LockState::Free));
     }
 
@@ -839,7 +999,14 @@ mod tests {
         let leg = standing_leg(0.08);
         let mut lock = FootLock::FREE;
         let nan = Vec3::new(f32::NAN, 0.0, 0.0);
-        let (_, state, _) = lock_foot(&locking(), FRAME, &leg, nan, 1.0, &mut lock);
+        let (_, state, _) = lock_foot(
+            &locking(),
+            FRAME,
+            &LegPose::two_segment(leg),
+            nan,
+            1.0,
+            &mut lock,
+        );
         assert_eq!(state, LockState::Free);
         assert_eq!(lock, FootLock::FREE);
     }
@@ -853,7 +1020,14 @@ mod tests {
             forward: Quat::from_rotation_y(30f32.to_radians()) * Vec3::Z,
             ..FRAME
         };
-        let (_, state, _) = lock_foot(&locking(), turned, &leg, down, 1.0, &mut lock);
+        let (_, state, _) = lock_foot(
+            &locking(),
+            turned,
+            &LegPose::two_segment(leg),
+            down,
+            1.0,
+            &mut lock,
+        );
         assert_eq!(state, LockState::Held);
         let back = lock.turn * turned.forward;
         assert!(back.abs_diff_eq(Vec3::Z, 1e-5), "{back}");

@@ -19,8 +19,8 @@ use super::component::{
 };
 use super::ground::{GroundHit, GroundQuery};
 use super::plan::{
-    FootLock, LegSmoothing, RigFrameInput, leg_problem, pelvis_offset, plan_leg, root_moving,
-    tilt_sole,
+    FootLock, LegPose, LegSmoothing, RigFrameInput, leg_problem, pelvis_offset, plan_leg,
+    root_moving, tilt_sole,
 };
 use crate::batches::{CacheLine, drain_in_order, frames_for, reuse_vec, solve_in_batches};
 use crate::hierarchy::{
@@ -559,11 +559,16 @@ fn plan_rig(
         root_moving: frame.root_moving,
     };
     for leg in 0..rig.legs.len() {
+        let animated = &frame.animated_legs[leg];
+        let pose = match animated.hock {
+            Some(hock) => LegPose::with_hock(animated.poses, hock.position),
+            None => LegPose::two_segment(animated.poses),
+        };
         state.legs[leg] = plan_leg(
             rig,
             input,
             rig.foot_height_of(leg),
-            &frame.animated_legs[leg].poses,
+            &pose,
             state.legs[leg].hit,
             &mut state.smoothing[leg],
         );

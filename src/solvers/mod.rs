@@ -32,6 +32,7 @@ pub use ccd_many::{CcdChain, MAX_BATCHED_JOINTS, solve_ccd_many};
 pub use joint_limit::{JointConstraint, JointLimit};
 pub use pose::{JointPose, chain_reach, rotate_joint};
 pub(crate) use pose::{end_with_locals, link};
+pub(crate) use two_bone::root_drop_within;
 pub use two_bone::{
     AimMethod, TwoBoneAngles, TwoBoneReport, TwoBoneSettings, root_drop_to_reach,
     soft_reach_distance, solve_two_bone,

@@ -554,7 +554,13 @@ fn twist_toward_pole(axis: Vec3A, knee_offset: Vec3A, pole_offset: Vec3A) -> Qua
 /// ```
 pub fn root_drop_to_reach(leg: &[JointPose; 3], target: Vec3, up: Vec3) -> f32 {
     let [hip, knee, ankle] = leg.map(|joint| joint.position);
-    let reach = hip.distance(knee) + knee.distance(ankle);
+    root_drop_within(leg, hip.distance(knee) + knee.distance(ankle), target, up)
+}
+
+/// [`root_drop_to_reach`] for a leg that reaches `reach` (a leg of three
+/// segments reaches through its hock).
+pub(crate) fn root_drop_within(leg: &[JointPose; 3], reach: f32, target: Vec3, up: Vec3) -> f32 {
+    let [hip, _, ankle] = leg.map(|joint| joint.position);
     let allowed = (0.999 * reach).max(hip.distance(ankle));
     let to_target = target - hip;
     let along = to_target.dot(up);
