@@ -261,6 +261,20 @@ fn a_map_that_does_not_fit_the_skeleton_is_reported() {
         let error = state.map_error().unwrap_or_default();
         assert!(error.contains(says), "{what}: {error}");
         assert_eq!(warnings.len(), 1, "{what}: {warnings:?}");
+
+        // Its source gone: the map's error goes with the problem it told
+        // of (before, it stayed beside `SourceMissing`, and the panel
+        // showed it first).
+        let source = app.world().get::<Retarget>(target.root).unwrap().source;
+        app.world_mut().despawn(source);
+        run(what, &mut app, 2);
+        let state = app.world().get::<RetargetState>(target.root).unwrap();
+        assert_eq!(
+            state.problem(),
+            Some(IkProblem::SourceMissing(source)),
+            "{what}"
+        );
+        assert_eq!(state.map_error(), None, "{what}");
     }
 }
 

@@ -133,8 +133,9 @@ impl RetargetState {
         self.log.problem()
     }
 
-    /// Why the skeletons could not be mapped, if they could not: missing
-    /// or ambiguous humanoid bones, by name.
+    /// Why the skeletons could not be mapped, while they cannot (the
+    /// problem is `NotHumanoid`): missing, ambiguous or unknown humanoid
+    /// bones, by name.
     pub fn map_error(&self) -> Option<&str> {
         self.map_error.as_deref()
     }

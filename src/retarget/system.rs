@@ -525,6 +525,10 @@ pub(crate) fn retarget_poses(
             // Read the source again once `source` names a live character.
             state.source = None;
         }
+        if problem != Some(IkProblem::NotHumanoid) {
+            // The map's error tells of that problem only: not kept past it.
+            state.map_error = None;
+        }
         state.log.record(
             problem,
             "Retarget",
