@@ -275,6 +275,14 @@ fn a_map_that_does_not_fit_the_skeleton_is_reported() {
             "{what}"
         );
         assert_eq!(state.map_error(), None, "{what}");
+        // Turned off, nothing is wrong (as with a chain that is off).
+        app.world_mut()
+            .get_mut::<Retarget>(target.root)
+            .unwrap()
+            .enabled = false;
+        run(what, &mut app, 2);
+        let state = app.world().get::<RetargetState>(target.root).unwrap();
+        assert_eq!(state.problem(), None, "{what}");
     }
 }
 

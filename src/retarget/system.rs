@@ -441,85 +441,87 @@ pub(crate) fn retarget_poses(
         };
         let hierarchy = &writer.hierarchy;
         let state = &mut *state;
-        if !retarget.enabled {
-            // Nothing to write: the target is in its pre-IK pose.
-            continue;
-        }
-        let outcome = (|| {
-            if let Some(what) = retarget.invalid_setting() {
-                return Err(IkProblem::InvalidSetting(what));
-            }
-            if hierarchy.transforms.get(retarget.source).is_err() {
-                return Err(IkProblem::SourceMissing(retarget.source));
-            }
-            // This frame's poses of both sides; a side with a bone gone
-            // (its character respawned under the same root) is read again.
-            let target_gone = state.target.is_some()
-                && state
-                    .ledger
-                    .entities()
-                    .any(|entity| !hierarchy.transforms.contains(entity));
-            if target_gone {
-                state.target = None;
-            }
-            if !read_locals(state.source.as_ref(), source_locals, hierarchy) {
-                state.source = None;
-            }
-            if state.source.is_none() || state.target.is_none() || retarget.is_changed() {
-                resolve(target_root, &retarget, state, &reader, hierarchy).map_err(
-                    |(problem, error)| {
-                        state.map_error = Some(error);
-                        problem
-                    },
-                )?;
-                // A side just read has every bone (`read_side` takes only
-                // bones with a `Transform`).
-                read_locals(state.source.as_ref(), source_locals, hierarchy);
-            }
-            let (Some(source), Some(target)) = (&state.source, &state.target) else {
-                return Err(IkProblem::NotHumanoid);
-            };
-            state.transfer.transfer_pose(
-                &source.skeleton,
-                source_locals,
-                &target.skeleton,
-                &retarget.settings,
-                target_locals,
-            );
-            let locals = &*target_locals;
-            state.ledger.queue_with(writes, |index, _| LocalPose {
-                rotation: locals[index].rotation,
-                translation: locals[index].translation,
-            })?;
-            if let Some(mut recorder) = recorder {
-                if recorder.is_empty() {
-                    let targets = target
-                        .entities
-                        .iter()
-                        .enumerate()
-                        .map(|(index, entity)| {
-                            let hips = target.skeleton.bone(HumanoidBone::Hips) == Some(index);
-                            let carried = state
-                                .transfer
-                                .carried_bones()
-                                .iter()
-                                .any(|carried| carried.bone == index);
-                            let keyed = if hips || carried {
-                                Keyed::RotationAndTranslation
-                            } else if target.skeleton.humanoid.contains(&Some(index)) {
-                                Keyed::Rotation
-                            } else {
-                                Keyed::Nothing
-                            };
-                            (target_ids.get(*entity).ok().copied(), keyed)
-                        })
-                        .collect();
-                    recorder.set_targets(targets);
-                }
-                recorder.record(time.elapsed_secs(), target_locals);
-            }
+        let outcome = if !retarget.enabled {
+            // Nothing to write: the target is in its pre-IK pose, and
+            // nothing is wrong (as with a chain that is off).
             Ok(())
-        })();
+        } else {
+            (|| {
+                if let Some(what) = retarget.invalid_setting() {
+                    return Err(IkProblem::InvalidSetting(what));
+                }
+                if hierarchy.transforms.get(retarget.source).is_err() {
+                    return Err(IkProblem::SourceMissing(retarget.source));
+                }
+                // This frame's poses of both sides; a side with a bone gone
+                // (its character respawned under the same root) is read again.
+                let target_gone = state.target.is_some()
+                    && state
+                        .ledger
+                        .entities()
+                        .any(|entity| !hierarchy.transforms.contains(entity));
+                if target_gone {
+                    state.target = None;
+                }
+                if !read_locals(state.source.as_ref(), source_locals, hierarchy) {
+                    state.source = None;
+                }
+                if state.source.is_none() || state.target.is_none() || retarget.is_changed() {
+                    resolve(target_root, &retarget, state, &reader, hierarchy).map_err(
+                        |(problem, error)| {
+                            state.map_error = Some(error);
+                            problem
+                        },
+                    )?;
+                    // A side just read has every bone (`read_side` takes only
+                    // bones with a `Transform`).
+                    read_locals(state.source.as_ref(), source_locals, hierarchy);
+                }
+                let (Some(source), Some(target)) = (&state.source, &state.target) else {
+                    return Err(IkProblem::NotHumanoid);
+                };
+                state.transfer.transfer_pose(
+                    &source.skeleton,
+                    source_locals,
+                    &target.skeleton,
+                    &retarget.settings,
+                    target_locals,
+                );
+                let locals = &*target_locals;
+                state.ledger.queue_with(writes, |index, _| LocalPose {
+                    rotation: locals[index].rotation,
+                    translation: locals[index].translation,
+                })?;
+                if let Some(mut recorder) = recorder {
+                    if recorder.is_empty() {
+                        let targets = target
+                            .entities
+                            .iter()
+                            .enumerate()
+                            .map(|(index, entity)| {
+                                let hips = target.skeleton.bone(HumanoidBone::Hips) == Some(index);
+                                let carried = state
+                                    .transfer
+                                    .carried_bones()
+                                    .iter()
+                                    .any(|carried| carried.bone == index);
+                                let keyed = if hips || carried {
+                                    Keyed::RotationAndTranslation
+                                } else if target.skeleton.humanoid.contains(&Some(index)) {
+                                    Keyed::Rotation
+                                } else {
+                                    Keyed::Nothing
+                                };
+                                (target_ids.get(*entity).ok().copied(), keyed)
+                            })
+                            .collect();
+                        recorder.set_targets(targets);
+                    }
+                    recorder.record(time.elapsed_secs(), target_locals);
+                }
+                Ok(())
+            })()
+        };
         let problem = outcome.err();
         if matches!(problem, Some(IkProblem::SourceMissing(_))) {
             // Read the source again once `source` names a live character.
