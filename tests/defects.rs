@@ -830,6 +830,48 @@ fn a_joint_limit_taken_off_frees_its_joint() {
     );
 }
 
+/// A joint limit edited on a frame the chain cannot be solved (too long
+/// while its elbow is off its shoulder) holds once the chain is whole
+/// again (before, the edit was read on that frame and lost: the old limit
+/// kept holding the arm back, with no problem).
+#[test]
+fn a_joint_limit_edited_while_the_chain_is_broken_holds_once_it_is_whole() {
+    use bevy_ik_rig::solvers::JointLimit;
+    let _serial = capture_warnings();
+    let mut app = headless_app();
+    let bones = hanging_arm(&mut app, Vec3::ZERO);
+    // The target needs the elbow at a right angle.
+    let target = Vec3::new(0.0, -1.0, 1.0);
+    let tight = IkJointLimit::new(JointLimit::hinge(Vec3::X, -0.05, 0.05));
+    app.world_mut().entity_mut(bones[1]).insert(tight);
+    app.world_mut().entity_mut(bones[2]).insert(CcdIk {
+        target: IkTarget::Position(target),
+        chain_length: 2,
+        iterations: 32,
+        ..default()
+    });
+    let reached = |app: &App| global_translation(app, bones[2]).distance(target);
+    run("a tight elbow", &mut app, 10);
+    assert!(reached(&app) > 0.05, "held back: {}", reached(&app));
+
+    // The elbow taken off the shoulder, and its limit freed, on one frame.
+    app.world_mut().entity_mut(bones[1]).remove::<ChildOf>();
+    app.world_mut()
+        .entity_mut(bones[1])
+        .insert(IkJointLimit::new(JointLimit::Free));
+    run("the elbow off its shoulder", &mut app, 1);
+    let problem = app.world().get::<IkChainState>(bones[2]).unwrap().problem();
+    assert!(
+        matches!(problem, Some(IkProblem::ChainTooLong { .. })),
+        "{problem:?}"
+    );
+    app.world_mut()
+        .entity_mut(bones[1])
+        .insert(ChildOf(bones[0]));
+    run("the elbow back on, free", &mut app, 10);
+    assert!(reached(&app) < 1e-3, "{}", reached(&app));
+}
+
 /// A chain switched from one kind to another on the same bones (as the
 /// tuning panel's solver switch does: the old component removed, the new
 /// one inserted) reads the joint limits the new kind's way: a two-bone

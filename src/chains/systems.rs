@@ -1099,7 +1099,10 @@ fn begin_chain<C, S>(
         // Looked up joint by joint: the first frame, the hierarchy changed
         // somewhere since (see `ChainTopology`), or another kind found them.
         state.topology.epoch = None;
-        find_joints(chain.end, bones, set_up, state, hierarchy, limits)?;
+        // (Marked unread when they cannot be found: a limit edited
+        // meanwhile is read in full once they are found again.)
+        find_joints(chain.end, bones, set_up, state, hierarchy, limits)
+            .inspect_err(|_| state.topology.limits_read = None)?;
         state.topology.epoch = hierarchy.epoch();
         state.topology.limits_read = Some(limits.read);
     } else if limits.any_changed {
