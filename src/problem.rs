@@ -135,9 +135,9 @@ pub enum IkProblem {
         expected: Entity,
     },
     /// The pelvis is not an ancestor of leg `leg`'s hip: lowering the
-    /// pelvis does not carry the leg, so the hip is moved with it by hand
-    /// (the rig still solves). Usual cause: a `Hips` bone that is a sibling
-    /// of the thighs, not their parent.
+    /// pelvis does not carry the leg, which solves from its hip where the
+    /// animation put it (the rig still solves). Usual cause: a `Hips` bone
+    /// that is a sibling of the thighs, not their parent.
     PelvisNotAboveHip {
         /// The leg's index in `FootPlanting::legs`.
         leg: usize,
@@ -305,7 +305,7 @@ impl IkProblem {
                 name(*expected)
             ),
             Self::PelvisNotAboveHip { leg, hip } => format!(
-                "the pelvis is not an ancestor of leg {leg}'s hip {}, so lowering it does not carry the leg; the hip is moved with it, but `pelvis` should name the bone the thighs hang from (often the one above the bone called Hips)",
+                "the pelvis is not an ancestor of leg {leg}'s hip {}, so lowering it does not carry the leg, which solves from its hip where the animation put it; `pelvis` should name the bone the thighs hang from (often the one above the bone called Hips)",
                 name(*hip)
             ),
             Self::NoGroundHit => {

@@ -15,7 +15,8 @@ use crate::solvers::AimMethod;
 /// [`IkSystems`](crate::IkSystems), after animation, before transform
 /// propagation; only the root's and middle joint's `Transform::rotation`
 /// are written (and the end's, with
-/// [`match_target_rotation`](Self::match_target_rotation)).
+/// [`match_target_rotation`](Self::match_target_rotation); and the
+/// [`follower`](Self::follower)'s rotation and translation).
 ///
 /// ```
 /// # use bevy::prelude::*;
