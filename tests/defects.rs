@@ -1075,3 +1075,102 @@ fn a_stopped_aim_on_a_moving_spine_measures_nothing() {
     assert_eq!(state.problem(), Some(IkProblem::TargetAtRoot));
     assert_eq!(state.error(), f32::INFINITY);
 }
+
+/// Aim chains that move each other (before, only a reaching chain was
+/// counted as moving one: each of these said `error()` about 0 and no
+/// problem while its ray missed): a head aim whose neck a later aim on
+/// the neck turns again; a turret aiming at a socket on a head that its
+/// own aim turns in the same wave; two aims that share a chest.
+#[test]
+fn an_aim_that_another_aim_moves_says_so() {
+    let _serial = capture_warnings();
+    let aim = |target: Vec3, chain_length| AimIk {
+        target: IkTarget::Position(target),
+        chain_length,
+        ..default()
+    };
+    // The chest, neck and head of a spine, each 0.2 m above the last.
+    let spine = |app: &mut App| {
+        spawn_bones(
+            app.world_mut(),
+            None,
+            &[Vec3::Y, Vec3::Y * 0.2, Vec3::Y * 0.2, Vec3::Y * 0.2],
+        )
+    };
+    // Each case: the app, the chain to check, its target, its mover.
+    let nested = || {
+        let mut app = headless_app();
+        let bones = spine(&mut app);
+        let target = Vec3::new(1.0, 1.8, 2.0);
+        let world = app.world_mut();
+        world.entity_mut(bones[3]).insert(aim(target, 3));
+        world
+            .entity_mut(bones[2])
+            .insert(aim(Vec3::new(-2.0, 1.4, 1.0), 1));
+        (app, bones[3], target, bones[2])
+    };
+    let socket_on_a_head = || {
+        let mut app = headless_app();
+        let bones = spine(&mut app);
+        let socket = spawn_bones(app.world_mut(), Some(bones[3]), &[Vec3::Y * 0.1])[0];
+        let turret = spawn_bones(app.world_mut(), None, &[Vec3::new(2.0, 1.0, 2.0)])[0];
+        let world = app.world_mut();
+        world
+            .entity_mut(bones[3])
+            .insert(aim(Vec3::new(-1.0, 2.0, 1.0), 2));
+        world.entity_mut(turret).insert(AimIk {
+            target: IkTarget::Entity(socket),
+            ..default()
+        });
+        (app, turret, Vec3::NAN, bones[3])
+    };
+    let shared_chest = || {
+        let mut app = headless_app();
+        let bones = spine(&mut app);
+        let arm = spawn_bones(
+            app.world_mut(),
+            Some(bones[1]),
+            &[Vec3::X * 0.2, Vec3::X * 0.3],
+        );
+        let target = Vec3::new(1.0, 1.8, 2.0);
+        let world = app.world_mut();
+        world.entity_mut(bones[3]).insert(aim(target, 3));
+        world
+            .entity_mut(arm[1])
+            .insert(aim(Vec3::new(2.0, 0.5, -1.0), 3));
+        (app, bones[3], target, arm[1])
+    };
+    type Case<'a> = &'a dyn Fn() -> (App, Entity, Vec3, Entity);
+    let cases: [(&str, Case); 3] = [
+        ("an aim nested in another", &nested),
+        ("a turret's socket on an aimed head", &socket_on_a_head),
+        ("two aims on one chest", &shared_chest),
+    ];
+    for (what, case) in cases {
+        let (mut app, end, target, mover) = case();
+        let warnings = run(what, &mut app, 3);
+        let target = if target.is_nan() {
+            let socket = app.world().get::<AimIk>(end).unwrap().target;
+            let IkTarget::Entity(socket) = socket else {
+                unreachable!()
+            };
+            global_translation(&app, socket)
+        } else {
+            target
+        };
+        let state = app.world().get::<IkChainState>(end).unwrap();
+        let miss = measured_miss(&app, end, target, true);
+        assert!(miss > 0.01, "{what}: the ray was moved off, {miss}");
+        assert!(
+            (state.error() - miss).abs() < 1e-4,
+            "{what}: error() {} against {miss}",
+            state.error()
+        );
+        assert_eq!(
+            state.problem(),
+            Some(IkProblem::MovedByChain(mover)),
+            "{what}"
+        );
+        assert_eq!(warnings.len(), 1, "{what}: {warnings:?}");
+    }
+}

@@ -9,9 +9,12 @@
 //! frame), and after every chain has been written their end is measured
 //! again from the `Transform`s, so `error()` says where it really is and
 //! `problem()` says which chain moved it. Aim chains ([`AimIk`]) are
-//! solved before the others, so only those can move them (an aim chain
-//! below another aim chain is aimed after it, in a later wave); what is
-//! measured for them is the target's distance from their ray.
+//! solved before the others, in waves (an aim chain below another one is
+//! aimed after it): a reaching chain can move any chain, an aim chain the
+//! aim chains of its own wave and of the waves before (an aim nested in
+//! another's joints, a target on an aimed head, two aims sharing a chest).
+//! What is measured for an aim chain is the target's distance from its
+//! ray. A chain's `follower` counts among the bones it writes.
 
 use bevy::ecs::entity::{Entity, EntityHashMap};
 use bevy::ecs::hierarchy::ChildOf;
@@ -109,7 +112,7 @@ pub(crate) fn measure_moved_chains(
     mut removed_ccd: RemovedComponents<CcdIk>,
     mut removed_aim: RemovedComponents<AimIk>,
     hierarchy: IkHierarchy,
-    mut writers: Local<EntityHashMap<[Option<Entity>; 2]>>,
+    mut writers: Local<EntityHashMap<Writers>>,
     mut changes: ResMut<ProblemChanges>,
 ) {
     let removed =
@@ -181,15 +184,13 @@ pub(crate) fn measure_moved_chains(
 fn find_moved_chains(
     overlaps: &mut ChainOverlaps,
     chains: &Query<ChainItem>,
-    writers: &mut EntityHashMap<[Option<Entity>; 2]>,
+    writers: &mut EntityHashMap<Writers>,
     reader: &HierarchyReader,
 ) {
     writers.clear();
-    for (chain, state, two_bone, ccd, _) in chains {
-        if two_bone.is_none() && ccd.is_none() {
-            // A chain whose component went writes nothing; an aim chain
-            // writes before every other chain is solved, and before the
-            // aim chains below it.
+    for (chain, state, two_bone, ccd, aim) in chains {
+        if two_bone.is_none() && ccd.is_none() && aim.is_none() {
+            // A chain whose component went writes nothing.
             continue;
         }
         for bone in state.written() {
@@ -209,14 +210,31 @@ fn find_moved_chains(
             }
         }
     }
-    // Another chain that writes `entity` or one of its ancestors.
+    // An aim chain's wave; `None` for a reaching chain (solved after
+    // every aim chain).
+    let aim_wave = |chain: Entity| match chains.get(chain) {
+        Ok((_, state, None, None, Some(_))) => Some(state.aim_wave),
+        _ => None,
+    };
+    // Whether `writer`'s writes come after `chain` was solved: a reaching
+    // chain's after every aim's (and, solved in one pass, after the other
+    // reaching chains'); an aim chain's after the aims of its wave and of
+    // the waves before (an aim below it is aimed after it).
+    let writes_after = |writer: Entity, chain: Entity| match aim_wave(writer) {
+        None => true,
+        Some(wave) => aim_wave(chain).is_some_and(|moved| moved <= wave),
+    };
+    // Another chain that writes `entity` or one of its ancestors after
+    // `chain` was solved.
     let other_writer = |chain: Entity, entity: Entity| {
         let mut current = Some(entity);
         for _ in 0..MAX_DEPTH {
             let bone = current?;
-            let other = writers
-                .get(&bone)
-                .and_then(|slot| slot.iter().flatten().find(|&&writer| writer != chain));
+            let other = writers.get(&bone).and_then(|slot| {
+                slot.iter()
+                    .flatten()
+                    .find(|&&writer| writer != chain && writes_after(writer, chain))
+            });
             if let Some(&other) = other {
                 return Some(other);
             }
@@ -242,16 +260,20 @@ fn find_moved_chains(
     }
 }
 
-/// Notes that `chain` writes `joint` (two writers per joint are enough to
-/// tell a chain another one that writes its joints).
-fn note_writer(writers: &mut EntityHashMap<[Option<Entity>; 2]>, joint: Entity, chain: Entity) {
+/// Notes that `chain` writes `joint` (the first few writers of a joint
+/// are enough to tell a chain another one that writes its joints).
+fn note_writer(writers: &mut EntityHashMap<Writers>, joint: Entity, chain: Entity) {
     let slot = writers.entry(joint).or_default();
-    if slot[0].is_none() {
-        slot[0] = Some(chain);
-    } else if slot[0] != Some(chain) && slot[1].is_none() {
-        slot[1] = Some(chain);
+    if let Some(free) = slot
+        .iter()
+        .position(|writer| writer.is_none_or(|w| w == chain))
+    {
+        slot[free] = Some(chain);
     }
 }
+
+/// The first chains that write a bone.
+type Writers = [Option<Entity>; 3];
 
 /// Where `target` is, from the `Transform`s as they are now.
 fn target_position(target: IkTarget, reader: &HierarchyReader) -> Option<Vec3> {
