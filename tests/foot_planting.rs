@@ -1430,3 +1430,42 @@ fn turning_locking_off_casts_under_the_animated_feet() {
         );
     }
 }
+
+/// A character cloned with its bones (Bevy's entity cloner, linked
+/// cloning) plants its own feet: its rig finds its own bones (before, the
+/// clone's state was copied with the original's bones in it, so the clone
+/// planted the original's legs over the original's own rig and left its
+/// own feet unplanted).
+#[test]
+fn a_cloned_character_plants_its_own_feet() {
+    use bevy_ik_rig::prelude::IkProblem;
+    let (mut app, mannequin) = planted_walker(0.05);
+    for _ in 0..5 {
+        app.update();
+    }
+    let clone = app
+        .world_mut()
+        .entity_mut(mannequin.root)
+        .clone_and_spawn_with_opt_out(|builder| {
+            builder.linked_cloning(true);
+        });
+    app.world_mut()
+        .get_mut::<Transform>(clone)
+        .unwrap()
+        .translation
+        .x = 1.0;
+    for _ in 0..5 {
+        app.update();
+    }
+    for root in [mannequin.root, clone] {
+        let state = app.world().get::<FootPlantingState>(root).unwrap();
+        assert_eq!(state.problem(), None::<IkProblem>, "{root}");
+        assert_eq!(state.legs().len(), 2);
+        for leg in state.legs() {
+            assert!(leg.error < 1e-4, "{root}: {}", leg.error);
+            // The clone stands a metre to the side: its targets too.
+            let side = app.world().get::<Transform>(root).unwrap().translation.x;
+            assert!((leg.ankle_target.x - side).abs() < 0.3, "{root}: {leg:?}");
+        }
+    }
+}

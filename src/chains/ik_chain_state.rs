@@ -20,6 +20,9 @@ use crate::solvers::JointConstraint;
 /// both, and says so ([`IkProblem::SeveralChainsOnOneBone`]).
 #[derive(Component, Reflect, Clone, Debug)]
 #[reflect(Component)]
+// Not cloned with its entity: it holds the bones it found, which a
+// clone of the character does not share; a clone finds its own.
+#[component(clone_behavior = Ignore)]
 pub struct IkChainState {
     /// The chain's joints, root first, end last.
     pub(crate) ledger: PoseLedger,

@@ -391,6 +391,9 @@ pub struct LegReport {
 /// lives in the system's scratch.
 #[derive(Component, Reflect, Clone, Debug, Default)]
 #[reflect(Component)]
+// Not cloned with its entity: it holds the bones it found, which a
+// clone of the character does not share; a clone finds its own.
+#[component(clone_behavior = Ignore)]
 pub struct FootPlantingState {
     /// The pelvis (its translation), then `[hip, knee, ankle]` per leg
     /// (their rotations).

@@ -64,6 +64,9 @@ pub(crate) struct Side {
 /// back when the retarget is off or goes), and what happened last frame.
 #[derive(Component, Reflect, Clone, Debug, Default)]
 #[reflect(Component)]
+// Not cloned with its entity: it holds the bones it found, which a
+// clone of the character does not share; a clone finds its own.
+#[component(clone_behavior = Ignore)]
 pub struct RetargetState {
     pub(crate) source: Option<Side>,
     pub(crate) target: Option<Side>,
