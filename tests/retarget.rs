@@ -286,6 +286,70 @@ fn a_map_that_does_not_fit_the_skeleton_is_reported() {
     }
 }
 
+/// A prop in the target's hand that the game moves itself (a sword it
+/// swings) keeps the game's pose: a retarget writes the humanoid bones,
+/// the bones carried with a limb's end and the bones between them, not a
+/// leaf the map does not name (before, it wrote every node under the
+/// target back to its rest each frame, and the swing was lost).
+#[test]
+fn a_prop_the_game_moves_in_a_retargeted_hand_keeps_its_pose() {
+    #[derive(Component)]
+    struct Swung;
+    let swing = Quat::from_rotation_x(1.0);
+    let mut app = headless_app_with(|app| {
+        app.add_systems(
+            Update,
+            move |mut swords: Query<&mut Transform, With<Swung>>| {
+                for mut sword in &mut swords {
+                    sword.rotation = swing;
+                }
+            },
+        );
+    });
+    // The prop is in the hand before the retarget reads the skeleton, as
+    // in a character's file.
+    let (standard, stocky) = (MannequinSpec::standard(), MannequinSpec::stocky());
+    let source = spawn_mannequin(
+        app.world_mut(),
+        &standard,
+        Transform::default(),
+        &[standard.sample_walk(48)],
+    );
+    let target = spawn_mannequin(
+        app.world_mut(),
+        &stocky,
+        Transform::from_xyz(1.0, 0.0, 0.0),
+        &[],
+    );
+    let hand = target.get(HumanoidBone::HandR);
+    let sword = app
+        .world_mut()
+        .spawn((
+            Name::new("Sword"),
+            Transform::default(),
+            Swung,
+            ChildOf(hand),
+        ))
+        .id();
+    app.world_mut()
+        .entity_mut(target.root)
+        .insert(Retarget::from(source.root));
+    app.world_mut()
+        .get_mut::<AnimationPlayer>(source.root)
+        .unwrap()
+        .play(source.clips[0])
+        .repeat();
+    for _ in 0..10 {
+        app.update();
+    }
+    let state = app.world().get::<RetargetState>(target.root).unwrap();
+    assert_eq!(state.problem(), None);
+    let rotation = app.world().get::<Transform>(sword).unwrap().rotation;
+    assert!(rotation.angle_between(swing) < 1e-6, "{rotation:?}");
+    // The limbs are still retargeted.
+    assert!(worst_limb_angle(&app, source.root, target.root) < 2.0);
+}
+
 /// Worst difference between the target's and the scaled source's foot
 /// heights, each measured above the lowest its foot gets in the run (so
 /// each rig's own ankle height drops out). `heights[frame][side]` holds

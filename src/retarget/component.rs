@@ -71,9 +71,13 @@ pub struct RetargetState {
     pub(crate) source: Option<Side>,
     pub(crate) target: Option<Side>,
     pub(crate) transfer: Transfer,
-    /// The target's bones (aligned with `target`'s entities) and their
-    /// pose before the retarget wrote them.
+    /// The target's bones the retarget writes, and their pose before it
+    /// wrote them: its humanoid bones, the bones carried with a limb's end
+    /// and the bones between them, not a leaf the map does not name (a
+    /// prop in a hand, which the game may move itself).
     pub(crate) ledger: PoseLedger,
+    /// Each of `ledger`'s bones' index in `target`'s entities.
+    pub(crate) written: Vec<usize>,
     pub(crate) log: ProblemLog,
     pub(crate) map_error: Option<String>,
     /// The source and maps the sides were read with: a side whose

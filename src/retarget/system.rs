@@ -304,20 +304,28 @@ fn resolve(
             hierarchy,
         )?,
     };
-    let target = match state.target.take() {
-        Some(target) => target,
-        None => {
-            let target = read_side(target_root, retarget.target_map.as_ref(), reader, hierarchy)?;
-            state.ledger.clear();
-            for &entity in &target.entities {
-                if let Ok(transform) = hierarchy.transforms.get(entity) {
-                    state.ledger.push(entity, Channels::Both, transform);
-                }
-            }
-            target
-        }
+    let (target, target_read) = match state.target.take() {
+        Some(target) => (target, false),
+        None => (
+            read_side(target_root, retarget.target_map.as_ref(), reader, hierarchy)?,
+            true,
+        ),
     };
     state.transfer = Transfer::new(&source.skeleton, &target.skeleton);
+    if target_read {
+        written_bones(&target.skeleton, &state.transfer, &mut state.written);
+        let (written, ledger) = (&mut state.written, &mut state.ledger);
+        ledger.clear();
+        // (Every bone read has a `Transform`; one without stays out of both.)
+        written.retain(|&index| {
+            let entity = target.entities[index];
+            hierarchy
+                .transforms
+                .get(entity)
+                .map(|transform| ledger.push(entity, Channels::Both, transform))
+                .is_ok()
+        });
+    }
     for carried in state.transfer.carried_bones() {
         info!(
             "bevy_ik_rig: Retarget on {}: {} is a leaf and {} stands where it ends, so that bone follows it",
@@ -331,6 +339,33 @@ fn resolve(
     state.target = Some(target);
     state.read_with = Some(ReadWith::of(retarget));
     Ok(())
+}
+
+/// The target bones a retarget writes, by index, parents first: the
+/// humanoid bones, the bones carried with a limb's end, and their
+/// ancestors in the skeleton (bones between them, whose rest the transfer
+/// poses them through). A leaf the map does not name (a prop in a hand, a
+/// finger of an unmapped hand) keeps its own pose.
+fn written_bones(skeleton: &Skeleton, transfer: &Transfer, written: &mut Vec<usize>) {
+    let count = skeleton.parents.len();
+    let mut writes = vec![false; count];
+    for &index in skeleton.humanoid.iter().flatten() {
+        writes[index] = true;
+    }
+    for carried in transfer.carried_bones() {
+        writes[carried.bone] = true;
+    }
+    // Parents come first: from the last bone up, each written bone's
+    // parent is written too.
+    for index in (0..count).rev() {
+        if writes[index]
+            && let Some(parent) = skeleton.parents[index]
+        {
+            writes[parent] = true;
+        }
+    }
+    written.clear();
+    written.extend((0..count).filter(|&index| writes[index]));
 }
 
 /// `source`'s bones' local transforms into `locals`; `false` when it is not
@@ -487,10 +522,13 @@ pub(crate) fn retarget_poses(
                     &retarget.settings,
                     target_locals,
                 );
-                let locals = &*target_locals;
-                state.ledger.queue_with(writes, |index, _| LocalPose {
-                    rotation: locals[index].rotation,
-                    translation: locals[index].translation,
+                let (locals, written) = (&*target_locals, &state.written);
+                state.ledger.queue_with(writes, |slot, _| {
+                    let local = &locals[written[slot]];
+                    LocalPose {
+                        rotation: local.rotation,
+                        translation: local.translation,
+                    }
                 })?;
                 if let Some(mut recorder) = recorder {
                     if recorder.is_empty() {
