@@ -721,18 +721,11 @@ mod tests {
     }
 
     /// A standing leg whose foot was just put down (held) at its ankle.
-    fn held_foot() -> ([JointPose; 3], FootLock, Vec3) {
-        let leg = standing_leg(0.08);
+    fn held_foot() -> (LegPose, FootLock, Vec3) {
+        let leg = standing(0.08);
         let mut lock = FootLock::FREE;
         let down = Vec3::new(0.0, 0.08, 0.0);
-        let (_, state, _) = lock_foot(
-            &locking(),
-            FRAME,
-            &LegPose::two_segment(leg),
-            down,
-            1.0,
-            &mut lock,
-        );
+        let (_, state, _) = lock_foot(&locking(), FRAME, &leg, down, 1.0, &mut lock);
         assert_eq!(state, LockState::Held);
         (leg, lock, down)
     }
@@ -740,19 +733,9 @@ mod tests {
     #[test]
     fn a_foot_with_no_ground_under_it_is_let_go_and_not_put_down() {
         let rig = FootPlanting::scaled(0.9);
-        let leg = standing_leg(0.08);
+        let leg = standing(0.08);
         let mut smoothing = LegSmoothing::default();
-        let mut plan = |hit| {
-            plan_leg(
-                &rig,
-                FRAME,
-                0.08,
-                &LegPose::two_segment(leg),
-                hit,
-                &mut smoothing,
-            )
-            .lock
-        };
+        let mut plan = |hit| plan_leg(&rig, FRAME, 0.08, &leg, hit, &mut smoothing).lock;
         assert_eq!(plan(hit_at(0.0, Vec3::Y)), LockState::Held);
         // The ground goes: let go, blending back.
         assert_eq!(plan(None), LockState::Releasing);
@@ -765,39 +748,18 @@ mod tests {
 
     #[test]
     fn a_foot_in_stance_is_held_then_let_go_when_lifted() {
-        let leg = standing_leg(0.08);
+        let leg = standing(0.08);
         let mut lock = FootLock::FREE;
         let down = Vec3::new(0.0, 0.08, 0.0);
-        let (at, state, _) = lock_foot(
-            &locking(),
-            FRAME,
-            &LegPose::two_segment(leg),
-            down,
-            1.0,
-            &mut lock,
-        );
+        let (at, state, _) = lock_foot(&locking(), FRAME, &leg, down, 1.0, &mut lock);
         assert_eq!((at, state), (down, LockState::Held));
         // The animation slides it back 5 cm: held where it touched down.
         let slid = down - Vec3::Z * 0.05;
-        let (at, state, slide) = lock_foot(
-            &locking(),
-            FRAME,
-            &LegPose::two_segment(leg),
-            slid,
-            1.0,
-            &mut lock,
-        );
+        let (at, state, slide) = lock_foot(&locking(), FRAME, &leg, slid, 1.0, &mut lock);
         assert_eq!((at, state), (down, LockState::Held));
         assert!((slide - 0.05).abs() < 1e-6);
         // Lifted: let go, blending from where it was held.
-        let (at, state, _) = lock_foot(
-            &locking(),
-            FRAME,
-            &LegPose::two_segment(leg),
-            slid,
-            0.0,
-            &mut lock,
-        );
+        let (at, state, _) = lock_foot(&locking(), FRAME, &leg, slid, 0.0, &mut lock);
         assert_eq!(state, LockState::Releasing);
         assert!(at.z < 0.0 && at.z > -0.05, "{at}");
     }
@@ -808,25 +770,11 @@ mod tests {
         // plus `release_offset_after`: that must be where the plan puts it.
         let (leg, mut lock, down) = held_foot();
         let mut target = down - Vec3::Z * 0.05;
-        lock_foot(
-            &locking(),
-            FRAME,
-            &LegPose::two_segment(leg),
-            target,
-            0.0,
-            &mut lock,
-        );
+        lock_foot(&locking(), FRAME, &leg, target, 0.0, &mut lock);
         let mut frames = 0;
         while let Some(offset) = lock.release_offset_after(&locking(), FRAME.dt) {
             target += Vec3::Z * 0.02;
-            let (at, state, _) = lock_foot(
-                &locking(),
-                FRAME,
-                &LegPose::two_segment(leg),
-                target,
-                0.0,
-                &mut lock,
-            );
+            let (at, state, _) = lock_foot(&locking(), FRAME, &leg, target, 0.0, &mut lock);
             assert_eq!(state, LockState::Releasing);
             assert!(
                 at.abs_diff_eq(target + offset, 1e-6),
@@ -836,14 +784,7 @@ mod tests {
         }
         assert!(frames > 2, "the blend back lasted {frames} frames");
         // The blend over, the foot is the animation's.
-        let (at, state, _) = lock_foot(
-            &locking(),
-            FRAME,
-            &LegPose::two_segment(leg),
-            target,
-            0.0,
-            &mut lock,
-        );
+        let (at, state, _) = lock_foot(&locking(), FRAME, &leg, target, 0.0, &mut lock);
         assert_eq!((at, state), (target, LockState::Free));
         assert_eq!(lock.release_offset_after(&locking(), FRAME.dt), None);
     }
@@ -889,33 +830,19 @@ mod tests {
 
     #[test]
     fn a_root_standing_still_puts_no_foot_down() {
-        let leg = standing_leg(0.08);
+        let leg = standing(0.08);
         let mut lock = FootLock::FREE;
         let still = RigFrameInput {
             root_moving: false,
             ..FRAME
         };
         let down = Vec3::new(0.0, 0.08, 0.0);
-        let (at, state, _) = lock_foot(
-            &locking(),
-            still,
-            &LegPose::two_segment(leg),
-            down,
-            1.0,
-            &mut lock,
-        );
+        let (at, state, _) = lock_foot(&locking(), still, &leg, down, 1.0, &mut lock);
         assert_eq!((at, state), (down, LockState::Free));
         // A foot held when the root stops stays held.
         let (_, mut lock, down) = held_foot();
         let slid = down - Vec3::Z * 0.05;
-        let (at, state, _) = lock_foot(
-            &locking(),
-            still,
-            &LegPose::two_segment(leg),
-            slid,
-            1.0,
-            &mut lock,
-        );
+        let (at, state, _) = lock_foot(&locking(), still, &leg, slid, 1.0, &mut lock);
         assert_eq!((at, state), (down, LockState::Held));
     }
 
@@ -954,14 +881,7 @@ mod tests {
     fn a_held_foot_too_far_from_the_animation_is_let_go() {
         let (leg, mut lock, down) = held_foot();
         let far = down + Vec3::X * (locking().release_radius + 0.01);
-        let (_, state, _) = lock_foot(
-            &locking(),
-            FRAME,
-            &LegPose::two_segment(leg),
-            far,
-            1.0,
-            &mut lock,
-        );
+        let (_, state, _) = lock_foot(&locking(), FRAME, &leg, far, 1.0, &mut lock);
         assert_eq!(state, LockState::Releasing);
     }
 
@@ -973,40 +893,19 @@ mod tests {
             ..FRAME
         };
         let away = down + Vec3::Z * 3.0;
-        let (at, state, _) = lock_foot(
-            &locking(),
-            jumped,
-            &LegPose::two_segment(leg),
-            away,
-            1.0,
-            &mut lock,
-        );
+        let (at, state, _) = lock_foot(&locking(), jumped, &leg, away, 1.0, &mut lock);
         assert_eq!((at, state), (away, LockState::Free));
         let off = FootLocking::off(0.9);
-        let (at, state, _) = lock_foot(
-            &off,
-            FRAME,
-            &LegPose::two_segment(leg),
-            away,
-            1.0,
-            &mut lock,
-        );
+        let (at, state, _) = lock_foot(&off, FRAME, &leg, away, 1.0, &mut lock);
         assert_eq!((at, state), (away, LockState::Free));
     }
 
     #[test]
     fn a_non_finite_target_is_never_held() {
-        let leg = standing_leg(0.08);
+        let leg = standing(0.08);
         let mut lock = FootLock::FREE;
         let nan = Vec3::new(f32::NAN, 0.0, 0.0);
-        let (_, state, _) = lock_foot(
-            &locking(),
-            FRAME,
-            &LegPose::two_segment(leg),
-            nan,
-            1.0,
-            &mut lock,
-        );
+        let (_, state, _) = lock_foot(&locking(), FRAME, &leg, nan, 1.0, &mut lock);
         assert_eq!(state, LockState::Free);
         assert_eq!(lock, FootLock::FREE);
     }
@@ -1020,14 +919,7 @@ mod tests {
             forward: Quat::from_rotation_y(30f32.to_radians()) * Vec3::Z,
             ..FRAME
         };
-        let (_, state, _) = lock_foot(
-            &locking(),
-            turned,
-            &LegPose::two_segment(leg),
-            down,
-            1.0,
-            &mut lock,
-        );
+        let (_, state, _) = lock_foot(&locking(), turned, &leg, down, 1.0, &mut lock);
         assert_eq!(state, LockState::Held);
         let back = lock.turn * turned.forward;
         assert!(back.abs_diff_eq(Vec3::Z, 1e-5), "{back}");
