@@ -335,7 +335,7 @@ impl IkProblem {
                 nearest,
                 farthest,
             } => format!(
-                "bending about its hinge_axis, the end gets only {nearest:.4} to {farthest:.4} from the chain's root joint, and the target is {distance:.4} from it, so the end stops short; a hinge_axis is in the middle joint's local frame and should lie across both bones (the knee's or elbow's bending axis: often X for a Blender limb, whose bones point along +Y), or be None to bend in the plane the bones make"
+                "bending about its hinge_axis, the end gets only {nearest:.4} to {farthest:.4} from the chain's root joint, and the target is {distance:.4} from it, so the end stops as near the target as the hinge lets it; a hinge_axis is in the middle joint's local frame and should lie across both bones (the knee's or elbow's bending axis: often X for a Blender limb, whose bones point along +Y), or be None to bend in the plane the bones make"
             ),
             Self::FollowerInChain(e) => format!(
                 "the bone {} given to follow the chain's end (a chain's follower, a leg's foot_control) is one of its joints, above them or below them, so it moves with the chain already; name a bone outside the chain (Blender's IK control bone), or none; the animated pose is kept",

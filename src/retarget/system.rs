@@ -368,6 +368,24 @@ fn written_bones(skeleton: &Skeleton, transfer: &Transfer, written: &mut Vec<usi
     written.extend((0..count).filter(|&index| writes[index]));
 }
 
+/// What a retarget writes of the target's bone `index`, for a bake to key:
+/// the hips and a bone carried with a limb's end both ways, another
+/// humanoid bone its rotation.
+fn keyed(skeleton: &Skeleton, transfer: &Transfer, index: usize) -> Keyed {
+    let hips = skeleton.bone(HumanoidBone::Hips) == Some(index);
+    let carried = transfer
+        .carried_bones()
+        .iter()
+        .any(|carried| carried.bone == index);
+    if hips || carried {
+        Keyed::RotationAndTranslation
+    } else if skeleton.humanoid.contains(&Some(index)) {
+        Keyed::Rotation
+    } else {
+        Keyed::Nothing
+    }
+}
+
 /// `source`'s bones' local transforms into `locals`; `false` when it is not
 /// resolved or one of its bones is gone.
 fn read_locals(
@@ -476,90 +494,77 @@ pub(crate) fn retarget_poses(
         };
         let hierarchy = &writer.hierarchy;
         let state = &mut *state;
-        let outcome = if !retarget.enabled {
-            // Nothing to write: the target is in its pre-IK pose, and
-            // nothing is wrong (as with a chain that is off).
+        let outcome = (|| {
+            if !retarget.enabled {
+                // Nothing to write: the target is in its pre-IK pose, and
+                // nothing is wrong (as with a chain that is off).
+                return Ok(());
+            }
+            if let Some(what) = retarget.invalid_setting() {
+                return Err(IkProblem::InvalidSetting(what));
+            }
+            if hierarchy.transforms.get(retarget.source).is_err() {
+                return Err(IkProblem::SourceMissing(retarget.source));
+            }
+            // This frame's poses of both sides; a side with a bone gone
+            // (its character respawned under the same root) is read again.
+            let target_gone = state.target.is_some()
+                && state
+                    .ledger
+                    .entities()
+                    .any(|entity| !hierarchy.transforms.contains(entity));
+            if target_gone {
+                state.target = None;
+            }
+            if !read_locals(state.source.as_ref(), source_locals, hierarchy) {
+                state.source = None;
+            }
+            if state.source.is_none() || state.target.is_none() || retarget.is_changed() {
+                resolve(target_root, &retarget, state, &reader, hierarchy).map_err(
+                    |(problem, error)| {
+                        state.map_error = Some(error);
+                        problem
+                    },
+                )?;
+                // A side just read has every bone (`read_side` takes only
+                // bones with a `Transform`).
+                read_locals(state.source.as_ref(), source_locals, hierarchy);
+            }
+            let (Some(source), Some(target)) = (&state.source, &state.target) else {
+                return Err(IkProblem::NotHumanoid);
+            };
+            state.transfer.transfer_pose(
+                &source.skeleton,
+                source_locals,
+                &target.skeleton,
+                &retarget.settings,
+                target_locals,
+            );
+            let (locals, written) = (&*target_locals, &state.written);
+            state.ledger.queue_with(writes, |slot, _| {
+                let local = &locals[written[slot]];
+                LocalPose {
+                    rotation: local.rotation,
+                    translation: local.translation,
+                }
+            })?;
+            if let Some(mut recorder) = recorder {
+                if recorder.is_empty() {
+                    let targets = target
+                        .entities
+                        .iter()
+                        .enumerate()
+                        .map(|(index, entity)| {
+                            let keyed = keyed(&target.skeleton, &state.transfer, index);
+                            (target_ids.get(*entity).ok().copied(), keyed)
+                        })
+                        .collect();
+                    recorder.set_targets(targets);
+                }
+                recorder.record(time.elapsed_secs(), target_locals);
+            }
             Ok(())
-        } else {
-            (|| {
-                if let Some(what) = retarget.invalid_setting() {
-                    return Err(IkProblem::InvalidSetting(what));
-                }
-                if hierarchy.transforms.get(retarget.source).is_err() {
-                    return Err(IkProblem::SourceMissing(retarget.source));
-                }
-                // This frame's poses of both sides; a side with a bone gone
-                // (its character respawned under the same root) is read again.
-                let target_gone = state.target.is_some()
-                    && state
-                        .ledger
-                        .entities()
-                        .any(|entity| !hierarchy.transforms.contains(entity));
-                if target_gone {
-                    state.target = None;
-                }
-                if !read_locals(state.source.as_ref(), source_locals, hierarchy) {
-                    state.source = None;
-                }
-                if state.source.is_none() || state.target.is_none() || retarget.is_changed() {
-                    resolve(target_root, &retarget, state, &reader, hierarchy).map_err(
-                        |(problem, error)| {
-                            state.map_error = Some(error);
-                            problem
-                        },
-                    )?;
-                    // A side just read has every bone (`read_side` takes only
-                    // bones with a `Transform`).
-                    read_locals(state.source.as_ref(), source_locals, hierarchy);
-                }
-                let (Some(source), Some(target)) = (&state.source, &state.target) else {
-                    return Err(IkProblem::NotHumanoid);
-                };
-                state.transfer.transfer_pose(
-                    &source.skeleton,
-                    source_locals,
-                    &target.skeleton,
-                    &retarget.settings,
-                    target_locals,
-                );
-                let (locals, written) = (&*target_locals, &state.written);
-                state.ledger.queue_with(writes, |slot, _| {
-                    let local = &locals[written[slot]];
-                    LocalPose {
-                        rotation: local.rotation,
-                        translation: local.translation,
-                    }
-                })?;
-                if let Some(mut recorder) = recorder {
-                    if recorder.is_empty() {
-                        let targets = target
-                            .entities
-                            .iter()
-                            .enumerate()
-                            .map(|(index, entity)| {
-                                let hips = target.skeleton.bone(HumanoidBone::Hips) == Some(index);
-                                let carried = state
-                                    .transfer
-                                    .carried_bones()
-                                    .iter()
-                                    .any(|carried| carried.bone == index);
-                                let keyed = if hips || carried {
-                                    Keyed::RotationAndTranslation
-                                } else if target.skeleton.humanoid.contains(&Some(index)) {
-                                    Keyed::Rotation
-                                } else {
-                                    Keyed::Nothing
-                                };
-                                (target_ids.get(*entity).ok().copied(), keyed)
-                            })
-                            .collect();
-                        recorder.set_targets(targets);
-                    }
-                    recorder.record(time.elapsed_secs(), target_locals);
-                }
-                Ok(())
-            })()
-        };
+        })();
         let problem = outcome.err();
         if matches!(problem, Some(IkProblem::SourceMissing(_))) {
             // Read the source again once `source` names a live character.
