@@ -260,17 +260,23 @@ fn ccd_settings_that_solve_nothing_are_invalid() {
             edit(&mut ik);
             world.entity_mut(bones[2]).insert(ik);
         });
-        let before = local_rotations(&app, &bones);
-        let warnings = run(what, &mut app, 5);
-        assert_eq!(warnings.len(), 1, "{what}: {warnings:?}");
-        assert!(warnings[0].contains(named), "{what}: {}", warnings[0]);
-        assert!(
-            matches!(problem(&app, bones[2]), Some(IkProblem::InvalidSetting(_))),
-            "{what}: {:?}",
-            problem(&app, bones[2])
-        );
-        assert_eq!(local_rotations(&app, &bones), before, "{what}");
+        invalid_setting_keeps_the_pose(what, &mut app, &bones, named);
     }
+}
+
+/// Runs `app` (its chain ending at `bones[2]`) for five frames: one
+/// warning naming `named`, an invalid setting, and the pose kept.
+fn invalid_setting_keeps_the_pose(what: &str, app: &mut App, bones: &[Entity], named: &str) {
+    let before = local_rotations(app, bones);
+    let warnings = run(what, app, 5);
+    assert_eq!(warnings.len(), 1, "{what}: {warnings:?}");
+    assert!(warnings[0].contains(named), "{what}: {}", warnings[0]);
+    assert!(
+        matches!(problem(app, bones[2]), Some(IkProblem::InvalidSetting(_))),
+        "{what}: {:?}",
+        problem(app, bones[2])
+    );
+    assert_eq!(local_rotations(app, bones), before, "{what}");
 }
 
 /// Pole settings a two-bone chain would ignore in silence are invalid
@@ -307,16 +313,7 @@ fn pole_settings_a_two_bone_chain_would_ignore_are_invalid() {
                 ..default()
             });
         });
-        let before = local_rotations(&app, &bones);
-        let warnings = run(what, &mut app, 5);
-        assert_eq!(warnings.len(), 1, "{what}: {warnings:?}");
-        assert!(warnings[0].contains("`pole`"), "{what}: {}", warnings[0]);
-        assert!(
-            matches!(problem(&app, bones[2]), Some(IkProblem::InvalidSetting(_))),
-            "{what}: {:?}",
-            problem(&app, bones[2])
-        );
-        assert_eq!(local_rotations(&app, &bones), before, "{what}");
+        invalid_setting_keeps_the_pose(what, &mut app, &bones, "`pole`");
     }
 }
 

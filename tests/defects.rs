@@ -782,26 +782,34 @@ fn hanging_arm(app: &mut App, at: Vec3) -> Vec<Entity> {
     spawn_bones(app.world_mut(), None, &[at, down, down])
 }
 
+/// [`hanging_arm`] at the origin with a hinge of +-0.05 rad on its elbow,
+/// and a target that needs the elbow at a right angle; the bones, the
+/// target, the limit and a `CcdIk` for the arm that keeps to it.
+fn arm_with_a_tight_elbow(app: &mut App) -> (Vec<Entity>, Vec3, IkJointLimit, CcdIk) {
+    use bevy_ik_rig::solvers::JointLimit;
+    let bones = hanging_arm(app, Vec3::ZERO);
+    let target = Vec3::new(0.0, -1.0, 1.0);
+    let limit = IkJointLimit::new(JointLimit::hinge(Vec3::X, -0.05, 0.05));
+    app.world_mut().entity_mut(bones[1]).insert(limit);
+    let ccd = CcdIk {
+        target: IkTarget::Position(target),
+        chain_length: 2,
+        iterations: 32,
+        ..default()
+    };
+    (bones, target, limit, ccd)
+}
+
 /// An `IkJointLimit` taken off a CCD joint frees it that frame, and one
 /// put back holds again (before, the joint kept its old limit after the
 /// component was removed, the chain stopping short of a target it could
 /// reach, with no problem and no warning).
 #[test]
 fn a_joint_limit_taken_off_frees_its_joint() {
-    use bevy_ik_rig::solvers::JointLimit;
     let _serial = capture_warnings();
-    // The target needs the elbow at a right angle.
     let mut app = headless_app();
-    let bones = hanging_arm(&mut app, Vec3::ZERO);
-    let target = Vec3::new(0.0, -1.0, 1.0);
-    let limit = IkJointLimit::new(JointLimit::hinge(Vec3::X, -0.05, 0.05));
-    app.world_mut().entity_mut(bones[1]).insert(limit);
-    app.world_mut().entity_mut(bones[2]).insert(CcdIk {
-        target: IkTarget::Position(target),
-        chain_length: 2,
-        iterations: 32,
-        ..default()
-    });
+    let (bones, target, limit, ccd) = arm_with_a_tight_elbow(&mut app);
+    app.world_mut().entity_mut(bones[2]).insert(ccd);
     let reached = |app: &App| global_translation(app, bones[2]).distance(target);
     let error = |app: &App| app.world().get::<IkChainState>(bones[2]).unwrap().error();
     run("limited", &mut app, 30);
@@ -839,17 +847,8 @@ fn a_joint_limit_edited_while_the_chain_is_broken_holds_once_it_is_whole() {
     use bevy_ik_rig::solvers::JointLimit;
     let _serial = capture_warnings();
     let mut app = headless_app();
-    let bones = hanging_arm(&mut app, Vec3::ZERO);
-    // The target needs the elbow at a right angle.
-    let target = Vec3::new(0.0, -1.0, 1.0);
-    let tight = IkJointLimit::new(JointLimit::hinge(Vec3::X, -0.05, 0.05));
-    app.world_mut().entity_mut(bones[1]).insert(tight);
-    app.world_mut().entity_mut(bones[2]).insert(CcdIk {
-        target: IkTarget::Position(target),
-        chain_length: 2,
-        iterations: 32,
-        ..default()
-    });
+    let (bones, target, _, ccd) = arm_with_a_tight_elbow(&mut app);
+    app.world_mut().entity_mut(bones[2]).insert(ccd);
     let reached = |app: &App| global_translation(app, bones[2]).distance(target);
     run("a tight elbow", &mut app, 10);
     assert!(reached(&app) > 0.05, "held back: {}", reached(&app));
@@ -882,22 +881,11 @@ fn a_joint_limit_edited_while_the_chain_is_broken_holds_once_it_is_whole() {
 /// made two-bone turned past it with no problem).
 #[test]
 fn a_chain_switched_to_another_kind_reads_its_limits_again() {
-    use bevy_ik_rig::solvers::JointLimit;
     let _serial = capture_warnings();
     let mut app = headless_app();
-    let bones = hanging_arm(&mut app, Vec3::ZERO);
-    // The target needs the elbow at a right angle.
-    let target = Vec3::new(0.0, -1.0, 1.0);
-    let limit = IkJointLimit::new(JointLimit::hinge(Vec3::X, -0.05, 0.05));
-    app.world_mut().entity_mut(bones[1]).insert(limit);
+    let (bones, target, _, ccd) = arm_with_a_tight_elbow(&mut app);
     let two_bone = TwoBoneIk {
         target: IkTarget::Position(target),
-        ..default()
-    };
-    let ccd = CcdIk {
-        target: IkTarget::Position(target),
-        chain_length: 2,
-        iterations: 32,
         ..default()
     };
     let reached = |app: &App| global_translation(app, bones[2]).distance(target);

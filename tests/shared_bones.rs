@@ -162,6 +162,19 @@ fn nested_two_bone_chains_report_each_other() {
     }
 }
 
+/// A second arm (shoulder, elbow, wrist) half a metre beside [`arm`].
+fn other_arm(app: &mut App) -> Vec<Entity> {
+    spawn_bones(
+        app.world_mut(),
+        None,
+        &[
+            Vec3::new(0.5, 0.0, 0.0),
+            Vec3::new(0.0, 0.4, 0.02),
+            Vec3::new(0.0, 0.35, -0.02),
+        ],
+    )
+}
+
 /// A hand reaching for an entity on the other arm's hand (a two-handed
 /// grip): the other arm's chain moves the target after the first chain
 /// solved; the measured error says how far the grip is.
@@ -170,15 +183,7 @@ fn a_target_on_another_chain_is_measured_where_it_ended() {
     let _serial = capture_warnings();
     let mut app = headless_app();
     let left = arm(&mut app);
-    let right = spawn_bones(
-        app.world_mut(),
-        None,
-        &[
-            Vec3::new(0.5, 0.0, 0.0),
-            Vec3::new(0.0, 0.4, 0.02),
-            Vec3::new(0.0, 0.35, -0.02),
-        ],
-    );
+    let right = other_arm(&mut app);
     let grip = spawn_bones(
         app.world_mut(),
         Some(right[2]),
@@ -210,21 +215,13 @@ fn a_target_on_another_chain_is_measured_where_it_ended() {
 /// carries along with its end): the grip moves after the first chain
 /// solved, and its error and problem say so (before, a follower's writes
 /// were not counted as the chain's: `error()` said about 0 and no problem
-/// with the hand 0.2 m off the grip).
+/// with the hand 0.48 m off the grip).
 #[test]
 fn a_target_below_another_chains_follower_is_measured_where_it_ended() {
     let _serial = capture_warnings();
     let mut app = headless_app();
     let left = arm(&mut app);
-    let right = spawn_bones(
-        app.world_mut(),
-        None,
-        &[
-            Vec3::new(0.5, 0.0, 0.0),
-            Vec3::new(0.0, 0.4, 0.02),
-            Vec3::new(0.0, 0.35, -0.02),
-        ],
-    );
+    let right = other_arm(&mut app);
     // The right hand's control, under no bone and within the left arm's
     // reach (it keeps its offset from the right wrist); the grip on it.
     let control = app
