@@ -597,3 +597,41 @@ fn retargets_in_a_loop() {
         assert_all_transforms_finite(&mut app);
     }
 }
+
+/// A target entity that stood alone, put under a parent that is moved
+/// (a hand picked up by a moving cart), is reached where it now is the
+/// same frame, and one put under the chain's own end is refused the same
+/// frame: a root target is looked up afresh once the hierarchy changes.
+#[test]
+fn a_target_re_parented_is_followed_the_same_frame() {
+    let _serial = capture_warnings();
+    let mut app = headless_app();
+    let bones = spawn_bones(app.world_mut(), None, &ARM);
+    let target = app
+        .world_mut()
+        .spawn(Transform::from_translation(ARMS_TARGET))
+        .id();
+    app.world_mut().entity_mut(bones[2]).insert(TwoBoneIk {
+        target: IkTarget::Entity(target),
+        ..default()
+    });
+    let warnings = run("a target alone", &mut app, 5);
+    assert!(warnings.is_empty(), "{warnings:?}");
+    assert!(global_translation(&app, bones[2]).distance(ARMS_TARGET) < 1e-4);
+    // Under a cart 10 cm up: the same local translation, 10 cm higher.
+    let cart = app
+        .world_mut()
+        .spawn(Transform::from_xyz(0.0, 0.1, 0.0))
+        .id();
+    app.world_mut().entity_mut(target).insert(ChildOf(cart));
+    run("the target on a cart", &mut app, 1);
+    let lifted = ARMS_TARGET + Vec3::Y * 0.1;
+    let off = global_translation(&app, bones[2]).distance(lifted);
+    assert!(off < 1e-4, "{off}");
+    // Under the chain's own end: refused.
+    app.world_mut().entity_mut(target).insert(ChildOf(bones[2]));
+    let warnings = run("the target under the hand", &mut app, 1);
+    let state = app.world().get::<IkChainState>(bones[2]).unwrap();
+    assert_eq!(state.problem(), Some(IkProblem::TargetInChain(target)));
+    assert_eq!(warnings.len(), 1, "{warnings:?}");
+}

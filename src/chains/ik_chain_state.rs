@@ -75,6 +75,10 @@ pub(crate) struct ChainTopology {
     /// switched to another kind on the same bones (the tuning panel's
     /// solver switch) finds them again, its constraints read its own way.
     pub(super) limits_read: Option<LimitsRead>,
+    /// An entity target found to be a root entity (no parent) and not one
+    /// of the joints, at `epoch`: while the hierarchy is unchanged it still
+    /// is, and its `Transform` is its world pose.
+    pub root_target: Option<Entity>,
     /// Last frame's set-up met a non-uniform scale above or in the chain:
     /// this frame's starts with the affine form, not with the matrix-free
     /// one it would likely abandon (see `begin_chain`).

@@ -52,7 +52,7 @@ use crate::hierarchy::{
     ForwardKinematics, HierarchyReader, UniformPose, WorldPose, carried_local, uniform_scale,
 };
 use crate::pose_ledger::{
-    BoneWrite, Channels, LocalPose, PoseLedger, PoseWriter, blend_rotation, blend_weight,
+    BoneWrite, Channels, LocalPose, PoseWriter, blend_rotation, blend_weight,
 };
 use crate::problem::{IkProblem, ProblemChange, ProblemChanges};
 use crate::scaled::{ScaledStart, scaled_ancestor};
@@ -897,7 +897,7 @@ pub(super) fn begin_set_up<C: ChainComponent, S>(
     if let Some((_, Some(what))) = chain.state.settings_check {
         return Err(IkProblem::InvalidSetting(what));
     }
-    let target = resolve_target(ik.target(), &chain.state.ledger, hierarchy);
+    let target = resolve_target(ik.target(), chain.state, hierarchy);
     if !ik.is_on() {
         // Nothing to write: the joints are in their pre-IK pose, and
         // `error()` says where that leaves the end.
@@ -1099,6 +1099,7 @@ fn begin_chain<C, S>(
         // Looked up joint by joint: the first frame, the hierarchy changed
         // somewhere since (see `ChainTopology`), or another kind found them.
         state.topology.epoch = None;
+        state.topology.root_target = None;
         // (Marked unread when they cannot be found: a limit edited
         // meanwhile is read in full once they are found again.)
         find_joints(chain.end, bones, set_up, state, hierarchy, limits)
@@ -1282,13 +1283,28 @@ fn joint_constraint(
 /// gives its pose looks for them on the way.
 fn resolve_target(
     target: IkTarget,
-    joints: &PoseLedger,
+    state: &mut IkChainState,
     hierarchy: &HierarchyReader,
 ) -> Result<(Vec3, Option<Quat>), IkProblem> {
     let (position, rotation) = match target {
+        IkTarget::Entity(entity)
+            if state.topology.root_target == Some(entity)
+                && hierarchy.unchanged_since(state.topology.epoch) =>
+        {
+            // Found a root entity, outside the chain, with the joints; no
+            // parent inserted or removed anywhere since.
+            let transform = hierarchy
+                .transforms
+                .get(entity)
+                .map_err(|_| IkProblem::TargetMissing(entity))?;
+            (transform.translation, Some(transform.rotation))
+        }
         IkTarget::Entity(entity) => {
+            state.topology.root_target = None;
+            let joints = &state.ledger;
             let is_joint = |ancestor: Entity| joints.entities().any(|joint| joint == ancestor);
-            let (position, rotation, in_chain) = if hierarchy.parent(entity).is_none() {
+            let root = hierarchy.parent(entity).is_none();
+            let (position, rotation, in_chain) = if root {
                 // A root entity (the usual target): its transform is its
                 // world pose, as the walk below would find it, without it.
                 let transform = hierarchy
@@ -1310,6 +1326,9 @@ fn resolve_target(
             };
             if in_chain {
                 return Err(IkProblem::TargetInChain(entity));
+            }
+            if root {
+                state.topology.root_target = Some(entity);
             }
             (position, Some(rotation))
         }
