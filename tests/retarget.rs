@@ -68,6 +68,18 @@ fn own_pair(
     walk: bool,
     configure: impl FnOnce(&mut Retarget),
 ) -> (MannequinBones, MannequinBones) {
+    own_pair_with(app, target_at, walk, configure, |_, _| {})
+}
+
+/// [`own_pair`], with `furnish` run on the target before the retarget is
+/// added (a prop put in its hand, as in a character's file).
+fn own_pair_with(
+    app: &mut App,
+    target_at: Transform,
+    walk: bool,
+    configure: impl FnOnce(&mut Retarget),
+    furnish: impl FnOnce(&mut App, &MannequinBones),
+) -> (MannequinBones, MannequinBones) {
     let (standard, stocky) = (MannequinSpec::standard(), MannequinSpec::stocky());
     let clips = if walk {
         vec![standard.sample_walk(48)]
@@ -76,6 +88,7 @@ fn own_pair(
     };
     let source = spawn_mannequin(app.world_mut(), &standard, Transform::default(), &clips);
     let target = spawn_mannequin(app.world_mut(), &stocky, target_at, &[]);
+    furnish(app, &target);
     let mut retarget = Retarget::from(source.root);
     configure(&mut retarget);
     // The rest poses are taken as the retarget is added, before the walk starts.
@@ -308,37 +321,25 @@ fn a_prop_the_game_moves_in_a_retargeted_hand_keeps_its_pose() {
     });
     // The prop is in the hand before the retarget reads the skeleton, as
     // in a character's file.
-    let (standard, stocky) = (MannequinSpec::standard(), MannequinSpec::stocky());
-    let source = spawn_mannequin(
-        app.world_mut(),
-        &standard,
-        Transform::default(),
-        &[standard.sample_walk(48)],
-    );
-    let target = spawn_mannequin(
-        app.world_mut(),
-        &stocky,
+    let mut sword = Entity::PLACEHOLDER;
+    let (source, target) = own_pair_with(
+        &mut app,
         Transform::from_xyz(1.0, 0.0, 0.0),
-        &[],
+        true,
+        |_| {},
+        |app, target| {
+            let hand = target.get(HumanoidBone::HandR);
+            sword = app
+                .world_mut()
+                .spawn((
+                    Name::new("Sword"),
+                    Transform::default(),
+                    Swung,
+                    ChildOf(hand),
+                ))
+                .id();
+        },
     );
-    let hand = target.get(HumanoidBone::HandR);
-    let sword = app
-        .world_mut()
-        .spawn((
-            Name::new("Sword"),
-            Transform::default(),
-            Swung,
-            ChildOf(hand),
-        ))
-        .id();
-    app.world_mut()
-        .entity_mut(target.root)
-        .insert(Retarget::from(source.root));
-    app.world_mut()
-        .get_mut::<AnimationPlayer>(source.root)
-        .unwrap()
-        .play(source.clips[0])
-        .repeat();
     for _ in 0..10 {
         app.update();
     }
