@@ -424,6 +424,24 @@ fn an_up_axis_along_the_aim_is_refused() {
     );
 }
 
+/// A `world_up` the aim could not use is refused, not dropped in silence
+/// (before, one so long its squared length overflows passed the check and
+/// the roll was left as animated).
+#[test]
+fn a_world_up_too_long_to_use_is_refused() {
+    let _guard = capture_warnings();
+    let (warnings, problem, kept) = bad_aim(|target, forward| AimIk {
+        world_up: Some(Vec3::Y * 1e20),
+        ..aim_at(target, forward, 3)
+    });
+    assert!(matches!(problem, Some(IkProblem::InvalidSetting(what)) if what.contains("world_up")));
+    assert!(kept);
+    assert!(
+        warnings.iter().any(|w| w.contains("`world_up`")),
+        "{warnings:?}"
+    );
+}
+
 #[test]
 fn shares_of_the_wrong_length_are_refused() {
     let _guard = capture_warnings();

@@ -6,7 +6,7 @@ use bevy::reflect::Reflect;
 
 use super::ik_chain_state::IkChainState;
 use super::ik_target::IkTarget;
-use crate::solvers::{AimAxis, AimClamp};
+use crate::solvers::{AimAxis, AimClamp, direction};
 
 /// Aim (look-at): turns this bone (a head, an eye, a hand holding a gun)
 /// and its `chain_length - 1` nearest ancestors (neck, chest, spine) so
@@ -99,7 +99,9 @@ impl AimIk {
             Some(what)
         } else if self
             .world_up
-            .is_some_and(|up| !up.is_finite() || up.length_squared() < 1e-12)
+            // (The aim's own test: a vector so long its squared length
+            // overflows, or so short it has no direction, is not used.)
+            .is_some_and(|up| direction(up).is_none())
         {
             Some("`world_up` must be a finite, non-zero vector (or None)")
         } else if self.max_speed.is_nan() || self.max_speed < 0.0 {
