@@ -127,7 +127,9 @@ pub fn direction_child(bone: HumanoidBone) -> Option<HumanoidBone> {
 #[reflect(Default)]
 pub struct TransferSettings {
     /// Compensate rest poses and match limb directions (`false`: copy local
-    /// rotations as they are, to see what compensation is for).
+    /// rotations as they are, to see what compensation is for; the hips
+    /// then keep their rest translation, and `root_motion_scale` and
+    /// `foot_contact` do nothing).
     pub compensate: bool,
     /// Multiplies the hips translation, per axis, after scaling by the ratio
     /// of hip heights.
