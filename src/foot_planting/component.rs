@@ -142,9 +142,11 @@ pub struct FootPlanting {
     pub ray_above: f32,
     /// How far below the floor the ground rays reach.
     pub ray_below: f32,
-    /// Highest ground a foot is lifted to, above the animation's floor.
+    /// Highest ground a foot is lifted to, above the animation's floor
+    /// (ground above `ray_above` is not found at all: the rays start there).
     pub max_step_up: f32,
-    /// Lowest ground a foot is lowered to, below the animation's floor.
+    /// Lowest ground a foot is lowered to, below the animation's floor
+    /// (ground below `ray_below` is not found at all).
     pub max_step_down: f32,
     /// An animated ankle this far above its flat-foot height is fully in
     /// swing: it keeps its animated height above the ground and rotation.
