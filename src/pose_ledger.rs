@@ -28,11 +28,13 @@ use bevy::ecs::change_detection::DetectChangesMut;
 use bevy::ecs::component::Component;
 use bevy::ecs::entity::Entity;
 use bevy::ecs::query::With;
+use bevy::ecs::resource::Resource;
 use bevy::ecs::schedule::{IntoScheduleConfigs, SystemSet};
-use bevy::ecs::system::{Commands, Query, SystemParam};
+use bevy::ecs::system::{Commands, Query, Res, ResMut, SystemParam};
 use bevy::math::{Quat, Vec3};
 use bevy::prelude::ReflectComponent;
 use bevy::reflect::Reflect;
+use bevy::transform::TransformSystems;
 use bevy::transform::components::Transform;
 
 use crate::hierarchy::IkHierarchy;
@@ -142,7 +144,11 @@ impl PreIkPose {
 /// At the start of the IK systems: every bone IK wrote goes back to its
 /// pre-IK pose, unless something rewrote it since (the animation, the
 /// user), which is then its pre-IK pose (see the [module](self) docs).
-pub(crate) fn restore_pre_ik_poses(mut bones: Query<(&mut Transform, &mut PreIkPose)>) {
+pub(crate) fn restore_pre_ik_poses(
+    mut bones: Query<(&mut Transform, &mut PreIkPose)>,
+    mut sealed: ResMut<PosesSealed>,
+) {
+    sealed.0 = false;
     for (mut transform, mut record) in &mut bones {
         let current = LocalPose::of(&transform);
         let restored = record.bypass_change_detection().restore(current);
@@ -156,10 +162,28 @@ pub(crate) fn restore_pre_ik_poses(mut bones: Query<(&mut Transform, &mut PreIkP
 /// At the end of the IK systems: what IK left in each recorded bone, for
 /// the next frame's [`restore_pre_ik_poses`] to recognise. (One pass over
 /// the records here, rather than a record looked up per write.)
-pub(crate) fn seal_pre_ik_poses(mut bones: Query<(&Transform, &mut PreIkPose)>) {
+pub(crate) fn seal_pre_ik_poses(
+    mut bones: Query<(&Transform, &mut PreIkPose)>,
+    mut sealed: ResMut<PosesSealed>,
+) {
+    sealed.0 = true;
     for (transform, mut record) in &mut bones {
         record.bypass_change_detection().written = LocalPose::of(transform);
     }
+}
+
+/// Whether this frame's IK poses were sealed ([`seal_pre_ik_poses`]):
+/// cleared by the restore, set by the seal. The seal is part of
+/// [`IkSystems::Solve`], so a run condition an app puts on that set stops
+/// it; the poses are then sealed after the set instead, or the writes of
+/// the sets before it (foot planting, aims) would be taken for the
+/// animation's next frame and build up.
+#[derive(Resource, Default)]
+pub(crate) struct PosesSealed(bool);
+
+/// The seal did not run in [`IkSystems::Solve`] this frame.
+fn not_sealed(sealed: Res<PosesSealed>) -> bool {
+    !sealed.0
 }
 
 /// The last system of [`IkSystems::Solve`]: [`seal_pre_ik_poses`]. The
@@ -177,17 +201,23 @@ pub(crate) struct PoseLedgerPlugin;
 impl Plugin for PoseLedgerPlugin {
     fn build(&self, app: &mut App) {
         configure_ik_sets(app);
-        app.register_type::<PreIkPose>().add_systems(
-            PostUpdate,
-            (
-                restore_pre_ik_poses
-                    .after(AnimationSystems)
-                    .before(IkSystems::Retarget),
-                seal_pre_ik_poses
-                    .in_set(IkSystems::Solve)
-                    .in_set(SealPreIkPoses),
-            ),
-        );
+        app.register_type::<PreIkPose>()
+            .init_resource::<PosesSealed>()
+            .add_systems(
+                PostUpdate,
+                (
+                    restore_pre_ik_poses
+                        .after(AnimationSystems)
+                        .before(IkSystems::Retarget),
+                    seal_pre_ik_poses
+                        .in_set(IkSystems::Solve)
+                        .in_set(SealPreIkPoses),
+                    seal_pre_ik_poses
+                        .run_if(not_sealed)
+                        .after(IkSystems::Solve)
+                        .before(TransformSystems::Propagate),
+                ),
+            );
     }
 }
 

@@ -635,3 +635,36 @@ fn a_target_re_parented_is_followed_the_same_frame() {
     assert_eq!(state.problem(), Some(IkProblem::TargetInChain(target)));
     assert_eq!(warnings.len(), 1, "{warnings:?}");
 }
+
+/// The reaching chains' set paused by a run condition of the app's own
+/// (`IkSystems::Solve.run_if(..)`) while an aim keeps running: the aim
+/// does not build up on itself, and turned off its bone goes back to its
+/// own pose (before, what IK wrote was no longer noted while `Solve` did
+/// not run, so each frame's aim became the next frame's pre-IK pose: a
+/// head clamped to 0.3 rad turned on past it, and stayed turned).
+#[test]
+fn an_aim_does_not_build_up_while_the_reaching_chains_are_paused() {
+    let _serial = capture_warnings();
+    let mut app = headless_app_with(|app| {
+        app.configure_sets(PostUpdate, IkSystems::Solve.run_if(|| false));
+    });
+    let bones = spawn_bones(app.world_mut(), None, &[Vec3::ZERO, Vec3::Y * 0.2]);
+    let head = bones[1];
+    app.world_mut().entity_mut(head).insert(AimIk {
+        target: IkTarget::Position(Vec3::new(1.0, 0.2, 0.0)),
+        clamp: bevy_ik_rig::solvers::AimClamp::cone(0.3),
+        ..default()
+    });
+    let turn = |app: &App| {
+        app.world()
+            .get::<Transform>(head)
+            .unwrap()
+            .rotation
+            .angle_between(Quat::IDENTITY)
+    };
+    run("an aim, the reaching chains paused", &mut app, 10);
+    assert!((turn(&app) - 0.3).abs() < 1e-4, "{}", turn(&app));
+    app.world_mut().get_mut::<AimIk>(head).unwrap().enabled = false;
+    run("the aim off", &mut app, 2);
+    assert!(turn(&app) < 1e-6, "{}", turn(&app));
+}
