@@ -176,16 +176,10 @@ fn a_retargeted_character_can_be_a_source() {
 fn a_retarget_given_another_source_plays_it() {
     let mut app = headless_app();
     let standard = MannequinSpec::standard();
-    let walk = [standard.sample_walk(48)];
-    let walker = spawn_mannequin(app.world_mut(), &standard, Transform::default(), &walk);
+    let walker = walking_mannequin(&mut app, &standard, Vec3::ZERO);
     let at = |x: f32| Transform::from_xyz(x, 0.0, 0.0);
     let standing = spawn_mannequin(app.world_mut(), &standard, at(1.0), &[]);
     let target = spawn_mannequin(app.world_mut(), &standard, at(2.0), &[]);
-    app.world_mut()
-        .get_mut::<AnimationPlayer>(walker.root)
-        .unwrap()
-        .play(walker.clips[0])
-        .repeat();
     app.world_mut()
         .entity_mut(target.root)
         .insert(Retarget::from(walker.root));

@@ -175,6 +175,18 @@ fn other_arm(app: &mut App) -> Vec<Entity> {
     )
 }
 
+/// The right arm reaching out to a point, the left hand for `grip`.
+fn reach_for_a_grip(app: &mut App, left: &[Entity], right: &[Entity], grip: Entity) {
+    app.world_mut().entity_mut(right[2]).insert(TwoBoneIk {
+        target: IkTarget::Position(Vec3::new(0.3, 0.5, 0.3)),
+        ..default()
+    });
+    app.world_mut().entity_mut(left[2]).insert(TwoBoneIk {
+        target: IkTarget::Entity(grip),
+        ..default()
+    });
+}
+
 /// A hand reaching for an entity on the other arm's hand (a two-handed
 /// grip): the other arm's chain moves the target after the first chain
 /// solved; the measured error says how far the grip is.
@@ -189,22 +201,15 @@ fn a_target_on_another_chain_is_measured_where_it_ended() {
         Some(right[2]),
         &[Vec3::new(0.0, 0.05, 0.0)],
     )[0];
-    app.world_mut().entity_mut(right[2]).insert(TwoBoneIk {
-        target: IkTarget::Position(Vec3::new(0.3, 0.5, 0.3)),
-        ..default()
-    });
-    app.world_mut().entity_mut(left[2]).insert(TwoBoneIk {
-        target: IkTarget::Entity(grip),
-        ..default()
-    });
+    reach_for_a_grip(&mut app, &left, &right, grip);
     for _ in 0..3 {
         app.update();
     }
     let grip_at = global_translation(&app, grip);
     let (off, problem) = measured_error(&app, "reaching a moved grip", left[2], grip_at);
-    if off > 1e-3 {
-        assert_eq!(problem, Some(IkProblem::MovedByChain(right[2])));
-    }
+    // (The other arm's solve carries the grip 0.33 m away.)
+    assert!(off > 1e-3, "{off}");
+    assert_eq!(problem, Some(IkProblem::MovedByChain(right[2])));
     // Two arms that share nothing: no problem, and nothing measured again.
     let other = app.world().get::<IkChainState>(right[2]).unwrap();
     assert_eq!(other.problem(), None);
@@ -229,14 +234,7 @@ fn a_target_below_another_chains_follower_is_measured_where_it_ended() {
         .spawn(Transform::from_xyz(0.2, 0.5, 0.1))
         .id();
     let grip = spawn_bones(app.world_mut(), Some(control), &[Vec3::new(0.0, 0.05, 0.0)])[0];
-    app.world_mut().entity_mut(right[2]).insert(TwoBoneIk {
-        target: IkTarget::Position(Vec3::new(0.3, 0.5, 0.3)),
-        ..default()
-    });
-    app.world_mut().entity_mut(left[2]).insert(TwoBoneIk {
-        target: IkTarget::Entity(grip),
-        ..default()
-    });
+    reach_for_a_grip(&mut app, &left, &right, grip);
     let warnings = run("a grip on a control that follows nothing", &mut app, 3);
     let grip_at = global_translation(&app, grip);
     let (off, problem) = measured_error(&app, "reaching a still grip", left[2], grip_at);

@@ -7,7 +7,7 @@ use bevy::math::{Dir3, Vec3};
 use bevy::prelude::{ReflectDefault, ReflectResource};
 use bevy::reflect::Reflect;
 
-use super::ground::{GroundHit, GroundQuery, SharedGround};
+use super::ground::{GroundHit, GroundQuery, SharedGround, facing_up};
 
 /// Which colliders [`AvianGround`] stands feet on: avian's own
 /// [`SpatialQueryFilter`] (collision layers, excluded entities). Without
@@ -79,12 +79,7 @@ impl SharedGround for AvianGround<'_, '_> {
             let aside = (a + b) * (1e-4 + 1e-6 * origin.abs().max_element());
             cast(origin + aside)
         })?;
-        // Ground is hit from above: a back face still counts, facing up.
-        let normal = if hit.normal.dot(up) < 0.0 {
-            -hit.normal
-        } else {
-            hit.normal
-        };
+        let normal = facing_up(hit.normal, up);
         Some(GroundHit::new(origin + *down * hit.distance, normal).on(hit.entity))
     }
 }

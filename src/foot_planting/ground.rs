@@ -6,6 +6,16 @@ use bevy::math::{Vec2, Vec3};
 use bevy::prelude::ReflectResource;
 use std::sync::Arc;
 
+/// `normal` facing `up`: ground is stood on from above, so a back face
+/// (a mesh's other side, a custom ray cast's raw normal) counts facing up.
+pub(crate) fn facing_up(normal: Vec3, up: Vec3) -> Vec3 {
+    if normal.dot(up) < 0.0 {
+        -normal
+    } else {
+        normal
+    }
+}
+
 /// Where a ground ray hit.
 #[derive(Clone, Copy, Debug, PartialEq, bevy::reflect::Reflect)]
 pub struct GroundHit {
@@ -264,12 +274,7 @@ impl GroundQuery for MeshGround<'static, 'static> {
         let (entity, hit) = ray_cast.cast_ray(ray, &settings).first()?;
         (hit.distance <= max_distance).then(|| GroundHit {
             point: hit.point,
-            // Ground is hit from above: a back face still counts, facing up.
-            normal: if hit.normal.dot(up) < 0.0 {
-                -hit.normal
-            } else {
-                hit.normal
-            },
+            normal: facing_up(hit.normal, up),
             entity: Some(*entity),
         })
     }

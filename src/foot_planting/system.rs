@@ -17,7 +17,7 @@ use super::component::{
     AnimatedLeg, BoneRef, FootControl, FootPlanting, FootPlantingState, LegReport, RigPass,
     SettingsCheck,
 };
-use super::ground::{GroundHit, GroundQuery};
+use super::ground::{GroundHit, GroundQuery, facing_up};
 use super::plan::{
     FootLock, LegPose, LegSmoothing, RigFrameInput, leg_problem, pelvis_offset, plan_leg,
     root_moving, tilt_sole,
@@ -263,13 +263,8 @@ fn cast_rays(
             }
             hit => hit.map(|mut hit| {
                 let normal = hit.normal.try_normalize().unwrap_or(rig.up.normalize());
-                // Ground is stood on from above: a back face's normal (as
-                // a custom ray cast may give it) counts facing up.
-                hit.normal = if normal.dot(ray.1) < 0.0 {
-                    -normal
-                } else {
-                    normal
-                };
+                // (For every ground: a custom one may give a back face's.)
+                hit.normal = facing_up(normal, ray.1);
                 hit
             }),
         };
