@@ -382,6 +382,27 @@ impl PoseLedger {
     }
 }
 
+/// Runs `queue`, which queues the poses of several ledgers of one rig
+/// (`ledgers`) into `writes`, as one: when it fails, none of their poses
+/// or claims stay queued, and each ledger claims its bones again next
+/// time if it had not before.
+pub(crate) fn queue_together<const N: usize>(
+    mut ledgers: [&mut PoseLedger; N],
+    writes: &mut Vec<BoneWrite>,
+    queue: impl FnOnce(&mut [&mut PoseLedger; N], &mut Vec<BoneWrite>) -> Result<(), IkProblem>,
+) -> Result<(), IkProblem> {
+    let queued = writes.len();
+    let claimed = ledgers.each_ref().map(|ledger| ledger.claimed);
+    let result = queue(&mut ledgers, writes);
+    if result.is_err() {
+        writes.truncate(queued);
+        for (ledger, claimed) in ledgers.iter_mut().zip(claimed) {
+            ledger.claimed = claimed;
+        }
+    }
+    result
+}
+
 /// A chain's `weight` as its blend uses it: clamped to 0 to 1, and 0 (the
 /// animation) when not finite.
 #[inline]
@@ -454,5 +475,57 @@ impl PoseWriter<'_, '_> {
                 }
             }
         }
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn ledger_of(index: u32) -> PoseLedger {
+        let mut ledger = PoseLedger::default();
+        let entity = Entity::from_raw_u32(index).expect("a valid index");
+        ledger.push(entity, Channels::Rotation, &Transform::IDENTITY);
+        ledger
+    }
+
+    #[test]
+    fn ledgers_queued_together_queue_nothing_when_the_last_is_not_finite() {
+        let (mut legs, mut hocks) = (ledger_of(1), ledger_of(2));
+        let mut writes = vec![BoneWrite::Claim(Entity::PLACEHOLDER)];
+        let result = queue_together(
+            [&mut legs, &mut hocks],
+            &mut writes,
+            |[legs, hocks], writes| {
+                legs.queue_with(writes, |_, _| {
+                    LocalPose::rotation(Quat::from_rotation_x(0.5))
+                })?;
+                hocks.queue_with(writes, |_, _| {
+                    LocalPose::rotation(Quat::from_xyzw(f32::NAN, 0.0, 0.0, 1.0))
+                })
+            },
+        );
+        assert_eq!(result, Err(IkProblem::NonFiniteResult));
+        // Only what was queued before (another rig's) is left.
+        assert!(
+            matches!(writes.as_slice(), [BoneWrite::Claim(other)] if *other == Entity::PLACEHOLDER)
+        );
+        // The bones that were not written are claimed when they first are.
+        assert!(!legs.claimed && !hocks.claimed);
+
+        let result = queue_together(
+            [&mut legs, &mut hocks],
+            &mut writes,
+            |[legs, hocks], writes| {
+                legs.queue_with(writes, |_, _| LocalPose::rotation(Quat::IDENTITY))?;
+                hocks.queue_with(writes, |_, _| LocalPose::rotation(Quat::IDENTITY))
+            },
+        );
+        assert_eq!(result, Ok(()));
+        let claims = writes
+            .iter()
+            .filter(|write| matches!(write, BoneWrite::Claim(_)))
+            .count();
+        assert_eq!((writes.len(), claims), (5, 3));
     }
 }

@@ -28,6 +28,7 @@ use crate::hierarchy::{
 };
 use crate::pose_ledger::{
     BoneEntry, BoneWrite, Channels, LocalPose, PoseLedger, PoseWriter, blend_rotation,
+    queue_together,
 };
 use crate::problem::{IkProblem, ProblemChange, ProblemChanges};
 
@@ -696,28 +697,28 @@ fn finish_rig(
         ));
     }
     follow_ankles(state, frame, up * state.pelvis_offset, weight);
-    if !frame
-        .solved_feet
-        .iter()
-        .all(|foot| foot.rotation.is_finite() && foot.translation.is_finite())
-    {
-        return Err(IkProblem::NonFiniteResult);
-    }
     let (pelvis, legs) = (frame.pelvis_translation, &frame.solved_legs);
-    state.ledger.queue_with(writes, |index, entry| {
-        if index == 0 {
-            return LocalPose::translation(pelvis);
-        }
-        let solved = legs[(index - 1) / 3][(index - 1) % 3].local_rotation();
-        LocalPose::rotation(blend_rotation(entry.base_rotation(), solved, weight))
-    })?;
-    let feet = &frame.solved_feet;
-    state.feet.queue_with(writes, |index, _| feet[index])?;
-    let hocks = &frame.solved_hocks;
-    state.hocks.queue_with(writes, |index, entry| {
-        let solved = hocks[index].local_rotation();
-        LocalPose::rotation(blend_rotation(entry.base_rotation(), solved, weight))
-    })?;
+    let (feet, hocks) = (&frame.solved_feet, &frame.solved_hocks);
+    // One rig, written whole or not at all (a hock's NaN keeps the legs).
+    let ledgers = [&mut state.ledger, &mut state.feet, &mut state.hocks];
+    queue_together(
+        ledgers,
+        writes,
+        |[ledger, feet_ledger, hocks_ledger], writes| {
+            ledger.queue_with(writes, |index, entry| {
+                if index == 0 {
+                    return LocalPose::translation(pelvis);
+                }
+                let solved = legs[(index - 1) / 3][(index - 1) % 3].local_rotation();
+                LocalPose::rotation(blend_rotation(entry.base_rotation(), solved, weight))
+            })?;
+            feet_ledger.queue_with(writes, |index, _| feet[index])?;
+            hocks_ledger.queue_with(writes, |index, entry| {
+                let solved = hocks[index].local_rotation();
+                LocalPose::rotation(blend_rotation(entry.base_rotation(), solved, weight))
+            })
+        },
+    )?;
     Ok(scale_warning)
 }
 
