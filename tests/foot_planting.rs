@@ -1317,8 +1317,26 @@ fn a_chain_carrying_a_planted_foot_as_its_follower_is_reported_on_the_rig() {
 /// first child made it measure, fail and take itself off for good).
 #[test]
 fn plant_humanoid_feet_waits_for_a_character_that_arrives_late() {
-    use bevy_ik_rig::foot_planting::FootPlanting;
     use bevy_ik_rig::set_up::PlantHumanoidFeet;
+    set_up_waits_for_a_character_that_arrives_late(PlantHumanoidFeet::default());
+}
+
+/// [`PlantFeetByAnkles`](bevy_ik_rig::set_up::PlantFeetByAnkles) waits for
+/// its bones the same way (the humanoid test's story, named by ankles).
+#[test]
+fn plant_feet_by_ankles_waits_for_a_character_that_arrives_late() {
+    use bevy_ik_rig::set_up::PlantFeetByAnkles;
+    set_up_waits_for_a_character_that_arrives_late(PlantFeetByAnkles::new(
+        "hips",
+        ["foot.L", "foot.R"],
+    ));
+}
+
+/// Inserts `set_up` on a root with only a nameplate under it (warned once,
+/// kept, waiting), then puts a walking mannequin under the root: the rig
+/// is set up, with no warning, and `set_up` removes itself.
+fn set_up_waits_for_a_character_that_arrives_late<C: Component>(set_up: C) {
+    use bevy_ik_rig::foot_planting::FootPlanting;
     use common::warnings::{capture_warnings, run};
     let _serial = capture_warnings();
     let mut app = headless_app_with(|app| {
@@ -1328,12 +1346,10 @@ fn plant_humanoid_feet_waits_for_a_character_that_arrives_late() {
     let root = app.world_mut().spawn(Transform::default()).id();
     app.world_mut()
         .spawn((Name::new("Nameplate"), Transform::default(), ChildOf(root)));
-    app.world_mut()
-        .entity_mut(root)
-        .insert(PlantHumanoidFeet::default());
+    app.world_mut().entity_mut(root).insert(set_up);
     let warnings = run("a nameplate only", &mut app, 3);
     assert!(app.world().get::<FootPlanting>(root).is_none());
-    assert!(app.world().get::<PlantHumanoidFeet>(root).is_some());
+    assert!(app.world().get::<C>(root).is_some());
     assert_eq!(warnings.len(), 1, "{warnings:?}");
     assert!(warnings[0].contains("measured again"), "{}", warnings[0]);
 
@@ -1346,7 +1362,7 @@ fn plant_humanoid_feet_waits_for_a_character_that_arrives_late() {
     assert!(warnings.is_empty(), "{warnings:?}");
     let rig = app.world().get::<FootPlanting>(root).expect("a rig");
     assert_eq!(rig.legs.len(), 2);
-    assert!(app.world().get::<PlantHumanoidFeet>(root).is_none());
+    assert!(app.world().get::<C>(root).is_none());
 }
 
 /// Foot locking that would hold no foot (a `lock_stance` above 1, which
