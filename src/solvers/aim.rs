@@ -732,9 +732,12 @@ fn clamp_direction(aim: Vec3, (forward, up, right): (Vec3, Vec3, Vec3), clamp: &
     if clamp.yaw < PI || clamp.pitch < FRAC_PI_2 {
         let yaw = aim.dot(right).atan2(aim.dot(forward));
         let pitch = aim.dot(up).clamp(-1.0, 1.0).asin();
+        // (A negative or NaN limit counts as 0: `max`, not a `clamp` that
+        // would panic on it.)
+        let (yaw_limit, pitch_limit) = (clamp.yaw.max(0.0), clamp.pitch.max(0.0));
         let (clamped_yaw, clamped_pitch) = (
-            yaw.clamp(-clamp.yaw, clamp.yaw),
-            pitch.clamp(-clamp.pitch, clamp.pitch),
+            yaw.clamp(-yaw_limit, yaw_limit),
+            pitch.clamp(-pitch_limit, pitch_limit),
         );
         if clamped_yaw != yaw || clamped_pitch != pitch {
             let (sin_yaw, cos_yaw) = clamped_yaw.sin_cos();
@@ -953,6 +956,45 @@ mod tests {
             None,
         );
         assert!(report.miss < 1e-5 && !report.unreachable);
+    }
+
+    /// The pure solver takes any clamp without a panic: a negative or NaN
+    /// yaw or pitch limit counts as 0 (the components call them invalid
+    /// settings before they get here). It panicked in `f32::clamp`.
+    #[test]
+    fn a_negative_or_nan_box_limit_counts_as_zero() {
+        let target = Vec3::new(1.0, 2.6, 1.0);
+        for (yaw, pitch) in [(-0.1, FRAC_PI_2), (1.0, f32::NAN), (f32::NAN, 0.5)] {
+            let settings = AimSettings {
+                clamp: AimClamp {
+                    cone: PI,
+                    yaw,
+                    pitch,
+                },
+                ..AimSettings::default()
+            };
+            let mut joints = head();
+            let report = aim_default_axis(&mut joints, target, &settings);
+            let mut zeroed = head();
+            let zero = AimClamp {
+                cone: PI,
+                yaw: yaw.max(0.0),
+                pitch: pitch.max(0.0),
+            };
+            aim_default_axis(
+                &mut zeroed,
+                target,
+                &AimSettings {
+                    clamp: zero,
+                    ..settings
+                },
+            );
+            assert!(
+                report.clamped && joints[0].rotation.is_finite(),
+                "{yaw} {pitch}"
+            );
+            assert_eq!(joints, zeroed, "{yaw} {pitch}");
+        }
     }
 
     #[test]

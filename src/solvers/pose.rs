@@ -55,7 +55,7 @@ impl JointPose {
 
 /// Rotates joint `index` by the world-space rotation `delta` about its own
 /// position, carrying every later joint of the chain along, as forward
-/// kinematics would.
+/// kinematics would. An `index` past the chain's end changes nothing.
 ///
 /// ```
 /// # use bevy::math::{Quat, Vec3};
@@ -68,7 +68,7 @@ impl JointPose {
 /// assert!(chain[1].position.abs_diff_eq(Vec3::Y, 1e-6));
 /// ```
 pub fn rotate_joint(joints: &mut [JointPose], index: usize, delta: Quat) {
-    let Some((pivot, below)) = joints[index..].split_first_mut() else {
+    let Some((pivot, below)) = joints.get_mut(index..).and_then(<[_]>::split_first_mut) else {
         return;
     };
     pivot.rotation = (delta * pivot.rotation).normalize();
@@ -127,6 +127,19 @@ pub fn chain_reach(joints: &[JointPose]) -> f32 {
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    /// A joint index past the chain's end changes nothing (it panicked on
+    /// the slice).
+    #[test]
+    fn rotating_a_joint_past_the_end_changes_nothing() {
+        let joint = JointPose::new(Vec3::X, Quat::IDENTITY, Quat::IDENTITY);
+        let mut chain = [joint; 2];
+        for index in [2, 3, usize::MAX] {
+            rotate_joint(&mut chain, index, Quat::from_rotation_z(1.0));
+            rotate_joint(&mut [], index, Quat::from_rotation_z(1.0));
+        }
+        assert_eq!(chain, [joint; 2]);
+    }
 
     /// A chain whose joints hang from rigid in-between bones (a link
     /// rotation between each joint and its child's parent frame), posed by
