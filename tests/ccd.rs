@@ -641,3 +641,39 @@ fn straight_chains_on_their_targets_line_converge() {
         problems.len()
     );
 }
+
+/// A target so far that its squared distance overflows (1e20 m) is
+/// reported that far off, by the single solve and the lanes alike (it
+/// said 2 m for a 2 m chain: the distance to the point aimed at instead,
+/// and the lanes, which do not move it in, solved it otherwise).
+#[test]
+fn a_far_target_is_reported_as_far_as_it_is() {
+    let chain: Vec<JointPose> = (0..3)
+        .map(|i| {
+            JointPose::new(
+                Vec3::new(i as f32, 0.0, 0.0),
+                Quat::IDENTITY,
+                Quat::IDENTITY,
+            )
+        })
+        .collect();
+    let target = Vec3::new(0.0, 1e20, 1e19);
+    let distance = (1e20f64.powi(2) + 1e19f64.powi(2)).sqrt();
+    let settings = CcdSettings::default();
+    let mut single = chain.clone();
+    let report = CcdSolver::default().solve(&mut single, &[], target, &settings);
+    let off = (f64::from(report.error) / (distance - 2.0) - 1.0).abs();
+    assert!(off < 1e-5, "{report:?}");
+    let mut batched = vec![chain; 9];
+    let mut chains: Vec<CcdChain> = batched
+        .iter_mut()
+        .map(|joints| CcdChain::new(joints, &[], target, settings))
+        .collect();
+    solve_ccd_many(&mut chains, &mut CcdSolver::default());
+    for solved in &chains {
+        assert_eq!(
+            format!("{:?}", (report, &single)),
+            format!("{:?}", (solved.report, &*solved.joints))
+        );
+    }
+}

@@ -4,8 +4,8 @@ mod common;
 
 use bevy::math::{Quat, Vec3};
 use bevy_ik_rig::solvers::{
-    JointPose, TwoBoneChain, TwoBoneSettings, rotation_angle_between, solve_two_bone,
-    solve_two_bone_many,
+    JointPose, TwoBoneAngles, TwoBoneChain, TwoBoneReport, TwoBoneSettings, rotation_angle_between,
+    solve_two_bone, solve_two_bone_many,
 };
 use common::Rng;
 
@@ -379,4 +379,159 @@ fn batched_solve_matches_one_call_per_chain() {
         "batched two-bone against single solves: {identical} of {} bit for bit the same; positions within {worst_position:e} m, rotations within {worst_rotation:e} rad where the knee is off the line by a tenth of the upper bone or more",
         chains.len()
     );
+}
+
+/// `solve_two_bone` and `solve_two_bone_many` give `case`'s chain the same
+/// bits, and both a finite result; the single solve's report.
+fn solved_alike(
+    name: &str,
+    arm: [JointPose; 3],
+    target: Vec3,
+    settings: TwoBoneSettings,
+) -> TwoBoneReport {
+    let mut single = arm;
+    let report = solve_two_bone(&mut single, target, &settings);
+    let mut batched = vec![TwoBoneChain::new(arm, target, settings); 9];
+    solve_two_bone_many(&mut batched);
+    for chain in &batched {
+        assert_eq!(
+            format!("{:?}", (report, single)),
+            format!("{:?}", (chain.report, chain.joints)),
+            "{name}: the lanes and the single solve differ"
+        );
+    }
+    for joint in &single {
+        assert!(
+            joint.position.is_finite() && joint.rotation.is_finite(),
+            "{name}: {single:?}"
+        );
+    }
+    report
+}
+
+/// A small chain (bones under a millimetre, solved at unit size) reports
+/// the lengths its hinge can make in its own units, not the unit chain's
+/// (it said 1 for a 1 mm chain).
+#[test]
+fn a_small_chain_reports_its_hinge_reach_in_its_own_units() {
+    let joint = |y: f32| JointPose::new(Vec3::new(0.0, y, 0.0), Quat::IDENTITY, Quat::IDENTITY);
+    let arm = [joint(0.0), joint(-0.0005), joint(-0.001)];
+    let settings = TwoBoneSettings {
+        hinge_axis: Some(Vec3::Y),
+        ..Default::default()
+    };
+    let report = solved_alike("1 mm arm", arm, Vec3::new(0.0005, -0.0005, 0.0), settings);
+    let (nearest, farthest) = report
+        .hinge_reach
+        .expect("a hinge along the bones cannot reach");
+    assert!(
+        (nearest - 0.001).abs() < 1e-8 && (farthest - 0.001).abs() < 1e-8,
+        "{report:?}"
+    );
+}
+
+/// A bone whose squared length rounds just under the small-bone threshold
+/// while its length rounds to it: the lanes and the single solve take the
+/// same path (the lanes compared the square root, and solved it at its
+/// own scale where the single solve scaled it to unit size).
+#[test]
+fn a_bone_at_the_small_bone_threshold_is_solved_alike_in_the_lanes() {
+    let joint = |p: Vec3| JointPose::new(p, Quat::IDENTITY, Quat::IDENTITY);
+    let upper = Vec3::new(0.000_237_363_16, 0.000_971_420_96, 0.0);
+    assert!(
+        upper.length_squared() < 1e-3 * 1e-3 && upper.length() >= 1e-3,
+        "{:e} {:e}",
+        upper.length_squared(),
+        upper.length()
+    );
+    let arm = [
+        joint(Vec3::ZERO),
+        joint(upper),
+        joint(upper + Vec3::new(0.0, -0.0008, 0.0)),
+    ];
+    for hinge_axis in [None, Some(Vec3::Z), Some(upper)] {
+        let settings = TwoBoneSettings {
+            hinge_axis,
+            ..Default::default()
+        };
+        solved_alike(
+            "threshold",
+            arm,
+            Vec3::new(0.0009, 0.0002, 0.0001),
+            settings,
+        );
+    }
+}
+
+/// Finite positions whose squares overflow f32 (bones of 2e19) are said
+/// to be input the solver cannot take and left as they are: the single
+/// solve panicked in a `clamp` of NaN bounds.
+#[test]
+fn bones_whose_squares_overflow_are_not_solved() {
+    let joint = |x: f32| JointPose::new(Vec3::new(x, 0.0, 0.0), Quat::IDENTITY, Quat::IDENTITY);
+    let arm = [joint(0.0), joint(2e19), joint(4e19)];
+    let report = solved_alike("2e19 bones", arm, Vec3::X, TwoBoneSettings::default());
+    assert!(report.non_finite_input, "{report:?}");
+    assert!(TwoBoneAngles::solve(f32::INFINITY, f32::INFINITY, Vec3::X).is_none());
+    assert!(TwoBoneAngles::solve(1e20, 1e20, Vec3::X).is_none());
+}
+
+/// A pole far away but finite (1.5e19) twists the knee toward it as a
+/// near one in the same direction does: its squared offsets overflowed
+/// and the chain came out NaN, with no flag set.
+#[test]
+fn a_far_pole_twists_as_a_near_one_in_its_direction() {
+    let joint = |p: Vec3| JointPose::new(p, Quat::IDENTITY, Quat::IDENTITY);
+    let arm = [
+        joint(Vec3::ZERO),
+        joint(Vec3::new(3.0, 0.0, 0.0)),
+        joint(Vec3::new(3.0, 2.0, 0.0)),
+    ];
+    let target = Vec3::new(-3.0, 7f32.sqrt(), 0.0);
+    let with_pole = |pole: Vec3| TwoBoneSettings {
+        pole: Some(pole),
+        ..Default::default()
+    };
+    let near = solved_alike("near pole", arm, target, with_pole(Vec3::Z * 1.5));
+    for far in [1.5e19, 3e30] {
+        let mut far_arm = arm;
+        let report = solved_alike("far pole", far_arm, target, with_pole(Vec3::Z * far));
+        solve_two_bone(&mut far_arm, target, &with_pole(Vec3::Z * far));
+        let mut near_arm = arm;
+        solve_two_bone(&mut near_arm, target, &with_pole(Vec3::Z * 1.5));
+        assert!(report.error < 1e-5 && near.error < 1e-5, "{report:?}");
+        assert!(
+            far_arm[1].position.distance(near_arm[1].position) < 1e-5,
+            "pole at {far}: knee at {} against {}",
+            far_arm[1].position,
+            near_arm[1].position
+        );
+    }
+}
+
+/// A target so far that its squared distance overflows (1e20 m) is
+/// reported that far off, not as far as the point the solver aimed at
+/// instead (twice the reach: it said 5 m for a 5 m arm).
+#[test]
+fn a_far_target_is_reported_as_far_as_it_is() {
+    let joint = |x: f32| JointPose::new(Vec3::new(x, 0.0, 0.0), Quat::IDENTITY, Quat::IDENTITY);
+    let target = Vec3::new(1e20, 1e19, 0.0);
+    let arm = [joint(0.0), joint(3.0), joint(5.0)];
+    let report = solved_alike("far target", arm, target, TwoBoneSettings::default());
+    // (In f64: the f32 square of 1e20 overflows.)
+    let distance = (1e20f64.powi(2) + 1e19f64.powi(2)).sqrt();
+    let off = |error: f32, from_root: f64| (f64::from(error) / (distance - from_root) - 1.0).abs();
+    assert!(
+        report.out_of_reach && off(report.error, 5.0) < 1e-5,
+        "{report:?}"
+    );
+    // A small arm, solved at unit size.
+    let small = [joint(0.0), joint(0.0005), joint(0.001)];
+    let report = solved_alike(
+        "far target, small arm",
+        small,
+        target,
+        TwoBoneSettings::default(),
+    );
+    assert!(off(report.error, 0.001) < 1e-5, "{report:?}");
 }

@@ -13,7 +13,8 @@ use bevy::math::{Quat, Vec3};
 
 use super::{
     JointConstraint, JointLimit, JointPose, UnitScale, chain_reach, clamp_rotation_angle,
-    direction, link, renormalize, rotate_joint, shortest_arc_between, tame_far_target, turn_about,
+    direction, far_distance, is_far_target, link, renormalize, rotate_joint, shortest_arc_between,
+    tame_far_target, turn_about,
 };
 
 /// Options of [`solve_ccd`].
@@ -161,9 +162,10 @@ impl CcdSolver {
                 self.solve_at_scale(joints, constraints, target, &settings)
             });
             report.error = unit.length_from_unit(report.error);
-            return report;
+            return measured_to_far_target(report, joints, target);
         }
-        self.solve_at_scale(joints, constraints, target, settings)
+        let report = self.solve_at_scale(joints, constraints, target, settings);
+        measured_to_far_target(report, joints, target)
     }
 
     /// [`solve`](Self::solve) for finite input of two joints or more, at
@@ -452,6 +454,19 @@ const MAX_SINGULAR_BEND: f32 = core::f32::consts::PI - 0.3;
 /// How far off a line (the sine of the angle) a joint or a target may be
 /// and still count as on it, for [`bend_if_singular`].
 const ON_LINE: f32 = 1e-5;
+
+/// `report` with its error measured to `target` itself where the solve
+/// moved it in ([`tame_far_target`]: a target whose squared distance from
+/// the root overflows f32).
+#[inline]
+fn measured_to_far_target(mut report: CcdReport, joints: &[JointPose], target: Vec3) -> CcdReport {
+    if let (Some(root), Some(end)) = (joints.first(), joints.last())
+        && is_far_target(root.position, target)
+    {
+        report.error = far_distance(end.position, target);
+    }
+    report
+}
 
 /// Solves CCD's singularity: a straight chain
 /// (its joints in order on one line through its root) with the target on

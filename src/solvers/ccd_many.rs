@@ -21,7 +21,7 @@ use super::lanes::avx2::Avx2Lanes;
 use super::lanes::{LANES, LaneFloat, LaneMask, LaneQuat, LaneVec3, Lanes, shortest_arc};
 use super::{
     CcdReport, CcdSettings, CcdSolver, JointConstraint, JointLimit, JointPose, LENGTH_EPSILON,
-    SMALL_BONE,
+    SMALL_BONE, is_far_target,
 };
 
 /// Most joints (not counting the effector) a chain may have to be solved in
@@ -85,6 +85,8 @@ impl<'a> CcdChain<'a> {
                 .iter()
                 .all(|c| c.limit == JointLimit::Free && c.rest.is_finite())
             && self.target.is_finite()
+            // A far target is moved in by the scalar solve.
+            && !is_far_target(self.joints[0].position, self.target)
             && self.settings.tolerance.is_finite()
             && (self.parent_path
                 || (self.joints.iter().all(JointPose::is_finite)

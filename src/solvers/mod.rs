@@ -326,6 +326,34 @@ pub(crate) fn tame_far_target(root: Vec3, target: Vec3, reach: f32) -> Vec3 {
     }
 }
 
+/// `true` when `target` is so far from `root` that their squared distance
+/// overflows f32 (a target [`tame_far_target`] moves).
+#[inline]
+pub(crate) fn is_far_target(root: Vec3, target: Vec3) -> bool {
+    target.is_finite() && !(target - root).length_squared().is_finite()
+}
+
+/// The distance from `a` to `b` where its square overflows f32 (a far
+/// target's, which a report measures to the target itself, not to where
+/// [`tame_far_target`] moved it).
+#[cold]
+pub(crate) fn far_distance(a: Vec3, b: Vec3) -> f32 {
+    let offset = a - b;
+    let largest = offset.abs().max_element();
+    largest * (offset / largest).length()
+}
+
+/// A pole's offset from the root, scaled down (exactly, by its largest
+/// component) when its squared length overflows f32: only its direction
+/// counts, and the products of a far pole's offset would be infinite.
+#[inline]
+pub(crate) fn tame_far_offset(offset: Vec3A) -> Vec3A {
+    if offset.length_squared().is_finite() {
+        return offset;
+    }
+    offset / offset.abs().max_element()
+}
+
 /// The solvers' unit tests' random numbers: xorshift32 from `seed`, each
 /// call uniform in [-1, 1).
 #[cfg(test)]

@@ -7,8 +7,8 @@ use bevy::reflect::Reflect;
 use core::f32::consts::PI;
 
 use super::{
-    JointPose, LENGTH_EPSILON, UnitScale, direction_a, rotation_from_cos_sin_a, shortest_arc,
-    shortest_arc_a, tame_far_target, wide,
+    JointPose, LENGTH_EPSILON, UnitScale, direction_a, far_distance, is_far_target,
+    rotation_from_cos_sin_a, shortest_arc, shortest_arc_a, tame_far_offset, tame_far_target, wide,
 };
 
 /// How the aim step turns the bent chain toward the target.
@@ -71,7 +71,8 @@ pub struct TwoBoneReport {
     /// The target sat on the root joint: no aim direction, only the length
     /// step ran.
     pub target_at_root: bool,
-    /// A position or the target was NaN or infinite: nothing was changed.
+    /// A position or the target was NaN or infinite (or the bones so long
+    /// that their squared reach overflows f32): nothing was changed.
     pub non_finite_input: bool,
     /// Bending about the given `hinge_axis` cannot put the end the wanted
     /// distance from the root: it reaches only from the first distance to
@@ -105,11 +106,14 @@ pub struct TwoBoneAngles {
 impl TwoBoneAngles {
     /// Solves the canonical chain with links `l1`, `l2` for `target`.
     /// A target out of reach is aimed at with the chain at its nearest
-    /// length. `None` when a link has no length or the target sits on the
-    /// root (no direction to aim in) or is not finite.
+    /// length. `None` when a link has no length (or the links are so long
+    /// their squares overflow f32) or the target sits on the root (no
+    /// direction to aim in) or is not finite.
     pub fn solve(l1: f32, l2: f32, target: Vec3) -> Option<Self> {
         let r = target.length();
-        if !(l1 > LENGTH_EPSILON && l2 > LENGTH_EPSILON && r > LENGTH_EPSILON && r.is_finite()) {
+        let links =
+            l1 > LENGTH_EPSILON && l2 > LENGTH_EPSILON && ((l1 + l2) * (l1 + l2)).is_finite();
+        if !(links && r > LENGTH_EPSILON && r.is_finite()) {
             return None;
         }
         let reach = r.clamp((l1 - l2).abs(), l1 + l2);
@@ -202,9 +206,31 @@ pub fn solve_two_bone(
             solve_two_bone_at_scale(joints, target, &settings)
         });
         report.error = unit.length_from_unit(report.error);
-        return report;
+        report.hinge_reach = report.hinge_reach.map(|(nearest, farthest)| {
+            (
+                unit.length_from_unit(nearest),
+                unit.length_from_unit(farthest),
+            )
+        });
+        return measured_to_far_target(report, joints, target);
     }
-    solve_finite(joints, target, settings)
+    let report = solve_finite(joints, target, settings);
+    measured_to_far_target(report, joints, target)
+}
+
+/// `report` with its error measured to `target` itself where the solve
+/// moved it in ([`tame_far_target`]: a target whose squared distance
+/// overflows f32).
+#[inline]
+fn measured_to_far_target(
+    mut report: TwoBoneReport,
+    joints: &[JointPose; 3],
+    target: Vec3,
+) -> TwoBoneReport {
+    if is_far_target(joints[0].position, target) && !report.non_finite_input {
+        report.error = far_distance(joints[2].position, target);
+    }
+    report
 }
 
 /// [`solve_two_bone_at_scale`], compiled for AVX2 where the CPU has it:
@@ -250,6 +276,12 @@ fn solve_two_bone_at_scale(
     let lower = end - middle;
     let (l1, l2) = (upper.length(), lower.length());
     let reach = l1 + l2;
+    if !(reach * reach).is_finite() {
+        // Finite positions, but bones so long their squares overflow.
+        report.non_finite_input = true;
+        report.error = f32::INFINITY;
+        return report;
+    }
     let target = wide(tame_far_target(root.into(), target, reach));
     let to_target = target - root;
     let distance = to_target.length();
@@ -272,7 +304,7 @@ fn solve_two_bone_at_scale(
             wanted.clamp(shortest, reach),
             to_target,
             settings.hinge_axis.map(wide),
-            settings.pole.map(|pole| wide(pole) - root),
+            settings.pole.map(|pole| tame_far_offset(wide(pole) - root)),
         )
     } else {
         report.zero_length_bone = true;
@@ -304,7 +336,8 @@ fn solve_two_bone_at_scale(
             };
             match settings.pole {
                 Some(pole) if settings.aim == AimMethod::ShortestArc => {
-                    twist_toward_pole(aim, aim_turn * upper, wide(pole) - root) * aim_turn
+                    let pole_offset = tame_far_offset(wide(pole) - root);
+                    twist_toward_pole(aim, aim_turn * upper, pole_offset) * aim_turn
                 }
                 _ => aim_turn,
             }
@@ -535,7 +568,14 @@ fn twist_toward_pole(axis: Vec3A, knee_offset: Vec3A, pole_offset: Vec3A) -> Qua
     // The turn's cosine and sine, both scaled by |knee_across| |pole_across|.
     let cos = knee_across.dot(pole_across);
     let sin = axis.dot(knee_across.cross(pole_across));
-    rotation_from_cos_sin_a(axis, cos, sin, (cos * cos + sin * sin).sqrt())
+    let scale_squared = cos * cos + sin * sin;
+    if !scale_squared.is_finite() {
+        // A far pole: the same turn from the cosine and sine scaled down.
+        let largest = cos.abs().max(sin.abs());
+        let (cos, sin) = (cos / largest, sin / largest);
+        return rotation_from_cos_sin_a(axis, cos, sin, (cos * cos + sin * sin).sqrt());
+    }
+    rotation_from_cos_sin_a(axis, cos, sin, scale_squared.sqrt())
 }
 
 /// How far along `up` (zero or negative) the root of a two-bone chain

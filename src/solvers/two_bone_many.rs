@@ -256,15 +256,22 @@ fn solve_lanes<L: LaneFloat>(input: &BatchInput<L>) -> BatchOutput<L> {
     let [root, middle, end] = input.positions;
     let upper = middle - root;
     let lower = end - middle;
-    let (l1, l2) = (upper.length(), lower.length());
+    let upper_squared = upper.length_squared();
+    let (l1, l2) = (upper_squared.sqrt(), lower.length());
     let reach = l1 + l2;
+    // Bones whose squared reach overflows: the scalar solve says so.
+    one_by_one = one_by_one | !(reach * reach).lt(L::splat(f32::INFINITY));
     let to_target = input.target - root;
     let distance_squared = to_target.length_squared();
     // Targets whose squared distance overflows are moved by the scalar solve.
     one_by_one = one_by_one | !distance_squared.lt(L::splat(f32::INFINITY));
     let distance = distance_squared.sqrt();
     // Small chains are solved at unit size by the scalar solve.
-    one_by_one = one_by_one | l1.lt(L::splat(SMALL_BONE)) | l2.le(L::splat(LENGTH_EPSILON));
+    // (The same squared test as the scalar solve's, not `l1 < SMALL_BONE`:
+    // the square root can round a bone just under it up to it.)
+    one_by_one = one_by_one
+        | upper_squared.lt(L::splat(SMALL_BONE * SMALL_BONE))
+        | l2.le(L::splat(LENGTH_EPSILON));
 
     // Length step (`bend_to_length`), for bones that are not straight.
     let shortest = (l1 - l2).abs();
@@ -298,6 +305,10 @@ fn solve_lanes<L: LaneFloat>(input: &BatchInput<L>) -> BatchOutput<L> {
         bend_normal.divide(bend_area),
     );
     let pole_offset = input.pole - root;
+    // A pole so far that its squared offset overflows: the scalar solve
+    // scales it down.
+    one_by_one =
+        one_by_one | (input.has_pole & !pole_offset.length_squared().lt(L::splat(f32::INFINITY)));
     // A straight chain without a hinge bends across the upper bone, toward
     // the pole, or else toward the target (`across` in the scalar solve).
     let free_straight = straight & !input.has_hinge;
@@ -436,7 +447,10 @@ fn solve_lanes<L: LaneFloat>(input: &BatchInput<L>) -> BatchOutput<L> {
                 .le(pole_offset.length_squared() * 1e-10);
         let cos = knee_across.dot(pole_across);
         let sin = aim.dot(knee_across.cross(pole_across));
-        let twist = rotation_from_cos_sin(aim, cos, sin, (cos * cos + sin * sin).sqrt());
+        let scale_squared = cos * cos + sin * sin;
+        // Overflowing (a far pole): the scalar solve scales them down.
+        one_by_one = one_by_one | (input.has_pole & !scale_squared.lt(L::splat(f32::INFINITY)));
+        let twist = rotation_from_cos_sin(aim, cos, sin, scale_squared.sqrt());
         root_turn = (input.has_pole & !no_plane).select_quat(twist * aim_turn, aim_turn);
     }
 
