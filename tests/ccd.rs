@@ -677,3 +677,68 @@ fn a_far_target_is_reported_as_far_as_it_is() {
         );
     }
 }
+
+/// A straight chain, its target on its line: the first bend that CCD needs
+/// there goes the way the knee's hinge limit allows (it always bent the
+/// positive way, which the limit then undid: the chain stalled straight,
+/// 0.5 m short of a target it reaches).
+#[test]
+fn a_straight_chain_bends_the_way_its_hinge_allows() {
+    for (min_angle, max_angle) in [(-2.5, 0.0), (0.0, 2.5)] {
+        let mut chain = straight_chain(3);
+        let hinge = JointConstraint::new(
+            Quat::IDENTITY,
+            JointLimit::hinge(Vec3::Z, min_angle, max_angle),
+        );
+        let constraints = [JointConstraint::default(), hinge];
+        let settings = CcdSettings::default();
+        let report = CcdSolver::default().solve(
+            &mut chain,
+            &constraints,
+            Vec3::new(1.5, 0.0, 0.0),
+            &settings,
+        );
+        assert!(
+            report.error <= settings.tolerance,
+            "{min_angle}..{max_angle}: {report:?}"
+        );
+        assert!(hinge.violation(chain[1].local_rotation()) < 1e-5);
+    }
+}
+
+/// With a `max_step_angle`, that first bend of a straight chain turns no
+/// joint further than one step does (it bent the knee 2.09 rad and turned
+/// the root 1.05 rad at once, under a cap of 0.05).
+#[test]
+fn a_straight_chains_first_bend_keeps_to_the_step_cap() {
+    let start = straight_chain(3);
+    let cap = 0.05;
+    let settings = CcdSettings {
+        iterations: 1,
+        max_step_angle: Some(cap),
+        ..Default::default()
+    };
+    let mut chain = start.clone();
+    CcdSolver::default().solve(&mut chain, &[], Vec3::new(1.0, 0.0, 0.0), &settings);
+    for (index, (before, after)) in start.iter().zip(&chain).enumerate().take(2) {
+        let turned = rotation_angle_between(before.local_rotation(), after.local_rotation());
+        // The bend, then one sweep.
+        assert!(
+            turned <= 2.0 * cap + 1e-5,
+            "joint {index} turned {turned} rad"
+        );
+    }
+}
+
+/// Joints at 0, 1, 2, ... along +X, unrotated.
+fn straight_chain(joints: usize) -> Vec<JointPose> {
+    (0..joints)
+        .map(|i| {
+            JointPose::new(
+                Vec3::new(i as f32, 0.0, 0.0),
+                Quat::IDENTITY,
+                Quat::IDENTITY,
+            )
+        })
+        .collect()
+}

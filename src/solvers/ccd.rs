@@ -48,7 +48,9 @@ impl Default for CcdSettings {
 pub struct CcdReport {
     /// Distance from the effector to the target after the solve.
     pub error: f32,
-    /// Sweeps run (0 when the effector started within tolerance).
+    /// Sweeps run (0 when the effector started within tolerance, or when
+    /// the bend that starts a straight chain with its target on its line,
+    /// which is not a sweep, put it there).
     pub iterations: u32,
     /// A position, a rotation, a limit or the target was NaN or infinite:
     /// nothing was changed.
@@ -179,7 +181,7 @@ impl CcdSolver {
     ) -> CcdReport {
         let mut report = CcdReport::default();
         let effector = joints.len() - 1;
-        bend_if_singular(joints, constraints, target, settings.tolerance);
+        bend_if_singular(joints, constraints, target, settings);
         let target = tame_far_target(joints[0].position, target, chain_reach(joints));
 
         // Start from a legal pose.
@@ -477,21 +479,26 @@ fn measured_to_far_target(mut report: CcdReport, joints: &[JointPose], target: V
 /// solved as a triangle: the inner joint nearest half the reach bends (the
 /// law of cosines gives how far) about its hinge axis where it has one
 /// across the line, else about one fixed axis across the line (the root's
-/// parent frame's X, or its Z when X is near the line), and the root then
-/// turns the end onto the target. Deterministic, and the same for one
-/// solve or many.
+/// parent frame's X, or its Z when X is near the line), the way its limit
+/// allows where it has one, and the root then turns the end onto the
+/// target. With a `max_step_angle`, each of the two turns is at most that
+/// (the sweeps then go on from the bent chain). Deterministic, and the
+/// same for one solve or many.
 pub(super) fn bend_if_singular(
     joints: &mut [JointPose],
     constraints: &[JointConstraint],
     target: Vec3,
-    tolerance: f32,
+    settings: &CcdSettings,
 ) {
     let Some((root, end)) = joints.first().zip(joints.last()) else {
         return;
     };
     let (root, end) = (*root, end.position);
-    let tolerance = tolerance.max(0.0);
-    if joints.len() < 3 || end.distance_squared(target) <= tolerance * tolerance {
+    let tolerance = settings.tolerance.max(0.0);
+    if joints.len() < 3
+        || settings.iterations == 0
+        || end.distance_squared(target) <= tolerance * tolerance
+    {
         return;
     }
     let Some(line) = direction(end - root.position) else {
@@ -551,9 +558,30 @@ pub(super) fn bend_if_singular(
     else {
         return;
     };
-    rotate_joint(joints, knee, Quat::from_axis_angle(axis, bend));
+    let step = settings
+        .max_step_angle
+        .map_or(bend, |most| bend.min(most.max(0.0)));
+    // The bend its limit allows, where it allows only the other way.
+    let bent = |angle: f32| Quat::from_axis_angle(axis, angle);
+    let knee_pose = joints[knee];
+    let allows = |turn: Quat| {
+        constraints.get(knee).is_none_or(|constraint| {
+            let local = knee_pose.parent_rotation.inverse() * (turn * knee_pose.rotation);
+            constraint.limit == JointLimit::Free || constraint.violation(local) <= 1e-6
+        })
+    };
+    let turn = if !allows(bent(step)) && allows(bent(-step)) {
+        bent(-step)
+    } else {
+        bent(step)
+    };
+    rotate_joint(joints, knee, turn);
     let end = joints[joints.len() - 1].position;
     if let Some(turn) = shortest_arc_between(end - root.position, target - root.position) {
+        let turn = match settings.max_step_angle {
+            Some(most) => clamp_rotation_angle(turn, most.max(0.0)),
+            None => turn,
+        };
         rotate_joint(joints, 0, turn);
     }
 }

@@ -158,7 +158,7 @@ fn solve_batches<L: LaneFloat>(chains: &mut [CcdChain<'_>], solver: &mut CcdSolv
                 chain.joints,
                 chain.constraints,
                 chain.target,
-                chain.settings.tolerance,
+                &chain.settings,
             );
         }
         pending.push(fits);
