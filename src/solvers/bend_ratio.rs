@@ -128,29 +128,22 @@ pub fn solve_keeping_bend_ratio(
     } else {
         max_scale
     };
-    // The end's distance from the root falls as the bends grow; search from
+    // The end's distance from the root falls as the bends grow (on a
+    // zig-zag leg; a curl's comes back out: see `fold_toward`); search from
     // the animated shape (s = 1) toward the wanted distance.
     let reach_at = |scale: f32| shape.end(scale).length();
     let at_one = reach_at(1.0);
-    let (mut low, mut high) = if at_one > wanted {
+    let (low, high) = if at_one > wanted {
         (1.0, max_scale)
     } else {
         (0.0, 1.0)
     };
     let scale = if at_one > wanted && reach_at(high) >= wanted {
-        high
+        fold_toward(&reach_at, wanted, max_scale)
     } else if at_one <= wanted && reach_at(low) <= wanted {
         low
     } else {
-        for _ in 0..STEPS {
-            let middle = 0.5 * (low + high);
-            if reach_at(middle) > wanted {
-                low = middle;
-            } else {
-                high = middle;
-            }
-        }
-        0.5 * (low + high)
+        bisect(&reach_at, wanted, low, high)
     };
     // The shape at that scale, turned about the root onto the target.
     let end = shape.end(scale);
@@ -180,6 +173,44 @@ pub fn solve_keeping_bend_ratio(
         bend_scale: scale,
         zero_length_bone: false,
     }
+}
+
+/// The scale between `low` and `high` where the end's distance from the
+/// root (`reach_at`) comes to `wanted`, from `reach_at(low) > wanted` and
+/// `reach_at(high) <= wanted`.
+fn bisect(reach_at: &impl Fn(f32) -> f32, wanted: f32, mut low: f32, mut high: f32) -> f32 {
+    for _ in 0..STEPS {
+        let middle = 0.5 * (low + high);
+        if reach_at(middle) > wanted {
+            low = middle;
+        } else {
+            high = middle;
+        }
+    }
+    0.5 * (low + high)
+}
+
+/// Samples the bends folded from the animated shape (`1`) to `max_scale`
+/// where even the most folded leg reaches farther than `wanted`: bends
+/// that all go one way (a curl) bring the end back in and then out again,
+/// so a fold between may still reach. The first that does, found by
+/// bisection; else the nearest (the shortest reach sampled).
+fn fold_toward(reach_at: &impl Fn(f32) -> f32, wanted: f32, max_scale: f32) -> f32 {
+    const SAMPLES: usize = 16;
+    let (mut nearest, mut nearest_reach) = (max_scale, reach_at(max_scale));
+    let mut previous = 1.0;
+    for sample in 1..SAMPLES {
+        let scale = 1.0 + (max_scale - 1.0) * sample as f32 / SAMPLES as f32;
+        let reach = reach_at(scale);
+        if reach <= wanted {
+            return bisect(reach_at, wanted, previous, scale);
+        }
+        if reach < nearest_reach {
+            (nearest, nearest_reach) = (scale, reach);
+        }
+        previous = scale;
+    }
+    nearest
 }
 
 /// Most bones a leg [`solve_keeping_bend_ratio`] takes has.
@@ -221,6 +252,28 @@ impl Shape<'_> {
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    /// Bends that all go one way (a curl: both 0.5 rad about +Z) and a
+    /// target nearer the root than the most folded leg's end: a fold in
+    /// between reaches it (both bends about 1.8 rad), and that is the
+    /// answer. Before, the leg was folded all the way (the bones on each
+    /// other, 0.5 m off), because the most folded shape reached farther.
+    #[test]
+    fn a_curled_leg_folds_only_as_far_as_the_target_needs() {
+        let mut joints = leg(&[
+            Vec3::ZERO,
+            Vec3::X,
+            Vec3::new(1.877_582_6, 0.479_425_54, 0.0),
+            Vec3::new(2.417_885_3, 1.320_895_1, 0.0),
+        ]);
+        let target = Vec3::new(0.5, 0.0, 0.0);
+        let report = solve_keeping_bend_ratio(&mut joints, target, Vec3::Y);
+        assert!(report.error < 1e-4, "{report:?}");
+        assert!(
+            report.bend_scale > 1.0 && report.bend_scale < 6.0,
+            "{report:?}"
+        );
+    }
 
     fn leg(points: &[Vec3]) -> Vec<JointPose> {
         points
