@@ -391,6 +391,59 @@ fn aim_chains_show_and_edit() {
     assert_eq!(rig.status.clamped, Some(true));
 }
 
+/// An edit from the panel writes the fields it changed and no others: the
+/// app moves an aim's target and a rig's weight after the panel read
+/// them, and the panel's edit of the clamp and of the smoothing leaves
+/// them as the app set them (it wrote its whole old copy back, so the
+/// target jumped back and a change made that frame was lost).
+#[test]
+fn a_panel_edit_leaves_the_fields_it_did_not_change() {
+    let mut app = headless_app_with(|app| {
+        app.insert_resource(HeightField::flat(0.0)).add_plugins((
+            FootPlantingPlugin::<HeightFieldGround>::default(),
+            IkInspectorPlugin,
+        ));
+    });
+    let world = app.world_mut();
+    let head = spawn_bones(world, None, &[Vec3::Y * 1.6])[0];
+    world.entity_mut(head).insert(AimIk {
+        target: IkTarget::Position(Vec3::new(3.0, 1.6, 0.0)),
+        ..default()
+    });
+    let spec = MannequinSpec::standard();
+    let walker = walking_mannequin(&mut app, &spec, Vec3::ZERO).root;
+    app.world_mut()
+        .entity_mut(walker)
+        .insert(spec.foot_planting());
+    app.update();
+    app.update();
+    // The panel edits; then, before the edit is applied, the app moves
+    // the target and the weight.
+    let mut inspector = app.world_mut().resource_mut::<IkInspector>();
+    let rig = inspector.rig_mut(head, IkRigKind::Aim).unwrap();
+    let IkRigSettings::Aim(settings) = &mut rig.settings else {
+        panic!("an aim row holds aim settings");
+    };
+    settings.aim.clamp = AimClamp::cone(30f32.to_radians());
+    let rig = inspector.rig_mut(walker, IkRigKind::FootPlanting).unwrap();
+    let IkRigSettings::FootPlanting(feet) = &mut rig.settings else {
+        panic!("a foot-planting row holds its settings");
+    };
+    feet.rig.smoothing = 3.0;
+    let moved = IkTarget::Position(Vec3::new(0.0, 1.6, 3.0));
+    app.world_mut().get_mut::<AimIk>(head).unwrap().target = moved;
+    app.world_mut()
+        .get_mut::<FootPlanting>(walker)
+        .unwrap()
+        .weight = 0.25;
+    app.update();
+    let aim = app.world().get::<AimIk>(head).unwrap();
+    assert_eq!(aim.clamp.cone, 30f32.to_radians());
+    assert_eq!(aim.target, moved);
+    let rig = app.world().get::<FootPlanting>(walker).unwrap();
+    assert_eq!((rig.smoothing, rig.weight), (3.0, 0.25));
+}
+
 /// A rig on an unnamed entity (a glTF scene's root) is labelled by what is
 /// named near it, not by its id alone.
 #[test]

@@ -2,6 +2,7 @@ use bevy::ecs::component::Component;
 use bevy::ecs::entity::Entity;
 use bevy::ecs::system::{Commands, Query, ResMut, SystemParam};
 use bevy::reflect::PartialReflect;
+use bevy::reflect::structs::Struct;
 
 use super::model::*;
 use crate::chains::{AimIk, CcdIk, IkJointLimit, TwoBoneIk};
@@ -36,15 +37,21 @@ pub(super) fn apply_inspector_edits(
                 (chains.apply(entity, settings), settings.show_gizmos)
             }
             IkRigSettings::Aim(settings) => (
-                aims.get_mut(entity)
-                    .map(|mut aim| *aim = settings.aim.clone())
-                    .map_err(|_| gone("AimIk")),
+                match (aims.get_mut(entity), &rig.read) {
+                    (Ok(mut aim), IkRigSettings::Aim(read)) => {
+                        apply_edited_fields(&mut *aim, &settings.aim, &read.aim)
+                    }
+                    _ => Err(gone("AimIk")),
+                },
                 settings.show_gizmos,
             ),
             IkRigSettings::FootPlanting(settings) => (
-                feet.get_mut(entity)
-                    .map(|mut rig| rig.apply(&settings.rig))
-                    .map_err(|_| gone("FootPlanting")),
+                match (feet.get_mut(entity), &rig.read) {
+                    (Ok(mut feet), IkRigSettings::FootPlanting(read)) => {
+                        apply_edited_fields(&mut *feet, &settings.rig, &read.rig)
+                    }
+                    _ => Err(gone("FootPlanting")),
+                },
                 settings.show_gizmos,
             ),
             IkRigSettings::Retarget(settings) => (
@@ -72,6 +79,33 @@ pub(super) fn apply_inspector_edits(
         rig.edit_error = applied.err();
         rig.read = rig.settings.clone();
     }
+}
+
+/// Writes into `component` the fields the panel changed (where `edited`
+/// differs from `read`, the copy the panel last read), and leaves the
+/// rest as the app has them now: a target, weight or list of legs the app
+/// set since the panel read them is not put back to the panel's copy.
+fn apply_edited_fields<T: Struct>(component: &mut T, edited: &T, read: &T) -> Result<(), String> {
+    for index in 0..edited.field_len() {
+        let (Some(new), Some(old)) = (edited.field_at(index), read.field_at(index)) else {
+            continue;
+        };
+        if new.reflect_partial_eq(old) == Some(true) {
+            continue;
+        }
+        let name = edited.name_at(index).unwrap_or("?").to_string();
+        let refused = |why: &str| format!("its field `{name}` could not be set: {why}");
+        let value = new
+            .reflect_clone()
+            .map_err(|error| refused(&error.to_string()))?;
+        component
+            .field_at_mut(index)
+            .and_then(PartialReflect::try_as_reflect_mut)
+            .ok_or_else(|| refused("not reflected"))?
+            .set(value)
+            .map_err(|_| refused("another type"))?;
+    }
+    Ok(())
 }
 
 fn gone(component: &str) -> String {
