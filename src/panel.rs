@@ -86,10 +86,11 @@ fn draw_panel(
             }
             let timings = inspector.timings;
             ui.label(format!(
-                "IK this frame: {:.3} ms (retarget {:.3}, feet {:.3}, chains {:.3})",
+                "IK this frame: {:.3} ms (retarget {:.3}, feet {:.3}, aim {:.3}, chains {:.3})",
                 ms(timings.total()),
                 ms(timings.retarget),
                 ms(timings.foot_planting),
+                ms(timings.aim),
                 ms(timings.solve)
             ));
             for note in &inspector.notes {
@@ -317,7 +318,15 @@ fn share_fields(ui: &mut egui::Ui, shares: &mut [f32]) {
 
 fn foot_planting_fields(ui: &mut egui::Ui, feet: &mut FootPlantingSettings) {
     ui.checkbox(&mut feet.show_gizmos, "gizmos");
+    let before = feet.rig.locking;
     reflected_fields(ui, &mut feet.rig, &foot_planting_field);
+    // A foot is let go below `release_stance` and held from `lock_stance`:
+    // an edit that puts the first above the second (an invalid setting)
+    // takes the first down with it.
+    let locking = &mut feet.rig.locking;
+    if locking.release_stance > locking.lock_stance && before.release_stance <= before.lock_stance {
+        locking.release_stance = locking.lock_stance;
+    }
 }
 
 /// How the panel shows a [`FootPlanting`](crate::foot_planting::FootPlanting)
@@ -341,10 +350,14 @@ fn foot_planting_field(name: &str) -> NumberField {
         "max_step_up" => length("max step up", 0.005),
         "max_step_down" => length("max step down", 0.005),
         "swing_height" => length("swing height", 0.001),
+        "ray_above" => length("ray above", 0.005),
+        "ray_below" => length("ray below", 0.005),
+        "teleport_distance" => length("teleport distance", 0.01),
+        // (A rate of 0 is an invalid setting: the feet would never move.)
         "smoothing" => NumberField {
             label: "smoothing (1/s)",
             speed: 0.1,
-            range: 0.0..=1000.0,
+            range: 0.01..=1000.0,
             degrees: false,
         },
         "release_radius" => length("release radius", 0.005),
@@ -539,6 +552,7 @@ fn degrees(ui: &mut egui::Ui, label: &str, radians: &mut f32, range: RangeInclus
 #[cfg(test)]
 mod tests {
     use super::*;
+    use bevy::reflect::{GetPath, ReflectRef};
 
     /// Shows `number` once for `value` (range 0 to 1); what it leaves.
     fn shown(value: f32) -> f32 {
@@ -548,6 +562,66 @@ mod tests {
             number(ui, "x", &mut value, 0.1, 0.0..=1.0);
         });
         value
+    }
+
+    /// Each foot-planting number the panel shows can be dragged to either
+    /// end of its range and the rig still takes it (it let smoothing go to
+    /// 0 and the ray lengths below 0, invalid settings that put the feet
+    /// back to the animation). The two stances are checked against each
+    /// other, not each alone (`foot_planting_fields` keeps them in order).
+    #[test]
+    fn foot_planting_ranges_hold_only_valid_settings() {
+        use crate::foot_planting::{FootPlanting, FootPlantingLeg, invalid_setting};
+        let mut rig = FootPlanting::scaled(0.9);
+        rig.legs
+            .push(FootPlantingLeg::named("hip", "knee", "ankle"));
+        let mut checked = 0;
+        let mut check = |path: String, name: &str| {
+            if name.ends_with("_stance") {
+                return;
+            }
+            let shown = foot_planting_field(name);
+            for bound in [*shown.range.start(), *shown.range.end()] {
+                let value = if shown.degrees {
+                    bound.to_radians()
+                } else {
+                    bound
+                };
+                let mut edited = rig.clone();
+                *edited
+                    .reflect_path_mut(path.as_str())
+                    .unwrap()
+                    .try_downcast_mut::<f32>()
+                    .unwrap() = value;
+                assert_eq!(invalid_setting(&edited), None, "{path} = {value}");
+                checked += 1;
+            }
+        };
+        let ReflectRef::Struct(fields) = rig.reflect_ref() else {
+            unreachable!()
+        };
+        for index in 0..fields.field_len() {
+            let name = fields.name_at(index).unwrap();
+            let field = fields.field_at(index).unwrap();
+            if field.try_downcast_ref::<f32>().is_some() {
+                check(name.to_string(), name);
+            } else if let ReflectRef::Struct(group) = field.reflect_ref()
+                && !field.represents::<Vec3>()
+            {
+                for inner in 0..group.field_len() {
+                    let inner_name = group.name_at(inner).unwrap();
+                    if group
+                        .field_at(inner)
+                        .unwrap()
+                        .try_downcast_ref::<f32>()
+                        .is_some()
+                    {
+                        check(format!("{name}.{inner_name}"), inner_name);
+                    }
+                }
+            }
+        }
+        assert!(checked >= 20, "{checked} bounds checked");
     }
 
     #[test]

@@ -12,7 +12,7 @@ use super::{IkDebugSettings, IkGizmos};
 use crate::chains::{AimIk, CcdIk, IkChainState, IkPole, IkTarget, TwoBoneIk};
 use crate::foot_planting::{FootPlanting, FootPlantingState, LockState};
 use crate::ik_gizmos_hidden::IkGizmosHidden;
-use crate::retarget::{HumanoidBone, RetargetState, direction_child};
+use crate::retarget::{HumanoidBone, Retarget, RetargetState, direction_child};
 use crate::solvers::{JointConstraint, JointLimit};
 
 const BONE: Color = Color::srgb(0.95, 0.95, 0.95);
@@ -122,8 +122,10 @@ pub(super) fn draw_chains(
 }
 
 /// Each [`AimIk`]: its bones, its ray from the eye to the target's
-/// distance (green when it passes through the target, red when the clamp
-/// holds it back), the target, and the clamp's cone about the animated ray.
+/// distance (green when it passes through the target, red when it does
+/// not: the clamp or speed limit holds it back, the weight is below 1, or
+/// the chain is off), the target, and the clamp's cone about the animated
+/// ray.
 pub(super) fn draw_aims(
     mut gizmos: Gizmos<IkGizmos>,
     settings: Res<IkDebugSettings>,
@@ -152,7 +154,9 @@ pub(super) fn draw_aims(
         .filter(|target| target.is_finite());
         let length = target.map_or(1.0, |target| target.distance(eye).max(1e-3));
         if settings.targets {
-            let color = if state.aim_clamped() { MISSED } else { REACHED };
+            // Green where the ray as written passes through the target.
+            let passes = state.error() <= (length * 1e-3).max(1e-4);
+            let color = if passes { REACHED } else { MISSED };
             gizmos.line(eye, eye + rotation * forward * length, color);
             if let Some(target) = target {
                 gizmos.sphere(Isometry3d::from_translation(target), length * 0.02, TARGET);
@@ -278,25 +282,22 @@ fn draw_limit(
 /// foot-planting rig.
 pub(super) fn draw_foot_planting(
     mut gizmos: Gizmos<IkGizmos>,
-    rigs: Query<(Entity, &FootPlanting, &FootPlantingState), Without<IkGizmosHidden>>,
+    rigs: Query<(&FootPlanting, &FootPlantingState), Without<IkGizmosHidden>>,
     globals: Query<&GlobalTransform>,
 ) {
-    for (root, rig, state) in &rigs {
-        let Some(up) = rig.up.try_normalize() else {
+    for (rig, state) in &rigs {
+        let Some(up) = rig.up.try_normalize().filter(|_| rig.enabled) else {
             continue;
         };
-        let Ok(root) = globals.get(root) else {
-            continue;
-        };
-        let floor = root.translation().dot(up);
         let size = rig.foot_height.abs().max(1e-3);
-        for leg in state.legs() {
+        for (index, leg) in state.legs().iter().enumerate() {
             let animated = leg.animated_ankle;
-            let floor_point = animated - up * (animated.dot(up) - floor);
-            let start = floor_point + up * rig.ray_above;
+            let start = leg.ray_start;
             let end = leg
                 .hit
-                .map_or(floor_point - up * rig.ray_below, |hit| hit.point);
+                .map_or(start - up * (rig.ray_above + rig.ray_below), |hit| {
+                    hit.point
+                });
             gizmos.line(start, end, RAY);
             if let Some(hit) = leg.hit {
                 let facing = Quat::from_rotation_arc(Vec3::Z, hit.normal);
@@ -310,7 +311,7 @@ pub(super) fn draw_foot_planting(
             // A held foot: where it is held, and how far from the animated
             // foot it may be before it is let go.
             if leg.lock == LockState::Held {
-                let on_floor = leg.ankle_target - up * rig.foot_height;
+                let on_floor = leg.ankle_target - up * rig.foot_height_of(index);
                 let facing = Quat::from_rotation_arc(Vec3::Z, up);
                 gizmos.circle(
                     Isometry3d::new(on_floor, facing),
@@ -334,21 +335,32 @@ pub(super) fn draw_foot_planting(
 }
 
 /// Each retarget's source and target limbs, and the source limb's direction
-/// drawn from the target limb's start (it should lie along the target limb).
+/// drawn from the target limb's start, turned from the source character's
+/// frame into the target's as the transfer turns it (it should lie along
+/// the target limb). Retargets that are off are not drawn.
 pub(super) fn draw_retargets(
     mut gizmos: Gizmos<IkGizmos>,
-    retargets: Query<&RetargetState, Without<IkGizmosHidden>>,
+    retargets: Query<(Entity, &Retarget, &RetargetState), Without<IkGizmosHidden>>,
     globals: Query<&GlobalTransform>,
 ) {
     let position = |entities: &[Entity], index: Option<usize>| {
         Some(globals.get(*entities.get(index?)?).ok()?.translation())
     };
-    for state in &retargets {
+    for (root, retarget, state) in &retargets {
         let (Some((source_bones, target_bones)), Some((source, target))) =
             (state.bones(), state.skeletons())
         else {
             continue;
         };
+        let (Ok(source_root), Ok(target_root)) = (globals.get(retarget.source), globals.get(root))
+        else {
+            continue;
+        };
+        if !retarget.enabled {
+            continue;
+        }
+        // Limb directions match in each character's own frame.
+        let source_to_target = target_root.rotation() * source_root.rotation().inverse();
         for bone in HumanoidBone::ALL {
             let Some(child) = direction_child(bone) else {
                 continue;
@@ -363,7 +375,8 @@ pub(super) fn draw_retargets(
             if let Some((start, end)) = target_limb {
                 gizmos.line(start, end, TARGET_LIMB);
                 if let Some((source_start, source_end)) = source_limb {
-                    let direction = (source_end - source_start).normalize_or_zero();
+                    let direction =
+                        (source_to_target * (source_end - source_start)).normalize_or_zero();
                     gizmos.line(start, start + direction * start.distance(end) * 1.15, BONE);
                 }
             }

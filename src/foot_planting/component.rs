@@ -353,6 +353,10 @@ impl Default for FootPlanting {
 /// What foot planting did to one leg in the last frame.
 #[derive(Clone, Copy, Debug, Default, PartialEq, Reflect)]
 pub struct LegReport {
+    /// Where the ground ray started (it goes down along `up` from there:
+    /// under the held or released foot, not the animated one, while the
+    /// foot is locked).
+    pub ray_start: Vec3,
     /// Where the ray hit the ground, if it did.
     pub hit: Option<GroundHit>,
     /// The ankle as the animation placed it.

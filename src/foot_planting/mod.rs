@@ -42,3 +42,6 @@ pub use component::{
 pub use ground::{Ground, MeshGround};
 pub use ground::{GroundHit, GroundQuery, HeightField, HeightFieldGround, SharedGround};
 pub use plugin::FootPlantingPlugin;
+/// (For the panel's check that its ranges hold only valid settings.)
+#[cfg(all(test, feature = "egui"))]
+pub(crate) use system::invalid_setting;

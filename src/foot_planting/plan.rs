@@ -225,6 +225,7 @@ pub(crate) fn plan_leg(
         offset * contact
     };
     LegReport {
+        ray_start: Vec3::ZERO,
         hit,
         animated_ankle: ankle,
         ankle_target: target,

@@ -570,6 +570,7 @@ fn plan_rig(
         );
         state.legs[leg].foot_control =
             state.foot_of_leg[leg].map(|foot| state.feet.entries()[foot].entity);
+        state.legs[leg].ray_start = frame.rays[leg].0;
     }
     let weight = rig.weight.clamp(0.0, 1.0);
     let pelvis_offset = pelvis_offset(
@@ -850,7 +851,7 @@ fn correct_scaled_leg(
     }
 }
 
-fn invalid_setting(rig: &FootPlanting) -> Option<&'static str> {
+pub(crate) fn invalid_setting(rig: &FootPlanting) -> Option<&'static str> {
     let lengths = [
         rig.foot_height,
         rig.ray_above,
