@@ -10,12 +10,12 @@ use bevy::ecs::event::EntityEvent;
 use bevy::ecs::resource::Resource;
 use bevy::ecs::schedule::IntoScheduleConfigs;
 use bevy::ecs::system::{Commands, Local, ResMut};
-use bevy::ecs::world::DeferredWorld;
+use bevy::ecs::world::{DeferredWorld, WorldId};
 use bevy::log::warn;
 use bevy::platform::collections::HashMap;
 use bevy::reflect::Reflect;
 use bevy::transform::TransformSystems;
-use core::sync::atomic::{AtomicBool, Ordering};
+use std::sync::Mutex;
 
 use crate::schedule::IkSystems;
 
@@ -551,23 +551,37 @@ pub(crate) fn add_problem_changes(app: &mut App, mark: impl FnOnce(&mut AddedPlu
     mark(&mut app.world_mut().resource_mut::<AddedPlugins>());
 }
 
+/// Each app (world) and component already warned of a missing plugin.
+static WARNED_MISSING_PLUGIN: Mutex<Vec<(WorldId, &str)>> = Mutex::new(Vec::new());
+
 /// For a component hook (`on_add`): when the component's plugin (`plugin`,
-/// checked by `added`) is not in the app, says so once per component type
-/// (`warned`), triggers the [`IkProblemChanged`] on the entity and returns
-/// the problem (for the hook to put in the component's state).
+/// checked by `added`) is not in the app, says so once per app and
+/// component type, triggers the [`IkProblemChanged`] on the entity and
+/// returns the problem (for the hook to put in the component's state).
 pub(crate) fn warn_without_plugin(
     world: &mut DeferredWorld,
     entity: Entity,
     component: &'static str,
     plugin: &'static str,
     added: fn(&AddedPlugins) -> bool,
-    warned: &AtomicBool,
 ) -> Option<IkProblem> {
     if world.get_resource::<AddedPlugins>().is_some_and(added) {
         return None;
     }
     let problem = IkProblem::PluginMissing(plugin);
-    if !warned.swap(true, Ordering::Relaxed) {
+    let first = {
+        // (A poisoned lock only means another thread panicked while warning.)
+        let mut warned = WARNED_MISSING_PLUGIN
+            .lock()
+            .unwrap_or_else(std::sync::PoisonError::into_inner);
+        let key = (world.id(), component);
+        let first = !warned.contains(&key);
+        if first {
+            warned.push(key);
+        }
+        first
+    };
+    if first {
         warn!("bevy_ik_rig: {component} on {entity}: {}", problem.advice());
     }
     world.commands().trigger(IkProblemChanged {

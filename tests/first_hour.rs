@@ -102,6 +102,54 @@ fn a_chain_in_an_app_without_ik_plugin_says_so() {
     one_warning_naming(&warnings, &["TwoBoneIk", "add `IkPlugin` to the app"]);
 }
 
+/// Every chain kind says it misses its plugin, once in each app: a
+/// `CcdIk` and an `AimIk` after a `TwoBoneIk`, and a second app as the
+/// first (one flag for the whole process and all three kinds said it for
+/// the first chain only).
+#[test]
+fn each_chain_kind_in_each_app_says_it_misses_its_plugin() {
+    let _serial = capture_warnings();
+    for app_number in 0..2 {
+        let mut app = App::new();
+        app.add_plugins((MinimalPlugins, TransformPlugin));
+        let world = app.world_mut();
+        let target = IkTarget::Position(Vec3::new(0.2, 0.3, 0.0));
+        for (index, kind) in ["TwoBoneIk", "CcdIk", "AimIk"].into_iter().enumerate() {
+            let root = Vec3::X * index as f32;
+            let arm = spawn_bones(world, None, &[root, Vec3::Y * 0.3, Vec3::Y * 0.3]);
+            let mut end = world.entity_mut(arm[2]);
+            match kind {
+                "TwoBoneIk" => end.insert(TwoBoneIk {
+                    target,
+                    ..default()
+                }),
+                "CcdIk" => end.insert(CcdIk {
+                    target,
+                    ..default()
+                }),
+                _ => end.insert(AimIk {
+                    target,
+                    ..default()
+                }),
+            };
+            // A second chain of the kind adds no warning.
+            let other = spawn_bones(world, None, &[root, Vec3::Y * 0.3, Vec3::Y * 0.3]);
+            world.entity_mut(other[2]).insert(TwoBoneIk {
+                target,
+                ..default()
+            });
+        }
+        let warnings = run("no IkPlugin", &mut app, 3);
+        assert_eq!(warnings.len(), 3, "app {app_number}: {warnings:?}");
+        for kind in ["TwoBoneIk", "CcdIk", "AimIk"] {
+            assert!(
+                warnings.iter().any(|warning| warning.contains(kind)),
+                "app {app_number}: no warning names {kind}: {warnings:?}"
+            );
+        }
+    }
+}
+
 #[test]
 fn foot_planting_without_its_plugin_says_so() {
     let _serial = capture_warnings();

@@ -16,7 +16,6 @@ use crate::problem::{add_problem_changes, warn_without_plugin};
 use crate::schedule::IkSystems;
 use bevy::ecs::lifecycle::HookContext;
 use bevy::ecs::world::DeferredWorld;
-use core::sync::atomic::AtomicBool;
 
 /// Aims [`AimIk`] chains in [`IkSystems::Aim`] and solves [`TwoBoneIk`]
 /// and [`CcdIk`] chains in [`IkSystems::Solve`]; a
@@ -73,16 +72,10 @@ pub(super) fn warn_without_chains_plugin<C: ChainComponent>(
     mut world: DeferredWorld,
     context: HookContext,
 ) {
-    static WARNED: AtomicBool = AtomicBool::new(false);
     let entity = context.entity;
-    if let Some(problem) = warn_without_plugin(
-        &mut world,
-        entity,
-        C::NAME,
-        "IkPlugin",
-        |added| added.chains,
-        &WARNED,
-    ) && let Some(mut state) = world.get_mut::<IkChainState>(entity)
+    if let Some(problem) = warn_without_plugin(&mut world, entity, C::NAME, "IkPlugin", |added| {
+        added.chains
+    }) && let Some(mut state) = world.get_mut::<IkChainState>(entity)
     {
         state.log.note(problem);
     }

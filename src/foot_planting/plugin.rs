@@ -12,7 +12,6 @@ use crate::schedule::IkSystems;
 use bevy::ecs::lifecycle::HookContext;
 use bevy::ecs::world::DeferredWorld;
 use bevy::log::warn;
-use core::sync::atomic::AtomicBool;
 
 /// Runs [`FootPlanting`] rigs against the ground `G`, in
 /// [`IkSystems::FootPlanting`]. Add [`IkPlugin`](crate::IkPlugin) too
@@ -64,7 +63,6 @@ impl<G: GroundQuery> Plugin for FootPlantingPlugin<G> {
 /// [`FootPlantingPlugin`] says so, once, and its `problem()` is
 /// `PluginMissing`.
 pub(super) fn warn_without_foot_planting_plugin(mut world: DeferredWorld, context: HookContext) {
-    static WARNED: AtomicBool = AtomicBool::new(false);
     let entity = context.entity;
     if let Some(problem) = warn_without_plugin(
         &mut world,
@@ -72,7 +70,6 @@ pub(super) fn warn_without_foot_planting_plugin(mut world: DeferredWorld, contex
         "FootPlanting",
         "FootPlantingPlugin::<MeshGround>::default() (or another ground)",
         |added| added.foot_planting,
-        &WARNED,
     ) && let Some(mut state) = world.get_mut::<FootPlantingState>(entity)
     {
         state.log.note(problem);

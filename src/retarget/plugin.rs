@@ -9,7 +9,6 @@ use crate::problem::{add_problem_changes, warn_without_plugin};
 use crate::schedule::IkSystems;
 use bevy::ecs::lifecycle::HookContext;
 use bevy::ecs::world::DeferredWorld;
-use core::sync::atomic::AtomicBool;
 
 /// Plays every [`Retarget`]'s source on its target in
 /// [`IkSystems::Retarget`]; the target is back in its own pose when the
@@ -33,16 +32,12 @@ impl Plugin for RetargetPlugin {
 /// [`RetargetPlugin`] (nor [`IkPlugin`](crate::IkPlugin)) says so, once,
 /// and its `problem()` is `PluginMissing`.
 pub(super) fn warn_without_retarget_plugin(mut world: DeferredWorld, context: HookContext) {
-    static WARNED: AtomicBool = AtomicBool::new(false);
     let entity = context.entity;
-    if let Some(problem) = warn_without_plugin(
-        &mut world,
-        entity,
-        "Retarget",
-        "IkPlugin",
-        |added| added.retarget,
-        &WARNED,
-    ) && let Some(mut state) = world.get_mut::<RetargetState>(entity)
+    if let Some(problem) =
+        warn_without_plugin(&mut world, entity, "Retarget", "IkPlugin", |added| {
+            added.retarget
+        })
+        && let Some(mut state) = world.get_mut::<RetargetState>(entity)
     {
         state.log.note(problem);
     }
