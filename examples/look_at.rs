@@ -7,7 +7,7 @@
 //! turning, while its left hand holds the rod's rear end with a
 //! `TwoBoneIk` (the aim runs first, so the hand reaches the rod where the
 //! aim put it). When `../shared/assets` is there, Quaternius's Character
-//! (a Blender export, armature scaled x100) walks behind them, its chest,
+//! (a Blender export, armature scaled x100) walks beside them, its chest,
 //! neck and head following the target too.
 //!
 //! `cargo run --example look_at --features demo`

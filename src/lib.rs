@@ -44,17 +44,25 @@ pub mod prelude {
     pub use crate::chains::{
         AimIk, CcdIk, IkChainState, IkJointLimit, IkPole, IkTarget, TwoBoneIk,
     };
+    #[cfg(feature = "debug")]
+    pub use crate::debug::{IkDebugPlugin, IkDebugSettings};
+    #[cfg(feature = "avian")]
+    pub use crate::foot_planting::AvianGround;
     pub use crate::foot_planting::{
-        BoneRef, FootPlanting, FootPlantingLeg, FootPlantingPlugin, FootPlantingState, GroundQuery,
-        HeightField, HeightFieldGround,
+        BoneRef, FootControl, FootLocking, FootPlanting, FootPlantingLeg, FootPlantingPlugin,
+        FootPlantingState, GroundHit, GroundQuery, HeightField, HeightFieldGround, LegReport,
+        LockState,
     };
     #[cfg(feature = "mesh_ground")]
     pub use crate::foot_planting::{Ground, MeshGround};
     pub use crate::ik_gizmos_hidden::IkGizmosHidden;
+    pub use crate::inspector::IkInspectorPlugin;
+    #[cfg(feature = "egui")]
+    pub use crate::panel::IkPanelPlugin;
     pub use crate::plugins::IkPlugin;
     pub use crate::problem::{IkProblem, IkProblemChanged};
     pub use crate::retarget::{
-        HumanoidBone, HumanoidMap, Retarget, RetargetRecorder, RetargetState,
+        HumanoidBone, HumanoidMap, Retarget, RetargetRecorder, RetargetState, TransferSettings,
     };
     pub use crate::schedule::IkSystems;
     pub use crate::set_up::{ChainsByName, PlantFeetByAnkles, PlantHumanoidFeet};

@@ -204,7 +204,8 @@ pub struct IkRigStatus {
     pub legs: Vec<LegReport>,
     /// Foot planting: how far the pelvis moved along up.
     pub pelvis_offset: Option<f32>,
-    /// Retarget: the target's hip height over the source's.
+    /// Retarget: the target's leg length over the source's
+    /// ([`RetargetState::scale`](crate::retarget::RetargetState::scale)).
     pub scale: Option<f32>,
 }
 

@@ -13,7 +13,8 @@ use crate::bone_keys::add_bone_keys;
 /// Put next to a [`Retarget`](super::Retarget): every frame the retarget
 /// writes, the target's local transforms are recorded with the time since
 /// the first recorded frame. [`RetargetRecorder::bake`] turns them into a
-/// clip. By default it records until removed or baked;
+/// clip. By default it records until it is removed (baking reads what
+/// it has so far and does not stop it);
 /// [`RetargetRecorder::one_loop`] records exactly one loop of the source's
 /// clip, so the baked clip loops without a jump.
 ///
@@ -56,7 +57,8 @@ pub(crate) enum Keyed {
 /// How long a [`RetargetRecorder`] records.
 #[derive(Clone, Copy, Debug, Default, PartialEq, Reflect)]
 pub enum RecordLength {
-    /// Until it is removed or baked.
+    /// Until it is removed (a [`bake`](RetargetRecorder::bake) does not
+    /// stop it).
     #[default]
     Unbounded,
     /// Frames up to this many seconds after the first (the last at or

@@ -11,9 +11,10 @@ use crate::problem::{IkProblem, ProblemLog};
 /// Plays the pose of the humanoid under `source` on the humanoid under this
 /// entity, every frame. Put it on the target character's root.
 ///
-/// The rest poses are the poses both skeletons have when the component is
-/// added (insert it before the source starts to move, as right after its
-/// scene has spawned). The source may be retargeted itself: its retarget
+/// The rest poses are the skins' bind poses where a skinned mesh gives
+/// one, else the poses the bones have when the component is added (so,
+/// for unskinned bones, insert it before the source starts to move, as
+/// right after its scene has spawned). The source may be retargeted itself: its retarget
 /// is played first, and this one plays what it wrote, the same frame.
 #[derive(Component, Reflect, Clone, Debug)]
 #[reflect(Component)]
@@ -147,8 +148,10 @@ impl RetargetState {
         self.map_error.as_deref()
     }
 
-    /// The target's hip height over the source's: how root motion and
-    /// foot positions scale. `None` until resolved.
+    /// The target's leg length over the source's (hip to knee to ankle in
+    /// the rest pose, the longer leg; the hips' height above the ankles
+    /// where there are no legs): how root motion and foot positions scale.
+    /// `None` until resolved.
     pub fn scale(&self) -> Option<f32> {
         let (source, target) = self.skeletons()?;
         Some(self.transfer.scale(source, target))

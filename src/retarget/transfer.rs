@@ -132,7 +132,7 @@ pub struct TransferSettings {
     /// `foot_contact` do nothing).
     pub compensate: bool,
     /// Multiplies the hips translation, per axis, after scaling by the ratio
-    /// of hip heights.
+    /// of leg lengths ([`Transfer::scale`]).
     pub root_motion_scale: Vec3,
     /// Contact pass: after the transfer, drive each foot with the two-bone
     /// solver to the source foot's offset from its hip joint, scaled by the
@@ -276,7 +276,7 @@ impl Transfer {
     /// `S * S_rest^-1`, is applied to the target's rest, `T = D * T_rest`;
     /// then the bone is swung so its direction to its limb child matches
     /// the source's exactly. The hips move by the source's hips translation
-    /// from rest, scaled by the ratio of hip heights.
+    /// from rest, scaled by the ratio of leg lengths ([`Self::scale`]).
     pub fn transfer_pose(
         &mut self,
         source: &Skeleton,
@@ -391,7 +391,8 @@ impl Transfer {
         }
     }
 
-    /// The ratio of the target's leg length to the source's.
+    /// The ratio of the target's leg length to the source's
+    /// ([`Skeleton::leg_length`]), 1 where either has none.
     pub fn scale(&self, source: &Skeleton, target: &Skeleton) -> f32 {
         match (
             source.leg_length(&self.source_rest),
