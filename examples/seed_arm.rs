@@ -37,7 +37,15 @@ fn main() {
             ExampleSupportPlugin,
         ))
         .add_systems(Startup, setup)
-        .add_systems(Update, (move_target, show_angles, draw_frame))
+        .add_systems(Update, (move_target, draw_frame))
+        // The solved joints, read the frame they are solved: after the IK
+        // systems (in `Update` a bone's `Transform` is its pose before IK).
+        .add_systems(
+            PostUpdate,
+            show_angles
+                .after(IkSystems::Solve)
+                .before(TransformSystems::Propagate),
+        )
         .run();
 }
 

@@ -4,10 +4,13 @@
 //! queued and made.
 //!
 //! Every bone IK ever wrote carries a [`PreIkPose`]: its pose before IK
-//! and what IK left in it. At the start of the IK systems each frame
-//! ([`restore_pre_ik_poses`]), a bone that nothing rewrote since IK did
-//! goes back to its pre-IK pose, and a bone the animation (or the user)
-//! rewrote takes that as its new pre-IK pose. So every feature solves
+//! and what IK left in it. At the start of each frame
+//! ([`restore_pre_ik_poses_for_the_frame`], in `First`, so the app's own
+//! systems see and turn the pose before IK) and again at the start of
+//! the IK systems ([`restore_pre_ik_poses`], for what the animation wrote
+//! in between), a bone that nothing rewrote since IK did goes back to its
+//! pre-IK pose, and a bone the animation (or the user) rewrote takes that
+//! as its new pre-IK pose. So every feature solves
 //! from the animated pose, IK never builds up on bones without curves,
 //! chains of any kind that share a bone solve it from the same pose, and
 //! a bone that no feature writes any more (its chain removed, disabled or
@@ -23,7 +26,7 @@
 //! ([`PoseWriter::write`]) puts the buffers into the `Transform`s (and
 //! gives a bone written for the first time its [`PreIkPose`]).
 
-use bevy::app::{AnimationSystems, App, Plugin, PostUpdate};
+use bevy::app::{AnimationSystems, App, First, Plugin, PostUpdate};
 use bevy::ecs::change_detection::DetectChangesMut;
 use bevy::ecs::component::Component;
 use bevy::ecs::entity::Entity;
@@ -145,10 +148,25 @@ impl PreIkPose {
 /// pre-IK pose, unless something rewrote it since (the animation, the
 /// user), which is then its pre-IK pose (see the [module](self) docs).
 pub(crate) fn restore_pre_ik_poses(
-    mut bones: Query<(&mut Transform, &mut PreIkPose)>,
+    bones: Query<(&mut Transform, &mut PreIkPose)>,
     mut sealed: ResMut<PosesSealed>,
 ) {
     sealed.0 = false;
+    restore_bones(bones);
+}
+
+/// The same at the start of the frame (in `First`), so that the app's own
+/// systems see and edit the pre-IK pose: a bone turned by a delta in
+/// `Update` (`rotate_local`) turns from its pose before IK, and the turn
+/// is kept, while last frame's IK is not (turned from the IK result, a
+/// bone without an animation curve took IK into its pre-IK pose frame
+/// after frame). The restore in the IK window then takes only what the
+/// animation wrote since.
+pub(crate) fn restore_pre_ik_poses_for_the_frame(bones: Query<(&mut Transform, &mut PreIkPose)>) {
+    restore_bones(bones);
+}
+
+fn restore_bones(mut bones: Query<(&mut Transform, &mut PreIkPose)>) {
     for (mut transform, mut record) in &mut bones {
         let current = LocalPose::of(&transform);
         let restored = record.bypass_change_detection().restore(current);
@@ -203,6 +221,7 @@ impl Plugin for PoseLedgerPlugin {
         configure_ik_sets(app);
         app.register_type::<PreIkPose>()
             .init_resource::<PosesSealed>()
+            .add_systems(First, restore_pre_ik_poses_for_the_frame)
             .add_systems(
                 PostUpdate,
                 (

@@ -1162,3 +1162,65 @@ fn an_aim_that_another_aim_moves_says_so() {
         assert_eq!(warnings.len(), 1, "{what}: {warnings:?}");
     }
 }
+
+/// How the app turns an arm's shoulder each frame in `Update`.
+#[derive(Component, Clone, Copy)]
+enum Spun {
+    /// `rotate_local_y(0.02)`: a turn from the pose it has.
+    ByDelta,
+    /// The rotation set outright, 0.02 rad more each frame.
+    Outright(u32),
+}
+
+fn spin_shoulders(mut shoulders: Query<(&mut Transform, &mut Spun)>) {
+    for (mut transform, mut spun) in &mut shoulders {
+        match &mut *spun {
+            Spun::ByDelta => transform.rotate_local_y(0.02),
+            Spun::Outright(frames) => {
+                *frames += 1;
+                transform.rotation = Quat::from_rotation_y(0.02 * *frames as f32);
+            }
+        }
+    }
+}
+
+/// A bone without an animation curve that the app turns by a delta in
+/// `Update` (`rotate_local`) while a chain at half weight writes it: the
+/// turns add up on its pose before IK, as turning it outright does, and
+/// the IK does not. Before, the turn was made from last frame's IK result,
+/// which so became the next frame's pre-IK pose: the half-weight arm
+/// crept toward the full solve (its shoulder 0.115 rad from the outright
+/// twin's on the second frame).
+#[test]
+fn a_bone_turned_by_a_delta_in_update_does_not_take_in_the_ik() {
+    let mut app = headless_app();
+    app.add_systems(Update, spin_shoulders);
+    let mut arms = Vec::new();
+    for (index, spun) in [Spun::ByDelta, Spun::Outright(0)].into_iter().enumerate() {
+        let root = Vec3::X * 2.0 * index as f32;
+        let bones = spawn_bones(
+            app.world_mut(),
+            None,
+            &[root, Vec3::Y * 0.5, Vec3::new(0.1, 0.5, 0.0)],
+        );
+        app.world_mut().entity_mut(bones[0]).insert(spun);
+        app.world_mut().entity_mut(bones[2]).insert(TwoBoneIk {
+            target: IkTarget::Position(root + Vec3::new(0.5, 0.4, 0.3)),
+            weight: 0.5,
+            ..default()
+        });
+        arms.push(bones);
+    }
+    for frame in 0..60 {
+        app.update();
+        for joint in 0..3 {
+            let [by_delta, outright] = [&arms[0], &arms[1]]
+                .map(|bones| app.world().get::<Transform>(bones[joint]).unwrap().rotation);
+            let apart = bevy_ik_rig::solvers::rotation_angle_between(by_delta, outright);
+            assert!(
+                apart < 1e-4,
+                "frame {frame}, joint {joint}: {apart} rad apart"
+            );
+        }
+    }
+}
