@@ -664,7 +664,7 @@ fn a_far_target_is_reported_as_far_as_it_is() {
     let report = CcdSolver::default().solve(&mut single, &[], target, &settings);
     let off = (f64::from(report.error) / (distance - 2.0) - 1.0).abs();
     assert!(off < 1e-5, "{report:?}");
-    let mut batched = vec![chain; 9];
+    let mut batched = vec![chain.clone(); 9];
     let mut chains: Vec<CcdChain> = batched
         .iter_mut()
         .map(|joints| CcdChain::new(joints, &[], target, settings))
@@ -676,6 +676,14 @@ fn a_far_target_is_reported_as_far_as_it_is() {
             format!("{:?}", (solved.report, &*solved.joints))
         );
     }
+    // A small chain (0.5 mm bones, solved at unit size), whose target is far
+    // only at that size.
+    let mut small: Vec<JointPose> = chain
+        .iter()
+        .map(|joint| JointPose::new(joint.position * 0.0005, Quat::IDENTITY, Quat::IDENTITY))
+        .collect();
+    let report = CcdSolver::default().solve(&mut small, &[], Vec3::X * 1e17, &settings);
+    assert!((report.error / 1e17 - 1.0).abs() < 1e-5, "{report:?}");
 }
 
 /// A straight chain, its target on its line: the first bend that CCD needs

@@ -534,4 +534,14 @@ fn a_far_target_is_reported_as_far_as_it_is() {
         TwoBoneSettings::default(),
     );
     assert!(off(report.error, 0.001) < 1e-5, "{report:?}");
+    // Far only at the unit size the small arm is solved at (1e17 m x 1000:
+    // found by the property test, which said 2e-4 m).
+    let near_enough = Vec3::new(1e17, 0.0, 0.0);
+    let report = solved_alike(
+        "far at unit size",
+        small,
+        near_enough,
+        TwoBoneSettings::default(),
+    );
+    assert!((report.error / 1e17 - 1.0).abs() < 1e-5, "{report:?}");
 }

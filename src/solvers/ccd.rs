@@ -164,10 +164,11 @@ impl CcdSolver {
                 self.solve_at_scale(joints, constraints, target, &settings)
             });
             report.error = unit.length_from_unit(report.error);
-            return measured_to_far_target(report, joints, target);
+            let far = unit.far_in_unit(joints[0].position, target);
+            return measured_to_far_target(report, joints, target, far);
         }
         let report = self.solve_at_scale(joints, constraints, target, settings);
-        measured_to_far_target(report, joints, target)
+        measured_to_far_target(report, joints, target, false)
     }
 
     /// [`solve`](Self::solve) for finite input of two joints or more, at
@@ -459,11 +460,17 @@ const ON_LINE: f32 = 1e-5;
 
 /// `report` with its error measured to `target` itself where the solve
 /// moved it in ([`tame_far_target`]: a target whose squared distance from
-/// the root overflows f32).
+/// the root overflows f32, at the chain's scale or, `far_in_unit`, at the
+/// unit size a small chain is solved at).
 #[inline]
-fn measured_to_far_target(mut report: CcdReport, joints: &[JointPose], target: Vec3) -> CcdReport {
+fn measured_to_far_target(
+    mut report: CcdReport,
+    joints: &[JointPose],
+    target: Vec3,
+    far_in_unit: bool,
+) -> CcdReport {
     if let (Some(root), Some(end)) = (joints.first(), joints.last())
-        && is_far_target(root.position, target)
+        && (far_in_unit || is_far_target(root.position, target))
     {
         report.error = far_distance(end.position, target);
     }

@@ -84,6 +84,13 @@ impl UnitScale {
         self.root + (point - self.root) * self.factor
     }
 
+    /// `true` when `target` is far ([`is_far_target`]) from the chain's
+    /// root (`root`) in the scaled chain's space, where the solve moves it
+    /// in, though it may not be at the chain's own scale.
+    pub fn far_in_unit(self, root: Vec3, target: Vec3) -> bool {
+        is_far_target(self.to_unit(root), self.to_unit(target))
+    }
+
     /// `point` back from the scaled chain's space.
     pub fn back_from_unit(self, point: Vec3) -> Vec3 {
         self.root + (point - self.root) / self.factor

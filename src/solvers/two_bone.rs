@@ -212,22 +212,26 @@ pub fn solve_two_bone(
                 unit.length_from_unit(farthest),
             )
         });
-        return measured_to_far_target(report, joints, target);
+        let far = unit.far_in_unit(joints[0].position, target);
+        return measured_to_far_target(report, joints, target, far);
     }
     let report = solve_finite(joints, target, settings);
-    measured_to_far_target(report, joints, target)
+    measured_to_far_target(report, joints, target, false)
 }
 
 /// `report` with its error measured to `target` itself where the solve
 /// moved it in ([`tame_far_target`]: a target whose squared distance
-/// overflows f32).
+/// overflows f32, at the chain's scale or, `far_in_unit`, at the unit
+/// size a small chain is solved at).
 #[inline]
 fn measured_to_far_target(
     mut report: TwoBoneReport,
     joints: &[JointPose; 3],
     target: Vec3,
+    far_in_unit: bool,
 ) -> TwoBoneReport {
-    if is_far_target(joints[0].position, target) && !report.non_finite_input {
+    let far = far_in_unit || is_far_target(joints[0].position, target);
+    if far && !report.non_finite_input {
         report.error = far_distance(joints[2].position, target);
     }
     report

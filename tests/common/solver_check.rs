@@ -305,12 +305,18 @@ pub fn check(problem: &Problem) {
             });
         if finite_input {
             assert_sound("two-bone", &joints, &problem.lengths[..2]);
+            // Where the end is, measured, not the solver's word for it.
+            let two_reach = problem.lengths[0] + problem.lengths[1];
+            let landed = measured_distance(joints[2].position, problem.two_bone_target);
+            assert!(
+                (report.error - landed).abs() <= 1e-5 * two_reach.max(landed),
+                "two-bone reported {} but its end is {landed} from the target",
+                report.error
+            );
             if problem.target_kind == TargetKind::Reachable {
-                let two_reach = problem.lengths[0] + problem.lengths[1];
                 assert!(
-                    report.error <= 1e-4 * two_reach,
-                    "two-bone missed a reachable target by {} (reach {two_reach})",
-                    report.error
+                    landed <= 1e-4 * two_reach,
+                    "two-bone missed a reachable target by {landed} (reach {two_reach})"
                 );
             }
         } else {
@@ -364,12 +370,18 @@ pub fn check(problem: &Problem) {
         return;
     }
     assert_sound("CCD", &joints, &problem.lengths);
-    // Never farther than it started (the start is inside the limits).
+    // Never farther than it started (the start is inside the limits), and
+    // where its end is, measured, is what it reports.
     let slack = 1e-5 * reach + 8.0 * f32::EPSILON * problem.target.abs().max_element();
+    let landed = measured_distance(joints.last().unwrap().position, problem.target);
     assert!(
-        report.error <= before + slack,
-        "CCD ended {} from the target, started {before}",
+        (report.error - landed).abs() <= slack,
+        "CCD reported {} but its end is {landed} from the target",
         report.error
+    );
+    assert!(
+        landed <= before + slack,
+        "CCD ended {landed} from the target, started {before}"
     );
     for (index, (joint, constraint)) in joints.iter().zip(&problem.constraints).enumerate() {
         let local = joint.local_rotation();
@@ -605,13 +617,22 @@ fn check_aim(problem: &Problem) {
                 "aim turned {turned} past the step {max_step}"
             );
         }
+        // The target's distance from the ray as posed, measured, not the
+        // solver's word for it.
+        let distance = problem.target.distance(joints[end].position);
+        let missed = ray_miss(&joints[end], &axis, problem.target);
+        if !report.target_at_eye && missed.is_finite() {
+            assert!(
+                (report.miss - missed).abs() <= 1e-4 * distance + 1e-5 * scale,
+                "aim reported a miss of {} but its ray passes {missed} from the target",
+                report.miss
+            );
+        }
         let free = clamp == AimClamp::NONE && max_step.is_infinite();
         if free && !report.clamped && !report.unreachable && !report.target_at_eye {
-            let distance = problem.target.distance(joints[end].position);
             assert!(
-                report.miss <= 1e-4 * distance + 1e-5 * scale,
-                "aim missed by {} at {distance} ({:?})",
-                report.miss,
+                missed <= 1e-4 * distance + 1e-5 * scale,
+                "aim missed by {missed} at {distance} ({:?})",
                 problem.target_kind
             );
         }
@@ -657,4 +678,25 @@ fn check_aim_batched(problem: &Problem, axis: &AimAxis, settings: &AimSettings) 
             )
         );
     }
+}
+
+/// The distance from `a` to `b`, also where its square overflows f32.
+fn measured_distance(a: Vec3, b: Vec3) -> f32 {
+    let offset = a - b;
+    let largest = offset.abs().max_element();
+    if largest == 0.0 || !largest.is_finite() {
+        return largest;
+    }
+    largest * (offset / largest).length()
+}
+
+/// How far `target` is from the ray of `end` posed as it is: from its eye
+/// (the joint plus the offset) along its forward axis (the eye itself for
+/// a target behind it).
+fn ray_miss(end: &JointPose, axis: &AimAxis, target: Vec3) -> f32 {
+    let eye = end.position + end.rotation * axis.offset;
+    let forward = (end.rotation * axis.forward).normalize();
+    let to_target = target - eye;
+    let along = to_target.dot(forward).max(0.0);
+    (to_target - forward * along).length()
 }
