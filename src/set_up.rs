@@ -7,6 +7,7 @@
 
 use bevy::app::{AnimationSystems, App, Plugin, PostUpdate};
 use bevy::asset::Assets;
+use bevy::ecs::change_detection::{DetectChanges, Ref};
 use bevy::ecs::component::Component;
 use bevy::ecs::entity::{Entity, EntityHashMap};
 use bevy::ecs::schedule::IntoScheduleConfigs;
@@ -251,7 +252,7 @@ fn attach_chains_by_name(
 /// Sets up the [`FootPlanting`] of each [`PlantHumanoidFeet`] whose scene
 /// has spawned.
 fn plant_humanoid_feet(
-    roots: Query<(Entity, &PlantHumanoidFeet)>,
+    roots: Query<(Entity, Ref<PlantHumanoidFeet>)>,
     hierarchy: IkHierarchy,
     skins: Skins,
     mut waiting: Local<WaitingRigs>,
@@ -264,6 +265,7 @@ fn plant_humanoid_feet(
             &mut commands,
             &reader,
             root,
+            request.is_changed(),
             "PlantHumanoidFeet",
             request.locking,
             || humanoid_foot_planting(root, &reader, &skins.bind_pose(root, &reader)),
@@ -288,20 +290,24 @@ impl WaitingRigs {
     /// Once `root` has children, measures its rig with `measure` and
     /// inserts it (locking on if asked, as by default), taking the set-up
     /// component off. A rig that cannot be measured yet (the root had
-    /// another child before its scene spawned, the scene is not all there)
-    /// is tried again when the hierarchy changes, and warned about when
-    /// its reason changes.
+    /// another child before its scene spawned, the scene is not all there,
+    /// a bone is named wrong) is tried again when the hierarchy changes or
+    /// the set-up component does (`edited`), and warned about when its
+    /// reason changes.
+    #[allow(clippy::too_many_arguments)]
     fn try_set_up<C: Component>(
         &mut self,
         commands: &mut Commands,
         reader: &HierarchyReader,
         root: Entity,
+        edited: bool,
         set_up: &str,
         locking: bool,
         measure: impl FnOnce() -> Result<FootPlanting, String>,
     ) {
         let tried = self.0.get(&root);
-        if !has_spawned(reader, root) || tried.is_some_and(|(epoch, _)| *epoch == reader.epoch()) {
+        let tried_so = tried.is_some_and(|(epoch, _)| *epoch == reader.epoch()) && !edited;
+        if !has_spawned(reader, root) || tried_so {
             return;
         }
         match measure() {
@@ -313,7 +319,7 @@ impl WaitingRigs {
             Err(why) => {
                 if tried.is_none_or(|(_, before)| *before != why) {
                     warn!(
-                        "bevy_ik_rig: {set_up} on {}: {why}; no FootPlanting yet: it is measured again when the hierarchy under it changes (or give one by hand, naming the bones)",
+                        "bevy_ik_rig: {set_up} on {}: {why}; no FootPlanting yet: it is measured again when the hierarchy under it or the {set_up} changes (or give one by hand, naming the bones)",
                         reader.label(root)
                     );
                 }
@@ -529,7 +535,7 @@ fn measured_rig(
 /// Sets up the [`FootPlanting`] of each [`PlantFeetByAnkles`] whose scene
 /// has spawned.
 fn plant_feet_by_ankles(
-    roots: Query<(Entity, &PlantFeetByAnkles)>,
+    roots: Query<(Entity, Ref<PlantFeetByAnkles>)>,
     hierarchy: IkHierarchy,
     skins: Skins,
     mut waiting: Local<WaitingRigs>,
@@ -542,9 +548,10 @@ fn plant_feet_by_ankles(
             &mut commands,
             &reader,
             root,
+            request.is_changed(),
             "PlantFeetByAnkles",
             request.locking,
-            || feet_by_ankles(root, request, &reader, &skins.bind_pose(root, &reader)),
+            || feet_by_ankles(root, &request, &reader, &skins.bind_pose(root, &reader)),
         );
     }
 }

@@ -1332,6 +1332,45 @@ fn plant_feet_by_ankles_waits_for_a_character_that_arrives_late() {
     ));
 }
 
+/// A `PlantFeetByAnkles` naming a bone that is not there (`foot.l` for
+/// `foot.L`) is warned about and waits; mended on the component, it sets
+/// up the rig the next frame. Before, it was tried again only when the
+/// hierarchy changed, so the mended request waited for good.
+#[test]
+fn a_set_up_mended_on_its_component_is_measured_again() {
+    use bevy_ik_rig::foot_planting::FootPlanting;
+    use bevy_ik_rig::set_up::PlantFeetByAnkles;
+    use common::warnings::{capture_warnings, run};
+    let _serial = capture_warnings();
+    let mut app = headless_app_with(|app| {
+        app.add_plugins(FootPlantingPlugin::<HeightFieldGround>::default())
+            .insert_resource(HeightField::flat(0.0));
+    });
+    let spec = MannequinSpec::standard();
+    let root = walking_mannequin(&mut app, &spec, Vec3::ZERO).root;
+    app.world_mut()
+        .entity_mut(root)
+        .insert(PlantFeetByAnkles::new("hips", ["foot.l", "foot.R"]));
+    let warnings = run("a misspelt ankle", &mut app, 3);
+    assert_eq!(warnings.len(), 1, "{warnings:?}");
+    assert!(app.world().get::<FootPlanting>(root).is_none());
+    app.world_mut()
+        .get_mut::<PlantFeetByAnkles>(root)
+        .unwrap()
+        .ankles[0] = "foot.L".into();
+    let warnings = run("the ankle mended", &mut app, 2);
+    assert!(warnings.is_empty(), "{warnings:?}");
+    assert_eq!(
+        app.world()
+            .get::<FootPlanting>(root)
+            .expect("a rig")
+            .legs
+            .len(),
+        2
+    );
+    assert!(app.world().get::<PlantFeetByAnkles>(root).is_none());
+}
+
 /// Inserts `set_up` on a root with only a nameplate under it (warned once,
 /// kept, waiting), then puts a walking mannequin under the root: the rig
 /// is set up, with no warning, and `set_up` removes itself.
