@@ -183,6 +183,7 @@ fn start_walking(
 
 /// Moves the character around the circuit at walking speed, facing where
 /// it goes; its height follows the ground like a character controller's.
+/// Space pauses the walk and its animation together (the feet stay put).
 fn walk_the_circuit(
     time: Res<Time>,
     keys: Res<ButtonInput<KeyCode>>,
@@ -190,9 +191,17 @@ fn walk_the_circuit(
     mut paused: Local<bool>,
     mut walkers: Query<(&mut Transform, &mut Walker)>,
     mut cameras: Query<&mut OrbitCamera>,
+    mut players: Query<&mut AnimationPlayer>,
 ) {
     if keys.just_pressed(KeyCode::Space) {
         *paused = !*paused;
+        for mut player in &mut players {
+            if *paused {
+                player.pause_all();
+            } else {
+                player.resume_all();
+            }
+        }
     }
     let walk = MannequinSpec::standard().walk_speed() / CIRCUIT;
     for (key, factor) in [

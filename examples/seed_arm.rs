@@ -191,6 +191,13 @@ fn show_angles(
     };
     let p_d = target.translation;
     let (beta, pitch, roll) = shoulder.rotation.to_euler(EulerRot::YZX);
+    // Into (-180, 180] degrees, as the notes give beta: `to_euler` may say
+    // -180 for the same yaw.
+    let beta = if beta <= -core::f32::consts::PI + 1e-6 {
+        beta + core::f32::consts::TAU
+    } else {
+        beta
+    };
     let (_, _, theta_2) = elbow.rotation.to_euler(EulerRot::XYZ);
     let mut notes = vec![format!(
         "p_d = ({:.4}, {:.4}, {:.4}), r = {:.4}",

@@ -6,7 +6,10 @@
 
 use bevy::input::mouse::{AccumulatedMouseMotion, AccumulatedMouseScroll};
 use bevy::prelude::*;
+use bevy::input::mouse::MouseScrollUnit;
 use bevy::render::view::screenshot::{Screenshot, save_to_disk};
+use bevy_egui::EguiGlobalSettings;
+use bevy_egui::input::egui_wants_any_pointer_input;
 use bevy_ik_rig::debug::IkDebugSettings;
 use bevy_ik_rig::panel::IkPanel;
 use std::path::PathBuf;
@@ -62,10 +65,25 @@ impl Plugin for ExampleSupportPlugin {
                 std::time::Duration::from_secs_f32(1.0 / 60.0),
             ));
         }
-        app.insert_resource(args).add_systems(
-            Update,
-            (orbit_camera, toggle_gizmos_and_panel, screenshot_and_exit),
-        );
+        app.insert_resource(args)
+            .add_systems(Startup, let_egui_take_its_input)
+            .add_systems(
+                Update,
+                (
+                    orbit_camera.run_if(not(egui_wants_any_pointer_input)),
+                    toggle_gizmos_and_panel,
+                    screenshot_and_exit,
+                ),
+            );
+    }
+}
+
+/// Keys and clicks that the panel (or the world inspector) takes are not
+/// the examples' too: typing a number does not toggle the gizmos, a drag
+/// on a slider does not orbit the camera.
+fn let_egui_take_its_input(settings: Option<ResMut<EguiGlobalSettings>>) {
+    if let Some(mut settings) = settings {
+        settings.enable_absorb_bevy_input_system = true;
     }
 }
 
@@ -115,7 +133,13 @@ fn orbit_camera(
             orbit.yaw -= motion.delta.x * 0.005;
             orbit.pitch = (orbit.pitch - motion.delta.y * 0.005).clamp(-1.5, 1.5);
         }
-        orbit.distance = (orbit.distance * (1.0 - scroll.delta.y * 0.1)).clamp(0.5, 200.0);
+        // A wheel's notches (lines) or a touchpad's pixels, a tenth per line.
+        let lines = match scroll.unit {
+            MouseScrollUnit::Line => scroll.delta.y,
+            MouseScrollUnit::Pixel => scroll.delta.y / 40.0,
+        };
+        let zoom = (1.0 - lines.clamp(-3.0, 3.0) * 0.1).max(0.5);
+        orbit.distance = (orbit.distance * zoom).clamp(0.5, 200.0);
         *transform = orbit.transform();
     }
 }
@@ -235,7 +259,8 @@ fn screenshot_and_exit(mut commands: Commands, args: Res<ExampleArgs>, mut frame
         return;
     };
     *frame += 1;
-    if *frame == args.frames {
+    // (`--frames 0` takes the first frame: the count starts at 1.)
+    if *frame == args.frames.max(1) {
         let path = path.clone();
         commands
             .spawn(Screenshot::primary_window())
