@@ -302,6 +302,11 @@ fn rigid_in_between_bones_stay_rigid() {
         }
     }
     println!("rigid in-between bones: worst error {worst_error:e} x reach");
+    // The targets are reachable (forward kinematics of random rotations).
+    assert!(
+        worst_error <= 1e-4,
+        "a reachable target missed by {worst_error:e} x reach"
+    );
 }
 
 /// The batched solve against one `CcdSolver::solve` per chain: chains of

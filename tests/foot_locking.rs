@@ -183,6 +183,9 @@ fn check(name: &str, path: &RootPath, ground: fn(Vec2) -> f32) {
         "{name}: sole {} off the ground",
         on.worst_contact
     );
+    // (Measured over the releases, so there must be some: 360 frames of a
+    // walk lift each foot several times.)
+    assert!(on.releases >= 4, "{name}: {} releases", on.releases);
     assert!(
         on.release_acceleration <= 2.0 * off.release_acceleration,
         "{name}: releases accelerate the foot at {} m/s^2, the animation at {}",

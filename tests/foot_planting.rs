@@ -415,7 +415,9 @@ fn no_ground_nan_ground_and_teleports_are_survived() {
 
 /// Rigs planted together (in batches shared by two compute threads, each
 /// batch reading, casting and solving its rigs) come out exactly as each
-/// rig planted alone.
+/// rig planted alone: their reports and every bone's local transform, to
+/// the bit (a rig's pose written onto another's bones would show in the
+/// bones, not in the reports, which are made before the writes).
 #[test]
 fn rigs_planted_together_match_each_planted_alone() {
     assert!(
@@ -430,31 +432,36 @@ fn rigs_planted_together_match_each_planted_alone() {
             app.add_plugins(FootPlantingPlugin::<HeightFieldGround>::default())
                 .insert_resource(hills());
         });
-        let roots: Vec<Entity> = rigs
+        let characters: Vec<MannequinBones> = rigs
             .iter()
             .map(|&rig| {
-                let root = walking_mannequin(&mut app, &spec, at(rig)).root;
+                let mannequin = walking_mannequin(&mut app, &spec, at(rig));
                 app.world_mut()
-                    .entity_mut(root)
+                    .entity_mut(mannequin.root)
                     .insert(spec.foot_planting());
-                root
+                mannequin
             })
             .collect();
         for _ in 0..30 {
             app.update();
         }
-        roots
+        characters
             .iter()
-            .map(|&root| {
-                let state = app.world().get::<FootPlantingState>(root).unwrap();
+            .map(|mannequin| {
+                let state = app.world().get::<FootPlantingState>(mannequin.root).unwrap();
                 assert_eq!(state.problem(), None);
-                (state.legs().to_vec(), state.pelvis_offset())
+                let bones: Vec<String> = mannequin
+                    .bones
+                    .iter()
+                    .map(|&bone| format!("{:?}", app.world().get::<Transform>(bone).unwrap()))
+                    .collect();
+                (state.legs().to_vec(), state.pelvis_offset(), bones)
             })
             .collect::<Vec<_>>()
     };
     let all: Vec<usize> = (0..100).collect();
     let together = planted(&all);
-    for (rig, (legs, _)) in together.iter().enumerate() {
+    for (rig, (legs, _, _)) in together.iter().enumerate() {
         assert_eq!(legs.len(), 2, "rig {rig}: not planted");
         for leg in legs {
             assert!(leg.hit.is_some(), "rig {rig}: no ground");

@@ -77,15 +77,21 @@ fn ccd_and_two_bone_on_shared_bones_do_not_build_up() {
     let wrist_target = WRIST_TARGET;
     // The two-bone chain rewrites the shoulder and elbow the CCD chain
     // solved: the CCD chain says so, once.
-    let warnings = run("first frames", &mut app, 3);
+    let mut warnings = run("the first frame", &mut app, 1);
+    // The first frame's pose, solved from the rest pose: every later frame
+    // is solved from it again, so gives it to the bit (a pose fed back
+    // into the next frame would differ, if only on the second frame).
+    let first = format!("{:?}", local_rotations(&app, &bones));
+    warnings.extend(run("next frames", &mut app, 2));
     assert_eq!(warnings.len(), 1, "{warnings:?}");
     assert!(warnings[0].contains("CcdIk") && warnings[0].contains("writes one of its joints"));
-    let settled = local_rotations(&app, &bones);
     let warnings = run("1,000 frames", &mut app, 1000);
     assert!(warnings.is_empty(), "{warnings:?}");
-    let drift = largest_angle(&settled, &local_rotations(&app, &bones));
-    println!("CCD + two-bone, shared: drift {drift:e} rad over 1,000 frames");
-    assert!(drift < 1e-5, "the shared pose drifted {drift} rad");
+    assert_eq!(
+        format!("{:?}", local_rotations(&app, &bones)),
+        first,
+        "the shared pose moved from the first frame's"
+    );
     let wrist = global_translation(&app, bones[2]);
     assert!(
         wrist.distance(wrist_target) < 1e-4,
@@ -150,15 +156,13 @@ fn nested_two_bone_chains_report_each_other() {
     for _ in 0..3 {
         app.update();
     }
-    for (end, target) in [(bones[2], wrist_target), (bones[3], hand_target)] {
+    for (end, target, other) in [
+        (bones[2], wrist_target, bones[3]),
+        (bones[3], hand_target, bones[2]),
+    ] {
         let (off, problem) = measured_error(&app, &format!("nested chain on {end}"), end, target);
-        if off > 1e-3 {
-            assert!(
-                matches!(problem, Some(IkProblem::MovedByChain(_))),
-                "{:?}",
-                problem
-            );
-        }
+        assert!(off > 1e-3, "the chain on {end} landed ({off} m off)");
+        assert_eq!(problem, Some(IkProblem::MovedByChain(other)));
     }
 }
 
