@@ -448,7 +448,10 @@ fn rigs_planted_together_match_each_planted_alone() {
         characters
             .iter()
             .map(|mannequin| {
-                let state = app.world().get::<FootPlantingState>(mannequin.root).unwrap();
+                let state = app
+                    .world()
+                    .get::<FootPlantingState>(mannequin.root)
+                    .unwrap();
                 assert_eq!(state.problem(), None);
                 let bones: Vec<String> = mannequin
                     .bones

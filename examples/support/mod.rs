@@ -4,9 +4,9 @@
 //! PNG and exits (how the examples are checked under Xvfb).
 #![allow(dead_code)]
 
+use bevy::input::mouse::MouseScrollUnit;
 use bevy::input::mouse::{AccumulatedMouseMotion, AccumulatedMouseScroll};
 use bevy::prelude::*;
-use bevy::input::mouse::MouseScrollUnit;
 use bevy::render::view::screenshot::{Screenshot, save_to_disk};
 use bevy_egui::EguiGlobalSettings;
 use bevy_egui::input::egui_wants_any_pointer_input;
