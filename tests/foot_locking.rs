@@ -338,6 +338,54 @@ fn a_teleport_lets_held_feet_go_at_once() {
         "a held foot moved {} legs",
         on.worst_frame
     );
+
+    // Frame by frame: on the frame the root jumps, no foot is held or
+    // blended back from where it was held (each ankle's target is within
+    // a leg of its hip, and reached), and feet are held again after. (A
+    // foot left behind passed the check above: a held foot does not move.)
+    let mut app = app_on(|_| 0.0);
+    let mannequin = mannequin_playing(&mut app, &spec, Transform::default(), spec.sample_walk(48));
+    let mut rig = spec.foot_planting();
+    rig.locking = FootLocking::on(leg);
+    app.world_mut().entity_mut(mannequin.root).insert(rig);
+    let dt = FRAME.as_secs_f32();
+    let (mut held_before, mut held_after, mut jumps) = (0, 0, 0);
+    for frame in 0..180 {
+        let t = frame as f32 * dt;
+        *app.world_mut()
+            .get_mut::<Transform>(mannequin.root)
+            .unwrap() = Transform::from_translation(path(t).0);
+        let legs = next_rig_frame(&mut app, mannequin.root).legs().to_vec();
+        let held = legs
+            .iter()
+            .filter(|leg| leg.lock == LockState::Held)
+            .count();
+        // (Found from the path at this frame's and the last frame's times.)
+        let last = (frame as f32 - 1.0) * dt;
+        let jumped = path(t).0.distance(path(last).0) > leg;
+        jumps += usize::from(jumped);
+        if jumped {
+            assert_eq!(held, 0, "frame {frame}: a foot is held across the jump");
+            for (report, hip) in legs.iter().zip([Bone::UpperLegL, Bone::UpperLegR]) {
+                let hip = global_translation(&app, mannequin.get(hip));
+                let apart = report.ankle_target.distance(hip);
+                assert!(
+                    apart <= leg && report.error < 1e-3,
+                    "frame {frame}: an ankle's target {apart} m from its hip, reached to {} m",
+                    report.error
+                );
+            }
+        } else if jumps == 0 {
+            held_before += held;
+        } else {
+            held_after += held;
+        }
+    }
+    assert_eq!(jumps, 1);
+    assert!(
+        held_before > 20 && held_after > 20,
+        "held leg-frames: {held_before} before the jump, {held_after} after"
+    );
 }
 
 /// The deck of a moving platform, a flat plane at its `Transform`'s height.
