@@ -140,6 +140,12 @@ pub(crate) trait ForwardKinematics: Copy {
     /// The pose of an entity at `local` in the world frame.
     fn from_local(local: &Transform) -> Self;
 
+    /// The frame is mirrored (its linear part's determinant is negative:
+    /// an odd number of negative scales above, a uniform one included).
+    /// Positions are right under it, but its axes point the other way from
+    /// its rotation's.
+    fn mirrored(&self) -> bool;
+
     /// The pose of `child`, given in this pose's frame.
     fn parent_of(&self, child: &Self) -> Self;
 
@@ -156,6 +162,11 @@ impl ForwardKinematics for WorldPose {
     #[inline]
     fn from_local(local: &Transform) -> Self {
         Self::from_transform(local)
+    }
+
+    #[inline]
+    fn mirrored(&self) -> bool {
+        self.affine.matrix3.determinant() < 0.0
     }
 
     #[inline]
@@ -204,6 +215,11 @@ impl ForwardKinematics for UniformPose {
             rotation: local.rotation,
             scale: local.scale.x,
         }
+    }
+
+    #[inline]
+    fn mirrored(&self) -> bool {
+        self.scale < 0.0
     }
 
     #[inline]

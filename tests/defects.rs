@@ -1224,3 +1224,53 @@ fn a_bone_turned_by_a_delta_in_update_does_not_take_in_the_ik() {
         }
     }
 }
+
+/// An aim under a parent scaled `-1` on every axis (a uniform scale, but
+/// a mirror: positions are right under it, axes point the other way from
+/// the rotations'): the aim would face away from its target while its
+/// ray, measured by the rotation, said it was on it (`error()` 0, no
+/// problem). It is now `ScaledJoint` naming the parent, and the head keeps
+/// its pose.
+#[test]
+fn an_aim_under_a_mirroring_scale_says_so() {
+    let _serial = capture_warnings();
+    let mut app = headless_app();
+    let parent = app
+        .world_mut()
+        .spawn(Transform::from_scale(Vec3::splat(-1.0)))
+        .id();
+    let head = spawn_bones(app.world_mut(), Some(parent), &[Vec3::Y * 1.6])[0];
+    app.world_mut().entity_mut(head).insert(AimIk {
+        target: IkTarget::Position(Vec3::new(0.0, -1.6, -3.0)),
+        ..default()
+    });
+    let warnings = run("mirrored", &mut app, 3);
+    let state = app.world().get::<IkChainState>(head).unwrap();
+    assert_eq!(state.problem(), Some(IkProblem::ScaledJoint(parent)));
+    assert_eq!(warnings.len(), 1, "{warnings:?}");
+    assert_eq!(
+        app.world().get::<Transform>(head).unwrap().rotation,
+        Quat::IDENTITY
+    );
+    // Mirrored twice is not mirrored: aimed, and the face (+Z as shown)
+    // points at the target.
+    let grandparent = app
+        .world_mut()
+        .spawn(Transform::from_scale(Vec3::splat(-1.0)))
+        .id();
+    app.world_mut()
+        .entity_mut(parent)
+        .insert(ChildOf(grandparent));
+    app.world_mut().entity_mut(head).insert(AimIk {
+        target: IkTarget::Position(Vec3::new(2.0, 1.6, 3.0)),
+        ..default()
+    });
+    run("mirrored twice", &mut app, 3);
+    let state = app.world().get::<IkChainState>(head).unwrap();
+    assert_eq!(state.problem(), None);
+    let shown = app.world().get::<GlobalTransform>(head).unwrap();
+    let facing = shown.affine().matrix3 * bevy::math::Vec3A::Z;
+    let toward = Vec3::new(2.0, 1.6, 3.0) - shown.translation();
+    let apart = Vec3::from(facing).angle_between(toward);
+    assert!(apart < 1e-3, "the face is {apart} rad off the target");
+}

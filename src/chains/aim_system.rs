@@ -230,6 +230,15 @@ fn set_up_aim(
         // Under a non-uniform scale the bone's axes are skewed: not aimed.
         return Err(IkProblem::ScaledJoint(scaled));
     }
+    if chain.frame.end_mirrored() {
+        // Mirrored (a negative scale, uniform too): the bone's axes point
+        // the other way from its rotation's, so an aim would face away
+        // while its ray, measured by the rotation, said it was on target.
+        return Err(IkProblem::ScaledJoint(mirroring_entity(
+            chain.end(),
+            hierarchy,
+        )));
+    }
     if chain.frame.poses().is_empty() {
         return Err(IkProblem::BadJoint(chain.end()));
     }
@@ -245,6 +254,27 @@ fn set_up_aim(
     };
     let weight = blend_weight(ik.weight);
     Ok(Some((target, settings, weight)))
+}
+
+/// The entity on or above `end` whose negative scale mirrors it: the first
+/// found walking up (`end` itself when none is found).
+#[cold]
+fn mirroring_entity(end: Entity, hierarchy: &HierarchyReader) -> Entity {
+    let mut entity = Some(end);
+    for _ in 0..crate::hierarchy::MAX_DEPTH {
+        let Some(at) = entity else {
+            break;
+        };
+        if hierarchy
+            .transforms
+            .get(at)
+            .is_ok_and(|transform| transform.scale.x * transform.scale.y * transform.scale.z < 0.0)
+        {
+            return at;
+        }
+        entity = hierarchy.parent(at);
+    }
+    end
 }
 
 /// Aims one set-up chain (a one-joint chain takes its batched solve),

@@ -222,6 +222,9 @@ pub(crate) struct ChainFrame<S> {
     /// The end joint's pre-IK pose, when `poses` start from last frame's
     /// turns (`CcdIk::warm_start`) and a follower needs it.
     pre_ik_end: Option<JointPose>,
+    /// The end joint's frame is mirrored (see
+    /// [`ForwardKinematics::mirrored`]): its axes are not its rotation's.
+    end_mirrored: bool,
 }
 
 /// A chain's follower bone as found this frame.
@@ -262,6 +265,7 @@ impl<S> Default for ChainFrame<S> {
             scaled: None,
             follower: None,
             pre_ik_end: None,
+            end_mirrored: false,
         }
     }
 }
@@ -287,6 +291,12 @@ impl<S> ChainFrame<S> {
     /// chain, if one is.
     pub(super) fn scaled_entity(&self) -> Option<Entity> {
         self.scaled.map(|(entity, _)| entity)
+    }
+
+    /// The end joint's frame is mirrored, by a negative scale on or above
+    /// it (uniform ones included, which leave positions right).
+    pub(super) fn end_mirrored(&self) -> bool {
+        self.end_mirrored
     }
 }
 
@@ -1230,6 +1240,8 @@ fn chain_poses<P: ForwardKinematics, C, S>(
             local.rotation = (local.rotation * state.warm[index]).normalize();
         }
         let pose = if index == last {
+            let scale = local.scale;
+            frame.end_mirrored = parent.mirrored() != (scale.x * scale.y * scale.z < 0.0);
             parent.end_joint(&local)
         } else {
             parent.joint(&local).map(|(world, pose)| {
