@@ -33,6 +33,8 @@ use crate::foot_planting::{FootPlanting, FootPlantingState};
 use crate::hierarchy::{HierarchyReader, IkHierarchy, MAX_DEPTH};
 use crate::problem::{IkProblem, ProblemChanges, add_problem_changes, announce_problem_changes};
 use crate::schedule::IkSystems;
+use crate::timings::{IkPhase, IkTimings, record_ik_time};
+use bevy::platform::time::Instant;
 
 /// Adds [`measure_moved_legs`], after the chains and before the frame's
 /// problem changes are announced.
@@ -133,7 +135,9 @@ pub(crate) fn measure_moved_legs(
     mut found: Local<MovedLegs>,
     mut changes: ResMut<ProblemChanges>,
     mut limits: JointLimitQueries,
+    timings: Option<ResMut<IkTimings>>,
 ) {
+    let started = Instant::now();
     let reader = hierarchy.reader();
     // The chains' joints changed (the chains' own pass says when: a chain
     // added, removed or lengthened, the hierarchy changed), or the rigs
@@ -206,6 +210,7 @@ pub(crate) fn measure_moved_legs(
             );
         }
     }
+    record_ik_time(timings, IkPhase::Bookkeeping, started);
 }
 
 /// Lists every leg one of whose bones, or an ancestor of whose hip, a

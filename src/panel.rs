@@ -86,12 +86,13 @@ fn draw_panel(
             }
             let timings = inspector.timings;
             ui.label(format!(
-                "IK this frame: {:.3} ms (retarget {:.3}, feet {:.3}, aim {:.3}, chains {:.3})",
+                "IK this frame: {:.3} ms (retarget {:.3}, feet {:.3}, aim {:.3}, chains {:.3}, bookkeeping {:.3})",
                 ms(timings.total()),
                 ms(timings.retarget),
                 ms(timings.foot_planting),
                 ms(timings.aim),
-                ms(timings.solve)
+                ms(timings.solve),
+                ms(timings.bookkeeping)
             ));
             for note in &inspector.notes {
                 ui.monospace(note);

@@ -1,11 +1,12 @@
-use bevy::app::{AnimationSystems, App, Plugin, PostUpdate};
+use bevy::app::{App, First, Plugin};
 use bevy::ecs::schedule::IntoScheduleConfigs;
 
 use crate::chains::ChainsPlugin;
 use crate::ik_gizmos_hidden::IkGizmosHidden;
 use crate::legs_moved::MovedLegsPlugin;
+use crate::pose_ledger::restore_pre_ik_poses_for_the_frame;
 use crate::retarget::RetargetPlugin;
-use crate::schedule::{IkSystems, configure_ik_sets};
+use crate::schedule::configure_ik_sets;
 use crate::set_up::SetUpPlugin;
 use crate::timings::{IkTimings, reset_ik_timings};
 
@@ -35,10 +36,8 @@ impl Plugin for IkPlugin {
             .register_type::<IkTimings>()
             .init_resource::<IkTimings>()
             .add_systems(
-                PostUpdate,
-                reset_ik_timings
-                    .after(AnimationSystems)
-                    .before(IkSystems::Retarget),
+                First,
+                reset_ik_timings.before(restore_pre_ik_poses_for_the_frame),
             );
     }
 }

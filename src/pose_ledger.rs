@@ -43,6 +43,8 @@ use bevy::transform::components::Transform;
 use crate::hierarchy::IkHierarchy;
 use crate::problem::IkProblem;
 use crate::schedule::{IkSystems, configure_ik_sets};
+use crate::timings::{IkPhase, IkTimings, record_ik_time};
+use bevy::platform::time::Instant;
 
 /// Which parts of a bone's local transform a feature writes.
 #[derive(Clone, Copy, Debug, PartialEq, Eq, Reflect)]
@@ -150,9 +152,12 @@ impl PreIkPose {
 pub(crate) fn restore_pre_ik_poses(
     bones: Query<(&mut Transform, &mut PreIkPose)>,
     mut sealed: ResMut<PosesSealed>,
+    timings: Option<ResMut<IkTimings>>,
 ) {
+    let started = Instant::now();
     sealed.0 = false;
     restore_bones(bones);
+    record_ik_time(timings, IkPhase::Bookkeeping, started);
 }
 
 /// The same at the start of the frame (in `First`), so that the app's own
@@ -162,8 +167,13 @@ pub(crate) fn restore_pre_ik_poses(
 /// bone without an animation curve took IK into its pre-IK pose frame
 /// after frame). The restore in the IK window then takes only what the
 /// animation wrote since.
-pub(crate) fn restore_pre_ik_poses_for_the_frame(bones: Query<(&mut Transform, &mut PreIkPose)>) {
+pub(crate) fn restore_pre_ik_poses_for_the_frame(
+    bones: Query<(&mut Transform, &mut PreIkPose)>,
+    timings: Option<ResMut<IkTimings>>,
+) {
+    let started = Instant::now();
     restore_bones(bones);
+    record_ik_time(timings, IkPhase::Bookkeeping, started);
 }
 
 fn restore_bones(mut bones: Query<(&mut Transform, &mut PreIkPose)>) {
@@ -183,11 +193,14 @@ fn restore_bones(mut bones: Query<(&mut Transform, &mut PreIkPose)>) {
 pub(crate) fn seal_pre_ik_poses(
     mut bones: Query<(&Transform, &mut PreIkPose)>,
     mut sealed: ResMut<PosesSealed>,
+    timings: Option<ResMut<IkTimings>>,
 ) {
+    let started = Instant::now();
     sealed.0 = true;
     for (transform, mut record) in &mut bones {
         record.bypass_change_detection().written = LocalPose::of(transform);
     }
+    record_ik_time(timings, IkPhase::Bookkeeping, started);
 }
 
 /// Whether this frame's IK poses were sealed ([`seal_pre_ik_poses`]):

@@ -13,7 +13,8 @@ use bevy::reflect::Reflect;
 #[cfg(doc)]
 use crate::schedule::IkSystems;
 
-/// Time spent in the systems of each [`IkSystems`] set in the last frame.
+/// Time spent in the systems of each [`IkSystems`] set in the last frame,
+/// and in the bookkeeping around them.
 #[derive(Resource, Reflect, Clone, Copy, Debug, Default, PartialEq)]
 #[reflect(Resource, Default)]
 pub struct IkTimings {
@@ -25,12 +26,17 @@ pub struct IkTimings {
     pub aim: Duration,
     /// [`IkSystems::Solve`] (every `TwoBoneIk` and `CcdIk` chain).
     pub solve: Duration,
+    /// The bookkeeping around the solves: the restores of the bones IK
+    /// wrote to their pre-IK pose (at the start of the frame and of the IK
+    /// systems), the seal that notes what IK wrote, and measuring again
+    /// the chains and legs that another chain or rig moved.
+    pub bookkeeping: Duration,
 }
 
 impl IkTimings {
     /// All IK work of the frame.
     pub fn total(&self) -> Duration {
-        self.retarget + self.foot_planting + self.aim + self.solve
+        self.retarget + self.foot_planting + self.aim + self.solve + self.bookkeeping
     }
 }
 
@@ -41,6 +47,7 @@ pub(crate) enum IkPhase {
     FootPlanting,
     Aim,
     Solve,
+    Bookkeeping,
 }
 
 /// Adds the time since `started` to `phase` (nothing without the resource).
@@ -54,10 +61,12 @@ pub(crate) fn record_ik_time(timings: Option<ResMut<IkTimings>>, phase: IkPhase,
         IkPhase::FootPlanting => timings.foot_planting += spent,
         IkPhase::Aim => timings.aim += spent,
         IkPhase::Solve => timings.solve += spent,
+        IkPhase::Bookkeeping => timings.bookkeeping += spent,
     }
 }
 
-/// Starts the frame's figures from zero, before [`IkSystems::Retarget`].
+/// Starts the frame's figures from zero, at the start of the frame (in
+/// `First`, before the first restore of the pre-IK poses).
 pub(crate) fn reset_ik_timings(mut timings: ResMut<IkTimings>) {
     *timings = IkTimings::default();
 }

@@ -332,7 +332,7 @@ fn measure(
 ) {
     if run.frame >= run.warmup {
         if let Some(timings) = timings {
-            run.ik_time += timings.solve;
+            run.ik_time += timings.total();
         }
         for (index, chain) in chains.iter().enumerate() {
             let target = chain.target(run.frame, index);

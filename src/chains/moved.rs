@@ -33,6 +33,8 @@ use super::two_bone_ik::TwoBoneIk;
 use crate::hierarchy::{HierarchyReader, IkHierarchy, MAX_DEPTH};
 use crate::problem::{IkProblem, ProblemChanges};
 use crate::solvers::distance_to_ray;
+use crate::timings::{IkPhase, IkTimings, record_ik_time};
+use bevy::platform::time::Instant;
 
 /// The chains some other chain moves, found again when the chains' joints
 /// or the hierarchy change.
@@ -114,7 +116,9 @@ pub(crate) fn measure_moved_chains(
     hierarchy: IkHierarchy,
     mut writers: Local<EntityHashMap<Writers>>,
     mut changes: ResMut<ProblemChanges>,
+    timings: Option<ResMut<IkTimings>>,
 ) {
+    let started = Instant::now();
     let removed =
         removed_two_bone.read().count() + removed_ccd.read().count() + removed_aim.read().count()
             > 0;
@@ -177,6 +181,7 @@ pub(crate) fn measure_moved_chains(
             );
         }
     }
+    record_ik_time(timings, IkPhase::Bookkeeping, started);
 }
 
 /// Lists every chain whose joints, root's ancestors or target's ancestors
