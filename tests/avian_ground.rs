@@ -362,3 +362,47 @@ fn held_feet_ride_a_kinematic_platform() {
         "held feet slid {per_second} legs/s over the deck"
     );
 }
+
+/// A ray that starts inside a collider (the character's own capsule, with
+/// no filter to leave it out; a slab overhead) leaves it through its
+/// underside: that is not ground, and the ray goes on to the floor below,
+/// as `MeshGround`'s does. Before, the underside counted as ground facing
+/// up: a foot beside the capsule's axis stood on its bottom, tilted, and
+/// a held foot rode the character.
+#[test]
+fn the_underside_of_a_collider_the_ray_starts_in_is_not_ground() {
+    let mut app = physics_app::<AvianGround>(|_| {});
+    let floor = app
+        .world_mut()
+        .spawn((
+            RigidBody::Static,
+            Collider::cuboid(10.0, 1.0, 10.0),
+            Transform::from_xyz(0.0, -0.5, 0.0),
+        ))
+        .id();
+    app.world_mut().spawn((
+        RigidBody::Static,
+        Collider::capsule(0.35, 1.0),
+        Transform::from_xyz(0.0, 0.9, 0.0),
+    ));
+    app.world_mut().spawn((
+        RigidBody::Static,
+        Collider::cuboid(2.0, 0.2, 2.0),
+        Transform::from_xyz(5.0, 0.5, 0.0),
+    ));
+    app.update();
+    app.update();
+    let mut ground: bevy::ecs::system::SystemState<AvianGround> =
+        bevy::ecs::system::SystemState::new(app.world_mut());
+    for origin in [Vec3::new(0.2, 0.54, 0.0), Vec3::new(5.0, 0.5, 0.0)] {
+        let mut avian = ground.get_mut(app.world_mut()).unwrap();
+        let hit = <AvianGround as GroundQuery>::cast_down(&mut avian, origin, Vec3::Y, 2.0)
+            .unwrap_or_else(|| panic!("no ground under {origin}"));
+        assert_eq!(hit.entity, Some(floor), "from {origin}: {hit:?}");
+        assert!(hit.point.y.abs() < 1e-4, "from {origin}: {hit:?}");
+        assert!(
+            hit.normal.abs_diff_eq(Vec3::Y, 1e-5),
+            "from {origin}: {hit:?}"
+        );
+    }
+}

@@ -65,20 +65,42 @@ impl SharedGround for AvianGround<'_, '_> {
             Some(filter) => &filter.0,
             None => &SpatialQueryFilter::DEFAULT,
         };
-        // Not solid: a ray that starts inside a collider (a foot sunk into
-        // a slope) finds its surface, not its own origin.
-        let cast = |from: Vec3| {
+        // Solid: a ray that starts inside a collider (the character's own
+        // capsule, with no filter to leave it out; a slab overhead) stops
+        // at once, which says so; the ray is cast again without that
+        // collider, as the ground is below it. (Not solid, the ray would
+        // leave the collider through its underside, and that, its normal
+        // facing the ray, would count as ground: a foot beside the
+        // capsule's axis stood on its bottom.)
+        let cast = |from: Vec3, filter: &SpatialQueryFilter| {
             self.spatial
-                .cast_ray(from, down, max_distance, false, filter)
+                .cast_ray(from, down, max_distance, true, filter)
         };
         // Parry's heightfields let a ray straight down exactly along a grid
         // line through (dimforge/rapier#165: a foot at x = 0.5 on 5 cm
         // cells): a miss is tried once more a tenth of a millimetre aside.
-        let hit = cast(origin).or_else(|| {
-            let (a, b) = up.any_orthonormal_pair();
-            let aside = (a + b) * (1e-4 + 1e-6 * origin.abs().max_element());
-            cast(origin + aside)
-        })?;
+        let cast_or_aside = |filter: &SpatialQueryFilter| {
+            cast(origin, filter).or_else(|| {
+                let (a, b) = up.any_orthonormal_pair();
+                let aside = (a + b) * (1e-4 + 1e-6 * origin.abs().max_element());
+                cast(origin + aside, filter)
+            })
+        };
+        let mut hit = cast_or_aside(filter)?;
+        if hit.distance <= 0.0 {
+            // (Cold: a filter of its own only here.)
+            let mut without = filter.clone();
+            for _ in 0..4 {
+                without.excluded_entities.insert(hit.entity);
+                hit = cast_or_aside(&without)?;
+                if hit.distance > 0.0 {
+                    break;
+                }
+            }
+            if hit.distance <= 0.0 {
+                return None;
+            }
+        }
         let normal = facing_up(hit.normal, up);
         Some(GroundHit::new(origin + *down * hit.distance, normal).on(hit.entity))
     }
