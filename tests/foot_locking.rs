@@ -653,3 +653,59 @@ fn a_non_finite_root_is_reported_and_writes_no_nan() {
     assert!(held_after > 30, "feet were not held again ({held_after})");
     assert_eq!(problem, None);
 }
+
+/// A rig that fails for a while (an invalid setting, a second while the
+/// character walks on) holds nothing through it: when it works again, no
+/// foot is held or blended back from where it was held before (each
+/// ankle's target is within a leg of its hip and reached). Before, the
+/// locks and the last root were kept, so the held feet were let go a
+/// metre and more behind and swept after the character.
+#[test]
+fn a_rig_that_failed_for_a_while_holds_nothing_from_before() {
+    let spec = MannequinSpec::standard();
+    let leg = spec.leg_length();
+    let speed = 1.4 * spec.walk_speed();
+    let mut app = app_on(|_| 0.0);
+    let mannequin = mannequin_playing(&mut app, &spec, Transform::default(), spec.sample_walk(48));
+    let mut rig = spec.foot_planting();
+    rig.locking = FootLocking::on(leg);
+    app.world_mut()
+        .entity_mut(mannequin.root)
+        .insert(rig.clone());
+    let dt = FRAME.as_secs_f32();
+    let mut held_before = 0;
+    for frame in 0..240 {
+        let t = frame as f32 * dt;
+        *app.world_mut()
+            .get_mut::<Transform>(mannequin.root)
+            .unwrap() = Transform::from_translation(Vec3::new(0.0, 0.0, speed * t));
+        // Frames 90 to 149: smoothing 0, an invalid setting.
+        if frame == 90 || frame == 150 {
+            let mut edited = rig.clone();
+            if frame == 90 {
+                edited.smoothing = 0.0;
+            }
+            app.world_mut().entity_mut(mannequin.root).insert(edited);
+        }
+        let legs = next_rig_frame(&mut app, mannequin.root).legs().to_vec();
+        if frame < 90 {
+            held_before += legs
+                .iter()
+                .filter(|leg| leg.lock == LockState::Held)
+                .count();
+        }
+        if frame == 150 {
+            for (report, hip) in legs.iter().zip([Bone::UpperLegL, Bone::UpperLegR]) {
+                let hip = global_translation(&app, mannequin.get(hip));
+                let apart = report.ankle_target.distance(hip);
+                assert!(
+                    report.lock != LockState::Releasing && apart <= leg && report.error < 1e-3,
+                    "an ankle's target {apart} m from its hip ({:?}), reached to {} m",
+                    report.lock,
+                    report.error
+                );
+            }
+        }
+    }
+    assert!(held_before > 20, "{held_before} held leg-frames before");
+}

@@ -166,10 +166,10 @@ impl HeightField {
             .collect()
     }
 
-    /// The ground's unit normal at `(x, z)`, by central differences; `Y`
-    /// where the height is not finite.
+    /// The ground's unit normal at `(x, z)`, by central differences (over
+    /// `normal_step`, either sign); `Y` where the height is not finite.
     pub fn normal(&self, x: f32, z: f32) -> Vec3 {
-        let e = self.normal_step;
+        let e = self.normal_step.abs();
         let dx = self.height(x + e, z) - self.height(x - e, z);
         let dz = self.height(x, z + e) - self.height(x, z - e);
         Vec3::new(-dx, 2.0 * e, -dz)

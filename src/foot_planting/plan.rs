@@ -363,6 +363,11 @@ fn across_up(up: Vec3, v: Vec3) -> Vec3 {
 fn yaw_between(up: Vec3, from: Vec3, to: Vec3) -> Quat {
     let flat = |v: Vec3| across_up(up, v).try_normalize();
     match (flat(from), flat(to)) {
+        // (Opposite, the arc's axis is any across `from`, which is `up`
+        // only when `up` is Y: a half turn about `up` then, not a flip.)
+        (Some(from), Some(to)) if from.dot(to) < -1.0 + 1e-6 => {
+            Quat::from_axis_angle(up.normalize(), core::f32::consts::PI)
+        }
         (Some(from), Some(to)) => Quat::from_rotation_arc(from, to),
         _ => Quat::IDENTITY,
     }
@@ -485,6 +490,24 @@ pub(crate) fn limit_tilt(up: Vec3, normal: Vec3, max_tilt: f32) -> Vec3 {
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    /// A half turn of the character about an up that is not Y (Z up) turns
+    /// a held foot about that up: the arc between opposite directions has
+    /// any axis across them, and it flipped the foot over (about X).
+    #[test]
+    fn a_half_turn_about_another_up_keeps_the_foot_upright() {
+        for forward in [Vec3::X, Vec3::Y, Vec3::new(0.6, 0.8, 0.0)] {
+            let turn = yaw_between(Vec3::Z, forward, -forward);
+            assert!(
+                (turn * Vec3::Z).abs_diff_eq(Vec3::Z, 1e-6),
+                "{forward}: {turn:?}"
+            );
+            assert!(
+                (turn * forward).abs_diff_eq(-forward, 1e-6),
+                "{forward}: {turn:?}"
+            );
+        }
+    }
 
     const FRAME: RigFrameInput = RigFrameInput {
         up: Vec3::Y,

@@ -362,6 +362,14 @@ fn solve_planned_rigs(
             state.legs.clear();
             state.pelvis_offset = 0.0;
         }
+        if outcome.is_err() {
+            // Nothing is held through a frame that planted nothing: the
+            // rig starts afresh when it works again, as after a teleport
+            // (a foot held before an invalid setting was mended was let go
+            // metres behind the walking character, and swept after it).
+            state.last_root = None;
+            forget_ground(state);
+        }
         let problem = outcome.unwrap_or_else(Some);
         state.log.record(
             problem,
@@ -463,9 +471,11 @@ fn read_rig(
         .try_normalize()
         .unwrap_or(Vec3::Z);
     // Smoothing starts afresh after a teleport.
-    frame.teleported = state
-        .last_root
-        .is_none_or(|(last, _)| last.distance(root_position) > rig.teleport_distance);
+    frame.teleported = state.last_root.is_none_or(|(last, _)| {
+        // (A root that was not finite is a teleport when it comes back.)
+        let moved = last.distance(root_position);
+        moved > rig.teleport_distance || moved.is_nan()
+    });
     if frame.teleported {
         forget_ground(state);
     }
