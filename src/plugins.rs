@@ -1,14 +1,13 @@
-use bevy::app::{App, First, Plugin};
+use bevy::app::{AnimationSystems, App, Plugin, PostUpdate};
 use bevy::ecs::schedule::IntoScheduleConfigs;
 
 use crate::chains::ChainsPlugin;
 use crate::ik_gizmos_hidden::IkGizmosHidden;
 use crate::legs_moved::MovedLegsPlugin;
-use crate::pose_ledger::restore_pre_ik_poses_for_the_frame;
 use crate::retarget::RetargetPlugin;
-use crate::schedule::configure_ik_sets;
+use crate::schedule::{IkSystems, configure_ik_sets};
 use crate::set_up::SetUpPlugin;
-use crate::timings::{IkTimings, reset_ik_timings};
+use crate::timings::{FrameStartBookkeeping, IkTimings, reset_ik_timings};
 
 /// Adds the IK systems: the [`IkSystems`] sets, chains ([`ChainsPlugin`]),
 /// retargeting ([`RetargetPlugin`]), the one-call set-ups
@@ -35,9 +34,12 @@ impl Plugin for IkPlugin {
             .register_type::<IkGizmosHidden>()
             .register_type::<IkTimings>()
             .init_resource::<IkTimings>()
+            .init_resource::<FrameStartBookkeeping>()
             .add_systems(
-                First,
-                reset_ik_timings.before(restore_pre_ik_poses_for_the_frame),
+                PostUpdate,
+                reset_ik_timings
+                    .after(AnimationSystems)
+                    .before(IkSystems::Retarget),
             );
     }
 }

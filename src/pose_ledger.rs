@@ -43,7 +43,7 @@ use bevy::transform::components::Transform;
 use crate::hierarchy::IkHierarchy;
 use crate::problem::IkProblem;
 use crate::schedule::{IkSystems, configure_ik_sets};
-use crate::timings::{IkPhase, IkTimings, record_ik_time};
+use crate::timings::{FrameStartBookkeeping, IkPhase, IkTimings, record_ik_time};
 use bevy::platform::time::Instant;
 
 /// Which parts of a bone's local transform a feature writes.
@@ -169,11 +169,14 @@ pub(crate) fn restore_pre_ik_poses(
 /// animation wrote since.
 pub(crate) fn restore_pre_ik_poses_for_the_frame(
     bones: Query<(&mut Transform, &mut PreIkPose)>,
-    timings: Option<ResMut<IkTimings>>,
+    spent: Option<ResMut<FrameStartBookkeeping>>,
 ) {
     let started = Instant::now();
     restore_bones(bones);
-    record_ik_time(timings, IkPhase::Bookkeeping, started);
+    if let Some(mut spent) = spent {
+        // (Added to the frame's `IkTimings` when the IK systems start it.)
+        spent.0 += started.elapsed();
+    }
 }
 
 fn restore_bones(mut bones: Query<(&mut Transform, &mut PreIkPose)>) {

@@ -65,8 +65,21 @@ pub(crate) fn record_ik_time(timings: Option<ResMut<IkTimings>>, phase: IkPhase,
     }
 }
 
-/// Starts the frame's figures from zero, at the start of the frame (in
-/// `First`, before the first restore of the pre-IK poses).
-pub(crate) fn reset_ik_timings(mut timings: ResMut<IkTimings>) {
-    *timings = IkTimings::default();
+/// The time of this frame's restore of the pre-IK poses in `First`, kept
+/// until the IK systems start the frame's [`IkTimings`] (so that until
+/// then, in `Update`, they still hold the last frame's whole figures).
+#[derive(Resource, Default)]
+pub(crate) struct FrameStartBookkeeping(pub Duration);
+
+/// Starts the frame's figures, before [`IkSystems::Retarget`]: from zero
+/// but for the restore in `First` ([`FrameStartBookkeeping`]).
+pub(crate) fn reset_ik_timings(
+    mut timings: ResMut<IkTimings>,
+    frame_start: Option<ResMut<FrameStartBookkeeping>>,
+) {
+    let bookkeeping = frame_start.map_or(Duration::ZERO, |mut spent| core::mem::take(&mut spent.0));
+    *timings = IkTimings {
+        bookkeeping,
+        ..IkTimings::default()
+    };
 }
