@@ -306,8 +306,9 @@ impl WaitingRigs {
         measure: impl FnOnce() -> Result<FootPlanting, String>,
     ) {
         let tried = self.0.get(&root);
-        let tried_so = tried.is_some_and(|(epoch, _)| *epoch == reader.epoch()) && !edited;
-        if !has_spawned(reader, root) || tried_so {
+        let tried_at_this_hierarchy =
+            tried.is_some_and(|(epoch, _)| *epoch == reader.epoch()) && !edited;
+        if !has_spawned(reader, root) || tried_at_this_hierarchy {
             return;
         }
         match measure() {
