@@ -1534,3 +1534,67 @@ fn a_cloned_character_plants_its_own_feet() {
         }
     }
 }
+
+/// A mesh marked `Ground` under a non-uniform scale: a plane sloping 20
+/// degrees in the mesh's own space, its entity scaled `(1, 2, 1)`, slopes
+/// atan(2 tan 20 deg) = 36.1 degrees in the world, and that is the normal
+/// the ground gives. Bevy's mesh ray cast carries the mesh's normal to the
+/// world like a vector, which read 10.3 degrees: soles tilted a quarter of
+/// the slope.
+#[test]
+fn mesh_ground_gives_the_world_normal_under_a_non_uniform_scale() {
+    use bevy::asset::RenderAssetUsages;
+    use bevy::camera::primitives::Aabb;
+    use bevy::mesh::{Indices, PrimitiveTopology};
+    use bevy_ik_rig::foot_planting::{Ground, GroundQuery, MeshGround};
+    let mut app = headless_app_with(|app| {
+        app.add_plugins((
+            bevy::mesh::MeshPlugin,
+            FootPlantingPlugin::<MeshGround>::default(),
+        ));
+    });
+    let slope = 20f32.to_radians();
+    let height = |x: f32| x * slope.tan();
+    let corners = [[-2.0, -2.0], [2.0, -2.0], [2.0, 2.0], [-2.0, 2.0]]
+        .map(|[x, z]: [f32; 2]| [x, height(x), z]);
+    let local_normal = Vec3::new(-slope.sin(), slope.cos(), 0.0);
+    let mesh = Mesh::new(
+        PrimitiveTopology::TriangleList,
+        RenderAssetUsages::default(),
+    )
+    .with_inserted_attribute(Mesh::ATTRIBUTE_POSITION, corners.to_vec())
+    .with_inserted_attribute(Mesh::ATTRIBUTE_NORMAL, vec![local_normal.to_array(); 4])
+    .with_inserted_indices(Indices::U32(vec![0, 2, 1, 0, 3, 2]));
+    let handle = app.world_mut().resource_mut::<Assets<Mesh>>().add(mesh);
+    let ground = app
+        .world_mut()
+        .spawn((
+            Mesh3d(handle),
+            Ground,
+            Aabb::from_min_max(Vec3::new(-2.0, -1.0, -2.0), Vec3::new(2.0, 1.0, 2.0)),
+            Transform::from_scale(Vec3::new(1.0, 2.0, 1.0)),
+        ))
+        .id();
+    app.update();
+    app.update();
+    let mut grounds: bevy::ecs::system::SystemState<MeshGround> =
+        bevy::ecs::system::SystemState::new(app.world_mut());
+    let mut mesh_ground = grounds.get_mut(app.world_mut()).unwrap();
+    let hit = <MeshGround as GroundQuery>::cast_down(
+        &mut mesh_ground,
+        Vec3::new(0.5, 5.0, 0.3),
+        Vec3::Y,
+        10.0,
+    )
+    .expect("the ray hits the sloping mesh");
+    assert_eq!(hit.entity, Some(ground));
+    assert!((hit.point.y - 2.0 * height(0.5)).abs() < 1e-4, "{hit:?}");
+    let world_slope = (2.0 * slope.tan()).atan();
+    let tilt = hit.normal.angle_between(Vec3::Y);
+    assert!(
+        (tilt - world_slope).abs() < 1e-3,
+        "the normal is {} degrees from up, the slope {}",
+        tilt.to_degrees(),
+        world_slope.to_degrees()
+    );
+}

@@ -251,7 +251,33 @@ use bevy::prelude::{ReflectComponent, ReflectDefault};
 #[derive(SystemParam)]
 pub struct MeshGround<'w, 's> {
     ray_cast: bevy::picking::mesh_picking::ray_cast::MeshRayCast<'w, 's>,
-    ground: bevy::ecs::system::Query<'w, 's, (), bevy::ecs::query::With<Ground>>,
+    ground: bevy::ecs::system::Query<
+        'w,
+        's,
+        &'static bevy::transform::components::GlobalTransform,
+        bevy::ecs::query::With<Ground>,
+    >,
+}
+
+/// The world normal of a mesh's surface from the one Bevy's mesh ray cast
+/// gives (its local normal carried to the world like a vector: right under
+/// a uniform scale, tilted under another, a hill scaled `(1, 2, 1)`
+/// reading 10 degrees where it is 36): carried back, then out by the
+/// inverse transpose, as normals go.
+#[cfg(feature = "mesh_ground")]
+fn normal_in_world(global: &bevy::transform::components::GlobalTransform, carried: Vec3) -> Vec3 {
+    let linear = global.affine().matrix3;
+    let lengths = Vec3::new(
+        linear.x_axis.length_squared(),
+        linear.y_axis.length_squared(),
+        linear.z_axis.length_squared(),
+    );
+    if lengths.max_element() - lengths.min_element() <= 1e-5 * lengths.max_element() {
+        return carried;
+    }
+    let inverse = linear.inverse();
+    let normal = Vec3::from(inverse.transpose() * (inverse * bevy::math::Vec3A::from(carried)));
+    normal.try_normalize().unwrap_or(carried)
 }
 
 #[cfg(feature = "mesh_ground")]
@@ -272,9 +298,13 @@ impl GroundQuery for MeshGround<'static, 'static> {
             .with_visibility(RayCastVisibility::Any)
             .always_early_exit();
         let (entity, hit) = ray_cast.cast_ray(ray, &settings).first()?;
+        let normal = match ground.get(*entity) {
+            Ok(global) => normal_in_world(global, hit.normal),
+            Err(_) => hit.normal,
+        };
         (hit.distance <= max_distance).then(|| GroundHit {
             point: hit.point,
-            normal: facing_up(hit.normal, up),
+            normal: facing_up(normal, up),
             entity: Some(*entity),
         })
     }
