@@ -459,9 +459,16 @@ fn humanoid_foot_planting(
         .collect();
     let map = HumanoidMap::match_skeleton(&bone_names, &parents);
     let find = |bone: HumanoidBone| -> Result<(String, Vec3), String> {
-        let name = map
-            .name(bone)
-            .ok_or_else(|| format!("no bone name looks like the humanoid's {bone:?}"))?;
+        let name = map.name(bone).ok_or_else(|| {
+            let key = format!("{bone:?}");
+            match map.ambiguous.iter().find(|(ambiguous, _)| *ambiguous == key) {
+                Some((_, candidates)) => format!(
+                    "several bones look like the humanoid's {bone:?} ({}), so none is guessed: name the legs in a FootPlanting (FootPlantingLeg::named) or use PlantFeetByAnkles",
+                    candidates.join(", ")
+                ),
+                None => format!("no bone name looks like the humanoid's {bone:?}"),
+            }
+        })?;
         let entity = bones[bone_names.iter().position(|n| *n == name).unwrap_or(0)];
         Ok((name.to_string(), bind_pose.position(reader, entity)?))
     };

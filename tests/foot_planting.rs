@@ -1598,3 +1598,38 @@ fn mesh_ground_gives_the_world_normal_under_a_non_uniform_scale() {
         world_slope.to_degrees()
     );
 }
+
+/// A `PlantHumanoidFeet` on a skeleton where two bones look like one leg
+/// bone (`thigh.L` and `ORG-thigh.L`, as Rigify exports carry) says which
+/// bones and why none was taken. It said no bone looked like the thigh.
+#[test]
+fn plant_humanoid_feet_names_the_bones_it_could_not_choose_between() {
+    use bevy_ik_rig::foot_planting::FootPlanting;
+    use bevy_ik_rig::set_up::PlantHumanoidFeet;
+    use common::warnings::{capture_warnings, run};
+    let _serial = capture_warnings();
+    let mut app = headless_app_with(|app| {
+        app.add_plugins(FootPlantingPlugin::<HeightFieldGround>::default())
+            .insert_resource(HeightField::flat(0.0));
+    });
+    let spec = MannequinSpec::standard();
+    let mannequin = walking_mannequin(&mut app, &spec, Vec3::ZERO);
+    app.world_mut().spawn((
+        Name::new("ORG-thigh.L"),
+        Transform::default(),
+        ChildOf(mannequin.get(Bone::Hips)),
+    ));
+    app.world_mut()
+        .entity_mut(mannequin.root)
+        .insert(PlantHumanoidFeet::default());
+    let warnings = run("two left thighs", &mut app, 3);
+    assert!(app.world().get::<FootPlanting>(mannequin.root).is_none());
+    assert_eq!(warnings.len(), 1, "{warnings:?}");
+    for words in ["several bones", "UpperLegL", "thigh.L", "ORG-thigh.L"] {
+        assert!(
+            warnings[0].contains(words),
+            "no {words:?} in {}",
+            warnings[0]
+        );
+    }
+}
