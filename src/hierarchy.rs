@@ -279,6 +279,12 @@ pub(crate) fn carried_local(
     }
 }
 
+/// `true` when `scale` mirrors (an odd number of its axes negative).
+#[inline]
+pub(crate) fn mirrors(scale: Vec3) -> bool {
+    scale.x * scale.y * scale.z < 0.0
+}
+
 /// `true` when `scale` is the same along every axis (a negative one too:
 /// minus the identity turns with every rotation, unlike a mirror in one
 /// axis), within 1e-5 of its size: exported animations carry scale keys
@@ -377,6 +383,24 @@ impl HierarchyReader<'_, '_> {
     /// The parent of `entity`, if it has one.
     pub fn parent(&self, entity: Entity) -> Option<Entity> {
         self.parents.get(entity).ok().map(ChildOf::parent)
+    }
+
+    /// The first of `entity` and its ancestors, nearest first, whose own
+    /// `Transform` is `wanted` (a scale to name in a problem, say).
+    pub(crate) fn nearest_up(
+        &self,
+        entity: Entity,
+        wanted: impl Fn(&Transform) -> bool,
+    ) -> Option<Entity> {
+        let mut current = Some(entity);
+        for _ in 0..MAX_DEPTH {
+            let at = current?;
+            if self.transforms.get(at).is_ok_and(&wanted) {
+                return Some(at);
+            }
+            current = self.parent(at);
+        }
+        None
     }
 
     /// The world pose of `entity` this frame, from its and its ancestors'

@@ -154,15 +154,7 @@ impl ScaledStart {
 /// to name), else `root`'s parent.
 pub(crate) fn scaled_ancestor(root: Entity, hierarchy: &HierarchyReader) -> Entity {
     let parent = hierarchy.parent(root).unwrap_or(root);
-    let mut current = Some(parent);
-    for _ in 0..4096 {
-        let Some(entity) = current else { break };
-        if let Ok(transform) = hierarchy.transforms.get(entity)
-            && !uniform_scale(transform.scale)
-        {
-            return entity;
-        }
-        current = hierarchy.parent(entity);
-    }
-    parent
+    hierarchy
+        .nearest_up(parent, |transform| !uniform_scale(transform.scale))
+        .unwrap_or(parent)
 }

@@ -19,7 +19,7 @@ use super::systems::{
     LimitsRead, SetUpScratch, TaskScratch, begin_set_up, conclude, solve_chains_in_batches,
     write_blended,
 };
-use crate::hierarchy::{HierarchyReader, MAX_DEPTH};
+use crate::hierarchy::{HierarchyReader, MAX_DEPTH, mirrors};
 use crate::pose_ledger::{BoneWrite, PoseWriter, blend_rotation, blend_weight};
 use crate::problem::{IkProblem, ProblemChanges};
 use crate::solvers::{
@@ -260,21 +260,9 @@ fn set_up_aim(
 /// found walking up (`end` itself when none is found).
 #[cold]
 fn mirroring_entity(end: Entity, hierarchy: &HierarchyReader) -> Entity {
-    let mut entity = Some(end);
-    for _ in 0..crate::hierarchy::MAX_DEPTH {
-        let Some(at) = entity else {
-            break;
-        };
-        if hierarchy
-            .transforms
-            .get(at)
-            .is_ok_and(|transform| transform.scale.x * transform.scale.y * transform.scale.z < 0.0)
-        {
-            return at;
-        }
-        entity = hierarchy.parent(at);
-    }
-    end
+    hierarchy
+        .nearest_up(end, |transform| mirrors(transform.scale))
+        .unwrap_or(end)
 }
 
 /// Aims one set-up chain (a one-joint chain takes its batched solve),

@@ -49,7 +49,8 @@ use super::moved::ChainOverlaps;
 use super::two_bone_ik::TwoBoneIk;
 use crate::batches::{CacheLine, drain_in_order, frames_for, reuse_vec, solve_in_batches};
 use crate::hierarchy::{
-    ForwardKinematics, HierarchyReader, UniformPose, WorldPose, carried_local, uniform_scale,
+    ForwardKinematics, HierarchyReader, UniformPose, WorldPose, carried_local, mirrors,
+    uniform_scale,
 };
 use crate::pose_ledger::{
     BoneWrite, Channels, LocalPose, PoseWriter, blend_rotation, blend_weight,
@@ -1240,8 +1241,7 @@ fn chain_poses<P: ForwardKinematics, C, S>(
             local.rotation = (local.rotation * state.warm[index]).normalize();
         }
         let pose = if index == last {
-            let scale = local.scale;
-            frame.end_mirrored = parent.mirrored() != (scale.x * scale.y * scale.z < 0.0);
+            frame.end_mirrored = parent.mirrored() != mirrors(local.scale);
             parent.end_joint(&local)
         } else {
             parent.joint(&local).map(|(world, pose)| {

@@ -13,7 +13,7 @@ use bevy::math::{Quat, Vec3};
 
 use super::{
     JointConstraint, JointLimit, JointPose, UnitScale, chain_reach, clamp_rotation_angle,
-    direction, far_distance, is_far_target, link, renormalize, rotate_joint, shortest_arc_between,
+    direction, far_target_error, link, renormalize, rotate_joint, shortest_arc_between,
     tame_far_target, turn_about,
 };
 
@@ -154,21 +154,29 @@ impl CcdSolver {
                 .map_or(f32::INFINITY, |end| end.position.distance(target));
             return report;
         }
-        if let Some(unit) = UnitScale::for_chain(joints) {
-            // A small chain, solved at unit size (see `SMALL_BONE`).
-            let settings = CcdSettings {
-                tolerance: settings.tolerance / unit.length_from_unit(1.0),
-                ..*settings
-            };
-            let mut report = unit.solve_in(joints, target, |joints, target| {
-                self.solve_at_scale(joints, constraints, target, &settings)
-            });
-            report.error = unit.length_from_unit(report.error);
-            let far = unit.far_in_unit(joints[0].position, target);
-            return measured_to_far_target(report, joints, target, far);
+        let (mut report, far_in_unit) = match UnitScale::for_chain(joints) {
+            Some(unit) => {
+                // A small chain, solved at unit size (see `SMALL_BONE`).
+                let settings = CcdSettings {
+                    tolerance: settings.tolerance / unit.length_from_unit(1.0),
+                    ..*settings
+                };
+                let mut report = unit.solve_in(joints, target, |joints, target| {
+                    self.solve_at_scale(joints, constraints, target, &settings)
+                });
+                report.error = unit.length_from_unit(report.error);
+                (report, unit.far_in_unit(joints[0].position, target))
+            }
+            None => (
+                self.solve_at_scale(joints, constraints, target, settings),
+                false,
+            ),
+        };
+        let (root, end) = (joints[0].position, joints[joints.len() - 1].position);
+        if let Some(error) = far_target_error(root, end, target, far_in_unit) {
+            report.error = error;
         }
-        let report = self.solve_at_scale(joints, constraints, target, settings);
-        measured_to_far_target(report, joints, target, false)
+        report
     }
 
     /// [`solve`](Self::solve) for finite input of two joints or more, at
@@ -457,25 +465,6 @@ const MAX_SINGULAR_BEND: f32 = core::f32::consts::PI - 0.3;
 /// How far off a line (the sine of the angle) a joint or a target may be
 /// and still count as on it, for [`bend_if_singular`].
 const ON_LINE: f32 = 1e-5;
-
-/// `report` with its error measured to `target` itself where the solve
-/// moved it in ([`tame_far_target`]: a target whose squared distance from
-/// the root overflows f32, at the chain's scale or, `far_in_unit`, at the
-/// unit size a small chain is solved at).
-#[inline]
-fn measured_to_far_target(
-    mut report: CcdReport,
-    joints: &[JointPose],
-    target: Vec3,
-    far_in_unit: bool,
-) -> CcdReport {
-    if let (Some(root), Some(end)) = (joints.first(), joints.last())
-        && (far_in_unit || is_far_target(root.position, target))
-    {
-        report.error = far_distance(end.position, target);
-    }
-    report
-}
 
 /// Solves CCD's singularity: a straight chain
 /// (its joints in order on one line through its root) with the target on

@@ -350,6 +350,22 @@ pub(crate) fn far_distance(a: Vec3, b: Vec3) -> f32 {
     largest * (offset / largest).length()
 }
 
+/// The error a chain's report gives after a solve toward `target` (its
+/// root and end at `root` and `end`) where the solve moved the target in
+/// ([`tame_far_target`]: its squared distance overflows f32, at the
+/// chain's scale or, `far_in_unit`, at the unit size a small chain is
+/// solved at): the distance to `target` itself. `None` where the solve's
+/// own measure stands.
+#[inline]
+pub(crate) fn far_target_error(
+    root: Vec3,
+    end: Vec3,
+    target: Vec3,
+    far_in_unit: bool,
+) -> Option<f32> {
+    (far_in_unit || is_far_target(root, target)).then(|| far_distance(end, target))
+}
+
 /// A pole's offset from the root, scaled down (exactly, by its largest
 /// component) when its squared length overflows f32: only its direction
 /// counts, and the products of a far pole's offset would be infinite.

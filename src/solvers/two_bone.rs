@@ -7,8 +7,8 @@ use bevy::reflect::Reflect;
 use core::f32::consts::PI;
 
 use super::{
-    JointPose, LENGTH_EPSILON, UnitScale, direction_a, far_distance, is_far_target,
-    rotation_from_cos_sin_a, shortest_arc, shortest_arc_a, tame_far_offset, tame_far_target, wide,
+    JointPose, LENGTH_EPSILON, UnitScale, direction_a, far_target_error, rotation_from_cos_sin_a,
+    shortest_arc, shortest_arc_a, tame_far_offset, tame_far_target, wide,
 };
 
 /// How the aim step turns the bent chain toward the target.
@@ -196,43 +196,32 @@ pub fn solve_two_bone(
         report.error = f32::INFINITY;
         return report;
     }
-    if let Some(unit) = UnitScale::for_chain(joints) {
-        // A small chain, solved at unit size (see `SMALL_BONE`).
-        let settings = TwoBoneSettings {
-            pole: settings.pole.map(|pole| unit.to_unit(pole)),
-            ..*settings
-        };
-        let mut report = unit.solve_in(joints, target, |joints, target| {
-            solve_two_bone_at_scale(joints, target, &settings)
-        });
-        report.error = unit.length_from_unit(report.error);
-        report.hinge_reach = report.hinge_reach.map(|(nearest, farthest)| {
-            (
-                unit.length_from_unit(nearest),
-                unit.length_from_unit(farthest),
-            )
-        });
-        let far = unit.far_in_unit(joints[0].position, target);
-        return measured_to_far_target(report, joints, target, far);
-    }
-    let report = solve_finite(joints, target, settings);
-    measured_to_far_target(report, joints, target, false)
-}
-
-/// `report` with its error measured to `target` itself where the solve
-/// moved it in ([`tame_far_target`]: a target whose squared distance
-/// overflows f32, at the chain's scale or, `far_in_unit`, at the unit
-/// size a small chain is solved at).
-#[inline]
-fn measured_to_far_target(
-    mut report: TwoBoneReport,
-    joints: &[JointPose; 3],
-    target: Vec3,
-    far_in_unit: bool,
-) -> TwoBoneReport {
-    let far = far_in_unit || is_far_target(joints[0].position, target);
-    if far && !report.non_finite_input {
-        report.error = far_distance(joints[2].position, target);
+    let (mut report, far_in_unit) = match UnitScale::for_chain(joints) {
+        Some(unit) => {
+            // A small chain, solved at unit size (see `SMALL_BONE`).
+            let settings = TwoBoneSettings {
+                pole: settings.pole.map(|pole| unit.to_unit(pole)),
+                ..*settings
+            };
+            let mut report = unit.solve_in(joints, target, |joints, target| {
+                solve_two_bone_at_scale(joints, target, &settings)
+            });
+            report.error = unit.length_from_unit(report.error);
+            report.hinge_reach = report.hinge_reach.map(|(nearest, farthest)| {
+                (
+                    unit.length_from_unit(nearest),
+                    unit.length_from_unit(farthest),
+                )
+            });
+            (report, unit.far_in_unit(joints[0].position, target))
+        }
+        None => (solve_finite(joints, target, settings), false),
+    };
+    let [root, _, end] = joints.map(|joint| joint.position);
+    if !report.non_finite_input
+        && let Some(error) = far_target_error(root, end, target, far_in_unit)
+    {
+        report.error = error;
     }
     report
 }
