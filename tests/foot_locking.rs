@@ -8,9 +8,9 @@ mod common;
 use bevy::prelude::*;
 use bevy_ik_rig::foot_planting::{
     FootLocking, FootPlanting, FootPlantingPlugin, FootPlantingState, GroundHit, GroundQuery,
-    HeightField, HeightFieldGround, LockState,
+    HeightField, HeightFieldGround, LegReport, LockState,
 };
-use bevy_ik_rig::mannequin::{Bone, MannequinSpec};
+use bevy_ik_rig::mannequin::{Bone, MannequinBones, MannequinSpec};
 use common::*;
 
 /// How the root moves, per frame (time in seconds): its translation and
@@ -343,11 +343,7 @@ fn a_teleport_lets_held_feet_go_at_once() {
     // blended back from where it was held (each ankle's target is within
     // a leg of its hip, and reached), and feet are held again after. (A
     // foot left behind passed the check above: a held foot does not move.)
-    let mut app = app_on(|_| 0.0);
-    let mannequin = mannequin_playing(&mut app, &spec, Transform::default(), spec.sample_walk(48));
-    let mut rig = spec.foot_planting();
-    rig.locking = FootLocking::on(leg);
-    app.world_mut().entity_mut(mannequin.root).insert(rig);
+    let (mut app, mannequin, _) = locked_walker(&spec);
     let dt = FRAME.as_secs_f32();
     let (mut held_before, mut held_after, mut jumps) = (0, 0, 0);
     for frame in 0..180 {
@@ -366,15 +362,7 @@ fn a_teleport_lets_held_feet_go_at_once() {
         jumps += usize::from(jumped);
         if jumped {
             assert_eq!(held, 0, "frame {frame}: a foot is held across the jump");
-            for (report, hip) in legs.iter().zip([Bone::UpperLegL, Bone::UpperLegR]) {
-                let hip = global_translation(&app, mannequin.get(hip));
-                let apart = report.ankle_target.distance(hip);
-                assert!(
-                    apart <= leg && report.error < 1e-3,
-                    "frame {frame}: an ankle's target {apart} m from its hip, reached to {} m",
-                    report.error
-                );
-            }
+            assert_no_foot_left_behind(&app, &mannequin, &legs, frame);
         } else if jumps == 0 {
             held_before += held;
         } else {
@@ -386,6 +374,41 @@ fn a_teleport_lets_held_feet_go_at_once() {
         held_before > 20 && held_after > 20,
         "held leg-frames: {held_before} before the jump, {held_after} after"
     );
+}
+
+/// The mannequin walking on flat ground, its feet planted with locking on
+/// (moved by the test, ticked by `next_rig_frame`), and its rig.
+fn locked_walker(spec: &MannequinSpec) -> (App, MannequinBones, FootPlanting) {
+    let mut app = app_on(|_| 0.0);
+    let mannequin = mannequin_playing(&mut app, spec, Transform::default(), spec.sample_walk(48));
+    let mut rig = spec.foot_planting();
+    rig.locking = FootLocking::on(spec.leg_length());
+    app.world_mut()
+        .entity_mut(mannequin.root)
+        .insert(rig.clone());
+    (app, mannequin, rig)
+}
+
+/// No foot of `legs` (this frame's) is left behind: none is blended back
+/// from where it was held, and each ankle's target is within a leg of its
+/// hip and reached.
+fn assert_no_foot_left_behind(
+    app: &App,
+    mannequin: &MannequinBones,
+    legs: &[LegReport],
+    frame: usize,
+) {
+    let leg = MannequinSpec::standard().leg_length();
+    for (report, hip) in legs.iter().zip([Bone::UpperLegL, Bone::UpperLegR]) {
+        let hip = global_translation(app, mannequin.get(hip));
+        let apart = report.ankle_target.distance(hip);
+        assert!(
+            report.lock != LockState::Releasing && apart <= leg && report.error < 1e-3,
+            "frame {frame}: an ankle's target {apart} m from its hip ({:?}), reached to {} m",
+            report.lock,
+            report.error
+        );
+    }
 }
 
 /// The deck of a moving platform, a flat plane at its `Transform`'s height.
@@ -663,15 +686,8 @@ fn a_non_finite_root_is_reported_and_writes_no_nan() {
 #[test]
 fn a_rig_that_failed_for_a_while_holds_nothing_from_before() {
     let spec = MannequinSpec::standard();
-    let leg = spec.leg_length();
     let speed = 1.4 * spec.walk_speed();
-    let mut app = app_on(|_| 0.0);
-    let mannequin = mannequin_playing(&mut app, &spec, Transform::default(), spec.sample_walk(48));
-    let mut rig = spec.foot_planting();
-    rig.locking = FootLocking::on(leg);
-    app.world_mut()
-        .entity_mut(mannequin.root)
-        .insert(rig.clone());
+    let (mut app, mannequin, rig) = locked_walker(&spec);
     let dt = FRAME.as_secs_f32();
     let mut held_before = 0;
     for frame in 0..240 {
@@ -695,16 +711,7 @@ fn a_rig_that_failed_for_a_while_holds_nothing_from_before() {
                 .count();
         }
         if frame == 150 {
-            for (report, hip) in legs.iter().zip([Bone::UpperLegL, Bone::UpperLegR]) {
-                let hip = global_translation(&app, mannequin.get(hip));
-                let apart = report.ankle_target.distance(hip);
-                assert!(
-                    report.lock != LockState::Releasing && apart <= leg && report.error < 1e-3,
-                    "an ankle's target {apart} m from its hip ({:?}), reached to {} m",
-                    report.lock,
-                    report.error
-                );
-            }
+            assert_no_foot_left_behind(&app, &mannequin, &legs, frame);
         }
     }
     assert!(held_before > 20, "{held_before} held leg-frames before");

@@ -1352,10 +1352,7 @@ fn a_set_up_mended_on_its_component_is_measured_again() {
     use bevy_ik_rig::set_up::PlantFeetByAnkles;
     use common::warnings::{capture_warnings, run};
     let _serial = capture_warnings();
-    let mut app = headless_app_with(|app| {
-        app.add_plugins(FootPlantingPlugin::<HeightFieldGround>::default())
-            .insert_resource(HeightField::flat(0.0));
-    });
+    let mut app = planting_on_flat_ground();
     let spec = MannequinSpec::standard();
     let root = walking_mannequin(&mut app, &spec, Vec3::ZERO).root;
     app.world_mut()
@@ -1381,6 +1378,14 @@ fn a_set_up_mended_on_its_component_is_measured_again() {
     assert!(app.world().get::<PlantFeetByAnkles>(root).is_none());
 }
 
+/// A headless app planting feet on flat ground at height 0.
+fn planting_on_flat_ground() -> App {
+    headless_app_with(|app| {
+        app.add_plugins(FootPlantingPlugin::<HeightFieldGround>::default())
+            .insert_resource(HeightField::flat(0.0));
+    })
+}
+
 /// Inserts `set_up` on a root with only a nameplate under it (warned once,
 /// kept, waiting), then puts a walking mannequin under the root: the rig
 /// is set up, with no warning, and `set_up` removes itself.
@@ -1388,10 +1393,7 @@ fn set_up_waits_for_a_character_that_arrives_late<C: Component>(set_up: C) {
     use bevy_ik_rig::foot_planting::FootPlanting;
     use common::warnings::{capture_warnings, run};
     let _serial = capture_warnings();
-    let mut app = headless_app_with(|app| {
-        app.add_plugins(FootPlantingPlugin::<HeightFieldGround>::default())
-            .insert_resource(HeightField::flat(0.0));
-    });
+    let mut app = planting_on_flat_ground();
     let root = app.world_mut().spawn(Transform::default()).id();
     app.world_mut()
         .spawn((Name::new("Nameplate"), Transform::default(), ChildOf(root)));
@@ -1608,10 +1610,7 @@ fn plant_humanoid_feet_names_the_bones_it_could_not_choose_between() {
     use bevy_ik_rig::set_up::PlantHumanoidFeet;
     use common::warnings::{capture_warnings, run};
     let _serial = capture_warnings();
-    let mut app = headless_app_with(|app| {
-        app.add_plugins(FootPlantingPlugin::<HeightFieldGround>::default())
-            .insert_resource(HeightField::flat(0.0));
-    });
+    let mut app = planting_on_flat_ground();
     let spec = MannequinSpec::standard();
     let mannequin = walking_mannequin(&mut app, &spec, Vec3::ZERO);
     app.world_mut().spawn((
