@@ -60,6 +60,7 @@ pub mod prelude {
     #[cfg(feature = "egui")]
     pub use crate::panel::IkPanelPlugin;
     pub use crate::plugins::IkPlugin;
+    pub use crate::pose_ledger::PreIkPose;
     pub use crate::problem::{IkProblem, IkProblemChanged};
     pub use crate::retarget::{
         HumanoidBone, HumanoidMap, Retarget, RetargetRecorder, RetargetState, TransferSettings,

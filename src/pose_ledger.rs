@@ -5,12 +5,12 @@
 //!
 //! Every bone IK ever wrote carries a [`PreIkPose`]: its pose before IK
 //! and what IK left in it. At the start of each frame
-//! ([`restore_pre_ik_poses_for_the_frame`], in `First`, so the app's own
-//! systems see and turn the pose before IK) and again at the start of
-//! the IK systems ([`restore_pre_ik_poses`], for what the animation wrote
-//! in between), a bone that nothing rewrote since IK did goes back to its
-//! pre-IK pose, and a bone the animation (or the user) rewrote takes that
-//! as its new pre-IK pose. So every feature solves
+//! ([`restore_pre_ik_poses`], in `First`, so the app's own systems see
+//! and turn the pose before IK), a bone that nothing rewrote since IK did
+//! goes back to its pre-IK pose, and a bone the user rewrote after IK
+//! takes that as its new pre-IK pose; at the start of the IK systems
+//! ([`note_pre_ik_poses`]), what the animation (or the user) wrote since
+//! is noted as the pre-IK pose. So every feature solves
 //! from the animated pose, IK never builds up on bones without curves,
 //! chains of any kind that share a bone solve it from the same pose, and
 //! a bone that no feature writes any more (its chain removed, disabled or
@@ -28,12 +28,15 @@
 
 use bevy::app::{AnimationSystems, App, First, Plugin, PostUpdate};
 use bevy::ecs::change_detection::DetectChangesMut;
+use bevy::ecs::change_detection::Tick;
 use bevy::ecs::component::Component;
 use bevy::ecs::entity::Entity;
+use bevy::ecs::lifecycle::HookContext;
 use bevy::ecs::query::With;
 use bevy::ecs::resource::Resource;
 use bevy::ecs::schedule::{IntoScheduleConfigs, SystemSet};
-use bevy::ecs::system::{Commands, Query, Res, ResMut, SystemParam};
+use bevy::ecs::system::{Commands, Local, Query, Res, ResMut, SystemChangeTick, SystemParam};
+use bevy::ecs::world::DeferredWorld;
 use bevy::math::{Quat, Vec3};
 use bevy::prelude::ReflectComponent;
 use bevy::reflect::Reflect;
@@ -111,8 +114,12 @@ impl LocalPose {
 /// joint too, which is written only to take the target's rotation), and
 /// kept after (a bone nothing writes is merely left as it is); read it to
 /// know a bone's pose before IK after the IK systems ran.
+///
+/// Removing it takes the bone back to its pose before IK (as removing its
+/// chain does); the bone is recorded again when IK next writes it.
 #[derive(Component, Clone, Copy, Debug, Reflect)]
 #[reflect(Component, Debug)]
+#[component(on_remove = forget_pre_ik_pose)]
 pub struct PreIkPose {
     base: LocalPose,
     written: LocalPose,
@@ -129,64 +136,90 @@ impl PreIkPose {
         self.base.translation
     }
 
-    /// The pose to start this frame's IK from, given the bone's pose now:
-    /// in each of rotation and translation, the pre-IK value when nothing
-    /// rewrote it since IK did (`current` is what IK wrote), else
-    /// `current`, which becomes the pre-IK value.
+    /// The rotation to start the frame from, given the bone's one now:
+    /// `None` to keep `current` (nothing rewrote it since IK did and it is
+    /// the pre-IK one, or something did and it becomes the pre-IK one),
+    /// else the pre-IK one. Either way it is what the bone holds now.
     #[inline]
-    fn restore(&mut self, current: LocalPose) -> LocalPose {
+    fn restore_rotation(&mut self, current: Quat) -> Option<Quat> {
+        if current != self.written.rotation {
+            self.base.rotation = current;
+            self.written.rotation = current;
+            return None;
+        }
+        self.written.rotation = self.base.rotation;
+        (current != self.base.rotation).then_some(self.base.rotation)
+    }
+
+    /// [`restore_rotation`](Self::restore_rotation), for the translation.
+    #[inline]
+    fn restore_translation(&mut self, current: Vec3) -> Option<Vec3> {
+        if current != self.written.translation {
+            self.base.translation = current;
+            self.written.translation = current;
+            return None;
+        }
+        self.written.translation = self.base.translation;
+        (current != self.base.translation).then_some(self.base.translation)
+    }
+
+    /// Notes, after the restore, what rewrote the bone since (the
+    /// animation, the user) as its pre-IK pose, channel by channel. (Since
+    /// the restore the bone holds its pre-IK pose or that: nothing to write
+    /// back.)
+    #[inline]
+    fn note_rewrite(&mut self, current: &Transform) {
         if current.rotation != self.written.rotation {
             self.base.rotation = current.rotation;
         }
         if current.translation != self.written.translation {
             self.base.translation = current.translation;
         }
-        self.written = self.base;
-        self.base
     }
 }
 
-/// At the start of the IK systems: every bone IK wrote goes back to its
-/// pre-IK pose, unless something rewrote it since (the animation, the
-/// user), which is then its pre-IK pose (see the [module](self) docs).
-pub(crate) fn restore_pre_ik_poses(
-    bones: Query<(&mut Transform, &mut PreIkPose)>,
+/// At the start of the IK systems: what rewrote a bone since the restore
+/// in `First` (the animation, the user) is its pre-IK pose (see the
+/// [module](self) docs). Reads the `Transform`s only: since the restore
+/// every bone holds its pre-IK pose or such a rewrite.
+pub(crate) fn note_pre_ik_poses(
+    mut bones: Query<(&Transform, &mut PreIkPose)>,
     mut sealed: ResMut<PosesSealed>,
     timings: Option<ResMut<IkTimings>>,
 ) {
     let started = Instant::now();
     sealed.0 = false;
-    restore_bones(bones);
+    for (transform, mut record) in &mut bones {
+        record.bypass_change_detection().note_rewrite(transform);
+    }
     record_ik_time(timings, IkPhase::Bookkeeping, started);
 }
 
-/// The same at the start of the frame (in `First`), so that the app's own
-/// systems see and edit the pre-IK pose: a bone turned by a delta in
+/// At the start of the frame (in `First`): every bone IK wrote goes back
+/// to its pre-IK pose, unless something rewrote it since (the user after
+/// the IK systems), which is then its pre-IK pose. So the app's own
+/// systems see and edit the pose before IK: a bone turned by a delta in
 /// `Update` (`rotate_local`) turns from its pose before IK, and the turn
 /// is kept, while last frame's IK is not (turned from the IK result, a
 /// bone without an animation curve took IK into its pre-IK pose frame
-/// after frame). The restore in the IK window then takes only what the
-/// animation wrote since.
-pub(crate) fn restore_pre_ik_poses_for_the_frame(
-    bones: Query<(&mut Transform, &mut PreIkPose)>,
+/// after frame).
+pub(crate) fn restore_pre_ik_poses(
+    mut bones: Query<(&mut Transform, &mut PreIkPose)>,
     spent: Option<ResMut<FrameStartBookkeeping>>,
 ) {
     let started = Instant::now();
-    restore_bones(bones);
+    for (mut transform, mut record) in &mut bones {
+        let record = record.bypass_change_detection();
+        if let Some(rotation) = record.restore_rotation(transform.rotation) {
+            transform.rotation = rotation;
+        }
+        if let Some(translation) = record.restore_translation(transform.translation) {
+            transform.translation = translation;
+        }
+    }
     if let Some(mut spent) = spent {
         // (Added to the frame's `IkTimings` when the IK systems start it.)
         spent.0 += started.elapsed();
-    }
-}
-
-fn restore_bones(mut bones: Query<(&mut Transform, &mut PreIkPose)>) {
-    for (mut transform, mut record) in &mut bones {
-        let current = LocalPose::of(&transform);
-        let restored = record.bypass_change_detection().restore(current);
-        if restored != current {
-            transform.rotation = restored.rotation;
-            transform.translation = restored.translation;
-        }
     }
 }
 
@@ -227,7 +260,8 @@ fn not_sealed(sealed: Res<PosesSealed>) -> bool {
 #[derive(SystemSet, Debug, Clone, Copy, PartialEq, Eq, Hash)]
 pub(crate) struct SealPreIkPoses;
 
-/// Adds the pre-IK pose restore ([`restore_pre_ik_poses`]) and seal
+/// Adds the pre-IK pose restore ([`restore_pre_ik_poses`]), note
+/// ([`note_pre_ik_poses`]) and seal
 /// ([`seal_pre_ik_poses`]) around the IK sets, and orders them; every IK
 /// feature's plugin adds it, so any of them works alone.
 pub(crate) struct PoseLedgerPlugin;
@@ -237,11 +271,12 @@ impl Plugin for PoseLedgerPlugin {
         configure_ik_sets(app);
         app.register_type::<PreIkPose>()
             .init_resource::<PosesSealed>()
-            .add_systems(First, restore_pre_ik_poses_for_the_frame)
+            .init_resource::<PreIkPosesRemoved>()
+            .add_systems(First, restore_pre_ik_poses)
             .add_systems(
                 PostUpdate,
                 (
-                    restore_pre_ik_poses
+                    note_pre_ik_poses
                         .after(AnimationSystems)
                         .before(IkSystems::Retarget),
                     seal_pre_ik_poses
@@ -471,17 +506,28 @@ pub(crate) struct PoseWriter<'w, 's> {
     records: Query<'w, 's, (), With<PreIkPose>>,
     /// To give a bone claimed for the first time its record.
     commands: Commands<'w, 's>,
+    removed: Option<Res<'w, PreIkPosesRemoved>>,
+    /// [`PreIkPosesRemoved`] as this system last saw it, and the run in
+    /// which it saw it change (whose write passes claim every bone).
+    seen_removed: Local<'s, (u64, Option<Tick>)>,
+    ticks: SystemChangeTick,
 }
 
 impl PoseWriter<'_, '_> {
     /// The write pass: the queued writes go into the `Transform`s, in
     /// order (change detection is touched only where a value changes); a
     /// bone claimed that has no [`PreIkPose`] gets one, its pose before
-    /// the feature's first write being its pre-IK pose.
+    /// the feature's first write being its pre-IK pose. (In a run after
+    /// records were removed, every bone written is claimed: its ledger
+    /// claimed it long ago.)
     pub fn write(&mut self, writes: impl Iterator<Item = BoneWrite>) {
+        let reclaim = self.reclaim_this_run();
         for write in writes {
             match write {
                 BoneWrite::Rotation(entity, rotation) => {
+                    if reclaim {
+                        self.claim(entity);
+                    }
                     if let Ok(mut transform) = self.hierarchy.transforms.get_mut(entity)
                         && transform.rotation != rotation
                     {
@@ -489,27 +535,73 @@ impl PoseWriter<'_, '_> {
                     }
                 }
                 BoneWrite::Translation(entity, translation) => {
+                    if reclaim {
+                        self.claim(entity);
+                    }
                     if let Ok(mut transform) = self.hierarchy.transforms.get_mut(entity)
                         && transform.translation != translation
                     {
                         transform.translation = translation;
                     }
                 }
-                BoneWrite::Claim(entity) => {
-                    if !self.records.contains(entity)
-                        && let Ok(transform) = self.hierarchy.transforms.get(entity)
-                    {
-                        let pose = LocalPose::of(transform);
-                        // `if_new`: another feature, or another rig in this
-                        // pass, may have claimed it first; its record holds.
-                        self.commands.entity(entity).try_insert_if_new(PreIkPose {
-                            base: pose,
-                            written: pose,
-                        });
-                    }
-                }
+                BoneWrite::Claim(entity) => self.claim(entity),
             }
         }
+    }
+
+    /// Gives `entity` a record unless it has one: its pose now is its
+    /// pre-IK pose.
+    fn claim(&mut self, entity: Entity) {
+        if !self.records.contains(entity)
+            && let Ok(transform) = self.hierarchy.transforms.get(entity)
+        {
+            let pose = LocalPose::of(transform);
+            // `if_new`: another feature, or another rig in this pass, may
+            // have claimed it first; its record holds.
+            self.commands.entity(entity).try_insert_if_new(PreIkPose {
+                base: pose,
+                written: pose,
+            });
+        }
+    }
+
+    /// Whether records were removed since this system's last run but one
+    /// (so in this run, every write pass claims the bones it writes).
+    fn reclaim_this_run(&mut self) -> bool {
+        let removed = self.removed.as_ref().map_or(0, |removed| removed.0);
+        let (seen, run) = &mut *self.seen_removed;
+        if removed != *seen {
+            *seen = removed;
+            *run = Some(self.ticks.this_run());
+        }
+        *run == Some(self.ticks.this_run())
+    }
+}
+
+/// How many [`PreIkPose`] records were removed (counted by their
+/// `on_remove` hook): the write passes then claim the bones they write
+/// again.
+#[derive(Resource, Default)]
+pub(crate) struct PreIkPosesRemoved(u64);
+
+/// The `on_remove` hook of [`PreIkPose`]: the bone goes back to its pose
+/// before IK (nothing else would: it has no record), and the write passes
+/// are told to claim their bones again (their ledgers claimed them long
+/// ago), so the bone is recorded again when IK next writes it.
+fn forget_pre_ik_pose(mut world: DeferredWorld, context: HookContext) {
+    let Some(mut record) = world.get::<PreIkPose>(context.entity).copied() else {
+        return;
+    };
+    if let Some(mut transform) = world.get_mut::<Transform>(context.entity) {
+        if let Some(rotation) = record.restore_rotation(transform.rotation) {
+            transform.rotation = rotation;
+        }
+        if let Some(translation) = record.restore_translation(transform.translation) {
+            transform.translation = translation;
+        }
+    }
+    if let Some(mut removed) = world.get_resource_mut::<PreIkPosesRemoved>() {
+        removed.0 += 1;
     }
 }
 
@@ -562,5 +654,53 @@ mod tests {
             .filter(|write| matches!(write, BoneWrite::Claim(_)))
             .count();
         assert_eq!((writes.len(), claims), (5, 3));
+    }
+
+    fn turned(angle: f32) -> Transform {
+        Transform::from_rotation(Quat::from_rotation_x(angle))
+    }
+
+    /// A bone without an animation curve, frame after frame: restored in
+    /// `First`, noted, written by IK and sealed.
+    #[test]
+    fn a_bone_nothing_else_writes_goes_back_to_its_pose_before_ik() {
+        let mut record = PreIkPose {
+            base: LocalPose::of(&turned(0.1)),
+            written: LocalPose::of(&turned(0.1)),
+        };
+        let mut bone = turned(0.1);
+        for frame in 0..3 {
+            if let Some(rotation) = record.restore_rotation(bone.rotation) {
+                bone.rotation = rotation;
+            }
+            assert_eq!(record.restore_translation(bone.translation), None);
+            assert_eq!(bone.rotation, turned(0.1).rotation, "frame {frame}");
+            record.note_rewrite(&bone);
+            bone.rotation = turned(0.5).rotation;
+            record.written = LocalPose::of(&bone);
+            assert_eq!(record.rotation(), turned(0.1).rotation, "frame {frame}");
+        }
+    }
+
+    /// What the animation writes before IK, or the user after it, is the
+    /// pre-IK pose.
+    #[test]
+    fn a_bone_rewritten_before_or_after_ik_takes_that_as_its_pose_before_ik() {
+        let mut record = PreIkPose {
+            base: LocalPose::of(&turned(0.1)),
+            written: LocalPose::of(&turned(0.5)),
+        };
+        // The user wrote 0.3 after IK's 0.5: kept, as the pre-IK pose.
+        let mut bone = turned(0.3);
+        assert_eq!(record.restore_rotation(bone.rotation), None);
+        assert_eq!(record.rotation(), turned(0.3).rotation);
+        // The animation writes 0.2 (and a translation) before IK.
+        bone.rotation = turned(0.2).rotation;
+        bone.translation = Vec3::X;
+        record.note_rewrite(&bone);
+        assert_eq!(
+            (record.rotation(), record.translation()),
+            (turned(0.2).rotation, Vec3::X)
+        );
     }
 }

@@ -1225,6 +1225,52 @@ fn a_bone_turned_by_a_delta_in_update_does_not_take_in_the_ik() {
     }
 }
 
+/// A half-weight arm whose bones' `PreIkPose` records the app removes
+/// (all of them, on frame 10): the arm goes on from its pose before IK, as
+/// its twin does, and does not creep toward the full solve. Before, the
+/// bones were never claimed again, so nothing restored them and each frame
+/// went half the rest of the way.
+#[test]
+fn removing_the_pre_ik_records_does_not_build_up_the_ik() {
+    let mut app = headless_app();
+    let mut arms = Vec::new();
+    for index in 0..2 {
+        let root = Vec3::X * 2.0 * index as f32;
+        let bones = spawn_bones(
+            app.world_mut(),
+            None,
+            &[root, Vec3::Y * 0.5, Vec3::new(0.1, 0.5, 0.0)],
+        );
+        app.world_mut().entity_mut(bones[2]).insert(TwoBoneIk {
+            target: IkTarget::Position(root + Vec3::new(0.5, 0.4, 0.3)),
+            weight: 0.5,
+            ..default()
+        });
+        arms.push(bones);
+    }
+    for frame in 0..30 {
+        if frame == 10 {
+            for bone in &arms[0] {
+                app.world_mut().entity_mut(*bone).remove::<PreIkPose>();
+            }
+        }
+        app.update();
+        for joint in 0..3 {
+            let [removed, kept] = [&arms[0], &arms[1]]
+                .map(|bones| app.world().get::<Transform>(bones[joint]).unwrap().rotation);
+            let apart = bevy_ik_rig::solvers::rotation_angle_between(removed, kept);
+            assert!(
+                apart < 1e-5,
+                "frame {frame}, joint {joint}: {apart} rad apart"
+            );
+        }
+    }
+    assert!(
+        app.world().get::<PreIkPose>(arms[0][0]).is_some(),
+        "not recorded again"
+    );
+}
+
 /// An aim under a parent scaled `-1` on every axis (a uniform scale, but
 /// a mirror: positions are right under it, axes point the other way from
 /// the rotations'): the aim would face away from its target while its

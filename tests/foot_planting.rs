@@ -1037,12 +1037,16 @@ fn two_rigs_on_one_pair_of_legs_are_reported() {
     let (problem, offs) = reports(&app, hips);
     assert_eq!(problem, None);
     assert!(offs.iter().all(|&off| off < 1e-4), "{offs:?}");
-    assert_eq!(warnings.len(), 1, "{warnings:?}");
-    assert!(
-        warnings[0].contains("FootPlanting on") && warnings[0].contains("leg 0"),
-        "{}",
-        warnings[0]
-    );
+    // One warning from the root's rig; one from the hips' too where the
+    // rigs were written the other way round on the first frame (rigs are
+    // written in query order, which the bones' new records may change).
+    assert!((1..=2).contains(&warnings.len()), "{warnings:?}");
+    for warning in &warnings {
+        assert!(
+            warning.contains("FootPlanting on") && warning.contains("leg 0"),
+            "{warning}"
+        );
+    }
 
     app.world_mut().entity_mut(hips).remove::<FootPlanting>();
     let warnings = run("one rig", &mut app, 3);
