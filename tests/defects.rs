@@ -1320,3 +1320,49 @@ fn an_aim_under_a_mirroring_scale_says_so() {
     let apart = Vec3::from(facing).angle_between(toward);
     assert!(apart < 1e-3, "the face is {apart} rad off the target");
 }
+
+/// An aim at a finite target so far away (1e20 m) that its squared
+/// distance overflows f32: there is a direction to aim in, one or three
+/// joints. Before, it was taken for a target on the eye: `TargetAtRoot`
+/// and the animated pose.
+#[test]
+fn an_aim_at_a_far_target_faces_it() {
+    let _serial = capture_warnings();
+    let mut app = headless_app();
+    let direction = Vec3::new(1.0, 0.0, 1.0).normalize();
+    let mut ends = Vec::new();
+    for (index, chain_length) in [1, 3].into_iter().enumerate() {
+        let bones = spawn_bones(
+            app.world_mut(),
+            None,
+            &[Vec3::X * index as f32, Vec3::Y * 0.5, Vec3::Y * 0.3],
+        );
+        let end = bones[2];
+        app.world_mut().entity_mut(end).insert(AimIk {
+            target: IkTarget::Position(direction * 1e20),
+            chain_length,
+            axis: AimAxis {
+                offset: Vec3::new(0.0, 0.1, 0.05),
+                ..default()
+            },
+            ..default()
+        });
+        ends.push(end);
+    }
+    let warnings = run("far aim", &mut app, 3);
+    assert!(warnings.is_empty(), "{warnings:?}");
+    for end in ends {
+        let state = app.world().get::<IkChainState>(end).unwrap();
+        assert_eq!(state.problem(), None);
+        let facing = app.world().get::<GlobalTransform>(end).unwrap().rotation() * Vec3::Z;
+        let off = facing.angle_between(direction);
+        assert!(off < 1e-4, "{off} rad off");
+        println!("error {} off {off}", state.error());
+        // The ray's miss at 1e20 m: the angle's, no more.
+        assert!(
+            state.error().is_finite() && state.error() < 1e20 * 1e-6,
+            "{}",
+            state.error()
+        );
+    }
+}

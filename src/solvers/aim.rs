@@ -31,7 +31,8 @@ use super::look::{
 use super::pose::{JointPose, rotate_joint};
 use super::quarter_turn::{half_turn_sin_cos, quarter_atan2, quarter_sin_cos};
 use super::{
-    LENGTH_EPSILON, direction, renormalize, shortest_arc, shortest_arc_between, turn_about, wide,
+    LENGTH_EPSILON, direction, renormalize, shortest_arc, shortest_arc_between, tame_far_target,
+    turn_about, wide,
 };
 
 /// Which axis of a chain's end bone aims, and from where.
@@ -302,6 +303,10 @@ pub(crate) fn solve_aim_general(
     };
     // The animated frame the turn is measured in.
     let animated = end.rotation;
+    // A finite target whose squared distance overflows: the same direction
+    // from far enough that the joints' moves change it by nothing
+    // measurable (1e15 m: 1e-15 rad per metre moved).
+    let target = tame_far_target(end.position + end.rotation * axis.offset, target, FAR_AIM);
     if target_at_eye(&end, axis, target) {
         report.target_at_eye = true;
         return report;
@@ -400,6 +405,9 @@ fn move_one_aim(
 ) -> super::look::MovedAim<f32> {
     move_aim(input, aim)
 }
+
+/// Half the distance [`solve_aim_general`] moves a far target in to.
+const FAR_AIM: f32 = 5e14;
 
 /// The target is on the ray's origin (the joint's eye as animated): there
 /// is no direction to aim in.
