@@ -353,7 +353,11 @@ fn foot_planting_field(name: &str) -> NumberField {
         "swing_height" => length("swing height", 0.001),
         "ray_above" => length("ray above", 0.005),
         "ray_below" => length("ray below", 0.005),
-        "teleport_distance" => length("teleport distance", 0.01),
+        // (0 would take every move for a teleport: refused.)
+        "teleport_distance" => NumberField {
+            range: 0.001..=f32::MAX,
+            ..length("teleport distance", 0.01)
+        },
         // (A rate of 0 is an invalid setting: the feet would never move.)
         "smoothing" => NumberField {
             label: "smoothing (1/s)",
@@ -375,10 +379,17 @@ fn foot_planting_field(name: &str) -> NumberField {
             range: 0.0..=5.0,
             degrees: false,
         },
-        "lock_stance" | "release_stance" | "max_stretch" => NumberField {
+        "release_stance" | "max_stretch" => NumberField {
             label: "",
             speed: 0.01,
             range: 0.0..=1.0,
+            degrees: false,
+        },
+        // (0 holds every foot, in the air too: refused.)
+        "lock_stance" => NumberField {
+            label: "",
+            speed: 0.01,
+            range: 0.01..=1.0,
             degrees: false,
         },
         "max_foot_tilt" => NumberField {

@@ -1420,12 +1420,9 @@ fn set_up_waits_for_a_character_that_arrives_late<C: Component>(set_up: C) {
     assert!(app.world().get::<C>(root).is_none());
 }
 
-/// Foot locking that would hold no foot (a `lock_stance` above 1, which
-/// no stance reaches) is an invalid setting, warned once (before, the
-/// feet slid as without locking, every leg's lock `Free`, with no
-/// problem).
-#[test]
-fn a_lock_stance_no_foot_reaches_is_invalid() {
+/// The planted walker's rig with locking on and `edit` made to it: an
+/// invalid setting naming `what`, warned once.
+fn assert_refused(edit: impl FnOnce(&mut bevy_ik_rig::foot_planting::FootPlanting), what: &str) {
     use bevy_ik_rig::foot_planting::{FootLocking, FootPlanting};
     use bevy_ik_rig::prelude::IkProblem;
     use common::warnings::{capture_warnings, run};
@@ -1438,16 +1435,54 @@ fn a_lock_stance_no_foot_reaches_is_invalid() {
         .unwrap()
         .clone();
     rig.locking = FootLocking::on(spec.leg_length());
-    rig.locking.lock_stance = 1.5;
+    edit(&mut rig);
     app.world_mut().entity_mut(mannequin.root).insert(rig);
-    let warnings = run("lock stance 1.5", &mut app, 3);
+    let warnings = run(what, &mut app, 3);
     let state = next_rig_frame(&mut app, mannequin.root);
     assert!(
-        matches!(state.problem(), Some(IkProblem::InvalidSetting(what)) if what.contains("lock_stance")),
+        matches!(state.problem(), Some(IkProblem::InvalidSetting(said)) if said.contains(what)),
         "{:?}",
         state.problem()
     );
     assert_eq!(warnings.len(), 1, "{warnings:?}");
+}
+
+/// Foot locking that would hold no foot (a `lock_stance` above 1, which
+/// no stance reaches) is an invalid setting, warned once (before, the
+/// feet slid as without locking, every leg's lock `Free`, with no
+/// problem).
+#[test]
+fn a_lock_stance_no_foot_reaches_is_invalid() {
+    assert_refused(|rig| rig.locking.lock_stance = 1.5, "lock_stance");
+}
+
+/// A `lock_stance` of 0 (every foot held, swinging ones too, and never
+/// let go by its stance) is an invalid setting (before, accepted: feet
+/// held in the air).
+#[test]
+fn a_lock_stance_of_zero_is_invalid() {
+    assert_refused(
+        |rig| {
+            rig.locking.lock_stance = 0.0;
+            rig.locking.release_stance = 0.0;
+        },
+        "lock_stance` is 0",
+    );
+}
+
+/// A `max_stretch` above 1 (a held foot kept after the leg can no longer
+/// reach it) is an invalid setting (before, accepted).
+#[test]
+fn a_max_stretch_past_the_leg_is_invalid() {
+    assert_refused(|rig| rig.locking.max_stretch = 1.5, "max_stretch");
+}
+
+/// A `teleport_distance` of 0 (every move a teleport: nothing smoothed,
+/// no foot held) is an invalid setting (before, accepted: the feet slid
+/// with no problem reported).
+#[test]
+fn a_teleport_distance_of_zero_is_invalid() {
+    assert_refused(|rig| rig.teleport_distance = 0.0, "teleport_distance` is 0");
 }
 
 /// The frame foot locking is turned off, each leg's ray goes down under

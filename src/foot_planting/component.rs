@@ -162,7 +162,7 @@ pub struct FootPlanting {
     /// Let the pelvis rise when every foot is on higher ground.
     pub raise_pelvis: bool,
     /// A root moving farther than this in one frame is a teleport: the
-    /// smoothing starts afresh.
+    /// smoothing starts afresh (above 0: at 0 every move would be one).
     pub teleport_distance: f32,
     /// World up (against gravity).
     pub up: Vec3,
@@ -206,7 +206,7 @@ pub struct FootPlanting {
 pub struct FootLocking {
     /// Hold stance feet.
     pub enabled: bool,
-    /// Stance (0 to 1) at which a foot is held.
+    /// Stance (above 0, at most 1) at which a foot is held.
     pub lock_stance: f32,
     /// Stance below which a held foot is let go (below `lock_stance`: the
     /// gap keeps a foot near the threshold from flickering).
@@ -214,7 +214,8 @@ pub struct FootLocking {
     /// Seconds a foot let go takes to blend back to the animated foot.
     pub release_time: f32,
     /// Let go when the hip to the held ankle is longer than this share of
-    /// the leg (hip to knee to ankle), or than the animation stretches it.
+    /// the leg (hip to knee to ankle; at most 1), or than the animation
+    /// stretches it.
     pub max_stretch: f32,
     /// Let go when the held foot is farther than this from where the
     /// animation puts it (world units, across the ground).
@@ -276,6 +277,15 @@ impl FootLocking {
         } else if self.enabled && self.lock_stance > 1.0 {
             // (A stance is at most 1.)
             Some("`locking.lock_stance` is a stance, 0 to 1: above 1 no foot is ever held")
+        } else if self.enabled && self.lock_stance == 0.0 {
+            // (Every foot's stance is at least 0, a foot in the air's too.)
+            Some(
+                "`locking.lock_stance` is 0: every foot would be held, in the air too, and never let go by its stance",
+            )
+        } else if self.enabled && self.max_stretch > 1.0 {
+            Some(
+                "`locking.max_stretch` is a share of the leg's length, at most 1: above it a held foot stays held after the leg can no longer reach it",
+            )
         } else {
             None
         }

@@ -881,6 +881,10 @@ pub(crate) fn invalid_setting(rig: &FootPlanting) -> Option<&'static str> {
         Some(
             "a length (foot_height, ray_above, ray_below, max_step_up/down, swing_height, teleport_distance) is negative or not finite",
         )
+    } else if rig.teleport_distance == 0.0 {
+        Some(
+            "`teleport_distance` is 0: every move of the root would be a teleport, so nothing is smoothed and no foot held",
+        )
     } else if !(rig.smoothing.is_finite() && rig.smoothing > 0.0) {
         Some("`smoothing` must be a positive rate (1/s)")
     } else if !rig.weight.is_finite() {
