@@ -565,8 +565,9 @@ impl PoseWriter<'_, '_> {
         }
     }
 
-    /// Whether records were removed since this system's last run but one
-    /// (so in this run, every write pass claims the bones it writes).
+    /// Whether records were removed (or their bones despawned) since this
+    /// system last looked, in this run or before: then every write pass
+    /// of this run claims the bones it writes.
     fn reclaim_this_run(&mut self) -> bool {
         let removed = self.removed.as_ref().map_or(0, |removed| removed.0);
         let (seen, run) = &mut *self.seen_removed;
