@@ -142,25 +142,17 @@ impl PreIkPose {
     /// else the pre-IK one. Either way it is what the bone holds now.
     #[inline]
     fn restore_rotation(&mut self, current: Quat) -> Option<Quat> {
-        if current != self.written.rotation {
-            self.base.rotation = current;
-            self.written.rotation = current;
-            return None;
-        }
-        self.written.rotation = self.base.rotation;
-        (current != self.base.rotation).then_some(self.base.rotation)
+        restore_channel(&mut self.base.rotation, &mut self.written.rotation, current)
     }
 
     /// [`restore_rotation`](Self::restore_rotation), for the translation.
     #[inline]
     fn restore_translation(&mut self, current: Vec3) -> Option<Vec3> {
-        if current != self.written.translation {
-            self.base.translation = current;
-            self.written.translation = current;
-            return None;
-        }
-        self.written.translation = self.base.translation;
-        (current != self.base.translation).then_some(self.base.translation)
+        restore_channel(
+            &mut self.base.translation,
+            &mut self.written.translation,
+            current,
+        )
     }
 
     /// Notes, after the restore, what rewrote the bone since (the
@@ -176,6 +168,19 @@ impl PreIkPose {
             self.base.translation = current.translation;
         }
     }
+}
+
+/// One channel of [`PreIkPose::restore_rotation`]: its pre-IK value
+/// (`base`) and what IK left in it (`written`), given its value now.
+#[inline]
+fn restore_channel<T: PartialEq + Copy>(base: &mut T, written: &mut T, current: T) -> Option<T> {
+    if current != *written {
+        *base = current;
+        *written = current;
+        return None;
+    }
+    *written = *base;
+    (current != *base).then_some(*base)
 }
 
 /// At the start of the IK systems: what rewrote a bone since the restore

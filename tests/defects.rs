@@ -1195,33 +1195,48 @@ fn spin_shoulders(mut shoulders: Query<(&mut Transform, &mut Spun)>) {
 fn a_bone_turned_by_a_delta_in_update_does_not_take_in_the_ik() {
     let mut app = headless_app();
     app.add_systems(Update, spin_shoulders);
-    let mut arms = Vec::new();
-    for (index, spun) in [Spun::ByDelta, Spun::Outright(0)].into_iter().enumerate() {
-        let root = Vec3::X * 2.0 * index as f32;
+    let arms = half_weight_arms(&mut app);
+    app.world_mut().entity_mut(arms[0][0]).insert(Spun::ByDelta);
+    app.world_mut()
+        .entity_mut(arms[1][0])
+        .insert(Spun::Outright(0));
+    for frame in 0..60 {
+        app.update();
+        assert_twins(&app, &arms, 1e-4, frame);
+    }
+}
+
+/// Two arms two metres apart, each with a `TwoBoneIk` at half weight
+/// reaching to the same point beside it: twins.
+fn half_weight_arms(app: &mut App) -> [Vec<Entity>; 2] {
+    [0.0, 2.0].map(|x| {
+        let root = Vec3::X * x;
         let bones = spawn_bones(
             app.world_mut(),
             None,
             &[root, Vec3::Y * 0.5, Vec3::new(0.1, 0.5, 0.0)],
         );
-        app.world_mut().entity_mut(bones[0]).insert(spun);
         app.world_mut().entity_mut(bones[2]).insert(TwoBoneIk {
             target: IkTarget::Position(root + Vec3::new(0.5, 0.4, 0.3)),
             weight: 0.5,
             ..default()
         });
-        arms.push(bones);
-    }
-    for frame in 0..60 {
-        app.update();
-        for joint in 0..3 {
-            let [by_delta, outright] = [&arms[0], &arms[1]]
-                .map(|bones| app.world().get::<Transform>(bones[joint]).unwrap().rotation);
-            let apart = bevy_ik_rig::solvers::rotation_angle_between(by_delta, outright);
-            assert!(
-                apart < 1e-4,
-                "frame {frame}, joint {joint}: {apart} rad apart"
-            );
-        }
+        bones
+    })
+}
+
+/// The twins of [`half_weight_arms`] have their joints turned alike,
+/// within `tolerance` radians.
+fn assert_twins(app: &App, arms: &[Vec<Entity>; 2], tolerance: f32, frame: usize) {
+    for joint in 0..3 {
+        let [first, second] = arms
+            .each_ref()
+            .map(|bones| app.world().get::<Transform>(bones[joint]).unwrap().rotation);
+        let apart = bevy_ik_rig::solvers::rotation_angle_between(first, second);
+        assert!(
+            apart < tolerance,
+            "frame {frame}, joint {joint}: {apart} rad apart"
+        );
     }
 }
 
@@ -1233,21 +1248,7 @@ fn a_bone_turned_by_a_delta_in_update_does_not_take_in_the_ik() {
 #[test]
 fn removing_the_pre_ik_records_does_not_build_up_the_ik() {
     let mut app = headless_app();
-    let mut arms = Vec::new();
-    for index in 0..2 {
-        let root = Vec3::X * 2.0 * index as f32;
-        let bones = spawn_bones(
-            app.world_mut(),
-            None,
-            &[root, Vec3::Y * 0.5, Vec3::new(0.1, 0.5, 0.0)],
-        );
-        app.world_mut().entity_mut(bones[2]).insert(TwoBoneIk {
-            target: IkTarget::Position(root + Vec3::new(0.5, 0.4, 0.3)),
-            weight: 0.5,
-            ..default()
-        });
-        arms.push(bones);
-    }
+    let arms = half_weight_arms(&mut app);
     for frame in 0..30 {
         if frame == 10 {
             for bone in &arms[0] {
@@ -1255,15 +1256,7 @@ fn removing_the_pre_ik_records_does_not_build_up_the_ik() {
             }
         }
         app.update();
-        for joint in 0..3 {
-            let [removed, kept] = [&arms[0], &arms[1]]
-                .map(|bones| app.world().get::<Transform>(bones[joint]).unwrap().rotation);
-            let apart = bevy_ik_rig::solvers::rotation_angle_between(removed, kept);
-            assert!(
-                apart < 1e-5,
-                "frame {frame}, joint {joint}: {apart} rad apart"
-            );
-        }
+        assert_twins(&app, &arms, 1e-5, frame);
     }
     assert!(
         app.world().get::<PreIkPose>(arms[0][0]).is_some(),
