@@ -581,9 +581,7 @@ impl HierarchyReader<'_, '_> {
             if entity != root && self.names.get(entity).is_ok_and(|n| n.as_str() == name) {
                 return Some(entity);
             }
-            if let Ok(children) = self.children.get(entity) {
-                queue.extend(children.iter());
-            }
+            queue.extend(self.children_below(root, entity));
         }
         None
     }
@@ -625,10 +623,20 @@ impl HierarchyReader<'_, '_> {
         while next < found.len() {
             let entity = found[next];
             next += 1;
-            found.extend(self.children(entity));
+            found.extend(self.children_below(root, entity));
         }
         found.remove(0);
         found
+    }
+
+    /// The children of `entity`, a descendant of `root` (or `root`), but
+    /// `root`: where parents loop (`ChildOf` allows it, and Bevy's
+    /// propagation merely skips such entities), `root` is in the loop (every
+    /// entity has one parent, and a descendant's lead up to `root`), so a
+    /// walk down from it that leaves `root` out visits each entity once
+    /// instead of going round for ever.
+    fn children_below(&self, root: Entity, entity: Entity) -> impl Iterator<Item = Entity> + '_ {
+        self.children(entity).filter(move |&child| child != root)
     }
 
     /// `ancestor` is `entity` or one of its ancestors.

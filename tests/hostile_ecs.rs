@@ -668,3 +668,36 @@ fn an_aim_does_not_build_up_while_the_reaching_chains_are_paused() {
     run("the aim off", &mut app, 2);
     assert!(turn(&app) < 1e-6, "{}", turn(&app));
 }
+
+/// A foot-planting rig on an entity whose parents loop (`ChildOf` on each
+/// of two entities naming the other: Bevy allows it, and its propagation
+/// skips them). Before, looking for the rig's bones walked down the loop
+/// for ever (a queue growing without end); now the bone is not found, and
+/// the problem says so.
+#[test]
+fn a_rig_on_a_loop_of_parents_says_its_bones_are_missing() {
+    let _serial = capture_warnings();
+    let mut app = headless_app_with(|app| {
+        app.add_plugins(FootPlantingPlugin::<HeightFieldGround>::default());
+    });
+    let root = app
+        .world_mut()
+        .spawn((Name::new("root"), Transform::IDENTITY))
+        .id();
+    let other = app
+        .world_mut()
+        .spawn((Name::new("other"), Transform::IDENTITY, ChildOf(root)))
+        .id();
+    app.world_mut().entity_mut(root).insert(ChildOf(other));
+    app.world_mut()
+        .entity_mut(root)
+        .insert(MannequinSpec::standard().foot_planting());
+    let warnings = run("a loop of parents", &mut app, 3);
+    let state = app.world().get::<FootPlantingState>(root).unwrap();
+    assert!(
+        matches!(state.problem(), Some(IkProblem::BoneNotFound { .. })),
+        "{:?}",
+        state.problem()
+    );
+    assert_eq!(warnings.len(), 1, "{warnings:?}");
+}
