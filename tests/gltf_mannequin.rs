@@ -183,15 +183,30 @@ fn readme_walkthrough_hand_reaches_its_target() {
         .world_mut()
         .resource_mut::<Assets<AnimationGraph>>()
         .add(graph);
-    let mut players = app.world_mut().query::<(Entity, &mut AnimationPlayer)>();
-    let (player, mut animation) = players.single_mut(app.world_mut()).unwrap();
-    animation.play(node).repeat();
-    app.world_mut()
-        .entity_mut(player)
-        .insert(AnimationGraphHandle(graph));
-    // Found again each frame: the scene may still despawn and respawn
-    // while its assets settle (seen here now and then), and the observer
-    // then puts the chain on the new hand.
+    // Every player the walk does not play yet, each frame: the scene may
+    // still despawn and respawn while its assets settle (seen here now and
+    // then; once in CI the walk did not play at all, most likely started
+    // on a player that a respawn then replaced).
+    let play_walk = |app: &mut App| {
+        let mut players = app
+            .world_mut()
+            .query_filtered::<(Entity, &mut AnimationPlayer), Without<AnimationGraphHandle>>();
+        let started: Vec<Entity> = players
+            .iter_mut(app.world_mut())
+            .map(|(player, mut animation)| {
+                animation.play(node).repeat();
+                player
+            })
+            .collect();
+        for player in started {
+            app.world_mut()
+                .entity_mut(player)
+                .insert(AnimationGraphHandle(graph.clone()));
+        }
+    };
+    play_walk(&mut app);
+    // Found again each frame, for the same reason; the observer then puts
+    // the chain on the new hand.
     let find = |app: &mut App| {
         let mut names = app.world_mut().query::<(Entity, &Name, Has<TwoBoneIk>)>();
         let mut thigh = None;
@@ -208,6 +223,7 @@ fn readme_walkthrough_hand_reaches_its_target() {
     let mut worst = 0.0f32;
     let mut thigh_rotations = Vec::new();
     for frame in 0..90 {
+        play_walk(&mut app);
         app.update();
         // Right after a respawn the new hand has no chain yet: skip.
         let Some((thigh, hand)) = find(&mut app) else {
