@@ -635,7 +635,11 @@ impl HierarchyReader<'_, '_> {
     /// entity has one parent, and a descendant's lead up to `root`), so a
     /// walk down from it that leaves `root` out visits each entity once
     /// instead of going round for ever.
-    fn children_below(&self, root: Entity, entity: Entity) -> impl Iterator<Item = Entity> + '_ {
+    pub(crate) fn children_below(
+        &self,
+        root: Entity,
+        entity: Entity,
+    ) -> impl Iterator<Item = Entity> + '_ {
         self.children(entity).filter(move |&child| child != root)
     }
 

@@ -701,3 +701,30 @@ fn a_rig_on_a_loop_of_parents_says_its_bones_are_missing() {
     );
     assert_eq!(warnings.len(), 1, "{warnings:?}");
 }
+
+/// A retarget whose target is an entity in a loop of parents: reading
+/// the target's skeleton walked down the loop for ever, its list of bones
+/// growing without end. Now it reads no bones and says so.
+#[test]
+fn a_retarget_onto_a_loop_of_parents_says_it_found_no_skeleton() {
+    let _serial = capture_warnings();
+    let mut app = headless_app();
+    let spec = MannequinSpec::standard();
+    let source = walking_mannequin(&mut app, &spec, Vec3::ZERO);
+    let root = app
+        .world_mut()
+        .spawn((Name::new("root"), Transform::IDENTITY))
+        .id();
+    let other = app
+        .world_mut()
+        .spawn((Name::new("other"), Transform::IDENTITY, ChildOf(root)))
+        .id();
+    app.world_mut().entity_mut(root).insert(ChildOf(other));
+    app.world_mut()
+        .entity_mut(root)
+        .insert(Retarget::from(source.root));
+    let warnings = run("a retarget onto a loop", &mut app, 3);
+    let state = app.world().get::<RetargetState>(root).unwrap();
+    assert!(state.problem().is_some(), "no problem reported");
+    assert_eq!(warnings.len(), 1, "{warnings:?}");
+}

@@ -4,7 +4,6 @@ use bevy::animation::AnimationTargetId;
 use bevy::asset::Assets;
 use bevy::ecs::change_detection::{DetectChanges, Ref};
 use bevy::ecs::entity::Entity;
-use bevy::ecs::hierarchy::Children;
 use bevy::ecs::lifecycle::Add;
 use bevy::ecs::name::Name;
 use bevy::ecs::observer::On;
@@ -29,7 +28,6 @@ use crate::timings::{IkPhase, IkTimings, record_ik_time};
 /// What reading a skeleton needs from the world.
 #[derive(SystemParam)]
 pub(crate) struct SkeletonReader<'w, 's> {
-    children: Query<'w, 's, &'static Children>,
     names: Query<'w, 's, &'static Name>,
     skins: Query<'w, 's, &'static SkinnedMesh>,
     bindposes: Option<Res<'w, Assets<SkinnedMeshInverseBindposes>>>,
@@ -47,7 +45,6 @@ pub(crate) fn read_side(
     hierarchy: &IkHierarchy,
 ) -> Result<Side, (IkProblem, String)> {
     let SkeletonReader {
-        children,
         names,
         skins,
         bindposes,
@@ -56,6 +53,7 @@ pub(crate) fn read_side(
     let mut parents = Vec::new();
     let mut bind_pose: Vec<(Entity, Mat4)> = Vec::new();
     let mut bind_frame = None;
+    let below = hierarchy.reader();
     let mut queue = std::collections::VecDeque::from([(root, None)]);
     while let Some((entity, parent)) = queue.pop_front() {
         if bind_pose.is_empty()
@@ -78,9 +76,8 @@ pub(crate) fn read_side(
             } else {
                 parent
             };
-        if let Ok(kids) = children.get(entity) {
-            queue.extend(kids.iter().map(|kid| (*kid, index)));
-        }
+        // (Not round a loop of parents: see `children_below`.)
+        queue.extend(below.children_below(root, entity).map(|kid| (kid, index)));
     }
     keep_skin_bones(&bind_pose, &mut entities, &mut parents);
     let bone_names: Vec<&str> = entities
