@@ -27,8 +27,8 @@
 //! gives a bone written for the first time its [`PreIkPose`]).
 
 use bevy::app::{AnimationSystems, App, First, Plugin, PostUpdate};
-use bevy::ecs::change_detection::DetectChangesMut;
 use bevy::ecs::change_detection::Tick;
+use bevy::ecs::change_detection::{DetectChangesMut, Mut};
 use bevy::ecs::component::Component;
 use bevy::ecs::entity::Entity;
 use bevy::ecs::lifecycle::HookContext;
@@ -183,6 +183,19 @@ fn restore_channel<T: PartialEq + Copy>(base: &mut T, written: &mut T, current: 
     (current != *base).then_some(*base)
 }
 
+/// Puts `transform` back to its pre-IK pose where nothing rewrote it since
+/// IK did (see [`PreIkPose::restore_rotation`]), touching its change
+/// detection only where a channel changes.
+#[inline]
+fn restore_bone(record: &mut PreIkPose, mut transform: Mut<Transform>) {
+    if let Some(rotation) = record.restore_rotation(transform.rotation) {
+        transform.rotation = rotation;
+    }
+    if let Some(translation) = record.restore_translation(transform.translation) {
+        transform.translation = translation;
+    }
+}
+
 /// At the start of the IK systems: what rewrote a bone since the restore
 /// in `First` (the animation, the user) is its pre-IK pose (see the
 /// [module](self) docs). Reads the `Transform`s only: since the restore
@@ -213,14 +226,8 @@ pub(crate) fn restore_pre_ik_poses(
     spent: Option<ResMut<FrameStartBookkeeping>>,
 ) {
     let started = Instant::now();
-    for (mut transform, mut record) in &mut bones {
-        let record = record.bypass_change_detection();
-        if let Some(rotation) = record.restore_rotation(transform.rotation) {
-            transform.rotation = rotation;
-        }
-        if let Some(translation) = record.restore_translation(transform.translation) {
-            transform.translation = translation;
-        }
+    for (transform, mut record) in &mut bones {
+        restore_bone(record.bypass_change_detection(), transform);
     }
     if let Some(mut spent) = spent {
         // (Added to the frame's `IkTimings` when the IK systems start it.)
@@ -598,13 +605,8 @@ fn forget_pre_ik_pose(mut world: DeferredWorld, context: HookContext) {
     let Some(mut record) = world.get::<PreIkPose>(context.entity).copied() else {
         return;
     };
-    if let Some(mut transform) = world.get_mut::<Transform>(context.entity) {
-        if let Some(rotation) = record.restore_rotation(transform.rotation) {
-            transform.rotation = rotation;
-        }
-        if let Some(translation) = record.restore_translation(transform.translation) {
-            transform.translation = translation;
-        }
+    if let Some(transform) = world.get_mut::<Transform>(context.entity) {
+        restore_bone(&mut record, transform);
     }
     if let Some(mut removed) = world.get_resource_mut::<PreIkPosesRemoved>() {
         removed.0 += 1;
