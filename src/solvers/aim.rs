@@ -26,7 +26,7 @@ use core::f32::consts::{FRAC_PI_2, PI};
 
 use super::look::{
     JointAimConstants, JointAimInput, LookInput, PosedAim, Q4, aim_joint, frame_onto_frame,
-    joint_aim_input, least_across_squared, look, move_aim,
+    joint_aim_input, least_across_squared, look, move_aim, step_chord_squared,
 };
 use super::pose::{JointPose, rotate_joint};
 use super::quarter_turn::{half_turn_sin_cos, quarter_atan2, quarter_sin_cos};
@@ -488,6 +488,7 @@ pub(crate) fn joint_aim_constants(
         cone_sin,
         least_step_cos,
         step_sin,
+        step_chord_squared: step_chord_squared(settings.max_step),
         hold_below_with_previous: if picks_a_side { -HOLD_BAND.cos() } else { -2.0 },
     })
 }
@@ -761,8 +762,8 @@ fn limit_step(aim: Vec3, from: Vec3, max_step: f32, up: Vec3) -> Vec3 {
     if max_step.is_nan() || max_step >= PI {
         return aim;
     }
-    let angle = from.angle_between(aim);
-    if angle <= max_step {
+    // (Measured by the chord: an angle from a cosine loses small steps.)
+    if (aim - from).length_squared() <= step_chord_squared(max_step) {
         return aim;
     }
     let axis = direction(from.cross(aim)).unwrap_or(up);
@@ -1102,6 +1103,59 @@ mod tests {
             last = aim;
         }
         assert!((last.angle_between(Vec3::Z) - 20.0 * step).abs() < 1e-4);
+    }
+
+    /// The angle between two directions, accurate for tiny angles (an
+    /// `acos` of the dot product cannot tell apart angles below 5e-4).
+    fn precise_angle(a: Vec3, b: Vec3) -> f32 {
+        a.cross(b).length().atan2(a.dot(b))
+    }
+
+    /// A speed limit below what a cosine can tell (3.5e-4 rad a frame: 5
+    /// degrees a second at 240 frames a second) still holds, for one joint
+    /// (the lanes' path) and for a chain (the general path), and the aim
+    /// still turns as far as it may.
+    #[test]
+    fn a_tiny_speed_limit_holds() {
+        for step in [1e-5, 1e-4, 2e-4, 3e-4, 1e-3] {
+            for share_of_step in [0.5, 0.9, 1.5, 2.0, 3.0, 10.0] {
+                let angle = step * share_of_step;
+                let toward = Quat::from_rotation_y(angle) * Vec3::Z;
+                let settings = AimSettings {
+                    max_step: step,
+                    ..AimSettings::default()
+                };
+                for length in [1, 2] {
+                    let mut joints: Vec<JointPose> = (0..length)
+                        .map(|index| {
+                            JointPose::new(
+                                Vec3::Y * (1.45 + 0.15 * index as f32),
+                                Quat::IDENTITY,
+                                Quat::IDENTITY,
+                            )
+                        })
+                        .collect();
+                    let eye = joints[length - 1].position;
+                    let report = solve_aim(
+                        &mut joints,
+                        &AimAxis::default(),
+                        eye + toward * 5.0,
+                        &[],
+                        &settings,
+                        Some(Vec3::Z),
+                    );
+                    let aim = joints[length - 1].rotation * Vec3::Z;
+                    let moved = precise_angle(aim, Vec3::Z);
+                    let allowed = angle.min(step);
+                    assert!(
+                        (moved - allowed).abs() <= 1e-3 * allowed + 1e-7,
+                        "{length} joints, step {step}, target {angle} off: moved {moved}"
+                    );
+                    let reported = report.direction.unwrap();
+                    assert!(precise_angle(reported, aim) < 1e-6, "{reported} {aim}");
+                }
+            }
+        }
     }
 
     /// Spine, chest, neck, head on a vertical line, and a far target 60

@@ -131,6 +131,7 @@ fn solve_batch<L: LaneFloat>(batch: &mut [AimJoint], constants: &mut AimConstant
         cone_sin: zero,
         least_step_cos: zero,
         step_sin: zero,
+        step_chord_squared: zero,
         hold_below_with_previous: zero,
     };
     // Lanes `solve_aim`'s general path is to aim instead.
@@ -243,6 +244,9 @@ fn fill_constants<L: LaneFloat>(
         lanes.cone_sin.set_lane(lane, one.cone_sin);
         lanes.least_step_cos.set_lane(lane, one.least_step_cos);
         lanes.step_sin.set_lane(lane, one.step_sin);
+        lanes
+            .step_chord_squared
+            .set_lane(lane, one.step_chord_squared);
         lanes
             .hold_below_with_previous
             .set_lane(lane, one.hold_below_with_previous);

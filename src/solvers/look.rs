@@ -507,6 +507,9 @@ pub(crate) struct JointAimInput<T: Real> {
     pub step_from: T::V,
     pub least_step_cos: T,
     pub step_sin: T,
+    /// The squared chord of that most ([`step_chord_squared`]): what the
+    /// limit is checked against, as a cosine cannot tell small steps apart.
+    pub step_chord_squared: T,
     /// Aims whose cosine to the forward axis is below this are held
     /// (`-cos(HOLD_BAND)`, or -2 where nothing holds).
     pub hold_below: T,
@@ -532,6 +535,7 @@ pub(crate) struct JointAimConstants<T: Real> {
     pub cone_sin: T,
     pub least_step_cos: T,
     pub step_sin: T,
+    pub step_chord_squared: T,
     /// [`JointAimInput::hold_below`] for an aim with a last direction.
     pub hold_below_with_previous: T,
 }
@@ -599,6 +603,7 @@ pub(crate) fn joint_aim_input<T: Real>(
         step_from: T::V::select(has_previous, previous, constants.forward),
         least_step_cos: constants.least_step_cos,
         step_sin: constants.step_sin,
+        step_chord_squared: constants.step_chord_squared,
         hold_below: T::select(
             has_previous,
             constants.hold_below_with_previous,
@@ -635,7 +640,9 @@ pub(crate) fn aim_joint<T: Real>(input: &JointAimInput<T>) -> JointAim<T> {
     let done = regular
         & cos.ge(input.least_cos)
         & !cos.lt(input.hold_below)
-        & input.step_from.dot(direction).ge(input.least_step_cos);
+        & input
+            .step_chord_squared
+            .ge(chord_squared(input.step_from, direction));
     JointAim {
         rotation,
         direction,
@@ -643,6 +650,25 @@ pub(crate) fn aim_joint<T: Real>(input: &JointAimInput<T>) -> JointAim<T> {
         regular,
         done,
     }
+}
+
+/// The squared distance between two unit directions: it grows with the
+/// angle between them on all of `[0, pi]`, and unlike a cosine it keeps
+/// its digits for tiny angles (`(2 sin(angle / 2))^2`).
+#[inline(always)]
+fn chord_squared<T: Real>(a: T::V, b: T::V) -> T {
+    let chord = a.minus(b);
+    chord.dot(chord)
+}
+
+/// The squared chord ([`chord_squared`]) of a turn by `angle` (in
+/// `[0, pi)`; infinite, so that nothing is too far, for no limit).
+pub(crate) fn step_chord_squared(angle: f32) -> f32 {
+    if angle.is_nan() || angle >= core::f32::consts::PI {
+        return f32::INFINITY;
+    }
+    let chord = 2.0 * super::quarter_turn::quarter_sin_cos(0.5 * angle.max(0.0)).0;
+    chord * chord
 }
 
 /// The target's distance from the ray as written (`aimed`: the rotated
@@ -706,7 +732,7 @@ pub(crate) fn move_aim<T: Real>(input: &JointAimInput<T>, aim: &JointAim<T>) -> 
     );
     // At most the speed limit's step from `step_from`.
     let from = input.step_from;
-    let too_far = from.dot(clamped).lt(input.least_step_cos);
+    let too_far = chord_squared::<T>(from, clamped).gt(input.step_chord_squared);
     let step_across = from.cross(clamped);
     let step_across_squared = step_across.dot(step_across);
     let step_toward = step_across
