@@ -13,7 +13,7 @@ use bevy::ecs::observer::On;
 use bevy::ecs::query::Changed;
 use bevy::ecs::resource::Resource;
 use bevy::ecs::system::{Query, Res, ResMut, SystemParam};
-use bevy::math::{Affine3A, Quat, Vec3, Vec3A};
+use bevy::math::{Affine3A, Mat3A, Quat, Vec3, Vec3A};
 use bevy::mesh::skinning::SkinnedMesh;
 use bevy::transform::components::Transform;
 
@@ -129,6 +129,49 @@ pub(crate) struct UniformPose {
     scale: f32,
 }
 
+/// The axes of a frame that directions are given in (`IkPole::Local`):
+/// its rotation times one scale, which may be negative, or a full linear
+/// part.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub(crate) enum FrameAxes {
+    Scaled(f32),
+    Linear(Mat3A),
+}
+
+impl Default for FrameAxes {
+    fn default() -> Self {
+        Self::Scaled(1.0)
+    }
+}
+
+impl FrameAxes {
+    /// `direction`, given in a frame with these axes and world rotation
+    /// `rotation` (the product of its rotations), as the solvers take it:
+    /// under a uniform scale the world direction, a negative scale turning
+    /// it round. A non-uniform or one-axis mirroring scale leaves the
+    /// solvers' world rotations apart from the world's (the result is
+    /// measured and corrected, see `ScaledStart`); a direction there is
+    /// taken turned by `rotation` alone, which puts a knee the way the
+    /// mirrored character's would bend while the leg lies along the
+    /// mirror.
+    #[inline]
+    pub(crate) fn direction(&self, rotation: Quat, direction: Vec3) -> Vec3 {
+        let scale = match *self {
+            Self::Scaled(scale) => scale,
+            Self::Linear(matrix) => {
+                let scale = matrix.x_axis.dot(rotation * Vec3A::X);
+                let uniform = Mat3A::from_quat(rotation) * scale;
+                if matrix.abs_diff_eq(uniform, 1e-5 * scale.abs()) {
+                    scale
+                } else {
+                    1.0
+                }
+            }
+        };
+        rotation * (direction * scale)
+    }
+}
+
 /// One step of forward kinematics, in either pose form: what the chains'
 /// set-up and [`HierarchyReader::pose_along`] are written over.
 pub(crate) trait ForwardKinematics: Copy {
@@ -145,6 +188,9 @@ pub(crate) trait ForwardKinematics: Copy {
     /// Positions are right under it, but its axes point the other way from
     /// its rotation's.
     fn mirrored(&self) -> bool;
+
+    /// How this frame turns directions given in it (its linear part).
+    fn axes(&self) -> FrameAxes;
 
     /// The pose of `child`, given in this pose's frame.
     fn parent_of(&self, child: &Self) -> Self;
@@ -167,6 +213,11 @@ impl ForwardKinematics for WorldPose {
     #[inline]
     fn mirrored(&self) -> bool {
         self.affine.matrix3.determinant() < 0.0
+    }
+
+    #[inline]
+    fn axes(&self) -> FrameAxes {
+        FrameAxes::Linear(self.affine.matrix3)
     }
 
     #[inline]
@@ -220,6 +271,11 @@ impl ForwardKinematics for UniformPose {
     #[inline]
     fn mirrored(&self) -> bool {
         self.scale < 0.0
+    }
+
+    #[inline]
+    fn axes(&self) -> FrameAxes {
+        FrameAxes::Scaled(self.scale)
     }
 
     #[inline]

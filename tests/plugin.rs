@@ -444,6 +444,80 @@ fn a_local_pole_turns_with_the_character() {
     assert!(local < -0.1 && world > 0.1);
 }
 
+/// `IkPole::Local` is a direction in the root's parent's frame as it
+/// stands, mirror included: under a parent scaled by -1 (the knee's
+/// "forward" is then world -Z) or mirrored in one axis, turned or not,
+/// the knee bends toward the parent's own +Z, the way it would were the
+/// whole character mirrored.
+#[test]
+fn a_local_pole_mirrors_with_the_character() {
+    let cases = [
+        ("unscaled", Quat::IDENTITY, Vec3::ONE),
+        ("scaled by -1", Quat::IDENTITY, Vec3::splat(-1.0)),
+        // (Set up the general way, as the frame before was not uniform.)
+        (
+            "scaled (1, 2, 1), then by -1",
+            Quat::IDENTITY,
+            Vec3::splat(-1.0),
+        ),
+        (
+            "scaled by -2, turned",
+            Quat::from_rotation_y(0.8),
+            Vec3::splat(-2.0),
+        ),
+        ("mirrored in x", Quat::IDENTITY, Vec3::new(-1.0, 1.0, 1.0)),
+        ("mirrored in z", Quat::IDENTITY, Vec3::new(1.0, 1.0, -1.0)),
+        (
+            "mirrored in z, turned",
+            Quat::from_euler(EulerRot::YXZ, 0.8, 0.3, 0.2),
+            Vec3::new(1.0, 1.0, -1.0),
+        ),
+    ];
+    for (name, turn, scale) in cases {
+        // Sideways and forward poles alike follow the parent's axes.
+        for pole in [Vec3::Z, Vec3::X, Vec3::new(1.0, 0.0, 1.0)] {
+            let hips = Transform::from_xyz(0.1, 1.0, -0.2)
+                .with_rotation(turn)
+                .with_scale(scale);
+            let mut app = headless_app();
+            let parent = app.world_mut().spawn(hips).id();
+            let leg = spawn_bones(
+                app.world_mut(),
+                Some(parent),
+                &[Vec3::ZERO, Vec3::Y * -0.45, Vec3::Y * -0.45],
+            );
+            // Straight down the parent's -Y, 0.7 of the leg's reach: the
+            // knee bends, and the pole alone says which way.
+            let target = hips.transform_point(Vec3::Y * -0.7);
+            app.world_mut().entity_mut(leg[2]).insert(TwoBoneIk {
+                target: IkTarget::Position(target),
+                pole: Some(IkPole::Local(pole)),
+                ..default()
+            });
+            if name.starts_with("scaled (1, 2, 1)") {
+                let mut first = app.world_mut().get_mut::<Transform>(parent).unwrap();
+                first.scale = Vec3::new(1.0, 2.0, 1.0);
+                app.update();
+                app.world_mut().get_mut::<Transform>(parent).unwrap().scale = scale;
+            }
+            app.update();
+            let end = global_translation(&app, leg[2]);
+            assert!(end.distance(target) < 1e-4, "{name}: end {end}");
+            let hip = global_translation(&app, leg[0]);
+            let line = (target - hip).normalize();
+            let knee = global_translation(&app, leg[1]) - hip;
+            let bend = (knee - line * knee.dot(line)).normalize();
+            let wanted = (hips.transform_point(pole) - hips.translation).normalize();
+            let off = bend.angle_between(wanted);
+            println!("{name}, pole {pole}: knee {off:.2e} rad from the parent's pole direction");
+            assert!(
+                off < 1e-3,
+                "{name}, pole {pole}: the knee bends {off} rad away from the parent's {wanted}"
+            );
+        }
+    }
+}
+
 /// Below full weight the hand lands between the animation and the solve;
 /// `error()` is how far from the target it landed (it said 2e-7, the full
 /// solve's, while the hand was 0.43 m off at weight 0.5), also under a

@@ -46,7 +46,9 @@ pub enum IkPole {
     /// for a leg, the shoulder or chest for an arm), measured from the
     /// chain's root: it turns with the character. What a knee or elbow
     /// usually wants: `IkPole::Local(Vec3::Z)` is "knee forward" on a rig
-    /// whose hips face +Z.
+    /// whose hips face +Z. Under a negative scale the direction is the
+    /// parent's axis as scaled (a character flipped by a scale of -1 bends
+    /// its knee toward its own front, world -Z here).
     Local(Vec3),
 }
 

@@ -49,7 +49,7 @@ use super::moved::ChainOverlaps;
 use super::two_bone_ik::TwoBoneIk;
 use crate::batches::{CacheLine, drain_in_order, frames_for, reuse_vec, solve_in_batches};
 use crate::hierarchy::{
-    ForwardKinematics, HierarchyReader, UniformPose, WorldPose, carried_local, mirrors,
+    ForwardKinematics, FrameAxes, HierarchyReader, UniformPose, WorldPose, carried_local, mirrors,
     uniform_scale,
 };
 use crate::pose_ledger::{
@@ -226,6 +226,9 @@ pub(crate) struct ChainFrame<S> {
     /// The end joint's frame is mirrored (see
     /// [`ForwardKinematics::mirrored`]): its axes are not its rotation's.
     end_mirrored: bool,
+    /// The axes of the root's parent's frame, which `IkPole::Local` is
+    /// given in.
+    root_parent_axes: FrameAxes,
 }
 
 /// A chain's follower bone as found this frame.
@@ -267,6 +270,7 @@ impl<S> Default for ChainFrame<S> {
             follower: None,
             pre_ik_end: None,
             end_mirrored: false,
+            root_parent_axes: FrameAxes::default(),
         }
     }
 }
@@ -662,7 +666,13 @@ fn set_up_two_bone_chain(
         ),
         Some(IkPole::Position(position)) => Some(position),
         Some(IkPole::Direction(direction)) => Some(root.position + direction),
-        Some(IkPole::Local(direction)) => Some(root.position + root.parent_rotation * direction),
+        Some(IkPole::Local(direction)) => Some(
+            root.position
+                + chain
+                    .frame
+                    .root_parent_axes
+                    .direction(root.parent_rotation, direction),
+        ),
     };
     if pole.is_some_and(|pole| !pole.is_finite()) {
         return Err(IkProblem::NonFiniteTarget);
@@ -1214,6 +1224,7 @@ fn chain_poses<P: ForwardKinematics, C, S>(
     // The pre-IK forward kinematics beside the warm one, for a follower.
     let mut pre_ik = (warm && follower).then_some(start);
     frame.pre_ik_end = None;
+    frame.root_parent_axes = start.axes();
     frame.poses.clear();
     // The end joint's world pose is not needed: nothing below it is FK'd.
     let last = state.ledger.len().saturating_sub(1);
