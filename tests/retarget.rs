@@ -1208,3 +1208,49 @@ fn a_nan_root_motion_scale_is_reported() {
     assert_eq!(problem(&app), None);
     assert!(worst_limb_angle(&app, source.root, target.root) < 2.0);
 }
+
+/// A frame whose target cannot be read (a bad `target_map`, the target's
+/// scene not there yet or respawning) keeps the source as it was read: its
+/// rest pose was taken as the retarget was added, before the walk, and a
+/// source read again mid-walk would take a stride for its rest (the hips
+/// stood 6 cm high, the limbs turned, with no problem said).
+#[test]
+fn a_target_that_cannot_be_read_keeps_the_source_rest() {
+    let mut app = headless_app();
+    let (_, target) = own_pair(&mut app, Transform::from_xyz(1.0, 0.0, 0.0), true, |_| {});
+    for _ in 0..20 {
+        app.update();
+    }
+    let rest = |app: &App| {
+        let state = app.world().get::<RetargetState>(target.root).unwrap();
+        state.skeletons().map(|(source, _)| source.rest.clone())
+    };
+    let before = rest(&app).expect("resolved");
+    let unknown = HumanoidMap {
+        bones: vec![Some("NoSuchThigh".to_string()); HumanoidBone::ALL.len()],
+        ..default()
+    };
+    app.world_mut()
+        .get_mut::<Retarget>(target.root)
+        .unwrap()
+        .target_map = Some(unknown);
+    app.update();
+    let state = app.world().get::<RetargetState>(target.root).unwrap();
+    assert!(state.problem().is_some(), "the bad map is reported");
+    app.world_mut()
+        .get_mut::<Retarget>(target.root)
+        .unwrap()
+        .target_map = None;
+    for _ in 0..5 {
+        app.update();
+    }
+    let state = app.world().get::<RetargetState>(target.root).unwrap();
+    assert_eq!(state.problem(), None);
+    let after = rest(&app).expect("resolved again");
+    assert!(
+        after == before,
+        "the source's rest was read again mid-walk: its first bone at {} (was {})",
+        after[0].translation,
+        before[0].translation
+    );
+}

@@ -303,10 +303,16 @@ fn resolve(
     };
     let (target, target_read) = match state.target.take() {
         Some(target) => (target, false),
-        None => (
-            read_side(target_root, retarget.target_map.as_ref(), reader, hierarchy)?,
-            true,
-        ),
+        None => match read_side(target_root, retarget.target_map.as_ref(), reader, hierarchy) {
+            Ok(target) => (target, true),
+            Err(error) => {
+                // The source stays as read (its rest taken when it was,
+                // before it moved), for the source and map it was read for.
+                state.source = Some(source);
+                state.read_with = Some(ReadWith::of(retarget));
+                return Err(error);
+            }
+        },
     };
     state.transfer = Transfer::new(&source.skeleton, &target.skeleton);
     if target_read {
