@@ -1254,3 +1254,73 @@ fn a_target_that_cannot_be_read_keeps_the_source_rest() {
         before[0].translation
     );
 }
+
+/// A recording across a target whose skeleton is read anew (a bone
+/// despawned, the character respawned, its map changed) starts again with
+/// that skeleton, with a warning, rather than mixing frames of two
+/// skeletons (`bake()` panicked, indexing a shorter frame, or keyed bones
+/// with another's pose).
+#[test]
+fn a_recording_across_a_new_target_skeleton_starts_again() {
+    let _serial = common::warnings::capture_warnings();
+    let mut app = headless_app();
+    let mut prop = Entity::PLACEHOLDER;
+    let (_, target) = own_pair_with(
+        &mut app,
+        Transform::from_xyz(1.0, 0.0, 0.0),
+        true,
+        |_| {},
+        |app, target| {
+            let hand = target.get(HumanoidBone::HandR);
+            prop = app
+                .world_mut()
+                .spawn((Name::new("Torch"), Transform::default(), ChildOf(hand)))
+                .id();
+        },
+    );
+    app.world_mut()
+        .entity_mut(target.root)
+        .insert(RetargetRecorder::default());
+    for _ in 0..10 {
+        app.update();
+    }
+    let bones = |app: &App| {
+        let state = app.world().get::<RetargetState>(target.root).unwrap();
+        state.bones().map(|(_, target)| target.len())
+    };
+    let before = bones(&app).expect("resolved");
+    // A bone the map does not need goes, and a map edited for a frame has
+    // the target read again (without it).
+    app.world_mut().entity_mut(prop).despawn();
+    let unknown = HumanoidMap {
+        bones: vec![Some("NoSuchThigh".to_string()); HumanoidBone::ALL.len()],
+        ..default()
+    };
+    for map in [Some(unknown), None] {
+        app.world_mut()
+            .get_mut::<Retarget>(target.root)
+            .unwrap()
+            .target_map = map;
+        app.update();
+    }
+    for _ in 0..4 {
+        app.update();
+    }
+    let after = bones(&app).expect("resolved again");
+    assert!(after < before, "{after} bones, {before} before");
+    let recorder = app.world().get::<RetargetRecorder>(target.root).unwrap();
+    assert!(
+        recorder.frames().iter().all(|frame| frame.len() == after),
+        "frames of {:?} bones",
+        recorder.frames().iter().map(Vec::len).collect::<Vec<_>>()
+    );
+    assert!(recorder.len() < 10, "{} frames kept", recorder.len());
+    recorder
+        .bake()
+        .expect("a bake of the new skeleton's frames");
+    let warnings = common::warnings::take_warnings();
+    assert!(
+        warnings.iter().any(|w| w.contains("starts again")),
+        "{warnings:?}"
+    );
+}

@@ -38,6 +38,9 @@ pub struct RetargetRecorder {
     /// The animation target id of each target bone (none: the bone has no
     /// `AnimationTargetId`), and what the retarget writes of it.
     pub(crate) targets: Vec<(Option<AnimationTargetId>, Keyed)>,
+    /// Which reading of the target's bones `targets` and the frames are of
+    /// (see `RetargetState`).
+    pub(crate) reading: u32,
 }
 
 /// What the retarget writes of a target bone, and so what a baked clip
@@ -238,13 +241,26 @@ impl RetargetRecorder {
                 .times
                 .iter()
                 .zip(&self.frames)
-                .map(|(t, frame)| (*t, frame[index]));
+                // (Every frame has every bone: a recording follows one
+                // reading of the target.)
+                .filter_map(|(t, frame)| Some((*t, *frame.get(index)?)));
             add_bone_keys(&mut clip, id, keys, *keyed == Keyed::RotationAndTranslation);
         }
         Ok(clip)
     }
 
-    pub(crate) fn set_targets(&mut self, targets: Vec<(Option<AnimationTargetId>, Keyed)>) {
+    pub(crate) fn set_targets(
+        &mut self,
+        targets: Vec<(Option<AnimationTargetId>, Keyed)>,
+        reading: u32,
+    ) {
         self.targets = targets;
+        self.reading = reading;
+    }
+
+    /// The recording is of the target's bones as read at `reading`, or of
+    /// nothing yet.
+    pub(crate) fn follows(&self, reading: u32) -> bool {
+        self.targets.is_empty() || self.reading == reading
     }
 }

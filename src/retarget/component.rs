@@ -84,6 +84,9 @@ pub struct RetargetState {
     /// The source and maps the sides were read with: a side whose
     /// [`Retarget`] names another is read again.
     pub(crate) read_with: Option<ReadWith>,
+    /// How many times the target has been read: a recording follows one
+    /// reading's bones.
+    pub(crate) target_reads: u32,
 }
 
 /// What a [`RetargetState`]'s sides were read from.

@@ -8,7 +8,7 @@ use bevy::ecs::lifecycle::Add;
 use bevy::ecs::name::Name;
 use bevy::ecs::observer::On;
 use bevy::ecs::system::{Local, Query, Res, ResMut, SystemParam};
-use bevy::log::info;
+use bevy::log::{info, warn};
 use bevy::math::{Affine3A, Mat4};
 use bevy::mesh::skinning::{SkinnedMesh, SkinnedMeshInverseBindposes};
 use bevy::platform::time::Instant;
@@ -316,6 +316,7 @@ fn resolve(
     };
     state.transfer = Transfer::new(&source.skeleton, &target.skeleton);
     if target_read {
+        state.target_reads = state.target_reads.wrapping_add(1);
         written_bones(&target.skeleton, &state.transfer, &mut state.written);
         let (written, ledger) = (&mut state.written, &mut state.ledger);
         ledger.clear();
@@ -552,6 +553,14 @@ pub(crate) fn retarget_poses(
                 }
             })?;
             if let Some(mut recorder) = recorder {
+                let reading = state.target_reads;
+                if !recorder.is_empty() && !recorder.is_finished() && !recorder.follows(reading) {
+                    warn!(
+                        "bevy_ik_rig: RetargetRecorder on {}: the target's bones were read anew (a bone despawned, the character respawned or its map changed), so the recording starts again with them",
+                        hierarchy.label(target_root)
+                    );
+                    recorder.clear();
+                }
                 if recorder.is_empty() {
                     let targets = target
                         .entities
@@ -562,7 +571,7 @@ pub(crate) fn retarget_poses(
                             (target_ids.get(*entity).ok().copied(), keyed)
                         })
                         .collect();
-                    recorder.set_targets(targets);
+                    recorder.set_targets(targets, reading);
                 }
                 recorder.record(time.elapsed_secs(), target_locals);
             }
