@@ -379,14 +379,15 @@ fn foot_planting_field(name: &str) -> NumberField {
             range: 0.0..=5.0,
             degrees: false,
         },
-        "release_stance" | "max_stretch" => NumberField {
+        "max_stretch" => NumberField {
             label: "",
             speed: 0.01,
             range: 0.0..=1.0,
             degrees: false,
         },
-        // (0 holds every foot, in the air too: refused.)
-        "lock_stance" => NumberField {
+        // (0 holds every foot, in the air too, and 0 to let go never lets
+        // one go by its stance: both refused.)
+        "lock_stance" | "release_stance" => NumberField {
             label: "",
             speed: 0.01,
             range: 0.01..=1.0,

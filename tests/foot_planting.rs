@@ -1470,6 +1470,17 @@ fn a_lock_stance_of_zero_is_invalid() {
     );
 }
 
+/// A `release_stance` of 0 (no stance is below it: a lifted foot stays
+/// held in the air until it slides or stretches away, then snaps) is an
+/// invalid setting (before, accepted, the lock reported `Held`).
+#[test]
+fn a_release_stance_of_zero_is_invalid() {
+    assert_refused(
+        |rig| rig.locking.release_stance = 0.0,
+        "release_stance` is 0",
+    );
+}
+
 /// A `max_stretch` above 1 (a held foot kept after the leg can no longer
 /// reach it) is an invalid setting (before, accepted).
 #[test]

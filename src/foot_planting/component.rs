@@ -282,6 +282,11 @@ impl FootLocking {
             Some(
                 "`locking.lock_stance` is 0: every foot would be held, in the air too, and never let go by its stance",
             )
+        } else if self.enabled && self.release_stance == 0.0 {
+            // (A stance is never below 0: a foot in the air's is 0.)
+            Some(
+                "`locking.release_stance` is 0: no stance is below it, so a held foot would stay held as it lifts, until it slides or stretches away",
+            )
         } else if self.enabled && self.max_stretch > 1.0 {
             Some(
                 "`locking.max_stretch` is a share of the leg's length, at most 1: above it a held foot stays held after the leg can no longer reach it",
