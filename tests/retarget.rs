@@ -1324,3 +1324,103 @@ fn a_recording_across_a_new_target_skeleton_starts_again() {
         "{warnings:?}"
     );
 }
+
+/// Quaternius' `Character.glb` as the source (its own walk) on the GDQuest
+/// mannequin: its animated foot is `Foot.L`, an IK control bone under the
+/// armature, while its shin ends in the leaf `LowerLeg.L_end` that the map
+/// takes for the foot. The target's foot turns against its shin as the
+/// source's real foot does (before, it kept the shin's turn: a rigid
+/// ankle, 0 of the walk's 39 degrees, with no problem said).
+#[test]
+fn a_blender_source_s_control_foot_drives_the_target_foot() {
+    let Some(dir) = shared_assets() else { return };
+    if !dir.join("quaternius/Character.glb").exists() {
+        println!("skipping: ../shared/assets/quaternius is not here");
+        return;
+    }
+    let mut app = gltf_app(&dir, |_| {});
+    // (The glTF handle kept: loaded again, the file would respawn its scene.)
+    let (character, file) = spawn_gltf_scene(&mut app, "quaternius/Character.glb");
+    let (gdquest, _) = spawn_gltf_scene(&mut app, "gdquest_mannequin/mannequiny.glb");
+    app.world_mut()
+        .get_mut::<Transform>(gdquest)
+        .unwrap()
+        .translation
+        .x = 1.5;
+    let walk = app
+        .world()
+        .resource::<Assets<bevy::gltf::Gltf>>()
+        .get(&file)
+        .unwrap()
+        .named_animations["CharacterArmature|Walk"]
+        .clone();
+    let mut players = app
+        .world_mut()
+        .query_filtered::<Entity, With<AnimationPlayer>>();
+    let player = players
+        .iter(app.world())
+        .find(|player| {
+            let mut up = Some(*player);
+            while let Some(entity) = up {
+                if entity == character {
+                    return true;
+                }
+                up = app.world().get::<ChildOf>(entity).map(ChildOf::parent);
+            }
+            false
+        })
+        .expect("Character.glb's AnimationPlayer");
+    play_on_player(&mut app, player, walk);
+    app.world_mut()
+        .entity_mut(gdquest)
+        .insert(Retarget::from(character));
+    let sides = [
+        (["LowerLeg.L", "Foot.L"], ["calf.l", "foot.l"]),
+        (["LowerLeg.R", "Foot.R"], ["calf.r", "foot.r"]),
+    ]
+    .map(|(source, target)| {
+        (
+            source.map(|name| find_named(&mut app, character, name).unwrap()),
+            target.map(|name| find_named(&mut app, gdquest, name).unwrap()),
+        )
+    });
+    // The foot's rotation against its shin's.
+    let ankle = |app: &App, [shin, foot]: [Entity; 2]| {
+        let rotation = |entity| {
+            app.world()
+                .get::<GlobalTransform>(entity)
+                .unwrap()
+                .to_scale_rotation_translation()
+                .1
+        };
+        rotation(shin).inverse() * rotation(foot)
+    };
+    for _ in 0..3 {
+        app.update();
+    }
+    let first = sides.map(|(source, target)| (ankle(&app, source), ankle(&app, target)));
+    let (mut source_range, mut worst) = (0.0f32, 0.0f32);
+    for _ in 0..60 {
+        app.update();
+        for ((source, target), (source_first, target_first)) in sides.iter().zip(first) {
+            let source_turn = ankle(&app, *source)
+                .angle_between(source_first)
+                .to_degrees();
+            let target_turn = ankle(&app, *target)
+                .angle_between(target_first)
+                .to_degrees();
+            source_range = source_range.max(source_turn);
+            worst = worst.max((source_turn - target_turn).abs());
+        }
+    }
+    let state = app.world().get::<RetargetState>(gdquest).unwrap();
+    assert_eq!(state.problem(), None);
+    println!(
+        "Character.glb Walk -> GDQuest: the source's ankle turns up to {source_range:.1} deg; the target's differs by at most {worst:.2} deg"
+    );
+    assert!(source_range > 20.0, "the source's foot barely turned");
+    assert!(
+        worst < 3.0,
+        "the target's ankle turns {worst} deg apart from the source's"
+    );
+}

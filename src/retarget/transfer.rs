@@ -166,12 +166,18 @@ pub struct Transfer {
     mapped_source: Vec<Option<(HumanoidBone, usize)>>,
     /// The target's bones that a limb's end carries (see [`CarriedBone`]).
     carried: Vec<CarriedBone>,
+    /// The source's limb ends that carry a bone, and that bone: the source
+    /// animates the carried bone (its foot control bone), whose turn is
+    /// then the end's (the leaf only follows the shin).
+    source_carried: Vec<(usize, usize)>,
 }
 
 /// A bone of the target that is not part of a limb but stands where the
 /// limb ends, as Blender's IK control bones do (`Foot.L` under `Root` while
 /// the shin ends in a leaf `LowerLeg.L_end`): the skin of the foot hangs
-/// from it, so it moves with the limb's end, keeping its rest offset.
+/// from it, so it moves with the limb's end, keeping its rest offset. On
+/// a source it is the other way round: the animation turns the carried
+/// bone, and the end's turn is read from it.
 #[derive(Clone, Debug, Default, PartialEq, Reflect)]
 pub struct CarriedBone {
     /// The carried bone's index in the target skeleton.
@@ -260,7 +266,21 @@ impl Transfer {
             }
         }
         transfer.carried = find_carried_bones(target, &transfer.target_rest);
+        transfer.source_carried = find_carried_bones(source, &transfer.source_rest)
+            .into_iter()
+            .map(|carried| (carried.by, carried.bone))
+            .collect();
         transfer
+    }
+
+    /// The source bone whose model-space turn from rest is source bone
+    /// `bone`'s: the bone it carries, if it is a limb's end that carries
+    /// one, else itself.
+    fn source_turning(&self, bone: usize) -> usize {
+        self.source_carried
+            .iter()
+            .find(|(end, _)| *end == bone)
+            .map_or(bone, |(_, carried)| *carried)
     }
 
     /// The target's bones that a limb's end carries ([`CarriedBone`]).
@@ -305,8 +325,9 @@ impl Transfer {
                 target.parents[index].map_or(Quat::IDENTITY, |p| self.target_rotations[p]);
             let rotation = match self.mapped_source.get(index).copied().flatten() {
                 Some((bone, s)) => {
-                    let change =
-                        self.source_pose.rotations[s] * self.source_rest.rotations[s].inverse();
+                    let turning = self.source_turning(s);
+                    let change = self.source_pose.rotations[turning]
+                        * self.source_rest.rotations[turning].inverse();
                     let mut rotation = (change * self.target_rest.rotations[index]).normalize();
                     if let Some(child) = direction_child(bone)
                         && let (Some(sc), Some(tc)) = (source.bone(child), target.bone(child))
