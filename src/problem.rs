@@ -197,6 +197,11 @@ pub enum IkProblem {
     NotHumanoid,
     /// A retarget's source entity does not exist (despawned).
     SourceMissing(Entity),
+    /// A bone of a retarget's source or target (its armature, say) is
+    /// scaled non-uniformly or mirrored: the transfer's model space holds
+    /// a rotation and one scale per bone, so the limb directions it plays
+    /// are off. It still plays.
+    ScaledBone(Entity),
 }
 
 impl IkProblem {
@@ -347,6 +352,10 @@ impl IkProblem {
             ),
             Self::SourceMissing(e) => format!(
                 "its source entity {} does not exist (despawned?); the target is left in its own pose until `source` names a live character root",
+                name(*e)
+            ),
+            Self::ScaledBone(e) => format!(
+                "the non-uniform or mirroring scale of {} bends the retarget's model space (it holds a rotation and one scale per bone), so the limb directions it plays are off; it still plays; a uniform scale avoids this (apply the scale in Blender before exporting)",
                 name(*e)
             ),
             Self::NotHumanoid => {

@@ -196,6 +196,91 @@ fn retargeting_onto_a_mannequin_under_an_armature_scales_as_without() {
     }
 }
 
+/// An armature scaled non-uniformly or mirrored, under the target or the
+/// source: the transfer's model space holds a rotation and one scale per
+/// bone, so its limb directions are off (a (1, 1, 0.5) target armature
+/// swung a 30 degree stride 16 degrees), and the retarget says so by
+/// naming the scaled bone (before, it said nothing).
+#[test]
+fn a_retarget_across_a_non_uniform_armature_says_so() {
+    let standard = MannequinSpec::standard();
+    for (name, scale, on_target) in [
+        ("target (1, 1, 0.5)", Vec3::new(1.0, 1.0, 0.5), true),
+        (
+            "target mirrored (-1, 1, 1)",
+            Vec3::new(-1.0, 1.0, 1.0),
+            true,
+        ),
+        ("source (1, 2, 1)", Vec3::new(1.0, 2.0, 1.0), false),
+        ("source x100 (uniform)", Vec3::splat(100.0), false),
+    ] {
+        let _serial = common::warnings::capture_warnings();
+        let armature = Transform::from_scale(scale);
+        let (source_spec, target_spec) = if on_target {
+            (
+                standard.clone(),
+                MannequinSpec {
+                    armature,
+                    ..MannequinSpec::stocky()
+                },
+            )
+        } else {
+            (
+                MannequinSpec {
+                    armature,
+                    ..standard.clone()
+                },
+                MannequinSpec::stocky(),
+            )
+        };
+        let mut app = headless_app();
+        let source = spawn_mannequin(
+            app.world_mut(),
+            &source_spec,
+            Transform::default(),
+            &[source_spec.sample_walk(48)],
+        );
+        let target = spawn_mannequin(
+            app.world_mut(),
+            &target_spec,
+            Transform::from_xyz(1.0, 0.0, 0.0),
+            &[],
+        );
+        app.world_mut()
+            .entity_mut(target.root)
+            .insert(Retarget::from(source.root));
+        app.world_mut()
+            .get_mut::<AnimationPlayer>(source.root)
+            .unwrap()
+            .play(source.clips[0])
+            .repeat();
+        let warnings: Vec<String> = common::warnings::run(name, &mut app, 10)
+            .into_iter()
+            .filter(|warning| warning.contains("Retarget on"))
+            .collect();
+        let state = app.world().get::<RetargetState>(target.root).unwrap();
+        println!("{name}: {:?}", state.problem());
+        if scale.x == scale.y && scale.y == scale.z {
+            assert_eq!(state.problem(), None, "{name}");
+            assert!(warnings.is_empty(), "{name}: {warnings:?}");
+        } else {
+            assert!(
+                matches!(state.problem(), Some(IkProblem::ScaledBone(_))),
+                "{name}: {:?}",
+                state.problem()
+            );
+            assert_eq!(warnings.len(), 1, "{name}: {warnings:?}");
+            // It still plays.
+            let thigh = target.get(Bone::UpperLegL);
+            assert_ne!(
+                app.world().get::<Transform>(thigh).unwrap().rotation,
+                Quat::IDENTITY,
+                "{name}"
+            );
+        }
+    }
+}
+
 /// The generator writes the armature into the `.glb`; loaded, the file
 /// walks like the spawned mannequin, and a retarget onto it (bind pose
 /// from its skin) scales as onto the plain one.

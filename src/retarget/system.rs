@@ -9,7 +9,7 @@ use bevy::ecs::name::Name;
 use bevy::ecs::observer::On;
 use bevy::ecs::system::{Local, Query, Res, ResMut, SystemParam};
 use bevy::log::{info, warn};
-use bevy::math::{Affine3A, Mat4};
+use bevy::math::{Affine3A, Mat4, Vec3};
 use bevy::mesh::skinning::{SkinnedMesh, SkinnedMeshInverseBindposes};
 use bevy::platform::time::Instant;
 use bevy::time::Time;
@@ -575,7 +575,24 @@ pub(crate) fn retarget_poses(
                 }
                 recorder.record(time.elapsed_secs(), target_locals);
             }
-            Ok(())
+            // (Played all the same, but not as it should be. Blender's
+            // exports key scales 1.4e-5 apart, which bend nothing to see.)
+            let bent = |scale: Vec3| {
+                scale.max_element() - scale.min_element() > 1e-3 * scale.abs().max_element()
+            };
+            let scaled = |entities: &[Entity], locals: &[Transform]| {
+                entities
+                    .iter()
+                    .zip(locals)
+                    .find(|(_, local)| bent(local.scale))
+                    .map(|(entity, _)| *entity)
+            };
+            match scaled(&source.entities, source_locals)
+                .or_else(|| scaled(&target.entities, &target.skeleton.rest))
+            {
+                Some(entity) => Err(IkProblem::ScaledBone(entity)),
+                None => Ok(()),
+            }
         })();
         let problem = outcome.err();
         if matches!(problem, Some(IkProblem::SourceMissing(_))) {
