@@ -73,6 +73,23 @@ impl WorldPose {
         }
     }
 
+    /// Where this frame is mirrored, the turn `m` that takes a world turn
+    /// `t` to the turn of its rotations that turns its axes by `t`:
+    /// `m.inverse() * t * m`. (Its axes are its linear part `L` times its
+    /// rotation `R` undone, `C = L R^-1`, times `R`; a turn `d` of `R`
+    /// turns them by `C d C^-1`, and `-C` is a rotation when the mirror is
+    /// all of the scale.) `None` where it is not mirrored.
+    pub(crate) fn mirror_turn(&self) -> Option<Quat> {
+        let linear = self.affine.matrix3;
+        if linear.determinant() >= 0.0 {
+            return None;
+        }
+        let turn = -(linear * Mat3A::from_quat(self.rotation.inverse()));
+        let columns = [turn.x_axis, turn.y_axis, turn.z_axis].map(Vec3A::normalize_or_zero);
+        let turn = Quat::from_mat3a(&Mat3A::from_cols(columns[0], columns[1], columns[2]));
+        turn.is_finite().then(|| turn.normalize())
+    }
+
     /// World position of the origin.
     #[inline]
     pub fn translation(&self) -> Vec3 {

@@ -101,6 +101,67 @@ fn the_armature_changes_nothing_in_the_world() {
     }
 }
 
+/// A mannequin under a mirroring parent plants as the mirror image of the
+/// plain mannequin on the mirrored ground: on a side slope each foot's
+/// axes, sole tilt included, are the plain foot's mirrored (before, the
+/// tilt was put on the foot's rotation, which the mirror turns the other
+/// way: the sole leaned 2 x 11.3 degrees off, down the slope).
+#[test]
+fn a_mirrored_character_tilts_its_soles_as_the_mirror_image() {
+    let mirror = Vec3::new(-1.0, 1.0, 1.0);
+    // Each frame, each foot's world axes.
+    let run = |scale: Vec3, ground: fn(Vec2) -> f32| {
+        let spec = MannequinSpec::standard();
+        let mut app = headless_app_with(|app| {
+            app.add_plugins(FootPlantingPlugin::<HeightFieldGround>::default())
+                .insert_resource(HeightField::new(ground));
+        });
+        let parent = app.world_mut().spawn(Transform::from_scale(scale)).id();
+        let mannequin = walking_mannequin(&mut app, &spec, Vec3::ZERO);
+        app.world_mut()
+            .entity_mut(mannequin.root)
+            .insert((spec.foot_planting(), ChildOf(parent)));
+        let feet = [Bone::FootL, Bone::FootR].map(|bone| mannequin.get(bone));
+        (0..60)
+            .map(|_| {
+                let state = next_rig_frame(&mut app, mannequin.root);
+                assert!(
+                    matches!(state.problem(), None | Some(IkProblem::ScaledJoint(_))),
+                    "{:?}",
+                    state.problem()
+                );
+                feet.map(|foot| {
+                    let matrix = app
+                        .world()
+                        .get::<GlobalTransform>(foot)
+                        .unwrap()
+                        .affine()
+                        .matrix3;
+                    Mat3::from(matrix)
+                })
+            })
+            .collect::<Vec<_>>()
+    };
+    let plain = run(Vec3::ONE, |p| -0.2 * p.x);
+    let mirrored = run(mirror, |p| 0.2 * p.x);
+    let mirror = Mat3::from_diagonal(mirror);
+    let mut worst = 0.0f32;
+    for (plain, mirrored) in plain.iter().zip(&mirrored) {
+        for (plain, got) in plain.iter().zip(mirrored) {
+            let wanted = mirror * *plain;
+            for (a, b) in [
+                (wanted.x_axis, got.x_axis),
+                (wanted.y_axis, got.y_axis),
+                (wanted.z_axis, got.z_axis),
+            ] {
+                worst = worst.max(a.angle_between(b).to_degrees());
+            }
+        }
+    }
+    println!("side slope: the mirrored feet's axes {worst:.4} deg from the plain ones' mirrored");
+    assert!(worst < 0.05, "{worst} deg");
+}
+
 #[test]
 fn foot_planting_under_an_armature_plants_as_without() {
     let frames = 90;

@@ -11,6 +11,7 @@ use bevy_ik_rig::foot_planting::{
     HeightField, HeightFieldGround, LegReport, LockState,
 };
 use bevy_ik_rig::mannequin::{Bone, MannequinBones, MannequinSpec};
+use bevy_ik_rig::prelude::IkProblem;
 use common::*;
 
 /// How the root moves, per frame (time in seconds): its translation and
@@ -36,6 +37,8 @@ struct Slide {
     releases: usize,
     /// Largest turn about up of such a foot in one frame, degrees.
     worst_yaw_frame: f32,
+    /// Under a scaled parent: the largest `error()` of a leg, m.
+    worst_error: f32,
 }
 
 fn hills(p: Vec2) -> f32 {
@@ -53,6 +56,19 @@ fn app_on(ground: fn(Vec2) -> f32) -> App {
 /// Walks (or idles) the mannequin for `frames` frames along `path`, with
 /// locking `on` or off, on `ground`.
 fn run(path: &RootPath, on: bool, ground: fn(Vec2) -> f32, idle: bool, frames: usize) -> Slide {
+    run_with(Vec3::ONE, path, on, ground, idle, frames)
+}
+
+/// [`run`] with the mannequin under a parent scaled by `parent_scale` (a
+/// mirror, say).
+fn run_with(
+    parent_scale: Vec3,
+    path: &RootPath,
+    on: bool,
+    ground: fn(Vec2) -> f32,
+    idle: bool,
+    frames: usize,
+) -> Slide {
     let spec = MannequinSpec::standard();
     let leg = spec.leg_length();
     let mut app = app_on(ground);
@@ -62,6 +78,15 @@ fn run(path: &RootPath, on: bool, ground: fn(Vec2) -> f32, idle: bool, frames: u
         spec.sample_walk(48)
     };
     let mannequin = mannequin_playing(&mut app, &spec, Transform::default(), clip);
+    if parent_scale != Vec3::ONE {
+        let parent = app
+            .world_mut()
+            .spawn(Transform::from_scale(parent_scale))
+            .id();
+        app.world_mut()
+            .entity_mut(mannequin.root)
+            .insert(ChildOf(parent));
+    }
     let mut rig = spec.foot_planting();
     rig.locking = if on {
         FootLocking::on(leg)
@@ -83,7 +108,22 @@ fn run(path: &RootPath, on: bool, ground: fn(Vec2) -> f32, idle: bool, frames: u
             .get_mut::<Transform>(mannequin.root)
             .unwrap() = Transform::from_translation(at).with_rotation(Quat::from_rotation_y(yaw));
         let state = next_rig_frame(&mut app, mannequin.root);
-        assert_eq!(state.problem(), None);
+        if parent_scale == Vec3::ONE {
+            assert_eq!(state.problem(), None);
+        } else {
+            // (Measured and corrected under the mirror; said where a leg
+            // lands off.)
+            let problem = state.problem();
+            assert!(
+                matches!(problem, None | Some(IkProblem::ScaledJoint(_))),
+                "{problem:?}"
+            );
+            slide.worst_error = state
+                .legs()
+                .iter()
+                .map(|leg| leg.error)
+                .fold(slide.worst_error, f32::max);
+        }
         let reports: Vec<_> = state.legs().to_vec();
         for side in 0..2 {
             let position = global_translation(&app, feet[side]);
@@ -94,12 +134,15 @@ fn run(path: &RootPath, on: bool, ground: fn(Vec2) -> f32, idle: bool, frames: u
                 slide.worst_contact = slide.worst_contact.max((sole - ground).abs());
             }
             history[side].push((position, report.lock, report.stance));
+            // (The foot's axes as they stand: under a mirror they are not
+            // its rotation's.)
             let facing = app
                 .world()
                 .get::<GlobalTransform>(feet[side])
                 .unwrap()
-                .rotation()
-                * Vec3::Z;
+                .affine()
+                .matrix3
+                * Vec3A::Z;
             yaws[side].push(facing.x.atan2(facing.z));
         }
     }
@@ -241,6 +284,34 @@ fn held_feet_stay_put_walking_a_circle() {
         "circle: held feet turn at most {:.4} deg a frame, stance feet unlocked {:.4}",
         on.worst_yaw_frame, off.worst_yaw_frame
     );
+    assert!(on.worst_yaw_frame < 0.05, "{}", on.worst_yaw_frame);
+}
+
+/// Under a parent mirrored in one axis, a held foot keeps its yaw as the
+/// character turns along a circle, as without the mirror (before, the
+/// hold's turn was put on the foot's rotation, which the mirror turns the
+/// other way: a held foot turned twice the character's turn, 1.06 degrees
+/// a frame).
+#[test]
+fn held_feet_keep_their_yaw_under_a_mirror() {
+    let spec = MannequinSpec::standard();
+    let radius = 2.0 * spec.leg_length();
+    let speed = spec.walk_speed();
+    let path = move |t: f32| {
+        let angle = speed * t / radius;
+        (
+            Vec3::new(radius * (1.0 - angle.cos()), 0.0, radius * angle.sin()),
+            angle,
+        )
+    };
+    let mirror = Vec3::new(-1.0, 1.0, 1.0);
+    let on = run_with(mirror, &path, true, |_| 0.0, false, 360);
+    let off = run_with(mirror, &path, false, |_| 0.0, false, 360);
+    println!(
+        "circle, mirrored: held feet turn at most {:.4} deg a frame, stance feet unlocked {:.4}; legs' error() at most {:.2e} m",
+        on.worst_yaw_frame, off.worst_yaw_frame, on.worst_error
+    );
+    assert!(on.held_share > 0.2, "{on:?}");
     assert!(on.worst_yaw_frame < 0.05, "{}", on.worst_yaw_frame);
 }
 

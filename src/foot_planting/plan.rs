@@ -451,19 +451,32 @@ pub(crate) fn leg_problem(
 }
 
 /// A solved leg with its sole turned to the ground: the foot takes its
-/// animated world rotation tilted toward `report.sole_normal`, as far as
-/// the foot is planted (`stance`, times `contact`).
+/// animated world rotation turned by `held_turn` (a held foot's yaw kept)
+/// and tilted toward `report.sole_normal`, as far as the foot is planted
+/// (`stance`, times `contact`). Both are world turns; under a mirror
+/// (`mirror_turn`: [`WorldPose::mirror_turn`] of the leg's frame) they are
+/// taken into the turns of the rotations, which the mirror turns the
+/// other way.
+///
+/// [`WorldPose::mirror_turn`]: crate::hierarchy::WorldPose::mirror_turn
 pub(crate) fn tilt_sole(
     solved: &[JointPose; 3],
     report: &LegReport,
     contact: f32,
     up: Vec3,
-    animated_foot_rotation: Quat,
+    (held_turn, animated_foot_rotation): (Quat, Quat),
+    mirror_turn: Option<Quat>,
 ) -> [JointPose; 3] {
     let mut chain = *solved;
     let tilt = Quat::from_rotation_arc(up, report.sole_normal);
     let tilt = Quat::IDENTITY.slerp(tilt, report.stance * contact);
-    let foot_turn = tilt * animated_foot_rotation * chain[2].rotation.inverse();
+    let foot_turn = match mirror_turn {
+        None => tilt * (held_turn * animated_foot_rotation) * chain[2].rotation.inverse(),
+        Some(mirror) => {
+            let turn = mirror.inverse() * (tilt * held_turn) * mirror;
+            turn * animated_foot_rotation * chain[2].rotation.inverse()
+        }
+    };
     rotate_joint(&mut chain, 2, foot_turn);
     chain
 }
@@ -729,14 +742,28 @@ mod tests {
             ..Default::default()
         };
         let animated = Quat::from_rotation_y(0.4);
-        let tilted = tilt_sole(&leg, &report, 1.0, Vec3::Y, animated);
+        let tilted = tilt_sole(
+            &leg,
+            &report,
+            1.0,
+            Vec3::Y,
+            (Quat::IDENTITY, animated),
+            None,
+        );
         assert!(tilted[2].rotation.angle_between(animated) < 1e-5);
         // In stance, the sole's up is the ground's normal.
         let report = LegReport {
             stance: 1.0,
             ..report
         };
-        let tilted = tilt_sole(&leg, &report, 1.0, Vec3::Y, Quat::IDENTITY);
+        let tilted = tilt_sole(
+            &leg,
+            &report,
+            1.0,
+            Vec3::Y,
+            (Quat::IDENTITY, Quat::IDENTITY),
+            None,
+        );
         assert!((tilted[2].rotation * Vec3::Y).abs_diff_eq(report.sole_normal, 1e-5));
     }
 

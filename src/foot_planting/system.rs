@@ -467,9 +467,14 @@ fn read_rig(
     let pelvis_world = frame.pelvis_parent.child(&frame.pre_ik_locals[0]);
     let root_position = root_pose.translation();
     frame.floor = root_position.dot(up);
-    frame.forward = (root_pose.rotation * rig.forward)
-        .try_normalize()
-        .unwrap_or(Vec3::Z);
+    // (Under a mirror the root's axes are not its rotation's: the
+    // character faces along its linear part's forward.)
+    let forward = if root_pose.affine.matrix3.determinant() < 0.0 {
+        root_pose.affine.transform_vector3(rig.forward)
+    } else {
+        root_pose.rotation * rig.forward
+    };
+    frame.forward = forward.try_normalize().unwrap_or(Vec3::Z);
     // Smoothing starts afresh after a teleport.
     frame.teleported = state.last_root.is_none_or(|(last, _)| {
         // (A root that was not finite is a teleport when it comes back.)
@@ -699,12 +704,14 @@ fn finish_rig(
         }
         // A held foot keeps the yaw it was put down with.
         let smoothing = &state.smoothing[leg];
+        let animated = &frame.animated_legs[leg];
         frame.solved_legs.push(tilt_sole(
             &joints,
             report,
             smoothing.contact,
             up,
-            smoothing.lock.turn * frame.animated_legs[leg].poses[2].rotation,
+            (smoothing.lock.turn, animated.poses[2].rotation),
+            frame.scaled.and_then(|_| animated.parent.mirror_turn()),
         ));
     }
     follow_ankles(state, frame, up * state.pelvis_offset, weight);
