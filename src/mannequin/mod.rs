@@ -132,7 +132,10 @@ pub struct MannequinSpec {
     /// (`Armature`, often scaled x100 or turned Z-up): the identity for
     /// none. The character is the same size and pose in the world either
     /// way: the bones' offsets, and the hips' rotation, are written in the
-    /// armature's frame (its scale taken along X).
+    /// armature's frame (its scale taken along X). Only a uniform scale is
+    /// made up for: a non-uniform or mirroring one leaves the character
+    /// bent by it (with (-1, 1, 1) the legs point up), as a rig exported
+    /// with one is; to mirror a character, scale an entity above its root.
     pub armature: Transform,
 }
 
