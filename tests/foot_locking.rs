@@ -527,6 +527,16 @@ impl GroundQuery for PlatformGround<'static, 'static> {
 /// the worst frame in legs, and the held foot-frames counted. The ground
 /// names the deck's entity when `names_entity`.
 fn walk_on_a_deck(names_entity: bool, deck_at: impl Fn(f32) -> Transform) -> (f32, f32, usize) {
+    let (slid, worst, held_frames, _) = walk_on_a_deck_with_pelvis(names_entity, deck_at);
+    (slid, worst, held_frames)
+}
+
+/// [`walk_on_a_deck`], and the pelvis offset's lowest after the first
+/// second.
+fn walk_on_a_deck_with_pelvis(
+    names_entity: bool,
+    deck_at: impl Fn(f32) -> Transform,
+) -> (f32, f32, usize, f32) {
     let spec = MannequinSpec::standard();
     let leg = spec.leg_length();
     let speed = spec.walk_speed();
@@ -540,6 +550,7 @@ fn walk_on_a_deck(names_entity: bool, deck_at: impl Fn(f32) -> Transform) -> (f3
     let dt = FRAME.as_secs_f32();
     let mut last: [Option<(Vec3, LockState)>; 2] = [None, None];
     let (mut slid, mut held_frames, mut worst) = (0.0f32, 0usize, 0.0f32);
+    let mut lowest_pelvis = f32::INFINITY;
     for frame in 0..360 {
         let t = frame as f32 * dt;
         let deck_now = deck_at(t);
@@ -554,6 +565,9 @@ fn walk_on_a_deck(names_entity: bool, deck_at: impl Fn(f32) -> Transform) -> (f3
             .get::<FootPlantingState>(mannequin.root)
             .unwrap();
         assert_eq!(state.problem(), None);
+        if frame >= 60 {
+            lowest_pelvis = lowest_pelvis.min(state.pelvis_offset());
+        }
         let locks: Vec<LockState> = state.legs().iter().map(|leg| leg.lock).collect();
         let to_deck = deck_now.compute_affine().inverse();
         for side in 0..2 {
@@ -573,7 +587,33 @@ fn walk_on_a_deck(names_entity: bool, deck_at: impl Fn(f32) -> Transform) -> (f3
         }
     }
     let seconds = held_frames as f32 * dt;
-    (slid / leg / seconds.max(dt), worst, held_frames)
+    (
+        slid / leg / seconds.max(dt),
+        worst,
+        held_frames,
+        lowest_pelvis,
+    )
+}
+
+/// On a lift rising at 1 or 2 m/s, whose ground names its entity, the
+/// pelvis stays up as on a deck at rest: the ground height under each
+/// foot, smoothed over frames, rides with the deck (before, it lagged the
+/// rise, a swing foot's by 6 cm within a stride at 1 m/s, and the pelvis
+/// dropped to let that foot down into the deck, with no problem said).
+#[test]
+fn the_pelvis_stays_up_on_a_rising_lift() {
+    let (.., at_rest) = walk_on_a_deck_with_pelvis(true, |_| Transform::default());
+    for speed in [1.0, 2.0] {
+        let (.., rising) =
+            walk_on_a_deck_with_pelvis(true, move |t| Transform::from_xyz(0.0, speed * t, 0.0));
+        println!(
+            "lift rising {speed} m/s: the pelvis offset at its lowest {rising:.4} m (deck at rest {at_rest:.4})"
+        );
+        assert!(
+            rising > at_rest - 0.005,
+            "{speed} m/s: the pelvis drops to {rising} m ({at_rest} at rest)"
+        );
+    }
 }
 
 /// Held feet on the deck's entity (`riding`: [`walk_on_a_deck`]'s figures)

@@ -288,7 +288,7 @@ fn plan_rig_pass(
     if let RigPass::Read(warning) = &mut item.frame.outcome {
         let mut warning = warning.take();
         let state = &mut *item.state;
-        carry_on_moving_ground(state, hierarchy);
+        carry_on_moving_ground(state, item.rig.up.normalize(), hierarchy);
         // A rig that has found no ground for a second says so.
         if state.legs.iter().all(|leg| leg.hit.is_none()) {
             state.unhit_for += dt;
@@ -310,9 +310,11 @@ fn plan_rig_pass(
 }
 
 /// Each held foot whose ground entity (the hit's) moved since last frame
-/// (a platform, a deck) moves and turns with it; each leg's ground entity
-/// and its world transform noted for the next frame.
-fn carry_on_moving_ground(state: &mut FootPlantingState, hierarchy: &HierarchyReader) {
+/// (a platform, a deck) moves and turns with it, and the leg's smoothed
+/// ground height rises and falls with it (smoothed in world space, it
+/// would lag a lift); each leg's ground entity and its world transform
+/// noted for the next frame.
+fn carry_on_moving_ground(state: &mut FootPlantingState, up: Vec3, hierarchy: &HierarchyReader) {
     for (report, smoothing) in state.legs.iter().zip(&mut state.smoothing) {
         let now = report
             .hit
@@ -322,7 +324,13 @@ fn carry_on_moving_ground(state: &mut FootPlantingState, hierarchy: &HierarchyRe
             && entity == before_entity
             && now != before
         {
-            smoothing.lock.carry(now * before.inverse());
+            let motion = now * before.inverse();
+            smoothing.lock.carry(motion);
+            // (The point hit now, where the ground had it last frame.)
+            if let (Some(height), Some(hit)) = (&mut smoothing.ground_height, report.hit) {
+                let was = motion.inverse().transform_point3(hit.point);
+                *height += (hit.point - was).dot(up);
+            }
         }
         smoothing.ground = now;
     }
