@@ -527,16 +527,25 @@ impl GroundQuery for PlatformGround<'static, 'static> {
 /// the worst frame in legs, and the held foot-frames counted. The ground
 /// names the deck's entity when `names_entity`.
 fn walk_on_a_deck(names_entity: bool, deck_at: impl Fn(f32) -> Transform) -> (f32, f32, usize) {
-    let (slid, worst, held_frames, _) = walk_on_a_deck_with_pelvis(names_entity, deck_at);
-    (slid, worst, held_frames)
+    let walk = walk_on_a_deck_measured(names_entity, deck_at);
+    (walk.slid, walk.worst, walk.held_frames)
 }
 
-/// [`walk_on_a_deck`], and the pelvis offset's lowest after the first
-/// second.
-fn walk_on_a_deck_with_pelvis(
-    names_entity: bool,
-    deck_at: impl Fn(f32) -> Transform,
-) -> (f32, f32, usize, f32) {
+/// What [`walk_on_a_deck_measured`] measured after the first second.
+struct DeckWalk {
+    /// [`walk_on_a_deck`]'s figures.
+    slid: f32,
+    worst: f32,
+    held_frames: usize,
+    /// The pelvis offset at its lowest, m.
+    lowest_pelvis: f32,
+    /// How far across a held foot's ground ray started from its ankle as
+    /// written, at most, m.
+    worst_ray_offset: f32,
+}
+
+/// [`walk_on_a_deck`], and more.
+fn walk_on_a_deck_measured(names_entity: bool, deck_at: impl Fn(f32) -> Transform) -> DeckWalk {
     let spec = MannequinSpec::standard();
     let leg = spec.leg_length();
     let speed = spec.walk_speed();
@@ -550,7 +559,7 @@ fn walk_on_a_deck_with_pelvis(
     let dt = FRAME.as_secs_f32();
     let mut last: [Option<(Vec3, LockState)>; 2] = [None, None];
     let (mut slid, mut held_frames, mut worst) = (0.0f32, 0usize, 0.0f32);
-    let mut lowest_pelvis = f32::INFINITY;
+    let (mut lowest_pelvis, mut worst_ray_offset) = (f32::INFINITY, 0.0f32);
     for frame in 0..360 {
         let t = frame as f32 * dt;
         let deck_now = deck_at(t);
@@ -567,6 +576,13 @@ fn walk_on_a_deck_with_pelvis(
         assert_eq!(state.problem(), None);
         if frame >= 60 {
             lowest_pelvis = lowest_pelvis.min(state.pelvis_offset());
+            for (leg, foot) in state.legs().iter().zip(feet) {
+                if leg.lock == LockState::Held {
+                    let ankle = global_translation(&app, foot);
+                    let across = (leg.ray_start - ankle).with_y(0.0).length();
+                    worst_ray_offset = worst_ray_offset.max(across);
+                }
+            }
         }
         let locks: Vec<LockState> = state.legs().iter().map(|leg| leg.lock).collect();
         let to_deck = deck_now.compute_affine().inverse();
@@ -587,12 +603,13 @@ fn walk_on_a_deck_with_pelvis(
         }
     }
     let seconds = held_frames as f32 * dt;
-    (
-        slid / leg / seconds.max(dt),
+    DeckWalk {
+        slid: slid / leg / seconds.max(dt),
         worst,
         held_frames,
         lowest_pelvis,
-    )
+        worst_ray_offset,
+    }
 }
 
 /// On a lift rising at 1 or 2 m/s, whose ground names its entity, the
@@ -602,10 +619,11 @@ fn walk_on_a_deck_with_pelvis(
 /// dropped to let that foot down into the deck, with no problem said).
 #[test]
 fn the_pelvis_stays_up_on_a_rising_lift() {
-    let (.., at_rest) = walk_on_a_deck_with_pelvis(true, |_| Transform::default());
+    let at_rest = walk_on_a_deck_measured(true, |_| Transform::default()).lowest_pelvis;
     for speed in [1.0, 2.0] {
-        let (.., rising) =
-            walk_on_a_deck_with_pelvis(true, move |t| Transform::from_xyz(0.0, speed * t, 0.0));
+        let rising =
+            walk_on_a_deck_measured(true, move |t| Transform::from_xyz(0.0, speed * t, 0.0))
+                .lowest_pelvis;
         println!(
             "lift rising {speed} m/s: the pelvis offset at its lowest {rising:.4} m (deck at rest {at_rest:.4})"
         );
@@ -662,6 +680,14 @@ fn held_feet_ride_a_turning_platform() {
         Transform::from_xyz(0.0, 0.05 * (1.5 * t).sin(), 0.0)
             .with_rotation(Quat::from_rotation_y(30f32.to_radians() * t))
     };
+    // A held foot's ground ray goes down under it as the deck has carried
+    // it this frame (before, where it was held last frame: 3 cm off at
+    // the walk's end, another height on a sloped deck, or off the deck).
+    let ray_offset = walk_on_a_deck_measured(true, deck_at).worst_ray_offset;
+    println!(
+        "turning platform: a held foot's ray starts at most {ray_offset:.5} m across from its ankle"
+    );
+    assert!(ray_offset < 1e-3, "{ray_offset} m");
     let (riding, riding_worst, riding_frames) = walk_on_a_deck(true, deck_at);
     let (fixed, fixed_worst, fixed_frames) = walk_on_a_deck(false, deck_at);
     println!(

@@ -288,7 +288,7 @@ fn plan_rig_pass(
     if let RigPass::Read(warning) = &mut item.frame.outcome {
         let mut warning = warning.take();
         let state = &mut *item.state;
-        carry_on_moving_ground(state, item.rig.up.normalize(), hierarchy);
+        note_ground(state, hierarchy);
         // A rig that has found no ground for a second says so.
         if state.legs.iter().all(|leg| leg.hit.is_none()) {
             state.unhit_for += dt;
@@ -309,30 +309,40 @@ fn plan_rig_pass(
     }
 }
 
-/// Each held foot whose ground entity (the hit's) moved since last frame
+/// Each held foot whose ground entity (last frame's hit's) moved since
 /// (a platform, a deck) moves and turns with it, and the leg's smoothed
 /// ground height rises and falls with it (smoothed in world space, it
-/// would lag a lift); each leg's ground entity and its world transform
-/// noted for the next frame.
+/// would lag a lift): before the rays are cast, so a held foot's goes
+/// down where the ground has carried it.
 fn carry_on_moving_ground(state: &mut FootPlantingState, up: Vec3, hierarchy: &HierarchyReader) {
     for (report, smoothing) in state.legs.iter().zip(&mut state.smoothing) {
-        let now = report
+        let Some((entity, before)) = smoothing.ground else {
+            continue;
+        };
+        let Some(now) = hierarchy.world_pose(entity).map(|pose| pose.affine) else {
+            continue;
+        };
+        if now == before {
+            continue;
+        }
+        let motion = now * before.inverse();
+        smoothing.lock.carry(motion);
+        // (The point hit last frame, where the ground has it now.)
+        if let (Some(height), Some(hit)) = (&mut smoothing.ground_height, report.hit) {
+            *height += (motion.transform_point3(hit.point) - hit.point).dot(up);
+        }
+        smoothing.ground = Some((entity, now));
+    }
+}
+
+/// Each leg's ground entity (this frame's hit's) and its world transform,
+/// noted for the next frame's [`carry_on_moving_ground`].
+fn note_ground(state: &mut FootPlantingState, hierarchy: &HierarchyReader) {
+    for (report, smoothing) in state.legs.iter().zip(&mut state.smoothing) {
+        smoothing.ground = report
             .hit
             .and_then(|hit| hit.entity)
             .and_then(|entity| Some((entity, hierarchy.world_pose(entity)?.affine)));
-        if let (Some((entity, now)), Some((before_entity, before))) = (now, smoothing.ground)
-            && entity == before_entity
-            && now != before
-        {
-            let motion = now * before.inverse();
-            smoothing.lock.carry(motion);
-            // (The point hit now, where the ground had it last frame.)
-            if let (Some(height), Some(hit)) = (&mut smoothing.ground_height, report.hit) {
-                let was = motion.inverse().transform_point3(hit.point);
-                *height += (hit.point - was).dot(up);
-            }
-        }
-        smoothing.ground = now;
     }
 }
 
@@ -492,6 +502,7 @@ fn read_rig(
     if frame.teleported {
         forget_ground(state);
     }
+    carry_on_moving_ground(state, up, hierarchy);
     let now = (root_position, frame.forward);
     frame.root_moving = !frame.teleported
         && state
