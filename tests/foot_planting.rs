@@ -1651,6 +1651,83 @@ fn mesh_ground_gives_the_world_normal_under_a_non_uniform_scale() {
     );
 }
 
+/// A mesh marked `Ground` moved this frame (a lift rising 2 m/s, moved
+/// before the IK runs) is hit where it is now: the idle mannequin riding
+/// it stands on the deck (before, Bevy's mesh ray cast read the mesh's
+/// `GlobalTransform`, last frame's until transform propagation, after
+/// the IK: the soles sank 3.3 cm into the rising deck, with no problem
+/// said).
+#[test]
+fn mesh_ground_moved_this_frame_is_hit_where_it_is() {
+    use bevy::asset::RenderAssetUsages;
+    use bevy::camera::primitives::Aabb;
+    use bevy::mesh::{Indices, PrimitiveTopology};
+    use bevy_ik_rig::foot_planting::{Ground, MeshGround};
+    let mut app = headless_app_with(|app| {
+        app.add_plugins((
+            bevy::mesh::MeshPlugin,
+            FootPlantingPlugin::<MeshGround>::default(),
+        ));
+    });
+    let corners = [
+        [-3.0, 0.0, -3.0],
+        [3.0, 0.0, -3.0],
+        [3.0, 0.0, 3.0],
+        [-3.0, 0.0, 3.0],
+    ];
+    let mesh = Mesh::new(
+        PrimitiveTopology::TriangleList,
+        RenderAssetUsages::default(),
+    )
+    .with_inserted_attribute(Mesh::ATTRIBUTE_POSITION, corners.to_vec())
+    .with_inserted_attribute(Mesh::ATTRIBUTE_NORMAL, vec![[0.0, 1.0, 0.0]; 4])
+    .with_inserted_indices(Indices::U32(vec![0, 2, 1, 0, 3, 2]));
+    let handle = app.world_mut().resource_mut::<Assets<Mesh>>().add(mesh);
+    let deck = app
+        .world_mut()
+        .spawn((
+            Mesh3d(handle),
+            Ground,
+            Aabb::from_min_max(Vec3::new(-3.0, -0.01, -3.0), Vec3::new(3.0, 0.01, 3.0)),
+            Transform::default(),
+        ))
+        .id();
+    let spec = MannequinSpec::standard();
+    let mannequin = mannequin_playing(&mut app, &spec, Transform::default(), spec.sample_idle(48));
+    app.world_mut()
+        .entity_mut(mannequin.root)
+        .insert(spec.foot_planting());
+    let feet = [Bone::FootL, Bone::FootR].map(|bone| mannequin.get(bone));
+    let (dt, speed) = (1.0 / 60.0, 2.0);
+    let mut worst = 0.0f32;
+    for frame in 0..120 {
+        let height = speed * frame as f32 * dt;
+        app.world_mut()
+            .get_mut::<Transform>(deck)
+            .unwrap()
+            .translation
+            .y = height;
+        app.world_mut()
+            .get_mut::<Transform>(mannequin.root)
+            .unwrap()
+            .translation
+            .y = height;
+        let state = next_rig_frame(&mut app, mannequin.root);
+        assert_eq!(state.problem(), None);
+        let legs = state.legs().to_vec();
+        if frame >= 30 {
+            for (leg, foot) in legs.iter().zip(feet) {
+                if leg.stance > 0.99 {
+                    let sole = global_translation(&app, foot).y - spec.ankle_height;
+                    worst = worst.max((sole - height).abs());
+                }
+            }
+        }
+    }
+    println!("a Ground mesh rising {speed} m/s: stance soles {worst:.5} m from the deck");
+    assert!(worst < 0.002, "{worst} m");
+}
+
 /// A `PlantHumanoidFeet` on a skeleton where two bones look like one leg
 /// bone (`thigh.L` and `ORG-thigh.L`, as Rigify exports carry) says which
 /// bones and why none was taken. It said no bone looked like the thigh.

@@ -259,6 +259,31 @@ pub struct MeshGround<'w, 's> {
     >,
 }
 
+/// Brings each [`Ground`] mesh's `GlobalTransform` to this frame's, from
+/// the `Transform`s, before the feet are planted: Bevy's mesh ray cast
+/// reads it, and transform propagation runs after the IK, so a platform
+/// moved this frame would be hit where it was last frame (3.3 cm low on a
+/// lift rising 2 m/s at 60 frames a second). A ground that did not move
+/// is left as it is.
+#[cfg(feature = "mesh_ground")]
+pub(crate) fn bring_ground_transforms_up_to_date(
+    mut grounds: bevy::ecs::system::Query<
+        (Entity, &mut bevy::transform::components::GlobalTransform),
+        bevy::ecs::query::With<Ground>,
+    >,
+    hierarchy: crate::hierarchy::IkHierarchy,
+) {
+    for (entity, mut global) in &mut grounds {
+        let Some(pose) = hierarchy.world_pose(entity) else {
+            continue;
+        };
+        let now = bevy::transform::components::GlobalTransform::from(pose.affine);
+        if *global != now {
+            *global = now;
+        }
+    }
+}
+
 /// The world normal of a mesh's surface from the one Bevy's mesh ray cast
 /// gives (its local normal carried to the world like a vector: right under
 /// a uniform scale, tilted under another, a hill scaled `(1, 2, 1)`
