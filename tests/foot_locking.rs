@@ -195,6 +195,21 @@ fn straight(speed: f32) -> impl Fn(f32) -> (Vec3, f32) {
     move |t| (Vec3::new(0.0, 0.0, speed * t), 0.0)
 }
 
+/// A circle of two legs' radius walked at the clip's speed, facing along
+/// it (+Z at the start, turning left).
+fn circle_of_two_legs() -> impl Fn(f32) -> (Vec3, f32) {
+    let spec = MannequinSpec::standard();
+    let radius = 2.0 * spec.leg_length();
+    let speed = spec.walk_speed();
+    move |t: f32| {
+        let angle = speed * t / radius;
+        (
+            Vec3::new(radius * (1.0 - angle.cos()), 0.0, radius * angle.sin()),
+            angle,
+        )
+    }
+}
+
 /// The goals of issue 17, for one path.
 fn check(name: &str, path: &RootPath, ground: fn(Vec2) -> f32) {
     let off = run(path, false, ground, false, 360);
@@ -264,17 +279,7 @@ fn held_feet_stay_put_on_hills() {
 
 #[test]
 fn held_feet_stay_put_walking_a_circle() {
-    let spec = MannequinSpec::standard();
-    let radius = 2.0 * spec.leg_length();
-    let speed = spec.walk_speed();
-    let path = move |t: f32| {
-        let angle = speed * t / radius;
-        // Facing along the circle (+Z at angle 0, turning left).
-        (
-            Vec3::new(radius * (1.0 - angle.cos()), 0.0, radius * angle.sin()),
-            angle,
-        )
-    };
+    let path = circle_of_two_legs();
     check("circle of 2 legs", &path, |_| 0.0);
     // The held feet keep their yaw while the character turns along the
     // circle (unheld, they turn with it).
@@ -294,16 +299,7 @@ fn held_feet_stay_put_walking_a_circle() {
 /// a frame).
 #[test]
 fn held_feet_keep_their_yaw_under_a_mirror() {
-    let spec = MannequinSpec::standard();
-    let radius = 2.0 * spec.leg_length();
-    let speed = spec.walk_speed();
-    let path = move |t: f32| {
-        let angle = speed * t / radius;
-        (
-            Vec3::new(radius * (1.0 - angle.cos()), 0.0, radius * angle.sin()),
-            angle,
-        )
-    };
+    let path = circle_of_two_legs();
     let mirror = Vec3::new(-1.0, 1.0, 1.0);
     let on = run_with(mirror, &path, true, |_| 0.0, false, 360);
     let off = run_with(mirror, &path, false, |_| 0.0, false, 360);

@@ -1587,6 +1587,30 @@ fn a_cloned_character_plants_its_own_feet() {
     }
 }
 
+/// A headless app planting on [`MeshGround`](bevy_ik_rig::foot_planting::MeshGround),
+/// and a mesh of two triangles over the four `corners` (counter-clockwise
+/// seen from above), each with the normal `normal`, added to its assets.
+fn mesh_ground_app(corners: [[f32; 3]; 4], normal: Vec3) -> (App, Handle<Mesh>) {
+    use bevy::asset::RenderAssetUsages;
+    use bevy::mesh::{Indices, PrimitiveTopology};
+    use bevy_ik_rig::foot_planting::MeshGround;
+    let mut app = headless_app_with(|app| {
+        app.add_plugins((
+            bevy::mesh::MeshPlugin,
+            FootPlantingPlugin::<MeshGround>::default(),
+        ));
+    });
+    let mesh = Mesh::new(
+        PrimitiveTopology::TriangleList,
+        RenderAssetUsages::default(),
+    )
+    .with_inserted_attribute(Mesh::ATTRIBUTE_POSITION, corners.to_vec())
+    .with_inserted_attribute(Mesh::ATTRIBUTE_NORMAL, vec![normal.to_array(); 4])
+    .with_inserted_indices(Indices::U32(vec![0, 2, 1, 0, 3, 2]));
+    let handle = app.world_mut().resource_mut::<Assets<Mesh>>().add(mesh);
+    (app, handle)
+}
+
 /// A mesh marked `Ground` under a non-uniform scale: a plane sloping 20
 /// degrees in the mesh's own space, its entity scaled `(1, 2, 1)`, slopes
 /// atan(2 tan 20 deg) = 36.1 degrees in the world, and that is the normal
@@ -1595,29 +1619,14 @@ fn a_cloned_character_plants_its_own_feet() {
 /// the slope.
 #[test]
 fn mesh_ground_gives_the_world_normal_under_a_non_uniform_scale() {
-    use bevy::asset::RenderAssetUsages;
     use bevy::camera::primitives::Aabb;
-    use bevy::mesh::{Indices, PrimitiveTopology};
     use bevy_ik_rig::foot_planting::{Ground, GroundQuery, MeshGround};
-    let mut app = headless_app_with(|app| {
-        app.add_plugins((
-            bevy::mesh::MeshPlugin,
-            FootPlantingPlugin::<MeshGround>::default(),
-        ));
-    });
     let slope = 20f32.to_radians();
     let height = |x: f32| x * slope.tan();
     let corners = [[-2.0, -2.0], [2.0, -2.0], [2.0, 2.0], [-2.0, 2.0]]
         .map(|[x, z]: [f32; 2]| [x, height(x), z]);
     let local_normal = Vec3::new(-slope.sin(), slope.cos(), 0.0);
-    let mesh = Mesh::new(
-        PrimitiveTopology::TriangleList,
-        RenderAssetUsages::default(),
-    )
-    .with_inserted_attribute(Mesh::ATTRIBUTE_POSITION, corners.to_vec())
-    .with_inserted_attribute(Mesh::ATTRIBUTE_NORMAL, vec![local_normal.to_array(); 4])
-    .with_inserted_indices(Indices::U32(vec![0, 2, 1, 0, 3, 2]));
-    let handle = app.world_mut().resource_mut::<Assets<Mesh>>().add(mesh);
+    let (mut app, handle) = mesh_ground_app(corners, local_normal);
     let ground = app
         .world_mut()
         .spawn((
@@ -1659,30 +1668,15 @@ fn mesh_ground_gives_the_world_normal_under_a_non_uniform_scale() {
 /// said).
 #[test]
 fn mesh_ground_moved_this_frame_is_hit_where_it_is() {
-    use bevy::asset::RenderAssetUsages;
     use bevy::camera::primitives::Aabb;
-    use bevy::mesh::{Indices, PrimitiveTopology};
-    use bevy_ik_rig::foot_planting::{Ground, MeshGround};
-    let mut app = headless_app_with(|app| {
-        app.add_plugins((
-            bevy::mesh::MeshPlugin,
-            FootPlantingPlugin::<MeshGround>::default(),
-        ));
-    });
+    use bevy_ik_rig::foot_planting::Ground;
     let corners = [
         [-3.0, 0.0, -3.0],
         [3.0, 0.0, -3.0],
         [3.0, 0.0, 3.0],
         [-3.0, 0.0, 3.0],
     ];
-    let mesh = Mesh::new(
-        PrimitiveTopology::TriangleList,
-        RenderAssetUsages::default(),
-    )
-    .with_inserted_attribute(Mesh::ATTRIBUTE_POSITION, corners.to_vec())
-    .with_inserted_attribute(Mesh::ATTRIBUTE_NORMAL, vec![[0.0, 1.0, 0.0]; 4])
-    .with_inserted_indices(Indices::U32(vec![0, 2, 1, 0, 3, 2]));
-    let handle = app.world_mut().resource_mut::<Assets<Mesh>>().add(mesh);
+    let (mut app, handle) = mesh_ground_app(corners, Vec3::Y);
     let deck = app
         .world_mut()
         .spawn((

@@ -8,7 +8,6 @@
 
 mod common;
 
-use bevy::animation::AnimationPlayer;
 use bevy::prelude::*;
 use bevy_ik_rig::foot_planting::{
     FootControl, FootPlanting, FootPlantingLeg, FootPlantingPlugin, FootPlantingState, HeightField,
@@ -122,22 +121,8 @@ fn run(
         app.add_plugins(FootPlantingPlugin::<HeightFieldGround>::default());
     });
     let (root, gltf) = spawn_gltf_scene(&mut app, character.file);
-    let clip = app
-        .world()
-        .resource::<Assets<bevy::gltf::Gltf>>()
-        .get(&gltf)
-        .unwrap()
-        .named_animations
-        .get(character.clip)
-        .unwrap_or_else(|| panic!("{} has no clip {}", character.file, character.clip))
-        .clone();
-    let mut players = app
-        .world_mut()
-        .query_filtered::<Entity, With<AnimationPlayer>>();
-    let player = players
-        .iter(app.world())
-        .next()
-        .expect("an AnimationPlayer");
+    let clip = gltf_clip(&app, &gltf, character.clip);
+    let player = player_below(&mut app, root).expect("an AnimationPlayer");
     play_on_player(&mut app, player, clip);
     let named = |app: &mut App, name: &str| {
         find_named(app, root, name).unwrap_or_else(|| panic!("no bone {name}"))

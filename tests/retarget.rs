@@ -650,6 +650,17 @@ fn shared_assets() -> Option<std::path::PathBuf> {
     }
 }
 
+/// [`shared_assets`], when it holds Quaternius' characters too.
+fn quaternius_assets() -> Option<std::path::PathBuf> {
+    let dir = shared_assets()?;
+    if dir.join("quaternius/Character.glb").exists() {
+        Some(dir)
+    } else {
+        println!("skipping: ../shared/assets/quaternius is not here");
+        None
+    }
+}
+
 fn bone_names(app: &mut App, root: Entity) -> Vec<String> {
     let mut names = Vec::new();
     let mut stack = vec![root];
@@ -893,11 +904,9 @@ fn broken_files_and_non_humanoids_give_clear_errors() {
 /// out).
 #[test]
 fn kaykit_walk_on_the_quaternius_character() {
-    let Some(dir) = shared_assets() else { return };
-    if !dir.join("quaternius/Character.glb").exists() {
-        println!("skipping: ../shared/assets/quaternius is not here");
+    let Some(dir) = quaternius_assets() else {
         return;
-    }
+    };
     let mut app = gltf_app(&dir, |_| {});
     let (kaykit, _) = spawn_gltf_scene(&mut app, "kaykit_mannequin/mannequin.glb");
     let (character, _) = spawn_gltf_scene(&mut app, "quaternius/Character.glb");
@@ -1333,11 +1342,9 @@ fn a_recording_across_a_new_target_skeleton_starts_again() {
 /// ankle, 0 of the walk's 39 degrees, with no problem said).
 #[test]
 fn a_blender_source_s_control_foot_drives_the_target_foot() {
-    let Some(dir) = shared_assets() else { return };
-    if !dir.join("quaternius/Character.glb").exists() {
-        println!("skipping: ../shared/assets/quaternius is not here");
+    let Some(dir) = quaternius_assets() else {
         return;
-    }
+    };
     let mut app = gltf_app(&dir, |_| {});
     // (The glTF handle kept: loaded again, the file would respawn its scene.)
     let (character, file) = spawn_gltf_scene(&mut app, "quaternius/Character.glb");
@@ -1347,29 +1354,8 @@ fn a_blender_source_s_control_foot_drives_the_target_foot() {
         .unwrap()
         .translation
         .x = 1.5;
-    let walk = app
-        .world()
-        .resource::<Assets<bevy::gltf::Gltf>>()
-        .get(&file)
-        .unwrap()
-        .named_animations["CharacterArmature|Walk"]
-        .clone();
-    let mut players = app
-        .world_mut()
-        .query_filtered::<Entity, With<AnimationPlayer>>();
-    let player = players
-        .iter(app.world())
-        .find(|player| {
-            let mut up = Some(*player);
-            while let Some(entity) = up {
-                if entity == character {
-                    return true;
-                }
-                up = app.world().get::<ChildOf>(entity).map(ChildOf::parent);
-            }
-            false
-        })
-        .expect("Character.glb's AnimationPlayer");
+    let walk = gltf_clip(&app, &file, "CharacterArmature|Walk");
+    let player = player_below(&mut app, character).expect("Character.glb's AnimationPlayer");
     play_on_player(&mut app, player, walk);
     app.world_mut()
         .entity_mut(gdquest)

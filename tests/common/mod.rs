@@ -250,6 +250,37 @@ pub fn play_on_player(app: &mut App, player: Entity, clip: Handle<AnimationClip>
         .repeat();
 }
 
+/// The clip named `clip` of the loaded glTF `gltf` (a handle kept from
+/// [`spawn_gltf_scene`]: loading the file again would respawn its scene).
+pub fn gltf_clip(app: &App, gltf: &Handle<bevy::gltf::Gltf>, clip: &str) -> Handle<AnimationClip> {
+    app.world()
+        .resource::<Assets<bevy::gltf::Gltf>>()
+        .get(gltf)
+        .expect("the glTF is loaded")
+        .named_animations
+        .get(clip)
+        .unwrap_or_else(|| panic!("the glTF has no clip {clip}"))
+        .clone()
+}
+
+/// The first entity with an `AnimationPlayer` at or below `root`.
+pub fn player_below(app: &mut App, root: Entity) -> Option<Entity> {
+    let mut players = app
+        .world_mut()
+        .query_filtered::<Entity, With<AnimationPlayer>>();
+    let players: Vec<Entity> = players.iter(app.world()).collect();
+    players.into_iter().find(|&player| {
+        let mut up = Some(player);
+        while let Some(entity) = up {
+            if entity == root {
+                return true;
+            }
+            up = app.world().get::<ChildOf>(entity).map(ChildOf::parent);
+        }
+        false
+    })
+}
+
 /// The clip named `clip` in the glTF `file`, once loaded.
 pub fn named_clip(app: &mut App, file: &str, clip: &str) -> Handle<AnimationClip> {
     use bevy::gltf::Gltf;
