@@ -320,6 +320,7 @@ fn carry_on_moving_ground(state: &mut FootPlantingState, up: Vec3, hierarchy: &H
             continue;
         };
         let Some(now) = hierarchy.world_pose(entity).map(|pose| pose.affine) else {
+            smoothing.ground = None;
             continue;
         };
         if now == before {
@@ -336,13 +337,16 @@ fn carry_on_moving_ground(state: &mut FootPlantingState, up: Vec3, hierarchy: &H
 }
 
 /// Each leg's ground entity (this frame's hit's) and its world transform,
-/// noted for the next frame's [`carry_on_moving_ground`].
+/// noted for the next frame's [`carry_on_moving_ground`] (which has this
+/// frame's transform of last frame's entity already: the usual case).
 fn note_ground(state: &mut FootPlantingState, hierarchy: &HierarchyReader) {
     for (report, smoothing) in state.legs.iter().zip(&mut state.smoothing) {
-        smoothing.ground = report
-            .hit
-            .and_then(|hit| hit.entity)
-            .and_then(|entity| Some((entity, hierarchy.world_pose(entity)?.affine)));
+        let entity = report.hit.and_then(|hit| hit.entity);
+        if entity.is_some() && entity == smoothing.ground.map(|(kept, _)| kept) {
+            continue;
+        }
+        smoothing.ground =
+            entity.and_then(|entity| Some((entity, hierarchy.world_pose(entity)?.affine)));
     }
 }
 
