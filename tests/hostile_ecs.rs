@@ -669,6 +669,21 @@ fn an_aim_does_not_build_up_while_the_reaching_chains_are_paused() {
     assert!(turn(&app) < 1e-6, "{}", turn(&app));
 }
 
+/// Two entities whose `ChildOf`s name each other (Bevy allows it, and its
+/// propagation skips them): returns the one named "root".
+fn spawn_parent_loop(app: &mut App) -> Entity {
+    let root = app
+        .world_mut()
+        .spawn((Name::new("root"), Transform::IDENTITY))
+        .id();
+    let other = app
+        .world_mut()
+        .spawn((Name::new("other"), Transform::IDENTITY, ChildOf(root)))
+        .id();
+    app.world_mut().entity_mut(root).insert(ChildOf(other));
+    root
+}
+
 /// A foot-planting rig on an entity whose parents loop (`ChildOf` on each
 /// of two entities naming the other: Bevy allows it, and its propagation
 /// skips them). Before, looking for the rig's bones walked down the loop
@@ -680,15 +695,7 @@ fn a_rig_on_a_loop_of_parents_says_its_bones_are_missing() {
     let mut app = headless_app_with(|app| {
         app.add_plugins(FootPlantingPlugin::<HeightFieldGround>::default());
     });
-    let root = app
-        .world_mut()
-        .spawn((Name::new("root"), Transform::IDENTITY))
-        .id();
-    let other = app
-        .world_mut()
-        .spawn((Name::new("other"), Transform::IDENTITY, ChildOf(root)))
-        .id();
-    app.world_mut().entity_mut(root).insert(ChildOf(other));
+    let root = spawn_parent_loop(&mut app);
     app.world_mut()
         .entity_mut(root)
         .insert(MannequinSpec::standard().foot_planting());
@@ -711,15 +718,7 @@ fn a_retarget_onto_a_loop_of_parents_says_it_found_no_skeleton() {
     let mut app = headless_app();
     let spec = MannequinSpec::standard();
     let source = walking_mannequin(&mut app, &spec, Vec3::ZERO);
-    let root = app
-        .world_mut()
-        .spawn((Name::new("root"), Transform::IDENTITY))
-        .id();
-    let other = app
-        .world_mut()
-        .spawn((Name::new("other"), Transform::IDENTITY, ChildOf(root)))
-        .id();
-    app.world_mut().entity_mut(root).insert(ChildOf(other));
+    let root = spawn_parent_loop(&mut app);
     app.world_mut()
         .entity_mut(root)
         .insert(Retarget::from(source.root));

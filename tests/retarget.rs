@@ -661,6 +661,24 @@ fn quaternius_assets() -> Option<std::path::PathBuf> {
     }
 }
 
+/// The glTF scenes `first` at the origin and `second` 1.5 m along +X:
+/// the first's holder and glTF handle (kept: loading the file again would
+/// respawn its scene), and the second's holder.
+fn side_by_side(
+    app: &mut App,
+    first: &str,
+    second: &str,
+) -> ((Entity, Handle<bevy::gltf::Gltf>), Entity) {
+    let first = spawn_gltf_scene(app, first);
+    let (second, _) = spawn_gltf_scene(app, second);
+    app.world_mut()
+        .get_mut::<Transform>(second)
+        .unwrap()
+        .translation
+        .x = 1.5;
+    (first, second)
+}
+
 fn bone_names(app: &mut App, root: Entity) -> Vec<String> {
     let mut names = Vec::new();
     let mut stack = vec![root];
@@ -679,13 +697,11 @@ fn bone_names(app: &mut App, root: Entity) -> Vec<String> {
 fn kaykit_walk_on_the_gdquest_mannequin() {
     let Some(dir) = shared_assets() else { return };
     let mut app = gltf_app(&dir, |_| {});
-    let (kaykit, _) = spawn_gltf_scene(&mut app, "kaykit_mannequin/mannequin.glb");
-    let (gdquest, _) = spawn_gltf_scene(&mut app, "gdquest_mannequin/mannequiny.glb");
-    app.world_mut()
-        .get_mut::<Transform>(gdquest)
-        .unwrap()
-        .translation
-        .x = 1.5;
+    let ((kaykit, _), gdquest) = side_by_side(
+        &mut app,
+        "kaykit_mannequin/mannequin.glb",
+        "gdquest_mannequin/mannequiny.glb",
+    );
 
     // The auto-map finds every leg, arm, spine and head bone on both.
     let kaykit_map =
@@ -908,13 +924,11 @@ fn kaykit_walk_on_the_quaternius_character() {
         return;
     };
     let mut app = gltf_app(&dir, |_| {});
-    let (kaykit, _) = spawn_gltf_scene(&mut app, "kaykit_mannequin/mannequin.glb");
-    let (character, _) = spawn_gltf_scene(&mut app, "quaternius/Character.glb");
-    app.world_mut()
-        .get_mut::<Transform>(character)
-        .unwrap()
-        .translation
-        .x = 1.5;
+    let ((kaykit, _), character) = side_by_side(
+        &mut app,
+        "kaykit_mannequin/mannequin.glb",
+        "quaternius/Character.glb",
+    );
     app.update();
     // The legs as they stand, world space: the ratio the scale should be.
     let leg_length = |app: &mut App, root: Entity, names: [&str; 3]| {
@@ -1346,14 +1360,11 @@ fn a_blender_source_s_control_foot_drives_the_target_foot() {
         return;
     };
     let mut app = gltf_app(&dir, |_| {});
-    // (The glTF handle kept: loaded again, the file would respawn its scene.)
-    let (character, file) = spawn_gltf_scene(&mut app, "quaternius/Character.glb");
-    let (gdquest, _) = spawn_gltf_scene(&mut app, "gdquest_mannequin/mannequiny.glb");
-    app.world_mut()
-        .get_mut::<Transform>(gdquest)
-        .unwrap()
-        .translation
-        .x = 1.5;
+    let ((character, file), gdquest) = side_by_side(
+        &mut app,
+        "quaternius/Character.glb",
+        "gdquest_mannequin/mannequiny.glb",
+    );
     let walk = gltf_clip(&app, &file, "CharacterArmature|Walk");
     let player = player_below(&mut app, character).expect("Character.glb's AnimationPlayer");
     play_on_player(&mut app, player, walk);

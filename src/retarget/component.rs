@@ -87,6 +87,9 @@ pub struct RetargetState {
     /// How many times the target has been read: a recording follows one
     /// reading's bones.
     pub(crate) target_reads: u32,
+    /// The target's bone whose rest scale bends the transfer (found as the
+    /// target is read), if one does.
+    pub(crate) target_bent: Option<Entity>,
 }
 
 /// What a [`RetargetState`]'s sides were read from.

@@ -317,6 +317,7 @@ fn resolve(
     state.transfer = Transfer::new(&source.skeleton, &target.skeleton);
     if target_read {
         state.target_reads = state.target_reads.wrapping_add(1);
+        state.target_bent = bent_bone(&target.entities, &target.skeleton.rest);
         written_bones(&target.skeleton, &state.transfer, &mut state.written);
         let (written, ledger) = (&mut state.written, &mut state.ledger);
         ledger.clear();
@@ -408,6 +409,20 @@ fn read_locals(
         }
     }
     true
+}
+
+/// The first of `entities` whose local transform in `locals` is scaled
+/// non-uniformly or mirrored, which bends the transfer's model space (see
+/// [`IkProblem::ScaledBone`]). Blender's exports key scales 1.4e-5 apart,
+/// which bend nothing to see: 1e-3 is let pass.
+fn bent_bone(entities: &[Entity], locals: &[Transform]) -> Option<Entity> {
+    let bent =
+        |scale: Vec3| scale.max_element() - scale.min_element() > 1e-3 * scale.abs().max_element();
+    entities
+        .iter()
+        .zip(locals)
+        .find(|(_, local)| bent(local.scale))
+        .map(|(entity, _)| *entity)
 }
 
 /// [`retarget_poses`]'s buffers, kept across frames: each retarget's
@@ -575,21 +590,8 @@ pub(crate) fn retarget_poses(
                 }
                 recorder.record(time.elapsed_secs(), target_locals);
             }
-            // (Played all the same, but not as it should be. Blender's
-            // exports key scales 1.4e-5 apart, which bend nothing to see.)
-            let bent = |scale: Vec3| {
-                scale.max_element() - scale.min_element() > 1e-3 * scale.abs().max_element()
-            };
-            let scaled = |entities: &[Entity], locals: &[Transform]| {
-                entities
-                    .iter()
-                    .zip(locals)
-                    .find(|(_, local)| bent(local.scale))
-                    .map(|(entity, _)| *entity)
-            };
-            match scaled(&source.entities, source_locals)
-                .or_else(|| scaled(&target.entities, &target.skeleton.rest))
-            {
+            // (Played all the same, but not as it should be.)
+            match bent_bone(&source.entities, source_locals).or(state.target_bent) {
                 Some(entity) => Err(IkProblem::ScaledBone(entity)),
                 None => Ok(()),
             }
