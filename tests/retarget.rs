@@ -103,6 +103,30 @@ fn own_pair_with(
     (source, target)
 }
 
+/// [`own_pair`] walking, the target 1 m along +X with a prop (`prop`, at
+/// the hand's origin) in its right hand before the retarget reads it, as
+/// in a character's file; returns the prop too.
+fn own_pair_with_a_prop(
+    app: &mut App,
+    prop: impl Bundle,
+) -> (MannequinBones, MannequinBones, Entity) {
+    let mut spawned = Entity::PLACEHOLDER;
+    let (source, target) = own_pair_with(
+        app,
+        Transform::from_xyz(1.0, 0.0, 0.0),
+        true,
+        |_| {},
+        |app, target| {
+            let hand = target.get(HumanoidBone::HandR);
+            spawned = app
+                .world_mut()
+                .spawn((prop, Transform::default(), ChildOf(hand)))
+                .id();
+        },
+    );
+    (source, target, spawned)
+}
+
 #[test]
 fn own_pair_walk_transfers_limb_directions() {
     let mut app = headless_app();
@@ -315,25 +339,7 @@ fn a_prop_the_game_moves_in_a_retargeted_hand_keeps_its_pose() {
     });
     // The prop is in the hand before the retarget reads the skeleton, as
     // in a character's file.
-    let mut sword = Entity::PLACEHOLDER;
-    let (source, target) = own_pair_with(
-        &mut app,
-        Transform::from_xyz(1.0, 0.0, 0.0),
-        true,
-        |_| {},
-        |app, target| {
-            let hand = target.get(HumanoidBone::HandR);
-            sword = app
-                .world_mut()
-                .spawn((
-                    Name::new("Sword"),
-                    Transform::default(),
-                    Swung,
-                    ChildOf(hand),
-                ))
-                .id();
-        },
-    );
+    let (source, target, sword) = own_pair_with_a_prop(&mut app, (Name::new("Sword"), Swung));
     for _ in 0..10 {
         app.update();
     }
@@ -1287,20 +1293,7 @@ fn a_target_that_cannot_be_read_keeps_the_source_rest() {
 fn a_recording_across_a_new_target_skeleton_starts_again() {
     let _serial = common::warnings::capture_warnings();
     let mut app = headless_app();
-    let mut prop = Entity::PLACEHOLDER;
-    let (_, target) = own_pair_with(
-        &mut app,
-        Transform::from_xyz(1.0, 0.0, 0.0),
-        true,
-        |_| {},
-        |app, target| {
-            let hand = target.get(HumanoidBone::HandR);
-            prop = app
-                .world_mut()
-                .spawn((Name::new("Torch"), Transform::default(), ChildOf(hand)))
-                .id();
-        },
-    );
+    let (_, target, prop) = own_pair_with_a_prop(&mut app, Name::new("Torch"));
     app.world_mut()
         .entity_mut(target.root)
         .insert(RetargetRecorder::default());
