@@ -192,6 +192,66 @@ fn a_retargeted_character_can_be_a_source() {
     assert!(swing > 0.2, "the third walks: its thigh swings {swing} rad");
 }
 
+/// A retarget whose source is a retargeted character named by another of
+/// its entities than the one holding its `Retarget` (its armature node
+/// below, or a parent holding it above) plays what that retarget wrote the
+/// same frame. (Before, the two were ordered by that exact entity only: the
+/// later one could play first and copy the rest pose, with no problem
+/// said.)
+#[test]
+fn a_retarget_of_a_retarget_named_by_another_entity_plays_after_it() {
+    let cases: [(&str, bool); 2] = [("a parent holding it", false), ("its armature node", true)];
+    for (how, by_armature) in cases {
+        let mut app = headless_app();
+        let standard = MannequinSpec::standard();
+        let stocky = MannequinSpec {
+            // (An armature node that turns nothing: the limbs are compared
+            // in the roots' frames.)
+            armature: Transform::from_xyz(0.0, 0.01, 0.0),
+            ..MannequinSpec::stocky()
+        };
+        let walk = [standard.sample_walk(48)];
+        let first = spawn_mannequin(app.world_mut(), &standard, Transform::default(), &walk);
+        let at = |x: f32| Transform::from_xyz(x, 0.0, 0.0);
+        let second = spawn_mannequin(app.world_mut(), &stocky, at(1.0), &[]);
+        let third = spawn_mannequin(app.world_mut(), &standard, at(2.0), &[]);
+        let named = if by_armature {
+            app.world()
+                .get::<ChildOf>(second.get(HumanoidBone::Hips))
+                .unwrap()
+                .parent()
+        } else {
+            let holder = app.world_mut().spawn(Transform::default()).id();
+            app.world_mut()
+                .entity_mut(second.root)
+                .insert(ChildOf(holder));
+            holder
+        };
+        assert_ne!(named, second.root);
+        // The last in line first, so that query order alone plays it first.
+        app.world_mut()
+            .entity_mut(third.root)
+            .insert(Retarget::from(named));
+        app.world_mut()
+            .entity_mut(second.root)
+            .insert(Retarget::from(first.root));
+        app.world_mut()
+            .get_mut::<AnimationPlayer>(first.root)
+            .unwrap()
+            .play(first.clips[0])
+            .repeat();
+        let mut worst = 0.0f32;
+        for _ in 0..40 {
+            app.update();
+            let state = app.world().get::<RetargetState>(third.root).unwrap();
+            assert_eq!(state.problem(), None, "{how}");
+            worst = worst.max(worst_limb_angle(&app, second.root, third.root));
+        }
+        println!("source named by {how}: worst limb direction error {worst:.4} deg");
+        assert!(worst < 2.0, "{how}: limb directions differ by {worst} deg");
+    }
+}
+
 /// A retarget given another source (its `source` edited, or a new
 /// `Retarget` inserted over the old) plays the new source the same frame
 /// (before, it kept playing the character it first read, with no

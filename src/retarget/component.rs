@@ -90,6 +90,24 @@ pub struct RetargetState {
     /// The target's bone whose rest scale bends the transfer (found as the
     /// target is read), if one does.
     pub(crate) target_bent: Option<Entity>,
+    /// The retarget whose target holds this one's source bones, as last
+    /// found: it plays first.
+    pub(crate) upstream: Option<Upstream>,
+}
+
+/// The retarget whose target holds a retarget's source bones (so the
+/// source plays what it writes), and what that was found from: kept while
+/// none of it changes.
+#[derive(Clone, Copy, Debug, PartialEq, Reflect)]
+pub(crate) struct Upstream {
+    /// That retarget's root, if a retarget holds them.
+    pub root: Option<Entity>,
+    /// The source's first bone as read (`None` before it is).
+    pub source_bone: Option<Entity>,
+    /// The hierarchy's epoch (see `HierarchyReader::epoch`).
+    pub epoch: Option<u64>,
+    /// The count of changes to the set of retargets it was found among.
+    pub retargets_seen: u64,
 }
 
 /// What a [`RetargetState`]'s sides were read from.

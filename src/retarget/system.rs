@@ -17,10 +17,10 @@ use bevy::transform::components::Transform;
 
 use super::bake::{Keyed, RetargetRecorder};
 use super::bone_map::{BoneMapError, HumanoidMap};
-use super::component::{ReadWith, Retarget, RetargetState, Side};
+use super::component::{ReadWith, Retarget, RetargetState, Side, Upstream};
 use super::humanoid::HumanoidBone;
 use super::transfer::{Skeleton, Transfer};
-use crate::hierarchy::IkHierarchy;
+use crate::hierarchy::{HierarchyReader, IkHierarchy, MAX_DEPTH};
 use crate::pose_ledger::{BoneWrite, Channels, LocalPose, PoseWriter};
 use crate::problem::{IkProblem, ProblemChanges};
 use crate::timings::{IkPhase, IkTimings, record_ik_time};
@@ -435,6 +435,12 @@ pub(crate) struct RetargetScratch {
     writes: Vec<BoneWrite>,
     /// Each retarget's wave, its place in the query and its root.
     order: Vec<(usize, usize, Entity)>,
+    /// The upstreams found anew this frame, for their retargets' states.
+    found: Vec<(Entity, Upstream)>,
+    /// How many retargets there were last frame, and a count of the
+    /// frames the set of them changed (one added, one gone).
+    retargets_last: usize,
+    retargets_seen: u64,
 }
 
 /// The retargets as [`retarget_poses`] queries them.
@@ -449,19 +455,56 @@ type Retargets<'w, 's> = Query<
     ),
 >;
 
-/// How many retargets feed this one's source: 0 for a source that is not
-/// retargeted itself, one more than its source's for one that is (at most
-/// `limit`, the number of retargets, should they loop).
-fn retarget_wave(retarget: &Retarget, retargets: &Retargets, limit: usize) -> usize {
+/// How many retargets feed this one's source: 0 for a source that no
+/// retarget writes, one more than its upstream's for one that one does (at
+/// most `limit`, the number of retargets, should they loop).
+fn retarget_wave(upstream: Option<Entity>, retargets: &Retargets, limit: usize) -> usize {
     let mut wave = 0;
-    let mut source = retarget.source;
+    let mut next = upstream;
     while wave < limit
-        && let Ok((_, upstream, _, _)) = retargets.get(source)
+        && let Some(root) = next
+        && let Ok((_, _, state, _)) = retargets.get(root)
     {
         wave += 1;
-        source = upstream.source;
+        next = state.upstream.and_then(|upstream| upstream.root);
     }
     wave
+}
+
+/// The retarget (other than `own_root`'s) whose target holds `retarget`'s
+/// source bones: the first retarget's root at or above the source's first
+/// bone as read (`source_bone`), which is where the source's bones are
+/// whether `retarget.source` names that retarget's root, an entity below
+/// it (its armature node) or one above (a parent holding it). Before the
+/// source is read, the first at or above `retarget.source`, else the first
+/// below it.
+fn find_upstream(
+    own_root: Entity,
+    retarget: &Retarget,
+    source_bone: Option<Entity>,
+    retargets: &Retargets,
+    hierarchy: &HierarchyReader,
+) -> Option<Entity> {
+    let is_other_root = |entity: Entity| entity != own_root && retargets.contains(entity);
+    let mut current = Some(source_bone.unwrap_or(retarget.source));
+    for _ in 0..MAX_DEPTH {
+        let at = current?;
+        if at == own_root {
+            // Its source within its own character: nothing upstream.
+            return None;
+        }
+        if retargets.contains(at) {
+            return Some(at);
+        }
+        current = hierarchy.parent(at);
+    }
+    if source_bone.is_some() {
+        return None;
+    }
+    hierarchy
+        .descendants(retarget.source)
+        .into_iter()
+        .find(|&entity| is_other_root(entity))
 }
 
 /// Plays every [`Retarget`]'s source pose on its target (and records it
@@ -487,15 +530,58 @@ pub(crate) fn retarget_poses(
         target_locals,
         writes,
         order,
+        found,
+        retargets_last,
+        retargets_seen,
     } = &mut *scratch;
     let count = retargets.iter().len();
+    if count != *retargets_last
+        || retargets
+            .iter()
+            .any(|(_, retarget, _, _)| retarget.is_added())
+    {
+        *retargets_seen += 1;
+        *retargets_last = count;
+    }
+    // Each retarget's upstream, found again where what it was found from
+    // changed.
+    let tree = writer.hierarchy.reader();
+    found.clear();
+    for (root, retarget, state, _) in &retargets {
+        let source_bone = state
+            .read_with
+            .as_ref()
+            .filter(|read| read.source == retarget.source)
+            .and(state.source.as_ref())
+            .and_then(|source| source.entities.first().copied());
+        let kept = state.upstream.is_some_and(|upstream| {
+            upstream.source_bone == source_bone
+                && upstream.retargets_seen == *retargets_seen
+                && tree.unchanged_since(upstream.epoch)
+        });
+        if !kept || retarget.is_changed() {
+            let upstream = Upstream {
+                root: find_upstream(root, &retarget, source_bone, &retargets, &tree),
+                source_bone,
+                epoch: tree.epoch(),
+                retargets_seen: *retargets_seen,
+            };
+            found.push((root, upstream));
+        }
+    }
+    for &(root, upstream) in found.iter() {
+        if let Ok((_, _, mut state, _)) = retargets.get_mut(root) {
+            state.upstream = Some(upstream);
+        }
+    }
     order.clear();
     order.extend(
         retargets
             .iter()
             .enumerate()
-            .map(|(place, (root, retarget, _, _))| {
-                (retarget_wave(&retarget, &retargets, count), place, root)
+            .map(|(place, (root, _, state, _))| {
+                let upstream = state.upstream.and_then(|upstream| upstream.root);
+                (retarget_wave(upstream, &retargets, count), place, root)
             }),
     );
     if order.iter().any(|&(wave, _, _)| wave > 0) {
