@@ -27,12 +27,13 @@
 //! gives a bone written for the first time its [`PreIkPose`]).
 
 use bevy::app::{AnimationSystems, App, First, Plugin, PostUpdate};
+use bevy::ecs::batching::BatchingStrategy;
 use bevy::ecs::change_detection::Tick;
 use bevy::ecs::change_detection::{DetectChangesMut, Mut};
 use bevy::ecs::component::Component;
 use bevy::ecs::entity::Entity;
 use bevy::ecs::lifecycle::HookContext;
-use bevy::ecs::query::With;
+use bevy::ecs::query::{ArchetypeQueryData, IterQueryData, With};
 use bevy::ecs::resource::Resource;
 use bevy::ecs::schedule::{IntoScheduleConfigs, SystemSet};
 use bevy::ecs::system::{Commands, Local, Query, Res, ResMut, SystemChangeTick, SystemParam};
@@ -40,6 +41,7 @@ use bevy::ecs::world::DeferredWorld;
 use bevy::math::{Quat, Vec3};
 use bevy::prelude::ReflectComponent;
 use bevy::reflect::Reflect;
+use bevy::tasks::ComputeTaskPool;
 use bevy::transform::TransformSystems;
 use bevy::transform::components::Transform;
 
@@ -207,9 +209,9 @@ pub(crate) fn note_pre_ik_poses(
 ) {
     let started = Instant::now();
     sealed.0 = false;
-    for (transform, mut record) in &mut bones {
+    for_each_bone(&mut bones, |(transform, mut record)| {
         record.bypass_change_detection().note_rewrite(transform);
-    }
+    });
     record_ik_time(timings, IkPhase::Bookkeeping, started);
 }
 
@@ -226,9 +228,9 @@ pub(crate) fn restore_pre_ik_poses(
     spent: Option<ResMut<FrameStartBookkeeping>>,
 ) {
     let started = Instant::now();
-    for (transform, mut record) in &mut bones {
+    for_each_bone(&mut bones, |(transform, mut record)| {
         restore_bone(record.bypass_change_detection(), transform);
-    }
+    });
     if let Some(mut spent) = spent {
         // (Added to the frame's `IkTimings` when the IK systems start it.)
         spent.0 += started.elapsed();
@@ -245,10 +247,34 @@ pub(crate) fn seal_pre_ik_poses(
 ) {
     let started = Instant::now();
     sealed.0 = true;
-    for (transform, mut record) in &mut bones {
+    for_each_bone(&mut bones, |(transform, mut record)| {
         record.bypass_change_detection().written = LocalPose::of(transform);
-    }
+    });
     record_ik_time(timings, IkPhase::Bookkeeping, started);
+}
+
+/// Runs `visit` on every item of `bones` (the bones IK wrote): on all the
+/// compute threads where there are enough of them to pay for the tasks (a
+/// crowd's tens of thousands), in place otherwise. Each bone's record is
+/// its own, so the order does not matter.
+fn for_each_bone<'w, 's, D>(
+    bones: &'w mut Query<'_, 's, D>,
+    visit: impl Fn(D::Item<'w, 's>) + Send + Sync + Clone,
+) where
+    D: IterQueryData,
+    D::ReadOnly: ArchetypeQueryData,
+{
+    /// Fewest bones per task: a pass spends a few nanoseconds on each.
+    const MIN_PART: usize = 4096;
+    let threads = ComputeTaskPool::try_get().map_or(1, |pool| pool.thread_num());
+    if threads > 1 && bones.iter().len() >= 2 * MIN_PART {
+        bones
+            .par_iter_mut()
+            .batching_strategy(BatchingStrategy::new().min_batch_size(MIN_PART))
+            .for_each(visit);
+    } else {
+        bones.iter_mut().for_each(visit);
+    }
 }
 
 /// Whether this frame's IK poses were sealed ([`seal_pre_ik_poses`]):
@@ -666,6 +692,57 @@ mod tests {
 
     fn turned(angle: f32) -> Transform {
         Transform::from_rotation(Quat::from_rotation_x(angle))
+    }
+
+    /// A crowd's bones, as many as the passes share out over the compute
+    /// threads: the restore, the note and the seal reach every one.
+    #[test]
+    fn the_passes_reach_every_bone_of_a_crowd_on_two_threads() {
+        use bevy::ecs::system::RunSystemOnce;
+        use bevy::ecs::world::World;
+        use bevy::tasks::TaskPoolBuilder;
+        let pool = ComputeTaskPool::get_or_init(|| TaskPoolBuilder::new().num_threads(2).build());
+        assert!(pool.thread_num() >= 2);
+        let mut world = World::new();
+        world.init_resource::<PosesSealed>();
+        // IK left 0.5 in every bone; its pose before IK is 0.1.
+        let count = 20_000;
+        world.spawn_batch((0..count).map(|_| {
+            (
+                turned(0.5),
+                PreIkPose {
+                    base: LocalPose::of(&turned(0.1)),
+                    written: LocalPose::of(&turned(0.5)),
+                },
+            )
+        }));
+        let all_hold = |world: &mut World, angle: f32| {
+            let mut bones = world.query::<&Transform>();
+            bones
+                .iter(world)
+                .filter(|bone| bone.rotation == turned(angle).rotation)
+                .count()
+        };
+        world.run_system_once(restore_pre_ik_poses).unwrap();
+        assert_eq!(all_hold(&mut world, 0.1), count, "restored");
+        // The animation turns every bone to 0.2, then IK to 0.7.
+        for mut bone in world.query::<&mut Transform>().iter_mut(&mut world) {
+            *bone = turned(0.2);
+        }
+        world.run_system_once(note_pre_ik_poses).unwrap();
+        for mut bone in world.query::<&mut Transform>().iter_mut(&mut world) {
+            *bone = turned(0.7);
+        }
+        world.run_system_once(seal_pre_ik_poses).unwrap();
+        let mut records = world.query::<&PreIkPose>();
+        let sealed = records
+            .iter(&world)
+            .filter(|record| {
+                record.rotation() == turned(0.2).rotation
+                    && record.written.rotation == turned(0.7).rotation
+            })
+            .count();
+        assert_eq!(sealed, count, "noted and sealed");
     }
 
     /// A bone without an animation curve, frame after frame: restored in
