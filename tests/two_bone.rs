@@ -509,6 +509,40 @@ fn a_far_pole_twists_as_a_near_one_in_its_direction() {
     }
 }
 
+/// The same for a chain under a millimetre, which is solved scaled up to a
+/// reach of 1: a pole far enough to overflow once scaled (1e36 m from a
+/// 0.9 mm arm) twists it as a near pole does. (Before, the scaled pole
+/// was infinite and the arm came out NaN, with no flag raised.)
+#[test]
+fn a_far_pole_twists_a_small_arm_as_a_near_one() {
+    let joint = |p: Vec3| JointPose::new(p, Quat::IDENTITY, Quat::IDENTITY);
+    let arm = [
+        joint(Vec3::ZERO),
+        joint(Vec3::new(5e-4, 0.0, 0.0)),
+        joint(Vec3::new(5e-4, 4e-4, 0.0)),
+    ];
+    let target = Vec3::new(3e-4, 3e-4, 1e-4);
+    let with_pole = |pole: Vec3| TwoBoneSettings {
+        pole: Some(pole),
+        ..Default::default()
+    };
+    let near = solved_alike("near pole", arm, target, with_pole(Vec3::Z * 1e-3));
+    let mut near_arm = arm;
+    solve_two_bone(&mut near_arm, target, &with_pole(Vec3::Z * 1e-3));
+    for far in [1e30, 1e36, f32::MAX] {
+        let report = solved_alike("far pole", arm, target, with_pole(Vec3::Z * far));
+        let mut far_arm = arm;
+        solve_two_bone(&mut far_arm, target, &with_pole(Vec3::Z * far));
+        assert!(report.error < 1e-8 && near.error < 1e-8, "{report:?}");
+        assert!(
+            far_arm[1].position.distance(near_arm[1].position) < 1e-8,
+            "pole at {far}: knee at {} against {}",
+            far_arm[1].position,
+            near_arm[1].position
+        );
+    }
+}
+
 /// A target so far that its squared distance overflows (1e20 m) is
 /// reported that far off, not as far as the point the solver aimed at
 /// instead (twice the reach: it said 5 m for a 5 m arm).

@@ -84,6 +84,18 @@ impl UnitScale {
         self.root + (point - self.root) * self.factor
     }
 
+    /// A pole (a point whose direction from the root alone counts) in the
+    /// scaled chain's space: one whose scaled offset would overflow is
+    /// scaled down first, exactly, by its offset's largest component.
+    pub fn pole_to_unit(self, pole: Vec3) -> Vec3 {
+        let scaled = self.to_unit(pole);
+        if scaled.is_finite() {
+            return scaled;
+        }
+        let offset = pole - self.root;
+        self.root + offset / offset.abs().max_element()
+    }
+
     /// `true` when `target` is far ([`is_far_target`]) from the chain's
     /// root (`root`) in the scaled chain's space, where the solve moves it
     /// in, though it may not be at the chain's own scale.

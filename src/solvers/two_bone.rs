@@ -200,7 +200,7 @@ pub fn solve_two_bone(
         Some(unit) => {
             // A small chain, solved at unit size (see `SMALL_BONE`).
             let settings = TwoBoneSettings {
-                pole: settings.pole.map(|pole| unit.to_unit(pole)),
+                pole: settings.pole.map(|pole| unit.pole_to_unit(pole)),
                 ..*settings
             };
             let mut report = unit.solve_in(joints, target, |joints, target| {
