@@ -305,7 +305,9 @@ pub(crate) fn solve_aim_general(
     let animated = end.rotation;
     // A finite target whose squared distance overflows: the same direction
     // from far enough that the joints' moves change it by nothing
-    // measurable (1e15 m: 1e-15 rad per metre moved).
+    // measurable (1e15 m: 1e-15 rad per metre moved). The miss is measured
+    // to the target itself.
+    let asked = target;
     let target = tame_far_target(end.position + end.rotation * axis.offset, target, FAR_AIM);
     if target_at_eye(&end, axis, target) {
         report.target_at_eye = true;
@@ -389,7 +391,7 @@ pub(crate) fn solve_aim_general(
     report.direction = Some(limited);
     let end = joints[end_index];
     report.miss = distance_to_ray(
-        target,
+        asked,
         end.position + end.rotation * axis.offset,
         end.rotation * forward,
     );
@@ -830,8 +832,17 @@ fn roll_toward(joints: &mut [JointPose], line: Vec3, up: Vec3, world_up: Vec3) {
 /// solve and the measures after it report).
 pub(crate) fn distance_to_ray(point: Vec3, origin: Vec3, ray: Vec3) -> f32 {
     let offset = point - origin;
+    // A point so far that the squares overflow: the same measure of the
+    // offset scaled down, exactly, by its largest component (the distance
+    // grows with the offset in proportion), then scaled back.
+    let (offset, scale) = if offset.length_squared().is_finite() {
+        (offset, 1.0)
+    } else {
+        let largest = offset.abs().max_element();
+        (offset / largest, largest)
+    };
     let along = offset.dot(ray).max(0.0);
-    let miss = (offset - ray * along).length();
+    let miss = (offset - ray * along).length() * scale;
     if miss < LENGTH_EPSILON * 1e-3 {
         0.0
     } else {
@@ -1019,6 +1030,35 @@ mod tests {
         let turned = (joints[0].rotation * Vec3::Z).angle_between(Vec3::Z);
         assert!(report.clamped);
         assert!((turned - cone).abs() < 1e-4, "turned {turned}");
+    }
+
+    /// A target so far that its squared distance overflows (1e20 m), the
+    /// aim clamped short of it: the miss is measured to the target itself,
+    /// 1e20 x sin(60 deg) off the ray (before, to the point 1e15 m out the
+    /// solve aimed at, 1e5 times less), for one joint and for a chain.
+    #[test]
+    fn a_clamped_aim_at_a_far_target_reports_its_miss() {
+        let settings = AimSettings {
+            clamp: AimClamp::cone(30f32.to_radians()),
+            ..AimSettings::default()
+        };
+        let target = Vec3::new(1e20, 0.0, 0.0);
+        let single = aim_default_axis(
+            &mut [JointPose::new(Vec3::ZERO, Quat::IDENTITY, Quat::IDENTITY)],
+            target,
+            &settings,
+        );
+        let mut spine = spine_and_a_target_to_the_left().0;
+        let chain = solve_aim(&mut spine, &AimAxis::default(), target, &[], &settings, None);
+        for report in [single, chain] {
+            let expected = 1e20 * 60f32.to_radians().sin();
+            assert!(report.clamped, "{report:?}");
+            assert!(
+                (report.miss / expected - 1.0).abs() < 1e-3,
+                "miss {} against {expected}",
+                report.miss
+            );
+        }
     }
 
     /// A spine, chest and head clamped short of a target high to the side:
