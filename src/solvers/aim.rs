@@ -127,6 +127,12 @@ impl AimClamp {
         Self { cone, ..Self::NONE }
     }
 
+    /// The cone's half-angle, `None` for no cone (`PI` or more); a
+    /// negative or NaN one counts as 0, as the box's limits do.
+    pub(crate) fn cone_limit(&self) -> Option<f32> {
+        (!(self.cone >= PI)).then(|| self.cone.max(0.0))
+    }
+
     /// Why the clamp cannot be used, if it cannot.
     pub fn invalid(&self) -> Option<&'static str> {
         [self.cone, self.yaw, self.pitch]
@@ -318,8 +324,12 @@ pub(crate) fn solve_aim_general(
     // pick a side; held, it does not swap sides frame after frame. (A
     // single free joint turns through behind smoothly.)
     let narrow = PI - HOLD_BAND;
-    let picks_a_side =
-        joints.len() > 1 || settings.clamp.cone < narrow || settings.clamp.yaw < narrow;
+    let picks_a_side = joints.len() > 1
+        || settings
+            .clamp
+            .cone_limit()
+            .is_some_and(|cone| cone < narrow)
+        || settings.clamp.yaw < narrow;
     // The pose before the aim, for a second turn when the clamp, the speed
     // limit or the hold moves the aim: kept only when one of them can.
     let may_move = settings.clamp != AimClamp::NONE
@@ -464,12 +474,14 @@ pub(crate) fn joint_aim_constants(
     let (forward, up, _) = axis.frame()?;
     let world_up = settings.up.and_then(unit_direction);
     // (A cone this wide never makes the aim pick a side behind.)
-    let picks_a_side = clamp.cone < PI - HOLD_BAND;
-    let (least_cos, cone_sin) = if clamp.cone >= PI {
-        (-2.0, 0.0)
-    } else {
-        let (sin, cos) = half_turn_sin_cos(clamp.cone);
-        (cos, sin)
+    let cone = clamp.cone_limit();
+    let picks_a_side = cone.is_some_and(|cone| cone < PI - HOLD_BAND);
+    let (least_cos, cone_sin) = match cone {
+        None => (-2.0, 0.0),
+        Some(cone) => {
+            let (sin, cos) = half_turn_sin_cos(cone);
+            (cos, sin)
+        }
     };
     // The cosine and sine of the most a step may turn (see
     // [`limit_step`]), -2 and 0 for no limit.
@@ -731,8 +743,8 @@ impl AimChain<'_> {
 /// the cone and the yaw/pitch box.
 fn clamp_direction(aim: Vec3, (forward, up, right): (Vec3, Vec3, Vec3), clamp: &AimClamp) -> Vec3 {
     let mut aim = aim;
-    if clamp.cone < PI {
-        let (cone_sin, cone_cos) = half_turn_sin_cos(clamp.cone);
+    if let Some(cone) = clamp.cone_limit() {
+        let (cone_sin, cone_cos) = half_turn_sin_cos(cone);
         if aim.dot(forward) < cone_cos {
             // The turn's axis (across `forward`); straight behind, any is
             // as good: yaw.
@@ -982,6 +994,31 @@ mod tests {
     /// yaw or pitch limit counts as 0 (the components call them invalid
     /// settings before they get here). It panicked in `f32::clamp`.
     #[test]
+    fn a_negative_or_nan_cone_counts_as_zero() {
+        // To the side, and just off forward (inside a cone of 0.5 rad).
+        for target in [Vec3::new(2.0, 1.6, 0.0), Vec3::new(0.3, 1.6, 2.0)] {
+            let cone_of = |cone: f32| {
+                let mut joints = head();
+                let report = aim_default_axis(
+                    &mut joints,
+                    target,
+                    &AimSettings {
+                        clamp: AimClamp::cone(cone),
+                        ..AimSettings::default()
+                    },
+                );
+                (report, joints)
+            };
+            let (_, zero) = cone_of(0.0);
+            for cone in [-0.5, f32::NAN] {
+                let (report, joints) = cone_of(cone);
+                assert!(report.clamped, "{cone} {target}");
+                assert_eq!(joints, zero, "{cone} {target}");
+            }
+        }
+    }
+
+    #[test]
     fn a_negative_or_nan_box_limit_counts_as_zero() {
         let target = Vec3::new(1.0, 2.6, 1.0);
         for (yaw, pitch) in [(-0.1, FRAC_PI_2), (1.0, f32::NAN), (f32::NAN, 0.5)] {
@@ -1049,7 +1086,14 @@ mod tests {
             &settings,
         );
         let mut spine = spine_and_a_target_to_the_left().0;
-        let chain = solve_aim(&mut spine, &AimAxis::default(), target, &[], &settings, None);
+        let chain = solve_aim(
+            &mut spine,
+            &AimAxis::default(),
+            target,
+            &[],
+            &settings,
+            None,
+        );
         for report in [single, chain] {
             let expected = 1e20 * 60f32.to_radians().sin();
             assert!(report.clamped, "{report:?}");
