@@ -703,7 +703,18 @@ impl AimChain<'_> {
         }
         let axis = vector / sin;
         let half_angle = quarter_atan2(sin, turn.w);
-        let total: f32 = (0..count).map(|index| self.share(index, count)).sum();
+        // Shares so large that their sum overflows: the same parts, of the
+        // shares divided by the largest.
+        let mut scale_down = 1.0;
+        let mut total: f32 = (0..count).map(|index| self.share(index, count)).sum();
+        if !total.is_finite() {
+            scale_down = (0..count)
+                .map(|index| self.share(index, count))
+                .fold(0.0, f32::max);
+            total = (0..count)
+                .map(|index| self.share(index, count) / scale_down)
+                .sum();
+        }
         // One pass down the chain: all the parts turn about the one axis,
         // so a joint ends up turned by its part and those above it (its
         // bone to the next joint with it), and its parent frame by those
@@ -719,7 +730,7 @@ impl AimChain<'_> {
                 joint.parent_rotation = (turned * joint.parent_rotation).normalize();
             }
             if index + 1 < count {
-                spent += self.share(index, count);
+                spent += self.share(index, count) / scale_down;
                 let part = if total > 0.0 {
                     (spent / total).min(1.0)
                 } else {
@@ -1270,6 +1281,46 @@ mod tests {
         assert!((total - 60.0).abs() < 0.01, "{angles:?}");
         for (angle, share) in angles.iter().zip([1.0, 2.0, 3.0, 4.0]) {
             assert!((angle - 6.0 * share).abs() < 0.01, "{angles:?}");
+        }
+    }
+
+    /// Shares each finite but so large that their sum overflows split the
+    /// turn as the same shares made small do. (Before, the sum was
+    /// infinite: `[1e38; 4]` left the whole turn to the head, and
+    /// `[2e38, 2e38, 0, 0]` all of it to the second joint.)
+    #[test]
+    fn huge_shares_split_the_turn_as_small_ones() {
+        for (huge, small) in [
+            ([1e38; 4], [1.0; 4]),
+            ([2e38, 2e38, 0.0, 0.0], [1.0, 1.0, 0.0, 0.0]),
+            (
+                [f32::MAX, 0.0, f32::MAX, 1e30],
+                [1.0, 0.0, 1.0, 1e30 / f32::MAX],
+            ),
+        ] {
+            let solved = |shares: &[f32]| {
+                let (mut joints, target) = spine_and_a_target_to_the_left();
+                let report = solve_aim(
+                    &mut joints,
+                    &AimAxis::default(),
+                    target,
+                    shares,
+                    &AimSettings::default(),
+                    None,
+                );
+                assert!(report.miss < 1e-4 * 1000.0, "{shares:?}: {}", report.miss);
+                joints.map(|joint| joint.local_rotation())
+            };
+            let (huge_turns, small_turns) = (solved(&huge), solved(&small));
+            for (a, b) in huge_turns.iter().zip(&small_turns) {
+                // (The angle from the relative turn's sine: `angle_between`
+                // takes an arc cosine, which reads 4e-4 for equal turns.)
+                let relative = a.inverse() * *b;
+                assert!(
+                    2.0 * relative.xyz().length() < 1e-5,
+                    "{huge:?}: {huge_turns:?} against {small_turns:?}"
+                );
+            }
         }
     }
 
