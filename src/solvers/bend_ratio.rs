@@ -16,8 +16,8 @@
 
 use bevy::math::{Quat, Vec3};
 
-use super::LENGTH_EPSILON;
 use super::pose::JointPose;
+use super::{LENGTH_EPSILON, shortest_arc};
 
 /// How a [`solve_keeping_bend_ratio`] went.
 #[derive(Clone, Copy, Debug, Default, PartialEq)]
@@ -97,8 +97,7 @@ pub fn solve_keeping_bend_ratio(
     let mut bends = [(Vec3::X, 0.0f32); MAX_BONES];
     let mut any_bend = false;
     for joint in 1..bones {
-        let (axis, angle) =
-            Quat::from_rotation_arc(directions[joint - 1], directions[joint]).to_axis_angle();
+        let (axis, angle) = bend_between(directions[joint - 1], directions[joint]);
         bends[joint] = (axis, angle);
         any_bend |= angle > 1e-4;
     }
@@ -139,7 +138,7 @@ pub fn solve_keeping_bend_ratio(
         (0.0, 1.0)
     };
     let scale = if at_one > wanted && reach_at(high) >= wanted {
-        fold_toward(&reach_at, wanted, max_scale)
+        fold_toward(&reach_at, wanted, at_one, max_scale)
     } else if at_one <= wanted && reach_at(low) <= wanted {
         low
     } else {
@@ -148,7 +147,7 @@ pub fn solve_keeping_bend_ratio(
     // The shape at that scale, turned about the root onto the target.
     let end = shape.end(scale);
     let aim = match ((target - root).try_normalize(), end.try_normalize()) {
-        (Some(to), Some(from)) => Quat::from_rotation_arc(from, to),
+        (Some(to), Some(from)) => shortest_arc(from, to),
         _ => Quat::IDENTITY,
     };
     let mut frame = Quat::IDENTITY;
@@ -190,25 +189,51 @@ fn bisect(reach_at: &impl Fn(f32) -> f32, wanted: f32, mut low: f32, mut high: f
     0.5 * (low + high)
 }
 
-/// Samples the bends folded from the animated shape (`1`) to `max_scale`
-/// where even the most folded leg reaches farther than `wanted`: bends
-/// that all go one way (a curl) bring the end back in and then out again,
-/// so a fold between may still reach. The first that does, found by
-/// bisection; else the nearest (the shortest reach sampled).
-fn fold_toward(reach_at: &impl Fn(f32) -> f32, wanted: f32, max_scale: f32) -> f32 {
+/// The bend from unit direction `from` to unit direction `to`, as a unit
+/// axis and an angle in `[0, pi]`: from their cross product and dot
+/// product, which keep tiny angles (the angle of a quaternion's `w` reads
+/// 0 below about 5e-4 rad); the axis is `X` where they are parallel.
+fn bend_between(from: Vec3, to: Vec3) -> (Vec3, f32) {
+    let across = from.cross(to);
+    let sin = across.length();
+    let angle = sin.atan2(from.dot(to));
+    if sin > 0.0 && (across / sin).is_finite() {
+        (across / sin, angle)
+    } else if angle > 1.0 {
+        // Opposite: any axis across `from`.
+        (from.any_orthonormal_vector(), angle)
+    } else {
+        (Vec3::X, 0.0)
+    }
+}
+
+/// Where even the most folded leg reaches farther than `wanted` (and the
+/// animated shape, `1`, reaches `at_one`): samples the bends folded from
+/// the animated shape toward `max_scale` and unfolded from it toward
+/// straight, nearest the animated shape first, as bends that all go one
+/// way (a curl) bring the end in and then out again: a fold between may
+/// reach, or an unfold where the animation curled past its nearest. The
+/// first that does, found by bisection; else the nearest (the shortest
+/// reach sampled, the animated shape's included).
+fn fold_toward(reach_at: &impl Fn(f32) -> f32, wanted: f32, at_one: f32, max_scale: f32) -> f32 {
     const SAMPLES: usize = 16;
-    let (mut nearest, mut nearest_reach) = (max_scale, reach_at(max_scale));
-    let mut previous = 1.0;
-    for sample in 1..SAMPLES {
-        let scale = 1.0 + (max_scale - 1.0) * sample as f32 / SAMPLES as f32;
-        let reach = reach_at(scale);
-        if reach <= wanted {
-            return bisect(reach_at, wanted, previous, scale);
+    let (mut nearest, mut nearest_reach) = (1.0, at_one);
+    let (mut folded, mut unfolded) = (1.0, 1.0);
+    for sample in 1..=SAMPLES {
+        let part = sample as f32 / SAMPLES as f32;
+        for (previous, scale) in [
+            (&mut folded, 1.0 + (max_scale - 1.0) * part),
+            (&mut unfolded, 1.0 - part),
+        ] {
+            let reach = reach_at(scale);
+            if reach <= wanted {
+                return bisect(reach_at, wanted, *previous, scale);
+            }
+            if reach < nearest_reach {
+                (nearest, nearest_reach) = (scale, reach);
+            }
+            *previous = scale;
         }
-        if reach < nearest_reach {
-            (nearest, nearest_reach) = (scale, reach);
-        }
-        previous = scale;
     }
     nearest
 }
@@ -273,6 +298,46 @@ mod tests {
             report.bend_scale > 1.0 && report.bend_scale < 6.0,
             "{report:?}"
         );
+    }
+
+    /// The animated leg with its end swung a little about the root (the
+    /// same distance from it): the leg turns onto it exactly, however
+    /// small the swing. (Before, glam's `from_rotation_arc` took a turn
+    /// below 7e-4 rad for none: a 0.5 mm swing was left 0.5 mm off.)
+    #[test]
+    fn a_small_swing_of_the_target_is_followed() {
+        let animated = leg(&[
+            Vec3::new(0.0, 1.0, 0.0),
+            Vec3::new(0.0, 0.7, 0.15),
+            Vec3::new(0.0, 0.35, -0.05),
+            Vec3::new(0.0, 0.0, 0.02),
+        ]);
+        let root = animated[0].position;
+        for swing in [1e-5, 1e-4, 5e-4, 1e-2] {
+            let target = root + Quat::from_rotation_z(swing) * (animated[3].position - root);
+            let mut joints = animated.clone();
+            let report = solve_keeping_bend_ratio(&mut joints, target, Vec3::Z);
+            assert!(report.error < 1e-6, "swing {swing}: {report:?}");
+        }
+    }
+
+    /// A curl already folded past its nearest reach (each bend 2.5 rad,
+    /// the end coming back out) and a target nearer: it unfolds to reach
+    /// it (each bend about 2.28 rad). Before, only folding further was
+    /// searched, which takes the end farther out: 0.35 off, worse than
+    /// the animated pose's 0.30.
+    #[test]
+    fn a_curl_folded_past_its_nearest_reach_unfolds_to_the_target() {
+        let p2 = Vec3::new(1.0 + 2.5f32.cos(), 2.5f32.sin(), 0.0);
+        let p3 = p2 + Vec3::new(5f32.cos(), 5f32.sin(), 0.0);
+        let mut joints = leg(&[Vec3::ZERO, Vec3::X, p2, p3]);
+        let target = p3 * (0.3 / p3.length());
+        let report = solve_keeping_bend_ratio(&mut joints, target, Vec3::Y);
+        assert!(report.error < 1e-4, "{report:?}");
+        assert!(report.bend_scale < 1.0, "{report:?}");
+        // The bends keep their ratio (1:1).
+        let bent = bends(&joints, Vec3::Z);
+        assert!((bent[0] - bent[1]).abs() < 1e-4, "{bent:?}");
     }
 
     fn leg(points: &[Vec3]) -> Vec<JointPose> {
