@@ -130,7 +130,7 @@ impl AimClamp {
     /// The cone's half-angle, `None` for no cone (`PI` or more); a
     /// negative or NaN one counts as 0, as the box's limits do.
     pub(crate) fn cone_limit(&self) -> Option<f32> {
-        (!(self.cone >= PI)).then(|| self.cone.max(0.0))
+        (self.cone.is_nan() || self.cone < PI).then(|| self.cone.max(0.0))
     }
 
     /// Why the clamp cannot be used, if it cannot.
