@@ -35,6 +35,16 @@ impl ScaledStart {
             .unwrap_or_else(|| self.parent.translation())
     }
 
+    /// The chain's end's world pose with the joints' local rotations
+    /// `rotations` (root first), by the full transforms.
+    pub fn landed_pose_with(&self, rotations: impl IntoIterator<Item = Quat>) -> WorldPose {
+        let mut pose = self.parent;
+        for (local, rotation) in self.locals.iter().zip(rotations) {
+            pose = pose.child(&local.with_rotation(rotation));
+        }
+        pose
+    }
+
     /// How far the chain reaches, measured, for telling a target out of
     /// reach from one the scale kept it off: a non-uniform scale makes a
     /// bone's world length depend on its direction, so the longer of the

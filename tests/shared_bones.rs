@@ -641,3 +641,72 @@ fn a_follower_bone_keeps_its_offset_from_the_chain_end() {
     assert_eq!(warnings.len(), 1, "{warnings:?}");
     assert!(largest_angle(&rest, &local_rotations(&app, &bones)) < 1e-6);
 }
+
+/// The follower stays with the end joint as written: below full weight
+/// (the end then lands between its pre-IK and solved poses, on an arc),
+/// and under a squashed parent (where the solver's own poses are not where
+/// the bones land). Before, it went where the solve would have put the
+/// end at full weight, blended on a straight line (0.5), or where the
+/// solver's unscaled model put it (the squash): centimetres off the wrist,
+/// with no problem said.
+#[test]
+fn a_follower_stays_on_the_end_as_written() {
+    let _serial = capture_warnings();
+    for ccd in [false, true] {
+        for (weight, squash) in [(0.5, 1.0), (1.0, 0.5), (0.5, 0.5)] {
+            let what = format!(
+                "{} weight {weight} squash {squash}",
+                if ccd { "CcdIk" } else { "TwoBoneIk" }
+            );
+            let mut app = headless_app();
+            let parent = app
+                .world_mut()
+                .spawn(Transform::from_scale(Vec3::new(1.0, squash, 1.0)))
+                .id();
+            let bones = spawn_bones(
+                app.world_mut(),
+                Some(parent),
+                &[
+                    Vec3::ZERO,
+                    Vec3::new(0.0, 0.4, 0.02),
+                    Vec3::new(0.0, 0.35, -0.02),
+                    Vec3::new(0.0, 0.1, 0.01),
+                ],
+            );
+            app.update();
+            // The control on the wrist, where it is before IK.
+            let wrist_before = global_translation(&app, bones[2]);
+            let control = app
+                .world_mut()
+                .spawn(Transform::from_translation(wrist_before))
+                .id();
+            let target = IkTarget::Position(Vec3::new(0.3, 0.4 * squash, 0.2));
+            if ccd {
+                app.world_mut().entity_mut(bones[2]).insert(CcdIk {
+                    target,
+                    chain_length: 2,
+                    follower: Some(control),
+                    weight,
+                    ..default()
+                });
+            } else {
+                app.world_mut().entity_mut(bones[2]).insert(TwoBoneIk {
+                    target,
+                    follower: Some(control),
+                    weight,
+                    ..default()
+                });
+            }
+            let warnings = run(&what, &mut app, 5);
+            assert!(warnings.is_empty(), "{what}: {warnings:?}");
+            let wrist = global_translation(&app, bones[2]);
+            let off = global_translation(&app, control).distance(wrist);
+            let moved = wrist.distance(wrist_before);
+            println!("{what}: the wrist moved {moved:.3}, the control is {off:e} off it");
+            assert!(moved > 0.05, "{what}: moved {moved}");
+            assert!(off < 1e-4, "{what}: the control is {off} off the wrist");
+            let state = app.world().get::<IkChainState>(bones[2]).unwrap();
+            assert_eq!(state.problem(), None, "{what}");
+        }
+    }
+}

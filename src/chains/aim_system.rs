@@ -327,6 +327,7 @@ fn finish_aim(
         EndJoint::Turned,
         None,
         None,
+        None,
         writes,
     )?;
     let warning = report.unreachable.then_some(IkProblem::AimTargetTooClose);

@@ -53,7 +53,7 @@ use crate::hierarchy::{
     uniform_scale,
 };
 use crate::pose_ledger::{
-    BoneWrite, Channels, LocalPose, PoseWriter, blend_rotation, blend_weight,
+    BoneEntry, BoneWrite, Channels, LocalPose, PoseWriter, blend_rotation, blend_weight,
 };
 use crate::problem::{IkProblem, ProblemChange, ProblemChanges};
 use crate::scaled::{ScaledStart, scaled_ancestor};
@@ -542,6 +542,7 @@ fn apply_ccd_solution(
                     .flatten()
             })
     });
+    let scaled = chain.frame.scaled.map(|(_, slot)| &scaled_starts[slot]);
     write_blended(
         chain.state,
         poses,
@@ -549,11 +550,11 @@ fn apply_ccd_solution(
         EndJoint::Carried,
         end_rotation,
         chain.frame.follower.as_ref(),
+        scaled,
         writes,
     )?;
     let solved_error = chain.state.error();
     if chain.ik.weight < 1.0 {
-        let scaled = chain.frame.scaled.map(|(_, slot)| &scaled_starts[slot]);
         measure_written(chain.state, poses, chain.ik.weight, scaled, pending.target);
     }
     let state = &mut *chain.state;
@@ -760,6 +761,7 @@ fn apply_two_bone_solution(
             0.0,
         )
     };
+    let scaled = chain.frame.scaled.map(|(_, slot)| &scaled_starts[slot]);
     write_blended(
         chain.state,
         &joints,
@@ -767,10 +769,10 @@ fn apply_two_bone_solution(
         EndJoint::Carried,
         end_rotation,
         chain.frame.follower.as_ref(),
+        scaled,
         writes,
     )?;
     if chain.ik.weight < 1.0 {
-        let scaled = chain.frame.scaled.map(|(_, slot)| &scaled_starts[slot]);
         measure_written(
             chain.state,
             &joints,
@@ -1380,7 +1382,10 @@ pub(super) enum EndJoint {
 /// Step 4: blends each joint's solved local rotation (from `poses`, the
 /// solved world poses) with its pre-IK one and queues it, when every one
 /// of them is finite (a [carried](EndJoint::Carried) end joint only when
-/// it takes `end_rotation`).
+/// it takes `end_rotation`). The follower is carried by the end joint as
+/// written: where `scaled` (a chain under a non-uniform scale) measures
+/// it with the full transforms.
+#[allow(clippy::too_many_arguments)] // the chain's result, and where it goes
 pub(super) fn write_blended(
     state: &mut IkChainState,
     poses: &[JointPose],
@@ -1388,27 +1393,19 @@ pub(super) fn write_blended(
     end: EndJoint,
     end_rotation: Option<Quat>,
     follower: Option<&FollowerFrame>,
+    scaled: Option<&ScaledStart>,
     writes: &mut Vec<BoneWrite>,
 ) -> Result<(), IkProblem> {
     let weight = blend_weight(weight);
-    // The follower, where the end joint takes it (checked before anything
-    // is queued: all of the chain is written, or none of it).
-    let followed = follower.map(|found| {
-        let end = poses[poses.len() - 1];
-        let end_world = end_rotation.unwrap_or(end.rotation);
-        follow_end(found, end.position, end_world, weight)
-    });
-    if followed.is_some_and(|pose| !(pose.rotation.is_finite() && pose.translation.is_finite())) {
-        return Err(IkProblem::NonFiniteResult);
-    }
     let last = state.ledger.len() - 1;
     let skip_end = end == EndJoint::Carried && end_rotation.is_none();
-    state.ledger.queue_where(writes, |index, entry| {
+    // Each joint's local rotation as written (`None`: not written).
+    let written = |index: usize, entry: &BoneEntry| -> Option<Quat> {
         if skip_end && index == last {
             return None;
         }
         let base = entry.base_rotation();
-        Some(LocalPose::rotation(if weight == 0.0 {
+        Some(if weight == 0.0 {
             base
         } else {
             let pose = &poses[index];
@@ -1419,7 +1416,35 @@ pub(super) fn write_blended(
                 _ => pose.local_rotation(),
             };
             blend_rotation(base, solved, weight)
-        }))
+        })
+    };
+    // The follower, where the end joint takes it (checked before anything
+    // is queued: all of the chain is written, or none of it).
+    let followed = follower.map(|found| {
+        let (position, rotation) = if weight == 1.0 && scaled.is_none() {
+            // At full weight the solve's end is the written one.
+            let end = poses[poses.len() - 1];
+            (end.position, end_rotation.unwrap_or(end.rotation))
+        } else {
+            let locals = state.ledger.entries().iter().enumerate();
+            let locals = locals.map(|(index, entry)| {
+                written(index, entry).unwrap_or_else(|| entry.base_rotation())
+            });
+            match scaled {
+                Some(start) => {
+                    let landed = start.landed_pose_with(locals);
+                    (landed.translation(), landed.rotation)
+                }
+                None => end_with_locals(poses, locals),
+            }
+        };
+        follow_end(found, position, rotation, 1.0)
+    });
+    if followed.is_some_and(|pose| !(pose.rotation.is_finite() && pose.translation.is_finite())) {
+        return Err(IkProblem::NonFiniteResult);
+    }
+    state.ledger.queue_where(writes, |index, entry| {
+        written(index, entry).map(LocalPose::rotation)
     })?;
     if let Some(pose) = followed {
         state.follower.queue_with(writes, |_, _| pose)?;
