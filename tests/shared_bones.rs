@@ -710,3 +710,46 @@ fn a_follower_stays_on_the_end_as_written() {
         }
     }
 }
+
+/// A follower beside the chain (a child of the chest, the chain's root's
+/// parent) is refused once the chain grows to take the chest in: it is
+/// then below the chain's root, which would carry it twice. Before, the
+/// check ran only when the follower or the hierarchy changed, not the
+/// chain's length: no problem, and the control moved off the hand.
+#[test]
+fn a_follower_taken_into_a_lengthened_chain_is_refused() {
+    let _serial = capture_warnings();
+    let mut app = headless_app();
+    let bones = spawn_bones(
+        app.world_mut(),
+        None,
+        &[
+            Vec3::ZERO,
+            Vec3::new(0.2, 0.0, 0.0),
+            Vec3::new(0.3, 0.0, 0.0),
+            Vec3::new(0.3, 0.0, 0.0),
+        ],
+    );
+    let [chest, hand] = [bones[0], bones[3]];
+    let control = app
+        .world_mut()
+        .spawn((Transform::from_xyz(0.8, 0.0, 0.05), ChildOf(chest)))
+        .id();
+    app.world_mut().entity_mut(hand).insert(CcdIk {
+        target: IkTarget::Position(Vec3::new(0.1, 0.7, 0.0)),
+        chain_length: 2,
+        follower: Some(control),
+        ..default()
+    });
+    run("two joints", &mut app, 3);
+    let state = app.world().get::<IkChainState>(hand).unwrap();
+    assert_ne!(state.problem(), Some(IkProblem::FollowerInChain(control)));
+    app.world_mut().get_mut::<CcdIk>(hand).unwrap().chain_length = 3;
+    let warnings = run("three joints", &mut app, 1);
+    let state = app.world().get::<IkChainState>(hand).unwrap();
+    assert_eq!(
+        state.problem(),
+        Some(IkProblem::FollowerInChain(control)),
+        "{warnings:?}"
+    );
+}

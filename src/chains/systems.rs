@@ -1011,6 +1011,8 @@ fn find_joints(
         state.constraints.clear();
         state.limit_problem = None;
         set_up.rebuilt = true;
+        // The follower is checked against the new joints.
+        state.topology.follower_epoch = None;
         state.aim = Default::default();
         state.warm.clear();
         for &entity in entities.iter() {
