@@ -37,8 +37,9 @@ pub enum IkProblem {
     /// `Transform` or a non-finite one, or the hierarchy above the chain
     /// loops or is deeper than 4,096.
     BadAncestor(Entity),
-    /// The target entity is one of the chain's joints or hangs below its
-    /// end: moving the chain moves the target, which it then chases.
+    /// The target entity is one of the chain's joints or its follower, or
+    /// hangs below them: moving the chain moves the target, which it then
+    /// chases.
     TargetInChain(Entity),
     /// This entity's non-uniform or mirroring scale (on a joint or above
     /// the chain) bends space so that the chain cannot reach its target
@@ -234,7 +235,7 @@ impl IkProblem {
                 name(*e)
             ),
             Self::TargetInChain(e) => format!(
-                "its target entity {} is one of the chain's joints or a child of its end, so the chain would chase itself; target an entity outside the chain",
+                "its target entity {} is one of the chain's joints or its follower, or below them, so the chain would chase itself; target an entity outside the chain",
                 name(*e)
             ),
             Self::ScaledJoint(e) => format!(

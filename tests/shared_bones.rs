@@ -753,3 +753,41 @@ fn a_follower_taken_into_a_lengthened_chain_is_refused() {
         "{warnings:?}"
     );
 }
+
+/// A target that is the chain's own follower, or hangs below it, is
+/// refused as a target in the chain is: the chain moves the follower, so
+/// it would chase it. (Before, it was taken: the hand went to the control,
+/// the control moved on with the hand, and `error()` said about 0.)
+#[test]
+fn a_target_on_the_chain_s_own_follower_is_refused() {
+    let _serial = capture_warnings();
+    for below in [false, true] {
+        let mut app = headless_app();
+        let bones = arm(&mut app);
+        let control = app
+            .world_mut()
+            .spawn(Transform::from_xyz(0.3, 0.5, 0.2))
+            .id();
+        let target = if below {
+            app.world_mut()
+                .spawn((Transform::from_xyz(0.0, 0.05, 0.0), ChildOf(control)))
+                .id()
+        } else {
+            control
+        };
+        app.world_mut().entity_mut(bones[2]).insert(TwoBoneIk {
+            target: IkTarget::Entity(target),
+            follower: Some(control),
+            ..default()
+        });
+        let rest = local_rotations(&app, &bones);
+        run("a target on the follower", &mut app, 3);
+        let state = app.world().get::<IkChainState>(bones[2]).unwrap();
+        assert_eq!(
+            state.problem(),
+            Some(IkProblem::TargetInChain(target)),
+            "below {below}"
+        );
+        assert!(largest_angle(&rest, &local_rotations(&app, &bones)) < 1e-6);
+    }
+}

@@ -1316,7 +1316,8 @@ fn resolve_target(
     let (position, rotation) = match target {
         IkTarget::Entity(entity)
             if state.topology.root_target == Some(entity)
-                && hierarchy.unchanged_since(state.topology.epoch) =>
+                && hierarchy.unchanged_since(state.topology.epoch)
+                && !state.follower.entities().any(|follower| follower == entity) =>
         {
             // Found a root entity, outside the chain, with the joints; no
             // parent inserted or removed anywhere since.
@@ -1328,8 +1329,12 @@ fn resolve_target(
         }
         IkTarget::Entity(entity) => {
             state.topology.root_target = None;
-            let joints = &state.ledger;
-            let is_joint = |ancestor: Entity| joints.entities().any(|joint| joint == ancestor);
+            // (The follower moves with the chain as its joints do.)
+            let (joints, follower) = (&state.ledger, &state.follower);
+            let is_joint = |ancestor: Entity| {
+                joints.entities().any(|joint| joint == ancestor)
+                    || follower.entities().any(|bone| bone == ancestor)
+            };
             let root = hierarchy.parent(entity).is_none();
             let (position, rotation, in_chain) = if root {
                 // A root entity (the usual target): its transform is its
