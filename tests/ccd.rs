@@ -561,13 +561,18 @@ fn chains_solved_together_in_the_app_match_each_solved_alone() {
 /// 5-bone chain stalled 0.10 off at 0.5, 0.7 and -0.5 of reach, and a
 /// 2-bone chain with the target on its middle joint did not move. Now
 /// the chain is bent out of it first, the same way in one solve and in
-/// many (bit for bit on x86), and converges.
+/// many (bit for bit on x86), and converges. A target behind the root at
+/// or beyond the reach: the root turns half a turn (before, the chain
+/// folded its end onto its root and stalled there, 1x to 2.6x the reach
+/// off a target it could reach or nearly).
 #[test]
 fn straight_chains_on_their_targets_line_converge() {
     let mut rng = Rng::new(0x5106);
     let mut problems = Vec::new();
     for joints in 3..=8 {
-        for fraction in [-0.5f32, 0.2, 0.5, 0.7, 0.95] {
+        // (Behind the root at or beyond the reach too: a half turn of the
+        // root is the answer, which CCD's steps cannot find.)
+        for fraction in [-1.6f32, -1.0, -0.5, 0.2, 0.5, 0.7, 0.95] {
             let axis = rng.direction();
             let frame = rng.rotation();
             let lengths: Vec<f32> = (1..joints).map(|_| rng.range(0.2, 0.3)).collect();
@@ -617,8 +622,10 @@ fn straight_chains_on_their_targets_line_converge() {
     {
         let mut single = start.clone();
         let expected = solve_ccd(&mut single, &[], *target, &settings_for(*reach));
+        // Out of reach: the end as near as the straight chain gets.
+        let beyond = ((*target - start[0].position).length() - reach).max(0.0);
         assert!(
-            expected.error <= 1e-4 * reach,
+            expected.error <= beyond + 1e-4 * reach,
             "case {case} ({} joints, target {:.2} x reach along): stalled {:.4} x reach off",
             start.len(),
             (*target - start[0].position).length() / reach,
@@ -639,10 +646,10 @@ fn straight_chains_on_their_targets_line_converge() {
                 "case {case}: a bone folded back onto the one before"
             );
         }
-        worst = worst.max(expected.error / reach);
+        worst = worst.max((expected.error - beyond) / reach);
     }
     println!(
-        "{} straight chains on their target's line: worst error {worst:e} x reach",
+        "{} straight chains on their target's line: worst error {worst:e} x reach (beyond the reach's)",
         problems.len()
     );
 }

@@ -477,7 +477,9 @@ const ON_LINE: f32 = 1e-5;
 /// across the line, else about one fixed axis across the line (the root's
 /// parent frame's X, or its Z when X is near the line), the way its limit
 /// allows where it has one, and the root then turns the end onto the
-/// target. With a `max_step_angle`, each of the two turns is at most that
+/// target. A target on the line behind the root at or beyond the reach:
+/// the root turns half a turn about such an axis (its own hinge's), where
+/// its limit allows. With a `max_step_angle`, each turn is at most that
 /// (the sweeps then go on from the bent chain). Deterministic, and the
 /// same for one solve or many.
 pub(super) fn bend_if_singular(
@@ -517,9 +519,46 @@ pub(super) fn bend_if_singular(
     }
     let reach = line.dot(end - root.position);
     let distance = target.distance(root.position);
+    // An axis's part across the line, when it is most of it.
+    let across = |axis: Vec3| {
+        let part = axis - line * line.dot(axis);
+        (part.length_squared() > 0.25).then(|| part.normalize())
+    };
+    // A fixed axis across the line, about the joint's hinge where it has
+    // one across it.
+    let turn_axis = |joint: usize| {
+        constraints
+            .get(joint)
+            .and_then(|constraint| constraint.world_hinge_axis(joints[joint].parent_rotation))
+            .filter(|axis| line.dot(*axis).abs() < 0.9)
+            .or_else(|| across(root.parent_rotation * Vec3::X))
+            .or_else(|| across(root.parent_rotation * Vec3::Z))
+    };
+    // Whether `joint`'s limit allows it `turn` (world).
+    let allows = |joint: usize, turn: Quat| {
+        let pose = joints[joint];
+        constraints.get(joint).is_none_or(|constraint| {
+            let local = pose.parent_rotation.inverse() * (turn * pose.rotation);
+            constraint.limit == JointLimit::Free || constraint.violation(local) <= 1e-6
+        })
+    };
     if distance >= reach - tolerance {
-        // Straight toward (or, after a half turn, away from) a target out
-        // of reach is the answer.
+        // Straight toward a target out of reach is the answer; away from
+        // it, after a half turn of the root where its limit allows (which
+        // CCD's steps cannot find: they fold the end back onto the root,
+        // and stall there).
+        if line.dot(target - root.position) < 0.0
+            && let Some(axis) = turn_axis(0)
+        {
+            let half_turn = core::f32::consts::PI;
+            let angle = settings
+                .max_step_angle
+                .map_or(half_turn, |most| half_turn.min(most.max(0.0)));
+            let turn = Quat::from_axis_angle(axis, angle);
+            if allows(0, turn) {
+                rotate_joint(joints, 0, turn);
+            }
+        }
         return;
     }
     // The inner joint that splits the chain nearest its middle.
@@ -539,19 +578,7 @@ pub(super) fn bend_if_singular(
     let cos_inner = ((upper * upper + lower * lower - distance * distance) / (2.0 * upper * lower))
         .clamp(-1.0, 1.0);
     let bend = (core::f32::consts::PI - cos_inner.acos()).min(MAX_SINGULAR_BEND);
-    // An axis's part across the line, when it is most of it.
-    let across = |axis: Vec3| {
-        let part = axis - line * line.dot(axis);
-        (part.length_squared() > 0.25).then(|| part.normalize())
-    };
-    let hinge = constraints
-        .get(knee)
-        .and_then(|constraint| constraint.world_hinge_axis(joints[knee].parent_rotation))
-        .filter(|axis| line.dot(*axis).abs() < 0.9);
-    let Some(axis) = hinge
-        .or_else(|| across(root.parent_rotation * Vec3::X))
-        .or_else(|| across(root.parent_rotation * Vec3::Z))
-    else {
+    let Some(axis) = turn_axis(knee) else {
         return;
     };
     let step = settings
@@ -559,14 +586,7 @@ pub(super) fn bend_if_singular(
         .map_or(bend, |most| bend.min(most.max(0.0)));
     // The bend its limit allows, where it allows only the other way.
     let bent = |angle: f32| Quat::from_axis_angle(axis, angle);
-    let knee_pose = joints[knee];
-    let allows = |turn: Quat| {
-        constraints.get(knee).is_none_or(|constraint| {
-            let local = knee_pose.parent_rotation.inverse() * (turn * knee_pose.rotation);
-            constraint.limit == JointLimit::Free || constraint.violation(local) <= 1e-6
-        })
-    };
-    let turn = if !allows(bent(step)) && allows(bent(-step)) {
+    let turn = if !allows(knee, bent(step)) && allows(knee, bent(-step)) {
         bent(-step)
     } else {
         bent(step)
