@@ -99,8 +99,8 @@ pub enum IkProblem {
     /// A field of the component is NaN, infinite or out of range.
     InvalidSetting(&'static str),
     /// A joint's [`IkJointLimit`](crate::chains::IkJointLimit) has a NaN or
-    /// infinite field (named): that joint turns freely, the rest of the
-    /// chain is solved as usual.
+    /// infinite field (named), or an axis of no length: that joint turns
+    /// freely, the rest of the chain is solved as usual.
     InvalidJointLimit {
         /// The joint whose limit it is.
         joint: Entity,
@@ -273,7 +273,7 @@ impl IkProblem {
                 "{what}; the chain (or rig) keeps its animated pose until it is fixed"
             ),
             Self::InvalidJointLimit { joint, field } => format!(
-                "the IkJointLimit on joint {} has a NaN or infinite `{field}`; that joint turns freely (the rest of the chain is solved) until the limit is finite",
+                "the IkJointLimit on joint {} has a NaN or infinite `{field}`, or an axis of no length; that joint turns freely (the rest of the chain is solved) until the limit is mended",
                 name(*joint)
             ),
             Self::JointLimitIgnored(joint) => format!(

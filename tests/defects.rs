@@ -87,6 +87,57 @@ fn infinite_swing_twist_axis_frees_its_joint() {
     );
 }
 
+/// An axis of no length (a default left in by hand) has no direction:
+/// the joint turns freely, and says so as a NaN axis does (before, it was
+/// freed with no problem said).
+#[test]
+fn zero_length_limit_axes_free_their_joint() {
+    non_finite_limit_frees_its_joint(
+        IkJointLimit::new(JointLimit::hinge(Vec3::ZERO, -0.1, 0.1)),
+        "axis",
+    );
+    non_finite_limit_frees_its_joint(
+        IkJointLimit::new(JointLimit::cone(Vec3::ZERO, 0.1, 0.1)),
+        "twist_axis",
+    );
+}
+
+/// A CCD chain that takes its target's rotation keeps its end joint
+/// within that joint's limit, as it keeps the others (before, the end
+/// took the target's rotation whole: 1.57 rad past a hinge of 0.1, with
+/// no problem said).
+#[test]
+fn a_ccd_end_joint_takes_the_target_rotation_within_its_limit() {
+    let _serial = capture_warnings();
+    let mut app = headless_app();
+    let bones = arm_under(&mut app, None);
+    let target = app
+        .world_mut()
+        .spawn(
+            Transform::from_xyz(0.3, 0.5, 0.2)
+                .with_rotation(Quat::from_rotation_x(core::f32::consts::FRAC_PI_2)),
+        )
+        .id();
+    let hinge = JointLimit::hinge(Vec3::Z, -0.1, 0.1);
+    app.world_mut()
+        .entity_mut(bones[2])
+        .insert(IkJointLimit::new(hinge));
+    app.world_mut().entity_mut(bones[2]).insert(CcdIk {
+        target: IkTarget::Entity(target),
+        chain_length: 2,
+        match_target_rotation: true,
+        ..default()
+    });
+    let warnings = run("a limited end joint", &mut app, 3);
+    let local = app.world().get::<Transform>(bones[2]).unwrap().rotation;
+    let violation =
+        bevy_ik_rig::solvers::JointConstraint::new(Quat::IDENTITY, hinge).violation(local);
+    let state = app.world().get::<IkChainState>(bones[2]).unwrap();
+    println!("the end joint's limit: violated by {violation:e} rad");
+    assert!(violation < 1e-5, "violated by {violation} rad");
+    assert_eq!(state.problem(), None, "{warnings:?}");
+}
+
 #[test]
 fn nan_min_angle_frees_its_joint() {
     non_finite_limit_frees_its_joint(

@@ -1286,12 +1286,16 @@ fn joint_constraint(
     rotation: Quat,
 ) -> (JointConstraint, Option<IkProblem>) {
     let limit = limit.copied().unwrap_or_default();
-    let field = limit.limit.non_finite_field().or_else(|| {
-        limit
-            .rest
-            .is_some_and(|rest| !rest.is_finite())
-            .then_some("rest")
-    });
+    let field = limit
+        .limit
+        .non_finite_field()
+        .or_else(|| limit.limit.axis_without_direction())
+        .or_else(|| {
+            limit
+                .rest
+                .is_some_and(|rest| !rest.is_finite())
+                .then_some("rest")
+        });
     match field {
         None => (
             JointConstraint::new(limit.rest.unwrap_or(rotation), limit.limit),
@@ -1406,6 +1410,22 @@ pub(super) fn write_blended(
     let weight = blend_weight(weight);
     let last = state.ledger.len() - 1;
     let skip_end = end == EndJoint::Carried && end_rotation.is_none();
+    // The end joint's local rotation that takes the target's, within its
+    // limit where the chain honours one (CCD); whether the limit held it.
+    let end_limit = state
+        .constraints
+        .get(last)
+        .filter(|constraint| constraint.limit != JointLimit::Free);
+    let end_local = end_rotation.map(|rotation| {
+        let local = (poses[last].parent_rotation.inverse() * rotation).normalize();
+        match end_limit {
+            Some(constraint) => {
+                let within = constraint.clamp_local(local);
+                (within, within != local)
+            }
+            None => (local, false),
+        }
+    });
     // Each joint's local rotation as written (`None`: not written).
     let written = |index: usize, entry: &BoneEntry| -> Option<Quat> {
         if skip_end && index == last {
@@ -1416,10 +1436,8 @@ pub(super) fn write_blended(
             base
         } else {
             let pose = &poses[index];
-            let solved = match end_rotation {
-                Some(rotation) if index == last => {
-                    (pose.parent_rotation.inverse() * rotation).normalize()
-                }
+            let solved = match end_local {
+                Some((local, _)) if index == last => local,
                 _ => pose.local_rotation(),
             };
             blend_rotation(base, solved, weight)
@@ -1430,8 +1448,13 @@ pub(super) fn write_blended(
     let followed = follower.map(|found| {
         let (position, rotation) = if weight == 1.0 && scaled.is_none() {
             // At full weight the solve's end is the written one.
-            let end = poses[poses.len() - 1];
-            (end.position, end_rotation.unwrap_or(end.rotation))
+            let end = poses[last];
+            let rotation = match (end_rotation, end_local) {
+                (_, Some((local, true))) => end.parent_rotation * local,
+                (Some(rotation), _) => rotation,
+                (None, _) => end.rotation,
+            };
+            (end.position, rotation)
         } else {
             let locals = state.ledger.entries().iter().enumerate();
             let locals = locals.map(|(index, entry)| {

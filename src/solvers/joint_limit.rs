@@ -125,6 +125,19 @@ impl JointLimit {
             .map(|(name, _)| *name)
     }
 
+    /// The name of its axis field when that axis has no direction (zero,
+    /// or too short to normalise): such a limit acts as
+    /// [`JointLimit::Free`], which is not what it says.
+    pub fn axis_without_direction(&self) -> Option<&'static str> {
+        match *self {
+            Self::Free => None,
+            Self::Hinge { axis, .. } => direction(axis).is_none().then_some("axis"),
+            Self::SwingTwist { twist_axis, .. } => {
+                direction(twist_axis).is_none().then_some("twist_axis")
+            }
+        }
+    }
+
     /// The unit hinge axis in the rest frame, when this is a usable hinge.
     pub fn hinge_axis(&self) -> Option<Vec3> {
         match *self {
