@@ -365,7 +365,11 @@ fn foot_planting_field(name: &str) -> NumberField {
             range: 0.01..=1000.0,
             degrees: false,
         },
-        "release_radius" => length("release radius", 0.005),
+        // (0 would let a held foot go at any slide: refused.)
+        "release_radius" => NumberField {
+            range: 0.001..=f32::MAX,
+            ..length("release radius", 0.005)
+        },
         "min_root_speed" => length("min root speed (/s)", 0.005),
         "min_root_turn" => NumberField {
             label: "min root turn (/s)",

@@ -810,6 +810,50 @@ fn a_non_finite_root_is_reported_and_writes_no_nan() {
     assert_eq!(problem, None);
 }
 
+/// A rig removed for a while (half a second while the character walks
+/// on) reports nothing planted meanwhile, and holds nothing from before
+/// when it is added back. Before, its state kept the last frame's reports
+/// (feet held, errors of 0) through the removal, and its old locks came
+/// back with it: the held feet were let go 0.7 m behind.
+#[test]
+fn a_rig_removed_for_a_while_holds_nothing_from_before() {
+    let spec = MannequinSpec::standard();
+    let speed = 1.4 * spec.walk_speed();
+    let (mut app, mannequin, rig) = locked_walker(&spec);
+    let dt = FRAME.as_secs_f32();
+    let mut held_before = 0;
+    for frame in 0..180 {
+        let t = frame as f32 * dt;
+        *app.world_mut()
+            .get_mut::<Transform>(mannequin.root)
+            .unwrap() = Transform::from_translation(Vec3::new(0.0, 0.0, speed * t));
+        if frame == 90 {
+            app.world_mut()
+                .entity_mut(mannequin.root)
+                .remove::<FootPlanting>();
+        }
+        if frame == 120 {
+            app.world_mut()
+                .entity_mut(mannequin.root)
+                .insert(rig.clone());
+        }
+        let state = next_rig_frame(&mut app, mannequin.root);
+        let legs = state.legs().to_vec();
+        if frame < 90 {
+            held_before += legs
+                .iter()
+                .filter(|leg| leg.lock == LockState::Held)
+                .count();
+        } else if frame < 120 {
+            assert!(legs.is_empty(), "frame {frame}: {legs:?}");
+            assert_eq!(state.pelvis_offset(), 0.0, "frame {frame}");
+        } else if frame == 120 {
+            assert_no_foot_left_behind(&app, &mannequin, &legs, frame);
+        }
+    }
+    assert!(held_before > 20, "{held_before} held leg-frames before");
+}
+
 /// A rig that fails for a while (an invalid setting, a second while the
 /// character walks on) holds nothing through it: when it works again, no
 /// foot is held or blended back from where it was held before (each

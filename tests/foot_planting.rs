@@ -900,6 +900,31 @@ fn planted_walker(height: f32) -> (App, MannequinBones) {
     (app, mannequin)
 }
 
+/// A leg whose thigh has no length (its knee on its hip: a twist bone
+/// named for the knee) says so, as a chain does (before, the solve's
+/// flag was dropped: the leg was left unsolved, the pelvis still lowered
+/// for it, and the rig said no problem).
+#[test]
+fn a_leg_with_a_bone_of_no_length_says_so() {
+    use bevy_ik_rig::prelude::IkProblem;
+    use common::warnings::{capture_warnings, run};
+    let _serial = capture_warnings();
+    let (mut app, mannequin) = planted_walker(0.05);
+    let knee = mannequin.get(Bone::LowerLegL);
+    app.world_mut()
+        .get_mut::<Transform>(knee)
+        .unwrap()
+        .translation = Vec3::ZERO;
+    let warnings = run("a thigh of no length", &mut app, 3);
+    let state = next_rig_frame(&mut app, mannequin.root);
+    assert_eq!(
+        state.problem(),
+        Some(IkProblem::ZeroLengthBone),
+        "{warnings:?}"
+    );
+    assert_eq!(warnings.len(), 1, "{warnings:?}");
+}
+
 /// The problems triggered on `rig` from now on, as an observer sees them.
 fn problems_on(
     app: &mut App,
@@ -1478,6 +1503,17 @@ fn a_release_stance_of_zero_is_invalid() {
     assert_refused(
         |rig| rig.locking.release_stance = 0.0,
         "release_stance` is 0",
+    );
+}
+
+/// A `release_radius` of 0 (a held foot let go by any slide, rounding
+/// too: held one frame, released the next, over and over) is an invalid
+/// setting (before, accepted).
+#[test]
+fn a_release_radius_of_zero_is_invalid() {
+    assert_refused(
+        |rig| rig.locking.release_radius = 0.0,
+        "release_radius` is 0",
     );
 }
 

@@ -1,5 +1,7 @@
 use bevy::ecs::component::Component;
 use bevy::ecs::entity::Entity;
+use bevy::ecs::lifecycle::HookContext;
+use bevy::ecs::world::DeferredWorld;
 use bevy::math::Vec3;
 use bevy::prelude::{ReflectComponent, ReflectDefault};
 use bevy::reflect::Reflect;
@@ -130,7 +132,10 @@ impl FootPlantingLeg {
 #[derive(Component, Reflect, Clone, Debug, PartialEq)]
 #[reflect(Component, Default)]
 #[require(FootPlantingState)]
-#[component(on_add = super::plugin::warn_without_foot_planting_plugin)]
+#[component(
+    on_add = super::plugin::warn_without_foot_planting_plugin,
+    on_remove = forget_removed_rig
+)]
 pub struct FootPlanting {
     /// The bone that carries the upper body and the legs (hips, pelvis).
     pub pelvis: BoneRef,
@@ -286,6 +291,11 @@ impl FootLocking {
             // (A stance is never below 0: a foot in the air's is 0.)
             Some(
                 "`locking.release_stance` is 0: no stance is below it, so a held foot would stay held as it lifts, until it slides or stretches away",
+            )
+        } else if self.enabled && self.release_radius == 0.0 {
+            // (A held foot's slide is rounding at best, never below 0.)
+            Some(
+                "`locking.release_radius` is 0: any slide, rounding too, would let a held foot go the frame after it is held",
             )
         } else if self.enabled && self.max_stretch > 1.0 {
             Some(
@@ -451,6 +461,16 @@ pub struct FootPlantingState {
     /// The hierarchy's epoch when the legs were last found or checked to
     /// be parent paths (`None`: check them).
     pub(crate) hierarchy_epoch: Option<u64>,
+}
+
+/// The `on_remove` hook of [`FootPlanting`]: its state starts afresh. It
+/// reports nothing planted while the rig is gone (nothing writes the
+/// bones, which go back to their pose before IK), and holds nothing from
+/// before if the rig comes back, whose bones it finds again.
+fn forget_removed_rig(mut world: DeferredWorld, context: HookContext) {
+    if let Some(mut state) = world.get_mut::<FootPlantingState>(context.entity) {
+        *state = FootPlantingState::default();
+    }
 }
 
 /// The outcome of checking a [`FootPlanting`]'s settings.

@@ -660,9 +660,12 @@ fn finish_rig(
         JointPose::new(Vec3::ZERO, Quat::IDENTITY, Quat::IDENTITY),
     );
     let mut scale_warning = None;
+    // A bone of no length: the solve of its leg only aimed it.
+    let mut zero_length_bone = false;
     for (leg, chain) in solved.iter().enumerate() {
         let report = &mut state.legs[leg];
         report.error = chain.report.error;
+        zero_length_bone |= chain.report.zero_length_bone;
         let mut joints = chain.joints;
         let animated = &frame.animated_legs[leg];
         let pelvis_move = up * state.pelvis_offset;
@@ -685,6 +688,7 @@ fn finish_rig(
             }
             let solved = solve_keeping_bend_ratio(&mut four, chain.target, frame.forward);
             report.error = solved.error;
+            zero_length_bone |= solved.zero_length_bone;
             joints = [four[0], four[1], four[3]];
             frame.solved_hocks[slot] = four[2];
         } else if let Some(scaled) = frame.scaled {
@@ -760,7 +764,7 @@ fn finish_rig(
             })
         },
     )?;
-    Ok(scale_warning)
+    Ok(scale_warning.or(zero_length_bone.then_some(IkProblem::ZeroLengthBone)))
 }
 
 /// Where a leg's ankle lands as written at `weight` (below 1): each
