@@ -195,9 +195,9 @@ fn a_retargeted_character_can_be_a_source() {
 /// A retarget whose source is a retargeted character named by another of
 /// its entities than the one holding its `Retarget` (its armature node
 /// below, or a parent holding it above) plays what that retarget wrote the
-/// same frame. (Before, the two were ordered by that exact entity only: the
-/// later one could play first and copy the rest pose, with no problem
-/// said.)
+/// same frame, the frame it is named included. (Before, the two were
+/// ordered by that exact entity only: the later one could play first and
+/// copy the rest pose, with no problem said.)
 #[test]
 fn a_retarget_of_a_retarget_named_by_another_entity_plays_after_it() {
     let cases: [(&str, bool); 2] = [("a parent holding it", false), ("its armature node", true)];
@@ -228,10 +228,11 @@ fn a_retarget_of_a_retarget_named_by_another_entity_plays_after_it() {
             holder
         };
         assert_ne!(named, second.root);
-        // The last in line first, so that query order alone plays it first.
+        // The last in line first, so that query order alone plays it first;
+        // it plays the walker itself at first.
         app.world_mut()
             .entity_mut(third.root)
-            .insert(Retarget::from(named));
+            .insert(Retarget::from(first.root));
         app.world_mut()
             .entity_mut(second.root)
             .insert(Retarget::from(first.root));
@@ -240,6 +241,15 @@ fn a_retarget_of_a_retarget_named_by_another_entity_plays_after_it() {
             .unwrap()
             .play(first.clips[0])
             .repeat();
+        for _ in 0..10 {
+            app.update();
+        }
+        // Then the retargeted character, from the frame it is named (the
+        // new source not read yet) on.
+        app.world_mut()
+            .get_mut::<Retarget>(third.root)
+            .unwrap()
+            .source = named;
         let mut worst = 0.0f32;
         for _ in 0..40 {
             app.update();

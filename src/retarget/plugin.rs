@@ -4,6 +4,7 @@ use bevy::ecs::schedule::IntoScheduleConfigs;
 use super::bake::RetargetRecorder;
 use super::component::{Retarget, RetargetState};
 use super::system::{capture_rest_on_add, retarget_poses};
+use crate::hierarchy::add_hierarchy_epoch;
 use crate::pose_ledger::add_pose_ledger;
 use crate::problem::{add_problem_changes, warn_without_plugin};
 use crate::schedule::IkSystems;
@@ -19,6 +20,8 @@ pub struct RetargetPlugin;
 impl Plugin for RetargetPlugin {
     fn build(&self, app: &mut App) {
         add_pose_ledger(app);
+        // (The order the retargets play in is kept while it is unchanged.)
+        add_hierarchy_epoch(app);
         add_problem_changes(app, |added| added.retarget = true);
         app.register_type::<Retarget>()
             .register_type::<RetargetState>()

@@ -485,10 +485,14 @@ fn find_upstream(
     retargets: &Retargets,
     hierarchy: &HierarchyReader,
 ) -> Option<Entity> {
-    let is_other_root = |entity: Entity| entity != own_root && retargets.contains(entity);
+    // (A bone read that is gone since, the character respawned: from the
+    // source's entity, as before it is read.)
+    let source_bone = source_bone.filter(|&bone| hierarchy.transforms.contains(bone));
     let mut current = Some(source_bone.unwrap_or(retarget.source));
     for _ in 0..MAX_DEPTH {
-        let at = current?;
+        let Some(at) = current else {
+            break;
+        };
         if at == own_root {
             // Its source within its own character: nothing upstream.
             return None;
@@ -504,7 +508,7 @@ fn find_upstream(
     hierarchy
         .descendants(retarget.source)
         .into_iter()
-        .find(|&entity| is_other_root(entity))
+        .find(|&entity| entity != own_root && retargets.contains(entity))
 }
 
 /// Plays every [`Retarget`]'s source pose on its target (and records it
