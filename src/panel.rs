@@ -370,6 +370,12 @@ fn foot_planting_field(name: &str) -> NumberField {
             range: 0.001..=f32::MAX,
             ..length("release radius", 0.005)
         },
+        "release_turn" => NumberField {
+            label: "release turn",
+            speed: 0.5,
+            range: 0.0..=180.0,
+            degrees: true,
+        },
         "min_root_speed" => length("min root speed (/s)", 0.005),
         "min_root_turn" => NumberField {
             label: "min root turn (/s)",

@@ -39,6 +39,10 @@ struct Slide {
     worst_yaw_frame: f32,
     /// Under a scaled parent: the largest `error()` of a leg, m.
     worst_error: f32,
+    /// Largest turn about up of a held foot against the character, from
+    /// the animation's (the foot's yaw kept while the character turns),
+    /// degrees.
+    worst_held_twist: f32,
 }
 
 fn hills(p: Vec2) -> f32 {
@@ -100,9 +104,11 @@ fn run_with(
     let (mut travelled, mut counted) = (0.0f32, 0usize);
     let mut history: [Vec<(Vec3, LockState, f32)>; 2] = [Vec::new(), Vec::new()];
     let mut yaws: [Vec<f32>; 2] = [Vec::new(), Vec::new()];
+    let mut root_yaws = Vec::new();
     let mut animation_acceleration = 0.0f32;
     for frame in 0..frames {
         let (at, yaw) = path(frame as f32 * dt);
+        root_yaws.push(yaw);
         let at = Vec3::new(at.x, ground(Vec2::new(at.x, at.z)), at.z);
         *app.world_mut()
             .get_mut::<Transform>(mannequin.root)
@@ -148,9 +154,18 @@ fn run_with(
     }
     // Skip the first second: the walk settles.
     let start = 60;
+    let wrap = |angle: f32| {
+        (angle + core::f32::consts::PI).rem_euclid(core::f32::consts::TAU) - core::f32::consts::PI
+    };
     for (side, yaws) in history.iter().zip(&yaws) {
+        // The foot's yaw against the root's, as animated before any turn.
+        let animated_twist = wrap(yaws[0] - root_yaws[0]);
         for index in start..side.len() {
             let (now, lock, stance) = side[index];
+            if lock == LockState::Held {
+                let twist = wrap(yaws[index] - root_yaws[index] - animated_twist);
+                slide.worst_held_twist = slide.worst_held_twist.max(twist.abs().to_degrees());
+            }
             let (before, lock_before, stance_before) = side[index - 1];
             let across = Vec2::new(now.x - before.x, now.z - before.z).length();
             let held = if on {
@@ -162,9 +177,7 @@ fn run_with(
                 travelled += across;
                 counted += 1;
                 slide.worst_frame = slide.worst_frame.max(across / leg);
-                let turned = (yaws[index] - yaws[index - 1] + core::f32::consts::PI)
-                    .rem_euclid(core::f32::consts::TAU)
-                    - core::f32::consts::PI;
+                let turned = wrap(yaws[index] - yaws[index - 1]);
                 slide.worst_yaw_frame = slide.worst_yaw_frame.max(turned.abs().to_degrees());
             }
             if lock == LockState::Held {
@@ -329,9 +342,18 @@ fn a_turn_in_place_releases_and_replants_without_a_jump() {
         "feet held {:.0} %",
         100.0 * on.held_share
     );
+    // No foot is held twisted past `release_turn` against the character
+    // (and its yaw since the last frame; before, held feet twisted 80 to
+    // 130 deg as the character turned, their slide too small to let go).
+    let locking = FootLocking::on(leg);
+    let most = locking.release_turn.to_degrees() + 90.0 * FRAME.as_secs_f32();
+    assert!(
+        on.worst_held_twist <= most,
+        "a held foot twisted {} deg",
+        on.worst_held_twist
+    );
     // No jump: a foot never moves more in a frame than a release's blend
     // over the release radius allows (1.5 x radius / release time).
-    let locking = FootLocking::on(leg);
     let bound = 1.5 * locking.release_radius / locking.release_time * FRAME.as_secs_f32();
     assert!(
         on.worst_frame * leg <= bound,

@@ -196,9 +196,11 @@ pub struct FootPlanting {
 /// animated foot over `release_time`, when the animation lifts it (stance
 /// below `release_stance`), when holding it would stretch the leg past
 /// `max_stretch` of its length, when it is more than `release_radius` from
-/// where the animation puts it (a turn in place, a sudden stop), or at
-/// once on a teleport; a foot let go in stance is held again where it is
-/// once the blend is done.
+/// where the animation puts it (a turn in place, a sudden stop), when the
+/// character has turned more than `release_turn` since the foot was put
+/// down (a held foot keeps its yaw: past that its ankle twists against its
+/// knee), or at once on a teleport; a foot let go in stance is held again
+/// where it is once the blend is done.
 ///
 /// On by default, where it helps: a foot is put down only while the root
 /// moves across the ground or turns (at least `min_root_speed` or
@@ -225,6 +227,10 @@ pub struct FootLocking {
     /// Let go when the held foot is farther than this from where the
     /// animation puts it (world units, across the ground).
     pub release_radius: f32,
+    /// Let go when the character has turned more than this about up since
+    /// the foot was put down (radians; a turn in place keeps the feet near
+    /// the axis, so their slide alone lets them go late).
+    pub release_turn: f32,
     /// A foot is put down only while the root moves across the ground at
     /// least this fast (world units per second) or turns at least
     /// `min_root_turn`; both 0: whenever a frame has passed.
@@ -257,6 +263,7 @@ impl FootLocking {
             release_time: 0.2,
             max_stretch: 0.98,
             release_radius: 0.25 * leg_length,
+            release_turn: 60f32.to_radians(),
             min_root_speed: 0.05 * leg_length,
             min_root_turn: 5f32.to_radians(),
         }
@@ -270,6 +277,7 @@ impl FootLocking {
             self.release_time,
             self.max_stretch,
             self.release_radius,
+            self.release_turn,
             self.min_root_speed,
             self.min_root_turn,
         ]
@@ -463,13 +471,19 @@ pub struct FootPlantingState {
     pub(crate) hierarchy_epoch: Option<u64>,
 }
 
-/// The `on_remove` hook of [`FootPlanting`]: its state starts afresh. It
-/// reports nothing planted while the rig is gone (nothing writes the
-/// bones, which go back to their pose before IK), and holds nothing from
-/// before if the rig comes back, whose bones it finds again.
+/// The `on_remove` hook of [`FootPlanting`]: its state starts afresh but
+/// for its problem log (what was said stays said, and a problem mended
+/// when the rig comes back is announced). It reports nothing planted
+/// while the rig is gone (nothing writes the bones, which go back to their
+/// pose before IK), and holds nothing from before if the rig comes back,
+/// whose bones it finds again.
 fn forget_removed_rig(mut world: DeferredWorld, context: HookContext) {
     if let Some(mut state) = world.get_mut::<FootPlantingState>(context.entity) {
-        *state = FootPlantingState::default();
+        let log = core::mem::take(&mut state.log);
+        *state = FootPlantingState {
+            log,
+            ..FootPlantingState::default()
+        };
     }
 }
 

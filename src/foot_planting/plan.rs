@@ -10,6 +10,7 @@ use bevy::reflect::Reflect;
 use super::component::{FootLocking, FootPlanting, LegReport, LockState};
 use super::ground::GroundHit;
 use crate::solvers::{JointPose, TwoBoneChain, TwoBoneSettings, root_drop_within, rotate_joint};
+use core::f32::consts::FRAC_PI_2;
 
 /// What planning a rig needs of the frame besides its settings.
 #[derive(Clone, Copy, Debug)]
@@ -291,8 +292,12 @@ fn place_foot(
         let turn = lock.facing.map_or(Quat::IDENTITY, |facing| {
             yaw_between(up, frame.forward, facing)
         });
-        let keep =
-            stance >= locking.release_stance && slide <= locking.release_radius && stretch <= most;
+        // (Half the turn's angle from its `w`: a yaw's quaternion.)
+        let turned_within = turn.w.abs() >= (0.5 * locking.release_turn).min(FRAC_PI_2).cos();
+        let keep = stance >= locking.release_stance
+            && slide <= locking.release_radius
+            && stretch <= most
+            && turned_within;
         if keep {
             lock.turn = turn;
             return (held, LockState::Held, slide);
