@@ -138,6 +138,38 @@ fn a_ccd_end_joint_takes_the_target_rotation_within_its_limit() {
     assert_eq!(state.problem(), None, "{warnings:?}");
 }
 
+/// A two-bone chain that takes its target's rotation turns its end joint
+/// past that joint's limit, and says so, as it does for its other joints
+/// (before, it said nothing); without `match_target_rotation` the end is
+/// carried, and its limit left to another chain.
+#[test]
+fn a_two_bone_end_joint_turned_past_its_limit_says_so() {
+    let _serial = capture_warnings();
+    for matched in [true, false] {
+        let mut app = headless_app();
+        let bones = arm_under(&mut app, None);
+        let target = app
+            .world_mut()
+            .spawn(
+                Transform::from_xyz(0.3, 0.5, 0.2)
+                    .with_rotation(Quat::from_rotation_x(core::f32::consts::FRAC_PI_2)),
+            )
+            .id();
+        app.world_mut()
+            .entity_mut(bones[2])
+            .insert(IkJointLimit::new(JointLimit::hinge(Vec3::Z, -0.1, 0.1)));
+        app.world_mut().entity_mut(bones[2]).insert(TwoBoneIk {
+            target: IkTarget::Entity(target),
+            match_target_rotation: matched,
+            ..default()
+        });
+        run("a limited end joint", &mut app, 3);
+        let state = app.world().get::<IkChainState>(bones[2]).unwrap();
+        let said = matched.then_some(IkProblem::JointLimitIgnored(bones[2]));
+        assert_eq!(state.problem(), said, "match_target_rotation {matched}");
+    }
+}
+
 #[test]
 fn nan_min_angle_frees_its_joint() {
     non_finite_limit_frees_its_joint(

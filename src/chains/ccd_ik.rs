@@ -40,7 +40,9 @@ pub struct CcdIk {
     pub max_step_angle: Option<f32>,
     /// Extrapolate each sweep (much faster convergence near full reach).
     pub accelerate: bool,
-    /// Also turn the end joint to the target entity's world rotation.
+    /// Also turn the end joint to the target entity's world rotation
+    /// (as near as its [`IkJointLimit`](crate::IkJointLimit) allows, where
+    /// it has one).
     pub match_target_rotation: bool,
     /// Start each frame's solve from the turns IK gave the joints last
     /// frame, applied on this frame's animated pose, instead of from the

@@ -14,7 +14,9 @@ use crate::solvers::JointLimit;
 /// [`IkProblem::JointLimitIgnored`](crate::IkProblem::JointLimitIgnored)
 /// and turns the joint as if it were not there. (A chain's end joint,
 /// which a two-bone or CCD chain carries rather than turns, may carry a
-/// limit for another chain that starts there.)
+/// limit for another chain that starts there; a `CcdIk` with
+/// `match_target_rotation` turns its end joint toward the target's
+/// rotation within that limit, a `TwoBoneIk` past it, and says so.)
 ///
 /// ```
 /// # use bevy::prelude::*;

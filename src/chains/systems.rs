@@ -375,13 +375,14 @@ impl<'w, 's> JointLimitQueries<'w, 's> {
 /// [`IkJointLimit`]s.
 #[derive(Clone, Copy, Debug, PartialEq, Eq)]
 pub(super) enum LimitsRead {
-    /// CCD: every joint but the end turns within its limit.
+    /// CCD: every joint turns within its limit (the end joint where it
+    /// takes the target's rotation; otherwise it is carried).
     Honoured,
     /// Two-bone: the solve ignores limits; one on the root or middle joint
     /// is reported ([`IkProblem::JointLimitIgnored`]).
     IgnoredBelowEnd,
-    /// Aim: the solve ignores limits; one on any joint (the end turns
-    /// too) is reported.
+    /// Aim, and two-bone chains that take the target's rotation: the solve
+    /// ignores limits; one on any joint (the end turns too) is reported.
     Ignored,
 }
 
@@ -621,6 +622,16 @@ fn solve_two_bone_batch(
     batch.chains.clear();
     batch.set_up.scaled_len = 0;
     for chain in chains.iter_mut() {
+        // A chain that turns its end joint to the target's rotation turns
+        // it past its limit too: said as the other joints' are.
+        let limits = if chain.ik.match_target_rotation {
+            JointLimits {
+                read: LimitsRead::Ignored,
+                ..limits
+            }
+        } else {
+            limits
+        };
         let mut outcome = set_up_two_bone_chain(chain, &mut batch.set_up, limits, hierarchy);
         if let Ok(Some(pending)) = &mut outcome {
             pending.slot = batch.chains.len();
@@ -1309,9 +1320,9 @@ fn joint_constraint(
 }
 
 /// Where the target is this frame, and its world rotation when it is an
-/// entity. An entity target that is one of the chain's `joints` or hangs
-/// below one is refused (the chain would chase itself): the walk up that
-/// gives its pose looks for them on the way.
+/// entity. An entity target that is one of the chain's joints or its
+/// follower, or hangs below one, is refused (the chain would chase
+/// itself): the walk up that gives its pose looks for them on the way.
 fn resolve_target(
     target: IkTarget,
     state: &mut IkChainState,
@@ -1412,13 +1423,10 @@ pub(super) fn write_blended(
     let skip_end = end == EndJoint::Carried && end_rotation.is_none();
     // The end joint's local rotation that takes the target's, within its
     // limit where the chain honours one (CCD); whether the limit held it.
-    let end_limit = state
-        .constraints
-        .get(last)
-        .filter(|constraint| constraint.limit != JointLimit::Free);
     let end_local = end_rotation.map(|rotation| {
         let local = (poses[last].parent_rotation.inverse() * rotation).normalize();
-        match end_limit {
+        let limit = state.constraints.get(last);
+        match limit.filter(|constraint| constraint.limit != JointLimit::Free) {
             Some(constraint) => {
                 let within = constraint.clamp_local(local);
                 (within, within != local)
@@ -1525,7 +1533,8 @@ fn follow_end(found: &FollowerFrame, position: Vec3, rotation: Quat, weight: f32
     )
 }
 
-/// Finds the chain's follower bone (checked once, when it changes) and
+/// Finds the chain's follower bone (checked when it, the chain's joints
+/// or the hierarchy change) and
 /// takes its pre-IK pose and its parent's, with the end joint's, into the
 /// frame. A follower that is one of the joints, above or below them, is
 /// refused.
