@@ -1001,9 +1001,9 @@ mod tests {
         assert!(report.miss < 1e-5 && !report.unreachable);
     }
 
-    /// The pure solver takes any clamp without a panic: a negative or NaN
-    /// yaw or pitch limit counts as 0 (the components call them invalid
-    /// settings before they get here). It panicked in `f32::clamp`.
+    /// A negative or NaN cone counts as 0 too, as the box's limits do
+    /// (before, a negative one clamped the aim to the opposite side, and a
+    /// NaN one clamped nothing).
     #[test]
     fn a_negative_or_nan_cone_counts_as_zero() {
         // To the side, and just off forward (inside a cone of 0.5 rad).
@@ -1029,6 +1029,9 @@ mod tests {
         }
     }
 
+    /// The pure solver takes any clamp without a panic: a negative or NaN
+    /// yaw or pitch limit counts as 0 (the components call them invalid
+    /// settings before they get here). It panicked in `f32::clamp`.
     #[test]
     fn a_negative_or_nan_box_limit_counts_as_zero() {
         let target = Vec3::new(1.0, 2.6, 1.0);
