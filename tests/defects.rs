@@ -102,6 +102,30 @@ fn zero_length_limit_axes_free_their_joint() {
     );
 }
 
+/// The hinge on [`arm_with_a_limited_end`]'s end joint.
+const END_HINGE: JointLimit = JointLimit::Hinge {
+    axis: Vec3::Z,
+    min_angle: -0.1,
+    max_angle: 0.1,
+};
+
+/// [`arm_under`] with [`END_HINGE`] on its end joint, and a target entity
+/// turned a quarter turn about X (1.57 rad past the hinge).
+fn arm_with_a_limited_end(app: &mut App) -> (Vec<Entity>, IkTarget) {
+    let bones = arm_under(app, None);
+    let target = app
+        .world_mut()
+        .spawn(
+            Transform::from_xyz(0.3, 0.5, 0.2)
+                .with_rotation(Quat::from_rotation_x(core::f32::consts::FRAC_PI_2)),
+        )
+        .id();
+    app.world_mut()
+        .entity_mut(bones[2])
+        .insert(IkJointLimit::new(END_HINGE));
+    (bones, IkTarget::Entity(target))
+}
+
 /// A CCD chain that takes its target's rotation keeps its end joint
 /// within that joint's limit, as it keeps the others (before, the end
 /// took the target's rotation whole: 1.57 rad past a hinge of 0.1, with
@@ -110,20 +134,9 @@ fn zero_length_limit_axes_free_their_joint() {
 fn a_ccd_end_joint_takes_the_target_rotation_within_its_limit() {
     let _serial = capture_warnings();
     let mut app = headless_app();
-    let bones = arm_under(&mut app, None);
-    let target = app
-        .world_mut()
-        .spawn(
-            Transform::from_xyz(0.3, 0.5, 0.2)
-                .with_rotation(Quat::from_rotation_x(core::f32::consts::FRAC_PI_2)),
-        )
-        .id();
-    let hinge = JointLimit::hinge(Vec3::Z, -0.1, 0.1);
-    app.world_mut()
-        .entity_mut(bones[2])
-        .insert(IkJointLimit::new(hinge));
+    let (bones, target) = arm_with_a_limited_end(&mut app);
     app.world_mut().entity_mut(bones[2]).insert(CcdIk {
-        target: IkTarget::Entity(target),
+        target,
         chain_length: 2,
         match_target_rotation: true,
         ..default()
@@ -131,7 +144,7 @@ fn a_ccd_end_joint_takes_the_target_rotation_within_its_limit() {
     let warnings = run("a limited end joint", &mut app, 3);
     let local = app.world().get::<Transform>(bones[2]).unwrap().rotation;
     let violation =
-        bevy_ik_rig::solvers::JointConstraint::new(Quat::IDENTITY, hinge).violation(local);
+        bevy_ik_rig::solvers::JointConstraint::new(Quat::IDENTITY, END_HINGE).violation(local);
     let state = app.world().get::<IkChainState>(bones[2]).unwrap();
     println!("the end joint's limit: violated by {violation:e} rad");
     assert!(violation < 1e-5, "violated by {violation} rad");
@@ -147,19 +160,9 @@ fn a_two_bone_end_joint_turned_past_its_limit_says_so() {
     let _serial = capture_warnings();
     for matched in [true, false] {
         let mut app = headless_app();
-        let bones = arm_under(&mut app, None);
-        let target = app
-            .world_mut()
-            .spawn(
-                Transform::from_xyz(0.3, 0.5, 0.2)
-                    .with_rotation(Quat::from_rotation_x(core::f32::consts::FRAC_PI_2)),
-            )
-            .id();
-        app.world_mut()
-            .entity_mut(bones[2])
-            .insert(IkJointLimit::new(JointLimit::hinge(Vec3::Z, -0.1, 0.1)));
+        let (bones, target) = arm_with_a_limited_end(&mut app);
         app.world_mut().entity_mut(bones[2]).insert(TwoBoneIk {
-            target: IkTarget::Entity(target),
+            target,
             match_target_rotation: matched,
             ..default()
         });

@@ -154,6 +154,27 @@ fn own_pair_walk_transfers_limb_directions() {
     );
 }
 
+/// Adds `third`'s retarget from `third_source` and then `second`'s from
+/// `first` (the last in line first, so that query order alone would play
+/// it first), and starts `first`'s walk.
+fn retarget_in_a_line(
+    app: &mut App,
+    [first, second, third]: [&MannequinBones; 3],
+    third_source: Entity,
+) {
+    app.world_mut()
+        .entity_mut(third.root)
+        .insert(Retarget::from(third_source));
+    app.world_mut()
+        .entity_mut(second.root)
+        .insert(Retarget::from(first.root));
+    app.world_mut()
+        .get_mut::<AnimationPlayer>(first.root)
+        .unwrap()
+        .play(first.clips[0])
+        .repeat();
+}
+
 /// A character retargeted from one that is itself retargeted plays what
 /// that retarget wrote in the same frame (before, it played its source's
 /// pose from before the retarget: the rest pose, with no problem said),
@@ -167,18 +188,7 @@ fn a_retargeted_character_can_be_a_source() {
     let at = |x: f32| Transform::from_xyz(x, 0.0, 0.0);
     let second = spawn_mannequin(app.world_mut(), &stocky, at(1.0), &[]);
     let third = spawn_mannequin(app.world_mut(), &standard, at(2.0), &[]);
-    // The last in line first.
-    app.world_mut()
-        .entity_mut(third.root)
-        .insert(Retarget::from(second.root));
-    app.world_mut()
-        .entity_mut(second.root)
-        .insert(Retarget::from(first.root));
-    app.world_mut()
-        .get_mut::<AnimationPlayer>(first.root)
-        .unwrap()
-        .play(first.clips[0])
-        .repeat();
+    retarget_in_a_line(&mut app, [&first, &second, &third], second.root);
     let (mut worst, mut swing) = (0.0f32, 0.0f32);
     let thigh = third.get(HumanoidBone::UpperLegL);
     for _ in 0..60 {
@@ -228,19 +238,8 @@ fn a_retarget_of_a_retarget_named_by_another_entity_plays_after_it() {
             holder
         };
         assert_ne!(named, second.root);
-        // The last in line first, so that query order alone plays it first;
-        // it plays the walker itself at first.
-        app.world_mut()
-            .entity_mut(third.root)
-            .insert(Retarget::from(first.root));
-        app.world_mut()
-            .entity_mut(second.root)
-            .insert(Retarget::from(first.root));
-        app.world_mut()
-            .get_mut::<AnimationPlayer>(first.root)
-            .unwrap()
-            .play(first.clips[0])
-            .repeat();
+        // The third plays the walker itself at first.
+        retarget_in_a_line(&mut app, [&first, &second, &third], first.root);
         for _ in 0..10 {
             app.update();
         }
