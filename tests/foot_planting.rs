@@ -1517,6 +1517,14 @@ fn a_release_radius_of_zero_is_invalid() {
     );
 }
 
+/// Two legs that name the same bones (a leg copied and not renamed) are
+/// an invalid setting (before, the second leg's turns overwrote the
+/// first's, whose error still said it was planted).
+#[test]
+fn legs_sharing_a_bone_are_invalid() {
+    assert_refused(|rig| rig.legs[1] = rig.legs[0].clone(), "share a bone");
+}
+
 /// A `max_stretch` above 1 (a held foot kept after the leg can no longer
 /// reach it) is an invalid setting (before, accepted).
 #[test]

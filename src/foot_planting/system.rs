@@ -1058,6 +1058,22 @@ fn resolve_bones(
         bones.extend([hip, knee, ankle]);
         hocks.push(hock);
     }
+    // Each leg turns its own bones: one that two legs (or a leg and the
+    // pelvis) name would be written twice, the first leg's turn lost.
+    let named: Vec<Entity> = bones
+        .iter()
+        .chain(hocks.iter().flatten())
+        .copied()
+        .collect();
+    if named
+        .iter()
+        .enumerate()
+        .any(|(index, bone)| named[..index].contains(bone))
+    {
+        return Err(IkProblem::InvalidSetting(
+            "two `legs` share a bone, or a leg's bone is the `pelvis`: each leg turns its own bones, so the first leg's turn of a shared one would be lost",
+        ));
+    }
     for (index, &bone) in bones.iter().enumerate() {
         let transform = hierarchy.transforms.get(bone).map_err(|_| {
             state.ledger.clear();
