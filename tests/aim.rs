@@ -674,6 +674,58 @@ fn eyes_aim_from_the_turned_head_in_the_same_frame() {
     assert!(worst < 1e-4, "{worst}");
 }
 
+/// An eye under the aimed head is still aimed after it once its
+/// `chain_length` was too long for a frame and then mended, and once the
+/// head's aim was taken off and put back. (Before, the waves were
+/// numbered again only when a chain's length differed from its joints as
+/// last found: the mended eye, and the eye under the head put back, were
+/// aimed before the head turned, with `error()` about 0 and the ray off.)
+#[test]
+fn an_eye_stays_after_the_head_through_a_bad_length_and_a_head_put_back() {
+    type Edit = fn(&mut App, Entity, Entity);
+    let edits: [(&str, Edit); 2] = [
+        ("the eye's chain_length 50, then 1", |app, _, eye| {
+            app.world_mut().get_mut::<AimIk>(eye).unwrap().chain_length = 50;
+            app.update();
+            app.world_mut().get_mut::<AimIk>(eye).unwrap().chain_length = 1;
+        }),
+        ("the head's AimIk taken off and put back", |app, head, _| {
+            let aim = app.world_mut().entity_mut(head).take::<AimIk>().unwrap();
+            app.update();
+            app.world_mut().entity_mut(head).insert(aim);
+        }),
+    ];
+    for (how, edit) in edits {
+        let (mut app, head, target, forward) = looking_head(2);
+        let eye = eye_under(&mut app, head, 0.03, forward);
+        app.world_mut().entity_mut(eye).insert(AimIk {
+            target: IkTarget::Entity(target),
+            axis: AimAxis {
+                forward: Vec3::NEG_Z,
+                up: Vec3::Y,
+                offset: Vec3::ZERO,
+            },
+            ..default()
+        });
+        for _ in 0..3 {
+            app.update();
+        }
+        edit(&mut app, head, eye);
+        for frame in 0..20 {
+            let at = flying(frame, 0.4);
+            move_target(&mut app, target, at);
+            app.update();
+            let (miss, distance) = ray_miss(&app, eye, Vec3::NEG_Z, at);
+            let state = app.world().get::<IkChainState>(eye).unwrap();
+            assert!(
+                miss < 1e-4 * distance && (state.error() - miss).abs() < 1e-5,
+                "{how}, frame {frame}: error() {}, miss {miss}",
+                state.error()
+            );
+        }
+    }
+}
+
 #[test]
 fn an_eye_moved_under_the_aimed_head_is_aimed_after_it() {
     let (mut app, head, target, forward) = looking_head(2);
@@ -764,6 +816,48 @@ fn assert_the_gun_says_the_arm_moved_it(app: &mut App, hand: Entity, gun: Entity
         state.error()
     );
     assert_eq!(state.problem(), Some(IkProblem::MovedByChain(hand)));
+}
+
+/// The same for an aim taken off and put back, and for the arm's chain
+/// taken off and put back at a fixed grip: no target entity changes, no
+/// joint is found anew. (Before, the moved-chain list was not made again:
+/// the gun said `error()` about 0 with its ray off.)
+#[test]
+fn an_aim_or_its_mover_put_back_is_found_moved_again() {
+    for put_back_the_arm in [false, true] {
+        let mut app = headless_app();
+        let (mannequin, _, _) = walking_with_target(&mut app, Vec3::new(1.0, 1.5, 2.0));
+        let (hand, gun) = gun_in_a_reaching_hand(&mut app, &mannequin);
+        let at = Vec3::new(1.0, 1.5, 2.0);
+        app.world_mut()
+            .entity_mut(gun)
+            .insert(gun_aim(IkTarget::Position(at)));
+        for _ in 0..3 {
+            app.update();
+        }
+        if put_back_the_arm {
+            let mut arm = app
+                .world_mut()
+                .entity_mut(hand)
+                .take::<TwoBoneIk>()
+                .unwrap();
+            app.update();
+            if let IkTarget::Entity(grip) = arm.target {
+                let grip = app
+                    .world()
+                    .get::<GlobalTransform>(grip)
+                    .unwrap()
+                    .translation();
+                arm.target = IkTarget::Position(grip);
+            }
+            app.world_mut().entity_mut(hand).insert(arm);
+        } else {
+            let aim = app.world_mut().entity_mut(gun).take::<AimIk>().unwrap();
+            app.update();
+            app.world_mut().entity_mut(gun).insert(aim);
+        }
+        assert_the_gun_says_the_arm_moved_it(&mut app, hand, gun, at);
+    }
 }
 
 #[test]

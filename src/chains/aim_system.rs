@@ -3,6 +3,7 @@
 //! chains (heads, eyes, turrets: eight in the lanes of one SIMD
 //! instruction) and [`solve_aim`] as that of longer ones.
 
+use bevy::ecs::change_detection::{DetectChanges, Ref};
 use bevy::ecs::entity::{Entity, EntityHashMap};
 use bevy::ecs::lifecycle::RemovedComponents;
 use bevy::ecs::query::Changed;
@@ -40,7 +41,7 @@ use crate::timings::{IkPhase, IkTimings, record_ik_time};
 #[allow(clippy::too_many_arguments)] // a system: its queries and resources
 pub(crate) fn solve_aim_chains(
     mut chains: Query<ChainData<AimIk>>,
-    edited: Query<(Entity, &AimIk), Changed<AimIk>>,
+    edited: Query<(Entity, Ref<AimIk>), Changed<AimIk>>,
     mut removed: RemovedComponents<AimIk>,
     mut overlaps: ResMut<ChainOverlaps>,
     mut waves: Local<AimWaves>,
@@ -54,17 +55,27 @@ pub(crate) fn solve_aim_chains(
     let started = Instant::now();
     let dt = time.delta_secs();
     let limits = limits.read(LimitsRead::Ignored);
-    // A new chain, or one whose length changed, holds other joints than
-    // it asks for (its ledger is of the last set-up).
-    let renumber = edited.iter().any(|(end, ik)| {
-        chains
-            .get(end)
-            .is_ok_and(|(_, _, state, _)| state.ledger.len() != ik.chain_length.max(1))
-    });
+    // A chain added (or put back), or one whose length is not the one its
+    // wave was numbered with.
+    let mut renumber = false;
+    for (end, ik) in &edited {
+        let Ok((_, _, mut state, _)) = chains.get_mut(end) else {
+            continue;
+        };
+        if ik.is_added() {
+            // (Put back: its last aim is not where the next one starts.)
+            state.aim = Default::default();
+        }
+        renumber |= ik.is_added() || state.aim_numbered_length != ik.chain_length.max(1);
+    }
     if overlaps.aim_stale || renumber || removed.read().count() > 0 {
         overlaps.aim_stale = false;
         let reader = writer.hierarchy.reader();
-        waves.count = number_aim_waves(&mut chains, &mut waves.chain_of_joint, &reader);
+        let (count, moved) = number_aim_waves(&mut chains, &mut waves.chain_of_joint, &reader);
+        waves.count = count;
+        // Which chain writes after which changed: the moved-chain pass
+        // looks again.
+        overlaps.stale |= moved;
     }
     let last = waves.count.max(1) - 1;
     for wave in 0..=last {
@@ -94,12 +105,13 @@ pub(crate) struct AimWaves {
 
 /// Numbers each aim chain's wave (`IkChainState::aim_wave`): how many
 /// other aim chains have joints among the ancestors of its root.
-/// `chain_of_joint` is scratch. Returns the number of waves.
+/// `chain_of_joint` is scratch. Returns the number of waves, and whether
+/// a chain's wave changed.
 fn number_aim_waves(
     chains: &mut Query<ChainData<AimIk>>,
     chain_of_joint: &mut EntityHashMap<Entity>,
     hierarchy: &HierarchyReader,
-) -> u8 {
+) -> (u8, bool) {
     // The chain's root's parent: `chain_length` joints up from its end.
     let above_root = |end: Entity, ik: &AimIk| {
         (0..ik.chain_length.max(1)).try_fold(end, |joint, _| hierarchy.parent(joint))
@@ -114,6 +126,7 @@ fn number_aim_waves(
         }
     }
     let mut deepest = 0u8;
+    let mut moved = false;
     for (end, ik, mut state, _) in chains.iter_mut() {
         let mut wave = 0u8;
         let mut last = None;
@@ -132,10 +145,15 @@ fn number_aim_waves(
         }
         if state.aim_wave != wave {
             state.aim_wave = wave;
+            moved = true;
+        }
+        let length = ik.chain_length.max(1);
+        if state.aim_numbered_length != length {
+            state.aim_numbered_length = length;
         }
         deepest = deepest.max(wave);
     }
-    deepest.saturating_add(1)
+    (deepest.saturating_add(1), moved)
 }
 
 /// A task's aim scratch, for one batch after another.

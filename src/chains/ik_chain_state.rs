@@ -48,6 +48,8 @@ pub struct IkChainState {
     /// is aimed from the pose the waves before it wrote: eyes after the
     /// head they are in.
     pub(crate) aim_wave: u8,
+    /// The `chain_length` the wave was numbered with (0: not numbered).
+    pub(crate) aim_numbered_length: usize,
     pub(crate) log: ProblemLog,
     /// Where the joints were found, to find them again cheaply.
     #[reflect(ignore)]
@@ -109,6 +111,7 @@ impl Default for IkChainState {
             aim: AimMemory::default(),
             warm: Vec::new(),
             aim_wave: 0,
+            aim_numbered_length: 0,
             log: ProblemLog::default(),
             topology: ChainTopology::default(),
             settings_check: None,

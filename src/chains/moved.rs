@@ -20,7 +20,7 @@ use bevy::ecs::entity::{Entity, EntityHashMap};
 use bevy::ecs::hierarchy::ChildOf;
 use bevy::ecs::lifecycle::{Insert, Remove, RemovedComponents};
 use bevy::ecs::observer::On;
-use bevy::ecs::query::{Changed, Or};
+use bevy::ecs::query::{Added, Changed, Or};
 use bevy::ecs::resource::Resource;
 use bevy::ecs::system::{Local, Query, ResMut};
 use bevy::math::Vec3;
@@ -89,6 +89,10 @@ type EditedChain<'a> = (
 /// A chain's component edited this frame (its target may be another).
 type ChainEdited = Or<(Changed<TwoBoneIk>, Changed<CcdIk>, Changed<AimIk>)>;
 
+/// A chain component added, or put back on joints it had before (whose
+/// ledger is not rebuilt).
+type ChainAdded = Or<(Added<TwoBoneIk>, Added<CcdIk>, Added<AimIk>)>;
+
 /// The target of the chain on an entity (the two-bone chain's when it has
 /// more kinds: it solves last; the aim's, which solves first, last).
 fn chain_target(
@@ -110,6 +114,7 @@ pub(crate) fn measure_moved_chains(
     mut overlaps: ResMut<ChainOverlaps>,
     mut chains: Query<ChainItem>,
     edited: Query<EditedChain, ChainEdited>,
+    added: Query<(), ChainAdded>,
     mut removed_two_bone: RemovedComponents<TwoBoneIk>,
     mut removed_ccd: RemovedComponents<CcdIk>,
     mut removed_aim: RemovedComponents<AimIk>,
@@ -130,7 +135,7 @@ pub(crate) fn measure_moved_chains(
             },
         );
     let reader = hierarchy.reader();
-    if overlaps.stale || removed || target_changed {
+    if overlaps.stale || removed || target_changed || !added.is_empty() {
         overlaps.stale = false;
         overlaps.legs_stale = true;
         find_moved_chains(&mut overlaps, &chains, &mut writers, &reader);
