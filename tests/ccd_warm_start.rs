@@ -31,6 +31,31 @@ struct Frame {
 /// circle for `frames` frames, with `warm_start` as given, off for the
 /// frame `off_at`.
 fn follow_circle(warm_start: bool, frames: usize, off_at: Option<usize>) -> Vec<Frame> {
+    let (mut app, end) = zigzag_chain(warm_start);
+    (0..frames)
+        .map(|frame| {
+            let mut ik = app.world_mut().get_mut::<CcdIk>(end).unwrap();
+            ik.target = IkTarget::Position(circle(frame));
+            ik.enabled = off_at != Some(frame);
+            app.update();
+            frame_of(&app, end)
+        })
+        .collect()
+}
+
+/// The chain's error and sweeps, and where its end is, after the frame.
+fn frame_of(app: &App, end: Entity) -> Frame {
+    let state = app.world().get::<IkChainState>(end).unwrap();
+    Frame {
+        error: state.error(),
+        sweeps: state.iterations(),
+        end: global_translation(app, end),
+    }
+}
+
+/// An app with the 6-joint chain, its `CcdIk` on its end (returned)
+/// aimed at the circle's start.
+fn zigzag_chain(warm_start: bool) -> (App, Entity) {
     let mut app = headless_app();
     let offsets: Vec<Vec3> = (0..=JOINTS)
         .map(|index| match index {
@@ -48,20 +73,7 @@ fn follow_circle(warm_start: bool, frames: usize, off_at: Option<usize>) -> Vec<
         warm_start,
         ..default()
     });
-    (0..frames)
-        .map(|frame| {
-            let mut ik = app.world_mut().get_mut::<CcdIk>(end).unwrap();
-            ik.target = IkTarget::Position(circle(frame));
-            ik.enabled = off_at != Some(frame);
-            app.update();
-            let state = app.world().get::<IkChainState>(end).unwrap();
-            Frame {
-                error: state.error(),
-                sweeps: state.iterations(),
-                end: global_translation(&app, end),
-            }
-        })
-        .collect()
+    (app, end)
 }
 
 fn mean_sweeps(frames: &[Frame]) -> f32 {
@@ -103,4 +115,40 @@ fn a_frame_off_leaves_no_stale_start() {
     // chain without warm start does, to the bit.
     assert_eq!(warm[41], cold[41]);
     assert_ne!(warm[39], cold[39], "the warm start was not used");
+}
+
+/// A chain taken off no longer reports its last result, and put back it
+/// starts afresh, as a chain added for the first time does, to the bit.
+/// (Before, its state kept the last `error()` while the joints went back
+/// to the animation, and the warm turns of the chain taken off were the
+/// start of the one put back.)
+#[test]
+fn a_chain_taken_off_reports_nothing_and_put_back_starts_afresh() {
+    let (mut app, end) = zigzag_chain(true);
+    for frame in 0..30 {
+        app.world_mut().get_mut::<CcdIk>(end).unwrap().target = IkTarget::Position(circle(frame));
+        app.update();
+    }
+    assert!(frame_of(&app, end).error < 1e-3 * BONE * JOINTS as f32);
+    let ik = app.world_mut().entity_mut(end).take::<CcdIk>().unwrap();
+    app.update();
+    let taken_off = frame_of(&app, end);
+    assert!(
+        taken_off.error.is_infinite() && taken_off.sweeps == 0,
+        "{taken_off:?}"
+    );
+    let target = IkTarget::Position(circle(30));
+    app.world_mut().entity_mut(end).insert(CcdIk {
+        target,
+        ..ik.clone()
+    });
+    app.update();
+    let (mut fresh, fresh_end) = zigzag_chain(true);
+    fresh
+        .world_mut()
+        .get_mut::<CcdIk>(fresh_end)
+        .unwrap()
+        .target = target;
+    fresh.update();
+    assert_eq!(frame_of(&app, end), frame_of(&fresh, fresh_end));
 }

@@ -42,7 +42,10 @@ use crate::solvers::{AimAxis, AimClamp, direction};
 #[derive(Component, Reflect, Clone, Debug, PartialEq)]
 #[reflect(Component, Default)]
 #[require(IkChainState)]
-#[component(on_add = super::plugin::warn_without_chains_plugin::<AimIk>)]
+#[component(
+    on_add = super::plugin::warn_without_chains_plugin::<AimIk>,
+    on_remove = super::plugin::forget_removed_chain
+)]
 pub struct AimIk {
     /// What to aim at.
     pub target: IkTarget,

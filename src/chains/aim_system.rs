@@ -55,19 +55,15 @@ pub(crate) fn solve_aim_chains(
     let started = Instant::now();
     let dt = time.delta_secs();
     let limits = limits.read(LimitsRead::Ignored);
-    // A chain added (or put back), or one whose length is not the one its
-    // wave was numbered with.
-    let mut renumber = false;
-    for (end, ik) in &edited {
-        let Ok((_, _, mut state, _)) = chains.get_mut(end) else {
-            continue;
-        };
-        if ik.is_added() {
-            // (Put back: its last aim is not where the next one starts.)
-            state.aim = Default::default();
-        }
-        renumber |= ik.is_added() || state.aim_numbered_length != ik.chain_length.max(1);
-    }
+    // A chain added (or put back: it starts afresh, see
+    // `forget_removed_chain`), or one whose length is not the one its wave
+    // was numbered with.
+    let renumber = edited.iter().any(|(end, ik)| {
+        ik.is_added()
+            || chains
+                .get(end)
+                .is_ok_and(|(_, _, state, _)| state.aim_numbered_length != ik.chain_length.max(1))
+    });
     if overlaps.aim_stale || renumber || removed.read().count() > 0 {
         overlaps.aim_stale = false;
         let reader = writer.hierarchy.reader();

@@ -26,7 +26,10 @@ use crate::solvers::CcdSettings;
 #[derive(Component, Reflect, Clone, Debug, PartialEq)]
 #[reflect(Component, Default)]
 #[require(IkChainState)]
-#[component(on_add = super::plugin::warn_without_chains_plugin::<CcdIk>)]
+#[component(
+    on_add = super::plugin::warn_without_chains_plugin::<CcdIk>,
+    on_remove = super::plugin::forget_removed_chain
+)]
 pub struct CcdIk {
     /// Where the end joint should go.
     pub target: IkTarget,

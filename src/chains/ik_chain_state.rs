@@ -120,6 +120,15 @@ impl Default for IkChainState {
 }
 
 impl IkChainState {
+    /// Forgets the last result and what the next solve would start from
+    /// (the chain's component was taken off).
+    pub(crate) fn forget_result(&mut self) {
+        self.error = f32::INFINITY;
+        self.iterations = 0;
+        self.warm.clear();
+        self.aim = AimMemory::default();
+    }
+
     /// Distance from the end joint to the target as the chain was written
     /// last frame (world units): below full `weight`, where the blend of
     /// the animation and the solve puts the end, not where the solve alone

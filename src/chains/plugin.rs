@@ -80,3 +80,14 @@ pub(super) fn warn_without_chains_plugin<C: ChainComponent>(
         state.log.note(problem);
     }
 }
+
+/// The `on_remove` hook of the chain components: the state no longer
+/// reports the last result (its joints go back to their pre-IK pose), and
+/// a chain put back starts afresh, not from the warm turns or the aim of
+/// the one taken off. The problem log stays (what was warned about once
+/// is not warned about again).
+pub(super) fn forget_removed_chain(mut world: DeferredWorld, context: HookContext) {
+    if let Some(mut state) = world.get_mut::<IkChainState>(context.entity) {
+        state.forget_result();
+    }
+}

@@ -34,7 +34,10 @@ use crate::solvers::AimMethod;
 #[derive(Component, Reflect, Clone, Debug, PartialEq)]
 #[reflect(Component, Default)]
 #[require(IkChainState)]
-#[component(on_add = super::plugin::warn_without_chains_plugin::<TwoBoneIk>)]
+#[component(
+    on_add = super::plugin::warn_without_chains_plugin::<TwoBoneIk>,
+    on_remove = super::plugin::forget_removed_chain
+)]
 pub struct TwoBoneIk {
     /// Where the end joint should go.
     pub target: IkTarget,
