@@ -753,19 +753,7 @@ fn a_foot_control_bone_follows_its_leg_onto_a_step() {
             .insert_resource(ground);
     });
     let (root, ankles, feet, _) = rig_with_foot_controls(&mut app, |_| FootControl::Auto);
-    let offsets = |app: &App| -> Vec<(Vec3, Quat)> {
-        ankles
-            .iter()
-            .zip(&feet)
-            .map(|(&ankle, &foot)| {
-                let (a, f) = (world_transform(app, ankle), world_transform(app, foot));
-                (
-                    a.rotation.inverse() * (f.translation - a.translation),
-                    a.rotation.inverse() * f.rotation,
-                )
-            })
-            .collect()
-    };
+    let offsets = |app: &App| foot_offsets(app, &ankles, &feet);
     // As spawned: the ankle unturned at (0.1 side, 0.08, 0).
     let before = [(Vec3::new(0.0, 0.005, 0.004), Quat::from_rotation_x(0.3)); 2];
     for _ in 0..60 {
@@ -790,6 +778,121 @@ fn a_foot_control_bone_follows_its_leg_onto_a_step() {
     }
     // The foot went up the step with the ankle.
     assert!((global_translation(&app, feet[0]).y - 0.085 - 0.06).abs() < 0.005);
+}
+
+/// Each foot control bone's pose in its ankle's frame (world offset and
+/// turn), after the frame.
+fn foot_offsets(app: &App, ankles: &[Entity], feet: &[Entity]) -> Vec<(Vec3, Quat)> {
+    ankles
+        .iter()
+        .zip(feet)
+        .map(|(&ankle, &foot)| {
+            let (a, f) = (world_transform(app, ankle), world_transform(app, foot));
+            (
+                a.rotation.inverse() * (f.translation - a.translation),
+                a.rotation.inverse() * f.rotation,
+            )
+        })
+        .collect()
+}
+
+/// The foot control bones go with the ankles as written: at half weight
+/// onto a 20 cm step (the ankle lands between the animation and the
+/// solve), and under a non-uniform scale of the character (where the full
+/// transforms, not the solver's model, put the ankle). (Before, each was
+/// carried to the solver's full-weight ankle and then blended, or to the
+/// solver's aim under the scale: off the shin's end by centimetres, with
+/// `problem()` None.)
+#[test]
+fn a_foot_control_bone_follows_its_ankle_as_written() {
+    use bevy_ik_rig::foot_planting::FootControl;
+    for (weight, scale) in [(0.5, Vec3::ONE), (1.0, Vec3::new(1.0, 1.15, 1.0))] {
+        let ground = HeightField::new(|p: Vec2| if p.x > 0.0 { 0.2 } else { 0.0 });
+        let mut app = headless_app_with(|app| {
+            app.add_plugins(FootPlantingPlugin::<HeightFieldGround>::default())
+                .insert_resource(ground);
+        });
+        let (root, ankles, feet, _) = rig_with_foot_controls(&mut app, |_| FootControl::Auto);
+        app.world_mut().get_mut::<Transform>(root).unwrap().scale = scale;
+        app.world_mut()
+            .get_mut::<bevy_ik_rig::foot_planting::FootPlanting>(root)
+            .unwrap()
+            .weight = weight;
+        for _ in 0..60 {
+            app.update();
+        }
+        let lifted = global_translation(&app, ankles[0]).y - 0.08 * scale.y;
+        assert!(
+            lifted > 0.03,
+            "weight {weight}: the ankle stayed ({lifted})"
+        );
+        // As spawned, in the world (the scale stretches the offset).
+        let was = (
+            scale * Vec3::new(0.0, 0.005, 0.004),
+            Quat::from_rotation_x(0.3),
+        );
+        for (position, rotation) in foot_offsets(&app, &ankles, &feet) {
+            let turn = bevy_ik_rig::solvers::rotation_angle_between(rotation, was.1);
+            let moved = if scale == Vec3::ONE {
+                position.distance(was.0)
+            } else {
+                // (The scale's world rotations are not the matrices'.)
+                (position.length() - was.0.length()).abs()
+            };
+            assert!(
+                moved < 1e-4 && (scale != Vec3::ONE || turn < 1e-4),
+                "weight {weight}, scale {scale}: the foot's offset moved {moved:e}, turned {turn:e}"
+            );
+        }
+    }
+}
+
+/// Knees locked a little behind the hip-ankle line (0.6 % of the leg),
+/// one foot on a 10 cm step: both knees bend forward, and neither leg is
+/// turned half a turn about its line. (Before, the legs kept the backward
+/// bend and were turned round to the forward pole: `error()` about 0, the
+/// thighs and shins twisted.)
+#[test]
+fn locked_knees_bend_forward_without_a_half_turn() {
+    use bevy_ik_rig::foot_planting::FootControl;
+    let ground = HeightField::new(|p: Vec2| if p.x > 0.0 { 0.1 } else { 0.0 });
+    let mut app = headless_app_with(|app| {
+        app.add_plugins(FootPlantingPlugin::<HeightFieldGround>::default())
+            .insert_resource(ground);
+    });
+    let (root, ankles, _, knees) = rig_with_foot_controls(&mut app, |_| FootControl::Off);
+    for (&knee, &ankle) in knees.iter().zip(&ankles) {
+        app.world_mut()
+            .get_mut::<Transform>(knee)
+            .unwrap()
+            .translation = Vec3::new(0.0, -0.44, -0.005);
+        app.world_mut()
+            .get_mut::<Transform>(ankle)
+            .unwrap()
+            .translation = Vec3::new(0.0, -0.42, 0.005);
+    }
+    for _ in 0..30 {
+        app.update();
+    }
+    let state = app.world().get::<FootPlantingState>(root).unwrap();
+    assert_eq!(state.problem(), None);
+    for (leg, (&knee, &ankle)) in knees.iter().zip(&ankles).enumerate() {
+        assert!(state.legs()[leg].error < 1e-4, "{:?}", state.legs()[leg]);
+        let hip = app.world().get::<ChildOf>(knee).unwrap().parent();
+        let [hip_at, knee_at, ankle_at] =
+            [hip, knee, ankle].map(|bone| global_translation(&app, bone));
+        let line = (ankle_at - hip_at).normalize();
+        let across = (knee_at - hip_at).reject_from(line);
+        assert!(
+            across.z > 0.0,
+            "leg {leg}: the knee bends backward ({across})"
+        );
+        for bone in [hip, knee] {
+            let turned = app.world().get::<Transform>(bone).unwrap().rotation;
+            let angle = turned.angle_between(Quat::IDENTITY);
+            assert!(angle < 1.0, "leg {leg}: a bone turned {angle} rad");
+        }
+    }
 }
 
 /// A foot control given by hand that is part of the leg (its knee): a

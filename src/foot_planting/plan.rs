@@ -424,14 +424,9 @@ pub(crate) fn leg_problem(
             pose.position += up * pelvis_shift;
         }
     }
-    let bend = chain[1].position - 0.5 * (chain[0].position + chain[2].position);
-    let length = chain[0].position.distance(chain[1].position)
-        + chain[1].position.distance(chain[2].position);
-    // How far the knee is off the hip-ankle line, and toward where (`bend`
-    // also runs along it when the thigh and shin differ in length).
-    let axis = (chain[2].position - chain[0].position).normalize_or_zero();
+    straighten_locked_knee(&mut chain, forward);
+    let (off_line, length, axis) = knee_off_line(&chain);
     let across = |v: Vec3| v - axis * v.dot(axis);
-    let off_line = across(bend);
     let straight = STRAIGHT_LEG * length - off_line.length();
     let off_line = if straight > 0.0 {
         off_line + across(forward) * straight
@@ -453,6 +448,39 @@ pub(crate) fn leg_problem(
         ..Default::default()
     };
     TwoBoneChain::new(chain, target, settings)
+}
+
+/// How far a leg's knee stands off its hip-ankle line, and toward where
+/// (`knee - (hip + ankle) / 2` across the line: it also runs along the
+/// line when the thigh and shin differ in length); the leg's length; the
+/// line's direction (zero when the ankle is on the hip).
+fn knee_off_line(leg: &[JointPose; 3]) -> (Vec3, f32, Vec3) {
+    let [hip, knee, ankle] = leg.map(|joint| joint.position);
+    let bend = knee - 0.5 * (hip + ankle);
+    let length = hip.distance(knee) + knee.distance(ankle);
+    let axis = (ankle - hip).normalize_or_zero();
+    (bend - axis * bend.dot(axis), length, axis)
+}
+
+/// Straightens a leg whose knee stands a little behind its hip-ankle line
+/// (less than [`STRAIGHT_LEG`] of the leg's length behind `forward`: a
+/// locked, over-straightened knee), turning the shin onto the thigh's
+/// line, so that it bends toward forward as a straight leg does. Kept bent
+/// backward, the leg's pole (forward) would have it turned half a turn
+/// about the line to put the knee there, the thigh and shin twisted round
+/// (or, from half of the zone on, the knee left bent backward): the pose
+/// changing sides as the knee crosses that point.
+pub(crate) fn straighten_locked_knee(leg: &mut [JointPose; 3], forward: Vec3) {
+    let (off_line, length, _) = knee_off_line(leg);
+    if off_line.dot(forward) >= 0.0 || off_line.length() >= STRAIGHT_LEG * length {
+        return;
+    }
+    let [hip, knee, ankle] = leg.map(|joint| joint.position);
+    if let (Some(thigh), Some(shin)) =
+        ((knee - hip).try_normalize(), (ankle - knee).try_normalize())
+    {
+        rotate_joint(leg, 1, Quat::from_rotation_arc(shin, thigh));
+    }
 }
 
 /// A solved leg with its sole turned to the ground: the foot takes its
@@ -728,6 +756,29 @@ mod tests {
         // Not below the pelvis: the leg does not move with it.
         let (problem, _) = knee_direction(&standing_leg(0.08), false);
         assert_eq!(problem.joints[0].position.y, 0.9);
+    }
+
+    /// A knee locked a little behind the hip-ankle line (0.1 % to 1.9 %
+    /// of the leg), the foot lifted 12 cm: the knee bends forward, the
+    /// thigh bent, not turned half a turn about the line. (Before, below
+    /// 1 % the leg kept its backward bend and was turned round to the
+    /// forward pole; above, the knee bent backward.)
+    #[test]
+    fn a_locked_knee_bends_forward_without_a_half_turn() {
+        use crate::solvers::{rotation_angle_between, solve_two_bone};
+        for behind in [0.0008, 0.005, 0.012, 0.0155] {
+            let mut leg = standing_leg(0.08);
+            leg[1].position.z = -behind;
+            let target = Vec3::new(0.0, 0.2, 0.02);
+            let problem = leg_problem(&leg, false, Vec3::Y, 0.0, target, Vec3::Z);
+            let mut solved = problem.joints;
+            let report = solve_two_bone(&mut solved, target, &problem.settings);
+            assert!(report.error < 1e-5, "{behind}: {report:?}");
+            let (off_line, _, _) = knee_off_line(&solved);
+            assert!(off_line.z > 0.01, "{behind}: the knee bends backward");
+            let turn = rotation_angle_between(solved[0].rotation, leg[0].rotation);
+            assert!(turn < 1.0, "{behind}: the thigh turned {turn} rad");
+        }
     }
 
     #[test]

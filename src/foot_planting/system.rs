@@ -20,7 +20,7 @@ use super::component::{
 use super::ground::{GroundHit, GroundQuery, facing_up};
 use super::plan::{
     FootLock, LegPose, LegSmoothing, RigFrameInput, leg_problem, pelvis_offset, plan_leg,
-    root_moving, tilt_sole,
+    root_moving, straighten_locked_knee, tilt_sole,
 };
 use crate::batches::{CacheLine, drain_in_order, frames_for, reuse_vec, solve_in_batches};
 use crate::hierarchy::{
@@ -150,6 +150,10 @@ pub(crate) struct RigFrame {
     pelvis_translation: Vec3,
     /// Each leg solved, its sole turned to the ground.
     solved_legs: Vec<[JointPose; 3]>,
+    /// Each leg's ankle (world position and rotation) as written: blended
+    /// by `weight`, and measured with the full transforms under a scale.
+    /// What carries its foot control bone.
+    written_ankles: Vec<(Vec3, Quat)>,
     /// Each foot control bone (aligned with the state's `feet`) as found.
     pre_ik_feet: Vec<FootFrame>,
     /// Each foot control bone's pose to write.
@@ -654,6 +658,7 @@ fn finish_rig(
     let up = rig.up.normalize();
     let weight = rig.weight.clamp(0.0, 1.0);
     frame.solved_legs.clear();
+    frame.written_ankles.clear();
     frame.solved_hocks.clear();
     frame.solved_hocks.resize(
         state.hocks.len(),
@@ -698,6 +703,7 @@ fn finish_rig(
                 &frame.pre_ik_locals[1 + 3 * leg..4 + 3 * leg],
                 pelvis_move,
                 chain,
+                frame.forward,
                 &mut joints,
             );
             report.error = error.measured;
@@ -707,9 +713,19 @@ fn finish_rig(
                 scale_warning = Some(IkProblem::ScaledJoint(scaled));
             }
         }
-        if weight < 1.0 {
+        // A held foot keeps the yaw it was put down with.
+        let smoothing = &state.smoothing[leg];
+        let tilted = tilt_sole(
+            &joints,
+            report,
+            smoothing.contact,
+            up,
+            (smoothing.lock.turn, animated.poses[2].rotation),
+            frame.scaled.and_then(|_| animated.parent.mirror_turn()),
+        );
+        let written = if weight < 1.0 || frame.scaled.is_some() {
             // Below full weight the ankle lands between the animation and
-            // the solve: that is what the report measures.
+            // the solve; under a scale where the full transforms put it.
             let bases = &state.ledger.entries()[1 + 3 * leg..4 + 3 * leg];
             let hock = animated
                 .hock
@@ -718,30 +734,28 @@ fn finish_rig(
                     let base = state.hocks.entries()[slot].base_rotation();
                     (pose, base, frame.solved_hocks[slot])
                 });
-            report.error = written_ankle(
+            let written = written_ankle(
                 &animated.poses,
                 hock,
                 bases,
-                &joints,
+                &tilted,
                 moved_with_pelvis(animated.below_pelvis, pelvis_move),
                 weight,
                 frame.scaled.map(|_| &frame.scaled_leg),
-            )
-            .distance(chain.target);
-        }
-        // A held foot keeps the yaw it was put down with.
-        let smoothing = &state.smoothing[leg];
-        let animated = &frame.animated_legs[leg];
-        frame.solved_legs.push(tilt_sole(
-            &joints,
-            report,
-            smoothing.contact,
-            up,
-            (smoothing.lock.turn, animated.poses[2].rotation),
-            frame.scaled.and_then(|_| animated.parent.mirror_turn()),
-        ));
+            );
+            if weight < 1.0 {
+                // That is what the report measures. (At full weight the
+                // scale's correction measured it.)
+                report.error = written.0.distance(chain.target);
+            }
+            written
+        } else {
+            (tilted[2].position, tilted[2].rotation)
+        };
+        frame.solved_legs.push(tilted);
+        frame.written_ankles.push(written);
     }
-    follow_ankles(state, frame, up * state.pelvis_offset, weight);
+    follow_ankles(state, frame, up * state.pelvis_offset);
     let (pelvis, legs) = (frame.pelvis_translation, &frame.solved_legs);
     let (feet, hocks) = (&frame.solved_feet, &frame.solved_hocks);
     // One rig, written whole or not at all (a hock's NaN keeps the legs).
@@ -767,14 +781,15 @@ fn finish_rig(
     Ok(scale_warning.or(zero_length_bone.then_some(IkProblem::ZeroLengthBone)))
 }
 
-/// Where a leg's ankle lands as written at `weight` (below 1): each
-/// joint's pre-IK local rotation (its ledger entry's, `bases`: hip, knee,
-/// ankle) blended toward the solved one (`solved`), down the leg's
-/// animated pose (`animated`, moved by `shift` with the pelvis); through
-/// the hock (its pose, pre-IK local rotation and solved pose) on a leg of
-/// three segments, and with the full transforms (`scaled`, the leg's
-/// measuring start) under a non-uniform scale. (Out of line: legs at full
-/// weight, nearly all of them, pay nothing for it.)
+/// Where a leg's ankle lands as written at `weight`, and how it is turned
+/// (world): each joint's pre-IK local rotation (its ledger entry's,
+/// `bases`: hip, knee, ankle) blended toward the solved one (`solved`, the
+/// sole turned), down the leg's animated pose (`animated`, moved by `shift`
+/// with the pelvis); through the hock (its pose, pre-IK local rotation and
+/// solved pose) on a leg of three segments, and with the full transforms
+/// (`scaled`, the leg's measuring start) under a non-uniform scale. (Out
+/// of line: unscaled legs at full weight, nearly all of them, pay nothing
+/// for it.)
 #[cold]
 #[inline(never)]
 fn written_ankle(
@@ -785,7 +800,7 @@ fn written_ankle(
     shift: Vec3,
     weight: f32,
     scaled: Option<&ScaledStart>,
-) -> Vec3 {
+) -> (Vec3, Quat) {
     let blend = |index: usize| {
         blend_rotation(
             bases[index].base_rotation(),
@@ -800,12 +815,15 @@ fn written_ankle(
     if let Some((hock, base, solved_hock)) = hock {
         let four = [animated[0], animated[1], hock, animated[2]].map(moved);
         let hock_local = blend_rotation(base, solved_hock.local_rotation(), weight);
-        return end_with_locals(&four, [blend(0), blend(1), hock_local, blend(2)]).0;
+        return end_with_locals(&four, [blend(0), blend(1), hock_local, blend(2)]);
     }
     let locals = [blend(0), blend(1), blend(2)];
     match scaled {
-        Some(start) => start.landed_with(locals),
-        None => end_with_locals(&animated.map(moved), locals).0,
+        Some(start) => {
+            let landed = start.landed_pose_with(locals);
+            (landed.translation(), landed.rotation)
+        }
+        None => end_with_locals(&animated.map(moved), locals),
     }
 }
 
@@ -821,18 +839,18 @@ fn moved_with_pelvis(below_pelvis: bool, pelvis_move: Vec3) -> Vec3 {
 }
 
 /// Moves each foot control bone as its leg's ankle moved from its pre-IK
-/// pose to its solved one (the pelvis' move, the leg's IK and the sole's
-/// tilt), rigidly: its offset from the ankle stays the animation's. Into
-/// `frame.solved_feet`, blended with the pre-IK pose by `weight`.
-fn follow_ankles(state: &FootPlantingState, frame: &mut RigFrame, pelvis_shift: Vec3, weight: f32) {
+/// pose to the one written (the pelvis' move, the leg's IK and the sole's
+/// tilt, blended by the weight), rigidly: its offset from the ankle stays
+/// the animation's. Into `frame.solved_feet`.
+fn follow_ankles(state: &FootPlantingState, frame: &mut RigFrame, pelvis_shift: Vec3) {
     frame.solved_feet.clear();
     for (leg, foot) in state.foot_of_leg.iter().enumerate() {
         let Some(foot) = *foot else { continue };
         let animated = frame.animated_legs[leg].poses[2];
-        let solved = frame.solved_legs[leg][2];
+        let written = frame.written_ankles[leg];
         let found = frame.pre_ik_feet[foot];
         // The bone's parent moves with the pelvis when it hangs below it
-        // (then so did the ankle: `solved` includes the shift).
+        // (then so did the ankle: `written` includes the shift).
         let shift = moved_with_pelvis(found.below_pelvis, pelvis_shift);
         let mut parent = found.parent;
         parent.affine.translation += bevy::math::Vec3A::from(shift);
@@ -840,8 +858,8 @@ fn follow_ankles(state: &FootPlantingState, frame: &mut RigFrame, pelvis_shift: 
             &found.local,
             &parent,
             (animated.position + shift, animated.rotation),
-            (solved.position, solved.rotation),
-            weight,
+            written,
+            1.0,
         ));
     }
 }
@@ -858,13 +876,16 @@ struct ScaledLegError {
 /// Corrects a leg solved under a non-uniform or mirroring scale (`joints`,
 /// the batch's solution of `chain`) with the full transforms: its hip's
 /// parent (`animated.parent`, moved with the pelvis by `pelvis_move`) and
-/// its bones' pre-IK `locals` (see [`ScaledStart::correct`]).
+/// its bones' pre-IK `locals` (see [`ScaledStart::correct`]); each try
+/// solved as the batch solved the leg (a locked knee straightened toward
+/// the character's `forward`).
 fn correct_scaled_leg(
     start: &mut ScaledStart,
     animated: &AnimatedLeg,
     locals: &[Transform],
     pelvis_move: Vec3,
     chain: &TwoBoneChain,
+    forward: Vec3,
     joints: &mut [JointPose; 3],
 ) -> ScaledLegError {
     let shift = moved_with_pelvis(animated.below_pelvis, pelvis_move);
@@ -883,6 +904,8 @@ fn correct_scaled_leg(
     let tolerance = 1e-4 * reach;
     let measured = start.correct(joints, chain.target, tolerance, |poses, aim| {
         let mut three = [poses[0], poses[1], poses[2]];
+        // From the start the batch solved from (see `leg_problem`).
+        straighten_locked_knee(&mut three, forward);
         solve_two_bone(&mut three, aim, &chain.settings);
         poses.copy_from_slice(&three);
     });
