@@ -29,7 +29,9 @@ pub enum IkProblem {
     TargetMissing(Entity),
     /// The pole entity does not exist or has no `Transform`.
     PoleMissing(Entity),
-    /// The target (or pole) position is NaN or infinite.
+    /// The target (or pole) position is NaN or infinite, or the target's
+    /// rotation, which the chain takes (`match_target_rotation`), is not a
+    /// rotation (NaN, infinite or zero).
     NonFiniteTarget,
     /// A joint of the chain has no `Transform`, or its pose is not finite.
     BadJoint(Entity),
@@ -224,7 +226,7 @@ impl IkProblem {
                 name(*e)
             ),
             Self::NonFiniteTarget => {
-                "its target or pole position is NaN or infinite; the animated pose is kept until it is finite again".into()
+                "its target or pole position is NaN or infinite, or the target's rotation, which it takes (match_target_rotation), is not a rotation (NaN, infinite or zero); the animated pose is kept until it is finite again".into()
             }
             Self::BadJoint(e) => format!(
                 "joint {} is gone, has no Transform or a non-finite one; its bones keep their animated pose",

@@ -9,7 +9,7 @@ mod common;
 
 use bevy::prelude::*;
 use bevy_ik_rig::prelude::*;
-use common::warnings::{capture_warnings, run};
+use common::warnings::{capture_warnings, run, take_warnings};
 use common::*;
 
 /// A three-bone leg (hip, knee, foot) with the component given by `ik`
@@ -416,4 +416,80 @@ fn an_aim_setting_broken_then_mended_is_reported_then_cleared() {
             aim.axis.up = if broken { aim.axis.forward } else { Vec3::Y };
         },
     );
+}
+
+/// A target entity's rotation counts only for a chain that takes it: a
+/// NaN one leaves a chain that only reaches for the target solving (before,
+/// refused as `NonFiniteTarget`), and one that is no rotation (zero, or so
+/// large its squared length overflows) is refused for a chain that takes
+/// it, with the animated pose kept (before, a zero one went through: a
+/// hinge-limited end pinned at its limit, with `problem()` None).
+#[test]
+fn a_target_rotation_counts_only_where_the_chain_takes_it() {
+    let _serial = capture_warnings();
+    let target_with = |rotation: Quat, world: &mut World| {
+        world
+            .spawn(Transform {
+                translation: Vec3::new(0.2, -0.5, 0.1),
+                rotation,
+                ..default()
+            })
+            .id()
+    };
+    let (mut app, bones) = leg_app(LEG, |world, bones| {
+        let target = target_with(Quat::from_xyzw(f32::NAN, 0.0, 0.0, 1.0), world);
+        world.entity_mut(bones[2]).insert(TwoBoneIk {
+            target: target.into(),
+            ..default()
+        });
+    });
+    // (`run` would find the target's own NaN.)
+    for _ in 0..5 {
+        app.update();
+    }
+    let warnings = take_warnings();
+    assert!(warnings.is_empty(), "{warnings:?}");
+    for &bone in &bones {
+        let transform = app.world().get::<Transform>(bone).unwrap();
+        assert!(transform.rotation.is_finite(), "{transform:?}");
+    }
+    assert_eq!(problem(&app, bones[2]), None);
+    let state = app.world().get::<IkChainState>(bones[2]).unwrap();
+    assert!(state.error() < 1e-4, "{}", state.error());
+
+    for rotation in [
+        Quat::from_xyzw(0.0, 0.0, 0.0, 0.0),
+        Quat::from_xyzw(0.0, 0.0, 0.0, 1e20),
+    ] {
+        let (mut app, bones) = leg_app(LEG, |world, bones| {
+            let target = target_with(rotation, world);
+            world.entity_mut(bones[1]).insert(IkJointLimit {
+                limit: JointLimit::hinge(Vec3::X, -0.5, 0.5),
+                ..default()
+            });
+            world.entity_mut(bones[2]).insert((
+                CcdIk {
+                    target: target.into(),
+                    chain_length: 2,
+                    match_target_rotation: true,
+                    ..default()
+                },
+                IkJointLimit {
+                    limit: JointLimit::hinge(Vec3::X, -0.3, 0.3),
+                    ..default()
+                },
+            ));
+        });
+        let warnings = run("a rotation that is no rotation, taken", &mut app, 5);
+        assert_eq!(warnings.len(), 1, "{rotation}: {warnings:?}");
+        assert_eq!(problem(&app, bones[2]), Some(IkProblem::NonFiniteTarget));
+        for &bone in &bones {
+            let world = app.world();
+            assert_eq!(
+                world.get::<Transform>(bone).unwrap().rotation,
+                Quat::IDENTITY,
+                "{rotation}: the pose was written"
+            );
+        }
+    }
 }

@@ -924,6 +924,44 @@ fn a_joint_limit_taken_off_frees_its_joint() {
     );
 }
 
+/// An `IkJointLimit`'s own `rest` taken off (`Some` to `None`) measures
+/// the limit from the joint's rotation when its chain found it, as a limit
+/// that never had one is (before, it kept measuring from the rest taken
+/// off: the arm reached a target its limit holds it back from, with
+/// `error()` about 0 and no problem).
+#[test]
+fn a_joint_limit_rest_taken_off_measures_from_the_found_rotation() {
+    let _serial = capture_warnings();
+    let mut app = headless_app();
+    let (bones, target, limit, ccd) = arm_with_a_tight_elbow(&mut app);
+    // Bent a right angle toward the target: the limit allows reaching it.
+    let bent = Quat::from_rotation_x(-core::f32::consts::FRAC_PI_2);
+    app.world_mut().entity_mut(bones[1]).insert(IkJointLimit {
+        rest: Some(bent),
+        ..limit
+    });
+    app.world_mut().entity_mut(bones[2]).insert(ccd);
+    let reached = |app: &App| global_translation(app, bones[2]).distance(target);
+    let rest = |app: &App| {
+        app.world()
+            .get::<IkChainState>(bones[2])
+            .unwrap()
+            .constraints()[1]
+            .rest
+    };
+    run("measured from a bent rest", &mut app, 30);
+    assert!(reached(&app) < 1e-3, "{}", reached(&app));
+    assert_eq!(rest(&app), bent);
+
+    app.world_mut()
+        .get_mut::<IkJointLimit>(bones[1])
+        .unwrap()
+        .rest = None;
+    run("the rest taken off", &mut app, 30);
+    assert_eq!(rest(&app), Quat::IDENTITY);
+    assert!(reached(&app) > 0.05, "not held back: {}", reached(&app));
+}
+
 /// A joint limit edited on a frame the chain cannot be solved (too long
 /// while its elbow is off its shoulder) holds once the chain is whole
 /// again (before, the edit was read on that frame and lost: the old limit

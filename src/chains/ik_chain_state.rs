@@ -29,6 +29,9 @@ pub struct IkChainState {
     /// Each joint's limit, measured from its rest rotation (set when the
     /// joints are first found).
     pub(crate) constraints: Vec<JointConstraint>,
+    /// Each joint's local rotation when its joints were found: what a
+    /// limit without a `rest` of its own is measured from.
+    pub(crate) found_rotations: Vec<Quat>,
     /// A joint limit that could not be honoured (not finite), if any.
     pub(crate) limit_problem: Option<IkProblem>,
     /// The bone that follows the end joint (the component's `follower`),
@@ -104,6 +107,7 @@ impl Default for IkChainState {
         Self {
             ledger: PoseLedger::default(),
             constraints: Vec::new(),
+            found_rotations: Vec::new(),
             limit_problem: None,
             follower: PoseLedger::default(),
             error: f32::INFINITY,

@@ -931,7 +931,12 @@ pub(super) fn begin_set_up<C: ChainComponent, S>(
     if let Some((_, Some(what))) = chain.state.settings_check {
         return Err(IkProblem::InvalidSetting(what));
     }
-    let target = resolve_target(ik.target(), chain.state, hierarchy);
+    let target = resolve_target(
+        ik.target(),
+        ik.match_target_rotation(),
+        chain.state,
+        hierarchy,
+    );
     if !ik.is_on() {
         // Nothing to write: the joints are in their pre-IK pose, and
         // `error()` says where that leaves the end.
@@ -941,11 +946,7 @@ pub(super) fn begin_set_up<C: ChainComponent, S>(
         chain.state.set_result(miss, 0);
         return Ok(None);
     }
-    let (target, rotation) = target?;
-    Ok(Some((
-        target,
-        rotation.filter(|_| ik.match_target_rotation()),
-    )))
+    target.map(Some)
 }
 
 /// Records the frame's outcome and warns once per problem. A problem that
@@ -1020,6 +1021,7 @@ fn find_joints(
             return Err(IkProblem::NotABone(joint));
         }
         state.constraints.clear();
+        state.found_rotations.clear();
         state.limit_problem = None;
         set_up.rebuilt = true;
         // The follower is checked against the new joints.
@@ -1039,6 +1041,7 @@ fn find_joints(
                 joint_constraint(entity, limit.as_deref(), transform.rotation);
             state.ledger.push(entity, Channels::Rotation, transform);
             state.constraints.push(constraint);
+            state.found_rotations.push(transform.rotation);
             state.limit_problem = state.limit_problem.take().or(problem);
         }
         if limits.read != LimitsRead::Honoured {
@@ -1075,12 +1078,15 @@ fn update_limits(state: &mut IkChainState, limits: JointLimits, all: bool) {
         return;
     }
     state.limit_problem = None;
-    for (constraint, entity) in state.constraints.iter_mut().zip(state.ledger.entities()) {
+    let joints = state.ledger.entities().zip(&state.found_rotations);
+    for (constraint, (entity, &found)) in state.constraints.iter_mut().zip(joints) {
         let Ok(limit) = limits.limits.get(entity) else {
             constraint.limit = JointLimit::Free;
             continue;
         };
-        let (edited, problem) = joint_constraint(entity, Some(&*limit), constraint.rest);
+        // (From the limit's own rest, or else from the joint's rotation
+        // when found: a rest taken off goes back to that.)
+        let (edited, problem) = joint_constraint(entity, Some(&*limit), found);
         if all || limit.is_changed() {
             *constraint = edited;
         }
@@ -1320,11 +1326,12 @@ fn joint_constraint(
 }
 
 /// Where the target is this frame, and its world rotation when it is an
-/// entity. An entity target that is one of the chain's joints or its
+/// entity and the chain `takes_rotation`. An entity target that is one of the chain's joints or its
 /// follower, or hangs below one, is refused (the chain would chase
 /// itself): the walk up that gives its pose looks for them on the way.
 fn resolve_target(
     target: IkTarget,
+    takes_rotation: bool,
     state: &mut IkChainState,
     hierarchy: &HierarchyReader,
 ) -> Result<(Vec3, Option<Quat>), IkProblem> {
@@ -1381,7 +1388,15 @@ fn resolve_target(
         }
         IkTarget::Position(position) => (position, None),
     };
-    if position.is_finite() && rotation.is_none_or(Quat::is_finite) {
+    // The rotation only where the chain takes it (a target whose rotation
+    // is NaN is still a place to reach), and only one that normalises (not
+    // zero, its squared length not overflowing).
+    let rotation = rotation.filter(|_| takes_rotation);
+    let normalises = |rotation: Quat| {
+        let length_squared = rotation.length_squared();
+        length_squared.is_finite() && length_squared > 1e-12
+    };
+    if position.is_finite() && rotation.is_none_or(normalises) {
         Ok((position, rotation))
     } else {
         Err(IkProblem::NonFiniteTarget)
