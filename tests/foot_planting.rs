@@ -1575,6 +1575,15 @@ fn assert_refused(edit: impl FnOnce(&mut bevy_ik_rig::foot_planting::FootPlantin
     assert_eq!(warnings.len(), 1, "{warnings:?}");
 }
 
+/// An `up` or a `forward` so long that its squared length overflows is an
+/// invalid setting (before, accepted: normalised to zero, the feet kept
+/// their animated height over a step with `problem()` None).
+#[test]
+fn an_up_or_forward_too_long_to_normalise_is_invalid() {
+    assert_refused(|rig| rig.up = Vec3::Y * 1e20, "`up`");
+    assert_refused(|rig| rig.forward = Vec3::Z * 1e20, "`forward`");
+}
+
 /// Foot locking that would hold no foot (a `lock_stance` above 1, which
 /// no stance reaches) is an invalid setting, warned once (before, the
 /// feet slid as without locking, every leg's lock `Free`, with no

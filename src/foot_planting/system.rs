@@ -37,7 +37,7 @@ use crate::problem::{IkProblem, ProblemChange, ProblemChanges};
 const NO_GROUND_WARNING_SECONDS: f32 = 1.0;
 use crate::scaled::{ScaledStart, scaled_ancestor};
 use crate::solvers::{
-    JointPose, TwoBoneChain, chain_reach, end_with_locals, solve_keeping_bend_ratio,
+    JointPose, TwoBoneChain, chain_reach, direction, end_with_locals, solve_keeping_bend_ratio,
     solve_two_bone, solve_two_bone_many,
 };
 use crate::timings::{IkPhase, IkTimings, record_ik_time};
@@ -948,9 +948,11 @@ pub(crate) fn invalid_setting(rig: &FootPlanting) -> Option<&'static str> {
         Some("`weight` is not finite (use 0 to 1)")
     } else if !rig.max_foot_tilt.is_finite() {
         Some("`max_foot_tilt` is not finite")
-    } else if !rig.up.is_finite() || rig.up.length_squared() < 1e-12 {
+    } else if direction(rig.up).is_none() {
+        // (Also a vector so long its squared length overflows: normalised,
+        // it would be zero.)
         Some("`up` must be a finite, non-zero vector")
-    } else if !rig.forward.is_finite() || rig.forward.length_squared() < 1e-12 {
+    } else if direction(rig.forward).is_none() {
         Some("`forward` must be a finite, non-zero vector")
     } else if rig.legs.is_empty() {
         Some("`legs` is empty: name each leg's hip, knee and ankle (FootPlantingLeg::named)")
