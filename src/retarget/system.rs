@@ -331,6 +331,16 @@ fn resolve(
                 .is_ok()
         });
     }
+    for &(end, bone) in state.transfer.source_carried_bones() {
+        // (Said, as a socket or a marker standing there would be taken
+        // for a control, the limb's end then turning as it does.)
+        info!(
+            "bevy_ik_rig: Retarget on {}: the source's {} is a leaf and {} stands where it ends, so its turn is read from that bone (a foot or hand control); if that bone is not animated, map the end to a bone that is",
+            hierarchy.label(target_root),
+            hierarchy.label(source.entities[end]),
+            hierarchy.label(source.entities[bone]),
+        );
+    }
     for carried in state.transfer.carried_bones() {
         info!(
             "bevy_ik_rig: Retarget on {}: {} is a leaf and {} stands where it ends, so that bone follows it",

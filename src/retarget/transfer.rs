@@ -288,6 +288,13 @@ impl Transfer {
         &self.carried
     }
 
+    /// The source's limb ends whose turn is read from another bone (a
+    /// foot or hand control standing where a leaf end is), as `(end,
+    /// bone)`.
+    pub fn source_carried_bones(&self) -> &[(usize, usize)] {
+        &self.source_carried
+    }
+
     /// The target's local transforms for the source's local transforms
     /// `source_locals`, written into `target_locals` (which starts as the
     /// target's rest; bones that are not mapped keep their rest).
