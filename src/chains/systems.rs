@@ -1326,9 +1326,10 @@ fn joint_constraint(
 }
 
 /// Where the target is this frame, and its world rotation when it is an
-/// entity and the chain `takes_rotation`. An entity target that is one of the chain's joints or its
-/// follower, or hangs below one, is refused (the chain would chase
-/// itself): the walk up that gives its pose looks for them on the way.
+/// entity and the chain `takes_rotation`. An entity target that is one of
+/// the chain's joints or its follower, or hangs below one, is refused (the
+/// chain would chase itself): the walk up that gives its pose looks for
+/// them on the way.
 fn resolve_target(
     target: IkTarget,
     takes_rotation: bool,
