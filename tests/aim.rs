@@ -96,6 +96,18 @@ fn ray_miss(app: &App, entity: Entity, forward: Vec3, at: Vec3) -> (f32, f32) {
     (miss, offset.length())
 }
 
+/// Asserts `eye`'s ray (its local `forward`) passes within 1e-4 x
+/// distance of `at`, and that its `error()` says how far, as propagated.
+fn assert_eye_on(app: &App, eye: Entity, forward: Vec3, at: Vec3, when: &str) {
+    let (miss, distance) = ray_miss(app, eye, forward, at);
+    let state = app.world().get::<IkChainState>(eye).unwrap();
+    assert!(
+        miss < 1e-4 * distance && (state.error() - miss).abs() < 1e-5,
+        "{when}: error() {}, miss {miss}",
+        state.error()
+    );
+}
+
 /// The head's world rotation in the animated pose of this frame: the
 /// chain root's parent as propagated, then the pre-IK local rotations.
 fn animated_head_rotation(app: &App, mannequin: &MannequinBones) -> Quat {
@@ -634,6 +646,19 @@ fn eye_under(app: &mut App, head: Entity, side: f32, forward: Vec3) -> Entity {
         .id()
 }
 
+/// An eye's aim at `target`: its -Z (see [`eye_under`]) on it.
+fn eye_aim(target: Entity) -> AimIk {
+    AimIk {
+        target: IkTarget::Entity(target),
+        axis: AimAxis {
+            forward: Vec3::NEG_Z,
+            up: Vec3::Y,
+            offset: Vec3::ZERO,
+        },
+        ..default()
+    }
+}
+
 #[test]
 fn eyes_aim_from_the_turned_head_in_the_same_frame() {
     let (mut app, head, target, forward) = looking_head(2);
@@ -641,14 +666,8 @@ fn eyes_aim_from_the_turned_head_in_the_same_frame() {
     let eyes = [-0.03, 0.03].map(|side| eye_under(&mut app, head, side, forward));
     for eye in eyes {
         app.world_mut().entity_mut(eye).insert(AimIk {
-            target: IkTarget::Entity(target),
-            axis: AimAxis {
-                forward: Vec3::NEG_Z,
-                up: Vec3::Y,
-                offset: Vec3::ZERO,
-            },
             clamp: AimClamp::cone(0.6),
-            ..default()
+            ..eye_aim(target)
         });
     }
     let mut worst = 0.0f32;
@@ -698,15 +717,7 @@ fn an_eye_stays_after_the_head_through_a_bad_length_and_a_head_put_back() {
     for (how, edit) in edits {
         let (mut app, head, target, forward) = looking_head(2);
         let eye = eye_under(&mut app, head, 0.03, forward);
-        app.world_mut().entity_mut(eye).insert(AimIk {
-            target: IkTarget::Entity(target),
-            axis: AimAxis {
-                forward: Vec3::NEG_Z,
-                up: Vec3::Y,
-                offset: Vec3::ZERO,
-            },
-            ..default()
-        });
+        app.world_mut().entity_mut(eye).insert(eye_aim(target));
         for _ in 0..3 {
             app.update();
         }
@@ -715,13 +726,7 @@ fn an_eye_stays_after_the_head_through_a_bad_length_and_a_head_put_back() {
             let at = flying(frame, 0.4);
             move_target(&mut app, target, at);
             app.update();
-            let (miss, distance) = ray_miss(&app, eye, Vec3::NEG_Z, at);
-            let state = app.world().get::<IkChainState>(eye).unwrap();
-            assert!(
-                miss < 1e-4 * distance && (state.error() - miss).abs() < 1e-5,
-                "{how}, frame {frame}: error() {}, miss {miss}",
-                state.error()
-            );
+            assert_eye_on(&app, eye, Vec3::NEG_Z, at, &format!("{how}, frame {frame}"));
         }
     }
 }
@@ -754,13 +759,7 @@ fn an_eye_moved_under_the_aimed_head_is_aimed_after_it() {
         let at = Vec3::new(0.8 - 0.05 * frame as f32, 1.7, 2.0);
         move_target(&mut app, target, at);
         app.update();
-        let (miss, distance) = ray_miss(&app, eye, Vec3::Z, at);
-        let state = app.world().get::<IkChainState>(eye).unwrap();
-        assert!(
-            miss < 1e-4 * distance && (state.error() - miss).abs() < 1e-5,
-            "frame {frame}: error() {}, miss {miss}",
-            state.error()
-        );
+        assert_eye_on(&app, eye, Vec3::Z, at, &format!("frame {frame}"));
     }
 }
 

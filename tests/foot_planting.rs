@@ -741,17 +741,23 @@ fn world_transform(app: &App, entity: Entity) -> Transform {
         .compute_transform()
 }
 
+/// A headless app with foot planting on a height field with a step of
+/// `height` where x > 0.
+fn app_on_a_step(height: f32) -> App {
+    let ground = HeightField::new(move |p: Vec2| if p.x > 0.0 { height } else { 0.0 });
+    headless_app_with(|app| {
+        app.add_plugins(FootPlantingPlugin::<HeightFieldGround>::default())
+            .insert_resource(ground);
+    })
+}
+
 /// A foot control bone outside the leg (found by itself: the ankle is a
 /// leaf and the bone sits where the ankle is) follows the leg onto a 6 cm
 /// step, keeping its offset from the ankle; the report names it.
 #[test]
 fn a_foot_control_bone_follows_its_leg_onto_a_step() {
     use bevy_ik_rig::foot_planting::FootControl;
-    let ground = HeightField::new(|p: Vec2| if p.x > 0.0 { 0.06 } else { 0.0 });
-    let mut app = headless_app_with(|app| {
-        app.add_plugins(FootPlantingPlugin::<HeightFieldGround>::default())
-            .insert_resource(ground);
-    });
+    let mut app = app_on_a_step(0.06);
     let (root, ankles, feet, _) = rig_with_foot_controls(&mut app, |_| FootControl::Auto);
     let offsets = |app: &App| foot_offsets(app, &ankles, &feet);
     // As spawned: the ankle unturned at (0.1 side, 0.08, 0).
@@ -807,11 +813,7 @@ fn foot_offsets(app: &App, ankles: &[Entity], feet: &[Entity]) -> Vec<(Vec3, Qua
 fn a_foot_control_bone_follows_its_ankle_as_written() {
     use bevy_ik_rig::foot_planting::FootControl;
     for (weight, scale) in [(0.5, Vec3::ONE), (1.0, Vec3::new(1.0, 1.15, 1.0))] {
-        let ground = HeightField::new(|p: Vec2| if p.x > 0.0 { 0.2 } else { 0.0 });
-        let mut app = headless_app_with(|app| {
-            app.add_plugins(FootPlantingPlugin::<HeightFieldGround>::default())
-                .insert_resource(ground);
-        });
+        let mut app = app_on_a_step(0.2);
         let (root, ankles, feet, _) = rig_with_foot_controls(&mut app, |_| FootControl::Auto);
         app.world_mut().get_mut::<Transform>(root).unwrap().scale = scale;
         app.world_mut()
@@ -855,11 +857,7 @@ fn a_foot_control_bone_follows_its_ankle_as_written() {
 #[test]
 fn locked_knees_bend_forward_without_a_half_turn() {
     use bevy_ik_rig::foot_planting::FootControl;
-    let ground = HeightField::new(|p: Vec2| if p.x > 0.0 { 0.1 } else { 0.0 });
-    let mut app = headless_app_with(|app| {
-        app.add_plugins(FootPlantingPlugin::<HeightFieldGround>::default())
-            .insert_resource(ground);
-    });
+    let mut app = app_on_a_step(0.1);
     let (root, ankles, _, knees) = rig_with_foot_controls(&mut app, |_| FootControl::Off);
     for (&knee, &ankle) in knees.iter().zip(&ankles) {
         app.world_mut()
@@ -901,11 +899,7 @@ fn locked_knees_bend_forward_without_a_half_turn() {
 fn a_foot_control_inside_the_leg_is_refused() {
     use bevy_ik_rig::IkProblem;
     use bevy_ik_rig::foot_planting::{BoneRef, FootControl};
-    let ground = HeightField::new(|p: Vec2| if p.x > 0.0 { 0.06 } else { 0.0 });
-    let mut app = headless_app_with(|app| {
-        app.add_plugins(FootPlantingPlugin::<HeightFieldGround>::default())
-            .insert_resource(ground);
-    });
+    let mut app = app_on_a_step(0.06);
     let (root, ankles, _, knees) =
         rig_with_foot_controls(&mut app, |knee| FootControl::Bone(BoneRef::Entity(knee)));
     for _ in 0..5 {
