@@ -444,6 +444,60 @@ fn a_panel_edit_leaves_the_fields_it_did_not_change() {
     assert_eq!((rig.smoothing, rig.weight), (3.0, 0.25));
 }
 
+/// Switching a chain's solver in the panel keeps the bone that follows its
+/// end (before, the CCD chain got none: a carried prop let go).
+#[test]
+fn a_solver_switch_keeps_the_follower() {
+    let Scene { mut app, arm, .. } = scene();
+    let app = &mut app;
+    let prop = app.world_mut().spawn(Transform::default()).id();
+    app.world_mut().get_mut::<TwoBoneIk>(arm).unwrap().follower = Some(prop);
+    app.update();
+    chain_mut(app, arm).solver = IkSolverKind::Ccd;
+    app.update();
+    assert_eq!(app.world().get::<CcdIk>(arm).unwrap().follower, Some(prop));
+    chain_mut(app, arm).solver = IkSolverKind::Analytic;
+    app.update();
+    assert_eq!(
+        app.world().get::<TwoBoneIk>(arm).unwrap().follower,
+        Some(prop)
+    );
+}
+
+/// The panel's foot height moves the legs' own heights (which the humanoid
+/// set-ups give each leg) by as much (before, only the rig's, which a leg
+/// with its own does not read: the slider moved nothing).
+#[test]
+fn the_foot_height_edit_moves_the_legs_own_heights() {
+    let Scene {
+        mut app, walker, ..
+    } = scene();
+    let app = &mut app;
+    let own = [0.07, 0.09];
+    {
+        let mut rig = app.world_mut().get_mut::<FootPlanting>(walker).unwrap();
+        for (leg, height) in rig.legs.iter_mut().zip(own) {
+            leg.foot_height = Some(height);
+        }
+    }
+    app.update();
+    let mut inspector = inspector_of(app);
+    let rig = inspector.rig_mut(walker, IkRigKind::FootPlanting).unwrap();
+    let IkRigSettings::FootPlanting(feet) = &mut rig.settings else {
+        panic!("a foot-planting row holds its settings");
+    };
+    feet.rig.foot_height += 0.05;
+    app.update();
+    let rig = app.world().get::<FootPlanting>(walker).unwrap();
+    for (leg, height) in rig.legs.iter().zip(own) {
+        let moved = leg.foot_height.unwrap();
+        assert!(
+            (moved - height - 0.05).abs() < 1e-6,
+            "{moved} from {height}"
+        );
+    }
+}
+
 /// A rig on an unnamed entity (a glTF scene's root) is labelled by what is
 /// named near it, not by its id alone.
 #[test]

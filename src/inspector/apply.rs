@@ -48,7 +48,7 @@ pub(super) fn apply_inspector_edits(
             IkRigSettings::FootPlanting(settings) => (
                 match (feet.get_mut(entity), &rig.read) {
                     (Ok(mut feet), IkRigSettings::FootPlanting(read)) => {
-                        apply_edited_fields(&mut *feet, &settings.rig, &read.rig)
+                        apply_foot_planting(&mut feet, &settings.rig, &read.rig)
                     }
                     _ => Err(gone("FootPlanting")),
                 },
@@ -108,6 +108,29 @@ fn apply_edited_fields<T: Struct>(component: &mut T, edited: &T, read: &T) -> Re
     Ok(())
 }
 
+/// [`apply_edited_fields`] for a foot-planting rig. A `foot_height` edit
+/// moves the legs' own heights (`FootPlantingLeg::foot_height`, which the
+/// humanoid set-ups give every leg, and which stand in for the rig's) by
+/// as much: else the slider would move nothing.
+fn apply_foot_planting(
+    rig: &mut FootPlanting,
+    edited: &FootPlanting,
+    read: &FootPlanting,
+) -> Result<(), String> {
+    let raised = edited.foot_height - read.foot_height;
+    apply_edited_fields(rig, edited, read)?;
+    if raised != 0.0 {
+        for height in rig
+            .legs
+            .iter_mut()
+            .filter_map(|leg| leg.foot_height.as_mut())
+        {
+            *height = (*height + raised).max(0.0);
+        }
+    }
+    Ok(())
+}
+
 fn gone(component: &str) -> String {
     format!("its {component} component is gone")
 }
@@ -135,8 +158,8 @@ impl ChainWriter<'_, '_> {
                 IkSolverKind::Ccd => {
                     let old = ik.clone();
                     let mut new = stash.ccd.take().unwrap_or_default();
-                    (new.target, new.match_target_rotation) =
-                        (old.target, old.match_target_rotation);
+                    (new.target, new.match_target_rotation, new.follower) =
+                        (old.target, old.match_target_rotation, old.follower);
                     // The rest of the edit comes along (a chain length of
                     // 3 stays 3); the CCD fields a two-bone chain shows as
                     // 0 keep their stashed or default values unless set.
@@ -178,7 +201,8 @@ impl ChainWriter<'_, '_> {
             IkSolverKind::Analytic => {
                 let old = ik.clone();
                 let mut new = stash.two_bone.take().unwrap_or_default();
-                (new.target, new.match_target_rotation) = (old.target, old.match_target_rotation);
+                (new.target, new.match_target_rotation, new.follower) =
+                    (old.target, old.match_target_rotation, old.follower);
                 (new.enabled, new.weight) = (settings.enabled, settings.weight);
                 stash.ccd = Some(old);
                 self.switch::<CcdIk, _>(entity, new, stash);
