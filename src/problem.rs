@@ -448,6 +448,11 @@ impl ProblemLog {
         detail: Option<&str>,
         changes: &mut Vec<ProblemChange>,
     ) {
+        if problem.is_none() && self.problem.is_none() {
+            // Nothing wrong, as before: the usual frame (what follows would
+            // change nothing).
+            return;
+        }
         if !same_kind(&self.problem, &problem) {
             changes.push(ProblemChange {
                 previous: self.problem.take(),
