@@ -444,6 +444,41 @@ fn a_panel_edit_leaves_the_fields_it_did_not_change() {
     assert_eq!((rig.smoothing, rig.weight), (3.0, 0.25));
 }
 
+/// A chain edit in the panel writes only the fields it changed: what the
+/// app set meanwhile (a chain turned off, a CCD chain's sweeps, a joint
+/// limit added) stays (before, every field was written back from the
+/// panel's copy, and the limit added was made `Free`).
+#[test]
+fn a_chain_edit_leaves_the_fields_it_did_not_change() {
+    let Scene {
+        mut app,
+        arm,
+        tentacle,
+        tentacle_bones,
+        ..
+    } = scene();
+    let app = &mut app;
+    app.update();
+    chain_mut(app, arm).weight = 0.5;
+    chain_mut(app, tentacle).weight = 0.5;
+    app.world_mut().get_mut::<TwoBoneIk>(arm).unwrap().enabled = false;
+    app.world_mut()
+        .get_mut::<CcdIk>(tentacle)
+        .unwrap()
+        .iterations = 7;
+    let limit = IkJointLimit::new(JointLimit::hinge(Vec3::Z, -0.5, 0.5));
+    app.world_mut().entity_mut(tentacle_bones[2]).insert(limit);
+    app.update();
+    let two_bone = app.world().get::<TwoBoneIk>(arm).unwrap();
+    assert_eq!((two_bone.enabled, two_bone.weight), (false, 0.5));
+    let ccd = app.world().get::<CcdIk>(tentacle).unwrap();
+    assert_eq!((ccd.iterations, ccd.weight), (7, 0.5));
+    assert_eq!(
+        app.world().get::<IkJointLimit>(tentacle_bones[2]),
+        Some(&limit)
+    );
+}
+
 /// Switching a chain's solver in the panel keeps the bone that follows its
 /// end (before, the CCD chain got none: a carried prop let go).
 #[test]

@@ -34,7 +34,11 @@ pub(super) fn apply_inspector_edits(
         let entity = rig.entity;
         let (applied, show_gizmos) = match &rig.settings {
             IkRigSettings::Chain(settings) => {
-                (chains.apply(entity, settings), settings.show_gizmos)
+                let read = match &rig.read {
+                    IkRigSettings::Chain(read) => Some(read),
+                    _ => None,
+                };
+                (chains.apply(entity, settings, read), settings.show_gizmos)
             }
             IkRigSettings::Aim(settings) => (
                 match (aims.get_mut(entity), &rig.read) {
@@ -146,14 +150,28 @@ pub(super) struct ChainWriter<'w, 's> {
 }
 
 impl ChainWriter<'_, '_> {
-    fn apply(&mut self, entity: Entity, settings: &ChainSettings) -> Result<(), String> {
+    /// Writes the fields of `settings` that differ from `read` (as the
+    /// panel read them: what the app set since stays), all of them without
+    /// `read`; a solver switch takes the whole edit.
+    fn apply(
+        &mut self,
+        entity: Entity,
+        settings: &ChainSettings,
+        read: Option<&ChainSettings>,
+    ) -> Result<(), String> {
+        /// Writes `$field` where the panel edited it.
+        macro_rules! write_edited {
+            ($ik:ident, $($field:ident),+) => {
+                $(if read.is_none_or(|read| read.$field != settings.$field) {
+                    $ik.$field = settings.$field;
+                })+
+            };
+        }
         let mut stash = self.stashes.get(entity).cloned().unwrap_or_default();
         if let Ok(mut ik) = self.two_bone.get_mut(entity) {
             match settings.solver {
                 IkSolverKind::Analytic => {
-                    ik.enabled = settings.enabled;
-                    ik.weight = settings.weight;
-                    ik.soft_reach = settings.soft_reach;
+                    write_edited!(ik, enabled, weight, soft_reach);
                 }
                 IkSolverKind::Ccd => {
                     let old = ik.clone();
@@ -183,14 +201,14 @@ impl ChainWriter<'_, '_> {
         };
         match settings.solver {
             IkSolverKind::Ccd => {
-                ik.enabled = settings.enabled;
-                ik.weight = settings.weight;
-                ik.chain_length = settings.chain_length.max(1);
-                ik.iterations = settings.iterations;
-                ik.tolerance = settings.tolerance;
-                ik.warm_start = settings.warm_start;
-                for joint in &settings.limits {
-                    self.apply_limit(joint);
+                write_edited!(ik, enabled, weight, iterations, tolerance, warm_start);
+                if read.is_none_or(|read| read.chain_length != settings.chain_length) {
+                    ik.chain_length = settings.chain_length.max(1);
+                }
+                for (index, joint) in settings.limits.iter().enumerate() {
+                    if read.is_none_or(|read| read.limits.get(index) != Some(joint)) {
+                        self.apply_limit(joint);
+                    }
                 }
                 Ok(())
             }
