@@ -340,6 +340,12 @@ fn foot_planting_field(name: &str) -> NumberField {
         range: 0.0..=f32::MAX,
         degrees: false,
     };
+    let angle = |label, most| NumberField {
+        label,
+        speed: 0.5,
+        range: 0.0..=most,
+        degrees: true,
+    };
     match name {
         "weight" => NumberField {
             label: "weight",
@@ -370,19 +376,9 @@ fn foot_planting_field(name: &str) -> NumberField {
             range: 0.001..=f32::MAX,
             ..length("release radius", 0.005)
         },
-        "release_turn" => NumberField {
-            label: "release turn",
-            speed: 0.5,
-            range: 0.0..=180.0,
-            degrees: true,
-        },
+        "release_turn" => angle("release turn", 180.0),
         "min_root_speed" => length("min root speed (/s)", 0.005),
-        "min_root_turn" => NumberField {
-            label: "min root turn (/s)",
-            speed: 0.5,
-            range: 0.0..=360.0,
-            degrees: true,
-        },
+        "min_root_turn" => angle("min root turn (/s)", 360.0),
         "release_time" => NumberField {
             label: "release time (s)",
             speed: 0.01,

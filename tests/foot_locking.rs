@@ -465,6 +465,13 @@ fn a_teleport_lets_held_feet_go_at_once() {
     );
 }
 
+/// Puts the character's `root` `z` along +Z (walking it on, frame by
+/// frame).
+fn walk_root_on(app: &mut App, root: Entity, z: f32) {
+    *app.world_mut().get_mut::<Transform>(root).unwrap() =
+        Transform::from_translation(Vec3::new(0.0, 0.0, z));
+}
+
 /// The mannequin walking on flat ground, its feet planted with locking on
 /// (moved by the test, ticked by `next_rig_frame`), and its rig.
 fn locked_walker(spec: &MannequinSpec) -> (App, MannequinBones, FootPlanting) {
@@ -845,10 +852,7 @@ fn a_rig_removed_for_a_while_holds_nothing_from_before() {
     let dt = FRAME.as_secs_f32();
     let mut held_before = 0;
     for frame in 0..180 {
-        let t = frame as f32 * dt;
-        *app.world_mut()
-            .get_mut::<Transform>(mannequin.root)
-            .unwrap() = Transform::from_translation(Vec3::new(0.0, 0.0, speed * t));
+        walk_root_on(&mut app, mannequin.root, speed * frame as f32 * dt);
         if frame == 90 {
             app.world_mut()
                 .entity_mut(mannequin.root)
@@ -890,10 +894,7 @@ fn a_rig_that_failed_for_a_while_holds_nothing_from_before() {
     let dt = FRAME.as_secs_f32();
     let mut held_before = 0;
     for frame in 0..240 {
-        let t = frame as f32 * dt;
-        *app.world_mut()
-            .get_mut::<Transform>(mannequin.root)
-            .unwrap() = Transform::from_translation(Vec3::new(0.0, 0.0, speed * t));
+        walk_root_on(&mut app, mannequin.root, speed * frame as f32 * dt);
         // Frames 90 to 149: smoothing 0, an invalid setting.
         if frame == 90 || frame == 150 {
             let mut edited = rig.clone();
