@@ -172,6 +172,19 @@ pub enum IkProblem {
         /// The chain's bone lengths added up, world units.
         reach: f32,
     },
+    /// The target is `distance` from the chain's root joint (`root`),
+    /// nearer than the chain's end can come folded (`nearest`: its longest
+    /// bone less the others): the end stops `nearest - distance` away,
+    /// folded toward it.
+    TargetTooNear {
+        /// The chain's root joint.
+        root: Entity,
+        /// From the root joint to the target, world units.
+        distance: f32,
+        /// The nearest the folded chain's end gets to its root joint, world
+        /// units.
+        nearest: f32,
+    },
     /// The chain bends about its `hinge_axis`, and about that axis its end
     /// reaches only from `nearest` to `farthest` from the root joint: the
     /// target, `distance` from it, is out of that range (the hinge tilted
@@ -338,6 +351,15 @@ impl IkProblem {
                 name(*root),
                 distance - reach
             ),
+            Self::TargetTooNear {
+                root,
+                distance,
+                nearest,
+            } => format!(
+                "its target is {distance:.4} from the chain's root joint {}, nearer than the end comes with the chain folded ({nearest:.4}: its longest bone less the others), so the end stops {:.4} away; move the target out from the root, or start the chain at another joint",
+                name(*root),
+                nearest - distance
+            ),
             Self::HingeCannotReach {
                 distance,
                 nearest,
@@ -373,6 +395,7 @@ impl IkProblem {
     fn same_kind(&self, other: &IkProblem) -> bool {
         match (self, other) {
             (Self::TargetOutOfReach { .. }, Self::TargetOutOfReach { .. }) => true,
+            (Self::TargetTooNear { .. }, Self::TargetTooNear { .. }) => true,
             (Self::HingeCannotReach { .. }, Self::HingeCannotReach { .. }) => true,
             (a, b) => a == b,
         }

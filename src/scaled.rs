@@ -9,7 +9,7 @@ use bevy::math::{Mat3, Quat, Vec3};
 use bevy::transform::components::Transform;
 
 use crate::hierarchy::{HierarchyReader, WorldPose, uniform_scale};
-use crate::solvers::{JointPose, chain_reach};
+use crate::solvers::{JointPose, chain_fold, chain_reach, fold_of};
 
 /// What measuring a scaled chain's result takes: the world pose of its
 /// root's parent, and each joint's pre-IK local transform and world pose.
@@ -50,23 +50,25 @@ impl ScaledStart {
     /// bone's world length depend on its direction, so the longer of the
     /// pre-IK pose's reach and the solution's (`solved`).
     pub fn reach(&self, solved: &[JointPose]) -> f32 {
-        chain_reach(&self.poses).max(self.reach_with(solved.iter().map(JointPose::local_rotation)))
+        chain_reach(&self.poses).max(self.bones_with(solved).sum())
     }
 
-    /// The chain's reach, measured, with the joints' local rotations
-    /// `rotations` (root first): its bones' world lengths added up.
-    fn reach_with(&self, rotations: impl IntoIterator<Item = Quat>) -> f32 {
-        let mut positions = self.positions(rotations);
-        let Some(mut previous) = positions.next() else {
-            return 0.0;
-        };
-        positions
-            .map(|position| {
-                let bone = position.distance(previous);
-                previous = position;
-                bone
-            })
-            .sum()
+    /// How near the chain folds, measured, as [`Self::reach`] is: the
+    /// nearer of the pre-IK pose's fold and the solution's (`solved`).
+    pub fn fold(&self, solved: &[JointPose]) -> f32 {
+        chain_fold(&self.poses).min(fold_of(self.bones_with(solved)))
+    }
+
+    /// The chain's bones' world lengths, measured, with the joints' local
+    /// rotations those of `solved` (root first).
+    fn bones_with(&self, solved: &[JointPose]) -> impl Iterator<Item = f32> {
+        let mut positions = self.positions(solved.iter().map(JointPose::local_rotation));
+        let mut previous = positions.next();
+        positions.map(move |position| {
+            let bone = previous.map_or(0.0, |previous| position.distance(previous));
+            previous = Some(position);
+            bone
+        })
     }
 
     /// Each joint's world position, root first, with the joints' local

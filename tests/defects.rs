@@ -778,11 +778,21 @@ fn a_two_bone_chain_of_tiny_bones_reaches() {
 /// run 5 frames: the app, the arm, and how far from `target` its end
 /// landed.
 fn squashed_arm(offsets: &[Vec3; 3], ccd: bool, target: Vec3) -> (App, Vec<Entity>, f32) {
+    arm_under_scale(SQUASH, offsets, ccd, target)
+}
+
+/// The squashed arms' parent's scale.
+const SQUASH: Vec3 = Vec3::new(1.0, 1.3, 0.8);
+
+/// [`squashed_arm`] under a parent scaled by `scale`.
+fn arm_under_scale(
+    scale: Vec3,
+    offsets: &[Vec3; 3],
+    ccd: bool,
+    target: Vec3,
+) -> (App, Vec<Entity>, f32) {
     let mut app = headless_app();
-    let parent = app
-        .world_mut()
-        .spawn(Transform::from_scale(Vec3::new(1.0, 1.3, 0.8)))
-        .id();
+    let parent = app.world_mut().spawn(Transform::from_scale(scale)).id();
     let arm = spawn_bones(app.world_mut(), Some(parent), offsets);
     let goal = IkTarget::Position(target);
     if ccd {
@@ -830,6 +840,54 @@ fn a_scaled_chain_out_of_reach_says_so() {
             "ccd {ccd}: error() {} but landed {landed} off",
             state.error()
         );
+    }
+}
+
+/// A two-bone or CCD arm of a long and a short bone (1.0 and 0.4: folded,
+/// its end gets no nearer the root than 0.6), its target 0.27 from the
+/// root: the end stops short of it, and the chain says so with the
+/// distances (it said nothing, `problem()` None, while `error()` was
+/// 0.33). A target within the span (1.0 away) is reached without a
+/// word, under a squashed parent too (where the fold is measured).
+#[test]
+fn a_target_inside_the_fold_says_so() {
+    let _serial = capture_warnings();
+    let offsets = [
+        Vec3::ZERO,
+        Vec3::new(0.0, 1.0, 0.05),
+        Vec3::new(0.0, -0.4, -0.05),
+    ];
+    let near = Vec3::new(0.1, 0.25, 0.0);
+    let within = Vec3::new(0.6, 0.8, 0.0);
+    for (ccd, squashed) in [(false, false), (true, false), (false, true), (true, true)] {
+        let scale = if squashed { SQUASH } else { Vec3::ONE };
+        let (app, arm, landed) = arm_under_scale(scale, &offsets, ccd, near);
+        let state = app.world().get::<IkChainState>(arm[2]).unwrap();
+        let Some(IkProblem::TargetTooNear {
+            root,
+            distance,
+            nearest,
+        }) = state.problem()
+        else {
+            panic!(
+                "ccd {ccd}, squashed {squashed}: {:?}, error() {}",
+                state.problem(),
+                state.error()
+            );
+        };
+        assert_eq!(root, arm[0]);
+        let root_position = global_translation(&app, arm[0]);
+        assert!((distance - root_position.distance(near)).abs() < 1e-5);
+        assert!(nearest - distance > 0.2, "{nearest} {distance}");
+        assert!(
+            (state.error() - landed).abs() < 1e-4 && landed > 0.2,
+            "ccd {ccd}, squashed {squashed}: error() {} but landed {landed} off",
+            state.error()
+        );
+        let (app, arm, landed) = arm_under_scale(scale, &offsets, ccd, within);
+        let state = app.world().get::<IkChainState>(arm[2]).unwrap();
+        assert!(landed < 1e-3, "ccd {ccd}, squashed {squashed}: {landed}");
+        assert_eq!(state.problem(), None, "ccd {ccd}, squashed {squashed}");
     }
 }
 

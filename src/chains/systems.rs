@@ -59,8 +59,8 @@ use crate::problem::{IkProblem, ProblemChange, ProblemChanges};
 use crate::scaled::{ScaledStart, scaled_ancestor};
 use crate::solvers::{
     CcdChain, CcdReport, CcdSettings, CcdSolver, JointConstraint, JointLimit, JointPose,
-    TwoBoneChain, TwoBoneSettings, chain_reach, end_with_locals, shortest_bone, solve_ccd_many,
-    solve_two_bone, solve_two_bone_many,
+    TwoBoneChain, TwoBoneSettings, chain_fold, chain_reach, end_with_locals, shortest_bone,
+    solve_ccd_many, solve_two_bone, solve_two_bone_many,
 };
 use crate::timings::{IkPhase, IkTimings, record_ik_time};
 use bevy::transform::components::Transform;
@@ -797,9 +797,10 @@ fn apply_two_bone_solution(
 
 /// Why a chain under a non-uniform or mirroring scale (the bone `scaled`;
 /// its measuring start `start`, its corrected solution `solved`) ended
-/// farther than `tolerance` from `target`: out of its bones' reach, or else
-/// bent by the scale so that the corrected solve could not get there
-/// (against [`ScaledStart::reach`]).
+/// farther than `tolerance` from `target`: out of its bones' reach (or
+/// inside their fold), or else bent by the scale so that the corrected
+/// solve could not get there (against [`ScaledStart::reach`] and
+/// [`ScaledStart::fold`]).
 fn scaled_or_out_of_reach(
     state: &IkChainState,
     scaled: Entity,
@@ -810,13 +811,15 @@ fn scaled_or_out_of_reach(
 ) -> IkProblem {
     let root = state.ledger.entries()[0].entity;
     let root_position = start.poses.first().map_or(Vec3::ZERO, |pose| pose.position);
-    beyond_reach(root, root_position, start.reach(solved), target, tolerance)
+    let span = (start.fold(solved), start.reach(solved));
+    outside_span(root, root_position, span, target, tolerance)
         .unwrap_or(IkProblem::ScaledJoint(scaled))
 }
 
 /// [`IkProblem::TargetOutOfReach`] when `target` is farther from the root
 /// joint (`root`, posed `poses[0]`; the chain's poses root first) than its
-/// bones reach, by more than `tolerance` and 1e-4 of the reach: the end
+/// bones reach, and [`IkProblem::TargetTooNear`] when it is nearer than
+/// they fold, by more than `tolerance` and 1e-4 of the reach: the end
 /// cannot get there whatever the solver does.
 fn out_of_reach(
     root: Entity,
@@ -824,31 +827,38 @@ fn out_of_reach(
     target: Vec3,
     tolerance: f32,
 ) -> Option<IkProblem> {
-    beyond_reach(
-        root,
-        poses.first()?.position,
-        chain_reach(poses),
-        target,
-        tolerance,
-    )
+    let span = (chain_fold(poses), chain_reach(poses));
+    outside_span(root, poses.first()?.position, span, target, tolerance)
 }
 
 /// [`IkProblem::TargetOutOfReach`] when `target` is farther than `reach`
-/// from the root joint `root` (at `root_position`), by more than
+/// from the root joint `root` (at `root_position`), and
+/// [`IkProblem::TargetTooNear`] when nearer than `nearest`, by more than
 /// `tolerance` and 1e-4 of the reach.
-fn beyond_reach(
+fn outside_span(
     root: Entity,
     root_position: Vec3,
-    reach: f32,
+    (nearest, reach): (f32, f32),
     target: Vec3,
     tolerance: f32,
 ) -> Option<IkProblem> {
     let distance = root_position.distance(target);
-    (distance - reach > tolerance.max(1e-4 * reach)).then_some(IkProblem::TargetOutOfReach {
-        root,
-        distance,
-        reach,
-    })
+    let margin = tolerance.max(1e-4 * reach);
+    if distance - reach > margin {
+        Some(IkProblem::TargetOutOfReach {
+            root,
+            distance,
+            reach,
+        })
+    } else if nearest - distance > margin {
+        Some(IkProblem::TargetTooNear {
+            root,
+            distance,
+            nearest,
+        })
+    } else {
+        None
+    }
 }
 
 /// What the solve systems read of a chain's component, whichever its

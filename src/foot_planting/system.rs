@@ -869,7 +869,8 @@ fn follow_ankles(state: &FootPlantingState, frame: &mut RigFrame, pelvis_shift: 
 struct ScaledLegError {
     measured: f32,
     tolerance: f32,
-    /// The target lies beyond the leg's reach, measured.
+    /// The target lies beyond the leg's reach, or inside its fold,
+    /// measured.
     out_of_reach: bool,
 }
 
@@ -909,8 +910,9 @@ fn correct_scaled_leg(
         solve_two_bone(&mut three, aim, &chain.settings);
         poses.copy_from_slice(&three);
     });
+    let distance = chain.target.distance(start.poses[0].position);
     let out_of_reach =
-        chain.target.distance(start.poses[0].position) - start.reach(joints) > tolerance;
+        distance - start.reach(joints) > tolerance || start.fold(joints) - distance > tolerance;
     ScaledLegError {
         measured,
         tolerance,

@@ -124,6 +124,34 @@ pub fn chain_reach(joints: &[JointPose]) -> f32 {
         .sum()
 }
 
+/// The nearest a chain's end can come to its root, folded: its longest
+/// bone less all the others (0 when the others are as long).
+///
+/// ```
+/// # use bevy::math::{Quat, Vec3};
+/// # use bevy_ik_rig::solvers::{JointPose, chain_fold};
+/// let joint = |x: f32| JointPose::new(Vec3::new(x, 0.0, 0.0), Quat::IDENTITY, Quat::IDENTITY);
+/// // Bones 1.0 and 0.4: the end gets no nearer the root than 0.6.
+/// assert!((chain_fold(&[joint(0.0), joint(1.0), joint(1.4)]) - 0.6).abs() < 1e-6);
+/// ```
+pub fn chain_fold(joints: &[JointPose]) -> f32 {
+    fold_of(
+        joints
+            .windows(2)
+            .map(|pair| pair[0].position.distance(pair[1].position)),
+    )
+}
+
+/// [`chain_fold`] of bones of the lengths `bones`.
+pub(crate) fn fold_of(bones: impl IntoIterator<Item = f32>) -> f32 {
+    let (longest, sum) = bones
+        .into_iter()
+        .fold((0.0f32, 0.0f32), |(longest, sum), bone| {
+            (longest.max(bone), sum + bone)
+        });
+    (2.0 * longest - sum).max(0.0)
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
