@@ -96,7 +96,9 @@ pub enum IkProblem {
     /// its ray passes (the eye's or muzzle's offset is larger than the
     /// target's distance): the ray is pointed along the direction instead.
     AimTargetTooClose,
-    /// The solver produced a non-finite rotation; nothing was written.
+    /// The solver produced a non-finite rotation (or the chain's bones are
+    /// so long, about 1e19 world units, that their squares overflow);
+    /// nothing was written.
     NonFiniteResult,
     /// A field of the component is NaN, infinite or out of range.
     InvalidSetting(&'static str),
@@ -184,6 +186,17 @@ pub enum IkProblem {
         /// The nearest the folded chain's end gets to its root joint, world
         /// units.
         nearest: f32,
+    },
+    /// A [`CcdIk`](crate::chains::CcdIk) chain ended `error()` from its
+    /// target, farther than its `tolerance` (and 1e-5 of its reach),
+    /// though the target is within its bones' reach: its joint limits
+    /// hold it there (`limited`: a joint of it has an `IkJointLimit`), or
+    /// its `iterations` (it ran `sweeps`) ran out first.
+    TargetNotReached {
+        /// Sweeps the solve ran.
+        sweeps: u32,
+        /// A joint of the chain has a joint limit.
+        limited: bool,
     },
     /// The chain bends about its `hinge_axis`, and about that axis its end
     /// reaches only from `nearest` to `farthest` from the root joint: the
@@ -282,7 +295,7 @@ impl IkProblem {
                 "its target is nearer the joint than the aim ray passes (the offset is larger than the target's distance), so no ray from the offset can pass through it; it is aimed along the direction instead: move the target away or shorten `axis.offset`".into()
             }
             Self::NonFiniteResult => {
-                "the solver produced a non-finite rotation; nothing was written (please report this)".into()
+                "the solver produced a non-finite rotation, or the chain's bones are so long (about 1e19 world units) that their squares overflow; nothing was written (unless the bones are that long, please report this)".into()
             }
             Self::InvalidSetting(what) => format!(
                 "{what}; the chain (or rig) keeps its animated pose until it is fixed"
@@ -360,6 +373,16 @@ impl IkProblem {
                 name(*root),
                 nearest - distance
             ),
+            Self::TargetNotReached { sweeps, limited } => {
+                let held = if *limited {
+                    "its joint limits may hold it there (loosen them, or put the target where they let the chain reach), or "
+                } else {
+                    ""
+                };
+                format!(
+                    "its end stops error() from its target, farther than its tolerance, though the target is within its bones' reach: {held}its {sweeps} sweeps ran out first (raise `iterations`, turn on `accelerate`, or raise or remove `max_step_angle`)"
+                )
+            }
             Self::HingeCannotReach {
                 distance,
                 nearest,
@@ -396,6 +419,7 @@ impl IkProblem {
         match (self, other) {
             (Self::TargetOutOfReach { .. }, Self::TargetOutOfReach { .. }) => true,
             (Self::TargetTooNear { .. }, Self::TargetTooNear { .. }) => true,
+            (Self::TargetNotReached { .. }, Self::TargetNotReached { .. }) => true,
             (Self::HingeCannotReach { .. }, Self::HingeCannotReach { .. }) => true,
             (a, b) => a == b,
         }

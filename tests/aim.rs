@@ -469,6 +469,55 @@ fn shares_of_the_wrong_length_are_refused() {
     );
 }
 
+/// A turret whose muzzle is 0.5 ahead of its pivot, its target nearer the
+/// pivot than that: 0.3 straight ahead (between the pivot and the muzzle)
+/// or 0.28 away at 45 degrees. No ray from the muzzle passes through it,
+/// so the turret points at it from the pivot, within its clamp, and says
+/// `AimTargetTooClose`. Before, it pointed from the muzzle: half a turn
+/// away from the target ahead, and a clamp, which then held it at its
+/// edge, dropped the problem (`problem()` None, `aim_clamped()` true).
+#[test]
+fn a_target_nearer_than_the_muzzle_is_pointed_at_from_the_pivot() {
+    let _guard = capture_warnings();
+    let ahead = Vec3::new(0.0, 0.0, 0.3);
+    let aside = Vec3::new(0.2, 0.0, 0.2);
+    let cases = [
+        (AimClamp::NONE, ahead, 0.0),
+        (AimClamp::cone(60f32.to_radians()), ahead, 0.0),
+        (AimClamp::NONE, aside, 45.0),
+        (AimClamp::cone(30f32.to_radians()), aside, 30.0),
+    ];
+    for (clamp, at, degrees) in cases {
+        let mut app = headless_app();
+        let turret = app.world_mut().spawn(Transform::default()).id();
+        app.world_mut().entity_mut(turret).insert(AimIk {
+            target: IkTarget::Position(at),
+            axis: AimAxis {
+                forward: Vec3::Z,
+                up: Vec3::Y,
+                offset: Vec3::new(0.0, 0.0, 0.5),
+            },
+            clamp,
+            ..default()
+        });
+        run("a near target", &mut app, 5);
+        let forward = app.world().get::<Transform>(turret).unwrap().rotation * Vec3::Z;
+        let toward = at.with_y(0.0).normalize();
+        // Turned toward the target, by the angle its clamp allows.
+        assert!(
+            (angle(forward, Vec3::Z).to_degrees() - degrees).abs() < 1e-3
+                && forward.dot(toward) >= Vec3::Z.dot(toward) - 1e-6,
+            "{clamp:?} {at}: forward {forward}"
+        );
+        let state = app.world().get::<IkChainState>(turret).unwrap();
+        assert_eq!(
+            state.problem(),
+            Some(IkProblem::AimTargetTooClose),
+            "{clamp:?} {at}"
+        );
+    }
+}
+
 #[test]
 fn a_zero_offset_aims_from_the_joint() {
     let mut app = headless_app();

@@ -210,6 +210,74 @@ fn chain_longer_than_the_hierarchy() {
     );
 }
 
+/// A `chain_length` of `usize::MAX` (a CCD chain's, an aim chain's) is a
+/// chain longer than the hierarchy, said as any is (before, counting its
+/// joints overflowed: a panic in a debug build).
+#[test]
+fn a_chain_length_of_usize_max_is_too_long() {
+    let _serial = capture_warnings();
+    let (mut ccd, bones) = ccd_leg(usize::MAX);
+    let (mut aim, aimed) = leg_app(LEG, |world, bones| {
+        world.entity_mut(bones[2]).insert(AimIk {
+            target: IkTarget::Position(Vec3::new(0.2, -0.5, 1.0)),
+            chain_length: usize::MAX,
+            ..default()
+        });
+    });
+    for (what, app, end) in [("ccd", &mut ccd, bones[2]), ("aim", &mut aim, aimed[2])] {
+        let warnings = run(what, app, 5);
+        assert_eq!(warnings.len(), 1, "{what}: {warnings:?}");
+        assert!(
+            matches!(
+                problem(app, end),
+                Some(IkProblem::ChainTooLong { found: 3, .. })
+            ),
+            "{what}: {:?}",
+            problem(app, end)
+        );
+    }
+}
+
+/// A hinge axis too long to normalise (`Vec3::X * 1e20`: its squared
+/// length overflows) is an invalid setting (before, the solver dropped it
+/// and bent the knee in the bones' plane, with no problem).
+#[test]
+fn a_hinge_axis_too_long_to_normalise_is_invalid() {
+    let _serial = capture_warnings();
+    let (mut app, bones) = leg_app(LEG, |world, bones| {
+        world.entity_mut(bones[2]).insert(TwoBoneIk {
+            target: IkTarget::Position(Vec3::new(0.2, -0.5, 0.1)),
+            hinge_axis: Some(Vec3::X * 1e20),
+            ..default()
+        });
+    });
+    invalid_setting_keeps_the_pose("a long hinge", &mut app, &bones, "`hinge_axis`");
+}
+
+/// A two-bone chain of bones so long that their squared reach overflows
+/// f32 (1e19 each) is not solved, and says so (before: `error()`
+/// infinite, `problem()` None).
+#[test]
+fn bones_too_long_to_square_are_said() {
+    let _serial = capture_warnings();
+    let offsets = [
+        Vec3::ZERO,
+        Vec3::new(0.0, -1e19, 1e17),
+        Vec3::new(0.0, -1e19, -1e17),
+    ];
+    let (mut app, bones) = leg_app(offsets, |world, bones| {
+        world.entity_mut(bones[2]).insert(TwoBoneIk {
+            target: IkTarget::Position(Vec3::new(1e19, -1e19, 0.0)),
+            ..default()
+        });
+    });
+    let before = local_rotations(&app, &bones);
+    let warnings = run("bones of 1e19", &mut app, 5);
+    assert_eq!(warnings.len(), 1, "{warnings:?}");
+    assert_eq!(problem(&app, bones[2]), Some(IkProblem::NonFiniteResult));
+    assert_eq!(local_rotations(&app, &bones), before);
+}
+
 /// A non-finite weight and CCD settings do not leak into transforms.
 #[test]
 fn nan_weight_and_ccd_settings() {

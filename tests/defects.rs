@@ -982,6 +982,65 @@ fn a_joint_limit_taken_off_frees_its_joint() {
     );
 }
 
+/// A CCD chain that stops short of a target within its reach says why:
+/// its joint limits hold it ([`arm_with_a_tight_elbow`]), or its sweeps
+/// ran out (one sweep, no extrapolation, on a six-joint chain). Before,
+/// `problem()` was None though `error()` was above 0.05. The same arm
+/// with plenty of sweeps and no limit reaches, and says nothing.
+#[test]
+fn a_ccd_chain_that_stops_short_says_why() {
+    let _serial = capture_warnings();
+    let mut app = headless_app();
+    let (bones, _, _, ccd) = arm_with_a_tight_elbow(&mut app);
+    app.world_mut().entity_mut(bones[2]).insert(ccd);
+    run("held by its limit", &mut app, 5);
+    let state = app.world().get::<IkChainState>(bones[2]).unwrap();
+    assert!(state.error() > 0.05, "{}", state.error());
+    assert!(
+        matches!(
+            state.problem(),
+            Some(IkProblem::TargetNotReached { limited: true, .. })
+        ),
+        "{:?}",
+        state.problem()
+    );
+
+    let mut app = headless_app();
+    let step = Vec3::new(0.0, 0.2, 0.03);
+    let arm = spawn_bones(
+        app.world_mut(),
+        None,
+        &[Vec3::ZERO, step, step, step, step, step, step],
+    );
+    let far_round = Vec3::new(0.6, 0.2, 0.3);
+    app.world_mut().entity_mut(arm[6]).insert(CcdIk {
+        target: IkTarget::Position(far_round),
+        chain_length: 6,
+        iterations: 1,
+        accelerate: false,
+        ..default()
+    });
+    run("one sweep", &mut app, 5);
+    let state = app.world().get::<IkChainState>(arm[6]).unwrap();
+    assert!(state.error() > 0.01, "{}", state.error());
+    assert_eq!(
+        state.problem(),
+        Some(IkProblem::TargetNotReached {
+            sweeps: 1,
+            limited: false
+        })
+    );
+    app.world_mut().get_mut::<CcdIk>(arm[6]).unwrap().iterations = 64;
+    run("sweeps enough", &mut app, 5);
+    let state = app.world().get::<IkChainState>(arm[6]).unwrap();
+    assert!(
+        global_translation(&app, arm[6]).distance(far_round) < 1e-3,
+        "{}",
+        state.error()
+    );
+    assert_eq!(state.problem(), None);
+}
+
 /// An `IkJointLimit`'s own `rest` taken off (`Some` to `None`) measures
 /// the limit from the joint's rotation when its chain found it, as a limit
 /// that never had one is (before, it kept measuring from the rest taken
@@ -1089,7 +1148,14 @@ fn a_chain_switched_to_another_kind_reads_its_limits_again() {
     run("switched to CCD", &mut app, 10);
     let held = reached(&app);
     assert!(held > 0.05, "the limit holds the CCD arm back: {held}");
-    assert_eq!(problem(&app), None);
+    assert!(
+        matches!(
+            problem(&app),
+            Some(IkProblem::TargetNotReached { limited: true, .. })
+        ),
+        "{:?}",
+        problem(&app)
+    );
 
     app.world_mut()
         .entity_mut(bones[2])

@@ -20,8 +20,8 @@ use crate::solvers::{AimAxis, AimClamp, direction};
 /// aimed head) is aimed after it, from its turned pose. Only the joints'
 /// `Transform::rotation` is written. How it
 /// went is the [`IkChainState`]: `error()` is the target's distance from
-/// the ray as written, [`IkChainState::aim_clamped`] whether the clamp
-/// or the speed limit held it back.
+/// the ray as written, [`IkChainState::aim_clamped`] whether the clamp,
+/// the speed limit or the hold for a target about behind it held it back.
 ///
 /// ```
 /// # use bevy::prelude::*;

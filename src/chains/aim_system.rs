@@ -375,7 +375,8 @@ fn written_miss(
 impl ChainComponent for AimIk {
     const NAME: &'static str = "AimIk";
     fn bones(&self) -> usize {
-        self.chain_length.max(1) - 1
+        // (A hierarchy is no deeper: longer is `ChainTooLong` as it is.)
+        self.chain_length.clamp(1, MAX_DEPTH) - 1
     }
     fn invalid_setting(&self) -> Option<&'static str> {
         AimIk::invalid_setting(self)

@@ -49,8 +49,8 @@ use super::moved::ChainOverlaps;
 use super::two_bone_ik::TwoBoneIk;
 use crate::batches::{CacheLine, drain_in_order, frames_for, reuse_vec, solve_in_batches};
 use crate::hierarchy::{
-    ForwardKinematics, FrameAxes, HierarchyReader, UniformPose, WorldPose, carried_local, mirrors,
-    uniform_scale,
+    ForwardKinematics, FrameAxes, HierarchyReader, MAX_DEPTH, UniformPose, WorldPose,
+    carried_local, mirrors, uniform_scale,
 };
 use crate::pose_ledger::{
     BoneEntry, BoneWrite, Channels, LocalPose, PoseWriter, blend_rotation, blend_weight,
@@ -535,12 +535,28 @@ fn apply_ccd_solution(
             .then_some(IkProblem::ZeroLengthBone)
             .or_else(|| chain.state.limit_problem.clone())
             .or_else(|| {
-                // A chain that stopped short because its bones do not
-                // reach says so, as a two-bone chain does.
+                // A chain that stopped short says why: its bones do not
+                // reach (as a two-bone chain says), or else its limits or
+                // its sweeps ran out.
+                // (A tolerance of 0 asks for what f32 allows: a miss
+                // within 1e-5 of the reach is not called one.)
                 let root = chain.state.ledger.entries()[0].entity;
-                (chain.state.error() > tolerance)
+                let error = chain.state.error();
+                (error > tolerance)
                     .then(|| out_of_reach(root, poses, pending.target, tolerance))
                     .flatten()
+                    .or_else(|| {
+                        (error > tolerance.max(1e-5 * chain_reach(poses))).then(|| {
+                            IkProblem::TargetNotReached {
+                                sweeps: report.iterations,
+                                limited: chain
+                                    .state
+                                    .constraints
+                                    .iter()
+                                    .any(|constraint| constraint.limit != JointLimit::Free),
+                            }
+                        })
+                    })
             })
     });
     let scaled = chain.frame.scaled.map(|(_, slot)| &scaled_starts[slot]);
@@ -714,6 +730,11 @@ fn apply_two_bone_solution(
 ) -> Result<Option<IkProblem>, IkProblem> {
     let report = solved.report;
     chain.state.set_result(report.error, 0);
+    if report.non_finite_input {
+        // (Its joints and target were found finite: bones so long that
+        // their squares overflow.)
+        return Err(IkProblem::NonFiniteResult);
+    }
     let mut joints = solved.joints;
     let mut scale_warning = None;
     if let Some((scaled, slot)) = chain.frame.scaled {
@@ -918,9 +939,11 @@ macro_rules! chain_component {
 }
 
 chain_component!(TwoBoneIk, |_: &TwoBoneIk| 2);
-chain_component!(CcdIk, |ik: &CcdIk| ik.chain_length.max(1), |ik: &CcdIk| {
-    ik.warm_start
-});
+chain_component!(
+    CcdIk,
+    |ik: &CcdIk| ik.chain_length.clamp(1, MAX_DEPTH),
+    |ik: &CcdIk| { ik.warm_start }
+);
 
 /// Steps 1 to 3, the settings checked, and where the target is (and the
 /// end joint's world rotation to take, if any); `None` when the chain is

@@ -7,7 +7,7 @@ use bevy::reflect::Reflect;
 
 use super::ik_chain_state::IkChainState;
 use super::ik_target::{IkPole, IkTarget};
-use crate::solvers::AimMethod;
+use crate::solvers::{AimMethod, direction};
 
 /// Analytic two-bone IK (a leg, an arm). Put it on the **end** joint (foot,
 /// hand): its parent is the middle joint (knee, elbow) and its grandparent
@@ -94,9 +94,13 @@ impl TwoBoneIk {
             Some("`soft_reach` must be a finite fraction >= 0")
         } else if self
             .hinge_axis
-            .is_some_and(|axis| !axis.is_finite() || axis.length_squared() < 1e-12)
+            .is_some_and(|axis| direction(axis).is_none())
         {
-            Some("`hinge_axis` must be a finite, non-zero vector (or None)")
+            // (Too long to normalise, an axis would be dropped: the knee
+            // would bend in the bones' plane instead.)
+            Some(
+                "`hinge_axis` must be a finite, non-zero vector short enough to normalise (or None)",
+            )
         } else if matches!(
             self.pole,
             Some(IkPole::Direction(direction) | IkPole::Local(direction))

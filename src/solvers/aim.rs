@@ -387,7 +387,7 @@ pub(crate) fn solve_aim_general(
     let limited = limit_step(clamped, previous.unwrap_or(forward), settings.max_step, up);
     if may_move && (report.held || limited != aim || clamped != aim) {
         report.clamped = true;
-        report.unreachable = false;
+        // (`unreachable` stays: the target is as near as it was.)
         joints.copy_from_slice(saved);
         let toward = animated * limited;
         let turned = chain.turn(joints, Goal::Direction(toward));
@@ -669,11 +669,30 @@ impl AimChain<'_> {
     /// none for a point on the eye.
     fn toward(&self, end: &JointPose, goal: Goal) -> Option<Vec3> {
         match goal {
+            // No ray from the eye passes through a point too near the
+            // joint: the forward axis points at it from the joint instead
+            // (from the eye it would point away from a point between the
+            // two, the muzzle turned half a turn from its target).
+            Goal::Point(point) if self.too_near(point - end.position) => {
+                direction(point - end.position)
+            }
             Goal::Point(point) => {
                 direction(point - (end.position + end.rotation * self.axis.offset))
             }
             Goal::Direction(toward) => Some(toward),
         }
+    }
+
+    /// A point `to_point` from the end joint is too near it for the ray
+    /// (from its eye, along its forward axis) to pass through it, however
+    /// the joint turns: [`AimChain::turn`]'s test, which depends on the
+    /// offset's parts along and across the axis only.
+    fn too_near(&self, to_point: Vec3) -> bool {
+        let offset = self.axis.offset;
+        let along_offset = offset.dot(self.forward);
+        let across_squared = offset.length_squared() - along_offset * along_offset;
+        let along_squared = to_point.length_squared() - across_squared;
+        along_squared <= 0.0 || along_squared.sqrt() < along_offset
     }
 
     /// Turns each joint above the end by its share of the turret turn that
