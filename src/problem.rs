@@ -198,6 +198,11 @@ pub enum IkProblem {
         /// A joint of the chain has a joint limit.
         limited: bool,
     },
+    /// A chain's end joint (this entity) takes its target's rotation
+    /// (`match_target_rotation`), and its
+    /// [`IkJointLimit`](crate::chains::IkJointLimit) holds it from that
+    /// rotation: it is turned as near as the limit allows.
+    EndRotationHeld(Entity),
     /// The chain bends about its `hinge_axis`, and about that axis its end
     /// reaches only from `nearest` to `farthest` from the root joint: the
     /// target, `distance` from it, is out of that range (the hinge tilted
@@ -383,6 +388,10 @@ impl IkProblem {
                     "its end stops error() from its target, farther than its tolerance, though the target is within its bones' reach: {held}its {sweeps} sweeps ran out first (raise `iterations`, turn on `accelerate`, or raise or remove `max_step_angle`)"
                 )
             }
+            Self::EndRotationHeld(end) => format!(
+                "its end joint {} takes the target's rotation (match_target_rotation), but its IkJointLimit holds it from that rotation: it is turned as near as the limit allows; widen the limit, or turn the target within it",
+                name(*end)
+            ),
             Self::HingeCannotReach {
                 distance,
                 nearest,

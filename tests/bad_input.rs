@@ -278,6 +278,35 @@ fn bones_too_long_to_square_are_said() {
     assert_eq!(local_rotations(&app, &bones), before);
 }
 
+/// `match_target_rotation` with a target position, which has no rotation
+/// to take, is an invalid setting of either reaching chain (before, it
+/// was ignored in silence).
+#[test]
+fn a_target_rotation_asked_of_a_position_is_invalid() {
+    let _serial = capture_warnings();
+    let at = IkTarget::Position(Vec3::new(0.2, -0.5, 0.1));
+    for ccd in [false, true] {
+        let (mut app, bones) = leg_app(LEG, |world, bones| {
+            let mut end = world.entity_mut(bones[2]);
+            if ccd {
+                end.insert(CcdIk {
+                    target: at,
+                    match_target_rotation: true,
+                    ..default()
+                });
+            } else {
+                end.insert(TwoBoneIk {
+                    target: at,
+                    match_target_rotation: true,
+                    ..default()
+                });
+            }
+        });
+        let what = if ccd { "ccd" } else { "two-bone" };
+        invalid_setting_keeps_the_pose(what, &mut app, &bones, "`match_target_rotation`");
+    }
+}
+
 /// A non-finite weight and CCD settings do not leak into transforms.
 #[test]
 fn nan_weight_and_ccd_settings() {

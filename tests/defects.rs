@@ -129,7 +129,9 @@ fn arm_with_a_limited_end(app: &mut App) -> (Vec<Entity>, IkTarget) {
 /// A CCD chain that takes its target's rotation keeps its end joint
 /// within that joint's limit, as it keeps the others (before, the end
 /// took the target's rotation whole: 1.57 rad past a hinge of 0.1, with
-/// no problem said).
+/// no problem said), and says the limit holds it (`EndRotationHeld`;
+/// before, `problem()` was None); a target turned within the limit is
+/// taken without a word.
 #[test]
 fn a_ccd_end_joint_takes_the_target_rotation_within_its_limit() {
     let _serial = capture_warnings();
@@ -148,7 +150,32 @@ fn a_ccd_end_joint_takes_the_target_rotation_within_its_limit() {
     let state = app.world().get::<IkChainState>(bones[2]).unwrap();
     println!("the end joint's limit: violated by {violation:e} rad");
     assert!(violation < 1e-5, "violated by {violation} rad");
-    assert_eq!(state.problem(), None, "{warnings:?}");
+    assert_eq!(
+        state.problem(),
+        Some(IkProblem::EndRotationHeld(bones[2])),
+        "{warnings:?}"
+    );
+
+    // A limit that holds nothing back (a swing and twist of half a turn):
+    // the target's rotation is taken, without a word.
+    let half_turn = core::f32::consts::PI;
+    let everything = bevy_ik_rig::solvers::JointLimit::cone(Vec3::Y, half_turn, half_turn);
+    app.world_mut()
+        .entity_mut(bones[2])
+        .insert(IkJointLimit::new(everything));
+    run("a limit that holds nothing", &mut app, 3);
+    let state = app.world().get::<IkChainState>(bones[2]).unwrap();
+    assert_eq!(state.problem(), None);
+    let end = app
+        .world()
+        .get::<GlobalTransform>(bones[2])
+        .unwrap()
+        .rotation();
+    let quarter = Quat::from_rotation_x(core::f32::consts::FRAC_PI_2);
+    // (The turn between them by its sine: `angle_between`'s arccosine
+    // cannot tell angles below 5e-4 apart.)
+    let off = 2.0 * (end * quarter.inverse()).xyz().length();
+    assert!(off < 1e-4, "{end}: {off} rad off");
 }
 
 /// A two-bone chain that takes its target's rotation turns its end joint

@@ -45,7 +45,8 @@ pub struct CcdIk {
     pub accelerate: bool,
     /// Also turn the end joint to the target entity's world rotation
     /// (as near as its [`IkJointLimit`](crate::IkJointLimit) allows, where
-    /// it has one).
+    /// it has one: `IkProblem::EndRotationHeld` says when it holds it).
+    /// Needs an [`IkTarget::Entity`].
     pub match_target_rotation: bool,
     /// Start each frame's solve from the turns IK gave the joints last
     /// frame, applied on this frame's animated pose, instead of from the
@@ -105,6 +106,11 @@ impl CcdIk {
     pub fn invalid_setting(&self) -> Option<&'static str> {
         if !self.weight.is_finite() {
             Some("`weight` is not finite (use 0 to 1)")
+        } else if self.match_target_rotation && matches!(self.target, IkTarget::Position(_)) {
+            // (A position has no rotation: the chain would ignore it.)
+            Some(
+                "`match_target_rotation` needs an `IkTarget::Entity` whose rotation to take: an `IkTarget::Position` has none",
+            )
         } else if !(self.tolerance >= 0.0 && self.tolerance.is_finite()) {
             // (Infinite, nothing is solved and nothing is out of reach;
             // negative, no solve ever counts as reaching the target.)

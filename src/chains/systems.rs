@@ -560,7 +560,7 @@ fn apply_ccd_solution(
             })
     });
     let scaled = chain.frame.scaled.map(|(_, slot)| &scaled_starts[slot]);
-    write_blended(
+    let end_held = write_blended(
         chain.state,
         poses,
         chain.ik.weight,
@@ -570,12 +570,14 @@ fn apply_ccd_solution(
         scaled,
         writes,
     )?;
+    let reached = warning.is_none();
+    let warning = warning.or_else(|| end_held.then_some(IkProblem::EndRotationHeld(chain.end)));
     let solved_error = chain.state.error();
     if chain.ik.weight < 1.0 {
         measure_written(chain.state, poses, chain.ik.weight, scaled, pending.target);
     }
     let state = &mut *chain.state;
-    if chain.ik.warm_start && warning.is_none() && solved_error <= pending.settings.tolerance {
+    if chain.ik.warm_start && reached && solved_error <= pending.settings.tolerance {
         // Next frame's start: each joint's turn over its pre-IK rotation.
         state.warm.extend(
             state
@@ -1455,7 +1457,8 @@ pub(super) enum EndJoint {
 /// of them is finite (a [carried](EndJoint::Carried) end joint only when
 /// it takes `end_rotation`). The follower is carried by the end joint as
 /// written: where `scaled` (a chain under a non-uniform scale) measures
-/// it with the full transforms.
+/// it with the full transforms. Returns whether the end joint's limit held
+/// it from `end_rotation` (turned as near as the limit allows).
 #[allow(clippy::too_many_arguments)] // the chain's result, and where it goes
 pub(super) fn write_blended(
     state: &mut IkChainState,
@@ -1466,21 +1469,22 @@ pub(super) fn write_blended(
     follower: Option<&FollowerFrame>,
     scaled: Option<&ScaledStart>,
     writes: &mut Vec<BoneWrite>,
-) -> Result<(), IkProblem> {
+) -> Result<bool, IkProblem> {
     let weight = blend_weight(weight);
     let last = state.ledger.len() - 1;
     let skip_end = end == EndJoint::Carried && end_rotation.is_none();
     // The end joint's local rotation that takes the target's, within its
-    // limit where the chain honours one (CCD); whether the limit held it.
+    // limit where the chain honours one (CCD); whether the limit moved it
+    // (by a rounding, where within it), and how far it held it (radians).
     let end_local = end_rotation.map(|rotation| {
         let local = (poses[last].parent_rotation.inverse() * rotation).normalize();
         let limit = state.constraints.get(last);
         match limit.filter(|constraint| constraint.limit != JointLimit::Free) {
             Some(constraint) => {
                 let within = constraint.clamp_local(local);
-                (within, within != local)
+                (within, within != local, constraint.violation(local))
             }
-            None => (local, false),
+            None => (local, false, 0.0),
         }
     });
     // Each joint's local rotation as written (`None`: not written).
@@ -1494,7 +1498,7 @@ pub(super) fn write_blended(
         } else {
             let pose = &poses[index];
             let solved = match end_local {
-                Some((local, _)) if index == last => local,
+                Some((local, _, _)) if index == last => local,
                 _ => pose.local_rotation(),
             };
             blend_rotation(base, solved, weight)
@@ -1507,7 +1511,7 @@ pub(super) fn write_blended(
             // At full weight the solve's end is the written one.
             let end = poses[last];
             let rotation = match (end_rotation, end_local) {
-                (_, Some((local, true))) => end.parent_rotation * local,
+                (_, Some((local, true, _))) => end.parent_rotation * local,
                 (Some(rotation), _) => rotation,
                 (None, _) => end.rotation,
             };
@@ -1536,7 +1540,8 @@ pub(super) fn write_blended(
     if let Some(pose) = followed {
         state.follower.queue_with(writes, |_, _| pose)?;
     }
-    Ok(())
+    // (Held by more than a rounding: 1e-4 rad.)
+    Ok(end_local.is_some_and(|(_, _, held_by)| held_by > 1e-4))
 }
 
 /// For a chain below full weight, sets its `error()` to where its end

@@ -54,6 +54,7 @@ pub struct TwoBoneIk {
     /// `0` is off. See [`soft_reach_distance`](crate::solvers::soft_reach_distance).
     pub soft_reach: f32,
     /// Also turn the end joint to the target entity's world rotation.
+    /// Needs an [`IkTarget::Entity`].
     pub match_target_rotation: bool,
     /// Blend with the animated pose: each solved joint's local rotation is
     /// `slerp(animated, ik, weight)`. `0` leaves the animation exactly.
@@ -90,6 +91,11 @@ impl TwoBoneIk {
     pub fn invalid_setting(&self) -> Option<&'static str> {
         if !self.weight.is_finite() {
             Some("`weight` is not finite (use 0 to 1)")
+        } else if self.match_target_rotation && matches!(self.target, IkTarget::Position(_)) {
+            // (A position has no rotation: the chain would ignore it.)
+            Some(
+                "`match_target_rotation` needs an `IkTarget::Entity` whose rotation to take: an `IkTarget::Position` has none",
+            )
         } else if !(self.soft_reach.is_finite() && self.soft_reach >= 0.0) {
             Some("`soft_reach` must be a finite fraction >= 0")
         } else if self
