@@ -309,6 +309,84 @@ fn the_speed_limit_holds_frame_by_frame() {
     assert!(!state.aim_clamped() && state.error() < 1e-4);
 }
 
+/// A turret with a clamp of 120 degrees (a cone, or a yaw box) and a
+/// speed limit of 4 degrees a frame, held at the clamp's edge on one side
+/// (its target at yaw +150), its target then moved to yaw -150: it goes
+/// round to the other edge within the clamp and the speed limit every
+/// frame (round the cone's axis, or through straight ahead in the box).
+/// Before, the step took the great circle between the two edges, through
+/// straight behind: up to 60 degrees outside the clamp for about 15
+/// frames.
+#[test]
+fn a_speed_limited_turn_keeps_within_a_wide_clamp() {
+    let wide = 120f32.to_radians();
+    let clamps = [
+        AimClamp::cone(wide),
+        AimClamp {
+            yaw: wide,
+            ..AimClamp::NONE
+        },
+    ];
+    for clamp in clamps {
+        speed_limited_turn_within(clamp, wide);
+    }
+}
+
+/// [`a_speed_limited_turn_keeps_within_a_wide_clamp`] for one clamp that
+/// lets the aim `wide` from straight ahead at yaw 150.
+fn speed_limited_turn_within(clamp: AimClamp, wide: f32) {
+    let mut app = headless_app();
+    let step = 4f32.to_radians();
+    let at_yaw = |degrees: f32| {
+        let yaw = degrees.to_radians();
+        2.0 * Vec3::new(yaw.sin(), 0.0, yaw.cos())
+    };
+    let turret = app.world_mut().spawn(Transform::default()).id();
+    app.world_mut().entity_mut(turret).insert(AimIk {
+        target: IkTarget::Position(at_yaw(150.0)),
+        clamp,
+        max_speed: step * 60.0,
+        ..default()
+    });
+    let forward = |app: &App| app.world().get::<Transform>(turret).unwrap().rotation * Vec3::Z;
+    for _ in 0..40 {
+        app.update();
+    }
+    let mut last = forward(&app);
+    assert!(
+        (angle(last, Vec3::Z) - wide).abs() < 1e-3,
+        "{clamp:?}: {last}"
+    );
+    app.world_mut().get_mut::<AimIk>(turret).unwrap().target = IkTarget::Position(at_yaw(-150.0));
+    let (mut widest, mut longest) = (0f32, 0f32);
+    for _ in 0..90 {
+        app.update();
+        let now = forward(&app);
+        widest = widest.max(angle(now, Vec3::Z));
+        longest = longest.max(angle(now, last));
+        last = now;
+    }
+    println!(
+        "{clamp:?}: widest {:.3} deg (clamp {:.1}), longest step {:.4} deg (limit {:.1})",
+        widest.to_degrees(),
+        wide.to_degrees(),
+        longest.to_degrees(),
+        step.to_degrees()
+    );
+    assert!(
+        widest <= wide + 1e-4,
+        "{clamp:?}: {} deg outside",
+        (widest - wide).to_degrees()
+    );
+    assert!(
+        longest <= step * 1.01 + 1e-4,
+        "{clamp:?}: {longest} > {step}"
+    );
+    // And it got to the other edge.
+    let wanted = Vec3::new(-wide.sin(), 0.0, wide.cos());
+    assert!(angle(last, wanted) < 1e-3, "{clamp:?}: {last}");
+}
+
 #[test]
 fn arms_solve_against_the_turned_body() {
     let mut app = headless_app();

@@ -385,6 +385,17 @@ pub(crate) fn solve_aim_general(
     }
     let clamped = clamp_direction(aim, frame, &settings.clamp);
     let limited = limit_step(clamped, previous.unwrap_or(forward), settings.max_step, up);
+    // A clamp wider than a quarter turn does not hold the great circle a
+    // step takes (from one edge to the other through behind): the step
+    // goes round the clamp's axis instead. (A narrower one holds the
+    // step.)
+    let limited = if limited != clamped {
+        let from = previous.unwrap_or(forward);
+        step_round_wide_clamp(clamped, from, frame, &settings.clamp, settings.max_step)
+            .unwrap_or(limited)
+    } else {
+        limited
+    };
     if may_move && (report.held || limited != aim || clamped != aim) {
         report.clamped = true;
         // (`unreachable` stays: the target is as near as it was.)
@@ -799,6 +810,81 @@ fn clamp_direction(aim: Vec3, (forward, up, right): (Vec3, Vec3, Vec3), clamp: &
         }
     }
     aim
+}
+
+/// The speed limit's step from `from` toward `aim` (both unit, in the
+/// animated frame; `aim` within the clamp) where the short great circle
+/// between them leaves a clamp wider than a quarter turn (a cone's, or a
+/// yaw box's: from one edge to the other through behind): round the
+/// clamp's axis instead, keeping `from`'s angle to it (the cone's about
+/// `forward`; the box's about `up`, through straight ahead), by at most
+/// `max_step`, then clamped (for a `from` outside the clamp, or the other
+/// of a cone and a box). `None` where the great circle stays within.
+fn step_round_wide_clamp(
+    aim: Vec3,
+    from: Vec3,
+    (forward, up, right): (Vec3, Vec3, Vec3),
+    clamp: &AimClamp,
+    max_step: f32,
+) -> Option<Vec3> {
+    let cone = clamp.cone_limit().filter(|&cone| cone > FRAC_PI_2);
+    let wide_yaw = FRAC_PI_2 < clamp.yaw && clamp.yaw < PI;
+    if cone.is_none() && !wide_yaw {
+        return None;
+    }
+    // The great circle's turn, from `from` to `aim`; none between
+    // opposite directions (where any great circle is as short, and the
+    // speed limit's takes one through `up`: round the axis instead).
+    let leaves = match direction(from.cross(aim)) {
+        None => from.dot(aim) < 0.0,
+        Some(normal) => match cone {
+            Some(cone) => {
+                // The arc's point farthest from `forward` (away from its
+                // foot on the arc's plane), where it lies between the two.
+                direction(normal * normal.dot(forward) - forward).is_some_and(|farthest| {
+                    from.cross(farthest).dot(normal) >= 0.0
+                        && farthest.cross(aim).dot(normal) >= 0.0
+                        && farthest.dot(forward) < cone.cos()
+                })
+            }
+            None => {
+                // Along a great circle the yaw runs one way (its turn's
+                // sense about `up`): through straight behind where it
+                // wraps round.
+                let yaw = |v: Vec3| v.dot(right).atan2(v.dot(forward));
+                let rising = normal.dot(up) > 0.0;
+                rising != (yaw(aim) >= yaw(from))
+            }
+        },
+    };
+    if !leaves {
+        return None;
+    }
+    let (axis, first, second) = if cone.is_some() {
+        (forward, right, up)
+    } else {
+        (up, forward, right)
+    };
+    // Angles about `axis`, read from `first` toward `second` (`axis`
+    // crossed with `first`).
+    let angle_of = |v: Vec3| v.dot(second).atan2(v.dot(first));
+    let turn = angle_of(aim) - angle_of(from);
+    // About the cone's axis the short way round (both stay within it); in
+    // the box between the two yaws, which are within it.
+    let turn = if cone.is_some() && turn.abs() > PI {
+        turn - (2.0 * PI).copysign(turn)
+    } else {
+        turn
+    };
+    let radius = (from - axis * axis.dot(from)).length();
+    let most = if radius > 0.0 {
+        max_step.max(0.0) / radius
+    } else {
+        PI
+    };
+    let turn = turn.clamp(-most, most);
+    let stepped = (Quat::from_axis_angle(axis, turn) * from).normalize();
+    Some(clamp_direction(stepped, (forward, up, right), clamp))
 }
 
 /// `aim` moved from `from` by at most `max_step` radians (both unit).

@@ -707,8 +707,9 @@ pub(crate) struct MovedAim<T: Real> {
 /// puts its forward axis along that direction with its up axis toward the
 /// roll's reference (one frame onto another, as a look). Not `done` where
 /// a turn has no axis (an aim straight behind, a step to the opposite
-/// direction) or the direction is near the roll reference's axis: the
-/// general path takes those.
+/// direction, a speed-limited step in a cone wider than a quarter turn) or
+/// the direction is near the roll reference's axis: the general path
+/// takes those.
 #[inline(always)]
 pub(crate) fn move_aim<T: Real>(input: &JointAimInput<T>, aim: &JointAim<T>) -> MovedAim<T> {
     let tiny = T::splat(1e-12);
@@ -745,6 +746,10 @@ pub(crate) fn move_aim<T: Real>(input: &JointAimInput<T>, aim: &JointAim<T>) -> 
         clamped,
     )
     .normalized();
+    // A cone wider than a quarter turn does not hold the great circle a
+    // step may take (from one edge to the other through behind): the
+    // general path judges that, and steps round the cone's axis instead.
+    let stepped_out = too_far & input.least_cos.lt(T::splat(0.0));
     let world = input.animated.rotate(limited);
     let (rotation, framed) = frame_onto_frame(
         forward,
@@ -759,7 +764,8 @@ pub(crate) fn move_aim<T: Real>(input: &JointAimInput<T>, aim: &JointAim<T>) -> 
         & framed
         & (held | outside | too_far)
         & !(outside & !across_squared.gt(tiny))
-        & !(too_far & !step_across_squared.gt(tiny));
+        & !(too_far & !step_across_squared.gt(tiny))
+        & !stepped_out;
     MovedAim {
         rotation,
         direction: limited,
