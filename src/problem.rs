@@ -217,7 +217,8 @@ pub enum IkProblem {
     },
     /// The bone given to follow a chain's end (a chain's `follower`, a leg's
     /// foot control) is one of its joints, or above or below them: it moves
-    /// with the chain already.
+    /// with the chain already. (A foot control: of any leg of the rig, or
+    /// another leg's control too.)
     FollowerInChain(Entity),
     /// The chain's end bone carries more than one of `TwoBoneIk`,
     /// `CcdIk` and `AimIk`. They share its one
@@ -400,7 +401,7 @@ impl IkProblem {
                 "bending about its hinge_axis, the end gets only {nearest:.4} to {farthest:.4} from the chain's root joint, and the target is {distance:.4} from it, so the end stops as near the target as the hinge lets it; a hinge_axis is in the middle joint's local frame and should lie across both bones (the knee's or elbow's bending axis: often X for a Blender limb, whose bones point along +Y), or be None to bend in the plane the bones make"
             ),
             Self::FollowerInChain(e) => format!(
-                "the bone {} given to follow the chain's end (a chain's follower, a leg's foot_control) is one of its joints, above them or below them, so it moves with the chain already; name a bone outside the chain (Blender's IK control bone), or none; the animated pose is kept",
+                "the bone {} given to follow the chain's end (a chain's follower, a leg's foot_control) is one of its joints, above them or below them (a foot control: of any leg of the rig, or another leg's control), so it moves with the chain already (or with another leg); name a bone outside the rig's chains (Blender's IK control bone), or none; the animated pose is kept",
                 name(*e)
             ),
             Self::SeveralChainsOnOneBone(e) => format!(

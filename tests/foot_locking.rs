@@ -637,6 +637,46 @@ fn walk_on_a_deck_measured(names_entity: bool, deck_at: impl Fn(f32) -> Transfor
     }
 }
 
+/// A deck whose `Transform` is NaN for one frame (its ground, which reads
+/// a height of its own, still hit): the feet on it are planted again the
+/// frames after, their errors finite and small. Before, the deck's motion
+/// that frame (NaN) went into each foot's smoothed ground height, which
+/// stayed NaN: the legs were left unsolved for good (`error` infinite,
+/// `problem()` None).
+#[test]
+fn a_deck_posed_nan_for_a_frame_does_not_unplant_the_feet() {
+    let spec = MannequinSpec::standard();
+    let mut app = headless_app_with(|app| {
+        app.insert_resource(PlatformHitsName(true))
+            .init_resource::<DeckHeight>()
+            .add_plugins(FootPlantingPlugin::<PlatformGround>::default());
+    });
+    let deck = app.world_mut().spawn((Platform, Transform::default())).id();
+    let (mannequin, _) = mannequin_held_on_a_deck(&mut app, &spec);
+    for frame in 0..90 {
+        let deck_pose = if frame == 30 {
+            Transform::from_translation(Vec3::NAN)
+        } else {
+            Transform::default()
+        };
+        *app.world_mut().get_mut::<Transform>(deck).unwrap() = deck_pose;
+        app.update();
+        if frame > 40 {
+            let state = app
+                .world()
+                .get::<FootPlantingState>(mannequin.root)
+                .unwrap();
+            for (leg, report) in state.legs().iter().enumerate() {
+                assert!(
+                    report.ankle_target.is_finite() && report.error < 1e-3,
+                    "frame {frame}, leg {leg}: {report:?} ({:?})",
+                    state.problem()
+                );
+            }
+        }
+    }
+}
+
 /// On a lift rising at 1 or 2 m/s, whose ground names its entity, the
 /// pelvis stays up as on a deck at rest: the ground height under each
 /// foot, smoothed over frames, rides with the deck (before, it lagged the

@@ -893,11 +893,51 @@ fn locked_knees_bend_forward_without_a_half_turn() {
     }
 }
 
+/// Knees whose animation puts them about 2 % of the leg behind the
+/// hip-ankle line, 1.8 % and 2.2 % on alternate frames: once bent
+/// backward they stay so, not changing sides frame after frame (before,
+/// the knee bent forward on every 1.8 % frame and backward on every 2.2 %
+/// one: 29 changes in 30 frames).
+#[test]
+fn a_knee_about_two_percent_behind_keeps_its_side() {
+    use bevy_ik_rig::foot_planting::FootControl;
+    let mut app = app_on_a_step(0.1);
+    let (_, ankles, _, knees) = rig_with_foot_controls(&mut app, |_| FootControl::Off);
+    let leg = 0.86;
+    let mut sides = Vec::new();
+    for frame in 0..30 {
+        let behind = if frame % 2 == 0 { 0.022 } else { 0.018 } * leg;
+        for (&knee, &ankle) in knees.iter().zip(&ankles) {
+            app.world_mut()
+                .get_mut::<Transform>(knee)
+                .unwrap()
+                .translation = Vec3::new(0.0, -0.44, -behind);
+            app.world_mut()
+                .get_mut::<Transform>(ankle)
+                .unwrap()
+                .translation = Vec3::new(0.0, -0.42, behind);
+        }
+        app.update();
+        let knee = knees[0];
+        let hip = app.world().get::<ChildOf>(knee).unwrap().parent();
+        let [hip_at, knee_at, ankle_at] =
+            [hip, knee, ankles[0]].map(|bone| global_translation(&app, bone));
+        let across = (knee_at - hip_at).reject_from((ankle_at - hip_at).normalize());
+        sides.push(across.z < 0.0);
+    }
+    let changes = sides.windows(2).filter(|pair| pair[0] != pair[1]).count();
+    assert!(
+        sides.iter().all(|&back| back),
+        "{sides:?}: {changes} changes"
+    );
+}
+
 /// A foot control given by hand that is part of the leg (its knee): a
 /// warning naming the bone, and the animated pose kept.
 #[test]
 fn a_foot_control_inside_the_leg_is_refused() {
     use bevy_ik_rig::IkProblem;
+    let _serial = common::warnings::capture_warnings();
     use bevy_ik_rig::foot_planting::{BoneRef, FootControl};
     let mut app = app_on_a_step(0.06);
     let (root, ankles, _, knees) =
@@ -910,6 +950,43 @@ fn a_foot_control_inside_the_leg_is_refused() {
     assert_eq!(state.problem(), Some(IkProblem::FollowerInChain(knees[0])));
     let ankle = global_translation(&app, ankles[0]);
     assert!((ankle.y - 0.08).abs() < 1e-5, "the leg moved: {ankle}");
+}
+
+/// A foot control that is another leg's bone (its ankle), or one both
+/// legs name: refused, a warning naming the bone, and the animated pose
+/// kept. Before, the other leg's ankle was written where this leg carried
+/// it, after that leg's solve: its turn lost, its `error` about 0 and
+/// `problem()` None.
+#[test]
+fn a_foot_control_of_another_leg_or_shared_is_refused() {
+    use bevy_ik_rig::IkProblem;
+    use bevy_ik_rig::foot_planting::{BoneRef, FootControl, FootPlanting};
+    // (It warns: other tests that count warnings must not hear it.)
+    let _serial = common::warnings::capture_warnings();
+    for shared in [false, true] {
+        let mut app = app_on_a_step(0.06);
+        let (root, ankles, feet, _) = rig_with_foot_controls(&mut app, |_| FootControl::Off);
+        let control = if shared { feet[0] } else { ankles[0] };
+        {
+            let mut rig = app.world_mut().get_mut::<FootPlanting>(root).unwrap();
+            rig.legs[1].foot_control = FootControl::Bone(BoneRef::Entity(control));
+            if shared {
+                rig.legs[0].foot_control = FootControl::Bone(BoneRef::Entity(control));
+            }
+        }
+        for _ in 0..5 {
+            app.update();
+        }
+        assert_all_transforms_finite(&mut app);
+        let state = app.world().get::<FootPlantingState>(root).unwrap();
+        assert_eq!(
+            state.problem(),
+            Some(IkProblem::FollowerInChain(control)),
+            "shared {shared}"
+        );
+        let ankle = global_translation(&app, ankles[0]);
+        assert!((ankle.y - 0.08).abs() < 1e-5, "the leg moved: {ankle}");
+    }
 }
 
 /// A setting made invalid mid-walk is reported, and the legs keep the
@@ -1576,6 +1653,15 @@ fn assert_refused(edit: impl FnOnce(&mut bevy_ik_rig::foot_planting::FootPlantin
 fn an_up_or_forward_too_long_to_normalise_is_invalid() {
     assert_refused(|rig| rig.up = Vec3::Y * 1e20, "`up`");
     assert_refused(|rig| rig.forward = Vec3::Z * 1e20, "`forward`");
+}
+
+/// A `forward` along `up` is an invalid setting (before, accepted: a
+/// straight leg stepping up bent its knee sideways, and held feet kept no
+/// yaw, with no problem).
+#[test]
+fn a_forward_along_up_is_invalid() {
+    assert_refused(|rig| rig.forward = rig.up * 2.0, "along `up`");
+    assert_refused(|rig| rig.forward = -rig.up, "along `up`");
 }
 
 /// Foot locking that would hold no foot (a `lock_stance` above 1, which

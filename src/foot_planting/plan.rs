@@ -44,6 +44,9 @@ pub(crate) struct LegSmoothing {
     /// The ground entity under the foot last frame and its world transform
     /// then: a held foot moves with it ([`FootLock::carry`]).
     pub ground: Option<(Entity, Affine3A)>,
+    /// The leg was solved with its knee kept bent backward
+    /// ([`knee_kept_back`]).
+    pub knee_back: bool,
 }
 
 /// One foot's lock, carried from frame to frame.
@@ -408,15 +411,17 @@ pub(crate) const STRAIGHT_LEG: f32 = 0.02;
 /// pelvis by `pelvis_shift` along up when the pelvis is its ancestor) to
 /// `target`, bending in the plane the animation bends it in; a straight or
 /// nearly straight leg bends its knee toward `forward` (the character's
-/// forward, world space, unit).
+/// forward, world space, unit), unless its knee is kept bent backward
+/// ([`knee_kept_back`], `was_back` last frame's answer, returned with the
+/// problem).
 pub(crate) fn leg_problem(
     animated: &[JointPose; 3],
     below_pelvis: bool,
     up: Vec3,
     pelvis_shift: f32,
     target: Vec3,
-    forward: Vec3,
-) -> TwoBoneChain {
+    (forward, was_back): (Vec3, bool),
+) -> (TwoBoneChain, bool) {
     // Moving the pelvis moves every leg below it the same way.
     let mut chain = *animated;
     if below_pelvis {
@@ -424,8 +429,14 @@ pub(crate) fn leg_problem(
             pose.position += up * pelvis_shift;
         }
     }
-    straighten_locked_knee(&mut chain, forward);
-    let (off_line, length, axis) = knee_off_line(&chain);
+    let measure = knee_off_line(&chain);
+    let kept_back = knee_kept_back(measure, forward, was_back);
+    let (off_line, length, axis) = if !kept_back && measure.0.dot(forward) < 0.0 {
+        straighten_knee(&mut chain);
+        knee_off_line(&chain)
+    } else {
+        measure
+    };
     let across = |v: Vec3| v - axis * v.dot(axis);
     let straight = STRAIGHT_LEG * length - off_line.length();
     let off_line = if straight > 0.0 {
@@ -447,7 +458,7 @@ pub(crate) fn leg_problem(
         pole: Some(pole),
         ..Default::default()
     };
-    TwoBoneChain::new(chain, target, settings)
+    (TwoBoneChain::new(chain, target, settings), kept_back)
 }
 
 /// How far a leg's knee stands off its hip-ankle line, and toward where
@@ -462,19 +473,36 @@ fn knee_off_line(leg: &[JointPose; 3]) -> (Vec3, f32, Vec3) {
     (bend - axis * bend.dot(axis), length, axis)
 }
 
-/// Straightens a leg whose knee stands a little behind its hip-ankle line
-/// (less than [`STRAIGHT_LEG`] of the leg's length behind `forward`: a
-/// locked, over-straightened knee), turning the shin onto the thigh's
-/// line, so that it bends toward forward as a straight leg does. Kept bent
+/// Whether a leg's knee, behind its hip-ankle line (against `forward`),
+/// is kept bent backward: from [`STRAIGHT_LEG`] of the leg's length behind
+/// on, and, once it was (`was_back`, last frame's answer), until it comes
+/// within half of that. Nearer the line it is a locked, over-straightened
+/// knee, which [`straighten_locked_knee`] bends forward. The band between
+/// keeps a knee about that far behind from changing sides frame after
+/// frame. The leg is measured by its [`knee_off_line`].
+fn knee_kept_back((off_line, length, _): (Vec3, f32, Vec3), forward: Vec3, was_back: bool) -> bool {
+    let band = STRAIGHT_LEG * length;
+    let off = off_line.length();
+    off_line.dot(forward) < 0.0 && (off >= band || (was_back && off >= 0.5 * band))
+}
+
+/// Straightens a leg whose knee stands behind its hip-ankle line (against
+/// `forward`) and is not `kept_back` ([`knee_kept_back`]: a locked,
+/// over-straightened knee), turning the shin onto the thigh's line, so
+/// that it bends toward forward as a straight leg does. Kept bent
 /// backward, the leg's pole (forward) would have it turned half a turn
 /// about the line to put the knee there, the thigh and shin twisted round
 /// (or, from half of the zone on, the knee left bent backward): the pose
 /// changing sides as the knee crosses that point.
-pub(crate) fn straighten_locked_knee(leg: &mut [JointPose; 3], forward: Vec3) {
-    let (off_line, length, _) = knee_off_line(leg);
-    if off_line.dot(forward) >= 0.0 || off_line.length() >= STRAIGHT_LEG * length {
-        return;
+pub(crate) fn straighten_locked_knee(leg: &mut [JointPose; 3], forward: Vec3, kept_back: bool) {
+    let (off_line, _, _) = knee_off_line(leg);
+    if !kept_back && off_line.dot(forward) < 0.0 {
+        straighten_knee(leg);
     }
+}
+
+/// Turns a leg's shin onto its thigh's line.
+fn straighten_knee(leg: &mut [JointPose; 3]) {
     let [hip, knee, ankle] = leg.map(|joint| joint.position);
     if let (Some(thigh), Some(shin)) =
         ((knee - hip).try_normalize(), (ankle - knee).try_normalize())
@@ -741,7 +769,14 @@ mod tests {
     /// `leg`'s problem toward a target 0.1 up, the pelvis lowered 5 cm,
     /// and the direction its knee is sent (horizontal, unit).
     fn knee_direction(leg: &[JointPose; 3], below_pelvis: bool) -> (TwoBoneChain, Vec3) {
-        let problem = leg_problem(leg, below_pelvis, Vec3::Y, -0.05, Vec3::Y * 0.1, Vec3::Z);
+        let (problem, _) = leg_problem(
+            leg,
+            below_pelvis,
+            Vec3::Y,
+            -0.05,
+            Vec3::Y * 0.1,
+            (Vec3::Z, false),
+        );
         let pole = problem.settings.pole.unwrap() - problem.joints[1].position;
         (problem, pole.reject_from(Vec3::Y).normalize())
     }
@@ -770,12 +805,43 @@ mod tests {
             let mut leg = standing_leg(0.08);
             leg[1].position.z = -behind;
             let target = Vec3::new(0.0, 0.2, 0.02);
-            let problem = leg_problem(&leg, false, Vec3::Y, 0.0, target, Vec3::Z);
+            let (problem, _) = leg_problem(&leg, false, Vec3::Y, 0.0, target, (Vec3::Z, false));
             let mut solved = problem.joints;
             let report = solve_two_bone(&mut solved, target, &problem.settings);
             assert!(report.error < 1e-5, "{behind}: {report:?}");
             let (off_line, _, _) = knee_off_line(&solved);
             assert!(off_line.z > 0.01, "{behind}: the knee bends backward");
+            let turn = rotation_angle_between(solved[0].rotation, leg[0].rotation);
+            assert!(turn < 1.0, "{behind}: the thigh turned {turn} rad");
+        }
+    }
+
+    /// A knee behind the hip-ankle line is kept bent backward from 2 % of
+    /// the leg on, and once it was, down to 1 %: between, last frame's side
+    /// (a knee about 2 % behind does not change sides frame after frame);
+    /// kept, it is solved bent backward, not turned round.
+    #[test]
+    fn a_knee_behind_its_line_keeps_its_side_within_the_band() {
+        use crate::solvers::{rotation_angle_between, solve_two_bone};
+        let length = 0.9;
+        for (behind, was_back, kept) in [
+            (0.008, true, false),
+            (0.015, false, false),
+            (0.015, true, true),
+            (0.025, false, true),
+            (-0.015, true, false),
+        ] {
+            let mut leg = standing_leg(0.08);
+            leg[1].position.z = -behind * length;
+            let target = Vec3::new(0.0, 0.2, 0.02);
+            let (problem, kept_back) =
+                leg_problem(&leg, false, Vec3::Y, 0.0, target, (Vec3::Z, was_back));
+            assert_eq!(kept_back, kept, "{behind} behind, was back {was_back}");
+            let mut solved = problem.joints;
+            let report = solve_two_bone(&mut solved, target, &problem.settings);
+            assert!(report.error < 1e-5, "{behind}: {report:?}");
+            let (off_line, _, _) = knee_off_line(&solved);
+            assert_eq!(off_line.z < 0.0, kept, "{behind}: the knee's side");
             let turn = rotation_angle_between(solved[0].rotation, leg[0].rotation);
             assert!(turn < 1.0, "{behind}: the thigh turned {turn} rad");
         }

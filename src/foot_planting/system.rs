@@ -331,6 +331,13 @@ fn carry_on_moving_ground(state: &mut FootPlantingState, up: Vec3, hierarchy: &H
             continue;
         }
         let motion = now * before.inverse();
+        if !motion.is_finite() {
+            // (A ground entity posed NaN, or scaled to nothing, for a
+            // frame: no motion to carry, and none to lose the foot's
+            // ground height to for good.)
+            smoothing.ground = None;
+            continue;
+        }
         smoothing.lock.carry(motion);
         // (The point hit last frame, where the ground has it now.)
         if let (Some(height), Some(hit)) = (&mut smoothing.ground_height, report.hit) {
@@ -630,15 +637,22 @@ fn plan_rig(
     if !frame.pelvis_translation.is_finite() {
         return Err(IkProblem::NonFiniteResult);
     }
-    for (report, animated_leg) in state.legs.iter().zip(&frame.animated_legs) {
-        batch.push(leg_problem(
+    for ((report, smoothing), animated_leg) in state
+        .legs
+        .iter()
+        .zip(&mut state.smoothing)
+        .zip(&frame.animated_legs)
+    {
+        let (problem, knee_back) = leg_problem(
             &animated_leg.poses,
             animated_leg.below_pelvis,
             up,
             pelvis_offset,
             report.ankle_target,
-            frame.forward,
-        ));
+            (frame.forward, smoothing.knee_back),
+        );
+        smoothing.knee_back = knee_back;
+        batch.push(problem);
     }
     Ok(())
 }
@@ -703,7 +717,7 @@ fn finish_rig(
                 &frame.pre_ik_locals[1 + 3 * leg..4 + 3 * leg],
                 pelvis_move,
                 chain,
-                frame.forward,
+                (frame.forward, state.smoothing[leg].knee_back),
                 &mut joints,
             );
             report.error = error.measured;
@@ -879,14 +893,14 @@ struct ScaledLegError {
 /// parent (`animated.parent`, moved with the pelvis by `pelvis_move`) and
 /// its bones' pre-IK `locals` (see [`ScaledStart::correct`]); each try
 /// solved as the batch solved the leg (a locked knee straightened toward
-/// the character's `forward`).
+/// the character's `forward`, unless `kept_back`).
 fn correct_scaled_leg(
     start: &mut ScaledStart,
     animated: &AnimatedLeg,
     locals: &[Transform],
     pelvis_move: Vec3,
     chain: &TwoBoneChain,
-    forward: Vec3,
+    (forward, kept_back): (Vec3, bool),
     joints: &mut [JointPose; 3],
 ) -> ScaledLegError {
     let shift = moved_with_pelvis(animated.below_pelvis, pelvis_move);
@@ -906,7 +920,7 @@ fn correct_scaled_leg(
     let measured = start.correct(joints, chain.target, tolerance, |poses, aim| {
         let mut three = [poses[0], poses[1], poses[2]];
         // From the start the batch solved from (see `leg_problem`).
-        straighten_locked_knee(&mut three, forward);
+        straighten_locked_knee(&mut three, forward, kept_back);
         solve_two_bone(&mut three, aim, &chain.settings);
         poses.copy_from_slice(&three);
     });
@@ -956,6 +970,14 @@ pub(crate) fn invalid_setting(rig: &FootPlanting) -> Option<&'static str> {
         Some("`up` must be a finite, non-zero vector")
     } else if direction(rig.forward).is_none() {
         Some("`forward` must be a finite, non-zero vector")
+    } else if direction(rig.up)
+        .zip(direction(rig.forward))
+        .is_some_and(|(up, forward)| up.cross(forward).length_squared() < 1e-6)
+    {
+        // (Within 1e-3 rad of it.)
+        Some(
+            "`forward` lies along `up`: the knees would have no forward to bend toward, nor held feet a yaw to keep; give the character's forward, across up",
+        )
     } else if rig.legs.is_empty() {
         Some("`legs` is empty: name each leg's hip, knee and ankle (FootPlantingLeg::named)")
     } else {
@@ -1182,11 +1204,9 @@ fn recheck_legs(
             .and_then(|slot| hocks.get(slot))
             .map(|entry| entry.entity);
         check_leg_links(leg, [hip, knee, ankle], hock, hierarchy)?;
-        let control = state.foot_of_leg.get(leg).copied().flatten();
-        match control.and_then(|slot| feet.get(slot)) {
-            Some(control) => check_foot_control(control.entity, hip, ankle, hierarchy),
-            None => Ok(()),
-        }
+        // Every control outside this leg (its own, and the other legs').
+        feet.iter()
+            .try_for_each(|control| check_foot_control(control.entity, hip, ankle, hierarchy))
     });
     if let Err(problem) = broken {
         state.ledger.clear();
@@ -1213,6 +1233,7 @@ fn resolve_foot_controls(
         .iter()
         .map(|leg| leg.foot_control.clone())
         .collect();
+    let mut controls = Vec::with_capacity(rig.legs.len());
     for (index, leg) in rig.legs.iter().enumerate() {
         let [hip, knee, ankle] = [
             bones[1 + 3 * index],
@@ -1227,10 +1248,14 @@ fn resolve_foot_controls(
                     BoneRef::Name(name) => hierarchy.find_bone(root, name)?,
                 };
                 check_foot_control(control, hip, ankle, hierarchy)?;
+                check_control_in_rig(control, bones, &controls, hierarchy)?;
                 Some(control)
             }
             FootControl::Auto => {
-                let found = find_foot_control(root, [hip, knee, ankle], hierarchy);
+                let found =
+                    find_foot_control(root, [hip, knee, ankle], hierarchy).filter(|&found| {
+                        check_control_in_rig(found, bones, &controls, hierarchy).is_ok()
+                    });
                 if let Some(control) = found {
                     info!(
                         "bevy_ik_rig: FootPlanting on {}: the ankle {} is a leaf and {} sits where the animation puts it, so that bone follows the leg (FootControl::Off to stop it)",
@@ -1242,6 +1267,7 @@ fn resolve_foot_controls(
                 found
             }
         };
+        controls.extend(control);
         let foot = control
             .map(|control| push_extra(&mut state.feet, control, Channels::Both, hierarchy))
             .transpose()?;
@@ -1264,6 +1290,26 @@ fn check_foot_control(
     } else {
         Ok(())
     }
+}
+
+/// A leg's foot control is outside the rig's other legs too (`bones`: the
+/// pelvis, then hip, knee and ankle per leg; see [`check_foot_control`]),
+/// and no other leg's control (`controls`, found before it): each leg
+/// writes its own, after the legs, so another leg's bone (its ankle, say)
+/// would be written where this leg carries it, that leg's turn and its
+/// report lost.
+fn check_control_in_rig(
+    control: Entity,
+    bones: &[Entity],
+    controls: &[Entity],
+    hierarchy: &HierarchyReader,
+) -> Result<(), IkProblem> {
+    if controls.contains(&control) {
+        return Err(IkProblem::FollowerInChain(control));
+    }
+    bones[1..]
+        .chunks_exact(3)
+        .try_for_each(|leg| check_foot_control(control, leg[0], leg[2], hierarchy))
 }
 
 /// Adds a leg's extra bone (a hock, a foot control) to its ledger; its
