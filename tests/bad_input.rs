@@ -329,13 +329,21 @@ fn nan_weight_and_ccd_settings() {
 /// all, an infinite tolerance) or never say it reached (a negative
 /// tolerance) are invalid settings, each warned once and the animated
 /// pose kept (before, the chain stayed put with no problem: with an
-/// infinite tolerance even a target out of reach was not reported).
+/// infinite tolerance even a target out of reach was not reported); so
+/// are more sweeps than a frame can take (`u32::MAX`: before, a target
+/// it could not reach ran them all, the frame stalled for hours).
 #[test]
 fn ccd_settings_that_solve_nothing_are_invalid() {
     let _serial = capture_warnings();
     type Case = (&'static str, fn(&mut CcdIk), &'static str);
-    let cases: [Case; 3] = [
+    let cases: [Case; 4] = [
         ("no iterations", |ik| ik.iterations = 0, "`iterations`"),
+        // (Would stall the frame on a target it cannot reach.)
+        (
+            "u32::MAX iterations",
+            |ik| ik.iterations = u32::MAX,
+            "`iterations`",
+        ),
         (
             "infinite tolerance",
             |ik| ik.tolerance = f32::INFINITY,

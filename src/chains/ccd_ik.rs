@@ -35,7 +35,7 @@ pub struct CcdIk {
     pub target: IkTarget,
     /// How many ancestors of this entity are rotated (at least 1).
     pub chain_length: usize,
-    /// Most sweeps per frame.
+    /// Most sweeps per frame (1 to [`MAX_ITERATIONS`]).
     pub iterations: u32,
     /// Stop once the end is this close to the target (world units).
     pub tolerance: f32,
@@ -89,6 +89,9 @@ impl Default for CcdIk {
     }
 }
 
+/// Most sweeps a frame a [`CcdIk`] may ask for.
+pub const MAX_ITERATIONS: u32 = 10_000;
+
 impl CcdIk {
     /// The solver settings this component asks for.
     pub fn settings(&self) -> CcdSettings {
@@ -117,6 +120,11 @@ impl CcdIk {
             Some("`tolerance` must be a finite distance, 0 or more")
         } else if self.iterations == 0 {
             Some("`iterations` is 0: the chain is never solved (use 1 or more)")
+        } else if self.iterations > MAX_ITERATIONS {
+            // (A target the chain cannot reach runs every sweep.)
+            Some(
+                "`iterations` is above 10,000 sweeps a frame: a target the chain cannot reach would stall the frame (10 to 100 is usual)",
+            )
         } else if self
             .max_step_angle
             .is_some_and(|angle| angle.is_nan() || angle <= 0.0)

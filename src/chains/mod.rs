@@ -19,7 +19,7 @@ pub(crate) mod systems;
 mod two_bone_ik;
 
 pub use aim_ik::AimIk;
-pub use ccd_ik::CcdIk;
+pub use ccd_ik::{CcdIk, MAX_ITERATIONS};
 pub use ik_chain_state::IkChainState;
 pub use ik_joint_limit::IkJointLimit;
 pub use ik_target::{IkPole, IkTarget};
