@@ -332,6 +332,38 @@ fn a_speed_limited_turn_keeps_within_a_wide_clamp() {
     }
 }
 
+/// In a wide clamp with a speed limit, a target straight ahead but 40
+/// degrees up (no yaw to go round by) is reached at the speed limit: the
+/// step round a wide clamp is taken only where the great circle leaves it
+/// (a first try took it for any step of no yaw, and the aim stood still).
+#[test]
+fn a_speed_limited_pitch_in_a_wide_clamp_gets_there() {
+    let wide = 120f32.to_radians();
+    let up = 40f32.to_radians();
+    for clamp in [
+        AimClamp::cone(wide),
+        AimClamp {
+            yaw: wide,
+            ..AimClamp::NONE
+        },
+    ] {
+        let mut app = headless_app();
+        let turret = app.world_mut().spawn(Transform::default()).id();
+        app.world_mut().entity_mut(turret).insert(AimIk {
+            target: IkTarget::Position(2.0 * Vec3::new(0.0, up.sin(), up.cos())),
+            clamp,
+            max_speed: 4f32.to_radians() * 60.0,
+            ..default()
+        });
+        for _ in 0..20 {
+            app.update();
+        }
+        let forward = app.world().get::<Transform>(turret).unwrap().rotation * Vec3::Z;
+        let pitch = forward.y.asin();
+        assert!((pitch - up).abs() < 1e-3, "{clamp:?}: pitch {pitch}");
+    }
+}
+
 /// [`a_speed_limited_turn_keeps_within_a_wide_clamp`] for one clamp that
 /// lets the aim `wide` from straight ahead at yaw 150.
 fn speed_limited_turn_within(clamp: AimClamp, wide: f32) {

@@ -848,12 +848,11 @@ fn step_round_wide_clamp(
                 })
             }
             None => {
-                // Along a great circle the yaw runs one way (its turn's
-                // sense about `up`): through straight behind where it
-                // wraps round.
+                // A short arc turns less than half a turn about `up`: so
+                // it goes round through straight behind where the two
+                // yaws are more than half a turn apart.
                 let yaw = |v: Vec3| v.dot(right).atan2(v.dot(forward));
-                let rising = normal.dot(up) > 0.0;
-                rising != (yaw(aim) >= yaw(from))
+                (yaw(aim) - yaw(from)).abs() > PI
             }
         },
     };
