@@ -361,6 +361,30 @@ fn a_speed_limited_pitch_in_a_wide_clamp_gets_there() {
         let forward = app.world().get::<Transform>(turret).unwrap().rotation * Vec3::Z;
         let pitch = forward.y.asin();
         assert!((pitch - up).abs() < 1e-3, "{clamp:?}: pitch {pitch}");
+        // Held at the clamp's edge (yaw 120, its target at 150), then the
+        // target put 40 degrees up at the edge's yaw.
+        let at = |yaw: f32, pitch: f32| {
+            2.0 * Vec3::new(
+                yaw.sin() * pitch.cos(),
+                pitch.sin(),
+                yaw.cos() * pitch.cos(),
+            )
+        };
+        app.world_mut().get_mut::<AimIk>(turret).unwrap().target =
+            IkTarget::Position(at(150f32.to_radians(), 0.0));
+        for _ in 0..60 {
+            app.update();
+        }
+        app.world_mut().get_mut::<AimIk>(turret).unwrap().target = IkTarget::Position(at(wide, up));
+        for _ in 0..20 {
+            app.update();
+        }
+        let forward = app.world().get::<Transform>(turret).unwrap().rotation * Vec3::Z;
+        let wanted = at(wide, up).normalize();
+        assert!(
+            angle(forward, wanted) < 1e-3,
+            "{clamp:?}: from the edge, {forward} against {wanted}"
+        );
     }
 }
 

@@ -1066,6 +1066,24 @@ fn a_ccd_chain_that_stops_short_says_why() {
         state.error()
     );
     assert_eq!(state.problem(), None);
+
+    // Just beyond the reach of two 1 m bones (by 1e-4, less than the
+    // 2e-4 a target must be out by to be called out of reach): the arm
+    // stretches straight, as near as it gets, and that is no sweep's
+    // fault (a first try said `TargetNotReached`).
+    let mut app = headless_app();
+    let arm = hanging_arm(&mut app, Vec3::ZERO);
+    let beyond = Vec3::new(0.0, -1.2, 1.6) * (2.0001 / 2.0);
+    app.world_mut().entity_mut(arm[2]).insert(CcdIk {
+        target: IkTarget::Position(beyond),
+        chain_length: 2,
+        iterations: 64,
+        ..default()
+    });
+    run("just beyond the reach", &mut app, 5);
+    let state = app.world().get::<IkChainState>(arm[2]).unwrap();
+    assert!(state.error() > 1e-4 * 0.9, "{}", state.error());
+    assert_eq!(state.problem(), None, "error() {}", state.error());
 }
 
 /// An `IkJointLimit`'s own `rest` taken off (`Some` to `None`) measures

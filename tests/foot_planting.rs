@@ -996,6 +996,8 @@ fn a_foot_control_of_another_leg_or_shared_is_refused() {
 fn an_invalid_setting_is_reported_and_mending_it_plants_again() {
     use bevy_ik_rig::foot_planting::FootPlanting;
     use bevy_ik_rig::{IkProblem, PreIkPose};
+    // (It warns: other tests that count warnings must not hear it.)
+    let _serial = common::warnings::capture_warnings();
     // On the course's slope, where IK moves the legs.
     let mut walk = walking(course(), true, 3.1, true);
     let root = walk.bones.root;
@@ -1657,11 +1659,34 @@ fn an_up_or_forward_too_long_to_normalise_is_invalid() {
 
 /// A `forward` along `up` is an invalid setting (before, accepted: a
 /// straight leg stepping up bent its knee sideways, and held feet kept no
-/// yaw, with no problem).
+/// yaw, with no problem). `forward` is in the root's frame, `up` in the
+/// world's: under a root turned a quarter turn about X, a forward of +Y
+/// is across up (not refused), and one of +Z along it (refused).
 #[test]
 fn a_forward_along_up_is_invalid() {
+    use bevy_ik_rig::foot_planting::FootPlanting;
+    use bevy_ik_rig::prelude::IkProblem;
     assert_refused(|rig| rig.forward = rig.up * 2.0, "along `up`");
     assert_refused(|rig| rig.forward = -rig.up, "along `up`");
+    let _serial = common::warnings::capture_warnings();
+    for (forward, refused) in [(Vec3::Y, false), (Vec3::Z, true)] {
+        let (mut app, mannequin) = planted_walker(0.05);
+        let turned = Quat::from_rotation_x(core::f32::consts::FRAC_PI_2);
+        app.world_mut()
+            .get_mut::<Transform>(mannequin.root)
+            .unwrap()
+            .rotation = turned;
+        app.world_mut()
+            .get_mut::<FootPlanting>(mannequin.root)
+            .unwrap()
+            .forward = forward;
+        let state = next_rig_frame(&mut app, mannequin.root);
+        let said = matches!(
+            state.problem(),
+            Some(IkProblem::InvalidSetting(said)) if said.contains("along `up`")
+        );
+        assert_eq!(said, refused, "forward {forward}: {:?}", state.problem());
+    }
 }
 
 /// Foot locking that would hold no foot (a `lock_stance` above 1, which

@@ -535,28 +535,19 @@ fn apply_ccd_solution(
             .then_some(IkProblem::ZeroLengthBone)
             .or_else(|| chain.state.limit_problem.clone())
             .or_else(|| {
-                // A chain that stopped short says why: its bones do not
-                // reach (as a two-bone chain says), or else its limits or
-                // its sweeps ran out.
-                // (A tolerance of 0 asks for what f32 allows: a miss
-                // within 1e-5 of the reach is not called one.)
+                // A chain that stopped short says why, as a two-bone
+                // chain does.
                 let root = chain.state.ledger.entries()[0].entity;
-                let error = chain.state.error();
-                (error > tolerance)
-                    .then(|| out_of_reach(root, poses, pending.target, tolerance))
-                    .flatten()
-                    .or_else(|| {
-                        (error > tolerance.max(1e-5 * chain_reach(poses))).then(|| {
-                            IkProblem::TargetNotReached {
-                                sweeps: report.iterations,
-                                limited: chain
-                                    .state
-                                    .constraints
-                                    .iter()
-                                    .any(|constraint| constraint.limit != JointLimit::Free),
-                            }
-                        })
-                    })
+                let state = &*chain.state;
+                let (error, sweeps) = (state.error(), report.iterations);
+                ccd_stopped_short(
+                    root,
+                    poses,
+                    pending.target,
+                    (error, tolerance),
+                    sweeps,
+                    state,
+                )
             })
     });
     let scaled = chain.frame.scaled.map(|(_, slot)| &scaled_starts[slot]);
@@ -837,6 +828,40 @@ fn scaled_or_out_of_reach(
     let span = (start.fold(solved), start.reach(solved));
     outside_span(root, root_position, span, target, tolerance)
         .unwrap_or(IkProblem::ScaledJoint(scaled))
+}
+
+/// Why a CCD chain (its root joint `root`, posed `poses`, root first) ended
+/// `error` from `target`, farther than `tolerance`: out of its bones' span
+/// ([`out_of_reach`]), or else, where it missed by more than the span
+/// makes it (and by more than 1e-5 of its reach: a tolerance of 0 asks for
+/// what f32 allows), its limits or its `sweeps` ran out
+/// ([`IkProblem::TargetNotReached`]).
+fn ccd_stopped_short(
+    root: Entity,
+    poses: &[JointPose],
+    target: Vec3,
+    (error, tolerance): (f32, f32),
+    sweeps: u32,
+    state: &IkChainState,
+) -> Option<IkProblem> {
+    if error <= tolerance {
+        return None;
+    }
+    if let Some(outside) = out_of_reach(root, poses, target, tolerance) {
+        return Some(outside);
+    }
+    let distance = poses.first()?.position.distance(target);
+    let reach = chain_reach(poses);
+    let made = (distance - reach)
+        .max(chain_fold(poses) - distance)
+        .max(0.0);
+    (error - made > tolerance.max(1e-5 * reach)).then(|| IkProblem::TargetNotReached {
+        sweeps,
+        limited: state
+            .constraints
+            .iter()
+            .any(|constraint| constraint.limit != JointLimit::Free),
+    })
 }
 
 /// [`IkProblem::TargetOutOfReach`] when `target` is farther from the root

@@ -508,6 +508,13 @@ fn read_rig(
         root_pose.rotation * rig.forward
     };
     frame.forward = forward.try_normalize().unwrap_or(Vec3::Z);
+    if frame.forward.cross(up).length_squared() < 1e-6 {
+        // (Within 1e-3 rad of it; `forward` is the root's, `up` the
+        // world's: a turned root can put one along the other.)
+        return Err(IkProblem::InvalidSetting(
+            "`forward`, turned with the root, lies along `up`: the knees would have no forward to bend toward, nor held feet a yaw to keep; give the character's forward (in the root's frame), across up",
+        ));
+    }
     // Smoothing starts afresh after a teleport.
     frame.teleported = state.last_root.is_none_or(|(last, _)| {
         // (A root that was not finite is a teleport when it comes back.)
@@ -970,14 +977,6 @@ pub(crate) fn invalid_setting(rig: &FootPlanting) -> Option<&'static str> {
         Some("`up` must be a finite, non-zero vector")
     } else if direction(rig.forward).is_none() {
         Some("`forward` must be a finite, non-zero vector")
-    } else if direction(rig.up)
-        .zip(direction(rig.forward))
-        .is_some_and(|(up, forward)| up.cross(forward).length_squared() < 1e-6)
-    {
-        // (Within 1e-3 rad of it.)
-        Some(
-            "`forward` lies along `up`: the knees would have no forward to bend toward, nor held feet a yaw to keep; give the character's forward, across up",
-        )
     } else if rig.legs.is_empty() {
         Some("`legs` is empty: name each leg's hip, knee and ankle (FootPlantingLeg::named)")
     } else {
@@ -1252,10 +1251,9 @@ fn resolve_foot_controls(
                 Some(control)
             }
             FootControl::Auto => {
-                let found =
-                    find_foot_control(root, [hip, knee, ankle], hierarchy).filter(|&found| {
-                        check_control_in_rig(found, bones, &controls, hierarchy).is_ok()
-                    });
+                let found = find_foot_control(root, [hip, knee, ankle], hierarchy, |found| {
+                    check_control_in_rig(found, bones, &controls, hierarchy).is_ok()
+                });
                 if let Some(control) = found {
                     info!(
                         "bevy_ik_rig: FootPlanting on {}: the ankle {} is a leaf and {} sits where the animation puts it, so that bone follows the leg (FootControl::Off to stop it)",
@@ -1331,11 +1329,13 @@ fn push_extra(
 /// For a leg whose ankle is a leaf bone: the character's bone, neither the
 /// leg's nor above or below it, that sits where the animation puts the
 /// ankle (within 5 % of the leg's length: the animation's own IK may leave
-/// the shin's end short of its control), the nearest if several do.
+/// the shin's end short of its control), the nearest if several do, of
+/// those `allowed` (not another leg's, see [`check_control_in_rig`]).
 fn find_foot_control(
     root: Entity,
     [hip, knee, ankle]: [Entity; 3],
     hierarchy: &HierarchyReader,
+    allowed: impl Fn(Entity) -> bool,
 ) -> Option<Entity> {
     if hierarchy.children(ankle).next().is_some() {
         return None;
@@ -1350,7 +1350,7 @@ fn find_foot_control(
             !hierarchy.is_self_or_ancestor(bone, ankle) && !hierarchy.is_self_or_ancestor(hip, bone)
         })
         .filter_map(|bone| Some((bone, at(bone)?.distance(ankle_at))))
-        .filter(|&(_, distance)| distance <= 0.05 * reach)
+        .filter(|&(bone, distance)| distance <= 0.05 * reach && allowed(bone))
         .min_by(|a, b| a.1.total_cmp(&b.1))
         .map(|(bone, _)| bone)
 }

@@ -387,8 +387,9 @@ pub(crate) fn solve_aim_general(
     let limited = limit_step(clamped, previous.unwrap_or(forward), settings.max_step, up);
     // A clamp wider than a quarter turn does not hold the great circle a
     // step takes (from one edge to the other through behind): the step
-    // goes round the clamp's axis instead. (A narrower one holds the
-    // step.)
+    // goes round the clamp's axis instead. (A narrower cone or yaw box
+    // holds the step; a pitch limit's band, which no great circle keeps
+    // to, and a wide cone with a wide yaw box too, are not gone round.)
     let limited = if limited != clamped {
         let from = previous.unwrap_or(forward);
         step_round_wide_clamp(clamped, from, frame, &settings.clamp, settings.max_step)
@@ -676,7 +677,8 @@ impl AimChain<'_> {
         unrolled(false)
     }
 
-    /// The end joint's direction toward `goal` (from its eye, for a point);
+    /// The end joint's direction toward `goal` (from its eye, for a point;
+    /// from the joint for a point too near it, see [`AimChain::too_near`]);
     /// none for a point on the eye.
     fn toward(&self, end: &JointPose, goal: Goal) -> Option<Vec3> {
         match goal {

@@ -749,7 +749,9 @@ pub(crate) fn move_aim<T: Real>(input: &JointAimInput<T>, aim: &JointAim<T>) -> 
     // A cone wider than a quarter turn does not hold the great circle a
     // step may take (from one edge to the other through behind): the
     // general path judges that, and steps round the cone's axis instead.
-    let stepped_out = too_far & input.least_cos.lt(T::splat(0.0));
+    // (`least_cos` below -1: no cone at all.)
+    let stepped_out =
+        too_far & input.least_cos.lt(T::splat(0.0)) & input.least_cos.ge(T::splat(-1.0));
     let world = input.animated.rotate(limited);
     let (rotation, framed) = frame_onto_frame(
         forward,
