@@ -569,18 +569,29 @@ struct DeckWalk {
     worst_ray_offset: f32,
 }
 
-/// [`walk_on_a_deck`], and more.
-fn walk_on_a_deck_measured(names_entity: bool, deck_at: impl Fn(f32) -> Transform) -> DeckWalk {
-    let spec = MannequinSpec::standard();
-    let leg = spec.leg_length();
-    let speed = spec.walk_speed();
+/// An app with a deck (its ground naming its entity when `names_entity`)
+/// and the mannequin walking on it, feet locked: the app, the deck, the
+/// mannequin and its feet.
+fn mannequin_on_a_deck(
+    names_entity: bool,
+    spec: &MannequinSpec,
+) -> (App, Entity, MannequinBones, [Entity; 2]) {
     let mut app = headless_app_with(|app| {
         app.insert_resource(PlatformHitsName(names_entity))
             .init_resource::<DeckHeight>()
             .add_plugins(FootPlantingPlugin::<PlatformGround>::default());
     });
     let deck = app.world_mut().spawn((Platform, Transform::default())).id();
-    let (mannequin, feet) = mannequin_held_on_a_deck(&mut app, &spec);
+    let (mannequin, feet) = mannequin_held_on_a_deck(&mut app, spec);
+    (app, deck, mannequin, feet)
+}
+
+/// [`walk_on_a_deck`], and more.
+fn walk_on_a_deck_measured(names_entity: bool, deck_at: impl Fn(f32) -> Transform) -> DeckWalk {
+    let spec = MannequinSpec::standard();
+    let leg = spec.leg_length();
+    let speed = spec.walk_speed();
+    let (mut app, deck, mannequin, feet) = mannequin_on_a_deck(names_entity, &spec);
     let dt = FRAME.as_secs_f32();
     let mut last: [Option<(Vec3, LockState)>; 2] = [None, None];
     let (mut slid, mut held_frames, mut worst) = (0.0f32, 0usize, 0.0f32);
@@ -645,14 +656,7 @@ fn walk_on_a_deck_measured(names_entity: bool, deck_at: impl Fn(f32) -> Transfor
 /// `problem()` None).
 #[test]
 fn a_deck_posed_nan_for_a_frame_does_not_unplant_the_feet() {
-    let spec = MannequinSpec::standard();
-    let mut app = headless_app_with(|app| {
-        app.insert_resource(PlatformHitsName(true))
-            .init_resource::<DeckHeight>()
-            .add_plugins(FootPlantingPlugin::<PlatformGround>::default());
-    });
-    let deck = app.world_mut().spawn((Platform, Transform::default())).id();
-    let (mannequin, _) = mannequin_held_on_a_deck(&mut app, &spec);
+    let (mut app, deck, mannequin, _) = mannequin_on_a_deck(true, &MannequinSpec::standard());
     for frame in 0..90 {
         let deck_pose = if frame == 30 {
             Transform::from_translation(Vec3::NAN)
