@@ -834,6 +834,16 @@ fn step_round_wide_clamp(
     if cone.is_none() && !wide_yaw {
         return None;
     }
+    // Angles about the clamp's axis, read from `first` toward `second`
+    // (`axis` crossed with `first`): about a cone's `forward`, or a yaw
+    // box's `up` (there the yaw).
+    let (axis, first, second) = if cone.is_some() {
+        (forward, right, up)
+    } else {
+        (up, forward, right)
+    };
+    let angle_of = |v: Vec3| v.dot(second).atan2(v.dot(first));
+    let turn = angle_of(aim) - angle_of(from);
     // The great circle's turn, from `from` to `aim`; none between
     // opposite directions (where any great circle is as short, and the
     // speed limit's takes one through `up`: round the axis instead).
@@ -849,27 +859,15 @@ fn step_round_wide_clamp(
                         && farthest.dot(forward) < cone.cos()
                 })
             }
-            None => {
-                // A short arc turns less than half a turn about `up`: so
-                // it goes round through straight behind where the two
-                // yaws are more than half a turn apart.
-                let yaw = |v: Vec3| v.dot(right).atan2(v.dot(forward));
-                (yaw(aim) - yaw(from)).abs() > PI
-            }
+            // A short arc turns less than half a turn about `up`: so it
+            // goes round through straight behind where the two yaws are
+            // more than half a turn apart.
+            None => turn.abs() > PI,
         },
     };
     if !leaves {
         return None;
     }
-    let (axis, first, second) = if cone.is_some() {
-        (forward, right, up)
-    } else {
-        (up, forward, right)
-    };
-    // Angles about `axis`, read from `first` toward `second` (`axis`
-    // crossed with `first`).
-    let angle_of = |v: Vec3| v.dot(second).atan2(v.dot(first));
-    let turn = angle_of(aim) - angle_of(from);
     // About the cone's axis the short way round (both stay within it); in
     // the box between the two yaws, which are within it.
     let turn = if cone.is_some() && turn.abs() > PI {
