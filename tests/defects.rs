@@ -918,6 +918,34 @@ fn a_target_inside_the_fold_says_so() {
     }
 }
 
+/// A `hinge_axis` along the bones (it cannot bend the arm) under a parent
+/// scaled non-uniformly: the hinge is blamed, as without the scale
+/// (before, `ScaledJoint`: the scale blamed for what the hinge did).
+#[test]
+fn a_hinge_that_cannot_bend_is_blamed_under_a_scale_too() {
+    let _serial = capture_warnings();
+    let mut app = headless_app();
+    let parent = app
+        .world_mut()
+        .spawn(Transform::from_scale(Vec3::new(1.0, 1.1, 0.9)))
+        .id();
+    let down = Vec3::new(0.0, -1.0, 0.0);
+    let arm = spawn_bones(app.world_mut(), Some(parent), &[Vec3::ZERO, down, down]);
+    app.world_mut().entity_mut(arm[2]).insert(TwoBoneIk {
+        target: IkTarget::Position(Vec3::new(0.8, -0.6, 0.0)),
+        hinge_axis: Some(Vec3::Y),
+        ..default()
+    });
+    let warnings = run("a hinge along the bones, scaled", &mut app, 3);
+    let state = app.world().get::<IkChainState>(arm[2]).unwrap();
+    assert!(
+        matches!(state.problem(), Some(IkProblem::HingeCannotReach { .. })),
+        "{:?}",
+        state.problem()
+    );
+    assert_eq!(warnings.len(), 1, "{warnings:?}");
+}
+
 /// An arm along a squashed axis of its parent (scale 0.8 along its bones,
 /// 1.3 across): a target 0.85 away, beyond the 0.6 the arm reaches as
 /// posed but within the 0.975 it reaches turned along the stretched axis.

@@ -742,14 +742,22 @@ fn apply_two_bone_solution(
         });
         chain.state.set_result(error, 0);
         scale_warning = (error > tolerance).then(|| {
-            scaled_or_out_of_reach(
-                chain.state,
-                scaled,
-                start,
-                &joints,
-                pending.target,
-                tolerance,
-            )
+            let target = pending.target;
+            match scaled_or_out_of_reach(chain.state, scaled, start, &joints, target, tolerance) {
+                // The hinge given could not make the length, before the
+                // scale had any say: the hinge is what to mend.
+                IkProblem::ScaledJoint(_)
+                    if let Some((nearest, farthest)) = report.hinge_reach
+                        && !report.out_of_reach =>
+                {
+                    IkProblem::HingeCannotReach {
+                        distance: start.poses[0].position.distance(target),
+                        nearest,
+                        farthest,
+                    }
+                }
+                problem => problem,
+            }
         });
     }
     let end_rotation = pending.end_rotation;
