@@ -9,7 +9,7 @@ use bevy::math::{Mat3, Quat, Vec3};
 use bevy::transform::components::Transform;
 
 use crate::hierarchy::{HierarchyReader, WorldPose, uniform_scale};
-use crate::solvers::{JointPose, chain_fold, chain_reach, fold_of};
+use crate::solvers::{JointPose, chain_reach, chain_span, span_of};
 
 /// What measuring a scaled chain's result takes: the world pose of its
 /// root's parent, and each joint's pre-IK local transform and world pose.
@@ -45,28 +45,26 @@ impl ScaledStart {
         pose
     }
 
-    /// How far the chain reaches, measured, for telling a target out of
-    /// reach from one the scale kept it off: a non-uniform scale makes a
-    /// bone's world length depend on its direction, so the longer of the
-    /// pre-IK pose's reach and the solution's (`solved`).
-    pub fn reach(&self, solved: &[JointPose]) -> f32 {
-        chain_reach(&self.poses).max(self.bones_with(solved).sum())
-    }
-
-    /// How near the chain folds, measured, as [`Self::reach`] is: the
-    /// nearer of the pre-IK pose's fold and the solution's (`solved`).
-    pub fn fold(&self, solved: &[JointPose]) -> f32 {
-        chain_fold(&self.poses).min(fold_of(self.bones_with(solved)))
+    /// How near the chain folds and how far it reaches, measured, for
+    /// telling a target out of reach from one the scale kept it off: a
+    /// non-uniform scale makes a bone's world length depend on its
+    /// direction, so the nearer of the pre-IK pose's fold and the
+    /// solution's (`solved`), and the longer of their reaches: `(fold,
+    /// reach)`, as [`chain_span`] gives them unscaled.
+    pub fn span(&self, solved: &[JointPose]) -> (f32, f32) {
+        let (posed_fold, posed_reach) = chain_span(&self.poses);
+        let (solved_fold, solved_reach) = span_of(self.bones_with(solved));
+        (posed_fold.min(solved_fold), posed_reach.max(solved_reach))
     }
 
     /// The chain's bones' world lengths, measured, with the joints' local
     /// rotations those of `solved` (root first).
     fn bones_with(&self, solved: &[JointPose]) -> impl Iterator<Item = f32> {
         let mut positions = self.positions(solved.iter().map(JointPose::local_rotation));
-        let mut previous = positions.next();
+        let mut previous = positions.next().unwrap_or_default();
         positions.map(move |position| {
-            let bone = previous.map_or(0.0, |previous| position.distance(previous));
-            previous = Some(position);
+            let bone = position.distance(previous);
+            previous = position;
             bone
         })
     }

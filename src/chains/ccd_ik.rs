@@ -107,13 +107,11 @@ impl CcdIk {
 impl CcdIk {
     /// Why the settings cannot be used, if they cannot.
     pub fn invalid_setting(&self) -> Option<&'static str> {
+        let rotation_missing = self.target.rotation_missing(self.match_target_rotation);
         if !self.weight.is_finite() {
             Some("`weight` is not finite (use 0 to 1)")
-        } else if self.match_target_rotation && matches!(self.target, IkTarget::Position(_)) {
-            // (A position has no rotation: the chain would ignore it.)
-            Some(
-                "`match_target_rotation` needs an `IkTarget::Entity` whose rotation to take: an `IkTarget::Position` has none",
-            )
+        } else if rotation_missing.is_some() {
+            rotation_missing
         } else if !(self.tolerance >= 0.0 && self.tolerance.is_finite()) {
             // (Infinite, nothing is solved and nothing is out of reach;
             // negative, no solve ever counts as reaching the target.)

@@ -13,6 +13,17 @@ pub enum IkTarget {
     Position(Vec3),
 }
 
+impl IkTarget {
+    /// Why a chain that takes its target's rotation
+    /// (`match_target_rotation`) cannot, if it cannot: a position has no
+    /// rotation (the chain would ignore it).
+    pub(crate) fn rotation_missing(self, match_target_rotation: bool) -> Option<&'static str> {
+        (match_target_rotation && matches!(self, Self::Position(_))).then_some(
+            "`match_target_rotation` needs an `IkTarget::Entity` whose rotation to take: an `IkTarget::Position` has none",
+        )
+    }
+}
+
 impl Default for IkTarget {
     fn default() -> Self {
         Self::Position(Vec3::ZERO)

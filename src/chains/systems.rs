@@ -59,7 +59,7 @@ use crate::problem::{IkProblem, ProblemChange, ProblemChanges};
 use crate::scaled::{ScaledStart, scaled_ancestor};
 use crate::solvers::{
     CcdChain, CcdReport, CcdSettings, CcdSolver, JointConstraint, JointLimit, JointPose,
-    TwoBoneChain, TwoBoneSettings, chain_fold, chain_reach, end_with_locals, shortest_bone,
+    TwoBoneChain, TwoBoneSettings, chain_reach, chain_span, end_with_locals, shortest_bone,
     solve_ccd_many, solve_two_bone, solve_two_bone_many,
 };
 use crate::timings::{IkPhase, IkTimings, record_ik_time};
@@ -521,7 +521,15 @@ fn apply_ccd_solution(
         let start = &scaled_starts[slot];
         scale_warning = (error > settings.tolerance).then(|| {
             let (target, tolerance) = (pending.target, settings.tolerance);
-            scaled_or_out_of_reach(chain.state, scaled, start, &frame.poses, target, tolerance)
+            let otherwise = IkProblem::ScaledJoint(scaled);
+            scaled_or_out_of_reach(
+                chain.state,
+                otherwise,
+                start,
+                &frame.poses,
+                target,
+                tolerance,
+            )
         });
     }
     let end_rotation = pending.end_rotation;
@@ -732,9 +740,7 @@ fn apply_two_bone_solution(
     let mut scale_warning = None;
     if let Some((scaled, slot)) = chain.frame.scaled {
         let start = &scaled_starts[slot];
-        let reach = start.poses[0].position.distance(start.poses[1].position)
-            + start.poses[1].position.distance(start.poses[2].position);
-        let tolerance = 1e-4 * reach;
+        let tolerance = 1e-4 * chain_reach(&start.poses);
         let error = start.correct(&mut joints, pending.target, tolerance, |poses, aim| {
             let mut three = [poses[0], poses[1], poses[2]];
             solve_two_bone(&mut three, aim, &solved.settings);
@@ -743,21 +749,17 @@ fn apply_two_bone_solution(
         chain.state.set_result(error, 0);
         scale_warning = (error > tolerance).then(|| {
             let target = pending.target;
-            match scaled_or_out_of_reach(chain.state, scaled, start, &joints, target, tolerance) {
-                // The hinge given could not make the length, before the
-                // scale had any say: the hinge is what to mend.
-                IkProblem::ScaledJoint(_)
-                    if let Some((nearest, farthest)) = report.hinge_reach
-                        && !report.out_of_reach =>
-                {
-                    IkProblem::HingeCannotReach {
-                        distance: start.poses[0].position.distance(target),
-                        nearest,
-                        farthest,
-                    }
-                }
-                problem => problem,
-            }
+            // The hinge given could not make the length, before the scale
+            // had any say: the hinge is what to mend.
+            let otherwise = match report.hinge_reach {
+                Some((nearest, farthest)) if !report.out_of_reach => IkProblem::HingeCannotReach {
+                    distance: start.poses[0].position.distance(target),
+                    nearest,
+                    farthest,
+                },
+                _ => IkProblem::ScaledJoint(scaled),
+            };
+            scaled_or_out_of_reach(chain.state, otherwise, start, &joints, target, tolerance)
         });
     }
     let end_rotation = pending.end_rotation;
@@ -817,15 +819,15 @@ fn apply_two_bone_solution(
     Ok(warning)
 }
 
-/// Why a chain under a non-uniform or mirroring scale (the bone `scaled`;
-/// its measuring start `start`, its corrected solution `solved`) ended
-/// farther than `tolerance` from `target`: out of its bones' reach (or
-/// inside their fold), or else bent by the scale so that the corrected
-/// solve could not get there (against [`ScaledStart::reach`] and
-/// [`ScaledStart::fold`]).
+/// Why a chain under a non-uniform or mirroring scale (its measuring start
+/// `start`, its corrected solution `solved`) ended farther than
+/// `tolerance` from `target`: out of its bones' reach (or inside their
+/// fold, against [`ScaledStart::span`]), or else `otherwise` (the scale
+/// bent it so that the corrected solve could not get there, or the hinge
+/// could not).
 fn scaled_or_out_of_reach(
     state: &IkChainState,
-    scaled: Entity,
+    otherwise: IkProblem,
     start: &ScaledStart,
     solved: &[JointPose],
     target: Vec3,
@@ -833,9 +835,7 @@ fn scaled_or_out_of_reach(
 ) -> IkProblem {
     let root = state.ledger.entries()[0].entity;
     let root_position = start.poses.first().map_or(Vec3::ZERO, |pose| pose.position);
-    let span = (start.fold(solved), start.reach(solved));
-    outside_span(root, root_position, span, target, tolerance)
-        .unwrap_or(IkProblem::ScaledJoint(scaled))
+    outside_span(root, root_position, start.span(solved), target, tolerance).unwrap_or(otherwise)
 }
 
 /// Why a CCD chain (its root joint `root`, posed `poses`, root first) ended
@@ -855,14 +855,13 @@ fn ccd_stopped_short(
     if error <= tolerance {
         return None;
     }
-    if let Some(outside) = out_of_reach(root, poses, target, tolerance) {
+    let root_position = poses.first()?.position;
+    let (fold, reach) = chain_span(poses);
+    if let Some(outside) = outside_span(root, root_position, (fold, reach), target, tolerance) {
         return Some(outside);
     }
-    let distance = poses.first()?.position.distance(target);
-    let reach = chain_reach(poses);
-    let made = (distance - reach)
-        .max(chain_fold(poses) - distance)
-        .max(0.0);
+    let distance = root_position.distance(target);
+    let made = (distance - reach).max(fold - distance).max(0.0);
     (error - made > tolerance.max(1e-5 * reach)).then(|| IkProblem::TargetNotReached {
         sweeps,
         limited: state
@@ -883,8 +882,13 @@ fn out_of_reach(
     target: Vec3,
     tolerance: f32,
 ) -> Option<IkProblem> {
-    let span = (chain_fold(poses), chain_reach(poses));
-    outside_span(root, poses.first()?.position, span, target, tolerance)
+    outside_span(
+        root,
+        poses.first()?.position,
+        chain_span(poses),
+        target,
+        tolerance,
+    )
 }
 
 /// [`IkProblem::TargetOutOfReach`] when `target` is farther than `reach`

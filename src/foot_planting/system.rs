@@ -932,8 +932,8 @@ fn correct_scaled_leg(
         poses.copy_from_slice(&three);
     });
     let distance = chain.target.distance(start.poses[0].position);
-    let out_of_reach =
-        distance - start.reach(joints) > tolerance || start.fold(joints) - distance > tolerance;
+    let (fold, reach) = start.span(joints);
+    let out_of_reach = distance - reach > tolerance || fold - distance > tolerance;
     ScaledLegError {
         measured,
         tolerance,
@@ -1246,7 +1246,7 @@ fn resolve_foot_controls(
                     BoneRef::Entity(entity) => *entity,
                     BoneRef::Name(name) => hierarchy.find_bone(root, name)?,
                 };
-                check_foot_control(control, hip, ankle, hierarchy)?;
+                // (Its own leg among them.)
                 check_control_in_rig(control, bones, &controls, hierarchy)?;
                 Some(control)
             }

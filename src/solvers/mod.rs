@@ -31,7 +31,7 @@ pub use ccd::{CcdReport, CcdSettings, CcdSolver, solve_ccd};
 pub use ccd_many::{CcdChain, MAX_BATCHED_JOINTS, solve_ccd_many};
 pub use joint_limit::{JointConstraint, JointLimit};
 pub use pose::{JointPose, chain_fold, chain_reach, rotate_joint};
-pub(crate) use pose::{end_with_locals, fold_of, link};
+pub(crate) use pose::{chain_span, end_with_locals, link, span_of};
 pub(crate) use two_bone::root_drop_within;
 pub use two_bone::{
     AimMethod, TwoBoneAngles, TwoBoneReport, TwoBoneSettings, root_drop_to_reach,

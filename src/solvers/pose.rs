@@ -118,10 +118,14 @@ pub(crate) fn link(pair: &[JointPose]) -> Quat {
 
 /// Sum of the bone lengths of a chain: the distance its root can reach.
 pub fn chain_reach(joints: &[JointPose]) -> f32 {
+    bone_lengths(joints).sum()
+}
+
+/// The lengths of a chain's bones, root first.
+fn bone_lengths(joints: &[JointPose]) -> impl Iterator<Item = f32> + '_ {
     joints
         .windows(2)
         .map(|pair| pair[0].position.distance(pair[1].position))
-        .sum()
 }
 
 /// The nearest a chain's end can come to its root, folded: its longest
@@ -135,21 +139,23 @@ pub fn chain_reach(joints: &[JointPose]) -> f32 {
 /// assert!((chain_fold(&[joint(0.0), joint(1.0), joint(1.4)]) - 0.6).abs() < 1e-6);
 /// ```
 pub fn chain_fold(joints: &[JointPose]) -> f32 {
-    fold_of(
-        joints
-            .windows(2)
-            .map(|pair| pair[0].position.distance(pair[1].position)),
-    )
+    chain_span(joints).0
 }
 
-/// [`chain_fold`] of bones of the lengths `bones`.
-pub(crate) fn fold_of(bones: impl IntoIterator<Item = f32>) -> f32 {
+/// How near and how far from its root a chain's end can come:
+/// ([`chain_fold`], [`chain_reach`]), in one pass over the bones.
+pub(crate) fn chain_span(joints: &[JointPose]) -> (f32, f32) {
+    span_of(bone_lengths(joints))
+}
+
+/// [`chain_span`] of bones of the lengths `bones`.
+pub(crate) fn span_of(bones: impl IntoIterator<Item = f32>) -> (f32, f32) {
     let (longest, sum) = bones
         .into_iter()
         .fold((0.0f32, 0.0f32), |(longest, sum), bone| {
             (longest.max(bone), sum + bone)
         });
-    (2.0 * longest - sum).max(0.0)
+    ((2.0 * longest - sum).max(0.0), sum)
 }
 
 #[cfg(test)]
