@@ -73,23 +73,35 @@ impl WorldPose {
         }
     }
 
-    /// Where this frame is mirrored, the turn `m` that takes a world turn
-    /// `t` to the turn of its rotations that turns its axes by `t`:
-    /// `m.inverse() * t * m`. (Its axes are its linear part `L` times its
-    /// rotation `R` undone, `C = L R^-1`, times `R`; a turn `d` of `R`
-    /// turns them by `C d C^-1`, and `-C` is a rotation when the mirror is
-    /// all of the scale.) `None` where it is not mirrored.
-    pub(crate) fn mirror_turn(&self) -> Option<Quat> {
-        let linear = self.affine.matrix3;
-        if linear.determinant() >= 0.0 {
-            return None;
-        }
-        let turn = -(linear * Mat3A::from_quat(self.rotation.inverse()));
-        let columns = [turn.x_axis, turn.y_axis, turn.z_axis].map(Vec3A::normalize_or_zero);
-        let turn = Quat::from_mat3a(&Mat3A::from_cols(columns[0], columns[1], columns[2]));
-        turn.is_finite().then(|| turn.normalize())
+    /// This frame's axes as its rotations see them: its linear part `L`
+    /// with a rotation `rotation` undone, `C = L rotation^-1`. A joint
+    /// below it whose rotations compose to `r` has its axes at `C r` (and
+    /// a plane's normal `u` in those rotations' terms at `C^-T u`).
+    #[inline]
+    pub(crate) fn axes_over(&self, rotation: Quat) -> Mat3A {
+        self.affine.matrix3 * Mat3A::from_quat(rotation.inverse())
     }
+}
 
+/// The rotation that axes `C` (see [`WorldPose::axes_over`]) come to,
+/// their scales and any mirror taken out (Gram-Schmidt from the x axis, so
+/// a rotation times a scale along its axes gives that rotation): a world
+/// turn `t` of a joint below them is the turn `m.inverse() * t * m` of its
+/// rotations (exactly where the scale is uniform, or a mirror of it).
+/// `None` where they are flattened.
+pub(crate) fn axes_rotation(axes: Mat3A) -> Option<Quat> {
+    let axes = if axes.determinant() < 0.0 {
+        -axes
+    } else {
+        axes
+    };
+    let x = axes.x_axis.try_normalize()?;
+    let z = x.cross(axes.y_axis).try_normalize()?;
+    let turn = Quat::from_mat3a(&Mat3A::from_cols(x, z.cross(x), z));
+    turn.is_finite().then(|| turn.normalize())
+}
+
+impl WorldPose {
     /// World position of the origin.
     #[inline]
     pub fn translation(&self) -> Vec3 {

@@ -623,3 +623,109 @@ fn a_stretched_hock_is_said_not_solved_as_uniform() {
         assert_eq!(state.problem(), Some(IkProblem::ScaledJoint(hock)));
     }
 }
+
+/// A mannequin under a parent scaled (1, 1.2, 0.9), or with its thighs
+/// scaled (mirrored, stretched), walking on a slope across and along its
+/// walk: each planted sole's plane is its animated plane (a twin without
+/// foot planting, in step) tilted as the ground is, as closely as the
+/// unscaled mannequin's. The planes' world normals are the sole's normal
+/// through each foot's inverse transposed world matrix. (Before, the tilt
+/// was put on the foot's rotation as a world turn, which the scale bends:
+/// the 11.3 degree slope came out 2.2 degrees off under the parent's
+/// scale; a first mend that took the hip's parent's axes alone left the
+/// thighs' 2.5 to 6.3 degrees off.)
+#[test]
+fn a_stretched_character_lays_its_planted_soles_on_the_slope() {
+    let sole_normal = |app: &App, foot: Entity| {
+        let matrix = Mat3::from(
+            app.world()
+                .get::<GlobalTransform>(foot)
+                .unwrap()
+                .affine()
+                .matrix3,
+        );
+        (matrix.inverse().transpose() * Vec3::Y).normalize()
+    };
+    // The worst angle, in degrees, between a planted sole's plane and its
+    // animated plane tilted to the reported ground normal, over a walk, and
+    // how many soles were planted.
+    let run = |parent_scale: Vec3, thigh_scale: Vec3, ground: fn(Vec2) -> f32| {
+        let spec = MannequinSpec::standard();
+        let mut app = headless_app_with(|app| {
+            app.add_plugins(FootPlantingPlugin::<HeightFieldGround>::default())
+                .insert_resource(HeightField::new(ground));
+        });
+        let [planted, twin] = [true, false].map(|planted| {
+            let parent = app
+                .world_mut()
+                .spawn(Transform::from_scale(parent_scale))
+                .id();
+            let mannequin = walking_mannequin(&mut app, &spec, Vec3::ZERO);
+            app.world_mut()
+                .entity_mut(mannequin.root)
+                .insert(ChildOf(parent));
+            if planted {
+                // The ankles stand `parent_scale.y` times as high.
+                let mut rig = spec.foot_planting();
+                rig.foot_height *= parent_scale.y;
+                app.world_mut().entity_mut(mannequin.root).insert(rig);
+            }
+            for bone in [Bone::UpperLegL, Bone::UpperLegR] {
+                app.world_mut()
+                    .get_mut::<Transform>(mannequin.get(bone))
+                    .unwrap()
+                    .scale = thigh_scale;
+            }
+            mannequin
+        });
+        let feet =
+            |mannequin: &MannequinBones| [Bone::FootL, Bone::FootR].map(|bone| mannequin.get(bone));
+        let (mut worst, mut soles) = (0.0f32, 0);
+        for _ in 0..90 {
+            let state = next_rig_frame(&mut app, planted.root).clone();
+            assert!(
+                matches!(state.problem(), None | Some(IkProblem::ScaledJoint(_))),
+                "{:?}",
+                state.problem()
+            );
+            for ((foot, animated), report) in feet(&planted)
+                .into_iter()
+                .zip(feet(&twin))
+                .zip(state.legs())
+            {
+                if report.stance < 0.999 || report.hit.is_none() {
+                    continue;
+                }
+                let wanted = Quat::from_rotation_arc(Vec3::Y, report.sole_normal)
+                    * sole_normal(&app, animated);
+                worst = worst.max(sole_normal(&app, foot).angle_between(wanted).to_degrees());
+                soles += 1;
+            }
+        }
+        (worst, soles)
+    };
+    for (name, ground) in [
+        ("across", (|p: Vec2| -0.2 * p.x) as fn(Vec2) -> f32),
+        ("along", |p: Vec2| 0.2 * p.y),
+    ] {
+        let (plain, plain_soles) = run(Vec3::ONE, Vec3::ONE, ground);
+        println!("slope {name}: planted soles {plain:.3} deg off unscaled ({plain_soles} soles)");
+        assert!(plain_soles > 20, "{name}");
+        for (parent_scale, thigh_scale) in [
+            (Vec3::new(1.0, 1.2, 0.9), Vec3::ONE),
+            (Vec3::ONE, Vec3::new(-1.0, 1.0, 1.0)),
+            (Vec3::ONE, Vec3::new(1.0, 1.1, 1.0)),
+            (Vec3::ONE, Vec3::new(-1.0, 1.1, 1.0)),
+        ] {
+            let (worst, soles) = run(parent_scale, thigh_scale, ground);
+            println!(
+                "slope {name}, parent scaled {parent_scale}, thighs {thigh_scale}: {worst:.3} deg off ({soles} soles)"
+            );
+            assert!(soles > 20, "{name}, {parent_scale}, {thigh_scale}");
+            assert!(
+                worst < plain + 0.1,
+                "{name}, {parent_scale}, {thigh_scale}: {worst} deg"
+            );
+        }
+    }
+}

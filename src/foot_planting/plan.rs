@@ -4,11 +4,12 @@
 //! moves, which two-bone problem each leg is, and how the sole turns.
 
 use bevy::ecs::entity::Entity;
-use bevy::math::{Affine3A, Quat, Vec3};
+use bevy::math::{Affine3A, Mat3A, Quat, Vec3, Vec3A};
 use bevy::reflect::Reflect;
 
 use super::component::{FootLocking, FootPlanting, LegReport, LockState};
 use super::ground::GroundHit;
+use crate::hierarchy::axes_rotation;
 use crate::solvers::{JointPose, TwoBoneChain, TwoBoneSettings, root_drop_within, rotate_joint};
 use core::f32::consts::FRAC_PI_2;
 
@@ -514,28 +515,44 @@ fn straighten_knee(leg: &mut [JointPose; 3]) {
 /// A solved leg with its sole turned to the ground: the foot takes its
 /// animated world rotation turned by `held_turn` (a held foot's yaw kept)
 /// and tilted toward `report.sole_normal`, as far as the foot is planted
-/// (`stance`, times `contact`). Both are world turns; under a mirror
-/// (`mirror_turn`: [`WorldPose::mirror_turn`] of the leg's frame) they are
-/// taken into the turns of the rotations, which the mirror turns the
-/// other way.
+/// (`stance`, times `contact`). Both are world turns. Under a scale
+/// (`foot_axes`: the axes of the foot's parent over its rotation,
+/// [`WorldPose::axes_over`], animated and solved) a world turn of the
+/// rotations is not one of the foot: the turns are taken into the
+/// rotations' terms ([`axes_rotation`]; a mirror turns them the other way,
+/// and a scale below the hip changes with the solve), and then the sole,
+/// flat in the animation, is laid on the ground (a plane's normal `n` is
+/// the rotations' `C^T n`).
 ///
-/// [`WorldPose::mirror_turn`]: crate::hierarchy::WorldPose::mirror_turn
+/// [`WorldPose::axes_over`]: crate::hierarchy::WorldPose::axes_over
 pub(crate) fn tilt_sole(
     solved: &[JointPose; 3],
     report: &LegReport,
     contact: f32,
     up: Vec3,
     (held_turn, animated_foot_rotation): (Quat, Quat),
-    mirror_turn: Option<Quat>,
+    foot_axes: Option<[Mat3A; 2]>,
 ) -> [JointPose; 3] {
     let mut chain = *solved;
     let tilt = Quat::from_rotation_arc(up, report.sole_normal);
     let tilt = Quat::IDENTITY.slerp(tilt, report.stance * contact);
-    let foot_turn = match mirror_turn {
+    let foot_turn = match foot_axes {
         None => tilt * (held_turn * animated_foot_rotation) * chain[2].rotation.inverse(),
-        Some(mirror) => {
-            let turn = mirror.inverse() * (tilt * held_turn) * mirror;
-            turn * animated_foot_rotation * chain[2].rotation.inverse()
+        Some([animated, solved]) => {
+            let (from, to) = match (axes_rotation(animated), axes_rotation(solved)) {
+                (Some(from), Some(to)) => (from, to),
+                // Flattened axes (such a leg is not finite, and refused).
+                _ => (Quat::IDENTITY, Quat::IDENTITY),
+            };
+            let turn = to.inverse() * (tilt * held_turn) * from;
+            let normal_in = |axes: Mat3A, normal: Vec3| {
+                Vec3::from(axes.transpose() * Vec3A::from(normal)).try_normalize()
+            };
+            let settle = match (normal_in(animated, up), normal_in(solved, tilt * up)) {
+                (Some(flat), Some(tilted)) => Quat::from_rotation_arc(turn * flat, tilted),
+                _ => Quat::IDENTITY,
+            };
+            settle * turn * animated_foot_rotation * chain[2].rotation.inverse()
         }
     };
     rotate_joint(&mut chain, 2, foot_turn);
@@ -887,6 +904,53 @@ mod tests {
             None,
         );
         assert!((tilted[2].rotation * Vec3::Y).abs_diff_eq(report.sole_normal, 1e-5));
+    }
+
+    /// Under a leg's frame scaled (1, 1.2, 0.9), or mirrored, the planted
+    /// sole's plane (normal `C^-T (r Y)` for axes `C`, rotation `r`), flat
+    /// in the animation, lies on the ground; flattened axes leave the foot
+    /// finite.
+    #[test]
+    fn a_sole_under_scaled_axes_lies_on_the_ground() {
+        let leg = standing_leg(0.08);
+        let report = LegReport {
+            sole_normal: Vec3::new(0.3, 1.0, 0.2).normalize(),
+            stance: 1.0,
+            ..Default::default()
+        };
+        let held = Quat::from_rotation_y(0.3);
+        for axes in [
+            Mat3A::from_diagonal(Vec3::new(1.0, 1.2, 0.9)),
+            Mat3A::from_diagonal(Vec3::new(-1.0, 1.0, 1.0)),
+            Mat3A::from_quat(Quat::from_rotation_x(0.5))
+                * Mat3A::from_diagonal(Vec3::new(1.0, 1.2, -0.9)),
+        ] {
+            // The animated foot flat: its sole's normal up.
+            let flat = Vec3::from(axes.transpose() * Vec3A::Y).normalize();
+            let tilted = tilt_sole(
+                &leg,
+                &report,
+                1.0,
+                Vec3::Y,
+                (held, Quat::from_rotation_arc(Vec3::Y, flat)),
+                Some([axes; 2]),
+            );
+            let normal = axes.inverse().transpose() * Vec3A::from(tilted[2].rotation * Vec3::Y);
+            let normal = Vec3::from(normal).normalize();
+            assert!(
+                normal.abs_diff_eq(report.sole_normal, 1e-5),
+                "{axes}: {normal}"
+            );
+        }
+        let tilted = tilt_sole(
+            &leg,
+            &report,
+            1.0,
+            Vec3::Y,
+            (held, Quat::IDENTITY),
+            Some([Mat3A::ZERO; 2]),
+        );
+        assert!(tilted.iter().all(JointPose::is_finite));
     }
 
     fn locking() -> FootLocking {

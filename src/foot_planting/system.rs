@@ -742,7 +742,20 @@ fn finish_rig(
             smoothing.contact,
             up,
             (smoothing.lock.turn, animated.poses[2].rotation),
-            frame.scaled.and_then(|_| animated.parent.mirror_turn()),
+            frame.scaled.map(|_| {
+                // The knee's world axes, animated and solved.
+                let start = &frame.scaled_leg;
+                let knee_axes = |[hip, knee]: [Quat; 2], rotation| {
+                    start.landed_pose_with([hip, knee]).axes_over(rotation)
+                };
+                let [hip, knee] = [0, 1].map(|bone| start.locals[bone].rotation);
+                let animated_axes = knee_axes([hip, knee], animated.poses[2].parent_rotation);
+                let [hip, knee] = [0, 1].map(|bone| joints[bone].local_rotation());
+                [
+                    animated_axes,
+                    knee_axes([hip, knee], joints[2].parent_rotation),
+                ]
+            }),
         );
         let written = if weight < 1.0 || frame.scaled.is_some() {
             // Below full weight the ankle lands between the animation and
