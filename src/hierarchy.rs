@@ -102,6 +102,14 @@ pub(crate) fn axes_rotation(axes: Mat3A) -> Option<Quat> {
 }
 
 impl WorldPose {
+    /// Its linear part is flattened (a scale of zero along an axis above
+    /// it): a child's place in it cannot be undone.
+    #[inline]
+    pub(crate) fn flattened(&self) -> bool {
+        let determinant = self.affine.matrix3.determinant();
+        determinant.is_nan() || determinant.abs() < f32::MIN_POSITIVE
+    }
+
     /// World position of the origin.
     #[inline]
     pub fn translation(&self) -> Vec3 {
@@ -486,6 +494,19 @@ impl HierarchyReader<'_, '_> {
             current = self.parent(at);
         }
         None
+    }
+
+    /// The nearest of `entity` and its ancestors scaled to zero along an
+    /// axis, to name where a [flattened](WorldPose::flattened) frame comes
+    /// from (`entity` itself where none is: small scales' product
+    /// underflowed).
+    #[cold]
+    pub(crate) fn flattening(&self, entity: Entity) -> Entity {
+        self.nearest_up(entity, |transform| {
+            let scale = transform.scale;
+            scale.x * scale.y * scale.z == 0.0
+        })
+        .unwrap_or(entity)
     }
 
     /// The world pose of `entity` this frame, from its and its ancestors'

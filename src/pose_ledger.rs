@@ -83,7 +83,7 @@ pub(crate) struct LocalPose {
 
 impl LocalPose {
     #[inline]
-    fn of(transform: &Transform) -> Self {
+    pub(crate) fn of(transform: &Transform) -> Self {
         Self {
             rotation: transform.rotation,
             translation: transform.translation,

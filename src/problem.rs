@@ -220,6 +220,11 @@ pub enum IkProblem {
     /// with the chain already. (A foot control: of any leg of the rig, or
     /// another leg's control too.)
     FollowerInChain(Entity),
+    /// The bone given to follow a chain's end (a chain's `follower`, a
+    /// leg's foot control) hangs below this entity, scaled to zero along
+    /// an axis (a prop hidden that way): it has no place to be carried to,
+    /// so it is left as it is; the chain (or leg) is solved and written.
+    FollowerScaledToZero(Entity),
     /// The chain's end bone carries more than one of `TwoBoneIk`,
     /// `CcdIk` and `AimIk`. They share its one
     /// [`IkChainState`](crate::chains::IkChainState), so its `error()`
@@ -402,6 +407,10 @@ impl IkProblem {
             ),
             Self::FollowerInChain(e) => format!(
                 "the bone {} given to follow the chain's end (a chain's follower, a leg's foot_control) is one of its joints, above them or below them (a foot control: of any leg of the rig, or another leg's control), so it moves with the chain already (or with another leg); name a bone outside the rig's chains (Blender's IK control bone), or none; the animated pose is kept",
+                name(*e)
+            ),
+            Self::FollowerScaledToZero(e) => format!(
+                "the bone given to follow the chain's end (a chain's follower, a leg's foot_control) hangs below {}, whose scale is zero along an axis, so it has no place to be carried to and is left where it is; the chain is solved and written without it (hide a prop with Visibility rather than a zero scale, or take it off as the follower while it is hidden)",
                 name(*e)
             ),
             Self::SeveralChainsOnOneBone(e) => format!(

@@ -598,3 +598,40 @@ fn a_target_rotation_counts_only_where_the_chain_takes_it() {
         }
     }
 }
+
+/// A follower whose parent is scaled to zero (a prop hidden that way) has
+/// no place to be carried to: the chain is still solved and written, the
+/// follower left as it is, and the problem names the flattening parent
+/// (before, nothing of the chain was written, and `NonFiniteResult`'s
+/// advice named a solver fault or over-long bones).
+#[test]
+fn a_follower_under_a_parent_scaled_to_zero_leaves_the_chain_solved() {
+    for scale in [Vec3::ZERO, Vec3::new(1.0, 0.0, 1.0)] {
+        let _serial = capture_warnings();
+        let mut prop = Entity::PLACEHOLDER;
+        let mut holder = Entity::PLACEHOLDER;
+        let target = Vec3::new(0.2, -0.5, 0.1);
+        let (mut app, bones) = leg_app(LEG, |world, bones| {
+            holder = world.spawn(Transform::from_scale(scale)).id();
+            prop = world
+                .spawn((Transform::from_xyz(0.0, -0.9, 0.0), ChildOf(holder)))
+                .id();
+            world.entity_mut(bones[2]).insert(TwoBoneIk {
+                target: IkTarget::Position(target),
+                follower: Some(prop),
+                ..default()
+            });
+        });
+        let warnings = run("a follower under a zero scale", &mut app, 3);
+        assert_eq!(
+            problem(&app, bones[2]),
+            Some(IkProblem::FollowerScaledToZero(holder)),
+            "{scale}"
+        );
+        assert_eq!(warnings.len(), 1, "{scale}: {warnings:?}");
+        let foot = global_translation(&app, bones[2]);
+        assert!(foot.distance(target) < 1e-4, "{scale}: the foot at {foot}");
+        let local = app.world().get::<Transform>(prop).unwrap();
+        assert_eq!(local.translation, Vec3::new(0.0, -0.9, 0.0), "{scale}");
+    }
+}

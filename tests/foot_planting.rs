@@ -989,6 +989,40 @@ fn a_foot_control_of_another_leg_or_shared_is_refused() {
     }
 }
 
+/// A foot control under a node scaled to zero (hidden that way) has no
+/// place to be carried to: the leg is planted without it, the control
+/// left as it is, and the problem names the node. (Before, nothing of the
+/// rig was written, and `NonFiniteResult`'s advice named a solver fault.)
+#[test]
+fn a_foot_control_under_a_zero_scale_leaves_the_leg_planted() {
+    use bevy_ik_rig::IkProblem;
+    use bevy_ik_rig::foot_planting::{BoneRef, FootControl, FootPlanting};
+    let _serial = common::warnings::capture_warnings();
+    let mut app = app_on_a_step(0.06);
+    let (root, ankles, feet, _) = rig_with_foot_controls(&mut app, |_| FootControl::Off);
+    let holder = app
+        .world_mut()
+        .spawn((Transform::from_scale(Vec3::ZERO), ChildOf(root)))
+        .id();
+    app.world_mut().entity_mut(feet[0]).insert(ChildOf(holder));
+    app.world_mut().get_mut::<FootPlanting>(root).unwrap().legs[0].foot_control =
+        FootControl::Bone(BoneRef::Entity(feet[0]));
+    let found = *app.world().get::<Transform>(feet[0]).unwrap();
+    for _ in 0..20 {
+        app.update();
+    }
+    assert_all_transforms_finite(&mut app);
+    let state = app.world().get::<FootPlantingState>(root).unwrap();
+    assert_eq!(
+        state.problem(),
+        Some(IkProblem::FollowerScaledToZero(holder))
+    );
+    // The leg on the step stands on it.
+    let ankle = global_translation(&app, ankles[0]);
+    assert!((ankle.y - 0.14).abs() < 1e-3, "the ankle at {ankle}");
+    assert_eq!(*app.world().get::<Transform>(feet[0]).unwrap(), found);
+}
+
 /// A setting made invalid mid-walk is reported, and the legs keep the
 /// animated pose; mended, the feet are planted again. The settings are
 /// checked when the component changes, so both edits must be seen.

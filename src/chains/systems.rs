@@ -220,6 +220,9 @@ pub(crate) struct ChainFrame<S> {
     /// transform, its parent's world pose, and the end joint's pre-IK pose
     /// it keeps its offset from.
     follower: Option<FollowerFrame>,
+    /// Why the follower is not carried this frame, though the chain is
+    /// solved ([`IkProblem::FollowerScaledToZero`]).
+    follower_problem: Option<IkProblem>,
     /// The end joint's pre-IK pose, when `poses` start from last frame's
     /// turns (`CcdIk::warm_start`) and a follower needs it.
     pre_ik_end: Option<JointPose>,
@@ -268,6 +271,7 @@ impl<S> Default for ChainFrame<S> {
             pending: None,
             scaled: None,
             follower: None,
+            follower_problem: None,
             pre_ik_end: None,
             end_mirrored: false,
             root_parent_axes: FrameAxes::default(),
@@ -1041,6 +1045,8 @@ pub(super) fn conclude<C: ChainComponent, S>(
     let problem = if chain.shares_bone {
         Some(IkProblem::SeveralChainsOnOneBone(chain.end))
     } else {
+        // (The solve's own warning first: it tells of the chain's end.)
+        let outcome = outcome.map(|warning| warning.or(chain.frame.follower_problem.clone()));
         outcome.unwrap_or_else(Some)
     };
     chain.state.log.record(
@@ -1635,6 +1641,7 @@ fn take_follower<C: ChainComponent, S>(
     hierarchy: &HierarchyReader,
 ) -> Result<(), IkProblem> {
     chain.frame.follower = None;
+    chain.frame.follower_problem = None;
     let state = &mut *chain.state;
     let Some(follower) = chain.ik.follower() else {
         // (The bones the chain writes changed: see `ChainOverlaps`.)
@@ -1668,6 +1675,14 @@ fn take_follower<C: ChainComponent, S>(
     let parent = hierarchy
         .parent_world_pose(follower)
         .ok_or(IkProblem::BadJoint(follower))?;
+    if parent.flattened() {
+        // A prop hidden by a zero scale: nowhere to carry it to. The chain
+        // is solved without it.
+        let parent_entity = hierarchy.parent(follower).unwrap_or(follower);
+        let flattening = hierarchy.flattening(parent_entity);
+        chain.frame.follower_problem = Some(IkProblem::FollowerScaledToZero(flattening));
+        return Ok(());
+    }
     // The poses are pre-IK unless they start warm, which keeps it beside.
     let end = match chain.frame.pre_ik_end {
         Some(end) => end,

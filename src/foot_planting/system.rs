@@ -179,6 +179,9 @@ struct FootFrame {
     parent: WorldPose,
     /// The pelvis is among its ancestors (moving it moves the bone).
     below_pelvis: bool,
+    /// Its parent's frame is [flattened](WorldPose::flattened): it is left
+    /// as it is.
+    flattened: bool,
 }
 
 /// [`plant_feet`]'s buffers, kept across frames so a frame allocates
@@ -479,6 +482,13 @@ fn read_rig(
             }
             None => (WorldPose::IDENTITY, true, false),
         };
+        foot.flattened = foot.parent.flattened();
+        if foot.flattened && frame.read_warning.is_none() {
+            // A control hidden by a zero scale: the leg is planted without it.
+            let parent = hierarchy.parent(entry.entity).unwrap_or(entry.entity);
+            let flattening = hierarchy.flattening(parent);
+            frame.read_warning = Some(IkProblem::FollowerScaledToZero(flattening));
+        }
     }
     // The bone whose non-uniform scale bends the legs' space, if one does:
     // above the pelvis, or one of the rig's bones or hocks.
@@ -883,6 +893,10 @@ fn follow_ankles(state: &FootPlantingState, frame: &mut RigFrame, pelvis_shift: 
         let animated = frame.animated_legs[leg].poses[2];
         let written = frame.written_ankles[leg];
         let found = frame.pre_ik_feet[foot];
+        if found.flattened {
+            frame.solved_feet.push(LocalPose::of(&found.local));
+            continue;
+        }
         // The bone's parent moves with the pelvis when it hangs below it
         // (then so did the ankle: `written` includes the shift).
         let shift = moved_with_pelvis(found.below_pelvis, pelvis_shift);
