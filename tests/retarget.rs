@@ -1353,6 +1353,106 @@ fn a_target_that_cannot_be_read_keeps_the_source_rest() {
     );
 }
 
+/// A named prop in the source's hand despawned mid-walk (a weapon
+/// dropped): the source is read again for its new bones, and the bones
+/// still there keep the rest they were read with, so the target walks on
+/// as it did. (Before, the unskinned source's rest was read again from
+/// its pose of that frame, a stride, and the target walked off it for
+/// good, its joints up to 5.1 cm from the walk that kept the prop,
+/// `problem()` None.)
+#[test]
+fn a_source_prop_despawned_mid_walk_keeps_the_source_rest() {
+    // The target's joints each frame, with the prop despawned at frame 20
+    // or kept.
+    let run = |despawn: bool| {
+        let mut app = headless_app();
+        let standard = MannequinSpec::standard();
+        let clips = [standard.sample_walk(48)];
+        let source = spawn_mannequin(app.world_mut(), &standard, Transform::default(), &clips);
+        let hand = source.get(HumanoidBone::HandR);
+        let sword = app
+            .world_mut()
+            .spawn((Name::new("Sword"), Transform::default(), ChildOf(hand)))
+            .id();
+        let stocky = MannequinSpec::stocky();
+        let at = Transform::from_xyz(1.0, 0.0, 0.0);
+        let target = spawn_mannequin(app.world_mut(), &stocky, at, &[]);
+        // The rest poses are read as the retarget is added, the sword's too.
+        app.world_mut()
+            .entity_mut(target.root)
+            .insert(Retarget::from(source.root));
+        app.world_mut()
+            .get_mut::<AnimationPlayer>(source.root)
+            .unwrap()
+            .play(source.clips[0])
+            .repeat();
+        let mut poses = Vec::new();
+        for frame in 0..40 {
+            if despawn && frame == 20 {
+                app.world_mut().entity_mut(sword).despawn();
+            }
+            app.update();
+            let state = app.world().get::<RetargetState>(target.root).unwrap();
+            assert_eq!(state.problem(), None, "frame {frame}");
+            poses.push(
+                target
+                    .bones
+                    .iter()
+                    .map(|&bone| global_translation(&app, bone))
+                    .collect::<Vec<_>>(),
+            );
+        }
+        poses
+    };
+    let (kept, dropped) = (run(false), run(true));
+    let worst = kept
+        .iter()
+        .zip(&dropped)
+        .flat_map(|(a, b)| a.iter().zip(b).map(|(a, b)| a.distance(*b)))
+        .fold(0.0f32, f32::max);
+    println!("the target's joints {worst:e} m from the walk that kept the prop");
+    assert!(worst < 1e-5, "{worst} m");
+}
+
+/// A source bone posed NaN (its translation, or its rotation): the
+/// retarget names it, and the target keeps its own pose, finite. (Before,
+/// a NaN hips translation was dropped in silence, the target's hips held
+/// at rest height with `problem()` None, and a NaN thigh rotation was
+/// `NonFiniteResult`, whose advice blamed the solver.)
+#[test]
+fn a_source_bone_posed_nan_is_named() {
+    for (bone, nan) in [
+        (HumanoidBone::Hips, Transform::from_translation(Vec3::NAN)),
+        (
+            HumanoidBone::UpperLegL,
+            Transform::from_rotation(Quat::from_xyzw(f32::NAN, 0.0, 0.0, 1.0)),
+        ),
+    ] {
+        let _serial = common::warnings::capture_warnings();
+        let mut app = headless_app();
+        let (source, target) =
+            own_pair(&mut app, Transform::from_xyz(1.0, 0.0, 0.0), false, |_| {});
+        for _ in 0..5 {
+            app.update();
+        }
+        let bad = source.get(bone);
+        *app.world_mut().get_mut::<Transform>(bad).unwrap() = nan;
+        for _ in 0..3 {
+            app.update();
+        }
+        let state = app.world().get::<RetargetState>(target.root).unwrap();
+        assert_eq!(
+            state.problem(),
+            Some(bevy_ik_rig::IkProblem::BadJoint(bad)),
+            "{bone:?}"
+        );
+        for &joint in &target.bones {
+            let local = app.world().get::<Transform>(joint).unwrap();
+            assert!(local.is_finite(), "{bone:?}: {local:?}");
+        }
+    }
+}
+
 /// A recording across a target whose skeleton is read anew (a bone
 /// despawned, the character respawned, its map changed) starts again with
 /// that skeleton, with a warning, rather than mixing frames of two

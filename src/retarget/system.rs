@@ -147,6 +147,22 @@ pub(crate) fn read_side(
     })
 }
 
+/// Gives each bone of `side` that `before` has too, under the same parent,
+/// the rest `before` read for it.
+fn keep_rest(side: &mut Side, before: &Side) {
+    let parent_of = |side: &Side, index: usize| {
+        side.skeleton.parents[index].map(|parent| side.entities[parent])
+    };
+    for index in 0..side.entities.len() {
+        let entity = side.entities[index];
+        if let Some(old) = before.entities.iter().position(|&found| found == entity)
+            && parent_of(before, old) == parent_of(side, index)
+        {
+            side.skeleton.rest[index] = before.skeleton.rest[old];
+        }
+    }
+}
+
 /// Where the character has a skin, keeps the bones that belong to it: its
 /// joints, their ancestors (the armature) and what hangs below a joint
 /// (`_end` leaves, props in a hand). Mesh and helper nodes beside the
@@ -263,7 +279,8 @@ pub(crate) fn capture_rest_on_add(
     hierarchy: IkHierarchy,
 ) {
     if let Ok((retarget, mut state)) = retargets.get_mut(add.entity)
-        && let Err((_, error)) = resolve(add.entity, retarget, &mut state, &reader, &hierarchy)
+        && let Err((_, error)) =
+            resolve(add.entity, retarget, &mut state, None, &reader, &hierarchy)
     {
         state.map_error = Some(error);
     }
@@ -272,11 +289,16 @@ pub(crate) fn capture_rest_on_add(
 /// Reads each side that is not resolved (`None`: not yet, or its bones are
 /// gone, a character despawned and spawned anew under the same root), and
 /// sets up the transfer between the two; a side still resolved is kept
-/// (its rest pose was captured when the retarget was added).
+/// (its rest pose was captured when the retarget was added). `stale`: the
+/// source as last read, where it is read again because one of its
+/// entities is gone; the bones still there keep the rest they were read
+/// with (read now, an unskinned source's rest would be its pose of this
+/// frame, mid-motion).
 fn resolve(
     target_root: Entity,
     retarget: &Retarget,
     state: &mut RetargetState,
+    mut stale: Option<Side>,
     reader: &SkeletonReader,
     hierarchy: &IkHierarchy,
 ) -> Result<(), (IkProblem, String)> {
@@ -284,6 +306,7 @@ fn resolve(
     if let Some(read) = &state.read_with {
         if read.source != retarget.source || read.source_map != retarget.source_map {
             state.source = None;
+            stale = None;
         }
         if read.target_map != retarget.target_map {
             state.target = None;
@@ -294,12 +317,18 @@ fn resolve(
     }
     let source = match state.source.take() {
         Some(source) => source,
-        None => read_side(
-            retarget.source,
-            retarget.source_map.as_ref(),
-            reader,
-            hierarchy,
-        )?,
+        None => {
+            let mut source = read_side(
+                retarget.source,
+                retarget.source_map.as_ref(),
+                reader,
+                hierarchy,
+            )?;
+            if let Some(stale) = &stale {
+                keep_rest(&mut source, stale);
+            }
+            source
+        }
     };
     let (target, target_read) = match state.target.take() {
         Some(target) => (target, false),
@@ -635,11 +664,15 @@ pub(crate) fn retarget_poses(
             if target_gone {
                 state.target = None;
             }
-            if !read_locals(state.source.as_ref(), source_locals, hierarchy) {
-                state.source = None;
-            }
+            // (A source with an entity gone, a prop in its hand
+            // despawned, say, is read again; see `resolve`.)
+            let stale = if read_locals(state.source.as_ref(), source_locals, hierarchy) {
+                None
+            } else {
+                state.source.take()
+            };
             if state.source.is_none() || state.target.is_none() || retarget.is_changed() {
-                resolve(target_root, &retarget, state, &reader, hierarchy).map_err(
+                resolve(target_root, &retarget, state, stale, &reader, hierarchy).map_err(
                     |(problem, error)| {
                         state.map_error = Some(error);
                         problem
@@ -652,6 +685,12 @@ pub(crate) fn retarget_poses(
             let (Some(source), Some(target)) = (&state.source, &state.target) else {
                 return Err(IkProblem::NotHumanoid);
             };
+            // A source bone posed NaN or infinite (a bad key, a ragdoll
+            // gone wrong) is named, and nothing is transferred: the
+            // transfer would drop its move, or fail on its turn.
+            if let Some(bad) = source_locals.iter().position(|local| !local.is_finite()) {
+                return Err(IkProblem::BadJoint(source.entities[bad]));
+            }
             state.transfer.transfer_pose(
                 &source.skeleton,
                 source_locals,
