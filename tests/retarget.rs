@@ -453,44 +453,95 @@ fn model_height(app: &App, root: Entity, bone: Entity) -> f32 {
     root.inverse().transform_point3(at).y
 }
 
+/// The worst foot height off the scaled source's over a walk of the own
+/// pair, with the contact pass on or off; `twist`: the target with a bone
+/// between each shin and its foot (a twist segment, as Rigify's and many
+/// exporters' legs have).
+fn foot_contact_worst(contact: bool, twist: bool) -> f32 {
+    let mut app = headless_app();
+    let (source, target) = own_pair_with(
+        &mut app,
+        Transform::from_xyz(1.0, 0.0, 0.0),
+        true,
+        |retarget| {
+            retarget.settings.foot_contact = contact;
+        },
+        |app, target| {
+            if !twist {
+                return;
+            }
+            let legs = [
+                (HumanoidBone::LowerLegL, HumanoidBone::FootL, "Twist.L"),
+                (HumanoidBone::LowerLegR, HumanoidBone::FootR, "Twist.R"),
+            ];
+            for (shin, foot, name) in legs {
+                let twist = app
+                    .world_mut()
+                    .spawn((
+                        Name::new(name),
+                        Transform::default(),
+                        ChildOf(target.get(shin)),
+                    ))
+                    .id();
+                app.world_mut()
+                    .entity_mut(target.get(foot))
+                    .insert(ChildOf(twist));
+            }
+        },
+    );
+    let mut heights = Vec::new();
+    for _ in 0..120 {
+        app.update();
+        assert_all_transforms_finite(&mut app);
+        let state = app.world().get::<RetargetState>(target.root).unwrap();
+        assert_eq!(state.problem(), None, "{:?}", state.map_error());
+        heights.push([HumanoidBone::FootL, HumanoidBone::FootR].map(|foot| {
+            (
+                model_height(&app, source.root, source.get(foot)),
+                model_height(&app, target.root, target.get(foot)),
+            )
+        }));
+    }
+    let scale = app
+        .world()
+        .get::<RetargetState>(target.root)
+        .unwrap()
+        .scale()
+        .unwrap();
+    worst_foot_height(&heights, scale)
+}
+
 #[test]
 fn contact_pass_puts_feet_at_the_scaled_source_feet() {
     let stocky = MannequinSpec::stocky();
-    let run = |contact: bool| {
-        let mut app = headless_app();
-        let (source, target) = own_pair(
-            &mut app,
-            Transform::from_xyz(1.0, 0.0, 0.0),
-            true,
-            |retarget| {
-                retarget.settings.foot_contact = contact;
-            },
-        );
-        let mut heights = Vec::new();
-        for _ in 0..120 {
-            app.update();
-            assert_all_transforms_finite(&mut app);
-            heights.push([HumanoidBone::FootL, HumanoidBone::FootR].map(|foot| {
-                (
-                    model_height(&app, source.root, source.get(foot)),
-                    model_height(&app, target.root, target.get(foot)),
-                )
-            }));
-        }
-        let scale = app
-            .world()
-            .get::<RetargetState>(target.root)
-            .unwrap()
-            .scale()
-            .unwrap();
-        worst_foot_height(&heights, scale)
-    };
-    let (with, without) = (run(true), run(false));
+    let (with, without) = (
+        foot_contact_worst(true, false),
+        foot_contact_worst(false, false),
+    );
     let tolerance = 0.01 * stocky.height() / 1.8;
     println!(
         "own pair foot heights vs scaled source: contact pass on worst {with:.5} m, off {without:.5} m (tolerance {tolerance:.4} m)"
     );
     assert!(with < tolerance);
+}
+
+/// The contact pass on a target with a twist bone between each shin and
+/// its foot: the feet at the scaled source's as without it. (Before, such
+/// a leg was skipped in silence: its feet at the plain transfer's heights,
+/// 8.3 mm off, `problem()` None.)
+#[test]
+fn contact_pass_reaches_through_a_twist_bone() {
+    let stocky = MannequinSpec::stocky();
+    let (with, without) = (
+        foot_contact_worst(true, true),
+        foot_contact_worst(false, true),
+    );
+    let tolerance = 0.01 * stocky.height() / 1.8;
+    println!(
+        "twist bones between shins and feet: contact pass on worst {with:.5} m, off {without:.5} m (tolerance {tolerance:.4} m)"
+    );
+    assert!(without > 0.5 * tolerance, "the pass should be needed");
+    assert!(with < 0.01 * tolerance, "{with} m");
 }
 
 #[test]

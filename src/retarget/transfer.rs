@@ -37,6 +37,20 @@ pub struct ModelPose {
 }
 
 impl Skeleton {
+    /// `ancestor` is above `bone` (its parent, or further up).
+    pub(crate) fn is_above(&self, ancestor: usize, bone: usize) -> bool {
+        let mut current = self.parents.get(bone).copied().flatten();
+        // (At most every bone: a skeleton built by hand may loop.)
+        for _ in 0..self.parents.len() {
+            match current {
+                Some(parent) if parent == ancestor => return true,
+                Some(parent) => current = self.parents.get(parent).copied().flatten(),
+                None => return false,
+            }
+        }
+        false
+    }
+
     /// Model-space pose of local transforms `locals` (forward kinematics;
     /// scale is applied to positions).
     pub fn model_pose(&self, locals: &[Transform], out: &mut ModelPose) {
@@ -456,8 +470,9 @@ impl Transfer {
             ) else {
                 continue;
             };
-            // The solver needs a parent path: thigh -> shin -> foot.
-            if target.parents[l] != Some(u) || target.parents[f] != Some(l) {
+            // The solver needs a parent path: thigh -> shin -> foot (a
+            // twist segment between is carried with the bone above it).
+            if !target.is_above(u, l) || !target.is_above(l, f) {
                 continue;
             }
             // Across the ground: the source foot's offset from its hip
@@ -498,7 +513,7 @@ impl Transfer {
             let locals = [
                 leg[0].local_rotation(),
                 leg[1].local_rotation(),
-                (leg[1].rotation.inverse() * foot_rotation).normalize(),
+                (leg[2].parent_rotation.inverse() * foot_rotation).normalize(),
             ];
             if locals.iter().all(|q| q.is_finite()) {
                 for (index, rotation) in [u, l, f].into_iter().zip(locals) {
@@ -509,14 +524,14 @@ impl Transfer {
     }
 
     /// The target leg `[thigh, shin, foot]` as solver joints, from the
-    /// current target model pose.
-    fn leg(&self, target: &Skeleton, [u, l, f]: [usize; 3]) -> [JointPose; 3] {
+    /// current target model pose (each with its own parent's rotation: a
+    /// twist segment may hang between).
+    fn leg(&self, target: &Skeleton, bones: [usize; 3]) -> [JointPose; 3] {
         let pose = &self.target_pose;
-        let parent_rotation = target.parents[u].map_or(Quat::IDENTITY, |p| pose.rotations[p]);
-        [
-            JointPose::new(pose.positions[u], pose.rotations[u], parent_rotation),
-            JointPose::new(pose.positions[l], pose.rotations[l], pose.rotations[u]),
-            JointPose::new(pose.positions[f], pose.rotations[f], pose.rotations[l]),
-        ]
+        bones.map(|bone| {
+            let parent_rotation =
+                target.parents[bone].map_or(Quat::IDENTITY, |p| pose.rotations[p]);
+            JointPose::new(pose.positions[bone], pose.rotations[bone], parent_rotation)
+        })
     }
 }
