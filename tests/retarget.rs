@@ -1172,6 +1172,21 @@ fn kaykit_walk_on_the_quaternius_character() {
         let curves = clip.curves_for_target(id).map_or(0, Vec::len);
         assert_eq!(curves, 2, "the carried foot's rotation and translation");
     }
+    // It keys `Torso` too, which is not mapped (between the mapped
+    // `Abdomen` and `Chest`) but held at its bind pose, 28 degrees from
+    // its node's own rotation: on a fresh copy the baked clip would leave
+    // it there, and turn the chest, head and arms by as much (before, it
+    // had no curve and `bake()` said nothing).
+    let torso = find_named(&mut app, character, "Torso").expect("Character.glb's Torso");
+    let id = *app
+        .world()
+        .get::<bevy::animation::AnimationTargetId>(torso)
+        .unwrap();
+    assert_eq!(
+        clip.curves_for_target(id).map_or(0, Vec::len),
+        2,
+        "Torso's held rotation and translation"
+    );
 
     // The contact pass puts the feet at the scaled source heights.
     app.world_mut()

@@ -214,7 +214,10 @@ impl RetargetRecorder {
 
     /// The recording as a clip: a rotation curve for every mapped target
     /// bone, and a translation curve too for the hips and for each bone
-    /// carried along with a limb's end, keyed at the recorded times.
+    /// carried along with a limb's end, keyed at the recorded times; both
+    /// for a bone the retarget holds at its rest (bind) pose where that is
+    /// not the bone's own pose, so the clip on a fresh copy of the
+    /// character poses it as the live retarget did.
     pub fn bake(&self) -> Result<AnimationClip, BakeError> {
         if self.frames.len() < 2 {
             return Err(BakeError::TooShort);

@@ -21,8 +21,9 @@ use super::component::{ReadWith, Retarget, RetargetState, Side, Upstream};
 use super::humanoid::HumanoidBone;
 use super::transfer::{Skeleton, Transfer};
 use crate::hierarchy::{HierarchyReader, IkHierarchy, MAX_DEPTH};
-use crate::pose_ledger::{BoneWrite, Channels, LocalPose, PoseWriter};
+use crate::pose_ledger::{BoneWrite, Channels, LocalPose, PoseLedger, PoseWriter};
 use crate::problem::{IkProblem, ProblemChanges};
+use crate::solvers::rotation_angle_between;
 use crate::timings::{IkPhase, IkTimings, record_ik_time};
 
 /// What reading a skeleton needs from the world.
@@ -414,8 +415,12 @@ fn written_bones(skeleton: &Skeleton, transfer: &Transfer, written: &mut Vec<usi
 
 /// What a retarget writes of the target's bone `index`, for a bake to key:
 /// the hips and a bone carried with a limb's end both ways, another
-/// humanoid bone its rotation.
-fn keyed(skeleton: &Skeleton, transfer: &Transfer, index: usize) -> Keyed {
+/// humanoid bone its rotation; a bone it holds at its rest (an ancestor of
+/// a mapped bone) both ways where that is not the pose the bone has
+/// without the retarget (`held_off_default`: a file's bind pose may differ
+/// from its nodes' own, as Quaternius' `Character.glb`'s `Torso` does by
+/// 28 degrees), else nothing.
+fn keyed(skeleton: &Skeleton, transfer: &Transfer, index: usize, held_off_default: bool) -> Keyed {
     let hips = skeleton.bone(HumanoidBone::Hips) == Some(index);
     let carried = transfer
         .carried_bones()
@@ -425,9 +430,30 @@ fn keyed(skeleton: &Skeleton, transfer: &Transfer, index: usize) -> Keyed {
         Keyed::RotationAndTranslation
     } else if skeleton.humanoid.contains(&Some(index)) {
         Keyed::Rotation
+    } else if held_off_default {
+        Keyed::RotationAndTranslation
     } else {
         Keyed::Nothing
     }
+}
+
+/// The retarget writes bone `index` of the target (`written`, in the
+/// ledger's order) other than the ledger found it before the retarget.
+fn written_off_found(
+    ledger: &PoseLedger,
+    written: &[usize],
+    locals: &[Transform],
+    index: usize,
+) -> bool {
+    written
+        .iter()
+        .position(|&bone| bone == index)
+        .is_some_and(|slot| {
+            let (found, local) = (&ledger.entries()[slot], &locals[index]);
+            let moved = found.base_translation().distance(local.translation);
+            rotation_angle_between(found.base_rotation(), local.rotation) > 1e-4
+                || moved > 1e-4 * (1.0 + local.translation.length())
+        })
 }
 
 /// `source`'s bones' local transforms into `locals`; `false` when it is not
@@ -721,7 +747,10 @@ pub(crate) fn retarget_poses(
                         .iter()
                         .enumerate()
                         .map(|(index, entity)| {
-                            let keyed = keyed(&target.skeleton, &state.transfer, index);
+                            let held_off_default =
+                                written_off_found(&state.ledger, written, target_locals, index);
+                            let keyed =
+                                keyed(&target.skeleton, &state.transfer, index, held_off_default);
                             (target_ids.get(*entity).ok().copied(), keyed)
                         })
                         .collect();
