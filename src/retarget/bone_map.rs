@@ -150,6 +150,9 @@ pub enum BoneMapError {
     Ambiguous(Vec<(String, Vec<String>)>),
     /// An explicit map names bones the skeleton does not have.
     UnknownBones(Vec<String>),
+    /// One bone is named for several humanoid bones (bone name, then the
+    /// humanoid bones): it can follow only one of them.
+    NamedTwice(Vec<(String, Vec<String>)>),
 }
 
 impl core::fmt::Display for BoneMapError {
@@ -165,6 +168,13 @@ impl core::fmt::Display for BoneMapError {
             }
             Self::UnknownBones(names) => {
                 write!(f, "the skeleton has no bones named {}", names.join(", "))
+            }
+            Self::NamedTwice(list) => {
+                write!(f, "bones named for more than one humanoid bone: ")?;
+                for (name, bones) in list {
+                    write!(f, "{name} for {}; ", bones.join(" and "))?;
+                }
+                write!(f, "give each humanoid bone a bone of its own")
             }
         }
     }
@@ -287,7 +297,11 @@ impl HumanoidMap {
             let children: Vec<usize> = (0..names.len())
                 .filter(|&child| parents.get(child) == Some(&Some(lower_index)))
                 .collect();
-            if let [only] = children[..] {
+            // (Not a bone mapped already: a toe under a footless shin.)
+            let mapped = |child: usize| map.bones.iter().flatten().any(|bone| bone == names[child]);
+            if let [only] = children[..]
+                && !mapped(only)
+            {
                 map.bones[foot.index()] = Some(names[only].to_string());
                 changed = true;
             }
@@ -345,11 +359,33 @@ impl HumanoidMap {
             .collect()
     }
 
-    /// `Ok` when every required humanoid bone is mapped and none is
-    /// ambiguous.
+    /// `Ok` when every required humanoid bone is mapped, none is
+    /// ambiguous and no bone is named for two.
     pub fn check(&self) -> Result<(), BoneMapError> {
         if !self.ambiguous.is_empty() {
             return Err(BoneMapError::Ambiguous(self.ambiguous.clone()));
+        }
+        let mut twice: Vec<(String, Vec<String>)> = Vec::new();
+        for (index, name) in self.bones.iter().enumerate() {
+            let Some(name) = name else { continue };
+            let first = self
+                .bones
+                .iter()
+                .position(|other| other.as_ref() == Some(name));
+            if first != Some(index) {
+                continue;
+            }
+            let bones: Vec<String> = HumanoidBone::ALL
+                .iter()
+                .filter(|bone| self.name(**bone) == Some(name.as_str()))
+                .map(|bone| format!("{bone:?}"))
+                .collect();
+            if bones.len() > 1 {
+                twice.push((name.clone(), bones));
+            }
+        }
+        if !twice.is_empty() {
+            return Err(BoneMapError::NamedTwice(twice));
         }
         let missing = self.missing();
         if !missing.is_empty() {
@@ -376,5 +412,46 @@ mod tests {
         let map = HumanoidMap::match_skeleton(&names, &parents);
         assert_eq!(map.name(Bone::LowerLegL), Some("LowerLeg.L"));
         assert_eq!(map.name(Bone::FootL), Some("Foot.L"));
+    }
+
+    /// A shin with no foot whose only child is its toe: the toe is not
+    /// taken for the foot as well (it was both `FootL` and `ToeL`).
+    #[test]
+    fn a_toe_under_a_footless_shin_is_not_the_foot_too() {
+        let names = ["Hips", "UpperLeg.L", "LowerLeg.L", "Toe.L"];
+        let parents = [None, Some(0), Some(1), Some(2)];
+        let map = HumanoidMap::match_skeleton(&names, &parents);
+        assert_eq!(map.name(Bone::ToeL), Some("Toe.L"));
+        assert_eq!(map.name(Bone::FootL), None);
+    }
+
+    /// One bone named for two humanoid bones (an upper arm for the forearm
+    /// too): refused, naming both. (It was taken, the later one winning:
+    /// the arm went rigid, `problem()` None.)
+    #[test]
+    fn a_bone_named_for_two_humanoid_bones_is_refused() {
+        let names = ["upperarm.l", "lowerarm.l"];
+        let map = HumanoidMap::explicit(
+            [
+                (Bone::UpperArmL, "upperarm.l"),
+                (Bone::LowerArmL, "upperarm.l"),
+            ],
+            &names,
+        )
+        .unwrap();
+        let error = map.check().unwrap_err();
+        assert_eq!(
+            error,
+            BoneMapError::NamedTwice(vec![(
+                "upperarm.l".to_string(),
+                vec!["UpperArmL".to_string(), "LowerArmL".to_string()]
+            )])
+        );
+        assert!(
+            error
+                .to_string()
+                .contains("upperarm.l for UpperArmL and LowerArmL"),
+            "{error}"
+        );
     }
 }
