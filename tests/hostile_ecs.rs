@@ -563,8 +563,9 @@ fn retarget_source_despawned_mid_clip() {
 }
 
 /// Retargets in a loop (two characters each the other's source, one its
-/// own): played in waves as far as the loop goes, never a panic or a
-/// non-finite pose.
+/// own): never a panic or a non-finite pose; the two in the loop say so
+/// and keep their own poses, the first walking its own walk (before, both
+/// said nothing, and the first stood in the second's rest pose).
 #[test]
 fn retargets_in_a_loop() {
     let _serial = capture_warnings();
@@ -592,10 +593,26 @@ fn retargets_in_a_loop() {
     app.world_mut()
         .entity_mut(third.root)
         .insert(Retarget::from(third.root));
+    let thigh = first.get(Bone::UpperLegL);
+    let (mut first_rotation, mut swing) = (None, 0.0f32);
     for _ in 0..30 {
         app.update();
         assert_all_transforms_finite(&mut app);
+        let rotation = app.world().get::<Transform>(thigh).unwrap().rotation;
+        let first_rotation = *first_rotation.get_or_insert(rotation);
+        swing = swing.max(rotation.angle_between(first_rotation));
     }
+    for (name, root) in [("first", first.root), ("second", second.root)] {
+        let state = app.world().get::<RetargetState>(root).unwrap();
+        assert!(
+            matches!(state.problem(), Some(IkProblem::InvalidSetting(what)) if what.contains("loop")),
+            "{name}: {:?}",
+            state.problem()
+        );
+    }
+    let third_state = app.world().get::<RetargetState>(third.root).unwrap();
+    assert_eq!(third_state.problem(), None);
+    assert!(swing > 0.2, "the first's thigh swung {swing} rad");
 }
 
 /// A target entity that stood alone, put under a parent that is moved

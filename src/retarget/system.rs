@@ -677,6 +677,12 @@ pub(crate) fn retarget_poses(
             if let Some(what) = retarget.invalid_setting() {
                 return Err(IkProblem::InvalidSetting(what));
             }
+            if wave >= count {
+                // (Its wave is the limit only where the upstreams loop.)
+                return Err(IkProblem::InvalidSetting(
+                    "the retargets feeding this one's source loop back (one character retargeted from another that is retargeted from it), so each would play the other's output: break the loop",
+                ));
+            }
             if hierarchy.transforms.get(retarget.source).is_err() {
                 return Err(IkProblem::SourceMissing(retarget.source));
             }
