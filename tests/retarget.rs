@@ -819,6 +819,64 @@ fn bone_names(app: &mut App, root: Entity) -> Vec<String> {
     names
 }
 
+/// KayKit's skinned mannequin under an unnamed holder moved 0.9 m down
+/// and turned (feet at the foot of a player's capsule), the retarget's
+/// source the player above the holder: the GDQuest target takes the pose
+/// it takes from the holder itself. (A review feared the skin's bind pose,
+/// put in the player's frame, would carry the holder's move into the top
+/// bone's rest, which the bones' own transforms leave out; measured, the
+/// two agree to the bit.)
+#[test]
+fn a_source_under_a_moved_unnamed_holder_retargets_as_without() {
+    let Some(dir) = shared_assets() else { return };
+    let mut app = gltf_app(&dir, |_| {});
+    let (holder, _) = spawn_gltf_scene(&mut app, "kaykit_mannequin/mannequin.glb");
+    let player = app
+        .world_mut()
+        .spawn(Transform::from_xyz(-1.5, 0.0, 0.0))
+        .id();
+    app.world_mut().entity_mut(holder).insert((
+        ChildOf(player),
+        Transform::from_xyz(0.0, -0.9, 0.0).with_rotation(Quat::from_rotation_y(0.5)),
+    ));
+    let targets = [player, holder].map(|source| {
+        let (target, _) = spawn_gltf_scene(&mut app, "gdquest_mannequin/mannequiny.glb");
+        app.world_mut()
+            .entity_mut(target)
+            .insert(Retarget::from(source));
+        target
+    });
+    for _ in 0..5 {
+        app.update();
+    }
+    let locals = |app: &mut App, root: Entity| {
+        let bones: Vec<Entity> = ["pelvis", "thigh.l", "calf.l", "foot.l"]
+            .iter()
+            .filter_map(|name| find_named(app, root, name))
+            .collect();
+        assert_eq!(bones.len(), 4, "GDQuest's bones");
+        bones
+            .iter()
+            .map(|bone| *app.world().get::<Transform>(*bone).unwrap())
+            .collect::<Vec<_>>()
+    };
+    for target in targets {
+        let state = app.world().get::<RetargetState>(target).unwrap();
+        assert_eq!(state.problem(), None, "{:?}", state.map_error());
+    }
+    let (from_player, from_holder) = (locals(&mut app, targets[0]), locals(&mut app, targets[1]));
+    let mut worst = (0.0f32, 0.0f32);
+    for (a, b) in from_player.iter().zip(&from_holder) {
+        worst.0 = worst.0.max(a.translation.distance(b.translation));
+        worst.1 = worst.1.max(a.rotation.angle_between(b.rotation));
+    }
+    println!(
+        "from the player vs from the holder: bones {:.5} m, {:.5} rad apart",
+        worst.0, worst.1
+    );
+    assert!(worst.0 < 1e-4 && worst.1 < 1e-4, "{worst:?}");
+}
+
 #[test]
 fn kaykit_walk_on_the_gdquest_mannequin() {
     let Some(dir) = shared_assets() else { return };
