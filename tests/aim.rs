@@ -388,6 +388,88 @@ fn a_speed_limited_pitch_in_a_wide_clamp_gets_there() {
     }
 }
 
+/// A speed-limited turn in a clamp with a yaw/pitch box whose great
+/// circle leaves it: a pitch limit's band (from 30 degrees up ahead to 30
+/// degrees up behind, over the top), and a wide cone with a wide yaw box
+/// (edge to edge), stays within the clamp and within the speed limit each
+/// frame, and gets there. (Before, the band's great-circle step went over
+/// the top, 60 degrees out of it, and 3.7 degrees out going round behind;
+/// the wide cone's step round its axis went 75.7 degrees out of the box.)
+#[test]
+fn a_speed_limited_turn_keeps_within_a_yaw_and_pitch_box() {
+    let at = |yaw: f32, pitch: f32| {
+        let (yaw, pitch) = (yaw.to_radians(), pitch.to_radians());
+        Vec3::new(
+            yaw.sin() * pitch.cos(),
+            pitch.sin(),
+            yaw.cos() * pitch.cos(),
+        )
+    };
+    let band = AimClamp {
+        pitch: 30f32.to_radians(),
+        ..AimClamp::NONE
+    };
+    let cone_and_box = AimClamp {
+        cone: 120f32.to_radians(),
+        yaw: 100f32.to_radians(),
+        ..AimClamp::NONE
+    };
+    for (clamp, from, to) in [
+        (band, at(0.0, 30.0), at(180.0, 30.0)),
+        (band, at(-150.0, 30.0), at(150.0, 30.0)),
+        (cone_and_box, at(100.0, 0.0), at(-100.0, 0.0)),
+    ] {
+        let outside = |aim: Vec3| {
+            let cone = aim.angle_between(Vec3::Z) - clamp.cone;
+            let yaw = aim.x.atan2(aim.z).abs() - clamp.yaw;
+            let pitch = aim.y.clamp(-1.0, 1.0).asin().abs() - clamp.pitch;
+            cone.max(yaw).max(pitch).max(0.0)
+        };
+        let step = 4f32.to_radians();
+        let mut app = headless_app();
+        let turret = app.world_mut().spawn(Transform::default()).id();
+        app.world_mut().entity_mut(turret).insert(AimIk {
+            target: IkTarget::Position(2.0 * from),
+            clamp,
+            max_speed: step * 60.0,
+            ..default()
+        });
+        let forward = |app: &App| app.world().get::<Transform>(turret).unwrap().rotation * Vec3::Z;
+        for _ in 0..60 {
+            app.update();
+        }
+        let mut last = forward(&app);
+        assert!(angle(last, from) < 1e-3, "{clamp:?}: at {last}, not {from}");
+        app.world_mut().get_mut::<AimIk>(turret).unwrap().target = IkTarget::Position(2.0 * to);
+        let (mut widest, mut longest) = (0f32, 0f32);
+        for _ in 0..120 {
+            app.update();
+            let now = forward(&app);
+            widest = widest.max(outside(now));
+            longest = longest.max(angle(now, last));
+            last = now;
+        }
+        println!(
+            "{clamp:?} from {from} to {to}: {:.4} deg outside at most, longest step {:.4} deg (limit 4)",
+            widest.to_degrees(),
+            longest.to_degrees()
+        );
+        assert!(
+            widest <= 1e-4,
+            "{clamp:?}: {} deg outside",
+            widest.to_degrees()
+        );
+        assert!(
+            longest <= step * 1.01 + 1e-4,
+            "{clamp:?}: a step of {longest} rad"
+        );
+        assert!(
+            angle(last, to) < 1e-3,
+            "{clamp:?}: ended at {last}, not {to}"
+        );
+    }
+}
+
 /// [`a_speed_limited_turn_keeps_within_a_wide_clamp`] for one clamp that
 /// lets the aim `wide` from straight ahead at yaw 150.
 fn speed_limited_turn_within(clamp: AimClamp, wide: f32) {

@@ -388,12 +388,26 @@ pub(crate) fn solve_aim_general(
     // A clamp wider than a quarter turn does not hold the great circle a
     // step takes (from one edge to the other through behind): the step
     // goes round the clamp's axis instead. (A narrower cone or yaw box
-    // holds the step; a pitch limit's band, which no great circle keeps
-    // to, and a wide cone with a wide yaw box too, are not gone round.)
+    // holds the step.) A step that still leaves the clamp, or jumps back
+    // into it (a pitch limit's band, which no great circle keeps to; a wide
+    // cone with a yaw box), is taken in the box's yaw and pitch.
     let limited = if limited != clamped {
         let from = previous.unwrap_or(forward);
-        step_round_wide_clamp(clamped, from, frame, &settings.clamp, settings.max_step)
-            .unwrap_or(limited)
+        let clamp = &settings.clamp;
+        let stepped = step_round_wide_clamp(clamped, from, frame, clamp, settings.max_step)
+            .unwrap_or(limited);
+        let has_box = clamp.yaw < PI || clamp.pitch < FRAC_PI_2;
+        let left = || {
+            let back = clamp_direction(stepped, frame, clamp);
+            (back - stepped).length_squared() > 1e-10
+                || (stepped - from).length_squared()
+                    > step_chord_squared(settings.max_step) * (1.0 + 1e-3)
+        };
+        if has_box && left() {
+            step_in_yaw_and_pitch(clamped, from, frame, clamp, settings.max_step)
+        } else {
+            stepped
+        }
     } else {
         limited
     };
@@ -884,6 +898,57 @@ fn step_round_wide_clamp(
     let turn = turn.clamp(-most, most);
     let stepped = (Quat::from_axis_angle(axis, turn) * from).normalize();
     Some(clamp_direction(stepped, (forward, up, right), clamp))
+}
+
+/// The speed limit's step from `from` toward `aim` (both unit, in the
+/// animated frame; `aim` within the clamp) along the straight line between
+/// their yaws and pitches, which stays within a yaw-and-pitch box as no
+/// great circle need (the short way round where the yaw is not limited):
+/// the farthest point of it at most `max_step` radians from `from`, found
+/// by walking the line, then clamped (a cone, or a `from` outside).
+fn step_in_yaw_and_pitch(
+    aim: Vec3,
+    from: Vec3,
+    (forward, up, right): (Vec3, Vec3, Vec3),
+    clamp: &AimClamp,
+    max_step: f32,
+) -> Vec3 {
+    let angles = |v: Vec3| {
+        let yaw = v.dot(right).atan2(v.dot(forward));
+        (yaw, v.dot(up).clamp(-1.0, 1.0).asin())
+    };
+    let ((from_yaw, from_pitch), (aim_yaw, aim_pitch)) = (angles(from), angles(aim));
+    let mut yaw_turn = aim_yaw - from_yaw;
+    if clamp.yaw >= PI && yaw_turn.abs() > PI {
+        yaw_turn -= (2.0 * PI).copysign(yaw_turn);
+    }
+    let along = |share: f32| {
+        let (sin_yaw, cos_yaw) = (from_yaw + yaw_turn * share).sin_cos();
+        let (sin_pitch, cos_pitch) = (from_pitch + (aim_pitch - from_pitch) * share).sin_cos();
+        (forward * cos_yaw + right * sin_yaw) * cos_pitch + up * sin_pitch
+    };
+    let chord_squared = step_chord_squared(max_step);
+    let within = |share: f32| (along(share) - from).length_squared() <= chord_squared;
+    // The first of 64 points along the line too far away, then halved
+    // down between it and the one before (the distance from `from` need
+    // not grow all along: a line round through behind comes back).
+    const POINTS: usize = 64;
+    let Some(beyond) = (1..=POINTS).find(|&point| !within(point as f32 / POINTS as f32)) else {
+        return clamp_direction(aim, (forward, up, right), clamp);
+    };
+    let (mut near, mut far) = (
+        (beyond - 1) as f32 / POINTS as f32,
+        beyond as f32 / POINTS as f32,
+    );
+    for _ in 0..20 {
+        let middle = 0.5 * (near + far);
+        if within(middle) {
+            near = middle;
+        } else {
+            far = middle;
+        }
+    }
+    clamp_direction(along(near), (forward, up, right), clamp)
 }
 
 /// `aim` moved from `from` by at most `max_step` radians (both unit).
