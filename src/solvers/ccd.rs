@@ -1,4 +1,4 @@
-//! Cyclic coordinate descent (`IK_NOTES.md` §2): from the joint nearest the
+//! Cyclic coordinate descent: from the joint nearest the
 //! end effector back to the root, turn each joint so the joint-to-effector
 //! direction points at the target, within the joint's limit.
 //!

@@ -1,6 +1,21 @@
-//! Analytic two-bone IK, as in `IK_NOTES.md` §1: a length step by the law of
-//! cosines about the hinge, then an aim step, then (shortest-arc aim only) a
-//! twist about the root-to-target axis that puts the knee on the pole's side.
+//! Analytic two-bone IK: a length step by the law of cosines about the
+//! hinge, then an aim step, then (shortest-arc aim only) a twist about the
+//! root-to-target axis that puts the knee on the pole's side.
+//!
+//! "The notes" below are the convention this follows (the project's IK
+//! notes): root `p1`, middle joint `p2`, end `p3`, links `l1 = |p2 - p1|`
+//! and `l2 = |p3 - p2|`, in world space; for a target `r` from the root the
+//! hinge opens to `phi`, with `cos(phi) = (r^2 - l1^2 - l2^2) / (-2 l1 l2)`,
+//! and turns the lower link by `theta_2 = phi - 180 deg` (negative:
+//! clockwise about the hinge); the root then turns by `sin(theta_1) =
+//! -l2 sin(theta_2) / r` onto the frame's forward axis (+X), and aims with
+//! a pitch `gamma = asin(p_d.y / r)` about +Z and a yaw `beta =
+//! atan2(-p_d.z, p_d.x)` about +Y: `R_1 = Ry(beta) Rz(gamma) Rz(theta_1)`,
+//! `R_2 = Rz(theta_2)`. Their worked example (links 3 and 2 along +X,
+//! target `(-3, sqrt 7, 0)`: `theta_2 = -75.5225 deg`, `theta_1 = 28.9550`,
+//! `gamma = 41.4096`, `beta = 180`) is [`TwoBoneAngles`]' doc test. The
+//! Euler aim breaks down straight up or down and cannot honour a pole, so
+//! the default aim is the shortest arc.
 
 use bevy::math::{Quat, Vec3, Vec3A};
 use bevy::reflect::Reflect;
@@ -82,13 +97,15 @@ pub struct TwoBoneReport {
 }
 
 /// The notes' closed form for the canonical chain: both links along +X from
-/// the root at the origin, hinge about +Z, up +Y (`IK_NOTES.md` §1).
+/// the root at the origin, hinge about +Z, up +Y (see the module's notes).
 ///
 /// ```
 /// # use bevy::math::Vec3;
 /// # use bevy_ik_rig::solvers::TwoBoneAngles;
 /// let angles = TwoBoneAngles::solve(3.0, 2.0, Vec3::new(-3.0, 7f32.sqrt(), 0.0)).unwrap();
 /// assert!((angles.theta_2.to_degrees() - -75.5225).abs() < 1e-3);
+/// assert!((angles.theta_1.to_degrees() - 28.9550).abs() < 1e-3);
+/// assert!((angles.gamma.to_degrees() - 41.4096).abs() < 1e-3);
 /// assert!((angles.beta.to_degrees() - 180.0).abs() < 1e-3);
 /// ```
 #[derive(Clone, Copy, Debug, PartialEq, Reflect)]
