@@ -203,8 +203,9 @@ fn find_moved_chains(
             // A chain whose component went writes nothing.
             continue;
         }
+        let wave = (two_bone.is_none() && ccd.is_none()).then_some(state.aim_wave);
         for bone in state.written() {
-            note_writer(writers, bone, chain);
+            writers.entry(bone).or_default().note(chain, wave);
         }
         // An entity with both kinds shares one ledger, which holds the
         // chain solved last (the two-bone one); the CCD chain's joints are
@@ -215,7 +216,7 @@ fn find_moved_chains(
                 let Some(parent) = reader.parent(joint) else {
                     break;
                 };
-                note_writer(writers, parent, chain);
+                writers.entry(parent).or_default().note(chain, None);
                 joint = parent;
             }
         }
@@ -226,26 +227,14 @@ fn find_moved_chains(
         Ok((_, state, None, None, Some(_))) => Some(state.aim_wave),
         _ => None,
     };
-    // Whether `writer`'s writes come after `chain` was solved: a reaching
-    // chain's after every aim's (and, solved in one pass, after the other
-    // reaching chains'); an aim chain's after the aims of its wave and of
-    // the waves before (an aim below it is aimed after it).
-    let writes_after = |writer: Entity, chain: Entity| match aim_wave(writer) {
-        None => true,
-        Some(wave) => aim_wave(chain).is_some_and(|moved| moved <= wave),
-    };
     // Another chain that writes `entity` or one of its ancestors after
     // `chain` was solved.
     let other_writer = |chain: Entity, entity: Entity| {
+        let wave = aim_wave(chain);
         let mut current = Some(entity);
         for _ in 0..MAX_DEPTH {
             let bone = current?;
-            let other = writers.get(&bone).and_then(|slot| {
-                slot.iter()
-                    .flatten()
-                    .find(|&&writer| writer != chain && writes_after(writer, chain))
-            });
-            if let Some(&other) = other {
+            if let Some(other) = writers.get(&bone).and_then(|slot| slot.after(chain, wave)) {
                 return Some(other);
             }
             current = reader.parent(bone);
@@ -270,20 +259,69 @@ fn find_moved_chains(
     }
 }
 
-/// Notes that `chain` writes `joint` (the first few writers of a joint
-/// are enough to tell a chain another one that writes its joints).
-fn note_writer(writers: &mut EntityHashMap<Writers>, joint: Entity, chain: Entity) {
-    let slot = writers.entry(joint).or_default();
-    if let Some(free) = slot
-        .iter()
-        .position(|writer| writer.is_none_or(|w| w == chain))
-    {
-        slot[free] = Some(chain);
-    }
+/// The chains that write a bone, as far as telling a chain whether
+/// another one writes it after it was solved: a reaching chain's writes
+/// come after every aim's (and, solved in one pass, after the other
+/// reaching chains'); an aim chain's after the aims of its wave and of the
+/// waves before (an aim below it is aimed after it). So two reaching
+/// writers and the two aim writers of the latest waves tell every chain,
+/// however many write the bone.
+#[derive(Default)]
+pub(crate) struct Writers {
+    reaching: [Option<Entity>; 2],
+    /// Latest wave first.
+    aims: [Option<(Entity, u8)>; 2],
 }
 
-/// The first chains that write a bone.
-type Writers = [Option<Entity>; 3];
+impl Writers {
+    /// Notes that `chain` writes the bone: an aim chain of wave `wave`, or
+    /// a reaching chain (`None`).
+    fn note(&mut self, chain: Entity, wave: Option<u8>) {
+        match wave {
+            None => {
+                if !self.reaching.contains(&Some(chain))
+                    && let Some(free) = self.reaching.iter_mut().find(|slot| slot.is_none())
+                {
+                    *free = Some(chain);
+                }
+            }
+            Some(wave) => {
+                if self.aims.iter().flatten().any(|&(aim, _)| aim == chain) {
+                    return;
+                }
+                match self.aims {
+                    [None, _] => self.aims[0] = Some((chain, wave)),
+                    [Some((_, first)), _] if wave > first => {
+                        self.aims = [Some((chain, wave)), self.aims[0]];
+                    }
+                    [_, None] => self.aims[1] = Some((chain, wave)),
+                    [_, Some((_, second))] if wave > second => {
+                        self.aims[1] = Some((chain, wave));
+                    }
+                    _ => {}
+                }
+            }
+        }
+    }
+
+    /// A chain other than `chain` (an aim chain of wave `wave`, or a
+    /// reaching chain) that writes the bone after `chain` was solved.
+    fn after(&self, chain: Entity, wave: Option<u8>) -> Option<Entity> {
+        let reaching = self
+            .reaching
+            .iter()
+            .flatten()
+            .find(|&&writer| writer != chain);
+        let aim = wave.and_then(|wave| {
+            self.aims
+                .iter()
+                .flatten()
+                .find(|&&(writer, writer_wave)| writer != chain && writer_wave >= wave)
+                .map(|&(writer, _)| writer)
+        });
+        reaching.copied().or(aim)
+    }
+}
 
 /// Where `target` is, from the `Transform`s as they are now.
 fn target_position(target: IkTarget, reader: &HierarchyReader) -> Option<Vec3> {
@@ -321,4 +359,44 @@ fn measure_end(
     let (end, reach) = reader.end_and_reach(state.ledger.entities())?;
     let distance = end.distance(target);
     distance.is_finite().then_some((distance, reach))
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    /// However many chains write a bone, each is told of one that writes
+    /// it after it was solved (the first three were kept, so an aim of a
+    /// later wave with two of an earlier one beside it missed the reaching
+    /// chain noted fourth).
+    #[test]
+    fn every_writer_is_told_of_a_later_one() {
+        let [eye, jaw, cheek, head, arm] = [1, 2, 3, 4, 5].map(Entity::from_raw_u32);
+        let [eye, jaw, cheek, head, arm] = [eye, jaw, cheek, head, arm].map(Option::unwrap);
+        let mut writers = Writers::default();
+        // An eye aimed in wave 1, three aims of wave 0, then a reaching arm.
+        writers.note(eye, Some(1));
+        for aim in [jaw, cheek, head] {
+            writers.note(aim, Some(0));
+        }
+        writers.note(arm, None);
+        assert_eq!(writers.after(eye, Some(1)), Some(arm));
+        for aim in [jaw, cheek, head] {
+            assert!(writers.after(aim, Some(0)).is_some_and(|other| other != aim));
+        }
+        // The reaching chain solved last of its pass: no other reaching
+        // chain writes after it, and no aim does.
+        assert_eq!(writers.after(arm, None), None);
+        // A second reaching chain and the first are told of each other.
+        writers.note(head, None);
+        assert_eq!(writers.after(arm, None), Some(head));
+        assert_eq!(writers.after(head, None), Some(arm));
+        // An aim of a later wave than every other writer but the reaching
+        // ones: told of a reaching one.
+        let mut aims_only = Writers::default();
+        aims_only.note(eye, Some(2));
+        aims_only.note(jaw, Some(1));
+        assert_eq!(aims_only.after(eye, Some(2)), None);
+        assert_eq!(aims_only.after(jaw, Some(1)), Some(eye));
+    }
 }
