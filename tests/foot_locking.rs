@@ -960,3 +960,76 @@ fn a_rig_that_failed_for_a_while_holds_nothing_from_before() {
     }
     assert!(held_before > 20, "{held_before} held leg-frames before");
 }
+
+/// Feet let go while fully in stance within three frames of being put
+/// down, walking at `speed_share` of the clip's speed over `ground` (the
+/// root on it), and the frames any foot was held.
+fn early_releases(ground: fn(Vec2) -> f32, speed_share: f32) -> (usize, usize) {
+    let spec = MannequinSpec::standard();
+    let mut app = app_on(ground);
+    let mannequin = mannequin_playing(&mut app, &spec, Transform::default(), spec.sample_walk(48));
+    let mut rig = spec.foot_planting();
+    rig.locking = FootLocking::on(spec.leg_length());
+    app.world_mut().entity_mut(mannequin.root).insert(rig);
+    let speed = speed_share * spec.walk_speed();
+    let (mut held_for, mut early, mut held) = ([0usize; 2], 0, 0);
+    for frame in 0..360 {
+        let z = speed * frame as f32 * FRAME.as_secs_f32();
+        *app.world_mut()
+            .get_mut::<Transform>(mannequin.root)
+            .unwrap() = Transform::from_xyz(0.0, ground(Vec2::new(0.0, z)), z);
+        let state = next_rig_frame(&mut app, mannequin.root);
+        assert_eq!(state.problem(), None);
+        for (side, report) in state.legs().iter().enumerate() {
+            if report.lock == LockState::Releasing
+                && (1..=3).contains(&held_for[side])
+                && report.stance > 0.99
+            {
+                early += 1;
+            }
+            held_for[side] = if report.lock == LockState::Held {
+                held += 1;
+                held_for[side] + 1
+            } else {
+                0
+            };
+        }
+    }
+    (early, held)
+}
+
+/// A foot put down on ground lower than the root stands on (a step down,
+/// a slope down) is held as on flat ground: its leg reaches it from the
+/// pelvis lowered for it. (Before, the stretch was measured from the hip
+/// as animated, before the pelvis went down: on a 5 % slope down at the
+/// clip's speed 12 feet were let go just after they were put down against
+/// 1 on flat ground, and at 1.4x the held leg-frames fell from 313 to
+/// 236.)
+#[test]
+fn a_foot_put_down_on_lower_ground_stays_held() {
+    type Ground = fn(Vec2) -> f32;
+    let grounds: [(&str, Ground); 3] = [
+        ("flat", |_| 0.0),
+        ("a 10 cm step down", |p| if p.y > 1.0 { -0.10 } else { 0.0 }),
+        ("a 5 % slope down", |p| -0.05 * p.y),
+    ];
+    for speed_share in [0.6, 1.0, 1.4] {
+        // (On flat ground a slow root lets a foot go at heel strike: the
+        // leg, straight there, cannot reach where it was put down.)
+        let (flat_early, flat_held) = early_releases(grounds[0].1, speed_share);
+        for (name, ground) in grounds {
+            let (early, held) = early_releases(ground, speed_share);
+            println!(
+                "{name}, {speed_share}x: {early} feet let go just after they were put down ({flat_early} on flat ground); {held} held leg-frames ({flat_held})"
+            );
+            assert!(
+                early <= flat_early,
+                "{name}, {speed_share}x: {early} let go"
+            );
+            assert!(
+                held as f32 >= 0.95 * flat_held as f32,
+                "{name}, {speed_share}x: held {held} leg-frames"
+            );
+        }
+    }
+}

@@ -211,10 +211,13 @@ pub(crate) fn plan_leg(
     // With no ground under it a foot has nothing to be held on: it is let
     // go (blending back to the animation) and not put down.
     let lock_stance = if hit.is_some() { stance } else { 0.0 };
+    // The pelvis goes down at least as far as this leg's lower ground
+    // (times the rig's weight): the hip its stretch is measured from.
+    let pelvis_drop = (offset * contact).min(0.0) * rig.weight.clamp(0.0, 1.0);
     let (target, lock, slide) = lock_foot(
         &rig.locking,
         frame,
-        leg,
+        (leg, pelvis_drop),
         target,
         lock_stance,
         &mut smoothing.lock,
@@ -248,11 +251,13 @@ pub(crate) fn plan_leg(
 /// Foot locking ([`FootLocking`]) of one leg: `target` (where the planner
 /// puts the ankle this frame) held, blended back, or left as it is, and
 /// `lock` updated; the target, the lock's state and the slide it takes
-/// out. `animated` is the leg's pre-IK pose (its hip and reach).
+/// out. `animated` is the leg's pre-IK pose (its hip and reach), and how
+/// far along `up` (zero or negative) the pelvis is lowered at least this
+/// frame (the leg's own lower ground: its hip is that much lower).
 pub(crate) fn lock_foot(
     locking: &FootLocking,
     frame: RigFrameInput,
-    animated: &LegPose,
+    animated: (&LegPose, f32),
     target: Vec3,
     stance: f32,
     lock: &mut FootLock,
@@ -266,7 +271,7 @@ pub(crate) fn lock_foot(
 fn place_foot(
     locking: &FootLocking,
     frame: RigFrameInput,
-    leg: &LegPose,
+    (leg, pelvis_drop): (&LegPose, f32),
     target: Vec3,
     stance: f32,
     lock: &mut FootLock,
@@ -289,8 +294,10 @@ fn place_foot(
         let held = across(held) + up * target.dot(up);
         let slide = across(held - target).length();
         // A leg the animation itself straightens that far may be held as
-        // far (the lowered pelvis gives it the reach).
-        let stretch = held.distance(hip);
+        // far (the lowered pelvis gives it the reach); measured from the
+        // hip as lowered for the leg's ground (a foot put down on lower
+        // ground is reached as the animated one is).
+        let stretch = held.distance(hip + up * pelvis_drop);
         let most = (locking.max_stretch * length).max(animated[2].position.distance(hip));
         // The character's turn since the foot was put down, undone.
         let turn = lock.facing.map_or(Quat::IDENTITY, |facing| {
@@ -962,7 +969,7 @@ mod tests {
         let leg = standing(0.08);
         let mut lock = FootLock::FREE;
         let down = Vec3::new(0.0, 0.08, 0.0);
-        let (_, state, _) = lock_foot(&locking(), FRAME, &leg, down, 1.0, &mut lock);
+        let (_, state, _) = lock_foot(&locking(), FRAME, (&leg, 0.0), down, 1.0, &mut lock);
         assert_eq!(state, LockState::Held);
         (leg, lock, down)
     }
@@ -988,15 +995,15 @@ mod tests {
         let leg = standing(0.08);
         let mut lock = FootLock::FREE;
         let down = Vec3::new(0.0, 0.08, 0.0);
-        let (at, state, _) = lock_foot(&locking(), FRAME, &leg, down, 1.0, &mut lock);
+        let (at, state, _) = lock_foot(&locking(), FRAME, (&leg, 0.0), down, 1.0, &mut lock);
         assert_eq!((at, state), (down, LockState::Held));
         // The animation slides it back 5 cm: held where it touched down.
         let slid = down - Vec3::Z * 0.05;
-        let (at, state, slide) = lock_foot(&locking(), FRAME, &leg, slid, 1.0, &mut lock);
+        let (at, state, slide) = lock_foot(&locking(), FRAME, (&leg, 0.0), slid, 1.0, &mut lock);
         assert_eq!((at, state), (down, LockState::Held));
         assert!((slide - 0.05).abs() < 1e-6);
         // Lifted: let go, blending from where it was held.
-        let (at, state, _) = lock_foot(&locking(), FRAME, &leg, slid, 0.0, &mut lock);
+        let (at, state, _) = lock_foot(&locking(), FRAME, (&leg, 0.0), slid, 0.0, &mut lock);
         assert_eq!(state, LockState::Releasing);
         assert!(at.z < 0.0 && at.z > -0.05, "{at}");
     }
@@ -1007,11 +1014,11 @@ mod tests {
         // plus `release_offset_after`: that must be where the plan puts it.
         let (leg, mut lock, down) = held_foot();
         let mut target = down - Vec3::Z * 0.05;
-        lock_foot(&locking(), FRAME, &leg, target, 0.0, &mut lock);
+        lock_foot(&locking(), FRAME, (&leg, 0.0), target, 0.0, &mut lock);
         let mut frames = 0;
         while let Some(offset) = lock.release_offset_after(&locking(), FRAME.dt) {
             target += Vec3::Z * 0.02;
-            let (at, state, _) = lock_foot(&locking(), FRAME, &leg, target, 0.0, &mut lock);
+            let (at, state, _) = lock_foot(&locking(), FRAME, (&leg, 0.0), target, 0.0, &mut lock);
             assert_eq!(state, LockState::Releasing);
             assert!(
                 at.abs_diff_eq(target + offset, 1e-6),
@@ -1021,7 +1028,7 @@ mod tests {
         }
         assert!(frames > 2, "the blend back lasted {frames} frames");
         // The blend over, the foot is the animation's.
-        let (at, state, _) = lock_foot(&locking(), FRAME, &leg, target, 0.0, &mut lock);
+        let (at, state, _) = lock_foot(&locking(), FRAME, (&leg, 0.0), target, 0.0, &mut lock);
         assert_eq!((at, state), (target, LockState::Free));
         assert_eq!(lock.release_offset_after(&locking(), FRAME.dt), None);
     }
@@ -1074,12 +1081,12 @@ mod tests {
             ..FRAME
         };
         let down = Vec3::new(0.0, 0.08, 0.0);
-        let (at, state, _) = lock_foot(&locking(), still, &leg, down, 1.0, &mut lock);
+        let (at, state, _) = lock_foot(&locking(), still, (&leg, 0.0), down, 1.0, &mut lock);
         assert_eq!((at, state), (down, LockState::Free));
         // A foot held when the root stops stays held.
         let (_, mut lock, down) = held_foot();
         let slid = down - Vec3::Z * 0.05;
-        let (at, state, _) = lock_foot(&locking(), still, &leg, slid, 1.0, &mut lock);
+        let (at, state, _) = lock_foot(&locking(), still, (&leg, 0.0), slid, 1.0, &mut lock);
         assert_eq!((at, state), (down, LockState::Held));
     }
 
@@ -1097,11 +1104,11 @@ mod tests {
         let held_after_a_drop = |leg: LegPose| {
             let mut lock = FootLock::FREE;
             let down = Vec3::new(0.0, 0.08, 0.0);
-            let (_, state, _) = lock_foot(&locking(), FRAME, &leg, down, 1.0, &mut lock);
+            let (_, state, _) = lock_foot(&locking(), FRAME, (&leg, 0.0), down, 1.0, &mut lock);
             assert_eq!(state, LockState::Held);
             // The ground 4 cm lower under the held foot: 0.86 from the hip.
             let lower = Vec3::new(0.0, 0.04, 0.0);
-            lock_foot(&locking(), FRAME, &leg, lower, 1.0, &mut lock).1
+            lock_foot(&locking(), FRAME, (&leg, 0.0), lower, 1.0, &mut lock).1
         };
         assert!((LegPose::with_hock(joints, hock).reach - 0.882).abs() < 1e-3);
         assert_eq!(
@@ -1112,13 +1119,22 @@ mod tests {
             held_after_a_drop(LegPose::two_segment(joints)),
             LockState::Releasing
         );
+        // The pelvis lowered with the ground (the leg's own need): the
+        // two-segment leg reaches the lower foot, and it stays held.
+        let leg = LegPose::two_segment(joints);
+        let mut lock = FootLock::FREE;
+        let down = Vec3::new(0.0, 0.08, 0.0);
+        lock_foot(&locking(), FRAME, (&leg, 0.0), down, 1.0, &mut lock);
+        let lower = Vec3::new(0.0, 0.04, 0.0);
+        let (_, state, _) = lock_foot(&locking(), FRAME, (&leg, -0.04), lower, 1.0, &mut lock);
+        assert_eq!(state, LockState::Held);
     }
 
     #[test]
     fn a_held_foot_too_far_from_the_animation_is_let_go() {
         let (leg, mut lock, down) = held_foot();
         let far = down + Vec3::X * (locking().release_radius + 0.01);
-        let (_, state, _) = lock_foot(&locking(), FRAME, &leg, far, 1.0, &mut lock);
+        let (_, state, _) = lock_foot(&locking(), FRAME, (&leg, 0.0), far, 1.0, &mut lock);
         assert_eq!(state, LockState::Releasing);
     }
 
@@ -1130,10 +1146,10 @@ mod tests {
             ..FRAME
         };
         let away = down + Vec3::Z * 3.0;
-        let (at, state, _) = lock_foot(&locking(), jumped, &leg, away, 1.0, &mut lock);
+        let (at, state, _) = lock_foot(&locking(), jumped, (&leg, 0.0), away, 1.0, &mut lock);
         assert_eq!((at, state), (away, LockState::Free));
         let off = FootLocking::off(0.9);
-        let (at, state, _) = lock_foot(&off, FRAME, &leg, away, 1.0, &mut lock);
+        let (at, state, _) = lock_foot(&off, FRAME, (&leg, 0.0), away, 1.0, &mut lock);
         assert_eq!((at, state), (away, LockState::Free));
     }
 
@@ -1142,7 +1158,7 @@ mod tests {
         let leg = standing(0.08);
         let mut lock = FootLock::FREE;
         let nan = Vec3::new(f32::NAN, 0.0, 0.0);
-        let (_, state, _) = lock_foot(&locking(), FRAME, &leg, nan, 1.0, &mut lock);
+        let (_, state, _) = lock_foot(&locking(), FRAME, (&leg, 0.0), nan, 1.0, &mut lock);
         assert_eq!(state, LockState::Free);
         assert_eq!(lock, FootLock::FREE);
     }
@@ -1156,7 +1172,7 @@ mod tests {
             forward: Quat::from_rotation_y(30f32.to_radians()) * Vec3::Z,
             ..FRAME
         };
-        let (_, state, _) = lock_foot(&locking(), turned, &leg, down, 1.0, &mut lock);
+        let (_, state, _) = lock_foot(&locking(), turned, (&leg, 0.0), down, 1.0, &mut lock);
         assert_eq!(state, LockState::Held);
         let back = lock.turn * turned.forward;
         assert!(back.abs_diff_eq(Vec3::Z, 1e-5), "{back}");
