@@ -692,11 +692,36 @@ impl HierarchyReader<'_, '_> {
         None
     }
 
-    /// The descendant of `root` named `name`, or
-    /// [`IkProblem::BoneNotFound`] with the names under `root` nearest to
-    /// it (see [`nearest_names`]).
+    /// The descendant of `root` named `name`: where several are, the one
+    /// that is a skinned mesh's joint (a mesh node or prop named like a bone
+    /// is not the bone), or [`IkProblem::BoneNameTwice`] where that does not
+    /// tell; [`IkProblem::BoneNotFound`] with the names under `root` nearest
+    /// to it (see [`nearest_names`]) where none is.
     pub(crate) fn find_bone(&self, root: Entity, name: &str) -> Result<Entity, IkProblem> {
-        self.find_named_descendant(root, name)
+        let mut named = Vec::new();
+        let mut queue = std::collections::VecDeque::from([root]);
+        while let Some(entity) = queue.pop_front() {
+            if entity != root && self.names.get(entity).is_ok_and(|n| n.as_str() == name) {
+                named.push(entity);
+            }
+            queue.extend(self.children_below(root, entity));
+        }
+        if let [first, second, ..] = named[..] {
+            let is_joint = |entity: &&Entity| {
+                self.skin_joints
+                    .is_some_and(|skin| skin.joints.contains(*entity))
+            };
+            return match named.iter().filter(is_joint).collect::<Vec<_>>()[..] {
+                [bone] => Ok(*bone),
+                _ => Err(IkProblem::BoneNameTwice {
+                    name: name.to_string(),
+                    entities: [first, second],
+                }),
+            };
+        }
+        named
+            .first()
+            .copied()
             .ok_or_else(|| IkProblem::BoneNotFound {
                 name: name.to_string(),
                 nearest: nearest_names(

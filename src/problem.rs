@@ -126,6 +126,16 @@ pub enum IkProblem {
         /// first, then by edit distance), at most three.
         nearest: Vec<String>,
     },
+    /// Two entities under the root are named as the bone looked for, and
+    /// neither (or both) is a skinned mesh's joint, so which one is meant
+    /// cannot be told (a prop or socket named like a bone, a second copy
+    /// of the skeleton): nothing is put on either.
+    BoneNameTwice {
+        /// The name looked for.
+        name: String,
+        /// The first two entities so named (breadth first).
+        entities: [Entity; 2],
+    },
     /// In leg `leg` (0 is the first of `FootPlanting::legs`), `bone`'s
     /// parent is `parent` where the leg says `expected`: the ankle must
     /// hang from the knee (or the hock) and the knee from the hip.
@@ -338,6 +348,11 @@ impl IkProblem {
                     "no bone named \"{name}\" is under the character root (names are matched exactly, case included): {nearest}"
                 )
             }
+            Self::BoneNameTwice { name: bone, entities } => format!(
+                "two entities under the character root are named \"{bone}\" ({} and {}) and the skin does not tell which is the bone, so neither is used: rename the other one (a prop or socket), or name the bone by entity (BoneRef::Entity)",
+                name(entities[0]),
+                name(entities[1])
+            ),
             Self::LegNotAChain {
                 leg,
                 bone,

@@ -71,7 +71,9 @@ impl From<AimIk> for BoneChain {
 ///         "hand.L",
 ///         TwoBoneIk {
 ///             target: IkTarget::Entity(target),
-///             pole: Some(IkPole::Local(Vec3::NEG_Z)), // elbow back
+///             // Elbow back on this mannequin (`Local` is the shoulder
+///             // bone's own axes, which exporters turn differently).
+///             pole: Some(IkPole::Local(Vec3::NEG_Z)),
 ///             ..default()
 ///         },
 ///     ),

@@ -1680,3 +1680,80 @@ fn an_aim_at_a_far_target_faces_it() {
         );
     }
 }
+
+/// A prop under the character named like one of its bones (`hand.L` in a
+/// `Props` node): `ChainsByName` cannot tell which is meant on a rig with
+/// no skin to tell it, so it says so and puts the chain on neither.
+/// (Before, the chain went on the prop, the first so named breadth first,
+/// and turned the character's root and the `Props` node, said nothing.)
+#[test]
+fn a_prop_named_like_a_bone_is_not_taken_for_it() {
+    use bevy_ik_rig::mannequin::{Bone, MannequinSpec};
+    use bevy_ik_rig::set_up::ChainsByName;
+    let _serial = capture_warnings();
+    let mut app = headless_app();
+    let mannequin = walking_mannequin(&mut app, &MannequinSpec::standard(), Vec3::ZERO);
+    let props = app
+        .world_mut()
+        .spawn((
+            Name::new("Props"),
+            Transform::default(),
+            ChildOf(mannequin.root),
+        ))
+        .id();
+    let prop = app
+        .world_mut()
+        .spawn((
+            Name::new("hand.L"),
+            Transform::from_xyz(0.3, 1.0, 0.0),
+            ChildOf(props),
+        ))
+        .id();
+    app.world_mut()
+        .entity_mut(mannequin.root)
+        .insert(ChainsByName::default().with(
+            "hand.L",
+            TwoBoneIk {
+                target: IkTarget::Position(Vec3::new(0.4, 1.2, 0.3)),
+                ..default()
+            },
+        ));
+    let warnings = run("a prop named like a bone", &mut app, 3);
+    assert!(app.world().get::<TwoBoneIk>(prop).is_none(), "on the prop");
+    assert!(
+        app.world()
+            .get::<TwoBoneIk>(mannequin.get(Bone::HandL))
+            .is_none(),
+        "on the hand, with a prop named the same"
+    );
+    let set_up = app.world().get::<ChainsByName>(mannequin.root).unwrap();
+    assert_eq!(
+        set_up.problem(),
+        Some(IkProblem::BoneNameTwice {
+            name: "hand.L".into(),
+            entities: [prop, mannequin.get(Bone::HandL)],
+        })
+    );
+    assert_eq!(warnings.len(), 1, "{warnings:?}");
+    assert_eq!(
+        *app.world().get::<Transform>(mannequin.root).unwrap(),
+        Transform::default()
+    );
+    // A skin whose joints are the bones tells: the chain goes on the hand.
+    app.world_mut().spawn((
+        bevy::mesh::skinning::SkinnedMesh {
+            inverse_bindposes: Default::default(),
+            joints: mannequin.bones.clone(),
+        },
+        ChildOf(mannequin.root),
+    ));
+    app.update();
+    app.update();
+    assert!(
+        app.world()
+            .get::<TwoBoneIk>(mannequin.get(Bone::HandL))
+            .is_some(),
+        "the chain on the skin's hand"
+    );
+    assert!(app.world().get::<TwoBoneIk>(prop).is_none(), "on the prop");
+}

@@ -57,9 +57,13 @@ pub enum IkPole {
     /// for a leg, the shoulder or chest for an arm), measured from the
     /// chain's root: it turns with the character. What a knee or elbow
     /// usually wants: `IkPole::Local(Vec3::Z)` is "knee forward" on a rig
-    /// whose hips face +Z. Under a negative scale the direction is the
-    /// parent's axis as scaled (a character flipped by a scale of -1 bends
-    /// its knee toward its own front, world -Z here).
+    /// whose hips face +Z. The axes are that bone's own, which exporters
+    /// turn differently (a Blender export's shoulder bone has its -Z
+    /// forward and up, where the project's mannequin's points back): check
+    /// the side with the gizmos on each new character. Under a negative
+    /// scale the direction is the parent's axis as scaled (a character
+    /// flipped by a scale of -1 bends its knee toward its own front, world
+    /// -Z here).
     Local(Vec3),
 }
 

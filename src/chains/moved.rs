@@ -382,7 +382,11 @@ mod tests {
         writers.note(arm, None);
         assert_eq!(writers.after(eye, Some(1)), Some(arm));
         for aim in [jaw, cheek, head] {
-            assert!(writers.after(aim, Some(0)).is_some_and(|other| other != aim));
+            assert!(
+                writers
+                    .after(aim, Some(0))
+                    .is_some_and(|other| other != aim)
+            );
         }
         // The reaching chain solved last of its pass: no other reaching
         // chain writes after it, and no aim does.

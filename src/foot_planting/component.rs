@@ -19,7 +19,9 @@ use crate::solvers::JointPose;
 pub enum BoneRef {
     /// This entity.
     Entity(Entity),
-    /// The first descendant of the character root with this `Name`.
+    /// The descendant of the character root with this `Name` (of several,
+    /// the one that is a skinned mesh's joint; where that does not tell,
+    /// [`IkProblem::BoneNameTwice`](crate::IkProblem::BoneNameTwice)).
     Name(String),
 }
 
