@@ -13,7 +13,7 @@ use bevy::ecs::entity::{Entity, EntityHashMap};
 use bevy::ecs::schedule::IntoScheduleConfigs;
 use bevy::ecs::system::{Commands, Local, Query, Res, SystemParam};
 use bevy::log::warn;
-use bevy::math::{Affine3A, Vec3};
+use bevy::math::{Affine3A, Quat, Vec3};
 use bevy::mesh::skinning::{SkinnedMesh, SkinnedMeshInverseBindposes};
 use bevy::prelude::ReflectComponent;
 use bevy::reflect::Reflect;
@@ -460,7 +460,7 @@ fn humanoid_foot_planting(
         })
         .collect();
     let map = HumanoidMap::match_skeleton(&bone_names, &parents);
-    let find = |bone: HumanoidBone| -> Result<(String, Vec3), String> {
+    let find = |bone: HumanoidBone| -> Result<(String, Entity, Vec3), String> {
         let name = map.name(bone).ok_or_else(|| {
             let key = format!("{bone:?}");
             match map.ambiguous.iter().find(|(ambiguous, _)| *ambiguous == key) {
@@ -472,9 +472,13 @@ fn humanoid_foot_planting(
             }
         })?;
         let entity = bones[bone_names.iter().position(|n| *n == name).unwrap_or(0)];
-        Ok((name.to_string(), bind_pose.position(reader, entity)?))
+        Ok((
+            name.to_string(),
+            entity,
+            bind_pose.position(reader, entity)?,
+        ))
     };
-    let (hips, _) = find(HumanoidBone::Hips)?;
+    let (hips, _, _) = find(HumanoidBone::Hips)?;
     let legs = [
         [
             HumanoidBone::UpperLegL,
@@ -489,21 +493,50 @@ fn humanoid_foot_planting(
     ]
     .iter()
     .map(|leg| {
-        let [(hip, at_hip), (knee, at_knee), (ankle, at_ankle)] =
-            [find(leg[0])?, find(leg[1])?, find(leg[2])?];
+        let [
+            (hip, _, at_hip),
+            (knee, _, at_knee),
+            (ankle, foot, at_ankle),
+        ] = [find(leg[0])?, find(leg[1])?, find(leg[2])?];
         Ok(MeasuredLeg {
             names: [hip, knee, ankle],
             positions: [at_hip, at_knee, at_ankle],
+            toe: toe_of(foot, reader, bind_pose),
         })
     })
     .collect::<Result<Vec<_>, String>>()?;
     measured_rig(root, reader, &hips, &legs)
 }
 
-/// A leg's bone names and rest positions, hip to ankle.
+/// A leg's bone names and rest positions, hip to ankle, and where its
+/// foot's toe is (see [`toe_of`]).
 struct MeasuredLeg {
     names: [String; 3],
     positions: [Vec3; 3],
+    toe: Option<Vec3>,
+}
+
+/// The bind-pose position of the child of `ankle` farthest from it (the
+/// toe or the ball of the foot, ahead of the ankle), if it has one.
+fn toe_of(ankle: Entity, reader: &HierarchyReader, bind_pose: &BindPose) -> Option<Vec3> {
+    let at = bind_pose.position(reader, ankle).ok()?;
+    reader
+        .children(ankle)
+        .filter_map(|child| bind_pose.position(reader, child).ok())
+        .max_by(|a, b| a.distance_squared(at).total_cmp(&b.distance_squared(at)))
+}
+
+/// The way the feet point (each foot's toe from its ankle, along the
+/// ground), in the root's frame (`rotation` its world rotation): the
+/// character's forward. `None` where no foot has a toe, or they point no
+/// way together.
+fn forward_of_feet(measured: &[MeasuredLeg], up: Vec3, rotation: Quat) -> Option<Vec3> {
+    let toes = measured.iter().filter_map(|leg| {
+        let along = leg.toe? - leg.positions[2];
+        (along - up * along.dot(up)).try_normalize()
+    });
+    let forward = toes.sum::<Vec3>().try_normalize()?;
+    (rotation.inverse() * forward).try_normalize()
 }
 
 /// The [`FootPlanting`] for `legs` under `pelvis`: scaled by the longest
@@ -534,10 +567,14 @@ fn measured_rig(
     }
     let foot_height =
         legs.iter().filter_map(|leg| leg.foot_height).sum::<f32>() / legs.len() as f32;
+    // Where the feet point: a model turned under its root (to face -Z, as
+    // Bevy's cameras do) bends straight knees its own way.
+    let forward = forward_of_feet(measured, up, root_pose.rotation).unwrap_or(Vec3::Z);
     Ok(FootPlanting {
         pelvis: pelvis.into(),
         legs,
         foot_height,
+        forward,
         ..FootPlanting::scaled(leg_length)
     })
 }
@@ -598,6 +635,7 @@ fn feet_by_ankles(
             Ok(MeasuredLeg {
                 names: [hip_name, knee_name, ankle_name.clone()],
                 positions: [position(hip)?, position(knee)?, position(ankle)?],
+                toe: toe_of(ankle, reader, bind_pose),
             })
         })
         .collect::<Result<Vec<_>, String>>()?;

@@ -2048,3 +2048,55 @@ fn plant_humanoid_feet_names_the_bones_it_could_not_choose_between() {
         );
     }
 }
+
+/// The one-call rigs under a controller whose model is turned half a turn
+/// (to face -Z, as Bevy's cameras look): the rig's `forward` is the way
+/// the feet point, in the root's frame, so the straight legs of the rest
+/// pose, put on ground 10 cm above their floor, bend their knees toward
+/// the model's front. (Before, `forward` was +Z in the root's frame
+/// whatever the model faced: the knees bent 0.20 m toward its back.)
+#[test]
+fn a_one_call_rig_under_a_turned_model_bends_its_knees_forward() {
+    use bevy_ik_rig::foot_planting::FootPlanting;
+    use bevy_ik_rig::mannequin::spawn_mannequin;
+    use bevy_ik_rig::set_up::{PlantFeetByAnkles, PlantHumanoidFeet};
+    for by_ankles in [false, true] {
+        let mut app = headless_app_with(|app| {
+            app.add_plugins(FootPlantingPlugin::<HeightFieldGround>::default())
+                .insert_resource(HeightField::flat(0.10));
+        });
+        let spec = MannequinSpec::standard();
+        let turned = Transform::from_rotation(Quat::from_rotation_y(core::f32::consts::PI));
+        let model = spawn_mannequin(app.world_mut(), &spec, turned, &[]);
+        let controller = app.world_mut().spawn(Transform::default()).id();
+        app.world_mut()
+            .entity_mut(model.root)
+            .insert(ChildOf(controller));
+        if by_ankles {
+            app.world_mut()
+                .entity_mut(controller)
+                .insert(PlantFeetByAnkles::new("hips", ["foot.L", "foot.R"]));
+        } else {
+            app.world_mut()
+                .entity_mut(controller)
+                .insert(PlantHumanoidFeet::default());
+        }
+        for _ in 0..20 {
+            app.update();
+        }
+        let rig = app.world().get::<FootPlanting>(controller).unwrap();
+        assert!(
+            rig.forward.abs_diff_eq(Vec3::NEG_Z, 1e-4),
+            "by ankles {by_ankles}: forward {}",
+            rig.forward
+        );
+        let at = |bone| global_translation(&app, model.get(bone));
+        let (hip, knee, ankle) = (at(Bone::UpperLegL), at(Bone::LowerLegL), at(Bone::FootL));
+        let line = (ankle - hip).normalize();
+        let off = (knee - hip) - line * (knee - hip).dot(line);
+        assert!(
+            off.dot(Vec3::NEG_Z) > 0.01,
+            "by ankles {by_ankles}: the knee {off} is not toward the model's front"
+        );
+    }
+}

@@ -176,7 +176,8 @@ pub struct FootPlanting {
     /// The character's forward, in the root's frame (`+Z` for glTF
     /// characters): where a straight or nearly straight leg bends its knee,
     /// since it has no bend plane of its own. A leg the animation bends
-    /// keeps its own plane.
+    /// keeps its own plane. The one-call set-ups (`PlantHumanoidFeet`,
+    /// `PlantFeetByAnkles`) measure it: the way the feet point.
     pub forward: Vec3,
     /// Stance feet held where they touched down while the root moves on
     /// (on by default, for a root that moves or turns: see
