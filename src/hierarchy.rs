@@ -859,12 +859,15 @@ pub(crate) fn nearest_names<'a>(wanted: &str, names: impl Iterator<Item = &'a st
     let mut scored: Vec<(usize, &str)> = names
         .filter(|name| *name != wanted)
         .filter_map(|name| {
-            let distance = if name.to_lowercase() == lower {
+            let name_lower = name.to_lowercase();
+            let distance = if name_lower == lower {
                 0
+            } else if with_prefix(&name_lower, &lower) || with_prefix(&lower, &name_lower) {
+                1
             } else {
-                1 + edit_distance(&lower, &name.to_lowercase())
+                2 + edit_distance(&lower, &name_lower)
             };
-            (distance <= most + 1).then_some((distance, name))
+            (distance <= most + 2).then_some((distance, name))
         })
         .collect();
     scored.sort_by_key(|&(distance, name)| (distance, name));
@@ -874,6 +877,21 @@ pub(crate) fn nearest_names<'a>(wanted: &str, names: impl Iterator<Item = &'a st
         .take(3)
         .map(|(_, name)| name.to_string())
         .collect()
+}
+
+/// `long` is `short` with a prefix or suffix set off by a separator
+/// (`mixamorig:LeftHand` for `LeftHand`, `DEF-hand.L` for `hand.L`,
+/// `Hips_01` for `Hips`).
+fn with_prefix(long: &str, short: &str) -> bool {
+    let separator = |c: char| matches!(c, ':' | '_' | '-' | '.' | ' ' | '|' | '/');
+    !short.is_empty()
+        && long.len() > short.len()
+        && (long
+            .strip_suffix(short)
+            .is_some_and(|head| head.ends_with(separator))
+            || long
+                .strip_prefix(short)
+                .is_some_and(|tail| tail.starts_with(separator)))
 }
 
 /// Levenshtein distance between `a` and `b`, by characters.
@@ -897,6 +915,32 @@ fn edit_distance(a: &str, b: &str) -> usize {
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    /// A name with an exporter's prefix or suffix is the nearest after the
+    /// same name in another case (`mixamorig:LeftHand` is 10 edits from
+    /// `LeftHand`, beyond the edit distance allowed: nothing was
+    /// suggested).
+    #[test]
+    fn a_prefixed_name_is_near() {
+        let names = [
+            "mixamorig:LeftHand",
+            "mixamorig:RightHand",
+            "mixamorig:LeftHandIndex1",
+        ];
+        assert_eq!(
+            nearest_names("LeftHand", names.into_iter()),
+            ["mixamorig:LeftHand"]
+        );
+        let names = ["DEF-hand.R", "DEF-hand.L", "hand.R"];
+        assert_eq!(
+            nearest_names("hand.L", names.into_iter()),
+            ["DEF-hand.L", "hand.R"]
+        );
+        assert_eq!(
+            nearest_names("mixamorig:Hips", ["Hips", "Spine"].into_iter()),
+            ["Hips"]
+        );
+    }
 
     /// A chain of transforms with uniform scales (a negative one among
     /// them), and a few rotations of every size.

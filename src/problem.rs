@@ -334,7 +334,7 @@ impl IkProblem {
             }
             Self::BoneNotFound { name, nearest } => {
                 let nearest = match nearest.as_slice() {
-                    [] => "no bone has a name near it; has the character's scene spawned yet?".to_string(),
+                    [] => "no name under it is near (and if nothing is under it yet: has the character's scene spawned?)".to_string(),
                     names => format!(
                         "the nearest names are {}",
                         names
