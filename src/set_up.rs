@@ -377,7 +377,10 @@ impl Skins<'_, '_> {
                 .zip(matrices.iter())
                 .filter_map(|(joint, inverse_bind)| {
                     let now = reader.world_pose(*joint)?.translation();
-                    Some((*joint, Affine3A::from_mat4(inverse_bind.inverse()), now))
+                    let bind = Affine3A::from_mat4(inverse_bind.inverse());
+                    // (A matrix that does not invert tells nothing of the
+                    // frame: left out, not let spoil every joint's fit.)
+                    bind.is_finite().then_some((*joint, bind, now))
                 })
                 .collect();
             let distance = |frame: Affine3A| -> f32 {

@@ -1143,3 +1143,51 @@ fn kaykit_chain_mistakes_are_named() {
         distance - reach
     );
 }
+
+/// `PlantHumanoidFeet` on the GDQuest mannequin whose skin has one inverse
+/// bind matrix that does not invert (zero): the rig is measured in the
+/// bind pose all the same, its ankles level at 0.110. (Before, the one bad
+/// matrix spoilt the fit of every frame the bind pose could be in, so the
+/// skin was dropped and the rig measured in the default pose: ankles
+/// 0.131 and 0.151 high.)
+#[test]
+fn a_skin_with_one_bad_bind_matrix_is_measured_in_its_bind_pose() {
+    use bevy::mesh::skinning::{SkinnedMesh, SkinnedMeshInverseBindposes};
+    let Some(dir) = shared_assets() else { return };
+    let mut app = gltf_app(&dir, |app| {
+        app.insert_resource(HeightField::flat(0.0))
+            .add_plugins(FootPlantingPlugin::<HeightFieldGround>::default());
+    });
+    let (root, _) = spawn_gltf_scene(&mut app, "gdquest_mannequin/mannequiny.glb");
+    // The skins' matrices, the last joint's of each made zero.
+    let handles: Vec<_> = app
+        .world_mut()
+        .query::<&SkinnedMesh>()
+        .iter(app.world())
+        .map(|skin| skin.inverse_bindposes.clone())
+        .collect();
+    assert!(!handles.is_empty(), "GDQuest's skin");
+    let mut assets = app
+        .world_mut()
+        .resource_mut::<Assets<SkinnedMeshInverseBindposes>>();
+    for handle in handles {
+        let mut matrices = assets.get(&handle).unwrap().to_vec();
+        *matrices.last_mut().unwrap() = Mat4::ZERO;
+        assets.insert(&handle, matrices.into()).unwrap();
+    }
+    app.world_mut()
+        .entity_mut(root)
+        .insert(PlantHumanoidFeet::default());
+    app.update();
+    let rig = app
+        .world()
+        .get::<FootPlanting>(root)
+        .expect("a FootPlanting set up");
+    let [left, right] = [0, 1].map(|leg| rig.legs[leg].foot_height.unwrap());
+    println!("one bad bind matrix: ankles {left:.4} and {right:.4} high");
+    assert!(
+        (left - right).abs() < 1e-4,
+        "ankles {left} and {right} high"
+    );
+    assert!((left - 0.110).abs() < 2e-3, "ankles {left} high");
+}
