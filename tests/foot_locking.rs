@@ -1033,3 +1033,73 @@ fn a_foot_put_down_on_lower_ground_stays_held() {
         }
     }
 }
+
+/// The root stops mid-stride and the idle plays (it never lifts a foot):
+/// the held foot goes back to the idle's stance a moment later, blended.
+/// (Before, it stayed held where the walk had put it down, 0.11 m off the
+/// idle's stance a second later, until the character walked or turned
+/// again, `problem()` None.)
+#[test]
+fn a_foot_held_when_the_root_stops_goes_back_to_the_idle() {
+    use bevy::animation::AnimationPlayer;
+    use bevy_ik_rig::mannequin::spawn_mannequin;
+    let spec = MannequinSpec::standard();
+    let speed = spec.walk_speed();
+    let (mut worst_held, mut worst_jump) = (0.0f32, 0.0f32);
+    for stop in (120..180).step_by(10) {
+        let mut app = app_on(|_| 0.0);
+        let clips = [spec.sample_walk(48), spec.sample_idle(48)];
+        let mannequin = spawn_mannequin(app.world_mut(), &spec, Transform::default(), &clips);
+        app.world_mut()
+            .get_mut::<AnimationPlayer>(mannequin.root)
+            .unwrap()
+            .play(mannequin.clips[0])
+            .repeat();
+        let mut rig = spec.foot_planting();
+        rig.locking = FootLocking::on(spec.leg_length());
+        app.world_mut().entity_mut(mannequin.root).insert(rig);
+        let feet = [Bone::FootL, Bone::FootR].map(|bone| mannequin.get(bone));
+        let mut last: Option<[Vec3; 2]> = None;
+        for frame in 0..stop + 300 {
+            walk_root_on(
+                &mut app,
+                mannequin.root,
+                speed * frame.min(stop) as f32 / 60.0,
+            );
+            if frame == stop {
+                let mut player = app
+                    .world_mut()
+                    .get_mut::<AnimationPlayer>(mannequin.root)
+                    .unwrap();
+                player.stop_all();
+                player.play(mannequin.clips[1]).repeat();
+            }
+            let state = next_rig_frame(&mut app, mannequin.root);
+            assert_eq!(state.problem(), None);
+            if frame > stop + 60 {
+                for report in state.legs() {
+                    if report.lock == LockState::Held {
+                        worst_held = worst_held.max(report.slide);
+                    }
+                }
+            }
+            let now = feet.map(|foot| global_translation(&app, foot));
+            // (The clip's own switch from walk to idle is a jump: only
+            // the frames after it count.)
+            if let Some(before) = last.filter(|_| frame > stop + 1) {
+                for (now, before) in now.iter().zip(before) {
+                    worst_jump = worst_jump.max(now.distance(before));
+                }
+            }
+            last = Some(now);
+        }
+    }
+    println!(
+        "stopped into an idle: a held foot at most {worst_held:.4} m off the idle's stance a second on; the feet moved at most {worst_jump:.4} m a frame"
+    );
+    assert!(worst_held < 0.02, "{worst_held} m");
+    // (The clip's switch itself can put the foot past `release_radius` of
+    // where it is held: that release's blend moves it most, 3.4 cm a
+    // frame, with or without this test's fix; no pop beyond it.)
+    assert!(worst_jump < 0.05, "{worst_jump} m a frame");
+}

@@ -209,8 +209,9 @@ pub struct FootPlanting {
 /// moves across the ground or turns (at least `min_root_speed` or
 /// `min_root_turn`), so a walk played on a root that stands still (a
 /// treadmill, a preview) is left as animated rather than held and let go
-/// every stride. A foot held when the root stops stays held until it
-/// lifts.
+/// every stride. A foot held when the root stops stays held for
+/// `release_time`, then is let go into the animation's stance (an idle
+/// never lifts it: there is nothing to hold it against).
 #[derive(Clone, Copy, Debug, PartialEq, Reflect)]
 #[reflect(Default)]
 pub struct FootLocking {

@@ -70,6 +70,9 @@ pub(crate) struct FootLock {
     /// The turn about up that keeps a held foot's yaw (identity when free;
     /// fading out while it is let go), applied to its animated rotation.
     pub turn: Quat,
+    /// Held: seconds the root has stood still since it was put down (or
+    /// since the root last moved).
+    pub still_for: f32,
 }
 
 impl Default for FootLock {
@@ -109,6 +112,7 @@ impl FootLock {
         placed: None,
         facing: None,
         turn: Quat::IDENTITY,
+        still_for: 0.0,
     };
 }
 
@@ -305,10 +309,19 @@ fn place_foot(
         });
         // (Half the turn's angle from its `w`: a yaw's quaternion.)
         let turned_within = turn.w.abs() >= (0.5 * locking.release_turn).min(FRAC_PI_2).cos();
+        // A root that stopped (into an idle, which never lifts the foot)
+        // has nothing to hold the foot against: after `release_time` it
+        // goes back to the animation's stance.
+        lock.still_for = if frame.root_moving {
+            0.0
+        } else {
+            lock.still_for + frame.dt
+        };
         let keep = stance >= locking.release_stance
             && slide <= locking.release_radius
             && stretch <= most
-            && turned_within;
+            && turned_within
+            && lock.still_for <= locking.release_time;
         if keep {
             lock.turn = turn;
             return (held, LockState::Held, slide);
@@ -330,6 +343,7 @@ fn place_foot(
     if lock.armed && stance >= locking.lock_stance && frame.root_moving {
         lock.held = Some(target);
         lock.facing = Some(frame.forward);
+        lock.still_for = 0.0;
         lock.armed = false;
         return (target, LockState::Held, 0.0);
     }
@@ -1083,11 +1097,20 @@ mod tests {
         let down = Vec3::new(0.0, 0.08, 0.0);
         let (at, state, _) = lock_foot(&locking(), still, (&leg, 0.0), down, 1.0, &mut lock);
         assert_eq!((at, state), (down, LockState::Free));
-        // A foot held when the root stops stays held.
+        // A foot held when the root stops stays held, for `release_time`;
+        // then it is let go (the root stopped into an idle, say).
         let (_, mut lock, down) = held_foot();
         let slid = down - Vec3::Z * 0.05;
-        let (at, state, _) = lock_foot(&locking(), still, (&leg, 0.0), slid, 1.0, &mut lock);
-        assert_eq!((at, state), (down, LockState::Held));
+        let frames = (locking().release_time / still.dt) as usize;
+        for _ in 0..frames {
+            let (at, state, _) = lock_foot(&locking(), still, (&leg, 0.0), slid, 1.0, &mut lock);
+            assert_eq!((at, state), (down, LockState::Held));
+        }
+        for _ in 0..2 {
+            lock_foot(&locking(), still, (&leg, 0.0), slid, 1.0, &mut lock);
+        }
+        let (_, state, _) = lock_foot(&locking(), still, (&leg, 0.0), slid, 1.0, &mut lock);
+        assert_eq!(state, LockState::Releasing);
     }
 
     /// A leg of three segments reaches through its hock (which
