@@ -1,5 +1,5 @@
-//! The worked example of the seed notes (`IK_NOTES.md` section 1) as a
-//! scene: a two-link arm, `l1 = 3`, `l2 = 2`, both links along +x at rest,
+//! The worked example of the two-bone notes (see `solvers::two_bone`'s
+//! module docs) as a scene: a two-link arm, `l1 = 3`, `l2 = 2`, both links along +x at rest,
 //! reaching `p_d = (-3, sqrt 7, 0)` with the notes' Euler yaw/pitch aim.
 //! The panel shows the notes' angles next to the ones read off the solved
 //! joints.

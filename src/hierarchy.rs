@@ -81,33 +81,13 @@ impl WorldPose {
     pub(crate) fn axes_over(&self, rotation: Quat) -> Mat3A {
         self.affine.matrix3 * Mat3A::from_quat(rotation.inverse())
     }
-}
 
-/// The rotation that axes `C` (see [`WorldPose::axes_over`]) come to,
-/// their scales and any mirror taken out (Gram-Schmidt from the x axis, so
-/// a rotation times a scale along its axes gives that rotation): a world
-/// turn `t` of a joint below them is the turn `m.inverse() * t * m` of its
-/// rotations (exactly where the scale is uniform, or a mirror of it).
-/// `None` where they are flattened.
-pub(crate) fn axes_rotation(axes: Mat3A) -> Option<Quat> {
-    let axes = if axes.determinant() < 0.0 {
-        -axes
-    } else {
-        axes
-    };
-    let x = axes.x_axis.try_normalize()?;
-    let z = x.cross(axes.y_axis).try_normalize()?;
-    let turn = Quat::from_mat3a(&Mat3A::from_cols(x, z.cross(x), z));
-    turn.is_finite().then(|| turn.normalize())
-}
-
-impl WorldPose {
     /// Its linear part is flattened (a scale of zero along an axis above
-    /// it): a child's place in it cannot be undone.
+    /// it): a child's place in it cannot be undone. (A NaN one is not
+    /// flattened but not finite, and said so elsewhere.)
     #[inline]
     pub(crate) fn flattened(&self) -> bool {
-        let determinant = self.affine.matrix3.determinant();
-        determinant.is_nan() || determinant.abs() < f32::MIN_POSITIVE
+        self.affine.matrix3.determinant().abs() < f32::MIN_POSITIVE
     }
 
     /// World position of the origin.
@@ -151,6 +131,24 @@ impl WorldPose {
         all_finite([position, local.scale.into()], [rotation])
             .then(|| JointPose::new(position.into(), rotation, self.rotation))
     }
+}
+
+/// The rotation that axes `C` (see [`WorldPose::axes_over`]) come to,
+/// their scales and any mirror taken out (Gram-Schmidt from the x axis, so
+/// a rotation times a scale along its axes gives that rotation): a world
+/// turn `t` of a joint below them is the turn `m.inverse() * t * m` of its
+/// rotations (exactly where the scale is uniform, or a mirror of it).
+/// `None` where they are flattened.
+pub(crate) fn axes_rotation(axes: Mat3A) -> Option<Quat> {
+    let axes = if axes.determinant() < 0.0 {
+        -axes
+    } else {
+        axes
+    };
+    let x = axes.x_axis.try_normalize()?;
+    let z = x.cross(axes.y_axis).try_normalize()?;
+    let turn = Quat::from_mat3a(&Mat3A::from_cols(x, z.cross(x), z));
+    turn.is_finite().then(|| turn.normalize())
 }
 
 /// A world pose whose every scale above is uniform: a rotation, one scale
@@ -496,17 +494,20 @@ impl HierarchyReader<'_, '_> {
         None
     }
 
-    /// The nearest of `entity` and its ancestors scaled to zero along an
-    /// axis, to name where a [flattened](WorldPose::flattened) frame comes
-    /// from (`entity` itself where none is: small scales' product
-    /// underflowed).
+    /// [`IkProblem::FollowerScaledToZero`] for `follower`, whose parent's
+    /// frame is [flattened](WorldPose::flattened): naming the nearest of
+    /// its ancestors scaled to zero along an axis (its parent where none
+    /// is: small scales' product underflowed).
     #[cold]
-    pub(crate) fn flattening(&self, entity: Entity) -> Entity {
-        self.nearest_up(entity, |transform| {
-            let scale = transform.scale;
-            scale.x * scale.y * scale.z == 0.0
-        })
-        .unwrap_or(entity)
+    pub(crate) fn follower_flattened(&self, follower: Entity) -> IkProblem {
+        let parent = self.parent(follower).unwrap_or(follower);
+        let flattening = self
+            .nearest_up(parent, |transform| {
+                let scale = transform.scale;
+                scale.x * scale.y * scale.z == 0.0
+            })
+            .unwrap_or(parent);
+        IkProblem::FollowerScaledToZero(flattening)
     }
 
     /// The world pose of `entity` this frame, from its and its ancestors'
@@ -806,6 +807,20 @@ pub(crate) struct HierarchyEpoch(u64);
 /// Adds [`HierarchyEpoch`] and the observers that count into it, unless
 /// they are there: each IK feature's plugin that keeps bones it found adds
 /// it, so any of them works alone.
+/// Adds [`SkinJoints`] and the system that keeps it, once (chains and the
+/// set-ups both read it), early in `PostUpdate`: before the set-ups look
+/// bones up by name and before animation, so a scene spawned this frame
+/// has its skins' joints known.
+pub(crate) fn add_skin_joints(app: &mut App) {
+    use bevy::ecs::schedule::IntoScheduleConfigs;
+    if !app.world().contains_resource::<SkinJoints>() {
+        app.init_resource::<SkinJoints>().add_systems(
+            bevy::app::PostUpdate,
+            update_skin_joints.before(bevy::app::AnimationSystems),
+        );
+    }
+}
+
 pub(crate) fn add_hierarchy_epoch(app: &mut App) {
     if !app.world().contains_resource::<HierarchyEpoch>() {
         app.init_resource::<HierarchyEpoch>()
@@ -850,9 +865,10 @@ pub(crate) fn update_skin_joints(
 }
 
 /// Of `names`, the (at most three) nearest to `wanted`: those equal but for
-/// case first, then by edit distance (at most a third of the name's
-/// length, and at least 2), nearest first; what a misspelt bone name is
-/// most likely meant to be.
+/// case first, then those that are it with an exporter's prefix or suffix
+/// (or it is they with one: see [`with_affix`]), then by edit distance (at
+/// most a third of the name's length, and at least 2), nearest first; what
+/// a misspelt bone name is most likely meant to be.
 pub(crate) fn nearest_names<'a>(wanted: &str, names: impl Iterator<Item = &'a str>) -> Vec<String> {
     let lower = wanted.to_lowercase();
     let most = (wanted.chars().count() / 3).max(2);
@@ -862,7 +878,7 @@ pub(crate) fn nearest_names<'a>(wanted: &str, names: impl Iterator<Item = &'a st
             let name_lower = name.to_lowercase();
             let distance = if name_lower == lower {
                 0
-            } else if with_prefix(&name_lower, &lower) || with_prefix(&lower, &name_lower) {
+            } else if with_affix(&name_lower, &lower) || with_affix(&lower, &name_lower) {
                 1
             } else {
                 2 + edit_distance(&lower, &name_lower)
@@ -882,7 +898,7 @@ pub(crate) fn nearest_names<'a>(wanted: &str, names: impl Iterator<Item = &'a st
 /// `long` is `short` with a prefix or suffix set off by a separator
 /// (`mixamorig:LeftHand` for `LeftHand`, `DEF-hand.L` for `hand.L`,
 /// `Hips_01` for `Hips`).
-fn with_prefix(long: &str, short: &str) -> bool {
+fn with_affix(long: &str, short: &str) -> bool {
     let separator = |c: char| matches!(c, ':' | '_' | '-' | '.' | ' ' | '|' | '/');
     !short.is_empty()
         && long.len() > short.len()

@@ -349,7 +349,7 @@ impl IkProblem {
                 )
             }
             Self::BoneNameTwice { name: bone, entities } => format!(
-                "two entities under the character root are named \"{bone}\" ({} and {}) and the skin does not tell which is the bone, so neither is used: rename the other one (a prop or socket), or name the bone by entity (BoneRef::Entity)",
+                "two entities under the character root are named \"{bone}\" ({} and {}) and the skin does not tell which is the bone, so neither is used: rename the other one (a prop or socket), or give the bone by entity (a rig's BoneRef::Entity; for ChainsByName, insert the chain on the bone entity itself)",
                 name(entities[0]),
                 name(entities[1])
             ),

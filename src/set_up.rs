@@ -20,7 +20,7 @@ use bevy::reflect::Reflect;
 
 use crate::chains::{AimIk, CcdIk, TwoBoneIk};
 use crate::foot_planting::{FootPlanting, FootPlantingLeg};
-use crate::hierarchy::{HierarchyReader, IkHierarchy};
+use crate::hierarchy::{HierarchyReader, IkHierarchy, add_skin_joints, update_skin_joints};
 use crate::problem::IkProblem;
 use crate::retarget::{HumanoidBone, HumanoidMap};
 
@@ -192,6 +192,8 @@ pub struct SetUpPlugin;
 
 impl Plugin for SetUpPlugin {
     fn build(&self, app: &mut App) {
+        // (A name two entities share is told apart by the skins' joints.)
+        add_skin_joints(app);
         app.register_type::<ChainsByName>()
             .register_type::<PlantHumanoidFeet>()
             .register_type::<PlantFeetByAnkles>()
@@ -202,6 +204,7 @@ impl Plugin for SetUpPlugin {
                     plant_humanoid_feet,
                     plant_feet_by_ankles,
                 )
+                    .after(update_skin_joints)
                     .before(AnimationSystems),
             );
     }

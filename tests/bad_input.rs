@@ -633,5 +633,12 @@ fn a_follower_under_a_parent_scaled_to_zero_leaves_the_chain_solved() {
         assert!(foot.distance(target) < 1e-4, "{scale}: the foot at {foot}");
         let local = app.world().get::<Transform>(prop).unwrap();
         assert_eq!(local.translation, Vec3::new(0.0, -0.9, 0.0), "{scale}");
+        // The chain turned off (the prop holstered): nothing to tell of.
+        app.world_mut()
+            .get_mut::<TwoBoneIk>(bones[2])
+            .unwrap()
+            .enabled = false;
+        app.update();
+        assert_eq!(problem(&app, bones[2]), None, "{scale}: off");
     }
 }

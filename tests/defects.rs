@@ -1747,7 +1747,8 @@ fn a_prop_named_like_a_bone_is_not_taken_for_it() {
         },
         ChildOf(mannequin.root),
     ));
-    app.update();
+    // (The skin's joints are known before the set-up looks, the frame
+    // the skin comes.)
     app.update();
     assert!(
         app.world()
@@ -1756,4 +1757,45 @@ fn a_prop_named_like_a_bone_is_not_taken_for_it() {
         "the chain on the skin's hand"
     );
     assert!(app.world().get::<TwoBoneIk>(prop).is_none(), "on the prop");
+}
+
+/// `PlantFeetByAnkles` on a skinned character with a prop named like an
+/// ankle, both there from the first frame: the skin tells the bone, and
+/// the rig is set up the first frame. (With the skin's joints read after
+/// the set-ups, the first look found the name twice, and the set-up
+/// waited for a change of the hierarchy that never came.)
+#[test]
+fn a_rig_by_ankles_beside_a_prop_named_like_one_is_set_up() {
+    use bevy_ik_rig::foot_planting::{
+        FootPlanting, FootPlantingPlugin, HeightField, HeightFieldGround,
+    };
+    use bevy_ik_rig::mannequin::MannequinSpec;
+    use bevy_ik_rig::set_up::PlantFeetByAnkles;
+    let _serial = capture_warnings();
+    let mut app = headless_app_with(|app| {
+        app.add_plugins(FootPlantingPlugin::<HeightFieldGround>::default())
+            .insert_resource(HeightField::flat(0.0));
+    });
+    let mannequin = walking_mannequin(&mut app, &MannequinSpec::standard(), Vec3::ZERO);
+    app.world_mut().spawn((
+        Name::new("foot.L"),
+        Transform::from_xyz(0.3, 1.0, 0.0),
+        ChildOf(mannequin.root),
+    ));
+    app.world_mut().spawn((
+        bevy::mesh::skinning::SkinnedMesh {
+            inverse_bindposes: Default::default(),
+            joints: mannequin.bones.clone(),
+        },
+        ChildOf(mannequin.root),
+    ));
+    app.world_mut()
+        .entity_mut(mannequin.root)
+        .insert(PlantFeetByAnkles::new("hips", ["foot.L", "foot.R"]));
+    let warnings = run("a prop named like an ankle", &mut app, 3);
+    assert!(
+        app.world().get::<FootPlanting>(mannequin.root).is_some(),
+        "no rig set up: {warnings:?}"
+    );
+    assert!(warnings.is_empty(), "{warnings:?}");
 }

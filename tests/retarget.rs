@@ -1577,6 +1577,44 @@ fn a_source_bone_posed_nan_is_named() {
     }
 }
 
+/// A prop in the source's hand posed NaN (a physics prop gone wrong): the
+/// transfer does not read it, so the retarget plays on, saying nothing.
+#[test]
+fn a_source_prop_posed_nan_does_not_stop_the_retarget() {
+    let mut app = headless_app();
+    let standard = MannequinSpec::standard();
+    let source = spawn_mannequin(app.world_mut(), &standard, Transform::default(), &[]);
+    let hand = source.get(HumanoidBone::HandR);
+    let sword = app
+        .world_mut()
+        .spawn((Name::new("Sword"), Transform::default(), ChildOf(hand)))
+        .id();
+    let at = Transform::from_xyz(1.0, 0.0, 0.0);
+    let target = spawn_mannequin(app.world_mut(), &MannequinSpec::stocky(), at, &[]);
+    app.world_mut()
+        .entity_mut(target.root)
+        .insert(Retarget::from(source.root));
+    app.update();
+    app.world_mut()
+        .get_mut::<Transform>(sword)
+        .unwrap()
+        .translation = Vec3::NAN;
+    let thigh = source.get(HumanoidBone::UpperLegL);
+    app.world_mut()
+        .get_mut::<Transform>(thigh)
+        .unwrap()
+        .rotation = Quat::from_rotation_x(0.5);
+    app.update();
+    let state = app.world().get::<RetargetState>(target.root).unwrap();
+    assert_eq!(state.problem(), None);
+    let turned = app
+        .world()
+        .get::<Transform>(target.get(HumanoidBone::UpperLegL))
+        .unwrap()
+        .rotation;
+    assert!(turned.angle_between(Quat::IDENTITY) > 0.3, "{turned:?}");
+}
+
 /// A recording across a target whose skeleton is read anew (a bone
 /// despawned, the character respawned, its map changed) starts again with
 /// that skeleton, with a warning, rather than mixing frames of two

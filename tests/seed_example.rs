@@ -1,5 +1,5 @@
-//! The worked example of `IK_NOTES.md` §1: `l1 = 3`, `l2 = 2`, target
-//! `(-3, sqrt 7, 0)`.
+//! The two-bone notes' worked example (see `solvers::two_bone`'s module
+//! docs): `l1 = 3`, `l2 = 2`, target `(-3, sqrt 7, 0)`.
 
 mod common;
 

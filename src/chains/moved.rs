@@ -395,8 +395,8 @@ mod tests {
         writers.note(head, None);
         assert_eq!(writers.after(arm, None), Some(head));
         assert_eq!(writers.after(head, None), Some(arm));
-        // An aim of a later wave than every other writer but the reaching
-        // ones: told of a reaching one.
+        // Aims alone: the one of the latest wave is told of none, the
+        // earlier one of the later.
         let mut aims_only = Writers::default();
         aims_only.note(eye, Some(2));
         aims_only.note(jaw, Some(1));

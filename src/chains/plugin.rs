@@ -1,4 +1,4 @@
-use bevy::app::{AnimationSystems, App, Plugin, PostUpdate};
+use bevy::app::{App, Plugin, PostUpdate};
 use bevy::ecs::schedule::IntoScheduleConfigs;
 
 use super::aim_ik::AimIk;
@@ -10,7 +10,7 @@ use super::moved::{ChainOverlaps, measure_moved_chains, reparented, unparented};
 use super::systems::ChainComponent;
 use super::systems::{solve_ccd_chains, solve_two_bone_chains};
 use super::two_bone_ik::TwoBoneIk;
-use crate::hierarchy::{SkinJoints, add_hierarchy_epoch, update_skin_joints};
+use crate::hierarchy::{add_hierarchy_epoch, add_skin_joints};
 use crate::pose_ledger::{SealPreIkPoses, add_pose_ledger};
 use crate::problem::{add_problem_changes, warn_without_plugin};
 use crate::schedule::IkSystems;
@@ -29,6 +29,7 @@ impl Plugin for ChainsPlugin {
     fn build(&self, app: &mut App) {
         add_pose_ledger(app);
         add_hierarchy_epoch(app);
+        add_skin_joints(app);
         add_problem_changes(app, |added| added.chains = true);
         app.register_type::<TwoBoneIk>()
             .register_type::<CcdIk>()
@@ -36,15 +37,8 @@ impl Plugin for ChainsPlugin {
             .register_type::<IkJointLimit>()
             .register_type::<IkChainState>()
             .init_resource::<ChainOverlaps>()
-            .init_resource::<SkinJoints>()
             .add_observer(reparented)
             .add_observer(unparented)
-            .add_systems(
-                PostUpdate,
-                update_skin_joints
-                    .after(AnimationSystems)
-                    .before(IkSystems::Retarget),
-            )
             .add_systems(
                 PostUpdate,
                 solve_aim_chains

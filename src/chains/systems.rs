@@ -1015,7 +1015,9 @@ pub(super) fn begin_set_up<C: ChainComponent, S>(
     );
     if !ik.is_on() {
         // Nothing to write: the joints are in their pre-IK pose, and
-        // `error()` says where that leaves the end.
+        // `error()` says where that leaves the end (and a follower hidden
+        // by a zero scale is nothing to tell of: a holstered prop).
+        chain.frame.follower_problem = None;
         let miss = target.map_or(f32::INFINITY, |(target, _)| {
             ik.miss(&chain.frame.poses, target)
         });
@@ -1678,9 +1680,7 @@ fn take_follower<C: ChainComponent, S>(
     if parent.flattened() {
         // A prop hidden by a zero scale: nowhere to carry it to. The chain
         // is solved without it.
-        let parent_entity = hierarchy.parent(follower).unwrap_or(follower);
-        let flattening = hierarchy.flattening(parent_entity);
-        chain.frame.follower_problem = Some(IkProblem::FollowerScaledToZero(flattening));
+        chain.frame.follower_problem = Some(hierarchy.follower_flattened(follower));
         return Ok(());
     }
     // The poses are pre-IK unless they start warm, which keeps it beside.

@@ -8,7 +8,7 @@ use bevy::ecs::change_detection::{DetectChanges, Ref};
 use bevy::ecs::entity::Entity;
 use bevy::ecs::system::{Local, Query, Res, ResMut, StaticSystemParam};
 use bevy::log::info;
-use bevy::math::{Quat, Vec3};
+use bevy::math::{Mat3A, Quat, Vec3};
 use bevy::platform::time::Instant;
 use bevy::time::Time;
 use bevy::transform::components::Transform;
@@ -485,9 +485,7 @@ fn read_rig(
         foot.flattened = foot.parent.flattened();
         if foot.flattened && frame.read_warning.is_none() {
             // A control hidden by a zero scale: the leg is planted without it.
-            let parent = hierarchy.parent(entry.entity).unwrap_or(entry.entity);
-            let flattening = hierarchy.flattening(parent);
-            frame.read_warning = Some(IkProblem::FollowerScaledToZero(flattening));
+            frame.read_warning = Some(hierarchy.follower_flattened(entry.entity));
         }
     }
     // The bone whose non-uniform scale bends the legs' space, if one does:
@@ -547,7 +545,11 @@ fn read_rig(
         // A non-uniform scale on a hip's way up (a node the thighs hang
         // from) bends that leg's space too.
         frame.scaled = frame.scaled.or(scaled_above_hip);
-        if !animated_leg.below_pelvis && frame.read_warning.is_none() {
+        // (Before a hidden foot control: the rig's own set-up is wrong.)
+        let told = frame.read_warning.as_ref();
+        if !animated_leg.below_pelvis
+            && told.is_none_or(|told| matches!(told, IkProblem::FollowerScaledToZero(_)))
+        {
             frame.read_warning = Some(IkProblem::PelvisNotAboveHip {
                 leg,
                 hip: state.ledger.entries()[1 + 3 * leg].entity,
@@ -752,20 +754,9 @@ fn finish_rig(
             smoothing.contact,
             up,
             (smoothing.lock.turn, animated.poses[2].rotation),
-            frame.scaled.map(|_| {
-                // The knee's world axes, animated and solved.
-                let start = &frame.scaled_leg;
-                let knee_axes = |[hip, knee]: [Quat; 2], rotation| {
-                    start.landed_pose_with([hip, knee]).axes_over(rotation)
-                };
-                let [hip, knee] = [0, 1].map(|bone| start.locals[bone].rotation);
-                let animated_axes = knee_axes([hip, knee], animated.poses[2].parent_rotation);
-                let [hip, knee] = [0, 1].map(|bone| joints[bone].local_rotation());
-                [
-                    animated_axes,
-                    knee_axes([hip, knee], joints[2].parent_rotation),
-                ]
-            }),
+            frame
+                .scaled
+                .map(|_| knee_axes(&frame.scaled_leg, animated, &joints)),
         );
         let written = if weight < 1.0 || frame.scaled.is_some() {
             // Below full weight the ankle lands between the animation and
@@ -910,6 +901,21 @@ fn follow_ankles(state: &FootPlantingState, frame: &mut RigFrame, pelvis_shift: 
             1.0,
         ));
     }
+}
+
+/// The knee's world axes over its rotation ([`WorldPose::axes_over`]) in
+/// the animated leg and in the solved one (`joints`), by the full
+/// transforms of the leg's scaled start: what the sole's tilt is taken
+/// through under a scale (see `tilt_sole`).
+fn knee_axes(start: &ScaledStart, animated: &AnimatedLeg, joints: &[JointPose; 3]) -> [Mat3A; 2] {
+    let axes =
+        |[hip, knee]: [Quat; 2], rotation| start.landed_pose_with([hip, knee]).axes_over(rotation);
+    let pre_ik = [0, 1].map(|bone| start.locals[bone].rotation);
+    let solved = [0, 1].map(|bone| joints[bone].local_rotation());
+    [
+        axes(pre_ik, animated.poses[2].parent_rotation),
+        axes(solved, joints[2].parent_rotation),
+    ]
 }
 
 /// Where a leg under a non-uniform or mirroring scale really lands, and

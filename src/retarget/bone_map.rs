@@ -4,6 +4,7 @@
 use bevy::reflect::Reflect;
 
 use super::humanoid::HumanoidBone;
+use super::transfer::is_above;
 
 /// The side of a limb bone.
 #[derive(Clone, Copy, Debug, PartialEq, Eq)]
@@ -265,17 +266,7 @@ impl HumanoidMap {
                 .and_then(|name| names.iter().position(|n| *n == name))
         };
         // `ancestor` is above `bone` in the hierarchy.
-        let above = |ancestor: usize, bone: usize| {
-            let mut current = parents.get(bone).copied().flatten();
-            for _ in 0..names.len() {
-                match current {
-                    Some(found) if found == ancestor => return true,
-                    Some(found) => current = parents.get(found).copied().flatten(),
-                    None => return false,
-                }
-            }
-            false
-        };
+        let above = |ancestor: usize, bone: usize| is_above(parents, ancestor, bone);
         let mut changed = false;
         if let (Some(hips), Some(thigh)) = (index(&map, Hips), index(&map, UpperLegL))
             && !above(hips, thigh)

@@ -148,6 +148,23 @@ pub(crate) fn read_side(
     })
 }
 
+/// The first mapped bone of `skeleton`, or bone above one, whose local
+/// transform in `locals` is not finite.
+fn non_finite_read_bone(skeleton: &Skeleton, locals: &[Transform]) -> Option<usize> {
+    skeleton.humanoid.iter().flatten().find_map(|&mapped| {
+        let mut bone = Some(mapped);
+        // (At most every bone: parents come first.)
+        for _ in 0..skeleton.parents.len() {
+            let at = bone?;
+            if !locals.get(at).is_some_and(Transform::is_finite) {
+                return Some(at);
+            }
+            bone = skeleton.parents[at];
+        }
+        None
+    })
+}
+
 /// Gives each bone of `side` that `before` has too, under the same parent,
 /// the rest `before` read for it.
 fn keep_rest(side: &mut Side, before: &Side) {
@@ -717,10 +734,12 @@ pub(crate) fn retarget_poses(
             let (Some(source), Some(target)) = (&state.source, &state.target) else {
                 return Err(IkProblem::NotHumanoid);
             };
-            // A source bone posed NaN or infinite (a bad key, a ragdoll
-            // gone wrong) is named, and nothing is transferred: the
-            // transfer would drop its move, or fail on its turn.
-            if let Some(bad) = source_locals.iter().position(|local| !local.is_finite()) {
+            // A source bone the transfer reads (a mapped one, or above
+            // one) posed NaN or infinite (a bad key, a ragdoll gone wrong)
+            // is named, and nothing is transferred: the transfer would
+            // drop its move, or fail on its turn. (A prop in a hand is
+            // not read.)
+            if let Some(bad) = non_finite_read_bone(&source.skeleton, source_locals) {
                 return Err(IkProblem::BadJoint(source.entities[bad]));
             }
             state.transfer.transfer_pose(

@@ -36,19 +36,25 @@ pub struct ModelPose {
     pub scales: Vec<Vec3>,
 }
 
+/// Of bones with parent indices `parents`, `ancestor` is above `bone` (its
+/// parent, or further up). (At most every bone is walked: parents given by
+/// hand may loop.)
+pub(crate) fn is_above(parents: &[Option<usize>], ancestor: usize, bone: usize) -> bool {
+    let mut current = parents.get(bone).copied().flatten();
+    for _ in 0..parents.len() {
+        match current {
+            Some(parent) if parent == ancestor => return true,
+            Some(parent) => current = parents.get(parent).copied().flatten(),
+            None => return false,
+        }
+    }
+    false
+}
+
 impl Skeleton {
     /// `ancestor` is above `bone` (its parent, or further up).
     pub(crate) fn is_above(&self, ancestor: usize, bone: usize) -> bool {
-        let mut current = self.parents.get(bone).copied().flatten();
-        // (At most every bone: a skeleton built by hand may loop.)
-        for _ in 0..self.parents.len() {
-            match current {
-                Some(parent) if parent == ancestor => return true,
-                Some(parent) => current = self.parents.get(parent).copied().flatten(),
-                None => return false,
-            }
-        }
-        false
+        is_above(&self.parents, ancestor, bone)
     }
 
     /// Model-space pose of local transforms `locals` (forward kinematics;

@@ -397,11 +397,13 @@ pub(crate) fn solve_aim_general(
         let stepped = step_round_wide_clamp(clamped, from, frame, clamp, settings.max_step)
             .unwrap_or(limited);
         let has_box = clamp.yaw < PI || clamp.pitch < FRAC_PI_2;
+        // (Out of the clamp, or clamped into it by a jump: a wide cone's
+        // step round its axis, then into the box.)
         let left = || {
             let back = clamp_direction(stepped, frame, clamp);
-            (back - stepped).length_squared() > 1e-10
+            (back - stepped).length_squared() > OUTSIDE_SQUARED
                 || (stepped - from).length_squared()
-                    > step_chord_squared(settings.max_step) * (1.0 + 1e-3)
+                    > step_chord_squared(settings.max_step) * STEP_SLACK
         };
         if has_box && left() {
             step_in_yaw_and_pitch(clamped, from, frame, clamp, settings.max_step)
@@ -900,6 +902,14 @@ fn step_round_wide_clamp(
     Some(clamp_direction(stepped, (forward, up, right), clamp))
 }
 
+/// A step this far out of the clamp (squared chord; about 1e-5 rad) has
+/// left it.
+const OUTSIDE_SQUARED: f32 = 1e-10;
+
+/// A step may be this much longer than the speed limit's (squared chord)
+/// for the roundings of its construction.
+const STEP_SLACK: f32 = 1.0 + 1e-3;
+
 /// The speed limit's step from `from` toward `aim` (both unit, in the
 /// animated frame; `aim` within the clamp) along the straight line between
 /// their yaws and pitches, which stays within a yaw-and-pitch box as no
@@ -929,10 +939,13 @@ fn step_in_yaw_and_pitch(
     };
     let chord_squared = step_chord_squared(max_step);
     let within = |share: f32| (along(share) - from).length_squared() <= chord_squared;
-    // The first of 64 points along the line too far away, then halved
-    // down between it and the one before (the distance from `from` need
-    // not grow all along: a line round through behind comes back).
+    // The first of `POINTS` points along the line too far away, then
+    // halved `HALVINGS` times between it and the one before (the distance
+    // from `from` need not grow all along: a line round through behind
+    // comes back). Taken only where a step leaves the clamp: up to 76
+    // points of the line (two `sin_cos` each) on those frames.
     const POINTS: usize = 64;
+    const HALVINGS: usize = 12;
     let Some(beyond) = (1..=POINTS).find(|&point| !within(point as f32 / POINTS as f32)) else {
         return clamp_direction(aim, (forward, up, right), clamp);
     };
@@ -940,7 +953,7 @@ fn step_in_yaw_and_pitch(
         (beyond - 1) as f32 / POINTS as f32,
         beyond as f32 / POINTS as f32,
     );
-    for _ in 0..20 {
+    for _ in 0..HALVINGS {
         let middle = 0.5 * (near + far);
         if within(middle) {
             near = middle;
