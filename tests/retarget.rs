@@ -456,8 +456,9 @@ fn model_height(app: &App, root: Entity, bone: Entity) -> f32 {
 /// The worst foot height off the scaled source's over a walk of the own
 /// pair, with the contact pass on or off; `twist`: the target with a bone
 /// between each shin and its foot (a twist segment, as Rigify's and many
-/// exporters' legs have).
-fn foot_contact_worst(contact: bool, twist: bool) -> f32 {
+/// exporters' legs have, turned about the shin: the foot's parent's turn
+/// is not the shin's).
+fn foot_contact_worst(contact: bool, twist: bool) -> (f32, Vec<[Quat; 2]>) {
     let mut app = headless_app();
     let (source, target) = own_pair_with(
         &mut app,
@@ -475,26 +476,33 @@ fn foot_contact_worst(contact: bool, twist: bool) -> f32 {
                 (HumanoidBone::LowerLegR, HumanoidBone::FootR, "Twist.R"),
             ];
             for (shin, foot, name) in legs {
+                // Turned about the shin, the foot turned back under it:
+                // the rest pose is the same.
+                let turn = Transform::from_rotation(Quat::from_rotation_y(0.7));
                 let twist = app
                     .world_mut()
-                    .spawn((
-                        Name::new(name),
-                        Transform::default(),
-                        ChildOf(target.get(shin)),
-                    ))
+                    .spawn((Name::new(name), turn, ChildOf(target.get(shin))))
                     .id();
-                app.world_mut()
-                    .entity_mut(target.get(foot))
-                    .insert(ChildOf(twist));
+                let mut foot = app.world_mut().entity_mut(target.get(foot));
+                let local = *foot.get::<Transform>().unwrap();
+                let under = Transform::from_matrix(turn.to_matrix().inverse() * local.to_matrix());
+                foot.insert((under, ChildOf(twist)));
             }
         },
     );
-    let mut heights = Vec::new();
+    let (mut heights, mut feet) = (Vec::new(), Vec::new());
     for _ in 0..120 {
         app.update();
         assert_all_transforms_finite(&mut app);
         let state = app.world().get::<RetargetState>(target.root).unwrap();
         assert_eq!(state.problem(), None, "{:?}", state.map_error());
+        feet.push([HumanoidBone::FootL, HumanoidBone::FootR].map(|foot| {
+            let world = app
+                .world()
+                .get::<GlobalTransform>(target.get(foot))
+                .unwrap();
+            world.compute_transform().rotation
+        }));
         heights.push([HumanoidBone::FootL, HumanoidBone::FootR].map(|foot| {
             (
                 model_height(&app, source.root, source.get(foot)),
@@ -508,13 +516,13 @@ fn foot_contact_worst(contact: bool, twist: bool) -> f32 {
         .unwrap()
         .scale()
         .unwrap();
-    worst_foot_height(&heights, scale)
+    (worst_foot_height(&heights, scale), feet)
 }
 
 #[test]
 fn contact_pass_puts_feet_at_the_scaled_source_feet() {
     let stocky = MannequinSpec::stocky();
-    let (with, without) = (
+    let ((with, _), (without, _)) = (
         foot_contact_worst(true, false),
         foot_contact_worst(false, false),
     );
@@ -532,16 +540,25 @@ fn contact_pass_puts_feet_at_the_scaled_source_feet() {
 #[test]
 fn contact_pass_reaches_through_a_twist_bone() {
     let stocky = MannequinSpec::stocky();
-    let (with, without) = (
+    let ((with, feet), (without, _)) = (
         foot_contact_worst(true, true),
         foot_contact_worst(false, true),
     );
+    let (_, plain_feet) = foot_contact_worst(true, false);
+    // The feet turned as without the twist bones (their rotations are
+    // posed from the twist's, not the shin's).
+    let turned = feet
+        .iter()
+        .zip(&plain_feet)
+        .flat_map(|(a, b)| a.iter().zip(b).map(|(a, b)| a.angle_between(*b)))
+        .fold(0.0f32, f32::max);
     let tolerance = 0.01 * stocky.height() / 1.8;
     println!(
-        "twist bones between shins and feet: contact pass on worst {with:.5} m, off {without:.5} m (tolerance {tolerance:.4} m)"
+        "twist bones between shins and feet: contact pass on worst {with:.5} m, off {without:.5} m (tolerance {tolerance:.4} m); feet {turned:.2e} rad from the plain legs'"
     );
     assert!(without > 0.5 * tolerance, "the pass should be needed");
     assert!(with < 0.01 * tolerance, "{with} m");
+    assert!(turned < 1e-3, "the feet {turned} rad off");
 }
 
 #[test]
