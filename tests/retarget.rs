@@ -68,17 +68,17 @@ fn own_pair(
     walk: bool,
     configure: impl FnOnce(&mut Retarget),
 ) -> (MannequinBones, MannequinBones) {
-    own_pair_with(app, target_at, walk, configure, |_, _| {})
+    own_pair_with(app, target_at, walk, configure, |_, _, _| {})
 }
 
-/// [`own_pair`], with `furnish` run on the target before the retarget is
-/// added (a prop put in its hand, as in a character's file).
+/// [`own_pair`], with `furnish` run on the source and the target before
+/// the retarget is added (a prop put in a hand, as in a character's file).
 fn own_pair_with(
     app: &mut App,
     target_at: Transform,
     walk: bool,
     configure: impl FnOnce(&mut Retarget),
-    furnish: impl FnOnce(&mut App, &MannequinBones),
+    furnish: impl FnOnce(&mut App, &MannequinBones, &MannequinBones),
 ) -> (MannequinBones, MannequinBones) {
     let (standard, stocky) = (MannequinSpec::standard(), MannequinSpec::stocky());
     let clips = if walk {
@@ -88,7 +88,7 @@ fn own_pair_with(
     };
     let source = spawn_mannequin(app.world_mut(), &standard, Transform::default(), &clips);
     let target = spawn_mannequin(app.world_mut(), &stocky, target_at, &[]);
-    furnish(app, &target);
+    furnish(app, &source, &target);
     let mut retarget = Retarget::from(source.root);
     configure(&mut retarget);
     // The rest poses are taken as the retarget is added, before the walk starts.
@@ -116,7 +116,7 @@ fn own_pair_with_a_prop(
         Transform::from_xyz(1.0, 0.0, 0.0),
         true,
         |_| {},
-        |app, target| {
+        |app, _, target| {
             let hand = target.get(HumanoidBone::HandR);
             spawned = app
                 .world_mut()
@@ -125,6 +125,29 @@ fn own_pair_with_a_prop(
         },
     );
     (source, target, spawned)
+}
+
+/// [`own_pair`] with a prop named `Sword` in the source's right hand
+/// before the retarget reads it; returns the sword too.
+fn own_pair_with_a_source_sword(
+    app: &mut App,
+    walk: bool,
+) -> (MannequinBones, MannequinBones, Entity) {
+    let mut sword = Entity::PLACEHOLDER;
+    let (source, target) = own_pair_with(
+        app,
+        Transform::from_xyz(1.0, 0.0, 0.0),
+        walk,
+        |_| {},
+        |app, source, _| {
+            let hand = source.get(HumanoidBone::HandR);
+            sword = app
+                .world_mut()
+                .spawn((Name::new("Sword"), Transform::default(), ChildOf(hand)))
+                .id();
+        },
+    );
+    (source, target, sword)
 }
 
 #[test]
@@ -467,7 +490,7 @@ fn foot_contact_worst(contact: bool, twist: bool) -> (f32, Vec<[Quat; 2]>) {
         |retarget| {
             retarget.settings.foot_contact = contact;
         },
-        |app, target| {
+        |app, _, target| {
             if !twist {
                 return;
             }
@@ -1507,26 +1530,9 @@ fn a_source_prop_despawned_mid_walk_keeps_the_source_rest() {
     // or kept.
     let run = |despawn: bool| {
         let mut app = headless_app();
-        let standard = MannequinSpec::standard();
-        let clips = [standard.sample_walk(48)];
-        let source = spawn_mannequin(app.world_mut(), &standard, Transform::default(), &clips);
-        let hand = source.get(HumanoidBone::HandR);
-        let sword = app
-            .world_mut()
-            .spawn((Name::new("Sword"), Transform::default(), ChildOf(hand)))
-            .id();
-        let stocky = MannequinSpec::stocky();
-        let at = Transform::from_xyz(1.0, 0.0, 0.0);
-        let target = spawn_mannequin(app.world_mut(), &stocky, at, &[]);
-        // The rest poses are read as the retarget is added, the sword's too.
-        app.world_mut()
-            .entity_mut(target.root)
-            .insert(Retarget::from(source.root));
-        app.world_mut()
-            .get_mut::<AnimationPlayer>(source.root)
-            .unwrap()
-            .play(source.clips[0])
-            .repeat();
+        // (The rest poses are read as the retarget is added, the sword's
+        // too.)
+        let (_, target, sword) = own_pair_with_a_source_sword(&mut app, true);
         let mut poses = Vec::new();
         for frame in 0..40 {
             if despawn && frame == 20 {
@@ -1599,18 +1605,7 @@ fn a_source_bone_posed_nan_is_named() {
 #[test]
 fn a_source_prop_posed_nan_does_not_stop_the_retarget() {
     let mut app = headless_app();
-    let standard = MannequinSpec::standard();
-    let source = spawn_mannequin(app.world_mut(), &standard, Transform::default(), &[]);
-    let hand = source.get(HumanoidBone::HandR);
-    let sword = app
-        .world_mut()
-        .spawn((Name::new("Sword"), Transform::default(), ChildOf(hand)))
-        .id();
-    let at = Transform::from_xyz(1.0, 0.0, 0.0);
-    let target = spawn_mannequin(app.world_mut(), &MannequinSpec::stocky(), at, &[]);
-    app.world_mut()
-        .entity_mut(target.root)
-        .insert(Retarget::from(source.root));
+    let (source, target, sword) = own_pair_with_a_source_sword(&mut app, false);
     app.update();
     app.world_mut()
         .get_mut::<Transform>(sword)
