@@ -494,20 +494,19 @@ impl HierarchyReader<'_, '_> {
         None
     }
 
-    /// [`IkProblem::FollowerScaledToZero`] for `follower`, whose parent's
-    /// frame is [flattened](WorldPose::flattened): naming the nearest of
-    /// its ancestors scaled to zero along an axis (its parent where none
-    /// is: small scales' product underflowed).
+    /// For `follower`, whose parent's frame is
+    /// [flattened](WorldPose::flattened), the entity to name in
+    /// [`IkProblem::FollowerScaledToZero`]: the nearest of its ancestors
+    /// scaled to zero along an axis (its parent where none is: small
+    /// scales' product underflowed).
     #[cold]
-    pub(crate) fn follower_flattened(&self, follower: Entity) -> IkProblem {
+    pub(crate) fn flattening_above(&self, follower: Entity) -> Entity {
         let parent = self.parent(follower).unwrap_or(follower);
-        let flattening = self
-            .nearest_up(parent, |transform| {
-                let scale = transform.scale;
-                scale.x * scale.y * scale.z == 0.0
-            })
-            .unwrap_or(parent);
-        IkProblem::FollowerScaledToZero(flattening)
+        self.nearest_up(parent, |transform| {
+            let scale = transform.scale;
+            scale.x * scale.y * scale.z == 0.0
+        })
+        .unwrap_or(parent)
     }
 
     /// The world pose of `entity` this frame, from its and its ancestors'

@@ -220,9 +220,10 @@ pub(crate) struct ChainFrame<S> {
     /// transform, its parent's world pose, and the end joint's pre-IK pose
     /// it keeps its offset from.
     follower: Option<FollowerFrame>,
-    /// Why the follower is not carried this frame, though the chain is
-    /// solved ([`IkProblem::FollowerScaledToZero`]).
-    follower_problem: Option<IkProblem>,
+    /// The follower is not carried this frame, though the chain is
+    /// solved: it hangs below this entity, scaled to zero
+    /// ([`IkProblem::FollowerScaledToZero`]).
+    follower_flattened: Option<Entity>,
     /// The end joint's pre-IK pose, when `poses` start from last frame's
     /// turns (`CcdIk::warm_start`) and a follower needs it.
     pre_ik_end: Option<JointPose>,
@@ -271,7 +272,7 @@ impl<S> Default for ChainFrame<S> {
             pending: None,
             scaled: None,
             follower: None,
-            follower_problem: None,
+            follower_flattened: None,
             pre_ik_end: None,
             end_mirrored: false,
             root_parent_axes: FrameAxes::default(),
@@ -1017,7 +1018,7 @@ pub(super) fn begin_set_up<C: ChainComponent, S>(
         // Nothing to write: the joints are in their pre-IK pose, and
         // `error()` says where that leaves the end (and a follower hidden
         // by a zero scale is nothing to tell of: a holstered prop).
-        chain.frame.follower_problem = None;
+        chain.frame.follower_flattened = None;
         let miss = target.map_or(f32::INFINITY, |(target, _)| {
             ik.miss(&chain.frame.poses, target)
         });
@@ -1048,7 +1049,9 @@ pub(super) fn conclude<C: ChainComponent, S>(
         Some(IkProblem::SeveralChainsOnOneBone(chain.end))
     } else {
         // (The solve's own warning first: it tells of the chain's end.)
-        let outcome = outcome.map(|warning| warning.or(chain.frame.follower_problem.clone()));
+        let flattened = chain.frame.follower_flattened;
+        let outcome =
+            outcome.map(|warning| warning.or(flattened.map(IkProblem::FollowerScaledToZero)));
         outcome.unwrap_or_else(Some)
     };
     chain.state.log.record(
@@ -1643,7 +1646,7 @@ fn take_follower<C: ChainComponent, S>(
     hierarchy: &HierarchyReader,
 ) -> Result<(), IkProblem> {
     chain.frame.follower = None;
-    chain.frame.follower_problem = None;
+    chain.frame.follower_flattened = None;
     let state = &mut *chain.state;
     let Some(follower) = chain.ik.follower() else {
         // (The bones the chain writes changed: see `ChainOverlaps`.)
@@ -1680,7 +1683,7 @@ fn take_follower<C: ChainComponent, S>(
     if parent.flattened() {
         // A prop hidden by a zero scale: nowhere to carry it to. The chain
         // is solved without it.
-        chain.frame.follower_problem = Some(hierarchy.follower_flattened(follower));
+        chain.frame.follower_flattened = Some(hierarchy.flattening_above(follower));
         return Ok(());
     }
     // The poses are pre-IK unless they start warm, which keeps it beside.

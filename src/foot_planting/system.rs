@@ -485,7 +485,8 @@ fn read_rig(
         foot.flattened = foot.parent.flattened();
         if foot.flattened && frame.read_warning.is_none() {
             // A control hidden by a zero scale: the leg is planted without it.
-            frame.read_warning = Some(hierarchy.follower_flattened(entry.entity));
+            let flattening = hierarchy.flattening_above(entry.entity);
+            frame.read_warning = Some(IkProblem::FollowerScaledToZero(flattening));
         }
     }
     // The bone whose non-uniform scale bends the legs' space, if one does:
