@@ -424,7 +424,11 @@ pub struct LegReport {
     /// The foot's lock ([`FootPlanting::locking`]).
     pub lock: LockState,
     /// Held: how far (across the ground) the held ankle is from where the
-    /// animation puts it, the slide the lock takes out.
+    /// planner would put it this frame (the animated ankle on the ground:
+    /// on a slope that includes the sole's standoff along its normal, a
+    /// centimetre or so on 20 degrees), the slide the lock takes out; at a
+    /// `weight` below 1 the written ankle is between the two (see
+    /// `error`).
     pub slide: f32,
 }
 
