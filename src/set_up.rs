@@ -13,14 +13,16 @@ use bevy::ecs::entity::{Entity, EntityHashMap};
 use bevy::ecs::schedule::IntoScheduleConfigs;
 use bevy::ecs::system::{Commands, Local, Query, Res, SystemParam};
 use bevy::log::warn;
-use bevy::math::{Affine3A, Quat, Vec3};
+use bevy::math::{Affine3A, Vec3};
 use bevy::mesh::skinning::{SkinnedMesh, SkinnedMeshInverseBindposes};
 use bevy::prelude::ReflectComponent;
 use bevy::reflect::Reflect;
 
 use crate::chains::{AimIk, CcdIk, TwoBoneIk};
 use crate::foot_planting::{FootPlanting, FootPlantingLeg};
-use crate::hierarchy::{HierarchyReader, IkHierarchy, add_skin_joints, update_skin_joints};
+use crate::hierarchy::{
+    HierarchyReader, IkHierarchy, WorldPose, add_skin_joints, update_skin_joints,
+};
 use crate::problem::IkProblem;
 use crate::retarget::{HumanoidBone, HumanoidMap};
 
@@ -533,16 +535,22 @@ fn toe_of(ankle: Entity, reader: &HierarchyReader, bind_pose: &BindPose) -> Opti
 }
 
 /// The way the feet point (each foot's toe from its ankle, along the
-/// ground), in the root's frame (`rotation` its world rotation): the
-/// character's forward. `None` where no foot has a toe, or they point no
-/// way together.
-fn forward_of_feet(measured: &[MeasuredLeg], up: Vec3, rotation: Quat) -> Option<Vec3> {
+/// ground), in the frame of the root (`root` its world pose, read back as
+/// foot planting reads `forward`: through its linear part where it is
+/// mirrored): the character's forward. `None` where no foot has a toe,
+/// or they point no way together.
+fn forward_of_feet(measured: &[MeasuredLeg], up: Vec3, root: &WorldPose) -> Option<Vec3> {
     let toes = measured.iter().filter_map(|leg| {
         let along = leg.toe? - leg.positions[2];
         (along - up * along.dot(up)).try_normalize()
     });
     let forward = toes.sum::<Vec3>().try_normalize()?;
-    (rotation.inverse() * forward).try_normalize()
+    let in_root = if root.affine.matrix3.determinant() < 0.0 {
+        root.affine.matrix3.inverse() * bevy::math::Vec3A::from(forward)
+    } else {
+        (root.rotation.inverse() * forward).into()
+    };
+    Vec3::from(in_root).try_normalize()
 }
 
 /// The [`FootPlanting`] for `legs` under `pelvis`: scaled by the longest
@@ -575,7 +583,7 @@ fn measured_rig(
         legs.iter().filter_map(|leg| leg.foot_height).sum::<f32>() / legs.len() as f32;
     // Where the feet point: a model turned under its root (to face -Z, as
     // Bevy's cameras do) bends straight knees its own way.
-    let forward = forward_of_feet(measured, up, root_pose.rotation).unwrap_or(Vec3::Z);
+    let forward = forward_of_feet(measured, up, &root_pose).unwrap_or(Vec3::Z);
     Ok(FootPlanting {
         pelvis: pelvis.into(),
         legs,

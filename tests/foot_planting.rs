@@ -2060,43 +2060,53 @@ fn a_one_call_rig_under_a_turned_model_bends_its_knees_forward() {
     use bevy_ik_rig::foot_planting::FootPlanting;
     use bevy_ik_rig::mannequin::spawn_mannequin;
     use bevy_ik_rig::set_up::{PlantFeetByAnkles, PlantHumanoidFeet};
-    for by_ankles in [false, true] {
-        let mut app = headless_app_with(|app| {
-            app.add_plugins(FootPlantingPlugin::<HeightFieldGround>::default())
-                .insert_resource(HeightField::flat(0.10));
-        });
-        let spec = MannequinSpec::standard();
-        let turned = Transform::from_rotation(Quat::from_rotation_y(core::f32::consts::PI));
-        let model = spawn_mannequin(app.world_mut(), &spec, turned, &[]);
-        let controller = app.world_mut().spawn(Transform::default()).id();
-        app.world_mut()
-            .entity_mut(model.root)
-            .insert(ChildOf(controller));
-        if by_ankles {
+    use core::f32::consts::{FRAC_PI_2, PI};
+    // The model's turn under the controller, and the controller's scale (a
+    // mirror: there the rig's forward is read through it, and the solve's
+    // bend is turned the other way).
+    for (turn, scale) in [(PI, Vec3::ONE), (FRAC_PI_2, Vec3::new(-1.0, 1.0, 1.0))] {
+        for by_ankles in [false, true] {
+            let mut app = headless_app_with(|app| {
+                app.add_plugins(FootPlantingPlugin::<HeightFieldGround>::default())
+                    .insert_resource(HeightField::flat(0.10));
+            });
+            let spec = MannequinSpec::standard();
+            let turned = Transform::from_rotation(Quat::from_rotation_y(turn));
+            let model = spawn_mannequin(app.world_mut(), &spec, turned, &[]);
+            let controller = app.world_mut().spawn(Transform::from_scale(scale)).id();
             app.world_mut()
-                .entity_mut(controller)
-                .insert(PlantFeetByAnkles::new("hips", ["foot.L", "foot.R"]));
-        } else {
-            app.world_mut()
-                .entity_mut(controller)
-                .insert(PlantHumanoidFeet::default());
+                .entity_mut(model.root)
+                .insert(ChildOf(controller));
+            if by_ankles {
+                app.world_mut()
+                    .entity_mut(controller)
+                    .insert(PlantFeetByAnkles::new("hips", ["foot.L", "foot.R"]));
+            } else {
+                app.world_mut()
+                    .entity_mut(controller)
+                    .insert(PlantHumanoidFeet::default());
+            }
+            for _ in 0..20 {
+                app.update();
+            }
+            let name = format!("turned {turn}, scaled {scale}, by ankles {by_ankles}");
+            let rig = app.world().get::<FootPlanting>(controller).unwrap();
+            if scale == Vec3::ONE {
+                assert!(
+                    rig.forward.abs_diff_eq(Vec3::NEG_Z, 1e-4),
+                    "{name}: forward {}",
+                    rig.forward
+                );
+            }
+            let at = |bone| global_translation(&app, model.get(bone));
+            let (hip, knee, ankle) = (at(Bone::UpperLegL), at(Bone::LowerLegL), at(Bone::FootL));
+            let front = ((at(Bone::ToeL) - ankle) * Vec3::new(1.0, 0.0, 1.0)).normalize();
+            let line = (ankle - hip).normalize();
+            let off = (knee - hip) - line * (knee - hip).dot(line);
+            assert!(
+                off.dot(front) > 0.01,
+                "{name}: the knee {off} is not toward the model's front {front}"
+            );
         }
-        for _ in 0..20 {
-            app.update();
-        }
-        let rig = app.world().get::<FootPlanting>(controller).unwrap();
-        assert!(
-            rig.forward.abs_diff_eq(Vec3::NEG_Z, 1e-4),
-            "by ankles {by_ankles}: forward {}",
-            rig.forward
-        );
-        let at = |bone| global_translation(&app, model.get(bone));
-        let (hip, knee, ankle) = (at(Bone::UpperLegL), at(Bone::LowerLegL), at(Bone::FootL));
-        let line = (ankle - hip).normalize();
-        let off = (knee - hip) - line * (knee - hip).dot(line);
-        assert!(
-            off.dot(Vec3::NEG_Z) > 0.01,
-            "by ankles {by_ankles}: the knee {off} is not toward the model's front"
-        );
     }
 }

@@ -37,8 +37,8 @@ use crate::problem::{IkProblem, ProblemChange, ProblemChanges};
 const NO_GROUND_WARNING_SECONDS: f32 = 1.0;
 use crate::scaled::{ScaledStart, scaled_ancestor};
 use crate::solvers::{
-    JointPose, TwoBoneChain, chain_reach, direction, end_with_locals, solve_keeping_bend_ratio,
-    solve_two_bone, solve_two_bone_many,
+    JointPose, TwoBoneChain, TwoBoneSettings, chain_reach, direction, end_with_locals,
+    solve_keeping_bend_ratio, solve_two_bone, solve_two_bone_many,
 };
 use crate::timings::{IkPhase, IkTimings, record_ik_time};
 
@@ -958,13 +958,38 @@ fn correct_scaled_leg(
         }));
     let reach = chain_reach(&start.poses);
     let tolerance = 1e-4 * reach;
-    let measured = start.correct(joints, chain.target, tolerance, |poses, aim| {
-        let mut three = [poses[0], poses[1], poses[2]];
-        // From the start the batch solved from (see `leg_problem`).
-        straighten_locked_knee(&mut three, forward, kept_back);
-        solve_two_bone(&mut three, aim, &chain.settings);
-        poses.copy_from_slice(&three);
-    });
+    let solve_with = |settings: TwoBoneSettings| {
+        move |poses: &mut [JointPose], aim: Vec3| {
+            let mut three = [poses[0], poses[1], poses[2]];
+            // From the start the batch solved from (see `leg_problem`).
+            straighten_locked_knee(&mut three, forward, kept_back);
+            solve_two_bone(&mut three, aim, &settings);
+            poses.copy_from_slice(&three);
+        }
+    };
+    let mut measured = start.correct(joints, chain.target, tolerance, solve_with(chain.settings));
+    // A mirror flips the side the solve bent the knee to (its rotations
+    // turn the mirrored frame the other way): measured as written, and
+    // where the knee is across the line from the pole, solved again with
+    // the pole across it.
+    if let Some(pole) = chain.settings.pole
+        && knee_away_from(start, joints, pole)
+    {
+        let hip = start.poses[0].position;
+        let line = (chain.target - hip).normalize_or_zero();
+        let on_line = hip + line * line.dot(pole - hip);
+        let across = TwoBoneSettings {
+            pole: Some(2.0 * on_line - pole),
+            ..chain.settings
+        };
+        let mut other = [start.poses[0], start.poses[1], start.poses[2]];
+        solve_with(across)(&mut other, chain.target);
+        let error = start.correct(&mut other, chain.target, tolerance, solve_with(across));
+        if !knee_away_from(start, &other, pole) && error <= measured.max(tolerance) {
+            *joints = other;
+            measured = error;
+        }
+    }
     let distance = chain.target.distance(start.poses[0].position);
     let (fold, reach) = start.span(joints);
     let out_of_reach = distance - reach > tolerance || fold - distance > tolerance;
@@ -973,6 +998,19 @@ fn correct_scaled_leg(
         tolerance,
         out_of_reach,
     }
+}
+
+/// Where the leg `joints` really puts its knee (by the full transforms of
+/// `start`), it is across the hip-ankle line from `pole`.
+fn knee_away_from(start: &ScaledStart, joints: &[JointPose; 3], pole: Vec3) -> bool {
+    let [hip, knee] = [0, 1].map(|bone| joints[bone].local_rotation());
+    let knee = start.landed_pose_with([hip, knee]).translation();
+    let (hip, ankle) = (start.poses[0].position, start.landed(joints));
+    let Some(line) = (ankle - hip).try_normalize() else {
+        return false;
+    };
+    let off = |point: Vec3| (point - hip) - line * line.dot(point - hip);
+    off(knee).dot(off(pole)) < 0.0
 }
 
 pub(crate) fn invalid_setting(rig: &FootPlanting) -> Option<&'static str> {
