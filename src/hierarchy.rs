@@ -711,8 +711,9 @@ impl HierarchyReader<'_, '_> {
                 self.skin_joints
                     .is_some_and(|skin| skin.joints.contains(*entity))
             };
-            return match named.iter().filter(is_joint).collect::<Vec<_>>()[..] {
-                [bone] => Ok(*bone),
+            let mut joints = named.iter().filter(is_joint);
+            return match (joints.next(), joints.next()) {
+                (Some(bone), None) => Ok(*bone),
                 _ => Err(IkProblem::BoneNameTwice {
                     name: name.to_string(),
                     entities: [first, second],

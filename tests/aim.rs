@@ -348,13 +348,8 @@ fn a_speed_limited_pitch_in_a_wide_clamp_gets_there() {
         },
     ] {
         let mut app = headless_app();
-        let turret = app.world_mut().spawn(Transform::default()).id();
-        app.world_mut().entity_mut(turret).insert(AimIk {
-            target: IkTarget::Position(2.0 * Vec3::new(0.0, up.sin(), up.cos())),
-            clamp,
-            max_speed: 4f32.to_radians() * 60.0,
-            ..default()
-        });
+        let target = 2.0 * Vec3::new(0.0, up.sin(), up.cos());
+        let turret = speed_limited_turret(&mut app, clamp, target, 4f32.to_radians());
         for _ in 0..20 {
             app.update();
         }
@@ -427,13 +422,7 @@ fn a_speed_limited_turn_keeps_within_a_yaw_and_pitch_box() {
         };
         let step = 4f32.to_radians();
         let mut app = headless_app();
-        let turret = app.world_mut().spawn(Transform::default()).id();
-        app.world_mut().entity_mut(turret).insert(AimIk {
-            target: IkTarget::Position(2.0 * from),
-            clamp,
-            max_speed: step * 60.0,
-            ..default()
-        });
+        let turret = speed_limited_turret(&mut app, clamp, 2.0 * from, step);
         let forward = |app: &App| app.world().get::<Transform>(turret).unwrap().rotation * Vec3::Z;
         for _ in 0..60 {
             app.update();
@@ -470,6 +459,20 @@ fn a_speed_limited_turn_keeps_within_a_yaw_and_pitch_box() {
     }
 }
 
+/// A turret at the origin (its forward +Z) aiming at `target` within
+/// `clamp`, turning at most `step` radians a frame (at 60 frames a
+/// second).
+fn speed_limited_turret(app: &mut App, clamp: AimClamp, target: Vec3, step: f32) -> Entity {
+    let turret = app.world_mut().spawn(Transform::default()).id();
+    app.world_mut().entity_mut(turret).insert(AimIk {
+        target: IkTarget::Position(target),
+        clamp,
+        max_speed: step * 60.0,
+        ..default()
+    });
+    turret
+}
+
 /// [`a_speed_limited_turn_keeps_within_a_wide_clamp`] for one clamp that
 /// lets the aim `wide` from straight ahead at yaw 150.
 fn speed_limited_turn_within(clamp: AimClamp, wide: f32) {
@@ -479,13 +482,7 @@ fn speed_limited_turn_within(clamp: AimClamp, wide: f32) {
         let yaw = degrees.to_radians();
         2.0 * Vec3::new(yaw.sin(), 0.0, yaw.cos())
     };
-    let turret = app.world_mut().spawn(Transform::default()).id();
-    app.world_mut().entity_mut(turret).insert(AimIk {
-        target: IkTarget::Position(at_yaw(150.0)),
-        clamp,
-        max_speed: step * 60.0,
-        ..default()
-    });
+    let turret = speed_limited_turret(&mut app, clamp, at_yaw(150.0), step);
     let forward = |app: &App| app.world().get::<Transform>(turret).unwrap().rotation * Vec3::Z;
     for _ in 0..40 {
         app.update();

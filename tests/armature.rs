@@ -226,12 +226,7 @@ fn retargeting_onto_a_mannequin_under_an_armature_scales_as_without() {
             assert_eq!(state.problem(), None, "{:?}", state.map_error());
             poses.push(joints(&app, &target.bones));
         }
-        let scale = app
-            .world()
-            .get::<RetargetState>(target.root)
-            .unwrap()
-            .scale()
-            .unwrap();
+        let scale = retarget_scale(&app, target.root);
         (scale, poses)
     };
     let (plain_scale, plain) = run(&MannequinSpec::stocky());

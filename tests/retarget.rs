@@ -533,12 +533,7 @@ fn foot_contact_worst(contact: bool, twist: bool) -> (f32, Vec<[Quat; 2]>) {
             )
         }));
     }
-    let scale = app
-        .world()
-        .get::<RetargetState>(target.root)
-        .unwrap()
-        .scale()
-        .unwrap();
+    let scale = retarget_scale(&app, target.root);
     (worst_foot_height(&heights, scale), feet)
 }
 
@@ -1056,12 +1051,7 @@ fn kaykit_walk_on_the_gdquest_mannequin() {
             )
         }));
     }
-    let scale = app
-        .world()
-        .get::<RetargetState>(gdquest)
-        .unwrap()
-        .scale()
-        .unwrap();
+    let scale = retarget_scale(&app, gdquest);
     let worst_height = worst_foot_height(&heights, scale);
     let tolerance = 0.01; // the GDQuest mannequin is about 1.8 m tall
     println!(

@@ -299,6 +299,16 @@ pub fn named_clip(app: &mut App, file: &str, clip: &str) -> Handle<AnimationClip
     panic!("{file} did not load");
 }
 
+/// The leg-length scale the `Retarget` on `target` measured, once it
+/// has read both sides.
+pub fn retarget_scale(app: &App, target: Entity) -> f32 {
+    app.world()
+        .get::<bevy_ik_rig::retarget::RetargetState>(target)
+        .expect("a RetargetState")
+        .scale()
+        .expect("both sides read")
+}
+
 /// One more frame of `app`, every `Transform` finite after it, and the
 /// foot-planting state of the rig at `root` then.
 pub fn next_rig_frame(
