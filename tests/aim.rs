@@ -185,6 +185,39 @@ fn the_clamp_holds_for_a_target_behind() {
     assert!(worst < 1e-4, "{worst}");
 }
 
+/// A clamped head looking at a target ahead, the target then jumping
+/// behind it: the head turns to the cone's boundary. Before, the hold
+/// behind kept last frame's direction itself: the head went on looking
+/// ahead (the animation's way) while the target stayed behind.
+#[test]
+fn the_clamp_holds_for_a_target_that_jumps_behind() {
+    let mut app = headless_app();
+    let (mannequin, target, forward) = walking_with_target(&mut app, Vec3::new(0.3, 1.7, 3.0));
+    let head = mannequin.get(Bone::Head);
+    let cone = 60f32.to_radians();
+    app.world_mut().entity_mut(head).insert(AimIk {
+        clamp: AimClamp::cone(cone),
+        ..aim_at(target, forward, 3)
+    });
+    for _ in 0..5 {
+        app.update();
+    }
+    app.world_mut()
+        .get_mut::<Transform>(target)
+        .unwrap()
+        .translation = Vec3::new(0.4, 1.7, -3.0);
+    let mut worst = 0.0f32;
+    for _ in 0..30 {
+        app.update();
+        let animated = animated_head_rotation(&app, &mannequin) * forward;
+        let (_, aim) = head_ray(&app, head, forward);
+        worst = worst.max((angle(aim, animated) - cone).abs());
+        assert!(app.world().get::<IkChainState>(head).unwrap().aim_clamped());
+    }
+    println!("jumped behind, clamped at 60 deg: worst distance from the boundary {worst:.2e} rad");
+    assert!(worst < 1e-4, "{worst}");
+}
+
 /// A clamped aim whose target turns NaN: stopped, it says it holds no
 /// clamp, draws no cone (no animated ray) and measures nothing (before,
 /// it kept last frame's clamp and ray).

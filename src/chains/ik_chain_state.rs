@@ -154,7 +154,7 @@ impl IkChainState {
     /// An [`AimIk`](super::AimIk) was held back by its clamp or its speed
     /// limit last frame, or held on the side it turned to for a target
     /// about behind it (a chain of several joints, or a clamp narrower than
-    /// a half turn, keeps its side within 20 degrees of straight behind
+    /// 160 degrees, keeps its side within 20 degrees of straight behind
     /// rather than swing over): so `error()` is not 0 by design.
     pub fn aim_clamped(&self) -> bool {
         self.aim.clamped

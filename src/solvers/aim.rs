@@ -176,8 +176,9 @@ pub struct AimReport {
     /// The clamp or the speed limit moved the aim off the target.
     pub clamped: bool,
     /// The target is behind the bone, within [`HOLD_BAND`] of straight
-    /// behind: the last direction was kept (so the aim does not swap sides
-    /// frame after frame).
+    /// behind, on the other side from the last direction: the aim was kept
+    /// on the last direction's side (so it does not swap sides frame after
+    /// frame).
     pub held: bool,
     /// Distance from the target to the solved ray (world units): 0 when
     /// aimed exactly.
@@ -193,15 +194,14 @@ pub struct AimReport {
 
 impl AimReport {
     /// The report of a one-joint aim finished by a look: its direction and
-    /// miss, and for a look the hold, the clamp or the speed limit moved
-    /// (`moved`), whether it was held.
+    /// miss, and whether the clamp or the speed limit moved it (`clamped`;
+    /// a look is never held: the general path takes those).
     #[inline]
-    pub(crate) fn looked(direction: Vec3, miss: f32, moved: Option<bool>) -> Self {
+    pub(crate) fn looked(direction: Vec3, miss: f32, clamped: bool) -> Self {
         Self {
             direction: Some(direction),
             miss,
-            clamped: moved.is_some(),
-            held: moved.unwrap_or(false),
+            clamped,
             ..Self::default()
         }
     }
@@ -258,13 +258,13 @@ pub fn solve_aim(
         let aim = aim_joint(&input);
         if aim.done {
             joint.rotation = aim.rotation.into();
-            return AimReport::looked(aim.direction.into(), aim.miss, None);
+            return AimReport::looked(aim.direction.into(), aim.miss, false);
         }
         if aim.regular {
             let moved = move_one_aim(&input, &aim);
             if moved.done {
                 joint.rotation = moved.rotation.into();
-                return AimReport::looked(moved.direction.into(), moved.miss, Some(moved.held));
+                return AimReport::looked(moved.direction.into(), moved.miss, true);
             }
         } else {
             // Not defined: the chain's turn would try the same look first.
@@ -380,8 +380,9 @@ pub(crate) fn solve_aim_general(
         && picks_a_side
         && aim.dot(forward) < -HOLD_BAND.cos()
     {
-        report.held = aim != previous;
-        aim = previous;
+        let held = on_the_side_of(aim, previous, forward);
+        report.held = held != aim;
+        aim = held;
     }
     let clamped = clamp_direction(aim, frame, &settings.clamp);
     let limited = limit_step(clamped, previous.unwrap_or(forward), settings.max_step, up);
@@ -964,6 +965,28 @@ fn step_in_yaw_and_pitch(
     clamp_direction(along(near), (forward, up, right), clamp)
 }
 
+/// `aim` (unit, within [`HOLD_BAND`] of straight behind) held on the side
+/// of `previous` (last frame's aim): its lean away from straight behind
+/// taken toward where `previous` leans across `forward`, so a target that
+/// passes behind does not swap the aim's side, and a clamp puts the aim on
+/// its boundary on that side. `aim` itself where `previous` has no side
+/// (straight ahead or behind: a target first seen behind picks its own) or
+/// `aim` already leans its way (to rounding).
+fn on_the_side_of(aim: Vec3, previous: Vec3, forward: Vec3) -> Vec3 {
+    let Some(side) = direction(previous - forward * previous.dot(forward)) else {
+        return aim;
+    };
+    let along = aim.dot(forward);
+    // (At least a hair of lean, so that straight behind has the side too.)
+    let lean = (aim - forward * along).length().max(1e-4);
+    let held = (forward * along + side * lean).normalize();
+    if (held - aim).length_squared() <= 1e-12 {
+        aim
+    } else {
+        held
+    }
+}
+
 /// `aim` moved from `from` by at most `max_step` radians (both unit).
 fn limit_step(aim: Vec3, from: Vec3, max_step: f32, up: Vec3) -> Vec3 {
     if max_step.is_nan() || max_step >= PI {
@@ -973,7 +996,15 @@ fn limit_step(aim: Vec3, from: Vec3, max_step: f32, up: Vec3) -> Vec3 {
     if (aim - from).length_squared() <= step_chord_squared(max_step) {
         return aim;
     }
-    let axis = direction(from.cross(aim)).unwrap_or(up);
+    // Straight back, any turn is as short: about `up` (a yaw), or where
+    // `from` is along `up` (straight up to straight down), across it.
+    let axis = direction(from.cross(aim)).unwrap_or_else(|| {
+        if direction(from.cross(up)).is_some() {
+            up
+        } else {
+            from.any_orthonormal_vector()
+        }
+    });
     // `from` turned about `axis` by the step (Rodrigues' formula; `axis`
     // is across `from` but where it is the fallback `up`).
     let (sin, cos) = half_turn_sin_cos(max_step.max(0.0));
@@ -1263,6 +1294,91 @@ mod tests {
         let turned = (joints[0].rotation * Vec3::Z).angle_between(Vec3::Z);
         assert!(report.clamped);
         assert!((turned - cone).abs() < 1e-4, "turned {turned}");
+    }
+
+    /// A clamped head aimed ahead, its target then jumping behind (a
+    /// little to +X, within the hold band): the aim goes onto the cone's
+    /// boundary on the target's side, as for a target first seen there;
+    /// aimed at the boundary's -X edge instead, it keeps that side. Before,
+    /// the hold kept last frame's direction itself: the head stayed looking
+    /// ahead, for as long as the target stayed behind.
+    #[test]
+    fn a_target_jumping_behind_is_clamped_on_a_side() {
+        let cone = 70f32.to_radians();
+        let settings = AimSettings {
+            clamp: AimClamp::cone(cone),
+            ..AimSettings::default()
+        };
+        let behind = Vec3::new(0.5, 1.6, -5.0);
+        for (aimed_at, side) in [
+            (Vec3::new(0.0, 1.6, 5.0), 1.0),
+            (Vec3::new(-5.0, 1.6, 0.0), -1.0),
+        ] {
+            let mut joints = head();
+            let before = aim_default_axis(&mut joints, aimed_at, &settings);
+            let mut joints = head();
+            let report = solve_aim(
+                &mut joints,
+                &AimAxis::default(),
+                behind,
+                &[],
+                &settings,
+                before.direction,
+            );
+            let aim = joints[0].rotation * Vec3::Z;
+            assert!(report.clamped, "{aimed_at}");
+            assert!(
+                (aim.angle_between(Vec3::Z) - cone).abs() < 1e-4,
+                "{aimed_at}: {aim}"
+            );
+            assert!(aim.x * side > 0.99 * cone.sin(), "{aimed_at}: {aim}");
+        }
+        // Free, a chain of three aimed ahead aims at it exactly.
+        let (spine, _) = spine_and_a_target_to_the_left();
+        let mut joints = spine;
+        let before = aim_default_axis(
+            &mut joints,
+            Vec3::new(0.0, 1.6, 5.0),
+            &AimSettings::default(),
+        );
+        let mut joints = spine;
+        let report = solve_aim(
+            &mut joints,
+            &AimAxis::default(),
+            behind,
+            &[],
+            &AimSettings::default(),
+            before.direction,
+        );
+        assert!(report.miss < 1e-4 * 5.0, "{report:?}");
+    }
+
+    /// A speed-limited head looking straight up, its target then straight
+    /// below: it turns by the step (before, the step's axis was `up`
+    /// itself, along the head's aim, and it stayed looking up for good).
+    #[test]
+    fn a_speed_limited_aim_turns_from_straight_up_to_straight_down() {
+        let step = 2f32.to_radians();
+        let settings = AimSettings {
+            max_step: step,
+            ..AimSettings::default()
+        };
+        let mut joints = head();
+        let report = solve_aim(
+            &mut joints,
+            &AimAxis::default(),
+            Vec3::new(0.0, -5.0, 0.0),
+            &[],
+            &settings,
+            Some(Vec3::Y),
+        );
+        let aim = joints[0].rotation * Vec3::Z;
+        assert!(report.clamped);
+        assert!(
+            (aim.angle_between(Vec3::Y) - step).abs() < 1e-4,
+            "{aim}, {:.3} rad from up",
+            aim.angle_between(Vec3::Y)
+        );
     }
 
     /// A target so far that its squared distance overflows (1e20 m), the

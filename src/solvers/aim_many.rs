@@ -185,14 +185,9 @@ fn solve_batch<L: LaneFloat>(batch: &mut [AimJoint], constants: &mut AimConstant
             joint.joint = pose[0];
             continue;
         }
-        let (rotation, direction, miss, held) = match moved {
-            None => (&aimed.rotation, &aimed.direction, aimed.miss, None),
-            Some(moved) => (
-                &moved.rotation,
-                &moved.direction,
-                moved.miss,
-                Some(moved.held.lane(lane)),
-            ),
+        let (rotation, direction, miss, clamped) = match moved {
+            None => (&aimed.rotation, &aimed.direction, aimed.miss, false),
+            Some(moved) => (&moved.rotation, &moved.direction, moved.miss, true),
         };
         joint.joint.rotation = Quat::from_xyzw(
             rotation.x.lane(lane),
@@ -200,7 +195,7 @@ fn solve_batch<L: LaneFloat>(batch: &mut [AimJoint], constants: &mut AimConstant
             rotation.z.lane(lane),
             rotation.w.lane(lane),
         );
-        joint.report = AimReport::looked(direction.lane(lane), miss.lane(lane), held);
+        joint.report = AimReport::looked(direction.lane(lane), miss.lane(lane), clamped);
     }
 }
 

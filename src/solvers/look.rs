@@ -155,12 +155,6 @@ pub(crate) trait Vector<T: Real>: Copy + core::fmt::Debug {
     fn normalized(self) -> Self {
         self.scale(T::splat(1.0) / self.dot(self).sqrt())
     }
-
-    /// Where `self` and `other` are the same, component for component.
-    #[inline(always)]
-    fn same(self, other: Self) -> T::Mask {
-        self.x().eq(other.x()) & self.y().eq(other.y()) & self.z().eq(other.z())
-    }
 }
 
 impl Vector<f32> for Vec3A {
@@ -695,28 +689,26 @@ pub(crate) struct MovedAim<T: Real> {
     /// The aim direction as moved, in the animated frame.
     pub direction: T::V,
     pub miss: T,
-    /// The aim was held at last frame's (and that moved it).
-    pub held: T::Mask,
     pub done: T::Mask,
 }
 
-/// A one-joint aim whose look ([`aim_joint`], `aim.regular`) the hold, the
-/// clamp's cone or the speed limit moves: last frame's direction where it
-/// is held, then the direction turned back onto the cone's boundary, then
-/// at most the speed limit's step from `step_from`; the joint's rotation
-/// puts its forward axis along that direction with its up axis toward the
-/// roll's reference (one frame onto another, as a look). Not `done` where
-/// a turn has no axis (an aim straight behind, a step to the opposite
-/// direction, a speed-limited step in a cone wider than a quarter turn) or
-/// the direction is near the roll reference's axis: the general path
-/// takes those.
+/// A one-joint aim whose look ([`aim_joint`], `aim.regular`) the clamp's
+/// cone or the speed limit moves: the direction turned back onto the
+/// cone's boundary, then at most the speed limit's step from `step_from`;
+/// the joint's rotation puts its forward axis along that direction with
+/// its up axis toward the roll's reference (one frame onto another, as a
+/// look). Not `done` where the hold may move it (behind, with a last
+/// direction: which side to hold is the general path's), where a turn has
+/// no axis (an aim straight behind, a step to the opposite direction, a
+/// speed-limited step in a cone wider than a quarter turn) or the
+/// direction is near the roll reference's axis: the general path takes
+/// those.
 #[inline(always)]
 pub(crate) fn move_aim<T: Real>(input: &JointAimInput<T>, aim: &JointAim<T>) -> MovedAim<T> {
     let tiny = T::splat(1e-12);
     let forward = input.look.forward;
     let hold = aim.direction.dot(forward).lt(input.hold_below);
-    let held = hold & !aim.direction.same(input.step_from);
-    let unclamped = T::V::select(hold, input.step_from, aim.direction);
+    let unclamped = aim.direction;
     // Onto the cone: `forward` turned toward the aim by the cone's angle.
     let outside = unclamped.dot(forward).lt(input.least_cos);
     let across = forward.cross(unclamped);
@@ -764,7 +756,8 @@ pub(crate) fn move_aim<T: Real>(input: &JointAimInput<T>, aim: &JointAim<T>) -> 
     // reports that as not clamped.)
     let done = aim.regular
         & framed
-        & (held | outside | too_far)
+        & (outside | too_far)
+        & !hold
         & !(outside & !across_squared.gt(tiny))
         & !(too_far & !step_across_squared.gt(tiny))
         & !stepped_out;
@@ -772,7 +765,6 @@ pub(crate) fn move_aim<T: Real>(input: &JointAimInput<T>, aim: &JointAim<T>) -> 
         rotation,
         direction: limited,
         miss: ray_miss(&input.look, rotation, rotation.rotate(forward)),
-        held,
         done,
     }
 }
