@@ -35,9 +35,6 @@ pub struct BendRatioReport {
 /// positions resolve.
 const STEPS: usize = 32;
 
-/// Largest factor a bend is scaled by, so no joint folds past 180 degrees.
-const MAX_SCALE: f32 = 8.0;
-
 /// Moves `joints` (root first, end last; at least three) so the end lands
 /// on `target`, every inner joint's bend scaled by one factor and the leg
 /// then turned about its root. A leg with no bend at all (straight) is
@@ -120,13 +117,10 @@ pub fn solve_keeping_bend_ratio(
         .iter()
         .map(|&(_, angle)| angle)
         .fold(0.0f32, f32::max);
-    // The straight leg's made-up bend may grow as far as a fold.
+    // Every bend may grow until the largest folds to 180 degrees (a leg
+    // animated nearly straight as far as one animated well bent: they
+    // fold alike; the straight leg's made-up bend too).
     let max_scale = core::f32::consts::PI / largest;
-    let max_scale = if any_bend {
-        max_scale.min(MAX_SCALE)
-    } else {
-        max_scale
-    };
     // The end's distance from the root falls as the bends grow (on a
     // zig-zag leg; a curl's comes back out: see `fold_toward`); search from
     // the animated shape (s = 1) toward the wanted distance.
@@ -458,5 +452,25 @@ mod tests {
         let mut joints = leg(&[Vec3::ZERO, Vec3::ZERO, Vec3::Y, Vec3::Y * 2.0]);
         let report = solve_keeping_bend_ratio(&mut joints, Vec3::X, Vec3::Z);
         assert!(report.zero_length_bone);
+    }
+
+    /// Legs animated nearly straight (a mech's or a bird's, zig-zag bends
+    /// of 2e-4 rad to 3 degrees) and a target at half their length: they
+    /// fold to reach it, as an exactly straight leg does. Before, a bend
+    /// was scaled by at most 8 whatever its size: the leg stayed nearly
+    /// straight, 0.48 to 0.5 off, with no problem said.
+    #[test]
+    fn a_nearly_straight_leg_folds_to_a_near_target() {
+        for bend in [0.0, 2e-4, 1e-3, 3f32.to_radians(), 10f32.to_radians()] {
+            // Hip, knee bent forward by `bend`, hock back by as much, paw.
+            let knee = Vec3::new(0.0, 0.6, 0.0);
+            let shin = Quat::from_rotation_x(bend) * Vec3::NEG_Y * 0.4;
+            let hock = knee + shin;
+            let paw = hock + Vec3::NEG_Y * 0.2;
+            let mut joints = leg(&[Vec3::Y, knee, hock, paw]);
+            let target = Vec3::new(0.0, 0.5, 0.0);
+            let report = solve_keeping_bend_ratio(&mut joints, target, Vec3::Z);
+            assert!(report.error < 1e-4, "bend {bend}: {report:?}");
+        }
     }
 }
