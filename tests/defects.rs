@@ -1152,6 +1152,54 @@ fn a_joint_limit_rest_taken_off_measures_from_the_found_rotation() {
     assert!(reached(&app) > 0.05, "not held back: {}", reached(&app));
 }
 
+/// A joint limit put on while its `CcdIk` is taken off holds once the
+/// chain is put back, and one taken off meanwhile frees its joint (before,
+/// the limits were read as they were when the chain was taken off: the
+/// arm turned past the new limit, 1e-4 from its target and no problem
+/// said, or stopped short of it for a limit no longer there).
+#[test]
+fn a_joint_limit_edited_while_the_chain_is_taken_off_holds_when_it_is_back() {
+    let _serial = capture_warnings();
+    let mut app = headless_app();
+    let (bones, target, limit, ccd) = arm_with_a_tight_elbow(&mut app);
+    app.world_mut()
+        .entity_mut(bones[1])
+        .remove::<IkJointLimit>();
+    app.world_mut().entity_mut(bones[2]).insert(ccd.clone());
+    let reached = |app: &App| global_translation(app, bones[2]).distance(target);
+    let problem = |app: &App| app.world().get::<IkChainState>(bones[2]).unwrap().problem();
+    run("free", &mut app, 10);
+    assert!(reached(&app) < 1e-3, "{}", reached(&app));
+
+    app.world_mut().entity_mut(bones[2]).remove::<CcdIk>();
+    run("taken off", &mut app, 1);
+    app.world_mut().entity_mut(bones[1]).insert(limit);
+    run("a limit put on meanwhile", &mut app, 2);
+    app.world_mut().entity_mut(bones[2]).insert(ccd.clone());
+    run("put back", &mut app, 10);
+    let held = reached(&app);
+    assert!(held > 0.05, "the new limit holds the arm back: {held}");
+    assert!(
+        matches!(
+            problem(&app),
+            Some(IkProblem::TargetNotReached { limited: true, .. })
+        ),
+        "{:?}",
+        problem(&app)
+    );
+
+    app.world_mut().entity_mut(bones[2]).remove::<CcdIk>();
+    run("taken off again", &mut app, 1);
+    app.world_mut()
+        .entity_mut(bones[1])
+        .remove::<IkJointLimit>();
+    run("the limit taken off meanwhile", &mut app, 2);
+    app.world_mut().entity_mut(bones[2]).insert(ccd);
+    run("put back again", &mut app, 10);
+    assert!(reached(&app) < 1e-3, "{}", reached(&app));
+    assert_eq!(problem(&app), None);
+}
+
 /// A joint limit edited on a frame the chain cannot be solved (too long
 /// while its elbow is off its shoulder) holds once the chain is whole
 /// again (before, the edit was read on that frame and lost: the old limit

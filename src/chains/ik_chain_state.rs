@@ -131,6 +131,9 @@ impl IkChainState {
         self.iterations = 0;
         self.warm.clear();
         self.aim = AimMemory::default();
+        // (The limits' edits are not followed while the chain is off its
+        // bone: read in full when it is back.)
+        self.topology.limits_read = None;
     }
 
     /// Distance from the end joint to the target as the chain was written
