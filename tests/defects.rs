@@ -100,6 +100,15 @@ fn zero_length_limit_axes_free_their_joint() {
         IkJointLimit::new(JointLimit::cone(Vec3::ZERO, 0.1, 0.1)),
         "twist_axis",
     );
+    // A rest of no length is no rotation (before, the sweeps turned the
+    // chain NaN: nothing written, `NonFiniteResult` said).
+    non_finite_limit_frees_its_joint(
+        IkJointLimit {
+            rest: Some(Quat::from_xyzw(0.0, 0.0, 0.0, 0.0)),
+            ..IkJointLimit::new(JointLimit::hinge(Vec3::X, -0.1, 0.1))
+        },
+        "rest",
+    );
 }
 
 /// The hinge on [`arm_with_a_limited_end`]'s end joint.

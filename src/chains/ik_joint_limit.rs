@@ -29,8 +29,13 @@ use crate::solvers::JointLimit;
 pub struct IkJointLimit {
     /// The limit, in the joint's rest frame.
     pub limit: JointLimit,
-    /// The local rotation the limit is measured from. `None` takes the
-    /// joint's local rotation the first time its chain is solved.
+    /// The local rotation the limit is measured from (normalised; one of
+    /// no length, or NaN, is refused: `IkProblem::InvalidJointLimit`).
+    /// `None` takes the joint's local rotation when its chain finds its
+    /// joints: the first time it is solved, and again when they change
+    /// (the chain's length edited, a joint re-parented). For an animated joint,
+    /// give the rest here so the range does not move with the pose it is
+    /// found in.
     pub rest: Option<Quat>,
 }
 

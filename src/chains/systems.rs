@@ -1391,14 +1391,25 @@ fn joint_constraint(
         .non_finite_field()
         .or_else(|| limit.limit.axis_without_direction())
         .or_else(|| {
+            // (A rest of no length is no rotation; any other is taken as
+            // the rotation it is a multiple of.)
             limit
                 .rest
-                .is_some_and(|rest| !rest.is_finite())
+                .is_some_and(|rest| !(rest.is_finite() && rest.length_squared() > 1e-12))
                 .then_some("rest")
         });
     match field {
         None => (
-            JointConstraint::new(limit.rest.unwrap_or(rotation), limit.limit),
+            JointConstraint::new(
+                limit.rest.map_or(rotation, |rest| {
+                    if rest.is_normalized() {
+                        rest
+                    } else {
+                        rest.normalize()
+                    }
+                }),
+                limit.limit,
+            ),
             None,
         ),
         Some(field) => (
