@@ -44,6 +44,7 @@ use bevy::reflect::Reflect;
 use bevy::tasks::ComputeTaskPool;
 use bevy::transform::TransformSystems;
 use bevy::transform::components::Transform;
+use core::sync::atomic::{AtomicU64, Ordering};
 
 use crate::hierarchy::IkHierarchy;
 use crate::problem::IkProblem;
@@ -403,8 +404,11 @@ pub(crate) enum BoneWrite {
 #[derive(Clone, Debug, Default, Reflect)]
 pub(crate) struct PoseLedger {
     entries: Vec<BoneEntry>,
-    /// The bones were claimed ([`BoneWrite::Claim`]) since last pushed.
-    claimed: bool,
+    /// The bones were claimed ([`BoneWrite::Claim`]) since last pushed,
+    /// when [`RECORDS_REMOVED`] was this: claimed again after a record is
+    /// removed (its bone would otherwise go unrecorded for good, where the
+    /// rig wrote nothing on the frame of the removal).
+    claimed: Option<u64>,
 }
 
 impl PoseLedger {
@@ -438,7 +442,7 @@ impl PoseLedger {
     /// written are back in their pre-IK pose next frame).
     pub fn clear(&mut self) {
         self.entries.clear();
-        self.claimed = false;
+        self.claimed = None;
     }
 
     /// Starts keeping `entity`, whose `Transform` is `current`.
@@ -448,7 +452,7 @@ impl PoseLedger {
             channels,
             found: LocalPose::of(current),
         });
-        self.claimed = false;
+        self.claimed = None;
     }
 
     /// Queues each bone's pose from `pose_of` (given its index and entry)
@@ -472,7 +476,8 @@ impl PoseLedger {
         mut pose_of: impl FnMut(usize, &BoneEntry) -> Option<LocalPose>,
     ) -> Result<(), IkProblem> {
         let queued = writes.len();
-        if !self.claimed {
+        let removed = RECORDS_REMOVED.load(Ordering::Relaxed);
+        if self.claimed != Some(removed) {
             writes.extend(self.entities().map(BoneWrite::Claim));
         }
         for (index, entry) in self.entries.iter().enumerate() {
@@ -485,7 +490,7 @@ impl PoseLedger {
             }
             entry.queue(pose, writes);
         }
-        self.claimed = true;
+        self.claimed = Some(removed);
         Ok(())
     }
 }
@@ -637,7 +642,15 @@ fn forget_pre_ik_pose(mut world: DeferredWorld, context: HookContext) {
     if let Some(mut removed) = world.get_resource_mut::<PreIkPosesRemoved>() {
         removed.0 += 1;
     }
+    RECORDS_REMOVED.fetch_add(1, Ordering::Relaxed);
 }
+
+/// How many [`PreIkPose`] records were removed, in any world of the
+/// process: a ledger that claimed its bones before the latest removal
+/// claims them again when it next writes. (A claim of a bone that has
+/// its record does nothing, so another world's removals cost a lookup a
+/// bone, once.)
+static RECORDS_REMOVED: AtomicU64 = AtomicU64::new(0);
 
 #[cfg(test)]
 mod tests {
@@ -672,7 +685,7 @@ mod tests {
             matches!(writes.as_slice(), [BoneWrite::Claim(other)] if *other == Entity::PLACEHOLDER)
         );
         // The bones that were not written are claimed when they first are.
-        assert!(!legs.claimed && !hocks.claimed);
+        assert!(legs.claimed.is_none() && hocks.claimed.is_none());
 
         let result = queue_together(
             [&mut legs, &mut hocks],

@@ -1642,6 +1642,43 @@ fn removing_the_pre_ik_records_does_not_build_up_the_ik() {
     );
 }
 
+/// As above, the records removed on a frame the arm's chain is off (both
+/// twins off that frame, on again the next): the arm is recorded again
+/// when its chain next writes it, and does not creep toward the full
+/// solve. Before, its ledger had claimed the bones long ago and nothing
+/// claimed them again: no record, each frame's half-weight blend taken
+/// from the last, the arm 0.3 rad from its twin within 20 frames.
+#[test]
+fn records_removed_while_the_chain_is_off_are_made_again() {
+    let mut app = headless_app();
+    let arms = half_weight_arms(&mut app);
+    let set_enabled = |app: &mut App, enabled: bool| {
+        for bones in &arms {
+            app.world_mut()
+                .get_mut::<TwoBoneIk>(bones[2])
+                .unwrap()
+                .enabled = enabled;
+        }
+    };
+    for frame in 0..30 {
+        if frame == 10 {
+            set_enabled(&mut app, false);
+            for bone in &arms[0] {
+                app.world_mut().entity_mut(*bone).remove::<PreIkPose>();
+            }
+        }
+        if frame == 11 {
+            set_enabled(&mut app, true);
+        }
+        app.update();
+        assert_twins(&app, &arms, 1e-5, frame);
+    }
+    assert!(
+        app.world().get::<PreIkPose>(arms[0][0]).is_some(),
+        "not recorded again"
+    );
+}
+
 /// An aim under a parent scaled `-1` on every axis (a uniform scale, but
 /// a mirror: positions are right under it, axes point the other way from
 /// the rotations'): the aim would face away from its target while its
