@@ -122,21 +122,17 @@ pub fn solve_keeping_bend_ratio(
     // fold alike; the straight leg's made-up bend too).
     let max_scale = core::f32::consts::PI / largest;
     // The end's distance from the root falls as the bends grow (on a
-    // zig-zag leg; a curl's comes back out: see `fold_toward`); search from
-    // the animated shape (s = 1) toward the wanted distance.
+    // zig-zag leg; a curl's comes back out: see `nearest_reaching`);
+    // search from the animated shape (s = 1) toward the wanted distance.
     let reach_at = |scale: f32| shape.end(scale).length();
     let at_one = reach_at(1.0);
-    let (low, high) = if at_one > wanted {
-        (1.0, max_scale)
+    let scale = if at_one == wanted {
+        1.0
+    } else if at_one < wanted && reach_at(0.0) <= wanted {
+        // Beyond even the straight leg's reach.
+        0.0
     } else {
-        (0.0, 1.0)
-    };
-    let scale = if at_one > wanted && reach_at(high) >= wanted {
-        fold_toward(&reach_at, wanted, at_one, max_scale)
-    } else if at_one <= wanted && reach_at(low) <= wanted {
-        low
-    } else {
-        bisect(&reach_at, wanted, low, high)
+        nearest_reaching(&reach_at, wanted, at_one, max_scale)
     };
     // The shape at that scale, turned about the root onto the target.
     let end = shape.end(scale);
@@ -201,17 +197,24 @@ fn bend_between(from: Vec3, to: Vec3) -> (Vec3, f32) {
     }
 }
 
-/// Where even the most folded leg reaches farther than `wanted` (and the
-/// animated shape, `1`, reaches `at_one`): samples the bends folded from
-/// the animated shape toward `max_scale` and unfolded from it toward
-/// straight, nearest the animated shape first, as bends that all go one
-/// way (a curl) bring the end in and then out again: a fold between may
-/// reach, or an unfold where the animation curled past its nearest. The
-/// first that does, found by bisection; else the nearest (the shortest
-/// reach sampled, the animated shape's included).
-fn fold_toward(reach_at: &impl Fn(f32) -> f32, wanted: f32, at_one: f32, max_scale: f32) -> f32 {
+/// The scale nearest the animated shape's (`1`, whose end reaches
+/// `at_one`) whose end reaches `wanted`: samples the bends folded from the
+/// animated shape toward `max_scale` and unfolded from it toward straight,
+/// nearest the animated shape first, as the reach need not move one way
+/// (bends that all go one way, a curl, bring the end in and then out
+/// again: a curl folded past its nearest reach reaches farther by folding
+/// further, nearer by unfolding); the first that reaches, found by
+/// bisection; else the nearest (the reach sampled nearest `wanted`, the
+/// animated shape's included).
+fn nearest_reaching(
+    reach_at: &impl Fn(f32) -> f32,
+    wanted: f32,
+    at_one: f32,
+    max_scale: f32,
+) -> f32 {
     const SAMPLES: usize = 16;
-    let (mut nearest, mut nearest_reach) = (1.0, at_one);
+    let farther = at_one < wanted;
+    let (mut nearest, mut nearest_miss) = (1.0, (at_one - wanted).abs());
     let (mut folded, mut unfolded) = (1.0, 1.0);
     for sample in 1..=SAMPLES {
         let part = sample as f32 / SAMPLES as f32;
@@ -220,11 +223,17 @@ fn fold_toward(reach_at: &impl Fn(f32) -> f32, wanted: f32, at_one: f32, max_sca
             (&mut unfolded, 1.0 - part),
         ] {
             let reach = reach_at(scale);
-            if reach <= wanted {
+            // (`bisect` takes the end of the bracket that reaches farther
+            // than `wanted` first.)
+            if farther && reach >= wanted {
+                return bisect(reach_at, wanted, scale, *previous);
+            }
+            if !farther && reach <= wanted {
                 return bisect(reach_at, wanted, *previous, scale);
             }
-            if reach < nearest_reach {
-                (nearest, nearest_reach) = (scale, reach);
+            let miss = (reach - wanted).abs();
+            if miss < nearest_miss {
+                (nearest, nearest_miss) = (scale, miss);
             }
             *previous = scale;
         }
@@ -332,6 +341,29 @@ mod tests {
         // The bends keep their ratio (1:1).
         let bent = bends(&joints, Vec3::Z);
         assert!((bent[0] - bent[1]).abs() < 1e-4, "{bent:?}");
+    }
+
+    /// The same curl (its end 0.6023 from the root) and a target a little
+    /// farther or nearer: it folds or unfolds a little, the bends staying
+    /// near the animation's 2.5 rad. Before, for a target farther out only
+    /// unfolding was searched: at 0.61 the bends jumped to 1.77 rad (a
+    /// 1 cm move, 42 degrees a joint), where folding 0.5 % further reaches.
+    #[test]
+    fn a_curl_moves_little_for_a_target_that_moves_little() {
+        let p2 = Vec3::new(1.0 + 2.5f32.cos(), 2.5f32.sin(), 0.0);
+        let p3 = p2 + Vec3::new(5f32.cos(), 5f32.sin(), 0.0);
+        let animated = leg(&[Vec3::ZERO, Vec3::X, p2, p3]);
+        for distance in [0.59, 0.60, 0.61, 0.62] {
+            let mut joints = animated.clone();
+            let target = p3 * (distance / p3.length());
+            let report = solve_keeping_bend_ratio(&mut joints, target, Vec3::Y);
+            assert!(report.error < 1e-4, "{distance}: {report:?}");
+            let bent = bends(&joints, Vec3::Z);
+            assert!(
+                bent.iter().all(|bend| (bend - 2.5).abs() < 0.05),
+                "{distance}: {bent:?}"
+            );
+        }
     }
 
     fn leg(points: &[Vec3]) -> Vec<JointPose> {
