@@ -58,6 +58,10 @@ impl Plugin for MovedLegsPlugin {
 pub(crate) struct MovedLegs {
     /// The hierarchy's epoch they were found at (`None`: find them).
     epoch: Option<u64>,
+    /// The rigs' [`FootPlantingState::bones_found`], summed, when they
+    /// were found: a rig that found its bones again (after letting go of
+    /// them, say for a bone without a `Transform`) is looked at again.
+    bones_found: u64,
     /// Each leg something else moves: the rig's root, the leg's index,
     /// what writes it.
     legs: Vec<(Entity, usize, Writer)>,
@@ -145,14 +149,20 @@ pub(crate) fn measure_moved_legs(
     // edited, or once the hierarchy under it changes.
     let rigs_removed = removed_rigs.read().count() > 0;
     let limits_changed = limits.any_changed();
+    let bones_found = rigs
+        .iter()
+        .map(|(_, _, state)| u64::from(state.bones_found))
+        .sum();
     if core::mem::take(&mut overlaps.legs_stale)
         || found.epoch.is_none()
         || !reader.unchanged_since(found.epoch)
         || rigs_removed
         || !rigs_edited.is_empty()
         || limits_changed
+        || bones_found != found.bones_found
     {
         find_moved_legs(&mut found, &rigs, &chains, &limits, &reader);
+        found.bones_found = bones_found;
     }
     // A limit the legs' solve does not read, said where nothing else is
     // (a leg moved after, below, says that instead).

@@ -1223,6 +1223,56 @@ fn a_chain_on_a_planted_foot_is_reported_on_the_rig() {
     assert!(warnings.is_empty(), "{warnings:?}");
 }
 
+/// As above, the rig then finding its bones again (its knee's
+/// `Transform` gone for a frame, so the rig stopped and let go of them):
+/// the kick is reported again once the rig plants again. Before, the legs
+/// other chains move were looked for on the frame the rig held no bones,
+/// and not again when it found them: the leg's error said 0 with the
+/// ankle 0.4 m from its target, and no problem.
+#[test]
+fn a_chain_on_a_planted_foot_is_reported_after_the_rig_finds_its_bones_again() {
+    use bevy_ik_rig::foot_planting::FootPlanting;
+    use bevy_ik_rig::prelude::{IkProblem, IkTarget, TwoBoneIk};
+    use common::warnings::{capture_warnings, run};
+    let _serial = capture_warnings();
+    let (mut app, mannequin) = planted_walker(0.0);
+    let foot = mannequin.get(Bone::FootL);
+    let knee = mannequin.get(Bone::LowerLegL);
+    let root = mannequin.root;
+    let rig_state = |app: &App| app.world().get::<FootPlantingState>(root).unwrap().clone();
+    app.world_mut().entity_mut(foot).insert(TwoBoneIk {
+        target: IkTarget::Position(Vec3::new(0.1, 0.4, 0.4)),
+        ..default()
+    });
+    run("a kick on the left foot", &mut app, 10);
+    let kicked = Some(IkProblem::LegMovedByChain {
+        leg: 0,
+        chain: foot,
+    });
+    assert_eq!(rig_state(&app).problem(), kicked);
+
+    let transform = *app.world().get::<Transform>(knee).unwrap();
+    app.world_mut().entity_mut(knee).remove::<Transform>();
+    app.world_mut()
+        .get_mut::<FootPlanting>(root)
+        .unwrap()
+        .set_changed();
+    run("the knee without a Transform", &mut app, 1);
+    assert_ne!(rig_state(&app).problem(), kicked);
+    app.world_mut().entity_mut(knee).insert(transform);
+    run("the knee back", &mut app, 5);
+    let state = rig_state(&app);
+    let left = state.legs()[0];
+    let off = global_translation(&app, foot).distance(left.ankle_target);
+    assert!(off > 0.1, "{off}");
+    assert!(
+        (left.error - off).abs() < 1e-5,
+        "{} against {off}",
+        left.error
+    );
+    assert_eq!(state.problem(), kicked);
+}
+
 #[test]
 fn two_rigs_on_one_pair_of_legs_are_reported() {
     use bevy_ik_rig::foot_planting::{BoneRef, FootPlanting};

@@ -447,6 +447,9 @@ pub struct FootPlantingState {
     pub(crate) ledger: PoseLedger,
     /// What the ledger's bones were resolved from, in the same order.
     pub(crate) bone_refs: Vec<BoneRef>,
+    /// How many times the rig has found its bones: what else moves its
+    /// legs is looked for again when this changes.
+    pub(crate) bones_found: u32,
     /// The legs' foot control bones (their translation and rotation), in
     /// leg order, for the legs that have one.
     pub(crate) feet: PoseLedger,

@@ -1221,6 +1221,7 @@ fn resolve_bones(
     resolve_foot_controls(root, rig, &bones, state, hierarchy)
         .inspect_err(|_| state.ledger.clear())?;
     state.bone_refs = rig.bones().cloned().collect();
+    state.bones_found = state.bones_found.wrapping_add(1);
     state.smoothing.clear();
     state.last_root = None;
     Ok(())
