@@ -299,6 +299,11 @@ fn not_sealed(sealed: Res<PosesSealed>) -> bool {
 #[derive(SystemSet, Debug, Clone, Copy, PartialEq, Eq, Hash)]
 pub(crate) struct SealPreIkPoses;
 
+/// The set of [`note_pre_ik_poses`], first in [`IkSystems::Retarget`]: the
+/// retargets write after it.
+#[derive(SystemSet, Debug, Clone, Copy, PartialEq, Eq, Hash)]
+pub(crate) struct NotePreIkPoses;
+
 /// Adds the pre-IK pose restore ([`restore_pre_ik_poses`]), note
 /// ([`note_pre_ik_poses`]) and seal
 /// ([`seal_pre_ik_poses`]) around the IK sets, and orders them; every IK
@@ -315,9 +320,13 @@ impl Plugin for PoseLedgerPlugin {
             .add_systems(
                 PostUpdate,
                 (
+                    // (In the first set, before its systems: a system
+                    // ordered before the IK sets edits the pose IK starts
+                    // from.)
                     note_pre_ik_poses
                         .after(AnimationSystems)
-                        .before(IkSystems::Retarget),
+                        .in_set(IkSystems::Retarget)
+                        .in_set(NotePreIkPoses),
                     seal_pre_ik_poses
                         .in_set(IkSystems::Solve)
                         .in_set(SealPreIkPoses),

@@ -9,7 +9,14 @@ use bevy::transform::TransformSystems;
 /// ([`AnimationSystems`]) and before transform propagation
 /// ([`TransformSystems::Propagate`]): IK corrects the pose the animation
 /// produced this frame, and propagation then carries it to
-/// `GlobalTransform`. Order your own systems against these sets.
+/// `GlobalTransform`. Order your own systems against these sets: one
+/// ordered `.after(AnimationSystems).before(IkSystems::Retarget)` edits
+/// the pose IK starts from (a procedural touch to the animation), one
+/// ordered `.after(IkSystems::Solve)` edits IK's result (kept as the
+/// bone's new pose). An edit made between the sets, of a bone IK has
+/// written (while its chain is on, and after: the bone keeps its
+/// [`PreIkPose`](crate::PreIkPose) record), counts as IK's and is undone
+/// the next frame.
 #[derive(SystemSet, Debug, Clone, Copy, PartialEq, Eq, Hash)]
 pub enum IkSystems {
     /// Retargets ([`Retarget`](crate::retarget::Retarget)): a source pose

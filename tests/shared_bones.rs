@@ -542,6 +542,70 @@ fn an_edit_after_the_ik_sets_is_kept() {
     assert_eq!(now, edited, "the edit was undone");
 }
 
+/// As above, the edit made before the IK sets (after animation, as a
+/// procedural touch to the animated pose is): it is kept too, as the pose
+/// IK starts from, however the system is added. (The pass noting the
+/// pre-IK poses had no order against such a system; made between the IK
+/// sets, an edit of a bone IK recorded is taken as IK's, and undone the
+/// next frame: see `IkSystems`.)
+#[test]
+fn an_edit_before_the_ik_sets_is_kept() {
+    use bevy::app::AnimationSystems;
+    let _serial = capture_warnings();
+    #[derive(Resource)]
+    struct Edit(Option<(Entity, Quat)>);
+    fn edit_once(mut edit: ResMut<Edit>, mut transforms: Query<&mut Transform>) {
+        if let Some((bone, rotation)) = edit.0.take() {
+            transforms.get_mut(bone).unwrap().rotation = rotation;
+        }
+    }
+    // The system added after the IK plugin, and before it (the order
+    // systems of no order between them run in follows how they were added).
+    for added_first in [false, true] {
+        let edit = || {
+            edit_once
+                .after(AnimationSystems)
+                .before(IkSystems::Retarget)
+        };
+        common::two_compute_threads();
+        let mut app = App::new();
+        app.add_plugins((
+            MinimalPlugins,
+            TransformPlugin,
+            AssetPlugin::default(),
+            bevy::animation::AnimationPlugin,
+        ))
+        .insert_resource(Edit(None))
+        .insert_resource(bevy::time::TimeUpdateStrategy::ManualDuration(FRAME));
+        if added_first {
+            app.add_systems(PostUpdate, edit());
+        }
+        app.add_plugins(IkPlugin);
+        if !added_first {
+            app.add_systems(PostUpdate, edit());
+        }
+        app.finish();
+        app.cleanup();
+        let (bones, _) = arm_with_two_chains(&mut app);
+        for _ in 0..5 {
+            app.update();
+        }
+        app.world_mut().entity_mut(bones[2]).remove::<TwoBoneIk>();
+        app.world_mut().entity_mut(bones[3]).remove::<CcdIk>();
+        app.update();
+        let edited = Quat::from_rotation_z(0.4);
+        app.world_mut().resource_mut::<Edit>().0 = Some((bones[1], edited));
+        for _ in 0..5 {
+            app.update();
+        }
+        let now = app.world().get::<Transform>(bones[1]).unwrap().rotation;
+        assert_eq!(
+            now, edited,
+            "added first: {added_first}: the edit was undone"
+        );
+    }
+}
+
 /// A chain's `follower`: a bone outside the chain (a Blender IK rig's hand
 /// or foot control under the root) keeps the offset from the end joint it
 /// had before IK, for both kinds of chain; one inside the chain is refused

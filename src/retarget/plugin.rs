@@ -5,7 +5,7 @@ use super::bake::RetargetRecorder;
 use super::component::{Retarget, RetargetState};
 use super::system::{capture_rest_on_add, retarget_poses};
 use crate::hierarchy::add_hierarchy_epoch;
-use crate::pose_ledger::add_pose_ledger;
+use crate::pose_ledger::{NotePreIkPoses, add_pose_ledger};
 use crate::problem::{add_problem_changes, warn_without_plugin};
 use crate::schedule::IkSystems;
 use bevy::ecs::lifecycle::HookContext;
@@ -26,7 +26,12 @@ impl Plugin for RetargetPlugin {
         app.register_type::<Retarget>()
             .register_type::<RetargetState>()
             .register_type::<RetargetRecorder>()
-            .add_systems(PostUpdate, retarget_poses.in_set(IkSystems::Retarget))
+            .add_systems(
+                PostUpdate,
+                retarget_poses
+                    .in_set(IkSystems::Retarget)
+                    .after(NotePreIkPoses),
+            )
             .add_observer(capture_rest_on_add);
     }
 }
