@@ -73,6 +73,40 @@ fn chain_problem(app: &App, end: Entity) -> Option<IkProblem> {
     app.world().get::<IkChainState>(end).unwrap().problem()
 }
 
+/// The README's first example ("Add IK to a chain"), as it is there: the
+/// foot reaches its target with no problem. (Before, its target was 0.94
+/// from the hip, beyond the leg's 0.87: the leg stopped 7 cm short, the
+/// warning unseen under `MinimalPlugins`, which log nothing.)
+#[test]
+fn the_readme_chain_reaches_its_target() {
+    let _serial = capture_warnings();
+    let mut app = headless_app();
+    let commands = &mut app.world_mut().commands();
+    let target = commands.spawn(Transform::from_xyz(0.2, 0.35, 0.3)).id();
+    let hip = commands.spawn(Transform::from_xyz(0.0, 1.0, 0.0)).id();
+    let knee = commands
+        .spawn((Transform::from_xyz(0.0, -0.45, 0.0), ChildOf(hip)))
+        .id();
+    let foot = commands
+        .spawn((
+            Transform::from_xyz(0.0, -0.42, 0.0),
+            ChildOf(knee),
+            TwoBoneIk {
+                target: IkTarget::Entity(target),
+                pole: Some(IkPole::Local(Vec3::Z)),
+                ..default()
+            },
+        ))
+        .id();
+    let warnings = run("the README's leg", &mut app, 3);
+    assert!(warnings.is_empty(), "{warnings:?}");
+    assert_eq!(chain_problem(&app, foot), None);
+    let reached = global_translation(&app, foot).distance(Vec3::new(0.2, 0.35, 0.3));
+    assert!(reached < 1e-4, "{reached}");
+    // The knee bends forward, toward the pole.
+    assert!(global_translation(&app, knee).z > 0.0);
+}
+
 #[test]
 fn a_chain_in_an_app_without_ik_plugin_says_so() {
     let _serial = capture_warnings();
