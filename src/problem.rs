@@ -406,7 +406,7 @@ impl IkProblem {
                     ""
                 };
                 format!(
-                    "its end stops error() from its target, farther than its tolerance, though the target is within its bones' reach: {held}its {sweeps} sweeps ran out first (raise `iterations`, turn on `accelerate`, or raise or remove `max_step_angle`)"
+                    "its end stops error() from its target, farther than its tolerance, though the target is within its bones' reach: {held}its {sweeps} sweeps ran out first (raise `iterations`; or remove `max_step_angle`, which turns `accelerate` off, or raise it; or turn `accelerate` on if it is off)"
                 )
             }
             Self::EndRotationHeld(end) => format!(

@@ -195,11 +195,19 @@ fn foot_planting_without_its_plugin_says_so() {
         .entity_mut(mannequin.root)
         .insert(spec.foot_planting());
     let warnings = run("no FootPlantingPlugin", &mut app, 3);
-    let problem =
-        IkProblem::PluginMissing("FootPlantingPlugin::<MeshGround>::default() (or another ground)");
-    assert_eq!(rig_problem(&app, mannequin.root), Some(problem.clone()));
+    let Some(IkProblem::PluginMissing(plugin)) = rig_problem(&app, mannequin.root) else {
+        panic!("{:?}", rig_problem(&app, mannequin.root));
+    };
+    assert!(plugin.starts_with("FootPlantingPlugin::<G>"), "{plugin}");
     assert_eq!(events.lock().unwrap().len(), 1);
-    one_warning_naming(&warnings, &["FootPlanting", "add `FootPlantingPlugin"]);
+    one_warning_naming(
+        &warnings,
+        &[
+            "FootPlanting",
+            "add `FootPlantingPlugin::<G>::default()` with a ground",
+            "`MeshGround`, with the `mesh_ground` feature",
+        ],
+    );
 }
 
 #[test]

@@ -42,6 +42,8 @@ pub struct CcdIk {
     /// Largest turn of one joint per step, radians; `None` for no cap.
     pub max_step_angle: Option<f32>,
     /// Extrapolate each sweep (much faster convergence near full reach).
+    /// On by default; a `max_step_angle` turns it off (capped steps are
+    /// not extrapolated).
     pub accelerate: bool,
     /// Also turn the end joint to the target entity's world rotation
     /// (as near as its [`IkJointLimit`](crate::IkJointLimit) allows, where

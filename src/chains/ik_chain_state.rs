@@ -186,7 +186,8 @@ impl IkChainState {
     }
 
     /// Each joint's limit as the solver applies it (root first, aligned
-    /// with [`joints`](Self::joints)); the end joint's is not used.
+    /// with [`joints`](Self::joints)); the end joint's is used only by a
+    /// `CcdIk` that takes its target's rotation (`match_target_rotation`).
     pub fn constraints(&self) -> &[JointConstraint] {
         &self.constraints
     }

@@ -44,7 +44,9 @@ pub struct IkDebugSettings {
     /// Chain bones and joints.
     pub bones: bool,
     /// Targets, poles, and a line from each end joint to its target (green
-    /// within the chain's tolerance, red beyond).
+    /// within the chain's tolerance, red beyond: a `CcdIk`'s `tolerance`,
+    /// 1e-3 for a `TwoBoneIk`, or 0.1 % of the chain's reach where that is
+    /// more).
     pub targets: bool,
     /// CCD joint limits: hinge arcs, swing cones.
     pub limits: bool,

@@ -79,7 +79,7 @@ pub(super) fn warn_without_foot_planting_plugin(mut world: DeferredWorld, contex
         &mut world,
         entity,
         "FootPlanting",
-        "FootPlantingPlugin::<MeshGround>::default() (or another ground)",
+        "FootPlantingPlugin::<G>::default()` with a ground `G` (`MeshGround`, with the `mesh_ground` feature; `HeightFieldGround`; `AvianGround`, with `avian`; or your own `GroundQuery`",
         |added| added.foot_planting,
     ) && let Some(mut state) = world.get_mut::<FootPlantingState>(entity)
     {
