@@ -406,3 +406,36 @@ fn the_underside_of_a_collider_the_ray_starts_in_is_not_ground() {
         );
     }
 }
+
+/// A sensor (a trigger volume: shallow water, a pick-up's radius) over
+/// the floor is not ground: the ray passes through it. Before, avian's
+/// ray cast hit sensors as any collider, and the feet stood on the
+/// water's surface, with no problem said.
+#[test]
+fn a_sensor_is_not_ground() {
+    let mut app = physics_app::<AvianGround>(|_| {});
+    let floor = app
+        .world_mut()
+        .spawn((
+            RigidBody::Static,
+            Collider::cuboid(10.0, 1.0, 10.0),
+            Transform::from_xyz(0.0, -0.5, 0.0),
+        ))
+        .id();
+    app.world_mut().spawn((
+        RigidBody::Static,
+        Collider::cuboid(4.0, 0.3, 4.0),
+        Transform::from_xyz(0.0, 0.15, 0.0),
+        Sensor,
+    ));
+    app.update();
+    app.update();
+    let mut ground: bevy::ecs::system::SystemState<AvianGround> =
+        bevy::ecs::system::SystemState::new(app.world_mut());
+    let mut avian = ground.get_mut(app.world_mut()).unwrap();
+    let origin = Vec3::new(0.2, 0.54, 0.0);
+    let hit = <AvianGround as GroundQuery>::cast_down(&mut avian, origin, Vec3::Y, 2.0)
+        .unwrap_or_else(|| panic!("no ground under {origin}"));
+    assert_eq!(hit.entity, Some(floor), "{hit:?}");
+    assert!(hit.point.y.abs() < 1e-4, "{hit:?}");
+}

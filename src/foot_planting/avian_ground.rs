@@ -1,8 +1,9 @@
 //! [`AvianGround`]: foot planting on avian3d colliders (feature `avian`).
 
-use avian3d::prelude::{SpatialQuery, SpatialQueryFilter};
+use avian3d::prelude::{Sensor, SpatialQuery, SpatialQueryFilter};
+use bevy::ecs::query::With;
 use bevy::ecs::resource::Resource;
-use bevy::ecs::system::{Res, SystemParam};
+use bevy::ecs::system::{Query, Res, SystemParam};
 use bevy::math::{Dir3, Vec3};
 use bevy::prelude::{ReflectDefault, ReflectResource};
 use bevy::reflect::Reflect;
@@ -11,7 +12,7 @@ use super::ground::{GroundHit, GroundQuery, SharedGround, facing_up};
 
 /// Which colliders [`AvianGround`] stands feet on: avian's own
 /// [`SpatialQueryFilter`] (collision layers, excluded entities). Without
-/// this resource, every collider is ground.
+/// this resource, every collider but a [`Sensor`] is ground.
 ///
 /// ```
 /// # use avian3d::prelude::{LayerMask, SpatialQueryFilter};
@@ -28,7 +29,8 @@ pub struct AvianGroundFilter(pub SpatialQueryFilter);
 /// The [`GroundQuery`] over avian3d's [`SpatialQuery`]: the ground is every
 /// collider the [`AvianGroundFilter`] lets through (a heightfield, a
 /// trimesh of the level, a moving platform's box), hit from above, found
-/// through avian's BVH rather than by walking triangles. Its rays are cast
+/// through avian's BVH rather than by walking triangles; a [`Sensor`] (a
+/// trigger volume, which avian's ray casts hit like any collider) is not. Its rays are cast
 /// from every compute thread at once ([`GroundQuery::shared`]). A hit names
 /// its collider's entity, so a foot held on a moving platform rides it.
 /// Its normal is the collider's face normal: on a trimesh of a smooth
@@ -56,6 +58,7 @@ pub struct AvianGroundFilter(pub SpatialQueryFilter);
 pub struct AvianGround<'w, 's> {
     spatial: SpatialQuery<'w, 's>,
     filter: Option<Res<'w, AvianGroundFilter>>,
+    sensors: Query<'w, 's, (), With<Sensor>>,
 }
 
 impl SharedGround for AvianGround<'_, '_> {
@@ -72,9 +75,10 @@ impl SharedGround for AvianGround<'_, '_> {
         // leave the collider through its underside, and that, its normal
         // facing the ray, would count as ground: a foot beside the
         // capsule's axis stood on its bottom.)
+        let not_a_sensor = |entity| !self.sensors.contains(entity);
         let cast = |from: Vec3, filter: &SpatialQueryFilter| {
             self.spatial
-                .cast_ray(from, down, max_distance, true, filter)
+                .cast_ray_predicate(from, down, max_distance, true, filter, &not_a_sensor)
         };
         // Parry's heightfields let a ray straight down exactly along a grid
         // line through (dimforge/rapier#165: a foot at x = 0.5 on 5 cm
