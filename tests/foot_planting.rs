@@ -1110,6 +1110,42 @@ fn planted_walker(height: f32) -> (App, MannequinBones) {
     (app, mannequin)
 }
 
+/// A walk on ground 10 cm below the animation's at half weight: the whole
+/// character, ankles and pelvis, half of the way down (5 cm), the legs in
+/// their animated shape, as at full weight they are all the way down.
+/// Before, the legs were solved from the half-lowered pelvis to the full
+/// targets and then blended by the weight again: the ankles went 3/4 of
+/// the way (7.5 cm), the knees opening.
+#[test]
+fn half_weight_lowers_the_feet_half_way() {
+    use bevy_ik_rig::foot_planting::FootPlanting;
+    let walkers = [0.0, 0.5].map(|weight| {
+        let (mut app, mannequin) = planted_walker(-0.1);
+        app.world_mut()
+            .get_mut::<FootPlanting>(mannequin.root)
+            .unwrap()
+            .weight = weight;
+        (app, mannequin)
+    });
+    let [(mut animated, animated_bones), (mut half, half_bones)] = walkers;
+    let mut worst = 0.0f32;
+    for frame in 0..120 {
+        animated.update();
+        half.update();
+        if frame < 60 {
+            // (The ground's smoothing settles first.)
+            continue;
+        }
+        for bone in [Bone::FootL, Bone::FootR, Bone::Hips] {
+            let drop = global_translation(&half, half_bones.get(bone))
+                - global_translation(&animated, animated_bones.get(bone));
+            worst = worst.max(drop.distance(Vec3::NEG_Y * 0.05));
+        }
+    }
+    println!("half weight, 10 cm lower ground: worst {worst:.4} m from half way down");
+    assert!(worst < 3e-3, "{worst}");
+}
+
 /// A leg whose thigh has no length (its knee on its hip: a twist bone
 /// named for the knee) says so, as a chain does (before, the solve's
 /// flag was dropped: the leg was left unsolved, the pelvis still lowered

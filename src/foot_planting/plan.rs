@@ -215,9 +215,10 @@ pub(crate) fn plan_leg(
     // With no ground under it a foot has nothing to be held on: it is let
     // go (blending back to the animation) and not put down.
     let lock_stance = if hit.is_some() { stance } else { 0.0 };
-    // The pelvis goes down at least as far as this leg's lower ground
-    // (times the rig's weight): the hip its stretch is measured from.
-    let pelvis_drop = (offset * contact).min(0.0) * rig.weight.clamp(0.0, 1.0);
+    // The pelvis goes down at least as far as this leg's lower ground: the
+    // hip its stretch is measured from (the legs are solved with the
+    // pelvis moved all the way, whatever the weight).
+    let pelvis_drop = (offset * contact).min(0.0);
     let (target, lock, slide) = lock_foot(
         &rig.locking,
         frame,

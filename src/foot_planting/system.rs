@@ -138,6 +138,9 @@ pub(crate) struct RigFrame {
     root_moving: bool,
     /// The world pose of the pelvis' parent.
     pelvis_parent: WorldPose,
+    /// How far along up the legs are solved with the pelvis moved: all
+    /// the way, whatever the weight (their turns are blended by it).
+    solved_pelvis_offset: f32,
     /// The character's forward, world space: where straight legs bend.
     forward: Vec3,
     /// Each bone's local transform in its pre-IK pose (aligned with the
@@ -642,12 +645,20 @@ fn plan_rig(
         state.legs[leg].ray_start = frame.rays[leg].0;
     }
     let weight = rig.weight.clamp(0.0, 1.0);
-    let pelvis_offset = pelvis_offset(
+    // The legs are solved from the pelvis moved all the way, and their
+    // turns then blended by `weight` as the pelvis's move is: below full
+    // weight the character is part of the way to the planted pose, its
+    // legs between their animated and planted shapes (solved from the
+    // pelvis moved part of the way, then blended again, the feet would go
+    // farther than the pelvis: 3/4 of the way at half weight).
+    let full_offset = pelvis_offset(
         state.legs.iter().map(|leg| leg.pelvis_need),
         rig.raise_pelvis,
-        weight,
+        1.0,
     );
+    let pelvis_offset = full_offset * weight;
     state.pelvis_offset = pelvis_offset;
+    frame.solved_pelvis_offset = full_offset;
     let shift = frame
         .pelvis_parent
         .affine
@@ -667,7 +678,7 @@ fn plan_rig(
             &animated_leg.poses,
             animated_leg.below_pelvis,
             up,
-            pelvis_offset,
+            full_offset,
             report.ankle_target,
             (frame.forward, smoothing.knee_back),
         );
@@ -707,7 +718,10 @@ fn finish_rig(
         zero_length_bone |= chain.report.zero_length_bone;
         let mut joints = chain.joints;
         let animated = &frame.animated_legs[leg];
-        let pelvis_move = up * state.pelvis_offset;
+        // (The legs are solved with the pelvis moved all the way; it is
+        // written moved by the weight's share.)
+        let pelvis_move = up * frame.solved_pelvis_offset;
+        let written_pelvis_move = up * state.pelvis_offset;
         if let (Some(hock), Some(slot)) = (animated.hock, state.hock_of_leg[leg]) {
             if let Some(scaled) = frame.scaled {
                 // Not corrected for (rare): said, and the animation kept.
@@ -775,7 +789,8 @@ fn finish_rig(
                 hock,
                 bases,
                 &tilted,
-                moved_with_pelvis(animated.below_pelvis, pelvis_move),
+                [written_pelvis_move, pelvis_move]
+                    .map(|shift| moved_with_pelvis(animated.below_pelvis, shift)),
                 weight,
                 frame.scaled.map(|_| &frame.scaled_leg),
             );
@@ -821,7 +836,8 @@ fn finish_rig(
 /// (world): each joint's pre-IK local rotation (its ledger entry's,
 /// `bases`: hip, knee, ankle) blended toward the solved one (`solved`, the
 /// sole turned), down the leg's animated pose (`animated`, moved by `shift`
-/// with the pelvis); through the hock (its pose, pre-IK local rotation and
+/// with the pelvis as written; `solved_shift` is its move as the leg was
+/// solved, all the way); through the hock (its pose, pre-IK local rotation and
 /// solved pose) on a leg of three segments, and with the full transforms
 /// (`scaled`, the leg's measuring start) under a non-uniform scale. (Out
 /// of line: unscaled legs at full weight, nearly all of them, pay nothing
@@ -833,7 +849,7 @@ fn written_ankle(
     hock: Option<(JointPose, Quat, JointPose)>,
     bases: &[BoneEntry],
     solved: &[JointPose; 3],
-    shift: Vec3,
+    [shift, solved_shift]: [Vec3; 2],
     weight: f32,
     scaled: Option<&ScaledStart>,
 ) -> (Vec3, Quat) {
@@ -856,8 +872,10 @@ fn written_ankle(
     let locals = [blend(0), blend(1), blend(2)];
     match scaled {
         Some(start) => {
+            // (`start` is the leg as solved, its pelvis moved all the way:
+            // moved back by the rest, all of the leg alike.)
             let landed = start.landed_pose_with(locals);
-            (landed.translation(), landed.rotation)
+            (landed.translation() + shift - solved_shift, landed.rotation)
         }
         None => end_with_locals(&animated.map(moved), locals),
     }
