@@ -1161,6 +1161,72 @@ fn a_joint_limit_rest_taken_off_measures_from_the_found_rotation() {
     assert!(reached(&app) > 0.05, "not held back: {}", reached(&app));
 }
 
+/// The tight elbow under a parent stretched along Y (a non-uniform scale,
+/// which the chain is corrected for): the limit holding the arm back is
+/// said as without the scale. Before, the scale was blamed
+/// (`ScaledJoint`), for what the limit did.
+#[test]
+fn a_limit_holding_a_scaled_chain_back_is_said_as_the_limit() {
+    use bevy_ik_rig::solvers::JointLimit;
+    let _serial = capture_warnings();
+    let mut app = headless_app();
+    let parent = app
+        .world_mut()
+        .spawn(Transform::from_scale(Vec3::new(1.0, 1.2, 1.0)))
+        .id();
+    let down = Vec3::new(0.0, -1.0, 0.0);
+    let bones = spawn_bones(app.world_mut(), Some(parent), &[Vec3::ZERO, down, down]);
+    app.world_mut()
+        .entity_mut(bones[1])
+        .insert(IkJointLimit::new(JointLimit::hinge(Vec3::X, -0.05, 0.05)));
+    app.world_mut().entity_mut(bones[2]).insert(CcdIk {
+        target: IkTarget::Position(Vec3::new(0.0, -1.0, 1.0)),
+        chain_length: 2,
+        iterations: 32,
+        ..default()
+    });
+    run("a tight elbow under a stretch", &mut app, 10);
+    let problem = app.world().get::<IkChainState>(bones[2]).unwrap().problem();
+    assert!(
+        matches!(
+            problem,
+            Some(IkProblem::TargetNotReached { limited: true, .. })
+        ),
+        "{problem:?}"
+    );
+}
+
+/// A `CcdIk` whose only limit is on its end joint (which turns but is
+/// not placed), its sweeps run out: no limit holds its end, so none is
+/// blamed (`limited` false). Before, every limit counted.
+#[test]
+fn a_limit_on_the_end_joint_alone_is_not_blamed_for_the_reach() {
+    use bevy_ik_rig::solvers::JointLimit;
+    let _serial = capture_warnings();
+    let mut app = headless_app();
+    let down = Vec3::new(0.0, -1.0, 0.0);
+    let bones = spawn_bones(app.world_mut(), None, &[Vec3::ZERO, down, down, down]);
+    app.world_mut()
+        .entity_mut(bones[3])
+        .insert(IkJointLimit::new(JointLimit::hinge(Vec3::X, -0.05, 0.05)));
+    app.world_mut().entity_mut(bones[3]).insert(CcdIk {
+        target: IkTarget::Position(Vec3::new(0.0, -0.5, 2.0)),
+        chain_length: 3,
+        iterations: 1,
+        accelerate: false,
+        ..default()
+    });
+    run("one sweep", &mut app, 3);
+    let problem = app.world().get::<IkChainState>(bones[3]).unwrap().problem();
+    assert!(
+        matches!(
+            problem,
+            Some(IkProblem::TargetNotReached { limited: false, .. })
+        ),
+        "{problem:?}"
+    );
+}
+
 /// A joint limit put on while its `CcdIk` is taken off holds once the
 /// chain is put back, and one taken off meanwhile frees its joint (before,
 /// the limits were read as they were when the chain was taken off: the

@@ -526,7 +526,16 @@ fn apply_ccd_solution(
         let start = &scaled_starts[slot];
         scale_warning = (error > settings.tolerance).then(|| {
             let (target, tolerance) = (pending.target, settings.tolerance);
-            let otherwise = IkProblem::ScaledJoint(scaled);
+            // (Held short by a limit, as it would be unscaled: the limit
+            // is what to look at, not the scale.)
+            let otherwise = if placing_joints_limited(chain.state) {
+                IkProblem::TargetNotReached {
+                    sweeps: report.iterations,
+                    limited: true,
+                }
+            } else {
+                IkProblem::ScaledJoint(scaled)
+            };
             scaled_or_out_of_reach(
                 chain.state,
                 otherwise,
@@ -869,11 +878,17 @@ fn ccd_stopped_short(
     let made = (distance - reach).max(fold - distance).max(0.0);
     (error - made > tolerance.max(1e-5 * reach)).then(|| IkProblem::TargetNotReached {
         sweeps,
-        limited: state
-            .constraints
-            .iter()
-            .any(|constraint| constraint.limit != JointLimit::Free),
+        limited: placing_joints_limited(state),
     })
+}
+
+/// A joint that places the chain's end (all but the end joint, which only
+/// turns) has a limit: a limit may be what holds the end short.
+fn placing_joints_limited(state: &IkChainState) -> bool {
+    let placing = state.constraints.len().saturating_sub(1);
+    state.constraints[..placing]
+        .iter()
+        .any(|constraint| constraint.limit != JointLimit::Free)
 }
 
 /// [`IkProblem::TargetOutOfReach`] when `target` is farther from the root
