@@ -233,7 +233,9 @@ pub struct FootLocking {
     pub release_radius: f32,
     /// Let go when the character has turned more than this about up since
     /// the foot was put down (radians; a turn in place keeps the feet near
-    /// the axis, so their slide alone lets them go late).
+    /// the axis, so their slide alone lets them go late). A turn is
+    /// measured the short way round, at most half a turn: at `PI` or more
+    /// no turn lets a foot go.
     pub release_turn: f32,
     /// A foot is put down only while the root moves across the ground at
     /// least this fast (world units per second) or turns at least

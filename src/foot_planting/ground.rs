@@ -200,7 +200,10 @@ impl HeightField {
 }
 
 /// The [`GroundQuery`] over the [`HeightField`] resource (no resource: no
-/// ground).
+/// ground). The field is heights along +Y over world XZ: its rays go
+/// straight down -Y whatever the rig's `up` (a rig with another `up`,
+/// on a wall or a planet, needs a ground that casts along it, as
+/// `MeshGround` and `AvianGround` do).
 #[derive(SystemParam)]
 pub struct HeightFieldGround<'w> {
     field: Option<Res<'w, HeightField>>,
