@@ -560,3 +560,36 @@ fn unnamed_rigs_are_labelled_by_their_named_neighbours() {
     // the "level" it now hangs in.
     assert_eq!(label(arm, IkRigKind::Chain), format!("{arm} in \"bone1\""));
 }
+
+/// A value the app sets to NaN for a frame (a normalisation of nothing),
+/// then mends: the mended value stays. Before, the inspector's copy, NaN,
+/// never equalled itself, so it counted as an edit waiting to be applied
+/// for good: every frame it wrote the NaN back over the app's value (the
+/// chain stopped, said `InvalidSetting`) and every later change of the
+/// app's was reverted.
+#[test]
+fn a_nan_the_app_mends_is_not_written_back() {
+    let Scene { mut app, arm, .. } = scene();
+    for _ in 0..3 {
+        app.update();
+    }
+    app.world_mut().get_mut::<TwoBoneIk>(arm).unwrap().weight = f32::NAN;
+    app.update();
+    app.world_mut().get_mut::<TwoBoneIk>(arm).unwrap().weight = 0.5;
+    for _ in 0..3 {
+        app.update();
+    }
+    assert_eq!(app.world().get::<TwoBoneIk>(arm).unwrap().weight, 0.5);
+    let target = IkTarget::Position(Vec3::new(-3.0, 2.0, 1.0));
+    app.world_mut().get_mut::<TwoBoneIk>(arm).unwrap().target = target;
+    app.update();
+    assert_eq!(app.world().get::<TwoBoneIk>(arm).unwrap().target, target);
+    let rig = app
+        .world()
+        .resource::<IkInspector>()
+        .rigs
+        .iter()
+        .find(|rig| rig.entity == arm)
+        .unwrap();
+    assert!(!rig.is_edited());
+}

@@ -94,7 +94,8 @@ fn apply_edited_fields<T: Struct>(component: &mut T, edited: &T, read: &T) -> Re
         let (Some(new), Some(old)) = (edited.field_at(index), read.field_at(index)) else {
             continue;
         };
-        if new.reflect_partial_eq(old) == Some(true) {
+        // (A NaN the app set is the same as itself: no edit.)
+        if new.reflect_partial_eq(old) == Some(true) || format!("{new:?}") == format!("{old:?}") {
             continue;
         }
         let name = edited.name_at(index).unwrap_or("?").to_string();
@@ -123,7 +124,7 @@ fn apply_foot_planting(
 ) -> Result<(), String> {
     let raised = edited.foot_height - read.foot_height;
     apply_edited_fields(rig, edited, read)?;
-    if raised != 0.0 {
+    if raised != 0.0 && raised.is_finite() {
         for height in rig
             .legs
             .iter_mut()
@@ -162,7 +163,7 @@ impl ChainWriter<'_, '_> {
         /// Writes `$field` where the panel edited it.
         macro_rules! write_edited {
             ($ik:ident, $($field:ident),+) => {
-                $(if read.is_none_or(|read| read.$field != settings.$field) {
+                $(if read.is_none_or(|read| !same_values(&read.$field, &settings.$field)) {
                     $ik.$field = settings.$field;
                 })+
             };
@@ -206,7 +207,12 @@ impl ChainWriter<'_, '_> {
                     ik.chain_length = settings.chain_length.max(1);
                 }
                 for (index, joint) in settings.limits.iter().enumerate() {
-                    if read.is_none_or(|read| read.limits.get(index) != Some(joint)) {
+                    if read.is_none_or(|read| {
+                        !read
+                            .limits
+                            .get(index)
+                            .is_some_and(|old| same_values(old, joint))
+                    }) {
                         self.apply_limit(joint);
                     }
                 }

@@ -78,8 +78,15 @@ impl IkRig {
 
     /// `true` while an edit waits to be applied.
     pub fn is_edited(&self) -> bool {
-        self.settings != self.read
+        !same_values(&self.settings, &self.read)
     }
+}
+
+/// `a` and `b` hold the same values, a NaN the same as a NaN (which
+/// `PartialEq` says differ): a NaN the app set, read into the panel's copy,
+/// is no edit of the panel's to write back.
+pub(crate) fn same_values<T: PartialEq + core::fmt::Debug + ?Sized>(a: &T, b: &T) -> bool {
+    a == b || format!("{a:?}") == format!("{b:?}")
 }
 
 /// The editable fields of a rig, by kind.
