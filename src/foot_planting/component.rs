@@ -369,7 +369,13 @@ impl FootPlanting {
     /// The ankle's height above the sole of leg `leg`: its own, or the
     /// rig's.
     pub(crate) fn foot_height_of(&self, leg: usize) -> f32 {
-        self.legs[leg].foot_height.unwrap_or(self.foot_height)
+        // (`get`: a state's legs may outnumber the component's for a
+        // frame, the legs edited after the rig was planted and before its
+        // gizmos are drawn.)
+        self.legs
+            .get(leg)
+            .and_then(|leg| leg.foot_height)
+            .unwrap_or(self.foot_height)
     }
 
     /// The bones it names: the pelvis, then `[hip, knee, ankle]` per leg
