@@ -955,6 +955,44 @@ fn a_hinge_that_cannot_bend_is_blamed_under_a_scale_too() {
     assert_eq!(warnings.len(), 1, "{warnings:?}");
 }
 
+/// An arm with `soft_reach` reaching for a target near full extension:
+/// it stops short by the same, under a parent scaled a hair off uniform
+/// (the chain corrected for the scale) as under none. Before, the
+/// correction took the soft stop for the scale's error and pushed the
+/// hand onto the target: the knee snapped straight, as without soft reach.
+#[test]
+fn soft_reach_holds_under_a_scale() {
+    let _serial = capture_warnings();
+    let down = Vec3::new(0.0, -1.0, 0.0);
+    let short = [Vec3::ONE, Vec3::new(1.0, 1.001, 1.0)].map(|scale| {
+        let mut app = headless_app();
+        let parent = app.world_mut().spawn(Transform::from_scale(scale)).id();
+        let arm = spawn_bones(
+            app.world_mut(),
+            Some(parent),
+            &[Vec3::ZERO, down + Vec3::Z * 0.1, down - Vec3::Z * 0.1],
+        );
+        let target = Vec3::new(0.3, -1.98, 0.0);
+        app.world_mut().entity_mut(arm[2]).insert(TwoBoneIk {
+            target: IkTarget::Position(target),
+            soft_reach: 0.05,
+            ..default()
+        });
+        run("soft reach", &mut app, 3);
+        let state = app.world().get::<IkChainState>(arm[2]).unwrap();
+        let landed = global_translation(&app, arm[2]).distance(target);
+        assert!((state.error() - landed).abs() < 1e-4, "{scale}");
+        assert_eq!(state.problem(), None, "{scale}");
+        landed
+    });
+    println!(
+        "soft reach stops {:.4} short unscaled, {:.4} scaled",
+        short[0], short[1]
+    );
+    assert!(short[0] > 1e-3, "{short:?}");
+    assert!((short[0] - short[1]).abs() < 0.1 * short[0], "{short:?}");
+}
+
 /// An arm along a squashed axis of its parent (scale 0.8 along its bones,
 /// 1.3 across): a target 0.85 away, beyond the 0.6 the arm reaches as
 /// posed but within the 0.975 it reaches turned along the stretched axis.

@@ -60,7 +60,7 @@ use crate::scaled::{ScaledStart, scaled_ancestor};
 use crate::solvers::{
     CcdChain, CcdReport, CcdSettings, CcdSolver, JointConstraint, JointLimit, JointPose,
     TwoBoneChain, TwoBoneSettings, chain_reach, chain_span, end_with_locals, shortest_bone,
-    solve_ccd_many, solve_two_bone, solve_two_bone_many,
+    soft_reach_distance, solve_ccd_many, solve_two_bone, solve_two_bone_many,
 };
 use crate::timings::{IkPhase, IkTimings, record_ik_time};
 use bevy::transform::components::Transform;
@@ -754,14 +754,37 @@ fn apply_two_bone_solution(
     let mut scale_warning = None;
     if let Some((scaled, slot)) = chain.frame.scaled {
         let start = &scaled_starts[slot];
-        let tolerance = 1e-4 * chain_reach(&start.poses);
-        let error = start.correct(&mut joints, pending.target, tolerance, |poses, aim| {
+        let reach = chain_reach(&start.poses);
+        let tolerance = 1e-4 * reach;
+        // Soft reach stops short on purpose: the correction for the scale
+        // aims the end where the easing puts it (by the bones' lengths as
+        // posed) and the solves it makes do not ease again; else it would
+        // take the easing for the scale's error and undo it.
+        let settings = solved.settings;
+        let root = start.poses[0].position;
+        let aim_at = if settings.soft_reach > 0.0 {
+            let distance = root.distance(pending.target);
+            let eased = soft_reach_distance(distance, reach, settings.soft_reach);
+            root + (pending.target - root) * (eased / distance.max(f32::MIN_POSITIVE))
+        } else {
+            pending.target
+        };
+        let unsoftened = TwoBoneSettings {
+            soft_reach: 0.0,
+            ..settings
+        };
+        let mut error = start.correct(&mut joints, aim_at, tolerance, |poses, aim| {
             let mut three = [poses[0], poses[1], poses[2]];
-            solve_two_bone(&mut three, aim, &solved.settings);
+            solve_two_bone(&mut three, aim, &unsoftened);
             poses.copy_from_slice(&three);
         });
+        if aim_at != pending.target {
+            // The report is of the target itself.
+            error = start.landed(&joints).distance(pending.target);
+        }
         chain.state.set_result(error, 0);
-        scale_warning = (error > tolerance).then(|| {
+        let missed = start.landed(&joints).distance(aim_at);
+        scale_warning = (missed > tolerance).then(|| {
             let target = pending.target;
             // The hinge given could not make the length, before the scale
             // had any say: the hinge is what to mend.

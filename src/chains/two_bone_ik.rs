@@ -52,6 +52,9 @@ pub struct TwoBoneIk {
     pub aim: AimMethod,
     /// Soft reach, a fraction of the chain's reach (`0.05` is a good start);
     /// `0` is off. See [`soft_reach_distance`](crate::solvers::soft_reach_distance).
+    /// Near full extension the end then stops short of the target on
+    /// purpose (at most `soft_reach x reach / e` for a target at the
+    /// reach): `error()` says by how much, and no problem is said.
     pub soft_reach: f32,
     /// Also turn the end joint to the target entity's world rotation.
     /// Needs an [`IkTarget::Entity`].
