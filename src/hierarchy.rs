@@ -181,29 +181,18 @@ impl Default for FrameAxes {
 
 impl FrameAxes {
     /// `direction`, given in a frame with these axes and world rotation
-    /// `rotation` (the product of its rotations), as the solvers take it:
-    /// under a uniform scale the world direction, a negative scale turning
-    /// it round. A non-uniform or one-axis mirroring scale leaves the
-    /// solvers' world rotations apart from the world's (the result is
-    /// measured and corrected, see `ScaledStart`); a direction there is
-    /// taken turned by `rotation` alone, which puts a knee the way the
-    /// mirrored character's would bend while the leg lies along the
-    /// mirror.
+    /// `rotation` (the product of its rotations), in world space: through
+    /// the frame's linear part, a negative or mirroring scale turning it
+    /// as it turns the frame's axes. (Under a non-uniform or one-axis
+    /// mirroring scale the solvers' rotations are apart from the world's:
+    /// the result is measured and corrected, see `ScaledStart`, a knee
+    /// the mirror turned the other way included.)
     #[inline]
     pub(crate) fn direction(&self, rotation: Quat, direction: Vec3) -> Vec3 {
-        let scale = match *self {
-            Self::Scaled(scale) => scale,
-            Self::Linear(matrix) => {
-                let scale = matrix.x_axis.dot(rotation * Vec3A::X);
-                let uniform = Mat3A::from_quat(rotation) * scale;
-                if matrix.abs_diff_eq(uniform, 1e-5 * scale.abs()) {
-                    scale
-                } else {
-                    1.0
-                }
-            }
-        };
-        rotation * (direction * scale)
+        match *self {
+            Self::Scaled(scale) => rotation * (direction * scale),
+            Self::Linear(matrix) => (matrix * Vec3A::from(direction)).into(),
+        }
     }
 }
 

@@ -45,6 +45,48 @@ impl ScaledStart {
         pose
     }
 
+    /// Where the two-bone chain `joints` really puts its middle joint (by
+    /// the full transforms), it is across the root-to-end line from
+    /// `pole`: a mirror turns the solve's bend the other way (its
+    /// rotations turn the mirrored frame the other way round).
+    pub fn knee_away_from(&self, joints: &[JointPose; 3], pole: Vec3) -> bool {
+        let [hip, knee] = [0, 1].map(|bone| joints[bone].local_rotation());
+        let knee = self.landed_pose_with([hip, knee]).translation();
+        let (hip, ankle) = (self.poses[0].position, self.landed(joints));
+        let Some(line) = (ankle - hip).try_normalize() else {
+            return false;
+        };
+        let off = |point: Vec3| (point - hip) - line * line.dot(point - hip);
+        off(knee).dot(off(pole)) < 0.0
+    }
+
+    /// `pole` as the solve must be given it for the middle joint to bend
+    /// toward it under a mirroring parent, `None` when the root's parent
+    /// does not mirror: the solve's turns `T` turn the bones by `D T D^-1`,
+    /// `D` the parent's linear part over its rotation (a reflection under
+    /// a mirror), so the bend it makes toward `D^-1` of the pole's offset
+    /// lands toward the pole.
+    pub fn pole_through_mirror(&self, pole: Vec3) -> Option<Vec3> {
+        let linear = Mat3::from(self.parent.affine.matrix3);
+        if linear.determinant() >= 0.0 {
+            return None;
+        }
+        let turn_apart = linear * Mat3::from_quat(self.parent.rotation).transpose();
+        let hip = self.poses[0].position;
+        let mapped = hip + turn_apart.inverse() * (pole - hip);
+        mapped.is_finite().then_some(mapped)
+    }
+
+    /// `pole` mirrored across the line from the chain's root to `target`:
+    /// solved toward it, a knee the mirror turns the other way lands on
+    /// `pole`'s side.
+    pub fn pole_across(&self, target: Vec3, pole: Vec3) -> Vec3 {
+        let hip = self.poses[0].position;
+        let line = (target - hip).normalize_or_zero();
+        let on_line = hip + line * line.dot(pole - hip);
+        2.0 * on_line - pole
+    }
+
     /// How near the chain folds and how far it reaches, measured, for
     /// telling a target out of reach from one the scale kept it off: a
     /// non-uniform scale makes a bone's world length depend on its

@@ -955,6 +955,58 @@ fn a_hinge_that_cannot_bend_is_blamed_under_a_scale_too() {
     assert_eq!(warnings.len(), 1, "{warnings:?}");
 }
 
+/// A straight leg under a parent mirrored along X or Z, its pole a world
+/// direction (+X, +Z, between them) or point: the knee bends toward the
+/// pole, as without the mirror. (The mirror turns the solve's bend the
+/// other way: the knee went to the pole's opposite side, or a quarter
+/// turn off it, with `error()` 0 and no problem.)
+#[test]
+fn a_knee_under_a_mirror_bends_toward_a_world_pole() {
+    let _serial = capture_warnings();
+    for (scale, pole) in [
+        (Vec3::new(-1.0, 1.0, 1.0), IkPole::Direction(Vec3::X)),
+        (Vec3::new(1.0, 1.0, -1.0), IkPole::Direction(Vec3::Z)),
+        (
+            Vec3::new(-1.0, 1.0, 1.0),
+            IkPole::Position(Vec3::new(1.0, -0.45, 0.0)),
+        ),
+        (
+            Vec3::new(-1.0, 1.0, 1.0),
+            IkPole::Direction(Vec3::new(1.0, 0.0, 1.0)),
+        ),
+    ] {
+        let mut app = headless_app();
+        let parent = app.world_mut().spawn(Transform::from_scale(scale)).id();
+        let down = Vec3::new(0.0, -0.45, 0.0);
+        let leg = spawn_bones(app.world_mut(), Some(parent), &[Vec3::ZERO, down, down]);
+        let target = Vec3::new(0.0, -0.7, 0.0);
+        app.world_mut().entity_mut(leg[2]).insert(TwoBoneIk {
+            target: IkTarget::Position(target),
+            pole: Some(pole),
+            ..default()
+        });
+        run("a mirrored leg", &mut app, 3);
+        let state = app.world().get::<IkChainState>(leg[2]).unwrap();
+        let toward = match pole {
+            IkPole::Direction(direction) => direction,
+            IkPole::Position(position) => position.with_y(0.0),
+            _ => unreachable!(),
+        };
+        let knee = global_translation(&app, leg[1]);
+        assert!(
+            global_translation(&app, leg[2]).distance(target) < 1e-3,
+            "{scale} {pole:?}"
+        );
+        assert_eq!(state.problem(), None, "{scale} {pole:?}");
+        // (Straight down: the knee's offset from the line is across Y.)
+        let off = knee.with_y(0.0).angle_between(toward.normalize());
+        assert!(
+            off < 1e-3,
+            "{scale} {pole:?}: knee at {knee}, {off} rad off"
+        );
+    }
+}
+
 /// An arm with `soft_reach` reaching for a target near full extension:
 /// it stops short by the same, under a parent scaled a hair off uniform
 /// (the chain corrected for the scale) as under none. Before, the

@@ -769,15 +769,47 @@ fn apply_two_bone_solution(
         } else {
             pending.target
         };
+        // Under a mirroring parent the pole is handed to the solve through
+        // the mirror (see `pole_through_mirror`), and solved anew from the
+        // start (the batch's solve bent the knee the mirror's way).
+        let mirrored_pole = settings
+            .pole
+            .and_then(|pole| start.pole_through_mirror(pole));
         let unsoftened = TwoBoneSettings {
             soft_reach: 0.0,
+            pole: mirrored_pole.or(settings.pole),
             ..settings
         };
-        let mut error = start.correct(&mut joints, aim_at, tolerance, |poses, aim| {
-            let mut three = [poses[0], poses[1], poses[2]];
-            solve_two_bone(&mut three, aim, &unsoftened);
-            poses.copy_from_slice(&three);
-        });
+        let solve_with = |settings: TwoBoneSettings| {
+            move |poses: &mut [JointPose], aim: Vec3| {
+                let mut three = [poses[0], poses[1], poses[2]];
+                solve_two_bone(&mut three, aim, &settings);
+                poses.copy_from_slice(&three);
+            }
+        };
+        if mirrored_pole.is_some() {
+            joints = [start.poses[0], start.poses[1], start.poses[2]];
+            solve_with(unsoftened)(&mut joints, aim_at);
+        }
+        let mut error = start.correct(&mut joints, aim_at, tolerance, solve_with(unsoftened));
+        // A mirror turns the solve's bend the other way: where the knee,
+        // measured as written, is across the line from the pole, solved
+        // again with the pole across it (as foot planting's legs are).
+        if let Some(pole) = settings.pole
+            && start.knee_away_from(&joints, pole)
+        {
+            let across = TwoBoneSettings {
+                pole: Some(start.pole_across(aim_at, pole)),
+                ..unsoftened
+            };
+            let mut other = [start.poses[0], start.poses[1], start.poses[2]];
+            solve_with(across)(&mut other, aim_at);
+            let other_error = start.correct(&mut other, aim_at, tolerance, solve_with(across));
+            if !start.knee_away_from(&other, pole) && other_error <= error.max(tolerance) {
+                joints = other;
+                error = other_error;
+            }
+        }
         if aim_at != pending.target {
             // The report is of the target itself.
             error = start.landed(&joints).distance(pending.target);

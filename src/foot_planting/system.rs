@@ -991,19 +991,16 @@ fn correct_scaled_leg(
     // where the knee is across the line from the pole, solved again with
     // the pole across it.
     if let Some(pole) = chain.settings.pole
-        && knee_away_from(start, joints, pole)
+        && start.knee_away_from(joints, pole)
     {
-        let hip = start.poses[0].position;
-        let line = (chain.target - hip).normalize_or_zero();
-        let on_line = hip + line * line.dot(pole - hip);
         let across = TwoBoneSettings {
-            pole: Some(2.0 * on_line - pole),
+            pole: Some(start.pole_across(chain.target, pole)),
             ..chain.settings
         };
         let mut other = [start.poses[0], start.poses[1], start.poses[2]];
         solve_with(across)(&mut other, chain.target);
         let error = start.correct(&mut other, chain.target, tolerance, solve_with(across));
-        if !knee_away_from(start, &other, pole) && error <= measured.max(tolerance) {
+        if !start.knee_away_from(&other, pole) && error <= measured.max(tolerance) {
             *joints = other;
             measured = error;
         }
@@ -1016,19 +1013,6 @@ fn correct_scaled_leg(
         tolerance,
         out_of_reach,
     }
-}
-
-/// Where the leg `joints` really puts its knee (by the full transforms of
-/// `start`), it is across the hip-ankle line from `pole`.
-fn knee_away_from(start: &ScaledStart, joints: &[JointPose; 3], pole: Vec3) -> bool {
-    let [hip, knee] = [0, 1].map(|bone| joints[bone].local_rotation());
-    let knee = start.landed_pose_with([hip, knee]).translation();
-    let (hip, ankle) = (start.poses[0].position, start.landed(joints));
-    let Some(line) = (ankle - hip).try_normalize() else {
-        return false;
-    };
-    let off = |point: Vec3| (point - hip) - line * line.dot(point - hip);
-    off(knee).dot(off(pole)) < 0.0
 }
 
 pub(crate) fn invalid_setting(rig: &FootPlanting) -> Option<&'static str> {
