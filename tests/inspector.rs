@@ -593,3 +593,39 @@ fn a_nan_the_app_mends_is_not_written_back() {
         .unwrap();
     assert!(!rig.is_edited());
 }
+
+/// An edit made in the panel after the edits are applied and before the
+/// rows are read again (the panel draws anywhere in `PostUpdate`), on a
+/// frame the app changed another field of the same chain: the app's
+/// change stays, the edit lands. Before, the row kept the edit over the
+/// copy read the frame before, so the next apply wrote the app's field
+/// back to its old value (a chain the app turned off was turned on).
+#[test]
+fn an_edit_pending_over_a_refresh_keeps_the_apps_changes() {
+    #[derive(Resource)]
+    struct EditWeight(Option<(Entity, f32)>);
+    fn edit_in_panel(mut edit: ResMut<EditWeight>, mut inspector: ResMut<IkInspector>) {
+        if let Some((entity, weight)) = edit.0.take()
+            && let Some(rig) = inspector.rig_mut(entity, IkRigKind::Chain)
+            && let IkRigSettings::Chain(chain) = &mut rig.settings
+        {
+            chain.weight = weight;
+        }
+    }
+    let Scene { mut app, arm, .. } = scene();
+    app.insert_resource(EditWeight(None)).add_systems(
+        PostUpdate,
+        edit_in_panel
+            .after(IkSystems::Solve)
+            .before(bevy::transform::TransformSystems::Propagate),
+    );
+    for _ in 0..2 {
+        app.update();
+    }
+    app.world_mut().get_mut::<TwoBoneIk>(arm).unwrap().enabled = false;
+    app.world_mut().resource_mut::<EditWeight>().0 = Some((arm, 0.3));
+    app.update();
+    app.update();
+    let ik = app.world().get::<TwoBoneIk>(arm).unwrap();
+    assert_eq!((ik.enabled, ik.weight), (false, 0.3));
+}

@@ -136,13 +136,18 @@ pub(super) fn refresh_inspector(
         .into_iter()
         .map(|(entity, read, status)| {
             let previous = old.get(&(read.kind(), entity));
-            // An edit made since the last apply survives the refresh.
-            let (settings, edit_error) = match previous {
-                Some(rig) if rig.is_edited() && rig.read.kind() == rig.settings.kind() => {
-                    (rig.settings.clone(), rig.edit_error.clone())
-                }
-                Some(rig) => (read.clone(), rig.edit_error.clone()),
-                None => (read.clone(), None),
+            // An edit made since the last apply survives the refresh, with
+            // the copy it was made over: the apply writes the fields the
+            // edit changed from that, not those the app changed since
+            // (which the new copy holds, the edit's row does not).
+            let (settings, read, edit_error) = match previous {
+                Some(rig) if rig.is_edited() && rig.read.kind() == rig.settings.kind() => (
+                    rig.settings.clone(),
+                    rig.read.clone(),
+                    rig.edit_error.clone(),
+                ),
+                Some(rig) => (read.clone(), read, rig.edit_error.clone()),
+                None => (read.clone(), read, None),
             };
             IkRig {
                 entity,
