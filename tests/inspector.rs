@@ -629,3 +629,28 @@ fn an_edit_pending_over_a_refresh_keeps_the_apps_changes() {
     let ik = app.world().get::<TwoBoneIk>(arm).unwrap();
     assert_eq!((ik.enabled, ik.weight), (false, 0.3));
 }
+
+/// A retarget's panel edit writes the field edited: an `enabled` the app
+/// set the same frame stays (before, every field was written from the
+/// panel's copy: the retarget the app turned off was turned back on).
+#[test]
+fn a_retarget_edit_leaves_the_fields_it_did_not_change() {
+    let Scene { mut app, copy, .. } = scene();
+    app.update();
+    app.world_mut().get_mut::<Retarget>(copy).unwrap().enabled = false;
+    {
+        let mut inspector = inspector_of(&mut app);
+        let rig = inspector.rig_mut(copy, IkRigKind::Retarget).unwrap();
+        let IkRigSettings::Retarget(retarget) = &mut rig.settings else {
+            unreachable!()
+        };
+        retarget.foot_contact = !retarget.foot_contact;
+    }
+    let foot_contact = !app.world().get::<Retarget>(copy).unwrap().settings.foot_contact;
+    app.update();
+    let retarget = app.world().get::<Retarget>(copy).unwrap();
+    assert_eq!(
+        (retarget.enabled, retarget.settings.foot_contact),
+        (false, foot_contact)
+    );
+}

@@ -59,15 +59,26 @@ pub(super) fn apply_inspector_edits(
                 settings.show_gizmos,
             ),
             IkRigSettings::Retarget(settings) => (
-                retargets
-                    .get_mut(entity)
-                    .map(|mut retarget| {
-                        retarget.enabled = settings.enabled;
-                        retarget.settings.compensate = settings.compensate;
-                        retarget.settings.foot_contact = settings.foot_contact;
-                        retarget.settings.root_motion_scale = settings.root_motion_scale;
-                    })
-                    .map_err(|_| gone("Retarget")),
+                match (retargets.get_mut(entity), &rig.read) {
+                    (Ok(mut retarget), IkRigSettings::Retarget(read)) => {
+                        // The fields the panel changed only, as for the
+                        // other rigs (an `enabled` the app set stays).
+                        if !same_values(&read.enabled, &settings.enabled) {
+                            retarget.enabled = settings.enabled;
+                        }
+                        if !same_values(&read.compensate, &settings.compensate) {
+                            retarget.settings.compensate = settings.compensate;
+                        }
+                        if !same_values(&read.foot_contact, &settings.foot_contact) {
+                            retarget.settings.foot_contact = settings.foot_contact;
+                        }
+                        if !same_values(&read.root_motion_scale, &settings.root_motion_scale) {
+                            retarget.settings.root_motion_scale = settings.root_motion_scale;
+                        }
+                        Ok(())
+                    }
+                    _ => Err(gone("Retarget")),
+                },
                 settings.show_gizmos,
             ),
         };
