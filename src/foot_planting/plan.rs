@@ -38,6 +38,8 @@ pub(crate) struct LegSmoothing {
     /// The smoothed world height of the ground under the foot (`None`:
     /// start afresh).
     pub ground_height: Option<f32>,
+    /// The `up` that height is measured along.
+    pub ground_up: Option<Vec3>,
     /// How much the foot is on the ground it found, 0 to 1.
     pub contact: f32,
     /// The foot's lock ([`FootLocking`]).
@@ -192,6 +194,17 @@ pub(crate) fn plan_leg(
         None => (floor, 0.0),
     };
     let follow = follow(rig.smoothing * (1.0 + 9.0 * stance), dt, teleported);
+    // A height measured along another up (a rig whose up turns: round a
+    // planet, onto a wall) is taken along this one, at the point under
+    // the ankle it stood for: a height is along its up, so far from the
+    // origin even a small turn moves it a long way.
+    if let (Some(height), Some(then)) = (smoothing.ground_height, smoothing.ground_up)
+        && then != up
+    {
+        let point = ankle + then * (height - ankle.dot(then));
+        smoothing.ground_height = Some(point.dot(up));
+    }
+    smoothing.ground_up = Some(up);
     let ground_height = smoothing.ground_height.unwrap_or(goal);
     // Exponential smoothing lags a slope under a moving foot by the
     // slope's rise per frame over `follow`; the ground also closes at
@@ -706,6 +719,49 @@ mod tests {
         assert!((smoothing.ground_height.unwrap() - 0.1).abs() < 1e-6);
         assert_eq!(smoothing.contact, 1.0);
         assert!((report.ankle_target.y - 0.18).abs() < 1e-6, "{report:?}");
+    }
+
+    /// A foot standing a kilometre from the origin, its rig's `up` then
+    /// turning a hundredth of a radian (walking on round a planet): the
+    /// ground under it stays where it is. Before, the smoothed ground
+    /// height, measured along last frame's up, was taken along this
+    /// one's: 10 m off, the foot lifted by the step limit.
+    #[test]
+    fn a_turn_of_up_far_from_the_origin_keeps_the_ground_under_the_foot() {
+        let rig = FootPlanting::scaled(0.9);
+        let at = Vec3::new(1000.0, 0.0, 0.0);
+        let leg_at = |turn: Quat| {
+            LegPose::two_segment(
+                standing_leg(0.08)
+                    .map(|joint| JointPose::new(at + turn * joint.position, turn, turn)),
+            )
+        };
+        let mut smoothing = LegSmoothing::default();
+        for _ in 0..30 {
+            let frame = RigFrameInput {
+                floor: at.dot(Vec3::Y),
+                ..FRAME
+            };
+            let hit = Some(GroundHit::new(at, Vec3::Y));
+            plan_leg(
+                &rig,
+                frame,
+                0.08,
+                &leg_at(Quat::IDENTITY),
+                hit,
+                &mut smoothing,
+            );
+        }
+        let turn = Quat::from_rotation_z(0.01);
+        let up = turn * Vec3::Y;
+        let frame = RigFrameInput {
+            up,
+            floor: at.dot(up),
+            ..FRAME
+        };
+        let hit = Some(GroundHit::new(at, up));
+        let report = plan_leg(&rig, frame, 0.08, &leg_at(turn), hit, &mut smoothing);
+        assert!(report.offset.abs() < 1e-3, "{report:?}");
     }
 
     #[test]
