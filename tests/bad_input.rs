@@ -439,6 +439,22 @@ fn nan_hinge_and_soft_reach() {
     assert!(warnings[0].contains("`soft_reach`"), "{}", warnings[0]);
 }
 
+/// A soft reach above 1 (more than the whole reach eased) is an invalid
+/// setting, warned once with the animated pose kept (before, it was taken
+/// as 1 in silence).
+#[test]
+fn a_soft_reach_above_the_whole_reach_is_invalid() {
+    let _serial = capture_warnings();
+    let (mut app, bones) = leg_app(LEG, |world, bones| {
+        world.entity_mut(bones[2]).insert(TwoBoneIk {
+            target: IkTarget::Position(Vec3::new(0.2, -0.5, 0.1)),
+            soft_reach: 1.5,
+            ..default()
+        });
+    });
+    invalid_setting_keeps_the_pose("a soft reach of 1.5", &mut app, &bones, "`soft_reach`");
+}
+
 /// Breaks a chain's setting after it has solved, then mends it, with
 /// `edit` (`true`: break, `false`: mend) on the foot: the frame after each
 /// edit reports the new verdict, and the frames between keep it (the

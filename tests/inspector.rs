@@ -646,7 +646,12 @@ fn a_retarget_edit_leaves_the_fields_it_did_not_change() {
         };
         retarget.foot_contact = !retarget.foot_contact;
     }
-    let foot_contact = !app.world().get::<Retarget>(copy).unwrap().settings.foot_contact;
+    let foot_contact = !app
+        .world()
+        .get::<Retarget>(copy)
+        .unwrap()
+        .settings
+        .foot_contact;
     app.update();
     let retarget = app.world().get::<Retarget>(copy).unwrap();
     assert_eq!(

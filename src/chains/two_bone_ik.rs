@@ -97,8 +97,9 @@ impl TwoBoneIk {
             Some("`weight` is not finite (use 0 to 1)")
         } else if rotation_missing.is_some() {
             rotation_missing
-        } else if !(self.soft_reach.is_finite() && self.soft_reach >= 0.0) {
-            Some("`soft_reach` must be a finite fraction >= 0")
+        } else if !(self.soft_reach.is_finite() && (0.0..=1.0).contains(&self.soft_reach)) {
+            // (Above 1 it would be taken as 1: the whole reach eased.)
+            Some("`soft_reach` must be a fraction of the reach, 0 to 1 (0.05 is a good start)")
         } else if self
             .hinge_axis
             .is_some_and(|axis| direction(axis).is_none())
