@@ -371,15 +371,7 @@ fn held_feet_ride_a_kinematic_platform() {
 /// a held foot rode the character.
 #[test]
 fn the_underside_of_a_collider_the_ray_starts_in_is_not_ground() {
-    let mut app = physics_app::<AvianGround>(|_| {});
-    let floor = app
-        .world_mut()
-        .spawn((
-            RigidBody::Static,
-            Collider::cuboid(10.0, 1.0, 10.0),
-            Transform::from_xyz(0.0, -0.5, 0.0),
-        ))
-        .id();
+    let (mut app, floor) = on_a_floor();
     app.world_mut().spawn((
         RigidBody::Static,
         Collider::capsule(0.35, 1.0),
@@ -390,14 +382,8 @@ fn the_underside_of_a_collider_the_ray_starts_in_is_not_ground() {
         Collider::cuboid(2.0, 0.2, 2.0),
         Transform::from_xyz(5.0, 0.5, 0.0),
     ));
-    app.update();
-    app.update();
-    let mut ground: bevy::ecs::system::SystemState<AvianGround> =
-        bevy::ecs::system::SystemState::new(app.world_mut());
     for origin in [Vec3::new(0.2, 0.54, 0.0), Vec3::new(5.0, 0.5, 0.0)] {
-        let mut avian = ground.get_mut(app.world_mut()).unwrap();
-        let hit = <AvianGround as GroundQuery>::cast_down(&mut avian, origin, Vec3::Y, 2.0)
-            .unwrap_or_else(|| panic!("no ground under {origin}"));
+        let hit = ground_under(&mut app, origin);
         assert_eq!(hit.entity, Some(floor), "from {origin}: {hit:?}");
         assert!(hit.point.y.abs() < 1e-4, "from {origin}: {hit:?}");
         assert!(
@@ -407,12 +393,9 @@ fn the_underside_of_a_collider_the_ray_starts_in_is_not_ground() {
     }
 }
 
-/// A sensor (a trigger volume: shallow water, a pick-up's radius) over
-/// the floor is not ground: the ray passes through it. Before, avian's
-/// ray cast hit sensors as any collider, and the feet stood on the
-/// water's surface, with no problem said.
-#[test]
-fn a_sensor_is_not_ground() {
+/// An app with foot planting on avian colliders, and a floor (its top at
+/// 0, 10 m square).
+fn on_a_floor() -> (App, Entity) {
     let mut app = physics_app::<AvianGround>(|_| {});
     let floor = app
         .world_mut()
@@ -422,20 +405,35 @@ fn a_sensor_is_not_ground() {
             Transform::from_xyz(0.0, -0.5, 0.0),
         ))
         .id();
+    (app, floor)
+}
+
+/// What `AvianGround` finds straight down from `origin` (2 m at most),
+/// once avian has put the colliders `app` spawned in its trees.
+fn ground_under(app: &mut App, origin: Vec3) -> bevy_ik_rig::foot_planting::GroundHit {
+    app.update();
+    app.update();
+    let mut ground: bevy::ecs::system::SystemState<AvianGround> =
+        bevy::ecs::system::SystemState::new(app.world_mut());
+    let mut avian = ground.get_mut(app.world_mut()).unwrap();
+    <AvianGround as GroundQuery>::cast_down(&mut avian, origin, Vec3::Y, 2.0)
+        .unwrap_or_else(|| panic!("no ground under {origin}"))
+}
+
+/// A sensor (a trigger volume: shallow water, a pick-up's radius) over
+/// the floor is not ground: the ray passes through it. Before, avian's
+/// ray cast hit sensors as any collider, and the feet stood on the
+/// water's surface, with no problem said.
+#[test]
+fn a_sensor_is_not_ground() {
+    let (mut app, floor) = on_a_floor();
     app.world_mut().spawn((
         RigidBody::Static,
         Collider::cuboid(4.0, 0.3, 4.0),
         Transform::from_xyz(0.0, 0.15, 0.0),
         Sensor,
     ));
-    app.update();
-    app.update();
-    let mut ground: bevy::ecs::system::SystemState<AvianGround> =
-        bevy::ecs::system::SystemState::new(app.world_mut());
-    let mut avian = ground.get_mut(app.world_mut()).unwrap();
-    let origin = Vec3::new(0.2, 0.54, 0.0);
-    let hit = <AvianGround as GroundQuery>::cast_down(&mut avian, origin, Vec3::Y, 2.0)
-        .unwrap_or_else(|| panic!("no ground under {origin}"));
+    let hit = ground_under(&mut app, Vec3::new(0.2, 0.54, 0.0));
     assert_eq!(hit.entity, Some(floor), "{hit:?}");
     assert!(hit.point.y.abs() < 1e-4, "{hit:?}");
 }

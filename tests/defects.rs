@@ -1251,38 +1251,50 @@ fn a_joint_limit_rest_taken_off_measures_from_the_found_rotation() {
     assert!(reached(&app) > 0.05, "not held back: {}", reached(&app));
 }
 
+/// Bones along `offsets` under a parent scaled `scale`, a hinge of 0.05
+/// rad either way about X on joint `limited`, `ccd` on the last bone: after
+/// 10 frames it says it stopped short, its limits blamed or not (`blamed`).
+fn ccd_stops_short(scale: Vec3, offsets: &[Vec3], limited: usize, ccd: CcdIk, blamed: bool) {
+    use bevy_ik_rig::solvers::JointLimit;
+    let _serial = capture_warnings();
+    let mut app = headless_app();
+    let parent = app.world_mut().spawn(Transform::from_scale(scale)).id();
+    let bones = spawn_bones(app.world_mut(), Some(parent), offsets);
+    app.world_mut()
+        .entity_mut(bones[limited])
+        .insert(IkJointLimit::new(JointLimit::hinge(Vec3::X, -0.05, 0.05)));
+    let end = *bones.last().unwrap();
+    app.world_mut().entity_mut(end).insert(ccd);
+    run("a limited chain", &mut app, 10);
+    let problem = app.world().get::<IkChainState>(end).unwrap().problem();
+    assert!(
+        matches!(
+            problem,
+            Some(IkProblem::TargetNotReached { limited, .. }) if limited == blamed
+        ),
+        "{problem:?}"
+    );
+}
+
 /// The tight elbow under a parent stretched along Y (a non-uniform scale,
 /// which the chain is corrected for): the limit holding the arm back is
 /// said as without the scale. Before, the scale was blamed
 /// (`ScaledJoint`), for what the limit did.
 #[test]
 fn a_limit_holding_a_scaled_chain_back_is_said_as_the_limit() {
-    use bevy_ik_rig::solvers::JointLimit;
-    let _serial = capture_warnings();
-    let mut app = headless_app();
-    let parent = app
-        .world_mut()
-        .spawn(Transform::from_scale(Vec3::new(1.0, 1.2, 1.0)))
-        .id();
     let down = Vec3::new(0.0, -1.0, 0.0);
-    let bones = spawn_bones(app.world_mut(), Some(parent), &[Vec3::ZERO, down, down]);
-    app.world_mut()
-        .entity_mut(bones[1])
-        .insert(IkJointLimit::new(JointLimit::hinge(Vec3::X, -0.05, 0.05)));
-    app.world_mut().entity_mut(bones[2]).insert(CcdIk {
+    let ccd = CcdIk {
         target: IkTarget::Position(Vec3::new(0.0, -1.0, 1.0)),
         chain_length: 2,
         iterations: 32,
         ..default()
-    });
-    run("a tight elbow under a stretch", &mut app, 10);
-    let problem = app.world().get::<IkChainState>(bones[2]).unwrap().problem();
-    assert!(
-        matches!(
-            problem,
-            Some(IkProblem::TargetNotReached { limited: true, .. })
-        ),
-        "{problem:?}"
+    };
+    ccd_stops_short(
+        Vec3::new(1.0, 1.2, 1.0),
+        &[Vec3::ZERO, down, down],
+        1,
+        ccd,
+        true,
     );
 }
 
@@ -1291,29 +1303,29 @@ fn a_limit_holding_a_scaled_chain_back_is_said_as_the_limit() {
 /// blamed (`limited` false). Before, every limit counted.
 #[test]
 fn a_limit_on_the_end_joint_alone_is_not_blamed_for_the_reach() {
-    use bevy_ik_rig::solvers::JointLimit;
-    let _serial = capture_warnings();
-    let mut app = headless_app();
     let down = Vec3::new(0.0, -1.0, 0.0);
-    let bones = spawn_bones(app.world_mut(), None, &[Vec3::ZERO, down, down, down]);
-    app.world_mut()
-        .entity_mut(bones[3])
-        .insert(IkJointLimit::new(JointLimit::hinge(Vec3::X, -0.05, 0.05)));
-    app.world_mut().entity_mut(bones[3]).insert(CcdIk {
+    let ccd = CcdIk {
         target: IkTarget::Position(Vec3::new(0.0, -0.5, 2.0)),
         chain_length: 3,
         iterations: 1,
         accelerate: false,
         ..default()
-    });
-    run("one sweep", &mut app, 3);
-    let problem = app.world().get::<IkChainState>(bones[3]).unwrap().problem();
+    };
+    ccd_stops_short(Vec3::ONE, &[Vec3::ZERO, down, down, down], 3, ccd, false);
+}
+
+/// The chain ending at `end` stops short of `target` (more than 5 cm), and
+/// says its limits may hold it there.
+fn held_back_by_a_limit(app: &App, end: Entity, target: Vec3, case: &str) {
+    let held = global_translation(app, end).distance(target);
+    assert!(held > 0.05, "{case}: not held back: {held}");
+    let problem = app.world().get::<IkChainState>(end).unwrap().problem();
     assert!(
         matches!(
             problem,
-            Some(IkProblem::TargetNotReached { limited: false, .. })
+            Some(IkProblem::TargetNotReached { limited: true, .. })
         ),
-        "{problem:?}"
+        "{case}: {problem:?}"
     );
 }
 
@@ -1342,16 +1354,7 @@ fn a_joint_limit_edited_while_the_chain_is_taken_off_holds_when_it_is_back() {
     run("a limit put on meanwhile", &mut app, 2);
     app.world_mut().entity_mut(bones[2]).insert(ccd.clone());
     run("put back", &mut app, 10);
-    let held = reached(&app);
-    assert!(held > 0.05, "the new limit holds the arm back: {held}");
-    assert!(
-        matches!(
-            problem(&app),
-            Some(IkProblem::TargetNotReached { limited: true, .. })
-        ),
-        "{:?}",
-        problem(&app)
-    );
+    held_back_by_a_limit(&app, bones[2], target, "the new limit");
 
     app.world_mut().entity_mut(bones[2]).remove::<CcdIk>();
     run("taken off again", &mut app, 1);
@@ -1432,16 +1435,7 @@ fn a_chain_switched_to_another_kind_reads_its_limits_again() {
         .remove::<TwoBoneIk>()
         .insert(ccd);
     run("switched to CCD", &mut app, 10);
-    let held = reached(&app);
-    assert!(held > 0.05, "the limit holds the CCD arm back: {held}");
-    assert!(
-        matches!(
-            problem(&app),
-            Some(IkProblem::TargetNotReached { limited: true, .. })
-        ),
-        "{:?}",
-        problem(&app)
-    );
+    held_back_by_a_limit(&app, bones[2], target, "switched to CCD");
 
     app.world_mut()
         .entity_mut(bones[2])

@@ -509,23 +509,21 @@ fn five_and_five_chains_on_one_arm() {
     assert!(left < 1e-6, "the arm was left bent by {left} rad");
 }
 
-/// A bone IK once wrote keeps an edit made after the IK sets (a system of
-/// the user's ordered after `IkSystems::Solve`): the edit counts as the
-/// animation's, the bone's new pre-IK pose, not as IK's to undo.
-#[test]
-fn an_edit_after_the_ik_sets_is_kept() {
-    let _serial = capture_warnings();
-    #[derive(Resource)]
-    struct Edit(Option<(Entity, Quat)>);
-    fn edit_once(mut edit: ResMut<Edit>, mut transforms: Query<&mut Transform>) {
-        if let Some((bone, rotation)) = edit.0.take() {
-            transforms.get_mut(bone).unwrap().rotation = rotation;
-        }
+/// A one-off edit of a bone's rotation, made by [`edit_once`].
+#[derive(Resource)]
+struct Edit(Option<(Entity, Quat)>);
+
+fn edit_once(mut edit: ResMut<Edit>, mut transforms: Query<&mut Transform>) {
+    if let Some((bone, rotation)) = edit.0.take() {
+        transforms.get_mut(bone).unwrap().rotation = rotation;
     }
-    let mut app = headless_app_with(|app| {
-        app.insert_resource(Edit(None))
-            .add_systems(PostUpdate, edit_once.after(IkSystems::Solve));
-    });
+}
+
+/// In `app`, which runs [`edit_once`]: two chains on an arm for five
+/// frames, then taken off, the elbow (a bone IK wrote, keeping its
+/// record) edited once; the edit is there five frames on.
+fn an_edit_of_a_bone_ik_wrote_is_kept(mut app: App, case: &str) {
+    app.insert_resource(Edit(None));
     let (bones, _) = arm_with_two_chains(&mut app);
     for _ in 0..5 {
         app.update();
@@ -539,7 +537,19 @@ fn an_edit_after_the_ik_sets_is_kept() {
         app.update();
     }
     let now = app.world().get::<Transform>(bones[1]).unwrap().rotation;
-    assert_eq!(now, edited, "the edit was undone");
+    assert_eq!(now, edited, "{case}: the edit was undone");
+}
+
+/// A bone IK once wrote keeps an edit made after the IK sets (a system of
+/// the user's ordered after `IkSystems::Solve`): the edit counts as the
+/// animation's, the bone's new pre-IK pose, not as IK's to undo.
+#[test]
+fn an_edit_after_the_ik_sets_is_kept() {
+    let _serial = capture_warnings();
+    let app = headless_app_with(|app| {
+        app.add_systems(PostUpdate, edit_once.after(IkSystems::Solve));
+    });
+    an_edit_of_a_bone_ik_wrote_is_kept(app, "after the sets");
 }
 
 /// As above, the edit made before the IK sets (after animation, as a
@@ -552,58 +562,21 @@ fn an_edit_after_the_ik_sets_is_kept() {
 fn an_edit_before_the_ik_sets_is_kept() {
     use bevy::app::AnimationSystems;
     let _serial = capture_warnings();
-    #[derive(Resource)]
-    struct Edit(Option<(Entity, Quat)>);
-    fn edit_once(mut edit: ResMut<Edit>, mut transforms: Query<&mut Transform>) {
-        if let Some((bone, rotation)) = edit.0.take() {
-            transforms.get_mut(bone).unwrap().rotation = rotation;
-        }
-    }
-    // The system added after the IK plugin, and before it (the order
-    // systems of no order between them run in follows how they were added).
-    for added_first in [false, true] {
-        let edit = || {
+    let before_ik = |app: &mut App| {
+        app.add_systems(
+            PostUpdate,
             edit_once
                 .after(AnimationSystems)
-                .before(IkSystems::Retarget)
-        };
-        common::two_compute_threads();
-        let mut app = App::new();
-        app.add_plugins((
-            MinimalPlugins,
-            TransformPlugin,
-            AssetPlugin::default(),
-            bevy::animation::AnimationPlugin,
-        ))
-        .insert_resource(Edit(None))
-        .insert_resource(bevy::time::TimeUpdateStrategy::ManualDuration(FRAME));
-        if added_first {
-            app.add_systems(PostUpdate, edit());
-        }
-        app.add_plugins(IkPlugin);
-        if !added_first {
-            app.add_systems(PostUpdate, edit());
-        }
-        app.finish();
-        app.cleanup();
-        let (bones, _) = arm_with_two_chains(&mut app);
-        for _ in 0..5 {
-            app.update();
-        }
-        app.world_mut().entity_mut(bones[2]).remove::<TwoBoneIk>();
-        app.world_mut().entity_mut(bones[3]).remove::<CcdIk>();
-        app.update();
-        let edited = Quat::from_rotation_z(0.4);
-        app.world_mut().resource_mut::<Edit>().0 = Some((bones[1], edited));
-        for _ in 0..5 {
-            app.update();
-        }
-        let now = app.world().get::<Transform>(bones[1]).unwrap().rotation;
-        assert_eq!(
-            now, edited,
-            "added first: {added_first}: the edit was undone"
+                .before(IkSystems::Retarget),
         );
-    }
+    };
+    // Added after the IK plugin, and before it (the order systems of no
+    // order between them run in follows how they were added).
+    an_edit_of_a_bone_ik_wrote_is_kept(headless_app_with(before_ik), "added after IkPlugin");
+    an_edit_of_a_bone_ik_wrote_is_kept(
+        headless_app_around(before_ik, |_| {}),
+        "added before IkPlugin",
+    );
 }
 
 /// A chain's `follower`: a bone outside the chain (a Blender IK rig's hand

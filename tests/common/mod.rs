@@ -38,6 +38,12 @@ pub fn headless_app() -> App {
 /// [`headless_app`] with more plugins or resources added by `extend`
 /// before the app is finished.
 pub fn headless_app_with(extend: impl FnOnce(&mut App)) -> App {
+    headless_app_around(|_| {}, extend)
+}
+
+/// [`headless_app_with`], `before` given the app before `IkPlugin` is
+/// added (systems added first run first among those of no order).
+pub fn headless_app_around(before: impl FnOnce(&mut App), extend: impl FnOnce(&mut App)) -> App {
     two_compute_threads();
     let mut app = App::new();
     app.add_plugins((
@@ -45,8 +51,9 @@ pub fn headless_app_with(extend: impl FnOnce(&mut App)) -> App {
         TransformPlugin,
         AssetPlugin::default(),
         bevy::animation::AnimationPlugin,
-        IkPlugin,
     ));
+    before(&mut app);
+    app.add_plugins(IkPlugin);
     finish_headless(app, extend)
 }
 
