@@ -187,11 +187,16 @@ impl FrameAxes {
     /// mirroring scale the solvers' rotations are apart from the world's:
     /// the result is measured and corrected, see `ScaledStart`, a knee
     /// the mirror turned the other way included.)
+    /// (Under a non-uniform scale it keeps `direction`'s length: a frame
+    /// scaled flat does not shrink a direction to nothing; one along its
+    /// flattened axis is taken turned by `rotation` alone.)
     #[inline]
     pub(crate) fn direction(&self, rotation: Quat, direction: Vec3) -> Vec3 {
         match *self {
             Self::Scaled(scale) => rotation * (direction * scale),
-            Self::Linear(matrix) => (matrix * Vec3A::from(direction)).into(),
+            Self::Linear(matrix) => Vec3::from(matrix * Vec3A::from(direction))
+                .try_normalize()
+                .map_or(rotation * direction, |unit| unit * direction.length()),
         }
     }
 }
