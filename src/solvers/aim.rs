@@ -414,6 +414,14 @@ pub(crate) fn solve_aim_general(
     } else {
         limited
     };
+    // From a last aim outside the cone (the cone narrowed since), the
+    // clamp holds: the step is taken back onto it (as a box's is).
+    let limited = match settings.clamp.cone_limit() {
+        Some(cone) if previous.unwrap_or(forward).dot(forward) < half_turn_sin_cos(cone).1 => {
+            clamp_direction(limited, frame, &settings.clamp)
+        }
+        _ => limited,
+    };
     if may_move && (report.held || limited != aim || clamped != aim) {
         report.clamped = true;
         // (`unreachable` stays: the target is as near as it was.)
@@ -1472,6 +1480,51 @@ mod tests {
             (yaw - 30.0).abs() < 1e-3 && (pitch - 10.0).abs() < 1e-3,
             "{yaw} {pitch}"
         );
+    }
+
+    /// A speed-limited head aimed 80 degrees aside within a 90 degree
+    /// cone, the cone then narrowed to 30: the aim is on the new cone at
+    /// once (a clamp holds; the speed limit then turns it on from there),
+    /// for one joint and for a chain. Before, the step from the last aim,
+    /// outside the new cone, left it there for twenty frames (a yaw box
+    /// snapped in).
+    #[test]
+    fn a_narrowed_cone_holds_the_next_frame() {
+        let (spine, _) = spine_and_a_target_to_the_left();
+        let target = Vec3::new(80f32.to_radians().sin(), 0.0, 80f32.to_radians().cos()) * 5.0
+            + Vec3::Y * 1.6;
+        for joints in [&head()[..], &spine[..]] {
+            let settings = |cone: f32| AimSettings {
+                clamp: AimClamp::cone(cone.to_radians()),
+                max_step: 1.5f32.to_radians(),
+                ..AimSettings::default()
+            };
+            let mut previous = None;
+            for _ in 0..120 {
+                let mut posed = joints.to_vec();
+                let report = solve_aim(
+                    &mut posed,
+                    &AimAxis::default(),
+                    target,
+                    &[],
+                    &settings(90.0),
+                    previous,
+                );
+                previous = report.direction;
+            }
+            let mut posed = joints.to_vec();
+            solve_aim(
+                &mut posed,
+                &AimAxis::default(),
+                target,
+                &[],
+                &settings(30.0),
+                previous,
+            );
+            let aim = posed.last().unwrap().rotation * Vec3::Z;
+            let off = aim.angle_between(Vec3::Z).to_degrees();
+            assert!(off < 30.0 + 1e-3, "{} joints: {off} degrees", joints.len());
+        }
     }
 
     #[test]

@@ -758,6 +758,9 @@ pub(crate) fn move_aim<T: Real>(input: &JointAimInput<T>, aim: &JointAim<T>) -> 
         & framed
         & (outside | too_far)
         & !hold
+        // (From a last aim outside the cone, narrowed since: the general
+        // path takes the step back onto it.)
+        & !input.step_from.dot(forward).lt(input.least_cos)
         & !(outside & !across_squared.gt(tiny))
         & !(too_far & !step_across_squared.gt(tiny))
         & !stepped_out;
