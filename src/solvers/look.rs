@@ -698,7 +698,8 @@ pub(crate) struct MovedAim<T: Real> {
 /// the joint's rotation puts its forward axis along that direction with
 /// its up axis toward the roll's reference (one frame onto another, as a
 /// look). Not `done` where the hold may move it (behind, with a last
-/// direction: which side to hold is the general path's), where a turn has
+/// direction: which side to hold is the general path's), where the last
+/// direction is outside the cone (narrowed since), where a turn has
 /// no axis (an aim straight behind, a step to the opposite direction, a
 /// speed-limited step in a cone wider than a quarter turn) or the
 /// direction is near the roll reference's axis: the general path takes
