@@ -315,7 +315,6 @@ impl Plugin for PoseLedgerPlugin {
         configure_ik_sets(app);
         app.register_type::<PreIkPose>()
             .init_resource::<PosesSealed>()
-            .init_resource::<PreIkPosesRemoved>()
             .add_systems(First, restore_pre_ik_poses)
             .add_systems(
                 PostUpdate,
@@ -558,8 +557,7 @@ pub(crate) struct PoseWriter<'w, 's> {
     records: Query<'w, 's, (), With<PreIkPose>>,
     /// To give a bone claimed for the first time its record.
     commands: Commands<'w, 's>,
-    removed: Option<Res<'w, PreIkPosesRemoved>>,
-    /// [`PreIkPosesRemoved`] as this system last saw it, and the run in
+    /// [`RECORDS_REMOVED`] as this system last saw it, and the run in
     /// which it saw it change (whose write passes claim every bone).
     seen_removed: Local<'s, (u64, Option<Tick>)>,
     ticks: SystemChangeTick,
@@ -621,7 +619,7 @@ impl PoseWriter<'_, '_> {
     /// system last looked, in this run or before: then every write pass
     /// of this run claims the bones it writes.
     fn reclaim_this_run(&mut self) -> bool {
-        let removed = self.removed.as_ref().map_or(0, |removed| removed.0);
+        let removed = RECORDS_REMOVED.load(Ordering::Relaxed);
         let (seen, run) = &mut *self.seen_removed;
         if removed != *seen {
             *seen = removed;
@@ -630,12 +628,6 @@ impl PoseWriter<'_, '_> {
         *run == Some(self.ticks.this_run())
     }
 }
-
-/// How many [`PreIkPose`] records were removed (counted by their
-/// `on_remove` hook): the write passes then claim the bones they write
-/// again.
-#[derive(Resource, Default)]
-pub(crate) struct PreIkPosesRemoved(u64);
 
 /// The `on_remove` hook of [`PreIkPose`]: the bone goes back to its pose
 /// before IK (nothing else would: it has no record), and the write passes
@@ -648,17 +640,16 @@ fn forget_pre_ik_pose(mut world: DeferredWorld, context: HookContext) {
     if let Some(transform) = world.get_mut::<Transform>(context.entity) {
         restore_bone(&mut record, transform);
     }
-    if let Some(mut removed) = world.get_resource_mut::<PreIkPosesRemoved>() {
-        removed.0 += 1;
-    }
     RECORDS_REMOVED.fetch_add(1, Ordering::Relaxed);
 }
 
-/// How many [`PreIkPose`] records were removed, in any world of the
-/// process: a ledger that claimed its bones before the latest removal
-/// claims them again when it next writes. (A claim of a bone that has
-/// its record does nothing, so another world's removals cost a lookup a
-/// bone, once.)
+/// How many [`PreIkPose`] records were removed (counted by their
+/// `on_remove` hook), in any world of the process: a ledger that claimed
+/// its bones before the latest removal claims them again when it next
+/// writes, and in the run that sees a removal every write pass claims the
+/// bones it writes (a removal may fall between a ledger's queue and the
+/// write). A claim of a bone that has its record does nothing, so another
+/// world's removals cost a lookup a bone, once.
 static RECORDS_REMOVED: AtomicU64 = AtomicU64::new(0);
 
 #[cfg(test)]

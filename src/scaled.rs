@@ -9,7 +9,7 @@ use bevy::math::{Mat3, Quat, Vec3};
 use bevy::transform::components::Transform;
 
 use crate::hierarchy::{HierarchyReader, WorldPose, uniform_scale};
-use crate::solvers::{JointPose, chain_reach, chain_span, span_of};
+use crate::solvers::{JointPose, TwoBoneSettings, chain_reach, chain_span, span_of};
 
 /// What measuring a scaled chain's result takes: the world pose of its
 /// root's parent, and each joint's pre-IK local transform and world pose.
@@ -45,11 +45,54 @@ impl ScaledStart {
         pose
     }
 
+    /// [`correct`](Self::correct) for a two-bone chain that `solve` solves
+    /// (from the start, toward an aim, with the settings it is given)
+    /// with `settings`: corrected toward `target`; then, where its middle
+    /// joint lands across the root-to-end line from `pole` (the pole as
+    /// given: a mirror turns the solve's bend the other way), solved again
+    /// with the pole across the line, and that kept where its knee is on
+    /// the pole's side and it lands as near. Returns how far the one kept
+    /// lands from `target`, measured.
+    pub fn correct_two_bone(
+        &self,
+        joints: &mut [JointPose; 3],
+        target: Vec3,
+        tolerance: f32,
+        (settings, pole): (TwoBoneSettings, Option<Vec3>),
+        solve: impl Fn(&mut [JointPose; 3], Vec3, &TwoBoneSettings),
+    ) -> f32 {
+        let solve = &solve;
+        let solve_with = |settings: TwoBoneSettings| {
+            move |poses: &mut [JointPose], aim: Vec3| {
+                let mut three = [poses[0], poses[1], poses[2]];
+                solve(&mut three, aim, &settings);
+                poses.copy_from_slice(&three);
+            }
+        };
+        let mut measured = self.correct(joints, target, tolerance, solve_with(settings));
+        if let Some(pole) = pole
+            && self.knee_away_from(joints, pole)
+        {
+            let across = TwoBoneSettings {
+                pole: Some(self.pole_across(target, pole)),
+                ..settings
+            };
+            let mut other = [self.poses[0], self.poses[1], self.poses[2]];
+            solve(&mut other, target, &across);
+            let error = self.correct(&mut other, target, tolerance, solve_with(across));
+            if !self.knee_away_from(&other, pole) && error <= measured.max(tolerance) {
+                *joints = other;
+                measured = error;
+            }
+        }
+        measured
+    }
+
     /// Where the two-bone chain `joints` really puts its middle joint (by
     /// the full transforms), it is across the root-to-end line from
     /// `pole`: a mirror turns the solve's bend the other way (its
     /// rotations turn the mirrored frame the other way round).
-    pub fn knee_away_from(&self, joints: &[JointPose; 3], pole: Vec3) -> bool {
+    fn knee_away_from(&self, joints: &[JointPose; 3], pole: Vec3) -> bool {
         let [hip, knee] = [0, 1].map(|bone| joints[bone].local_rotation());
         let knee = self.landed_pose_with([hip, knee]).translation();
         let (hip, ankle) = (self.poses[0].position, self.landed(joints));
@@ -80,7 +123,7 @@ impl ScaledStart {
     /// `pole` mirrored across the line from the chain's root to `target`:
     /// solved toward it, a knee the mirror turns the other way lands on
     /// `pole`'s side.
-    pub fn pole_across(&self, target: Vec3, pole: Vec3) -> Vec3 {
+    fn pole_across(&self, target: Vec3, pole: Vec3) -> Vec3 {
         let hip = self.poses[0].position;
         let line = (target - hip).normalize_or_zero();
         let on_line = hip + line * line.dot(pole - hip);

@@ -780,42 +780,30 @@ fn apply_two_bone_solution(
             pole: mirrored_pole.or(settings.pole),
             ..settings
         };
-        let solve_with = |settings: TwoBoneSettings| {
-            move |poses: &mut [JointPose], aim: Vec3| {
-                let mut three = [poses[0], poses[1], poses[2]];
-                solve_two_bone(&mut three, aim, &settings);
-                poses.copy_from_slice(&three);
-            }
+        let solve = |three: &mut [JointPose; 3], aim: Vec3, settings: &TwoBoneSettings| {
+            solve_two_bone(three, aim, settings);
         };
         if mirrored_pole.is_some() {
             joints = [start.poses[0], start.poses[1], start.poses[2]];
-            solve_with(unsoftened)(&mut joints, aim_at);
+            solve(&mut joints, aim_at, &unsoftened);
         }
-        let mut error = start.correct(&mut joints, aim_at, tolerance, solve_with(unsoftened));
-        // A mirror turns the solve's bend the other way: where the knee,
-        // measured as written, is across the line from the pole, solved
-        // again with the pole across it (as foot planting's legs are).
-        if let Some(pole) = settings.pole
-            && start.knee_away_from(&joints, pole)
-        {
-            let across = TwoBoneSettings {
-                pole: Some(start.pole_across(aim_at, pole)),
-                ..unsoftened
-            };
-            let mut other = [start.poses[0], start.poses[1], start.poses[2]];
-            solve_with(across)(&mut other, aim_at);
-            let other_error = start.correct(&mut other, aim_at, tolerance, solve_with(across));
-            if !start.knee_away_from(&other, pole) && other_error <= error.max(tolerance) {
-                joints = other;
-                error = other_error;
-            }
-        }
+        // Where the knee, measured as written, is still across the line
+        // from the pole (a mirror inside the chain), solved again with the
+        // pole across it, as foot planting's legs are.
+        let mut error = start.correct_two_bone(
+            &mut joints,
+            aim_at,
+            tolerance,
+            (unsoftened, settings.pole),
+            solve,
+        );
+        // (`error` is from where the correction aimed; the report is of
+        // the target itself.)
+        let missed = error;
         if aim_at != pending.target {
-            // The report is of the target itself.
             error = start.landed(&joints).distance(pending.target);
         }
         chain.state.set_result(error, 0);
-        let missed = start.landed(&joints).distance(aim_at);
         scale_warning = (missed > tolerance).then(|| {
             let target = pending.target;
             // The hinge given could not make the length, before the scale

@@ -37,8 +37,8 @@ use crate::problem::{IkProblem, ProblemChange, ProblemChanges};
 const NO_GROUND_WARNING_SECONDS: f32 = 1.0;
 use crate::scaled::{ScaledStart, scaled_ancestor};
 use crate::solvers::{
-    JointPose, TwoBoneChain, TwoBoneSettings, chain_reach, direction, end_with_locals,
-    solve_keeping_bend_ratio, solve_two_bone, solve_two_bone_many,
+    JointPose, TwoBoneChain, chain_reach, direction, end_with_locals, solve_keeping_bend_ratio,
+    solve_two_bone, solve_two_bone_many,
 };
 use crate::timings::{IkPhase, IkTimings, record_ik_time};
 
@@ -976,35 +976,21 @@ fn correct_scaled_leg(
         }));
     let reach = chain_reach(&start.poses);
     let tolerance = 1e-4 * reach;
-    let solve_with = |settings: TwoBoneSettings| {
-        move |poses: &mut [JointPose], aim: Vec3| {
-            let mut three = [poses[0], poses[1], poses[2]];
-            // From the start the batch solved from (see `leg_problem`).
-            straighten_locked_knee(&mut three, forward, kept_back);
-            solve_two_bone(&mut three, aim, &settings);
-            poses.copy_from_slice(&three);
-        }
-    };
-    let mut measured = start.correct(joints, chain.target, tolerance, solve_with(chain.settings));
     // A mirror flips the side the solve bent the knee to (its rotations
     // turn the mirrored frame the other way): measured as written, and
     // where the knee is across the line from the pole, solved again with
     // the pole across it.
-    if let Some(pole) = chain.settings.pole
-        && start.knee_away_from(joints, pole)
-    {
-        let across = TwoBoneSettings {
-            pole: Some(start.pole_across(chain.target, pole)),
-            ..chain.settings
-        };
-        let mut other = [start.poses[0], start.poses[1], start.poses[2]];
-        solve_with(across)(&mut other, chain.target);
-        let error = start.correct(&mut other, chain.target, tolerance, solve_with(across));
-        if !start.knee_away_from(&other, pole) && error <= measured.max(tolerance) {
-            *joints = other;
-            measured = error;
-        }
-    }
+    let measured = start.correct_two_bone(
+        joints,
+        chain.target,
+        tolerance,
+        (chain.settings, chain.settings.pole),
+        |three, aim, settings| {
+            // From the start the batch solved from (see `leg_problem`).
+            straighten_locked_knee(three, forward, kept_back);
+            solve_two_bone(three, aim, settings);
+        },
+    );
     let distance = chain.target.distance(start.poses[0].position);
     let (fold, reach) = start.span(joints);
     let out_of_reach = distance - reach > tolerance || fold - distance > tolerance;
