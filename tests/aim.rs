@@ -1182,3 +1182,82 @@ fn an_aim_added_later_at_a_position_is_found_moved_too() {
         .insert(gun_aim(IkTarget::Position(at)));
     assert_the_gun_says_the_arm_moved_it(&mut app, hand, gun, at);
 }
+
+/// A speed-limited turret aimed along +Z, its forward axis then changed
+/// to -Z: the new axis turns onto the target at the speed limit (it
+/// pointed away from it), not in one frame. Before, the memory (where the
+/// old axis pointed) was laid on the new axis: a half turn in a frame,
+/// `aim_clamped` false, `error()` 0.
+#[test]
+fn a_forward_axis_edited_turns_at_the_speed_limit() {
+    let mut app = headless_app();
+    let step = 4f32.to_radians();
+    let turret = speed_limited_turret(&mut app, AimClamp::NONE, Vec3::new(0.0, 0.0, 5.0), step);
+    for _ in 0..5 {
+        app.update();
+    }
+    let backward = |app: &App| app.world().get::<Transform>(turret).unwrap().rotation * Vec3::NEG_Z;
+    let mut last = backward(&app);
+    assert!(angle(last, Vec3::NEG_Z) < 1e-4, "{last}");
+    app.world_mut()
+        .get_mut::<AimIk>(turret)
+        .unwrap()
+        .axis
+        .forward = Vec3::NEG_Z;
+    let mut longest = 0f32;
+    for _ in 0..60 {
+        app.update();
+        let now = backward(&app);
+        longest = longest.max(angle(now, last));
+        last = now;
+    }
+    assert!(
+        longest <= step * 1.01 + 1e-4,
+        "{} deg in a frame",
+        longest.to_degrees()
+    );
+    // And it got there.
+    let state = app.world().get::<IkChainState>(turret).unwrap();
+    assert!(
+        angle(last, Vec3::Z) < 1e-3 && !state.aim_clamped(),
+        "{last}"
+    );
+}
+
+/// A speed-limited head aimed at a target to its side, its chain then
+/// lengthened to the chest: the head goes on looking where it looked (the
+/// same bone, the same aim), the speed limit held. Before, the aim
+/// started again from the animation: the head snapped back ahead in one
+/// frame and turned round again for a second.
+#[test]
+fn a_chain_lengthened_keeps_its_aim_under_the_speed_limit() {
+    let mut app = headless_app();
+    let (mannequin, target, forward) = walking_with_target(&mut app, Vec3::new(3.0, 1.6, 1.5));
+    let head = mannequin.get(Bone::Head);
+    let speed = 90f32.to_radians();
+    app.world_mut().entity_mut(head).insert(AimIk {
+        max_speed: speed,
+        ..aim_at(target, forward, 1)
+    });
+    for _ in 0..90 {
+        app.update();
+    }
+    let aimed = |app: &App| {
+        animated_head_rotation(app, &mannequin).inverse() * head_ray(app, head, forward).1
+    };
+    let mut last = aimed(&app);
+    app.world_mut().get_mut::<AimIk>(head).unwrap().chain_length = 3;
+    let step = speed * FRAME.as_secs_f32();
+    let mut worst = 0f32;
+    for _ in 0..30 {
+        app.update();
+        let now = aimed(&app);
+        worst = worst.max(now.angle_between(last));
+        last = now;
+    }
+    assert!(
+        worst <= step * 1.01 + 1e-4,
+        "{} deg in a frame",
+        worst.to_degrees()
+    );
+}

@@ -67,6 +67,9 @@ pub struct AimIk {
     pub max_speed: f32,
     /// Blend with the animated pose: each joint's local rotation is
     /// `slerp(animated, aimed, weight)`. `0` leaves the animation exactly.
+    /// (A slerp takes the shorter way: a free one-joint aim below full
+    /// weight whose target passes straight behind it swaps the side it
+    /// turns to, as part of a half turn is part of either way round.)
     pub weight: f32,
     /// `false` leaves the animated pose untouched.
     pub enabled: bool,

@@ -200,7 +200,7 @@ fn aim_batch(
                 let head = match chain.frame.poses() {
                     [joint] => {
                         let mut head = AimJoint::new(*joint, chain.ik.axis, target, settings);
-                        head.previous = chain.state.aim.direction;
+                        head.previous = chain.state.aim.previous(chain.ik.axis.unit_forward());
                         batch.heads.push(head);
                         Some(batch.heads.len() - 1)
                     }
@@ -291,7 +291,8 @@ fn finish_aim(
     let ik = chain.ik;
     let (target, weight) = (waiting.target, waiting.weight);
     let poses = chain.frame.poses_mut();
-    let end = poses[poses.len() - 1];
+    let poses_len = poses.len();
+    let end = poses[poses_len - 1];
     // The whole pre-IK pose only where `error()` must be measured on a
     // blend of it.
     animated.clear();
@@ -309,7 +310,7 @@ fn finish_aim(
             target,
             &ik.shares,
             &waiting.settings,
-            chain.state.aim.direction,
+            chain.state.aim.previous(ik.axis.unit_forward()),
         ),
     };
     if report.non_finite_input {
@@ -318,10 +319,14 @@ fn finish_aim(
     if report.target_at_eye {
         return Err(IkProblem::TargetAtRoot);
     }
+    let forward = ik.axis.unit_forward();
+    let solved = chain.frame.poses()[poses_len - 1].rotation;
     chain.state.aim = AimMemory {
         direction: report.direction,
+        forward: forward.unwrap_or(Vec3::ZERO),
+        turn: end.rotation.inverse() * solved,
         clamped: report.clamped,
-        animated_ray: ik.axis.unit_forward().map(|forward| {
+        animated_ray: forward.map(|forward| {
             (
                 end.position + end.rotation * ik.axis.offset,
                 end.rotation * forward,

@@ -95,11 +95,29 @@ pub(crate) struct ChainTopology {
 pub(crate) struct AimMemory {
     /// The direction aimed in, in the end bone's animated frame.
     pub direction: Option<Vec3>,
+    /// The forward axis (unit, local) `direction` is the aim of.
+    pub forward: Vec3,
+    /// The end bone's turn as solved, in its animated frame: where it put
+    /// a forward axis edited since (the speed limit starts from there).
+    pub turn: Quat,
     /// The clamp or the speed limit held the aim back.
     pub clamped: bool,
     /// The ray's origin and forward axis in the animated pose (world): what
     /// the clamp is measured from.
     pub animated_ray: Option<(Vec3, Vec3)>,
+}
+
+impl AimMemory {
+    /// Last frame's aim of the forward axis `forward` (unit, local):
+    /// `direction`, or where last frame's turn put `forward` when the axis
+    /// is not the one aimed then (edited since).
+    pub(crate) fn previous(&self, forward: Option<Vec3>) -> Option<Vec3> {
+        let direction = self.direction?;
+        Some(match forward {
+            Some(forward) if forward != self.forward => self.turn * forward,
+            _ => direction,
+        })
+    }
 }
 
 impl Default for IkChainState {

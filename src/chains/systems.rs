@@ -1155,7 +1155,10 @@ fn find_joints(
 
     if !state.ledger.holds(entities) {
         // The chain changed (first frame, or re-parenting): start afresh
-        // (the old joints are back in their pre-IK pose).
+        // (the old joints are back in their pre-IK pose). An aim's memory
+        // is of its end bone: kept while that is the same (a chain made
+        // longer or shorter goes on from where it looked).
+        let same_end = state.ledger.entities().last() == Some(end);
         state.ledger.clear();
         if let Some(joint) = hierarchy.first_non_bone(entities) {
             // Checked again next frame: the ledger holds nothing.
@@ -1167,7 +1170,9 @@ fn find_joints(
         set_up.rebuilt = true;
         // The follower is checked against the new joints.
         state.topology.follower_epoch = None;
-        state.aim = Default::default();
+        if !same_end {
+            state.aim = Default::default();
+        }
         state.warm.clear();
         for &entity in entities.iter() {
             let transform = hierarchy
