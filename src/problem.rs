@@ -51,7 +51,9 @@ pub enum IkProblem {
     /// Another chain (the entity it is on) writes one of this chain's
     /// joints, or an ancestor of its root or of its target, so the pose
     /// written is not the one this chain solved: its end is `error()`
-    /// from the target (measured after every chain was written).
+    /// from the target (measured after every chain was written), or, for
+    /// a chain that takes its target's rotation (`match_target_rotation`,
+    /// at full weight), turned more than 1e-3 rad off it.
     MovedByChain(Entity),
     /// A chain (the entity it is on) writes one of leg `leg`'s bones, or
     /// an ancestor of its hip, after the feet were planted (every chain

@@ -828,3 +828,51 @@ fn a_target_on_the_chain_s_own_follower_is_refused() {
         assert!(largest_angle(&rest, &local_rotations(&app, &bones)) < 1e-6);
     }
 }
+
+/// A `TwoBoneIk` whose wrist takes its target's rotation, and a second
+/// one from that wrist to the finger: it turns the wrist after the first
+/// chain gave it the target's rotation, so the wrist is where it
+/// should be but not turned as it should be. The two-bone chain says the
+/// other chain moved it. Before, only distances were compared: `error()`
+/// 0, no problem, the wrist 2.6 rad off its target's rotation. (The
+/// finger's chain is added first: it is solved, and written, after.)
+#[test]
+fn a_taken_rotation_a_later_chain_turns_is_reported() {
+    let _serial = capture_warnings();
+    let mut app = headless_app();
+    let bones = arm(&mut app);
+    let grip = Quat::from_rotation_x(0.7) * Quat::from_rotation_z(0.3);
+    let target = app
+        .world_mut()
+        .spawn(Transform::from_translation(WRIST_TARGET).with_rotation(grip))
+        .id();
+    app.world_mut().entity_mut(bones[4]).insert(TwoBoneIk {
+        target: IkTarget::Position(WRIST_TARGET + Vec3::new(0.1, -0.1, 0.05)),
+        ..default()
+    });
+    app.world_mut().entity_mut(bones[2]).insert(TwoBoneIk {
+        target: IkTarget::Entity(target),
+        match_target_rotation: true,
+        ..default()
+    });
+    for _ in 0..3 {
+        app.update();
+    }
+    let wrist = app
+        .world()
+        .get::<GlobalTransform>(bones[2])
+        .unwrap()
+        .rotation();
+    let off = wrist.angle_between(grip);
+    let state = app.world().get::<IkChainState>(bones[2]).unwrap();
+    println!(
+        "wrist {off} rad off its target's rotation: error() {}, {:?}",
+        state.error(),
+        state.problem()
+    );
+    assert!(
+        off > 0.01,
+        "the finger's chain should turn the wrist ({off})"
+    );
+    assert_eq!(state.problem(), Some(IkProblem::MovedByChain(bones[4])));
+}

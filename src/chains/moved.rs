@@ -147,13 +147,28 @@ pub(crate) fn measure_moved_chains(
         // (`aimed`: an aim chain's, measured along its ray. A chain that
         // is off, weight 0 here, is measured too: its `error()` says where
         // its pre-IK pose ends, which another chain moved.)
-        let (target, weight, name, aimed) = match (two_bone, ccd, aim) {
-            (Some(ik), _, _) if ik.enabled => (ik.target, ik.weight, "TwoBoneIk", None),
-            (_, Some(ik), _) if ik.enabled => (ik.target, ik.weight, "CcdIk", None),
-            (None, None, Some(ik)) if ik.enabled => (ik.target, ik.weight, "AimIk", Some(ik)),
-            (Some(ik), _, _) => (ik.target, 0.0, "TwoBoneIk", None),
-            (_, Some(ik), _) => (ik.target, 0.0, "CcdIk", None),
-            (None, None, Some(ik)) => (ik.target, 0.0, "AimIk", Some(ik)),
+        // (`takes_rotation`: the end joint was given the target's rotation.)
+        let (target, weight, name, aimed, takes_rotation) = match (two_bone, ccd, aim) {
+            (Some(ik), _, _) if ik.enabled => (
+                ik.target,
+                ik.weight,
+                "TwoBoneIk",
+                None,
+                ik.match_target_rotation,
+            ),
+            (_, Some(ik), _) if ik.enabled => (
+                ik.target,
+                ik.weight,
+                "CcdIk",
+                None,
+                ik.match_target_rotation,
+            ),
+            (None, None, Some(ik)) if ik.enabled => {
+                (ik.target, ik.weight, "AimIk", Some(ik), false)
+            }
+            (Some(ik), _, _) => (ik.target, 0.0, "TwoBoneIk", None, false),
+            (_, Some(ik), _) => (ik.target, 0.0, "CcdIk", None, false),
+            (None, None, Some(ik)) => (ik.target, 0.0, "AimIk", Some(ik), false),
             _ => continue,
         };
         // A chain stopped by a problem wrote nothing, and its error is
@@ -171,11 +186,21 @@ pub(crate) fn measure_moved_chains(
         let Some((distance, reach)) = measured else {
             continue;
         };
+        // An end given its target's rotation in full (not held from it by
+        // a limit) that another chain turned off it: where it is may be
+        // right, how it is turned is not.
+        let turned_off = takes_rotation
+            && weight >= 1.0
+            && !matches!(
+                state.problem(),
+                Some(IkProblem::EndRotationHeld(_) | IkProblem::ScaledJoint(_))
+            )
+            && rotation_off(end, target, &reader).is_some_and(|angle| angle > 1e-3);
         let solved = state.error();
         let iterations = state.iterations();
         state.set_result(distance, iterations);
         // (A chain that is off was not solved, so nothing moved it after.)
-        if distance > solved + 1e-4 * reach && !shared && weight > 0.0 {
+        if (distance > solved + 1e-4 * reach || turned_off) && !shared && weight > 0.0 {
             state.log.record(
                 Some(IkProblem::MovedByChain(other)),
                 name,
@@ -329,6 +354,19 @@ fn target_position(target: IkTarget, reader: &HierarchyReader) -> Option<Vec3> {
         IkTarget::Entity(entity) => Some(reader.world_pose(entity)?.translation()),
         IkTarget::Position(position) => Some(position),
     }
+}
+
+/// The angle (radians) between `end`'s world rotation and its target
+/// entity's, from the `Transform`s as they are now; `None` for a target
+/// position (it has no rotation).
+fn rotation_off(end: Entity, target: IkTarget, reader: &HierarchyReader) -> Option<f32> {
+    let IkTarget::Entity(target) = target else {
+        return None;
+    };
+    let relative = reader.world_pose(end)?.rotation.inverse() * reader.world_pose(target)?.rotation;
+    // (An `acos` of `w` cannot tell angles below about 1e-3 apart.)
+    let angle = 2.0 * relative.xyz().length().atan2(relative.w.abs());
+    angle.is_finite().then_some(angle)
 }
 
 /// The target's distance from an aim chain's ray (its end joint's, `aim`'s
