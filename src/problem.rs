@@ -46,7 +46,11 @@ pub enum IkProblem {
     /// This entity's non-uniform or mirroring scale (on a joint or above
     /// the chain) bends space so that the chain cannot reach its target
     /// exactly: it lands as close as the corrected solve gets, `error()`
-    /// away (measured).
+    /// away (measured). Or this entity's negative scale mirrors the end
+    /// joint of a chain that takes its target's rotation
+    /// (`match_target_rotation`): no rotation turns a mirrored frame onto
+    /// the target's (an axis of it points the other way); the chain is
+    /// solved, its end turned by the target's rotation.
     ScaledJoint(Entity),
     /// Another chain (the entity it is on) writes one of this chain's
     /// joints, or an ancestor of its root or of its target, so the pose

@@ -2043,3 +2043,78 @@ fn a_rig_by_ankles_beside_a_prop_named_like_one_is_set_up() {
     );
     assert!(warnings.is_empty(), "{warnings:?}");
 }
+
+/// A chain under a mirroring parent (-1, 1, 1) whose end takes its
+/// target's rotation: no rotation turns a mirrored frame onto the
+/// target's (one axis of it always points the other way), so the chain
+/// says so, naming the mirror, where the end's axes are not the target's.
+/// Before: the end's X axis pointed opposite the target's, `error()` 0,
+/// no problem.
+fn a_taken_rotation_under_a_mirror_is_reported(ccd: bool) {
+    let _serial = capture_warnings();
+    let mut app = headless_app();
+    let mirror = app
+        .world_mut()
+        .spawn(Transform::from_scale(Vec3::new(-1.0, 1.0, 1.0)))
+        .id();
+    let bones = spawn_bones(
+        app.world_mut(),
+        Some(mirror),
+        &[
+            Vec3::ZERO,
+            Vec3::new(0.0, 0.5, 0.05),
+            Vec3::new(0.0, 0.5, -0.05),
+        ],
+    );
+    let grip = Quat::from_rotation_x(0.6) * Quat::from_rotation_y(0.4);
+    let target = app
+        .world_mut()
+        .spawn(Transform::from_xyz(0.3, 0.6, 0.3).with_rotation(grip))
+        .id();
+    let end = bones[2];
+    if ccd {
+        app.world_mut().entity_mut(end).insert(CcdIk {
+            target: IkTarget::Entity(target),
+            chain_length: 2,
+            match_target_rotation: true,
+            ..default()
+        });
+    } else {
+        app.world_mut().entity_mut(end).insert(TwoBoneIk {
+            target: IkTarget::Entity(target),
+            match_target_rotation: true,
+            ..default()
+        });
+    }
+    run("mirrored", &mut app, 3);
+    let shown = app
+        .world()
+        .get::<GlobalTransform>(end)
+        .unwrap()
+        .affine()
+        .matrix3;
+    let worst = [Vec3::X, Vec3::Y, Vec3::Z]
+        .map(|axis| Vec3::from(shown * bevy::math::Vec3A::from(axis)).angle_between(grip * axis))
+        .into_iter()
+        .fold(0f32, f32::max);
+    let state = app.world().get::<IkChainState>(end).unwrap();
+    println!(
+        "ccd {ccd}: an axis {worst} rad off the target's, error() {}, {:?}",
+        state.error(),
+        state.problem()
+    );
+    assert!(state.error() < 1e-3, "{}", state.error());
+    if worst > 1e-3 {
+        assert_eq!(state.problem(), Some(IkProblem::ScaledJoint(mirror)));
+    }
+}
+
+#[test]
+fn a_two_bone_end_taking_a_rotation_under_a_mirror_says_so() {
+    a_taken_rotation_under_a_mirror_is_reported(false);
+}
+
+#[test]
+fn a_ccd_end_taking_a_rotation_under_a_mirror_says_so() {
+    a_taken_rotation_under_a_mirror_is_reported(true);
+}

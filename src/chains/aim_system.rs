@@ -17,10 +17,10 @@ use super::ik_chain_state::AimMemory;
 use super::moved::ChainOverlaps;
 use super::systems::{
     ChainComponent, ChainData, ChainItem, ChainScratch, EndJoint, JointLimitQueries, JointLimits,
-    LimitsRead, SetUpScratch, TaskScratch, begin_set_up, conclude, solve_chains_in_batches,
-    write_blended,
+    LimitsRead, SetUpScratch, TaskScratch, begin_set_up, conclude, mirroring_entity,
+    solve_chains_in_batches, write_blended,
 };
-use crate::hierarchy::{HierarchyReader, MAX_DEPTH, mirrors};
+use crate::hierarchy::{HierarchyReader, MAX_DEPTH};
 use crate::pose_ledger::{BoneWrite, PoseWriter, blend_rotation, blend_weight};
 use crate::problem::{IkProblem, ProblemChanges};
 use crate::solvers::{
@@ -268,15 +268,6 @@ fn set_up_aim(
     };
     let weight = blend_weight(ik.weight);
     Ok(Some((target, settings, weight)))
-}
-
-/// The entity on or above `end` whose negative scale mirrors it: the first
-/// found walking up (`end` itself when none is found).
-#[cold]
-fn mirroring_entity(end: Entity, hierarchy: &HierarchyReader) -> Entity {
-    hierarchy
-        .nearest_up(end, |transform| mirrors(transform.scale))
-        .unwrap_or(end)
 }
 
 /// Aims one set-up chain (a one-joint chain takes its batched solve),

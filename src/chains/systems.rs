@@ -224,6 +224,10 @@ pub(crate) struct ChainFrame<S> {
     /// solved: it hangs below this entity, scaled to zero
     /// ([`IkProblem::FollowerScaledToZero`]).
     follower_flattened: Option<Entity>,
+    /// The end joint takes its target's rotation, and this entity's
+    /// negative scale mirrors its frame: no rotation turns it onto the
+    /// target's ([`IkProblem::ScaledJoint`], the chain is solved).
+    rotation_mirrored: Option<Entity>,
     /// The end joint's pre-IK pose, when `poses` start from last frame's
     /// turns (`CcdIk::warm_start`) and a follower needs it.
     pre_ik_end: Option<JointPose>,
@@ -273,6 +277,7 @@ impl<S> Default for ChainFrame<S> {
             scaled: None,
             follower: None,
             follower_flattened: None,
+            rotation_mirrored: None,
             pre_ik_end: None,
             end_mirrored: false,
             root_parent_axes: FrameAxes::default(),
@@ -1061,6 +1066,7 @@ pub(super) fn begin_set_up<C: ChainComponent, S>(
     // afresh when it is on again).
     let warm = ik.warm_start() && ik.is_on();
     let follower = ik.follower().is_some();
+    chain.frame.rotation_mirrored = None;
     begin_chain(chain, ik.bones(), warm, follower, set_up, hierarchy, limits)?;
     take_follower(chain, set_up, hierarchy)?;
     if let Some((_, Some(what))) = chain.state.settings_check {
@@ -1083,7 +1089,19 @@ pub(super) fn begin_set_up<C: ChainComponent, S>(
         chain.state.set_result(miss, 0);
         return Ok(None);
     }
+    if matches!(target, Ok((_, Some(_)))) && chain.frame.end_mirrored {
+        chain.frame.rotation_mirrored = Some(mirroring_entity(chain.end, hierarchy));
+    }
     target.map(Some)
+}
+
+/// The entity on or above `end` whose negative scale mirrors it: the first
+/// found walking up (`end` itself when none is found).
+#[cold]
+pub(super) fn mirroring_entity(end: Entity, hierarchy: &HierarchyReader) -> Entity {
+    hierarchy
+        .nearest_up(end, |transform| mirrors(transform.scale))
+        .unwrap_or(end)
 }
 
 /// Records the frame's outcome and warns once per problem. A problem that
@@ -1108,8 +1126,12 @@ pub(super) fn conclude<C: ChainComponent, S>(
     } else {
         // (The solve's own warning first: it tells of the chain's end.)
         let flattened = chain.frame.follower_flattened;
-        let outcome =
-            outcome.map(|warning| warning.or(flattened.map(IkProblem::FollowerScaledToZero)));
+        let mirrored = chain.frame.rotation_mirrored;
+        let outcome = outcome.map(|warning| {
+            warning
+                .or(flattened.map(IkProblem::FollowerScaledToZero))
+                .or(mirrored.map(IkProblem::ScaledJoint))
+        });
         outcome.unwrap_or_else(Some)
     };
     chain.state.log.record(
