@@ -414,6 +414,11 @@ pub struct LegReport {
     /// The smoothed offset from the animation's floor to the ground under
     /// the foot.
     pub offset: f32,
+    /// The ground hit is higher than `max_step_up` above the animation's
+    /// floor, or lower than `max_step_down` below it: the foot goes only
+    /// that far (into a ledge too high to step on, or above a drop), as
+    /// placed.
+    pub beyond_step: bool,
     /// How much the foot counts as planted, 0 (swing) to 1 (stance).
     pub stance: f32,
     /// How far (along up) this foot needs the pelvis to go: its ground

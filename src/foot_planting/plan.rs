@@ -184,14 +184,13 @@ pub(crate) fn plan_leg(
     // The ground height is smoothed in world space, so a stance foot
     // (whose ground does not move) has no lag however the root moves; a
     // planted foot follows ten times faster than one in swing.
-    let (goal, contact_goal) = match hit {
-        Some(hit) => (
-            hit.point
-                .dot(up)
-                .clamp(floor - rig.max_step_down, floor + rig.max_step_up),
-            1.0,
-        ),
-        None => (floor, 0.0),
+    let (goal, contact_goal, beyond_step) = match hit {
+        Some(hit) => {
+            let height = hit.point.dot(up);
+            let goal = height.clamp(floor - rig.max_step_down, floor + rig.max_step_up);
+            (goal, 1.0, goal != height)
+        }
+        None => (floor, 0.0, false),
     };
     let follow = follow(rig.smoothing * (1.0 + 9.0 * stance), dt, teleported);
     // A height measured along another up (a rig whose up turns: round a
@@ -257,6 +256,7 @@ pub(crate) fn plan_leg(
         ankle_target: target,
         sole_normal: normal,
         offset,
+        beyond_step,
         stance,
         pelvis_need,
         error: 0.0,
@@ -782,7 +782,13 @@ mod tests {
                 &mut smoothing,
             );
             assert_eq!(report.offset, limit);
+            assert!(report.beyond_step, "{report:?}");
         }
+        // Within the limits, the foot is on the ground.
+        let mut smoothing = LegSmoothing::default();
+        let within = hit_at(0.9 * rig.max_step_up, Vec3::Y);
+        let report = plan_leg(&rig, frame, 0.08, &standing(0.08), within, &mut smoothing);
+        assert!(!report.beyond_step, "{report:?}");
     }
 
     #[test]
