@@ -1747,3 +1747,83 @@ fn a_blender_source_s_control_foot_drives_the_target_foot() {
         "the target's ankle turns {worst} deg apart from the source's"
     );
 }
+
+/// Two walking sources, one of them turned inside its root (its hips under
+/// a named `Model` node turned by `turn` about up, as a player entity with
+/// a turned visual child is), each retargeted onto a stocky mannequin: the
+/// two targets walk alike, bone for bone (a turn is where a character
+/// faces, not how it moves). Before, the source's model-space turns were
+/// laid on the target as they were: turned a quarter, its legs swung
+/// sideways; turned a half, its arms crossed to the other side of the
+/// body; no problem said.
+fn a_source_turned_in_its_root_moves_its_target_alike(turn: f32) {
+    let mut app = headless_app();
+    let standard = MannequinSpec::standard();
+    let clips = vec![standard.sample_walk(48)];
+    let mut pairs = Vec::new();
+    for turned in [false, true] {
+        let source = spawn_mannequin(app.world_mut(), &standard, Transform::default(), &clips);
+        if turned {
+            let model = app
+                .world_mut()
+                .spawn((
+                    Name::new("Model"),
+                    Transform::from_rotation(Quat::from_rotation_y(turn)),
+                    ChildOf(source.root),
+                ))
+                .id();
+            let hips = source.get(HumanoidBone::Hips);
+            app.world_mut().entity_mut(hips).insert(ChildOf(model));
+        }
+        let target = spawn_mannequin(
+            app.world_mut(),
+            &MannequinSpec::stocky(),
+            Transform::from_xyz(1.0, 0.0, 0.0),
+            &[],
+        );
+        app.world_mut()
+            .entity_mut(target.root)
+            .insert(Retarget::from(source.root));
+        app.world_mut()
+            .get_mut::<AnimationPlayer>(source.root)
+            .unwrap()
+            .play(source.clips[0])
+            .repeat();
+        pairs.push(target);
+    }
+    let mut worst = 0f32;
+    for _ in 0..40 {
+        app.update();
+        for bone in HumanoidBone::ALL {
+            let [plain, turned] = [&pairs[0], &pairs[1]]
+                .map(|target| *app.world().get::<Transform>(target.get(bone)).unwrap());
+            // (Not `angle_between`: its `acos` cannot tell angles below
+            // about 1e-3 apart.)
+            let apart = plain.rotation.inverse() * turned.rotation;
+            worst = worst
+                .max(2.0 * apart.xyz().length().atan2(apart.w.abs()))
+                .max(plain.translation.distance(turned.translation));
+        }
+    }
+    let state = app.world().get::<RetargetState>(pairs[1].root).unwrap();
+    println!(
+        "turned {turn}: worst bone {worst} rad (or m) from the plain pair's, {:?}",
+        state.problem()
+    );
+    assert!(worst < 1e-4, "{worst} rad (or m) apart");
+}
+
+#[test]
+fn a_source_turned_a_quarter_in_its_root_moves_its_target_alike() {
+    a_source_turned_in_its_root_moves_its_target_alike(core::f32::consts::FRAC_PI_2);
+}
+
+#[test]
+fn a_source_turned_a_half_in_its_root_moves_its_target_alike() {
+    a_source_turned_in_its_root_moves_its_target_alike(core::f32::consts::PI);
+}
+
+#[test]
+fn a_source_turned_a_little_in_its_root_moves_its_target_alike() {
+    a_source_turned_in_its_root_moves_its_target_alike(0.5);
+}

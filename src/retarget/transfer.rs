@@ -2,6 +2,8 @@
 //! compensated rotations in model space, limb directions matched, hips
 //! translation scaled.
 
+use core::f32::consts::FRAC_PI_2;
+
 use bevy::math::{Quat, Vec3};
 use bevy::prelude::ReflectDefault;
 use bevy::reflect::Reflect;
@@ -190,6 +192,49 @@ pub struct Transfer {
     /// animates the carried bone (its foot control bone), whose turn is
     /// then the end's (the leaf only follows the shin).
     source_carried: Vec<(usize, usize)>,
+    /// The turn about up from the way the source faces in its model space
+    /// to the way the target faces in its own ([`facing_turn`]); `None`
+    /// where they face alike.
+    facing: Option<Quat>,
+}
+
+/// The turn about up (+Y) that takes the way the source's rest pose faces,
+/// in its model space, to the way the target's faces, judged by their
+/// sides (the right thigh to the left one; else the upper arms, else the
+/// shoulders): `None` where they face alike or a side is missing. A
+/// node above the hips turned in the file (a visual child turned to
+/// face along +X), or a convention of an exporter, turns one model space
+/// from the other; then the source's turns and moves are taken through
+/// this into the target's. Within 10 degrees of a quarter turn it is that
+/// quarter turn: rigs stand a little turned each in its own way, which is
+/// not a way of facing.
+fn facing_turn(
+    (source, source_rest): (&Skeleton, &ModelPose),
+    (target, target_rest): (&Skeleton, &ModelPose),
+) -> Option<Quat> {
+    use HumanoidBone::*;
+    let side = |skeleton: &Skeleton, rest: &ModelPose, [left, right]: [HumanoidBone; 2]| {
+        let across = rest.positions[skeleton.bone(left)?] - rest.positions[skeleton.bone(right)?];
+        Vec3::new(across.x, 0.0, across.z).try_normalize()
+    };
+    let (from, to) = [
+        [UpperLegL, UpperLegR],
+        [UpperArmL, UpperArmR],
+        [ShoulderL, ShoulderR],
+    ]
+    .into_iter()
+    .find_map(|pair| {
+        Some((
+            side(source, source_rest, pair)?,
+            side(target, target_rest, pair)?,
+        ))
+    })?;
+    let mut angle = from.cross(to).y.atan2(from.dot(to));
+    let quarters = (angle / FRAC_PI_2).round();
+    if (angle - quarters * FRAC_PI_2).abs() < 10f32.to_radians() {
+        angle = quarters * FRAC_PI_2;
+    }
+    (angle != 0.0).then(|| Quat::from_rotation_y(angle))
 }
 
 /// A bone of the target that is not part of a limb but stands where the
@@ -290,7 +335,24 @@ impl Transfer {
             .into_iter()
             .map(|carried| (carried.by, carried.bone))
             .collect();
+        transfer.facing = facing_turn(
+            (source, &transfer.source_rest),
+            (target, &transfer.target_rest),
+        );
         transfer
+    }
+
+    /// A direction or move in the source's model space, in the target's.
+    #[inline]
+    fn to_target(&self, v: Vec3) -> Vec3 {
+        self.facing.map_or(v, |facing| facing * v)
+    }
+
+    /// A turn in the source's model space, in the target's.
+    #[inline]
+    fn turn_to_target(&self, turn: Quat) -> Quat {
+        self.facing
+            .map_or(turn, |facing| facing * turn * facing.inverse())
     }
 
     /// The source bone whose model-space turn from rest is source bone
@@ -353,15 +415,17 @@ impl Transfer {
             let rotation = match self.mapped_source.get(index).copied().flatten() {
                 Some((bone, s)) => {
                     let turning = self.source_turning(s);
-                    let change = self.source_pose.rotations[turning]
-                        * self.source_rest.rotations[turning].inverse();
+                    let change = self.turn_to_target(
+                        self.source_pose.rotations[turning]
+                            * self.source_rest.rotations[turning].inverse(),
+                    );
                     let mut rotation = (change * self.target_rest.rotations[index]).normalize();
                     if let Some(child) = direction_child(bone)
                         && let (Some(sc), Some(tc)) = (source.bone(child), target.bone(child))
                     {
-                        let wanted = direction(
+                        let wanted = direction(self.to_target(
                             self.source_pose.positions[sc] - self.source_pose.positions[s],
-                        );
+                        ));
                         // The rest offset to the child, in the bone's frame, turned by the new rotation.
                         let rest_offset = self.target_rest.rotations[index].inverse()
                             * (self.target_rest.positions[tc] - self.target_rest.positions[index]);
@@ -384,7 +448,8 @@ impl Transfer {
             target.bone(HumanoidBone::Hips),
         ) {
             let ratio = self.scale(source, target);
-            let moved = self.source_pose.positions[s] - self.source_rest.positions[s];
+            let moved =
+                self.to_target(self.source_pose.positions[s] - self.source_rest.positions[s]);
             let position =
                 self.target_rest.positions[t] + moved * ratio * settings.root_motion_scale;
             // Into the hips' parent frame (scaled, under a x100 armature).
@@ -486,7 +551,8 @@ impl Transfer {
             // widths keep their stance). Up: its height above the standing
             // ankle level, scaled.
             let source_foot = self.source_pose.positions[source_foot];
-            let offset = (source_foot - self.source_pose.positions[source_hip]) * scale;
+            let offset =
+                self.to_target(source_foot - self.source_pose.positions[source_hip]) * scale;
             let mut goal = self.target_pose.positions[u] + offset;
             goal.y = (source_foot.y - source_level) * scale.y + target_level;
             legs.push(([u, l, f], goal));
@@ -539,5 +605,64 @@ impl Transfer {
                 target.parents[bone].map_or(Quat::IDENTITY, |p| pose.rotations[p]);
             JointPose::new(pose.positions[bone], pose.rotations[bone], parent_rotation)
         })
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    /// Two thighs 0.2 apart, the left one on the side `left` (in the
+    /// horizontal plane), as a skeleton and its rest pose.
+    fn hips_facing(left: Vec3) -> (Skeleton, ModelPose) {
+        let mut skeleton = Skeleton {
+            parents: vec![None, None],
+            rest: vec![
+                Transform::from_translation(0.1 * left),
+                Transform::from_translation(-0.1 * left),
+            ],
+            humanoid: vec![None; HumanoidBone::ALL.len()],
+        };
+        skeleton.humanoid[HumanoidBone::UpperLegL.index()] = Some(0);
+        skeleton.humanoid[HumanoidBone::UpperLegR.index()] = Some(1);
+        let mut rest = ModelPose::default();
+        skeleton.model_pose(&skeleton.rest.clone(), &mut rest);
+        (skeleton, rest)
+    }
+
+    #[test]
+    fn a_turned_skeleton_is_turned_back_to_the_other() {
+        let (target, target_rest) = hips_facing(Vec3::X);
+        for (turn, wanted) in [
+            // Alike, or a few degrees apart: none.
+            (0.0, 0.0),
+            (0.1, 0.0),
+            // A quarter turn, nearly: exactly.
+            (FRAC_PI_2 + 0.05, -FRAC_PI_2),
+            (-FRAC_PI_2, FRAC_PI_2),
+            // Half a turn; and a turn of its own.
+            (core::f32::consts::PI, core::f32::consts::PI),
+            (0.5, -0.5),
+        ] {
+            let (source, source_rest) = hips_facing(Quat::from_rotation_y(turn) * Vec3::X);
+            let facing = facing_turn((&source, &source_rest), (&target, &target_rest));
+            let angle = facing.map_or(0.0, |facing| {
+                let (axis, angle) = facing.to_axis_angle();
+                angle * axis.y.signum()
+            });
+            let apart = (angle - wanted).abs();
+            assert!(
+                apart < 1e-5 || (apart - 2.0 * core::f32::consts::PI).abs() < 1e-5,
+                "turned {turn}: {facing:?}"
+            );
+            assert_eq!(facing.is_none(), wanted == 0.0, "turned {turn}");
+        }
+        // Without sides to judge by: none.
+        let (mut sideless, rest) = hips_facing(Vec3::Z);
+        sideless.humanoid[HumanoidBone::UpperLegR.index()] = None;
+        assert_eq!(
+            facing_turn((&sideless, &rest), (&target, &target_rest)),
+            None
+        );
     }
 }
