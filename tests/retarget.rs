@@ -482,6 +482,15 @@ fn model_height(app: &App, root: Entity, bone: Entity) -> f32 {
 /// exporters' legs have, turned about the shin: the foot's parent's turn
 /// is not the shin's).
 fn foot_contact_worst(contact: bool, twist: bool) -> (f32, Vec<[Quat; 2]>) {
+    let (heights, _, feet) = foot_contact_run(contact, twist, Vec3::ONE);
+    (heights, feet)
+}
+
+/// [`foot_contact_worst`] with the hips' motion scaled by `root_motion`
+/// (`TransferSettings::root_motion_scale`); also the worst difference
+/// between the target's and the scaled source's stride (the feet's
+/// distance apart along the walk, model space).
+fn foot_contact_run(contact: bool, twist: bool, root_motion: Vec3) -> (f32, f32, Vec<[Quat; 2]>) {
     let mut app = headless_app();
     let (source, target) = own_pair_with(
         &mut app,
@@ -489,6 +498,7 @@ fn foot_contact_worst(contact: bool, twist: bool) -> (f32, Vec<[Quat; 2]>) {
         true,
         |retarget| {
             retarget.settings.foot_contact = contact;
+            retarget.settings.root_motion_scale = root_motion;
         },
         |app, _, target| {
             if !twist {
@@ -513,7 +523,23 @@ fn foot_contact_worst(contact: bool, twist: bool) -> (f32, Vec<[Quat; 2]>) {
             }
         },
     );
-    let (mut heights, mut feet) = (Vec::new(), Vec::new());
+    let (mut heights, mut feet, mut strides) = (Vec::new(), Vec::new(), Vec::new());
+    let stride = |app: &App, mannequin: &MannequinBones| {
+        let root = app
+            .world()
+            .get::<GlobalTransform>(mannequin.root)
+            .unwrap()
+            .affine();
+        let [left, right] = [HumanoidBone::FootL, HumanoidBone::FootR].map(|foot| {
+            let at = app
+                .world()
+                .get::<GlobalTransform>(mannequin.get(foot))
+                .unwrap()
+                .translation();
+            root.inverse().transform_point3(at).z
+        });
+        left - right
+    };
     for _ in 0..120 {
         app.update();
         assert_all_transforms_finite(&mut app);
@@ -532,9 +558,35 @@ fn foot_contact_worst(contact: bool, twist: bool) -> (f32, Vec<[Quat; 2]>) {
                 model_height(&app, target.root, target.get(foot)),
             )
         }));
+        strides.push((stride(&app, &source), stride(&app, &target)));
     }
     let scale = retarget_scale(&app, target.root);
-    (worst_foot_height(&heights, scale), feet)
+    let stride_off = strides
+        .iter()
+        .map(|(source, target)| (target - source * scale).abs())
+        .fold(0.0f32, f32::max);
+    (worst_foot_height(&heights, scale), stride_off, feet)
+}
+
+/// The contact pass with the hips' motion scaled (no bob: `(1, 0, 1)`; in
+/// place: `(0, 1, 0)`): the feet still lift and stride as the scaled
+/// source's, the hips alone moving otherwise. Before, the feet's offsets
+/// were scaled alike: without the bob the feet never lifted (the heights
+/// 4 cm off), in place they stood under the thighs (no stride), no
+/// problem said.
+#[test]
+fn contact_pass_keeps_the_steps_with_the_hips_motion_scaled() {
+    let tolerance = 0.01 * MannequinSpec::stocky().height() / 1.8;
+    for root_motion in [Vec3::new(1.0, 0.0, 1.0), Vec3::new(0.0, 1.0, 0.0)] {
+        let (heights, stride, _) = foot_contact_run(true, false, root_motion);
+        println!(
+            "root motion {root_motion}: feet heights {heights:.5} m off, stride {stride:.5} m off"
+        );
+        assert!(
+            heights < tolerance && stride < tolerance,
+            "{root_motion}: {heights}, {stride}"
+        );
+    }
 }
 
 #[test]

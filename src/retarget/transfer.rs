@@ -158,9 +158,12 @@ pub struct TransferSettings {
     pub root_motion_scale: Vec3,
     /// Contact pass: after the transfer, drive each foot with the two-bone
     /// solver to the source foot's offset from its hip joint, scaled by the
-    /// same ratio (and `root_motion_scale`), from the target's hip joint; with
-    /// the hips' motion scaled alike, a shorter- or longer-legged character
-    /// does not skate or sink. Leg directions then follow the feet.
+    /// same ratio, from the target's hip joint (and its height above the
+    /// ground, scaled alike); with the hips' motion scaled alike, a
+    /// shorter- or longer-legged character does not skate or sink. (Not
+    /// by `root_motion_scale`, which scales the hips alone: in place, the
+    /// feet step under the hips as the source's do.) Leg directions then
+    /// follow the feet.
     pub foot_contact: bool,
 }
 
@@ -468,7 +471,7 @@ impl Transfer {
             }
         }
         if settings.foot_contact {
-            self.plant_feet(source, target, settings, target_locals);
+            self.plant_feet(source, target, target_locals);
         }
         self.carry_bones(target, target_locals);
     }
@@ -521,11 +524,12 @@ impl Transfer {
         &mut self,
         source: &Skeleton,
         target: &Skeleton,
-        settings: &TransferSettings,
         target_locals: &mut [Transform],
     ) {
         use HumanoidBone::*;
-        let scale = self.scale(source, target) * settings.root_motion_scale;
+        // (By the legs' ratio alone: `root_motion_scale` is the hips'; a
+        // foot keeps its steps, from the hip wherever it went.)
+        let scale = self.scale(source, target);
         let source_level = source.ankle_level(&self.source_rest).unwrap_or(0.0);
         let target_level = target.ankle_level(&self.target_rest).unwrap_or(0.0);
         // Each leg: its bones, the goal of its foot.
@@ -554,7 +558,7 @@ impl Transfer {
             let offset =
                 self.to_target(source_foot - self.source_pose.positions[source_hip]) * scale;
             let mut goal = self.target_pose.positions[u] + offset;
-            goal.y = (source_foot.y - source_level) * scale.y + target_level;
+            goal.y = (source_foot.y - source_level) * scale + target_level;
             legs.push(([u, l, f], goal));
         }
         // Lower the hips as far as the most stretched leg needs.
