@@ -1879,3 +1879,44 @@ fn a_source_turned_a_half_in_its_root_moves_its_target_alike() {
 fn a_source_turned_a_little_in_its_root_moves_its_target_alike() {
     a_source_turned_in_its_root_moves_its_target_alike(0.5);
 }
+
+/// A target with a node named like its left hand under its root (a prop,
+/// a socket), no skin to tell them apart, and an explicit map naming that
+/// hand: which of the two is meant cannot be told, so the map is refused
+/// and says so (as the name matcher does). Before, the explicit map took
+/// the node nearer the root: the forearm swung to point at it and the real
+/// hand was never written, no problem said.
+#[test]
+fn an_explicit_map_naming_a_bone_the_skeleton_has_twice_is_refused() {
+    use bevy_ik_rig::prelude::IkProblem;
+    use common::warnings::{capture_warnings, run};
+    let _serial = capture_warnings();
+    let mut app = headless_app();
+    let stocky = MannequinSpec::stocky();
+    let names: Vec<String> = spawn_mannequin(app.world_mut(), &stocky, Transform::default(), &[])
+        .bones
+        .iter()
+        .map(|bone| app.world().get::<Name>(*bone).unwrap().to_string())
+        .collect();
+    let map = HumanoidMap::match_names(names.iter().map(String::as_str));
+    let hand = map.name(HumanoidBone::HandL).unwrap().to_string();
+    let (_, target) = own_pair_with(
+        &mut app,
+        Transform::from_xyz(1.0, 0.0, 0.0),
+        true,
+        |retarget| retarget.target_map = Some(map),
+        |app, _, target| {
+            app.world_mut().spawn((
+                Name::new(hand.clone()),
+                Transform::from_xyz(0.5, 2.0, 0.0),
+                ChildOf(target.root),
+            ));
+        },
+    );
+    let warnings = run("a hand named twice", &mut app, 3);
+    let state = app.world().get::<RetargetState>(target.root).unwrap();
+    assert_eq!(state.problem(), Some(IkProblem::NotHumanoid));
+    let error = state.map_error().unwrap_or_default();
+    assert!(error.contains(&hand), "{error}");
+    assert_eq!(warnings.len(), 1, "{warnings:?}");
+}

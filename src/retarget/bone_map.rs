@@ -151,6 +151,10 @@ pub enum BoneMapError {
     Ambiguous(Vec<(String, Vec<String>)>),
     /// An explicit map names bones the skeleton does not have.
     UnknownBones(Vec<String>),
+    /// An explicit map names bones the skeleton has more than one of (a
+    /// prop or socket named like a bone, with no skin to tell the bone by):
+    /// which is meant cannot be told.
+    NameOnSeveralBones(Vec<String>),
     /// One bone is named for several humanoid bones (bone name, then the
     /// humanoid bones): it can follow only one of them.
     NamedTwice(Vec<(String, Vec<String>)>),
@@ -170,6 +174,11 @@ impl core::fmt::Display for BoneMapError {
             Self::UnknownBones(names) => {
                 write!(f, "the skeleton has no bones named {}", names.join(", "))
             }
+            Self::NameOnSeveralBones(names) => write!(
+                f,
+                "the skeleton has more than one node named {}: rename the ones that are not bones",
+                names.join(", ")
+            ),
             Self::NamedTwice(list) => {
                 write!(f, "bones named for more than one humanoid bone: ")?;
                 for (name, bones) in list {

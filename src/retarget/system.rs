@@ -94,20 +94,28 @@ pub(crate) fn read_side(
     map.check().map_err(not_humanoid)?;
     // A map given by hand may name bones this skeleton does not have (one
     // made for another rig's names): refused, not left unmapped.
-    let mut unknown = Vec::new();
+    // Nor may it name a bone the skeleton has twice (no skin to tell the
+    // bone from a prop or socket named like it).
+    let (mut unknown, mut twice) = (Vec::new(), Vec::new());
     let humanoid = HumanoidBone::ALL
         .into_iter()
         .map(|bone| {
             let name = map.name(bone)?;
-            let found = bone_names.iter().position(|n| *n == name);
+            let mut named = bone_names.iter().enumerate().filter(|(_, n)| **n == name);
+            let found = named.next().map(|(index, _)| index);
             if found.is_none() {
                 unknown.push(name.to_string());
+            } else if named.next().is_some() {
+                twice.push(name.to_string());
             }
             found
         })
         .collect();
     if !unknown.is_empty() {
         return Err(not_humanoid(BoneMapError::UnknownBones(unknown)));
+    }
+    if !twice.is_empty() {
+        return Err(not_humanoid(BoneMapError::NameOnSeveralBones(twice)));
     }
     if let Some(mesh) = bind_frame {
         bind_in_root_space(&mut bind_pose, root, mesh, hierarchy);
