@@ -296,9 +296,26 @@ fn a_retarget_given_another_source_plays_it() {
     let at = |x: f32| Transform::from_xyz(x, 0.0, 0.0);
     let standing = spawn_mannequin(app.world_mut(), &standard, at(1.0), &[]);
     let target = spawn_mannequin(app.world_mut(), &standard, at(2.0), &[]);
-    app.world_mut()
-        .entity_mut(target.root)
-        .insert(Retarget::from(walker.root));
+    // A twin that follows the walker throughout.
+    let twin = spawn_mannequin(app.world_mut(), &standard, at(3.0), &[]);
+    for retarget in [target.root, twin.root] {
+        app.world_mut()
+            .entity_mut(retarget)
+            .insert(Retarget::from(walker.root));
+    }
+    // How far the target's bones are from the twin's (radians or metres).
+    let off_twin = |app: &App| {
+        HumanoidBone::ALL
+            .iter()
+            .map(|&bone| {
+                let [a, b] = [&target, &twin]
+                    .map(|mannequin| *app.world().get::<Transform>(mannequin.get(bone)).unwrap());
+                let apart = a.rotation.inverse() * b.rotation;
+                (2.0 * apart.xyz().length().atan2(apart.w.abs()))
+                    .max(a.translation.distance(b.translation))
+            })
+            .fold(0.0f32, f32::max)
+    };
     // The target's worst limb rotation away from the standing source's.
     let off_standing = |app: &App| {
         LIMBS
@@ -341,6 +358,14 @@ fn a_retarget_given_another_source_plays_it() {
             app.update();
         }
         assert!(off_standing(&app) > 0.2, "{how}: the target walks again");
+        // As the twin does: the walker's rest is the one read first, not
+        // its pose when it was read again, mid-stride (before: a bone
+        // 0.59 rad off the twin's, no problem).
+        assert!(
+            off_twin(&app) < 1e-4,
+            "{how}: {} off the twin",
+            off_twin(&app)
+        );
     }
 }
 

@@ -14,8 +14,12 @@ use crate::problem::{IkProblem, ProblemLog};
 /// The rest poses are the skins' bind poses where a skinned mesh gives
 /// one, else the poses the bones have when the component is added (so,
 /// for unskinned bones, insert it before the source starts to move, as
-/// right after its scene has spawned). The source may be retargeted itself: its retarget
-/// is played first, and this one plays what it wrote, the same frame.
+/// right after its scene has spawned). A `source` changed to another keeps
+/// the rests read for the last few sources it named: switching back is
+/// played from the rest read first; an unskinned source named for the
+/// first time while it moves takes its pose of that frame as its rest.
+/// The source may be retargeted itself: its retarget is played first, and
+/// this one plays what it wrote, the same frame.
 #[derive(Component, Reflect, Clone, Debug)]
 #[reflect(Component)]
 #[require(RetargetState)]
@@ -93,7 +97,15 @@ pub struct RetargetState {
     /// The retarget whose target holds this one's source bones, as last
     /// found: it plays first.
     pub(crate) upstream: Option<Upstream>,
+    /// The sources read before the one it plays now, the latest last (at
+    /// most [`EARLIER_SOURCES`]): one named again keeps the rest read for
+    /// it then (read again, an unskinned source's rest would be its pose
+    /// of that frame, mid-motion).
+    pub(crate) earlier_sources: Vec<(Entity, Side)>,
 }
+
+/// How many sources a [`RetargetState`] remembers the rest of.
+pub(crate) const EARLIER_SOURCES: usize = 4;
 
 /// The retarget whose target holds a retarget's source bones (so the
 /// source plays what it writes), and what that was found from: kept while

@@ -17,7 +17,7 @@ use bevy::transform::components::Transform;
 
 use super::bake::{Keyed, RetargetRecorder};
 use super::bone_map::{BoneMapError, HumanoidMap};
-use super::component::{ReadWith, Retarget, RetargetState, Side, Upstream};
+use super::component::{EARLIER_SOURCES, ReadWith, Retarget, RetargetState, Side, Upstream};
 use super::humanoid::HumanoidBone;
 use super::transfer::{Skeleton, Transfer};
 use crate::hierarchy::{HierarchyReader, IkHierarchy, MAX_DEPTH};
@@ -328,11 +328,22 @@ fn resolve(
     reader: &SkeletonReader,
     hierarchy: &IkHierarchy,
 ) -> Result<(), (IkProblem, String)> {
-    // A side read for another source or map is read again.
+    // A side read for another source or map is read again (a source read
+    // before keeps the rest read for it then).
     if let Some(read) = &state.read_with {
         if read.source != retarget.source || read.source_map != retarget.source_map {
-            state.source = None;
-            stale = None;
+            let earlier = &mut state.earlier_sources;
+            if let Some(side) = state.source.take() {
+                earlier.retain(|(source, _)| *source != read.source);
+                if earlier.len() == EARLIER_SOURCES {
+                    earlier.remove(0);
+                }
+                earlier.push((read.source, side));
+            }
+            stale = earlier
+                .iter()
+                .rposition(|(source, _)| *source == retarget.source)
+                .map(|index| earlier.remove(index).1);
         }
         if read.target_map != retarget.target_map {
             state.target = None;
