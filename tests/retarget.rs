@@ -230,11 +230,19 @@ fn a_retargeted_character_can_be_a_source() {
 /// below, or a parent holding it above) plays what that retarget wrote the
 /// same frame, the frame it is named included. (Before, the two were
 /// ordered by that exact entity only: the later one could play first and
-/// copy the rest pose, with no problem said.)
+/// copy the rest pose, with no problem said. Then by the first bone read,
+/// which under a parent holding a camera beside the character was the
+/// camera.)
 #[test]
 fn a_retarget_of_a_retarget_named_by_another_entity_plays_after_it() {
-    let cases: [(&str, bool); 2] = [("a parent holding it", false), ("its armature node", true)];
-    for (how, by_armature) in cases {
+    // (How it is named: 0 a parent holding it, 1 its armature node, 2 a
+    // named parent holding it and, before it, a named node: a camera.)
+    let cases = [
+        ("a parent holding it", 0),
+        ("its armature node", 1),
+        ("a named parent holding it beside a camera", 2),
+    ];
+    for (how, by) in cases {
         let mut app = headless_app();
         let standard = MannequinSpec::standard();
         let stocky = MannequinSpec {
@@ -248,13 +256,20 @@ fn a_retarget_of_a_retarget_named_by_another_entity_plays_after_it() {
         let at = |x: f32| Transform::from_xyz(x, 0.0, 0.0);
         let second = spawn_mannequin(app.world_mut(), &stocky, at(1.0), &[]);
         let third = spawn_mannequin(app.world_mut(), &standard, at(2.0), &[]);
-        let named = if by_armature {
+        let named = if by == 1 {
             app.world()
                 .get::<ChildOf>(second.get(HumanoidBone::Hips))
                 .unwrap()
                 .parent()
         } else {
             let holder = app.world_mut().spawn(Transform::default()).id();
+            if by == 2 {
+                app.world_mut()
+                    .entity_mut(holder)
+                    .insert(Name::new("Party"));
+                app.world_mut()
+                    .spawn((Name::new("Camera"), Transform::default(), ChildOf(holder)));
+            }
             app.world_mut()
                 .entity_mut(second.root)
                 .insert(ChildOf(holder));

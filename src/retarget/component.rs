@@ -114,7 +114,7 @@ pub(crate) const EARLIER_SOURCES: usize = 4;
 pub(crate) struct Upstream {
     /// That retarget's root, if a retarget holds them.
     pub root: Option<Entity>,
-    /// The source's first bone as read (`None` before it is).
+    /// The source's hips as read (`None` before it is).
     pub source_bone: Option<Entity>,
     /// The hierarchy's epoch (see `HierarchyReader::epoch`).
     pub epoch: Option<u64>,

@@ -573,8 +573,8 @@ fn retarget_wave(upstream: Option<Entity>, retargets: &Retargets, limit: usize) 
 }
 
 /// The retarget (other than `own_root`'s) whose target holds `retarget`'s
-/// source bones: the first retarget's root at or above the source's first
-/// bone as read (`source_bone`), which is where the source's bones are
+/// source bones: the first retarget's root at or above the source's hips
+/// as read (`source_bone`), which is where the source's bones are
 /// whether `retarget.source` names that retarget's root, an entity below
 /// it (its armature node) or one above (a parent holding it). Before the
 /// source is read, the first at or above `retarget.source`, else the first
@@ -658,7 +658,12 @@ pub(crate) fn retarget_poses(
             .as_ref()
             .filter(|read| read.source == retarget.source)
             .and(state.source.as_ref())
-            .and_then(|source| source.entities.first().copied());
+            .and_then(|source| {
+                // The hips (not the first bone read: a camera beside the
+                // character, under a parent holding it, is read first).
+                let hips = source.skeleton.bone(HumanoidBone::Hips).unwrap_or(0);
+                source.entities.get(hips).copied()
+            });
         let kept = state.upstream.is_some_and(|upstream| {
             upstream.source_bone == source_bone
                 && upstream.retargets_seen == *retargets_seen
