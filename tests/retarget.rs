@@ -1960,3 +1960,43 @@ fn an_explicit_map_naming_a_bone_the_skeleton_has_twice_is_refused() {
     assert!(error.contains(&hand), "{error}");
     assert_eq!(warnings.len(), 1, "{warnings:?}");
 }
+
+/// A recording while the retarget is turned off for a while: the frames
+/// before the gap are not baked with those after (a clip would slide from
+/// the last pose before the gap to the first after it, a pose the retarget
+/// never wrote); the recording starts again, and says so. Before, the
+/// gap's frames were baked as a slide across it, no warning.
+#[test]
+fn a_recording_across_frames_the_retarget_is_off_starts_again() {
+    let _serial = common::warnings::capture_warnings();
+    let mut app = headless_app();
+    let (_, target) = own_pair(&mut app, Transform::from_xyz(1.0, 0.0, 0.0), true, |_| {});
+    app.world_mut()
+        .entity_mut(target.root)
+        .insert(RetargetRecorder::default());
+    for _ in 0..10 {
+        app.update();
+    }
+    for enabled in [false, true] {
+        app.world_mut()
+            .get_mut::<Retarget>(target.root)
+            .unwrap()
+            .enabled = enabled;
+        for _ in 0..5 {
+            app.update();
+        }
+    }
+    let recorder = app.world().get::<RetargetRecorder>(target.root).unwrap();
+    assert_eq!(recorder.len(), 5, "{} frames kept", recorder.len());
+    let steps = recorder.times().windows(2).map(|pair| pair[1] - pair[0]);
+    assert!(
+        steps.clone().all(|step| step < 0.02),
+        "{:?}",
+        steps.collect::<Vec<_>>()
+    );
+    let warnings = common::warnings::take_warnings();
+    assert!(
+        warnings.iter().any(|w| w.contains("starts again")),
+        "{warnings:?}"
+    );
+}

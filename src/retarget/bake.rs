@@ -14,7 +14,9 @@ use crate::bone_keys::add_bone_keys;
 /// writes, the target's local transforms are recorded with the time since
 /// the first recorded frame. [`RetargetRecorder::bake`] turns them into a
 /// clip. By default it records until it is removed (baking reads what
-/// it has so far and does not stop it);
+/// it has so far and does not stop it); a frame the retarget writes
+/// nothing (off, or stopped by a problem) has the recording start again
+/// at the next it writes, with a warning;
 /// [`RetargetRecorder::one_loop`] records exactly one loop of the source's
 /// clip, so the baked clip loops without a jump.
 ///
@@ -41,6 +43,9 @@ pub struct RetargetRecorder {
     /// Which reading of the target's bones `targets` and the frames are of
     /// (see `RetargetState`).
     pub(crate) reading: u32,
+    /// The retarget wrote nothing on a frame since the recording began
+    /// (off, or stopped by a problem): what follows does not continue it.
+    pub(crate) interrupted: bool,
 }
 
 /// What the retarget writes of a target bone, and so what a baked clip

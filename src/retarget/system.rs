@@ -709,6 +709,8 @@ pub(crate) fn retarget_poses(
         };
         let hierarchy = &writer.hierarchy;
         let state = &mut *state;
+        let mut recorder = recorder;
+        let mut recorded = false;
         let outcome = (|| {
             if !retarget.enabled {
                 // Nothing to write: the target is in its pre-IK pose, and
@@ -781,11 +783,18 @@ pub(crate) fn retarget_poses(
                     translation: local.translation,
                 }
             })?;
-            if let Some(mut recorder) = recorder {
+            if let Some(recorder) = recorder.as_mut() {
                 let reading = state.target_reads;
-                if !recorder.is_empty() && !recorder.is_finished() && !recorder.follows(reading) {
+                let going_on = !recorder.is_empty() && !recorder.is_finished();
+                if going_on && !recorder.follows(reading) {
                     warn!(
                         "bevy_ik_rig: RetargetRecorder on {}: the target's bones were read anew (a bone despawned, the character respawned or its map changed), so the recording starts again with them",
+                        hierarchy.label(target_root)
+                    );
+                    recorder.clear();
+                } else if going_on && recorder.interrupted {
+                    warn!(
+                        "bevy_ik_rig: RetargetRecorder on {}: the retarget wrote nothing for a frame or more (it was off, or stopped by a problem), so the recording starts again (a clip would slide across the gap)",
                         hierarchy.label(target_root)
                     );
                     recorder.clear();
@@ -806,6 +815,7 @@ pub(crate) fn retarget_poses(
                     recorder.set_targets(targets, reading);
                 }
                 recorder.record(time.elapsed_secs(), target_locals);
+                recorded = true;
             }
             // (Played all the same, but not as it should be.)
             match bent_bone(&source.entities, source_locals).or(state.target_bent) {
@@ -813,6 +823,14 @@ pub(crate) fn retarget_poses(
                 None => Ok(()),
             }
         })();
+        if let Some(recorder) = recorder.as_mut()
+            && !recorded
+            && !recorder.is_empty()
+            && !recorder.is_finished()
+            && !recorder.interrupted
+        {
+            recorder.interrupted = true;
+        }
         let problem = outcome.err();
         if matches!(problem, Some(IkProblem::SourceMissing(_))) {
             // Read the source again once `source` names a live character.
