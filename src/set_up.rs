@@ -479,7 +479,11 @@ fn humanoid_foot_planting(
                 None => format!("no bone name looks like the humanoid's {bone:?}"),
             }
         })?;
-        let entity = bones[bone_names.iter().position(|n| *n == name).unwrap_or(0)];
+        // The bone foot planting will drive (a skin's joint before a prop
+        // or mesh named like it), not the first entity so named.
+        let entity = reader
+            .find_bone(root, name)
+            .map_err(|problem| problem.advice())?;
         Ok((
             name.to_string(),
             entity,

@@ -2118,3 +2118,51 @@ fn a_two_bone_end_taking_a_rotation_under_a_mirror_says_so() {
 fn a_ccd_end_taking_a_rotation_under_a_mirror_says_so() {
     a_taken_rotation_under_a_mirror_is_reported(true);
 }
+
+/// [`a_rig_by_ankles_beside_a_prop_named_like_one_is_set_up`] with
+/// `PlantHumanoidFeet`: the legs are measured from the bones foot planting
+/// drives (the skin's joints), not from the prop named like the left foot
+/// a metre up. Before, the prop was measured: the left foot's height 1.0
+/// (it was 0.08), the legs' length taken through it, no warning.
+#[test]
+fn a_humanoid_rig_beside_a_prop_named_like_a_foot_measures_the_foot() {
+    use bevy_ik_rig::foot_planting::{
+        FootPlanting, FootPlantingPlugin, HeightField, HeightFieldGround,
+    };
+    use bevy_ik_rig::mannequin::MannequinSpec;
+    use bevy_ik_rig::set_up::PlantHumanoidFeet;
+    let _serial = capture_warnings();
+    let mut app = headless_app_with(|app| {
+        app.add_plugins(FootPlantingPlugin::<HeightFieldGround>::default())
+            .insert_resource(HeightField::flat(0.0));
+    });
+    let mannequin = walking_mannequin(&mut app, &MannequinSpec::standard(), Vec3::ZERO);
+    let foot = mannequin.get(bevy_ik_rig::mannequin::Bone::FootL);
+    let name = app.world().get::<Name>(foot).unwrap().to_string();
+    app.world_mut().spawn((
+        Name::new(name),
+        Transform::from_xyz(0.3, 1.0, 0.0),
+        ChildOf(mannequin.root),
+    ));
+    app.world_mut().spawn((
+        bevy::mesh::skinning::SkinnedMesh {
+            inverse_bindposes: Default::default(),
+            joints: mannequin.bones.clone(),
+        },
+        ChildOf(mannequin.root),
+    ));
+    app.world_mut()
+        .entity_mut(mannequin.root)
+        .insert(PlantHumanoidFeet::default());
+    let warnings = run("a prop named like a foot", &mut app, 3);
+    let rig = app
+        .world()
+        .get::<FootPlanting>(mannequin.root)
+        .unwrap_or_else(|| panic!("no rig set up: {warnings:?}"));
+    let heights: Vec<Option<f32>> = rig.legs.iter().map(|leg| leg.foot_height).collect();
+    println!("foot heights {heights:?}");
+    assert_eq!(heights.len(), 2);
+    for height in heights {
+        assert!(height.is_some_and(|h| h < 0.2), "{height:?}");
+    }
+}
