@@ -517,7 +517,7 @@ fn humanoid_foot_planting(
         })
     })
     .collect::<Result<Vec<_>, String>>()?;
-    measured_rig(root, reader, &hips, &legs)
+    measured_rig(root, reader, &hips, &legs, LegSides::LeftRight)
 }
 
 /// A leg's bone names and rest positions, hip to ankle, and where its
@@ -548,7 +548,35 @@ fn forward_of_feet(measured: &[MeasuredLeg], up: Vec3, root: &WorldPose) -> Opti
         let along = leg.toe? - leg.positions[2];
         (along - up * along.dot(up)).try_normalize()
     });
-    let forward = toes.sum::<Vec3>().try_normalize()?;
+    in_root_frame(toes.sum::<Vec3>().try_normalize()?, root)
+}
+
+/// Which leg is which, as a set-up knows it.
+#[derive(Clone, Copy, PartialEq)]
+enum LegSides {
+    /// The left leg, then the right one (a humanoid's, by their names).
+    LeftRight,
+    /// Not known (legs named by their ankles).
+    Unknown,
+}
+
+/// The way a humanoid faces, from its hips' sides (the left hip joint
+/// from the right one, `legs` being left then right): ahead is across
+/// them and up (a character facing +Z has its left at +X). For legs
+/// whose feet have no toe (ending at a leaf, a foot control bone beside
+/// them), in the frame of the root as [`forward_of_feet`].
+fn forward_of_hips(measured: &[MeasuredLeg], up: Vec3, root: &WorldPose) -> Option<Vec3> {
+    let [left, right] = measured else {
+        return None;
+    };
+    let across = left.positions[0] - right.positions[0];
+    in_root_frame(across.cross(up).try_normalize()?, root)
+}
+
+/// A world direction in the frame of the root (`root` its world pose),
+/// read back as foot planting reads `forward`: through its linear part
+/// where it is mirrored.
+fn in_root_frame(forward: Vec3, root: &WorldPose) -> Option<Vec3> {
     let in_root = if root.affine.matrix3.determinant() < 0.0 {
         root.affine.matrix3.inverse() * bevy::math::Vec3A::from(forward)
     } else {
@@ -564,6 +592,7 @@ fn measured_rig(
     reader: &HierarchyReader,
     pelvis: &str,
     measured: &[MeasuredLeg],
+    sides: LegSides,
 ) -> Result<FootPlanting, String> {
     let root_pose = reader
         .world_pose(root)
@@ -587,7 +616,14 @@ fn measured_rig(
         legs.iter().filter_map(|leg| leg.foot_height).sum::<f32>() / legs.len() as f32;
     // Where the feet point: a model turned under its root (to face -Z, as
     // Bevy's cameras do) bends straight knees its own way.
-    let forward = forward_of_feet(measured, up, &root_pose).unwrap_or(Vec3::Z);
+    // (Without toes, a humanoid's hips tell it.)
+    let forward = forward_of_feet(measured, up, &root_pose)
+        .or_else(|| {
+            (sides == LegSides::LeftRight)
+                .then(|| forward_of_hips(measured, up, &root_pose))
+                .flatten()
+        })
+        .unwrap_or(Vec3::Z);
     Ok(FootPlanting {
         pelvis: pelvis.into(),
         legs,
@@ -657,5 +693,5 @@ fn feet_by_ankles(
             })
         })
         .collect::<Result<Vec<_>, String>>()?;
-    measured_rig(root, reader, &request.pelvis, &legs)
+    measured_rig(root, reader, &request.pelvis, &legs, LegSides::Unknown)
 }

@@ -471,3 +471,43 @@ fn leela_walks_and_runs_on_legs_of_three_segments() {
     check(&dir, "Leela Walk, slope", &leela("Walk"), Terrain::Slope);
     check(&dir, "Leela Run, step", &leela("Run"), Terrain::Step);
 }
+
+/// `Character.glb` turned under a controller that carries
+/// `PlantHumanoidFeet`: its legs end at the shins' `_end` leaves, so no
+/// ankle has a toe; the way it faces is read from its hips (left from
+/// right), in the controller's frame. Before,
+/// a rig with no toe took +Z whatever way the model faced: turned half
+/// round, its straight knees were bent toward its back.
+#[test]
+fn a_one_call_rig_of_toeless_legs_faces_the_way_the_model_does() {
+    let Some(dir) = quaternius() else { return };
+    for turn in [0.0, core::f32::consts::PI] {
+        let mut app = gltf_app(&dir, |app| {
+            app.add_plugins(FootPlantingPlugin::<HeightFieldGround>::default())
+                .insert_resource(HeightField::flat(0.0));
+        });
+        let (root, _) = spawn_gltf_scene(&mut app, "quaternius/Character.glb");
+        let controller = app.world_mut().spawn(Transform::default()).id();
+        app.world_mut().entity_mut(root).insert((
+            ChildOf(controller),
+            Transform::from_rotation(Quat::from_rotation_y(turn)),
+        ));
+        app.world_mut()
+            .entity_mut(controller)
+            .insert(PlantHumanoidFeet::default());
+        for _ in 0..5 {
+            app.update();
+        }
+        let forward = app
+            .world()
+            .get::<FootPlanting>(controller)
+            .expect("a rig set up")
+            .forward;
+        // The model faces +Z in its file (its left hip at +X; its foot
+        // controls point out, 30 and 60 degrees off it, so they do not
+        // tell), turned under the controller.
+        let face = Quat::from_rotation_y(turn) * Vec3::Z;
+        println!("turned {turn}: forward {forward}, the model faces {face}");
+        assert!(forward.angle_between(face) < 0.05, "turned {turn}");
+    }
+}
