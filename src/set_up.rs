@@ -545,7 +545,7 @@ fn toe_of(ankle: Entity, reader: &HierarchyReader, bind_pose: &BindPose) -> Opti
 /// or they point no way together.
 fn forward_of_feet(measured: &[MeasuredLeg], up: Vec3, root: &WorldPose) -> Option<Vec3> {
     let toes = measured.iter().filter_map(|leg| {
-        let along = leg.toe? - leg.positions[2];
+        let along = leg.toe.filter(|toe| toe.is_finite())? - leg.positions[2];
         (along - up * along.dot(up)).try_normalize()
     });
     in_root_frame(toes.sum::<Vec3>().try_normalize()?, root)
@@ -596,6 +596,7 @@ fn measured_rig(
 ) -> Result<FootPlanting, String> {
     let root_pose = reader
         .world_pose(root)
+        .filter(|pose| pose.affine.is_finite())
         .ok_or("the root has no finite pose")?;
     let up = Vec3::Y;
     let floor = root_pose.translation().dot(up);
@@ -603,6 +604,13 @@ fn measured_rig(
     let mut leg_length = 0.0f32;
     for leg in measured {
         let [hip, knee, ankle] = leg.positions;
+        // (`max` would take a NaN for nothing: the leg measured 0 high.)
+        if !leg.positions.iter().all(|at| at.is_finite()) {
+            return Err(format!(
+                "the leg of {} is not where a finite pose puts it (a bone of it scaled to zero, or a NaN in its Transform)",
+                leg.names[2]
+            ));
+        }
         leg_length = leg_length.max(hip.distance(knee) + knee.distance(ankle));
         let [hip_name, knee_name, ankle_name] = &leg.names;
         let mut planted = FootPlantingLeg::named(hip_name, knee_name, ankle_name);

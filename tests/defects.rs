@@ -2166,3 +2166,47 @@ fn a_humanoid_rig_beside_a_prop_named_like_a_foot_measures_the_foot() {
         assert!(height.is_some_and(|h| h < 0.2), "{height:?}");
     }
 }
+
+/// `PlantHumanoidFeet` on a character whose left foot is posed NaN the
+/// frame it is measured: no rig (a leg that cannot be measured), and a
+/// warning that says why. Before, `max` took the NaN for nothing: the left
+/// foot's height 0 (it is 0.08), the rig set up without a word.
+#[test]
+fn a_humanoid_rig_with_a_foot_posed_nan_is_not_set_up() {
+    use bevy_ik_rig::foot_planting::{
+        FootPlanting, FootPlantingPlugin, HeightField, HeightFieldGround,
+    };
+    use bevy_ik_rig::mannequin::MannequinSpec;
+    use bevy_ik_rig::set_up::PlantHumanoidFeet;
+    let _serial = capture_warnings();
+    let mut app = headless_app_with(|app| {
+        app.add_plugins(FootPlantingPlugin::<HeightFieldGround>::default())
+            .insert_resource(HeightField::flat(0.0));
+    });
+    let mannequin = bevy_ik_rig::mannequin::spawn_mannequin(
+        app.world_mut(),
+        &MannequinSpec::standard(),
+        Transform::default(),
+        &[],
+    );
+    let foot = mannequin.get(bevy_ik_rig::mannequin::Bone::FootL);
+    app.world_mut()
+        .get_mut::<Transform>(foot)
+        .unwrap()
+        .translation
+        .x = f32::NAN;
+    app.world_mut()
+        .entity_mut(mannequin.root)
+        .insert(PlantHumanoidFeet::default());
+    // (Not `run`: it checks every `Transform` is finite.)
+    for _ in 0..2 {
+        app.update();
+    }
+    let warnings = take_warnings();
+    let rig = app.world().get::<FootPlanting>(mannequin.root);
+    assert!(rig.is_none(), "{:?}", rig.map(|rig| rig.legs.clone()));
+    assert!(
+        warnings.iter().any(|w| w.contains("finite")),
+        "{warnings:?}"
+    );
+}
