@@ -598,7 +598,9 @@ fn measured_rig(
         .world_pose(root)
         .filter(|pose| pose.affine.is_finite())
         .ok_or("the root has no finite pose")?;
-    let up = Vec3::Y;
+    // Measured in the character's frame: along its root's up (the
+    // world's, for a root standing upright).
+    let up = root_pose.rotation * Vec3::Y;
     let floor = root_pose.translation().dot(up);
     let mut legs = Vec::new();
     let mut leg_length = 0.0f32;

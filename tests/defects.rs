@@ -2210,3 +2210,47 @@ fn a_humanoid_rig_with_a_foot_posed_nan_is_not_set_up() {
         "{warnings:?}"
     );
 }
+
+/// `PlantHumanoidFeet` on a character whose root is pitched 30 degrees
+/// when it is measured (spawned on a tilted deck, its root aligned to it):
+/// the feet's heights are measured in the character's own frame, along
+/// its root's up. Before, along the world's: the ankles 0.069 high where
+/// they stand 0.08 above the character's floor (planted 11 mm low for
+/// good), no warning.
+#[test]
+fn a_humanoid_rig_measured_on_a_tilted_root_measures_along_its_up() {
+    use bevy_ik_rig::foot_planting::{
+        FootPlanting, FootPlantingPlugin, HeightField, HeightFieldGround,
+    };
+    use bevy_ik_rig::mannequin::MannequinSpec;
+    use bevy_ik_rig::set_up::PlantHumanoidFeet;
+    let _serial = capture_warnings();
+    let mut app = headless_app_with(|app| {
+        app.add_plugins(FootPlantingPlugin::<HeightFieldGround>::default())
+            .insert_resource(HeightField::flat(0.0));
+    });
+    let tilted = Transform::from_rotation(Quat::from_rotation_x(30f32.to_radians()));
+    let mannequin = bevy_ik_rig::mannequin::spawn_mannequin(
+        app.world_mut(),
+        &MannequinSpec::standard(),
+        tilted,
+        &[],
+    );
+    app.world_mut()
+        .entity_mut(mannequin.root)
+        .insert(PlantHumanoidFeet::default());
+    let warnings = run("a tilted root", &mut app, 2);
+    let rig = app
+        .world()
+        .get::<FootPlanting>(mannequin.root)
+        .unwrap_or_else(|| panic!("no rig: {warnings:?}"));
+    let heights: Vec<Option<f32>> = rig.legs.iter().map(|leg| leg.foot_height).collect();
+    println!("foot heights {heights:?}, forward {}", rig.forward);
+    for height in heights {
+        assert!(
+            height.is_some_and(|h| (h - 0.08).abs() < 1e-4),
+            "{height:?}"
+        );
+    }
+    assert!(rig.forward.abs_diff_eq(Vec3::Z, 1e-4), "{}", rig.forward);
+}
