@@ -71,13 +71,19 @@ const FILLER: &[&str] = &[
 fn normalise(name: &str) -> (Side, String) {
     let mut side = Side::Centre;
     let mut core = String::new();
+    let mut previous = String::new();
     for token in tokens(name) {
         match token.as_str() {
             "left" | "l" => side = Side::Left,
             "right" | "r" => side = Side::Right,
+            // VRM's centre bones: `J_Bip_C_Hips`.
+            "c" => side = Side::Centre,
+            // Mixamo's numbered prefix: `mixamorig1:Hips`.
+            t if previous == "mixamorig" && t.chars().all(|c| c.is_ascii_digit()) => {}
             t if FILLER.contains(&t) => {}
             t => core.push_str(t),
         }
+        previous = token;
     }
     (side, core)
 }
@@ -423,6 +429,27 @@ mod tests {
         let map = HumanoidMap::match_skeleton(&names, &parents);
         assert_eq!(map.name(Bone::ToeL), Some("Toe.L"));
         assert_eq!(map.name(Bone::FootL), None);
+    }
+
+    /// Mixamo's numbered prefix (`mixamorig1:`, as Blender exports a second
+    /// import) and VRM's centre bones (`J_Bip_C_Hips`): matched as their
+    /// plain names are. Before, the number and the `C` were taken into the
+    /// name (`1hips`, `chips`): no bone looked like the hips.
+    #[test]
+    fn mixamo_numbered_and_vrm_centre_names_are_matched() {
+        for names in [
+            [
+                "mixamorig1:Hips",
+                "mixamorig1:Spine",
+                "mixamorig1:LeftUpLeg",
+            ],
+            ["J_Bip_C_Hips", "J_Bip_C_Spine", "J_Bip_L_UpperLeg"],
+        ] {
+            let map = HumanoidMap::match_names(names);
+            assert_eq!(map.name(Bone::Hips), Some(names[0]), "{names:?}");
+            assert_eq!(map.name(Bone::Spine), Some(names[1]), "{names:?}");
+            assert_eq!(map.name(Bone::UpperLegL), Some(names[2]), "{names:?}");
+        }
     }
 
     /// One bone named for two humanoid bones (an upper arm for the forearm
