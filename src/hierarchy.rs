@@ -470,6 +470,12 @@ impl HierarchyReader<'_, '_> {
         self.parents.get(entity).ok().map(ChildOf::parent)
     }
 
+    /// `entity` is a joint of a skinned mesh (`false` without skins).
+    pub(crate) fn is_skin_joint(&self, entity: Entity) -> bool {
+        self.skin_joints
+            .is_some_and(|skin| skin.joints.contains(&entity))
+    }
+
     /// The first of `entity` and its ancestors, nearest first, whose own
     /// `Transform` is `wanted` (a scale to name in a problem, say).
     pub(crate) fn nearest_up(

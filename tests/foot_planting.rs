@@ -2196,3 +2196,55 @@ fn a_one_call_rig_under_a_turned_model_bends_its_knees_forward() {
         }
     }
 }
+
+/// [`rig_with_foot_controls`] skinned (its bones a skin's joints), with a
+/// sword lying under the root and a hand bone hanging from the pelvis
+/// (a crouch) both right at the left ankle, nearer it than its foot
+/// control: the foot control is still the one found (a prop is no bone
+/// of the skin; a bone that the pelvis carries is no control the legs
+/// leave behind). Before, the nearest took it: the sword, then carried
+/// with the leg every frame, no problem.
+#[test]
+fn a_foot_control_is_not_a_prop_or_a_hand_at_the_ankle() {
+    use bevy_ik_rig::foot_planting::FootControl;
+    for prop_is_hand in [false, true] {
+        let mut app = app_on_a_step(0.0);
+        let (root, ankles, feet, knees) = rig_with_foot_controls(&mut app, |_| FootControl::Auto);
+        let parent = |app: &App, entity| app.world().get::<ChildOf>(entity).unwrap().parent();
+        let hips: Vec<Entity> = knees.iter().map(|&knee| parent(&app, knee)).collect();
+        let pelvis = parent(&app, hips[0]);
+        let mut joints = vec![pelvis];
+        joints.extend(hips.iter().chain(&knees).chain(&ankles).chain(&feet));
+        let (at, holder) = if prop_is_hand {
+            // The pelvis is at (0, 0.96, 0).
+            (Vec3::new(0.1, 0.08 - 0.96, 0.0), pelvis)
+        } else {
+            (Vec3::new(0.1, 0.08, 0.0), root)
+        };
+        let prop = app
+            .world_mut()
+            .spawn((Transform::from_translation(at), ChildOf(holder)))
+            .id();
+        if prop_is_hand {
+            joints.push(prop);
+        }
+        app.world_mut().spawn((
+            bevy::mesh::skinning::SkinnedMesh {
+                inverse_bindposes: Default::default(),
+                joints,
+            },
+            ChildOf(root),
+        ));
+        for _ in 0..3 {
+            app.update();
+        }
+        let state = app.world().get::<FootPlantingState>(root).unwrap();
+        let found: Vec<Option<Entity>> = state.legs().iter().map(|leg| leg.foot_control).collect();
+        assert_eq!(
+            found,
+            vec![Some(feet[0]), Some(feet[1])],
+            "the {} at the ankle",
+            if prop_is_hand { "hand" } else { "sword" }
+        );
+    }
+}

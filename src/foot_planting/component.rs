@@ -79,7 +79,9 @@ pub enum FootControl {
     /// When the ankle is a leaf bone (`LowerLeg.L_end`, `FootBack.L`), the
     /// character's bone that sits where the animation puts the ankle
     /// (within 5 % of the leg's length) and is neither above nor below the
-    /// leg; found once, logged at info level and named in
+    /// leg, nor carried by the pelvis, and is a skin's joint where the leg
+    /// is (not a prop lying there); found once, logged at info level and
+    /// named in
     /// [`LegReport::foot_control`]. None found (the usual rig, whose foot
     /// is the ankle): nothing follows.
     #[default]

@@ -1312,9 +1312,10 @@ fn resolve_foot_controls(
                 Some(control)
             }
             FootControl::Auto => {
-                let found = find_foot_control(root, [hip, knee, ankle], hierarchy, |found| {
-                    check_control_in_rig(found, bones, &controls, hierarchy).is_ok()
-                });
+                let found =
+                    find_foot_control(root, bones[0], [hip, knee, ankle], hierarchy, |found| {
+                        check_control_in_rig(found, bones, &controls, hierarchy).is_ok()
+                    });
                 if let Some(control) = found {
                     info!(
                         "bevy_ik_rig: FootPlanting on {}: the ankle {} is a leaf and {} sits where the animation puts it, so that bone follows the leg (FootControl::Off to stop it)",
@@ -1391,9 +1392,13 @@ fn push_extra(
 /// leg's nor above or below it, that sits where the animation puts the
 /// ankle (within 5 % of the leg's length: the animation's own IK may leave
 /// the shin's end short of its control), the nearest if several do, of
-/// those `allowed` (not another leg's, see [`check_control_in_rig`]).
+/// those `allowed` (not another leg's, see [`check_control_in_rig`]). Not
+/// one the pelvis carries (a hand resting there: a control stays where
+/// the legs put it), and, where the leg is a skin's, one of the skin's
+/// joints (not a prop or a mesh lying there).
 fn find_foot_control(
     root: Entity,
+    pelvis: Entity,
     [hip, knee, ankle]: [Entity; 3],
     hierarchy: &HierarchyReader,
     allowed: impl Fn(Entity) -> bool,
@@ -1404,11 +1409,15 @@ fn find_foot_control(
     let at = |bone| hierarchy.world_pose(bone).map(|pose| pose.translation());
     let (hip_at, knee_at, ankle_at) = (at(hip)?, at(knee)?, at(ankle)?);
     let reach = hip_at.distance(knee_at) + knee_at.distance(ankle_at);
+    let skinned = hierarchy.is_skin_joint(hip);
     hierarchy
         .descendants(root)
         .into_iter()
         .filter(|&bone| {
-            !hierarchy.is_self_or_ancestor(bone, ankle) && !hierarchy.is_self_or_ancestor(hip, bone)
+            !hierarchy.is_self_or_ancestor(bone, ankle)
+                && !hierarchy.is_self_or_ancestor(hip, bone)
+                && !hierarchy.is_self_or_ancestor(pelvis, bone)
+                && (!skinned || hierarchy.is_skin_joint(bone))
         })
         .filter_map(|bone| Some((bone, at(bone)?.distance(ankle_at))))
         .filter(|&(bone, distance)| distance <= 0.05 * reach && allowed(bone))
