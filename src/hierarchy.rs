@@ -5,7 +5,7 @@
 
 use bevy::app::App;
 use bevy::ecs::entity::Entity;
-use bevy::ecs::entity::EntityHashSet;
+use bevy::ecs::entity::EntityHashMap;
 use bevy::ecs::hierarchy::{ChildOf, Children};
 use bevy::ecs::lifecycle::{Insert, Remove, RemovedComponents};
 use bevy::ecs::name::Name;
@@ -459,10 +459,13 @@ impl HierarchyReader<'_, '_> {
     pub(crate) fn first_non_bone(&self, joints: &[Entity]) -> Option<Entity> {
         let skin = &self.skin_joints?.joints;
         let end = joints.last()?;
-        if !skin.contains(end) {
+        if !skin.contains_key(end) {
             return None;
         }
-        joints.iter().copied().find(|joint| !skin.contains(joint))
+        joints
+            .iter()
+            .copied()
+            .find(|joint| !skin.contains_key(joint))
     }
 
     /// The parent of `entity`, if it has one.
@@ -473,7 +476,7 @@ impl HierarchyReader<'_, '_> {
     /// `entity` is a joint of a skinned mesh (`false` without skins).
     pub(crate) fn is_skin_joint(&self, entity: Entity) -> bool {
         self.skin_joints
-            .is_some_and(|skin| skin.joints.contains(&entity))
+            .is_some_and(|skin| skin.joints.contains_key(&entity))
     }
 
     /// The first of `entity` and its ancestors, nearest first, whose own
@@ -707,13 +710,19 @@ impl HierarchyReader<'_, '_> {
             queue.extend(self.children_below(root, entity));
         }
         if let [first, second, ..] = named[..] {
-            let is_joint = |entity: &&Entity| {
-                self.skin_joints
-                    .is_some_and(|skin| skin.joints.contains(*entity))
-            };
+            let is_joint = |entity: &&Entity| self.is_skin_joint(**entity);
             let mut joints = named.iter().filter(is_joint);
             return match (joints.next(), joints.next()) {
-                (Some(bone), None) => Ok(*bone),
+                // The skin's joint, where the others are in the skin's
+                // character (props, sockets, a mesh named like the bone);
+                // not a rider's bone taken for its unskinned carrier's.
+                (Some(&bone), None)
+                    if named
+                        .iter()
+                        .all(|&other| self.in_skin_character(bone, other)) =>
+                {
+                    Ok(bone)
+                }
                 _ => Err(IkProblem::BoneNameTwice {
                     name: name.to_string(),
                     entities: [first, second],
@@ -733,6 +742,27 @@ impl HierarchyReader<'_, '_> {
                         .map(Name::as_str),
                 ),
             })
+    }
+
+    /// `other` is within the character of `joint`'s skin: below the
+    /// nearest entity that holds both the joint and its skinned mesh (the
+    /// character's root, or its armature's parent). `true` where that
+    /// cannot be told (the mesh is outside the joint's hierarchy).
+    fn in_skin_character(&self, joint: Entity, other: Entity) -> bool {
+        let Some(&mesh) = self.skin_joints.and_then(|skin| skin.joints.get(&joint)) else {
+            return true;
+        };
+        let mut holder = Some(joint);
+        for _ in 0..MAX_DEPTH {
+            let Some(at) = holder else {
+                return true;
+            };
+            if self.is_self_or_ancestor(at, mesh) {
+                return self.is_self_or_ancestor(at, other);
+            }
+            holder = self.parent(at);
+        }
+        true
     }
 
     /// The `Name` of `entity`, if it has one.
@@ -839,19 +869,20 @@ fn count_parent_removed(_: On<Remove, ChildOf>, mut epoch: ResMut<HierarchyEpoch
     epoch.0 += 1;
 }
 
-/// Every entity that is a joint of a skinned mesh (a bone), kept up to
-/// date when skins are added, changed or removed: what tells a chain's
-/// bones from the scene's other nodes.
+/// Every entity that is a joint of a skinned mesh (a bone), and the mesh
+/// (the first found) it is a joint of, kept up to date when skins are
+/// added, changed or removed: what tells a chain's bones from the scene's
+/// other nodes.
 #[derive(Resource, Default)]
 pub(crate) struct SkinJoints {
-    joints: EntityHashSet,
+    joints: EntityHashMap<Entity>,
 }
 
 /// Rebuilds [`SkinJoints`] when a skin was added, changed or removed (a
 /// scene spawning, not every frame).
 pub(crate) fn update_skin_joints(
     mut skin_joints: ResMut<SkinJoints>,
-    skins: Query<&SkinnedMesh>,
+    skins: Query<(Entity, &SkinnedMesh)>,
     changed: Query<(), Changed<SkinnedMesh>>,
     mut removed: RemovedComponents<SkinnedMesh>,
 ) {
@@ -859,8 +890,10 @@ pub(crate) fn update_skin_joints(
         return;
     }
     skin_joints.joints.clear();
-    for skin in &skins {
-        skin_joints.joints.extend(skin.joints.iter().copied());
+    for (mesh, skin) in &skins {
+        for &joint in &skin.joints {
+            skin_joints.joints.entry(joint).or_insert(mesh);
+        }
     }
 }
 

@@ -2254,3 +2254,58 @@ fn a_humanoid_rig_measured_on_a_tilted_root_measures_along_its_up() {
     }
     assert!(rig.forward.abs_diff_eq(Vec3::Z, 1e-4), "{}", rig.forward);
 }
+
+/// An unskinned character carrying a skinned rider of the same bone
+/// names (its root under the carrier's chest): `ChainsByName` on the
+/// carrier cannot take the rider's `hand.L` for its own because only the
+/// rider's is a skin's joint (the skin is the rider's, not the carrier's);
+/// it says the name is there twice. Before, the chain went on the rider's
+/// hand, no warning.
+#[test]
+fn a_skinned_rider_s_bone_is_not_taken_for_its_carrier_s() {
+    use bevy_ik_rig::mannequin::{Bone, MannequinSpec, spawn_mannequin};
+    use bevy_ik_rig::set_up::ChainsByName;
+    let _serial = capture_warnings();
+    let mut app = headless_app();
+    let spec = MannequinSpec::standard();
+    let carrier = spawn_mannequin(app.world_mut(), &spec, Transform::default(), &[]);
+    let rider = spawn_mannequin(
+        app.world_mut(),
+        &spec,
+        Transform::from_xyz(0.0, 0.3, 0.0),
+        &[],
+    );
+    app.world_mut()
+        .entity_mut(rider.root)
+        .insert(ChildOf(carrier.get(Bone::Chest)));
+    app.world_mut().spawn((
+        bevy::mesh::skinning::SkinnedMesh {
+            inverse_bindposes: Default::default(),
+            joints: rider.bones.clone(),
+        },
+        ChildOf(rider.root),
+    ));
+    app.world_mut()
+        .entity_mut(carrier.root)
+        .insert(ChainsByName::default().with(
+            "hand.L",
+            TwoBoneIk {
+                target: IkTarget::Position(Vec3::new(0.4, 1.2, 0.3)),
+                ..default()
+            },
+        ));
+    let warnings = run("a skinned rider", &mut app, 3);
+    assert!(
+        app.world()
+            .get::<TwoBoneIk>(rider.get(Bone::HandL))
+            .is_none(),
+        "on the rider's hand"
+    );
+    let set_up = app.world().get::<ChainsByName>(carrier.root).unwrap();
+    assert!(
+        matches!(set_up.problem(), Some(IkProblem::BoneNameTwice { .. })),
+        "{:?}",
+        set_up.problem()
+    );
+    assert_eq!(warnings.len(), 1, "{warnings:?}");
+}
