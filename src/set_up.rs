@@ -225,9 +225,20 @@ fn attach_chains_by_name(
         }
         let mut missing = None;
         let chains = core::mem::take(&mut waiting.chains);
+        // The bones given a chain, and its kind: a second of a kind would
+        // replace the first.
+        let mut placed: Vec<(Entity, core::mem::Discriminant<BoneChain>)> = Vec::new();
         for (name, chain) in chains {
             match reader.find_bone(root, &name) {
                 Ok(bone) => {
+                    let kind = (bone, core::mem::discriminant(&chain));
+                    if placed.contains(&kind) {
+                        warn!(
+                            "bevy_ik_rig: ChainsByName on {}: {name} is given two chains of one kind; a bone holds one of each, so the later is put on it",
+                            reader.label(root)
+                        );
+                    }
+                    placed.push(kind);
                     let mut bone = commands.entity(bone);
                     match chain {
                         BoneChain::TwoBone(ik) => bone.insert(ik),

@@ -775,3 +775,33 @@ fn a_hinge_axis_that_cannot_make_the_length_says_so() {
         );
     }
 }
+
+/// `ChainsByName` given two chains of one kind for one bone (a copy and
+/// paste that kept the name): the later one is the one put on it, and the
+/// set-up says so. Before, the first was dropped without a word.
+#[test]
+fn chains_by_name_says_when_a_bone_is_given_two_chains_of_a_kind() {
+    use bevy_ik_rig::mannequin::{Bone, MannequinSpec};
+    use bevy_ik_rig::set_up::ChainsByName;
+    let _serial = capture_warnings();
+    let mut app = headless_app();
+    let mannequin = walking_mannequin(&mut app, &MannequinSpec::standard(), Vec3::ZERO);
+    let [first, second] = [0.3, -0.3].map(|x| TwoBoneIk {
+        target: IkTarget::Position(Vec3::new(x, 1.0, 0.3)),
+        ..default()
+    });
+    app.world_mut().entity_mut(mannequin.root).insert(
+        ChainsByName::default()
+            .with("hand.L", first)
+            .with("hand.L", second.clone()),
+    );
+    let warnings = run("two chains for a hand", &mut app, 2);
+    let put = app.world().get::<TwoBoneIk>(mannequin.get(Bone::HandL));
+    assert_eq!(put, Some(&second));
+    assert!(
+        warnings
+            .iter()
+            .any(|w| w.contains("hand.L") && w.contains("two")),
+        "{warnings:?}"
+    );
+}
