@@ -2248,3 +2248,32 @@ fn a_foot_control_is_not_a_prop_or_a_hand_at_the_ankle() {
         );
     }
 }
+
+/// A planted walker whose skeleton is swapped for a new one of the same
+/// names under its root (a model respawned, a hot reload): the rig finds
+/// the new bones the frame they are there and plants them, with no
+/// problem on the way. Before, the frame of the swap checked the old legs'
+/// links on despawned bones (`LegNotAChain`, or `BadJoint` on the root),
+/// warned, and found the new bones only the frame after.
+#[test]
+fn a_skeleton_swapped_under_a_planted_root_is_planted_without_a_problem() {
+    let _serial = common::warnings::capture_warnings();
+    let (mut app, walker) = planted_walker(0.05);
+    common::warnings::run("before the swap", &mut app, 10);
+    let spec = MannequinSpec::standard();
+    let fresh = spawn_mannequin(app.world_mut(), &spec, Transform::default(), &[]);
+    let old_hips = walker.get(Bone::Hips);
+    let top = app.world().get::<ChildOf>(old_hips).unwrap().parent();
+    app.world_mut()
+        .entity_mut(fresh.get(Bone::Hips))
+        .insert(ChildOf(top));
+    app.world_mut().entity_mut(old_hips).despawn();
+    app.world_mut().entity_mut(fresh.root).despawn();
+    let warnings = common::warnings::run("the swap", &mut app, 5);
+    let state = app.world().get::<FootPlantingState>(walker.root).unwrap();
+    assert_eq!(state.problem(), None);
+    assert!(warnings.is_empty(), "{warnings:?}");
+    // The new ankles are on the ground 5 cm up.
+    let ankle = global_translation(&app, fresh.get(Bone::FootL));
+    assert!(ankle.y > 0.1, "{ankle}");
+}

@@ -438,6 +438,10 @@ fn read_rig(
         take_pre_ik_pose(state, frame, hierarchy);
         return Err(IkProblem::InvalidSetting(what));
     }
+    // (A skeleton swapped for one of the same names, a bone of it
+    // despawned, is found again now, not checked as it was.)
+    let stale =
+        stale || (!hierarchy.unchanged_since(state.hierarchy_epoch) && bone_gone(state, hierarchy));
     if stale {
         state.hierarchy_epoch = None;
         resolve_bones(root, rig, state, hierarchy)?;
@@ -1274,6 +1278,15 @@ fn recheck_legs(
     }
     state.hierarchy_epoch = hierarchy.epoch();
     Ok(())
+}
+
+/// A bone the rig found (a leg's, the pelvis, a hock, a foot control) has
+/// gone.
+fn bone_gone(state: &FootPlantingState, hierarchy: &HierarchyReader) -> bool {
+    [&state.ledger, &state.hocks, &state.feet]
+        .into_iter()
+        .flat_map(PoseLedger::entities)
+        .any(|bone| !hierarchy.transforms.contains(bone))
 }
 
 /// Finds each leg's foot control bone ([`FootControl`]) into the state's
