@@ -142,7 +142,7 @@ fn rig_section(ui: &mut egui::Ui, rig: &mut IkRig) {
         IkRigSettings::Retarget(_) => "retarget",
     };
     egui::CollapsingHeader::new(format!("{} ({kind})", rig.label))
-        .id_salt((rig.entity, rig.kind()))
+        .id_salt((rig.entity, rig.kind(), rig.settings.solver()))
         .default_open(true)
         .show(ui, |ui| {
             match &mut rig.settings {

@@ -659,3 +659,57 @@ fn a_retarget_edit_leaves_the_fields_it_did_not_change() {
         (false, foot_contact)
     );
 }
+
+/// A bone with a `TwoBoneIk` and a `CcdIk` (which it says is a problem,
+/// `SeveralChainsOnOneBone`): each has its own row, and an edit of the CCD
+/// row's weight goes to the `CcdIk`, the `TwoBoneIk` left on the bone.
+/// Before, the two rows were one for the carrying of edits: the CCD row's
+/// edit was taken for a switch of the two-bone chain's solver, the
+/// `TwoBoneIk` removed and the `CcdIk` replaced by a new one (its own
+/// target lost).
+#[test]
+fn two_chain_kinds_on_one_bone_are_edited_each_in_its_row() {
+    let mut scene = scene();
+    let app = &mut scene.app;
+    let ccd_target = IkTarget::Position(Vec3::new(-2.0, 3.0, 1.0));
+    app.world_mut().entity_mut(scene.arm).insert(CcdIk {
+        target: ccd_target,
+        chain_length: 2,
+        ..default()
+    });
+    app.update();
+    app.update();
+    let mut inspector = inspector_of(app);
+    let rows: Vec<IkSolverKind> = inspector
+        .rigs
+        .iter()
+        .filter(|rig| rig.entity == scene.arm)
+        .filter_map(|rig| match &rig.settings {
+            IkRigSettings::Chain(read) => Some(read.solver),
+            _ => None,
+        })
+        .collect();
+    assert_eq!(rows.len(), 2, "{rows:?}");
+    let ccd_row = inspector
+        .rigs
+        .iter_mut()
+        .find(|rig| {
+            rig.entity == scene.arm
+                && matches!(&rig.settings, IkRigSettings::Chain(read) if read.solver == IkSolverKind::Ccd)
+        })
+        .unwrap();
+    let IkRigSettings::Chain(settings) = &mut ccd_row.settings else {
+        unreachable!()
+    };
+    settings.weight = 0.5;
+    app.update();
+    app.update();
+    let world = app.world();
+    assert!(
+        world.get::<TwoBoneIk>(scene.arm).is_some(),
+        "the TwoBoneIk is gone"
+    );
+    let ccd = world.get::<CcdIk>(scene.arm).unwrap();
+    assert_eq!((ccd.weight, ccd.target), (0.5, ccd_target));
+    assert_eq!(world.get::<TwoBoneIk>(scene.arm).unwrap().weight, 1.0);
+}

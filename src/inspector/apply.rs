@@ -180,7 +180,24 @@ impl ChainWriter<'_, '_> {
             };
         }
         let mut stash = self.stashes.get(entity).cloned().unwrap_or_default();
-        if let Ok(mut ik) = self.two_bone.get_mut(entity) {
+        // The component the row was read from (a bone may have both, see
+        // `IkProblem::SeveralChainsOnOneBone`); one gone since is not
+        // taken for the other (the app swapped them: its swap stays).
+        let for_two_bone = match read {
+            Some(read) => read.solver == IkSolverKind::Analytic,
+            None => self.two_bone.contains(entity),
+        };
+        let switching = read.is_some_and(|read| read.solver != settings.solver);
+        if switching && self.two_bone.contains(entity) && self.ccd.contains(entity) {
+            return Err(
+                "this bone has both a TwoBoneIk and a CcdIk (one chain per bone): remove one before switching the solver"
+                    .to_string(),
+            );
+        }
+        if for_two_bone {
+            let Ok(mut ik) = self.two_bone.get_mut(entity) else {
+                return Err(gone("TwoBoneIk"));
+            };
             match settings.solver {
                 IkSolverKind::Analytic => {
                     write_edited!(ik, enabled, weight, soft_reach);
@@ -209,7 +226,7 @@ impl ChainWriter<'_, '_> {
             return Ok(());
         }
         let Ok(mut ik) = self.ccd.get_mut(entity) else {
-            return Err(gone("TwoBoneIk or CcdIk"));
+            return Err(gone("CcdIk"));
         };
         match settings.solver {
             IkSolverKind::Ccd => {

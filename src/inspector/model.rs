@@ -112,10 +112,18 @@ impl IkRigSettings {
             Self::Retarget(_) => IkRigKind::Retarget,
         }
     }
+
+    /// A chain's solver (`None` for the other kinds).
+    pub fn solver(&self) -> Option<IkSolverKind> {
+        match self {
+            Self::Chain(chain) => Some(chain.solver),
+            _ => None,
+        }
+    }
 }
 
 /// Which solver a chain uses.
-#[derive(Clone, Copy, Debug, PartialEq, Eq, Reflect)]
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Hash, Reflect)]
 pub enum IkSolverKind {
     /// [`TwoBoneIk`](crate::TwoBoneIk): exact, for chains of two bones.
     Analytic,

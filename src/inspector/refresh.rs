@@ -128,14 +128,24 @@ pub(super) fn refresh_inspector(
 
     // Last frame's rows by rig, to carry edits over (a lookup, not a scan
     // per rig: a crowd has thousands).
+    // (A chain's row by its solver too: a bone with a `TwoBoneIk` and a
+    // `CcdIk` has a row for each. Else by its kind: a row whose switch of
+    // solver was refused reads the other solver now.)
     let mut old = HashMap::with_capacity(inspector.rigs.len());
-    for rig in std::mem::take(&mut inspector.rigs) {
-        old.entry((rig.read.kind(), rig.entity)).or_insert(rig);
+    for (index, rig) in inspector.rigs.iter().enumerate() {
+        let kind = rig.read.kind();
+        old.entry((kind, rig.read.solver(), rig.entity))
+            .or_insert(index);
+        old.entry((kind, None, rig.entity)).or_insert(index);
     }
+    let previous_rows = std::mem::take(&mut inspector.rigs);
     inspector.rigs = rigs
         .into_iter()
         .map(|(entity, read, status)| {
-            let previous = old.get(&(read.kind(), entity));
+            let previous = old
+                .get(&(read.kind(), read.solver(), entity))
+                .or_else(|| old.get(&(read.kind(), None, entity)))
+                .map(|&index| &previous_rows[index]);
             // An edit made since the last apply survives the refresh, with
             // the copy it was made over: the apply writes the fields the
             // edit changed from that, not those the app changed since
