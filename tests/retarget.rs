@@ -2000,3 +2000,80 @@ fn a_recording_across_frames_the_retarget_is_off_starts_again() {
         "{warnings:?}"
     );
 }
+
+/// The game turns a named `Model` node between the target's root and its
+/// hips every frame (to face where it walks): the turn shows, and the
+/// target's bones below it move as a twin's whose model is not turned.
+/// Before, the retarget wrote every node above the mapped bones back to
+/// the rest it read: the game's turn never showed, no problem said.
+#[test]
+fn a_node_the_game_turns_above_the_target_s_hips_keeps_the_turn() {
+    #[derive(Component)]
+    struct Facing;
+    let turn = Quat::from_rotation_y(0.5);
+    let mut app = headless_app_with(|app| {
+        app.add_systems(
+            Update,
+            move |mut models: Query<&mut Transform, With<Facing>>| {
+                for mut model in &mut models {
+                    model.rotation = turn;
+                }
+            },
+        );
+    });
+    let standard = MannequinSpec::standard();
+    let clips = vec![standard.sample_walk(48)];
+    let source = spawn_mannequin(app.world_mut(), &standard, Transform::default(), &clips);
+    let mut targets = Vec::new();
+    for facing in [false, true] {
+        let target = spawn_mannequin(
+            app.world_mut(),
+            &MannequinSpec::stocky(),
+            Transform::from_xyz(1.0, 0.0, 0.0),
+            &[],
+        );
+        if facing {
+            let model = app
+                .world_mut()
+                .spawn((
+                    Name::new("Model"),
+                    Facing,
+                    Transform::default(),
+                    ChildOf(target.root),
+                ))
+                .id();
+            let hips = target.get(HumanoidBone::Hips);
+            app.world_mut().entity_mut(hips).insert(ChildOf(model));
+        }
+        app.world_mut()
+            .entity_mut(target.root)
+            .insert(Retarget::from(source.root));
+        targets.push(target);
+    }
+    app.world_mut()
+        .get_mut::<AnimationPlayer>(source.root)
+        .unwrap()
+        .play(source.clips[0])
+        .repeat();
+    let model = |app: &App| {
+        let hips = targets[1].get(HumanoidBone::Hips);
+        app.world().get::<ChildOf>(hips).unwrap().parent()
+    };
+    let mut worst = 0f32;
+    for _ in 0..30 {
+        app.update();
+        let shown = app.world().get::<Transform>(model(&app)).unwrap().rotation;
+        assert!(shown.angle_between(turn) < 1e-4, "the model shows {shown}");
+        for bone in HumanoidBone::ALL {
+            let [plain, turned] = [&targets[0], &targets[1]]
+                .map(|target| *app.world().get::<Transform>(target.get(bone)).unwrap());
+            let apart = plain.rotation.inverse() * turned.rotation;
+            worst = worst
+                .max(2.0 * apart.xyz().length().atan2(apart.w.abs()))
+                .max(plain.translation.distance(turned.translation));
+        }
+    }
+    let state = app.world().get::<RetargetState>(targets[1].root).unwrap();
+    assert_eq!(state.problem(), None);
+    assert!(worst < 1e-4, "{worst} rad (or m) from the twin's");
+}

@@ -2,6 +2,7 @@ use bevy::ecs::component::Component;
 use bevy::ecs::entity::Entity;
 use bevy::prelude::ReflectComponent;
 use bevy::reflect::Reflect;
+use bevy::transform::components::Transform;
 
 use super::bone_map::HumanoidMap;
 use super::transfer::{Skeleton, Transfer, TransferSettings};
@@ -62,6 +63,9 @@ impl Retarget {
 pub(crate) struct Side {
     pub entities: Vec<Entity>,
     pub skeleton: Skeleton,
+    /// Each bone's local transform as it was when read (its rest, where no
+    /// skin gives a bind pose).
+    pub read: Vec<Transform>,
 }
 
 /// Working state of a [`Retarget`]: both skeletons as resolved, the
@@ -83,6 +87,11 @@ pub struct RetargetState {
     pub(crate) ledger: PoseLedger,
     /// Each of `ledger`'s bones' index in `target`'s entities.
     pub(crate) written: Vec<usize>,
+    /// Per ledger bone: it is a node above every other bone written, not
+    /// one the map names (an armature node, a `Model` child the game turns
+    /// to face where it walks): what the app changed of it since it was
+    /// read is kept, on top of the rest the transfer poses the rest from.
+    pub(crate) above_all: Vec<bool>,
     pub(crate) log: ProblemLog,
     pub(crate) map_error: Option<String>,
     /// The source and maps the sides were read with: a side whose

@@ -124,12 +124,14 @@ pub(crate) fn read_side(
     // else the current local transform.
     let mut model: Vec<Affine3A> = Vec::with_capacity(entities.len());
     let mut rest = Vec::with_capacity(entities.len());
+    let mut read = Vec::with_capacity(entities.len());
     for (index, entity) in entities.iter().enumerate() {
         let current = hierarchy
             .transforms
             .get(*entity)
             .copied()
             .unwrap_or_default();
+        read.push(current);
         let parent = parents[index].map_or(Affine3A::IDENTITY, |p: usize| model[p]);
         let bound = bind_pose
             .iter()
@@ -147,6 +149,7 @@ pub(crate) fn read_side(
         model.push(world);
     }
     Ok(Side {
+        read,
         entities,
         skeleton: Skeleton {
             parents,
@@ -185,6 +188,7 @@ fn keep_rest(side: &mut Side, before: &Side) {
             && parent_of(before, old) == parent_of(side, index)
         {
             side.skeleton.rest[index] = before.skeleton.rest[old];
+            side.read[index] = before.read[old];
         }
     }
 }
@@ -396,6 +400,16 @@ fn resolve(
                 .map(|transform| ledger.push(entity, Channels::Both, transform))
                 .is_ok()
         });
+        let skeleton = &target.skeleton;
+        state.above_all = written
+            .iter()
+            .map(|&bone| {
+                !skeleton.humanoid.contains(&Some(bone))
+                    && written
+                        .iter()
+                        .all(|&other| other == bone || skeleton.is_above(bone, other))
+            })
+            .collect();
     }
     for &(end, bone) in state.transfer.source_carried_bones() {
         // (Said, as a socket or a marker standing there would be taken
@@ -470,6 +484,28 @@ fn keyed(skeleton: &Skeleton, transfer: &Transfer, index: usize, held_off_defaul
         Keyed::RotationAndTranslation
     } else {
         Keyed::Nothing
+    }
+}
+
+/// What the retarget writes into a node above every bone it writes
+/// (`found`, its local transform this frame, before IK; `read`, when the
+/// skeleton was read; `rest`, the transfer's pose for it): the rest with
+/// what the app changed since the read on top (a turn to face where the
+/// character walks). Found as read, the rest; read as its rest, as found.
+fn with_change_since_read(found: &Transform, read: &Transform, rest: &Transform) -> Transform {
+    let found = *found;
+    if found.rotation == read.rotation && found.translation == read.translation {
+        return *rest;
+    }
+    if rest.rotation == read.rotation && rest.translation == read.translation {
+        return found;
+    }
+    let changed = found.compute_affine() * read.compute_affine().inverse() * rest.compute_affine();
+    let composed = Transform::from_matrix(changed.into());
+    if composed.is_finite() {
+        composed
+    } else {
+        *rest
     }
 }
 
@@ -775,9 +811,18 @@ pub(crate) fn retarget_poses(
                 &retarget.settings,
                 target_locals,
             );
-            let (locals, written) = (&*target_locals, &state.written);
-            state.ledger.queue_with(writes, |slot, _| {
-                let local = &locals[written[slot]];
+            let (locals, written, above_all) = (&*target_locals, &state.written, &state.above_all);
+            state.ledger.queue_with(writes, |slot, entry| {
+                let index = written[slot];
+                let found = (above_all.get(slot) == Some(&true))
+                    .then(|| hierarchy.transforms.get(entry.entity).ok())
+                    .flatten();
+                let local = match found {
+                    Some(found) => {
+                        with_change_since_read(found, &target.read[index], &locals[index])
+                    }
+                    None => locals[index],
+                };
                 LocalPose {
                     rotation: local.rotation,
                     translation: local.translation,
