@@ -2207,8 +2207,20 @@ fn a_one_call_rig_under_a_turned_model_bends_its_knees_forward() {
 #[test]
 fn a_foot_control_is_not_a_prop_or_a_hand_at_the_ankle() {
     use bevy_ik_rig::foot_planting::FootControl;
-    for prop_is_hand in [false, true] {
-        let mut app = app_on_a_step(0.0);
+    // (`alone`: foot planting without `IkPlugin`, which added the skins'
+    // joints it reads: alone, it found no skin and took the sword.)
+    for (prop_is_hand, alone) in [(false, false), (true, false), (false, true)] {
+        let mut app = if alone {
+            let mut app = App::new();
+            app.add_plugins((MinimalPlugins, TransformPlugin, AssetPlugin::default()))
+                .add_plugins(FootPlantingPlugin::<HeightFieldGround>::default())
+                .insert_resource(HeightField::flat(0.0));
+            app.finish();
+            app.cleanup();
+            app
+        } else {
+            app_on_a_step(0.0)
+        };
         let (root, ankles, feet, knees) = rig_with_foot_controls(&mut app, |_| FootControl::Auto);
         let parent = |app: &App, entity| app.world().get::<ChildOf>(entity).unwrap().parent();
         let hips: Vec<Entity> = knees.iter().map(|&knee| parent(&app, knee)).collect();
@@ -2243,7 +2255,7 @@ fn a_foot_control_is_not_a_prop_or_a_hand_at_the_ankle() {
         assert_eq!(
             found,
             vec![Some(feet[0]), Some(feet[1])],
-            "the {} at the ankle",
+            "the {} at the ankle (foot planting alone: {alone})",
             if prop_is_hand { "hand" } else { "sword" }
         );
     }
@@ -2276,4 +2288,41 @@ fn a_skeleton_swapped_under_a_planted_root_is_planted_without_a_problem() {
     // The new ankles are on the ground 5 cm up.
     let ankle = global_translation(&app, fresh.get(Bone::FootL));
     assert!(ankle.y > 0.1, "{ankle}");
+}
+
+/// A second `FootPlantingPlugin`, with another ground: one ground plants
+/// every rig (a rig cannot pick one), so the second is not added, and
+/// says so. Before, both planted every rig, each from the pose the other
+/// wrote: the feet moved by the ground twice, the second ground's problems
+/// reported over the first's.
+#[cfg(feature = "mesh_ground")]
+#[test]
+fn a_second_foot_planting_plugin_is_refused() {
+    use bevy_ik_rig::foot_planting::MeshGround;
+    let _serial = common::warnings::capture_warnings();
+    let spec = MannequinSpec::standard();
+    let mut app = headless_app_with(|app| {
+        app.add_plugins(FootPlantingPlugin::<HeightFieldGround>::default())
+            .add_plugins(FootPlantingPlugin::<MeshGround>::default())
+            .insert_resource(HeightField::flat(-0.1));
+    });
+    let built = common::warnings::take_warnings();
+    assert!(
+        built
+            .iter()
+            .any(|w| w.contains("FootPlantingPlugin") && w.contains("second")),
+        "{built:?}"
+    );
+    let walker = walking_mannequin(&mut app, &spec, Vec3::ZERO);
+    app.world_mut()
+        .entity_mut(walker.root)
+        .insert(spec.foot_planting());
+    common::warnings::run("two plugins", &mut app, 30);
+    let state = app.world().get::<FootPlantingState>(walker.root).unwrap();
+    assert_eq!(state.problem(), None);
+    assert!(
+        (state.pelvis_offset() + 0.1).abs() < 0.02,
+        "{}",
+        state.pelvis_offset()
+    );
 }

@@ -5,7 +5,7 @@ use core::marker::PhantomData;
 use super::component::{FootPlanting, FootPlantingState};
 use super::ground::{GroundQuery, HeightField, HeightFieldGround};
 use super::system::plant_feet;
-use crate::hierarchy::add_hierarchy_epoch;
+use crate::hierarchy::{add_hierarchy_epoch, add_skin_joints};
 use crate::pose_ledger::add_pose_ledger;
 use crate::problem::{AddedPlugins, add_problem_changes, warn_without_plugin};
 use crate::schedule::IkSystems;
@@ -27,8 +27,22 @@ impl<G: GroundQuery> Default for FootPlantingPlugin<G> {
 
 impl<G: GroundQuery> Plugin for FootPlantingPlugin<G> {
     fn build(&self, app: &mut App) {
+        // One ground plants every rig (a rig cannot pick one): a second
+        // plugin would plant each rig again from the pose the first wrote.
+        if app
+            .world()
+            .get_resource::<AddedPlugins>()
+            .is_some_and(|added| added.foot_planting)
+        {
+            warn!(
+                "bevy_ik_rig: a second FootPlantingPlugin (ground {}) is not added: one ground                  plants every rig, and two would plant each twice a frame. Answer every ground                  from one GroundQuery of your own.",
+                core::any::type_name::<G>()
+            );
+            return;
+        }
         add_pose_ledger(app);
         add_hierarchy_epoch(app);
+        add_skin_joints(app);
         add_problem_changes(app, |added| added.foot_planting = true);
         #[cfg(feature = "mesh_ground")]
         app.register_type::<super::ground::Ground>();
