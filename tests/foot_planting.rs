@@ -2269,6 +2269,20 @@ fn a_foot_control_is_not_a_prop_or_a_hand_at_the_ankle() {
 /// warned, and found the new bones only the frame after.
 #[test]
 fn a_skeleton_swapped_under_a_planted_root_is_planted_without_a_problem() {
+    a_skeleton_swapped_under_a_planted_root(true);
+}
+
+/// [`a_skeleton_swapped_under_a_planted_root_is_planted_without_a_problem`],
+/// the old skeleton moved away (to a pool, for a crossfade) rather than
+/// despawned: the rig plants the new one under its root. Before, it went
+/// on planting the old one (its bones were there), the new one left as
+/// animated, no problem.
+#[test]
+fn a_skeleton_moved_away_from_a_planted_root_is_left_for_the_new_one() {
+    a_skeleton_swapped_under_a_planted_root(false);
+}
+
+fn a_skeleton_swapped_under_a_planted_root(despawn: bool) {
     let _serial = common::warnings::capture_warnings();
     let (mut app, walker) = planted_walker(0.05);
     common::warnings::run("before the swap", &mut app, 10);
@@ -2279,7 +2293,15 @@ fn a_skeleton_swapped_under_a_planted_root_is_planted_without_a_problem() {
     app.world_mut()
         .entity_mut(fresh.get(Bone::Hips))
         .insert(ChildOf(top));
-    app.world_mut().entity_mut(old_hips).despawn();
+    if despawn {
+        app.world_mut().entity_mut(old_hips).despawn();
+    } else {
+        let pool = app
+            .world_mut()
+            .spawn(Transform::from_xyz(5.0, 0.0, 0.0))
+            .id();
+        app.world_mut().entity_mut(old_hips).insert(ChildOf(pool));
+    }
     app.world_mut().entity_mut(fresh.root).despawn();
     let warnings = common::warnings::run("the swap", &mut app, 5);
     let state = app.world().get::<FootPlantingState>(walker.root).unwrap();

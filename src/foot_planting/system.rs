@@ -440,8 +440,8 @@ fn read_rig(
     }
     // (A skeleton swapped for one of the same names, a bone of it
     // despawned, is found again now, not checked as it was.)
-    let stale =
-        stale || (!hierarchy.unchanged_since(state.hierarchy_epoch) && bone_gone(state, hierarchy));
+    let stale = stale
+        || (!hierarchy.unchanged_since(state.hierarchy_epoch) && bone_lost(root, state, hierarchy));
     if stale {
         state.hierarchy_epoch = None;
         resolve_bones(root, rig, state, hierarchy)?;
@@ -1281,12 +1281,21 @@ fn recheck_legs(
 }
 
 /// A bone the rig found (a leg's, the pelvis, a hock, a foot control) has
-/// gone.
-fn bone_gone(state: &FootPlantingState, hierarchy: &HierarchyReader) -> bool {
-    [&state.ledger, &state.hocks, &state.feet]
+/// gone, or one it found by name is no longer under the root (its
+/// skeleton moved away, for a crossfade or to a pool: one of the same
+/// names may be there now).
+fn bone_lost(root: Entity, state: &FootPlantingState, hierarchy: &HierarchyReader) -> bool {
+    let gone = [&state.ledger, &state.hocks, &state.feet]
         .into_iter()
         .flat_map(PoseLedger::entities)
-        .any(|bone| !hierarchy.transforms.contains(bone))
+        .any(|bone| !hierarchy.transforms.contains(bone));
+    gone || state
+        .ledger
+        .entities()
+        .zip(&state.bone_refs)
+        .any(|(bone, by)| {
+            matches!(by, BoneRef::Name(_)) && !hierarchy.is_self_or_ancestor(root, bone)
+        })
 }
 
 /// Finds each leg's foot control bone ([`FootControl`]) into the state's
