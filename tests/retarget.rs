@@ -1367,6 +1367,22 @@ fn kaykit_walk_on_the_quaternius_character() {
         2,
         "Torso's held rotation and translation"
     );
+    // And the translation of a mapped bone whose bind translation is not
+    // its node's (`Shoulder.L`: 1.2 cm up in the bind pose, 2.3 in the
+    // node): the live retarget writes the bind translation, so a fresh
+    // copy needs it keyed (before, only its rotation was: on a copy the
+    // arms hung 1.1 cm off where they were live).
+    let shoulder =
+        find_named(&mut app, character, "Shoulder.L").expect("Character.glb's Shoulder.L");
+    let id = *app
+        .world()
+        .get::<bevy::animation::AnimationTargetId>(shoulder)
+        .unwrap();
+    assert_eq!(
+        clip.curves_for_target(id).map_or(0, Vec::len),
+        2,
+        "Shoulder.L's rotation and bind translation"
+    );
 
     // The contact pass puts the feet at the scaled source heights.
     app.world_mut()

@@ -465,22 +465,29 @@ fn written_bones(skeleton: &Skeleton, transfer: &Transfer, written: &mut Vec<usi
 
 /// What a retarget writes of the target's bone `index`, for a bake to key:
 /// the hips and a bone carried with a limb's end both ways, another
-/// humanoid bone its rotation; a bone it holds at its rest (an ancestor of
-/// a mapped bone) both ways where that is not the pose the bone has
-/// without the retarget (`held_off_default`: a file's bind pose may differ
-/// from its nodes' own, as Quaternius' `Character.glb`'s `Torso` does by
-/// 28 degrees), else nothing.
-fn keyed(skeleton: &Skeleton, transfer: &Transfer, index: usize, held_off_default: bool) -> Keyed {
+/// humanoid bone its rotation (and its translation where its rest's is
+/// not its node's: `moved_off`, as `Character.glb`'s shoulders' bind
+/// translations are 1.1 cm from their nodes'); a bone it holds at its
+/// rest (an ancestor of a mapped bone) both ways where that is not the
+/// pose the bone has without the retarget (`turned_off` or `moved_off`: a
+/// file's bind pose may differ from its nodes' own, as Quaternius'
+/// `Character.glb`'s `Torso` does by 28 degrees), else nothing.
+fn keyed(
+    skeleton: &Skeleton,
+    transfer: &Transfer,
+    index: usize,
+    (turned_off, moved_off): (bool, bool),
+) -> Keyed {
     let hips = skeleton.bone(HumanoidBone::Hips) == Some(index);
     let carried = transfer
         .carried_bones()
         .iter()
         .any(|carried| carried.bone == index);
-    if hips || carried {
+    if hips || carried || (skeleton.humanoid.contains(&Some(index)) && moved_off) {
         Keyed::RotationAndTranslation
     } else if skeleton.humanoid.contains(&Some(index)) {
         Keyed::Rotation
-    } else if held_off_default {
+    } else if turned_off || moved_off {
         Keyed::RotationAndTranslation
     } else {
         Keyed::Nothing
@@ -510,21 +517,24 @@ fn with_change_since_read(found: &Transform, read: &Transform, rest: &Transform)
 }
 
 /// The retarget writes bone `index` of the target (`written`, in the
-/// ledger's order) other than the ledger found it before the retarget.
+/// ledger's order) other than the ledger found it before the retarget:
+/// turned off it, moved off it.
 fn written_off_found(
     ledger: &PoseLedger,
     written: &[usize],
     locals: &[Transform],
     index: usize,
-) -> bool {
+) -> (bool, bool) {
     written
         .iter()
         .position(|&bone| bone == index)
-        .is_some_and(|slot| {
+        .map_or((false, false), |slot| {
             let (found, local) = (&ledger.entries()[slot], &locals[index]);
             let moved = found.base_translation().distance(local.translation);
-            rotation_angle_between(found.base_rotation(), local.rotation) > 1e-4
-                || moved > 1e-4 * (1.0 + local.translation.length())
+            (
+                rotation_angle_between(found.base_rotation(), local.rotation) > 1e-4,
+                moved > 1e-4 * (1.0 + local.translation.length()),
+            )
         })
 }
 
@@ -850,10 +860,9 @@ pub(crate) fn retarget_poses(
                         .iter()
                         .enumerate()
                         .map(|(index, entity)| {
-                            let held_off_default =
+                            let off =
                                 written_off_found(&state.ledger, written, target_locals, index);
-                            let keyed =
-                                keyed(&target.skeleton, &state.transfer, index, held_off_default);
+                            let keyed = keyed(&target.skeleton, &state.transfer, index, off);
                             (target_ids.get(*entity).ok().copied(), keyed)
                         })
                         .collect();
