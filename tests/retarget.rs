@@ -2093,3 +2093,55 @@ fn a_node_the_game_turns_above_the_target_s_hips_keeps_the_turn() {
     assert_eq!(state.problem(), None);
     assert!(worst < 1e-4, "{worst} rad (or m) from the twin's");
 }
+
+/// `Character.glb` as a source named by its armature node
+/// (`CharacterArmature`, x100, turned a quarter about X: a Z-up rig),
+/// whose skinned meshes are beside it, not below: its rest is the skin's
+/// bind pose and its model space is turned upright, as when the scene's
+/// root is named, and the two targets move alike. Before, no skin was
+/// found below the armature node (the file's own pose, 28 degrees off
+/// the bind pose at the hips, taken for the rest) and its Z-up model
+/// space was laid on the target's Y-up one: limbs 2.0 rad off, no
+/// problem.
+#[test]
+fn a_source_named_by_its_armature_node_is_read_from_its_skin() {
+    let Some(dir) = quaternius_assets() else {
+        return;
+    };
+    let mut app = gltf_app(&dir, |_| {});
+    let (character, gltf) = spawn_gltf_scene(&mut app, "quaternius/Character.glb");
+    let clip = gltf_clip(&app, &gltf, "CharacterArmature|Walk");
+    let player = player_below(&mut app, character).expect("an AnimationPlayer");
+    let armature = find_named(&mut app, character, "CharacterArmature").expect("the armature");
+    let targets = [character, armature].map(|source| {
+        let target = spawn_mannequin(
+            app.world_mut(),
+            &MannequinSpec::stocky(),
+            Transform::from_xyz(1.5, 0.0, 0.0),
+            &[],
+        );
+        app.world_mut()
+            .entity_mut(target.root)
+            .insert(Retarget::from(source));
+        target
+    });
+    play_on_player(&mut app, player, clip);
+    let mut worst = 0f32;
+    for _ in 0..20 {
+        app.update();
+        for bone in HumanoidBone::ALL {
+            let [a, b] = [&targets[0], &targets[1]]
+                .map(|target| *app.world().get::<Transform>(target.get(bone)).unwrap());
+            let apart = a.rotation.inverse() * b.rotation;
+            worst = worst
+                .max(2.0 * apart.xyz().length().atan2(apart.w.abs()))
+                .max(a.translation.distance(b.translation));
+        }
+    }
+    for target in &targets {
+        let state = app.world().get::<RetargetState>(target.root).unwrap();
+        assert_eq!(state.problem(), None, "{:?}", state.map_error());
+    }
+    println!("by the armature node vs by the root: {worst} rad (or m) apart");
+    assert!(worst < 1e-4, "{worst}");
+}

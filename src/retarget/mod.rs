@@ -8,9 +8,10 @@
 //!   each mapped bone's model-space change from its own skeleton's rest pose
 //!   is applied to the target's rest, then swung so its limb direction
 //!   matches the source's; hips translation scales with leg length. Two
-//!   skeletons that face different ways in their roots' space (a node
-//!   above the hips turned, an exporter's convention) are turned onto
-//!   each other first, judged by their sides in the rest pose.
+//!   skeletons that stand differently in their roots' space (a node above
+//!   the hips turned, a Z-up armature node named as the source) are
+//!   turned onto each other first, judged by their rest poses' up and
+//!   sides.
 //! - [`Retarget`] does it live, every frame, in [`IkSystems::Retarget`]
 //!   (before foot planting, which can then fix contacts); with a
 //!   [`RetargetRecorder`] beside it, the result bakes into an

@@ -30,7 +30,7 @@ use crate::timings::{IkPhase, IkTimings, record_ik_time};
 #[derive(SystemParam)]
 pub(crate) struct SkeletonReader<'w, 's> {
     names: Query<'w, 's, &'static Name>,
-    skins: Query<'w, 's, &'static SkinnedMesh>,
+    skins: Query<'w, 's, (Entity, &'static SkinnedMesh)>,
     bindposes: Option<Res<'w, Assets<SkinnedMeshInverseBindposes>>>,
 }
 
@@ -58,7 +58,7 @@ pub(crate) fn read_side(
     let mut queue = std::collections::VecDeque::from([(root, None)]);
     while let Some((entity, parent)) = queue.pop_front() {
         if bind_pose.is_empty()
-            && let (Ok(skin), Some(bindposes)) = (skins.get(entity), bindposes)
+            && let (Ok((_, skin)), Some(bindposes)) = (skins.get(entity), bindposes)
             && let Some(inverse) = bindposes.get(&skin.inverse_bindposes)
         {
             bind_pose = skin
@@ -79,6 +79,26 @@ pub(crate) fn read_side(
             };
         // (Not round a loop of parents: see `children_below`.)
         queue.extend(below.children_below(root, entity).map(|kid| (kid, index)));
+    }
+    // None below: named by its armature node, the skinned meshes beside
+    // it (as Blender exports them), a skin whose joints are the bones read.
+    if bind_pose.is_empty()
+        && let Some(bindposes) = bindposes
+        && let Some((mesh, skin, inverse)) = skins.iter().find_map(|(mesh, skin)| {
+            let inverse = bindposes.get(&skin.inverse_bindposes)?;
+            skin.joints
+                .iter()
+                .any(|joint| entities.contains(joint))
+                .then_some((mesh, skin, inverse))
+        })
+    {
+        bind_pose = skin
+            .joints
+            .iter()
+            .copied()
+            .zip(inverse.iter().map(Mat4::inverse))
+            .collect();
+        bind_frame = Some(mesh);
     }
     keep_skin_bones(&bind_pose, &mut entities, &mut parents);
     let bone_names: Vec<&str> = entities

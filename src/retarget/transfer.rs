@@ -180,7 +180,9 @@ impl Default for TransferSettings {
 /// Scratch and rest data of one source/target pair.
 #[derive(Clone, Debug, Default, Reflect)]
 pub struct Transfer {
-    /// The source skeleton's rest pose in model space.
+    /// The source skeleton's rest pose in model space, turned onto the
+    /// target's where the two stand differently in their roots (see
+    /// `Transfer::new`).
     pub source_rest: ModelPose,
     /// The target skeleton's rest pose in model space.
     pub target_rest: ModelPose,
@@ -195,32 +197,55 @@ pub struct Transfer {
     /// animates the carried bone (its foot control bone), whose turn is
     /// then the end's (the leaf only follows the shin).
     source_carried: Vec<(usize, usize)>,
-    /// The turn about up from the way the source faces in its model space
-    /// to the way the target faces in its own ([`facing_turn`]); `None`
-    /// where they face alike.
+    /// The turn from the source's model space onto the target's
+    /// ([`model_turn`]); `None` where they stand alike. The source's
+    /// model-space poses (`source_rest`, `source_pose`) are turned by it.
     facing: Option<Quat>,
 }
 
-/// The turn about up (+Y) that takes the way the source's rest pose faces,
-/// in its model space, to the way the target's faces, judged by their
-/// sides (the right thigh to the left one; else the upper arms, else the
-/// shoulders): `None` where they face alike or a side is missing. A
-/// node above the hips turned in the file (a visual child turned to
-/// face along +X), or a convention of an exporter, turns one model space
-/// from the other; then the source's turns and moves are taken through
-/// this into the target's. Within 10 degrees of a quarter turn it is that
-/// quarter turn: rigs stand a little turned each in its own way, which is
-/// not a way of facing.
-fn facing_turn(
+/// The turn that takes the source's model space onto the target's, judged
+/// by their rest poses: first its up (the hips to the head, else to the
+/// neck, chest or spine) onto the target's, each taken as the nearest of
+/// the six axes (an armature node turned a quarter about X, as Blender
+/// exports a Z-up rig, and the source named by that node); then about the
+/// target's up, the way it faces by its sides (the right thigh to the left
+/// one; else the upper arms, else the shoulders), within 10 degrees of a
+/// quarter turn that quarter turn (rigs stand a little turned each in its
+/// own way, which is not a way of facing). `None` where they stand alike.
+/// A node above the hips turned in the file (a visual child turned to face
+/// along +X), or an exporter's convention, turns one model space from the
+/// other; the source's model-space pose is taken through this into the
+/// target's.
+fn model_turn(
     (source, source_rest): (&Skeleton, &ModelPose),
     (target, target_rest): (&Skeleton, &ModelPose),
 ) -> Option<Quat> {
     use HumanoidBone::*;
-    let side = |skeleton: &Skeleton, rest: &ModelPose, [left, right]: [HumanoidBone; 2]| {
-        let across = rest.positions[skeleton.bone(left)?] - rest.positions[skeleton.bone(right)?];
-        Vec3::new(across.x, 0.0, across.z).try_normalize()
+    let at =
+        |skeleton: &Skeleton, rest: &ModelPose, bone| Some(rest.positions[skeleton.bone(bone)?]);
+    // The nearest axis to the way from the hips up the spine.
+    let up_axis = |skeleton: &Skeleton, rest: &ModelPose| -> Option<Vec3> {
+        let hips = at(skeleton, rest, Hips)?;
+        let above = [Head, Neck, Chest, Spine]
+            .into_iter()
+            .find_map(|bone| at(skeleton, rest, bone))?;
+        nearest_axis(above - hips)
     };
-    let (from, to) = [
+    let upright = match (up_axis(source, source_rest), up_axis(target, target_rest)) {
+        (Some(from), Some(to)) if from == -to => {
+            // Upside down: half a turn about an axis across both.
+            Quat::from_axis_angle(from.any_orthonormal_vector(), core::f32::consts::PI)
+        }
+        (Some(from), Some(to)) if from != to => Quat::from_rotation_arc(from, to),
+        _ => Quat::IDENTITY,
+    };
+    let up = up_axis(target, target_rest).unwrap_or(Vec3::Y);
+    let side =
+        |skeleton: &Skeleton, rest: &ModelPose, turn: Quat, [left, right]: [HumanoidBone; 2]| {
+            let across = turn * (at(skeleton, rest, left)? - at(skeleton, rest, right)?);
+            (across - up * across.dot(up)).try_normalize()
+        };
+    let facing = [
         [UpperLegL, UpperLegR],
         [UpperArmL, UpperArmR],
         [ShoulderL, ShoulderR],
@@ -228,16 +253,46 @@ fn facing_turn(
     .into_iter()
     .find_map(|pair| {
         Some((
-            side(source, source_rest, pair)?,
-            side(target, target_rest, pair)?,
+            side(source, source_rest, upright, pair)?,
+            side(target, target_rest, Quat::IDENTITY, pair)?,
         ))
-    })?;
-    let mut angle = from.cross(to).y.atan2(from.dot(to));
-    let quarters = (angle / FRAC_PI_2).round();
-    if (angle - quarters * FRAC_PI_2).abs() < 10f32.to_radians() {
-        angle = quarters * FRAC_PI_2;
+    })
+    .map_or(0.0, |(from, to)| {
+        let angle = from.cross(to).dot(up).atan2(from.dot(to));
+        let quarters = (angle / FRAC_PI_2).round();
+        if (angle - quarters * FRAC_PI_2).abs() < 10f32.to_radians() {
+            quarters * FRAC_PI_2
+        } else {
+            angle
+        }
+    });
+    let turn = if facing == 0.0 {
+        upright
+    } else {
+        Quat::from_axis_angle(up, facing) * upright
+    };
+    (turn != Quat::IDENTITY).then_some(turn)
+}
+
+/// `pose` (model space) turned by `turn` about the model's origin.
+fn turn_model_pose(pose: &mut ModelPose, turn: Quat) {
+    for (rotation, position) in pose.rotations.iter_mut().zip(&mut pose.positions) {
+        *rotation = (turn * *rotation).normalize();
+        *position = turn * *position;
     }
-    (angle != 0.0).then(|| Quat::from_rotation_y(angle))
+}
+
+/// The one of `±X`, `±Y`, `±Z` nearest to `v`; `None` for no direction.
+fn nearest_axis(v: Vec3) -> Option<Vec3> {
+    let along = v.abs();
+    let axis = if along.x >= along.y && along.x >= along.z {
+        Vec3::X * v.x.signum()
+    } else if along.y >= along.z {
+        Vec3::Y * v.y.signum()
+    } else {
+        Vec3::Z * v.z.signum()
+    };
+    (v.length_squared() > 0.0 && v.is_finite()).then_some(axis)
 }
 
 /// A bone of the target that is not part of a limb but stands where the
@@ -322,11 +377,20 @@ fn find_carried_bones(skeleton: &Skeleton, rest: &ModelPose) -> Vec<CarriedBone>
 }
 
 impl Transfer {
-    /// Prepares a pair (rest poses in model space).
+    /// Prepares a pair (rest poses in model space; the source's turned onto
+    /// the target's where its up or the way it faces is another, as a Z-up
+    /// armature node or a turned visual child makes it).
     pub fn new(source: &Skeleton, target: &Skeleton) -> Self {
         let mut transfer = Self::default();
         source.model_pose(&source.rest, &mut transfer.source_rest);
         target.model_pose(&target.rest, &mut transfer.target_rest);
+        transfer.facing = model_turn(
+            (source, &transfer.source_rest),
+            (target, &transfer.target_rest),
+        );
+        if let Some(turn) = transfer.facing {
+            turn_model_pose(&mut transfer.source_rest, turn);
+        }
         transfer.mapped_source = vec![None; target.rest.len()];
         for bone in HumanoidBone::ALL {
             if let (Some(s), Some(t)) = (source.bone(bone), target.bone(bone)) {
@@ -338,24 +402,7 @@ impl Transfer {
             .into_iter()
             .map(|carried| (carried.by, carried.bone))
             .collect();
-        transfer.facing = facing_turn(
-            (source, &transfer.source_rest),
-            (target, &transfer.target_rest),
-        );
         transfer
-    }
-
-    /// A direction or move in the source's model space, in the target's.
-    #[inline]
-    fn to_target(&self, v: Vec3) -> Vec3 {
-        self.facing.map_or(v, |facing| facing * v)
-    }
-
-    /// A turn in the source's model space, in the target's.
-    #[inline]
-    fn turn_to_target(&self, turn: Quat) -> Quat {
-        self.facing
-            .map_or(turn, |facing| facing * turn * facing.inverse())
     }
 
     /// The source bone whose model-space turn from rest is source bone
@@ -409,6 +456,9 @@ impl Transfer {
             return;
         }
         source.model_pose(source_locals, &mut self.source_pose);
+        if let Some(turn) = self.facing {
+            turn_model_pose(&mut self.source_pose, turn);
+        }
 
         // Model rotations of the target, parents first.
         self.target_rotations.clear();
@@ -418,17 +468,15 @@ impl Transfer {
             let rotation = match self.mapped_source.get(index).copied().flatten() {
                 Some((bone, s)) => {
                     let turning = self.source_turning(s);
-                    let change = self.turn_to_target(
-                        self.source_pose.rotations[turning]
-                            * self.source_rest.rotations[turning].inverse(),
-                    );
+                    let change = self.source_pose.rotations[turning]
+                        * self.source_rest.rotations[turning].inverse();
                     let mut rotation = (change * self.target_rest.rotations[index]).normalize();
                     if let Some(child) = direction_child(bone)
                         && let (Some(sc), Some(tc)) = (source.bone(child), target.bone(child))
                     {
-                        let wanted = direction(self.to_target(
+                        let wanted = direction(
                             self.source_pose.positions[sc] - self.source_pose.positions[s],
-                        ));
+                        );
                         // The rest offset to the child, in the bone's frame, turned by the new rotation.
                         let rest_offset = self.target_rest.rotations[index].inverse()
                             * (self.target_rest.positions[tc] - self.target_rest.positions[index]);
@@ -451,8 +499,7 @@ impl Transfer {
             target.bone(HumanoidBone::Hips),
         ) {
             let ratio = self.scale(source, target);
-            let moved =
-                self.to_target(self.source_pose.positions[s] - self.source_rest.positions[s]);
+            let moved = self.source_pose.positions[s] - self.source_rest.positions[s];
             let position =
                 self.target_rest.positions[t] + moved * ratio * settings.root_motion_scale;
             // Into the hips' parent frame (scaled, under a x100 armature).
@@ -555,8 +602,7 @@ impl Transfer {
             // widths keep their stance). Up: its height above the standing
             // ankle level, scaled.
             let source_foot = self.source_pose.positions[source_foot];
-            let offset =
-                self.to_target(source_foot - self.source_pose.positions[source_hip]) * scale;
+            let offset = (source_foot - self.source_pose.positions[source_hip]) * scale;
             let mut goal = self.target_pose.positions[u] + offset;
             goal.y = (source_foot.y - source_level) * scale + target_level;
             legs.push(([u, l, f], goal));
@@ -649,7 +695,7 @@ mod tests {
             (0.5, -0.5),
         ] {
             let (source, source_rest) = hips_facing(Quat::from_rotation_y(turn) * Vec3::X);
-            let facing = facing_turn((&source, &source_rest), (&target, &target_rest));
+            let facing = model_turn((&source, &source_rest), (&target, &target_rest));
             let angle = facing.map_or(0.0, |facing| {
                 let (axis, angle) = facing.to_axis_angle();
                 angle * axis.y.signum()
@@ -665,7 +711,7 @@ mod tests {
         let (mut sideless, rest) = hips_facing(Vec3::Z);
         sideless.humanoid[HumanoidBone::UpperLegR.index()] = None;
         assert_eq!(
-            facing_turn((&sideless, &rest), (&target, &target_rest)),
+            model_turn((&sideless, &rest), (&target, &target_rest)),
             None
         );
     }
