@@ -7,7 +7,7 @@ use bevy::animation::{AnimationClip, AnimationPlayer, graph::AnimationGraph};
 use bevy::prelude::*;
 use bevy_ik_rig::mannequin::{MannequinBones, MannequinSpec, spawn_mannequin};
 use bevy_ik_rig::retarget::{
-    BakeError, HumanoidBone, HumanoidMap, Retarget, RetargetRecorder, RetargetState,
+    BakeError, HumanoidBone, HumanoidMap, RecordLength, Retarget, RetargetRecorder, RetargetState,
     direction_child,
 };
 use common::*;
@@ -2144,4 +2144,34 @@ fn a_source_named_by_its_armature_node_is_read_from_its_skin() {
     }
     println!("by the armature node vs by the root: {worst} rad (or m) apart");
     assert!(worst < 1e-4, "{worst}");
+}
+
+/// A recorder for one loop of a clip of no length (its duration read
+/// before the clip loaded, which reads 0), or of a NaN or negative time:
+/// its bake says the length is the trouble. Before, a loop of 0 finished
+/// at its second frame and its bake said the pose never changed (is the
+/// clip playing?); a NaN length never finished.
+#[test]
+fn a_recorder_of_no_length_says_so() {
+    for length in [
+        RecordLength::Loop(0.0),
+        RecordLength::Loop(f32::NAN),
+        RecordLength::Duration(-1.0),
+    ] {
+        let mut app = headless_app();
+        let (_, target) = own_pair(&mut app, Transform::from_xyz(1.0, 0.0, 0.0), true, |_| {});
+        let mut recorder = RetargetRecorder::default();
+        recorder.length = length;
+        app.world_mut().entity_mut(target.root).insert(recorder);
+        for _ in 0..5 {
+            app.update();
+        }
+        let recorder = app.world().get::<RetargetRecorder>(target.root).unwrap();
+        let error = recorder.bake().unwrap_err();
+        assert!(
+            matches!(error, BakeError::BadLength(_)),
+            "{length:?}: {error:?}"
+        );
+        assert!(error.to_string().contains("loaded"), "{error}");
+    }
 }

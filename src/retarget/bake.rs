@@ -91,6 +91,9 @@ pub enum BakeError {
     /// The recorded pose never changed: the source's clip has no channels
     /// for the mapped bones, or was not playing.
     NoMotion,
+    /// The recorder's length (seconds) is no time to record for: zero,
+    /// negative or not a number (nothing was recorded).
+    BadLength(f32),
 }
 
 impl core::fmt::Display for BakeError {
@@ -104,6 +107,10 @@ impl core::fmt::Display for BakeError {
             Self::NoMotion => write!(
                 f,
                 "the recorded pose never changed: does the source's clip animate the mapped bones, and was it playing?"
+            ),
+            Self::BadLength(seconds) => write!(
+                f,
+                "the recorder's length, {seconds} s, is no time to record for (a clip's duration read before the clip loaded is 0)"
             ),
         }
     }
@@ -163,8 +170,20 @@ impl RetargetRecorder {
         };
     }
 
+    /// The length, where it is no time to record for.
+    fn bad_length(&self) -> Option<f32> {
+        match self.length {
+            RecordLength::Loop(seconds) | RecordLength::Duration(seconds)
+                if !(seconds > 0.0 && seconds.is_finite()) =>
+            {
+                Some(seconds)
+            }
+            _ => None,
+        }
+    }
+
     pub(crate) fn record(&mut self, now: f32, locals: &[Transform]) {
-        if self.finished {
+        if self.finished || self.bad_length().is_some() {
             return;
         }
         let start = *self.start.get_or_insert(now);
@@ -224,6 +243,9 @@ impl RetargetRecorder {
     /// not the bone's own pose, so the clip on a fresh copy of the
     /// character poses it as the live retarget did.
     pub fn bake(&self) -> Result<AnimationClip, BakeError> {
+        if let Some(seconds) = self.bad_length() {
+            return Err(BakeError::BadLength(seconds));
+        }
         if self.frames.len() < 2 {
             return Err(BakeError::TooShort);
         }
