@@ -364,6 +364,26 @@ pub(crate) fn carried_local(
     }
 }
 
+/// [`carried_local`] with the joint's whole transforms (`from`, `to`:
+/// world), for a joint whose frame is not its rotation's (under a
+/// non-uniform or mirroring scale): the bone keeps its place and axes in
+/// the joint's frame. (Its local scale is not written: of a joint's move
+/// under a non-uniform scale, what shears the bone is left out.)
+pub(crate) fn carried_local_affine(
+    local: &Transform,
+    parent: &WorldPose,
+    from: Affine3A,
+    to: Affine3A,
+) -> crate::pose_ledger::LocalPose {
+    let world = parent.affine * local.compute_affine();
+    let moved = parent.affine.inverse() * to * from.inverse() * world;
+    let (_, rotation, translation) = moved.to_scale_rotation_translation();
+    crate::pose_ledger::LocalPose {
+        rotation: rotation.normalize(),
+        translation,
+    }
+}
+
 /// `true` when `scale` mirrors (an odd number of its axes negative).
 #[inline]
 pub(crate) fn mirrors(scale: Vec3) -> bool {

@@ -876,3 +876,87 @@ fn a_taken_rotation_a_later_chain_turns_is_reported() {
     );
     assert_eq!(state.problem(), Some(IkProblem::MovedByChain(bones[4])));
 }
+
+/// A follower off the wrist (a control bone at the root, 5 cm below and
+/// 10 cm ahead of it, turned) of a chain under a mirroring parent: it
+/// keeps its place and turn in the wrist's frame as the chain moves it,
+/// as without the mirror. Before, it was turned by the solve's turn,
+/// which under a mirror is not the wrist's: the control 3.3 cm off its
+/// place by the wrist and its axes turned about 50 degrees off, no
+/// problem.
+#[test]
+fn a_follower_off_the_end_under_a_mirror_keeps_its_offset() {
+    for ccd in [false, true] {
+        let _serial = capture_warnings();
+        let mut app = headless_app();
+        let mirror = app
+            .world_mut()
+            .spawn(Transform::from_scale(Vec3::new(-1.0, 1.0, 1.0)))
+            .id();
+        let bones = spawn_bones(
+            app.world_mut(),
+            Some(mirror),
+            &[
+                Vec3::ZERO,
+                Vec3::new(0.0, 0.4, 0.02),
+                Vec3::new(0.0, 0.35, -0.02),
+                Vec3::new(0.0, 0.1, 0.01),
+            ],
+        );
+        app.update();
+        let wrist_frame = |app: &App| {
+            app.world()
+                .get::<GlobalTransform>(bones[2])
+                .unwrap()
+                .affine()
+        };
+        let before = wrist_frame(&app);
+        let control = app
+            .world_mut()
+            .spawn(
+                Transform::from_translation(before.transform_point3(Vec3::new(0.0, -0.05, 0.1)))
+                    .with_rotation(Quat::from_rotation_x(0.4)),
+            )
+            .id();
+        let in_wrist = |app: &App, wrist: bevy::math::Affine3A| {
+            wrist.inverse()
+                * app
+                    .world()
+                    .get::<GlobalTransform>(control)
+                    .unwrap()
+                    .affine()
+        };
+        app.update();
+        let offset = in_wrist(&app, before);
+        let target = IkTarget::Position(Vec3::new(0.3, 0.5, 0.2));
+        if ccd {
+            app.world_mut().entity_mut(bones[2]).insert(CcdIk {
+                target,
+                chain_length: 2,
+                follower: Some(control),
+                ..default()
+            });
+        } else {
+            app.world_mut().entity_mut(bones[2]).insert(TwoBoneIk {
+                target,
+                follower: Some(control),
+                ..default()
+            });
+        }
+        run("a follower under a mirror", &mut app, 5);
+        let wrist = wrist_frame(&app);
+        let moved = wrist.translation.distance(before.translation);
+        let now = in_wrist(&app, wrist);
+        let off = now.translation.distance(offset.translation);
+        let turned = (now.matrix3 - offset.matrix3)
+            .abs()
+            .to_cols_array()
+            .into_iter()
+            .fold(0f32, f32::max);
+        println!(
+            "ccd {ccd}: the wrist moved {moved:.3}; the control {off:e} off its place, its axes {turned:e} off"
+        );
+        assert!(moved > 0.05, "ccd {ccd}: moved {moved}");
+        assert!(off < 1e-4 && turned < 1e-4, "ccd {ccd}: {off}, {turned}");
+    }
+}

@@ -50,7 +50,7 @@ use super::two_bone_ik::TwoBoneIk;
 use crate::batches::{CacheLine, drain_in_order, frames_for, reuse_vec, solve_in_batches};
 use crate::hierarchy::{
     ForwardKinematics, FrameAxes, HierarchyReader, MAX_DEPTH, UniformPose, WorldPose,
-    carried_local, mirrors, uniform_scale,
+    carried_local, carried_local_affine, mirrors, uniform_scale,
 };
 use crate::pose_ledger::{
     BoneEntry, BoneWrite, Channels, LocalPose, PoseWriter, blend_rotation, blend_weight,
@@ -1651,7 +1651,20 @@ pub(super) fn write_blended(
     // The follower, where the end joint takes it (checked before anything
     // is queued: all of the chain is written, or none of it).
     let followed = follower.map(|found| {
-        let (position, rotation) = if weight == 1.0 && scaled.is_none() {
+        // Under a non-uniform or mirroring scale the end's frame is not
+        // its rotation's: the follower is carried by the end's whole
+        // transform, as found and as landed.
+        if let Some(start) = scaled {
+            let locals = state.ledger.entries().iter().enumerate();
+            let locals = locals.map(|(index, entry)| {
+                written(index, entry).unwrap_or_else(|| entry.base_rotation())
+            });
+            let landed = start.landed_pose_with(locals);
+            let before =
+                start.landed_pose_with(state.ledger.entries().iter().map(BoneEntry::base_rotation));
+            return carried_local_affine(&found.local, &found.parent, before.affine, landed.affine);
+        }
+        let (position, rotation) = if weight == 1.0 {
             // At full weight the solve's end is the written one.
             let end = poses[last];
             let rotation = match (end_rotation, end_local) {
@@ -1665,13 +1678,7 @@ pub(super) fn write_blended(
             let locals = locals.map(|(index, entry)| {
                 written(index, entry).unwrap_or_else(|| entry.base_rotation())
             });
-            match scaled {
-                Some(start) => {
-                    let landed = start.landed_pose_with(locals);
-                    (landed.translation(), landed.rotation)
-                }
-                None => end_with_locals(poses, locals),
-            }
+            end_with_locals(poses, locals)
         };
         follow_end(found, position, rotation, 1.0)
     });
