@@ -2175,3 +2175,37 @@ fn a_recorder_of_no_length_says_so() {
         assert!(error.to_string().contains("loaded"), "{error}");
     }
 }
+
+/// [`a_recording_across_frames_the_retarget_is_off_starts_again`], with
+/// the `Retarget` taken off for a while and put back (no frame of the
+/// retarget's in between to say it wrote nothing): the recording starts
+/// again too. Before, the frames on both sides were baked together.
+#[test]
+fn a_recording_across_a_retarget_taken_off_starts_again() {
+    let _serial = common::warnings::capture_warnings();
+    let mut app = headless_app();
+    let (source, target) = own_pair(&mut app, Transform::from_xyz(1.0, 0.0, 0.0), true, |_| {});
+    app.world_mut()
+        .entity_mut(target.root)
+        .insert(RetargetRecorder::default());
+    for _ in 0..10 {
+        app.update();
+    }
+    app.world_mut().entity_mut(target.root).remove::<Retarget>();
+    for _ in 0..5 {
+        app.update();
+    }
+    app.world_mut()
+        .entity_mut(target.root)
+        .insert(Retarget::from(source.root));
+    for _ in 0..5 {
+        app.update();
+    }
+    let recorder = app.world().get::<RetargetRecorder>(target.root).unwrap();
+    assert_eq!(recorder.len(), 5, "{} frames kept", recorder.len());
+    let warnings = common::warnings::take_warnings();
+    assert!(
+        warnings.iter().any(|w| w.contains("starts again")),
+        "{warnings:?}"
+    );
+}

@@ -170,6 +170,16 @@ impl RetargetRecorder {
         };
     }
 
+    /// A frame went by since the last one recorded (`now` and this frame's
+    /// `dt`, seconds) with nothing recorded: the retarget was taken off and
+    /// put back, or its systems did not run.
+    pub(crate) fn missed_a_frame(&self, now: f32, dt: f32) -> bool {
+        match (self.start, self.times.last()) {
+            (Some(start), Some(last)) => dt > 0.0 && now - (start + last) > 1.5 * dt,
+            _ => false,
+        }
+    }
+
     /// The length, where it is no time to record for.
     fn bad_length(&self) -> Option<f32> {
         match self.length {
