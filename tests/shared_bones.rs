@@ -960,3 +960,43 @@ fn a_follower_off_the_end_under_a_mirror_keeps_its_offset() {
         assert!(off < 1e-4 && turned < 1e-4, "ccd {ccd}: {off}, {turned}");
     }
 }
+
+/// A `CcdIk` whose hand takes its target's rotation as far as the hand's
+/// limit allows (the limit holds it 2 rad short), its target out of reach
+/// (what it says), beside a `TwoBoneIk` that is off on the arm's bones
+/// (so the CCD chain is among those measured again): it is not said to be
+/// moved by the other chain, which moved nothing. Before, its rotation off
+/// its target's was blamed on the other chain (`MovedByChain`, over the
+/// out-of-reach warning), as a limit's hold was told only by the
+/// `EndRotationHeld` problem the other warning stood in for.
+#[test]
+fn a_rotation_held_by_a_limit_is_not_blamed_on_another_chain() {
+    let _serial = capture_warnings();
+    let mut app = headless_app();
+    let bones = arm(&mut app);
+    let target = app
+        .world_mut()
+        .spawn(Transform::from_xyz(2.0, 1.0, 0.5).with_rotation(Quat::from_rotation_x(2.0)))
+        .id();
+    app.world_mut().entity_mut(bones[3]).insert((
+        CcdIk {
+            target: IkTarget::Entity(target),
+            chain_length: 2,
+            match_target_rotation: true,
+            ..default()
+        },
+        IkJointLimit::new(JointLimit::cone(Vec3::Y, 0.1, 0.1)),
+    ));
+    app.world_mut().entity_mut(bones[2]).insert(TwoBoneIk {
+        target: IkTarget::Position(WRIST_TARGET),
+        enabled: false,
+        ..default()
+    });
+    run("a held hand beside a chain that is off", &mut app, 3);
+    let state = app.world().get::<IkChainState>(bones[3]).unwrap();
+    assert!(
+        matches!(state.problem(), Some(IkProblem::TargetOutOfReach { .. })),
+        "{:?}",
+        state.problem()
+    );
+}

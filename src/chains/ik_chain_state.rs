@@ -42,6 +42,10 @@ pub struct IkChainState {
     /// An [`AimIk`](super::AimIk)'s aim as last solved (speed limit,
     /// hysteresis).
     pub(crate) aim: AimMemory,
+    /// The end joint's limit held it from its target's rotation
+    /// (`match_target_rotation`) when it was last written: its rotation
+    /// is off the target's on purpose.
+    pub(crate) end_held: bool,
     /// `CcdIk::warm_start`: each joint's turn over its pre-IK rotation
     /// (local, `pre-IK^-1 * solved`) from the last solve that reached its
     /// target; empty when there is none to start from.
@@ -131,6 +135,7 @@ impl Default for IkChainState {
             error: f32::INFINITY,
             iterations: 0,
             aim: AimMemory::default(),
+            end_held: false,
             warm: Vec::new(),
             aim_wave: 0,
             aim_numbered_length: 0,

@@ -191,10 +191,7 @@ pub(crate) fn measure_moved_chains(
         // right, how it is turned is not.
         let turned_off = takes_rotation
             && weight >= 1.0
-            && !matches!(
-                state.problem(),
-                Some(IkProblem::EndRotationHeld(_) | IkProblem::ScaledJoint(_))
-            )
+            && !state.end_held
             && rotation_off(end, target, &reader).is_some_and(|angle| angle > 1e-3);
         let solved = state.error();
         let iterations = state.iterations();

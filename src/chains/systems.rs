@@ -1692,7 +1692,9 @@ pub(super) fn write_blended(
         state.follower.queue_with(writes, |_, _| pose)?;
     }
     // (Held by more than a rounding: 1e-4 rad.)
-    Ok(end_local.is_some_and(|(_, _, held_by)| held_by > 1e-4))
+    let held = end_local.is_some_and(|(_, _, held_by)| held_by > 1e-4);
+    state.end_held = held;
+    Ok(held)
 }
 
 /// For a chain below full weight, sets its `error()` to where its end
