@@ -576,12 +576,14 @@ enum LegSides {
 /// them and up (a character facing +Z has its left at +X). For legs
 /// whose feet have no toe (ending at a leaf, a foot control bone beside
 /// them), in the frame of the root as [`forward_of_feet`].
-fn forward_of_hips(measured: &[MeasuredLeg], up: Vec3, root: &WorldPose) -> Option<Vec3> {
+fn forward_of_hips(measured: &[MeasuredLeg], root: &WorldPose) -> Option<Vec3> {
     let [left, right] = measured else {
         return None;
     };
-    let across = left.positions[0] - right.positions[0];
-    in_root_frame(across.cross(up).try_normalize()?, root)
+    // Across, then ahead, in the root's frame, whose up is +Y (measured
+    // along it): through a mirror the world's left is the model's right.
+    let across = in_root_frame(left.positions[0] - right.positions[0], root)?;
+    across.cross(Vec3::Y).try_normalize()
 }
 
 /// A world direction in the frame of the root (`root` its world pose),
@@ -641,7 +643,7 @@ fn measured_rig(
     let forward = forward_of_feet(measured, up, &root_pose)
         .or_else(|| {
             (sides == LegSides::LeftRight)
-                .then(|| forward_of_hips(measured, up, &root_pose))
+                .then(|| forward_of_hips(measured, &root_pose))
                 .flatten()
         })
         .unwrap_or(Vec3::Z);

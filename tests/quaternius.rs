@@ -481,13 +481,20 @@ fn leela_walks_and_runs_on_legs_of_three_segments() {
 #[test]
 fn a_one_call_rig_of_toeless_legs_faces_the_way_the_model_does() {
     let Some(dir) = quaternius() else { return };
-    for turn in [0.0, core::f32::consts::PI] {
+    // (And under a controller mirrored along X: the rig's forward is read
+    // back through the mirror, so it is the model's own +Z.)
+    for (turn, mirror) in [(0.0, false), (core::f32::consts::PI, false), (0.0, true)] {
         let mut app = gltf_app(&dir, |app| {
             app.add_plugins(FootPlantingPlugin::<HeightFieldGround>::default())
                 .insert_resource(HeightField::flat(0.0));
         });
         let (root, _) = spawn_gltf_scene(&mut app, "quaternius/Character.glb");
-        let controller = app.world_mut().spawn(Transform::default()).id();
+        let scale = if mirror {
+            Vec3::new(-1.0, 1.0, 1.0)
+        } else {
+            Vec3::ONE
+        };
+        let controller = app.world_mut().spawn(Transform::from_scale(scale)).id();
         app.world_mut().entity_mut(root).insert((
             ChildOf(controller),
             Transform::from_rotation(Quat::from_rotation_y(turn)),
@@ -507,7 +514,10 @@ fn a_one_call_rig_of_toeless_legs_faces_the_way_the_model_does() {
         // controls point out, 30 and 60 degrees off it, so they do not
         // tell), turned under the controller.
         let face = Quat::from_rotation_y(turn) * Vec3::Z;
-        println!("turned {turn}: forward {forward}, the model faces {face}");
-        assert!(forward.angle_between(face) < 0.05, "turned {turn}");
+        println!("turned {turn}, mirrored {mirror}: forward {forward}, the model faces {face}");
+        assert!(
+            forward.angle_between(face) < 0.05,
+            "turned {turn}, mirrored {mirror}"
+        );
     }
 }
