@@ -224,10 +224,6 @@ pub(crate) struct ChainFrame<S> {
     /// solved: it hangs below this entity, scaled to zero
     /// ([`IkProblem::FollowerScaledToZero`]).
     follower_flattened: Option<Entity>,
-    /// The end joint takes its target's rotation, and this entity's
-    /// negative scale mirrors its frame: no rotation turns it onto the
-    /// target's ([`IkProblem::ScaledJoint`], the chain is solved).
-    rotation_mirrored: Option<Entity>,
     /// The end joint's pre-IK pose, when `poses` start from last frame's
     /// turns (`CcdIk::warm_start`) and a follower needs it.
     pre_ik_end: Option<JointPose>,
@@ -277,7 +273,6 @@ impl<S> Default for ChainFrame<S> {
             scaled: None,
             follower: None,
             follower_flattened: None,
-            rotation_mirrored: None,
             pre_ik_end: None,
             end_mirrored: false,
             root_parent_axes: FrameAxes::default(),
@@ -1066,7 +1061,6 @@ pub(super) fn begin_set_up<C: ChainComponent, S>(
     // afresh when it is on again).
     let warm = ik.warm_start() && ik.is_on();
     let follower = ik.follower().is_some();
-    chain.frame.rotation_mirrored = None;
     begin_chain(chain, ik.bones(), warm, follower, set_up, hierarchy, limits)?;
     take_follower(chain, set_up, hierarchy)?;
     if let Some((_, Some(what))) = chain.state.settings_check {
@@ -1089,10 +1083,17 @@ pub(super) fn begin_set_up<C: ChainComponent, S>(
         chain.state.set_result(miss, 0);
         return Ok(None);
     }
-    if matches!(target, Ok((_, Some(_)))) && chain.frame.end_mirrored {
-        chain.frame.rotation_mirrored = Some(mirroring_entity(chain.end, hierarchy));
-    }
     target.map(Some)
+}
+
+/// What a solved chain with no warning of its own says of a scale: its
+/// follower hidden under a zero scale, or its end's taken rotation under a
+/// mirror.
+#[cold]
+fn scale_problem(flattened: Option<Entity>, mirrored: Option<Entity>) -> Option<IkProblem> {
+    flattened
+        .map(IkProblem::FollowerScaledToZero)
+        .or(mirrored.map(IkProblem::ScaledJoint))
 }
 
 /// The entity on or above `end` whose negative scale mirrors it: the first
@@ -1125,14 +1126,20 @@ pub(super) fn conclude<C: ChainComponent, S>(
         Some(IkProblem::SeveralChainsOnOneBone(chain.end))
     } else {
         // (The solve's own warning first: it tells of the chain's end.)
+        // (An end that takes its target's rotation under a mirror cannot
+        // be turned to it: no rotation turns a mirrored frame onto the
+        // target's.)
         let flattened = chain.frame.follower_flattened;
-        let mirrored = chain.frame.rotation_mirrored;
-        let outcome = outcome.map(|warning| {
-            warning
-                .or(flattened.map(IkProblem::FollowerScaledToZero))
-                .or(mirrored.map(IkProblem::ScaledJoint))
-        });
-        outcome.unwrap_or_else(Some)
+        let mirrored =
+            chain.frame.end_mirrored && chain.ik.match_target_rotation() && chain.ik.is_on();
+        match outcome {
+            Ok(None) if flattened.is_some() || mirrored => scale_problem(
+                flattened,
+                mirrored.then(|| mirroring_entity(chain.end, hierarchy)),
+            ),
+            Ok(warning) => warning,
+            Err(problem) => Some(problem),
+        }
     };
     chain.state.log.record(
         problem,
