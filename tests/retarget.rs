@@ -2209,3 +2209,55 @@ fn a_recording_across_a_retarget_taken_off_starts_again() {
         "{warnings:?}"
     );
 }
+
+/// A retarget switched to a source that is not there (a despawned
+/// character: `SourceMissing`) and back: the walker keeps the rest read
+/// for it first, as a twin that followed it throughout shows. Before, the
+/// source read was dropped with the missing one, and read again mid-stride
+/// on the way back (a bone 0.54 rad off the twin's, no problem).
+#[test]
+fn a_retarget_switched_to_a_missing_source_and_back_keeps_its_rest() {
+    let _serial = common::warnings::capture_warnings();
+    let mut app = headless_app();
+    let standard = MannequinSpec::standard();
+    let walker = walking_mannequin(&mut app, &standard, Vec3::ZERO);
+    let [target, twin] = [2.0, 3.0].map(|x| {
+        spawn_mannequin(
+            app.world_mut(),
+            &standard,
+            Transform::from_xyz(x, 0.0, 0.0),
+            &[],
+        )
+    });
+    for mannequin in [&target, &twin] {
+        app.world_mut()
+            .entity_mut(mannequin.root)
+            .insert(Retarget::from(walker.root));
+    }
+    common::warnings::run("walking", &mut app, 20);
+    let gone = app.world_mut().spawn(Transform::default()).id();
+    app.world_mut().despawn(gone);
+    let set_source = |app: &mut App, source| {
+        app.world_mut()
+            .get_mut::<Retarget>(target.root)
+            .unwrap()
+            .source = source;
+    };
+    set_source(&mut app, gone);
+    common::warnings::run("a missing source", &mut app, 3);
+    set_source(&mut app, walker.root);
+    common::warnings::run("the walker again", &mut app, 5);
+    let off = HumanoidBone::ALL
+        .iter()
+        .map(|&bone| {
+            let [a, b] = [&target, &twin]
+                .map(|mannequin| *app.world().get::<Transform>(mannequin.get(bone)).unwrap());
+            let apart = a.rotation.inverse() * b.rotation;
+            (2.0 * apart.xyz().length().atan2(apart.w.abs()))
+                .max(a.translation.distance(b.translation))
+        })
+        .fold(0.0f32, f32::max);
+    let state = app.world().get::<RetargetState>(target.root).unwrap();
+    assert_eq!(state.problem(), None);
+    assert!(off < 1e-4, "{off} off the twin");
+}

@@ -354,20 +354,10 @@ fn resolve(
 ) -> Result<(), (IkProblem, String)> {
     // A side read for another source or map is read again (a source read
     // before keeps the rest read for it then).
-    if let Some(read) = &state.read_with {
+    if let Some(read) = state.read_with.clone() {
         if read.source != retarget.source || read.source_map != retarget.source_map {
-            let earlier = &mut state.earlier_sources;
-            if let Some(side) = state.source.take() {
-                earlier.retain(|(source, _)| *source != read.source);
-                if earlier.len() == EARLIER_SOURCES {
-                    earlier.remove(0);
-                }
-                earlier.push((read.source, side));
-            }
-            stale = earlier
-                .iter()
-                .rposition(|(source, _)| *source == retarget.source)
-                .map(|index| earlier.remove(index).1);
+            remember_source(state);
+            stale = None;
         }
         if read.target_map != retarget.target_map {
             state.target = None;
@@ -375,6 +365,13 @@ fn resolve(
     }
     if state.source.is_some() && state.target.is_some() {
         return Ok(());
+    }
+    if state.source.is_none() && stale.is_none() {
+        stale = state
+            .earlier_sources
+            .iter()
+            .rposition(|(source, _)| *source == retarget.source)
+            .map(|index| state.earlier_sources.remove(index).1);
     }
     let source = match state.source.take() {
         Some(source) => source,
@@ -454,6 +451,21 @@ fn resolve(
     state.target = Some(target);
     state.read_with = Some(ReadWith::of(retarget));
     Ok(())
+}
+
+/// Keeps the source side as read (for the source it was read for) among
+/// the retarget's earlier sources, the latest last: named again, it keeps
+/// the rest read then.
+fn remember_source(state: &mut RetargetState) {
+    let (Some(side), Some(read)) = (state.source.take(), state.read_with.as_ref()) else {
+        return;
+    };
+    let earlier = &mut state.earlier_sources;
+    earlier.retain(|(source, _)| *source != read.source);
+    if earlier.len() == EARLIER_SOURCES {
+        earlier.remove(0);
+    }
+    earlier.push((read.source, side));
 }
 
 /// The target bones a retarget writes, by index, parents first: the
@@ -910,8 +922,9 @@ pub(crate) fn retarget_poses(
         }
         let problem = outcome.err();
         if matches!(problem, Some(IkProblem::SourceMissing(_))) {
-            // Read the source again once `source` names a live character.
-            state.source = None;
+            // Read the source again once `source` names a live character
+            // (the one read so far kept, if it is named again).
+            remember_source(state);
         }
         if problem != Some(IkProblem::NotHumanoid) {
             // The map's error tells of that problem only: not kept past it.
