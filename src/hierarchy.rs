@@ -5,7 +5,7 @@
 
 use bevy::app::App;
 use bevy::ecs::entity::Entity;
-use bevy::ecs::entity::EntityHashMap;
+use bevy::ecs::entity::EntityHashSet;
 use bevy::ecs::hierarchy::{ChildOf, Children};
 use bevy::ecs::lifecycle::{Insert, Remove, RemovedComponents};
 use bevy::ecs::name::Name;
@@ -479,13 +479,10 @@ impl HierarchyReader<'_, '_> {
     pub(crate) fn first_non_bone(&self, joints: &[Entity]) -> Option<Entity> {
         let skin = &self.skin_joints?.joints;
         let end = joints.last()?;
-        if !skin.contains_key(end) {
+        if !skin.contains(end) {
             return None;
         }
-        joints
-            .iter()
-            .copied()
-            .find(|joint| !skin.contains_key(joint))
+        joints.iter().copied().find(|joint| !skin.contains(joint))
     }
 
     /// The parent of `entity`, if it has one.
@@ -496,7 +493,7 @@ impl HierarchyReader<'_, '_> {
     /// `entity` is a joint of a skinned mesh (`false` without skins).
     pub(crate) fn is_skin_joint(&self, entity: Entity) -> bool {
         self.skin_joints
-            .is_some_and(|skin| skin.joints.contains_key(&entity))
+            .is_some_and(|skin| skin.joints.contains(&entity))
     }
 
     /// The first of `entity` and its ancestors, nearest first, whose own
@@ -733,13 +730,12 @@ impl HierarchyReader<'_, '_> {
             let is_joint = |entity: &&Entity| self.is_skin_joint(**entity);
             let mut joints = named.iter().filter(is_joint);
             return match (joints.next(), joints.next()) {
-                // The skin's joint, where the others are in the skin's
-                // character (props, sockets, a mesh named like the bone);
-                // not a rider's bone taken for its unskinned carrier's.
+                // The skin's joint, where the others are props, sockets or
+                // meshes named like the bone; not where one is another
+                // skeleton's bone (a rider's, taken for its unskinned
+                // carrier's).
                 (Some(&bone), None)
-                    if named
-                        .iter()
-                        .all(|&other| self.in_skin_character(bone, other)) =>
+                    if !named.iter().any(|&other| self.parallel_bone(bone, other)) =>
                 {
                     Ok(bone)
                 }
@@ -764,25 +760,13 @@ impl HierarchyReader<'_, '_> {
             })
     }
 
-    /// `other` is within the character of `joint`'s skin: below the
-    /// nearest entity that holds both the joint and its skinned mesh (the
-    /// character's root, or its armature's parent). `true` where that
-    /// cannot be told (the mesh is outside the joint's hierarchy).
-    fn in_skin_character(&self, joint: Entity, other: Entity) -> bool {
-        let Some(&mesh) = self.skin_joints.and_then(|skin| skin.joints.get(&joint)) else {
-            return true;
-        };
-        let mut holder = Some(joint);
-        for _ in 0..MAX_DEPTH {
-            let Some(at) = holder else {
-                return true;
-            };
-            if self.is_self_or_ancestor(at, mesh) {
-                return self.is_self_or_ancestor(at, other);
-            }
-            holder = self.parent(at);
-        }
-        true
+    /// `other`, named as `joint` is, is a bone of another skeleton of the
+    /// same names (its parent named as `joint`'s parent is: a rider's,
+    /// where `joint` is its carrier's, or the other way round), not a prop
+    /// or socket named like a bone.
+    fn parallel_bone(&self, joint: Entity, other: Entity) -> bool {
+        let parent_name = |entity| self.parent(entity).and_then(|parent| self.name(parent));
+        other != joint && parent_name(other).is_some_and(|name| Some(name) == parent_name(joint))
     }
 
     /// The `Name` of `entity`, if it has one.
@@ -889,20 +873,19 @@ fn count_parent_removed(_: On<Remove, ChildOf>, mut epoch: ResMut<HierarchyEpoch
     epoch.0 += 1;
 }
 
-/// Every entity that is a joint of a skinned mesh (a bone), and the mesh
-/// (the first found) it is a joint of, kept up to date when skins are
-/// added, changed or removed: what tells a chain's bones from the scene's
-/// other nodes.
+/// Every entity that is a joint of a skinned mesh (a bone), kept up to
+/// date when skins are added, changed or removed: what tells a chain's
+/// bones from the scene's other nodes.
 #[derive(Resource, Default)]
 pub(crate) struct SkinJoints {
-    joints: EntityHashMap<Entity>,
+    joints: EntityHashSet,
 }
 
 /// Rebuilds [`SkinJoints`] when a skin was added, changed or removed (a
 /// scene spawning, not every frame).
 pub(crate) fn update_skin_joints(
     mut skin_joints: ResMut<SkinJoints>,
-    skins: Query<(Entity, &SkinnedMesh)>,
+    skins: Query<&SkinnedMesh>,
     changed: Query<(), Changed<SkinnedMesh>>,
     mut removed: RemovedComponents<SkinnedMesh>,
 ) {
@@ -910,10 +893,8 @@ pub(crate) fn update_skin_joints(
         return;
     }
     skin_joints.joints.clear();
-    for (mesh, skin) in &skins {
-        for &joint in &skin.joints {
-            skin_joints.joints.entry(joint).or_insert(mesh);
-        }
+    for skin in &skins {
+        skin_joints.joints.extend(skin.joints.iter().copied());
     }
 }
 

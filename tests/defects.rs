@@ -2309,3 +2309,57 @@ fn a_skinned_rider_s_bone_is_not_taken_for_its_carrier_s() {
     );
     assert_eq!(warnings.len(), 1, "{warnings:?}");
 }
+
+/// A Blender-like character (its skinned mesh under the armature node)
+/// with an empty named like its hand beside the armature (a target the
+/// user placed and named after the bone): the skin tells the hand, and the
+/// chain goes on it. (A rule that took only the nodes below the armature
+/// for the skin's character called the name ambiguous here.)
+#[test]
+fn a_skinned_bone_beside_an_empty_of_its_name_is_taken() {
+    use bevy_ik_rig::mannequin::{Bone, MannequinSpec, spawn_mannequin};
+    use bevy_ik_rig::set_up::ChainsByName;
+    let _serial = capture_warnings();
+    let mut app = headless_app();
+    let spec = MannequinSpec {
+        armature: Transform::from_xyz(0.0, 0.01, 0.0),
+        ..MannequinSpec::standard()
+    };
+    let mannequin = spawn_mannequin(app.world_mut(), &spec, Transform::default(), &[]);
+    let armature = app
+        .world()
+        .get::<ChildOf>(mannequin.get(Bone::Hips))
+        .unwrap()
+        .parent();
+    app.world_mut().spawn((
+        bevy::mesh::skinning::SkinnedMesh {
+            inverse_bindposes: Default::default(),
+            joints: mannequin.bones.clone(),
+        },
+        ChildOf(armature),
+    ));
+    app.world_mut().spawn((
+        Name::new("hand.L"),
+        Transform::from_xyz(0.4, 1.2, 0.3),
+        ChildOf(mannequin.root),
+    ));
+    app.world_mut()
+        .entity_mut(mannequin.root)
+        .insert(ChainsByName::default().with(
+            "hand.L",
+            TwoBoneIk {
+                target: IkTarget::Position(Vec3::new(0.4, 1.2, 0.3)),
+                ..default()
+            },
+        ));
+    run("an empty named like the hand", &mut app, 3);
+    assert!(
+        app.world()
+            .get::<TwoBoneIk>(mannequin.get(Bone::HandL))
+            .is_some(),
+        "not on the hand: {:?}",
+        app.world()
+            .get::<ChainsByName>(mannequin.root)
+            .and_then(ChainsByName::problem)
+    );
+}
