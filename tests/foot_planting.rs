@@ -2207,6 +2207,8 @@ fn a_one_call_rig_under_a_turned_model_bends_its_knees_forward() {
 #[test]
 fn a_foot_control_is_not_a_prop_or_a_hand_at_the_ankle() {
     use bevy_ik_rig::foot_planting::FootControl;
+    // (It warns, alone: the warnings' guard, so no other test sees them.)
+    let _serial = common::warnings::capture_warnings();
     // (`alone`: foot planting without `IkPlugin`, which added the skins'
     // joints it reads: alone, it found no skin and took the sword.)
     for (prop_is_hand, alone) in [(false, false), (true, false), (false, true)] {
