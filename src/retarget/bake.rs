@@ -180,6 +180,11 @@ impl RetargetRecorder {
         }
     }
 
+    /// The length is no time to record for.
+    pub(crate) fn has_bad_length(&self) -> bool {
+        self.bad_length().is_some()
+    }
+
     /// The length, where it is no time to record for.
     fn bad_length(&self) -> Option<f32> {
         match self.length {

@@ -84,13 +84,20 @@ pub(crate) fn read_side(
     // it (as Blender exports them), a skin whose joints are the bones read.
     if bind_pose.is_empty()
         && let Some(bindposes) = bindposes
-        && let Some((mesh, skin, inverse)) = skins.iter().find_map(|(mesh, skin)| {
-            let inverse = bindposes.get(&skin.inverse_bindposes)?;
-            skin.joints
-                .iter()
-                .any(|joint| entities.contains(joint))
-                .then_some((mesh, skin, inverse))
-        })
+        && let Some((_, mesh, skin, inverse)) = skins
+            .iter()
+            .filter_map(|(mesh, skin)| {
+                let inverse = bindposes.get(&skin.inverse_bindposes)?;
+                // (The one binding most of them: not a cape bound to the
+                // spine alone.)
+                let bound = skin
+                    .joints
+                    .iter()
+                    .filter(|joint| entities.contains(joint))
+                    .count();
+                (bound > 0).then_some((bound, mesh, skin, inverse))
+            })
+            .max_by_key(|(bound, mesh, _, _)| (*bound, core::cmp::Reverse(*mesh)))
     {
         bind_pose = skin
             .joints
@@ -529,8 +536,9 @@ fn keyed(
 /// What the retarget writes into a node above every bone it writes
 /// (`found`, its local transform this frame, before IK; `read`, when the
 /// skeleton was read; `rest`, the transfer's pose for it): the rest with
-/// what the app changed since the read on top (a turn to face where the
-/// character walks). Found as read, the rest; read as its rest, as found.
+/// what the app, or an animation of the target's own, changed since the
+/// read on top (a turn to face where the character walks). Found as read,
+/// the rest; read as its rest, as found.
 fn with_change_since_read(found: &Transform, read: &Transform, rest: &Transform) -> Transform {
     let found = *found;
     if found.rotation == read.rotation && found.translation == read.translation {
@@ -870,7 +878,11 @@ pub(crate) fn retarget_poses(
                     translation: local.translation,
                 }
             })?;
-            if let Some(recorder) = recorder.as_mut() {
+            // (A recorder of no length records nothing: see its bake.)
+            if let Some(recorder) = recorder
+                .as_mut()
+                .filter(|recorder| !recorder.has_bad_length())
+            {
                 let reading = state.target_reads;
                 let going_on = !recorder.is_empty() && !recorder.is_finished();
                 if going_on && !recorder.follows(reading) {
