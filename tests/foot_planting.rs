@@ -2334,7 +2334,7 @@ fn a_second_foot_planting_plugin_is_refused() {
     assert!(
         built
             .iter()
-            .any(|w| w.contains("FootPlantingPlugin") && w.contains("second")),
+            .any(|w| w.contains("FootPlantingPlugin") && w.contains("second") && !w.contains("  ")),
         "{built:?}"
     );
     let walker = walking_mannequin(&mut app, &spec, Vec3::ZERO);

@@ -35,7 +35,9 @@ impl<G: GroundQuery> Plugin for FootPlantingPlugin<G> {
             .is_some_and(|added| added.foot_planting)
         {
             warn!(
-                "bevy_ik_rig: a second FootPlantingPlugin (ground {}) is not added: one ground                  plants every rig, and two would plant each twice a frame. Answer every ground                  from one GroundQuery of your own.",
+                "bevy_ik_rig: a second FootPlantingPlugin (ground {}) is not added: one ground \
+                 plants every rig, and two would plant each twice a frame. Answer every ground \
+                 from one GroundQuery of your own.",
                 core::any::type_name::<G>()
             );
             return;
