@@ -407,6 +407,13 @@ impl Skins<'_, '_> {
                     })
                     .sum()
             };
+            // A mesh scaled to nothing (a prop hidden so) has no frame to
+            // tell: its skin is passed by, another's binds the joints.
+            let det = mesh_pose.affine.matrix3.determinant();
+            if !(det.is_finite() && det.abs() > 1e-9 * root_pose.affine.matrix3.determinant().abs())
+            {
+                continue;
+            }
             let frame = [mesh_pose.affine, root_pose.affine]
                 .into_iter()
                 .map(|frame| (frame, distance(frame)))

@@ -521,3 +521,52 @@ fn a_one_call_rig_of_toeless_legs_faces_the_way_the_model_does() {
         );
     }
 }
+
+/// `Character.glb` set up by `PlantHumanoidFeet` with its sword hidden by
+/// a zero scale (the first skinned mesh of the file, whose skin binds the
+/// legs too): the legs measure as with the sword shown, from the body's
+/// skin. Before, the sword's flattened frame was judged by the fit of its
+/// joints, the root's frame won, and the legs measured 0.007 m (a hundred
+/// times short), with rays 4 mm long, reported only later as no ground.
+#[test]
+fn a_one_call_rig_measures_its_legs_with_a_skinned_prop_hidden() {
+    let Some(dir) = quaternius() else { return };
+    let rig = |hide_sword: bool| {
+        let mut app = gltf_app(&dir, |app| {
+            app.add_plugins(FootPlantingPlugin::<HeightFieldGround>::default())
+                .insert_resource(HeightField::flat(0.0));
+        });
+        let (root, _) = spawn_gltf_scene(&mut app, "quaternius/Character.glb");
+        if hide_sword {
+            let sword = find_named(&mut app, root, "Sword").expect("Character.glb's Sword");
+            app.world_mut().get_mut::<Transform>(sword).unwrap().scale = Vec3::ZERO;
+        }
+        app.world_mut()
+            .entity_mut(root)
+            .insert(PlantHumanoidFeet::default());
+        for _ in 0..3 {
+            app.update();
+        }
+        app.world()
+            .get::<FootPlanting>(root)
+            .expect("a rig set up")
+            .clone()
+    };
+    let (shown, hidden) = (rig(false), rig(true));
+    println!(
+        "rays {} with the sword shown, {} hidden; foot heights {:?} and {:?}",
+        shown.ray_above,
+        hidden.ray_above,
+        shown
+            .legs
+            .iter()
+            .map(|leg| leg.foot_height)
+            .collect::<Vec<_>>(),
+        hidden
+            .legs
+            .iter()
+            .map(|leg| leg.foot_height)
+            .collect::<Vec<_>>()
+    );
+    assert!((shown.ray_above - hidden.ray_above).abs() < 1e-5 * shown.ray_above);
+}
