@@ -2261,3 +2261,57 @@ fn a_retarget_switched_to_a_missing_source_and_back_keeps_its_rest() {
     assert_eq!(state.problem(), None);
     assert!(off < 1e-4, "{off} off the twin");
 }
+
+/// `Character.glb` as a source with its sword (the first skinned mesh,
+/// whose skin binds the legs too) hidden by a zero scale: its rest is read
+/// from a skin whose mesh it can see, and its target moves as one from the
+/// same character with the sword shown. Before, the sword's skin was read
+/// in a flattened frame: the target's hips 61 m off, no problem.
+#[test]
+fn a_source_with_a_skinned_prop_hidden_reads_its_rest_from_another_skin() {
+    let Some(dir) = quaternius_assets() else {
+        return;
+    };
+    let mut app = gltf_app(&dir, |_| {});
+    let mut targets = Vec::new();
+    let mut players = Vec::new();
+    // (Both spawned before either plays: spawning runs frames.)
+    let spawned =
+        [false, true].map(|hide| (hide, spawn_gltf_scene(&mut app, "quaternius/Character.glb")));
+    for (hide, (character, gltf)) in spawned {
+        if hide {
+            let sword = find_named(&mut app, character, "Sword").expect("the sword");
+            app.world_mut().get_mut::<Transform>(sword).unwrap().scale = Vec3::ZERO;
+        }
+        let clip = gltf_clip(&app, &gltf, "CharacterArmature|Walk");
+        let player = player_below(&mut app, character).expect("an AnimationPlayer");
+        let target = spawn_mannequin(
+            app.world_mut(),
+            &MannequinSpec::stocky(),
+            Transform::from_xyz(1.5, 0.0, 0.0),
+            &[],
+        );
+        app.world_mut()
+            .entity_mut(target.root)
+            .insert(Retarget::from(character));
+        players.push((player, clip));
+        targets.push(target);
+    }
+    for (player, clip) in players {
+        play_on_player(&mut app, player, clip);
+    }
+    let mut worst = 0f32;
+    for _ in 0..20 {
+        app.update();
+        for bone in HumanoidBone::ALL {
+            let [a, b] = [&targets[0], &targets[1]]
+                .map(|target| *app.world().get::<Transform>(target.get(bone)).unwrap());
+            let apart = a.rotation.inverse() * b.rotation;
+            worst = worst
+                .max(2.0 * apart.xyz().length().atan2(apart.w.abs()))
+                .max(a.translation.distance(b.translation));
+        }
+    }
+    println!("with the sword hidden vs shown: {worst} rad (or m) apart");
+    assert!(worst < 1e-4, "{worst}");
+}

@@ -55,11 +55,19 @@ pub(crate) fn read_side(
     let mut bind_pose: Vec<(Entity, Mat4)> = Vec::new();
     let mut bind_frame = None;
     let below = hierarchy.reader();
+    // A mesh scaled to nothing (a prop hidden so) has no frame to read its
+    // bind pose in: its skin is passed by, another's binds the joints.
+    let seen = |mesh: Entity| {
+        below
+            .world_pose(mesh)
+            .is_some_and(|pose| pose.affine.matrix3.determinant().abs() > 0.0)
+    };
     let mut queue = std::collections::VecDeque::from([(root, None)]);
     while let Some((entity, parent)) = queue.pop_front() {
         if bind_pose.is_empty()
             && let (Ok((_, skin)), Some(bindposes)) = (skins.get(entity), bindposes)
             && let Some(inverse) = bindposes.get(&skin.inverse_bindposes)
+            && seen(entity)
         {
             bind_pose = skin
                 .joints
@@ -86,6 +94,7 @@ pub(crate) fn read_side(
         && let Some(bindposes) = bindposes
         && let Some((_, mesh, skin, inverse)) = skins
             .iter()
+            .filter(|(mesh, _)| seen(*mesh))
             .filter_map(|(mesh, skin)| {
                 let inverse = bindposes.get(&skin.inverse_bindposes)?;
                 // (The one binding most of them: not a cape bound to the
