@@ -713,3 +713,48 @@ fn two_chain_kinds_on_one_bone_are_edited_each_in_its_row() {
     assert_eq!((ccd.weight, ccd.target), (0.5, ccd_target));
     assert_eq!(world.get::<TwoBoneIk>(scene.arm).unwrap().weight, 1.0);
 }
+
+/// The panel's foot height dragged down to 0 and back, on a rig whose legs
+/// have heights of their own (0.05 and 0.10, the rig's 0.08): the legs'
+/// heights go down with it until the lower reaches 0, where the drag stops,
+/// and come back as they were. Before, the lower leg's was clamped at 0 as
+/// the drag went on, and came back 3 cm higher (0.08).
+#[test]
+fn a_foot_height_dragged_down_and_back_keeps_the_legs_heights() {
+    let mut scene = scene();
+    let app = &mut scene.app;
+    let walker = scene.walker;
+    {
+        let mut rig = app.world_mut().get_mut::<FootPlanting>(walker).unwrap();
+        rig.foot_height = 0.08;
+        rig.legs[0].foot_height = Some(0.05);
+        rig.legs[1].foot_height = Some(0.10);
+    }
+    app.update();
+    let drag = |app: &mut App, to: f32| {
+        let mut inspector = inspector_of(app);
+        let rig = inspector.rig_mut(walker, IkRigKind::FootPlanting).unwrap();
+        let IkRigSettings::FootPlanting(feet) = &mut rig.settings else {
+            unreachable!()
+        };
+        feet.rig.foot_height = to;
+        app.update();
+    };
+    for step in (0..=8).rev() {
+        drag(app, 0.01 * step as f32);
+    }
+    for step in 0..=8 {
+        drag(app, 0.01 * step as f32);
+    }
+    let rig = app.world().get::<FootPlanting>(walker).unwrap();
+    let legs: Vec<f32> = rig
+        .legs
+        .iter()
+        .map(|leg| leg.foot_height.unwrap())
+        .collect();
+    println!("rig {}, legs {legs:?}", rig.foot_height);
+    assert!(
+        (legs[0] - 0.05).abs() < 1e-5 && (legs[1] - 0.10).abs() < 1e-5,
+        "{legs:?}"
+    );
+}

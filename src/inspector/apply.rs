@@ -127,7 +127,8 @@ fn apply_edited_fields<T: Struct>(component: &mut T, edited: &T, read: &T) -> Re
 /// [`apply_edited_fields`] for a foot-planting rig. A `foot_height` edit
 /// moves the legs' own heights (`FootPlantingLeg::foot_height`, which the
 /// humanoid set-ups give every leg, and which stand in for the rig's) by
-/// as much: else the slider would move nothing.
+/// as much: else the slider would move nothing. It goes down no farther
+/// than the lowest leg's height reaches 0.
 fn apply_foot_planting(
     rig: &mut FootPlanting,
     edited: &FootPlanting,
@@ -136,6 +137,20 @@ fn apply_foot_planting(
     let raised = edited.foot_height - read.foot_height;
     apply_edited_fields(rig, edited, read)?;
     if raised != 0.0 && raised.is_finite() {
+        // Down no farther than the lowest leg's height goes: a leg's height
+        // clamped at 0 would come back up as high as the others, its own
+        // lost.
+        let lowest = rig
+            .legs
+            .iter()
+            .filter_map(|leg| leg.foot_height)
+            .fold(f32::INFINITY, f32::min);
+        let raised = if lowest.is_finite() {
+            raised.max(-lowest)
+        } else {
+            raised
+        };
+        rig.foot_height = (read.foot_height + raised).max(0.0);
         for height in rig
             .legs
             .iter_mut()
