@@ -59,6 +59,37 @@ fn worst_limb_angle(app: &App, source_root: Entity, target_root: Entity) -> f32 
         .fold(0.0, f32::max)
 }
 
+/// How far apart two mannequins' humanoid bones are, the worst of them:
+/// the angle between their local rotations (radians; not `angle_between`,
+/// whose `acos` cannot tell angles below about 1e-3 apart) or the distance
+/// between their local translations (metres).
+fn bones_apart(app: &App, a: &MannequinBones, b: &MannequinBones) -> f32 {
+    HumanoidBone::ALL
+        .iter()
+        .map(|&bone| {
+            let [a, b] =
+                [a, b].map(|mannequin| *app.world().get::<Transform>(mannequin.get(bone)).unwrap());
+            let apart = a.rotation.inverse() * b.rotation;
+            (2.0 * apart.xyz().length().atan2(apart.w.abs()))
+                .max(a.translation.distance(b.translation))
+        })
+        .fold(0.0f32, f32::max)
+}
+
+/// A stocky mannequin 1.5 m along +X, retargeted from `source`.
+fn stocky_following(app: &mut App, source: Entity) -> MannequinBones {
+    let target = spawn_mannequin(
+        app.world_mut(),
+        &MannequinSpec::stocky(),
+        Transform::from_xyz(1.5, 0.0, 0.0),
+        &[],
+    );
+    app.world_mut()
+        .entity_mut(target.root)
+        .insert(Retarget::from(source));
+    target
+}
+
 /// The project's own pair in `app`: the standard mannequin as the source at
 /// the origin (walking when `walk`), the stocky one at `target_at` following
 /// it through a [`Retarget`] shaped by `configure`.
@@ -319,18 +350,7 @@ fn a_retarget_given_another_source_plays_it() {
             .insert(Retarget::from(walker.root));
     }
     // How far the target's bones are from the twin's (radians or metres).
-    let off_twin = |app: &App| {
-        HumanoidBone::ALL
-            .iter()
-            .map(|&bone| {
-                let [a, b] = [&target, &twin]
-                    .map(|mannequin| *app.world().get::<Transform>(mannequin.get(bone)).unwrap());
-                let apart = a.rotation.inverse() * b.rotation;
-                (2.0 * apart.xyz().length().atan2(apart.w.abs()))
-                    .max(a.translation.distance(b.translation))
-            })
-            .fold(0.0f32, f32::max)
-    };
+    let off_twin = |app: &App| bones_apart(app, &target, &twin);
     // The target's worst limb rotation away from the standing source's.
     let off_standing = |app: &App| {
         LIMBS
@@ -1902,16 +1922,7 @@ fn a_source_turned_in_its_root_moves_its_target_alike(turn: f32) {
     let mut worst = 0f32;
     for _ in 0..40 {
         app.update();
-        for bone in HumanoidBone::ALL {
-            let [plain, turned] = [&pairs[0], &pairs[1]]
-                .map(|target| *app.world().get::<Transform>(target.get(bone)).unwrap());
-            // (Not `angle_between`: its `acos` cannot tell angles below
-            // about 1e-3 apart.)
-            let apart = plain.rotation.inverse() * turned.rotation;
-            worst = worst
-                .max(2.0 * apart.xyz().length().atan2(apart.w.abs()))
-                .max(plain.translation.distance(turned.translation));
-        }
+        worst = worst.max(bones_apart(&app, &pairs[0], &pairs[1]));
     }
     let state = app.world().get::<RetargetState>(pairs[1].root).unwrap();
     println!(
@@ -2080,14 +2091,7 @@ fn a_node_the_game_turns_above_the_target_s_hips_keeps_the_turn() {
         app.update();
         let shown = app.world().get::<Transform>(model(&app)).unwrap().rotation;
         assert!(shown.angle_between(turn) < 1e-4, "the model shows {shown}");
-        for bone in HumanoidBone::ALL {
-            let [plain, turned] = [&targets[0], &targets[1]]
-                .map(|target| *app.world().get::<Transform>(target.get(bone)).unwrap());
-            let apart = plain.rotation.inverse() * turned.rotation;
-            worst = worst
-                .max(2.0 * apart.xyz().length().atan2(apart.w.abs()))
-                .max(plain.translation.distance(turned.translation));
-        }
+        worst = worst.max(bones_apart(&app, &targets[0], &targets[1]));
     }
     let state = app.world().get::<RetargetState>(targets[1].root).unwrap();
     assert_eq!(state.problem(), None);
@@ -2113,30 +2117,12 @@ fn a_source_named_by_its_armature_node_is_read_from_its_skin() {
     let clip = gltf_clip(&app, &gltf, "CharacterArmature|Walk");
     let player = player_below(&mut app, character).expect("an AnimationPlayer");
     let armature = find_named(&mut app, character, "CharacterArmature").expect("the armature");
-    let targets = [character, armature].map(|source| {
-        let target = spawn_mannequin(
-            app.world_mut(),
-            &MannequinSpec::stocky(),
-            Transform::from_xyz(1.5, 0.0, 0.0),
-            &[],
-        );
-        app.world_mut()
-            .entity_mut(target.root)
-            .insert(Retarget::from(source));
-        target
-    });
+    let targets = [character, armature].map(|source| stocky_following(&mut app, source));
     play_on_player(&mut app, player, clip);
     let mut worst = 0f32;
     for _ in 0..20 {
         app.update();
-        for bone in HumanoidBone::ALL {
-            let [a, b] = [&targets[0], &targets[1]]
-                .map(|target| *app.world().get::<Transform>(target.get(bone)).unwrap());
-            let apart = a.rotation.inverse() * b.rotation;
-            worst = worst
-                .max(2.0 * apart.xyz().length().atan2(apart.w.abs()))
-                .max(a.translation.distance(b.translation));
-        }
+        worst = worst.max(bones_apart(&app, &targets[0], &targets[1]));
     }
     for target in &targets {
         let state = app.world().get::<RetargetState>(target.root).unwrap();
@@ -2247,16 +2233,7 @@ fn a_retarget_switched_to_a_missing_source_and_back_keeps_its_rest() {
     common::warnings::run("a missing source", &mut app, 3);
     set_source(&mut app, walker.root);
     common::warnings::run("the walker again", &mut app, 5);
-    let off = HumanoidBone::ALL
-        .iter()
-        .map(|&bone| {
-            let [a, b] = [&target, &twin]
-                .map(|mannequin| *app.world().get::<Transform>(mannequin.get(bone)).unwrap());
-            let apart = a.rotation.inverse() * b.rotation;
-            (2.0 * apart.xyz().length().atan2(apart.w.abs()))
-                .max(a.translation.distance(b.translation))
-        })
-        .fold(0.0f32, f32::max);
+    let off = bones_apart(&app, &target, &twin);
     let state = app.world().get::<RetargetState>(target.root).unwrap();
     assert_eq!(state.problem(), None);
     assert!(off < 1e-4, "{off} off the twin");
@@ -2285,15 +2262,7 @@ fn a_source_with_a_skinned_prop_hidden_reads_its_rest_from_another_skin() {
         }
         let clip = gltf_clip(&app, &gltf, "CharacterArmature|Walk");
         let player = player_below(&mut app, character).expect("an AnimationPlayer");
-        let target = spawn_mannequin(
-            app.world_mut(),
-            &MannequinSpec::stocky(),
-            Transform::from_xyz(1.5, 0.0, 0.0),
-            &[],
-        );
-        app.world_mut()
-            .entity_mut(target.root)
-            .insert(Retarget::from(character));
+        let target = stocky_following(&mut app, character);
         players.push((player, clip));
         targets.push(target);
     }
@@ -2303,14 +2272,7 @@ fn a_source_with_a_skinned_prop_hidden_reads_its_rest_from_another_skin() {
     let mut worst = 0f32;
     for _ in 0..20 {
         app.update();
-        for bone in HumanoidBone::ALL {
-            let [a, b] = [&targets[0], &targets[1]]
-                .map(|target| *app.world().get::<Transform>(target.get(bone)).unwrap());
-            let apart = a.rotation.inverse() * b.rotation;
-            worst = worst
-                .max(2.0 * apart.xyz().length().atan2(apart.w.abs()))
-                .max(a.translation.distance(b.translation));
-        }
+        worst = worst.max(bones_apart(&app, &targets[0], &targets[1]));
     }
     println!("with the sword hidden vs shown: {worst} rad (or m) apart");
     assert!(worst < 1e-4, "{worst}");

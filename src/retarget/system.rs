@@ -69,12 +69,7 @@ pub(crate) fn read_side(
             && let Some(inverse) = bindposes.get(&skin.inverse_bindposes)
             && seen(entity)
         {
-            bind_pose = skin
-                .joints
-                .iter()
-                .copied()
-                .zip(inverse.iter().map(Mat4::inverse))
-                .collect();
+            bind_pose = bind_pose_of(skin, inverse);
             bind_frame = Some(entity);
         }
         let index =
@@ -108,12 +103,7 @@ pub(crate) fn read_side(
             })
             .max_by_key(|(bound, mesh, _, _)| (*bound, core::cmp::Reverse(*mesh)))
     {
-        bind_pose = skin
-            .joints
-            .iter()
-            .copied()
-            .zip(inverse.iter().map(Mat4::inverse))
-            .collect();
+        bind_pose = bind_pose_of(skin, inverse);
         bind_frame = Some(mesh);
     }
     keep_skin_bones(&bind_pose, &mut entities, &mut parents);
@@ -210,6 +200,16 @@ fn non_finite_read_bone(skeleton: &Skeleton, locals: &[Transform]) -> Option<usi
         }
         None
     })
+}
+
+/// A skin's joints and their bind poses (the inverse bind matrices,
+/// inverted).
+fn bind_pose_of(skin: &SkinnedMesh, inverse: &SkinnedMeshInverseBindposes) -> Vec<(Entity, Mat4)> {
+    skin.joints
+        .iter()
+        .copied()
+        .zip(inverse.iter().map(Mat4::inverse))
+        .collect()
 }
 
 /// Gives each bone of `side` that `before` has too, under the same parent,
