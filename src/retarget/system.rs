@@ -905,7 +905,7 @@ pub(crate) fn retarget_poses(
                         || recorder.missed_a_frame(time.elapsed_secs(), time.delta_secs()))
                 {
                     warn!(
-                        "bevy_ik_rig: RetargetRecorder on {}: the retarget wrote nothing for a frame or more (it was off, or stopped by a problem), so the recording starts again (a clip would slide across the gap)",
+                        "bevy_ik_rig: RetargetRecorder on {}: the retarget wrote nothing for a frame or more (it was off, taken off, or stopped by a problem), so the recording starts again (a clip would slide across the gap)",
                         hierarchy.label(target_root)
                     );
                     recorder.clear();
