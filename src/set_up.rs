@@ -296,6 +296,17 @@ fn plant_humanoid_feet(
 #[derive(Default)]
 struct WaitingRigs(EntityHashMap<(Option<u64>, String)>);
 
+/// Why a rig could not be measured, where the cause passes by itself (a
+/// pose of no size or not finite: a character spawned at a scale of 0
+/// and grown, a bone posed NaN for a frame): measured again every frame,
+/// not only when the hierarchy changes.
+fn until_it_has_a_pose(why: String) -> String {
+    format!("{why}{UNTIL_POSED}")
+}
+
+/// The end of [`until_it_has_a_pose`]'s reasons.
+const UNTIL_POSED: &str = " (measured again each frame until it has a finite pose of some size)";
+
 impl WaitingRigs {
     /// Forgets the roots that no longer wait (`waits`: still has its
     /// set-up component).
@@ -324,8 +335,9 @@ impl WaitingRigs {
         measure: impl FnOnce() -> Result<FootPlanting, String>,
     ) {
         let tried = self.0.get(&root);
-        let tried_at_this_hierarchy =
-            tried.is_some_and(|(epoch, _)| *epoch == reader.epoch()) && !edited;
+        let tried_at_this_hierarchy = tried
+            .is_some_and(|(epoch, why)| !why.ends_with(UNTIL_POSED) && *epoch == reader.epoch())
+            && !edited;
         if !has_spawned(reader, root) || tried_at_this_hierarchy {
             return;
         }
@@ -336,9 +348,15 @@ impl WaitingRigs {
                 self.0.remove(&root);
             }
             Err(why) => {
+                let each_frame = why.ends_with(UNTIL_POSED);
                 if tried.is_none_or(|(_, before)| *before != why) {
+                    let when = if each_frame {
+                        "it is measured again each frame"
+                    } else {
+                        "it is measured again when the hierarchy under it or the set-up changes"
+                    };
                     warn!(
-                        "bevy_ik_rig: {set_up} on {}: {why}; no FootPlanting yet: it is measured again when the hierarchy under it or the {set_up} changes (or give one by hand, naming the bones)",
+                        "bevy_ik_rig: {set_up} on {}: {why}; no FootPlanting yet: {when} (or give one by hand, naming the bones)",
                         reader.label(root)
                     );
                 }
@@ -447,7 +465,9 @@ impl BindPose {
     fn position(&self, reader: &HierarchyReader, bone: Entity) -> Result<Vec3, String> {
         let now = reader
             .world_pose(bone)
-            .ok_or_else(|| format!("{} has no finite pose", reader.label(bone)))?
+            .ok_or_else(|| {
+                until_it_has_a_pose(format!("{} has no finite pose", reader.label(bone)))
+            })?
             .affine;
         let mut ancestor = Some(bone);
         while let Some(joint) = ancestor {
@@ -617,7 +637,7 @@ fn measured_rig(
     let root_pose = reader
         .world_pose(root)
         .filter(|pose| pose.affine.is_finite())
-        .ok_or("the root has no finite pose")?;
+        .ok_or_else(|| until_it_has_a_pose("the root has no finite pose".into()))?;
     // Measured in the character's frame: along its root's up (the
     // world's, for a root standing upright).
     let up = root_pose.rotation * Vec3::Y;
@@ -628,10 +648,10 @@ fn measured_rig(
         let [hip, knee, ankle] = leg.positions;
         // (`max` would take a NaN for nothing: the leg measured 0 high.)
         if !leg.positions.iter().all(|at| at.is_finite()) {
-            return Err(format!(
+            return Err(until_it_has_a_pose(format!(
                 "the leg of {} is not where a finite pose puts it (a bone of it scaled to zero, or a NaN in its Transform)",
                 leg.names[2]
-            ));
+            )));
         }
         leg_length = leg_length.max(hip.distance(knee) + knee.distance(ankle));
         let [hip_name, knee_name, ankle_name] = &leg.names;
@@ -640,7 +660,9 @@ fn measured_rig(
         legs.push(planted);
     }
     if !(leg_length.is_finite() && leg_length > 0.0) || legs.is_empty() {
-        return Err(format!("its legs measure {leg_length}"));
+        return Err(until_it_has_a_pose(format!(
+            "its legs measure {leg_length}"
+        )));
     }
     let foot_height =
         legs.iter().filter_map(|leg| leg.foot_height).sum::<f32>() / legs.len() as f32;

@@ -2363,3 +2363,53 @@ fn a_skinned_bone_beside_an_empty_of_its_name_is_taken() {
             .and_then(ChainsByName::problem)
     );
 }
+
+/// `PlantHumanoidFeet` on a character spawned at a scale of 0 and grown
+/// to full size a few frames later (a spawn-in effect): measured once it
+/// has a size, as a character spawned at full size is. Before, it could
+/// not be measured at 0 (its legs measure 0) and waited for a change of
+/// the hierarchy that never came: no rig, ever.
+#[test]
+fn a_humanoid_rig_spawned_at_no_size_is_set_up_once_it_grows() {
+    use bevy_ik_rig::foot_planting::{
+        FootPlanting, FootPlantingPlugin, HeightField, HeightFieldGround,
+    };
+    use bevy_ik_rig::mannequin::MannequinSpec;
+    use bevy_ik_rig::set_up::PlantHumanoidFeet;
+    let _serial = capture_warnings();
+    let mut app = headless_app_with(|app| {
+        app.add_plugins(FootPlantingPlugin::<HeightFieldGround>::default())
+            .insert_resource(HeightField::flat(0.0));
+    });
+    let mannequin = bevy_ik_rig::mannequin::spawn_mannequin(
+        app.world_mut(),
+        &MannequinSpec::standard(),
+        Transform::from_scale(Vec3::ZERO),
+        &[],
+    );
+    app.world_mut()
+        .entity_mut(mannequin.root)
+        .insert(PlantHumanoidFeet::default());
+    for _ in 0..3 {
+        app.update();
+    }
+    app.world_mut()
+        .get_mut::<Transform>(mannequin.root)
+        .unwrap()
+        .scale = Vec3::ONE;
+    for _ in 0..3 {
+        app.update();
+    }
+    let rig = app
+        .world()
+        .get::<FootPlanting>(mannequin.root)
+        .expect("a rig once the character has a size");
+    let heights: Vec<Option<f32>> = rig.legs.iter().map(|leg| leg.foot_height).collect();
+    for height in heights {
+        assert!(
+            height.is_some_and(|h| (h - 0.08).abs() < 1e-4),
+            "{height:?}"
+        );
+    }
+    take_warnings();
+}
