@@ -2277,3 +2277,65 @@ fn a_source_with_a_skinned_prop_hidden_reads_its_rest_from_another_skin() {
     println!("with the sword hidden vs shown: {worst} rad (or m) apart");
     assert!(worst < 1e-4, "{worst}");
 }
+
+/// `Character.glb` as a target spawned at a scale of 0 (a spawn-in
+/// effect) and grown to full size, the `Retarget` added at spawn: it
+/// plays as a twin spawned at full size does. Before, its skin's bind pose
+/// was put in the root's frame through the root's pose of no size, and its
+/// rest was wrong for good (read once): bones 0.88 rad off the twin's, no
+/// problem.
+#[test]
+fn a_target_spawned_at_no_size_is_read_once_it_grows() {
+    let Some(dir) = quaternius_assets() else {
+        return;
+    };
+    let _serial = common::warnings::capture_warnings();
+    let mut app = gltf_app(&dir, |_| {});
+    // (A source that stands: an unskinned one read while it walks takes
+    // that frame's pose for its rest, and the two would read it at other
+    // frames.)
+    let source = spawn_mannequin(
+        app.world_mut(),
+        &MannequinSpec::standard(),
+        Transform::from_xyz(-2.0, 0.0, 0.0),
+        &[],
+    );
+    let mut characters = Vec::new();
+    for grown in [true, false] {
+        let (character, _) = spawn_gltf_scene(&mut app, "quaternius/Character.glb");
+        if !grown {
+            app.world_mut()
+                .get_mut::<Transform>(character)
+                .unwrap()
+                .scale = Vec3::ZERO;
+        }
+        app.world_mut()
+            .entity_mut(character)
+            .insert(Retarget::from(source.root));
+        characters.push(character);
+    }
+    for _ in 0..3 {
+        app.update();
+    }
+    app.world_mut()
+        .get_mut::<Transform>(characters[1])
+        .unwrap()
+        .scale = Vec3::ONE;
+    for _ in 0..3 {
+        app.update();
+    }
+    let mut worst = 0f32;
+    for name in ["Body", "UpperLeg.L", "LowerLeg.L", "UpperArm.R", "Head"] {
+        let [a, b] = [characters[0], characters[1]].map(|root| {
+            let bone = find_named(&mut app, root, name).unwrap();
+            *app.world().get::<Transform>(bone).unwrap()
+        });
+        let apart = a.rotation.inverse() * b.rotation;
+        worst = worst
+            .max(2.0 * apart.xyz().length().atan2(apart.w.abs()))
+            .max(a.translation.distance(b.translation));
+    }
+    common::warnings::take_warnings();
+    println!("grown from no size vs spawned full: {worst} rad (or m) apart");
+    assert!(worst < 1e-4, "{worst}");
+}

@@ -50,6 +50,19 @@ pub(crate) fn read_side(
         skins,
         bindposes,
     } = reader;
+    // A root of no size (spawned at a scale of 0, to grow) or no finite
+    // pose puts no skin's bind pose in its frame: read once it has one.
+    if !hierarchy
+        .world_pose(root)
+        .is_some_and(|pose| pose.affine.is_finite() && pose.affine.matrix3.determinant() != 0.0)
+    {
+        return Err((
+            IkProblem::NotHumanoid,
+            format!(
+                "under {root}: its root has no finite pose of some size (a scale of 0?); its skeleton is read once it has one"
+            ),
+        ));
+    }
     let mut entities = Vec::new();
     let mut parents = Vec::new();
     let mut bind_pose: Vec<(Entity, Mat4)> = Vec::new();
