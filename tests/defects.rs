@@ -2010,16 +2010,11 @@ fn a_prop_named_like_a_bone_is_not_taken_for_it() {
 /// waited for a change of the hierarchy that never came.)
 #[test]
 fn a_rig_by_ankles_beside_a_prop_named_like_one_is_set_up() {
-    use bevy_ik_rig::foot_planting::{
-        FootPlanting, FootPlantingPlugin, HeightField, HeightFieldGround,
-    };
+    use bevy_ik_rig::foot_planting::FootPlanting;
     use bevy_ik_rig::mannequin::MannequinSpec;
     use bevy_ik_rig::set_up::PlantFeetByAnkles;
     let _serial = capture_warnings();
-    let mut app = headless_app_with(|app| {
-        app.add_plugins(FootPlantingPlugin::<HeightFieldGround>::default())
-            .insert_resource(HeightField::flat(0.0));
-    });
+    let mut app = planting_on_flat_ground();
     let mannequin = walking_mannequin(&mut app, &MannequinSpec::standard(), Vec3::ZERO);
     app.world_mut().spawn((
         Name::new("foot.L"),
@@ -2126,16 +2121,11 @@ fn a_ccd_end_taking_a_rotation_under_a_mirror_says_so() {
 /// (it was 0.08), the legs' length taken through it, no warning.
 #[test]
 fn a_humanoid_rig_beside_a_prop_named_like_a_foot_measures_the_foot() {
-    use bevy_ik_rig::foot_planting::{
-        FootPlanting, FootPlantingPlugin, HeightField, HeightFieldGround,
-    };
+    use bevy_ik_rig::foot_planting::FootPlanting;
     use bevy_ik_rig::mannequin::MannequinSpec;
     use bevy_ik_rig::set_up::PlantHumanoidFeet;
     let _serial = capture_warnings();
-    let mut app = headless_app_with(|app| {
-        app.add_plugins(FootPlantingPlugin::<HeightFieldGround>::default())
-            .insert_resource(HeightField::flat(0.0));
-    });
+    let mut app = planting_on_flat_ground();
     let mannequin = walking_mannequin(&mut app, &MannequinSpec::standard(), Vec3::ZERO);
     let foot = mannequin.get(bevy_ik_rig::mannequin::Bone::FootL);
     let name = app.world().get::<Name>(foot).unwrap().to_string();
@@ -2173,16 +2163,11 @@ fn a_humanoid_rig_beside_a_prop_named_like_a_foot_measures_the_foot() {
 /// foot's height 0 (it is 0.08), the rig set up without a word.
 #[test]
 fn a_humanoid_rig_with_a_foot_posed_nan_is_not_set_up() {
-    use bevy_ik_rig::foot_planting::{
-        FootPlanting, FootPlantingPlugin, HeightField, HeightFieldGround,
-    };
+    use bevy_ik_rig::foot_planting::FootPlanting;
     use bevy_ik_rig::mannequin::MannequinSpec;
     use bevy_ik_rig::set_up::PlantHumanoidFeet;
     let _serial = capture_warnings();
-    let mut app = headless_app_with(|app| {
-        app.add_plugins(FootPlantingPlugin::<HeightFieldGround>::default())
-            .insert_resource(HeightField::flat(0.0));
-    });
+    let mut app = planting_on_flat_ground();
     let mannequin = bevy_ik_rig::mannequin::spawn_mannequin(
         app.world_mut(),
         &MannequinSpec::standard(),
@@ -2219,16 +2204,11 @@ fn a_humanoid_rig_with_a_foot_posed_nan_is_not_set_up() {
 /// good), no warning.
 #[test]
 fn a_humanoid_rig_measured_on_a_tilted_root_measures_along_its_up() {
-    use bevy_ik_rig::foot_planting::{
-        FootPlanting, FootPlantingPlugin, HeightField, HeightFieldGround,
-    };
+    use bevy_ik_rig::foot_planting::FootPlanting;
     use bevy_ik_rig::mannequin::MannequinSpec;
     use bevy_ik_rig::set_up::PlantHumanoidFeet;
     let _serial = capture_warnings();
-    let mut app = headless_app_with(|app| {
-        app.add_plugins(FootPlantingPlugin::<HeightFieldGround>::default())
-            .insert_resource(HeightField::flat(0.0));
-    });
+    let mut app = planting_on_flat_ground();
     let tilted = Transform::from_rotation(Quat::from_rotation_x(30f32.to_radians()));
     let mannequin = bevy_ik_rig::mannequin::spawn_mannequin(
         app.world_mut(),
@@ -2371,16 +2351,11 @@ fn a_skinned_bone_beside_an_empty_of_its_name_is_taken() {
 /// the hierarchy that never came: no rig, ever.
 #[test]
 fn a_humanoid_rig_spawned_at_no_size_is_set_up_once_it_grows() {
-    use bevy_ik_rig::foot_planting::{
-        FootPlanting, FootPlantingPlugin, HeightField, HeightFieldGround,
-    };
+    use bevy_ik_rig::foot_planting::FootPlanting;
     use bevy_ik_rig::mannequin::MannequinSpec;
     use bevy_ik_rig::set_up::PlantHumanoidFeet;
     let _serial = capture_warnings();
-    let mut app = headless_app_with(|app| {
-        app.add_plugins(FootPlantingPlugin::<HeightFieldGround>::default())
-            .insert_resource(HeightField::flat(0.0));
-    });
+    let mut app = planting_on_flat_ground();
     let mannequin = bevy_ik_rig::mannequin::spawn_mannequin(
         app.world_mut(),
         &MannequinSpec::standard(),
@@ -2412,4 +2387,13 @@ fn a_humanoid_rig_spawned_at_no_size_is_set_up_once_it_grows() {
         );
     }
     take_warnings();
+}
+
+/// A headless app planting feet on flat ground at 0.
+fn planting_on_flat_ground() -> App {
+    use bevy_ik_rig::foot_planting::{FootPlantingPlugin, HeightField, HeightFieldGround};
+    headless_app_with(|app| {
+        app.add_plugins(FootPlantingPlugin::<HeightFieldGround>::default())
+            .insert_resource(HeightField::flat(0.0));
+    })
 }
