@@ -42,7 +42,8 @@ pub struct TwoBoneIk {
     /// Where the end joint should go.
     pub target: IkTarget,
     /// Which way the middle joint points. `None` keeps the bend plane the
-    /// animation gives.
+    /// animation gives, as does a pole on the line from the root joint to
+    /// the target (it points to no side of it).
     pub pole: Option<IkPole>,
     /// The middle joint's hinge axis in its own local frame. `None` bends
     /// in the plane the chain already bends in.
