@@ -2339,3 +2339,77 @@ fn a_target_spawned_at_no_size_is_read_once_it_grows() {
     println!("grown from no size vs spawned full: {worst} rad (or m) apart");
     assert!(worst < 1e-4, "{worst}");
 }
+
+/// A target made of meshes with skins of their own (a modular character),
+/// the first one found a helmet's, whose skin binds the head alone, then
+/// the body's, binding every bone: the skeleton is read from the skin that
+/// binds the most of it, and the target plays as an unskinned twin does.
+/// Before, the first skin was taken: the bones it does not bind (legs,
+/// arms) were left out of the skeleton and the retarget refused it
+/// (`NotHumanoid`: no legs).
+#[test]
+fn a_target_whose_first_skin_binds_its_head_alone_is_read_from_its_body() {
+    use bevy::mesh::skinning::{SkinnedMesh, SkinnedMeshInverseBindposes};
+    use bevy_ik_rig::prelude::IkProblem;
+    let mut app = headless_app_with(|app| {
+        app.init_asset::<SkinnedMeshInverseBindposes>();
+    });
+    let standard = MannequinSpec::standard();
+    let source = spawn_mannequin(app.world_mut(), &standard, Transform::default(), &[]);
+    let [skinned, twin] = [1.5, 3.0].map(|x| {
+        spawn_mannequin(
+            app.world_mut(),
+            &MannequinSpec::stocky(),
+            Transform::from_xyz(x, 0.0, 0.0),
+            &[],
+        )
+    });
+    app.update();
+    // (In the mesh's frame, as glTF's are: the mesh sits at the root.)
+    let inverse_bind = |app: &App, bones: &[Entity]| -> Vec<Mat4> {
+        let mesh = app
+            .world()
+            .get::<GlobalTransform>(skinned.root)
+            .unwrap()
+            .to_matrix();
+        bones
+            .iter()
+            .map(|bone| {
+                let joint = app
+                    .world()
+                    .get::<GlobalTransform>(*bone)
+                    .unwrap()
+                    .to_matrix();
+                joint.inverse() * mesh
+            })
+            .collect()
+    };
+    let head = vec![skinned.get(HumanoidBone::Head)];
+    for joints in [head, skinned.bones.clone()] {
+        let matrices = inverse_bind(&app, &joints);
+        let inverse_bindposes = app
+            .world_mut()
+            .resource_mut::<Assets<SkinnedMeshInverseBindposes>>()
+            .add(SkinnedMeshInverseBindposes::from(matrices));
+        app.world_mut().spawn((
+            SkinnedMesh {
+                inverse_bindposes,
+                joints,
+            },
+            Transform::default(),
+            ChildOf(skinned.root),
+        ));
+    }
+    for target in [&skinned, &twin] {
+        app.world_mut()
+            .entity_mut(target.root)
+            .insert(Retarget::from(source.root));
+    }
+    let _serial = common::warnings::capture_warnings();
+    common::warnings::run("a helmet's skin first", &mut app, 3);
+    let state = app.world().get::<RetargetState>(skinned.root).unwrap();
+    let problem: Option<IkProblem> = state.problem();
+    assert_eq!(problem, None, "{:?}", state.map_error());
+    let off = bones_apart(&app, &skinned, &twin);
+    assert!(off < 1e-4, "{off} off the twin");
+}

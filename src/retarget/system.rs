@@ -76,14 +76,11 @@ pub(crate) fn read_side(
             .is_some_and(|pose| pose.affine.matrix3.determinant().abs() > 0.0)
     };
     let mut queue = std::collections::VecDeque::from([(root, None)]);
+    // The skinned meshes under the root, in the order found.
+    let mut meshes = Vec::new();
     while let Some((entity, parent)) = queue.pop_front() {
-        if bind_pose.is_empty()
-            && let (Ok((_, skin)), Some(bindposes)) = (skins.get(entity), bindposes)
-            && let Some(inverse) = bindposes.get(&skin.inverse_bindposes)
-            && seen(entity)
-        {
-            bind_pose = bind_pose_of(skin, inverse);
-            bind_frame = Some(entity);
+        if skins.contains(entity) && seen(entity) {
+            meshes.push(entity);
         }
         let index =
             if entity != root && names.contains(entity) && hierarchy.transforms.contains(entity) {
@@ -96,28 +93,41 @@ pub(crate) fn read_side(
         // (Not round a loop of parents: see `children_below`.)
         queue.extend(below.children_below(root, entity).map(|kid| (kid, index)));
     }
-    // None below: named by its armature node, the skinned meshes beside
-    // it (as Blender exports them), a skin whose joints are the bones read.
-    if bind_pose.is_empty()
-        && let Some(bindposes) = bindposes
-        && let Some((_, mesh, skin, inverse)) = skins
-            .iter()
-            .filter(|(mesh, _)| seen(*mesh))
-            .filter_map(|(mesh, skin)| {
-                let inverse = bindposes.get(&skin.inverse_bindposes)?;
-                // (The one binding most of them: not a cape bound to the
-                // spine alone.)
-                let bound = skin
-                    .joints
+    // The skin the bind pose is read from: of those under the root, the
+    // one binding most of the bones read (a modular character's body, not
+    // its helmet's, bound to the head alone), the first found of equals;
+    // with none below (a source named by its armature node, the skinned
+    // meshes beside it, as Blender exports them), of all.
+    if let Some(bindposes) = bindposes {
+        let bound = |mesh: Entity| {
+            let (_, skin) = skins.get(mesh).ok()?;
+            let inverse = bindposes.get(&skin.inverse_bindposes)?;
+            let bound = skin
+                .joints
+                .iter()
+                .filter(|joint| entities.contains(joint))
+                .count();
+            (bound > 0).then_some((bound, mesh, skin, inverse))
+        };
+        let most = |candidates: &mut dyn Iterator<Item = Entity>| {
+            candidates
+                .enumerate()
+                .filter_map(|(order, mesh)| Some((bound(mesh)?, order)))
+                .max_by_key(|((bound, ..), order)| (*bound, core::cmp::Reverse(*order)))
+                .map(|(found, _)| found)
+        };
+        let found = most(&mut meshes.iter().copied()).or_else(|| {
+            most(
+                &mut skins
                     .iter()
-                    .filter(|joint| entities.contains(joint))
-                    .count();
-                (bound > 0).then_some((bound, mesh, skin, inverse))
-            })
-            .max_by_key(|(bound, mesh, _, _)| (*bound, core::cmp::Reverse(*mesh)))
-    {
-        bind_pose = bind_pose_of(skin, inverse);
-        bind_frame = Some(mesh);
+                    .map(|(mesh, _)| mesh)
+                    .filter(|mesh| seen(*mesh)),
+            )
+        });
+        if let Some((_, mesh, skin, inverse)) = found {
+            bind_pose = bind_pose_of(skin, inverse);
+            bind_frame = Some(mesh);
+        }
     }
     keep_skin_bones(&bind_pose, &mut entities, &mut parents);
     let bone_names: Vec<&str> = entities
