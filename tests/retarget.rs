@@ -1181,6 +1181,8 @@ fn kaykit_walk_on_the_gdquest_mannequin() {
 
 #[test]
 fn broken_files_and_non_humanoids_give_clear_errors() {
+    // (It may warn: the warnings' guard, so no other test counts it.)
+    let _serial = common::warnings::capture_warnings();
     let dir = std::env::temp_dir().join(format!("bevy_ik_rig_broken_{}", std::process::id()));
     std::fs::create_dir_all(&dir).unwrap();
     let good = std::fs::read(
@@ -1467,6 +1469,8 @@ fn kaykit_walk_on_the_quaternius_character() {
 /// joints, their ancestors and what hangs below them.
 #[test]
 fn a_node_named_like_a_bone_outside_the_skin_is_not_a_bone() {
+    // (It may warn: the warnings' guard, so no other test counts it.)
+    let _serial = common::warnings::capture_warnings();
     let assets = std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("assets");
     let mut app = gltf_app(&assets, |_| {});
     let (source_holder, _) = spawn_gltf_scene(&mut app, "mannequin.glb");
@@ -1596,6 +1600,9 @@ fn a_nan_root_motion_scale_is_reported() {
 /// stood 6 cm high, the limbs turned, with no problem said).
 #[test]
 fn a_target_that_cannot_be_read_keeps_the_source_rest() {
+    // (It warns of its bad map: the warnings' guard, so no other test sees
+    // it.)
+    let _serial = common::warnings::capture_warnings();
     let mut app = headless_app();
     let (_, target) = own_pair(&mut app, Transform::from_xyz(1.0, 0.0, 0.0), true, |_| {});
     for _ in 0..20 {
@@ -1722,6 +1729,8 @@ fn a_source_bone_posed_nan_is_named() {
 /// transfer does not read it, so the retarget plays on, saying nothing.
 #[test]
 fn a_source_prop_posed_nan_does_not_stop_the_retarget() {
+    // (It may warn: the warnings' guard, so no other test counts it.)
+    let _serial = common::warnings::capture_warnings();
     let mut app = headless_app();
     let (source, target, sword) = own_pair_with_a_source_sword(&mut app, false);
     app.update();
