@@ -32,7 +32,7 @@ use super::ik_target::IkTarget;
 use super::two_bone_ik::TwoBoneIk;
 use crate::hierarchy::{HierarchyReader, IkHierarchy, MAX_DEPTH};
 use crate::problem::{IkProblem, ProblemChanges};
-use crate::solvers::distance_to_ray;
+use crate::solvers::{distance_to_ray, rotation_angle_between};
 use crate::timings::{IkPhase, IkTimings, record_ik_time};
 use bevy::platform::time::Instant;
 
@@ -360,9 +360,10 @@ fn rotation_off(end: Entity, target: IkTarget, reader: &HierarchyReader) -> Opti
     let IkTarget::Entity(target) = target else {
         return None;
     };
-    let relative = reader.world_pose(end)?.rotation.inverse() * reader.world_pose(target)?.rotation;
-    // (An `acos` of `w` cannot tell angles below about 1e-3 apart.)
-    let angle = 2.0 * relative.xyz().length().atan2(relative.w.abs());
+    let angle = rotation_angle_between(
+        reader.world_pose(end)?.rotation,
+        reader.world_pose(target)?.rotation,
+    );
     angle.is_finite().then_some(angle)
 }
 

@@ -231,7 +231,8 @@ fn model_turn(
             .find_map(|bone| at(skeleton, rest, bone))?;
         nearest_axis(above - hips)
     };
-    let upright = match (up_axis(source, source_rest), up_axis(target, target_rest)) {
+    let target_up = up_axis(target, target_rest);
+    let upright = match (up_axis(source, source_rest), target_up) {
         (Some(from), Some(to)) if from == -to => {
             // Upside down: half a turn about an axis across both.
             Quat::from_axis_angle(from.any_orthonormal_vector(), core::f32::consts::PI)
@@ -239,7 +240,7 @@ fn model_turn(
         (Some(from), Some(to)) if from != to => Quat::from_rotation_arc(from, to),
         _ => Quat::IDENTITY,
     };
-    let up = up_axis(target, target_rest).unwrap_or(Vec3::Y);
+    let up = target_up.unwrap_or(Vec3::Y);
     let side =
         |skeleton: &Skeleton, rest: &ModelPose, turn: Quat, [left, right]: [HumanoidBone; 2]| {
             let across = turn * (at(skeleton, rest, left)? - at(skeleton, rest, right)?);
