@@ -64,13 +64,17 @@ fn worst_limb_angle(app: &App, source_root: Entity, target_root: Entity) -> f32 
 /// whose `acos` cannot tell angles below about 1e-3 apart) or the distance
 /// between their local translations (metres).
 fn bones_apart(app: &App, a: &MannequinBones, b: &MannequinBones) -> f32 {
-    HumanoidBone::ALL
+    let bones = HumanoidBone::ALL.map(|bone| [a, b].map(|mannequin| mannequin.get(bone)));
+    transforms_apart(app, &bones)
+}
+
+/// [`bones_apart`] for pairs of bones given as entities.
+fn transforms_apart(app: &App, pairs: &[[Entity; 2]]) -> f32 {
+    pairs
         .iter()
-        .map(|&bone| {
-            let [a, b] =
-                [a, b].map(|mannequin| *app.world().get::<Transform>(mannequin.get(bone)).unwrap());
-            let apart = a.rotation.inverse() * b.rotation;
-            (2.0 * apart.xyz().length().atan2(apart.w.abs()))
+        .map(|pair| {
+            let [a, b] = pair.map(|bone| *app.world().get::<Transform>(bone).unwrap());
+            bevy_ik_rig::solvers::rotation_angle_between(a.rotation, b.rotation)
                 .max(a.translation.distance(b.translation))
         })
         .fold(0.0f32, f32::max)
@@ -2333,17 +2337,10 @@ fn a_target_spawned_at_no_size_is_read_once_it_grows() {
     for _ in 0..3 {
         app.update();
     }
-    let mut worst = 0f32;
-    for name in ["Body", "UpperLeg.L", "LowerLeg.L", "UpperArm.R", "Head"] {
-        let [a, b] = [characters[0], characters[1]].map(|root| {
-            let bone = find_named(&mut app, root, name).unwrap();
-            *app.world().get::<Transform>(bone).unwrap()
-        });
-        let apart = a.rotation.inverse() * b.rotation;
-        worst = worst
-            .max(2.0 * apart.xyz().length().atan2(apart.w.abs()))
-            .max(a.translation.distance(b.translation));
-    }
+    let pairs = ["Body", "UpperLeg.L", "LowerLeg.L", "UpperArm.R", "Head"].map(|name| {
+        [characters[0], characters[1]].map(|root| find_named(&mut app, root, name).unwrap())
+    });
+    let worst = transforms_apart(&app, &pairs);
     common::warnings::take_warnings();
     println!("grown from no size vs spawned full: {worst} rad (or m) apart");
     assert!(worst < 1e-4, "{worst}");

@@ -30,6 +30,51 @@ fn arm(app: &mut App) -> Vec<Entity> {
     )
 }
 
+/// A shoulder, elbow, wrist and hand under a parent scaled by `scale`:
+/// the parent and the bones.
+fn arm_under_scale(app: &mut App, scale: Vec3) -> (Entity, Vec<Entity>) {
+    let parent = app.world_mut().spawn(Transform::from_scale(scale)).id();
+    let bones = spawn_bones(
+        app.world_mut(),
+        Some(parent),
+        &[
+            Vec3::ZERO,
+            Vec3::new(0.0, 0.4, 0.02),
+            Vec3::new(0.0, 0.35, -0.02),
+            Vec3::new(0.0, 0.1, 0.01),
+        ],
+    );
+    (parent, bones)
+}
+
+/// A `CcdIk` (`ccd`) or a `TwoBoneIk` on `wrist`, its two bones reaching
+/// for `target` at `weight`, carrying `follower`.
+fn reach_carrying(
+    app: &mut App,
+    wrist: Entity,
+    ccd: bool,
+    target: IkTarget,
+    follower: Entity,
+    weight: f32,
+) {
+    if ccd {
+        app.world_mut().entity_mut(wrist).insert(CcdIk {
+            target,
+            chain_length: 2,
+            follower: Some(follower),
+            weight,
+            ..default()
+        });
+    } else {
+        app.world_mut().entity_mut(wrist).insert(TwoBoneIk {
+            target,
+            follower: Some(follower),
+            weight,
+            ..default()
+        });
+    }
+}
+
 /// Where the chain ending at `end` really landed, from the propagated
 /// transforms, checked against what its `error()` says; prints both.
 fn measured_error(app: &App, what: &str, end: Entity, target: Vec3) -> (f32, Option<IkProblem>) {
@@ -696,20 +741,7 @@ fn a_follower_stays_on_the_end_as_written() {
                 if ccd { "CcdIk" } else { "TwoBoneIk" }
             );
             let mut app = headless_app();
-            let parent = app
-                .world_mut()
-                .spawn(Transform::from_scale(Vec3::new(1.0, squash, 1.0)))
-                .id();
-            let bones = spawn_bones(
-                app.world_mut(),
-                Some(parent),
-                &[
-                    Vec3::ZERO,
-                    Vec3::new(0.0, 0.4, 0.02),
-                    Vec3::new(0.0, 0.35, -0.02),
-                    Vec3::new(0.0, 0.1, 0.01),
-                ],
-            );
+            let (_, bones) = arm_under_scale(&mut app, Vec3::new(1.0, squash, 1.0));
             app.update();
             // The control on the wrist, where it is before IK.
             let wrist_before = global_translation(&app, bones[2]);
@@ -718,22 +750,7 @@ fn a_follower_stays_on_the_end_as_written() {
                 .spawn(Transform::from_translation(wrist_before))
                 .id();
             let target = IkTarget::Position(Vec3::new(0.3, 0.4 * squash, 0.2));
-            if ccd {
-                app.world_mut().entity_mut(bones[2]).insert(CcdIk {
-                    target,
-                    chain_length: 2,
-                    follower: Some(control),
-                    weight,
-                    ..default()
-                });
-            } else {
-                app.world_mut().entity_mut(bones[2]).insert(TwoBoneIk {
-                    target,
-                    follower: Some(control),
-                    weight,
-                    ..default()
-                });
-            }
+            reach_carrying(&mut app, bones[2], ccd, target, control, weight);
             let warnings = run(&what, &mut app, 5);
             assert!(warnings.is_empty(), "{what}: {warnings:?}");
             let wrist = global_translation(&app, bones[2]);
@@ -889,20 +906,7 @@ fn a_follower_off_the_end_under_a_mirror_keeps_its_offset() {
     for ccd in [false, true] {
         let _serial = capture_warnings();
         let mut app = headless_app();
-        let mirror = app
-            .world_mut()
-            .spawn(Transform::from_scale(Vec3::new(-1.0, 1.0, 1.0)))
-            .id();
-        let bones = spawn_bones(
-            app.world_mut(),
-            Some(mirror),
-            &[
-                Vec3::ZERO,
-                Vec3::new(0.0, 0.4, 0.02),
-                Vec3::new(0.0, 0.35, -0.02),
-                Vec3::new(0.0, 0.1, 0.01),
-            ],
-        );
+        let (_, bones) = arm_under_scale(&mut app, Vec3::new(-1.0, 1.0, 1.0));
         app.update();
         let wrist_frame = |app: &App| {
             app.world()
@@ -929,20 +933,7 @@ fn a_follower_off_the_end_under_a_mirror_keeps_its_offset() {
         app.update();
         let offset = in_wrist(&app, before);
         let target = IkTarget::Position(Vec3::new(0.3, 0.5, 0.2));
-        if ccd {
-            app.world_mut().entity_mut(bones[2]).insert(CcdIk {
-                target,
-                chain_length: 2,
-                follower: Some(control),
-                ..default()
-            });
-        } else {
-            app.world_mut().entity_mut(bones[2]).insert(TwoBoneIk {
-                target,
-                follower: Some(control),
-                ..default()
-            });
-        }
+        reach_carrying(&mut app, bones[2], ccd, target, control, 1.0);
         run("a follower under a mirror", &mut app, 5);
         let wrist = wrist_frame(&app);
         let moved = wrist.translation.distance(before.translation);
