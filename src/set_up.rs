@@ -294,18 +294,34 @@ fn plant_humanoid_feet(
 /// The roots whose rig a set-up could not measure yet: the hierarchy's
 /// epoch it last tried at, and why it failed.
 #[derive(Default)]
-struct WaitingRigs(EntityHashMap<(Option<u64>, String)>);
+struct WaitingRigs(EntityHashMap<(Option<u64>, Unmeasured)>);
 
-/// Why a rig could not be measured, where the cause passes by itself (a
-/// pose of no size or not finite: a character spawned at a scale of 0
-/// and grown, a bone posed NaN for a frame): measured again every frame,
-/// not only when the hierarchy changes.
-fn until_it_has_a_pose(why: String) -> String {
-    format!("{why}{UNTIL_POSED}")
+/// Why a rig could not be measured yet.
+struct Unmeasured {
+    why: String,
+    /// The cause passes by itself (a pose of no size or not finite: a
+    /// character spawned at a scale of 0 and grown, a bone posed NaN for a
+    /// frame): measured again every frame, not only when the hierarchy
+    /// changes.
+    each_frame: bool,
 }
 
-/// The end of [`until_it_has_a_pose`]'s reasons.
-const UNTIL_POSED: &str = " (measured again each frame until it has a finite pose of some size)";
+impl From<String> for Unmeasured {
+    fn from(why: String) -> Self {
+        Self {
+            why,
+            each_frame: false,
+        }
+    }
+}
+
+/// [`Unmeasured`], measured again each frame.
+fn until_it_has_a_pose(why: String) -> Unmeasured {
+    Unmeasured {
+        why,
+        each_frame: true,
+    }
+}
 
 impl WaitingRigs {
     /// Forgets the roots that no longer wait (`waits`: still has its
@@ -332,11 +348,11 @@ impl WaitingRigs {
         edited: bool,
         set_up: &str,
         locking: bool,
-        measure: impl FnOnce() -> Result<FootPlanting, String>,
+        measure: impl FnOnce() -> Result<FootPlanting, Unmeasured>,
     ) {
         let tried = self.0.get(&root);
         let tried_at_this_hierarchy = tried
-            .is_some_and(|(epoch, why)| !why.ends_with(UNTIL_POSED) && *epoch == reader.epoch())
+            .is_some_and(|(epoch, why)| !why.each_frame && *epoch == reader.epoch())
             && !edited;
         if !has_spawned(reader, root) || tried_at_this_hierarchy {
             return;
@@ -347,20 +363,20 @@ impl WaitingRigs {
                 commands.entity(root).insert(rig).remove::<C>();
                 self.0.remove(&root);
             }
-            Err(why) => {
-                let each_frame = why.ends_with(UNTIL_POSED);
-                if tried.is_none_or(|(_, before)| *before != why) {
-                    let when = if each_frame {
-                        "it is measured again each frame"
+            Err(unmeasured) => {
+                if tried.is_none_or(|(_, before)| before.why != unmeasured.why) {
+                    let when = if unmeasured.each_frame {
+                        "it is measured again each frame until it has a finite pose of some size"
                     } else {
                         "it is measured again when the hierarchy under it or the set-up changes"
                     };
                     warn!(
-                        "bevy_ik_rig: {set_up} on {}: {why}; no FootPlanting yet: {when} (or give one by hand, naming the bones)",
-                        reader.label(root)
+                        "bevy_ik_rig: {set_up} on {}: {}; no FootPlanting yet: {when} (or give one by hand, naming the bones)",
+                        reader.label(root),
+                        unmeasured.why
                     );
                 }
-                self.0.insert(root, (reader.epoch(), why));
+                self.0.insert(root, (reader.epoch(), unmeasured));
             }
         }
     }
@@ -462,7 +478,7 @@ impl BindPose {
     /// `bone`'s bind-pose world position. A bone no skin binds (a leaf
     /// `_end` bone) keeps its spawned offset from the nearest ancestor a
     /// skin binds; without one, its spawned position.
-    fn position(&self, reader: &HierarchyReader, bone: Entity) -> Result<Vec3, String> {
+    fn position(&self, reader: &HierarchyReader, bone: Entity) -> Result<Vec3, Unmeasured> {
         let now = reader
             .world_pose(bone)
             .ok_or_else(|| {
@@ -488,7 +504,7 @@ fn humanoid_foot_planting(
     root: Entity,
     reader: &HierarchyReader,
     bind_pose: &BindPose,
-) -> Result<FootPlanting, String> {
+) -> Result<FootPlanting, Unmeasured> {
     let bones: Vec<Entity> = reader
         .descendants(root)
         .into_iter()
@@ -506,7 +522,7 @@ fn humanoid_foot_planting(
         })
         .collect();
     let map = HumanoidMap::match_skeleton(&bone_names, &parents);
-    let find = |bone: HumanoidBone| -> Result<(String, Entity, Vec3), String> {
+    let find = |bone: HumanoidBone| -> Result<(String, Entity, Vec3), Unmeasured> {
         let name = map.name(bone).ok_or_else(|| {
             let key = format!("{bone:?}");
             match map.ambiguous.iter().find(|(ambiguous, _)| *ambiguous == key) {
@@ -554,7 +570,7 @@ fn humanoid_foot_planting(
             toe: toe_of(foot, reader, bind_pose),
         })
     })
-    .collect::<Result<Vec<_>, String>>()?;
+    .collect::<Result<Vec<_>, Unmeasured>>()?;
     measured_rig(root, reader, &hips, &legs, LegSides::LeftRight)
 }
 
@@ -633,7 +649,7 @@ fn measured_rig(
     pelvis: &str,
     measured: &[MeasuredLeg],
     sides: LegSides,
-) -> Result<FootPlanting, String> {
+) -> Result<FootPlanting, Unmeasured> {
     let root_pose = reader
         .world_pose(root)
         .filter(|pose| pose.affine.is_finite())
@@ -715,7 +731,7 @@ fn feet_by_ankles(
     request: &PlantFeetByAnkles,
     reader: &HierarchyReader,
     bind_pose: &BindPose,
-) -> Result<FootPlanting, String> {
+) -> Result<FootPlanting, Unmeasured> {
     let named = |entity: Entity| reader.name(entity).map(str::to_string);
     let position = |entity: Entity| bind_pose.position(reader, entity);
     reader
@@ -724,19 +740,19 @@ fn feet_by_ankles(
     let legs = request
         .ankles
         .iter()
-        .map(|ankle_name| {
+        .map(|ankle_name| -> Result<MeasuredLeg, Unmeasured> {
             let ankle = reader
                 .find_bone(root, ankle_name)
                 .map_err(|problem| problem.advice())?;
             let knee = reader.parent(ankle);
             let hip = knee.and_then(|knee| reader.parent(knee));
             let (Some(knee), Some(hip)) = (knee, hip) else {
-                return Err(format!("{ankle_name} has no parent and grandparent"));
+                return Err(format!("{ankle_name} has no parent and grandparent").into());
             };
             let (Some(knee_name), Some(hip_name)) = (named(knee), named(hip)) else {
-                return Err(format!(
-                    "the parent or grandparent of {ankle_name} has no Name"
-                ));
+                return Err(
+                    format!("the parent or grandparent of {ankle_name} has no Name").into(),
+                );
             };
             Ok(MeasuredLeg {
                 names: [hip_name, knee_name, ankle_name.clone()],
@@ -744,6 +760,6 @@ fn feet_by_ankles(
                 toe: toe_of(ankle, reader, bind_pose),
             })
         })
-        .collect::<Result<Vec<_>, String>>()?;
+        .collect::<Result<Vec<_>, Unmeasured>>()?;
     measured_rig(root, reader, &request.pelvis, &legs, LegSides::Unknown)
 }
