@@ -171,6 +171,12 @@ pub enum IkProblem {
     /// nothing to cast against: no entity is marked
     /// [`Ground`](crate::foot_planting::Ground).
     NoGroundEntity,
+    /// The ground's query cannot run: the resource named (`HeightField`
+    /// for [`HeightFieldGround`](crate::foot_planting::HeightFieldGround),
+    /// `Assets<Mesh>` for
+    /// [`MeshGround`](crate::foot_planting::MeshGround)) is not in the
+    /// app, so no ray can hit anything.
+    GroundResourceMissing(&'static str),
     /// The component's plugin was not added to the app (named), so no
     /// system solves it.
     PluginMissing(&'static str),
@@ -380,6 +386,12 @@ impl IkProblem {
             Self::NoGroundEntity => {
                 "MeshGround finds no entity marked `Ground`, so no ray can hit anything: add the `Ground` component to the terrain's mesh entities (a glTF scene's meshes are its children)".into()
             }
+            Self::GroundResourceMissing("HeightField") => {
+                "HeightFieldGround finds no `HeightField` resource, so no ray can hit anything: `app.insert_resource(HeightField::new(..))` (or `HeightField::flat(0.0)`), or plant on meshes with `MeshGround`".into()
+            }
+            Self::GroundResourceMissing(resource) => format!(
+                "the ground has no `{resource}` resource, so no ray can hit anything: MeshGround casts with Bevy's mesh ray cast, which needs `AssetPlugin` and `bevy::mesh::MeshPlugin` (both in `DefaultPlugins`)"
+            ),
             Self::PluginMissing(plugin) => format!(
                 "no system solves it: add `{plugin}` to the app"
             ),

@@ -234,6 +234,55 @@ fn mesh_ground_with_nothing_marked_ground_says_so() {
     one_warning_naming(&warnings, &["add the `Ground` component"]);
 }
 
+/// The README's "by hand" app has no `MeshPlugin`, so no `Assets<Mesh>`
+/// for Bevy's mesh ray cast. (Before, the app panicked on its first frame:
+/// "Parameter `Res<Assets<Mesh>>` failed validation", a rig or none.)
+#[test]
+fn mesh_ground_without_mesh_assets_says_so() {
+    let _serial = capture_warnings();
+    let mut app = headless_app_with(|app| {
+        app.add_plugins(FootPlantingPlugin::<MeshGround>::default());
+    });
+    let events = problem_events(&mut app);
+    let spec = MannequinSpec::standard();
+    let mannequin = walking_mannequin(&mut app, &spec, Vec3::ZERO);
+    app.world_mut()
+        .entity_mut(mannequin.root)
+        .insert(spec.foot_planting());
+    let warnings = run("no Assets<Mesh>", &mut app, 10);
+    assert_eq!(
+        rig_problem(&app, mannequin.root),
+        Some(IkProblem::GroundResourceMissing("Assets<Mesh>"))
+    );
+    assert_eq!(events.lock().unwrap().len(), 1);
+    one_warning_naming(&warnings, &["Assets<Mesh>", "MeshPlugin", "DefaultPlugins"]);
+    assert_all_transforms_finite(&mut app);
+}
+
+/// `HeightFieldGround` (the plugin's default ground) with no `HeightField`
+/// resource. (Before: after a second `NoGroundHit`, whose advice is where
+/// to put the ground and how to mark a mesh.)
+#[test]
+fn a_height_field_ground_without_its_resource_says_so() {
+    let _serial = capture_warnings();
+    let mut app = headless_app_with(|app| {
+        app.add_plugins(FootPlantingPlugin::<HeightFieldGround>::default());
+    });
+    let events = problem_events(&mut app);
+    let spec = MannequinSpec::standard();
+    let mannequin = walking_mannequin(&mut app, &spec, Vec3::ZERO);
+    app.world_mut()
+        .entity_mut(mannequin.root)
+        .insert(spec.foot_planting());
+    let warnings = run("no HeightField", &mut app, 10);
+    assert_eq!(
+        rig_problem(&app, mannequin.root),
+        Some(IkProblem::GroundResourceMissing("HeightField"))
+    );
+    assert_eq!(events.lock().unwrap().len(), 1);
+    one_warning_naming(&warnings, &["HeightField", "insert_resource"]);
+}
+
 #[test]
 fn a_rig_that_finds_no_ground_for_a_second_says_so() {
     let _serial = capture_warnings();

@@ -219,6 +219,13 @@ impl GroundQuery for HeightFieldGround<'static> {
         ground.field.as_ref()?.cast_down(origin, max_distance)
     }
 
+    fn problem(ground: &HeightFieldGround<'_>) -> Option<IkProblem> {
+        ground
+            .field
+            .is_none()
+            .then_some(IkProblem::GroundResourceMissing("HeightField"))
+    }
+
     fn shared<'a>(ground: &'a HeightFieldGround<'_>) -> Option<&'a dyn SharedGround> {
         ground
             .field
@@ -253,7 +260,8 @@ use bevy::prelude::{ReflectComponent, ReflectDefault};
 #[cfg(feature = "mesh_ground")]
 #[derive(SystemParam)]
 pub struct MeshGround<'w, 's> {
-    ray_cast: bevy::picking::mesh_picking::ray_cast::MeshRayCast<'w, 's>,
+    // (Optional: an app without `Assets<Mesh>` is told so, not panicked.)
+    ray_cast: Option<bevy::picking::mesh_picking::ray_cast::MeshRayCast<'w, 's>>,
     ground: bevy::ecs::system::Query<
         'w,
         's,
@@ -325,7 +333,7 @@ impl GroundQuery for MeshGround<'static, 'static> {
             .with_filter(&is_ground)
             .with_visibility(RayCastVisibility::Any)
             .always_early_exit();
-        let (entity, hit) = ray_cast.cast_ray(ray, &settings).first()?;
+        let (entity, hit) = ray_cast.as_mut()?.cast_ray(ray, &settings).first()?;
         let normal = match ground.get(*entity) {
             Ok(global) => normal_in_world(global, hit.normal),
             Err(_) => hit.normal,
@@ -338,6 +346,9 @@ impl GroundQuery for MeshGround<'static, 'static> {
     }
 
     fn problem(ground: &MeshGround<'_, '_>) -> Option<IkProblem> {
+        if ground.ray_cast.is_none() {
+            return Some(IkProblem::GroundResourceMissing("Assets<Mesh>"));
+        }
         ground
             .ground
             .is_empty()
