@@ -615,6 +615,8 @@ pub(crate) struct AddedPlugins {
     /// The check of planted legs that a chain or another rig moves, which
     /// `IkPlugin` adds.
     pub(crate) moved_legs: bool,
+    /// The one-call set-ups (`SetUpPlugin`, which `IkPlugin` adds).
+    pub(crate) set_ups: bool,
 }
 
 /// Triggers the frame's problem changes, once per rig: a rig whose problem

@@ -10,8 +10,10 @@ use bevy::asset::Assets;
 use bevy::ecs::change_detection::{DetectChanges, Ref};
 use bevy::ecs::component::Component;
 use bevy::ecs::entity::{Entity, EntityHashMap};
+use bevy::ecs::lifecycle::HookContext;
 use bevy::ecs::schedule::IntoScheduleConfigs;
 use bevy::ecs::system::{Commands, Local, Query, Res, SystemParam};
+use bevy::ecs::world::DeferredWorld;
 use bevy::log::warn;
 use bevy::math::{Affine3A, Vec3};
 use bevy::mesh::skinning::{SkinnedMesh, SkinnedMeshInverseBindposes};
@@ -23,7 +25,7 @@ use crate::foot_planting::{FootPlanting, FootPlantingLeg};
 use crate::hierarchy::{
     HierarchyReader, IkHierarchy, WorldPose, add_skin_joints, update_skin_joints,
 };
-use crate::problem::IkProblem;
+use crate::problem::{IkProblem, add_problem_changes, warn_without_plugin};
 use crate::retarget::{HumanoidBone, HumanoidMap};
 
 /// A chain to put on a bone: the component as you would insert it.
@@ -83,6 +85,7 @@ impl From<AimIk> for BoneChain {
 /// # }
 /// ```
 #[derive(Component, Clone, Debug, Default, Reflect)]
+#[component(on_add = warn_without_set_up_plugin::<ChainsByName>)]
 #[reflect(Component)]
 pub struct ChainsByName {
     /// The chains still to put on their bones, by bone name.
@@ -127,6 +130,7 @@ impl ChainsByName {
 /// # }
 /// ```
 #[derive(Component, Clone, Debug, Reflect)]
+#[component(on_add = warn_without_set_up_plugin::<PlantHumanoidFeet>)]
 #[reflect(Component)]
 pub struct PlantHumanoidFeet {
     /// Foot locking ([`FootLocking`](crate::foot_planting::FootLocking)),
@@ -157,6 +161,7 @@ impl Default for PlantHumanoidFeet {
 /// # assert_eq!(fox.ankles.len(), 4);
 /// ```
 #[derive(Component, Clone, Debug, Reflect)]
+#[component(on_add = warn_without_set_up_plugin::<PlantFeetByAnkles>)]
 #[reflect(Component)]
 pub struct PlantFeetByAnkles {
     /// The bone that carries the legs.
@@ -196,6 +201,7 @@ impl Plugin for SetUpPlugin {
     fn build(&self, app: &mut App) {
         // (A name two entities share is told apart by the skins' joints.)
         add_skin_joints(app);
+        add_problem_changes(app, |added| added.set_ups = true);
         app.register_type::<ChainsByName>()
             .register_type::<PlantHumanoidFeet>()
             .register_type::<PlantFeetByAnkles>()
@@ -209,6 +215,23 @@ impl Plugin for SetUpPlugin {
                     .after(update_skin_joints)
                     .before(AnimationSystems),
             );
+    }
+}
+
+/// The `on_add` hook of the one-call set-ups: one added to an app without
+/// [`SetUpPlugin`] (nor [`IkPlugin`](crate::IkPlugin)) says so, once, and
+/// a [`ChainsByName`]'s `problem()` is `PluginMissing`.
+fn warn_without_set_up_plugin<C: Component>(mut world: DeferredWorld, context: HookContext) {
+    let component = core::any::type_name::<C>()
+        .rsplit("::")
+        .next()
+        .unwrap_or("set-up");
+    let entity = context.entity;
+    if let Some(problem) = warn_without_plugin(&mut world, entity, component, "IkPlugin", |added| {
+        added.set_ups
+    }) && let Some(mut chains) = world.get_mut::<ChainsByName>(entity)
+    {
+        chains.problem = Some(problem);
     }
 }
 

@@ -136,6 +136,61 @@ fn a_chain_in_an_app_without_ik_plugin_says_so() {
     one_warning_naming(&warnings, &["TwoBoneIk", "add `IkPlugin` to the app"]);
 }
 
+/// Each one-call set-up says it misses `IkPlugin` (which adds them), in an
+/// app with foot planting's plugin and in one with none. (Before, each sat
+/// on its root forever, no warning and no event.)
+#[test]
+fn each_set_up_in_an_app_without_ik_plugin_says_so() {
+    let _serial = capture_warnings();
+    for with_foot_planting in [false, true] {
+        let mut app = App::new();
+        app.add_plugins((MinimalPlugins, TransformPlugin));
+        if with_foot_planting {
+            app.insert_resource(HeightField::flat(0.0))
+                .add_plugins(FootPlantingPlugin::<HeightFieldGround>::default());
+        }
+        let events = problem_events(&mut app);
+        let world = app.world_mut();
+        let chains = world
+            .spawn(ChainsByName::default().with("hand.L", TwoBoneIk::default()))
+            .id();
+        let humanoid = world.spawn(PlantHumanoidFeet::default()).id();
+        let by_ankles = world.spawn(PlantFeetByAnkles::new("hips", ["foot.L"])).id();
+        let warnings = run("set-ups without IkPlugin", &mut app, 3);
+        let warnings: Vec<&String> = warnings
+            .iter()
+            .filter(|warning| !warning.contains("FootPlantingPlugin is in the app"))
+            .collect();
+        assert_eq!(warnings.len(), 3, "{warnings:?}");
+        let problem = Some(IkProblem::PluginMissing("IkPlugin"));
+        for (root, kind) in [
+            (chains, "ChainsByName"),
+            (humanoid, "PlantHumanoidFeet"),
+            (by_ankles, "PlantFeetByAnkles"),
+        ] {
+            assert!(
+                warnings
+                    .iter()
+                    .any(|warning| warning.contains(kind) && warning.contains("add `IkPlugin`")),
+                "no warning names {kind}: {warnings:?}"
+            );
+            assert!(
+                events.lock().unwrap().contains(&IkProblemChanged {
+                    entity: root,
+                    component: kind,
+                    problem: problem.clone(),
+                }),
+                "{kind}: {:?}",
+                events.lock().unwrap()
+            );
+        }
+        assert_eq!(
+            app.world().get::<ChainsByName>(chains).unwrap().problem(),
+            problem
+        );
+    }
+}
+
 /// Every chain kind says it misses its plugin, once in each app: a
 /// `CcdIk` and an `AimIk` after a `TwoBoneIk`, and a second app as the
 /// first (one flag for the whole process and all three kinds said it for

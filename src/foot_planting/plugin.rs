@@ -79,8 +79,9 @@ impl<G: GroundQuery> Plugin for FootPlantingPlugin<G> {
             warn!(
                 "bevy_ik_rig: FootPlantingPlugin is in the app without IkPlugin: feet are \
                  planted, but a leg that another rig or a chain moves afterwards is not \
-                 measured again, so its LegReport could say it is planted when it is not. \
-                 Add IkPlugin too."
+                 measured again, so its LegReport could say it is planted when it is not, \
+                 and the one-call set-ups (PlantHumanoidFeet, PlantFeetByAnkles) plant \
+                 nothing. Add IkPlugin too."
             );
         }
     }
