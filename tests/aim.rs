@@ -1058,6 +1058,74 @@ fn an_eye_moved_under_the_aimed_head_is_aimed_after_it() {
     }
 }
 
+/// A torso aim (spine, chest) and a head aim (chest, neck, head) share the
+/// chest; a gun arm hangs from the chest. The gun is aimed after both,
+/// whichever was added first. (Before, with the head's added first the
+/// chest was taken for the torso's alone, the gun was aimed in the head's
+/// wave and the head's turn of the chest then moved it: `MovedByChain`.)
+#[test]
+fn an_aim_below_a_joint_two_aims_share_is_aimed_after_both() {
+    for head_first in [true, false] {
+        let mut app = headless_app();
+        let world = app.world_mut();
+        let body = spawn_bones(
+            world,
+            None,
+            &[
+                Vec3::Y,
+                Vec3::Y * 0.2,
+                Vec3::Y * 0.2,
+                Vec3::Y * 0.2,
+                Vec3::Y * 0.2,
+            ],
+        );
+        let arm = spawn_bones(
+            world,
+            Some(body[2]),
+            &[Vec3::X * 0.2, Vec3::X * 0.3, Vec3::X * 0.3],
+        );
+        let head = AimIk {
+            target: IkTarget::Position(Vec3::new(1.0, 2.0, 2.0)),
+            chain_length: 3,
+            ..default()
+        };
+        let torso = AimIk {
+            target: IkTarget::Position(Vec3::new(-1.5, 1.2, 2.0)),
+            chain_length: 2,
+            ..default()
+        };
+        let chains = [(body[4], head), (body[2], torso)];
+        let order = if head_first { [0, 1] } else { [1, 0] };
+        for index in order {
+            let (bone, aim) = &chains[index];
+            world.entity_mut(*bone).insert(aim.clone());
+        }
+        let at = Vec3::new(2.0, 0.6, 1.5);
+        world.entity_mut(arm[2]).insert(AimIk {
+            target: IkTarget::Position(at),
+            chain_length: 3,
+            axis: AimAxis {
+                forward: Vec3::X,
+                up: Vec3::Y,
+                offset: Vec3::ZERO,
+            },
+            ..default()
+        });
+        for _ in 0..3 {
+            app.update();
+        }
+        let state = app.world().get::<IkChainState>(arm[2]).unwrap();
+        assert_eq!(state.problem(), None, "head first: {head_first}");
+        assert_eye_on(
+            &app,
+            arm[2],
+            Vec3::X,
+            at,
+            &format!("head first: {head_first}"),
+        );
+    }
+}
+
 /// A gun (an entity in the right hand, aiming along its -Y) and the
 /// arm's two-bone chain, which is solved after every aim and moves the
 /// hand toward a grip.

@@ -67,7 +67,7 @@ pub(crate) fn solve_aim_chains(
     if overlaps.aim_stale || renumber || removed.read().count() > 0 {
         overlaps.aim_stale = false;
         let reader = writer.hierarchy.reader();
-        let (count, moved) = number_aim_waves(&mut chains, &mut waves.chain_of_joint, &reader);
+        let (count, moved) = number_aim_waves(&mut chains, &mut waves, &reader);
         waves.count = count;
         // Which chain writes after which changed: the moved-chain pass
         // looks again.
@@ -96,48 +96,60 @@ pub(crate) fn solve_aim_chains(
 #[derive(Default)]
 pub(crate) struct AimWaves {
     count: u8,
-    chain_of_joint: EntityHashMap<Entity>,
+    /// Each aim chain's joint: the latest wave of the chains holding it.
+    wave_of_joint: EntityHashMap<u8>,
+    /// The chains (their ends) by how deep their roots are, shallowest first.
+    by_depth: Vec<(usize, Entity)>,
 }
 
-/// Numbers each aim chain's wave (`IkChainState::aim_wave`): how many
-/// other aim chains have joints among the ancestors of its root.
-/// `chain_of_joint` is scratch. Returns the number of waves, and whether
-/// a chain's wave changed.
+/// Numbers each aim chain's wave (`IkChainState::aim_wave`): one after the
+/// latest wave of the aim chains with joints among the ancestors of its
+/// root (so a chain below a joint two aims share follows both). Such a
+/// chain's root is above this one's, so the chains are numbered from the
+/// shallowest root down. Returns the number of waves, and whether a
+/// chain's wave changed.
 fn number_aim_waves(
     chains: &mut Query<ChainData<AimIk>>,
-    chain_of_joint: &mut EntityHashMap<Entity>,
+    waves: &mut AimWaves,
     hierarchy: &HierarchyReader,
 ) -> (u8, bool) {
+    let AimWaves {
+        wave_of_joint,
+        by_depth,
+        ..
+    } = waves;
     // The chain's root's parent: `chain_length` joints up from its end.
     let above_root = |end: Entity, ik: &AimIk| {
         (0..ik.chain_length.max(1)).try_fold(end, |joint, _| hierarchy.parent(joint))
     };
-    chain_of_joint.clear();
-    for (end, ik, _, _) in chains.iter() {
+    let ancestors = |from: Option<Entity>| {
+        core::iter::successors(from, |&joint| hierarchy.parent(joint)).take(MAX_DEPTH)
+    };
+    by_depth.clear();
+    by_depth.extend(
+        chains
+            .iter()
+            .map(|(end, ik, _, _)| (ancestors(above_root(end, &ik)).count(), end)),
+    );
+    by_depth.sort_unstable();
+    wave_of_joint.clear();
+    let mut deepest = 0u8;
+    let mut moved = false;
+    for &(_, end) in by_depth.iter() {
+        let Ok((_, ik, mut state, _)) = chains.get_mut(end) else {
+            continue;
+        };
+        let wave = ancestors(above_root(end, &ik))
+            .filter_map(|joint| wave_of_joint.get(&joint))
+            .map(|wave| wave.saturating_add(1))
+            .max()
+            .unwrap_or(0);
         let mut joint = Some(end);
         for _ in 0..ik.chain_length.max(1) {
             let Some(found) = joint else { break };
-            chain_of_joint.insert(found, end);
+            let held = wave_of_joint.entry(found).or_insert(wave);
+            *held = (*held).max(wave);
             joint = hierarchy.parent(found);
-        }
-    }
-    let mut deepest = 0u8;
-    let mut moved = false;
-    for (end, ik, mut state, _) in chains.iter_mut() {
-        let mut wave = 0u8;
-        let mut last = None;
-        let mut ancestor = above_root(end, &ik);
-        for _ in 0..MAX_DEPTH {
-            let Some(found) = ancestor else { break };
-            // A chain's joints are a parent path: one run of them each.
-            if let Some(&chain) = chain_of_joint.get(&found)
-                && chain != end
-                && last != Some(chain)
-            {
-                wave = wave.saturating_add(1);
-                last = Some(chain);
-            }
-            ancestor = hierarchy.parent(found);
         }
         if state.aim_wave != wave {
             state.aim_wave = wave;
