@@ -50,7 +50,9 @@ pub enum IkProblem {
     /// joint of a chain that takes its target's rotation
     /// (`match_target_rotation`): no rotation turns a mirrored frame onto
     /// the target's (an axis of it points the other way); the chain is
-    /// solved, its end turned by the target's rotation.
+    /// solved, its end turned by the target's rotation. An `AimIk` under
+    /// such a scale is not aimed (its shown axes are not its rotation's):
+    /// it keeps its animated pose, `error()` infinite.
     ScaledJoint(Entity),
     /// Another chain (the entity it is on) writes one of this chain's
     /// joints, or an ancestor of its root or of its target, so the pose
@@ -300,11 +302,11 @@ impl IkProblem {
                 name(*e)
             ),
             Self::ScaledJoint(e) => format!(
-                "the non-uniform or mirroring scale of {} bends the chain's space so that it cannot reach its target exactly; it lands as close as it can, error() away (measured); a uniform scale avoids this",
+                "the non-uniform or mirroring scale of {} bends the chain's space so that it cannot reach its target exactly; it lands as close as it can, error() away (measured) (an AimIk is not aimed at all: its shown axes are not its rotation's, so it keeps its animated pose); a uniform scale avoids this",
                 name(*e)
             ),
             Self::MovedByChain(e) => format!(
-                "the chain on {} writes one of its joints, or an ancestor of its root or of its target, after it was solved, so it ends error() away from its target (measured); give the chains separate joints, make them one chain, or put the one that moves the other first (a CcdIk solves before every TwoBoneIk)",
+                "the chain on {} writes one of its joints, or an ancestor of its root or of its target, after it was solved, so it ends error() away from its target (measured); give the chains separate joints, make them one chain, or put the one that moves the other first (a CcdIk solves before every TwoBoneIk; aims solve before both, each after the aims holding its root's ancestors)",
                 name(*e)
             ),
             Self::LegMovedByChain { leg, chain } => format!(

@@ -1879,6 +1879,43 @@ fn an_aim_under_a_mirroring_scale_says_so() {
     assert!(apart < 1e-3, "the face is {apart} rad off the target");
 }
 
+/// An aim turned off (disabled, then at weight 0) under a mirroring scale:
+/// `error()` measures the ray as shown, along the bone's shown axes.
+/// (Before, it measured along the rotation: 0, the face pointing away
+/// from a target 3 m off.) Turned on it says `ScaledJoint`, as above.
+#[test]
+fn an_aim_turned_off_under_a_mirror_measures_the_ray_as_shown() {
+    let _serial = capture_warnings();
+    let mut app = headless_app();
+    let parent = app
+        .world_mut()
+        .spawn(Transform::from_scale(Vec3::splat(-1.0)))
+        .id();
+    let head = spawn_bones(app.world_mut(), Some(parent), &[Vec3::Y * 1.6])[0];
+    let target = Vec3::new(0.0, -1.6, 3.0);
+    for (enabled, weight) in [(false, 1.0), (true, 0.0)] {
+        app.world_mut().entity_mut(head).insert(AimIk {
+            target: IkTarget::Position(target),
+            enabled,
+            weight,
+            ..default()
+        });
+        let warnings = run("off under a mirror", &mut app, 3);
+        assert!(warnings.is_empty(), "{warnings:?}");
+        let shown = app.world().get::<GlobalTransform>(head).unwrap();
+        let face = Vec3::from(shown.affine().matrix3 * bevy::math::Vec3A::Z).normalize();
+        let off = target - shown.translation();
+        let miss = (off - face * off.dot(face).max(0.0)).length();
+        let state = app.world().get::<IkChainState>(head).unwrap();
+        assert!(
+            (state.error() - miss).abs() < 1e-5,
+            "enabled {enabled}, weight {weight}: error() {}, the face misses by {miss}",
+            state.error()
+        );
+        assert_eq!(state.problem(), None);
+    }
+}
+
 /// An aim at a finite target so far away (1e20 m) that its squared
 /// distance overflows f32: there is a direction to aim in, one or three
 /// joints. Before, it was taken for a target on the eye: `TargetAtRoot`

@@ -15,6 +15,7 @@ use bevy::time::Time;
 use super::aim_ik::AimIk;
 use super::ik_chain_state::AimMemory;
 use super::moved::ChainOverlaps;
+use super::moved::measure_aim;
 use super::systems::{
     ChainComponent, ChainData, ChainItem, ChainScratch, EndJoint, JointLimitQueries, JointLimits,
     LimitsRead, SetUpScratch, TaskScratch, begin_set_up, conclude, mirroring_entity,
@@ -250,6 +251,14 @@ fn set_up_aim(
     let Some((target, _)) = begin_set_up(chain, set_up, hierarchy, limits)? else {
         // Off: the next aim starts from the animation.
         chain.state.aim = AimMemory::default();
+        if chain.frame.scaled_entity().is_some() || chain.frame.end_mirrored() {
+            // The miss along the rotation is not the ray shown.
+            let ik = chain.ik;
+            let shown = measure_aim(chain.end(), ik, ik.target, hierarchy);
+            chain
+                .state
+                .set_result(shown.map_or(f32::INFINITY, |(miss, _)| miss), 0);
+        }
         return Ok(None);
     };
     if let Some(scaled) = chain.frame.scaled_entity() {

@@ -368,9 +368,9 @@ fn rotation_off(end: Entity, target: IkTarget, reader: &HierarchyReader) -> Opti
 }
 
 /// The target's distance from an aim chain's ray (its end joint's, `aim`'s
-/// axis), and the target's distance from the ray's origin, from the
-/// `Transform`s as they are now.
-fn measure_aim(
+/// axis, as shown), and the target's distance from the ray's origin, from
+/// the `Transform`s as they are now.
+pub(super) fn measure_aim(
     end: Entity,
     aim: &AimIk,
     target: IkTarget,
@@ -378,8 +378,38 @@ fn measure_aim(
 ) -> Option<(f32, f32)> {
     let target = target_position(target, reader)?;
     let pose = reader.world_pose(end)?;
-    let origin = pose.translation() + pose.rotation * aim.axis.offset;
-    let ray = (pose.rotation * aim.axis.forward).try_normalize()?;
+    // The bone's axes as shown: its rotation's, but under a mirror or a
+    // non-uniform scale above it the affine's own (made unit: the offset
+    // is in world units), which the rotation does not turn out.
+    let linear = pose.affine.matrix3;
+    let gram = linear.transpose() * linear;
+    let size = gram.x_axis.x.max(gram.y_axis.y).max(gram.z_axis.z);
+    let bar = 1e-5 * size;
+    let rotation_shown = linear.determinant() > 0.0
+        && (gram.x_axis.x - gram.y_axis.y).abs() <= bar
+        && (gram.y_axis.y - gram.z_axis.z).abs() <= bar
+        && gram
+            .x_axis
+            .y
+            .abs()
+            .max(gram.x_axis.z.abs())
+            .max(gram.y_axis.z.abs())
+            <= bar;
+    let (offset, forward) = (aim.axis.offset, aim.axis.forward);
+    let (origin, ray) = if rotation_shown {
+        (pose.rotation * offset, pose.rotation * forward)
+    } else {
+        let axis = |column: bevy::math::Vec3A| Vec3::from(column.normalize_or_zero());
+        let along_axes = axis(linear.x_axis) * offset.x
+            + axis(linear.y_axis) * offset.y
+            + axis(linear.z_axis) * offset.z;
+        (
+            along_axes,
+            Vec3::from(linear * bevy::math::Vec3A::from(forward)),
+        )
+    };
+    let origin = pose.translation() + origin;
+    let ray = ray.try_normalize()?;
     let miss = distance_to_ray(target, origin, ray);
     miss.is_finite().then_some((miss, target.distance(origin)))
 }
