@@ -1972,14 +1972,18 @@ fn a_cloned_character_plants_its_own_feet() {
 /// and a mesh of two triangles over the four `corners` (counter-clockwise
 /// seen from above), each with the normal `normal`, added to its assets.
 fn mesh_ground_app(corners: [[f32; 3]; 4], normal: Vec3) -> (App, Handle<Mesh>) {
+    mesh_ground_app_on::<bevy_ik_rig::foot_planting::MeshGround>(corners, normal)
+}
+
+/// [`mesh_ground_app`] with the ground `G` (one that casts with `MeshGround`).
+fn mesh_ground_app_on<G: bevy_ik_rig::foot_planting::GroundQuery>(
+    corners: [[f32; 3]; 4],
+    normal: Vec3,
+) -> (App, Handle<Mesh>) {
     use bevy::asset::RenderAssetUsages;
     use bevy::mesh::{Indices, PrimitiveTopology};
-    use bevy_ik_rig::foot_planting::MeshGround;
     let mut app = headless_app_with(|app| {
-        app.add_plugins((
-            bevy::mesh::MeshPlugin,
-            FootPlantingPlugin::<MeshGround>::default(),
-        ));
+        app.add_plugins((bevy::mesh::MeshPlugin, FootPlantingPlugin::<G>::default()));
     });
     let mesh = Mesh::new(
         PrimitiveTopology::TriangleList,
@@ -2049,6 +2053,40 @@ fn mesh_ground_gives_the_world_normal_under_a_non_uniform_scale() {
 /// said).
 #[test]
 fn mesh_ground_moved_this_frame_is_hit_where_it_is() {
+    soles_on_a_rising_mesh::<bevy_ik_rig::foot_planting::MeshGround>();
+}
+
+/// A ground of the user's own that casts with `MeshGround` (as the second
+/// plugin's warning advises, to answer several grounds from one).
+#[derive(SystemParam)]
+struct WrappedMeshGround<'w, 's> {
+    mesh: bevy_ik_rig::foot_planting::MeshGround<'w, 's>,
+}
+
+impl bevy_ik_rig::foot_planting::GroundQuery for WrappedMeshGround<'static, 'static> {
+    fn cast_down(
+        ground: &mut WrappedMeshGround<'_, '_>,
+        origin: Vec3,
+        up: Vec3,
+        max_distance: f32,
+    ) -> Option<bevy_ik_rig::foot_planting::GroundHit> {
+        use bevy_ik_rig::foot_planting::{GroundQuery, MeshGround};
+        <MeshGround as GroundQuery>::cast_down(&mut ground.mesh, origin, up, max_distance)
+    }
+}
+
+/// [`mesh_ground_moved_this_frame_is_hit_where_it_is`] through a ground of
+/// the user's own. (Before, only `MeshGround` itself had the meshes'
+/// `GlobalTransform` brought up to date: 3.3 cm into the deck.)
+#[test]
+fn a_mesh_ground_wrapped_in_a_ground_of_ones_own_is_hit_where_it_is() {
+    soles_on_a_rising_mesh::<WrappedMeshGround>();
+}
+
+/// The idle mannequin riding a `Ground` mesh that rises 2 m/s, moved
+/// before the IK runs, planted on ground `G`: its stance soles stay on the
+/// deck.
+fn soles_on_a_rising_mesh<G: bevy_ik_rig::foot_planting::GroundQuery>() {
     use bevy::camera::primitives::Aabb;
     use bevy_ik_rig::foot_planting::Ground;
     let corners = [
@@ -2057,7 +2095,7 @@ fn mesh_ground_moved_this_frame_is_hit_where_it_is() {
         [3.0, 0.0, 3.0],
         [-3.0, 0.0, 3.0],
     ];
-    let (mut app, handle) = mesh_ground_app(corners, Vec3::Y);
+    let (mut app, handle) = mesh_ground_app_on::<G>(corners, Vec3::Y);
     let deck = app
         .world_mut()
         .spawn((

@@ -54,17 +54,15 @@ impl<G: GroundQuery> Plugin for FootPlantingPlugin<G> {
             .register_type::<FootPlantingState>()
             .register_type::<HeightField>()
             .add_systems(PostUpdate, plant_feet::<G>.in_set(IkSystems::FootPlanting));
+        // For `MeshGround`, and for a ground of the user's own that casts
+        // with it (nothing to do where no mesh is marked `Ground`).
         #[cfg(feature = "mesh_ground")]
-        if core::any::TypeId::of::<G>()
-            == core::any::TypeId::of::<super::MeshGround<'static, 'static>>()
-        {
-            app.add_systems(
-                PostUpdate,
-                super::ground::bring_ground_transforms_up_to_date
-                    .in_set(IkSystems::FootPlanting)
-                    .before(plant_feet::<G>),
-            );
-        }
+        app.add_systems(
+            PostUpdate,
+            super::ground::bring_ground_transforms_up_to_date
+                .in_set(IkSystems::FootPlanting)
+                .before(plant_feet::<G>),
+        );
     }
 
     /// Without `IkPlugin` the rigs plant, but nothing measures a leg that
