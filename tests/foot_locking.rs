@@ -546,6 +546,91 @@ impl GroundQuery for PlatformGround<'static, 'static> {
     }
 }
 
+/// [`a_foot_held_when_the_root_stops_goes_back_to_the_idle`] on a deck
+/// that drifts (1 m/s) or turns (30 degrees a second): the root stops on
+/// the deck, which still carries it. (Before, the deck's motion was taken
+/// for the root's: stopped at some frames, a held foot stayed held for
+/// good, 0.055 or 0.11 m off the idle's stance, `problem()` None.)
+#[test]
+fn a_foot_held_when_the_root_stops_on_a_moving_deck_goes_back_to_the_idle() {
+    let decks: [(&str, fn(f32) -> Transform); 2] = [
+        ("drifting", |t| Transform::from_xyz(t, 0.0, 0.0)),
+        ("turning", |t| {
+            Transform::from_rotation(Quat::from_rotation_y((30.0 * t).to_radians()))
+        }),
+    ];
+    for (name, deck_at) in decks {
+        let worst_held = (120..180)
+            .step_by(10)
+            .map(|stop| held_after_stopping_on(deck_at, stop))
+            .fold(0.0f32, f32::max);
+        println!(
+            "stopped on a {name} deck: a held foot at most {worst_held:.4} m off the idle's stance"
+        );
+        assert!(worst_held < 0.02, "{name}: {worst_held} m");
+    }
+}
+
+/// The mannequin walking on a deck posed `deck_at(t)` stops at frame
+/// `stop` into the idle: how far a held foot is from the idle's stance at
+/// most, from a second after the stop.
+fn held_after_stopping_on(deck_at: fn(f32) -> Transform, stop: usize) -> f32 {
+    use bevy::animation::AnimationPlayer;
+    use bevy_ik_rig::mannequin::spawn_mannequin;
+    let spec = MannequinSpec::standard();
+    let speed = spec.walk_speed();
+    let dt = FRAME.as_secs_f32();
+    let mut app = headless_app_with(|app| {
+        app.insert_resource(PlatformHitsName(true))
+            .init_resource::<DeckHeight>()
+            .add_plugins(FootPlantingPlugin::<PlatformGround>::default());
+    });
+    let deck = app.world_mut().spawn((Platform, Transform::default())).id();
+    let clips = [spec.sample_walk(48), spec.sample_idle(48)];
+    let mannequin = spawn_mannequin(app.world_mut(), &spec, Transform::default(), &clips);
+    app.world_mut()
+        .get_mut::<AnimationPlayer>(mannequin.root)
+        .unwrap()
+        .play(mannequin.clips[0])
+        .repeat();
+    let mut rig = spec.foot_planting();
+    rig.locking = FootLocking::on(spec.leg_length());
+    rig.teleport_distance = 10.0 * spec.leg_length();
+    app.world_mut().entity_mut(mannequin.root).insert(rig);
+    let mut worst_held = 0.0f32;
+    for frame in 0..stop + 180 {
+        let t = frame as f32 * dt;
+        let deck_now = deck_at(t);
+        *app.world_mut().get_mut::<Transform>(deck).unwrap() = deck_now;
+        let walked = speed * frame.min(stop) as f32 * dt;
+        *app.world_mut()
+            .get_mut::<Transform>(mannequin.root)
+            .unwrap() = deck_now * Transform::from_translation(Vec3::new(0.5, 0.0, walked));
+        if frame == stop {
+            let mut player = app
+                .world_mut()
+                .get_mut::<AnimationPlayer>(mannequin.root)
+                .unwrap();
+            player.stop_all();
+            player.play(mannequin.clips[1]).repeat();
+        }
+        app.update();
+        let state = app
+            .world()
+            .get::<FootPlantingState>(mannequin.root)
+            .unwrap();
+        assert_eq!(state.problem(), None);
+        if frame > stop + 60 {
+            for report in state.legs() {
+                if report.lock == LockState::Held {
+                    worst_held = worst_held.max(report.slide);
+                }
+            }
+        }
+    }
+    worst_held
+}
+
 /// The mannequin walking (at its clip's speed) along the +Z of a deck
 /// posed `deck_at(t)` for 360 frames, held feet locked: how far held feet
 /// slide over the deck (in the deck's frame, across it), legs per second,

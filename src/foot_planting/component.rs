@@ -241,7 +241,9 @@ pub struct FootLocking {
     pub release_turn: f32,
     /// A foot is put down only while the root moves across the ground at
     /// least this fast (world units per second) or turns at least
-    /// `min_root_turn`; both 0: whenever a frame has passed.
+    /// `min_root_turn`; both 0: whenever a frame has passed. On ground that
+    /// moves (a deck, a turntable: a `GroundHit` naming its entity) the
+    /// root's motion is measured on it, not in the world.
     pub min_root_speed: f32,
     /// Radians per second; see `min_root_speed`.
     pub min_root_turn: f32,

@@ -8,7 +8,7 @@ use bevy::ecs::change_detection::{DetectChanges, Ref};
 use bevy::ecs::entity::Entity;
 use bevy::ecs::system::{Local, Query, Res, ResMut, StaticSystemParam};
 use bevy::log::info;
-use bevy::math::{Mat3A, Quat, Vec3};
+use bevy::math::{Affine3A, Mat3A, Quat, Vec3};
 use bevy::platform::time::Instant;
 use bevy::time::Time;
 use bevy::transform::components::Transform;
@@ -323,8 +323,14 @@ fn plan_rig_pass(
 /// (a platform, a deck) moves and turns with it, and the leg's smoothed
 /// ground height rises and falls with it (smoothed in world space, it
 /// would lag a lift): before the rays are cast, so a held foot's goes
-/// down where the ground has carried it.
-fn carry_on_moving_ground(state: &mut FootPlantingState, up: Vec3, hierarchy: &HierarchyReader) {
+/// down where the ground has carried it. Returns the motion of the ground
+/// the feet stand on (a held foot's first), which carries the root too.
+fn carry_on_moving_ground(
+    state: &mut FootPlantingState,
+    up: Vec3,
+    hierarchy: &HierarchyReader,
+) -> Option<Affine3A> {
+    let mut carried: Option<(Affine3A, bool)> = None;
     for (report, smoothing) in state.legs.iter().zip(&mut state.smoothing) {
         let Some((entity, before)) = smoothing.ground else {
             continue;
@@ -344,6 +350,10 @@ fn carry_on_moving_ground(state: &mut FootPlantingState, up: Vec3, hierarchy: &H
             smoothing.ground = None;
             continue;
         }
+        let held = smoothing.lock.held.is_some();
+        if carried.is_none_or(|(_, by_held)| held && !by_held) {
+            carried = Some((motion, held));
+        }
         smoothing.lock.carry(motion);
         // (The point hit last frame, where the ground has it now.)
         if let (Some(height), Some(hit)) = (&mut smoothing.ground_height, report.hit) {
@@ -351,6 +361,7 @@ fn carry_on_moving_ground(state: &mut FootPlantingState, up: Vec3, hierarchy: &H
         }
         smoothing.ground = Some((entity, now));
     }
+    carried.map(|(motion, _)| motion)
 }
 
 /// Each leg's ground entity (this frame's hit's) and its world transform,
@@ -540,7 +551,14 @@ fn read_rig(
     if frame.teleported {
         forget_ground(state);
     }
-    carry_on_moving_ground(state, up, hierarchy);
+    // A root the ground carries (a deck, a turntable) moves over it only
+    // as far as it moved on it: last frame's root is carried along.
+    if let Some(motion) = carry_on_moving_ground(state, up, hierarchy)
+        && let Some((position, forward)) = &mut state.last_root
+    {
+        *position = motion.transform_point3(*position);
+        *forward = motion.transform_vector3(*forward);
+    }
     let now = (root_position, frame.forward);
     frame.root_moving = !frame.teleported
         && state
