@@ -553,7 +553,7 @@ impl GroundQuery for PlatformGround<'static, 'static> {
 /// good, 0.055 or 0.11 m off the idle's stance, `problem()` None.)
 #[test]
 fn a_foot_held_when_the_root_stops_on_a_moving_deck_goes_back_to_the_idle() {
-    let decks: [(&str, fn(f32) -> Transform); 2] = [
+    let decks: [(&str, DeckAt); 2] = [
         ("drifting", |t| Transform::from_xyz(t, 0.0, 0.0)),
         ("turning", |t| {
             Transform::from_rotation(Quat::from_rotation_y((30.0 * t).to_radians()))
@@ -571,10 +571,13 @@ fn a_foot_held_when_the_root_stops_on_a_moving_deck_goes_back_to_the_idle() {
     }
 }
 
+/// A deck's pose at a time (seconds).
+type DeckAt = fn(f32) -> Transform;
+
 /// The mannequin walking on a deck posed `deck_at(t)` stops at frame
 /// `stop` into the idle: how far a held foot is from the idle's stance at
 /// most, from a second after the stop.
-fn held_after_stopping_on(deck_at: fn(f32) -> Transform, stop: usize) -> f32 {
+fn held_after_stopping_on(deck_at: DeckAt, stop: usize) -> f32 {
     use bevy::animation::AnimationPlayer;
     use bevy_ik_rig::mannequin::spawn_mannequin;
     let spec = MannequinSpec::standard();
