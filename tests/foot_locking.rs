@@ -472,6 +472,65 @@ fn walk_root_on(app: &mut App, root: Entity, z: f32) {
         Transform::from_translation(Vec3::new(0.0, 0.0, z));
 }
 
+/// A held foot through one frame whose ray finds no ground (a seam, a
+/// collider rebuilt for a frame): still held, where it was. (Before, it was
+/// let go that frame and blended back into the animation: it slid.)
+#[test]
+fn a_held_foot_stays_held_through_a_frame_with_no_ground_hit() {
+    use std::sync::Arc;
+    use std::sync::atomic::{AtomicBool, Ordering};
+    let missing = Arc::new(AtomicBool::new(false));
+    let flag = missing.clone();
+    let mut app = headless_app_with(|app| {
+        app.insert_resource(HeightField::new(move |_| {
+            if flag.load(Ordering::Relaxed) {
+                1e3
+            } else {
+                0.0
+            }
+        }))
+        .add_plugins(FootPlantingPlugin::<HeightFieldGround>::default());
+    });
+    let spec = MannequinSpec::standard();
+    let mannequin = mannequin_playing(&mut app, &spec, Transform::default(), spec.sample_walk(48));
+    let mut rig = spec.foot_planting();
+    rig.locking = FootLocking::on(spec.leg_length());
+    app.world_mut().entity_mut(mannequin.root).insert(rig);
+    let feet = [Bone::FootL, Bone::FootR].map(|bone| mannequin.get(bone));
+    let speed = spec.walk_speed();
+    let dt = FRAME.as_secs_f32();
+    let mut held_for = [0usize; 2];
+    let mut checked = 0;
+    for frame in 0..400 {
+        walk_root_on(&mut app, mannequin.root, speed * frame as f32 * dt);
+        let before = feet.map(|foot| global_translation(&app, foot));
+        // A foot held for a few frames already: the next frame misses.
+        let miss = frame > 60 && held_for.iter().any(|&held| held >= 5);
+        missing.store(miss, Ordering::Relaxed);
+        let legs = next_rig_frame(&mut app, mannequin.root).legs().to_vec();
+        for side in 0..2 {
+            if miss && held_for[side] >= 5 {
+                assert!(legs[side].hit.is_none());
+                assert_eq!(legs[side].lock, LockState::Held, "frame {frame}");
+                let after = global_translation(&app, feet[side]);
+                let slid = (after - before[side]).with_y(0.0).length();
+                assert!(slid < 0.002, "frame {frame}: slid {slid} m");
+                checked += 1;
+            }
+            held_for[side] = if legs[side].lock == LockState::Held {
+                held_for[side] + 1
+            } else {
+                0
+            };
+        }
+        if miss {
+            // Then hits again for a while.
+            held_for = [0; 2];
+        }
+    }
+    assert!(checked >= 5, "only {checked} misses under a held foot");
+}
+
 /// The mannequin walking on flat ground, its feet planted with locking on
 /// (moved by the test, ticked by `next_rig_frame`), and its rig.
 fn locked_walker(spec: &MannequinSpec) -> (App, MannequinBones, FootPlanting) {
@@ -918,15 +977,17 @@ fn held_feet_are_let_go_when_the_ground_goes() {
             .count()
     };
     let before = held(&locks[..gone]);
-    // The blend back takes `release_time` (0.2 s, 12 frames).
-    let after = held(&locks[gone + 1..]);
-    let releasing = locks[gone + 14..]
+    // Held through rays that miss for 0.1 s (6 frames: a seam, not an
+    // edge), then let go; the blend back takes `release_time` (0.2 s, 12
+    // frames).
+    let after = held(&locks[gone + 7..]);
+    let releasing = locks[gone + 20..]
         .iter()
         .flatten()
         .filter(|lock| **lock != LockState::Free)
         .count();
     println!(
-        "ground gone: held leg-frames before {before}, after {after}, not free 14 frames on {releasing}; problem {problem:?}"
+        "ground gone: held leg-frames before {before}, after the grace {after}, not free 20 frames on {releasing}; problem {problem:?}"
     );
     assert!(before > 60, "only {before} held leg-frames before");
     assert_eq!(after, 0, "a foot was held on no ground");

@@ -751,6 +751,64 @@ fn app_on_a_step(height: f32) -> App {
     })
 }
 
+/// Flat ground at `height` that misses every ray while `missing` is set (a
+/// seam between tiles, a collider rebuilt for a frame).
+fn ground_that_can_miss(
+    height: f32,
+) -> (HeightField, std::sync::Arc<std::sync::atomic::AtomicBool>) {
+    let missing = std::sync::Arc::new(std::sync::atomic::AtomicBool::new(false));
+    let flag = missing.clone();
+    let ground = HeightField::new(move |_| {
+        if flag.load(std::sync::atomic::Ordering::Relaxed) {
+            1e3
+        } else {
+            height
+        }
+    });
+    (ground, missing)
+}
+
+/// The idle mannequin on ground 10 cm above its root, locking off: one
+/// frame with no hit under either foot does not drop the stance soles.
+/// (Before, 90 % of the step was let go in that frame, at the stance
+/// smoothing's rate: the soles 9.9 cm into the step, 1.7 cm the frame
+/// after.)
+#[test]
+fn a_ground_that_misses_for_a_frame_keeps_the_stance_feet_on_it() {
+    let (ground, missing) = ground_that_can_miss(0.1);
+    let mut app = headless_app_with(|app| {
+        app.add_plugins(FootPlantingPlugin::<HeightFieldGround>::default())
+            .insert_resource(ground);
+    });
+    let spec = MannequinSpec::standard();
+    let mannequin = mannequin_playing(&mut app, &spec, Transform::default(), spec.sample_idle(48));
+    let mut rig = spec.foot_planting();
+    rig.locking = bevy_ik_rig::foot_planting::FootLocking::off(spec.leg_length());
+    app.world_mut().entity_mut(mannequin.root).insert(rig);
+    let feet = [Bone::FootL, Bone::FootR].map(|bone| mannequin.get(bone));
+    for _ in 0..60 {
+        next_rig_frame(&mut app, mannequin.root);
+    }
+    let mut worst = 0.0f32;
+    for frame in 0..4 {
+        missing.store(frame == 0, std::sync::atomic::Ordering::Relaxed);
+        let legs = next_rig_frame(&mut app, mannequin.root).legs().to_vec();
+        assert_eq!(
+            legs[0].hit.is_none(),
+            frame == 0,
+            "the report says what the ray found"
+        );
+        for (leg, foot) in legs.iter().zip(feet) {
+            if leg.stance > 0.99 {
+                let sole = global_translation(&app, foot).y - spec.ankle_height;
+                worst = worst.max((sole - 0.1).abs());
+            }
+        }
+    }
+    println!("a frame with no ground hit: stance soles at most {worst:.4} m off the ground");
+    assert!(worst < 0.01, "{worst} m");
+}
+
 /// A foot control bone outside the leg (found by itself: the ankle is a
 /// leaf and the bone sits where the ankle is) follows the leg onto a 6 cm
 /// step, keeping its offset from the ankle; the report names it.

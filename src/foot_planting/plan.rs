@@ -50,7 +50,19 @@ pub(crate) struct LegSmoothing {
     /// The leg was solved with its knee kept bent backward
     /// ([`knee_kept_back`]).
     pub knee_back: bool,
+    /// The last ground the ray found: its height above the root's floor
+    /// (so it rides a lift with the root) and its normal; kept for
+    /// [`GROUND_MISS_GRACE`] through rays that find none.
+    pub last_ground: Option<(f32, Vec3)>,
+    /// Seconds since the ray last found ground.
+    pub missed_for: f32,
 }
+
+/// How long a foot keeps the ground it last found while its ray finds none
+/// (a seam between tiles, a collider rebuilt for a frame): a held foot is
+/// not let go, nor a stance foot dropped to the floor, for a ray that
+/// misses a frame or two; a real edge is stepped off this much later.
+pub(crate) const GROUND_MISS_GRACE: f32 = 0.1;
 
 /// One foot's lock, carried from frame to frame.
 #[derive(Clone, Copy, Debug, PartialEq, Reflect)]
@@ -181,10 +193,29 @@ pub(crate) fn plan_leg(
     let ankle = animated[2].position;
     let lift = ankle.dot(up) - floor - foot_height;
     let stance = 1.0 - smoothstep(rig.swing_height, lift);
+    // The ground planned on: the ray's, or for a moment after it finds
+    // none the last it found (the report says what the ray found).
+    let ground = match hit {
+        Some(hit) => {
+            smoothing.last_ground = Some((hit.point.dot(up) - floor, hit.normal));
+            smoothing.missed_for = 0.0;
+            Some(hit)
+        }
+        None => {
+            smoothing.missed_for += dt;
+            let recent = smoothing.missed_for <= GROUND_MISS_GRACE && !teleported;
+            smoothing
+                .last_ground
+                .filter(|_| recent)
+                .map(|(height, normal)| {
+                    GroundHit::new(ankle + up * (floor + height - ankle.dot(up)), normal)
+                })
+        }
+    };
     // The ground height is smoothed in world space, so a stance foot
     // (whose ground does not move) has no lag however the root moves; a
     // planted foot follows ten times faster than one in swing.
-    let (goal, contact_goal, beyond_step) = match hit {
+    let (goal, contact_goal, beyond_step) = match ground {
         Some(hit) => {
             let height = hit.point.dot(up);
             let goal = height.clamp(floor - rig.max_step_down, floor + rig.max_step_up);
@@ -222,11 +253,11 @@ pub(crate) fn plan_leg(
 
     // Stance feet go onto the ground along its normal; swing feet keep
     // their animated height above it.
-    let normal = hit.map_or(up, |hit| limit_tilt(up, hit.normal, rig.max_foot_tilt));
+    let normal = ground.map_or(up, |hit| limit_tilt(up, hit.normal, rig.max_foot_tilt));
     let target = ankle + up * (offset * contact) + (normal - up) * (foot_height * stance * contact);
     // With no ground under it a foot has nothing to be held on: it is let
     // go (blending back to the animation) and not put down.
-    let lock_stance = if hit.is_some() { stance } else { 0.0 };
+    let lock_stance = if ground.is_some() { stance } else { 0.0 };
     // The pelvis goes down at least as far as this leg's lower ground: the
     // hip its stretch is measured from (the legs are solved with the
     // pelvis moved all the way, whatever the weight).
@@ -1058,7 +1089,12 @@ mod tests {
         let mut smoothing = LegSmoothing::default();
         let mut plan = |hit| plan_leg(&rig, FRAME, 0.08, &leg, hit, &mut smoothing).lock;
         assert_eq!(plan(hit_at(0.0, Vec3::Y)), LockState::Held);
-        // The ground goes: let go, blending back.
+        // The ground goes: held through a ray or two that miss, then let
+        // go, blending back.
+        let grace = (GROUND_MISS_GRACE / FRAME.dt).floor() as usize;
+        for _ in 0..grace {
+            assert_eq!(plan(None), LockState::Held);
+        }
         assert_eq!(plan(None), LockState::Releasing);
         while plan(None) == LockState::Releasing {}
         // Still none: not put down again.

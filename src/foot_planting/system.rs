@@ -626,6 +626,7 @@ fn forget_ground(state: &mut FootPlantingState) {
     for smoothing in &mut state.smoothing {
         smoothing.ground_height = None;
         smoothing.lock = FootLock::FREE;
+        smoothing.last_ground = None;
     }
 }
 
