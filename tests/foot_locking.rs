@@ -621,7 +621,7 @@ fn a_foot_held_when_the_root_stops_on_a_moving_deck_goes_back_to_the_idle() {
     for (name, deck_at) in decks {
         let worst_held = (120..180)
             .step_by(10)
-            .map(|stop| held_after_stopping_on(deck_at, stop))
+            .map(|stop| held_after_stopping_on(deck_at, true, stop))
             .fold(0.0f32, f32::max);
         println!(
             "stopped on a {name} deck: a held foot at most {worst_held:.4} m off the idle's stance"
@@ -633,17 +633,39 @@ fn a_foot_held_when_the_root_stops_on_a_moving_deck_goes_back_to_the_idle() {
 /// A deck's pose at a time (seconds).
 type DeckAt = fn(f32) -> Transform;
 
+/// [`a_foot_held_when_the_root_stops_goes_back_to_the_idle`] with a root
+/// that shakes by 1 mm each frame (a character controller's noise) on
+/// still ground. (Before, each frame's 2 mm was taken for a walk: the held
+/// feet stayed held for good, `problem()` None.)
+#[test]
+fn a_foot_held_when_a_shaking_root_stops_goes_back_to_the_idle() {
+    let shaking: DeckAt = |t| {
+        let frame = (t / FRAME.as_secs_f32()).round() as i32;
+        Transform::from_xyz(if frame % 2 == 0 { 0.001 } else { -0.001 }, 0.0, 0.0)
+    };
+    let worst_held = (120..180)
+        .step_by(10)
+        .map(|stop| held_after_stopping_on(shaking, false, stop))
+        .fold(0.0f32, f32::max);
+    println!(
+        "stopped shaking 1 mm a frame: a held foot at most {worst_held:.4} m off the idle's stance"
+    );
+    assert!(worst_held < 0.02, "{worst_held} m");
+}
+
 /// The mannequin walking on a deck posed `deck_at(t)` stops at frame
 /// `stop` into the idle: how far a held foot is from the idle's stance at
-/// most, from a second after the stop.
-fn held_after_stopping_on(deck_at: DeckAt, stop: usize) -> f32 {
+/// most, from a second after the stop. With `deck_is_ground` the ground's
+/// hits name the deck (whose motion carries the feet), else they name
+/// nothing (a deck the ground does not know of: a root shaken).
+fn held_after_stopping_on(deck_at: DeckAt, deck_is_ground: bool, stop: usize) -> f32 {
     use bevy::animation::AnimationPlayer;
     use bevy_ik_rig::mannequin::spawn_mannequin;
     let spec = MannequinSpec::standard();
     let speed = spec.walk_speed();
     let dt = FRAME.as_secs_f32();
     let mut app = headless_app_with(|app| {
-        app.insert_resource(PlatformHitsName(true))
+        app.insert_resource(PlatformHitsName(deck_is_ground))
             .init_resource::<DeckHeight>()
             .add_plugins(FootPlantingPlugin::<PlatformGround>::default());
     });

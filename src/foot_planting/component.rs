@@ -7,7 +7,7 @@ use bevy::prelude::{ReflectComponent, ReflectDefault};
 use bevy::reflect::Reflect;
 
 use super::ground::GroundHit;
-use super::plan::LegSmoothing;
+use super::plan::{LegSmoothing, RootTrack};
 use crate::hierarchy::WorldPose;
 use crate::pose_ledger::PoseLedger;
 use crate::problem::{IkProblem, ProblemLog};
@@ -241,7 +241,9 @@ pub struct FootLocking {
     pub release_turn: f32,
     /// A foot is put down only while the root moves across the ground at
     /// least this fast (world units per second) or turns at least
-    /// `min_root_turn`; both 0: whenever a frame has passed. On ground that
+    /// `min_root_turn`; both 0: whenever a frame has passed. Over the last
+    /// frame and over the last 0.1 s or so, so a root that shakes in place
+    /// (a character controller's noise) is not moving. On ground that
     /// moves (a deck, a turntable: a `GroundHit` naming its entity) the
     /// root's motion is measured on it, not in the world.
     pub min_root_speed: f32,
@@ -483,8 +485,9 @@ pub struct FootPlantingState {
     pub(crate) hock_refs: Vec<Option<BoneRef>>,
     /// Per leg: the smoothed ground height and contact.
     pub(crate) smoothing: Vec<LegSmoothing>,
-    /// The root's position and the character's forward last frame.
-    pub(crate) last_root: Option<(Vec3, Vec3)>,
+    /// The root's position and the character's forward last frame, and
+    /// earlier ([`RootTrack`]).
+    pub(crate) last_root: Option<RootTrack>,
     pub(crate) legs: Vec<LegReport>,
     pub(crate) pelvis_offset: f32,
     /// Seconds since a leg last hit the ground.

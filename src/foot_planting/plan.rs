@@ -428,6 +428,68 @@ pub(crate) fn root_moving(
     turned >= locking.min_root_turn * dt
 }
 
+/// How long ago the root must have been for its motion since to count
+/// (seconds): a root that shakes (a character controller's noise, a
+/// millimetre a frame) moves each frame, but not over this.
+pub(crate) const ROOT_WINDOW: f32 = 0.1;
+
+/// The root as foot locking follows it: last frame's place (position and
+/// the character's forward, world space) and two marks of it taken
+/// [`ROOT_WINDOW`] apart, each with the seconds since (the older, once that
+/// old, is what [`moving`](Self::moving) measures from besides last frame).
+#[derive(Clone, Copy, Debug, PartialEq, Reflect)]
+pub(crate) struct RootTrack {
+    pub last: (Vec3, Vec3),
+    pub marks: [(Vec3, Vec3, f32); 2],
+}
+
+impl RootTrack {
+    /// The root first seen (or seen again after a jump) at `now`.
+    pub fn new(now: (Vec3, Vec3)) -> Self {
+        Self {
+            last: now,
+            marks: [(now.0, now.1, 0.0); 2],
+        }
+    }
+
+    /// Whether the root at `now`, `dt` after last frame, moves enough for a
+    /// foot to be put down: since last frame ([`root_moving`]) and since the
+    /// older mark, when it is [`ROOT_WINDOW`] old, at the same speed.
+    pub fn moving(&self, locking: &FootLocking, up: Vec3, now: (Vec3, Vec3), dt: f32) -> bool {
+        let (position, forward, age) = self.marks[0];
+        root_moving(locking, up, self.last, now, dt)
+            && (age < ROOT_WINDOW || root_moving(locking, up, (position, forward), now, age + dt))
+    }
+
+    /// The track a frame (`dt`) on, the root at `now`.
+    pub fn after(mut self, now: (Vec3, Vec3), dt: f32) -> Self {
+        self.last = now;
+        for mark in &mut self.marks {
+            mark.2 += dt;
+        }
+        if self.marks[1].2 >= ROOT_WINDOW {
+            self.marks = [self.marks[1], (now.0, now.1, 0.0)];
+        }
+        self
+    }
+
+    /// Every place of the track carried by `motion` (the ground's, which
+    /// carries the root).
+    pub fn carry(&mut self, motion: Affine3A) {
+        let carry = |(position, forward): (Vec3, Vec3)| {
+            (
+                motion.transform_point3(position),
+                motion.transform_vector3(forward),
+            )
+        };
+        self.last = carry(self.last);
+        for mark in &mut self.marks {
+            let (position, forward) = carry((mark.0, mark.1));
+            *mark = (position, forward, mark.2);
+        }
+    }
+}
+
 /// `v` laid flat: its part across `up` (unit).
 fn across_up(up: Vec3, v: Vec3) -> Vec3 {
     v - up * v.dot(up)
@@ -1183,6 +1245,35 @@ mod tests {
         // Locking off: never.
         let off = FootLocking::off(0.9);
         assert!(!root_moving(&off, Vec3::Y, still, speed(10.0), dt));
+    }
+
+    #[test]
+    fn a_root_that_shakes_in_place_is_not_moving() {
+        let locking = locking();
+        let dt = FRAME.dt;
+        let at = |x: f32, z: f32| (Vec3::new(x, 0.3, z), Vec3::Z);
+        let mut track = RootTrack::new(at(0.0, 0.0));
+        let mut moving_frames = 0;
+        for frame in 1..60 {
+            // 1 mm each way, each frame: 2 mm a frame, far over
+            // `min_root_speed * dt` (0.75 mm), none over a window.
+            let now = at(if frame % 2 == 0 { 0.001 } else { -0.001 }, 0.0);
+            assert!(root_moving(&locking, Vec3::Y, track.last, now, dt));
+            moving_frames += usize::from(track.moving(&locking, Vec3::Y, now, dt));
+            track = track.after(now, dt);
+        }
+        // Only before the first window has passed.
+        assert!(moving_frames <= 6, "{moving_frames} frames moving");
+        // A walk from there is moving from its first frame.
+        let mut walked = 0.0;
+        for _ in 0..30 {
+            walked += 1.0 * dt;
+            let now = at(0.0, walked);
+            assert!(track.moving(&locking, Vec3::Y, now, dt), "{walked} m");
+            track = track.after(now, dt);
+        }
+        // And stopped, not moving from the frame it stops.
+        assert!(!track.moving(&locking, Vec3::Y, at(0.0, walked), dt));
     }
 
     #[test]

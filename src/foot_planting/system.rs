@@ -19,8 +19,8 @@ use super::component::{
 };
 use super::ground::{GroundHit, GroundQuery, facing_up};
 use super::plan::{
-    FootLock, LegPose, LegSmoothing, RigFrameInput, leg_problem, pelvis_offset, plan_leg,
-    root_moving, straighten_locked_knee, tilt_sole,
+    FootLock, LegPose, LegSmoothing, RigFrameInput, RootTrack, leg_problem, pelvis_offset,
+    plan_leg, straighten_locked_knee, tilt_sole,
 };
 use crate::batches::{CacheLine, drain_in_order, frames_for, reuse_vec, solve_in_batches};
 use crate::hierarchy::{
@@ -543,28 +543,34 @@ fn read_rig(
         ));
     }
     // Smoothing starts afresh after a teleport.
-    frame.teleported = state.last_root.is_none_or(|(last, _)| {
-        // (A root that was not finite is a teleport when it comes back.)
-        let moved = last.distance(root_position);
-        moved > rig.teleport_distance || moved.is_nan()
-    });
+    frame.teleported = state.last_root.is_none_or(
+        |RootTrack {
+             last: (last, _), ..
+         }| {
+            // (A root that was not finite is a teleport when it comes back.)
+            let moved = last.distance(root_position);
+            moved > rig.teleport_distance || moved.is_nan()
+        },
+    );
     if frame.teleported {
         forget_ground(state);
     }
     // A root the ground carries (a deck, a turntable) moves over it only
     // as far as it moved on it: last frame's root is carried along.
     if let Some(motion) = carry_on_moving_ground(state, up, hierarchy)
-        && let Some((position, forward)) = &mut state.last_root
+        && let Some(track) = &mut state.last_root
     {
-        *position = motion.transform_point3(*position);
-        *forward = motion.transform_vector3(*forward);
+        track.carry(motion);
     }
     let now = (root_position, frame.forward);
     frame.root_moving = !frame.teleported
         && state
             .last_root
-            .is_some_and(|last| root_moving(&rig.locking, up, last, now, dt));
-    state.last_root = Some(now);
+            .is_some_and(|track| track.moving(&rig.locking, up, now, dt));
+    state.last_root = Some(match state.last_root {
+        Some(track) if !frame.teleported => track.after(now, dt),
+        _ => RootTrack::new(now),
+    });
     for leg in 0..legs {
         let (animated_leg, scaled_above_hip) =
             leg_chain(hierarchy, state, frame, &pelvis_world, leg)?;
