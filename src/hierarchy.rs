@@ -458,6 +458,49 @@ impl<'w, 's> IkHierarchy<'w, 's> {
     }
 }
 
+/// Read-only access to the transform hierarchy as a system parameter, for
+/// a system of one's own that also queries `Transform` (which
+/// [`IkHierarchy`]'s `&mut Transform` would conflict with: Bevy's error
+/// B0001): find bones by name, rebuild world poses this frame.
+///
+/// ```
+/// # use bevy::prelude::*;
+/// # use bevy_ik_rig::hierarchy::IkHierarchyRead;
+/// fn hand_height(hierarchy: IkHierarchyRead, players: Query<(Entity, &Transform)>) {
+///     let reader = hierarchy.reader();
+///     for (player, _) in &players {
+///         if let Some(hand) = reader.find_named_descendant(player, "hand.L") {
+///             let _height = reader.world_pose(hand).map(|pose| pose.translation().y);
+///         }
+///     }
+/// }
+/// // (Beside a `Transform` query, no conflict: the app runs.)
+/// App::new().add_systems(Update, hand_height).update();
+/// ```
+#[derive(SystemParam)]
+pub struct IkHierarchyRead<'w, 's> {
+    transforms: Query<'w, 's, &'static Transform>,
+    parents: Query<'w, 's, &'static ChildOf>,
+    children: Query<'w, 's, &'static Children>,
+    names: Query<'w, 's, &'static Name>,
+    skin_joints: Option<Res<'w, SkinJoints>>,
+    epoch: Option<Res<'w, HierarchyEpoch>>,
+}
+
+impl<'w, 's> IkHierarchyRead<'w, 's> {
+    /// The view the methods are on ([`HierarchyReader`]).
+    pub fn reader(&self) -> HierarchyReader<'_, 's> {
+        HierarchyReader {
+            transforms: self.transforms.as_readonly(),
+            parents: self.parents.as_readonly(),
+            children: self.children.as_readonly(),
+            names: self.names.as_readonly(),
+            skin_joints: self.skin_joints.as_deref(),
+            epoch: self.epoch.as_deref().map(|epoch| epoch.0),
+        }
+    }
+}
+
 /// Read-only access to the transform hierarchy (`Sync`: shared by the
 /// threads of a parallel solve).
 pub struct HierarchyReader<'w, 's> {
