@@ -91,7 +91,7 @@ fn stand_on_avian(_app: &mut App) -> bool {
     false
 }
 
-/// Height of the arena: the circuit climbs five 12 cm steps, crosses a
+/// Height of the arena: the circuit climbs four 12 cm steps, crosses a
 /// plateau, goes down a 19 degree slope and over rolling hills.
 fn terrain_height(p: Vec2) -> f32 {
     let degrees = p.y.atan2(p.x).rem_euclid(TAU).to_degrees();

@@ -63,7 +63,9 @@ pub struct AimIk {
     /// level), or `None` to keep the animation's roll.
     pub world_up: Option<Vec3>,
     /// The fastest the aim may turn, relative to the animation (radians
-    /// per second); `f32::INFINITY` for no limit.
+    /// per second); `f32::INFINITY` for no limit. It limits the aim's
+    /// direction; the roll toward `world_up` is taken at once (turn
+    /// `world_up` on, or a bone lying on its side, with `weight` eased in).
     pub max_speed: f32,
     /// Blend with the animated pose: each joint's local rotation is
     /// `slerp(animated, aimed, weight)`. `0` leaves the animation exactly.
