@@ -36,7 +36,7 @@ impl ExampleArgs {
         let mut words = std::env::args().skip(1);
         while let Some(word) = words.next() {
             match word.as_str() {
-                "--screenshot" => args.screenshot = words.next().map(PathBuf::from),
+                "--screenshot" => args.screenshot = Some(screenshot_path(words.next())),
                 "--frames" => {
                     args.frames = words
                         .next()
@@ -51,6 +51,37 @@ impl ExampleArgs {
         }
         args
     }
+}
+
+/// The path given to `--screenshot`, checked before any frame is drawn (a
+/// screenshot that cannot be written would be found out only after the
+/// frames are rendered, with an error in the log): a `.png` file, in a
+/// directory made if missing. Exits with a message if it is not one.
+fn screenshot_path(given: Option<String>) -> PathBuf {
+    let refuse = |why: &str| -> ! {
+        eprintln!("--screenshot PATH: {why}");
+        std::process::exit(2)
+    };
+    let Some(path) = given
+        .filter(|given| !given.starts_with("--"))
+        .map(PathBuf::from)
+    else {
+        refuse("no path given (e.g. --screenshot /tmp/shot.png)");
+    };
+    if !path
+        .extension()
+        .is_some_and(|extension| extension.eq_ignore_ascii_case("png"))
+    {
+        refuse(&format!("{} is not a .png file", path.display()));
+    }
+    if let Some(directory) = path
+        .parent()
+        .filter(|parent| !parent.as_os_str().is_empty())
+        && let Err(error) = std::fs::create_dir_all(directory)
+    {
+        refuse(&format!("cannot make {}: {error}", directory.display()));
+    }
+    path
 }
 
 /// The shared example plumbing.
@@ -262,14 +293,21 @@ fn screenshot_and_exit(mut commands: Commands, args: Res<ExampleArgs>, mut frame
     // (`--frames 0` takes the first frame: the count starts at 1.)
     if *frame == args.frames.max(1) {
         let path = path.clone();
-        commands
-            .spawn(Screenshot::primary_window())
-            .observe(save_to_disk(path))
-            .observe(
-                |_: On<bevy::render::view::screenshot::ScreenshotCaptured>,
-                 mut exit: MessageWriter<AppExit>| {
-                    exit.write(AppExit::Success);
-                },
-            );
+        // (Not an old one's: the file is there only if this run wrote it.)
+        let _ = std::fs::remove_file(&path);
+        let mut save = save_to_disk(path.clone());
+        commands.spawn(Screenshot::primary_window()).observe(
+            move |captured: On<bevy::render::view::screenshot::ScreenshotCaptured>,
+                  mut exit: MessageWriter<AppExit>| {
+                save(captured);
+                // Bevy's save only logs an error: the exit code says it.
+                exit.write(if path.is_file() {
+                    AppExit::Success
+                } else {
+                    error!("no screenshot was written to {}", path.display());
+                    AppExit::error()
+                });
+            },
+        );
     }
 }
