@@ -1047,6 +1047,27 @@ fn a_foot_control_of_another_leg_or_shared_is_refused() {
     }
 }
 
+/// A rig whose first leg finds its foot control by itself and whose second
+/// leg's control is refused: the found control is told of once, not every
+/// frame the rig is tried again. (Before, the INFO line came each frame.)
+#[test]
+fn a_found_foot_control_is_told_of_once_while_another_leg_is_refused() {
+    use bevy_ik_rig::foot_planting::{BoneRef, FootControl, FootPlanting};
+    let _serial = common::warnings::capture_warnings();
+    let mut app = app_on_a_step(0.06);
+    let (root, ankles, _, _) = rig_with_foot_controls(&mut app, |_| FootControl::Auto);
+    app.world_mut().get_mut::<FootPlanting>(root).unwrap().legs[1].foot_control =
+        FootControl::Bone(BoneRef::Entity(ankles[0]));
+    for _ in 0..10 {
+        app.update();
+    }
+    let told = common::warnings::take_infos()
+        .into_iter()
+        .filter(|info| info.contains("so that bone follows the leg"))
+        .count();
+    assert!(told <= 1, "told {told} times in 10 frames");
+}
+
 /// A foot control under a node scaled to zero (hidden that way) has no
 /// place to be carried to: the leg is planted without it, the control
 /// left as it is, and the problem names the node. (Before, nothing of the

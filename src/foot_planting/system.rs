@@ -1341,6 +1341,9 @@ fn resolve_foot_controls(
         .map(|leg| leg.foot_control.clone())
         .collect();
     let mut controls = Vec::with_capacity(rig.legs.len());
+    // Told of once every leg's control is resolved (a rig refused is tried
+    // again each frame: told then, it would be told each frame).
+    let mut found_by_itself = Vec::new();
     for (index, leg) in rig.legs.iter().enumerate() {
         let [hip, knee, ankle] = [
             bones[1 + 3 * index],
@@ -1364,12 +1367,7 @@ fn resolve_foot_controls(
                         check_control_in_rig(found, bones, &controls, hierarchy).is_ok()
                     });
                 if let Some(control) = found {
-                    info!(
-                        "bevy_ik_rig: FootPlanting on {}: the ankle {} is a leaf and {} sits where the animation puts it, so that bone follows the leg (FootControl::Off to stop it)",
-                        hierarchy.label(root),
-                        hierarchy.label(ankle),
-                        hierarchy.label(control)
-                    );
+                    found_by_itself.push((ankle, control));
                 }
                 found
             }
@@ -1379,6 +1377,14 @@ fn resolve_foot_controls(
             .map(|control| push_extra(&mut state.feet, control, Channels::Both, hierarchy))
             .transpose()?;
         state.foot_of_leg.push(foot);
+    }
+    for (ankle, control) in found_by_itself {
+        info!(
+            "bevy_ik_rig: FootPlanting on {}: the ankle {} is a leaf and {} sits where the animation puts it, so that bone follows the leg (FootControl::Off to stop it)",
+            hierarchy.label(root),
+            hierarchy.label(ankle),
+            hierarchy.label(control)
+        );
     }
     Ok(())
 }

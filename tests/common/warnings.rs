@@ -16,6 +16,9 @@ use super::assert_all_transforms_finite;
 
 static WARNINGS: Mutex<Vec<String>> = Mutex::new(Vec::new());
 
+/// The INFO events' messages of bevy_ik_rig, beside the warnings.
+static INFOS: Mutex<Vec<String>> = Mutex::new(Vec::new());
+
 /// Held by the test that counts warnings (see [`capture_warnings`]).
 static SERIAL: Mutex<()> = Mutex::new(());
 
@@ -38,10 +41,18 @@ impl Visit for MessageVisitor<'_> {
 
 impl<S: Subscriber> Layer<S> for CaptureWarnings {
     fn on_event(&self, event: &tracing::Event<'_>, _: Context<'_, S>) {
-        if *event.metadata().level() == Level::WARN {
+        let level = *event.metadata().level();
+        if level == Level::WARN || level == Level::INFO {
             let mut message = String::new();
             event.record(&mut MessageVisitor(&mut message));
-            captured().push(message);
+            if level == Level::WARN {
+                captured().push(message);
+            } else if message.contains("bevy_ik_rig") {
+                INFOS
+                    .lock()
+                    .unwrap_or_else(PoisonError::into_inner)
+                    .push(message);
+            }
         }
     }
 }
@@ -62,11 +73,18 @@ pub fn capture_warnings() -> MutexGuard<'static, ()> {
     INSTALL.call_once(|| tracing_subscriber::registry().with(CaptureWarnings).init());
     let guard = SERIAL.lock().unwrap_or_else(PoisonError::into_inner);
     take_warnings();
+    take_infos();
     guard
 }
 
 pub fn take_warnings() -> Vec<String> {
     std::mem::take(&mut *captured())
+}
+
+/// The bevy_ik_rig INFO messages logged since the last call (or since the
+/// guard was taken).
+pub fn take_infos() -> Vec<String> {
+    std::mem::take(&mut *INFOS.lock().unwrap_or_else(PoisonError::into_inner))
 }
 
 /// Runs `frames` frames, checking every `Transform` stays finite; returns
