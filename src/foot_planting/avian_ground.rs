@@ -39,7 +39,11 @@ pub struct AvianGroundFilter(pub SpatialQueryFilter);
 ///
 /// The colliders are where avian last put them: in avian's step (in
 /// `FixedPostUpdate` by default), before foot planting runs in
-/// `PostUpdate`.
+/// `PostUpdate`. So a collider moved through its `Transform` in `Update`
+/// (a tweened lift) is hit where it was before that move, a frame behind
+/// the drawn one (soles 3.3 cm into a deck rising 2 m/s): move kinematic
+/// ground by its `LinearVelocity` / `AngularVelocity` (avian then moves
+/// collider and `Transform` together), or in `FixedUpdate`.
 ///
 /// ```no_run
 /// # use bevy::prelude::*;
