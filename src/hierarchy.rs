@@ -411,6 +411,12 @@ pub(crate) fn uniform_scale(scale: Vec3) -> bool {
 pub struct IkHierarchy<'w, 's> {
     /// Every `Transform`; the write pass writes through it.
     pub(crate) transforms: Query<'w, 's, &'static mut Transform>,
+    links: HierarchyLinks<'w, 's>,
+}
+
+/// What a hierarchy view reads besides the `Transform`s.
+#[derive(SystemParam)]
+struct HierarchyLinks<'w, 's> {
     parents: Query<'w, 's, &'static ChildOf>,
     children: Query<'w, 's, &'static Children>,
     names: Query<'w, 's, &'static Name>,
@@ -418,12 +424,14 @@ pub struct IkHierarchy<'w, 's> {
     epoch: Option<Res<'w, HierarchyEpoch>>,
 }
 
-impl<'w, 's> IkHierarchy<'w, 's> {
-    /// A read-only view, which many threads may use at once (the solve
-    /// passes of the IK systems run in parallel over rigs).
-    pub fn reader(&self) -> HierarchyReader<'_, 's> {
+impl<'s> HierarchyLinks<'_, 's> {
+    /// The read-only view over `transforms` and these.
+    fn reader<'a>(
+        &'a self,
+        transforms: Query<'a, 's, &'static Transform>,
+    ) -> HierarchyReader<'a, 's> {
         HierarchyReader {
-            transforms: self.transforms.as_readonly(),
+            transforms,
             parents: self.parents.as_readonly(),
             children: self.children.as_readonly(),
             names: self.names.as_readonly(),
@@ -431,10 +439,18 @@ impl<'w, 's> IkHierarchy<'w, 's> {
             epoch: self.epoch.as_deref().map(|epoch| epoch.0),
         }
     }
+}
+
+impl<'w, 's> IkHierarchy<'w, 's> {
+    /// A read-only view, which many threads may use at once (the solve
+    /// passes of the IK systems run in parallel over rigs).
+    pub fn reader(&self) -> HierarchyReader<'_, 's> {
+        self.links.reader(self.transforms.as_readonly())
+    }
 
     /// The parent of `entity`, if it has one.
     pub fn parent(&self, entity: Entity) -> Option<Entity> {
-        self.parents.get(entity).ok().map(ChildOf::parent)
+        self.links.parents.get(entity).ok().map(ChildOf::parent)
     }
 
     /// See [`HierarchyReader::world_pose`].
@@ -480,24 +496,13 @@ impl<'w, 's> IkHierarchy<'w, 's> {
 #[derive(SystemParam)]
 pub struct IkHierarchyRead<'w, 's> {
     transforms: Query<'w, 's, &'static Transform>,
-    parents: Query<'w, 's, &'static ChildOf>,
-    children: Query<'w, 's, &'static Children>,
-    names: Query<'w, 's, &'static Name>,
-    skin_joints: Option<Res<'w, SkinJoints>>,
-    epoch: Option<Res<'w, HierarchyEpoch>>,
+    links: HierarchyLinks<'w, 's>,
 }
 
 impl<'w, 's> IkHierarchyRead<'w, 's> {
     /// The view the methods are on ([`HierarchyReader`]).
     pub fn reader(&self) -> HierarchyReader<'_, 's> {
-        HierarchyReader {
-            transforms: self.transforms.as_readonly(),
-            parents: self.parents.as_readonly(),
-            children: self.children.as_readonly(),
-            names: self.names.as_readonly(),
-            skin_joints: self.skin_joints.as_deref(),
-            epoch: self.epoch.as_deref().map(|epoch| epoch.0),
-        }
+        self.links.reader(self.transforms.as_readonly())
     }
 }
 
