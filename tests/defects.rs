@@ -1839,11 +1839,7 @@ fn records_removed_while_the_chain_is_off_are_made_again() {
 fn an_aim_under_a_mirroring_scale_says_so() {
     let _serial = capture_warnings();
     let mut app = headless_app();
-    let parent = app
-        .world_mut()
-        .spawn(Transform::from_scale(Vec3::splat(-1.0)))
-        .id();
-    let head = spawn_bones(app.world_mut(), Some(parent), &[Vec3::Y * 1.6])[0];
+    let (parent, head) = head_under_a_mirror(&mut app);
     app.world_mut().entity_mut(head).insert(AimIk {
         target: IkTarget::Position(Vec3::new(0.0, -1.6, -3.0)),
         ..default()
@@ -1879,6 +1875,17 @@ fn an_aim_under_a_mirroring_scale_says_so() {
     assert!(apart < 1e-3, "the face is {apart} rad off the target");
 }
 
+/// A parent scaled -1 (a mirror) and a head bone 1.6 up under it (at
+/// world (0, -1.6, 0)).
+fn head_under_a_mirror(app: &mut App) -> (Entity, Entity) {
+    let parent = app
+        .world_mut()
+        .spawn(Transform::from_scale(Vec3::splat(-1.0)))
+        .id();
+    let head = spawn_bones(app.world_mut(), Some(parent), &[Vec3::Y * 1.6])[0];
+    (parent, head)
+}
+
 /// An aim turned off (disabled, then at weight 0) under a mirroring scale:
 /// `error()` measures the ray as shown, along the bone's shown axes.
 /// (Before, it measured along the rotation: 0, the face pointing away
@@ -1887,11 +1894,7 @@ fn an_aim_under_a_mirroring_scale_says_so() {
 fn an_aim_turned_off_under_a_mirror_measures_the_ray_as_shown() {
     let _serial = capture_warnings();
     let mut app = headless_app();
-    let parent = app
-        .world_mut()
-        .spawn(Transform::from_scale(Vec3::splat(-1.0)))
-        .id();
-    let head = spawn_bones(app.world_mut(), Some(parent), &[Vec3::Y * 1.6])[0];
+    let (_, head) = head_under_a_mirror(&mut app);
     let target = Vec3::new(0.0, -1.6, 3.0);
     for (enabled, weight) in [(false, 1.0), (true, 0.0)] {
         app.world_mut().entity_mut(head).insert(AimIk {

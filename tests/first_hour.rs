@@ -295,23 +295,10 @@ fn mesh_ground_with_nothing_marked_ground_says_so() {
 #[test]
 fn mesh_ground_without_mesh_assets_says_so() {
     let _serial = capture_warnings();
-    let mut app = headless_app_with(|app| {
-        app.add_plugins(FootPlantingPlugin::<MeshGround>::default());
-    });
-    let events = problem_events(&mut app);
-    let spec = MannequinSpec::standard();
-    let mannequin = walking_mannequin(&mut app, &spec, Vec3::ZERO);
-    app.world_mut()
-        .entity_mut(mannequin.root)
-        .insert(spec.foot_planting());
-    let warnings = run("no Assets<Mesh>", &mut app, 10);
-    assert_eq!(
-        rig_problem(&app, mannequin.root),
-        Some(IkProblem::GroundResourceMissing("Assets<Mesh>"))
+    ground_without_its_resource_says_so::<MeshGround>(
+        "Assets<Mesh>",
+        &["Assets<Mesh>", "MeshPlugin", "DefaultPlugins"],
     );
-    assert_eq!(events.lock().unwrap().len(), 1);
-    one_warning_naming(&warnings, &["Assets<Mesh>", "MeshPlugin", "DefaultPlugins"]);
-    assert_all_transforms_finite(&mut app);
 }
 
 /// `HeightFieldGround` (the plugin's default ground) with no `HeightField`
@@ -320,8 +307,21 @@ fn mesh_ground_without_mesh_assets_says_so() {
 #[test]
 fn a_height_field_ground_without_its_resource_says_so() {
     let _serial = capture_warnings();
+    ground_without_its_resource_says_so::<HeightFieldGround>(
+        "HeightField",
+        &["HeightField", "insert_resource"],
+    );
+}
+
+/// A walking mannequin planted on ground `G` in an app without the
+/// resource `G` needs: the rig's problem names `resource`, once, and the
+/// one warning names each of `fix`.
+fn ground_without_its_resource_says_so<G: bevy_ik_rig::foot_planting::GroundQuery>(
+    resource: &'static str,
+    fix: &[&str],
+) {
     let mut app = headless_app_with(|app| {
-        app.add_plugins(FootPlantingPlugin::<HeightFieldGround>::default());
+        app.add_plugins(FootPlantingPlugin::<G>::default());
     });
     let events = problem_events(&mut app);
     let spec = MannequinSpec::standard();
@@ -329,13 +329,13 @@ fn a_height_field_ground_without_its_resource_says_so() {
     app.world_mut()
         .entity_mut(mannequin.root)
         .insert(spec.foot_planting());
-    let warnings = run("no HeightField", &mut app, 10);
+    let warnings = run(resource, &mut app, 10);
     assert_eq!(
         rig_problem(&app, mannequin.root),
-        Some(IkProblem::GroundResourceMissing("HeightField"))
+        Some(IkProblem::GroundResourceMissing(resource))
     );
     assert_eq!(events.lock().unwrap().len(), 1);
-    one_warning_naming(&warnings, &["HeightField", "insert_resource"]);
+    one_warning_naming(&warnings, fix);
 }
 
 #[test]

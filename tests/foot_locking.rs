@@ -619,10 +619,7 @@ fn a_foot_held_when_the_root_stops_on_a_moving_deck_goes_back_to_the_idle() {
         }),
     ];
     for (name, deck_at) in decks {
-        let worst_held = (120..180)
-            .step_by(10)
-            .map(|stop| held_after_stopping_on(deck_at, true, stop))
-            .fold(0.0f32, f32::max);
+        let worst_held = held_after_stopping_at_each(deck_at, true);
         println!(
             "stopped on a {name} deck: a held foot at most {worst_held:.4} m off the idle's stance"
         );
@@ -632,6 +629,39 @@ fn a_foot_held_when_the_root_stops_on_a_moving_deck_goes_back_to_the_idle() {
 
 /// A deck's pose at a time (seconds).
 type DeckAt = fn(f32) -> Transform;
+
+/// The mannequin with its walk and its idle, walking, feet planted with
+/// locking on (a teleport is ten legs, for a root a deck carries).
+fn locked_walker_that_can_idle(app: &mut App, spec: &MannequinSpec) -> MannequinBones {
+    use bevy::animation::AnimationPlayer;
+    let clips = [spec.sample_walk(48), spec.sample_idle(48)];
+    let mannequin = bevy_ik_rig::mannequin::spawn_mannequin(
+        app.world_mut(),
+        spec,
+        Transform::default(),
+        &clips,
+    );
+    app.world_mut()
+        .get_mut::<AnimationPlayer>(mannequin.root)
+        .unwrap()
+        .play(mannequin.clips[0])
+        .repeat();
+    let mut rig = spec.foot_planting();
+    rig.locking = FootLocking::on(spec.leg_length());
+    rig.teleport_distance = 10.0 * spec.leg_length();
+    app.world_mut().entity_mut(mannequin.root).insert(rig);
+    mannequin
+}
+
+/// [`locked_walker_that_can_idle`] stops walking: its idle plays.
+fn play_the_idle(app: &mut App, mannequin: &MannequinBones) {
+    let mut player = app
+        .world_mut()
+        .get_mut::<bevy::animation::AnimationPlayer>(mannequin.root)
+        .unwrap();
+    player.stop_all();
+    player.play(mannequin.clips[1]).repeat();
+}
 
 /// [`a_foot_held_when_the_root_stops_goes_back_to_the_idle`] with a root
 /// that shakes by 1 mm each frame (a character controller's noise) on
@@ -643,14 +673,20 @@ fn a_foot_held_when_a_shaking_root_stops_goes_back_to_the_idle() {
         let frame = (t / FRAME.as_secs_f32()).round() as i32;
         Transform::from_xyz(if frame % 2 == 0 { 0.001 } else { -0.001 }, 0.0, 0.0)
     };
-    let worst_held = (120..180)
-        .step_by(10)
-        .map(|stop| held_after_stopping_on(shaking, false, stop))
-        .fold(0.0f32, f32::max);
+    let worst_held = held_after_stopping_at_each(shaking, false);
     println!(
         "stopped shaking 1 mm a frame: a held foot at most {worst_held:.4} m off the idle's stance"
     );
     assert!(worst_held < 0.02, "{worst_held} m");
+}
+
+/// [`held_after_stopping_on`], the most of six stops (frames 120 to 170, a
+/// stride's phases).
+fn held_after_stopping_at_each(deck_at: DeckAt, deck_is_ground: bool) -> f32 {
+    (120..180)
+        .step_by(10)
+        .map(|stop| held_after_stopping_on(deck_at, deck_is_ground, stop))
+        .fold(0.0f32, f32::max)
 }
 
 /// The mannequin walking on a deck posed `deck_at(t)` stops at frame
@@ -659,8 +695,6 @@ fn a_foot_held_when_a_shaking_root_stops_goes_back_to_the_idle() {
 /// hits name the deck (whose motion carries the feet), else they name
 /// nothing (a deck the ground does not know of: a root shaken).
 fn held_after_stopping_on(deck_at: DeckAt, deck_is_ground: bool, stop: usize) -> f32 {
-    use bevy::animation::AnimationPlayer;
-    use bevy_ik_rig::mannequin::spawn_mannequin;
     let spec = MannequinSpec::standard();
     let speed = spec.walk_speed();
     let dt = FRAME.as_secs_f32();
@@ -670,17 +704,7 @@ fn held_after_stopping_on(deck_at: DeckAt, deck_is_ground: bool, stop: usize) ->
             .add_plugins(FootPlantingPlugin::<PlatformGround>::default());
     });
     let deck = app.world_mut().spawn((Platform, Transform::default())).id();
-    let clips = [spec.sample_walk(48), spec.sample_idle(48)];
-    let mannequin = spawn_mannequin(app.world_mut(), &spec, Transform::default(), &clips);
-    app.world_mut()
-        .get_mut::<AnimationPlayer>(mannequin.root)
-        .unwrap()
-        .play(mannequin.clips[0])
-        .repeat();
-    let mut rig = spec.foot_planting();
-    rig.locking = FootLocking::on(spec.leg_length());
-    rig.teleport_distance = 10.0 * spec.leg_length();
-    app.world_mut().entity_mut(mannequin.root).insert(rig);
+    let mannequin = locked_walker_that_can_idle(&mut app, &spec);
     let mut worst_held = 0.0f32;
     for frame in 0..stop + 180 {
         let t = frame as f32 * dt;
@@ -691,12 +715,7 @@ fn held_after_stopping_on(deck_at: DeckAt, deck_is_ground: bool, stop: usize) ->
             .get_mut::<Transform>(mannequin.root)
             .unwrap() = deck_now * Transform::from_translation(Vec3::new(0.5, 0.0, walked));
         if frame == stop {
-            let mut player = app
-                .world_mut()
-                .get_mut::<AnimationPlayer>(mannequin.root)
-                .unwrap();
-            player.stop_all();
-            player.play(mannequin.clips[1]).repeat();
+            play_the_idle(&mut app, &mannequin);
         }
         app.update();
         let state = app
@@ -1212,23 +1231,12 @@ fn a_foot_put_down_on_lower_ground_stays_held() {
 /// again, `problem()` None.)
 #[test]
 fn a_foot_held_when_the_root_stops_goes_back_to_the_idle() {
-    use bevy::animation::AnimationPlayer;
-    use bevy_ik_rig::mannequin::spawn_mannequin;
     let spec = MannequinSpec::standard();
     let speed = spec.walk_speed();
     let (mut worst_held, mut worst_jump) = (0.0f32, 0.0f32);
     for stop in (120..180).step_by(10) {
         let mut app = app_on(|_| 0.0);
-        let clips = [spec.sample_walk(48), spec.sample_idle(48)];
-        let mannequin = spawn_mannequin(app.world_mut(), &spec, Transform::default(), &clips);
-        app.world_mut()
-            .get_mut::<AnimationPlayer>(mannequin.root)
-            .unwrap()
-            .play(mannequin.clips[0])
-            .repeat();
-        let mut rig = spec.foot_planting();
-        rig.locking = FootLocking::on(spec.leg_length());
-        app.world_mut().entity_mut(mannequin.root).insert(rig);
+        let mannequin = locked_walker_that_can_idle(&mut app, &spec);
         let feet = [Bone::FootL, Bone::FootR].map(|bone| mannequin.get(bone));
         let mut last: Option<[Vec3; 2]> = None;
         for frame in 0..stop + 300 {
@@ -1238,12 +1246,7 @@ fn a_foot_held_when_the_root_stops_goes_back_to_the_idle() {
                 speed * frame.min(stop) as f32 / 60.0,
             );
             if frame == stop {
-                let mut player = app
-                    .world_mut()
-                    .get_mut::<AnimationPlayer>(mannequin.root)
-                    .unwrap();
-                player.stop_all();
-                player.play(mannequin.clips[1]).repeat();
+                play_the_idle(&mut app, &mannequin);
             }
             let state = next_rig_frame(&mut app, mannequin.root);
             assert_eq!(state.problem(), None);
