@@ -2437,3 +2437,54 @@ fn planting_on_flat_ground() -> App {
             .insert_resource(HeightField::flat(0.0));
     })
 }
+
+/// A leg whose knee stands 1 mm behind its hip-ankle line (a locked,
+/// over-straightened knee, or float noise on a straight rest pose), a
+/// pole forward: it bends forward as the straight leg does. (Before, it
+/// kept its backward bend and was turned half a turn about the line to
+/// put the knee toward the pole: the foot facing backward, the thigh
+/// twisted round, `error()` 0, no problem.)
+#[test]
+fn a_locked_knee_bends_toward_its_pole_without_a_half_turn() {
+    let mut app = headless_app();
+    let target = Vec3::new(0.0, 0.2, 0.1);
+    let mut legs = Vec::new();
+    for (index, behind) in [0.0, 0.001, 0.005].into_iter().enumerate() {
+        let at = Vec3::new(index as f32, 1.0, 0.0);
+        let leg = spawn_bones(
+            app.world_mut(),
+            None,
+            &[
+                at,
+                Vec3::new(0.0, -0.5, -behind),
+                Vec3::new(0.0, -0.5, behind),
+            ],
+        );
+        app.world_mut().entity_mut(leg[2]).insert(TwoBoneIk {
+            target: IkTarget::Position(target + Vec3::X * index as f32),
+            pole: Some(IkPole::Direction(Vec3::Z)),
+            ..default()
+        });
+        legs.push(leg);
+    }
+    for _ in 0..3 {
+        app.update();
+    }
+    let thigh = |leg: &[Entity]| app.world().get::<Transform>(leg[0]).unwrap().rotation;
+    let foot = |leg: &[Entity]| {
+        app.world()
+            .get::<GlobalTransform>(leg[2])
+            .unwrap()
+            .rotation()
+    };
+    for leg in &legs[1..] {
+        let state = app.world().get::<IkChainState>(leg[2]).unwrap();
+        assert!(state.error() < 1e-4, "{}", state.error());
+        let apart = thigh(&legs[0]).angle_between(thigh(leg));
+        let turned = foot(leg).angle_between(Quat::IDENTITY);
+        assert!(apart < 0.1, "the thigh {apart} rad off the straight leg's");
+        assert!(turned < 1.0, "the foot turned {turned} rad");
+        let knee = global_translation(&app, leg[1]);
+        assert!(knee.z > 0.0, "the knee bent backward: {knee}");
+    }
+}

@@ -57,6 +57,9 @@ pub struct IkChainState {
     pub(crate) aim_wave: u8,
     /// The `chain_length` the wave was numbered with (0: not numbered).
     pub(crate) aim_numbered_length: usize,
+    /// A two-bone chain's knee is kept bent back, away from its pole
+    /// (`solvers::knee_kept_back`, last frame's answer).
+    pub(crate) knee_kept_back: bool,
     pub(crate) log: ProblemLog,
     /// Where the joints were found, to find them again cheaply.
     #[reflect(ignore)]
@@ -139,6 +142,7 @@ impl Default for IkChainState {
             warm: Vec::new(),
             aim_wave: 0,
             aim_numbered_length: 0,
+            knee_kept_back: false,
             log: ProblemLog::default(),
             topology: ChainTopology::default(),
             settings_check: None,
@@ -154,6 +158,7 @@ impl IkChainState {
         self.iterations = 0;
         self.warm.clear();
         self.aim = AimMemory::default();
+        self.knee_kept_back = false;
         // (The limits' edits are not followed while the chain is off its
         // bone: read in full when it is back.)
         self.topology.limits_read = None;

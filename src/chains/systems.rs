@@ -59,8 +59,9 @@ use crate::problem::{IkProblem, ProblemChange, ProblemChanges};
 use crate::scaled::{ScaledStart, scaled_ancestor};
 use crate::solvers::{
     CcdChain, CcdReport, CcdSettings, CcdSolver, JointConstraint, JointLimit, JointPose,
-    TwoBoneChain, TwoBoneSettings, chain_reach, chain_span, end_with_locals, shortest_bone,
-    soft_reach_distance, solve_ccd_many, solve_two_bone, solve_two_bone_many,
+    TwoBoneChain, TwoBoneSettings, chain_reach, chain_span, end_with_locals, knee_kept_back,
+    knee_off_line, shortest_bone, soft_reach_distance, solve_ccd_many, solve_two_bone,
+    solve_two_bone_many, straighten_locked_knee,
 };
 use crate::timings::{IkPhase, IkTimings, record_ik_time};
 use bevy::transform::components::Transform;
@@ -720,6 +721,21 @@ fn set_up_two_bone_chain(
     if pole.is_some_and(|pole| !pole.is_finite()) {
         return Err(IkProblem::NonFiniteTarget);
     }
+    // A knee a little behind its line, away from the pole (locked,
+    // over-straightened), bends toward the pole as a straight one does:
+    // kept bent back, the pole would turn the chain half a turn about the
+    // line. (Not under a scale, whose correction solves from the start.)
+    if let (Some(pole), None, Ok(three)) = (
+        pole,
+        chain.frame.scaled,
+        <&mut [JointPose; 3]>::try_from(&mut chain.frame.poses[..]),
+    ) {
+        let toward = pole - root.position;
+        let kept_back = knee_kept_back(knee_off_line(three), toward, chain.state.knee_kept_back);
+        chain.state.knee_kept_back = kept_back;
+        straighten_locked_knee(three, toward, kept_back);
+    }
+    let poses = &chain.frame.poses;
     let settings = TwoBoneSettings {
         hinge_axis: ik.hinge_axis.map(|axis| poses[1].rotation * axis),
         pole,

@@ -43,7 +43,11 @@ pub struct TwoBoneIk {
     pub target: IkTarget,
     /// Which way the middle joint points. `None` keeps the bend plane the
     /// animation gives, as does a pole on the line from the root joint to
-    /// the target (it points to no side of it).
+    /// the target (it points to no side of it). A middle joint a little
+    /// behind its line, away from the pole (within 2 % of the chain's
+    /// length: a locked, over-straightened knee), bends toward the pole as
+    /// a straight chain does; farther behind, it keeps its bend, the chain
+    /// turned about the line to put it toward the pole.
     pub pole: Option<IkPole>,
     /// The middle joint's hinge axis in its own local frame. `None` bends
     /// in the plane the chain already bends in.

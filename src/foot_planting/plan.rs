@@ -10,7 +10,10 @@ use bevy::reflect::Reflect;
 use super::component::{FootLocking, FootPlanting, LegReport, LockState};
 use super::ground::GroundHit;
 use crate::hierarchy::axes_rotation;
-use crate::solvers::{JointPose, TwoBoneChain, TwoBoneSettings, root_drop_within, rotate_joint};
+use crate::solvers::{
+    JointPose, STRAIGHT_LEG, TwoBoneChain, TwoBoneSettings, knee_kept_back, knee_off_line,
+    root_drop_within, rotate_joint, straighten_knee,
+};
 use core::f32::consts::FRAC_PI_2;
 
 /// What planning a rig needs of the frame besides its settings.
@@ -530,12 +533,6 @@ pub(crate) fn pelvis_offset(needs: impl Iterator<Item = f32>, raise: bool, weigh
     }
 }
 
-/// How bent a leg must be (its knee's distance from the hip-ankle line,
-/// as a share of the leg's length) for its own bend plane to be kept
-/// whole: below it, the character's forward is mixed in, all of it for a
-/// straight leg, which has no plane of its own.
-pub(crate) const STRAIGHT_LEG: f32 = 0.02;
-
 /// The two-bone problem of one leg: its animated pose (moved with the
 /// pelvis by `pelvis_shift` along up when the pelvis is its ancestor) to
 /// `target`, bending in the plane the animation bends it in; a straight or
@@ -588,56 +585,6 @@ pub(crate) fn leg_problem(
         ..Default::default()
     };
     (TwoBoneChain::new(chain, target, settings), kept_back)
-}
-
-/// How far a leg's knee stands off its hip-ankle line, and toward where
-/// (`knee - (hip + ankle) / 2` across the line: it also runs along the
-/// line when the thigh and shin differ in length); the leg's length; the
-/// line's direction (zero when the ankle is on the hip).
-fn knee_off_line(leg: &[JointPose; 3]) -> (Vec3, f32, Vec3) {
-    let [hip, knee, ankle] = leg.map(|joint| joint.position);
-    let bend = knee - 0.5 * (hip + ankle);
-    let length = hip.distance(knee) + knee.distance(ankle);
-    let axis = (ankle - hip).normalize_or_zero();
-    (bend - axis * bend.dot(axis), length, axis)
-}
-
-/// Whether a leg's knee, behind its hip-ankle line (against `forward`),
-/// is kept bent backward: from [`STRAIGHT_LEG`] of the leg's length behind
-/// on, and, once it was (`was_back`, last frame's answer), until it comes
-/// within half of that. Nearer the line it is a locked, over-straightened
-/// knee, which [`straighten_locked_knee`] bends forward. The band between
-/// keeps a knee about that far behind from changing sides frame after
-/// frame. The leg is measured by its [`knee_off_line`].
-fn knee_kept_back((off_line, length, _): (Vec3, f32, Vec3), forward: Vec3, was_back: bool) -> bool {
-    let band = STRAIGHT_LEG * length;
-    let off = off_line.length();
-    off_line.dot(forward) < 0.0 && (off >= band || (was_back && off >= 0.5 * band))
-}
-
-/// Straightens a leg whose knee stands behind its hip-ankle line (against
-/// `forward`) and is not `kept_back` ([`knee_kept_back`]: a locked,
-/// over-straightened knee), turning the shin onto the thigh's line, so
-/// that it bends toward forward as a straight leg does. Kept bent
-/// backward, the leg's pole (forward) would have it turned half a turn
-/// about the line to put the knee there, the thigh and shin twisted round
-/// (or, from half of the zone on, the knee left bent backward): the pose
-/// changing sides as the knee crosses that point.
-pub(crate) fn straighten_locked_knee(leg: &mut [JointPose; 3], forward: Vec3, kept_back: bool) {
-    let (off_line, _, _) = knee_off_line(leg);
-    if !kept_back && off_line.dot(forward) < 0.0 {
-        straighten_knee(leg);
-    }
-}
-
-/// Turns a leg's shin onto its thigh's line.
-fn straighten_knee(leg: &mut [JointPose; 3]) {
-    let [hip, knee, ankle] = leg.map(|joint| joint.position);
-    if let (Some(thigh), Some(shin)) =
-        ((knee - hip).try_normalize(), (ankle - knee).try_normalize())
-    {
-        rotate_joint(leg, 1, Quat::from_rotation_arc(shin, thigh));
-    }
 }
 
 /// A solved leg with its sole turned to the ground: the foot takes its

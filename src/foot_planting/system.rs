@@ -20,7 +20,7 @@ use super::component::{
 use super::ground::{GroundHit, GroundQuery, facing_up};
 use super::plan::{
     FootLock, LegPose, LegSmoothing, RigFrameInput, RootTrack, leg_problem, pelvis_offset,
-    plan_leg, straighten_locked_knee, tilt_sole,
+    plan_leg, tilt_sole,
 };
 use crate::batches::{CacheLine, drain_in_order, frames_for, reuse_vec, solve_in_batches};
 use crate::hierarchy::{
@@ -38,7 +38,7 @@ const NO_GROUND_WARNING_SECONDS: f32 = 1.0;
 use crate::scaled::{ScaledStart, scaled_ancestor};
 use crate::solvers::{
     JointPose, TwoBoneChain, chain_reach, direction, end_with_locals, solve_keeping_bend_ratio,
-    solve_two_bone, solve_two_bone_many,
+    solve_two_bone, solve_two_bone_many, straighten_locked_knee,
 };
 use crate::timings::{IkPhase, IkTimings, record_ik_time};
 

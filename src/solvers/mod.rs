@@ -17,6 +17,7 @@ mod ccd;
 mod ccd_many;
 mod joint_limit;
 mod lanes;
+mod locked_knee;
 mod look;
 mod pose;
 mod quarter_turn;
@@ -30,6 +31,9 @@ pub use bend_ratio::{BendRatioReport, solve_keeping_bend_ratio};
 pub use ccd::{CcdReport, CcdSettings, CcdSolver, solve_ccd};
 pub use ccd_many::{CcdChain, MAX_BATCHED_JOINTS, solve_ccd_many};
 pub use joint_limit::{JointConstraint, JointLimit};
+pub(crate) use locked_knee::{
+    STRAIGHT_LEG, knee_kept_back, knee_off_line, straighten_knee, straighten_locked_knee,
+};
 pub use pose::{JointPose, chain_fold, chain_reach, rotate_joint};
 pub(crate) use pose::{chain_span, end_with_locals, link, span_of};
 pub(crate) use two_bone::root_drop_within;
