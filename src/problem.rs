@@ -46,11 +46,13 @@ pub enum IkProblem {
     /// This entity's non-uniform or mirroring scale (on a joint or above
     /// the chain) bends space so that the chain cannot reach its target
     /// exactly: it lands as close as the corrected solve gets, `error()`
-    /// away (measured). Or this entity's negative scale mirrors the end
-    /// joint of a chain that takes its target's rotation
-    /// (`match_target_rotation`): no rotation turns a mirrored frame onto
-    /// the target's (an axis of it points the other way); the chain is
-    /// solved, its end turned by the target's rotation. An `AimIk` under
+    /// away (measured). Or, for a chain that takes its target's rotation
+    /// (`match_target_rotation`), this entity's scale sets the end's frame
+    /// apart from the target's: a negative one mirrors one of the two and
+    /// not the other, or a non-uniform one skews one of them (no rotation
+    /// turns such a frame onto the other: an axis points the other way,
+    /// or the axes are not square); the chain is solved, its end turned by
+    /// the target's rotation. An `AimIk` under
     /// such a scale is not aimed (its shown axes are not its rotation's):
     /// it keeps its animated pose, `error()` infinite.
     ScaledJoint(Entity),

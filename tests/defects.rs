@@ -2086,62 +2086,134 @@ fn a_rig_by_ankles_beside_a_prop_named_like_one_is_set_up() {
 /// Before: the end's X axis pointed opposite the target's, `error()` 0,
 /// no problem.
 fn a_taken_rotation_under_a_mirror_is_reported(ccd: bool) {
+    let mirror = Vec3::new(-1.0, 1.0, 1.0);
+    let (worst, problem, [chain_parent, _]) = taken_rotation(ccd, mirror, Vec3::ONE, false);
+    if worst > 1e-3 {
+        assert_eq!(problem, Some(IkProblem::ScaledJoint(chain_parent)));
+    }
+}
+
+/// An end taking its target's rotation where the two frames are not
+/// alike: the target under a mirror, the chain or the target under a
+/// non-uniform scale (1, 2, 1) (no rotation lays skewed axes on square
+/// ones), each said naming the scale; and both under one mirror, which
+/// is fine (the same frames) and says nothing. (Before, the target's frame
+/// was not looked at: a target under a mirror had the end's axes 2.3 rad
+/// off its own with no problem, both under one mirror said `ScaledJoint`
+/// where the axes matched, a skewed chain's end was 0.34 rad off, no
+/// problem.)
+fn taken_rotations_in_frames_not_alike_are_reported(ccd: bool) {
+    let mirror = Vec3::new(-1.0, 1.0, 1.0);
+    let squash = Vec3::new(1.0, 2.0, 1.0);
+    for (chain_scale, target_scale, shared, scale_of) in [
+        (Vec3::ONE, mirror, false, 1),
+        (squash, Vec3::ONE, false, 0),
+        (Vec3::ONE, squash, false, 1),
+    ] {
+        let (worst, problem, parents) = taken_rotation(ccd, chain_scale, target_scale, shared);
+        let case = format!("ccd {ccd}, chain {chain_scale}, target {target_scale}");
+        assert!(worst > 1e-3, "{case}: the axes {worst} rad apart");
+        assert_eq!(
+            problem,
+            Some(IkProblem::ScaledJoint(parents[scale_of])),
+            "{case}"
+        );
+    }
+    let (worst, problem, _) = taken_rotation(ccd, mirror, mirror, true);
+    assert!(
+        worst < 1e-4,
+        "ccd {ccd}, one mirror: the axes {worst} rad apart"
+    );
+    assert_eq!(problem, None, "ccd {ccd}, one mirror");
+}
+
+/// A two-bone (or, with `ccd`, CCD) chain under a parent scaled
+/// `chain_scale` reaching, end turned to it, a target at (0.3, 0.6, 0.3)
+/// under a parent scaled `target_scale` (with `shared`, the chain's
+/// parent): how far apart the end's axes and the target's are as shown
+/// (the worst axis, radians), the chain's problem, and the two parents.
+fn taken_rotation(
+    ccd: bool,
+    chain_scale: Vec3,
+    target_scale: Vec3,
+    shared: bool,
+) -> (f32, Option<IkProblem>, [Entity; 2]) {
     let _serial = capture_warnings();
     let mut app = headless_app();
-    let mirror = app
-        .world_mut()
-        .spawn(Transform::from_scale(Vec3::new(-1.0, 1.0, 1.0)))
-        .id();
+    let world = app.world_mut();
+    let chain_parent = world.spawn(Transform::from_scale(chain_scale)).id();
+    let target_parent = if shared {
+        chain_parent
+    } else {
+        world.spawn(Transform::from_scale(target_scale)).id()
+    };
     let bones = spawn_bones(
-        app.world_mut(),
-        Some(mirror),
+        world,
+        Some(chain_parent),
         &[
             Vec3::ZERO,
-            Vec3::new(0.0, 0.5, 0.05),
-            Vec3::new(0.0, 0.5, -0.05),
+            Vec3::new(0.0, 0.5, 0.05) / chain_scale,
+            Vec3::new(0.0, 0.5, -0.05) / chain_scale,
         ],
     );
     let grip = Quat::from_rotation_x(0.6) * Quat::from_rotation_y(0.4);
-    let target = app
-        .world_mut()
-        .spawn(Transform::from_xyz(0.3, 0.6, 0.3).with_rotation(grip))
+    let target = world
+        .spawn((
+            Transform::from_translation(Vec3::new(0.3, 0.6, 0.3) / target_scale)
+                .with_rotation(grip),
+            ChildOf(target_parent),
+        ))
         .id();
     let end = bones[2];
     if ccd {
-        app.world_mut().entity_mut(end).insert(CcdIk {
+        world.entity_mut(end).insert(CcdIk {
             target: IkTarget::Entity(target),
             chain_length: 2,
             match_target_rotation: true,
             ..default()
         });
     } else {
-        app.world_mut().entity_mut(end).insert(TwoBoneIk {
+        world.entity_mut(end).insert(TwoBoneIk {
             target: IkTarget::Entity(target),
             match_target_rotation: true,
             ..default()
         });
     }
-    run("mirrored", &mut app, 3);
-    let shown = app
-        .world()
-        .get::<GlobalTransform>(end)
-        .unwrap()
-        .affine()
-        .matrix3;
+    run("a taken rotation", &mut app, 3);
+    let axes = |entity: Entity| {
+        app.world()
+            .get::<GlobalTransform>(entity)
+            .unwrap()
+            .affine()
+            .matrix3
+    };
+    let (shown, wanted) = (axes(end), axes(target));
     let worst = [Vec3::X, Vec3::Y, Vec3::Z]
-        .map(|axis| Vec3::from(shown * bevy::math::Vec3A::from(axis)).angle_between(grip * axis))
+        .map(|axis| {
+            let axis = bevy::math::Vec3A::from(axis);
+            Vec3::from(shown * axis).angle_between(Vec3::from(wanted * axis))
+        })
         .into_iter()
         .fold(0f32, f32::max);
     let state = app.world().get::<IkChainState>(end).unwrap();
     println!(
-        "ccd {ccd}: an axis {worst} rad off the target's, error() {}, {:?}",
+        "ccd {ccd}, chain {chain_scale}, target {target_scale}, shared {shared}: an axis {worst} rad off the target's, error() {}, {:?}",
         state.error(),
         state.problem()
     );
-    assert!(state.error() < 1e-3, "{}", state.error());
-    if worst > 1e-3 {
-        assert_eq!(state.problem(), Some(IkProblem::ScaledJoint(mirror)));
-    }
+    // (A skewed chain's lands as close as it can, `error()` away.)
+    let missed = global_translation(&app, end).distance(global_translation(&app, target));
+    assert!(
+        (state.error() - missed).abs() < 1e-4,
+        "error() {} for {missed}",
+        state.error()
+    );
+    assert!(
+        state.error() < 1e-3 || matches!(state.problem(), Some(IkProblem::ScaledJoint(_))),
+        "{}",
+        state.error()
+    );
+    (worst, state.problem(), [chain_parent, target_parent])
 }
 
 #[test]
@@ -2152,6 +2224,16 @@ fn a_two_bone_end_taking_a_rotation_under_a_mirror_says_so() {
 #[test]
 fn a_ccd_end_taking_a_rotation_under_a_mirror_says_so() {
     a_taken_rotation_under_a_mirror_is_reported(true);
+}
+
+#[test]
+fn a_two_bone_end_taking_a_rotation_in_a_frame_not_alike_says_so() {
+    taken_rotations_in_frames_not_alike_are_reported(false);
+}
+
+#[test]
+fn a_ccd_end_taking_a_rotation_in_a_frame_not_alike_says_so() {
+    taken_rotations_in_frames_not_alike_are_reported(true);
 }
 
 /// [`a_rig_by_ankles_beside_a_prop_named_like_one_is_set_up`] with

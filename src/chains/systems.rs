@@ -35,7 +35,7 @@ use bevy::ecs::entity::Entity;
 use bevy::ecs::lifecycle::RemovedComponents;
 use bevy::ecs::query::{Changed, Has};
 use bevy::ecs::system::{Local, Query, ResMut, SystemParam};
-use bevy::math::{Quat, Vec3};
+use bevy::math::{Mat3A, Quat, Vec3};
 use bevy::platform::time::Instant;
 use core::any::TypeId;
 use core::cell::Cell;
@@ -231,6 +231,9 @@ pub(crate) struct ChainFrame<S> {
     /// The end joint's frame is mirrored (see
     /// [`ForwardKinematics::mirrored`]): its axes are not its rotation's.
     end_mirrored: bool,
+    /// The frame of the target whose rotation the end takes (a
+    /// `match_target_rotation` chain's target entity).
+    target_frame: FrameShape,
     /// The axes of the root's parent's frame, which `IkPole::Local` is
     /// given in.
     root_parent_axes: FrameAxes,
@@ -276,6 +279,7 @@ impl<S> Default for ChainFrame<S> {
             follower_flattened: None,
             pre_ik_end: None,
             end_mirrored: false,
+            target_frame: FrameShape::default(),
             root_parent_axes: FrameAxes::default(),
         }
     }
@@ -1087,7 +1091,11 @@ pub(super) fn begin_set_up<C: ChainComponent, S>(
         ik.match_target_rotation(),
         chain.state,
         hierarchy,
-    );
+    )
+    .map(|(position, rotation, frame)| {
+        chain.frame.target_frame = frame;
+        (position, rotation)
+    });
     if !ik.is_on() {
         // Nothing to write: the joints are in their pre-IK pose, and
         // `error()` says where that leaves the end (and a follower hidden
@@ -1110,6 +1118,48 @@ fn scale_problem(flattened: Option<Entity>, mirrored: Option<Entity>) -> Option<
     flattened
         .map(IkProblem::FollowerScaledToZero)
         .or(mirrored.map(IkProblem::ScaledJoint))
+}
+
+/// Whether a chain's end's frame is skewed by a non-uniform scale above
+/// it (its axes not square; a mirror alone leaves them square), from its
+/// parent's pose as found (only for a chain found scaled above its end).
+fn end_skewed<S>(end: Entity, frame: &ChainFrame<S>, hierarchy: &HierarchyReader) -> bool {
+    frame.scaled_entity().is_some_and(|scaled| scaled != end)
+        && hierarchy
+            .parent(end)
+            .and_then(|parent| hierarchy.world_pose(parent))
+            .is_some_and(|pose| FrameShape::of(pose.affine.matrix3).skewed)
+}
+
+/// The entity whose scale sets a chain's end's frame apart from its
+/// target's, whose rotation it takes: a non-uniform scale above the end
+/// (the chain's, found as it was set up), or the mirror of the one of
+/// the two that is mirrored, or a non-uniform scale above the target.
+#[cold]
+fn scale_apart<S>(
+    end: Entity,
+    frame: &ChainFrame<S>,
+    target: IkTarget,
+    hierarchy: &HierarchyReader,
+) -> Entity {
+    if end_skewed(end, frame, hierarchy)
+        && let Some(scaled) = frame.scaled_entity()
+    {
+        return scaled;
+    }
+    let IkTarget::Entity(target) = target else {
+        return end;
+    };
+    if frame.end_mirrored != frame.target_frame.mirrored {
+        let mirrored = if frame.end_mirrored { end } else { target };
+        return mirroring_entity(mirrored, hierarchy);
+    }
+    hierarchy
+        .parent(target)
+        .and_then(|parent| {
+            hierarchy.nearest_up(parent, |transform| !uniform_scale(transform.scale))
+        })
+        .unwrap_or(target)
 }
 
 /// The entity on or above `end` whose negative scale mirrors it: the first
@@ -1146,12 +1196,16 @@ pub(super) fn conclude<C: ChainComponent, S>(
         // be turned to it: no rotation turns a mirrored frame onto the
         // target's.)
         let flattened = chain.frame.follower_flattened;
-        let mirrored =
-            chain.frame.end_mirrored && chain.ik.match_target_rotation() && chain.ik.is_on();
+        let frame = &chain.frame;
+        let taken = chain.ik.match_target_rotation() && chain.ik.is_on();
+        let frames_apart = taken
+            && (frame.end_mirrored != frame.target_frame.mirrored
+                || frame.target_frame.skewed
+                || end_skewed(chain.end, frame, hierarchy));
         match outcome {
-            Ok(None) if flattened.is_some() || mirrored => scale_problem(
+            Ok(None) if flattened.is_some() || frames_apart => scale_problem(
                 flattened,
-                mirrored.then(|| mirroring_entity(chain.end, hierarchy)),
+                frames_apart.then(|| scale_apart(chain.end, frame, chain.ik.target(), hierarchy)),
             ),
             Ok(warning) => warning,
             Err(problem) => Some(problem),
@@ -1537,7 +1591,8 @@ fn resolve_target(
     takes_rotation: bool,
     state: &mut IkChainState,
     hierarchy: &HierarchyReader,
-) -> Result<(Vec3, Option<Quat>), IkProblem> {
+) -> Result<(Vec3, Option<Quat>, FrameShape), IkProblem> {
+    let mut frame = FrameShape::default();
     let (position, rotation) = match target {
         IkTarget::Entity(entity)
             if state.topology.root_target == Some(entity)
@@ -1550,6 +1605,7 @@ fn resolve_target(
                 .transforms
                 .get(entity)
                 .map_err(|_| IkProblem::TargetMissing(entity))?;
+            frame.mirrored = mirrors(transform.scale);
             (transform.translation, Some(transform.rotation))
         }
         IkTarget::Entity(entity) => {
@@ -1568,6 +1624,7 @@ fn resolve_target(
                     .transforms
                     .get(entity)
                     .map_err(|_| IkProblem::TargetMissing(entity))?;
+                frame.mirrored = mirrors(transform.scale);
                 (transform.translation, transform.rotation, is_joint(entity))
             } else {
                 let in_chain = Cell::new(false);
@@ -1579,6 +1636,9 @@ fn resolve_target(
                         *transform
                     })
                     .ok_or(IkProblem::TargetMissing(entity))?;
+                if takes_rotation {
+                    frame = FrameShape::of(pose.affine.matrix3);
+                }
                 (pose.translation(), pose.rotation, in_chain.get())
             };
             if in_chain {
@@ -1600,9 +1660,38 @@ fn resolve_target(
         length_squared.is_finite() && length_squared > 1e-12
     };
     if position.is_finite() && rotation.is_none_or(normalises) {
-        Ok((position, rotation))
+        Ok((position, rotation, frame))
     } else {
         Err(IkProblem::NonFiniteTarget)
+    }
+}
+
+/// How a frame as shown (a target's whose rotation the end takes, an end's
+/// parent's) stands to its rotation: mirrored (its axes are its
+/// rotation's, one turned the other way) or skewed (by a non-uniform
+/// scale above it: its axes are not square).
+#[derive(Clone, Copy, Debug, Default, PartialEq)]
+pub(super) struct FrameShape {
+    mirrored: bool,
+    skewed: bool,
+}
+
+impl FrameShape {
+    /// The frame of world axes `linear` (its own scale in: it scales each
+    /// axis, turning none but a negative one's).
+    fn of(linear: Mat3A) -> Self {
+        let gram = linear.transpose() * linear;
+        let bar = 1e-5 * gram.x_axis.x.max(gram.y_axis.y).max(gram.z_axis.z);
+        Self {
+            mirrored: linear.determinant() < 0.0,
+            skewed: gram
+                .x_axis
+                .y
+                .abs()
+                .max(gram.x_axis.z.abs())
+                .max(gram.y_axis.z.abs())
+                > bar,
+        }
     }
 }
 
