@@ -1136,6 +1136,79 @@ fn a_joint_limit_taken_off_frees_its_joint() {
     );
 }
 
+/// A limit put on a CCD joint while the chain's end is disabled (Bevy's
+/// `Disabled`: left out of every query, the IK's too) holds once it is
+/// enabled again. (Before, the chain's joints were found unchanged when it
+/// came back, the limit's insertion long read and gone: the elbow 1.5 rad
+/// past it, the arm reaching, no problem.)
+#[test]
+fn a_limit_put_on_while_a_chain_is_disabled_holds_when_it_is_enabled() {
+    use bevy::ecs::entity_disabling::Disabled;
+    let _serial = capture_warnings();
+    let mut app = headless_app();
+    let (bones, target, limit, ccd) = arm_with_a_tight_elbow(&mut app);
+    app.world_mut()
+        .entity_mut(bones[1])
+        .remove::<IkJointLimit>();
+    app.world_mut().entity_mut(bones[2]).insert(ccd);
+    let reached = |app: &App| global_translation(app, bones[2]).distance(target);
+    run("free", &mut app, 10);
+    assert!(reached(&app) < 1e-3, "{}", reached(&app));
+    app.world_mut().entity_mut(bones[2]).insert(Disabled);
+    app.world_mut().entity_mut(bones[1]).insert(limit);
+    run("disabled", &mut app, 2);
+    app.world_mut().entity_mut(bones[2]).remove::<Disabled>();
+    run("enabled", &mut app, 30);
+    assert!(
+        reached(&app) > 0.05,
+        "the limit does not hold: {}",
+        reached(&app)
+    );
+    let state = app.world().get::<IkChainState>(bones[2]).unwrap();
+    assert!(
+        matches!(
+            state.problem(),
+            Some(IkProblem::TargetNotReached { limited: true, .. })
+        ),
+        "{:?}",
+        state.problem()
+    );
+}
+
+/// A setting mended while a chain's end is disabled is taken when it is
+/// enabled again. (Before, the chain kept saying `InvalidSetting`, never
+/// solved, until the component was touched again.)
+#[test]
+fn a_setting_mended_while_a_chain_is_disabled_is_taken_when_it_is_enabled() {
+    use bevy::ecs::entity_disabling::Disabled;
+    let _serial = capture_warnings();
+    let mut app = headless_app();
+    let (bones, target, _, ccd) = arm_with_a_tight_elbow(&mut app);
+    app.world_mut()
+        .entity_mut(bones[1])
+        .remove::<IkJointLimit>();
+    app.world_mut().entity_mut(bones[2]).insert(CcdIk {
+        tolerance: f32::NAN,
+        ..ccd
+    });
+    run("a NaN tolerance", &mut app, 2);
+    let problem = |app: &App| app.world().get::<IkChainState>(bones[2]).unwrap().problem();
+    assert!(matches!(problem(&app), Some(IkProblem::InvalidSetting(_))));
+    app.world_mut().entity_mut(bones[2]).insert(Disabled);
+    run("disabled", &mut app, 1);
+    app.world_mut()
+        .entity_mut(bones[2])
+        .get_mut::<CcdIk>()
+        .unwrap()
+        .tolerance = 1e-4;
+    run("mended", &mut app, 1);
+    app.world_mut().entity_mut(bones[2]).remove::<Disabled>();
+    run("enabled", &mut app, 5);
+    assert_eq!(problem(&app), None);
+    let reached = global_translation(&app, bones[2]).distance(target);
+    assert!(reached < 1e-3, "{reached}");
+}
+
 /// A CCD chain that stops short of a target within its reach says why:
 /// its joint limits hold it ([`arm_with_a_tight_elbow`]), or its sweeps
 /// ran out (one sweep, no extrapolation, on a six-joint chain). Before,

@@ -151,6 +151,14 @@ impl Default for IkChainState {
 }
 
 impl IkChainState {
+    /// Reads the chain's limits and settings afresh next frame, from no
+    /// warm start (its entity was disabled: their edits went unseen).
+    pub(crate) fn read_afresh(&mut self) {
+        self.warm.clear();
+        self.settings_check = None;
+        self.topology.limits_read = None;
+    }
+
     /// Forgets the last result and what the next solve would start from
     /// (the chain's component was taken off).
     pub(crate) fn forget_result(&mut self) {

@@ -63,6 +63,26 @@ pub(crate) fn reparented(_: On<Insert, ChildOf>, mut overlaps: ResMut<ChainOverl
     overlaps.aim_stale = true;
 }
 
+/// A chain's end enabled again (Bevy's `Disabled` taken off): while it was
+/// left out of every query, the edits of its limits and settings, and the
+/// re-parentings that had chains looked at again, were read without it,
+/// so its limits and settings are read afresh, its warm start forgotten
+/// and the chains looked at again.
+pub(crate) fn enabled_again(
+    enabled: On<Remove, bevy::ecs::entity_disabling::Disabled>,
+    mut chains: Query<
+        &mut IkChainState,
+        bevy::ecs::query::With<bevy::ecs::entity_disabling::Disabled>,
+    >,
+    mut overlaps: ResMut<ChainOverlaps>,
+) {
+    if let Ok(mut state) = chains.get_mut(enabled.entity) {
+        state.read_afresh();
+        overlaps.stale = true;
+        overlaps.aim_stale = true;
+    }
+}
+
 /// See [`reparented`].
 pub(crate) fn unparented(_: On<Remove, ChildOf>, mut overlaps: ResMut<ChainOverlaps>) {
     overlaps.stale = true;

@@ -6,7 +6,7 @@ use super::aim_system::solve_aim_chains;
 use super::ccd_ik::CcdIk;
 use super::ik_chain_state::IkChainState;
 use super::ik_joint_limit::IkJointLimit;
-use super::moved::{ChainOverlaps, measure_moved_chains, reparented, unparented};
+use super::moved::{ChainOverlaps, enabled_again, measure_moved_chains, reparented, unparented};
 use super::systems::ChainComponent;
 use super::systems::{solve_ccd_chains, solve_two_bone_chains};
 use super::two_bone_ik::TwoBoneIk;
@@ -39,6 +39,7 @@ impl Plugin for ChainsPlugin {
             .init_resource::<ChainOverlaps>()
             .add_observer(reparented)
             .add_observer(unparented)
+            .add_observer(enabled_again)
             .add_systems(
                 PostUpdate,
                 solve_aim_chains
