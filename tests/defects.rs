@@ -109,6 +109,15 @@ fn zero_length_limit_axes_free_their_joint() {
         },
         "rest",
     );
+    // Nor is one so long its squared length overflows, which normalises
+    // to zero (before, as the rest of no length did).
+    non_finite_limit_frees_its_joint(
+        IkJointLimit {
+            rest: Some(Quat::from_xyzw(0.0, 0.0, 0.0, 2e19)),
+            ..IkJointLimit::new(JointLimit::hinge(Vec3::X, -0.1, 0.1))
+        },
+        "rest",
+    );
 }
 
 /// The hinge on [`arm_with_a_limited_end`]'s end joint.

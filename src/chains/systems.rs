@@ -1553,11 +1553,15 @@ fn joint_constraint(
         .non_finite_field()
         .or_else(|| limit.limit.axis_without_direction())
         .or_else(|| {
-            // (A rest of no length is no rotation; any other is taken as
-            // the rotation it is a multiple of.)
+            // (A rest of no length is no rotation, nor one whose squared
+            // length overflows, which normalises to none; any other is
+            // taken as the rotation it is a multiple of.)
             limit
                 .rest
-                .is_some_and(|rest| !(rest.is_finite() && rest.length_squared() > 1e-12))
+                .is_some_and(|rest| {
+                    let length_squared = rest.length_squared();
+                    !(rest.is_finite() && length_squared.is_finite() && length_squared > 1e-12)
+                })
                 .then_some("rest")
         });
     match field {
