@@ -2652,3 +2652,32 @@ fn a_locked_knee_bends_toward_its_pole_without_a_half_turn() {
         assert!(knee.z > 0.0, "the knee bent backward: {knee}");
     }
 }
+
+/// A CCD chain with two joints at one place (a twist bone on its parent's
+/// origin) still reaches through its other joints: nothing to tell, and
+/// its warm start is kept. (Before, it said `ZeroLengthBone` every frame,
+/// which hid its other problems, and never kept a warm start.)
+#[test]
+fn a_ccd_chain_with_a_bone_of_no_length_that_reaches_says_nothing() {
+    let _serial = capture_warnings();
+    let mut app = headless_app();
+    let bones = spawn_bones(
+        app.world_mut(),
+        None,
+        &[Vec3::ZERO, Vec3::Y * 0.5, Vec3::ZERO, Vec3::Y * 0.5],
+    );
+    let target = Vec3::new(0.4, 0.6, 0.2);
+    app.world_mut().entity_mut(bones[3]).insert(CcdIk {
+        target: IkTarget::Position(target),
+        chain_length: 3,
+        iterations: 32,
+        warm_start: true,
+        ..default()
+    });
+    let warnings = run("a bone of no length", &mut app, 30);
+    let reached = global_translation(&app, bones[3]).distance(target);
+    let state = app.world().get::<IkChainState>(bones[3]).unwrap();
+    assert!(reached < 1e-3, "{reached}");
+    assert_eq!(state.problem(), None);
+    assert!(warnings.is_empty(), "{warnings:?}");
+}

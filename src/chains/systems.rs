@@ -556,26 +556,31 @@ fn apply_ccd_solution(
     let shortest = shortest_bone(poses);
     let tolerance = pending.settings.tolerance;
     let warning = scale_warning.or_else(|| {
-        poses
-            .windows(2)
-            .any(|pair| pair[0].position.distance_squared(pair[1].position) <= shortest * shortest)
-            .then_some(IkProblem::ZeroLengthBone)
-            .or_else(|| chain.state.limit_problem.clone())
-            .or_else(|| {
-                // A chain that stopped short says why, as a two-bone
-                // chain does.
-                let root = chain.state.ledger.entries()[0].entity;
-                let state = &*chain.state;
-                let (error, sweeps) = (state.error(), report.iterations);
-                ccd_stopped_short(
-                    root,
-                    poses,
-                    pending.target,
-                    (error, tolerance),
-                    sweeps,
-                    state,
-                )
+        chain.state.limit_problem.clone().or_else(|| {
+            // A chain that stopped short says why, as a two-bone chain
+            // does: a bone of no length first (its joint turns nothing
+            // of it; one that reached, through its other joints, has
+            // nothing to tell).
+            let root = chain.state.ledger.entries()[0].entity;
+            let state = &*chain.state;
+            let (error, sweeps) = (state.error(), report.iterations);
+            let short = ccd_stopped_short(
+                root,
+                poses,
+                pending.target,
+                (error, tolerance),
+                sweeps,
+                state,
+            )?;
+            let zero_bone = poses.windows(2).any(|pair| {
+                pair[0].position.distance_squared(pair[1].position) <= shortest * shortest
+            });
+            Some(if zero_bone {
+                IkProblem::ZeroLengthBone
+            } else {
+                short
             })
+        })
     });
     let scaled = chain.frame.scaled.map(|(_, slot)| &scaled_starts[slot]);
     let end_held = write_blended(
