@@ -700,6 +700,18 @@ fn a_world_up_too_long_to_use_is_refused() {
     );
 }
 
+/// A chain length of 0 (before, aimed as 1 without a word).
+#[test]
+fn a_chain_length_of_zero_is_refused() {
+    let _guard = capture_warnings();
+    let (warnings, problem, kept) = bad_aim(|target, forward| aim_at(target, forward, 0));
+    assert!(
+        matches!(problem, Some(IkProblem::InvalidSetting(what)) if what.contains("chain_length"))
+    );
+    assert!(kept);
+    assert_eq!(warnings.len(), 1, "{warnings:?}");
+}
+
 #[test]
 fn shares_of_the_wrong_length_are_refused() {
     let _guard = capture_warnings();

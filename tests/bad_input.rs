@@ -336,8 +336,14 @@ fn nan_weight_and_ccd_settings() {
 fn ccd_settings_that_solve_nothing_are_invalid() {
     let _serial = capture_warnings();
     type Case = (&'static str, fn(&mut CcdIk), &'static str);
-    let cases: [Case; 4] = [
+    let cases: [Case; 5] = [
         ("no iterations", |ik| ik.iterations = 0, "`iterations`"),
+        // (Before, solved as 1, the parent turned without a word.)
+        (
+            "a chain length of 0",
+            |ik| ik.chain_length = 0,
+            "`chain_length`",
+        ),
         // (Would stall the frame on a target it cannot reach.)
         (
             "u32::MAX iterations",

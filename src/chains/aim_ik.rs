@@ -99,6 +99,10 @@ impl AimIk {
         let finite = |v: Vec3| v.is_finite();
         if !self.weight.is_finite() {
             Some("`weight` is not finite (use 0 to 1)")
+        } else if self.chain_length == 0 {
+            Some(
+                "`chain_length` is 0: it counts the joints that turn, this bone included (use 1 or more)",
+            )
         } else if !(finite(self.axis.forward) && finite(self.axis.up) && finite(self.axis.offset)) {
             Some("`axis` has a NaN or infinite field")
         } else if self.axis.frame().is_none() {

@@ -33,7 +33,8 @@ use crate::solvers::CcdSettings;
 pub struct CcdIk {
     /// Where the end joint should go.
     pub target: IkTarget,
-    /// How many ancestors of this entity are rotated (at least 1); this
+    /// How many ancestors of this entity are rotated (at least 1: 0 is an
+    /// `InvalidSetting`); this
     /// entity, the end, is carried, not turned: `chain_length: 2` on a hand
     /// turns the forearm and the upper arm (an [`AimIk`](super::AimIk)'s
     /// `chain_length` counts its own bone).
@@ -121,6 +122,10 @@ impl CcdIk {
             // (Infinite, nothing is solved and nothing is out of reach;
             // negative, no solve ever counts as reaching the target.)
             Some("`tolerance` must be a finite distance, 0 or more")
+        } else if self.chain_length == 0 {
+            Some(
+                "`chain_length` is 0: it counts the joints above the end that turn (use 1 or more)",
+            )
         } else if self.iterations == 0 {
             Some("`iterations` is 0: the chain is never solved (use 1 or more)")
         } else if self.iterations > MAX_ITERATIONS {
