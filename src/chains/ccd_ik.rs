@@ -34,10 +34,9 @@ pub struct CcdIk {
     /// Where the end joint should go.
     pub target: IkTarget,
     /// How many ancestors of this entity are rotated (at least 1: 0 is an
-    /// `InvalidSetting`); this
-    /// entity, the end, is carried, not turned: `chain_length: 2` on a hand
-    /// turns the forearm and the upper arm (an [`AimIk`](super::AimIk)'s
-    /// `chain_length` counts its own bone).
+    /// `InvalidSetting`); this entity, the end, is carried, not turned:
+    /// `chain_length: 2` on a hand turns the forearm and the upper arm (an
+    /// [`AimIk`](super::AimIk)'s `chain_length` counts its own bone).
     pub chain_length: usize,
     /// Most sweeps per frame (1 to [`MAX_ITERATIONS`]).
     pub iterations: u32,
