@@ -952,6 +952,72 @@ fn a_follower_off_the_end_under_a_mirror_keeps_its_offset() {
     }
 }
 
+/// A follower whose own parent mirrors it (-1, 1, 1: a left copy of a
+/// right hand's control), on a chain under no scale: carried by the
+/// wrist as it turns, it keeps its offset from the wrist. (Before, it was
+/// turned by the wrist's turn in its parent's rotation, which under the
+/// mirror is not its frame's: its axes 0.89 off, no problem.)
+#[test]
+fn a_follower_under_a_mirror_of_its_own_keeps_its_offset() {
+    for (ccd, scale) in [
+        (false, Vec3::new(-1.0, 1.0, 1.0)),
+        (true, Vec3::new(-1.0, 1.0, 1.0)),
+        (false, Vec3::new(1.0, 1.0, -1.0)),
+    ] {
+        let _serial = capture_warnings();
+        let mut app = headless_app();
+        let bones = arm(&mut app);
+        app.update();
+        let wrist_frame = |app: &App| {
+            app.world()
+                .get::<GlobalTransform>(bones[2])
+                .unwrap()
+                .affine()
+        };
+        let before = wrist_frame(&app);
+        let at = before.transform_point3(Vec3::new(0.0, -0.05, 0.1));
+        let parent = app.world_mut().spawn(Transform::from_scale(scale)).id();
+        let control = app
+            .world_mut()
+            .spawn((
+                Transform::from_translation(at / scale).with_rotation(Quat::from_rotation_x(0.4)),
+                ChildOf(parent),
+            ))
+            .id();
+        let in_wrist = |app: &App, wrist: bevy::math::Affine3A| {
+            wrist.inverse()
+                * app
+                    .world()
+                    .get::<GlobalTransform>(control)
+                    .unwrap()
+                    .affine()
+        };
+        app.update();
+        let offset = in_wrist(&app, before);
+        let target = IkTarget::Position(Vec3::new(0.3, 0.5, 0.2));
+        reach_carrying(&mut app, bones[2], ccd, target, control, 1.0);
+        let warnings = run("a follower under a scale of its own", &mut app, 5);
+        let wrist = wrist_frame(&app);
+        let moved = wrist.translation.distance(before.translation);
+        let now = in_wrist(&app, wrist);
+        let off = now.translation.distance(offset.translation);
+        let turned = (now.matrix3 - offset.matrix3)
+            .abs()
+            .to_cols_array()
+            .into_iter()
+            .fold(0f32, f32::max);
+        println!(
+            "ccd {ccd}, {scale}: the wrist moved {moved:.3}; the control {off:e} off its place, its axes {turned:e} off"
+        );
+        assert!(moved > 0.05, "ccd {ccd}, {scale}: moved {moved}");
+        assert!(
+            off < 1e-4 && turned < 1e-4,
+            "ccd {ccd}, {scale}: {off}, {turned}"
+        );
+        assert!(warnings.is_empty(), "{warnings:?}");
+    }
+}
+
 /// A `CcdIk` whose hand takes its target's rotation as far as the hand's
 /// limit allows (the limit holds it 2 rad short), its target out of reach
 /// (what it says), beside a `TwoBoneIk` that is off on the arm's bones

@@ -35,7 +35,7 @@ use bevy::ecs::entity::Entity;
 use bevy::ecs::lifecycle::RemovedComponents;
 use bevy::ecs::query::{Changed, Has};
 use bevy::ecs::system::{Local, Query, ResMut, SystemParam};
-use bevy::math::{Mat3A, Quat, Vec3};
+use bevy::math::{Affine3A, Mat3A, Quat, Vec3};
 use bevy::platform::time::Instant;
 use core::any::TypeId;
 use core::cell::Cell;
@@ -244,6 +244,10 @@ pub(crate) struct ChainFrame<S> {
 pub(super) struct FollowerFrame {
     local: Transform,
     parent: WorldPose,
+    /// The follower's parent's frame is mirrored (by a scale above it that
+    /// is not uniform, its axes still square): its rotation's axes are not
+    /// the frame's, so the follower is carried with the full transforms.
+    parent_mirrored: bool,
     end: JointPose,
 }
 
@@ -1801,6 +1805,14 @@ pub(super) fn write_blended(
             });
             end_with_locals(poses, locals)
         };
+        if found.parent_mirrored {
+            // The follower's own frame is not its rotation's: carried by
+            // the end's move as a transform. (The chain's uniform scale
+            // cancels out of the move.)
+            let from = Affine3A::from_rotation_translation(found.end.rotation, found.end.position);
+            let to = Affine3A::from_rotation_translation(rotation, position);
+            return carried_local_affine(&found.local, &found.parent, from, to);
+        }
         follow_end(found, position, rotation, 1.0)
     });
     if followed.is_some_and(|pose| !(pose.rotation.is_finite() && pose.translation.is_finite())) {
@@ -1903,9 +1915,15 @@ fn take_follower<C: ChainComponent, S>(
         state.follower.push(follower, Channels::Both, transform);
     }
     let local = state.follower.entries_mut()[0].take(transform);
-    let parent = hierarchy
-        .parent_world_pose(follower)
+    let (parent, parent_uniform) = hierarchy
+        .parent_world_pose_and_scale(follower)
         .ok_or(IkProblem::BadJoint(follower))?;
+    // (Under a squash no transform of the follower's keeps its offset as
+    // the end turns: a skewed frame; it is turned as in its rotation's.)
+    let parent_mirrored = !parent_uniform && {
+        let shape = FrameShape::of(parent.affine.matrix3);
+        shape.mirrored && !shape.skewed
+    };
     if parent.flattened() {
         // A prop hidden by a zero scale: nowhere to carry it to. The chain
         // is solved without it.
@@ -1921,6 +1939,11 @@ fn take_follower<C: ChainComponent, S>(
             .last()
             .ok_or(IkProblem::BadJoint(chain.end))?,
     };
-    chain.frame.follower = Some(FollowerFrame { local, parent, end });
+    chain.frame.follower = Some(FollowerFrame {
+        local,
+        parent,
+        parent_mirrored,
+        end,
+    });
     Ok(())
 }

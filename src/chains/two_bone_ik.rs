@@ -73,8 +73,11 @@ pub struct TwoBoneIk {
     /// bone a Blender IK rig animates the visible foot or hand on (not a
     /// child of the end joint). It keeps the offset from the end joint the
     /// animation gave it this frame, in position and rotation, and follows
-    /// the solve rigidly. It must not be one of the chain's joints, above
-    /// them or below them (`IkProblem::FollowerInChain`).
+    /// the solve rigidly (under a mirror above it too; under a squash, a
+    /// non-uniform scale above it, its frame is skewed by any turn, which
+    /// no `Transform` holds: it is turned as in its parent's rotation). It
+    /// must not be one of the chain's joints, above them or below them
+    /// (`IkProblem::FollowerInChain`).
     pub follower: Option<Entity>,
 }
 
