@@ -43,7 +43,10 @@ pub struct TwoBoneIk {
     pub target: IkTarget,
     /// Which way the middle joint points. `None` keeps the bend plane the
     /// animation gives, as does a pole on the line from the root joint to
-    /// the target (it points to no side of it). A middle joint a little
+    /// the target (it points to no side of it); a straight chain has none,
+    /// and bends toward the side of its line the target is on (a limb the
+    /// animation straightens needs a pole or `hinge_axis`, or its knee goes
+    /// where the target is, backward too). A middle joint a little
     /// behind its line, away from the pole (within 2 % of the chain's
     /// length: a locked, over-straightened knee), bends toward the pole as
     /// a straight chain does; farther behind, it keeps its bend, the chain
