@@ -2298,6 +2298,88 @@ fn taken_rotation(
     (worst, state.problem(), [chain_parent, target_parent])
 }
 
+/// [`taken_rotations_in_frames_not_alike_are_reported`] where the scale is
+/// a joint's own: an elbow scaled (1, 1.5, 1) skews the hand's frame, said;
+/// a target scaled (1, 2, 1) of its own has its rotation's axes, fine.
+/// (Before, the elbow's skew was looked for in its own axes, which its
+/// scale only lengthens: the hand's axes 0.4 rad off the grip's, no
+/// problem.)
+#[test]
+fn a_taken_rotation_under_a_scaled_elbow_says_so_and_a_scaled_target_does_not() {
+    for ccd in [false, true] {
+        let _serial = capture_warnings();
+        let mut app = headless_app();
+        let world = app.world_mut();
+        let bones = spawn_bones(
+            world,
+            None,
+            &[
+                Vec3::ZERO,
+                Vec3::new(0.0, 0.5, 0.05),
+                Vec3::new(0.0, 0.5, -0.05),
+            ],
+        );
+        let grip = Quat::from_rotation_x(0.6) * Quat::from_rotation_y(0.4);
+        for (elbow_scale, target_scale) in [
+            (Vec3::new(1.0, 1.5, 1.0), Vec3::ONE),
+            (Vec3::ONE, Vec3::new(1.0, 2.0, 1.0)),
+        ] {
+            let world = app.world_mut();
+            world.get_mut::<Transform>(bones[1]).unwrap().scale = elbow_scale;
+            let holder = world.spawn(Transform::default()).id();
+            let target = world
+                .spawn((
+                    Transform::from_xyz(0.3, 0.6, 0.3)
+                        .with_rotation(grip)
+                        .with_scale(target_scale),
+                    ChildOf(holder),
+                ))
+                .id();
+            let ik = IkTarget::Entity(target);
+            if ccd {
+                world.entity_mut(bones[2]).insert(CcdIk {
+                    target: ik,
+                    chain_length: 2,
+                    match_target_rotation: true,
+                    ..default()
+                });
+            } else {
+                world.entity_mut(bones[2]).insert(TwoBoneIk {
+                    target: ik,
+                    match_target_rotation: true,
+                    ..default()
+                });
+            }
+            run("a scaled elbow or target", &mut app, 3);
+            let axes = |entity: Entity| {
+                app.world()
+                    .get::<GlobalTransform>(entity)
+                    .unwrap()
+                    .affine()
+                    .matrix3
+            };
+            let (shown, wanted) = (axes(bones[2]), axes(target));
+            let worst = [Vec3::X, Vec3::Y, Vec3::Z]
+                .map(|axis| {
+                    let axis = bevy::math::Vec3A::from(axis);
+                    Vec3::from(shown * axis).angle_between(Vec3::from(wanted * axis))
+                })
+                .into_iter()
+                .fold(0f32, f32::max);
+            let problem = app.world().get::<IkChainState>(bones[2]).unwrap().problem();
+            let case = format!("ccd {ccd}, elbow {elbow_scale}, target {target_scale}");
+            if elbow_scale != Vec3::ONE {
+                assert!(worst > 1e-3, "{case}: {worst}");
+                assert_eq!(problem, Some(IkProblem::ScaledJoint(bones[1])), "{case}");
+            } else {
+                assert!(worst < 1e-3, "{case}: {worst}");
+                assert_eq!(problem, None, "{case}");
+            }
+            app.world_mut().entity_mut(target).despawn();
+        }
+    }
+}
+
 #[test]
 fn a_two_bone_end_taking_a_rotation_under_a_mirror_says_so() {
     a_taken_rotation_under_a_mirror_is_reported(false);

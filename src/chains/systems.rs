@@ -1137,7 +1137,7 @@ fn end_skewed<S>(end: Entity, frame: &ChainFrame<S>, hierarchy: &HierarchyReader
         && hierarchy
             .parent(end)
             .and_then(|parent| hierarchy.world_pose(parent))
-            .is_some_and(|pose| FrameShape::of(pose.affine.matrix3).skewed)
+            .is_some_and(|pose| !conformal(pose.affine.matrix3))
 }
 
 /// The entity whose scale sets a chain's end's frame apart from its
@@ -1649,8 +1649,16 @@ fn resolve_target(
                         *transform
                     })
                     .ok_or(IkProblem::TargetMissing(entity))?;
-                if takes_rotation {
-                    frame = FrameShape::of(pose.affine.matrix3);
+                if takes_rotation && let Ok(transform) = hierarchy.transforms.get(entity) {
+                    // (Its parent's axes: the world's over its own.)
+                    let local = Mat3A::from_quat(transform.rotation)
+                        * Mat3A::from_diagonal(transform.scale);
+                    let parent = if local.determinant() != 0.0 {
+                        pose.affine.matrix3 * local.inverse()
+                    } else {
+                        Mat3A::IDENTITY
+                    };
+                    frame = FrameShape::of(pose.affine.matrix3, parent);
                 }
                 (pose.translation(), pose.rotation, in_chain.get())
             };
@@ -1690,22 +1698,34 @@ pub(super) struct FrameShape {
 }
 
 impl FrameShape {
-    /// The frame of world axes `linear` (its own scale in: it scales each
-    /// axis, turning none but a negative one's).
-    fn of(linear: Mat3A) -> Self {
-        let gram = linear.transpose() * linear;
-        let bar = 1e-5 * gram.x_axis.x.max(gram.y_axis.y).max(gram.z_axis.z);
+    /// The frame of an entity whose world axes are `linear` (its own scale
+    /// in) hanging in a frame of world axes `parent`: mirrored by a
+    /// negative scale, its own or above; skewed where `parent` is not a
+    /// rotation times a uniform scale (its own scale lengthens its axes,
+    /// turning none: a turn in such a frame shears them).
+    fn of(linear: Mat3A, parent: Mat3A) -> Self {
         Self {
             mirrored: linear.determinant() < 0.0,
-            skewed: gram
-                .x_axis
-                .y
-                .abs()
-                .max(gram.x_axis.z.abs())
-                .max(gram.y_axis.z.abs())
-                > bar,
+            skewed: !conformal(parent),
         }
     }
+}
+
+/// Whether `linear` is a rotation (or a mirror) times a uniform scale: its
+/// axes square and of one length, within 1e-5 of it.
+fn conformal(linear: Mat3A) -> bool {
+    let gram = linear.transpose() * linear;
+    let [x, y, z] = [gram.x_axis.x, gram.y_axis.y, gram.z_axis.z];
+    let bar = 1e-5 * x.max(y).max(z);
+    (x - y).abs() <= bar
+        && (y - z).abs() <= bar
+        && gram
+            .x_axis
+            .y
+            .abs()
+            .max(gram.x_axis.z.abs())
+            .max(gram.y_axis.z.abs())
+            <= bar
 }
 
 /// How a chain's solve moves its end joint.
@@ -1920,10 +1940,9 @@ fn take_follower<C: ChainComponent, S>(
         .ok_or(IkProblem::BadJoint(follower))?;
     // (Under a squash no transform of the follower's keeps its offset as
     // the end turns: a skewed frame; it is turned as in its rotation's.)
-    let parent_mirrored = !parent_uniform && {
-        let shape = FrameShape::of(parent.affine.matrix3);
-        shape.mirrored && !shape.skewed
-    };
+    let parent_mirrored = !parent_uniform
+        && parent.affine.matrix3.determinant() < 0.0
+        && conformal(parent.affine.matrix3);
     if parent.flattened() {
         // A prop hidden by a zero scale: nowhere to carry it to. The chain
         // is solved without it.
