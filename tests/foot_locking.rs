@@ -579,11 +579,16 @@ struct PlatformHitsName(bool);
 #[derive(Resource, Default)]
 struct DeckHeight(f32);
 
+/// Set while the deck's ground misses every ray (a seam).
+#[derive(Resource, Default)]
+struct DeckMisses(bool);
+
 #[derive(bevy::ecs::system::SystemParam)]
 struct PlatformGround<'w, 's> {
     platforms: Query<'w, 's, Entity, With<Platform>>,
     height: Res<'w, DeckHeight>,
     names_entity: Res<'w, PlatformHitsName>,
+    misses: Option<Res<'w, DeckMisses>>,
 }
 
 impl GroundQuery for PlatformGround<'static, 'static> {
@@ -593,6 +598,9 @@ impl GroundQuery for PlatformGround<'static, 'static> {
         _up: Vec3,
         max_distance: f32,
     ) -> Option<GroundHit> {
+        if ground.misses.as_ref().is_some_and(|misses| misses.0) {
+            return None;
+        }
         let entity = ground.platforms.single().ok()?;
         let height = ground.height.0;
         let drop = origin.y - height;
@@ -689,6 +697,88 @@ fn held_after_stopping_at_each(deck_at: DeckAt, deck_is_ground: bool) -> f32 {
         .fold(0.0f32, f32::max)
 }
 
+/// A pier (x < 0) and a boat beside it (x >= 0), both at height 0, each
+/// hit naming its entity.
+#[derive(Component)]
+struct Pier;
+
+#[derive(Component)]
+struct Boat;
+
+#[derive(bevy::ecs::system::SystemParam)]
+struct PierAndBoat<'w, 's> {
+    pier: Query<'w, 's, Entity, With<Pier>>,
+    boat: Query<'w, 's, Entity, With<Boat>>,
+}
+
+impl GroundQuery for PierAndBoat<'static, 'static> {
+    fn cast_down(
+        ground: &mut PierAndBoat,
+        origin: Vec3,
+        _up: Vec3,
+        max_distance: f32,
+    ) -> Option<GroundHit> {
+        let entity = if origin.x < 0.0 {
+            ground.pier.single().ok()?
+        } else {
+            ground.boat.single().ok()?
+        };
+        let hit = GroundHit::new(Vec3::new(origin.x, 0.0, origin.z), Vec3::Y).on(entity);
+        (origin.y >= 0.0 && origin.y <= max_distance).then_some(hit)
+    }
+}
+
+/// The mannequin walks along the edge of a still pier, a foot on a boat
+/// drifting past (1 m/s), and stops into its idle: a foot held on the pier
+/// goes back to the idle's stance. (Before, the boat under the other foot
+/// carried the root's last place, as if the root still moved: the foot
+/// held on the pier stayed held for good, off the idle's stance.)
+#[test]
+fn a_foot_held_on_a_pier_goes_back_to_the_idle_beside_a_drifting_boat() {
+    let spec = MannequinSpec::standard();
+    let speed = spec.walk_speed();
+    let dt = FRAME.as_secs_f32();
+    let mut worst_held = 0.0f32;
+    for stop in (120..180).step_by(10) {
+        let mut app = headless_app_with(|app| {
+            app.add_plugins(FootPlantingPlugin::<PierAndBoat>::default());
+        });
+        app.world_mut().spawn((Pier, Transform::default()));
+        let boat = app.world_mut().spawn((Boat, Transform::default())).id();
+        let mannequin = locked_walker_that_can_idle(&mut app, &spec);
+        let feet = [Bone::FootL, Bone::FootR].map(|bone| mannequin.get(bone));
+        for frame in 0..stop + 180 {
+            let t = frame as f32 * dt;
+            app.world_mut()
+                .get_mut::<Transform>(boat)
+                .unwrap()
+                .translation
+                .x = t;
+            let walked = speed * frame.min(stop) as f32 * dt;
+            walk_root_on(&mut app, mannequin.root, walked);
+            if frame == stop {
+                play_the_idle(&mut app, &mannequin);
+            }
+            app.update();
+            let state = app
+                .world()
+                .get::<FootPlantingState>(mannequin.root)
+                .unwrap();
+            if frame > stop + 60 {
+                for (report, foot) in state.legs().iter().zip(feet) {
+                    if report.lock == LockState::Held && global_translation(&app, foot).x < 0.0 {
+                        worst_held = worst_held.max(report.slide);
+                    }
+                }
+            }
+        }
+    }
+    println!(
+        "stopped on a pier beside a boat: a foot held on the pier at most {worst_held:.4} m off the idle's stance"
+    );
+    assert!(worst_held < 0.02, "{worst_held} m");
+}
+
 /// The mannequin walking on a deck posed `deck_at(t)` stops at frame
 /// `stop` into the idle: how far a held foot is from the idle's stance at
 /// most, from a second after the stop. With `deck_is_ground` the ground's
@@ -744,6 +834,23 @@ fn walk_on_a_deck(names_entity: bool, deck_at: impl Fn(f32) -> Transform) -> (f3
     (walk.slid, walk.worst, walk.held_frames)
 }
 
+/// [`held_feet_ride_a_moving_platform`] with the deck's ground missing
+/// every ray one frame in 20 (a seam): held feet still ride the deck.
+/// (Before, a foot that missed lost the deck's entity with the ray, and
+/// was left behind by the deck's motion each frame after: 1.7 cm a frame
+/// at 1 m/s.)
+#[test]
+fn held_feet_ride_a_moving_platform_through_rays_that_miss() {
+    let deck_at = |t: f32| Transform::from_xyz(1.0 * t, 0.05 * (1.5 * t).sin(), 0.0);
+    let walk = walk_on_a_deck_missing(true, deck_at, |frame| frame % 20 == 10);
+    let fixed = walk_on_a_deck(false, deck_at).0;
+    println!(
+        "moving platform, a ray missing one frame in 20: held feet slide over the deck {:.5} legs/s (worst frame {:.5} legs, {} held foot-frames)",
+        walk.slid, walk.worst, walk.held_frames
+    );
+    assert_held_on_the_deck((walk.slid, walk.worst, walk.held_frames), fixed);
+}
+
 /// What [`walk_on_a_deck_measured`] measured after the first second.
 struct DeckWalk {
     /// [`walk_on_a_deck`]'s figures.
@@ -776,6 +883,16 @@ fn mannequin_on_a_deck(
 
 /// [`walk_on_a_deck`], and more.
 fn walk_on_a_deck_measured(names_entity: bool, deck_at: impl Fn(f32) -> Transform) -> DeckWalk {
+    walk_on_a_deck_missing(names_entity, deck_at, |_| false)
+}
+
+/// [`walk_on_a_deck_measured`], the deck's ground missing every ray on
+/// the frames `misses` picks.
+fn walk_on_a_deck_missing(
+    names_entity: bool,
+    deck_at: impl Fn(f32) -> Transform,
+    misses: fn(usize) -> bool,
+) -> DeckWalk {
     let spec = MannequinSpec::standard();
     let leg = spec.leg_length();
     let speed = spec.walk_speed();
@@ -788,6 +905,7 @@ fn walk_on_a_deck_measured(names_entity: bool, deck_at: impl Fn(f32) -> Transfor
         let t = frame as f32 * dt;
         let deck_now = deck_at(t);
         app.world_mut().resource_mut::<DeckHeight>().0 = deck_now.translation.y;
+        app.world_mut().insert_resource(DeckMisses(misses(frame)));
         *app.world_mut().get_mut::<Transform>(deck).unwrap() = deck_now;
         *app.world_mut()
             .get_mut::<Transform>(mannequin.root)

@@ -19,8 +19,8 @@ use super::component::{
 };
 use super::ground::{GroundHit, GroundQuery, facing_up};
 use super::plan::{
-    FootLock, LegPose, LegSmoothing, RigFrameInput, RootTrack, leg_problem, pelvis_offset,
-    plan_leg, tilt_sole,
+    FootLock, GROUND_MISS_GRACE, LegPose, LegSmoothing, RigFrameInput, RootTrack, leg_problem,
+    pelvis_offset, plan_leg, tilt_sole,
 };
 use crate::batches::{CacheLine, drain_in_order, frames_for, reuse_vec, solve_in_batches};
 use crate::hierarchy::{
@@ -339,7 +339,13 @@ fn carry_on_moving_ground(
             smoothing.ground = None;
             continue;
         };
+        // (A held foot's ground carries the root first, still or not: a
+        // foot on a drifting boat does not move a root standing on a pier.)
+        let held = smoothing.lock.held.is_some();
         if now == before {
+            if carried.is_none_or(|(_, by_held)| held && !by_held) {
+                carried = Some((Affine3A::IDENTITY, held));
+            }
             continue;
         }
         let motion = now * before.inverse();
@@ -350,7 +356,6 @@ fn carry_on_moving_ground(
             smoothing.ground = None;
             continue;
         }
-        let held = smoothing.lock.held.is_some();
         if carried.is_none_or(|(_, by_held)| held && !by_held) {
             carried = Some((motion, held));
         }
@@ -361,7 +366,9 @@ fn carry_on_moving_ground(
         }
         smoothing.ground = Some((entity, now));
     }
-    carried.map(|(motion, _)| motion)
+    carried
+        .map(|(motion, _)| motion)
+        .filter(|&motion| motion != Affine3A::IDENTITY)
 }
 
 /// Each leg's ground entity (this frame's hit's) and its world transform,
@@ -371,6 +378,14 @@ fn note_ground(state: &mut FootPlantingState, hierarchy: &HierarchyReader) {
     for (report, smoothing) in state.legs.iter().zip(&mut state.smoothing) {
         let entity = report.hit.and_then(|hit| hit.entity);
         if entity.is_some() && entity == smoothing.ground.map(|(kept, _)| kept) {
+            continue;
+        }
+        // A ray that misses for a moment keeps the ground it was on (see
+        // `GROUND_MISS_GRACE`), and with it the ground's motion.
+        if report.hit.is_none()
+            && smoothing.last_ground.is_some()
+            && smoothing.missed_for < GROUND_MISS_GRACE
+        {
             continue;
         }
         smoothing.ground =
