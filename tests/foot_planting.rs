@@ -1847,6 +1847,16 @@ fn assert_refused(edit: impl FnOnce(&mut bevy_ik_rig::foot_planting::FootPlantin
     assert_eq!(warnings.len(), 1, "{warnings:?}");
 }
 
+/// A `max_foot_tilt` that is not an angle in radians a sole can use (in
+/// degrees, 35; negative; NaN) is an invalid setting. (Before, 35 limited
+/// nothing and -0.1 tilted no sole, without a word.)
+#[test]
+fn a_foot_tilt_not_in_radians_is_invalid() {
+    assert_refused(|rig| rig.max_foot_tilt = 35.0, "`max_foot_tilt`");
+    assert_refused(|rig| rig.max_foot_tilt = -0.1, "`max_foot_tilt`");
+    assert_refused(|rig| rig.max_foot_tilt = f32::NAN, "`max_foot_tilt`");
+}
+
 /// An `up` or a `forward` so long that its squared length overflows is an
 /// invalid setting (before, accepted: normalised to zero, the feet kept
 /// their animated height over a step with `problem()` None).

@@ -166,7 +166,8 @@ pub struct FootPlanting {
     /// under a moving foot is followed without lag and only steps are
     /// eased in.
     pub smoothing: f32,
-    /// Largest tilt of a sole toward the ground normal, radians.
+    /// Largest tilt of a sole toward the ground normal, radians, 0 (soles
+    /// kept level) to a quarter turn.
     pub max_foot_tilt: f32,
     /// Let the pelvis rise when every foot is on higher ground.
     pub raise_pelvis: bool,
@@ -415,7 +416,8 @@ pub struct LegReport {
     /// The ankle's target.
     pub ankle_target: Vec3,
     /// The up the sole is turned to in stance: the ground's normal, tilted
-    /// at most `max_foot_tilt` from `up` (`up` without a hit).
+    /// at most `max_foot_tilt` from `up` (`up` without ground: no hit, nor
+    /// one within the last 0.1 s, whose ground a ray that misses keeps).
     pub sole_normal: Vec3,
     /// The smoothed offset from the animation's floor to the ground under
     /// the foot.

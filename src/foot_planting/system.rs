@@ -1073,8 +1073,12 @@ pub(crate) fn invalid_setting(rig: &FootPlanting) -> Option<&'static str> {
         Some("`smoothing` must be a positive rate (1/s)")
     } else if !rig.weight.is_finite() {
         Some("`weight` is not finite (use 0 to 1)")
-    } else if !rig.max_foot_tilt.is_finite() {
-        Some("`max_foot_tilt` is not finite")
+    } else if !(0.0..=core::f32::consts::FRAC_PI_2).contains(&rig.max_foot_tilt) {
+        // (Negative, no sole would tilt; above a quarter turn, from a
+        // ground that faces up, none is held back: an angle in degrees.)
+        Some(
+            "`max_foot_tilt` is an angle in radians, 0 (soles kept level) to a quarter turn: 35 degrees is 0.61",
+        )
     } else if direction(rig.up).is_none() {
         // (Also a vector so long its squared length overflows: normalised,
         // it would be zero.)
