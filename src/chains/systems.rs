@@ -562,9 +562,9 @@ fn apply_ccd_solution(
     let warning = scale_warning.or_else(|| {
         chain.state.limit_problem.clone().or_else(|| {
             // A chain that stopped short says why, as a two-bone chain
-            // does: a bone of no length first (its joint turns nothing
-            // of it; one that reached, through its other joints, has
-            // nothing to tell).
+            // does: out of its reach, or else a bone of no length (its
+            // joint turns nothing of it; one that reached, through its
+            // other joints, has nothing to tell).
             let root = chain.state.ledger.entries()[0].entity;
             let state = &*chain.state;
             let (error, sweeps) = (state.error(), report.iterations);
@@ -579,7 +579,8 @@ fn apply_ccd_solution(
             let zero_bone = poses.windows(2).any(|pair| {
                 pair[0].position.distance_squared(pair[1].position) <= shortest * shortest
             });
-            Some(if zero_bone {
+            let within_reach = matches!(short, IkProblem::TargetNotReached { .. });
+            Some(if zero_bone && within_reach {
                 IkProblem::ZeroLengthBone
             } else {
                 short

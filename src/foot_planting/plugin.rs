@@ -79,7 +79,7 @@ impl<G: GroundQuery> Plugin for FootPlantingPlugin<G> {
                  planted, but a leg that another rig or a chain moves afterwards is not \
                  measured again, so its LegReport could say it is planted when it is not, \
                  and the one-call set-ups (PlantHumanoidFeet, PlantFeetByAnkles) plant \
-                 nothing. Add IkPlugin too."
+                 nothing without SetUpPlugin. Add IkPlugin too."
             );
         }
     }
