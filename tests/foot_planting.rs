@@ -1847,6 +1847,48 @@ fn assert_refused(edit: impl FnOnce(&mut bevy_ik_rig::foot_planting::FootPlantin
     assert_eq!(warnings.len(), 1, "{warnings:?}");
 }
 
+/// A rig mended while its root is disabled (Bevy's `Disabled`: left out
+/// of every query): taken when it is enabled again. (Before, the change
+/// went unseen, the rig kept saying `InvalidSetting` and planted nothing.)
+#[test]
+fn a_rig_mended_while_disabled_plants_when_enabled() {
+    use bevy::ecs::entity_disabling::Disabled;
+    use bevy_ik_rig::foot_planting::FootPlanting;
+    use bevy_ik_rig::prelude::IkProblem;
+    let _serial = common::warnings::capture_warnings();
+    let (mut app, mannequin) = planted_walker(0.05);
+    let root = mannequin.root;
+    app.world_mut()
+        .get_mut::<FootPlanting>(root)
+        .unwrap()
+        .smoothing = f32::NAN;
+    common::warnings::run("a NaN smoothing", &mut app, 3);
+    let problem = |app: &App| {
+        app.world()
+            .get::<FootPlantingState>(root)
+            .unwrap()
+            .problem()
+    };
+    assert!(matches!(problem(&app), Some(IkProblem::InvalidSetting(_))));
+    app.world_mut().entity_mut(root).insert(Disabled);
+    common::warnings::run("disabled", &mut app, 1);
+    app.world_mut()
+        .get_mut::<FootPlanting>(root)
+        .unwrap()
+        .smoothing = 14.0;
+    common::warnings::run("mended", &mut app, 1);
+    app.world_mut().entity_mut(root).remove::<Disabled>();
+    common::warnings::run("enabled", &mut app, 5);
+    assert_eq!(problem(&app), None);
+    let legs = app
+        .world()
+        .get::<FootPlantingState>(root)
+        .unwrap()
+        .legs()
+        .to_vec();
+    assert!(legs.iter().any(|leg| leg.offset > 0.04), "{legs:?}");
+}
+
 /// A `max_foot_tilt` that is not an angle in radians a sole can use (in
 /// degrees, 35; negative; NaN) is an invalid setting. (Before, 35 limited
 /// nothing and -0.1 tilted no sole, without a word.)

@@ -499,6 +499,10 @@ pub struct FootPlantingState {
     /// again only when the [`FootPlanting`] changed, not every frame.
     #[reflect(ignore)]
     pub(crate) settings_check: Option<SettingsCheck>,
+    /// The rig's root was enabled again (Bevy's `Disabled` taken off):
+    /// its settings and bones are read afresh, their edits meanwhile
+    /// unseen by change detection.
+    pub(crate) read_afresh: bool,
     /// The hierarchy's epoch when the legs were last found or checked to
     /// be parent paths (`None`: check them).
     pub(crate) hierarchy_epoch: Option<u64>,

@@ -9,7 +9,12 @@ use crate::hierarchy::{add_hierarchy_epoch, add_skin_joints};
 use crate::pose_ledger::add_pose_ledger;
 use crate::problem::{AddedPlugins, add_problem_changes, warn_without_plugin};
 use crate::schedule::IkSystems;
+use bevy::ecs::entity_disabling::Disabled;
 use bevy::ecs::lifecycle::HookContext;
+use bevy::ecs::lifecycle::Remove;
+use bevy::ecs::observer::On;
+use bevy::ecs::query::With;
+use bevy::ecs::system::Query;
 use bevy::ecs::world::DeferredWorld;
 use bevy::log::warn;
 
@@ -53,6 +58,7 @@ impl<G: GroundQuery> Plugin for FootPlantingPlugin<G> {
         app.register_type::<FootPlanting>()
             .register_type::<FootPlantingState>()
             .register_type::<HeightField>()
+            .add_observer(enabled_again)
             .add_systems(PostUpdate, plant_feet::<G>.in_set(IkSystems::FootPlanting));
         // For `MeshGround`, and for a ground of the user's own that casts
         // with it (nothing to do where no mesh is marked `Ground`).
@@ -82,6 +88,18 @@ impl<G: GroundQuery> Plugin for FootPlantingPlugin<G> {
                  nothing without SetUpPlugin. Add IkPlugin too."
             );
         }
+    }
+}
+
+/// A rig's root enabled again (Bevy's `Disabled` taken off): its edits
+/// meanwhile went unseen (it was left out of every query), so its settings
+/// and bones are read afresh.
+fn enabled_again(
+    enabled: On<Remove, Disabled>,
+    mut rigs: Query<&mut FootPlantingState, With<Disabled>>,
+) {
+    if let Ok(mut state) = rigs.get_mut(enabled.entity) {
+        state.read_afresh = true;
     }
 }
 

@@ -235,9 +235,11 @@ fn read_rig_pass(item: &mut RigItem<'_>, dt: f32, hierarchy: &HierarchyReader) {
         frame,
     } = item;
     // First frame, a bone gone, or other bones named: find them (again).
-    let stale = state.ledger.len() != 1 + 3 * rig.legs.len()
-        || (rig.is_changed() && !state.resolved_from(rig));
-    if rig.is_changed() || state.settings_check.is_none() {
+    let afresh = core::mem::take(&mut state.read_afresh);
+    let edited = rig.is_changed() || afresh;
+    let stale =
+        state.ledger.len() != 1 + 3 * rig.legs.len() || (edited && !state.resolved_from(rig));
+    if edited || state.settings_check.is_none() {
         state.settings_check = Some(match invalid_setting(rig) {
             Some(what) => SettingsCheck::Invalid(what),
             None => SettingsCheck::Valid,
