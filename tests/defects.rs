@@ -2695,7 +2695,7 @@ fn a_locked_knee_bends_toward_its_pole_without_a_half_turn() {
     let mut app = headless_app();
     let target = Vec3::new(0.0, 0.2, 0.1);
     let mut legs = Vec::new();
-    for (index, behind) in [0.0, 0.001, 0.005].into_iter().enumerate() {
+    for (index, behind) in [0.0, 0.0001, 0.001, 0.005].into_iter().enumerate() {
         let at = Vec3::new(index as f32, 1.0, 0.0);
         let leg = spawn_bones(
             app.world_mut(),

@@ -1847,6 +1847,61 @@ fn assert_refused(edit: impl FnOnce(&mut bevy_ik_rig::foot_planting::FootPlantin
     assert_eq!(warnings.len(), 1, "{warnings:?}");
 }
 
+/// A straight leg of three segments (hip, knee, hock, ankle) whose knee
+/// is turned 2e-4 rad backward (a rest pose's rounding) bends its knee
+/// forward, as the straight one and the one turned 2e-4 rad forward do.
+/// (Before, the solve kept the noise's bend, folded backward: the knee
+/// 0.2 m behind the hip-ankle line, no problem.)
+#[test]
+fn a_straight_leg_of_three_segments_bends_forward_whatever_its_rounding() {
+    use bevy_ik_rig::foot_planting::{BoneRef, FootLocking, FootPlanting, FootPlantingLeg};
+    for turn in [-2e-4f32, 0.0, 2e-4] {
+        let mut app = headless_app_with(|app| {
+            app.add_plugins(FootPlantingPlugin::<HeightFieldGround>::default())
+                .insert_resource(HeightField::flat(0.1));
+        });
+        let world = app.world_mut();
+        let root = world.spawn(Transform::default()).id();
+        let bones = spawn_bones(
+            world,
+            Some(root),
+            &[
+                Vec3::new(0.0, 1.0, 0.0),
+                Vec3::new(0.1, 0.0, 0.0),
+                Vec3::new(0.0, -0.4, 0.0),
+                Vec3::new(0.0, -0.3, 0.0),
+                Vec3::new(0.0, -0.2, 0.0),
+            ],
+        );
+        let [pelvis, hip, knee, hock, ankle] = [bones[0], bones[1], bones[2], bones[3], bones[4]];
+        world.get_mut::<Transform>(knee).unwrap().rotation = Quat::from_rotation_x(turn);
+        world.entity_mut(root).insert(FootPlanting {
+            pelvis: BoneRef::Entity(pelvis),
+            legs: vec![FootPlantingLeg {
+                hip: BoneRef::Entity(hip),
+                knee: BoneRef::Entity(knee),
+                ankle: BoneRef::Entity(ankle),
+                hock: Some(BoneRef::Entity(hock)),
+                ..default()
+            }],
+            foot_height: 0.1,
+            locking: FootLocking::off(0.9),
+            ..FootPlanting::scaled(0.9)
+        });
+        for _ in 0..30 {
+            next_rig_frame(&mut app, root);
+        }
+        let state = app.world().get::<FootPlantingState>(root).unwrap();
+        assert!(
+            state.legs()[0].error < 1e-3,
+            "turn {turn}: {:?}",
+            state.legs()[0]
+        );
+        let knee_at = global_translation(&app, knee);
+        assert!(knee_at.z > 0.05, "turn {turn}: the knee at {knee_at}");
+    }
+}
+
 /// A rig mended while its root is disabled (Bevy's `Disabled`: left out
 /// of every query): taken when it is enabled again. (Before, the change
 /// went unseen, the rig kept saying `InvalidSetting` and planted nothing.)

@@ -38,7 +38,7 @@ const NO_GROUND_WARNING_SECONDS: f32 = 1.0;
 use crate::scaled::{ScaledStart, scaled_ancestor};
 use crate::solvers::{
     JointPose, TwoBoneChain, chain_reach, direction, end_with_locals, solve_keeping_bend_ratio,
-    solve_two_bone, solve_two_bone_many, straighten_locked_knee,
+    solve_two_bone, solve_two_bone_many, straighten_locked_knee, straighten_nearly_straight_leg,
 };
 use crate::timings::{IkPhase, IkTimings, record_ik_time};
 
@@ -785,6 +785,7 @@ fn finish_rig(
             for pose in &mut four {
                 pose.position += shift;
             }
+            straighten_nearly_straight_leg(&mut four, frame.forward);
             let solved = solve_keeping_bend_ratio(&mut four, chain.target, frame.forward);
             report.error = solved.error;
             zero_length_bone |= solved.zero_length_bone;

@@ -33,6 +33,7 @@ pub use ccd_many::{CcdChain, MAX_BATCHED_JOINTS, solve_ccd_many};
 pub use joint_limit::{JointConstraint, JointLimit};
 pub(crate) use locked_knee::{
     STRAIGHT_LEG, knee_kept_back, knee_off_line, straighten_knee, straighten_locked_knee,
+    straighten_nearly_straight_leg,
 };
 pub use pose::{JointPose, chain_fold, chain_reach, rotate_joint};
 pub(crate) use pose::{chain_span, end_with_locals, link, span_of};
