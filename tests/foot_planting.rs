@@ -1847,6 +1847,60 @@ fn assert_refused(edit: impl FnOnce(&mut bevy_ik_rig::foot_planting::FootPlantin
     assert_eq!(warnings.len(), 1, "{warnings:?}");
 }
 
+/// `raise_pelvis` on ground 6.8 cm up that slopes 20 degrees, a straight
+/// leg leaning forward downhill: the pelvis rises only as far as the leg
+/// still reaches. (Before, it rose the ground's whole 6.8 cm: the sole's
+/// standoff along the slope's normal put the target 1.6 cm beyond the
+/// raised leg's reach, `error` 0.016.)
+#[test]
+fn a_raised_pelvis_rises_no_farther_than_its_legs_reach() {
+    use bevy_ik_rig::foot_planting::{BoneRef, FootLocking, FootPlanting, FootPlantingLeg};
+    let mut app = headless_app_with(|app| {
+        app.add_plugins(FootPlantingPlugin::<HeightFieldGround>::default())
+            .insert_resource(HeightField::new(|p: Vec2| {
+                0.2 - 20f32.to_radians().tan() * p.y
+            }));
+    });
+    let world = app.world_mut();
+    let root = world.spawn(Transform::default()).id();
+    let lean = Vec3::new(0.0, -25f32.to_radians().cos(), 25f32.to_radians().sin());
+    let bones = spawn_bones(
+        world,
+        Some(root),
+        &[
+            Vec3::new(0.0, 0.8594, 0.0),
+            Vec3::new(0.1, 0.0, 0.0),
+            lean * 0.44,
+            lean * 0.42,
+        ],
+    );
+    world.entity_mut(root).insert(FootPlanting {
+        pelvis: BoneRef::Entity(bones[0]),
+        legs: vec![FootPlantingLeg {
+            hip: BoneRef::Entity(bones[1]),
+            knee: BoneRef::Entity(bones[2]),
+            ankle: BoneRef::Entity(bones[3]),
+            ..default()
+        }],
+        foot_height: 0.08,
+        raise_pelvis: true,
+        locking: FootLocking::off(0.86),
+        ..FootPlanting::scaled(0.86)
+    });
+    for _ in 0..30 {
+        next_rig_frame(&mut app, root);
+    }
+    let state = app.world().get::<FootPlantingState>(root).unwrap();
+    let leg = &state.legs()[0];
+    println!(
+        "raised on a slope: pelvis {:.4}, the leg {:.5} from its target",
+        state.pelvis_offset(),
+        leg.error
+    );
+    assert!(leg.error < 1e-3, "{leg:?}");
+    assert!(state.pelvis_offset() < 0.06, "{}", state.pelvis_offset());
+}
+
 /// A straight leg of three segments (hip, knee, hock, ankle) whose knee
 /// is turned 2e-4 rad backward (a rest pose's rounding) bends its knee
 /// forward, as the straight one and the one turned 2e-4 rad forward do.

@@ -278,10 +278,21 @@ pub(crate) fn plan_leg(
     // the leg keeps its animated shape; one that cannot reach needs it at
     // least as far down as reaching takes.
     let drop = root_drop_within(animated, leg.reach, target, up);
+    let lifted = offset * contact;
     let pelvis_need = if drop < 0.0 {
-        (offset * contact).min(drop)
+        lifted.min(drop)
+    } else if lifted > 0.0 {
+        // Raised (`raise_pelvis`) the hip must still reach the target: on
+        // a slope the sole's standoff along the ground's normal takes a
+        // nearly straight leg's target off the raised line. As far up as
+        // the leg reaches from there.
+        let raised = animated.map(|mut joint| {
+            joint.position += up * lifted;
+            joint
+        });
+        lifted + root_drop_within(&raised, leg.reach, target, up)
     } else {
-        offset * contact
+        lifted
     };
     LegReport {
         ray_start: Vec3::ZERO,
