@@ -1068,6 +1068,31 @@ fn a_found_foot_control_is_told_of_once_while_another_leg_is_refused() {
     assert!(told <= 1, "told {told} times in 10 frames");
 }
 
+/// A rig whose foot controls were found, then given a bone it cannot find:
+/// it lists no foot control (nor bones) while it is refused. (Before, its
+/// `foot_controls()` still listed the old ones, `bones()` empty.)
+#[test]
+fn a_rig_refused_after_a_rename_lists_no_old_foot_controls() {
+    use bevy_ik_rig::foot_planting::{BoneRef, FootControl, FootPlanting};
+    let _serial = common::warnings::capture_warnings();
+    let mut app = app_on_a_step(0.06);
+    let (root, _, feet, _) = rig_with_foot_controls(&mut app, |_| FootControl::Auto);
+    for _ in 0..3 {
+        app.update();
+    }
+    let state = |app: &App| app.world().get::<FootPlantingState>(root).unwrap().clone();
+    assert_eq!(state(&app).foot_controls().collect::<Vec<_>>(), feet);
+    app.world_mut().get_mut::<FootPlanting>(root).unwrap().legs[1].ankle =
+        BoneRef::Name("no such bone".into());
+    for _ in 0..3 {
+        app.update();
+    }
+    let refused = state(&app);
+    assert!(refused.problem().is_some());
+    assert_eq!(refused.foot_controls().count(), 0);
+    assert_eq!(refused.bones().count(), 0);
+}
+
 /// A foot control under a node scaled to zero (hidden that way) has no
 /// place to be carried to: the leg is planted without it, the control
 /// left as it is, and the problem names the node. (Before, nothing of the

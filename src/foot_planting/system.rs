@@ -1201,7 +1201,12 @@ fn resolve_bones(
     state: &mut FootPlantingState,
     hierarchy: &HierarchyReader,
 ) -> Result<(), IkProblem> {
+    // (All of it found afresh: a rig refused lists none of the old bones.)
     state.ledger.clear();
+    state.feet.clear();
+    state.foot_of_leg.clear();
+    state.hocks.clear();
+    state.hock_of_leg.clear();
     let find = |bone: &BoneRef| -> Result<Entity, IkProblem> {
         match bone {
             BoneRef::Entity(entity) => Ok(*entity),
