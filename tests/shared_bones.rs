@@ -907,49 +907,63 @@ fn a_follower_off_the_end_under_a_mirror_keeps_its_offset() {
         let _serial = capture_warnings();
         let mut app = headless_app();
         let (_, bones) = arm_under_scale(&mut app, Vec3::new(-1.0, 1.0, 1.0));
-        app.update();
-        let wrist_frame = |app: &App| {
-            app.world()
-                .get::<GlobalTransform>(bones[2])
-                .unwrap()
-                .affine()
-        };
-        let before = wrist_frame(&app);
-        let control = app
-            .world_mut()
-            .spawn(
-                Transform::from_translation(before.transform_point3(Vec3::new(0.0, -0.05, 0.1)))
-                    .with_rotation(Quat::from_rotation_x(0.4)),
-            )
-            .id();
-        let in_wrist = |app: &App, wrist: bevy::math::Affine3A| {
-            wrist.inverse()
-                * app
-                    .world()
-                    .get::<GlobalTransform>(control)
-                    .unwrap()
-                    .affine()
-        };
-        app.update();
-        let offset = in_wrist(&app, before);
-        let target = IkTarget::Position(Vec3::new(0.3, 0.5, 0.2));
-        reach_carrying(&mut app, bones[2], ccd, target, control, 1.0);
-        run("a follower under a mirror", &mut app, 5);
-        let wrist = wrist_frame(&app);
-        let moved = wrist.translation.distance(before.translation);
-        let now = in_wrist(&app, wrist);
-        let off = now.translation.distance(offset.translation);
-        let turned = (now.matrix3 - offset.matrix3)
-            .abs()
-            .to_cols_array()
-            .into_iter()
-            .fold(0f32, f32::max);
+        let (moved, off, turned, _) =
+            follower_kept_by_the_wrist(&mut app, bones[2], ccd, |app, before| {
+                app.world_mut()
+                    .spawn(
+                        Transform::from_translation(
+                            before.transform_point3(Vec3::new(0.0, -0.05, 0.1)),
+                        )
+                        .with_rotation(Quat::from_rotation_x(0.4)),
+                    )
+                    .id()
+            });
         println!(
             "ccd {ccd}: the wrist moved {moved:.3}; the control {off:e} off its place, its axes {turned:e} off"
         );
         assert!(moved > 0.05, "ccd {ccd}: moved {moved}");
         assert!(off < 1e-4 && turned < 1e-4, "ccd {ccd}: {off}, {turned}");
     }
+}
+
+/// The wrist `wrist` reaching (two-bone, or CCD with `ccd`) for (0.3,
+/// 0.5, 0.2), carrying the control `spawn_control` puts by the wrist as
+/// found (its world pose given): how far the wrist moved, how far the
+/// control ends off its place by the wrist and its axes off (the largest
+/// element), and the warnings.
+fn follower_kept_by_the_wrist(
+    app: &mut App,
+    wrist: Entity,
+    ccd: bool,
+    spawn_control: impl FnOnce(&mut App, bevy::math::Affine3A) -> Entity,
+) -> (f32, f32, f32, Vec<String>) {
+    app.update();
+    let wrist_frame = |app: &App| app.world().get::<GlobalTransform>(wrist).unwrap().affine();
+    let before = wrist_frame(app);
+    let control = spawn_control(app, before);
+    let in_wrist = |app: &App, wrist: bevy::math::Affine3A| {
+        wrist.inverse()
+            * app
+                .world()
+                .get::<GlobalTransform>(control)
+                .unwrap()
+                .affine()
+    };
+    app.update();
+    let offset = in_wrist(app, before);
+    let target = IkTarget::Position(Vec3::new(0.3, 0.5, 0.2));
+    reach_carrying(app, wrist, ccd, target, control, 1.0);
+    let warnings = run("a follower by the wrist", app, 5);
+    let now_wrist = wrist_frame(app);
+    let moved = now_wrist.translation.distance(before.translation);
+    let now = in_wrist(app, now_wrist);
+    let off = now.translation.distance(offset.translation);
+    let turned = (now.matrix3 - offset.matrix3)
+        .abs()
+        .to_cols_array()
+        .into_iter()
+        .fold(0f32, f32::max);
+    (moved, off, turned, warnings)
 }
 
 /// A follower whose own parent mirrors it (-1, 1, 1: a left copy of a
@@ -967,45 +981,18 @@ fn a_follower_under_a_mirror_of_its_own_keeps_its_offset() {
         let _serial = capture_warnings();
         let mut app = headless_app();
         let bones = arm(&mut app);
-        app.update();
-        let wrist_frame = |app: &App| {
-            app.world()
-                .get::<GlobalTransform>(bones[2])
-                .unwrap()
-                .affine()
-        };
-        let before = wrist_frame(&app);
-        let at = before.transform_point3(Vec3::new(0.0, -0.05, 0.1));
-        let parent = app.world_mut().spawn(Transform::from_scale(scale)).id();
-        let control = app
-            .world_mut()
-            .spawn((
-                Transform::from_translation(at / scale).with_rotation(Quat::from_rotation_x(0.4)),
-                ChildOf(parent),
-            ))
-            .id();
-        let in_wrist = |app: &App, wrist: bevy::math::Affine3A| {
-            wrist.inverse()
-                * app
-                    .world()
-                    .get::<GlobalTransform>(control)
-                    .unwrap()
-                    .affine()
-        };
-        app.update();
-        let offset = in_wrist(&app, before);
-        let target = IkTarget::Position(Vec3::new(0.3, 0.5, 0.2));
-        reach_carrying(&mut app, bones[2], ccd, target, control, 1.0);
-        let warnings = run("a follower under a scale of its own", &mut app, 5);
-        let wrist = wrist_frame(&app);
-        let moved = wrist.translation.distance(before.translation);
-        let now = in_wrist(&app, wrist);
-        let off = now.translation.distance(offset.translation);
-        let turned = (now.matrix3 - offset.matrix3)
-            .abs()
-            .to_cols_array()
-            .into_iter()
-            .fold(0f32, f32::max);
+        let (moved, off, turned, warnings) =
+            follower_kept_by_the_wrist(&mut app, bones[2], ccd, |app, before| {
+                let at = before.transform_point3(Vec3::new(0.0, -0.05, 0.1));
+                let parent = app.world_mut().spawn(Transform::from_scale(scale)).id();
+                app.world_mut()
+                    .spawn((
+                        Transform::from_translation(at / scale)
+                            .with_rotation(Quat::from_rotation_x(0.4)),
+                        ChildOf(parent),
+                    ))
+                    .id()
+            });
         println!(
             "ccd {ccd}, {scale}: the wrist moved {moved:.3}; the control {off:e} off its place, its axes {turned:e} off"
         );
