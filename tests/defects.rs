@@ -2320,17 +2320,25 @@ fn a_taken_rotation_under_a_scaled_elbow_says_so_and_a_scaled_target_does_not() 
             ],
         );
         let grip = Quat::from_rotation_x(0.6) * Quat::from_rotation_y(0.4);
-        for (elbow_scale, target_scale) in [
-            (Vec3::new(1.0, 1.5, 1.0), Vec3::ONE),
-            (Vec3::ONE, Vec3::new(1.0, 2.0, 1.0)),
+        // (The last: a target turned as its holder, stretched along its own
+        // axis: its axes are its rotation's.)
+        for (elbow_scale, target_scale, holder_scale, turn) in [
+            (Vec3::new(1.0, 1.5, 1.0), Vec3::ONE, Vec3::ONE, grip),
+            (Vec3::ONE, Vec3::new(1.0, 2.0, 1.0), Vec3::ONE, grip),
+            (
+                Vec3::ONE,
+                Vec3::ONE,
+                Vec3::new(1.0, 1.0, 2.0),
+                Quat::IDENTITY,
+            ),
         ] {
             let world = app.world_mut();
             world.get_mut::<Transform>(bones[1]).unwrap().scale = elbow_scale;
-            let holder = world.spawn(Transform::default()).id();
+            let holder = world.spawn(Transform::from_scale(holder_scale)).id();
             let target = world
                 .spawn((
-                    Transform::from_xyz(0.3, 0.6, 0.3)
-                        .with_rotation(grip)
+                    Transform::from_translation(Vec3::new(0.3, 0.6, 0.3) / holder_scale)
+                        .with_rotation(turn)
                         .with_scale(target_scale),
                     ChildOf(holder),
                 ))

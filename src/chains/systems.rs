@@ -35,7 +35,7 @@ use bevy::ecs::entity::Entity;
 use bevy::ecs::lifecycle::RemovedComponents;
 use bevy::ecs::query::{Changed, Has};
 use bevy::ecs::system::{Local, Query, ResMut, SystemParam};
-use bevy::math::{Affine3A, Mat3A, Quat, Vec3};
+use bevy::math::{Affine3A, Mat3A, Quat, Vec3, Vec3A};
 use bevy::platform::time::Instant;
 use core::any::TypeId;
 use core::cell::Cell;
@@ -1659,7 +1659,7 @@ fn resolve_target(
                     } else {
                         Mat3A::IDENTITY
                     };
-                    frame = FrameShape::of(pose.affine.matrix3, parent);
+                    frame = FrameShape::of(pose.affine.matrix3, parent, pose.rotation);
                 }
                 (pose.translation(), pose.rotation, in_chain.get())
             };
@@ -1699,15 +1699,22 @@ pub(super) struct FrameShape {
 }
 
 impl FrameShape {
-    /// The frame of an entity whose world axes are `linear` (its own scale
-    /// in) hanging in a frame of world axes `parent`: mirrored by a
-    /// negative scale, its own or above; skewed where `parent` is not a
-    /// rotation times a uniform scale (its own scale lengthens its axes,
-    /// turning none: a turn in such a frame shears them).
-    fn of(linear: Mat3A, parent: Mat3A) -> Self {
+    /// The frame of an entity whose world axes are `linear`, hanging in a
+    /// frame of world axes `parent`, its rotation (the product of its and
+    /// its ancestors') `rotation`: mirrored by a negative scale, its own or
+    /// above; skewed where `parent` is not a rotation times a uniform
+    /// scale and the axes as shown are not its rotation's (a stretch along
+    /// its own axes leaves them so; its own scale only lengthens them).
+    fn of(linear: Mat3A, parent: Mat3A, rotation: Quat) -> Self {
+        let rotated = Mat3A::from_quat(rotation);
+        let along =
+            |shown: Vec3A, axis: Vec3A| shown.normalize_or_zero().dot(axis).abs() >= 1.0 - 1e-6;
+        let axes_rotated = along(linear.x_axis, rotated.x_axis)
+            && along(linear.y_axis, rotated.y_axis)
+            && along(linear.z_axis, rotated.z_axis);
         Self {
             mirrored: linear.determinant() < 0.0,
-            skewed: !conformal(parent),
+            skewed: !conformal(parent) && !axes_rotated,
         }
     }
 }
