@@ -2023,9 +2023,9 @@ fn a_rig_mended_while_disabled_plants_when_enabled() {
     assert!(legs.iter().any(|leg| leg.offset > 0.04), "{legs:?}");
 }
 
-/// A `max_foot_tilt` that is not an angle in radians a sole can use (in
-/// degrees, 35; negative; NaN) is an invalid setting. (Before, 35 limited
-/// nothing and -0.1 tilted no sole, without a word.)
+/// A `max_foot_tilt` that is not an angle in radians (in degrees, 35;
+/// negative; NaN) is an invalid setting. (Before, 35 limited nothing and
+/// -0.1 tilted no sole, without a word.)
 #[test]
 fn a_foot_tilt_not_in_radians_is_invalid() {
     assert_refused(|rig| rig.max_foot_tilt = 35.0, "`max_foot_tilt`");

@@ -167,7 +167,7 @@ pub struct FootPlanting {
     /// eased in.
     pub smoothing: f32,
     /// Largest tilt of a sole toward the ground normal, radians, 0 (soles
-    /// kept level) to a quarter turn.
+    /// kept level) to `PI` (a quarter turn or more limits nothing).
     pub max_foot_tilt: f32,
     /// Let the pelvis rise when every foot is on higher ground.
     pub raise_pelvis: bool,

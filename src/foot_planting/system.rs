@@ -300,7 +300,7 @@ fn plan_rig_pass(
     if let RigPass::Read(warning) = &mut item.frame.outcome {
         let mut warning = warning.take();
         let state = &mut *item.state;
-        note_ground(state, hierarchy);
+        note_ground(state, dt, hierarchy);
         // A rig that has found no ground for a second says so.
         if state.legs.iter().all(|leg| leg.hit.is_none()) {
             state.unhit_for += dt;
@@ -332,7 +332,15 @@ fn carry_on_moving_ground(
     up: Vec3,
     hierarchy: &HierarchyReader,
 ) -> Option<Affine3A> {
-    let mut carried: Option<(Affine3A, bool)> = None;
+    // The ground that carries the root: a held foot's first, moved or not
+    // (a foot on a drifting boat does not move a root standing on a pier),
+    // then a moved one's.
+    let mut carried: Option<(Affine3A, (bool, bool))> = None;
+    let mut carry_by = |motion: Affine3A, rank: (bool, bool)| {
+        if carried.is_none_or(|(_, best)| rank > best) {
+            carried = Some((motion, rank));
+        }
+    };
     for (report, smoothing) in state.legs.iter().zip(&mut state.smoothing) {
         let Some((entity, before)) = smoothing.ground else {
             continue;
@@ -341,13 +349,9 @@ fn carry_on_moving_ground(
             smoothing.ground = None;
             continue;
         };
-        // (A held foot's ground carries the root first, still or not: a
-        // foot on a drifting boat does not move a root standing on a pier.)
         let held = smoothing.lock.held.is_some();
         if now == before {
-            if carried.is_none_or(|(_, by_held)| held && !by_held) {
-                carried = Some((Affine3A::IDENTITY, held));
-            }
+            carry_by(Affine3A::IDENTITY, (held, false));
             continue;
         }
         let motion = now * before.inverse();
@@ -358,9 +362,7 @@ fn carry_on_moving_ground(
             smoothing.ground = None;
             continue;
         }
-        if carried.is_none_or(|(_, by_held)| held && !by_held) {
-            carried = Some((motion, held));
-        }
+        carry_by(motion, (held, true));
         smoothing.lock.carry(motion);
         // (The point hit last frame, where the ground has it now.)
         if let (Some(height), Some(hit)) = (&mut smoothing.ground_height, report.hit) {
@@ -376,7 +378,7 @@ fn carry_on_moving_ground(
 /// Each leg's ground entity (this frame's hit's) and its world transform,
 /// noted for the next frame's [`carry_on_moving_ground`] (which has this
 /// frame's transform of last frame's entity already: the usual case).
-fn note_ground(state: &mut FootPlantingState, hierarchy: &HierarchyReader) {
+fn note_ground(state: &mut FootPlantingState, dt: f32, hierarchy: &HierarchyReader) {
     for (report, smoothing) in state.legs.iter().zip(&mut state.smoothing) {
         let entity = report.hit.and_then(|hit| hit.entity);
         if entity.is_some() && entity == smoothing.ground.map(|(kept, _)| kept) {
@@ -386,7 +388,7 @@ fn note_ground(state: &mut FootPlantingState, hierarchy: &HierarchyReader) {
         // `GROUND_MISS_GRACE`), and with it the ground's motion.
         if report.hit.is_none()
             && smoothing.last_ground.is_some()
-            && smoothing.missed_for < GROUND_MISS_GRACE
+            && smoothing.missed_for + dt <= GROUND_MISS_GRACE
         {
             continue;
         }
@@ -650,6 +652,7 @@ fn forget_ground(state: &mut FootPlantingState) {
         smoothing.ground_height = None;
         smoothing.lock = FootLock::FREE;
         smoothing.last_ground = None;
+        smoothing.ground = None;
     }
 }
 
@@ -1076,11 +1079,12 @@ pub(crate) fn invalid_setting(rig: &FootPlanting) -> Option<&'static str> {
         Some("`smoothing` must be a positive rate (1/s)")
     } else if !rig.weight.is_finite() {
         Some("`weight` is not finite (use 0 to 1)")
-    } else if !(0.0..=core::f32::consts::FRAC_PI_2).contains(&rig.max_foot_tilt) {
-        // (Negative, no sole would tilt; above a quarter turn, from a
-        // ground that faces up, none is held back: an angle in degrees.)
+    } else if !(0.0..=core::f32::consts::PI).contains(&rig.max_foot_tilt) {
+        // (Negative, no sole would tilt; above half a turn, an angle in
+        // degrees: a quarter turn or more limits nothing, the ground
+        // facing up.)
         Some(
-            "`max_foot_tilt` is an angle in radians, 0 (soles kept level) to a quarter turn: 35 degrees is 0.61",
+            "`max_foot_tilt` is an angle in radians, 0 (soles kept level) to PI (no limit): 35 degrees is 0.61",
         )
     } else if direction(rig.up).is_none() {
         // (Also a vector so long its squared length overflows: normalised,

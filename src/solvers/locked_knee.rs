@@ -5,9 +5,10 @@
 //! would have turned half a turn about the line, the thigh twisted round).
 //! Foot planting's legs and `TwoBoneIk` chains with a pole use it.
 
-use bevy::math::{Quat, Vec3};
+use bevy::math::Vec3;
 
 use super::pose::{JointPose, rotate_joint};
+use super::shortest_arc;
 
 /// How bent a leg must be (its knee's distance from the hip-ankle line,
 /// as a share of the leg's length) for its own bend plane to be kept
@@ -65,49 +66,50 @@ pub(crate) fn straighten_knee(leg: &mut [JointPose; 3]) {
     if let (Some(thigh), Some(shin)) =
         ((knee - hip).try_normalize(), (ankle - knee).try_normalize())
     {
-        rotate_joint(leg, 1, small_arc(shin, thigh));
+        rotate_joint(leg, 1, shortest_arc(shin, thigh));
     }
 }
 
+/// How far a leg of three segments may bend at each inner joint and still
+/// be taken for straight by [`straighten_nearly_straight_leg`] (radians):
+/// a rest pose's rounding, far below a rigger's pre-bend.
+const ROUNDING_BEND: f32 = 2e-3;
+
 /// Straightens a leg of three segments (hip, knee, hock, ankle) that is
-/// all but straight (each inner joint within half [`STRAIGHT_LEG`] of the
-/// leg's length off its hip-ankle line) and bent, by as little, away from
-/// `forward`: turning the shin onto the thigh's line and the foot's bone
-/// onto the shin's, so that it bends toward forward as a straight leg does.
-/// Kept, a rounding's bend backward (2e-4 rad) would be scaled up by the
-/// bend-ratio solve into a knee folded backward. (A leg bent backward by
-/// more keeps its bend: its shape is the animation's.)
+/// straight but for a rounding (each inner joint bent at most
+/// [`ROUNDING_BEND`]) with both inner joints behind its hip-ankle line,
+/// against `forward`: turning the shin onto the thigh's line and the
+/// foot's bone onto the shin's, so that it bends toward forward as a
+/// straight leg does. Kept, a rounding's bend backward (2e-4 rad) would be
+/// scaled up by the bend-ratio solve into a knee folded backward. (A leg
+/// bent by more, or zigzag as a dog's hind leg is, keeps its shape: the
+/// animation's.)
 pub(crate) fn straighten_nearly_straight_leg(leg: &mut [JointPose; 4], forward: Vec3) {
     let [hip, knee, hock, ankle] = leg.map(|joint| joint.position);
-    let length = hip.distance(knee) + knee.distance(hock) + hock.distance(ankle);
-    let Some(axis) = (ankle - hip).try_normalize() else {
+    let (Some(axis), Some(thigh), Some(shin), Some(foot)) = (
+        (ankle - hip).try_normalize(),
+        (knee - hip).try_normalize(),
+        (hock - knee).try_normalize(),
+        (ankle - hock).try_normalize(),
+    ) else {
         return;
     };
     let off_line = |joint: Vec3| {
         let from_hip = joint - hip;
-        from_hip - axis * from_hip.dot(axis)
+        (from_hip - axis * from_hip.dot(axis)).dot(forward)
     };
+    let least_cos = ROUNDING_BEND.cos();
+    let rounding = thigh.dot(shin) >= least_cos && shin.dot(foot) >= least_cos;
     let (knee_off, hock_off) = (off_line(knee), off_line(hock));
-    let band = 0.5 * STRAIGHT_LEG * length;
-    let straight_enough = knee_off.length() <= band && hock_off.length() <= band;
-    if straight_enough && (knee_off + hock_off).dot(forward) < 0.0 {
+    if rounding && knee_off <= 0.0 && hock_off <= 0.0 && knee_off + hock_off < 0.0 {
         for joint in 1..3 {
             let [before, at, after] =
                 [leg[joint - 1], leg[joint], leg[joint + 1]].map(|pose| pose.position);
             if let (Some(into), Some(out)) =
                 ((at - before).try_normalize(), (after - at).try_normalize())
             {
-                rotate_joint(leg, joint, small_arc(out, into));
+                rotate_joint(leg, joint, shortest_arc(out, into));
             }
         }
     }
-}
-
-/// The shortest turn from `from` to `to` (unit, not opposite), exact for
-/// the smallest angles too: glam's `Quat::from_rotation_arc` takes
-/// directions within about 7e-4 rad for the same, which would leave a
-/// rounding's bend as it is.
-fn small_arc(from: Vec3, to: Vec3) -> Quat {
-    let axis = from.cross(to);
-    Quat::from_xyzw(axis.x, axis.y, axis.z, 1.0 + from.dot(to)).normalize()
 }
