@@ -384,6 +384,50 @@ fn a_pelvis_that_is_not_above_the_hips_says_so() {
     );
 }
 
+/// [`a_pelvis_that_is_not_above_the_hips_says_so`] on a ground that
+/// answers NaN every other frame: the rig keeps saying what is wrong with
+/// its set-up, once. (Before, the NaN frames' `NonFiniteGround` took the
+/// set-up's warning's place: the problem changed kind each frame.)
+#[test]
+fn a_set_up_warning_is_not_replaced_by_a_ground_that_answers_nan() {
+    use std::sync::Arc;
+    use std::sync::atomic::{AtomicBool, Ordering};
+    let _serial = capture_warnings();
+    let spec = MannequinSpec::standard();
+    let nan = Arc::new(AtomicBool::new(false));
+    let flag = nan.clone();
+    let ground = HeightField::new(move |_| {
+        if flag.load(Ordering::Relaxed) {
+            f32::NAN
+        } else {
+            0.0
+        }
+    });
+    let (mut app, root) = planted(ground, |spec| FootPlanting {
+        pelvis: spec.naming.name(Bone::Spine).into(),
+        ..spec.foot_planting()
+    });
+    let events = problem_events(&mut app);
+    for frame in 0..10 {
+        nan.store(frame % 2 == 1, Ordering::Relaxed);
+        app.update();
+        assert!(
+            matches!(
+                rig_problem(&app, root),
+                Some(IkProblem::PelvisNotAboveHip { .. })
+            ),
+            "frame {frame}: {:?}",
+            rig_problem(&app, root)
+        );
+    }
+    assert_eq!(
+        events.lock().unwrap().len(),
+        1,
+        "{:?}",
+        events.lock().unwrap()
+    );
+}
+
 #[test]
 fn a_misspelt_bone_name_gives_the_nearest_names() {
     let _serial = capture_warnings();

@@ -271,7 +271,11 @@ fn cast_rays(
     for (leg, ray) in frame.rays.iter().enumerate() {
         state.legs[leg].hit = match cast(ray.0, ray.1, ray.2) {
             Some(hit) if !(hit.point.is_finite() && hit.normal.is_finite()) => {
-                frame.outcome = RigPass::Read(Some(IkProblem::NonFiniteGround));
+                // (After a warning of the rig's own, read this frame: what
+                // is wrong with its set-up is said first.)
+                if let RigPass::Read(warning) = &mut frame.outcome {
+                    warning.get_or_insert(IkProblem::NonFiniteGround);
+                }
                 None
             }
             hit => hit.map(|mut hit| {
