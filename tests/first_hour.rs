@@ -393,7 +393,6 @@ fn a_set_up_warning_is_not_replaced_by_a_ground_that_answers_nan() {
     use std::sync::Arc;
     use std::sync::atomic::{AtomicBool, Ordering};
     let _serial = capture_warnings();
-    let spec = MannequinSpec::standard();
     let nan = Arc::new(AtomicBool::new(false));
     let flag = nan.clone();
     let ground = HeightField::new(move |_| {
