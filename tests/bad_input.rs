@@ -395,6 +395,30 @@ fn invalid_setting_keeps_the_pose(what: &str, app: &mut App, bones: &[Entity], n
 /// direction (world or local), and a pole with the Euler aim, which keeps
 /// the plane its yaw and pitch give (before, the knee bent wherever, with
 /// no problem).
+/// A pole entity that is one of the chain's own joints points to no side
+/// of it: an invalid setting, warned once, the animated pose kept. (Before,
+/// on the root joint it was ignored, on the knee it kept the animated bend,
+/// without a word.)
+#[test]
+fn a_pole_on_one_of_the_chains_joints_is_invalid() {
+    let _serial = capture_warnings();
+    for joint in [0, 1, 2] {
+        let (mut app, bones) = leg_app(LEG, |world, bones| {
+            world.entity_mut(bones[2]).insert(TwoBoneIk {
+                target: IkTarget::Position(Vec3::new(0.2, -0.5, 0.1)),
+                pole: Some(IkPole::Entity(bones[joint])),
+                ..default()
+            });
+        });
+        invalid_setting_keeps_the_pose(
+            &format!("a pole on joint {joint}"),
+            &mut app,
+            &bones,
+            "`pole`",
+        );
+    }
+}
+
 #[test]
 fn pole_settings_a_two_bone_chain_would_ignore_are_invalid() {
     let _serial = capture_warnings();

@@ -716,6 +716,13 @@ fn set_up_two_bone_chain(
     let root = poses[0];
     let pole = match ik.pole {
         None => None,
+        Some(IkPole::Entity(entity))
+            if chain.state.ledger.entities().any(|joint| joint == entity) =>
+        {
+            return Err(IkProblem::InvalidSetting(
+                "`pole` is one of the chain's own joints, which points to no side of it: give an entity beside the limb (in front of the knee), or `IkPole::Local`",
+            ));
+        }
         Some(IkPole::Entity(entity)) => Some(
             hierarchy
                 .world_pose(entity)
