@@ -25,9 +25,22 @@ pub struct ExampleArgs {
     pub flags: Vec<String>,
 }
 
+/// The examples' own flags, and the example each is for.
+const EXAMPLE_FLAGS: [(&str, &str); 3] = [
+    ("--avian", "foot_planting"),
+    ("--kaykit", "retarget"),
+    ("--face", "look_at"),
+];
+
 impl ExampleArgs {
-    /// Reads `--screenshot PATH` and `--frames N` (default 90).
+    /// Reads `--screenshot PATH` and `--frames N` (default 90) and the
+    /// examples' flags, once (what it ignores is told once).
     pub fn from_env() -> Self {
+        static ARGS: std::sync::OnceLock<ExampleArgs> = std::sync::OnceLock::new();
+        ARGS.get_or_init(Self::parse).clone()
+    }
+
+    fn parse() -> Self {
         let mut args = Self {
             screenshot: None,
             frames: 90,
@@ -43,7 +56,19 @@ impl ExampleArgs {
                         .and_then(|n| n.parse().ok())
                         .unwrap_or(args.frames)
                 }
-                flag if flag.starts_with("--") => args.flags.push(flag.to_string()),
+                flag if flag.starts_with("--") => {
+                    if !EXAMPLE_FLAGS.iter().any(|(known, _)| *known == flag) {
+                        let known: Vec<String> = EXAMPLE_FLAGS
+                            .iter()
+                            .map(|(flag, example)| format!("{flag} ({example})"))
+                            .collect();
+                        eprintln!(
+                            "ignoring unknown flag {flag:?} (known: --screenshot PATH, --frames N, {})",
+                            known.join(", ")
+                        );
+                    }
+                    args.flags.push(flag.to_string());
+                }
                 other => {
                     eprintln!("ignoring argument {other:?} (known: --screenshot PATH, --frames N)")
                 }
