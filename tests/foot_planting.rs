@@ -1068,6 +1068,54 @@ fn a_found_foot_control_is_told_of_once_while_another_leg_is_refused() {
     assert!(told <= 1, "told {told} times in 10 frames");
 }
 
+/// A leg of three segments whose ankle is a leaf finds its foot control
+/// within 5 % of the leg's length as the leg runs, through its hock (here
+/// 4.7 cm off, the leg 0.956 long). (Before, the length was taken across
+/// the hock, 0.925: the control 4.7 cm off was not found.)
+#[test]
+fn a_leg_of_three_segments_finds_its_foot_control_within_its_whole_length() {
+    use bevy_ik_rig::foot_planting::{
+        BoneRef, FootControl, FootLocking, FootPlanting, FootPlantingLeg,
+    };
+    let mut app = app_on_a_step(0.0);
+    let world = app.world_mut();
+    let root = world.spawn(Transform::default()).id();
+    let bones = spawn_bones(
+        world,
+        Some(root),
+        &[
+            Vec3::new(0.0, 0.9, 0.0),
+            Vec3::new(0.1, 0.0, 0.0),
+            Vec3::new(0.0, -0.3, 0.1),
+            Vec3::new(0.0, -0.3, -0.15),
+            Vec3::new(0.0, -0.3, 0.05),
+        ],
+    );
+    // The ankle is at (0.1, 0, 0); the control 4.7 cm above it.
+    let control = world
+        .spawn((Transform::from_xyz(0.1, 0.047, 0.0), ChildOf(root)))
+        .id();
+    world.entity_mut(root).insert(FootPlanting {
+        pelvis: BoneRef::Entity(bones[0]),
+        legs: vec![FootPlantingLeg {
+            hip: BoneRef::Entity(bones[1]),
+            knee: BoneRef::Entity(bones[2]),
+            hock: Some(BoneRef::Entity(bones[3])),
+            ankle: BoneRef::Entity(bones[4]),
+            foot_control: FootControl::Auto,
+            ..default()
+        }],
+        foot_height: 0.0,
+        locking: FootLocking::off(0.96),
+        ..FootPlanting::scaled(0.96)
+    });
+    for _ in 0..3 {
+        app.update();
+    }
+    let state = app.world().get::<FootPlantingState>(root).unwrap();
+    assert_eq!(state.foot_controls().collect::<Vec<_>>(), [control]);
+}
+
 /// A rig whose foot controls were found, then given a bone it cannot find:
 /// it lists no foot control (nor bones) while it is refused. (Before, its
 /// `foot_controls()` still listed the old ones, `bones()` empty.)

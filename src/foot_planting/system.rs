@@ -24,7 +24,8 @@ use super::plan::{
 };
 use crate::batches::{CacheLine, drain_in_order, frames_for, reuse_vec, solve_in_batches};
 use crate::hierarchy::{
-    ForwardKinematics, HierarchyReader, UniformPose, WorldPose, carried_local, uniform_scale,
+    ForwardKinematics, HierarchyReader, MAX_DEPTH, UniformPose, WorldPose, carried_local,
+    uniform_scale,
 };
 use crate::pose_ledger::{
     BoneEntry, BoneWrite, Channels, LocalPose, PoseLedger, PoseWriter, blend_rotation,
@@ -1487,7 +1488,7 @@ fn push_extra(
 fn find_foot_control(
     root: Entity,
     pelvis: Entity,
-    [hip, knee, ankle]: [Entity; 3],
+    [hip, _, ankle]: [Entity; 3],
     hierarchy: &HierarchyReader,
     allowed: impl Fn(Entity) -> bool,
 ) -> Option<Entity> {
@@ -1495,8 +1496,19 @@ fn find_foot_control(
         return None;
     }
     let at = |bone| hierarchy.world_pose(bone).map(|pose| pose.translation());
-    let (hip_at, knee_at, ankle_at) = (at(hip)?, at(knee)?, at(ankle)?);
-    let reach = hip_at.distance(knee_at) + knee_at.distance(ankle_at);
+    let ankle_at = at(ankle)?;
+    // The leg's length as it runs, hip to ankle (through a hock too).
+    let mut reach = 0.0;
+    let (mut bone, mut bone_at) = (ankle, ankle_at);
+    for _ in 0..MAX_DEPTH {
+        if bone == hip {
+            break;
+        }
+        let parent = hierarchy.parent(bone)?;
+        let parent_at = at(parent)?;
+        reach += parent_at.distance(bone_at);
+        (bone, bone_at) = (parent, parent_at);
+    }
     let skinned = hierarchy.is_skin_joint(hip);
     hierarchy
         .descendants(root)
