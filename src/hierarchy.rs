@@ -385,6 +385,23 @@ pub(crate) fn carried_local_affine(
 }
 
 /// `true` when `scale` mirrors (an odd number of its axes negative).
+/// Whether `linear` is a rotation (or a mirror) times a uniform scale: its
+/// axes square and of one length, within 1e-5 of it.
+pub(crate) fn conformal(linear: Mat3A) -> bool {
+    let gram = linear.transpose() * linear;
+    let [x, y, z] = [gram.x_axis.x, gram.y_axis.y, gram.z_axis.z];
+    let bar = 1e-5 * x.max(y).max(z);
+    (x - y).abs() <= bar
+        && (y - z).abs() <= bar
+        && gram
+            .x_axis
+            .y
+            .abs()
+            .max(gram.x_axis.z.abs())
+            .max(gram.y_axis.z.abs())
+            <= bar
+}
+
 #[inline]
 pub(crate) fn mirrors(scale: Vec3) -> bool {
     scale.x * scale.y * scale.z < 0.0

@@ -30,7 +30,7 @@ use super::ccd_ik::CcdIk;
 use super::ik_chain_state::IkChainState;
 use super::ik_target::IkTarget;
 use super::two_bone_ik::TwoBoneIk;
-use crate::hierarchy::{HierarchyReader, IkHierarchy, MAX_DEPTH};
+use crate::hierarchy::{HierarchyReader, IkHierarchy, MAX_DEPTH, conformal};
 use crate::problem::{IkProblem, ProblemChanges};
 use crate::solvers::{distance_to_ray, rotation_angle_between};
 use crate::timings::{IkPhase, IkTimings, record_ik_time};
@@ -402,19 +402,7 @@ pub(super) fn measure_aim(
     // non-uniform scale above it the affine's own (made unit: the offset
     // is in world units), which the rotation does not turn out.
     let linear = pose.affine.matrix3;
-    let gram = linear.transpose() * linear;
-    let size = gram.x_axis.x.max(gram.y_axis.y).max(gram.z_axis.z);
-    let bar = 1e-5 * size;
-    let rotation_shown = linear.determinant() > 0.0
-        && (gram.x_axis.x - gram.y_axis.y).abs() <= bar
-        && (gram.y_axis.y - gram.z_axis.z).abs() <= bar
-        && gram
-            .x_axis
-            .y
-            .abs()
-            .max(gram.x_axis.z.abs())
-            .max(gram.y_axis.z.abs())
-            <= bar;
+    let rotation_shown = linear.determinant() > 0.0 && conformal(linear);
     let (offset, forward) = (aim.axis.offset, aim.axis.forward);
     let (origin, ray) = if rotation_shown {
         (pose.rotation * offset, pose.rotation * forward)

@@ -50,7 +50,7 @@ use super::two_bone_ik::TwoBoneIk;
 use crate::batches::{CacheLine, drain_in_order, frames_for, reuse_vec, solve_in_batches};
 use crate::hierarchy::{
     ForwardKinematics, FrameAxes, HierarchyReader, MAX_DEPTH, UniformPose, WorldPose,
-    carried_local, carried_local_affine, mirrors, uniform_scale,
+    carried_local, carried_local_affine, conformal, mirrors, uniform_scale,
 };
 use crate::pose_ledger::{
     BoneEntry, BoneWrite, Channels, LocalPose, PoseWriter, blend_rotation, blend_weight,
@@ -1657,16 +1657,16 @@ fn resolve_target(
                         *transform
                     })
                     .ok_or(IkProblem::TargetMissing(entity))?;
-                if takes_rotation && let Ok(transform) = hierarchy.transforms.get(entity) {
-                    // (Its parent's axes: the world's over its own.)
-                    let local = Mat3A::from_quat(transform.rotation)
-                        * Mat3A::from_diagonal(transform.scale);
-                    let parent = if local.determinant() != 0.0 {
-                        pose.affine.matrix3 * local.inverse()
-                    } else {
-                        Mat3A::IDENTITY
+                if takes_rotation {
+                    // (Its parent's axes, looked at only where its own are
+                    // not its rotation's: the world's over its own.)
+                    let parent = || {
+                        let transform = hierarchy.transforms.get(entity).ok()?;
+                        let local = Mat3A::from_quat(transform.rotation)
+                            * Mat3A::from_diagonal(transform.scale);
+                        (local.determinant() != 0.0).then(|| pose.affine.matrix3 * local.inverse())
                     };
-                    frame = FrameShape::of(pose.affine.matrix3, parent, pose.rotation);
+                    frame = FrameShape::of(pose.affine.matrix3, pose.rotation, parent);
                 }
                 (pose.translation(), pose.rotation, in_chain.get())
             };
@@ -1706,13 +1706,14 @@ pub(super) struct FrameShape {
 }
 
 impl FrameShape {
-    /// The frame of an entity whose world axes are `linear`, hanging in a
-    /// frame of world axes `parent`, its rotation (the product of its and
-    /// its ancestors') `rotation`: mirrored by a negative scale, its own or
-    /// above; skewed where `parent` is not a rotation times a uniform
-    /// scale and the axes as shown are not its rotation's (a stretch along
-    /// its own axes leaves them so; its own scale only lengthens them).
-    fn of(linear: Mat3A, parent: Mat3A, rotation: Quat) -> Self {
+    /// The frame of an entity whose world axes are `linear`, its rotation
+    /// (the product of its and its ancestors') `rotation`, hanging in a
+    /// frame of world axes `parent()` (`None`: not known): mirrored by a
+    /// negative scale, its own or above; skewed where the axes as shown are
+    /// not its rotation's and `parent()` is not a rotation times a uniform
+    /// scale (a stretch along its own axes leaves them so; its own scale
+    /// only lengthens them).
+    fn of(linear: Mat3A, rotation: Quat, parent: impl FnOnce() -> Option<Mat3A>) -> Self {
         let rotated = Mat3A::from_quat(rotation);
         let along =
             |shown: Vec3A, axis: Vec3A| shown.normalize_or_zero().dot(axis).abs() >= 1.0 - 1e-6;
@@ -1721,26 +1722,9 @@ impl FrameShape {
             && along(linear.z_axis, rotated.z_axis);
         Self {
             mirrored: linear.determinant() < 0.0,
-            skewed: !conformal(parent) && !axes_rotated,
+            skewed: !axes_rotated && parent().is_some_and(|parent| !conformal(parent)),
         }
     }
-}
-
-/// Whether `linear` is a rotation (or a mirror) times a uniform scale: its
-/// axes square and of one length, within 1e-5 of it.
-fn conformal(linear: Mat3A) -> bool {
-    let gram = linear.transpose() * linear;
-    let [x, y, z] = [gram.x_axis.x, gram.y_axis.y, gram.z_axis.z];
-    let bar = 1e-5 * x.max(y).max(z);
-    (x - y).abs() <= bar
-        && (y - z).abs() <= bar
-        && gram
-            .x_axis
-            .y
-            .abs()
-            .max(gram.x_axis.z.abs())
-            .max(gram.y_axis.z.abs())
-            <= bar
 }
 
 /// How a chain's solve moves its end joint.

@@ -61,6 +61,14 @@ pub(crate) struct LegSmoothing {
     pub missed_for: f32,
 }
 
+impl LegSmoothing {
+    /// Whether a ray that finds no ground this frame (`dt` on) keeps the
+    /// last ground found: within [`GROUND_MISS_GRACE`] of its last hit.
+    pub fn keeps_missed_ground(&self, dt: f32) -> bool {
+        self.last_ground.is_some() && self.missed_for + dt <= GROUND_MISS_GRACE
+    }
+}
+
 /// How long a foot keeps the ground it last found while its ray finds none
 /// (a seam between tiles, a collider rebuilt for a frame): a held foot is
 /// not let go, nor a stance foot dropped to the floor, for a ray that
@@ -205,8 +213,8 @@ pub(crate) fn plan_leg(
             Some(hit)
         }
         None => {
+            let recent = smoothing.keeps_missed_ground(dt) && !teleported;
             smoothing.missed_for += dt;
-            let recent = smoothing.missed_for <= GROUND_MISS_GRACE && !teleported;
             smoothing
                 .last_ground
                 .filter(|_| recent)

@@ -19,8 +19,8 @@ use super::component::{
 };
 use super::ground::{GroundHit, GroundQuery, facing_up};
 use super::plan::{
-    FootLock, GROUND_MISS_GRACE, LegPose, LegSmoothing, RigFrameInput, RootTrack, leg_problem,
-    pelvis_offset, plan_leg, tilt_sole,
+    FootLock, LegPose, LegSmoothing, RigFrameInput, RootTrack, leg_problem, pelvis_offset,
+    plan_leg, tilt_sole,
 };
 use crate::batches::{CacheLine, drain_in_order, frames_for, reuse_vec, solve_in_batches};
 use crate::hierarchy::{
@@ -391,10 +391,7 @@ fn note_ground(state: &mut FootPlantingState, dt: f32, hierarchy: &HierarchyRead
         }
         // A ray that misses for a moment keeps the ground it was on (see
         // `GROUND_MISS_GRACE`), and with it the ground's motion.
-        if report.hit.is_none()
-            && smoothing.last_ground.is_some()
-            && smoothing.missed_for + dt <= GROUND_MISS_GRACE
-        {
+        if report.hit.is_none() && smoothing.keeps_missed_ground(dt) {
             continue;
         }
         smoothing.ground =

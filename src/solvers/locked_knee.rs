@@ -62,11 +62,15 @@ pub(crate) fn straighten_locked_knee(leg: &mut [JointPose; 3], forward: Vec3, ke
 
 /// Turns a leg's shin onto its thigh's line.
 pub(crate) fn straighten_knee(leg: &mut [JointPose; 3]) {
-    let [hip, knee, ankle] = leg.map(|joint| joint.position);
-    if let (Some(thigh), Some(shin)) =
-        ((knee - hip).try_normalize(), (ankle - knee).try_normalize())
-    {
-        rotate_joint(leg, 1, shortest_arc(shin, thigh));
+    straighten_at(leg, 1);
+}
+
+/// Turns the bone below `joint` of a chain (root first) onto the line of
+/// the bone above it.
+fn straighten_at(chain: &mut [JointPose], joint: usize) {
+    let [before, at, after] = [joint - 1, joint, joint + 1].map(|index| chain[index].position);
+    if let (Some(into), Some(out)) = ((at - before).try_normalize(), (after - at).try_normalize()) {
+        rotate_joint(chain, joint, shortest_arc(out, into));
     }
 }
 
@@ -102,14 +106,7 @@ pub(crate) fn straighten_nearly_straight_leg(leg: &mut [JointPose; 4], forward: 
     let rounding = thigh.dot(shin) >= least_cos && shin.dot(foot) >= least_cos;
     let (knee_off, hock_off) = (off_line(knee), off_line(hock));
     if rounding && knee_off <= 0.0 && hock_off <= 0.0 && knee_off + hock_off < 0.0 {
-        for joint in 1..3 {
-            let [before, at, after] =
-                [leg[joint - 1], leg[joint], leg[joint + 1]].map(|pose| pose.position);
-            if let (Some(into), Some(out)) =
-                ((at - before).try_normalize(), (after - at).try_normalize())
-            {
-                rotate_joint(leg, joint, shortest_arc(out, into));
-            }
-        }
+        straighten_at(leg, 1);
+        straighten_at(leg, 2);
     }
 }
