@@ -50,6 +50,18 @@ fn planted(ground: HeightField, rig: impl FnOnce(&MannequinSpec) -> FootPlanting
     (app, mannequin.root)
 }
 
+/// Every `IkProblemChanged` of `app` from now, and a walking mannequin
+/// spawned in it with its foot planting (the rig's root).
+fn planted_walker_in(app: &mut App) -> (Arc<Mutex<Vec<IkProblemChanged>>>, Entity) {
+    let events = problem_events(app);
+    let spec = MannequinSpec::standard();
+    let mannequin = walking_mannequin(app, &spec, Vec3::ZERO);
+    app.world_mut()
+        .entity_mut(mannequin.root)
+        .insert(spec.foot_planting());
+    (events, mannequin.root)
+}
+
 /// [`spawn_bones`] with a `Name` on each bone.
 fn named_bones(world: &mut World, parent: Option<Entity>, bones: &[(&str, Vec3)]) -> Vec<Entity> {
     let offsets: Vec<Vec3> = bones.iter().map(|(_, offset)| *offset).collect();
@@ -243,15 +255,10 @@ fn each_chain_kind_in_each_app_says_it_misses_its_plugin() {
 fn foot_planting_without_its_plugin_says_so() {
     let _serial = capture_warnings();
     let mut app = headless_app();
-    let events = problem_events(&mut app);
-    let spec = MannequinSpec::standard();
-    let mannequin = walking_mannequin(&mut app, &spec, Vec3::ZERO);
-    app.world_mut()
-        .entity_mut(mannequin.root)
-        .insert(spec.foot_planting());
+    let (events, root) = planted_walker_in(&mut app);
     let warnings = run("no FootPlantingPlugin", &mut app, 3);
-    let Some(IkProblem::PluginMissing(plugin)) = rig_problem(&app, mannequin.root) else {
-        panic!("{:?}", rig_problem(&app, mannequin.root));
+    let Some(IkProblem::PluginMissing(plugin)) = rig_problem(&app, root) else {
+        panic!("{:?}", rig_problem(&app, root));
     };
     assert!(plugin.starts_with("FootPlantingPlugin::<G>"), "{plugin}");
     assert_eq!(events.lock().unwrap().len(), 1);
@@ -274,17 +281,9 @@ fn mesh_ground_with_nothing_marked_ground_says_so() {
             FootPlantingPlugin::<MeshGround>::default(),
         ));
     });
-    let events = problem_events(&mut app);
-    let spec = MannequinSpec::standard();
-    let mannequin = walking_mannequin(&mut app, &spec, Vec3::ZERO);
-    app.world_mut()
-        .entity_mut(mannequin.root)
-        .insert(spec.foot_planting());
+    let (events, root) = planted_walker_in(&mut app);
     let warnings = run("nothing marked Ground", &mut app, 10);
-    assert_eq!(
-        rig_problem(&app, mannequin.root),
-        Some(IkProblem::NoGroundEntity)
-    );
+    assert_eq!(rig_problem(&app, root), Some(IkProblem::NoGroundEntity));
     assert_eq!(events.lock().unwrap().len(), 1);
     one_warning_naming(&warnings, &["add the `Ground` component"]);
 }
@@ -323,15 +322,10 @@ fn ground_without_its_resource_says_so<G: bevy_ik_rig::foot_planting::GroundQuer
     let mut app = headless_app_with(|app| {
         app.add_plugins(FootPlantingPlugin::<G>::default());
     });
-    let events = problem_events(&mut app);
-    let spec = MannequinSpec::standard();
-    let mannequin = walking_mannequin(&mut app, &spec, Vec3::ZERO);
-    app.world_mut()
-        .entity_mut(mannequin.root)
-        .insert(spec.foot_planting());
+    let (events, root) = planted_walker_in(&mut app);
     let warnings = run(resource, &mut app, 10);
     assert_eq!(
-        rig_problem(&app, mannequin.root),
+        rig_problem(&app, root),
         Some(IkProblem::GroundResourceMissing(resource))
     );
     assert_eq!(events.lock().unwrap().len(), 1);

@@ -736,8 +736,6 @@ impl GroundQuery for PierAndBoat<'static, 'static> {
 #[test]
 fn a_foot_held_on_a_pier_goes_back_to_the_idle_beside_a_drifting_boat() {
     let spec = MannequinSpec::standard();
-    let speed = spec.walk_speed();
-    let dt = FRAME.as_secs_f32();
     let mut worst_held = 0.0f32;
     for stop in (120..180).step_by(10) {
         let mut app = headless_app_with(|app| {
@@ -747,31 +745,17 @@ fn a_foot_held_on_a_pier_goes_back_to_the_idle_beside_a_drifting_boat() {
         let boat = app.world_mut().spawn((Boat, Transform::default())).id();
         let mannequin = locked_walker_that_can_idle(&mut app, &spec);
         let feet = [Bone::FootL, Bone::FootR].map(|bone| mannequin.get(bone));
-        for frame in 0..stop + 180 {
-            let t = frame as f32 * dt;
-            app.world_mut()
-                .get_mut::<Transform>(boat)
-                .unwrap()
-                .translation
-                .x = t;
-            let walked = speed * frame.min(stop) as f32 * dt;
-            walk_root_on(&mut app, mannequin.root, walked);
-            if frame == stop {
-                play_the_idle(&mut app, &mannequin);
-            }
-            app.update();
-            let state = app
-                .world()
-                .get::<FootPlantingState>(mannequin.root)
-                .unwrap();
-            if frame > stop + 60 {
-                for (report, foot) in state.legs().iter().zip(feet) {
-                    if report.lock == LockState::Held && global_translation(&app, foot).x < 0.0 {
-                        worst_held = worst_held.max(report.slide);
-                    }
-                }
-            }
-        }
+        let on_the_pier = |app: &App, leg: usize| global_translation(app, feet[leg]).x < 0.0;
+        let held =
+            worst_held_after_stopping(&mut app, &mannequin, stop, on_the_pier, |app, t, walked| {
+                app.world_mut()
+                    .get_mut::<Transform>(boat)
+                    .unwrap()
+                    .translation
+                    .x = t;
+                walk_root_on(app, mannequin.root, walked);
+            });
+        worst_held = worst_held.max(held);
     }
     println!(
         "stopped on a pier beside a boat: a foot held on the pier at most {worst_held:.4} m off the idle's stance"
@@ -786,8 +770,6 @@ fn a_foot_held_on_a_pier_goes_back_to_the_idle_beside_a_drifting_boat() {
 /// nothing (a deck the ground does not know of: a root shaken).
 fn held_after_stopping_on(deck_at: DeckAt, deck_is_ground: bool, stop: usize) -> f32 {
     let spec = MannequinSpec::standard();
-    let speed = spec.walk_speed();
-    let dt = FRAME.as_secs_f32();
     let mut app = headless_app_with(|app| {
         app.insert_resource(PlatformHitsName(deck_is_ground))
             .init_resource::<DeckHeight>()
@@ -795,17 +777,40 @@ fn held_after_stopping_on(deck_at: DeckAt, deck_is_ground: bool, stop: usize) ->
     });
     let deck = app.world_mut().spawn((Platform, Transform::default())).id();
     let mannequin = locked_walker_that_can_idle(&mut app, &spec);
+    let root = mannequin.root;
+    worst_held_after_stopping(
+        &mut app,
+        &mannequin,
+        stop,
+        |_, _| true,
+        |app, t, walked| {
+            let deck_now = deck_at(t);
+            *app.world_mut().get_mut::<Transform>(deck).unwrap() = deck_now;
+            *app.world_mut().get_mut::<Transform>(root).unwrap() =
+                deck_now * Transform::from_translation(Vec3::new(0.5, 0.0, walked));
+        },
+    )
+}
+
+/// [`locked_walker_that_can_idle`] walking (`place` puts the world and the
+/// root for the time and the distance walked) and stopping at frame
+/// `stop` into its idle: how far a held foot of the legs `counted` is
+/// from the idle's stance at most, from a second after the stop (no
+/// problem said meanwhile).
+fn worst_held_after_stopping(
+    app: &mut App,
+    mannequin: &MannequinBones,
+    stop: usize,
+    counted: impl Fn(&App, usize) -> bool,
+    mut place: impl FnMut(&mut App, f32, f32),
+) -> f32 {
+    let speed = MannequinSpec::standard().walk_speed();
+    let dt = FRAME.as_secs_f32();
     let mut worst_held = 0.0f32;
     for frame in 0..stop + 180 {
-        let t = frame as f32 * dt;
-        let deck_now = deck_at(t);
-        *app.world_mut().get_mut::<Transform>(deck).unwrap() = deck_now;
-        let walked = speed * frame.min(stop) as f32 * dt;
-        *app.world_mut()
-            .get_mut::<Transform>(mannequin.root)
-            .unwrap() = deck_now * Transform::from_translation(Vec3::new(0.5, 0.0, walked));
+        place(app, frame as f32 * dt, speed * frame.min(stop) as f32 * dt);
         if frame == stop {
-            play_the_idle(&mut app, &mannequin);
+            play_the_idle(app, mannequin);
         }
         app.update();
         let state = app
@@ -814,8 +819,8 @@ fn held_after_stopping_on(deck_at: DeckAt, deck_is_ground: bool, stop: usize) ->
             .unwrap();
         assert_eq!(state.problem(), None);
         if frame > stop + 60 {
-            for report in state.legs() {
-                if report.lock == LockState::Held {
+            for (leg, report) in state.legs().iter().enumerate() {
+                if report.lock == LockState::Held && counted(app, leg) {
                     worst_held = worst_held.max(report.slide);
                 }
             }

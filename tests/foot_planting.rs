@@ -1068,21 +1068,46 @@ fn a_found_foot_control_is_told_of_once_while_another_leg_is_refused() {
     assert!(told <= 1, "told {told} times in 10 frames");
 }
 
+/// `rig` with one leg, `leg` with its bones, spawned under a new root:
+/// `offsets` are the pelvis's from the root, then the hip's, the knee's,
+/// (a hock's,) the ankle's, each from the bone before. The root and the
+/// bones.
+fn one_leg_rig(
+    app: &mut App,
+    offsets: &[Vec3],
+    leg: bevy_ik_rig::foot_planting::FootPlantingLeg,
+    rig: bevy_ik_rig::foot_planting::FootPlanting,
+) -> (Entity, Vec<Entity>) {
+    use bevy_ik_rig::foot_planting::{BoneRef, FootPlanting, FootPlantingLeg};
+    let world = app.world_mut();
+    let root = world.spawn(Transform::default()).id();
+    let bones = spawn_bones(world, Some(root), offsets);
+    let bone = |index: usize| BoneRef::Entity(bones[index]);
+    let last = bones.len() - 1;
+    world.entity_mut(root).insert(FootPlanting {
+        pelvis: bone(0),
+        legs: vec![FootPlantingLeg {
+            hip: bone(1),
+            knee: bone(2),
+            hock: (last == 4).then(|| bone(3)),
+            ankle: bone(last),
+            ..leg
+        }],
+        ..rig
+    });
+    (root, bones)
+}
+
 /// A leg of three segments whose ankle is a leaf finds its foot control
 /// within 5 % of the leg's length as the leg runs, through its hock (here
 /// 4.7 cm off, the leg 0.956 long). (Before, the length was taken across
 /// the hock, 0.925: the control 4.7 cm off was not found.)
 #[test]
 fn a_leg_of_three_segments_finds_its_foot_control_within_its_whole_length() {
-    use bevy_ik_rig::foot_planting::{
-        BoneRef, FootControl, FootLocking, FootPlanting, FootPlantingLeg,
-    };
+    use bevy_ik_rig::foot_planting::{FootControl, FootLocking, FootPlanting, FootPlantingLeg};
     let mut app = app_on_a_step(0.0);
-    let world = app.world_mut();
-    let root = world.spawn(Transform::default()).id();
-    let bones = spawn_bones(
-        world,
-        Some(root),
+    let (root, _) = one_leg_rig(
+        &mut app,
         &[
             Vec3::new(0.0, 0.9, 0.0),
             Vec3::new(0.1, 0.0, 0.0),
@@ -1090,25 +1115,21 @@ fn a_leg_of_three_segments_finds_its_foot_control_within_its_whole_length() {
             Vec3::new(0.0, -0.3, -0.15),
             Vec3::new(0.0, -0.3, 0.05),
         ],
-    );
-    // The ankle is at (0.1, 0, 0); the control 4.7 cm above it.
-    let control = world
-        .spawn((Transform::from_xyz(0.1, 0.047, 0.0), ChildOf(root)))
-        .id();
-    world.entity_mut(root).insert(FootPlanting {
-        pelvis: BoneRef::Entity(bones[0]),
-        legs: vec![FootPlantingLeg {
-            hip: BoneRef::Entity(bones[1]),
-            knee: BoneRef::Entity(bones[2]),
-            hock: Some(BoneRef::Entity(bones[3])),
-            ankle: BoneRef::Entity(bones[4]),
+        FootPlantingLeg {
             foot_control: FootControl::Auto,
             ..default()
-        }],
-        foot_height: 0.0,
-        locking: FootLocking::off(0.96),
-        ..FootPlanting::scaled(0.96)
-    });
+        },
+        FootPlanting {
+            foot_height: 0.0,
+            locking: FootLocking::off(0.96),
+            ..FootPlanting::scaled(0.96)
+        },
+    );
+    // The ankle is at (0.1, 0, 0); the control 4.7 cm above it.
+    let control = app
+        .world_mut()
+        .spawn((Transform::from_xyz(0.1, 0.047, 0.0), ChildOf(root)))
+        .id();
     for _ in 0..3 {
         app.update();
     }
@@ -1927,39 +1948,30 @@ fn assert_refused(edit: impl FnOnce(&mut bevy_ik_rig::foot_planting::FootPlantin
 /// raised leg's reach, `error` 0.016.)
 #[test]
 fn a_raised_pelvis_rises_no_farther_than_its_legs_reach() {
-    use bevy_ik_rig::foot_planting::{BoneRef, FootLocking, FootPlanting, FootPlantingLeg};
+    use bevy_ik_rig::foot_planting::{FootLocking, FootPlanting};
     let mut app = headless_app_with(|app| {
         app.add_plugins(FootPlantingPlugin::<HeightFieldGround>::default())
             .insert_resource(HeightField::new(|p: Vec2| {
                 0.2 - 20f32.to_radians().tan() * p.y
             }));
     });
-    let world = app.world_mut();
-    let root = world.spawn(Transform::default()).id();
     let lean = Vec3::new(0.0, -25f32.to_radians().cos(), 25f32.to_radians().sin());
-    let bones = spawn_bones(
-        world,
-        Some(root),
+    let (root, _) = one_leg_rig(
+        &mut app,
         &[
             Vec3::new(0.0, 0.8594, 0.0),
             Vec3::new(0.1, 0.0, 0.0),
             lean * 0.44,
             lean * 0.42,
         ],
+        default(),
+        FootPlanting {
+            foot_height: 0.08,
+            raise_pelvis: true,
+            locking: FootLocking::off(0.86),
+            ..FootPlanting::scaled(0.86)
+        },
     );
-    world.entity_mut(root).insert(FootPlanting {
-        pelvis: BoneRef::Entity(bones[0]),
-        legs: vec![FootPlantingLeg {
-            hip: BoneRef::Entity(bones[1]),
-            knee: BoneRef::Entity(bones[2]),
-            ankle: BoneRef::Entity(bones[3]),
-            ..default()
-        }],
-        foot_height: 0.08,
-        raise_pelvis: true,
-        locking: FootLocking::off(0.86),
-        ..FootPlanting::scaled(0.86)
-    });
     for _ in 0..30 {
         next_rig_frame(&mut app, root);
     }
@@ -1981,17 +1993,14 @@ fn a_raised_pelvis_rises_no_farther_than_its_legs_reach() {
 /// 0.2 m behind the hip-ankle line, no problem.)
 #[test]
 fn a_straight_leg_of_three_segments_bends_forward_whatever_its_rounding() {
-    use bevy_ik_rig::foot_planting::{BoneRef, FootLocking, FootPlanting, FootPlantingLeg};
+    use bevy_ik_rig::foot_planting::{FootLocking, FootPlanting};
     for turn in [-2e-4f32, 0.0, 2e-4] {
         let mut app = headless_app_with(|app| {
             app.add_plugins(FootPlantingPlugin::<HeightFieldGround>::default())
                 .insert_resource(HeightField::flat(0.1));
         });
-        let world = app.world_mut();
-        let root = world.spawn(Transform::default()).id();
-        let bones = spawn_bones(
-            world,
-            Some(root),
+        let (root, bones) = one_leg_rig(
+            &mut app,
             &[
                 Vec3::new(0.0, 1.0, 0.0),
                 Vec3::new(0.1, 0.0, 0.0),
@@ -1999,22 +2008,15 @@ fn a_straight_leg_of_three_segments_bends_forward_whatever_its_rounding() {
                 Vec3::new(0.0, -0.3, 0.0),
                 Vec3::new(0.0, -0.2, 0.0),
             ],
+            default(),
+            FootPlanting {
+                foot_height: 0.1,
+                locking: FootLocking::off(0.9),
+                ..FootPlanting::scaled(0.9)
+            },
         );
-        let [pelvis, hip, knee, hock, ankle] = [bones[0], bones[1], bones[2], bones[3], bones[4]];
-        world.get_mut::<Transform>(knee).unwrap().rotation = Quat::from_rotation_x(turn);
-        world.entity_mut(root).insert(FootPlanting {
-            pelvis: BoneRef::Entity(pelvis),
-            legs: vec![FootPlantingLeg {
-                hip: BoneRef::Entity(hip),
-                knee: BoneRef::Entity(knee),
-                ankle: BoneRef::Entity(ankle),
-                hock: Some(BoneRef::Entity(hock)),
-                ..default()
-            }],
-            foot_height: 0.1,
-            locking: FootLocking::off(0.9),
-            ..FootPlanting::scaled(0.9)
-        });
+        let knee = bones[2];
+        app.world_mut().get_mut::<Transform>(knee).unwrap().rotation = Quat::from_rotation_x(turn);
         for _ in 0..30 {
             next_rig_frame(&mut app, root);
         }
