@@ -1145,6 +1145,15 @@ fn a_joint_limit_taken_off_frees_its_joint() {
     );
 }
 
+/// [`arm_with_a_tight_elbow`], its limit kept aside (not on the elbow).
+fn arm_with_its_elbow_limit_off(app: &mut App) -> (Vec<Entity>, Vec3, IkJointLimit, CcdIk) {
+    let arm = arm_with_a_tight_elbow(app);
+    app.world_mut()
+        .entity_mut(arm.0[1])
+        .remove::<IkJointLimit>();
+    arm
+}
+
 /// A limit put on a CCD joint while the chain's end is disabled (Bevy's
 /// `Disabled`: left out of every query, the IK's too) holds once it is
 /// enabled again. (Before, the chain's joints were found unchanged when it
@@ -1155,10 +1164,7 @@ fn a_limit_put_on_while_a_chain_is_disabled_holds_when_it_is_enabled() {
     use bevy::ecs::entity_disabling::Disabled;
     let _serial = capture_warnings();
     let mut app = headless_app();
-    let (bones, target, limit, ccd) = arm_with_a_tight_elbow(&mut app);
-    app.world_mut()
-        .entity_mut(bones[1])
-        .remove::<IkJointLimit>();
+    let (bones, target, limit, ccd) = arm_with_its_elbow_limit_off(&mut app);
     app.world_mut().entity_mut(bones[2]).insert(ccd);
     let reached = |app: &App| global_translation(app, bones[2]).distance(target);
     run("free", &mut app, 10);
@@ -1192,10 +1198,7 @@ fn a_setting_mended_while_a_chain_is_disabled_is_taken_when_it_is_enabled() {
     use bevy::ecs::entity_disabling::Disabled;
     let _serial = capture_warnings();
     let mut app = headless_app();
-    let (bones, target, _, ccd) = arm_with_a_tight_elbow(&mut app);
-    app.world_mut()
-        .entity_mut(bones[1])
-        .remove::<IkJointLimit>();
+    let (bones, target, _, ccd) = arm_with_its_elbow_limit_off(&mut app);
     app.world_mut().entity_mut(bones[2]).insert(CcdIk {
         tolerance: f32::NAN,
         ..ccd
@@ -1420,10 +1423,7 @@ fn held_back_by_a_limit(app: &App, end: Entity, target: Vec3, case: &str) {
 fn a_joint_limit_edited_while_the_chain_is_taken_off_holds_when_it_is_back() {
     let _serial = capture_warnings();
     let mut app = headless_app();
-    let (bones, target, limit, ccd) = arm_with_a_tight_elbow(&mut app);
-    app.world_mut()
-        .entity_mut(bones[1])
-        .remove::<IkJointLimit>();
+    let (bones, target, limit, ccd) = arm_with_its_elbow_limit_off(&mut app);
     app.world_mut().entity_mut(bones[2]).insert(ccd.clone());
     let reached = |app: &App| global_translation(app, bones[2]).distance(target);
     let problem = |app: &App| app.world().get::<IkChainState>(bones[2]).unwrap().problem();
